@@ -1,0 +1,74 @@
+// Reading and writing meshes from byte buffers (STYLE.md habit 4: bytes in, bytes out, so the
+// server needs no temporary files and every parser is trivially fuzzable).
+//
+// Reading accepts untrusted input: .glb, .gltf (data: URIs; external buffers only for local files
+// and only inside the file's folder), KHR_draco_mesh_compression, raw Draco .drc, OBJ, PLY (ASCII
+// and binary), OFF, STL. All triangle primitives of the default scene are merged into one indexed
+// triangle mesh in world space (node transforms applied). Nothing is welded or cleaned here: see
+// core/clean.h. Every failure is an Error with a stable code (see the codes listed in mesh_io.cpp).
+#pragma once
+
+#include <cstdint>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "core/mesh.h"
+#include "core/status.h"
+
+namespace pdemesh {
+
+enum class MeshFormat { automatic, glb, gltf, drc, obj, ply, off, stl };
+
+const char* to_string(MeshFormat format);
+// Format from a file name's extension ("automatic" when unknown).
+MeshFormat format_from_extension(const std::string& file_name);
+
+struct ReadLimits {
+  std::uint64_t max_input_bytes = 512ull << 20;    // whole upload / file
+  std::uint64_t max_vertices = 20'000'000;          // after merging all primitives
+  std::uint64_t max_faces = 20'000'000;             // triangles after merging all primitives
+  std::uint64_t max_decoded_bytes = 2ull << 30;     // Draco output and accessor data, summed
+  int max_json_depth = 64;                          // glTF JSON nesting, checked before parsing
+};
+
+struct ReadOptions {
+  MeshFormat format = MeshFormat::automatic;  // automatic: sniff the magic bytes, then the text
+  ReadLimits limits;
+  // Folder that external glTF URIs may be resolved in (the .gltf file's own folder, or below it).
+  // Empty: every external URI is refused ("gltf_external_uri_denied"); this is what the server uses.
+  std::string resource_dir;
+};
+
+struct ReadResult {
+  TriangleMesh mesh;           // raw: as indexed in the file(s), merged, world space
+  MeshFormat format = MeshFormat::automatic;
+  std::size_t primitives = 0;  // triangle primitives merged (1 for non-glTF formats)
+};
+
+Result<ReadResult> read_mesh(std::span<const std::uint8_t> bytes, const ReadOptions& options = {});
+
+// Reads a local file; sets resource_dir to the file's folder when options leave it empty, and the
+// format from the extension when options say automatic and the bytes are ambiguous.
+Result<ReadResult> read_mesh_file(const std::string& path, ReadOptions options = {});
+
+enum class Compression { none, draco };
+const char* to_string(Compression compression);
+
+struct WriteOptions {
+  Compression compression = Compression::draco;
+  int position_quantization_bits = 16;  // Draco: 16 bits keeps ~1e-5 of the bbox (14 gave 1.4e-4)
+  int normal_quantization_bits = 10;
+  int draco_speed = 5;                  // Draco encoder speed 0 (best) .. 10 (fastest)
+  // Keep vertex and face order (Draco sequential encoding, ~8x larger). Needed when level k's
+  // vertex ids must stay level k+1's first ids in the file.
+  bool preserve_order = false;
+  bool write_normals = true;            // when the mesh has normals
+};
+
+// One GLB holding one node+mesh per input mesh (levels coarse to fine, named "level_<k>" by
+// index). Uncompressed output must pass the Khronos validator with no errors and no warnings.
+Result<std::vector<std::uint8_t>> write_glb(std::span<const TriangleMesh> meshes,
+                                            const WriteOptions& options = {});
+
+}  // namespace pdemesh

@@ -1,0 +1,8 @@
+#!/usr/bin/env bash
+# README command 2: set-up, build, and the whole test suite (GoogleTest + JavaScript checks via CTest).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+scripts/setup.sh
+scripts/build.sh
+BUILD_DIR="${PDEMESH_BUILD_DIR:-build}"
+ctest --test-dir "$BUILD_DIR" --output-on-failure -j 2 --timeout 900
