@@ -1,0 +1,12 @@
+// Subcommands of the `pdemesh` CLI. Each lives in its own client/cmd_<name>.cpp and returns the
+// process exit code: 0 ok, 1 job failed / internal failure, 2 usage or bad input, 3 network or HTTP
+// error, 4 timeout. main.cpp only dispatches and catches what escapes.
+#pragma once
+
+namespace pdemesh::cli {
+
+// argv[0] is the subcommand name.
+int cmd_info(int argc, char** argv);
+int cmd_convert(int argc, char** argv);
+
+}  // namespace pdemesh::cli
