@@ -1,0 +1,118 @@
+// Wire conversion of the remeshing service (proto/openapi.yaml is the contract, this is its C++
+// side): the job document, RFC 9457 problem objects, and the one mapping from an Error to an HTTP
+// status. The server and the CLI client both use it, so they cannot disagree about the format.
+//
+// Kept free of heavy headers: JSON goes in and out as strings.
+#pragma once
+
+#include <cstdint>
+#include <map>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "core/status.h"
+
+namespace pdemesh::wire {
+
+enum class JobStatus { queued, running, succeeded, failed, canceled };
+const char* to_string(JobStatus status);
+std::optional<JobStatus> job_status_from_string(const std::string& text);
+// succeeded, failed and canceled never change again.
+bool is_terminal(JobStatus status);
+
+// What a client asks for (query parameters of POST /v1/jobs).
+struct JobOptions {
+  int levels = 3;                     // finest level L, 0..kMaxLevels
+  int base_faces = 0;                 // target base-mesh faces; 0 = chosen from the input
+  std::string fit = "pde";            // "pde" | "surface"
+  std::string compression = "draco";  // "draco" | "none"
+};
+
+// Upper bounds the service accepts: level 6 of a 1000-face base mesh is already 4M faces.
+inline constexpr int kMaxLevels = 6;
+inline constexpr int kMaxBaseFaces = 100000;
+
+// Parses and range-checks the query parameters; an unknown parameter is an error too, so a typo
+// ("level=2") is not silently ignored. Errors are invalid_option with codes "unknown_parameter",
+// "invalid_levels", "invalid_base_faces", "invalid_fit", "invalid_compression".
+Result<JobOptions> parse_job_options(const std::multimap<std::string, std::string>& params);
+
+// One finished level as the job reports it while it runs (the manifest adds error figures).
+struct LevelInfo {
+  int level = 0;
+  std::uint64_t vertices = 0;
+  std::uint64_t faces = 0;
+  std::uint64_t bytes = 0;
+};
+
+// Everything the job store keeps about a job (state.json). `owner`, `idempotency_*` and
+// `test_hook` are internal and never appear in the public job document.
+struct JobRecord {
+  std::string id;  // 32 lowercase hex digits (128 random bits)
+  JobStatus status = JobStatus::queued;
+  std::string stage;     // pipeline stage of the last progress report; empty before the start
+  double progress = 0;   // 0..100
+  std::vector<LevelInfo> levels;  // levels ready so far, coarse to fine
+  JobOptions options;
+  std::uint64_t input_bytes = 0;
+  std::string input_sha256;  // hex digest of the upload as stored
+  std::string input_format;  // as detected by the reader, e.g. "glb"
+  std::uint64_t input_vertices = 0;
+  std::uint64_t input_faces = 0;
+  std::int64_t created_at_ms = 0;   // Unix epoch milliseconds; 0 = not yet
+  std::int64_t started_at_ms = 0;
+  std::int64_t finished_at_ms = 0;
+  int attempts = 0;                 // worker runs started (a restart during a run re-runs it)
+  std::optional<Error> error;       // set when failed (and canceled: why)
+  std::string owner;                // SHA-256 of the bearer token that created it; empty = open
+  std::string idempotency_key;
+  std::string test_hook;            // only with --enable-test-hooks: "crash", "sleep=MS", "hang"
+};
+
+// RFC 9457 problem details, plus the stable `code` and the optional extension members the API
+// documents (limit for 413, retry_after for 503, issues for 422).
+struct Problem {
+  int status = 500;
+  std::string code;
+  std::string detail;
+  std::string instance;  // the request path
+  std::optional<std::uint64_t> limit;
+  std::optional<int> retry_after;
+  std::vector<std::string> issues;
+};
+
+// The HTTP status for an error from core or the server (the single mapping; see openapi.yaml).
+int http_status(const Error& error);
+// Short human title of an HTTP status ("Unprocessable Content").
+const char* status_title(int status);
+Problem problem_from_error(const Error& error, const std::string& instance = {});
+std::string problem_json(const Problem& problem);
+// The `type` URI of a problem code.
+std::string problem_type(const std::string& code);
+
+inline constexpr const char* kProblemContentType = "application/problem+json";
+
+// Public job document (GET /v1/jobs/{id}). `manifest_json` (the stored manifest with urls) is
+// embedded when non-empty; `expires_at_ms` 0 = not scheduled.
+std::string job_public_json(const JobRecord& job, const std::string& manifest_json,
+                            std::int64_t expires_at_ms);
+// Full record for the job store; round-trips through job_from_store_json.
+std::string job_store_json(const JobRecord& job);
+Result<JobRecord> job_from_store_json(const std::string& text);
+
+// The public manifest: the pipeline's manifest.json with a `url` per level, plus `job` and
+// `complete`. Without a finished manifest it lists the levels ready so far.
+std::string public_manifest_json(const JobRecord& job, const std::string& stored_manifest_json);
+
+std::string job_path(const std::string& id);  // "/v1/jobs/<id>"
+std::string level_url(const std::string& id, int level);
+
+// RFC 3339 UTC with milliseconds, e.g. "2026-12-12T01:07:13.123Z".
+std::string format_time(std::int64_t unix_ms);
+// Error <-> the JSON object {kind, code, message} (worker reports, state.json).
+std::string error_to_json(const Error& error);
+std::optional<Error> error_from_json(const std::string& text);
+std::optional<ErrorKind> error_kind_from_string(const std::string& text);
+
+}  // namespace pdemesh::wire
