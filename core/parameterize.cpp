@@ -1,0 +1,546 @@
+// Mean value parameterization (Floater 2003; paper §2.2 with its eq. 7 cases corrected as in
+// PIPELINE.md §3) and the inverse map (paper eqs. 11-12).
+#include "core/parameterize.h"
+
+#include <Eigen/IterativeLinearSolvers>
+#include <Eigen/SparseCore>
+#include <Eigen/SparseLU>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdint>
+#include <limits>
+#include <numbers>
+#include <string>
+#include <unordered_map>
+#include <utility>
+
+namespace pdemesh {
+
+const char* to_string(ParameterSolver solver) {
+  switch (solver) {
+    case ParameterSolver::none: return "none";
+    case ParameterSolver::sparse_lu: return "sparse_lu";
+    case ParameterSolver::bicgstab: return "bicgstab";
+  }
+  return "unknown";
+}
+
+namespace {
+
+// Angles of needle / degenerate triangles are clamped away from 0 and pi: tan(theta / 2) is
+// infinite at pi. pi - 1e-9 keeps the largest weight ~2e9 times the typical one, still well within
+// what LU handles in double precision, and an exactly-zero angle just contributes nothing.
+constexpr double kMaxAngle = std::numbers::pi - 1e-9;
+// Edge lengths below this fraction of the patch's bounding-box diagonal are treated as this long
+// (coincident vertices would divide by zero); far below any meaningful feature.
+constexpr double kMinRelativeLength = 1e-14;
+
+using SideMask = std::uint8_t;  // bit s: the vertex lies on side s
+
+std::uint64_t edge_key(VertexId a, VertexId b) { return (std::uint64_t{a} << 32) | b; }
+
+Error input_error(std::string code, std::string message) {
+  return make_error(ErrorKind::invalid_input, std::move(code), std::move(message));
+}
+
+using Bary = std::array<double, 3>;
+using CornerBary = std::array<Bary, 3>;
+
+Bary mid(const Bary& a, const Bary& b) {
+  return {0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1]), 0.5 * (a[2] + b[2])};
+}
+
+// Splits every interior edge whose two ends share a side, then every face whose three corners
+// share a side (PIPELINE.md §3: such elements would map onto a segment of the triangle's side).
+// A split edge gets its midpoint, which is interior and so never creates a new bad edge: the
+// loop terminates after one pass over the initial bad edges.
+void split_degenerate_elements(PatchParameterization& out, std::vector<SideMask>& mask,
+                               std::unordered_map<std::uint64_t, FaceId>& half_edges) {
+  std::vector<std::pair<VertexId, VertexId>> bad;
+  for (const auto& [key, face] : half_edges) {
+    const auto a = static_cast<VertexId>(key >> 32);
+    const auto b = static_cast<VertexId>(key & 0xFFFFFFFFu);
+    if (a < b && (mask[a] & mask[b]) != 0 && half_edges.count(edge_key(b, a)) != 0) {
+      bad.emplace_back(a, b);
+    }
+  }
+  std::sort(bad.begin(), bad.end());  // deterministic numbering of inserted vertices
+
+  auto split_face_at = [&](FaceId f, VertexId x, VertexId y, VertexId m) {
+    Triangle& t = out.faces[f];
+    int r = 0;
+    while (!(t[r] == x && t[(r + 1) % 3] == y)) ++r;
+    const VertexId z = t[(r + 2) % 3];
+    const CornerBary cb = out.corner_in_source[f];
+    const Bary bx = cb[r], by = cb[(r + 1) % 3], bz = cb[(r + 2) % 3];
+    const Bary bm = mid(bx, by);
+    const auto g = static_cast<FaceId>(out.faces.size());
+    out.faces[f] = {x, m, z};
+    out.corner_in_source[f] = {bx, bm, bz};
+    out.faces.push_back({m, y, z});
+    out.corner_in_source.push_back({bm, by, bz});
+    out.source_face.push_back(out.source_face[f]);
+    half_edges.erase(edge_key(x, y));
+    half_edges[edge_key(x, m)] = f;
+    half_edges[edge_key(m, z)] = f;
+    half_edges[edge_key(m, y)] = g;
+    half_edges[edge_key(y, z)] = g;
+    half_edges[edge_key(z, m)] = g;
+  };
+
+  for (const auto& [a, b] : bad) {
+    const auto ab = half_edges.find(edge_key(a, b));
+    const auto ba = half_edges.find(edge_key(b, a));
+    if (ab == half_edges.end() || ba == half_edges.end()) continue;
+    const FaceId f1 = ab->second, f2 = ba->second;
+    const auto m = static_cast<VertexId>(out.positions.size());
+    out.positions.push_back((out.positions[a] + out.positions[b]) * 0.5);
+    out.source_vertex.push_back(kInvalidId);
+    mask.push_back(0);
+    split_face_at(f1, a, b, m);
+    split_face_at(f2, b, a, m);
+    ++out.edges_split;
+  }
+
+  const std::size_t face_count = out.faces.size();
+  for (std::size_t f = 0; f < face_count; ++f) {
+    const Triangle t = out.faces[f];
+    if ((mask[t[0]] & mask[t[1]] & mask[t[2]]) == 0) continue;
+    const auto m = static_cast<VertexId>(out.positions.size());
+    out.positions.push_back((out.positions[t[0]] + out.positions[t[1]] + out.positions[t[2]]) /
+                            3.0);
+    out.source_vertex.push_back(kInvalidId);
+    mask.push_back(0);
+    const CornerBary cb = out.corner_in_source[f];
+    const Bary bm = {(cb[0][0] + cb[1][0] + cb[2][0]) / 3.0, (cb[0][1] + cb[1][1] + cb[2][1]) / 3.0,
+                     (cb[0][2] + cb[1][2] + cb[2][2]) / 3.0};
+    out.faces[f] = {t[0], t[1], m};
+    out.corner_in_source[f] = {cb[0], cb[1], bm};
+    for (int k = 1; k < 3; ++k) {
+      out.faces.push_back({t[k], t[(k + 1) % 3], m});
+      out.corner_in_source.push_back({cb[k], cb[(k + 1) % 3], bm});
+      out.source_face.push_back(out.source_face[f]);
+    }
+    ++out.faces_split;
+  }
+}
+
+// tan(theta / 2) of the angle at `apex` of the triangle (apex, p, q), clamped (see kMaxAngle).
+double tan_half_angle(const Vec3& apex, const Vec3& p, const Vec3& q) {
+  const Vec3 a = p - apex, b = q - apex;
+  const double theta = std::atan2(norm(cross(a, b)), dot(a, b));
+  return std::tan(0.5 * std::min(theta, kMaxAngle));
+}
+
+using SparseMatrix = Eigen::SparseMatrix<double>;
+
+// Solves A X = B for both uv coordinates at once. One factorization serves both columns.
+bool solve_system(const SparseMatrix& a, const Eigen::MatrixXd& b, const ParameterizeOptions& options,
+                  Eigen::MatrixXd& x, PatchParameterization& out) {
+  if (options.iterative_min_unknowns > 0 &&
+      static_cast<std::size_t>(a.rows()) >= options.iterative_min_unknowns) {
+    Eigen::BiCGSTAB<SparseMatrix, Eigen::IncompleteLUT<double>> solver;
+    solver.setTolerance(options.iterative_tolerance);
+    solver.setMaxIterations(options.iterative_max_iterations);
+    solver.compute(a);
+    if (solver.info() == Eigen::Success) {
+      x.resize(b.rows(), 2);
+      bool converged = true;
+      for (int c = 0; c < 2 && converged; ++c) {
+        x.col(c) = solver.solve(b.col(c));
+        converged = solver.info() == Eigen::Success;
+      }
+      if (converged && x.allFinite()) {
+        out.solver = ParameterSolver::bicgstab;
+        return true;
+      }
+    }
+    out.iterative_fell_back = true;
+  }
+  Eigen::SparseLU<SparseMatrix, Eigen::COLAMDOrdering<int>> lu;
+  lu.analyzePattern(a);
+  lu.factorize(a);
+  if (lu.info() != Eigen::Success) return false;
+  x = lu.solve(b);
+  if (lu.info() != Eigen::Success || !x.allFinite()) return false;
+  out.solver = ParameterSolver::sparse_lu;
+  return true;
+}
+
+}  // namespace
+
+Result<PatchParameterization> parameterize_patch(const PatchDisk& patch,
+                                                 const ParameterizeOptions& options) {
+  const auto start = std::chrono::steady_clock::now();
+  const std::size_t n = patch.positions.size();
+  if (patch.faces.empty() || n < 3) return input_error("patch_empty", "the patch has no faces");
+  if (n >= kInvalidId) return input_error("patch_bad_vertex_id", "the patch has too many vertices");
+  for (const Triangle& t : patch.faces) {
+    for (VertexId v : t) {
+      if (v >= n) return input_error("patch_bad_vertex_id", "a patch face names a missing vertex");
+    }
+    if (t[0] == t[1] || t[1] == t[2] || t[2] == t[0]) {
+      return input_error("patch_bad_vertex_id", "a patch face repeats a vertex");
+    }
+  }
+  if (!patch.source_vertex.empty() && patch.source_vertex.size() != n) {
+    return input_error("patch_bad_vertex_id", "source_vertex must be empty or one per vertex");
+  }
+
+  // ---- sides: validation, side membership and boundary parameters ----
+  std::vector<SideMask> mask(n, 0);
+  std::vector<Vec2> boundary_uv(n);
+  std::vector<VertexId> walk;  // the boundary loop, counter-clockwise, each vertex once
+  for (int s = 0; s < 3; ++s) {
+    const auto& side = patch.sides[s];
+    if (side.size() < 2) return input_error("patch_bad_sides", "every side needs its two corners");
+    if (side.back() != patch.sides[(s + 1) % 3].front()) {
+      return input_error("patch_bad_sides", "consecutive sides must share their corner");
+    }
+    for (VertexId v : side) {
+      if (v >= n) return input_error("patch_bad_vertex_id", "a side names a missing vertex");
+    }
+    const auto& given = patch.side_fractions[s];
+    std::vector<double> fraction(side.size());
+    if (!given.empty()) {
+      if (given.size() != side.size() || given.front() != 0.0 || given.back() != 1.0) {
+        return input_error("patch_bad_side_fractions",
+                           "side fractions must be one per side vertex, from 0 to 1");
+      }
+      for (std::size_t i = 1; i < given.size(); ++i) {
+        if (!(given[i] >= given[i - 1])) {
+          return input_error("patch_bad_side_fractions", "side fractions must not decrease");
+        }
+      }
+      fraction = given;
+    } else {
+      double total = 0;
+      fraction[0] = 0;
+      for (std::size_t i = 1; i < side.size(); ++i) {
+        total += distance(patch.positions[side[i - 1]], patch.positions[side[i]]);
+        fraction[i] = total;
+      }
+      for (std::size_t i = 0; i < side.size(); ++i) {
+        // A side of zero length (coincident vertices) is spread by vertex count instead.
+        fraction[i] = total > 0 ? fraction[i] / total
+                                : static_cast<double>(i) / static_cast<double>(side.size() - 1);
+      }
+      fraction.back() = 1.0;
+    }
+    for (std::size_t i = 0; i < side.size(); ++i) {
+      const VertexId v = side[i];
+      const bool corner = i == 0 || i + 1 == side.size();
+      if (!corner && mask[v] != 0) {
+        return input_error("patch_boundary_not_simple", "a boundary vertex appears twice");
+      }
+      mask[v] |= static_cast<SideMask>(1u << s);
+      if (i == 0) boundary_uv[v] = parameter_triangle::kCorners[s];
+      else if (i + 1 == side.size()) boundary_uv[v] = parameter_triangle::kCorners[(s + 1) % 3];
+      else boundary_uv[v] = parameter_triangle::side_point(s, fraction[i]);
+      if (i + 1 < side.size()) walk.push_back(v);
+    }
+  }
+  for (int s = 0; s < 3; ++s) {
+    const VertexId c = patch.sides[s].front();
+    const SideMask expected = static_cast<SideMask>((1u << s) | (1u << ((s + 2) % 3)));
+    if (mask[c] != expected) {
+      return input_error("patch_boundary_not_simple", "corners must be three distinct vertices");
+    }
+  }
+
+  // ---- topology: manifold, oriented like the sides, a disk ----
+  std::unordered_map<std::uint64_t, FaceId> half_edges;
+  half_edges.reserve(patch.faces.size() * 3 * 2);
+  std::vector<char> used(n, 0);
+  for (std::size_t f = 0; f < patch.faces.size(); ++f) {
+    const Triangle& t = patch.faces[f];
+    for (int k = 0; k < 3; ++k) {
+      used[t[k]] = 1;
+      if (!half_edges.emplace(edge_key(t[k], t[(k + 1) % 3]), static_cast<FaceId>(f)).second) {
+        return input_error("patch_not_manifold",
+                           "an edge is used twice in one direction (non-manifold or misoriented)");
+      }
+    }
+  }
+  for (std::size_t v = 0; v < n; ++v) {
+    if (!used[v]) return input_error("patch_isolated_vertex", "a patch vertex is in no face");
+  }
+  std::size_t boundary_half_edges = 0, edges = 0;
+  for (const auto& entry : half_edges) {
+    const auto a = static_cast<VertexId>(entry.first >> 32);
+    const auto b = static_cast<VertexId>(entry.first & 0xFFFFFFFFu);
+    const bool twin = half_edges.count(edge_key(b, a)) != 0;
+    if (!twin) ++boundary_half_edges;
+    if (!twin || a < b) ++edges;
+  }
+  for (std::size_t i = 0; i < walk.size(); ++i) {
+    const VertexId a = walk[i], b = walk[(i + 1) % walk.size()];
+    const bool forward = half_edges.count(edge_key(a, b)) != 0;
+    const bool backward = half_edges.count(edge_key(b, a)) != 0;
+    if (!forward && backward) {
+      return input_error("patch_orientation_mismatch",
+                         "the sides run clockwise around the patch faces");
+    }
+    if (!forward || backward) {
+      return input_error("patch_sides_mismatch", "the sides are not the patch's boundary");
+    }
+  }
+  if (boundary_half_edges != walk.size()) {
+    return input_error("patch_sides_mismatch", "the patch has boundary edges off its sides");
+  }
+  const long long euler = static_cast<long long>(n) - static_cast<long long>(edges) +
+                          static_cast<long long>(patch.faces.size());
+  if (euler != 1) return input_error("patch_not_disk", "the patch is not a topological disk");
+
+  // ---- copy, then split what would map onto a side ----
+  PatchParameterization out;
+  out.positions = patch.positions;
+  out.faces = patch.faces;
+  out.source_vertex.resize(n);
+  for (std::size_t v = 0; v < n; ++v) {
+    out.source_vertex[v] = patch.source_vertex.empty() ? static_cast<VertexId>(v)
+                                                       : patch.source_vertex[v];
+  }
+  out.source_face.resize(out.faces.size());
+  for (std::size_t f = 0; f < out.faces.size(); ++f) out.source_face[f] = static_cast<FaceId>(f);
+  out.corner_in_source.assign(out.faces.size(),
+                              CornerBary{Bary{1, 0, 0}, Bary{0, 1, 0}, Bary{0, 0, 1}});
+  if (options.split_degenerate) split_degenerate_elements(out, mask, half_edges);
+  half_edges = {};
+
+  // ---- mean value system ----
+  const std::size_t nv = out.positions.size();
+  Vec3 lo = out.positions[0], hi = out.positions[0];
+  for (const Vec3& p : out.positions) {
+    for (int k = 0; k < 3; ++k) {
+      lo[k] = std::min(lo[k], p[k]);
+      hi[k] = std::max(hi[k], p[k]);
+    }
+  }
+  const double min_length = std::max(kMinRelativeLength * distance(lo, hi),
+                                     std::numeric_limits<double>::min());
+
+  std::vector<std::uint32_t> unknown(nv, kInvalidId);
+  std::uint32_t unknowns = 0;
+  for (std::size_t v = 0; v < nv; ++v) {
+    if (mask[v] == 0) unknown[v] = unknowns++;
+  }
+  out.interior_vertices = unknowns;
+  out.boundary_vertices = nv - unknowns;
+  out.uv.assign(nv, Vec2{});
+  for (std::size_t v = 0; v < nv; ++v) {
+    if (mask[v] != 0) out.uv[v] = boundary_uv[v];
+  }
+
+  if (unknowns > 0) {
+    // w_ij = (tan(alpha_ij / 2) + tan(beta_ij / 2)) / |v_j - v_i|: each face contributes the
+    // tangent of its angle at v_i to both of its edges at v_i.
+    struct Entry {
+      std::uint32_t row;
+      VertexId column;
+      double weight;
+    };
+    std::vector<Entry> entries;
+    entries.reserve(out.faces.size() * 4);
+    std::vector<double> row_sum(unknowns, 0.0);
+    for (const Triangle& t : out.faces) {
+      for (int k = 0; k < 3; ++k) {
+        const VertexId i = t[k];
+        if (unknown[i] == kInvalidId) continue;
+        const VertexId j = t[(k + 1) % 3], l = t[(k + 2) % 3];
+        const Vec3& pi = out.positions[i];
+        const double half = tan_half_angle(pi, out.positions[j], out.positions[l]);
+        const double wj = half / std::max(distance(pi, out.positions[j]), min_length);
+        const double wl = half / std::max(distance(pi, out.positions[l]), min_length);
+        entries.push_back({unknown[i], j, wj});
+        entries.push_back({unknown[i], l, wl});
+        row_sum[unknown[i]] += wj + wl;
+      }
+    }
+    std::vector<char> uniform(unknowns, 0);
+    for (std::uint32_t r = 0; r < unknowns; ++r) {
+      if (!(row_sum[r] > 0) || !std::isfinite(row_sum[r])) {
+        uniform[r] = 1;
+        ++out.uniform_weight_rows;
+      }
+    }
+    if (out.uniform_weight_rows > 0) {
+      std::fill(row_sum.begin(), row_sum.end(), 0.0);
+      for (Entry& e : entries) {
+        if (uniform[e.row]) e.weight = 1.0;  // each edge appears twice in an interior 1-ring
+        row_sum[e.row] += e.weight;
+      }
+    }
+
+    // Rows normalised to lambda_ij = w_ij / sum_k w_ik (diagonal 1), which also keeps the
+    // iterative solver's preconditioner well scaled.
+    std::vector<Eigen::Triplet<double>> triplets;
+    triplets.reserve(entries.size() + unknowns);
+    Eigen::MatrixXd rhs = Eigen::MatrixXd::Zero(unknowns, 2);
+    for (std::uint32_t r = 0; r < unknowns; ++r) triplets.emplace_back(r, r, 1.0);
+    for (const Entry& e : entries) {
+      const double lambda = e.weight / row_sum[e.row];
+      if (unknown[e.column] != kInvalidId) {
+        triplets.emplace_back(e.row, unknown[e.column], -lambda);
+      } else {
+        rhs(e.row, 0) += lambda * out.uv[e.column].x;
+        rhs(e.row, 1) += lambda * out.uv[e.column].y;
+      }
+    }
+    SparseMatrix a(unknowns, unknowns);
+    a.setFromTriplets(triplets.begin(), triplets.end());
+    a.makeCompressed();
+    Eigen::MatrixXd x;
+    if (!solve_system(a, rhs, options, x, out)) {
+      return make_error(ErrorKind::internal, "parameterize_solve_failed",
+                        "the mean value system of a patch could not be solved");
+    }
+    for (std::size_t v = 0; v < nv; ++v) {
+      if (unknown[v] != kInvalidId) out.uv[v] = Vec2{x(unknown[v], 0), x(unknown[v], 1)};
+    }
+  }
+
+  // ---- check: every parameter triangle counter-clockwise and not degenerate ----
+  for (const Triangle& t : out.faces) {
+    const double doubled = cross(out.uv[t[1]] - out.uv[t[0]], out.uv[t[2]] - out.uv[t[0]]);
+    if (doubled < -kMinUvDoubleArea) ++out.inverted_triangles;
+    else if (!(doubled > kMinUvDoubleArea)) ++out.degenerate_triangles;
+  }
+
+  out.build_locator(options.locate_tolerance);
+  out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return out;
+}
+
+void PatchParameterization::build_locator(double tolerance) {
+  grid_tolerance_ = std::max(tolerance, 0.0);
+  cell_start_.clear();
+  cell_faces_.clear();
+  grid_nx_ = grid_ny_ = 0;
+  if (faces.empty() || uv.empty()) return;
+  Vec2 lo = uv[faces[0][0]], hi = lo;
+  for (const Triangle& t : faces) {
+    for (VertexId v : t) {
+      lo = {std::min(lo.x, uv[v].x), std::min(lo.y, uv[v].y)};
+      hi = {std::max(hi.x, uv[v].x), std::max(hi.y, uv[v].y)};
+    }
+  }
+  lo = lo - Vec2{grid_tolerance_, grid_tolerance_};
+  hi = hi + Vec2{grid_tolerance_, grid_tolerance_};
+  // About one face per cell: the cost of a query is one cell scan of a handful of faces. The cap
+  // bounds memory for a degenerate (huge) uv extent.
+  constexpr int kMaxCellsPerAxis = 4096;
+  const double width = std::max(hi.x - lo.x, 1e-300), height = std::max(hi.y - lo.y, 1e-300);
+  grid_cell_ = std::sqrt(width * height / static_cast<double>(faces.size()));
+  if (!(grid_cell_ > 0) || !std::isfinite(grid_cell_)) grid_cell_ = std::max(width, height);
+  grid_nx_ = std::clamp(static_cast<int>(std::ceil(width / grid_cell_)), 1, kMaxCellsPerAxis);
+  grid_ny_ = std::clamp(static_cast<int>(std::ceil(height / grid_cell_)), 1, kMaxCellsPerAxis);
+  grid_cell_ = std::max(width / grid_nx_, height / grid_ny_);
+  grid_x0_ = lo.x;
+  grid_y0_ = lo.y;
+
+  auto cell_range = [&](const Triangle& t, int& x0, int& x1, int& y0, int& y1) {
+    double bx0 = uv[t[0]].x, bx1 = bx0, by0 = uv[t[0]].y, by1 = by0;
+    for (int k = 1; k < 3; ++k) {
+      bx0 = std::min(bx0, uv[t[k]].x);
+      bx1 = std::max(bx1, uv[t[k]].x);
+      by0 = std::min(by0, uv[t[k]].y);
+      by1 = std::max(by1, uv[t[k]].y);
+    }
+    auto cell_of = [&](double c, double origin, int count) {
+      return std::clamp(static_cast<int>(std::floor((c - origin) / grid_cell_)), 0, count - 1);
+    };
+    x0 = cell_of(bx0 - grid_tolerance_, grid_x0_, grid_nx_);
+    x1 = cell_of(bx1 + grid_tolerance_, grid_x0_, grid_nx_);
+    y0 = cell_of(by0 - grid_tolerance_, grid_y0_, grid_ny_);
+    y1 = cell_of(by1 + grid_tolerance_, grid_y0_, grid_ny_);
+  };
+  const std::size_t cells = static_cast<std::size_t>(grid_nx_) * grid_ny_;
+  cell_start_.assign(cells + 1, 0);
+  for (const Triangle& t : faces) {
+    int x0, x1, y0, y1;
+    cell_range(t, x0, x1, y0, y1);
+    for (int y = y0; y <= y1; ++y) {
+      for (int x = x0; x <= x1; ++x) ++cell_start_[static_cast<std::size_t>(y) * grid_nx_ + x + 1];
+    }
+  }
+  for (std::size_t c = 0; c < cells; ++c) cell_start_[c + 1] += cell_start_[c];
+  cell_faces_.resize(cell_start_[cells]);
+  std::vector<std::uint32_t> fill(cell_start_.begin(), cell_start_.end() - 1);
+  for (std::size_t f = 0; f < faces.size(); ++f) {
+    int x0, x1, y0, y1;
+    cell_range(faces[f], x0, x1, y0, y1);
+    for (int y = y0; y <= y1; ++y) {
+      for (int x = x0; x <= x1; ++x) {
+        cell_faces_[fill[static_cast<std::size_t>(y) * grid_nx_ + x]++] = static_cast<FaceId>(f);
+      }
+    }
+  }
+}
+
+PatchParameterization::Location PatchParameterization::locate(Vec2 p) const {
+  Location result;
+  if (grid_nx_ == 0 || !std::isfinite(p.x) || !std::isfinite(p.y)) return result;
+  const int cx = std::clamp(static_cast<int>(std::floor((p.x - grid_x0_) / grid_cell_)), 0,
+                            grid_nx_ - 1);
+  const int cy = std::clamp(static_cast<int>(std::floor((p.y - grid_y0_) / grid_cell_)), 0,
+                            grid_ny_ - 1);
+  const std::size_t cell = static_cast<std::size_t>(cy) * grid_nx_ + cx;
+
+  FaceId best = kInvalidId;
+  std::array<double, 3> best_bary{};
+  double best_distance = std::numeric_limits<double>::infinity();
+  for (std::uint32_t i = cell_start_[cell]; i < cell_start_[cell + 1]; ++i) {
+    const FaceId f = cell_faces_[i];
+    const Triangle& t = faces[f];
+    const Vec2 a = uv[t[0]], b = uv[t[1]], c = uv[t[2]];
+    const double doubled = cross(b - a, c - a);
+    if (std::abs(doubled) > kMinUvDoubleArea) {
+      const double l0 = cross(b - p, c - p) / doubled;
+      const double l1 = cross(c - p, a - p) / doubled;
+      const double l2 = 1.0 - l0 - l1;
+      if (l0 >= 0 && l1 >= 0 && l2 >= 0) {
+        best = f;
+        best_bary = {l0, l1, l2};
+        best_distance = 0;
+        break;
+      }
+    }
+    // Outside (or a degenerate triangle): nearest point on its three edges, with the
+    // barycentric coordinates of that point, which are exact and non-negative.
+    const Vec2 corner[3] = {a, b, c};
+    for (int k = 0; k < 3; ++k) {
+      const Vec2 e0 = corner[k], e = corner[(k + 1) % 3] - e0;
+      const double len2 = dot(e, e);
+      const double s = len2 > 0 ? std::clamp(dot(p - e0, e) / len2, 0.0, 1.0) : 0.0;
+      const Vec2 d = p - (e0 + e * s);
+      const double dist = std::sqrt(dot(d, d));
+      if (dist < best_distance) {
+        best_distance = dist;
+        best = f;
+        best_bary = {0, 0, 0};
+        best_bary[k] = 1.0 - s;
+        best_bary[(k + 1) % 3] = s;
+      }
+    }
+  }
+  if (best == kInvalidId || best_distance > grid_tolerance_) return result;
+
+  result.face = best;
+  result.barycentric = best_bary;
+  result.snapped_distance = best_distance;
+  const Triangle& t = faces[best];
+  result.position = positions[t[0]] * best_bary[0] + positions[t[1]] * best_bary[1] +
+                    positions[t[2]] * best_bary[2];
+  result.source_face = source_face[best];
+  const auto& cb = corner_in_source[best];
+  for (int k = 0; k < 3; ++k) {
+    result.source_barycentric[k] =
+        cb[0][k] * best_bary[0] + cb[1][k] * best_bary[1] + cb[2][k] * best_bary[2];
+  }
+  return result;
+}
+
+}  // namespace pdemesh
