@@ -1,0 +1,408 @@
+// Bloor-Wilson PDE patches (paper §2.5, eqs. 13-18; Bloor & Wilson, "Generating blend surfaces
+// using partial differential equations", CAD 1989), as restated and corrected by PIPELINE.md §5.
+//
+// Separation of variables for (d²/du² + a² d²/dv²)² P = 0 gives, per Fourier mode n >= 1, the span
+// of e^{anu}, u e^{anu}, e^{-anu}, u e^{-anu}. We use the equivalent scaled basis
+// e^{an(u-1)}, u e^{an(u-1)}, e^{-anu}, u e^{-anu}: every function is <= 1 on [0, 1], so evaluation
+// cannot overflow whatever a*n is. Mode 0 is the cubic A0. Each mode meets the DFT coefficients of
+// the four curves at u = 0, u1, u2, 1 through one 4x4 system (vector right-hand sides).
+//
+// The remainder R (same basis, rate w = a(N+1)) is solved per sample angle from the residuals of the
+// truncated series, so the sampled curves are met exactly. Between sample angles its coefficients
+// are interpolated LINEARLY in v: the boundary curve has corners at the triangle's corners, so the
+// residual has kinks there; a cubic spline would overshoot beside every kink, while linear
+// interpolation is monotone, and with M in the hundreds its O(h²) error is far below the fit error.
+#include "core/pde_patch.h"
+
+#include <Eigen/Dense>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <numbers>
+
+namespace pdemesh {
+
+namespace {
+
+constexpr double kTwoPi = 2.0 * std::numbers::pi;
+// Below this rate the scaled exponential basis tends to {1, u, 1, u} and the 4x4 system loses
+// about (1/rate)^4 of precision: at 0.05 that is ~1e5 * eps, still far below any fit error.
+constexpr double kMinRate = 0.05;
+constexpr double kMaxA = 1000.0;
+constexpr int kMaxModes = 64;
+constexpr int kMaxSamples = 1 << 20;
+// Points in u at which the Lebesgue constant of a mode's 4-point interpolation is estimated. The
+// cardinal functions are smooth exponentials; 200 steps place the maximum to well under 1 %.
+constexpr int kLebesgueSteps = 200;
+// Closer to the centre than this, dP/dv (which is O(u)) is too small for a reliable cross product
+// and the tangent-plane limit at the centre is used instead.
+constexpr double kCentreU = 1e-9;
+// The polar angle of corner 0, (0, 1): starting the samples there puts all three corners on samples
+// when M is a multiple of 3, so the kinks of the boundary curve are sampled exactly.
+constexpr double kFirstSampleAngle = std::numbers::pi / 2.0;
+
+using Mat4 = Eigen::Matrix4d;
+
+std::array<double, 4> basis(double rate, double u) {
+  const double e1 = std::exp(rate * (u - 1.0));
+  const double e2 = std::exp(-rate * u);
+  return {e1, u * e1, e2, u * e2};
+}
+
+std::array<double, 4> basis_du(double rate, double u) {
+  const double e1 = std::exp(rate * (u - 1.0));
+  const double e2 = std::exp(-rate * u);
+  return {rate * e1, e1 + rate * u * e1, -rate * e2, e2 - rate * u * e2};
+}
+
+Mat4 system_matrix(double rate, const std::array<double, 4>& us) {
+  Mat4 m;
+  for (int i = 0; i < 4; ++i) {
+    const auto b = basis(rate, us[i]);
+    for (int j = 0; j < 4; ++j) m(i, j) = b[j];
+  }
+  return m;
+}
+
+// Inverse of the interpolation matrix and its Lebesgue constant max_u sum_i |L_i(u)| (L_i the
+// cardinal functions): how much the mode can amplify its data between the curves. Infinite when
+// the system is numerically singular (very large rates underflow the inner rows).
+struct ModeSystem {
+  Mat4 inverse;
+  double lebesgue = std::numeric_limits<double>::infinity();
+};
+
+ModeSystem mode_system(double rate, const std::array<double, 4>& us) {
+  ModeSystem s;
+  const Mat4 m = system_matrix(rate, us);
+  Eigen::FullPivLU<Mat4> lu(m);
+  if (!lu.isInvertible()) return s;
+  s.inverse = lu.inverse();
+  if (!s.inverse.allFinite()) return s;
+  double lebesgue = 0;
+  for (int k = 0; k <= kLebesgueSteps; ++k) {
+    const double u = static_cast<double>(k) / kLebesgueSteps;
+    const auto b = basis(rate, u);
+    double sum = 0;
+    for (int i = 0; i < 4; ++i) {
+      double li = 0;
+      for (int j = 0; j < 4; ++j) li += b[j] * s.inverse(j, i);
+      sum += std::abs(li);
+    }
+    lebesgue = std::max(lebesgue, sum);
+  }
+  s.lebesgue = std::isfinite(lebesgue) ? lebesgue : std::numeric_limits<double>::infinity();
+  return s;
+}
+
+std::array<Vec3, 4> solve_with(const Mat4& inverse, const std::array<Vec3, 4>& rhs) {
+  std::array<Vec3, 4> out{};
+  for (int j = 0; j < 4; ++j)
+    for (int i = 0; i < 4; ++i) out[j] += rhs[i] * inverse(j, i);
+  return out;
+}
+
+bool finite(const Vec3& p) { return std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z); }
+
+Error invalid(const std::string& what) {
+  return make_error(ErrorKind::invalid_option, "pde_invalid_options", "PDE patch option " + what);
+}
+
+}  // namespace
+
+struct PdePatchBuilder {
+  static PdePatch& patch(PdePatchResult& r) { return r.patch; }
+  static Vec3* a0(PdePatch& p) { return p.a0_; }
+  static std::vector<double>& rate(PdePatch& p) { return p.rate_; }
+  static std::vector<std::array<Vec3, 4>>& alpha(PdePatch& p) { return p.alpha_; }
+  static std::vector<std::array<Vec3, 4>>& beta(PdePatch& p) { return p.beta_; }
+  static double& w(PdePatch& p) { return p.w_; }
+  static double& v0(PdePatch& p) { return p.v0_; }
+  static std::vector<std::array<Vec3, 4>>& remainder(PdePatch& p) { return p.remainder_; }
+};
+
+namespace {
+
+// Series without the remainder at (u, v).
+Vec3 truncated(const Vec3* a0, const std::vector<double>& rate,
+               const std::vector<std::array<Vec3, 4>>& alpha,
+               const std::vector<std::array<Vec3, 4>>& beta, double u, double v) {
+  Vec3 p = a0[0] + (a0[1] + (a0[2] + a0[3] * u) * u) * u;
+  for (std::size_t k = 0; k < rate.size(); ++k) {
+    if (rate[k] == 0) continue;
+    const auto b = basis(rate[k], u);
+    const double n = static_cast<double>(k + 1);
+    const double c = std::cos(n * v), s = std::sin(n * v);
+    for (int j = 0; j < 4; ++j) p += alpha[k][j] * (b[j] * c) + beta[k][j] * (b[j] * s);
+  }
+  return p;
+}
+
+}  // namespace
+
+Result<PdePatchResult> fit_pde_patch(const PdeSampler& sampler, const PdePatchOptions& options) {
+  const PdePatchOptions& o = options;
+  if (!sampler) return invalid("sampler is empty");
+  if (o.modes < 0 || o.modes > kMaxModes) return invalid("modes must be in 0..64");
+  if (!(o.a >= kMinRate && o.a <= kMaxA)) return invalid("a must be in 0.05..1000");
+  if (!(o.u1 > 0 && o.u1 < o.u2 && o.u2 < 1)) return invalid("u1, u2 must satisfy 0 < u1 < u2 < 1");
+  if (o.samples < std::max(3, 2 * o.modes + 1) || o.samples > kMaxSamples)
+    return invalid("samples must be >= 2*modes+1, >= 3 and <= 2^20");
+  if (o.residual_test_level < -1 || o.residual_test_level > 8)
+    return invalid("residual_test_level must be in -1..8");
+  if (!(o.max_amplification >= 1.0 && std::isfinite(o.max_amplification)))
+    return invalid("max_amplification must be a finite number >= 1");
+
+  PdePatchResult result;
+  PdePatch& patch = PdePatchBuilder::patch(result);
+  result.modes_requested = o.modes;
+  const int m_count = o.samples;
+  const int n_modes = o.modes;
+  const std::array<double, 4> us = {0.0, o.u1, o.u2, 1.0};
+
+  // Sample the four curves: C0 is the single centre point; curves i = 1..3 at M angles.
+  std::vector<double> angles(m_count);
+  for (int m = 0; m < m_count; ++m) angles[m] = PdePatch::sample_angle(m, m_count);
+  std::array<std::vector<Vec3>, 4> curves;
+  curves[0].assign(m_count, Vec3{});
+  Vec3 lo{1e300, 1e300, 1e300}, hi{-1e300, -1e300, -1e300};
+  auto take = [&](const Vec2& p, Vec3* out) {
+    *out = sampler(p);
+    ++result.sampler_calls;
+    if (!finite(*out)) return false;
+    for (int c = 0; c < 3; ++c) {
+      lo[c] = std::min(lo[c], (*out)[c]);
+      hi[c] = std::max(hi[c], (*out)[c]);
+    }
+    return true;
+  };
+  const Error non_finite = make_error(ErrorKind::cannot_process, "pde_sampler_non_finite",
+                                      "the boundary-condition sampler returned a non-finite point");
+  Vec3 centre;
+  if (!take(Vec2{0, 0}, &centre)) return non_finite;
+  std::fill(curves[0].begin(), curves[0].end(), centre);
+  for (int i = 1; i < 4; ++i) {
+    curves[i].resize(m_count);
+    for (int m = 0; m < m_count; ++m)
+      if (!take(parameter_triangle::from_polar({us[i], angles[m]}), &curves[i][m])) return non_finite;
+  }
+  result.patch_diagonal = norm(hi - lo);
+
+  // DFT coefficients of each curve for modes 0..N; exact on the samples since M >= 2N+1.
+  std::vector<std::array<Vec3, 4>> cos_coef(n_modes + 1), sin_coef(n_modes + 1);
+  for (int n = 0; n <= n_modes; ++n) {
+    const double scale = (n == 0 ? 1.0 : 2.0) / m_count;
+    for (int i = 0; i < 4; ++i) {
+      Vec3 c, s;
+      if (i == 0) {
+        if (n == 0) c = centre;  // a point has no oscillating part: exact zeros for n >= 1
+      } else {
+        for (int m = 0; m < m_count; ++m) {
+          c += curves[i][m] * std::cos(n * angles[m]);
+          s += curves[i][m] * std::sin(n * angles[m]);
+        }
+        c *= scale;
+        s *= scale;
+      }
+      cos_coef[n][i] = c;
+      sin_coef[n][i] = s;
+    }
+  }
+
+  const Error solve_failed = make_error(ErrorKind::cannot_process, "pde_solve_failed",
+                                        "a PDE patch coefficient system could not be solved");
+  // Mode 0: cubic through the four mean values.
+  {
+    Mat4 vandermonde;
+    for (int i = 0; i < 4; ++i)
+      for (int j = 0; j < 4; ++j) vandermonde(i, j) = std::pow(us[i], j);
+    Eigen::FullPivLU<Mat4> lu(vandermonde);
+    if (!lu.isInvertible()) return solve_failed;
+    const auto c = solve_with(lu.inverse(), cos_coef[0]);
+    Vec3* a0 = PdePatchBuilder::a0(patch);
+    for (int j = 0; j < 4; ++j) a0[j] = c[j];
+  }
+  auto& rate = PdePatchBuilder::rate(patch);
+  auto& alpha = PdePatchBuilder::alpha(patch);
+  auto& beta = PdePatchBuilder::beta(patch);
+  rate.assign(n_modes, 0.0);
+  alpha.assign(n_modes, {});
+  beta.assign(n_modes, {});
+  for (int n = 1; n <= n_modes; ++n) {
+    const double r = o.a * n;
+    const ModeSystem sys = mode_system(r, us);
+    if (!(sys.lebesgue <= o.max_amplification)) continue;  // dropped: the remainder takes its share
+    rate[n - 1] = r;
+    alpha[n - 1] = solve_with(sys.inverse, cos_coef[n]);
+    beta[n - 1] = solve_with(sys.inverse, sin_coef[n]);
+    ++result.modes_used;
+  }
+
+  // Remainder rate: a(N+1), lowered (bisection; the Lebesgue constant grows with the rate) when
+  // that amplifies beyond the bound.
+  double w = o.a * (n_modes + 1);
+  ModeSystem rem = mode_system(w, us);
+  if (!(rem.lebesgue <= o.max_amplification)) {
+    double good = kMinRate, bad = w;
+    ModeSystem good_sys = mode_system(good, us);
+    for (int it = 0; it < 60 && bad - good > 1e-6 * bad; ++it) {
+      const double mid = 0.5 * (good + bad);
+      ModeSystem s = mode_system(mid, us);
+      if (s.lebesgue <= o.max_amplification) {
+        good = mid;
+        good_sys = s;
+      } else {
+        bad = mid;
+      }
+    }
+    w = good;
+    rem = good_sys;
+    result.remainder_rate_clamped = true;
+    if (!rem.inverse.allFinite()) return solve_failed;
+  }
+  PdePatchBuilder::w(patch) = w;
+  PdePatchBuilder::v0(patch) = kFirstSampleAngle;
+  result.remainder_rate = w;
+
+  auto& remainder = PdePatchBuilder::remainder(patch);
+  remainder.resize(m_count);
+  const Vec3* a0 = PdePatchBuilder::a0(patch);
+  for (int m = 0; m < m_count; ++m) {
+    std::array<Vec3, 4> residual;
+    for (int i = 0; i < 4; ++i)
+      residual[i] = curves[i][m] - truncated(a0, rate, alpha, beta, us[i], angles[m]);
+    remainder[m] = solve_with(rem.inverse, residual);
+  }
+
+  // What the fit achieved: exactness on the curves, and distance to the sampler elsewhere.
+  const double unit = result.patch_diagonal > 0 ? result.patch_diagonal : 1.0;
+  double curve_err = 0;
+  for (int i = 0; i < 4; ++i)
+    for (int m = 0; m < m_count; ++m)
+      curve_err = std::max(curve_err, distance(patch.position_uv(us[i], angles[m]), curves[i][m]));
+  result.curve_residual = curve_err / unit;
+  if (o.residual_test_level >= 0) {
+    const int g = 1 << o.residual_test_level;
+    double max_err = 0, sum_sq = 0;
+    for (int i = 0; i <= g; ++i) {
+      for (int j = 0; i + j <= g; ++j) {
+        const Vec2 p = parameter_triangle::from_barycentric(
+            {static_cast<double>(i) / g, static_cast<double>(j) / g, static_cast<double>(g - i - j) / g});
+        Vec3 s;
+        if (!take(p, &s)) return non_finite;
+        const double e = distance(patch.position(p), s);
+        max_err = std::max(max_err, e);
+        sum_sq += e * e;
+        ++result.test_points;
+      }
+    }
+    result.max_residual = max_err / unit;
+    result.rms_residual = std::sqrt(sum_sq / result.test_points) / unit;
+  }
+  if (!std::isfinite(result.curve_residual) || !std::isfinite(result.max_residual))
+    return solve_failed;
+  return result;
+}
+
+namespace {
+
+// Linear interpolation of the remainder coefficients at angle v: the two samples and the weight.
+struct RemainderSpan {
+  std::size_t m0 = 0, m1 = 0;
+  double f = 0;
+  double dv_scale = 0;  // d f / d v
+};
+
+RemainderSpan remainder_span(std::size_t count, double v0, double v) {
+  RemainderSpan s;
+  const double steps = static_cast<double>(count);
+  double t = (v - v0) / kTwoPi;
+  t -= std::floor(t);
+  double x = t * steps;
+  auto m = static_cast<std::size_t>(x);
+  if (m >= count) m = count - 1;  // t rounded up to 1
+  s.m0 = m;
+  s.m1 = (m + 1) % count;
+  s.f = x - static_cast<double>(m);
+  s.dv_scale = steps / kTwoPi;
+  return s;
+}
+
+}  // namespace
+
+double PdePatch::sample_angle(int m, int samples) {
+  return kFirstSampleAngle + kTwoPi * m / samples;
+}
+
+Vec3 PdePatch::position_uv(double u, double v) const {
+  Vec3 p = truncated(a0_, rate_, alpha_, beta_, u, v);
+  if (remainder_.empty()) return p;
+  const RemainderSpan s = remainder_span(remainder_.size(), v0_, v);
+  const auto b = basis(w_, u);
+  for (int j = 0; j < 4; ++j)
+    p += (remainder_[s.m0][j] * (1.0 - s.f) + remainder_[s.m1][j] * s.f) * b[j];
+  return p;
+}
+
+Vec3 PdePatch::position(const Vec2& parameter_point) const {
+  const auto q = parameter_triangle::to_polar(parameter_point);
+  return position_uv(q.u, q.v);
+}
+
+void PdePatch::derivatives_uv(double u, double v, Vec3* du, Vec3* dv) const {
+  Vec3 pu = a0_[1] + (a0_[2] * 2.0 + a0_[3] * (3.0 * u)) * u;
+  Vec3 pv;
+  for (std::size_t k = 0; k < rate_.size(); ++k) {
+    if (rate_[k] == 0) continue;
+    const auto b = basis(rate_[k], u);
+    const auto bu = basis_du(rate_[k], u);
+    const double n = static_cast<double>(k + 1);
+    const double c = std::cos(n * v), s = std::sin(n * v);
+    for (int j = 0; j < 4; ++j) {
+      pu += alpha_[k][j] * (bu[j] * c) + beta_[k][j] * (bu[j] * s);
+      pv += alpha_[k][j] * (-n * b[j] * s) + beta_[k][j] * (n * b[j] * c);
+    }
+  }
+  if (!remainder_.empty()) {
+    const RemainderSpan s = remainder_span(remainder_.size(), v0_, v);
+    const auto b = basis(w_, u);
+    const auto bu = basis_du(w_, u);
+    for (int j = 0; j < 4; ++j) {
+      const Vec3 r = remainder_[s.m0][j] * (1.0 - s.f) + remainder_[s.m1][j] * s.f;
+      const Vec3 r_v = (remainder_[s.m1][j] - remainder_[s.m0][j]) * s.dv_scale;
+      pu += r * bu[j];
+      pv += r_v * b[j];
+    }
+  }
+  if (du) *du = pu;
+  if (dv) *dv = pv;
+}
+
+Vec3 PdePatch::normal_uv(double u, double v) const {
+  if (u > kCentreU) {
+    Vec3 du, dv;
+    derivatives_uv(u, v, &du, &dv);
+    return normalized(cross(du, dv));
+  }
+  // At the centre P(u, v) ~ P(0) + u D(v) with D = dP/du(0, v): the tangent plane is spanned by
+  // D over all directions. Directions a quarter turn apart are positively oriented like (x, y), so
+  // summing D(v) x D(v + pi/2) over six directions gives the limit normal without sign trouble.
+  constexpr int kDirections = 6;
+  Vec3 n;
+  for (int k = 0; k < kDirections; ++k) {
+    const double vk = kTwoPi * k / kDirections;
+    Vec3 d1, d2;
+    derivatives_uv(0.0, vk, &d1, nullptr);
+    derivatives_uv(0.0, vk + std::numbers::pi / 2.0, &d2, nullptr);
+    n += cross(d1, d2);
+  }
+  return normalized(n);
+}
+
+Vec3 PdePatch::normal(const Vec2& parameter_point) const {
+  const auto q = parameter_triangle::to_polar(parameter_point);
+  return normal_uv(q.u, q.v);
+}
+
+}  // namespace pdemesh

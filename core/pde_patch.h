@@ -1,0 +1,108 @@
+// Stage 5: one Bloor-Wilson PDE patch per base face, fitted to four boundary-condition curves
+// (PIPELINE.md §4-§5; paper §2.4-§2.5, eqs. 13-18).
+//
+// The patch lives on the parameter triangle of core/parameter_triangle.h in its polar parameters
+// (u, v): u = 0 the centre, u = 1 the boundary. A sampler gives the 3D point of the patch for any
+// parameter point (the pipeline: inverse parameterization inside, shared path polyline on u = 1).
+//
+//   P(u,v) = A0(u) + sum_{n=1..N} [An(u) cos(nv) + Bn(u) sin(nv)] + R(u,v)
+//
+// fitted so that P(0,.) = C0 (a point), P(u1,.) = C1, P(u2,.) = C2, P(1,.) = C3 hold exactly at the
+// M sample angles of the curves.
+#pragma once
+
+#include <array>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "core/parameter_triangle.h"
+#include "core/status.h"
+#include "core/vec3.h"
+
+namespace pdemesh {
+
+// 3D point of the patch at a point of the parameter triangle. Called from one thread.
+using PdeSampler = std::function<Vec3(const Vec2& parameter_point)>;
+
+// Defaults measured on synthetic patches (sphere caps, saddles; bench/bench_pde.cpp prints the
+// table): the error grows with N and a because the truncated series rings at the triangle's
+// corners and the exponentials amplify between the curves; N = 2, a = 0.5 was best or within 10 %
+// of best on every case tried, in line with the prototype figures of PIPELINE.md §5.
+struct PdePatchOptions {
+  int modes = 2;              // N: Fourier modes of the truncated series (0..64)
+  double a = 0.5;             // Bloor-Wilson smoothing parameter a (0.05..1000); rate of mode n is a*n
+  double u1 = 1.0 / 3.0;      // u of the first inner curve C1, in (0, u2)
+  double u2 = 2.0 / 3.0;      // u of the second inner curve C2, in (u1, 1)
+  int samples = 384;          // M: samples per curve at equal steps of v, >= 2N+1 and >= 3; a
+                              // multiple of 3 puts the triangle's corners on samples
+  int residual_test_level = 4;  // fit residuals measured at the barycentric grid points of this
+                                // level (0 = centre and corners only; -1 = not measured)
+  // A mode (or the remainder) whose 4-point interpolation in u amplifies the curve data by more than
+  // this (its Lebesgue constant on [0, 1]) is dropped (the remainder) or slowed (the remainder's
+  // rate): beyond it the exponentials blow up between the curves and, for large a*n, overflow.
+  double max_amplification = 100.0;
+};
+
+// The fitted surface: coefficients only, cheap to copy, safe to evaluate from many threads.
+class PdePatch {
+ public:
+  // Position at polar parameters (u in [0, 1], any v) or at a point of the parameter triangle.
+  Vec3 position_uv(double u, double v) const;
+  Vec3 position(const Vec2& parameter_point) const;
+  // Unit normal dP/du x dP/dv (oriented like the parameter triangle, i.e. like the base face).
+  // At the polar centre, where dP/dv = 0, the limit of the tangent plane is used. Zero vector where
+  // the surface is degenerate.
+  Vec3 normal_uv(double u, double v) const;
+  Vec3 normal(const Vec2& parameter_point) const;
+  // Partial derivatives in the polar parameters (either pointer may be null).
+  void derivatives_uv(double u, double v, Vec3* du, Vec3* dv) const;
+
+  // Angle of sample m of M on every curve: v_m = pi/2 + 2 pi m / M, starting at corner 0 so that
+  // the three corners are samples when M is a multiple of 3.
+  static double sample_angle(int m, int samples);
+
+  int modes() const { return static_cast<int>(rate_.size()); }
+  double remainder_rate() const { return w_; }
+
+ private:
+  friend struct PdePatchBuilder;
+  // A0(u) = a0[0] + a0[1] u + a0[2] u^2 + a0[3] u^3.
+  Vec3 a0_[4];
+  // Mode n = 1..N at index n-1: An and Bn coefficients of the scaled basis
+  // e^{r(u-1)}, u e^{r(u-1)}, e^{-ru}, u e^{-ru} with r = rate_[n-1]; zero for a dropped mode.
+  std::vector<double> rate_;
+  std::vector<std::array<Vec3, 4>> alpha_;
+  std::vector<std::array<Vec3, 4>> beta_;
+  // Remainder: coefficients r1..r4 of the same basis with rate w, at each sample angle
+  // v_m = v0 + 2 pi m / M, interpolated linearly in v (periodic).
+  double w_ = 1.0;
+  double v0_ = 0.0;
+  std::vector<std::array<Vec3, 4>> remainder_;
+};
+
+struct PdePatchResult {
+  PdePatch patch;
+  int modes_requested = 0;
+  int modes_used = 0;          // modes kept; the others exceeded max_amplification (zeroed)
+  double remainder_rate = 0;   // w actually used: a(N+1), or lower when that exceeded the bound
+  bool remainder_rate_clamped = false;
+  int sampler_calls = 0;
+  // Curve residual: max |P(u_i, v_m) - C_i(v_m)| over all samples of the four curves, relative to
+  // the patch diagonal (the remainder makes it round-off only).
+  double curve_residual = 0;
+  // Fit residual at the test points: |P(p) - sampler(p)| (the same parameter point, so this bounds
+  // the geometric error from above), relative to the patch diagonal; max and RMS.
+  double max_residual = 0;
+  double rms_residual = 0;
+  int test_points = 0;
+  double patch_diagonal = 0;  // bounding-box diagonal of the sampled curves (the unit above)
+};
+
+// Errors: invalid_option "pde_invalid_options" (an option out of the range documented above);
+// cannot_process "pde_sampler_non_finite" (the sampler returned NaN/inf), "pde_solve_failed" (a 4x4
+// system could not be solved). A patch whose samples all coincide is not an error: it fits the
+// constant, and its relative residuals are reported as absolute ones (diagonal 0).
+Result<PdePatchResult> fit_pde_patch(const PdeSampler& sampler, const PdePatchOptions& options = {});
+
+}  // namespace pdemesh

@@ -1,0 +1,217 @@
+#include "core/pde_patch.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <numbers>
+
+namespace pdemesh {
+namespace {
+
+namespace pt = parameter_triangle;
+
+// Rounding only: the fit multiplies a few hundred samples by 4x4 inverses.
+constexpr double kRoundOff = 1e-9;
+
+// Polar grid over the whole triangle, including the centre and boundary, off the sample angles.
+template <class F>
+void for_each_test_point(F&& f) {
+  for (int iu = 0; iu <= 20; ++iu) {
+    const double u = iu / 20.0;
+    for (int iv = 0; iv < 97; ++iv) f(pt::Polar{u, 2.0 * std::numbers::pi * (iv + 0.37) / 97.0});
+  }
+}
+
+TEST(PdePatch, PlanarCurvesGiveThePlane) {
+  // A tilted plane with a curved, non-affine in-plane map: the curves are arbitrary planar curves.
+  const Vec3 origin{0.3, -1.2, 2.0};
+  const Vec3 e1 = normalized(Vec3{1, 2, 0.5});
+  const Vec3 e2 = normalized(cross(Vec3{0.2, -0.1, 1}, e1));
+  const Vec3 plane_normal = cross(e1, e2);
+  const PdeSampler sampler = [&](const Vec2& p) {
+    return origin + e1 * (p.x + 0.3 * p.y * p.y) + e2 * (p.y + 0.2 * std::sin(3 * p.x));
+  };
+  auto fit = fit_pde_patch(sampler);
+  ASSERT_TRUE(fit.ok()) << fit.error().message;
+  const double diag = fit->patch_diagonal;
+  ASSERT_GT(diag, 1.0);
+  int checked = 0;
+  for_each_test_point([&](const pt::Polar& q) {
+    const Vec3 p = fit->patch.position_uv(q.u, q.v);
+    EXPECT_LE(std::abs(dot(p - origin, plane_normal)), kRoundOff * diag) << q.u << " " << q.v;
+    const Vec3 n = fit->patch.normal_uv(q.u, q.v);
+    EXPECT_NEAR(dot(n, plane_normal), 1.0, 1e-9) << q.u << " " << q.v;
+    ++checked;
+  });
+  EXPECT_EQ(checked, 21 * 97);
+}
+
+TEST(PdePatch, RemainderMeetsTheSampledCurvesExactly) {
+  // A bumpy, not band-limited surface: the truncated series alone misses the curves.
+  const PdeSampler sampler = [](const Vec2& p) {
+    return Vec3{p.x, p.y, 0.3 * std::sin(4 * p.x) * std::cos(3 * p.y) + 0.5 * std::abs(p.x)};
+  };
+  PdePatchOptions options;
+  options.samples = 96;
+  auto fit = fit_pde_patch(sampler, options);
+  ASSERT_TRUE(fit.ok()) << fit.error().message;
+  EXPECT_LE(fit->curve_residual, kRoundOff);
+  const double diag = fit->patch_diagonal;
+  const Vec3 centre = sampler({0, 0});
+  EXPECT_LE(distance(fit->patch.position_uv(0, 1.0), centre), kRoundOff * diag);
+  double worst_between = 0;
+  for (double u : {options.u1, options.u2, 1.0}) {
+    for (int m = 0; m < options.samples; ++m) {
+      const double v = PdePatch::sample_angle(m, options.samples);
+      const Vec3 s = sampler(pt::from_polar({u, v}));
+      EXPECT_LE(distance(fit->patch.position_uv(u, v), s), kRoundOff * diag) << u << " " << m;
+      // Half-way between samples the linear interpolation of the remainder is not exact.
+      const double vh = PdePatch::sample_angle(m, options.samples) + std::numbers::pi / options.samples;
+      worst_between = std::max(
+          worst_between, distance(fit->patch.position_uv(u, vh), sampler(pt::from_polar({u, vh}))));
+    }
+  }
+  EXPECT_GT(worst_between, 1e3 * kRoundOff * diag);  // so the check above could fail
+  EXPECT_LT(worst_between, 1e-2 * diag);
+  // Without the remainder the series alone would be far off: the curves are not band-limited.
+  EXPECT_GT(fit->max_residual, 1e3 * kRoundOff);
+}
+
+TEST(PdePatch, ReproducesASurfaceInsideTheSolutionSpace) {
+  // P(u,v) = (A(u) cos v, A(u) sin v, g(u)) with A in the span of mode 1 (A(0) = 0, so the centre is
+  // one point) and g cubic: the DFT sees modes 0 and 1 only and the remainder is zero, so the fit
+  // must equal this surface at every (u, v), not only on the curves.
+  const double a = 0.7;
+  auto A = [&](double u) { return std::exp(a * (u - 1)) - std::exp(-a) * std::exp(-a * u) + 0.5 * u * std::exp(-a * u); };
+  auto g = [](double u) { return 0.2 - 0.4 * u + 0.9 * u * u - 0.3 * u * u * u; };
+  auto surface = [&](const pt::Polar& q) {
+    return Vec3{A(q.u) * std::cos(q.v), A(q.u) * std::sin(q.v), g(q.u)};
+  };
+  PdePatchOptions options;
+  options.a = a;
+  options.modes = 3;
+  auto fit = fit_pde_patch([&](const Vec2& p) { return surface(pt::to_polar(p)); }, options);
+  ASSERT_TRUE(fit.ok()) << fit.error().message;
+  EXPECT_EQ(fit->modes_used, 3);
+  for_each_test_point([&](const pt::Polar& q) {
+    EXPECT_LE(distance(fit->patch.position_uv(q.u, q.v), surface(q)), 1e-10) << q.u << " " << q.v;
+  });
+  // Analytic normal against the surface's own derivatives.
+  const pt::Polar q{0.55, 1.1};
+  const double h = 1e-6;
+  const Vec3 du = (surface({q.u + h, q.v}) - surface({q.u - h, q.v})) / (2 * h);
+  const Vec3 dv = (surface({q.u, q.v + h}) - surface({q.u, q.v - h})) / (2 * h);
+  EXPECT_NEAR(dot(fit->patch.normal_uv(q.u, q.v), normalized(cross(du, dv))), 1.0, 1e-8);
+  EXPECT_LE(fit->max_residual, 1e-10);
+}
+
+TEST(PdePatch, AnalyticNormalMatchesFiniteDifferences) {
+  const PdeSampler sampler = [](const Vec2& p) {
+    return Vec3{p.x, p.y, 0.4 * p.x * p.x - 0.3 * p.y * p.y + 0.1 * p.x * p.y * p.y};
+  };
+  auto fit = fit_pde_patch(sampler);
+  ASSERT_TRUE(fit.ok());
+  const double h = 1e-6;
+  for (const pt::Polar q : {pt::Polar{0.2, 0.3}, pt::Polar{0.5, 2.0}, pt::Polar{0.9, 4.4}}) {
+    Vec3 du, dv;
+    fit->patch.derivatives_uv(q.u, q.v, &du, &dv);
+    const Vec3 fu = (fit->patch.position_uv(q.u + h, q.v) - fit->patch.position_uv(q.u - h, q.v)) / (2 * h);
+    EXPECT_LE(norm(du - fu), 1e-6 * norm(fu));
+    const Vec3 fv = (fit->patch.position_uv(q.u, q.v + h) - fit->patch.position_uv(q.u, q.v - h)) / (2 * h);
+    EXPECT_LE(norm(dv - fv), 1e-5 * norm(fv) + 1e-8);
+    EXPECT_GT(fit->patch.normal_uv(q.u, q.v).z, 0.9);  // oriented like the parameter triangle (+z here)
+  }
+  // At the singular centre the limit normal is the height field's normal there, (0, 0, 1).
+  EXPECT_GT(fit->patch.normal_uv(0, 0).z, 0.999);
+  EXPECT_GT(fit->patch.normal(Vec2{0, 0}).z, 0.999);
+}
+
+// Sphere cap of radius 2 over the parameter triangle (circumradius 1): the PIPELINE.md §5 case.
+struct SphereCap {
+  double radius = 2.0;
+  Vec3 operator()(const Vec2& p) const {
+    return Vec3{p.x, p.y, std::sqrt(radius * radius - p.x * p.x - p.y * p.y)};
+  }
+};
+
+TEST(PdePatch, SphereCapStaysWithinBound) {
+  // Measured with the defaults (N = 2, a = 0.5, M = 384): geometric error 1.3e-4 of the patch
+  // diagonal, parametric residual 2.6e-3. Bounds with a margin of ~3x.
+  constexpr double kGeometricBound = 5e-4;
+  constexpr double kResidualBound = 1e-2;
+  const SphereCap cap;
+  auto fit = fit_pde_patch(cap);
+  ASSERT_TRUE(fit.ok());
+  const double diag = fit->patch_diagonal;
+  double worst = 0;
+  for_each_test_point([&](const pt::Polar& q) {
+    worst = std::max(worst, std::abs(norm(fit->patch.position_uv(q.u, q.v)) - cap.radius));
+    EXPECT_GT(dot(fit->patch.normal_uv(q.u, q.v), normalized(fit->patch.position_uv(q.u, q.v))), 0.99);
+  });
+  EXPECT_LE(worst, kGeometricBound * diag);
+  EXPECT_LE(fit->max_residual, kResidualBound);
+  EXPECT_LE(fit->rms_residual, fit->max_residual);
+  EXPECT_GT(fit->test_points, 100);
+}
+
+TEST(PdePatch, LargeRatesStayFinite) {
+  const SphereCap cap;
+  for (const auto& [a, n] : {std::pair{50.0, 32}, std::pair{1000.0, 64}, std::pair{5.0, 64}}) {
+    PdePatchOptions options;
+    options.a = a;
+    options.modes = n;
+    options.samples = 2 * n + 1;
+    auto fit = fit_pde_patch(cap, options);
+    ASSERT_TRUE(fit.ok()) << fit.error().message;
+    EXPECT_LT(fit->modes_used, n);
+    EXPECT_TRUE(fit->remainder_rate_clamped);
+    EXPECT_LT(fit->remainder_rate, a * (n + 1));
+    EXPECT_LE(fit->curve_residual, kRoundOff);
+    for_each_test_point([&](const pt::Polar& q) {
+      const Vec3 p = fit->patch.position_uv(q.u, q.v);
+      const Vec3 nn = fit->patch.normal_uv(q.u, q.v);
+      ASSERT_TRUE(std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z));
+      ASSERT_TRUE(std::isfinite(nn.x) && std::isfinite(nn.y) && std::isfinite(nn.z));
+      // Bounded by the amplification limit times the data's size, not exponentially large.
+      EXPECT_LT(norm(p), 1e3);
+    });
+  }
+}
+
+TEST(PdePatch, RejectsBadOptionsAndSamples) {
+  const SphereCap cap;
+  auto expect_code = [&](PdePatchOptions o, const char* code) {
+    auto fit = fit_pde_patch(cap, o);
+    ASSERT_FALSE(fit.ok());
+    EXPECT_EQ(fit.error().code, code);
+  };
+  PdePatchOptions o;
+  o.samples = 4;  // < 2N+1
+  expect_code(o, "pde_invalid_options");
+  o = {};
+  o.u1 = 0.7;  // > u2
+  expect_code(o, "pde_invalid_options");
+  o = {};
+  o.a = 0;
+  expect_code(o, "pde_invalid_options");
+  o = {};
+  o.modes = -1;
+  expect_code(o, "pde_invalid_options");
+  auto bad = fit_pde_patch([](const Vec2& p) { return Vec3{p.x, p.y, p.x > 0.3 ? NAN : 0.0}; });
+  ASSERT_FALSE(bad.ok());
+  EXPECT_EQ(bad.error().code, "pde_sampler_non_finite");
+  EXPECT_EQ(bad.error().kind, ErrorKind::cannot_process);
+}
+
+TEST(PdePatch, ZeroModesIsCubicPlusRemainder) {
+  PdePatchOptions options;
+  options.modes = 0;
+  options.samples = 48;
+  auto fit = fit_pde_patch(SphereCap{}, options);
+  ASSERT_TRUE(fit.ok());
+  EXPECT_EQ(fit->modes_used, 0);
+  EXPECT_LE(fit->curve_residual, kRoundOff);
+}
+
+}  // namespace
+}  // namespace pdemesh
