@@ -1,0 +1,129 @@
+// `pdemesh info INPUT [--json]`: reads and cleans a mesh and reports what it is and what cleaning
+// did. The JSON keys are a stable contract (later tools and tests parse them). The headline topology
+// (components, boundary_loops, genus, non-manifold counts) is that of the welded mesh as found,
+// with SOURCES.md's definitions; "repaired" describes the mesh the pipeline actually uses.
+#include <cstdio>
+#include <cstring>
+#include <iostream>
+#include <nlohmann/json.hpp>
+#include <string>
+
+#include "client/cli_util.h"
+#include "client/commands.h"
+#include "core/clean.h"
+#include "core/mesh_io.h"
+
+namespace pdemesh::cli {
+namespace {
+
+constexpr const char* kUsage = "pdemesh info INPUT [--json] [--weld-tolerance REL]";
+
+nlohmann::json vec_json(const Vec3& v) { return nlohmann::json::array({v.x, v.y, v.z}); }
+
+nlohmann::json genus_json(const MeshTopology& t) {
+  return t.genus ? nlohmann::json(*t.genus) : nlohmann::json(nullptr);
+}
+
+}  // namespace
+
+int cmd_info(int argc, char** argv) {
+  std::string input;
+  bool json = false;
+  CleanOptions clean_options;
+  for (int i = 1; i < argc; ++i) {
+    const std::string arg = argv[i];
+    if (arg == "--help" || arg == "-h") {
+      std::printf("usage: %s\n", kUsage);
+      return 0;
+    } else if (arg == "--json") {
+      json = true;
+    } else if (arg == "--weld-tolerance" && i + 1 < argc) {
+      try {
+        clean_options.weld_tolerance = std::stod(argv[++i]);
+      } catch (...) {
+        print_usage_error("--weld-tolerance needs a number", kUsage);
+        return 2;
+      }
+    } else if (!arg.empty() && arg[0] == '-') {
+      print_usage_error("unknown option " + arg, kUsage);
+      return 2;
+    } else if (input.empty()) {
+      input = arg;
+    } else {
+      print_usage_error("more than one input", kUsage);
+      return 2;
+    }
+  }
+  if (input.empty()) {
+    print_usage_error("no input file", kUsage);
+    return 2;
+  }
+  Result<ReadResult> read = read_mesh_file(input);
+  if (!read) {
+    print_error(read.error());
+    return exit_code_for(read.error());
+  }
+  Result<CleanResult> cleaned = clean_mesh(read->mesh, clean_options);
+  if (!cleaned) {
+    print_error(cleaned.error());
+    return exit_code_for(cleaned.error());
+  }
+  const CleanReport& r = cleaned->report;
+  const MeshTopology& in = cleaned->input_topology;
+  const MeshTopology& out = cleaned->topology;
+  if (json) {
+    nlohmann::json j;
+    j["format"] = to_string(read->format);
+    j["primitives"] = read->primitives;
+    j["raw_vertices"] = r.raw_vertices;
+    j["raw_faces"] = r.raw_faces;
+    j["vertices"] = in.vertices;
+    j["faces"] = in.faces;
+    j["components"] = in.components;
+    j["boundary_loops"] = in.boundary_loops;
+    j["genus"] = genus_json(in);
+    j["non_manifold_edges"] = r.non_manifold_edges;
+    j["non_manifold_vertices"] = r.non_manifold_vertices;
+    j["orientation_conflict_edges"] = r.orientation_conflict_edges;
+    j["welded_vertices"] = r.welded_vertices;
+    j["unreferenced_vertices_removed"] = r.unreferenced_vertices_removed;
+    j["degenerate_faces_removed"] = r.degenerate_faces_removed;
+    j["zero_area_faces"] = r.zero_area_faces;
+    j["duplicate_faces_removed"] = r.duplicate_faces_removed;
+    j["bbox_min"] = vec_json(in.bbox_min);
+    j["bbox_max"] = vec_json(in.bbox_max);
+    j["bbox_diagonal"] = in.bbox_diagonal;
+    j["repaired"] = {{"vertices", out.vertices},
+                     {"faces", out.faces},
+                     {"components", out.components},
+                     {"boundary_loops", out.boundary_loops},
+                     {"genus", genus_json(out)},
+                     {"vertices_split", r.vertices_split},
+                     {"faces_removed_for_non_manifold", r.faces_removed_for_non_manifold},
+                     {"faces_flipped", r.faces_flipped},
+                     {"edges_cut_for_orientation", r.edges_cut_for_orientation}};
+    std::cout << j.dump(2) << "\n";
+    return 0;
+  }
+  std::printf("format            %s (%zu primitive%s)\n", to_string(read->format), read->primitives,
+              read->primitives == 1 ? "" : "s");
+  std::printf("raw               %zu vertices, %zu faces\n", r.raw_vertices, r.raw_faces);
+  std::printf("welded            %zu vertices, %zu faces\n", in.vertices, in.faces);
+  std::printf("components        %zu\n", in.components);
+  std::printf("boundary loops    %zu\n", in.boundary_loops);
+  if (in.genus) std::printf("genus             %d\n", *in.genus);
+  else std::printf("genus             n/a (non-manifold)\n");
+  std::printf("non-manifold      %zu edges, %zu vertices\n", r.non_manifold_edges, r.non_manifold_vertices);
+  std::printf("removed           %zu degenerate, %zu duplicate faces, %zu unreferenced vertices\n",
+              r.degenerate_faces_removed, r.duplicate_faces_removed, r.unreferenced_vertices_removed);
+  std::printf("zero-area faces   %zu (kept)\n", r.zero_area_faces);
+  std::printf("bbox              [%g %g %g] - [%g %g %g], diagonal %g\n", in.bbox_min.x, in.bbox_min.y,
+              in.bbox_min.z, in.bbox_max.x, in.bbox_max.y, in.bbox_max.z, in.bbox_diagonal);
+  std::printf("repaired          %zu vertices (%zu split), %zu faces, %zu components, %zu loops, genus ",
+              out.vertices, r.vertices_split, out.faces, out.components, out.boundary_loops);
+  if (out.genus) std::printf("%d\n", *out.genus);
+  else std::printf("n/a\n");
+  return 0;
+}
+
+}  // namespace pdemesh::cli

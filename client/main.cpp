@@ -1,0 +1,60 @@
+// pdemesh CLI entry point: dispatches to client/cmd_<name>.cpp by subcommand name and catches
+// whatever escapes (STYLE.md habit 3), so no exception ever leaves main.
+#include <cstdio>
+#include <cstring>
+#include <exception>
+#include <new>
+
+#include "client/commands.h"
+
+namespace {
+
+struct Command {
+  const char* name;
+  int (*run)(int argc, char** argv);
+  const char* summary;
+};
+
+// One line per subcommand.
+constexpr Command kCommands[] = {
+    {"info", pdemesh::cli::cmd_info, "INPUT [--json]: counts, topology and what cleaning did"},
+    {"convert", pdemesh::cli::cmd_convert, "INPUT OUTPUT.glb [--compression draco|none]: re-encode a mesh"},
+};
+
+void print_help(std::FILE* out) {
+  std::fprintf(out, "usage: pdemesh <command> [arguments]\n\ncommands:\n");
+  for (const Command& c : kCommands) std::fprintf(out, "  %-10s %s\n", c.name, c.summary);
+  std::fprintf(out, "\n`pdemesh <command> --help` describes a command. Exit codes: 0 ok, 1 failed,"
+                    " 2 usage or bad input, 3 network/HTTP error, 4 timeout.\n");
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  try {
+    if (argc < 2) {
+      print_help(stderr);
+      return 2;
+    }
+    if (std::strcmp(argv[1], "--help") == 0 || std::strcmp(argv[1], "-h") == 0 ||
+        std::strcmp(argv[1], "help") == 0) {
+      print_help(stdout);
+      return 0;
+    }
+    for (const Command& c : kCommands) {
+      if (std::strcmp(argv[1], c.name) == 0) return c.run(argc - 1, argv + 1);
+    }
+    std::fprintf(stderr, "pdemesh: error [usage]: unknown command '%s'\n", argv[1]);
+    print_help(stderr);
+    return 2;
+  } catch (const std::bad_alloc&) {
+    std::fprintf(stderr, "pdemesh: error [out_of_memory]: not enough memory\n");
+    return 1;
+  } catch (const std::exception&) {
+    std::fprintf(stderr, "pdemesh: error [internal]: unexpected internal failure\n");
+    return 1;
+  } catch (...) {
+    std::fprintf(stderr, "pdemesh: error [internal]: unexpected internal failure\n");
+    return 1;
+  }
+}

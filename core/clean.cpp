@@ -1,0 +1,557 @@
+// Mesh cleaning (PIPELINE.md §0). Everything here is linear or n log n: the 871k-face dragon must be
+// read and cleaned in well under a second, so adjacency is built by sorting half-edge keys rather
+// than with hash maps of edges, and fans are found with one union-find over face corners.
+#include "core/clean.h"
+
+#include <algorithm>
+#include <bit>
+#include <cmath>
+#include <cstdint>
+#include <numeric>
+#include <unordered_map>
+#include <vector>
+
+namespace pdemesh {
+namespace {
+
+// SOURCES.md's zero-area definition: area below (1e-9 * bbox diagonal)^2 / 2. Relative to the
+// model's size so the threshold does not depend on units.
+constexpr double kZeroAreaRelative = 1e-9;
+// Repair rounds: one round splits everything in practice; further rounds only remove the faces
+// that a pathological configuration (a fan touching the same edge twice) leaves non-manifold.
+constexpr int kMaxRepairRounds = 4;
+
+class DisjointSets {
+ public:
+  explicit DisjointSets(std::size_t n) : parent_(n) { std::iota(parent_.begin(), parent_.end(), 0u); }
+  std::uint32_t find(std::uint32_t x) {
+    while (parent_[x] != x) {
+      parent_[x] = parent_[parent_[x]];
+      x = parent_[x];
+    }
+    return x;
+  }
+  void unite(std::uint32_t a, std::uint32_t b) {
+    a = find(a);
+    b = find(b);
+    if (a == b) return;
+    if (a < b) std::swap(a, b);
+    parent_[a] = b;
+  }
+
+ private:
+  std::vector<std::uint32_t> parent_;
+};
+
+bool has_repeated_index(const Triangle& t) { return t[0] == t[1] || t[1] == t[2] || t[0] == t[2]; }
+
+// One directed edge of a face: corner `local` to corner `local + 1`. Sorted by the undirected key,
+// equal keys are the faces sharing that edge.
+struct HalfEdge {
+  std::uint64_t key;
+  std::uint32_t face;
+  std::uint32_t local;
+};
+
+std::uint64_t edge_key(VertexId a, VertexId b) {
+  const VertexId lo = std::min(a, b), hi = std::max(a, b);
+  return (std::uint64_t{lo} << 32) | hi;
+}
+
+std::vector<HalfEdge> sorted_half_edges(const std::vector<Triangle>& faces,
+                                        const std::vector<char>* skip = nullptr) {
+  std::vector<HalfEdge> edges;
+  edges.reserve(faces.size() * 3);
+  for (std::uint32_t f = 0; f < faces.size(); ++f) {
+    if (skip && (*skip)[f]) continue;
+    const Triangle& t = faces[f];
+    for (std::uint32_t l = 0; l < 3; ++l) edges.push_back({edge_key(t[l], t[(l + 1) % 3]), f, l});
+  }
+  std::sort(edges.begin(), edges.end(), [](const HalfEdge& a, const HalfEdge& b) {
+    return a.key != b.key ? a.key < b.key : a.face < b.face;
+  });
+  return edges;
+}
+
+// Corner index (face * 3 + k) of vertex v in face f.
+std::uint32_t corner_of(const std::vector<Triangle>& faces, std::uint32_t f, VertexId v) {
+  const Triangle& t = faces[f];
+  return f * 3 + (t[0] == v ? 0u : (t[1] == v ? 1u : 2u));
+}
+
+void compute_bbox(const std::vector<Vec3>& positions, MeshTopology& topo) {
+  if (positions.empty()) return;
+  topo.bbox_min = topo.bbox_max = positions[0];
+  for (const Vec3& p : positions) {
+    for (int i = 0; i < 3; ++i) {
+      topo.bbox_min[i] = std::min(topo.bbox_min[i], p[i]);
+      topo.bbox_max[i] = std::max(topo.bbox_max[i], p[i]);
+    }
+  }
+  topo.bbox_diagonal = norm(topo.bbox_max - topo.bbox_min);
+}
+
+// Keeps the faces not marked in `drop` and the vertices they use (in their old order).
+TriangleMesh compact(const TriangleMesh& mesh, const std::vector<char>& drop) {
+  TriangleMesh out;
+  std::vector<VertexId> new_id(mesh.positions.size(), kInvalidId);
+  for (std::size_t f = 0; f < mesh.faces.size(); ++f) {
+    if (drop[f]) continue;
+    for (VertexId v : mesh.faces[f]) new_id[v] = 0;
+  }
+  VertexId next = 0;
+  for (std::size_t v = 0; v < new_id.size(); ++v) {
+    if (new_id[v] == kInvalidId) continue;
+    new_id[v] = next++;
+    out.positions.push_back(mesh.positions[v]);
+  }
+  out.faces.reserve(mesh.faces.size());
+  for (std::size_t f = 0; f < mesh.faces.size(); ++f) {
+    if (drop[f]) continue;
+    const Triangle& t = mesh.faces[f];
+    out.faces.push_back({new_id[t[0]], new_id[t[1]], new_id[t[2]]});
+  }
+  return out;
+}
+
+// Welding: every position maps to the first position equal to it (bit-identical, or within the
+// tolerance). Returns the representative of each input position.
+std::vector<VertexId> weld_map(const std::vector<Vec3>& positions, double tolerance) {
+  const std::size_t n = positions.size();
+  std::vector<VertexId> rep(n);
+  if (tolerance <= 0) {
+    // Sorting by bit pattern beats a hash map of 3 doubles on 0.4M vertices. -0.0 is folded into
+    // 0.0 (adding +0.0 does that): they are the same point, and SOURCES.md's counts merge them too
+    // (the teapot has both).
+    std::vector<VertexId> order(n);
+    std::iota(order.begin(), order.end(), 0u);
+    auto bits = [&](VertexId i, int k) { return std::bit_cast<std::uint64_t>(positions[i][k] + 0.0); };
+    std::sort(order.begin(), order.end(), [&](VertexId a, VertexId b) {
+      for (int k = 0; k < 3; ++k) {
+        const std::uint64_t ba = bits(a, k), bb = bits(b, k);
+        if (ba != bb) return ba < bb;
+      }
+      return a < b;
+    });
+    for (std::size_t i = 0; i < n;) {
+      std::size_t j = i + 1;
+      while (j < n && bits(order[j], 0) == bits(order[i], 0) && bits(order[j], 1) == bits(order[i], 1) &&
+             bits(order[j], 2) == bits(order[i], 2)) {
+        ++j;
+      }
+      for (std::size_t k = i; k < j; ++k) rep[order[k]] = order[i];
+      i = j;
+    }
+    return rep;
+  }
+  // Uniform grid with cells of the tolerance size: a match can only be in the 27 cells around.
+  struct CellHash {
+    std::size_t operator()(const std::array<std::int64_t, 3>& c) const {
+      return static_cast<std::size_t>(c[0] * 73856093LL ^ c[1] * 19349663LL ^ c[2] * 83492791LL);
+    }
+  };
+  std::unordered_map<std::array<std::int64_t, 3>, std::vector<VertexId>, CellHash> grid;
+  const double tol2 = tolerance * tolerance;
+  for (VertexId i = 0; i < n; ++i) {
+    const Vec3& p = positions[i];
+    const std::array<std::int64_t, 3> c{static_cast<std::int64_t>(std::floor(p.x / tolerance)),
+                                        static_cast<std::int64_t>(std::floor(p.y / tolerance)),
+                                        static_cast<std::int64_t>(std::floor(p.z / tolerance))};
+    VertexId found = kInvalidId;
+    for (int dx = -1; dx <= 1 && found == kInvalidId; ++dx) {
+      for (int dy = -1; dy <= 1 && found == kInvalidId; ++dy) {
+        for (int dz = -1; dz <= 1 && found == kInvalidId; ++dz) {
+          auto it = grid.find({c[0] + dx, c[1] + dy, c[2] + dz});
+          if (it == grid.end()) continue;
+          for (VertexId r : it->second) {
+            if (squared_norm(positions[r] - p) <= tol2) {
+              found = r;
+              break;
+            }
+          }
+        }
+      }
+    }
+    if (found == kInvalidId) {
+      grid[c].push_back(i);
+      found = i;
+    }
+    rep[i] = found;
+  }
+  return rep;
+}
+
+struct RepairRound {
+  TriangleMesh mesh;
+  std::size_t vertices_split = 0;
+  std::size_t faces_flipped = 0;
+  std::size_t edges_cut = 0;
+};
+
+// One round of repair: pair the faces of every edge (opposite directions first), orient each
+// component by a breadth-first walk over the pairs (cutting the pairs that contradict it, which
+// only happens on non-orientable surfaces), then give each fan of face corners around a vertex its
+// own vertex. The first fan of a vertex keeps the vertex id so clean inputs come out unchanged.
+RepairRound repair_round(const TriangleMesh& mesh, bool orient) {
+  const std::vector<Triangle>& faces = mesh.faces;
+  const std::size_t nf = faces.size();
+  std::vector<std::uint32_t> partner(nf * 3, kInvalidId);  // (face*3+local edge) -> same for the other face
+  const std::vector<HalfEdge> edges = sorted_half_edges(faces);
+  std::vector<std::uint32_t> forward, backward;
+  for (std::size_t i = 0; i < edges.size();) {
+    std::size_t j = i + 1;
+    while (j < edges.size() && edges[j].key == edges[i].key) ++j;
+    const VertexId lo = static_cast<VertexId>(edges[i].key >> 32);
+    forward.clear();
+    backward.clear();
+    for (std::size_t k = i; k < j; ++k) {
+      const std::uint32_t he = edges[k].face * 3 + edges[k].local;
+      (faces[edges[k].face][edges[k].local] == lo ? forward : backward).push_back(he);
+    }
+    const std::size_t pairs = std::min(forward.size(), backward.size());
+    for (std::size_t k = 0; k < pairs; ++k) {
+      partner[forward[k]] = backward[k];
+      partner[backward[k]] = forward[k];
+    }
+    // Two faces of one edge traversing it the same way: pair them, orientation flips one.
+    if (j - i == 2 && pairs == 0) {
+      const std::uint32_t a = edges[i].face * 3 + edges[i].local;
+      const std::uint32_t b = edges[i + 1].face * 3 + edges[i + 1].local;
+      partner[a] = b;
+      partner[b] = a;
+    }
+    i = j;
+  }
+
+  RepairRound out;
+  std::vector<char> flip(nf, 0);
+  if (orient) {
+    std::vector<char> visited(nf, 0);
+    std::vector<std::uint32_t> component;
+    for (std::uint32_t seed = 0; seed < nf; ++seed) {
+      if (visited[seed]) continue;
+      component.clear();
+      component.push_back(seed);
+      visited[seed] = 1;
+      for (std::size_t q = 0; q < component.size(); ++q) {
+        const std::uint32_t f = component[q];
+        for (std::uint32_t l = 0; l < 3; ++l) {
+          const std::uint32_t p = partner[f * 3 + l];
+          if (p == kInvalidId) continue;
+          const std::uint32_t g = p / 3, lg = p % 3;
+          const bool raw_same = faces[g][lg] == faces[f][l];
+          if (!visited[g]) {
+            visited[g] = 1;
+            flip[g] = raw_same ? !flip[f] : flip[f];
+            component.push_back(g);
+          } else if ((flip[f] != flip[g]) != raw_same) {
+            partner[f * 3 + l] = kInvalidId;
+            partner[p] = kInvalidId;
+            ++out.edges_cut;
+          }
+        }
+      }
+      // Keep the orientation most faces already have.
+      std::size_t flipped = 0;
+      for (std::uint32_t f : component) flipped += flip[f] ? 1 : 0;
+      if (flipped * 2 > component.size()) {
+        for (std::uint32_t f : component) flip[f] = !flip[f];
+      }
+    }
+  }
+
+  DisjointSets corners(nf * 3);
+  for (std::uint32_t he = 0; he < nf * 3; ++he) {
+    const std::uint32_t p = partner[he];
+    if (p == kInvalidId || p < he) continue;
+    const std::uint32_t f = he / 3, l = he % 3, g = p / 3;
+    const VertexId u = faces[f][l], v = faces[f][(l + 1) % 3];
+    corners.unite(f * 3 + l, corner_of(faces, g, u));
+    corners.unite(f * 3 + (l + 1) % 3, corner_of(faces, g, v));
+  }
+  out.mesh.positions = mesh.positions;
+  std::vector<VertexId> id_of_root(nf * 3, kInvalidId);
+  std::vector<char> vertex_taken(mesh.positions.size(), 0);
+  out.mesh.faces.resize(nf);
+  for (std::uint32_t f = 0; f < nf; ++f) {
+    Triangle t;
+    for (std::uint32_t k = 0; k < 3; ++k) {
+      const std::uint32_t root = corners.find(f * 3 + k);
+      VertexId& id = id_of_root[root];
+      if (id == kInvalidId) {
+        const VertexId v = faces[f][k];
+        if (!vertex_taken[v]) {
+          vertex_taken[v] = 1;
+          id = v;
+        } else {
+          id = static_cast<VertexId>(out.mesh.positions.size());
+          out.mesh.positions.push_back(mesh.positions[v]);
+          ++out.vertices_split;
+        }
+      }
+      t[k] = id;
+    }
+    if (flip[f]) {
+      std::swap(t[1], t[2]);
+      ++out.faces_flipped;
+    }
+    out.mesh.faces[f] = t;
+  }
+  return out;
+}
+
+// Faces beyond the first two on an edge that is still non-manifold after splitting, and the
+// second face of an edge whose orientation could not be made consistent.
+std::vector<char> faces_to_drop(const TriangleMesh& mesh) {
+  std::vector<char> drop(mesh.faces.size(), 0);
+  const std::vector<HalfEdge> edges = sorted_half_edges(mesh.faces);
+  for (std::size_t i = 0; i < edges.size();) {
+    std::size_t j = i + 1;
+    while (j < edges.size() && edges[j].key == edges[i].key) ++j;
+    if (j - i > 2) {
+      for (std::size_t k = i + 2; k < j; ++k) drop[edges[k].face] = 1;
+    } else if (j - i == 2) {
+      const HalfEdge& a = edges[i];
+      const HalfEdge& b = edges[i + 1];
+      if (mesh.faces[a.face][a.local] == mesh.faces[b.face][b.local]) drop[b.face] = 1;
+    }
+    i = j;
+  }
+  return drop;
+}
+
+}  // namespace
+
+MeshTopology analyze_topology(const TriangleMesh& mesh) {
+  MeshTopology topo;
+  compute_bbox(mesh.positions, topo);
+  const std::vector<Triangle>& faces = mesh.faces;
+  const std::size_t nv = mesh.positions.size();
+  std::vector<char> skip(faces.size(), 0);
+  for (std::size_t f = 0; f < faces.size(); ++f) skip[f] = has_repeated_index(faces[f]) ? 1 : 0;
+
+  DisjointSets vertex_sets(nv);
+  std::vector<char> referenced(nv, 0);
+  for (std::size_t f = 0; f < faces.size(); ++f) {
+    if (skip[f]) continue;
+    ++topo.faces;
+    const Triangle& t = faces[f];
+    for (VertexId v : t) referenced[v] = 1;
+    vertex_sets.unite(t[0], t[1]);
+    vertex_sets.unite(t[0], t[2]);
+  }
+
+  const std::vector<HalfEdge> edges = sorted_half_edges(faces, &skip);
+  DisjointSets boundary_sets(nv);
+  std::vector<char> on_boundary(nv, 0);
+  DisjointSets corners(faces.size() * 3);
+  // Per component (indexed by its root): V - E + F and the boundary loop count.
+  std::vector<std::int64_t> euler(nv, 0), loops(nv, 0);
+  for (std::size_t i = 0; i < edges.size();) {
+    std::size_t j = i + 1;
+    while (j < edges.size() && edges[j].key == edges[i].key) ++j;
+    const VertexId a = static_cast<VertexId>(edges[i].key >> 32);
+    const VertexId b = static_cast<VertexId>(edges[i].key & 0xFFFFFFFFu);
+    ++topo.edges;
+    euler[vertex_sets.find(a)] -= 1;
+    const std::size_t count = j - i;
+    if (count == 1) {
+      boundary_sets.unite(a, b);
+      on_boundary[a] = on_boundary[b] = 1;
+    } else if (count > 2) {
+      ++topo.non_manifold_edges;
+    } else {
+      const HalfEdge& x = edges[i];
+      const HalfEdge& y = edges[i + 1];
+      if (faces[x.face][x.local] == faces[y.face][y.local]) ++topo.orientation_conflict_edges;
+    }
+    const std::uint32_t ca = corner_of(faces, edges[i].face, a);
+    const std::uint32_t cb = corner_of(faces, edges[i].face, b);
+    for (std::size_t k = i + 1; k < j; ++k) {
+      corners.unite(ca, corner_of(faces, edges[k].face, a));
+      corners.unite(cb, corner_of(faces, edges[k].face, b));
+    }
+    i = j;
+  }
+
+  std::vector<std::uint32_t> first_root(nv, kInvalidId);
+  std::vector<char> non_manifold_vertex(nv, 0);
+  for (std::uint32_t f = 0; f < faces.size(); ++f) {
+    if (skip[f]) continue;
+    euler[vertex_sets.find(faces[f][0])] += 1;
+    for (std::uint32_t k = 0; k < 3; ++k) {
+      const VertexId v = faces[f][k];
+      const std::uint32_t root = corners.find(f * 3 + k);
+      if (first_root[v] == kInvalidId) {
+        first_root[v] = root;
+      } else if (first_root[v] != root) {
+        non_manifold_vertex[v] = 1;
+      }
+    }
+  }
+  for (VertexId v = 0; v < nv; ++v) {
+    if (!referenced[v]) continue;
+    ++topo.vertices;
+    const std::uint32_t root = vertex_sets.find(v);
+    euler[root] += 1;
+    if (root == v) ++topo.components;
+    if (non_manifold_vertex[v]) ++topo.non_manifold_vertices;
+    if (on_boundary[v] && boundary_sets.find(v) == v) {
+      ++topo.boundary_loops;
+      ++loops[root];
+    }
+  }
+  if (topo.non_manifold_edges == 0 && topo.non_manifold_vertices == 0) {
+    std::int64_t twice_genus = 0;
+    bool orientable = true;
+    for (VertexId v = 0; v < nv; ++v) {
+      if (!referenced[v] || vertex_sets.find(v) != v) continue;
+      const std::int64_t g2 = 2 - euler[v] - loops[v];
+      if (g2 % 2 != 0) orientable = false;
+      twice_genus += g2;
+    }
+    if (orientable) topo.genus = static_cast<int>(twice_genus / 2);
+  }
+  return topo;
+}
+
+Result<CleanResult> clean_mesh(const TriangleMesh& raw, const CleanOptions& options) {
+  if (raw.positions.empty() || raw.faces.empty()) {
+    return make_error(ErrorKind::invalid_input, "empty_input", "the mesh has no vertices or no faces");
+  }
+  if (!(options.weld_tolerance >= 0) || !std::isfinite(options.weld_tolerance)) {
+    return make_error(ErrorKind::invalid_option, "invalid_option",
+                      "weld tolerance must be a finite number >= 0");
+  }
+  for (const Vec3& p : raw.positions) {
+    if (!std::isfinite(p.x) || !std::isfinite(p.y) || !std::isfinite(p.z)) {
+      return make_error(ErrorKind::invalid_input, "non_finite_position",
+                        "a vertex position is NaN or infinite");
+    }
+  }
+  for (const Triangle& t : raw.faces) {
+    for (VertexId v : t) {
+      if (v >= raw.positions.size()) {
+        return make_error(ErrorKind::invalid_input, "index_out_of_range",
+                          "a face refers to a vertex that does not exist");
+      }
+    }
+  }
+
+  CleanResult result;
+  CleanReport& report = result.report;
+  report.raw_vertices = raw.positions.size();
+  report.raw_faces = raw.faces.size();
+  MeshTopology raw_box;
+  compute_bbox(raw.positions, raw_box);
+  const double diagonal = raw_box.bbox_diagonal;
+
+  // Weld, then drop repeated-index (and optionally zero-area) faces.
+  const std::vector<VertexId> rep = weld_map(raw.positions, options.weld_tolerance * diagonal);
+  TriangleMesh welded;
+  welded.positions = raw.positions;
+  welded.faces.reserve(raw.faces.size());
+  std::size_t representatives = 0;
+  for (VertexId v = 0; v < rep.size(); ++v) representatives += rep[v] == v ? 1 : 0;
+  report.welded_vertices = raw.positions.size() - representatives;
+  const double zero_area = 0.5 * (kZeroAreaRelative * diagonal) * (kZeroAreaRelative * diagonal);
+  for (const Triangle& t0 : raw.faces) {
+    const Triangle t{rep[t0[0]], rep[t0[1]], rep[t0[2]]};
+    if (has_repeated_index(t)) {
+      ++report.degenerate_faces_removed;
+      continue;
+    }
+    const Vec3& a = raw.positions[t[0]];
+    if (triangle_area(a, raw.positions[t[1]], raw.positions[t[2]]) < zero_area) {
+      ++report.zero_area_faces;
+      if (options.remove_zero_area_faces) {
+        ++report.degenerate_faces_removed;
+        continue;
+      }
+    }
+    welded.faces.push_back(t);
+  }
+  welded = compact(welded, std::vector<char>(welded.faces.size(), 0));
+  report.unreferenced_vertices_removed = representatives - welded.positions.size();
+  if (welded.faces.empty()) {
+    return make_error(ErrorKind::invalid_input, "no_triangles",
+                      "no non-degenerate triangle is left after welding");
+  }
+  result.input_topology = analyze_topology(welded);
+  report.non_manifold_edges = result.input_topology.non_manifold_edges;
+  report.non_manifold_vertices = result.input_topology.non_manifold_vertices;
+  report.orientation_conflict_edges = result.input_topology.orientation_conflict_edges;
+
+  // Duplicate faces: same vertex set, whichever order or orientation; the first one stays.
+  {
+    std::vector<std::pair<Triangle, std::uint32_t>> keyed(welded.faces.size());
+    for (std::uint32_t f = 0; f < welded.faces.size(); ++f) {
+      Triangle t = welded.faces[f];
+      std::sort(t.begin(), t.end());
+      keyed[f] = {t, f};
+    }
+    std::sort(keyed.begin(), keyed.end());
+    std::vector<char> drop(welded.faces.size(), 0);
+    for (std::size_t i = 1; i < keyed.size(); ++i) {
+      if (keyed[i].first == keyed[i - 1].first) {
+        drop[keyed[i].second] = 1;
+        ++report.duplicate_faces_removed;
+      }
+    }
+    if (report.duplicate_faces_removed > 0) welded = compact(welded, drop);
+  }
+
+  TriangleMesh mesh = std::move(welded);
+  MeshTopology topo = analyze_topology(mesh);
+  auto needs_repair = [&](const MeshTopology& t) {
+    return t.non_manifold_edges > 0 || t.non_manifold_vertices > 0 ||
+           (options.orient && t.orientation_conflict_edges > 0);
+  };
+  if (!options.repair_non_manifold && (topo.non_manifold_edges > 0 || topo.non_manifold_vertices > 0)) {
+    return make_error(ErrorKind::cannot_process, "non_manifold",
+                      "the mesh has " + std::to_string(topo.non_manifold_edges) +
+                          " non-manifold edges and " + std::to_string(topo.non_manifold_vertices) +
+                          " non-manifold vertices and repair is off");
+  }
+  for (int round = 0; round < kMaxRepairRounds && needs_repair(topo); ++round) {
+    if (round > 0) {
+      std::vector<char> drop = faces_to_drop(mesh);
+      for (char d : drop) report.faces_removed_for_non_manifold += d ? 1 : 0;
+      mesh = compact(mesh, drop);
+    }
+    RepairRound r = repair_round(mesh, options.orient);
+    report.vertices_split += r.vertices_split;
+    report.faces_flipped += r.faces_flipped;
+    report.edges_cut_for_orientation += r.edges_cut;
+    mesh = std::move(r.mesh);
+    topo = analyze_topology(mesh);
+  }
+  if (needs_repair(topo)) {
+    return make_error(ErrorKind::cannot_process, "non_manifold_repair_failed",
+                      "non-manifold edges or vertices remain after splitting (" +
+                          std::to_string(topo.non_manifold_edges) + " edges, " +
+                          std::to_string(topo.non_manifold_vertices) + " vertices)");
+  }
+  if (mesh.faces.empty()) {
+    return make_error(ErrorKind::invalid_input, "no_triangles", "no triangle is left after cleaning");
+  }
+  report.vertices = mesh.positions.size();
+  report.faces = mesh.faces.size();
+  result.topology = topo;
+  result.mesh = std::move(mesh);
+  return result;
+}
+
+std::vector<Vec3> compute_vertex_normals(const TriangleMesh& mesh) {
+  std::vector<Vec3> normals(mesh.positions.size());
+  for (const Triangle& t : mesh.faces) {
+    if (t[0] >= normals.size() || t[1] >= normals.size() || t[2] >= normals.size()) continue;
+    const Vec3 n = triangle_normal_unnormalized(mesh.positions[t[0]], mesh.positions[t[1]],
+                                                mesh.positions[t[2]]);
+    for (VertexId v : t) normals[v] += n;
+  }
+  for (Vec3& n : normals) n = normalized(n);
+  return normals;
+}
+
+}  // namespace pdemesh

@@ -1,0 +1,79 @@
+// Cleaning (PIPELINE.md §0): turns a raw mesh as read from a file into one that every later stage
+// can rely on: welded, no unreferenced vertices, no repeated-index or duplicate faces, edge- and
+// vertex-manifold, consistently oriented per component.
+//
+// The counts follow ../shared/data/SOURCES.md so `pdemesh info` can be checked against it:
+// topology is measured on the welded mesh with repeated-index triangles left out and zero-area
+// triangles kept (removing those would open holes and change genus and boundary loops).
+#pragma once
+
+#include <cstddef>
+#include <optional>
+
+#include "core/mesh.h"
+#include "core/status.h"
+#include "core/vec3.h"
+
+namespace pdemesh {
+
+struct CleanOptions {
+  double weld_tolerance = 0;         // relative to the bbox diagonal; 0 = identical positions (bitwise, -0 == 0)
+  bool repair_non_manifold = true;   // split non-manifold edges/vertices; false = error if any
+  bool orient = true;                // make orientation consistent per component
+  // Drop triangles with area below (1e-9 * bbox diagonal)^2 / 2 (SOURCES.md's definition). Off by
+  // default: on scanned meshes (the dragon has 14.5k of them) removing them opens holes and changes
+  // the topology that later stages must preserve; decimation collapses them instead.
+  bool remove_zero_area_faces = false;
+};
+
+struct CleanReport {
+  std::size_t raw_vertices = 0;                   // positions in the input
+  std::size_t raw_faces = 0;                      // triangles in the input
+  std::size_t vertices = 0;                       // in the cleaned mesh (after splitting)
+  std::size_t faces = 0;                          // in the cleaned mesh
+  std::size_t welded_vertices = 0;                // input positions merged into another one
+  std::size_t unreferenced_vertices_removed = 0;  // welded vertices used by no kept face
+  std::size_t degenerate_faces_removed = 0;       // repeated index after welding (+ zero area if asked)
+  std::size_t zero_area_faces = 0;                // found (kept unless remove_zero_area_faces)
+  std::size_t duplicate_faces_removed = 0;        // same three vertices as an earlier face
+  std::size_t non_manifold_edges = 0;             // as found after welding, before repair
+  std::size_t non_manifold_vertices = 0;          // as found after welding, before repair
+  std::size_t orientation_conflict_edges = 0;     // as found: edges whose two faces disagree
+  std::size_t vertices_split = 0;                 // copies added to make vertices manifold
+  std::size_t faces_removed_for_non_manifold = 0; // last resort when splitting did not suffice
+  std::size_t faces_flipped = 0;                  // to make orientation consistent
+  std::size_t edges_cut_for_orientation = 0;      // non-orientable components cut open
+};
+
+struct MeshTopology {
+  std::size_t vertices = 0;         // referenced by at least one face
+  std::size_t faces = 0;
+  std::size_t edges = 0;
+  std::size_t components = 0;       // connected through shared vertices
+  std::size_t boundary_loops = 0;   // connected components of the boundary-edge graph
+  std::optional<int> genus;         // sum over components of (2 - euler - loops) / 2; nullopt if non-manifold
+  std::size_t non_manifold_edges = 0;     // more than 2 incident faces
+  std::size_t non_manifold_vertices = 0;  // incident faces form more than one edge-connected fan
+  std::size_t orientation_conflict_edges = 0;  // 2 faces traversing the edge the same way
+  Vec3 bbox_min, bbox_max;          // over all positions
+  double bbox_diagonal = 0;
+};
+
+// Faces with a repeated index are ignored (SOURCES.md's definition); indices must be in range.
+MeshTopology analyze_topology(const TriangleMesh& mesh);
+
+struct CleanResult {
+  TriangleMesh mesh;
+  CleanReport report;
+  MeshTopology input_topology;  // welded, before duplicate removal and repair (SOURCES.md "welded")
+  MeshTopology topology;        // of the cleaned mesh
+};
+
+// Errors: empty_input, index_out_of_range, non_finite_position, invalid_option, no_triangles,
+// non_manifold (repair off), non_manifold_repair_failed.
+Result<CleanResult> clean_mesh(const TriangleMesh& raw, const CleanOptions& options = {});
+
+// Area-weighted vertex normals (zero for isolated vertices).
+std::vector<Vec3> compute_vertex_normals(const TriangleMesh& mesh);
+
+}  // namespace pdemesh
