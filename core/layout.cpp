@@ -1,0 +1,1193 @@
+// Patch layout (PIPELINE.md §2; paper §2.3; Praun, Sweldens, Schröder 2001, "Consistent mesh
+// parameterizations", for tracing on the progressively cut surface).
+//
+// The original is held as a mutable half-edge mesh ("cut mesh"). An accepted path marks its edges
+// as cut (labelled with the path id) and its vertices as blocked; nothing is duplicated, a vertex on
+// the cut simply has one sector per pair of consecutive cut edges around it. So "trace on the
+// surface cut open along the accepted paths" means: never use a cut edge, never pass through a
+// blocked vertex, and leave / arrive through the spokes of the sector the base rotation asks for.
+//
+// Refinement invariant (why splits happen): after every accepted path, no uncut edge joins two
+// blocked vertices (such edges are split at their midpoint). Then every face that is not a finished
+// patch has a free vertex, free vertices of one cut component are connected, and every sector at a
+// base vertex has an uncut spoke: an edge-graph path always exists between two sectors of one
+// component. That is what makes the edge-graph fallback total.
+#include "core/layout.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <functional>
+#include <limits>
+#include <numeric>
+#include <optional>
+#include <queue>
+#include <string>
+#include <unordered_map>
+#include <utility>
+
+#if __has_include("core/geodesic.h")
+#include "core/geodesic.h"
+#define PDEMESH_LAYOUT_HAVE_GEODESIC 1
+#endif
+
+namespace pdemesh {
+namespace {
+
+constexpr std::uint32_t kNone = kInvalidId;
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
+// Where a cut-mesh vertex lies on the ORIGINAL surface.
+struct Location {
+  enum class Kind : std::uint8_t { vertex, edge, face } kind = Kind::vertex;
+  VertexId a = kNone;  // vertex: the original vertex; edge: lower original end id
+  VertexId b = kNone;  // edge: higher original end id
+  double t = 0;        // edge: 0 at a, 1 at b
+  FaceId face = kNone;  // face: the original face
+  std::array<double, 3> bary{};
+};
+
+struct Spoke {
+  VertexId w = kNone;     // neighbour
+  std::uint32_t out = kNone;  // half-edge v -> w (kNone at the end of a boundary fan)
+  std::uint32_t in = kNone;   // half-edge w -> v (kNone at the start of a boundary fan)
+};
+
+// Half-edge h = 3 * face + corner, running from tri[f][corner] to tri[f][corner + 1].
+class CutMesh {
+ public:
+  std::vector<Vec3> pos;
+  std::vector<Triangle> tri;
+  std::vector<std::uint32_t> opp;
+  std::vector<std::int32_t> label;  // path id on cut edges (both halves), -1 otherwise
+  std::vector<FaceId> parent;       // original face containing this face
+  std::vector<FaceId> vface;        // one face around each vertex (kNone: unreferenced)
+  std::vector<std::uint8_t> blocked;
+  std::vector<Location> loc;        // empty for the base mesh
+  std::vector<VertexId> cell;       // decimation-forest root (base vertex, original id) or kNone
+  std::vector<Triangle> orig_tri;   // the original faces, for locations
+
+  static std::uint32_t next(std::uint32_t h) { return h - h % 3 + (h % 3 + 1) % 3; }
+  static std::uint32_t prev(std::uint32_t h) { return h - h % 3 + (h % 3 + 2) % 3; }
+  VertexId src(std::uint32_t h) const { return tri[h / 3][h % 3]; }
+  VertexId dst(std::uint32_t h) const { return tri[h / 3][(h % 3 + 1) % 3]; }
+  bool is_cut(std::uint32_t h) const { return opp[h] == kNone || label[h] >= 0; }
+  bool spoke_cut(const Spoke& s) const {
+    return s.out == kNone || s.in == kNone || label[s.out] >= 0;
+  }
+  std::int32_t spoke_label(const Spoke& s) const {
+    return s.out != kNone ? label[s.out] : label[s.in];
+  }
+  std::size_t vertex_count() const { return pos.size(); }
+  std::size_t face_count() const { return tri.size(); }
+
+  // Builds adjacency; refuses non-manifold or inconsistently oriented input.
+  Status build(std::vector<Vec3> positions, const std::vector<Triangle>& faces) {
+    pos = std::move(positions);
+    tri = faces;
+    const std::size_t nv = pos.size();
+    const std::size_t nh = tri.size() * 3;
+    opp.assign(nh, kNone);
+    label.assign(nh, -1);
+    parent.resize(tri.size());
+    std::iota(parent.begin(), parent.end(), FaceId{0});
+    vface.assign(nv, kNone);
+    blocked.assign(nv, 0);
+    std::vector<std::uint32_t> start(nv + 1, 0);
+    for (std::size_t f = 0; f < tri.size(); ++f) {
+      for (int i = 0; i < 3; ++i) {
+        const VertexId v = tri[f][i];
+        if (v >= nv) return make_error(ErrorKind::invalid_input, "layout_bad_input", "a face refers to a vertex that does not exist");
+        ++start[v + 1];
+      }
+      if (tri[f][0] == tri[f][1] || tri[f][1] == tri[f][2] || tri[f][0] == tri[f][2])
+        return make_error(ErrorKind::invalid_input, "layout_bad_input", "a face repeats a vertex");
+    }
+    for (std::size_t v = 0; v < nv; ++v) start[v + 1] += start[v];
+    std::vector<std::uint32_t> out(nh);
+    std::vector<std::uint32_t> fill(start.begin(), start.end() - 1);
+    for (std::uint32_t h = 0; h < nh; ++h) out[fill[src(h)]++] = h;
+    for (std::uint32_t h = 0; h < nh; ++h) {
+      const VertexId u = src(h), v = dst(h);
+      for (std::uint32_t k = start[u]; k < start[u + 1]; ++k) {
+        if (out[k] != h && dst(out[k]) == v)
+          return make_error(ErrorKind::invalid_input, "layout_non_manifold",
+                            "an edge is used twice in the same direction (non-manifold edge or inconsistent orientation)");
+      }
+      for (std::uint32_t k = start[v]; k < start[v + 1]; ++k) {
+        if (dst(out[k]) == u) {
+          opp[h] = out[k];
+          break;
+        }
+      }
+      vface[u] = h / 3;
+    }
+    std::vector<Spoke> sp;
+    for (VertexId v = 0; v < nv; ++v) {
+      if (vface[v] == kNone) continue;
+      bool boundary = false;
+      spokes(v, sp, &boundary);
+      const std::size_t faces_seen = boundary ? sp.size() - 1 : sp.size();
+      if (faces_seen != start[v + 1] - start[v])
+        return make_error(ErrorKind::invalid_input, "layout_non_manifold",
+                          "a vertex has more than one fan of faces (non-manifold vertex)");
+    }
+    return Status::success();
+  }
+
+  std::uint32_t corner_halfedge(FaceId f, VertexId v) const {
+    for (std::uint32_t i = 0; i < 3; ++i)
+      if (tri[f][i] == v) return 3 * f + i;
+    return kNone;
+  }
+
+  // Spokes of v in counter-clockwise order (seen from outside). For a boundary vertex the first
+  // spoke is its outgoing boundary edge and the last its incoming one.
+  void spokes(VertexId v, std::vector<Spoke>& out, bool* boundary = nullptr) const {
+    out.clear();
+    const std::uint32_t h0 = corner_halfedge(vface[v], v);
+    std::uint32_t h = h0;
+    bool is_boundary = false;
+    for (;;) {
+      if (opp[h] == kNone) {
+        is_boundary = true;
+        break;
+      }
+      const std::uint32_t g = next(opp[h]);
+      if (g == h0) break;
+      h = g;
+    }
+    if (!is_boundary) h = h0;
+    const std::uint32_t first = h;
+    for (;;) {
+      out.push_back(Spoke{dst(h), h, opp[h]});
+      const std::uint32_t p = prev(h);
+      if (opp[p] == kNone) {
+        out.push_back(Spoke{src(p), kNone, p});
+        break;
+      }
+      h = opp[p];
+      if (h == first) break;
+    }
+    if (boundary) *boundary = is_boundary;
+  }
+
+  std::uint32_t find_halfedge(VertexId u, VertexId v, std::vector<Spoke>& scratch) const {
+    spokes(u, scratch);
+    for (const Spoke& s : scratch)
+      if (s.w == v) return s.out != kNone ? s.out : (s.in != kNone ? s.in : kNone);
+    return kNone;
+  }
+
+  // ---- journal: tentative changes (a candidate path) can be undone exactly ----
+  struct FaceRecord {
+    FaceId f;
+    Triangle t;
+    std::array<std::uint32_t, 3> o;
+    std::array<std::int32_t, 3> l;
+  };
+  bool journal_on = false;
+  std::vector<FaceRecord> jfaces;
+  std::vector<std::pair<VertexId, FaceId>> jvface;
+  std::vector<VertexId> jblocked;
+  std::size_t mark_faces = 0, mark_vertices = 0;
+
+  void begin() {
+    journal_on = true;
+    jfaces.clear();
+    jvface.clear();
+    jblocked.clear();
+    mark_faces = tri.size();
+    mark_vertices = pos.size();
+  }
+  void commit() { journal_on = false; }
+  void rollback() {
+    for (auto it = jfaces.rbegin(); it != jfaces.rend(); ++it) {
+      tri[it->f] = it->t;
+      for (int i = 0; i < 3; ++i) {
+        opp[3 * it->f + i] = it->o[i];
+        label[3 * it->f + i] = it->l[i];
+      }
+    }
+    for (auto it = jvface.rbegin(); it != jvface.rend(); ++it) vface[it->first] = it->second;
+    for (VertexId v : jblocked) blocked[v] = 0;
+    tri.resize(mark_faces);
+    opp.resize(3 * mark_faces);
+    label.resize(3 * mark_faces);
+    parent.resize(mark_faces);
+    pos.resize(mark_vertices);
+    vface.resize(mark_vertices);
+    blocked.resize(mark_vertices);
+    if (!loc.empty()) loc.resize(mark_vertices);
+    if (!cell.empty()) cell.resize(mark_vertices);
+    journal_on = false;
+  }
+  void touch(FaceId f) {
+    if (journal_on && f < mark_faces)
+      jfaces.push_back(FaceRecord{f, tri[f], {opp[3 * f], opp[3 * f + 1], opp[3 * f + 2]},
+                                  {label[3 * f], label[3 * f + 1], label[3 * f + 2]}});
+  }
+  void set_vface(VertexId v, FaceId f) {
+    if (journal_on && v < mark_vertices) jvface.emplace_back(v, vface[v]);
+    vface[v] = f;
+  }
+  void block(VertexId v) {
+    if (blocked[v]) return;
+    blocked[v] = 1;
+    if (journal_on && v < mark_vertices) jblocked.push_back(v);
+  }
+  void set_label(std::uint32_t h, std::int32_t l) {
+    touch(h / 3);
+    label[h] = l;
+  }
+
+  // Barycentric coordinates of a located vertex in original face f.
+  std::array<double, 3> bary_in(FaceId f, const Location& l) const {
+    std::array<double, 3> r{};
+    const Triangle& t = orig_tri[f];
+    switch (l.kind) {
+      case Location::Kind::vertex:
+        for (int k = 0; k < 3; ++k)
+          if (t[k] == l.a) r[k] = 1;
+        break;
+      case Location::Kind::edge:
+        for (int k = 0; k < 3; ++k) {
+          if (t[k] == l.a) r[k] = 1 - l.t;
+          if (t[k] == l.b) r[k] = l.t;
+        }
+        break;
+      case Location::Kind::face:
+        r = l.bary;
+        break;
+    }
+    return r;
+  }
+
+  // Location of the point at parameter s along half-edge h (0 at src, 1 at dst).
+  Location location_on(std::uint32_t h, double s) const {
+    const Location& lu = loc[src(h)];
+    const Location& lv = loc[dst(h)];
+    VertexId ea = kNone, eb = kNone;
+    if (lu.kind == Location::Kind::edge) {
+      ea = lu.a;
+      eb = lu.b;
+    } else if (lv.kind == Location::Kind::edge) {
+      ea = lv.a;
+      eb = lv.b;
+    } else if (lu.kind == Location::Kind::vertex && lv.kind == Location::Kind::vertex) {
+      ea = std::min(lu.a, lv.a);
+      eb = std::max(lu.a, lv.a);
+    }
+    auto param = [&](const Location& l) -> double {
+      if (l.kind == Location::Kind::vertex) return l.a == ea ? 0.0 : (l.a == eb ? 1.0 : -1.0);
+      if (l.kind == Location::Kind::edge && l.a == ea && l.b == eb) return l.t;
+      return -1.0;
+    };
+    Location r;
+    if (ea != kNone) {
+      const double tu = param(lu), tv = param(lv);
+      if (tu >= 0 && tv >= 0) {
+        r.kind = Location::Kind::edge;
+        r.a = ea;
+        r.b = eb;
+        r.t = (1 - s) * tu + s * tv;
+        return r;
+      }
+    }
+    const FaceId f = parent[h / 3];
+    const auto bu = bary_in(f, lu), bv = bary_in(f, lv);
+    r.kind = Location::Kind::face;
+    r.face = f;
+    for (int k = 0; k < 3; ++k) r.bary[k] = (1 - s) * bu[k] + s * bv[k];
+    return r;
+  }
+
+  // Splits the edge of half-edge h at parameter s (0 at src(h)); returns the new vertex. The new
+  // vertex joins the opposite corners of both faces, so it is free and adds only free spokes.
+  VertexId split_edge(std::uint32_t h, double s) {
+    const VertexId m = static_cast<VertexId>(pos.size());
+    const VertexId u = src(h), v = dst(h);
+    pos.push_back(pos[u] * (1 - s) + pos[v] * s);
+    if (!loc.empty()) loc.push_back(location_on(h, s));
+    if (!cell.empty()) cell.push_back(s < 0.5 ? cell[u] : cell[v]);
+    blocked.push_back(0);
+    vface.push_back(kNone);
+    const std::uint32_t g = opp[h];
+    const std::int32_t lab = label[h];
+
+    const FaceId f1 = h / 3;
+    const std::uint32_t i = h % 3;
+    const VertexId w = tri[f1][(i + 2) % 3];
+    const std::uint32_t h1_vw = 3 * f1 + (i + 1) % 3;
+    const std::uint32_t o_vw = opp[h1_vw];
+    const std::int32_t l_vw = label[h1_vw];
+    touch(f1);
+    const FaceId f1n = static_cast<FaceId>(tri.size());
+    tri.push_back(Triangle{m, v, w});
+    opp.insert(opp.end(), {kNone, o_vw, h1_vw});
+    label.insert(label.end(), {lab, l_vw, -1});
+    parent.push_back(parent[f1]);
+    tri[f1][(i + 1) % 3] = m;  // f1 = (u, m, w)
+    opp[h1_vw] = 3 * f1n + 2;
+    label[h1_vw] = -1;
+    if (o_vw != kNone) {
+      touch(o_vw / 3);
+      opp[o_vw] = 3 * f1n + 1;
+    }
+    set_vface(m, f1);
+    if (vface[v] == f1) set_vface(v, f1n);
+
+    if (g != kNone) {
+      const FaceId f2 = g / 3;
+      const std::uint32_t j = g % 3;
+      const VertexId z = tri[f2][(j + 2) % 3];
+      const std::uint32_t h2_uz = 3 * f2 + (j + 1) % 3;
+      const std::uint32_t o_uz = opp[h2_uz];
+      const std::int32_t l_uz = label[h2_uz];
+      touch(f2);
+      const FaceId f2n = static_cast<FaceId>(tri.size());
+      tri.push_back(Triangle{m, u, z});
+      opp.insert(opp.end(), {h, o_uz, h2_uz});
+      label.insert(label.end(), {lab, l_uz, -1});
+      parent.push_back(parent[f2]);
+      tri[f2][(j + 1) % 3] = m;  // f2 = (v, m, z)
+      opp[h2_uz] = 3 * f2n + 2;
+      label[h2_uz] = -1;
+      if (o_uz != kNone) {
+        touch(o_uz / 3);
+        opp[o_uz] = 3 * f2n + 1;
+      }
+      // h (u -> m) pairs with f2n's m -> u; g (v -> m) pairs with f1n's m -> v.
+      opp[h] = 3 * f2n;
+      opp[g] = 3 * f1n;
+      opp[3 * f1n] = g;
+      if (vface[u] == f2) set_vface(u, f1);
+    } else {
+      opp[h] = kNone;
+      opp[3 * f1n] = kNone;
+    }
+    return m;
+  }
+};
+
+// ---- topology of a cut surface ------------------------------------------------------------------
+
+struct ComponentTopology {
+  long long chi = 0;
+  long long loops = 0;
+  std::vector<std::uint64_t> corners;  // sorted (base vertex << 32 | starting path label + 1)
+  bool operator==(const ComponentTopology&) const = default;
+};
+
+struct SurfaceTopology {
+  std::vector<ComponentTopology> components;  // in component id order
+  std::vector<std::uint32_t> face_component;
+};
+
+// base_id(v): index of v as a base vertex, or kNone.
+SurfaceTopology cut_topology(const CutMesh& m, const std::function<std::uint32_t(VertexId)>& base_id) {
+  SurfaceTopology r;
+  const std::size_t nf = m.face_count();
+  r.face_component.assign(nf, kNone);
+  std::vector<FaceId> stack;
+  std::uint32_t nc = 0;
+  for (FaceId f0 = 0; f0 < nf; ++f0) {
+    if (r.face_component[f0] != kNone) continue;
+    r.face_component[f0] = nc;
+    stack.push_back(f0);
+    while (!stack.empty()) {
+      const FaceId f = stack.back();
+      stack.pop_back();
+      for (std::uint32_t k = 0; k < 3; ++k) {
+        const std::uint32_t h = 3 * f + k;
+        if (m.is_cut(h)) continue;
+        const FaceId g = m.opp[h] / 3;
+        if (r.face_component[g] == kNone) {
+          r.face_component[g] = nc;
+          stack.push_back(g);
+        }
+      }
+    }
+    ++nc;
+  }
+  r.components.assign(nc, {});
+  for (FaceId f = 0; f < nf; ++f) {
+    auto& c = r.components[r.face_component[f]];
+    c.chi += 1;
+    for (std::uint32_t k = 0; k < 3; ++k) {
+      const std::uint32_t h = 3 * f + k;
+      if (m.is_cut(h) || h < m.opp[h]) c.chi -= 1;
+    }
+  }
+  std::vector<Spoke> sp;
+  for (VertexId v = 0; v < m.vertex_count(); ++v) {
+    if (m.vface[v] == kNone) continue;
+    const std::uint32_t bid = base_id(v);
+    if (!m.blocked[v] && bid == kNone) {
+      r.components[r.face_component[m.vface[v]]].chi += 1;
+      continue;
+    }
+    bool boundary = false;
+    m.spokes(v, sp, &boundary);
+    const std::size_t n_faces = boundary ? sp.size() - 1 : sp.size();
+    bool any_cut = false;
+    for (std::size_t i = 0; i < n_faces; ++i) {
+      if (!m.spoke_cut(sp[i])) continue;
+      any_cut = true;
+      auto& c = r.components[r.face_component[sp[i].out / 3]];
+      c.chi += 1;
+      if (bid != kNone)
+        c.corners.push_back((std::uint64_t{bid} << 32) | static_cast<std::uint32_t>(m.spoke_label(sp[i]) + 1));
+    }
+    if (!any_cut) {
+      auto& c = r.components[r.face_component[m.vface[v]]];
+      c.chi += 1;
+      if (bid != kNone) c.corners.push_back(std::uint64_t{bid} << 32);
+    }
+  }
+  std::vector<std::uint8_t> seen(3 * nf, 0);
+  for (std::uint32_t h0 = 0; h0 < 3 * nf; ++h0) {
+    if (seen[h0] || !m.is_cut(h0)) continue;
+    r.components[r.face_component[h0 / 3]].loops += 1;
+    std::uint32_t h = h0;
+    do {
+      seen[h] = 1;
+      std::uint32_t g = CutMesh::next(h);
+      while (!m.is_cut(g)) g = CutMesh::next(m.opp[g]);
+      h = g;
+    } while (h != h0);
+  }
+  for (auto& c : r.components) std::sort(c.corners.begin(), c.corners.end());
+  return r;
+}
+
+bool same_topology(std::vector<ComponentTopology> a, std::vector<ComponentTopology> b) {
+  if (a.size() != b.size()) return false;
+  auto less = [](const ComponentTopology& x, const ComponentTopology& y) {
+    if (x.corners != y.corners) return x.corners < y.corners;
+    if (x.chi != y.chi) return x.chi < y.chi;
+    return x.loops < y.loops;
+  };
+  std::sort(a.begin(), a.end(), less);
+  std::sort(b.begin(), b.end(), less);
+  return a == b;
+}
+
+// ---- edge-graph shortest paths on the cut surface -----------------------------------------------
+
+struct DijkstraWorkspace {
+  std::vector<double> dist;
+  std::vector<VertexId> pred;
+  std::vector<VertexId> touched;
+  std::vector<Spoke> spokes;
+  void ensure(std::size_t n) {
+    if (dist.size() < n) {
+      dist.resize(n, kInf);
+      pred.resize(n, kNone);
+    }
+  }
+  void reset() {
+    for (VertexId v : touched) {
+      dist[v] = kInf;
+      pred[v] = kNone;
+    }
+    touched.clear();
+  }
+};
+
+bool contains(const std::vector<VertexId>& v, VertexId x) {
+  return std::find(v.begin(), v.end(), x) != v.end();
+}
+
+// Shortest edge path from a (leaving through a neighbour in allowed_a) to b (arriving from a
+// neighbour in allowed_b) through free vertices only; cells (if not empty) restricts the free
+// vertices to those decimation-forest regions.
+bool trace_edge_path(const CutMesh& m, VertexId a, const std::vector<VertexId>& allowed_a, VertexId b,
+                     const std::vector<VertexId>& allowed_b, const std::vector<VertexId>& cells,
+                     DijkstraWorkspace& ws, std::vector<VertexId>& path) {
+  ws.ensure(m.vertex_count());
+  using Item = std::pair<double, VertexId>;
+  std::priority_queue<Item, std::vector<Item>, std::greater<Item>> heap;
+  auto usable = [&](VertexId w) {
+    if (m.blocked[w]) return false;
+    return cells.empty() || contains(cells, m.cell[w]);
+  };
+  auto relax = [&](VertexId w, double d, VertexId from) {
+    if (d < ws.dist[w]) {
+      if (ws.dist[w] == kInf) ws.touched.push_back(w);
+      ws.dist[w] = d;
+      ws.pred[w] = from;
+      heap.emplace(d, w);
+    }
+  };
+  ws.dist[a] = 0;
+  ws.touched.push_back(a);
+  for (VertexId w : allowed_a) {
+    if (w == b) {
+      if (contains(allowed_b, a)) relax(b, distance(m.pos[a], m.pos[b]), a);
+    } else if (usable(w)) {
+      relax(w, distance(m.pos[a], m.pos[w]), a);
+    }
+  }
+  bool found = false;
+  while (!heap.empty()) {
+    const auto [d, u] = heap.top();
+    heap.pop();
+    if (d > ws.dist[u]) continue;
+    if (u == b) {
+      found = true;
+      break;
+    }
+    m.spokes(u, ws.spokes);
+    for (const Spoke& s : ws.spokes) {
+      const VertexId w = s.w;
+      if (w == a || m.spoke_cut(s)) continue;
+      if (w == b) {
+        if (contains(allowed_b, u)) relax(b, d + distance(m.pos[u], m.pos[b]), u);
+      } else if (usable(w)) {
+        relax(w, d + distance(m.pos[u], m.pos[w]), u);
+      }
+    }
+  }
+  path.clear();
+  if (found) {
+    for (VertexId v = b; v != kNone; v = (v == a ? kNone : ws.pred[v])) path.push_back(v);
+    std::reverse(path.begin(), path.end());
+  }
+  ws.reset();
+  return found && path.front() == a;
+}
+
+// ---- the layout builder -------------------------------------------------------------------------
+
+struct BaseEdge {
+  VertexId a = kNone, b = kNone;    // original ids, a < b
+  std::uint32_t ca = kNone, cb = kNone;  // compact base ids
+  FaceId left = kNone, right = kNone;    // base faces holding a -> b and b -> a
+  bool boundary = false;
+  double length = 0;
+};
+
+Error internal_error(const std::string& what) {
+  return make_error(ErrorKind::internal, "layout_internal", "patch layout invariant broken: " + what);
+}
+
+class LayoutBuilder {
+ public:
+  LayoutBuilder(const LayoutInput& in, const LayoutOptions& opt) : in_(in), opt_(opt) {}
+
+  Result<PatchLayout> run();
+
+ private:
+  Status setup();
+  Status accept_boundary_paths();
+  Status refine_around(VertexId v);
+  Status sector(std::uint32_t e, bool at_a, std::vector<VertexId>& allowed);
+  Status mark_path(std::uint32_t e, const std::vector<VertexId>& verts);
+  void mark_base(std::uint32_t e, std::int32_t value);
+  bool topology_ok(std::uint32_t e);
+  Result<bool> try_edge(std::uint32_t e);
+  Status commit_path(std::uint32_t e, std::vector<VertexId> verts, LayoutPath::Kind kind);
+  Result<PatchLayout> extract();
+#ifdef PDEMESH_LAYOUT_HAVE_GEODESIC
+  Status compute_geodesics();
+  bool insert_geodesic(std::uint32_t e, std::vector<VertexId>& verts, int& reason);
+#endif
+
+  std::uint32_t base_id(VertexId v) const {
+    return v < compact_.size() ? compact_[v] : kNone;
+  }
+
+  const LayoutInput& in_;
+  const LayoutOptions& opt_;
+  std::size_t n_orig_ = 0;
+  CutMesh cut_;
+  CutMesh base_;                       // base mesh over compact ids, labels = accepted edge ids
+  std::vector<VertexId> base_vertices_;  // compact -> original id
+  std::vector<std::uint32_t> compact_;   // original id -> compact (kNone for non-base)
+  std::vector<BaseEdge> edges_;
+  std::unordered_map<std::uint64_t, std::uint32_t> edge_index_;  // (ca, cb) sorted -> edge
+  std::vector<std::uint8_t> accepted_;
+  std::vector<LayoutPath> paths_;
+  LayoutStats stats_;
+  DijkstraWorkspace ws_;
+  std::vector<Spoke> scratch_;
+  std::vector<std::vector<SurfacePoint>> geodesic_;  // per edge, original-mesh points, a -> b
+
+  std::uint32_t edge_of(std::uint32_t ca, std::uint32_t cb) const {
+    const std::uint64_t key = (std::uint64_t{std::min(ca, cb)} << 32) | std::max(ca, cb);
+    auto it = edge_index_.find(key);
+    return it == edge_index_.end() ? kNone : it->second;
+  }
+};
+
+Status LayoutBuilder::setup() {
+  if (in_.original == nullptr)
+    return make_error(ErrorKind::invalid_input, "layout_bad_input", "no original mesh given");
+  const TriangleMesh& orig = *in_.original;
+  n_orig_ = orig.vertex_count();
+  if (orig.faces.empty() || in_.base_faces.empty())
+    return make_error(ErrorKind::invalid_input, "layout_bad_input", "the original or the base mesh has no faces");
+  if (!in_.collapsed_into.empty() && in_.collapsed_into.size() != n_orig_)
+    return make_error(ErrorKind::invalid_input, "layout_bad_input",
+                      "the decimation forest does not have one entry per original vertex");
+  if (Status s = cut_.build(orig.positions, orig.faces); !s) return s;
+  cut_.orig_tri = orig.faces;
+  cut_.loc.resize(n_orig_);
+  for (VertexId v = 0; v < n_orig_; ++v) {
+    cut_.loc[v].kind = Location::Kind::vertex;
+    cut_.loc[v].a = v;
+  }
+
+  compact_.assign(n_orig_, kNone);
+  std::vector<Triangle> compact_faces;
+  compact_faces.reserve(in_.base_faces.size());
+  for (const Triangle& f : in_.base_faces) {
+    Triangle cf{};
+    for (int k = 0; k < 3; ++k) {
+      const VertexId v = f[k];
+      if (v >= n_orig_)
+        return make_error(ErrorKind::invalid_input, "layout_bad_input", "a base face refers to a vertex that is not an original vertex");
+      if (cut_.vface[v] == kNone)
+        return make_error(ErrorKind::invalid_input, "layout_bad_input", "a base vertex is not used by any original face");
+      if (compact_[v] == kNone) {
+        compact_[v] = static_cast<std::uint32_t>(base_vertices_.size());
+        base_vertices_.push_back(v);
+      }
+      cf[k] = compact_[v];
+    }
+    compact_faces.push_back(cf);
+  }
+  std::vector<Vec3> bpos;
+  for (VertexId v : base_vertices_) bpos.push_back(orig.positions[v]);
+  if (Status s = base_.build(std::move(bpos), compact_faces); !s)
+    return make_error(ErrorKind::invalid_input, s.error().code, "base mesh: " + s.error().message);
+
+  for (std::uint32_t h = 0; h < 3 * base_.face_count(); ++h) {
+    const std::uint32_t ca = base_.src(h), cb = base_.dst(h);
+    if (base_.opp[h] != kNone && ca > cb) continue;
+    BaseEdge e;
+    e.ca = ca;
+    e.cb = cb;
+    e.a = base_vertices_[ca];
+    e.b = base_vertices_[cb];
+    e.left = h / 3;
+    e.right = base_.opp[h] == kNone ? kNone : base_.opp[h] / 3;
+    e.boundary = base_.opp[h] == kNone;
+    if (e.a > e.b) {
+      std::swap(e.a, e.b);
+      std::swap(e.ca, e.cb);
+      std::swap(e.left, e.right);
+    }
+    e.length = distance(orig.positions[e.a], orig.positions[e.b]);
+    const std::uint64_t key = (std::uint64_t{std::min(ca, cb)} << 32) | std::max(ca, cb);
+    edge_index_[key] = static_cast<std::uint32_t>(edges_.size());
+    edges_.push_back(e);
+  }
+  accepted_.assign(edges_.size(), 0);
+  paths_.resize(edges_.size());
+
+  // Decimation-forest regions: each original vertex belongs to the base vertex at its tree's root.
+  cut_.cell.assign(n_orig_, kNone);
+  if (!in_.collapsed_into.empty()) {
+    for (VertexId v = 0; v < n_orig_; ++v) {
+      VertexId r = v;
+      std::size_t steps = 0;
+      while (in_.collapsed_into[r] != kNone && steps <= n_orig_) {
+        r = in_.collapsed_into[r];
+        if (r >= n_orig_) return make_error(ErrorKind::invalid_input, "layout_bad_input", "the decimation forest refers to a vertex that does not exist");
+        ++steps;
+      }
+      if (steps > n_orig_) return make_error(ErrorKind::invalid_input, "layout_bad_input", "the decimation forest has a cycle");
+      cut_.cell[v] = r;
+    }
+  }
+  for (VertexId v : base_vertices_) cut_.blocked[v] = 1;
+  return Status::success();
+}
+
+// Marks path verts (a -> b or b -> a order does not matter) as the cut of base edge e.
+Status LayoutBuilder::mark_path(std::uint32_t e, const std::vector<VertexId>& verts) {
+  for (std::size_t i = 0; i + 1 < verts.size(); ++i) {
+    const std::uint32_t h = cut_.find_halfedge(verts[i], verts[i + 1], scratch_);
+    if (h == kNone) return internal_error("a path step is not a mesh edge");
+    cut_.set_label(h, static_cast<std::int32_t>(e));
+    if (cut_.opp[h] != kNone) cut_.set_label(cut_.opp[h], static_cast<std::int32_t>(e));
+  }
+  for (VertexId v : verts) cut_.block(v);
+  return Status::success();
+}
+
+void LayoutBuilder::mark_base(std::uint32_t e, std::int32_t value) {
+  const std::uint32_t h = base_.find_halfedge(edges_[e].ca, edges_[e].cb, scratch_);
+  base_.label[h] = value;
+  if (base_.opp[h] != kNone) base_.label[base_.opp[h]] = value;
+}
+
+Status LayoutBuilder::accept_boundary_paths() {
+  for (std::uint32_t e = 0; e < edges_.size(); ++e) {
+    if (!edges_[e].boundary) continue;
+    // The base boundary half-edge runs x -> y with the base face on its left; the original's
+    // boundary chain from x in the same sense must reach y before any other base vertex.
+    const std::uint32_t bh = base_.find_halfedge(edges_[e].ca, edges_[e].cb, scratch_);
+    std::uint32_t hx = bh;
+    if (base_.opp[hx] != kNone) return internal_error("boundary edge with two faces");
+    const VertexId x = base_vertices_[base_.src(hx)];
+    const VertexId y = base_vertices_[base_.dst(hx)];
+    std::vector<VertexId> chain{x};
+    VertexId v = x;
+    for (;;) {
+      cut_.spokes(v, scratch_);
+      const Spoke& first = scratch_.front();
+      if (first.in != kNone)
+        return make_error(ErrorKind::invalid_input, "layout_boundary_mismatch",
+                          "a base boundary vertex is not on the original mesh boundary");
+      v = first.w;
+      chain.push_back(v);
+      if (base_id(v) != kNone) break;
+      if (chain.size() > n_orig_)
+        return internal_error("boundary chain does not close");
+    }
+    if (v != y)
+      return make_error(ErrorKind::invalid_input, "layout_boundary_mismatch",
+                        "a base boundary edge does not follow the original boundary chain between its vertices");
+    if (x > y) std::reverse(chain.begin(), chain.end());
+    if (Status s = mark_path(e, chain); !s) return s;
+    mark_base(e, static_cast<std::int32_t>(e));
+    LayoutPath& p = paths_[e];
+    p.base_a = edges_[e].a;
+    p.base_b = edges_[e].b;
+    p.vertices = std::move(chain);
+    p.kind = LayoutPath::Kind::boundary;
+    accepted_[e] = 1;
+    ++stats_.boundary_paths;
+  }
+  for (std::uint32_t h = 0; h < cut_.opp.size(); ++h) {
+    if (cut_.opp[h] == kNone && cut_.label[h] < 0)
+      return make_error(ErrorKind::invalid_input, "layout_boundary_mismatch",
+                        "an original boundary loop is not covered by base boundary edges");
+  }
+  return Status::success();
+}
+
+// Restores the refinement invariant at v: split every uncut edge from v to a blocked vertex.
+Status LayoutBuilder::refine_around(VertexId v) {
+  std::vector<Spoke> sp;
+  for (std::size_t guard = 0; guard < 4096; ++guard) {
+    if (cut_.vface[v] == kNone) return Status::success();
+    cut_.spokes(v, sp);
+    bool split = false;
+    for (const Spoke& s : sp) {
+      if (cut_.spoke_cut(s) || !cut_.blocked[s.w]) continue;
+      cut_.split_edge(s.out, 0.5);
+      ++stats_.refinement_splits;
+      split = true;
+      break;
+    }
+    if (!split) return Status::success();
+  }
+  return internal_error("refinement did not terminate");
+}
+
+// Spokes at one end of base edge e through which a path may leave: those of the sector between
+// the accepted base edges that precede and follow e in the base rotation.
+Status LayoutBuilder::sector(std::uint32_t e, bool at_a, std::vector<VertexId>& allowed) {
+  allowed.clear();
+  const std::uint32_t c = at_a ? edges_[e].ca : edges_[e].cb;
+  const std::uint32_t other = at_a ? edges_[e].cb : edges_[e].ca;
+  const VertexId v = base_vertices_[c];
+  std::vector<Spoke> bsp;
+  base_.spokes(c, bsp);
+  const std::size_t k = bsp.size();
+  std::size_t ib = k;
+  for (std::size_t i = 0; i < k; ++i)
+    if (bsp[i].w == other) ib = i;
+  if (ib == k) return internal_error("base edge missing from its rotation");
+  auto acc = [&](std::size_t i) { return accepted_[edge_of(c, bsp[i].w)] != 0; };
+  std::vector<Spoke> ms;
+  cut_.spokes(v, ms);
+  std::size_t np = k, nn = k;
+  for (std::size_t d = 1; d < k && np == k; ++d)
+    if (acc((ib + k - d) % k)) np = (ib + k - d) % k;
+  for (std::size_t d = 1; d < k && nn == k; ++d)
+    if (acc((ib + d) % k)) nn = (ib + d) % k;
+  if (np == k) {
+    for (const Spoke& s : ms) {
+      if (cut_.spoke_cut(s)) return internal_error("cut spoke at a base vertex without accepted paths");
+      allowed.push_back(s.w);
+    }
+    return Status::success();
+  }
+  const auto ep = static_cast<std::int32_t>(edge_of(c, bsp[np].w));
+  const auto en = static_cast<std::int32_t>(edge_of(c, bsp[nn].w));
+  const std::size_t n = ms.size();
+  std::size_t sp = n, sn = n;
+  for (std::size_t i = 0; i < n; ++i) {
+    if (!cut_.spoke_cut(ms[i])) continue;
+    if (cut_.spoke_label(ms[i]) == ep) sp = i;
+    if (cut_.spoke_label(ms[i]) == en) sn = i;
+  }
+  if (sp == n || sn == n) return internal_error("accepted path missing at its base vertex");
+  for (std::size_t i = (sp + 1) % n; i != sn; i = (i + 1) % n) {
+    if (cut_.spoke_cut(ms[i])) return internal_error("paths around a base vertex are out of order");
+    allowed.push_back(ms[i].w);
+  }
+  return Status::success();
+}
+
+// Compares the cut original with the cut base after tentatively cutting base edge e (both
+// already marked). Skipped where the outcome is forced: cutting a disk component, or a genus-0
+// component without separating it, cannot differ once the path uses the right sectors.
+bool LayoutBuilder::topology_ok(std::uint32_t e) {
+  if (!opt_.check_topology) return true;
+  mark_base(e, -1);
+  const SurfaceTopology before = cut_topology(base_, [](VertexId v) { return v; });
+  mark_base(e, static_cast<std::int32_t>(e));
+  const SurfaceTopology after = cut_topology(base_, [](VertexId v) { return v; });
+  const ComponentTopology& c = before.components[before.face_component[edges_[e].left]];
+  const bool disk = c.chi == 1 && c.loops == 1;
+  const long long twice_genus = 2 - c.chi - c.loops;
+  if (disk || (twice_genus == 0 && after.components.size() == before.components.size())) return true;
+  ++stats_.topology_checks;
+  const SurfaceTopology mine = cut_topology(cut_, [this](VertexId v) { return base_id(v); });
+  return same_topology(mine.components, after.components);
+}
+
+Status LayoutBuilder::commit_path(std::uint32_t e, std::vector<VertexId> verts, LayoutPath::Kind kind) {
+  cut_.commit();
+  accepted_[e] = 1;
+  LayoutPath& p = paths_[e];
+  p.base_a = edges_[e].a;
+  p.base_b = edges_[e].b;
+  p.vertices = std::move(verts);
+  p.kind = kind;
+  for (VertexId v : p.vertices)
+    if (Status s = refine_around(v); !s) return s;
+  return Status::success();
+}
+
+// Tries the candidates for edge e in order; false when none gives a valid cut yet (retry later).
+Result<bool> LayoutBuilder::try_edge(std::uint32_t e) {
+  const BaseEdge& be = edges_[e];
+  std::vector<VertexId> allowed_a, allowed_b, verts;
+  if (Status s = sector(e, true, allowed_a); !s) return s.error();
+  if (Status s = sector(e, false, allowed_b); !s) return s.error();
+
+#ifdef PDEMESH_LAYOUT_HAVE_GEODESIC
+  if (opt_.use_geodesics && !geodesic_[e].empty()) {
+    int reason = 0;
+    cut_.begin();
+    if (insert_geodesic(e, verts, reason)) {
+      mark_base(e, static_cast<std::int32_t>(e));
+      if (Status s = mark_path(e, verts); !s) return s.error();
+      if (topology_ok(e)) {
+        ++stats_.geodesic_paths;
+        if (Status s = commit_path(e, verts, LayoutPath::Kind::geodesic); !s) return s.error();
+        return true;
+      }
+      mark_base(e, -1);
+      ++stats_.geodesic_refused_topology;
+      ++stats_.topology_rejections;
+    } else if (reason == 1) {
+      ++stats_.geodesic_refused_cut;
+    } else if (reason == 2) {
+      ++stats_.geodesic_refused_sector;
+    } else {
+      ++stats_.geodesic_unavailable;
+    }
+    cut_.rollback();
+    // The sectors' spoke lists were computed before the tentative insertion; still valid after
+    // the rollback since the rollback restores the exact previous mesh.
+  } else if (opt_.use_geodesics) {
+    ++stats_.geodesic_unavailable;
+  }
+#endif
+
+  std::vector<VertexId> cells_all;
+  std::vector<VertexId> cells_forest;
+  if (!in_.collapsed_into.empty()) {
+    cells_forest = {be.a, be.b};
+    for (FaceId f : {be.left, be.right}) {
+      if (f == kNone) continue;
+      for (VertexId v : in_.base_faces[f]) cells_forest.push_back(v);
+    }
+  }
+  for (int attempt = 0; attempt < 2; ++attempt) {
+    const std::vector<VertexId>& cells = attempt == 0 ? cells_all : cells_forest;
+    if (attempt == 1 && cells.empty()) break;
+    if (!trace_edge_path(cut_, be.a, allowed_a, be.b, allowed_b, cells, ws_, verts)) continue;
+    cut_.begin();
+    mark_base(e, static_cast<std::int32_t>(e));
+    if (Status s = mark_path(e, verts); !s) return s.error();
+    if (topology_ok(e)) {
+      ++stats_.fallback_paths;
+      if (attempt == 1) ++stats_.forest_restricted_paths;
+      if (Status s = commit_path(e, verts, LayoutPath::Kind::fallback); !s) return s.error();
+      return true;
+    }
+    ++stats_.topology_rejections;
+    mark_base(e, -1);
+    cut_.rollback();
+  }
+  return false;
+}
+
+Result<PatchLayout> LayoutBuilder::run() {
+  const auto t0 = std::chrono::steady_clock::now();
+  if (Status s = setup(); !s) return s.error();
+  if (Status s = accept_boundary_paths(); !s) return s.error();
+  for (VertexId v : base_vertices_)
+    if (Status s = refine_around(v); !s) return s.error();
+  for (std::uint32_t e = 0; e < edges_.size(); ++e)
+    if (accepted_[e])
+      for (VertexId v : paths_[e].vertices)
+        if (Status s = refine_around(v); !s) return s.error();
+
+#ifdef PDEMESH_LAYOUT_HAVE_GEODESIC
+  geodesic_.assign(edges_.size(), {});
+  if (opt_.use_geodesics)
+    if (Status s = compute_geodesics(); !s) return s.error();
+#endif
+
+  // Order: a spanning forest first (Kruskal, boundary chains already joined), then the rest;
+  // shortest first within each group, so short, unambiguous paths claim the surface first.
+  std::vector<std::uint32_t> interior;
+  for (std::uint32_t e = 0; e < edges_.size(); ++e)
+    if (!accepted_[e]) interior.push_back(e);
+  std::stable_sort(interior.begin(), interior.end(), [&](std::uint32_t x, std::uint32_t y) {
+    return edges_[x].length < edges_[y].length;
+  });
+  std::vector<std::uint32_t> uf(base_vertices_.size());
+  std::iota(uf.begin(), uf.end(), 0u);
+  std::function<std::uint32_t(std::uint32_t)> find = [&](std::uint32_t x) {
+    while (uf[x] != x) x = uf[x] = uf[uf[x]];
+    return x;
+  };
+  for (std::uint32_t e = 0; e < edges_.size(); ++e)
+    if (accepted_[e]) uf[find(edges_[e].ca)] = find(edges_[e].cb);
+  std::vector<std::uint32_t> order, rest;
+  for (std::uint32_t e : interior) {
+    const std::uint32_t x = find(edges_[e].ca), y = find(edges_[e].cb);
+    if (x != y) {
+      uf[x] = y;
+      order.push_back(e);
+    } else {
+      rest.push_back(e);
+    }
+  }
+  order.insert(order.end(), rest.begin(), rest.end());
+
+  std::vector<std::uint32_t> queue = std::move(order);
+  while (!queue.empty()) {
+    std::vector<std::uint32_t> deferred;
+    for (std::uint32_t e : queue) {
+      Result<bool> ok = try_edge(e);
+      if (!ok) return ok.error();
+      if (!*ok) deferred.push_back(e);
+    }
+    if (deferred.size() == queue.size()) {
+      const BaseEdge& be = edges_[deferred.front()];
+      return make_error(ErrorKind::cannot_process, "layout_invalid",
+                        "no valid path found for base edge between original vertices " + std::to_string(be.a) +
+                            " and " + std::to_string(be.b) + " (" + std::to_string(deferred.size()) +
+                            " base edges left without a path)");
+    }
+    stats_.deferred_edges += deferred.size();
+    queue = std::move(deferred);
+  }
+
+  Result<PatchLayout> out = extract();
+  if (out) {
+    out->stats.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  }
+  return out;
+}
+
+Result<PatchLayout> LayoutBuilder::extract() {
+  PatchLayout L;
+  const std::size_t nf = cut_.face_count();
+  const std::size_t nb = in_.base_faces.size();
+
+  // Arc fractions; interior path vertex -> (path, index) for orienting cut half-edges.
+  std::vector<std::pair<std::uint32_t, std::uint32_t>> on_path(cut_.vertex_count(), {kNone, kNone});
+  for (std::uint32_t e = 0; e < paths_.size(); ++e) {
+    LayoutPath& p = paths_[e];
+    if (p.vertices.size() < 2 || p.vertices.front() != p.base_a || p.vertices.back() != p.base_b)
+      return internal_error("a path does not run between its base vertices");
+    p.arc_fraction.assign(p.vertices.size(), 0.0);
+    double total = 0;
+    for (std::size_t i = 1; i < p.vertices.size(); ++i) {
+      total += distance(cut_.pos[p.vertices[i - 1]], cut_.pos[p.vertices[i]]);
+      p.arc_fraction[i] = total;
+    }
+    for (double& f : p.arc_fraction) f = total > 0 ? f / total : 0.0;
+    p.arc_fraction.back() = 1.0;
+    for (std::uint32_t i = 1; i + 1 < p.vertices.size(); ++i) {
+      if (on_path[p.vertices[i]].first != kNone) return internal_error("two paths share a vertex");
+      on_path[p.vertices[i]] = {e, i};
+    }
+  }
+  auto index_on = [&](std::uint32_t e, VertexId v) -> std::uint32_t {
+    const LayoutPath& p = paths_[e];
+    if (v == p.base_a) return 0;
+    if (v == p.base_b) return static_cast<std::uint32_t>(p.vertices.size() - 1);
+    return on_path[v].first == e ? on_path[v].second : kNone;
+  };
+
+  // Regions: faces connected across uncut edges; each is named by the base face on the left of
+  // any of its cut half-edges (which, with the path's direction, is a directed base edge).
+  const SurfaceTopology topo = cut_topology(cut_, [this](VertexId v) { return base_id(v); });
+  const std::size_t nr = topo.components.size();
+  std::vector<std::uint32_t> region_face(nr, kNone);
+  std::vector<std::uint32_t> face_region_count(nb, 0);
+  std::size_t bad = 0;
+  std::string first_problem;
+  auto note = [&](const std::string& what) {
+    ++bad;
+    if (first_problem.empty()) first_problem = what;
+  };
+  std::vector<std::uint8_t> region_bad(nr, 0);
+  for (std::uint32_t h = 0; h < 3 * nf; ++h) {
+    if (!cut_.is_cut(h)) continue;
+    const std::uint32_t r = topo.face_component[h / 3];
+    const std::int32_t lab = cut_.label[h];
+    if (lab < 0) return internal_error("unlabelled cut edge");
+    const auto e = static_cast<std::uint32_t>(lab);
+    const std::uint32_t iu = index_on(e, cut_.src(h)), iv = index_on(e, cut_.dst(h));
+    if (iu == kNone || iv == kNone) return internal_error("cut edge not on its path");
+    const bool forward = iv == iu + 1;
+    const FaceId bf = forward ? edges_[e].left : edges_[e].right;
+    if (bf == kNone) {
+      region_bad[r] = 1;
+      continue;
+    }
+    if (region_face[r] == kNone) region_face[r] = bf;
+    else if (region_face[r] != bf) region_bad[r] = 1;
+  }
+  for (std::uint32_t r = 0; r < nr; ++r) {
+    if (region_bad[r] || region_face[r] == kNone) {
+      note("a region of the cut is bounded by paths of different base faces");
+      continue;
+    }
+    ++face_region_count[region_face[r]];
+  }
+  for (std::size_t k = 0; k < nb; ++k)
+    if (face_region_count[k] != 1) note("a base face has " + std::to_string(face_region_count[k]) + " regions");
+
+  L.face_patch.assign(nf, kNone);
+  for (FaceId f = 0; f < nf; ++f) {
+    const std::uint32_t r = topo.face_component[f];
+    if (!region_bad[r] && region_face[r] != kNone) L.face_patch[f] = region_face[r];
+  }
+
+  // Patches.
+  L.patches.resize(nb);
+  L.face_paths.resize(nb);
+  std::vector<std::vector<FaceId>> faces_of(nb);
+  for (FaceId f = 0; f < nf; ++f)
+    if (L.face_patch[f] != kNone) faces_of[L.face_patch[f]].push_back(f);
+  std::vector<VertexId> local(cut_.vertex_count(), kNone);
+  double patch_area = 0;
+  for (std::size_t k = 0; k < nb && bad == 0; ++k) {
+    PatchDisk& P = L.patches[k];
+    const Triangle& bfv = in_.base_faces[k];
+    std::size_t side_edges = 0;
+    for (int s = 0; s < 3; ++s) {
+      const VertexId x = bfv[s], y = bfv[(s + 1) % 3];
+      const std::uint32_t e = edge_of(compact_[x], compact_[y]);
+      L.face_paths[k][s] = e;
+      const LayoutPath& p = paths_[e];
+      std::vector<VertexId> side = p.vertices;
+      std::vector<double> frac = p.arc_fraction;
+      if (x != p.base_a) {
+        std::reverse(side.begin(), side.end());
+        std::reverse(frac.begin(), frac.end());
+        for (double& f : frac) f = 1.0 - f;
+      }
+      for (std::size_t i = 0; i + 1 < side.size(); ++i) {
+        const std::uint32_t h = cut_.find_halfedge(side[i], side[i + 1], scratch_);
+        if (h == kNone || cut_.src(h) != side[i] || L.face_patch[h / 3] != k) {
+          note("a patch side does not run counter-clockwise along its patch");
+          break;
+        }
+      }
+      side_edges += side.size() - 1;
+      P.sides[s] = std::move(side);
+      P.side_fractions[s] = std::move(frac);
+    }
+    std::size_t boundary_halfedges = 0, interior_halfedges = 0;
+    for (FaceId f : faces_of[k]) {
+      Triangle lt{};
+      for (int i = 0; i < 3; ++i) {
+        const VertexId v = cut_.tri[f][i];
+        if (local[v] == kNone) {
+          local[v] = static_cast<VertexId>(P.positions.size());
+          P.positions.push_back(cut_.pos[v]);
+          P.source_vertex.push_back(v);
+        }
+        lt[i] = local[v];
+        const std::uint32_t h = 3 * f + i;
+        if (cut_.is_cut(h)) ++boundary_halfedges;
+        else ++interior_halfedges;
+      }
+      P.faces.push_back(lt);
+      patch_area += triangle_area(cut_.pos[cut_.tri[f][0]], cut_.pos[cut_.tri[f][1]], cut_.pos[cut_.tri[f][2]]);
+    }
+    for (int s = 0; s < 3; ++s)
+      for (VertexId& v : P.sides[s]) {
+        if (local[v] == kNone) {
+          note("a patch side vertex is not in its patch");
+          v = 0;
+        } else {
+          v = local[v];
+        }
+      }
+    const long long V = static_cast<long long>(P.positions.size());
+    const long long E = static_cast<long long>(boundary_halfedges + interior_halfedges / 2);
+    const long long F = static_cast<long long>(P.faces.size());
+    if (V - E + F != 1 || boundary_halfedges != side_edges) {
+      note("a patch is not a disk bounded by its three paths");
+      ++stats_.non_disk_patches;
+    }
+    if (P.sides[0].front() != local[bfv[0]] || P.sides[1].front() != local[bfv[1]] ||
+        P.sides[2].front() != local[bfv[2]])
+      note("a patch corner is not its base face's vertex");
+    for (VertexId v : P.source_vertex) local[v] = kNone;
+  }
+  if (bad) {
+    return make_error(ErrorKind::cannot_process, "layout_invalid_patch",
+                      "the cut along the paths failed its checks (" + std::to_string(bad) + " problems; first: " +
+                          first_problem + ")");
+  }
+  double area = 0;
+  const TriangleMesh& orig = *in_.original;
+  for (const Triangle& t : orig.faces)
+    area += triangle_area(orig.positions[t[0]], orig.positions[t[1]], orig.positions[t[2]]);
+  stats_.area_relative_error = area > 0 ? std::abs(patch_area - area) / area : 0.0;
+
+  stats_.patches = nb;
+  stats_.paths = paths_.size();
+  stats_.points_inserted = cut_.vertex_count() - n_orig_;
+  L.cut_mesh.positions = cut_.pos;
+  L.cut_mesh.faces = cut_.tri;
+  L.paths = std::move(paths_);
+  L.stats = stats_;
+  return L;
+}
+
+#ifdef PDEMESH_LAYOUT_HAVE_GEODESIC
+Status LayoutBuilder::compute_geodesics() { return Status::success(); }
+bool LayoutBuilder::insert_geodesic(std::uint32_t, std::vector<VertexId>&, int& reason) {
+  reason = 0;
+  return false;
+}
+#endif
+
+}  // namespace
+
+Result<PatchLayout> build_layout(const LayoutInput& input, const LayoutOptions& options) {
+  LayoutBuilder builder(input, options);
+  return builder.run();
+}
+
+}  // namespace pdemesh

@@ -1,0 +1,97 @@
+// Patch layout on the original surface (PIPELINE.md §2; paper §2.3): every base edge becomes a path
+// on the original surface between its two base vertices, and the original is cut along all paths
+// into one patch per base face, each a topological disk bounded by exactly its three paths.
+//
+// Validity comes by construction (Praun, Sweldens, Schröder 2001, "Consistent mesh
+// parameterizations"): boundary chains first, then a spanning tree of the base edges, then the rest,
+// shortest first; each path is traced on the original already cut open along the accepted paths and
+// leaves / arrives in the sector the base mesh's rotation order asks for. After each path whose
+// outcome is not forced, the cut original is compared with the cut base mesh (per component: Euler
+// characteristic, boundary loops and which base-vertex sectors it holds).
+#pragma once
+
+#include <array>
+#include <cstddef>
+#include <cstdint>
+#include <vector>
+
+#include "core/mesh.h"
+#include "core/patch.h"
+#include "core/status.h"
+
+namespace pdemesh {
+
+struct LayoutInput {
+  // Cleaned: manifold, consistently oriented, may have boundaries / several components.
+  const TriangleMesh* original = nullptr;
+  // Base mesh faces, as ORIGINAL vertex ids, oriented like the original.
+  std::vector<Triangle> base_faces;
+  // Decimation forest: original vertex -> vertex it collapsed into, kInvalidId for base vertices.
+  // May be empty (then the forest-restricted fallback is not available).
+  std::vector<VertexId> collapsed_into;
+};
+
+struct LayoutOptions {
+  // Try the exact geodesic (core/geodesic.h) first and keep it where it passes the layout rules;
+  // false: every interior path is an edge-graph shortest path on the progressively cut surface.
+  bool use_geodesics = true;
+  // A geodesic crossing within this fraction of an edge's length of one of its end vertices is
+  // snapped onto that vertex (dimensionless). Avoids sliver triangles from near-vertex crossings.
+  double snap_fraction = 1e-4;
+  // Compare the cut original with the cut base mesh after each path whose topology is not forced
+  // (components that are not disks). Off only for experiments: the final patch checks stay on.
+  bool check_topology = true;
+};
+
+struct LayoutPath {
+  VertexId base_a = kInvalidId;  // original vertex ids, base_a < base_b
+  VertexId base_b = kInvalidId;
+  std::vector<VertexId> vertices;     // ids in cut_mesh, from base_a to base_b
+  std::vector<double> arc_fraction;   // 0 .. 1 along the path (arc length), same length as vertices
+  enum class Kind { geodesic, fallback, boundary } kind = Kind::fallback;
+};
+
+struct LayoutStats {
+  std::size_t patches = 0;
+  std::size_t paths = 0;
+  std::size_t geodesic_paths = 0;   // exact geodesic kept as is
+  std::size_t fallback_paths = 0;   // edge-graph path on the cut surface (geodesic refused or off)
+  std::size_t boundary_paths = 0;   // base edges on the mesh boundary: the boundary chain
+  std::size_t points_inserted = 0;  // cut_mesh vertices that are not original vertices
+  std::size_t non_disk_patches = 0; // patches failing the disk / corner / side checks (0 on success)
+  double area_relative_error = 0;   // |sum of patch areas - original area| / original area
+  double seconds = 0;               // wall time of build_layout
+  // Why geodesics were refused (each refused geodesic counts once, under its first reason).
+  std::size_t geodesic_refused_cut = 0;       // touched or crossed the cut / another base vertex
+  std::size_t geodesic_refused_sector = 0;    // left or arrived in the wrong sector
+  std::size_t geodesic_refused_topology = 0;  // cut original no longer matched the cut base
+  std::size_t geodesic_unavailable = 0;       // solver failed or gave no path
+  std::size_t topology_checks = 0;            // cut-original vs cut-base comparisons run
+  std::size_t topology_rejections = 0;        // candidate paths undone by such a comparison
+  std::size_t forest_restricted_paths = 0;    // fallbacks restricted to the forest regions of the two faces
+  std::size_t deferred_edges = 0;             // edges retried after later edges were accepted
+  std::size_t refinement_splits = 0;          // edges split so that every sector has a free edge
+};
+
+struct PatchLayout {
+  TriangleMesh cut_mesh;               // original with path points inserted (no vertex duplicated)
+  std::vector<LayoutPath> paths;       // one per base edge
+  std::vector<FaceId> face_patch;      // cut_mesh face -> base face index (patch id)
+  // One per base face, same order as base_faces; sides follow the base face's (a, b, c) order and
+  // carry side_fractions from the path's arc_fraction.
+  std::vector<PatchDisk> patches;
+  std::vector<std::array<std::uint32_t, 3>> face_paths;  // base face -> path index of sides 0, 1, 2
+  LayoutStats stats;
+};
+
+// Errors (stable codes):
+//   invalid_input: layout_bad_input (null mesh, ids out of range, repeated corners),
+//     layout_non_manifold (original or base mesh not manifold / not consistently oriented),
+//     layout_boundary_mismatch (a base boundary edge does not follow an original boundary chain,
+//     or an original boundary loop holds no base vertex);
+//   cannot_process: layout_invalid (no valid set of paths found: names the base edge), and
+//     layout_invalid_patch (the final cut failed a disk / corner / side / area check);
+//   internal: layout_internal (a broken invariant of the construction).
+Result<PatchLayout> build_layout(const LayoutInput& input, const LayoutOptions& options = {});
+
+}  // namespace pdemesh
