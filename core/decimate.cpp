@@ -1,0 +1,599 @@
+// Base mesh by decimation: PIPELINE.md §1, after He et al., "Constructing Subdivision Connectivity
+// Mesh via PDE Parameterization", §2.1 (weight eq. 5 with the indices fixed, quality eq. 6, levels
+// of freezing, topology-preserving refusal rules).
+//
+// Data structure: a compact half-edge mesh on flat arrays. Half-edge h = 3 * face + corner runs
+// from faces[f][corner] to faces[f][corner + 1]; opp[h] is its twin (kNone on the boundary);
+// vout[x] is one outgoing half-edge of x, and for a boundary vertex the clockwise-most one (the
+// outgoing boundary half-edge), so one counter-clockwise sweep visits all faces of x. A collapse
+// only relabels corners, glues the twins of the two dead faces and fixes three vout entries: no
+// allocation, no std::set/map in the loop (rejected alternative: per-vertex face lists, which
+// need merging on every collapse).
+//
+// Candidates live in a binary heap with lazy invalidation: an entry for u -> v carries the
+// version stamp of u; whenever the 1-ring of a vertex changes its stamp is bumped and its
+// candidates are pushed again, so stale entries are recognised and skipped at pop time.
+#include "core/decimate.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdint>
+#include <numeric>
+
+namespace pdemesh {
+namespace {
+
+constexpr std::uint32_t kNone = kInvalidId;
+constexpr double kPi = 3.14159265358979323846;
+
+inline std::uint32_t next_he(std::uint32_t h) { return h % 3 == 2 ? h - 2 : h + 1; }
+inline std::uint32_t prev_he(std::uint32_t h) { return h % 3 == 0 ? h + 2 : h - 1; }
+
+struct Candidate {
+  double weight;       // paper eq. 5
+  float tie;           // |u - v| * deg(u)^2: orders the many zero-weight (flat) candidates
+  std::uint32_t code;  // half-edge * 2 + direction (1: u = to(h), only for boundary half-edges)
+  VertexId u;
+  std::uint32_t stamp;  // stamp of u when the entry was made
+};
+
+// std heap functions build a max-heap; this "greater" order turns it into a min-heap.
+struct LaterFirst {
+  bool operator()(const Candidate& a, const Candidate& b) const {
+    return a.weight > b.weight || (a.weight == b.weight && a.tie > b.tie);
+  }
+};
+
+enum class Refusal { none, frozen, link, quality, normal, boundary, valence, topology_minimum };
+
+// Fewest vertices a closed surface of genus g can be triangulated with (Heawood bound; 4 for the
+// sphere: the tetrahedron).
+std::size_t min_vertices_closed(int genus) {
+  if (genus <= 0) return 4;
+  return static_cast<std::size_t>(std::ceil((7.0 + std::sqrt(1.0 + 48.0 * genus)) / 2.0));
+}
+
+struct Component {
+  std::size_t vertices = 0;
+  std::size_t faces = 0;
+  std::size_t edges = 0;
+  std::size_t loops = 0;
+  int genus = 0;
+  std::size_t min_vertices = 3;
+  std::size_t target = 0;
+};
+
+class Decimator {
+ public:
+  Decimator(const TriangleMesh& mesh, const DecimateOptions& options)
+      : pos_(mesh.positions), faces_(mesh.faces), opt_(options) {}
+
+  Status build();
+  void run(std::size_t target_total, DecimateResult& result);
+  void assemble(DecimateResult& result) const;
+  int total_genus() const {
+    int g = 0;
+    for (const Component& c : comps_) g += c.genus;
+    return g;
+  }
+
+ private:
+  VertexId from(std::uint32_t h) const { return faces_[h / 3][h % 3]; }
+  VertexId to(std::uint32_t h) const { return faces_[h / 3][(h % 3 + 1) % 3]; }
+  bool is_boundary(VertexId x) const { return opp_[vout_[x]] == kNone; }
+  bool frozen(std::uint32_t h) const {
+    return frozen_[h] == level_id_ || (opp_[h] != kNone && frozen_[opp_[h]] == level_id_);
+  }
+
+  // Outgoing half-edges of x, counter-clockwise from vout[x].
+  void gather_out(VertexId x, std::vector<std::uint32_t>& out) const {
+    out.clear();
+    const std::uint32_t start = vout_[x];
+    std::uint32_t h = start;
+    do {
+      out.push_back(h);
+      const std::uint32_t o = opp_[prev_he(h)];
+      if (o == kNone) break;
+      h = o;
+    } while (h != start);
+  }
+  // Neighbours of x given its outgoing half-edges (the boundary adds the last one's origin).
+  void gather_ring(const std::vector<std::uint32_t>& out, std::vector<VertexId>& ring) const {
+    ring.clear();
+    for (std::uint32_t h : out) ring.push_back(to(h));
+    const std::uint32_t last_in = prev_he(out.back());
+    if (opp_[last_in] == kNone) ring.push_back(from(last_in));
+  }
+  void normalize_vout(VertexId x) {
+    std::uint32_t h = vout_[x];
+    const std::uint32_t start = h;
+    while (opp_[h] != kNone) {
+      h = next_he(opp_[h]);
+      if (h == start) break;
+    }
+    vout_[x] = h;
+  }
+  Vec3 face_normal_unit(std::uint32_t f) const {
+    const Triangle& t = faces_[f];
+    return normalized(triangle_normal_unnormalized(pos_[t[0]], pos_[t[1]], pos_[t[2]]));
+  }
+
+  void push_candidates(VertexId x, std::vector<Candidate>& heap);
+  double curvature(std::uint32_t edge_he, const std::vector<std::uint32_t>& u_out) const;
+  Refusal check(VertexId u, VertexId v, std::uint32_t edge_he);
+  void collapse(VertexId u, VertexId v, std::uint32_t edge_he, std::vector<Candidate>& heap);
+
+  const std::vector<Vec3>& pos_;
+  std::vector<Triangle> faces_;
+  const DecimateOptions& opt_;
+  std::vector<std::uint32_t> opp_;
+  std::vector<std::uint32_t> vout_;  // kNone for vertices used by no face
+  std::vector<std::uint32_t> valence_;
+  std::vector<std::uint8_t> face_alive_;
+  std::vector<std::uint8_t> removed_;
+  std::vector<Vec3> fnormal_;       // unit normals of the current faces
+  std::vector<Vec3> orig_vnormal_;  // unit area-weighted normals of the original surface
+  std::vector<std::uint32_t> stamp_;
+  std::vector<std::uint32_t> mark_;
+  std::uint32_t mark_id_ = 0;
+  std::vector<std::uint32_t> frozen_;  // per half-edge: the level id that froze it
+  std::uint32_t level_id_ = 1;
+  std::vector<std::uint32_t> comp_of_;  // per vertex
+  std::vector<Component> comps_;
+  std::vector<VertexId> collapsed_into_;
+  DecimateResult::Refusals refusals_;
+  double cos_normal_ = 0.5;
+  double cos_original_ = 0.0;
+  double cos_corner_ = -1.0;
+  // Scratch buffers reused by every candidate evaluation (no allocation in the loop).
+  std::vector<std::uint32_t> out_u_, out_v_, out_x_;
+  std::vector<VertexId> ring_u_, ring_v_, ring_x_;
+  std::vector<Vec3> normals_u_;
+};
+
+Status Decimator::build() {
+  const std::size_t nv = pos_.size();
+  const std::size_t nf = faces_.size();
+  if (nf == 0) return make_error(ErrorKind::invalid_input, "decimate_empty_input", "the mesh has no faces");
+  if (nf * 3 >= kNone / 2) {
+    return make_error(ErrorKind::invalid_input, "decimate_too_many_faces", "the mesh has too many faces to decimate");
+  }
+  for (const Vec3& p : pos_) {
+    if (!std::isfinite(p.x) || !std::isfinite(p.y) || !std::isfinite(p.z)) {
+      return make_error(ErrorKind::invalid_input, "decimate_non_finite_position", "a vertex position is NaN or infinite");
+    }
+  }
+  std::vector<std::uint32_t> offset(nv + 1, 0);
+  for (const Triangle& t : faces_) {
+    for (VertexId x : t) {
+      if (x >= nv) return make_error(ErrorKind::invalid_input, "decimate_index_out_of_range", "a face names a vertex that does not exist");
+    }
+    if (t[0] == t[1] || t[1] == t[2] || t[0] == t[2]) {
+      return make_error(ErrorKind::invalid_input, "decimate_degenerate_face", "a face repeats a vertex (clean the mesh first)");
+    }
+    for (VertexId x : t) ++offset[x + 1];
+  }
+  for (std::size_t i = 0; i < nv; ++i) offset[i + 1] += offset[i];
+  // Outgoing half-edges bucketed by origin (CSR), to find twins without a hash map.
+  std::vector<std::uint32_t> out(nf * 3);
+  {
+    std::vector<std::uint32_t> fill(offset.begin(), offset.end() - 1);
+    for (std::uint32_t h = 0; h < nf * 3; ++h) out[fill[from(h)]++] = h;
+  }
+  opp_.assign(nf * 3, kNone);
+  for (std::uint32_t h = 0; h < nf * 3; ++h) {
+    const VertexId a = from(h), b = to(h);
+    std::size_t same = 0, reverse = 0;
+    std::uint32_t twin = kNone;
+    for (std::uint32_t k = offset[a]; k < offset[a + 1]; ++k) same += to(out[k]) == b;
+    for (std::uint32_t k = offset[b]; k < offset[b + 1]; ++k) {
+      if (to(out[k]) == a) {
+        ++reverse;
+        twin = out[k];
+      }
+    }
+    if (same + reverse > 2) {
+      return make_error(ErrorKind::invalid_input, "decimate_non_manifold_edge", "an edge has more than two faces (clean the mesh first)");
+    }
+    if (same > 1) {
+      return make_error(ErrorKind::invalid_input, "decimate_inconsistent_orientation", "two faces on an edge disagree in orientation (clean the mesh first)");
+    }
+    opp_[h] = reverse == 1 ? twin : kNone;
+  }
+  vout_.assign(nv, kNone);
+  valence_.assign(nv, 0);
+  for (VertexId x = 0; x < nv; ++x) {
+    if (offset[x] == offset[x + 1]) continue;
+    vout_[x] = out[offset[x]];
+    normalize_vout(x);
+    gather_out(x, out_x_);
+    if (out_x_.size() != offset[x + 1] - offset[x]) {
+      return make_error(ErrorKind::invalid_input, "decimate_non_manifold_vertex", "the faces around a vertex do not form one fan (clean the mesh first)");
+    }
+    valence_[x] = static_cast<std::uint32_t>(out_x_.size() + (is_boundary(x) ? 1 : 0));
+  }
+
+  face_alive_.assign(nf, 1);
+  removed_.assign(nv, 0);
+  fnormal_.resize(nf);
+  orig_vnormal_.assign(nv, Vec3{});
+  for (std::uint32_t f = 0; f < nf; ++f) {
+    const Triangle& t = faces_[f];
+    const Vec3 n = triangle_normal_unnormalized(pos_[t[0]], pos_[t[1]], pos_[t[2]]);
+    fnormal_[f] = normalized(n);
+    for (VertexId x : t) orig_vnormal_[x] += n;
+  }
+  for (Vec3& n : orig_vnormal_) n = normalized(n);
+  stamp_.assign(nv, 0);
+  mark_.assign(nv, 0);
+  frozen_.assign(nf * 3, 0);
+  collapsed_into_.assign(nv, kNone);
+
+  // Components through shared vertices (union-find), then Euler characteristic and boundary
+  // loops per component for the genus-dependent minimum.
+  std::vector<std::uint32_t> parent(nv);
+  std::iota(parent.begin(), parent.end(), 0u);
+  auto find = [&](std::uint32_t x) {
+    while (parent[x] != x) {
+      parent[x] = parent[parent[x]];
+      x = parent[x];
+    }
+    return x;
+  };
+  for (const Triangle& t : faces_) {
+    for (int i = 1; i < 3; ++i) {
+      const std::uint32_t ra = find(t[0]), rb = find(t[i]);
+      if (ra != rb) parent[ra] = rb;
+    }
+  }
+  comp_of_.assign(nv, kNone);
+  std::vector<std::uint32_t> comp_of_root(nv, kNone);
+  for (VertexId x = 0; x < nv; ++x) {
+    if (vout_[x] == kNone) continue;
+    const std::uint32_t r = find(x);
+    if (comp_of_root[r] == kNone) {
+      comp_of_root[r] = static_cast<std::uint32_t>(comps_.size());
+      comps_.emplace_back();
+    }
+    comp_of_[x] = comp_of_root[r];
+    ++comps_[comp_of_[x]].vertices;
+  }
+  std::vector<std::uint8_t> loop_seen(nf * 3, 0);
+  for (std::uint32_t f = 0; f < nf; ++f) ++comps_[comp_of_[faces_[f][0]]].faces;
+  for (std::uint32_t h = 0; h < nf * 3; ++h) {
+    Component& c = comps_[comp_of_[from(h)]];
+    if (opp_[h] != kNone) {
+      if (h < opp_[h]) ++c.edges;
+      continue;
+    }
+    ++c.edges;
+    if (loop_seen[h]) continue;
+    ++c.loops;
+    for (std::uint32_t g = h; !loop_seen[g]; g = vout_[to(g)]) loop_seen[g] = 1;
+  }
+  for (Component& c : comps_) {
+    const long chi = static_cast<long>(c.vertices) - static_cast<long>(c.edges) + static_cast<long>(c.faces);
+    c.genus = static_cast<int>((2 - chi - static_cast<long>(c.loops)) / 2);
+    if (c.loops == 0) {
+      c.min_vertices = min_vertices_closed(c.genus);
+    } else {
+      c.min_vertices = std::max<std::size_t>(3 * c.loops, c.genus > 0 ? min_vertices_closed(c.genus) : 3);
+    }
+  }
+  return Status::success();
+}
+
+// C(u, v) of PIPELINE.md §1: max over the faces around u of the min over the faces on the edge of
+// (1 - ni.nj) / 2.
+double Decimator::curvature(std::uint32_t edge_he, const std::vector<std::uint32_t>& u_out) const {
+  const Vec3& n1 = fnormal_[edge_he / 3];
+  const std::uint32_t o = opp_[edge_he];
+  const bool two = o != kNone;
+  const Vec3& n2 = two ? fnormal_[o / 3] : n1;
+  double c = 0;
+  for (std::uint32_t h : u_out) {
+    const Vec3& ni = fnormal_[h / 3];
+    const double d = std::max(dot(ni, n1), two ? dot(ni, n2) : -2.0);
+    c = std::max(c, (1.0 - d) * 0.5);
+  }
+  return c;
+}
+
+void Decimator::push_candidates(VertexId x, std::vector<Candidate>& heap) {
+  gather_out(x, out_x_);
+  const double deg = valence_[x];
+  const double deg2 = deg * deg;
+  auto push = [&](std::uint32_t h, std::uint32_t dir, VertexId v) {
+    const double len = distance(pos_[x], pos_[v]);
+    const double c = curvature(h, out_x_);
+    heap.push_back(Candidate{len * c * deg2, static_cast<float>(len * deg2), h * 2 + dir, x, stamp_[x]});
+    std::push_heap(heap.begin(), heap.end(), LaterFirst{});
+  };
+  for (std::uint32_t h : out_x_) push(h, 0, to(h));
+  const std::uint32_t last_in = prev_he(out_x_.back());
+  if (opp_[last_in] == kNone) push(last_in, 1, from(last_in));
+}
+
+Refusal Decimator::check(VertexId u, VertexId v, std::uint32_t e1) {
+  const std::uint32_t e2 = opp_[e1];
+  const bool edge_boundary = e2 == kNone;
+  const bool ub = is_boundary(u), vb = is_boundary(v);
+  if (ub && !edge_boundary) return Refusal::boundary;
+
+  const std::uint32_t f1 = e1 / 3, f2 = edge_boundary ? kNone : e2 / 3;
+  const VertexId a = from(prev_he(e1));
+  const VertexId b = edge_boundary ? kNone : from(prev_he(e2));
+  const std::uint32_t edge_faces = edge_boundary ? 1 : 2;
+
+  auto min_valence = [&](VertexId x) { return is_boundary(x) ? 2u : 3u; };
+  if (valence_[u] + valence_[v] - edge_faces - 2 < min_valence(v)) return Refusal::valence;
+  if (valence_[a] - 1 < min_valence(a)) return Refusal::valence;
+  if (b != kNone && valence_[b] - 1 < min_valence(b)) return Refusal::valence;
+
+  if (comps_[comp_of_[u]].vertices - 1 < comps_[comp_of_[u]].min_vertices) return Refusal::topology_minimum;
+
+  gather_out(u, out_u_);
+  gather_ring(out_u_, ring_u_);
+  if (ub && cos_corner_ > -1.0) {
+    // The boundary neighbours of u are the first and last entries of its ring.
+    const Vec3 d_in = normalized(pos_[u] - pos_[ring_u_.back()]);
+    const Vec3 d_out = normalized(pos_[ring_u_.front()] - pos_[u]);
+    if (dot(d_in, d_out) < cos_corner_) return Refusal::boundary;
+  }
+  if (vb) {
+    // An interior edge between two boundary vertices pinches the surface: the patch layout
+    // would get a base face touching the boundary along two sides.
+    for (std::size_t i = 0; i < out_u_.size(); ++i) {
+      const VertexId x = ring_u_[i];
+      if (x == v || x == a || x == b) continue;
+      if (is_boundary(x) && opp_[out_u_[i]] != kNone) return Refusal::boundary;
+    }
+  }
+
+  // Link condition: u and v share exactly the opposite vertices of the edge's faces.
+  ++mark_id_;
+  for (VertexId x : ring_u_) mark_[x] = mark_id_;
+  gather_out(v, out_v_);
+  gather_ring(out_v_, ring_v_);
+  std::uint32_t common = 0;
+  for (VertexId x : ring_v_) common += mark_[x] == mark_id_;
+  if (common != edge_faces) return Refusal::link;
+
+  // The faces around u that survive, with u replaced by v.
+  bool bad_normal = false;
+  for (std::uint32_t h : out_u_) {
+    const std::uint32_t f = h / 3;
+    if (f == f1 || f == f2) continue;
+    Triangle t = faces_[f];
+    t[h % 3] = v;
+    const Vec3 p0 = pos_[t[0]], p1 = pos_[t[1]], p2 = pos_[t[2]];
+    const Vec3 n = normalized(triangle_normal_unnormalized(p0, p1, p2));
+    if (triangle_quality(p0, p1, p2) < opt_.min_quality || squared_norm(n) == 0) return Refusal::quality;
+    const Vec3& old = fnormal_[f];
+    if (squared_norm(old) > 0 && dot(old, n) < cos_normal_) bad_normal = true;
+    for (VertexId x : t) {
+      if (squared_norm(orig_vnormal_[x]) > 0 && dot(orig_vnormal_[x], n) < cos_original_) bad_normal = true;
+    }
+  }
+  return bad_normal ? Refusal::normal : Refusal::none;
+}
+
+void Decimator::collapse(VertexId u, VertexId v, std::uint32_t e1, std::vector<Candidate>& heap) {
+  const std::uint32_t e2 = opp_[e1];
+  const std::uint32_t f1 = e1 / 3, f2 = e2 == kNone ? kNone : e2 / 3;
+  const VertexId a = from(prev_he(e1));
+  const VertexId b = e2 == kNone ? kNone : from(prev_he(e2));
+  const std::uint32_t edge_faces = e2 == kNone ? 1 : 2;
+  gather_out(u, out_u_);
+
+  for (std::uint32_t h : out_u_) {
+    const std::uint32_t f = h / 3;
+    if (f != f1 && f != f2) faces_[f][h % 3] = v;
+  }
+  // Glue the twins of the two remaining edges of each dead face.
+  std::uint32_t glued[4] = {kNone, kNone, kNone, kNone};
+  for (int k = 0; k < 2; ++k) {
+    const std::uint32_t e = k == 0 ? e1 : e2;
+    if (e == kNone) continue;
+    const std::uint32_t x = opp_[next_he(e)], y = opp_[prev_he(e)];
+    if (x != kNone) opp_[x] = y;
+    if (y != kNone) opp_[y] = x;
+    glued[2 * k] = x;
+    glued[2 * k + 1] = y;
+    face_alive_[e / 3] = 0;
+  }
+  Component& comp = comps_[comp_of_[u]];
+  comp.faces -= edge_faces;
+  comp.vertices -= 1;
+  removed_[u] = 1;
+  collapsed_into_[u] = v;
+  valence_[v] = valence_[u] + valence_[v] - edge_faces - 2;
+  --valence_[a];
+  if (b != kNone) --valence_[b];
+
+  // v, a and b may have lost their vout (it was in a dead face) or changed which of their
+  // half-edges is on the boundary; every glued half-edge's face contains v and a (or b).
+  for (VertexId x : {v, a, b}) {
+    if (x == kNone) continue;
+    if (!face_alive_[vout_[x] / 3]) {
+      for (std::uint32_t c : glued) {
+        if (c == kNone || !face_alive_[c / 3]) continue;
+        for (std::uint32_t k : {c, next_he(c), prev_he(c)}) {
+          if (from(k) == x) vout_[x] = k;
+        }
+      }
+    }
+    normalize_vout(x);
+  }
+  for (std::uint32_t h : out_u_) {
+    const std::uint32_t f = h / 3;
+    if (f != f1 && f != f2) fnormal_[f] = face_normal_unit(f);
+  }
+
+  gather_out(v, out_v_);
+  gather_ring(out_v_, ring_v_);
+  for (std::uint32_t h : out_v_) {
+    const std::uint32_t f = h / 3;
+    frozen_[3 * f] = frozen_[3 * f + 1] = frozen_[3 * f + 2] = level_id_;
+  }
+  // Weights and legality of u' -> v' depend on the 1-ring of u' and on the valence of v' and of
+  // the opposite vertices, all of which lie in the new ring of v: re-push that ring and v.
+  ring_x_ = ring_v_;
+  ++stamp_[v];
+  push_candidates(v, heap);
+  for (VertexId x : ring_x_) {
+    ++stamp_[x];
+    push_candidates(x, heap);
+  }
+}
+
+void Decimator::run(std::size_t target_total, DecimateResult& result) {
+  cos_normal_ = std::cos(opt_.max_normal_change_deg * kPi / 180.0);
+  cos_original_ = opt_.max_original_normal_deviation_deg >= 180 ? -2.0 : std::cos(opt_.max_original_normal_deviation_deg * kPi / 180.0);
+  cos_corner_ = opt_.boundary_corner_deg >= 180 ? -2.0 : std::cos(opt_.boundary_corner_deg * kPi / 180.0);
+
+  const std::size_t total_faces = faces_.size();
+  std::vector<std::vector<VertexId>> comp_vertices(comps_.size());
+  for (VertexId x = 0; x < pos_.size(); ++x) {
+    if (comp_of_[x] != kNone) comp_vertices[comp_of_[x]].push_back(x);
+  }
+  bool all_reached = true;
+  std::vector<Candidate> heap, deferred;
+  for (std::size_t ci = 0; ci < comps_.size(); ++ci) {
+    Component& comp = comps_[ci];
+    // The target is shared in proportion to face counts; rounding to nearest keeps the sum close.
+    comp.target = static_cast<std::size_t>(
+        std::llround(static_cast<double>(target_total) * static_cast<double>(comp.faces) / static_cast<double>(total_faces)));
+    comp.target = std::max<std::size_t>(comp.target, 1);
+    heap.clear();
+    deferred.clear();
+    for (VertexId x : comp_vertices[ci]) push_candidates(x, heap);
+    std::size_t level = 0;
+    std::size_t level_collapses = 0;
+    auto stale = [&](const Candidate& c) { return removed_[c.u] || stamp_[c.u] != c.stamp; };
+    while (comp.faces > comp.target) {
+      if (heap.empty()) {
+        if (level_collapses == 0) break;
+        // Level done: unfreeze everything (a new level id) and retry what was frozen.
+        ++level;
+        ++level_id_;
+        level_collapses = 0;
+        for (const Candidate& c : deferred) {
+          if (!stale(c)) heap.push_back(c);
+        }
+        deferred.clear();
+        std::make_heap(heap.begin(), heap.end(), LaterFirst{});
+        continue;
+      }
+      std::pop_heap(heap.begin(), heap.end(), LaterFirst{});
+      const Candidate c = heap.back();
+      heap.pop_back();
+      if (stale(c)) continue;
+      const std::uint32_t h = c.code / 2;
+      const VertexId u = c.u;
+      const VertexId v = (c.code & 1) ? from(h) : to(h);
+      if (frozen(h)) {
+        deferred.push_back(c);
+        continue;
+      }
+      switch (check(u, v, h)) {
+        case Refusal::none: break;
+        case Refusal::frozen: continue;
+        case Refusal::link: ++refusals_.link; continue;
+        case Refusal::quality: ++refusals_.quality; continue;
+        case Refusal::normal: ++refusals_.normal; continue;
+        case Refusal::boundary: ++refusals_.boundary; continue;
+        case Refusal::valence: ++refusals_.valence; continue;
+        case Refusal::topology_minimum: ++refusals_.topology_minimum; continue;
+      }
+      collapse(u, v, h, heap);
+      ++level_collapses;
+      ++result.collapses;
+      if (result.collapses_per_level.size() <= level) result.collapses_per_level.resize(level + 1, 0);
+      ++result.collapses_per_level[level];
+      // Lazy invalidation leaves stale entries behind; drop them once they dominate the heap so
+      // memory stays proportional to the live mesh (dragon: a few hundred MB otherwise).
+      if (heap.size() > 8 * 3 * comp.faces + 4096) {
+        heap.erase(std::remove_if(heap.begin(), heap.end(), stale), heap.end());
+        std::make_heap(heap.begin(), heap.end(), LaterFirst{});
+      }
+    }
+    if (comp.faces > comp.target) all_reached = false;
+    const int levels = static_cast<int>(level + (level_collapses > 0 ? 1 : 0));
+    result.freezing_levels = std::max(result.freezing_levels, levels);
+  }
+  result.stop_reason = all_reached ? "target_reached" : "no_legal_collapse";
+  result.refusals = refusals_;
+  result.components = comps_.size();
+}
+
+void Decimator::assemble(DecimateResult& result) const {
+  const std::size_t nv = pos_.size();
+  result.original_to_base.assign(nv, kNone);
+  result.base_to_original.clear();
+  result.base_mesh = TriangleMesh{};
+  for (VertexId x = 0; x < nv; ++x) {
+    if (vout_[x] == kNone || removed_[x]) continue;
+    result.original_to_base[x] = static_cast<VertexId>(result.base_to_original.size());
+    result.base_to_original.push_back(x);
+    result.base_mesh.positions.push_back(pos_[x]);
+  }
+  for (std::size_t f = 0; f < faces_.size(); ++f) {
+    if (!face_alive_[f]) continue;
+    const Triangle& t = faces_[f];
+    result.base_mesh.faces.push_back(
+        Triangle{result.original_to_base[t[0]], result.original_to_base[t[1]], result.original_to_base[t[2]]});
+  }
+  result.collapsed_into = collapsed_into_;
+  result.forest_root_base.assign(nv, kNone);
+  // Roots are found by walking the chain; memoising each resolved vertex keeps this linear.
+  std::vector<VertexId> root(nv, kNone);
+  std::vector<VertexId> path;
+  for (VertexId x = 0; x < nv; ++x) {
+    if (vout_[x] == kNone) continue;
+    VertexId y = x;
+    path.clear();
+    while (root[y] == kNone && collapsed_into_[y] != kNone) {
+      path.push_back(y);
+      y = collapsed_into_[y];
+    }
+    const VertexId r = root[y] != kNone ? root[y] : y;
+    root[y] = r;
+    for (VertexId p : path) root[p] = r;
+    result.forest_root_base[x] = result.original_to_base[r];
+  }
+}
+
+}  // namespace
+
+Result<DecimateResult> decimate(const TriangleMesh& original, const DecimateOptions& options) {
+  const auto t0 = std::chrono::steady_clock::now();
+  if (!(options.min_quality >= 0 && options.min_quality <= 1)) {
+    return make_error(ErrorKind::invalid_option, "decimate_bad_option", "min_quality must lie in [0, 1]");
+  }
+  if (!(options.max_normal_change_deg > 0 && options.max_normal_change_deg <= 180)) {
+    return make_error(ErrorKind::invalid_option, "decimate_bad_option", "max_normal_change_deg must lie in (0, 180]");
+  }
+  if (!(options.max_original_normal_deviation_deg > 0 && options.max_original_normal_deviation_deg <= 180)) {
+    return make_error(ErrorKind::invalid_option, "decimate_bad_option", "max_original_normal_deviation_deg must lie in (0, 180]");
+  }
+  if (!(options.boundary_corner_deg > 0 && options.boundary_corner_deg <= 180)) {
+    return make_error(ErrorKind::invalid_option, "decimate_bad_option", "boundary_corner_deg must lie in (0, 180]");
+  }
+  Decimator dec(original, options);
+  if (Status s = dec.build(); !s.ok()) return s.error();
+  DecimateResult result;
+  std::size_t target = options.target_faces;
+  if (target == 0) {
+    target = std::max<std::size_t>(original.faces.size() / 300, 100 + 50 * static_cast<std::size_t>(std::max(0, dec.total_genus())));
+  }
+  target = std::min(target, original.faces.size());
+  result.target_faces = target;
+  dec.run(target, result);
+  dec.assemble(result);
+  result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return result;
+}
+
+}  // namespace pdemesh

@@ -1,0 +1,74 @@
+// Base mesh by decimation (PIPELINE.md §1, paper §2.1): half-edge collapses u -> v ordered by the
+// paper's curvature weight, spread over "levels of freezing", refused whenever they would change
+// the topology or create a badly shaped or flipped triangle. No vertex is created or moved, so
+// every base vertex is an original vertex and the collapse history forms a forest over the
+// original vertices (used by the patch layout to assign original vertices to base vertices).
+#pragma once
+
+#include <cstddef>
+#include <string>
+#include <vector>
+
+#include "core/mesh.h"
+#include "core/status.h"
+
+namespace pdemesh {
+
+struct DecimateOptions {
+  // Target number of base faces over the whole mesh. 0 = chosen from the input:
+  // max(faces / 300, 100 + 50 * genus) (capped at the input face count). One base face per ~300
+  // original faces leaves every patch enough original triangles for a stable mean-value
+  // parameterization (§3) while the base mesh still follows the shape (bunny_hr 59,664 -> 198,
+  // dragon 871k -> 2,904); the floor keeps small and high-genus inputs from being reduced to
+  // their topological minimum, where the patches become long and thin.
+  std::size_t target_faces = 0;
+  double min_quality = 0.25;            // Q (paper eq. 6) every face created by a collapse must reach
+  double max_normal_change_deg = 60;    // a face around v may turn by at most this much per collapse
+  // A face created by a collapse must also face the same way as the original surface at its three
+  // corners: the angle to each corner's original (area-weighted) vertex normal stays below this.
+  // The per-collapse bound alone lets normals drift over many collapses; this anchors them to the
+  // original. 180 switches the test off.
+  double max_original_normal_deviation_deg = 90;
+  // Boundary vertices where the boundary turns by more than this angle (degrees, in the plane of
+  // the surface) are kept as shape corners. 180 (default) keeps none: scanned holes are jagged,
+  // and keeping every jag would stop the reduction long before the target.
+  double boundary_corner_deg = 180;
+};
+
+struct DecimateResult {
+  TriangleMesh base_mesh;                  // positions copied bit-identically from the original
+  std::vector<VertexId> base_to_original;  // base vertex id -> original vertex id
+  std::vector<VertexId> original_to_base;  // original vertex id -> base vertex id, kInvalidId if removed
+  // Original vertex id -> original vertex it was collapsed into (kInvalidId for surviving
+  // vertices): the decimation forest.
+  std::vector<VertexId> collapsed_into;
+  // Original vertex id -> base vertex id at the root of its tree (kInvalidId only for vertices
+  // used by no face, which are dropped).
+  std::vector<VertexId> forest_root_base;
+  int freezing_levels = 0;                     // levels that performed at least one collapse (max over components)
+  std::vector<std::size_t> collapses_per_level;  // summed over components, level 1 first
+  std::string stop_reason;  // "target_reached" | "no_legal_collapse" (some component could go no further)
+  struct Refusals {
+    std::size_t link = 0;              // link condition failed (would change topology)
+    std::size_t quality = 0;           // a new face would have Q below min_quality
+    std::size_t normal = 0;            // a face would flip, turn too far, or oppose the original normal
+    std::size_t boundary = 0;          // boundary rules (incl. interior edge between two boundary vertices)
+    std::size_t valence = 0;           // a vertex would drop below valence 3 (2 on the boundary)
+    std::size_t topology_minimum = 0;  // the component would drop below the minimum for its genus
+  } refusals;
+  std::size_t collapses = 0;
+  std::size_t components = 0;       // connected components decimated (each kept)
+  std::size_t target_faces = 0;     // the target actually used (after choosing the default)
+  double seconds = 0;
+};
+
+// Preconditions: `original` is cleaned (clean_mesh): edge- and vertex-manifold, consistently
+// oriented per component, no repeated-index faces. It may have boundaries and several components.
+// Base faces keep the original orientation.
+// Errors (stable codes): invalid_option: decimate_bad_option; invalid_input:
+// decimate_empty_input, decimate_index_out_of_range, decimate_degenerate_face,
+// decimate_non_finite_position, decimate_non_manifold_edge, decimate_inconsistent_orientation,
+// decimate_non_manifold_vertex.
+Result<DecimateResult> decimate(const TriangleMesh& original, const DecimateOptions& options = {});
+
+}  // namespace pdemesh

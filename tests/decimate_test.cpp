@@ -1,0 +1,434 @@
+#include "core/decimate.h"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <map>
+#include <numeric>
+#include <set>
+
+#include "core/clean.h"
+#include "core/mesh_io.h"
+#include "tests/test_support.h"
+
+namespace pdemesh {
+namespace {
+
+// ---- builders --------------------------------------------------------------------------------
+
+TriangleMesh tetrahedron() {
+  TriangleMesh m;
+  m.positions = {{1, 1, 1}, {1, -1, -1}, {-1, 1, -1}, {-1, -1, 1}};
+  m.faces = {{0, 1, 2}, {0, 3, 1}, {0, 2, 3}, {1, 3, 2}};
+  return m;
+}
+
+TriangleMesh cube() {
+  TriangleMesh m;
+  for (int i = 0; i < 8; ++i) m.positions.push_back({double(i & 1), double((i >> 1) & 1), double((i >> 2) & 1)});
+  // Quads (outward, counter-clockwise) split along one diagonal.
+  const int quads[6][4] = {{0, 2, 3, 1}, {4, 5, 7, 6}, {0, 1, 5, 4}, {2, 6, 7, 3}, {0, 4, 6, 2}, {1, 3, 7, 5}};
+  for (const auto& q : quads) {
+    m.faces.push_back({VertexId(q[0]), VertexId(q[1]), VertexId(q[2])});
+    m.faces.push_back({VertexId(q[0]), VertexId(q[2]), VertexId(q[3])});
+  }
+  return m;
+}
+
+// n x n squares in the z = 0 plane, split alternately so no direction is preferred.
+TriangleMesh grid(int n, Vec3 offset = {}) {
+  TriangleMesh m;
+  for (int j = 0; j <= n; ++j)
+    for (int i = 0; i <= n; ++i) m.positions.push_back(Vec3{double(i), double(j), 0} + offset);
+  auto id = [n](int i, int j) { return VertexId(j * (n + 1) + i); };
+  for (int j = 0; j < n; ++j) {
+    for (int i = 0; i < n; ++i) {
+      const VertexId a = id(i, j), b = id(i + 1, j), c = id(i + 1, j + 1), d = id(i, j + 1);
+      if ((i + j) % 2 == 0) {
+        m.faces.push_back({a, b, c});
+        m.faces.push_back({a, c, d});
+      } else {
+        m.faces.push_back({a, b, d});
+        m.faces.push_back({b, c, d});
+      }
+    }
+  }
+  return m;
+}
+
+// Icosahedron subdivided `levels` times, vertices projected onto the unit sphere.
+TriangleMesh icosphere(int levels) {
+  const double t = (1.0 + std::sqrt(5.0)) / 2.0;
+  TriangleMesh m;
+  m.positions = {{-1, t, 0}, {1, t, 0}, {-1, -t, 0}, {1, -t, 0}, {0, -1, t}, {0, 1, t},
+                 {0, -1, -t}, {0, 1, -t}, {t, 0, -1}, {t, 0, 1}, {-t, 0, -1}, {-t, 0, 1}};
+  m.faces = {{0, 11, 5}, {0, 5, 1}, {0, 1, 7}, {0, 7, 10}, {0, 10, 11}, {1, 5, 9}, {5, 11, 4},
+             {11, 10, 2}, {10, 7, 6}, {7, 1, 8}, {3, 9, 4}, {3, 4, 2}, {3, 2, 6}, {3, 6, 8},
+             {3, 8, 9}, {4, 9, 5}, {2, 4, 11}, {6, 2, 10}, {8, 6, 7}, {9, 8, 1}};
+  for (Vec3& p : m.positions) p = normalized(p);
+  for (int l = 0; l < levels; ++l) {
+    std::map<std::pair<VertexId, VertexId>, VertexId> mid;
+    auto midpoint = [&](VertexId a, VertexId b) {
+      const auto key = std::minmax(a, b);
+      auto it = mid.find(key);
+      if (it != mid.end()) return it->second;
+      const VertexId id = VertexId(m.positions.size());
+      m.positions.push_back(normalized((m.positions[a] + m.positions[b]) * 0.5));
+      mid.emplace(key, id);
+      return id;
+    };
+    std::vector<Triangle> faces;
+    for (const Triangle& f : m.faces) {
+      const VertexId ab = midpoint(f[0], f[1]), bc = midpoint(f[1], f[2]), ca = midpoint(f[2], f[0]);
+      faces.push_back({f[0], ab, ca});
+      faces.push_back({f[1], bc, ab});
+      faces.push_back({f[2], ca, bc});
+      faces.push_back({ab, bc, ca});
+    }
+    m.faces = std::move(faces);
+  }
+  return m;
+}
+
+TriangleMesh load_clean(const std::string& path) {
+  auto read = read_mesh_file(path);
+  EXPECT_TRUE(read.ok()) << (read.ok() ? "" : read.error().code);
+  if (!read.ok()) return {};
+  auto cleaned = clean_mesh(read->mesh);
+  EXPECT_TRUE(cleaned.ok()) << (cleaned.ok() ? "" : cleaned.error().code);
+  if (!cleaned.ok()) return {};
+  return cleaned->mesh;
+}
+
+// ---- checks shared by every test ------------------------------------------------------------
+
+// Bit-identical positions, consistent index maps, and a forest whose roots are base vertices.
+void expect_consistent_maps(const TriangleMesh& original, const DecimateResult& r) {
+  ASSERT_EQ(r.base_to_original.size(), r.base_mesh.positions.size());
+  ASSERT_EQ(r.original_to_base.size(), original.positions.size());
+  ASSERT_EQ(r.collapsed_into.size(), original.positions.size());
+  ASSERT_EQ(r.forest_root_base.size(), original.positions.size());
+  for (std::size_t b = 0; b < r.base_to_original.size(); ++b) {
+    const VertexId o = r.base_to_original[b];
+    ASSERT_LT(o, original.positions.size());
+    EXPECT_EQ(std::memcmp(&r.base_mesh.positions[b], &original.positions[o], sizeof(Vec3)), 0) << "base vertex " << b;
+    EXPECT_EQ(r.original_to_base[o], b);
+    EXPECT_EQ(r.collapsed_into[o], kInvalidId);
+    EXPECT_EQ(r.forest_root_base[o], b);
+  }
+  std::size_t removed = 0;
+  for (VertexId o = 0; o < original.positions.size(); ++o) {
+    if (r.original_to_base[o] != kInvalidId) continue;
+    ++removed;
+    ASSERT_NE(r.collapsed_into[o], kInvalidId) << "removed vertex " << o << " has no parent";
+    VertexId x = o;
+    std::size_t steps = 0;
+    while (r.collapsed_into[x] != kInvalidId && steps++ <= original.positions.size()) x = r.collapsed_into[x];
+    ASSERT_NE(r.original_to_base[x], kInvalidId);
+    EXPECT_EQ(r.forest_root_base[o], r.original_to_base[x]);
+  }
+  EXPECT_EQ(removed, r.collapses);
+  for (const Triangle& f : r.base_mesh.faces)
+    for (VertexId x : f) ASSERT_LT(x, r.base_mesh.positions.size());
+}
+
+double signed_volume(const TriangleMesh& m) {
+  double v = 0;
+  for (const Triangle& f : m.faces) v += dot(m.positions[f[0]], cross(m.positions[f[1]], m.positions[f[2]]));
+  return v / 6.0;
+}
+
+std::uint64_t face_key(Triangle t) {
+  std::sort(t.begin(), t.end());
+  return (std::uint64_t(t[0]) << 42) ^ (std::uint64_t(t[1]) << 21) ^ std::uint64_t(t[2]);
+}
+
+// Every face a collapse created (not an untouched original face) reaches the quality threshold.
+std::size_t count_low_quality_new_faces(const TriangleMesh& original, const DecimateResult& r, double q) {
+  std::set<std::uint64_t> originals;
+  for (const Triangle& f : original.faces) originals.insert(face_key(f));
+  std::size_t low = 0;
+  for (const Triangle& f : r.base_mesh.faces) {
+    const Triangle o{r.base_to_original[f[0]], r.base_to_original[f[1]], r.base_to_original[f[2]]};
+    if (originals.count(face_key(o))) continue;
+    const auto& p = r.base_mesh.positions;
+    if (triangle_quality(p[f[0]], p[f[1]], p[f[2]]) < q) ++low;
+  }
+  return low;
+}
+
+// Base faces whose normal opposes the original surface around their corners (the sum of the
+// area-weighted normals of the original faces touching the three corner vertices).
+std::size_t count_opposed_faces(const TriangleMesh& original, const DecimateResult& r) {
+  std::vector<Vec3> vn(original.positions.size());
+  for (const Triangle& f : original.faces) {
+    const Vec3 n = triangle_normal_unnormalized(original.positions[f[0]], original.positions[f[1]], original.positions[f[2]]);
+    for (VertexId x : f) vn[x] += n;
+  }
+  std::size_t opposed = 0;
+  const auto& p = r.base_mesh.positions;
+  for (const Triangle& f : r.base_mesh.faces) {
+    const Vec3 n = triangle_normal_unnormalized(p[f[0]], p[f[1]], p[f[2]]);
+    Vec3 around;
+    for (VertexId x : f) around += normalized(vn[r.base_to_original[x]]);
+    if (dot(n, around) <= 0) ++opposed;
+  }
+  return opposed;
+}
+
+// ---- tiny exact cases -----------------------------------------------------------------------
+
+TEST(Decimate, TetrahedronCannotBeReducedAndStaysAsItIs) {
+  const TriangleMesh m = tetrahedron();
+  DecimateOptions o;
+  o.target_faces = 1;
+  auto r = decimate(m, o);
+  ASSERT_TRUE(r.ok()) << r.error().code;
+  EXPECT_EQ(r->collapses, 0u);
+  EXPECT_EQ(r->stop_reason, "no_legal_collapse");
+  EXPECT_EQ(r->base_mesh.faces, m.faces);
+  EXPECT_EQ(r->base_mesh.positions, m.positions);
+  EXPECT_GT(r->refusals.valence + r->refusals.topology_minimum, 0u);
+  expect_consistent_maps(m, *r);
+}
+
+TEST(Decimate, CubeWithTightNormalBoundStaysAsItIs) {
+  // Every cube vertex lies on three sides and every edge on at most two, so each collapse tilts a
+  // face of the third side by 45 degrees or more.
+  const TriangleMesh m = cube();
+  DecimateOptions o;
+  o.target_faces = 4;
+  o.max_normal_change_deg = 30;
+  auto r = decimate(m, o);
+  ASSERT_TRUE(r.ok()) << r.error().code;
+  EXPECT_EQ(r->collapses, 0u);
+  EXPECT_EQ(r->base_mesh.faces, m.faces);
+  EXPECT_GT(r->refusals.normal, 0u);
+}
+
+TEST(Decimate, CubeReducesToAValidClosedMeshWithTheDefaultBound) {
+  const TriangleMesh m = cube();
+  DecimateOptions o;
+  o.target_faces = 4;
+  o.min_quality = 0.1;
+  auto r = decimate(m, o);
+  ASSERT_TRUE(r.ok()) << r.error().code;
+  EXPECT_GT(r->collapses, 0u);
+  EXPECT_EQ(r->base_mesh.faces.size(), 12u - 2 * r->collapses);
+  const MeshTopology t = analyze_topology(r->base_mesh);
+  EXPECT_EQ(t.components, 1u);
+  EXPECT_EQ(t.boundary_loops, 0u);
+  EXPECT_EQ(t.genus, std::optional<int>(0));
+  EXPECT_EQ(t.non_manifold_edges, 0u);
+  EXPECT_GT(signed_volume(r->base_mesh), 0.0);
+  expect_consistent_maps(m, *r);
+}
+
+TEST(Decimate, PlanarGridReducesFarAndKeepsItsCorners) {
+  const TriangleMesh m = grid(20);
+  DecimateOptions o;
+  o.target_faces = 2;
+  o.boundary_corner_deg = 60;  // the square's four corners turn by 90 degrees
+  auto r = decimate(m, o);
+  ASSERT_TRUE(r.ok()) << r.error().code;
+  expect_consistent_maps(m, *r);
+  EXPECT_LT(r->base_mesh.faces.size(), m.faces.size() / 20) << "flat regions must lose almost everything";
+  for (VertexId corner : {VertexId(0), VertexId(20), VertexId(21 * 20), VertexId(21 * 21 - 1)})
+    EXPECT_NE(r->original_to_base[corner], kInvalidId) << "corner " << corner;
+  const MeshTopology t = analyze_topology(r->base_mesh);
+  EXPECT_EQ(t.boundary_loops, 1u);
+  EXPECT_EQ(t.genus, std::optional<int>(0));
+  EXPECT_EQ(count_low_quality_new_faces(m, *r, o.min_quality), 0u);
+  for (const Triangle& f : r->base_mesh.faces) {
+    const auto& p = r->base_mesh.positions;
+    EXPECT_GT(triangle_normal_unnormalized(p[f[0]], p[f[1]], p[f[2]]).z, 0.0) << "a face flipped";
+  }
+}
+
+TEST(Decimate, SphereReducesLessThanAPlaneOfTheSameSize) {
+  const TriangleMesh plane = grid(24);      // 1152 faces
+  const TriangleMesh sphere = icosphere(3);  // 1280 faces
+  DecimateOptions o;
+  o.target_faces = 4;
+  auto rp = decimate(plane, o);
+  auto rs = decimate(sphere, o);
+  ASSERT_TRUE(rp.ok() && rs.ok());
+  expect_consistent_maps(sphere, *rs);
+  const double kept_plane = double(rp->base_mesh.faces.size()) / plane.faces.size();
+  const double kept_sphere = double(rs->base_mesh.faces.size()) / sphere.faces.size();
+  EXPECT_LT(kept_plane, kept_sphere);
+  EXPECT_GT(rs->base_mesh.faces.size(), 4u) << "a round sphere cannot collapse to a tetrahedron within the normal bound";
+  EXPECT_EQ(rs->stop_reason, "no_legal_collapse");
+  const MeshTopology t = analyze_topology(rs->base_mesh);
+  EXPECT_EQ(t.genus, std::optional<int>(0));
+  EXPECT_EQ(t.boundary_loops, 0u);
+  EXPECT_GT(signed_volume(rs->base_mesh), 0.0);
+  EXPECT_EQ(count_opposed_faces(sphere, *rs), 0u);
+}
+
+TEST(Decimate, FreezingLevelsSpreadTheCollapses) {
+  const TriangleMesh m = icosphere(4);  // 5120 faces, 2562 vertices, all of similar weight
+  DecimateOptions o;
+  o.target_faces = 200;
+  auto r = decimate(m, o);
+  ASSERT_TRUE(r.ok());
+  ASSERT_EQ(r->collapses_per_level.size(), std::size_t(r->freezing_levels));
+  EXPECT_GE(r->freezing_levels, 3);
+  EXPECT_EQ(std::accumulate(r->collapses_per_level.begin(), r->collapses_per_level.end(), std::size_t{0}), r->collapses);
+  // Freezing the faces around each survivor forbids collapsing next to it within a level, so a
+  // level can remove at most a fraction of the vertices: without freezing level 1 would do all.
+  for (std::size_t c : r->collapses_per_level) EXPECT_GT(c, 0u);
+  EXPECT_LT(r->collapses_per_level[0], m.positions.size() / 2);
+  EXPECT_LT(r->collapses_per_level[0], r->collapses);
+}
+
+TEST(Decimate, EveryComponentIsDecimatedOnItsOwnAndKept) {
+  TriangleMesh m = grid(10);
+  const TriangleMesh second = grid(20, {100, 0, 0});
+  const VertexId shift = VertexId(m.positions.size());
+  m.positions.insert(m.positions.end(), second.positions.begin(), second.positions.end());
+  for (Triangle f : second.faces) m.faces.push_back({f[0] + shift, f[1] + shift, f[2] + shift});
+  DecimateOptions o;
+  o.target_faces = 100;  // 200 + 800 faces: 20 + 80 by proportion
+  auto r = decimate(m, o);
+  ASSERT_TRUE(r.ok());
+  expect_consistent_maps(m, *r);
+  EXPECT_EQ(r->components, 2u);
+  std::size_t small = 0, large = 0;
+  for (const Triangle& f : r->base_mesh.faces) (r->base_to_original[f[0]] < shift ? small : large)++;
+  EXPECT_GT(small, 0u);
+  EXPECT_GT(large, 0u);
+  EXPECT_LE(small, 21u);
+  EXPECT_LE(large, 81u);
+  EXPECT_GE(small + large, 99u);
+  EXPECT_EQ(analyze_topology(r->base_mesh).components, 2u);
+}
+
+TEST(Decimate, RejectsBadInputAndOptionsWithStableCodes) {
+  DecimateOptions bad;
+  bad.min_quality = 2;
+  auto r1 = decimate(tetrahedron(), bad);
+  ASSERT_FALSE(r1.ok());
+  EXPECT_EQ(r1.error().code, "decimate_bad_option");
+  EXPECT_EQ(r1.error().kind, ErrorKind::invalid_option);
+
+  TriangleMesh fin = tetrahedron();
+  fin.faces.push_back({0, 1, 3});  // third face on edge 0-1
+  auto r2 = decimate(fin);
+  ASSERT_FALSE(r2.ok());
+  EXPECT_EQ(r2.error().code, "decimate_non_manifold_edge");
+
+  TriangleMesh flipped = tetrahedron();
+  std::swap(flipped.faces[0][1], flipped.faces[0][2]);
+  auto r3 = decimate(flipped);
+  ASSERT_FALSE(r3.ok());
+  EXPECT_EQ(r3.error().code, "decimate_inconsistent_orientation");
+
+  TriangleMesh bow;  // two triangles sharing only vertex 0
+  bow.positions = {{0, 0, 0}, {1, 0, 0}, {1, 1, 0}, {-1, 0, 0}, {-1, -1, 0}};
+  bow.faces = {{0, 1, 2}, {0, 3, 4}};
+  auto r4 = decimate(bow);
+  ASSERT_FALSE(r4.ok());
+  EXPECT_EQ(r4.error().code, "decimate_non_manifold_vertex");
+
+  TriangleMesh out = tetrahedron();
+  out.faces[0][0] = 17;
+  EXPECT_EQ(decimate(out).error().code, "decimate_index_out_of_range");
+  TriangleMesh nan = tetrahedron();
+  nan.positions[0].x = std::nan("");
+  EXPECT_EQ(decimate(nan).error().code, "decimate_non_finite_position");
+  EXPECT_EQ(decimate(TriangleMesh{}).error().code, "decimate_empty_input");
+}
+
+// ---- real meshes ----------------------------------------------------------------------------
+
+struct RealCase {
+  const char* path;
+  std::size_t target;
+};
+
+class DecimateReal : public ::testing::TestWithParam<RealCase> {};
+
+TEST_P(DecimateReal, KeepsTopologyPositionsOrientationAndQuality) {
+  PDEMESH_SHARED_OR_SKIP(path, GetParam().path);
+  const TriangleMesh m = load_clean(path);
+  ASSERT_FALSE(m.faces.empty());
+  const MeshTopology before = analyze_topology(m);
+  DecimateOptions o;
+  o.target_faces = GetParam().target;
+  auto r = decimate(m, o);
+  ASSERT_TRUE(r.ok()) << r.error().code;
+  expect_consistent_maps(m, *r);
+  const MeshTopology after = analyze_topology(r->base_mesh);
+  EXPECT_EQ(after.components, before.components);
+  EXPECT_EQ(after.boundary_loops, before.boundary_loops);
+  EXPECT_EQ(after.genus, before.genus);
+  EXPECT_EQ(after.non_manifold_edges, 0u);
+  EXPECT_EQ(after.non_manifold_vertices, 0u);
+  EXPECT_EQ(after.orientation_conflict_edges, 0u);
+  if (before.boundary_loops == 0) {
+    EXPECT_GT(signed_volume(r->base_mesh) * signed_volume(m), 0.0);
+  }
+  EXPECT_EQ(count_low_quality_new_faces(m, *r, o.min_quality), 0u);
+  EXPECT_EQ(count_opposed_faces(m, *r), 0u);
+  EXPECT_LT(r->base_mesh.faces.size(), m.faces.size() / 4);
+  std::cout << GetParam().path << ": " << m.faces.size() << " -> " << r->base_mesh.faces.size() << " faces, "
+            << r->freezing_levels << " levels, " << r->stop_reason << ", " << r->seconds << " s\n";
+}
+
+INSTANTIATE_TEST_SUITE_P(Shared, DecimateReal,
+                         ::testing::Values(RealCase{"original/torus/torus.obj", 100},
+                                           RealCase{"original/rocker-arm/rocker-arm.obj", 200},
+                                           RealCase{"original/3holes/3holes.off", 200},
+                                           RealCase{"original/camelhead/camelhead.off", 200},
+                                           RealCase{"original/stanford-bunny/bun_zipper.ply", 300}));
+
+class DecimateTarget : public ::testing::TestWithParam<RealCase> {};
+
+TEST_P(DecimateTarget, ReachesTheTargetWithinParity) {
+  PDEMESH_SHARED_OR_SKIP(path, GetParam().path);
+  const TriangleMesh m = load_clean(path);
+  ASSERT_FALSE(m.faces.empty());
+  DecimateOptions o;
+  o.target_faces = GetParam().target;
+  auto r = decimate(m, o);
+  ASSERT_TRUE(r.ok()) << r.error().code;
+  EXPECT_EQ(r->stop_reason, "target_reached");
+  EXPECT_LE(r->base_mesh.faces.size(), o.target_faces);
+  EXPECT_GE(r->base_mesh.faces.size() + 1, o.target_faces);  // closed: each collapse removes 2
+  EXPECT_EQ(count_low_quality_new_faces(m, *r, o.min_quality), 0u);
+  EXPECT_EQ(count_opposed_faces(m, *r), 0u);
+}
+
+INSTANTIATE_TEST_SUITE_P(Shared, DecimateTarget,
+                         ::testing::Values(RealCase{"original/stanford-bunny/bunny_hr.obj", 200},
+                                           RealCase{"original/fandisk/fandisk.obj", 200},
+                                           RealCase{"original/rocker-arm/rocker-arm.obj", 200}));
+
+TEST(DecimateShared, EveryTetrahedronOfAMultiComponentInputIsKept) {
+  PDEMESH_SHARED_OR_SKIP(path, "dirty/multiple_tetrahedrons.obj");
+  const TriangleMesh m = load_clean(path);
+  ASSERT_EQ(m.faces.size(), 20u);
+  DecimateOptions o;
+  o.target_faces = 5;
+  auto r = decimate(m, o);
+  ASSERT_TRUE(r.ok()) << r.error().code;
+  expect_consistent_maps(m, *r);
+  EXPECT_EQ(r->components, 5u);
+  EXPECT_EQ(r->base_mesh.faces.size(), 20u);
+  EXPECT_EQ(analyze_topology(r->base_mesh).components, 5u);
+}
+
+TEST(DecimateShared, DefaultTargetScalesWithTheInput) {
+  PDEMESH_SHARED_OR_SKIP(path, "original/stanford-bunny/bunny_hr.obj");
+  const TriangleMesh m = load_clean(path);
+  auto r = decimate(m);
+  ASSERT_TRUE(r.ok());
+  EXPECT_EQ(r->target_faces, m.faces.size() / 300);
+  EXPECT_LE(r->base_mesh.faces.size(), r->target_faces);
+}
+
+}  // namespace
+}  // namespace pdemesh
