@@ -1,0 +1,146 @@
+// Benchmark and measurement of stages 5-6: PDE patch fit error per (N, a) on synthetic patches
+// (the table behind the PdePatchOptions defaults), then the time to fit 200 patches and to evaluate
+// their level-5 grids through resample_levels (200 * 1024 faces).
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <functional>
+#include <vector>
+
+#include "core/pde_patch.h"
+#include "core/resample.h"
+
+namespace pt = pdemesh::parameter_triangle;
+using pdemesh::Vec2;
+using pdemesh::Vec3;
+
+namespace {
+
+struct Case {
+  const char* name;
+  pdemesh::PdeSampler sampler;
+  // Geometric distance of a 3D point to the analytic surface (an upper bound for height fields).
+  std::function<double(const Vec3&)> distance;
+};
+
+double seconds_since(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+}  // namespace
+
+int main() {
+  const double radius = 2.0;
+  std::vector<Case> cases = {
+      {"sphere cap r=2", [&](const Vec2& p) { return Vec3{p.x, p.y, std::sqrt(radius * radius - p.x * p.x - p.y * p.y)}; },
+       [&](const Vec3& q) { return std::abs(pdemesh::norm(q) - radius); }},
+      {"saddle z=0.5(x2-y2)", [](const Vec2& p) { return Vec3{p.x, p.y, 0.5 * (p.x * p.x - p.y * p.y)}; },
+       [](const Vec3& q) { return std::abs(q.z - 0.5 * (q.x * q.x - q.y * q.y)); }},
+      {"bump z=0.3exp(-2r2)", [](const Vec2& p) { return Vec3{p.x, p.y, 0.3 * std::exp(-2 * (p.x * p.x + p.y * p.y))}; },
+       [](const Vec3& q) { return std::abs(q.z - 0.3 * std::exp(-2 * (q.x * q.x + q.y * q.y))); }},
+  };
+  std::printf("PDE fit error, %% of the patch diagonal, level-5 grid (561 points), M = 384\n");
+  std::printf("geo = distance to the analytic surface, par = |P(p) - S(p)| at the same parameter point\n");
+  std::printf("%-22s %3s %5s %10s %10s %10s %5s %6s\n", "case", "N", "a", "geo max", "geo rms", "par max",
+              "kept", "w");
+  const int kGrid = 32;
+  for (const Case& c : cases) {
+    for (int n : {0, 1, 2, 3, 4, 8, 16}) {
+      for (double a : {0.25, 0.5, 1.0, 2.0}) {
+        pdemesh::PdePatchOptions o;
+        o.modes = n;
+        o.a = a;
+        o.samples = 384;
+        o.residual_test_level = 5;
+        auto fit = pdemesh::fit_pde_patch(c.sampler, o);
+        if (!fit.ok()) {
+          std::printf("%-22s %3d %5.2f error %s\n", c.name, n, a, fit.error().code.c_str());
+          continue;
+        }
+        double geo_max = 0, geo_sq = 0;
+        int count = 0;
+        for (int i = 0; i <= kGrid; ++i)
+          for (int j = 0; i + j <= kGrid; ++j) {
+            const Vec2 p = pt::from_barycentric({double(i) / kGrid, double(j) / kGrid, double(kGrid - i - j) / kGrid});
+            const double d = c.distance(fit->patch.position(p));
+            geo_max = std::max(geo_max, d);
+            geo_sq += d * d;
+            ++count;
+          }
+        const double diag = fit->patch_diagonal;
+        std::printf("%-22s %3d %5.2f %9.4f%% %9.4f%% %9.4f%% %5d %6.2f%s\n", c.name, n, a, 100 * geo_max / diag,
+                    100 * std::sqrt(geo_sq / count) / diag, 100 * fit->max_residual, fit->modes_used,
+                    fit->remainder_rate, fit->remainder_rate_clamped ? " clamped" : "");
+      }
+    }
+  }
+  for (double u1 : {0.25, 1.0 / 3.0, 0.5}) {
+    const double u2 = u1 == 0.25 ? 0.5 : (u1 == 0.5 ? 0.8 : 2.0 / 3.0);
+    pdemesh::PdePatchOptions o;
+    o.u1 = u1;
+    o.u2 = u2;
+    o.residual_test_level = 5;
+    auto fit = pdemesh::fit_pde_patch(cases[0].sampler, o);
+    if (fit.ok())
+      std::printf("sphere cap, defaults, u1=%.2f u2=%.2f: par max %.4f%%\n", u1, u2, 100 * fit->max_residual);
+  }
+  for (int m : {48, 96, 192, 384, 768}) {
+    pdemesh::PdePatchOptions o;
+    o.samples = m;
+    o.residual_test_level = 5;
+    auto fit = pdemesh::fit_pde_patch(cases[1].sampler, o);
+    if (fit.ok()) std::printf("saddle, defaults, M=%d: par max %.4f%%\n", m, 100 * fit->max_residual);
+  }
+
+  // Timing: 200 patches (synthetic sampler varied per patch), fit, then level 5 through resample.
+  constexpr int kPatches = 200;
+  std::vector<pdemesh::PdePatch> patches;
+  patches.reserve(kPatches);
+  pdemesh::PdePatchOptions o;
+  o.residual_test_level = 4;  // as the pipeline reports it
+  auto t0 = std::chrono::steady_clock::now();
+  for (int k = 0; k < kPatches; ++k) {
+    const double s = 0.2 + 0.003 * k;
+    auto fit = pdemesh::fit_pde_patch(
+        [&](const Vec2& p) { return Vec3{p.x, p.y, s * (p.x * p.x - p.y * p.y) + 0.1 * std::sin(3 * p.x + k)}; }, o);
+    if (!fit.ok()) return 1;
+    patches.push_back(fit->patch);
+  }
+  const double fit_time = seconds_since(t0);
+
+  // A base mesh for the 200 patches: a strip of 100 quads, two triangles each (an open surface),
+  // with each face evaluated through its own patch.
+  std::vector<pdemesh::Triangle> faces;
+  const int columns = 100;
+  for (int c = 0; c < columns; ++c) {
+    const auto a = static_cast<pdemesh::VertexId>(c), b = a + 1, d = a + columns + 1, e = d + 1;
+    faces.push_back({a, b, e});
+    faces.push_back({a, e, d});
+  }
+  pdemesh::LevelEvaluator ev;
+  ev.vertex = [&](pdemesh::VertexId v) { return Vec3{double(v % (columns + 1)), double(v / (columns + 1)), 0}; };
+  ev.edge = [&](pdemesh::VertexId a, pdemesh::VertexId b, double t) { return ev.vertex(a) * (1 - t) + ev.vertex(b) * t; };
+  ev.interior = [&](pdemesh::FaceId f, const std::array<double, 3>& bary) {
+    return patches[f].position(pt::from_barycentric(bary));
+  };
+  pdemesh::ResampleOptions ro;
+  ro.levels = 5;
+  ro.threads = 2;
+  t0 = std::chrono::steady_clock::now();
+  auto levels = pdemesh::resample_levels(2 * (columns + 1), faces, ev, ro);
+  const double level_time = seconds_since(t0);
+  if (!levels.ok()) {
+    std::printf("resample failed: %s\n", levels.error().message.c_str());
+    return 1;
+  }
+  ro.threads = 1;
+  t0 = std::chrono::steady_clock::now();
+  auto levels1 = pdemesh::resample_levels(2 * (columns + 1), faces, ev, ro);
+  const double level_time1 = seconds_since(t0);
+  std::printf("fit %d patches (N=%d, a=%.2f, M=%d, residual level %d): %.1f ms (%.3f ms per patch)\n", kPatches,
+              o.modes, o.a, o.samples, o.residual_test_level, 1e3 * fit_time, 1e3 * fit_time / kPatches);
+  std::printf("levels 0..5 of %zu base faces (%zu faces, %zu vertices at level 5): %.1f ms on 2 threads, %.1f ms on 1\n",
+              faces.size(), levels->levels.back().face_count(), levels->levels.back().vertex_count(),
+              1e3 * level_time, 1e3 * level_time1);
+  return levels1.ok() ? 0 : 1;
+}
