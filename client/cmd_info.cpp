@@ -78,7 +78,9 @@ int cmd_info(int argc, char** argv) {
     j["raw_vertices"] = r.raw_vertices;
     j["raw_faces"] = r.raw_faces;
     j["vertices"] = in.vertices;
-    j["faces"] = in.faces;
+    // SOURCES.md's F: triangles as indexed, without those whose indices repeat in the file.
+    j["faces"] = r.raw_faces - r.raw_repeated_index_faces;
+    j["welded_faces"] = in.faces;
     j["components"] = in.components;
     j["boundary_loops"] = in.boundary_loops;
     j["genus"] = genus_json(in);
@@ -108,6 +110,7 @@ int cmd_info(int argc, char** argv) {
   std::printf("format            %s (%zu primitive%s)\n", to_string(read->format), read->primitives,
               read->primitives == 1 ? "" : "s");
   std::printf("raw               %zu vertices, %zu faces\n", r.raw_vertices, r.raw_faces);
+  std::printf("as indexed        %zu faces without a repeated index\n", r.raw_faces - r.raw_repeated_index_faces);
   std::printf("welded            %zu vertices, %zu faces\n", in.vertices, in.faces);
   std::printf("components        %zu\n", in.components);
   std::printf("boundary loops    %zu\n", in.boundary_loops);

@@ -456,6 +456,7 @@ Result<CleanResult> clean_mesh(const TriangleMesh& raw, const CleanOptions& opti
   report.welded_vertices = raw.positions.size() - representatives;
   const double zero_area = 0.5 * (kZeroAreaRelative * diagonal) * (kZeroAreaRelative * diagonal);
   for (const Triangle& t0 : raw.faces) {
+    if (has_repeated_index(t0)) ++report.raw_repeated_index_faces;
     const Triangle t{rep[t0[0]], rep[t0[1]], rep[t0[2]]};
     if (has_repeated_index(t)) {
       ++report.degenerate_faces_removed;

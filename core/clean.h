@@ -29,6 +29,7 @@ struct CleanOptions {
 struct CleanReport {
   std::size_t raw_vertices = 0;                   // positions in the input
   std::size_t raw_faces = 0;                      // triangles in the input
+  std::size_t raw_repeated_index_faces = 0;       // of those, with a repeated index as indexed
   std::size_t vertices = 0;                       // in the cleaned mesh (after splitting)
   std::size_t faces = 0;                          // in the cleaned mesh
   std::size_t welded_vertices = 0;                // input positions merged into another one
