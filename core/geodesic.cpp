@@ -1,0 +1,1006 @@
+// Exact geodesics after Surazhsky, Surazhsky, Kirsanov, Gortler, Hoppe, "Fast exact and approximate
+// geodesics on meshes", SIGGRAPH 2005 (§3: windows, propagation, trimming, pseudo-sources), itself the
+// practical form of Mitchell, Mount, Papadimitriou 1987. Written from the paper's description.
+//
+// Conventions used throughout this file:
+// - An edge e has v[0] < v[1]; its local 2D frame puts v[0] at the origin and v[1] at (length, 0).
+// - A window on e covers [b0, b1] (distance along e from v[0]) and propagates into the face
+//   e.f[side]. In the frame above that face is at y > 0 and the unfolded source at (sx, -sy),
+//   sy >= 0, so the distance at x is sigma + |(x, 0) - (sx, -sy)|. The unfolding is intrinsic
+//   (built from 3D lengths), so face orientation is never used.
+// - Vertex distances keep a record of how they were reached, so a path is recovered geometrically:
+//   walk from the vertex toward the record's unfolded source, unfolding face after face.
+#include "core/geodesic.h"
+
+#include <algorithm>
+#include <array>
+#include <chrono>
+#include <cmath>
+#include <cstring>
+#include <numeric>
+
+namespace pdemesh {
+namespace {
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+constexpr double kPi = 3.14159265358979323846;
+
+// Angular slack (radians) by which a window's visibility cone is widened when it is propagated.
+// Without it, a ray that passes exactly through a vertex (every ray of a regular grid does) can
+// miss the vertex in both neighbouring windows by one rounding error. A point taken in by the slack
+// gets the straight distance from the source instead of the path bent by < 1e-10 at the window's
+// end: a relative error of order 1e-20, far below anything measurable.
+constexpr double kConeSlack = 1e-10;
+// An interior vertex is a saddle (a pseudo-source) when its angle sum exceeds 2 pi by more than
+// this. It must stay below kConeSlack: behind a vertex with a smaller excess the two fronts that
+// pass on either side leave an uncovered wedge of at most that angle, which the slack covers.
+constexpr double kSaddleExcess = 1e-11;
+// A face is degenerate when twice its area is below this fraction of its longest edge squared;
+// angles there mean nothing, so its vertices become pseudo-sources (always correct, costs a little).
+constexpr double kDegenerateArea = 1e-12;
+// Edges shorter than this fraction of the mean edge length carry no windows: their two vertices are
+// joined directly through the pseudo-source rule above.
+constexpr double kTinyEdge = 1e-12;
+// Windows narrower than this fraction of their edge are dropped: they cannot hold a vertex that a
+// neighbouring (slack-widened) window does not also cover.
+constexpr double kMinWidth = 1e-12;
+// A new window replaces an old one only where it is shorter by this relative amount. Equal
+// distances arrive by several routes (symmetric meshes, rays along edges); keeping the old window
+// there stops the same front from being propagated again and again.
+constexpr double kTrimTolerance = 1e-13;
+// A window whose end lies within this fraction of the edge length of a vertex sets that vertex.
+constexpr double kEndpointTolerance = 1e-10;
+// Path tracing: an edge crossing within this fraction of the edge's length of a vertex is reported
+// as passing through the vertex (a geodesic along a grid diagonal passes exactly through vertices).
+constexpr double kVertexSnap = 1e-10;
+// Path tracing: the unfolded source is recognised as a corner of the current face when it lies
+// within this fraction of the face's perimeter from it (unfolding errors are ~1e-14 per face; a
+// geodesic that wraps around and meets the corner's unfolding elsewhere is farther by far).
+constexpr double kSourceMatch = 1e-6;
+// Path tracing: tolerance on the edge parameter and on the ray parameter when choosing where the
+// straight line leaves a face.
+constexpr double kCrossingTolerance = 1e-9;
+
+constexpr std::uint32_t kVertexEventBit = 0x80000000u;
+
+struct Vec2 {
+  double x = 0, y = 0;
+};
+inline Vec2 operator-(Vec2 a, Vec2 b) { return {a.x - b.x, a.y - b.y}; }
+inline Vec2 operator+(Vec2 a, Vec2 b) { return {a.x + b.x, a.y + b.y}; }
+inline Vec2 operator*(Vec2 a, double s) { return {a.x * s, a.y * s}; }
+inline double cross2(Vec2 a, Vec2 b) { return a.x * b.y - a.y * b.x; }
+inline double dot2(Vec2 a, Vec2 b) { return a.x * b.x + a.y * b.y; }
+inline double norm2(Vec2 a) { return std::hypot(a.x, a.y); }
+
+enum VertexFlag : std::uint8_t { kBoundary = 1, kSaddle = 2, kDegenerate = 4 };
+
+struct Edge {
+  std::array<VertexId, 2> v{kInvalidId, kInvalidId};
+  std::array<FaceId, 2> f{kInvalidId, kInvalidId};
+  std::array<VertexId, 2> opp{kInvalidId, kInvalidId};  // vertex of f[k] not on the edge
+  double length = 0;
+};
+
+struct Window {
+  double b0 = 0, b1 = 0;
+  double sx = 0, sy = 0;
+  double sigma = 0;
+  std::uint32_t edge = 0;
+  std::uint32_t version = 0;
+  std::uint32_t next = kInvalidId;  // next window on the same edge
+  VertexId origin = kInvalidId;     // pseudo-source vertex; kInvalidId: the point source
+  std::uint8_t side = 0;
+  bool alive = false;
+  bool queued = false;  // still to be propagated
+};
+
+// How a vertex got its distance.
+struct Record {
+  enum Kind : std::uint8_t { none, source, window, direct };
+  Kind kind = none;
+  std::uint8_t window_side = 0;  // the window's target side on `edge`
+  std::uint8_t start_side = 0;   // face of `edge` where the walk from the vertex starts
+  std::uint32_t edge = kInvalidId;
+  VertexId origin = kInvalidId;  // window's origin, or for `direct` the vertex reached (or source)
+  double sx = 0, sy = 0;
+};
+
+struct QueueEntry {
+  double key;
+  std::uint32_t id;  // window id, or vertex id | kVertexEventBit
+  std::uint32_t version;
+  bool operator>(const QueueEntry& o) const { return key > o.key; }
+};
+
+inline double window_distance(const Window& w, double x) {
+  return w.sigma + std::hypot(x - w.sx, w.sy);
+}
+inline double window_key(const Window& w) {
+  if (w.sx >= w.b0 && w.sx <= w.b1) return w.sigma + w.sy;
+  return w.sigma + std::min(std::hypot(w.b0 - w.sx, w.sy), std::hypot(w.b1 - w.sx, w.sy));
+}
+
+// Intervals on an edge, few enough that a small inline array beats std::vector.
+struct Intervals {
+  std::array<std::array<double, 2>, 8> v{};
+  int n = 0;
+  void add(double a, double b) {
+    if (n < static_cast<int>(v.size())) v[n++] = {a, b};
+  }
+  // Removes [a, b] from every interval.
+  void subtract(double a, double b, double min_width) {
+    Intervals out;
+    for (int i = 0; i < n; ++i) {
+      const double lo = v[i][0], hi = v[i][1];
+      if (b <= lo || a >= hi) {
+        out.add(lo, hi);
+        continue;
+      }
+      if (a - lo > min_width) out.add(lo, a);
+      if (hi - b > min_width) out.add(b, hi);
+    }
+    *this = out;
+  }
+};
+
+}  // namespace
+
+struct GeodesicSolver::Impl {
+  // ---- mesh precomputation ----
+  std::vector<Vec3> pos;
+  std::vector<Triangle> faces;
+  std::vector<std::uint8_t> face_ok;  // false: repeated index, ignored
+  std::vector<Edge> edges;
+  std::vector<std::array<std::uint32_t, 3>> face_edges;  // edge of corners (i, i+1)
+  std::vector<std::uint32_t> vf_offset, vf_faces;        // vertex -> incident faces
+  std::vector<std::uint8_t> vflags;
+  double tiny_edge = 0;
+  std::size_t boundary_edges = 0, saddles = 0, pseudo_count = 0;
+  Status status;
+
+  // ---- per query ----
+  bool has_run = false;
+  SurfacePoint source_point;
+  std::array<FaceId, 2> source_faces{kInvalidId, kInvalidId};
+  std::vector<double> dist;
+  std::vector<Record> rec;
+  std::vector<double> event_key;  // key of the latest pseudo-source event pushed per vertex
+  std::vector<std::uint8_t> pseudo;  // effective pseudo-source flag (mesh flags + face mask)
+  std::vector<std::uint8_t> is_target;
+  std::vector<Window> windows;
+  std::vector<std::uint32_t> free_windows;
+  std::vector<std::uint32_t> edge_head;
+  std::vector<std::uint32_t> touched_edges;
+  std::vector<QueueEntry> heap;
+  const std::vector<std::uint8_t>* allowed = nullptr;
+  bool targets_dirty = false;
+  std::size_t alive_windows = 0;
+  GeodesicResult stats;
+  double settled = 0;
+  bool complete = false;
+
+  explicit Impl(const TriangleMesh& mesh) { build(mesh); }
+
+  bool face_allowed(FaceId f) const {
+    return f != kInvalidId && face_ok[f] && (allowed == nullptr || (*allowed)[f] != 0);
+  }
+
+  void build(const TriangleMesh& mesh) {
+    pos = mesh.positions;
+    faces = mesh.faces;
+    const std::size_t nv = pos.size(), nf = faces.size();
+    for (const Vec3& p : pos) {
+      if (!std::isfinite(p.x) || !std::isfinite(p.y) || !std::isfinite(p.z)) {
+        status = make_error(ErrorKind::invalid_input, "geodesic_non_finite_position",
+                            "a vertex position is not a finite number");
+        return;
+      }
+    }
+    face_ok.assign(nf, 1);
+    for (std::size_t f = 0; f < nf; ++f) {
+      const Triangle& t = faces[f];
+      if (t[0] >= nv || t[1] >= nv || t[2] >= nv) {
+        status = make_error(ErrorKind::invalid_input, "geodesic_index_out_of_range",
+                            "a face refers to a vertex that does not exist");
+        return;
+      }
+      if (t[0] == t[1] || t[1] == t[2] || t[2] == t[0]) face_ok[f] = 0;
+    }
+    // Half-edges sorted by their undirected key give the edges and their faces.
+    struct HalfEdge {
+      std::uint64_t key;
+      FaceId face;
+      std::uint8_t corner;
+    };
+    std::vector<HalfEdge> he;
+    he.reserve(3 * nf);
+    for (std::size_t f = 0; f < nf; ++f) {
+      if (!face_ok[f]) continue;
+      for (std::uint8_t i = 0; i < 3; ++i) {
+        const VertexId a = faces[f][i], b = faces[f][(i + 1) % 3];
+        const std::uint64_t key = (std::uint64_t{std::min(a, b)} << 32) | std::max(a, b);
+        he.push_back({key, static_cast<FaceId>(f), i});
+      }
+    }
+    std::sort(he.begin(), he.end(), [](const HalfEdge& x, const HalfEdge& y) {
+      return x.key != y.key ? x.key < y.key : x.face < y.face;
+    });
+    face_edges.assign(nf, {kInvalidId, kInvalidId, kInvalidId});
+    edges.reserve(he.size() / 2 + 16);
+    double length_sum = 0;
+    for (std::size_t i = 0; i < he.size();) {
+      std::size_t j = i;
+      while (j < he.size() && he[j].key == he[i].key) ++j;
+      if (j - i > 2) {
+        status = make_error(ErrorKind::invalid_input, "geodesic_non_manifold_edge",
+                            "an edge has more than two faces; clean the mesh first");
+        return;
+      }
+      Edge e;
+      e.v = {static_cast<VertexId>(he[i].key >> 32), static_cast<VertexId>(he[i].key & 0xFFFFFFFFu)};
+      for (std::size_t k = i; k < j; ++k) {
+        const FaceId f = he[k].face;
+        e.f[k - i] = f;
+        e.opp[k - i] = faces[f][(he[k].corner + 2) % 3];
+        face_edges[f][he[k].corner] = static_cast<std::uint32_t>(edges.size());
+      }
+      e.length = distance(pos[e.v[0]], pos[e.v[1]]);
+      length_sum += e.length;
+      if (j - i == 1) ++boundary_edges;
+      edges.push_back(e);
+      i = j;
+    }
+    tiny_edge = edges.empty() ? 0.0 : kTinyEdge * length_sum / static_cast<double>(edges.size());
+
+    vf_offset.assign(nv + 1, 0);
+    for (std::size_t f = 0; f < nf; ++f)
+      if (face_ok[f])
+        for (VertexId v : faces[f]) ++vf_offset[v + 1];
+    for (std::size_t v = 0; v < nv; ++v) vf_offset[v + 1] += vf_offset[v];
+    vf_faces.resize(vf_offset[nv]);
+    {
+      std::vector<std::uint32_t> fill(vf_offset.begin(), vf_offset.end() - 1);
+      for (std::size_t f = 0; f < nf; ++f)
+        if (face_ok[f])
+          for (VertexId v : faces[f]) vf_faces[fill[v]++] = static_cast<std::uint32_t>(f);
+    }
+
+    vflags.assign(nv, 0);
+    for (const Edge& e : edges)
+      if (e.f[1] == kInvalidId) vflags[e.v[0]] |= kBoundary, vflags[e.v[1]] |= kBoundary;
+    std::vector<double> angle_sum(nv, 0.0);
+    for (std::size_t f = 0; f < nf; ++f) {
+      if (!face_ok[f]) continue;
+      const Triangle& t = faces[f];
+      double max_len = 0;
+      for (int i = 0; i < 3; ++i) max_len = std::max(max_len, distance(pos[t[i]], pos[t[(i + 1) % 3]]));
+      const double twice_area = norm(cross(pos[t[1]] - pos[t[0]], pos[t[2]] - pos[t[0]]));
+      if (!(max_len > 0) || twice_area <= kDegenerateArea * max_len * max_len) {
+        for (VertexId v : t) vflags[v] |= kDegenerate;
+        continue;
+      }
+      for (int i = 0; i < 3; ++i) {
+        const Vec3 a = pos[t[(i + 1) % 3]] - pos[t[i]], b = pos[t[(i + 2) % 3]] - pos[t[i]];
+        angle_sum[t[i]] += std::atan2(norm(cross(a, b)), dot(a, b));
+      }
+    }
+    for (std::size_t v = 0; v < nv; ++v) {
+      if (!(vflags[v] & kBoundary) && angle_sum[v] > 2 * kPi + kSaddleExcess) {
+        vflags[v] |= kSaddle;
+        ++saddles;
+      }
+      if (vflags[v] != 0) ++pseudo_count;
+    }
+    status = Status::success();
+  }
+
+  // ---- queue and window pool ----
+  void push_window(std::uint32_t id) {
+    heap.push_back({window_key(windows[id]), id, windows[id].version});
+    std::push_heap(heap.begin(), heap.end(), std::greater<>());
+  }
+
+  std::uint32_t new_window(const Window& w) {
+    std::uint32_t id;
+    if (!free_windows.empty()) {
+      id = free_windows.back();
+      free_windows.pop_back();
+      const std::uint32_t version = windows[id].version + 1;
+      windows[id] = w;
+      windows[id].version = version;
+    } else {
+      id = static_cast<std::uint32_t>(windows.size());
+      windows.push_back(w);
+      windows[id].version = 0;
+    }
+    windows[id].alive = true;
+    ++stats.windows_created;
+    ++alive_windows;
+    stats.windows_peak = std::max(stats.windows_peak, alive_windows);
+    return id;
+  }
+
+  void link_window(std::uint32_t id) {
+    Window& w = windows[id];
+    if (edge_head[w.edge] == kInvalidId) touched_edges.push_back(w.edge);
+    w.next = edge_head[w.edge];
+    edge_head[w.edge] = id;
+    const Edge& e = edges[w.edge];
+    w.queued = face_allowed(e.f[w.side]);
+    if (w.queued) push_window(id);
+  }
+
+  void offer(VertexId v, double d, const Record& r) {
+    if (!(d < dist[v])) return;
+    dist[v] = d;
+    rec[v] = r;
+    if (is_target[v]) targets_dirty = true;
+    if (pseudo[v] && d < event_key[v] - kTrimTolerance * d) {
+      event_key[v] = d;
+      heap.push_back({d, v | kVertexEventBit, 0});
+      std::push_heap(heap.begin(), heap.end(), std::greater<>());
+    }
+  }
+
+  Record window_record(const Window& w, std::uint8_t start_side) const {
+    Record r;
+    r.kind = Record::window;
+    r.window_side = w.side;
+    r.start_side = start_side;
+    r.edge = w.edge;
+    r.origin = w.origin;
+    r.sx = w.sx;
+    r.sy = w.sy;
+    return r;
+  }
+
+  static Record direct_record(VertexId from) {
+    Record r;
+    r.kind = Record::direct;
+    r.origin = from;
+    return r;
+  }
+
+  // Splits the overlap [lo, hi] of windows n (new) and o (old) into the parts where n is shorter.
+  static Intervals new_wins(const Window& n, const Window& o, double lo, double hi, double edge_len) {
+    std::array<double, 4> xs{lo, hi, 0, 0};
+    int count = 2;
+    // sigma_n + |x - pn, hn| = sigma_o + |x - po, ho|, in y = x - po; squaring twice gives a
+    // quadratic whose real roots include every crossing (spurious ones are harmless: each piece is
+    // classified by evaluating both distances at its middle).
+    const double a = o.sigma - n.sigma;
+    const double pn = n.sx - o.sx;
+    const double alpha = -2.0 * pn;
+    const double beta = pn * pn + n.sy * n.sy - o.sy * o.sy - a * a;
+    const double qa = alpha * alpha - 4 * a * a, qb = 2 * alpha * beta,
+                 qc = beta * beta - 4 * a * a * o.sy * o.sy;
+    auto add_root = [&](double y) {
+      const double x = y + o.sx;
+      if (x > lo && x < hi && count < 4) xs[count++] = x;
+    };
+    if (qa != 0) {
+      const double disc = qb * qb - 4 * qa * qc;
+      if (disc >= 0) {
+        const double s = std::sqrt(disc);
+        const double q = -0.5 * (qb + (qb >= 0 ? s : -s));
+        if (q != 0) {
+          add_root(q / qa);
+          add_root(qc / q);
+        } else {
+          add_root(0.0);
+        }
+      }
+    } else if (qb != 0) {
+      add_root(-qc / qb);
+    }
+    for (int i = 1; i < count; ++i)  // at most four values: insertion sort
+      for (int j = i; j > 0 && xs[j] < xs[j - 1]; --j) std::swap(xs[j], xs[j - 1]);
+    Intervals out;
+    const double min_width = kMinWidth * edge_len;
+    for (int i = 0; i + 1 < count; ++i) {
+      const double x0 = xs[i], x1 = xs[i + 1];
+      if (!(x1 - x0 > 0)) continue;
+      const double m = 0.5 * (x0 + x1);
+      const double dn = window_distance(n, m), dold = window_distance(o, m);
+      if (dn < dold - kTrimTolerance * (dold + edge_len)) {
+        if (out.n > 0 && out.v[out.n - 1][1] >= x0) {
+          out.v[out.n - 1][1] = x1;
+        } else {
+          out.add(x0, x1);
+        }
+      }
+    }
+    // Slivers below the minimum width are not worth a window of their own.
+    Intervals kept;
+    for (int i = 0; i < out.n; ++i)
+      if (out.v[i][1] - out.v[i][0] > min_width) kept.add(out.v[i][0], out.v[i][1]);
+    return kept;
+  }
+
+  // Inserts a window on its edge: sets the vertices it reaches, drops it if a vertex gives a
+  // shorter path everywhere, trims it against the windows already there (both directions).
+  void insert(Window w) {
+    const Edge& e = edges[w.edge];
+    const double len = e.length;
+    if (w.b0 <= kEndpointTolerance * len) {
+      w.b0 = 0;
+      offer(e.v[0], window_distance(w, 0), window_record(w, static_cast<std::uint8_t>(1 - w.side)));
+    }
+    if (w.b1 >= (1 - kEndpointTolerance) * len) {
+      w.b1 = len;
+      offer(e.v[1], window_distance(w, len), window_record(w, static_cast<std::uint8_t>(1 - w.side)));
+    }
+    if (dominated(w)) return;
+
+    const double min_width = kMinWidth * len;
+    Intervals pieces;
+    pieces.add(w.b0, w.b1);
+    std::array<Window, 8> extra;  // pieces of old windows split in two
+    int extra_count = 0;
+    std::uint32_t prev = kInvalidId;
+    for (std::uint32_t id = edge_head[w.edge]; id != kInvalidId && pieces.n > 0;) {
+      const std::uint32_t next = windows[id].next;
+      const double lo = std::max(windows[id].b0, w.b0), hi = std::min(windows[id].b1, w.b1);
+      if (!(hi - lo > 0)) {
+        prev = id;
+        id = next;
+        continue;
+      }
+      const Intervals wins = new_wins(w, windows[id], lo, hi, len);
+      // The old window keeps the overlap except where the new one wins.
+      {
+        Intervals keep_new;
+        keep_new.add(lo, hi);
+        for (int i = 0; i < wins.n; ++i) keep_new.subtract(wins.v[i][0], wins.v[i][1], 0.0);
+        for (int i = 0; i < keep_new.n; ++i) pieces.subtract(keep_new.v[i][0], keep_new.v[i][1], min_width);
+      }
+      if (wins.n == 0) {
+        prev = id;
+        id = next;
+        continue;
+      }
+      Intervals old_rest;
+      old_rest.add(windows[id].b0, windows[id].b1);
+      for (int i = 0; i < wins.n; ++i) old_rest.subtract(wins.v[i][0], wins.v[i][1], min_width);
+      Window& o = windows[id];
+      if (old_rest.n == 0) {
+        o.alive = false;
+        o.queued = false;
+        ++o.version;
+        --alive_windows;
+        if (prev == kInvalidId) {
+          edge_head[w.edge] = next;
+        } else {
+          windows[prev].next = next;
+        }
+        free_windows.push_back(id);
+        id = next;
+        continue;
+      }
+      o.b0 = old_rest.v[0][0];
+      o.b1 = old_rest.v[0][1];
+      ++o.version;
+      if (o.queued) push_window(id);
+      for (int i = 1; i < old_rest.n && extra_count < static_cast<int>(extra.size()); ++i) {
+        Window copy = o;
+        copy.b0 = old_rest.v[i][0];
+        copy.b1 = old_rest.v[i][1];
+        extra[extra_count++] = copy;
+      }
+      prev = id;
+      id = next;
+    }
+    for (int i = 0; i < extra_count; ++i) {
+      const bool queued = extra[i].queued;
+      const std::uint32_t id = new_window(extra[i]);
+      Window& c = windows[id];
+      // Pieces of an already propagated window stay propagated.
+      if (edge_head[c.edge] == kInvalidId) touched_edges.push_back(c.edge);
+      c.next = edge_head[c.edge];
+      edge_head[c.edge] = id;
+      c.queued = queued;
+      if (queued) push_window(id);
+    }
+    for (int i = 0; i < pieces.n; ++i) {
+      Window piece = w;
+      piece.b0 = pieces.v[i][0];
+      piece.b1 = pieces.v[i][1];
+      link_window(new_window(piece));
+    }
+  }
+
+  // A window is useless when a path through one end vertex and then along the edge is shorter
+  // at every point. D(x) - x is non-increasing, so comparing at the far end suffices (and alike
+  // for the other vertex).
+  bool dominated(const Window& w) const {
+    const Edge& e = edges[w.edge];
+    const double d1 = window_distance(w, w.b1), d0 = window_distance(w, w.b0);
+    const double tol = kTrimTolerance * (d0 + d1 + e.length);
+    if (d1 > dist[e.v[0]] + w.b1 + tol) return true;
+    if (d0 > dist[e.v[1]] + (e.length - w.b0) + tol) return true;
+    return false;
+  }
+
+  // Point p of the target face's frame is inside the (slack-widened) cone of window w.
+  static bool in_cone(Vec2 s, Vec2 d0, Vec2 d1, Vec2 p) {
+    const Vec2 r = p - s;
+    const double nr = norm2(r);
+    return cross2(d0, r) <= kConeSlack * norm2(d0) * nr && cross2(d1, r) >= -kConeSlack * norm2(d1) * nr;
+  }
+
+  void propagate_window(std::uint32_t id) {
+    const Window w = windows[id];
+    windows[id].queued = false;
+    const Edge& e = edges[w.edge];
+    const FaceId f = e.f[w.side];
+    if (!face_allowed(f)) return;
+    if (dominated(w)) return;
+    ++stats.windows_propagated;
+    const VertexId c = e.opp[w.side];
+    const double len = e.length;
+    const Vec3 a3 = pos[e.v[0]];
+    const Vec3 u = (pos[e.v[1]] - a3) / len;
+    const Vec3 ac = pos[c] - a3;
+    const Vec2 a2{0, 0}, b2{len, 0}, c2{dot(ac, u), norm(cross(u, ac))};
+    const Vec2 s{w.sx, -w.sy};
+    const Vec2 d0{w.b0 - w.sx, w.sy}, d1{w.b1 - w.sx, w.sy};
+    if (in_cone(s, d0, d1, c2)) offer(c, w.sigma + norm2(c2 - s), window_record(w, w.side));
+
+    auto pos2 = [&](VertexId v) { return v == e.v[0] ? a2 : (v == e.v[1] ? b2 : c2); };
+    for (int k = 0; k < 3; ++k) {
+      const std::uint32_t ce_id = face_edges[f][k];
+      if (ce_id == w.edge) continue;
+      const Edge& ce = edges[ce_id];
+      if (ce.length <= tiny_edge) continue;
+      const Vec2 p0 = pos2(ce.v[0]), p1 = pos2(ce.v[1]);
+      const Vec2 q = p1 - p0;
+      const double reach = std::max(norm2(p0 - s), norm2(p1 - s));
+      double lo = 0, hi = 1;
+      // cross(d0, P(t) - s) <= slack and -cross(d1, P(t) - s) <= slack: both linear in t.
+      auto clip = [&](double a, double k_t, double slack) {
+        if (k_t > 0) {
+          hi = std::min(hi, (slack - a) / k_t);
+        } else if (k_t < 0) {
+          lo = std::max(lo, (slack - a) / k_t);
+        } else if (a > slack) {
+          hi = -1;
+        }
+      };
+      clip(cross2(d0, p0 - s), cross2(d0, q), kConeSlack * norm2(d0) * reach);
+      clip(-cross2(d1, p0 - s), -cross2(d1, q), kConeSlack * norm2(d1) * reach);
+      if (!(hi - lo > kMinWidth)) continue;
+      const double ql = norm2(q);
+      const Vec2 uq = q * (1.0 / ql);
+      const Vec2 sc = s - p0;
+      Window child;
+      child.edge = ce_id;
+      child.b0 = lo * ce.length;
+      child.b1 = hi * ce.length;
+      child.sx = dot2(sc, uq);
+      child.sy = std::abs(cross2(uq, sc));
+      child.sigma = w.sigma;
+      child.origin = w.origin;
+      child.side = ce.f[0] == f ? 1 : 0;
+      insert(child);
+    }
+  }
+
+  // A pseudo-source: a window on the far edge of every face around v, and its neighbours directly.
+  void emit(VertexId v) {
+    ++stats.pseudo_sources;
+    const double sigma = dist[v];
+    for (std::uint32_t i = vf_offset[v]; i < vf_offset[v + 1]; ++i) {
+      const FaceId g = vf_faces[i];
+      if (!face_allowed(g)) continue;
+      int k = 0;
+      while (k < 3 && faces[g][k] != v) ++k;
+      if (k == 3) continue;
+      for (int j = 1; j <= 2; ++j) {
+        const VertexId n = faces[g][(k + j) % 3];
+        offer(n, sigma + distance(pos[v], pos[n]), direct_record(v));
+      }
+      emit_window_from_point(face_edges[g][(k + 1) % 3], g, pos[v], sigma, v);
+    }
+  }
+
+  // A window covering edge `edge_id` whose source is the 3D point p of face g (on g's side).
+  void emit_window_from_point(std::uint32_t edge_id, FaceId g, const Vec3& p, double sigma, VertexId origin) {
+    const Edge& e = edges[edge_id];
+    if (e.length <= tiny_edge) return;
+    const Vec3 a3 = pos[e.v[0]];
+    const Vec3 u = (pos[e.v[1]] - a3) / e.length;
+    const Vec3 ap = p - a3;
+    Window w;
+    w.edge = edge_id;
+    w.b0 = 0;
+    w.b1 = e.length;
+    w.sx = dot(ap, u);
+    w.sy = norm(cross(u, ap));
+    w.sigma = sigma;
+    w.origin = origin;
+    w.side = e.f[0] == g ? 1 : 0;
+    insert(w);
+  }
+
+  std::uint32_t find_edge(VertexId a, VertexId b) const {
+    for (std::uint32_t i = vf_offset[a]; i < vf_offset[a + 1]; ++i) {
+      const FaceId f = vf_faces[i];
+      for (int k = 0; k < 3; ++k) {
+        const Edge& e = edges[face_edges[f][k]];
+        if ((e.v[0] == a && e.v[1] == b) || (e.v[0] == b && e.v[1] == a)) return face_edges[f][k];
+      }
+    }
+    return kInvalidId;
+  }
+
+  Result<GeodesicResult> run(const SurfacePoint& src, const GeodesicOptions& options) {
+    const auto t_start = std::chrono::steady_clock::now();
+    has_run = false;
+    if (!status.ok()) return status.error();
+    const std::size_t nv = pos.size(), nf = faces.size();
+    if (!options.allowed_faces.empty() && options.allowed_faces.size() != nf)
+      return make_error(ErrorKind::invalid_option, "geodesic_bad_face_mask",
+                        "the face mask must have one entry per face");
+    if (std::isnan(options.max_distance) || options.max_distance < 0)
+      return make_error(ErrorKind::invalid_option, "geodesic_bad_option",
+                        "max_distance must be a non-negative number");
+    for (VertexId t : options.targets)
+      if (t >= nv)
+        return make_error(ErrorKind::invalid_option, "geodesic_bad_target", "a target vertex does not exist");
+
+    // Normalise the source: vertices stay vertices; edge and face points at a corner become it.
+    SurfacePoint s = src;
+    std::array<double, 3> bary{};
+    FaceId sface = kInvalidId;
+    std::uint32_t sedge = kInvalidId;
+    auto bad_source = [] {
+      return make_error(ErrorKind::invalid_option, "geodesic_bad_source",
+                        "the source is not a vertex or point of this mesh");
+    };
+    if (s.kind == SurfacePoint::Kind::edge) {
+      if (s.edge_a >= nv || s.edge_b >= nv || !(s.t >= 0 && s.t <= 1)) return bad_source();
+      if (s.t <= 0) s = SurfacePoint::at_vertex(s.edge_a);
+      else if (s.t >= 1) s = SurfacePoint::at_vertex(s.edge_b);
+      else {
+        sedge = find_edge(s.edge_a, s.edge_b);
+        if (sedge == kInvalidId) return bad_source();
+      }
+    } else if (s.kind == SurfacePoint::Kind::face) {
+      if (s.face >= nf || !face_ok[s.face]) return bad_source();
+      bary = s.barycentric;
+      const double sum = bary[0] + bary[1] + bary[2];
+      if (!(sum > 0) || bary[0] < 0 || bary[1] < 0 || bary[2] < 0) return bad_source();
+      for (double& b : bary) b /= sum;
+      sface = s.face;
+      for (int k = 0; k < 3; ++k)
+        if (bary[k] >= 1) s = SurfacePoint::at_vertex(faces[sface][k]);
+    }
+    if (s.kind == SurfacePoint::Kind::vertex && s.vertex >= nv) return bad_source();
+    source_point = s;
+
+    // Reset the per-query state (touched edges only, so early-stopped queries stay cheap).
+    dist.assign(nv, kInf);
+    rec.assign(nv, Record{});
+    event_key.assign(nv, kInf);
+    is_target.assign(nv, 0);
+    for (VertexId t : options.targets) is_target[t] = 1;
+    if (edge_head.size() != edges.size()) edge_head.assign(edges.size(), kInvalidId);
+    for (std::uint32_t e : touched_edges) edge_head[e] = kInvalidId;
+    touched_edges.clear();
+    windows.clear();
+    free_windows.clear();
+    heap.clear();
+    alive_windows = 0;
+    stats = GeodesicResult{};
+    allowed = options.allowed_faces.empty() ? nullptr : &options.allowed_faces;
+    pseudo.assign(vflags.begin(), vflags.end());
+    if (allowed != nullptr) {
+      // A vertex between allowed and forbidden faces lies on the region's boundary.
+      for (std::size_t v = 0; v < nv; ++v) {
+        bool any_in = false, any_out = false;
+        for (std::uint32_t i = vf_offset[v]; i < vf_offset[v + 1]; ++i)
+          ((*allowed)[vf_faces[i]] ? any_in : any_out) = true;
+        if (any_in && any_out) pseudo[v] = 1;
+      }
+    }
+    source_faces = {kInvalidId, kInvalidId};
+
+    if (s.kind == SurfacePoint::Kind::vertex) {
+      dist[s.vertex] = 0;
+      rec[s.vertex].kind = Record::source;
+      if (is_target[s.vertex]) targets_dirty = true;
+      emit(s.vertex);
+    } else {
+      const Vec3 sp = s.kind == SurfacePoint::Kind::face
+                          ? pos[faces[sface][0]] * bary[0] + pos[faces[sface][1]] * bary[1] +
+                                pos[faces[sface][2]] * bary[2]
+                          : pos[s.edge_a] * (1 - s.t) + pos[s.edge_b] * s.t;
+      if (s.kind == SurfacePoint::Kind::face) {
+        source_faces = {sface, kInvalidId};
+      } else {
+        source_faces = edges[sedge].f;
+      }
+      for (FaceId g : source_faces) {
+        if (!face_allowed(g)) continue;
+        for (int k = 0; k < 3; ++k) {
+          offer(faces[g][k], distance(sp, pos[faces[g][k]]), direct_record(kInvalidId));
+          if (face_edges[g][k] != sedge) emit_window_from_point(face_edges[g][k], g, sp, 0.0, kInvalidId);
+        }
+      }
+    }
+
+    const std::vector<VertexId>& targets = options.targets;
+    double target_max = targets.empty() ? kInf : -1;
+    targets_dirty = true;
+    complete = false;
+    settled = 0;
+    stats.stop_reason = "exhausted";
+    while (!heap.empty()) {
+      const QueueEntry top = heap.front();
+      const bool is_vertex = (top.id & kVertexEventBit) != 0;
+      const std::uint32_t id = top.id & ~kVertexEventBit;
+      const bool stale = is_vertex ? (top.key != event_key[id])
+                                   : (!windows[id].alive || windows[id].version != top.version);
+      if (stale) {
+        std::pop_heap(heap.begin(), heap.end(), std::greater<>());
+        heap.pop_back();
+        continue;
+      }
+      if (!targets.empty()) {
+        if (targets_dirty) {
+          target_max = 0;
+          for (VertexId t : targets) target_max = std::max(target_max, dist[t]);
+          targets_dirty = false;
+        }
+        if (top.key >= target_max) {
+          stats.stop_reason = "targets_settled";
+          break;
+        }
+      }
+      if (top.key > options.max_distance) {
+        stats.stop_reason = "max_distance";
+        break;
+      }
+      if (options.max_windows != 0 && stats.windows_created >= options.max_windows) {
+        stats.stop_reason = "window_cap";
+        break;
+      }
+      std::pop_heap(heap.begin(), heap.end(), std::greater<>());
+      heap.pop_back();
+      settled = std::max(settled, top.key);
+      if (is_vertex) {
+        emit(id);
+      } else {
+        propagate_window(id);
+      }
+    }
+    complete = heap.empty() || stats.stop_reason == "exhausted";
+    if (complete) {
+      stats.stop_reason = "exhausted";
+      settled = kInf;
+    } else {
+      // Everything at most the next queued key is final.
+      settled = heap.front().key;
+    }
+    stats.complete = complete;
+    stats.settled_distance = settled;
+    stats.targets_settled = true;
+    for (VertexId t : targets)
+      if (!(dist[t] <= settled)) stats.targets_settled = false;
+    stats.distance = dist;
+    if (std::isfinite(options.max_distance))
+      for (double& d : stats.distance)
+        if (d > options.max_distance) d = kInf;
+    has_run = true;
+    stats.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+    return stats;
+  }
+
+  // ---- path tracing ----
+  struct WalkFace {
+    FaceId f = kInvalidId;
+    std::array<VertexId, 3> c{};
+    std::array<Vec2, 3> p{};
+  };
+
+  static void append(std::vector<SurfacePoint>& path, const SurfacePoint& p) {
+    if (p.kind == SurfacePoint::Kind::vertex && !path.empty() &&
+        path.back().kind == SurfacePoint::Kind::vertex && path.back().vertex == p.vertex)
+      return;
+    path.push_back(p);
+  }
+
+  // Walks from vertex `from` along the straight unfolded line to the record's source; appends the
+  // edge crossings and the end point. Returns false when the walk does not arrive.
+  bool walk(VertexId from, const Record& r, std::vector<SurfacePoint>& path) const {
+    const Edge& e = edges[r.edge];
+    const FaceId f0 = e.f[r.start_side];
+    if (f0 == kInvalidId) return false;
+    const Vec3 a3 = pos[e.v[0]];
+    const Vec3 u = (pos[e.v[1]] - a3) / e.length;
+    const VertexId o = e.opp[r.start_side];
+    const Vec3 ao = pos[o] - a3;
+    const double oy = norm(cross(u, ao));
+    const Vec2 s{r.sx, -r.sy};
+    WalkFace wf;
+    wf.f = f0;
+    for (int k = 0; k < 3; ++k) {
+      const VertexId v = faces[f0][k];
+      wf.c[k] = v;
+      if (v == e.v[0]) wf.p[k] = {0, 0};
+      else if (v == e.v[1]) wf.p[k] = {e.length, 0};
+      else wf.p[k] = {dot(ao, u), r.start_side == r.window_side ? oy : -oy};
+    }
+    int at = -1;
+    for (int k = 0; k < 3; ++k)
+      if (wf.c[k] == from) at = k;
+    if (at < 0) return false;
+    Vec2 p = wf.p[at];
+    int entry = -1;  // edge (corner j, j+1) we came in through
+    const std::size_t max_steps = 4 * faces.size() + 16;
+    for (std::size_t step = 0; step < max_steps; ++step) {
+      const double perimeter = norm2(wf.p[1] - wf.p[0]) + norm2(wf.p[2] - wf.p[1]) + norm2(wf.p[0] - wf.p[2]);
+      if (r.origin != kInvalidId) {
+        for (int k = 0; k < 3; ++k) {
+          if (wf.c[k] == r.origin && norm2(wf.p[k] - s) <= kSourceMatch * perimeter) {
+            append(path, SurfacePoint::at_vertex(r.origin));
+            return true;
+          }
+        }
+      } else if (wf.f == source_faces[0] || wf.f == source_faces[1]) {
+        path.push_back(source_point);
+        return true;
+      }
+      const Vec2 dir = s - p;
+      int best = -1;
+      double best_u = -kInf, best_t = 0;
+      int fallback = -1;
+      double fallback_violation = kInf, fallback_t = 0;
+      for (int j = 0; j < 3; ++j) {
+        if (j == entry) continue;
+        const Vec2 q0 = wf.p[j], q = wf.p[(j + 1) % 3] - q0;
+        const double den = cross2(dir, q);
+        if (den == 0) continue;
+        const double uu = cross2(q0 - p, q) / den;
+        const double t = cross2(q0 - p, dir) / den;
+        if (t >= -kCrossingTolerance && t <= 1 + kCrossingTolerance && uu >= -kCrossingTolerance) {
+          if (uu > best_u) best = j, best_u = uu, best_t = t;
+        } else {
+          const double violation = std::max({-t, t - 1, -uu, 0.0});
+          if (violation < fallback_violation) fallback = j, fallback_violation = violation, fallback_t = t;
+        }
+      }
+      if (best < 0) {
+        if (fallback < 0) return false;
+        best = fallback;
+        best_t = fallback_t;
+      }
+      const double t = std::clamp(best_t, 0.0, 1.0);
+      const VertexId qa = wf.c[best], qb = wf.c[(best + 1) % 3];
+      if (t <= kVertexSnap) {
+        append(path, SurfacePoint::at_vertex(qa));
+      } else if (t >= 1 - kVertexSnap) {
+        append(path, SurfacePoint::at_vertex(qb));
+      } else {
+        path.push_back(SurfacePoint::on_edge(qa, qb, t));
+      }
+      const Vec2 q0 = wf.p[best], q1 = wf.p[(best + 1) % 3];
+      p = q0 + (q1 - q0) * t;
+      // Unfold the face across the crossed edge.
+      const Edge& ce = edges[face_edges[wf.f][best]];
+      const int side = ce.f[0] == wf.f ? 1 : 0;
+      const FaceId g = ce.f[side];
+      if (g == kInvalidId) return false;
+      const VertexId n = ce.opp[side];
+      const Vec3 qa3 = pos[qa];
+      const double len = distance(qa3, pos[qb]);
+      const Vec2 q = q1 - q0;
+      const double ql = norm2(q);
+      if (!(len > 0) || !(ql > 0)) return false;
+      const Vec3 u3 = (pos[qb] - qa3) / len;
+      const Vec3 an = pos[n] - qa3;
+      const double along = dot(an, u3), perp = norm(cross(u3, an));
+      const Vec2 uq = q * (1.0 / ql), nq{-uq.y, uq.x};
+      double third_side = cross2(q, wf.p[(best + 2) % 3] - q0);
+      if (std::abs(third_side) <= 1e-14 * ql * ql) third_side = -cross2(q, s - q0);
+      const Vec2 np = q0 + uq * along + nq * (third_side > 0 ? -perp : perp);
+      WalkFace next;
+      next.f = g;
+      int next_entry = -1;
+      for (int k = 0; k < 3; ++k) {
+        const VertexId v = faces[g][k];
+        next.c[k] = v;
+        next.p[k] = v == qa ? q0 : (v == qb ? q1 : np);
+      }
+      for (int k = 0; k < 3; ++k) {
+        const VertexId x = next.c[k], y = next.c[(k + 1) % 3];
+        if ((x == qa && y == qb) || (x == qb && y == qa)) next_entry = k;
+      }
+      wf = next;
+      entry = next_entry;
+    }
+    return false;
+  }
+
+  Result<std::vector<SurfacePoint>> trace(VertexId target) const {
+    if (!has_run)
+      return make_error(ErrorKind::invalid_option, "geodesic_no_propagation",
+                        "trace_path needs a propagate() first");
+    if (target >= pos.size())
+      return make_error(ErrorKind::invalid_option, "geodesic_bad_target", "the target vertex does not exist");
+    if (!std::isfinite(dist[target]))
+      return make_error(ErrorKind::cannot_process, "geodesic_unreachable",
+                        "the target is not reachable from the source");
+    if (!complete && dist[target] > settled)
+      return make_error(ErrorKind::cannot_process, "geodesic_target_not_settled",
+                        "the propagation stopped before the target's distance was final");
+    std::vector<SurfacePoint> path;
+    path.push_back(SurfacePoint::at_vertex(target));
+    VertexId cur = target;
+    for (std::size_t guard = 0; guard <= pos.size() + 1; ++guard) {
+      const Record& r = rec[cur];
+      switch (r.kind) {
+        case Record::source:
+          return path;
+        case Record::direct:
+          if (r.origin == kInvalidId) {
+            path.push_back(source_point);
+            return path;
+          }
+          append(path, SurfacePoint::at_vertex(r.origin));
+          cur = r.origin;
+          break;
+        case Record::window:
+          if (!walk(cur, r, path)) break;
+          if (r.origin == kInvalidId) return path;
+          cur = r.origin;
+          continue;
+        case Record::none:
+          break;
+      }
+      if (r.kind == Record::window || r.kind == Record::none) {
+        return make_error(ErrorKind::internal, "geodesic_trace_failed",
+                          "the shortest path could not be traced back to the source");
+      }
+    }
+    return make_error(ErrorKind::internal, "geodesic_trace_failed",
+                      "the shortest path did not reach the source");
+  }
+};
+
+GeodesicSolver::GeodesicSolver(const TriangleMesh& mesh) : impl_(std::make_unique<Impl>(mesh)) {}
+GeodesicSolver::~GeodesicSolver() = default;
+GeodesicSolver::GeodesicSolver(GeodesicSolver&&) noexcept = default;
+GeodesicSolver& GeodesicSolver::operator=(GeodesicSolver&&) noexcept = default;
+
+const Status& GeodesicSolver::status() const { return impl_->status; }
+
+Result<GeodesicResult> GeodesicSolver::propagate(VertexId source, const GeodesicOptions& options) {
+  return impl_->run(SurfacePoint::at_vertex(source), options);
+}
+Result<GeodesicResult> GeodesicSolver::propagate(const SurfacePoint& source, const GeodesicOptions& options) {
+  return impl_->run(source, options);
+}
+Result<std::vector<SurfacePoint>> GeodesicSolver::trace_path(VertexId target) const {
+  return impl_->trace(target);
+}
+std::size_t GeodesicSolver::edge_count() const { return impl_->edges.size(); }
+std::size_t GeodesicSolver::boundary_edge_count() const { return impl_->boundary_edges; }
+std::size_t GeodesicSolver::saddle_vertex_count() const { return impl_->saddles; }
+std::size_t GeodesicSolver::pseudo_source_vertex_count() const { return impl_->pseudo_count; }
+
+Result<GeodesicResult> exact_geodesic_distances(const TriangleMesh& mesh, VertexId source,
+                                                const GeodesicOptions& options) {
+  GeodesicSolver solver(mesh);
+  return solver.propagate(source, options);
+}
+
+double path_length(const TriangleMesh& mesh, const std::vector<SurfacePoint>& path) {
+  double total = 0;
+  for (std::size_t i = 1; i < path.size(); ++i)
+    total += distance(position_of(mesh, path[i - 1]), position_of(mesh, path[i]));
+  return total;
+}
+
+}  // namespace pdemesh

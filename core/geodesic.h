@@ -1,0 +1,102 @@
+// Exact geodesic distances and shortest paths on a triangle mesh (PIPELINE.md §2).
+//
+// Algorithm: Surazhsky, Surazhsky, Kirsanov, Gortler, Hoppe, "Fast exact and approximate geodesics
+// on meshes" (SIGGRAPH 2005), the practical form of Mitchell-Mount-Papadimitriou's continuous
+// Dijkstra. Every edge is covered by "windows": intervals whose distance field comes from one source
+// unfolded into the plane of the edge's face; windows are propagated across faces in order of their
+// minimum distance; overlapping windows on an edge are trimmed so each point keeps the shorter one;
+// saddle, boundary and degenerate-neighbourhood vertices restart the front as pseudo-sources.
+//
+// Input: a triangle mesh whose edges have at most two faces (a cleaned mesh: core/clean.h). It may
+// have boundaries, zero-area and needle triangles, zero-length edges. Orientation is not used (the
+// unfolding is intrinsic), so an inconsistently oriented mesh still gives correct distances.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <limits>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "core/mesh.h"
+#include "core/status.h"
+
+namespace pdemesh {
+
+struct GeodesicOptions {
+  // Stop as soon as every listed vertex has its final distance (empty: propagate over the whole
+  // reachable surface). Other vertices then hold upper bounds only.
+  std::vector<VertexId> targets;
+  // Do not propagate beyond this geodesic distance (mesh units); vertices farther away come out as
+  // infinity.
+  double max_distance = std::numeric_limits<double>::infinity();
+  // Cap on windows created (0 = no cap). Reaching it stops the propagation early (result says so).
+  std::size_t max_windows = 0;
+  // Restrict propagation to these faces: empty = all faces, else one flag per face (non-zero =
+  // allowed). The edges between allowed and forbidden faces act as boundary.
+  std::vector<std::uint8_t> allowed_faces;
+};
+
+struct GeodesicResult {
+  std::vector<double> distance;  // per vertex; infinity where unreachable (or beyond max_distance)
+  bool complete = false;         // every vertex distance is final (the front ran out)
+  bool targets_settled = false;  // every requested target has its final distance
+  // "exhausted" (front ran out), "targets_settled", "max_distance", "window_cap".
+  std::string stop_reason;
+  double settled_distance = 0;  // all vertices with distance <= this are final
+  std::size_t windows_created = 0;     // including the pieces made by trimming
+  std::size_t windows_propagated = 0;  // windows pushed across a face
+  std::size_t windows_peak = 0;        // most windows alive at once (memory driver)
+  std::size_t pseudo_sources = 0;      // vertices that restarted the front
+  double seconds = 0;                  // wall time of the propagation
+};
+
+// Precomputes the mesh adjacency once (edges, edge->faces, opposite vertices, corner angles,
+// saddle/boundary flags) and then answers many single-source queries. Not thread-safe: one solver
+// per thread (the mesh precomputation can be shared by constructing several solvers).
+class GeodesicSolver {
+ public:
+  explicit GeodesicSolver(const TriangleMesh& mesh);
+  ~GeodesicSolver();
+  GeodesicSolver(GeodesicSolver&&) noexcept;
+  GeodesicSolver& operator=(GeodesicSolver&&) noexcept;
+  GeodesicSolver(const GeodesicSolver&) = delete;
+  GeodesicSolver& operator=(const GeodesicSolver&) = delete;
+
+  // Whether the mesh was usable. Errors: geodesic_index_out_of_range, geodesic_non_finite_position,
+  // geodesic_non_manifold_edge (an edge with more than two faces).
+  const Status& status() const;
+
+  // Single-source propagation from a vertex. Errors: the construction error, geodesic_bad_source,
+  // geodesic_bad_target, geodesic_bad_face_mask, geodesic_bad_option.
+  Result<GeodesicResult> propagate(VertexId source, const GeodesicOptions& options = {});
+  // From any surface point (vertex, point on an edge, point inside a face).
+  Result<GeodesicResult> propagate(const SurfacePoint& source, const GeodesicOptions& options = {});
+
+  // Shortest path from `target` back to the source of the last propagate(), as surface points:
+  // target vertex first, source last; straight inside every face and across every edge when the two
+  // faces are unfolded; it passes through vertices only where the geodesic does (saddle or boundary
+  // vertices, or exactly along a straight line through a vertex). Errors: geodesic_no_propagation,
+  // geodesic_bad_target, geodesic_unreachable, geodesic_target_not_settled, geodesic_trace_failed.
+  Result<std::vector<SurfacePoint>> trace_path(VertexId target) const;
+
+  // Mesh statistics from the precomputation.
+  std::size_t edge_count() const;
+  std::size_t boundary_edge_count() const;
+  std::size_t saddle_vertex_count() const;      // interior, angle sum > 2 pi
+  std::size_t pseudo_source_vertex_count() const;  // saddle + boundary + next to degenerate faces
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+// One-off: builds a solver and propagates once.
+Result<GeodesicResult> exact_geodesic_distances(const TriangleMesh& mesh, VertexId source,
+                                                const GeodesicOptions& options = {});
+
+// Length of a polyline of surface points (sum of straight 3D segments).
+double path_length(const TriangleMesh& mesh, const std::vector<SurfacePoint>& path);
+
+}  // namespace pdemesh
