@@ -19,6 +19,11 @@ struct Command {
 constexpr Command kCommands[] = {
     {"info", pdemesh::cli::cmd_info, "INPUT [--json]: counts, topology and what cleaning did"},
     {"convert", pdemesh::cli::cmd_convert, "INPUT OUTPUT.glb [--compression draco|none]: re-encode a mesh"},
+    {"submit", pdemesh::cli::cmd_submit, "INPUT [--levels L] [--wait] [-o OUTDIR]: send a job to pdemesh-server"},
+    {"status", pdemesh::cli::cmd_status, "ID [--json]: a server job's status"},
+    {"wait", pdemesh::cli::cmd_wait, "ID [--timeout S]: wait for a server job to end"},
+    {"download", pdemesh::cli::cmd_download, "ID -o OUTDIR: a finished job's levels, manifest and report"},
+    {"cancel", pdemesh::cli::cmd_cancel, "ID: cancel a queued/running job, delete a finished one"},
 };
 
 void print_help(std::FILE* out) {

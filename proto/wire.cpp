@@ -216,6 +216,7 @@ std::string job_public_json(const JobRecord& job, const std::string& manifest_js
         {"vertices", job.input_vertices},
         {"faces", job.input_faces}}},
       {"attempts", job.attempts},
+      {"timings", {{"run_seconds", job.run_seconds}, {"pipeline_seconds", job.pipeline_seconds}}},
       {"created_at", nullable_time(job.created_at_ms)},
       {"started_at", nullable_time(job.started_at_ms)},
       {"finished_at", nullable_time(job.finished_at_ms)},
@@ -281,6 +282,8 @@ std::string job_store_json(const JobRecord& job) {
             {"started_at_ms", job.started_at_ms},
             {"finished_at_ms", job.finished_at_ms},
             {"attempts", job.attempts},
+            {"run_seconds", job.run_seconds},
+            {"pipeline_seconds", job.pipeline_seconds},
             {"owner", job.owner},
             {"idempotency_key", job.idempotency_key},
             {"test_hook", job.test_hook}};
@@ -319,6 +322,8 @@ Result<JobRecord> job_from_store_json(const std::string& text) {
     r.started_at_ms = j.value("started_at_ms", std::int64_t{0});
     r.finished_at_ms = j.value("finished_at_ms", std::int64_t{0});
     r.attempts = j.value("attempts", 0);
+    r.run_seconds = j.value("run_seconds", 0.0);
+    r.pipeline_seconds = j.value("pipeline_seconds", 0.0);
     r.owner = j.value("owner", "");
     r.idempotency_key = j.value("idempotency_key", "");
     r.test_hook = j.value("test_hook", "");

@@ -64,6 +64,8 @@ struct JobRecord {
   std::int64_t started_at_ms = 0;
   std::int64_t finished_at_ms = 0;
   int attempts = 0;                 // worker runs started (a restart during a run re-runs it)
+  double run_seconds = 0;           // wall time of the last worker process, spawn to exit
+  double pipeline_seconds = 0;      // time inside run_pipeline, as the worker measured it
   std::optional<Error> error;       // set when failed (and canceled: why)
   std::string owner;                // SHA-256 of the bearer token that created it; empty = open
   std::string idempotency_key;

@@ -1,0 +1,454 @@
+// The CLI side of the remeshing service: submit, status, wait, download, cancel. A thin HTTP client
+// of proto/openapi.yaml; `download` writes the same OUTDIR layout as `pdemesh remesh` through the
+// same write_output_dir, so a local run and a server job leave identical folders.
+#include <sys/random.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <fstream>
+#include <httplib.h>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "client/commands.h"
+#include "core/pipeline.h"
+
+namespace pdemesh::cli {
+namespace {
+
+using nlohmann::json;
+
+constexpr int kExitOk = 0;
+constexpr int kExitFailed = 1;
+constexpr int kExitUsage = 2;
+constexpr int kExitHttp = 3;
+constexpr int kExitTimeout = 4;
+// Poll interval of `wait`: responsive for small jobs, negligible load for long ones.
+constexpr double kPollSeconds = 0.5;
+// A POST is retried (same Idempotency-Key, so never twice accepted) when the connection fails.
+constexpr int kUploadAttempts = 3;
+
+constexpr const char* kCommonHelp =
+    "  --server URL   service address (default $PDEMESH_SERVER or http://127.0.0.1:8080)\n"
+    "  --token TOKEN  bearer token (default $PDEMESH_TOKEN)\n"
+    "  --json         machine-readable output on stdout\n";
+
+struct Common {
+  std::string server;
+  std::string token;
+  bool json = false;
+  double timeout = 0;  // wait: 0 = forever
+  std::vector<std::string> positional;
+  std::string out_dir;
+  // submit
+  std::string levels, base_faces, fit, compression;
+  bool wait = false;
+};
+
+std::string env_or(const char* name, const char* fallback) {
+  const char* v = std::getenv(name);
+  return v && *v ? v : fallback;
+}
+
+void error_line(const std::string& code, const std::string& message) {
+  std::fprintf(stderr, "pdemesh: error [%s]: %s\n", code.c_str(), message.c_str());
+}
+
+// Parses the shared flags; returns false (after printing) on a usage error.
+bool parse(int argc, char** argv, Common& c, const char* usage, bool submit_flags, bool& help) {
+  c.server = env_or("PDEMESH_SERVER", "http://127.0.0.1:8080");
+  c.token = env_or("PDEMESH_TOKEN", "");
+  help = false;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    auto value = [&](std::string& out) {
+      if (i + 1 >= argc) return false;
+      out = argv[++i];
+      return true;
+    };
+    std::string v;
+    if (a == "--help" || a == "-h") {
+      help = true;
+      std::printf("%s%s", usage, kCommonHelp);
+      return true;
+    } else if (a == "--server") {
+      if (!value(c.server)) break;
+    } else if (a == "--token") {
+      if (!value(c.token)) break;
+    } else if (a == "--json") {
+      c.json = true;
+    } else if (a == "--timeout") {
+      if (!value(v)) break;
+      char* end = nullptr;
+      c.timeout = std::strtod(v.c_str(), &end);
+      if (!end || *end || c.timeout <= 0) {
+        error_line("usage", "--timeout needs a positive number of seconds");
+        return false;
+      }
+    } else if (a == "-o" || a == "--output") {
+      if (!value(c.out_dir)) break;
+    } else if (submit_flags && a == "--levels") {
+      if (!value(c.levels)) break;
+    } else if (submit_flags && a == "--base-faces") {
+      if (!value(c.base_faces)) break;
+    } else if (submit_flags && a == "--fit") {
+      if (!value(c.fit)) break;
+    } else if (submit_flags && a == "--compression") {
+      if (!value(c.compression)) break;
+    } else if (submit_flags && a == "--wait") {
+      c.wait = true;
+    } else if (!a.empty() && a[0] == '-') {
+      error_line("usage", "unknown option " + a);
+      std::fprintf(stderr, "%s", usage);
+      return false;
+    } else {
+      c.positional.push_back(a);
+      continue;
+    }
+    continue;
+  }
+  // A flag that needed a value and had none.
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    const bool takes = a == "--server" || a == "--token" || a == "--timeout" || a == "-o" || a == "--output" ||
+                       (submit_flags && (a == "--levels" || a == "--base-faces" || a == "--fit" || a == "--compression"));
+    if (takes && i + 1 >= argc) {
+      error_line("usage", a + " needs a value");
+      std::fprintf(stderr, "%s", usage);
+      return false;
+    }
+    if (takes) ++i;
+  }
+  return true;
+}
+
+std::unique_ptr<httplib::Client> make_client(const Common& c, int read_timeout_s) {
+  auto cli = std::make_unique<httplib::Client>(c.server);
+  cli->set_connection_timeout(5, 0);
+  cli->set_read_timeout(read_timeout_s, 0);
+  cli->set_write_timeout(60, 0);
+  if (!c.token.empty()) cli->set_bearer_token_auth(c.token);
+  return cli;
+}
+
+// Prints a problem+json answer (or a bare status) and returns the HTTP exit code.
+int http_failure(const httplib::Result& r, const std::string& what) {
+  if (!r) {
+    error_line("network", what + ": " + httplib::to_string(r.error()));
+    return kExitHttp;
+  }
+  json p = json::parse(r->body, nullptr, false);
+  if (p.is_object() && p.contains("code")) {
+    std::string detail = p.value("detail", "");
+    if (p.contains("issues") && p["issues"].is_array() && !p["issues"].empty() && p["issues"][0].is_string() &&
+        p["issues"][0].get<std::string>() != detail) {
+      detail += " (" + p["issues"][0].get<std::string>() + ")";
+    }
+    error_line(p.value("code", "http_error"), detail + " [HTTP " + std::to_string(r->status) + "]");
+  } else {
+    error_line("http_error", what + ": HTTP " + std::to_string(r->status));
+  }
+  return kExitHttp;
+}
+
+std::string random_key() {
+  unsigned char b[16];
+  if (::getrandom(b, sizeof b, 0) != static_cast<ssize_t>(sizeof b)) {
+    for (auto& x : b) x = static_cast<unsigned char>(std::rand());
+  }
+  std::string s;
+  static const char* hex = "0123456789abcdef";
+  for (unsigned char x : b) {
+    s += hex[x >> 4];
+    s += hex[x & 15];
+  }
+  return s;
+}
+
+bool valid_id(const std::string& id) {
+  if (id.size() != 32) return false;
+  for (char ch : id) {
+    if (!((ch >= '0' && ch <= '9') || (ch >= 'a' && ch <= 'f'))) return false;
+  }
+  return true;
+}
+
+void print_job_line(const json& j) {
+  std::printf("%s %s", j.value("id", "").c_str(), j.value("status", "").c_str());
+  if (j.contains("stage") && j["stage"].is_string()) std::printf(" stage=%s", j["stage"].get<std::string>().c_str());
+  if (j.contains("progress") && j["progress"].is_number()) std::printf(" progress=%.0f%%", j["progress"].get<double>());
+  std::printf(" levels_ready=%d", j.value("levels_ready", 0));
+  if (j.contains("error") && j["error"].is_object()) {
+    std::printf(" error=%s (%s)", j["error"].value("code", "").c_str(), j["error"].value("detail", "").c_str());
+  }
+  std::printf("\n");
+}
+
+// Follows a job to its end. Returns the exit code; `final_job` gets the last job document.
+int follow(const Common& c, const std::string& id, json& final_job) {
+  auto cli = make_client(c, 30);
+  const bool tty = ::isatty(2) == 1;
+  const auto start = std::chrono::steady_clock::now();
+  int last_width = 0;
+  while (true) {
+    auto r = cli->Get("/v1/jobs/" + id);
+    if (!r || r->status != 200) {
+      if (tty && last_width) std::fprintf(stderr, "\n");
+      return http_failure(r, "cannot read the job");
+    }
+    json j = json::parse(r->body, nullptr, false);
+    if (!j.is_object()) {
+      error_line("bad_response", "the server sent a job document that is not JSON");
+      return kExitHttp;
+    }
+    const std::string status = j.value("status", "");
+    if (tty) {
+      const double p = j.contains("progress") && j["progress"].is_number() ? j["progress"].get<double>() : 0;
+      const int filled = static_cast<int>(p / 100 * 30);
+      std::string bar(static_cast<std::size_t>(std::clamp(filled, 0, 30)), '#');
+      bar.resize(30, '.');
+      const std::string stage = j.contains("stage") && j["stage"].is_string() ? j["stage"].get<std::string>() : status;
+      char line[160];
+      last_width = std::snprintf(line, sizeof line, "\r[%s] %3.0f%% %-20s", bar.c_str(), p, stage.c_str());
+      std::fputs(line, stderr);
+      std::fflush(stderr);
+    }
+    if (status == "succeeded" || status == "failed" || status == "canceled") {
+      if (tty) std::fprintf(stderr, "\n");
+      final_job = j;
+      if (status == "succeeded") return kExitOk;
+      if (j.contains("error") && j["error"].is_object()) {
+        error_line(j["error"].value("code", "job_failed"), j["error"].value("detail", "the job " + status));
+      } else {
+        error_line("job_" + status, "the job " + status);
+      }
+      return kExitFailed;
+    }
+    if (c.timeout > 0 &&
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count() > c.timeout) {
+      if (tty) std::fprintf(stderr, "\n");
+      error_line("timeout", "the job did not finish within " + std::to_string(c.timeout) + " s (it keeps running)");
+      final_job = j;
+      return kExitTimeout;
+    }
+    std::this_thread::sleep_for(std::chrono::duration<double>(kPollSeconds));
+  }
+}
+
+double figure(const json& l, const char* key) {
+  return l.contains(key) && l[key].is_number() ? l[key].get<double>() : -1;
+}
+
+int download(const Common& c, const std::string& id, const std::string& out_dir) {
+  auto cli = make_client(c, 120);
+  auto m = cli->Get("/v1/jobs/" + id + "/manifest");
+  if (!m || m->status != 200) return http_failure(m, "cannot read the manifest");
+  json manifest = json::parse(m->body, nullptr, false);
+  if (!manifest.is_object() || !manifest.value("complete", false)) {
+    error_line("job_not_finished", "the job has not succeeded (status: " +
+                                       (manifest.is_object() ? manifest.value("status", "?") : std::string("?")) + ")");
+    return kExitFailed;
+  }
+  PipelineResult result;
+  for (const json& l : manifest.value("levels", json::array())) {
+    const std::string url = l.value("url", "");
+    auto r = cli->Get(url);
+    if (!r || r->status != 200) return http_failure(r, "cannot download " + url);
+    LevelArtifact a;
+    a.level = l.value("level", 0);
+    a.glb.assign(r->body.begin(), r->body.end());
+    a.vertices = l.value("vertices", std::size_t{0});
+    a.faces = l.value("faces", std::size_t{0});
+    a.hausdorff_percent = figure(l, "hausdorff_percent");
+    a.rms_percent = figure(l, "rms_percent");
+    a.min_quality = figure(l, "min_quality");
+    a.mean_quality = figure(l, "mean_quality");
+    if (l.contains("bytes") && l["bytes"].is_number_unsigned() && l["bytes"].get<std::size_t>() != a.glb.size()) {
+      error_line("download_corrupt", "level " + std::to_string(a.level) + " arrived with a different size than the manifest says");
+      return kExitHttp;
+    }
+    result.levels.push_back(std::move(a));
+  }
+  auto rep = cli->Get("/v1/jobs/" + id + "/report");
+  if (!rep || rep->status != 200) return http_failure(rep, "cannot download the report");
+  result.report_json = rep->body;
+  Status st = write_output_dir(out_dir, result);
+  if (!st.ok()) {
+    error_line(st.error().code, st.error().message);
+    return kExitFailed;
+  }
+  if (!c.json) std::fprintf(stderr, "pdemesh: wrote %zu level(s), manifest.json and report.json to %s\n", result.levels.size(), out_dir.c_str());
+  return kExitOk;
+}
+
+std::string content_type_for(const std::string& path) {
+  auto ends = [&](const char* ext) {
+    const std::size_t n = std::strlen(ext);
+    if (path.size() < n) return false;
+    std::string tail = path.substr(path.size() - n);
+    for (auto& ch : tail) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
+    return tail == ext;
+  };
+  if (ends(".glb")) return "model/gltf-binary";
+  if (ends(".gltf")) return "model/gltf+json";
+  return "application/octet-stream";
+}
+
+int need_id(const Common& c, const char* usage) {
+  if (c.positional.size() != 1) {
+    error_line("usage", "expected one job id");
+    std::fprintf(stderr, "%s", usage);
+    return kExitUsage;
+  }
+  if (!valid_id(c.positional[0])) {
+    error_line("usage", "a job id is 32 hexadecimal digits");
+    return kExitUsage;
+  }
+  return kExitOk;
+}
+
+}  // namespace
+
+int cmd_submit(int argc, char** argv) {
+  static const char* usage =
+      "usage: pdemesh submit INPUT [--levels L] [--base-faces N] [--fit pde|surface]\n"
+      "                      [--compression draco|none] [--wait [--timeout S]] [-o OUTDIR]\n"
+      "Uploads INPUT (.glb, .gltf with data: URIs, .drc) and prints the job id.\n";
+  Common c;
+  bool help = false;
+  if (!parse(argc, argv, c, usage, true, help)) return kExitUsage;
+  if (help) return kExitOk;
+  if (c.positional.size() != 1) {
+    error_line("usage", "expected one INPUT file");
+    std::fprintf(stderr, "%s", usage);
+    return kExitUsage;
+  }
+  if (!c.out_dir.empty() && !c.wait) c.wait = true;  // -o implies waiting for the result
+  std::ifstream in(c.positional[0], std::ios::binary);
+  if (!in) {
+    error_line("input_unreadable", "cannot open " + c.positional[0]);
+    return kExitUsage;
+  }
+  std::ostringstream buf;
+  buf << in.rdbuf();
+  const std::string body = buf.str();
+
+  httplib::Params params;
+  if (!c.levels.empty()) params.emplace("levels", c.levels);
+  if (!c.base_faces.empty()) params.emplace("base_faces", c.base_faces);
+  if (!c.fit.empty()) params.emplace("fit", c.fit);
+  if (!c.compression.empty()) params.emplace("compression", c.compression);
+  const std::string path = httplib::append_query_params("/v1/jobs", params);
+  httplib::Headers headers = {{"Idempotency-Key", random_key()}};
+
+  auto cli = make_client(c, 120);
+  httplib::Result r{nullptr, httplib::Error::Unknown};
+  for (int attempt = 0; attempt < kUploadAttempts; ++attempt) {
+    r = cli->Post(path, headers, body, content_type_for(c.positional[0]));
+    if (r) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(500 * (attempt + 1)));
+  }
+  if (!r || (r->status != 202 && r->status != 200)) return http_failure(r, "upload failed");
+  json job = json::parse(r->body, nullptr, false);
+  const std::string id = job.is_object() ? job.value("id", "") : "";
+  if (!valid_id(id)) {
+    error_line("bad_response", "the server's answer holds no job id");
+    return kExitHttp;
+  }
+  if (!c.wait) {
+    if (c.json) std::printf("%s\n", job.dump().c_str());
+    else std::printf("%s\n", id.c_str());
+    return kExitOk;
+  }
+  json final_job;
+  const int rc = follow(c, id, final_job);
+  if (rc == kExitOk && !c.out_dir.empty()) {
+    const int d = download(c, id, c.out_dir);
+    if (d != kExitOk) return d;
+  }
+  if (c.json) std::printf("%s\n", final_job.dump().c_str());
+  else std::printf("%s\n", id.c_str());
+  return rc;
+}
+
+int cmd_status(int argc, char** argv) {
+  static const char* usage = "usage: pdemesh status ID [--json]\nPrints the job's status.\n";
+  Common c;
+  bool help = false;
+  if (!parse(argc, argv, c, usage, false, help)) return kExitUsage;
+  if (help) return kExitOk;
+  if (int rc = need_id(c, usage)) return rc;
+  auto cli = make_client(c, 30);
+  auto r = cli->Get("/v1/jobs/" + c.positional[0]);
+  if (!r || r->status != 200) return http_failure(r, "cannot read the job");
+  json j = json::parse(r->body, nullptr, false);
+  if (c.json) std::printf("%s\n", r->body.c_str());
+  else if (j.is_object()) print_job_line(j);
+  return kExitOk;
+}
+
+int cmd_wait(int argc, char** argv) {
+  static const char* usage =
+      "usage: pdemesh wait ID [--timeout S] [--json]\n"
+      "Waits for the job to end: exit 0 succeeded, 1 failed or canceled, 4 timeout.\n";
+  Common c;
+  bool help = false;
+  if (!parse(argc, argv, c, usage, false, help)) return kExitUsage;
+  if (help) return kExitOk;
+  if (int rc = need_id(c, usage)) return rc;
+  json final_job;
+  const int rc = follow(c, c.positional[0], final_job);
+  if (rc == kExitHttp) return rc;
+  if (c.json) std::printf("%s\n", final_job.dump().c_str());
+  else if (final_job.is_object()) print_job_line(final_job);
+  return rc;
+}
+
+int cmd_download(int argc, char** argv) {
+  static const char* usage =
+      "usage: pdemesh download ID -o OUTDIR\n"
+      "Writes OUTDIR/level_<k>.glb, manifest.json and report.json (the `pdemesh remesh` layout).\n";
+  Common c;
+  bool help = false;
+  if (!parse(argc, argv, c, usage, false, help)) return kExitUsage;
+  if (help) return kExitOk;
+  if (int rc = need_id(c, usage)) return rc;
+  if (c.out_dir.empty()) {
+    error_line("usage", "download needs -o OUTDIR");
+    return kExitUsage;
+  }
+  return download(c, c.positional[0], c.out_dir);
+}
+
+int cmd_cancel(int argc, char** argv) {
+  static const char* usage =
+      "usage: pdemesh cancel ID [--json]\nCancels a queued or running job; deletes a finished one.\n";
+  Common c;
+  bool help = false;
+  if (!parse(argc, argv, c, usage, false, help)) return kExitUsage;
+  if (help) return kExitOk;
+  if (int rc = need_id(c, usage)) return rc;
+  auto cli = make_client(c, 30);
+  auto r = cli->Delete("/v1/jobs/" + c.positional[0]);
+  if (!r || (r->status != 200 && r->status != 204)) return http_failure(r, "cannot cancel the job");
+  if (r->status == 204) {
+    if (c.json) std::printf("{\"id\":\"%s\",\"deleted\":true}\n", c.positional[0].c_str());
+    else std::printf("%s deleted\n", c.positional[0].c_str());
+    return kExitOk;
+  }
+  if (c.json) std::printf("%s\n", r->body.c_str());
+  else {
+    json j = json::parse(r->body, nullptr, false);
+    if (j.is_object()) print_job_line(j);
+  }
+  return kExitOk;
+}
+
+}  // namespace pdemesh::cli

@@ -1,0 +1,757 @@
+#include "server/http_api.h"
+
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cctype>
+#include <cstdio>
+#include <filesystem>
+#include <httplib.h>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "proto/wire.h"
+#include "server/jobs.h"
+#include "server/util.h"
+
+namespace pdemesh::server {
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+using wire::JobRecord;
+using wire::JobStatus;
+
+// Bodies of requests other than uploads are tiny; anything larger is refused before it is read.
+constexpr std::uint64_t kMaxSmallBody = 64 * 1024;
+constexpr std::size_t kMaxIdempotencyKey = 200;
+// Seconds a client should wait before the first poll of a new job.
+constexpr int kPollAfterSeconds = 1;
+// SSE: a comment line this often keeps proxies and the client's read timeout from dropping the
+// stream while a long stage produces no events.
+constexpr double kSseKeepAliveSeconds = 4.0;
+
+thread_local double t_request_start = 0;
+
+std::string lower(std::string s) {
+  std::transform(s.begin(), s.end(), s.begin(), [](unsigned char c) { return std::tolower(c); });
+  return s;
+}
+
+std::string trim(const std::string& s) {
+  const auto b = s.find_first_not_of(" \t");
+  if (b == std::string::npos) return {};
+  return s.substr(b, s.find_last_not_of(" \t") - b + 1);
+}
+
+void send_problem(httplib::Response& res, wire::Problem p) {
+  res.status = p.status;
+  if (p.retry_after) res.set_header("Retry-After", std::to_string(*p.retry_after));
+  res.set_header("Cache-Control", "no-store");
+  res.set_content(wire::problem_json(p), wire::kProblemContentType);
+}
+
+void send_problem(httplib::Response& res, int status, const std::string& code,
+                  const std::string& detail, const std::string& instance) {
+  wire::Problem p;
+  p.status = status;
+  p.code = code;
+  p.detail = detail;
+  p.instance = instance;
+  send_problem(res, std::move(p));
+}
+
+void send_json(httplib::Response& res, int status, const std::string& body) {
+  res.status = status;
+  res.set_header("Cache-Control", "no-store");
+  res.set_content(body, "application/json");
+}
+
+class Api {
+ public:
+  Api(JobManager& jobs, ApiOptions options) : jobs_(jobs), options_(std::move(options)) {}
+
+  void install(httplib::Server& s) {
+    s.set_pre_routing_handler([this](const httplib::Request& req, httplib::Response& res) {
+      t_request_start = monotonic_seconds();
+      return pre_route(req, res);
+    });
+    s.set_post_routing_handler([this](const httplib::Request& req, httplib::Response& res) {
+      add_common_headers(req, res);
+    });
+    s.set_logger([this](const httplib::Request& req, const httplib::Response& res) {
+      access_log(req, res);
+    });
+    s.set_error_handler([](const httplib::Request& req, httplib::Response& res) {
+      if (!res.body.empty() || res.is_chunked_content_provider_) return;
+      std::string code = "http_error";
+      std::string detail = "the request failed";
+      if (res.status == 404) {
+        code = "route_not_found";
+        detail = "no resource at this path (the API lives under /v1/)";
+      } else if (res.status == 400) {
+        code = "bad_request";
+        detail = "the request could not be parsed";
+      } else if (res.status == 413) {
+        code = "upload_too_large";
+        detail = "the request body is too large";
+      } else if (res.status == 416) {
+        code = "range_not_satisfiable";
+        detail = "the Range header does not fit the resource";
+      } else if (res.status >= 500) {
+        code = "internal_error";
+        detail = "an internal error occurred";
+      }
+      send_problem(res, res.status, code, detail, req.path);
+    });
+    s.set_exception_handler([](const httplib::Request& req, httplib::Response& res, std::exception_ptr) {
+      send_problem(res, 500, "internal_error", "an internal error occurred", req.path);
+    });
+
+    if (!options_.web_root.empty()) {
+      // three.js first: the general /viewer mount would otherwise shadow the vendor folder.
+      s.set_mount_point("/viewer/vendor/three", (fs::path(options_.web_root) / "node_modules" / "three").string());
+      s.set_mount_point("/viewer", options_.web_root);
+      s.set_file_extension_and_mimetype_mapping("mjs", "text/javascript");
+      s.set_file_extension_and_mimetype_mapping("wasm", "application/wasm");
+      s.set_file_extension_and_mimetype_mapping("glb", "model/gltf-binary");
+      s.Get("/viewer", [](const httplib::Request&, httplib::Response& res) { res.set_redirect("/viewer/"); });
+    }
+
+    s.Get("/healthz", [](const httplib::Request&, httplib::Response& res) {
+      send_json(res, 200, json{{"status", "ok"}, {"pid", ::getpid()}}.dump());
+    });
+    s.Get("/readyz", [this](const httplib::Request& req, httplib::Response& res) {
+      const auto snap = jobs_.snapshot();
+      if (!jobs_.accepting()) {
+        wire::Problem p;
+        p.status = 503;
+        p.code = "not_ready";
+        p.detail = "the server is not accepting jobs (queue full or shutting down)";
+        p.instance = req.path;
+        p.retry_after = jobs_.retry_after_seconds();
+        send_problem(res, p);
+        return;
+      }
+      send_json(res, 200, json{{"status", "ready"}, {"queue_depth", snap.queue_depth},
+                               {"queue_capacity", jobs_.options().queue_size}}.dump());
+    });
+    s.Get("/metrics", [this](const httplib::Request&, httplib::Response& res) { metrics(res); });
+
+    s.Post("/v1/jobs", [this](const httplib::Request& req, httplib::Response& res,
+                              const httplib::ContentReader& reader) { create_job(req, res, reader); });
+    s.Get(R"(/v1/jobs/([^/]+))", [this](const httplib::Request& req, httplib::Response& res) {
+      with_job(req, res, [&](const JobRecord& job) {
+        send_json(res, 200, wire::job_public_json(job, manifest_with_urls(job), jobs_.expires_at_ms(job)));
+      });
+    });
+    s.Get(R"(/v1/jobs/([^/]+)/manifest)", [this](const httplib::Request& req, httplib::Response& res) {
+      with_job(req, res, [&](const JobRecord& job) {
+        send_json(res, 200, wire::public_manifest_json(job, jobs_.stored_manifest(job)));
+      });
+    });
+    s.Get(R"(/v1/jobs/([^/]+)/report)", [this](const httplib::Request& req, httplib::Response& res) {
+      with_job(req, res, [&](const JobRecord& job) {
+        auto report = jobs_.stored_report(job);
+        if (!report) {
+          send_problem(res, 404, "report_not_ready",
+                       "the report exists once the job has succeeded (status: " +
+                           std::string(wire::to_string(job.status)) + ")",
+                       req.path);
+          return;
+        }
+        send_json(res, 200, *report);
+      });
+    });
+    s.Get(R"(/v1/jobs/([^/]+)/levels/([^/]+))", [this](const httplib::Request& req, httplib::Response& res) {
+      with_job(req, res, [&](const JobRecord& job) { serve_level(req, res, job); });
+    });
+    s.Get(R"(/v1/jobs/([^/]+)/events)", [this](const httplib::Request& req, httplib::Response& res) {
+      with_job(req, res, [&](const JobRecord& job) { serve_events(req, res, job); });
+    });
+    s.Delete(R"(/v1/jobs/([^/]+))", [this](const httplib::Request& req, httplib::Response& res) {
+      std::string owner;
+      if (!authenticate(req, res, owner)) return;
+      const std::string id = req.matches[1];
+      JobRecord after;
+      switch (jobs_.cancel_or_delete(id, owner, &after)) {
+        case JobManager::DeleteOutcome::canceled:
+          send_json(res, 200, wire::job_public_json(after, {}, jobs_.expires_at_ms(after)));
+          return;
+        case JobManager::DeleteOutcome::deleted:
+          res.status = 204;
+          return;
+        case JobManager::DeleteOutcome::not_found:
+          not_found(req, res);
+          return;
+      }
+    });
+    s.Options(R"(.*)", [this](const httplib::Request& req, httplib::Response& res) {
+      res.status = 204;
+      if (origin_allowed(req)) {
+        res.set_header("Access-Control-Allow-Methods", "GET, POST, DELETE, OPTIONS");
+        res.set_header("Access-Control-Allow-Headers",
+                       "Authorization, Content-Type, Idempotency-Key, Range, If-None-Match");
+        res.set_header("Access-Control-Max-Age", "600");
+      }
+    });
+  }
+
+ private:
+  httplib::Server::HandlerResponse pre_route(const httplib::Request& req, httplib::Response& res) {
+    using HR = httplib::Server::HandlerResponse;
+    // cpp-httplib 0.11.4 reads chunked bodies without the payload limit and inflates
+    // Content-Encoding bodies without a bound: both are refused before any byte is read.
+    if (req.has_header("Transfer-Encoding")) {
+      send_problem(res, 411, "chunked_upload_refused",
+                   "Transfer-Encoding is not accepted; send the body with a Content-Length", req.path);
+      res.set_header("Connection", "close");
+      return HR::Handled;
+    }
+    const bool upload = req.method == "POST" && req.path == "/v1/jobs";
+    if (req.has_header("Content-Encoding") && lower(req.get_header_value("Content-Encoding")) != "identity") {
+      send_problem(res, 415, "content_encoding_unsupported",
+                   "Content-Encoding is not accepted; upload the model uncompressed", req.path);
+      res.set_header("Connection", "close");
+      return HR::Handled;
+    }
+    const std::string cl = req.get_header_value("Content-Length");
+    std::uint64_t length = 0;
+    if (!cl.empty()) {
+      if (cl.size() > 19 || cl.find_first_not_of("0123456789") != std::string::npos) {
+        send_problem(res, 400, "bad_content_length", "the Content-Length header is not a number", req.path);
+        res.set_header("Connection", "close");
+        return HR::Handled;
+      }
+      length = std::stoull(cl);
+    }
+    if (upload) {
+      if (cl.empty()) {
+        send_problem(res, 411, "length_required", "uploads need a Content-Length header", req.path);
+        res.set_header("Connection", "close");
+        return HR::Handled;
+      }
+      std::string owner;
+      if (!authenticate(req, res, owner)) {
+        res.set_header("Connection", "close");
+        return HR::Handled;
+      }
+      if (length > options_.max_upload_bytes) {
+        wire::Problem p;
+        p.status = 413;
+        p.code = "upload_too_large";
+        p.detail = "the upload is " + std::to_string(length) + " bytes; the limit is " +
+                   std::to_string(options_.max_upload_bytes) + " bytes";
+        p.instance = req.path;
+        p.limit = options_.max_upload_bytes;
+        send_problem(res, p);
+        res.set_header("Connection", "close");
+        ++jobs_.metrics().uploads_rejected;
+        return HR::Handled;
+      }
+    } else if (length > kMaxSmallBody) {
+      wire::Problem p;
+      p.status = 413;
+      p.code = "body_too_large";
+      p.detail = "this endpoint takes no request body";
+      p.instance = req.path;
+      p.limit = kMaxSmallBody;
+      send_problem(res, p);
+      res.set_header("Connection", "close");
+      return HR::Handled;
+    }
+    return HR::Unhandled;
+  }
+
+  bool origin_allowed(const httplib::Request& req) const {
+    const std::string origin = req.get_header_value("Origin");
+    if (origin.empty()) return false;
+    for (const auto& o : options_.cors_origins) {
+      if (o == "*" || o == origin) return true;
+    }
+    return false;
+  }
+
+  void add_common_headers(const httplib::Request& req, httplib::Response& res) const {
+    res.set_header("X-Content-Type-Options", "nosniff");
+    if (!options_.cors_origins.empty()) res.set_header("Vary", "Origin");
+    if (origin_allowed(req)) {
+      res.set_header("Access-Control-Allow-Origin", req.get_header_value("Origin"));
+      res.set_header("Access-Control-Expose-Headers",
+                     "ETag, Location, Retry-After, Content-Range, Content-Length, Accept-Ranges");
+    }
+  }
+
+  void access_log(const httplib::Request& req, const httplib::Response& res) {
+    const double ms = t_request_start > 0 ? (monotonic_seconds() - t_request_start) * 1000 : 0;
+    {
+      std::lock_guard lock(http_mutex_);
+      ++http_requests_[res.status];
+    }
+    char ms_text[32];
+    std::snprintf(ms_text, sizeof ms_text, "%.2f", ms);
+    log_line("access", "\"method\":" + json_string(req.method) + ",\"path\":" + json_string(req.path) +
+                           ",\"status\":" + std::to_string(res.status) +
+                           ",\"bytes_out\":" + std::to_string(res.body.size()) +
+                           ",\"ms\":" + ms_text + ",\"remote\":" + json_string(req.remote_addr));
+  }
+
+  // Fills `owner` (the token digest, or empty when the server is open). Answers 401 on failure.
+  bool authenticate(const httplib::Request& req, httplib::Response& res, std::string& owner) const {
+    owner.clear();
+    if (options_.token_digests.empty()) return true;
+    const std::string auth = req.get_header_value("Authorization");
+    if (auth.size() > 7 && lower(auth.substr(0, 7)) == "bearer ") {
+      const std::string digest = sha256_hex(trim(auth.substr(7)));
+      if (options_.token_digests.count(digest)) {
+        owner = digest;
+        return true;
+      }
+    }
+    send_problem(res, 401, "unauthorized",
+                 "a valid bearer token is required (Authorization: Bearer <token>)", req.path);
+    res.set_header("WWW-Authenticate", "Bearer realm=\"pdemesh\"");
+    return false;
+  }
+
+  void not_found(const httplib::Request& req, httplib::Response& res) const {
+    send_problem(res, 404, "job_not_found", "no such job (it may have expired or been deleted)", req.path);
+  }
+
+  template <class F>
+  void with_job(const httplib::Request& req, httplib::Response& res, F&& f) {
+    std::string owner;
+    if (!authenticate(req, res, owner)) return;
+    const std::string id = req.matches[1];
+    if (!is_job_id(id)) return not_found(req, res);
+    auto job = jobs_.get(id, owner);
+    if (!job) return not_found(req, res);
+    f(*job);
+  }
+
+  std::string manifest_with_urls(const JobRecord& job) const {
+    const std::string stored = jobs_.stored_manifest(job);
+    if (stored.empty()) return {};
+    return wire::public_manifest_json(job, stored);
+  }
+
+  void create_job(const httplib::Request& req, httplib::Response& res, const httplib::ContentReader& reader) {
+    std::string owner;
+    if (!authenticate(req, res, owner)) return;
+    auto reject = [&](wire::Problem p) {
+      ++jobs_.metrics().uploads_rejected;
+      p.instance = req.path;
+      send_problem(res, std::move(p));
+      res.set_header("Connection", "close");
+    };
+    auto options = wire::parse_job_options(req.params);
+    if (!options.ok()) return reject(wire::problem_from_error(options.error()));
+    std::string type = lower(trim(req.get_header_value("Content-Type")));
+    type = trim(type.substr(0, type.find(';')));
+    if (type != "model/gltf-binary" && type != "model/gltf+json" && type != "application/octet-stream") {
+      wire::Problem p;
+      p.status = 415;
+      p.code = "unsupported_media_type";
+      p.detail = "send the model as model/gltf-binary, model/gltf+json or application/octet-stream (e.g. curl -H 'Content-Type: model/gltf-binary' --data-binary @model.glb)";
+      return reject(p);
+    }
+    const std::string key = req.get_header_value("Idempotency-Key");
+    if (key.size() > kMaxIdempotencyKey ||
+        std::any_of(key.begin(), key.end(), [](unsigned char c) { return c < 0x21 || c > 0x7e; })) {
+      wire::Problem p;
+      p.status = 400;
+      p.code = "invalid_idempotency_key";
+      p.detail = "Idempotency-Key must be 1 to 200 visible ASCII characters";
+      return reject(p);
+    }
+    std::string hook;
+    if (options_.test_hooks) hook = req.get_header_value("X-Pdemesh-Test-Hook");
+
+    if (!key.empty()) {
+      if (auto existing = jobs_.find_idempotent(owner, key)) {
+        Sha256 sha;
+        std::uint64_t total = 0;
+        reader([&](const char* data, std::size_t len) {
+          sha.update(data, len);
+          total += len;
+          return true;
+        });
+        return replay(req, res, *existing, owner, sha.hex_digest(), *options);
+      }
+    }
+    if (!jobs_.try_reserve()) {
+      wire::Problem p;
+      p.status = 503;
+      p.code = "queue_full";
+      p.detail = "the job queue is full; retry later";
+      p.retry_after = jobs_.retry_after_seconds();
+      return reject(p);
+    }
+    const std::string id = random_id();
+    const std::string staging = jobs_.staging_dir(id);
+    std::error_code ec;
+    fs::create_directories(staging, ec);
+    const std::string input_path = (fs::path(staging) / "input").string();
+    const int fd = ec ? -1 : ::open(input_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+    auto fail = [&](wire::Problem p) {
+      if (fd >= 0) ::close(fd);
+      jobs_.discard_staging(id);
+      jobs_.release_reservation();
+      reject(std::move(p));
+    };
+    if (fd < 0) {
+      wire::Problem p;
+      p.status = 500;
+      p.code = "job_store_failed";
+      p.detail = "the upload could not be stored";
+      return fail(p);
+    }
+    Sha256 sha;
+    std::uint64_t total = 0;
+    bool write_failed = false;
+    bool too_large = false;
+    const bool read_ok = reader([&](const char* data, std::size_t len) {
+      total += len;
+      if (total > options_.max_upload_bytes) {
+        too_large = true;
+        return false;
+      }
+      sha.update(data, len);
+      std::size_t off = 0;
+      while (off < len) {
+        const ssize_t n = ::write(fd, data + off, len - off);
+        if (n < 0) {
+          if (errno == EINTR) continue;
+          write_failed = true;
+          return false;
+        }
+        off += static_cast<std::size_t>(n);
+      }
+      return true;
+    });
+    jobs_.metrics().bytes_in += total;
+    if (too_large) {
+      wire::Problem p;
+      p.status = 413;
+      p.code = "upload_too_large";
+      p.detail = "the upload exceeds the limit of " + std::to_string(options_.max_upload_bytes) + " bytes";
+      p.limit = options_.max_upload_bytes;
+      return fail(p);
+    }
+    if (write_failed || ::fsync(fd) != 0) {
+      wire::Problem p;
+      p.status = 500;
+      p.code = "job_store_failed";
+      p.detail = "the upload could not be stored";
+      return fail(p);
+    }
+    if (!read_ok) {
+      wire::Problem p;
+      p.status = 400;
+      p.code = "upload_incomplete";
+      p.detail = "the request body ended before Content-Length bytes arrived";
+      return fail(p);
+    }
+    ::close(fd);
+    auto info = jobs_.validate_upload(input_path, hook);
+    if (!info.ok()) {
+      jobs_.discard_staging(id);
+      jobs_.release_reservation();
+      wire::Problem p = wire::problem_from_error(info.error());
+      if (p.status == 422) p.issues.push_back(info.error().message);
+      if (p.status == 413) p.limit = options_.max_upload_bytes;
+      return reject(p);
+    }
+    JobRecord r;
+    r.id = id;
+    r.options = *options;
+    r.input_bytes = total;
+    r.input_sha256 = sha.hex_digest();
+    r.input_format = info->format;
+    r.input_vertices = info->vertices;
+    r.input_faces = info->faces;
+    r.created_at_ms = now_ms();
+    r.owner = owner;
+    r.idempotency_key = key;
+    r.test_hook = hook;
+    const std::string digest = r.input_sha256;
+    Status st = jobs_.commit(r);
+    if (!st.ok()) {
+      if (st.error().code == "idempotency_key_in_use") {
+        if (auto existing = jobs_.find_idempotent(owner, key)) {
+          return replay(req, res, *existing, owner, digest, *options);
+        }
+      }
+      return reject(wire::problem_from_error(st.error()));
+    }
+    res.status = 202;
+    res.set_header("Location", wire::job_path(id));
+    res.set_header("Retry-After", std::to_string(kPollAfterSeconds));
+    res.set_header("Cache-Control", "no-store");
+    auto job = jobs_.get(id, owner);
+    res.set_content(wire::job_public_json(job ? *job : r, {}, 0), "application/json");
+  }
+
+  // A repeated POST with a known Idempotency-Key: the original job if the request is the same,
+  // an error if the key is reused for a different upload.
+  void replay(const httplib::Request& req, httplib::Response& res, const std::string& id,
+              const std::string& owner, const std::string& digest, const wire::JobOptions& o) {
+    auto job = jobs_.get(id, owner);
+    if (!job) return not_found(req, res);
+    if (job->input_sha256 != digest || job->options.levels != o.levels ||
+        job->options.base_faces != o.base_faces || job->options.fit != o.fit ||
+        job->options.compression != o.compression) {
+      send_problem(res, 422, "idempotency_key_reused",
+                   "this Idempotency-Key was used for a different upload or different options", req.path);
+      return;
+    }
+    res.status = 200;
+    res.set_header("Location", wire::job_path(id));
+    res.set_header("Idempotent-Replayed", "true");
+    send_json(res, 200, wire::job_public_json(*job, manifest_with_urls(*job), jobs_.expires_at_ms(*job)));
+  }
+
+  std::string etag_of(const std::string& path, const std::string& bytes) {
+    std::lock_guard lock(etag_mutex_);
+    const std::string key = path + "#" + std::to_string(bytes.size());
+    auto it = etags_.find(key);
+    if (it != etags_.end()) return it->second;
+    if (etags_.size() > 4096) etags_.clear();
+    const std::string tag = "\"" + sha256_hex(bytes).substr(0, 32) + "\"";
+    etags_[key] = tag;
+    return tag;
+  }
+
+  void serve_level(const httplib::Request& req, httplib::Response& res, const JobRecord& job) {
+    const std::string k_text = req.matches[2];
+    if (k_text.empty() || k_text.size() > 2 || k_text.find_first_not_of("0123456789") != std::string::npos ||
+        std::stoi(k_text) > job.options.levels) {
+      send_problem(res, 404, "level_not_found",
+                   "levels of this job are 0 to " + std::to_string(job.options.levels), req.path);
+      return;
+    }
+    const int k = std::stoi(k_text);
+    auto path = jobs_.level_path(job, k);
+    if (!path) {
+      const bool pending = job.status == JobStatus::queued || job.status == JobStatus::running;
+      send_problem(res, 404, pending ? "level_not_ready" : "level_not_available",
+                   pending ? "this level is not finished yet; follow /events or poll the job"
+                           : "the job did not produce this level (status: " +
+                                 std::string(wire::to_string(job.status)) + ")",
+                   req.path);
+      return;
+    }
+    auto bytes = read_file(*path);
+    if (!bytes) {
+      send_problem(res, 404, "level_not_available", "the level is no longer available", req.path);
+      return;
+    }
+    const std::string etag = etag_of(*path, *bytes);
+    res.set_header("ETag", etag);
+    res.set_header("Accept-Ranges", "bytes");
+    res.set_header("Cache-Control", options_.token_digests.empty() ? "public, max-age=31536000, immutable"
+                                                                    : "private, max-age=31536000, immutable");
+    const std::string inm = req.get_header_value("If-None-Match");
+    if (!inm.empty()) {
+      std::stringstream ss(inm);
+      std::string tag;
+      while (std::getline(ss, tag, ',')) {
+        tag = trim(tag);
+        if (tag.rfind("W/", 0) == 0) tag = tag.substr(2);
+        if (tag == etag || tag == "*") {
+          res.status = 304;
+          return;
+        }
+      }
+    }
+    const auto size = static_cast<ssize_t>(bytes->size());
+    std::uint64_t sent = bytes->size();
+    if (!req.ranges.empty()) {
+      if (req.ranges.size() > 1) {
+        send_problem(res, 416, "range_not_satisfiable", "only a single byte range is supported", req.path);
+        res.set_header("Content-Range", "bytes */" + std::to_string(size));
+        return;
+      }
+      const auto [first, last] = req.ranges[0];
+      const bool bad = (first >= 0 && (first >= size || (last >= 0 && last < first))) ||
+                       (first < 0 && last <= 0);
+      if (bad) {
+        send_problem(res, 416, "range_not_satisfiable",
+                     "the range lies outside the " + std::to_string(size) + "-byte level", req.path);
+        res.set_header("Content-Range", "bytes */" + std::to_string(size));
+        return;
+      }
+      const ssize_t a = first >= 0 ? first : std::max<ssize_t>(0, size - last);
+      const ssize_t b = first >= 0 ? (last >= 0 ? std::min(last, size - 1) : size - 1) : size - 1;
+      sent = static_cast<std::uint64_t>(b - a + 1);
+    }
+    jobs_.metrics().bytes_out += sent;
+    // Status left unset: cpp-httplib answers 206 with Content-Range itself when Range is present.
+    res.set_content(std::move(*bytes), "model/gltf-binary");
+  }
+
+  struct SseState {
+    std::string id;
+    std::string owner;
+    bool started = false;
+    bool finished = false;
+    std::string status;
+    std::string stage;
+    double progress = -1;
+    std::size_t levels_sent = 0;
+    std::uint64_t version = 0;
+    double last_write = 0;
+  };
+
+  static bool sse_write(httplib::DataSink& sink, const std::string& event, const std::string& data) {
+    const std::string msg = "event: " + event + "\ndata: " + data + "\n\n";
+    return sink.write(msg.data(), msg.size());
+  }
+
+  void serve_events(const httplib::Request&, httplib::Response& res, const JobRecord& first) {
+    auto st = std::make_shared<SseState>();
+    st->id = first.id;
+    st->owner = first.owner;
+    res.set_header("Cache-Control", "no-store");
+    res.set_header("X-Accel-Buffering", "no");
+    res.set_chunked_content_provider("text/event-stream", [this, st](std::size_t, httplib::DataSink& sink) {
+      if (st->finished) {
+        sink.done();
+        return true;
+      }
+      if (st->started) st->version = jobs_.wait_change(st->version, 1.0);
+      else st->version = jobs_.version();
+      auto job = jobs_.get(st->id, st->owner);
+      const double now = monotonic_seconds();
+      if (!st->started) {
+        st->started = true;
+        const std::string retry = "retry: 2000\n\n";
+        if (!sink.write(retry.data(), retry.size())) return false;
+      }
+      if (!job) {
+        wire::Problem p;
+        p.status = 404;
+        p.code = "job_not_found";
+        p.detail = "the job was deleted or expired";
+        p.instance = wire::job_path(st->id);
+        st->finished = true;
+        if (!sse_write(sink, "error", wire::problem_json(p))) return false;
+        sink.done();
+        return true;
+      }
+      bool wrote = false;
+      const std::string status = wire::to_string(job->status);
+      if (status != st->status) {
+        st->status = status;
+        wrote = true;
+        if (!sse_write(sink, "status",
+                       json{{"id", job->id}, {"status", status}, {"stage", job->stage}, {"progress", job->progress}}.dump()))
+          return false;
+      }
+      if (job->stage != st->stage || job->progress != st->progress) {
+        st->stage = job->stage;
+        st->progress = job->progress;
+        if (job->status == JobStatus::running) {
+          wrote = true;
+          if (!sse_write(sink, "progress", json{{"stage", job->stage}, {"percent", job->progress}}.dump())) return false;
+        }
+      }
+      while (st->levels_sent < job->levels.size()) {
+        const auto& l = job->levels[st->levels_sent++];
+        wrote = true;
+        if (!sse_write(sink, "level_ready",
+                       json{{"level", l.level}, {"url", wire::level_url(job->id, l.level)}, {"bytes", l.bytes},
+                            {"vertices", l.vertices}, {"faces", l.faces}}.dump()))
+          return false;
+      }
+      if (wire::is_terminal(job->status)) {
+        st->finished = true;
+        const bool ok = job->status == JobStatus::succeeded
+                            ? sse_write(sink, "done", wire::job_public_json(*job, manifest_with_urls(*job), jobs_.expires_at_ms(*job)))
+                            : sse_write(sink, "error",
+                                        wire::problem_json(wire::problem_from_error(
+                                            job->error.value_or(make_error(ErrorKind::internal, "job_failed", "the job failed")),
+                                            wire::job_path(job->id))));
+        if (!ok) return false;
+        sink.done();
+        return true;
+      }
+      if (wrote) {
+        st->last_write = now;
+      } else if (now - st->last_write > kSseKeepAliveSeconds) {
+        st->last_write = now;
+        const std::string ping = ": keep-alive\n\n";
+        if (!sink.write(ping.data(), ping.size())) return false;
+      }
+      return true;
+    });
+  }
+
+  void metrics(httplib::Response& res) {
+    const auto s = jobs_.snapshot();
+    auto& m = jobs_.metrics();
+    std::ostringstream o;
+    o << "# HELP pdemesh_jobs Jobs in the store by status.\n# TYPE pdemesh_jobs gauge\n";
+    for (const auto& [status, n] : s.jobs_by_status) o << "pdemesh_jobs{status=\"" << status << "\"} " << n << "\n";
+    o << "# HELP pdemesh_queue_depth Jobs waiting for a worker.\n# TYPE pdemesh_queue_depth gauge\n"
+      << "pdemesh_queue_depth " << s.queue_depth << "\n";
+    o << "# HELP pdemesh_queue_capacity Maximum queued jobs.\n# TYPE pdemesh_queue_capacity gauge\n"
+      << "pdemesh_queue_capacity " << jobs_.options().queue_size << "\n";
+    o << "# HELP pdemesh_uploads_in_progress Uploads holding a queue slot while they are read and validated.\n"
+      << "# TYPE pdemesh_uploads_in_progress gauge\npdemesh_uploads_in_progress " << s.reserved << "\n";
+    o << "# HELP pdemesh_workers_busy Worker processes running a job.\n# TYPE pdemesh_workers_busy gauge\n"
+      << "pdemesh_workers_busy " << s.busy_workers << "\n";
+    o << "# HELP pdemesh_workers Configured workers.\n# TYPE pdemesh_workers gauge\npdemesh_workers "
+      << jobs_.options().workers << "\n";
+    auto counter = [&](const char* name, const char* help, std::uint64_t v) {
+      o << "# HELP " << name << " " << help << "\n# TYPE " << name << " counter\n" << name << " " << v << "\n";
+    };
+    counter("pdemesh_jobs_created_total", "Jobs accepted.", m.jobs_created.load());
+    counter("pdemesh_uploads_rejected_total", "Uploads refused with an error.", m.uploads_rejected.load());
+    counter("pdemesh_worker_crashes_total", "Worker processes that died from a signal.", m.worker_crashes.load());
+    counter("pdemesh_worker_timeouts_total", "Jobs stopped by the wall-clock limit.", m.worker_timeouts.load());
+    counter("pdemesh_bytes_received_total", "Upload bytes received.", m.bytes_in.load());
+    counter("pdemesh_bytes_sent_total", "Level bytes sent.", m.bytes_out.load());
+    o << "# HELP pdemesh_stage_seconds Time spent per pipeline stage, as seen by the server.\n"
+      << "# TYPE pdemesh_stage_seconds summary\n";
+    for (const auto& [stage, acc] : s.stage_seconds) {
+      o << "pdemesh_stage_seconds_sum{stage=\"" << stage << "\"} " << acc.first << "\n"
+        << "pdemesh_stage_seconds_count{stage=\"" << stage << "\"} " << acc.second << "\n";
+    }
+    o << "# HELP pdemesh_job_run_seconds Wall time of successful worker runs.\n# TYPE pdemesh_job_run_seconds summary\n"
+      << "pdemesh_job_run_seconds_sum " << s.run_seconds_sum << "\npdemesh_job_run_seconds_count " << s.runs << "\n";
+    o << "# HELP pdemesh_job_pipeline_seconds Time inside run_pipeline of successful runs.\n"
+      << "# TYPE pdemesh_job_pipeline_seconds summary\n"
+      << "pdemesh_job_pipeline_seconds_sum " << s.pipeline_seconds_sum << "\npdemesh_job_pipeline_seconds_count "
+      << s.runs << "\n";
+    o << "# HELP pdemesh_http_requests_total HTTP responses by status code.\n# TYPE pdemesh_http_requests_total counter\n";
+    {
+      std::lock_guard lock(http_mutex_);
+      for (const auto& [code, n] : http_requests_) o << "pdemesh_http_requests_total{code=\"" << code << "\"} " << n << "\n";
+    }
+    res.set_header("Cache-Control", "no-store");
+    res.set_content(o.str(), "text/plain; version=0.0.4");
+  }
+
+  JobManager& jobs_;
+  ApiOptions options_;
+  std::mutex etag_mutex_;
+  std::map<std::string, std::string> etags_;
+  std::mutex http_mutex_;
+  std::map<int, std::uint64_t> http_requests_;
+};
+
+}  // namespace
+
+void install_api(httplib::Server& server, JobManager& jobs, const ApiOptions& options) {
+  // The Api lives as long as the process: handlers capture it.
+  static std::unique_ptr<Api> api;
+  api = std::make_unique<Api>(jobs, options);
+  api->install(server);
+}
+
+}  // namespace pdemesh::server

@@ -1,0 +1,635 @@
+#include "server/jobs.h"
+
+#include <signal.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstring>
+#include <filesystem>
+#include <nlohmann/json.hpp>
+
+#include "server/util.h"
+
+namespace pdemesh::server {
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+using wire::JobRecord;
+using wire::JobStatus;
+
+void remove_tree(const fs::path& p) {
+  std::error_code ec;
+  fs::remove_all(p, ec);
+}
+
+Error canceled_error(bool running) {
+  return make_error(ErrorKind::canceled, "job_canceled",
+                    running ? "the job was canceled by its owner while it was running"
+                            : "the job was canceled by its owner before it started");
+}
+
+std::string signal_name(int sig) {
+  const char* abbrev = sigabbrev_np(sig);
+  return abbrev ? std::string("SIG") + abbrev : "signal " + std::to_string(sig);
+}
+
+void log_job(const JobRecord& r, const std::string& event, const std::string& extra = {}) {
+  std::string fields = "\"job\":" + json_string(r.id) + ",\"event\":" + json_string(event) +
+                       ",\"status\":" + json_string(wire::to_string(r.status)) +
+                       ",\"attempts\":" + std::to_string(r.attempts);
+  if (r.error) fields += ",\"code\":" + json_string(r.error->code);
+  if (!extra.empty()) fields += "," + extra;
+  log_line("job", fields);
+}
+
+}  // namespace
+
+JobManager::JobManager(ServiceOptions options) : options_(std::move(options)) {}
+
+JobManager::~JobManager() { stop(); }
+
+std::string JobManager::job_dir(const std::string& id) const {
+  return (fs::path(options_.data_dir) / "jobs" / id).string();
+}
+
+std::string JobManager::staging_dir(const std::string& id) const {
+  return (fs::path(options_.data_dir) / "jobs" / (".tmp-" + id)).string();
+}
+
+bool JobManager::persist(const JobRecord& record) {
+  const bool ok =
+      write_file_atomic((fs::path(job_dir(record.id)) / "state.json").string(), wire::job_store_json(record));
+  if (!ok) log_job(record, "persist_failed");
+  return ok;
+}
+
+void JobManager::notify() {
+  ++version_;
+  changed_.notify_all();
+}
+
+Status JobManager::open() {
+  const fs::path jobs = fs::path(options_.data_dir) / "jobs";
+  std::error_code ec;
+  fs::create_directories(jobs, ec);
+  if (ec || !fs::is_directory(jobs, ec)) {
+    return make_error(ErrorKind::invalid_option, "data_dir_unusable",
+                      "the data folder cannot be created or is not a folder");
+  }
+  std::vector<std::shared_ptr<Job>> loaded;
+  std::size_t requeued = 0, interrupted = 0, completed = 0, dropped = 0;
+  for (const auto& entry : fs::directory_iterator(jobs, ec)) {
+    const std::string name = entry.path().filename().string();
+    if (name.rfind(".tmp-", 0) == 0 || name.rfind(".trash-", 0) == 0) {
+      remove_tree(entry.path());  // an upload or a deletion that a stop interrupted
+      continue;
+    }
+    if (!is_job_id(name) || !entry.is_directory()) continue;
+    const auto text = read_file((entry.path() / "state.json").string(), 16 << 20);
+    auto parsed = text ? wire::job_from_store_json(*text) : Result<JobRecord>(Error{});
+    if (!parsed.ok() || parsed->id != name) {
+      log_line("store", "\"event\":\"unreadable_job_removed\",\"job\":" + json_string(name));
+      remove_tree(entry.path());
+      ++dropped;
+      continue;
+    }
+    JobRecord r = std::move(*parsed);
+    remove_tree(entry.path() / "result.tmp");
+    bool changed = false;
+    if (r.status == JobStatus::running) {
+      changed = true;
+      if (fs::exists(entry.path() / "result" / "manifest.json", ec)) {
+        // The result folder is renamed into place only when complete: the stop hit between the
+        // rename and the state write, so the job did finish.
+        r.status = JobStatus::succeeded;
+        r.progress = 100;
+        if (r.finished_at_ms == 0) r.finished_at_ms = now_ms();
+        ++completed;
+      } else if (r.attempts >= options_.max_attempts) {
+        r.status = JobStatus::failed;
+        r.error = make_error(ErrorKind::internal, "job_interrupted",
+                             "the server stopped while this job was running, " +
+                                 std::to_string(r.attempts) + " time(s); it was not retried again");
+        r.finished_at_ms = now_ms();
+        remove_tree(entry.path() / "result");
+        ++interrupted;
+      } else {
+        r.status = JobStatus::queued;
+        r.stage.clear();
+        r.progress = 0;
+        r.levels.clear();
+        ++requeued;
+      }
+    }
+    if (r.status != JobStatus::succeeded) remove_tree(entry.path() / "result");
+    remove_tree(entry.path() / "partial");
+    if (r.status == JobStatus::queued && !r.levels.empty()) {
+      r.levels.clear();
+      changed = true;
+    }
+    if (changed && !persist(r)) {
+      return make_error(ErrorKind::internal, "data_dir_unwritable",
+                        "the job store cannot be written");
+    }
+    auto job = std::make_shared<Job>();
+    job->record = std::move(r);
+    loaded.push_back(std::move(job));
+  }
+  std::sort(loaded.begin(), loaded.end(), [](const auto& a, const auto& b) {
+    return a->record.created_at_ms < b->record.created_at_ms;
+  });
+  std::lock_guard lock(mutex_);
+  for (auto& job : loaded) {
+    const JobRecord& r = job->record;
+    if (!r.idempotency_key.empty()) idempotency_[{r.owner, r.idempotency_key}] = r.id;
+    if (r.status == JobStatus::queued) queue_.push_back(r.id);
+    jobs_[r.id] = job;
+  }
+  log_line("store", "\"event\":\"opened\",\"jobs\":" + std::to_string(jobs_.size()) +
+                        ",\"queued\":" + std::to_string(queue_.size()) +
+                        ",\"requeued\":" + std::to_string(requeued) +
+                        ",\"interrupted\":" + std::to_string(interrupted) +
+                        ",\"completed\":" + std::to_string(completed) +
+                        ",\"dropped\":" + std::to_string(dropped));
+  return Status::success();
+}
+
+void JobManager::start() {
+  for (int i = 0; i < std::max(1, options_.workers); ++i) threads_.emplace_back([this] { worker_loop(); });
+  threads_.emplace_back([this] { janitor_loop(); });
+}
+
+void JobManager::stop() {
+  {
+    std::lock_guard lock(mutex_);
+    if (stopping_ && threads_.empty()) return;
+    stopping_ = true;
+    notify();
+  }
+  queue_cv_.notify_all();
+  for (auto& t : threads_) {
+    if (t.joinable()) t.join();
+  }
+  threads_.clear();
+}
+
+bool JobManager::accepting() const {
+  std::lock_guard lock(mutex_);
+  return !stopping_ && queue_.size() + reserved_ < static_cast<std::size_t>(options_.queue_size);
+}
+
+bool JobManager::try_reserve() {
+  std::lock_guard lock(mutex_);
+  if (stopping_ || queue_.size() + reserved_ >= static_cast<std::size_t>(options_.queue_size)) return false;
+  ++reserved_;
+  return true;
+}
+
+void JobManager::release_reservation() {
+  std::lock_guard lock(mutex_);
+  if (reserved_ > 0) --reserved_;
+}
+
+int JobManager::retry_after_seconds() const {
+  std::lock_guard lock(mutex_);
+  if (runs_ == 0) return 5;
+  const double avg = run_seconds_sum_ / static_cast<double>(runs_);
+  const double est = avg * static_cast<double>(queue_.size() + 1) / std::max(1, options_.workers);
+  return static_cast<int>(std::clamp(est, 1.0, 300.0));
+}
+
+Result<UploadInfo> JobManager::validate_upload(const std::string& input_path,
+                                               const std::string& test_hook) {
+  std::vector<std::string> args = {"--validate", input_path};
+  if (options_.test_hooks) {
+    args.push_back("--enable-test-hooks");
+    if (!test_hook.empty()) {
+      args.push_back("--test-hook");
+      args.push_back(test_hook);
+    }
+  }
+  ChildLimits limits;
+  limits.memory_bytes = options_.job_memory_bytes;
+  limits.wall_seconds = options_.validate_timeout_seconds;
+  limits.cpu_seconds = static_cast<std::uint64_t>(options_.validate_timeout_seconds) + 1;
+  std::optional<UploadInfo> info;
+  std::optional<Error> error;
+  const ChildOutcome out = run_child(
+      args, limits,
+      [&](const std::string& line) {
+        json j = json::parse(line, nullptr, false);
+        if (!j.is_object()) return;
+        const std::string ev = j.value("event", "");
+        if (ev == "valid") {
+          info = UploadInfo{j.value("format", ""), j.value("vertices", std::uint64_t{0}),
+                            j.value("faces", std::uint64_t{0})};
+        } else if (ev == "error" && j.contains("error")) {
+          error = wire::error_from_json(j["error"].dump());
+        }
+      },
+      [this] {
+        std::lock_guard lock(mutex_);
+        return stopping_;
+      });
+  if (out.end == ChildOutcome::End::exited && out.exit_code == 0 && info) return *info;
+  if (out.end == ChildOutcome::End::exited && error) return *error;
+  if (out.end == ChildOutcome::End::timed_out) {
+    return make_error(ErrorKind::invalid_input, "model_read_timeout",
+                      "reading the model took longer than the validation limit; the file is probably malformed");
+  }
+  if (out.end == ChildOutcome::End::signaled) {
+    ++metrics_.worker_crashes;
+    return make_error(ErrorKind::invalid_input, "model_reader_crashed",
+                      "reading the model crashed the reader process (" + signal_name(out.signal) +
+                          "); the file is probably malformed");
+  }
+  return make_error(ErrorKind::internal, "validation_failed",
+                    "the upload could not be validated (worker process unavailable)");
+}
+
+void JobManager::discard_staging(const std::string& id) { remove_tree(staging_dir(id)); }
+
+Status JobManager::commit(JobRecord record) {
+  const fs::path staging = staging_dir(record.id);
+  json spec = {{"options",
+                {{"levels", record.options.levels},
+                 {"base_faces", record.options.base_faces},
+                 {"fit", record.options.fit},
+                 {"compression", record.options.compression}}},
+               {"threads", options_.job_threads},
+               {"test_hook", record.test_hook}};
+  const Error store_error = make_error(ErrorKind::internal, "job_store_failed",
+                                       "the job could not be stored");
+  if (!write_file_atomic((staging / "job.json").string(), spec.dump(2)) ||
+      !write_file_atomic((staging / "state.json").string(), wire::job_store_json(record))) {
+    discard_staging(record.id);
+    release_reservation();
+    return store_error;
+  }
+  std::unique_lock lock(mutex_);
+  if (!record.idempotency_key.empty() &&
+      idempotency_.count({record.owner, record.idempotency_key})) {
+    lock.unlock();
+    discard_staging(record.id);
+    release_reservation();
+    return make_error(ErrorKind::invalid_option, "idempotency_key_in_use",
+                      "another request with this Idempotency-Key created a job first");
+  }
+  std::error_code ec;
+  fs::rename(staging, job_dir(record.id), ec);
+  if (ec) {
+    lock.unlock();
+    discard_staging(record.id);
+    release_reservation();
+    return store_error;
+  }
+  fsync_dir((fs::path(options_.data_dir) / "jobs").string());
+  if (reserved_ > 0) --reserved_;
+  if (!record.idempotency_key.empty()) idempotency_[{record.owner, record.idempotency_key}] = record.id;
+  queue_.push_back(record.id);
+  auto job = std::make_shared<Job>();
+  job->record = std::move(record);
+  log_job(job->record, "queued", "\"input_bytes\":" + std::to_string(job->record.input_bytes));
+  jobs_[job->record.id] = job;
+  ++metrics_.jobs_created;
+  notify();
+  lock.unlock();
+  queue_cv_.notify_one();
+  return Status::success();
+}
+
+std::optional<JobRecord> JobManager::get(const std::string& id, const std::string& owner) const {
+  std::lock_guard lock(mutex_);
+  auto it = jobs_.find(id);
+  if (it == jobs_.end() || it->second->record.owner != owner) return std::nullopt;
+  return it->second->record;
+}
+
+std::optional<std::string> JobManager::find_idempotent(const std::string& owner,
+                                                       const std::string& key) const {
+  std::lock_guard lock(mutex_);
+  auto it = idempotency_.find({owner, key});
+  if (it == idempotency_.end() || !jobs_.count(it->second)) return std::nullopt;
+  return it->second;
+}
+
+std::optional<std::string> JobManager::level_path(const JobRecord& job, int level) const {
+  const std::string name = "level_" + std::to_string(level) + ".glb";
+  std::error_code ec;
+  if (job.status == JobStatus::succeeded) {
+    const fs::path p = fs::path(job_dir(job.id)) / "result" / name;
+    if (fs::is_regular_file(p, ec)) return p.string();
+    return std::nullopt;
+  }
+  if (job.status == JobStatus::running) {
+    for (const auto& l : job.levels) {
+      if (l.level == level) {
+        const fs::path p = fs::path(job_dir(job.id)) / "partial" / name;
+        if (fs::is_regular_file(p, ec)) return p.string();
+      }
+    }
+  }
+  return std::nullopt;
+}
+
+std::string JobManager::stored_manifest(const JobRecord& job) const {
+  if (job.status != JobStatus::succeeded) return {};
+  return read_file((fs::path(job_dir(job.id)) / "result" / "manifest.json").string(), 16 << 20)
+      .value_or("");
+}
+
+std::optional<std::string> JobManager::stored_report(const JobRecord& job) const {
+  if (job.status != JobStatus::succeeded) return std::nullopt;
+  return read_file((fs::path(job_dir(job.id)) / "result" / "report.json").string(), 64 << 20);
+}
+
+std::int64_t JobManager::expires_at_ms(const JobRecord& job) const {
+  if (!wire::is_terminal(job.status) || job.finished_at_ms == 0) return 0;
+  return job.finished_at_ms + options_.result_ttl_seconds * 1000;
+}
+
+void JobManager::remove_job_files(const std::string& id) {
+  const fs::path dir = job_dir(id);
+  const fs::path trash = fs::path(options_.data_dir) / "jobs" / (".trash-" + id);
+  std::error_code ec;
+  fs::rename(dir, trash, ec);  // one atomic step: the job is gone even if the removal is cut short
+  remove_tree(ec ? dir : trash);
+}
+
+JobManager::DeleteOutcome JobManager::cancel_or_delete(const std::string& id,
+                                                       const std::string& owner,
+                                                       JobRecord* after) {
+  std::unique_lock lock(mutex_);
+  auto it = jobs_.find(id);
+  if (it == jobs_.end() || it->second->record.owner != owner) return DeleteOutcome::not_found;
+  Job& job = *it->second;
+  JobRecord& r = job.record;
+  if (r.status == JobStatus::queued || r.status == JobStatus::running) {
+    const bool running = r.status == JobStatus::running;
+    if (!running) queue_.erase(std::remove(queue_.begin(), queue_.end(), id), queue_.end());
+    job.cancel_requested = true;
+    r.status = JobStatus::canceled;
+    r.error = canceled_error(running);
+    r.finished_at_ms = now_ms();
+    persist(r);
+    log_job(r, "canceled");
+    notify();
+    if (after) *after = r;
+    return DeleteOutcome::canceled;
+  }
+  if (!r.idempotency_key.empty()) idempotency_.erase({r.owner, r.idempotency_key});
+  log_job(r, "deleted");
+  jobs_.erase(it);
+  notify();
+  lock.unlock();
+  remove_job_files(id);
+  return DeleteOutcome::deleted;
+}
+
+std::uint64_t JobManager::version() const {
+  std::lock_guard lock(mutex_);
+  return version_;
+}
+
+std::uint64_t JobManager::wait_change(std::uint64_t version, double timeout_seconds) const {
+  std::unique_lock lock(mutex_);
+  changed_.wait_for(lock, std::chrono::duration<double>(timeout_seconds),
+                    [&] { return version_ != version || stopping_; });
+  return version_;
+}
+
+JobManager::Snapshot JobManager::snapshot() const {
+  std::lock_guard lock(mutex_);
+  Snapshot s;
+  for (JobStatus st : {JobStatus::queued, JobStatus::running, JobStatus::succeeded,
+                       JobStatus::failed, JobStatus::canceled}) {
+    s.jobs_by_status[wire::to_string(st)] = 0;
+  }
+  for (const auto& [id, job] : jobs_) ++s.jobs_by_status[wire::to_string(job->record.status)];
+  s.queue_depth = queue_.size();
+  s.reserved = reserved_;
+  s.busy_workers = busy_;
+  s.stage_seconds = stage_seconds_;
+  s.run_seconds_sum = run_seconds_sum_;
+  s.pipeline_seconds_sum = pipeline_seconds_sum_;
+  s.runs = runs_;
+  return s;
+}
+
+void JobManager::worker_loop() {
+  while (true) {
+    std::string id;
+    {
+      std::unique_lock lock(mutex_);
+      queue_cv_.wait(lock, [&] { return stopping_ || !queue_.empty(); });
+      if (stopping_) return;
+      id = queue_.front();
+      queue_.pop_front();
+    }
+    run_one(id);
+  }
+}
+
+void JobManager::run_one(const std::string& id) {
+  std::shared_ptr<Job> job;
+  {
+    std::lock_guard lock(mutex_);
+    auto it = jobs_.find(id);
+    if (it == jobs_.end() || it->second->record.status != JobStatus::queued) return;
+    job = it->second;
+    JobRecord& r = job->record;
+    r.status = JobStatus::running;
+    ++r.attempts;
+    r.started_at_ms = now_ms();
+    r.stage.clear();
+    r.progress = 0;
+    r.levels.clear();
+    r.error.reset();
+    persist(r);  // attempts are counted before the run, so a crash loop cannot run forever
+    log_job(r, "started");
+    ++busy_;
+    notify();
+  }
+  const fs::path dir = job_dir(id);
+  remove_tree(dir / "partial");
+  remove_tree(dir / "result.tmp");
+
+  std::vector<std::string> args = {"--run-job", dir.string()};
+  if (options_.test_hooks) args.push_back("--enable-test-hooks");
+  ChildLimits limits;
+  limits.memory_bytes = options_.job_memory_bytes;
+  limits.wall_seconds = options_.job_timeout_seconds;
+  // CPU time may exceed wall time by the thread count; the wall clock is the real bound.
+  limits.cpu_seconds = static_cast<std::uint64_t>(options_.job_timeout_seconds *
+                                                  std::max(1, options_.job_threads)) + 5;
+  std::optional<Error> child_error;
+  bool done = false;
+  double pipeline_seconds = 0;
+  std::string stage;
+  double stage_t0 = monotonic_seconds();
+  const ChildOutcome out = run_child(
+      args, limits,
+      [&](const std::string& line) {
+        json j = json::parse(line, nullptr, false);
+        if (!j.is_object()) return;
+        const std::string ev = j.value("event", "");
+        std::lock_guard lock(mutex_);
+        JobRecord& r = job->record;
+        if (ev == "error" && j.contains("error")) {
+          child_error = wire::error_from_json(j["error"].dump());
+          return;
+        }
+        if (ev == "done") {
+          done = true;
+          pipeline_seconds = j.value("pipeline_seconds", 0.0);
+          return;
+        }
+        if (r.status != JobStatus::running) return;  // canceled meanwhile
+        if (ev == "progress") {
+          const std::string s = j.value("stage", "");
+          if (s != stage) {
+            const double now = monotonic_seconds();
+            if (!stage.empty()) {
+              auto& acc = stage_seconds_[stage];
+              acc.first += now - stage_t0;
+              ++acc.second;
+            }
+            stage = s;
+            stage_t0 = now;
+            r.stage = s;
+            r.progress = std::clamp(j.value("percent", 0.0), 0.0, 100.0);
+            persist(r);
+          } else {
+            r.progress = std::clamp(j.value("percent", 0.0), 0.0, 100.0);
+          }
+          notify();
+        } else if (ev == "level") {
+          r.levels.push_back({j.value("level", 0), j.value("vertices", std::uint64_t{0}),
+                              j.value("faces", std::uint64_t{0}), j.value("bytes", std::uint64_t{0})});
+          persist(r);
+          notify();
+        }
+      },
+      [&] {
+        std::lock_guard lock(mutex_);
+        return job->cancel_requested || stopping_;
+      });
+
+  std::lock_guard lock(mutex_);
+  --busy_;
+  JobRecord& r = job->record;
+  if (!stage.empty()) {
+    auto& acc = stage_seconds_[stage];
+    acc.first += monotonic_seconds() - stage_t0;
+    ++acc.second;
+  }
+  r.run_seconds = out.seconds;
+  r.pipeline_seconds = pipeline_seconds;
+  if (job->cancel_requested) {
+    remove_tree(dir / "partial");
+    remove_tree(dir / "result.tmp");
+    persist(r);
+    notify();
+    return;
+  }
+  if (stopping_ && !(out.end == ChildOutcome::End::exited && out.exit_code == 0 && done)) {
+    // An orderly shutdown interrupted the run: it is queued again and does not count as an attempt.
+    r.status = JobStatus::queued;
+    --r.attempts;
+    r.stage.clear();
+    r.progress = 0;
+    r.levels.clear();
+    remove_tree(dir / "partial");
+    remove_tree(dir / "result.tmp");
+    persist(r);
+    log_job(r, "requeued_on_shutdown");
+    notify();
+    return;
+  }
+  if (out.end == ChildOutcome::End::exited && out.exit_code == 0 && done) {
+    std::error_code ec;
+    remove_tree(dir / "result");
+    fs::rename(dir / "result.tmp", dir / "result", ec);
+    if (!ec) {
+      fsync_dir(dir.string());
+      r.status = JobStatus::succeeded;
+      r.progress = 100;
+      r.stage = "done";
+      ++runs_;
+      run_seconds_sum_ += out.seconds;
+      pipeline_seconds_sum_ += pipeline_seconds;
+    } else {
+      r.status = JobStatus::failed;
+      r.error = make_error(ErrorKind::internal, "result_store_failed",
+                           "the job's result could not be moved into the store");
+    }
+  } else {
+    r.status = JobStatus::failed;
+    if (out.end == ChildOutcome::End::timed_out) {
+      ++metrics_.worker_timeouts;
+      r.error = make_error(ErrorKind::too_large, "job_timeout",
+                           "the job ran longer than the limit of " +
+                               std::to_string(static_cast<long long>(options_.job_timeout_seconds)) +
+                               " s and was stopped");
+    } else if (out.end == ChildOutcome::End::signaled) {
+      ++metrics_.worker_crashes;
+      if (out.signal == SIGXCPU) {
+        r.error = make_error(ErrorKind::too_large, "job_cpu_limit",
+                             "the job used more CPU time than its limit and was stopped");
+      } else {
+        r.error = make_error(ErrorKind::internal, "worker_crashed",
+                             "the worker process running the job was terminated by " +
+                                 signal_name(out.signal) +
+                                 " (a crash or the memory limit); other jobs are unaffected");
+      }
+    } else if (child_error) {
+      r.error = *child_error;
+    } else if (out.end == ChildOutcome::End::spawn_failed) {
+      r.error = make_error(ErrorKind::internal, "worker_spawn_failed",
+                           "no worker process could be started for the job");
+    } else {
+      r.error = make_error(ErrorKind::internal, "worker_failed",
+                           "the worker process ended with status " + std::to_string(out.exit_code) +
+                               " without a result");
+    }
+    remove_tree(dir / "result.tmp");
+  }
+  remove_tree(dir / "partial");
+  r.finished_at_ms = now_ms();
+  persist(r);
+  log_job(r, "finished",
+          "\"run_seconds\":" + std::to_string(out.seconds) +
+              ",\"pipeline_seconds\":" + std::to_string(pipeline_seconds));
+  notify();
+}
+
+void JobManager::janitor_loop() {
+  // Sweep often enough that a short TTL (tests) is honoured within about half of it.
+  const double interval = std::clamp(static_cast<double>(options_.result_ttl_seconds) / 2, 0.2, 60.0);
+  while (true) {
+    std::vector<std::string> expired;
+    {
+      std::unique_lock lock(mutex_);
+      changed_.wait_for(lock, std::chrono::duration<double>(interval), [&] { return stopping_; });
+      if (stopping_) return;
+      const std::int64_t now = now_ms();
+      for (auto it = jobs_.begin(); it != jobs_.end();) {
+        const JobRecord& r = it->second->record;
+        const std::int64_t exp = expires_at_ms(r);
+        if (exp > 0 && exp <= now) {
+          if (!r.idempotency_key.empty()) idempotency_.erase({r.owner, r.idempotency_key});
+          log_job(r, "expired");
+          expired.push_back(it->first);
+          it = jobs_.erase(it);
+        } else {
+          ++it;
+        }
+      }
+      if (!expired.empty()) notify();
+    }
+    for (const auto& id : expired) remove_job_files(id);
+  }
+}
+
+}  // namespace pdemesh::server

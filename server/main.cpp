@@ -1,0 +1,235 @@
+// pdemesh-server: the remeshing service. Also the hidden worker modes (--run-job, --validate) that
+// the server starts as child processes of itself (see server/worker.h).
+#include <signal.h>
+#include <unistd.h>
+
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <httplib.h>
+#include <iostream>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "server/http_api.h"
+#include "server/jobs.h"
+#include "server/util.h"
+#include "server/worker.h"
+
+namespace {
+
+using namespace pdemesh::server;
+
+constexpr const char* kUsage = R"(usage: pdemesh-server [options]
+
+  --listen HOST:PORT       address to bind (default 127.0.0.1:8080; port 0 = ephemeral)
+  --data DIR               job store folder (default ./pdemesh-data)
+  --workers N              concurrent jobs (default 2)
+  --queue-size N           queued jobs accepted beyond the running ones (default 32)
+  --max-upload-bytes N     request body limit, suffix K/M/G allowed (default 256M)
+  --job-timeout SECONDS    wall clock per job run (default 900)
+  --job-memory BYTES       address-space limit per job process, K/M/G (default 8G; 0 = none)
+  --job-threads N          pipeline threads per job (default 1)
+  --validate-timeout S     wall clock of the upload check (default 30)
+  --result-ttl SECONDS     finished jobs are deleted after this (default 86400)
+  --max-attempts N         runs interrupted by a server stop before a job fails (default 2)
+  --token-file PATH        bearer tokens, one per line; jobs are visible only to their token
+  --cors-origin ORIGIN     allow this browser origin (repeatable or comma separated; * = any)
+  --web-root DIR           serve DIR at /viewer/ and DIR/node_modules/three at /viewer/vendor/three/
+  --enable-test-hooks      honour X-Pdemesh-Test-Hook (tests only; never in production)
+
+Exposure: the server binds to loopback by default; put it behind a reverse proxy that terminates
+TLS and limits header sizes before exposing it to a network.
+)";
+
+bool parse_size(const std::string& text, std::uint64_t& out) {
+  if (text.empty()) return false;
+  std::uint64_t mult = 1;
+  std::string digits = text;
+  const char last = static_cast<char>(std::toupper(static_cast<unsigned char>(text.back())));
+  if (last == 'K' || last == 'M' || last == 'G') {
+    mult = last == 'K' ? 1ull << 10 : last == 'M' ? 1ull << 20 : 1ull << 30;
+    digits.pop_back();
+  }
+  if (digits.empty() || digits.size() > 15 || digits.find_first_not_of("0123456789") != std::string::npos) return false;
+  out = std::stoull(digits) * mult;
+  return true;
+}
+
+bool parse_number(const std::string& text, double& out) {
+  char* end = nullptr;
+  out = std::strtod(text.c_str(), &end);
+  return !text.empty() && end && *end == '\0' && out >= 0;
+}
+
+int usage_error(const std::string& message) {
+  std::fprintf(stderr, "pdemesh-server: %s\n(see pdemesh-server --help)\n", message.c_str());
+  return 2;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::vector<std::string> args(argv + 1, argv + argc);
+  bool test_hooks = false;
+  for (const auto& a : args) test_hooks |= a == "--enable-test-hooks";
+
+  // Worker modes first: they must not start threads or touch the store.
+  if (!args.empty() && args[0] == "--run-job") {
+    if (args.size() < 2) return usage_error("--run-job needs a job folder");
+    return run_job_main(args[1], test_hooks);
+  }
+  if (!args.empty() && args[0] == "--validate") {
+    if (args.size() < 2) return usage_error("--validate needs a file");
+    std::string hook;
+    for (std::size_t i = 2; i + 1 < args.size(); ++i) {
+      if (args[i] == "--test-hook") hook = args[i + 1];
+    }
+    return validate_main(args[1], test_hooks, hook);
+  }
+
+  try {
+    ServiceOptions so;
+    ApiOptions ao;
+    std::string listen = "127.0.0.1:8080";
+    std::string token_file;
+    for (std::size_t i = 0; i < args.size(); ++i) {
+      const std::string& a = args[i];
+      auto value = [&](std::string& out) {
+        if (i + 1 >= args.size()) return false;
+        out = args[++i];
+        return true;
+      };
+      std::string v;
+      double d = 0;
+      std::uint64_t n = 0;
+      if (a == "--help" || a == "-h") {
+        std::fputs(kUsage, stdout);
+        return 0;
+      } else if (a == "--enable-test-hooks") {
+        so.test_hooks = true;
+      } else if (a == "--listen") {
+        if (!value(listen)) return usage_error("--listen needs HOST:PORT");
+      } else if (a == "--data") {
+        if (!value(so.data_dir)) return usage_error("--data needs a folder");
+      } else if (a == "--workers" || a == "--queue-size" || a == "--job-threads" || a == "--max-attempts") {
+        if (!value(v) || !parse_size(v, n) || n < 1 || n > 1024 || std::isalpha(static_cast<unsigned char>(v.back())))
+          return usage_error(a + " needs an integer from 1 to 1024");
+        (a == "--workers" ? so.workers : a == "--queue-size" ? so.queue_size
+                                       : a == "--job-threads" ? so.job_threads
+                                                              : so.max_attempts) = static_cast<int>(n);
+      } else if (a == "--max-upload-bytes") {
+        if (!value(v) || !parse_size(v, n) || n == 0) return usage_error("--max-upload-bytes needs a size");
+        so.max_upload_bytes = n;
+      } else if (a == "--job-memory") {
+        if (!value(v) || !parse_size(v, n)) return usage_error("--job-memory needs a size");
+        so.job_memory_bytes = n;
+      } else if (a == "--job-timeout") {
+        if (!value(v) || !parse_number(v, d) || d <= 0) return usage_error("--job-timeout needs seconds");
+        so.job_timeout_seconds = d;
+      } else if (a == "--validate-timeout") {
+        if (!value(v) || !parse_number(v, d) || d <= 0) return usage_error("--validate-timeout needs seconds");
+        so.validate_timeout_seconds = d;
+      } else if (a == "--result-ttl") {
+        if (!value(v) || !parse_number(v, d) || d <= 0) return usage_error("--result-ttl needs seconds");
+        so.result_ttl_seconds = static_cast<std::int64_t>(d);
+        if (so.result_ttl_seconds < 1) so.result_ttl_seconds = 1;
+      } else if (a == "--token-file") {
+        if (!value(token_file)) return usage_error("--token-file needs a path");
+      } else if (a == "--cors-origin") {
+        if (!value(v)) return usage_error("--cors-origin needs an origin");
+        std::stringstream ss(v);
+        std::string o;
+        while (std::getline(ss, o, ',')) {
+          if (!o.empty()) ao.cors_origins.push_back(o);
+        }
+      } else if (a == "--web-root") {
+        if (!value(ao.web_root)) return usage_error("--web-root needs a folder");
+      } else {
+        return usage_error("unknown option " + a);
+      }
+    }
+    const auto colon = listen.rfind(':');
+    if (colon == std::string::npos) return usage_error("--listen needs HOST:PORT");
+    const std::string host = listen.substr(0, colon);
+    std::uint64_t port = 0;
+    if (!parse_size(listen.substr(colon + 1), port) || port > 65535) return usage_error("bad port in --listen");
+
+    if (!token_file.empty()) {
+      auto text = read_file(token_file, 1 << 20);
+      if (!text) return usage_error("cannot read the token file");
+      std::stringstream ss(*text);
+      std::string line;
+      while (std::getline(ss, line)) {
+        while (!line.empty() && (line.back() == '\r' || line.back() == ' ' || line.back() == '\t')) line.pop_back();
+        const auto b = line.find_first_not_of(" \t");
+        if (b == std::string::npos || line[b] == '#') continue;
+        ao.token_digests.insert(sha256_hex(line.substr(b)));
+      }
+      if (ao.token_digests.empty()) return usage_error("the token file holds no token");
+    }
+    ao.max_upload_bytes = so.max_upload_bytes;
+    ao.test_hooks = so.test_hooks;
+
+    ::signal(SIGPIPE, SIG_IGN);
+    sigset_t stop_signals;
+    sigemptyset(&stop_signals);
+    sigaddset(&stop_signals, SIGINT);
+    sigaddset(&stop_signals, SIGTERM);
+    pthread_sigmask(SIG_BLOCK, &stop_signals, nullptr);
+    JobManager jobs(so);
+    if (auto st = jobs.open(); !st.ok()) {
+      std::fprintf(stderr, "pdemesh-server: error [%s]: %s\n", st.error().code.c_str(), st.error().message.c_str());
+      return 1;
+    }
+
+    httplib::Server server;
+    // SSE streams hold a thread each; the default pool of 8 would let 8 viewers starve uploads.
+    server.new_task_queue = [] { return new httplib::ThreadPool(64); };
+    server.set_payload_max_length(so.max_upload_bytes);
+    server.set_read_timeout(5, 0);
+    server.set_write_timeout(5, 0);
+    server.set_keep_alive_max_count(100);
+    install_api(server, jobs, ao);
+
+    int bound = static_cast<int>(port);
+    if (port == 0) {
+      bound = server.bind_to_any_port(host);
+      if (bound <= 0) return usage_error("cannot bind " + listen);
+    } else if (!server.bind_to_port(host, bound)) {
+      return usage_error("cannot bind " + listen);
+    }
+    jobs.start();
+
+    // SIGINT/SIGTERM are taken by a thread with sigwait (the pool threads inherit the mask), so the
+    // stop runs in normal thread context; children unblock them again (worker.cpp).
+    std::thread([&server] {
+      sigset_t set;
+      sigemptyset(&set);
+      sigaddset(&set, SIGINT);
+      sigaddset(&set, SIGTERM);
+      int sig = 0;
+      sigwait(&set, &sig);
+      server.stop();
+    }).detach();
+
+    std::fprintf(stderr, "pdemesh-server listening on http://%s:%d\n", host.c_str(), bound);
+    std::fflush(stderr);
+    log_line("server", "\"event\":\"listening\",\"url\":" +
+                           json_string("http://" + host + ":" + std::to_string(bound)) +
+                           ",\"pid\":" + std::to_string(::getpid()) +
+                           ",\"workers\":" + std::to_string(so.workers));
+    server.listen_after_bind();
+    log_line("server", "\"event\":\"stopping\"");
+    jobs.stop();
+    return 0;
+  } catch (const std::exception&) {
+    std::fprintf(stderr, "pdemesh-server: internal error\n");
+    return 1;
+  } catch (...) {
+    std::fprintf(stderr, "pdemesh-server: internal error\n");
+    return 1;
+  }
+}

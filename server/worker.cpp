@@ -1,0 +1,331 @@
+#include "server/worker.h"
+
+#include <fcntl.h>
+#include <poll.h>
+#include <signal.h>
+#include <sys/prctl.h>
+#include <sys/resource.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <cerrno>
+#include <chrono>
+#include <csignal>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <new>
+#include <nlohmann/json.hpp>
+#include <thread>
+
+#include "core/mesh_io.h"
+#include "core/pipeline.h"
+#include "proto/wire.h"
+#include "server/util.h"
+
+namespace pdemesh::server {
+namespace {
+
+using nlohmann::json;
+
+// Time a stopped child gets to exit on its own after SIGTERM before SIGKILL: enough for
+// run_pipeline to notice the cancel flag between patches, short enough for a prompt DELETE.
+constexpr double kStopGraceSeconds = 2.0;
+constexpr std::size_t kMaxLineBytes = 1 << 20;
+
+void kill_group(pid_t pid, int sig) {
+  if (::kill(-pid, sig) != 0) ::kill(pid, sig);
+}
+
+// ---- child side ------------------------------------------------------------------------------
+
+std::atomic<bool> g_cancel{false};
+
+extern "C" void on_sigterm(int) { g_cancel.store(true); }
+
+void emit(const json& j) {
+  const std::string line = j.dump(-1, ' ', false, json::error_handler_t::replace) + "\n";
+  std::fwrite(line.data(), 1, line.size(), stdout);
+  std::fflush(stdout);
+}
+
+int emit_error(const Error& e) {
+  emit({{"event", "error"}, {"error", json::parse(wire::error_to_json(e))}});
+  return 1;
+}
+
+// Hooks exist only for the tests (--enable-test-hooks): they make a worker crash, hang or run slowly
+// on purpose, which is the only way to test that the server survives it.
+void apply_hook(const std::string& hook) {
+  if (hook == "crash") std::abort();
+  if (hook == "hang") {
+    while (true) std::this_thread::sleep_for(std::chrono::seconds(1));
+  }
+  if (hook.rfind("sleep=", 0) == 0) {
+    const int ms = std::atoi(hook.c_str() + 6);
+    const auto end = std::chrono::steady_clock::now() + std::chrono::milliseconds(ms);
+    while (std::chrono::steady_clock::now() < end && !g_cancel.load()) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+  }
+}
+
+Result<ReadResult> read_upload(const std::string& path) {
+  auto bytes = read_file(path);
+  if (!bytes) return make_error(ErrorKind::internal, "input_unreadable", "the stored upload cannot be read");
+  ReadOptions ro;  // resource_dir empty: every external URI is refused
+  const auto* data = reinterpret_cast<const std::uint8_t*>(bytes->data());
+  auto r = read_mesh(std::span<const std::uint8_t>(data, bytes->size()), ro);
+  if (r.ok() && r->mesh.faces.empty()) {
+    return make_error(ErrorKind::invalid_input, "model_has_no_triangles",
+                      "the model holds no triangles");
+  }
+  return r;
+}
+
+void install_child_signals() {
+  struct sigaction sa{};
+  sa.sa_handler = on_sigterm;
+  sigemptyset(&sa.sa_mask);
+  ::sigaction(SIGTERM, &sa, nullptr);
+  ::signal(SIGPIPE, SIG_IGN);
+}
+
+}  // namespace
+
+int validate_main(const std::string& input_path, bool test_hooks, const std::string& test_hook) {
+  install_child_signals();
+  try {
+    if (test_hooks && test_hook.rfind("validate_", 0) == 0) apply_hook(test_hook.substr(9));
+    auto r = read_upload(input_path);
+    if (!r.ok()) return emit_error(r.error());
+    emit({{"event", "valid"},
+          {"format", to_string(r->format)},
+          {"vertices", r->mesh.positions.size()},
+          {"faces", r->mesh.faces.size()}});
+    return 0;
+  } catch (const std::bad_alloc&) {
+    return emit_error(make_error(ErrorKind::too_large, "out_of_memory",
+                                 "reading the model exceeded the memory limit"));
+  } catch (...) {
+    return emit_error(make_error(ErrorKind::internal, "validation_internal_error",
+                                 "an internal error occurred while reading the model"));
+  }
+}
+
+int run_job_main(const std::string& job_dir, bool test_hooks) {
+  install_child_signals();
+  namespace fs = std::filesystem;
+  try {
+    const auto spec_text = read_file((fs::path(job_dir) / "job.json").string(), 1 << 20);
+    if (!spec_text) {
+      return emit_error(make_error(ErrorKind::internal, "job_spec_unreadable", "the job description cannot be read"));
+    }
+    const json spec = json::parse(*spec_text, nullptr, false);
+    if (!spec.is_object() || !spec.contains("options")) {
+      return emit_error(make_error(ErrorKind::internal, "job_spec_unreadable", "the job description is corrupt"));
+    }
+    const std::string hook = spec.value("test_hook", "");
+    if (test_hooks && !hook.empty() && hook.rfind("validate_", 0) != 0) apply_hook(hook);
+    if (g_cancel.load()) return emit_error(make_error(ErrorKind::canceled, "job_canceled", "the job was canceled"));
+
+    const json& o = spec["options"];
+    PipelineOptions po;
+    po.levels = o.value("levels", 3);
+    po.base_faces = o.value("base_faces", 0);
+    po.fit = o.value("fit", "pde") == "surface" ? Fit::surface : Fit::pde;
+    po.output.compression =
+        o.value("compression", "draco") == "none" ? Compression::none : Compression::draco;
+    po.threads = spec.value("threads", 1);
+
+    auto input = read_upload((fs::path(job_dir) / "input").string());
+    if (!input.ok()) return emit_error(input.error());
+
+    const fs::path partial = fs::path(job_dir) / "partial";
+    std::error_code ec;
+    fs::create_directories(partial, ec);
+
+    std::string last_stage;
+    double last_percent = -100;
+    PipelineContext ctx;
+    ctx.cancel = &g_cancel;
+    ctx.on_progress = [&](const std::string& stage, double percent) {
+      // One line per stage change or whole percent: enough for a progress bar, cheap for the pipe.
+      if (stage == last_stage && percent - last_percent < 1.0) return;
+      last_stage = stage;
+      last_percent = percent;
+      emit({{"event", "progress"}, {"stage", stage}, {"percent", percent}});
+    };
+    ctx.on_level_ready = [&](const LevelArtifact& level) {
+      const std::string name = "level_" + std::to_string(level.level) + ".glb";
+      const std::string bytes(level.glb.begin(), level.glb.end());
+      if (!write_file_atomic((partial / name).string(), bytes)) return;
+      emit({{"event", "level"},
+            {"level", level.level},
+            {"vertices", level.vertices},
+            {"faces", level.faces},
+            {"bytes", level.glb.size()}});
+    };
+    const double t0 = monotonic_seconds();
+    auto result = run_pipeline(input->mesh, po, ctx);
+    const double pipeline_seconds = monotonic_seconds() - t0;
+    if (!result.ok()) return emit_error(result.error());
+
+    const fs::path tmp = fs::path(job_dir) / "result.tmp";
+    fs::remove_all(tmp, ec);
+    Status st = write_output_dir(tmp.string(), *result);
+    if (!st.ok()) return emit_error(st.error());
+    fsync_dir(tmp.string());
+    emit({{"event", "done"}, {"pipeline_seconds", pipeline_seconds}});
+    return 0;
+  } catch (const std::bad_alloc&) {
+    return emit_error(make_error(ErrorKind::too_large, "out_of_memory",
+                                 "the job exceeded its memory limit"));
+  } catch (...) {
+    return emit_error(make_error(ErrorKind::internal, "worker_internal_error",
+                                 "an internal error occurred in the job worker"));
+  }
+}
+
+// ---- parent side -----------------------------------------------------------------------------
+
+ChildOutcome run_child(const std::vector<std::string>& args, const ChildLimits& limits,
+                       const std::function<void(const std::string& line)>& on_line,
+                       const std::function<bool()>& should_stop) {
+  ChildOutcome out;
+  const double t0 = monotonic_seconds();
+  int fds[2];
+  if (::pipe2(fds, O_CLOEXEC) != 0) return out;
+  ::fcntl(fds[0], F_SETFL, ::fcntl(fds[0], F_GETFL) | O_NONBLOCK);
+
+  // Everything the child needs is prepared before fork: after fork only async-signal-safe calls.
+  std::vector<std::string> argv_store;
+  argv_store.push_back("pdemesh-server");
+  argv_store.insert(argv_store.end(), args.begin(), args.end());
+  std::vector<char*> argv;
+  for (auto& a : argv_store) argv.push_back(a.data());
+  argv.push_back(nullptr);
+  const pid_t parent = ::getpid();
+  struct rlimit as_limit{static_cast<rlim_t>(limits.memory_bytes),
+                         static_cast<rlim_t>(limits.memory_bytes)};
+  struct rlimit cpu_limit{static_cast<rlim_t>(limits.cpu_seconds),
+                          static_cast<rlim_t>(limits.cpu_seconds + 5)};
+  struct rlimit no_core{0, 0};
+  sigset_t no_signals;
+  sigemptyset(&no_signals);
+
+  const pid_t pid = ::fork();
+  if (pid < 0) {
+    ::close(fds[0]);
+    ::close(fds[1]);
+    return out;
+  }
+  if (pid == 0) {
+    ::setpgid(0, 0);
+    ::sigprocmask(SIG_SETMASK, &no_signals, nullptr);
+    ::signal(SIGPIPE, SIG_DFL);
+    ::prctl(PR_SET_PDEATHSIG, SIGKILL);
+    if (::getppid() != parent) ::_exit(127);
+    ::setrlimit(RLIMIT_CORE, &no_core);
+    if (limits.memory_bytes > 0) ::setrlimit(RLIMIT_AS, &as_limit);
+    if (limits.cpu_seconds > 0) ::setrlimit(RLIMIT_CPU, &cpu_limit);
+    const int devnull = ::open("/dev/null", O_RDONLY);
+    if (devnull >= 0) ::dup2(devnull, 0);
+    ::dup2(fds[1], 1);
+    ::close_range(3, ~0U, 0);
+    ::execv("/proc/self/exe", argv.data());
+    ::_exit(127);
+  }
+  ::setpgid(pid, pid);  // also from the parent: no window in which kill(-pid) misses the child
+  ::close(fds[1]);
+
+  std::string buffer;
+  bool dropping = false;
+  bool eof = false;
+  bool stop_sent = false;
+  double stop_deadline = 0;
+  bool timed_out = false;
+  bool killed = false;
+  int status = 0;
+  bool reaped = false;
+  char chunk[1 << 16];
+  while (!reaped) {
+    const double now = monotonic_seconds();
+    if (!killed && !timed_out && limits.wall_seconds > 0 && now - t0 > limits.wall_seconds) {
+      timed_out = true;
+      kill_group(pid, SIGKILL);
+      killed = true;
+    }
+    if (!killed && !stop_sent && should_stop && should_stop()) {
+      stop_sent = true;
+      stop_deadline = now + kStopGraceSeconds;
+      kill_group(pid, SIGTERM);
+    }
+    if (stop_sent && !killed && now > stop_deadline) {
+      kill_group(pid, SIGKILL);
+      killed = true;
+    }
+    if (!eof) {
+      struct pollfd p{fds[0], POLLIN, 0};
+      const int r = ::poll(&p, 1, 50);
+      if (r > 0) {
+        const ssize_t n = ::read(fds[0], chunk, sizeof chunk);
+        if (n > 0) {
+          for (ssize_t i = 0; i < n; ++i) {
+            const char c = chunk[i];
+            if (c == '\n') {
+              if (!dropping && on_line) on_line(buffer);
+              buffer.clear();
+              dropping = false;
+            } else if (!dropping) {
+              buffer += c;
+              if (buffer.size() > kMaxLineBytes) {
+                buffer.clear();
+                dropping = true;
+              }
+            }
+          }
+        } else if (n == 0 || (errno != EINTR && errno != EAGAIN)) {
+          eof = true;
+        }
+      }
+    } else {
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    const pid_t w = ::waitpid(pid, &status, WNOHANG);
+    if (w == pid) reaped = true;
+  }
+  // Drain what the child wrote just before exiting.
+  while (true) {
+    const ssize_t n = ::read(fds[0], chunk, sizeof chunk);
+    if (n <= 0) break;
+    for (ssize_t i = 0; i < n; ++i) {
+      if (chunk[i] == '\n') {
+        if (!dropping && on_line) on_line(buffer);
+        buffer.clear();
+        dropping = false;
+      } else if (!dropping && buffer.size() < kMaxLineBytes) {
+        buffer += chunk[i];
+      }
+    }
+  }
+  ::close(fds[0]);
+  kill_group(pid, SIGKILL);  // grandchildren, if any, go with it
+  out.seconds = monotonic_seconds() - t0;
+  if (timed_out) {
+    out.end = ChildOutcome::End::timed_out;
+  } else if (stop_sent) {
+    out.end = ChildOutcome::End::stopped;
+    if (WIFEXITED(status)) out.exit_code = WEXITSTATUS(status);
+  } else if (WIFEXITED(status)) {
+    out.end = ChildOutcome::End::exited;
+    out.exit_code = WEXITSTATUS(status);
+  } else if (WIFSIGNALED(status)) {
+    out.end = ChildOutcome::End::signaled;
+    out.signal = WTERMSIG(status);
+  }
+  return out;
+}
+
+}  // namespace pdemesh::server
