@@ -44,6 +44,7 @@ struct CleanReport {
   std::size_t faces_removed_for_non_manifold = 0; // last resort when splitting did not suffice
   std::size_t faces_flipped = 0;                  // to make orientation consistent
   std::size_t edges_cut_for_orientation = 0;      // non-orientable components cut open
+  int repair_rounds = 0;                          // split/orient passes run (0 for a clean mesh)
 };
 
 struct MeshTopology {
