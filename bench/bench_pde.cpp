@@ -45,8 +45,8 @@ int main() {
               "kept", "w");
   const int kGrid = 32;
   for (const Case& c : cases) {
-    for (int n : {0, 1, 2, 3, 4, 8, 16}) {
-      for (double a : {0.25, 0.5, 1.0, 2.0}) {
+    for (int n : {0, 1, 2, 3, 4, 8}) {
+      for (double a : {0.1, 0.25, 0.5, 1.0, 2.0}) {
         pdemesh::PdePatchOptions o;
         o.modes = n;
         o.a = a;

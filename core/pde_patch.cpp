@@ -129,12 +129,19 @@ Vec3 truncated(const Vec3* a0, const std::vector<double>& rate,
                const std::vector<std::array<Vec3, 4>>& alpha,
                const std::vector<std::array<Vec3, 4>>& beta, double u, double v) {
   Vec3 p = a0[0] + (a0[1] + (a0[2] + a0[3] * u) * u) * u;
+  if (rate.empty()) return p;
+  // cos(nv), sin(nv) by the angle-addition recurrence: one sincos per point instead of N; the
+  // rounding drift over N <= 64 steps stays at a few ulps.
+  const double c1 = std::cos(v), s1 = std::sin(v);
+  double c = c1, s = s1;
   for (std::size_t k = 0; k < rate.size(); ++k) {
-    if (rate[k] == 0) continue;
-    const auto b = basis(rate[k], u);
-    const double n = static_cast<double>(k + 1);
-    const double c = std::cos(n * v), s = std::sin(n * v);
-    for (int j = 0; j < 4; ++j) p += alpha[k][j] * (b[j] * c) + beta[k][j] * (b[j] * s);
+    if (rate[k] != 0) {
+      const auto b = basis(rate[k], u);
+      for (int j = 0; j < 4; ++j) p += alpha[k][j] * (b[j] * c) + beta[k][j] * (b[j] * s);
+    }
+    const double cn = c * c1 - s * s1;
+    s = s * c1 + c * s1;
+    c = cn;
   }
   return p;
 }

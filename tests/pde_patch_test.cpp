@@ -135,10 +135,12 @@ struct SphereCap {
 };
 
 TEST(PdePatch, SphereCapStaysWithinBound) {
-  // Measured with the defaults (N = 2, a = 0.5, M = 384): geometric error 1.3e-4 of the patch
-  // diagonal, parametric residual 2.6e-3. Bounds with a margin of ~3x.
-  constexpr double kGeometricBound = 5e-4;
-  constexpr double kResidualBound = 1e-2;
+  // Measured with the defaults (N = 2, a = 0.25, M = 384): geometric error 7.7e-5 of the patch
+  // diagonal, parametric residual 9.4e-5 (max) at the level-4 test points. Bounds with ~3x margin:
+  // PIPELINE.md §5 asks for 0.004-0.02 % on this cap, and a regression of the basis, the DFT or the
+  // remainder costs orders of magnitude (N = 8, a = 1 gives 1.6e-2).
+  constexpr double kGeometricBound = 2.5e-4;
+  constexpr double kResidualBound = 3e-4;
   const SphereCap cap;
   auto fit = fit_pde_patch(cap);
   ASSERT_TRUE(fit.ok());
