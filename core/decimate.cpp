@@ -45,7 +45,7 @@ struct LaterFirst {
   }
 };
 
-enum class Refusal { none, frozen, link, quality, normal, boundary, valence, topology_minimum };
+enum class Refusal { none, link, quality, normal, boundary, valence, topology_minimum };
 
 // Fewest vertices a closed surface of genus g can be triangulated with (Heawood bound; 4 for the
 // sphere: the tetrahedron).
@@ -119,10 +119,10 @@ class Decimator {
     return normalized(triangle_normal_unnormalized(pos_[t[0]], pos_[t[1]], pos_[t[2]]));
   }
 
-  void push_candidates(VertexId x, std::vector<Candidate>& heap);
+  void push_best(VertexId x);
   double curvature(std::uint32_t edge_he, const std::vector<std::uint32_t>& u_out) const;
   Refusal check(VertexId u, VertexId v, std::uint32_t edge_he);
-  void collapse(VertexId u, VertexId v, std::uint32_t edge_he, std::vector<Candidate>& heap);
+  void collapse(VertexId u, VertexId v, std::uint32_t edge_he);
 
   const std::vector<Vec3>& pos_;
   std::vector<Triangle> faces_;
@@ -138,6 +138,11 @@ class Decimator {
   std::vector<std::uint32_t> mark_;
   std::uint32_t mark_id_ = 0;
   std::vector<std::uint32_t> frozen_;  // per half-edge: the level id that froze it
+  std::vector<std::uint32_t> refused_;  // per candidate code: stamp of u + 1 when it was refused
+  std::vector<std::uint32_t> waiting_;  // per vertex: level id when it was put on deferred_
+  std::vector<Candidate> heap_;
+  std::vector<VertexId> deferred_;      // vertices whose candidates were all frozen this level
+  std::vector<VertexId> waiting_list_;
   std::uint32_t level_id_ = 1;
   std::vector<std::uint32_t> comp_of_;  // per vertex
   std::vector<Component> comps_;
@@ -228,6 +233,8 @@ Status Decimator::build() {
   stamp_.assign(nv, 0);
   mark_.assign(nv, 0);
   frozen_.assign(nf * 3, 0);
+  refused_.assign(nf * 6, 0);
+  waiting_.assign(nv, 0);
   collapsed_into_.assign(nv, kNone);
 
   // Components through shared vertices (union-find), then Euler characteristic and boundary
@@ -300,19 +307,42 @@ double Decimator::curvature(std::uint32_t edge_he, const std::vector<std::uint32
   return c;
 }
 
-void Decimator::push_candidates(VertexId x, std::vector<Candidate>& heap) {
+// Pushes the best candidate of x: the lowest weight among its candidates that are neither frozen
+// nor refused since x last changed. One entry per vertex instead of one per half-edge keeps the
+// heap about six times smaller; the next one is pushed when this one is refused. A vertex whose
+// remaining candidates are all frozen waits for the next level.
+void Decimator::push_best(VertexId x) {
   gather_out(x, out_x_);
   const double deg = valence_[x];
   const double deg2 = deg * deg;
-  auto push = [&](std::uint32_t h, std::uint32_t dir, VertexId v) {
+  Candidate best{0, 0, kNone, x, stamp_[x]};
+  bool waits = false;
+  auto consider = [&](std::uint32_t h, std::uint32_t dir, VertexId v) {
+    const std::uint32_t code = h * 2 + dir;
+    if (refused_[code] == stamp_[x] + 1) return;
+    if (frozen(h)) {
+      waits = true;
+      return;
+    }
     const double len = distance(pos_[x], pos_[v]);
-    const double c = curvature(h, out_x_);
-    heap.push_back(Candidate{len * c * deg2, static_cast<float>(len * deg2), h * 2 + dir, x, stamp_[x]});
-    std::push_heap(heap.begin(), heap.end(), LaterFirst{});
+    const double w = len * curvature(h, out_x_) * deg2;
+    const float tie = static_cast<float>(len * deg2);
+    if (best.code == kNone || w < best.weight || (w == best.weight && tie < best.tie)) {
+      best.weight = w;
+      best.tie = tie;
+      best.code = code;
+    }
   };
-  for (std::uint32_t h : out_x_) push(h, 0, to(h));
+  for (std::uint32_t h : out_x_) consider(h, 0, to(h));
   const std::uint32_t last_in = prev_he(out_x_.back());
-  if (opp_[last_in] == kNone) push(last_in, 1, from(last_in));
+  if (opp_[last_in] == kNone) consider(last_in, 1, from(last_in));
+  if (best.code != kNone) {
+    heap_.push_back(best);
+    std::push_heap(heap_.begin(), heap_.end(), LaterFirst{});
+  } else if (waits && waiting_[x] != level_id_) {
+    waiting_[x] = level_id_;
+    deferred_.push_back(x);
+  }
 }
 
 Refusal Decimator::check(VertexId u, VertexId v, std::uint32_t e1) {
@@ -360,6 +390,14 @@ Refusal Decimator::check(VertexId u, VertexId v, std::uint32_t e1) {
   for (VertexId x : ring_v_) common += mark_[x] == mark_id_;
   if (common != edge_faces) return Refusal::link;
 
+  // Quality floor: min_quality, lowered to the worst face around u when that is already worse.
+  // Scanned and marching-cubes meshes (the dragon) are full of slivers; a strict floor would
+  // freeze every region that contains one, while "never worse than before" still removes them.
+  double floor = opt_.min_quality;
+  for (std::uint32_t h : out_u_) {
+    const Triangle& t = faces_[h / 3];
+    floor = std::min(floor, triangle_quality(pos_[t[0]], pos_[t[1]], pos_[t[2]]));
+  }
   // The faces around u that survive, with u replaced by v.
   bool bad_normal = false;
   for (std::uint32_t h : out_u_) {
@@ -369,7 +407,7 @@ Refusal Decimator::check(VertexId u, VertexId v, std::uint32_t e1) {
     t[h % 3] = v;
     const Vec3 p0 = pos_[t[0]], p1 = pos_[t[1]], p2 = pos_[t[2]];
     const Vec3 n = normalized(triangle_normal_unnormalized(p0, p1, p2));
-    if (triangle_quality(p0, p1, p2) < opt_.min_quality || squared_norm(n) == 0) return Refusal::quality;
+    if (triangle_quality(p0, p1, p2) < floor || squared_norm(n) == 0) return Refusal::quality;
     const Vec3& old = fnormal_[f];
     if (squared_norm(old) > 0 && dot(old, n) < cos_normal_) bad_normal = true;
     for (VertexId x : t) {
@@ -379,13 +417,14 @@ Refusal Decimator::check(VertexId u, VertexId v, std::uint32_t e1) {
   return bad_normal ? Refusal::normal : Refusal::none;
 }
 
-void Decimator::collapse(VertexId u, VertexId v, std::uint32_t e1, std::vector<Candidate>& heap) {
+void Decimator::collapse(VertexId u, VertexId v, std::uint32_t e1) {
   const std::uint32_t e2 = opp_[e1];
   const std::uint32_t f1 = e1 / 3, f2 = e2 == kNone ? kNone : e2 / 3;
   const VertexId a = from(prev_he(e1));
   const VertexId b = e2 == kNone ? kNone : from(prev_he(e2));
   const std::uint32_t edge_faces = e2 == kNone ? 1 : 2;
   gather_out(u, out_u_);
+  gather_ring(out_u_, ring_x_);
 
   for (std::uint32_t h : out_u_) {
     const std::uint32_t f = h / 3;
@@ -432,19 +471,19 @@ void Decimator::collapse(VertexId u, VertexId v, std::uint32_t e1, std::vector<C
   }
 
   gather_out(v, out_v_);
-  gather_ring(out_v_, ring_v_);
   for (std::uint32_t h : out_v_) {
     const std::uint32_t f = h / 3;
     frozen_[3 * f] = frozen_[3 * f + 1] = frozen_[3 * f + 2] = level_id_;
   }
-  // Weights and legality of u' -> v' depend on the 1-ring of u' and on the valence of v' and of
-  // the opposite vertices, all of which lie in the new ring of v: re-push that ring and v.
-  ring_x_ = ring_v_;
+  // The weight of x -> y depends only on the faces around x, which changed for v and the old
+  // neighbours of u. (Rejected: re-pushing the whole new ring of v, 1/3 more heap traffic, only
+  // to catch a candidate whose opposite vertex gained valence.)
   ++stamp_[v];
-  push_candidates(v, heap);
+  push_best(v);
   for (VertexId x : ring_x_) {
+    if (x == v) continue;
     ++stamp_[x];
-    push_candidates(x, heap);
+    push_best(x);
   }
 }
 
@@ -459,64 +498,69 @@ void Decimator::run(std::size_t target_total, DecimateResult& result) {
     if (comp_of_[x] != kNone) comp_vertices[comp_of_[x]].push_back(x);
   }
   bool all_reached = true;
-  std::vector<Candidate> heap, deferred;
   for (std::size_t ci = 0; ci < comps_.size(); ++ci) {
     Component& comp = comps_[ci];
     // The target is shared in proportion to face counts; rounding to nearest keeps the sum close.
     comp.target = static_cast<std::size_t>(
         std::llround(static_cast<double>(target_total) * static_cast<double>(comp.faces) / static_cast<double>(total_faces)));
     comp.target = std::max<std::size_t>(comp.target, 1);
-    heap.clear();
-    deferred.clear();
-    for (VertexId x : comp_vertices[ci]) push_candidates(x, heap);
+    heap_.clear();
+    deferred_.clear();
+    for (VertexId x : comp_vertices[ci]) push_best(x);
     std::size_t level = 0;
     std::size_t level_collapses = 0;
     auto stale = [&](const Candidate& c) { return removed_[c.u] || stamp_[c.u] != c.stamp; };
     while (comp.faces > comp.target) {
-      if (heap.empty()) {
+      if (heap_.empty()) {
         if (level_collapses == 0) break;
-        // Level done: unfreeze everything (a new level id) and retry what was frozen.
+        // Level done: unfreeze everything (a new level id) and retry the vertices that waited.
         ++level;
         ++level_id_;
         level_collapses = 0;
-        for (const Candidate& c : deferred) {
-          if (!stale(c)) heap.push_back(c);
+        waiting_list_.swap(deferred_);
+        deferred_.clear();
+        for (VertexId x : waiting_list_) {
+          if (!removed_[x]) push_best(x);
         }
-        deferred.clear();
-        std::make_heap(heap.begin(), heap.end(), LaterFirst{});
         continue;
       }
-      std::pop_heap(heap.begin(), heap.end(), LaterFirst{});
-      const Candidate c = heap.back();
-      heap.pop_back();
+      std::pop_heap(heap_.begin(), heap_.end(), LaterFirst{});
+      const Candidate c = heap_.back();
+      heap_.pop_back();
       if (stale(c)) continue;
       const std::uint32_t h = c.code / 2;
       const VertexId u = c.u;
       const VertexId v = (c.code & 1) ? from(h) : to(h);
+      // Frozen since it was pushed: push the next candidate of u (or let u wait).
       if (frozen(h)) {
-        deferred.push_back(c);
+        push_best(u);
         continue;
       }
-      switch (check(u, v, h)) {
-        case Refusal::none: break;
-        case Refusal::frozen: continue;
-        case Refusal::link: ++refusals_.link; continue;
-        case Refusal::quality: ++refusals_.quality; continue;
-        case Refusal::normal: ++refusals_.normal; continue;
-        case Refusal::boundary: ++refusals_.boundary; continue;
-        case Refusal::valence: ++refusals_.valence; continue;
-        case Refusal::topology_minimum: ++refusals_.topology_minimum; continue;
+      const Refusal why = check(u, v, h);
+      if (why != Refusal::none) {
+        switch (why) {
+          case Refusal::link: ++refusals_.link; break;
+          case Refusal::quality: ++refusals_.quality; break;
+          case Refusal::normal: ++refusals_.normal; break;
+          case Refusal::boundary: ++refusals_.boundary; break;
+          case Refusal::valence: ++refusals_.valence; break;
+          case Refusal::topology_minimum: ++refusals_.topology_minimum; break;
+          case Refusal::none: break;
+        }
+        refused_[c.code] = stamp_[u] + 1;
+        push_best(u);
+        continue;
       }
-      collapse(u, v, h, heap);
+      collapse(u, v, h);
       ++level_collapses;
       ++result.collapses;
       if (result.collapses_per_level.size() <= level) result.collapses_per_level.resize(level + 1, 0);
       ++result.collapses_per_level[level];
-      // Lazy invalidation leaves stale entries behind; drop them once they dominate the heap so
-      // memory stays proportional to the live mesh (dragon: a few hundred MB otherwise).
-      if (heap.size() > 8 * 3 * comp.faces + 4096) {
-        heap.erase(std::remove_if(heap.begin(), heap.end(), stale), heap.end());
-        std::make_heap(heap.begin(), heap.end(), LaterFirst{});
+      // Lazy invalidation leaves stale entries behind; drop them once they outnumber the live
+      // ones (at most one per vertex) so the heap stays small and cache-friendly.
+      if (heap_.size() > 2 * comp.vertices + 4096) {
+        heap_.erase(std::remove_if(heap_.begin(), heap_.end(), stale), heap_.end());
+        std::make_heap(heap_.begin(), heap_.end(), LaterFirst{});
       }
     }
     if (comp.faces > comp.target) all_reached = false;

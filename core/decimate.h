@@ -22,7 +22,10 @@ struct DecimateOptions {
   // dragon 871k -> 2,904); the floor keeps small and high-genus inputs from being reduced to
   // their topological minimum, where the patches become long and thin.
   std::size_t target_faces = 0;
-  double min_quality = 0.25;            // Q (paper eq. 6) every face created by a collapse must reach
+  // Q (paper eq. 6) every face created by a collapse must reach; where the faces around the
+  // removed vertex are already worse, their worst Q is the floor instead (a collapse never makes
+  // the local minimum worse), so sliver-rich scans still decimate.
+  double min_quality = 0.25;
   double max_normal_change_deg = 60;    // a face around v may turn by at most this much per collapse
   // A face created by a collapse must also face the same way as the original surface at its three
   // corners: the angle to each corner's original (area-weighted) vertex normal stays below this.

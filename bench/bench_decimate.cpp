@@ -1,0 +1,126 @@
+// Benchmark of the base-mesh decimation (issue 3): bunny_hr -> 200 faces and the welded dragon ->
+// 2,000 faces, against OpenMesh's Decimater with ModQuadric on the same cleaned input in the same
+// run. Prints times, the ratio and peak RSS. Usage: bench_decimate [SHARED_DATA_DIR]
+#include <sys/resource.h>
+
+#include <chrono>
+#include <ctime>
+#include <cstdio>
+#include <filesystem>
+#include <string>
+
+#include "core/clean.h"
+#include "core/decimate.h"
+#include "core/mesh_io.h"
+
+#ifdef PDEMESH_HAVE_OPENMESH
+#include <OpenMesh/Core/Mesh/TriMesh_ArrayKernelT.hh>
+#include <OpenMesh/Tools/Decimater/DecimaterT.hh>
+#include <OpenMesh/Tools/Decimater/ModQuadricT.hh>
+#endif
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double seconds_since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
+
+// CPU time of the process: the machine is shared, so wall time alone mostly measures the load.
+double cpu_seconds() {
+  timespec ts{};
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+}
+
+double peak_rss_mb() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return static_cast<double>(u.ru_maxrss) / 1024.0;  // Linux reports KiB
+}
+
+struct PeerTimes {
+  double build = 0, decimate = 0, decimate_cpu = 0;
+  std::size_t faces = 0;
+};
+
+#ifdef PDEMESH_HAVE_OPENMESH
+using OMesh = OpenMesh::TriMesh_ArrayKernelT<>;
+
+PeerTimes run_openmesh(const pdemesh::TriangleMesh& m, std::size_t target_faces) {
+  PeerTimes t;
+  auto t0 = Clock::now();
+  OMesh mesh;
+  std::vector<OMesh::VertexHandle> vh;
+  vh.reserve(m.positions.size());
+  for (const pdemesh::Vec3& p : m.positions) {
+    vh.push_back(mesh.add_vertex(OMesh::Point(static_cast<float>(p.x), static_cast<float>(p.y), static_cast<float>(p.z))));
+  }
+  for (const pdemesh::Triangle& f : m.faces) mesh.add_face(vh[f[0]], vh[f[1]], vh[f[2]]);
+  t.build = seconds_since(t0);
+  t0 = Clock::now();
+  const double c0 = cpu_seconds();
+  OpenMesh::Decimater::DecimaterT<OMesh> decimater(mesh);
+  OpenMesh::Decimater::ModQuadricT<OMesh>::Handle quadric;
+  decimater.add(quadric);
+  decimater.initialize();
+  decimater.decimate_to_faces(0, target_faces);
+  mesh.garbage_collection();
+  t.decimate = seconds_since(t0);
+  t.decimate_cpu = cpu_seconds() - c0;
+  t.faces = mesh.n_faces();
+  return t;
+}
+#endif
+
+bool run_case(const std::string& name, const std::string& path, std::size_t target) {
+  auto read = pdemesh::read_mesh_file(path);
+  if (!read.ok()) {
+    std::printf("%s: cannot read (%s)\n", name.c_str(), read.error().code.c_str());
+    return false;
+  }
+  auto cleaned = pdemesh::clean_mesh(read->mesh);
+  if (!cleaned.ok()) {
+    std::printf("%s: cannot clean (%s)\n", name.c_str(), cleaned.error().code.c_str());
+    return false;
+  }
+  const pdemesh::TriangleMesh& mesh = cleaned->mesh;
+  std::printf("%s: %zu vertices, %zu faces -> target %zu (peak RSS after load+clean %.0f MB)\n", name.c_str(),
+              mesh.vertex_count(), mesh.face_count(), target, peak_rss_mb());
+
+  pdemesh::DecimateOptions options;
+  options.target_faces = target;
+  const auto t0 = Clock::now();
+  const double c0 = cpu_seconds();
+  auto result = pdemesh::decimate(mesh, options);
+  const double ours = seconds_since(t0);
+  const double ours_cpu = cpu_seconds() - c0;
+  if (!result.ok()) {
+    std::printf("  pdemesh: error %s\n", result.error().code.c_str());
+    return false;
+  }
+  std::printf("  pdemesh decimate: %.3f s wall, %.3f s CPU -> %zu faces, %d levels, %s, peak RSS %.0f MB\n", ours, ours_cpu,
+              result->base_mesh.face_count(), result->freezing_levels, result->stop_reason.c_str(), peak_rss_mb());
+  const auto& r = result->refusals;
+  std::printf("  refusals: link %zu, quality %zu, normal %zu, boundary %zu, valence %zu, topology %zu\n", r.link,
+              r.quality, r.normal, r.boundary, r.valence, r.topology_minimum);
+#ifdef PDEMESH_HAVE_OPENMESH
+  const PeerTimes peer = run_openmesh(mesh, target);
+  std::printf("  OpenMesh Decimater<ModQuadricT>: build %.3f s + decimate %.3f s wall (%.3f s CPU) -> %zu faces\n",
+              peer.build, peer.decimate, peer.decimate_cpu, peer.faces);
+  std::printf("  ratio (OpenMesh decimate / ours): %.1fx wall, %.1fx CPU; incl. OpenMesh mesh build: %.1fx wall\n",
+              peer.decimate / ours, peer.decimate_cpu / ours_cpu, (peer.build + peer.decimate) / ours);
+#else
+  std::printf("  OpenMesh not found: no peer figures\n");
+#endif
+  std::printf("  peak RSS of the process: %.0f MB\n", peak_rss_mb());
+  return true;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const std::filesystem::path data = argc > 1 ? argv[1] : PDEMESH_SHARED_DATA_DEFAULT;
+  bool ok = run_case("bunny_hr", (data / "original/stanford-bunny/bunny_hr.obj").string(), 200);
+  ok = run_case("dragon", (data / "converted/dragon_vrip.glb").string(), 2000) && ok;
+  return ok ? 0 : 1;
+}
