@@ -65,6 +65,15 @@ void send_problem(httplib::Response& res, int status, const std::string& code,
   send_problem(res, std::move(p));
 }
 
+// Announces "Connection: close" on a refusal whose body is still on the wire. cpp-httplib 0.11.4
+// writes that header when the request carries it (the Request object itself is not const), but its
+// keep-alive loop was decided before routing: the unread body is then consumed as a bad request
+// line until the client closes or the 5 s read timeout ends the connection. Closing the socket
+// here instead would risk a TCP reset that destroys the 413 before the client reads it.
+void close_after(const httplib::Request& req, httplib::Response&) {
+  const_cast<httplib::Request&>(req).set_header("Connection", "close");
+}
+
 void send_json(httplib::Response& res, int status, const std::string& body) {
   res.status = status;
   res.set_header("Cache-Control", "no-store");
@@ -209,14 +218,14 @@ class Api {
     if (req.has_header("Transfer-Encoding")) {
       send_problem(res, 411, "chunked_upload_refused",
                    "Transfer-Encoding is not accepted; send the body with a Content-Length", req.path);
-      res.set_header("Connection", "close");
+      close_after(req, res);
       return HR::Handled;
     }
     const bool upload = req.method == "POST" && req.path == "/v1/jobs";
     if (req.has_header("Content-Encoding") && lower(req.get_header_value("Content-Encoding")) != "identity") {
       send_problem(res, 415, "content_encoding_unsupported",
                    "Content-Encoding is not accepted; upload the model uncompressed", req.path);
-      res.set_header("Connection", "close");
+      close_after(req, res);
       return HR::Handled;
     }
     const std::string cl = req.get_header_value("Content-Length");
@@ -224,7 +233,7 @@ class Api {
     if (!cl.empty()) {
       if (cl.size() > 19 || cl.find_first_not_of("0123456789") != std::string::npos) {
         send_problem(res, 400, "bad_content_length", "the Content-Length header is not a number", req.path);
-        res.set_header("Connection", "close");
+        close_after(req, res);
         return HR::Handled;
       }
       length = std::stoull(cl);
@@ -232,12 +241,12 @@ class Api {
     if (upload) {
       if (cl.empty()) {
         send_problem(res, 411, "length_required", "uploads need a Content-Length header", req.path);
-        res.set_header("Connection", "close");
+        close_after(req, res);
         return HR::Handled;
       }
       std::string owner;
       if (!authenticate(req, res, owner)) {
-        res.set_header("Connection", "close");
+        close_after(req, res);
         return HR::Handled;
       }
       if (length > options_.max_upload_bytes) {
@@ -249,7 +258,7 @@ class Api {
         p.instance = req.path;
         p.limit = options_.max_upload_bytes;
         send_problem(res, p);
-        res.set_header("Connection", "close");
+        close_after(req, res);
         ++jobs_.metrics().uploads_rejected;
         return HR::Handled;
       }
@@ -261,7 +270,7 @@ class Api {
       p.instance = req.path;
       p.limit = kMaxSmallBody;
       send_problem(res, p);
-      res.set_header("Connection", "close");
+      close_after(req, res);
       return HR::Handled;
     }
     return HR::Unhandled;
@@ -346,7 +355,7 @@ class Api {
       ++jobs_.metrics().uploads_rejected;
       p.instance = req.path;
       send_problem(res, std::move(p));
-      res.set_header("Connection", "close");
+      close_after(req, res);
     };
     auto options = wire::parse_job_options(req.params);
     if (!options.ok()) return reject(wire::problem_from_error(options.error()));
