@@ -4,6 +4,7 @@
 
 #include <Eigen/IterativeLinearSolvers>
 #include <Eigen/SparseCore>
+#include <Eigen/OrderingMethods>
 #include <Eigen/SparseLU>
 
 #include <algorithm>
@@ -13,7 +14,6 @@
 #include <limits>
 #include <numbers>
 #include <string>
-#include <unordered_map>
 #include <utility>
 
 namespace pdemesh {
@@ -52,21 +52,75 @@ Bary mid(const Bary& a, const Bary& b) {
   return {0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1]), 0.5 * (a[2] + b[2])};
 }
 
-// Splits every interior edge whose two ends share a side, then every face whose three corners
-// share a side (PIPELINE.md §3: such elements would map onto a segment of the triangle's side).
-// A split edge gets its midpoint, which is interior and so never creates a new bad edge: the
-// loop terminates after one pass over the initial bad edges.
-void split_degenerate_elements(PatchParameterization& out, std::vector<SideMask>& mask,
-                               std::unordered_map<std::uint64_t, FaceId>& half_edges) {
-  std::vector<std::pair<VertexId, VertexId>> bad;
-  for (const auto& [key, face] : half_edges) {
-    const auto a = static_cast<VertexId>(key >> 32);
-    const auto b = static_cast<VertexId>(key & 0xFFFFFFFFu);
-    if (a < b && (mask[a] & mask[b]) != 0 && half_edges.count(edge_key(b, a)) != 0) {
-      bad.emplace_back(a, b);
+// Outgoing half-edges per vertex (CSR): the patch's adjacency without a hash map, which for
+// ~300-face patches cost more in allocations than the whole linear solve.
+struct HalfEdges {
+  std::vector<std::uint32_t> start;  // per vertex, into `to` / `face`
+  std::vector<VertexId> to;
+  std::vector<FaceId> face;
+
+  // Face holding the directed edge a -> b, kInvalidId if none.
+  FaceId find(VertexId a, VertexId b) const {
+    for (std::uint32_t k = start[a]; k < start[a + 1]; ++k) {
+      if (to[k] == b) return face[k];
+    }
+    return kInvalidId;
+  }
+};
+
+// Builds the half-edge table; false when a directed edge occurs twice (non-manifold edge or
+// inconsistent orientation).
+bool build_half_edges(std::size_t vertex_count, const std::vector<Triangle>& faces, HalfEdges& h) {
+  h.start.assign(vertex_count + 1, 0);
+  for (const Triangle& t : faces) {
+    for (VertexId v : t) ++h.start[v + 1];
+  }
+  for (std::size_t v = 0; v < vertex_count; ++v) h.start[v + 1] += h.start[v];
+  h.to.resize(h.start[vertex_count]);
+  h.face.resize(h.start[vertex_count]);
+  std::vector<std::uint32_t> fill(h.start.begin(), h.start.end() - 1);
+  for (std::size_t f = 0; f < faces.size(); ++f) {
+    const Triangle& t = faces[f];
+    for (int k = 0; k < 3; ++k) {
+      const VertexId a = t[k], b = t[(k + 1) % 3];
+      for (std::uint32_t i = h.start[a]; i < fill[a]; ++i) {
+        if (h.to[i] == b) return false;
+      }
+      h.to[fill[a]] = b;
+      h.face[fill[a]] = static_cast<FaceId>(f);
+      ++fill[a];
     }
   }
-  std::sort(bad.begin(), bad.end());  // deterministic numbering of inserted vertices
+  return true;
+}
+
+// Splits every interior edge whose two ends share a side, then every face whose three corners
+// share a side (PIPELINE.md §3: such elements would map onto a segment of the triangle's side).
+// A split edge gets its midpoint, which is interior and so never creates a new bad edge: one
+// pass over the initial bad edges suffices.
+void split_degenerate_elements(PatchParameterization& out, std::vector<SideMask>& mask,
+                               const HalfEdges& half_edges) {
+  // The faces of both directions of every bad edge, kept current while faces are split.
+  std::vector<std::pair<std::uint64_t, FaceId>> bad_face;
+  std::vector<std::pair<VertexId, VertexId>> bad;
+  for (VertexId a = 0; a + 1 < half_edges.start.size(); ++a) {
+    for (std::uint32_t k = half_edges.start[a]; k < half_edges.start[a + 1]; ++k) {
+      const VertexId b = half_edges.to[k];
+      if ((mask[a] & mask[b]) == 0) continue;
+      const FaceId twin = half_edges.find(b, a);
+      if (twin == kInvalidId) continue;
+      bad_face.emplace_back(edge_key(a, b), half_edges.face[k]);
+      if (a < b) bad.emplace_back(a, b);
+    }
+  }
+  if (bad.empty()) return;
+  std::sort(bad_face.begin(), bad_face.end());
+  auto bad_slot = [&](VertexId a, VertexId b) -> FaceId* {
+    const std::uint64_t key = edge_key(a, b);
+    const auto it = std::lower_bound(bad_face.begin(), bad_face.end(),
+                                     std::pair<std::uint64_t, FaceId>{key, 0});
+    return it != bad_face.end() && it->first == key ? &it->second : nullptr;
+  };
 
   auto split_face_at = [&](FaceId f, VertexId x, VertexId y, VertexId m) {
     Triangle& t = out.faces[f];
@@ -82,19 +136,12 @@ void split_degenerate_elements(PatchParameterization& out, std::vector<SideMask>
     out.faces.push_back({m, y, z});
     out.corner_in_source.push_back({bm, by, bz});
     out.source_face.push_back(out.source_face[f]);
-    half_edges.erase(edge_key(x, y));
-    half_edges[edge_key(x, m)] = f;
-    half_edges[edge_key(m, z)] = f;
-    half_edges[edge_key(m, y)] = g;
-    half_edges[edge_key(y, z)] = g;
-    half_edges[edge_key(z, m)] = g;
+    // Of the old face's edges, only y -> z changes face (z -> x stays in f).
+    if (FaceId* slot = bad_slot(y, z)) *slot = g;
   };
 
   for (const auto& [a, b] : bad) {
-    const auto ab = half_edges.find(edge_key(a, b));
-    const auto ba = half_edges.find(edge_key(b, a));
-    if (ab == half_edges.end() || ba == half_edges.end()) continue;
-    const FaceId f1 = ab->second, f2 = ba->second;
+    const FaceId f1 = *bad_slot(a, b), f2 = *bad_slot(b, a);
     const auto m = static_cast<VertexId>(out.positions.size());
     out.positions.push_back((out.positions[a] + out.positions[b]) * 0.5);
     out.source_vertex.push_back(kInvalidId);
@@ -159,7 +206,7 @@ bool solve_system(const SparseMatrix& a, const Eigen::MatrixXd& b, const Paramet
     }
     out.iterative_fell_back = true;
   }
-  Eigen::SparseLU<SparseMatrix, Eigen::COLAMDOrdering<int>> lu;
+  Eigen::SparseLU<SparseMatrix, Eigen::AMDOrdering<int>> lu;
   lu.analyzePattern(a);
   lu.factorize(a);
   if (lu.info() != Eigen::Success) return false;
@@ -251,34 +298,29 @@ Result<PatchParameterization> parameterize_patch(const PatchDisk& patch,
   }
 
   // ---- topology: manifold, oriented like the sides, a disk ----
-  std::unordered_map<std::uint64_t, FaceId> half_edges;
-  half_edges.reserve(patch.faces.size() * 3 * 2);
-  std::vector<char> used(n, 0);
-  for (std::size_t f = 0; f < patch.faces.size(); ++f) {
-    const Triangle& t = patch.faces[f];
-    for (int k = 0; k < 3; ++k) {
-      used[t[k]] = 1;
-      if (!half_edges.emplace(edge_key(t[k], t[(k + 1) % 3]), static_cast<FaceId>(f)).second) {
-        return input_error("patch_not_manifold",
-                           "an edge is used twice in one direction (non-manifold or misoriented)");
-      }
-    }
+  HalfEdges half_edges;
+  if (!build_half_edges(n, patch.faces, half_edges)) {
+    return input_error("patch_not_manifold",
+                       "an edge is used twice in one direction (non-manifold or misoriented)");
   }
   for (std::size_t v = 0; v < n; ++v) {
-    if (!used[v]) return input_error("patch_isolated_vertex", "a patch vertex is in no face");
+    if (half_edges.start[v] == half_edges.start[v + 1]) {
+      return input_error("patch_isolated_vertex", "a patch vertex is in no face");
+    }
   }
   std::size_t boundary_half_edges = 0, edges = 0;
-  for (const auto& entry : half_edges) {
-    const auto a = static_cast<VertexId>(entry.first >> 32);
-    const auto b = static_cast<VertexId>(entry.first & 0xFFFFFFFFu);
-    const bool twin = half_edges.count(edge_key(b, a)) != 0;
-    if (!twin) ++boundary_half_edges;
-    if (!twin || a < b) ++edges;
+  for (VertexId a = 0; a < n; ++a) {
+    for (std::uint32_t k = half_edges.start[a]; k < half_edges.start[a + 1]; ++k) {
+      const VertexId b = half_edges.to[k];
+      const bool twin = half_edges.find(b, a) != kInvalidId;
+      if (!twin) ++boundary_half_edges;
+      if (!twin || a < b) ++edges;
+    }
   }
   for (std::size_t i = 0; i < walk.size(); ++i) {
     const VertexId a = walk[i], b = walk[(i + 1) % walk.size()];
-    const bool forward = half_edges.count(edge_key(a, b)) != 0;
-    const bool backward = half_edges.count(edge_key(b, a)) != 0;
+    const bool forward = half_edges.find(a, b) != kInvalidId;
+    const bool backward = half_edges.find(b, a) != kInvalidId;
     if (!forward && backward) {
       return input_error("patch_orientation_mismatch",
                          "the sides run clockwise around the patch faces");
@@ -308,7 +350,6 @@ Result<PatchParameterization> parameterize_patch(const PatchDisk& patch,
   out.corner_in_source.assign(out.faces.size(),
                               CornerBary{Bary{1, 0, 0}, Bary{0, 1, 0}, Bary{0, 0, 1}});
   if (options.split_degenerate) split_degenerate_elements(out, mask, half_edges);
-  half_edges = {};
 
   // ---- mean value system ----
   const std::size_t nv = out.positions.size();
@@ -492,25 +533,29 @@ PatchParameterization::Location PatchParameterization::locate(Vec2 p) const {
   FaceId best = kInvalidId;
   std::array<double, 3> best_bary{};
   double best_distance = std::numeric_limits<double>::infinity();
-  for (std::uint32_t i = cell_start_[cell]; i < cell_start_[cell + 1]; ++i) {
+  const std::uint32_t begin = cell_start_[cell], end = cell_start_[cell + 1];
+  for (std::uint32_t i = begin; i < end && best == kInvalidId; ++i) {
     const FaceId f = cell_faces_[i];
     const Triangle& t = faces[f];
     const Vec2 a = uv[t[0]], b = uv[t[1]], c = uv[t[2]];
     const double doubled = cross(b - a, c - a);
-    if (std::abs(doubled) > kMinUvDoubleArea) {
-      const double l0 = cross(b - p, c - p) / doubled;
-      const double l1 = cross(c - p, a - p) / doubled;
-      const double l2 = 1.0 - l0 - l1;
-      if (l0 >= 0 && l1 >= 0 && l2 >= 0) {
-        best = f;
-        best_bary = {l0, l1, l2};
-        best_distance = 0;
-        break;
-      }
+    if (!(std::abs(doubled) > kMinUvDoubleArea)) continue;
+    const double l0 = cross(b - p, c - p) / doubled;
+    const double l1 = cross(c - p, a - p) / doubled;
+    const double l2 = 1.0 - l0 - l1;
+    if (l0 >= 0 && l1 >= 0 && l2 >= 0) {
+      best = f;
+      best_bary = {l0, l1, l2};
+      best_distance = 0;
     }
-    // Outside (or a degenerate triangle): nearest point on its three edges, with the
-    // barycentric coordinates of that point, which are exact and non-negative.
-    const Vec2 corner[3] = {a, b, c};
+  }
+  // Outside every triangle of the cell (rounding on a shared edge, or a point just beyond the
+  // patch boundary), or only degenerate ones: the nearest point on their edges, whose barycentric
+  // coordinates are exact and non-negative.
+  for (std::uint32_t i = begin; i < end && best_distance > 0; ++i) {
+    const FaceId f = cell_faces_[i];
+    const Triangle& t = faces[f];
+    const Vec2 corner[3] = {uv[t[0]], uv[t[1]], uv[t[2]]};
     for (int k = 0; k < 3; ++k) {
       const Vec2 e0 = corner[k], e = corner[(k + 1) % 3] - e0;
       const double len2 = dot(e, e);

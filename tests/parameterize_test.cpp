@@ -101,7 +101,9 @@ double dist2d(Vec2 p, Vec2 q) { return std::hypot(p.x - q.x, p.y - q.y); }
 
 TEST(Parameterize, LinearPrecisionOnPlanarPatch) {
   const GridPatch g = tilted_grid(12, 0.3, 7);
-  auto result = parameterize_patch(g.disk);
+  ParameterizeOptions direct;
+  direct.iterative_min_unknowns = 0;
+  auto result = parameterize_patch(g.disk, direct);
   ASSERT_TRUE(result.ok()) << result.error().code;
   const auto& p = *result;
   EXPECT_EQ(p.solver, ParameterSolver::sparse_lu);
@@ -120,9 +122,7 @@ TEST(Parameterize, LinearPrecisionOnPlanarPatch) {
 
 TEST(Parameterize, LinearPrecisionWithIterativeSolver) {
   const GridPatch g = tilted_grid(30, 0.3, 11);
-  ParameterizeOptions options;
-  options.iterative_min_unknowns = 1;
-  auto result = parameterize_patch(g.disk, options);
+  auto result = parameterize_patch(g.disk);
   ASSERT_TRUE(result.ok()) << result.error().code;
   EXPECT_EQ(result->solver, ParameterSolver::bicgstab);
   EXPECT_FALSE(result->iterative_fell_back);
@@ -440,6 +440,9 @@ TEST_P(RealDisks, BijectiveAndInverseExact) {
       EXPECT_LT(distance(loc.position, result->positions[v]), kExact * diag);
     }
   }
+  // Disks grown face by face have ears (a face with two boundary edges), whose third edge is a
+  // chord between two vertices of one side: the split rule must have run on real data too.
+  EXPECT_GT(splits, 0u);
   RecordProperty("splits", static_cast<int>(splits));
 }
 
