@@ -26,10 +26,7 @@
 #include <unordered_map>
 #include <utility>
 
-#if __has_include("core/geodesic.h")
 #include "core/geodesic.h"
-#define PDEMESH_LAYOUT_HAVE_GEODESIC 1
-#endif
 
 namespace pdemesh {
 namespace {
@@ -568,6 +565,17 @@ struct BaseEdge {
   double length = 0;
 };
 
+// Outcome of inserting a geodesic (insert_geodesic's reason).
+constexpr int kAccepted = 0;
+constexpr int kUnavailable = 1;    // the polyline could not be located on the cut mesh
+constexpr int kRefusedCut = 2;     // it touches or crosses the cut, or another base vertex
+constexpr int kRefusedSector = 3;  // it leaves or arrives in the wrong sector
+
+// Barycentric coordinates below this (in units of the face being tested) count as zero: a point
+// of the geodesic lies on that face's edge. Far below any edge-parameter snap, far above rounding
+// of coordinates that are themselves computed from edge parameters.
+constexpr double kOnEdge = 1e-9;
+
 Error internal_error(const std::string& what) {
   return make_error(ErrorKind::internal, "layout_internal", "patch layout invariant broken: " + what);
 }
@@ -589,10 +597,8 @@ class LayoutBuilder {
   Result<bool> try_edge(std::uint32_t e);
   Status commit_path(std::uint32_t e, std::vector<VertexId> verts, LayoutPath::Kind kind);
   Result<PatchLayout> extract();
-#ifdef PDEMESH_LAYOUT_HAVE_GEODESIC
   Status compute_geodesics();
-  bool insert_geodesic(std::uint32_t e, std::vector<VertexId>& verts, int& reason);
-#endif
+  Status insert_geodesic(std::uint32_t e, std::vector<VertexId>& verts, int& reason);
 
   std::uint32_t base_id(VertexId v) const {
     return v < compact_.size() ? compact_[v] : kNone;
@@ -873,11 +879,11 @@ Result<bool> LayoutBuilder::try_edge(std::uint32_t e) {
   if (Status s = sector(e, true, allowed_a); !s) return s.error();
   if (Status s = sector(e, false, allowed_b); !s) return s.error();
 
-#ifdef PDEMESH_LAYOUT_HAVE_GEODESIC
   if (opt_.use_geodesics && !geodesic_[e].empty()) {
     int reason = 0;
     cut_.begin();
-    if (insert_geodesic(e, verts, reason)) {
+    if (Status s = insert_geodesic(e, verts, reason); !s) return s.error();
+    if (reason == kAccepted) {
       mark_base(e, static_cast<std::int32_t>(e));
       if (Status s = mark_path(e, verts); !s) return s.error();
       if (topology_ok(e)) {
@@ -888,9 +894,9 @@ Result<bool> LayoutBuilder::try_edge(std::uint32_t e) {
       mark_base(e, -1);
       ++stats_.geodesic_refused_topology;
       ++stats_.topology_rejections;
-    } else if (reason == 1) {
+    } else if (reason == kRefusedCut) {
       ++stats_.geodesic_refused_cut;
-    } else if (reason == 2) {
+    } else if (reason == kRefusedSector) {
       ++stats_.geodesic_refused_sector;
     } else {
       ++stats_.geodesic_unavailable;
@@ -901,7 +907,6 @@ Result<bool> LayoutBuilder::try_edge(std::uint32_t e) {
   } else if (opt_.use_geodesics) {
     ++stats_.geodesic_unavailable;
   }
-#endif
 
   std::vector<VertexId> cells_all;
   std::vector<VertexId> cells_forest;
@@ -943,11 +948,9 @@ Result<PatchLayout> LayoutBuilder::run() {
       for (VertexId v : paths_[e].vertices)
         if (Status s = refine_around(v); !s) return s.error();
 
-#ifdef PDEMESH_LAYOUT_HAVE_GEODESIC
   geodesic_.assign(edges_.size(), {});
   if (opt_.use_geodesics)
     if (Status s = compute_geodesics(); !s) return s.error();
-#endif
 
   // Order: a spanning forest first (Kruskal, boundary chains already joined), then the rest;
   // shortest first within each group, so short, unambiguous paths claim the surface first.
@@ -1175,13 +1178,199 @@ Result<PatchLayout> LayoutBuilder::extract() {
   return L;
 }
 
-#ifdef PDEMESH_LAYOUT_HAVE_GEODESIC
-Status LayoutBuilder::compute_geodesics() { return Status::success(); }
-bool LayoutBuilder::insert_geodesic(std::uint32_t, std::vector<VertexId>&, int& reason) {
-  reason = 0;
-  return false;
+
+// One exact-geodesic propagation per base vertex, to its neighbours with a larger original id
+// (so each base edge is traced once), stopped as soon as those targets are settled.
+Status LayoutBuilder::compute_geodesics() {
+  const auto t0 = std::chrono::steady_clock::now();
+  GeodesicSolver solver(*in_.original);
+  if (!solver.status()) {
+    stats_.geodesic_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    return Status::success();  // every edge falls back; counted as unavailable
+  }
+  std::vector<std::vector<std::uint32_t>> edges_from(base_vertices_.size());
+  for (std::uint32_t e = 0; e < edges_.size(); ++e)
+    if (!edges_[e].boundary) edges_from[edges_[e].ca].push_back(e);
+  GeodesicOptions gopt;
+  for (std::uint32_t c = 0; c < base_vertices_.size(); ++c) {
+    if (edges_from[c].empty()) continue;
+    gopt.targets.clear();
+    for (std::uint32_t e : edges_from[c]) gopt.targets.push_back(edges_[e].b);
+    Result<GeodesicResult> g = solver.propagate(base_vertices_[c], gopt);
+    if (!g) continue;
+    for (std::uint32_t e : edges_from[c]) {
+      Result<std::vector<SurfacePoint>> p = solver.trace_path(edges_[e].b);
+      if (!p || p->size() < 2) continue;
+      std::reverse(p->begin(), p->end());
+      if (p->front().kind != SurfacePoint::Kind::vertex || p->front().vertex != edges_[e].a ||
+          p->back().kind != SurfacePoint::Kind::vertex || p->back().vertex != edges_[e].b)
+        continue;
+      edges_[e].length = path_length(*in_.original, *p);
+      geodesic_[e] = std::move(*p);
+    }
+  }
+  stats_.geodesic_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return Status::success();
 }
-#endif
+
+// Inserts the geodesic of edge e into the cut mesh (journal on): every crossing becomes a vertex
+// on its edge (or snaps onto an end of that edge), so the polyline becomes a chain of mesh edges.
+// Each step from the current vertex to the next point lies inside one current face (the face of
+// the original triangle that holds both, found by barycentric containment), which is exactly the
+// condition "does not cross the cut": a crossing of an accepted path would need a cut edge inside
+// that face. Refused (reason) when the chain would touch a blocked vertex or a cut edge, or leave /
+// arrive outside the sector the base rotation asks for.
+Status LayoutBuilder::insert_geodesic(std::uint32_t e, std::vector<VertexId>& verts, int& reason) {
+  const std::vector<SurfacePoint>& g = geodesic_[e];
+  const VertexId a = edges_[e].a, b = edges_[e].b;
+  const double snap = opt_.snap_fraction;
+  verts.assign(1, a);
+  reason = kUnavailable;
+  std::vector<Spoke> sp;
+  for (std::size_t i = 1; i < g.size(); ++i) {
+    const SurfacePoint& q = g[i];
+    const bool last = i + 1 == g.size();
+    Location lq;
+    if (q.kind == SurfacePoint::Kind::vertex) {
+      lq.kind = Location::Kind::vertex;
+      lq.a = q.vertex;
+    } else if (q.kind == SurfacePoint::Kind::edge) {
+      lq.kind = Location::Kind::edge;
+      lq.a = std::min(q.edge_a, q.edge_b);
+      lq.b = std::max(q.edge_a, q.edge_b);
+      lq.t = q.edge_a < q.edge_b ? q.t : 1 - q.t;
+      if (lq.t <= 0) {
+        lq.kind = Location::Kind::vertex;
+      } else if (lq.t >= 1) {
+        lq.kind = Location::Kind::vertex;
+        lq.a = lq.b;
+      }
+    } else {
+      return Status::success();  // face points only occur at face sources: not ours
+    }
+    auto in_closure = [&](FaceId f) {
+      const Triangle& t = cut_.orig_tri[f];
+      auto has = [&](VertexId v) { return t[0] == v || t[1] == v || t[2] == v; };
+      return lq.kind == Location::Kind::vertex ? has(lq.a) : (has(lq.a) && has(lq.b));
+    };
+    // Walk straight from the current vertex towards q inside the original face that holds both,
+    // splitting every current edge the segment crosses (crossing a cut edge = crossing a path).
+    bool reached = false;
+    for (std::size_t guard = 0; guard < 1024 && !reached; ++guard) {
+      const VertexId cur = verts.back();
+      if (lq.kind == Location::Kind::vertex && lq.a == cur) break;
+      // The current face (cur, x, y) whose corner at cur holds the direction towards q.
+      cut_.spokes(cur, sp);
+      std::uint32_t best_h = kNone;
+      std::array<double, 3> best_l{};
+      double best_score = -kInf;
+      for (const Spoke& s : sp) {
+        if (s.out == kNone) continue;
+        const FaceId F = cut_.parent[s.out / 3];
+        if (!in_closure(F)) continue;
+        const VertexId x = cut_.dst(s.out), y = cut_.dst(CutMesh::next(s.out));
+        const auto pc = cut_.bary_in(F, cut_.loc[cur]), px = cut_.bary_in(F, cut_.loc[x]),
+                   py = cut_.bary_in(F, cut_.loc[y]), pq = cut_.bary_in(F, lq);
+        // Affine 2D coordinates (the first two barycentrics of F) are enough for ratios.
+        const double ux = px[0] - pc[0], vx = px[1] - pc[1], uy = py[0] - pc[0], vy = py[1] - pc[1];
+        const double uq = pq[0] - pc[0], vq = pq[1] - pc[1];
+        const double det = ux * vy - uy * vx;
+        if (std::abs(det) < 1e-300) continue;
+        const double lx = (uq * vy - uy * vq) / det, ly = (ux * vq - uq * vx) / det;
+        const double score = std::min(lx, ly);
+        if (score > best_score) {
+          best_score = score;
+          best_h = s.out;
+          best_l = {1 - lx - ly, lx, ly};
+        }
+      }
+      if (best_h == kNone || best_score < -kOnEdge) return Status::success();
+      const std::uint32_t h_cx = best_h, h_xy = CutMesh::next(best_h), h_yc = CutMesh::prev(best_h);
+      const VertexId x = cut_.dst(h_cx), y = cut_.dst(h_xy);
+      const auto [lc, lx, ly] = best_l;
+      VertexId nxt = kNone;
+      std::uint32_t split_h = kNone;
+      double split_s = 0;
+      if (lc < -kOnEdge) {  // q lies beyond edge x - y: cross it
+        const double s = ly / (lx + ly);
+        if (s <= snap) nxt = x;
+        else if (s >= 1 - snap) nxt = y;
+        else {
+          split_h = h_xy;
+          split_s = s;
+        }
+      } else {
+        reached = true;
+        if (lc <= kOnEdge) {  // q on edge x - y
+          const double s = ly / (lx + ly);
+          if (s <= snap) nxt = x;
+          else if (s >= 1 - snap) nxt = y;
+          else {
+            split_h = h_xy;
+            split_s = s;
+          }
+        } else if (ly <= kOnEdge) {  // on edge cur - x
+          if (lx <= snap) break;
+          if (lx >= 1 - snap) nxt = x;
+          else {
+            split_h = h_cx;
+            split_s = lx;
+          }
+        } else if (lx <= kOnEdge) {  // on edge cur - y
+          if (ly <= snap) break;
+          if (ly >= 1 - snap) nxt = y;
+          else {
+            split_h = h_yc;
+            split_s = lc;
+          }
+        } else {
+          return Status::success();  // strictly inside a face: not a polyline of edge crossings
+        }
+      }
+      if (split_h != kNone) {
+        if (cut_.is_cut(split_h)) {
+          reason = kRefusedCut;
+          return Status::success();
+        }
+        nxt = cut_.split_edge(split_h, split_s);
+      } else {
+        if (nxt == cur) continue;
+        const std::uint32_t h = cut_.find_halfedge(cur, nxt, sp);
+        if (h == kNone) return Status::success();
+        const bool arrival = nxt == b && last && reached;
+        if (cut_.is_cut(h) || (cut_.blocked[nxt] && !arrival)) {
+          reason = kRefusedCut;
+          return Status::success();
+        }
+      }
+      if (std::find(verts.begin(), verts.end(), nxt) != verts.end()) {
+        reason = kRefusedCut;
+        return Status::success();
+      }
+      verts.push_back(nxt);
+    }
+    const bool at_q = lq.kind == Location::Kind::vertex ? verts.back() == lq.a : reached;
+    if (!at_q) return Status::success();
+    if (verts.back() == b && !last) {
+      reason = kRefusedCut;
+      return Status::success();
+    }
+  }
+  if (verts.back() != b || verts.size() < 2) return Status::success();
+  std::vector<VertexId> allowed;
+  if (Status s = sector(e, true, allowed); !s) return s;
+  if (!contains(allowed, verts[1])) {
+    reason = kRefusedSector;
+    return Status::success();
+  }
+  if (Status s = sector(e, false, allowed); !s) return s;
+  if (!contains(allowed, verts[verts.size() - 2])) {
+    reason = kRefusedSector;
+    return Status::success();
+  }
+  reason = kAccepted;
+  return Status::success();
+}
 
 }  // namespace
 

@@ -61,6 +61,7 @@ struct LayoutStats {
   std::size_t non_disk_patches = 0; // patches failing the disk / corner / side checks (0 on success)
   double area_relative_error = 0;   // |sum of patch areas - original area| / original area
   double seconds = 0;               // wall time of build_layout
+  double geodesic_seconds = 0;      // of which: exact geodesic propagations and tracing
   // Why geodesics were refused (each refused geodesic counts once, under its first reason).
   std::size_t geodesic_refused_cut = 0;       // touched or crossed the cut / another base vertex
   std::size_t geodesic_refused_sector = 0;    // left or arrived in the wrong sector

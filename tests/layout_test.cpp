@@ -466,8 +466,10 @@ void check_real(const std::string& relative, std::size_t target_faces) {
   const LayoutStats& s = r->stats;
   std::cout << relative << ": " << s.patches << " patches, " << s.paths << " paths (" << s.geodesic_paths
             << " geodesic, " << s.fallback_paths << " fallback, " << s.boundary_paths << " boundary), "
-            << s.points_inserted << " points, " << s.topology_checks << " topology checks, " << s.seconds
-            << " s\n";
+            << s.points_inserted << " points, " << s.topology_checks << " topology checks; geodesics refused: "
+            << s.geodesic_refused_cut << " cut, " << s.geodesic_refused_sector << " sector, "
+            << s.geodesic_refused_topology << " topology, " << s.geodesic_unavailable << " unavailable; "
+            << s.seconds << " s (geodesics " << s.geodesic_seconds << " s)\n";
 }
 
 TEST(LayoutRealTest, Torus) { check_real("original/torus/torus.obj", 150); }
