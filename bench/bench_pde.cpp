@@ -2,13 +2,17 @@
 // (the table behind the PdePatchOptions defaults), then the time to fit 200 patches and to evaluate
 // their level-5 grids through resample_levels (200 * 1024 faces).
 #include <chrono>
+#include <ctime>
 #include <cmath>
 #include <cstdio>
 #include <functional>
 #include <vector>
 
+#include "core/mesh_io.h"
+#include "core/parameterize.h"
 #include "core/pde_patch.h"
 #include "core/resample.h"
+#include "tests/real_patch_support.h"
 
 namespace pt = pdemesh::parameter_triangle;
 using pdemesh::Vec2;
@@ -26,6 +30,9 @@ struct Case {
 double seconds_since(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
+
+// Process CPU seconds (all threads): on a shared, loaded machine wall time alone misleads.
+double cpu_seconds() { return static_cast<double>(std::clock()) / CLOCKS_PER_SEC; }
 
 }  // namespace
 
@@ -92,6 +99,65 @@ int main() {
     if (fit.ok()) std::printf("saddle, defaults, M=%d: par max %.4f%%\n", m, 100 * fit->max_residual);
   }
 
+  // Real patches: 7-ring disks of bunny_hr (~300 faces each, the size of a patch of a 200-face base
+  // mesh), mean value parameterized; error = distance from the PDE grid points to the patch.
+  {
+    const std::string path = std::string(PDEMESH_SHARED_DATA_DEFAULT) + "/original/stanford-bunny/bunny_hr.obj";
+    auto read = pdemesh::read_mesh_file(path);
+    if (!read.ok()) {
+      std::printf("bunny_hr not readable (%s): real-patch table skipped\n", read.error().code.c_str());
+    } else {
+      const pdemesh::TriangleMesh& mesh = read->mesh;
+      std::vector<pdemesh::PatchDisk> disks;
+      std::vector<pdemesh::PatchParameterization> params;
+      for (int k = 0; k < 40 && disks.size() < 20; ++k) {
+        auto disk = pdemesh::test::ring_disk(mesh, static_cast<pdemesh::VertexId>((k * 7919u) % mesh.vertex_count()), 7);
+        if (!disk) continue;
+        auto param = pdemesh::parameterize_patch(*disk);
+        if (!param.ok() || param->inverted_triangles > 0) continue;
+        disks.push_back(std::move(*disk));
+        params.push_back(std::move(*param));
+      }
+      pdemesh::PatchDisk whole;
+      whole.positions = mesh.positions;
+      double mean_diag = 0;
+      for (const auto& d : disks) mean_diag += pdemesh::test::patch_diagonal(d) / disks.size();
+      std::printf("\nreal patches: %zu 7-ring disks of bunny_hr (mean patch diagonal %.3f of the mesh's)\n"
+                  "distance PDE -> patch, %% of patch diagonal, level-5 grid\n",
+                  disks.size(), mean_diag / pdemesh::test::patch_diagonal(whole));
+      std::printf("%3s %5s %12s %12s %12s\n", "N", "a", "worst max", "mean max", "mean rms");
+      for (int n : {0, 1, 2, 3, 4, 8}) {
+        for (double a : {0.1, 0.25, 0.5, 1.0, 2.0}) {
+          double worst = 0, mean_max = 0, mean_rms = 0;
+          for (std::size_t d = 0; d < disks.size(); ++d) {
+            const auto& param = params[d];
+            pdemesh::PdePatchOptions po;
+            po.modes = n;
+            po.a = a;
+            po.residual_test_level = -1;
+            auto fit = pdemesh::fit_pde_patch([&](const Vec2& p) { return param.locate(p).position; }, po);
+            if (!fit.ok()) continue;
+            const double diag = pdemesh::test::patch_diagonal(disks[d]);
+            double mx = 0, sq = 0;
+            int count = 0;
+            for (int i = 0; i <= kGrid; ++i)
+              for (int j = 0; i + j <= kGrid; ++j) {
+                const Vec2 p = pt::from_barycentric({double(i) / kGrid, double(j) / kGrid, double(kGrid - i - j) / kGrid});
+                const double e = pdemesh::test::distance_to_patch(fit->patch.position(p), disks[d]) / diag;
+                mx = std::max(mx, e);
+                sq += e * e;
+                ++count;
+              }
+            worst = std::max(worst, mx);
+            mean_max += mx / disks.size();
+            mean_rms += std::sqrt(sq / count) / disks.size();
+          }
+          std::printf("%3d %5.2f %11.4f%% %11.4f%% %11.4f%%\n", n, a, 100 * worst, 100 * mean_max, 100 * mean_rms);
+        }
+      }
+    }
+  }
+
   // Timing: 200 patches (synthetic sampler varied per patch), fit, then level 5 through resample.
   constexpr int kPatches = 200;
   std::vector<pdemesh::PdePatch> patches;
@@ -99,6 +165,7 @@ int main() {
   pdemesh::PdePatchOptions o;
   o.residual_test_level = 4;  // as the pipeline reports it
   auto t0 = std::chrono::steady_clock::now();
+  double c0 = cpu_seconds();
   for (int k = 0; k < kPatches; ++k) {
     const double s = 0.2 + 0.003 * k;
     auto fit = pdemesh::fit_pde_patch(
@@ -106,7 +173,7 @@ int main() {
     if (!fit.ok()) return 1;
     patches.push_back(fit->patch);
   }
-  const double fit_time = seconds_since(t0);
+  const double fit_time = seconds_since(t0), fit_cpu = cpu_seconds() - c0;
 
   // A base mesh for the 200 patches: a strip of 100 quads, two triangles each (an open surface),
   // with each face evaluated through its own patch.
@@ -127,8 +194,9 @@ int main() {
   ro.levels = 5;
   ro.threads = 2;
   t0 = std::chrono::steady_clock::now();
+  c0 = cpu_seconds();
   auto levels = pdemesh::resample_levels(2 * (columns + 1), faces, ev, ro);
-  const double level_time = seconds_since(t0);
+  const double level_time = seconds_since(t0), level_cpu = cpu_seconds() - c0;
   if (!levels.ok()) {
     std::printf("resample failed: %s\n", levels.error().message.c_str());
     return 1;
@@ -137,10 +205,12 @@ int main() {
   t0 = std::chrono::steady_clock::now();
   auto levels1 = pdemesh::resample_levels(2 * (columns + 1), faces, ev, ro);
   const double level_time1 = seconds_since(t0);
-  std::printf("fit %d patches (N=%d, a=%.2f, M=%d, residual level %d): %.1f ms (%.3f ms per patch)\n", kPatches,
-              o.modes, o.a, o.samples, o.residual_test_level, 1e3 * fit_time, 1e3 * fit_time / kPatches);
-  std::printf("levels 0..5 of %zu base faces (%zu faces, %zu vertices at level 5): %.1f ms on 2 threads, %.1f ms on 1\n",
+  std::printf("fit %d patches (N=%d, a=%.2f, M=%d, residual level %d): %.1f ms wall, %.1f ms CPU (%.3f ms per patch)\n",
+              kPatches, o.modes, o.a, o.samples, o.residual_test_level, 1e3 * fit_time, 1e3 * fit_cpu,
+              1e3 * fit_cpu / kPatches);
+  std::printf("levels 0..5 of %zu base faces (%zu faces, %zu vertices at level 5), PDE evaluated: "
+              "%.1f ms wall / %.1f ms CPU on 2 threads, %.1f ms wall on 1\n",
               faces.size(), levels->levels.back().face_count(), levels->levels.back().vertex_count(),
-              1e3 * level_time, 1e3 * level_time1);
+              1e3 * level_time, 1e3 * level_cpu, 1e3 * level_time1);
   return levels1.ok() ? 0 : 1;
 }

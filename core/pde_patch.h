@@ -38,6 +38,10 @@ using PdeSampler = std::function<Vec3(const Vec2& parameter_point)>;
 // systems (rate >= 0.25). u1/u2 = 1/3, 2/3 beat 0.25/0.5 and 0.5/0.8 (sphere cap: 0.022 % against
 // 0.049 % and 0.053 % parametric error, N = 2, a = 0.5); M beyond 192 changes nothing on the saddle
 // (0.79 % at M = 48, 0.23 % at 96, 0.056 % from 192 on, N = 2, a = 0.5).
+// Real patches (20 7-ring disks of bunny_hr, ~300 faces, mean value parameterized): with N <= 8 and
+// a <= 0.5 every setting gives 2.86 % worst / 1.17 % mean max distance to the patch and 0.23 % RMS
+// (patch diagonal; the patches are 0.11 of the mesh's diagonal); a = 1 starts to hurt (N = 8: 6.4 %),
+// a = 2 ruins it (N = 4: 14.6 %). The error there is detail between the curves, not the series.
 struct PdePatchOptions {
   int modes = 2;              // N: Fourier modes of the truncated series (0..64)
   double a = 0.25;            // Bloor-Wilson smoothing parameter a (0.05..1000); rate of mode n is a*n

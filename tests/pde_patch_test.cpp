@@ -5,6 +5,11 @@
 #include <cmath>
 #include <numbers>
 
+#include "core/mesh_io.h"
+#include "core/parameterize.h"
+#include "tests/real_patch_support.h"
+#include "tests/test_support.h"
+
 namespace pdemesh {
 namespace {
 
@@ -213,6 +218,52 @@ TEST(PdePatch, ZeroModesIsCubicPlusRemainder) {
   ASSERT_TRUE(fit.ok());
   EXPECT_EQ(fit->modes_used, 0);
   EXPECT_LE(fit->curve_residual, kRoundOff);
+}
+
+TEST(PdePatchRealMesh, BunnyPatchesFitWithinBound) {
+  // 7-ring disks of bunny_hr (~300 faces, the size of a patch of a 200-face base mesh), mean value
+  // parameterized; the sampler is the inverse map. Measured with the defaults over 20 such disks
+  // (bench_pde): max distance PDE -> patch 2.9 % of the patch diagonal at worst, 1.2 % on average,
+  // RMS 0.23 %; most of it is detail between the four curves, lost by construction (PIPELINE.md §5).
+  constexpr double kMaxBound = 4e-2;
+  constexpr double kRmsBound = 4e-3;
+  PDEMESH_SHARED_OR_SKIP(path, "original/stanford-bunny/bunny_hr.obj");
+  auto read = read_mesh_file(path);
+  ASSERT_TRUE(read.ok()) << read.error().message;
+  const TriangleMesh& mesh = read->mesh;
+  int fitted = 0;
+  for (unsigned k = 0; k < 20 && fitted < 5; ++k) {
+    auto disk = test::ring_disk(mesh, static_cast<VertexId>((k * 7919u) % mesh.vertex_count()), 7);
+    if (!disk) continue;
+    auto param = parameterize_patch(*disk);
+    ASSERT_TRUE(param.ok()) << param.error().message;
+    auto fit = fit_pde_patch([&](const Vec2& p) { return param->locate(p).position; });
+    ASSERT_TRUE(fit.ok()) << fit.error().message;
+    EXPECT_LE(fit->curve_residual, kRoundOff);
+    const double diag = test::patch_diagonal(*disk);
+    Vec3 patch_normal;
+    for (const Triangle& t : disk->faces)
+      patch_normal += triangle_normal_unnormalized(disk->positions[t[0]], disk->positions[t[1]], disk->positions[t[2]]);
+    double worst = 0, sum_sq = 0;
+    int count = 0;
+    const int g = 16;
+    for (int i = 0; i <= g; ++i)
+      for (int j = 0; i + j <= g; ++j) {
+        const Vec2 p = pt::from_barycentric({double(i) / g, double(j) / g, double(g - i - j) / g});
+        const double e = test::distance_to_patch(fit->patch.position(p), *disk) / diag;
+        worst = std::max(worst, e);
+        sum_sq += e * e;
+        ++count;
+      }
+    EXPECT_LE(worst, kMaxBound) << "disk " << k;
+    EXPECT_LE(std::sqrt(sum_sq / count), kRmsBound) << "disk " << k;
+    // The reported parametric residual bounds the geometric one from above.
+    EXPECT_GE(fit->max_residual * fit->patch_diagonal, 0.5 * worst * diag);
+    // Oriented like the patch (outward on the bunny).
+    EXPECT_GT(dot(fit->patch.normal(Vec2{0, 0}), patch_normal), 0);
+    ++fitted;
+  }
+  EXPECT_EQ(fitted, 5);
 }
 
 }  // namespace
