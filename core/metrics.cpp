@@ -1,0 +1,478 @@
+// Level metrics: sampled two-sided distance (after Metro: P. Cignoni, C. Rocchini, R. Scopigno,
+// "Metro: measuring error on simplified surfaces", CGF 17, 1998), exact point-triangle distance
+// (the Voronoi-region case analysis of C. Ericson, "Real-Time Collision Detection", §5.1.5) over a
+// median-split AABB tree, triangle quality Q (paper eq. 6) and normal deviation.
+#include "core/metrics.h"
+
+#include <algorithm>
+#include <array>
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <numbers>
+#include <thread>
+#include <vector>
+
+namespace pdemesh {
+
+namespace {
+
+// Triangles per BVH leaf: 4 balances box tests against exact triangle distances.
+constexpr std::uint32_t kLeafSize = 4;
+
+struct Box {
+  Vec3 lo{std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity(),
+          std::numeric_limits<double>::infinity()};
+  Vec3 hi{-std::numeric_limits<double>::infinity(), -std::numeric_limits<double>::infinity(),
+          -std::numeric_limits<double>::infinity()};
+  void add(const Vec3& p) {
+    for (int k = 0; k < 3; ++k) {
+      lo[k] = std::min(lo[k], p[k]);
+      hi[k] = std::max(hi[k], p[k]);
+    }
+  }
+  void add(const Box& b) {
+    add(b.lo);
+    add(b.hi);
+  }
+  double squared_distance(const Vec3& p) const {
+    double d2 = 0;
+    for (int k = 0; k < 3; ++k) {
+      const double d = std::max({lo[k] - p[k], 0.0, p[k] - hi[k]});
+      d2 += d * d;
+    }
+    return d2;
+  }
+};
+
+struct Tri {
+  Vec3 a, b, c;
+  FaceId face;
+  bool degenerate;  // zero area: handled as three segments
+};
+
+Vec3 closest_on_segment(const Vec3& p, const Vec3& a, const Vec3& b) {
+  const Vec3 ab = b - a;
+  const double len2 = dot(ab, ab);
+  const double t = len2 > 0 ? std::clamp(dot(p - a, ab) / len2, 0.0, 1.0) : 0.0;
+  return a + ab * t;
+}
+
+// Closest point of triangle (a, b, c) to p, by the region of p (vertex, edge or face region).
+Vec3 closest_on_triangle(const Vec3& p, const Tri& t) {
+  const Vec3& a = t.a;
+  const Vec3& b = t.b;
+  const Vec3& c = t.c;
+  if (t.degenerate) {
+    const Vec3 q0 = closest_on_segment(p, a, b), q1 = closest_on_segment(p, b, c),
+               q2 = closest_on_segment(p, c, a);
+    const double d0 = squared_norm(p - q0), d1 = squared_norm(p - q1), d2 = squared_norm(p - q2);
+    return d0 <= d1 && d0 <= d2 ? q0 : (d1 <= d2 ? q1 : q2);
+  }
+  const Vec3 ab = b - a, ac = c - a, ap = p - a;
+  const double d1 = dot(ab, ap), d2 = dot(ac, ap);
+  if (d1 <= 0 && d2 <= 0) return a;
+  const Vec3 bp = p - b;
+  const double d3 = dot(ab, bp), d4 = dot(ac, bp);
+  if (d3 >= 0 && d4 <= d3) return b;
+  const double vc = d1 * d4 - d3 * d2;
+  if (vc <= 0 && d1 >= 0 && d3 <= 0) return a + ab * (d1 / (d1 - d3));
+  const Vec3 cp = p - c;
+  const double d5 = dot(ab, cp), d6 = dot(ac, cp);
+  if (d6 >= 0 && d5 <= d6) return c;
+  const double vb = d5 * d2 - d1 * d6;
+  if (vb <= 0 && d2 >= 0 && d6 <= 0) return a + ac * (d2 / (d2 - d6));
+  const double va = d3 * d6 - d5 * d4;
+  if (va <= 0 && d4 - d3 >= 0 && d5 - d6 >= 0) {
+    return b + (c - b) * ((d4 - d3) / ((d4 - d3) + (d5 - d6)));
+  }
+  const double inv = 1.0 / (va + vb + vc);
+  return a + ab * (vb * inv) + ac * (vc * inv);
+}
+
+struct Hit {
+  double squared_distance = std::numeric_limits<double>::infinity();
+  std::uint32_t triangle = kInvalidId;  // index into Bvh::tris (leaf order)
+};
+
+class Bvh {
+ public:
+  explicit Bvh(const TriangleMesh& mesh, double degenerate_doubled_area) {
+    const std::size_t n = mesh.faces.size();
+    tris_.reserve(n);
+    std::vector<Vec3> centre(n);
+    std::vector<Box> box(n);
+    for (std::size_t f = 0; f < n; ++f) {
+      const Triangle& t = mesh.faces[f];
+      const Vec3 &a = mesh.positions[t[0]], &b = mesh.positions[t[1]], &c = mesh.positions[t[2]];
+      const bool degenerate = !(norm(cross(b - a, c - a)) > degenerate_doubled_area);
+      tris_.push_back({a, b, c, static_cast<FaceId>(f), degenerate});
+      centre[f] = (a + b + c) / 3.0;
+      box[f].add(a);
+      box[f].add(b);
+      box[f].add(c);
+    }
+    if (n == 0) return;
+    std::vector<std::uint32_t> order(n);
+    for (std::size_t i = 0; i < n; ++i) order[i] = static_cast<std::uint32_t>(i);
+    nodes_.reserve(2 * n / kLeafSize + 2);
+    // Iterative build: (node, first, count) work items; children are split at the median of the
+    // centroids along the longest axis of their bounds, so the tree is balanced whatever the mesh.
+    struct Work {
+      std::uint32_t node, first, count;
+    };
+    std::vector<Work> stack;
+    nodes_.push_back({});
+    stack.push_back({0, 0, static_cast<std::uint32_t>(n)});
+    while (!stack.empty()) {
+      const Work w = stack.back();
+      stack.pop_back();
+      Box bounds, centres;
+      for (std::uint32_t i = w.first; i < w.first + w.count; ++i) {
+        bounds.add(box[order[i]]);
+        centres.add(centre[order[i]]);
+      }
+      nodes_[w.node].box = bounds;
+      if (w.count <= kLeafSize) {
+        nodes_[w.node].first = w.first;
+        nodes_[w.node].count = w.count;
+        continue;
+      }
+      int axis = 0;
+      const Vec3 extent = centres.hi - centres.lo;
+      if (extent.y > extent[axis]) axis = 1;
+      if (extent.z > extent[axis]) axis = 2;
+      const std::uint32_t half = w.count / 2;
+      std::nth_element(order.begin() + w.first, order.begin() + w.first + half,
+                       order.begin() + w.first + w.count,
+                       [&](std::uint32_t x, std::uint32_t y) {
+                         return centre[x][axis] < centre[y][axis];
+                       });
+      const auto left = static_cast<std::uint32_t>(nodes_.size());
+      nodes_.push_back({});
+      nodes_.push_back({});
+      nodes_[w.node].first = left;  // children at left, left + 1
+      nodes_[w.node].count = 0;
+      stack.push_back({left, w.first, half});
+      stack.push_back({left + 1, w.first + half, w.count - half});
+    }
+    std::vector<Tri> ordered;
+    ordered.reserve(n);
+    for (std::uint32_t i : order) ordered.push_back(tris_[i]);
+    tris_ = std::move(ordered);
+  }
+
+  bool empty() const { return tris_.empty(); }
+  const Tri& triangle(std::uint32_t i) const { return tris_[i]; }
+
+  // Nearest triangle to p. `hint` (a previous answer for a nearby point) gives an initial upper
+  // bound, which prunes most of the tree when queries come in spatially coherent order.
+  Hit closest(const Vec3& p, std::uint32_t hint) const {
+    Hit best;
+    if (hint < tris_.size()) {
+      best.squared_distance = squared_norm(p - closest_on_triangle(p, tris_[hint]));
+      best.triangle = hint;
+    }
+    std::uint32_t stack[64];
+    int top = 0;
+    stack[top++] = 0;
+    while (top > 0) {
+      const Node& node = nodes_[stack[--top]];
+      if (node.box.squared_distance(p) >= best.squared_distance) continue;
+      if (node.count > 0) {
+        for (std::uint32_t i = node.first; i < node.first + node.count; ++i) {
+          const double d2 = squared_norm(p - closest_on_triangle(p, tris_[i]));
+          if (d2 < best.squared_distance) {
+            best.squared_distance = d2;
+            best.triangle = i;
+          }
+        }
+        continue;
+      }
+      const std::uint32_t l = node.first, r = node.first + 1;
+      const double dl = nodes_[l].box.squared_distance(p), dr = nodes_[r].box.squared_distance(p);
+      // Push the farther child first so the nearer one is searched first.
+      if (dl <= dr) {
+        if (dr < best.squared_distance) stack[top++] = r;
+        if (dl < best.squared_distance) stack[top++] = l;
+      } else {
+        if (dl < best.squared_distance) stack[top++] = l;
+        if (dr < best.squared_distance) stack[top++] = r;
+      }
+    }
+    return best;
+  }
+
+ private:
+  struct Node {
+    Box box;
+    std::uint32_t first = 0;  // leaf: first triangle; inner: left child (right = first + 1)
+    std::uint32_t count = 0;  // triangles in a leaf; 0 for an inner node
+  };
+  std::vector<Node> nodes_;
+  std::vector<Tri> tris_;
+};
+
+// Deterministic per-sample random numbers (splitmix64 of seed and index): the samples do not
+// depend on the number of threads.
+std::uint64_t mix(std::uint64_t x) {
+  x += 0x9E3779B97F4A7C15ull;
+  x = (x ^ (x >> 30)) * 0xBF58476D1CE4E5B9ull;
+  x = (x ^ (x >> 27)) * 0x94D049BB133111EBull;
+  return x ^ (x >> 31);
+}
+double unit(std::uint64_t bits) { return static_cast<double>(bits >> 11) * 0x1.0p-53; }
+
+// Area-weighted samples of one mesh, generated on demand: sample i (of n) lies in the face whose
+// cumulative-area interval holds (i + jitter) / n of the total (stratified, so faces are visited
+// in order and consecutive samples are close), uniformly inside that face.
+class Sampler {
+ public:
+  Sampler(const TriangleMesh& mesh, std::size_t count, std::uint64_t seed)
+      : mesh_(mesh), count_(count), seed_(seed) {
+    cumulative_.resize(mesh.faces.size() + 1, 0.0);
+    for (std::size_t f = 0; f < mesh.faces.size(); ++f) {
+      const Triangle& t = mesh.faces[f];
+      cumulative_[f + 1] = cumulative_[f] + triangle_area(mesh.positions[t[0]], mesh.positions[t[1]],
+                                                          mesh.positions[t[2]]);
+    }
+    if (!(cumulative_.back() > 0)) count_ = 0;  // no area to sample: vertices only
+  }
+  std::size_t count() const { return count_; }
+
+  // Face holding the cumulative area `target`, searching forward from `face`.
+  std::size_t face_at(double target, std::size_t face) const {
+    if (face >= mesh_.faces.size() || cumulative_[face] > target) {
+      face = static_cast<std::size_t>(
+          std::upper_bound(cumulative_.begin(), cumulative_.end(), target) - cumulative_.begin());
+      face = face > 0 ? face - 1 : 0;
+    }
+    while (face + 1 < mesh_.faces.size() && cumulative_[face + 1] <= target) ++face;
+    return std::min(face, mesh_.faces.size() - 1);
+  }
+
+  Vec3 sample(std::size_t i, std::size_t& face) const {
+    const std::uint64_t h = mix(seed_ ^ mix(i));
+    const double jitter = unit(h), r1 = unit(mix(h)), r2 = unit(mix(h ^ 0x5851F42D4C957F2Dull));
+    const double target = (static_cast<double>(i) + jitter) / static_cast<double>(count_) *
+                          cumulative_.back();
+    face = face_at(target, face);
+    const Triangle& t = mesh_.faces[face];
+    const double s = std::sqrt(r1);
+    return mesh_.positions[t[0]] * (1.0 - s) + mesh_.positions[t[1]] * (s * (1.0 - r2)) +
+           mesh_.positions[t[2]] * (s * r2);
+  }
+
+ private:
+  const TriangleMesh& mesh_;
+  std::size_t count_;
+  std::uint64_t seed_;
+  std::vector<double> cumulative_;
+};
+
+struct SideStats {
+  double max = 0;
+  double sum_squares = 0;
+  std::size_t count = 0;
+};
+
+// One-sided distances from `from` (samples + optionally vertices) to the surface in `to`.
+SideStats one_side(const TriangleMesh& from, const Bvh& to, const MetricsOptions& options,
+                   std::uint64_t seed, int threads) {
+  const Sampler sampler(from, options.samples_per_side, seed);
+  const std::size_t samples = sampler.count();
+  const std::size_t total = samples + (options.include_vertices ? from.positions.size() : 0);
+  std::vector<SideStats> part(static_cast<std::size_t>(threads));
+  auto work = [&](int w) {
+    const std::size_t begin = total * static_cast<std::size_t>(w) / threads;
+    const std::size_t end = total * static_cast<std::size_t>(w + 1) / threads;
+    SideStats s;
+    std::uint32_t hint = kInvalidId;
+    std::size_t face = std::numeric_limits<std::size_t>::max();
+    for (std::size_t i = begin; i < end; ++i) {
+      const Vec3 p = i < samples ? sampler.sample(i, face) : from.positions[i - samples];
+      const Hit hit = to.closest(p, hint);
+      hint = hit.triangle;
+      s.max = std::max(s.max, hit.squared_distance);
+      s.sum_squares += hit.squared_distance;
+      ++s.count;
+    }
+    part[static_cast<std::size_t>(w)] = s;
+  };
+  std::vector<std::thread> pool;
+  for (int w = 1; w < threads; ++w) pool.emplace_back(work, w);
+  work(0);
+  for (auto& t : pool) t.join();
+  SideStats all;
+  for (const SideStats& s : part) {
+    all.max = std::max(all.max, s.max);
+    all.sum_squares += s.sum_squares;
+    all.count += s.count;
+  }
+  all.max = std::sqrt(all.max);
+  return all;
+}
+
+Vec3 face_normal(const Vec3& a, const Vec3& b, const Vec3& c) {
+  return normalized(cross(b - a, c - a));
+}
+
+NormalFigures normal_deviation(const TriangleMesh& candidate, const Bvh& reference,
+                               double degenerate_doubled_area, int threads) {
+  struct Part {
+    double sum = 0, max = 0;
+    std::size_t count = 0;
+  };
+  std::vector<Part> part(static_cast<std::size_t>(threads));
+  const std::size_t n = candidate.faces.size();
+  auto work = [&](int w) {
+    Part s;
+    std::uint32_t hint = kInvalidId;
+    for (std::size_t f = n * static_cast<std::size_t>(w) / threads;
+         f < n * static_cast<std::size_t>(w + 1) / threads; ++f) {
+      const Triangle& t = candidate.faces[f];
+      const Vec3 &a = candidate.positions[t[0]], &b = candidate.positions[t[1]],
+                 &c = candidate.positions[t[2]];
+      if (!(norm(cross(b - a, c - a)) > degenerate_doubled_area)) continue;
+      const Hit hit = reference.closest((a + b + c) / 3.0, hint);
+      hint = hit.triangle;
+      const Tri& r = reference.triangle(hit.triangle);
+      if (r.degenerate) continue;
+      const double cosine = std::clamp(dot(face_normal(a, b, c), face_normal(r.a, r.b, r.c)), -1.0, 1.0);
+      const double degrees = std::acos(cosine) * (180.0 / std::numbers::pi);
+      s.sum += degrees;
+      s.max = std::max(s.max, degrees);
+      ++s.count;
+    }
+    part[static_cast<std::size_t>(w)] = s;
+  };
+  std::vector<std::thread> pool;
+  for (int w = 1; w < threads; ++w) pool.emplace_back(work, w);
+  work(0);
+  for (auto& t : pool) t.join();
+  NormalFigures out;
+  double sum = 0;
+  for (const Part& s : part) {
+    sum += s.sum;
+    out.max_degrees = std::max(out.max_degrees, s.max);
+    out.faces_measured += s.count;
+  }
+  out.mean_degrees = out.faces_measured > 0 ? sum / static_cast<double>(out.faces_measured) : 0.0;
+  return out;
+}
+
+bool indices_valid(const TriangleMesh& mesh) {
+  for (const Triangle& t : mesh.faces) {
+    for (VertexId v : t) {
+      if (v >= mesh.positions.size()) return false;
+    }
+  }
+  return true;
+}
+
+double bbox_diagonal(const TriangleMesh& mesh) {
+  Box b;
+  for (const Vec3& p : mesh.positions) b.add(p);
+  return mesh.positions.empty() ? 0.0 : distance(b.lo, b.hi);
+}
+
+}  // namespace
+
+QualityFigures triangle_quality_figures(const TriangleMesh& mesh, double degenerate_doubled_area) {
+  QualityFigures q;
+  q.faces = mesh.faces.size();
+  if (mesh.faces.empty()) return q;
+  double sum = 0;
+  q.min_quality = std::numeric_limits<double>::infinity();
+  for (const Triangle& t : mesh.faces) {
+    const Vec3 &a = mesh.positions[t[0]], &b = mesh.positions[t[1]], &c = mesh.positions[t[2]];
+    const double quality = triangle_quality(a, b, c);
+    sum += quality;
+    q.min_quality = std::min(q.min_quality, quality);
+    if (!(norm(cross(b - a, c - a)) > degenerate_doubled_area)) ++q.degenerate_faces;
+  }
+  q.mean_quality = sum / static_cast<double>(mesh.faces.size());
+  return q;
+}
+
+struct SurfaceDistance::Impl {
+  TriangleMesh reference;
+  double diagonal = 0;
+  double degenerate_doubled_area = 0;
+  bool valid = false;
+  Bvh bvh;
+
+  Impl(const TriangleMesh& mesh, double diag, double degenerate)
+      : reference(mesh), diagonal(diag), degenerate_doubled_area(degenerate),
+        valid(!mesh.faces.empty() && indices_valid(mesh)),
+        bvh(valid ? mesh : TriangleMesh{}, degenerate) {}
+};
+
+namespace {
+// The reference BVH flags degenerate triangles with the default relative size; measure() uses the
+// same threshold for the candidate unless the options change it.
+constexpr double kDefaultDegenerateRelative = MetricsOptions{}.degenerate_relative_size;
+}  // namespace
+
+SurfaceDistance::SurfaceDistance(const TriangleMesh& reference) {
+  const double diag = bbox_diagonal(reference);
+  const double size = kDefaultDegenerateRelative * diag;
+  impl_ = std::make_unique<Impl>(reference, diag, size * size);
+}
+SurfaceDistance::~SurfaceDistance() = default;
+SurfaceDistance::SurfaceDistance(SurfaceDistance&&) noexcept = default;
+SurfaceDistance& SurfaceDistance::operator=(SurfaceDistance&&) noexcept = default;
+
+double SurfaceDistance::reference_diagonal() const { return impl_ ? impl_->diagonal : 0.0; }
+
+Result<LevelMetrics> SurfaceDistance::measure(const TriangleMesh& candidate,
+                                              const MetricsOptions& options) const {
+  const auto start = std::chrono::steady_clock::now();
+  if (!impl_ || !impl_->valid) {
+    return make_error(ErrorKind::invalid_input, "metrics_empty_reference",
+                      "the reference mesh has no usable faces");
+  }
+  if (candidate.faces.empty()) {
+    return make_error(ErrorKind::invalid_input, "metrics_empty_candidate",
+                      "the measured mesh has no faces");
+  }
+  if (!indices_valid(candidate)) {
+    return make_error(ErrorKind::invalid_input, "metrics_bad_index",
+                      "a face of the measured mesh names a missing vertex");
+  }
+  if (options.threads < 1 || options.threads > 64 || !(options.degenerate_relative_size >= 0)) {
+    return make_error(ErrorKind::invalid_option, "metrics_bad_option",
+                      "threads must be 1..64 and degenerate_relative_size >= 0");
+  }
+  const int threads = options.threads;
+  const double size = options.degenerate_relative_size * impl_->diagonal;
+  const double degenerate = size * size;
+
+  LevelMetrics out;
+  out.reference_diagonal = impl_->diagonal;
+  const Bvh candidate_bvh(candidate, degenerate);
+  // Different seeds per side, so the two sample sets are independent.
+  const SideStats forward = one_side(candidate, impl_->bvh, options, options.seed, threads);
+  const SideStats backward =
+      one_side(impl_->reference, candidate_bvh, options, mix(options.seed), threads);
+  DistanceFigures& d = out.distance;
+  d.forward_max = forward.max;
+  d.backward_max = backward.max;
+  d.forward_samples = forward.count;
+  d.backward_samples = backward.count;
+  d.forward_rms = forward.count ? std::sqrt(forward.sum_squares / forward.count) : 0.0;
+  d.backward_rms = backward.count ? std::sqrt(backward.sum_squares / backward.count) : 0.0;
+  d.hausdorff = std::max(forward.max, backward.max);
+  const std::size_t both = forward.count + backward.count;
+  d.rms = both ? std::sqrt((forward.sum_squares + backward.sum_squares) / both) : 0.0;
+  const double percent = impl_->diagonal > 0 ? 100.0 / impl_->diagonal : 0.0;
+  d.hausdorff_percent = d.hausdorff * percent;
+  d.rms_percent = d.rms * percent;
+
+  out.quality = triangle_quality_figures(candidate, degenerate);
+  if (options.normals) out.normals = normal_deviation(candidate, impl_->bvh, degenerate, threads);
+  out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return out;
+}
+
+}  // namespace pdemesh

@@ -1,0 +1,90 @@
+// Quality figures of the output levels (PIPELINE.md §6, issue 6): two-sided surface distance to
+// the original (Hausdorff and RMS, also as % of the original's bounding-box diagonal), triangle
+// shape quality Q (paper eq. 6), and normal deviation.
+//
+// The distance follows the usual sampled two-sided scheme (as Metro, Cignoni et al. 1998): points
+// sampled area-weighted on each surface (plus its vertices) are projected onto the other surface
+// with exact point-triangle distances, found through a bounding-volume hierarchy.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <memory>
+
+#include "core/mesh.h"
+#include "core/status.h"
+
+namespace pdemesh {
+
+struct MetricsOptions {
+  // Random points per side, area-weighted (plus every vertex of that side). 200k keeps the
+  // sampling error of the RMS well below 1 % and, with the vertices of a dense level, leaves no
+  // triangle unvisited, while bunny_hr against a 205k-face level stays ~0.1-0.2 s on 2 cores.
+  std::size_t samples_per_side = 200000;
+  bool include_vertices = true;   // also measure every vertex of each side
+  std::uint64_t seed = 1;         // sampling is deterministic for a given seed
+  int threads = 2;                // query threads (std::thread); 1 = run on the caller's thread
+  bool normals = true;            // also measure the normal deviation (one query per face)
+  // Faces whose doubled area is below (this * reference diagonal)^2 count as degenerate in the
+  // quality figures and are left out of the normal deviation: SOURCES.md's 1e-9 threshold.
+  double degenerate_relative_size = 1e-9;
+};
+
+struct DistanceFigures {
+  double hausdorff = 0;          // max(forward_max, backward_max), absolute
+  double rms = 0;                // over the samples of both sides, absolute
+  double hausdorff_percent = 0;  // of the reference bounding-box diagonal
+  double rms_percent = 0;
+  double forward_max = 0;        // candidate samples -> reference surface
+  double forward_rms = 0;
+  double backward_max = 0;       // reference samples -> candidate surface
+  double backward_rms = 0;
+  std::size_t forward_samples = 0;
+  std::size_t backward_samples = 0;
+};
+
+struct QualityFigures {
+  double min_quality = 0;        // over all faces (a degenerate face has Q ~ 0)
+  double mean_quality = 0;
+  std::size_t degenerate_faces = 0;
+  std::size_t faces = 0;
+};
+
+struct NormalFigures {
+  double mean_degrees = 0;       // angle between a candidate face's normal and the reference
+  double max_degrees = 0;        // face normal at the closest point of its centroid
+  std::size_t faces_measured = 0;  // degenerate faces (no normal) are skipped
+};
+
+struct LevelMetrics {
+  DistanceFigures distance;
+  QualityFigures quality;
+  NormalFigures normals;
+  double reference_diagonal = 0;
+  double seconds = 0;
+};
+
+// Q statistics of any mesh; faces whose doubled area is at most `degenerate_doubled_area`
+// (absolute) are counted as degenerate.
+QualityFigures triangle_quality_figures(const TriangleMesh& mesh, double degenerate_doubled_area);
+
+// The reference (original) surface with its BVH built once, measured against every level.
+// measure() is const and may be called from several threads at once.
+class SurfaceDistance {
+ public:
+  explicit SurfaceDistance(const TriangleMesh& reference);
+  ~SurfaceDistance();
+  SurfaceDistance(SurfaceDistance&&) noexcept;
+  SurfaceDistance& operator=(SurfaceDistance&&) noexcept;
+
+  double reference_diagonal() const;
+  // Errors: metrics_empty_reference, metrics_empty_candidate, metrics_bad_index (invalid_input);
+  // metrics_bad_option (invalid_option).
+  Result<LevelMetrics> measure(const TriangleMesh& candidate, const MetricsOptions& options = {}) const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace pdemesh
