@@ -1,0 +1,247 @@
+// Level metrics (core/metrics.h): exact answers on hand-built meshes, analytic bounds on spheres,
+// and properties on a real mesh.
+#include "core/metrics.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <map>
+#include <numbers>
+
+#include "tests/disk_patches.h"
+#include "tests/test_support.h"
+
+namespace pdemesh {
+namespace {
+
+// Distances computed by projection of a point onto a triangle carry rounding of ~1e-16 times the
+// coordinates; 1e-12 (relative to the mesh size, ~1) leaves a wide margin and still catches any
+// real error.
+constexpr double kExact = 1e-12;
+
+TriangleMesh square(double z, double size = 1.0, double offset = 0.0) {
+  TriangleMesh m;
+  m.positions = {{offset, offset, z}, {offset + size, offset, z}, {offset + size, offset + size, z},
+                 {offset, offset + size, z}};
+  m.faces = {{0, 1, 2}, {0, 2, 3}};
+  return m;
+}
+
+// Icosahedron subdivided `level` times, vertices projected onto the unit sphere.
+TriangleMesh icosphere(int level) {
+  const double t = (1.0 + std::sqrt(5.0)) / 2.0;
+  TriangleMesh m;
+  m.positions = {{-1, t, 0}, {1, t, 0}, {-1, -t, 0}, {1, -t, 0}, {0, -1, t}, {0, 1, t},
+                 {0, -1, -t}, {0, 1, -t}, {t, 0, -1}, {t, 0, 1}, {-t, 0, -1}, {-t, 0, 1}};
+  m.faces = {{0, 11, 5}, {0, 5, 1},  {0, 1, 7},   {0, 7, 10}, {0, 10, 11}, {1, 5, 9}, {5, 11, 4},
+             {11, 10, 2}, {10, 7, 6}, {7, 1, 8}, {3, 9, 4},  {3, 4, 2},   {3, 2, 6}, {3, 6, 8},
+             {3, 8, 9},  {4, 9, 5},  {2, 4, 11}, {6, 2, 10}, {8, 6, 7},   {9, 8, 1}};
+  for (Vec3& p : m.positions) p = normalized(p);
+  for (int l = 0; l < level; ++l) {
+    std::map<std::pair<VertexId, VertexId>, VertexId> mid;
+    auto midpoint = [&](VertexId a, VertexId b) {
+      const auto key = std::minmax(a, b);
+      const auto it = mid.find(key);
+      if (it != mid.end()) return it->second;
+      const auto id = static_cast<VertexId>(m.positions.size());
+      m.positions.push_back(normalized(m.positions[a] + m.positions[b]));
+      mid.emplace(key, id);
+      return id;
+    };
+    std::vector<Triangle> faces;
+    for (const Triangle& f : m.faces) {
+      const VertexId ab = midpoint(f[0], f[1]), bc = midpoint(f[1], f[2]), ca = midpoint(f[2], f[0]);
+      faces.push_back({f[0], ab, ca});
+      faces.push_back({f[1], bc, ab});
+      faces.push_back({f[2], ca, bc});
+      faces.push_back({ab, bc, ca});
+    }
+    m.faces = std::move(faces);
+  }
+  return m;
+}
+
+// 1 - (smallest distance from the centre to a face plane): how far an inscribed mesh dips below
+// the unit sphere (attained at the face's circumcentre, inside these near-equilateral faces).
+double inscribed_gap(const TriangleMesh& m) {
+  double gap = 0;
+  for (const Triangle& f : m.faces) {
+    const Vec3 &a = m.positions[f[0]], &b = m.positions[f[1]], &c = m.positions[f[2]];
+    const Vec3 n = normalized(cross(b - a, c - a));
+    gap = std::max(gap, 1.0 - std::abs(dot(n, a)));
+  }
+  return gap;
+}
+
+TEST(SurfaceDistance, MeshToItselfIsZero) {
+  const TriangleMesh sphere = icosphere(3);
+  const SurfaceDistance ref(sphere);
+  auto r = ref.measure(sphere);
+  ASSERT_TRUE(r.ok()) << r.error().code;
+  EXPECT_LT(r->distance.hausdorff, kExact);
+  EXPECT_LT(r->distance.rms, kExact);
+  EXPECT_EQ(r->distance.forward_samples, MetricsOptions{}.samples_per_side + sphere.positions.size());
+  EXPECT_EQ(r->distance.backward_samples, r->distance.forward_samples);
+  EXPECT_LT(r->normals.max_degrees, 1e-4);
+  EXPECT_EQ(r->normals.faces_measured, sphere.faces.size());
+}
+
+TEST(SurfaceDistance, ShiftedSquareIsAtExactlyTheShift) {
+  const double d = 0.125;
+  const SurfaceDistance ref(square(0.0));
+  auto r = ref.measure(square(d));
+  ASSERT_TRUE(r.ok()) << r.error().code;
+  EXPECT_NEAR(r->distance.hausdorff, d, kExact);
+  EXPECT_NEAR(r->distance.rms, d, kExact);
+  EXPECT_NEAR(r->distance.forward_max, d, kExact);
+  EXPECT_NEAR(r->distance.backward_max, d, kExact);
+  EXPECT_NEAR(r->distance.forward_rms, d, kExact);
+  EXPECT_NEAR(r->distance.backward_rms, d, kExact);
+  EXPECT_NEAR(ref.reference_diagonal(), std::sqrt(2.0), 1e-15);
+  EXPECT_NEAR(r->distance.hausdorff_percent, 100.0 * d / std::sqrt(2.0), 1e-10);
+  EXPECT_NEAR(r->distance.rms_percent, 100.0 * d / std::sqrt(2.0), 1e-10);
+  EXPECT_NEAR(r->normals.max_degrees, 0.0, 1e-6);
+}
+
+TEST(SurfaceDistance, OneSidedMaximaDifferForASmallPatch) {
+  // A small square 0.25 above the middle of a large one: every point of the small one is 0.25
+  // away (forward), but the large square's far corners are farther from the small one (backward).
+  const SurfaceDistance ref(square(0.0, 4.0, 0.0));
+  auto r = ref.measure(square(0.25, 1.0, 1.5));
+  ASSERT_TRUE(r.ok());
+  EXPECT_NEAR(r->distance.forward_max, 0.25, kExact);
+  // Corner (0, 0, 0) to the small square's nearest point (1.5, 1.5, 0.25).
+  const double corner = std::sqrt(1.5 * 1.5 * 2 + 0.25 * 0.25);
+  EXPECT_NEAR(r->distance.backward_max, corner, kExact);  // the corner is a vertex: sampled
+  EXPECT_NEAR(r->distance.hausdorff, corner, kExact);
+  EXPECT_GT(r->distance.backward_rms, r->distance.forward_rms);
+}
+
+TEST(SurfaceDistance, CoarseSphereAgainstFineSphereWithinChordBound) {
+  const TriangleMesh coarse = icosphere(2), fine = icosphere(5);
+  const double gap_coarse = inscribed_gap(coarse), gap_fine = inscribed_gap(fine);
+  ASSERT_GT(gap_coarse, 10 * gap_fine);
+  const SurfaceDistance ref(fine);
+  auto r = ref.measure(coarse);
+  ASSERT_TRUE(r.ok());
+  // Both meshes lie between radius 1 - gap and 1, so radially matched points are at most
+  // gap_coarse apart; the coarse mesh's deepest point is at least gap_coarse - gap_fine away.
+  EXPECT_LE(r->distance.hausdorff, gap_coarse * (1 + 1e-9));
+  EXPECT_GE(r->distance.hausdorff, 0.95 * (gap_coarse - gap_fine));
+  EXPECT_GT(r->distance.rms, 0.1 * gap_coarse);
+  EXPECT_LT(r->distance.rms, r->distance.hausdorff);
+  // Face normals of the coarse sphere vs the fine one: within the angle subtended by a coarse
+  // face (its circumradius on the unit sphere, ~0.16 rad for level 2).
+  EXPECT_GT(r->normals.mean_degrees, 0.5);
+  EXPECT_LT(r->normals.max_degrees, 15.0);
+}
+
+TEST(SurfaceDistance, ThreadCountDoesNotChangeTheSamples) {
+  const TriangleMesh coarse = icosphere(2), fine = icosphere(4);
+  const SurfaceDistance ref(fine);
+  MetricsOptions one;
+  one.threads = 1;
+  auto r1 = ref.measure(coarse, one);
+  auto r2 = ref.measure(coarse);
+  ASSERT_TRUE(r1.ok() && r2.ok());
+  EXPECT_EQ(r1->distance.hausdorff, r2->distance.hausdorff);
+  EXPECT_NEAR(r1->distance.rms, r2->distance.rms, 1e-14);
+  EXPECT_EQ(r1->normals.max_degrees, r2->normals.max_degrees);
+  MetricsOptions other_seed;
+  other_seed.seed = 99;
+  auto r3 = ref.measure(coarse, other_seed);
+  ASSERT_TRUE(r3.ok());
+  EXPECT_NE(r1->distance.rms, r3->distance.rms);
+}
+
+TEST(TriangleQuality, EquilateralRightIsoscelesAndDegenerate) {
+  TriangleMesh m;
+  const double h = std::sqrt(3.0) / 2.0;
+  m.positions = {{0, 0, 0}, {1, 0, 0}, {0.5, h, 0}, {0, 1, 0}, {2, 0, 0}};
+  m.faces = {{0, 1, 2}};
+  auto q = triangle_quality_figures(m, 1e-20);
+  EXPECT_NEAR(q.min_quality, 1.0, 1e-15);
+  EXPECT_NEAR(q.mean_quality, 1.0, 1e-15);
+  EXPECT_EQ(q.degenerate_faces, 0u);
+
+  // Right isosceles, legs 1: area 1/2, squared edges 1 + 1 + 2, Q = 4 sqrt(3) / 2 / 4 = sqrt(3) / 2.
+  m.faces = {{0, 1, 2}, {0, 1, 3}};
+  q = triangle_quality_figures(m, 1e-20);
+  EXPECT_NEAR(q.min_quality, std::sqrt(3.0) / 2.0, 1e-15);
+  EXPECT_NEAR(q.mean_quality, (1.0 + std::sqrt(3.0) / 2.0) / 2.0, 1e-15);
+
+  // Collinear: Q = 0, counted degenerate.
+  m.faces = {{0, 1, 2}, {0, 1, 4}};
+  q = triangle_quality_figures(m, 1e-20);
+  EXPECT_EQ(q.min_quality, 0.0);
+  EXPECT_EQ(q.degenerate_faces, 1u);
+  EXPECT_EQ(q.faces, 2u);
+}
+
+TEST(NormalDeviation, TiltedSquareAboveAPlane) {
+  const double tilt = 10.0 * std::numbers::pi / 180.0;
+  const SurfaceDistance ref(square(0.0, 4.0, -2.0));
+  TriangleMesh tilted = square(0.0, 1.0, -0.5);
+  for (Vec3& p : tilted.positions) {
+    const double y = p.y;
+    p = {p.x, y * std::cos(tilt), 0.5 + y * std::sin(tilt)};
+  }
+  auto r = ref.measure(tilted);
+  ASSERT_TRUE(r.ok());
+  EXPECT_NEAR(r->normals.mean_degrees, 10.0, 1e-9);
+  EXPECT_NEAR(r->normals.max_degrees, 10.0, 1e-9);
+  EXPECT_EQ(r->normals.faces_measured, 2u);
+  EXPECT_NEAR(r->quality.min_quality, std::sqrt(3.0) / 2.0, 1e-12);
+  // Flipped orientation shows up as the supplementary angle.
+  for (Triangle& f : tilted.faces) std::swap(f[1], f[2]);
+  auto flipped = ref.measure(tilted);
+  ASSERT_TRUE(flipped.ok());
+  EXPECT_NEAR(flipped->normals.max_degrees, 170.0, 1e-9);
+}
+
+TEST(SurfaceDistance, ErrorsHaveCodes) {
+  const SurfaceDistance empty_ref(TriangleMesh{});
+  auto r = empty_ref.measure(square(0));
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.error().code, "metrics_empty_reference");
+  const SurfaceDistance ref(square(0));
+  r = ref.measure(TriangleMesh{});
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.error().code, "metrics_empty_candidate");
+  TriangleMesh bad = square(0);
+  bad.faces.push_back({0, 1, 7});
+  r = ref.measure(bad);
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.error().code, "metrics_bad_index");
+  MetricsOptions zero_threads;
+  zero_threads.threads = 0;
+  r = ref.measure(square(0), zero_threads);
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.error().code, "metrics_bad_option");
+}
+
+TEST(SurfaceDistance, RealMeshTranslatedIsAtTheTranslation) {
+  PDEMESH_SHARED_OR_SKIP(path, "original/stanford-bunny/bunny_hr.obj");
+  auto mesh = test::load_clean_mesh(path);
+  ASSERT_TRUE(mesh.ok()) << mesh.error().code;
+  const SurfaceDistance ref(*mesh);
+  auto self = ref.measure(*mesh);
+  ASSERT_TRUE(self.ok());
+  EXPECT_LT(self->distance.hausdorff, kExact * ref.reference_diagonal());
+  EXPECT_GT(self->quality.mean_quality, 0.5);
+
+  // Translating a closed surface by t: every point has its copy at distance |t|, so the Hausdorff
+  // distance is at most |t|, and the extreme vertex in direction t is exactly |t| beyond the
+  // original's supporting plane, so it is at least |t| (vertices are always measured).
+  const Vec3 t = Vec3{0.3, -0.2, 0.5} * (1e-3 * ref.reference_diagonal());
+  TriangleMesh moved = *mesh;
+  for (Vec3& p : moved.positions) p += t;
+  auto r = ref.measure(moved);
+  ASSERT_TRUE(r.ok());
+  EXPECT_NEAR(r->distance.hausdorff, norm(t), kExact * ref.reference_diagonal());
+  EXPECT_LT(r->distance.rms, norm(t));
+  EXPECT_GT(r->distance.rms, 0.1 * norm(t));
+}
+
+}  // namespace
+}  // namespace pdemesh
