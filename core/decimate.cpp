@@ -26,6 +26,9 @@ namespace {
 
 constexpr std::uint32_t kNone = kInvalidId;
 constexpr double kPi = 3.14159265358979323846;
+// Faces with Q below this are slivers (about a 1:40 aspect ratio) whose normals are too noisy to
+// bound the turn of; found in marching-cubes scans such as the dragon.
+constexpr double kSliverQuality = 0.05;
 
 inline std::uint32_t next_he(std::uint32_t h) { return h % 3 == 2 ? h - 2 : h + 1; }
 inline std::uint32_t prev_he(std::uint32_t h) { return h % 3 == 0 ? h + 2 : h - 1; }
@@ -120,7 +123,7 @@ class Decimator {
   }
 
   void push_best(VertexId x);
-  double curvature(std::uint32_t edge_he, const std::vector<std::uint32_t>& u_out) const;
+  double curvature(std::size_t face1, std::size_t face2) const;
   Refusal check(VertexId u, VertexId v, std::uint32_t edge_he);
   void collapse(VertexId u, VertexId v, std::uint32_t edge_he);
 
@@ -293,18 +296,13 @@ Status Decimator::build() {
 
 // C(u, v) of PIPELINE.md §1: max over the faces around u of the min over the faces on the edge of
 // (1 - ni.nj) / 2.
-double Decimator::curvature(std::uint32_t edge_he, const std::vector<std::uint32_t>& u_out) const {
-  const Vec3& n1 = fnormal_[edge_he / 3];
-  const std::uint32_t o = opp_[edge_he];
-  const bool two = o != kNone;
-  const Vec3& n2 = two ? fnormal_[o / 3] : n1;
+// The edge faces are given as indices into normals_u_ (the faces around u in sweep order);
+// face2 == face1 for a boundary edge.
+double Decimator::curvature(std::size_t face1, std::size_t face2) const {
+  const Vec3 n1 = normals_u_[face1], n2 = normals_u_[face2];
   double c = 0;
-  for (std::uint32_t h : u_out) {
-    const Vec3& ni = fnormal_[h / 3];
-    const double d = std::max(dot(ni, n1), two ? dot(ni, n2) : -2.0);
-    c = std::max(c, (1.0 - d) * 0.5);
-  }
-  return c;
+  for (const Vec3& ni : normals_u_) c = std::max(c, 1.0 - std::max(dot(ni, n1), dot(ni, n2)));
+  return 0.5 * c;
 }
 
 // Pushes the best candidate of x: the lowest weight among its candidates that are neither frozen
@@ -313,11 +311,15 @@ double Decimator::curvature(std::uint32_t edge_he, const std::vector<std::uint32
 // remaining candidates are all frozen waits for the next level.
 void Decimator::push_best(VertexId x) {
   gather_out(x, out_x_);
+  const std::size_t k = out_x_.size();
+  normals_u_.resize(k);
+  for (std::size_t i = 0; i < k; ++i) normals_u_[i] = fnormal_[out_x_[i] / 3];
   const double deg = valence_[x];
   const double deg2 = deg * deg;
   Candidate best{0, 0, kNone, x, stamp_[x]};
   bool waits = false;
-  auto consider = [&](std::uint32_t h, std::uint32_t dir, VertexId v) {
+  // Sweeping counter-clockwise, the twin of out_x_[i] lies in the face of out_x_[i - 1].
+  auto consider = [&](std::uint32_t h, std::uint32_t dir, VertexId v, std::size_t f1, std::size_t f2) {
     const std::uint32_t code = h * 2 + dir;
     if (refused_[code] == stamp_[x] + 1) return;
     if (frozen(h)) {
@@ -325,7 +327,7 @@ void Decimator::push_best(VertexId x) {
       return;
     }
     const double len = distance(pos_[x], pos_[v]);
-    const double w = len * curvature(h, out_x_) * deg2;
+    const double w = len * curvature(f1, f2) * deg2;
     const float tie = static_cast<float>(len * deg2);
     if (best.code == kNone || w < best.weight || (w == best.weight && tie < best.tie)) {
       best.weight = w;
@@ -333,9 +335,12 @@ void Decimator::push_best(VertexId x) {
       best.code = code;
     }
   };
-  for (std::uint32_t h : out_x_) consider(h, 0, to(h));
+  for (std::size_t i = 0; i < k; ++i) {
+    const std::uint32_t h = out_x_[i];
+    consider(h, 0, to(h), i, opp_[h] == kNone ? i : (i + k - 1) % k);
+  }
   const std::uint32_t last_in = prev_he(out_x_.back());
-  if (opp_[last_in] == kNone) consider(last_in, 1, from(last_in));
+  if (opp_[last_in] == kNone) consider(last_in, 1, from(last_in), k - 1, k - 1);
   if (best.code != kNone) {
     heap_.push_back(best);
     std::push_heap(heap_.begin(), heap_.end(), LaterFirst{});
@@ -408,8 +413,11 @@ Refusal Decimator::check(VertexId u, VertexId v, std::uint32_t e1) {
     const Vec3 p0 = pos_[t[0]], p1 = pos_[t[1]], p2 = pos_[t[2]];
     const Vec3 n = normalized(triangle_normal_unnormalized(p0, p1, p2));
     if (triangle_quality(p0, p1, p2) < floor || squared_norm(n) == 0) return Refusal::quality;
-    const Vec3& old = fnormal_[f];
-    if (squared_norm(old) > 0 && dot(old, n) < cos_normal_) bad_normal = true;
+    // A sliver's normal is numerical noise: measuring the turn against it would pin every
+    // sliver forever. Its replacement is still held to the original vertex normals below.
+    const Triangle& ot = faces_[f];
+    const bool sliver = triangle_quality(pos_[ot[0]], pos_[ot[1]], pos_[ot[2]]) < kSliverQuality;
+    if (!sliver && dot(fnormal_[f], n) < cos_normal_) bad_normal = true;
     for (VertexId x : t) {
       if (squared_norm(orig_vnormal_[x]) > 0 && dot(orig_vnormal_[x], n) < cos_original_) bad_normal = true;
     }
@@ -577,6 +585,7 @@ void Decimator::assemble(DecimateResult& result) const {
   result.original_to_base.assign(nv, kNone);
   result.base_to_original.clear();
   result.base_mesh = TriangleMesh{};
+  result.low_quality_faces = 0;
   for (VertexId x = 0; x < nv; ++x) {
     if (vout_[x] == kNone || removed_[x]) continue;
     result.original_to_base[x] = static_cast<VertexId>(result.base_to_original.size());
@@ -588,6 +597,7 @@ void Decimator::assemble(DecimateResult& result) const {
     const Triangle& t = faces_[f];
     result.base_mesh.faces.push_back(
         Triangle{result.original_to_base[t[0]], result.original_to_base[t[1]], result.original_to_base[t[2]]});
+    if (triangle_quality(pos_[t[0]], pos_[t[1]], pos_[t[2]]) < opt_.min_quality) ++result.low_quality_faces;
   }
   result.collapsed_into = collapsed_into_;
   result.forest_root_base.assign(nv, kNone);

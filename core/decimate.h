@@ -60,6 +60,9 @@ struct DecimateResult {
     std::size_t topology_minimum = 0;  // the component would drop below the minimum for its genus
   } refusals;
   std::size_t collapses = 0;
+  // Base faces with Q below min_quality: left where the original was already worse (see
+  // min_quality); 0 on well-shaped inputs.
+  std::size_t low_quality_faces = 0;
   std::size_t components = 0;       // connected components decimated (each kept)
   std::size_t target_faces = 0;     // the target actually used (after choosing the default)
   double seconds = 0;

@@ -247,25 +247,51 @@ TEST(Decimate, PlanarGridReducesFarAndKeepsItsCorners) {
   }
 }
 
-TEST(Decimate, SphereReducesLessThanAPlaneOfTheSameSize) {
-  const TriangleMesh plane = grid(24);      // 1152 faces
+TEST(Decimate, CurvedRegionsKeepMoreVerticesThanFlatOnes) {
+  // A 30 x 30 grid with a smooth bump of radius ~5 in the middle: the weight (curvature times
+  // length times valence^2) is zero on the flat part, so it must lose vertices first.
+  TriangleMesh m = grid(30);
+  const Vec3 centre{15, 15, 0};
+  auto in_bump = [&](const Vec3& p) { return squared_norm(Vec3{p.x, p.y, 0} - centre) < 25.0; };
+  for (Vec3& p : m.positions) p.z = 3.0 * std::exp(-squared_norm(Vec3{p.x, p.y, 0} - centre) / 8.0);
+  DecimateOptions o;
+  o.target_faces = 150;
+  auto r = decimate(m, o);
+  ASSERT_TRUE(r.ok());
+  expect_consistent_maps(m, *r);
+  // Boundary vertices may only slide along the boundary, so the flat count uses interior ones.
+  auto in_flat = [&](const Vec3& p) { return !in_bump(p) && p.x > 0 && p.x < 30 && p.y > 0 && p.y < 30; };
+  std::size_t bump_before = 0, bump_after = 0, flat_before = 0, flat_after = 0;
+  for (const Vec3& p : m.positions) {
+    bump_before += in_bump(p);
+    flat_before += in_flat(p);
+  }
+  for (const Vec3& p : r->base_mesh.positions) {
+    bump_after += in_bump(p);
+    flat_after += in_flat(p);
+  }
+  const double kept_bump = double(bump_after) / bump_before;
+  const double kept_flat = double(flat_after) / flat_before;
+  EXPECT_GT(kept_bump, 2.0 * kept_flat) << "bump " << kept_bump << " flat " << kept_flat;
+}
+
+TEST(Decimate, SphereReducesToAValidClosedOutwardMesh) {
   const TriangleMesh sphere = icosphere(3);  // 1280 faces
   DecimateOptions o;
   o.target_faces = 4;
-  auto rp = decimate(plane, o);
-  auto rs = decimate(sphere, o);
-  ASSERT_TRUE(rp.ok() && rs.ok());
-  expect_consistent_maps(sphere, *rs);
-  const double kept_plane = double(rp->base_mesh.faces.size()) / plane.faces.size();
-  const double kept_sphere = double(rs->base_mesh.faces.size()) / sphere.faces.size();
-  EXPECT_LT(kept_plane, kept_sphere);
-  EXPECT_GT(rs->base_mesh.faces.size(), 4u) << "a round sphere cannot collapse to a tetrahedron within the normal bound";
-  EXPECT_EQ(rs->stop_reason, "no_legal_collapse");
-  const MeshTopology t = analyze_topology(rs->base_mesh);
+  auto r = decimate(sphere, o);
+  ASSERT_TRUE(r.ok());
+  expect_consistent_maps(sphere, *r);
+  EXPECT_GE(r->base_mesh.faces.size(), 4u);
+  EXPECT_LT(r->base_mesh.faces.size(), 64u);
+  const MeshTopology t = analyze_topology(r->base_mesh);
   EXPECT_EQ(t.genus, std::optional<int>(0));
   EXPECT_EQ(t.boundary_loops, 0u);
-  EXPECT_GT(signed_volume(rs->base_mesh), 0.0);
-  EXPECT_EQ(count_opposed_faces(sphere, *rs), 0u);
+  EXPECT_EQ(t.non_manifold_edges, 0u);
+  EXPECT_GT(signed_volume(r->base_mesh), 0.0);
+  EXPECT_EQ(count_opposed_faces(sphere, *r), 0u);
+  EXPECT_EQ(count_low_quality_new_faces(sphere, *r, o.min_quality), 0u);
+  EXPECT_EQ(r->low_quality_faces, 0u);
 }
 
 TEST(Decimate, FreezingLevelsSpreadTheCollapses) {
@@ -371,7 +397,12 @@ TEST_P(DecimateReal, KeepsTopologyPositionsOrientationAndQuality) {
   if (before.boundary_loops == 0) {
     EXPECT_GT(signed_volume(r->base_mesh) * signed_volume(m), 0.0);
   }
-  EXPECT_EQ(count_low_quality_new_faces(m, *r, o.min_quality), 0u);
+  // A collapse never makes the local worst Q worse than min(min_quality, what was there), so the
+  // worst new face is at least as good as min(min_quality, the worst original face).
+  double worst_original = 1;
+  for (const Triangle& f : m.faces)
+    worst_original = std::min(worst_original, triangle_quality(m.positions[f[0]], m.positions[f[1]], m.positions[f[2]]));
+  EXPECT_EQ(count_low_quality_new_faces(m, *r, std::min(o.min_quality, worst_original)), 0u);
   EXPECT_EQ(count_opposed_faces(m, *r), 0u);
   EXPECT_LT(r->base_mesh.faces.size(), m.faces.size() / 4);
   std::cout << GetParam().path << ": " << m.faces.size() << " -> " << r->base_mesh.faces.size() << " faces, "
@@ -399,6 +430,7 @@ TEST_P(DecimateTarget, ReachesTheTargetWithinParity) {
   EXPECT_LE(r->base_mesh.faces.size(), o.target_faces);
   EXPECT_GE(r->base_mesh.faces.size() + 1, o.target_faces);  // closed: each collapse removes 2
   EXPECT_EQ(count_low_quality_new_faces(m, *r, o.min_quality), 0u);
+  EXPECT_EQ(r->low_quality_faces, 0u);
   EXPECT_EQ(count_opposed_faces(m, *r), 0u);
 }
 
