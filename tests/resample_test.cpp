@@ -5,7 +5,7 @@
 #include <algorithm>
 #include <atomic>
 #include <fstream>
-#include <map>
+#include <cstdint>
 #include <set>
 #include <sstream>
 #include <stdexcept>
@@ -39,35 +39,49 @@ struct Topology {
 Topology topology(const TriangleMesh& mesh) {
   Topology t;
   t.faces = mesh.faces.size();
-  std::map<std::pair<VertexId, VertexId>, int> directed;
-  std::set<VertexId> used;
+  // Directed edges as sorted 64-bit keys: multiplicities by run length (std::map was 5x slower on
+  // the real meshes).
+  std::vector<std::uint64_t> directed;
+  std::vector<char> used(mesh.vertex_count(), 0);
   for (const Triangle& f : mesh.faces)
     for (int s = 0; s < 3; ++s) {
-      ++directed[{f[s], f[(s + 1) % 3]}];
-      used.insert(f[s]);
+      directed.push_back((std::uint64_t{f[s]} << 32) | f[(s + 1) % 3]);
+      used[f[s]] = 1;
     }
-  t.vertices = used.size();
-  std::map<std::pair<VertexId, VertexId>, int> undirected;
-  for (const auto& [e, count] : directed) {
-    if (count > 1) ++t.orientation_conflicts;
-    undirected[{std::min(e.first, e.second), std::max(e.first, e.second)}] += count;
+  t.vertices = static_cast<std::size_t>(std::count(used.begin(), used.end(), 1));
+  std::sort(directed.begin(), directed.end());
+  std::vector<std::uint64_t> undirected;
+  for (std::size_t i = 0; i < directed.size();) {
+    std::size_t j = i;
+    while (j < directed.size() && directed[j] == directed[i]) ++j;
+    if (j - i > 1) ++t.orientation_conflicts;
+    const auto a = static_cast<VertexId>(directed[i] >> 32), b = static_cast<VertexId>(directed[i]);
+    for (std::size_t k = i; k < j; ++k) undirected.push_back((std::uint64_t{std::min(a, b)} << 32) | std::max(a, b));
+    i = j;
   }
-  t.edges = undirected.size();
+  std::sort(undirected.begin(), undirected.end());
   // Boundary loops: components of the boundary-edge graph (union-find over vertices).
-  std::map<VertexId, VertexId> parent;
+  std::vector<VertexId> parent(mesh.vertex_count(), kInvalidId);
   auto find = [&](VertexId v) {
     while (parent[v] != v) v = parent[v] = parent[parent[v]];
     return v;
   };
-  for (const auto& [e, count] : undirected) {
-    if (count > 2) ++t.non_manifold_edges;
-    if (count != 1) continue;
-    ++t.boundary_edges;
-    for (VertexId v : {e.first, e.second}) parent.try_emplace(v, v);
-    const VertexId a = find(e.first), b = find(e.second);
-    if (a != b) parent[a] = b;
+  for (std::size_t i = 0; i < undirected.size();) {
+    std::size_t j = i;
+    while (j < undirected.size() && undirected[j] == undirected[i]) ++j;
+    ++t.edges;
+    if (j - i > 2) ++t.non_manifold_edges;
+    if (j - i == 1) {
+      ++t.boundary_edges;
+      const auto a = static_cast<VertexId>(undirected[i] >> 32), b = static_cast<VertexId>(undirected[i]);
+      for (VertexId v : {a, b})
+        if (parent[v] == kInvalidId) parent[v] = v;
+      const VertexId ra = find(a), rb = find(b);
+      if (ra != rb) parent[ra] = rb;
+    }
+    i = j;
   }
-  for (const auto& [v, p] : parent) t.boundary_loops += (find(v) == v);
+  for (VertexId v = 0; v < parent.size(); ++v) t.boundary_loops += (parent[v] != kInvalidId && find(v) == v);
   return t;
 }
 
