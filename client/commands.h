@@ -8,6 +8,7 @@ namespace pdemesh::cli {
 // argv[0] is the subcommand name.
 int cmd_info(int argc, char** argv);
 int cmd_convert(int argc, char** argv);
+int cmd_remesh(int argc, char** argv);
 // The remeshing service's client (client/cmd_jobs.cpp).
 int cmd_submit(int argc, char** argv);
 int cmd_status(int argc, char** argv);

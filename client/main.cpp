@@ -19,6 +19,7 @@ struct Command {
 constexpr Command kCommands[] = {
     {"info", pdemesh::cli::cmd_info, "INPUT [--json]: counts, topology and what cleaning did"},
     {"convert", pdemesh::cli::cmd_convert, "INPUT OUTPUT.glb [--compression draco|none]: re-encode a mesh"},
+    {"remesh", pdemesh::cli::cmd_remesh, "INPUT -o OUTDIR [--levels L] [--base-faces N] [--fit pde|surface]: semi-regular levels"},
     {"submit", pdemesh::cli::cmd_submit, "INPUT [--levels L] [--wait] [-o OUTDIR]: send a job to pdemesh-server"},
     {"status", pdemesh::cli::cmd_status, "ID [--json]: a server job's status"},
     {"wait", pdemesh::cli::cmd_wait, "ID [--timeout S]: wait for a server job to end"},

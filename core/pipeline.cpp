@@ -1,0 +1,411 @@
+// run_pipeline: the stages of PIPELINE.md chained in one function that reads top to bottom.
+// Every stage is a sibling (core/<stage>.h) taking and returning plain data; only this file knows
+// their order and how the data of one becomes the input of the next.
+#include "core/pipeline.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <stdexcept>
+#include <utility>
+
+#include "core/clean.h"
+#include "core/decimate.h"
+#include "core/layout.h"
+#include "core/metrics.h"
+#include "core/parallel.h"
+#include "core/parameter_triangle.h"
+#include "core/parameterize.h"
+#include "core/pde_patch.h"
+#include "core/resample.h"
+
+namespace pdemesh {
+
+const char* to_string(Fit fit) { return fit == Fit::pde ? "pde" : "surface"; }
+
+namespace {
+
+using json = nlohmann::json;
+using Clock = std::chrono::steady_clock;
+
+constexpr int kMaxLevels = 8;  // level 8 of 2,000 base faces is 131M faces: beyond any real use
+
+double seconds_since(Clock::time_point t0) {
+  return std::chrono::duration<double>(Clock::now() - t0).count();
+}
+
+// Progress bookkeeping: each stage owns a slice of 0..100, so the bar never runs backwards.
+class Progress {
+ public:
+  explicit Progress(PipelineContext& context) : context_(context) {}
+  void report(const std::string& stage, double percent) {
+    percent = std::clamp(percent, last_, 100.0);
+    last_ = percent;
+    if (context_.on_progress) context_.on_progress(stage, percent);
+  }
+
+ private:
+  PipelineContext& context_;
+  double last_ = 0;
+};
+
+bool canceled(const PipelineContext& context) {
+  return context.cancel && context.cancel->load(std::memory_order_relaxed);
+}
+
+Error canceled_error() {
+  return make_error(ErrorKind::canceled, "canceled", "the run was canceled");
+}
+
+Status validate(const PipelineOptions& options) {
+  if (options.levels < 0 || options.levels > kMaxLevels) {
+    return make_error(ErrorKind::invalid_option, "invalid_levels",
+                      "levels must be between 0 and " + std::to_string(kMaxLevels));
+  }
+  if (options.base_faces < 0 || (options.base_faces > 0 && options.base_faces < 4)) {
+    return make_error(ErrorKind::invalid_option, "invalid_base_faces",
+                      "base_faces must be 0 (automatic) or at least 4");
+  }
+  if (options.threads < 0) {
+    return make_error(ErrorKind::invalid_option, "invalid_threads", "threads must be >= 0");
+  }
+  return Status::success();
+}
+
+json vec_json(const Vec3& v) { return json::array({v.x, v.y, v.z}); }
+
+json genus_json(const MeshTopology& t) { return t.genus ? json(*t.genus) : json(nullptr); }
+
+// The `pdemesh info` document (stable keys) of a cleaned mesh.
+json input_json(const CleanResult& clean) {
+  const CleanReport& r = clean.report;
+  const MeshTopology& t = clean.topology;
+  return {{"raw_vertices", r.raw_vertices},
+          {"raw_faces", r.raw_faces},
+          {"vertices", r.vertices},
+          {"faces", r.faces},
+          {"components", t.components},
+          {"boundary_loops", t.boundary_loops},
+          {"genus", genus_json(t)},
+          {"non_manifold_edges", r.non_manifold_edges},
+          {"non_manifold_vertices", r.non_manifold_vertices},
+          {"degenerate_faces_removed", r.degenerate_faces_removed},
+          {"duplicate_faces_removed", r.duplicate_faces_removed},
+          {"unreferenced_vertices_removed", r.unreferenced_vertices_removed},
+          {"welded_vertices", r.welded_vertices},
+          {"vertices_split", r.vertices_split},
+          {"faces_flipped", r.faces_flipped},
+          {"bbox_min", vec_json(t.bbox_min)},
+          {"bbox_max", vec_json(t.bbox_max)},
+          {"bbox_diagonal", t.bbox_diagonal}};
+}
+
+// A point of a layout path at arc fraction t (0 at path.vertices.front()).
+Vec3 point_on_path(const TriangleMesh& cut_mesh, const LayoutPath& path, double t) {
+  const auto& f = path.arc_fraction;
+  const auto it = std::upper_bound(f.begin(), f.end(), t);
+  std::size_t hi = static_cast<std::size_t>(it - f.begin());
+  if (hi == 0) return cut_mesh.positions[path.vertices.front()];
+  if (hi >= f.size()) return cut_mesh.positions[path.vertices.back()];
+  const std::size_t lo = hi - 1;
+  const double span = f[hi] - f[lo];
+  const double s = span > 0 ? (t - f[lo]) / span : 0.0;
+  return cut_mesh.positions[path.vertices[lo]] * (1.0 - s) +
+         cut_mesh.positions[path.vertices[hi]] * s;
+}
+
+}  // namespace
+
+Result<PipelineResult> run_pipeline(const TriangleMesh& raw_mesh, const PipelineOptions& options,
+                                    PipelineContext& context) {
+  const auto t_start = Clock::now();
+  if (Status s = validate(options); !s) return s.error();
+  Progress progress(context);
+  json stages = json::array();
+  auto stage_done = [&](const char* name, Clock::time_point t0) {
+    stages.push_back({{"name", name}, {"seconds", seconds_since(t0)}});
+  };
+  const int threads = resolve_thread_count(options.threads);
+
+  // §0 Clean: weld, drop degenerate/duplicate faces, orient, repair non-manifold elements.
+  progress.report("clean", 0);
+  auto t0 = Clock::now();
+  Result<CleanResult> cleaned = clean_mesh(raw_mesh);
+  if (!cleaned) return cleaned.error();
+  const TriangleMesh& original = cleaned->mesh;
+  stage_done("clean", t0);
+  if (canceled(context)) return canceled_error();
+
+  // §1 Base mesh by decimation.
+  progress.report("decimate", 5);
+  t0 = Clock::now();
+  DecimateOptions decimate_options;
+  decimate_options.target_faces = static_cast<std::size_t>(options.base_faces);
+  Result<DecimateResult> decimated = decimate(original, decimate_options);
+  if (!decimated) return decimated.error();
+  const TriangleMesh& base = decimated->base_mesh;
+  stage_done("decimate", t0);
+  if (canceled(context)) return canceled_error();
+
+  // §2 Patch layout: one path per base edge on the original surface, one patch per base face.
+  progress.report("layout", 15);
+  t0 = Clock::now();
+  LayoutInput layout_input;
+  layout_input.original = &original;
+  layout_input.base_faces.reserve(base.faces.size());
+  for (const Triangle& f : base.faces) {
+    layout_input.base_faces.push_back({decimated->base_to_original[f[0]],
+                                       decimated->base_to_original[f[1]],
+                                       decimated->base_to_original[f[2]]});
+  }
+  layout_input.collapsed_into = decimated->collapsed_into;
+  Result<PatchLayout> layout = build_layout(layout_input);
+  if (!layout) return layout.error();
+  stage_done("layout", t0);
+  if (canceled(context)) return canceled_error();
+
+  // §3 Mean-value parameterization of every patch (independent: both cores).
+  progress.report("parameterize", 35);
+  t0 = Clock::now();
+  const std::size_t patch_count = layout->patches.size();
+  std::vector<std::optional<PatchParameterization>> params(patch_count);
+  std::vector<std::optional<Error>> param_errors(patch_count);
+  const bool params_complete = parallel_for(
+      patch_count, threads,
+      [&](std::size_t i) {
+        Result<PatchParameterization> p = parameterize_patch(layout->patches[i]);
+        if (p) params[i] = std::move(p.value());
+        else param_errors[i] = p.error();
+      },
+      1, context.cancel);
+  if (!params_complete) return canceled_error();
+  std::size_t inverted = 0, degenerate_uv = 0, edges_split = 0, faces_split = 0;
+  for (std::size_t i = 0; i < patch_count; ++i) {
+    if (param_errors[i]) {
+      Error e = *param_errors[i];
+      e.message = "patch " + std::to_string(i) + ": " + e.message;
+      if (e.kind == ErrorKind::invalid_input) e.kind = ErrorKind::cannot_process;
+      return e;
+    }
+    inverted += params[i]->inverted_triangles;
+    degenerate_uv += params[i]->degenerate_triangles;
+    edges_split += params[i]->edges_split;
+    faces_split += params[i]->faces_split;
+  }
+  stage_done("parameterize", t0);
+  if (inverted > 0) {
+    // A folded map would place grid points on the wrong part of the surface: refuse, never a
+    // wrong mesh.
+    return make_error(ErrorKind::cannot_process, "parameterization_inverted",
+                      std::to_string(inverted) + " parameter triangles are inverted");
+  }
+
+  // §4-5 PDE patches (fit = pde): boundary-condition curves sampled through the inverse map.
+  std::vector<std::optional<PdePatch>> pde(patch_count);
+  json pde_report = nullptr;
+  if (options.fit == Fit::pde) {
+    progress.report("pde", 50);
+    t0 = Clock::now();
+    std::vector<std::optional<PdePatchResult>> fits(patch_count);
+    std::vector<std::optional<Error>> fit_errors(patch_count);
+    const PdePatchOptions pde_options;
+    const bool fits_complete = parallel_for(
+        patch_count, threads,
+        [&](std::size_t i) {
+          const PatchParameterization& param = *params[i];
+          // The sampler is the inverse parameterization: on u = 1 it interpolates the side
+          // vertices, which are the shared path's points at their arc fractions.
+          auto sampler = [&param](const Vec2& p) { return param.locate(p).position; };
+          Result<PdePatchResult> r = fit_pde_patch(sampler, pde_options);
+          if (r) fits[i] = std::move(r.value());
+          else fit_errors[i] = r.error();
+        },
+        1, context.cancel);
+    if (!fits_complete) return canceled_error();
+    double max_residual = 0, rms_sum = 0, curve_residual = 0;
+    int modes_used_min = pde_options.modes;
+    for (std::size_t i = 0; i < patch_count; ++i) {
+      if (fit_errors[i]) return *fit_errors[i];
+      pde[i] = fits[i]->patch;
+      max_residual = std::max(max_residual, fits[i]->max_residual);
+      curve_residual = std::max(curve_residual, fits[i]->curve_residual);
+      rms_sum += fits[i]->rms_residual * fits[i]->rms_residual;
+      modes_used_min = std::min(modes_used_min, fits[i]->modes_used);
+    }
+    pde_report = {{"modes", pde_options.modes},
+                  {"modes_used_min", modes_used_min},
+                  {"a", pde_options.a},
+                  {"u1", pde_options.u1},
+                  {"u2", pde_options.u2},
+                  {"samples", pde_options.samples},
+                  {"max_fit_residual_relative", max_residual},
+                  {"rms_fit_residual_relative",
+                   patch_count ? std::sqrt(rms_sum / static_cast<double>(patch_count)) : 0.0},
+                  {"max_curve_residual_relative", curve_residual},
+                  {"seconds", seconds_since(t0)}};
+    stage_done("pde", t0);
+  }
+
+  // §6 Subdivision-connectivity levels: one uniform mask per base face, evaluated at the finest
+  // level only and subsampled for the coarser ones (so the levels nest bit-exactly).
+  progress.report("resample", 60);
+  t0 = Clock::now();
+  // Base edge (a, b) in base ids -> layout path (original ids, base_a < base_b).
+  std::map<std::pair<VertexId, VertexId>, std::uint32_t> path_of_edge;
+  for (std::uint32_t p = 0; p < layout->paths.size(); ++p) {
+    path_of_edge[{layout->paths[p].base_a, layout->paths[p].base_b}] = p;
+  }
+  const TriangleMesh& cut_mesh = layout->cut_mesh;
+  LevelEvaluator evaluator;
+  evaluator.vertex = [&](VertexId b) { return base.positions[b]; };
+  evaluator.edge = [&](VertexId a, VertexId b, double t) {
+    VertexId oa = decimated->base_to_original[a], ob = decimated->base_to_original[b];
+    bool reversed = false;
+    if (oa > ob) {
+      std::swap(oa, ob);
+      reversed = true;
+    }
+    const auto it = path_of_edge.find({oa, ob});
+    if (it == path_of_edge.end()) {
+      throw std::runtime_error("base edge without a layout path");
+    }
+    return point_on_path(cut_mesh, layout->paths[it->second], reversed ? 1.0 - t : t);
+  };
+  evaluator.interior = [&](FaceId f, const std::array<double, 3>& bary) {
+    const Vec2 p = parameter_triangle::from_barycentric(bary);
+    if (options.fit == Fit::pde) return pde[f]->position(p);
+    return params[f]->locate(p).position;
+  };
+  ResampleOptions resample_options;
+  resample_options.levels = options.levels;
+  resample_options.threads = threads;
+  resample_options.cancel = context.cancel;
+  Result<ResampleResult> levels =
+      resample_levels(base.positions.size(), base.faces, evaluator, resample_options);
+  if (!levels) return levels.error();
+  stage_done("resample", t0);
+
+  // Metrics and encoding, coarse to fine, so each level can be served as soon as it is ready.
+  PipelineResult result;
+  json levels_report = json::array();
+  std::optional<SurfaceDistance> reference;
+  double metrics_seconds = 0, encode_seconds = 0;
+  if (options.compute_metrics) {
+    const auto tm = Clock::now();
+    reference.emplace(original);
+    metrics_seconds += seconds_since(tm);
+  }
+  for (int k = 0; k <= options.levels; ++k) {
+    if (canceled(context)) return canceled_error();
+    progress.report("level_" + std::to_string(k), 70 + 30.0 * k / (options.levels + 1));
+    TriangleMesh& level_mesh = levels->levels[k];
+    level_mesh.normals = compute_vertex_normals(level_mesh);
+    LevelArtifact artifact;
+    artifact.level = k;
+    artifact.vertices = level_mesh.vertex_count();
+    artifact.faces = level_mesh.face_count();
+    json level_json = {{"level", k}, {"vertices", artifact.vertices}, {"faces", artifact.faces}};
+    if (reference) {
+      const auto tm = Clock::now();
+      MetricsOptions metrics_options;
+      metrics_options.threads = threads;
+      Result<LevelMetrics> m = reference->measure(level_mesh, metrics_options);
+      if (!m) return m.error();
+      artifact.hausdorff_percent = m->distance.hausdorff_percent;
+      artifact.rms_percent = m->distance.rms_percent;
+      artifact.min_quality = m->quality.min_quality;
+      artifact.mean_quality = m->quality.mean_quality;
+      level_json["hausdorff_percent"] = m->distance.hausdorff_percent;
+      level_json["rms_percent"] = m->distance.rms_percent;
+      level_json["forward_max_percent"] = 100.0 * m->distance.forward_max / m->reference_diagonal;
+      level_json["backward_max_percent"] = 100.0 * m->distance.backward_max / m->reference_diagonal;
+      level_json["min_quality"] = m->quality.min_quality;
+      level_json["mean_quality"] = m->quality.mean_quality;
+      level_json["degenerate_faces"] = m->quality.degenerate_faces;
+      level_json["normal_deviation_mean_deg"] = m->normals.mean_degrees;
+      level_json["normal_deviation_max_deg"] = m->normals.max_degrees;
+      metrics_seconds += seconds_since(tm);
+    } else {
+      const QualityFigures q = triangle_quality_figures(level_mesh, 0.0);
+      artifact.min_quality = q.min_quality;
+      artifact.mean_quality = q.mean_quality;
+      level_json["min_quality"] = q.min_quality;
+      level_json["mean_quality"] = q.mean_quality;
+    }
+    const MeshTopology topo = analyze_topology(level_mesh);
+    level_json["components"] = topo.components;
+    level_json["boundary_loops"] = topo.boundary_loops;
+    level_json["genus"] = genus_json(topo);
+    level_json["non_manifold_edges"] = topo.non_manifold_edges;
+    level_json["non_manifold_vertices"] = topo.non_manifold_vertices;
+    const auto te = Clock::now();
+    Result<std::vector<std::uint8_t>> glb =
+        write_glb(std::span<const TriangleMesh>(&level_mesh, 1), options.output);
+    if (!glb) return glb.error();
+    encode_seconds += seconds_since(te);
+    artifact.glb = std::move(glb.value());
+    level_json["bytes"] = artifact.glb.size();
+    levels_report.push_back(level_json);
+    if (context.on_level_ready) context.on_level_ready(artifact);
+    result.levels.push_back(std::move(artifact));
+  }
+  stages.push_back({{"name", "metrics"}, {"seconds", metrics_seconds}});
+  stages.push_back({{"name", "encode"}, {"seconds", encode_seconds}});
+
+  const DecimateResult& d = *decimated;
+  const LayoutStats& ls = layout->stats;
+  json report = {
+      {"input", input_json(*cleaned)},
+      {"options",
+       {{"levels", options.levels},
+        {"base_faces", options.base_faces},
+        {"fit", to_string(options.fit)},
+        {"compression", to_string(options.output.compression)},
+        {"threads", threads}}},
+      {"stages", stages},
+      {"decimation",
+       {{"base_vertices", base.vertex_count()},
+        {"base_faces", base.face_count()},
+        {"target_faces", d.target_faces},
+        {"components", d.components},
+        {"collapses", d.collapses},
+        {"freezing_levels", d.freezing_levels},
+        {"collapses_per_level", d.collapses_per_level},
+        {"stop_reason", d.stop_reason},
+        {"refusals",
+         {{"link", d.refusals.link},
+          {"quality", d.refusals.quality},
+          {"normal", d.refusals.normal},
+          {"boundary", d.refusals.boundary},
+          {"valence", d.refusals.valence},
+          {"topology_minimum", d.refusals.topology_minimum}}},
+        {"seconds", d.seconds}}},
+      {"layout",
+       {{"patches", ls.patches},
+        {"paths", ls.paths},
+        {"geodesic_paths", ls.geodesic_paths},
+        {"fallback_paths", ls.fallback_paths},
+        {"boundary_paths", ls.boundary_paths},
+        {"points_inserted", ls.points_inserted},
+        {"non_disk_patches", ls.non_disk_patches},
+        {"inverted_parameter_triangles", inverted},
+        {"degenerate_parameter_triangles", degenerate_uv},
+        {"parameterization_edges_split", edges_split},
+        {"parameterization_faces_split", faces_split},
+        {"area_relative_error", ls.area_relative_error},
+        {"geodesic_refused_cut", ls.geodesic_refused_cut},
+        {"geodesic_refused_sector", ls.geodesic_refused_sector},
+        {"geodesic_refused_topology", ls.geodesic_refused_topology},
+        {"seconds", ls.seconds}}},
+      {"pde", pde_report},
+      {"levels", levels_report},
+      {"seconds", seconds_since(t_start)}};
+  result.report_json = report.dump(2) + "\n";
+  progress.report("done", 100);
+  return result;
+}
+
+}  // namespace pdemesh
