@@ -1007,6 +1007,7 @@ Result<PatchLayout> LayoutBuilder::run() {
 }
 
 Result<PatchLayout> LayoutBuilder::extract() {
+  const auto t0 = std::chrono::steady_clock::now();
   PatchLayout L;
   const std::size_t nf = cut_.face_count();
   const std::size_t nb = in_.base_faces.size();
@@ -1174,13 +1175,18 @@ Result<PatchLayout> LayoutBuilder::extract() {
   L.cut_mesh.positions = cut_.pos;
   L.cut_mesh.faces = cut_.tri;
   L.paths = std::move(paths_);
+  stats_.extract_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   L.stats = stats_;
   return L;
 }
 
 
 // One exact-geodesic propagation per base vertex, to its neighbours with a larger original id
-// (so each base edge is traced once), stopped as soon as those targets are settled.
+// (so each base edge is traced once), stopped as soon as those targets are settled. With a
+// decimation forest the propagation is restricted to the forest regions of the vertex and its base
+// neighbours: the base edges' geodesics run there (a geodesic leaving that region would cross other
+// base vertices' regions and most likely be refused anyway), and the window count of an
+// unrestricted propagation grows with the whole surface it sweeps before the targets settle.
 Status LayoutBuilder::compute_geodesics() {
   const auto t0 = std::chrono::steady_clock::now();
   GeodesicSolver solver(*in_.original);
@@ -1188,38 +1194,83 @@ Status LayoutBuilder::compute_geodesics() {
     stats_.geodesic_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     return Status::success();  // every edge falls back; counted as unavailable
   }
-  std::vector<std::vector<std::uint32_t>> edges_from(base_vertices_.size());
+  const std::size_t nf = in_.original->face_count();
+  const std::size_t nb = base_vertices_.size();
+  // Faces of each forest region (a face belongs to the regions of its corners), CSR.
+  std::vector<std::uint32_t> region_start, region_faces;
+  const bool restrict = !in_.collapsed_into.empty();
+  if (restrict) {
+    region_start.assign(nb + 1, 0);
+    auto regions_of = [&](FaceId f, std::array<std::uint32_t, 3>& r) {
+      int n = 0;
+      for (VertexId v : in_.original->faces[f]) {
+        const std::uint32_t c = base_id(cut_.cell[v]);
+        if (c == kNone) continue;
+        bool dup = false;
+        for (int k = 0; k < n; ++k) dup = dup || r[k] == c;
+        if (!dup) r[n++] = c;
+      }
+      return n;
+    };
+    std::array<std::uint32_t, 3> r{};
+    for (FaceId f = 0; f < nf; ++f) {
+      const int n = regions_of(f, r);
+      for (int k = 0; k < n; ++k) ++region_start[r[k] + 1];
+    }
+    for (std::size_t c = 0; c < nb; ++c) region_start[c + 1] += region_start[c];
+    region_faces.resize(region_start[nb]);
+    std::vector<std::uint32_t> fill(region_start.begin(), region_start.end() - 1);
+    for (FaceId f = 0; f < nf; ++f) {
+      const int n = regions_of(f, r);
+      for (int k = 0; k < n; ++k) region_faces[fill[r[k]]++] = f;
+    }
+  }
+  std::vector<std::vector<std::uint32_t>> edges_from(nb);
   for (std::uint32_t e = 0; e < edges_.size(); ++e)
     if (!edges_[e].boundary) edges_from[edges_[e].ca].push_back(e);
   GeodesicOptions gopt;
-  for (std::uint32_t c = 0; c < base_vertices_.size(); ++c) {
+  if (restrict) gopt.allowed_faces.assign(nf, 0);
+  std::vector<Spoke> bsp;
+  std::vector<std::uint32_t> region;
+  for (std::uint32_t c = 0; c < nb; ++c) {
     if (edges_from[c].empty()) continue;
     gopt.targets.clear();
     for (std::uint32_t e : edges_from[c]) gopt.targets.push_back(edges_[e].b);
-    Result<GeodesicResult> g = solver.propagate(base_vertices_[c], gopt);
-    if (!g) continue;
-    for (std::uint32_t e : edges_from[c]) {
-      Result<std::vector<SurfacePoint>> p = solver.trace_path(edges_[e].b);
-      if (!p || p->size() < 2) continue;
-      std::reverse(p->begin(), p->end());
-      if (p->front().kind != SurfacePoint::Kind::vertex || p->front().vertex != edges_[e].a ||
-          p->back().kind != SurfacePoint::Kind::vertex || p->back().vertex != edges_[e].b)
-        continue;
-      edges_[e].length = path_length(*in_.original, *p);
-      geodesic_[e] = std::move(*p);
+    region.assign(1, c);
+    if (restrict) {
+      base_.spokes(c, bsp);
+      for (const Spoke& s : bsp) region.push_back(s.w);
+      for (std::uint32_t r : region)
+        for (std::uint32_t k = region_start[r]; k < region_start[r + 1]; ++k) gopt.allowed_faces[region_faces[k]] = 1;
     }
+    Result<GeodesicResult> g = solver.propagate(base_vertices_[c], gopt);
+    if (g) {
+      stats_.geodesic_windows += g->windows_created;
+      for (std::uint32_t e : edges_from[c]) {
+        Result<std::vector<SurfacePoint>> p = solver.trace_path(edges_[e].b);
+        if (!p || p->size() < 2) continue;
+        std::reverse(p->begin(), p->end());
+        if (p->front().kind != SurfacePoint::Kind::vertex || p->front().vertex != edges_[e].a ||
+            p->back().kind != SurfacePoint::Kind::vertex || p->back().vertex != edges_[e].b)
+          continue;
+        edges_[e].length = path_length(*in_.original, *p);
+        geodesic_[e] = std::move(*p);
+      }
+    }
+    if (restrict)
+      for (std::uint32_t r : region)
+        for (std::uint32_t k = region_start[r]; k < region_start[r + 1]; ++k) gopt.allowed_faces[region_faces[k]] = 0;
   }
   stats_.geodesic_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return Status::success();
 }
 
-// Inserts the geodesic of edge e into the cut mesh (journal on): every crossing becomes a vertex
-// on its edge (or snaps onto an end of that edge), so the polyline becomes a chain of mesh edges.
-// Each step from the current vertex to the next point lies inside one current face (the face of
-// the original triangle that holds both, found by barycentric containment), which is exactly the
-// condition "does not cross the cut": a crossing of an accepted path would need a cut edge inside
-// that face. Refused (reason) when the chain would touch a blocked vertex or a cut edge, or leave /
-// arrive outside the sector the base rotation asks for.
+// Inserts the geodesic of edge e into the cut mesh (journal on): the polyline is walked straight
+// from point to point inside the original face holding both, and every current edge it meets
+// becomes a vertex (split there, or snapped onto an end of that edge), so the polyline becomes a
+// chain of mesh edges. Meeting a cut edge is crossing an accepted path, meeting a blocked vertex is
+// touching the cut or another base vertex: both refuse the geodesic, as does leaving / arriving
+// outside the sector the base rotation asks for.
 Status LayoutBuilder::insert_geodesic(std::uint32_t e, std::vector<VertexId>& verts, int& reason) {
   const std::vector<SurfacePoint>& g = geodesic_[e];
   const VertexId a = edges_[e].a, b = edges_[e].b;

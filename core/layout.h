@@ -62,11 +62,13 @@ struct LayoutStats {
   double area_relative_error = 0;   // |sum of patch areas - original area| / original area
   double seconds = 0;               // wall time of build_layout
   double geodesic_seconds = 0;      // of which: exact geodesic propagations and tracing
+  double extract_seconds = 0;       // of which: cutting into patches and checking them
   // Why geodesics were refused (each refused geodesic counts once, under its first reason).
   std::size_t geodesic_refused_cut = 0;       // touched or crossed the cut / another base vertex
   std::size_t geodesic_refused_sector = 0;    // left or arrived in the wrong sector
   std::size_t geodesic_refused_topology = 0;  // cut original no longer matched the cut base
   std::size_t geodesic_unavailable = 0;       // solver failed or gave no path
+  std::size_t geodesic_windows = 0;           // windows created by all propagations (solver effort)
   std::size_t topology_checks = 0;            // cut-original vs cut-base comparisons run
   std::size_t topology_rejections = 0;        // candidate paths undone by such a comparison
   std::size_t forest_restricted_paths = 0;    // fallbacks restricted to the forest regions of the two faces

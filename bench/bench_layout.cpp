@@ -1,0 +1,118 @@
+// Benchmark of the patch layout + mean-value parameterization (issue 5): bunny_hr with 200 base
+// faces (target < 0.3 s) and the welded dragon with 2,000 base faces (target < 6 s). Decimation is
+// run first and not counted. Prints per-step times (geodesics, path tracing and cut, patch
+// extraction, parameterization), the layout counters, and the same layout with edge paths only.
+// Usage: bench_layout [SHARED_DATA_DIR] [--no-dragon]
+#include <atomic>
+#include <chrono>
+#include <cstdio>
+#include <ctime>
+#include <string>
+#include <vector>
+
+#include "core/clean.h"
+#include "core/decimate.h"
+#include "core/layout.h"
+#include "core/mesh_io.h"
+#include "core/parallel.h"
+#include "core/parameterize.h"
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double seconds_since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
+
+// CPU time of the process: the machine is shared, so wall time alone mostly measures the load.
+double cpu_seconds() {
+  timespec ts{};
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+}
+
+void run(const std::string& path, std::size_t base_faces, double target_seconds) {
+  std::printf("== %s, %zu base faces (target: layout + parameterization < %.1f s)\n", path.c_str(), base_faces,
+              target_seconds);
+  auto t0 = Clock::now();
+  pdemesh::Result<pdemesh::ReadResult> read = pdemesh::read_mesh_file(path);
+  if (!read) {
+    std::printf("   read failed: %s\n", read.error().message.c_str());
+    return;
+  }
+  pdemesh::Result<pdemesh::CleanResult> clean = pdemesh::clean_mesh(read->mesh);
+  if (!clean) {
+    std::printf("   clean failed: %s\n", clean.error().message.c_str());
+    return;
+  }
+  pdemesh::DecimateOptions dopt;
+  dopt.target_faces = base_faces;
+  pdemesh::Result<pdemesh::DecimateResult> dec = pdemesh::decimate(clean->mesh, dopt);
+  if (!dec) {
+    std::printf("   decimate failed: %s\n", dec.error().message.c_str());
+    return;
+  }
+  std::printf("   input %zu faces; read+clean+decimate %.2f s (not counted) -> %zu base faces\n",
+              clean->mesh.face_count(), seconds_since(t0), dec->base_mesh.face_count());
+  pdemesh::LayoutInput in;
+  in.original = &clean->mesh;
+  for (const pdemesh::Triangle& f : dec->base_mesh.faces)
+    in.base_faces.push_back({dec->base_to_original[f[0]], dec->base_to_original[f[1]], dec->base_to_original[f[2]]});
+  in.collapsed_into = dec->collapsed_into;
+
+  for (bool geodesics : {true, false}) {
+    pdemesh::LayoutOptions lopt;
+    lopt.use_geodesics = geodesics;
+    const double c0 = cpu_seconds();
+    t0 = Clock::now();
+    pdemesh::Result<pdemesh::PatchLayout> layout = pdemesh::build_layout(in, lopt);
+    const double layout_s = seconds_since(t0);
+    const double layout_cpu = cpu_seconds() - c0;
+    if (!layout) {
+      std::printf("   layout (%s) failed: %s: %s\n", geodesics ? "geodesics" : "edge paths",
+                  layout.error().code.c_str(), layout.error().message.c_str());
+      continue;
+    }
+    const pdemesh::LayoutStats& s = layout->stats;
+    std::printf("   layout (%s): %.3f s wall, %.3f s cpu = geodesics %.3f + paths/cut %.3f + patches %.3f\n",
+                geodesics ? "geodesics first" : "edge paths only", layout_s, layout_cpu, s.geodesic_seconds,
+                s.seconds - s.geodesic_seconds - s.extract_seconds, s.extract_seconds);
+    std::printf("     paths %zu: geodesic %zu, fallback %zu (forest-restricted %zu), boundary %zu; refused: cut %zu, "
+                "sector %zu, topology %zu, unavailable %zu\n",
+                s.paths, s.geodesic_paths, s.fallback_paths, s.forest_restricted_paths, s.boundary_paths,
+                s.geodesic_refused_cut, s.geodesic_refused_sector, s.geodesic_refused_topology, s.geodesic_unavailable);
+    std::printf("     geodesic windows %zu\n", s.geodesic_windows);
+    std::printf("     points inserted %zu (refinement splits %zu), topology checks %zu, deferred %zu, "
+                "non-disk %zu, area error %.2e\n",
+                s.points_inserted, s.refinement_splits, s.topology_checks, s.deferred_edges, s.non_disk_patches,
+                s.area_relative_error);
+
+    t0 = Clock::now();
+    const double c1 = cpu_seconds();
+    std::atomic<std::size_t> failed{0}, inverted{0};
+    const auto& patches = layout->patches;
+    pdemesh::parallel_for(patches.size(), 0, [&](std::size_t k) {
+      pdemesh::Result<pdemesh::PatchParameterization> p = pdemesh::parameterize_patch(patches[k]);
+      if (!p) ++failed;
+      else inverted += p->inverted_triangles + p->degenerate_triangles;
+    });
+    const double param_s = seconds_since(t0);
+    std::printf("   parameterization (all cores): %.3f s wall, %.3f s cpu; failed %zu, inverted/degenerate %zu\n",
+                param_s, cpu_seconds() - c1, failed.load(), inverted.load());
+    std::printf("   TOTAL layout + parameterization: %.3f s (target %.1f s: %s)\n", layout_s + param_s,
+                target_seconds, layout_s + param_s < target_seconds ? "met" : "NOT met");
+  }
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::string dir = PDEMESH_SHARED_DATA_DEFAULT;
+  bool dragon = true;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (a == "--no-dragon") dragon = false;
+    else dir = a;
+  }
+  run(dir + "/original/stanford-bunny/bunny_hr.obj", 200, 0.3);
+  if (dragon) run(dir + "/original/stanford-dragon/dragon_vrip.ply.gz", 2000, 6.0);
+  return 0;
+}
