@@ -29,6 +29,10 @@ using wire::JobStatus;
 // Bodies of requests other than uploads are tiny; anything larger is refused before it is read.
 constexpr std::uint64_t kMaxSmallBody = 64 * 1024;
 constexpr std::size_t kMaxIdempotencyKey = 200;
+// A refused upload's body is read and discarded up to this size before the answer, so closing the
+// connection cannot reset it (TCP RST on unread data) before the client has read the answer;
+// larger bodies are refused at once (clients that send Expect: 100-continue never send them).
+constexpr std::uint64_t kDrainLimit = 8ull << 20;
 // Seconds a client should wait before the first poll of a new job.
 constexpr int kPollAfterSeconds = 1;
 // SSE: a comment line this often keeps proxies and the client's read timeout from dropping the
@@ -92,6 +96,8 @@ class Api {
     s.set_post_routing_handler([this](const httplib::Request& req, httplib::Response& res) {
       add_common_headers(req, res);
     });
+    s.set_expect_100_continue_handler(
+        [this](const httplib::Request& req, httplib::Response& res) { return expect_continue(req, res); });
     s.set_logger([this](const httplib::Request& req, const httplib::Response& res) {
       access_log(req, res);
     });
@@ -244,11 +250,6 @@ class Api {
         close_after(req, res);
         return HR::Handled;
       }
-      std::string owner;
-      if (!authenticate(req, res, owner)) {
-        close_after(req, res);
-        return HR::Handled;
-      }
       if (length > options_.max_upload_bytes) {
         wire::Problem p;
         p.status = 413;
@@ -348,10 +349,57 @@ class Api {
     return wire::public_manifest_json(job, stored);
   }
 
+  static std::uint64_t content_length(const httplib::Request& req) {
+    const std::string cl = req.get_header_value("Content-Length");
+    return cl.empty() ? 0 : std::stoull(cl);  // digits only: checked in pre_route
+  }
+
+  // Answers Expect: 100-continue with the final refusal when the upload would be refused anyway,
+  // so the client never sends the body.
+  int expect_continue(const httplib::Request& req, httplib::Response& res) {
+    if (req.method != "POST" || req.path != "/v1/jobs") return 100;
+    std::string owner;
+    if (!authenticate(req, res, owner)) return 401;
+    const std::string cl = req.get_header_value("Content-Length");
+    if (!cl.empty() && cl.size() <= 19 && cl.find_first_not_of("0123456789") == std::string::npos &&
+        std::stoull(cl) > options_.max_upload_bytes) {
+      wire::Problem p;
+      p.status = 413;
+      p.code = "upload_too_large";
+      p.detail = "the upload is " + cl + " bytes; the limit is " + std::to_string(options_.max_upload_bytes) + " bytes";
+      p.instance = req.path;
+      p.limit = options_.max_upload_bytes;
+      send_problem(res, p);
+      ++jobs_.metrics().uploads_rejected;
+      return 413;
+    }
+    if (!jobs_.accepting()) {
+      wire::Problem p;
+      p.status = 503;
+      p.code = "queue_full";
+      p.detail = "the job queue is full; retry later";
+      p.instance = req.path;
+      p.retry_after = jobs_.retry_after_seconds();
+      send_problem(res, p);
+      ++jobs_.metrics().uploads_rejected;
+      return 503;
+    }
+    return 100;
+  }
+
   void create_job(const httplib::Request& req, httplib::Response& res, const httplib::ContentReader& reader) {
     std::string owner;
-    if (!authenticate(req, res, owner)) return;
+    if (!authenticate(req, res, owner)) {
+      if (content_length(req) <= kDrainLimit) reader([](const char*, std::size_t) { return true; });
+      close_after(req, res);
+      return;
+    }
+    bool body_consumed = false;
     auto reject = [&](wire::Problem p) {
+      if (!body_consumed && content_length(req) <= kDrainLimit) {
+        reader([](const char*, std::size_t) { return true; });
+        body_consumed = true;
+      }
       ++jobs_.metrics().uploads_rejected;
       p.instance = req.path;
       send_problem(res, std::move(p));
@@ -382,6 +430,7 @@ class Api {
 
     if (!key.empty()) {
       if (auto existing = jobs_.find_idempotent(owner, key)) {
+        body_consumed = true;
         Sha256 sha;
         std::uint64_t total = 0;
         reader([&](const char* data, std::size_t len) {
@@ -423,6 +472,7 @@ class Api {
     std::uint64_t total = 0;
     bool write_failed = false;
     bool too_large = false;
+    body_consumed = true;
     const bool read_ok = reader([&](const char* data, std::size_t len) {
       total += len;
       if (total > options_.max_upload_bytes) {

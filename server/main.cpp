@@ -1,6 +1,7 @@
 // pdemesh-server: the remeshing service. Also the hidden worker modes (--run-job, --validate) that
 // the server starts as child processes of itself (see server/worker.h).
 #include <signal.h>
+#include <sys/socket.h>
 #include <unistd.h>
 
 #include <cstdio>
@@ -63,6 +64,14 @@ bool parse_number(const std::string& text, double& out) {
   out = std::strtod(text.c_str(), &end);
   return !text.empty() && end && *end == '\0' && out >= 0;
 }
+
+// cpp-httplib 0.11.4 listens with a backlog of 5: twenty clients connecting at once overflow it and
+// some connections stall for a SYN retransmission and then fail. listen(2) again on the bound
+// socket raises the backlog (Linux updates it in place).
+class ListeningServer : public httplib::Server {
+ public:
+  void raise_backlog() { ::listen(svr_sock_, SOMAXCONN); }
+};
 
 int usage_error(const std::string& message) {
   std::fprintf(stderr, "pdemesh-server: %s\n(see pdemesh-server --help)\n", message.c_str());
@@ -185,7 +194,7 @@ int main(int argc, char** argv) {
       return 1;
     }
 
-    httplib::Server server;
+    ListeningServer server;
     // SSE streams hold a thread each; the default pool of 8 would let 8 viewers starve uploads.
     server.new_task_queue = [] { return new httplib::ThreadPool(64); };
     server.set_payload_max_length(so.max_upload_bytes);
@@ -201,6 +210,7 @@ int main(int argc, char** argv) {
     } else if (!server.bind_to_port(host, bound)) {
       return usage_error("cannot bind " + listen);
     }
+    server.raise_backlog();
     jobs.start();
 
     // SIGINT/SIGTERM are taken by a thread with sigwait (the pool threads inherit the mask), so the
