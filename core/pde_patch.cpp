@@ -158,8 +158,9 @@ Result<PdePatchResult> fit_pde_patch(const PdeSampler& sampler, const PdePatchOp
     return invalid("samples must be >= 2*modes+1, >= 3 and <= 2^20");
   if (o.residual_test_level < -1 || o.residual_test_level > 8)
     return invalid("residual_test_level must be in -1..8");
-  if (!(o.max_amplification >= 1.0 && std::isfinite(o.max_amplification)))
-    return invalid("max_amplification must be a finite number >= 1");
+  // Below 2 even the cubic-like small-rate interpolation (Lebesgue constant 1.63) would be refused.
+  if (!(o.max_amplification >= 2.0 && std::isfinite(o.max_amplification)))
+    return invalid("max_amplification must be a finite number >= 2");
 
   PdePatchResult result;
   PdePatch& patch = PdePatchBuilder::patch(result);
@@ -174,8 +175,14 @@ Result<PdePatchResult> fit_pde_patch(const PdeSampler& sampler, const PdePatchOp
   std::array<std::vector<Vec3>, 4> curves;
   curves[0].assign(m_count, Vec3{});
   Vec3 lo{1e300, 1e300, 1e300}, hi{-1e300, -1e300, -1e300};
+  bool sampler_threw = false;
   auto take = [&](const Vec2& p, Vec3* out) {
-    *out = sampler(p);
+    try {
+      *out = sampler(p);
+    } catch (...) {
+      sampler_threw = true;
+      return false;
+    }
     ++result.sampler_calls;
     if (!finite(*out)) return false;
     for (int c = 0; c < 3; ++c) {
@@ -184,15 +191,18 @@ Result<PdePatchResult> fit_pde_patch(const PdeSampler& sampler, const PdePatchOp
     }
     return true;
   };
-  const Error non_finite = make_error(ErrorKind::cannot_process, "pde_sampler_non_finite",
-                                      "the boundary-condition sampler returned a non-finite point");
+  const Error non_finite_error = make_error(ErrorKind::cannot_process, "pde_sampler_non_finite",
+                                            "the boundary-condition sampler returned a non-finite point");
+  const Error threw_error = make_error(ErrorKind::cannot_process, "pde_sampler_failed",
+                                       "the boundary-condition sampler failed");
+  auto non_finite = [&]() { return sampler_threw ? threw_error : non_finite_error; };
   Vec3 centre;
-  if (!take(Vec2{0, 0}, &centre)) return non_finite;
+  if (!take(Vec2{0, 0}, &centre)) return non_finite();
   std::fill(curves[0].begin(), curves[0].end(), centre);
   for (int i = 1; i < 4; ++i) {
     curves[i].resize(m_count);
     for (int m = 0; m < m_count; ++m)
-      if (!take(parameter_triangle::from_polar({us[i], angles[m]}), &curves[i][m])) return non_finite;
+      if (!take(parameter_triangle::from_polar({us[i], angles[m]}), &curves[i][m])) return non_finite();
   }
   result.patch_diagonal = norm(hi - lo);
 
@@ -297,7 +307,7 @@ Result<PdePatchResult> fit_pde_patch(const PdeSampler& sampler, const PdePatchOp
         const Vec2 p = parameter_triangle::from_barycentric(
             {static_cast<double>(i) / g, static_cast<double>(j) / g, static_cast<double>(g - i - j) / g});
         Vec3 s;
-        if (!take(p, &s)) return non_finite;
+        if (!take(p, &s)) return non_finite();
         const double e = distance(patch.position(p), s);
         max_err = std::max(max_err, e);
         sum_sq += e * e;

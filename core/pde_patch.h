@@ -57,7 +57,7 @@ struct PdePatchOptions {
   // rate): beyond it the exponentials blow up between the curves and, for large a*n, overflow.
   // It is a safeguard, not the accuracy knob: the constant is ~1.63 (cubic-like) up to rate 4, 3.6 at
   // rate 10, 11 at 15, 44 at 20, 810 at 30, while the fit error already grows from rate ~2 on.
-  double max_amplification = 10.0;
+  double max_amplification = 10.0;  // >= 2
 };
 
 // The fitted surface: coefficients only, cheap to copy, safe to evaluate from many threads.
@@ -116,7 +116,8 @@ struct PdePatchResult {
 };
 
 // Errors: invalid_option "pde_invalid_options" (an option out of the range documented above);
-// cannot_process "pde_sampler_non_finite" (the sampler returned NaN/inf), "pde_solve_failed" (a 4x4
+// cannot_process "pde_sampler_non_finite" (the sampler returned NaN/inf), "pde_sampler_failed" (it
+// threw), "pde_solve_failed" (a 4x4
 // system could not be solved). A patch whose samples all coincide is not an error: it fits the
 // constant, and its relative residuals are reported as absolute ones (diagonal 0).
 Result<PdePatchResult> fit_pde_patch(const PdeSampler& sampler, const PdePatchOptions& options = {});

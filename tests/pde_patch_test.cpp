@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <numbers>
+#include <stdexcept>
 
 #include "core/mesh_io.h"
 #include "core/parameterize.h"
@@ -208,6 +209,12 @@ TEST(PdePatch, RejectsBadOptionsAndSamples) {
   ASSERT_FALSE(bad.ok());
   EXPECT_EQ(bad.error().code, "pde_sampler_non_finite");
   EXPECT_EQ(bad.error().kind, ErrorKind::cannot_process);
+  auto threw = fit_pde_patch([](const Vec2&) -> Vec3 { throw std::runtime_error("no surface here"); });
+  ASSERT_FALSE(threw.ok());
+  EXPECT_EQ(threw.error().code, "pde_sampler_failed");
+  o = {};
+  o.max_amplification = 1.5;
+  expect_code(o, "pde_invalid_options");
 }
 
 TEST(PdePatch, ZeroModesIsCubicPlusRemainder) {
