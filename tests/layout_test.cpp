@@ -385,6 +385,50 @@ TEST(LayoutTest, PlanarGridWithBoundary) {
   }
 }
 
+// Analytic: on a flat grid the exact geodesic between two base vertices is the straight segment,
+// so every accepted geodesic path has the Euclidean length of its base edge.
+TEST(LayoutTest, FlatGridGeodesicsAreStraight) {
+  GridSurface g = grid_surface(12, 12, 4, false);
+  for (Vec3& p : g.mesh.positions) p.z = 0;
+  LayoutInput in{&g.mesh, g.base_faces, nearest_forest(g.mesh, g.base_faces)};
+  Result<PatchLayout> r = build_layout(in);
+  ASSERT_TRUE(r.ok()) << r.error().message;
+  expect_valid_layout(in, *r);
+  EXPECT_EQ(r->stats.geodesic_paths, r->paths.size() - r->stats.boundary_paths);
+  for (const LayoutPath& p : r->paths) {
+    if (p.kind != LayoutPath::Kind::geodesic) continue;
+    double length = 0;
+    for (std::size_t i = 1; i < p.vertices.size(); ++i)
+      length += distance(r->cut_mesh.positions[p.vertices[i - 1]], r->cut_mesh.positions[p.vertices[i]]);
+    const double straight = distance(r->cut_mesh.positions[p.base_a], r->cut_mesh.positions[p.base_b]);
+    // Crossings snapped onto a vertex within snap_fraction of an edge move the path by at most
+    // that fraction of a grid edge (1/12) at each snapped crossing.
+    EXPECT_NEAR(length, straight, 1e-6) << p.base_a << "-" << p.base_b;
+  }
+}
+
+// The fallback: a flat square whose base mesh is combinatorially fine but geometrically twisted
+// (the two interior base vertices swapped left for right, so two base faces are inverted in the
+// plane). The straight geodesics A-P and B-Q cross and leave P and Q in the wrong cyclic order;
+// the layout must still be valid, with the refused geodesics replaced by fallbacks.
+TEST(LayoutTest, TwistedBaseForcesFallback) {
+  GridSurface g = grid_surface(20, 20, 20, false);
+  for (Vec3& p : g.mesh.positions) p.z = 0;
+  auto id = [](int i, int j) { return static_cast<VertexId>(i * 21 + j); };
+  const VertexId A = id(0, 0), B = id(20, 0), C = id(20, 20), D = id(0, 20);
+  const VertexId P = id(14, 10), Q = id(6, 10);  // P belongs left, Q right: swapped
+  const std::vector<Triangle> base = {{A, B, Q}, {B, C, Q}, {C, D, P}, {D, A, P}, {A, Q, P}, {Q, C, P}};
+  LayoutInput in{&g.mesh, base, nearest_forest(g.mesh, base)};
+  Result<PatchLayout> r = build_layout(in);
+  ASSERT_TRUE(r.ok()) << r.error().message;
+  expect_valid_layout(in, *r);
+  EXPECT_EQ(r->paths.size(), 11u);
+  EXPECT_EQ(r->stats.boundary_paths, 4u);
+  EXPECT_GT(r->stats.fallback_paths, 0u);
+  EXPECT_GT(r->stats.geodesic_refused_cut + r->stats.geodesic_refused_sector + r->stats.geodesic_refused_topology, 0u);
+  EXPECT_GT(r->stats.geodesic_paths, 0u);
+}
+
 TEST(LayoutTest, RejectsBadInput) {
   const TriangleMesh base = octahedron();
   const TriangleMesh fine = subdivide(base, true);
