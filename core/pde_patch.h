@@ -51,10 +51,11 @@ struct PdePatchOptions {
   int samples = 384;          // M: samples per curve at equal steps of v, >= 2N+1 and >= 3; a
                               // multiple of 3 puts the triangle's corners on samples
   int residual_test_level = 4;  // fit residuals measured at the barycentric grid points of this
-                                // level (0 = centre and corners only; -1 = not measured)
-  // A mode (or the remainder) whose 4-point interpolation in u amplifies the curve data by more than
-  // this (its Lebesgue constant on [0, 1]) is dropped (the remainder) or slowed (the remainder's
-  // rate): beyond it the exponentials blow up between the curves and, for large a*n, overflow.
+                                // level (0 = the three corners only; -1 = not measured)
+  // A mode whose 4-point interpolation in u amplifies the curve data by more than this (its Lebesgue
+  // constant on [0, 1]) is dropped (the remainder takes its share); the remainder's own rate is
+  // lowered until it complies: beyond it the exponentials blow up between the curves and, for large
+  // a*n, overflow.
   // It is a safeguard, not the accuracy knob: the constant is ~1.63 (cubic-like) up to rate 4, 3.6 at
   // rate 10, 11 at 15, 44 at 20, 810 at 30, while the fit error already grows from rate ~2 on.
   double max_amplification = 10.0;  // >= 2
