@@ -60,8 +60,12 @@ constexpr double kSourceMatch = 1e-6;
 // Path tracing: tolerance on the edge parameter and on the ray parameter when choosing where the
 // straight line leaves a face.
 constexpr double kCrossingTolerance = 1e-9;
+// Path tracing: the current point counts as lying on a side of the face within this fraction of
+// the face's perimeter (it was computed on that side, so only rounding separates them).
+constexpr double kOnSide = 1e-12;
 
 constexpr std::uint32_t kVertexEventBit = 0x80000000u;
+
 
 struct Vec2 {
   double x = 0, y = 0;
@@ -573,12 +577,23 @@ struct GeodesicSolver::Impl {
       const double ql = norm2(q);
       const Vec2 uq = q * (1.0 / ql);
       const Vec2 sc = s - p0;
+      // The source must lie on f's side of the child edge (the child propagates away from f).
+      // A cone that reaches the child edge only through the slack, at its end vertex, can put it
+      // on the other side: such a child describes no straight path and is dropped.
+      const Vec2 third = ce.v[0] != e.v[0] && ce.v[1] != e.v[0] ? a2 : (ce.v[0] != e.v[1] && ce.v[1] != e.v[1] ? b2 : c2);
+      // A zero-area f has no side: crossing it is crossing straight into the next face, and the
+      // source is behind the child edge as seen from there.
+      const double f_side = cross2(uq, third - p0);
+      double sy_signed = cross2(uq, sc);
+      if (std::abs(f_side) <= kDegenerateArea * ql * ql) sy_signed = std::abs(sy_signed);
+      else if (f_side < 0) sy_signed = -sy_signed;
+      if (sy_signed < -kConeSlack * reach) continue;
       Window child;
       child.edge = ce_id;
       child.b0 = lo * ce.length;
       child.b1 = hi * ce.length;
       child.sx = dot2(sc, uq);
-      child.sy = std::abs(cross2(uq, sc));
+      child.sy = std::max(0.0, sy_signed);
       child.sigma = w.sigma;
       child.origin = w.origin;
       child.side = ce.f[0] == f ? 1 : 0;
@@ -853,28 +868,47 @@ struct GeodesicSolver::Impl {
         return true;
       }
       const Vec2 dir = s - p;
+      const double dir_len = norm2(dir);
       int best = -1;
-      double best_u = -kInf, best_t = 0;
-      int fallback = -1;
-      double fallback_violation = kInf, fallback_t = 0;
-      for (int j = 0; j < 3; ++j) {
+      double best_t = 0;
+      // P on a side of the face (at a vertex, or on the entry edge): the line leaves through that
+      // side right away when it points to the side's outer half-plane. This is what walks the fan
+      // around a vertex the path passes through, in the right rotational direction.
+      for (int j = 0; j < 3 && best < 0; ++j) {
         if (j == entry) continue;
         const Vec2 q0 = wf.p[j], q = wf.p[(j + 1) % 3] - q0;
-        const double den = cross2(dir, q);
-        if (den == 0) continue;
-        const double uu = cross2(q0 - p, q) / den;
-        const double t = cross2(q0 - p, dir) / den;
-        if (t >= -kCrossingTolerance && t <= 1 + kCrossingTolerance && uu >= -kCrossingTolerance) {
-          if (uu > best_u) best = j, best_u = uu, best_t = t;
-        } else {
-          const double violation = std::max({-t, t - 1, -uu, 0.0});
-          if (violation < fallback_violation) fallback = j, fallback_violation = violation, fallback_t = t;
-        }
+        const double ql2 = dot2(q, q);
+        if (!(ql2 > 0)) continue;
+        const double t = std::clamp(dot2(p - q0, q) / ql2, 0.0, 1.0);
+        if (norm2(q0 + q * t - p) > kOnSide * perimeter) continue;
+        const double inner = cross2(q, wf.p[(j + 2) % 3] - q0);
+        const double out = cross2(q, dir);
+        if (std::abs(out) <= kOnSide * std::sqrt(ql2) * dir_len) continue;  // runs along the side
+        if ((inner > 0 && out < 0) || (inner < 0 && out > 0)) best = j, best_t = t;
       }
       if (best < 0) {
-        if (fallback < 0) return false;
-        best = fallback;
-        best_t = fallback_t;
+        double best_u = -kInf;
+        int fallback = -1;
+        double fallback_violation = kInf, fallback_t = 0;
+        for (int j = 0; j < 3; ++j) {
+          if (j == entry) continue;
+          const Vec2 q0 = wf.p[j], q = wf.p[(j + 1) % 3] - q0;
+          const double den = cross2(dir, q);
+          if (den == 0) continue;
+          const double uu = cross2(q0 - p, q) / den;
+          const double t = cross2(q0 - p, dir) / den;
+          if (t >= -kCrossingTolerance && t <= 1 + kCrossingTolerance && uu >= -kCrossingTolerance) {
+            if (uu > best_u) best = j, best_u = uu, best_t = t;
+          } else {
+            const double violation = std::max({-t, t - 1, -uu, 0.0});
+            if (violation < fallback_violation) fallback = j, fallback_violation = violation, fallback_t = t;
+          }
+        }
+        if (best < 0) {
+          if (fallback < 0) return false;
+          best = fallback;
+          best_t = fallback_t;
+        }
       }
       const double t = std::clamp(best_t, 0.0, 1.0);
       const VertexId qa = wf.c[best], qb = wf.c[(best + 1) % 3];
@@ -929,12 +963,12 @@ struct GeodesicSolver::Impl {
                         "trace_path needs a propagate() first");
     if (target >= pos.size())
       return make_error(ErrorKind::invalid_option, "geodesic_bad_target", "the target vertex does not exist");
+    if (!complete && !(dist[target] <= settled))
+      return make_error(ErrorKind::cannot_process, "geodesic_target_not_settled",
+                        "the propagation stopped before the target's distance was final");
     if (!std::isfinite(dist[target]))
       return make_error(ErrorKind::cannot_process, "geodesic_unreachable",
                         "the target is not reachable from the source");
-    if (!complete && dist[target] > settled)
-      return make_error(ErrorKind::cannot_process, "geodesic_target_not_settled",
-                        "the propagation stopped before the target's distance was final");
     std::vector<SurfacePoint> path;
     path.push_back(SurfacePoint::at_vertex(target));
     VertexId cur = target;
