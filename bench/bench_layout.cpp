@@ -2,7 +2,7 @@
 // faces (target < 0.3 s) and the welded dragon with 2,000 base faces (target < 6 s). Decimation is
 // run first and not counted. Prints per-step times (geodesics, path tracing and cut, patch
 // extraction, parameterization), the layout counters, and the same layout with edge paths only.
-// Usage: bench_layout [SHARED_DATA_DIR] [--no-dragon]
+// Usage: bench_layout [SHARED_DATA_DIR] [--no-dragon] [--edge-only]
 #include <atomic>
 #include <chrono>
 #include <cstdio>
@@ -28,6 +28,8 @@ double cpu_seconds() {
   clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
   return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
 }
+
+bool g_edge_only = false;
 
 void run(const std::string& path, std::size_t base_faces, double target_seconds) {
   std::printf("== %s, %zu base faces (target: layout + parameterization < %.1f s)\n", path.c_str(), base_faces,
@@ -59,6 +61,7 @@ void run(const std::string& path, std::size_t base_faces, double target_seconds)
   in.collapsed_into = dec->collapsed_into;
 
   for (bool geodesics : {true, false}) {
+    if (geodesics && g_edge_only) continue;
     pdemesh::LayoutOptions lopt;
     lopt.use_geodesics = geodesics;
     const double c0 = cpu_seconds();
@@ -110,6 +113,7 @@ int main(int argc, char** argv) {
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--no-dragon") dragon = false;
+    else if (a == "--edge-only") g_edge_only = true;
     else dir = a;
   }
   run(dir + "/original/stanford-bunny/bunny_hr.obj", 200, 0.3);

@@ -600,6 +600,13 @@ class LayoutBuilder {
   Status compute_geodesics();
   Status insert_geodesic(std::uint32_t e, std::vector<VertexId>& verts, int& reason);
 
+  // Union-find over base vertices joined by accepted paths.
+  std::uint32_t cut_component(std::uint32_t c) {
+    while (cut_uf_[c] != c) c = cut_uf_[c] = cut_uf_[cut_uf_[c]];
+    return c;
+  }
+  std::vector<std::uint32_t> cut_uf_;
+
   std::uint32_t base_id(VertexId v) const {
     return v < compact_.size() ? compact_[v] : kNone;
   }
@@ -692,6 +699,8 @@ Status LayoutBuilder::setup() {
   }
   accepted_.assign(edges_.size(), 0);
   paths_.resize(edges_.size());
+  cut_uf_.resize(base_vertices_.size());
+  std::iota(cut_uf_.begin(), cut_uf_.end(), 0u);
 
   // Decimation-forest regions: each original vertex belongs to the base vertex at its tree's root.
   cut_.cell.assign(n_orig_, kNone);
@@ -766,6 +775,7 @@ Status LayoutBuilder::accept_boundary_paths() {
     p.vertices = std::move(chain);
     p.kind = LayoutPath::Kind::boundary;
     accepted_[e] = 1;
+    cut_uf_[cut_component(edges_[e].ca)] = cut_component(edges_[e].cb);
     ++stats_.boundary_paths;
   }
   for (std::uint32_t h = 0; h < cut_.opp.size(); ++h) {
@@ -846,6 +856,10 @@ Status LayoutBuilder::sector(std::uint32_t e, bool at_a, std::vector<VertexId>& 
 // component without separating it, cannot differ once the path uses the right sectors.
 bool LayoutBuilder::topology_ok(std::uint32_t e) {
   if (!opt_.check_topology) return true;
+  // An edge joining two different components of the accepted cut graph (boundary chains
+  // included) joins two different boundary loops, or reaches a vertex not yet on the cut: such an
+  // arc never separates and never changes the genus, whichever way it runs, so both cuts agree.
+  if (cut_component(edges_[e].ca) != cut_component(edges_[e].cb)) return true;
   mark_base(e, -1);
   const SurfaceTopology before = cut_topology(base_, [](VertexId v) { return v; });
   mark_base(e, static_cast<std::int32_t>(e));
@@ -862,6 +876,7 @@ bool LayoutBuilder::topology_ok(std::uint32_t e) {
 Status LayoutBuilder::commit_path(std::uint32_t e, std::vector<VertexId> verts, LayoutPath::Kind kind) {
   cut_.commit();
   accepted_[e] = 1;
+  cut_uf_[cut_component(edges_[e].ca)] = cut_component(edges_[e].cb);
   LayoutPath& p = paths_[e];
   p.base_a = edges_[e].a;
   p.base_b = edges_[e].b;
