@@ -84,9 +84,9 @@ class Decimator {
  private:
   VertexId from(std::uint32_t h) const { return faces_[h / 3][h % 3]; }
   VertexId to(std::uint32_t h) const { return faces_[h / 3][(h % 3 + 1) % 3]; }
-  bool is_boundary(VertexId x) const { return opp_[vout_[x]] == kNone; }
+  bool is_boundary(VertexId x) const { return he_[vout_[x]].opp == kNone; }
   bool frozen(std::uint32_t h) const {
-    return frozen_[h] == level_id_ || (opp_[h] != kNone && frozen_[opp_[h]] == level_id_);
+    return he_[h].frozen == level_id_ || (he_[h].opp != kNone && he_[he_[h].opp].frozen == level_id_);
   }
 
   // Outgoing half-edges of x, counter-clockwise from vout[x].
@@ -96,7 +96,7 @@ class Decimator {
     std::uint32_t h = start;
     do {
       out.push_back(h);
-      const std::uint32_t o = opp_[prev_he(h)];
+      const std::uint32_t o = he_[prev_he(h)].opp;
       if (o == kNone) break;
       h = o;
     } while (h != start);
@@ -106,13 +106,13 @@ class Decimator {
     ring.clear();
     for (std::uint32_t h : out) ring.push_back(to(h));
     const std::uint32_t last_in = prev_he(out.back());
-    if (opp_[last_in] == kNone) ring.push_back(from(last_in));
+    if (he_[last_in].opp == kNone) ring.push_back(from(last_in));
   }
   void normalize_vout(VertexId x) {
     std::uint32_t h = vout_[x];
     const std::uint32_t start = h;
-    while (opp_[h] != kNone) {
-      h = next_he(opp_[h]);
+    while (he_[h].opp != kNone) {
+      h = next_he(he_[h].opp);
       if (h == start) break;
     }
     vout_[x] = h;
@@ -130,7 +130,14 @@ class Decimator {
   const std::vector<Vec3>& pos_;
   std::vector<Triangle> faces_;
   const DecimateOptions& opt_;
-  std::vector<std::uint32_t> opp_;
+  // Per half-edge data kept together so a sweep around a vertex touches one cache line per
+  // half-edge (twin, freeze level, refusal stamps of both directions).
+  struct HalfEdge {
+    std::uint32_t opp = kNone;      // twin half-edge, kNone on the boundary
+    std::uint32_t frozen = 0;       // level id that froze this edge
+    std::uint32_t refused[2] = {};  // per direction: stamp of u + 1 when the collapse was refused
+  };
+  std::vector<HalfEdge> he_;
   std::vector<std::uint32_t> vout_;  // kNone for vertices used by no face
   std::vector<std::uint32_t> valence_;
   std::vector<std::uint8_t> face_alive_;
@@ -140,8 +147,6 @@ class Decimator {
   std::vector<std::uint32_t> stamp_;
   std::vector<std::uint32_t> mark_;
   std::uint32_t mark_id_ = 0;
-  std::vector<std::uint32_t> frozen_;  // per half-edge: the level id that froze it
-  std::vector<std::uint32_t> refused_;  // per candidate code: stamp of u + 1 when it was refused
   std::vector<std::uint32_t> waiting_;  // per vertex: level id when it was put on deferred_
   std::vector<Candidate> heap_;
   std::vector<VertexId> deferred_;      // vertices whose candidates were all frozen this level
@@ -189,7 +194,7 @@ Status Decimator::build() {
     std::vector<std::uint32_t> fill(offset.begin(), offset.end() - 1);
     for (std::uint32_t h = 0; h < nf * 3; ++h) out[fill[from(h)]++] = h;
   }
-  opp_.assign(nf * 3, kNone);
+  he_.assign(nf * 3, HalfEdge{});
   for (std::uint32_t h = 0; h < nf * 3; ++h) {
     const VertexId a = from(h), b = to(h);
     std::size_t same = 0, reverse = 0;
@@ -207,7 +212,7 @@ Status Decimator::build() {
     if (same > 1) {
       return make_error(ErrorKind::invalid_input, "decimate_inconsistent_orientation", "two faces on an edge disagree in orientation (clean the mesh first)");
     }
-    opp_[h] = reverse == 1 ? twin : kNone;
+    he_[h].opp = reverse == 1 ? twin : kNone;
   }
   vout_.assign(nv, kNone);
   valence_.assign(nv, 0);
@@ -235,8 +240,6 @@ Status Decimator::build() {
   for (Vec3& n : orig_vnormal_) n = normalized(n);
   stamp_.assign(nv, 0);
   mark_.assign(nv, 0);
-  frozen_.assign(nf * 3, 0);
-  refused_.assign(nf * 6, 0);
   waiting_.assign(nv, 0);
   collapsed_into_.assign(nv, kNone);
 
@@ -273,8 +276,8 @@ Status Decimator::build() {
   for (std::uint32_t f = 0; f < nf; ++f) ++comps_[comp_of_[faces_[f][0]]].faces;
   for (std::uint32_t h = 0; h < nf * 3; ++h) {
     Component& c = comps_[comp_of_[from(h)]];
-    if (opp_[h] != kNone) {
-      if (h < opp_[h]) ++c.edges;
+    if (he_[h].opp != kNone) {
+      if (h < he_[h].opp) ++c.edges;
       continue;
     }
     ++c.edges;
@@ -321,7 +324,7 @@ void Decimator::push_best(VertexId x) {
   // Sweeping counter-clockwise, the twin of out_x_[i] lies in the face of out_x_[i - 1].
   auto consider = [&](std::uint32_t h, std::uint32_t dir, VertexId v, std::size_t f1, std::size_t f2) {
     const std::uint32_t code = h * 2 + dir;
-    if (refused_[code] == stamp_[x] + 1) return;
+    if (he_[code / 2].refused[code & 1] == stamp_[x] + 1) return;
     if (frozen(h)) {
       waits = true;
       return;
@@ -337,10 +340,10 @@ void Decimator::push_best(VertexId x) {
   };
   for (std::size_t i = 0; i < k; ++i) {
     const std::uint32_t h = out_x_[i];
-    consider(h, 0, to(h), i, opp_[h] == kNone ? i : (i + k - 1) % k);
+    consider(h, 0, to(h), i, he_[h].opp == kNone ? i : (i + k - 1) % k);
   }
   const std::uint32_t last_in = prev_he(out_x_.back());
-  if (opp_[last_in] == kNone) consider(last_in, 1, from(last_in), k - 1, k - 1);
+  if (he_[last_in].opp == kNone) consider(last_in, 1, from(last_in), k - 1, k - 1);
   if (best.code != kNone) {
     heap_.push_back(best);
     std::push_heap(heap_.begin(), heap_.end(), LaterFirst{});
@@ -351,7 +354,7 @@ void Decimator::push_best(VertexId x) {
 }
 
 Refusal Decimator::check(VertexId u, VertexId v, std::uint32_t e1) {
-  const std::uint32_t e2 = opp_[e1];
+  const std::uint32_t e2 = he_[e1].opp;
   const bool edge_boundary = e2 == kNone;
   const bool ub = is_boundary(u), vb = is_boundary(v);
   if (ub && !edge_boundary) return Refusal::boundary;
@@ -382,7 +385,7 @@ Refusal Decimator::check(VertexId u, VertexId v, std::uint32_t e1) {
     for (std::size_t i = 0; i < out_u_.size(); ++i) {
       const VertexId x = ring_u_[i];
       if (x == v || x == a || x == b) continue;
-      if (is_boundary(x) && opp_[out_u_[i]] != kNone) return Refusal::boundary;
+      if (is_boundary(x) && he_[out_u_[i]].opp != kNone) return Refusal::boundary;
     }
   }
 
@@ -426,7 +429,7 @@ Refusal Decimator::check(VertexId u, VertexId v, std::uint32_t e1) {
 }
 
 void Decimator::collapse(VertexId u, VertexId v, std::uint32_t e1) {
-  const std::uint32_t e2 = opp_[e1];
+  const std::uint32_t e2 = he_[e1].opp;
   const std::uint32_t f1 = e1 / 3, f2 = e2 == kNone ? kNone : e2 / 3;
   const VertexId a = from(prev_he(e1));
   const VertexId b = e2 == kNone ? kNone : from(prev_he(e2));
@@ -443,9 +446,9 @@ void Decimator::collapse(VertexId u, VertexId v, std::uint32_t e1) {
   for (int k = 0; k < 2; ++k) {
     const std::uint32_t e = k == 0 ? e1 : e2;
     if (e == kNone) continue;
-    const std::uint32_t x = opp_[next_he(e)], y = opp_[prev_he(e)];
-    if (x != kNone) opp_[x] = y;
-    if (y != kNone) opp_[y] = x;
+    const std::uint32_t x = he_[next_he(e)].opp, y = he_[prev_he(e)].opp;
+    if (x != kNone) he_[x].opp = y;
+    if (y != kNone) he_[y].opp = x;
     glued[2 * k] = x;
     glued[2 * k + 1] = y;
     face_alive_[e / 3] = 0;
@@ -481,7 +484,7 @@ void Decimator::collapse(VertexId u, VertexId v, std::uint32_t e1) {
   gather_out(v, out_v_);
   for (std::uint32_t h : out_v_) {
     const std::uint32_t f = h / 3;
-    frozen_[3 * f] = frozen_[3 * f + 1] = frozen_[3 * f + 2] = level_id_;
+    he_[3 * f].frozen = he_[3 * f + 1].frozen = he_[3 * f + 2].frozen = level_id_;
   }
   // The weight of x -> y depends only on the faces around x, which changed for v and the old
   // neighbours of u. (Rejected: re-pushing the whole new ring of v, 1/3 more heap traffic, only
@@ -555,7 +558,7 @@ void Decimator::run(std::size_t target_total, DecimateResult& result) {
           case Refusal::topology_minimum: ++refusals_.topology_minimum; break;
           case Refusal::none: break;
         }
-        refused_[c.code] = stamp_[u] + 1;
+        he_[c.code / 2].refused[c.code & 1] = stamp_[u] + 1;
         push_best(u);
         continue;
       }
