@@ -1,0 +1,539 @@
+openapi: 3.1.0
+info:
+  title: pdemesh remeshing service
+  version: 1.0.0
+  license:
+    name: UNLICENSED (private project)
+    identifier: LicenseRef-pdemesh-private
+  summary: Turns dense triangle meshes into semi-regular (subdivision-connectivity) meshes.
+  description: |
+    `pdemesh-server` accepts a model, validates it before accepting it, runs the remeshing
+    pipeline in a separate worker process, and serves the levels 0..L as they finish.
+
+    * Every error is an RFC 9457 `application/problem+json` object with a stable `code`
+      (`Problem`); codes are never renamed.
+    * A job id is 128 random bits (32 hex digits). With `--token-file`, every `/v1` request needs
+      `Authorization: Bearer <token>` and a job is visible only to the token that created it; any
+      other token gets the same 404 as for a missing job.
+    * Requests with `Transfer-Encoding` are refused with 411 (`chunked_upload_refused`), requests
+      with a `Content-Encoding` other than `identity` with 415 (`content_encoding_unsupported`),
+      and bodies over 64 KiB on any route but the upload with 413 (`body_too_large`), all before
+      the body is read.
+    * CORS: origins given with `--cors-origin` get `Access-Control-Allow-Origin` (and `OPTIONS`
+      preflight answers 204 with the allowed methods and headers); others get no CORS headers.
+    * Finished jobs expire `--result-ttl` seconds after they end (`expires_at`); then 404.
+servers:
+  - url: http://127.0.0.1:8080
+    description: default loopback address
+security:
+  - {}
+  - bearerAuth: []
+tags:
+  - name: jobs
+    description: Remeshing jobs, their levels, manifest and report.
+  - name: operations
+    description: Liveness, readiness and metrics.
+paths:
+  /v1/jobs:
+    post:
+      tags: [jobs]
+      operationId: createJob
+      summary: Upload a model and create a remeshing job
+      description: |
+        The body is the model itself. It is read by the same reader the job uses, in a separate
+        process with limits, before the job is accepted; a model that cannot be read gets 4xx with
+        the reader's code. A repeated request with the same `Idempotency-Key` (same token) returns
+        the original job with 200; the same key with a different body or options gets 422
+        `idempotency_key_reused`.
+      parameters:
+        - name: levels
+          in: query
+          description: Finest level L (level k has base_faces * 4^k faces).
+          schema: {type: integer, minimum: 0, maximum: 6, default: 3}
+        - name: base_faces
+          in: query
+          description: Target base-mesh faces; 0 = chosen from the input.
+          schema: {type: integer, minimum: 0, maximum: 100000, default: 0}
+        - name: fit
+          in: query
+          description: pde = the paper's PDE patches; surface = points on the original surface.
+          schema: {type: string, enum: [pde, surface], default: pde}
+        - name: compression
+          in: query
+          description: GLB encoding of every level.
+          schema: {type: string, enum: [draco, none], default: draco}
+        - name: Idempotency-Key
+          in: header
+          description: 1 to 200 visible ASCII characters; makes retrying an upload safe.
+          schema: {type: string, maxLength: 200, pattern: '^[!-~]+$'}
+      requestBody:
+        required: true
+        description: The model. A Content-Length is required; chunked bodies are refused.
+        content:
+          model/gltf-binary:
+            schema: {type: string, format: binary}
+          model/gltf+json:
+            schema: {type: string, format: binary}
+          application/octet-stream:
+            schema: {type: string, format: binary}
+            example: raw Draco (.drc), OBJ, PLY, OFF or STL bytes
+      responses:
+        '200':
+          description: Replay of an earlier request with the same Idempotency-Key.
+          headers:
+            Location: {$ref: '#/components/headers/Location'}
+            Idempotent-Replayed:
+              description: Always "true".
+              schema: {type: string}
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Job'}
+        '202':
+          description: Accepted and queued.
+          headers:
+            Location: {$ref: '#/components/headers/Location'}
+            Retry-After:
+              description: Seconds to wait before the first poll.
+              schema: {type: integer, minimum: 1}
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Job'}
+        '400':
+          description: 'A bad query parameter or header: invalid_levels, invalid_base_faces, invalid_fit, invalid_compression, unknown_parameter, invalid_idempotency_key, bad_content_length, upload_incomplete.'
+          content:
+            application/problem+json:
+              schema: {$ref: '#/components/schemas/Problem'}
+        '401': {$ref: '#/components/responses/Unauthorized'}
+        '404': {$ref: '#/components/responses/NotFound'}
+        '411':
+          description: 'No Content-Length (length_required) or a Transfer-Encoding (chunked_upload_refused).'
+          content:
+            application/problem+json:
+              schema: {$ref: '#/components/schemas/Problem'}
+        '413':
+          description: 'The upload is larger than --max-upload-bytes (upload_too_large, with `limit`), answered from the headers before the body is read; or the model exceeds a reader limit.'
+          content:
+            application/problem+json:
+              schema: {$ref: '#/components/schemas/Problem'}
+        '415':
+          description: 'A Content-Type other than the three accepted (unsupported_media_type), a Content-Encoding (content_encoding_unsupported), or bytes of no known mesh format (unknown_format and other reader codes about the format).'
+          content:
+            application/problem+json:
+              schema: {$ref: '#/components/schemas/Problem'}
+        '422':
+          description: 'The model cannot be read: the reader''s own code (e.g. gltf_bad_magic, gltf_external_uri_denied, empty_input), model_reader_crashed, model_read_timeout, model_has_no_triangles, or idempotency_key_reused. `issues` lists what was found.'
+          content:
+            application/problem+json:
+              schema: {$ref: '#/components/schemas/Problem'}
+        '500': {$ref: '#/components/responses/InternalError'}
+        '503':
+          description: 'The queue is full (queue_full, with `retry_after`).'
+          headers:
+            Retry-After:
+              description: Seconds after which a retry is likely to be accepted.
+              schema: {type: integer, minimum: 1}
+          content:
+            application/problem+json:
+              schema: {$ref: '#/components/schemas/Problem'}
+  /v1/jobs/{id}:
+    parameters:
+      - $ref: '#/components/parameters/JobId'
+    get:
+      tags: [jobs]
+      operationId: getJob
+      summary: A job's status, progress and (when done) its manifest
+      responses:
+        '200':
+          description: The job.
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Job'}
+        '401': {$ref: '#/components/responses/Unauthorized'}
+        '404': {$ref: '#/components/responses/NotFound'}
+    delete:
+      tags: [jobs]
+      operationId: deleteJob
+      summary: Cancel a queued or running job, or delete a finished one
+      responses:
+        '200':
+          description: The job was queued or running and is now canceled (a running worker is stopped).
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Job'}
+        '204':
+          description: The finished job and its files were deleted.
+        '401': {$ref: '#/components/responses/Unauthorized'}
+        '404': {$ref: '#/components/responses/NotFound'}
+  /v1/jobs/{id}/events:
+    parameters:
+      - $ref: '#/components/parameters/JobId'
+    get:
+      tags: [jobs]
+      operationId: getJobEvents
+      summary: Server-Sent Events of a job
+      description: |
+        Starts with `retry: 2000`, then the current state (a `status` event, one `level_ready` per
+        level already finished), then live events. Event names and their `data` (JSON):
+        `status` (StatusEvent), `progress` (ProgressEvent), `level_ready` (LevelReadyEvent), and
+        exactly one final `done` (Job, when succeeded) or `error` (Problem, when failed, canceled,
+        or the job disappeared), after which the server ends the stream. Comment lines
+        (`: keep-alive`) are sent every few seconds while nothing happens.
+      responses:
+        '200':
+          description: The event stream.
+          content:
+            text/event-stream:
+              schema: {type: string}
+        '401': {$ref: '#/components/responses/Unauthorized'}
+        '404': {$ref: '#/components/responses/NotFound'}
+  /v1/jobs/{id}/manifest:
+    parameters:
+      - $ref: '#/components/parameters/JobId'
+    get:
+      tags: [jobs]
+      operationId: getJobManifest
+      summary: The levels of a job (the ones ready so far while it runs)
+      responses:
+        '200':
+          description: The manifest; `complete` is true once the job has succeeded.
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Manifest'}
+        '401': {$ref: '#/components/responses/Unauthorized'}
+        '404': {$ref: '#/components/responses/NotFound'}
+  /v1/jobs/{id}/levels/{level}:
+    parameters:
+      - $ref: '#/components/parameters/JobId'
+      - name: level
+        in: path
+        required: true
+        description: Level k, 0 (the base mesh) to the job's `options.levels`.
+        schema: {type: integer, minimum: 0, maximum: 6}
+    get:
+      tags: [jobs]
+      operationId: getJobLevel
+      summary: One level as a GLB (immutable)
+      description: |
+        Available as soon as the level is ready (`level_ready`), also while the job runs. The bytes
+        never change: a strong ETag, `If-None-Match` answers 304, and a single `Range` answers 206.
+      parameters:
+        - name: If-None-Match
+          in: header
+          schema: {type: string}
+        - name: Range
+          in: header
+          description: A single byte range, e.g. bytes=0-1023.
+          schema: {type: string}
+      responses:
+        '200':
+          description: The level.
+          headers:
+            ETag: {$ref: '#/components/headers/ETag'}
+            Accept-Ranges:
+              description: Always "bytes".
+              schema: {type: string}
+            Cache-Control:
+              description: 'public (private with tokens), max-age=31536000, immutable.'
+              schema: {type: string}
+          content:
+            model/gltf-binary:
+              schema: {type: string, format: binary}
+        '206':
+          description: The requested byte range.
+          headers:
+            ETag: {$ref: '#/components/headers/ETag'}
+            Content-Range:
+              description: bytes FIRST-LAST/SIZE
+              schema: {type: string}
+          content:
+            model/gltf-binary:
+              schema: {type: string, format: binary}
+        '304':
+          description: Not modified (If-None-Match matched the ETag).
+          headers:
+            ETag: {$ref: '#/components/headers/ETag'}
+        '401': {$ref: '#/components/responses/Unauthorized'}
+        '404':
+          description: 'job_not_found, level_not_found (k outside 0..levels), level_not_ready (still being computed) or level_not_available (the job ended without it).'
+          content:
+            application/problem+json:
+              schema: {$ref: '#/components/schemas/Problem'}
+        '416':
+          description: 'range_not_satisfiable (outside the file, or several ranges).'
+          headers:
+            Content-Range:
+              description: bytes */SIZE
+              schema: {type: string}
+          content:
+            application/problem+json:
+              schema: {$ref: '#/components/schemas/Problem'}
+  /v1/jobs/{id}/report:
+    parameters:
+      - $ref: '#/components/parameters/JobId'
+    get:
+      tags: [jobs]
+      operationId: getJobReport
+      summary: The pipeline's report.json of a succeeded job
+      responses:
+        '200':
+          description: The report (input and base-mesh statistics, stage times, per-level figures).
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Report'}
+        '401': {$ref: '#/components/responses/Unauthorized'}
+        '404':
+          description: 'job_not_found, or report_not_ready (the job has not succeeded).'
+          content:
+            application/problem+json:
+              schema: {$ref: '#/components/schemas/Problem'}
+  /healthz:
+    get:
+      tags: [operations]
+      operationId: getHealth
+      summary: Liveness
+      security: []
+      responses:
+        '413': {$ref: '#/components/responses/BodyRefused'}
+        '200':
+          description: The server process answers.
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Health'}
+  /readyz:
+    get:
+      tags: [operations]
+      operationId: getReady
+      summary: Readiness (accepting uploads)
+      security: []
+      responses:
+        '413': {$ref: '#/components/responses/BodyRefused'}
+        '200':
+          description: Uploads are accepted.
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Ready'}
+        '503':
+          description: 'not_ready: the queue is full or the server is stopping.'
+          headers:
+            Retry-After:
+              description: Seconds after which the server is likely ready again.
+              schema: {type: integer, minimum: 1}
+          content:
+            application/problem+json:
+              schema: {$ref: '#/components/schemas/Problem'}
+  /metrics:
+    get:
+      tags: [operations]
+      operationId: getMetrics
+      summary: Prometheus metrics
+      description: |
+        Text exposition format 0.0.4: pdemesh_jobs{status}, pdemesh_queue_depth,
+        pdemesh_queue_capacity, pdemesh_uploads_in_progress, pdemesh_workers_busy,
+        pdemesh_workers, pdemesh_jobs_created_total, pdemesh_uploads_rejected_total,
+        pdemesh_worker_crashes_total, pdemesh_worker_timeouts_total, pdemesh_bytes_received_total,
+        pdemesh_bytes_sent_total, pdemesh_stage_seconds{stage} (summary), pdemesh_job_run_seconds,
+        pdemesh_job_pipeline_seconds (summaries), pdemesh_http_requests_total{code}.
+      security: []
+      responses:
+        '413': {$ref: '#/components/responses/BodyRefused'}
+        '200':
+          description: The metrics.
+          content:
+            text/plain:
+              schema: {type: string}
+components:
+  securitySchemes:
+    bearerAuth:
+      type: http
+      scheme: bearer
+      description: Tokens listed in the server's --token-file (only when it is given).
+  parameters:
+    JobId:
+      name: id
+      in: path
+      required: true
+      description: The job id (32 lowercase hex digits).
+      schema: {type: string, pattern: '^[0-9a-f]{32}$'}
+  headers:
+    Location:
+      description: The job's URL, /v1/jobs/{id}.
+      schema: {type: string}
+    ETag:
+      description: Strong entity tag of the level's bytes.
+      schema: {type: string}
+  responses:
+    Unauthorized:
+      description: 'unauthorized: a token file is configured and the request has no valid bearer token.'
+      headers:
+        WWW-Authenticate:
+          description: Bearer realm="pdemesh"
+          schema: {type: string}
+      content:
+        application/problem+json:
+          schema: {$ref: '#/components/schemas/Problem'}
+    NotFound:
+      description: 'job_not_found: no such job for this token (also: expired, deleted).'
+      content:
+        application/problem+json:
+          schema: {$ref: '#/components/schemas/Problem'}
+    BodyRefused:
+      description: 'body_too_large: a request body over 64 KiB on a route that takes none (also 411 chunked_upload_refused for Transfer-Encoding).'
+      content:
+        application/problem+json:
+          schema: {$ref: '#/components/schemas/Problem'}
+    InternalError:
+      description: 'internal_error, job_store_failed, validation_failed.'
+      content:
+        application/problem+json:
+          schema: {$ref: '#/components/schemas/Problem'}
+  schemas:
+    Problem:
+      type: object
+      description: RFC 9457 problem details with the stable `code`.
+      additionalProperties: false
+      required: [type, title, status, code, detail]
+      properties:
+        type:
+          type: string
+          description: urn:pdemesh:problem:<code>
+          pattern: '^urn:pdemesh:problem:[a-z0-9_]+$'
+        title: {type: string, description: 'The HTTP status text.'}
+        status: {type: integer, minimum: 400, maximum: 599}
+        code: {type: string, pattern: '^[a-z0-9_]+$', description: 'Stable machine-readable code.'}
+        detail: {type: string, description: 'What is wrong, for people; never a path or a library message.'}
+        instance: {type: string, description: 'The request path (or the job''s path).'}
+        limit: {type: integer, minimum: 0, description: 'The limit in bytes (413).'}
+        retry_after: {type: integer, minimum: 1, description: 'Seconds, as in Retry-After (503).'}
+        issues:
+          type: array
+          description: What validation found (422).
+          items: {type: string}
+    JobOptions:
+      type: object
+      additionalProperties: false
+      required: [levels, base_faces, fit, compression]
+      properties:
+        levels: {type: integer, minimum: 0, maximum: 6}
+        base_faces: {type: integer, minimum: 0, maximum: 100000}
+        fit: {type: string, enum: [pde, surface]}
+        compression: {type: string, enum: [draco, none]}
+    Job:
+      type: object
+      additionalProperties: false
+      required: [id, status, stage, progress, levels_ready, options, input, attempts, timings,
+                 created_at, started_at, finished_at, expires_at, error, links]
+      properties:
+        id: {type: string, pattern: '^[0-9a-f]{32}$'}
+        status: {type: string, enum: [queued, running, succeeded, failed, canceled]}
+        stage:
+          type: [string, 'null']
+          description: The pipeline stage of the last progress report (e.g. decimate, layout, level_2), "done" when succeeded.
+        progress: {type: number, minimum: 0, maximum: 100}
+        levels_ready: {type: integer, minimum: 0}
+        options: {$ref: '#/components/schemas/JobOptions'}
+        input:
+          type: object
+          additionalProperties: false
+          required: [bytes, sha256, format, vertices, faces]
+          properties:
+            bytes: {type: integer, minimum: 0}
+            sha256: {type: string, pattern: '^[0-9a-f]{64}$'}
+            format: {type: string, description: 'As detected by the reader (glb, gltf, drc, obj, ply, off, stl).'}
+            vertices: {type: integer, minimum: 0, description: 'Raw vertices as read (before welding).'}
+            faces: {type: integer, minimum: 1}
+        attempts: {type: integer, minimum: 0, description: 'Worker runs started; a restart during a run re-runs it.'}
+        timings:
+          type: object
+          additionalProperties: false
+          required: [run_seconds, pipeline_seconds]
+          properties:
+            run_seconds: {type: number, minimum: 0, description: 'Wall time of the last worker process.'}
+            pipeline_seconds: {type: number, minimum: 0, description: 'Time inside the pipeline in that process.'}
+        created_at: {type: string, format: date-time}
+        started_at: {type: [string, 'null'], format: date-time}
+        finished_at: {type: [string, 'null'], format: date-time}
+        expires_at: {type: [string, 'null'], format: date-time, description: 'When a finished job is deleted.'}
+        error:
+          description: Why the job failed or was canceled (null otherwise).
+          oneOf:
+            - {$ref: '#/components/schemas/Problem'}
+            - {type: 'null'}
+        links:
+          type: object
+          additionalProperties: false
+          required: [self, events, manifest, report]
+          properties:
+            self: {type: string}
+            events: {type: string}
+            manifest: {type: string}
+            report: {type: string}
+        manifest: {$ref: '#/components/schemas/Manifest'}
+    ManifestLevel:
+      type: object
+      required: [level, url, vertices, faces, bytes]
+      properties:
+        level: {type: integer, minimum: 0}
+        url: {type: string, description: '/v1/jobs/{id}/levels/{level}'}
+        file: {type: string, description: 'File name in a downloaded OUTDIR (level_<k>.glb).'}
+        vertices: {type: integer, minimum: 0}
+        faces: {type: integer, minimum: 0}
+        bytes: {type: integer, minimum: 0}
+        hausdorff_percent: {type: [number, 'null'], description: 'Two-sided Hausdorff distance, % of the bbox diagonal.'}
+        rms_percent: {type: [number, 'null'], description: 'Two-sided RMS distance, % of the bbox diagonal.'}
+        min_quality: {type: [number, 'null']}
+        mean_quality: {type: [number, 'null']}
+    Manifest:
+      type: object
+      additionalProperties: false
+      required: [job, status, complete, levels]
+      properties:
+        job: {type: string, pattern: '^[0-9a-f]{32}$'}
+        status: {type: string, enum: [queued, running, succeeded, failed, canceled]}
+        complete: {type: boolean, description: 'True once the job succeeded (error figures present).'}
+        levels:
+          type: array
+          items: {$ref: '#/components/schemas/ManifestLevel'}
+    Report:
+      type: object
+      description: The pipeline's report.json, as `pdemesh remesh` writes it.
+    Health:
+      type: object
+      additionalProperties: false
+      required: [status, pid]
+      properties:
+        status: {type: string, const: ok}
+        pid: {type: integer}
+    Ready:
+      type: object
+      additionalProperties: false
+      required: [status, queue_depth, queue_capacity]
+      properties:
+        status: {type: string, const: ready}
+        queue_depth: {type: integer, minimum: 0}
+        queue_capacity: {type: integer, minimum: 1}
+    StatusEvent:
+      type: object
+      additionalProperties: false
+      required: [id, status, stage, progress]
+      properties:
+        id: {type: string, pattern: '^[0-9a-f]{32}$'}
+        status: {type: string, enum: [queued, running, succeeded, failed, canceled]}
+        stage: {type: string}
+        progress: {type: number, minimum: 0, maximum: 100}
+    ProgressEvent:
+      type: object
+      additionalProperties: false
+      required: [stage, percent]
+      properties:
+        stage: {type: string}
+        percent: {type: number, minimum: 0, maximum: 100}
+    LevelReadyEvent:
+      type: object
+      additionalProperties: false
+      required: [level, url, bytes, vertices, faces]
+      properties:
+        level: {type: integer, minimum: 0}
+        url: {type: string}
+        bytes: {type: integer, minimum: 0}
+        vertices: {type: integer, minimum: 0}
+        faces: {type: integer, minimum: 0}
