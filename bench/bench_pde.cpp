@@ -212,5 +212,28 @@ int main() {
               "%.1f ms wall / %.1f ms CPU on 2 threads, %.1f ms wall on 1\n",
               faces.size(), levels->levels.back().face_count(), levels->levels.back().vertex_count(),
               1e3 * level_time, 1e3 * level_cpu, 1e3 * level_time1);
+  // Dragon scale: 2,000 base faces, levels 0..4, cheap evaluator (connectivity and memory cost).
+  {
+    std::vector<pdemesh::Triangle> big;
+    const int cols = 1000;
+    for (int c = 0; c < cols; ++c) {
+      const auto a = static_cast<pdemesh::VertexId>(c), b = a + 1, d = a + cols + 1, e = d + 1;
+      big.push_back({a, b, e});
+      big.push_back({a, e, d});
+    }
+    pdemesh::LevelEvaluator flat;
+    flat.vertex = [&](pdemesh::VertexId v) { return Vec3{double(v % (cols + 1)), double(v / (cols + 1)), 0}; };
+    flat.edge = [&](pdemesh::VertexId a, pdemesh::VertexId b, double t) { return flat.vertex(a) * (1 - t) + flat.vertex(b) * t; };
+    flat.interior = [&](pdemesh::FaceId f, const std::array<double, 3>& w) { return Vec3{w[0] + f, w[1], w[2]}; };
+    pdemesh::ResampleOptions bo;
+    bo.levels = 4;
+    bo.threads = 2;
+    t0 = std::chrono::steady_clock::now();
+    c0 = cpu_seconds();
+    auto r = pdemesh::resample_levels(2 * (cols + 1), big, flat, bo);
+    if (!r.ok()) return 1;
+    std::printf("levels 0..4 of %zu base faces (%zu faces at level 4): %.1f ms wall / %.1f ms CPU\n", big.size(),
+                r->levels.back().face_count(), 1e3 * seconds_since(t0), 1e3 * (cpu_seconds() - c0));
+  }
   return levels1.ok() ? 0 : 1;
 }

@@ -58,6 +58,24 @@ struct ResampleResult {
   int threads_used = 0;
 };
 
+// Barycentric weights, w.r.t. face's corners in order, of the point at fraction t from a to b on the
+// face's side (a, b) (either direction); all zeros when (a, b) is not a side of the face. Lets an
+// evaluator answer LevelEvaluator::edge through one of the two faces' own parameterizations.
+inline std::array<double, 3> edge_barycentric(const Triangle& face, VertexId a, VertexId b, double t) {
+  std::array<double, 3> w{};
+  for (int s = 0; s < 3; ++s) {
+    const int n = (s + 1) % 3;
+    if ((face[s] == a && face[n] == b) || (face[s] == b && face[n] == a)) {
+      // a gets 1 - t and b gets t in both directions, so the weights are bit-identical whichever
+      // face is asked.
+      w[face[s] == a ? s : n] = 1.0 - t;
+      w[face[s] == a ? n : s] = t;
+      return w;
+    }
+  }
+  return w;
+}
+
 // \pre base_faces index vertices 0..base_vertex_count-1, every vertex used by some face.
 // Errors: invalid_option "resample_invalid_levels" (levels outside 0..10, or the finest level would
 // exceed 2^31 faces); invalid_input "resample_bad_vertex_id", "resample_degenerate_face" (a face

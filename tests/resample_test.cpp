@@ -302,6 +302,21 @@ TEST(Resample, EdgePointsAreAskedForFromTheLowerId) {
   }
 }
 
+TEST(Resample, EdgeBarycentricFindsTheSideInEitherDirection) {
+  const Triangle face = {7, 3, 9};
+  EXPECT_EQ(edge_barycentric(face, 3, 7, 0.25), (std::array<double, 3>{0.25, 0.75, 0.0}));
+  EXPECT_EQ(edge_barycentric(face, 7, 3, 0.25), (std::array<double, 3>{0.75, 0.25, 0.0}));
+  EXPECT_EQ(edge_barycentric(face, 3, 9, 0.5), (std::array<double, 3>{0.0, 0.5, 0.5}));
+  EXPECT_EQ(edge_barycentric(face, 7, 9, 0.125), (std::array<double, 3>{0.875, 0.0, 0.125}));
+  EXPECT_EQ(edge_barycentric(face, 7, 8, 0.5), (std::array<double, 3>{0.0, 0.0, 0.0}));
+  // Through either face of a shared edge the flat evaluator gives the same point as the edge one.
+  const BaseMesh m = octahedron();
+  const LevelEvaluator flat = flat_evaluator(m.positions, m.faces);
+  const Vec3 direct = flat.edge(0, 2, 0.3);
+  EXPECT_EQ(flat.interior(0, edge_barycentric(m.faces[0], 0, 2, 0.3)), direct);
+  EXPECT_EQ(flat.interior(4, edge_barycentric(m.faces[4], 0, 2, 0.3)), direct);
+}
+
 TEST(Resample, SameResultOnOneOrTwoThreads) {
   const BaseMesh m = icosahedron();
   auto one = run(m, sphere_evaluator(m.positions, m.faces), 4, 1);
