@@ -474,6 +474,11 @@ void Decimator::collapse(VertexId u, VertexId v, std::uint32_t e1) {
         }
       }
     }
+    if (x == v && !face_alive_[vout_[x] / 3]) {
+      for (std::uint32_t h : out_u_) {
+        if (face_alive_[h / 3]) vout_[x] = h;  // u's surviving half-edges now start at v
+      }
+    }
     normalize_vout(x);
   }
   for (std::uint32_t h : out_u_) {
