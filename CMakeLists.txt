@@ -117,6 +117,13 @@ if(PDEMESH_BENCH_TARGETS)
   endforeach()
 endif()
 
+# CGAL (header-only, the exact-geodesics reference) needs GMP and MPFR at link time.
+foreach(t geodesic_cgal_test bench_geodesic)
+  if(TARGET ${t})
+    target_link_libraries(${t} PRIVATE gmp mpfr)
+  endif()
+endforeach()
+
 # ---- JavaScript checks (independent glTF validator, Draco decoder, browser): tests/js/*.test.mjs
 # Each runs with node from web/node_modules; they get the build folder and the source folder.
 if(PDEMESH_BUILD_TESTS)
