@@ -526,6 +526,16 @@ TEST(LayoutRealTest, Fandisk) { check_real("original/fandisk/fandisk.obj", 200);
 TEST(LayoutRealTest, RockerArm) { check_real("original/rocker-arm/rocker-arm.obj", 200); }
 TEST(LayoutRealTest, ThreeHoles) { check_real("original/3holes/3holes.off", 200); }
 TEST(LayoutRealTest, Camelhead) { check_real("original/camelhead/camelhead.off", 200); }
+// Five scanner holes: several boundary loops in one component, so arcs between loops and the
+// separation of pieces with holes are exercised.
+// Edge paths only for test time (its geodesics take ~25 s at present).
+TEST(LayoutRealTest, BunZipperWithHoles) { check_real("original/stanford-bunny/bun_zipper.ply", 300, false); }
+// Inputs too small to decimate: the base mesh is (nearly) the original, every base edge an
+// original edge.
+TEST(LayoutRealTest, CubeAndSmallSphere) {
+  check_real("original/cube/cube.obj", 12);
+  check_real("original/test-sphere/test_sphere.obj", 100);
+}
 
 }  // namespace
 }  // namespace pdemesh
