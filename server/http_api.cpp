@@ -128,9 +128,10 @@ class Api {
     });
 
     if (!options_.web_root.empty()) {
-      // three.js first: the general /viewer mount would otherwise shadow the vendor folder.
+      // Only the page (web/viewer) and three.js are served, never the rest of node_modules. three.js
+      // first: the general /viewer mount would otherwise shadow the vendor folder.
       s.set_mount_point("/viewer/vendor/three", (fs::path(options_.web_root) / "node_modules" / "three").string());
-      s.set_mount_point("/viewer", options_.web_root);
+      s.set_mount_point("/viewer", (fs::path(options_.web_root) / "viewer").string());
       s.set_file_extension_and_mimetype_mapping("mjs", "text/javascript");
       s.set_file_extension_and_mimetype_mapping("wasm", "application/wasm");
       s.set_file_extension_and_mimetype_mapping("glb", "model/gltf-binary");
@@ -586,6 +587,10 @@ class Api {
   }
 
   void serve_level(const httplib::Request& req, httplib::Response& res, const JobRecord& job) {
+    // Byte ranges apply to the GLB only: cpp-httplib would cut any answer to the requested range,
+    // so they are dropped (Request is not const underneath) unless the level itself is sent.
+    const httplib::Ranges ranges = req.ranges;
+    const_cast<httplib::Request&>(req).ranges.clear();
     const std::string k_text = req.matches[2];
     if (k_text.empty() || k_text.size() > 2 || k_text.find_first_not_of("0123456789") != std::string::npos ||
         std::stoi(k_text) > job.options.levels) {
@@ -629,13 +634,13 @@ class Api {
     }
     const auto size = static_cast<ssize_t>(bytes->size());
     std::uint64_t sent = bytes->size();
-    if (!req.ranges.empty()) {
-      if (req.ranges.size() > 1) {
+    if (!ranges.empty()) {
+      if (ranges.size() > 1) {
         send_problem(res, 416, "range_not_satisfiable", "only a single byte range is supported", req.path);
         res.set_header("Content-Range", "bytes */" + std::to_string(size));
         return;
       }
-      const auto [first, last] = req.ranges[0];
+      const auto [first, last] = ranges[0];
       const bool bad = (first >= 0 && (first >= size || (last >= 0 && last < first))) ||
                        (first < 0 && last <= 0);
       if (bad) {
@@ -650,6 +655,7 @@ class Api {
     }
     jobs_.metrics().bytes_out += sent;
     // Status left unset: cpp-httplib answers 206 with Content-Range itself when Range is present.
+    const_cast<httplib::Request&>(req).ranges = ranges;
     res.set_content(std::move(*bytes), "model/gltf-binary");
   }
 
