@@ -38,7 +38,8 @@ struct Box {
   double squared_distance(const Vec3& p) const {
     double d2 = 0;
     for (int k = 0; k < 3; ++k) {
-      const double d = std::max({lo[k] - p[k], 0.0, p[k] - hi[k]});
+      const double below = lo[k] - p[k], above = p[k] - hi[k];
+      const double d = below > 0 ? below : (above > 0 ? above : 0.0);
       d2 += d * d;
     }
     return d2;
@@ -47,6 +48,7 @@ struct Box {
 
 struct Tri {
   Vec3 a, b, c;
+  Vec3 normal;      // unit; zero when degenerate
   FaceId face;
   bool degenerate;  // zero area: handled as three segments
 };
@@ -97,47 +99,35 @@ struct Hit {
 
 class Bvh {
  public:
+  // Median split on the longest axis of the centroids' extent (balanced for any mesh), boxes
+  // filled bottom-up in one pass. A Morton-order (linear) BVH built 3x faster but made queries
+  // ~2x slower on a 240k-face level, a bad trade since queries dominate.
   explicit Bvh(const TriangleMesh& mesh, double degenerate_doubled_area) {
     const std::size_t n = mesh.faces.size();
-    tris_.reserve(n);
+    if (n == 0) return;
     std::vector<Vec3> centre(n);
-    std::vector<Box> box(n);
     for (std::size_t f = 0; f < n; ++f) {
       const Triangle& t = mesh.faces[f];
-      const Vec3 &a = mesh.positions[t[0]], &b = mesh.positions[t[1]], &c = mesh.positions[t[2]];
-      const bool degenerate = !(norm(cross(b - a, c - a)) > degenerate_doubled_area);
-      tris_.push_back({a, b, c, static_cast<FaceId>(f), degenerate});
-      centre[f] = (a + b + c) / 3.0;
-      box[f].add(a);
-      box[f].add(b);
-      box[f].add(c);
+      centre[f] = (mesh.positions[t[0]] + mesh.positions[t[1]] + mesh.positions[t[2]]) / 3.0;
     }
-    if (n == 0) return;
     std::vector<std::uint32_t> order(n);
     for (std::size_t i = 0; i < n; ++i) order[i] = static_cast<std::uint32_t>(i);
-    nodes_.reserve(2 * n / kLeafSize + 2);
-    // Iterative build: (node, first, count) work items; children are split at the median of the
-    // centroids along the longest axis of their bounds, so the tree is balanced whatever the mesh.
+    nodes_.reserve(2 * (n / kLeafSize) + 2);
     struct Work {
       std::uint32_t node, first, count;
     };
-    std::vector<Work> stack;
+    std::vector<Work> stack = {{0, 0, static_cast<std::uint32_t>(n)}};
     nodes_.push_back({});
-    stack.push_back({0, 0, static_cast<std::uint32_t>(n)});
     while (!stack.empty()) {
       const Work w = stack.back();
       stack.pop_back();
-      Box bounds, centres;
-      for (std::uint32_t i = w.first; i < w.first + w.count; ++i) {
-        bounds.add(box[order[i]]);
-        centres.add(centre[order[i]]);
-      }
-      nodes_[w.node].box = bounds;
       if (w.count <= kLeafSize) {
         nodes_[w.node].first = w.first;
         nodes_[w.node].count = w.count;
         continue;
       }
+      Box centres;
+      for (std::uint32_t i = w.first; i < w.first + w.count; ++i) centres.add(centre[order[i]]);
       int axis = 0;
       const Vec3 extent = centres.hi - centres.lo;
       if (extent.y > extent[axis]) axis = 1;
@@ -156,10 +146,27 @@ class Bvh {
       stack.push_back({left, w.first, half});
       stack.push_back({left + 1, w.first + half, w.count - half});
     }
-    std::vector<Tri> ordered;
-    ordered.reserve(n);
-    for (std::uint32_t i : order) ordered.push_back(tris_[i]);
-    tris_ = std::move(ordered);
+    tris_.reserve(n);
+    for (std::uint32_t f : order) {
+      const Triangle& t = mesh.faces[f];
+      const Vec3 &a = mesh.positions[t[0]], &b = mesh.positions[t[1]], &c = mesh.positions[t[2]];
+      const Vec3 normal = cross(b - a, c - a);
+      const bool degenerate = !(norm(normal) > degenerate_doubled_area);
+      tris_.push_back({a, b, c, degenerate ? Vec3{} : normalized(normal), f, degenerate});
+    }
+    for (std::size_t i = nodes_.size(); i-- > 0;) {
+      Node& node = nodes_[i];
+      if (node.count > 0) {
+        for (std::uint32_t k = node.first; k < node.first + node.count; ++k) {
+          node.box.add(tris_[k].a);
+          node.box.add(tris_[k].b);
+          node.box.add(tris_[k].c);
+        }
+      } else {
+        node.box.add(nodes_[node.first].box);
+        node.box.add(nodes_[node.first + 1].box);
+      }
+    }
   }
 
   bool empty() const { return tris_.empty(); }
@@ -173,15 +180,25 @@ class Bvh {
       best.squared_distance = squared_norm(p - closest_on_triangle(p, tris_[hint]));
       best.triangle = hint;
     }
-    std::uint32_t stack[64];
+    // Entries carry their box distance, computed once when pushed.
+    struct Entry {
+      std::uint32_t node;
+      double d2;
+    };
+    Entry stack[64];
     int top = 0;
-    stack[top++] = 0;
+    stack[top++] = {0, nodes_[0].box.squared_distance(p)};
     while (top > 0) {
-      const Node& node = nodes_[stack[--top]];
-      if (node.box.squared_distance(p) >= best.squared_distance) continue;
+      const Entry e = stack[--top];
+      if (e.d2 >= best.squared_distance) continue;
+      const Node& node = nodes_[e.node];
       if (node.count > 0) {
         for (std::uint32_t i = node.first; i < node.first + node.count; ++i) {
-          const double d2 = squared_norm(p - closest_on_triangle(p, tris_[i]));
+          const Tri& t = tris_[i];
+          // The distance to the plane is a lower bound: most leaf triangles stop here.
+          const double h = dot(p - t.a, t.normal);
+          if (!t.degenerate && h * h >= best.squared_distance) continue;
+          const double d2 = squared_norm(p - closest_on_triangle(p, t));
           if (d2 < best.squared_distance) {
             best.squared_distance = d2;
             best.triangle = i;
@@ -193,11 +210,11 @@ class Bvh {
       const double dl = nodes_[l].box.squared_distance(p), dr = nodes_[r].box.squared_distance(p);
       // Push the farther child first so the nearer one is searched first.
       if (dl <= dr) {
-        if (dr < best.squared_distance) stack[top++] = r;
-        if (dl < best.squared_distance) stack[top++] = l;
+        if (dr < best.squared_distance) stack[top++] = {r, dr};
+        if (dl < best.squared_distance) stack[top++] = {l, dl};
       } else {
-        if (dl < best.squared_distance) stack[top++] = l;
-        if (dr < best.squared_distance) stack[top++] = r;
+        if (dl < best.squared_distance) stack[top++] = {l, dl};
+        if (dr < best.squared_distance) stack[top++] = {r, dr};
       }
     }
     return best;

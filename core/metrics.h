@@ -17,10 +17,12 @@
 namespace pdemesh {
 
 struct MetricsOptions {
-  // Random points per side, area-weighted (plus every vertex of that side). 200k keeps the
-  // sampling error of the RMS well below 1 % and, with the vertices of a dense level, leaves no
-  // triangle unvisited, while bunny_hr against a 205k-face level stays ~0.1-0.2 s on 2 cores.
-  std::size_t samples_per_side = 200000;
+  // Random points per side, area-weighted (plus every vertex of that side). 100k gives the RMS a
+  // sampling error of ~0.3 % (1 / sqrt(n)) and, with the vertices of a dense level, puts a
+  // measured point on nearly every triangle; the cost is one BVH query per point (~0.5-1 us), so
+  // bunny_hr against a 240k-face level (100k + 119k, 100k + 30k points, 240k face centroids for
+  // the normals) stays a fraction of a second on 2 cores. 1M samples moved the RMS by < 10 %.
+  std::size_t samples_per_side = 100000;
   bool include_vertices = true;   // also measure every vertex of each side
   std::uint64_t seed = 1;         // sampling is deterministic for a given seed
   int threads = 2;                // query threads (std::thread); 1 = run on the caller's thread
