@@ -72,9 +72,10 @@ struct DecimateResult {
 // oriented per component, no repeated-index faces. It may have boundaries and several components.
 // Base faces keep the original orientation.
 // Errors (stable codes): invalid_option: decimate_bad_option; invalid_input:
-// decimate_empty_input, decimate_index_out_of_range, decimate_degenerate_face,
-// decimate_non_finite_position, decimate_non_manifold_edge, decimate_inconsistent_orientation,
-// decimate_non_manifold_vertex.
+// decimate_empty_input, decimate_too_many_faces, decimate_index_out_of_range,
+// decimate_degenerate_face, decimate_non_finite_position, decimate_non_manifold_edge,
+// decimate_inconsistent_orientation, decimate_non_manifold_vertex.
+// Vertices used by no face are dropped (original_to_base and forest_root_base kInvalidId).
 Result<DecimateResult> decimate(const TriangleMesh& original, const DecimateOptions& options = {});
 
 }  // namespace pdemesh
