@@ -101,10 +101,11 @@ int main(int argc, char** argv) {
       best = std::min(best, r->seconds);
       last = *r;
     }
-    std::printf("%-32s %.4f s wall, %.4f s cpu: Hausdorff %.5f %% RMS %.6f %% (samples %zu + %zu), Q min %.4f mean "
+    std::printf("%-32s %.4f s wall, %.4f s cpu: Hausdorff %.5f %% RMS %.6f %% (samples %zu + %zu, vertices %zu + %zu), Q min %.4f mean "
                 "%.4f, normals mean %.3f max %.2f deg\n",
                 name, best, best_cpu, last.distance.hausdorff_percent, last.distance.rms_percent,
                 last.distance.forward_samples, last.distance.backward_samples,
+                last.distance.forward_vertices, last.distance.backward_vertices,
                 last.quality.min_quality, last.quality.mean_quality, last.normals.mean_degrees,
                 last.normals.max_degrees);
   }

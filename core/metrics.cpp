@@ -289,8 +289,9 @@ class Sampler {
 
 struct SideStats {
   double max = 0;
-  double sum_squares = 0;
-  std::size_t count = 0;
+  double sum_squares = 0;   // over the area-weighted samples
+  std::size_t samples = 0;
+  std::size_t vertices = 0;
 };
 
 // One-sided distances from `from` (samples + optionally vertices) to the surface in `to`.
@@ -311,8 +312,12 @@ SideStats one_side(const TriangleMesh& from, const Bvh& to, const MetricsOptions
       const Hit hit = to.closest(p, hint);
       hint = hit.triangle;
       s.max = std::max(s.max, hit.squared_distance);
-      s.sum_squares += hit.squared_distance;
-      ++s.count;
+      if (i < samples) {
+        s.sum_squares += hit.squared_distance;
+        ++s.samples;
+      } else {
+        ++s.vertices;
+      }
     }
     part[static_cast<std::size_t>(w)] = s;
   };
@@ -324,7 +329,8 @@ SideStats one_side(const TriangleMesh& from, const Bvh& to, const MetricsOptions
   for (const SideStats& s : part) {
     all.max = std::max(all.max, s.max);
     all.sum_squares += s.sum_squares;
-    all.count += s.count;
+    all.samples += s.samples;
+    all.vertices += s.vertices;
   }
   all.max = std::sqrt(all.max);
   return all;
@@ -475,12 +481,14 @@ Result<LevelMetrics> SurfaceDistance::measure(const TriangleMesh& candidate,
   DistanceFigures& d = out.distance;
   d.forward_max = forward.max;
   d.backward_max = backward.max;
-  d.forward_samples = forward.count;
-  d.backward_samples = backward.count;
-  d.forward_rms = forward.count ? std::sqrt(forward.sum_squares / forward.count) : 0.0;
-  d.backward_rms = backward.count ? std::sqrt(backward.sum_squares / backward.count) : 0.0;
+  d.forward_samples = forward.samples;
+  d.backward_samples = backward.samples;
+  d.forward_vertices = forward.vertices;
+  d.backward_vertices = backward.vertices;
+  d.forward_rms = forward.samples ? std::sqrt(forward.sum_squares / forward.samples) : 0.0;
+  d.backward_rms = backward.samples ? std::sqrt(backward.sum_squares / backward.samples) : 0.0;
   d.hausdorff = std::max(forward.max, backward.max);
-  const std::size_t both = forward.count + backward.count;
+  const std::size_t both = forward.samples + backward.samples;
   d.rms = both ? std::sqrt((forward.sum_squares + backward.sum_squares) / both) : 0.0;
   const double percent = impl_->diagonal > 0 ? 100.0 / impl_->diagonal : 0.0;
   d.hausdorff_percent = d.hausdorff * percent;

@@ -21,7 +21,7 @@ struct MetricsOptions {
   // sampling error of ~0.3 % (1 / sqrt(n)) and, with the vertices of a dense level, puts a
   // measured point on nearly every triangle; the cost is one BVH query per point (~0.5-1 us), so
   // bunny_hr against a 240k-face level (100k + 119k, 100k + 30k points, 240k face centroids for
-  // the normals) stays a fraction of a second on 2 cores. 1M samples moved the RMS by < 10 %.
+  // the normals) stays a fraction of a second on 2 cores. 1M samples moved the RMS by < 1 %.
   std::size_t samples_per_side = 100000;
   bool include_vertices = true;   // also measure every vertex of each side
   std::uint64_t seed = 1;         // sampling is deterministic for a given seed
@@ -34,15 +34,19 @@ struct MetricsOptions {
 
 struct DistanceFigures {
   double hausdorff = 0;          // max(forward_max, backward_max), absolute
-  double rms = 0;                // over the samples of both sides, absolute
+  double rms = 0;                // over the area-weighted samples of both sides, absolute
   double hausdorff_percent = 0;  // of the reference bounding-box diagonal
   double rms_percent = 0;
   double forward_max = 0;        // candidate samples -> reference surface
   double forward_rms = 0;
   double backward_max = 0;       // reference samples -> candidate surface
   double backward_rms = 0;
+  // Area-weighted samples (in RMS and max) and vertices (in the max only: counting them in the RMS
+  // would bias it by the vertex density; with 200k vs 1M samples it moved the RMS by 7 %).
   std::size_t forward_samples = 0;
   std::size_t backward_samples = 0;
+  std::size_t forward_vertices = 0;
+  std::size_t backward_vertices = 0;
 };
 
 struct QualityFigures {

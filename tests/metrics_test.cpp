@@ -80,8 +80,10 @@ TEST(SurfaceDistance, MeshToItselfIsZero) {
   ASSERT_TRUE(r.ok()) << r.error().code;
   EXPECT_LT(r->distance.hausdorff, kExact);
   EXPECT_LT(r->distance.rms, kExact);
-  EXPECT_EQ(r->distance.forward_samples, MetricsOptions{}.samples_per_side + sphere.positions.size());
+  EXPECT_EQ(r->distance.forward_samples, MetricsOptions{}.samples_per_side);
+  EXPECT_EQ(r->distance.forward_vertices, sphere.positions.size());
   EXPECT_EQ(r->distance.backward_samples, r->distance.forward_samples);
+  EXPECT_EQ(r->distance.backward_vertices, sphere.positions.size());
   EXPECT_LT(r->normals.max_degrees, 1e-4);
   EXPECT_EQ(r->normals.faces_measured, sphere.faces.size());
 }
