@@ -4,7 +4,6 @@
 #   docker run -p 127.0.0.1:8080:8080 -v pdemesh-data:/var/lib/pdemesh pdemesh-server
 #
 # Written by reading, not by running: no Docker engine was available where it was made.
-# syntax=docker/dockerfile:1
 
 # ---- build ---------------------------------------------------------------------------------------
 FROM debian:bookworm AS build
