@@ -218,28 +218,59 @@ RepairRound repair_round(const TriangleMesh& mesh, bool orient) {
   const std::size_t nf = faces.size();
   std::vector<std::uint32_t> partner(nf * 3, kInvalidId);  // (face*3+local edge) -> same for the other face
   const std::vector<HalfEdge> edges = sorted_half_edges(faces, mesh.positions.size());
-  std::vector<std::uint32_t> forward, backward;
+  std::vector<std::pair<double, std::uint32_t>> fan;  // (angle around the edge, half-edge)
   for (std::size_t i = 0; i < edges.size();) {
     std::size_t j = i + 1;
     while (j < edges.size() && edges[j].key == edges[i].key) ++j;
     const VertexId lo = static_cast<VertexId>(edges[i].key >> 32);
-    forward.clear();
-    backward.clear();
-    for (std::size_t k = i; k < j; ++k) {
-      const std::uint32_t he = edges[k].face * 3 + edges[k].local;
-      (faces[edges[k].face][edges[k].local] == lo ? forward : backward).push_back(he);
-    }
-    const std::size_t pairs = std::min(forward.size(), backward.size());
-    for (std::size_t k = 0; k < pairs; ++k) {
-      partner[forward[k]] = backward[k];
-      partner[backward[k]] = forward[k];
-    }
-    // Two faces of one edge traversing it the same way: pair them, orientation flips one.
-    if (j - i == 2 && pairs == 0) {
-      const std::uint32_t a = edges[i].face * 3 + edges[i].local;
-      const std::uint32_t b = edges[i + 1].face * 3 + edges[i + 1].local;
-      partner[a] = b;
-      partner[b] = a;
+    const VertexId hi = static_cast<VertexId>(edges[i].key & 0xFFFFFFFFu);
+    auto half_edge = [&](std::size_t k) { return edges[k].face * 3 + edges[k].local; };
+    auto forward = [&](std::uint32_t he) { return faces[he / 3][he % 3] == lo; };
+    if (j - i == 2) {
+      // Opposite directions, or the same (orientation will flip one of them).
+      partner[half_edge(i)] = half_edge(i + 1);
+      partner[half_edge(i + 1)] = half_edge(i);
+    } else if (j - i > 2) {
+      // Non-manifold edge: sort its faces by angle around the edge and pair neighbours that bound
+      // the same wedge of space with opposite directions, which separates sheets that only touch
+      // along the edge (pairing by index order would glue them crosswise).
+      const Vec3 origin = mesh.positions[lo];
+      const Vec3 axis = normalized(mesh.positions[hi] - origin);
+      auto off_axis = [&](std::size_t k) {
+        const Triangle& t = faces[edges[k].face];
+        const VertexId c = t[0] != lo && t[0] != hi ? t[0] : (t[1] != lo && t[1] != hi ? t[1] : t[2]);
+        const Vec3 w = mesh.positions[c] - origin;
+        return w - axis * dot(w, axis);
+      };
+      // Reference direction from the first face that is not flat along the edge (zero-area faces
+      // have no direction and all get angle 0).
+      Vec3 u;
+      for (std::size_t k = i; k < j && squared_norm(u) == 0; ++k) u = normalized(off_axis(k));
+      const Vec3 v = cross(axis, u);
+      fan.clear();
+      for (std::size_t k = i; k < j; ++k) {
+        const Vec3 w_perp = off_axis(k);
+        fan.push_back({std::atan2(dot(w_perp, v), dot(w_perp, u)), half_edge(k)});
+      }
+      std::sort(fan.begin(), fan.end());
+      const std::size_t n = fan.size();
+      std::size_t best_offset = 0, best_pairs = 0;
+      for (std::size_t offset = 0; offset < 2; ++offset) {
+        std::size_t good = 0;
+        for (std::size_t k = 0; k + 1 < n; k += 2) {
+          good += forward(fan[(k + offset) % n].second) != forward(fan[(k + 1 + offset) % n].second) ? 1 : 0;
+        }
+        if (good > best_pairs) {
+          best_pairs = good;
+          best_offset = offset;
+        }
+      }
+      for (std::size_t k = 0; k + 1 < n; k += 2) {
+        const std::uint32_t a = fan[(k + best_offset) % n].second, b = fan[(k + 1 + best_offset) % n].second;
+        if (forward(a) == forward(b)) continue;
+        partner[a] = b;
+        partner[b] = a;
+      }
     }
     i = j;
   }

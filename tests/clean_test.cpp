@@ -130,20 +130,38 @@ TEST(CleanMesh, DropsRepeatedIndexDuplicateFacesAndUnreferencedVertices) {
 }
 
 TEST(CleanMesh, ZeroAreaFacesAreCountedAndKeptUnlessAsked) {
-  TriangleMesh m = tetrahedron();
-  m.positions.push_back({0.5, 0, 0});  // on edge 0-1: triangle (0, 4, 1) has zero area
-  m.faces.push_back({0, 4, 1});
+  // A unit square fanned from (0.5, 0, 0), plus the zero-area "cap" (0, 1, 4) along its bottom side.
+  TriangleMesh m;
+  m.positions = {{0, 0, 0}, {1, 0, 0}, {1, 1, 0}, {0, 1, 0}, {0.5, 0, 0}};
+  m.faces = {{0, 4, 3}, {4, 1, 2}, {4, 2, 3}, {0, 1, 4}};
   const auto kept = clean_mesh(m);
   ASSERT_TRUE(kept);
   EXPECT_EQ(kept->report.zero_area_faces, 1u);
-  EXPECT_EQ(kept->mesh.faces.size(), 5u);
+  EXPECT_EQ(kept->mesh.faces.size(), 4u);
+  EXPECT_EQ(kept->topology.non_manifold_edges, 0u);
   CleanOptions o;
   o.remove_zero_area_faces = true;
   const auto removed = clean_mesh(m, o);
   ASSERT_TRUE(removed);
   EXPECT_EQ(removed->report.degenerate_faces_removed, 1u);
-  EXPECT_EQ(removed->mesh.faces.size(), 4u);
-  EXPECT_EQ(removed->mesh.positions.size(), 4u);
+  EXPECT_EQ(removed->mesh.faces.size(), 3u);
+  EXPECT_EQ(removed->mesh.positions.size(), 5u);
+  EXPECT_EQ(removed->topology.boundary_loops, 1u);
+}
+
+TEST(CleanMesh, TwoSheetsCrossingAnEdgeKeepAllFaces) {
+  // Two sheets crossing along edge 0-1: the radial pairing separates them without removing faces.
+  TriangleMesh m;
+  m.positions = {{0, 0, 0}, {1, 0, 0}, {0.5, 1, 0}, {0.5, -1, 0}, {0.5, 0, 1}, {0.5, 0, -1}};
+  m.faces = {{0, 1, 2}, {1, 0, 3}, {0, 1, 4}, {1, 0, 5}};
+  const auto r = clean_mesh(m);
+  ASSERT_TRUE(r) << r.error().code;
+  EXPECT_EQ(r->input_topology.non_manifold_edges, 1u);
+  EXPECT_EQ(r->report.faces_removed_for_non_manifold, 0u);
+  EXPECT_EQ(r->mesh.faces.size(), 4u);
+  EXPECT_EQ(r->topology.non_manifold_edges, 0u);
+  EXPECT_EQ(r->topology.components, 2u);
+  EXPECT_EQ(r->report.vertices_split, 2u);
 }
 
 TEST(CleanMesh, BowtieVertexIsSplit) {
