@@ -593,7 +593,9 @@ class LayoutBuilder {
   Status sector(std::uint32_t e, bool at_a, std::vector<VertexId>& allowed);
   Status mark_path(std::uint32_t e, const std::vector<VertexId>& verts);
   void mark_base(std::uint32_t e, std::int32_t value);
-  bool topology_ok(std::uint32_t e);
+  bool topology_ok(std::uint32_t e, const std::vector<VertexId>& verts);
+  ComponentTopology piece_topology(const std::vector<FaceId>& faces, std::uint8_t flag);
+  std::vector<std::uint8_t> side_;  // scratch face flags of topology_ok (all zero between calls)
   Result<bool> try_edge(std::uint32_t e);
   Status commit_path(std::uint32_t e, std::vector<VertexId> verts, LayoutPath::Kind kind);
   Result<PatchLayout> extract();
@@ -854,7 +856,7 @@ Status LayoutBuilder::sector(std::uint32_t e, bool at_a, std::vector<VertexId>& 
 // Compares the cut original with the cut base after tentatively cutting base edge e (both
 // already marked). Skipped where the outcome is forced: cutting a disk component, or a genus-0
 // component without separating it, cannot differ once the path uses the right sectors.
-bool LayoutBuilder::topology_ok(std::uint32_t e) {
+bool LayoutBuilder::topology_ok(std::uint32_t e, const std::vector<VertexId>& verts) {
   if (!opt_.check_topology) return true;
   // An edge joining two different components of the accepted cut graph (boundary chains
   // included) joins two different boundary loops, or reaches a vertex not yet on the cut: such an
@@ -867,10 +869,131 @@ bool LayoutBuilder::topology_ok(std::uint32_t e) {
   const ComponentTopology& c = before.components[before.face_component[edges_[e].left]];
   const bool disk = c.chi == 1 && c.loops == 1;
   const long long twice_genus = 2 - c.chi - c.loops;
-  if (disk || (twice_genus == 0 && after.components.size() == before.components.size())) return true;
+  const bool base_separates = after.components.size() != before.components.size();
+  if (disk || (twice_genus == 0 && !base_separates)) return true;
   ++stats_.topology_checks;
-  const SurfaceTopology mine = cut_topology(cut_, [this](VertexId v) { return base_id(v); });
-  return same_topology(mine.components, after.components);
+
+  // Does the new path separate the original? Grow the two sides of its first edge in lock-step:
+  // if they meet it does not; if one side runs out first, that side is the smaller piece, and only
+  // it needs comparing (the rest of the component then agrees by subtraction). Cost: the smaller
+  // piece when the cut separates, which is the common case on high-genus meshes.
+  const std::uint32_t h_left = cut_.find_halfedge(verts[0], verts[1], scratch_);
+  if (h_left == kNone) return false;
+  const std::uint32_t h_right = cut_.opp[h_left];
+  if (h_right == kNone) return false;
+  const std::size_t nf = cut_.face_count();
+  if (side_.size() < nf) side_.resize(nf, 0);
+  std::array<std::vector<FaceId>, 2> visited;
+  std::array<std::size_t, 2> head{0, 0};
+  visited[0].push_back(h_left / 3);
+  visited[1].push_back(h_right / 3);
+  side_[h_left / 3] = 1;
+  bool met = side_[h_right / 3] == 1;
+  side_[h_right / 3] = met ? side_[h_right / 3] : 2;
+  int exhausted = -1;
+  while (!met && exhausted < 0) {
+    for (int sd = 0; sd < 2 && !met && exhausted < 0; ++sd) {
+      if (head[sd] == visited[sd].size()) {
+        exhausted = sd;
+        break;
+      }
+      const FaceId f = visited[sd][head[sd]++];
+      for (std::uint32_t k = 0; k < 3; ++k) {
+        const std::uint32_t h = 3 * f + k;
+        if (cut_.is_cut(h)) continue;
+        const FaceId g = cut_.opp[h] / 3;
+        if (side_[g] == 0) {
+          side_[g] = static_cast<std::uint8_t>(sd + 1);
+          visited[sd].push_back(g);
+        } else if (side_[g] != sd + 1) {
+          met = true;
+          break;
+        }
+      }
+    }
+  }
+  bool ok = false;
+  if (met) {
+    for (auto& v : visited)
+      for (FaceId f : v) side_[f] = 0;
+    if (base_separates) return false;
+    const SurfaceTopology mine = cut_topology(cut_, [this](VertexId v) { return base_id(v); });
+    return same_topology(mine.components, after.components);
+  }
+  if (base_separates) {
+    // Flag exactly the exhausted side's faces, compare that piece with the base piece on the same
+    // side of the base edge.
+    const int other = 1 - exhausted;
+    for (FaceId f : visited[other]) side_[f] = 0;
+    const FaceId base_face = exhausted == 0 ? edges_[e].left : edges_[e].right;
+    const ComponentTopology piece = piece_topology(visited[exhausted], static_cast<std::uint8_t>(exhausted + 1));
+    ok = base_face != kNone && piece == after.components[after.face_component[base_face]];
+    for (FaceId f : visited[exhausted]) side_[f] = 0;
+    return ok;
+  }
+  for (auto& v : visited)
+    for (FaceId f : v) side_[f] = 0;
+  return false;  // the original separates where the base does not
+}
+
+// Topology of one piece of the cut original, given as its faces (flagged side_[f] == flag).
+ComponentTopology LayoutBuilder::piece_topology(const std::vector<FaceId>& faces, std::uint8_t flag) {
+  ComponentTopology c;
+  std::vector<VertexId> verts;
+  for (FaceId f : faces) {
+    c.chi += 1;
+    for (std::uint32_t k = 0; k < 3; ++k) {
+      const std::uint32_t h = 3 * f + k;
+      if (cut_.is_cut(h) || h < cut_.opp[h]) c.chi -= 1;
+      verts.push_back(cut_.tri[f][k]);
+    }
+  }
+  std::sort(verts.begin(), verts.end());
+  verts.erase(std::unique(verts.begin(), verts.end()), verts.end());
+  std::vector<Spoke> sp;
+  for (VertexId v : verts) {
+    const std::uint32_t bid = base_id(v);
+    if (!cut_.blocked[v] && bid == kNone) {
+      c.chi += 1;
+      continue;
+    }
+    bool boundary = false;
+    cut_.spokes(v, sp, &boundary);
+    const std::size_t n_faces = boundary ? sp.size() - 1 : sp.size();
+    bool any_cut = false;
+    for (std::size_t i = 0; i < n_faces; ++i) {
+      if (!cut_.spoke_cut(sp[i])) continue;
+      any_cut = true;
+      if (side_[sp[i].out / 3] != flag) continue;
+      c.chi += 1;
+      if (bid != kNone)
+        c.corners.push_back((std::uint64_t{bid} << 32) | static_cast<std::uint32_t>(cut_.spoke_label(sp[i]) + 1));
+    }
+    if (!any_cut) {
+      c.chi += 1;
+      if (bid != kNone) c.corners.push_back(std::uint64_t{bid} << 32);
+    }
+  }
+  std::vector<std::uint32_t> loop_seen;
+  for (FaceId f : faces) {
+    for (std::uint32_t k = 0; k < 3; ++k) {
+      const std::uint32_t h0 = 3 * f + k;
+      if (!cut_.is_cut(h0) || std::binary_search(loop_seen.begin(), loop_seen.end(), h0)) continue;
+      c.loops += 1;
+      std::uint32_t h = h0;
+      std::vector<std::uint32_t> this_loop;
+      do {
+        this_loop.push_back(h);
+        std::uint32_t g = CutMesh::next(h);
+        while (!cut_.is_cut(g)) g = CutMesh::next(cut_.opp[g]);
+        h = g;
+      } while (h != h0 && this_loop.size() <= 3 * faces.size());
+      loop_seen.insert(loop_seen.end(), this_loop.begin(), this_loop.end());
+      std::sort(loop_seen.begin(), loop_seen.end());
+    }
+  }
+  std::sort(c.corners.begin(), c.corners.end());
+  return c;
 }
 
 Status LayoutBuilder::commit_path(std::uint32_t e, std::vector<VertexId> verts, LayoutPath::Kind kind) {
@@ -901,7 +1024,7 @@ Result<bool> LayoutBuilder::try_edge(std::uint32_t e) {
     if (reason == kAccepted) {
       mark_base(e, static_cast<std::int32_t>(e));
       if (Status s = mark_path(e, verts); !s) return s.error();
-      if (topology_ok(e)) {
+      if (topology_ok(e, verts)) {
         ++stats_.geodesic_paths;
         if (Status s = commit_path(e, verts, LayoutPath::Kind::geodesic); !s) return s.error();
         return true;
@@ -939,7 +1062,7 @@ Result<bool> LayoutBuilder::try_edge(std::uint32_t e) {
     cut_.begin();
     mark_base(e, static_cast<std::int32_t>(e));
     if (Status s = mark_path(e, verts); !s) return s.error();
-    if (topology_ok(e)) {
+    if (topology_ok(e, verts)) {
       ++stats_.fallback_paths;
       if (attempt == 1) ++stats_.forest_restricted_paths;
       if (Status s = commit_path(e, verts, LayoutPath::Kind::fallback); !s) return s.error();
