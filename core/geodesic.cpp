@@ -127,10 +127,16 @@ inline double window_key(const Window& w) {
 
 // Intervals on an edge, few enough that a small inline array beats std::vector.
 struct Intervals {
-  std::array<std::array<double, 2>, 8> v{};
+  std::array<std::array<double, 2>, 32> v{};
   int n = 0;
+  // On overflow the last interval is stretched instead: a window kept where another is shorter
+  // only costs work, a dropped piece would leave a hole in the front.
   void add(double a, double b) {
-    if (n < static_cast<int>(v.size())) v[n++] = {a, b};
+    if (n < static_cast<int>(v.size())) {
+      v[n++] = {a, b};
+    } else {
+      v[n - 1][1] = std::max(v[n - 1][1], b);
+    }
   }
   // Removes [a, b] from every interval.
   void subtract(double a, double b, double min_width) {
@@ -177,6 +183,7 @@ struct GeodesicSolver::Impl {
   std::vector<std::uint32_t> edge_head;
   std::vector<std::uint32_t> touched_edges;
   std::vector<QueueEntry> heap;
+  std::vector<Window> split_scratch;
   const std::vector<std::uint8_t>* allowed = nullptr;
   bool targets_dirty = false;
   std::size_t alive_windows = 0;
@@ -368,46 +375,95 @@ struct GeodesicSolver::Impl {
 
   // Splits the overlap [lo, hi] of windows n (new) and o (old) into the parts where n is shorter.
   static Intervals new_wins(const Window& n, const Window& o, double lo, double hi, double edge_len) {
-    std::array<double, 4> xs{lo, hi, 0, 0};
+    // g < 0 where the new window is shorter by more than the tolerance.
+    auto g = [&](double x) {
+      const double dold = window_distance(o, x);
+      return window_distance(n, x) - dold + kTrimTolerance * (dold + edge_len);
+    };
+    std::array<double, 16> xs{lo, hi};
     int count = 2;
-    // sigma_n + |x - pn, hn| = sigma_o + |x - po, ho|, in y = x - po; squaring twice gives a
-    // quadratic whose real roots include every crossing (spurious ones are harmless: each piece is
-    // classified by evaluating both distances at its middle).
+    auto add_split = [&](double x) {
+      if (x > lo && x < hi && count < static_cast<int>(xs.size())) xs[count++] = x;
+    };
+    // Candidate crossings: sigma_n + |(x - pn, hn)| = sigma_o + |(x - po, ho)|. In y = x - po,
+    // squaring twice gives a quadratic whose real roots include every crossing. Spurious roots are
+    // harmless (each piece is classified by evaluating both distances); missed roots are not, so
+    // the equal-sigma case (the most common one: one pseudo-source, two unfoldings) is solved as
+    // the linear equation it is, a slightly negative discriminant counts as a double root, and each
+    // root is polished by Newton steps on the unsquared equation.
     const double a = o.sigma - n.sigma;
     const double pn = n.sx - o.sx;
     const double alpha = -2.0 * pn;
     const double beta = pn * pn + n.sy * n.sy - o.sy * o.sy - a * a;
-    const double qa = alpha * alpha - 4 * a * a, qb = 2 * alpha * beta,
-                 qc = beta * beta - 4 * a * a * o.sy * o.sy;
-    auto add_root = [&](double y) {
-      const double x = y + o.sx;
-      if (x > lo && x < hi && count < 4) xs[count++] = x;
-    };
-    if (qa != 0) {
-      const double disc = qb * qb - 4 * qa * qc;
-      if (disc >= 0) {
-        const double s = std::sqrt(disc);
-        const double q = -0.5 * (qb + (qb >= 0 ? s : -s));
-        if (q != 0) {
-          add_root(q / qa);
-          add_root(qc / q);
-        } else {
-          add_root(0.0);
-        }
+    auto polish = [&](double y) {
+      double x = y + o.sx;
+      for (int it = 0; it < 3; ++it) {
+        const double rn = std::hypot(x - n.sx, n.sy), ro = std::hypot(x - o.sx, o.sy);
+        if (!(rn > 0) || !(ro > 0)) break;
+        const double h = (n.sigma + rn) - (o.sigma + ro);
+        const double dh = (x - n.sx) / rn - (x - o.sx) / ro;
+        if (!(std::abs(dh) > 1e-300)) break;
+        const double step = h / dh;
+        if (!std::isfinite(step)) break;
+        x -= step;
       }
-    } else if (qb != 0) {
-      add_root(-qc / qb);
+      if (std::isfinite(x)) add_split(x);
+    };
+    if (std::abs(a) <= 1e-15 * (std::abs(n.sigma) + std::abs(o.sigma))) {
+      if (alpha != 0) polish(-beta / alpha);
+    } else {
+      const double qa = alpha * alpha - 4 * a * a, qb = 2 * alpha * beta,
+                   qc = beta * beta - 4 * a * a * o.sy * o.sy;
+      if (qa != 0) {
+        double disc = qb * qb - 4 * qa * qc;
+        if (disc < 0 && disc >= -1e-9 * (qb * qb + std::abs(4 * qa * qc))) disc = 0;
+        if (disc >= 0) {
+          const double sq = std::sqrt(disc);
+          const double q = -0.5 * (qb + (qb >= 0 ? sq : -sq));
+          if (q != 0) {
+            polish(q / qa);
+            polish(qc / q);
+          } else {
+            polish(0.0);
+          }
+        }
+      } else if (qb != 0) {
+        polish(-qc / qb);
+      }
     }
-    for (int i = 1; i < count; ++i)  // at most four values: insertion sort
+    for (int i = 1; i < count; ++i)  // a handful of values: insertion sort
       for (int j = i; j > 0 && xs[j] < xs[j - 1]; --j) std::swap(xs[j], xs[j - 1]);
-    Intervals out;
-    const double min_width = kMinWidth * edge_len;
+    // Guard against a crossing the algebra still missed: three samples per piece must agree,
+    // otherwise the sign change between two of them is found by bisection.
+    std::array<double, 16> cut{};
+    int cuts = 0;
     for (int i = 0; i + 1 < count; ++i) {
       const double x0 = xs[i], x1 = xs[i + 1];
+      cut[cuts++] = x0;
       if (!(x1 - x0 > 0)) continue;
-      const double m = 0.5 * (x0 + x1);
-      const double dn = window_distance(n, m), dold = window_distance(o, m);
-      if (dn < dold - kTrimTolerance * (dold + edge_len)) {
+      double prev_x = x0 + 0.25 * (x1 - x0);
+      bool prev_in = g(prev_x) < 0;
+      for (int k = 2; k <= 3; ++k) {
+        const double x = x0 + 0.25 * k * (x1 - x0);
+        const bool in = g(x) < 0;
+        if (in != prev_in && cuts < static_cast<int>(cut.size()) - 2) {
+          double l = prev_x, r = x;
+          for (int it = 0; it < 60 && r - l > 1e-15 * edge_len; ++it) {
+            const double mid = 0.5 * (l + r);
+            ((g(mid) < 0) == prev_in ? l : r) = mid;
+          }
+          cut[cuts++] = 0.5 * (l + r);
+        }
+        prev_x = x;
+        prev_in = in;
+      }
+    }
+    cut[cuts++] = hi;
+    Intervals out;
+    for (int i = 0; i + 1 < cuts; ++i) {
+      const double x0 = cut[i], x1 = cut[i + 1];
+      if (!(x1 - x0 > 0)) continue;
+      if (g(0.5 * (x0 + x1)) < 0) {
         if (out.n > 0 && out.v[out.n - 1][1] >= x0) {
           out.v[out.n - 1][1] = x1;
         } else {
@@ -416,6 +472,7 @@ struct GeodesicSolver::Impl {
       }
     }
     // Slivers below the minimum width are not worth a window of their own.
+    const double min_width = kMinWidth * edge_len;
     Intervals kept;
     for (int i = 0; i < out.n; ++i)
       if (out.v[i][1] - out.v[i][0] > min_width) kept.add(out.v[i][0], out.v[i][1]);
@@ -440,8 +497,8 @@ struct GeodesicSolver::Impl {
     const double min_width = kMinWidth * len;
     Intervals pieces;
     pieces.add(w.b0, w.b1);
-    std::array<Window, 8> extra;  // pieces of old windows split in two
-    int extra_count = 0;
+    std::vector<Window>& extra = split_scratch;  // pieces of old windows split in two
+    extra.clear();
     std::uint32_t prev = kInvalidId;
     for (std::uint32_t id = edge_head[w.edge]; id != kInvalidId && pieces.n > 0;) {
       const std::uint32_t next = windows[id].next;
@@ -486,16 +543,16 @@ struct GeodesicSolver::Impl {
       o.b1 = old_rest.v[0][1];
       ++o.version;
       if (o.queued) push_window(id);
-      for (int i = 1; i < old_rest.n && extra_count < static_cast<int>(extra.size()); ++i) {
+      for (int i = 1; i < old_rest.n; ++i) {
         Window copy = o;
         copy.b0 = old_rest.v[i][0];
         copy.b1 = old_rest.v[i][1];
-        extra[extra_count++] = copy;
+        extra.push_back(copy);
       }
       prev = id;
       id = next;
     }
-    for (int i = 0; i < extra_count; ++i) {
+    for (std::size_t i = 0; i < extra.size(); ++i) {
       const bool queued = extra[i].queued;
       const std::uint32_t id = new_window(extra[i]);
       Window& c = windows[id];

@@ -6,6 +6,7 @@
 #include <CGAL/Surface_mesh_shortest_path.h>
 #include <gtest/gtest.h>
 
+#include <iomanip>
 #include <random>
 
 #include "core/clean.h"
@@ -63,7 +64,7 @@ void compare_with_cgal(const std::string& relative, int sources) {
     reference.add_source_point(CgalMesh::Vertex_index(src));
     reference.build_sequence_tree();
     std::size_t disagree = 0;
-    double worst = 0;
+    double worst = 0, worst_mine = 0, worst_theirs = 0;
     VertexId worst_v = 0;
     for (VertexId v = 0; v < m.positions.size(); ++v) {
       const double theirs = reference.shortest_distance_to_source_points(CgalMesh::Vertex_index(v)).first;
@@ -74,10 +75,11 @@ void compare_with_cgal(const std::string& relative, int sources) {
       }
       const double rel = std::abs(mine - theirs) / std::max(theirs, 1e-12);
       if (rel > kAgreementRel) ++disagree;
-      if (rel > worst) worst = rel, worst_v = v;
+      if (rel > worst) worst = rel, worst_v = v, worst_mine = mine, worst_theirs = theirs;
     }
-    EXPECT_EQ(disagree, 0u) << relative << " source " << src << ": worst relative difference " << worst
-                            << " at vertex " << worst_v;
+    EXPECT_EQ(disagree, 0u) << std::setprecision(17) << relative << " source " << src << ": worst relative difference " << worst
+                            << " at vertex " << worst_v << " (ours " << worst_mine << ", CGAL "
+                            << worst_theirs << ")";
   }
 }
 
