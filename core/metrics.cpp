@@ -6,6 +6,9 @@
 
 #include <algorithm>
 #include <array>
+#include <atomic>
+#include <functional>
+#include <optional>
 #include <chrono>
 #include <cmath>
 #include <limits>
@@ -17,8 +20,9 @@ namespace pdemesh {
 
 namespace {
 
-// Triangles per BVH leaf: 4 balances box tests against exact triangle distances.
-constexpr std::uint32_t kLeafSize = 4;
+// Triangles per BVH leaf: most leaf triangles are rejected by one plane-distance test, so larger
+// leaves than usual pay: 8 was ~20 % faster than 4 and ~7 % faster than 16 (bench_metrics).
+constexpr std::uint32_t kLeafSize = 8;
 
 struct Box {
   Vec3 lo{std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity(),
@@ -288,101 +292,158 @@ class Sampler {
 };
 
 struct SideStats {
-  double max = 0;
+  double max = 0;           // squared until finished
   double sum_squares = 0;   // over the area-weighted samples
   std::size_t samples = 0;
   std::size_t vertices = 0;
 };
 
-// One-sided distances from `from` (samples + optionally vertices) to the surface in `to`.
-SideStats one_side(const TriangleMesh& from, const Bvh& to, const MetricsOptions& options,
-                   std::uint64_t seed, int threads) {
-  const Sampler sampler(from, options.samples_per_side, seed);
-  const std::size_t samples = sampler.count();
-  const std::size_t total = samples + (options.include_vertices ? from.positions.size() : 0);
-  std::vector<SideStats> part(static_cast<std::size_t>(threads));
-  auto work = [&](int w) {
-    const std::size_t begin = total * static_cast<std::size_t>(w) / threads;
-    const std::size_t end = total * static_cast<std::size_t>(w + 1) / threads;
-    SideStats s;
-    std::uint32_t hint = kInvalidId;
-    std::size_t face = std::numeric_limits<std::size_t>::max();
-    for (std::size_t i = begin; i < end; ++i) {
-      const Vec3 p = i < samples ? sampler.sample(i, face) : from.positions[i - samples];
-      const Hit hit = to.closest(p, hint);
-      hint = hit.triangle;
-      s.max = std::max(s.max, hit.squared_distance);
-      if (i < samples) {
-        s.sum_squares += hit.squared_distance;
-        ++s.samples;
-      } else {
-        ++s.vertices;
-      }
+struct NormalStats {
+  double sum = 0, max = 0;
+  std::size_t count = 0;
+};
+
+// Queries are cut into chunks of consecutive points (consecutive points are close, so each
+// chunk keeps the BVH hint warm) that the threads take in order from a shared counter: threads
+// stay balanced whatever each query costs. Per-chunk results are reduced in chunk order, so the
+// figures do not depend on the thread count or on timing.
+constexpr std::size_t kChunk = 4096;
+
+struct Job {
+  std::size_t count = 0;  // queries
+  std::function<void(std::size_t chunk, std::size_t begin, std::size_t end)> run;
+  std::size_t chunks() const { return (count + kChunk - 1) / kChunk; }
+};
+
+// Runs all chunks of `jobs` on `threads` threads; `helper_first` runs first on the second thread
+// (work that can overlap the first queries).
+void run_jobs(const std::vector<Job>& jobs, int threads, const std::function<void()>& helper_first) {
+  std::vector<std::size_t> first_chunk(jobs.size() + 1, 0);
+  for (std::size_t j = 0; j < jobs.size(); ++j) first_chunk[j + 1] = first_chunk[j] + jobs[j].chunks();
+  std::atomic<std::size_t> next{0};
+  auto work = [&] {
+    std::size_t job = 0;
+    for (std::size_t c = next++; c < first_chunk.back(); c = next++) {
+      while (c >= first_chunk[job + 1]) ++job;
+      const std::size_t local = c - first_chunk[job];
+      const std::size_t begin = local * kChunk;
+      jobs[job].run(local, begin, std::min(begin + kChunk, jobs[job].count));
     }
-    part[static_cast<std::size_t>(w)] = s;
   };
   std::vector<std::thread> pool;
-  for (int w = 1; w < threads; ++w) pool.emplace_back(work, w);
-  work(0);
-  for (auto& t : pool) t.join();
-  SideStats all;
-  for (const SideStats& s : part) {
-    all.max = std::max(all.max, s.max);
-    all.sum_squares += s.sum_squares;
-    all.samples += s.samples;
-    all.vertices += s.vertices;
+  for (int w = 1; w < threads; ++w) {
+    pool.emplace_back([&, w] {
+      if (w == 1 && helper_first) helper_first();
+      work();
+    });
   }
-  all.max = std::sqrt(all.max);
-  return all;
+  if (threads == 1 && helper_first) helper_first();
+  work();
+  for (auto& t : pool) t.join();
 }
+
+// One-sided distances from `from` (samples + optionally vertices) to the surface in `to`.
+class OneSide {
+ public:
+  OneSide(const TriangleMesh& from, const MetricsOptions& options, std::uint64_t seed)
+      : from_(from), sampler_(from, options.samples_per_side, seed), samples_(sampler_.count()),
+        total_(samples_ + (options.include_vertices ? from.positions.size() : 0)) {}
+
+  // `to` is read when the job runs, so it may be built after the job is made.
+  Job job(const Bvh* const& to) {
+    part_.assign((total_ + kChunk - 1) / kChunk, SideStats{});
+    return Job{total_, [this, &to](std::size_t chunk, std::size_t begin, std::size_t end) {
+                 SideStats s;
+                 std::uint32_t hint = kInvalidId;
+                 std::size_t face = std::numeric_limits<std::size_t>::max();
+                 for (std::size_t i = begin; i < end; ++i) {
+                   const Vec3 p = i < samples_ ? sampler_.sample(i, face) : from_.positions[i - samples_];
+                   const Hit hit = to->closest(p, hint);
+                   hint = hit.triangle;
+                   s.max = std::max(s.max, hit.squared_distance);
+                   if (i < samples_) {
+                     s.sum_squares += hit.squared_distance;
+                     ++s.samples;
+                   } else {
+                     ++s.vertices;
+                   }
+                 }
+                 part_[chunk] = s;
+               }};
+  }
+
+  SideStats result() const {
+    SideStats all;
+    for (const SideStats& s : part_) {
+      all.max = std::max(all.max, s.max);
+      all.sum_squares += s.sum_squares;
+      all.samples += s.samples;
+      all.vertices += s.vertices;
+    }
+    all.max = std::sqrt(all.max);
+    return all;
+  }
+
+ private:
+  const TriangleMesh& from_;
+  Sampler sampler_;
+  std::size_t samples_, total_;
+  std::vector<SideStats> part_;
+};
 
 Vec3 face_normal(const Vec3& a, const Vec3& b, const Vec3& c) {
   return normalized(cross(b - a, c - a));
 }
 
-NormalFigures normal_deviation(const TriangleMesh& candidate, const Bvh& reference,
-                               double degenerate_doubled_area, int threads) {
-  struct Part {
-    double sum = 0, max = 0;
-    std::size_t count = 0;
-  };
-  std::vector<Part> part(static_cast<std::size_t>(threads));
-  const std::size_t n = candidate.faces.size();
-  auto work = [&](int w) {
-    Part s;
-    std::uint32_t hint = kInvalidId;
-    for (std::size_t f = n * static_cast<std::size_t>(w) / threads;
-         f < n * static_cast<std::size_t>(w + 1) / threads; ++f) {
-      const Triangle& t = candidate.faces[f];
-      const Vec3 &a = candidate.positions[t[0]], &b = candidate.positions[t[1]],
-                 &c = candidate.positions[t[2]];
-      if (!(norm(cross(b - a, c - a)) > degenerate_doubled_area)) continue;
-      const Hit hit = reference.closest((a + b + c) / 3.0, hint);
-      hint = hit.triangle;
-      const Tri& r = reference.triangle(hit.triangle);
-      if (r.degenerate) continue;
-      const double cosine = std::clamp(dot(face_normal(a, b, c), face_normal(r.a, r.b, r.c)), -1.0, 1.0);
-      const double degrees = std::acos(cosine) * (180.0 / std::numbers::pi);
-      s.sum += degrees;
-      s.max = std::max(s.max, degrees);
-      ++s.count;
-    }
-    part[static_cast<std::size_t>(w)] = s;
-  };
-  std::vector<std::thread> pool;
-  for (int w = 1; w < threads; ++w) pool.emplace_back(work, w);
-  work(0);
-  for (auto& t : pool) t.join();
-  NormalFigures out;
-  double sum = 0;
-  for (const Part& s : part) {
-    sum += s.sum;
-    out.max_degrees = std::max(out.max_degrees, s.max);
-    out.faces_measured += s.count;
+// Angle between each candidate face's normal and the reference face at its centroid's closest
+// point.
+class NormalDeviation {
+ public:
+  NormalDeviation(const TriangleMesh& candidate, const Bvh& reference, double degenerate)
+      : candidate_(candidate), reference_(reference), degenerate_(degenerate) {}
+
+  Job job() {
+    part_.assign((candidate_.faces.size() + kChunk - 1) / kChunk, NormalStats{});
+    return Job{candidate_.faces.size(), [this](std::size_t chunk, std::size_t begin, std::size_t end) {
+                 NormalStats s;
+                 std::uint32_t hint = kInvalidId;
+                 for (std::size_t f = begin; f < end; ++f) {
+                   const Triangle& t = candidate_.faces[f];
+                   const Vec3 &a = candidate_.positions[t[0]], &b = candidate_.positions[t[1]],
+                              &c = candidate_.positions[t[2]];
+                   if (!(norm(cross(b - a, c - a)) > degenerate_)) continue;
+                   const Hit hit = reference_.closest((a + b + c) / 3.0, hint);
+                   hint = hit.triangle;
+                   const Tri& r = reference_.triangle(hit.triangle);
+                   if (r.degenerate) continue;
+                   const double cosine = std::clamp(dot(face_normal(a, b, c), r.normal), -1.0, 1.0);
+                   const double degrees = std::acos(cosine) * (180.0 / std::numbers::pi);
+                   s.sum += degrees;
+                   s.max = std::max(s.max, degrees);
+                   ++s.count;
+                 }
+                 part_[chunk] = s;
+               }};
   }
-  out.mean_degrees = out.faces_measured > 0 ? sum / static_cast<double>(out.faces_measured) : 0.0;
-  return out;
-}
+
+  NormalFigures result() const {
+    NormalFigures out;
+    double sum = 0;
+    for (const NormalStats& s : part_) {
+      sum += s.sum;
+      out.max_degrees = std::max(out.max_degrees, s.max);
+      out.faces_measured += s.count;
+    }
+    out.mean_degrees = out.faces_measured > 0 ? sum / static_cast<double>(out.faces_measured) : 0.0;
+    return out;
+  }
+
+ private:
+  const TriangleMesh& candidate_;
+  const Bvh& reference_;
+  double degenerate_;
+  std::vector<NormalStats> part_;
+};
 
 bool indices_valid(const TriangleMesh& mesh) {
   for (const Triangle& t : mesh.faces) {
@@ -473,11 +534,26 @@ Result<LevelMetrics> SurfaceDistance::measure(const TriangleMesh& candidate,
 
   LevelMetrics out;
   out.reference_diagonal = impl_->diagonal;
-  const Bvh candidate_bvh(candidate, degenerate);
+  // Phase 1: the candidate's own BVH and quality figures on one thread while the forward queries
+  // (candidate -> reference) start on the others. Phase 2: backward queries and normals.
+  std::optional<Bvh> candidate_bvh;
+  const Bvh* candidate_tree = nullptr;
+  const Bvh* reference_tree = &impl_->bvh;
+  OneSide forward_side(candidate, options, options.seed);
   // Different seeds per side, so the two sample sets are independent.
-  const SideStats forward = one_side(candidate, impl_->bvh, options, options.seed, threads);
-  const SideStats backward =
-      one_side(impl_->reference, candidate_bvh, options, mix(options.seed), threads);
+  OneSide backward_side(impl_->reference, options, mix(options.seed));
+  NormalDeviation normals(candidate, impl_->bvh, degenerate);
+  run_jobs({forward_side.job(reference_tree)}, threads, [&] {
+    candidate_bvh.emplace(candidate, degenerate);
+    candidate_tree = &*candidate_bvh;
+    out.quality = triangle_quality_figures(candidate, degenerate);
+  });
+  std::vector<Job> phase2 = {backward_side.job(candidate_tree)};
+  if (options.normals) phase2.push_back(normals.job());
+  run_jobs(phase2, threads, {});
+  const SideStats forward = forward_side.result();
+  const SideStats backward = backward_side.result();
+  if (options.normals) out.normals = normals.result();
   DistanceFigures& d = out.distance;
   d.forward_max = forward.max;
   d.backward_max = backward.max;
@@ -494,8 +570,6 @@ Result<LevelMetrics> SurfaceDistance::measure(const TriangleMesh& candidate,
   d.hausdorff_percent = d.hausdorff * percent;
   d.rms_percent = d.rms * percent;
 
-  out.quality = triangle_quality_figures(candidate, degenerate);
-  if (options.normals) out.normals = normal_deviation(candidate, impl_->bvh, degenerate, threads);
   out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return out;
 }
