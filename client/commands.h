@@ -9,6 +9,8 @@ namespace pdemesh::cli {
 int cmd_info(int argc, char** argv);
 int cmd_convert(int argc, char** argv);
 int cmd_remesh(int argc, char** argv);
+// Exact geodesic distances and paths from one vertex (client/cmd_geodesic.cpp).
+int cmd_geodesic(int argc, char** argv);
 // The remeshing service's client (client/cmd_jobs.cpp).
 int cmd_submit(int argc, char** argv);
 int cmd_status(int argc, char** argv);

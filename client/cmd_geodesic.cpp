@@ -1,0 +1,165 @@
+// `pdemesh geodesic INPUT --source V [--targets a,b,c] [--json]`: exact geodesic distances and
+// shortest paths (core/geodesic.h) from one vertex, for users and for independent checks.
+// Vertex ids are those of the cleaned mesh, which are the file's own when cleaning changes nothing
+// (a note on stderr says when it did). With targets the propagation stops once they are settled.
+#include <charconv>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "client/cli_util.h"
+#include "client/commands.h"
+#include "core/clean.h"
+#include "core/geodesic.h"
+#include "core/mesh_io.h"
+
+namespace pdemesh::cli {
+namespace {
+
+constexpr const char* kUsage = "pdemesh geodesic INPUT --source V [--targets a,b,c] [--json]";
+
+bool parse_id(const std::string& text, VertexId& out) {
+  unsigned long long v = 0;
+  const char* end = text.data() + text.size();
+  const auto [ptr, ec] = std::from_chars(text.data(), end, v);
+  if (ec != std::errc() || ptr != end || v >= kInvalidId) return false;
+  out = static_cast<VertexId>(v);
+  return true;
+}
+
+bool parse_ids(const std::string& text, std::vector<VertexId>& out) {
+  std::size_t start = 0;
+  while (start <= text.size()) {
+    const std::size_t comma = text.find(',', start);
+    const std::string part = text.substr(start, comma == std::string::npos ? std::string::npos : comma - start);
+    VertexId v;
+    if (!parse_id(part, v)) return false;
+    out.push_back(v);
+    if (comma == std::string::npos) break;
+    start = comma + 1;
+  }
+  return !out.empty();
+}
+
+}  // namespace
+
+int cmd_geodesic(int argc, char** argv) {
+  std::string input;
+  bool json = false, have_source = false;
+  VertexId source = 0;
+  std::vector<VertexId> targets;
+  for (int i = 1; i < argc; ++i) {
+    const std::string arg = argv[i];
+    if (arg == "--help" || arg == "-h") {
+      std::printf("usage: %s\n", kUsage);
+      return 0;
+    } else if (arg == "--json") {
+      json = true;
+    } else if (arg == "--source" && i + 1 < argc) {
+      if (!parse_id(argv[++i], source)) {
+        print_usage_error("--source needs a vertex id", kUsage);
+        return 2;
+      }
+      have_source = true;
+    } else if (arg == "--targets" && i + 1 < argc) {
+      if (!parse_ids(argv[++i], targets)) {
+        print_usage_error("--targets needs comma-separated vertex ids", kUsage);
+        return 2;
+      }
+    } else if (!arg.empty() && arg[0] == '-') {
+      print_usage_error("unknown option " + arg, kUsage);
+      return 2;
+    } else if (input.empty()) {
+      input = arg;
+    } else {
+      print_usage_error("more than one input", kUsage);
+      return 2;
+    }
+  }
+  if (input.empty() || !have_source) {
+    print_usage_error(input.empty() ? "no input file" : "no --source vertex", kUsage);
+    return 2;
+  }
+  Result<ReadResult> read = read_mesh_file(input);
+  if (!read) {
+    print_error(read.error());
+    return exit_code_for(read.error());
+  }
+  Result<CleanResult> cleaned = clean_mesh(read->mesh);
+  if (!cleaned) {
+    print_error(cleaned.error());
+    return exit_code_for(cleaned.error());
+  }
+  const TriangleMesh& mesh = cleaned->mesh;
+  if (mesh.positions != read->mesh.positions)
+    std::fprintf(stderr, "pdemesh: note: cleaning renumbered vertices; ids refer to the cleaned mesh\n");
+
+  const auto t0 = std::chrono::steady_clock::now();
+  GeodesicSolver solver(mesh);
+  GeodesicOptions options;
+  options.targets = targets;
+  Result<GeodesicResult> run = solver.propagate(source, options);
+  if (!run) {
+    print_error(run.error());
+    return exit_code_for(run.error());
+  }
+  struct Row {
+    VertexId vertex;
+    double distance;
+    double path_length;
+    std::size_t path_points;
+  };
+  std::vector<Row> rows;
+  for (VertexId t : targets) {
+    Row row{t, run->distance[t], NAN, 0};
+    Result<std::vector<SurfacePoint>> path = solver.trace_path(t);
+    if (path) {
+      row.path_length = path_length(mesh, *path);
+      row.path_points = path->size();
+    } else if (path.error().code != "geodesic_unreachable") {
+      print_error(path.error());
+      return exit_code_for(path.error());
+    }
+    rows.push_back(row);
+  }
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+
+  auto number = [](double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); };
+  if (json) {
+    nlohmann::json j;
+    j["source"] = source;
+    j["targets"] = nlohmann::json::array();
+    for (const Row& r : rows)
+      j["targets"].push_back({{"vertex", r.vertex},
+                              {"distance", number(r.distance)},
+                              {"path_length", number(r.path_length)},
+                              {"path_points", r.path_points}});
+    j["seconds"] = seconds;
+    std::printf("%s\n", j.dump(2).c_str());
+    return 0;
+  }
+  std::printf("source %u: %zu vertices, %zu faces; %s after %zu windows\n", source, mesh.positions.size(),
+              mesh.faces.size(), run->stop_reason.c_str(), run->windows_created);
+  if (rows.empty()) {
+    double farthest = 0;
+    std::size_t reached = 0;
+    for (double d : run->distance)
+      if (std::isfinite(d)) ++reached, farthest = std::max(farthest, d);
+    std::printf("reached %zu vertices, farthest at distance %.9g\n", reached, farthest);
+  }
+  for (const Row& r : rows) {
+    if (!std::isfinite(r.distance)) {
+      std::printf("target %u: unreachable\n", r.vertex);
+      continue;
+    }
+    std::printf("target %u: distance %.12g, path length %.12g, %zu path points\n", r.vertex, r.distance,
+                r.path_length, r.path_points);
+  }
+  std::printf("%.3f s\n", seconds);
+  return 0;
+}
+
+}  // namespace pdemesh::cli
