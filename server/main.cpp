@@ -38,7 +38,8 @@ constexpr const char* kUsage = R"(usage: pdemesh-server [options]
   --max-attempts N         runs interrupted by a server stop before a job fails (default 2)
   --token-file PATH        bearer tokens, one per line; jobs are visible only to their token
   --cors-origin ORIGIN     allow this browser origin (repeatable or comma separated; * = any)
-  --web-root DIR           serve DIR at /viewer/ and DIR/node_modules/three at /viewer/vendor/three/
+  --web-root DIR           the repo's web/ folder: serves DIR/viewer at /viewer/ and
+                           DIR/node_modules/three at /viewer/vendor/three/
   --enable-test-hooks      honour X-Pdemesh-Test-Hook (tests only; never in production)
 
 Exposure: the server binds to loopback by default; put it behind a reverse proxy that terminates
