@@ -45,8 +45,10 @@ for (const f of [serverExe, sample]) {
 }
 
 let failures = 0;
+const t0 = Date.now();
+const elapsed = () => `${((Date.now() - t0) / 1000).toFixed(1)} s`;
 function check(ok, what, detail = '') {
-  if (ok) console.log(`ok: ${what}`);
+  if (ok) console.log(`ok: ${what} [${elapsed()}]`);
   else {
     ++failures;
     console.error(`FAIL: ${what}${detail ? ` (${detail})` : ''}`);
@@ -278,6 +280,7 @@ try {
   const unknown = await errorOf(`${base}/viewer/?job=0123456789abcdef0123456789abcdef`);
   check(unknown.state === 'error' && unknown.visible && /Unknown job/.test(unknown.text) &&
         /no job/i.test(unknown.text), 'an unknown job id gets an understandable message', unknown.text);
+  console.log(`  page says: ${unknown.text.replace(/\n/g, ' / ')}`);
   await unknown.page.close();
   const malformed = await errorOf(`${base}/viewer/?job=not-a-job`);
   check(malformed.state === 'error' && /Unknown job/.test(malformed.text), 'a malformed job id too', malformed.text);
@@ -297,6 +300,7 @@ try {
   check(failed.state === 'error' && /The job failed/.test(failed.text) &&
         failed.text.includes(failedDoc.error?.detail ?? '\u0000'),
         'a failed job shows its problem detail', failed.text);
+  console.log(`  page says: ${failed.text.replace(/\n/g, ' / ')}`);
   await failed.page.close();
 
   // A refused upload: the server's reason, as the server gives it to any client.
@@ -317,6 +321,7 @@ try {
   const refusedText = await up.evaluate(() => document.getElementById('message').textContent);
   check(/refused the upload/.test(refusedText) && refusedText.includes(refusedDoc.detail),
         'a refused upload shows the server\'s reason', refusedText);
+  console.log(`  page says: ${refusedText.replace(/\n/g, ' / ')}`);
   await up.close();
 } catch (err) {
   ++failures;

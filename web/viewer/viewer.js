@@ -120,6 +120,8 @@ function frame(geometry) {
 
 const dracoLoader = new DRACOLoader();
 dracoLoader.setDecoderPath(DRACO_DECODER_PATH);
+// Fetches and compiles the decoder now, so "decode time" measures decoding, not the start-up.
+dracoLoader.preload();
 const gltfLoader = new GLTFLoader();
 gltfLoader.setDRACOLoader(dracoLoader);
 
@@ -324,12 +326,14 @@ function show(level) {
   });
 }
 
+// Ready: every level of the finished job is loaded. Complete: each was also drawn (a level the
+// user skipped with the slider pinned low is drawn when they step to it).
 function checkComplete() {
-  if (finalLevelCount === null || signals.complete) return;
-  if (signals.levelsShown.length >= finalLevelCount) {
+  if (finalLevelCount === null || signals.state === 'error') return;
+  if (levels.size >= finalLevelCount && signals.state !== 'ready') setState('ready');
+  if (!signals.complete && signals.levelsShown.length >= finalLevelCount) {
     signals.complete = true;
     body.dataset.complete = 'true';
-    setState('ready');
   }
 }
 
@@ -363,6 +367,7 @@ function requestLevel(info, source) {
     if (followFinest || signals.levelDrawn === null) show(entry.level);
     else updateStats();
     if (finalLevelCount === null && signals.state === 'loading-level') setState('waiting');
+    checkComplete();
   }).catch((err) => fail('A level could not be shown', err));
 }
 
