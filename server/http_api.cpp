@@ -130,8 +130,10 @@ class Api {
     if (!options_.web_root.empty()) {
       // Only the page (web/viewer) and three.js are served, never the rest of node_modules. three.js
       // first: the general /viewer mount would otherwise shadow the vendor folder.
-      s.set_mount_point("/viewer/vendor/three", (fs::path(options_.web_root) / "node_modules" / "three").string());
-      s.set_mount_point("/viewer", (fs::path(options_.web_root) / "viewer").string());
+      // Trailing slashes: cpp-httplib 0.11.4 does not map "/viewer/" to index.html under a
+      // "/viewer" mount point.
+      s.set_mount_point("/viewer/vendor/three/", (fs::path(options_.web_root) / "node_modules" / "three").string());
+      s.set_mount_point("/viewer/", (fs::path(options_.web_root) / "viewer").string());
       s.set_file_extension_and_mimetype_mapping("mjs", "text/javascript");
       s.set_file_extension_and_mimetype_mapping("wasm", "application/wasm");
       s.set_file_extension_and_mimetype_mapping("glb", "model/gltf-binary");
