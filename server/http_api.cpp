@@ -222,6 +222,14 @@ class Api {
  private:
   httplib::Server::HandlerResponse pre_route(const httplib::Request& req, httplib::Response& res) {
     using HR = httplib::Server::HandlerResponse;
+    // cpp-httplib 0.11.4 compresses text with brotli at quality 11 whenever the client offers "br":
+    // about 6 s for three.js (1.3 MB) on every page load. The viewer's files are offered gzip only.
+    if (req.path.rfind("/viewer/", 0) == 0 && req.has_header("Accept-Encoding")) {
+      const bool gzip = req.get_header_value("Accept-Encoding").find("gzip") != std::string::npos;
+      auto& headers = const_cast<httplib::Request&>(req).headers;
+      headers.erase("Accept-Encoding");
+      if (gzip) headers.emplace("Accept-Encoding", "gzip");
+    }
     // cpp-httplib 0.11.4 reads chunked bodies without the payload limit and inflates
     // Content-Encoding bodies without a bound: both are refused before any byte is read.
     if (req.has_header("Transfer-Encoding")) {
