@@ -13,6 +13,7 @@
 
 #include <array>
 #include <cstddef>
+#include <cstdint>
 #include <vector>
 
 #include "core/mesh.h"
@@ -28,7 +29,7 @@ struct ParameterizeOptions {
   bool split_degenerate = true;
   // Interior-vertex count from which BiCGSTAB + incomplete LU (one ILUT for both coordinates) is
   // used instead of SparseLU; 0 = always SparseLU. Measured on 200 bunny_hr disks of 300 faces:
-  // BiCGSTAB+ILUT ~40 % faster than SparseLU (whose per-call set-up dominates small systems), same
+  // BiCGSTAB+ILUT 25-40 % faster than SparseLU (whose per-call set-up dominates small systems), same
   // bijectivity; SparseLU remains the fallback whenever BiCGSTAB misses its tolerance.
   std::size_t iterative_min_unknowns = 1;
   double iterative_tolerance = 1e-14;    // BiCGSTAB relative residual (then SparseLU if not reached)
