@@ -20,6 +20,8 @@
 #include <cmath>
 #include <cstdint>
 #include <numeric>
+#include <unordered_map>
+#include <vector>
 
 namespace pdemesh {
 namespace {
@@ -627,6 +629,85 @@ void Decimator::assemble(DecimateResult& result) const {
   }
 }
 
+// Quality flips on the finished base mesh (see DecimateOptions::flip_max_dihedral_deg). Lawson-
+// style: an interior edge (a, b) with faces (a, b, c) and (b, a, d) becomes (c, d) when that
+// raises min(Q) of the pair, the quad is nearly flat, (c, d) is not already an edge, and a and b
+// keep valence >= 3. Each accepted flip strictly raises the pair's minimum Q, so the passes end;
+// the pass cap only bounds the work on pathological inputs.
+std::size_t flip_for_quality(TriangleMesh& mesh, double max_dihedral_deg) {
+  if (!(max_dihedral_deg > 0)) return 0;
+  constexpr int kMaxPasses = 20;
+  constexpr double kMinGain = 1e-3;  // ignore flips that improve Q by rounding noise
+  const double cos_max = std::cos(max_dihedral_deg * kPi / 180.0);
+  auto key = [](VertexId u, VertexId v) { return (std::uint64_t(u) << 32) | v; };
+  std::unordered_map<std::uint64_t, std::uint32_t> half_edge_face;  // directed edge -> face
+  half_edge_face.reserve(mesh.faces.size() * 3);
+  std::vector<std::uint32_t> face_count(mesh.positions.size(), 0);
+  for (std::uint32_t f = 0; f < mesh.faces.size(); ++f) {
+    const Triangle& t = mesh.faces[f];
+    for (int i = 0; i < 3; ++i) {
+      half_edge_face[key(t[i], t[(i + 1) % 3])] = f;
+      ++face_count[t[i]];
+    }
+  }
+  const auto& P = mesh.positions;
+  auto unit_normal = [&](VertexId x, VertexId y, VertexId z) {
+    return normalized(triangle_normal_unnormalized(P[x], P[y], P[z]));
+  };
+  auto third = [](const Triangle& t, VertexId u, VertexId v) {
+    for (VertexId x : t) {
+      if (x != u && x != v) return x;
+    }
+    return kInvalidId;
+  };
+  std::size_t flips = 0;
+  for (int pass = 0; pass < kMaxPasses; ++pass) {
+    std::size_t flips_this_pass = 0;
+    for (std::uint32_t f = 0; f < mesh.faces.size(); ++f) {
+      for (int i = 0; i < 3; ++i) {
+        const Triangle tf = mesh.faces[f];
+        const VertexId a = tf[i], b = tf[(i + 1) % 3];
+        if (a > b) continue;  // each interior edge once, from the face holding a -> b with a < b
+        const auto twin = half_edge_face.find(key(b, a));
+        if (twin == half_edge_face.end()) continue;  // boundary edge
+        const std::uint32_t g = twin->second;
+        const VertexId c = third(tf, a, b), d = third(mesh.faces[g], a, b);
+        if (c == d || c == kInvalidId || d == kInvalidId) continue;
+        if (half_edge_face.count(key(c, d)) || half_edge_face.count(key(d, c))) continue;
+        // Faces around a and b drop by one: an interior vertex keeps valence >= 3.
+        if (face_count[a] < 4 || face_count[b] < 4) continue;
+        const Vec3 n1 = unit_normal(a, b, c), n2 = unit_normal(b, a, d);
+        const Vec3 m1 = unit_normal(c, a, d), m2 = unit_normal(d, b, c);
+        const Vec3 mean_old = normalized(n1 + n2);
+        if (dot(n1, n2) < cos_max || dot(m1, m2) < cos_max) continue;
+        if (dot(m1, mean_old) < cos_max || dot(m2, mean_old) < cos_max) continue;
+        const double q_old = std::min(triangle_quality(P[a], P[b], P[c]), triangle_quality(P[b], P[a], P[d]));
+        const double q_new = std::min(triangle_quality(P[c], P[a], P[d]), triangle_quality(P[d], P[b], P[c]));
+        if (!(q_new > q_old + kMinGain)) continue;
+        mesh.faces[f] = Triangle{c, a, d};
+        mesh.faces[g] = Triangle{d, b, c};
+        half_edge_face.erase(key(a, b));
+        half_edge_face.erase(key(b, a));
+        half_edge_face[key(c, a)] = f;
+        half_edge_face[key(a, d)] = f;
+        half_edge_face[key(d, c)] = f;
+        half_edge_face[key(d, b)] = g;
+        half_edge_face[key(b, c)] = g;
+        half_edge_face[key(c, d)] = g;
+        --face_count[a];
+        --face_count[b];
+        ++face_count[c];
+        ++face_count[d];
+        ++flips_this_pass;
+        break;  // face f changed: its other edges are looked at in the next pass
+      }
+    }
+    flips += flips_this_pass;
+    if (flips_this_pass == 0) break;
+  }
+  return flips;
+}
+
 }  // namespace
 
 Result<DecimateResult> decimate(const TriangleMesh& original, const DecimateOptions& options) {
@@ -654,6 +735,12 @@ Result<DecimateResult> decimate(const TriangleMesh& original, const DecimateOpti
   result.target_faces = target;
   dec.run(target, result);
   dec.assemble(result);
+  result.quality_flips = flip_for_quality(result.base_mesh, options.flip_max_dihedral_deg);
+  result.low_quality_faces = 0;
+  for (const Triangle& t : result.base_mesh.faces) {
+    const auto& P = result.base_mesh.positions;
+    if (triangle_quality(P[t[0]], P[t[1]], P[t[2]]) < options.min_quality) ++result.low_quality_faces;
+  }
   result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return result;
 }

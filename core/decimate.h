@@ -36,6 +36,13 @@ struct DecimateOptions {
   // the surface) are kept as shape corners. 180 (default) keeps none: scanned holes are jagged,
   // and keeping every jag would stop the reduction long before the target.
   double boundary_corner_deg = 180;
+  // Beyond the paper: after the collapses, flip base edges where that raises the worse Q of the
+  // two faces (no vertex is created or moved, so base vertices stay original vertices). Half-edge
+  // collapses alone leave a mean Q near 0.69 on bunny_hr; every level inherits the base faces'
+  // shapes, so this is where the levels' triangle quality is won. Only near-flat quads are
+  // flipped: both the old and the new pair of faces must bend by less than this angle (degrees),
+  // so ridges (fandisk's feature lines) are never flipped away. 0 switches the flips off.
+  double flip_max_dihedral_deg = 30;
 };
 
 struct DecimateResult {
@@ -63,6 +70,7 @@ struct DecimateResult {
   // Base faces with Q below min_quality: left where the original was already worse (see
   // min_quality); 0 on well-shaped inputs.
   std::size_t low_quality_faces = 0;
+  std::size_t quality_flips = 0;  // base edges flipped to improve triangle quality
   std::size_t components = 0;       // connected components decimated (each kept)
   std::size_t target_faces = 0;     // the target actually used (after choosing the default)
   double seconds = 0;

@@ -462,5 +462,38 @@ TEST(DecimateShared, DefaultTargetScalesWithTheInput) {
   EXPECT_LE(r->base_mesh.faces.size(), r->target_faces);
 }
 
+double mean_quality(const TriangleMesh& m) {
+  double sum = 0;
+  for (const Triangle& t : m.faces) sum += triangle_quality(m.positions[t[0]], m.positions[t[1]], m.positions[t[2]]);
+  return m.faces.empty() ? 0 : sum / static_cast<double>(m.faces.size());
+}
+
+// The quality flips raise the base faces' mean Q without touching vertices or topology, and leave
+// feature edges alone (fandisk: the flipped quads are near-flat by construction).
+TEST(DecimateShared, QualityFlipsRaiseMeanQualityAndKeepTopology) {
+  for (const char* rel : {"original/stanford-bunny/bunny_hr.obj", "original/fandisk/fandisk.obj",
+                          "original/rocker-arm/rocker-arm.obj"}) {
+    PDEMESH_SHARED_OR_SKIP(path, rel);
+    const TriangleMesh m = load_clean(path);
+    DecimateOptions no_flips;
+    no_flips.target_faces = 200;
+    no_flips.flip_max_dihedral_deg = 0;
+    DecimateOptions flips = no_flips;
+    flips.flip_max_dihedral_deg = 30;
+    auto a = decimate(m, no_flips);
+    auto b = decimate(m, flips);
+    ASSERT_TRUE(a.ok() && b.ok()) << rel;
+    EXPECT_EQ(a->quality_flips, 0u) << rel;
+    EXPECT_GT(b->quality_flips, 0u) << rel;
+    EXPECT_EQ(a->base_to_original, b->base_to_original) << rel;  // same vertices, only edges change
+    EXPECT_GT(mean_quality(b->base_mesh), mean_quality(a->base_mesh) + 0.01) << rel;
+    const MeshTopology ta = analyze_topology(a->base_mesh), tb = analyze_topology(b->base_mesh);
+    EXPECT_EQ(tb.genus, ta.genus) << rel;
+    EXPECT_EQ(tb.non_manifold_edges, 0u) << rel;
+    EXPECT_EQ(tb.orientation_conflict_edges, 0u) << rel;
+    EXPECT_EQ(tb.faces, ta.faces) << rel;
+  }
+}
+
 }  // namespace
 }  // namespace pdemesh
