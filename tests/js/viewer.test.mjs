@@ -137,6 +137,10 @@ try {
   check(await get('/viewer/vendor/three/build/three.module.js') === 200, 'three.js is served');
   check(await get('/viewer/vendor/three/examples/jsm/libs/draco/gltf/draco_decoder.wasm') === 200,
         'the Draco decoder is served');
+  // cpp-httplib's brotli (quality 11) took seconds per load of three.js; gzip is offered instead.
+  const enc = (await fetch(`${base}/viewer/vendor/three/build/three.module.js`,
+                           { headers: { 'Accept-Encoding': 'br, gzip' } })).headers.get('content-encoding');
+  check(enc !== 'br', 'three.js is not brotli-compressed on the fly', String(enc));
   check(await get('/viewer/node_modules/playwright-core/package.json') === 404 &&
         await get('/viewer/vendor/playwright-core/package.json') === 404 &&
         await get('/viewer/package.json') === 404,
