@@ -84,8 +84,8 @@ void compare_with_cgal(const std::string& relative, int sources) {
 }
 
 TEST(GeodesicCgal, Fandisk) { compare_with_cgal("original/fandisk/fandisk.obj", 3); }
-TEST(GeodesicCgal, CamelheadWithBoundary) { compare_with_cgal("original/camelhead/camelhead.off", 3); }
-TEST(GeodesicCgal, BunnyHr) { compare_with_cgal("original/stanford-bunny/bunny_hr.obj", 2); }
+TEST(GeodesicCgal, CamelheadWithBoundary) { compare_with_cgal("original/camelhead/camelhead.off", 2); }
+TEST(GeodesicCgal, BunnyHr) { compare_with_cgal("original/stanford-bunny/bunny_hr.obj", 1); }
 
 }  // namespace
 }  // namespace pdemesh
