@@ -168,6 +168,7 @@ void JobManager::stop() {
     notify();
   }
   queue_cv_.notify_all();
+  validation_cv_.notify_all();
   for (auto& t : threads_) {
     if (t.joinable()) t.join();
   }
@@ -213,6 +214,23 @@ Result<UploadInfo> JobManager::validate_upload(const std::string& input_path,
   limits.memory_bytes = options_.job_memory_bytes;
   limits.wall_seconds = options_.validate_timeout_seconds;
   limits.cpu_seconds = static_cast<std::uint64_t>(options_.validate_timeout_seconds) + 1;
+  // Bounded: twenty concurrent uploads must not become twenty decoder processes at once, each
+  // allowed job_memory_bytes.
+  {
+    std::unique_lock lock(mutex_);
+    validation_cv_.wait(lock, [&] { return stopping_ || validations_ < std::max(1, options_.max_validations); });
+    ++validations_;
+  }
+  struct Release {
+    JobManager* self;
+    ~Release() {
+      {
+        std::lock_guard lock(self->mutex_);
+        --self->validations_;
+      }
+      self->validation_cv_.notify_one();
+    }
+  } release{this};
   std::optional<UploadInfo> info;
   std::optional<Error> error;
   const ChildOutcome out = run_child(

@@ -30,6 +30,7 @@ struct ServiceOptions {
   double job_timeout_seconds = 900;             // wall clock per worker run
   std::uint64_t job_memory_bytes = 8ull << 30;  // address-space limit per worker process
   double validate_timeout_seconds = 30;         // wall clock of the upload check
+  int max_validations = 4;                      // upload checks running at once (each is a process)
   std::int64_t result_ttl_seconds = 86400;      // finished jobs are deleted this long after the end
   int max_attempts = 2;                         // runs interrupted by a server stop before failing
   int job_threads = 1;                          // pipeline threads per job (workers x threads <= cores)
@@ -135,6 +136,8 @@ class JobManager {
   std::deque<std::string> queue_;
   std::size_t reserved_ = 0;
   int busy_ = 0;
+  int validations_ = 0;
+  std::condition_variable validation_cv_;
   std::uint64_t version_ = 0;
   std::map<std::string, std::pair<double, std::uint64_t>> stage_seconds_;
   double run_seconds_sum_ = 0;

@@ -34,6 +34,7 @@ constexpr const char* kUsage = R"(usage: pdemesh-server [options]
   --job-memory BYTES       address-space limit per job process, K/M/G (default 8G; 0 = none)
   --job-threads N          pipeline threads per job (default 1)
   --validate-timeout S     wall clock of the upload check (default 30)
+  --max-validations N      upload checks (child processes) running at once (default 4)
   --result-ttl SECONDS     finished jobs are deleted after this (default 86400)
   --max-attempts N         runs interrupted by a server stop before a job fails (default 2)
   --token-file PATH        bearer tokens, one per line; jobs are visible only to their token
@@ -124,12 +125,15 @@ int main(int argc, char** argv) {
         if (!value(listen)) return usage_error("--listen needs HOST:PORT");
       } else if (a == "--data") {
         if (!value(so.data_dir)) return usage_error("--data needs a folder");
-      } else if (a == "--workers" || a == "--queue-size" || a == "--job-threads" || a == "--max-attempts") {
+      } else if (a == "--workers" || a == "--queue-size" || a == "--job-threads" || a == "--max-attempts" ||
+                 a == "--max-validations") {
         if (!value(v) || !parse_size(v, n) || n < 1 || n > 1024 || std::isalpha(static_cast<unsigned char>(v.back())))
           return usage_error(a + " needs an integer from 1 to 1024");
-        (a == "--workers" ? so.workers : a == "--queue-size" ? so.queue_size
-                                       : a == "--job-threads" ? so.job_threads
-                                                              : so.max_attempts) = static_cast<int>(n);
+        (a == "--workers"        ? so.workers
+         : a == "--queue-size"   ? so.queue_size
+         : a == "--job-threads"  ? so.job_threads
+         : a == "--max-attempts" ? so.max_attempts
+                                 : so.max_validations) = static_cast<int>(n);
       } else if (a == "--max-upload-bytes") {
         if (!value(v) || !parse_size(v, n) || n == 0) return usage_error("--max-upload-bytes needs a size");
         so.max_upload_bytes = n;

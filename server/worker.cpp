@@ -33,6 +33,13 @@ using nlohmann::json;
 // run_pipeline to notice the cancel flag between patches, short enough for a prompt DELETE.
 constexpr double kStopGraceSeconds = 2.0;
 constexpr std::size_t kMaxLineBytes = 1 << 20;
+// AddressSanitizer reserves terabytes of address space for its shadow memory, so an RLIMIT_AS
+// child could not even start; sanitizer builds rely on the wall clock and CPU limits only.
+#if defined(__SANITIZE_ADDRESS__)
+constexpr bool kAddressSanitizer = true;
+#else
+constexpr bool kAddressSanitizer = false;
+#endif
 
 void kill_group(pid_t pid, int sig) {
   if (::kill(-pid, sig) != 0) ::kill(pid, sig);
@@ -228,7 +235,7 @@ ChildOutcome run_child(const std::vector<std::string>& args, const ChildLimits& 
     ::prctl(PR_SET_PDEATHSIG, SIGKILL);
     if (::getppid() != parent) ::_exit(127);
     ::setrlimit(RLIMIT_CORE, &no_core);
-    if (limits.memory_bytes > 0) ::setrlimit(RLIMIT_AS, &as_limit);
+    if (limits.memory_bytes > 0 && !kAddressSanitizer) ::setrlimit(RLIMIT_AS, &as_limit);
     if (limits.cpu_seconds > 0) ::setrlimit(RLIMIT_CPU, &cpu_limit);
     const int devnull = ::open("/dev/null", O_RDONLY);
     if (devnull >= 0) ::dup2(devnull, 0);
