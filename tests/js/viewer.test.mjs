@@ -319,7 +319,16 @@ try {
   const up = await browser.newPage();
   await up.goto(`${base}/viewer/`);
   await up.waitForSelector('body[data-state="upload"]', { timeout: 30000 });
-  await up.setInputFiles('#file', junk);
+  // This one arrives by drag and drop onto the form.
+  const dropped = await up.evaluateHandle((bytes) => {
+    const dt = new DataTransfer();
+    dt.items.add(new File([new Uint8Array(bytes)], 'not-a-model.glb', { type: 'model/gltf-binary' }));
+    return dt;
+  }, [...fs.readFileSync(junk)]);
+  await up.dispatchEvent('#drop', 'drop', { dataTransfer: dropped });
+  check(await up.evaluate(() => !document.getElementById('submit').disabled &&
+                                document.getElementById('drop-text').textContent.includes('not-a-model.glb')),
+        'a dropped file is taken by the form');
   await up.click('#submit');
   await up.waitForSelector('body[data-state="error"]', { timeout: 30000 }).catch(() => {});
   const refusedText = await up.evaluate(() => document.getElementById('message').textContent);
