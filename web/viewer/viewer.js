@@ -51,8 +51,15 @@ function setState(state) {
 // ---- rendering -------------------------------------------------------------------------------
 
 const canvas = $('canvas');
-const renderer = new THREE.WebGLRenderer({ canvas, antialias: true });
-renderer.setPixelRatio(Math.min(window.devicePixelRatio || 1, 2));
+// Without WebGL the page still says so (at start-up, below) instead of failing silently.
+let renderer = null;
+let webglError = null;
+try {
+  renderer = new THREE.WebGLRenderer({ canvas, antialias: true });
+  renderer.setPixelRatio(Math.min(window.devicePixelRatio || 1, 2));
+} catch (err) {
+  webglError = err;
+}
 const scene = new THREE.Scene();
 scene.background = new THREE.Color(BACKGROUND);
 const camera = new THREE.PerspectiveCamera(40, 1, 0.01, 100);
@@ -86,14 +93,14 @@ function requestRender() {
   renderPending = true;
   requestAnimationFrame(() => {
     renderPending = false;
-    renderer.render(scene, camera);
+    if (renderer) renderer.render(scene, camera);
   });
 }
 
 function resize() {
   const w = canvas.clientWidth || 1;
   const h = canvas.clientHeight || 1;
-  renderer.setSize(w, h, false);
+  if (renderer) renderer.setSize(w, h, false);
   camera.aspect = w / h;
   camera.updateProjectionMatrix();
   requestRender();
@@ -308,7 +315,7 @@ function show(level) {
   $('level-out').textContent = String(level);
   updateWireframe();
   updateStats();
-  renderer.render(scene, camera);
+  if (renderer) renderer.render(scene, camera);
   // The frame is on screen after the next animation frame: only then is the level "drawn".
   requestAnimationFrame(() => {
     body.dataset.levelDrawn = String(level);
@@ -659,5 +666,6 @@ function setupUpload() {
 }
 
 const jobId = new URLSearchParams(location.search).get('job');
-if (jobId) watchJob(jobId.trim());
+if (webglError) fail('This browser cannot draw 3D graphics (WebGL is unavailable)', webglError);
+else if (jobId) watchJob(jobId.trim());
 else setupUpload();
