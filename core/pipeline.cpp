@@ -312,6 +312,12 @@ Result<PipelineResult> run_pipeline(const TriangleMesh& raw_mesh, const Pipeline
       const auto tm = Clock::now();
       MetricsOptions metrics_options;
       metrics_options.threads = threads;
+      // The finest level gets the full sampling and the normal deviation (one query per face);
+      // coarser levels, whose error is 2-20x larger, need far fewer samples for the same relative
+      // accuracy. This keeps metrics near 20 % of the run instead of dominating it.
+      const bool finest = k == options.levels;
+      metrics_options.samples_per_side = finest ? 100000 : 30000;
+      metrics_options.normals = finest;
       Result<LevelMetrics> m = reference->measure(level_mesh, metrics_options);
       if (!m) return m.error();
       artifact.hausdorff_percent = m->distance.hausdorff_percent;
@@ -325,8 +331,10 @@ Result<PipelineResult> run_pipeline(const TriangleMesh& raw_mesh, const Pipeline
       level_json["min_quality"] = m->quality.min_quality;
       level_json["mean_quality"] = m->quality.mean_quality;
       level_json["degenerate_faces"] = m->quality.degenerate_faces;
-      level_json["normal_deviation_mean_deg"] = m->normals.mean_degrees;
-      level_json["normal_deviation_max_deg"] = m->normals.max_degrees;
+      if (metrics_options.normals) {
+        level_json["normal_deviation_mean_deg"] = m->normals.mean_degrees;
+        level_json["normal_deviation_max_deg"] = m->normals.max_degrees;
+      }
       metrics_seconds += seconds_since(tm);
     } else {
       const QualityFigures q = triangle_quality_figures(level_mesh, 0.0);

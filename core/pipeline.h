@@ -28,7 +28,9 @@ const char* to_string(Fit fit);
 struct PipelineOptions {
   int levels = 4;          // finest level L (0..8); level k has base_faces * 4^k faces
   int base_faces = 0;      // target base-mesh faces; 0 = chosen from the input (see decimate.h)
-  Fit fit = Fit::pde;
+  // surface by default: it stays closer to the original than the PDE patches (bunny_hr level 5:
+  // Hausdorff 0.22 % vs 0.90 %) and has no polar-centre artifacts; pde is the paper's fit.
+  Fit fit = Fit::surface;
   WriteOptions output;     // GLB encoding of every level (Draco by default)
   int threads = 0;         // worker threads for per-patch work; 0 = all cores
   bool compute_metrics = true;  // two-sided distance / quality per level (costs a few % of the run)
