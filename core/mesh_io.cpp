@@ -7,12 +7,14 @@
 // non_finite_position, index_out_of_range, no_triangles, obj_parse_error, off_bad_header,
 // off_truncated, off_parse_error, off_unsupported_variant, ply_bad_header, ply_truncated,
 // ply_parse_error, stl_truncated, stl_parse_error, glb_bad_magic, glb_bad_version,
-// glb_chunk_length, glb_truncated, glb_no_json, gltf_json_too_deep, gltf_json_invalid,
+// glb_chunk_length, glb_truncated, glb_no_json, gltf_json_too_deep, gltf_json_invalid, gltf_bad_version,
 // gltf_bad_structure, gltf_bad_reference, gltf_unsupported_extension, accessor_out_of_range,
 // accessor_bad_type, count_overflow, buffer_out_of_range, buffer_view_out_of_range,
 // gltf_external_uri_denied, gltf_uri_outside_folder, gltf_bad_uri, gltf_bad_data_uri,
-// gltf_buffer_missing, gltf_unsupported_mode, gltf_node_cycle, draco_bad_extension,
+// gltf_buffer_missing, gltf_unsupported_mode, gltf_sparse_unsupported, gltf_node_cycle, draco_bad_extension,
 // draco_bad_buffer_view, draco_decode_failed, draco_not_a_mesh, draco_missing_position.
+// Writing: invalid_option, non_finite_position, index_out_of_range, draco_encode_failed,
+// output_too_large.
 #include <filesystem>
 #include <fstream>
 #include <string_view>
