@@ -594,8 +594,9 @@ class LayoutBuilder {
   Status mark_path(std::uint32_t e, const std::vector<VertexId>& verts);
   void mark_base(std::uint32_t e, std::int32_t value);
   bool topology_ok(std::uint32_t e, const std::vector<VertexId>& verts);
-  ComponentTopology piece_topology(const std::vector<FaceId>& faces, std::uint8_t flag);
-  std::vector<std::uint8_t> side_;  // scratch face flags of topology_ok (all zero between calls)
+  // Scratch of topology_ok: face flags (all zero between calls) and the faces grown.
+  std::vector<std::uint8_t> side_, base_side_;
+  std::array<std::vector<FaceId>, 2> visited_, base_visited_;
   Result<bool> try_edge(std::uint32_t e);
   Status commit_path(std::uint32_t e, std::vector<VertexId> verts, LayoutPath::Kind kind);
   Result<PatchLayout> extract();
@@ -856,96 +857,61 @@ Status LayoutBuilder::sector(std::uint32_t e, bool at_a, std::vector<VertexId>& 
 // Compares the cut original with the cut base after tentatively cutting base edge e (both
 // already marked). Skipped where the outcome is forced: cutting a disk component, or a genus-0
 // component without separating it, cannot differ once the path uses the right sectors.
-bool LayoutBuilder::topology_ok(std::uint32_t e, const std::vector<VertexId>& verts) {
-  if (!opt_.check_topology) return true;
-  // An edge joining two different components of the accepted cut graph (boundary chains
-  // included) joins two different boundary loops, or reaches a vertex not yet on the cut: such an
-  // arc never separates and never changes the genus, whichever way it runs, so both cuts agree.
-  if (cut_component(edges_[e].ca) != cut_component(edges_[e].cb)) return true;
-  mark_base(e, -1);
-  const SurfaceTopology before = cut_topology(base_, [](VertexId v) { return v; });
-  mark_base(e, static_cast<std::int32_t>(e));
-  const SurfaceTopology after = cut_topology(base_, [](VertexId v) { return v; });
-  const ComponentTopology& c = before.components[before.face_component[edges_[e].left]];
-  const bool disk = c.chi == 1 && c.loops == 1;
-  const long long twice_genus = 2 - c.chi - c.loops;
-  const bool base_separates = after.components.size() != before.components.size();
-  if (disk || (twice_genus == 0 && !base_separates)) return true;
-  ++stats_.topology_checks;
-
-  // Does the new path separate the original? Grow the two sides of its first edge in lock-step:
-  // if they meet it does not; if one side runs out first, that side is the smaller piece, and only
-  // it needs comparing (the rest of the component then agrees by subtraction). Cost: the smaller
-  // piece when the cut separates, which is the common case on high-genus meshes.
-  const std::uint32_t h_left = cut_.find_halfedge(verts[0], verts[1], scratch_);
-  if (h_left == kNone) return false;
-  const std::uint32_t h_right = cut_.opp[h_left];
-  if (h_right == kNone) return false;
-  const std::size_t nf = cut_.face_count();
-  if (side_.size() < nf) side_.resize(nf, 0);
-  std::array<std::vector<FaceId>, 2> visited;
+// Grows the pieces on the two sides of a cut edge (half-edges h0 and its twin) across uncut edges
+// in lock-step, until they meet (returns -1: the cut does not separate there) or one side runs out
+// (returns that side, 0 or 1; its faces are in visited[side] and flagged side + 1 in flags). With
+// only_side >= 0 just that side is grown, to completion or until it reaches the other side's face.
+// Flags are cleared again by the caller through `visited`.
+int grow_sides(const CutMesh& m, std::uint32_t h0, int only_side, std::vector<std::uint8_t>& flags,
+               std::array<std::vector<FaceId>, 2>& visited) {
+  if (flags.size() < m.face_count()) flags.resize(m.face_count(), 0);
+  visited[0].clear();
+  visited[1].clear();
+  const std::array<FaceId, 2> start{h0 / 3, m.opp[h0] / 3};
   std::array<std::size_t, 2> head{0, 0};
-  visited[0].push_back(h_left / 3);
-  visited[1].push_back(h_right / 3);
-  side_[h_left / 3] = 1;
-  bool met = side_[h_right / 3] == 1;
-  side_[h_right / 3] = met ? side_[h_right / 3] : 2;
-  int exhausted = -1;
-  while (!met && exhausted < 0) {
-    for (int sd = 0; sd < 2 && !met && exhausted < 0; ++sd) {
-      if (head[sd] == visited[sd].size()) {
-        exhausted = sd;
-        break;
-      }
+  for (int sd = 0; sd < 2; ++sd) {
+    if (only_side >= 0 && sd != only_side) continue;
+    flags[start[sd]] = static_cast<std::uint8_t>(sd + 1);
+    visited[sd].push_back(start[sd]);
+  }
+  for (;;) {
+    for (int sd = 0; sd < 2; ++sd) {
+      if (only_side >= 0 && sd != only_side) continue;
+      if (head[sd] == visited[sd].size()) return sd;
       const FaceId f = visited[sd][head[sd]++];
       for (std::uint32_t k = 0; k < 3; ++k) {
         const std::uint32_t h = 3 * f + k;
-        if (cut_.is_cut(h)) continue;
-        const FaceId g = cut_.opp[h] / 3;
-        if (side_[g] == 0) {
-          side_[g] = static_cast<std::uint8_t>(sd + 1);
+        if (m.is_cut(h)) continue;
+        const FaceId g = m.opp[h] / 3;
+        if (g == start[1 - sd]) return -1;
+        if (flags[g] == 0) {
+          flags[g] = static_cast<std::uint8_t>(sd + 1);
           visited[sd].push_back(g);
-        } else if (side_[g] != sd + 1) {
-          met = true;
-          break;
+        } else if (flags[g] != sd + 1) {
+          return -1;
         }
       }
     }
   }
-  bool ok = false;
-  if (met) {
-    for (auto& v : visited)
-      for (FaceId f : v) side_[f] = 0;
-    if (base_separates) return false;
-    const SurfaceTopology mine = cut_topology(cut_, [this](VertexId v) { return base_id(v); });
-    return same_topology(mine.components, after.components);
-  }
-  if (base_separates) {
-    // Flag exactly the exhausted side's faces, compare that piece with the base piece on the same
-    // side of the base edge.
-    const int other = 1 - exhausted;
-    for (FaceId f : visited[other]) side_[f] = 0;
-    const FaceId base_face = exhausted == 0 ? edges_[e].left : edges_[e].right;
-    const ComponentTopology piece = piece_topology(visited[exhausted], static_cast<std::uint8_t>(exhausted + 1));
-    ok = base_face != kNone && piece == after.components[after.face_component[base_face]];
-    for (FaceId f : visited[exhausted]) side_[f] = 0;
-    return ok;
-  }
-  for (auto& v : visited)
-    for (FaceId f : v) side_[f] = 0;
-  return false;  // the original separates where the base does not
 }
 
-// Topology of one piece of the cut original, given as its faces (flagged side_[f] == flag).
-ComponentTopology LayoutBuilder::piece_topology(const std::vector<FaceId>& faces, std::uint8_t flag) {
+void clear_flags(std::vector<std::uint8_t>& flags, const std::array<std::vector<FaceId>, 2>& visited) {
+  for (const auto& v : visited)
+    for (FaceId f : v) flags[f] = 0;
+}
+
+// Topology of one piece of a cut surface, given as its faces (flags[f] == flag for exactly these).
+ComponentTopology piece_topology(const CutMesh& m, const std::vector<FaceId>& faces,
+                                 const std::vector<std::uint8_t>& flags, std::uint8_t flag,
+                                 const std::function<std::uint32_t(VertexId)>& base_id) {
   ComponentTopology c;
   std::vector<VertexId> verts;
   for (FaceId f : faces) {
     c.chi += 1;
     for (std::uint32_t k = 0; k < 3; ++k) {
       const std::uint32_t h = 3 * f + k;
-      if (cut_.is_cut(h) || h < cut_.opp[h]) c.chi -= 1;
-      verts.push_back(cut_.tri[f][k]);
+      if (m.is_cut(h) || h < m.opp[h]) c.chi -= 1;
+      verts.push_back(m.tri[f][k]);
     }
   }
   std::sort(verts.begin(), verts.end());
@@ -953,47 +919,87 @@ ComponentTopology LayoutBuilder::piece_topology(const std::vector<FaceId>& faces
   std::vector<Spoke> sp;
   for (VertexId v : verts) {
     const std::uint32_t bid = base_id(v);
-    if (!cut_.blocked[v] && bid == kNone) {
+    if (!m.blocked[v] && bid == kNone) {
       c.chi += 1;
       continue;
     }
     bool boundary = false;
-    cut_.spokes(v, sp, &boundary);
+    m.spokes(v, sp, &boundary);
     const std::size_t n_faces = boundary ? sp.size() - 1 : sp.size();
     bool any_cut = false;
     for (std::size_t i = 0; i < n_faces; ++i) {
-      if (!cut_.spoke_cut(sp[i])) continue;
+      if (!m.spoke_cut(sp[i])) continue;
       any_cut = true;
-      if (side_[sp[i].out / 3] != flag) continue;
+      if (flags[sp[i].out / 3] != flag) continue;
       c.chi += 1;
       if (bid != kNone)
-        c.corners.push_back((std::uint64_t{bid} << 32) | static_cast<std::uint32_t>(cut_.spoke_label(sp[i]) + 1));
+        c.corners.push_back((std::uint64_t{bid} << 32) | static_cast<std::uint32_t>(m.spoke_label(sp[i]) + 1));
     }
     if (!any_cut) {
       c.chi += 1;
       if (bid != kNone) c.corners.push_back(std::uint64_t{bid} << 32);
     }
   }
-  std::vector<std::uint32_t> loop_seen;
-  for (FaceId f : faces) {
-    for (std::uint32_t k = 0; k < 3; ++k) {
-      const std::uint32_t h0 = 3 * f + k;
-      if (!cut_.is_cut(h0) || std::binary_search(loop_seen.begin(), loop_seen.end(), h0)) continue;
-      c.loops += 1;
-      std::uint32_t h = h0;
-      std::vector<std::uint32_t> this_loop;
-      do {
-        this_loop.push_back(h);
-        std::uint32_t g = CutMesh::next(h);
-        while (!cut_.is_cut(g)) g = CutMesh::next(cut_.opp[g]);
-        h = g;
-      } while (h != h0 && this_loop.size() <= 3 * faces.size());
-      loop_seen.insert(loop_seen.end(), this_loop.begin(), this_loop.end());
-      std::sort(loop_seen.begin(), loop_seen.end());
+  std::vector<std::uint32_t> cut_halfedges;
+  for (FaceId f : faces)
+    for (std::uint32_t k = 0; k < 3; ++k)
+      if (m.is_cut(3 * f + k)) cut_halfedges.push_back(3 * f + k);
+  std::sort(cut_halfedges.begin(), cut_halfedges.end());
+  std::vector<std::uint8_t> seen(cut_halfedges.size(), 0);
+  for (std::size_t i = 0; i < cut_halfedges.size(); ++i) {
+    if (seen[i]) continue;
+    c.loops += 1;
+    std::uint32_t h = cut_halfedges[i];
+    for (std::size_t guard = 0; guard <= cut_halfedges.size(); ++guard) {
+      const auto it = std::lower_bound(cut_halfedges.begin(), cut_halfedges.end(), h);
+      if (it == cut_halfedges.end() || *it != h) break;
+      const auto j = static_cast<std::size_t>(it - cut_halfedges.begin());
+      if (seen[j]) break;
+      seen[j] = 1;
+      std::uint32_t g = CutMesh::next(h);
+      while (!m.is_cut(g)) g = CutMesh::next(m.opp[g]);
+      h = g;
     }
   }
   std::sort(c.corners.begin(), c.corners.end());
   return c;
+}
+
+// Compares the cut original with the cut base after tentatively cutting base edge e (both already
+// marked; verts is the new path). Where the new path joins two components of the cut graph the
+// outcome is forced and nothing is compared. Otherwise both cuts are grown from the two sides of
+// the new path / base edge: they must agree on whether it separates, and if it does, the pieces on
+// the same side must have the same Euler characteristic, boundary loops and base-vertex sectors
+// (the rest of the component then agrees by subtraction). Only a non-separating cut (which on a
+// genus-g component happens O(g) times) compares the whole surfaces. Cost: the smaller piece.
+bool LayoutBuilder::topology_ok(std::uint32_t e, const std::vector<VertexId>& verts) {
+  if (!opt_.check_topology) return true;
+  // An edge joining two different components of the accepted cut graph (boundary chains
+  // included) joins two different boundary loops, or reaches a vertex not yet on the cut: such an
+  // arc never separates and never changes the genus, whichever way it runs, so both cuts agree.
+  if (cut_component(edges_[e].ca) != cut_component(edges_[e].cb)) return true;
+  ++stats_.topology_checks;
+  const std::uint32_t h_cut = cut_.find_halfedge(verts[0], verts[1], scratch_);
+  if (h_cut == kNone || cut_.opp[h_cut] == kNone) return false;
+  std::uint32_t h_base = base_.find_halfedge(edges_[e].ca, edges_[e].cb, scratch_);
+  if (h_base == kNone || base_.opp[h_base] == kNone) return false;
+  if (base_vertices_[base_.src(h_base)] != verts[0]) h_base = base_.opp[h_base];  // same direction as the path
+
+  const int cut_side = grow_sides(cut_, h_cut, -1, side_, visited_);
+  const int base_side = grow_sides(base_, h_base, cut_side < 0 ? 0 : cut_side, base_side_, base_visited_);
+  bool ok = false;
+  if (cut_side < 0 && base_side < 0) {
+    const SurfaceTopology base_topo = cut_topology(base_, [](VertexId v) { return v; });
+    const SurfaceTopology mine = cut_topology(cut_, [this](VertexId v) { return base_id(v); });
+    ok = same_topology(mine.components, base_topo.components);
+  } else if (cut_side >= 0 && base_side == cut_side) {
+    const auto flag = static_cast<std::uint8_t>(cut_side + 1);
+    ok = piece_topology(cut_, visited_[cut_side], side_, flag, [this](VertexId v) { return base_id(v); }) ==
+         piece_topology(base_, base_visited_[cut_side], base_side_, flag, [](VertexId v) { return v; });
+  }
+  clear_flags(side_, visited_);
+  clear_flags(base_side_, base_visited_);
+  return ok;
 }
 
 Status LayoutBuilder::commit_path(std::uint32_t e, std::vector<VertexId> verts, LayoutPath::Kind kind) {
