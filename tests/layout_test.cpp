@@ -429,6 +429,32 @@ TEST(LayoutTest, TwistedBaseForcesFallback) {
   EXPECT_GT(r->stats.geodesic_paths, 0u);
 }
 
+// A tangled genus-1 base: the coarse torus grid with two of its rings of base vertices swapped
+// around the big circle (ring order 0, 2, 1, 3), so base edges join rings half-way round the torus
+// and the shortest paths go round the handles in ways the base does not. The layout must stay
+// valid; the topology comparison is what refuses the wrong ways round.
+TEST(LayoutTest, TangledTorusBase) {
+  GridSurface g = grid_surface(24, 18, 6, true);
+  const int ring[4] = {0, 2, 1, 3};
+  auto id = [&](int i, int j) { return static_cast<VertexId>(((6 * ring[i % 4]) % 24) * 18 + (6 * (j % 3)) % 18); };
+  std::vector<Triangle> base;
+  for (int i = 0; i < 4; ++i)
+    for (int j = 0; j < 3; ++j) {
+      base.push_back({id(i, j), id(i + 1, j), id(i + 1, j + 1)});
+      base.push_back({id(i, j), id(i + 1, j + 1), id(i, j + 1)});
+    }
+  LayoutInput in{&g.mesh, base, nearest_forest(g.mesh, base)};
+  for (bool geodesics : {false, true}) {
+    LayoutOptions o;
+    o.use_geodesics = geodesics;
+    Result<PatchLayout> r = build_layout(in, o);
+    ASSERT_TRUE(r.ok()) << r.error().message;
+    expect_valid_layout(in, *r);
+    EXPECT_GT(r->stats.topology_rejections, 0u);
+    EXPECT_GT(r->stats.fallback_paths, 0u);
+  }
+}
+
 TEST(LayoutTest, RejectsBadInput) {
   const TriangleMesh base = octahedron();
   const TriangleMesh fine = subdivide(base, true);
