@@ -64,6 +64,16 @@ constexpr double kCrossingTolerance = 1e-9;
 // the face's perimeter (it was computed on that side, so only rounding separates them).
 constexpr double kOnSide = 1e-12;
 
+// Pseudo-sources emit windows only into their shadow: the directions that make an angle of at
+// least pi on both sides with the incoming geodesic (a shortest path can bend at a vertex only
+// there; Mitchell-Mount-Papadimitriou). The shadow is widened by this margin (radians) against
+// rounding in the incoming direction; emitting a little more is always correct.
+constexpr double kShadowMargin = 1e-3;
+// Distances within this relative amount count as ties: a pseudo-source reached by two geodesics
+// of (nearly) equal length has two incoming directions and emits everywhere. Its event is also
+// delayed by this much so that every tie has arrived before it emits.
+constexpr double kTie = 1e-9;
+
 constexpr std::uint32_t kVertexEventBit = 0x80000000u;
 
 
@@ -108,6 +118,13 @@ struct Record {
   std::uint32_t edge = kInvalidId;
   VertexId origin = kInvalidId;  // window's origin, or for `direct` the vertex reached (or source)
   double sx = 0, sy = 0;
+};
+
+struct FanEntry {
+  FaceId face = kInvalidId;
+  VertexId first = kInvalidId;   // the fan edge (v, first) starts this face's angular range
+  VertexId second = kInvalidId;  // and (v, second) ends it
+  double start = 0, angle = 0;
 };
 
 struct QueueEntry {
@@ -165,6 +182,10 @@ struct GeodesicSolver::Impl {
   std::vector<std::array<std::uint32_t, 3>> face_edges;  // edge of corners (i, i+1)
   std::vector<std::uint32_t> vf_offset, vf_faces;        // vertex -> incident faces
   std::vector<std::uint8_t> vflags;
+  // Ordered fans of the saddle and boundary vertices (empty when the fan is not one strip).
+  std::vector<std::uint32_t> fan_offset;
+  std::vector<FanEntry> fan;
+  std::vector<std::uint8_t> fan_closed;
   double tiny_edge = 0;
   std::size_t boundary_edges = 0, saddles = 0, pseudo_count = 0;
   Status status;
@@ -178,6 +199,7 @@ struct GeodesicSolver::Impl {
   std::vector<double> event_key;  // key of the latest pseudo-source event pushed per vertex
   std::vector<std::uint8_t> pseudo;  // effective pseudo-source flag (mesh flags + face mask)
   std::vector<std::uint8_t> is_target;
+  std::vector<std::uint8_t> tied;  // pseudo-source reached by several shortest geodesics
   std::vector<Window> windows;
   std::vector<std::uint32_t> free_windows;
   std::vector<std::uint32_t> edge_head;
@@ -303,7 +325,110 @@ struct GeodesicSolver::Impl {
       }
       if (vflags[v] != 0) ++pseudo_count;
     }
+    build_fans();
     status = Status::success();
+  }
+
+  double corner_angle(FaceId f, VertexId v) const {
+    const Triangle& t = faces[f];
+    int k = 0;
+    while (k < 3 && t[k] != v) ++k;
+    const Vec3 a = pos[t[(k + 1) % 3]] - pos[v], b = pos[t[(k + 2) % 3]] - pos[v];
+    return std::atan2(norm(cross(a, b)), dot(a, b));
+  }
+
+  static VertexId third_vertex(const Triangle& t, VertexId a, VertexId b) {
+    for (VertexId x : t)
+      if (x != a && x != b) return x;
+    return kInvalidId;
+  }
+
+  FaceId face_across(FaceId g, VertexId a, VertexId b) const {
+    for (int k = 0; k < 3; ++k) {
+      const Edge& e = edges[face_edges[g][k]];
+      if ((e.v[0] == a && e.v[1] == b) || (e.v[0] == b && e.v[1] == a)) return e.f[0] == g ? e.f[1] : e.f[0];
+    }
+    return kInvalidId;
+  }
+
+  void build_fans() {
+    const std::size_t nv = pos.size();
+    fan_offset.assign(nv + 1, 0);
+    fan_closed.assign(nv, 0);
+    fan.clear();
+    std::vector<FanEntry> strip;
+    for (std::size_t vi = 0; vi < nv; ++vi) {
+      fan_offset[vi] = static_cast<std::uint32_t>(fan.size());
+      const VertexId v = static_cast<VertexId>(vi);
+      if (!(vflags[v] & (kSaddle | kBoundary)) || (vflags[v] & kDegenerate)) continue;
+      const std::uint32_t count = vf_offset[v + 1] - vf_offset[v];
+      if (count == 0) continue;
+      // Start at a boundary edge when there is one, so an open fan is walked end to end.
+      FaceId start = vf_faces[vf_offset[v]];
+      VertexId first = kInvalidId;
+      for (std::uint32_t i = vf_offset[v]; i < vf_offset[v + 1] && first == kInvalidId; ++i) {
+        const FaceId g = vf_faces[i];
+        for (VertexId x : faces[g])
+          if (x != v && face_across(g, v, x) == kInvalidId) start = g, first = x;
+      }
+      bool closed = first == kInvalidId;
+      if (closed) first = faces[start][0] != v ? faces[start][0] : faces[start][1];
+      strip.clear();
+      FaceId g = start;
+      VertexId x = first;
+      double theta = 0;
+      while (g != kInvalidId && strip.size() <= count) {
+        const VertexId y = third_vertex(faces[g], v, x);
+        const double a = corner_angle(g, v);
+        strip.push_back({g, x, y, theta, a});
+        theta += a;
+        const FaceId next = face_across(g, v, y);
+        if (next == start) break;
+        g = next;
+        x = y;
+      }
+      if (strip.size() != count) continue;  // not a single strip: emit everywhere
+      fan_closed[v] = closed;
+      fan.insert(fan.end(), strip.begin(), strip.end());
+    }
+    fan_offset[nv] = static_cast<std::uint32_t>(fan.size());
+  }
+
+  // Angle, in v's fan, of the direction from v back along its shortest path; false if unknown.
+  bool incoming_angle(VertexId v, const Record& r, double& theta) const {
+    const std::uint32_t b = fan_offset[v], e_ = fan_offset[v + 1];
+    if (b == e_) return false;
+    if (r.kind == Record::direct) {
+      if (r.origin == kInvalidId) return false;
+      for (std::uint32_t i = b; i < e_; ++i) {
+        if (fan[i].first == r.origin) return theta = fan[i].start, true;
+        if (fan[i].second == r.origin) return theta = fan[i].start + fan[i].angle, true;
+      }
+      return false;
+    }
+    if (r.kind != Record::window) return false;
+    const Edge& e = edges[r.edge];
+    const FaceId f0 = e.f[r.start_side];
+    if (f0 == kInvalidId) return false;
+    const Vec3 a3 = pos[e.v[0]];
+    const Vec3 u = (pos[e.v[1]] - a3) / e.length;
+    const VertexId o = e.opp[r.start_side];
+    const Vec3 ao = pos[o] - a3;
+    const double oy = norm(cross(u, ao));
+    auto p2 = [&](VertexId x) {
+      if (x == e.v[0]) return Vec2{0, 0};
+      if (x == e.v[1]) return Vec2{e.length, 0};
+      return Vec2{dot(ao, u), r.start_side == r.window_side ? oy : -oy};
+    };
+    for (std::uint32_t i = b; i < e_; ++i) {
+      if (fan[i].face != f0) continue;
+      const Vec2 pv = p2(v), e1 = p2(fan[i].first) - pv, e2 = p2(fan[i].second) - pv;
+      const Vec2 dir = Vec2{r.sx, -r.sy} - pv;
+      const double sgn = cross2(e1, e2) >= 0 ? 1.0 : -1.0;
+      theta = fan[i].start + std::atan2(sgn * cross2(e1, dir), dot2(e1, dir));
+      return true;
+    }
+    return false;
   }
 
   // ---- queue and window pool ----
@@ -342,14 +467,36 @@ struct GeodesicSolver::Impl {
     if (w.queued) push_window(id);
   }
 
+  // Two records of (nearly) the same distance that arrive from different directions.
+  bool distinct_directions(VertexId v, const Record& a, const Record& b) const {
+    double ta = 0, tb = 0;
+    if (!incoming_angle(v, a, ta) || !incoming_angle(v, b, tb)) return true;
+    double diff = std::abs(ta - tb);
+    if (fan_closed[v]) {
+      const std::uint32_t last = fan_offset[v + 1] - 1;
+      const double total = fan[last].start + fan[last].angle;
+      diff = std::fmod(diff, total);
+      diff = std::min(diff, total - diff);
+    }
+    return diff > kShadowMargin;
+  }
+
   void offer(VertexId v, double d, const Record& r) {
-    if (!(d < dist[v])) return;
+    if (!(d < dist[v])) {
+      if (pseudo[v] && !tied[v] && d <= dist[v] * (1 + kTie) && distinct_directions(v, r, rec[v])) tied[v] = 1;
+      return;
+    }
+    if (pseudo[v]) {
+      const bool near = std::isfinite(dist[v]) && d >= dist[v] * (1 - kTie);
+      tied[v] = near && (tied[v] || distinct_directions(v, r, rec[v]));
+    }
     dist[v] = d;
     rec[v] = r;
     if (is_target[v]) targets_dirty = true;
-    if (pseudo[v] && d < event_key[v] - kTrimTolerance * d) {
-      event_key[v] = d;
-      heap.push_back({d, v | kVertexEventBit, 0});
+    const double key = d * (1 + kTie);
+    if (pseudo[v] && key < event_key[v] - kTrimTolerance * d) {
+      event_key[v] = key;
+      heap.push_back({key, v | kVertexEventBit, 0});
       std::push_heap(heap.begin(), heap.end(), std::greater<>());
     }
   }
@@ -662,6 +809,58 @@ struct GeodesicSolver::Impl {
   void emit(VertexId v) {
     ++stats.pseudo_sources;
     const double sigma = dist[v];
+    // The shadow, as angular intervals of v's fan (everything when it cannot be told).
+    double theta = 0;
+    const bool limited = !tied[v] && vflags[v] == pseudo[v] && incoming_angle(v, rec[v], theta);
+    std::array<std::array<double, 2>, 2> shadow{};
+    int shadows = 0;
+    double total = 0;
+    if (limited) {
+      const std::uint32_t last = fan_offset[v + 1] - 1;
+      total = fan[last].start + fan[last].angle;
+      if (fan_closed[v]) {
+        shadow[shadows++] = {theta + kPi - kShadowMargin, theta + total - kPi + kShadowMargin};
+      } else {
+        shadow[shadows++] = {theta + kPi - kShadowMargin, kInf};
+        shadow[shadows++] = {-kInf, theta - kPi + kShadowMargin};
+      }
+    }
+    // Emits the window of face g's far edge, restricted to the shadow's directions.
+    auto emit_face = [&](FaceId g, std::uint32_t far_edge) {
+      if (!limited) {
+        emit_window_from_point(far_edge, g, pos[v], sigma, v, 0.0, 1.0);
+        return;
+      }
+      for (std::uint32_t i = fan_offset[v]; i < fan_offset[v + 1]; ++i) {
+        const FanEntry& fe = fan[i];
+        if (fe.face != g) continue;
+        const double lo = fe.start, hi = fe.start + fe.angle;
+        const Edge& e = edges[far_edge];
+        const double l1 = distance(pos[v], pos[fe.first]), l2 = distance(pos[v], pos[fe.second]);
+        const Vec2 F{l1, 0}, Q{l2 * std::cos(fe.angle), l2 * std::sin(fe.angle)};
+        auto param = [&](double phi) {  // where the ray at angle phi from (v, first) meets the far edge
+          if (phi <= 0) return 0.0;
+          if (phi >= fe.angle) return 1.0;
+          const Vec2 dir{std::cos(phi), std::sin(phi)};
+          const double den = cross2(Q - F, dir);
+          if (!(std::abs(den) > 0)) return phi < 0.5 * fe.angle ? 0.0 : 1.0;
+          return std::clamp(cross2(dir, F) / den, 0.0, 1.0);
+        };
+        for (int k = 0; k < shadows; ++k) {
+          for (int wrap = -1; wrap <= 1; ++wrap) {
+            if (!fan_closed[v] && wrap != 0) continue;
+            const double shift = wrap * total;
+            const double a = std::max(lo, shadow[k][0] + shift), b = std::min(hi, shadow[k][1] + shift);
+            if (!(a <= b)) continue;
+            double t0 = param(a - lo), t1 = param(b - lo);
+            if (e.v[0] != fe.first) std::swap(t0, t1), t0 = 1 - t0, t1 = 1 - t1;
+            emit_window_from_point(far_edge, g, pos[v], sigma, v, t0, t1);
+          }
+        }
+        return;
+      }
+      emit_window_from_point(far_edge, g, pos[v], sigma, v, 0.0, 1.0);
+    };
     for (std::uint32_t i = vf_offset[v]; i < vf_offset[v + 1]; ++i) {
       const FaceId g = vf_faces[i];
       if (!face_allowed(g)) continue;
@@ -672,21 +871,23 @@ struct GeodesicSolver::Impl {
         const VertexId n = faces[g][(k + j) % 3];
         offer(n, sigma + distance(pos[v], pos[n]), direct_record(v));
       }
-      emit_window_from_point(face_edges[g][(k + 1) % 3], g, pos[v], sigma, v);
+      emit_face(g, face_edges[g][(k + 1) % 3]);
     }
   }
 
   // A window covering edge `edge_id` whose source is the 3D point p of face g (on g's side).
-  void emit_window_from_point(std::uint32_t edge_id, FaceId g, const Vec3& p, double sigma, VertexId origin) {
+  // t0, t1: the covered part of the edge, as fractions from e.v[0].
+  void emit_window_from_point(std::uint32_t edge_id, FaceId g, const Vec3& p, double sigma, VertexId origin,
+                              double t0, double t1) {
     const Edge& e = edges[edge_id];
-    if (e.length <= tiny_edge) return;
+    if (e.length <= tiny_edge || !(t1 - t0 > kMinWidth)) return;
     const Vec3 a3 = pos[e.v[0]];
     const Vec3 u = (pos[e.v[1]] - a3) / e.length;
     const Vec3 ap = p - a3;
     Window w;
     w.edge = edge_id;
-    w.b0 = 0;
-    w.b1 = e.length;
+    w.b0 = t0 * e.length;
+    w.b1 = t1 * e.length;
     w.sx = dot(ap, u);
     w.sy = norm(cross(u, ap));
     w.sigma = sigma;
@@ -756,6 +957,7 @@ struct GeodesicSolver::Impl {
     rec.assign(nv, Record{});
     event_key.assign(nv, kInf);
     is_target.assign(nv, 0);
+    tied.assign(nv, 0);
     for (VertexId t : options.targets) is_target[t] = 1;
     if (edge_head.size() != edges.size()) edge_head.assign(edges.size(), kInvalidId);
     for (std::uint32_t e : touched_edges) edge_head[e] = kInvalidId;
@@ -797,7 +999,7 @@ struct GeodesicSolver::Impl {
         if (!face_allowed(g)) continue;
         for (int k = 0; k < 3; ++k) {
           offer(faces[g][k], distance(sp, pos[faces[g][k]]), direct_record(kInvalidId));
-          if (face_edges[g][k] != sedge) emit_window_from_point(face_edges[g][k], g, sp, 0.0, kInvalidId);
+          if (face_edges[g][k] != sedge) emit_window_from_point(face_edges[g][k], g, sp, 0.0, kInvalidId, 0.0, 1.0);
         }
       }
     }
