@@ -9,6 +9,7 @@
 
 #include <cstddef>
 #include <optional>
+#include <string>
 
 #include "core/mesh.h"
 #include "core/status.h"
@@ -74,6 +75,13 @@ struct CleanResult {
 // Errors: empty_input, index_out_of_range, non_finite_position, invalid_option, no_triangles,
 // non_manifold (repair off), non_manifold_repair_failed.
 Result<CleanResult> clean_mesh(const TriangleMesh& raw, const CleanOptions& options = {});
+
+// The `pdemesh info --json` document of a cleaned mesh (stable keys: raw_vertices, vertices, faces,
+// components, boundary_loops, genus, non_manifold_edges, non_manifold_vertices,
+// degenerate_faces_removed, duplicate_faces_removed, bbox_min, bbox_max, bbox_diagonal, ...; the
+// headline topology is the welded mesh as found, "repaired" the mesh the pipeline uses). Shared by
+// the CLI and the pipeline's report.json, so both say the same.
+std::string mesh_info_json(const CleanResult& cleaned);
 
 // Area-weighted vertex normals (zero for isolated vertices).
 std::vector<Vec3> compute_vertex_normals(const TriangleMesh& mesh);

@@ -75,33 +75,7 @@ Status validate(const PipelineOptions& options) {
   return Status::success();
 }
 
-json vec_json(const Vec3& v) { return json::array({v.x, v.y, v.z}); }
-
 json genus_json(const MeshTopology& t) { return t.genus ? json(*t.genus) : json(nullptr); }
-
-// The `pdemesh info` document (stable keys) of a cleaned mesh.
-json input_json(const CleanResult& clean) {
-  const CleanReport& r = clean.report;
-  const MeshTopology& t = clean.topology;
-  return {{"raw_vertices", r.raw_vertices},
-          {"raw_faces", r.raw_faces},
-          {"vertices", r.vertices},
-          {"faces", r.faces},
-          {"components", t.components},
-          {"boundary_loops", t.boundary_loops},
-          {"genus", genus_json(t)},
-          {"non_manifold_edges", r.non_manifold_edges},
-          {"non_manifold_vertices", r.non_manifold_vertices},
-          {"degenerate_faces_removed", r.degenerate_faces_removed},
-          {"duplicate_faces_removed", r.duplicate_faces_removed},
-          {"unreferenced_vertices_removed", r.unreferenced_vertices_removed},
-          {"welded_vertices", r.welded_vertices},
-          {"vertices_split", r.vertices_split},
-          {"faces_flipped", r.faces_flipped},
-          {"bbox_min", vec_json(t.bbox_min)},
-          {"bbox_max", vec_json(t.bbox_max)},
-          {"bbox_diagonal", t.bbox_diagonal}};
-}
 
 // A point of a layout path at arc fraction t (0 at path.vertices.front()).
 Vec3 point_on_path(const TriangleMesh& cut_mesh, const LayoutPath& path, double t) {
@@ -366,7 +340,7 @@ Result<PipelineResult> run_pipeline(const TriangleMesh& raw_mesh, const Pipeline
   const DecimateResult& d = *decimated;
   const LayoutStats& ls = layout->stats;
   json report = {
-      {"input", input_json(*cleaned)},
+      {"input", json::parse(mesh_info_json(*cleaned))},
       {"options",
        {{"levels", options.levels},
         {"base_faces", options.base_faces},

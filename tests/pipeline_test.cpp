@@ -49,7 +49,7 @@ Result<PipelineRun> run(const TriangleMesh& raw, PipelineOptions options) {
 // Topology of every level equals the cleaned input's; faces = base faces * 4^k; each level is
 // manifold and consistently oriented.
 void expect_level_structure(const PipelineRun& r, const std::string& what) {
-  const json& input = r.report["input"];
+  const json& input = r.report["input"]["repaired"];  // the mesh the pipeline remeshed
   const std::size_t base_faces = r.report["decimation"]["base_faces"];
   for (const LevelArtifact& level : r.result.levels) {
     const TriangleMesh m = decode_level(level);
