@@ -700,6 +700,12 @@ class Api {
       }
       if (st->started) st->version = jobs_.wait_change(st->version, 1.0);
       else st->version = jobs_.version();
+      if (jobs_.stopping()) {
+        // Shutdown: the stream ends (EventSource clients reconnect after `retry`), or the pool
+        // thread holding it would keep the server from exiting.
+        sink.done();
+        return true;
+      }
       auto job = jobs_.get(st->id, st->owner);
       const double now = monotonic_seconds();
       if (!st->started) {

@@ -180,6 +180,11 @@ bool JobManager::accepting() const {
   return !stopping_ && queue_.size() + reserved_ < static_cast<std::size_t>(options_.queue_size);
 }
 
+bool JobManager::stopping() const {
+  std::lock_guard lock(mutex_);
+  return stopping_;
+}
+
 bool JobManager::try_reserve() {
   std::lock_guard lock(mutex_);
   if (stopping_ || queue_.size() + reserved_ >= static_cast<std::size_t>(options_.queue_size)) return false;

@@ -107,6 +107,7 @@ class JobManager {
   };
   Snapshot snapshot() const;
   bool accepting() const;
+  bool stopping() const;  // stop() was called: long-lived responses (SSE) should end
   int retry_after_seconds() const;
 
   ServiceMetrics& metrics() { return metrics_; }

@@ -220,13 +220,14 @@ int main(int argc, char** argv) {
 
     // SIGINT/SIGTERM are taken by a thread with sigwait (the pool threads inherit the mask), so the
     // stop runs in normal thread context; children unblock them again (worker.cpp).
-    std::thread([&server] {
+    std::thread([&server, &jobs] {
       sigset_t set;
       sigemptyset(&set);
       sigaddset(&set, SIGINT);
       sigaddset(&set, SIGTERM);
       int sig = 0;
       sigwait(&set, &sig);
+      jobs.stop();  // first: running jobs are re-queued and open event streams end
       server.stop();
     }).detach();
 

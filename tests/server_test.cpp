@@ -134,6 +134,23 @@ class ServerProcess {
     kill9();
   }
 
+  // SIGTERM and wait up to `seconds`; the exit code, or -1 if it did not exit by itself in time.
+  int terminate(double seconds) {
+    if (pid_ <= 0) return -1;
+    ::kill(pid_, SIGTERM);
+    const double deadline = now_s() + seconds;
+    int status = 0;
+    while (now_s() < deadline) {
+      if (::waitpid(pid_, &status, WNOHANG) == pid_) {
+        pid_ = -1;
+        return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    kill9();
+    return -1;
+  }
+
   pid_t pid() const { return pid_; }
   int port() const { return port_; }
   std::string url() const { return "http://127.0.0.1:" + std::to_string(port_); }
@@ -699,6 +716,31 @@ TEST_F(ServerTest, KillNineAfterTheLastAttemptFailsTheJobWithAReason) {
   EXPECT_EQ(j.value("status", ""), "failed");
   EXPECT_EQ(j["error"].value("code", ""), "job_interrupted");
   EXPECT_FALSE(j["error"].value("detail", "").empty());
+}
+
+TEST_F(ServerTest, SigtermEndsEventStreamsRequeuesTheRunningJobAndExits) {
+  ServerProcess& s = start_server({"--workers", "1"});
+  auto c = s.client();
+  const Upload a = post_model(*c, tetra_obj(5), "levels=1", "application/octet-stream",
+                              {{"X-Pdemesh-Test-Hook", "sleep=60000"}});
+  ASSERT_EQ(a.status, 202);
+  ASSERT_EQ(wait_for(*c, job_id(a), {"running"}).value("status", ""), "running");
+  std::atomic<bool> stream_ended{false};
+  std::thread sse([&] {
+    read_events(s.port(), job_id(a));
+    stream_ended = true;
+  });
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  EXPECT_EQ(s.terminate(20), 0);
+  sse.join();
+  EXPECT_TRUE(stream_ended);
+  ASSERT_TRUE(s.start()) << s.log();
+  auto c2 = s.client();
+  const json j = get_json(*c2, "/v1/jobs/" + job_id(a));
+  const std::string st = j.value("status", "");
+  EXPECT_TRUE(st == "queued" || st == "running") << j.dump();
+  EXPECT_LE(j.value("attempts", 0), 1);  // an orderly stop does not use up an attempt
+  c2->Delete(("/v1/jobs/" + job_id(a)).c_str());
 }
 
 TEST_F(ServerTest, TwentyConcurrentUploadsAreAllAcceptedOrRefusedAndNoneIsLostOrCorrupted) {
