@@ -177,7 +177,8 @@ paths:
         `status` (StatusEvent), `progress` (ProgressEvent), `level_ready` (LevelReadyEvent), and
         exactly one final `done` (Job, when succeeded) or `error` (Problem, when failed, canceled,
         or the job disappeared), after which the server ends the stream. Comment lines
-        (`: keep-alive`) are sent every few seconds while nothing happens.
+        (`: keep-alive`) are sent every few seconds while nothing happens. When the server shuts
+        down the stream ends without a final event; reconnecting resumes from the current state.
       responses:
         '200':
           description: The event stream.
