@@ -458,18 +458,6 @@ SurfaceTopology cut_topology(const CutMesh& m, const std::function<std::uint32_t
   return r;
 }
 
-bool same_topology(std::vector<ComponentTopology> a, std::vector<ComponentTopology> b) {
-  if (a.size() != b.size()) return false;
-  auto less = [](const ComponentTopology& x, const ComponentTopology& y) {
-    if (x.corners != y.corners) return x.corners < y.corners;
-    if (x.chi != y.chi) return x.chi < y.chi;
-    return x.loops < y.loops;
-  };
-  std::sort(a.begin(), a.end(), less);
-  std::sort(b.begin(), b.end(), less);
-  return a == b;
-}
-
 // ---- edge-graph shortest paths on the cut surface -----------------------------------------------
 
 struct DijkstraWorkspace {
@@ -895,6 +883,20 @@ int grow_sides(const CutMesh& m, std::uint32_t h0, int only_side, std::vector<st
   }
 }
 
+// Whether the two sides of the cut edge h (both now boundary half-edges) lie on one boundary loop.
+bool sides_on_one_loop(const CutMesh& m, std::uint32_t h0) {
+  const std::uint32_t other = m.opp[h0];
+  std::uint32_t h = h0;
+  for (std::size_t guard = 0; guard < m.opp.size(); ++guard) {
+    std::uint32_t g = CutMesh::next(h);
+    while (!m.is_cut(g)) g = CutMesh::next(m.opp[g]);
+    h = g;
+    if (h == other) return true;
+    if (h == h0) return false;
+  }
+  return false;
+}
+
 void clear_flags(std::vector<std::uint8_t>& flags, const std::array<std::vector<FaceId>, 2>& visited) {
   for (const auto& v : visited)
     for (FaceId f : v) flags[f] = 0;
@@ -970,8 +972,8 @@ ComponentTopology piece_topology(const CutMesh& m, const std::vector<FaceId>& fa
 // outcome is forced and nothing is compared. Otherwise both cuts are grown from the two sides of
 // the new path / base edge: they must agree on whether it separates, and if it does, the pieces on
 // the same side must have the same Euler characteristic, boundary loops and base-vertex sectors
-// (the rest of the component then agrees by subtraction). Only a non-separating cut (which on a
-// genus-g component happens O(g) times) compares the whole surfaces. Cost: the smaller piece.
+// (the rest of the component then agrees by subtraction); if it does not, both must split one
+// boundary loop or both must join two. Cost: the smaller piece, or one boundary loop.
 bool LayoutBuilder::topology_ok(std::uint32_t e, const std::vector<VertexId>& verts) {
   if (!opt_.check_topology) return true;
   // An edge joining two different components of the accepted cut graph (boundary chains
@@ -989,9 +991,9 @@ bool LayoutBuilder::topology_ok(std::uint32_t e, const std::vector<VertexId>& ve
   const int base_side = grow_sides(base_, h_base, cut_side < 0 ? 0 : cut_side, base_side_, base_visited_);
   bool ok = false;
   if (cut_side < 0 && base_side < 0) {
-    const SurfaceTopology base_topo = cut_topology(base_, [](VertexId v) { return v; });
-    const SurfaceTopology mine = cut_topology(cut_, [this](VertexId v) { return base_id(v); });
-    ok = same_topology(mine.components, base_topo.components);
+    // Neither separates: Euler characteristic and sectors change alike, only the loop count can
+    // differ (+1 when the ends were on one loop, which the cut splits; -1 when it joins two loops).
+    ok = sides_on_one_loop(cut_, h_cut) == sides_on_one_loop(base_, h_base);
   } else if (cut_side >= 0 && base_side == cut_side) {
     const auto flag = static_cast<std::uint8_t>(cut_side + 1);
     ok = piece_topology(cut_, visited_[cut_side], side_, flag, [this](VertexId v) { return base_id(v); }) ==
