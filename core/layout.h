@@ -34,6 +34,8 @@ struct LayoutInput {
 struct LayoutOptions {
   // Try the exact geodesic (core/geodesic.h) first and keep it where it passes the layout rules;
   // false: every interior path is an edge-graph shortest path on the progressively cut surface.
+  // With a decimation forest, each propagation is restricted to the forest regions of its source
+  // base vertex and that vertex's base neighbours (and stops once its targets are settled).
   bool use_geodesics = true;
   // A geodesic crossing within this fraction of an edge's length of one of its end vertices is
   // snapped onto that vertex (dimensionless). Avoids sliver triangles from near-vertex crossings.

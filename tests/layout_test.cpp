@@ -545,8 +545,8 @@ void check_real(const std::string& relative, std::size_t target_faces, bool geod
 }
 
 TEST(LayoutRealTest, Torus) { check_real("original/torus/torus.obj", 150); }
-// Edge paths only: the exact geodesics of bunny_hr take ~10 s at present (bench_layout measures
-// them); the layout rules are the same, and the geodesic insertion is covered by the other meshes.
+// Edge paths only: the exact geodesics of bunny_hr take several seconds at present (bench_layout
+// measures them); the layout rules are the same, and geodesic insertion is covered by the others.
 TEST(LayoutRealTest, BunnyHr) { check_real("original/stanford-bunny/bunny_hr.obj", 200, false); }
 TEST(LayoutRealTest, Fandisk) { check_real("original/fandisk/fandisk.obj", 200); }
 TEST(LayoutRealTest, RockerArm) { check_real("original/rocker-arm/rocker-arm.obj", 200); }
@@ -554,7 +554,7 @@ TEST(LayoutRealTest, ThreeHoles) { check_real("original/3holes/3holes.off", 200)
 TEST(LayoutRealTest, Camelhead) { check_real("original/camelhead/camelhead.off", 200); }
 // Five scanner holes: several boundary loops in one component, so arcs between loops and the
 // separation of pieces with holes are exercised.
-// Edge paths only for test time (its geodesics take ~25 s at present).
+// Edge paths only for test time (its geodesics take tens of seconds at present).
 TEST(LayoutRealTest, BunZipperWithHoles) { check_real("original/stanford-bunny/bun_zipper.ply", 300, false); }
 // Inputs too small to decimate: the base mesh is (nearly) the original, every base edge an
 // original edge.
