@@ -117,6 +117,6 @@ int main(int argc, char** argv) {
     else dir = a;
   }
   run(dir + "/original/stanford-bunny/bunny_hr.obj", 200, 0.3);
-  if (dragon) run(dir + "/original/stanford-dragon/dragon_vrip.ply.gz", 2000, 6.0);
+  if (dragon) run(dir + "/converted/dragon_vrip.glb", 2000, 6.0);
   return 0;
 }

@@ -545,9 +545,8 @@ void check_real(const std::string& relative, std::size_t target_faces, bool geod
 }
 
 TEST(LayoutRealTest, Torus) { check_real("original/torus/torus.obj", 150); }
-// Edge paths only: the exact geodesics of bunny_hr take several seconds at present (bench_layout
-// measures them); the layout rules are the same, and geodesic insertion is covered by the others.
-TEST(LayoutRealTest, BunnyHr) { check_real("original/stanford-bunny/bunny_hr.obj", 200, false); }
+TEST(LayoutRealTest, BunnyHr) { check_real("original/stanford-bunny/bunny_hr.obj", 200); }
+TEST(LayoutRealTest, BunnyHrEdgePaths) { check_real("original/stanford-bunny/bunny_hr.obj", 200, false); }
 TEST(LayoutRealTest, Fandisk) { check_real("original/fandisk/fandisk.obj", 200); }
 TEST(LayoutRealTest, RockerArm) { check_real("original/rocker-arm/rocker-arm.obj", 200); }
 TEST(LayoutRealTest, ThreeHoles) { check_real("original/3holes/3holes.off", 200); }
