@@ -479,6 +479,7 @@ class Api {
       p.detail = "the upload could not be stored";
       return fail(p);
     }
+    const double t_read = monotonic_seconds();
     Sha256 sha;
     std::uint64_t total = 0;
     bool write_failed = false;
@@ -527,7 +528,9 @@ class Api {
       return fail(p);
     }
     ::close(fd);
+    const double t_validate = monotonic_seconds();
     auto info = jobs_.validate_upload(input_path, hook);
+    const double t_commit = monotonic_seconds();
     if (!info.ok()) {
       jobs_.discard_staging(id);
       jobs_.release_reservation();
@@ -558,6 +561,10 @@ class Api {
       }
       return reject(wire::problem_from_error(st.error()));
     }
+    char timing[160];
+    std::snprintf(timing, sizeof timing, "\"read_ms\":%.1f,\"validate_ms\":%.1f,\"commit_ms\":%.1f",
+                  (t_validate - t_read) * 1e3, (t_commit - t_validate) * 1e3, (monotonic_seconds() - t_commit) * 1e3);
+    log_line("upload", "\"job\":" + json_string(id) + ",\"bytes\":" + std::to_string(total) + "," + timing);
     res.status = 202;
     res.set_header("Location", wire::job_path(id));
     res.set_header("Retry-After", std::to_string(kPollAfterSeconds));
