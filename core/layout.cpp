@@ -20,7 +20,6 @@
 #include <functional>
 #include <limits>
 #include <numeric>
-#include <optional>
 #include <queue>
 #include <string>
 #include <unordered_map>
