@@ -147,6 +147,26 @@ int main(int argc, char** argv) {
 
   // ---- 1. upload latency -----------------------------------------------------------------------
   const std::string upload = make_upload();
+  {
+    // One client alone first: the cost of one upload without contention.
+    httplib::Client cli("127.0.0.1", s.port);
+    cli.set_read_timeout(60, 0);
+    std::vector<double> solo;
+    std::vector<std::string> solo_ids;
+    for (int k = 0; k < 5; ++k) {
+      const double a = now_s();
+      auto r = cli.Post("/v1/jobs?levels=1", httplib::Headers{{"X-Pdemesh-Test-Hook", "sleep=600000"}}, upload,
+                        "model/gltf-binary");
+      if (r && r->status == 202) {
+        solo.push_back(now_s() - a);
+        solo_ids.push_back(json::parse(r->body).value("id", ""));
+      }
+    }
+    std::printf("\n[upload] one client alone, %zu uploads: POST-to-202 p50 %.1f ms, max %.1f ms\n", solo.size(),
+                percentile(solo, 0.5) * 1e3, percentile(solo, 1.0) * 1e3);
+    for (const auto& id : solo_ids) cli.Delete(("/v1/jobs/" + id).c_str());
+    for (const auto& id : solo_ids) cli.Delete(("/v1/jobs/" + id).c_str());
+  }
   std::vector<double> latencies;
   std::vector<std::string> ids;
   std::mutex mutex;
@@ -177,7 +197,7 @@ int main(int argc, char** argv) {
   }
   for (auto& t : threads) t.join();
   const double wall = now_s() - t0;
-  std::printf("\n[upload] %zu-byte GLB, %d concurrent clients x %d uploads: %zu accepted, %d refused, %d failed\n",
+  std::printf("[upload] %zu-byte GLB, %d concurrent clients x %d uploads: %zu accepted, %d refused, %d failed\n",
               upload.size(), kClients, uploads_per_client, latencies.size(), refused, failed);
   std::printf("[upload] POST-to-202 latency: p50 %.1f ms, p99 %.1f ms, max %.1f ms; %.1f uploads/s, %.1f MB/s\n",
               percentile(latencies, 0.5) * 1e3, percentile(latencies, 0.99) * 1e3, percentile(latencies, 1.0) * 1e3,
