@@ -57,7 +57,7 @@ paths:
         - name: fit
           in: query
           description: pde = the paper's PDE patches; surface = points on the original surface.
-          schema: {type: string, enum: [pde, surface], default: pde}
+          schema: {type: string, enum: [pde, surface], default: surface}
         - name: compression
           in: query
           description: GLB encoding of every level.

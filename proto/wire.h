@@ -25,7 +25,7 @@ bool is_terminal(JobStatus status);
 struct JobOptions {
   int levels = 3;                     // finest level L, 0..kMaxLevels
   int base_faces = 0;                 // target base-mesh faces; 0 = chosen from the input
-  std::string fit = "pde";            // "pde" | "surface"
+  std::string fit = "surface";        // "surface" (default, closest) | "pde" (the paper)
   std::string compression = "draco";  // "draco" | "none"
 };
 

@@ -141,7 +141,7 @@ int run_job_main(const std::string& job_dir, bool test_hooks) {
     PipelineOptions po;
     po.levels = o.value("levels", 3);
     po.base_faces = o.value("base_faces", 0);
-    po.fit = o.value("fit", "pde") == "surface" ? Fit::surface : Fit::pde;
+    po.fit = o.value("fit", "surface") == "pde" ? Fit::pde : Fit::surface;
     po.output.compression =
         o.value("compression", "draco") == "none" ? Compression::none : Compression::draco;
     po.threads = spec.value("threads", 1);
