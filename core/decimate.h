@@ -40,9 +40,10 @@ struct DecimateOptions {
   // two faces (no vertex is created or moved, so base vertices stay original vertices). Half-edge
   // collapses alone leave a mean Q near 0.69 on bunny_hr; every level inherits the base faces'
   // shapes, so this is where the levels' triangle quality is won. Only near-flat quads are
-  // flipped: both the old and the new pair of faces must bend by less than this angle (degrees),
+  // flipped: both the old and the new pair of faces must bend by less than this angle (degrees;
+  // 20 measured best: 30 raised the torus level-3 error by 40 % and lowered its min Q to 0.05),
   // so ridges (fandisk's feature lines) are never flipped away. 0 switches the flips off.
-  double flip_max_dihedral_deg = 30;
+  double flip_max_dihedral_deg = 20;
 };
 
 struct DecimateResult {

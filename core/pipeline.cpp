@@ -116,7 +116,7 @@ Result<PipelineResult> run_pipeline(const TriangleMesh& raw_mesh, const Pipeline
   // §1 Base mesh by decimation.
   progress.report("decimate", 5);
   t0 = Clock::now();
-  DecimateOptions decimate_options;
+  DecimateOptions decimate_options = options.decimation;
   decimate_options.target_faces = static_cast<std::size_t>(options.base_faces);
   Result<DecimateResult> decimated = decimate(original, decimate_options);
   if (!decimated) return decimated.error();
@@ -185,7 +185,7 @@ Result<PipelineResult> run_pipeline(const TriangleMesh& raw_mesh, const Pipeline
     t0 = Clock::now();
     std::vector<std::optional<PdePatchResult>> fits(patch_count);
     std::vector<std::optional<Error>> fit_errors(patch_count);
-    const PdePatchOptions pde_options;
+    const PdePatchOptions& pde_options = options.pde;
     const bool fits_complete = parallel_for(
         patch_count, threads,
         [&](std::size_t i) {

@@ -13,8 +13,10 @@
 #include <string>
 #include <vector>
 
+#include "core/decimate.h"
 #include "core/mesh.h"
 #include "core/mesh_io.h"
+#include "core/pde_patch.h"
 #include "core/status.h"
 
 namespace pdemesh {
@@ -34,6 +36,9 @@ struct PipelineOptions {
   WriteOptions output;     // GLB encoding of every level (Draco by default)
   int threads = 0;         // worker threads for per-patch work; 0 = all cores
   bool compute_metrics = true;  // two-sided distance / quality per level (costs a few % of the run)
+  // Stage options for experts and experiments; base_faces above overrides decimation.target_faces.
+  DecimateOptions decimation;
+  PdePatchOptions pde;
 };
 
 // One finished level, as it will be served and written to OUTDIR/level_<k>.glb.
