@@ -117,39 +117,6 @@ TriangleMesh make_cylinder(int segments, int rings, double radius, double height
   return m;
 }
 
-// Icosahedron subdivided `levels` times, projected to the unit sphere.
-TriangleMesh make_icosphere(int levels) {
-  const double t = (1 + std::sqrt(5.0)) / 2;
-  TriangleMesh m;
-  m.positions = {{-1, t, 0}, {1, t, 0}, {-1, -t, 0}, {1, -t, 0}, {0, -1, t}, {0, 1, t},
-                 {0, -1, -t}, {0, 1, -t}, {t, 0, -1}, {t, 0, 1}, {-t, 0, -1}, {-t, 0, 1}};
-  m.faces = {{0, 11, 5}, {0, 5, 1},  {0, 1, 7},   {0, 7, 10}, {0, 10, 11}, {1, 5, 9}, {5, 11, 4},
-             {11, 10, 2}, {10, 7, 6}, {7, 1, 8},  {3, 9, 4},  {3, 4, 2},   {3, 2, 6}, {3, 6, 8},
-             {3, 8, 9},  {4, 9, 5},  {2, 4, 11}, {6, 2, 10}, {8, 6, 7},   {9, 8, 1}};
-  for (Vec3& p : m.positions) p = normalized(p);
-  for (int l = 0; l < levels; ++l) {
-    std::map<std::pair<VertexId, VertexId>, VertexId> mid;
-    auto midpoint = [&](VertexId a, VertexId b) {
-      const auto key = std::minmax(a, b);
-      auto it = mid.find(key);
-      if (it != mid.end()) return it->second;
-      m.positions.push_back(normalized(m.positions[a] + m.positions[b]));
-      const VertexId v = static_cast<VertexId>(m.positions.size() - 1);
-      mid[key] = v;
-      return v;
-    };
-    std::vector<Triangle> next;
-    for (const Triangle& f : m.faces) {
-      const VertexId a = midpoint(f[0], f[1]), b = midpoint(f[1], f[2]), c = midpoint(f[2], f[0]);
-      next.push_back({f[0], a, c});
-      next.push_back({f[1], b, a});
-      next.push_back({f[2], c, b});
-      next.push_back({a, b, c});
-    }
-    m.faces = next;
-  }
-  return m;
-}
 
 // ---------------------------------------------------------------------------------------------
 // References
@@ -596,7 +563,7 @@ TEST(GeodesicAnalytic, IcosphereVersusGreatCircle) {
   // polyhedron shrinks by about 4x per subdivision (edge length h halves; error ~ h^2).
   double previous = kInf;
   for (int level : {3, 4}) {
-    const TriangleMesh m = make_icosphere(level);
+    const TriangleMesh m = test::icosphere(level);
     GeodesicSolver solver(m);
     auto r = solver.propagate(0);
     ASSERT_TRUE(r.ok());

@@ -1,7 +1,10 @@
 #include "tests/test_support.h"
 
 #include <cstdlib>
+#include <algorithm>
+#include <cmath>
 #include <filesystem>
+#include <map>
 
 namespace pdemesh::test {
 
@@ -24,5 +27,39 @@ std::string shared_data(const std::string& relative_path) {
 std::string sample_model() { return (std::filesystem::path(PDEMESH_SOURCE_DIR) / "tests/data/torus.glb").string(); }
 std::string source_dir() { return PDEMESH_SOURCE_DIR; }
 std::string binary_dir() { return PDEMESH_BINARY_DIR; }
+
+TriangleMesh icosphere(int levels) {
+  const double t = (1.0 + std::sqrt(5.0)) / 2.0;
+  TriangleMesh m;
+  m.positions = {{-1, t, 0}, {1, t, 0}, {-1, -t, 0}, {1, -t, 0}, {0, -1, t}, {0, 1, t},
+                 {0, -1, -t}, {0, 1, -t}, {t, 0, -1}, {t, 0, 1}, {-t, 0, -1}, {-t, 0, 1}};
+  m.faces = {{0, 11, 5}, {0, 5, 1}, {0, 1, 7}, {0, 7, 10}, {0, 10, 11}, {1, 5, 9}, {5, 11, 4},
+             {11, 10, 2}, {10, 7, 6}, {7, 1, 8}, {3, 9, 4}, {3, 4, 2}, {3, 2, 6}, {3, 6, 8},
+             {3, 8, 9}, {4, 9, 5}, {2, 4, 11}, {6, 2, 10}, {8, 6, 7}, {9, 8, 1}};
+  for (Vec3& p : m.positions) p = normalized(p);
+  for (int l = 0; l < levels; ++l) {
+    std::map<std::pair<VertexId, VertexId>, VertexId> mid;
+    auto midpoint = [&](VertexId a, VertexId b) {
+      const auto key = std::minmax(a, b);
+      const auto it = mid.find(key);
+      if (it != mid.end()) return it->second;
+      const auto id = static_cast<VertexId>(m.positions.size());
+      m.positions.push_back(normalized(m.positions[a] + m.positions[b]));
+      mid.emplace(key, id);
+      return id;
+    };
+    std::vector<Triangle> faces;
+    faces.reserve(m.faces.size() * 4);
+    for (const Triangle& f : m.faces) {
+      const VertexId ab = midpoint(f[0], f[1]), bc = midpoint(f[1], f[2]), ca = midpoint(f[2], f[0]);
+      faces.push_back({f[0], ab, ca});
+      faces.push_back({f[1], bc, ab});
+      faces.push_back({f[2], ca, bc});
+      faces.push_back({ab, bc, ca});
+    }
+    m.faces = std::move(faces);
+  }
+  return m;
+}
 
 }  // namespace pdemesh::test

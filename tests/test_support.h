@@ -5,6 +5,8 @@
 
 #include <string>
 
+#include "core/mesh.h"
+
 namespace pdemesh::test {
 
 // Folder of ../shared/data (env PDEMESH_SHARED_DATA overrides); empty when it does not exist.
@@ -16,6 +18,10 @@ std::string sample_model();
 // Source and build folders, for tests that run the CLI or the server binaries.
 std::string source_dir();
 std::string binary_dir();
+
+// Icosahedron subdivided `levels` times (1-to-4), vertices projected onto the unit sphere; closed,
+// genus 0, counter-clockwise seen from outside. 12 vertices and 20 faces at level 0.
+TriangleMesh icosphere(int levels);
 
 }  // namespace pdemesh::test
 
