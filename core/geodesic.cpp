@@ -74,6 +74,10 @@ constexpr double kShadowMargin = 1e-3;
 // delayed by this much so that every tie has arrived before it emits.
 constexpr double kTie = 1e-9;
 
+// Relative margin (of the distances compared) under which bounds on two windows' distances are
+// not trusted to decide a trim: a few hundred rounding errors, far below kTrimTolerance.
+constexpr double kBoundMargin = 1e-14;
+
 constexpr std::uint32_t kVertexEventBit = 0x80000000u;
 
 
@@ -142,9 +146,11 @@ inline double window_key(const Window& w) {
   return w.sigma + std::min(std::hypot(w.b0 - w.sx, w.sy), std::hypot(w.b1 - w.sx, w.sy));
 }
 
-// Intervals on an edge, few enough that a small inline array beats std::vector.
+// Intervals on an edge, few enough that a small inline array beats std::vector. Left
+// uninitialised on purpose: only the first n entries are ever read, and zeroing 512 bytes per
+// temporary was a measurable part of the trimming step.
 struct Intervals {
-  std::array<std::array<double, 2>, 32> v{};
+  std::array<std::array<double, 2>, 32> v;
   int n = 0;
   // On overflow the last interval is stretched instead: a window kept where another is shorter
   // only costs work, a dropped piece would leave a hole in the front.
@@ -167,8 +173,30 @@ struct Intervals {
       if (a - lo > min_width) out.add(lo, a);
       if (hi - b > min_width) out.add(b, hi);
     }
-    *this = out;
+    n = out.n;
+    std::copy(out.v.begin(), out.v.begin() + out.n, v.begin());
   }
+};
+
+// Window storage in fixed-size chunks: a full propagation creates over a million windows, and a
+// growing std::vector copied all of them at every doubling (and touched twice the memory). Chunks
+// are kept across queries, so repeated queries reuse the memory.
+class WindowPool {
+ public:
+  static constexpr std::uint32_t kShift = 14, kChunk = 1u << kShift, kMask = kChunk - 1;
+  Window& operator[](std::uint32_t id) { return chunks_[id >> kShift][id & kMask]; }
+  const Window& operator[](std::uint32_t id) const { return chunks_[id >> kShift][id & kMask]; }
+  std::size_t size() const { return size_; }
+  void clear() { size_ = 0; }
+  void push_back(const Window& w) {
+    if ((size_ >> kShift) >= chunks_.size()) chunks_.push_back(std::make_unique<Window[]>(kChunk));
+    (*this)[static_cast<std::uint32_t>(size_)] = w;
+    ++size_;
+  }
+
+ private:
+  std::vector<std::unique_ptr<Window[]>> chunks_;
+  std::size_t size_ = 0;
 };
 
 }  // namespace
@@ -200,7 +228,7 @@ struct GeodesicSolver::Impl {
   std::vector<std::uint8_t> pseudo;  // effective pseudo-source flag (mesh flags + face mask)
   std::vector<std::uint8_t> is_target;
   std::vector<std::uint8_t> tied;  // pseudo-source reached by several shortest geodesics
-  std::vector<Window> windows;
+  WindowPool windows;
   std::vector<std::uint32_t> free_windows;
   std::vector<std::uint32_t> edge_head;
   std::vector<std::uint32_t> touched_edges;
@@ -527,6 +555,24 @@ struct GeodesicSolver::Impl {
       const double dold = window_distance(o, x);
       return window_distance(n, x) - dold + kTrimTolerance * (dold + edge_len);
     };
+    // Most overlaps are won or lost as a whole. The distance of a window over [lo, hi] is convex,
+    // so its extremes are bounded by the end values and the foot of the source; when these bounds
+    // settle the sign of g with a margin far above rounding, the sampling below would find that
+    // same sign everywhere, and the answer is known without it.
+    {
+      const double dn0 = window_distance(n, lo), dn1 = window_distance(n, hi);
+      const double do0 = window_distance(o, lo), do1 = window_distance(o, hi);
+      const double dn_min = n.sx > lo && n.sx < hi ? n.sigma + n.sy : std::min(dn0, dn1);
+      const double do_min = o.sx > lo && o.sx < hi ? o.sigma + o.sy : std::min(do0, do1);
+      const double dn_max = std::max(dn0, dn1), do_max = std::max(do0, do1);
+      const double margin = kBoundMargin * (dn_max + do_max + edge_len);
+      if (dn_min - do_max + kTrimTolerance * (do_min + edge_len) >= margin) return Intervals{};
+      if (dn_max - do_min + kTrimTolerance * (do_max + edge_len) < -margin) {
+        Intervals all;
+        if (hi - lo > kMinWidth * edge_len) all.add(lo, hi);
+        return all;
+      }
+    }
     std::array<double, 16> xs{lo, hi};
     int count = 2;
     auto add_split = [&](double x) {
