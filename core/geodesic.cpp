@@ -89,7 +89,10 @@ inline Vec2 operator+(Vec2 a, Vec2 b) { return {a.x + b.x, a.y + b.y}; }
 inline Vec2 operator*(Vec2 a, double s) { return {a.x * s, a.y * s}; }
 inline double cross2(Vec2 a, Vec2 b) { return a.x * b.y - a.y * b.x; }
 inline double dot2(Vec2 a, Vec2 b) { return a.x * b.x + a.y * b.y; }
-inline double norm2(Vec2 a) { return std::hypot(a.x, a.y); }
+// Plain square root of the sum of squares: std::hypot guards against overflow that mesh
+// coordinates never reach, and it was a third of the propagation time. Both are within an ulp.
+inline double len2(double x, double y) { return std::sqrt(x * x + y * y); }
+inline double norm2(Vec2 a) { return len2(a.x, a.y); }
 
 enum VertexFlag : std::uint8_t { kBoundary = 1, kSaddle = 2, kDegenerate = 4 };
 
@@ -139,11 +142,11 @@ struct QueueEntry {
 };
 
 inline double window_distance(const Window& w, double x) {
-  return w.sigma + std::hypot(x - w.sx, w.sy);
+  return w.sigma + len2(x - w.sx, w.sy);
 }
 inline double window_key(const Window& w) {
   if (w.sx >= w.b0 && w.sx <= w.b1) return w.sigma + w.sy;
-  return w.sigma + std::min(std::hypot(w.b0 - w.sx, w.sy), std::hypot(w.b1 - w.sx, w.sy));
+  return w.sigma + std::min(len2(w.b0 - w.sx, w.sy), len2(w.b1 - w.sx, w.sy));
 }
 
 // Intervals on an edge, few enough that a small inline array beats std::vector. Left
@@ -591,7 +594,7 @@ struct GeodesicSolver::Impl {
     auto polish = [&](double y) {
       double x = y + o.sx;
       for (int it = 0; it < 3; ++it) {
-        const double rn = std::hypot(x - n.sx, n.sy), ro = std::hypot(x - o.sx, o.sy);
+        const double rn = len2(x - n.sx, n.sy), ro = len2(x - o.sx, o.sy);
         if (!(rn > 0) || !(ro > 0)) break;
         const double h = (n.sigma + rn) - (o.sigma + ro);
         const double dh = (x - n.sx) / rn - (x - o.sx) / ro;
