@@ -17,7 +17,11 @@
 #include <chrono>
 #include <cmath>
 #include <cstring>
+#include <cstdlib>
+#include <new>
 #include <numeric>
+
+#include <sys/mman.h>
 
 namespace pdemesh {
 namespace {
@@ -183,22 +187,39 @@ struct Intervals {
 
 // Window storage in fixed-size chunks: a full propagation creates over a million windows, and a
 // growing std::vector copied all of them at every doubling (and touched twice the memory). Chunks
-// are kept across queries, so repeated queries reuse the memory.
+// are kept across queries, so repeated queries reuse the memory. A chunk is one 2 MiB huge page
+// where the kernel allows it: first-touch page faults were a tenth of a full propagation.
 class WindowPool {
  public:
-  static constexpr std::uint32_t kShift = 14, kChunk = 1u << kShift, kMask = kChunk - 1;
+  static constexpr std::uint32_t kShift = 15, kChunk = 1u << kShift, kMask = kChunk - 1;
+  static constexpr std::size_t kChunkBytes = std::size_t{kChunk} * sizeof(Window);
+  WindowPool() = default;
+  WindowPool(const WindowPool&) = delete;
+  WindowPool& operator=(const WindowPool&) = delete;
+  ~WindowPool() {
+    for (Window* c : chunks_) std::free(c);
+  }
   Window& operator[](std::uint32_t id) { return chunks_[id >> kShift][id & kMask]; }
   const Window& operator[](std::uint32_t id) const { return chunks_[id >> kShift][id & kMask]; }
   std::size_t size() const { return size_; }
   void clear() { size_ = 0; }
   void push_back(const Window& w) {
-    if ((size_ >> kShift) >= chunks_.size()) chunks_.push_back(std::make_unique<Window[]>(kChunk));
-    (*this)[static_cast<std::uint32_t>(size_)] = w;
+    if ((size_ >> kShift) >= chunks_.size()) {
+      void* raw = std::aligned_alloc(kHugePage, kChunkBytes);
+      if (raw == nullptr) throw std::bad_alloc();
+#ifdef MADV_HUGEPAGE
+      madvise(raw, kChunkBytes, MADV_HUGEPAGE);
+#endif
+      chunks_.push_back(static_cast<Window*>(raw));
+    }
+    Window* slot = &chunks_[size_ >> kShift][size_ & kMask];
+    new (slot) Window(w);
     ++size_;
   }
 
  private:
-  std::vector<std::unique_ptr<Window[]>> chunks_;
+  static constexpr std::size_t kHugePage = std::size_t{1} << 21;
+  std::vector<Window*> chunks_;
   std::size_t size_ = 0;
 };
 
@@ -211,6 +232,9 @@ struct GeodesicSolver::Impl {
   std::vector<std::uint8_t> face_ok;  // false: repeated index, ignored
   std::vector<Edge> edges;
   std::vector<std::array<std::uint32_t, 3>> face_edges;  // edge of corners (i, i+1)
+  // Per edge and side: the opposite vertex in the edge's frame (v[0] at the origin, v[1] on +x),
+  // at y >= 0; every propagated window needs it.
+  std::vector<std::array<Vec2, 2>> opp2;
   std::vector<std::uint32_t> vf_offset, vf_faces;        // vertex -> incident faces
   std::vector<std::uint8_t> vflags;
   // Ordered fans of the saddle and boundary vertices (empty when the fan is not one strip).
@@ -314,6 +338,18 @@ struct GeodesicSolver::Impl {
       if (j - i == 1) ++boundary_edges;
       edges.push_back(e);
       i = j;
+    }
+    opp2.assign(edges.size(), {});
+    for (std::size_t i = 0; i < edges.size(); ++i) {
+      const Edge& e = edges[i];
+      if (!(e.length > 0)) continue;
+      const Vec3 a3 = pos[e.v[0]];
+      const Vec3 u = (pos[e.v[1]] - a3) / e.length;
+      for (int k = 0; k < 2; ++k) {
+        if (e.opp[k] == kInvalidId) continue;
+        const Vec3 ac = pos[e.opp[k]] - a3;
+        opp2[i][k] = {dot(ac, u), norm(cross(u, ac))};
+      }
     }
     tiny_edge = edges.empty() ? 0.0 : kTinyEdge * length_sum / static_cast<double>(edges.size());
 
@@ -796,10 +832,7 @@ struct GeodesicSolver::Impl {
     ++stats.windows_propagated;
     const VertexId c = e.opp[w.side];
     const double len = e.length;
-    const Vec3 a3 = pos[e.v[0]];
-    const Vec3 u = (pos[e.v[1]] - a3) / len;
-    const Vec3 ac = pos[c] - a3;
-    const Vec2 a2{0, 0}, b2{len, 0}, c2{dot(ac, u), norm(cross(u, ac))};
+    const Vec2 a2{0, 0}, b2{len, 0}, c2 = opp2[w.edge][w.side];
     const Vec2 s{w.sx, -w.sy};
     const Vec2 d0{w.b0 - w.sx, w.sy}, d1{w.b1 - w.sx, w.sy};
     if (in_cone(s, d0, d1, c2)) offer(c, w.sigma + norm2(c2 - s), window_record(w, w.side));
