@@ -637,6 +637,8 @@ struct GeodesicSolver::Impl {
         if (!(std::abs(dh) > 1e-300)) break;
         const double step = h / dh;
         if (!std::isfinite(step)) break;
+        // Converged to the last bit: further steps would repeat this one exactly.
+        if (x - step == x) break;
         x -= step;
       }
       if (std::isfinite(x)) add_split(x);
