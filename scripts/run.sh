@@ -20,10 +20,16 @@ if [ ! -x "$BUILD_DIR/pdemesh-server" ]; then
   exit 0
 fi
 
-DATA_DIR="out/pdemesh-data"
 LOG="out/server.log"
 mkdir -p out
-"$BUILD_DIR/pdemesh-server" --listen 127.0.0.1:0 --data "$DATA_DIR" --web-root web 2>"$LOG" &
+# The server on its embedded defaults (127.0.0.1:8080, ./pdemesh-data, the viewer from web/);
+# only when 8080 is taken does it fall back to a free port.
+LISTEN_ARGS=()
+if (exec 3<>/dev/tcp/127.0.0.1/8080) 2>/dev/null; then
+  echo "== port 8080 is in use: starting on a free port instead"
+  LISTEN_ARGS=(--listen 127.0.0.1:0)
+fi
+"$BUILD_DIR/pdemesh-server" "${LISTEN_ARGS[@]+"${LISTEN_ARGS[@]}"}" 2>"$LOG" &
 SERVER_PID=$!
 trap 'kill "$SERVER_PID" 2>/dev/null || true' EXIT
 URL=""
@@ -34,7 +40,7 @@ for _ in $(seq 1 100); do
   sleep 0.1
 done
 [ -n "$URL" ] || { echo "server did not start" >&2; cat "$LOG" >&2; exit 1; }
-echo "== pdemesh-server running at $URL (data in $DATA_DIR, log in $LOG)"
+echo "== pdemesh-server running at $URL (jobs in ./pdemesh-data, log in $LOG)"
 
 echo "== pdemesh submit $SAMPLE --wait -o $OUT"
 JOB_JSON=$("$BUILD_DIR/pdemesh" submit "$SAMPLE" --server "$URL" --levels 4 --wait -o "$OUT" --json)

@@ -40,7 +40,8 @@ constexpr const char* kUsage = R"(usage: pdemesh-server [options]
   --token-file PATH        bearer tokens, one per line; jobs are visible only to their token
   --cors-origin ORIGIN     allow this browser origin (repeatable or comma separated; * = any)
   --web-root DIR           the repo's web/ folder: serves DIR/viewer at /viewer/ and
-                           DIR/node_modules/three at /viewer/vendor/three/
+                           DIR/node_modules/three at /viewer/vendor/three/ (default: the
+                           web/ folder beside the executable's folder, or ./web)
   --enable-test-hooks      honour X-Pdemesh-Test-Hook (tests only; never in production)
 
 Exposure: the server binds to loopback by default; put it behind a reverse proxy that terminates
@@ -81,6 +82,24 @@ int usage_error(const std::string& message) {
 }
 
 }  // namespace
+
+// The viewer is on by default: the project's web/ folder (with viewer/ and node_modules/three)
+// next to the executable's folder (build/pdemesh-server -> web/) or beside it, or ./web. Found by
+// looking, not compiled in, so a moved build or an installed copy keeps working.
+static std::string default_web_root() {
+  std::error_code ec;
+  const std::filesystem::path exe = std::filesystem::read_symlink("/proc/self/exe", ec);
+  std::vector<std::filesystem::path> candidates;
+  if (!ec) {
+    candidates.push_back(exe.parent_path().parent_path() / "web");
+    candidates.push_back(exe.parent_path() / "web");
+  }
+  candidates.push_back(std::filesystem::current_path(ec) / "web");
+  for (const auto& c : candidates) {
+    if (std::filesystem::is_regular_file(c / "viewer" / "index.html", ec)) return c.string();
+  }
+  return {};
+}
 
 int main(int argc, char** argv) {
   std::vector<std::string> args(argv + 1, argv + argc);
@@ -165,6 +184,7 @@ int main(int argc, char** argv) {
         return usage_error("unknown option " + a);
       }
     }
+    if (ao.web_root.empty()) ao.web_root = default_web_root();
     const auto colon = listen.rfind(':');
     if (colon == std::string::npos) return usage_error("--listen needs HOST:PORT");
     const std::string host = listen.substr(0, colon);
