@@ -136,7 +136,12 @@ Result<PipelineResult> run_pipeline(const TriangleMesh& raw_mesh, const Pipeline
                                        decimated->base_to_original[f[2]]});
   }
   layout_input.collapsed_into = decimated->collapsed_into;
-  Result<PatchLayout> layout = build_layout(layout_input);
+  LayoutOptions layout_options = options.layout;
+  const bool geodesics_skipped_for_size = layout_options.use_geodesics &&
+                                          options.geodesic_face_limit > 0 &&
+                                          original.faces.size() > options.geodesic_face_limit;
+  if (geodesics_skipped_for_size) layout_options.use_geodesics = false;
+  Result<PatchLayout> layout = build_layout(layout_input, layout_options);
   if (!layout) return layout.error();
   stage_done("layout", t0);
   if (canceled(context)) return canceled_error();
@@ -378,6 +383,7 @@ Result<PipelineResult> run_pipeline(const TriangleMesh& raw_mesh, const Pipeline
         {"parameterization_edges_split", edges_split},
         {"parameterization_faces_split", faces_split},
         {"area_relative_error", ls.area_relative_error},
+        {"geodesics_skipped_for_size", geodesics_skipped_for_size},
         {"geodesic_refused_cut", ls.geodesic_refused_cut},
         {"geodesic_refused_sector", ls.geodesic_refused_sector},
         {"geodesic_refused_topology", ls.geodesic_refused_topology},

@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "core/decimate.h"
+#include "core/layout.h"
 #include "core/mesh.h"
 #include "core/mesh_io.h"
 #include "core/pde_patch.h"
@@ -38,6 +39,12 @@ struct PipelineOptions {
   bool compute_metrics = true;  // two-sided distance / quality per level (costs a few % of the run)
   // Stage options for experts and experiments; base_faces above overrides decimation.target_faces.
   DecimateOptions decimation;
+  LayoutOptions layout;
+  // Exact-geodesic paths cost ~5 s on bunny_hr (60k faces) here and minutes on the 871k-face
+  // dragon; above this many original faces the layout uses edge-graph paths on the cut surface
+  // instead (still a valid layout by construction; the dragon then takes ~25 s end to end).
+  // 0 = geodesics whatever the size. The report says which was used.
+  std::size_t geodesic_face_limit = 250000;
   PdePatchOptions pde;
 };
 
