@@ -12,6 +12,12 @@
 // are interpolated LINEARLY in v: the boundary curve has corners at the triangle's corners, so the
 // residual has kinks there; a cubic spline would overshoot beside every kink, while linear
 // interpolation is monotone, and with M in the hundreds its O(h²) error is far below the fit error.
+//
+// Centre regularity (our addition, PdePatchOptions::centre_regularity): the polar series cannot by
+// itself give one tangent plane at u = 0, since every radial line is its own interpolant in u. The
+// series is therefore fitted to the curves minus a quadratic S(x, y) and faded out inside C1 by a
+// smoothstep in u; S carries the smooth part the centre needs. Fading the series without S would
+// be wrong: in polar coordinates over a triangle even a plane has high v-harmonics (u q(v)).
 #include "core/pde_patch.h"
 
 #include <Eigen/Dense>
@@ -109,6 +115,48 @@ Error invalid(const std::string& what) {
   return make_error(ErrorKind::invalid_option, "pde_invalid_options", "PDE patch option " + what);
 }
 
+// The quadratic reference S(x, y) of the centre regularity and its Cartesian gradient.
+Vec3 reference_at(const Vec3* s, const Vec2& p) {
+  return s[0] + s[1] * p.x + s[2] * p.y + s[3] * (p.x * p.x) + s[4] * (p.x * p.y) + s[5] * (p.y * p.y);
+}
+void reference_gradient(const Vec3* s, const Vec2& p, Vec3* sx, Vec3* sy) {
+  *sx = s[1] + s[3] * (2.0 * p.x) + s[4] * p.y;
+  *sy = s[2] + s[4] * p.x + s[5] * (2.0 * p.y);
+}
+
+// Fade of the series towards the centre: smoothstep of u / fade (h(0) = h'(0) = 0, h = 1 and
+// h' = 0 from fade on, so the patch stays C1 across the curve u = fade).
+struct Fade {
+  double h = 1, dh = 0;
+};
+Fade fade_at(double u, double fade) {
+  const double s = u / fade;
+  if (s >= 1.0) return {};
+  return {s * s * (3.0 - 2.0 * s), 6.0 * s * (1.0 - s) / fade};
+}
+
+// q(v) and dq/dv: the boundary point of parameter_triangle::boundary_point and its derivative on
+// the side the ray meets, q = d r / (d . n) with d = (cos v, sin v).
+void boundary_point_and_derivative(double v, Vec2* q, Vec2* dq) {
+  namespace pt = parameter_triangle;
+  const Vec2 d{std::cos(v), std::sin(v)};
+  const Vec2 dd{-d.y, d.x};
+  double best = -1;
+  Vec2 n;
+  for (int s = 0; s < 3; ++s) {
+    const Vec2 ns = pt::kCorners[(s + 2) % 3] * -1.0;
+    const double c = dot(d, ns);
+    if (c > best) {
+      best = c;
+      n = ns;
+    }
+  }
+  const double t = pt::kInradius / best;
+  const double dt = -pt::kInradius * dot(dd, n) / (best * best);
+  *q = d * t;
+  *dq = dd * t + d * dt;
+}
+
 }  // namespace
 
 struct PdePatchBuilder {
@@ -120,6 +168,9 @@ struct PdePatchBuilder {
   static double& w(PdePatch& p) { return p.w_; }
   static double& v0(PdePatch& p) { return p.v0_; }
   static std::vector<std::array<Vec3, 4>>& remainder(PdePatch& p) { return p.remainder_; }
+  static bool& has_reference(PdePatch& p) { return p.has_reference_; }
+  static Vec3* reference(PdePatch& p) { return p.reference_; }
+  static double& fade_u(PdePatch& p) { return p.fade_u_; }
 };
 
 namespace {
@@ -206,6 +257,39 @@ Result<PdePatchResult> fit_pde_patch(const PdeSampler& sampler, const PdePatchOp
   }
   result.patch_diagonal = norm(hi - lo);
 
+  const Error solve_failed = make_error(ErrorKind::cannot_process, "pde_solve_failed",
+                                        "a PDE patch coefficient system could not be solved");
+  // Centre regularity (PdePatchOptions::centre_regularity): the series is fitted to D = C - S.
+  // S is fitted to C1 only: what it misses there is all that h fades away inside C1, and outside
+  // C1 the series meets D exactly whatever S does. C1 is a triangle, no conic, so the five
+  // quadratic coefficients are determined.
+  std::array<std::vector<Vec3>, 4> data = curves;
+  Vec3 centre_data = centre;
+  if (o.centre_regularity) {
+    Eigen::Matrix<double, 5, 5> normal_matrix = Eigen::Matrix<double, 5, 5>::Zero();
+    Eigen::Matrix<double, 5, 3> rhs = Eigen::Matrix<double, 5, 3>::Zero();
+    for (int m = 0; m < m_count; ++m) {
+      const Vec2 p = parameter_triangle::from_polar({o.u1, angles[m]});
+      Eigen::Matrix<double, 5, 1> row;
+      row << p.x, p.y, p.x * p.x, p.x * p.y, p.y * p.y;
+      const Vec3 d = curves[1][m] - centre;
+      normal_matrix += row * row.transpose();
+      rhs += row * Eigen::RowVector3d(d.x, d.y, d.z);
+    }
+    const Eigen::Matrix<double, 5, 3> coef = normal_matrix.ldlt().solve(rhs);
+    if (!coef.allFinite()) return solve_failed;
+    Vec3* ref = PdePatchBuilder::reference(patch);
+    ref[0] = centre;
+    for (int k = 0; k < 5; ++k) ref[k + 1] = Vec3{coef(k, 0), coef(k, 1), coef(k, 2)};
+    PdePatchBuilder::has_reference(patch) = true;
+    PdePatchBuilder::fade_u(patch) = o.u1;
+    centre_data = Vec3{};
+    std::fill(data[0].begin(), data[0].end(), Vec3{});
+    for (int i = 1; i < 4; ++i)
+      for (int m = 0; m < m_count; ++m)
+        data[i][m] -= reference_at(ref, parameter_triangle::from_polar({us[i], angles[m]}));
+  }
+
   // DFT coefficients of each curve for modes 0..N; exact on the samples since M >= 2N+1.
   std::vector<std::array<Vec3, 4>> cos_coef(n_modes + 1), sin_coef(n_modes + 1);
   for (int n = 0; n <= n_modes; ++n) {
@@ -213,11 +297,11 @@ Result<PdePatchResult> fit_pde_patch(const PdeSampler& sampler, const PdePatchOp
     for (int i = 0; i < 4; ++i) {
       Vec3 c, s;
       if (i == 0) {
-        if (n == 0) c = centre;  // a point has no oscillating part: exact zeros for n >= 1
+        if (n == 0) c = centre_data;  // a point has no oscillating part: exact zeros for n >= 1
       } else {
         for (int m = 0; m < m_count; ++m) {
-          c += curves[i][m] * std::cos(n * angles[m]);
-          s += curves[i][m] * std::sin(n * angles[m]);
+          c += data[i][m] * std::cos(n * angles[m]);
+          s += data[i][m] * std::sin(n * angles[m]);
         }
         c *= scale;
         s *= scale;
@@ -227,8 +311,6 @@ Result<PdePatchResult> fit_pde_patch(const PdeSampler& sampler, const PdePatchOp
     }
   }
 
-  const Error solve_failed = make_error(ErrorKind::cannot_process, "pde_solve_failed",
-                                        "a PDE patch coefficient system could not be solved");
   // Mode 0: cubic through the four mean values.
   {
     Mat4 vandermonde;
@@ -288,7 +370,7 @@ Result<PdePatchResult> fit_pde_patch(const PdeSampler& sampler, const PdePatchOp
   for (int m = 0; m < m_count; ++m) {
     std::array<Vec3, 4> residual;
     for (int i = 0; i < 4; ++i)
-      residual[i] = curves[i][m] - truncated(a0, rate, alpha, beta, us[i], angles[m]);
+      residual[i] = data[i][m] - truncated(a0, rate, alpha, beta, us[i], angles[m]);
     remainder[m] = solve_with(rem.inverse, residual);
   }
 
@@ -353,6 +435,12 @@ double PdePatch::sample_angle(int m, int samples) {
 }
 
 Vec3 PdePatch::position_uv(double u, double v) const {
+  const Vec3 d = series_uv(u, v);
+  if (!has_reference_) return d;
+  return reference_at(reference_, parameter_triangle::from_polar({u, v})) + d * fade_at(u, fade_u_).h;
+}
+
+Vec3 PdePatch::series_uv(double u, double v) const {
   Vec3 p = truncated(a0_, rate_, alpha_, beta_, u, v);
   if (remainder_.empty()) return p;
   const RemainderSpan s = remainder_span(remainder_.size(), v0_, v);
@@ -368,6 +456,24 @@ Vec3 PdePatch::position(const Vec2& parameter_point) const {
 }
 
 void PdePatch::derivatives_uv(double u, double v, Vec3* du, Vec3* dv) const {
+  Vec3 pu, pv;
+  series_derivatives_uv(u, v, &pu, &pv);
+  if (has_reference_) {
+    // P = S(u q(v)) + h(u) D(u, v).
+    Vec2 q, dq;
+    boundary_point_and_derivative(v, &q, &dq);
+    Vec3 sx, sy;
+    reference_gradient(reference_, q * u, &sx, &sy);
+    const Fade f = fade_at(u, fade_u_);
+    const Vec3 d = f.dh != 0 ? series_uv(u, v) : Vec3{};
+    pu = sx * q.x + sy * q.y + d * f.dh + pu * f.h;
+    pv = (sx * dq.x + sy * dq.y) * u + pv * f.h;
+  }
+  if (du) *du = pu;
+  if (dv) *dv = pv;
+}
+
+void PdePatch::series_derivatives_uv(double u, double v, Vec3* du, Vec3* dv) const {
   Vec3 pu = a0_[1] + (a0_[2] * 2.0 + a0_[3] * (3.0 * u)) * u;
   Vec3 pv;
   for (std::size_t k = 0; k < rate_.size(); ++k) {

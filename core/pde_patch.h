@@ -59,6 +59,16 @@ struct PdePatchOptions {
   // It is a safeguard, not the accuracy knob: the constant is ~1.63 (cubic-like) up to rate 4, 3.6 at
   // rate 10, 11 at 15, 44 at 20, 810 at 30, while the fit error already grows from rate ~2 on.
   double max_amplification = 10.0;  // >= 2
+  // Centre regularity. Between the curves each radial line is an interpolant in u, so it leaves the
+  // centre with its own slope dP/du(0, v); a surface smooth there needs the slope to be J q(v) (one
+  // linear map J, q(v) the boundary point). Curve detail makes the slopes disagree, the centre
+  // becomes a crumpled cone and fine levels fold there (bunny_hr, 200 base faces, level 5: min
+  // quality 0.009, a face 159 degrees off). With this on, a quadratic S(x, y) in the Cartesian
+  // parameters (through the centre, least squares on the C1 samples) is subtracted from the curves,
+  // the series + remainder are fitted to what is left, D, and P = S + h(u) D with h the smoothstep
+  // of u / u1 (h = 1 from C1 outwards, so all four curves are still met exactly): D and its slope
+  // vanish at the centre, where the patch is the smooth S plus O(u^3). Off: P = the series alone.
+  bool centre_regularity = true;
 };
 
 // The fitted surface: coefficients only, cheap to copy, safe to evaluate from many threads.
@@ -81,9 +91,13 @@ class PdePatch {
 
   int modes() const { return static_cast<int>(rate_.size()); }
   double remainder_rate() const { return w_; }
+  bool centre_regularity() const { return has_reference_; }
 
  private:
   friend struct PdePatchBuilder;
+  // The Bloor-Wilson series + remainder alone (D when centre regularity is on, else P).
+  Vec3 series_uv(double u, double v) const;
+  void series_derivatives_uv(double u, double v, Vec3* du, Vec3* dv) const;
   // A0(u) = a0[0] + a0[1] u + a0[2] u^2 + a0[3] u^3.
   Vec3 a0_[4];
   // Mode n = 1..N at index n-1: An and Bn coefficients of the scaled basis
@@ -96,6 +110,11 @@ class PdePatch {
   double w_ = 1.0;
   double v0_ = 0.0;
   std::vector<std::array<Vec3, 4>> remainder_;
+  // Centre regularity (PdePatchOptions::centre_regularity): S(x, y) = s[0] + s[1] x + s[2] y +
+  // s[3] x^2 + s[4] x y + s[5] y^2, and the fade of the series h(u) = smoothstep(u / fade_u_).
+  bool has_reference_ = false;
+  Vec3 reference_[6];
+  double fade_u_ = 1.0;
 };
 
 struct PdePatchResult {

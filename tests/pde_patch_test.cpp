@@ -96,6 +96,9 @@ TEST(PdePatch, ReproducesASurfaceInsideTheSolutionSpace) {
   PdePatchOptions options;
   options.a = a;
   options.modes = 3;
+  // g has a linear term in u: the surface is a cone at the centre, outside what the centre
+  // regularity reproduces; this checks the series on its own.
+  options.centre_regularity = false;
   auto fit = fit_pde_patch([&](const Vec2& p) { return surface(pt::to_polar(p)); }, options);
   ASSERT_TRUE(fit.ok()) << fit.error().message;
   EXPECT_EQ(fit->modes_used, 3);
@@ -130,6 +133,53 @@ TEST(PdePatch, AnalyticNormalMatchesFiniteDifferences) {
   // At the singular centre the limit normal is the height field's normal there, (0, 0, 1).
   EXPECT_GT(fit->patch.normal_uv(0, 0).z, 0.999);
   EXPECT_GT(fit->patch.normal(Vec2{0, 0}).z, 0.999);
+}
+
+// How far the patch is from having one tangent plane at the centre: max over directions d of
+// |P(r d) + P(-r d) - 2 P(0)| / r at a small Cartesian radius r. O(r) on a surface smooth at the
+// centre; a cone (each radial line with its own slope) keeps it O(1).
+double centre_cone_defect(const PdePatch& patch, double r) {
+  const Vec3 c = patch.position(Vec2{0, 0});
+  double worst = 0;
+  for (int k = 0; k < 90; ++k) {
+    const double t = std::numbers::pi * (k + 0.5) / 90.0;
+    const Vec2 d{r * std::cos(t), r * std::sin(t)};
+    worst = std::max(worst, norm(patch.position(d) + patch.position(d * -1.0) - c * 2.0) / r);
+  }
+  return worst;
+}
+
+TEST(PdePatch, CentreRegularityMakesTheCentreSmoothOnRichCurves) {
+  // Curves full of detail (as on a scanned mesh): without the regularity each radial line leaves
+  // the centre with its own slope (the bunny's level-5 folds); with it the centre is smooth.
+  const PdeSampler sampler = [](const Vec2& p) {
+    return Vec3{p.x + 0.03 * std::sin(17 * p.y + 0.4), p.y + 0.03 * std::cos(13 * p.x),
+                0.2 * p.x * p.x - 0.1 * p.y + 0.05 * std::sin(23 * p.x + 1.0) * std::cos(19 * p.y)};
+  };
+  constexpr double kRadius = 1e-3;
+  PdePatchOptions off;
+  off.centre_regularity = false;
+  auto cone = fit_pde_patch(sampler, off);
+  ASSERT_TRUE(cone.ok());
+  auto smooth = fit_pde_patch(sampler);
+  ASSERT_TRUE(smooth.ok());
+  EXPECT_TRUE(smooth->patch.centre_regularity());
+  const double diag = smooth->patch_diagonal;
+  const double cone_defect = centre_cone_defect(cone->patch, kRadius);
+  const double smooth_defect = centre_cone_defect(smooth->patch, kRadius);
+  // Second derivatives of the sampler are ~10 (23 * 19 * 0.05 * ...), so a smooth centre gives at
+  // most ~10 r; the cone gives the slopes' disagreement, independent of r.
+  EXPECT_GT(cone_defect, 0.02 * diag) << smooth_defect;
+  EXPECT_LE(smooth_defect, 20 * kRadius * diag) << cone_defect;
+  // Both still meet the four curves exactly.
+  EXPECT_LE(smooth->curve_residual, kRoundOff);
+  EXPECT_LE(cone->curve_residual, kRoundOff);
+  // The centre normal is the reference's, and the normals around the centre agree with it.
+  const Vec3 n0 = smooth->patch.normal(Vec2{0, 0});
+  for (int k = 0; k < 12; ++k) {
+    const double t = 2 * std::numbers::pi * k / 12.0;
+    EXPECT_GT(dot(smooth->patch.normal_uv(0.02, t), n0), std::cos(0.2)) << t;
+  }
 }
 
 // Sphere cap of radius 2 over the parameter triangle (circumradius 1): the PIPELINE.md §5 case.
