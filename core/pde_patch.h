@@ -68,6 +68,9 @@ struct PdePatchOptions {
   // the series + remainder are fitted to what is left, D, and P = S + h(u) D with h the smoothstep
   // of u / u1 (h = 1 from C1 outwards, so all four curves are still met exactly): D and its slope
   // vanish at the centre, where the patch is the smooth S plus O(u^3). Off: P = the series alone.
+  // Measured: bunny_hr level 5 min quality 0.009 -> 0.093, Hausdorff/RMS unchanged (0.90 %/0.054 %);
+  // the sphere cap above 0.008 % -> 0.013 % (the table predates it); a rich synthetic patch's
+  // centre defect |P(r d) + P(-r d) - 2 P(0)| / r at r = 1e-3: 1.07 -> 0.0012 of the diagonal.
   bool centre_regularity = true;
 };
 

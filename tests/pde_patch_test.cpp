@@ -191,8 +191,10 @@ struct SphereCap {
 };
 
 TEST(PdePatch, SphereCapStaysWithinBound) {
-  // Measured with the defaults (N = 2, a = 0.25, M = 384): geometric error 7.7e-5 of the patch
-  // diagonal, parametric residual 9.4e-5 (max) at the level-4 test points. Bounds with ~3x margin:
+  // Measured with the defaults (N = 2, a = 0.25, M = 384): geometric error 1.3e-4 of the patch
+  // diagonal, parametric residual 1.2e-4 (max) at the level-4 test points (7.7e-5 and 9.4e-5
+  // without the centre regularity: the series now carries the cap minus a quadratic, whose
+  // quartic rest the near-cubic basis reproduces less well). Bounds with ~2x margin:
   // PIPELINE.md §5 asks for 0.004-0.02 % on this cap, and a regression of the basis, the DFT or the
   // remainder costs orders of magnitude (N = 8, a = 1 gives 1.6e-2).
   constexpr double kGeometricBound = 2.5e-4;
