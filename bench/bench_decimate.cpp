@@ -103,6 +103,9 @@ bool run_case(const std::string& name, const std::string& path, std::size_t targ
   const auto& r = result->refusals;
   std::printf("  refusals: link %zu, quality %zu, normal %zu, boundary %zu, valence %zu, topology %zu\n", r.link,
               r.quality, r.normal, r.boundary, r.valence, r.topology_minimum);
+  std::printf("  staged bounds: %zu collapses relaxed, quality floor %.2f, normal bound %.0f deg, original-normal bound %.0f deg\n",
+              result->relaxed_collapses, result->quality_floor_used, result->normal_bound_used_deg,
+              result->original_normal_bound_used_deg);
 #ifdef PDEMESH_HAVE_OPENMESH
   const PeerTimes peer = run_openmesh(mesh, target);
   std::printf("  OpenMesh Decimater<ModQuadricT>: build %.3f s + decimate %.3f s wall (%.3f s CPU) -> %zu faces\n",

@@ -31,6 +31,23 @@ constexpr double kPi = 3.14159265358979323846;
 // Faces with Q below this are slivers (about a 1:40 aspect ratio) whose normals are too noisy to
 // bound the turn of; found in marching-cubes scans such as the dragon.
 constexpr double kSliverQuality = 0.05;
+// Bounds tried in turn when a component can go no further above its target. On a marching-cubes
+// scan (the dragon) the slivers pin their neighbourhoods at min_quality 0.25: 871k faces stop at
+// 14,320; lowering only the quality floor stops at 4,364, the normal bounds block the rest.
+// Each stage still never makes the local worst Q worse than min(floor, what was there); the
+// stages only start once the strict bounds are exhausted, so well-shaped inputs never see them.
+// The link, valence, boundary and topology rules are never relaxed.
+struct RelaxedStage {
+  double min_quality;
+  double max_normal_change_deg;  // never below the option's own bound
+  // Per-corner bound against the original vertex normals, never below the option's own. A new
+  // face must in every stage still face the way of the sum of its corners' original normals
+  // (what "flipped" means for the base mesh), so thin parts (the dragon's claws) cannot fold.
+  double max_original_normal_deviation_deg;
+};
+constexpr RelaxedStage kRelaxedStages[] = {{0.15, 0, 0},  {0.08, 0, 0},  {0.04, 0, 0},   {0.02, 0, 0},
+                                           {0.01, 0, 0},  {0.0, 0, 0},   {0.0, 90, 0},   {0.0, 120, 120},
+                                           {0.0, 120, 150}, {0.0, 120, 180}};
 
 inline std::uint32_t next_he(std::uint32_t h) { return h % 3 == 2 ? h - 2 : h + 1; }
 inline std::uint32_t prev_he(std::uint32_t h) { return h % 3 == 0 ? h + 2 : h - 1; }
@@ -77,6 +94,7 @@ class Decimator {
   Status build();
   void run(std::size_t target_total, DecimateResult& result);
   void assemble(DecimateResult& result) const;
+  const Vec3& original_normal(VertexId x) const { return orig_vnormal_[x]; }
   int total_genus() const {
     int g = 0;
     for (const Component& c : comps_) g += c.genus;
@@ -158,7 +176,13 @@ class Decimator {
   std::vector<Component> comps_;
   std::vector<VertexId> collapsed_into_;
   DecimateResult::Refusals refusals_;
+  double min_quality_ = 0.25;  // the quality floor of the current stage (see kRelaxedQuality)
+  double normal_deg_ = 60;     // the per-collapse normal bound of the current stage
+  double original_deg_ = 90;   // the original-normal bound of the current stage
+  std::size_t stage_ = 0;      // next entry of kRelaxedStages
   double cos_normal_ = 0.5;
+  double opt_cos_normal_ = 0.5;      // the options' own bounds, for well-shaped regions
+  double opt_cos_original_ = 0.0;
   double cos_original_ = 0.0;
   double cos_corner_ = -1.0;
   // Scratch buffers reused by every candidate evaluation (no allocation in the loop).
@@ -403,11 +427,17 @@ Refusal Decimator::check(VertexId u, VertexId v, std::uint32_t e1) {
   // Quality floor: min_quality, lowered to the worst face around u when that is already worse.
   // Scanned and marching-cubes meshes (the dragon) are full of slivers; a strict floor would
   // freeze every region that contains one, while "never worse than before" still removes them.
-  double floor = opt_.min_quality;
+  double local_min = 1;
   for (std::uint32_t h : out_u_) {
     const Triangle& t = faces_[h / 3];
-    floor = std::min(floor, triangle_quality(pos_[t[0]], pos_[t[1]], pos_[t[2]]));
+    local_min = std::min(local_min, triangle_quality(pos_[t[0]], pos_[t[1]], pos_[t[2]]));
   }
+  const double floor = std::min(min_quality_, local_min);
+  // The relaxed normal bounds are only for clearing badly shaped regions: a vertex whose faces
+  // all reach min_quality keeps the options' bounds in every stage.
+  const bool poor_region = local_min < opt_.min_quality;
+  const double cos_normal = poor_region ? cos_normal_ : opt_cos_normal_;
+  const double cos_original = poor_region ? cos_original_ : opt_cos_original_;
   // The faces around u that survive, with u replaced by v.
   bool bad_normal = false;
   for (std::uint32_t h : out_u_) {
@@ -422,10 +452,13 @@ Refusal Decimator::check(VertexId u, VertexId v, std::uint32_t e1) {
     // sliver forever. Its replacement is still held to the original vertex normals below.
     const Triangle& ot = faces_[f];
     const bool sliver = triangle_quality(pos_[ot[0]], pos_[ot[1]], pos_[ot[2]]) < kSliverQuality;
-    if (!sliver && dot(fnormal_[f], n) < cos_normal_) bad_normal = true;
+    if (!sliver && dot(fnormal_[f], n) < cos_normal) bad_normal = true;
+    Vec3 around;
     for (VertexId x : t) {
-      if (squared_norm(orig_vnormal_[x]) > 0 && dot(orig_vnormal_[x], n) < cos_original_) bad_normal = true;
+      if (squared_norm(orig_vnormal_[x]) > 0 && dot(orig_vnormal_[x], n) < cos_original) bad_normal = true;
+      around += orig_vnormal_[x];
     }
+    if (opt_.max_original_normal_deviation_deg < 180 && squared_norm(around) > 0 && dot(around, n) <= 0) bad_normal = true;
   }
   return bad_normal ? Refusal::normal : Refusal::none;
 }
@@ -524,13 +557,46 @@ void Decimator::run(std::size_t target_total, DecimateResult& result) {
     comp.target = std::max<std::size_t>(comp.target, 1);
     heap_.clear();
     deferred_.clear();
+    min_quality_ = opt_.min_quality;
+    normal_deg_ = opt_.max_normal_change_deg;
+    cos_normal_ = std::cos(normal_deg_ * kPi / 180.0);
+    original_deg_ = opt_.max_original_normal_deviation_deg;
+    cos_original_ = original_deg_ >= 180 ? -2.0 : std::cos(original_deg_ * kPi / 180.0);
+    opt_cos_normal_ = cos_normal_;
+    opt_cos_original_ = cos_original_;
+    stage_ = 0;
     for (VertexId x : comp_vertices[ci]) push_best(x);
     std::size_t level = 0;
     std::size_t level_collapses = 0;
     auto stale = [&](const Candidate& c) { return removed_[c.u] || stamp_[c.u] != c.stamp; };
     while (comp.faces > comp.target) {
+      if (heap_.empty() && level_collapses == 0) {
+        // Stuck above the target: try the next lower quality floor with every vertex again
+        // (fresh stamps forget the refusals made under the stricter floor).
+        if (stage_ == std::size(kRelaxedStages)) break;
+        const RelaxedStage& st = kRelaxedStages[stage_++];
+        if (st.min_quality >= min_quality_ && st.max_normal_change_deg <= normal_deg_ &&
+            st.max_original_normal_deviation_deg <= original_deg_) {
+          continue;
+        }
+        min_quality_ = std::min(min_quality_, st.min_quality);
+        normal_deg_ = std::max(normal_deg_, st.max_normal_change_deg);
+        cos_normal_ = std::cos(normal_deg_ * kPi / 180.0);
+        original_deg_ = std::max(original_deg_, st.max_original_normal_deviation_deg);
+        cos_original_ = original_deg_ >= 180 ? -2.0 : std::cos(original_deg_ * kPi / 180.0);
+        result.original_normal_bound_used_deg = std::max(result.original_normal_bound_used_deg, original_deg_);
+        result.quality_floor_used = std::min(result.quality_floor_used, min_quality_);
+        result.normal_bound_used_deg = std::max(result.normal_bound_used_deg, normal_deg_);
+        ++level_id_;
+        for (VertexId x : comp_vertices[ci]) {
+          if (removed_[x] || vout_[x] == kNone) continue;
+          ++stamp_[x];
+          push_best(x);
+        }
+        deferred_.clear();
+        continue;
+      }
       if (heap_.empty()) {
-        if (level_collapses == 0) break;
         // Level done: unfreeze everything (a new level id) and retry the vertices that waited.
         ++level;
         ++level_id_;
@@ -572,6 +638,7 @@ void Decimator::run(std::size_t target_total, DecimateResult& result) {
       collapse(u, v, h);
       ++level_collapses;
       ++result.collapses;
+      if (stage_ > 0) ++result.relaxed_collapses;
       if (result.collapses_per_level.size() <= level) result.collapses_per_level.resize(level + 1, 0);
       ++result.collapses_per_level[level];
       // Lazy invalidation leaves stale entries behind; drop them once they outnumber the live
@@ -634,7 +701,9 @@ void Decimator::assemble(DecimateResult& result) const {
 // raises min(Q) of the pair, the quad is nearly flat, (c, d) is not already an edge, and a and b
 // keep valence >= 3. Each accepted flip strictly raises the pair's minimum Q, so the passes end;
 // the pass cap only bounds the work on pathological inputs.
-std::size_t flip_for_quality(TriangleMesh& mesh, double max_dihedral_deg) {
+// corner_normal: per base vertex, its unit original normal; a flip must not create a face that
+// opposes the sum of its corners' normals (the collapses guarantee the same, see check()).
+std::size_t flip_for_quality(TriangleMesh& mesh, double max_dihedral_deg, const std::vector<Vec3>& corner_normal) {
   if (!(max_dihedral_deg > 0)) return 0;
   constexpr int kMaxPasses = 20;
   constexpr double kMinGain = 1e-3;  // ignore flips that improve Q by rounding noise
@@ -681,6 +750,10 @@ std::size_t flip_for_quality(TriangleMesh& mesh, double max_dihedral_deg) {
         const Vec3 mean_old = normalized(n1 + n2);
         if (dot(n1, n2) < cos_max || dot(m1, m2) < cos_max) continue;
         if (dot(m1, mean_old) < cos_max || dot(m2, mean_old) < cos_max) continue;
+        if (dot(m1, corner_normal[c] + corner_normal[a] + corner_normal[d]) <= 0 ||
+            dot(m2, corner_normal[d] + corner_normal[b] + corner_normal[c]) <= 0) {
+          continue;
+        }
         const double q_old = std::min(triangle_quality(P[a], P[b], P[c]), triangle_quality(P[b], P[a], P[d]));
         const double q_new = std::min(triangle_quality(P[c], P[a], P[d]), triangle_quality(P[d], P[b], P[c]));
         if (!(q_new > q_old + kMinGain)) continue;
@@ -733,9 +806,14 @@ Result<DecimateResult> decimate(const TriangleMesh& original, const DecimateOpti
   }
   target = std::min(target, original.faces.size());
   result.target_faces = target;
+  result.quality_floor_used = options.min_quality;
+  result.normal_bound_used_deg = options.max_normal_change_deg;
+  result.original_normal_bound_used_deg = options.max_original_normal_deviation_deg;
   dec.run(target, result);
   dec.assemble(result);
-  result.quality_flips = flip_for_quality(result.base_mesh, options.flip_max_dihedral_deg);
+  std::vector<Vec3> corner_normal(result.base_to_original.size());
+  for (std::size_t b = 0; b < corner_normal.size(); ++b) corner_normal[b] = dec.original_normal(result.base_to_original[b]);
+  result.quality_flips = flip_for_quality(result.base_mesh, options.flip_max_dihedral_deg, corner_normal);
   result.low_quality_faces = 0;
   for (const Triangle& t : result.base_mesh.faces) {
     const auto& P = result.base_mesh.positions;

@@ -72,6 +72,16 @@ struct DecimateResult {
   // min_quality); 0 on well-shaped inputs.
   std::size_t low_quality_faces = 0;
   std::size_t quality_flips = 0;  // base edges flipped to improve triangle quality
+  // Staged bounds: when a component can go no further above its target, the quality floor is
+  // lowered step by step (0.15 ... 0), then the normal bounds are widened (per collapse up to 120
+  // degrees, against the original normals up to 180, never letting a new face oppose the sum of
+  // its corners' original normals), the normal bounds only around faces below min_quality.
+  // These say how far that went (the options' values when it was not needed) and how many
+  // collapses were made in a relaxed stage. The welded dragon needs them; bunny_hr does not.
+  double quality_floor_used = 0;
+  double normal_bound_used_deg = 0;           // largest per-collapse normal bound used (degrees)
+  double original_normal_bound_used_deg = 0;  // largest original-normal bound used (degrees)
+  std::size_t relaxed_collapses = 0;
   std::size_t components = 0;       // connected components decimated (each kept)
   std::size_t target_faces = 0;     // the target actually used (after choosing the default)
   double seconds = 0;

@@ -401,12 +401,53 @@ TEST_P(DecimateTarget, ReachesTheTargetWithinParity) {
   EXPECT_EQ(count_low_quality_new_faces(m, *r, o.min_quality), 0u);
   EXPECT_EQ(r->low_quality_faces, 0u);
   EXPECT_EQ(count_opposed_faces(m, *r), 0u);
+  // Well-shaped inputs reach the target under the options' own bounds.
+  EXPECT_EQ(r->relaxed_collapses, 0u);
+  EXPECT_EQ(r->quality_floor_used, o.min_quality);
+  EXPECT_EQ(r->normal_bound_used_deg, o.max_normal_change_deg);
+  EXPECT_EQ(r->original_normal_bound_used_deg, o.max_original_normal_deviation_deg);
 }
 
 INSTANTIATE_TEST_SUITE_P(Shared, DecimateTarget,
                          ::testing::Values(RealCase{"original/stanford-bunny/bunny_hr.obj", 200},
                                            RealCase{"original/fandisk/fandisk.obj", 200},
                                            RealCase{"original/rocker-arm/rocker-arm.obj", 200}));
+
+// The welded dragon is a marching-cubes scan full of slivers (~14.5k zero-area faces): under the
+// strict bounds it stops at ~14k faces. The staged bounds take it to the target without changing
+// the topology, folding a face against the original surface, or moving a vertex.
+TEST(DecimateShared, SliverScanReachesTheTargetWithStagedBounds) {
+  PDEMESH_SHARED_OR_SKIP(path, "converted/dragon_vrip.glb");
+  const TriangleMesh m = load_clean(path);
+  ASSERT_FALSE(m.faces.empty());
+  const MeshTopology before = analyze_topology(m);
+  DecimateOptions o;
+  o.target_faces = 2000;
+  auto r = decimate(m, o);
+  ASSERT_TRUE(r.ok()) << r.error().code;
+  EXPECT_EQ(r->stop_reason, "target_reached");
+  EXPECT_LE(r->base_mesh.faces.size(), o.target_faces);
+  EXPECT_GT(r->relaxed_collapses, 0u);
+  EXPECT_LT(r->quality_floor_used, o.min_quality);
+  expect_consistent_maps(m, *r);
+  const MeshTopology after = analyze_topology(r->base_mesh);
+  EXPECT_EQ(after.genus, before.genus);
+  EXPECT_EQ(after.components, before.components);
+  EXPECT_EQ(after.boundary_loops, before.boundary_loops);
+  EXPECT_EQ(after.non_manifold_edges, 0u);
+  EXPECT_EQ(after.non_manifold_vertices, 0u);
+  EXPECT_EQ(after.orientation_conflict_edges, 0u);
+  // Some original slivers already oppose their corners' normals; no face the decimation made may.
+  std::set<std::uint64_t> originals;
+  for (const Triangle& f : m.faces) originals.insert(face_key(f));
+  DecimateResult made = *r;
+  std::erase_if(made.base_mesh.faces, [&](const Triangle& f) {
+    return originals.count(face_key(Triangle{r->base_to_original[f[0]], r->base_to_original[f[1]], r->base_to_original[f[2]]})) > 0;
+  });
+  EXPECT_GT(made.base_mesh.faces.size(), r->base_mesh.faces.size() / 2);
+  EXPECT_EQ(count_opposed_faces(m, made), 0u);
+  EXPECT_GT(signed_volume(r->base_mesh) * signed_volume(m), 0.0);
+}
 
 TEST(DecimateShared, EveryTetrahedronOfAMultiComponentInputIsKept) {
   PDEMESH_SHARED_OR_SKIP(path, "dirty/multiple_tetrahedrons.obj");
