@@ -15,17 +15,21 @@
 #include "core/layout.h"
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <functional>
 #include <limits>
+#include <memory>
 #include <numeric>
 #include <queue>
 #include <string>
+#include <thread>
 #include <unordered_map>
 #include <utility>
 
 #include "core/geodesic.h"
+#include "core/parallel.h"
 
 namespace pdemesh {
 namespace {
@@ -1373,39 +1377,55 @@ Status LayoutBuilder::compute_geodesics() {
   std::vector<std::vector<std::uint32_t>> edges_from(nb);
   for (std::uint32_t e = 0; e < edges_.size(); ++e)
     if (!edges_[e].boundary) edges_from[edges_[e].ca].push_back(e);
-  GeodesicOptions gopt;
-  if (restrict) gopt.allowed_faces.assign(nf, 0);
-  std::vector<Spoke> bsp;
-  std::vector<std::uint32_t> region;
-  for (std::uint32_t c = 0; c < nb; ++c) {
-    if (edges_from[c].empty()) continue;
-    gopt.targets.clear();
-    for (std::uint32_t e : edges_from[c]) gopt.targets.push_back(edges_[e].b);
-    region.assign(1, c);
-    if (restrict) {
-      base_.spokes(c, bsp);
-      for (const Spoke& s : bsp) region.push_back(s.w);
-      for (std::uint32_t r : region)
-        for (std::uint32_t k = region_start[r]; k < region_start[r + 1]; ++k) gopt.allowed_faces[region_faces[k]] = 1;
-    }
-    Result<GeodesicResult> g = solver.propagate(base_vertices_[c], gopt);
-    if (g) {
-      stats_.geodesic_windows += g->windows_created;
-      for (std::uint32_t e : edges_from[c]) {
-        Result<std::vector<SurfacePoint>> p = solver.trace_path(edges_[e].b);
-        if (!p || p->size() < 2) continue;
-        std::reverse(p->begin(), p->end());
-        if (p->front().kind != SurfacePoint::Kind::vertex || p->front().vertex != edges_[e].a ||
-            p->back().kind != SurfacePoint::Kind::vertex || p->back().vertex != edges_[e].b)
-          continue;
-        edges_[e].length = path_length(*in_.original, *p);
-        geodesic_[e] = std::move(*p);
+  // The propagations are independent (each writes only its own edges' geodesics): spread them
+  // over threads, each with its own solver, face mask and scratch.
+  const int n_threads = std::max(1, std::min<int>(resolve_thread_count(opt_.threads), static_cast<int>(nb)));
+  std::atomic<std::uint32_t> next_vertex{0};
+  std::vector<std::size_t> windows(n_threads, 0);
+  auto work = [&](int t, GeodesicSolver& my_solver) {
+    GeodesicOptions gopt;
+    if (restrict) gopt.allowed_faces.assign(nf, 0);
+    std::vector<Spoke> bsp;
+    std::vector<std::uint32_t> region;
+    for (;;) {
+      const std::uint32_t c = next_vertex.fetch_add(1);
+      if (c >= nb) break;
+      if (edges_from[c].empty()) continue;
+      gopt.targets.clear();
+      for (std::uint32_t e : edges_from[c]) gopt.targets.push_back(edges_[e].b);
+      region.assign(1, c);
+      if (restrict) {
+        base_.spokes(c, bsp);
+        for (const Spoke& s : bsp) region.push_back(s.w);
+        for (std::uint32_t r : region)
+          for (std::uint32_t k = region_start[r]; k < region_start[r + 1]; ++k) gopt.allowed_faces[region_faces[k]] = 1;
       }
+      Result<GeodesicResult> g = my_solver.propagate(base_vertices_[c], gopt);
+      if (g) {
+        windows[t] += g->windows_created;
+        for (std::uint32_t e : edges_from[c]) {
+          Result<std::vector<SurfacePoint>> p = my_solver.trace_path(edges_[e].b);
+          if (!p || p->size() < 2) continue;
+          std::reverse(p->begin(), p->end());
+          if (p->front().kind != SurfacePoint::Kind::vertex || p->front().vertex != edges_[e].a ||
+              p->back().kind != SurfacePoint::Kind::vertex || p->back().vertex != edges_[e].b)
+            continue;
+          edges_[e].length = path_length(*in_.original, *p);
+          geodesic_[e] = std::move(*p);
+        }
+      }
+      if (restrict)
+        for (std::uint32_t r : region)
+          for (std::uint32_t k = region_start[r]; k < region_start[r + 1]; ++k) gopt.allowed_faces[region_faces[k]] = 0;
     }
-    if (restrict)
-      for (std::uint32_t r : region)
-        for (std::uint32_t k = region_start[r]; k < region_start[r + 1]; ++k) gopt.allowed_faces[region_faces[k]] = 0;
-  }
+  };
+  std::vector<std::thread> pool;
+  std::vector<std::unique_ptr<GeodesicSolver>> solvers;
+  for (int t = 1; t < n_threads; ++t) solvers.push_back(std::make_unique<GeodesicSolver>(*in_.original));
+  for (int t = 1; t < n_threads; ++t) pool.emplace_back(work, t, std::ref(*solvers[t - 1]));
+  work(0, solver);
+  for (std::thread& th : pool) th.join();
+  for (std::size_t w : windows) stats_.geodesic_windows += w;
   stats_.geodesic_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return Status::success();
 }

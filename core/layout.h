@@ -32,6 +32,9 @@ struct LayoutInput {
 };
 
 struct LayoutOptions {
+  // Threads for the per-base-vertex geodesic propagations (independent: each thread has its own
+  // solver); 0 = all cores. The cut itself is sequential by construction.
+  int threads = 0;
   // Try the exact geodesic (core/geodesic.h) first and keep it where it passes the layout rules;
   // false: every interior path is an edge-graph shortest path on the progressively cut surface.
   // With a decimation forest, each propagation is restricted to the forest regions of its source

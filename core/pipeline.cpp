@@ -137,6 +137,7 @@ Result<PipelineResult> run_pipeline(const TriangleMesh& raw_mesh, const Pipeline
   }
   layout_input.collapsed_into = decimated->collapsed_into;
   LayoutOptions layout_options = options.layout;
+  if (layout_options.threads == 0) layout_options.threads = threads;
   const bool geodesics_skipped_for_size = layout_options.use_geodesics &&
                                           options.geodesic_face_limit > 0 &&
                                           original.faces.size() > options.geodesic_face_limit;
