@@ -88,6 +88,7 @@ bool run_case(const std::string& name, const std::string& path, std::size_t targ
               mesh.vertex_count(), mesh.face_count(), target, peak_rss_mb());
 
   pdemesh::DecimateOptions options;
+  options.relax_bounds_when_stuck = true;  // the target: the dragon down to 2,000 faces
   options.target_faces = target;
   const auto t0 = Clock::now();
   const double c0 = cpu_seconds();

@@ -573,7 +573,7 @@ void Decimator::run(std::size_t target_total, DecimateResult& result) {
       if (heap_.empty() && level_collapses == 0) {
         // Stuck above the target: try the next lower quality floor with every vertex again
         // (fresh stamps forget the refusals made under the stricter floor).
-        if (stage_ == std::size(kRelaxedStages)) break;
+        if (!opt_.relax_bounds_when_stuck || stage_ == std::size(kRelaxedStages)) break;
         const RelaxedStage& st = kRelaxedStages[stage_++];
         if (st.min_quality >= min_quality_ && st.max_normal_change_deg <= normal_deg_ &&
             st.max_original_normal_deviation_deg <= original_deg_) {

@@ -44,6 +44,12 @@ struct DecimateOptions {
   // 20 measured best: 30 raised the torus level-3 error by 40 % and lowered its min Q to 0.05),
   // so ridges (fandisk's feature lines) are never flipped away. 0 switches the flips off.
   double flip_max_dihedral_deg = 20;
+  // When a component can go no further above its target, loosen the quality floor and normal
+  // bounds in stages (see DecimateResult::quality_floor_used) until the target is reached. Off by
+  // default: on the dragon it reaches 2,000 faces instead of stopping at 14,320, but that base has
+  // mean Q 0.37 and the remeshed level 4 a Hausdorff distance of 5.8 % (14,320 base faces: 0.40 %),
+  // so a user gets the better mesh unless they ask for the exact count.
+  bool relax_bounds_when_stuck = false;
 };
 
 struct DecimateResult {

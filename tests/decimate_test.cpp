@@ -423,6 +423,7 @@ TEST(DecimateShared, SliverScanReachesTheTargetWithStagedBounds) {
   const MeshTopology before = analyze_topology(m);
   DecimateOptions o;
   o.target_faces = 2000;
+  o.relax_bounds_when_stuck = true;
   auto r = decimate(m, o);
   ASSERT_TRUE(r.ok()) << r.error().code;
   EXPECT_EQ(r->stop_reason, "target_reached");
