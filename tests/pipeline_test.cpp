@@ -227,6 +227,7 @@ TEST(PipelineShared, DirtyModelsCompleteOrFailWithACode) {
     Result<PipelineRun> r = run(raw, options);
     if (r.ok()) {
       EXPECT_EQ(r->result.levels.size(), 3u) << rel;
+      expect_level_structure(*r, rel);  // the repaired input's topology, at every level
     } else {
       EXPECT_FALSE(r.error().code.empty()) << rel;
       EXPECT_NE(r.error().kind, ErrorKind::internal) << rel << ": " << r.error().code << ": "
