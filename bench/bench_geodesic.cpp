@@ -4,11 +4,13 @@
 //      (CGAL has no early stop: it always builds the full sequence tree, so it runs on a sample of
 //      the queries and its per-query time is reported; --cgal-queries N changes the sample).
 // Prints times, the ratio CGAL / ours, windows created and peak RSS. Usage:
-//   bench_geodesic [--dragon] [--cgal-dragon] [--queries N] [--cgal-queries N]
+//   bench_geodesic [--dragon] [--cgal-dragon] [--no-cgal] [--queries N] [--cgal-queries N]
+// Times are CPU seconds of the benchmark thread unless marked wall.
 #include <CGAL/Exact_predicates_inexact_constructions_kernel.h>
 #include <CGAL/Surface_mesh.h>
 #include <CGAL/Surface_mesh_shortest_path.h>
 #include <sys/resource.h>
+#include <time.h>
 
 #include <chrono>
 #include <cstdio>
@@ -32,6 +34,12 @@ using ShortestPath = CGAL::Surface_mesh_shortest_path<Traits>;
 
 double now() {
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+// CPU time of this thread: the machine is shared, so wall time mostly measures the load.
+double cpu_now() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
 }
 double peak_rss_mb() {
   rusage u{};
@@ -93,31 +101,33 @@ void bench_mesh(const std::string& name, const TriangleMesh& m, bool run_cgal_fu
 
   // 1. Full propagation.
   const VertexId full_source = static_cast<VertexId>(m.positions.size() / 3);
+  double c = cpu_now();
   auto full = solver.propagate(full_source);
+  const double full_cpu = cpu_now() - c;
   if (!full) {
     std::printf("ours: error %s\n", full.error().code.c_str());
     return;
   }
-  std::printf("ours: full propagation from %u: %.3f s, %zu windows created, %zu propagated, peak %zu alive, "
+  std::printf("ours: full propagation from %u: %.3f s (cpu %.3f s), %zu windows created, %zu propagated, peak %zu alive, "
               "%zu pseudo-sources; peak RSS %.0f MB\n",
-              full_source, full->seconds, full->windows_created, full->windows_propagated, full->windows_peak,
+              full_source, full->seconds, full_cpu, full->windows_created, full->windows_propagated, full->windows_peak,
               full->pseudo_sources, peak_rss_mb());
   CgalMesh cm;
   if (run_cgal_full || cgal_queries > 0) cm = to_cgal(m);
   if (run_cgal_full) {
-    t = now();
+    c = cpu_now();
     ShortestPath sp(cm);
     sp.add_source_point(CgalMesh::Vertex_index(full_source));
     sp.build_sequence_tree();
-    const double cgal_s = now() - t;
+    const double cgal_s = cpu_now() - c;
     double worst = 0;
     for (VertexId v = 0; v < m.positions.size(); ++v) {
       const double theirs = sp.shortest_distance_to_source_points(CgalMesh::Vertex_index(v)).first;
       if (theirs > 0) worst = std::max(worst, std::abs(full->distance[v] - theirs) / theirs);
     }
-    std::printf("CGAL: full propagation: %.3f s; ratio CGAL/ours %.2f; worst relative difference %.2e; "
+    std::printf("CGAL: full propagation: cpu %.3f s; ratio CGAL/ours (cpu) %.2f; worst relative difference %.2e; "
                 "peak RSS %.0f MB\n",
-                cgal_s, cgal_s / full->seconds, worst, peak_rss_mb());
+                cgal_s, cgal_s / full_cpu, worst, peak_rss_mb());
   }
 
   // 2. ~100 sources, ~6 targets each about 15 rings away (a 200-face base mesh's edge length).
@@ -136,22 +146,25 @@ void bench_mesh(const std::string& name, const TriangleMesh& m, bool run_cgal_fu
   double ours_total = 0;
   std::size_t windows = 0, paths = 0;
   t = now();
+  c = cpu_now();
   for (const auto& [s, targets] : qs) {
     GeodesicOptions o;
     o.targets = targets;
+    o.dense_distance = false;  // as the layout queries: cost proportional to what is touched
     auto r = solver.propagate(s, o);
     if (!r) continue;
     windows += r->windows_created;
     for (VertexId v : targets)
       if (solver.trace_path(v)) ++paths;
   }
-  ours_total = now() - t;
-  std::printf("ours: %zu queries x 6 targets (%d rings away), early stop + paths: %.3f s total, %.2f ms/query, "
+  ours_total = cpu_now() - c;
+  const double ours_wall = now() - t;
+  std::printf("ours: %zu queries x 6 targets (%d rings away), early stop + paths: %.3f s wall, cpu %.3f s, %.2f ms/query cpu, "
               "%.0f windows/query, %zu/%zu paths traced; peak RSS %.0f MB\n",
-              qs.size(), rings, ours_total, 1e3 * ours_total / qs.size(), double(windows) / qs.size(), paths,
+              qs.size(), rings, ours_wall, ours_total, 1e3 * ours_total / qs.size(), double(windows) / qs.size(), paths,
               qs.size() * 6, peak_rss_mb());
   if (cgal_queries > 0) {
-    t = now();
+    c = cpu_now();
     const int n = std::min<int>(cgal_queries, static_cast<int>(qs.size()));
     for (int i = 0; i < n; ++i) {
       ShortestPath sp(cm);
@@ -162,8 +175,8 @@ void bench_mesh(const std::string& name, const TriangleMesh& m, bool run_cgal_fu
         sp.shortest_path_points_to_source_points(CgalMesh::Vertex_index(v), std::back_inserter(pts));
       }
     }
-    const double per = (now() - t) / n;
-    std::printf("CGAL: same queries (first %d, no early stop in CGAL): %.2f ms/query; ratio CGAL/ours %.2f\n", n,
+    const double per = (cpu_now() - c) / n;
+    std::printf("CGAL: same queries (first %d, no early stop in CGAL): %.2f ms/query cpu; ratio CGAL/ours %.2f\n", n,
                 1e3 * per, per / (ours_total / qs.size()));
   }
 }
@@ -173,14 +186,16 @@ void bench_mesh(const std::string& name, const TriangleMesh& m, bool run_cgal_fu
 int main(int argc, char** argv) {
   bool dragon = false, cgal_dragon = false;
   int queries = 100, cgal_queries = 5;
+  bool cgal = true;
   for (int i = 1; i < argc; ++i) {
     if (!std::strcmp(argv[i], "--dragon")) dragon = true;
     else if (!std::strcmp(argv[i], "--cgal-dragon")) cgal_dragon = dragon = true;
+    else if (!std::strcmp(argv[i], "--no-cgal")) cgal = false;
     else if (!std::strcmp(argv[i], "--queries") && i + 1 < argc) queries = std::atoi(argv[++i]);
     else if (!std::strcmp(argv[i], "--cgal-queries") && i + 1 < argc) cgal_queries = std::atoi(argv[++i]);
   }
   TriangleMesh m;
-  if (load("original/stanford-bunny/bunny_hr.obj", m)) bench_mesh("bunny_hr", m, true, queries, cgal_queries);
+  if (load("original/stanford-bunny/bunny_hr.obj", m)) bench_mesh("bunny_hr", m, cgal, queries, cgal ? cgal_queries : 0);
   if (dragon && load("converted/dragon_vrip.glb", m))
     bench_mesh("dragon_vrip", m, cgal_dragon, queries, cgal_dragon ? cgal_queries : 0);
   if (!dragon) std::printf("\n(dragon skipped: pass --dragon, and --cgal-dragon for CGAL on it)\n");

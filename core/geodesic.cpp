@@ -254,6 +254,19 @@ struct GeodesicSolver::Impl {
   std::vector<double> event_key;  // key of the latest pseudo-source event pushed per vertex
   std::vector<std::uint8_t> pseudo;  // effective pseudo-source flag (mesh flags + face mask)
   std::vector<std::uint8_t> is_target;
+  std::vector<VertexId> targets_set;  // the flags set in is_target, cleared by the next query
+  // Per-vertex state is reset only where the previous query wrote it: a vertex is "touched" the
+  // first time a query offers it a distance (vstamp == query_stamp), which also decides its
+  // effective pseudo-source flag under the face mask.
+  std::vector<std::uint32_t> vstamp;
+  std::uint32_t query_stamp = 0;
+  std::vector<VertexId> touched_vertices;
+  // Face mask: none, the dense per-face flags, or the listed faces stamped in fstamp.
+  enum class Mask : std::uint8_t { none, dense, list };
+  Mask mask = Mask::none;
+  std::vector<std::uint32_t> fstamp;
+  std::uint32_t face_stamp = 0;
+  double last_max_distance = kInf;
   std::vector<std::uint8_t> tied;  // pseudo-source reached by several shortest geodesics
   WindowPool windows;
   std::vector<std::uint32_t> free_windows;
@@ -261,7 +274,7 @@ struct GeodesicSolver::Impl {
   std::vector<std::uint32_t> touched_edges;
   std::vector<QueueEntry> heap;
   std::vector<Window> split_scratch;
-  const std::vector<std::uint8_t>* allowed = nullptr;
+  const std::vector<std::uint8_t>* allowed = nullptr;  // Mask::dense
   bool targets_dirty = false;
   std::size_t alive_windows = 0;
   GeodesicResult stats;
@@ -270,8 +283,33 @@ struct GeodesicSolver::Impl {
 
   explicit Impl(const TriangleMesh& mesh) { build(mesh); }
 
-  bool face_allowed(FaceId f) const {
-    return f != kInvalidId && face_ok[f] && (allowed == nullptr || (*allowed)[f] != 0);
+  // For a face known to exist and be usable.
+  bool mask_allows(FaceId f) const {
+    switch (mask) {
+      case Mask::none:
+        return true;
+      case Mask::dense:
+        return (*allowed)[f] != 0;
+      case Mask::list:
+        return fstamp[f] == face_stamp;
+    }
+    return true;
+  }
+  bool face_allowed(FaceId f) const { return f != kInvalidId && face_ok[f] && mask_allows(f); }
+
+  // First write to v in this query: record it for the next reset and settle its pseudo-source
+  // flag (a vertex between allowed and forbidden faces lies on the region's boundary).
+  void touch(VertexId v) {
+    vstamp[v] = query_stamp;
+    touched_vertices.push_back(v);
+    std::uint8_t p = vflags[v];
+    if (mask != Mask::none) {
+      bool any_in = false, any_out = false;
+      for (std::uint32_t i = vf_offset[v]; i < vf_offset[v + 1]; ++i)
+        (mask_allows(vf_faces[i]) ? any_in : any_out) = true;
+      if (any_in && any_out) p = 1;
+    }
+    pseudo[v] = p;
   }
 
   void build(const TriangleMesh& mesh) {
@@ -549,6 +587,7 @@ struct GeodesicSolver::Impl {
   }
 
   void offer(VertexId v, double d, const Record& r) {
+    if (vstamp[v] != query_stamp) touch(v);
     if (!(d < dist[v])) {
       if (pseudo[v] && !tied[v] && d <= dist[v] * (1 + kTie) && distinct_directions(v, r, rec[v])) tied[v] = 1;
       return;
@@ -999,6 +1038,13 @@ struct GeodesicSolver::Impl {
     if (!options.allowed_faces.empty() && options.allowed_faces.size() != nf)
       return make_error(ErrorKind::invalid_option, "geodesic_bad_face_mask",
                         "the face mask must have one entry per face");
+    if (!options.allowed_faces.empty() && !options.allowed_face_list.empty())
+      return make_error(ErrorKind::invalid_option, "geodesic_bad_face_mask",
+                        "give the face mask either per face or as a list, not both");
+    for (FaceId f : options.allowed_face_list)
+      if (f >= nf)
+        return make_error(ErrorKind::invalid_option, "geodesic_bad_face_mask",
+                          "an allowed face does not exist");
     if (std::isnan(options.max_distance) || options.max_distance < 0)
       return make_error(ErrorKind::invalid_option, "geodesic_bad_option",
                         "max_distance must be a non-negative number");
@@ -1036,12 +1082,33 @@ struct GeodesicSolver::Impl {
     if (s.kind == SurfacePoint::Kind::vertex && s.vertex >= nv) return bad_source();
     source_point = s;
 
-    // Reset the per-query state (touched edges only, so early-stopped queries stay cheap).
-    dist.assign(nv, kInf);
-    rec.assign(nv, Record{});
-    event_key.assign(nv, kInf);
-    is_target.assign(nv, 0);
-    tied.assign(nv, 0);
+    // Reset the per-query state where the previous query wrote it (touched vertices and edges
+    // only, so early-stopped queries cost what they touch, not the mesh size).
+    if (dist.size() != nv) {
+      dist.assign(nv, kInf);
+      rec.assign(nv, Record{});
+      event_key.assign(nv, kInf);
+      is_target.assign(nv, 0);
+      tied.assign(nv, 0);
+      pseudo.assign(nv, 0);
+      vstamp.assign(nv, 0);
+      touched_vertices.clear();
+      targets_set.clear();
+      query_stamp = 0;
+    }
+    for (VertexId v : touched_vertices) {
+      dist[v] = kInf;
+      rec[v] = Record{};
+      event_key[v] = kInf;
+      tied[v] = 0;
+    }
+    touched_vertices.clear();
+    if (++query_stamp == 0) {
+      std::fill(vstamp.begin(), vstamp.end(), 0u);
+      query_stamp = 1;
+    }
+    for (VertexId t : targets_set) is_target[t] = 0;
+    targets_set.assign(options.targets.begin(), options.targets.end());
     for (VertexId t : options.targets) is_target[t] = 1;
     if (edge_head.size() != edges.size()) edge_head.assign(edges.size(), kInvalidId);
     for (std::uint32_t e : touched_edges) edge_head[e] = kInvalidId;
@@ -1051,20 +1118,25 @@ struct GeodesicSolver::Impl {
     heap.clear();
     alive_windows = 0;
     stats = GeodesicResult{};
-    allowed = options.allowed_faces.empty() ? nullptr : &options.allowed_faces;
-    pseudo.assign(vflags.begin(), vflags.end());
-    if (allowed != nullptr) {
-      // A vertex between allowed and forbidden faces lies on the region's boundary.
-      for (std::size_t v = 0; v < nv; ++v) {
-        bool any_in = false, any_out = false;
-        for (std::uint32_t i = vf_offset[v]; i < vf_offset[v + 1]; ++i)
-          ((*allowed)[vf_faces[i]] ? any_in : any_out) = true;
-        if (any_in && any_out) pseudo[v] = 1;
+    allowed = nullptr;
+    mask = Mask::none;
+    if (!options.allowed_face_list.empty()) {
+      mask = Mask::list;
+      if (fstamp.size() != nf) fstamp.assign(nf, 0u), face_stamp = 0;
+      if (++face_stamp == 0) {
+        std::fill(fstamp.begin(), fstamp.end(), 0u);
+        face_stamp = 1;
       }
+      for (FaceId f : options.allowed_face_list) fstamp[f] = face_stamp;
+    } else if (!options.allowed_faces.empty()) {
+      mask = Mask::dense;
+      allowed = &options.allowed_faces;
     }
+    last_max_distance = options.max_distance;
     source_faces = {kInvalidId, kInvalidId};
 
     if (s.kind == SurfacePoint::Kind::vertex) {
+      touch(s.vertex);
       dist[s.vertex] = 0;
       rec[s.vertex].kind = Record::source;
       if (is_target[s.vertex]) targets_dirty = true;
@@ -1146,10 +1218,12 @@ struct GeodesicSolver::Impl {
     stats.targets_settled = true;
     for (VertexId t : targets)
       if (!(dist[t] <= settled)) stats.targets_settled = false;
-    stats.distance = dist;
-    if (std::isfinite(options.max_distance))
-      for (double& d : stats.distance)
-        if (d > options.max_distance) d = kInf;
+    if (options.dense_distance) {
+      stats.distance = dist;
+      if (std::isfinite(options.max_distance))
+        for (double& d : stats.distance)
+          if (d > options.max_distance) d = kInf;
+    }
     has_run = true;
     stats.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
     return stats;
@@ -1362,6 +1436,12 @@ Result<GeodesicResult> GeodesicSolver::propagate(const SurfacePoint& source, con
 Result<std::vector<SurfacePoint>> GeodesicSolver::trace_path(VertexId target) const {
   return impl_->trace(target);
 }
+double GeodesicSolver::vertex_distance(VertexId v) const {
+  const Impl& m = *impl_;
+  if (!m.has_run || v >= m.dist.size()) return kInf;
+  return m.dist[v] > m.last_max_distance ? kInf : m.dist[v];
+}
+const std::vector<VertexId>& GeodesicSolver::reached_vertices() const { return impl_->touched_vertices; }
 std::size_t GeodesicSolver::edge_count() const { return impl_->edges.size(); }
 std::size_t GeodesicSolver::boundary_edge_count() const { return impl_->boundary_edges; }
 std::size_t GeodesicSolver::saddle_vertex_count() const { return impl_->saddles; }

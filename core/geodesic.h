@@ -36,10 +36,19 @@ struct GeodesicOptions {
   // Restrict propagation to these faces: empty = all faces, else one flag per face (non-zero =
   // allowed). The edges between allowed and forbidden faces act as boundary.
   std::vector<std::uint8_t> allowed_faces;
+  // The same restriction as a list of the allowed faces (repeats are fine); its cost is
+  // proportional to the list, not to the mesh. Non-empty: used instead of allowed_faces (giving
+  // both is geodesic_bad_face_mask).
+  std::vector<FaceId> allowed_face_list;
+  // Fill GeodesicResult::distance (one entry per vertex). False: it stays empty and the distances
+  // are read with GeodesicSolver::vertex_distance(), so a query costs what it touches, not the mesh size.
+  bool dense_distance = true;
 };
 
 struct GeodesicResult {
-  std::vector<double> distance;  // per vertex; infinity where unreachable (or beyond max_distance)
+  // Per vertex; infinity where unreachable (or beyond max_distance). Empty when
+  // GeodesicOptions::dense_distance is false.
+  std::vector<double> distance;
   bool complete = false;         // every vertex distance is final (the front ran out)
   bool targets_settled = false;  // every requested target has its final distance
   // "exhausted" (front ran out), "targets_settled", "max_distance", "window_cap".
@@ -80,6 +89,12 @@ class GeodesicSolver {
   // vertices, or exactly along a straight line through a vertex). Errors: geodesic_no_propagation,
   // geodesic_bad_target, geodesic_unreachable, geodesic_target_not_settled, geodesic_trace_failed.
   Result<std::vector<SurfacePoint>> trace_path(VertexId target) const;
+
+  // Distance of vertex v in the last propagate() (as GeodesicResult::distance would hold it);
+  // infinity before any propagation or for an out-of-range v.
+  double vertex_distance(VertexId v) const;
+  // Vertices the last propagate() gave a distance (finite or not yet final), in no order.
+  const std::vector<VertexId>& reached_vertices() const;
 
   // Mesh statistics from the precomputation.
   std::size_t edge_count() const;

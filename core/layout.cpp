@@ -1384,7 +1384,7 @@ Status LayoutBuilder::compute_geodesics() {
   std::vector<std::size_t> windows(n_threads, 0);
   auto work = [&](int t, GeodesicSolver& my_solver) {
     GeodesicOptions gopt;
-    if (restrict) gopt.allowed_faces.assign(nf, 0);
+    gopt.dense_distance = false;  // only the paths are read: a query costs what it touches
     std::vector<Spoke> bsp;
     std::vector<std::uint32_t> region;
     for (;;) {
@@ -1397,8 +1397,10 @@ Status LayoutBuilder::compute_geodesics() {
       if (restrict) {
         base_.spokes(c, bsp);
         for (const Spoke& s : bsp) region.push_back(s.w);
+        gopt.allowed_face_list.clear();
         for (std::uint32_t r : region)
-          for (std::uint32_t k = region_start[r]; k < region_start[r + 1]; ++k) gopt.allowed_faces[region_faces[k]] = 1;
+          gopt.allowed_face_list.insert(gopt.allowed_face_list.end(), region_faces.begin() + region_start[r],
+                                        region_faces.begin() + region_start[r + 1]);
       }
       Result<GeodesicResult> g = my_solver.propagate(base_vertices_[c], gopt);
       if (g) {
@@ -1414,9 +1416,6 @@ Status LayoutBuilder::compute_geodesics() {
           geodesic_[e] = std::move(*p);
         }
       }
-      if (restrict)
-        for (std::uint32_t r : region)
-          for (std::uint32_t k = region_start[r]; k < region_start[r + 1]; ++k) gopt.allowed_faces[region_faces[k]] = 0;
     }
   };
   std::vector<std::thread> pool;

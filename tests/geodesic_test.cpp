@@ -521,6 +521,69 @@ TEST(GeodesicAnalytic, FaceMaskActsAsBoundary) {
   expect_path_ok(solver, m, src, dst, r->distance[dst]);
 }
 
+// The face list, the sparse distances and the reuse of one solver across differently masked
+// queries give exactly what a fresh solver with the dense per-face mask gives.
+TEST(GeodesicOptions, FaceListAndSparseDistancesMatchDenseForm) {
+  const int n = 10;
+  TriangleMesh m = make_grid(n, n, 0, 2, 0, 2);
+  // Bend the grid so distances are not all Euclidean along straight lines.
+  for (Vec3& p : m.positions) p.z = 0.3 * std::sin(2.0 * p.x) * std::cos(1.5 * p.y);
+  const std::size_t nf = m.faces.size();
+  auto centre = [&](std::size_t f) {
+    return (m.positions[m.faces[f][0]] + m.positions[m.faces[f][1]] + m.positions[m.faces[f][2]]) / 3;
+  };
+  // Three masks: an L, a disk, everything.
+  std::vector<std::vector<std::uint8_t>> dense(3, std::vector<std::uint8_t>(nf, 0));
+  for (std::size_t f = 0; f < nf; ++f) {
+    const Vec3 c = centre(f);
+    dense[0][f] = !(c.x > 1 && c.y > 1);
+    dense[1][f] = std::hypot(c.x - 0.8, c.y - 0.9) < 0.7;
+    dense[2][f] = 1;
+  }
+  const std::vector<VertexId> sources{nearest_vertex(m, {0.8, 0.9, 0}), nearest_vertex(m, {1.9, 0.2, 0}),
+                                      nearest_vertex(m, {0.5, 0.6, 0})};
+  GeodesicSolver reused(m);
+  for (int round = 0; round < 2; ++round) {
+    for (int k = 0; k < 3; ++k) {
+      GeodesicOptions d;
+      d.allowed_faces = dense[k];
+      GeodesicSolver fresh(m);
+      auto expect = fresh.propagate(sources[k], d);
+      ASSERT_TRUE(expect.ok());
+      GeodesicOptions l;
+      for (FaceId f = 0; f < nf; ++f)
+        if (dense[k][f]) l.allowed_face_list.push_back(f);
+      l.allowed_face_list.push_back(l.allowed_face_list.front());  // repeats are allowed
+      l.dense_distance = false;
+      auto got = reused.propagate(sources[k], l);
+      ASSERT_TRUE(got.ok());
+      EXPECT_TRUE(got->distance.empty());
+      EXPECT_EQ(got->windows_created, expect->windows_created);
+      std::size_t finite = 0;
+      for (VertexId v = 0; v < m.positions.size(); ++v) {
+        EXPECT_EQ(reused.vertex_distance(v), expect->distance[v]) << "mask " << k << " vertex " << v;
+        if (std::isfinite(expect->distance[v])) ++finite;
+      }
+      EXPECT_EQ(reused.reached_vertices().size(), finite);
+      const VertexId far = sources[(k + 1) % 3];
+      if (std::isfinite(expect->distance[far])) {
+        auto a = fresh.trace_path(far), b = reused.trace_path(far);
+        ASSERT_TRUE(a.ok());
+        ASSERT_TRUE(b.ok());
+        EXPECT_EQ(path_length(m, *a), path_length(m, *b));
+      }
+    }
+  }
+  GeodesicOptions both;
+  both.allowed_faces = dense[0];
+  both.allowed_face_list = {0};
+  EXPECT_EQ(reused.propagate(0, both).error().code, "geodesic_bad_face_mask");
+  GeodesicOptions out_of_range;
+  out_of_range.allowed_face_list = {static_cast<FaceId>(nf)};
+  EXPECT_EQ(reused.propagate(0, out_of_range).error().code, "geodesic_bad_face_mask");
+  EXPECT_TRUE(std::isinf(reused.vertex_distance(0)));  // no valid propagation since the error
+}
+
 TEST(GeodesicAnalytic, SlitCutOpenIsBoundary) {
   // A plane cut open along the segment x = 0, -1 <= y <= 1 (vertices duplicated along the
   // interior of the cut, as the layout does): paths must go around the slit's ends.
