@@ -38,6 +38,14 @@ constexpr double kMinRate = 0.05;
 constexpr double kMaxA = 1000.0;
 constexpr int kMaxModes = 64;
 constexpr int kMaxSamples = 1 << 20;
+// Guard grids: level 7 already has 8k nodes per patch; rings and rounds beyond these bounds would
+// blend whole patches anyway.
+constexpr int kMaxGuardLevel = 7;
+constexpr int kMaxGuardRings = 16;
+constexpr int kMaxGuardRounds = 64;
+constexpr int kMaxGuardCornerRings = 64;
+// The hat interpolation of weights that are all 1 (or 0) is 1 (0) up to a few roundings.
+constexpr double kWeightRounding = 1e-12;
 // Points in u at which the Lebesgue constant of a mode's 4-point interpolation is estimated. The
 // cardinal functions are smooth exponentials; 200 steps place the maximum to well under 1 %.
 constexpr int kLebesgueSteps = 200;
@@ -171,6 +179,8 @@ struct PdePatchBuilder {
   static bool& has_reference(PdePatch& p) { return p.has_reference_; }
   static Vec3* reference(PdePatch& p) { return p.reference_; }
   static double& fade_u(PdePatch& p) { return p.fade_u_; }
+  static int& weight_g(PdePatch& p) { return p.weight_g_; }
+  static std::vector<double>& weights(PdePatch& p) { return p.weights_; }
 };
 
 namespace {
@@ -199,6 +209,140 @@ Vec3 truncated(const Vec3* a0, const std::vector<double>& rate,
 
 }  // namespace
 
+namespace {
+
+// Row-major index of grid point (w0, w1) in a barycentric grid of side g (the order of
+// core/resample.cpp, so the guard grid and the level grids agree point for point).
+inline std::size_t grid_node(int g, int w0, int w1) {
+  const auto r = static_cast<std::size_t>(w0);
+  return r * static_cast<std::size_t>(g + 1) - r * (r - (r > 0 ? 1 : 0)) / 2 + static_cast<std::size_t>(w1);
+}
+
+// A Q this much below the sampled face's still counts as "as good": the blended nodes are the
+// sampled points up to one rounding of P + (S - P).
+constexpr double kQualityTolerance = 1e-9;
+
+// Fold guard (PdePatchOptions::guard_level): builds the blend weights on the guard grid and stores
+// them in the patch. `sample` returns false when the sampler failed.
+template <class Sample>
+bool run_fold_guard(PdePatch& patch, const PdePatchOptions& o, Sample&& sample, PdePatchResult& result) {
+  const int g = 1 << o.guard_level;
+  const std::size_t nodes = grid_node(g, g, 0) + 1;
+  auto on_boundary = [g](int i, int j) { return i == 0 || j == 0 || i + j == g; };
+  std::vector<Vec3> sampled(nodes), series(nodes), blended(nodes);
+  for (int i = 0; i <= g; ++i)
+    for (int j = 0; i + j <= g; ++j) {
+      const std::size_t k = grid_node(g, i, j);
+      const Vec2 p = parameter_triangle::from_barycentric(
+          {static_cast<double>(i) / g, static_cast<double>(j) / g, static_cast<double>(g - i - j) / g});
+      if (!sample(p, &sampled[k])) return false;
+      series[k] = patch.position(p);
+      // The pipeline puts the shared path points on the boundary: the sampled points there.
+      blended[k] = on_boundary(i, j) ? sampled[k] : series[k];
+    }
+  std::vector<double> weight(nodes, 0.0);
+  std::vector<char> seed(nodes, 0);
+  int corner_reach[3] = {-1, -1, -1};  // nodes this close to corner c are blended fully
+  const double cos_max = std::cos(o.guard_max_normal_deviation_deg * std::numbers::pi / 180.0);
+  auto refused = [&](std::size_t a, std::size_t b, std::size_t c) {
+    const Vec3 &pa = blended[a], &pb = blended[b], &pc = blended[c];
+    const Vec3 &sa = sampled[a], &sb = sampled[b], &sc = sampled[c];
+    const double q = triangle_quality(pa, pb, pc);
+    const double qs = triangle_quality(sa, sb, sc) - kQualityTolerance;
+    if (q < qs && (q < o.guard_min_quality || q < o.guard_quality_ratio * qs)) return true;
+    const Vec3 n = cross(pb - pa, pc - pa), ns = cross(sb - sa, sc - sa);
+    const double nn = norm(n), nns = norm(ns);
+    if (nn == 0 || nns == 0) return false;  // a degenerate face is the quality test's business
+    return dot(n, ns) < cos_max * nn * nns;
+  };
+  // w = smoothstep(1 - d / (rings + 1)), d the ring distance to the nearest seed (multi-source BFS
+  // on the six-neighbour grid); blended = series + w (sampled - series), exactly sampled at w = 1.
+  auto update_blend = [&]() {
+    for (int i = 0; i <= g; ++i)
+      for (int j = 0; i + j <= g; ++j) {
+        const int w[3] = {i, j, g - i - j};
+        for (int corner = 0; corner < 3; ++corner)
+          if (g - w[corner] <= corner_reach[corner]) seed[grid_node(g, i, j)] = 1;
+      }
+    std::vector<int> dist(nodes, -1);
+    std::vector<std::array<int, 2>> queue;
+    for (int i = 0; i <= g; ++i)
+      for (int j = 0; i + j <= g; ++j)
+        if (seed[grid_node(g, i, j)]) {
+          dist[grid_node(g, i, j)] = 0;
+          queue.push_back({i, j});
+        }
+    static constexpr int kSteps[6][2] = {{1, 0}, {-1, 0}, {0, 1}, {0, -1}, {1, -1}, {-1, 1}};
+    for (std::size_t head = 0; head < queue.size(); ++head) {
+      const auto [i, j] = queue[head];
+      const int d = dist[grid_node(g, i, j)];
+      if (d >= o.guard_rings) continue;
+      for (const auto& st : kSteps) {
+        const int ni = i + st[0], nj = j + st[1];
+        if (ni < 0 || nj < 0 || ni + nj > g) continue;
+        const std::size_t k = grid_node(g, ni, nj);
+        if (dist[k] >= 0) continue;
+        dist[k] = d + 1;
+        queue.push_back({ni, nj});
+      }
+    }
+    for (int i = 0; i <= g; ++i)
+      for (int j = 0; i + j <= g; ++j) {
+        const std::size_t k = grid_node(g, i, j);
+        const double x = dist[k] < 0 ? 0.0 : 1.0 - static_cast<double>(dist[k]) / (o.guard_rings + 1);
+        weight[k] = dist[k] == 0 ? 1.0 : x * x * (3.0 - 2.0 * x);
+        if (on_boundary(i, j)) continue;
+        blended[k] = weight[k] == 1.0 ? sampled[k] : series[k] + (sampled[k] - series[k]) * weight[k];
+      }
+  };
+  int refusals = 0;
+  for (int round = 0; round <= o.guard_max_rounds; ++round) {
+    refusals = 0;
+    for (int level = 1; level <= o.guard_level; ++level) {
+      const int n = 1 << level, step = g / n;
+      auto check = [&](int i0, int j0, int i1, int j1, int i2, int j2) {
+        const std::size_t k[3] = {grid_node(g, i0, j0), grid_node(g, i1, j1), grid_node(g, i2, j2)};
+        if (!refused(k[0], k[1], k[2])) return;
+        ++refusals;
+        const int ij[3][2] = {{i0, j0}, {i1, j1}, {i2, j2}};
+        for (int c = 0; c < 3; ++c) {
+          seed[k[c]] = 1;
+          // Hex distance to each corner is g minus that corner's weight.
+          const int w[3] = {ij[c][0], ij[c][1], g - ij[c][0] - ij[c][1]};
+          for (int corner = 0; corner < 3; ++corner)
+            if (g - w[corner] <= o.guard_corner_rings)
+              corner_reach[corner] = std::max(corner_reach[corner], g - w[corner]);
+        }
+      };
+      for (int i = 0; i < n; ++i)
+        for (int j = 0; i + j < n; ++j) {
+          check((i + 1) * step, j * step, i * step, (j + 1) * step, i * step, j * step);
+          if (i + j + 2 <= n)
+            check((i + 1) * step, j * step, (i + 1) * step, (j + 1) * step, i * step, (j + 1) * step);
+        }
+    }
+    if (round == 0) result.guard_refused_faces = refusals;
+    // A refused face whose nodes are all sampled points is the sampled surface's own face: it is
+    // never refused, so refusals > 0 always seeds something new.
+    if (refusals == 0 || round == o.guard_max_rounds) break;
+    ++result.guard_rounds;
+    update_blend();
+  }
+  result.guard_unresolved_faces = refusals;
+  result.guard_nodes = static_cast<int>(nodes);
+  for (std::size_t k = 0; k < nodes; ++k) {
+    result.guard_blended_nodes += weight[k] > 0;
+    result.guard_full_nodes += weight[k] == 1.0;
+  }
+  if (result.guard_blended_nodes > 0) {
+    PdePatchBuilder::weights(patch) = weight;
+    PdePatchBuilder::weight_g(patch) = g;
+  }
+  return true;
+}
+
+}  // namespace
+
 Result<PdePatchResult> fit_pde_patch(const PdeSampler& sampler, const PdePatchOptions& options) {
   const PdePatchOptions& o = options;
   if (!sampler) return invalid("sampler is empty");
@@ -212,6 +356,19 @@ Result<PdePatchResult> fit_pde_patch(const PdeSampler& sampler, const PdePatchOp
   // Below 2 even the cubic-like small-rate interpolation (Lebesgue constant 1.63) would be refused.
   if (!(o.max_amplification >= 2.0 && std::isfinite(o.max_amplification)))
     return invalid("max_amplification must be a finite number >= 2");
+  if (o.guard_level < -1 || o.guard_level == 0 || o.guard_level > kMaxGuardLevel)
+    return invalid("guard_level must be -1 or in 1..7");
+  if (!(o.guard_min_quality >= 0 && o.guard_min_quality < 1))
+    return invalid("guard_min_quality must be in [0, 1)");
+  if (!(o.guard_quality_ratio >= 0 && o.guard_quality_ratio <= 1))
+    return invalid("guard_quality_ratio must be in [0, 1]");
+  if (!(o.guard_max_normal_deviation_deg > 0 && o.guard_max_normal_deviation_deg <= 180))
+    return invalid("guard_max_normal_deviation_deg must be in (0, 180]");
+  if (o.guard_rings < 0 || o.guard_rings > kMaxGuardRings) return invalid("guard_rings must be in 0..16");
+  if (o.guard_corner_rings < 0 || o.guard_corner_rings > kMaxGuardCornerRings)
+    return invalid("guard_corner_rings must be in 0..64");
+  if (o.guard_max_rounds < 1 || o.guard_max_rounds > kMaxGuardRounds)
+    return invalid("guard_max_rounds must be in 1..64");
 
   PdePatchResult result;
   PdePatch& patch = PdePatchBuilder::patch(result);
@@ -381,6 +538,7 @@ Result<PdePatchResult> fit_pde_patch(const PdeSampler& sampler, const PdePatchOp
     for (int m = 0; m < m_count; ++m)
       curve_err = std::max(curve_err, distance(patch.position_uv(us[i], angles[m]), curves[i][m]));
   result.curve_residual = curve_err / unit;
+  if (o.guard_level >= 0 && !run_fold_guard(patch, o, take, result)) return non_finite();
   if (o.residual_test_level >= 0) {
     const int g = 1 << o.residual_test_level;
     double max_err = 0, sum_sq = 0;
@@ -390,7 +548,8 @@ Result<PdePatchResult> fit_pde_patch(const PdeSampler& sampler, const PdePatchOp
             {static_cast<double>(i) / g, static_cast<double>(j) / g, static_cast<double>(g - i - j) / g});
         Vec3 s;
         if (!take(p, &s)) return non_finite();
-        const double e = distance(patch.position(p), s);
+        const Vec3 q = patch.position(p);
+        const double e = distance(q + (s - q) * patch.blend_weight(p), s);
         max_err = std::max(max_err, e);
         sum_sq += e * e;
         ++result.test_points;
@@ -440,6 +599,39 @@ Vec3 PdePatch::position_uv(double u, double v) const {
   return reference_at(reference_, parameter_triangle::from_polar({u, v})) + d * fade_at(u, fade_u_).h;
 }
 
+double PdePatch::blend_weight(const Vec2& parameter_point) const {
+  if (weights_.empty()) return 0.0;
+  // Hat-function interpolation on the guard grid, in the grid coordinates (x, y) = g (b0, b1).
+  const int g = weight_g_;
+  const auto b = parameter_triangle::to_barycentric(parameter_point);
+  double x = std::max(b[0], 0.0) * g, y = std::max(b[1], 0.0) * g;
+  if (x + y > g) {
+    const double s = g / (x + y);
+    x *= s;
+    y *= s;
+  }
+  int i = static_cast<int>(std::floor(x)), j = static_cast<int>(std::floor(y));
+  if (i + j >= g) {  // a node on the side opposite corner 2: use the cell below it
+    if (i > 0) --i;
+    else --j;
+  }
+  const double fx = x - i, fy = y - j;
+  if (fx + fy <= 1.0)
+    return weights_[grid_node(g, i, j)] * (1.0 - fx - fy) + weights_[grid_node(g, i + 1, j)] * fx +
+           weights_[grid_node(g, i, j + 1)] * fy;
+  return weights_[grid_node(g, i + 1, j + 1)] * (fx + fy - 1.0) +
+         weights_[grid_node(g, i + 1, j)] * (1.0 - fy) + weights_[grid_node(g, i, j + 1)] * (1.0 - fx);
+}
+
+Vec3 PdePatch::position(const Vec2& parameter_point, const PdeSampler& surface) const {
+  const double w = blend_weight(parameter_point);
+  // Weights are 1 or 0 exactly away from the fades; a fraction off by rounding is not a blend.
+  if (w <= kWeightRounding) return position(parameter_point);
+  if (w >= 1.0 - kWeightRounding) return surface(parameter_point);
+  const Vec3 p = position(parameter_point);
+  return p + (surface(parameter_point) - p) * w;
+}
+
 Vec3 PdePatch::series_uv(double u, double v) const {
   Vec3 p = truncated(a0_, rate_, alpha_, beta_, u, v);
   if (remainder_.empty()) return p;
@@ -469,6 +661,7 @@ void PdePatch::derivatives_uv(double u, double v, Vec3* du, Vec3* dv) const {
     pu = sx * q.x + sy * q.y + d * f.dh + pu * f.h;
     pv = (sx * dq.x + sy * dq.y) * u + pv * f.h;
   }
+
   if (du) *du = pu;
   if (dv) *dv = pv;
 }

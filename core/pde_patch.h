@@ -72,15 +72,47 @@ struct PdePatchOptions {
   // the sphere cap above 0.008 % -> 0.013 % (the table predates it); a rich synthetic patch's
   // centre defect |P(r d) + P(-r d) - 2 P(0)| / r at r = 1e-3: 1.07 -> 0.0012 of the diagonal.
   bool centre_regularity = true;
+  // Fold guard. Near a base-vertex corner the mean value map behaves like a power |p - corner|^k
+  // (k != 1 unless the patch's 3D corner angle suits the parameter triangle's 60 degrees), which no
+  // smooth interpolant in u follows: the PDE's first grid rows there move too little or too much
+  // against the shared boundary points, and with the grids' thin triangles where the map is
+  // anisotropic, faces flip (bunny_hr, 200 base faces, level 5: Q 0.093, a face 159 degrees off; a
+  // synthetic corner with k = 0.4 folds from level 5 on, more faces at every finer level). The guard
+  // builds the grids of levels 1..guard_level through the PDE and through the sampler (boundary
+  // points from the sampler, as the pipeline takes them from the shared paths) and refuses every
+  // PDE face that is folded against the sampled face (normal turned by more than
+  // guard_max_normal_deviation_deg) or of lower quality than the sampled face and than either
+  // guard_min_quality or guard_quality_ratio times the sampled face's. Refused faces set blend
+  // weights w = 1 at their nodes; a refused node within guard_corner_rings of a corner also sets
+  // w = 1 on every node at most as far from that corner (the singularity only gets worse towards
+  // it, at finer levels). w fades (smoothstep) to 0 over guard_rings rings, and the rounds repeat
+  // until no face is refused (at most guard_max_rounds). The guarded surface is
+  // B(p) = P(p) + w(p) (S(p) - P(p)), w(p) the piecewise-linear interpolation of the node weights
+  // and S the sampled surface (PdePatch::position with a surface): the sampled surface itself
+  // where w = 1, at every level. Levels above guard_level are not tested.
+  int guard_level = 6;                          // -1 = off; 1..7 = grid of the weights and tests
+  double guard_min_quality = 0.2;               // Q below this (and below the sampled face's) is refused
+  double guard_quality_ratio = 0.5;             // Q below this fraction of the sampled face's is refused
+  double guard_max_normal_deviation_deg = 90;   // normal turned further from the sampled face: refused
+  int guard_rings = 2;                          // width of the fade from w = 1 to w = 0, grid rings
+  int guard_corner_rings = 8;                   // refusals this close to a corner blend the corner
+  int guard_max_rounds = 16;                    // refuse-and-blend rounds before giving up (counted)
 };
 
 // The fitted surface: coefficients only, cheap to copy, safe to evaluate from many threads.
 class PdePatch {
  public:
   // Position at polar parameters (u in [0, 1], any v) or at a point of the parameter triangle.
+  // The PDE surface P alone.
   Vec3 position_uv(double u, double v) const;
   Vec3 position(const Vec2& parameter_point) const;
-  // Unit normal dP/du x dP/dv (oriented like the parameter triangle, i.e. like the base face).
+  // The guarded surface P + w (S - P) (PdePatchOptions::guard_level), S = surface(parameter_point),
+  // the sampled surface; `surface` is called only where w > 0 (from the caller's thread).
+  Vec3 position(const Vec2& parameter_point, const PdeSampler& surface) const;
+  // Blend weight w toward the sampled surface at a point of the parameter triangle: 0 = the PDE.
+  double blend_weight(const Vec2& parameter_point) const;
+  // Unit normal dP/du x dP/dv of the PDE surface (oriented like the parameter triangle, i.e. like
+  // the base face).
   // At the polar centre, where dP/dv = 0, the limit of the tangent plane is used. Zero vector where
   // the surface is degenerate.
   Vec3 normal_uv(double u, double v) const;
@@ -95,6 +127,8 @@ class PdePatch {
   int modes() const { return static_cast<int>(rate_.size()); }
   double remainder_rate() const { return w_; }
   bool centre_regularity() const { return has_reference_; }
+  // True when the fold guard blended some region of the patch toward the sampled surface.
+  bool blended() const { return !weights_.empty(); }
 
  private:
   friend struct PdePatchBuilder;
@@ -118,6 +152,10 @@ class PdePatch {
   bool has_reference_ = false;
   Vec3 reference_[6];
   double fade_u_ = 1.0;
+  // Fold guard (PdePatchOptions::guard_level): w at the nodes of the barycentric grid of side
+  // weight_g_ (row-major by the weight of corner 0, then corner 1); empty when nothing is blended.
+  int weight_g_ = 0;
+  std::vector<double> weights_;
 };
 
 struct PdePatchResult {
@@ -128,14 +166,24 @@ struct PdePatchResult {
   bool remainder_rate_clamped = false;
   int sampler_calls = 0;
   // Curve residual: max |P(u_i, v_m) - C_i(v_m)| over all samples of the four curves, relative to
-  // the patch diagonal (the remainder makes it round-off only).
+  // the patch diagonal (the remainder makes it round-off only); of the PDE before the fold guard.
   double curve_residual = 0;
-  // Fit residual at the test points: |P(p) - sampler(p)| (the same parameter point, so this bounds
-  // the geometric error from above), relative to the patch diagonal; max and RMS.
+  // Fit residual at the test points: |B(p) - sampler(p)| of the guarded surface B (the same
+  // parameter point, so this bounds the geometric error from above), relative to the patch
+  // diagonal; max and RMS.
   double max_residual = 0;
   double rms_residual = 0;
   int test_points = 0;
   double patch_diagonal = 0;  // bounding-box diagonal of the sampled curves (the unit above)
+  // Fold guard: faces of the PDE level grids refused in the first round (folded or too thin, see
+  // PdePatchOptions), nodes of the guard grid (all, with a nonzero blend weight, with weight 1), the
+  // blending rounds run, and the faces still refused after the last round (0 unless it gave up).
+  int guard_refused_faces = 0;
+  int guard_blended_nodes = 0;
+  int guard_full_nodes = 0;
+  int guard_nodes = 0;
+  int guard_rounds = 0;
+  int guard_unresolved_faces = 0;
 };
 
 // Errors: invalid_option "pde_invalid_options" (an option out of the range documented above);

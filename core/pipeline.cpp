@@ -206,6 +206,9 @@ Result<PipelineResult> run_pipeline(const TriangleMesh& raw_mesh, const Pipeline
         1, context.cancel);
     if (!fits_complete) return canceled_error();
     double max_residual = 0, rms_sum = 0, curve_residual = 0;
+    // Fold guard (PdePatchOptions::guard_level): where the PDE was blended toward the surface.
+    std::size_t guard_blended_patches = 0, guard_refused_faces = 0, guard_blended_nodes = 0,
+                guard_nodes = 0, guard_unresolved_faces = 0;
     int modes_used_min = pde_options.modes;
     for (std::size_t i = 0; i < patch_count; ++i) {
       if (fit_errors[i]) return *fit_errors[i];
@@ -214,6 +217,11 @@ Result<PipelineResult> run_pipeline(const TriangleMesh& raw_mesh, const Pipeline
       curve_residual = std::max(curve_residual, fits[i]->curve_residual);
       rms_sum += fits[i]->rms_residual * fits[i]->rms_residual;
       modes_used_min = std::min(modes_used_min, fits[i]->modes_used);
+      guard_blended_patches += fits[i]->patch.blended();
+      guard_refused_faces += fits[i]->guard_refused_faces;
+      guard_blended_nodes += fits[i]->guard_blended_nodes;
+      guard_nodes += fits[i]->guard_nodes;
+      guard_unresolved_faces += fits[i]->guard_unresolved_faces;
     }
     pde_report = {{"modes", pde_options.modes},
                   {"modes_used_min", modes_used_min},
@@ -225,6 +233,12 @@ Result<PipelineResult> run_pipeline(const TriangleMesh& raw_mesh, const Pipeline
                   {"rms_fit_residual_relative",
                    patch_count ? std::sqrt(rms_sum / static_cast<double>(patch_count)) : 0.0},
                   {"max_curve_residual_relative", curve_residual},
+                  {"guard_level", pde_options.guard_level},
+                  {"guard_blended_patches", guard_blended_patches},
+                  {"guard_refused_faces", guard_refused_faces},
+                  {"guard_blended_node_fraction",
+                   guard_nodes ? static_cast<double>(guard_blended_nodes) / static_cast<double>(guard_nodes) : 0.0},
+                  {"guard_unresolved_faces", guard_unresolved_faces},
                   {"seconds", seconds_since(t0)}};
     stage_done("pde", t0);
   }
@@ -256,7 +270,10 @@ Result<PipelineResult> run_pipeline(const TriangleMesh& raw_mesh, const Pipeline
   };
   evaluator.interior = [&](FaceId f, const std::array<double, 3>& bary) {
     const Vec2 p = parameter_triangle::from_barycentric(bary);
-    if (options.fit == Fit::pde) return pde[f]->position(p);
+    if (options.fit == Fit::pde) {
+      // The guarded PDE surface: blended toward the inverse map where the PDE would fold.
+      return pde[f]->position(p, [&](const Vec2& q) { return params[f]->locate(q).position; });
+    }
     return params[f]->locate(p).position;
   };
   ResampleOptions resample_options;

@@ -279,6 +279,200 @@ TEST(PdePatch, ZeroModesIsCubicPlusRemainder) {
   EXPECT_LE(fit->curve_residual, kRoundOff);
 }
 
+// A planar patch whose map has a power singularity |p - corner 0|^0.4 at corner 0, as a mean value
+// map has at a base-vertex corner whose 3D angle is far below the parameter triangle's 60 degrees:
+// the sampled grids are well shaped (Q ~ 0.69 at every level), but no interpolant in u follows the
+// power, so the plain PDE's rows next to the corner flip (measured: 1 face at level 5, 4 at level
+// 6, 20 at level 7).
+struct CornerPower {
+  double power = 0.4;
+  Vec3 operator()(const Vec2& p) const {
+    const Vec2 d = p - pt::kCorners[0];
+    const double r = std::sqrt(dot(d, d));
+    const double s = r > 0 ? std::pow(r, power - 1.0) : 0.0;
+    return Vec3{pt::kCorners[0].x + d.x * s, pt::kCorners[0].y + d.y * s, 0.0};
+  }
+};
+
+// The level-`level` grid through `position` (interior points; boundary points from `sampler`, as
+// the pipeline takes them from the shared paths), face by face with the sampled grid's face.
+template <class Position, class Face>
+void for_each_grid_face(int level, const PdeSampler& sampler, Position&& position, Face&& face) {
+  const int g = 1 << level;
+  auto at = [&](int i, int j) {
+    const Vec2 p = pt::from_barycentric({double(i) / g, double(j) / g, double(g - i - j) / g});
+    const bool boundary = i == 0 || j == 0 || i + j == g;
+    return std::pair{boundary ? sampler(p) : position(p), sampler(p)};
+  };
+  auto emit = [&](int i0, int j0, int i1, int j1, int i2, int j2) {
+    const auto [a, sa] = at(i0, j0);
+    const auto [b, sb] = at(i1, j1);
+    const auto [c, sc] = at(i2, j2);
+    face(std::array<Vec3, 3>{a, b, c}, std::array<Vec3, 3>{sa, sb, sc});
+  };
+  for (int i = 0; i < g; ++i)
+    for (int j = 0; i + j < g; ++j) {
+      emit(i + 1, j, i, j + 1, i, j);
+      if (i + j + 2 <= g) emit(i + 1, j, i + 1, j + 1, i, j + 1);
+    }
+}
+
+// Faces whose normal turned by more than 90 degrees from the sampled face's.
+template <class Position>
+int folded_faces(int level, const PdeSampler& sampler, Position&& position) {
+  int folded = 0;
+  for_each_grid_face(level, sampler, position, [&](const std::array<Vec3, 3>& f, const std::array<Vec3, 3>& s) {
+    folded += dot(cross(f[1] - f[0], f[2] - f[0]), cross(s[1] - s[0], s[2] - s[0])) <= 0;
+  });
+  return folded;
+}
+
+// The guard's promise at levels 1..guard_level: no face folded against the sampled face, and none
+// worse than the sampled face unless it is at least min(guard_min_quality, ratio * sampled Q).
+template <class Position>
+int guard_violations(int level, const PdeSampler& sampler, Position&& position, const PdePatchOptions& o) {
+  int bad = 0;
+  for_each_grid_face(level, sampler, position, [&](const std::array<Vec3, 3>& f, const std::array<Vec3, 3>& s) {
+    const double q = triangle_quality(f[0], f[1], f[2]);
+    const double qs = triangle_quality(s[0], s[1], s[2]);
+    const bool thin = q < qs - 1e-9 && (q < o.guard_min_quality || q < o.guard_quality_ratio * qs);
+    const bool folded = dot(cross(f[1] - f[0], f[2] - f[0]), cross(s[1] - s[0], s[2] - s[0])) <= 0;
+    bad += thin || folded;
+  });
+  return bad;
+}
+
+TEST(PdePatch, FoldGuardUnfoldsACornerWhoseSeriesFolds) {
+  const CornerPower corner;
+  const PdeSampler sampler = corner;
+  PdePatchOptions off;
+  off.guard_level = -1;
+  auto plain = fit_pde_patch(sampler, off);
+  ASSERT_TRUE(plain.ok());
+  EXPECT_FALSE(plain->patch.blended());
+  // The series alone folds at the corner (the case the guard is for).
+  const auto plain_position = [&](const Vec2& p) { return plain->patch.position(p); };
+  EXPECT_GE(folded_faces(5, sampler, plain_position) + folded_faces(6, sampler, plain_position), 2);
+
+  const PdePatchOptions on;
+  auto guarded = fit_pde_patch(sampler, on);
+  ASSERT_TRUE(guarded.ok());
+  EXPECT_TRUE(guarded->patch.blended());
+  EXPECT_GT(guarded->guard_refused_faces, 0);
+  EXPECT_GT(guarded->guard_full_nodes, 0);
+  EXPECT_LT(guarded->guard_blended_nodes, guarded->guard_nodes / 4);  // a region, not the patch
+  EXPECT_EQ(guarded->guard_unresolved_faces, 0);
+  EXPECT_EQ(guarded->guard_nodes, 65 * 66 / 2);
+  const auto guarded_position = [&](const Vec2& p) { return guarded->patch.position(p, sampler); };
+  for (int level = 1; level <= on.guard_level; ++level) {
+    EXPECT_EQ(folded_faces(level, sampler, guarded_position), 0) << level;
+    EXPECT_EQ(guard_violations(level, sampler, guarded_position, on), 0) << level;
+  }
+  // One level beyond the guard grid the corner still follows the sampled surface.
+  EXPECT_EQ(folded_faces(7, sampler, guarded_position), 0);
+  // The corner sector is the sampled surface itself; the far side is the PDE untouched.
+  const Vec2 near_corner = pt::from_barycentric({0.97, 0.02, 0.01});
+  EXPECT_EQ(guarded->patch.blend_weight(near_corner), 1.0);
+  EXPECT_EQ(guarded->patch.position(near_corner, sampler), sampler(near_corner));
+  const Vec2 far = pt::from_barycentric({0.1, 0.45, 0.45});
+  EXPECT_EQ(guarded->patch.blend_weight(far), 0.0);
+  EXPECT_EQ(guarded->patch.position(far, sampler), guarded->patch.position(far));
+  // The four curves are still the PDE's: the guard does not touch the series.
+  EXPECT_LE(guarded->curve_residual, kRoundOff);
+}
+
+TEST(PdePatch, FoldGuardLeavesAGoodPatchAloneAndNeverCallsTheSurface) {
+  const SphereCap cap;
+  auto fit = fit_pde_patch(cap);
+  ASSERT_TRUE(fit.ok());
+  EXPECT_FALSE(fit->patch.blended());
+  EXPECT_EQ(fit->guard_refused_faces, 0);
+  EXPECT_EQ(fit->guard_blended_nodes, 0);
+  EXPECT_EQ(fit->guard_rounds, 0);
+  int calls = 0;
+  const PdeSampler counting = [&](const Vec2& p) {
+    ++calls;
+    return cap(p);
+  };
+  for_each_test_point([&](const pt::Polar& q) {
+    const Vec2 p = pt::from_polar(q);
+    EXPECT_EQ(fit->patch.blend_weight(p), 0.0);
+    EXPECT_EQ(fit->patch.position(p, counting), fit->patch.position(p));
+  });
+  EXPECT_EQ(calls, 0);
+}
+
+TEST(PdePatch, FoldGuardWeightsAreContinuousAndBounded) {
+  // Along a line from the blended corner to the opposite side the weight falls from 1 to 0 without
+  // jumps (hat functions of a grid of spacing 1/64 of the side: a step of 1/640 of it moves the
+  // weight by at most the largest node-to-node difference, 1, over 10 steps).
+  auto fit = fit_pde_patch(CornerPower{});
+  ASSERT_TRUE(fit.ok());
+  ASSERT_TRUE(fit->patch.blended());
+  double previous = 1.0;
+  constexpr int kSteps = 640;
+  for (int k = 0; k <= kSteps; ++k) {
+    const double t = static_cast<double>(k) / kSteps;
+    const Vec2 p = pt::from_barycentric({1.0 - t, 0.5 * t, 0.5 * t});
+    const double w = fit->patch.blend_weight(p);
+    EXPECT_GE(w, 0.0);
+    EXPECT_LE(w, 1.0);
+    EXPECT_LE(std::abs(w - previous), 0.1 + 1e-12) << t;
+    previous = w;
+  }
+  EXPECT_EQ(fit->patch.blend_weight(pt::kCorners[0]), 1.0);
+  EXPECT_EQ(previous, 0.0);
+}
+
+TEST(PdePatch, FoldGuardRejectsBadOptions) {
+  const SphereCap cap;
+  auto expect_invalid = [&](PdePatchOptions o) {
+    auto fit = fit_pde_patch(cap, o);
+    ASSERT_FALSE(fit.ok());
+    EXPECT_EQ(fit.error().code, "pde_invalid_options");
+  };
+  for (int level : {-2, 0, 8}) {
+    PdePatchOptions o;
+    o.guard_level = level;
+    expect_invalid(o);
+  }
+  PdePatchOptions o;
+  o.guard_min_quality = 1.0;
+  expect_invalid(o);
+  o = {};
+  o.guard_quality_ratio = 1.5;
+  expect_invalid(o);
+  o = {};
+  o.guard_max_normal_deviation_deg = 0;
+  expect_invalid(o);
+  o = {};
+  o.guard_rings = -1;
+  expect_invalid(o);
+  o = {};
+  o.guard_corner_rings = 65;
+  expect_invalid(o);
+  o = {};
+  o.guard_max_rounds = 0;
+  expect_invalid(o);
+  // A sampler that fails only off the curves (on the guard grid) is still an error, not a fold.
+  // A hole around guard-grid node (40, 12, 12) / 64, at u = 0.4375: between the curves.
+  const Vec2 hole = pt::from_barycentric({40.0 / 64, 12.0 / 64, 12.0 / 64});
+  const PdeSampler holed = [hole](const Vec2& p) -> Vec3 {
+    const Vec2 d = p - hole;
+    if (dot(d, d) < 1e-8) throw std::runtime_error("hole");
+    return Vec3{p.x, p.y, 0.0};
+  };
+  PdePatchOptions unguarded;
+  unguarded.guard_level = -1;
+  unguarded.residual_test_level = -1;
+  EXPECT_TRUE(fit_pde_patch(holed, unguarded).ok());  // the curves miss the hole
+  PdePatchOptions guarded;
+  guarded.residual_test_level = -1;
+  auto threw = fit_pde_patch(holed, guarded);
+  ASSERT_FALSE(threw.ok());
+  EXPECT_EQ(threw.error().code, "pde_sampler_failed");
+}
+
 TEST(PdePatchRealMesh, BunnyPatchesFitWithinBound) {
   // 7-ring disks of bunny_hr (~300 faces, the size of a patch of a 200-face base mesh), mean value
   // parameterized; the sampler is the inverse map. Measured with the defaults over 20 such disks
@@ -323,6 +517,39 @@ TEST(PdePatchRealMesh, BunnyPatchesFitWithinBound) {
     ++fitted;
   }
   EXPECT_EQ(fitted, 5);
+}
+
+TEST(PdePatchRealMesh, FoldGuardPromiseHoldsOnBunnyPatches) {
+  // 7-ring disks of bunny_hr, corners at thirds of the boundary loop (so some corners are sharp
+  // and the maps anisotropic there): at every guarded level no face of the guarded surface is
+  // folded against, or much thinner than, the sampled surface's face.
+  PDEMESH_SHARED_OR_SKIP(path, "original/stanford-bunny/bunny_hr.obj");
+  auto read = read_mesh_file(path);
+  ASSERT_TRUE(read.ok()) << read.error().message;
+  const TriangleMesh& mesh = read->mesh;
+  const PdePatchOptions options;
+  int fitted = 0, plain_violations = 0;
+  for (unsigned k = 0; k < 40 && fitted < 8; ++k) {
+    auto disk = test::ring_disk(mesh, static_cast<VertexId>((k * 7919u) % mesh.vertex_count()), 7);
+    if (!disk) continue;
+    auto param = parameterize_patch(*disk);
+    ASSERT_TRUE(param.ok()) << param.error().message;
+    const PdeSampler sampler = [&](const Vec2& p) { return param->locate(p).position; };
+    auto fit = fit_pde_patch(sampler, options);
+    ASSERT_TRUE(fit.ok()) << fit.error().message;
+    EXPECT_EQ(fit->guard_unresolved_faces, 0);
+    EXPECT_EQ(fit->patch.blended(), fit->guard_blended_nodes > 0);
+    const auto guarded = [&](const Vec2& p) { return fit->patch.position(p, sampler); };
+    const auto plain = [&](const Vec2& p) { return fit->patch.position(p); };
+    for (int level = 1; level <= options.guard_level; ++level) {
+      EXPECT_EQ(guard_violations(level, sampler, guarded, options), 0) << "disk " << k << " level " << level;
+      plain_violations += guard_violations(level, sampler, plain, options);
+    }
+    ++fitted;
+  }
+  EXPECT_EQ(fitted, 8);
+  // Measured: the plain series breaks the promise on these disks (the guard has work to do).
+  EXPECT_GT(plain_violations, 0);
 }
 
 }  // namespace
