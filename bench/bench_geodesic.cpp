@@ -112,6 +112,12 @@ void bench_mesh(const std::string& name, const TriangleMesh& m, bool run_cgal_fu
               "%zu pseudo-sources; peak RSS %.0f MB\n",
               full_source, full->seconds, full_cpu, full->windows_created, full->windows_propagated, full->windows_peak,
               full->pseudo_sources, peak_rss_mb());
+  // Again on the same solver: the window memory is now warm, as in the layout's many queries.
+  c = cpu_now();
+  auto again = solver.propagate(full_source);
+  const double warm_cpu = cpu_now() - c;
+  if (again) std::printf("ours: same propagation again (warm memory): cpu %.3f s, %.0f ns per window\n", warm_cpu,
+                         1e9 * warm_cpu / static_cast<double>(again->windows_created));
   CgalMesh cm;
   if (run_cgal_full || cgal_queries > 0) cm = to_cgal(m);
   if (run_cgal_full) {

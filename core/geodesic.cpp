@@ -276,6 +276,14 @@ struct GeodesicSolver::Impl {
   std::vector<Window> split_scratch;
   const std::vector<std::uint8_t>* allowed = nullptr;  // Mask::dense
   bool targets_dirty = false;
+  // The stop bounds of the query: the loop stops at the first key above max_distance or at or
+  // above the farthest target's distance, so a window whose smallest distance is already beyond
+  // them is never propagated. It is not inserted either (exact: it could only trim other windows
+  // where they are beyond the bound too); `pruned` remembers that the front did not run out.
+  const std::vector<VertexId>* targets_now = nullptr;
+  double target_max = kInf;
+  double max_distance_now = kInf;
+  bool pruned = false;
   std::size_t alive_windows = 0;
   GeodesicResult stats;
   double settled = 0;
@@ -766,6 +774,10 @@ struct GeodesicSolver::Impl {
       offer(e.v[1], window_distance(w, len), window_record(w, static_cast<std::uint8_t>(1 - w.side)));
     }
     if (dominated(w)) return;
+    if (beyond_bounds(w)) {
+      pruned = true;
+      return;
+    }
 
     const double min_width = kMinWidth * len;
     Intervals pieces;
@@ -842,6 +854,20 @@ struct GeodesicSolver::Impl {
       piece.b1 = pieces.v[i][1];
       link_window(new_window(piece));
     }
+  }
+
+  double target_bound() {
+    if (targets_dirty) {
+      target_max = 0;
+      for (VertexId t : *targets_now) target_max = std::max(target_max, dist[t]);
+      targets_dirty = false;
+    }
+    return target_max;
+  }
+
+  bool beyond_bounds(const Window& w) {
+    const double key = window_key(w);
+    return key > max_distance_now || (!targets_now->empty() && key >= target_bound());
   }
 
   // A window is useless when a path through one end vertex and then along the edge is shorter
@@ -1133,6 +1159,11 @@ struct GeodesicSolver::Impl {
       allowed = &options.allowed_faces;
     }
     last_max_distance = options.max_distance;
+    targets_now = &options.targets;
+    target_max = options.targets.empty() ? kInf : -1;
+    targets_dirty = true;
+    max_distance_now = options.max_distance;
+    pruned = false;
     source_faces = {kInvalidId, kInvalidId};
 
     if (s.kind == SurfacePoint::Kind::vertex) {
@@ -1161,8 +1192,6 @@ struct GeodesicSolver::Impl {
     }
 
     const std::vector<VertexId>& targets = options.targets;
-    double target_max = targets.empty() ? kInf : -1;
-    targets_dirty = true;
     complete = false;
     settled = 0;
     stats.stop_reason = "exhausted";
@@ -1178,12 +1207,7 @@ struct GeodesicSolver::Impl {
         continue;
       }
       if (!targets.empty()) {
-        if (targets_dirty) {
-          target_max = 0;
-          for (VertexId t : targets) target_max = std::max(target_max, dist[t]);
-          targets_dirty = false;
-        }
-        if (top.key >= target_max) {
+        if (top.key >= target_bound()) {
           stats.stop_reason = "targets_settled";
           break;
         }
@@ -1212,6 +1236,13 @@ struct GeodesicSolver::Impl {
     } else {
       // Everything at most the next queued key is final.
       settled = heap.front().key;
+    }
+    if (pruned) {
+      // Windows beyond the bounds were dropped: only what is within them is final.
+      const double bound = std::min(max_distance_now, targets.empty() ? kInf : target_bound());
+      if (complete) stats.stop_reason = bound == max_distance_now ? "max_distance" : "targets_settled";
+      complete = false;
+      settled = std::min(settled, bound);
     }
     stats.complete = complete;
     stats.settled_distance = settled;
