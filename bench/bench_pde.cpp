@@ -135,6 +135,7 @@ int main() {
             po.modes = n;
             po.a = a;
             po.residual_test_level = -1;
+            po.guard_level = -1;  // the series' own error (the guard would blend toward the patch)
             auto fit = pdemesh::fit_pde_patch([&](const Vec2& p) { return param.locate(p).position; }, po);
             if (!fit.ok()) continue;
             const double diag = pdemesh::test::patch_diagonal(disks[d]);
@@ -158,6 +159,48 @@ int main() {
     }
   }
 
+  // Fold guard (PdePatchOptions::guard_level): a planar patch with a power singularity
+  // |p - corner 0|^k at corner 0, as a mean value map has at a base-vertex corner whose 3D angle is
+  // k * 60 degrees. Faces of the level grids folded against the sampled grid, PDE alone / guarded.
+  std::printf("\nfold guard: corner power k, folded faces per level (plain / guarded), guard-grid nodes blended\n");
+  for (double k : {0.3, 0.4, 0.6, 0.8, 1.5, 2.5}) {
+    const Vec2 c0 = pt::kCorners[0];
+    const pdemesh::PdeSampler corner = [&](const Vec2& p) {
+      const Vec2 d = p - c0;
+      const double r = std::sqrt(pdemesh::dot(d, d));
+      const double s = r > 0 ? std::pow(r, k - 1.0) : 0.0;
+      return Vec3{c0.x + d.x * s, c0.y + d.y * s, 0.0};
+    };
+    pdemesh::PdePatchOptions off;
+    off.guard_level = -1;
+    auto plain = pdemesh::fit_pde_patch(corner, off);
+    auto guarded = pdemesh::fit_pde_patch(corner);
+    if (!plain.ok() || !guarded.ok()) continue;
+    std::printf("  k=%.1f:", k);
+    for (int level = 3; level <= 8; ++level) {
+      const int g = 1 << level;
+      int folded[2] = {0, 0};
+      for (int which = 0; which < 2; ++which) {
+        auto at = [&](int i, int j) {
+          const Vec2 p = pt::from_barycentric({double(i) / g, double(j) / g, double(g - i - j) / g});
+          if (i == 0 || j == 0 || i + j == g) return corner(p);
+          return which == 0 ? plain->patch.position(p) : guarded->patch.position(p, corner);
+        };
+        auto face = [&](int i0, int j0, int i1, int j1, int i2, int j2) {
+          const Vec3 a = at(i0, j0), b = at(i1, j1), c = at(i2, j2);
+          folded[which] += pdemesh::cross(b - a, c - a).z <= 0;
+        };
+        for (int i = 0; i < g; ++i)
+          for (int j = 0; i + j < g; ++j) {
+            face(i + 1, j, i, j + 1, i, j);
+            if (i + j + 2 <= g) face(i + 1, j, i + 1, j + 1, i, j + 1);
+          }
+      }
+      std::printf("  L%d %d/%d", level, folded[0], folded[1]);
+    }
+    std::printf("   blended %d/%d\n", guarded->guard_blended_nodes, guarded->guard_nodes);
+  }
+
   // Timing: 200 patches (synthetic sampler varied per patch), fit, then level 5 through resample.
   constexpr int kPatches = 200;
   std::vector<pdemesh::PdePatch> patches;
@@ -174,6 +217,21 @@ int main() {
     patches.push_back(fit->patch);
   }
   const double fit_time = seconds_since(t0), fit_cpu = cpu_seconds() - c0;
+  {
+    pdemesh::PdePatchOptions unguarded = o;
+    unguarded.guard_level = -1;
+    const double u0 = cpu_seconds();
+    for (int k = 0; k < kPatches; ++k) {
+      const double s = 0.2 + 0.003 * k;
+      auto fit = pdemesh::fit_pde_patch(
+          [&](const Vec2& p) { return Vec3{p.x, p.y, s * (p.x * p.x - p.y * p.y) + 0.1 * std::sin(3 * p.x + k)}; },
+          unguarded);
+      if (!fit.ok()) return 1;
+    }
+    const double unguarded_cpu = cpu_seconds() - u0;
+    std::printf("fit %d patches without the fold guard: %.1f ms CPU (the guard's level-%d grid: +%.1f ms)\n",
+                kPatches, 1e3 * unguarded_cpu, o.guard_level, 1e3 * (fit_cpu - unguarded_cpu));
+  }
 
   // A base mesh for the 200 patches: a strip of 100 quads, two triangles each (an open surface),
   // with each face evaluated through its own patch.
