@@ -1,8 +1,10 @@
 // Benchmark of the base-mesh decimation (issue 3): bunny_hr -> 200 faces and the welded dragon ->
 // 2,000 faces, against OpenMesh's Decimater with ModQuadric on the same cleaned input in the same
-// run. Prints times, the ratio and peak RSS. Usage: bench_decimate [SHARED_DATA_DIR]
+// run. Prints times, the ratio, base triangle quality and peak RSS (fandisk and rocker-arm for the
+// quality only). Usage: bench_decimate [--no-peer] [--strict] [--only NAME] [SHARED_DATA_DIR]
 #include <sys/resource.h>
 
+#include <algorithm>
 #include <chrono>
 #include <ctime>
 #include <cstdio>
@@ -72,7 +74,27 @@ PeerTimes run_openmesh(const pdemesh::TriangleMesh& m, std::size_t target_faces)
 }
 #endif
 
-bool run_case(const std::string& name, const std::string& path, std::size_t target) {
+struct Flags {
+  bool peer = true;     // --no-peer skips OpenMesh
+  bool relax = true;    // --strict: the default options (no staged bounds)
+  std::string only;     // --only NAME: one case
+  bool level_flips = true;  // --no-level-flips: flips on the finished base only
+  bool moves = true;        // --no-moves: no tree moves of base vertices
+};
+
+void quality_stats(const pdemesh::TriangleMesh& m, double& mean_q, double& min_q) {
+  mean_q = 0;
+  min_q = 1;
+  for (const pdemesh::Triangle& t : m.faces) {
+    const double q = pdemesh::triangle_quality(m.positions[t[0]], m.positions[t[1]], m.positions[t[2]]);
+    mean_q += q;
+    min_q = std::min(min_q, q);
+  }
+  if (!m.faces.empty()) mean_q /= static_cast<double>(m.faces.size());
+}
+
+bool run_case(const std::string& name, const std::string& path, std::size_t target, const Flags& flags) {
+  if (!flags.only.empty() && flags.only != name) return true;
   auto read = pdemesh::read_mesh_file(path);
   if (!read.ok()) {
     std::printf("%s: cannot read (%s)\n", name.c_str(), read.error().code.c_str());
@@ -88,8 +110,10 @@ bool run_case(const std::string& name, const std::string& path, std::size_t targ
               mesh.vertex_count(), mesh.face_count(), target, peak_rss_mb());
 
   pdemesh::DecimateOptions options;
-  options.relax_bounds_when_stuck = true;  // the issue's target: the dragon down to 2,000 faces
+  options.relax_bounds_when_stuck = flags.relax;  // the issue's target: the dragon down to 2,000 faces
   options.target_faces = target;
+  options.flip_between_levels = flags.level_flips;
+  options.move_within_trees = flags.moves;
   const auto t0 = Clock::now();
   const double c0 = cpu_seconds();
   auto result = pdemesh::decimate(mesh, options);
@@ -104,10 +128,15 @@ bool run_case(const std::string& name, const std::string& path, std::size_t targ
   const auto& r = result->refusals;
   std::printf("  refusals: link %zu, quality %zu, normal %zu, boundary %zu, valence %zu, topology %zu\n", r.link,
               r.quality, r.normal, r.boundary, r.valence, r.topology_minimum);
+  double mean_q = 0, min_q = 0;
+  quality_stats(result->base_mesh, mean_q, min_q);
+  std::printf("  base Q: mean %.4f, min %.4f; flips: %zu between levels, %zu on the base; %zu tree moves\n", mean_q,
+              min_q, result->level_flips, result->quality_flips, result->tree_moves);
   std::printf("  staged bounds: %zu collapses relaxed, quality floor %.2f, normal bound %.0f deg, original-normal bound %.0f deg\n",
               result->relaxed_collapses, result->quality_floor_used, result->normal_bound_used_deg,
               result->original_normal_bound_used_deg);
 #ifdef PDEMESH_HAVE_OPENMESH
+  if (!flags.peer) return true;
   const PeerTimes peer = run_openmesh(mesh, target);
   std::printf("  OpenMesh Decimater<ModQuadricT>: build %.3f s + decimate %.3f s wall (%.3f s CPU) -> %zu faces\n",
               peer.build, peer.decimate, peer.decimate_cpu, peer.faces);
@@ -123,8 +152,27 @@ bool run_case(const std::string& name, const std::string& path, std::size_t targ
 }  // namespace
 
 int main(int argc, char** argv) {
-  const std::filesystem::path data = argc > 1 ? argv[1] : PDEMESH_SHARED_DATA_DEFAULT;
-  bool ok = run_case("bunny_hr", (data / "original/stanford-bunny/bunny_hr.obj").string(), 200);
-  ok = run_case("dragon", (data / "converted/dragon_vrip.glb").string(), 2000) && ok;
+  std::filesystem::path data = PDEMESH_SHARED_DATA_DEFAULT;
+  Flags flags;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (a == "--no-peer") {
+      flags.peer = false;
+    } else if (a == "--no-moves") {
+      flags.moves = false;
+    } else if (a == "--no-level-flips") {
+      flags.level_flips = false;
+    } else if (a == "--strict") {
+      flags.relax = false;
+    } else if (a == "--only" && i + 1 < argc) {
+      flags.only = argv[++i];
+    } else {
+      data = a;
+    }
+  }
+  bool ok = run_case("bunny_hr", (data / "original/stanford-bunny/bunny_hr.obj").string(), 200, flags);
+  ok = run_case("fandisk", (data / "original/fandisk/fandisk.obj").string(), 200, flags) && ok;
+  ok = run_case("rocker-arm", (data / "original/rocker-arm/rocker-arm.obj").string(), 200, flags) && ok;
+  ok = run_case("dragon", (data / "converted/dragon_vrip.glb").string(), 2000, flags) && ok;
   return ok ? 0 : 1;
 }

@@ -13,13 +13,18 @@
 // Candidates live in a binary heap with lazy invalidation: an entry for u -> v carries the
 // version stamp of u; whenever the 1-ring of a vertex changes its stamp is bumped and its
 // candidates are pushed again, so stale entries are recognised and skipped at pop time.
+// (Rejected: re-evaluating a stale entry only when it reaches the top, one evaluation per
+// vertex however often it was touched: no faster on the dragon, and the late entries changed
+// the bunny_hr base enough to change its layout.)
 #include "core/decimate.h"
 
 #include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdint>
+#include <limits>
 #include <numeric>
+#include <tuple>
 #include <unordered_map>
 #include <vector>
 
@@ -48,6 +53,9 @@ struct RelaxedStage {
 constexpr RelaxedStage kRelaxedStages[] = {{0.15, 0, 0},  {0.08, 0, 0},  {0.04, 0, 0},   {0.02, 0, 0},
                                            {0.01, 0, 0},  {0.0, 0, 0},   {0.0, 90, 0},   {0.0, 120, 120},
                                            {0.0, 120, 150}, {0.0, 120, 180}};
+
+// Rounds of tree moves, each followed by base flips (a move can make a flip worthwhile and back).
+constexpr int kMoveRounds = 3;
 
 inline std::uint32_t next_he(std::uint32_t h) { return h % 3 == 2 ? h - 2 : h + 1; }
 inline std::uint32_t prev_he(std::uint32_t h) { return h % 3 == 0 ? h + 2 : h - 1; }
@@ -95,6 +103,7 @@ class Decimator {
   void run(std::size_t target_total, DecimateResult& result);
   void assemble(DecimateResult& result) const;
   const Vec3& original_normal(VertexId x) const { return orig_vnormal_[x]; }
+  const std::vector<Vec3>& original_normals() const { return orig_vnormal_; }
   int total_genus() const {
     int g = 0;
     for (const Component& c : comps_) g += c.genus;
@@ -146,6 +155,8 @@ class Decimator {
   double curvature(std::size_t face1, std::size_t face2) const;
   Refusal check(VertexId u, VertexId v, std::uint32_t edge_he);
   void collapse(VertexId u, VertexId v, std::uint32_t edge_he);
+  bool try_flip(std::uint32_t e1);
+  std::size_t flip_sweep(const std::vector<VertexId>& vertices, bool repush);
 
   const std::vector<Vec3>& pos_;
   std::vector<Triangle> faces_;
@@ -189,6 +200,11 @@ class Decimator {
   std::vector<std::uint32_t> out_u_, out_v_, out_x_;
   std::vector<VertexId> ring_u_, ring_v_, ring_x_;
   std::vector<Vec3> normals_u_;
+  std::vector<std::uint32_t> flip_work_;
+  std::vector<VertexId> flip_touched_;
+  std::vector<VertexId> ring_f_;
+  std::vector<std::uint32_t> out_f_;
+  double cos_flip_ = 1.0;
 };
 
 Status Decimator::build() {
@@ -538,10 +554,116 @@ void Decimator::collapse(VertexId u, VertexId v, std::uint32_t e1) {
   }
 }
 
+// Quality flip of the interior edge of half-edge e1 inside the working mesh: faces (a, b, c) and
+// (b, a, d) become (a, d, c) and (b, c, d) when that raises the pair's worse Q, the quad is
+// near-flat (DecimateOptions::flip_max_dihedral_deg), (c, d) is not yet an edge, a and b keep
+// valence >= 3, no interior edge joins two boundary vertices and the new faces pass the same
+// original-normal tests as a collapse. No vertex moves, so the forest is untouched.
+bool Decimator::try_flip(std::uint32_t e1) {
+  constexpr double kMinGain = 1e-3;  // ignore flips that improve Q by rounding noise
+  if (!face_alive_[e1 / 3]) return false;
+  const std::uint32_t e2 = he_[e1].opp;
+  if (e2 == kNone) return false;
+  const std::uint32_t f1 = e1 / 3, f2 = e2 / 3;
+  const VertexId a = from(e1), b = to(e1), c = from(prev_he(e1)), d = from(prev_he(e2));
+  if (c == d || valence_[a] <= 3 || valence_[b] <= 3) return false;
+  const Vec3 &pa = pos_[a], &pb = pos_[b], &pc = pos_[c], &pd = pos_[d];
+  const double q1 = triangle_quality(pa, pb, pc), q2 = triangle_quality(pb, pa, pd);
+  const double q_new = std::min(triangle_quality(pa, pd, pc), triangle_quality(pb, pc, pd));
+  if (!(q_new > std::min(q1, q2) + kMinGain)) return false;
+  const Vec3 m1u = triangle_normal_unnormalized(pa, pd, pc), m2u = triangle_normal_unnormalized(pb, pc, pd);
+  if (squared_norm(m1u) == 0 || squared_norm(m2u) == 0) return false;
+  const Vec3 m1 = normalized(m1u), m2 = normalized(m2u);
+  if (dot(m1, m2) < cos_flip_) return false;
+  // The old pair's bend is only measured between faces whose normals mean something.
+  if (q1 >= kSliverQuality && q2 >= kSliverQuality && dot(fnormal_[f1], fnormal_[f2]) < cos_flip_) return false;
+  const Vec3 mean_old = normalized(triangle_normal_unnormalized(pa, pb, pc) + triangle_normal_unnormalized(pb, pa, pd));
+  if (dot(m1, mean_old) < cos_flip_ || dot(m2, mean_old) < cos_flip_) return false;
+  for (const auto& [n, x, y, z] : {std::tuple{m1, a, d, c}, std::tuple{m2, b, c, d}}) {
+    Vec3 around;
+    for (VertexId w : {x, y, z}) {
+      if (squared_norm(orig_vnormal_[w]) > 0 && dot(orig_vnormal_[w], n) < cos_original_) return false;
+      around += orig_vnormal_[w];
+    }
+    if (squared_norm(around) > 0 && dot(around, n) <= 0) return false;
+  }
+  if (is_boundary(c) && is_boundary(d)) return false;
+  gather_out(c, out_f_);
+  gather_ring(out_f_, ring_f_);
+  if (std::find(ring_f_.begin(), ring_f_.end(), d) != ring_f_.end()) return false;
+
+  const std::uint32_t o_bc = he_[next_he(e1)].opp, o_ca = he_[prev_he(e1)].opp;
+  const std::uint32_t o_ad = he_[next_he(e2)].opp, o_db = he_[prev_he(e2)].opp;
+  faces_[f1] = Triangle{a, d, c};  // half-edges a->d, d->c, c->a
+  faces_[f2] = Triangle{b, c, d};  // half-edges b->c, c->d, d->b
+  auto link = [&](std::uint32_t h, std::uint32_t o) {
+    he_[h] = HalfEdge{};
+    he_[h].opp = o;
+    if (o != kNone) he_[o].opp = h;
+  };
+  link(3 * f1, o_ad);
+  link(3 * f1 + 2, o_ca);
+  link(3 * f2, o_bc);
+  link(3 * f2 + 2, o_db);
+  link(3 * f1 + 1, kNone);
+  link(3 * f2 + 1, 3 * f1 + 1);
+  vout_[a] = 3 * f1;
+  vout_[d] = 3 * f1 + 1;
+  vout_[c] = 3 * f1 + 2;
+  vout_[b] = 3 * f2;
+  for (VertexId x : {a, b, c, d}) normalize_vout(x);
+  --valence_[a];
+  --valence_[b];
+  ++valence_[c];
+  ++valence_[d];
+  fnormal_[f1] = m1;
+  fnormal_[f2] = m2;
+  for (VertexId x : {a, b, c, d}) {
+    ++stamp_[x];
+    flip_touched_.push_back(x);
+  }
+  for (std::uint32_t h : {3 * f1, 3 * f1 + 2, 3 * f2, 3 * f2 + 2}) flip_work_.push_back(h);
+  return true;
+}
+
+// Flips every edge among the faces of `vertices` that try_flip accepts, re-examining the four
+// outer edges of each flipped quad, then re-pushes the touched vertices' candidates. Each flip
+// raises its pair's worse Q by kMinGain; the cap only bounds the work on pathological inputs.
+std::size_t Decimator::flip_sweep(const std::vector<VertexId>& vertices, bool repush) {
+  if (cos_flip_ >= 1.0) return 0;
+  flip_work_.clear();
+  flip_touched_.clear();
+  std::size_t live_faces = 0;
+  for (VertexId x : vertices) {
+    if (removed_[x] || vout_[x] == kNone) continue;
+    gather_out(x, out_f_);
+    for (std::uint32_t h : out_f_) {
+      live_faces += 1;
+      if (he_[h].opp != kNone && x < to(h)) flip_work_.push_back(h);
+    }
+  }
+  const std::size_t cap = live_faces + 64;
+  std::size_t flips = 0;
+  while (!flip_work_.empty() && flips < cap) {
+    const std::uint32_t h = flip_work_.back();
+    flip_work_.pop_back();
+    if (try_flip(h)) ++flips;
+  }
+  if (!repush) return flips;
+  ++mark_id_;
+  for (VertexId x : flip_touched_) {
+    if (mark_[x] == mark_id_) continue;
+    mark_[x] = mark_id_;
+    push_best(x);
+  }
+  return flips;
+}
+
 void Decimator::run(std::size_t target_total, DecimateResult& result) {
   cos_normal_ = std::cos(opt_.max_normal_change_deg * kPi / 180.0);
   cos_original_ = opt_.max_original_normal_deviation_deg >= 180 ? -2.0 : std::cos(opt_.max_original_normal_deviation_deg * kPi / 180.0);
   cos_corner_ = opt_.boundary_corner_deg >= 180 ? -2.0 : std::cos(opt_.boundary_corner_deg * kPi / 180.0);
+  cos_flip_ = opt_.flip_max_dihedral_deg > 0 ? std::cos(opt_.flip_max_dihedral_deg * kPi / 180.0) : 1.0;
 
   const std::size_t total_faces = faces_.size();
   std::vector<std::vector<VertexId>> comp_vertices(comps_.size());
@@ -565,6 +687,7 @@ void Decimator::run(std::size_t target_total, DecimateResult& result) {
     opt_cos_normal_ = cos_normal_;
     opt_cos_original_ = cos_original_;
     stage_ = 0;
+    if (opt_.flip_between_levels) result.level_flips += flip_sweep(comp_vertices[ci], false);
     for (VertexId x : comp_vertices[ci]) push_best(x);
     std::size_t level = 0;
     std::size_t level_collapses = 0;
@@ -603,6 +726,7 @@ void Decimator::run(std::size_t target_total, DecimateResult& result) {
         level_collapses = 0;
         waiting_list_.swap(deferred_);
         deferred_.clear();
+        if (opt_.flip_between_levels) result.level_flips += flip_sweep(comp_vertices[ci], true);
         for (VertexId x : waiting_list_) {
           if (!removed_[x]) push_best(x);
         }
@@ -612,8 +736,8 @@ void Decimator::run(std::size_t target_total, DecimateResult& result) {
       const Candidate c = heap_.back();
       heap_.pop_back();
       if (stale(c)) continue;
-      const std::uint32_t h = c.code / 2;
       const VertexId u = c.u;
+      const std::uint32_t h = c.code / 2;
       const VertexId v = (c.code & 1) ? from(h) : to(h);
       // Frozen since it was pushed: push the next candidate of u (or let u wait).
       if (frozen(h)) {
@@ -781,6 +905,158 @@ std::size_t flip_for_quality(TriangleMesh& mesh, double max_dihedral_deg, const 
   return flips;
 }
 
+// Squared distance from p to the closest point of triangle (a, b, c): the plane when p projects
+// inside, else the nearest of the three edge segments.
+double point_triangle_distance_sq(const Vec3& p, const Vec3& a, const Vec3& b, const Vec3& c) {
+  const Vec3 n = cross(b - a, c - a);
+  const double nn = squared_norm(n);
+  if (nn > 0) {
+    const double s = dot(p - a, n) / nn;
+    const Vec3 q = p - n * s;  // projection onto the plane
+    if (dot(cross(b - a, q - a), n) >= 0 && dot(cross(c - b, q - b), n) >= 0 && dot(cross(a - c, q - c), n) >= 0) {
+      return squared_norm(p - q);
+    }
+  }
+  auto segment = [&](const Vec3& x, const Vec3& y) {
+    const Vec3 d = y - x;
+    const double dd = squared_norm(d);
+    const double t = dd > 0 ? std::clamp(dot(p - x, d) / dd, 0.0, 1.0) : 0.0;
+    return squared_norm(p - (x + d * t));
+  };
+  return std::min({segment(a, b), segment(b, c), segment(c, a)});
+}
+
+// Beyond the paper: moves each base vertex to another original vertex of ITS OWN forest tree (a
+// vertex that was collapsed into it) when that raises the shape of its fan of base faces. Every
+// base vertex stays an original vertex and the trees stay the base vertices' regions, only
+// re-rooted at the moved vertex, so the layout's forest restriction still holds. A move must not
+// lower the fan's worst Q below min(before, kKeepMinQ), must pass the collapse's normal tests,
+// and must keep the fan as close to its own region's original vertices as before (max distance
+// grown by at most `max_error_growth`): the tips and ridges a base vertex stands on stay put.
+// Returns the number of moves.
+std::size_t move_within_trees(const TriangleMesh& original, DecimateResult& r, const std::vector<Vec3>& orig_vnormal,
+                              double max_error_growth, double cos_normal, double cos_original) {
+  constexpr double kKeepMinQ = 0.5;   // above this, trading some of the fan's worst Q for its mean is fine
+  constexpr double kMinGain = 1e-3;   // score gain below rounding noise is no gain
+  constexpr std::size_t kFidelityTries = 8;  // best-scoring candidates tried against the error bound
+  TriangleMesh& base = r.base_mesh;
+  const std::size_t nb = base.positions.size();
+  const std::size_t nv = original.positions.size();
+  std::vector<std::uint32_t> member_start(nb + 1, 0), members;
+  for (VertexId x = 0; x < nv; ++x) {
+    if (r.forest_root_base[x] != kInvalidId) ++member_start[r.forest_root_base[x] + 1];
+  }
+  for (std::size_t b = 0; b < nb; ++b) member_start[b + 1] += member_start[b];
+  members.resize(member_start[nb]);
+  {
+    std::vector<std::uint32_t> fill(member_start.begin(), member_start.end() - 1);
+    for (VertexId x = 0; x < nv; ++x) {
+      if (r.forest_root_base[x] != kInvalidId) members[fill[r.forest_root_base[x]]++] = x;
+    }
+  }
+  std::vector<std::uint32_t> fan_start(nb + 1, 0), fan;
+  for (const Triangle& t : base.faces)
+    for (VertexId x : t) ++fan_start[x + 1];
+  for (std::size_t b = 0; b < nb; ++b) fan_start[b + 1] += fan_start[b];
+  fan.resize(fan_start[nb]);
+  {
+    std::vector<std::uint32_t> fill(fan_start.begin(), fan_start.end() - 1);
+    for (std::uint32_t f = 0; f < base.faces.size(); ++f)
+      for (VertexId x : base.faces[f]) fan[fill[x]++] = f;
+  }
+  const auto& P = original.positions;
+  struct Scored {
+    double score;
+    VertexId candidate;
+  };
+  std::vector<Scored> scored;
+  std::size_t moves = 0;
+  for (VertexId b = 0; b < nb; ++b) {
+    const VertexId current = r.base_to_original[b];
+    auto fan_corners = [&](std::uint32_t f, const Vec3& at, Vec3 (&c)[3]) {
+      for (int k = 0; k < 3; ++k) c[k] = base.faces[f][k] == b ? at : base.positions[base.faces[f][k]];
+    };
+    auto fan_shape = [&](const Vec3& at, double& min_q, double& mean_q) {
+      min_q = 1;
+      mean_q = 0;
+      for (std::uint32_t i = fan_start[b]; i < fan_start[b + 1]; ++i) {
+        Vec3 c[3];
+        fan_corners(fan[i], at, c);
+        const double q = triangle_quality(c[0], c[1], c[2]);
+        min_q = std::min(min_q, q);
+        mean_q += q;
+      }
+      mean_q /= static_cast<double>(std::max<std::uint32_t>(1, fan_start[b + 1] - fan_start[b]));
+    };
+    auto region_error = [&](const Vec3& at) {
+      double worst = 0;
+      for (std::uint32_t m = member_start[b]; m < member_start[b + 1]; ++m) {
+        double best = std::numeric_limits<double>::infinity();
+        for (std::uint32_t i = fan_start[b]; i < fan_start[b + 1]; ++i) {
+          Vec3 c[3];
+          fan_corners(fan[i], at, c);
+          best = std::min(best, point_triangle_distance_sq(P[members[m]], c[0], c[1], c[2]));
+        }
+        worst = std::max(worst, best);
+      }
+      return std::sqrt(worst);
+    };
+    double old_min = 0, old_mean = 0;
+    fan_shape(P[current], old_min, old_mean);
+    const double old_score = old_mean + old_min;
+    const double min_floor = std::min(old_min, kKeepMinQ);
+    scored.clear();
+    for (std::uint32_t m = member_start[b]; m < member_start[b + 1]; ++m) {
+      const VertexId p = members[m];
+      if (p == current) continue;
+      double q_min = 0, q_mean = 0;
+      fan_shape(P[p], q_min, q_mean);
+      if (q_min < min_floor || !(q_mean + q_min > old_score + kMinGain)) continue;
+      bool ok = true;
+      for (std::uint32_t i = fan_start[b]; i < fan_start[b + 1] && ok; ++i) {
+        Vec3 c[3], o[3];
+        fan_corners(fan[i], P[p], c);
+        fan_corners(fan[i], P[current], o);
+        const Vec3 n = normalized(triangle_normal_unnormalized(c[0], c[1], c[2]));
+        const Vec3 n_old = normalized(triangle_normal_unnormalized(o[0], o[1], o[2]));
+        if (squared_norm(n) == 0 || dot(n, n_old) < cos_normal) ok = false;
+        Vec3 around;
+        for (VertexId x : base.faces[fan[i]]) {
+          const Vec3& vn = orig_vnormal[x == b ? p : r.base_to_original[x]];
+          if (squared_norm(vn) > 0 && dot(vn, n) < cos_original) ok = false;
+          around += vn;
+        }
+        if (squared_norm(around) > 0 && dot(around, n) <= 0) ok = false;
+      }
+      if (ok) scored.push_back({q_mean + q_min, p});
+    }
+    if (scored.empty()) continue;
+    const std::size_t tries = std::min(scored.size(), kFidelityTries);
+    std::partial_sort(scored.begin(), scored.begin() + static_cast<std::ptrdiff_t>(tries), scored.end(),
+                      [](const Scored& x, const Scored& y) { return x.score > y.score; });
+    const double old_error = region_error(P[current]);
+    VertexId chosen = kInvalidId;
+    for (std::size_t k = 0; k < tries && chosen == kInvalidId; ++k) {
+      if (region_error(P[scored[k].candidate]) <= old_error * (1 + max_error_growth)) chosen = scored[k].candidate;
+    }
+    if (chosen == kInvalidId) continue;
+    // Re-root the tree at the chosen vertex: reverse the parent chain from it to the old root.
+    VertexId prev = kInvalidId, x = chosen;
+    while (x != kInvalidId) {
+      const VertexId next = r.collapsed_into[x];
+      r.collapsed_into[x] = prev;
+      prev = x;
+      x = next;
+    }
+    r.original_to_base[current] = kInvalidId;
+    r.original_to_base[chosen] = b;
+    r.base_to_original[b] = chosen;
+    base.positions[b] = P[chosen];
+    ++moves;
+  }
+  return moves;
+}
+
 }  // namespace
 
 Result<DecimateResult> decimate(const TriangleMesh& original, const DecimateOptions& options) {
@@ -814,6 +1090,20 @@ Result<DecimateResult> decimate(const TriangleMesh& original, const DecimateOpti
   std::vector<Vec3> corner_normal(result.base_to_original.size());
   for (std::size_t b = 0; b < corner_normal.size(); ++b) corner_normal[b] = dec.original_normal(result.base_to_original[b]);
   result.quality_flips = flip_for_quality(result.base_mesh, options.flip_max_dihedral_deg, corner_normal);
+  if (options.move_within_trees) {
+    const double cos_normal = std::cos(options.max_normal_change_deg * kPi / 180.0);
+    const double cos_original = options.max_original_normal_deviation_deg >= 180
+                                    ? -2.0
+                                    : std::cos(options.max_original_normal_deviation_deg * kPi / 180.0);
+    for (int round = 0; round < kMoveRounds; ++round) {
+      const std::size_t moved = move_within_trees(original, result, dec.original_normals(), options.move_max_error_growth,
+                                                  cos_normal, cos_original);
+      result.tree_moves += moved;
+      if (moved == 0) break;
+      for (std::size_t b = 0; b < corner_normal.size(); ++b) corner_normal[b] = dec.original_normal(result.base_to_original[b]);
+      result.quality_flips += flip_for_quality(result.base_mesh, options.flip_max_dihedral_deg, corner_normal);
+    }
+  }
   result.low_quality_faces = 0;
   for (const Triangle& t : result.base_mesh.faces) {
     const auto& P = result.base_mesh.positions;

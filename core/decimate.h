@@ -44,6 +44,16 @@ struct DecimateOptions {
   // 20 measured best: 30 raised the torus level-3 error by 40 % and lowered its min Q to 0.05),
   // so ridges (fandisk's feature lines) are never flipped away. 0 switches the flips off.
   double flip_max_dihedral_deg = 20;
+  // Also flip (same rules) inside the working mesh before the first and after every freezing
+  // level, so later collapses start from better-shaped triangles.
+  bool flip_between_levels = true;
+  // Beyond the paper: after the flips, move a base vertex to another original vertex of its own
+  // decimation tree (one that was collapsed into it) when that raises the shape of its base
+  // faces; the trees are re-rooted, so they remain the base vertices' regions.
+  bool move_within_trees = true;
+  // A move may let the largest distance from the base vertex's own region (its tree's original
+  // vertices) to its fan of base faces grow by at most this fraction.
+  double move_max_error_growth = 0.1;
   // When a component can go no further above its target, loosen the quality floor and normal
   // bounds in stages (see DecimateResult::quality_floor_used) until the target is reached. Off by
   // default: on the dragon it reaches 2,000 faces instead of stopping at 14,320, but that base has
@@ -78,6 +88,8 @@ struct DecimateResult {
   // min_quality); 0 on well-shaped inputs.
   std::size_t low_quality_faces = 0;
   std::size_t quality_flips = 0;  // base edges flipped to improve triangle quality
+  std::size_t level_flips = 0;    // working-mesh edges flipped between freezing levels
+  std::size_t tree_moves = 0;     // base vertices moved within their own tree (re-rooted)
   // Staged bounds: when a component can go no further above its target, the quality floor is
   // lowered step by step (0.15 ... 0), then the normal bounds are widened (per collapse up to 120
   // degrees, against the original normals up to 180, never letting a new face oppose the sum of

@@ -489,6 +489,10 @@ TEST(DecimateShared, QualityFlipsRaiseMeanQualityAndKeepTopology) {
     DecimateOptions no_flips;
     no_flips.target_faces = 200;
     no_flips.flip_max_dihedral_deg = 0;
+    // Only the flips of the finished base: no flips between levels and no tree moves, which
+    // change the chosen vertices (tested below).
+    no_flips.flip_between_levels = false;
+    no_flips.move_within_trees = false;
     DecimateOptions flips = no_flips;
     flips.flip_max_dihedral_deg = 30;
     auto a = decimate(m, no_flips);
@@ -504,6 +508,90 @@ TEST(DecimateShared, QualityFlipsRaiseMeanQualityAndKeepTopology) {
     EXPECT_EQ(tb.orientation_conflict_edges, 0u) << rel;
     EXPECT_EQ(tb.faces, ta.faces) << rel;
   }
+}
+
+// Flips between levels and tree moves raise the base faces' shape on real meshes while keeping the
+// topology, the orientation against the original normals and a consistent forest; the moves only
+// re-root trees, so every original vertex keeps the region (base vertex) it had without them.
+TEST(DecimateShared, LevelFlipsAndTreeMovesRaiseBaseQualityAndKeepTheRegions) {
+  for (const char* rel : {"original/stanford-bunny/bunny_hr.obj", "original/fandisk/fandisk.obj",
+                          "original/rocker-arm/rocker-arm.obj"}) {
+    PDEMESH_SHARED_OR_SKIP(path, rel);
+    const TriangleMesh m = load_clean(path);
+    DecimateOptions plain;
+    plain.target_faces = 200;
+    plain.flip_between_levels = false;
+    plain.move_within_trees = false;
+    DecimateOptions flipped = plain;
+    flipped.flip_between_levels = true;
+    DecimateOptions moved = flipped;
+    moved.move_within_trees = true;
+    auto a = decimate(m, plain);
+    auto b = decimate(m, flipped);
+    auto c = decimate(m, moved);
+    ASSERT_TRUE(a.ok() && b.ok() && c.ok()) << rel;
+    EXPECT_GT(b->level_flips, 0u) << rel;
+    EXPECT_EQ(a->level_flips, 0u) << rel;
+    EXPECT_EQ(b->tree_moves, 0u) << rel;
+    EXPECT_GT(c->tree_moves, 0u) << rel;
+    EXPECT_GT(mean_quality(b->base_mesh), mean_quality(a->base_mesh)) << rel;
+    EXPECT_GT(mean_quality(c->base_mesh), mean_quality(b->base_mesh) + 0.05) << rel;
+    expect_consistent_maps(m, *c);
+    // Same regions: the moves change which original vertex stands for a base vertex, never
+    // which base vertex an original vertex belongs to.
+    EXPECT_EQ(c->forest_root_base, b->forest_root_base) << rel;
+    EXPECT_NE(c->base_to_original, b->base_to_original) << rel;
+    for (const DecimateResult* r : {&*b, &*c}) {
+      const MeshTopology t = analyze_topology(r->base_mesh);
+      EXPECT_EQ(t.genus, analyze_topology(m).genus) << rel;
+      EXPECT_EQ(t.non_manifold_edges, 0u) << rel;
+      EXPECT_EQ(t.orientation_conflict_edges, 0u) << rel;
+      EXPECT_EQ(r->base_mesh.faces.size(), a->base_mesh.faces.size()) << rel;
+      EXPECT_EQ(count_opposed_faces(m, *r), 0u) << rel;
+      EXPECT_EQ(r->low_quality_faces, 0u) << rel;
+    }
+  }
+}
+
+// A sheared planar grid whose diagonals all run the long way: with the target at the input size
+// no collapse happens, and the flips before the first level only ever raise the worse Q of each
+// pair, so the minimum and the mean rise, the faces stay up and the corners stay.
+TEST(Decimate, LevelFlipsNeverLowerTheWorstQualityOfAFlatMesh) {
+  TriangleMesh m = grid(6);
+  for (Vec3& p : m.positions) p.x += 0.9 * p.y;
+  // Every sheared square split along its long diagonal a-c (b-d is the short one).
+  m.faces.clear();
+  auto id = [](int i, int j) { return VertexId(j * 7 + i); };
+  for (int j = 0; j < 6; ++j) {
+    for (int i = 0; i < 6; ++i) {
+      const VertexId a = id(i, j), b = id(i + 1, j), c = id(i + 1, j + 1), d = id(i, j + 1);
+      m.faces.push_back({a, b, c});
+      m.faces.push_back({a, c, d});
+    }
+  }
+  double min_before = 1;
+  for (const Triangle& t : m.faces) min_before = std::min(min_before, triangle_quality(m.positions[t[0]], m.positions[t[1]], m.positions[t[2]]));
+  DecimateOptions o;
+  o.target_faces = m.faces.size();
+  o.move_within_trees = false;
+  auto r = decimate(m, o);
+  ASSERT_TRUE(r.ok()) << r.error().code;
+  EXPECT_EQ(r->collapses, 0u);
+  EXPECT_GT(r->level_flips, 0u);
+  EXPECT_EQ(r->base_mesh.faces.size(), m.faces.size());
+  EXPECT_EQ(r->base_mesh.positions, m.positions);
+  double min_after = 1;
+  for (const Triangle& t : r->base_mesh.faces) {
+    const auto& p = r->base_mesh.positions;
+    min_after = std::min(min_after, triangle_quality(p[t[0]], p[t[1]], p[t[2]]));
+    EXPECT_GT(triangle_normal_unnormalized(p[t[0]], p[t[1]], p[t[2]]).z, 0.0) << "a face flipped over";
+  }
+  EXPECT_GT(min_after, min_before);
+  EXPECT_GT(mean_quality(r->base_mesh), mean_quality(m));
+  const MeshTopology t = analyze_topology(r->base_mesh);
+  EXPECT_EQ(t.boundary_loops, 1u);
+  EXPECT_EQ(t.genus, std::optional<int>(0));
+  EXPECT_EQ(t.non_manifold_edges, 0u);
 }
 
 }  // namespace
