@@ -1,113 +1,158 @@
-// Benchmark of the level metrics (prints figures; never run by the tests): bunny_hr (60k faces)
-// as the reference against a ~240k-face candidate standing in for a level-5 output (bunny_hr
-// split 1-to-4 at edge midpoints, vertices pushed off the surface by up to 0.05 % of the diagonal,
-// so distances are non-zero as for a real level).
+// Benchmark of the level metrics (prints figures; never run by the tests) on REAL pipeline levels:
+// the reference is cleaned like the pipeline does, the levels are either read from a folder of
+// level_<k>.glb files (e.g. written by `pdemesh remesh ... --compression none`) or made here by
+// run_pipeline (metrics off, no compression). Every level is measured with the pipeline's sampling
+// (pipeline_level_metrics_options) and against a dense estimate (1M samples per side), printing
+// CPU and wall seconds and how far the pipeline's figures are from the dense ones.
+// Usage: bench_metrics [REFERENCE [LEVELS_DIR [FINEST_LEVEL [BASE_FACES]]]]
+//        (defaults: bunny_hr, levels made here, 5, 200)
+#include <sys/resource.h>
+
 #include <algorithm>
 #include <chrono>
-#include <ctime>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
-#include <map>
+#include <fstream>
+#include <iterator>
 #include <string>
+#include <vector>
 
+#include "core/clean.h"
+#include "core/mesh_io.h"
 #include "core/metrics.h"
-#include "tests/disk_patches.h"
+#include "core/pipeline.h"
 
 namespace {
 
 using Clock = std::chrono::steady_clock;
-double seconds_since(Clock::time_point t) {
-  return std::chrono::duration<double>(Clock::now() - t).count();
+
+double cpu_seconds() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return static_cast<double>(u.ru_utime.tv_sec + u.ru_stime.tv_sec) +
+         1e-6 * static_cast<double>(u.ru_utime.tv_usec + u.ru_stime.tv_usec);
 }
 
-pdemesh::TriangleMesh split_and_perturb(const pdemesh::TriangleMesh& m, double amplitude) {
-  using namespace pdemesh;
-  TriangleMesh out;
-  out.positions = m.positions;
-  std::map<std::pair<VertexId, VertexId>, VertexId> mid;
-  auto midpoint = [&](VertexId a, VertexId b) {
-    const auto key = std::minmax(a, b);
-    const auto it = mid.find(key);
-    if (it != mid.end()) return it->second;
-    const auto id = static_cast<VertexId>(out.positions.size());
-    out.positions.push_back((m.positions[a] + m.positions[b]) * 0.5);
-    mid.emplace(key, id);
-    return id;
-  };
-  for (const Triangle& f : m.faces) {
-    const VertexId ab = midpoint(f[0], f[1]), bc = midpoint(f[1], f[2]), ca = midpoint(f[2], f[0]);
-    out.faces.push_back({f[0], ab, ca});
-    out.faces.push_back({f[1], bc, ab});
-    out.faces.push_back({f[2], ca, bc});
-    out.faces.push_back({ab, bc, ca});
+struct Timed {
+  pdemesh::LevelMetrics m;
+  double cpu = 0, wall = 0;
+};
+
+Timed measure(const pdemesh::SurfaceDistance& ref, const pdemesh::TriangleMesh& level,
+              const pdemesh::MetricsOptions& options, int repeats) {
+  Timed best;
+  best.cpu = best.wall = 1e300;
+  for (int r = 0; r < repeats; ++r) {
+    const double c0 = cpu_seconds();
+    const auto t0 = Clock::now();
+    auto m = ref.measure(level, options);
+    const double wall = std::chrono::duration<double>(Clock::now() - t0).count();
+    const double cpu = cpu_seconds() - c0;
+    if (!m) {
+      std::printf("measure failed: %s\n", m.error().code.c_str());
+      std::exit(1);
+    }
+    best.m = *m;
+    best.cpu = std::min(best.cpu, cpu);
+    best.wall = std::min(best.wall, wall);
   }
-  const auto normals = compute_vertex_normals(out);
-  for (std::size_t v = 0; v < out.positions.size(); ++v) {
-    const double s = std::sin(static_cast<double>(v) * 12.9898) * amplitude;
-    out.positions[v] += normals[v] * s;
-  }
-  return out;
+  return best;
 }
 
 }  // namespace
 
 int main(int argc, char** argv) {
   using namespace pdemesh;
-  const std::string path = argc > 1 ? argv[1]
-                                    : std::string(PDEMESH_SHARED_DATA_DEFAULT) +
-                                          "/original/stanford-bunny/bunny_hr.obj";
+  const std::string path = argc > 1 && *argv[1] ? argv[1]
+                                                : std::string(PDEMESH_SHARED_DATA_DEFAULT) +
+                                                      "/original/stanford-bunny/bunny_hr.obj";
+  const std::string dir = argc > 2 ? argv[2] : "";
+  const int finest = argc > 3 ? std::atoi(argv[3]) : 5;
+  const int base_faces = argc > 4 ? std::atoi(argv[4]) : 200;
   if (!std::filesystem::exists(path)) {
     std::printf("bench_metrics: %s is absent, skipping\n", path.c_str());
     return 0;
   }
-  auto mesh = test::load_clean_mesh(path);
-  if (!mesh.ok()) {
-    std::printf("bench_metrics: cannot load: %s\n", mesh.error().code.c_str());
+  auto raw = read_mesh_file(path);
+  if (!raw) {
+    std::printf("bench_metrics: cannot read %s: %s\n", path.c_str(), raw.error().code.c_str());
     return 1;
   }
-  auto t0 = Clock::now();
-  const SurfaceDistance reference(*mesh);
-  const double build_s = seconds_since(t0);
-  const TriangleMesh level = split_and_perturb(*mesh, 5e-4 * reference.reference_diagonal());
-  std::printf("reference %zu faces (tree built in %.4f s), candidate %zu faces / %zu vertices\n",
-              mesh->faces.size(), build_s, level.faces.size(), level.positions.size());
-
-  constexpr int kRepeats = 5;  // best of 5: the machine is shared
-  const int variants = argc > 2 ? std::atoi(argv[2]) : 4;
-  for (int variant = 0; variant < variants; ++variant) {
-    MetricsOptions options;
-    const char* name = "defaults (2 threads)";
-    if (variant == 1) {
-      options.threads = 1;
-      name = "1 thread";
-    } else if (variant == 2) {
-      options.normals = false;
-      name = "2 threads, no normals";
-    } else if (variant == 3) {
-      options.samples_per_side = 1000000;
-      name = "2 threads, 1M samples per side";
-    }
-    double best = 1e300, best_cpu = 1e300;
-    LevelMetrics last;
-    for (int rep = 0; rep < kRepeats; ++rep) {
-      const std::clock_t cpu0 = std::clock();
-      auto r = reference.measure(level, options);
-      best_cpu = std::min(best_cpu, static_cast<double>(std::clock() - cpu0) / CLOCKS_PER_SEC);
-      if (!r.ok()) {
-        std::printf("measure failed: %s\n", r.error().code.c_str());
+  std::vector<TriangleMesh> levels;
+  if (!dir.empty()) {
+    for (int k = 0; k <= finest; ++k) {
+      auto level = read_mesh_file(dir + "/level_" + std::to_string(k) + ".glb");
+      if (!level) {
+        std::printf("bench_metrics: cannot read level %d in %s\n", k, dir.c_str());
         return 1;
       }
-      best = std::min(best, r->seconds);
-      last = *r;
+      levels.push_back(std::move(level->mesh));
     }
-    std::printf("%-32s %.4f s wall, %.4f s cpu: Hausdorff %.5f %% RMS %.6f %% (samples %zu + %zu, vertices %zu + %zu), Q min %.4f mean "
-                "%.4f, normals mean %.3f max %.2f deg\n",
-                name, best, best_cpu, last.distance.hausdorff_percent, last.distance.rms_percent,
-                last.distance.forward_samples, last.distance.backward_samples,
-                last.distance.forward_vertices, last.distance.backward_vertices,
-                last.quality.min_quality, last.quality.mean_quality, last.normals.mean_degrees,
-                last.normals.max_degrees);
+  } else {
+    PipelineOptions options;
+    options.levels = finest;
+    options.base_faces = base_faces;
+    options.compute_metrics = false;
+    options.output.compression = Compression::none;
+    PipelineContext context;
+    auto run = run_pipeline(raw->mesh, options, context);
+    if (!run) {
+      std::printf("bench_metrics: pipeline failed: %s\n", run.error().code.c_str());
+      return 1;
+    }
+    for (const LevelArtifact& a : run->levels) {
+      auto level = read_mesh(a.glb);
+      if (!level) return 1;
+      levels.push_back(std::move(level->mesh));
+    }
   }
+  auto cleaned = clean_mesh(raw->mesh);
+  if (!cleaned) return 1;
+  const TriangleMesh& original = cleaned->mesh;
+  double c0 = cpu_seconds();
+  auto t0 = Clock::now();
+  const SurfaceDistance ref(original);
+  std::printf("reference %zu faces, tree %.3f s wall %.3f s cpu; levels 0..%d\n", original.faces.size(),
+              std::chrono::duration<double>(Clock::now() - t0).count(), cpu_seconds() - c0, finest);
+
+  const bool dense = std::getenv("BENCH_METRICS_NO_DENSE") == nullptr;
+  double total_cpu = 0, total_wall = 0;
+  for (int k = 0; k <= finest; ++k) {
+    const TriangleMesh& level = levels[static_cast<std::size_t>(k)];
+    MetricsOptions options = pipeline_level_metrics_options(level.faces.size(), k == finest, 2);
+    // Experiments: BENCH_METRICS_SAMPLES=N overrides the samples per side of every level.
+    if (const char* n = std::getenv("BENCH_METRICS_SAMPLES")) options.samples_per_side = std::strtoull(n, nullptr, 10);
+    // Best of 3 for the small levels (the machine is shared); the large ones once.
+    const Timed p = measure(ref, level, options, level.faces.size() < 500000 ? 3 : 1);
+    total_cpu += p.cpu;
+    total_wall += p.wall;
+    std::printf("level %d (%zu faces): %.4f s wall %.4f s cpu, samples %zu+%zu vertices %zu+%zu normals %zu: "
+                "H %.4f %% (fwd %.4f bwd %.4f) RMS %.5f %% normals mean %.3f max %.2f deg\n",
+                k, level.faces.size(), p.wall, p.cpu, p.m.distance.forward_samples,
+                p.m.distance.backward_samples, p.m.distance.forward_vertices, p.m.distance.backward_vertices,
+                p.m.normals.faces_measured, p.m.distance.hausdorff_percent,
+                100 * p.m.distance.forward_max / p.m.reference_diagonal,
+                100 * p.m.distance.backward_max / p.m.reference_diagonal, p.m.distance.rms_percent,
+                p.m.normals.mean_degrees, p.m.normals.max_degrees);
+    if (!dense) continue;
+    MetricsOptions no_refine = options;
+    no_refine.refine_maxima = 0;
+    const Timed n = measure(ref, level, no_refine, 1);
+    MetricsOptions big = options;
+    big.samples_per_side = 1000000;
+    big.max_normal_faces = 0;
+    big.normals = true;
+    const Timed d = measure(ref, level, big, 1);
+    const double rms_rel = p.m.distance.rms / d.m.distance.rms - 1;
+    std::printf("        dense 1M (%.2f s cpu): H %.4f %% (fwd %.4f bwd %.4f) RMS %.5f %% normals mean %.3f max %.2f; "
+                "pipeline H / dense H = %.4f (without local search %.4f), RMS rel. diff %+.2f %%\n",
+                d.cpu, d.m.distance.hausdorff_percent, 100 * d.m.distance.forward_max / d.m.reference_diagonal,
+                100 * d.m.distance.backward_max / d.m.reference_diagonal, d.m.distance.rms_percent,
+                d.m.normals.mean_degrees, d.m.normals.max_degrees,
+                p.m.distance.hausdorff / d.m.distance.hausdorff, n.m.distance.hausdorff / d.m.distance.hausdorff,
+                100 * rms_rel);
+  }
+  std::printf("all levels with the pipeline's sampling: %.3f s wall, %.3f s cpu\n", total_wall, total_cpu);
   return 0;
 }

@@ -50,6 +50,8 @@ struct Box {
   }
 };
 
+static_assert(sizeof(Vec3) == 3 * sizeof(double), "Bvh reads centroid coordinates as packed doubles");
+
 struct Tri {
   Vec3 a, b, c;
   Vec3 normal;      // unit; zero when degenerate
@@ -137,10 +139,11 @@ class Bvh {
       if (extent.y > extent[axis]) axis = 1;
       if (extent.z > extent[axis]) axis = 2;
       const std::uint32_t half = w.count / 2;
+      const double* key = &centre[0].x + axis;  // Vec3 is three packed doubles
       std::nth_element(order.begin() + w.first, order.begin() + w.first + half,
                        order.begin() + w.first + w.count,
-                       [&](std::uint32_t x, std::uint32_t y) {
-                         return centre[x][axis] < centre[y][axis];
+                       [key](std::uint32_t x, std::uint32_t y) {
+                         return key[3 * std::size_t{x}] < key[3 * std::size_t{y}];
                        });
       const auto left = static_cast<std::uint32_t>(nodes_.size());
       nodes_.push_back({});
@@ -176,6 +179,23 @@ class Bvh {
   bool empty() const { return tris_.empty(); }
   const Tri& triangle(std::uint32_t i) const { return tris_[i]; }
 
+  // The mesh's vertices in the order their faces have in the tree (spatially coherent, so the
+  // previous answer is a good hint for the next query); unused vertices are left out.
+  std::vector<VertexId> vertex_order(const TriangleMesh& mesh) const {
+    std::vector<VertexId> out;
+    out.reserve(mesh.positions.size());
+    std::vector<bool> seen(mesh.positions.size(), false);
+    for (const Tri& t : tris_) {
+      for (VertexId v : mesh.faces[t.face]) {
+        if (!seen[v]) {
+          seen[v] = true;
+          out.push_back(v);
+        }
+      }
+    }
+    return out;
+  }
+
   // Nearest triangle to p. `hint` (a previous answer for a nearby point) gives an initial upper
   // bound, which prunes most of the tree when queries come in spatially coherent order.
   Hit closest(const Vec3& p, std::uint32_t hint) const {
@@ -184,6 +204,29 @@ class Bvh {
       best.squared_distance = squared_norm(p - closest_on_triangle(p, tris_[hint]));
       best.triangle = hint;
     }
+    search<false>(p, best);
+    return best;
+  }
+
+  // Whether some triangle is closer to p than sqrt(bound2), stopping at the first one found: a
+  // point that cannot raise a maximum needs no exact distance. `hint` is tried first and becomes
+  // the triangle found.
+  bool closer_than(const Vec3& p, double bound2, std::uint32_t& hint) const {
+    if (hint < tris_.size() && squared_norm(p - closest_on_triangle(p, tris_[hint])) < bound2) {
+      return true;
+    }
+    Hit best;
+    best.squared_distance = bound2;
+    search<true>(p, best);
+    if (best.triangle == kInvalidId) return false;
+    hint = best.triangle;
+    return true;
+  }
+
+ private:
+  // Depth-first, nearer child first; with kAny, returns at the first triangle closer than best.
+  template <bool kAny>
+  void search(const Vec3& p, Hit& best) const {
     // Entries carry their box distance, computed once when pushed.
     struct Entry {
       std::uint32_t node;
@@ -206,6 +249,7 @@ class Bvh {
           if (d2 < best.squared_distance) {
             best.squared_distance = d2;
             best.triangle = i;
+            if (kAny) return;
           }
         }
         continue;
@@ -221,10 +265,8 @@ class Bvh {
         if (dr < best.squared_distance) stack[top++] = {r, dr};
       }
     }
-    return best;
   }
 
- private:
   struct Node {
     Box box;
     std::uint32_t first = 0;  // leaf: first triangle; inner: left child (right = first + 1)
@@ -272,16 +314,22 @@ class Sampler {
     return std::min(face, mesh_.faces.size() - 1);
   }
 
-  Vec3 sample(std::size_t i, std::size_t& face) const {
+  // Sample i: its face (searched from the given one) and barycentric weights of corners 1 and 2.
+  void locate(std::size_t i, std::size_t& face, double& w1, double& w2) const {
     const std::uint64_t h = mix(seed_ ^ mix(i));
     const double jitter = unit(h), r1 = unit(mix(h)), r2 = unit(mix(h ^ 0x5851F42D4C957F2Dull));
     const double target = (static_cast<double>(i) + jitter) / static_cast<double>(count_) *
                           cumulative_.back();
     face = face_at(target, face);
-    const Triangle& t = mesh_.faces[face];
     const double s = std::sqrt(r1);
-    return mesh_.positions[t[0]] * (1.0 - s) + mesh_.positions[t[1]] * (s * (1.0 - r2)) +
-           mesh_.positions[t[2]] * (s * r2);
+    w1 = s * (1.0 - r2);
+    w2 = s * r2;
+  }
+
+  Vec3 point(std::size_t face, double w1, double w2) const {
+    const Triangle& t = mesh_.faces[face];
+    return mesh_.positions[t[0]] * (1.0 - w1 - w2) + mesh_.positions[t[1]] * w1 +
+           mesh_.positions[t[2]] * w2;
   }
 
  private:
@@ -310,9 +358,10 @@ struct NormalStats {
 constexpr std::size_t kChunk = 4096;
 
 struct Job {
-  std::size_t count = 0;  // queries
+  std::size_t count = 0;  // queries (or work items)
   std::function<void(std::size_t chunk, std::size_t begin, std::size_t end)> run;
-  std::size_t chunks() const { return (count + kChunk - 1) / kChunk; }
+  std::size_t chunk_size = kChunk;
+  std::size_t chunks() const { return (count + chunk_size - 1) / chunk_size; }
 };
 
 // Runs all chunks of `jobs` on `threads` threads; `helper_first` runs first on the second thread
@@ -326,8 +375,8 @@ void run_jobs(const std::vector<Job>& jobs, int threads, const std::function<voi
     for (std::size_t c = next++; c < first_chunk.back(); c = next++) {
       while (c >= first_chunk[job + 1]) ++job;
       const std::size_t local = c - first_chunk[job];
-      const std::size_t begin = local * kChunk;
-      jobs[job].run(local, begin, std::min(begin + kChunk, jobs[job].count));
+      const std::size_t begin = local * jobs[job].chunk_size;
+      jobs[job].run(local, begin, std::min(begin + jobs[job].chunk_size, jobs[job].count));
     }
   };
   std::vector<std::thread> pool;
@@ -342,33 +391,130 @@ void run_jobs(const std::vector<Job>& jobs, int threads, const std::function<voi
   for (auto& t : pool) t.join();
 }
 
-// One-sided distances from `from` (samples + optionally vertices) to the surface in `to`.
+// A sample with a large distance, kept as a starting point for the local search of the maximum.
+struct TopSample {
+  double squared_distance = -1;
+  std::size_t index = 0;
+  std::size_t face = 0;
+  double w1 = 0, w2 = 0;
+};
+// Largest samples kept per chunk of kSampleChunk samples (on distinct faces): enough to give each
+// chunk's separate peaks a start; the global pick then takes MetricsOptions::refine_maxima of them.
+// Smaller chunks than kChunk so that even 10k samples offer ~80 starts.
+constexpr std::size_t kSampleChunk = 1024;
+constexpr std::size_t kTopPerChunk = 8;
+// Pattern search in barycentric coordinates: the first step is 1/8 of the face, halved until
+// 1/4096 (a relative position error that moves the distance by < 0.03 % of a face's size).
+constexpr double kClimbFirstStep = 0.125;
+constexpr double kClimbLastStep = 1.0 / 4096;
+constexpr int kClimbMaxIterations = 64;
+
+void keep_top(std::array<TopSample, kTopPerChunk>& top, const TopSample& s) {
+  for (TopSample& t : top) {
+    if (t.squared_distance >= 0 && t.face == s.face) {
+      if (s.squared_distance > t.squared_distance) t = s;
+      std::sort(top.begin(), top.end(), [](const TopSample& x, const TopSample& y) {
+        return x.squared_distance > y.squared_distance;
+      });
+      return;
+    }
+  }
+  if (s.squared_distance <= top.back().squared_distance) return;
+  top.back() = s;
+  std::sort(top.begin(), top.end(), [](const TopSample& x, const TopSample& y) {
+    return x.squared_distance > y.squared_distance;
+  });
+}
+
+// One-sided distances from `from` to the surface in `to`, in three passes: the area-weighted
+// samples (exact distances: RMS and max), a local search for a larger distance around the largest
+// samples (max only), and the vertices (max only: a vertex is measured exactly only when the
+// tree cannot show it closer than the maximum so far, so the maximum is the same as measuring
+// every vertex exactly).
 class OneSide {
  public:
-  OneSide(const TriangleMesh& from, const MetricsOptions& options, std::uint64_t seed)
+  // `vertex_order`: the vertices to measure, in a spatially coherent order (read when the
+  // vertices job is made).
+  OneSide(const TriangleMesh& from, const MetricsOptions& options, std::uint64_t seed,
+          const std::vector<VertexId>* const& vertex_order)
       : from_(from), sampler_(from, options.samples_per_side, seed), samples_(sampler_.count()),
-        total_(samples_ + (options.include_vertices ? from.positions.size() : 0)) {}
+        include_vertices_(options.include_vertices), vertex_order_(vertex_order),
+        refine_(options.refine_maxima) {}
 
   // `to` is read when the job runs, so it may be built after the job is made.
-  Job job(const Bvh* const& to) {
-    part_.assign((total_ + kChunk - 1) / kChunk, SideStats{});
-    return Job{total_, [this, &to](std::size_t chunk, std::size_t begin, std::size_t end) {
+  Job samples_job(const Bvh* const& to) {
+    part_.assign((samples_ + kSampleChunk - 1) / kSampleChunk, SideStats{});
+    top_.assign(part_.size(), {});
+    return Job{samples_, [this, &to](std::size_t chunk, std::size_t begin, std::size_t end) {
                  SideStats s;
+                 std::array<TopSample, kTopPerChunk> top{};
                  std::uint32_t hint = kInvalidId;
                  std::size_t face = std::numeric_limits<std::size_t>::max();
                  for (std::size_t i = begin; i < end; ++i) {
-                   const Vec3 p = i < samples_ ? sampler_.sample(i, face) : from_.positions[i - samples_];
+                   double w1, w2;
+                   sampler_.locate(i, face, w1, w2);
+                   const Hit hit = to->closest(sampler_.point(face, w1, w2), hint);
+                   hint = hit.triangle;
+                   s.max = std::max(s.max, hit.squared_distance);
+                   s.sum_squares += hit.squared_distance;
+                   ++s.samples;
+                   keep_top(top, {hit.squared_distance, i, face, w1, w2});
+                 }
+                 part_[chunk] = s;
+                 top_[chunk] = top;
+               },
+               kSampleChunk};
+  }
+
+  // After samples_job: a pattern search of the distance inside the face of each of the largest
+  // samples. Every value found is the distance of a real surface point, so the maximum stays a
+  // lower bound of the true one-sided Hausdorff distance, only a closer one.
+  Job refine_job(const Bvh* const& to) {
+    std::vector<TopSample> all;
+    for (const auto& chunk_top : top_) {
+      for (const TopSample& t : chunk_top) {
+        if (t.squared_distance >= 0) all.push_back(t);
+      }
+    }
+    std::sort(all.begin(), all.end(), [](const TopSample& x, const TopSample& y) {
+      return x.squared_distance != y.squared_distance ? x.squared_distance > y.squared_distance
+                                                      : x.index < y.index;
+    });
+    starts_.clear();
+    for (const TopSample& t : all) {
+      if (starts_.size() >= refine_) break;
+      const bool seen = std::any_of(starts_.begin(), starts_.end(),
+                                    [&](const TopSample& u) { return u.face == t.face; });
+      if (!seen) starts_.push_back(t);
+    }
+    refined_.assign(starts_.size(), 0.0);
+    return Job{starts_.size(),
+               [this, &to](std::size_t, std::size_t begin, std::size_t end) {
+                 for (std::size_t k = begin; k < end; ++k) refined_[k] = climb(*to, starts_[k]);
+               },
+               1};
+  }
+
+  // After refine_job.
+  Job vertices_job(const Bvh* const& to) {
+    threshold_ = 0;
+    for (const SideStats& s : part_) threshold_ = std::max(threshold_, s.max);
+    for (double r : refined_) threshold_ = std::max(threshold_, r);
+    const std::size_t vertices = include_vertices_ ? vertex_order_->size() : 0;
+    vertex_part_.assign((vertices + kChunk - 1) / kChunk, SideStats{});
+    return Job{vertices, [this, &to](std::size_t chunk, std::size_t begin, std::size_t end) {
+                 SideStats s;
+                 std::uint32_t hint = kInvalidId;
+                 for (std::size_t j = begin; j < end; ++j) {
+                   const Vec3& p = from_.positions[(*vertex_order_)[j]];
+                   ++s.vertices;
+                   // Strictly closer than the maximum so far: cannot raise it.
+                   if (to->closer_than(p, threshold_, hint)) continue;
                    const Hit hit = to->closest(p, hint);
                    hint = hit.triangle;
                    s.max = std::max(s.max, hit.squared_distance);
-                   if (i < samples_) {
-                     s.sum_squares += hit.squared_distance;
-                     ++s.samples;
-                   } else {
-                     ++s.vertices;
-                   }
                  }
-                 part_[chunk] = s;
+                 vertex_part_[chunk] = s;
                }};
   }
 
@@ -378,6 +524,10 @@ class OneSide {
       all.max = std::max(all.max, s.max);
       all.sum_squares += s.sum_squares;
       all.samples += s.samples;
+    }
+    for (double r : refined_) all.max = std::max(all.max, r);
+    for (const SideStats& s : vertex_part_) {
+      all.max = std::max(all.max, s.max);
       all.vertices += s.vertices;
     }
     all.max = std::sqrt(all.max);
@@ -385,29 +535,64 @@ class OneSide {
   }
 
  private:
+  double climb(const Bvh& to, const TopSample& start) const {
+    double best = start.squared_distance, w1 = start.w1, w2 = start.w2;
+    std::uint32_t hint = kInvalidId;
+    double step = kClimbFirstStep;
+    static constexpr double kDirections[6][2] = {{1, 0}, {-1, 0}, {0, 1}, {0, -1}, {1, -1}, {-1, 1}};
+    for (int iteration = 0; iteration < kClimbMaxIterations && step >= kClimbLastStep; ++iteration) {
+      bool improved = false;
+      for (const auto& d : kDirections) {
+        const double u = w1 + step * d[0], v = w2 + step * d[1];
+        if (u < 0 || v < 0 || u + v > 1) continue;
+        const Hit hit = to.closest(sampler_.point(start.face, u, v), hint);
+        hint = hit.triangle;
+        if (hit.squared_distance > best) {
+          best = hit.squared_distance;
+          w1 = u;
+          w2 = v;
+          improved = true;
+        }
+      }
+      if (!improved) step *= 0.5;
+    }
+    return best;
+  }
+
   const TriangleMesh& from_;
   Sampler sampler_;
-  std::size_t samples_, total_;
-  std::vector<SideStats> part_;
+  std::size_t samples_;
+  bool include_vertices_;
+  const std::vector<VertexId>* const& vertex_order_;
+  std::size_t refine_;
+  std::vector<SideStats> part_, vertex_part_;
+  std::vector<std::array<TopSample, kTopPerChunk>> top_;
+  std::vector<TopSample> starts_;
+  std::vector<double> refined_;
+  double threshold_ = 0;  // squared
 };
 
 Vec3 face_normal(const Vec3& a, const Vec3& b, const Vec3& c) {
   return normalized(cross(b - a, c - a));
 }
 
-// Angle between each candidate face's normal and the reference face at its centroid's closest
-// point.
+// Angle between each measured candidate face's normal and the reference face at its centroid's
+// closest point; `count` faces spread evenly over the face list (all of them when count >= F).
 class NormalDeviation {
  public:
-  NormalDeviation(const TriangleMesh& candidate, const Bvh& reference, double degenerate)
-      : candidate_(candidate), reference_(reference), degenerate_(degenerate) {}
+  NormalDeviation(const TriangleMesh& candidate, const Bvh& reference, double degenerate,
+                  std::size_t max_faces)
+      : candidate_(candidate), reference_(reference), degenerate_(degenerate),
+        count_(max_faces == 0 ? candidate.faces.size() : std::min(max_faces, candidate.faces.size())) {}
 
   Job job() {
-    part_.assign((candidate_.faces.size() + kChunk - 1) / kChunk, NormalStats{});
-    return Job{candidate_.faces.size(), [this](std::size_t chunk, std::size_t begin, std::size_t end) {
+    part_.assign((count_ + kChunk - 1) / kChunk, NormalStats{});
+    return Job{count_, [this](std::size_t chunk, std::size_t begin, std::size_t end) {
                  NormalStats s;
                  std::uint32_t hint = kInvalidId;
-                 for (std::size_t f = begin; f < end; ++f) {
+                 const std::size_t faces = candidate_.faces.size();
+                 for (std::size_t j = begin; j < end; ++j) {
+                   const std::size_t f = count_ == faces ? j : j * faces / count_;
                    const Triangle& t = candidate_.faces[f];
                    const Vec3 &a = candidate_.positions[t[0]], &b = candidate_.positions[t[1]],
                               &c = candidate_.positions[t[2]];
@@ -442,6 +627,7 @@ class NormalDeviation {
   const TriangleMesh& candidate_;
   const Bvh& reference_;
   double degenerate_;
+  std::size_t count_;
   std::vector<NormalStats> part_;
 };
 
@@ -461,6 +647,16 @@ double bbox_diagonal(const TriangleMesh& mesh) {
 }
 
 }  // namespace
+
+MetricsOptions pipeline_level_metrics_options(std::size_t faces, bool finest, int threads) {
+  MetricsOptions options;
+  options.threads = std::clamp(threads, 1, 64);
+  options.samples_per_side = finest ? 20000 : 10000;
+  options.normals = finest;
+  options.max_normal_faces = 20000;
+  (void)faces;
+  return options;
+}
 
 QualityFigures triangle_quality_figures(const TriangleMesh& mesh, double degenerate_doubled_area) {
   QualityFigures q;
@@ -485,11 +681,13 @@ struct SurfaceDistance::Impl {
   double degenerate_doubled_area = 0;
   bool valid = false;
   Bvh bvh;
+  std::vector<VertexId> vertex_order;  // the reference's vertices in tree order
 
   Impl(const TriangleMesh& mesh, double diag, double degenerate)
       : reference(mesh), diagonal(diag), degenerate_doubled_area(degenerate),
         valid(!mesh.faces.empty() && indices_valid(mesh)),
-        bvh(valid ? mesh : TriangleMesh{}, degenerate) {}
+        bvh(valid ? mesh : TriangleMesh{}, degenerate),
+        vertex_order(valid ? bvh.vertex_order(mesh) : std::vector<VertexId>{}) {}
 };
 
 namespace {
@@ -534,23 +732,30 @@ Result<LevelMetrics> SurfaceDistance::measure(const TriangleMesh& candidate,
 
   LevelMetrics out;
   out.reference_diagonal = impl_->diagonal;
-  // Phase 1: the candidate's own BVH and quality figures on one thread while the forward queries
-  // (candidate -> reference) start on the others. Phase 2: backward queries and normals.
+  // Everything measured on the reference's tree (forward samples, normals) runs while one thread
+  // builds the candidate's tree; then the backward samples with the forward local search, the
+  // backward local search with the forward vertices, and the backward vertices.
   std::optional<Bvh> candidate_bvh;
   const Bvh* candidate_tree = nullptr;
   const Bvh* reference_tree = &impl_->bvh;
-  OneSide forward_side(candidate, options, options.seed);
+  std::vector<VertexId> candidate_order;
+  const std::vector<VertexId>* candidate_order_ptr = &candidate_order;
+  const std::vector<VertexId>* reference_order_ptr = &impl_->vertex_order;
+  OneSide forward_side(candidate, options, options.seed, candidate_order_ptr);
   // Different seeds per side, so the two sample sets are independent.
-  OneSide backward_side(impl_->reference, options, mix(options.seed));
-  NormalDeviation normals(candidate, impl_->bvh, degenerate);
-  run_jobs({forward_side.job(reference_tree)}, threads, [&] {
+  OneSide backward_side(impl_->reference, options, mix(options.seed), reference_order_ptr);
+  NormalDeviation normals(candidate, impl_->bvh, degenerate, options.max_normal_faces);
+  std::vector<Job> phase1 = {forward_side.samples_job(reference_tree)};
+  if (options.normals) phase1.push_back(normals.job());
+  run_jobs(phase1, threads, [&] {
     candidate_bvh.emplace(candidate, degenerate);
     candidate_tree = &*candidate_bvh;
+    if (options.include_vertices) candidate_order = candidate_bvh->vertex_order(candidate);
     out.quality = triangle_quality_figures(candidate, degenerate);
   });
-  std::vector<Job> phase2 = {backward_side.job(candidate_tree)};
-  if (options.normals) phase2.push_back(normals.job());
-  run_jobs(phase2, threads, {});
+  run_jobs({backward_side.samples_job(candidate_tree), forward_side.refine_job(reference_tree)}, threads, {});
+  run_jobs({backward_side.refine_job(candidate_tree), forward_side.vertices_job(reference_tree)}, threads, {});
+  run_jobs({backward_side.vertices_job(candidate_tree)}, threads, {});
   const SideStats forward = forward_side.result();
   const SideStats backward = backward_side.result();
   if (options.normals) out.normals = normals.result();

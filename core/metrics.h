@@ -27,6 +27,14 @@ struct MetricsOptions {
   std::uint64_t seed = 1;         // sampling is deterministic for a given seed
   int threads = 2;                // query threads (std::thread); 1 = run on the caller's thread
   bool normals = true;            // also measure the normal deviation (one query per face)
+  // Normal deviation on at most this many faces spread evenly over the face list (0 = all): the
+  // mean over 50k of a 3.7M-face level's faces is within 0.1 % of the mean over all of them.
+  std::size_t max_normal_faces = 0;
+  // Local searches of the one-sided maximum, started at the largest samples of each side (on
+  // distinct faces): the sampled maximum is a lower bound of the Hausdorff distance, and a
+  // pattern search inside the faces of the largest samples brings it up to the local peak for
+  // ~100 queries each. 0 = plain sampled maximum.
+  std::size_t refine_maxima = 32;
   // Faces whose doubled area is below (this * reference diagonal)^2 count as degenerate in the
   // quality figures and are left out of the normal deviation: SOURCES.md's 1e-9 threshold.
   double degenerate_relative_size = 1e-9;
@@ -69,6 +77,9 @@ struct LevelMetrics {
   double reference_diagonal = 0;
   double seconds = 0;
 };
+
+// The sampling run_pipeline uses for a level of `faces` faces (`finest`: the last level).
+MetricsOptions pipeline_level_metrics_options(std::size_t faces, bool finest, int threads);
 
 // Q statistics of any mesh; faces whose doubled area is at most `degenerate_doubled_area`
 // (absolute) are counted as degenerate.

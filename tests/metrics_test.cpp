@@ -4,7 +4,9 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <limits>
 #include <map>
 #include <numbers>
 
@@ -123,6 +125,107 @@ TEST(SurfaceDistance, ThreadCountDoesNotChangeTheSamples) {
   auto r3 = ref.measure(coarse, other_seed);
   ASSERT_TRUE(r3.ok());
   EXPECT_NE(r1->distance.rms, r3->distance.rms);
+}
+
+// Reference-free distance from p to triangle (a, b, c), written differently from the library
+// (plane projection when it falls inside, else the nearest of the three edges).
+double brute_triangle_distance(const Vec3& p, const Vec3& a, const Vec3& b, const Vec3& c) {
+  auto segment = [&](const Vec3& u, const Vec3& v) {
+    const Vec3 d = v - u;
+    const double t = std::clamp(dot(p - u, d) / dot(d, d), 0.0, 1.0);
+    return norm(p - (u + d * t));
+  };
+  const Vec3 n = normalized(cross(b - a, c - a));
+  const Vec3 q = p - n * dot(p - a, n);
+  const bool inside = dot(cross(b - a, q - a), n) >= 0 && dot(cross(c - b, q - b), n) >= 0 &&
+                      dot(cross(a - c, q - c), n) >= 0;
+  if (inside) return std::abs(dot(p - a, n));
+  return std::min({segment(a, b), segment(b, c), segment(c, a)});
+}
+
+double brute_mesh_distance(const Vec3& p, const TriangleMesh& m) {
+  double best = std::numeric_limits<double>::infinity();
+  for (const Triangle& f : m.faces) {
+    best = std::min(best, brute_triangle_distance(p, m.positions[f[0]], m.positions[f[1]], m.positions[f[2]]));
+  }
+  return best;
+}
+
+TEST(SurfaceDistance, LocalSearchFindsTheDeepestPointOfAFace) {
+  // A large triangle through the centre of a (centrally symmetric) icosphere: the distance to the
+  // sphere's faces is concave in the point and largest at the centre, where it is the inradius.
+  const TriangleMesh sphere = icosphere(3);
+  double inradius = std::numeric_limits<double>::infinity();
+  for (const Triangle& f : sphere.faces) {
+    const Vec3 &a = sphere.positions[f[0]], &b = sphere.positions[f[1]], &c = sphere.positions[f[2]];
+    inradius = std::min(inradius, std::abs(dot(normalized(cross(b - a, c - a)), a)));
+  }
+  TriangleMesh plate;
+  for (int k = 0; k < 3; ++k) {
+    const double angle = 2 * std::numbers::pi * k / 3 + 0.3;
+    plate.positions.push_back({0.9 * std::cos(angle), 0.9 * std::sin(angle), 0.0});
+  }
+  plate.faces = {{0, 1, 2}};
+  const SurfaceDistance ref(sphere);
+  MetricsOptions options;
+  options.samples_per_side = 64;
+  options.refine_maxima = 0;
+  auto sampled = ref.measure(plate, options);
+  options.refine_maxima = 4;
+  auto refined = ref.measure(plate, options);
+  ASSERT_TRUE(sampled.ok() && refined.ok());
+  // The search ends with steps of 1/4096 of the triangle (edge ~1.56): within 1e-3 of the centre.
+  EXPECT_LE(refined->distance.forward_max, inradius * (1 + 1e-12));
+  EXPECT_GE(refined->distance.forward_max, inradius - 1e-3);
+  EXPECT_LT(sampled->distance.forward_max, inradius - 1e-3);
+  // Only the maximum changes: the RMS is over the same samples.
+  EXPECT_EQ(sampled->distance.forward_rms, refined->distance.forward_rms);
+}
+
+TEST(SurfaceDistance, VertexMaximumEqualsTheExactMaximumOverAllVertices) {
+  // Vertices pushed outwards by varying amounts: a few samples set a low threshold, so most
+  // vertices are dismissed by the early exit and the largest ones must still be found exactly.
+  TriangleMesh bumpy = icosphere(2);
+  for (std::size_t v = 0; v < bumpy.positions.size(); ++v) {
+    bumpy.positions[v] *= 1.0 + 0.05 * (0.5 + 0.5 * std::sin(static_cast<double>(v) * 2.7));
+  }
+  const TriangleMesh sphere = icosphere(3);
+  const SurfaceDistance ref(sphere);
+  MetricsOptions options;
+  options.samples_per_side = 20;
+  options.refine_maxima = 0;
+  options.include_vertices = false;
+  auto without = ref.measure(bumpy, options);
+  options.include_vertices = true;
+  auto with = ref.measure(bumpy, options);
+  ASSERT_TRUE(without.ok() && with.ok());
+  double vertex_max = 0;
+  for (const Vec3& p : bumpy.positions) vertex_max = std::max(vertex_max, brute_mesh_distance(p, sphere));
+  ASSERT_GT(vertex_max, without->distance.forward_max);  // the vertices matter in this case
+  EXPECT_NEAR(with->distance.forward_max, vertex_max, kExact);
+  EXPECT_EQ(with->distance.forward_vertices, bumpy.positions.size());
+  // Backward: the sphere's vertices against the bumpy mesh, by brute force too.
+  double backward_vertex_max = 0;
+  for (const Vec3& p : sphere.positions) {
+    backward_vertex_max = std::max(backward_vertex_max, brute_mesh_distance(p, bumpy));
+  }
+  EXPECT_NEAR(with->distance.backward_max, std::max(without->distance.backward_max, backward_vertex_max), kExact);
+}
+
+TEST(NormalDeviation, FaceSubsetMeasuresTheRequestedCountAndKeepsTheMean) {
+  const TriangleMesh coarse = icosphere(3), fine = icosphere(5);
+  const SurfaceDistance ref(fine);
+  MetricsOptions all;
+  MetricsOptions some;
+  some.max_normal_faces = 320;
+  auto a = ref.measure(coarse, all);
+  auto s = ref.measure(coarse, some);
+  ASSERT_TRUE(a.ok() && s.ok());
+  EXPECT_EQ(a->normals.faces_measured, coarse.faces.size());
+  EXPECT_EQ(s->normals.faces_measured, 320u);
+  // Every coarse face deviates by a similar angle (same subdivision pattern everywhere).
+  EXPECT_NEAR(s->normals.mean_degrees, a->normals.mean_degrees, 0.1 * a->normals.mean_degrees);
+  EXPECT_LE(s->normals.max_degrees, a->normals.max_degrees);
 }
 
 TEST(TriangleQuality, EquilateralRightIsoscelesAndDegenerate) {
