@@ -45,11 +45,16 @@ struct DecimateOptions {
   // so ridges (fandisk's feature lines) are never flipped away. 0 switches the flips off.
   double flip_max_dihedral_deg = 20;
   // Also flip (same rules) inside the working mesh before the first and after every freezing
-  // level, so later collapses start from better-shaped triangles.
+  // level, so later collapses start from better-shaped triangles. Measured at 200 base faces,
+  // base mean Q: bunny_hr 0.711 -> 0.739, fandisk 0.730 -> 0.738, rocker-arm 0.717 -> 0.728.
   bool flip_between_levels = true;
   // Beyond the paper: after the flips, move a base vertex to another original vertex of its own
   // decimation tree (one that was collapsed into it) when that raises the shape of its base
-  // faces; the trees are re-rooted, so they remain the base vertices' regions.
+  // faces; the trees are re-rooted, so they remain the base vertices' regions. With the level
+  // flips, base mean Q: bunny_hr 0.856 (min 0.44), fandisk 0.838, rocker-arm 0.82; bunny_hr
+  // level 5 (fit surface) Hausdorff 0.18 %, RMS 0.0070 %, mean Q 0.84. The levels' MIN Q does
+  // not follow the base's: it swings between 0.002 and 0.12 with small base changes (with the
+  // layout's fallback paths), with or without these moves.
   bool move_within_trees = true;
   // A move may let the largest distance from the base vertex's own region (its tree's original
   // vertices) to its fan of base faces grow by at most this fraction.
