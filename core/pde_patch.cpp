@@ -18,6 +18,11 @@
 // series is therefore fitted to the curves minus a quadratic S(x, y) and faded out inside C1 by a
 // smoothstep in u; S carries the smooth part the centre needs. Fading the series without S would
 // be wrong: in polar coordinates over a triangle even a plane has high v-harmonics (u q(v)).
+//
+// Fold guard (our addition, PdePatchOptions::guard_level): at a base-vertex corner the mean value
+// map has a power singularity that no interpolant in u follows, so the PDE's rows next to the
+// corner fold at fine levels; where the PDE's level-grid faces fold against (or are much thinner
+// than) the sampled surface's, the patch is blended toward the sampled surface.
 #include "core/pde_patch.h"
 
 #include <Eigen/Dense>

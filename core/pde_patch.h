@@ -89,11 +89,19 @@ struct PdePatchOptions {
   // until no face is refused (at most guard_max_rounds). The guarded surface is
   // B(p) = P(p) + w(p) (S(p) - P(p)), w(p) the piecewise-linear interpolation of the node weights
   // and S the sampled surface (PdePatch::position with a surface): the sampled surface itself
-  // where w = 1, at every level. Levels above guard_level are not tested.
+  // where w = 1, at every level. Levels above guard_level are not tested (the corner sectors hold
+  // there too: the k = 0.4 corner stays unfolded to level 8, bench_pde).
+  // Measured (HEAD base meshes, 200 base faces, levels 0-5; before -> after): bunny_hr min Q per
+  // level L4 0.060 -> 0.116, L5 0.093 -> 0.111 (= the surface fit's at every level), max normal
+  // deviation 159 -> 84 degrees (the surface fit's), Hausdorff 0.90 % -> 0.56 %, RMS 0.054 % ->
+  // 0.045 %, 3.9 % of the guard nodes blended (67 patches); at 90 degrees 1.9 % were blended, but
+  // a face 91 degrees off stayed. Fandisk, rocker-arm, camelhead: min Q and normal deviation
+  // become the surface fit's too (their sampled grids are themselves below Q 0.1 there). Cost:
+  // ~0.7 ms CPU per patch (2145 sampler calls and PDE evaluations).
   int guard_level = 6;                          // -1 = off; 1..7 = grid of the weights and tests
   double guard_min_quality = 0.2;               // Q below this (and below the sampled face's) is refused
   double guard_quality_ratio = 0.5;             // Q below this fraction of the sampled face's is refused
-  double guard_max_normal_deviation_deg = 90;   // normal turned further from the sampled face: refused
+  double guard_max_normal_deviation_deg = 60;   // normal turned further from the sampled face: refused
   int guard_rings = 2;                          // width of the fade from w = 1 to w = 0, grid rings
   int guard_corner_rings = 8;                   // refusals this close to a corner blend the corner
   int guard_max_rounds = 16;                    // refuse-and-blend rounds before giving up (counted)
