@@ -52,11 +52,14 @@ struct Box {
 
 static_assert(sizeof(Vec3) == 3 * sizeof(double), "Bvh reads centroid coordinates as packed doubles");
 
+// 48 bytes: the plane (the lower bound most leaf triangles stop at) in place, the corners by
+// index. Storing the corners too (112 bytes) cost the dragon's 3.7M-face level 400 MB of fresh
+// pages per measurement, and page faults were a third of its build time.
 struct Tri {
-  Vec3 a, b, c;
-  Vec3 normal;      // unit; zero when degenerate
-  FaceId face;
-  bool degenerate;  // zero area: handled as three segments
+  Vec3 normal;                   // unit; zero when degenerate (a zero plane never rejects)
+  double offset;                 // dot(normal, corner 0)
+  std::array<VertexId, 3> v;     // corners in the mesh
+  std::uint32_t degenerate;      // zero area: handled as three segments
 };
 
 Vec3 closest_on_segment(const Vec3& p, const Vec3& a, const Vec3& b) {
@@ -67,11 +70,8 @@ Vec3 closest_on_segment(const Vec3& p, const Vec3& a, const Vec3& b) {
 }
 
 // Closest point of triangle (a, b, c) to p, by the region of p (vertex, edge or face region).
-Vec3 closest_on_triangle(const Vec3& p, const Tri& t) {
-  const Vec3& a = t.a;
-  const Vec3& b = t.b;
-  const Vec3& c = t.c;
-  if (t.degenerate) {
+Vec3 closest_on_triangle(const Vec3& p, const Vec3& a, const Vec3& b, const Vec3& c, bool degenerate) {
+  if (degenerate) {
     const Vec3 q0 = closest_on_segment(p, a, b), q1 = closest_on_segment(p, b, c),
                q2 = closest_on_segment(p, c, a);
     const double d0 = squared_norm(p - q0), d1 = squared_norm(p - q1), d2 = squared_norm(p - q2);
@@ -103,12 +103,19 @@ struct Hit {
   std::uint32_t triangle = kInvalidId;  // index into Bvh::tris (leaf order)
 };
 
+// Below this many faces one thread builds a whole tree, overlapped with other queries; above it
+// the two halves below the root are built on two threads before any query (bunny_hr's 205k-face
+// level 5 and the dragon's levels 2-4).
+constexpr std::size_t kParallelBuildFaces = 100000;
+
 class Bvh {
  public:
   // Median split on the longest axis of the centroids' extent (balanced for any mesh), boxes
   // filled bottom-up in one pass. A Morton-order (linear) BVH built 3x faster but made queries
-  // ~2x slower on a 240k-face level, a bad trade since queries dominate.
-  explicit Bvh(const TriangleMesh& mesh, double degenerate_doubled_area) {
+  // ~2x slower on a 240k-face level, a bad trade since queries dominate. The two halves below the
+  // root are built on two threads when `threads` > 1 (large levels: the build is then no longer
+  // the longest task of a measurement). `mesh` must outlive the tree (corners are read from it).
+  Bvh(const TriangleMesh& mesh, double degenerate_doubled_area, int threads = 1) : positions_(&mesh.positions) {
     const std::size_t n = mesh.faces.size();
     if (n == 0) return;
     std::vector<Vec3> centre(n);
@@ -118,62 +125,32 @@ class Bvh {
     }
     std::vector<std::uint32_t> order(n);
     for (std::size_t i = 0; i < n; ++i) order[i] = static_cast<std::uint32_t>(i);
-    nodes_.reserve(2 * (n / kLeafSize) + 2);
-    struct Work {
-      std::uint32_t node, first, count;
-    };
-    std::vector<Work> stack = {{0, 0, static_cast<std::uint32_t>(n)}};
-    nodes_.push_back({});
-    while (!stack.empty()) {
-      const Work w = stack.back();
-      stack.pop_back();
-      if (w.count <= kLeafSize) {
-        nodes_[w.node].first = w.first;
-        nodes_[w.node].count = w.count;
-        continue;
-      }
-      Box centres;
-      for (std::uint32_t i = w.first; i < w.first + w.count; ++i) centres.add(centre[order[i]]);
-      int axis = 0;
-      const Vec3 extent = centres.hi - centres.lo;
-      if (extent.y > extent[axis]) axis = 1;
-      if (extent.z > extent[axis]) axis = 2;
-      const std::uint32_t half = w.count / 2;
-      const double* key = &centre[0].x + axis;  // Vec3 is three packed doubles
-      std::nth_element(order.begin() + w.first, order.begin() + w.first + half,
-                       order.begin() + w.first + w.count,
-                       [key](std::uint32_t x, std::uint32_t y) {
-                         return key[3 * std::size_t{x}] < key[3 * std::size_t{y}];
-                       });
-      const auto left = static_cast<std::uint32_t>(nodes_.size());
+    const auto count = static_cast<std::uint32_t>(n);
+    if (threads > 1 && n > kParallelBuildFaces) {
+      const std::uint32_t half = split(centre, order, 0, count);
+      std::vector<Node> right;
+      std::thread helper([&] { right = build_range(centre, order, half, count - half); });
+      std::vector<Node> left = build_range(centre, order, 0, half);
+      helper.join();
+      nodes_.reserve(1 + left.size() + right.size());
       nodes_.push_back({});
-      nodes_.push_back({});
-      nodes_[w.node].first = left;  // children at left, left + 1
-      nodes_[w.node].count = 0;
-      stack.push_back({left, w.first, half});
-      stack.push_back({left + 1, w.first + half, w.count - half});
+      nodes_[0].first = 1;
+      nodes_[0].count = 0;
+      // Children must be adjacent (right = left + 1): the two subtree roots go first.
+      append_subtree(left, right);
+    } else {
+      nodes_ = build_range(centre, order, 0, count);
     }
-    tris_.reserve(n);
-    for (std::uint32_t f : order) {
-      const Triangle& t = mesh.faces[f];
+    tris_.resize(n);
+    for (std::size_t i = 0; i < n; ++i) {
+      const Triangle& t = mesh.faces[order[i]];
       const Vec3 &a = mesh.positions[t[0]], &b = mesh.positions[t[1]], &c = mesh.positions[t[2]];
       const Vec3 normal = cross(b - a, c - a);
       const bool degenerate = !(norm(normal) > degenerate_doubled_area);
-      tris_.push_back({a, b, c, degenerate ? Vec3{} : normalized(normal), f, degenerate});
+      const Vec3 unit_normal = degenerate ? Vec3{} : normalized(normal);
+      tris_[i] = {unit_normal, degenerate ? 0.0 : dot(unit_normal, a), t, degenerate ? 1u : 0u};
     }
-    for (std::size_t i = nodes_.size(); i-- > 0;) {
-      Node& node = nodes_[i];
-      if (node.count > 0) {
-        for (std::uint32_t k = node.first; k < node.first + node.count; ++k) {
-          node.box.add(tris_[k].a);
-          node.box.add(tris_[k].b);
-          node.box.add(tris_[k].c);
-        }
-      } else {
-        node.box.add(nodes_[node.first].box);
-        node.box.add(nodes_[node.first + 1].box);
-      }
-    }
+    fill_boxes();
   }
 
   bool empty() const { return tris_.empty(); }
@@ -181,12 +158,12 @@ class Bvh {
 
   // The mesh's vertices in the order their faces have in the tree (spatially coherent, so the
   // previous answer is a good hint for the next query); unused vertices are left out.
-  std::vector<VertexId> vertex_order(const TriangleMesh& mesh) const {
+  std::vector<VertexId> vertex_order(std::size_t vertex_count) const {
     std::vector<VertexId> out;
-    out.reserve(mesh.positions.size());
-    std::vector<bool> seen(mesh.positions.size(), false);
+    out.reserve(vertex_count);
+    std::vector<bool> seen(vertex_count, false);
     for (const Tri& t : tris_) {
-      for (VertexId v : mesh.faces[t.face]) {
+      for (VertexId v : t.v) {
         if (!seen[v]) {
           seen[v] = true;
           out.push_back(v);
@@ -201,7 +178,7 @@ class Bvh {
   Hit closest(const Vec3& p, std::uint32_t hint) const {
     Hit best;
     if (hint < tris_.size()) {
-      best.squared_distance = squared_norm(p - closest_on_triangle(p, tris_[hint]));
+      best.squared_distance = triangle_distance2(p, tris_[hint]);
       best.triangle = hint;
     }
     search<false>(p, best);
@@ -212,9 +189,7 @@ class Bvh {
   // point that cannot raise a maximum needs no exact distance. `hint` is tried first and becomes
   // the triangle found.
   bool closer_than(const Vec3& p, double bound2, std::uint32_t& hint) const {
-    if (hint < tris_.size() && squared_norm(p - closest_on_triangle(p, tris_[hint])) < bound2) {
-      return true;
-    }
+    if (hint < tris_.size() && triangle_distance2(p, tris_[hint]) < bound2) return true;
     Hit best;
     best.squared_distance = bound2;
     search<true>(p, best);
@@ -224,6 +199,98 @@ class Bvh {
   }
 
  private:
+  struct Node {
+    Box box;
+    std::uint32_t first = 0;  // leaf: first triangle; inner: left child (right = first + 1)
+    std::uint32_t count = 0;  // triangles in a leaf; 0 for an inner node
+  };
+
+  double triangle_distance2(const Vec3& p, const Tri& t) const {
+    const std::vector<Vec3>& x = *positions_;
+    return squared_norm(p - closest_on_triangle(p, x[t.v[0]], x[t.v[1]], x[t.v[2]], t.degenerate != 0));
+  }
+
+  // Partitions order[first, first + count) at the median of the longest centroid axis; returns
+  // the size of the lower half.
+  static std::uint32_t split(const std::vector<Vec3>& centre, std::vector<std::uint32_t>& order,
+                             std::uint32_t first, std::uint32_t count) {
+    Box centres;
+    for (std::uint32_t i = first; i < first + count; ++i) centres.add(centre[order[i]]);
+    int axis = 0;
+    const Vec3 extent = centres.hi - centres.lo;
+    if (extent.y > extent[axis]) axis = 1;
+    if (extent.z > extent[axis]) axis = 2;
+    const std::uint32_t half = count / 2;
+    const double* key = &centre[0].x + axis;  // Vec3 is three packed doubles
+    std::nth_element(order.begin() + first, order.begin() + first + half, order.begin() + first + count,
+                     [key](std::uint32_t x, std::uint32_t y) {
+                       return key[3 * std::size_t{x}] < key[3 * std::size_t{y}];
+                     });
+    return half;
+  }
+
+  // The subtree of order[first, first + count), root at index 0 of the result (boxes not filled).
+  static std::vector<Node> build_range(const std::vector<Vec3>& centre, std::vector<std::uint32_t>& order,
+                                       std::uint32_t first, std::uint32_t count) {
+    std::vector<Node> nodes;
+    nodes.reserve(2 * (count / kLeafSize) + 2);
+    struct Work {
+      std::uint32_t node, first, count;
+    };
+    std::vector<Work> stack = {{0, first, count}};
+    nodes.push_back({});
+    while (!stack.empty()) {
+      const Work w = stack.back();
+      stack.pop_back();
+      if (w.count <= kLeafSize) {
+        nodes[w.node].first = w.first;
+        nodes[w.node].count = w.count;
+        continue;
+      }
+      const std::uint32_t half = split(centre, order, w.first, w.count);
+      const auto left = static_cast<std::uint32_t>(nodes.size());
+      nodes.push_back({});
+      nodes.push_back({});
+      nodes[w.node].first = left;
+      nodes[w.node].count = 0;
+      stack.push_back({left, w.first, half});
+      stack.push_back({left + 1, w.first + half, w.count - half});
+    }
+    return nodes;
+  }
+
+  // nodes_ = [root]; appends both subtree roots at 1 and 2, then the rest of each subtree, with
+  // inner-node child indices moved to their new places.
+  void append_subtree(const std::vector<Node>& left, const std::vector<Node>& right) {
+    // New index of old index i > 0 of the left subtree: 2 + i; of the right: 2 + (left - 1) + i.
+    const auto left_base = static_cast<std::uint32_t>(2);
+    const auto right_base = static_cast<std::uint32_t>(2 + left.size() - 1);
+    auto moved = [](Node node, std::uint32_t base) {
+      if (node.count == 0) node.first += base;
+      return node;
+    };
+    nodes_.push_back(moved(left[0], left_base));
+    nodes_.push_back(moved(right[0], right_base));
+    for (std::size_t i = 1; i < left.size(); ++i) nodes_.push_back(moved(left[i], left_base));
+    for (std::size_t i = 1; i < right.size(); ++i) nodes_.push_back(moved(right[i], right_base));
+  }
+
+  // Children are always after their parent: fill from the back.
+  void fill_boxes() {
+    const std::vector<Vec3>& x = *positions_;
+    for (std::size_t i = nodes_.size(); i-- > 0;) {
+      Node& node = nodes_[i];
+      if (node.count > 0) {
+        for (std::uint32_t k = node.first; k < node.first + node.count; ++k) {
+          for (VertexId v : tris_[k].v) node.box.add(x[v]);
+        }
+      } else {
+        node.box.add(nodes_[node.first].box);
+        node.box.add(nodes_[node.first + 1].box);
+      }
+    }
+  }
+
   // Depth-first, nearer child first; with kAny, returns at the first triangle closer than best.
   template <bool kAny>
   void search(const Vec3& p, Hit& best) const {
@@ -243,9 +310,9 @@ class Bvh {
         for (std::uint32_t i = node.first; i < node.first + node.count; ++i) {
           const Tri& t = tris_[i];
           // The distance to the plane is a lower bound: most leaf triangles stop here.
-          const double h = dot(p - t.a, t.normal);
-          if (!t.degenerate && h * h >= best.squared_distance) continue;
-          const double d2 = squared_norm(p - closest_on_triangle(p, t));
+          const double h = dot(p, t.normal) - t.offset;
+          if (h * h >= best.squared_distance) continue;
+          const double d2 = triangle_distance2(p, t);
           if (d2 < best.squared_distance) {
             best.squared_distance = d2;
             best.triangle = i;
@@ -267,11 +334,7 @@ class Bvh {
     }
   }
 
-  struct Node {
-    Box box;
-    std::uint32_t first = 0;  // leaf: first triangle; inner: left child (right = first + 1)
-    std::uint32_t count = 0;  // triangles in a leaf; 0 for an inner node
-  };
+  const std::vector<Vec3>* positions_ = nullptr;
   std::vector<Node> nodes_;
   std::vector<Tri> tris_;
 };
@@ -404,7 +467,7 @@ struct TopSample {
 constexpr std::size_t kSampleChunk = 1024;
 constexpr std::size_t kTopPerChunk = 8;
 // Pattern search in barycentric coordinates: the first step is 1/8 of the face, halved until
-// 1/4096 (a relative position error that moves the distance by < 0.03 % of a face's size).
+// 1/4096 (a position error below 0.03 % of the face, which bounds the distance error the same).
 constexpr double kClimbFirstStep = 0.125;
 constexpr double kClimbLastStep = 1.0 / 4096;
 constexpr int kClimbMaxIterations = 64;
@@ -686,8 +749,14 @@ struct SurfaceDistance::Impl {
   Impl(const TriangleMesh& mesh, double diag, double degenerate)
       : reference(mesh), diagonal(diag), degenerate_doubled_area(degenerate),
         valid(!mesh.faces.empty() && indices_valid(mesh)),
-        bvh(valid ? mesh : TriangleMesh{}, degenerate),
-        vertex_order(valid ? bvh.vertex_order(mesh) : std::vector<VertexId>{}) {}
+        bvh(valid ? reference : empty_mesh(), degenerate),
+        vertex_order(bvh.vertex_order(reference.positions.size())) {}
+
+  // The tree keeps a pointer to its mesh's positions: it is built from the copy held here.
+  static const TriangleMesh& empty_mesh() {
+    static const TriangleMesh empty;
+    return empty;
+  }
 };
 
 namespace {
@@ -745,17 +814,30 @@ Result<LevelMetrics> SurfaceDistance::measure(const TriangleMesh& candidate,
   // Different seeds per side, so the two sample sets are independent.
   OneSide backward_side(impl_->reference, options, mix(options.seed), reference_order_ptr);
   NormalDeviation normals(candidate, impl_->bvh, degenerate, options.max_normal_faces);
+  // A large candidate's tree is built first on all threads (its build would otherwise be the
+  // longest single task); a small one's on one thread while the others start the queries on the
+  // reference's tree (forward samples, normals).
+  const bool build_first = threads > 1 && candidate.faces.size() > kParallelBuildFaces;
+  auto build_candidate = [&] {
+    candidate_bvh.emplace(candidate, degenerate, build_first ? threads : 1);
+    candidate_tree = &*candidate_bvh;
+    if (options.include_vertices) candidate_order = candidate_bvh->vertex_order(candidate.positions.size());
+    out.quality = triangle_quality_figures(candidate, degenerate);
+  };
   std::vector<Job> phase1 = {forward_side.samples_job(reference_tree)};
   if (options.normals) phase1.push_back(normals.job());
-  run_jobs(phase1, threads, [&] {
-    candidate_bvh.emplace(candidate, degenerate);
-    candidate_tree = &*candidate_bvh;
-    if (options.include_vertices) candidate_order = candidate_bvh->vertex_order(candidate);
-    out.quality = triangle_quality_figures(candidate, degenerate);
-  });
-  run_jobs({backward_side.samples_job(candidate_tree), forward_side.refine_job(reference_tree)}, threads, {});
-  run_jobs({backward_side.refine_job(candidate_tree), forward_side.vertices_job(reference_tree)}, threads, {});
-  run_jobs({backward_side.vertices_job(candidate_tree)}, threads, {});
+  if (build_first) {
+    build_candidate();
+    phase1.push_back(backward_side.samples_job(candidate_tree));
+    run_jobs(phase1, threads, {});
+    run_jobs({forward_side.refine_job(reference_tree), backward_side.refine_job(candidate_tree)}, threads, {});
+    run_jobs({forward_side.vertices_job(reference_tree), backward_side.vertices_job(candidate_tree)}, threads, {});
+  } else {
+    run_jobs(phase1, threads, build_candidate);
+    run_jobs({backward_side.samples_job(candidate_tree), forward_side.refine_job(reference_tree)}, threads, {});
+    run_jobs({backward_side.refine_job(candidate_tree), forward_side.vertices_job(reference_tree)}, threads, {});
+    run_jobs({backward_side.vertices_job(candidate_tree)}, threads, {});
+  }
   const SideStats forward = forward_side.result();
   const SideStats backward = backward_side.result();
   if (options.normals) out.normals = normals.result();

@@ -228,6 +228,32 @@ TEST(NormalDeviation, FaceSubsetMeasuresTheRequestedCountAndKeepsTheMean) {
   EXPECT_LE(s->normals.max_degrees, a->normals.max_degrees);
 }
 
+TEST(SurfaceDistance, LargeCandidateTreeBuiltOnTwoThreadsGivesTheSameFigures) {
+  // 327,680 faces: above the size where the candidate's tree is built in two halves at once.
+  TriangleMesh big = icosphere(7);
+  for (Vec3& p : big.positions) p *= 1.01;
+  const SurfaceDistance ref(icosphere(3));
+  MetricsOptions one;
+  one.threads = 1;
+  one.samples_per_side = 20000;
+  one.max_normal_faces = 20000;
+  MetricsOptions two = one;
+  two.threads = 2;
+  auto r1 = ref.measure(big, one);
+  auto r2 = ref.measure(big, two);
+  ASSERT_TRUE(r1.ok() && r2.ok());
+  // The same samples against the same partition of the faces: equal up to ties between
+  // equidistant triangles.
+  EXPECT_NEAR(r1->distance.hausdorff, r2->distance.hausdorff, 1e-14);
+  EXPECT_NEAR(r1->distance.rms, r2->distance.rms, 1e-14);
+  EXPECT_NEAR(r1->normals.mean_degrees, r2->normals.mean_degrees, 1e-9);
+  EXPECT_EQ(r2->distance.backward_vertices, icosphere(3).positions.size());
+  // Every point of the scaled sphere is outside the unit one by at most 0.01 (its vertices are
+  // exactly 0.01 out, above the reference's faces which lie inside the unit sphere).
+  EXPECT_GE(r2->distance.forward_max, 0.01);
+  EXPECT_LT(r2->distance.forward_max, 0.01 + 2 * inscribed_gap(icosphere(3)));
+}
+
 TEST(TriangleQuality, EquilateralRightIsoscelesAndDegenerate) {
   TriangleMesh m;
   const double h = std::sqrt(3.0) / 2.0;
