@@ -157,6 +157,7 @@ void bench_mesh(const std::string& name, const TriangleMesh& m, bool run_cgal_fu
     GeodesicOptions o;
     o.targets = targets;
     o.dense_distance = false;  // as the layout queries: cost proportional to what is touched
+    o.targets_only = true;     // and only the paths to the targets are read
     auto r = solver.propagate(s, o);
     if (!r) continue;
     windows += r->windows_created;

@@ -82,6 +82,11 @@ constexpr double kTie = 1e-9;
 // not trusted to decide a trim: a few hundred rounding errors, far below kTrimTolerance.
 constexpr double kBoundMargin = 1e-14;
 
+// targets_only: a window is dropped only when its lower bound toward every target exceeds that
+// target's best known distance by this relative amount; far above rounding and above kTie, so
+// windows that tie with a shortest path (they decide how a pseudo-source emits) are kept.
+constexpr double kEllipseMargin = 1e-6;
+
 constexpr std::uint32_t kVertexEventBit = 0x80000000u;
 
 
@@ -247,6 +252,7 @@ struct GeodesicSolver::Impl {
 
   // ---- per query ----
   bool has_run = false;
+  bool last_targets_final = false;  // targets_only query: its targets are final (not only <= settled)
   SurfacePoint source_point;
   std::array<FaceId, 2> source_faces{kInvalidId, kInvalidId};
   std::vector<double> dist;
@@ -284,6 +290,11 @@ struct GeodesicSolver::Impl {
   double target_max = kInf;
   double max_distance_now = kInf;
   bool pruned = false;
+  // targets_only: per target, the best known distance (edge-graph seed, then the windows').
+  bool targets_only = false;
+  std::vector<double> target_ub;
+  std::vector<double> graph_dist;  // edge-graph search scratch, reset through graph_touched
+  std::vector<VertexId> graph_touched;
   std::size_t alive_windows = 0;
   GeodesicResult stats;
   double settled = 0;
@@ -774,7 +785,7 @@ struct GeodesicSolver::Impl {
       offer(e.v[1], window_distance(w, len), window_record(w, static_cast<std::uint8_t>(1 - w.side)));
     }
     if (dominated(w)) return;
-    if (beyond_bounds(w)) {
+    if (beyond_bounds(w) || (targets_only && off_every_ellipse(w))) {
       pruned = true;
       return;
     }
@@ -865,6 +876,68 @@ struct GeodesicSolver::Impl {
     return target_max;
   }
 
+  // Edge-graph Dijkstra from the source inside the allowed faces until every target is reached:
+  // real path lengths, so upper bounds of the targets' geodesic distances.
+  void seed_target_bounds(VertexId source) {
+    const std::vector<VertexId>& targets = *targets_now;
+    target_ub.assign(targets.size(), kInf);
+    if (graph_dist.size() != pos.size()) graph_dist.assign(pos.size(), kInf);
+    for (VertexId v : graph_touched) graph_dist[v] = kInf;
+    graph_touched.clear();
+    std::size_t left = 0;
+    for (VertexId t : targets) left += t != source;
+    using Item = std::pair<double, VertexId>;
+    std::vector<Item> q{{0.0, source}};
+    graph_dist[source] = 0;
+    graph_touched.push_back(source);
+    while (!q.empty() && left > 0) {
+      std::pop_heap(q.begin(), q.end(), std::greater<>());
+      const auto [d, v] = q.back();
+      q.pop_back();
+      if (d > graph_dist[v]) continue;
+      if (is_target[v]) {
+        for (std::size_t i = 0; i < targets.size(); ++i)
+          if (targets[i] == v && target_ub[i] == kInf) target_ub[i] = d, left -= v != source;
+      }
+      for (std::uint32_t i = vf_offset[v]; i < vf_offset[v + 1]; ++i) {
+        const FaceId g = vf_faces[i];
+        if (!mask_allows(g)) continue;
+        for (VertexId n : faces[g]) {
+          if (n == v) continue;
+          const double nd = d + distance(pos[v], pos[n]);
+          if (nd < graph_dist[n]) {
+            if (graph_dist[n] == kInf) graph_touched.push_back(n);
+            graph_dist[n] = nd;
+            q.push_back({nd, n});
+            std::push_heap(q.begin(), q.end(), std::greater<>());
+          }
+        }
+      }
+    }
+    for (std::size_t i = 0; i < targets.size(); ++i)
+      if (targets[i] == source) target_ub[i] = 0;
+  }
+
+  // targets_only: no target can be reached through w faster than it already is.
+  bool off_every_ellipse(const Window& w) {
+    const Edge& e = edges[w.edge];
+    if (!(e.length > 0)) return false;
+    const double key = window_key(w);
+    const Vec3 a3 = pos[e.v[0]];
+    const Vec3 u = (pos[e.v[1]] - a3) / e.length;
+    const std::vector<VertexId>& targets = *targets_now;
+    for (std::size_t i = 0; i < targets.size(); ++i) {
+      const double ub = std::min(target_ub[i], dist[targets[i]]);
+      if (!std::isfinite(ub)) return false;
+      // Straight distance from the target to the window's piece of the edge.
+      const Vec3 at = pos[targets[i]] - a3;
+      const double x = std::clamp(dot(at, u), w.b0, w.b1);
+      const double lb = key + norm(at - u * x);
+      if (lb <= ub * (1 + kEllipseMargin)) return false;
+    }
+    return true;
+  }
+
   bool beyond_bounds(const Window& w) {
     const double key = window_key(w);
     return key > max_distance_now || (!targets_now->empty() && key >= target_bound());
@@ -896,6 +969,10 @@ struct GeodesicSolver::Impl {
     const FaceId f = e.f[w.side];
     if (!face_allowed(f)) return;
     if (dominated(w)) return;
+    if (targets_only && off_every_ellipse(w)) {
+      pruned = true;
+      return;
+    }
     ++stats.windows_propagated;
     const VertexId c = e.opp[w.side];
     const double len = e.length;
@@ -1164,6 +1241,8 @@ struct GeodesicSolver::Impl {
     targets_dirty = true;
     max_distance_now = options.max_distance;
     pruned = false;
+    targets_only = options.targets_only && !options.targets.empty() && s.kind == SurfacePoint::Kind::vertex;
+    if (targets_only) seed_target_bounds(s.vertex);
     source_faces = {kInvalidId, kInvalidId};
 
     if (s.kind == SurfacePoint::Kind::vertex) {
@@ -1243,12 +1322,15 @@ struct GeodesicSolver::Impl {
       if (complete) stats.stop_reason = bound == max_distance_now ? "max_distance" : "targets_settled";
       complete = false;
       settled = std::min(settled, bound);
+      if (targets_only) settled = 0;
     }
     stats.complete = complete;
     stats.settled_distance = settled;
     stats.targets_settled = true;
     for (VertexId t : targets)
-      if (!(dist[t] <= settled)) stats.targets_settled = false;
+      if (!(dist[t] <= settled) && !(targets_only && stats.stop_reason == "targets_settled"))
+        stats.targets_settled = false;
+    last_targets_final = targets_only && stats.targets_settled;
     if (options.dense_distance) {
       stats.distance = dist;
       if (std::isfinite(options.max_distance))
@@ -1411,7 +1493,7 @@ struct GeodesicSolver::Impl {
                         "trace_path needs a propagate() first");
     if (target >= pos.size())
       return make_error(ErrorKind::invalid_option, "geodesic_bad_target", "the target vertex does not exist");
-    if (!complete && !(dist[target] <= settled))
+    if (!complete && !(dist[target] <= settled) && !(last_targets_final && is_target[target]))
       return make_error(ErrorKind::cannot_process, "geodesic_target_not_settled",
                         "the propagation stopped before the target's distance was final");
     if (!std::isfinite(dist[target]))

@@ -40,6 +40,13 @@ struct GeodesicOptions {
   // proportional to the list, not to the mesh. Non-empty: used instead of allowed_faces (giving
   // both is geodesic_bad_face_mask).
   std::vector<FaceId> allowed_face_list;
+  // With targets: only the targets' distances and paths are wanted. A window is then dropped when
+  // its smallest distance plus the straight 3D distance from its edge piece to a target exceeds
+  // that target's best known distance (seeded by an edge-graph search), for every target: it lies
+  // on no shortest path to a target (an ellipse test instead of the whole disk). The targets'
+  // distances and trace_path to them stay exact; other vertices hold upper bounds only
+  // (settled_distance is then 0).
+  bool targets_only = false;
   // Fill GeodesicResult::distance (one entry per vertex). False: it stays empty and the distances
   // are read with GeodesicSolver::vertex_distance(), so a query costs what it touches, not the mesh size.
   bool dense_distance = true;

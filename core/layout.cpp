@@ -1385,6 +1385,7 @@ Status LayoutBuilder::compute_geodesics() {
   auto work = [&](int t, GeodesicSolver& my_solver) {
     GeodesicOptions gopt;
     gopt.dense_distance = false;  // only the paths are read: a query costs what it touches
+    gopt.targets_only = true;     // and only those to the targets
     std::vector<Spoke> bsp;
     std::vector<std::uint32_t> region;
     for (;;) {

@@ -734,6 +734,47 @@ void check_real_mesh(const TriangleMesh& m, int sources, bool expect_boundary) {
           << src[i] << " <-> " << src[j];
 }
 
+// targets_only drops the windows that lie on no shortest path to a target: the targets' distances
+// and paths are those of the full propagation, with fewer windows.
+TEST(GeodesicReal, TargetsOnlyKeepsTargetDistancesAndPaths) {
+  PDEMESH_SHARED_OR_SKIP(path, "original/stanford-bunny/bunny_hr.obj");
+  const TriangleMesh m = load_clean(path);
+  ASSERT_GT(m.faces.size(), 0u);
+  GeodesicSolver solver(m);
+  std::mt19937 rng(5);
+  std::uniform_int_distribution<VertexId> pick(0, static_cast<VertexId>(m.positions.size() - 1));
+  std::size_t windows_all = 0, windows_only = 0;
+  for (int q = 0; q < 2; ++q) {
+    const VertexId s = pick(rng);
+    auto full = solver.propagate(s);
+    ASSERT_TRUE(full.ok());
+    // Targets between 5 % and 10 % of the largest distance (a layout's base edge length).
+    double far = 0;
+    for (double d : full->distance)
+      if (std::isfinite(d)) far = std::max(far, d);
+    std::vector<VertexId> targets;
+    for (VertexId v = 0; v < m.positions.size() && targets.size() < 4; v += 7)
+      if (full->distance[v] > 0.05 * far && full->distance[v] < 0.1 * far) targets.push_back(v);
+    ASSERT_EQ(targets.size(), 4u);
+    GeodesicOptions base;
+    base.targets = targets;
+    auto plain = solver.propagate(s, base);
+    ASSERT_TRUE(plain.ok());
+    windows_all += plain->windows_created;
+    GeodesicOptions o = base;
+    o.targets_only = true;
+    auto only = solver.propagate(s, o);
+    ASSERT_TRUE(only.ok());
+    EXPECT_TRUE(only->targets_settled);
+    windows_only += only->windows_created;
+    for (VertexId t : targets) {
+      EXPECT_LE(std::abs(only->distance[t] - full->distance[t]), 1e-12 * full->distance[t]) << s << " -> " << t;
+      expect_path_ok(solver, m, s, t, only->distance[t]);
+    }
+  }
+  EXPECT_LT(windows_only, windows_all);
+}
+
 TEST(GeodesicReal, Fandisk) {
   PDEMESH_SHARED_OR_SKIP(path, "original/fandisk/fandisk.obj");
   check_real_mesh(load_clean(path), 3, false);
