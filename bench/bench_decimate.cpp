@@ -1,7 +1,8 @@
 // Benchmark of the base-mesh decimation (issue 3): bunny_hr -> 200 faces and the welded dragon ->
 // 2,000 faces, against OpenMesh's Decimater with ModQuadric on the same cleaned input in the same
 // run. Prints times, the ratio, base triangle quality and peak RSS (fandisk and rocker-arm for the
-// quality only). Usage: bench_decimate [--no-peer] [--strict] [--only NAME] [SHARED_DATA_DIR]
+// quality only). Usage: bench_decimate [--no-peer] [--strict] [--level-flips] [--moves] [--only NAME]
+// [SHARED_DATA_DIR]
 #include <sys/resource.h>
 
 #include <algorithm>
@@ -78,8 +79,8 @@ struct Flags {
   bool peer = true;     // --no-peer skips OpenMesh
   bool relax = true;    // --strict: the default options (no staged bounds)
   std::string only;     // --only NAME: one case
-  bool level_flips = true;  // --no-level-flips: flips on the finished base only
-  bool moves = true;        // --no-moves: no tree moves of base vertices
+  bool level_flips = false;  // --level-flips: flips between the freezing levels
+  bool moves = false;        // --moves: tree moves of base vertices
 };
 
 void quality_stats(const pdemesh::TriangleMesh& m, double& mean_q, double& min_q) {
@@ -158,10 +159,10 @@ int main(int argc, char** argv) {
     const std::string a = argv[i];
     if (a == "--no-peer") {
       flags.peer = false;
-    } else if (a == "--no-moves") {
-      flags.moves = false;
-    } else if (a == "--no-level-flips") {
-      flags.level_flips = false;
+    } else if (a == "--moves") {
+      flags.moves = true;
+    } else if (a == "--level-flips") {
+      flags.level_flips = true;
     } else if (a == "--strict") {
       flags.relax = false;
     } else if (a == "--only" && i + 1 < argc) {

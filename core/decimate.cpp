@@ -964,6 +964,24 @@ std::size_t move_within_trees(const TriangleMesh& original, DecimateResult& r, c
     for (std::uint32_t f = 0; f < base.faces.size(); ++f)
       for (VertexId x : base.faces[f]) fan[fill[x]++] = f;
   }
+  // Base vertices on the boundary stay: a base boundary edge must follow the original boundary
+  // chain between its ends (the layout relies on it), and their trees hold interior vertices.
+  std::vector<std::uint8_t> on_boundary(nb, 0);
+  {
+    std::unordered_map<std::uint64_t, int> edge_use;
+    edge_use.reserve(base.faces.size() * 3);
+    for (const Triangle& t : base.faces) {
+      for (int k = 0; k < 3; ++k) {
+        const VertexId x = std::min(t[k], t[(k + 1) % 3]), y = std::max(t[k], t[(k + 1) % 3]);
+        ++edge_use[(std::uint64_t(x) << 32) | y];
+      }
+    }
+    for (const auto& [key, uses] : edge_use) {
+      if (uses != 1) continue;
+      on_boundary[key >> 32] = 1;
+      on_boundary[key & 0xffffffffu] = 1;
+    }
+  }
   const auto& P = original.positions;
   struct Scored {
     double score;
@@ -972,6 +990,7 @@ std::size_t move_within_trees(const TriangleMesh& original, DecimateResult& r, c
   std::vector<Scored> scored;
   std::size_t moves = 0;
   for (VertexId b = 0; b < nb; ++b) {
+    if (on_boundary[b]) continue;
     const VertexId current = r.base_to_original[b];
     auto fan_corners = [&](std::uint32_t f, const Vec3& at, Vec3 (&c)[3]) {
       for (int k = 0; k < 3; ++k) c[k] = base.faces[f][k] == b ? at : base.positions[base.faces[f][k]];

@@ -573,7 +573,7 @@ TEST(Decimate, LevelFlipsNeverLowerTheWorstQualityOfAFlatMesh) {
   for (const Triangle& t : m.faces) min_before = std::min(min_before, triangle_quality(m.positions[t[0]], m.positions[t[1]], m.positions[t[2]]));
   DecimateOptions o;
   o.target_faces = m.faces.size();
-  o.move_within_trees = false;
+  o.flip_between_levels = true;
   auto r = decimate(m, o);
   ASSERT_TRUE(r.ok()) << r.error().code;
   EXPECT_EQ(r->collapses, 0u);
