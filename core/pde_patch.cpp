@@ -43,11 +43,12 @@ constexpr double kMinRate = 0.05;
 constexpr double kMaxA = 1000.0;
 constexpr int kMaxModes = 64;
 constexpr int kMaxSamples = 1 << 20;
-// Guard grids: level 7 already has 8k nodes per patch; rings and rounds beyond these bounds would
-// blend whole patches anyway.
+// Guard grids: level 7 already has 8k nodes per patch; rings beyond this bound would blend whole
+// patches anyway. Every round blends at least one more node, so rounds are bounded by the nodes;
+// the cap only bounds the time on a pathological patch.
 constexpr int kMaxGuardLevel = 7;
 constexpr int kMaxGuardRings = 16;
-constexpr int kMaxGuardRounds = 64;
+constexpr int kMaxGuardRounds = 1024;
 constexpr int kMaxGuardCornerRings = 64;
 // The hat interpolation of weights that are all 1 (or 0) is 1 (0) up to a few roundings.
 constexpr double kWeightRounding = 1e-12;
@@ -373,7 +374,7 @@ Result<PdePatchResult> fit_pde_patch(const PdeSampler& sampler, const PdePatchOp
   if (o.guard_corner_rings < 0 || o.guard_corner_rings > kMaxGuardCornerRings)
     return invalid("guard_corner_rings must be in 0..64");
   if (o.guard_max_rounds < 1 || o.guard_max_rounds > kMaxGuardRounds)
-    return invalid("guard_max_rounds must be in 1..64");
+    return invalid("guard_max_rounds must be in 1..1024");
 
   PdePatchResult result;
   PdePatch& patch = PdePatchBuilder::patch(result);

@@ -96,15 +96,16 @@ struct PdePatchOptions {
   // deviation 159 -> 84 degrees (the surface fit's), Hausdorff 0.90 % -> 0.56 %, RMS 0.054 % ->
   // 0.045 %, 3.9 % of the guard nodes blended (67 patches); at 90 degrees 1.9 % were blended, but
   // a face 91 degrees off stayed. Fandisk, rocker-arm, camelhead: min Q and normal deviation
-  // become the surface fit's too (their sampled grids are themselves below Q 0.1 there). Cost:
-  // ~0.7 ms CPU per patch (2145 sampler calls and PDE evaluations).
+  // become the surface fit's too (their sampled grids are themselves below Q 0.1 there; camelhead
+  // blends 11 % of the nodes, one patch needs 21 rounds). Cost: ~0.7 ms CPU per patch (2145
+  // sampler calls and PDE evaluations).
   int guard_level = 6;                          // -1 = off; 1..7 = grid of the weights and tests
   double guard_min_quality = 0.2;               // Q below this (and below the sampled face's) is refused
   double guard_quality_ratio = 0.5;             // Q below this fraction of the sampled face's is refused
   double guard_max_normal_deviation_deg = 60;   // normal turned further from the sampled face: refused
   int guard_rings = 2;                          // width of the fade from w = 1 to w = 0, grid rings
   int guard_corner_rings = 8;                   // refusals this close to a corner blend the corner
-  int guard_max_rounds = 16;                    // refuse-and-blend rounds before giving up (counted)
+  int guard_max_rounds = 64;                    // refuse-and-blend rounds before giving up (counted)
 };
 
 // The fitted surface: coefficients only, cheap to copy, safe to evaluate from many threads.
