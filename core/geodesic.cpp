@@ -301,6 +301,25 @@ struct GeodesicSolver::Impl {
   bool complete = false;
 
   explicit Impl(const TriangleMesh& mesh) { build(mesh); }
+  // The mesh precomputation of `o`, copied (a copy is an order of magnitude faster than build()).
+  explicit Impl(const Impl& o)
+      : pos(o.pos),
+        faces(o.faces),
+        face_ok(o.face_ok),
+        edges(o.edges),
+        face_edges(o.face_edges),
+        opp2(o.opp2),
+        vf_offset(o.vf_offset),
+        vf_faces(o.vf_faces),
+        vflags(o.vflags),
+        fan_offset(o.fan_offset),
+        fan(o.fan),
+        fan_closed(o.fan_closed),
+        tiny_edge(o.tiny_edge),
+        boundary_edges(o.boundary_edges),
+        saddles(o.saddles),
+        pseudo_count(o.pseudo_count),
+        status(o.status) {}
 
   // For a face known to exist and be usable.
   bool mask_allows(FaceId f) const {
@@ -1535,6 +1554,11 @@ struct GeodesicSolver::Impl {
 
 GeodesicSolver::GeodesicSolver(const TriangleMesh& mesh) : impl_(std::make_unique<Impl>(mesh)) {}
 GeodesicSolver::~GeodesicSolver() = default;
+GeodesicSolver GeodesicSolver::copy_precomputation() const {
+  GeodesicSolver s;
+  s.impl_ = std::make_unique<Impl>(*impl_);
+  return s;
+}
 GeodesicSolver::GeodesicSolver(GeodesicSolver&&) noexcept = default;
 GeodesicSolver& GeodesicSolver::operator=(GeodesicSolver&&) noexcept = default;
 

@@ -80,6 +80,10 @@ class GeodesicSolver {
   GeodesicSolver(const GeodesicSolver&) = delete;
   GeodesicSolver& operator=(const GeodesicSolver&) = delete;
 
+  // A new solver for the same mesh (e.g. one per thread) with this one's precomputation copied
+  // instead of recomputed, and no query state.
+  GeodesicSolver copy_precomputation() const;
+
   // Whether the mesh was usable. Errors: geodesic_index_out_of_range, geodesic_non_finite_position,
   // geodesic_non_manifold_edge (an edge with more than two faces).
   const Status& status() const;
@@ -110,6 +114,7 @@ class GeodesicSolver {
   std::size_t pseudo_source_vertex_count() const;  // saddle + boundary + next to degenerate faces
 
  private:
+  GeodesicSolver() = default;
   struct Impl;
   std::unique_ptr<Impl> impl_;
 };

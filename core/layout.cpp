@@ -1421,7 +1421,7 @@ Status LayoutBuilder::compute_geodesics() {
   };
   std::vector<std::thread> pool;
   std::vector<std::unique_ptr<GeodesicSolver>> solvers;
-  for (int t = 1; t < n_threads; ++t) solvers.push_back(std::make_unique<GeodesicSolver>(*in_.original));
+  for (int t = 1; t < n_threads; ++t) solvers.push_back(std::make_unique<GeodesicSolver>(solver.copy_precomputation()));
   for (int t = 1; t < n_threads; ++t) pool.emplace_back(work, t, std::ref(*solvers[t - 1]));
   work(0, solver);
   for (std::thread& th : pool) th.join();

@@ -521,8 +521,8 @@ TEST(GeodesicAnalytic, FaceMaskActsAsBoundary) {
   expect_path_ok(solver, m, src, dst, r->distance[dst]);
 }
 
-// The face list, the sparse distances and the reuse of one solver across differently masked
-// queries give exactly what a fresh solver with the dense per-face mask gives.
+// The face list, the sparse distances, a copied precomputation and the reuse of one solver across
+// differently masked queries give exactly what a fresh solver with the dense per-face mask gives.
 TEST(GeodesicOptions, FaceListAndSparseDistancesMatchDenseForm) {
   const int n = 10;
   TriangleMesh m = make_grid(n, n, 0, 2, 0, 2);
@@ -542,7 +542,11 @@ TEST(GeodesicOptions, FaceListAndSparseDistancesMatchDenseForm) {
   }
   const std::vector<VertexId> sources{nearest_vertex(m, {0.8, 0.9, 0}), nearest_vertex(m, {1.9, 0.2, 0}),
                                       nearest_vertex(m, {0.5, 0.6, 0})};
-  GeodesicSolver reused(m);
+  // The reused solver is a copy of another's precomputation (as the layout's per-thread solvers).
+  const GeodesicSolver original(m);
+  GeodesicSolver reused = original.copy_precomputation();
+  EXPECT_EQ(reused.edge_count(), original.edge_count());
+  EXPECT_EQ(reused.pseudo_source_vertex_count(), original.pseudo_source_vertex_count());
   for (int round = 0; round < 2; ++round) {
     for (int k = 0; k < 3; ++k) {
       GeodesicOptions d;
