@@ -553,6 +553,36 @@ TEST(DecimateShared, LevelFlipsAndTreeMovesRaiseBaseQualityAndKeepTheRegions) {
   }
 }
 
+// On a mesh with boundaries the moves leave the base boundary vertices where they are: a base
+// boundary edge must keep following the original boundary chain between its ends.
+TEST(DecimateShared, TreeMovesKeepBoundaryBaseVertices) {
+  PDEMESH_SHARED_OR_SKIP(path, "original/camelhead/camelhead.off");
+  const TriangleMesh m = load_clean(path);
+  DecimateOptions fixed;
+  fixed.target_faces = 200;
+  fixed.flip_between_levels = true;
+  DecimateOptions moved = fixed;
+  moved.move_within_trees = true;
+  auto a = decimate(m, fixed);
+  auto b = decimate(m, moved);
+  ASSERT_TRUE(a.ok() && b.ok());
+  EXPECT_GT(b->tree_moves, 0u);
+  expect_consistent_maps(m, *b);
+  std::map<std::pair<VertexId, VertexId>, int> uses;
+  for (const Triangle& t : a->base_mesh.faces)
+    for (int k = 0; k < 3; ++k) ++uses[{std::min(t[k], t[(k + 1) % 3]), std::max(t[k], t[(k + 1) % 3])}];
+  std::size_t boundary_vertices = 0;
+  for (const auto& [e, n] : uses) {
+    if (n != 1) continue;
+    for (VertexId x : {e.first, e.second}) {
+      ++boundary_vertices;
+      EXPECT_EQ(b->base_to_original[x], a->base_to_original[x]) << "boundary base vertex " << x << " moved";
+    }
+  }
+  EXPECT_GT(boundary_vertices, 0u);
+  EXPECT_EQ(analyze_topology(b->base_mesh).boundary_loops, analyze_topology(m).boundary_loops);
+}
+
 // A sheared planar grid whose diagonals all run the long way: with the target at the input size
 // no collapse happens, and the flips before the first level only ever raise the worse Q of each
 // pair, so the minimum and the mean rise, the faces stay up and the corners stay.
