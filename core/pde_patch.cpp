@@ -221,7 +221,8 @@ namespace {
 // core/resample.cpp, so the guard grid and the level grids agree point for point).
 inline std::size_t grid_node(int g, int w0, int w1) {
   const auto r = static_cast<std::size_t>(w0);
-  return r * static_cast<std::size_t>(g + 1) - r * (r - (r > 0 ? 1 : 0)) / 2 + static_cast<std::size_t>(w1);
+  // r (r - 1) is even, and 0 for r = 0 despite the unsigned wrap-around.
+  return r * static_cast<std::size_t>(g + 1) - r * (r - 1) / 2 + static_cast<std::size_t>(w1);
 }
 
 // A Q this much below the sampled face's still counts as "as good": the blended nodes are the
