@@ -1007,7 +1007,10 @@ std::size_t move_within_trees(const TriangleMesh& original, DecimateResult& r, c
       }
       mean_q /= static_cast<double>(std::max<std::uint32_t>(1, fan_start[b + 1] - fan_start[b]));
     };
-    auto region_error = [&](const Vec3& at) {
+    // Largest distance from the region's original vertices to the fan with b at `at`; stops as
+    // soon as it exceeds `limit` (the candidate is refused then anyway).
+    auto region_error = [&](const Vec3& at, double limit) {
+      const double limit_sq = limit * limit;
       double worst = 0;
       for (std::uint32_t m = member_start[b]; m < member_start[b + 1]; ++m) {
         double best = std::numeric_limits<double>::infinity();
@@ -1017,6 +1020,7 @@ std::size_t move_within_trees(const TriangleMesh& original, DecimateResult& r, c
           best = std::min(best, point_triangle_distance_sq(P[members[m]], c[0], c[1], c[2]));
         }
         worst = std::max(worst, best);
+        if (worst > limit_sq) break;
       }
       return std::sqrt(worst);
     };
@@ -1053,10 +1057,10 @@ std::size_t move_within_trees(const TriangleMesh& original, DecimateResult& r, c
     const std::size_t tries = std::min(scored.size(), kFidelityTries);
     std::partial_sort(scored.begin(), scored.begin() + static_cast<std::ptrdiff_t>(tries), scored.end(),
                       [](const Scored& x, const Scored& y) { return x.score > y.score; });
-    const double old_error = region_error(P[current]);
+    const double bound = region_error(P[current], std::numeric_limits<double>::infinity()) * (1 + max_error_growth);
     VertexId chosen = kInvalidId;
     for (std::size_t k = 0; k < tries && chosen == kInvalidId; ++k) {
-      if (region_error(P[scored[k].candidate]) <= old_error * (1 + max_error_growth)) chosen = scored[k].candidate;
+      if (region_error(P[scored[k].candidate], bound) <= bound) chosen = scored[k].candidate;
     }
     if (chosen == kInvalidId) continue;
     // Re-root the tree at the chosen vertex: reverse the parent chain from it to the old root.
