@@ -9,7 +9,9 @@
 #include <map>
 #include <nlohmann/json.hpp>
 #include <optional>
+#include <new>
 #include <stdexcept>
+#include <thread>
 #include <utility>
 
 #include "core/clean.h"
@@ -286,6 +288,9 @@ Result<PipelineResult> run_pipeline(const TriangleMesh& raw_mesh, const Pipeline
   stage_done("resample", t0);
 
   // Metrics and encoding, coarse to fine, so each level can be served as soon as it is ready.
+  // A level's GLB is encoded on its own thread while the metrics (on `threads` threads) measure
+  // it: Draco is single-threaded, and the two share nothing but the (read-only) level mesh. The
+  // stage seconds are each stage's own elapsed time, so they overlap.
   PipelineResult result;
   json levels_report = json::array();
   std::optional<SurfaceDistance> reference;
@@ -305,32 +310,45 @@ Result<PipelineResult> run_pipeline(const TriangleMesh& raw_mesh, const Pipeline
     artifact.vertices = level_mesh.vertex_count();
     artifact.faces = level_mesh.face_count();
     json level_json = {{"level", k}, {"vertices", artifact.vertices}, {"faces", artifact.faces}};
+    std::optional<Result<std::vector<std::uint8_t>>> glb;
+    std::thread encoder([&] {
+      const auto te = Clock::now();
+      try {
+        glb.emplace(write_glb(std::span<const TriangleMesh>(&level_mesh, 1), options.output));
+      } catch (const std::bad_alloc&) {
+        glb.emplace(make_error(ErrorKind::too_large, "out_of_memory", "out of memory while encoding a level"));
+      }
+      encode_seconds += seconds_since(te);
+    });
+    Status measured = Status::success();
     if (reference) {
       const auto tm = Clock::now();
-      MetricsOptions metrics_options;
-      metrics_options.threads = threads;
-      // The finest level gets the full sampling and the normal deviation (one query per face);
-      // coarser levels, whose error is 2-20x larger, need far fewer samples for the same relative
-      // accuracy. This keeps metrics near 20 % of the run instead of dominating it.
-      const bool finest = k == options.levels;
-      metrics_options.samples_per_side = finest ? 100000 : 30000;
-      metrics_options.normals = finest;
+      // Fewer samples than a stand-alone measurement: the local search of the maxima keeps the
+      // Hausdorff figure within 0.02 % of a 1M-sample estimate and the RMS within ~1 % (see
+      // pipeline_level_metrics_options and bench_metrics).
+      const MetricsOptions metrics_options =
+          pipeline_level_metrics_options(level_mesh.face_count(), k == options.levels, threads);
       Result<LevelMetrics> m = reference->measure(level_mesh, metrics_options);
-      if (!m) return m.error();
-      artifact.hausdorff_percent = m->distance.hausdorff_percent;
-      artifact.rms_percent = m->distance.rms_percent;
-      artifact.min_quality = m->quality.min_quality;
-      artifact.mean_quality = m->quality.mean_quality;
-      level_json["hausdorff_percent"] = m->distance.hausdorff_percent;
-      level_json["rms_percent"] = m->distance.rms_percent;
-      level_json["forward_max_percent"] = 100.0 * m->distance.forward_max / m->reference_diagonal;
-      level_json["backward_max_percent"] = 100.0 * m->distance.backward_max / m->reference_diagonal;
-      level_json["min_quality"] = m->quality.min_quality;
-      level_json["mean_quality"] = m->quality.mean_quality;
-      level_json["degenerate_faces"] = m->quality.degenerate_faces;
-      if (metrics_options.normals) {
-        level_json["normal_deviation_mean_deg"] = m->normals.mean_degrees;
-        level_json["normal_deviation_max_deg"] = m->normals.max_degrees;
+      if (m) {
+        artifact.hausdorff_percent = m->distance.hausdorff_percent;
+        artifact.rms_percent = m->distance.rms_percent;
+        artifact.min_quality = m->quality.min_quality;
+        artifact.mean_quality = m->quality.mean_quality;
+        level_json["hausdorff_percent"] = m->distance.hausdorff_percent;
+        level_json["rms_percent"] = m->distance.rms_percent;
+        level_json["forward_max_percent"] = 100.0 * m->distance.forward_max / m->reference_diagonal;
+        level_json["backward_max_percent"] = 100.0 * m->distance.backward_max / m->reference_diagonal;
+        level_json["samples_per_side"] = metrics_options.samples_per_side;
+        level_json["min_quality"] = m->quality.min_quality;
+        level_json["mean_quality"] = m->quality.mean_quality;
+        level_json["degenerate_faces"] = m->quality.degenerate_faces;
+        if (metrics_options.normals) {
+          level_json["normal_deviation_mean_deg"] = m->normals.mean_degrees;
+          level_json["normal_deviation_max_deg"] = m->normals.max_degrees;
+          level_json["normal_deviation_faces"] = m->normals.faces_measured;
+        }
+      } else {
+        measured = m.error();
       }
       metrics_seconds += seconds_since(tm);
     } else {
@@ -341,17 +359,15 @@ Result<PipelineResult> run_pipeline(const TriangleMesh& raw_mesh, const Pipeline
       level_json["mean_quality"] = q.mean_quality;
     }
     const MeshTopology topo = analyze_topology(level_mesh);
+    encoder.join();
+    if (!measured) return measured.error();
+    if (!*glb) return glb->error();
     level_json["components"] = topo.components;
     level_json["boundary_loops"] = topo.boundary_loops;
     level_json["genus"] = genus_json(topo);
     level_json["non_manifold_edges"] = topo.non_manifold_edges;
     level_json["non_manifold_vertices"] = topo.non_manifold_vertices;
-    const auto te = Clock::now();
-    Result<std::vector<std::uint8_t>> glb =
-        write_glb(std::span<const TriangleMesh>(&level_mesh, 1), options.output);
-    if (!glb) return glb.error();
-    encode_seconds += seconds_since(te);
-    artifact.glb = std::move(glb.value());
+    artifact.glb = std::move(glb->value());
     level_json["bytes"] = artifact.glb.size();
     levels_report.push_back(level_json);
     if (context.on_level_ready) context.on_level_ready(artifact);
