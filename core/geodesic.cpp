@@ -974,13 +974,6 @@ struct GeodesicSolver::Impl {
     return false;
   }
 
-  // Point p of the target face's frame is inside the (slack-widened) cone of window w.
-  static bool in_cone(Vec2 s, Vec2 d0, Vec2 d1, Vec2 p) {
-    const Vec2 r = p - s;
-    const double nr = norm2(r);
-    return cross2(d0, r) <= kConeSlack * norm2(d0) * nr && cross2(d1, r) >= -kConeSlack * norm2(d1) * nr;
-  }
-
   void propagate_window(std::uint32_t id) {
     const Window w = windows[id];
     windows[id].queued = false;
@@ -998,9 +991,18 @@ struct GeodesicSolver::Impl {
     const Vec2 a2{0, 0}, b2{len, 0}, c2 = opp2[w.edge][w.side];
     const Vec2 s{w.sx, -w.sy};
     const Vec2 d0{w.b0 - w.sx, w.sy}, d1{w.b1 - w.sx, w.sy};
-    if (in_cone(s, d0, d1, c2)) offer(c, w.sigma + norm2(c2 - s), window_record(w, w.side));
+    // The lengths used below, each computed once (the same expressions as before, so the same
+    // values): square roots were a large part of the propagation.
+    const double nd0 = norm2(d0), nd1 = norm2(d1);
+    const double ra = norm2(a2 - s), rb = norm2(b2 - s), rc = norm2(c2 - s);
+    {
+      const Vec2 r = c2 - s;  // c2 inside the (slack-widened) cone of the window
+      if (cross2(d0, r) <= kConeSlack * nd0 * rc && cross2(d1, r) >= -kConeSlack * nd1 * rc)
+        offer(c, w.sigma + rc, window_record(w, w.side));
+    }
 
     auto pos2 = [&](VertexId v) { return v == e.v[0] ? a2 : (v == e.v[1] ? b2 : c2); };
+    auto dist2 = [&](VertexId v) { return v == e.v[0] ? ra : (v == e.v[1] ? rb : rc); };
     for (int k = 0; k < 3; ++k) {
       const std::uint32_t ce_id = face_edges[f][k];
       if (ce_id == w.edge) continue;
@@ -1008,7 +1010,7 @@ struct GeodesicSolver::Impl {
       if (ce.length <= tiny_edge) continue;
       const Vec2 p0 = pos2(ce.v[0]), p1 = pos2(ce.v[1]);
       const Vec2 q = p1 - p0;
-      const double reach = std::max(norm2(p0 - s), norm2(p1 - s));
+      const double reach = std::max(dist2(ce.v[0]), dist2(ce.v[1]));
       double lo = 0, hi = 1;
       // cross(d0, P(t) - s) <= slack and -cross(d1, P(t) - s) <= slack: both linear in t.
       auto clip = [&](double a, double k_t, double slack) {
@@ -1020,8 +1022,8 @@ struct GeodesicSolver::Impl {
           hi = -1;
         }
       };
-      clip(cross2(d0, p0 - s), cross2(d0, q), kConeSlack * norm2(d0) * reach);
-      clip(-cross2(d1, p0 - s), -cross2(d1, q), kConeSlack * norm2(d1) * reach);
+      clip(cross2(d0, p0 - s), cross2(d0, q), kConeSlack * nd0 * reach);
+      clip(-cross2(d1, p0 - s), -cross2(d1, q), kConeSlack * nd1 * reach);
       if (!(hi - lo > kMinWidth)) continue;
       const double ql = norm2(q);
       const Vec2 uq = q * (1.0 / ql);
