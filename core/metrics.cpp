@@ -4,6 +4,8 @@
 // median-split AABB tree, triangle quality Q (paper eq. 6) and normal deviation.
 #include "core/metrics.h"
 
+#include <sys/mman.h>
+
 #include <algorithm>
 #include <array>
 #include <atomic>
@@ -11,6 +13,8 @@
 #include <optional>
 #include <chrono>
 #include <cmath>
+#include <cstdlib>
+#include <new>
 #include <limits>
 #include <numbers>
 #include <thread>
@@ -49,8 +53,6 @@ struct Box {
     return d2;
   }
 };
-
-static_assert(sizeof(Vec3) == 3 * sizeof(double), "Bvh reads centroid coordinates as packed doubles");
 
 // 48 bytes: the plane (the lower bound most leaf triangles stop at) in place, the corners by
 // index. Storing the corners too (112 bytes) cost the dragon's 3.7M-face level 400 MB of fresh
@@ -103,6 +105,37 @@ struct Hit {
   std::uint32_t triangle = kInvalidId;  // index into Bvh::tris (leaf order)
 };
 
+// Allocator of the trees' arrays: blocks of 2 MiB or more are 2 MiB-aligned and marked for
+// transparent huge pages, because first-touch page faults (4 KiB each, slow in this VM) were a
+// third of the dragon level 4's tree build.
+template <class T>
+struct HugePageAllocator {
+  using value_type = T;
+  HugePageAllocator() = default;
+  template <class U>
+  HugePageAllocator(const HugePageAllocator<U>&) noexcept {}  // NOLINT(google-explicit-constructor)
+  static constexpr std::size_t kHugePage = std::size_t{1} << 21;
+  T* allocate(std::size_t n) {
+    const std::size_t bytes = n * sizeof(T);
+    void* raw = nullptr;
+    if (bytes >= kHugePage) {
+      raw = std::aligned_alloc(kHugePage, (bytes + kHugePage - 1) / kHugePage * kHugePage);
+#ifdef MADV_HUGEPAGE
+      if (raw != nullptr) madvise(raw, bytes, MADV_HUGEPAGE);
+#endif
+    } else {
+      raw = std::malloc(bytes);
+    }
+    if (raw == nullptr) throw std::bad_alloc();
+    return static_cast<T*>(raw);
+  }
+  void deallocate(T* p, std::size_t) noexcept { std::free(p); }
+  template <class U>
+  bool operator==(const HugePageAllocator<U>&) const noexcept { return true; }
+};
+template <class T>
+using HugeVector = std::vector<T, HugePageAllocator<T>>;
+
 // Below this many faces one thread builds a whole tree, overlapped with other queries; above it
 // the two halves below the root are built on two threads before any query (bunny_hr's 205k-face
 // level 5 and the dragon's levels 2-4).
@@ -118,19 +151,21 @@ class Bvh {
   Bvh(const TriangleMesh& mesh, double degenerate_doubled_area, int threads = 1) : positions_(&mesh.positions) {
     const std::size_t n = mesh.faces.size();
     if (n == 0) return;
-    std::vector<Vec3> centre(n);
+    // Centroids travel with their face ids, so the median splits move contiguous records
+    // instead of comparing through an index into a centroid array (random reads: on 3.7M faces
+    // that made the build 4 s).
+    HugeVector<Item> items(n);
     for (std::size_t f = 0; f < n; ++f) {
       const Triangle& t = mesh.faces[f];
-      centre[f] = (mesh.positions[t[0]] + mesh.positions[t[1]] + mesh.positions[t[2]]) / 3.0;
+      items[f].centre = (mesh.positions[t[0]] + mesh.positions[t[1]] + mesh.positions[t[2]]) / 3.0;
+      items[f].face = static_cast<std::uint32_t>(f);
     }
-    std::vector<std::uint32_t> order(n);
-    for (std::size_t i = 0; i < n; ++i) order[i] = static_cast<std::uint32_t>(i);
     const auto count = static_cast<std::uint32_t>(n);
     if (threads > 1 && n > kParallelBuildFaces) {
-      const std::uint32_t half = split(centre, order, 0, count);
-      std::vector<Node> right;
-      std::thread helper([&] { right = build_range(centre, order, half, count - half); });
-      std::vector<Node> left = build_range(centre, order, 0, half);
+      const std::uint32_t half = split(items, 0, count);
+      HugeVector<Node> right;
+      std::thread helper([&] { right = build_range(items, half, count - half); });
+      HugeVector<Node> left = build_range(items, 0, half);
       helper.join();
       nodes_.reserve(1 + left.size() + right.size());
       nodes_.push_back({});
@@ -139,11 +174,11 @@ class Bvh {
       // Children must be adjacent (right = left + 1): the two subtree roots go first.
       append_subtree(left, right);
     } else {
-      nodes_ = build_range(centre, order, 0, count);
+      nodes_ = build_range(items, 0, count);
     }
     tris_.resize(n);
     for (std::size_t i = 0; i < n; ++i) {
-      const Triangle& t = mesh.faces[order[i]];
+      const Triangle& t = mesh.faces[items[i].face];
       const Vec3 &a = mesh.positions[t[0]], &b = mesh.positions[t[1]], &c = mesh.positions[t[2]];
       const Vec3 normal = cross(b - a, c - a);
       const bool degenerate = !(norm(normal) > degenerate_doubled_area);
@@ -210,29 +245,35 @@ class Bvh {
     return squared_norm(p - closest_on_triangle(p, x[t.v[0]], x[t.v[1]], x[t.v[2]], t.degenerate != 0));
   }
 
-  // Partitions order[first, first + count) at the median of the longest centroid axis; returns
+  struct Item {
+    Vec3 centre;
+    std::uint32_t face;
+  };
+
+  // Partitions items[first, first + count) at the median of the longest centroid axis; returns
   // the size of the lower half.
-  static std::uint32_t split(const std::vector<Vec3>& centre, std::vector<std::uint32_t>& order,
-                             std::uint32_t first, std::uint32_t count) {
+  static std::uint32_t split(HugeVector<Item>& items, std::uint32_t first, std::uint32_t count) {
     Box centres;
-    for (std::uint32_t i = first; i < first + count; ++i) centres.add(centre[order[i]]);
+    for (std::uint32_t i = first; i < first + count; ++i) centres.add(items[i].centre);
     int axis = 0;
     const Vec3 extent = centres.hi - centres.lo;
     if (extent.y > extent[axis]) axis = 1;
     if (extent.z > extent[axis]) axis = 2;
     const std::uint32_t half = count / 2;
-    const double* key = &centre[0].x + axis;  // Vec3 is three packed doubles
-    std::nth_element(order.begin() + first, order.begin() + first + half, order.begin() + first + count,
-                     [key](std::uint32_t x, std::uint32_t y) {
-                       return key[3 * std::size_t{x}] < key[3 * std::size_t{y}];
-                     });
+    const auto begin = items.begin() + first, middle = begin + half, end = begin + count;
+    if (axis == 0) {
+      std::nth_element(begin, middle, end, [](const Item& x, const Item& y) { return x.centre.x < y.centre.x; });
+    } else if (axis == 1) {
+      std::nth_element(begin, middle, end, [](const Item& x, const Item& y) { return x.centre.y < y.centre.y; });
+    } else {
+      std::nth_element(begin, middle, end, [](const Item& x, const Item& y) { return x.centre.z < y.centre.z; });
+    }
     return half;
   }
 
-  // The subtree of order[first, first + count), root at index 0 of the result (boxes not filled).
-  static std::vector<Node> build_range(const std::vector<Vec3>& centre, std::vector<std::uint32_t>& order,
-                                       std::uint32_t first, std::uint32_t count) {
-    std::vector<Node> nodes;
+  // The subtree of items[first, first + count), root at index 0 of the result (boxes not filled).
+  static HugeVector<Node> build_range(HugeVector<Item>& items, std::uint32_t first, std::uint32_t count) {
+    HugeVector<Node> nodes;
     nodes.reserve(2 * (count / kLeafSize) + 2);
     struct Work {
       std::uint32_t node, first, count;
@@ -247,7 +288,7 @@ class Bvh {
         nodes[w.node].count = w.count;
         continue;
       }
-      const std::uint32_t half = split(centre, order, w.first, w.count);
+      const std::uint32_t half = split(items, w.first, w.count);
       const auto left = static_cast<std::uint32_t>(nodes.size());
       nodes.push_back({});
       nodes.push_back({});
@@ -261,7 +302,7 @@ class Bvh {
 
   // nodes_ = [root]; appends both subtree roots at 1 and 2, then the rest of each subtree, with
   // inner-node child indices moved to their new places.
-  void append_subtree(const std::vector<Node>& left, const std::vector<Node>& right) {
+  void append_subtree(const HugeVector<Node>& left, const HugeVector<Node>& right) {
     // New index of old index i > 0 of the left subtree: 2 + i; of the right: 2 + (left - 1) + i.
     const auto left_base = static_cast<std::uint32_t>(2);
     const auto right_base = static_cast<std::uint32_t>(2 + left.size() - 1);
@@ -335,8 +376,8 @@ class Bvh {
   }
 
   const std::vector<Vec3>* positions_ = nullptr;
-  std::vector<Node> nodes_;
-  std::vector<Tri> tris_;
+  HugeVector<Node> nodes_;
+  HugeVector<Tri> tris_;
 };
 
 // Deterministic per-sample random numbers (splitmix64 of seed and index): the samples do not
