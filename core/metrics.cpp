@@ -758,7 +758,7 @@ MetricsOptions pipeline_level_metrics_options(std::size_t faces, bool finest, in
   // need few samples, while a fine level's error peak must first be hit by a sample. Measured on
   // bunny_hr levels 0-5 against 1M samples per side (bench_metrics): Hausdorff within 0.05 %,
   // RMS within ~1 % (stratified sampling). The normal deviation on the finest level only, on 20k
-  // faces spread over the level (its mean moved by < 0.5 % against all 205k faces).
+  // faces spread over the level (bunny_hr level 5: mean 2.605 deg against 2.584 over all faces).
   MetricsOptions options;
   options.threads = std::clamp(threads, 1, 64);
   options.samples_per_side = std::clamp<std::size_t>(faces / 4, 5000, 20000);

@@ -17,18 +17,20 @@
 namespace pdemesh {
 
 struct MetricsOptions {
-  // Random points per side, area-weighted (plus every vertex of that side). 100k gives the RMS a
-  // sampling error of ~0.3 % (1 / sqrt(n)) and, with the vertices of a dense level, puts a
-  // measured point on nearly every triangle; the cost is one BVH query per point (~0.5-1 us), so
-  // bunny_hr against a 240k-face level (100k + 119k, 100k + 30k points, 240k face centroids for
-  // the normals) stays a fraction of a second on 2 cores. 1M samples moved the RMS by < 1 %.
+  // Random points per side, area-weighted and stratified (plus every vertex of that side), one
+  // exact BVH query each (~0.5-1 us). 100k gives the RMS a sampling error well below 0.3 %; the
+  // pipeline uses fewer (pipeline_level_metrics_options). 1M samples moved the RMS by < 1 %.
   std::size_t samples_per_side = 100000;
-  bool include_vertices = true;   // also measure every vertex of each side
+  // Also bound every vertex (of a face) of each side in the maximum. A vertex gets an exact
+  // distance only when the tree cannot show it closer than the maximum of the samples, so the
+  // maximum is the same as with every vertex measured exactly, at a fraction of the cost.
+  bool include_vertices = true;
   std::uint64_t seed = 1;         // sampling is deterministic for a given seed
   int threads = 2;                // query threads (std::thread); 1 = run on the caller's thread
   bool normals = true;            // also measure the normal deviation (one query per face)
-  // Normal deviation on at most this many faces spread evenly over the face list (0 = all): the
-  // mean over 50k of a 3.7M-face level's faces is within 0.1 % of the mean over all of them.
+  // Normal deviation on at most this many faces spread evenly over the face list (0 = all); the
+  // maximum is then over those faces only. bunny_hr level 5: 20k of 205k faces gave a mean of
+  // 2.605 deg against 2.584 deg over all faces.
   std::size_t max_normal_faces = 0;
   // Local searches of the one-sided maximum, started at the largest samples of each side (on
   // distinct faces): the sampled maximum is a lower bound of the Hausdorff distance, and a
@@ -50,7 +52,8 @@ struct DistanceFigures {
   double backward_max = 0;       // reference samples -> candidate surface
   double backward_rms = 0;
   // Area-weighted samples (in RMS and max) and vertices (in the max only: counting them in the RMS
-  // would bias it by the vertex density; with 200k vs 1M samples it moved the RMS by 7 %).
+  // would bias it by the vertex density; with 200k vs 1M samples it moved the RMS by 7 %). The
+  // points of the local searches (refine_maxima) count in the max only and are not counted here.
   std::size_t forward_samples = 0;
   std::size_t backward_samples = 0;
   std::size_t forward_vertices = 0;

@@ -324,7 +324,7 @@ Result<PipelineResult> run_pipeline(const TriangleMesh& raw_mesh, const Pipeline
     if (reference) {
       const auto tm = Clock::now();
       // Fewer samples than a stand-alone measurement: the local search of the maxima keeps the
-      // Hausdorff figure within 0.02 % of a 1M-sample estimate and the RMS within ~1 % (see
+      // Hausdorff figure within 0.05 % of a 1M-sample estimate and the RMS within ~1 % (see
       // pipeline_level_metrics_options and bench_metrics).
       const MetricsOptions metrics_options =
           pipeline_level_metrics_options(level_mesh.face_count(), k == options.levels, threads);
@@ -409,6 +409,7 @@ Result<PipelineResult> run_pipeline(const TriangleMesh& raw_mesh, const Pipeline
         {"paths", ls.paths},
         {"geodesic_paths", ls.geodesic_paths},
         {"fallback_paths", ls.fallback_paths},
+        {"straightened_paths", ls.straightened_paths},
         {"boundary_paths", ls.boundary_paths},
         {"points_inserted", ls.points_inserted},
         {"non_disk_patches", ls.non_disk_patches},
