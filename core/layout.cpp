@@ -19,6 +19,7 @@
 #include <chrono>
 #include <cmath>
 #include <functional>
+#include <iterator>
 #include <limits>
 #include <memory>
 #include <numeric>
@@ -592,7 +593,14 @@ class LayoutBuilder {
   Status commit_path(std::uint32_t e, std::vector<VertexId> verts, LayoutPath::Kind kind);
   Result<PatchLayout> extract();
   Status compute_geodesics();
-  Status insert_geodesic(std::uint32_t e, std::vector<VertexId>& verts, int& reason);
+  Status insert_geodesic(std::uint32_t e, std::vector<VertexId>& verts, int& reason) {
+    return insert_polyline(e, geodesic_[e], verts, reason);
+  }
+  Status insert_polyline(std::uint32_t e, const std::vector<SurfacePoint>& g, std::vector<VertexId>& verts,
+                         int& reason);
+  Result<bool> try_straightened(std::uint32_t e, const std::vector<VertexId>& edge_path);
+  std::unique_ptr<GeodesicSolver> straighten_solver_;  // built on the first fallback path
+  FaceId refused_face_ = kNone;  // original face where insert_polyline met the cut, if it did
 
   // Union-find over base vertices joined by accepted paths.
   std::uint32_t cut_component(std::uint32_t c) {
@@ -1070,6 +1078,14 @@ Result<bool> LayoutBuilder::try_edge(std::uint32_t e) {
     const std::vector<VertexId>& cells = attempt == 0 ? cells_all : cells_forest;
     if (attempt == 1 && cells.empty()) break;
     if (!trace_edge_path(cut_, be.a, allowed_a, be.b, allowed_b, cells, ws_, verts)) continue;
+    if (opt_.straighten_fallbacks && opt_.use_geodesics) {
+      Result<bool> straight = try_straightened(e, verts);
+      if (!straight) return straight.error();
+      if (*straight) {
+        if (attempt == 1) ++stats_.forest_restricted_paths;
+        return true;
+      }
+    }
     cut_.begin();
     mark_base(e, static_cast<std::int32_t>(e));
     if (Status s = mark_path(e, verts); !s) return s.error();
@@ -1082,6 +1098,102 @@ Result<bool> LayoutBuilder::try_edge(std::uint32_t e) {
     ++stats_.topology_rejections;
     mark_base(e, -1);
     cut_.rollback();
+  }
+  return false;
+}
+
+// An edge-graph path zigzags at the scale of the original triangles, and the levels sample it
+// finer than that (bunny_hr, 200 base faces: level 5 has about two samples per original edge), so
+// the zigzag turns into sliver triangles along the path (level-5 min Q 0.002 with edge paths vs
+// 0.11 with geodesics). The exact geodesic from a to b inside a corridor of original faces around
+// the edge path is straight wherever the corridor allows; it is inserted exactly like a geodesic,
+// with every check (cut, blocked vertices, sectors, topology), and committed as a fallback path.
+// A wider corridor (one more ring) is tried first; false: keep the edge path.
+Result<bool> LayoutBuilder::try_straightened(std::uint32_t e, const std::vector<VertexId>& edge_path) {
+  if (edge_path.size() < 3) return false;  // a single mesh edge is already straight
+  if (!straighten_solver_) straighten_solver_ = std::make_unique<GeodesicSolver>(*in_.original);
+  if (!straighten_solver_->status()) return false;
+  const BaseEdge& be = edges_[e];
+  std::vector<Spoke> sp;
+  std::vector<VertexId> inner(edge_path.begin() + 1, edge_path.end() - 1), ring;
+  // An original face is left out when one of its pieces touches the cut or another base vertex
+  // (a blocked vertex other than a, b): the shortest path would hug the accepted path there and
+  // be refused. Every piece of a face split by an accepted path has a point of that path as a
+  // corner, so such faces are all caught through the pieces next to the corridor.
+  std::vector<FaceId> dirty;
+  auto faces_around = [&](const std::vector<VertexId>& vs, std::vector<FaceId>& out) {
+    for (VertexId v : vs) {
+      cut_.spokes(v, sp);
+      for (const Spoke& s : sp)
+        for (std::uint32_t h : {s.out, s.in}) {
+          if (h == kNone) continue;
+          bool touches_cut = false;
+          for (VertexId c : cut_.tri[h / 3]) touches_cut |= c != be.a && c != be.b && cut_.blocked[c] != 0;
+          (touches_cut ? dirty : out).push_back(cut_.parent[h / 3]);
+        }
+    }
+  };
+  std::vector<FaceId> narrow;
+  faces_around(inner, narrow);
+  for (VertexId v : inner) {
+    cut_.spokes(v, sp);
+    for (const Spoke& s : sp)
+      if (!cut_.blocked[s.w]) ring.push_back(s.w);
+  }
+  std::vector<FaceId> wide = narrow;
+  faces_around(ring, wide);
+  std::sort(dirty.begin(), dirty.end());
+  dirty.erase(std::unique(dirty.begin(), dirty.end()), dirty.end());
+  for (std::vector<FaceId>* c : {&narrow, &wide}) {
+    std::sort(c->begin(), c->end());
+    c->erase(std::unique(c->begin(), c->end()), c->end());
+    std::vector<FaceId> clean;
+    std::set_difference(c->begin(), c->end(), dirty.begin(), dirty.end(), std::back_inserter(clean));
+    *c = std::move(clean);
+  }
+  GeodesicOptions gopt;
+  gopt.targets = {be.b};
+  gopt.targets_only = true;
+  gopt.dense_distance = false;
+  // A face crossed by an accepted path may still be in the corridor (its piece next to the edge
+  // path does not touch the cut); where the corridor geodesic meets the cut, that face is taken
+  // out and the geodesic recomputed, a few times at most.
+  constexpr int kCorridorRetries = 8;
+  for (std::vector<FaceId>* corridor : {&wide, &narrow}) {
+    if (corridor == &narrow && narrow.size() == wide.size()) break;
+    for (int attempt = 0; attempt <= kCorridorRetries; ++attempt) {
+      gopt.allowed_face_list = *corridor;
+      Result<GeodesicResult> g = straighten_solver_->propagate(be.a, gopt);
+      if (!g || !g->targets_settled) break;
+      Result<std::vector<SurfacePoint>> p = straighten_solver_->trace_path(be.b);
+      if (!p || p->size() < 2) break;
+      std::reverse(p->begin(), p->end());
+      if (p->front().kind != SurfacePoint::Kind::vertex || p->front().vertex != be.a ||
+          p->back().kind != SurfacePoint::Kind::vertex || p->back().vertex != be.b)
+        break;
+      std::vector<VertexId> verts;
+      int reason = 0;
+      cut_.begin();
+      if (Status s = insert_polyline(e, *p, verts, reason); !s) return s.error();
+      if (reason == kAccepted) {
+        mark_base(e, static_cast<std::int32_t>(e));
+        if (Status s = mark_path(e, verts); !s) return s.error();
+        if (topology_ok(e, verts)) {
+          ++stats_.fallback_paths;
+          ++stats_.straightened_paths;
+          if (Status s = commit_path(e, verts, LayoutPath::Kind::fallback); !s) return s.error();
+          return true;
+        }
+        mark_base(e, -1);
+        ++stats_.topology_rejections;
+        cut_.rollback();
+        break;
+      }
+      cut_.rollback();
+      auto it = std::lower_bound(corridor->begin(), corridor->end(), refused_face_);
+      if (reason != kRefusedCut || it == corridor->end() || *it != refused_face_) break;
+      corridor->erase(it);
+    }
   }
   return false;
 }
@@ -1436,12 +1548,13 @@ Status LayoutBuilder::compute_geodesics() {
 // chain of mesh edges. Meeting a cut edge is crossing an accepted path, meeting a blocked vertex is
 // touching the cut or another base vertex: both refuse the geodesic, as does leaving / arriving
 // outside the sector the base rotation asks for.
-Status LayoutBuilder::insert_geodesic(std::uint32_t e, std::vector<VertexId>& verts, int& reason) {
-  const std::vector<SurfacePoint>& g = geodesic_[e];
+Status LayoutBuilder::insert_polyline(std::uint32_t e, const std::vector<SurfacePoint>& g,
+                                      std::vector<VertexId>& verts, int& reason) {
   const VertexId a = edges_[e].a, b = edges_[e].b;
   const double snap = opt_.snap_fraction;
   verts.assign(1, a);
   reason = kUnavailable;
+  refused_face_ = kNone;
   std::vector<Spoke> sp;
   for (std::size_t i = 1; i < g.size(); ++i) {
     const SurfacePoint& q = g[i];
@@ -1545,6 +1658,7 @@ Status LayoutBuilder::insert_geodesic(std::uint32_t e, std::vector<VertexId>& ve
       }
       if (split_h != kNone) {
         if (cut_.is_cut(split_h)) {
+          refused_face_ = cut_.parent[split_h / 3];
           reason = kRefusedCut;
           return Status::success();
         }
@@ -1555,6 +1669,7 @@ Status LayoutBuilder::insert_geodesic(std::uint32_t e, std::vector<VertexId>& ve
         if (h == kNone) return Status::success();
         const bool arrival = nxt == b && last && reached;
         if (cut_.is_cut(h) || (cut_.blocked[nxt] && !arrival)) {
+          refused_face_ = cut_.parent[h / 3];
           reason = kRefusedCut;
           return Status::success();
         }

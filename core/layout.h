@@ -46,6 +46,10 @@ struct LayoutOptions {
   // Compare the cut original with the cut base mesh after each path whose topology is not forced
   // (components that are not disks). Off only for experiments: the final patch checks stay on.
   bool check_topology = true;
+  // Replace each edge-graph fallback path by the exact geodesic inside a corridor of faces around
+  // it, where that passes every layout check (see try_straightened in layout.cpp): edge paths
+  // zigzag and make sliver triangles in the fine levels. Needs use_geodesics.
+  bool straighten_fallbacks = true;
 };
 
 struct LayoutPath {
@@ -76,6 +80,7 @@ struct LayoutStats {
   std::size_t geodesic_windows = 0;           // windows created by all propagations (solver effort)
   std::size_t topology_checks = 0;            // cut-original vs cut-base comparisons run
   std::size_t topology_rejections = 0;        // candidate paths undone by such a comparison
+  std::size_t straightened_paths = 0;         // fallbacks replaced by a corridor geodesic (counted in fallback_paths)
   std::size_t forest_restricted_paths = 0;    // fallbacks restricted to the forest regions of the two faces
   std::size_t deferred_edges = 0;             // edges retried after later edges were accepted
   std::size_t refinement_splits = 0;          // edges split so that every sector has a free edge

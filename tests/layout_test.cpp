@@ -12,6 +12,8 @@
 #include <iostream>
 #include <numbers>
 #include <optional>
+#include <queue>
+#include <limits>
 #include <set>
 #include <string>
 #include <vector>
@@ -429,6 +431,29 @@ TEST(LayoutTest, TwistedBaseForcesFallback) {
   EXPECT_GT(r->stats.geodesic_paths, 0u);
 }
 
+// Edge-graph distance between two vertices of the original mesh (Dijkstra over its edges).
+double graph_distance(const TriangleMesh& m, VertexId from, VertexId to) {
+  std::vector<std::vector<VertexId>> nb(m.vertex_count());
+  for (const Triangle& f : m.faces)
+    for (int k = 0; k < 3; ++k) nb[f[k]].push_back(f[(k + 1) % 3]), nb[f[(k + 1) % 3]].push_back(f[k]);
+  std::vector<double> d(m.vertex_count(), std::numeric_limits<double>::infinity());
+  using Item = std::pair<double, VertexId>;
+  std::priority_queue<Item, std::vector<Item>, std::greater<>> q;
+  d[from] = 0;
+  q.push({0, from});
+  while (!q.empty()) {
+    auto [dv, v] = q.top();
+    q.pop();
+    if (dv > d[v]) continue;
+    if (v == to) return dv;
+    for (VertexId w : nb[v]) {
+      const double dw = dv + norm(m.positions[w] - m.positions[v]);
+      if (dw < d[w]) d[w] = dw, q.push({dw, w});
+    }
+  }
+  return d[to];
+}
+
 // A tangled genus-1 base: the coarse torus grid with two of its rings of base vertices swapped
 // around the big circle (ring order 0, 2, 1, 3), so base edges join rings half-way round the torus
 // and the shortest paths go round the handles in ways the base does not. The layout must stay
@@ -542,6 +567,39 @@ void check_real(const std::string& relative, std::size_t target_faces, bool geod
             << s.geodesic_refused_cut << " cut, " << s.geodesic_refused_sector << " sector, "
             << s.geodesic_refused_topology << " topology, " << s.geodesic_unavailable << " unavailable; "
             << s.seconds << " s (geodesics " << s.geodesic_seconds << " s)\n";
+}
+
+// Fallback paths are edge-graph paths (they zigzag, and the fine levels turn the zigzag into
+// slivers); with straighten_fallbacks they are replaced, where every layout rule still holds, by
+// the geodesic inside a corridor around them, which is shorter than any path along the edges.
+TEST(LayoutRealTest, BunnyHrFallbackPathsAreStraightened) {
+  PDEMESH_SHARED_OR_SKIP(path, "original/stanford-bunny/bunny_hr.obj");
+  std::optional<Decimated> d = load_and_decimate(path, 200);
+  ASSERT_TRUE(d.has_value());
+  LayoutInput in{&d->original, d->base_faces, d->collapsed_into};
+  for (bool straighten : {false, true}) {
+    LayoutOptions o;
+    o.straighten_fallbacks = straighten;
+    Result<PatchLayout> r = build_layout(in, o);
+    ASSERT_TRUE(r.ok()) << r.error().message;
+    expect_valid_layout(in, *r);
+    ASSERT_GT(r->stats.fallback_paths, 0u) << "bunny_hr no longer needs a fallback: pick another mesh";
+    std::size_t shorter_than_graph = 0;
+    for (const LayoutPath& p : r->paths) {
+      if (p.kind != LayoutPath::Kind::fallback) continue;
+      double length = 0;
+      for (std::size_t i = 1; i < p.vertices.size(); ++i)
+        length += norm(r->cut_mesh.positions[p.vertices[i]] - r->cut_mesh.positions[p.vertices[i - 1]]);
+      if (length < graph_distance(d->original, p.base_a, p.base_b) * (1 - 1e-9)) ++shorter_than_graph;
+    }
+    if (straighten) {
+      EXPECT_GT(r->stats.straightened_paths, 0u);
+      EXPECT_LE(r->stats.straightened_paths, r->stats.fallback_paths);
+      EXPECT_GE(shorter_than_graph, r->stats.straightened_paths);
+    } else {
+      EXPECT_EQ(r->stats.straightened_paths, 0u);
+    }
+  }
 }
 
 TEST(LayoutRealTest, Torus) { check_real("original/torus/torus.obj", 150); }
