@@ -753,15 +753,17 @@ double bbox_diagonal(const TriangleMesh& mesh) {
 }  // namespace
 
 MetricsOptions pipeline_level_metrics_options(std::size_t faces, bool finest, int threads) {
-  // Samples per side grow with the face count (one per 4 faces, 5k..20k): the local search of the
-  // maxima starts inside the faces of the largest samples, so a coarse level's few large faces
-  // need few samples, while a fine level's error peak must first be hit by a sample. Measured on
-  // bunny_hr levels 0-5 against 1M samples per side (bench_metrics): Hausdorff within 0.05 %,
-  // RMS within ~1 % (stratified sampling). The normal deviation on the finest level only, on 20k
-  // faces spread over the level (bunny_hr level 5: mean 2.605 deg against 2.584 over all faces).
+  // Samples per side grow with the face count (one per 4 faces, 5k..100k): the local search of
+  // the maxima starts inside the faces of the largest samples, so a coarse level's few large faces
+  // need few samples, while a fine level's error peak must first be hit by a sample, and its
+  // heavy-tailed error needs many samples for the RMS (20k on the dragon's level 4 put it 6.8 %
+  // low). Against 1M samples per side (bench_metrics): bunny_hr levels 0-5 Hausdorff within
+  // 0.05 %, RMS within 0.8 %; dragon levels 0-4 Hausdorff equal, RMS within 1.9 %. The normal
+  // deviation on the finest level only, on 20k faces spread over it: mean 2.605 deg vs 2.584 over
+  // all of bunny_hr level 5's faces, 3.071 vs 3.154 on the dragon's level 4.
   MetricsOptions options;
   options.threads = std::clamp(threads, 1, 64);
-  options.samples_per_side = std::clamp<std::size_t>(faces / 4, 5000, 20000);
+  options.samples_per_side = std::clamp<std::size_t>(faces / 4, 5000, 100000);
   options.normals = finest;
   options.max_normal_faces = 20000;
   return options;
