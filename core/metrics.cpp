@@ -758,7 +758,7 @@ MetricsOptions pipeline_level_metrics_options(std::size_t faces, bool finest, in
   // need few samples, while a fine level's error peak must first be hit by a sample, and its
   // heavy-tailed error needs many samples for the RMS (20k on the dragon's level 4 put it 6.8 %
   // low). Against 1M samples per side (bench_metrics): bunny_hr levels 0-5 Hausdorff within
-  // 0.05 %, RMS within 0.8 %; dragon levels 0-4 Hausdorff equal, RMS within 1.9 %. The normal
+  // 0.05 %, RMS within 0.8 %; dragon levels 0-4 Hausdorff equal, RMS within 1.2 %. The normal
   // deviation on the finest level only, on 20k faces spread over it: mean 2.605 deg vs 2.584 over
   // all of bunny_hr level 5's faces, 3.071 vs 3.154 on the dragon's level 4.
   MetricsOptions options;
