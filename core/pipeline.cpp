@@ -317,9 +317,18 @@ Result<PipelineResult> run_pipeline(const TriangleMesh& raw_mesh, const Pipeline
         glb.emplace(write_glb(std::span<const TriangleMesh>(&level_mesh, 1), options.output));
       } catch (const std::bad_alloc&) {
         glb.emplace(make_error(ErrorKind::too_large, "out_of_memory", "out of memory while encoding a level"));
+      } catch (...) {
+        glb.emplace(make_error(ErrorKind::internal, "encode_failed", "the level encoder threw"));
       }
       encode_seconds += seconds_since(te);
     });
+    // Joined on every way out, including an exception from the metrics below.
+    struct JoinOnExit {
+      std::thread& thread;
+      ~JoinOnExit() {
+        if (thread.joinable()) thread.join();
+      }
+    } join_encoder{encoder};
     Status measured = Status::success();
     if (reference) {
       const auto tm = Clock::now();
