@@ -1127,8 +1127,14 @@ Result<bool> LayoutBuilder::try_straightened(std::uint32_t e, const std::vector<
       for (const Spoke& s : sp)
         for (std::uint32_t h : {s.out, s.in}) {
           if (h == kNone) continue;
-          bool touches_cut = false;
-          for (VertexId c : cut_.tri[h / 3]) touches_cut |= c != be.a && c != be.b && cut_.blocked[c] != 0;
+          // Pieces at a or b stay: the end sectors may be a face or two wide, all of them next to
+          // the paths already leaving a and b (a crossing there is caught below).
+          bool touches_cut = false, at_end = false;
+          for (VertexId c : cut_.tri[h / 3]) {
+            touches_cut |= cut_.blocked[c] != 0 && c != be.a && c != be.b;
+            at_end |= c == be.a || c == be.b;
+          }
+          touches_cut &= !at_end;
           (touches_cut ? dirty : out).push_back(cut_.parent[h / 3]);
         }
     }
@@ -1450,7 +1456,9 @@ Result<PatchLayout> LayoutBuilder::extract() {
 // unrestricted propagation grows with the whole surface it sweeps before the targets settle.
 Status LayoutBuilder::compute_geodesics() {
   const auto t0 = std::chrono::steady_clock::now();
-  GeodesicSolver solver(*in_.original);
+  // Kept for the fallback straightening (try_straightened), which runs after these propagations.
+  straighten_solver_ = std::make_unique<GeodesicSolver>(*in_.original);
+  GeodesicSolver& solver = *straighten_solver_;
   if (!solver.status()) {
     stats_.geodesic_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     return Status::success();  // every edge falls back; counted as unavailable
