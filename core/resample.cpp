@@ -61,6 +61,175 @@ struct BaseEdge {
   bool first_forward = false;  // first face traverses it lo -> hi
 };
 
+// A relaxed parameter triangle keeps at least this fraction of its uniform-mask area: positive with
+// a margin, so rounding never flips it, and its midpoint children (the next level's start) inherit
+// the bound.
+constexpr double kMinAreaFraction = 0.02;
+// Step halvings tried before a relaxation move is refused.
+constexpr int kMaxHalvings = 4;
+// The Jacobian pull-back is skipped where the neighbours span (nearly) no 3D area: det(J^T J)
+// below this times trace(J^T J)^2 (a 1e6 : 1 stretch).
+constexpr double kMinJacobianConditioning = 1e-12;
+// The six neighbour directions of the triangular grid in (w0, w1, w2) steps, in cyclic order; each
+// consecutive pair spans a mask triangle of positive orientation in (w0, w1).
+// Only points with an incident 3D triangle of quality below this are moved: the relaxation repairs
+// slivers and leaves well-shaped (curvature-adapted) regions of the mean-value map as they are.
+constexpr double kRelaxTriggerQuality = 0.4;
+constexpr int kNeighbour[6][3] = {{1, -1, 0}, {1, 0, -1}, {0, 1, -1}, {-1, 1, 0}, {-1, 0, 1}, {0, -1, 1}};
+
+struct RelaxCounters {
+  std::atomic<std::size_t> evaluations{0}, moves{0}, refused{0};
+};
+
+// Interior points of one base face, coarse to fine (ResampleOptions::relax_iterations). `row` is the
+// face's finest grid of vertex ids; the frame (corners, sides) is read from `positions`, already
+// evaluated. Every interior point is stored exactly once, at its final barycentrics.
+template <class Store>
+void relax_face(FaceId face, const VertexId* row, std::uint32_t g, int L, int relax_to, int iterations,
+                const LevelEvaluator& evaluator, const std::vector<Vec3>& positions, RelaxCounters& counters,
+                Store& store) {
+  const std::size_t count = static_cast<std::size_t>(g + 1) * (g + 2) / 2;
+  const double inv_g = 1.0 / g;
+  std::vector<std::array<double, 3>> b(count);
+  std::vector<Vec3> x(count);
+  for (std::uint32_t w0 = 0; w0 <= g; ++w0)
+    for (std::uint32_t w1 = 0; w0 + w1 <= g; ++w1) {
+      const std::uint32_t w2 = g - w0 - w1;
+      if (w0 != 0 && w1 != 0 && w2 != 0) continue;
+      const std::size_t i = grid_index(g, w0, w1);
+      b[i] = {w0 * inv_g, w1 * inv_g, w2 * inv_g};
+      x[i] = positions[row[i]];
+    }
+  std::vector<std::array<std::uint32_t, 2>> fresh;
+  std::size_t evaluations = 0, moves = 0, refused = 0;
+  for (int k = 1; k <= L; ++k) {
+    const std::uint32_t s = g >> k;
+    fresh.clear();
+    for (std::uint32_t w0 = s; w0 < g; w0 += s)
+      for (std::uint32_t w1 = s; w0 + w1 < g; w1 += s) {
+        const std::uint32_t w2 = g - w0 - w1;
+        if (((w0 | w1 | w2) & s) == 0) continue;  // all even multiples of s: a coarser level's point
+        // Exactly two weights are odd multiples of s; the parent edge runs along the even one.
+        std::array<std::uint32_t, 2> p{}, q{};
+        if ((w0 & s) == 0) p = {w0, w1 + s}, q = {w0, w1 - s};
+        else if ((w1 & s) == 0) p = {w0 + s, w1}, q = {w0 - s, w1};
+        else p = {w0 + s, w1 - s}, q = {w0 - s, w1 + s};
+        const auto& bp = b[grid_index(g, p[0], p[1])];
+        const auto& bq = b[grid_index(g, q[0], q[1])];
+        const std::size_t i = grid_index(g, w0, w1);
+        // Midpoints of dyadic fractions are exact: without relaxation these are w / g bit for bit.
+        b[i] = {0.5 * (bp[0] + bq[0]), 0.5 * (bp[1] + bq[1]), 0.5 * (bp[2] + bq[2])};
+        if (k <= relax_to) {
+          x[i] = evaluator.interior(face, b[i]);
+          ++evaluations;
+        }
+        fresh.push_back({w0, w1});
+      }
+    if (k <= relax_to) {
+      const double min_area = kMinAreaFraction * (s * inv_g) * (s * inv_g);
+      for (int it = 0; it < iterations; ++it)
+        for (const auto& w : fresh) {
+          const std::size_t i = grid_index(g, w[0], w[1]);
+          std::array<std::size_t, 6> nb{};
+          Vec3 centroid{0, 0, 0};
+          Vec3 xd0{0, 0, 0}, xd1{0, 0, 0};
+          double m00 = 0, m01 = 0, m11 = 0;
+          for (int m = 0; m < 6; ++m) {
+            nb[m] = grid_index(g, static_cast<std::uint32_t>(static_cast<std::int64_t>(w[0]) + kNeighbour[m][0] * std::int64_t{s}),
+                               static_cast<std::uint32_t>(static_cast<std::int64_t>(w[1]) + kNeighbour[m][1] * std::int64_t{s}));
+            const Vec3 dx = x[nb[m]] - x[i];
+            const double d0 = b[nb[m]][0] - b[i][0], d1 = b[nb[m]][1] - b[i][1];
+            centroid = centroid + x[nb[m]];
+            xd0 = xd0 + dx * d0;
+            xd1 = xd1 + dx * d1;
+            m00 += d0 * d0;
+            m01 += d0 * d1;
+            m11 += d1 * d1;
+          }
+          centroid = centroid * (1.0 / 6.0);
+          // Least-squares Jacobian J = [j0 j1] of the evaluator in (b0, b1), then the Gauss-Newton
+          // step that moves the 3D point toward the neighbours' centroid.
+          const double md = m00 * m11 - m01 * m01;
+          if (!(md > 0)) {
+            ++refused;
+            continue;
+          }
+          const Vec3 j0 = (xd0 * m11 - xd1 * m01) * (1.0 / md);
+          const Vec3 j1 = (xd1 * m00 - xd0 * m01) * (1.0 / md);
+          const double g00 = dot(j0, j0), g01 = dot(j0, j1), g11 = dot(j1, j1);
+          const double gd = g00 * g11 - g01 * g01;
+          if (!(gd > kMinJacobianConditioning * (g00 + g11) * (g00 + g11))) {
+            ++refused;
+            continue;
+          }
+          auto local_quality = [&](const Vec3& p) {
+            double q = 1.0;
+            for (int m = 0; m < 6; ++m) q = std::min(q, triangle_quality(p, x[nb[m]], x[nb[(m + 1) % 6]]));
+            return q;
+          };
+          const double q_now = local_quality(x[i]);
+          if (q_now >= kRelaxTriggerQuality) continue;
+          // Proposals in 3D, pulled back through J: the neighbours' centroid, then the apex that
+          // makes the worst incident triangle equilateral (in its plane, on the point's side).
+          int worst = 0;
+          for (int m = 1; m < 6; ++m)
+            if (triangle_quality(x[i], x[nb[m]], x[nb[(m + 1) % 6]]) <
+                triangle_quality(x[i], x[nb[worst]], x[nb[(worst + 1) % 6]]))
+              worst = m;
+          const Vec3 ea = x[nb[worst]], ec = x[nb[(worst + 1) % 6]];
+          const Vec3 mid = (ea + ec) * 0.5, along = ec - ea;
+          const double len2 = dot(along, along);
+          Vec3 apex = centroid;
+          if (len2 > 0) {
+            const Vec3 off = (x[i] - mid) - along * (dot(x[i] - mid, along) / len2);
+            const double off_len = norm(off);
+            if (off_len > 0) apex = mid + off * (std::sqrt(0.75 * len2) / off_len);
+          }
+          bool moved = false;
+          for (const Vec3& target : {centroid, apex}) {
+            const Vec3 r = target - x[i];
+            const double r0 = dot(j0, r), r1 = dot(j1, r);
+            const double step0 = (g11 * r0 - g01 * r1) / gd, step1 = (g00 * r1 - g01 * r0) / gd;
+            double alpha = 1.0;
+            for (int h = 0; h <= kMaxHalvings && !moved; ++h, alpha *= 0.5) {
+              const double c0 = b[i][0] + alpha * step0, c1 = b[i][1] + alpha * step1;
+              bool ok = true;
+              for (int m = 0; m < 6 && ok; ++m) {
+                const auto& u = b[nb[m]];
+                const auto& v = b[nb[(m + 1) % 6]];
+                const double area = (u[0] - c0) * (v[1] - c1) - (u[1] - c1) * (v[0] - c0);
+                ok = area >= min_area;
+              }
+              if (!ok) continue;
+              const std::array<double, 3> cand = {c0, c1, 1.0 - c0 - c1};
+              const Vec3 xc = evaluator.interior(face, cand);
+              ++evaluations;
+              if (!(local_quality(xc) > q_now)) continue;
+              b[i] = cand;
+              x[i] = xc;
+              moved = true;
+            }
+            if (moved) break;
+          }
+          if (moved) ++moves;
+          else ++refused;
+        }
+      for (const auto& w : fresh) {
+        const std::size_t i = grid_index(g, w[0], w[1]);
+        store(row[i], x[i], SurfacePoint::in_face(face, b[i]));
+      }
+    } else {
+      for (const auto& w : fresh) {
+        const std::size_t i = grid_index(g, w[0], w[1]);
+        store(row[i], evaluator.interior(face, b[i]), SurfacePoint::in_face(face, b[i]));
+      }
+    }
+  }
+  counters.evaluations += evaluations;
+  counters.moves += moves;
+  counters.refused += refused;
+}
+
 Error input_error(const char* code, const std::string& message) {
   return make_error(ErrorKind::invalid_input, code, message);
 }
@@ -198,35 +367,45 @@ Result<ResampleResult> resample_levels(std::size_t base_vertex_count,
     };
     const std::size_t vertex_items = (n + kVertexBatch - 1) / kVertexBatch;
     const double inv_g = 1.0 / g;
-    auto body = [&](std::size_t item) {
+    const int relax_to = options.relax_iterations > 0 ? std::min(L, options.relax_levels) : 0;
+    RelaxCounters relax;
+    // Pass 0: base vertices and edge points (the fixed frame of every face); pass 1: each face's
+    // interior, which reads its frame's positions.
+    auto frame_body = [&](std::size_t item) {
       if (item < E) {
         const BaseEdge& e = edges[item];
         for (std::uint32_t p = 1; p < g; ++p) {
           const double t = p * inv_g;
           store(edge_point_id(item, p), evaluator.edge(e.lo, e.hi, t), SurfacePoint::on_edge(e.lo, e.hi, t));
         }
-      } else if (item < E + F) {
-        const std::size_t f = item - E;
-        const auto face = static_cast<FaceId>(f);
-        const VertexId* row = ids.data() + f * points_per_face;
-        for (std::uint32_t w0 = 1; w0 < g; ++w0)
-          for (std::uint32_t w1 = 1; w0 + w1 < g; ++w1) {
-            const std::array<double, 3> bary = {w0 * inv_g, w1 * inv_g, (g - w0 - w1) * inv_g};
-            store(row[grid_index(g, w0, w1)], evaluator.interior(face, bary), SurfacePoint::in_face(face, bary));
-          }
       } else {
-        const std::size_t begin = (item - E - F) * kVertexBatch, end = std::min(n, begin + kVertexBatch);
+        const std::size_t begin = (item - E) * kVertexBatch, end = std::min(n, begin + kVertexBatch);
         for (std::size_t v = begin; v < end; ++v) {
           const auto id = static_cast<VertexId>(v);
           store(id, evaluator.vertex(id), SurfacePoint::at_vertex(id));
         }
       }
     };
-    const std::size_t items = E + F + vertex_items;
+    auto face_body = [&](std::size_t f) {
+      const auto face = static_cast<FaceId>(f);
+      const VertexId* row = ids.data() + f * points_per_face;
+      if (relax_to == 0) {
+        for (std::uint32_t w0 = 1; w0 < g; ++w0)
+          for (std::uint32_t w1 = 1; w0 + w1 < g; ++w1) {
+            const std::array<double, 3> bary = {w0 * inv_g, w1 * inv_g, (g - w0 - w1) * inv_g};
+            store(row[grid_index(g, w0, w1)], evaluator.interior(face, bary), SurfacePoint::in_face(face, bary));
+          }
+        return;
+      }
+      relax_face(face, row, g, L, relax_to, options.relax_iterations, evaluator, positions, relax, store);
+    };
+    const std::size_t frame_items = E + vertex_items;
+    const std::size_t items = frame_items + F;
     result.threads_used = std::max(1, std::min<int>(resolve_thread_count(options.threads), static_cast<int>(std::max<std::size_t>(items, 1))));
     bool finished = false;
     try {
-      finished = parallel_for(items, options.threads, body, 1, options.cancel);
+      finished = parallel_for(frame_items, options.threads, frame_body, 1, options.cancel) &&
+                 parallel_for(F, options.threads, face_body, 1, options.cancel);
     } catch (const std::bad_alloc&) {
       throw;
     } catch (...) {
@@ -238,7 +417,9 @@ Result<ResampleResult> resample_levels(std::size_t base_vertex_count,
     if (non_finite.load())
       return make_error(ErrorKind::cannot_process, "resample_non_finite_position",
                         "an evaluator returned a non-finite position for a subdivision grid point");
-    result.evaluations = total;
+    result.relax_moves = relax.moves.load();
+    result.relax_refused = relax.refused.load();
+    result.evaluations = total + relax.evaluations.load();
 
     // Connectivity of every level from the nested mask; positions are prefixes of the finest.
     const auto masks = mask_triangles(L);

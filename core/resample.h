@@ -31,7 +31,8 @@
 namespace pdemesh {
 
 // Where the grid points go in 3D. All three are called from several threads at once (option
-// `threads`), each point exactly once; they must be thread-safe.
+// `threads`); they must be thread-safe and pure (same answer for the same arguments). vertex and
+// edge are called once per point; interior also at the trial barycentrics of the relaxation.
 struct LevelEvaluator {
   std::function<Vec3(VertexId base_vertex)> vertex;
   // Point of base edge (a, b), a < b, at fraction t in (0, 1) from a.
@@ -42,6 +43,18 @@ struct LevelEvaluator {
 
 struct ResampleOptions {
   int levels = 4;                        // finest level L (0..10); level k has faces * 4^k faces
+  // Nested relaxation of the interior points (beyond the paper): where the inverse parameterization
+  // is strongly non-uniform (next to a zigzag or kinked patch side) the uniform barycentric mask
+  // maps to slivers. Coarse to fine, each base face's interior points new at level k start at the
+  // barycentric midpoint of their parent edge and then take this many Gauss-Seidel sweeps toward
+  // the 3D centroid of their six level-k neighbours (the 3D step pulled back through the
+  // least-squares Jacobian of the evaluator), never inverting a parameter triangle. Older points,
+  // edge points and base vertices never move, so nesting and watertightness are untouched.
+  // 0 = the uniform mask.
+  int relax_iterations = 0;
+  // Levels 1..relax_levels are relaxed; finer levels' new interior points stay at the barycentric
+  // midpoints of their (relaxed) parent edges, so cost beyond that level is that of the uniform mask.
+  int relax_levels = 4;
   int threads = 0;                       // worker threads for the evaluations; 0 = all cores
   const std::atomic<bool>* cancel = nullptr;  // raised by another thread: stop, return `canceled`
 };
@@ -54,7 +67,9 @@ struct ResampleResult {
   std::vector<SurfacePoint> origins;
   std::size_t base_edges = 0;
   std::size_t boundary_edges = 0;  // base edges with one face
-  std::size_t evaluations = 0;     // evaluator calls (= finest level's vertex count)
+  std::size_t evaluations = 0;     // evaluator calls (finest level's vertex count + relaxation trials)
+  std::size_t relax_moves = 0;     // relaxation steps taken (accepted, possibly shortened)
+  std::size_t relax_refused = 0;   // relaxation steps refused (would invert or degenerate a parameter triangle)
   int threads_used = 0;
 };
 

@@ -453,4 +453,85 @@ TEST(ResampleRealMeshes, CamelheadKeepsItsBoundary) {
 }
 
 }  // namespace
+
+namespace {
+
+// One flat base face whose interior evaluator is strongly non-uniform (the weight of corner 0 is
+// cubed), like a mean-value map next to a kinked side; sides and corners are the plain face.
+struct WarpedFace {
+  std::vector<Vec3> corners = {{0, 0, 0}, {1, 0, 0}, {0.5, 0.8660254037844386, 0}};
+  Vec3 at(const std::array<double, 3>& b) const {
+    const double w0 = b[0] * b[0] * b[0], sum = w0 + b[1] + b[2];
+    return corners[0] * (w0 / sum) + corners[1] * (b[1] / sum) + corners[2] * (b[2] / sum);
+  }
+  LevelEvaluator evaluator() const {
+    LevelEvaluator e;
+    e.vertex = [this](VertexId v) { return corners[v]; };
+    e.edge = [this](VertexId a, VertexId b, double t) { return corners[a] * (1 - t) + corners[b] * t; };
+    e.interior = [this](FaceId, const std::array<double, 3>& b) { return at(b); };
+    return e;
+  }
+};
+
+double min_quality(const TriangleMesh& m) {
+  double q = 1;
+  for (const Triangle& t : m.faces) q = std::min(q, triangle_quality(m.positions[t[0]], m.positions[t[1]], m.positions[t[2]]));
+  return q;
+}
+
+}  // namespace
+
+TEST(ResampleRelax, KeepsFrameNestingAndParameterOrientationAndRaisesMinQuality) {
+  const WarpedFace face;
+  const std::vector<Triangle> faces = {{0, 1, 2}};
+  ResampleOptions plain;
+  plain.levels = 4;
+  ResampleOptions relaxed = plain;
+  relaxed.relax_iterations = 3;
+  relaxed.relax_levels = 4;
+  auto a = resample_levels(3, faces, face.evaluator(), plain);
+  auto b = resample_levels(3, faces, face.evaluator(), relaxed);
+  ASSERT_TRUE(a.ok());
+  ASSERT_TRUE(b.ok());
+  EXPECT_GT(b->relax_moves, 0u);
+  const TriangleMesh& fa = a->levels.back();
+  const TriangleMesh& fb = b->levels.back();
+  ASSERT_EQ(fa.faces, fb.faces);
+  std::size_t interior_moved = 0;
+  for (std::size_t v = 0; v < fb.vertex_count(); ++v) {
+    if (b->origins[v].kind != SurfacePoint::Kind::face) {
+      // Corners and side points are bit-identical to the uniform mask.
+      EXPECT_EQ(fa.positions[v].x, fb.positions[v].x);
+      EXPECT_EQ(fa.positions[v].y, fb.positions[v].y);
+    } else {
+      interior_moved += fa.positions[v].x != fb.positions[v].x;
+    }
+  }
+  EXPECT_GT(interior_moved, 0u);
+  for (int k = 0; k + 1 < static_cast<int>(b->levels.size()); ++k) {
+    const auto& coarse = b->levels[k].positions;
+    const auto& fine = b->levels[k + 1].positions;
+    ASSERT_LE(coarse.size(), fine.size());
+    for (std::size_t v = 0; v < coarse.size(); ++v) EXPECT_EQ(coarse[v].x, fine[v].x);
+  }
+  // No mask triangle is inverted in the parameter domain at any level.
+  for (const TriangleMesh& level : b->levels)
+    for (const Triangle& t : level.faces) {
+      std::array<std::array<double, 2>, 3> p{};
+      for (int c = 0; c < 3; ++c) {
+        const SurfacePoint& o = b->origins[t[c]];
+        if (o.kind == SurfacePoint::Kind::face) p[c] = {o.barycentric[0], o.barycentric[1]};
+        else if (o.kind == SurfacePoint::Kind::vertex) p[c] = {o.vertex == 0 ? 1.0 : 0.0, o.vertex == 1 ? 1.0 : 0.0};
+        else {
+          const auto w = edge_barycentric(faces[0], o.edge_a, o.edge_b, o.t);
+          p[c] = {w[0], w[1]};
+        }
+      }
+      const double area = (p[1][0] - p[0][0]) * (p[2][1] - p[0][1]) - (p[1][1] - p[0][1]) * (p[2][0] - p[0][0]);
+      EXPECT_GT(area, 0);
+    }
+  EXPECT_GT(min_quality(b->levels[2]), min_quality(a->levels[2]));
+  EXPECT_GT(min_quality(b->levels[4]), min_quality(a->levels[4]));
+}
+
 }  // namespace pdemesh
