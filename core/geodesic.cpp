@@ -280,6 +280,7 @@ struct GeodesicSolver::Impl {
   std::vector<std::uint32_t> touched_edges;
   std::vector<QueueEntry> heap;
   std::vector<Window> split_scratch;
+  Intervals wins_scratch;
   const std::vector<std::uint8_t>* allowed = nullptr;  // Mask::dense
   bool targets_dirty = false;
   // The stop bounds of the query: the loop stops at the first key above max_distance or at or
@@ -664,8 +665,11 @@ struct GeodesicSolver::Impl {
     return r;
   }
 
-  // Splits the overlap [lo, hi] of windows n (new) and o (old) into the parts where n is shorter.
-  static Intervals new_wins(const Window& n, const Window& o, double lo, double hi, double edge_len) {
+  // Splits the overlap [lo, hi] of windows n (new) and o (old) into the parts where n is shorter,
+  // written to `kept` (an out-parameter: returning the 520-byte struct by value copied it, and
+  // `Intervals{}` zeroed it, on every overlap).
+  static void new_wins(const Window& n, const Window& o, double lo, double hi, double edge_len, Intervals& kept) {
+    kept.n = 0;
     // g < 0 where the new window is shorter by more than the tolerance.
     auto g = [&](double x) {
       const double dold = window_distance(o, x);
@@ -682,11 +686,10 @@ struct GeodesicSolver::Impl {
       const double do_min = o.sx > lo && o.sx < hi ? o.sigma + o.sy : std::min(do0, do1);
       const double dn_max = std::max(dn0, dn1), do_max = std::max(do0, do1);
       const double margin = kBoundMargin * (dn_max + do_max + edge_len);
-      if (dn_min - do_max + kTrimTolerance * (do_min + edge_len) >= margin) return Intervals{};
+      if (dn_min - do_max + kTrimTolerance * (do_min + edge_len) >= margin) return;
       if (dn_max - do_min + kTrimTolerance * (do_max + edge_len) < -margin) {
-        Intervals all;
-        if (hi - lo > kMinWidth * edge_len) all.add(lo, hi);
-        return all;
+        if (hi - lo > kMinWidth * edge_len) kept.add(lo, hi);
+        return;
       }
     }
     std::array<double, 16> xs{lo, hi};
@@ -784,10 +787,8 @@ struct GeodesicSolver::Impl {
     }
     // Slivers below the minimum width are not worth a window of their own.
     const double min_width = kMinWidth * edge_len;
-    Intervals kept;
     for (int i = 0; i < out.n; ++i)
       if (out.v[i][1] - out.v[i][0] > min_width) kept.add(out.v[i][0], out.v[i][1]);
-    return kept;
   }
 
   // Inserts a window on its edge: sets the vertices it reaches, drops it if a vertex gives a
@@ -823,8 +824,15 @@ struct GeodesicSolver::Impl {
         id = next;
         continue;
       }
-      const Intervals wins = new_wins(w, windows[id], lo, hi, len);
+      Intervals& wins = wins_scratch;
+      new_wins(w, windows[id], lo, hi, len, wins);
       // The old window keeps the overlap except where the new one wins.
+      if (wins.n == 0) {
+        pieces.subtract(lo, hi, min_width);
+        prev = id;
+        id = next;
+        continue;
+      }
       {
         Intervals keep_new;
         keep_new.add(lo, hi);
