@@ -147,7 +147,55 @@ struct QueueEntry {
   double key;
   std::uint32_t id;  // window id, or vertex id | kVertexEventBit
   std::uint32_t version;
-  bool operator>(const QueueEntry& o) const { return key > o.key; }
+  // A total order: entries of equal key leave in (id, version) order, whatever the heap's shape.
+  bool operator>(const QueueEntry& o) const {
+    if (key != o.key) return key > o.key;
+    return (std::uint64_t{id} << 32 | version) > (std::uint64_t{o.id} << 32 | o.version);
+  }
+};
+
+// Min-heap of queue entries with four children per node: half the levels of a binary heap, and
+// a node's children share one cache line, so a pop touches fewer lines (the pops were a fifth of a
+// full propagation). The order is QueueEntry's total order, so the pops do not depend on the
+// heap's shape.
+class QuadHeap {
+ public:
+  bool empty() const { return v_.empty(); }
+  void clear() { v_.clear(); }
+  const QueueEntry& top() const { return v_.front(); }
+  void push(const QueueEntry& e) {
+    std::size_t i = v_.size();
+    v_.push_back(e);
+    while (i > 0) {
+      const std::size_t parent = (i - 1) / 4;
+      if (!(v_[parent] > e)) break;
+      v_[i] = v_[parent];
+      i = parent;
+    }
+    v_[i] = e;
+  }
+  void pop() {
+    const QueueEntry last = v_.back();
+    v_.pop_back();
+    const std::size_t n = v_.size();
+    if (n == 0) return;
+    std::size_t i = 0;
+    for (;;) {
+      const std::size_t first = 4 * i + 1;
+      if (first >= n) break;
+      const std::size_t end = std::min(first + 4, n);
+      std::size_t best = first;
+      for (std::size_t c = first + 1; c < end; ++c)
+        if (v_[best] > v_[c]) best = c;
+      if (!(last > v_[best])) break;
+      v_[i] = v_[best];
+      i = best;
+    }
+    v_[i] = last;
+  }
+
+ private:
+  std::vector<QueueEntry> v_;
 };
 
 inline double window_distance(const Window& w, double x) {
@@ -278,7 +326,7 @@ struct GeodesicSolver::Impl {
   std::vector<std::uint32_t> free_windows;
   std::vector<std::uint32_t> edge_head;
   std::vector<std::uint32_t> touched_edges;
-  std::vector<QueueEntry> heap;
+  QuadHeap heap;
   std::vector<Window> split_scratch;
   Intervals wins_scratch;
   const std::vector<std::uint8_t>* allowed = nullptr;  // Mask::dense
@@ -577,8 +625,7 @@ struct GeodesicSolver::Impl {
 
   // ---- queue and window pool ----
   void push_window(std::uint32_t id) {
-    heap.push_back({window_key(windows[id]), id, windows[id].version});
-    std::push_heap(heap.begin(), heap.end(), std::greater<>());
+    heap.push({window_key(windows[id]), id, windows[id].version});
   }
 
   std::uint32_t new_window(const Window& w) {
@@ -641,8 +688,7 @@ struct GeodesicSolver::Impl {
     const double key = d * (1 + kTie);
     if (pseudo[v] && key < event_key[v] - kTrimTolerance * d) {
       event_key[v] = key;
-      heap.push_back({key, v | kVertexEventBit, 0});
-      std::push_heap(heap.begin(), heap.end(), std::greater<>());
+      heap.push({key, v | kVertexEventBit, 0});
     }
   }
 
@@ -862,10 +908,18 @@ struct GeodesicSolver::Impl {
         id = next;
         continue;
       }
+      // A trimmed window whose smallest distance did not change keeps its queue entry: the entry
+      // of a new version would have the same key and id, so it would leave the queue at the same
+      // point of the pop sequence (QueueEntry's total order); a quarter of the pushes were these.
+      const double old_key = o.queued ? window_key(o) : 0.0;
       o.b0 = old_rest.v[0][0];
       o.b1 = old_rest.v[0][1];
-      ++o.version;
-      if (o.queued) push_window(id);
+      if (!o.queued) {
+        ++o.version;
+      } else if (window_key(o) != old_key) {
+        ++o.version;
+        push_window(id);
+      }
       for (int i = 1; i < old_rest.n; ++i) {
         Window copy = o;
         copy.b0 = old_rest.v[i][0];
@@ -1304,14 +1358,13 @@ struct GeodesicSolver::Impl {
     settled = 0;
     stats.stop_reason = "exhausted";
     while (!heap.empty()) {
-      const QueueEntry top = heap.front();
+      const QueueEntry top = heap.top();
       const bool is_vertex = (top.id & kVertexEventBit) != 0;
       const std::uint32_t id = top.id & ~kVertexEventBit;
       const bool stale = is_vertex ? (top.key != event_key[id])
                                    : (!windows[id].alive || windows[id].version != top.version);
       if (stale) {
-        std::pop_heap(heap.begin(), heap.end(), std::greater<>());
-        heap.pop_back();
+        heap.pop();
         continue;
       }
       if (!targets.empty()) {
@@ -1328,8 +1381,7 @@ struct GeodesicSolver::Impl {
         stats.stop_reason = "window_cap";
         break;
       }
-      std::pop_heap(heap.begin(), heap.end(), std::greater<>());
-      heap.pop_back();
+      heap.pop();
       settled = std::max(settled, top.key);
       if (is_vertex) {
         emit(id);
@@ -1343,7 +1395,7 @@ struct GeodesicSolver::Impl {
       settled = kInf;
     } else {
       // Everything at most the next queued key is final.
-      settled = heap.front().key;
+      settled = heap.top().key;
     }
     if (pruned) {
       // Windows beyond the bounds were dropped: only what is within them is final.
