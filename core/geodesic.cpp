@@ -726,14 +726,40 @@ struct GeodesicSolver::Impl {
     // settle the sign of g with a margin far above rounding, the sampling below would find that
     // same sign everywhere, and the answer is known without it.
     {
-      const double dn0 = window_distance(n, lo), dn1 = window_distance(n, hi);
-      const double do0 = window_distance(o, lo), do1 = window_distance(o, hi);
+      const double rn0 = len2(lo - n.sx, n.sy), rn1 = len2(hi - n.sx, n.sy);
+      const double ro0 = len2(lo - o.sx, o.sy), ro1 = len2(hi - o.sx, o.sy);
+      const double dn0 = n.sigma + rn0, dn1 = n.sigma + rn1;  // window_distance at lo and hi
+      const double do0 = o.sigma + ro0, do1 = o.sigma + ro1;
       const double dn_min = n.sx > lo && n.sx < hi ? n.sigma + n.sy : std::min(dn0, dn1);
       const double do_min = o.sx > lo && o.sx < hi ? o.sigma + o.sy : std::min(do0, do1);
       const double dn_max = std::max(dn0, dn1), do_max = std::max(do0, do1);
       const double margin = kBoundMargin * (dn_max + do_max + edge_len);
       if (dn_min - do_max + kTrimTolerance * (do_min + edge_len) >= margin) return;
       if (dn_max - do_min + kTrimTolerance * (do_max + edge_len) < -margin) {
+        if (hi - lo > kMinWidth * edge_len) kept.add(lo, hi);
+        return;
+      }
+      // Tighter bounds from the slopes (nine overlaps in ten got past the ones above): a
+      // window's distance is convex, so its slope over [lo, hi] lies between its end slopes, and
+      // g' = dn' - (1 - tol) do' lies in [s_lo, s_hi]. Between its end values g then stays
+      // above the two lines through them with these slopes (and below the other two).
+      auto slope = [](double x, double sx, double r, double none) {
+        return r > 0 ? std::clamp((x - sx) / r, -1.0, 1.0) : none;
+      };
+      const double c = 1 - kTrimTolerance;
+      const double s_lo = slope(lo, n.sx, rn0, -1.0) - c * slope(hi, o.sx, ro1, 1.0);
+      const double s_hi = slope(hi, n.sx, rn1, 1.0) - c * slope(lo, o.sx, ro0, -1.0);
+      const double g0 = dn0 - c * do0 + kTrimTolerance * edge_len, g1 = dn1 - c * do1 + kTrimTolerance * edge_len;
+      const double width = hi - lo;
+      // Lowest value of a function with end values ga, gb over [lo, hi] and slope in [sl, sh].
+      auto lowest = [width](double ga, double gb, double sl, double sh) {
+        if (sl >= 0) return ga;
+        if (sh <= 0) return gb;
+        const double t = std::clamp((ga - gb + sh * width) / (sh - sl), 0.0, width);
+        return std::max(ga + sl * t, gb - sh * (width - t));
+      };
+      if (lowest(g0, g1, s_lo, s_hi) >= margin) return;
+      if (-lowest(-g0, -g1, -s_hi, -s_lo) < -margin) {
         if (hi - lo > kMinWidth * edge_len) kept.add(lo, hi);
         return;
       }
