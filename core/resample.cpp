@@ -61,29 +61,39 @@ struct BaseEdge {
   bool first_forward = false;  // first face traverses it lo -> hi
 };
 
-// A relaxed parameter triangle keeps at least this fraction of its uniform-mask area: positive with
-// a margin, so rounding never flips it, and its midpoint children (the next level's start) inherit
-// the bound.
+// A relaxed parameter triangle of level k keeps at least this fraction of its uniform-mask area:
+// positive with a margin, so rounding never flips it.
 constexpr double kMinAreaFraction = 0.02;
-// Step halvings tried before a relaxation move is refused.
-constexpr int kMaxHalvings = 4;
+// Step halvings tried per proposal before it is given up.
+constexpr int kMaxHalvings = 5;
 // The Jacobian pull-back is skipped where the neighbours span (nearly) no 3D area: det(J^T J)
 // below this times trace(J^T J)^2 (a 1e6 : 1 stretch).
 constexpr double kMinJacobianConditioning = 1e-12;
+// Only points with an incident 3D triangle (at any level) of quality below this are moved: the
+// relaxation repairs slivers and leaves the rest of the mean-value map (curvature-adapted) as it
+// is. Measured on bunny_hr 200 (8 sweeps): 0.15 and 0.4 give the same minima within 0.003, 0.4
+// costs ~0.3 s more CPU (it moves most points of a mean-Q-0.7 mesh).
+constexpr double kRelaxTriggerQuality = 0.15;
+// The compass search (where the Jacobian step fails) stops below this fraction of the spacing.
+constexpr double kCompassSmallest = 0.01;
 // The six neighbour directions of the triangular grid in (w0, w1, w2) steps, in cyclic order; each
 // consecutive pair spans a mask triangle of positive orientation in (w0, w1).
-// Only points with an incident 3D triangle of quality below this are moved: the relaxation repairs
-// slivers and leaves well-shaped (curvature-adapted) regions of the mean-value map as they are.
-constexpr double kRelaxTriggerQuality = 0.4;
 constexpr int kNeighbour[6][3] = {{1, -1, 0}, {1, 0, -1}, {0, 1, -1}, {-1, 1, 0}, {-1, 0, 1}, {0, -1, 1}};
 
 struct RelaxCounters {
   std::atomic<std::size_t> evaluations{0}, moves{0}, refused{0};
 };
 
-// Interior points of one base face, coarse to fine (ResampleOptions::relax_iterations). `row` is the
-// face's finest grid of vertex ids; the frame (corners, sides) is read from `positions`, already
-// evaluated. Every interior point is stored exactly once, at its final barycentrics.
+// Interior points of one base face (ResampleOptions::relax_iterations). `row` is the face's finest
+// grid of vertex ids; the frame (corners, sides) is read from `positions`, already evaluated. Points
+// start at the nested midpoints (the uniform mask); then each interior point new at a level
+// 1..relax_to whose incident triangles include a sliver at SOME level it belongs to (it is in every
+// level from its own to L, with neighbours 2^(L-j) apart at level j) is moved, in the face's
+// barycentric domain, only when that raises the minimum quality over all its incident triangles at
+// all those levels, lets no level's incident minimum fall below min(its value, the trigger), and
+// inverts no parameter triangle at any of them. A point has one position in every level, so nesting
+// holds; the minimum over all levels never falls, nor does any level's minimum below the trigger.
+// Every point is stored exactly once.
 template <class Store>
 void relax_face(FaceId face, const VertexId* row, std::uint32_t g, int L, int relax_to, int iterations,
                 const LevelEvaluator& evaluator, const std::vector<Vec3>& positions, RelaxCounters& counters,
@@ -95,136 +105,153 @@ void relax_face(FaceId face, const VertexId* row, std::uint32_t g, int L, int re
   for (std::uint32_t w0 = 0; w0 <= g; ++w0)
     for (std::uint32_t w1 = 0; w0 + w1 <= g; ++w1) {
       const std::uint32_t w2 = g - w0 - w1;
-      if (w0 != 0 && w1 != 0 && w2 != 0) continue;
       const std::size_t i = grid_index(g, w0, w1);
+      // Exactly the uniform mask's barycentrics.
       b[i] = {w0 * inv_g, w1 * inv_g, w2 * inv_g};
-      x[i] = positions[row[i]];
+      if (w0 != 0 && w1 != 0 && w2 != 0) x[i] = evaluator.interior(face, b[i]);
+      else x[i] = positions[row[i]];
     }
-  std::vector<std::array<std::uint32_t, 2>> fresh;
-  std::size_t evaluations = 0, moves = 0, refused = 0;
-  for (int k = 1; k <= L; ++k) {
+  // Movable points in coarse-to-fine order with the level each is new at.
+  struct Movable {
+    std::uint32_t w0, w1;
+    int level;
+  };
+  std::vector<Movable> movable;
+  for (int k = 1; k <= relax_to; ++k) {
     const std::uint32_t s = g >> k;
-    fresh.clear();
     for (std::uint32_t w0 = s; w0 < g; w0 += s)
-      for (std::uint32_t w1 = s; w0 + w1 < g; w1 += s) {
-        const std::uint32_t w2 = g - w0 - w1;
-        if (((w0 | w1 | w2) & s) == 0) continue;  // all even multiples of s: a coarser level's point
-        // Exactly two weights are odd multiples of s; the parent edge runs along the even one.
-        std::array<std::uint32_t, 2> p{}, q{};
-        if ((w0 & s) == 0) p = {w0, w1 + s}, q = {w0, w1 - s};
-        else if ((w1 & s) == 0) p = {w0 + s, w1}, q = {w0 - s, w1};
-        else p = {w0 + s, w1 - s}, q = {w0 - s, w1 + s};
-        const auto& bp = b[grid_index(g, p[0], p[1])];
-        const auto& bq = b[grid_index(g, q[0], q[1])];
-        const std::size_t i = grid_index(g, w0, w1);
-        // Midpoints of dyadic fractions are exact: without relaxation these are w / g bit for bit.
-        b[i] = {0.5 * (bp[0] + bq[0]), 0.5 * (bp[1] + bq[1]), 0.5 * (bp[2] + bq[2])};
-        if (k <= relax_to) {
-          x[i] = evaluator.interior(face, b[i]);
-          ++evaluations;
-        }
-        fresh.push_back({w0, w1});
+      for (std::uint32_t w1 = s; w0 + w1 < g; w1 += s)
+        if (((w0 | w1 | (g - w0 - w1)) & s) != 0) movable.push_back({w0, w1, k});
+  }
+  std::size_t evaluations = 0, moves = 0, refused = 0;
+  constexpr int kMaxLevelsHere = 11;
+  std::array<std::array<std::size_t, 6>, kMaxLevelsHere> nb{};
+  for (int it = 0; it < iterations; ++it) {
+    for (const Movable& mv : movable) {
+      const std::size_t i = grid_index(g, mv.w0, mv.w1);
+      for (int j = mv.level; j <= L; ++j) {
+        const std::int64_t s = std::int64_t{g >> j};
+        for (int m = 0; m < 6; ++m)
+          nb[j][m] = grid_index(g, static_cast<std::uint32_t>(std::int64_t{mv.w0} + kNeighbour[m][0] * s),
+                                static_cast<std::uint32_t>(std::int64_t{mv.w1} + kNeighbour[m][1] * s));
       }
-    if (k <= relax_to) {
-      const double min_area = kMinAreaFraction * (s * inv_g) * (s * inv_g);
-      for (int it = 0; it < iterations; ++it)
-        for (const auto& w : fresh) {
-          const std::size_t i = grid_index(g, w[0], w[1]);
-          std::array<std::size_t, 6> nb{};
-          Vec3 centroid{0, 0, 0};
-          Vec3 xd0{0, 0, 0}, xd1{0, 0, 0};
-          double m00 = 0, m01 = 0, m11 = 0;
+      int worst_level = mv.level, worst_m = 0;
+      // Minimum quality of the point's incident triangles at each of its levels, and over all.
+      std::array<double, kMaxLevelsHere> per_level{};
+      auto local_quality = [&](const Vec3& p, bool record) {
+        double q = 1.0;
+        for (int j = mv.level; j <= L; ++j) {
+          per_level[j] = 1.0;
           for (int m = 0; m < 6; ++m) {
-            nb[m] = grid_index(g, static_cast<std::uint32_t>(static_cast<std::int64_t>(w[0]) + kNeighbour[m][0] * std::int64_t{s}),
-                               static_cast<std::uint32_t>(static_cast<std::int64_t>(w[1]) + kNeighbour[m][1] * std::int64_t{s}));
-            const Vec3 dx = x[nb[m]] - x[i];
-            const double d0 = b[nb[m]][0] - b[i][0], d1 = b[nb[m]][1] - b[i][1];
-            centroid = centroid + x[nb[m]];
-            xd0 = xd0 + dx * d0;
-            xd1 = xd1 + dx * d1;
-            m00 += d0 * d0;
-            m01 += d0 * d1;
-            m11 += d1 * d1;
-          }
-          centroid = centroid * (1.0 / 6.0);
-          // Least-squares Jacobian J = [j0 j1] of the evaluator in (b0, b1), then the Gauss-Newton
-          // step that moves the 3D point toward the neighbours' centroid.
-          const double md = m00 * m11 - m01 * m01;
-          if (!(md > 0)) {
-            ++refused;
-            continue;
-          }
-          const Vec3 j0 = (xd0 * m11 - xd1 * m01) * (1.0 / md);
-          const Vec3 j1 = (xd1 * m00 - xd0 * m01) * (1.0 / md);
-          const double g00 = dot(j0, j0), g01 = dot(j0, j1), g11 = dot(j1, j1);
-          const double gd = g00 * g11 - g01 * g01;
-          if (!(gd > kMinJacobianConditioning * (g00 + g11) * (g00 + g11))) {
-            ++refused;
-            continue;
-          }
-          auto local_quality = [&](const Vec3& p) {
-            double q = 1.0;
-            for (int m = 0; m < 6; ++m) q = std::min(q, triangle_quality(p, x[nb[m]], x[nb[(m + 1) % 6]]));
-            return q;
-          };
-          const double q_now = local_quality(x[i]);
-          if (q_now >= kRelaxTriggerQuality) continue;
-          // Proposals in 3D, pulled back through J: the neighbours' centroid, then the apex that
-          // makes the worst incident triangle equilateral (in its plane, on the point's side).
-          int worst = 0;
-          for (int m = 1; m < 6; ++m)
-            if (triangle_quality(x[i], x[nb[m]], x[nb[(m + 1) % 6]]) <
-                triangle_quality(x[i], x[nb[worst]], x[nb[(worst + 1) % 6]]))
-              worst = m;
-          const Vec3 ea = x[nb[worst]], ec = x[nb[(worst + 1) % 6]];
-          const Vec3 mid = (ea + ec) * 0.5, along = ec - ea;
-          const double len2 = dot(along, along);
-          Vec3 apex = centroid;
-          if (len2 > 0) {
-            const Vec3 off = (x[i] - mid) - along * (dot(x[i] - mid, along) / len2);
-            const double off_len = norm(off);
-            if (off_len > 0) apex = mid + off * (std::sqrt(0.75 * len2) / off_len);
-          }
-          bool moved = false;
-          for (const Vec3& target : {centroid, apex}) {
-            const Vec3 r = target - x[i];
-            const double r0 = dot(j0, r), r1 = dot(j1, r);
-            const double step0 = (g11 * r0 - g01 * r1) / gd, step1 = (g00 * r1 - g01 * r0) / gd;
-            double alpha = 1.0;
-            for (int h = 0; h <= kMaxHalvings && !moved; ++h, alpha *= 0.5) {
-              const double c0 = b[i][0] + alpha * step0, c1 = b[i][1] + alpha * step1;
-              bool ok = true;
-              for (int m = 0; m < 6 && ok; ++m) {
-                const auto& u = b[nb[m]];
-                const auto& v = b[nb[(m + 1) % 6]];
-                const double area = (u[0] - c0) * (v[1] - c1) - (u[1] - c1) * (v[0] - c0);
-                ok = area >= min_area;
-              }
-              if (!ok) continue;
-              const std::array<double, 3> cand = {c0, c1, 1.0 - c0 - c1};
-              const Vec3 xc = evaluator.interior(face, cand);
-              ++evaluations;
-              if (!(local_quality(xc) > q_now)) continue;
-              b[i] = cand;
-              x[i] = xc;
-              moved = true;
+            const double t = triangle_quality(p, x[nb[j][m]], x[nb[j][(m + 1) % 6]]);
+            per_level[j] = std::min(per_level[j], t);
+            if (t < q) {
+              q = t;
+              if (record) worst_level = j, worst_m = m;
             }
-            if (moved) break;
           }
-          if (moved) ++moves;
-          else ++refused;
         }
-      for (const auto& w : fresh) {
-        const std::size_t i = grid_index(g, w[0], w[1]);
-        store(row[i], x[i], SurfacePoint::in_face(face, b[i]));
+        return q;
+      };
+      const double q_now = local_quality(x[i], true);
+      if (q_now >= kRelaxTriggerQuality) continue;
+      // A level's triangles may get worse only while they stay above the trigger: no level's
+      // minimum quality falls unless it was above the trigger already.
+      std::array<double, kMaxLevelsHere> floor_level{};
+      for (int j = mv.level; j <= L; ++j) floor_level[j] = std::min(per_level[j], kRelaxTriggerQuality);
+      // Least-squares Jacobian J = [j0 j1] of the evaluator in (b0, b1) from the finest neighbours.
+      Vec3 xd0{0, 0, 0}, xd1{0, 0, 0};
+      double m00 = 0, m01 = 0, m11 = 0;
+      for (int m = 0; m < 6; ++m) {
+        const Vec3 dx = x[nb[L][m]] - x[i];
+        const double d0 = b[nb[L][m]][0] - b[i][0], d1 = b[nb[L][m]][1] - b[i][1];
+        xd0 = xd0 + dx * d0;
+        xd1 = xd1 + dx * d1;
+        m00 += d0 * d0;
+        m01 += d0 * d1;
+        m11 += d1 * d1;
       }
-    } else {
-      for (const auto& w : fresh) {
-        const std::size_t i = grid_index(g, w[0], w[1]);
-        store(row[i], evaluator.interior(face, b[i]), SurfacePoint::in_face(face, b[i]));
+      const double md = m00 * m11 - m01 * m01;
+      if (!(md > 0)) {
+        ++refused;
+        continue;
       }
+      const Vec3 j0 = (xd0 * m11 - xd1 * m01) * (1.0 / md);
+      const Vec3 j1 = (xd1 * m00 - xd0 * m01) * (1.0 / md);
+      const double g00 = dot(j0, j0), g01 = dot(j0, j1), g11 = dot(j1, j1);
+      const double gd = g00 * g11 - g01 * g01;
+      if (!(gd > kMinJacobianConditioning * (g00 + g11) * (g00 + g11))) {
+        ++refused;
+        continue;
+      }
+      // Proposals in 3D at the worst triangle's level, pulled back through J: the apex that makes
+      // the worst triangle equilateral (in its plane, on the point's side), then the centroid of
+      // that level's six neighbours.
+      const auto& wn = nb[worst_level];
+      const Vec3 ea = x[wn[worst_m]], ec = x[wn[(worst_m + 1) % 6]];
+      const Vec3 mid = (ea + ec) * 0.5, along = ec - ea;
+      const double len2 = dot(along, along);
+      Vec3 centroid{0, 0, 0};
+      for (int m = 0; m < 6; ++m) centroid = centroid + x[wn[m]];
+      centroid = centroid * (1.0 / 6.0);
+      Vec3 apex = centroid;
+      if (len2 > 0) {
+        const Vec3 off = (x[i] - mid) - along * (dot(x[i] - mid, along) / len2);
+        const double off_len = norm(off);
+        if (off_len > 0) apex = mid + off * (std::sqrt(0.75 * len2) / off_len);
+      }
+      // Takes (c0, c1) when no parameter triangle of any of the point's levels degenerates and the
+      // minimum quality of its incident triangles rises.
+      auto try_move = [&](double c0, double c1) {
+        for (int j = mv.level; j <= L; ++j) {
+          const double sj = static_cast<double>(g >> j) * inv_g;
+          const double min_area = kMinAreaFraction * sj * sj;
+          for (int m = 0; m < 6; ++m) {
+            const auto& u = b[nb[j][m]];
+            const auto& v = b[nb[j][(m + 1) % 6]];
+            if (!((u[0] - c0) * (v[1] - c1) - (u[1] - c1) * (v[0] - c0) >= min_area)) return false;
+          }
+        }
+        const std::array<double, 3> cand = {c0, c1, 1.0 - c0 - c1};
+        const Vec3 xc = evaluator.interior(face, cand);
+        ++evaluations;
+        if (!(local_quality(xc, false) > q_now)) return false;
+        for (int j = mv.level; j <= L; ++j)
+          if (per_level[j] < floor_level[j]) return false;
+        b[i] = cand;
+        x[i] = xc;
+        return true;
+      };
+      bool moved = false;
+      for (const Vec3& target : {apex, centroid}) {
+        const Vec3 r = target - x[i];
+        const double r0 = dot(j0, r), r1 = dot(j1, r);
+        const double step0 = (g11 * r0 - g01 * r1) / gd, step1 = (g00 * r1 - g01 * r0) / gd;
+        double alpha = 1.0;
+        for (int h = 0; h <= kMaxHalvings && !moved; ++h, alpha *= 0.5) {
+          moved = try_move(b[i][0] + alpha * step0, b[i][1] + alpha * step1);
+        }
+        if (moved) break;
+      }
+      // Where the map is too non-linear for the pull-back: a compass search along the six grid
+      // directions, from a quarter of the worst level's spacing down.
+      const double worst_spacing = static_cast<double>(g >> worst_level) * inv_g;
+      for (double frac = 0.25; frac > kCompassSmallest && !moved; frac *= 0.5)
+        for (int d = 0; d < 6 && !moved; ++d) {
+          const double c0 = b[i][0] + frac * worst_spacing * kNeighbour[d][0];
+          const double c1 = b[i][1] + frac * worst_spacing * kNeighbour[d][1];
+          if (!try_move(c0, c1)) continue;
+          moved = true;
+        }
+      if (moved) ++moves;
+      else ++refused;
     }
   }
+  for (std::uint32_t w0 = 1; w0 < g; ++w0)
+    for (std::uint32_t w1 = 1; w0 + w1 < g; ++w1) {
+      const std::size_t i = grid_index(g, w0, w1);
+      store(row[i], x[i], SurfacePoint::in_face(face, b[i]));
+    }
   counters.evaluations += evaluations;
   counters.moves += moves;
   counters.refused += refused;

@@ -43,19 +43,21 @@ struct LevelEvaluator {
 
 struct ResampleOptions {
   int levels = 4;                        // finest level L (0..10); level k has faces * 4^k faces
-  // Nested relaxation of the interior points (beyond the paper): where the inverse parameterization
-  // is strongly non-uniform (next to a zigzag or kinked patch side) the uniform barycentric mask
-  // maps to slivers. Coarse to fine, each base face's interior points new at level k start at the
-  // barycentric midpoint of their parent edge and then take this many Gauss-Seidel sweeps toward
-  // the 3D centroid of their six level-k neighbours (the 3D step pulled back through the
-  // least-squares Jacobian of the evaluator), never inverting a parameter triangle. Older points,
-  // edge points and base vertices never move, so nesting and watertightness are untouched.
-  // 0 = the uniform mask.
-  int relax_iterations = 0;
-  // Levels 1..relax_levels are relaxed; finer levels' new interior points stay at the barycentric
-  // midpoints of their (relaxed) parent edges, so cost beyond that level is that of the uniform mask.
-  int relax_levels = 4;
   int threads = 0;                       // worker threads for the evaluations; 0 = all cores
+  // Relaxation of the interior points (beyond the paper): where the inverse parameterization is
+  // strongly non-uniform (next to a zigzag or kinked patch side) the uniform barycentric mask maps
+  // to slivers. After the uniform placement, each interior point with an incident sliver at any
+  // level it belongs to (quality < 0.15) is moved within its base face's barycentric domain, only
+  // when that raises the minimum quality of all its incident triangles at all those levels, lets no
+  // level's incident minimum fall below min(its value, 0.15), and inverts no parameter triangle. Edge points and base vertices
+  // never move, and a point has one position in every level, so nesting and watertightness are
+  // untouched. This many sweeps, coarse points first; 0 = the uniform mask, bit for bit.
+  // bunny_hr 200 levels 2..5 min Q 0.116/0.118/0.116/0.111 -> 0.116/0.120/0.123/0.112, fandisk
+  // level 5 0.117 -> 0.150, distances unchanged, ~0.1 s CPU.
+  int relax_iterations = 8;
+  // Interior points new at levels 1..relax_levels may move (the finer ones stay where the uniform
+  // mask puts them).
+  int relax_levels = 10;
   const std::atomic<bool>* cancel = nullptr;  // raised by another thread: stop, return `canceled`
 };
 
@@ -68,8 +70,8 @@ struct ResampleResult {
   std::size_t base_edges = 0;
   std::size_t boundary_edges = 0;  // base edges with one face
   std::size_t evaluations = 0;     // evaluator calls (finest level's vertex count + relaxation trials)
-  std::size_t relax_moves = 0;     // relaxation steps taken (accepted, possibly shortened)
-  std::size_t relax_refused = 0;   // relaxation steps refused (would invert or degenerate a parameter triangle)
+  std::size_t relax_moves = 0;     // relaxation moves taken (points moved, summed over sweeps)
+  std::size_t relax_refused = 0;   // points with a sliver for which no improving move was found (summed over sweeps)
   int threads_used = 0;
 };
 

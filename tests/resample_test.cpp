@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cmath>
 #include <atomic>
 #include <fstream>
 #include <cstdint>
@@ -486,9 +487,9 @@ TEST(ResampleRelax, KeepsFrameNestingAndParameterOrientationAndRaisesMinQuality)
   const std::vector<Triangle> faces = {{0, 1, 2}};
   ResampleOptions plain;
   plain.levels = 4;
+  plain.relax_iterations = 0;
   ResampleOptions relaxed = plain;
-  relaxed.relax_iterations = 3;
-  relaxed.relax_levels = 4;
+  relaxed.relax_iterations = 8;
   auto a = resample_levels(3, faces, face.evaluator(), plain);
   auto b = resample_levels(3, faces, face.evaluator(), relaxed);
   ASSERT_TRUE(a.ok());
@@ -530,8 +531,31 @@ TEST(ResampleRelax, KeepsFrameNestingAndParameterOrientationAndRaisesMinQuality)
       const double area = (p[1][0] - p[0][0]) * (p[2][1] - p[0][1]) - (p[1][1] - p[0][1]) * (p[2][0] - p[0][0]);
       EXPECT_GT(area, 0);
     }
-  EXPECT_GT(min_quality(b->levels[2]), min_quality(a->levels[2]));
-  EXPECT_GT(min_quality(b->levels[4]), min_quality(a->levels[4]));
+  // The warp leaves slivers at the finest levels; relaxation raises them and lets no level's
+  // minimum fall (below the 0.15 trigger).
+  ASSERT_LT(min_quality(a->levels[4]), 0.15);
+  EXPECT_GT(min_quality(b->levels[4]), min_quality(a->levels[4]) + 0.02);
+  for (std::size_t k = 0; k < a->levels.size(); ++k)
+    EXPECT_GE(min_quality(b->levels[k]), std::min(min_quality(a->levels[k]), 0.15)) << "level " << k;
+}
+
+TEST(ResampleRelax, OffIsTheUniformMaskBitForBit) {
+  const WarpedFace face;
+  const std::vector<Triangle> faces = {{0, 1, 2}};
+  ResampleOptions off;
+  off.levels = 3;
+  off.relax_iterations = 0;
+  auto r = resample_levels(3, faces, face.evaluator(), off);
+  ASSERT_TRUE(r.ok());
+  EXPECT_EQ(r->relax_moves, 0u);
+  EXPECT_EQ(r->evaluations, r->levels.back().vertex_count());
+  for (std::size_t v = 0; v < r->origins.size(); ++v) {
+    const SurfacePoint& o = r->origins[v];
+    if (o.kind != SurfacePoint::Kind::face) continue;
+    const Vec3 p = face.at(o.barycentric);
+    EXPECT_EQ(p.x, r->levels.back().positions[v].x);
+    for (double w : o.barycentric) EXPECT_EQ(w * 8, std::round(w * 8));  // on the 1/8 grid
+  }
 }
 
 }  // namespace pdemesh
