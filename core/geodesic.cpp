@@ -342,6 +342,7 @@ struct GeodesicSolver::Impl {
   // targets_only: per target, the best known distance (edge-graph seed, then the windows').
   bool targets_only = false;
   std::vector<double> target_ub;
+  std::size_t ellipse_first = 0;  // off_every_ellipse: the target tried first
   std::vector<double> graph_dist;  // edge-graph search scratch, reset through graph_touched
   std::vector<VertexId> graph_touched;
   std::size_t alive_windows = 0;
@@ -1009,9 +1010,13 @@ struct GeodesicSolver::Impl {
       for (std::uint32_t i = vf_offset[v]; i < vf_offset[v + 1]; ++i) {
         const FaceId g = vf_faces[i];
         if (!mask_allows(g)) continue;
-        for (VertexId n : faces[g]) {
-          if (n == v) continue;
-          const double nd = d + distance(pos[v], pos[n]);
+        // The two edges of g at v, with their stored lengths (the same value as the distance
+        // of the end points: the difference of the positions only changes sign).
+        for (std::uint32_t ge : face_edges[g]) {
+          const Edge& ed = edges[ge];
+          if (ed.v[0] != v && ed.v[1] != v) continue;
+          const VertexId n = ed.v[0] == v ? ed.v[1] : ed.v[0];
+          const double nd = d + ed.length;
           if (nd < graph_dist[n]) {
             if (graph_dist[n] == kInf) graph_touched.push_back(n);
             graph_dist[n] = nd;
@@ -1033,14 +1038,18 @@ struct GeodesicSolver::Impl {
     const Vec3 a3 = pos[e.v[0]];
     const Vec3 u = (pos[e.v[1]] - a3) / e.length;
     const std::vector<VertexId>& targets = *targets_now;
-    for (std::size_t i = 0; i < targets.size(); ++i) {
+    const std::size_t count = targets.size();
+    // The answer is an "and" over the targets, so their order is free: the target that kept the
+    // last window is tried first (neighbouring windows mostly lead to the same target).
+    for (std::size_t k = 0; k < count; ++k) {
+      const std::size_t i = (ellipse_first + k) % count;
       const double ub = std::min(target_ub[i], dist[targets[i]]);
-      if (!std::isfinite(ub)) return false;
+      if (!std::isfinite(ub)) return ellipse_first = i, false;
       // Straight distance from the target to the window's piece of the edge.
       const Vec3 at = pos[targets[i]] - a3;
       const double x = std::clamp(dot(at, u), w.b0, w.b1);
       const double lb = key + norm(at - u * x);
-      if (lb <= ub * (1 + kEllipseMargin)) return false;
+      if (lb <= ub * (1 + kEllipseMargin)) return ellipse_first = i, false;
     }
     return true;
   }
@@ -1351,6 +1360,7 @@ struct GeodesicSolver::Impl {
     max_distance_now = options.max_distance;
     pruned = false;
     targets_only = options.targets_only && !options.targets.empty() && s.kind == SurfacePoint::Kind::vertex;
+    ellipse_first = 0;
     if (targets_only) seed_target_bounds(s.vertex);
     source_faces = {kInvalidId, kInvalidId};
 
