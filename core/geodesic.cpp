@@ -20,6 +20,7 @@
 #include <cstdlib>
 #include <new>
 #include <numeric>
+#include <utility>
 
 #include <sys/mman.h>
 
@@ -345,6 +346,7 @@ struct GeodesicSolver::Impl {
   std::size_t ellipse_first = 0;  // off_every_ellipse: the target tried first
   std::vector<double> graph_dist;  // edge-graph search scratch, reset through graph_touched
   std::vector<VertexId> graph_touched;
+  std::vector<std::pair<double, VertexId>> graph_queue;  // its heap, kept for the capacity
   std::size_t alive_windows = 0;
   GeodesicResult stats;
   double settled = 0;
@@ -994,8 +996,8 @@ struct GeodesicSolver::Impl {
     graph_touched.clear();
     std::size_t left = 0;
     for (VertexId t : targets) left += t != source;
-    using Item = std::pair<double, VertexId>;
-    std::vector<Item> q{{0.0, source}};
+    std::vector<std::pair<double, VertexId>>& q = graph_queue;
+    q.assign(1, {0.0, source});
     graph_dist[source] = 0;
     graph_touched.push_back(source);
     while (!q.empty() && left > 0) {
