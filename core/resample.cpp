@@ -76,6 +76,11 @@ constexpr double kMinJacobianConditioning = 1e-12;
 constexpr double kRelaxTriggerQuality = 0.15;
 // The compass search (where the Jacobian step fails) stops below this fraction of the spacing.
 constexpr double kCompassSmallest = 0.01;
+// Trial evaluations per base face are capped at this multiple of its movable point count, so the
+// relaxation costs at most that much more than the uniform mask even on a sliver-ridden layout
+// (dragon, 14k base faces, mean Q 0.51: uncapped, resample took 1.2 -> 4.0 s; capped 1.6 s;
+// bunny_hr's figures are the same with 2 or 4, 0.5 left its level 5 at 0.059 on the tree-moved base).
+constexpr double kRelaxBudget = 4.0;
 // The six neighbour directions of the triangular grid in (w0, w1, w2) steps, in cyclic order; each
 // consecutive pair spans a mask triangle of positive orientation in (w0, w1).
 constexpr int kNeighbour[6][3] = {{1, -1, 0}, {1, 0, -1}, {0, 1, -1}, {-1, 1, 0}, {-1, 0, 1}, {0, -1, 1}};
@@ -126,8 +131,19 @@ void relax_face(FaceId face, const VertexId* row, std::uint32_t g, int L, int re
   std::size_t evaluations = 0, moves = 0, refused = 0;
   constexpr int kMaxLevelsHere = 11;
   std::array<std::array<std::size_t, 6>, kMaxLevelsHere> nb{};
+  // A point for which no improving move was found is not tried again until a neighbour (at any of
+  // its levels) moves: on a sliver-ridden mesh the repeated trials would dominate the cost.
+  std::vector<char> stuck(movable.size(), 0);
+  std::vector<std::uint32_t> movable_of(count, kInvalidId);
+  for (std::size_t index = 0; index < movable.size(); ++index)
+    movable_of[grid_index(g, movable[index].w0, movable[index].w1)] = static_cast<std::uint32_t>(index);
+  const std::size_t budget = static_cast<std::size_t>(kRelaxBudget * static_cast<double>(movable.size()));
   for (int it = 0; it < iterations; ++it) {
-    for (const Movable& mv : movable) {
+    const std::size_t moves_before = moves;
+    for (std::size_t index = 0; index < movable.size(); ++index) {
+      if (stuck[index]) continue;
+      if (evaluations >= budget) break;
+      const Movable& mv = movable[index];
       const std::size_t i = grid_index(g, mv.w0, mv.w1);
       for (int j = mv.level; j <= L; ++j) {
         const std::int64_t s = std::int64_t{g >> j};
@@ -174,6 +190,7 @@ void relax_face(FaceId face, const VertexId* row, std::uint32_t g, int L, int re
       const double md = m00 * m11 - m01 * m01;
       if (!(md > 0)) {
         ++refused;
+        stuck[index] = 1;
         continue;
       }
       const Vec3 j0 = (xd0 * m11 - xd1 * m01) * (1.0 / md);
@@ -182,6 +199,7 @@ void relax_face(FaceId face, const VertexId* row, std::uint32_t g, int L, int re
       const double gd = g00 * g11 - g01 * g01;
       if (!(gd > kMinJacobianConditioning * (g00 + g11) * (g00 + g11))) {
         ++refused;
+        stuck[index] = 1;
         continue;
       }
       // Proposals in 3D at the worst triangle's level, pulled back through J: the apex that makes
@@ -243,9 +261,17 @@ void relax_face(FaceId face, const VertexId* row, std::uint32_t g, int L, int re
           if (!try_move(c0, c1)) continue;
           moved = true;
         }
-      if (moved) ++moves;
-      else ++refused;
+      if (moved) {
+        ++moves;
+        for (int j = mv.level; j <= L; ++j)
+          for (int m = 0; m < 6; ++m)
+            if (movable_of[nb[j][m]] != kInvalidId) stuck[movable_of[nb[j][m]]] = 0;
+      } else {
+        ++refused;
+        stuck[index] = 1;
+      }
     }
+    if (moves == moves_before) break;
   }
   for (std::uint32_t w0 = 1; w0 < g; ++w0)
     for (std::uint32_t w1 = 1; w0 + w1 < g; ++w1) {

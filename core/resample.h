@@ -51,9 +51,11 @@ struct ResampleOptions {
   // when that raises the minimum quality of all its incident triangles at all those levels, lets no
   // level's incident minimum fall below min(its value, 0.15), and inverts no parameter triangle. Edge points and base vertices
   // never move, and a point has one position in every level, so nesting and watertightness are
-  // untouched. This many sweeps, coarse points first; 0 = the uniform mask, bit for bit.
-  // bunny_hr 200 levels 2..5 min Q 0.116/0.118/0.116/0.111 -> 0.116/0.120/0.123/0.112, fandisk
-  // level 5 0.117 -> 0.150, distances unchanged, ~0.1 s CPU.
+  // untouched. At most this many sweeps, coarse points first; 0 = the uniform mask, bit for bit.
+  // Measured (levels 3/4/5 min Q): bunny_hr 200 0.118/0.116/0.111 -> 0.118/0.119/0.112; with the
+  // tree-moved, flipped base 0.099/0.047/0.002 -> 0.109/0.100/0.092 (the rest is a base corner whose
+  // two paths leave at 4 deg: fixed points only); fandisk level 5 0.117 -> 0.150; distances within
+  // 0.1 %; trial evaluations capped per face (dragon: resample 1.2 -> 1.6 s).
   int relax_iterations = 8;
   // Interior points new at levels 1..relax_levels may move (the finer ones stay where the uniform
   // mask puts them).
