@@ -825,9 +825,14 @@ struct GeodesicSolver::Impl {
     // Guard against a crossing the algebra still missed: three samples per piece must agree,
     // otherwise the sign change between two of them is found by bisection.
     std::array<double, 16> cut{};
+    // A piece left whole keeps its middle sample, so that the classification below can reuse
+    // it where it is the very same point (g is then the same value).
+    std::array<double, 16> mid_x;
+    std::array<std::uint8_t, 16> mid_known{}, mid_in;
     int cuts = 0;
     for (int i = 0; i + 1 < count; ++i) {
       const double x0 = xs[i], x1 = xs[i + 1];
+      const int piece = cuts;
       cut[cuts++] = x0;
       if (!(x1 - x0 > 0)) continue;
       double prev_x = x0 + 0.25 * (x1 - x0);
@@ -835,6 +840,7 @@ struct GeodesicSolver::Impl {
       for (int k = 2; k <= 3; ++k) {
         const double x = x0 + 0.25 * k * (x1 - x0);
         const bool in = g(x) < 0;
+        if (k == 2) mid_x[piece] = x, mid_in[piece] = in;
         if (in != prev_in && cuts < static_cast<int>(cut.size()) - 2) {
           double l = prev_x, r = x;
           for (int it = 0; it < 60 && r - l > 1e-15 * edge_len; ++it) {
@@ -846,13 +852,15 @@ struct GeodesicSolver::Impl {
         prev_x = x;
         prev_in = in;
       }
+      mid_known[piece] = cuts == piece + 1;
     }
     cut[cuts++] = hi;
     Intervals out;
     for (int i = 0; i + 1 < cuts; ++i) {
       const double x0 = cut[i], x1 = cut[i + 1];
       if (!(x1 - x0 > 0)) continue;
-      if (g(0.5 * (x0 + x1)) < 0) {
+      const double xm = 0.5 * (x0 + x1);
+      if (mid_known[i] && xm == mid_x[i] ? mid_in[i] != 0 : g(xm) < 0) {
         if (out.n > 0 && out.v[out.n - 1][1] >= x0) {
           out.v[out.n - 1][1] = x1;
         } else {
