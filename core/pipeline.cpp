@@ -433,6 +433,11 @@ Result<PipelineResult> run_pipeline(const TriangleMesh& raw_mesh, const Pipeline
         {"geodesic_refused_topology", ls.geodesic_refused_topology},
         {"seconds", ls.seconds}}},
       {"pde", pde_report},
+      {"resample",
+       {{"relax_iterations", resample_options.relax_iterations},
+        {"relax_moves", levels->relax_moves},
+        {"relax_refused", levels->relax_refused},
+        {"evaluations", levels->evaluations}}},
       {"levels", levels_report},
       {"seconds", seconds_since(t_start)}};
   result.report_json = report.dump(2) + "\n";

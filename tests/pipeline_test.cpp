@@ -1,6 +1,7 @@
 // The whole pipeline (run_pipeline) on real meshes: structure, nesting, topology, the report, the
 // quality thresholds of issue 6 on the bunny (as regression bounds with a margin), cancellation.
 #include "core/pipeline.h"
+#include "core/resample.h"
 
 #include <gtest/gtest.h>
 
@@ -97,6 +98,12 @@ TEST(Pipeline, SampleTorusLevelsNestAndKeepTheTopology) {
   EXPECT_LE(layout["area_relative_error"].get<double>(), 1e-9);
   EXPECT_EQ(layout["patches"], r->report["decimation"]["base_faces"]);
   EXPECT_GE(r->report["stages"].size(), 6u);
+  // What the grid relaxation did (core/resample.h); every finest-level point is evaluated once.
+  const json& resample = r->report["resample"];
+  EXPECT_EQ(resample["relax_iterations"], ResampleOptions{}.relax_iterations);
+  EXPECT_GE(resample["evaluations"].get<std::size_t>(), r->result.levels.back().vertices);
+  EXPECT_TRUE(resample.contains("relax_moves"));
+  EXPECT_TRUE(resample.contains("relax_refused"));
   // Error falls as the levels refine.
   const auto& levels = r->result.levels;
   EXPECT_LT(levels[3].hausdorff_percent, levels[0].hausdorff_percent);
