@@ -590,6 +590,7 @@ class LayoutBuilder {
   std::vector<std::uint8_t> side_, base_side_;
   std::array<std::vector<FaceId>, 2> visited_, base_visited_;
   Result<bool> try_edge(std::uint32_t e);
+  Result<bool> keep_if_topology_ok(std::uint32_t e, const std::vector<VertexId>& verts, LayoutPath::Kind kind);
   Status commit_path(std::uint32_t e, std::vector<VertexId> verts, LayoutPath::Kind kind);
   Result<PatchLayout> extract();
   Status compute_geodesics();
@@ -599,7 +600,8 @@ class LayoutBuilder {
   Status insert_polyline(std::uint32_t e, const std::vector<SurfacePoint>& g, std::vector<VertexId>& verts,
                          int& reason);
   Result<bool> try_straightened(std::uint32_t e, const std::vector<VertexId>& edge_path);
-  std::unique_ptr<GeodesicSolver> straighten_solver_;  // built on the first fallback path
+  // Built by compute_geodesics (or by the first straightening) and reused by try_straightened.
+  std::unique_ptr<GeodesicSolver> solver_;
   FaceId refused_face_ = kNone;  // original face where insert_polyline met the cut, if it did
 
   // Union-find over base vertices joined by accepted paths.
@@ -1041,16 +1043,13 @@ Result<bool> LayoutBuilder::try_edge(std::uint32_t e) {
     cut_.begin();
     if (Status s = insert_geodesic(e, verts, reason); !s) return s.error();
     if (reason == kAccepted) {
-      mark_base(e, static_cast<std::int32_t>(e));
-      if (Status s = mark_path(e, verts); !s) return s.error();
-      if (topology_ok(e, verts)) {
+      Result<bool> kept = keep_if_topology_ok(e, verts, LayoutPath::Kind::geodesic);
+      if (!kept) return kept.error();
+      if (*kept) {
         ++stats_.geodesic_paths;
-        if (Status s = commit_path(e, verts, LayoutPath::Kind::geodesic); !s) return s.error();
         return true;
       }
-      mark_base(e, -1);
       ++stats_.geodesic_refused_topology;
-      ++stats_.topology_rejections;
     } else if (reason == kRefusedCut) {
       ++stats_.geodesic_refused_cut;
     } else if (reason == kRefusedSector) {
@@ -1087,19 +1086,32 @@ Result<bool> LayoutBuilder::try_edge(std::uint32_t e) {
       }
     }
     cut_.begin();
-    mark_base(e, static_cast<std::int32_t>(e));
-    if (Status s = mark_path(e, verts); !s) return s.error();
-    if (topology_ok(e, verts)) {
+    Result<bool> kept = keep_if_topology_ok(e, verts, LayoutPath::Kind::fallback);
+    if (!kept) return kept.error();
+    if (*kept) {
       ++stats_.fallback_paths;
       if (attempt == 1) ++stats_.forest_restricted_paths;
-      if (Status s = commit_path(e, verts, LayoutPath::Kind::fallback); !s) return s.error();
       return true;
     }
-    ++stats_.topology_rejections;
-    mark_base(e, -1);
     cut_.rollback();
   }
   return false;
+}
+
+// Marks verts as the cut of base edge e (journal on) and commits it when the cut original still
+// matches the cut base mesh; otherwise takes the base mark back and returns false (the caller
+// rolls the journal back).
+Result<bool> LayoutBuilder::keep_if_topology_ok(std::uint32_t e, const std::vector<VertexId>& verts,
+                                                LayoutPath::Kind kind) {
+  mark_base(e, static_cast<std::int32_t>(e));
+  if (Status s = mark_path(e, verts); !s) return s.error();
+  if (!topology_ok(e, verts)) {
+    mark_base(e, -1);
+    ++stats_.topology_rejections;
+    return false;
+  }
+  if (Status s = commit_path(e, verts, kind); !s) return s.error();
+  return true;
 }
 
 // An edge-graph path zigzags at the scale of the original triangles, and the levels sample it
@@ -1111,8 +1123,8 @@ Result<bool> LayoutBuilder::try_edge(std::uint32_t e) {
 // A wider corridor (one more ring) is tried first; false: keep the edge path.
 Result<bool> LayoutBuilder::try_straightened(std::uint32_t e, const std::vector<VertexId>& edge_path) {
   if (edge_path.size() < 3) return false;  // a single mesh edge is already straight
-  if (!straighten_solver_) straighten_solver_ = std::make_unique<GeodesicSolver>(*in_.original);
-  if (!straighten_solver_->status()) return false;
+  if (!solver_) solver_ = std::make_unique<GeodesicSolver>(*in_.original);
+  if (!solver_->status()) return false;
   const BaseEdge& be = edges_[e];
   std::vector<Spoke> sp;
   std::vector<VertexId> inner(edge_path.begin() + 1, edge_path.end() - 1), ring;
@@ -1165,13 +1177,14 @@ Result<bool> LayoutBuilder::try_straightened(std::uint32_t e, const std::vector<
   // path does not touch the cut); where the corridor geodesic meets the cut, that face is taken
   // out and the geodesic recomputed, a few times at most.
   constexpr int kCorridorRetries = 8;
+  const bool one_corridor = narrow.size() == wide.size();  // no ring to add: try it once
   for (std::vector<FaceId>* corridor : {&wide, &narrow}) {
-    if (corridor == &narrow && narrow.size() == wide.size()) break;
+    if (corridor == &narrow && one_corridor) break;
     for (int attempt = 0; attempt <= kCorridorRetries; ++attempt) {
       gopt.allowed_face_list = *corridor;
-      Result<GeodesicResult> g = straighten_solver_->propagate(be.a, gopt);
+      Result<GeodesicResult> g = solver_->propagate(be.a, gopt);
       if (!g || !g->targets_settled) break;
-      Result<std::vector<SurfacePoint>> p = straighten_solver_->trace_path(be.b);
+      Result<std::vector<SurfacePoint>> p = solver_->trace_path(be.b);
       if (!p || p->size() < 2) break;
       std::reverse(p->begin(), p->end());
       if (p->front().kind != SurfacePoint::Kind::vertex || p->front().vertex != be.a ||
@@ -1182,16 +1195,13 @@ Result<bool> LayoutBuilder::try_straightened(std::uint32_t e, const std::vector<
       cut_.begin();
       if (Status s = insert_polyline(e, *p, verts, reason); !s) return s.error();
       if (reason == kAccepted) {
-        mark_base(e, static_cast<std::int32_t>(e));
-        if (Status s = mark_path(e, verts); !s) return s.error();
-        if (topology_ok(e, verts)) {
+        Result<bool> kept = keep_if_topology_ok(e, verts, LayoutPath::Kind::fallback);
+        if (!kept) return kept.error();
+        if (*kept) {
           ++stats_.fallback_paths;
           ++stats_.straightened_paths;
-          if (Status s = commit_path(e, verts, LayoutPath::Kind::fallback); !s) return s.error();
           return true;
         }
-        mark_base(e, -1);
-        ++stats_.topology_rejections;
         cut_.rollback();
         break;
       }
@@ -1457,8 +1467,8 @@ Result<PatchLayout> LayoutBuilder::extract() {
 Status LayoutBuilder::compute_geodesics() {
   const auto t0 = std::chrono::steady_clock::now();
   // Kept for the fallback straightening (try_straightened), which runs after these propagations.
-  straighten_solver_ = std::make_unique<GeodesicSolver>(*in_.original);
-  GeodesicSolver& solver = *straighten_solver_;
+  solver_ = std::make_unique<GeodesicSolver>(*in_.original);
+  GeodesicSolver& solver = *solver_;
   if (!solver.status()) {
     stats_.geodesic_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     return Status::success();  // every edge falls back; counted as unavailable
