@@ -589,6 +589,34 @@ struct GeodesicSolver::Impl {
     fan_offset[nv] = static_cast<std::uint32_t>(fan.size());
   }
 
+  // A face laid out in a window's edge frame: corners and their 2D positions.
+  struct WalkFace {
+    FaceId f = kInvalidId;
+    std::array<VertexId, 3> c{};
+    std::array<Vec2, 3> p{};
+  };
+
+  // The face a window record starts in, in that window's frame (edge v0 -> v1 along +x, the
+  // source at (sx, -sy)); false when that side of the edge has no face.
+  bool start_face(const Record& r, WalkFace& wf) const {
+    const Edge& e = edges[r.edge];
+    const FaceId f0 = e.f[r.start_side];
+    if (f0 == kInvalidId) return false;
+    const Vec3 a3 = pos[e.v[0]];
+    const Vec3 u = (pos[e.v[1]] - a3) / e.length;
+    const Vec3 ao = pos[e.opp[r.start_side]] - a3;
+    const double oy = norm(cross(u, ao));
+    wf.f = f0;
+    for (int k = 0; k < 3; ++k) {
+      const VertexId v = faces[f0][k];
+      wf.c[k] = v;
+      if (v == e.v[0]) wf.p[k] = {0, 0};
+      else if (v == e.v[1]) wf.p[k] = {e.length, 0};
+      else wf.p[k] = {dot(ao, u), r.start_side == r.window_side ? oy : -oy};
+    }
+    return true;
+  }
+
   // Angle, in v's fan, of the direction from v back along its shortest path; false if unknown.
   bool incoming_angle(VertexId v, const Record& r, double& theta) const {
     const std::uint32_t b = fan_offset[v], e_ = fan_offset[v + 1];
@@ -601,22 +629,11 @@ struct GeodesicSolver::Impl {
       }
       return false;
     }
-    if (r.kind != Record::window) return false;
-    const Edge& e = edges[r.edge];
-    const FaceId f0 = e.f[r.start_side];
-    if (f0 == kInvalidId) return false;
-    const Vec3 a3 = pos[e.v[0]];
-    const Vec3 u = (pos[e.v[1]] - a3) / e.length;
-    const VertexId o = e.opp[r.start_side];
-    const Vec3 ao = pos[o] - a3;
-    const double oy = norm(cross(u, ao));
-    auto p2 = [&](VertexId x) {
-      if (x == e.v[0]) return Vec2{0, 0};
-      if (x == e.v[1]) return Vec2{e.length, 0};
-      return Vec2{dot(ao, u), r.start_side == r.window_side ? oy : -oy};
-    };
+    WalkFace wf;
+    if (r.kind != Record::window || !start_face(r, wf)) return false;
+    auto p2 = [&](VertexId x) { return wf.p[x == wf.c[0] ? 0 : x == wf.c[1] ? 1 : 2]; };
     for (std::uint32_t i = b; i < e_; ++i) {
-      if (fan[i].face != f0) continue;
+      if (fan[i].face != wf.f) continue;
       const Vec2 pv = p2(v), e1 = p2(fan[i].first) - pv, e2 = p2(fan[i].second) - pv;
       const Vec2 dir = Vec2{r.sx, -r.sy} - pv;
       const double sgn = cross2(e1, e2) >= 0 ? 1.0 : -1.0;
@@ -1470,12 +1487,6 @@ struct GeodesicSolver::Impl {
   }
 
   // ---- path tracing ----
-  struct WalkFace {
-    FaceId f = kInvalidId;
-    std::array<VertexId, 3> c{};
-    std::array<Vec2, 3> p{};
-  };
-
   static void append(std::vector<SurfacePoint>& path, const SurfacePoint& p) {
     if (p.kind == SurfacePoint::Kind::vertex && !path.empty() &&
         path.back().kind == SurfacePoint::Kind::vertex && path.back().vertex == p.vertex)
@@ -1486,24 +1497,9 @@ struct GeodesicSolver::Impl {
   // Walks from vertex `from` along the straight unfolded line to the record's source; appends the
   // edge crossings and the end point. Returns false when the walk does not arrive.
   bool walk(VertexId from, const Record& r, std::vector<SurfacePoint>& path) const {
-    const Edge& e = edges[r.edge];
-    const FaceId f0 = e.f[r.start_side];
-    if (f0 == kInvalidId) return false;
-    const Vec3 a3 = pos[e.v[0]];
-    const Vec3 u = (pos[e.v[1]] - a3) / e.length;
-    const VertexId o = e.opp[r.start_side];
-    const Vec3 ao = pos[o] - a3;
-    const double oy = norm(cross(u, ao));
     const Vec2 s{r.sx, -r.sy};
     WalkFace wf;
-    wf.f = f0;
-    for (int k = 0; k < 3; ++k) {
-      const VertexId v = faces[f0][k];
-      wf.c[k] = v;
-      if (v == e.v[0]) wf.p[k] = {0, 0};
-      else if (v == e.v[1]) wf.p[k] = {e.length, 0};
-      else wf.p[k] = {dot(ao, u), r.start_side == r.window_side ? oy : -oy};
-    }
+    if (!start_face(r, wf)) return false;
     int at = -1;
     for (int k = 0; k < 3; ++k)
       if (wf.c[k] == from) at = k;
