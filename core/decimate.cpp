@@ -174,6 +174,7 @@ class Decimator {
   std::vector<std::uint8_t> face_alive_;
   std::vector<std::uint8_t> removed_;
   std::vector<Vec3> fnormal_;       // unit normals of the current faces
+  std::vector<double> face_q_;      // Q of the current faces (paper eq. 6)
   std::vector<Vec3> orig_vnormal_;  // unit area-weighted normals of the original surface
   std::vector<std::uint32_t> stamp_;
   std::vector<std::uint32_t> mark_;
@@ -272,11 +273,13 @@ Status Decimator::build() {
   face_alive_.assign(nf, 1);
   removed_.assign(nv, 0);
   fnormal_.resize(nf);
+  face_q_.resize(nf);
   orig_vnormal_.assign(nv, Vec3{});
   for (std::uint32_t f = 0; f < nf; ++f) {
     const Triangle& t = faces_[f];
     const Vec3 n = triangle_normal_unnormalized(pos_[t[0]], pos_[t[1]], pos_[t[2]]);
     fnormal_[f] = normalized(n);
+    face_q_[f] = triangle_quality(pos_[t[0]], pos_[t[1]], pos_[t[2]]);
     for (VertexId x : t) orig_vnormal_[x] += n;
   }
   for (Vec3& n : orig_vnormal_) n = normalized(n);
@@ -431,23 +434,11 @@ Refusal Decimator::check(VertexId u, VertexId v, std::uint32_t e1) {
     }
   }
 
-  // Link condition: u and v share exactly the opposite vertices of the edge's faces.
-  ++mark_id_;
-  for (VertexId x : ring_u_) mark_[x] = mark_id_;
-  gather_out(v, out_v_);
-  gather_ring(out_v_, ring_v_);
-  std::uint32_t common = 0;
-  for (VertexId x : ring_v_) common += mark_[x] == mark_id_;
-  if (common != edge_faces) return Refusal::link;
-
   // Quality floor: min_quality, lowered to the worst face around u when that is already worse.
   // Scanned and marching-cubes meshes (the dragon) are full of slivers; a strict floor would
   // freeze every region that contains one, while "never worse than before" still removes them.
   double local_min = 1;
-  for (std::uint32_t h : out_u_) {
-    const Triangle& t = faces_[h / 3];
-    local_min = std::min(local_min, triangle_quality(pos_[t[0]], pos_[t[1]], pos_[t[2]]));
-  }
+  for (std::uint32_t h : out_u_) local_min = std::min(local_min, face_q_[h / 3]);
   const double floor = std::min(min_quality_, local_min);
   // The relaxed normal bounds are only for clearing badly shaped regions: a vertex whose faces
   // all reach min_quality keeps the options' bounds in every stage.
@@ -466,8 +457,7 @@ Refusal Decimator::check(VertexId u, VertexId v, std::uint32_t e1) {
     if (triangle_quality(p0, p1, p2) < floor || squared_norm(n) == 0) return Refusal::quality;
     // A sliver's normal is numerical noise: measuring the turn against it would pin every
     // sliver forever. Its replacement is still held to the original vertex normals below.
-    const Triangle& ot = faces_[f];
-    const bool sliver = triangle_quality(pos_[ot[0]], pos_[ot[1]], pos_[ot[2]]) < kSliverQuality;
+    const bool sliver = face_q_[f] < kSliverQuality;
     if (!sliver && dot(fnormal_[f], n) < cos_normal) bad_normal = true;
     Vec3 around;
     for (VertexId x : t) {
@@ -476,7 +466,20 @@ Refusal Decimator::check(VertexId u, VertexId v, std::uint32_t e1) {
     }
     if (opt_.max_original_normal_deviation_deg < 180 && squared_norm(around) > 0 && dot(around, n) <= 0) bad_normal = true;
   }
-  return bad_normal ? Refusal::normal : Refusal::none;
+  if (bad_normal) return Refusal::normal;
+
+  // Link condition: u and v share exactly the opposite vertices of the edge's faces. Tested last:
+  // the geometric tests need only u's ring and refuse most candidates (the refusal counts are
+  // per first failing rule in this order).
+  ++mark_id_;
+  for (VertexId x : ring_u_) mark_[x] = mark_id_;
+  gather_out(v, out_v_);
+  gather_ring(out_v_, ring_v_);
+  std::uint32_t common = 0;
+  for (VertexId x : ring_v_) common += mark_[x] == mark_id_;
+  if (common != edge_faces) return Refusal::link;
+
+  return Refusal::none;
 }
 
 void Decimator::collapse(VertexId u, VertexId v, std::uint32_t e1) {
@@ -485,8 +488,8 @@ void Decimator::collapse(VertexId u, VertexId v, std::uint32_t e1) {
   const VertexId a = from(prev_he(e1));
   const VertexId b = e2 == kNone ? kNone : from(prev_he(e2));
   const std::uint32_t edge_faces = e2 == kNone ? 1 : 2;
-  gather_out(u, out_u_);
-  gather_ring(out_u_, ring_x_);
+  // Runs right after check() accepted u -> v: out_u_ and ring_u_ still describe u.
+  ring_x_.swap(ring_u_);
 
   for (std::uint32_t h : out_u_) {
     const std::uint32_t f = h / 3;
@@ -534,7 +537,10 @@ void Decimator::collapse(VertexId u, VertexId v, std::uint32_t e1) {
   }
   for (std::uint32_t h : out_u_) {
     const std::uint32_t f = h / 3;
-    if (f != f1 && f != f2) fnormal_[f] = face_normal_unit(f);
+    if (f == f1 || f == f2) continue;
+    fnormal_[f] = face_normal_unit(f);
+    const Triangle& t = faces_[f];
+    face_q_[f] = triangle_quality(pos_[t[0]], pos_[t[1]], pos_[t[2]]);
   }
 
   gather_out(v, out_v_);
@@ -618,6 +624,8 @@ bool Decimator::try_flip(std::uint32_t e1) {
   ++valence_[d];
   fnormal_[f1] = m1;
   fnormal_[f2] = m2;
+  face_q_[f1] = triangle_quality(pa, pd, pc);
+  face_q_[f2] = triangle_quality(pb, pc, pd);
   for (VertexId x : {a, b, c, d}) {
     ++stamp_[x];
     flip_touched_.push_back(x);
