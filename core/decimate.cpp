@@ -113,9 +113,9 @@ class Decimator {
  private:
   VertexId from(std::uint32_t h) const { return faces_[h / 3][h % 3]; }
   VertexId to(std::uint32_t h) const { return faces_[h / 3][(h % 3 + 1) % 3]; }
-  bool is_boundary(VertexId x) const { return he_[vout_[x]].opp == kNone; }
+  bool is_boundary(VertexId x) const { return opp_[vout_[x]] == kNone; }
   bool frozen(std::uint32_t h) const {
-    return he_[h].frozen == level_id_ || (he_[h].opp != kNone && he_[he_[h].opp].frozen == level_id_);
+    return he_[h].frozen == level_id_ || (opp_[h] != kNone && he_[opp_[h]].frozen == level_id_);
   }
 
   // Outgoing half-edges of x, counter-clockwise from vout[x].
@@ -125,7 +125,7 @@ class Decimator {
     std::uint32_t h = start;
     do {
       out.push_back(h);
-      const std::uint32_t o = he_[prev_he(h)].opp;
+      const std::uint32_t o = opp_[prev_he(h)];
       if (o == kNone) break;
       h = o;
     } while (h != start);
@@ -135,13 +135,13 @@ class Decimator {
     ring.clear();
     for (std::uint32_t h : out) ring.push_back(to(h));
     const std::uint32_t last_in = prev_he(out.back());
-    if (he_[last_in].opp == kNone) ring.push_back(from(last_in));
+    if (opp_[last_in] == kNone) ring.push_back(from(last_in));
   }
   void normalize_vout(VertexId x) {
     std::uint32_t h = vout_[x];
     const std::uint32_t start = h;
-    while (he_[h].opp != kNone) {
-      h = next_he(he_[h].opp);
+    while (opp_[h] != kNone) {
+      h = next_he(opp_[h]);
       if (h == start) break;
     }
     vout_[x] = h;
@@ -161,14 +161,16 @@ class Decimator {
   const std::vector<Vec3>& pos_;
   std::vector<Triangle> faces_;
   const DecimateOptions& opt_;
-  // Per half-edge data kept together so a sweep around a vertex touches one cache line per
-  // half-edge (twin, freeze level, refusal stamps of both directions).
+  // Per half-edge state read only for candidates (freeze level, refusal stamps of both
+  // directions).
   struct HalfEdge {
-    std::uint32_t opp = kNone;      // twin half-edge, kNone on the boundary
     std::uint32_t frozen = 0;       // level id that froze this edge
     std::uint32_t refused[2] = {};  // per direction: stamp of u + 1 when the collapse was refused
   };
   std::vector<HalfEdge> he_;
+  // Twin half-edge per half-edge (kNone on the boundary), apart from the rest: the sweep around a
+  // vertex is a chain of dependent loads of it alone, so a dense array keeps it in cache.
+  std::vector<std::uint32_t> opp_;
   std::vector<std::uint32_t> vout_;  // kNone for vertices used by no face
   std::vector<std::uint32_t> valence_;
   std::vector<std::uint8_t> face_alive_;
@@ -238,6 +240,7 @@ Status Decimator::build() {
     for (std::uint32_t h = 0; h < nf * 3; ++h) out[fill[from(h)]++] = h;
   }
   he_.assign(nf * 3, HalfEdge{});
+  opp_.assign(nf * 3, kNone);
   for (std::uint32_t h = 0; h < nf * 3; ++h) {
     const VertexId a = from(h), b = to(h);
     std::size_t same = 0, reverse = 0;
@@ -255,7 +258,7 @@ Status Decimator::build() {
     if (same > 1) {
       return make_error(ErrorKind::invalid_input, "decimate_inconsistent_orientation", "two faces on an edge disagree in orientation (clean the mesh first)");
     }
-    he_[h].opp = reverse == 1 ? twin : kNone;
+    opp_[h] = reverse == 1 ? twin : kNone;
   }
   vout_.assign(nv, kNone);
   valence_.assign(nv, 0);
@@ -321,8 +324,8 @@ Status Decimator::build() {
   for (std::uint32_t f = 0; f < nf; ++f) ++comps_[comp_of_[faces_[f][0]]].faces;
   for (std::uint32_t h = 0; h < nf * 3; ++h) {
     Component& c = comps_[comp_of_[from(h)]];
-    if (he_[h].opp != kNone) {
-      if (h < he_[h].opp) ++c.edges;
+    if (opp_[h] != kNone) {
+      if (h < opp_[h]) ++c.edges;
       continue;
     }
     ++c.edges;
@@ -385,10 +388,10 @@ void Decimator::push_best(VertexId x) {
   };
   for (std::size_t i = 0; i < k; ++i) {
     const std::uint32_t h = out_x_[i];
-    consider(h, 0, to(h), i, he_[h].opp == kNone ? i : (i + k - 1) % k);
+    consider(h, 0, to(h), i, opp_[h] == kNone ? i : (i + k - 1) % k);
   }
   const std::uint32_t last_in = prev_he(out_x_.back());
-  if (he_[last_in].opp == kNone) consider(last_in, 1, from(last_in), k - 1, k - 1);
+  if (opp_[last_in] == kNone) consider(last_in, 1, from(last_in), k - 1, k - 1);
   if (best.code != kNone) {
     heap_.push_back(best);
     std::push_heap(heap_.begin(), heap_.end(), LaterFirst{});
@@ -399,7 +402,7 @@ void Decimator::push_best(VertexId x) {
 }
 
 Refusal Decimator::check(VertexId u, VertexId v, std::uint32_t e1) {
-  const std::uint32_t e2 = he_[e1].opp;
+  const std::uint32_t e2 = opp_[e1];
   const bool edge_boundary = e2 == kNone;
   const bool ub = is_boundary(u), vb = is_boundary(v);
   if (ub && !edge_boundary) return Refusal::boundary;
@@ -430,7 +433,7 @@ Refusal Decimator::check(VertexId u, VertexId v, std::uint32_t e1) {
     for (std::size_t i = 0; i < out_u_.size(); ++i) {
       const VertexId x = ring_u_[i];
       if (x == v || x == a || x == b) continue;
-      if (is_boundary(x) && he_[out_u_[i]].opp != kNone) return Refusal::boundary;
+      if (is_boundary(x) && opp_[out_u_[i]] != kNone) return Refusal::boundary;
     }
   }
 
@@ -483,7 +486,7 @@ Refusal Decimator::check(VertexId u, VertexId v, std::uint32_t e1) {
 }
 
 void Decimator::collapse(VertexId u, VertexId v, std::uint32_t e1) {
-  const std::uint32_t e2 = he_[e1].opp;
+  const std::uint32_t e2 = opp_[e1];
   const std::uint32_t f1 = e1 / 3, f2 = e2 == kNone ? kNone : e2 / 3;
   const VertexId a = from(prev_he(e1));
   const VertexId b = e2 == kNone ? kNone : from(prev_he(e2));
@@ -500,9 +503,9 @@ void Decimator::collapse(VertexId u, VertexId v, std::uint32_t e1) {
   for (int k = 0; k < 2; ++k) {
     const std::uint32_t e = k == 0 ? e1 : e2;
     if (e == kNone) continue;
-    const std::uint32_t x = he_[next_he(e)].opp, y = he_[prev_he(e)].opp;
-    if (x != kNone) he_[x].opp = y;
-    if (y != kNone) he_[y].opp = x;
+    const std::uint32_t x = opp_[next_he(e)], y = opp_[prev_he(e)];
+    if (x != kNone) opp_[x] = y;
+    if (y != kNone) opp_[y] = x;
     glued[2 * k] = x;
     glued[2 * k + 1] = y;
     face_alive_[e / 3] = 0;
@@ -568,7 +571,7 @@ void Decimator::collapse(VertexId u, VertexId v, std::uint32_t e1) {
 bool Decimator::try_flip(std::uint32_t e1) {
   constexpr double kMinGain = 1e-3;  // ignore flips that improve Q by rounding noise
   if (!face_alive_[e1 / 3]) return false;
-  const std::uint32_t e2 = he_[e1].opp;
+  const std::uint32_t e2 = opp_[e1];
   if (e2 == kNone) return false;
   const std::uint32_t f1 = e1 / 3, f2 = e2 / 3;
   const VertexId a = from(e1), b = to(e1), c = from(prev_he(e1)), d = from(prev_he(e2));
@@ -598,14 +601,14 @@ bool Decimator::try_flip(std::uint32_t e1) {
   gather_ring(out_f_, ring_f_);
   if (std::find(ring_f_.begin(), ring_f_.end(), d) != ring_f_.end()) return false;
 
-  const std::uint32_t o_bc = he_[next_he(e1)].opp, o_ca = he_[prev_he(e1)].opp;
-  const std::uint32_t o_ad = he_[next_he(e2)].opp, o_db = he_[prev_he(e2)].opp;
+  const std::uint32_t o_bc = opp_[next_he(e1)], o_ca = opp_[prev_he(e1)];
+  const std::uint32_t o_ad = opp_[next_he(e2)], o_db = opp_[prev_he(e2)];
   faces_[f1] = Triangle{a, d, c};  // half-edges a->d, d->c, c->a
   faces_[f2] = Triangle{b, c, d};  // half-edges b->c, c->d, d->b
   auto link = [&](std::uint32_t h, std::uint32_t o) {
     he_[h] = HalfEdge{};
-    he_[h].opp = o;
-    if (o != kNone) he_[o].opp = h;
+    opp_[h] = o;
+    if (o != kNone) opp_[o] = h;
   };
   link(3 * f1, o_ad);
   link(3 * f1 + 2, o_ca);
@@ -647,7 +650,7 @@ std::size_t Decimator::flip_sweep(const std::vector<VertexId>& vertices, bool re
     gather_out(x, out_f_);
     for (std::uint32_t h : out_f_) {
       live_faces += 1;
-      if (he_[h].opp != kNone && x < to(h)) flip_work_.push_back(h);
+      if (opp_[h] != kNone && x < to(h)) flip_work_.push_back(h);
     }
   }
   const std::size_t cap = live_faces + 64;
