@@ -119,7 +119,6 @@ struct Window {
   double sigma = 0;
   std::uint32_t edge = 0;
   std::uint32_t version = 0;
-  std::uint32_t next = kInvalidId;  // next window on the same edge
   VertexId origin = kInvalidId;     // pseudo-source vertex; kInvalidId: the point source
   std::uint8_t side = 0;
   bool alive = false;
@@ -239,6 +238,79 @@ struct Intervals {
   }
 };
 
+// An edge's windows are disjoint; each edge keeps them sorted by position in a contiguous run of
+// these entries, so an insertion scans a few packed intervals and reads only the windows it
+// overlaps (following a per-edge linked list missed the cache at almost every window).
+struct SlotEntry {
+  double b0, b1;
+  std::uint32_t id;
+};
+// An edge's run: `count` entries at `run`, room for SlotArena::capacity(cap_class).
+struct EdgeSlot {
+  SlotEntry* run = nullptr;
+  std::uint32_t count = 0;
+  std::uint8_t cap_class = 0;
+};
+
+// Runs of SlotEntry carved from fixed chunks (never moved, so no copying growth). A run that
+// outgrows its room moves to one twice as large; the old run goes to a free list of its size and
+// is reused by the next edge that needs that size, so the live runs stay packed. The memory is
+// kept across queries, like the window pool's.
+class SlotArena {
+ public:
+  static constexpr int kClasses = 26;  // room for 4 << k entries, k < kClasses
+  SlotArena() = default;
+  SlotArena(const SlotArena&) = delete;
+  SlotArena& operator=(const SlotArena&) = delete;
+  ~SlotArena() {
+    for (SlotEntry* c : chunks_) std::free(c);
+    for (SlotEntry* c : big_) std::free(c);
+  }
+  static std::uint32_t capacity(int cap_class) { return 4u << cap_class; }
+  void clear() {
+    chunk_ = 0;
+    used_ = 0;
+    for (auto& f : free_) f.clear();
+    for (SlotEntry* c : big_) std::free(c);
+    big_.clear();
+  }
+  SlotEntry* allocate(int cap_class) {
+    if (cap_class >= kClasses) throw std::bad_alloc();
+    if (!free_[cap_class].empty()) {
+      SlotEntry* r = free_[cap_class].back();
+      free_[cap_class].pop_back();
+      return r;
+    }
+    const std::size_t cap = capacity(cap_class);
+    if (cap > kChunkEntries) {  // a run longer than a chunk (pathological): a block of its own
+      big_.push_back(raw_block(cap * sizeof(SlotEntry)));
+      return big_.back();
+    }
+    if (used_ + cap > kChunkEntries) ++chunk_, used_ = 0;
+    if (chunk_ >= chunks_.size()) chunks_.push_back(raw_block(kChunkEntries * sizeof(SlotEntry)));
+    SlotEntry* r = chunks_[chunk_] + used_;
+    used_ += cap;
+    return r;
+  }
+  void release(SlotEntry* run, int cap_class) { free_[cap_class].push_back(run); }
+
+ private:
+  static constexpr std::size_t kChunkEntries = std::size_t{1} << 16;
+  static SlotEntry* raw_block(std::size_t bytes) {
+    constexpr std::size_t kAlign = std::size_t{1} << 21;  // a huge page where the kernel allows it
+    bytes = (bytes + kAlign - 1) / kAlign * kAlign;
+    void* raw = std::aligned_alloc(kAlign, bytes);
+    if (raw == nullptr) throw std::bad_alloc();
+#ifdef MADV_HUGEPAGE
+    madvise(raw, bytes, MADV_HUGEPAGE);
+#endif
+    return static_cast<SlotEntry*>(raw);
+  }
+  std::vector<SlotEntry*> chunks_, big_;
+  std::array<std::vector<SlotEntry*>, kClasses> free_;
+  std::size_t chunk_ = 0, used_ = 0;
+};
+
 // Window storage in fixed-size chunks: a full propagation creates over a million windows, and a
 // growing std::vector copied all of them at every doubling (and touched twice the memory). Chunks
 // are kept across queries, so repeated queries reuse the memory. A chunk is one 2 MiB huge page
@@ -325,7 +397,9 @@ struct GeodesicSolver::Impl {
   std::vector<std::uint8_t> tied;  // pseudo-source reached by several shortest geodesics
   WindowPool windows;
   std::vector<std::uint32_t> free_windows;
-  std::vector<std::uint32_t> edge_head;
+  std::vector<EdgeSlot> edge_slot;
+  SlotArena slot_arena;
+  std::vector<SlotEntry> slot_scratch;  // insert(): the replacement of the entries it overlapped
   std::vector<std::uint32_t> touched_edges;
   QuadHeap heap;
   std::vector<Window> split_scratch;
@@ -668,14 +742,32 @@ struct GeodesicSolver::Impl {
     return id;
   }
 
-  void link_window(std::uint32_t id) {
-    Window& w = windows[id];
-    if (edge_head[w.edge] == kInvalidId) touched_edges.push_back(w.edge);
-    w.next = edge_head[w.edge];
-    edge_head[w.edge] = id;
-    const Edge& e = edges[w.edge];
-    w.queued = face_allowed(e.f[w.side]);
-    if (w.queued) push_window(id);
+  // Replaces the entries [first, stop) of the edge's run by `repl` (sorted, disjoint from the rest).
+  void splice_entries(std::uint32_t edge, std::uint32_t first, std::uint32_t stop, const std::vector<SlotEntry>& repl) {
+    EdgeSlot& sl = edge_slot[edge];
+    const std::uint32_t n = sl.count - (stop - first) + static_cast<std::uint32_t>(repl.size());
+    const bool grow = sl.run == nullptr || n > SlotArena::capacity(sl.cap_class);
+    if (grow) {
+      if (n == 0) return;
+      int k = sl.cap_class;
+      while (SlotArena::capacity(k) < n) ++k;
+      SlotEntry* dst = slot_arena.allocate(k);
+      if (sl.run == nullptr) {
+        touched_edges.push_back(edge);
+      } else {
+        std::copy(sl.run, sl.run + first, dst);
+        std::copy(sl.run + stop, sl.run + sl.count, dst + first + repl.size());
+        slot_arena.release(sl.run, sl.cap_class);
+      }
+      std::copy(repl.begin(), repl.end(), dst + first);
+      sl.run = dst;
+      sl.cap_class = static_cast<std::uint8_t>(k);
+    } else {
+      if (stop != first + repl.size())
+        std::memmove(sl.run + first + repl.size(), sl.run + stop, (sl.count - stop) * sizeof(SlotEntry));
+      std::copy(repl.begin(), repl.end(), sl.run + first);
+    }
+    sl.count = n;
   }
 
   // Two records of (nearly) the same distance that arrive from different directions.
@@ -915,13 +1007,21 @@ struct GeodesicSolver::Impl {
     pieces.add(w.b0, w.b1);
     std::vector<Window>& extra = split_scratch;  // pieces of old windows split in two
     extra.clear();
-    std::uint32_t prev = kInvalidId;
-    for (std::uint32_t id = edge_head[w.edge]; id != kInvalidId && pieces.n > 0;) {
-      const std::uint32_t next = windows[id].next;
-      const double lo = std::max(windows[id].b0, w.b0), hi = std::min(windows[id].b1, w.b1);
+    const EdgeSlot slot = edge_slot[w.edge];
+    const SlotEntry* run = slot.run;
+    std::uint32_t first = 0;
+    while (first < slot.count && !(run[first].b1 > w.b0)) ++first;
+    std::vector<SlotEntry>& repl = slot_scratch;
+    repl.clear();
+    bool changed = false;
+    std::uint32_t j = first;
+    for (; j < slot.count && pieces.n > 0; ++j) {
+      const SlotEntry en = run[j];
+      if (!(en.b0 < w.b1)) break;
+      const std::uint32_t id = en.id;
+      const double lo = std::max(en.b0, w.b0), hi = std::min(en.b1, w.b1);
       if (!(hi - lo > 0)) {
-        prev = id;
-        id = next;
+        repl.push_back(en);
         continue;
       }
       Intervals& wins = wins_scratch;
@@ -929,8 +1029,7 @@ struct GeodesicSolver::Impl {
       // The old window keeps the overlap except where the new one wins.
       if (wins.n == 0) {
         pieces.subtract(lo, hi, min_width);
-        prev = id;
-        id = next;
+        repl.push_back(en);
         continue;
       }
       {
@@ -939,13 +1038,9 @@ struct GeodesicSolver::Impl {
         for (int i = 0; i < wins.n; ++i) keep_new.subtract(wins.v[i][0], wins.v[i][1], 0.0);
         for (int i = 0; i < keep_new.n; ++i) pieces.subtract(keep_new.v[i][0], keep_new.v[i][1], min_width);
       }
-      if (wins.n == 0) {
-        prev = id;
-        id = next;
-        continue;
-      }
+      changed = true;
       Intervals old_rest;
-      old_rest.add(windows[id].b0, windows[id].b1);
+      old_rest.add(en.b0, en.b1);
       for (int i = 0; i < wins.n; ++i) old_rest.subtract(wins.v[i][0], wins.v[i][1], min_width);
       Window& o = windows[id];
       if (old_rest.n == 0) {
@@ -953,13 +1048,7 @@ struct GeodesicSolver::Impl {
         o.queued = false;
         ++o.version;
         --alive_windows;
-        if (prev == kInvalidId) {
-          edge_head[w.edge] = next;
-        } else {
-          windows[prev].next = next;
-        }
         free_windows.push_back(id);
-        id = next;
         continue;
       }
       // A trimmed window whose smallest distance did not change keeps its queue entry: the entry
@@ -974,32 +1063,38 @@ struct GeodesicSolver::Impl {
         ++o.version;
         push_window(id);
       }
+      repl.push_back({o.b0, o.b1, id});
       for (int i = 1; i < old_rest.n; ++i) {
         Window copy = o;
         copy.b0 = old_rest.v[i][0];
         copy.b1 = old_rest.v[i][1];
         extra.push_back(copy);
       }
-      prev = id;
-      id = next;
     }
     for (std::size_t i = 0; i < extra.size(); ++i) {
       const bool queued = extra[i].queued;
       const std::uint32_t id = new_window(extra[i]);
       Window& c = windows[id];
       // Pieces of an already propagated window stay propagated.
-      if (edge_head[c.edge] == kInvalidId) touched_edges.push_back(c.edge);
-      c.next = edge_head[c.edge];
-      edge_head[c.edge] = id;
       c.queued = queued;
       if (queued) push_window(id);
+      repl.push_back({c.b0, c.b1, id});
     }
+    const bool queued = face_allowed(e.f[w.side]);
     for (int i = 0; i < pieces.n; ++i) {
       Window piece = w;
       piece.b0 = pieces.v[i][0];
       piece.b1 = pieces.v[i][1];
-      link_window(new_window(piece));
+      const std::uint32_t id = new_window(piece);
+      windows[id].queued = queued;
+      if (queued) push_window(id);
+      repl.push_back({piece.b0, piece.b1, id});
+      changed = true;
     }
+    if (!changed) return;
+    for (std::size_t i = 1; i < repl.size(); ++i)  // a handful of entries: insertion sort
+      for (std::size_t k = i; k > 0 && repl[k].b0 < repl[k - 1].b0; --k) std::swap(repl[k], repl[k - 1]);
+    splice_entries(w.edge, first, j, repl);
   }
 
   double target_bound() {
@@ -1358,9 +1453,10 @@ struct GeodesicSolver::Impl {
     for (VertexId t : targets_set) is_target[t] = 0;
     targets_set.assign(options.targets.begin(), options.targets.end());
     for (VertexId t : options.targets) is_target[t] = 1;
-    if (edge_head.size() != edges.size()) edge_head.assign(edges.size(), kInvalidId);
-    for (std::uint32_t e : touched_edges) edge_head[e] = kInvalidId;
+    if (edge_slot.size() != edges.size()) edge_slot.assign(edges.size(), EdgeSlot{});
+    for (std::uint32_t e : touched_edges) edge_slot[e] = EdgeSlot{};
     touched_edges.clear();
+    slot_arena.clear();
     windows.clear();
     free_windows.clear();
     heap.clear();
@@ -1669,10 +1765,15 @@ GeodesicSolver& GeodesicSolver::operator=(GeodesicSolver&&) noexcept = default;
 const Status& GeodesicSolver::status() const { return impl_->status; }
 
 Result<GeodesicResult> GeodesicSolver::propagate(VertexId source, const GeodesicOptions& options) {
-  return impl_->run(SurfacePoint::at_vertex(source), options);
+  return propagate(SurfacePoint::at_vertex(source), options);
 }
 Result<GeodesicResult> GeodesicSolver::propagate(const SurfacePoint& source, const GeodesicOptions& options) {
-  return impl_->run(source, options);
+  try {
+    return impl_->run(source, options);
+  } catch (const std::bad_alloc&) {
+    impl_->has_run = false;
+    return make_error(ErrorKind::too_large, "geodesic_out_of_memory", "not enough memory for the windows");
+  }
 }
 Result<std::vector<SurfacePoint>> GeodesicSolver::trace_path(VertexId target) const {
   return impl_->trace(target);

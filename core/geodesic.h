@@ -89,7 +89,7 @@ class GeodesicSolver {
   const Status& status() const;
 
   // Single-source propagation from a vertex. Errors: the construction error, geodesic_bad_source,
-  // geodesic_bad_target, geodesic_bad_face_mask, geodesic_bad_option.
+  // geodesic_bad_target, geodesic_bad_face_mask, geodesic_bad_option, geodesic_out_of_memory.
   Result<GeodesicResult> propagate(VertexId source, const GeodesicOptions& options = {});
   // From any surface point (vertex, point on an edge, point inside a face).
   Result<GeodesicResult> propagate(const SurfacePoint& source, const GeodesicOptions& options = {});
