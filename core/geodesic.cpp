@@ -14,6 +14,7 @@
 
 #include <algorithm>
 #include <array>
+#include <bit>
 #include <chrono>
 #include <cmath>
 #include <cstring>
@@ -147,55 +148,72 @@ struct QueueEntry {
   double key;
   std::uint32_t id;  // window id, or vertex id | kVertexEventBit
   std::uint32_t version;
-  // A total order: entries of equal key leave in (id, version) order, whatever the heap's shape.
-  bool operator>(const QueueEntry& o) const {
-    if (key != o.key) return key > o.key;
-    return (std::uint64_t{id} << 32 | version) > (std::uint64_t{o.id} << 32 | o.version);
-  }
 };
 
-// Min-heap of queue entries with four children per node: half the levels of a binary heap, and
-// a node's children share one cache line, so a pop touches fewer lines (the pops were a fifth of a
-// full propagation). The order is QueueEntry's total order, so the pops do not depend on the
-// heap's shape.
+// Min-heap of queue entries with four children per node (half the levels of a binary heap). The
+// order is a total one: by key, then (id, version), so the pops do not depend on the heap's
+// shape. An entry is stored as one 128-bit integer that sorts in that order (the bits of a
+// non-negative double sort as the double), which makes choosing the smallest of four children
+// branch-free: the compares of the old entry-by-entry loop were mispredicted most of the time,
+// and popping was a fifth of a full propagation. The root sits in the last slot of a 64-byte
+// line, so that every node's four children fill exactly one line; unused slots hold the largest
+// value, so no node needs a partial-children special case.
 class QuadHeap {
  public:
-  bool empty() const { return v_.empty(); }
-  void clear() { v_.clear(); }
-  const QueueEntry& top() const { return v_.front(); }
-  void push(const QueueEntry& e) {
-    std::size_t i = v_.size();
-    v_.push_back(e);
+  bool empty() const { return n_ == 0; }
+  void clear() {
+    n_ = 0;
+    lines_.clear();
+  }
+  QueueEntry top() const {
+    const U128 e = at(0);
+    return {std::bit_cast<double>(static_cast<std::uint64_t>(e >> 64)), static_cast<std::uint32_t>(e >> 32),
+            static_cast<std::uint32_t>(e)};
+  }
+  void push(const QueueEntry& q) {
+    const U128 e = (U128{std::bit_cast<std::uint64_t>(q.key + 0.0)} << 64) | (U128{q.id} << 32) | q.version;
+    std::size_t i = n_++;
+    while (lines_.size() <= ((i + 3) >> 2) + 1) lines_.push_back(kEmptyLine);
     while (i > 0) {
       const std::size_t parent = (i - 1) / 4;
-      if (!(v_[parent] > e)) break;
-      v_[i] = v_[parent];
+      if (!(e < at(parent))) break;
+      at(i) = at(parent);
       i = parent;
     }
-    v_[i] = e;
+    at(i) = e;
   }
   void pop() {
-    const QueueEntry last = v_.back();
-    v_.pop_back();
-    const std::size_t n = v_.size();
-    if (n == 0) return;
+    const U128 last = at(n_ - 1);
+    at(n_ - 1) = kMax;
+    if (--n_ == 0) return;
     std::size_t i = 0;
     for (;;) {
-      const std::size_t first = 4 * i + 1;
-      if (first >= n) break;
-      const std::size_t end = std::min(first + 4, n);
-      std::size_t best = first;
-      for (std::size_t c = first + 1; c < end; ++c)
-        if (v_[best] > v_[c]) best = c;
-      if (!(last > v_[best])) break;
-      v_[i] = v_[best];
-      i = best;
+      if (4 * i + 1 >= n_) break;
+      const Line& l = lines_[i + 1];
+      const U128 a = l.e[0], b = l.e[1], c = l.e[2], d = l.e[3];
+      const bool ba = b < a, dc = d < c;
+      const U128 m1 = ba ? b : a, m2 = dc ? d : c;
+      const bool second = m2 < m1;
+      const U128 m = second ? m2 : m1;
+      if (!(m < last)) break;
+      const std::size_t best = second ? 2 + std::size_t{dc} : std::size_t{ba};
+      at(i) = m;
+      i = 4 * i + 1 + best;
     }
-    v_[i] = last;
+    at(i) = last;
   }
 
  private:
-  std::vector<QueueEntry> v_;
+  __extension__ typedef unsigned __int128 U128;
+  static constexpr U128 kMax = ~U128{0};
+  struct alignas(64) Line {
+    U128 e[4];
+  };
+  static constexpr Line kEmptyLine{{kMax, kMax, kMax, kMax}};
+  U128& at(std::size_t i) { return lines_[(i + 3) >> 2].e[(i + 3) & 3]; }
+  const U128& at(std::size_t i) const { return lines_[(i + 3) >> 2].e[(i + 3) & 3]; }
+  std::vector<Line> lines_;
+  std::size_t n_ = 0;
 };
 
 inline double window_distance(const Window& w, double x) {
