@@ -97,7 +97,10 @@ struct Component {
 class Decimator {
  public:
   Decimator(const TriangleMesh& mesh, const DecimateOptions& options)
-      : pos_(mesh.positions), faces_(mesh.faces), opt_(options) {}
+      : pos_(mesh.positions), opt_(options) {
+    fr_.resize(mesh.faces.size());
+    for (std::size_t f = 0; f < fr_.size(); ++f) fr_[f].t = mesh.faces[f];
+  }
 
   Status build();
   void run(std::size_t target_total, DecimateResult& result);
@@ -111,11 +114,11 @@ class Decimator {
   }
 
  private:
-  VertexId from(std::uint32_t h) const { return faces_[h / 3][h % 3]; }
-  VertexId to(std::uint32_t h) const { return faces_[h / 3][(h % 3 + 1) % 3]; }
-  bool is_boundary(VertexId x) const { return opp_[vout_[x]] == kNone; }
+  VertexId from(std::uint32_t h) const { return tri(h / 3)[h % 3]; }
+  VertexId to(std::uint32_t h) const { return tri(h / 3)[(h % 3 + 1) % 3]; }
+  bool is_boundary(VertexId x) const { return boundary_[x] != 0; }
   bool frozen(std::uint32_t h) const {
-    return he_[h].frozen == level_id_ || (opp_[h] != kNone && he_[opp_[h]].frozen == level_id_);
+    return fr_[h / 3].frozen == level_id_ || (twin(h) != kNone && fr_[twin(h) / 3].frozen == level_id_);
   }
 
   // Outgoing half-edges of x, counter-clockwise from vout[x].
@@ -125,7 +128,7 @@ class Decimator {
     std::uint32_t h = start;
     do {
       out.push_back(h);
-      const std::uint32_t o = opp_[prev_he(h)];
+      const std::uint32_t o = twin(prev_he(h));
       if (o == kNone) break;
       h = o;
     } while (h != start);
@@ -135,19 +138,22 @@ class Decimator {
     ring.clear();
     for (std::uint32_t h : out) ring.push_back(to(h));
     const std::uint32_t last_in = prev_he(out.back());
-    if (opp_[last_in] == kNone) ring.push_back(from(last_in));
+    if (twin(last_in) == kNone) ring.push_back(from(last_in));
   }
+  // Makes vout[x] the outgoing boundary half-edge of a boundary vertex (interior vertices may
+  // start their sweep anywhere).
   void normalize_vout(VertexId x) {
+    if (!boundary_[x]) return;
     std::uint32_t h = vout_[x];
     const std::uint32_t start = h;
-    while (opp_[h] != kNone) {
-      h = next_he(opp_[h]);
+    while (twin(h) != kNone) {
+      h = next_he(twin(h));
       if (h == start) break;
     }
     vout_[x] = h;
   }
   Vec3 face_normal_unit(std::uint32_t f) const {
-    const Triangle& t = faces_[f];
+    const Triangle& t = tri(f);
     return normalized(triangle_normal_unnormalized(pos_[t[0]], pos_[t[1]], pos_[t[2]]));
   }
 
@@ -159,24 +165,39 @@ class Decimator {
   std::size_t flip_sweep(const std::vector<VertexId>& vertices, bool repush);
 
   const std::vector<Vec3>& pos_;
-  std::vector<Triangle> faces_;
   const DecimateOptions& opt_;
-  // Per half-edge state read only for candidates (freeze level, refusal stamps of both
-  // directions).
-  struct HalfEdge {
-    std::uint32_t frozen = 0;       // level id that froze this edge
-    std::uint32_t refused[2] = {};  // per direction: stamp of u + 1 when the collapse was refused
+  // Everything a sweep around a vertex and its candidates read of a face, in one cache line: the
+  // sweep is a chain of dependent loads (twin after twin), and the candidates' weights and tests
+  // then read the corners, normal, freeze level and refusal stamps of the same faces.
+  struct alignas(64) FaceRecord {
+    Triangle t;                                     // corners; half-edge 3f + i runs t[i] -> t[i + 1]
+    std::uint32_t opp[3] = {kNone, kNone, kNone};  // twin half-edges, kNone on the boundary
+    std::uint32_t frozen = 0;                       // level id that froze this face's edges
+    // Per half-edge: stamp of u + 1 when the collapse from(h) -> to(h) was refused.
+    std::uint32_t refused[3] = {};
+    Vec3 n;  // unit normal
   };
-  std::vector<HalfEdge> he_;
-  // Twin half-edge per half-edge (kNone on the boundary), apart from the rest: the sweep around a
-  // vertex is a chain of dependent loads of it alone, so a dense array keeps it in cache.
-  std::vector<std::uint32_t> opp_;
+  static_assert(sizeof(FaceRecord) == 64);
+  std::vector<FaceRecord> fr_;
+  std::uint32_t& twin(std::uint32_t h) { return fr_[h / 3].opp[h % 3]; }
+  std::uint32_t twin(std::uint32_t h) const { return fr_[h / 3].opp[h % 3]; }
+  Triangle& tri(std::uint32_t f) { return fr_[f].t; }
+  const Triangle& tri(std::uint32_t f) const { return fr_[f].t; }
+  Vec3& nrm(std::uint32_t f) { return fr_[f].n; }
+  double& fq(std::uint32_t f) { return face_q_[f]; }
+  std::vector<double> face_q_;  // Q of the current faces (paper eq. 6), read by check() only
+  // Refusal stamps of the reverse direction to(h) -> from(h), used by boundary half-edges only.
+  std::vector<std::uint32_t> refused_reverse_;
+  std::uint32_t& refused(std::uint32_t code) {
+    return (code & 1) ? refused_reverse_[code / 2] : fr_[code / 6].refused[(code / 2) % 3];
+  }
   std::vector<std::uint32_t> vout_;  // kNone for vertices used by no face
   std::vector<std::uint32_t> valence_;
+  // Per vertex: on the boundary. Fixed by build(): no collapse or flip changes whether a vertex
+  // is on the boundary (a boundary vertex is only removed into one along a boundary edge).
+  std::vector<std::uint8_t> boundary_;
   std::vector<std::uint8_t> face_alive_;
   std::vector<std::uint8_t> removed_;
-  std::vector<Vec3> fnormal_;       // unit normals of the current faces
-  std::vector<double> face_q_;      // Q of the current faces (paper eq. 6)
   std::vector<Vec3> orig_vnormal_;  // unit area-weighted normals of the original surface
   std::vector<std::uint32_t> stamp_;
   std::vector<std::uint32_t> mark_;
@@ -212,7 +233,7 @@ class Decimator {
 
 Status Decimator::build() {
   const std::size_t nv = pos_.size();
-  const std::size_t nf = faces_.size();
+  const std::size_t nf = fr_.size();
   if (nf == 0) return make_error(ErrorKind::invalid_input, "decimate_empty_input", "the mesh has no faces");
   if (nf * 3 >= kNone / 2) {
     return make_error(ErrorKind::invalid_input, "decimate_too_many_faces", "the mesh has too many faces to decimate");
@@ -223,7 +244,8 @@ Status Decimator::build() {
     }
   }
   std::vector<std::uint32_t> offset(nv + 1, 0);
-  for (const Triangle& t : faces_) {
+  for (const FaceRecord& r : fr_) {
+    const Triangle& t = r.t;
     for (VertexId x : t) {
       if (x >= nv) return make_error(ErrorKind::invalid_input, "decimate_index_out_of_range", "a face names a vertex that does not exist");
     }
@@ -239,17 +261,17 @@ Status Decimator::build() {
     std::vector<std::uint32_t> fill(offset.begin(), offset.end() - 1);
     for (std::uint32_t h = 0; h < nf * 3; ++h) out[fill[from(h)]++] = h;
   }
-  he_.assign(nf * 3, HalfEdge{});
-  opp_.assign(nf * 3, kNone);
+  face_q_.assign(nf, 0.0);
+  refused_reverse_.assign(nf * 3, 0);
   for (std::uint32_t h = 0; h < nf * 3; ++h) {
     const VertexId a = from(h), b = to(h);
     std::size_t same = 0, reverse = 0;
-    std::uint32_t twin = kNone;
+    std::uint32_t found = kNone;
     for (std::uint32_t k = offset[a]; k < offset[a + 1]; ++k) same += to(out[k]) == b;
     for (std::uint32_t k = offset[b]; k < offset[b + 1]; ++k) {
       if (to(out[k]) == a) {
         ++reverse;
-        twin = out[k];
+        found = out[k];
       }
     }
     if (same + reverse > 2) {
@@ -258,14 +280,16 @@ Status Decimator::build() {
     if (same > 1) {
       return make_error(ErrorKind::invalid_input, "decimate_inconsistent_orientation", "two faces on an edge disagree in orientation (clean the mesh first)");
     }
-    opp_[h] = reverse == 1 ? twin : kNone;
+    twin(h) = reverse == 1 ? found : kNone;
   }
   vout_.assign(nv, kNone);
   valence_.assign(nv, 0);
+  boundary_.assign(nv, 1);
   for (VertexId x = 0; x < nv; ++x) {
     if (offset[x] == offset[x + 1]) continue;
     vout_[x] = out[offset[x]];
     normalize_vout(x);
+    boundary_[x] = twin(vout_[x]) == kNone;
     gather_out(x, out_x_);
     if (out_x_.size() != offset[x + 1] - offset[x]) {
       return make_error(ErrorKind::invalid_input, "decimate_non_manifold_vertex", "the faces around a vertex do not form one fan (clean the mesh first)");
@@ -275,14 +299,12 @@ Status Decimator::build() {
 
   face_alive_.assign(nf, 1);
   removed_.assign(nv, 0);
-  fnormal_.resize(nf);
-  face_q_.resize(nf);
   orig_vnormal_.assign(nv, Vec3{});
   for (std::uint32_t f = 0; f < nf; ++f) {
-    const Triangle& t = faces_[f];
+    const Triangle& t = tri(f);
     const Vec3 n = triangle_normal_unnormalized(pos_[t[0]], pos_[t[1]], pos_[t[2]]);
-    fnormal_[f] = normalized(n);
-    face_q_[f] = triangle_quality(pos_[t[0]], pos_[t[1]], pos_[t[2]]);
+    nrm(f) = normalized(n);
+    fq(f) = triangle_quality(pos_[t[0]], pos_[t[1]], pos_[t[2]]);
     for (VertexId x : t) orig_vnormal_[x] += n;
   }
   for (Vec3& n : orig_vnormal_) n = normalized(n);
@@ -302,7 +324,8 @@ Status Decimator::build() {
     }
     return x;
   };
-  for (const Triangle& t : faces_) {
+  for (const FaceRecord& r : fr_) {
+    const Triangle& t = r.t;
     for (int i = 1; i < 3; ++i) {
       const std::uint32_t ra = find(t[0]), rb = find(t[i]);
       if (ra != rb) parent[ra] = rb;
@@ -321,11 +344,11 @@ Status Decimator::build() {
     ++comps_[comp_of_[x]].vertices;
   }
   std::vector<std::uint8_t> loop_seen(nf * 3, 0);
-  for (std::uint32_t f = 0; f < nf; ++f) ++comps_[comp_of_[faces_[f][0]]].faces;
+  for (std::uint32_t f = 0; f < nf; ++f) ++comps_[comp_of_[tri(f)[0]]].faces;
   for (std::uint32_t h = 0; h < nf * 3; ++h) {
     Component& c = comps_[comp_of_[from(h)]];
-    if (opp_[h] != kNone) {
-      if (h < opp_[h]) ++c.edges;
+    if (twin(h) != kNone) {
+      if (h < twin(h)) ++c.edges;
       continue;
     }
     ++c.edges;
@@ -364,7 +387,7 @@ void Decimator::push_best(VertexId x) {
   gather_out(x, out_x_);
   const std::size_t k = out_x_.size();
   normals_u_.resize(k);
-  for (std::size_t i = 0; i < k; ++i) normals_u_[i] = fnormal_[out_x_[i] / 3];
+  for (std::size_t i = 0; i < k; ++i) normals_u_[i] = nrm(out_x_[i] / 3);
   const double deg = valence_[x];
   const double deg2 = deg * deg;
   Candidate best{0, 0, kNone, x, stamp_[x]};
@@ -372,7 +395,7 @@ void Decimator::push_best(VertexId x) {
   // Sweeping counter-clockwise, the twin of out_x_[i] lies in the face of out_x_[i - 1].
   auto consider = [&](std::uint32_t h, std::uint32_t dir, VertexId v, std::size_t f1, std::size_t f2) {
     const std::uint32_t code = h * 2 + dir;
-    if (he_[code / 2].refused[code & 1] == stamp_[x] + 1) return;
+    if (refused(code) == stamp_[x] + 1) return;
     if (frozen(h)) {
       waits = true;
       return;
@@ -388,10 +411,10 @@ void Decimator::push_best(VertexId x) {
   };
   for (std::size_t i = 0; i < k; ++i) {
     const std::uint32_t h = out_x_[i];
-    consider(h, 0, to(h), i, opp_[h] == kNone ? i : (i + k - 1) % k);
+    consider(h, 0, to(h), i, twin(h) == kNone ? i : (i + k - 1) % k);
   }
   const std::uint32_t last_in = prev_he(out_x_.back());
-  if (opp_[last_in] == kNone) consider(last_in, 1, from(last_in), k - 1, k - 1);
+  if (twin(last_in) == kNone) consider(last_in, 1, from(last_in), k - 1, k - 1);
   if (best.code != kNone) {
     heap_.push_back(best);
     std::push_heap(heap_.begin(), heap_.end(), LaterFirst{});
@@ -402,7 +425,7 @@ void Decimator::push_best(VertexId x) {
 }
 
 Refusal Decimator::check(VertexId u, VertexId v, std::uint32_t e1) {
-  const std::uint32_t e2 = opp_[e1];
+  const std::uint32_t e2 = twin(e1);
   const bool edge_boundary = e2 == kNone;
   const bool ub = is_boundary(u), vb = is_boundary(v);
   if (ub && !edge_boundary) return Refusal::boundary;
@@ -433,7 +456,7 @@ Refusal Decimator::check(VertexId u, VertexId v, std::uint32_t e1) {
     for (std::size_t i = 0; i < out_u_.size(); ++i) {
       const VertexId x = ring_u_[i];
       if (x == v || x == a || x == b) continue;
-      if (is_boundary(x) && opp_[out_u_[i]] != kNone) return Refusal::boundary;
+      if (is_boundary(x) && twin(out_u_[i]) != kNone) return Refusal::boundary;
     }
   }
 
@@ -441,7 +464,7 @@ Refusal Decimator::check(VertexId u, VertexId v, std::uint32_t e1) {
   // Scanned and marching-cubes meshes (the dragon) are full of slivers; a strict floor would
   // freeze every region that contains one, while "never worse than before" still removes them.
   double local_min = 1;
-  for (std::uint32_t h : out_u_) local_min = std::min(local_min, face_q_[h / 3]);
+  for (std::uint32_t h : out_u_) local_min = std::min(local_min, fq(h / 3));
   const double floor = std::min(min_quality_, local_min);
   // The relaxed normal bounds are only for clearing badly shaped regions: a vertex whose faces
   // all reach min_quality keeps the options' bounds in every stage.
@@ -453,15 +476,15 @@ Refusal Decimator::check(VertexId u, VertexId v, std::uint32_t e1) {
   for (std::uint32_t h : out_u_) {
     const std::uint32_t f = h / 3;
     if (f == f1 || f == f2) continue;
-    Triangle t = faces_[f];
+    Triangle t = tri(f);
     t[h % 3] = v;
     const Vec3 p0 = pos_[t[0]], p1 = pos_[t[1]], p2 = pos_[t[2]];
     const Vec3 n = normalized(triangle_normal_unnormalized(p0, p1, p2));
     if (triangle_quality(p0, p1, p2) < floor || squared_norm(n) == 0) return Refusal::quality;
     // A sliver's normal is numerical noise: measuring the turn against it would pin every
     // sliver forever. Its replacement is still held to the original vertex normals below.
-    const bool sliver = face_q_[f] < kSliverQuality;
-    if (!sliver && dot(fnormal_[f], n) < cos_normal) bad_normal = true;
+    const bool sliver = fq(f) < kSliverQuality;
+    if (!sliver && dot(nrm(f), n) < cos_normal) bad_normal = true;
     Vec3 around;
     for (VertexId x : t) {
       if (squared_norm(orig_vnormal_[x]) > 0 && dot(orig_vnormal_[x], n) < cos_original) bad_normal = true;
@@ -486,7 +509,7 @@ Refusal Decimator::check(VertexId u, VertexId v, std::uint32_t e1) {
 }
 
 void Decimator::collapse(VertexId u, VertexId v, std::uint32_t e1) {
-  const std::uint32_t e2 = opp_[e1];
+  const std::uint32_t e2 = twin(e1);
   const std::uint32_t f1 = e1 / 3, f2 = e2 == kNone ? kNone : e2 / 3;
   const VertexId a = from(prev_he(e1));
   const VertexId b = e2 == kNone ? kNone : from(prev_he(e2));
@@ -496,16 +519,16 @@ void Decimator::collapse(VertexId u, VertexId v, std::uint32_t e1) {
 
   for (std::uint32_t h : out_u_) {
     const std::uint32_t f = h / 3;
-    if (f != f1 && f != f2) faces_[f][h % 3] = v;
+    if (f != f1 && f != f2) tri(f)[h % 3] = v;
   }
   // Glue the twins of the two remaining edges of each dead face.
   std::uint32_t glued[4] = {kNone, kNone, kNone, kNone};
   for (int k = 0; k < 2; ++k) {
     const std::uint32_t e = k == 0 ? e1 : e2;
     if (e == kNone) continue;
-    const std::uint32_t x = opp_[next_he(e)], y = opp_[prev_he(e)];
-    if (x != kNone) opp_[x] = y;
-    if (y != kNone) opp_[y] = x;
+    const std::uint32_t x = twin(next_he(e)), y = twin(prev_he(e));
+    if (x != kNone) twin(x) = y;
+    if (y != kNone) twin(y) = x;
     glued[2 * k] = x;
     glued[2 * k + 1] = y;
     face_alive_[e / 3] = 0;
@@ -541,15 +564,15 @@ void Decimator::collapse(VertexId u, VertexId v, std::uint32_t e1) {
   for (std::uint32_t h : out_u_) {
     const std::uint32_t f = h / 3;
     if (f == f1 || f == f2) continue;
-    fnormal_[f] = face_normal_unit(f);
-    const Triangle& t = faces_[f];
-    face_q_[f] = triangle_quality(pos_[t[0]], pos_[t[1]], pos_[t[2]]);
+    nrm(f) = face_normal_unit(f);
+    const Triangle& t = tri(f);
+    fq(f) = triangle_quality(pos_[t[0]], pos_[t[1]], pos_[t[2]]);
   }
 
   gather_out(v, out_v_);
   for (std::uint32_t h : out_v_) {
     const std::uint32_t f = h / 3;
-    he_[3 * f].frozen = he_[3 * f + 1].frozen = he_[3 * f + 2].frozen = level_id_;
+    fr_[f].frozen = level_id_;
   }
   // The weight of x -> y depends only on the faces around x, which changed for v and the old
   // neighbours of u. (Rejected: re-pushing the whole new ring of v, 1/3 more heap traffic, only
@@ -571,7 +594,7 @@ void Decimator::collapse(VertexId u, VertexId v, std::uint32_t e1) {
 bool Decimator::try_flip(std::uint32_t e1) {
   constexpr double kMinGain = 1e-3;  // ignore flips that improve Q by rounding noise
   if (!face_alive_[e1 / 3]) return false;
-  const std::uint32_t e2 = opp_[e1];
+  const std::uint32_t e2 = twin(e1);
   if (e2 == kNone) return false;
   const std::uint32_t f1 = e1 / 3, f2 = e2 / 3;
   const VertexId a = from(e1), b = to(e1), c = from(prev_he(e1)), d = from(prev_he(e2));
@@ -585,7 +608,7 @@ bool Decimator::try_flip(std::uint32_t e1) {
   const Vec3 m1 = normalized(m1u), m2 = normalized(m2u);
   if (dot(m1, m2) < cos_flip_) return false;
   // The old pair's bend is only measured between faces whose normals mean something.
-  if (q1 >= kSliverQuality && q2 >= kSliverQuality && dot(fnormal_[f1], fnormal_[f2]) < cos_flip_) return false;
+  if (q1 >= kSliverQuality && q2 >= kSliverQuality && dot(nrm(f1), nrm(f2)) < cos_flip_) return false;
   const Vec3 mean_old = normalized(triangle_normal_unnormalized(pa, pb, pc) + triangle_normal_unnormalized(pb, pa, pd));
   if (dot(m1, mean_old) < cos_flip_ || dot(m2, mean_old) < cos_flip_) return false;
   for (const auto& [n, x, y, z] : {std::tuple{m1, a, d, c}, std::tuple{m2, b, c, d}}) {
@@ -601,14 +624,15 @@ bool Decimator::try_flip(std::uint32_t e1) {
   gather_ring(out_f_, ring_f_);
   if (std::find(ring_f_.begin(), ring_f_.end(), d) != ring_f_.end()) return false;
 
-  const std::uint32_t o_bc = opp_[next_he(e1)], o_ca = opp_[prev_he(e1)];
-  const std::uint32_t o_ad = opp_[next_he(e2)], o_db = opp_[prev_he(e2)];
-  faces_[f1] = Triangle{a, d, c};  // half-edges a->d, d->c, c->a
-  faces_[f2] = Triangle{b, c, d};  // half-edges b->c, c->d, d->b
+  const std::uint32_t o_bc = twin(next_he(e1)), o_ca = twin(prev_he(e1));
+  const std::uint32_t o_ad = twin(next_he(e2)), o_db = twin(prev_he(e2));
+  tri(f1) = Triangle{a, d, c};  // half-edges a->d, d->c, c->a
+  tri(f2) = Triangle{b, c, d};  // half-edges b->c, c->d, d->b
   auto link = [&](std::uint32_t h, std::uint32_t o) {
-    he_[h] = HalfEdge{};
-    opp_[h] = o;
-    if (o != kNone) opp_[o] = h;
+    fr_[h / 3].refused[h % 3] = 0;
+    refused_reverse_[h] = 0;
+    twin(h) = o;
+    if (o != kNone) twin(o) = h;
   };
   link(3 * f1, o_ad);
   link(3 * f1 + 2, o_ca);
@@ -616,6 +640,7 @@ bool Decimator::try_flip(std::uint32_t e1) {
   link(3 * f2 + 2, o_db);
   link(3 * f1 + 1, kNone);
   link(3 * f2 + 1, 3 * f1 + 1);
+  fr_[f1].frozen = fr_[f2].frozen = 0;
   vout_[a] = 3 * f1;
   vout_[d] = 3 * f1 + 1;
   vout_[c] = 3 * f1 + 2;
@@ -625,10 +650,10 @@ bool Decimator::try_flip(std::uint32_t e1) {
   --valence_[b];
   ++valence_[c];
   ++valence_[d];
-  fnormal_[f1] = m1;
-  fnormal_[f2] = m2;
-  face_q_[f1] = triangle_quality(pa, pd, pc);
-  face_q_[f2] = triangle_quality(pb, pc, pd);
+  nrm(f1) = m1;
+  nrm(f2) = m2;
+  fq(f1) = triangle_quality(pa, pd, pc);
+  fq(f2) = triangle_quality(pb, pc, pd);
   for (VertexId x : {a, b, c, d}) {
     ++stamp_[x];
     flip_touched_.push_back(x);
@@ -650,7 +675,7 @@ std::size_t Decimator::flip_sweep(const std::vector<VertexId>& vertices, bool re
     gather_out(x, out_f_);
     for (std::uint32_t h : out_f_) {
       live_faces += 1;
-      if (opp_[h] != kNone && x < to(h)) flip_work_.push_back(h);
+      if (twin(h) != kNone && x < to(h)) flip_work_.push_back(h);
     }
   }
   const std::size_t cap = live_faces + 64;
@@ -676,7 +701,7 @@ void Decimator::run(std::size_t target_total, DecimateResult& result) {
   cos_corner_ = opt_.boundary_corner_deg >= 180 ? -2.0 : std::cos(opt_.boundary_corner_deg * kPi / 180.0);
   cos_flip_ = opt_.flip_max_dihedral_deg > 0 ? std::cos(opt_.flip_max_dihedral_deg * kPi / 180.0) : 1.0;
 
-  const std::size_t total_faces = faces_.size();
+  const std::size_t total_faces = fr_.size();
   std::vector<std::vector<VertexId>> comp_vertices(comps_.size());
   for (VertexId x = 0; x < pos_.size(); ++x) {
     if (comp_of_[x] != kNone) comp_vertices[comp_of_[x]].push_back(x);
@@ -766,7 +791,7 @@ void Decimator::run(std::size_t target_total, DecimateResult& result) {
           case Refusal::topology_minimum: ++refusals_.topology_minimum; break;
           case Refusal::none: break;
         }
-        he_[c.code / 2].refused[c.code & 1] = stamp_[u] + 1;
+        refused(c.code) = stamp_[u] + 1;
         push_best(u);
         continue;
       }
@@ -804,9 +829,9 @@ void Decimator::assemble(DecimateResult& result) const {
     result.base_to_original.push_back(x);
     result.base_mesh.positions.push_back(pos_[x]);
   }
-  for (std::size_t f = 0; f < faces_.size(); ++f) {
+  for (std::size_t f = 0; f < fr_.size(); ++f) {
     if (!face_alive_[f]) continue;
-    const Triangle& t = faces_[f];
+    const Triangle& t = tri(f);
     result.base_mesh.faces.push_back(
         Triangle{result.original_to_base[t[0]], result.original_to_base[t[1]], result.original_to_base[t[2]]});
     if (triangle_quality(pos_[t[0]], pos_[t[1]], pos_[t[2]]) < opt_.min_quality) ++result.low_quality_faces;
