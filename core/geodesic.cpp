@@ -380,6 +380,15 @@ struct GeodesicSolver::Impl {
   // at y >= 0; every propagated window needs it.
   std::vector<std::array<Vec2, 2>> opp2;
   std::vector<std::uint32_t> vf_offset, vf_faces;        // vertex -> incident faces
+  // Vertex -> incident edges, with the far vertex and the length inline (the edge-graph search
+  // then reads one packed list per vertex).
+  struct VertexEdge {
+    double length;
+    VertexId other;
+    std::uint32_t edge;
+  };
+  std::vector<std::uint32_t> ve_offset;
+  std::vector<VertexEdge> ve_edges;
   std::vector<std::uint8_t> vflags;
   // Ordered fans of the saddle and boundary vertices (empty when the fan is not one strip).
   std::vector<std::uint32_t> fan_offset;
@@ -455,6 +464,8 @@ struct GeodesicSolver::Impl {
         opp2(o.opp2),
         vf_offset(o.vf_offset),
         vf_faces(o.vf_faces),
+        ve_offset(o.ve_offset),
+        ve_edges(o.ve_edges),
         vflags(o.vflags),
         fan_offset(o.fan_offset),
         fan(o.fan),
@@ -584,6 +595,17 @@ struct GeodesicSolver::Impl {
       for (std::size_t f = 0; f < nf; ++f)
         if (face_ok[f])
           for (VertexId v : faces[f]) vf_faces[fill[v]++] = static_cast<std::uint32_t>(f);
+    }
+
+    ve_offset.assign(nv + 1, 0);
+    for (const Edge& e : edges) ++ve_offset[e.v[0] + 1], ++ve_offset[e.v[1] + 1];
+    for (std::size_t v = 0; v < nv; ++v) ve_offset[v + 1] += ve_offset[v];
+    ve_edges.resize(ve_offset[nv]);
+    {
+      std::vector<std::uint32_t> fill(ve_offset.begin(), ve_offset.end() - 1);
+      for (std::size_t i = 0; i < edges.size(); ++i)
+        for (int k = 0; k < 2; ++k)
+          ve_edges[fill[edges[i].v[k]]++] = {edges[i].length, edges[i].v[1 - k], static_cast<std::uint32_t>(i)};
     }
 
     vflags.assign(nv, 0);
@@ -1147,22 +1169,23 @@ struct GeodesicSolver::Impl {
         for (std::size_t i = 0; i < targets.size(); ++i)
           if (targets[i] == v && target_ub[i] == kInf) target_ub[i] = d, left -= v != source;
       }
-      for (std::uint32_t i = vf_offset[v]; i < vf_offset[v + 1]; ++i) {
-        const FaceId g = vf_faces[i];
-        if (!mask_allows(g)) continue;
-        // The two edges of g at v, with their stored lengths (the same value as the distance
-        // of the end points: the difference of the positions only changes sign).
-        for (std::uint32_t ge : face_edges[g]) {
-          const Edge& ed = edges[ge];
-          if (ed.v[0] != v && ed.v[1] != v) continue;
-          const VertexId n = ed.v[0] == v ? ed.v[1] : ed.v[0];
-          const double nd = d + ed.length;
-          if (nd < graph_dist[n]) {
-            if (graph_dist[n] == kInf) graph_touched.push_back(n);
-            graph_dist[n] = nd;
-            q.push_back({nd, n});
-            std::push_heap(q.begin(), q.end(), std::greater<>());
-          }
+      // The edges at v with an allowed face, with their stored lengths (the same value as the
+      // distance of the end points: the difference of the positions only changes sign). Walking
+      // v's edges instead of its faces' edges relaxes each once instead of twice; Dijkstra's
+      // distances do not depend on the order of the relaxations.
+      for (std::uint32_t i = ve_offset[v]; i < ve_offset[v + 1]; ++i) {
+        const VertexEdge& ve = ve_edges[i];
+        if (mask != Mask::none) {
+          const Edge& ed = edges[ve.edge];
+          if (!mask_allows(ed.f[0]) && !(ed.f[1] != kInvalidId && mask_allows(ed.f[1]))) continue;
+        }
+        const VertexId n = ve.other;
+        const double nd = d + ve.length;
+        if (nd < graph_dist[n]) {
+          if (graph_dist[n] == kInf) graph_touched.push_back(n);
+          graph_dist[n] = nd;
+          q.push_back({nd, n});
+          std::push_heap(q.begin(), q.end(), std::greater<>());
         }
       }
     }
