@@ -121,8 +121,15 @@ class Decimator {
     return fr_[h / 3].frozen == level_id_ || (twin(h) != kNone && fr_[twin(h) / 3].frozen == level_id_);
   }
 
-  // Outgoing half-edges of x, counter-clockwise from vout[x].
+  // Outgoing half-edges of x, counter-clockwise from vout[x]. The sweep is a chain of dependent
+  // loads, one face record each; its result is kept per vertex (out_cache_) until a collapse or
+  // flip changes the faces or twins around x.
   void gather_out(VertexId x, std::vector<std::uint32_t>& out) const {
+    OutSlot& slot = out_cache_[x];
+    if (slot.count != 0) {
+      out.assign(slot.h, slot.h + slot.count);
+      return;
+    }
     out.clear();
     const std::uint32_t start = vout_[x];
     std::uint32_t h = start;
@@ -132,7 +139,12 @@ class Decimator {
       if (o == kNone) break;
       h = o;
     } while (h != start);
+    if (out.size() <= std::size(slot.h)) {
+      slot.count = static_cast<std::uint32_t>(out.size());
+      std::copy(out.begin(), out.end(), slot.h);
+    }
   }
+  void forget_out(VertexId x) { out_cache_[x].count = 0; }
   // Neighbours of x given its outgoing half-edges (the boundary adds the last one's origin).
   void gather_ring(const std::vector<std::uint32_t>& out, std::vector<VertexId>& ring) const {
     ring.clear();
@@ -193,6 +205,14 @@ class Decimator {
   }
   std::vector<std::uint32_t> vout_;  // kNone for vertices used by no face
   std::vector<std::uint32_t> valence_;
+  // Per vertex one cache line: its outgoing half-edges in gather_out's order. Only the faces
+  // around u, v and the two opposite vertices change in a collapse (a ring vertex's half-edge to
+  // u keeps its id and now ends at v), so most sweeps after a collapse come from here.
+  struct alignas(64) OutSlot {
+    std::uint32_t count = 0;  // 0: nothing cached (never swept, changed, or more than fit)
+    std::uint32_t h[15];
+  };
+  mutable std::vector<OutSlot> out_cache_;
   // Per vertex: on the boundary. Fixed by build(): no collapse or flip changes whether a vertex
   // is on the boundary (a boundary vertex is only removed into one along a boundary edge).
   std::vector<std::uint8_t> boundary_;
@@ -284,6 +304,7 @@ Status Decimator::build() {
   }
   vout_.assign(nv, kNone);
   valence_.assign(nv, 0);
+  out_cache_.assign(nv, OutSlot{});
   boundary_.assign(nv, 1);
   for (VertexId x = 0; x < nv; ++x) {
     if (offset[x] == offset[x + 1]) continue;
@@ -516,6 +537,9 @@ void Decimator::collapse(VertexId u, VertexId v, std::uint32_t e1) {
   const std::uint32_t edge_faces = e2 == kNone ? 1 : 2;
   // Runs right after check() accepted u -> v: out_u_ and ring_u_ still describe u.
   ring_x_.swap(ring_u_);
+  for (VertexId x : {u, v, a, b}) {
+    if (x != kNone) forget_out(x);
+  }
 
   for (std::uint32_t h : out_u_) {
     const std::uint32_t f = h / 3;
@@ -645,7 +669,10 @@ bool Decimator::try_flip(std::uint32_t e1) {
   vout_[d] = 3 * f1 + 1;
   vout_[c] = 3 * f1 + 2;
   vout_[b] = 3 * f2;
-  for (VertexId x : {a, b, c, d}) normalize_vout(x);
+  for (VertexId x : {a, b, c, d}) {
+    forget_out(x);
+    normalize_vout(x);
+  }
   --valence_[a];
   --valence_[b];
   ++valence_[c];
