@@ -394,6 +394,7 @@ struct GeodesicSolver::Impl {
   std::vector<std::uint32_t> fan_offset;
   std::vector<FanEntry> fan;
   std::vector<std::uint8_t> fan_closed;
+  std::vector<std::array<double, 3>> corner_angles;  // build() scratch
   double tiny_edge = 0;
   std::size_t boundary_edges = 0, saddles = 0, pseudo_count = 0;
   Status status;
@@ -542,9 +543,27 @@ struct GeodesicSolver::Impl {
         he.push_back({key, static_cast<FaceId>(f), i});
       }
     }
-    std::sort(he.begin(), he.end(), [](const HalfEdge& x, const HalfEdge& y) {
-      return x.key != y.key ? x.key < y.key : x.face < y.face;
-    });
+    // Sorted by (key, face): bucketed by the smaller vertex (a counting sort), then each bucket
+    // (a vertex's few edges) by (larger vertex, face); the same order as one comparison sort of
+    // the whole list, which was a tenth of the precomputation.
+    {
+      std::vector<std::uint32_t> start(nv + 1, 0);
+      for (const HalfEdge& h : he) ++start[(h.key >> 32) + 1];
+      for (std::size_t v = 0; v < nv; ++v) start[v + 1] += start[v];
+      std::vector<HalfEdge> sorted(he.size());
+      std::vector<std::uint32_t> fill(start.begin(), start.end() - 1);
+      for (const HalfEdge& h : he) sorted[fill[h.key >> 32]++] = h;
+      auto before = [](const HalfEdge& x, const HalfEdge& y) {
+        return x.key != y.key ? x.key < y.key : x.face < y.face;
+      };
+      for (std::size_t v = 0; v < nv; ++v) {
+        HalfEdge* b = sorted.data() + start[v];
+        const std::size_t n = start[v + 1] - start[v];
+        for (std::size_t i = 1; i < n; ++i)
+          for (std::size_t j = i; j > 0 && before(b[j], b[j - 1]); --j) std::swap(b[j], b[j - 1]);
+      }
+      he = std::move(sorted);
+    }
     face_edges.assign(nf, {kInvalidId, kInvalidId, kInvalidId});
     edges.reserve(he.size() / 2 + 16);
     double length_sum = 0;
@@ -612,6 +631,8 @@ struct GeodesicSolver::Impl {
     for (const Edge& e : edges)
       if (e.f[1] == kInvalidId) vflags[e.v[0]] |= kBoundary, vflags[e.v[1]] |= kBoundary;
     std::vector<double> angle_sum(nv, 0.0);
+    // Corner angles of the non-degenerate faces (the only ones in fans), for build_fans.
+    corner_angles.assign(nf, {0.0, 0.0, 0.0});
     for (std::size_t f = 0; f < nf; ++f) {
       if (!face_ok[f]) continue;
       const Triangle& t = faces[f];
@@ -624,7 +645,8 @@ struct GeodesicSolver::Impl {
       }
       for (int i = 0; i < 3; ++i) {
         const Vec3 a = pos[t[(i + 1) % 3]] - pos[t[i]], b = pos[t[(i + 2) % 3]] - pos[t[i]];
-        angle_sum[t[i]] += std::atan2(norm(cross(a, b)), dot(a, b));
+        corner_angles[f][i] = std::atan2(norm(cross(a, b)), dot(a, b));
+        angle_sum[t[i]] += corner_angles[f][i];
       }
     }
     for (std::size_t v = 0; v < nv; ++v) {
@@ -635,15 +657,9 @@ struct GeodesicSolver::Impl {
       if (vflags[v] != 0) ++pseudo_count;
     }
     build_fans();
+    corner_angles.clear();
+    corner_angles.shrink_to_fit();
     status = Status::success();
-  }
-
-  double corner_angle(FaceId f, VertexId v) const {
-    const Triangle& t = faces[f];
-    int k = 0;
-    while (k < 3 && t[k] != v) ++k;
-    const Vec3 a = pos[t[(k + 1) % 3]] - pos[v], b = pos[t[(k + 2) % 3]] - pos[v];
-    return std::atan2(norm(cross(a, b)), dot(a, b));
   }
 
   static VertexId third_vertex(const Triangle& t, VertexId a, VertexId b) {
@@ -672,10 +688,11 @@ struct GeodesicSolver::Impl {
       if (!(vflags[v] & (kSaddle | kBoundary)) || (vflags[v] & kDegenerate)) continue;
       const std::uint32_t count = vf_offset[v + 1] - vf_offset[v];
       if (count == 0) continue;
-      // Start at a boundary edge when there is one, so an open fan is walked end to end.
+      // Start at a boundary edge when there is one, so an open fan is walked end to end (only a
+      // boundary vertex has one).
       FaceId start = vf_faces[vf_offset[v]];
       VertexId first = kInvalidId;
-      for (std::uint32_t i = vf_offset[v]; i < vf_offset[v + 1] && first == kInvalidId; ++i) {
+      for (std::uint32_t i = vf_offset[v]; i < vf_offset[v + 1] && first == kInvalidId && (vflags[v] & kBoundary); ++i) {
         const FaceId g = vf_faces[i];
         for (VertexId x : faces[g])
           if (x != v && face_across(g, v, x) == kInvalidId) start = g, first = x;
@@ -688,7 +705,8 @@ struct GeodesicSolver::Impl {
       double theta = 0;
       while (g != kInvalidId && strip.size() <= count) {
         const VertexId y = third_vertex(faces[g], v, x);
-        const double a = corner_angle(g, v);
+        const Triangle& tg = faces[g];
+        const double a = corner_angles[g][tg[0] == v ? 0 : tg[1] == v ? 1 : 2];
         strip.push_back({g, x, y, theta, a});
         theta += a;
         const FaceId next = face_across(g, v, y);
