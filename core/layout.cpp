@@ -29,6 +29,10 @@
 #include <unordered_map>
 #include <utility>
 
+#include <Eigen/OrderingMethods>
+#include <Eigen/SparseCore>
+#include <Eigen/SparseLU>
+
 #include "core/geodesic.h"
 #include "core/parallel.h"
 
@@ -37,6 +41,7 @@ namespace {
 
 constexpr std::uint32_t kNone = kInvalidId;
 constexpr double kInf = std::numeric_limits<double>::infinity();
+constexpr double kPi = 3.14159265358979323846;
 
 // Where a cut-mesh vertex lies on the ORIGINAL surface.
 struct Location {
@@ -191,6 +196,7 @@ class CutMesh {
   std::vector<FaceRecord> jfaces;
   std::vector<std::pair<VertexId, FaceId>> jvface;
   std::vector<VertexId> jblocked;
+  std::vector<VertexId> junblocked;
   std::size_t mark_faces = 0, mark_vertices = 0;
 
   void begin() {
@@ -198,6 +204,7 @@ class CutMesh {
     jfaces.clear();
     jvface.clear();
     jblocked.clear();
+    junblocked.clear();
     mark_faces = tri.size();
     mark_vertices = pos.size();
   }
@@ -212,6 +219,7 @@ class CutMesh {
     }
     for (auto it = jvface.rbegin(); it != jvface.rend(); ++it) vface[it->first] = it->second;
     for (VertexId v : jblocked) blocked[v] = 0;
+    for (VertexId v : junblocked) blocked[v] = 1;
     tri.resize(mark_faces);
     opp.resize(3 * mark_faces);
     label.resize(3 * mark_faces);
@@ -236,6 +244,11 @@ class CutMesh {
     if (blocked[v]) return;
     blocked[v] = 1;
     if (journal_on && v < mark_vertices) jblocked.push_back(v);
+  }
+  void unblock(VertexId v) {
+    if (!blocked[v]) return;
+    blocked[v] = 0;
+    if (journal_on && v < mark_vertices) junblocked.push_back(v);
   }
   void set_label(std::uint32_t h, std::int32_t l) {
     touch(h / 3);
@@ -567,6 +580,10 @@ constexpr int kRefusedSector = 3;  // it leaves or arrives in the wrong sector
 // of the geodesic lies on that face's edge. Far below any edge-parameter snap, far above rounding
 // of coordinates that are themselves computed from edge parameters.
 constexpr double kOnEdge = 1e-9;
+// A patch corner narrower than this (degrees, at the levels' scale) and than half its base
+// triangle's angle is a thin wedge worth re-cutting (a 12-degree corner in a 60-degree parameter
+// corner already squeezes the levels' triangles there about fivefold).
+constexpr double kThinCornerDeg = 12;
 
 Error internal_error(const std::string& what) {
   return make_error(ErrorKind::internal, "layout_internal", "patch layout invariant broken: " + what);
@@ -600,6 +617,12 @@ class LayoutBuilder {
   Status insert_polyline(std::uint32_t e, const std::vector<SurfacePoint>& g, std::vector<VertexId>& verts,
                          int& reason);
   Result<bool> try_straightened(std::uint32_t e, const std::vector<VertexId>& edge_path);
+  // must_improve: keep the new path only if the smallest corner along it grows; otherwise only if
+  // it does not fall below min(what it was, kThinCornerDeg).
+  Result<bool> recut_along_diagonal(std::uint32_t e, bool must_improve);
+  double corners_along(std::uint32_t e) const;
+  double corner_angle(VertexId v, std::uint32_t e1, std::uint32_t e2) const;
+  Status recut_thin_corners();
   // Built by compute_geodesics (or by the first straightening) and reused by try_straightened.
   std::unique_ptr<GeodesicSolver> solver_;
   FaceId refused_face_ = kNone;  // original face where insert_polyline met the cut, if it did
@@ -629,6 +652,9 @@ class LayoutBuilder {
   LayoutStats stats_;
   DijkstraWorkspace ws_;
   std::vector<Spoke> scratch_;
+  // Scratch of recut_along_diagonal: union faces, local index per vertex (all clear between calls).
+  std::vector<std::uint8_t> recut_in_union_;
+  std::vector<std::int64_t> recut_local_;
   std::vector<std::vector<SurfacePoint>> geodesic_;  // per edge, original-mesh points, a -> b
 
   std::uint32_t edge_of(std::uint32_t ca, std::uint32_t cb) const {
@@ -1214,6 +1240,373 @@ Result<bool> LayoutBuilder::try_straightened(std::uint32_t e, const std::vector<
   return false;
 }
 
+// A fallback exists because the geodesic of its base edge was refused, mostly for running along
+// or across a neighbouring path; its replacement (edge path or corridor geodesic) then runs beside
+// that neighbour, and one of the two patches becomes a wedge a few degrees wide at the shared base
+// vertex, where every level has slivers (bunny_hr with a tree-moved base: a 4-degree corner,
+// level-5 min Q 0.09). Once every path is in place, the two patches of such a path form a disk
+// with four corners (the path's base vertices and the two opposite ones). Mapped by mean-value
+// coordinates onto the unit square, each side by arc length, the disk's diagonal between the
+// path's base vertices splits both corners about evenly and keeps to the middle of the disk; the
+// path is replaced by the preimage of that diagonal, straight in every face of the cut mesh
+// since the map is linear there. False: the path stays (the union is not a disk with four
+// corners, the map folds, the diagonal meets the disk's boundary, or the four patch corners along
+// the path would not get better; see must_improve).
+Result<bool> LayoutBuilder::recut_along_diagonal(std::uint32_t e, bool must_improve) {
+  const BaseEdge& be = edges_[e];
+  if (be.boundary || be.left == kNone || be.right == kNone) return false;
+  const std::vector<VertexId> old = paths_[e].vertices;
+  if (old.size() < 2) return false;
+  const std::int32_t lab = static_cast<std::int32_t>(e);
+  auto is_rim = [&](std::uint32_t h) {  // a half-edge on the boundary of the two patches' union
+    return cut_.opp[h] == kNone || (cut_.label[h] >= 0 && cut_.label[h] != lab);
+  };
+  // Scratch flags stay all clear between calls (cleared on every return), so the cost is that of
+  // the two patches, not of the whole mesh (the dragon's edge-path layout re-cuts 18k paths).
+  std::vector<std::uint8_t>& in_union = recut_in_union_;
+  std::vector<std::int64_t>& local_of = recut_local_;
+  in_union.resize(cut_.face_count(), 0);
+  local_of.resize(cut_.vertex_count(), -1);
+  std::vector<FaceId> faces, stack;
+  std::vector<VertexId> locals;  // local index -> cut-mesh vertex
+  struct Clear {
+    std::vector<std::uint8_t>& in_union;
+    std::vector<std::int64_t>& local_of;
+    std::vector<FaceId>& faces;
+    std::vector<VertexId>& locals;
+    ~Clear() {
+      for (FaceId f : faces)
+        if (f < in_union.size()) in_union[f] = 0;
+      for (VertexId v : locals)
+        if (v < local_of.size()) local_of[v] = -1;
+    }
+  } clear{in_union, local_of, faces, locals};
+
+  // The union: faces reached from the path across uncut edges and the path itself.
+  for (std::size_t i = 0; i + 1 < old.size(); ++i) {
+    const std::uint32_t h = cut_.find_halfedge(old[i], old[i + 1], scratch_);
+    if (h == kNone) return internal_error("a path step is not a mesh edge");
+    for (std::uint32_t g : {h, cut_.opp[h]})
+      if (g != kNone && !in_union[g / 3]) {
+        in_union[g / 3] = 1;
+        faces.push_back(g / 3);
+        stack.push_back(g / 3);
+      }
+  }
+  while (!stack.empty()) {
+    const FaceId f = stack.back();
+    stack.pop_back();
+    for (std::uint32_t h = 3 * f; h < 3 * f + 3; ++h) {
+      if (is_rim(h)) continue;
+      const FaceId g = cut_.opp[h] / 3;
+      if (!in_union[g]) {
+        in_union[g] = 1;
+        faces.push_back(g);
+        stack.push_back(g);
+      }
+    }
+  }
+  const std::size_t union_faces = faces.size();
+
+  // Its boundary must be one loop a -> x -> b -> y -> a through exactly four base vertices.
+  std::unordered_map<VertexId, std::uint32_t> rim_out;
+  for (FaceId f : faces)
+    for (std::uint32_t h = 3 * f; h < 3 * f + 3; ++h)
+      if (is_rim(h) && !rim_out.emplace(cut_.src(h), h).second) return false;
+  std::vector<VertexId> loop;
+  for (VertexId v = be.a;;) {
+    auto it = rim_out.find(v);
+    if (it == rim_out.end() || loop.size() > rim_out.size()) return false;
+    loop.push_back(v);
+    v = cut_.dst(it->second);
+    if (v == be.a) break;
+  }
+  if (loop.size() != rim_out.size()) return false;
+  std::vector<std::size_t> corners;
+  for (std::size_t i = 0; i < loop.size(); ++i)
+    if (base_id(loop[i]) != kNone) corners.push_back(i);
+  if (corners.size() != 4 || loop[corners[2]] != be.b) return false;
+
+  // Square parameters: corners (0,0) a, (1,0) x, (1,1) b, (0,1) y; sides by arc length. Local
+  // indices: the loop first, then the unknowns (inner vertices).
+  std::vector<double> pu, pv;
+  auto add_local = [&](VertexId v) {
+    local_of[v] = static_cast<std::int64_t>(locals.size());
+    locals.push_back(v);
+    pu.push_back(0);
+    pv.push_back(0);
+  };
+  const std::size_t n = loop.size();
+  constexpr double kCornerU[4] = {0, 1, 1, 0}, kCornerV[4] = {0, 0, 1, 1};
+  for (int k = 0; k < 4; ++k) {
+    const std::size_t i0 = corners[k], i1 = k == 3 ? n : corners[k + 1];
+    double total = 0;
+    for (std::size_t i = i0; i < i1; ++i) total += distance(cut_.pos[loop[i]], cut_.pos[loop[(i + 1) % n]]);
+    double run = 0;
+    for (std::size_t i = i0; i < i1; ++i) {
+      const double f = total > 0 ? run / total : 0;
+      add_local(loop[i]);
+      pu.back() = kCornerU[k] + f * (kCornerU[(k + 1) % 4] - kCornerU[k]);
+      pv.back() = kCornerV[k] + f * (kCornerV[(k + 1) % 4] - kCornerV[k]);
+      run += distance(cut_.pos[loop[i]], cut_.pos[loop[(i + 1) % n]]);
+    }
+  }
+  for (FaceId f : faces)
+    for (VertexId w : cut_.tri[f])
+      if (local_of[w] < 0) add_local(w);
+  const std::size_t first_unknown = n;
+  if (locals.size() == first_unknown) return false;
+  auto uv_index = [&](VertexId w) { return static_cast<std::size_t>(local_of[w]); };
+
+  // Floater's mean value weights: w_ij = (tan(alpha/2) + tan(beta/2)) / |x_j - x_i|.
+  const Eigen::Index m = static_cast<Eigen::Index>(locals.size() - first_unknown);
+  std::vector<Eigen::Triplet<double>> triplets;
+  triplets.reserve(static_cast<std::size_t>(m) * 13);
+  Eigen::VectorXd rhs_u = Eigen::VectorXd::Zero(m), rhs_v = Eigen::VectorXd::Zero(m);
+  std::vector<Spoke> sp;
+  for (Eigen::Index r = 0; r < m; ++r) {
+    const VertexId c = locals[first_unknown + static_cast<std::size_t>(r)];
+    cut_.spokes(c, sp);
+    double diagonal = 0;
+    auto add = [&](VertexId w, double weight) {
+      diagonal += weight;
+      const std::size_t j = uv_index(w);
+      if (j >= first_unknown) {
+        triplets.emplace_back(r, static_cast<Eigen::Index>(j - first_unknown), -weight);
+      } else {
+        rhs_u[r] += weight * pu[j];
+        rhs_v[r] += weight * pv[j];
+      }
+    };
+    for (const Spoke& s : sp) {
+      if (s.out == kNone) return false;
+      const VertexId w = s.w, x = cut_.dst(CutMesh::next(s.out));
+      const Vec3 dw = cut_.pos[w] - cut_.pos[c], dx = cut_.pos[x] - cut_.pos[c];
+      const double lw = norm(dw), lx = norm(dx);
+      const double denom = lw * lx + dot(dw, dx);
+      if (lw == 0 || lx == 0 || !(denom > 0)) return false;  // a zero-length edge or a flat angle
+      const double tan_half = norm(cross(dw, dx)) / denom;
+      add(w, tan_half / lw);
+      add(x, tan_half / lx);
+    }
+    triplets.emplace_back(r, r, diagonal);
+  }
+  Eigen::SparseMatrix<double> system(m, m);
+  system.setFromTriplets(triplets.begin(), triplets.end());
+  // The unions are small (the dragon's edge-path layout: ~100 unknowns, 18k of them): there the
+  // fill-reducing ordering of a direct solver costs more than the fill it saves (COLAMD was 80 %
+  // of the solve), and the locals come in flood-fill order, which keeps the fill modest.
+  Eigen::SparseLU<Eigen::SparseMatrix<double>> lu;
+  lu.compute(system);
+  if (lu.info() != Eigen::Success) return false;
+  const Eigen::VectorXd su = lu.solve(rhs_u), sv = lu.solve(rhs_v);
+  if (lu.info() != Eigen::Success) return false;
+  for (Eigen::Index r = 0; r < m; ++r) {
+    if (!std::isfinite(su[r]) || !std::isfinite(sv[r])) return false;
+    pu[first_unknown + static_cast<std::size_t>(r)] = su[r];
+    pv[first_unknown + static_cast<std::size_t>(r)] = sv[r];
+  }
+  for (FaceId f : faces) {
+    const Triangle& t = cut_.tri[f];
+    const std::size_t i = uv_index(t[0]), j = uv_index(t[1]), k = uv_index(t[2]);
+    const double area2 = (pu[j] - pu[i]) * (pv[k] - pv[i]) - (pu[k] - pu[i]) * (pv[j] - pv[i]);
+    if (!(area2 > 0)) return false;  // folded or flat: the map is not one-to-one
+  }
+
+  // Walk the diagonal from a towards b, splitting every edge it crosses. The old path is taken
+  // out first (its edges uncut, its inner vertices free), all inside one journal transaction.
+  cut_.begin();
+  auto give_up = [&]() -> Result<bool> {
+    cut_.rollback();
+    return false;
+  };
+  for (std::size_t i = 0; i + 1 < old.size(); ++i) {
+    const std::uint32_t h = cut_.find_halfedge(old[i], old[i + 1], scratch_);
+    cut_.set_label(h, -1);
+    if (cut_.opp[h] != kNone) cut_.set_label(cut_.opp[h], -1);
+  }
+  for (std::size_t i = 1; i + 1 < old.size(); ++i) cut_.unblock(old[i]);
+  const double dir = 1 / std::sqrt(2.0);  // the diagonal's direction (dir, dir)
+  const double snap = opt_.snap_fraction;
+  std::vector<VertexId> verts{be.a};
+  VertexId c = be.a;
+  for (std::size_t guard = 0; c != be.b; ++guard) {
+    if (guard > 4 * union_faces + 16) return give_up();
+    // The face around c whose corner holds the diagonal's direction (c, p, q counter-clockwise).
+    cut_.spokes(c, sp);
+    std::uint32_t best = kNone;
+    double best_score = -kInf;
+    const std::size_t ic = uv_index(c);
+    for (const Spoke& s : sp) {
+      if (s.out == kNone || s.out / 3 >= in_union.size() || !in_union[s.out / 3]) continue;
+      const std::size_t ip = uv_index(s.w), iq = uv_index(cut_.dst(CutMesh::next(s.out)));
+      const double up = pu[ip] - pu[ic], vp = pv[ip] - pv[ic], uq = pu[iq] - pu[ic], vq = pv[iq] - pv[ic];
+      const double lp = std::hypot(up, vp), lq = std::hypot(uq, vq);
+      if (lp == 0 || lq == 0) continue;
+      // Sines of the angles from side c-p to the direction and from the direction to side c-q.
+      const double score = std::min((up * dir - vp * dir) / lp, (dir * vq - dir * uq) / lq);
+      if (score > best_score) {
+        best_score = score;
+        best = s.out;
+      }
+    }
+    if (best == kNone || best_score < -kOnEdge) return give_up();
+    const std::uint32_t h_pq = CutMesh::next(best);
+    const VertexId p = cut_.src(h_pq), q = cut_.dst(h_pq);
+    const std::size_t ip = uv_index(p), iq = uv_index(q);
+    const double eu = pu[iq] - pu[ip], ev = pv[iq] - pv[ip];
+    const double den = eu * dir - ev * dir;
+    if (den == 0) return give_up();
+    const double s = ((pu[ic] - pu[ip]) * dir - (pv[ic] - pv[ip]) * dir) / den;
+    VertexId next = kNone;
+    if (s <= snap) {
+      next = p;
+    } else if (s >= 1 - snap) {
+      next = q;
+    } else {
+      if (cut_.is_cut(h_pq)) return give_up();  // the diagonal would leave the disk
+      const std::size_t old_faces = cut_.face_count();
+      next = cut_.split_edge(h_pq, s);
+      const double nu = (1 - s) * pu[ip] + s * pu[iq], nv = (1 - s) * pv[ip] + s * pv[iq];
+      local_of.resize(cut_.vertex_count(), -1);
+      add_local(next);
+      pu.back() = nu;
+      pv.back() = nv;
+      in_union.resize(cut_.face_count(), 0);
+      for (FaceId f = static_cast<FaceId>(old_faces); f < cut_.face_count(); ++f) {
+        in_union[f] = 1;  // the new faces are pieces of union faces
+        faces.push_back(f);
+      }
+    }
+    if (next != be.b && (cut_.blocked[next] || std::find(verts.begin(), verts.end(), next) != verts.end()))
+      return give_up();
+    verts.push_back(next);
+    c = next;
+  }
+  if (Status st = mark_path(e, verts); !st) return st.error();
+  const double corner_before = corners_along(e);
+  paths_[e].vertices = verts;
+  const double corner_after = corners_along(e);
+  if (must_improve ? !(corner_after > corner_before)
+                   : corner_after < std::min(corner_before, kThinCornerDeg)) {
+    paths_[e].vertices = old;
+    return give_up();
+  }
+  for (VertexId v : verts)
+    if (Status st = refine_around(v); !st) return st.error();
+  cut_.commit();
+  return true;
+}
+
+// Smallest of the four patch corners along path e (its two patches at its two ends).
+double LayoutBuilder::corners_along(std::uint32_t e) const {
+  const BaseEdge& be = edges_[e];
+  double smallest = 180;
+  for (FaceId f : {be.left, be.right}) {
+    if (f == kNone) continue;
+    const Triangle& t = in_.base_faces[f];
+    for (VertexId v : {be.a, be.b}) {
+      const VertexId other = t[0] != be.a && t[0] != be.b ? t[0] : (t[1] != be.a && t[1] != be.b ? t[1] : t[2]);
+      const std::uint32_t side = edge_of(compact_[v], compact_[other]);
+      if (side != kNone) smallest = std::min(smallest, corner_angle(v, e, side));
+    }
+  }
+  return smallest;
+}
+
+// Angle (degrees) at base vertex v between paths e1 and e2 (both ending at v), seen at the scale of
+// the levels: the smallest angle between the chords from v to the two paths' points at 1/32, 1/8
+// and 1/4 of their lengths (the corner triangles of levels 5, 3 and 2).
+double LayoutBuilder::corner_angle(VertexId v, std::uint32_t e1, std::uint32_t e2) const {
+  auto point_at = [&](std::uint32_t e, double fraction) {
+    const std::vector<VertexId>& vs = paths_[e].vertices;
+    const bool from_a = vs.front() == v;
+    const std::size_t n = vs.size();
+    auto at = [&](std::size_t i) { return cut_.pos[vs[from_a ? i : n - 1 - i]]; };
+    double total = 0;
+    for (std::size_t i = 1; i < n; ++i) total += distance(at(i - 1), at(i));
+    const double goal = fraction * total;
+    double run = 0;
+    for (std::size_t i = 1; i < n; ++i) {
+      const double step = distance(at(i - 1), at(i));
+      if (run + step >= goal && step > 0) return at(i - 1) + ((goal - run) / step) * (at(i) - at(i - 1));
+      run += step;
+    }
+    return at(n - 1);
+  };
+  double smallest = 180;
+  for (double fraction : {1.0 / 32, 1.0 / 8, 1.0 / 4}) {
+    const Vec3 d1 = point_at(e1, fraction) - cut_.pos[v], d2 = point_at(e2, fraction) - cut_.pos[v];
+    const double l = norm(d1) * norm(d2);
+    if (l == 0) return 0;
+    smallest = std::min(smallest, std::acos(std::clamp(dot(d1, d2) / l, -1.0, 1.0)) * 180 / kPi);
+  }
+  return smallest;
+}
+
+// Two geodesics from one base vertex can run side by side for a while (on fandisk, a path that
+// crosses a crease follows its neighbour up to the crease and then turns away); the patch between
+// them is then a thin wedge at that vertex and every level has slivers there (fandisk with a
+// tree-moved base: a 1.4-degree corner, level-5 min Q 0.035). Such a corner is opened by
+// re-cutting one of its two paths along the diagonal of that path's two patches: the one whose
+// other patch has the wider corner there, so the diagonal has room to share.
+Status LayoutBuilder::recut_thin_corners() {
+  struct Thin {
+    double angle;
+    FaceId face;
+    int corner;
+  };
+  auto base_angle = [&](FaceId f, int k) {
+    const Triangle& t = in_.base_faces[f];
+    const Vec3 p = cut_.pos[t[k]];
+    const Vec3 d1 = cut_.pos[t[(k + 1) % 3]] - p, d2 = cut_.pos[t[(k + 2) % 3]] - p;
+    return std::acos(std::clamp(dot(d1, d2) / (norm(d1) * norm(d2)), -1.0, 1.0)) * 180 / kPi;
+  };
+  auto side = [&](FaceId f, int k, int step) {  // the base edge from corner k to corner k + step
+    const Triangle& t = in_.base_faces[f];
+    return edge_of(compact_[t[k]], compact_[t[(k + step) % 3]]);
+  };
+  auto surface_angle = [&](FaceId f, int k) {
+    return corner_angle(in_.base_faces[f][k], side(f, k, 1), side(f, k, 2));
+  };
+  auto is_thin = [&](FaceId f, int k, double angle) {
+    return angle < std::min(kThinCornerDeg, 0.5 * base_angle(f, k));
+  };
+  std::vector<Thin> thin;
+  for (FaceId f = 0; f < in_.base_faces.size(); ++f)
+    for (int k = 0; k < 3; ++k) {
+      const double a = surface_angle(f, k);
+      if (is_thin(f, k, a)) thin.push_back({a, f, k});
+    }
+  std::sort(thin.begin(), thin.end(), [](const Thin& x, const Thin& y) { return x.angle < y.angle; });
+  for (const Thin& t : thin) {
+    if (!is_thin(t.face, t.corner, surface_angle(t.face, t.corner))) continue;  // opened meanwhile
+    const VertexId v = in_.base_faces[t.face][t.corner];
+    // For each of the two sides at this corner, the corner angle of the patch on its other side.
+    std::uint32_t pick = kNone;
+    double room = -1;
+    for (int step : {1, 2}) {
+      const std::uint32_t e = side(t.face, t.corner, step);
+      if (e == kNone || edges_[e].boundary) continue;
+      const FaceId other = edges_[e].left == t.face ? edges_[e].right : edges_[e].left;
+      if (other == kNone) continue;
+      int ko = 0;
+      while (ko < 3 && in_.base_faces[other][ko] != v) ++ko;
+      if (ko == 3) continue;
+      const double a = surface_angle(other, ko);
+      if (a > room) {
+        room = a;
+        pick = e;
+      }
+    }
+    if (pick == kNone) continue;
+    Result<bool> recut = recut_along_diagonal(pick, true);
+    if (!recut) return recut.error();
+    if (*recut) ++stats_.recut_paths;
+  }
+  return Status::success();
+}
+
 Result<PatchLayout> LayoutBuilder::run() {
   const auto t0 = std::chrono::steady_clock::now();
   if (Status s = setup(); !s) return s.error();
@@ -1275,6 +1668,16 @@ Result<PatchLayout> LayoutBuilder::run() {
     stats_.deferred_edges += deferred.size();
     queue = std::move(deferred);
   }
+
+  if (opt_.recut_fallbacks)
+    for (std::uint32_t e = 0; e < edges_.size(); ++e) {
+      if (paths_[e].kind != LayoutPath::Kind::fallback) continue;
+      Result<bool> recut = recut_along_diagonal(e, false);
+      if (!recut) return recut.error();
+      if (*recut) ++stats_.recut_paths;
+    }
+  if (opt_.recut_thin_corners)
+    if (Status s = recut_thin_corners(); !s) return s.error();
 
   Result<PatchLayout> out = extract();
   if (out) {

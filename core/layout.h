@@ -50,6 +50,14 @@ struct LayoutOptions {
   // it, where that passes every layout check (see try_straightened in layout.cpp): edge paths
   // zigzag and make sliver triangles in the fine levels. Needs use_geodesics.
   bool straighten_fallbacks = true;
+  // Once every path is in place, replace each fallback path by the diagonal of its two patches
+  // mapped onto a square (see recut_along_diagonal in layout.cpp): a fallback runs beside the
+  // neighbour whose geodesic it could not cross, and the thin wedge between them makes slivers in
+  // every level.
+  bool recut_fallbacks = true;
+  // Then re-cut paths at patch corners thinner than 12 degrees (and than half the base triangle's
+  // angle there), the same way: two geodesics from one base vertex may run side by side.
+  bool recut_thin_corners = true;
 };
 
 struct LayoutPath {
@@ -81,6 +89,7 @@ struct LayoutStats {
   std::size_t topology_checks = 0;            // cut-original vs cut-base comparisons run
   std::size_t topology_rejections = 0;        // candidate paths undone by such a comparison
   std::size_t straightened_paths = 0;         // fallbacks replaced by a corridor geodesic (counted in fallback_paths)
+  std::size_t recut_paths = 0;                // fallbacks replaced by the diagonal of their two patches (counted in fallback_paths)
   std::size_t forest_restricted_paths = 0;    // fallbacks restricted to the forest regions of the two faces
   std::size_t deferred_edges = 0;             // edges retried after later edges were accepted
   std::size_t refinement_splits = 0;          // edges split so that every sector has a free edge

@@ -419,6 +419,7 @@ Result<PipelineResult> run_pipeline(const TriangleMesh& raw_mesh, const Pipeline
         {"geodesic_paths", ls.geodesic_paths},
         {"fallback_paths", ls.fallback_paths},
         {"straightened_paths", ls.straightened_paths},
+        {"recut_paths", ls.recut_paths},
         {"boundary_paths", ls.boundary_paths},
         {"points_inserted", ls.points_inserted},
         {"non_disk_patches", ls.non_disk_patches},

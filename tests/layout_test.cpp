@@ -329,7 +329,9 @@ TEST(LayoutTest, OctahedronPathsThroughMidpoints) {
   const TriangleMesh base = octahedron();
   const TriangleMesh fine = subdivide(base, true);
   LayoutInput in{&fine, base.faces, {}};
-  Result<PatchLayout> r = build_layout(in, edge_paths_only());
+  LayoutOptions options = edge_paths_only();
+  options.recut_fallbacks = false;  // the exact answer is about the edge paths themselves
+  Result<PatchLayout> r = build_layout(in, options);
   ASSERT_TRUE(r.ok()) << r.error().message;
   expect_valid_layout(in, *r);
   EXPECT_EQ(r->stats.points_inserted, 24u);
@@ -524,7 +526,8 @@ struct Decimated {
   std::vector<VertexId> collapsed_into;
 };
 
-std::optional<Decimated> load_and_decimate(const std::string& path, std::size_t target_faces) {
+std::optional<Decimated> load_and_decimate(const std::string& path, std::size_t target_faces,
+                                           DecimateOptions dopt = {}) {
   Result<ReadResult> read = read_mesh_file(path);
   if (!read.ok()) {
     ADD_FAILURE() << read.error().message;
@@ -535,7 +538,6 @@ std::optional<Decimated> load_and_decimate(const std::string& path, std::size_t 
     ADD_FAILURE() << clean.error().message;
     return std::nullopt;
   }
-  DecimateOptions dopt;
   dopt.target_faces = target_faces;
   Result<DecimateResult> dec = decimate(clean->mesh, dopt);
   if (!dec.ok()) {
@@ -580,6 +582,8 @@ TEST(LayoutRealTest, BunnyHrFallbackPathsAreStraightened) {
   for (bool straighten : {false, true}) {
     LayoutOptions o;
     o.straighten_fallbacks = straighten;
+    o.recut_fallbacks = false;  // what is measured here is the straightened path itself
+    o.recut_thin_corners = false;
     Result<PatchLayout> r = build_layout(in, o);
     ASSERT_TRUE(r.ok()) << r.error().message;
     expect_valid_layout(in, *r);
@@ -599,6 +603,74 @@ TEST(LayoutRealTest, BunnyHrFallbackPathsAreStraightened) {
     } else {
       EXPECT_EQ(r->stats.straightened_paths, 0u);
     }
+  }
+}
+
+// Smallest angle at a base vertex between two consecutive paths of one patch, at the scale of
+// the levels' corner triangles: chords to the points at 1/32, 1/8 and 1/4 of each path's length.
+double smallest_patch_corner_deg(const PatchLayout& L) {
+  const std::vector<Vec3>& P = L.cut_mesh.positions;
+  auto point_at = [&](const LayoutPath& p, VertexId from, double fraction) {
+    std::vector<VertexId> vs = p.vertices;
+    if (vs.front() != from) std::reverse(vs.begin(), vs.end());
+    double total = 0;
+    for (std::size_t i = 1; i < vs.size(); ++i) total += norm(P[vs[i]] - P[vs[i - 1]]);
+    double run = 0;
+    for (std::size_t i = 1; i < vs.size(); ++i) {
+      const double step = norm(P[vs[i]] - P[vs[i - 1]]);
+      if (run + step >= fraction * total && step > 0)
+        return P[vs[i - 1]] + ((fraction * total - run) / step) * (P[vs[i]] - P[vs[i - 1]]);
+      run += step;
+    }
+    return P[vs.back()];
+  };
+  double smallest = 180;
+  for (std::size_t f = 0; f < L.face_paths.size(); ++f)
+    for (int k = 0; k < 3; ++k) {
+      // Sides k (corner k -> k+1) and k+2 (corner k+2 -> k) meet at corner k.
+      const LayoutPath& p1 = L.paths[L.face_paths[f][k]];
+      const LayoutPath& p2 = L.paths[L.face_paths[f][(k + 2) % 3]];
+      const VertexId v = (p1.base_a == p2.base_a || p1.base_a == p2.base_b) ? p1.base_a : p1.base_b;
+      for (double fraction : {1.0 / 32, 1.0 / 8, 1.0 / 4}) {
+        const Vec3 d1 = point_at(p1, v, fraction) - P[v], d2 = point_at(p2, v, fraction) - P[v];
+        const double c = std::clamp(dot(d1, d2) / (norm(d1) * norm(d2)), -1.0, 1.0);
+        smallest = std::min(smallest, std::acos(c) * 180 / 3.14159265358979323846);
+      }
+    }
+  return smallest;
+}
+
+// With a tree-moved, flipped base, bunny_hr has a fallback path running beside the neighbour whose
+// geodesic it could not cross (a 4-degree patch corner) and fandisk two geodesics side by side up
+// to a crease (1.4 degrees); every level has slivers there. Re-cutting opens those corners and
+// the layout stays valid.
+TEST(LayoutRealTest, ThinPatchCornersAreRecut) {
+  for (const char* relative : {"original/stanford-bunny/bunny_hr.obj", "original/fandisk/fandisk.obj"}) {
+    PDEMESH_SHARED_OR_SKIP(path, relative);
+    DecimateOptions dopt;
+    dopt.flip_between_levels = true;
+    dopt.move_within_trees = true;
+    std::optional<Decimated> d = load_and_decimate(path, 200, dopt);
+    ASSERT_TRUE(d.has_value());
+    LayoutInput in{&d->original, d->base_faces, d->collapsed_into};
+    double corner[2] = {0, 0};
+    for (bool recut : {false, true}) {
+      LayoutOptions o;
+      o.recut_fallbacks = recut;
+      o.recut_thin_corners = recut;
+      Result<PatchLayout> r = build_layout(in, o);
+      ASSERT_TRUE(r.ok()) << relative << ": " << r.error().message;
+      expect_valid_layout(in, *r);
+      corner[recut] = smallest_patch_corner_deg(*r);
+      if (recut) {
+        EXPECT_GT(r->stats.recut_paths, 0u) << relative;
+      } else {
+        EXPECT_EQ(r->stats.recut_paths, 0u) << relative;
+      }
+    }
+    std::cout << relative << ": smallest patch corner " << corner[0] << " -> " << corner[1] << " deg\n";
+    EXPECT_LT(corner[0], 5) << relative << ": no thin corner without re-cutting: pick another base";
+    EXPECT_GT(corner[1], corner[0] + 3) << relative;
   }
 }
 
