@@ -367,19 +367,53 @@ class WindowPool {
   std::size_t size_ = 0;
 };
 
+// Allocator for the large arrays (mesh precomputation, per-vertex and per-edge query state):
+// from 512 KiB up, whole 2 MiB huge pages where the kernel allows it. First-touch page faults of
+// 4 KiB pages were about half of building the solver on bunny_hr (the layout builds one per run).
+template <class T>
+struct BigAlloc {
+  using value_type = T;
+  BigAlloc() = default;
+  template <class U>
+  BigAlloc(const BigAlloc<U>&) {}
+  T* allocate(std::size_t n) {
+    const std::size_t bytes = std::max<std::size_t>(n * sizeof(T), 1);
+    void* raw = nullptr;
+    if (bytes < kThreshold) {
+      raw = std::malloc(bytes);
+    } else {
+      const std::size_t rounded = (bytes + kHuge - 1) / kHuge * kHuge;
+      raw = std::aligned_alloc(kHuge, rounded);
+#ifdef MADV_HUGEPAGE
+      if (raw != nullptr) madvise(raw, rounded, MADV_HUGEPAGE);
+#endif
+    }
+    if (raw == nullptr) throw std::bad_alloc();
+    return static_cast<T*>(raw);
+  }
+  void deallocate(T* p, std::size_t) { std::free(p); }
+  friend bool operator==(const BigAlloc&, const BigAlloc&) { return true; }
+
+ private:
+  static constexpr std::size_t kHuge = std::size_t{1} << 21, kThreshold = std::size_t{1} << 19;
+};
+template <class T>
+using BigVector = std::vector<T, BigAlloc<T>>;
+
 }  // namespace
 
 struct GeodesicSolver::Impl {
   // ---- mesh precomputation ----
-  std::vector<Vec3> pos;
-  std::vector<Triangle> faces;
+  BigVector<Vec3> pos;
+  BigVector<Triangle> faces;
   std::vector<std::uint8_t> face_ok;  // false: repeated index, ignored
-  std::vector<Edge> edges;
-  std::vector<std::array<std::uint32_t, 3>> face_edges;  // edge of corners (i, i+1)
+  BigVector<Edge> edges;
+  BigVector<std::array<std::uint32_t, 3>> face_edges;  // edge of corners (i, i+1)
   // Per edge and side: the opposite vertex in the edge's frame (v[0] at the origin, v[1] on +x),
   // at y >= 0; every propagated window needs it.
-  std::vector<std::array<Vec2, 2>> opp2;
-  std::vector<std::uint32_t> vf_offset, vf_faces;        // vertex -> incident faces
+  BigVector<std::array<Vec2, 2>> opp2;
+  std::vector<std::uint32_t> vf_offset;
+  BigVector<std::uint32_t> vf_faces;        // vertex -> incident faces
   // Vertex -> incident edges, with the far vertex and the length inline (the edge-graph search
   // then reads one packed list per vertex).
   struct VertexEdge {
@@ -388,13 +422,13 @@ struct GeodesicSolver::Impl {
     std::uint32_t edge;
   };
   std::vector<std::uint32_t> ve_offset;
-  std::vector<VertexEdge> ve_edges;
+  BigVector<VertexEdge> ve_edges;
   std::vector<std::uint8_t> vflags;
   // Ordered fans of the saddle and boundary vertices (empty when the fan is not one strip).
   std::vector<std::uint32_t> fan_offset;
-  std::vector<FanEntry> fan;
+  BigVector<FanEntry> fan;
   std::vector<std::uint8_t> fan_closed;
-  std::vector<std::array<double, 3>> corner_angles;  // build() scratch
+  BigVector<std::array<double, 3>> corner_angles;  // build() scratch
   double tiny_edge = 0;
   std::size_t boundary_edges = 0, saddles = 0, pseudo_count = 0;
   Status status;
@@ -404,28 +438,28 @@ struct GeodesicSolver::Impl {
   bool last_targets_final = false;  // targets_only query: its targets are final (not only <= settled)
   SurfacePoint source_point;
   std::array<FaceId, 2> source_faces{kInvalidId, kInvalidId};
-  std::vector<double> dist;
-  std::vector<Record> rec;
-  std::vector<double> event_key;  // key of the latest pseudo-source event pushed per vertex
+  BigVector<double> dist;
+  BigVector<Record> rec;
+  BigVector<double> event_key;  // key of the latest pseudo-source event pushed per vertex
   std::vector<std::uint8_t> pseudo;  // effective pseudo-source flag (mesh flags + face mask)
   std::vector<std::uint8_t> is_target;
   std::vector<VertexId> targets_set;  // the flags set in is_target, cleared by the next query
   // Per-vertex state is reset only where the previous query wrote it: a vertex is "touched" the
   // first time a query offers it a distance (vstamp == query_stamp), which also decides its
   // effective pseudo-source flag under the face mask.
-  std::vector<std::uint32_t> vstamp;
+  BigVector<std::uint32_t> vstamp;
   std::uint32_t query_stamp = 0;
   std::vector<VertexId> touched_vertices;
   // Face mask: none, the dense per-face flags, or the listed faces stamped in fstamp.
   enum class Mask : std::uint8_t { none, dense, list };
   Mask mask = Mask::none;
-  std::vector<std::uint32_t> fstamp;
+  BigVector<std::uint32_t> fstamp;
   std::uint32_t face_stamp = 0;
   double last_max_distance = kInf;
   std::vector<std::uint8_t> tied;  // pseudo-source reached by several shortest geodesics
   WindowPool windows;
   std::vector<std::uint32_t> free_windows;
-  std::vector<EdgeSlot> edge_slot;
+  BigVector<EdgeSlot> edge_slot;
   SlotArena slot_arena;
   std::vector<SlotEntry> slot_scratch;  // insert(): the replacement of the entries it overlapped
   std::vector<std::uint32_t> touched_edges;
@@ -446,7 +480,7 @@ struct GeodesicSolver::Impl {
   bool targets_only = false;
   std::vector<double> target_ub;
   std::size_t ellipse_first = 0;  // off_every_ellipse: the target tried first
-  std::vector<double> graph_dist;  // edge-graph search scratch, reset through graph_touched
+  BigVector<double> graph_dist;  // edge-graph search scratch, reset through graph_touched
   std::vector<VertexId> graph_touched;
   std::vector<std::pair<double, VertexId>> graph_queue;  // its heap, kept for the capacity
   std::size_t alive_windows = 0;
@@ -507,8 +541,8 @@ struct GeodesicSolver::Impl {
   }
 
   void build(const TriangleMesh& mesh) {
-    pos = mesh.positions;
-    faces = mesh.faces;
+    pos.assign(mesh.positions.begin(), mesh.positions.end());
+    faces.assign(mesh.faces.begin(), mesh.faces.end());
     const std::size_t nv = pos.size(), nf = faces.size();
     for (const Vec3& p : pos) {
       if (!std::isfinite(p.x) || !std::isfinite(p.y) || !std::isfinite(p.z)) {
@@ -533,7 +567,7 @@ struct GeodesicSolver::Impl {
       FaceId face;
       std::uint8_t corner;
     };
-    std::vector<HalfEdge> he;
+    BigVector<HalfEdge> he;
     he.reserve(3 * nf);
     for (std::size_t f = 0; f < nf; ++f) {
       if (!face_ok[f]) continue;
@@ -550,7 +584,7 @@ struct GeodesicSolver::Impl {
       std::vector<std::uint32_t> start(nv + 1, 0);
       for (const HalfEdge& h : he) ++start[(h.key >> 32) + 1];
       for (std::size_t v = 0; v < nv; ++v) start[v + 1] += start[v];
-      std::vector<HalfEdge> sorted(he.size());
+      BigVector<HalfEdge> sorted(he.size());
       std::vector<std::uint32_t> fill(start.begin(), start.end() - 1);
       for (const HalfEdge& h : he) sorted[fill[h.key >> 32]++] = h;
       auto before = [](const HalfEdge& x, const HalfEdge& y) {
@@ -1631,7 +1665,7 @@ struct GeodesicSolver::Impl {
         stats.targets_settled = false;
     last_targets_final = targets_only && stats.targets_settled;
     if (options.dense_distance) {
-      stats.distance = dist;
+      stats.distance.assign(dist.begin(), dist.end());
       if (std::isfinite(options.max_distance))
         for (double& d : stats.distance)
           if (d > options.max_distance) d = kInf;
