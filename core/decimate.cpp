@@ -281,36 +281,50 @@ Status Decimator::build() {
     std::vector<std::uint32_t> fill(offset.begin(), offset.end() - 1);
     for (std::uint32_t h = 0; h < nf * 3; ++h) out[fill[from(h)]++] = h;
   }
-  face_q_.assign(nf, 0.0);
-  refused_reverse_.assign(nf * 3, 0);
-  for (std::uint32_t h = 0; h < nf * 3; ++h) {
-    const VertexId a = from(h), b = to(h);
-    std::size_t same = 0, reverse = 0;
-    std::uint32_t found = kNone;
-    for (std::uint32_t k = offset[a]; k < offset[a + 1]; ++k) same += to(out[k]) == b;
-    for (std::uint32_t k = offset[b]; k < offset[b + 1]; ++k) {
-      if (to(out[k]) == a) {
-        ++reverse;
-        found = out[k];
+  // Each vertex's outgoing targets side by side, so the twin search scans contiguous memory.
+  std::vector<VertexId> out_to(nf * 3);
+  for (std::size_t k = 0; k < out.size(); ++k) out_to[k] = to(out[k]);
+  bool any_boundary = false;
+  for (VertexId a = 0; a < nv; ++a) {
+    for (std::uint32_t i = offset[a]; i < offset[a + 1]; ++i) {
+      const VertexId b = out_to[i];
+      std::size_t same = 0, reverse = 0;
+      std::uint32_t found = kNone;
+      for (std::uint32_t k = offset[a]; k < offset[a + 1]; ++k) same += out_to[k] == b;
+      for (std::uint32_t k = offset[b]; k < offset[b + 1]; ++k) {
+        if (out_to[k] == a) {
+          ++reverse;
+          found = out[k];
+        }
       }
+      if (same + reverse > 2) {
+        return make_error(ErrorKind::invalid_input, "decimate_non_manifold_edge", "an edge has more than two faces (clean the mesh first)");
+      }
+      if (same > 1) {
+        return make_error(ErrorKind::invalid_input, "decimate_inconsistent_orientation", "two faces on an edge disagree in orientation (clean the mesh first)");
+      }
+      twin(out[i]) = reverse == 1 ? found : kNone;
+      any_boundary = any_boundary || reverse == 0;
     }
-    if (same + reverse > 2) {
-      return make_error(ErrorKind::invalid_input, "decimate_non_manifold_edge", "an edge has more than two faces (clean the mesh first)");
-    }
-    if (same > 1) {
-      return make_error(ErrorKind::invalid_input, "decimate_inconsistent_orientation", "two faces on an edge disagree in orientation (clean the mesh first)");
-    }
-    twin(h) = reverse == 1 ? found : kNone;
   }
+  face_q_.assign(nf, 0.0);
+  // Only boundary half-edges have a reverse-direction candidate.
+  if (any_boundary) refused_reverse_.assign(nf * 3, 0);
   vout_.assign(nv, kNone);
   valence_.assign(nv, 0);
   out_cache_.assign(nv, OutSlot{});
-  boundary_.assign(nv, 1);
+  boundary_.assign(nv, 0);
   for (VertexId x = 0; x < nv; ++x) {
     if (offset[x] == offset[x + 1]) continue;
+    // A boundary vertex starts its sweep at its (only) outgoing boundary half-edge.
     vout_[x] = out[offset[x]];
-    normalize_vout(x);
-    boundary_[x] = twin(vout_[x]) == kNone;
+    for (std::uint32_t k = offset[x]; k < offset[x + 1]; ++k) {
+      if (twin(out[k]) == kNone) {
+        vout_[x] = out[k];
+        boundary_[x] = 1;
+        break;
+      }
+    }
     gather_out(x, out_x_);
     if (out_x_.size() != offset[x + 1] - offset[x]) {
       return make_error(ErrorKind::invalid_input, "decimate_non_manifold_vertex", "the faces around a vertex do not form one fan (clean the mesh first)");
@@ -654,7 +668,7 @@ bool Decimator::try_flip(std::uint32_t e1) {
   tri(f2) = Triangle{b, c, d};  // half-edges b->c, c->d, d->b
   auto link = [&](std::uint32_t h, std::uint32_t o) {
     fr_[h / 3].refused[h % 3] = 0;
-    refused_reverse_[h] = 0;
+    if (!refused_reverse_.empty()) refused_reverse_[h] = 0;
     twin(h) = o;
     if (o != kNone) twin(o) = h;
   };
