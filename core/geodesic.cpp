@@ -142,6 +142,10 @@ struct FanEntry {
   VertexId first = kInvalidId;   // the fan edge (v, first) starts this face's angular range
   VertexId second = kInvalidId;  // and (v, second) ends it
   double start = 0, angle = 0;
+  // The face laid out around v: `first` at (l1, 0), `second` at q (angle `angle` from it); a
+  // pseudo-source clips its shadow against them at every emission.
+  double l1 = 0;
+  Vec2 q{};
 };
 
 struct QueueEntry {
@@ -741,7 +745,8 @@ struct GeodesicSolver::Impl {
         const VertexId y = third_vertex(faces[g], v, x);
         const Triangle& tg = faces[g];
         const double a = corner_angles[g][tg[0] == v ? 0 : tg[1] == v ? 1 : 2];
-        strip.push_back({g, x, y, theta, a});
+        const double l2 = distance(pos[v], pos[y]);
+        strip.push_back({g, x, y, theta, a, distance(pos[v], pos[x]), {l2 * std::cos(a), l2 * std::sin(a)}});
         theta += a;
         const FaceId next = face_across(g, v, y);
         if (next == start) break;
@@ -768,17 +773,16 @@ struct GeodesicSolver::Impl {
     const Edge& e = edges[r.edge];
     const FaceId f0 = e.f[r.start_side];
     if (f0 == kInvalidId) return false;
-    const Vec3 a3 = pos[e.v[0]];
-    const Vec3 u = (pos[e.v[1]] - a3) / e.length;
-    const Vec3 ao = pos[e.opp[r.start_side]] - a3;
-    const double oy = norm(cross(u, ao));
+    // opp2 holds the opposite vertex in this frame, computed as (dot(ao, u), |u x ao|) (records
+    // exist only on edges longer than tiny_edge, where opp2 is set).
+    const Vec2 o = opp2[r.edge][r.start_side];
     wf.f = f0;
     for (int k = 0; k < 3; ++k) {
       const VertexId v = faces[f0][k];
       wf.c[k] = v;
       if (v == e.v[0]) wf.p[k] = {0, 0};
       else if (v == e.v[1]) wf.p[k] = {e.length, 0};
-      else wf.p[k] = {dot(ao, u), r.start_side == r.window_side ? oy : -oy};
+      else wf.p[k] = {o.x, r.start_side == r.window_side ? o.y : -o.y};
     }
     return true;
   }
@@ -865,6 +869,11 @@ struct GeodesicSolver::Impl {
   // Two records of (nearly) the same distance that arrive from different directions.
   bool distinct_directions(VertexId v, const Record& a, const Record& b) const {
     double ta = 0, tb = 0;
+    // The same record twice (adjacent pieces of one trimmed window both reach v): one direction,
+    // when it can be told at all.
+    if (a.kind == b.kind && a.window_side == b.window_side && a.start_side == b.start_side && a.edge == b.edge &&
+        a.origin == b.origin && a.sx == b.sx && a.sy == b.sy)
+      return !incoming_angle(v, a, ta);
     if (!incoming_angle(v, a, ta) || !incoming_angle(v, b, tb)) return true;
     double diff = std::abs(ta - tb);
     if (fan_closed[v]) {
@@ -1395,8 +1404,7 @@ struct GeodesicSolver::Impl {
         if (fe.face != g) continue;
         const double lo = fe.start, hi = fe.start + fe.angle;
         const Edge& e = edges[far_edge];
-        const double l1 = distance(pos[v], pos[fe.first]), l2 = distance(pos[v], pos[fe.second]);
-        const Vec2 F{l1, 0}, Q{l2 * std::cos(fe.angle), l2 * std::sin(fe.angle)};
+        const Vec2 F{fe.l1, 0}, Q = fe.q;
         auto param = [&](double phi) {  // where the ray at angle phi from (v, first) meets the far edge
           if (phi <= 0) return 0.0;
           if (phi >= fe.angle) return 1.0;
