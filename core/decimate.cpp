@@ -22,11 +22,17 @@
 #include <chrono>
 #include <cmath>
 #include <cstdint>
+#include <cstdlib>
 #include <limits>
+#include <new>
 #include <numeric>
 #include <tuple>
 #include <unordered_map>
 #include <vector>
+
+#ifdef __linux__
+#include <sys/mman.h>
+#endif
 
 namespace pdemesh {
 namespace {
@@ -56,6 +62,43 @@ constexpr RelaxedStage kRelaxedStages[] = {{0.15, 0, 0},  {0.08, 0, 0},  {0.04, 
 
 // Rounds of tree moves, each followed by base flips (a move can make a flip worthwhile and back).
 constexpr int kMoveRounds = 3;
+
+// Allocator for the large arrays the collapse loop reads at random (face records, sweep cache,
+// heap): blocks of at least kHugePage bytes are 2 MiB aligned and marked for transparent huge
+// pages, so a random access rarely misses the TLB (4 KiB pages: the dragon's 56 MB of face
+// records span 14k pages, far beyond the TLB) and the first touch faults once per 2 MiB.
+constexpr std::size_t kHugePage = std::size_t{2} << 20;
+template <class T>
+struct HugePageAllocator {
+  using value_type = T;
+  HugePageAllocator() = default;
+  template <class U>
+  HugePageAllocator(const HugePageAllocator<U>&) {}
+  T* allocate(std::size_t n) {
+    const std::size_t bytes = n * sizeof(T);
+    if (bytes < kHugePage) return static_cast<T*>(::operator new(bytes, std::align_val_t{alignof(T)}));
+    const std::size_t rounded = (bytes + kHugePage - 1) / kHugePage * kHugePage;
+    void* p = std::aligned_alloc(kHugePage, rounded);
+    if (p == nullptr) throw std::bad_alloc();
+#ifdef MADV_HUGEPAGE
+    madvise(p, rounded, MADV_HUGEPAGE);
+#endif
+    return static_cast<T*>(p);
+  }
+  void deallocate(T* p, std::size_t n) {
+    if (n * sizeof(T) < kHugePage) {
+      ::operator delete(p, std::align_val_t{alignof(T)});
+    } else {
+      std::free(p);
+    }
+  }
+  template <class U>
+  bool operator==(const HugePageAllocator<U>&) const {
+    return true;
+  }
+};
+template <class T>
+using BigVector = std::vector<T, HugePageAllocator<T>>;
 
 inline std::uint32_t next_he(std::uint32_t h) { return h % 3 == 2 ? h - 2 : h + 1; }
 inline std::uint32_t prev_he(std::uint32_t h) { return h % 3 == 0 ? h + 2 : h - 1; }
@@ -190,14 +233,14 @@ class Decimator {
     Vec3 n;  // unit normal
   };
   static_assert(sizeof(FaceRecord) == 64);
-  std::vector<FaceRecord> fr_;
+  BigVector<FaceRecord> fr_;
   std::uint32_t& twin(std::uint32_t h) { return fr_[h / 3].opp[h % 3]; }
   std::uint32_t twin(std::uint32_t h) const { return fr_[h / 3].opp[h % 3]; }
   Triangle& tri(std::uint32_t f) { return fr_[f].t; }
   const Triangle& tri(std::uint32_t f) const { return fr_[f].t; }
   Vec3& nrm(std::uint32_t f) { return fr_[f].n; }
   double& fq(std::uint32_t f) { return face_q_[f]; }
-  std::vector<double> face_q_;  // Q of the current faces (paper eq. 6), read by check() only
+  BigVector<double> face_q_;  // Q of the current faces (paper eq. 6), read by check() only
   // Refusal stamps of the reverse direction to(h) -> from(h), used by boundary half-edges only.
   std::vector<std::uint32_t> refused_reverse_;
   std::uint32_t& refused(std::uint32_t code) {
@@ -212,7 +255,7 @@ class Decimator {
     std::uint32_t count = 0;  // 0: nothing cached (never swept, changed, or more than fit)
     std::uint32_t h[15];
   };
-  mutable std::vector<OutSlot> out_cache_;
+  mutable BigVector<OutSlot> out_cache_;
   // Per vertex: on the boundary. Fixed by build(): no collapse or flip changes whether a vertex
   // is on the boundary (a boundary vertex is only removed into one along a boundary edge).
   std::vector<std::uint8_t> boundary_;
@@ -223,7 +266,7 @@ class Decimator {
   std::vector<std::uint32_t> mark_;
   std::uint32_t mark_id_ = 0;
   std::vector<std::uint32_t> waiting_;  // per vertex: level id when it was put on deferred_
-  std::vector<Candidate> heap_;
+  BigVector<Candidate> heap_;
   std::vector<VertexId> deferred_;      // vertices whose candidates were all frozen this level
   std::vector<VertexId> waiting_list_;
   std::uint32_t level_id_ = 1;
