@@ -1669,7 +1669,7 @@ Result<PatchLayout> LayoutBuilder::run() {
     queue = std::move(deferred);
   }
 
-  if (opt_.recut_fallbacks)
+  if (opt_.recut_fallbacks && opt_.use_geodesics)
     for (std::uint32_t e = 0; e < edges_.size(); ++e) {
       if (paths_[e].kind != LayoutPath::Kind::fallback) continue;
       Result<bool> recut = recut_along_diagonal(e, false);

@@ -53,7 +53,9 @@ struct LayoutOptions {
   // Once every path is in place, replace each fallback path by the diagonal of its two patches
   // mapped onto a square (see recut_along_diagonal in layout.cpp): a fallback runs beside the
   // neighbour whose geodesic it could not cross, and the thin wedge between them makes slivers in
-  // every level.
+  // every level. Needs use_geodesics: in an edge-path layout every path is a fallback, and
+  // re-cutting them all costs more than the layout (dragon, 14,320 base faces: +5 s for 18k
+  // re-cuts; level-4 RMS 0.0082 -> 0.0064 %).
   bool recut_fallbacks = true;
   // Then re-cut paths at patch corners thinner than 12 degrees (and than half the base triangle's
   // angle there), the same way: two geodesics from one base vertex may run side by side.
