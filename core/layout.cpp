@@ -623,8 +623,16 @@ class LayoutBuilder {
   double corners_along(std::uint32_t e) const;
   double corner_angle(VertexId v, std::uint32_t e1, std::uint32_t e2) const;
   Status recut_thin_corners();
-  // Built by compute_geodesics (or by the first straightening) and reused by try_straightened.
-  std::unique_ptr<GeodesicSolver> solver_;
+  // Built by compute_geodesics (or by the first straightening) unless the caller gave one, and
+  // reused by try_straightened.
+  std::unique_ptr<GeodesicSolver> own_solver_;
+  // The solver on the original: the caller's (LayoutInput::geodesic_solver) or one built here
+  // on first use.
+  GeodesicSolver& solver() {
+    if (in_.geodesic_solver != nullptr) return *in_.geodesic_solver;
+    if (!own_solver_) own_solver_ = std::make_unique<GeodesicSolver>(*in_.original);
+    return *own_solver_;
+  }
   FaceId refused_face_ = kNone;  // original face where insert_polyline met the cut, if it did
 
   // Union-find over base vertices joined by accepted paths.
@@ -1149,8 +1157,7 @@ Result<bool> LayoutBuilder::keep_if_topology_ok(std::uint32_t e, const std::vect
 // A wider corridor (one more ring) is tried first; false: keep the edge path.
 Result<bool> LayoutBuilder::try_straightened(std::uint32_t e, const std::vector<VertexId>& edge_path) {
   if (edge_path.size() < 3) return false;  // a single mesh edge is already straight
-  if (!solver_) solver_ = std::make_unique<GeodesicSolver>(*in_.original);
-  if (!solver_->status()) return false;
+  if (!solver().status()) return false;
   const BaseEdge& be = edges_[e];
   std::vector<Spoke> sp;
   std::vector<VertexId> inner(edge_path.begin() + 1, edge_path.end() - 1), ring;
@@ -1208,9 +1215,9 @@ Result<bool> LayoutBuilder::try_straightened(std::uint32_t e, const std::vector<
     if (corridor == &narrow && one_corridor) break;
     for (int attempt = 0; attempt <= kCorridorRetries; ++attempt) {
       gopt.allowed_face_list = *corridor;
-      Result<GeodesicResult> g = solver_->propagate(be.a, gopt);
+      Result<GeodesicResult> g = solver().propagate(be.a, gopt);
       if (!g || !g->targets_settled) break;
-      Result<std::vector<SurfacePoint>> p = solver_->trace_path(be.b);
+      Result<std::vector<SurfacePoint>> p = solver().trace_path(be.b);
       if (!p || p->size() < 2) break;
       std::reverse(p->begin(), p->end());
       if (p->front().kind != SurfacePoint::Kind::vertex || p->front().vertex != be.a ||
@@ -1869,9 +1876,7 @@ Result<PatchLayout> LayoutBuilder::extract() {
 // unrestricted propagation grows with the whole surface it sweeps before the targets settle.
 Status LayoutBuilder::compute_geodesics() {
   const auto t0 = std::chrono::steady_clock::now();
-  // Kept for the fallback straightening (try_straightened), which runs after these propagations.
-  solver_ = std::make_unique<GeodesicSolver>(*in_.original);
-  GeodesicSolver& solver = *solver_;
+  GeodesicSolver& solver = this->solver();  // also used by the straightening, later
   if (!solver.status()) {
     stats_.geodesic_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     return Status::success();  // every edge falls back; counted as unavailable

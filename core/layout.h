@@ -21,6 +21,8 @@
 
 namespace pdemesh {
 
+class GeodesicSolver;
+
 struct LayoutInput {
   // Cleaned: manifold, consistently oriented, may have boundaries / several components.
   const TriangleMesh* original = nullptr;
@@ -29,6 +31,10 @@ struct LayoutInput {
   // Decimation forest: original vertex -> vertex it collapsed into, kInvalidId for base vertices.
   // May be empty (then the forest-restricted fallback is not available).
   std::vector<VertexId> collapsed_into;
+  // Optional: an exact-geodesic solver already built on `original` (its precomputation depends
+  // only on the original, so the pipeline builds it while the base mesh is decimated). Not owned;
+  // the layout runs its propagations on it. Null: the layout builds its own.
+  GeodesicSolver* geodesic_solver = nullptr;
 };
 
 struct LayoutOptions {

@@ -7,6 +7,7 @@
 #include <chrono>
 #include <cmath>
 #include <map>
+#include <memory>
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <new>
@@ -16,6 +17,7 @@
 
 #include "core/clean.h"
 #include "core/decimate.h"
+#include "core/geodesic.h"
 #include "core/layout.h"
 #include "core/metrics.h"
 #include "core/parallel.h"
@@ -120,7 +122,26 @@ Result<PipelineResult> run_pipeline(const TriangleMesh& raw_mesh, const Pipeline
   t0 = Clock::now();
   DecimateOptions decimate_options = options.decimation;
   decimate_options.target_faces = static_cast<std::size_t>(options.base_faces);
+  LayoutOptions layout_options = options.layout;
+  if (layout_options.threads == 0) layout_options.threads = threads;
+  const bool geodesics_skipped_for_size = layout_options.use_geodesics &&
+                                          options.geodesic_face_limit > 0 &&
+                                          original.faces.size() > options.geodesic_face_limit;
+  if (geodesics_skipped_for_size) layout_options.use_geodesics = false;
+  // The layout's exact-geodesic solver depends only on the original: it is built on the second
+  // core while the (sequential) decimation runs (bunny_hr: ~25 ms off the layout).
+  std::unique_ptr<GeodesicSolver> geodesic_solver;
+  std::thread solver_builder;
+  if (layout_options.use_geodesics && threads > 1)
+    solver_builder = std::thread([&] {
+      try {
+        geodesic_solver = std::make_unique<GeodesicSolver>(original);
+      } catch (const std::bad_alloc&) {
+        geodesic_solver.reset();  // the layout then builds its own (and reports what fails)
+      }
+    });
   Result<DecimateResult> decimated = decimate(original, decimate_options);
+  if (solver_builder.joinable()) solver_builder.join();
   if (!decimated) return decimated.error();
   const TriangleMesh& base = decimated->base_mesh;
   stage_done("decimate", t0);
@@ -138,12 +159,7 @@ Result<PipelineResult> run_pipeline(const TriangleMesh& raw_mesh, const Pipeline
                                        decimated->base_to_original[f[2]]});
   }
   layout_input.collapsed_into = decimated->collapsed_into;
-  LayoutOptions layout_options = options.layout;
-  if (layout_options.threads == 0) layout_options.threads = threads;
-  const bool geodesics_skipped_for_size = layout_options.use_geodesics &&
-                                          options.geodesic_face_limit > 0 &&
-                                          original.faces.size() > options.geodesic_face_limit;
-  if (geodesics_skipped_for_size) layout_options.use_geodesics = false;
+  layout_input.geodesic_solver = geodesic_solver.get();
   Result<PatchLayout> layout = build_layout(layout_input, layout_options);
   if (!layout) return layout.error();
   stage_done("layout", t0);
