@@ -658,6 +658,14 @@ void Decimator::collapse(VertexId u, VertexId v, std::uint32_t e1) {
   // The weight of x -> y depends only on the faces around x, which changed for v and the old
   // neighbours of u. (Rejected: re-pushing the whole new ring of v, 1/3 more heap traffic, only
   // to catch a candidate whose opposite vertex gained valence.)
+  // The ring's per-vertex data is loaded ahead, so its cache misses overlap instead of queueing
+  // behind each push_best's own work.
+  for (VertexId x : ring_x_) {
+    __builtin_prefetch(&out_cache_[x]);
+    __builtin_prefetch(&pos_[x]);
+    __builtin_prefetch(&stamp_[x]);
+    __builtin_prefetch(&valence_[x]);
+  }
   ++stamp_[v];
   push_best(v);
   for (VertexId x : ring_x_) {
