@@ -68,6 +68,18 @@ struct DecimateOptions {
   // default: on the dragon it reaches 2,000 faces instead of stopping at 14,320, but that base has
   // mean Q 0.37 and the remeshed level 4 a Hausdorff distance of 5.8 % (14,320 base faces: 0.40 %),
   // so a user gets the better mesh unless they ask for the exact count.
+  // Why the strict bounds stop there (measured at the stop): the scan has genus 55, its handles
+  // and tunnels are scan artefacts far smaller than the base faces. 336 triangles of edges that
+  // bound no face remain (what the link condition protects), their sides a median 0.14 of the
+  // mean edge, and 79 % of the 7,052 vertices left lie within 3 edges of one: with Q >= 0.25 the
+  // faces can only grow gradually away from such a tiny feature, so each pins a neighbourhood.
+  // Of the candidates left, 35k fail the quality floor (half of them around vertices whose faces
+  // all reach it), 6k the normal bounds, 1.7k the link condition. Slivers are not what pins them:
+  // quality flips when stuck reach 14,104 faces (20 degrees) or 13,962 (45), flip_between_levels
+  // stops at 16,762. Loosening the staged bounds only within 2 edges of those triangles reaches
+  // 2,000 faces with mean Q 0.355 (no better than this option); loosening only the quality floor
+  // within 3 edges stops at 4,676 (mean Q 0.44, level-4 Hausdorff 3.2 %). A well-shaped 2,000-face
+  // base of the dragon needs its tiny handles removed, and the pipeline keeps the genus.
   bool relax_bounds_when_stuck = false;
 };
 
