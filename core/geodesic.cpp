@@ -1642,6 +1642,12 @@ struct GeodesicSolver::Impl {
         break;
       }
       heap.pop();
+      // The next entry's window is read right after this one is processed: start loading it
+      // now (reading the popped window was the largest single cache miss of the loop).
+      if (!heap.empty()) {
+        const std::uint32_t next = heap.top().id;
+        if (!(next & kVertexEventBit)) __builtin_prefetch(&windows[next]);
+      }
       settled = std::max(settled, top.key);
       if (is_vertex) {
         emit(id);
