@@ -3,12 +3,17 @@
 // of freezing, topology-preserving refusal rules).
 //
 // Data structure: a compact half-edge mesh on flat arrays. Half-edge h = 3 * face + corner runs
-// from faces[f][corner] to faces[f][corner + 1]; opp[h] is its twin (kNone on the boundary);
-// vout[x] is one outgoing half-edge of x, and for a boundary vertex the clockwise-most one (the
-// outgoing boundary half-edge), so one counter-clockwise sweep visits all faces of x. A collapse
-// only relabels corners, glues the twins of the two dead faces and fixes three vout entries: no
-// allocation, no std::set/map in the loop (rejected alternative: per-vertex face lists, which
-// need merging on every collapse).
+// from t[corner] to t[corner + 1] of its face's record, which also holds its twin (kNone on the
+// boundary); vout[x] is one outgoing half-edge of x, and for a boundary vertex the clockwise-most
+// one (the outgoing boundary half-edge), so one counter-clockwise sweep visits all faces of x. A
+// collapse only relabels corners, glues the twins of the two dead faces and fixes three vout
+// entries: no allocation, no std::set/map in the loop (rejected alternative: per-vertex face
+// lists, which need merging on every collapse). The loop is bound by memory latency (the heap
+// order visits the mesh at random): a face's data sits in one cache line, a vertex's sweep is
+// cached in one line until its faces change, and the big arrays use huge pages. On the dragon
+// these took the strict decimation from 5.8 to about 3.3-3.7 s CPU with bit-identical bases
+// (rejected: a Morton-order relabelling of the mesh, within the noise once a face is one line;
+// a 4-ary heap, no faster and it changes the order among equal weights on fandisk).
 //
 // Candidates live in a binary heap with lazy invalidation: an entry for u -> v carries the
 // version stamp of u; whenever the 1-ring of a vertex changes its stamp is bumped and its
