@@ -292,6 +292,7 @@ class Decimator {
   std::vector<std::uint32_t> out_u_, out_v_, out_x_;
   std::vector<VertexId> ring_u_, ring_v_, ring_x_;
   std::vector<Vec3> normals_u_;
+  std::vector<double> gram_;  // dot products of normals_u_ (see curvature)
   std::vector<std::uint32_t> flip_work_;
   std::vector<VertexId> flip_touched_;
   std::vector<VertexId> ring_f_;
@@ -455,10 +456,12 @@ Status Decimator::build() {
 // (1 - ni.nj) / 2.
 // The edge faces are given as indices into normals_u_ (the faces around u in sweep order);
 // face2 == face1 for a boundary edge.
+// gram_ holds the dot products of those normals (k x k, row-major), computed once per vertex:
+// every candidate reads two of its columns.
 double Decimator::curvature(std::size_t face1, std::size_t face2) const {
-  const Vec3 n1 = normals_u_[face1], n2 = normals_u_[face2];
+  const std::size_t k = normals_u_.size();
   double c = 0;
-  for (const Vec3& ni : normals_u_) c = std::max(c, 1.0 - std::max(dot(ni, n1), dot(ni, n2)));
+  for (std::size_t i = 0; i < k; ++i) c = std::max(c, 1.0 - std::max(gram_[i * k + face1], gram_[i * k + face2]));
   return 0.5 * c;
 }
 
@@ -471,6 +474,12 @@ void Decimator::push_best(VertexId x) {
   const std::size_t k = out_x_.size();
   normals_u_.resize(k);
   for (std::size_t i = 0; i < k; ++i) normals_u_[i] = nrm(out_x_[i] / 3);
+  // dot() multiplies and adds in the same order for (a, b) and (b, a), so the symmetric fill
+  // gives the same values as computing each product where it is used.
+  gram_.resize(k * k);
+  for (std::size_t i = 0; i < k; ++i) {
+    for (std::size_t j = i; j < k; ++j) gram_[i * k + j] = gram_[j * k + i] = dot(normals_u_[i], normals_u_[j]);
+  }
   const double deg = valence_[x];
   const double deg2 = deg * deg;
   Candidate best{0, 0, kNone, x, stamp_[x]};
