@@ -261,11 +261,18 @@ struct Intervals {
 };
 
 // An edge's windows are disjoint; each edge keeps them sorted by position in a contiguous run of
-// these entries, so an insertion scans a few packed intervals and reads only the windows it
-// overlaps (following a per-edge linked list missed the cache at almost every window).
+// these entries, so an insertion scans a few packed ends and reads only the windows it overlaps
+// (following a per-edge linked list missed the cache at almost every window). The start of a
+// window is not stored: the previous entry's end bounds it, and the windows an insertion reads
+// hold it (16-byte entries instead of 24: the runs' memory is first touched by the first query).
 struct SlotEntry {
-  double b0, b1;
+  double b1;
   std::uint32_t id;
+};
+// An entry of insert()'s replacement list, with the start it is sorted by.
+struct ReplEntry {
+  double b0;
+  SlotEntry e;
 };
 // An edge's run: `count` entries at `run`, room for SlotArena::capacity(cap_class).
 struct EdgeSlot {
@@ -317,7 +324,7 @@ class SlotArena {
   void release(SlotEntry* run, int cap_class) { free_[cap_class].push_back(run); }
 
  private:
-  static constexpr std::size_t kChunkEntries = std::size_t{1} << 16;
+  static constexpr std::size_t kChunkEntries = (std::size_t{1} << 21) / sizeof(SlotEntry);  // one huge page
   static SlotEntry* raw_block(std::size_t bytes) {
     constexpr std::size_t kAlign = std::size_t{1} << 21;  // a huge page where the kernel allows it
     bytes = (bytes + kAlign - 1) / kAlign * kAlign;
@@ -465,7 +472,7 @@ struct GeodesicSolver::Impl {
   std::vector<std::uint32_t> free_windows;
   BigVector<EdgeSlot> edge_slot;
   SlotArena slot_arena;
-  std::vector<SlotEntry> slot_scratch;  // insert(): the replacement of the entries it overlapped
+  std::vector<ReplEntry> slot_scratch;  // insert(): the replacement of the entries it overlapped
   std::vector<std::uint32_t> touched_edges;
   QuadHeap heap;
   std::vector<Window> split_scratch;
@@ -839,7 +846,7 @@ struct GeodesicSolver::Impl {
   }
 
   // Replaces the entries [first, stop) of the edge's run by `repl` (sorted, disjoint from the rest).
-  void splice_entries(std::uint32_t edge, std::uint32_t first, std::uint32_t stop, const std::vector<SlotEntry>& repl) {
+  void splice_entries(std::uint32_t edge, std::uint32_t first, std::uint32_t stop, const std::vector<ReplEntry>& repl) {
     EdgeSlot& sl = edge_slot[edge];
     const std::uint32_t n = sl.count - (stop - first) + static_cast<std::uint32_t>(repl.size());
     const bool grow = sl.run == nullptr || n > SlotArena::capacity(sl.cap_class);
@@ -855,13 +862,13 @@ struct GeodesicSolver::Impl {
         std::copy(sl.run + stop, sl.run + sl.count, dst + first + repl.size());
         slot_arena.release(sl.run, sl.cap_class);
       }
-      std::copy(repl.begin(), repl.end(), dst + first);
+      for (std::size_t i = 0; i < repl.size(); ++i) dst[first + i] = repl[i].e;
       sl.run = dst;
       sl.cap_class = static_cast<std::uint8_t>(k);
     } else {
       if (stop != first + repl.size())
         std::memmove(sl.run + first + repl.size(), sl.run + stop, (sl.count - stop) * sizeof(SlotEntry));
-      std::copy(repl.begin(), repl.end(), sl.run + first);
+      for (std::size_t i = 0; i < repl.size(); ++i) sl.run[first + i] = repl[i].e;
     }
     sl.count = n;
   }
@@ -1112,17 +1119,20 @@ struct GeodesicSolver::Impl {
     const SlotEntry* run = slot.run;
     std::uint32_t first = 0;
     while (first < slot.count && !(run[first].b1 > w.b0)) ++first;
-    std::vector<SlotEntry>& repl = slot_scratch;
+    std::vector<ReplEntry>& repl = slot_scratch;
     repl.clear();
     bool changed = false;
     std::uint32_t j = first;
     for (; j < slot.count && pieces.n > 0; ++j) {
+      // Entry j starts where entry j - 1 ends or later.
+      if (j > first && !(run[j - 1].b1 < w.b1)) break;
       const SlotEntry en = run[j];
-      if (!(en.b0 < w.b1)) break;
       const std::uint32_t id = en.id;
-      const double lo = std::max(en.b0, w.b0), hi = std::min(en.b1, w.b1);
+      const double en_b0 = windows[id].b0;
+      if (!(en_b0 < w.b1)) break;
+      const double lo = std::max(en_b0, w.b0), hi = std::min(en.b1, w.b1);
       if (!(hi - lo > 0)) {
-        repl.push_back(en);
+        repl.push_back({en_b0, en});
         continue;
       }
       Intervals& wins = wins_scratch;
@@ -1130,7 +1140,7 @@ struct GeodesicSolver::Impl {
       // The old window keeps the overlap except where the new one wins.
       if (wins.n == 0) {
         pieces.subtract(lo, hi, min_width);
-        repl.push_back(en);
+        repl.push_back({en_b0, en});
         continue;
       }
       {
@@ -1141,7 +1151,7 @@ struct GeodesicSolver::Impl {
       }
       changed = true;
       Intervals old_rest;
-      old_rest.add(en.b0, en.b1);
+      old_rest.add(en_b0, en.b1);
       for (int i = 0; i < wins.n; ++i) old_rest.subtract(wins.v[i][0], wins.v[i][1], min_width);
       Window& o = windows[id];
       if (old_rest.n == 0) {
@@ -1164,7 +1174,7 @@ struct GeodesicSolver::Impl {
         ++o.version;
         push_window(id);
       }
-      repl.push_back({o.b0, o.b1, id});
+      repl.push_back({o.b0, {o.b1, id}});
       for (int i = 1; i < old_rest.n; ++i) {
         Window copy = o;
         copy.b0 = old_rest.v[i][0];
@@ -1179,7 +1189,7 @@ struct GeodesicSolver::Impl {
       // Pieces of an already propagated window stay propagated.
       c.queued = queued;
       if (queued) push_window(id);
-      repl.push_back({c.b0, c.b1, id});
+      repl.push_back({c.b0, {c.b1, id}});
     }
     const bool queued = face_allowed(e.f[w.side]);
     for (int i = 0; i < pieces.n; ++i) {
@@ -1189,7 +1199,7 @@ struct GeodesicSolver::Impl {
       const std::uint32_t id = new_window(piece);
       windows[id].queued = queued;
       if (queued) push_window(id);
-      repl.push_back({piece.b0, piece.b1, id});
+      repl.push_back({piece.b0, {piece.b1, id}});
       changed = true;
     }
     if (!changed) return;
