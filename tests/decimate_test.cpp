@@ -555,6 +555,33 @@ TEST(DecimateShared, LevelFlipsAndTreeMovesRaiseBaseQualityAndKeepTheRegions) {
 
 // On a mesh with boundaries the moves leave the base boundary vertices where they are: a base
 // boundary edge must keep following the original boundary chain between its ends.
+// Flips between the levels rewire faces next to boundary vertices; the cached sweeps and the
+// fixed boundary flags of the half-edge mesh must follow, or the base loses a boundary loop,
+// gets a non-manifold edge or an inconsistent map.
+TEST(DecimateShared, LevelFlipsKeepTheTopologyOfMeshesWithBoundaries) {
+  for (const char* rel : {"original/camelhead/camelhead.off", "original/stanford-bunny/bun_zipper.ply"}) {
+    PDEMESH_SHARED_OR_SKIP(path, rel);
+    const TriangleMesh m = load_clean(path);
+    const MeshTopology before = analyze_topology(m);
+    ASSERT_GT(before.boundary_loops, 0u) << rel;
+    DecimateOptions o;
+    o.target_faces = 300;
+    o.flip_between_levels = true;
+    auto r = decimate(m, o);
+    ASSERT_TRUE(r.ok()) << rel;
+    EXPECT_GT(r->level_flips, 0u) << rel;
+    expect_consistent_maps(m, *r);
+    const MeshTopology after = analyze_topology(r->base_mesh);
+    EXPECT_EQ(after.boundary_loops, before.boundary_loops) << rel;
+    EXPECT_EQ(after.genus, before.genus) << rel;
+    EXPECT_EQ(after.components, before.components) << rel;
+    EXPECT_EQ(after.non_manifold_edges, 0u) << rel;
+    EXPECT_EQ(after.non_manifold_vertices, 0u) << rel;
+    EXPECT_EQ(after.orientation_conflict_edges, 0u) << rel;
+    EXPECT_EQ(count_opposed_faces(m, *r), 0u) << rel;
+  }
+}
+
 TEST(DecimateShared, TreeMovesKeepBoundaryBaseVertices) {
   PDEMESH_SHARED_OR_SKIP(path, "original/camelhead/camelhead.off");
   const TriangleMesh m = load_clean(path);
