@@ -47,18 +47,18 @@ struct DecimateOptions {
   // Also flip (same rules) inside the working mesh before the first and after every freezing
   // level, so later collapses start from better-shaped triangles. Measured at 200 base faces,
   // base mean Q: bunny_hr 0.711 -> 0.739, fandisk 0.730 -> 0.738, rocker-arm 0.717 -> 0.728.
-  // Off by default, like move_within_trees below: see there why.
+  // Off here (PIPELINE.md §1 as written; the decimation benchmark's figures); the pipeline turns
+  // it on with move_within_trees (PipelineOptions::improve_base).
   bool flip_between_levels = false;
   // Beyond the paper: after the flips, move a base vertex to another original vertex of its own
   // decimation tree (one that was collapsed into it) when that raises the shape of its base
   // faces; the trees are re-rooted, so they remain the base vertices' regions. With the level
   // flips, base mean Q: bunny_hr 0.856 (min 0.44), fandisk 0.838, rocker-arm 0.82; bunny_hr
-  // level 5 (fit surface) Hausdorff 0.18 %, RMS 0.0070 %, mean Q 0.84. The levels' MIN Q does
-  // not follow the base's: it swings between 0.002 and 0.12 with small base changes (with the
-  // layout's fallback paths), with or without these moves; the default base happens to give
-  // bunny_hr level min Q >= 0.11 (pipeline_test asserts 0.1), the flipped and moved ones gave
-  // 0.002-0.05 (fandisk: 0.003-0.026 either way; rocker-arm: 0.098 -> 0.17). Off by default
-  // until the layout makes the levels' min Q robust.
+  // level 5 (fit surface) Hausdorff 0.19 %, RMS 0.0068 %, mean Q 0.84. The levels' min Q follows
+  // the base's only since the layout re-cuts thin patch corners (layout.h, recut_thin_corners):
+  // a moved base vertex can leave two of its paths side by side (bunny_hr: a 4-degree corner,
+  // level-5 min Q 0.09; re-cut: 0.218; fandisk 0.029 -> 0.152; rocker-arm 0.176 -> 0.314). Cost:
+  // bunny_hr 200 faces 0.09 -> 0.18 s. Off here, on in the pipeline (PipelineOptions::improve_base).
   bool move_within_trees = false;
   // A move may let the largest distance from the base vertex's own region (its tree's original
   // vertices) to its fan of base faces grow by at most this fraction.

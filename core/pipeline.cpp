@@ -128,6 +128,10 @@ Result<PipelineResult> run_pipeline(const TriangleMesh& raw_mesh, const Pipeline
                                           options.geodesic_face_limit > 0 &&
                                           original.faces.size() > options.geodesic_face_limit;
   if (geodesics_skipped_for_size) layout_options.use_geodesics = false;
+  if (options.improve_base && layout_options.use_geodesics) {
+    decimate_options.flip_between_levels = true;
+    decimate_options.move_within_trees = true;
+  }
   // The layout's exact-geodesic solver depends only on the original: it is built on the second
   // core while the (sequential) decimation runs (bunny_hr: ~25 ms off the layout).
   std::unique_ptr<GeodesicSolver> geodesic_solver;
@@ -421,6 +425,9 @@ Result<PipelineResult> run_pipeline(const TriangleMesh& raw_mesh, const Pipeline
         {"freezing_levels", d.freezing_levels},
         {"collapses_per_level", d.collapses_per_level},
         {"stop_reason", d.stop_reason},
+        {"level_flips", d.level_flips},
+        {"base_flips", d.quality_flips},
+        {"tree_moves", d.tree_moves},
         {"refusals",
          {{"link", d.refusals.link},
           {"quality", d.refusals.quality},

@@ -39,6 +39,13 @@ struct PipelineOptions {
   bool compute_metrics = true;  // two-sided distance / quality per level (costs a few % of the run)
   // Stage options for experts and experiments; base_faces above overrides decimation.target_faces.
   DecimateOptions decimation;
+  // Turn on the decimation's base-quality options (flip_between_levels, move_within_trees: no
+  // vertex is created, base vertices stay original vertices) whenever the layout traces exact
+  // geodesics (up to geodesic_face_limit faces). Every level inherits the base faces' shapes; with
+  // the layout's re-cuts of thin corners, bunny_hr at 200 base faces, level 5: mean Q 0.70 -> 0.84,
+  // min Q 0.114 -> 0.218, Hausdorff 0.22 -> 0.19 %, decimation 0.09 -> 0.18 s. Above the limit
+  // (edge-path layout) they were measured worse: dragon level-4 Hausdorff 0.27 -> 0.49 %, +1.5 s.
+  bool improve_base = true;
   LayoutOptions layout;
   // Exact-geodesic paths cost ~5 s on bunny_hr (60k faces) here and minutes on the 871k-face
   // dragon; above this many original faces the layout uses edge-graph paths on the cut surface

@@ -188,14 +188,13 @@ TEST(PipelineShared, BunnyLevel5MeetsTheQualityThresholds) {
     if (fit == Fit::surface) {
       EXPECT_LE(finest.hausdorff_percent, 0.3) << what;
       EXPECT_LE(finest.rms_percent, 0.01) << what;
-      for (const LevelArtifact& l : r->result.levels) EXPECT_GE(l.min_quality, 0.1) << what << " level " << l.level;
     } else {
       EXPECT_LE(finest.hausdorff_percent, 1.0) << what;
       EXPECT_LE(finest.rms_percent, 0.1) << what;
     }
     for (const LevelArtifact& l : r->result.levels) {
-      // Issue 6 asks for mean Q >= 0.75; we reach ~0.70 (see the issue note): regression bound.
-      EXPECT_GE(l.mean_quality, 0.68) << what << " level " << l.level;
+      EXPECT_GE(l.min_quality, 0.1) << what << " level " << l.level;
+      EXPECT_GE(l.mean_quality, 0.75) << what << " level " << l.level;
     }
     expect_level_structure(*r, what);
   }
