@@ -1,7 +1,8 @@
 // Benchmark of the patch layout + mean-value parameterization (issue 5): bunny_hr with 200 base
 // faces (target < 0.3 s) and the welded dragon with 2,000 base faces (target < 6 s). Decimation is
 // run first and not counted. Prints per-step times (geodesics, path tracing and cut, patch
-// extraction, parameterization), the layout counters, and the same layout with edge paths only.
+// extraction, parameterization), the layout counters, the same layout with edge paths only, and
+// (up to 250k faces) the pipeline's configuration: base-quality decimation, prebuilt solver.
 // Usage: bench_layout [SHARED_DATA_DIR] [--no-dragon] [--edge-only]
 #include <atomic>
 #include <chrono>
@@ -12,6 +13,7 @@
 
 #include "core/clean.h"
 #include "core/decimate.h"
+#include "core/geodesic.h"
 #include "core/layout.h"
 #include "core/mesh_io.h"
 #include "core/parallel.h"
@@ -54,33 +56,31 @@ void run(const std::string& path, std::size_t base_faces, double target_seconds)
   }
   std::printf("   input %zu faces; read+clean+decimate %.2f s (not counted) -> %zu base faces\n",
               clean->mesh.face_count(), seconds_since(t0), dec->base_mesh.face_count());
-  pdemesh::LayoutInput in;
-  in.original = &clean->mesh;
-  for (const pdemesh::Triangle& f : dec->base_mesh.faces)
-    in.base_faces.push_back({dec->base_to_original[f[0]], dec->base_to_original[f[1]], dec->base_to_original[f[2]]});
-  in.collapsed_into = dec->collapsed_into;
-
-  for (bool geodesics : {true, false}) {
-    if (geodesics && g_edge_only) continue;
-    pdemesh::LayoutOptions lopt;
-    lopt.use_geodesics = geodesics;
+  auto layout_input = [&](const pdemesh::DecimateResult& d) {
+    pdemesh::LayoutInput in;
+    in.original = &clean->mesh;
+    for (const pdemesh::Triangle& f : d.base_mesh.faces)
+      in.base_faces.push_back({d.base_to_original[f[0]], d.base_to_original[f[1]], d.base_to_original[f[2]]});
+    in.collapsed_into = d.collapsed_into;
+    return in;
+  };
+  auto measure = [&](const pdemesh::LayoutInput& in, const pdemesh::LayoutOptions& lopt, const char* label) {
     const double c0 = cpu_seconds();
-    t0 = Clock::now();
+    auto t1 = Clock::now();
     pdemesh::Result<pdemesh::PatchLayout> layout = pdemesh::build_layout(in, lopt);
-    const double layout_s = seconds_since(t0);
+    const double layout_s = seconds_since(t1);
     const double layout_cpu = cpu_seconds() - c0;
     if (!layout) {
-      std::printf("   layout (%s) failed: %s: %s\n", geodesics ? "geodesics" : "edge paths",
-                  layout.error().code.c_str(), layout.error().message.c_str());
-      continue;
+      std::printf("   layout (%s) failed: %s: %s\n", label, layout.error().code.c_str(), layout.error().message.c_str());
+      return;
     }
     const pdemesh::LayoutStats& s = layout->stats;
-    std::printf("   layout (%s): %.3f s wall, %.3f s cpu = geodesics %.3f + paths/cut %.3f + patches %.3f\n",
-                geodesics ? "geodesics first" : "edge paths only", layout_s, layout_cpu, s.geodesic_seconds,
-                s.seconds - s.geodesic_seconds - s.extract_seconds, s.extract_seconds);
-    std::printf("     paths %zu: geodesic %zu, fallback %zu (forest-restricted %zu), boundary %zu; refused: cut %zu, "
-                "sector %zu, topology %zu, unavailable %zu\n",
-                s.paths, s.geodesic_paths, s.fallback_paths, s.forest_restricted_paths, s.boundary_paths,
+    std::printf("   layout (%s): %.3f s wall, %.3f s cpu = geodesics %.3f + paths/cut %.3f + patches %.3f\n", label,
+                layout_s, layout_cpu, s.geodesic_seconds, s.seconds - s.geodesic_seconds - s.extract_seconds,
+                s.extract_seconds);
+    std::printf("     paths %zu: geodesic %zu, fallback %zu (forest-restricted %zu, re-cut %zu), boundary %zu; refused: "
+                "cut %zu, sector %zu, topology %zu, unavailable %zu\n",
+                s.paths, s.geodesic_paths, s.fallback_paths, s.forest_restricted_paths, s.recut_paths, s.boundary_paths,
                 s.geodesic_refused_cut, s.geodesic_refused_sector, s.geodesic_refused_topology, s.geodesic_unavailable);
     std::printf("     geodesic windows %zu\n", s.geodesic_windows);
     std::printf("     points inserted %zu (refinement splits %zu), topology checks %zu, deferred %zu, "
@@ -88,7 +88,7 @@ void run(const std::string& path, std::size_t base_faces, double target_seconds)
                 s.points_inserted, s.refinement_splits, s.topology_checks, s.deferred_edges, s.non_disk_patches,
                 s.area_relative_error);
 
-    t0 = Clock::now();
+    t1 = Clock::now();
     const double c1 = cpu_seconds();
     std::atomic<std::size_t> failed{0}, inverted{0};
     const auto& patches = layout->patches;
@@ -97,12 +97,43 @@ void run(const std::string& path, std::size_t base_faces, double target_seconds)
       if (!p) ++failed;
       else inverted += p->inverted_triangles + p->degenerate_triangles;
     });
-    const double param_s = seconds_since(t0);
+    const double param_s = seconds_since(t1);
     std::printf("   parameterization (all cores): %.3f s wall, %.3f s cpu; failed %zu, inverted/degenerate %zu\n",
                 param_s, cpu_seconds() - c1, failed.load(), inverted.load());
     std::printf("   TOTAL layout + parameterization: %.3f s (target %.1f s: %s)\n", layout_s + param_s,
                 target_seconds, layout_s + param_s < target_seconds ? "met" : "NOT met");
+  };
+
+  const pdemesh::LayoutInput in = layout_input(*dec);
+  for (bool geodesics : {true, false}) {
+    if (geodesics && g_edge_only) continue;
+    pdemesh::LayoutOptions lopt;
+    lopt.use_geodesics = geodesics;
+    measure(in, lopt, geodesics ? "geodesics first" : "edge paths only");
   }
+
+  // What the pipeline runs up to its geodesic face limit (250k): the base-quality decimation
+  // options (PipelineOptions::improve_base) and a geodesic solver built on the second core while
+  // the base is decimated (LayoutInput::geodesic_solver), so its construction is not in the layout.
+  if (g_edge_only || clean->mesh.face_count() > 250000) return;
+  dopt.flip_between_levels = true;
+  dopt.move_within_trees = true;
+  t0 = Clock::now();
+  pdemesh::Result<pdemesh::DecimateResult> improved = pdemesh::decimate(clean->mesh, dopt);
+  const double improved_s = seconds_since(t0);
+  t0 = Clock::now();
+  pdemesh::GeodesicSolver solver(clean->mesh);
+  const double solver_s = seconds_since(t0);
+  if (!improved) {
+    std::printf("   decimate (base-quality options) failed: %s\n", improved.error().message.c_str());
+    return;
+  }
+  std::printf("   pipeline configuration: base-quality decimation %.3f s, geodesic solver built %.3f s "
+              "(both not counted: the pipeline builds the solver during the decimation)\n",
+              improved_s, solver_s);
+  pdemesh::LayoutInput pin = layout_input(*improved);
+  pin.geodesic_solver = &solver;
+  measure(pin, pdemesh::LayoutOptions{}, "pipeline: improved base, prebuilt solver");
 }
 
 }  // namespace
