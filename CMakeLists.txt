@@ -140,6 +140,11 @@ if(PDEMESH_BUILD_TESTS)
   endforeach()
 endif()
 
+# The CLI test runs the `pdemesh` binary.
+if(TARGET cli_test AND TARGET pdemesh)
+  add_dependencies(cli_test pdemesh)
+endif()
+
 # ---- service extras: SHA-256 and random ids from OpenSSL's libcrypto (already a dependency of
 # cpp-httplib); the server benchmark and test talk HTTP -------------------------------------------
 if(TARGET pdemesh-server)

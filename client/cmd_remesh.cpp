@@ -6,6 +6,8 @@
 #include <cstdio>
 #include <string>
 
+#include <nlohmann/json.hpp>
+
 #include "client/cli_util.h"
 #include "client/commands.h"
 #include "core/mesh_io.h"
@@ -120,8 +122,8 @@ int cmd_remesh(int argc, char** argv) {
     std::fprintf(stderr, "pdemesh: level %d: %zu vertices, %zu faces, %zu bytes", level.level,
                  level.vertices, level.faces, level.glb.size());
     if (level.hausdorff_percent >= 0) {
-      std::fprintf(stderr, ", hausdorff %.4f%%, rms %.5f%%, min Q %.3f", level.hausdorff_percent,
-                   level.rms_percent, level.min_quality);
+      std::fprintf(stderr, ", hausdorff %.4f%%, rms %.5f%%, min Q %.3f, mean Q %.3f", level.hausdorff_percent,
+                   level.rms_percent, level.min_quality, level.mean_quality);
     }
     std::fprintf(stderr, "\n");
   };
@@ -136,6 +138,18 @@ int cmd_remesh(int argc, char** argv) {
     return exit_code_for(s.error());
   }
   if (!quiet) {
+    // A base mesh coarser than the mesh allows is not an error (the levels are right), but the
+    // user asked for another size: say why they got this one.
+    const nlohmann::json report = nlohmann::json::parse(result->report_json, nullptr, false);
+    if (report.is_object() && report.contains("decimation")) {
+      const nlohmann::json& d = report["decimation"];
+      if (d.value("stop_reason", "") == "no_legal_collapse") {
+        std::fprintf(stderr,
+                     "pdemesh: note: the base mesh has %zu faces, not the %zu targeted: no further collapse keeps "
+                     "the topology and the triangle-shape bounds (report.json: decimation.stop_reason)\n",
+                     d.value("base_faces", std::size_t{0}), d.value("target_faces", std::size_t{0}));
+      }
+    }
     std::fprintf(stderr, "pdemesh: wrote %zu levels, manifest.json and report.json to %s\n",
                  result->levels.size(), out_dir.c_str());
   }

@@ -1,0 +1,117 @@
+// The `pdemesh remesh` command as a user runs it: the binary, its exit codes, OUTDIR's contract
+// (level_<k>.glb, manifest.json, report.json) and what it says on stderr.
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+#include "core/mesh_io.h"
+#include "test_support.h"
+
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+std::string read_text(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::ostringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+class CliTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    cli_ = pdemesh::test::binary_dir() + "/pdemesh";
+    if (!fs::exists(cli_)) GTEST_SKIP() << "pdemesh CLI is not built";
+    root_ = fs::temp_directory_path() / ("pdemesh-cli-test-" + std::to_string(::getpid()));
+    fs::remove_all(root_);
+    fs::create_directories(root_);
+  }
+  void TearDown() override {
+    if (!root_.empty()) fs::remove_all(root_);
+  }
+  // Runs `pdemesh ARGS`; stderr goes to err_ (read back into stderr_text).
+  int run(const std::string& args) {
+    const fs::path err = root_ / "stderr.txt";
+    const std::string cmd = "'" + cli_ + "' " + args + " >/dev/null 2>'" + err.string() + "'";
+    const int rc = std::system(cmd.c_str());
+    stderr_text = read_text(err);
+    return WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
+  }
+  std::string cli_;
+  fs::path root_;
+  std::string stderr_text;
+};
+
+TEST_F(CliTest, RemeshWritesTheDocumentedOutput) {
+  const fs::path out = root_ / "out";
+  ASSERT_EQ(run("remesh '" + pdemesh::test::sample_model() + "' -o '" + out.string() + "' --levels 2"), 0)
+      << stderr_text;
+  const json manifest = json::parse(read_text(out / "manifest.json"), nullptr, false);
+  ASSERT_TRUE(manifest.is_object()) << "manifest.json is not JSON";
+  ASSERT_EQ(manifest["levels"].size(), 3u);
+  std::size_t base_faces = 0;
+  for (const json& l : manifest["levels"]) {
+    const int k = l["level"].get<int>();
+    EXPECT_EQ(l["file"].get<std::string>(), "level_" + std::to_string(k) + ".glb");
+    auto mesh = pdemesh::read_mesh_file((out / l["file"].get<std::string>()).string());
+    ASSERT_TRUE(mesh.ok()) << l["file"];
+    EXPECT_EQ(mesh->mesh.faces.size(), l["faces"].get<std::size_t>());
+    if (k == 0) base_faces = l["faces"].get<std::size_t>();
+    EXPECT_EQ(l["faces"].get<std::size_t>(), base_faces << (2 * k)) << "level " << k << " is not 4^k base faces";
+    EXPECT_GE(l["hausdorff_percent"].get<double>(), 0.0);
+    EXPECT_GT(l["min_quality"].get<double>(), 0.0);
+    EXPECT_GE(l["mean_quality"].get<double>(), l["min_quality"].get<double>());
+  }
+  const json report = json::parse(read_text(out / "report.json"), nullptr, false);
+  ASSERT_TRUE(report.is_object());
+  EXPECT_TRUE(report["stages"].is_array());
+  EXPECT_EQ(report["decimation"]["base_faces"].get<std::size_t>(), base_faces);
+  EXPECT_EQ(report["layout"]["non_disk_patches"].get<std::size_t>(), 0u);
+  // Progress and the per-level figures are on stderr.
+  EXPECT_NE(stderr_text.find("level 2:"), std::string::npos) << stderr_text;
+  EXPECT_NE(stderr_text.find("mean Q"), std::string::npos) << stderr_text;
+  EXPECT_EQ(stderr_text.find("note:"), std::string::npos) << stderr_text;
+}
+
+// A target the mesh cannot reach is not an error, but the user is told why the base is larger.
+TEST_F(CliTest, RemeshSaysWhenTheBaseCannotReachTheTarget) {
+  const fs::path out = root_ / "out";
+  ASSERT_EQ(run("remesh '" + pdemesh::test::sample_model() + "' -o '" + out.string() +
+                "' --levels 0 --base-faces 4 --no-metrics"),
+            0)
+      << stderr_text;
+  const json report = json::parse(read_text(out / "report.json"), nullptr, false);
+  ASSERT_TRUE(report.is_object());
+  EXPECT_EQ(report["decimation"]["stop_reason"].get<std::string>(), "no_legal_collapse");
+  EXPECT_GT(report["decimation"]["base_faces"].get<std::size_t>(), 4u);
+  EXPECT_NE(stderr_text.find("note: the base mesh has"), std::string::npos) << stderr_text;
+}
+
+TEST_F(CliTest, RemeshBadInputAndOptionsExitTwoWithAMessage) {
+  const fs::path out = root_ / "out";
+  EXPECT_EQ(run("remesh '" + (root_ / "missing.obj").string() + "' -o '" + out.string() + "'"), 2);
+  EXPECT_FALSE(stderr_text.empty());
+  EXPECT_FALSE(fs::exists(out / "manifest.json"));
+
+  const fs::path junk = root_ / "junk.glb";
+  std::ofstream(junk, std::ios::binary) << "definitely not a glTF file";
+  EXPECT_EQ(run("remesh '" + junk.string() + "' -o '" + out.string() + "'"), 2);
+  EXPECT_FALSE(stderr_text.empty());
+
+  EXPECT_EQ(run("remesh '" + pdemesh::test::sample_model() + "' -o '" + out.string() + "' --levels 99"), 2);
+  EXPECT_NE(stderr_text.find("levels"), std::string::npos) << stderr_text;
+  EXPECT_EQ(run("remesh '" + pdemesh::test::sample_model() + "' -o '" + out.string() + "' --fit spline"), 2);
+  EXPECT_EQ(run("remesh '" + pdemesh::test::sample_model() + "'"), 2);  // no -o
+  EXPECT_FALSE(fs::exists(out / "manifest.json"));
+}
+
+}  // namespace
