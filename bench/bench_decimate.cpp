@@ -7,6 +7,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cstdint>
 #include <ctime>
 #include <cstdio>
 #include <filesystem>
@@ -83,6 +84,21 @@ struct Flags {
   bool moves = false;        // --moves: tree moves of base vertices
 };
 
+// FNV-1a over the base (positions bit for bit, faces, base_to_original, collapsed_into): equal
+// digests before and after a speed change mean the same base and forest.
+std::uint64_t base_digest(const pdemesh::DecimateResult& r) {
+  std::uint64_t h = 1469598103934665603ull;
+  auto bytes = [&](const void* p, std::size_t n) {
+    const auto* c = static_cast<const unsigned char*>(p);
+    for (std::size_t i = 0; i < n; ++i) h = (h ^ c[i]) * 1099511628211ull;
+  };
+  bytes(r.base_mesh.positions.data(), r.base_mesh.positions.size() * sizeof(pdemesh::Vec3));
+  bytes(r.base_mesh.faces.data(), r.base_mesh.faces.size() * sizeof(pdemesh::Triangle));
+  bytes(r.base_to_original.data(), r.base_to_original.size() * sizeof(pdemesh::VertexId));
+  bytes(r.collapsed_into.data(), r.collapsed_into.size() * sizeof(pdemesh::VertexId));
+  return h;
+}
+
 void quality_stats(const pdemesh::TriangleMesh& m, double& mean_q, double& min_q) {
   mean_q = 0;
   min_q = 1;
@@ -133,6 +149,7 @@ bool run_case(const std::string& name, const std::string& path, std::size_t targ
   quality_stats(result->base_mesh, mean_q, min_q);
   std::printf("  base Q: mean %.4f, min %.4f; flips: %zu between levels, %zu on the base; %zu tree moves\n", mean_q,
               min_q, result->level_flips, result->quality_flips, result->tree_moves);
+  std::printf("  base digest: %016llx\n", static_cast<unsigned long long>(base_digest(*result)));
   std::printf("  staged bounds: %zu collapses relaxed, quality floor %.2f, normal bound %.0f deg, original-normal bound %.0f deg\n",
               result->relaxed_collapses, result->quality_floor_used, result->normal_bound_used_deg,
               result->original_normal_bound_used_deg);

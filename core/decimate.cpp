@@ -1047,26 +1047,43 @@ std::size_t flip_for_quality(TriangleMesh& mesh, double max_dihedral_deg, const 
   return flips;
 }
 
-// Squared distance from p to the closest point of triangle (a, b, c): the plane when p projects
-// inside, else the nearest of the three edge segments.
-double point_triangle_distance_sq(const Vec3& p, const Vec3& a, const Vec3& b, const Vec3& c) {
-  const Vec3 n = cross(b - a, c - a);
-  const double nn = squared_norm(n);
-  if (nn > 0) {
-    const double s = dot(p - a, n) / nn;
-    const Vec3 q = p - n * s;  // projection onto the plane
-    if (dot(cross(b - a, q - a), n) >= 0 && dot(cross(c - b, q - b), n) >= 0 && dot(cross(a - c, q - c), n) >= 0) {
-      return squared_norm(p - q);
-    }
+// A triangle prepared for many point distance queries: the values point_triangle_distance_sq
+// would compute from the corners on every call, computed once (the same operations, so the same
+// distances bit for bit).
+struct DistanceTriangle {
+  Vec3 a, b, c;
+  Vec3 ab, bc, ca;  // edge vectors b - a, c - b, a - c
+  Vec3 n;           // cross(b - a, c - a), not normalized
+  double nn = 0, ab2 = 0, bc2 = 0, ca2 = 0;
+
+  DistanceTriangle() = default;
+  DistanceTriangle(const Vec3& a_, const Vec3& b_, const Vec3& c_) : a(a_), b(b_), c(c_) {
+    ab = b - a;
+    bc = c - b;
+    ca = a - c;
+    n = cross(ab, c - a);
+    nn = squared_norm(n);
+    ab2 = squared_norm(ab);
+    bc2 = squared_norm(bc);
+    ca2 = squared_norm(ca);
   }
-  auto segment = [&](const Vec3& x, const Vec3& y) {
-    const Vec3 d = y - x;
-    const double dd = squared_norm(d);
-    const double t = dd > 0 ? std::clamp(dot(p - x, d) / dd, 0.0, 1.0) : 0.0;
-    return squared_norm(p - (x + d * t));
-  };
-  return std::min({segment(a, b), segment(b, c), segment(c, a)});
-}
+  // Squared distance from p to the closest point: the plane when p projects inside, else the
+  // nearest of the three edge segments.
+  double distance_sq(const Vec3& p) const {
+    if (nn > 0) {
+      const double s = dot(p - a, n) / nn;
+      const Vec3 q = p - n * s;  // projection onto the plane
+      if (dot(cross(ab, q - a), n) >= 0 && dot(cross(bc, q - b), n) >= 0 && dot(cross(ca, q - c), n) >= 0) {
+        return squared_norm(p - q);
+      }
+    }
+    auto segment = [&](const Vec3& x, const Vec3& d, double dd) {
+      const double t = dd > 0 ? std::clamp(dot(p - x, d) / dd, 0.0, 1.0) : 0.0;
+      return squared_norm(p - (x + d * t));
+    };
+    return std::min({segment(a, ab, ab2), segment(b, bc, bc2), segment(c, ca, ca2)});
+  }
+};
 
 // Beyond the paper: moves each base vertex to another original vertex of ITS OWN forest tree (a
 // vertex that was collapsed into it) when that raises the shape of its fan of base faces. Every
@@ -1075,41 +1092,40 @@ double point_triangle_distance_sq(const Vec3& p, const Vec3& a, const Vec3& b, c
 // lower the fan's worst Q below min(before, kKeepMinQ), must pass the collapse's normal tests,
 // and must keep the fan as close to its own region's original vertices as before (max distance
 // grown by at most `max_error_growth`): the tips and ridges a base vertex stands on stay put.
-// Returns the number of moves.
-std::size_t move_within_trees(const TriangleMesh& original, DecimateResult& r, const std::vector<Vec3>& orig_vnormal,
-                              double max_error_growth, double cos_normal, double cos_original) {
-  constexpr double kKeepMinQ = 0.5;   // above this, trading some of the fan's worst Q for its mean is fine
-  constexpr double kMinGain = 1e-3;   // score gain below rounding noise is no gain
-  constexpr std::size_t kFidelityTries = 8;  // best-scoring candidates tried against the error bound
-  TriangleMesh& base = r.base_mesh;
-  const std::size_t nb = base.positions.size();
-  const std::size_t nv = original.positions.size();
-  std::vector<std::uint32_t> member_start(nb + 1, 0), members;
-  for (VertexId x = 0; x < nv; ++x) {
-    if (r.forest_root_base[x] != kInvalidId) ++member_start[r.forest_root_base[x] + 1];
-  }
-  for (std::size_t b = 0; b < nb; ++b) member_start[b + 1] += member_start[b];
-  members.resize(member_start[nb]);
-  {
-    std::vector<std::uint32_t> fill(member_start.begin(), member_start.end() - 1);
+// The rounds (each followed by base flips) share one TreeMover: the regions never change, only
+// their roots, and a base vertex is looked at again only when its fan changed since it was last
+// looked at (a move of it or of a fan corner, a flip of a fan face); otherwise the same
+// candidates would be scored and refused again.
+class TreeMover {
+ public:
+  TreeMover(const TriangleMesh& original, const DecimateResult& r, const std::vector<Vec3>& orig_vnormal,
+            double max_error_growth, double cos_normal, double cos_original)
+      : P_(original.positions),
+        orig_vnormal_(orig_vnormal),
+        max_error_growth_(max_error_growth),
+        cos_normal_(cos_normal),
+        cos_original_(cos_original) {
+    const TriangleMesh& base = r.base_mesh;
+    const std::size_t nb = base.positions.size();
+    const std::size_t nv = original.positions.size();
+    member_start_.assign(nb + 1, 0);
     for (VertexId x = 0; x < nv; ++x) {
-      if (r.forest_root_base[x] != kInvalidId) members[fill[r.forest_root_base[x]]++] = x;
+      if (r.forest_root_base[x] != kInvalidId) ++member_start_[r.forest_root_base[x] + 1];
     }
-  }
-  std::vector<std::uint32_t> fan_start(nb + 1, 0), fan;
-  for (const Triangle& t : base.faces)
-    for (VertexId x : t) ++fan_start[x + 1];
-  for (std::size_t b = 0; b < nb; ++b) fan_start[b + 1] += fan_start[b];
-  fan.resize(fan_start[nb]);
-  {
-    std::vector<std::uint32_t> fill(fan_start.begin(), fan_start.end() - 1);
-    for (std::uint32_t f = 0; f < base.faces.size(); ++f)
-      for (VertexId x : base.faces[f]) fan[fill[x]++] = f;
-  }
-  // Base vertices on the boundary stay: a base boundary edge must follow the original boundary
-  // chain between its ends (the layout relies on it), and their trees hold interior vertices.
-  std::vector<std::uint8_t> on_boundary(nb, 0);
-  {
+    for (std::size_t b = 0; b < nb; ++b) member_start_[b + 1] += member_start_[b];
+    members_.resize(member_start_[nb]);
+    {
+      std::vector<std::uint32_t> fill(member_start_.begin(), member_start_.end() - 1);
+      for (VertexId x = 0; x < nv; ++x) {
+        if (r.forest_root_base[x] != kInvalidId) members_[fill[r.forest_root_base[x]]++] = x;
+      }
+    }
+    check_order_ = members_;
+    nearest_.assign(members_.size(), 0);
+    // Base vertices on the boundary stay: a base boundary edge must follow the original boundary
+    // chain between its ends (the layout relies on it), and their trees hold interior vertices.
+    // Neither moves nor flips change which base edges are on the boundary.
+    on_boundary_.assign(nb, 0);
     std::unordered_map<std::uint64_t, int> edge_use;
     edge_use.reserve(base.faces.size() * 3);
     for (const Triangle& t : base.faces) {
@@ -1120,11 +1136,90 @@ std::size_t move_within_trees(const TriangleMesh& original, DecimateResult& r, c
     }
     for (const auto& [key, uses] : edge_use) {
       if (uses != 1) continue;
-      on_boundary[key >> 32] = 1;
-      on_boundary[key & 0xffffffffu] = 1;
+      on_boundary_[key >> 32] = 1;
+      on_boundary_[key & 0xffffffffu] = 1;
+    }
+    dirty_.assign(nb, 1);
+  }
+
+  // One pass over the base vertices whose fan changed; returns the number of moves.
+  std::size_t round(DecimateResult& r);
+  // The base flips between rounds turned `before` into r.base_mesh.faces: the corners of every
+  // changed face (old and new) have a changed fan.
+  void faces_changed(const std::vector<Triangle>& before, const std::vector<Triangle>& after) {
+    for (std::size_t f = 0; f < before.size(); ++f) {
+      if (before[f] == after[f]) continue;
+      for (VertexId x : before[f]) dirty_[x] = 1;
+      for (VertexId x : after[f]) dirty_[x] = 1;
     }
   }
-  const auto& P = original.positions;
+
+ private:
+  double region_error(std::uint32_t b, double limit);
+
+  const std::vector<Vec3>& P_;
+  const std::vector<Vec3>& orig_vnormal_;
+  double max_error_growth_, cos_normal_, cos_original_;
+  std::vector<std::uint32_t> member_start_, members_;  // base vertex -> its tree's original vertices
+  // The same members per base vertex, in the order the error bound tests them: a member that
+  // exceeded the bound is moved to the front, as the next candidate most likely fails there too.
+  std::vector<std::uint32_t> check_order_;
+  std::vector<std::uint8_t> nearest_;  // per check_order_ entry: the fan face last found nearest
+  std::vector<std::uint8_t> on_boundary_, dirty_;
+  std::vector<std::uint32_t> fan_start_, fan_;  // base vertex -> its faces (rebuilt every round)
+  std::vector<DistanceTriangle> tris_;          // the fan being tested, as distance triangles
+};
+
+// Largest squared distance from base vertex b's region (its tree's original vertices) to the fan
+// in tris_; stops as soon as it exceeds `limit` (squared; the candidate is refused then anyway).
+// A member whose distance to some fan face is already at most the largest so far cannot raise
+// it, so its search stops there; trying first the face that was nearest last time makes that the
+// usual case. The result does not depend on the order of members or faces.
+double TreeMover::region_error(std::uint32_t b, double limit_sq) {
+  const std::size_t k = tris_.size();
+  double worst = 0;
+  for (std::uint32_t m = member_start_[b]; m < member_start_[b + 1]; ++m) {
+    const Vec3& p = P_[check_order_[m]];
+    const std::size_t hint = nearest_[m] < k ? nearest_[m] : 0;
+    double best = tris_[hint].distance_sq(p);
+    for (std::size_t i = 0; i < k && best > worst; ++i) {
+      if (i == hint) continue;
+      const double d = tris_[i].distance_sq(p);
+      if (d < best) {
+        best = d;
+        nearest_[m] = static_cast<std::uint8_t>(i);
+      }
+    }
+    worst = std::max(worst, best);
+    if (worst > limit_sq) {
+      std::swap(check_order_[m], check_order_[member_start_[b]]);
+      std::swap(nearest_[m], nearest_[member_start_[b]]);
+      break;
+    }
+  }
+  return worst;
+}
+
+std::size_t TreeMover::round(DecimateResult& r) {
+  constexpr double kKeepMinQ = 0.5;   // above this, trading some of the fan's worst Q for its mean is fine
+  constexpr double kMinGain = 1e-3;   // score gain below rounding noise is no gain
+  constexpr std::size_t kFidelityTries = 8;  // best-scoring candidates tried against the error bound
+  constexpr std::size_t kMaxFan = 255;       // nearest_ holds a fan index in one byte
+  // Rounding allowance of the score bound (Q of a face never exceeds 1 by more than rounding).
+  constexpr double kScoreSlack = 1e-9;
+  TriangleMesh& base = r.base_mesh;
+  const std::size_t nb = base.positions.size();
+  fan_start_.assign(nb + 1, 0);
+  for (const Triangle& t : base.faces)
+    for (VertexId x : t) ++fan_start_[x + 1];
+  for (std::size_t b = 0; b < nb; ++b) fan_start_[b + 1] += fan_start_[b];
+  fan_.resize(fan_start_[nb]);
+  {
+    std::vector<std::uint32_t> fill(fan_start_.begin(), fan_start_.end() - 1);
+    for (std::uint32_t f = 0; f < base.faces.size(); ++f)
+      for (VertexId x : base.faces[f]) fan_[fill[x]++] = f;
+  }
+  const auto& P = P_;
   struct Scored {
     double score;
     VertexId candidate;
@@ -1132,7 +1227,9 @@ std::size_t move_within_trees(const TriangleMesh& original, DecimateResult& r, c
   std::vector<Scored> scored;
   std::size_t moves = 0;
   for (VertexId b = 0; b < nb; ++b) {
-    if (on_boundary[b]) continue;
+    if (on_boundary_[b] || !dirty_[b]) continue;
+    dirty_[b] = 0;
+    if (fan_start_[b + 1] - fan_start_[b] > kMaxFan) continue;
     const VertexId current = r.base_to_original[b];
     auto fan_corners = [&](std::uint32_t f, const Vec3& at, Vec3 (&c)[3]) {
       for (int k = 0; k < 3; ++k) c[k] = base.faces[f][k] == b ? at : base.positions[base.faces[f][k]];
@@ -1140,55 +1237,60 @@ std::size_t move_within_trees(const TriangleMesh& original, DecimateResult& r, c
     auto fan_shape = [&](const Vec3& at, double& min_q, double& mean_q) {
       min_q = 1;
       mean_q = 0;
-      for (std::uint32_t i = fan_start[b]; i < fan_start[b + 1]; ++i) {
+      for (std::uint32_t i = fan_start_[b]; i < fan_start_[b + 1]; ++i) {
         Vec3 c[3];
-        fan_corners(fan[i], at, c);
+        fan_corners(fan_[i], at, c);
         const double q = triangle_quality(c[0], c[1], c[2]);
         min_q = std::min(min_q, q);
         mean_q += q;
       }
-      mean_q /= static_cast<double>(std::max<std::uint32_t>(1, fan_start[b + 1] - fan_start[b]));
+      mean_q /= static_cast<double>(std::max<std::uint32_t>(1, fan_start_[b + 1] - fan_start_[b]));
     };
-    // Largest distance from the region's original vertices to the fan with b at `at`; stops as
-    // soon as it exceeds `limit` (the candidate is refused then anyway).
-    auto region_error = [&](const Vec3& at, double limit) {
-      const double limit_sq = limit * limit;
-      double worst = 0;
-      for (std::uint32_t m = member_start[b]; m < member_start[b + 1]; ++m) {
-        double best = std::numeric_limits<double>::infinity();
-        for (std::uint32_t i = fan_start[b]; i < fan_start[b + 1]; ++i) {
-          Vec3 c[3];
-          fan_corners(fan[i], at, c);
-          best = std::min(best, point_triangle_distance_sq(P[members[m]], c[0], c[1], c[2]));
-        }
-        worst = std::max(worst, best);
-        if (worst > limit_sq) break;
+    auto load_fan = [&](const Vec3& at) {
+      tris_.clear();
+      for (std::uint32_t i = fan_start_[b]; i < fan_start_[b + 1]; ++i) {
+        Vec3 c[3];
+        fan_corners(fan_[i], at, c);
+        tris_.emplace_back(c[0], c[1], c[2]);
       }
-      return std::sqrt(worst);
     };
     double old_min = 0, old_mean = 0;
     fan_shape(P[current], old_min, old_mean);
     const double old_score = old_mean + old_min;
     const double min_floor = std::min(old_min, kKeepMinQ);
     scored.clear();
-    for (std::uint32_t m = member_start[b]; m < member_start[b + 1]; ++m) {
-      const VertexId p = members[m];
+    const std::uint32_t fan_size = fan_start_[b + 1] - fan_start_[b];
+    for (std::uint32_t m = member_start_[b]; m < member_start_[b + 1]; ++m) {
+      const VertexId p = members_[m];
       if (p == current) continue;
-      double q_min = 0, q_mean = 0;
-      fan_shape(P[p], q_min, q_mean);
+      // fan_shape with early refusals: a face below the floor, or a score that cannot exceed
+      // the current one even if every face left were equilateral.
+      double q_min = 1, q_sum = 0;
+      bool hopeless = false;
+      for (std::uint32_t i = 0; i < fan_size && !hopeless; ++i) {
+        Vec3 c[3];
+        fan_corners(fan_[fan_start_[b] + i], P[p], c);
+        const double q = triangle_quality(c[0], c[1], c[2]);
+        q_min = std::min(q_min, q);
+        q_sum += q;
+        const double best_score = (q_sum + static_cast<double>(fan_size - i - 1)) / fan_size + q_min;
+        hopeless = q_min < min_floor || best_score + kScoreSlack < old_score + kMinGain;
+      }
+      if (hopeless) continue;
+      const double q_mean = q_sum / static_cast<double>(std::max<std::uint32_t>(1, fan_size));
       if (q_min < min_floor || !(q_mean + q_min > old_score + kMinGain)) continue;
       bool ok = true;
-      for (std::uint32_t i = fan_start[b]; i < fan_start[b + 1] && ok; ++i) {
+      for (std::uint32_t i = fan_start_[b]; i < fan_start_[b + 1] && ok; ++i) {
         Vec3 c[3], o[3];
-        fan_corners(fan[i], P[p], c);
-        fan_corners(fan[i], P[current], o);
+        fan_corners(fan_[i], P[p], c);
+        fan_corners(fan_[i], P[current], o);
         const Vec3 n = normalized(triangle_normal_unnormalized(c[0], c[1], c[2]));
         const Vec3 n_old = normalized(triangle_normal_unnormalized(o[0], o[1], o[2]));
-        if (squared_norm(n) == 0 || dot(n, n_old) < cos_normal) ok = false;
+        if (squared_norm(n) == 0 || dot(n, n_old) < cos_normal_) ok = false;
         Vec3 around;
-        for (VertexId x : base.faces[fan[i]]) {
-          const Vec3& vn = orig_vnormal[x == b ? p : r.base_to_original[x]];
-          if (squared_norm(vn) > 0 && dot(vn, n) < cos_original) ok = false;
+        for (VertexId x : base.faces[fan_[i]]) {
+          const Vec3& vn = orig_vnormal_[x == b ? p : r.base_to_original[x]];
+          if (squared_norm(vn) > 0 && dot(vn, n) < cos_original_) ok = false;
           around += vn;
         }
         if (squared_norm(around) > 0 && dot(around, n) <= 0) ok = false;
@@ -1199,10 +1301,12 @@ std::size_t move_within_trees(const TriangleMesh& original, DecimateResult& r, c
     const std::size_t tries = std::min(scored.size(), kFidelityTries);
     std::partial_sort(scored.begin(), scored.begin() + static_cast<std::ptrdiff_t>(tries), scored.end(),
                       [](const Scored& x, const Scored& y) { return x.score > y.score; });
-    const double bound = region_error(P[current], std::numeric_limits<double>::infinity()) * (1 + max_error_growth);
+    load_fan(P[current]);
+    const double bound = std::sqrt(region_error(b, std::numeric_limits<double>::infinity())) * (1 + max_error_growth_);
     VertexId chosen = kInvalidId;
     for (std::size_t k = 0; k < tries && chosen == kInvalidId; ++k) {
-      if (region_error(P[scored[k].candidate], bound) <= bound) chosen = scored[k].candidate;
+      load_fan(P[scored[k].candidate]);
+      if (std::sqrt(region_error(b, bound * bound)) <= bound) chosen = scored[k].candidate;
     }
     if (chosen == kInvalidId) continue;
     // Re-root the tree at the chosen vertex: reverse the parent chain from it to the old root.
@@ -1217,6 +1321,9 @@ std::size_t move_within_trees(const TriangleMesh& original, DecimateResult& r, c
     r.original_to_base[chosen] = b;
     r.base_to_original[b] = chosen;
     base.positions[b] = P[chosen];
+    // b's corners see it in their fans.
+    for (std::uint32_t i = fan_start_[b]; i < fan_start_[b + 1]; ++i)
+      for (VertexId y : base.faces[fan_[i]]) dirty_[y] = 1;
     ++moves;
   }
   return moves;
@@ -1260,13 +1367,16 @@ Result<DecimateResult> decimate(const TriangleMesh& original, const DecimateOpti
     const double cos_original = options.max_original_normal_deviation_deg >= 180
                                     ? -2.0
                                     : std::cos(options.max_original_normal_deviation_deg * kPi / 180.0);
+    TreeMover mover(original, result, dec.original_normals(), options.move_max_error_growth, cos_normal, cos_original);
+    std::vector<Triangle> before;
     for (int round = 0; round < kMoveRounds; ++round) {
-      const std::size_t moved = move_within_trees(original, result, dec.original_normals(), options.move_max_error_growth,
-                                                  cos_normal, cos_original);
+      const std::size_t moved = mover.round(result);
       result.tree_moves += moved;
       if (moved == 0) break;
       for (std::size_t b = 0; b < corner_normal.size(); ++b) corner_normal[b] = dec.original_normal(result.base_to_original[b]);
+      before = result.base_mesh.faces;
       result.quality_flips += flip_for_quality(result.base_mesh, options.flip_max_dihedral_deg, corner_normal);
+      mover.faces_changed(before, result.base_mesh.faces);
     }
   }
   result.low_quality_faces = 0;
