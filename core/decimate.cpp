@@ -217,7 +217,7 @@ class Decimator {
     return normalized(triangle_normal_unnormalized(pos_[t[0]], pos_[t[1]], pos_[t[2]]));
   }
 
-  void push_best(VertexId x);
+  bool push_best(VertexId x);
   double curvature(std::size_t face1, std::size_t face2) const;
   Refusal check(VertexId u, VertexId v, std::uint32_t edge_he);
   void collapse(VertexId u, VertexId v, std::uint32_t edge_he);
@@ -272,6 +272,7 @@ class Decimator {
   std::uint32_t mark_id_ = 0;
   std::vector<std::uint32_t> waiting_;  // per vertex: level id when it was put on deferred_
   BigVector<Candidate> heap_;
+  Candidate pushed_{};  // the entry push_best pushed last
   std::vector<VertexId> deferred_;      // vertices whose candidates were all frozen this level
   std::vector<VertexId> waiting_list_;
   std::uint32_t level_id_ = 1;
@@ -295,6 +296,12 @@ class Decimator {
   std::vector<double> gram_;  // dot products of normals_u_ (see curvature)
   std::vector<std::uint32_t> flip_work_;
   std::vector<VertexId> flip_touched_;
+  // The candidates the flip sweep at a level's end pushed for the vertices it touched, which
+  // all wait for that level too: the waiting list's push of such a vertex would compute the same
+  // candidate again (nothing changes in between), so it pushes this copy instead.
+  std::vector<Candidate> repushed_;
+  std::vector<std::uint32_t> repushed_level_;  // per vertex: level id of its repushed_ entry
+  std::vector<std::uint32_t> repushed_slot_;   // per vertex: index into repushed_, kNone if none
   std::vector<VertexId> ring_f_;
   std::vector<std::uint32_t> out_f_;
   double cos_flip_ = 1.0;
@@ -469,7 +476,7 @@ double Decimator::curvature(std::size_t face1, std::size_t face2) const {
 // nor refused since x last changed. One entry per vertex instead of one per half-edge keeps the
 // heap about six times smaller; the next one is pushed when this one is refused. A vertex whose
 // remaining candidates are all frozen waits for the next level.
-void Decimator::push_best(VertexId x) {
+bool Decimator::push_best(VertexId x) {
   gather_out(x, out_x_);
   const std::size_t k = out_x_.size();
   normals_u_.resize(k);
@@ -510,10 +517,14 @@ void Decimator::push_best(VertexId x) {
   if (best.code != kNone) {
     heap_.push_back(best);
     std::push_heap(heap_.begin(), heap_.end(), LaterFirst{});
-  } else if (waits && waiting_[x] != level_id_) {
+    pushed_ = best;
+    return true;
+  }
+  if (waits && waiting_[x] != level_id_) {
     waiting_[x] = level_id_;
     deferred_.push_back(x);
   }
+  return false;
 }
 
 Refusal Decimator::check(VertexId u, VertexId v, std::uint32_t e1) {
@@ -696,16 +707,26 @@ void Decimator::collapse(VertexId u, VertexId v, std::uint32_t e1) {
 // original-normal tests as a collapse. No vertex moves, so the forest is untouched.
 bool Decimator::try_flip(std::uint32_t e1) {
   constexpr double kMinGain = 1e-3;  // ignore flips that improve Q by rounding noise
+  constexpr double kRoundingBand = 1e-9;  // far above the rounding of Q (a few 1e-16)
   if (!face_alive_[e1 / 3]) return false;
   const std::uint32_t e2 = twin(e1);
   if (e2 == kNone) return false;
   const std::uint32_t f1 = e1 / 3, f2 = e2 / 3;
   const VertexId a = from(e1), b = to(e1), c = from(prev_he(e1)), d = from(prev_he(e2));
   if (c == d || valence_[a] <= 3 || valence_[b] <= 3) return false;
+  if (is_boundary(c) && is_boundary(d)) return false;
   const Vec3 &pa = pos_[a], &pb = pos_[b], &pc = pos_[c], &pd = pos_[d];
+  // Both new faces must beat the old pair's worse Q. Most edges fail that clearly, which the
+  // stored Q of the old faces already shows: it differs from q1, q2 below only by rounding
+  // (their corners are taken in another rotation), far less than kRoundingBand.
+  const double q_needed_est = std::min(fq(f1), fq(f2)) + kMinGain;
+  const double q_new1 = triangle_quality(pa, pd, pc);
+  if (q_new1 < q_needed_est - kRoundingBand) return false;
+  const double q_new2 = triangle_quality(pb, pc, pd);
+  if (q_new2 < q_needed_est - kRoundingBand) return false;
   const double q1 = triangle_quality(pa, pb, pc), q2 = triangle_quality(pb, pa, pd);
-  const double q_new = std::min(triangle_quality(pa, pd, pc), triangle_quality(pb, pc, pd));
-  if (!(q_new > std::min(q1, q2) + kMinGain)) return false;
+  const double q_needed = std::min(q1, q2) + kMinGain;
+  if (!(q_new1 > q_needed) || !(q_new2 > q_needed)) return false;
   const Vec3 m1u = triangle_normal_unnormalized(pa, pd, pc), m2u = triangle_normal_unnormalized(pb, pc, pd);
   if (squared_norm(m1u) == 0 || squared_norm(m2u) == 0) return false;
   const Vec3 m1 = normalized(m1u), m2 = normalized(m2u);
@@ -722,7 +743,6 @@ bool Decimator::try_flip(std::uint32_t e1) {
     }
     if (squared_norm(around) > 0 && dot(around, n) <= 0) return false;
   }
-  if (is_boundary(c) && is_boundary(d)) return false;
   gather_out(c, out_f_);
   gather_ring(out_f_, ring_f_);
   if (std::find(ring_f_.begin(), ring_f_.end(), d) != ring_f_.end()) return false;
@@ -758,8 +778,8 @@ bool Decimator::try_flip(std::uint32_t e1) {
   ++valence_[d];
   nrm(f1) = m1;
   nrm(f2) = m2;
-  fq(f1) = triangle_quality(pa, pd, pc);
-  fq(f2) = triangle_quality(pb, pc, pd);
+  fq(f1) = q_new1;
+  fq(f2) = q_new2;
   for (VertexId x : {a, b, c, d}) {
     ++stamp_[x];
     flip_touched_.push_back(x);
@@ -792,11 +812,19 @@ std::size_t Decimator::flip_sweep(const std::vector<VertexId>& vertices, bool re
     if (try_flip(h)) ++flips;
   }
   if (!repush) return flips;
-  ++mark_id_;
+  if (repushed_level_.empty()) {
+    repushed_level_.assign(pos_.size(), 0);
+    repushed_slot_.assign(pos_.size(), kNone);
+  }
+  repushed_.clear();
   for (VertexId x : flip_touched_) {
-    if (mark_[x] == mark_id_) continue;
-    mark_[x] = mark_id_;
-    push_best(x);
+    if (repushed_level_[x] == level_id_) continue;
+    repushed_level_[x] = level_id_;
+    repushed_slot_[x] = kNone;
+    if (push_best(x)) {
+      repushed_slot_[x] = static_cast<std::uint32_t>(repushed_.size());
+      repushed_.push_back(pushed_);
+    }
   }
   return flips;
 }
@@ -870,7 +898,15 @@ void Decimator::run(std::size_t target_total, DecimateResult& result) {
         deferred_.clear();
         if (opt_.flip_between_levels) result.level_flips += flip_sweep(comp_vertices[ci], true);
         for (VertexId x : waiting_list_) {
-          if (!removed_[x]) push_best(x);
+          if (removed_[x]) continue;
+          if (!repushed_level_.empty() && repushed_level_[x] == level_id_) {
+            if (repushed_slot_[x] != kNone) {
+              heap_.push_back(repushed_[repushed_slot_[x]]);
+              std::push_heap(heap_.begin(), heap_.end(), LaterFirst{});
+            }
+            continue;
+          }
+          push_best(x);
         }
         continue;
       }
