@@ -36,6 +36,12 @@ double cpu_seconds() {
   return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
 }
 
+long minor_faults() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return u.ru_minflt;
+}
+
 double peak_rss_mb() {
   rusage u{};
   getrusage(RUSAGE_SELF, &u);
@@ -131,17 +137,20 @@ bool run_case(const std::string& name, const std::string& path, std::size_t targ
   options.target_faces = target;
   options.flip_between_levels = flags.level_flips;
   options.move_within_trees = flags.moves;
+  const long f0 = minor_faults();
   const auto t0 = Clock::now();
   const double c0 = cpu_seconds();
   auto result = pdemesh::decimate(mesh, options);
   const double ours = seconds_since(t0);
   const double ours_cpu = cpu_seconds() - c0;
+  const long faults = minor_faults() - f0;
   if (!result.ok()) {
     std::printf("  pdemesh: error %s\n", result.error().code.c_str());
     return false;
   }
-  std::printf("  pdemesh decimate: %.3f s wall, %.3f s CPU -> %zu faces, %d levels, %s, peak RSS %.0f MB\n", ours, ours_cpu,
-              result->base_mesh.face_count(), result->freezing_levels, result->stop_reason.c_str(), peak_rss_mb());
+  std::printf("  pdemesh decimate: %.3f s wall, %.3f s CPU -> %zu faces, %d levels, %s, peak RSS %.0f MB, %ld page faults\n",
+              ours, ours_cpu, result->base_mesh.face_count(), result->freezing_levels, result->stop_reason.c_str(),
+              peak_rss_mb(), faults);
   const auto& r = result->refusals;
   std::printf("  refusals: link %zu, quality %zu, normal %zu, boundary %zu, valence %zu, topology %zu\n", r.link,
               r.quality, r.normal, r.boundary, r.valence, r.topology_minimum);

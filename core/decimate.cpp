@@ -69,10 +69,15 @@ constexpr RelaxedStage kRelaxedStages[] = {{0.15, 0, 0},  {0.08, 0, 0},  {0.04, 
 constexpr int kMoveRounds = 3;
 
 // Allocator for the large arrays the collapse loop reads at random (face records, sweep cache,
-// heap): blocks of at least kHugePage bytes are 2 MiB aligned and marked for transparent huge
-// pages, so a random access rarely misses the TLB (4 KiB pages: the dragon's 56 MB of face
-// records span 14k pages, far beyond the TLB) and the first touch faults once per 2 MiB.
+// heap): blocks of at least kHugeMin bytes are 2 MiB aligned (rounded up to whole 2 MiB) and
+// marked for transparent huge pages, so a random access rarely misses the TLB (4 KiB pages: the
+// dragon's 56 MB of face records span 14k pages, far beyond the TLB) and the first touch faults
+// once per 2 MiB. Also used for the build's per-half-edge arrays and the original normals: on
+// this (virtual) machine a 4 KiB page fault costs about 6 us, and bunny_hr's 1,480 faults in the
+// decimation were 9 ms of its 0.14 s (now 390). Blocks below kHugeMin stay on 4 KiB pages, as
+// the rounding would waste more than the faults cost.
 constexpr std::size_t kHugePage = std::size_t{2} << 20;
+constexpr std::size_t kHugeMin = std::size_t{256} << 10;
 template <class T>
 struct HugePageAllocator {
   using value_type = T;
@@ -81,7 +86,7 @@ struct HugePageAllocator {
   HugePageAllocator(const HugePageAllocator<U>&) {}
   T* allocate(std::size_t n) {
     const std::size_t bytes = n * sizeof(T);
-    if (bytes < kHugePage) return static_cast<T*>(::operator new(bytes, std::align_val_t{alignof(T)}));
+    if (bytes < kHugeMin) return static_cast<T*>(::operator new(bytes, std::align_val_t{alignof(T)}));
     const std::size_t rounded = (bytes + kHugePage - 1) / kHugePage * kHugePage;
     void* p = std::aligned_alloc(kHugePage, rounded);
     if (p == nullptr) throw std::bad_alloc();
@@ -91,7 +96,7 @@ struct HugePageAllocator {
     return static_cast<T*>(p);
   }
   void deallocate(T* p, std::size_t n) {
-    if (n * sizeof(T) < kHugePage) {
+    if (n * sizeof(T) < kHugeMin) {
       ::operator delete(p, std::align_val_t{alignof(T)});
     } else {
       std::free(p);
@@ -154,7 +159,7 @@ class Decimator {
   void run(std::size_t target_total, DecimateResult& result);
   void assemble(DecimateResult& result) const;
   const Vec3& original_normal(VertexId x) const { return orig_vnormal_[x]; }
-  const std::vector<Vec3>& original_normals() const { return orig_vnormal_; }
+  const BigVector<Vec3>& original_normals() const { return orig_vnormal_; }
   int total_genus() const {
     int g = 0;
     for (const Component& c : comps_) g += c.genus;
@@ -247,7 +252,7 @@ class Decimator {
   double& fq(std::uint32_t f) { return face_q_[f]; }
   BigVector<double> face_q_;  // Q of the current faces (paper eq. 6), read by check() only
   // Refusal stamps of the reverse direction to(h) -> from(h), used by boundary half-edges only.
-  std::vector<std::uint32_t> refused_reverse_;
+  BigVector<std::uint32_t> refused_reverse_;
   std::uint32_t& refused(std::uint32_t code) {
     return (code & 1) ? refused_reverse_[code / 2] : fr_[code / 6].refused[(code / 2) % 3];
   }
@@ -266,7 +271,7 @@ class Decimator {
   std::vector<std::uint8_t> boundary_;
   std::vector<std::uint8_t> face_alive_;
   std::vector<std::uint8_t> removed_;
-  std::vector<Vec3> orig_vnormal_;  // unit area-weighted normals of the original surface
+  BigVector<Vec3> orig_vnormal_;  // unit area-weighted normals of the original surface
   std::vector<std::uint32_t> stamp_;
   std::vector<std::uint32_t> mark_;
   std::uint32_t mark_id_ = 0;
@@ -332,13 +337,13 @@ Status Decimator::build() {
   }
   for (std::size_t i = 0; i < nv; ++i) offset[i + 1] += offset[i];
   // Outgoing half-edges bucketed by origin (CSR), to find twins without a hash map.
-  std::vector<std::uint32_t> out(nf * 3);
+  BigVector<std::uint32_t> out(nf * 3);
   {
     std::vector<std::uint32_t> fill(offset.begin(), offset.end() - 1);
     for (std::uint32_t h = 0; h < nf * 3; ++h) out[fill[from(h)]++] = h;
   }
   // Each vertex's outgoing targets side by side, so the twin search scans contiguous memory.
-  std::vector<VertexId> out_to(nf * 3);
+  BigVector<VertexId> out_to(nf * 3);
   for (std::size_t k = 0; k < out.size(); ++k) out_to[k] = to(out[k]);
   bool any_boundary = false;
   for (VertexId a = 0; a < nv; ++a) {
@@ -434,7 +439,7 @@ Status Decimator::build() {
     comp_of_[x] = comp_of_root[r];
     ++comps_[comp_of_[x]].vertices;
   }
-  std::vector<std::uint8_t> loop_seen(nf * 3, 0);
+  BigVector<std::uint8_t> loop_seen(nf * 3, 0);
   for (std::uint32_t f = 0; f < nf; ++f) ++comps_[comp_of_[tri(f)[0]]].faces;
   for (std::uint32_t h = 0; h < nf * 3; ++h) {
     Component& c = comps_[comp_of_[from(h)]];
@@ -1134,7 +1139,7 @@ struct DistanceTriangle {
 // candidates would be scored and refused again.
 class TreeMover {
  public:
-  TreeMover(const TriangleMesh& original, const DecimateResult& r, const std::vector<Vec3>& orig_vnormal,
+  TreeMover(const TriangleMesh& original, const DecimateResult& r, const BigVector<Vec3>& orig_vnormal,
             double max_error_growth, double cos_normal, double cos_original)
       : P_(original.positions),
         orig_vnormal_(orig_vnormal),
@@ -1194,7 +1199,7 @@ class TreeMover {
   double region_error(std::uint32_t b, double limit);
 
   const std::vector<Vec3>& P_;
-  const std::vector<Vec3>& orig_vnormal_;
+  const BigVector<Vec3>& orig_vnormal_;
   double max_error_growth_, cos_normal_, cos_original_;
   std::vector<std::uint32_t> member_start_, members_;  // base vertex -> its tree's original vertices
   // The same members per base vertex, in the order the error bound tests them: a member that
