@@ -1196,7 +1196,7 @@ class TreeMover {
   }
 
  private:
-  double region_error(std::uint32_t b, double limit);
+  double region_error(std::uint32_t b, double limit_sq);
 
   const std::vector<Vec3>& P_;
   const BigVector<Vec3>& orig_vnormal_;
@@ -1205,19 +1205,21 @@ class TreeMover {
   // The same members per base vertex, in the order the error bound tests them: a member that
   // exceeded the bound is moved to the front, as the next candidate most likely fails there too.
   std::vector<std::uint32_t> check_order_;
-  std::vector<std::uint8_t> nearest_;  // per check_order_ entry: the fan face last found nearest
+  std::vector<std::uint32_t> nearest_;  // per check_order_ entry: the fan face last found nearest
   std::vector<std::uint8_t> on_boundary_, dirty_;
   std::vector<std::uint32_t> fan_start_, fan_;  // base vertex -> its faces (rebuilt every round)
   std::vector<DistanceTriangle> tris_;          // the fan being tested, as distance triangles
 };
 
 // Largest squared distance from base vertex b's region (its tree's original vertices) to the fan
-// in tris_; stops as soon as it exceeds `limit` (squared; the candidate is refused then anyway).
+// in tris_; stops as soon as it exceeds limit_sq (the candidate is refused then anyway).
 // A member whose distance to some fan face is already at most the largest so far cannot raise
 // it, so its search stops there; trying first the face that was nearest last time makes that the
-// usual case. The result does not depend on the order of members or faces.
+// usual case. Whether the limit is exceeded, and the value when it is not, do not depend on the
+// order of members or faces.
 double TreeMover::region_error(std::uint32_t b, double limit_sq) {
   const std::size_t k = tris_.size();
+  if (k == 0) return std::numeric_limits<double>::infinity();
   double worst = 0;
   for (std::uint32_t m = member_start_[b]; m < member_start_[b + 1]; ++m) {
     const Vec3& p = P_[check_order_[m]];
@@ -1228,7 +1230,7 @@ double TreeMover::region_error(std::uint32_t b, double limit_sq) {
       const double d = tris_[i].distance_sq(p);
       if (d < best) {
         best = d;
-        nearest_[m] = static_cast<std::uint8_t>(i);
+        nearest_[m] = static_cast<std::uint32_t>(i);
       }
     }
     worst = std::max(worst, best);
@@ -1245,7 +1247,6 @@ std::size_t TreeMover::round(DecimateResult& r) {
   constexpr double kKeepMinQ = 0.5;   // above this, trading some of the fan's worst Q for its mean is fine
   constexpr double kMinGain = 1e-3;   // score gain below rounding noise is no gain
   constexpr std::size_t kFidelityTries = 8;  // best-scoring candidates tried against the error bound
-  constexpr std::size_t kMaxFan = 255;       // nearest_ holds a fan index in one byte
   // Rounding allowance of the score bound (Q of a face never exceeds 1 by more than rounding).
   constexpr double kScoreSlack = 1e-9;
   TriangleMesh& base = r.base_mesh;
@@ -1270,7 +1271,6 @@ std::size_t TreeMover::round(DecimateResult& r) {
   for (VertexId b = 0; b < nb; ++b) {
     if (on_boundary_[b] || !dirty_[b]) continue;
     dirty_[b] = 0;
-    if (fan_start_[b + 1] - fan_start_[b] > kMaxFan) continue;
     const VertexId current = r.base_to_original[b];
     auto fan_corners = [&](std::uint32_t f, const Vec3& at, Vec3 (&c)[3]) {
       for (int k = 0; k < 3; ++k) c[k] = base.faces[f][k] == b ? at : base.positions[base.faces[f][k]];
