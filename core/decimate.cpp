@@ -1196,7 +1196,8 @@ class TreeMover {
   }
 
  private:
-  double region_error(std::uint32_t b, double limit_sq);
+  double region_error(std::uint32_t b, double limit_sq,
+                      double stop_sq = std::numeric_limits<double>::infinity());
 
   const std::vector<Vec3>& P_;
   const BigVector<Vec3>& orig_vnormal_;
@@ -1212,12 +1213,13 @@ class TreeMover {
 };
 
 // Largest squared distance from base vertex b's region (its tree's original vertices) to the fan
-// in tris_; stops as soon as it exceeds limit_sq (the candidate is refused then anyway).
+// in tris_; stops as soon as it exceeds limit_sq (the candidate is refused then anyway) or
+// reaches stop_sq (the caller needs no more).
 // A member whose distance to some fan face is already at most the largest so far cannot raise
 // it, so its search stops there; trying first the face that was nearest last time makes that the
 // usual case. Whether the limit is exceeded, and the value when it is not, do not depend on the
 // order of members or faces.
-double TreeMover::region_error(std::uint32_t b, double limit_sq) {
+double TreeMover::region_error(std::uint32_t b, double limit_sq, double stop_sq) {
   const std::size_t k = tris_.size();
   if (k == 0) return std::numeric_limits<double>::infinity();
   double worst = 0;
@@ -1234,7 +1236,7 @@ double TreeMover::region_error(std::uint32_t b, double limit_sq) {
       }
     }
     worst = std::max(worst, best);
-    if (worst > limit_sq) {
+    if (worst > limit_sq || worst >= stop_sq) {
       std::swap(check_order_[m], check_order_[member_start_[b]]);
       std::swap(nearest_[m], nearest_[member_start_[b]]);
       break;
@@ -1342,12 +1344,29 @@ std::size_t TreeMover::round(DecimateResult& r) {
     const std::size_t tries = std::min(scored.size(), kFidelityTries);
     std::partial_sort(scored.begin(), scored.begin() + static_cast<std::ptrdiff_t>(tries), scored.end(),
                       [](const Scored& x, const Scored& y) { return x.score > y.score; });
+    // The best candidate passes when its error is at most bound = (current fan's error) * (1 +
+    // growth). Its error is computed in full first, so the current one only has to be followed
+    // until it is large enough for that (the usual case: 188 of 249 on bunny_hr); only when the
+    // first candidate fails is the current error needed exactly, for the others.
+    constexpr double kInf = std::numeric_limits<double>::infinity();
+    constexpr double kStopSlack = 1e-9;  // the stop test is squared; the decision is re-checked as the bound is computed
+    load_fan(P[scored[0].candidate]);
+    const double first = std::sqrt(region_error(b, kInf));
     load_fan(P[current]);
-    const double bound = std::sqrt(region_error(b, std::numeric_limits<double>::infinity())) * (1 + max_error_growth_);
+    const double stop = first / (1 + max_error_growth_);
+    const double stop_sq = stop * stop * (1 + kStopSlack);
+    const double partial_sq = region_error(b, kInf, stop_sq);
     VertexId chosen = kInvalidId;
-    for (std::size_t k = 0; k < tries && chosen == kInvalidId; ++k) {
-      load_fan(P[scored[k].candidate]);
-      if (std::sqrt(region_error(b, bound * bound)) <= bound) chosen = scored[k].candidate;
+    if (std::sqrt(partial_sq) * (1 + max_error_growth_) >= first) {
+      chosen = scored[0].candidate;  // bound >= this >= first
+    } else {
+      const double current_sq = partial_sq >= stop_sq ? region_error(b, kInf) : partial_sq;
+      const double bound = std::sqrt(current_sq) * (1 + max_error_growth_);
+      if (first <= bound) chosen = scored[0].candidate;
+      for (std::size_t k = 1; k < tries && chosen == kInvalidId; ++k) {
+        load_fan(P[scored[k].candidate]);
+        if (std::sqrt(region_error(b, bound * bound)) <= bound) chosen = scored[k].candidate;
+      }
     }
     if (chosen == kInvalidId) continue;
     // Re-root the tree at the chosen vertex: reverse the parent chain from it to the old root.
