@@ -57,8 +57,9 @@ struct DecimateOptions {
   // level 5 (fit surface) Hausdorff 0.19 %, RMS 0.0068 %, mean Q 0.84. The levels' min Q follows
   // the base's only since the layout re-cuts thin patch corners (layout.h, recut_thin_corners):
   // a moved base vertex can leave two of its paths side by side (bunny_hr: a 4-degree corner,
-  // level-5 min Q 0.09; re-cut: 0.218; fandisk 0.029 -> 0.152; rocker-arm 0.176 -> 0.314). Cost:
-  // bunny_hr 200 faces 0.09 -> 0.18 s. Off here, on in the pipeline (PipelineOptions::improve_base).
+  // level-5 min Q 0.09; re-cut: 0.218; fandisk 0.029 -> 0.152; rocker-arm 0.176 -> 0.314). Cost
+  // of both options: bunny_hr 200 faces 0.078 -> 0.130 s CPU (flip sweeps and their re-pushes
+  // ~0.03 s, moves ~0.015 s). Off here, on in the pipeline (PipelineOptions::improve_base).
   bool move_within_trees = false;
   // A move may let the largest distance from the base vertex's own region (its tree's original
   // vertices) to its fan of base faces grow by at most this fraction.
