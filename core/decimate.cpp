@@ -35,9 +35,7 @@
 #include <unordered_map>
 #include <vector>
 
-#ifdef __linux__
-#include <sys/mman.h>
-#endif
+#include "core/huge_pages.h"
 
 namespace pdemesh {
 namespace {
@@ -68,47 +66,14 @@ constexpr RelaxedStage kRelaxedStages[] = {{0.15, 0, 0},  {0.08, 0, 0},  {0.04, 
 // Rounds of tree moves, each followed by base flips (a move can make a flip worthwhile and back).
 constexpr int kMoveRounds = 3;
 
-// Allocator for the large arrays the collapse loop reads at random (face records, sweep cache,
-// heap): blocks of at least kHugeMin bytes are 2 MiB aligned (rounded up to whole 2 MiB) and
-// marked for transparent huge pages, so a random access rarely misses the TLB (4 KiB pages: the
-// dragon's 56 MB of face records span 14k pages, far beyond the TLB) and the first touch faults
-// once per 2 MiB. Also used for the build's per-half-edge arrays and the original normals: on
+// The large arrays the collapse loop reads at random (face records, sweep cache, heap) are on
+// huge pages from 256 KiB up (core/huge_pages.h): a random access rarely misses the TLB (4 KiB
+// pages: the dragon's 56 MB of face records span 14k pages, far beyond the TLB) and the first
+// touch faults once per 2 MiB. Also the build's per-half-edge arrays and the original normals: on
 // this (virtual) machine a 4 KiB page fault costs about 6 us, and bunny_hr's 1,480 faults in the
-// decimation were 9 ms of its 0.14 s (now 390). Blocks below kHugeMin stay on 4 KiB pages, as
-// the rounding would waste more than the faults cost.
-constexpr std::size_t kHugePage = std::size_t{2} << 20;
-constexpr std::size_t kHugeMin = std::size_t{256} << 10;
+// decimation were 9 ms of its 0.14 s (now 390).
 template <class T>
-struct HugePageAllocator {
-  using value_type = T;
-  HugePageAllocator() = default;
-  template <class U>
-  HugePageAllocator(const HugePageAllocator<U>&) {}
-  T* allocate(std::size_t n) {
-    const std::size_t bytes = n * sizeof(T);
-    if (bytes < kHugeMin) return static_cast<T*>(::operator new(bytes, std::align_val_t{alignof(T)}));
-    const std::size_t rounded = (bytes + kHugePage - 1) / kHugePage * kHugePage;
-    void* p = std::aligned_alloc(kHugePage, rounded);
-    if (p == nullptr) throw std::bad_alloc();
-#ifdef MADV_HUGEPAGE
-    madvise(p, rounded, MADV_HUGEPAGE);
-#endif
-    return static_cast<T*>(p);
-  }
-  void deallocate(T* p, std::size_t n) {
-    if (n * sizeof(T) < kHugeMin) {
-      ::operator delete(p, std::align_val_t{alignof(T)});
-    } else {
-      std::free(p);
-    }
-  }
-  template <class U>
-  bool operator==(const HugePageAllocator<U>&) const {
-    return true;
-  }
-};
-template <class T>
-using BigVector = std::vector<T, HugePageAllocator<T>>;
+using BigVector = HugePageVector<T, std::size_t{256} << 10>;
 
 inline std::uint32_t next_he(std::uint32_t h) { return h % 3 == 2 ? h - 2 : h + 1; }
 inline std::uint32_t prev_he(std::uint32_t h) { return h % 3 == 0 ? h + 2 : h - 1; }

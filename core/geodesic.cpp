@@ -23,7 +23,7 @@
 #include <numeric>
 #include <utility>
 
-#include <sys/mman.h>
+#include "core/huge_pages.h"
 
 namespace pdemesh {
 namespace {
@@ -324,17 +324,8 @@ class SlotArena {
   void release(SlotEntry* run, int cap_class) { free_[cap_class].push_back(run); }
 
  private:
-  static constexpr std::size_t kChunkEntries = (std::size_t{1} << 21) / sizeof(SlotEntry);  // one huge page
-  static SlotEntry* raw_block(std::size_t bytes) {
-    constexpr std::size_t kAlign = std::size_t{1} << 21;  // a huge page where the kernel allows it
-    bytes = (bytes + kAlign - 1) / kAlign * kAlign;
-    void* raw = std::aligned_alloc(kAlign, bytes);
-    if (raw == nullptr) throw std::bad_alloc();
-#ifdef MADV_HUGEPAGE
-    madvise(raw, bytes, MADV_HUGEPAGE);
-#endif
-    return static_cast<SlotEntry*>(raw);
-  }
+  static constexpr std::size_t kChunkEntries = kHugePageBytes / sizeof(SlotEntry);  // one huge page
+  static SlotEntry* raw_block(std::size_t bytes) { return static_cast<SlotEntry*>(allocate_huge_pages(bytes)); }
   std::vector<SlotEntry*> chunks_, big_;
   std::array<std::vector<SlotEntry*>, kClasses> free_;
   std::size_t chunk_ = 0, used_ = 0;
@@ -359,57 +350,22 @@ class WindowPool {
   std::size_t size() const { return size_; }
   void clear() { size_ = 0; }
   void push_back(const Window& w) {
-    if ((size_ >> kShift) >= chunks_.size()) {
-      void* raw = std::aligned_alloc(kHugePage, kChunkBytes);
-      if (raw == nullptr) throw std::bad_alloc();
-#ifdef MADV_HUGEPAGE
-      madvise(raw, kChunkBytes, MADV_HUGEPAGE);
-#endif
-      chunks_.push_back(static_cast<Window*>(raw));
-    }
+    if ((size_ >> kShift) >= chunks_.size()) chunks_.push_back(static_cast<Window*>(allocate_huge_pages(kChunkBytes)));
     Window* slot = &chunks_[size_ >> kShift][size_ & kMask];
     new (slot) Window(w);
     ++size_;
   }
 
  private:
-  static constexpr std::size_t kHugePage = std::size_t{1} << 21;
   std::vector<Window*> chunks_;
   std::size_t size_ = 0;
 };
 
-// Allocator for the large arrays (mesh precomputation, per-vertex and per-edge query state):
-// from 512 KiB up, whole 2 MiB huge pages where the kernel allows it. First-touch page faults of
-// 4 KiB pages were about half of building the solver on bunny_hr (the layout builds one per run).
+// The large arrays (mesh precomputation, per-vertex and per-edge query state) are on huge pages
+// from 512 KiB up (core/huge_pages.h): first-touch page faults of 4 KiB pages were about half of
+// building the solver on bunny_hr (the layout builds one per run).
 template <class T>
-struct BigAlloc {
-  using value_type = T;
-  BigAlloc() = default;
-  template <class U>
-  BigAlloc(const BigAlloc<U>&) {}
-  T* allocate(std::size_t n) {
-    const std::size_t bytes = std::max<std::size_t>(n * sizeof(T), 1);
-    void* raw = nullptr;
-    if (bytes < kThreshold) {
-      raw = std::malloc(bytes);
-    } else {
-      const std::size_t rounded = (bytes + kHuge - 1) / kHuge * kHuge;
-      raw = std::aligned_alloc(kHuge, rounded);
-#ifdef MADV_HUGEPAGE
-      if (raw != nullptr) madvise(raw, rounded, MADV_HUGEPAGE);
-#endif
-    }
-    if (raw == nullptr) throw std::bad_alloc();
-    return static_cast<T*>(raw);
-  }
-  void deallocate(T* p, std::size_t) { std::free(p); }
-  friend bool operator==(const BigAlloc&, const BigAlloc&) { return true; }
-
- private:
-  static constexpr std::size_t kHuge = std::size_t{1} << 21, kThreshold = std::size_t{1} << 19;
-};
-template <class T>
-using BigVector = std::vector<T, BigAlloc<T>>;
+using BigVector = HugePageVector<T, std::size_t{512} << 10>;
 
 }  // namespace
 

@@ -4,8 +4,6 @@
 // median-split AABB tree, triangle quality Q (paper eq. 6) and normal deviation.
 #include "core/metrics.h"
 
-#include <sys/mman.h>
-
 #include <algorithm>
 #include <array>
 #include <atomic>
@@ -19,6 +17,8 @@
 #include <numbers>
 #include <thread>
 #include <vector>
+
+#include "core/huge_pages.h"
 
 namespace pdemesh {
 
@@ -105,36 +105,10 @@ struct Hit {
   std::uint32_t triangle = kInvalidId;  // index into Bvh::tris (leaf order)
 };
 
-// Allocator of the trees' arrays: blocks of 2 MiB or more are 2 MiB-aligned and marked for
-// transparent huge pages, because first-touch page faults (4 KiB each, slow in this VM) were a
-// third of the dragon level 4's tree build.
+// The trees' arrays are on huge pages from 2 MiB up (core/huge_pages.h): first-touch page faults
+// (4 KiB each, slow in this VM) were a third of the dragon level 4's tree build.
 template <class T>
-struct HugePageAllocator {
-  using value_type = T;
-  HugePageAllocator() = default;
-  template <class U>
-  HugePageAllocator(const HugePageAllocator<U>&) noexcept {}  // NOLINT(google-explicit-constructor)
-  static constexpr std::size_t kHugePage = std::size_t{1} << 21;
-  T* allocate(std::size_t n) {
-    const std::size_t bytes = n * sizeof(T);
-    void* raw = nullptr;
-    if (bytes >= kHugePage) {
-      raw = std::aligned_alloc(kHugePage, (bytes + kHugePage - 1) / kHugePage * kHugePage);
-#ifdef MADV_HUGEPAGE
-      if (raw != nullptr) madvise(raw, bytes, MADV_HUGEPAGE);
-#endif
-    } else {
-      raw = std::malloc(bytes);
-    }
-    if (raw == nullptr) throw std::bad_alloc();
-    return static_cast<T*>(raw);
-  }
-  void deallocate(T* p, std::size_t) noexcept { std::free(p); }
-  template <class U>
-  bool operator==(const HugePageAllocator<U>&) const noexcept { return true; }
-};
-template <class T>
-using HugeVector = std::vector<T, HugePageAllocator<T>>;
+using HugeVector = HugePageVector<T, kHugePageBytes>;
 
 // Below this many faces one thread builds a whole tree, overlapped with other queries; above it
 // the two halves below the root are built on two threads before any query (bunny_hr's 205k-face
