@@ -170,28 +170,6 @@ double planar_distance_around(const Vec3& p, const Vec3& q, const std::vector<Re
   return d[1];
 }
 
-// Dijkstra along mesh edges: an upper bound of the geodesic distance.
-std::vector<double> edge_dijkstra(const TriangleMesh& m, VertexId source) {
-  std::vector<std::vector<VertexId>> nb(m.positions.size());
-  for (const Triangle& f : m.faces)
-    for (int i = 0; i < 3; ++i) nb[f[i]].push_back(f[(i + 1) % 3]), nb[f[(i + 1) % 3]].push_back(f[i]);
-  std::vector<double> d(m.positions.size(), kInf);
-  using Item = std::pair<double, VertexId>;
-  std::priority_queue<Item, std::vector<Item>, std::greater<>> q;
-  d[source] = 0;
-  q.push({0, source});
-  while (!q.empty()) {
-    auto [dv, v] = q.top();
-    q.pop();
-    if (dv > d[v]) continue;
-    for (VertexId n : nb[v]) {
-      const double dn = dv + distance(m.positions[v], m.positions[n]);
-      if (dn < d[n]) d[n] = dn, q.push({dn, n});
-    }
-  }
-  return d;
-}
-
 double rel_err(double a, double b) { return std::abs(a - b) / std::max(std::abs(b), 1e-300); }
 
 // Traces the path to `target` and checks its basic shape and length.
@@ -717,7 +695,7 @@ void check_real_mesh(const TriangleMesh& m, int sources, bool expect_boundary) {
     auto r = solver.propagate(s);
     ASSERT_TRUE(r.ok());
     EXPECT_TRUE(r->complete);
-    const std::vector<double> graph = edge_dijkstra(m, s);
+    const std::vector<double> graph = test::edge_graph_distances(m, s);
     std::size_t above_graph = 0, below_line = 0;
     for (VertexId v = 0; v < m.positions.size(); ++v) {
       const double g = r->distance[v];

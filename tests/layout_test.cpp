@@ -433,29 +433,6 @@ TEST(LayoutTest, TwistedBaseForcesFallback) {
   EXPECT_GT(r->stats.geodesic_paths, 0u);
 }
 
-// Edge-graph distance between two vertices of the original mesh (Dijkstra over its edges).
-double graph_distance(const TriangleMesh& m, VertexId from, VertexId to) {
-  std::vector<std::vector<VertexId>> nb(m.vertex_count());
-  for (const Triangle& f : m.faces)
-    for (int k = 0; k < 3; ++k) nb[f[k]].push_back(f[(k + 1) % 3]), nb[f[(k + 1) % 3]].push_back(f[k]);
-  std::vector<double> d(m.vertex_count(), std::numeric_limits<double>::infinity());
-  using Item = std::pair<double, VertexId>;
-  std::priority_queue<Item, std::vector<Item>, std::greater<>> q;
-  d[from] = 0;
-  q.push({0, from});
-  while (!q.empty()) {
-    auto [dv, v] = q.top();
-    q.pop();
-    if (dv > d[v]) continue;
-    if (v == to) return dv;
-    for (VertexId w : nb[v]) {
-      const double dw = dv + norm(m.positions[w] - m.positions[v]);
-      if (dw < d[w]) d[w] = dw, q.push({dw, w});
-    }
-  }
-  return d[to];
-}
-
 // A tangled genus-1 base: the coarse torus grid with two of its rings of base vertices swapped
 // around the big circle (ring order 0, 2, 1, 3), so base edges join rings half-way round the torus
 // and the shortest paths go round the handles in ways the base does not. The layout must stay
@@ -594,7 +571,7 @@ TEST(LayoutRealTest, BunnyHrFallbackPathsAreStraightened) {
       double length = 0;
       for (std::size_t i = 1; i < p.vertices.size(); ++i)
         length += norm(r->cut_mesh.positions[p.vertices[i]] - r->cut_mesh.positions[p.vertices[i - 1]]);
-      if (length < graph_distance(d->original, p.base_a, p.base_b) * (1 - 1e-9)) ++shorter_than_graph;
+      if (length < test::edge_graph_distances(d->original, p.base_a)[p.base_b] * (1 - 1e-9)) ++shorter_than_graph;
     }
     if (straighten) {
       EXPECT_GT(r->stats.straightened_paths, 0u);

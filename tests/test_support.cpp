@@ -4,7 +4,11 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <functional>
+#include <limits>
 #include <map>
+#include <queue>
+#include <utility>
 
 namespace pdemesh::test {
 
@@ -27,6 +31,27 @@ std::string shared_data(const std::string& relative_path) {
 std::string sample_model() { return (std::filesystem::path(PDEMESH_SOURCE_DIR) / "tests/data/torus.glb").string(); }
 std::string source_dir() { return PDEMESH_SOURCE_DIR; }
 std::string binary_dir() { return PDEMESH_BINARY_DIR; }
+
+std::vector<double> edge_graph_distances(const TriangleMesh& m, VertexId source) {
+  std::vector<std::vector<VertexId>> nb(m.positions.size());
+  for (const Triangle& f : m.faces)
+    for (int i = 0; i < 3; ++i) nb[f[i]].push_back(f[(i + 1) % 3]), nb[f[(i + 1) % 3]].push_back(f[i]);
+  std::vector<double> d(m.positions.size(), std::numeric_limits<double>::infinity());
+  using Item = std::pair<double, VertexId>;
+  std::priority_queue<Item, std::vector<Item>, std::greater<>> q;
+  d[source] = 0;
+  q.push({0, source});
+  while (!q.empty()) {
+    auto [dv, v] = q.top();
+    q.pop();
+    if (dv > d[v]) continue;
+    for (VertexId n : nb[v]) {
+      const double dn = dv + distance(m.positions[v], m.positions[n]);
+      if (dn < d[n]) d[n] = dn, q.push({dn, n});
+    }
+  }
+  return d;
+}
 
 TriangleMesh icosphere(int levels) {
   const double t = (1.0 + std::sqrt(5.0)) / 2.0;

@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <string>
+#include <vector>
 
 #include "core/mesh.h"
 
@@ -22,6 +23,10 @@ std::string binary_dir();
 // Icosahedron subdivided `levels` times (1-to-4), vertices projected onto the unit sphere; closed,
 // genus 0, counter-clockwise seen from outside. 12 vertices and 20 faces at level 0.
 TriangleMesh icosphere(int levels);
+
+// Dijkstra along the mesh's edges from `source`: the edge-graph distance to every vertex
+// (infinite where unreachable), an upper bound of the geodesic distance.
+std::vector<double> edge_graph_distances(const TriangleMesh& m, VertexId source);
 
 }  // namespace pdemesh::test
 
