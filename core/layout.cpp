@@ -15,6 +15,7 @@
 #include "core/layout.h"
 
 #include <algorithm>
+#include <array>
 #include <atomic>
 #include <chrono>
 #include <cmath>
@@ -1400,9 +1401,8 @@ Result<bool> LayoutBuilder::recut_along_diagonal(std::uint32_t e, bool must_impr
   }
   Eigen::SparseMatrix<double> system(m, m);
   system.setFromTriplets(triplets.begin(), triplets.end());
-  // The unions are small (the dragon's edge-path layout: ~100 unknowns, 18k of them): there the
-  // fill-reducing ordering of a direct solver costs more than the fill it saves (COLAMD was 80 %
-  // of the solve), and the locals come in flood-fill order, which keeps the fill modest.
+  // SparseLU with its default COLAMD ordering: on these small systems (dragon edge-path layout:
+  // ~100 unknowns each) BiCGSTAB, natural and AMD orderings were all measured slower.
   Eigen::SparseLU<Eigen::SparseMatrix<double>> lu;
   lu.compute(system);
   if (lu.info() != Eigen::Success) return false;
@@ -1445,7 +1445,7 @@ Result<bool> LayoutBuilder::recut_along_diagonal(std::uint32_t e, bool must_impr
     double best_score = -kInf;
     const std::size_t ic = uv_index(c);
     for (const Spoke& s : sp) {
-      if (s.out == kNone || s.out / 3 >= in_union.size() || !in_union[s.out / 3]) continue;
+      if (s.out == kNone || !in_union[s.out / 3]) continue;
       const std::size_t ip = uv_index(s.w), iq = uv_index(cut_.dst(CutMesh::next(s.out)));
       const double up = pu[ip] - pu[ic], vp = pv[ip] - pv[ic], uq = pu[iq] - pu[ic], vq = pv[iq] - pv[ic];
       const double lp = std::hypot(up, vp), lq = std::hypot(uq, vq);
@@ -1525,25 +1525,31 @@ double LayoutBuilder::corners_along(std::uint32_t e) const {
 // the levels: the smallest angle between the chords from v to the two paths' points at 1/32, 1/8
 // and 1/4 of their lengths (the corner triangles of levels 5, 3 and 2).
 double LayoutBuilder::corner_angle(VertexId v, std::uint32_t e1, std::uint32_t e2) const {
-  auto point_at = [&](std::uint32_t e, double fraction) {
+  constexpr std::array<double, 3> kFractions = {1.0 / 32, 1.0 / 8, 1.0 / 4};
+  // The points of path e at kFractions of its length from its end at v, in one walk.
+  auto points_at = [&](std::uint32_t e) {
     const std::vector<VertexId>& vs = paths_[e].vertices;
     const bool from_a = vs.front() == v;
     const std::size_t n = vs.size();
     auto at = [&](std::size_t i) { return cut_.pos[vs[from_a ? i : n - 1 - i]]; };
     double total = 0;
     for (std::size_t i = 1; i < n; ++i) total += distance(at(i - 1), at(i));
-    const double goal = fraction * total;
+    std::array<Vec3, 3> out;
+    out.fill(at(n - 1));
+    std::size_t k = 0;
     double run = 0;
-    for (std::size_t i = 1; i < n; ++i) {
+    for (std::size_t i = 1; i < n && k < kFractions.size(); ++i) {
       const double step = distance(at(i - 1), at(i));
-      if (run + step >= goal && step > 0) return at(i - 1) + ((goal - run) / step) * (at(i) - at(i - 1));
+      for (; k < kFractions.size() && step > 0 && run + step >= kFractions[k] * total; ++k)
+        out[k] = at(i - 1) + ((kFractions[k] * total - run) / step) * (at(i) - at(i - 1));
       run += step;
     }
-    return at(n - 1);
+    return out;
   };
+  const std::array<Vec3, 3> p1 = points_at(e1), p2 = points_at(e2);
   double smallest = 180;
-  for (double fraction : {1.0 / 32, 1.0 / 8, 1.0 / 4}) {
-    const Vec3 d1 = point_at(e1, fraction) - cut_.pos[v], d2 = point_at(e2, fraction) - cut_.pos[v];
+  for (std::size_t k = 0; k < kFractions.size(); ++k) {
+    const Vec3 d1 = p1[k] - cut_.pos[v], d2 = p2[k] - cut_.pos[v];
     const double l = norm(d1) * norm(d2);
     if (l == 0) return 0;
     smallest = std::min(smallest, std::acos(std::clamp(dot(d1, d2) / l, -1.0, 1.0)) * 180 / kPi);
