@@ -109,9 +109,9 @@ void bench_mesh(const std::string& name, const TriangleMesh& m, bool run_cgal_fu
     return;
   }
   std::printf("ours: full propagation from %u: %.3f s (cpu %.3f s), %zu windows created, %zu propagated, peak %zu alive, "
-              "%zu pseudo-sources; peak RSS %.0f MB\n",
+              "%zu pseudo-sources, %zu edges retired (%zu fallbacks); peak RSS %.0f MB\n",
               full_source, full->seconds, full_cpu, full->windows_created, full->windows_propagated, full->windows_peak,
-              full->pseudo_sources, peak_rss_mb());
+              full->pseudo_sources, full->edges_retired, full->retire_fallbacks, peak_rss_mb());
   // Again on the same solver: the window memory is now warm, as in the layout's many queries.
   c = cpu_now();
   auto again = solver.propagate(full_source);

@@ -11,12 +11,14 @@
 // - Vertex distances keep a record of how they were reached, so a path is recovered geometrically:
 //   walk from the vertex toward the record's unfolded source, unfolding face after face.
 //
-// The windows are not wasted: at the end of a full propagation on bunny_hr, 1,250,476 of the
-// 1,281,204 windows created are still alive, i.e. the shortest on their piece of edge (dragon:
-// 29.7 M of 30.2 M), so no exact filter may drop them; 54 % of bunny_hr's vertices are saddles.
+// The windows are not wasted: kept to the end, 1,250,476 of the 1,281,204 windows a full
+// propagation on bunny_hr creates are still the shortest on their piece of edge (dragon: 29.7 M
+// of 30.2 M), so no exact filter may drop them; 54 % of bunny_hr's vertices are saddles.
 // Measured and rejected: Xin and Wang's window filter (TOG 2009; a window is dropped when the path
 // through either face's opposite vertex is shorter on its whole interval) removed 3,304 of them
-// and cost 7 % more time. The cost per window (~340 ns) is what is left to work on.
+// and cost 7 % more time. What is done instead: an edge's windows are freed once the front has
+// passed it (retire_passed_edges), so at most ~15k are alive at once on bunny_hr (dragon: 96k
+// instead of 29.7 M, 421 MB instead of 2.8 GB).
 #include "core/geodesic.h"
 
 #include <algorithm>
@@ -95,6 +97,18 @@ constexpr double kBoundMargin = 1e-14;
 // target's best known distance by this relative amount; far above rounding and above kTie, so
 // windows that tie with a shortest path (they decide how a pseudo-source emits) are kept.
 constexpr double kEllipseMargin = 1e-6;
+
+// Retiring an edge (freeing its windows once the front has passed it): the edge goes when the
+// smallest key still to be propagated exceeds the largest distance its windows hold by this
+// relative amount. Every window made later has at least roughly that key (a child is at least as
+// far as its parent, up to the cone slack; a pseudo-source emits at its distance, at most kTie
+// before its event), so it would lose to the old windows at every point of the edge.
+constexpr double kRetireMargin = 1e-6;
+// A window that reaches a retired edge is dropped when its smallest distance exceeds the edge's
+// largest by this relative amount: then it is longer than the old windows everywhere by far more
+// than kTrimTolerance, and than the end vertices' distances by more than kTie, so keeping the old
+// windows would have dropped it too and it would set nothing.
+constexpr double kRetiredDrop = 2e-9;
 
 constexpr std::uint32_t kVertexEventBit = 0x80000000u;
 
@@ -227,6 +241,102 @@ class QuadHeap {
   std::size_t n_ = 0;
 };
 
+// Monotone priority queue of queue entries (a radix heap, Ahuja-Mehlhorn-Orlin-Tarjan): the keys
+// popped by the propagation never decrease, so an entry only needs the bucket of the highest bit
+// in which it differs from the last entry popped. A push is one bit scan and an append; a pop
+// takes the lowest non-empty bucket, makes its smallest entry the new "last" and spreads the rest
+// into lower buckets (each entry moves down a few times in all). It replaced a four-ary heap
+// whose sift-downs were a fifth of a full propagation. The order is the same total one, by key
+// then (id, version), so the pop sequence is exactly that of any correct priority queue: results
+// do not depend on the queue. The few entries pushed below the last one popped (a pseudo-source
+// pops at its delayed key, kTie, and can emit windows nearer than that) wait in a small sorted
+// side heap that is always popped first.
+class RadixQueue {
+ public:
+  bool empty() const { return n_ == 0; }
+  void clear() {
+    for (int b = 0; b < kBuckets; ++b) buckets_[b].clear();
+    std::fill(std::begin(nonempty_), std::end(nonempty_), 0);
+    below_.clear();
+    last_ = Key{0, 0};
+    n_ = 0;
+  }
+  QueueEntry top() {
+    if (!below_.empty()) return decode(below_.front());
+    settle();
+    return decode(buckets_[0].back());
+  }
+  void push(const QueueEntry& q) {
+    const Key k = encode(q);
+    ++n_;
+    if (k < last_) {
+      below_.push_back(k);
+      std::push_heap(below_.begin(), below_.end(), std::greater<>());
+      return;
+    }
+    put(k);
+  }
+  void pop() {
+    --n_;
+    if (!below_.empty()) {
+      std::pop_heap(below_.begin(), below_.end(), std::greater<>());
+      below_.pop_back();
+      return;
+    }
+    settle();
+    buckets_[0].pop_back();
+    if (buckets_[0].empty()) nonempty_[0] &= ~std::uint64_t{1};
+  }
+
+ private:
+  // (key bits, id << 32 | version): the pair sorts as the entry.
+  using Key = std::pair<std::uint64_t, std::uint64_t>;
+  static constexpr int kBuckets = 129;
+  static Key encode(const QueueEntry& q) {
+    return {std::bit_cast<std::uint64_t>(q.key + 0.0), (std::uint64_t{q.id} << 32) | q.version};
+  }
+  static QueueEntry decode(const Key& k) {
+    return {std::bit_cast<double>(k.first), static_cast<std::uint32_t>(k.second >> 32),
+            static_cast<std::uint32_t>(k.second)};
+  }
+  // Bucket 0 holds entries equal to last_; bucket b > 0 those whose highest bit differing from
+  // last_ is bit b - 1 of the 128-bit value.
+  int bucket_of(const Key& k) const {
+    if (k.first != last_.first) return 65 + (63 - std::countl_zero(k.first ^ last_.first));
+    if (k.second != last_.second) return 1 + (63 - std::countl_zero(k.second ^ last_.second));
+    return 0;
+  }
+  void put(const Key& k) {
+    const int b = bucket_of(k);
+    buckets_[b].push_back(k);
+    nonempty_[b >> 6] |= std::uint64_t{1} << (b & 63);
+  }
+  // Makes bucket 0 non-empty (the queue is not empty and below_ is).
+  void settle() {
+    if (nonempty_[0] & 1) return;
+    int b = 0;
+    for (int w = 0; w < 3; ++w)
+      if (nonempty_[w] != 0) {
+        b = 64 * w + std::countr_zero(nonempty_[w]);
+        break;
+      }
+    std::vector<Key>& from = buckets_[b];
+    last_ = *std::min_element(from.begin(), from.end());
+    nonempty_[b >> 6] &= ~(std::uint64_t{1} << (b & 63));
+    // Every entry of the bucket now differs from last_ below bit b - 1, so it moves to a lower
+    // bucket (and the new last itself to bucket 0); `from` is swapped out first because put()
+    // never writes back into it.
+    scratch_.swap(from);
+    for (const Key& k : scratch_) put(k);
+    scratch_.clear();
+  }
+  std::array<std::vector<Key>, kBuckets> buckets_;
+  std::uint64_t nonempty_[3] = {0, 0, 0};
+  std::vector<Key> below_, scratch_;
+  Key last_{0, 0};
+  std::size_t n_ = 0;
+};
+
 inline double window_distance(const Window& w, double x) {
   return w.sigma + len2(x - w.sx, w.sy);
 }
@@ -286,6 +396,10 @@ struct EdgeSlot {
   SlotEntry* run = nullptr;
   std::uint32_t count = 0;
   std::uint8_t cap_class = 0;
+  bool retired = false;  // the front has passed: its windows are freed
+  // Largest distance of any window inserted on the edge (at its ends; a window's distance is
+  // convex): trimming keeps the smaller distance, so the edge's field never exceeds it.
+  double max_distance = 0;
 };
 
 // Runs of SlotEntry carved from fixed chunks (never moved, so no copying growth). A run that
@@ -404,6 +518,9 @@ struct GeodesicSolver::Impl {
   std::vector<std::uint8_t> fan_closed;
   BigVector<std::array<double, 3>> corner_angles;  // build() scratch
   double tiny_edge = 0;
+  // Retiring: how far the front moves before an edge with gaps is looked at again (the mean
+  // edge length).
+  double retry_step = 0;
   std::size_t boundary_edges = 0, saddles = 0, pseudo_count = 0;
   Status status;
 
@@ -437,7 +554,11 @@ struct GeodesicSolver::Impl {
   SlotArena slot_arena;
   std::vector<ReplEntry> slot_scratch;  // insert(): the replacement of the entries it overlapped
   std::vector<std::uint32_t> touched_edges;
-  QuadHeap heap;
+  RadixQueue heap;
+  // Edges that hold windows, by the distance at which they may be retired (min-heap).
+  std::vector<std::pair<double, std::uint32_t>> retire_queue;
+  std::size_t retired_edges = 0, retire_fallbacks = 0;
+  bool retiring = true;  // GeodesicOptions::retire_passed_edges
   std::vector<Window> split_scratch;
   Intervals wins_scratch;
   const std::vector<std::uint8_t>* allowed = nullptr;  // Mask::dense
@@ -480,6 +601,7 @@ struct GeodesicSolver::Impl {
         fan(o.fan),
         fan_closed(o.fan_closed),
         tiny_edge(o.tiny_edge),
+        retry_step(o.retry_step),
         boundary_edges(o.boundary_edges),
         saddles(o.saddles),
         pseudo_count(o.pseudo_count),
@@ -610,6 +732,7 @@ struct GeodesicSolver::Impl {
       }
     }
     tiny_edge = edges.empty() ? 0.0 : kTinyEdge * length_sum / static_cast<double>(edges.size());
+    retry_step = edges.empty() ? 0.0 : length_sum / static_cast<double>(edges.size());
 
     vf_offset.assign(nv + 1, 0);
     for (std::size_t f = 0; f < nf; ++f)
@@ -820,6 +943,10 @@ struct GeodesicSolver::Impl {
       SlotEntry* dst = slot_arena.allocate(k);
       if (sl.run == nullptr) {
         touched_edges.push_back(edge);
+        if (retiring) {
+          retire_queue.emplace_back(sl.max_distance, edge);
+          std::push_heap(retire_queue.begin(), retire_queue.end(), std::greater<>());
+        }
       } else {
         std::copy(sl.run, sl.run + first, dst);
         std::copy(sl.run + stop, sl.run + sl.count, dst + first + repl.size());
@@ -1059,6 +1186,17 @@ struct GeodesicSolver::Impl {
   void insert(Window w) {
     const Edge& e = edges[w.edge];
     const double len = e.length;
+    if (edge_slot[w.edge].retired) {
+      EdgeSlot& sl = edge_slot[w.edge];
+      if (window_key(w) > sl.max_distance * (1 + kRetiredDrop) + kMinWidth * len) return;
+      // Not provably longer (no window came this close in the meshes measured): the edge takes
+      // windows again, and no edge is retired for the rest of the query, since an edge retired
+      // and refilled over and over loses the trimming that bounds the work. Distances stay exact
+      // (every window is a real path, and the windows of shortest paths are not the ones lost).
+      sl.retired = false;
+      retiring = false;
+      ++retire_fallbacks;
+    }
     if (w.b0 <= kEndpointTolerance * len) {
       w.b0 = 0;
       offer(e.v[0], window_distance(w, 0), window_record(w, static_cast<std::uint8_t>(1 - w.side)));
@@ -1067,7 +1205,8 @@ struct GeodesicSolver::Impl {
       w.b1 = len;
       offer(e.v[1], window_distance(w, len), window_record(w, static_cast<std::uint8_t>(1 - w.side)));
     }
-    if (dominated(w)) return;
+    const double d_b0 = window_distance(w, w.b0), d_b1 = window_distance(w, w.b1);
+    if (dominated(w, d_b0, d_b1)) return;
     if (beyond_bounds(w) || (targets_only && off_every_ellipse(w))) {
       pruned = true;
       return;
@@ -1166,6 +1305,10 @@ struct GeodesicSolver::Impl {
       changed = true;
     }
     if (!changed) return;
+    if (pieces.n > 0) {
+      double& m = edge_slot[w.edge].max_distance;
+      m = std::max(m, std::max(d_b0, d_b1));
+    }
     for (std::size_t i = 1; i < repl.size(); ++i)  // a handful of entries: insertion sort
       for (std::size_t k = i; k > 0 && repl[k].b0 < repl[k - 1].b0; --k) std::swap(repl[k], repl[k - 1]);
     splice_entries(w.edge, first, j, repl);
@@ -1260,12 +1403,82 @@ struct GeodesicSolver::Impl {
   // at every point. D(x) - x is non-increasing, so comparing at the far end suffices (and alike
   // for the other vertex).
   bool dominated(const Window& w) const {
+    return dominated(w, window_distance(w, w.b0), window_distance(w, w.b1));
+  }
+  // The same with the window's distances at b0 and b1 given.
+  bool dominated(const Window& w, double d0, double d1) const {
     const Edge& e = edges[w.edge];
-    const double d1 = window_distance(w, w.b1), d0 = window_distance(w, w.b0);
     const double tol = kTrimTolerance * (d0 + d1 + e.length);
     if (d1 > dist[e.v[0]] + w.b1 + tol) return true;
     if (d0 > dist[e.v[1]] + (e.length - w.b0) + tol) return true;
     return false;
+  }
+
+  // Frees the windows of edges the front has passed (kRetireMargin): none of them can be trimmed
+  // or propagated again, so a full propagation keeps only the windows near its front. That is a
+  // few percent of all windows, so the pool stays in cache and is not first-touched at every
+  // window: on this VM the first touch of a page costs about 1 ms per MB. `front`: the key just
+  // popped (later keys are at least about it).
+  // Upper bound of the distance field on edge e (see retire_passed_edges); infinity when a window
+  // is still queued or a gap has no finite bound yet.
+  double field_bound(std::uint32_t e) const {
+    const EdgeSlot& sl = edge_slot[e];
+    const Edge& ed = edges[e];
+    const double len = ed.length, min_width = kMinWidth * len;
+    const double d0 = dist[ed.v[0]], d1 = dist[ed.v[1]];
+    double bound = sl.max_distance, reach = 0;
+    auto gap = [&](double a, double b) {
+      if (b - a > min_width) bound = std::max(bound, std::min(d0 + b, d1 + (len - a)));
+    };
+    for (std::uint32_t i = 0; i < sl.count; ++i) {
+      const Window& w = windows[sl.run[i].id];
+      if (w.queued) return kInf;
+      gap(reach, w.b0);
+      reach = sl.run[i].b1;
+    }
+    gap(reach, len);
+    return bound;
+  }
+
+  void retire_passed_edges(double front) {
+    while (!retire_queue.empty() && retire_queue.front().first * (1 + kRetireMargin) < front) {
+      std::pop_heap(retire_queue.begin(), retire_queue.end(), std::greater<>());
+      const auto [key, e] = retire_queue.back();
+      retire_queue.pop_back();
+      EdgeSlot& sl = edge_slot[e];
+      if (sl.retired || sl.run == nullptr) continue;
+      if (sl.max_distance > key) {  // farther windows arrived since it was scheduled
+        retire_queue.emplace_back(sl.max_distance, e);
+        std::push_heap(retire_queue.begin(), retire_queue.end(), std::greater<>());
+        continue;
+      }
+      // The edge's field is bounded by its windows and, in the gaps between them (where windows
+      // were dominated by a path through an end vertex, or none has come yet), by the paths
+      // through its end vertices: min(d(v0) + x, d(v1) + len - x) <= min(d(v0) + b, d(v1) + len - a)
+      // over a gap [a, b]. Every window must also have been propagated (its key is below the
+      // front, so it has, unless it waits in the queue behind a trim).
+      const double bound = field_bound(e);
+      if (!(bound * (1 + kRetireMargin) < front)) {
+        retire_queue.emplace_back(std::isfinite(bound) ? bound : front + retry_step, e);
+        std::push_heap(retire_queue.begin(), retire_queue.end(), std::greater<>());
+        continue;
+      }
+      sl.max_distance = bound;
+      for (std::uint32_t i = 0; i < sl.count; ++i) {
+        const std::uint32_t id = sl.run[i].id;
+        Window& w = windows[id];
+        w.alive = false;
+        ++w.version;
+        --alive_windows;
+        free_windows.push_back(id);
+      }
+      slot_arena.release(sl.run, sl.cap_class);
+      sl.run = nullptr;
+      sl.count = 0;
+      sl.cap_class = 0;
+      sl.retired = true;
+      ++retired_edges;
+    }
   }
 
   void propagate_window(std::uint32_t id) {
@@ -1534,6 +1747,9 @@ struct GeodesicSolver::Impl {
     windows.clear();
     free_windows.clear();
     heap.clear();
+    retire_queue.clear();
+    retired_edges = retire_fallbacks = 0;
+    retiring = options.retire_passed_edges;
     alive_windows = 0;
     stats = GeodesicResult{};
     allowed = nullptr;
@@ -1627,6 +1843,7 @@ struct GeodesicSolver::Impl {
       } else {
         propagate_window(id);
       }
+      if (retiring) retire_passed_edges(top.key);
     }
     complete = heap.empty() || stats.stop_reason == "exhausted";
     if (complete) {
@@ -1645,6 +1862,8 @@ struct GeodesicSolver::Impl {
       if (targets_only) settled = 0;
     }
     stats.complete = complete;
+    stats.edges_retired = retired_edges;
+    stats.retire_fallbacks = retire_fallbacks;
     stats.settled_distance = settled;
     stats.targets_settled = true;
     for (VertexId t : targets)

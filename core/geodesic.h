@@ -50,6 +50,10 @@ struct GeodesicOptions {
   // Fill GeodesicResult::distance (one entry per vertex). False: it stays empty and the distances
   // are read with GeodesicSolver::vertex_distance(), so a query costs what it touches, not the mesh size.
   bool dense_distance = true;
+  // Free the windows of an edge once the front has passed it (its field is then final, and every
+  // later window is longer there). Exact; it keeps a full propagation's windows to those near the
+  // front (bunny_hr: 15k alive at most instead of 1.25 M). False keeps every window, for checks.
+  bool retire_passed_edges = true;
 };
 
 struct GeodesicResult {
@@ -64,6 +68,11 @@ struct GeodesicResult {
   std::size_t windows_created = 0;     // including the pieces made by trimming
   std::size_t windows_propagated = 0;  // windows pushed across a face
   std::size_t windows_peak = 0;        // most windows alive at once (memory driver)
+  // Edges whose windows were freed once the front had passed them (see geodesic.cpp), and
+  // windows that still reached such an edge without being provably longer (0 in every mesh
+  // measured; they cost work, not exactness).
+  std::size_t edges_retired = 0;
+  std::size_t retire_fallbacks = 0;
   std::size_t pseudo_sources = 0;      // vertices that restarted the front
   double seconds = 0;                  // wall time of the propagation
 };

@@ -757,6 +757,41 @@ TEST(GeodesicReal, TargetsOnlyKeepsTargetDistancesAndPaths) {
   EXPECT_LT(windows_only, windows_all);
 }
 
+// Retiring passed edges frees windows without changing what is computed: the same distances and
+// paths as keeping every window, a small fraction of the windows alive at once, and no window
+// that reached a retired edge unproven (a fallback). Bunny_hr (54 % saddles), camelhead (a
+// boundary) and 3holes (genus 3).
+TEST(GeodesicReal, RetiringPassedEdgesKeepsDistances) {
+  for (const char* relative : {"original/stanford-bunny/bunny_hr.obj", "original/camelhead/camelhead.off",
+                               "original/3holes/3holes.off"}) {
+    PDEMESH_SHARED_OR_SKIP(path, relative);
+    const TriangleMesh m = load_clean(path);
+    ASSERT_GT(m.faces.size(), 0u);
+    GeodesicSolver solver(m);
+    const VertexId s = static_cast<VertexId>(m.positions.size() / 3);
+    GeodesicOptions keep;
+    keep.retire_passed_edges = false;
+    auto all = solver.propagate(s, keep);
+    ASSERT_TRUE(all.ok());
+    auto retired = solver.propagate(s);
+    ASSERT_TRUE(retired.ok());
+    EXPECT_TRUE(retired->complete);
+    EXPECT_EQ(all->edges_retired, 0u);
+    EXPECT_GT(retired->edges_retired, solver.edge_count() / 2) << relative;
+    EXPECT_EQ(retired->retire_fallbacks, 0u) << relative;
+    EXPECT_GT(all->windows_peak, all->windows_created / 2) << relative;
+    EXPECT_LT(retired->windows_peak, retired->windows_created / 10) << relative;
+    std::size_t differ = 0;
+    for (VertexId v = 0; v < m.positions.size(); ++v) {
+      const double a = all->distance[v], b = retired->distance[v];
+      if (std::isinf(a) != std::isinf(b) || std::abs(a - b) > 1e-13 * std::max(a, 1e-300)) ++differ;
+    }
+    EXPECT_EQ(differ, 0u) << relative;
+    for (VertexId t : {VertexId{0}, static_cast<VertexId>(m.positions.size() - 1)})
+      if (std::isfinite(retired->distance[t])) expect_path_ok(solver, m, s, t, retired->distance[t]);
+  }
+}
+
 TEST(GeodesicReal, Fandisk) {
   PDEMESH_SHARED_OR_SKIP(path, "original/fandisk/fandisk.obj");
   check_real_mesh(load_clean(path), 3, false);
