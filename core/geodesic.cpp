@@ -1207,7 +1207,10 @@ struct GeodesicSolver::Impl {
     }
     const double d_b0 = window_distance(w, w.b0), d_b1 = window_distance(w, w.b1);
     if (dominated(w, d_b0, d_b1)) return;
-    if (beyond_bounds(w) || (targets_only && off_every_ellipse(w))) {
+    // window_key(w), from the end distances already at hand (sigma + min(r0, r1) and
+    // min(sigma + r0, sigma + r1) round alike).
+    const double key = w.sx >= w.b0 && w.sx <= w.b1 ? w.sigma + w.sy : std::min(d_b0, d_b1);
+    if (beyond_bounds(key) || (targets_only && off_every_ellipse(w, key))) {
       pruned = true;
       return;
     }
@@ -1300,7 +1303,11 @@ struct GeodesicSolver::Impl {
       piece.b1 = pieces.v[i][1];
       const std::uint32_t id = new_window(piece);
       windows[id].queued = queued;
-      if (queued) push_window(id);
+      if (queued) {
+        // Most windows go in whole: their key is known.
+        if (piece.b0 == w.b0 && piece.b1 == w.b1) heap.push({key, id, windows[id].version});
+        else push_window(id);
+      }
       repl.push_back({piece.b0, {piece.b1, id}});
       changed = true;
     }
@@ -1371,10 +1378,10 @@ struct GeodesicSolver::Impl {
   }
 
   // targets_only: no target can be reached through w faster than it already is.
-  bool off_every_ellipse(const Window& w) {
+  bool off_every_ellipse(const Window& w) { return off_every_ellipse(w, window_key(w)); }
+  bool off_every_ellipse(const Window& w, double key) {
     const Edge& e = edges[w.edge];
     if (!(e.length > 0)) return false;
-    const double key = window_key(w);
     const Vec3 a3 = pos[e.v[0]];
     const Vec3 u = (pos[e.v[1]] - a3) / e.length;
     const std::vector<VertexId>& targets = *targets_now;
@@ -1394,8 +1401,7 @@ struct GeodesicSolver::Impl {
     return true;
   }
 
-  bool beyond_bounds(const Window& w) {
-    const double key = window_key(w);
+  bool beyond_bounds(double key) {
     return key > max_distance_now || (!targets_now->empty() && key >= target_bound());
   }
 
@@ -1487,7 +1493,11 @@ struct GeodesicSolver::Impl {
     const Edge& e = edges[w.edge];
     const FaceId f = e.f[w.side];
     if (!face_allowed(f)) return;
-    if (dominated(w)) return;
+    const Vec2 d0{w.b0 - w.sx, w.sy}, d1{w.b1 - w.sx, w.sy};
+    // The lengths used below, each computed once (the same expressions as window_distance's, so
+    // the same values): square roots were a large part of the propagation.
+    const double nd0 = norm2(d0), nd1 = norm2(d1);
+    if (dominated(w, w.sigma + nd0, w.sigma + nd1)) return;
     if (targets_only && off_every_ellipse(w)) {
       pruned = true;
       return;
@@ -1497,10 +1507,6 @@ struct GeodesicSolver::Impl {
     const double len = e.length;
     const Vec2 a2{0, 0}, b2{len, 0}, c2 = opp2[w.edge][w.side];
     const Vec2 s{w.sx, -w.sy};
-    const Vec2 d0{w.b0 - w.sx, w.sy}, d1{w.b1 - w.sx, w.sy};
-    // The lengths used below, each computed once (the same expressions as before, so the same
-    // values): square roots were a large part of the propagation.
-    const double nd0 = norm2(d0), nd1 = norm2(d1);
     const double ra = norm2(a2 - s), rb = norm2(b2 - s), rc = norm2(c2 - s);
     {
       const Vec2 r = c2 - s;  // c2 inside the (slack-widened) cone of the window
