@@ -555,8 +555,9 @@ struct GeodesicSolver::Impl {
   std::vector<ReplEntry> slot_scratch;  // insert(): the replacement of the entries it overlapped
   std::vector<std::uint32_t> touched_edges;
   RadixQueue heap;
-  // Edges that hold windows, by the distance at which they may be retired (min-heap).
-  std::vector<std::pair<double, std::uint32_t>> retire_queue;
+  // Edges that hold windows, by the distance at which they may be retired (its keys rise with the
+  // front, so the window queue's kind of queue fits).
+  RadixQueue retire_queue;  // entries: (distance, edge, 0)
   std::size_t retired_edges = 0, retire_fallbacks = 0;
   bool retiring = true;  // GeodesicOptions::retire_passed_edges
   std::vector<Window> split_scratch;
@@ -944,8 +945,7 @@ struct GeodesicSolver::Impl {
       if (sl.run == nullptr) {
         touched_edges.push_back(edge);
         if (retiring) {
-          retire_queue.emplace_back(sl.max_distance, edge);
-          std::push_heap(retire_queue.begin(), retire_queue.end(), std::greater<>());
+          retire_queue.push({sl.max_distance, edge, 0});
         }
       } else {
         std::copy(sl.run, sl.run + first, dst);
@@ -1447,15 +1447,15 @@ struct GeodesicSolver::Impl {
   }
 
   void retire_passed_edges(double front) {
-    while (!retire_queue.empty() && retire_queue.front().first * (1 + kRetireMargin) < front) {
-      std::pop_heap(retire_queue.begin(), retire_queue.end(), std::greater<>());
-      const auto [key, e] = retire_queue.back();
-      retire_queue.pop_back();
+    while (!retire_queue.empty() && retire_queue.top().key * (1 + kRetireMargin) < front) {
+      const QueueEntry next = retire_queue.top();
+      retire_queue.pop();
+      const double key = next.key;
+      const std::uint32_t e = next.id;
       EdgeSlot& sl = edge_slot[e];
       if (sl.retired || sl.run == nullptr) continue;
       if (sl.max_distance > key) {  // farther windows arrived since it was scheduled
-        retire_queue.emplace_back(sl.max_distance, e);
-        std::push_heap(retire_queue.begin(), retire_queue.end(), std::greater<>());
+        retire_queue.push({sl.max_distance, e, 0});
         continue;
       }
       // The edge's field is bounded by its windows and, in the gaps between them (where windows
@@ -1465,8 +1465,7 @@ struct GeodesicSolver::Impl {
       // front, so it has, unless it waits in the queue behind a trim).
       const double bound = field_bound(e);
       if (!(bound * (1 + kRetireMargin) < front)) {
-        retire_queue.emplace_back(std::isfinite(bound) ? bound : front + retry_step, e);
-        std::push_heap(retire_queue.begin(), retire_queue.end(), std::greater<>());
+        retire_queue.push({std::isfinite(bound) ? bound : front + retry_step, e, 0});
         continue;
       }
       sl.max_distance = bound;
