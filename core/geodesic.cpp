@@ -243,22 +243,23 @@ class QuadHeap {
 
 // Monotone priority queue of queue entries (a radix heap, Ahuja-Mehlhorn-Orlin-Tarjan): the keys
 // popped by the propagation never decrease, so an entry only needs the bucket of the highest bit
-// in which it differs from the last entry popped. A push is one bit scan and an append; a pop
-// takes the lowest non-empty bucket, makes its smallest entry the new "last" and spreads the rest
-// into lower buckets (each entry moves down a few times in all). It replaced a four-ary heap
-// whose sift-downs were a fifth of a full propagation. The order is the same total one, by key
-// then (id, version), so the pop sequence is exactly that of any correct priority queue: results
-// do not depend on the queue. The few entries pushed below the last one popped (a pseudo-source
-// pops at its delayed key, kTie, and can emit windows nearer than that) wait in a small sorted
-// side heap that is always popped first.
+// in which its key differs from the last key popped. A push is one bit scan, an append and a
+// running minimum; a pop takes the lowest non-empty bucket, makes its smallest key the new "last"
+// and spreads the bucket into lower ones (each entry moves down a few times in all). It replaced
+// a four-ary heap whose sift-downs were a fifth of a full propagation. Entries of equal key pop
+// last in, first out: a fixed order, so results are reproducible, and exactness does not depend
+// on how ties are broken. The few entries pushed below the last key popped (a pseudo-source pops
+// at its delayed key, kTie, and can emit windows nearer than that) wait in a small side heap
+// that is always popped first.
 class RadixQueue {
  public:
   bool empty() const { return n_ == 0; }
   void clear() {
     for (int b = 0; b < kBuckets; ++b) buckets_[b].clear();
-    std::fill(std::begin(nonempty_), std::end(nonempty_), 0);
+    std::fill(std::begin(bucket_min_), std::end(bucket_min_), kNone);
+    nonempty_ = 0;
     below_.clear();
-    last_ = Key{0, 0};
+    last_ = 0;
     n_ = 0;
   }
   QueueEntry top() {
@@ -267,73 +268,70 @@ class RadixQueue {
     return decode(buckets_[0].back());
   }
   void push(const QueueEntry& q) {
-    const Key k = encode(q);
+    const Entry e{std::bit_cast<std::uint64_t>(q.key + 0.0), q.id, q.version};
     ++n_;
-    if (k < last_) {
-      below_.push_back(k);
-      std::push_heap(below_.begin(), below_.end(), std::greater<>());
+    if (e.key < last_) {
+      below_.push_back(e);
+      std::push_heap(below_.begin(), below_.end(), later);
       return;
     }
-    put(k);
+    put(e);
   }
   void pop() {
     --n_;
     if (!below_.empty()) {
-      std::pop_heap(below_.begin(), below_.end(), std::greater<>());
+      std::pop_heap(below_.begin(), below_.end(), later);
       below_.pop_back();
       return;
     }
     settle();
     buckets_[0].pop_back();
-    if (buckets_[0].empty()) nonempty_[0] &= ~std::uint64_t{1};
+    if (buckets_[0].empty()) nonempty_ &= ~std::uint64_t{1};
   }
 
  private:
-  // (key bits, id << 32 | version): the pair sorts as the entry.
-  using Key = std::pair<std::uint64_t, std::uint64_t>;
-  static constexpr int kBuckets = 129;
-  static Key encode(const QueueEntry& q) {
-    return {std::bit_cast<std::uint64_t>(q.key + 0.0), (std::uint64_t{q.id} << 32) | q.version};
-  }
-  static QueueEntry decode(const Key& k) {
-    return {std::bit_cast<double>(k.first), static_cast<std::uint32_t>(k.second >> 32),
-            static_cast<std::uint32_t>(k.second)};
-  }
-  // Bucket 0 holds entries equal to last_; bucket b > 0 those whose highest bit differing from
-  // last_ is bit b - 1 of the 128-bit value.
-  int bucket_of(const Key& k) const {
-    if (k.first != last_.first) return 65 + (63 - std::countl_zero(k.first ^ last_.first));
-    if (k.second != last_.second) return 1 + (63 - std::countl_zero(k.second ^ last_.second));
-    return 0;
-  }
-  void put(const Key& k) {
-    const int b = bucket_of(k);
-    buckets_[b].push_back(k);
-    nonempty_[b >> 6] |= std::uint64_t{1} << (b & 63);
+  // The key's bits sort as the key (a non-negative double).
+  struct Entry {
+    std::uint64_t key;
+    std::uint32_t id, version;
+  };
+  // Keys are non-negative, so their top (sign) bit never differs: 64 buckets suffice.
+  static constexpr int kBuckets = 64;
+  static constexpr std::uint64_t kNone = ~std::uint64_t{0};
+  static bool later(const Entry& a, const Entry& b) { return a.key > b.key; }
+  static QueueEntry decode(const Entry& e) { return {std::bit_cast<double>(e.key), e.id, e.version}; }
+  // Bucket 0 holds entries whose key equals last_; bucket b > 0 those whose highest bit differing
+  // from last_ is bit b - 1.
+  int bucket_of(std::uint64_t key) const { return key == last_ ? 0 : 64 - std::countl_zero(key ^ last_); }
+  void put(const Entry& e) {
+    const int b = bucket_of(e.key);
+    buckets_[b].push_back(e);
+    bucket_min_[b] = std::min(bucket_min_[b], e.key);
+    nonempty_ |= std::uint64_t{1} << b;
   }
   // Makes bucket 0 non-empty (the queue is not empty and below_ is).
   void settle() {
-    if (nonempty_[0] & 1) return;
-    int b = 0;
-    for (int w = 0; w < 3; ++w)
-      if (nonempty_[w] != 0) {
-        b = 64 * w + std::countr_zero(nonempty_[w]);
-        break;
-      }
-    std::vector<Key>& from = buckets_[b];
-    last_ = *std::min_element(from.begin(), from.end());
-    nonempty_[b >> 6] &= ~(std::uint64_t{1} << (b & 63));
+    if (!buckets_[0].empty()) return;
+    const int b = std::countr_zero(nonempty_);
+    last_ = bucket_min_[b];
+    bucket_min_[b] = kNone;
+    nonempty_ &= ~(std::uint64_t{1} << b);
     // Every entry of the bucket now differs from last_ below bit b - 1, so it moves to a lower
-    // bucket (and the new last itself to bucket 0); `from` is swapped out first because put()
-    // never writes back into it.
-    scratch_.swap(from);
-    for (const Key& k : scratch_) put(k);
+    // bucket (the smallest to bucket 0); the bucket is swapped out first because put() never
+    // writes back into it.
+    scratch_.swap(buckets_[b]);
+    for (const Entry& e : scratch_) put(e);
     scratch_.clear();
   }
-  std::array<std::vector<Key>, kBuckets> buckets_;
-  std::uint64_t nonempty_[3] = {0, 0, 0};
-  std::vector<Key> below_, scratch_;
-  Key last_{0, 0};
+  std::array<std::vector<Entry>, kBuckets> buckets_;
+  std::array<std::uint64_t, kBuckets> bucket_min_ = [] {
+    std::array<std::uint64_t, kBuckets> m{};
+    m.fill(kNone);
+    return m;
+  }();
+  std::uint64_t nonempty_ = 0;  // bit b: bucket b is not empty
+  std::vector<Entry> below_, scratch_;
+  std::uint64_t last_ = 0;
   std::size_t n_ = 0;
 };
 
