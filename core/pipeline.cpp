@@ -100,56 +100,38 @@ Vec3 point_on_path(const TriangleMesh& cut_mesh, const LayoutPath& path, double 
          cut_mesh.positions[path.vertices[hi]] * s;
 }
 
-}  // namespace
+// Lost-part check (run_pipeline): a finest level whose backward distance exceeds this percentage
+// of the diagonal and this multiple of the forward one is built again from a base this much
+// larger (at least 8 faces more), at most kBaseRetries times. In the sweep of every reference,
+// converted and dirty model only camelhead.glb met it (15.7 % backward vs 2.0 % forward); the
+// next largest backward distance at level 3 was 3.7 % (truck, forward 2.8 %).
+constexpr double kLostPartPercent = 5.0;
+constexpr double kLostPartRatio = 2.0;
+constexpr double kRetryGrowth = 1.25;
+constexpr int kBaseRetries = 2;
 
-Result<PipelineResult> run_pipeline(const TriangleMesh& raw_mesh, const PipelineOptions& options,
-                                    PipelineContext& context) {
-  const auto t_start = Clock::now();
-  if (Status s = validate(options); !s) return s.error();
-  Progress progress(context);
-  json stages = json::array();
+// What build_levels() made: the base mesh and its levels, with what the report needs.
+struct LevelsBuild {
+  DecimateResult decimated;
+  PatchLayout layout;
+  json pde_report = nullptr;
+  ResampleResult levels;
+  std::size_t inverted = 0, degenerate_uv = 0, edges_split = 0, faces_split = 0;
+  int relax_iterations = 0;
+};
+
+// One attempt at the levels: decimation to the base mesh, layout, parameterization, PDE patches
+// and resampling (§1-§6), with the given decimation target. `solver_builder` (building
+// `geodesic_solver` on the second core during the decimation) is joined after the decimation.
+Result<LevelsBuild> build_levels(const TriangleMesh& original, const PipelineOptions& options,
+                                 const DecimateOptions& decimate_options, const LayoutOptions& layout_options,
+                                 std::thread& solver_builder, const std::unique_ptr<GeodesicSolver>& geodesic_solver, int threads,
+                                 PipelineContext& context, Progress& progress, json& stages) {
   auto stage_done = [&](const char* name, Clock::time_point t0) {
     stages.push_back({{"name", name}, {"seconds", seconds_since(t0)}});
   };
-  const int threads = resolve_thread_count(options.threads);
-
-  // §0 Clean: weld, drop degenerate/duplicate faces, orient, repair non-manifold elements.
-  progress.report("clean", 0);
-  auto t0 = Clock::now();
-  Result<CleanResult> cleaned = clean_mesh(raw_mesh);
-  if (!cleaned) return cleaned.error();
-  const TriangleMesh& original = cleaned->mesh;
-  stage_done("clean", t0);
-  if (canceled(context)) return canceled_error();
-
-  // §1 Base mesh by decimation.
   progress.report("decimate", 5);
-  t0 = Clock::now();
-  DecimateOptions decimate_options = options.decimation;
-  decimate_options.target_faces = static_cast<std::size_t>(options.base_faces);
-  if (decimate_options.threads == 0) decimate_options.threads = threads;
-  LayoutOptions layout_options = options.layout;
-  if (layout_options.threads == 0) layout_options.threads = threads;
-  const bool geodesics_skipped_for_size = layout_options.use_geodesics &&
-                                          options.geodesic_face_limit > 0 &&
-                                          original.faces.size() > options.geodesic_face_limit;
-  if (geodesics_skipped_for_size) layout_options.use_geodesics = false;
-  if (options.improve_base && layout_options.use_geodesics) {
-    decimate_options.flip_between_levels = true;
-    decimate_options.move_within_trees = true;
-  }
-  // The layout's exact-geodesic solver depends only on the original: it is built on the second
-  // core while the (sequential) decimation runs (bunny_hr: ~25 ms off the layout).
-  std::unique_ptr<GeodesicSolver> geodesic_solver;
-  std::thread solver_builder;
-  if (layout_options.use_geodesics && threads > 1)
-    solver_builder = std::thread([&] {
-      try {
-        geodesic_solver = std::make_unique<GeodesicSolver>(original);
-      } catch (const std::bad_alloc&) {
-        geodesic_solver.reset();  // the layout then builds its own (and reports what fails)
-      }
-    });
+  auto t0 = Clock::now();
   Result<DecimateResult> decimated = decimate(original, decimate_options);
   if (solver_builder.joinable()) solver_builder.join();
   if (!decimated) return decimated.error();
@@ -313,12 +295,64 @@ Result<PipelineResult> run_pipeline(const TriangleMesh& raw_mesh, const Pipeline
   if (!levels) return levels.error();
   stage_done("resample", t0);
 
-  // Metrics and encoding, coarse to fine, so each level can be served as soon as it is ready.
-  // A level's GLB is encoded on its own thread while the metrics (on `threads` threads) measure
-  // it: Draco is single-threaded, and the two share nothing but the (read-only) level mesh. The
-  // stage seconds are each stage's own elapsed time, so they overlap.
-  PipelineResult result;
-  json levels_report = json::array();
+  LevelsBuild built{std::move(decimated.value()), std::move(layout.value()), std::move(pde_report),
+                    std::move(levels.value()), inverted, degenerate_uv, edges_split, faces_split,
+                    resample_options.relax_iterations};
+  return built;
+}
+
+}  // namespace
+
+Result<PipelineResult> run_pipeline(const TriangleMesh& raw_mesh, const PipelineOptions& options,
+                                    PipelineContext& context) {
+  const auto t_start = Clock::now();
+  if (Status s = validate(options); !s) return s.error();
+  Progress progress(context);
+  json stages = json::array();
+  auto stage_done = [&](const char* name, Clock::time_point t0) {
+    stages.push_back({{"name", name}, {"seconds", seconds_since(t0)}});
+  };
+  const int threads = resolve_thread_count(options.threads);
+
+  // §0 Clean: weld, drop degenerate/duplicate faces, orient, repair non-manifold elements.
+  progress.report("clean", 0);
+  auto t0 = Clock::now();
+  Result<CleanResult> cleaned = clean_mesh(raw_mesh);
+  if (!cleaned) return cleaned.error();
+  const TriangleMesh& original = cleaned->mesh;
+  stage_done("clean", t0);
+  if (canceled(context)) return canceled_error();
+
+  // §1 Base mesh by decimation.
+  DecimateOptions decimate_options = options.decimation;
+  decimate_options.target_faces = static_cast<std::size_t>(options.base_faces);
+  if (decimate_options.threads == 0) decimate_options.threads = threads;
+  LayoutOptions layout_options = options.layout;
+  if (layout_options.threads == 0) layout_options.threads = threads;
+  const bool geodesics_skipped_for_size = layout_options.use_geodesics &&
+                                          options.geodesic_face_limit > 0 &&
+                                          original.faces.size() > options.geodesic_face_limit;
+  if (geodesics_skipped_for_size) layout_options.use_geodesics = false;
+  if (options.improve_base && layout_options.use_geodesics) {
+    decimate_options.flip_between_levels = true;
+    decimate_options.move_within_trees = true;
+  }
+  // The layout's exact-geodesic solver depends only on the original: it is built on the second
+  // core while the (sequential) decimation runs (bunny_hr: ~25 ms off the layout).
+  std::unique_ptr<GeodesicSolver> geodesic_solver;
+  std::thread solver_builder;
+  if (layout_options.use_geodesics && threads > 1)
+    solver_builder = std::thread([&] {
+      try {
+        geodesic_solver = std::make_unique<GeodesicSolver>(original);
+      } catch (const std::bad_alloc&) {
+        geodesic_solver.reset();  // the layout then builds its own (and reports what fails)
+      }
+    });
+  Result<LevelsBuild> built = build_levels(original, options, decimate_options, layout_options, solver_builder,
+                                           geodesic_solver, threads, context, progress, stages);
+  if (!built) return built.error();
+
   std::optional<SurfaceDistance> reference;
   double metrics_seconds = 0, encode_seconds = 0;
   if (options.compute_metrics) {
@@ -326,10 +360,65 @@ Result<PipelineResult> run_pipeline(const TriangleMesh& raw_mesh, const Pipeline
     reference.emplace(original);
     metrics_seconds += seconds_since(tm);
   }
+  // A base that lost a part of the surface: with the automatic base size, a protrusion (an ear, a
+  // handle's tip) can end up inside one patch, whose parameterization then shrinks it below every
+  // level's samples, so the finest level misses it by far (camelhead.glb, 109 base faces: 15.7 %
+  // of the diagonal at level 3, while the same mesh as OFF kept 130 faces and 1.8 %). Seen as a
+  // finest level whose original-to-level distance (backward) is both large and much larger than
+  // the level-to-original one. Then the levels are built again from a larger base, and the
+  // better attempt is kept. Checked before any level is handed out, so streaming sees only the
+  // kept one; the finest level's figures are measured once and reused below.
+  json base_retries = json::array();
+  std::optional<LevelMetrics> finest_metrics;
+  if (reference && options.base_faces == 0 && options.levels >= 1) {
+    const auto tm = Clock::now();
+    auto measure_finest = [&](LevelsBuild& b) {
+      TriangleMesh& finest = b.levels.levels.back();
+      finest.normals = compute_vertex_normals(finest);
+      return reference->measure(finest, pipeline_level_metrics_options(finest.face_count(), true, threads));
+    };
+    auto lost_part = [](const LevelMetrics& m) {
+      const double backward = 100.0 * m.distance.backward_max / m.reference_diagonal;
+      const double forward = 100.0 * m.distance.forward_max / m.reference_diagonal;
+      return backward > kLostPartPercent && backward > kLostPartRatio * forward;
+    };
+    Result<LevelMetrics> m = measure_finest(*built);
+    if (!m) return m.error();
+    for (int attempt = 0; attempt < kBaseRetries && lost_part(*m); ++attempt) {
+      if (canceled(context)) return canceled_error();
+      const std::size_t faces = built->decimated.base_mesh.face_count();
+      base_retries.push_back(
+          {{"base_faces", faces},
+           {"backward_max_percent", 100.0 * m->distance.backward_max / m->reference_diagonal},
+           {"forward_max_percent", 100.0 * m->distance.forward_max / m->reference_diagonal}});
+      DecimateOptions larger = decimate_options;
+      larger.target_faces = std::max(faces + 8, static_cast<std::size_t>(std::ceil(kRetryGrowth * faces)));
+      metrics_seconds += seconds_since(tm);
+      Result<LevelsBuild> again = build_levels(original, options, larger, layout_options, solver_builder,
+                                               geodesic_solver, threads, context, progress, stages);
+      if (!again) break;  // a larger base that cannot be laid out: keep the first
+      Result<LevelMetrics> m_again = measure_finest(*again);
+      if (!m_again) return m_again.error();
+      if (!(m_again->distance.backward_max < m->distance.backward_max)) break;
+      built = std::move(again);
+      m = std::move(m_again);
+    }
+    finest_metrics = std::move(*m);
+    metrics_seconds += seconds_since(tm);
+  }
+  const DecimateResult& d = built->decimated;
+  const TriangleMesh& base = d.base_mesh;
+
+  // Metrics and encoding, coarse to fine, so each level can be served as soon as it is ready.
+  // A level's GLB is encoded on its own thread while the metrics (on `threads` threads) measure
+  // it: Draco is single-threaded, and the two share nothing but the (read-only) level mesh. The
+  // stage seconds are each stage's own elapsed time, so they overlap.
+  PipelineResult result;
+  json levels_report = json::array();
   for (int k = 0; k <= options.levels; ++k) {
     if (canceled(context)) return canceled_error();
     progress.report("level_" + std::to_string(k), 70 + 30.0 * k / (options.levels + 1));
-    TriangleMesh& level_mesh = levels->levels[k];
+    TriangleMesh& level_mesh = built->levels.levels[k];
     level_mesh.normals = compute_vertex_normals(level_mesh);
     LevelArtifact artifact;
     artifact.level = k;
@@ -363,7 +452,9 @@ Result<PipelineResult> run_pipeline(const TriangleMesh& raw_mesh, const Pipeline
       // pipeline_level_metrics_options and bench_metrics).
       const MetricsOptions metrics_options =
           pipeline_level_metrics_options(level_mesh.face_count(), k == options.levels, threads);
-      Result<LevelMetrics> m = reference->measure(level_mesh, metrics_options);
+      Result<LevelMetrics> m = k == options.levels && finest_metrics
+                                   ? Result<LevelMetrics>(*finest_metrics)
+                                   : reference->measure(level_mesh, metrics_options);
       if (m) {
         artifact.hausdorff_percent = m->distance.hausdorff_percent;
         artifact.rms_percent = m->distance.rms_percent;
@@ -411,8 +502,7 @@ Result<PipelineResult> run_pipeline(const TriangleMesh& raw_mesh, const Pipeline
   stages.push_back({{"name", "metrics"}, {"seconds", metrics_seconds}});
   stages.push_back({{"name", "encode"}, {"seconds", encode_seconds}});
 
-  const DecimateResult& d = *decimated;
-  const LayoutStats& ls = layout->stats;
+  const LayoutStats& ls = built->layout.stats;
   json report = {
       {"input", json::parse(mesh_info_json(*cleaned))},
       {"options",
@@ -438,6 +528,7 @@ Result<PipelineResult> run_pipeline(const TriangleMesh& raw_mesh, const Pipeline
         {"halves", d.halves},
         {"seam_vertices", d.seam_vertices},
         {"seam_pass_faces", d.seam_pass_faces},
+        {"retries", base_retries},
         {"refusals",
          {{"link", d.refusals.link},
           {"quality", d.refusals.quality},
@@ -458,22 +549,22 @@ Result<PipelineResult> run_pipeline(const TriangleMesh& raw_mesh, const Pipeline
         {"boundary_paths", ls.boundary_paths},
         {"points_inserted", ls.points_inserted},
         {"non_disk_patches", ls.non_disk_patches},
-        {"inverted_parameter_triangles", inverted},
-        {"degenerate_parameter_triangles", degenerate_uv},
-        {"parameterization_edges_split", edges_split},
-        {"parameterization_faces_split", faces_split},
+        {"inverted_parameter_triangles", built->inverted},
+        {"degenerate_parameter_triangles", built->degenerate_uv},
+        {"parameterization_edges_split", built->edges_split},
+        {"parameterization_faces_split", built->faces_split},
         {"area_relative_error", ls.area_relative_error},
         {"geodesics_skipped_for_size", geodesics_skipped_for_size},
         {"geodesic_refused_cut", ls.geodesic_refused_cut},
         {"geodesic_refused_sector", ls.geodesic_refused_sector},
         {"geodesic_refused_topology", ls.geodesic_refused_topology},
         {"seconds", ls.seconds}}},
-      {"pde", pde_report},
+      {"pde", built->pde_report},
       {"resample",
-       {{"relax_iterations", resample_options.relax_iterations},
-        {"relax_moves", levels->relax_moves},
-        {"relax_refused", levels->relax_refused},
-        {"evaluations", levels->evaluations}}},
+       {{"relax_iterations", built->relax_iterations},
+        {"relax_moves", built->levels.relax_moves},
+        {"relax_refused", built->levels.relax_refused},
+        {"evaluations", built->levels.evaluations}}},
       {"levels", levels_report},
       {"seconds", seconds_since(t_start)}};
   result.report_json = report.dump(2) + "\n";

@@ -206,6 +206,32 @@ TEST(PipelineShared, BunnyLevel5MeetsTheQualityThresholds) {
   }
 }
 
+// camelhead.glb decimates (in its own vertex order) to a 109-face base that puts the tip of an
+// ear inside one patch: level 3 then misses it by 15.7 % of the diagonal. The lost-part check
+// builds the levels again from a larger base; the report says so, and the finest level is close
+// to the original both ways. The same mesh as OFF needs no second attempt.
+TEST(PipelineShared, LostPartIsBuiltAgainFromALargerBase) {
+  PDEMESH_SHARED_OR_SKIP(path, "converted/camelhead.glb");
+  PDEMESH_SHARED_OR_SKIP(off_path, "original/camelhead/camelhead.off");
+  PipelineOptions options;
+  options.levels = 3;
+  Result<PipelineRun> r = run(read_raw(path), options);
+  ASSERT_TRUE(r.ok()) << r.error().code << ": " << r.error().message;
+  const json& retries = r->report["decimation"]["retries"];
+  ASSERT_GE(retries.size(), 1u);
+  EXPECT_GT(retries[0]["backward_max_percent"].get<double>(), 5.0);
+  EXPECT_GT(r->report["decimation"]["base_faces"].get<std::size_t>(), retries[0]["base_faces"].get<std::size_t>());
+  const json& finest = r->report["levels"].back();
+  EXPECT_LT(finest["backward_max_percent"].get<double>(), 3.0);
+  EXPECT_LT(finest["hausdorff_percent"].get<double>(), 3.0);
+  expect_level_structure(*r, "camelhead.glb");
+
+  Result<PipelineRun> off = run(read_raw(off_path), options);
+  ASSERT_TRUE(off.ok()) << off.error().code;
+  EXPECT_TRUE(off->report["decimation"]["retries"].empty());
+  EXPECT_LT(off->report["levels"].back()["hausdorff_percent"].get<double>(), 3.0);
+}
+
 // Every closed or boundary model of the shared originals completes with its topology kept.
 TEST(PipelineShared, EveryReferenceModelCompletesWithItsTopology) {
   for (const char* rel :
