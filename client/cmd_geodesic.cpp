@@ -138,11 +138,18 @@ int cmd_geodesic(int argc, char** argv) {
                               {"path_length", number(r.path_length)},
                               {"path_points", r.path_points}});
     j["seconds"] = seconds;
+    // Beyond the keys: the mesh and the work done, for performance checks.
+    j["vertices"] = mesh.positions.size();
+    j["faces"] = mesh.faces.size();
+    j["stop_reason"] = run->stop_reason;
+    j["windows_created"] = run->windows_created;
+    j["windows_peak"] = run->windows_peak;
     std::printf("%s\n", j.dump(2).c_str());
     return 0;
   }
-  std::printf("source %u: %zu vertices, %zu faces; %s after %zu windows\n", source, mesh.positions.size(),
-              mesh.faces.size(), run->stop_reason.c_str(), run->windows_created);
+  std::printf("source %u: %zu vertices, %zu faces; %s after %zu windows (at most %zu alive)\n", source,
+              mesh.positions.size(), mesh.faces.size(), run->stop_reason.c_str(), run->windows_created,
+              run->windows_peak);
   if (rows.empty()) {
     double farthest = 0;
     std::size_t reached = 0;

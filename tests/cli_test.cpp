@@ -4,6 +4,7 @@
 #include <sys/wait.h>
 
 #include <algorithm>
+#include <cmath>
 #include <cstdlib>
 #include <functional>
 #include <utility>
@@ -49,10 +50,34 @@ class CliTest : public ::testing::Test {
     stderr_text = read_text(err);
     return WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
   }
+  // The same, with stdout kept in stdout_text.
+  int run_capture(const std::string& args) {
+    const fs::path out = root_ / "stdout.txt", err = root_ / "stderr.txt";
+    const std::string cmd = "'" + cli_ + "' " + args + " >'" + out.string() + "' 2>'" + err.string() + "'";
+    const int rc = std::system(cmd.c_str());
+    stdout_text = read_text(out);
+    stderr_text = read_text(err);
+    return WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
+  }
   std::string cli_;
   fs::path root_;
-  std::string stderr_text;
+  std::string stderr_text, stdout_text;
 };
+
+// An OBJ of a flat (n - 1) x (n - 1) grid of unit squares (vertex i + n j at (i, j, 0)), split
+// alternately along their two diagonals (a straight path then crosses faces, not only edges).
+std::string write_grid_obj(const fs::path& path, int n) {
+  std::ofstream out(path);
+  for (int j = 0; j < n; ++j)
+    for (int i = 0; i < n; ++i) out << "v " << i << " " << j << " 0\n";
+  for (int j = 0; j + 1 < n; ++j)
+    for (int i = 0; i + 1 < n; ++i) {
+      const int a = 1 + i + n * j, b = a + 1, c = a + n, d = c + 1;
+      if ((i + j) % 2 == 0) out << "f " << a << " " << b << " " << d << "\nf " << a << " " << d << " " << c << "\n";
+      else out << "f " << a << " " << b << " " << c << "\nf " << b << " " << d << " " << c << "\n";
+    }
+  return path.string();
+}
 
 TEST_F(CliTest, RemeshWritesTheDocumentedOutput) {
   const fs::path out = root_ / "out";
@@ -149,6 +174,61 @@ TEST_F(CliTest, RemeshBadInputAndOptionsExitTwoWithAMessage) {
   EXPECT_EQ(run("remesh '" + pdemesh::test::sample_model() + "' -o '" + out.string() + "' --quantization 31"), 2);
   EXPECT_EQ(run("remesh '" + pdemesh::test::sample_model() + "'"), 2);  // no -o
   EXPECT_FALSE(fs::exists(out / "manifest.json"));
+}
+
+}  // namespace
+
+namespace {
+
+// `pdemesh geodesic`, the diagnostic command of issue 4: on a flat grid the geodesic distance is
+// the straight distance, and the traced path is as long.
+TEST_F(CliTest, GeodesicJsonGivesDistancesAndPathsOnAFlatGrid) {
+  const std::string grid = write_grid_obj(root_ / "grid.obj", 7);
+  ASSERT_EQ(run_capture("geodesic '" + grid + "' --source 0 --targets 48,17 --json"), 0) << stderr_text;
+  EXPECT_EQ(stderr_text.find("renumbered"), std::string::npos) << stderr_text;
+  const json j = json::parse(stdout_text, nullptr, false);
+  ASSERT_TRUE(j.is_object()) << stdout_text;
+  EXPECT_EQ(j["source"].get<int>(), 0);
+  ASSERT_EQ(j["targets"].size(), 2u);
+  const double expected[2] = {std::sqrt(72.0), std::sqrt(9.0 + 4.0)};  // (6, 6) and (3, 2)
+  for (int k = 0; k < 2; ++k) {
+    const json& t = j["targets"][k];
+    EXPECT_EQ(t["vertex"].get<int>(), k == 0 ? 48 : 17);
+    EXPECT_NEAR(t["distance"].get<double>(), expected[k], 1e-12 * expected[k]);
+    EXPECT_NEAR(t["path_length"].get<double>(), expected[k], 1e-12 * expected[k]);
+    EXPECT_GE(t["path_points"].get<int>(), 2);
+  }
+  EXPECT_GT(j["seconds"].get<double>(), 0.0);
+  EXPECT_EQ(j["vertices"].get<int>(), 49);
+  EXPECT_EQ(j["faces"].get<int>(), 72);
+  EXPECT_EQ(j["stop_reason"].get<std::string>(), "targets_settled");
+  EXPECT_GT(j["windows_created"].get<int>(), 0);
+  EXPECT_LE(j["windows_peak"].get<int>(), j["windows_created"].get<int>());
+
+  // No targets: the whole surface, and the text form says so.
+  ASSERT_EQ(run_capture("geodesic '" + grid + "' --source 24 --json"), 0) << stderr_text;
+  const json all = json::parse(stdout_text, nullptr, false);
+  ASSERT_TRUE(all.is_object()) << stdout_text;
+  EXPECT_TRUE(all["targets"].empty());
+  EXPECT_EQ(all["stop_reason"].get<std::string>(), "exhausted");
+  ASSERT_EQ(run_capture("geodesic '" + grid + "' --source 24"), 0) << stderr_text;
+  EXPECT_NE(stdout_text.find("reached 49 vertices"), std::string::npos) << stdout_text;
+}
+
+TEST_F(CliTest, GeodesicBadArgumentsExitTwoWithAMessage) {
+  const std::string grid = write_grid_obj(root_ / "grid.obj", 4);
+  EXPECT_EQ(run_capture("geodesic '" + grid + "'"), 2);
+  EXPECT_NE(stderr_text.find("--source"), std::string::npos) << stderr_text;
+  EXPECT_EQ(run_capture("geodesic '" + grid + "' --source x"), 2);
+  EXPECT_EQ(run_capture("geodesic '" + grid + "' --source 0 --targets 1,,2"), 2);
+  EXPECT_EQ(run_capture("geodesic '" + grid + "' --source 0 --frobnicate"), 2);
+  EXPECT_EQ(run_capture("geodesic '" + grid + "' --source 16"), 2);  // 16 vertices: 0..15
+  EXPECT_NE(stderr_text.find("geodesic_bad_source"), std::string::npos) << stderr_text;
+  EXPECT_EQ(run_capture("geodesic '" + grid + "' --source 0 --targets 3,99"), 2);
+  EXPECT_NE(stderr_text.find("geodesic_bad_target"), std::string::npos) << stderr_text;
+  EXPECT_NE(run_capture("geodesic '" + (root_ / "missing.obj").string() + "' --source 0"), 0);
+  EXPECT_FALSE(stderr_text.empty());
+  EXPECT_TRUE(stdout_text.empty()) << stdout_text;
 }
 
 }  // namespace
