@@ -232,3 +232,55 @@ TEST_F(CliTest, GeodesicBadArgumentsExitTwoWithAMessage) {
 }
 
 }  // namespace
+
+namespace {
+
+// `pdemesh info --json` (issue 2's stable keys) and `pdemesh convert`, as a user runs them.
+TEST_F(CliTest, InfoJsonHasTheStableKeys) {
+  ASSERT_EQ(run_capture("info '" + pdemesh::test::sample_model() + "' --json"), 0) << stderr_text;
+  const json j = json::parse(stdout_text, nullptr, false);
+  ASSERT_TRUE(j.is_object()) << stdout_text;
+  for (const char* key : {"raw_vertices", "vertices", "faces", "components", "boundary_loops", "genus",
+                          "non_manifold_edges", "non_manifold_vertices", "degenerate_faces_removed",
+                          "duplicate_faces_removed", "bbox_min", "bbox_max", "bbox_diagonal"})
+    EXPECT_TRUE(j.contains(key)) << key;
+  // The sample is a torus: one closed genus-1 component.
+  EXPECT_EQ(j["genus"].get<int>(), 1);
+  EXPECT_EQ(j["components"].get<int>(), 1);
+  EXPECT_EQ(j["boundary_loops"].get<int>(), 0);
+  EXPECT_EQ(j["faces"].get<int>(), 4608);
+  EXPECT_EQ(j["bbox_min"].size(), 3u);
+  double diag2 = 0;
+  for (int k = 0; k < 3; ++k) {
+    const double d = j["bbox_max"][k].get<double>() - j["bbox_min"][k].get<double>();
+    diag2 += d * d;
+  }
+  EXPECT_NEAR(j["bbox_diagonal"].get<double>(), std::sqrt(diag2), 1e-12);
+
+  EXPECT_EQ(run_capture("info '" + (root_ / "missing.glb").string() + "'"), 2);
+  EXPECT_NE(stderr_text.find("pdemesh: error [file_not_found]"), std::string::npos) << stderr_text;
+  std::ofstream(root_ / "garbage.glb") << "garbage";
+  EXPECT_EQ(run_capture("info '" + (root_ / "garbage.glb").string() + "' --json"), 2);
+  EXPECT_NE(stderr_text.find("pdemesh: error [glb_"), std::string::npos) << stderr_text;
+  EXPECT_TRUE(stdout_text.empty()) << stdout_text;
+}
+
+TEST_F(CliTest, ConvertWritesAReadableGlbEitherWay) {
+  for (const char* compression : {"none", "draco"}) {
+    const fs::path out = root_ / (std::string("torus_") + compression + ".glb");
+    ASSERT_EQ(run_capture("convert '" + pdemesh::test::sample_model() + "' '" + out.string() + "' --compression " +
+                          compression),
+              0)
+        << stderr_text;
+    auto mesh = pdemesh::read_mesh_file(out.string());
+    ASSERT_TRUE(mesh.ok()) << compression;
+    EXPECT_EQ(mesh->mesh.faces.size(), 4608u) << compression;
+  }
+  EXPECT_EQ(run_capture("convert '" + pdemesh::test::sample_model() + "' '" + (root_ / "x.glb").string() +
+                        "' --compression zip"),
+            2);
+  EXPECT_FALSE(fs::exists(root_ / "x.glb"));
+  EXPECT_EQ(run_capture("convert '" + pdemesh::test::sample_model() + "'"), 2);
+}
+
+}  // namespace
