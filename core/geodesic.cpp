@@ -18,7 +18,10 @@
 // through either face's opposite vertex is shorter on its whole interval) removed 3,304 of them
 // and cost 7 % more time. What is done instead: an edge's windows are freed once the front has
 // passed it (retire_passed_edges), so at most ~15k are alive at once on bunny_hr (dragon: 96k
-// instead of 29.7 M, 421 MB instead of 2.8 GB).
+// instead of 29.7 M, 421 MB instead of 2.8 GB). What is left is instruction count, not memory:
+// about 2,000 instructions per window at ~2 per cycle (callgrind, bunny_hr full propagation:
+// queue 478 M, propagate_window 324 M, new_wins 309 M, the rest of insert 264 M, of which ~30
+// square roots per window); prefetching, a vertex reordering and -O3 changed nothing measurable.
 #include "core/geodesic.h"
 
 #include <algorithm>
@@ -246,11 +249,12 @@ class QuadHeap {
 // in which its key differs from the last key popped. A push is one bit scan, an append and a
 // running minimum; a pop takes the lowest non-empty bucket, makes its smallest key the new "last"
 // and spreads the bucket into lower ones (each entry moves down a few times in all). It replaced
-// a four-ary heap whose sift-downs were a fifth of a full propagation. Entries of equal key pop
-// last in, first out: a fixed order, so results are reproducible, and exactness does not depend
-// on how ties are broken. The few entries pushed below the last key popped (a pseudo-source pops
-// at its delayed key, kTie, and can emit windows nearer than that) wait in a small side heap
-// that is always popped first.
+// a four-ary heap whose sift-downs were a fifth of a full propagation; a four-ary heap on the
+// 64-bit key alone, a radix heap of 4-bit digits and a bucket queue of fixed key width were each
+// 3-8 % slower than this one. Entries of equal key pop last in, first out: a fixed order, so
+// results are reproducible, and exactness does not depend on how ties are broken. The few
+// entries pushed below the last key popped (a pseudo-source pops at its delayed key, kTie, and
+// can emit windows nearer than that) wait in a small side heap that is always popped first.
 class RadixQueue {
  public:
   bool empty() const { return n_ == 0; }
