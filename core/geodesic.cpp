@@ -178,72 +178,6 @@ struct QueueEntry {
   std::uint32_t version;
 };
 
-// Min-heap of queue entries with four children per node (half the levels of a binary heap). The
-// order is a total one: by key, then (id, version), so the pops do not depend on the heap's
-// shape. An entry is stored as one 128-bit integer that sorts in that order (the bits of a
-// non-negative double sort as the double), which makes choosing the smallest of four children
-// branch-free: the compares of the old entry-by-entry loop were mispredicted most of the time,
-// and popping was a fifth of a full propagation. The root sits in the last slot of a 64-byte
-// line, so that every node's four children fill exactly one line; unused slots hold the largest
-// value, so no node needs a partial-children special case.
-class QuadHeap {
- public:
-  bool empty() const { return n_ == 0; }
-  void clear() {
-    n_ = 0;
-    lines_.clear();
-  }
-  QueueEntry top() const {
-    const U128 e = at(0);
-    return {std::bit_cast<double>(static_cast<std::uint64_t>(e >> 64)), static_cast<std::uint32_t>(e >> 32),
-            static_cast<std::uint32_t>(e)};
-  }
-  void push(const QueueEntry& q) {
-    const U128 e = (U128{std::bit_cast<std::uint64_t>(q.key + 0.0)} << 64) | (U128{q.id} << 32) | q.version;
-    std::size_t i = n_++;
-    while (lines_.size() <= ((i + 3) >> 2) + 1) lines_.push_back(kEmptyLine);
-    while (i > 0) {
-      const std::size_t parent = (i - 1) / 4;
-      if (!(e < at(parent))) break;
-      at(i) = at(parent);
-      i = parent;
-    }
-    at(i) = e;
-  }
-  void pop() {
-    const U128 last = at(n_ - 1);
-    at(n_ - 1) = kMax;
-    if (--n_ == 0) return;
-    std::size_t i = 0;
-    for (;;) {
-      if (4 * i + 1 >= n_) break;
-      const Line& l = lines_[i + 1];
-      const U128 a = l.e[0], b = l.e[1], c = l.e[2], d = l.e[3];
-      const bool ba = b < a, dc = d < c;
-      const U128 m1 = ba ? b : a, m2 = dc ? d : c;
-      const bool second = m2 < m1;
-      const U128 m = second ? m2 : m1;
-      if (!(m < last)) break;
-      const std::size_t best = second ? 2 + std::size_t{dc} : std::size_t{ba};
-      at(i) = m;
-      i = 4 * i + 1 + best;
-    }
-    at(i) = last;
-  }
-
- private:
-  __extension__ typedef unsigned __int128 U128;
-  static constexpr U128 kMax = ~U128{0};
-  struct alignas(64) Line {
-    U128 e[4];
-  };
-  static constexpr Line kEmptyLine{{kMax, kMax, kMax, kMax}};
-  U128& at(std::size_t i) { return lines_[(i + 3) >> 2].e[(i + 3) & 3]; }
-  const U128& at(std::size_t i) const { return lines_[(i + 3) >> 2].e[(i + 3) & 3]; }
-  std::vector<Line> lines_;
-  std::size_t n_ = 0;
-};
-
 // Monotone priority queue of queue entries (a radix heap, Ahuja-Mehlhorn-Orlin-Tarjan): the keys
 // popped by the propagation never decrease, so an entry only needs the bucket of the highest bit
 // in which its key differs from the last key popped. A push is one bit scan, an append and a
@@ -400,7 +334,8 @@ struct EdgeSlot {
   std::uint8_t cap_class = 0;
   bool retired = false;  // the front has passed: its windows are freed
   // Largest distance of any window inserted on the edge (at its ends; a window's distance is
-  // convex): trimming keeps the smaller distance, so the edge's field never exceeds it.
+  // convex): trimming keeps the smaller distance, so the edge's field never exceeds it. Once
+  // retired: the bound of the whole field, gaps included (field_bound).
   double max_distance = 0;
 };
 
@@ -520,8 +455,8 @@ struct GeodesicSolver::Impl {
   std::vector<std::uint8_t> fan_closed;
   BigVector<std::array<double, 3>> corner_angles;  // build() scratch
   double tiny_edge = 0;
-  // Retiring: how far the front moves before an edge with gaps is looked at again (the mean
-  // edge length).
+  // Retiring: how far the front moves before an edge whose field has no bound yet (a window
+  // still queued, a gap next to an unreached vertex) is looked at again: the mean edge length.
   double retry_step = 0;
   std::size_t boundary_edges = 0, saddles = 0, pseudo_count = 0;
   Status status;
@@ -1188,8 +1123,7 @@ struct GeodesicSolver::Impl {
   void insert(Window w) {
     const Edge& e = edges[w.edge];
     const double len = e.length;
-    if (edge_slot[w.edge].retired) {
-      EdgeSlot& sl = edge_slot[w.edge];
+    if (EdgeSlot& sl = edge_slot[w.edge]; sl.retired) {
       if (window_key(w) > sl.max_distance * (1 + kRetiredDrop) + kMinWidth * len) return;
       // Not provably longer (no window came this close in the meshes measured): the edge takes
       // windows again, and no edge is retired for the rest of the query, since an edge retired
@@ -1422,11 +1356,6 @@ struct GeodesicSolver::Impl {
     return false;
   }
 
-  // Frees the windows of edges the front has passed (kRetireMargin): none of them can be trimmed
-  // or propagated again, so a full propagation keeps only the windows near its front. That is a
-  // few percent of all windows, so the pool stays in cache and is not first-touched at every
-  // window: on this VM the first touch of a page costs about 1 ms per MB. `front`: the key just
-  // popped (later keys are at least about it).
   // Upper bound of the distance field on edge e (see retire_passed_edges); infinity when a window
   // is still queued or a gap has no finite bound yet.
   double field_bound(std::uint32_t e) const {
@@ -1448,15 +1377,22 @@ struct GeodesicSolver::Impl {
     return bound;
   }
 
+  // Frees the windows of edges the front has passed (kRetireMargin): none of them can be trimmed
+  // or propagated again, so a full propagation keeps only the windows near its front. That is a
+  // few percent of all windows, so the pool stays in cache and is not first-touched at every
+  // window: on this VM the first touch of a page costs about 1 ms per MB. `front`: the key just
+  // popped (later keys are at least about it).
   void retire_passed_edges(double front) {
     while (!retire_queue.empty() && retire_queue.top().key * (1 + kRetireMargin) < front) {
       const QueueEntry next = retire_queue.top();
       retire_queue.pop();
-      const double key = next.key;
       const std::uint32_t e = next.id;
       EdgeSlot& sl = edge_slot[e];
-      if (sl.retired || sl.run == nullptr) continue;
-      if (sl.max_distance > key) {  // farther windows arrived since it was scheduled
+      if (sl.retired || sl.run == nullptr) continue;  // an entry left from before a retirement
+      // Farther windows arrived since it was scheduled: look again when the front is there. (Not
+      // left to field_bound: its gap terms can be far larger now and shrink later, as the end
+      // vertices' distances fall; rescheduling at them holds 50 % more windows on bunny_hr.)
+      if (sl.max_distance > next.key) {
         retire_queue.push({sl.max_distance, e, 0});
         continue;
       }
@@ -1466,7 +1402,7 @@ struct GeodesicSolver::Impl {
       // over a gap [a, b]. Every window must also have been propagated (its key is below the
       // front, so it has, unless it waits in the queue behind a trim).
       const double bound = field_bound(e);
-      if (!(bound * (1 + kRetireMargin) < front)) {
+      if (!(bound * (1 + kRetireMargin) < front)) {  // farther windows came, or a gap is open
         retire_queue.push({std::isfinite(bound) ? bound : front + retry_step, e, 0});
         continue;
       }
