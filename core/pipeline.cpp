@@ -41,6 +41,11 @@ double seconds_since(Clock::time_point t0) {
   return std::chrono::duration<double>(Clock::now() - t0).count();
 }
 
+// Appends a stage's entry to the report's `stages`: its name and the seconds since t0.
+void stage_done(json& stages, const char* name, Clock::time_point t0) {
+  stages.push_back({{"name", name}, {"seconds", seconds_since(t0)}});
+}
+
 // Progress bookkeeping: each stage owns a slice of 0..100, so the bar never runs backwards.
 class Progress {
  public:
@@ -127,16 +132,13 @@ Result<LevelsBuild> build_levels(const TriangleMesh& original, const PipelineOpt
                                  const DecimateOptions& decimate_options, const LayoutOptions& layout_options,
                                  std::thread& solver_builder, const std::unique_ptr<GeodesicSolver>& geodesic_solver, int threads,
                                  PipelineContext& context, Progress& progress, json& stages) {
-  auto stage_done = [&](const char* name, Clock::time_point t0) {
-    stages.push_back({{"name", name}, {"seconds", seconds_since(t0)}});
-  };
   progress.report("decimate", 5);
   auto t0 = Clock::now();
   Result<DecimateResult> decimated = decimate(original, decimate_options);
   if (solver_builder.joinable()) solver_builder.join();
   if (!decimated) return decimated.error();
   const TriangleMesh& base = decimated->base_mesh;
-  stage_done("decimate", t0);
+  stage_done(stages, "decimate", t0);
   if (canceled(context)) return canceled_error();
 
   // §2 Patch layout: one path per base edge on the original surface, one patch per base face.
@@ -154,7 +156,7 @@ Result<LevelsBuild> build_levels(const TriangleMesh& original, const PipelineOpt
   layout_input.geodesic_solver = geodesic_solver.get();
   Result<PatchLayout> layout = build_layout(layout_input, layout_options);
   if (!layout) return layout.error();
-  stage_done("layout", t0);
+  stage_done(stages, "layout", t0);
   if (canceled(context)) return canceled_error();
 
   // §3 Mean-value parameterization of every patch (independent: both cores).
@@ -185,7 +187,7 @@ Result<LevelsBuild> build_levels(const TriangleMesh& original, const PipelineOpt
     edges_split += params[i]->edges_split;
     faces_split += params[i]->faces_split;
   }
-  stage_done("parameterize", t0);
+  stage_done(stages, "parameterize", t0);
   if (inverted > 0) {
     // A folded map would place grid points on the wrong part of the surface: refuse, never a
     // wrong mesh.
@@ -250,7 +252,7 @@ Result<LevelsBuild> build_levels(const TriangleMesh& original, const PipelineOpt
                    guard_nodes ? static_cast<double>(guard_blended_nodes) / static_cast<double>(guard_nodes) : 0.0},
                   {"guard_unresolved_faces", guard_unresolved_faces},
                   {"seconds", seconds_since(t0)}};
-    stage_done("pde", t0);
+    stage_done(stages, "pde", t0);
   }
 
   // §6 Subdivision-connectivity levels: one uniform mask per base face, evaluated at the finest
@@ -293,7 +295,7 @@ Result<LevelsBuild> build_levels(const TriangleMesh& original, const PipelineOpt
   Result<ResampleResult> levels =
       resample_levels(base.positions.size(), base.faces, evaluator, resample_options);
   if (!levels) return levels.error();
-  stage_done("resample", t0);
+  stage_done(stages, "resample", t0);
 
   LevelsBuild built{std::move(decimated.value()), std::move(layout.value()), std::move(pde_report),
                     std::move(levels.value()), inverted, degenerate_uv, edges_split, faces_split,
@@ -309,9 +311,6 @@ Result<PipelineResult> run_pipeline(const TriangleMesh& raw_mesh, const Pipeline
   if (Status s = validate(options); !s) return s.error();
   Progress progress(context);
   json stages = json::array();
-  auto stage_done = [&](const char* name, Clock::time_point t0) {
-    stages.push_back({{"name", name}, {"seconds", seconds_since(t0)}});
-  };
   const int threads = resolve_thread_count(options.threads);
 
   // §0 Clean: weld, drop degenerate/duplicate faces, orient, repair non-manifold elements.
@@ -320,7 +319,7 @@ Result<PipelineResult> run_pipeline(const TriangleMesh& raw_mesh, const Pipeline
   Result<CleanResult> cleaned = clean_mesh(raw_mesh);
   if (!cleaned) return cleaned.error();
   const TriangleMesh& original = cleaned->mesh;
-  stage_done("clean", t0);
+  stage_done(stages, "clean", t0);
   if (canceled(context)) return canceled_error();
 
   // §1 Base mesh by decimation.
@@ -371,29 +370,28 @@ Result<PipelineResult> run_pipeline(const TriangleMesh& raw_mesh, const Pipeline
   json base_retries = json::array();
   std::optional<LevelMetrics> finest_metrics;
   if (reference && options.base_faces == 0 && options.levels >= 1) {
-    const auto tm = Clock::now();
+    // The finest level's normals are set here once (the level loop below keeps them).
     auto measure_finest = [&](LevelsBuild& b) {
+      const auto tm = Clock::now();
       TriangleMesh& finest = b.levels.levels.back();
       finest.normals = compute_vertex_normals(finest);
-      return reference->measure(finest, pipeline_level_metrics_options(finest.face_count(), true, threads));
-    };
-    auto lost_part = [](const LevelMetrics& m) {
-      const double backward = 100.0 * m.distance.backward_max / m.reference_diagonal;
-      const double forward = 100.0 * m.distance.forward_max / m.reference_diagonal;
-      return backward > kLostPartPercent && backward > kLostPartRatio * forward;
+      Result<LevelMetrics> r =
+          reference->measure(finest, pipeline_level_metrics_options(finest.face_count(), true, threads));
+      metrics_seconds += seconds_since(tm);
+      return r;
     };
     Result<LevelMetrics> m = measure_finest(*built);
     if (!m) return m.error();
-    for (int attempt = 0; attempt < kBaseRetries && lost_part(*m); ++attempt) {
+    for (int attempt = 0; attempt < kBaseRetries; ++attempt) {
+      const double backward = 100.0 * m->distance.backward_max / m->reference_diagonal;
+      const double forward = 100.0 * m->distance.forward_max / m->reference_diagonal;
+      if (!(backward > kLostPartPercent && backward > kLostPartRatio * forward)) break;
       if (canceled(context)) return canceled_error();
       const std::size_t faces = built->decimated.base_mesh.face_count();
       base_retries.push_back(
-          {{"base_faces", faces},
-           {"backward_max_percent", 100.0 * m->distance.backward_max / m->reference_diagonal},
-           {"forward_max_percent", 100.0 * m->distance.forward_max / m->reference_diagonal}});
+          {{"base_faces", faces}, {"backward_max_percent", backward}, {"forward_max_percent", forward}});
       DecimateOptions larger = decimate_options;
       larger.target_faces = std::max(faces + 8, static_cast<std::size_t>(std::ceil(kRetryGrowth * faces)));
-      metrics_seconds += seconds_since(tm);
       Result<LevelsBuild> again = build_levels(original, options, larger, layout_options, solver_builder,
                                                geodesic_solver, threads, context, progress, stages);
       if (!again) break;  // a larger base that cannot be laid out: keep the first
@@ -404,7 +402,6 @@ Result<PipelineResult> run_pipeline(const TriangleMesh& raw_mesh, const Pipeline
       m = std::move(m_again);
     }
     finest_metrics = std::move(*m);
-    metrics_seconds += seconds_since(tm);
   }
   const DecimateResult& d = built->decimated;
   const TriangleMesh& base = d.base_mesh;
@@ -419,7 +416,7 @@ Result<PipelineResult> run_pipeline(const TriangleMesh& raw_mesh, const Pipeline
     if (canceled(context)) return canceled_error();
     progress.report("level_" + std::to_string(k), 70 + 30.0 * k / (options.levels + 1));
     TriangleMesh& level_mesh = built->levels.levels[k];
-    level_mesh.normals = compute_vertex_normals(level_mesh);
+    if (!(k == options.levels && finest_metrics)) level_mesh.normals = compute_vertex_normals(level_mesh);
     LevelArtifact artifact;
     artifact.level = k;
     artifact.vertices = level_mesh.vertex_count();
