@@ -42,16 +42,8 @@ class CliTest : public ::testing::Test {
   void TearDown() override {
     if (!root_.empty()) fs::remove_all(root_);
   }
-  // Runs `pdemesh ARGS`; stderr goes to err_ (read back into stderr_text).
+  // Runs `pdemesh ARGS`; stdout and stderr are read back into stdout_text and stderr_text.
   int run(const std::string& args) {
-    const fs::path err = root_ / "stderr.txt";
-    const std::string cmd = "'" + cli_ + "' " + args + " >/dev/null 2>'" + err.string() + "'";
-    const int rc = std::system(cmd.c_str());
-    stderr_text = read_text(err);
-    return WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
-  }
-  // The same, with stdout kept in stdout_text.
-  int run_capture(const std::string& args) {
     const fs::path out = root_ / "stdout.txt", err = root_ / "stderr.txt";
     const std::string cmd = "'" + cli_ + "' " + args + " >'" + out.string() + "' 2>'" + err.string() + "'";
     const int rc = std::system(cmd.c_str());
@@ -184,7 +176,7 @@ namespace {
 // the straight distance, and the traced path is as long.
 TEST_F(CliTest, GeodesicJsonGivesDistancesAndPathsOnAFlatGrid) {
   const std::string grid = write_grid_obj(root_ / "grid.obj", 7);
-  ASSERT_EQ(run_capture("geodesic '" + grid + "' --source 0 --targets 48,17 --json"), 0) << stderr_text;
+  ASSERT_EQ(run("geodesic '" + grid + "' --source 0 --targets 48,17 --json"), 0) << stderr_text;
   EXPECT_EQ(stderr_text.find("renumbered"), std::string::npos) << stderr_text;
   const json j = json::parse(stdout_text, nullptr, false);
   ASSERT_TRUE(j.is_object()) << stdout_text;
@@ -206,27 +198,27 @@ TEST_F(CliTest, GeodesicJsonGivesDistancesAndPathsOnAFlatGrid) {
   EXPECT_LE(j["windows_peak"].get<int>(), j["windows_created"].get<int>());
 
   // No targets: the whole surface, and the text form says so.
-  ASSERT_EQ(run_capture("geodesic '" + grid + "' --source 24 --json"), 0) << stderr_text;
+  ASSERT_EQ(run("geodesic '" + grid + "' --source 24 --json"), 0) << stderr_text;
   const json all = json::parse(stdout_text, nullptr, false);
   ASSERT_TRUE(all.is_object()) << stdout_text;
   EXPECT_TRUE(all["targets"].empty());
   EXPECT_EQ(all["stop_reason"].get<std::string>(), "exhausted");
-  ASSERT_EQ(run_capture("geodesic '" + grid + "' --source 24"), 0) << stderr_text;
+  ASSERT_EQ(run("geodesic '" + grid + "' --source 24"), 0) << stderr_text;
   EXPECT_NE(stdout_text.find("reached 49 vertices"), std::string::npos) << stdout_text;
 }
 
 TEST_F(CliTest, GeodesicBadArgumentsExitTwoWithAMessage) {
   const std::string grid = write_grid_obj(root_ / "grid.obj", 4);
-  EXPECT_EQ(run_capture("geodesic '" + grid + "'"), 2);
+  EXPECT_EQ(run("geodesic '" + grid + "'"), 2);
   EXPECT_NE(stderr_text.find("--source"), std::string::npos) << stderr_text;
-  EXPECT_EQ(run_capture("geodesic '" + grid + "' --source x"), 2);
-  EXPECT_EQ(run_capture("geodesic '" + grid + "' --source 0 --targets 1,,2"), 2);
-  EXPECT_EQ(run_capture("geodesic '" + grid + "' --source 0 --frobnicate"), 2);
-  EXPECT_EQ(run_capture("geodesic '" + grid + "' --source 16"), 2);  // 16 vertices: 0..15
+  EXPECT_EQ(run("geodesic '" + grid + "' --source x"), 2);
+  EXPECT_EQ(run("geodesic '" + grid + "' --source 0 --targets 1,,2"), 2);
+  EXPECT_EQ(run("geodesic '" + grid + "' --source 0 --frobnicate"), 2);
+  EXPECT_EQ(run("geodesic '" + grid + "' --source 16"), 2);  // 16 vertices: 0..15
   EXPECT_NE(stderr_text.find("geodesic_bad_source"), std::string::npos) << stderr_text;
-  EXPECT_EQ(run_capture("geodesic '" + grid + "' --source 0 --targets 3,99"), 2);
+  EXPECT_EQ(run("geodesic '" + grid + "' --source 0 --targets 3,99"), 2);
   EXPECT_NE(stderr_text.find("geodesic_bad_target"), std::string::npos) << stderr_text;
-  EXPECT_NE(run_capture("geodesic '" + (root_ / "missing.obj").string() + "' --source 0"), 0);
+  EXPECT_NE(run("geodesic '" + (root_ / "missing.obj").string() + "' --source 0"), 0);
   EXPECT_FALSE(stderr_text.empty());
   EXPECT_TRUE(stdout_text.empty()) << stdout_text;
 }
@@ -237,7 +229,7 @@ namespace {
 
 // `pdemesh info --json` (issue 2's stable keys) and `pdemesh convert`, as a user runs them.
 TEST_F(CliTest, InfoJsonHasTheStableKeys) {
-  ASSERT_EQ(run_capture("info '" + pdemesh::test::sample_model() + "' --json"), 0) << stderr_text;
+  ASSERT_EQ(run("info '" + pdemesh::test::sample_model() + "' --json"), 0) << stderr_text;
   const json j = json::parse(stdout_text, nullptr, false);
   ASSERT_TRUE(j.is_object()) << stdout_text;
   for (const char* key : {"raw_vertices", "vertices", "faces", "components", "boundary_loops", "genus",
@@ -257,10 +249,10 @@ TEST_F(CliTest, InfoJsonHasTheStableKeys) {
   }
   EXPECT_NEAR(j["bbox_diagonal"].get<double>(), std::sqrt(diag2), 1e-12);
 
-  EXPECT_EQ(run_capture("info '" + (root_ / "missing.glb").string() + "'"), 2);
+  EXPECT_EQ(run("info '" + (root_ / "missing.glb").string() + "'"), 2);
   EXPECT_NE(stderr_text.find("pdemesh: error [file_not_found]"), std::string::npos) << stderr_text;
   std::ofstream(root_ / "garbage.glb") << "garbage";
-  EXPECT_EQ(run_capture("info '" + (root_ / "garbage.glb").string() + "' --json"), 2);
+  EXPECT_EQ(run("info '" + (root_ / "garbage.glb").string() + "' --json"), 2);
   EXPECT_NE(stderr_text.find("pdemesh: error [glb_"), std::string::npos) << stderr_text;
   EXPECT_TRUE(stdout_text.empty()) << stdout_text;
 }
@@ -268,7 +260,7 @@ TEST_F(CliTest, InfoJsonHasTheStableKeys) {
 TEST_F(CliTest, ConvertWritesAReadableGlbEitherWay) {
   for (const char* compression : {"none", "draco"}) {
     const fs::path out = root_ / (std::string("torus_") + compression + ".glb");
-    ASSERT_EQ(run_capture("convert '" + pdemesh::test::sample_model() + "' '" + out.string() + "' --compression " +
+    ASSERT_EQ(run("convert '" + pdemesh::test::sample_model() + "' '" + out.string() + "' --compression " +
                           compression),
               0)
         << stderr_text;
@@ -276,11 +268,11 @@ TEST_F(CliTest, ConvertWritesAReadableGlbEitherWay) {
     ASSERT_TRUE(mesh.ok()) << compression;
     EXPECT_EQ(mesh->mesh.faces.size(), 4608u) << compression;
   }
-  EXPECT_EQ(run_capture("convert '" + pdemesh::test::sample_model() + "' '" + (root_ / "x.glb").string() +
+  EXPECT_EQ(run("convert '" + pdemesh::test::sample_model() + "' '" + (root_ / "x.glb").string() +
                         "' --compression zip"),
             2);
   EXPECT_FALSE(fs::exists(root_ / "x.glb"));
-  EXPECT_EQ(run_capture("convert '" + pdemesh::test::sample_model() + "'"), 2);
+  EXPECT_EQ(run("convert '" + pdemesh::test::sample_model() + "'"), 2);
 }
 
 }  // namespace

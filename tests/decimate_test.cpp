@@ -290,6 +290,15 @@ TriangleMesh two_grids(VertexId& shift) {
   return m;
 }
 
+// Base faces of two_grids()' result on the small and on the large grid, checked consistent.
+std::pair<std::size_t, std::size_t> faces_per_grid(const TriangleMesh& m, VertexId shift, const DecimateResult& r) {
+  expect_consistent_maps(m, r);
+  EXPECT_EQ(r.components, 2u);
+  std::size_t small = 0, large = 0;
+  for (const Triangle& f : r.base_mesh.faces) (r.base_to_original[f[0]] < shift ? small : large)++;
+  return {small, large};
+}
+
 TEST(Decimate, EveryComponentIsDecimatedOnItsOwnAndKept) {
   VertexId shift = 0;
   const TriangleMesh m = two_grids(shift);
@@ -297,10 +306,7 @@ TEST(Decimate, EveryComponentIsDecimatedOnItsOwnAndKept) {
   o.target_faces = 100;  // 200 + 800 faces: 20 + 80 by proportion
   auto r = decimate(m, o);
   ASSERT_TRUE(r.ok());
-  expect_consistent_maps(m, *r);
-  EXPECT_EQ(r->components, 2u);
-  std::size_t small = 0, large = 0;
-  for (const Triangle& f : r->base_mesh.faces) (r->base_to_original[f[0]] < shift ? small : large)++;
+  const auto [small, large] = faces_per_grid(m, shift, *r);
   EXPECT_GT(small, 0u);
   EXPECT_GT(large, 0u);
   EXPECT_LE(small, 21u);
@@ -774,10 +780,7 @@ TEST(Decimate, SplitKeepsEveryComponentsShare) {
   auto r = decimate(m, o);
   ASSERT_TRUE(r.ok());
   EXPECT_EQ(r->halves, 2u);
-  expect_consistent_maps(m, *r);
-  EXPECT_EQ(r->components, 2u);
-  std::size_t small = 0, large = 0;
-  for (const Triangle& f : r->base_mesh.faces) (r->base_to_original[f[0]] < shift ? small : large)++;
+  const auto [small, large] = faces_per_grid(m, shift, *r);
   EXPECT_GT(small, 0u);
   EXPECT_LE(small, 21u);
   EXPECT_LE(large, 81u);
