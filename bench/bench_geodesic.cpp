@@ -108,9 +108,9 @@ void bench_mesh(const std::string& name, const TriangleMesh& m, bool run_cgal_fu
     std::printf("ours: error %s\n", full.error().code.c_str());
     return;
   }
-  std::printf("ours: full propagation from %u: %.3f s (cpu %.3f s), %zu windows created, %zu propagated, peak %zu alive, "
+  std::printf("ours: full propagation (%s method) from %u: %.3f s (cpu %.3f s), %zu windows created, %zu propagated, peak %zu alive, "
               "%zu pseudo-sources, %zu edges retired (%zu fallbacks); peak RSS %.0f MB\n",
-              full_source, full->seconds, full_cpu, full->windows_created, full->windows_propagated, full->windows_peak,
+              full->method.c_str(), full_source, full->seconds, full_cpu, full->windows_created, full->windows_propagated, full->windows_peak,
               full->pseudo_sources, full->edges_retired, full->retire_fallbacks, peak_rss_mb());
   // Again on the same solver: the window memory is now warm, as in the layout's many queries.
   c = cpu_now();

@@ -114,6 +114,7 @@ constexpr double kRetireMargin = 1e-6;
 constexpr double kRetiredDrop = 2e-9;
 
 constexpr std::uint32_t kVertexEventBit = 0x80000000u;
+constexpr std::uint32_t kNoWindow = 0xFFFFFFFFu;
 
 
 struct Vec2 {
@@ -145,6 +146,7 @@ struct Window {
   std::uint32_t edge = 0;
   std::uint32_t version = 0;
   VertexId origin = kInvalidId;     // pseudo-source vertex; kInvalidId: the point source
+  std::uint32_t next = 0;           // front method: the next window of the same list
   std::uint8_t side = 0;
   bool alive = false;
   bool queued = false;  // still to be propagated
@@ -1451,55 +1453,72 @@ struct GeodesicSolver::Impl {
         offer(c, w.sigma + rc, window_record(w, w.side));
     }
 
-    auto pos2 = [&](VertexId v) { return v == e.v[0] ? a2 : (v == e.v[1] ? b2 : c2); };
-    auto dist2 = [&](VertexId v) { return v == e.v[0] ? ra : (v == e.v[1] ? rb : rc); };
+    const Crossing cr{a2, b2, c2, s, d0, d1, nd0, nd1, ra, rb, rc};
     for (int k = 0; k < 3; ++k) {
       const std::uint32_t ce_id = face_edges[f][k];
       if (ce_id == w.edge) continue;
-      const Edge& ce = edges[ce_id];
-      if (ce.length <= tiny_edge) continue;
-      const Vec2 p0 = pos2(ce.v[0]), p1 = pos2(ce.v[1]);
-      const Vec2 q = p1 - p0;
-      const double reach = std::max(dist2(ce.v[0]), dist2(ce.v[1]));
-      double lo = 0, hi = 1;
-      // cross(d0, P(t) - s) <= slack and -cross(d1, P(t) - s) <= slack: both linear in t.
-      auto clip = [&](double a, double k_t, double slack) {
-        if (k_t > 0) {
-          hi = std::min(hi, (slack - a) / k_t);
-        } else if (k_t < 0) {
-          lo = std::max(lo, (slack - a) / k_t);
-        } else if (a > slack) {
-          hi = -1;
-        }
-      };
-      clip(cross2(d0, p0 - s), cross2(d0, q), kConeSlack * nd0 * reach);
-      clip(-cross2(d1, p0 - s), -cross2(d1, q), kConeSlack * nd1 * reach);
-      if (!(hi - lo > kMinWidth)) continue;
-      const double ql = norm2(q);
-      const Vec2 uq = q * (1.0 / ql);
-      const Vec2 sc = s - p0;
-      // The source must lie on f's side of the child edge (the child propagates away from f).
-      // A cone that reaches the child edge only through the slack, at its end vertex, can put it
-      // on the other side: such a child describes no straight path and is dropped.
-      const Vec2 third = ce.v[0] != e.v[0] && ce.v[1] != e.v[0] ? a2 : (ce.v[0] != e.v[1] && ce.v[1] != e.v[1] ? b2 : c2);
-      // A zero-area f has no side: crossing it is crossing straight into the next face, and the
-      // source is behind the child edge as seen from there.
-      const double f_side = cross2(uq, third - p0);
-      double sy_signed = cross2(uq, sc);
-      if (std::abs(f_side) <= kDegenerateArea * ql * ql) sy_signed = std::abs(sy_signed);
-      else if (f_side < 0) sy_signed = -sy_signed;
-      if (sy_signed < -kConeSlack * reach) continue;
       Window child;
-      child.edge = ce_id;
-      child.b0 = lo * ce.length;
-      child.b1 = hi * ce.length;
-      child.sx = dot2(sc, uq);
-      child.sy = std::max(0.0, sy_signed);
-      child.sigma = w.sigma;
-      child.origin = w.origin;
-      child.side = ce.f[0] == f ? 1 : 0;
-      insert(child);
+      if (child_window(w, cr, f, ce_id, child)) insert(child);
     }
+  }
+
+  // A window crossing its face, unfolded in its edge's frame: the face's corners (v[0], v[1], the
+  // opposite vertex), the source s = (sx, -sy), the directions from s to the window's ends and
+  // their lengths, and the distances from s to the three corners.
+  struct Crossing {
+    Vec2 a2, b2, c2, s, d0, d1;
+    double nd0, nd1, ra, rb, rc;
+  };
+
+  // The window that w's rays (its cone, widened by kConeSlack) make on ce_id, one of the two
+  // other edges of w's face f; false when they miss it or it is a tiny edge.
+  bool child_window(const Window& w, const Crossing& cr, FaceId f, std::uint32_t ce_id, Window& child) const {
+    const Edge& e = edges[w.edge];
+    const Edge& ce = edges[ce_id];
+    if (ce.length <= tiny_edge) return false;
+    const Vec2 s = cr.s, d0 = cr.d0, d1 = cr.d1;
+    auto pos2 = [&](VertexId v) { return v == e.v[0] ? cr.a2 : (v == e.v[1] ? cr.b2 : cr.c2); };
+    auto dist2 = [&](VertexId v) { return v == e.v[0] ? cr.ra : (v == e.v[1] ? cr.rb : cr.rc); };
+    const Vec2 p0 = pos2(ce.v[0]), p1 = pos2(ce.v[1]);
+    const Vec2 q = p1 - p0;
+    const double reach = std::max(dist2(ce.v[0]), dist2(ce.v[1]));
+    double lo = 0, hi = 1;
+    // cross(d0, P(t) - s) <= slack and -cross(d1, P(t) - s) <= slack: both linear in t.
+    auto clip = [&](double a, double k_t, double slack) {
+      if (k_t > 0) {
+        hi = std::min(hi, (slack - a) / k_t);
+      } else if (k_t < 0) {
+        lo = std::max(lo, (slack - a) / k_t);
+      } else if (a > slack) {
+        hi = -1;
+      }
+    };
+    clip(cross2(d0, p0 - s), cross2(d0, q), kConeSlack * cr.nd0 * reach);
+    clip(-cross2(d1, p0 - s), -cross2(d1, q), kConeSlack * cr.nd1 * reach);
+    if (!(hi - lo > kMinWidth)) return false;
+    const double ql = norm2(q);
+    const Vec2 uq = q * (1.0 / ql);
+    const Vec2 sc = s - p0;
+    // The source must lie on f's side of the child edge (the child propagates away from f).
+    // A cone that reaches the child edge only through the slack, at its end vertex, can put it
+    // on the other side: such a child describes no straight path and is dropped.
+    const Vec2 third = ce.v[0] != e.v[0] && ce.v[1] != e.v[0] ? cr.a2 : (ce.v[0] != e.v[1] && ce.v[1] != e.v[1] ? cr.b2 : cr.c2);
+    // A zero-area f has no side: crossing it is crossing straight into the next face, and the
+    // source is behind the child edge as seen from there.
+    const double f_side = cross2(uq, third - p0);
+    double sy_signed = cross2(uq, sc);
+    if (std::abs(f_side) <= kDegenerateArea * ql * ql) sy_signed = std::abs(sy_signed);
+    else if (f_side < 0) sy_signed = -sy_signed;
+    if (sy_signed < -kConeSlack * reach) return false;
+    child.edge = ce_id;
+    child.b0 = lo * ce.length;
+    child.b1 = hi * ce.length;
+    child.sx = dot2(sc, uq);
+    child.sy = std::max(0.0, sy_signed);
+    child.sigma = w.sigma;
+    child.origin = w.origin;
+    child.side = ce.f[0] == f ? 1 : 0;
+    return true;
   }
 
   // A pseudo-source: a window on the far edge of every face around v, and its neighbours directly.
@@ -1575,12 +1594,16 @@ struct GeodesicSolver::Impl {
   // t0, t1: the covered part of the edge, as fractions from e.v[0].
   void emit_window_from_point(std::uint32_t edge_id, FaceId g, const Vec3& p, double sigma, VertexId origin,
                               double t0, double t1) {
+    Window w;
+    if (window_from_point(edge_id, g, p, sigma, origin, t0, t1, w)) insert(w);
+  }
+  bool window_from_point(std::uint32_t edge_id, FaceId g, const Vec3& p, double sigma, VertexId origin, double t0,
+                         double t1, Window& w) const {
     const Edge& e = edges[edge_id];
-    if (e.length <= tiny_edge || !(t1 - t0 > kMinWidth)) return;
+    if (e.length <= tiny_edge || !(t1 - t0 > kMinWidth)) return false;
     const Vec3 a3 = pos[e.v[0]];
     const Vec3 u = (pos[e.v[1]] - a3) / e.length;
     const Vec3 ap = p - a3;
-    Window w;
     w.edge = edge_id;
     w.b0 = t0 * e.length;
     w.b1 = t1 * e.length;
@@ -1589,7 +1612,313 @@ struct GeodesicSolver::Impl {
     w.sigma = sigma;
     w.origin = origin;
     w.side = e.f[0] == g ? 1 : 0;
-    insert(w);
+    return true;
+  }
+
+  // ---- the front method (GeodesicMethod::front) ----
+  // Vertex-oriented triangle propagation, after Qin, Han, Yu, Yu, Zhang, "Fast and exact discrete
+  // geodesic computation based on triangle-oriented wavefront propagation" (SIGGRAPH 2016),
+  // written from the paper's ideas. The windows are the ones above, but a window is only a
+  // crossing still to be made: every edge has one list per side of the windows waiting to cross
+  // into that side's face; a list crosses its face as one batch and is then empty, and the
+  // windows of an edge are never trimmed against each other (the trimming, its bookkeeping and a
+  // queue entry per window were most of the windows method's time). What keeps their number down:
+  // - A window is dropped when a path through an end vertex of its edge is shorter at every point
+  //   of it (dominated(), as above).
+  // - One angle, one split: of a list's windows, the one with the shortest path to the face's
+  //   opposite vertex c cuts the face along that path, from the point sp where it crosses the
+  //   edge to c. A ray of any window that crosses this path is at least as long as the path there
+  //   (else the ray followed by the path's rest would reach c sooner than the shortest path
+  //   through the list), so from there on it lies on no shortest path: what lies before sp goes
+  //   on only through the child edge at v[0], what lies after sp only through the one at v[1].
+  // - A list crosses only once a vertex of the face it enters is settled, and vertices are
+  //   settled in order of distance (a vertex queue), so windows cross in about the order of their
+  //   distance and the dominance test meets good vertex distances.
+  // The order is only about right, so a settled vertex can still get a shorter distance; a
+  // pseudo-source then emits again. Pseudo-sources emit into all directions (no shadow): outside
+  // the shadow their windows are dominated or lose the split within a face or two.
+  // Exact at the vertices: every window is a real path and every rule drops only rays that lie on
+  // no shortest path; the tests compare it with the windows method and with CGAL.
+  struct FrontList {
+    std::uint32_t head = kNoWindow, tail = kNoWindow;
+    bool queued = false;  // waits in front_fifo
+  };
+  struct FrontItem {
+    std::uint32_t id;     // in front_windows
+    double nd0, nd1, rc;  // distances from the source to the window's ends and to c
+  };
+  BigVector<std::array<FrontList, 2>> front_lists;  // per edge and side
+  std::vector<std::uint8_t> front_settled;
+  std::vector<std::uint32_t> front_fifo;  // lists that may cross (edge * 2 + side)
+  std::size_t front_fifo_next = 0;
+  std::vector<VertexId> front_reemit;  // settled pseudo-sources that got shorter
+  std::vector<FrontItem> front_items;
+  std::vector<Window> front_windows, front_trimmed;  // front_cross() scratch
+
+  void free_window(std::uint32_t id) {
+    Window& w = windows[id];
+    w.alive = false;
+    ++w.version;
+    --alive_windows;
+    free_windows.push_back(id);
+  }
+
+  bool front_face_settled(FaceId f) const {
+    const Triangle& t = faces[f];
+    return front_settled[t[0]] || front_settled[t[1]] || front_settled[t[2]];
+  }
+
+  void front_offer(VertexId v, double d, const Record& r) {
+    if (vstamp[v] != query_stamp) touch(v);
+    if (!(d < dist[v])) return;
+    const double old = dist[v];
+    dist[v] = d;
+    rec[v] = r;
+    if (!front_settled[v]) {
+      heap.push({d, v, 0});
+    } else if (pseudo[v] && d < old * (1 - kTrimTolerance)) {
+      // Its windows were emitted from the longer distance: emit again (later, not from inside a
+      // crossing; a chain of such vertices would otherwise recurse).
+      front_reemit.push_back(v);
+    }
+  }
+
+  void front_append(Window w) {
+    const Edge& e = edges[w.edge];
+    const double len = e.length;
+    const std::uint8_t came_from = static_cast<std::uint8_t>(1 - w.side);
+    if (w.b0 <= kEndpointTolerance * len) {
+      w.b0 = 0;
+      front_offer(e.v[0], window_distance(w, 0), window_record(w, came_from));
+    }
+    if (w.b1 >= (1 - kEndpointTolerance) * len) {
+      w.b1 = len;
+      front_offer(e.v[1], window_distance(w, len), window_record(w, came_from));
+    }
+    const FaceId f = e.f[w.side];
+    if (!face_allowed(f)) return;  // a boundary edge: nothing to cross into
+    const std::uint32_t id = new_window(w);
+    windows[id].next = kNoWindow;
+    FrontList& list = front_lists[w.edge][w.side];
+    if (list.tail == kNoWindow) {
+      list.head = id;
+    } else {
+      windows[list.tail].next = id;
+    }
+    list.tail = id;
+    if (!list.queued && front_face_settled(f)) {
+      list.queued = true;
+      front_fifo.push_back(w.edge * 2 + w.side);
+    }
+  }
+
+  void front_emit(VertexId v) {
+    ++stats.pseudo_sources;
+    const double sigma = dist[v];
+    for (std::uint32_t i = vf_offset[v]; i < vf_offset[v + 1]; ++i) {
+      const FaceId g = vf_faces[i];
+      if (!face_allowed(g)) continue;
+      int k = 0;
+      while (k < 3 && faces[g][k] != v) ++k;
+      if (k == 3) continue;
+      for (int j = 1; j <= 2; ++j) {
+        const VertexId n = faces[g][(k + j) % 3];
+        front_offer(n, sigma + distance(pos[v], pos[n]), direct_record(v));
+      }
+      Window w;
+      if (window_from_point(face_edges[g][(k + 1) % 3], g, pos[v], sigma, v, 0.0, 1.0, w)) front_append(w);
+    }
+  }
+
+  // Trims the windows of one list against each other, as insert() does on an edge, so that each
+  // point of the edge keeps the shortest of them: the lists gather windows of several crossings
+  // (two parent lists, pseudo-sources) that would otherwise all go on.
+  void front_trim(std::vector<Window>& ws, double len) {
+    std::vector<Window>& out = front_trimmed;
+    out.clear();
+    const double min_width = kMinWidth * len;
+    for (const Window& w : ws) {
+      Intervals cand;
+      cand.add(w.b0, w.b1);
+      const std::size_t n = out.size();
+      for (std::size_t i = 0; i < n && cand.n > 0; ++i) {
+        Window& o = out[i];
+        const double lo = std::max(o.b0, w.b0), hi = std::min(o.b1, w.b1);
+        if (!(o.b1 > o.b0) || !(hi - lo > 0)) continue;
+        Intervals& wins = wins_scratch;
+        new_wins(w, o, lo, hi, len, wins);
+        if (wins.n == 0) {
+          cand.subtract(lo, hi, min_width);
+          continue;
+        }
+        Intervals keep_old;
+        keep_old.add(lo, hi);
+        for (int k = 0; k < wins.n; ++k) keep_old.subtract(wins.v[k][0], wins.v[k][1], 0.0);
+        for (int k = 0; k < keep_old.n; ++k) cand.subtract(keep_old.v[k][0], keep_old.v[k][1], min_width);
+        Intervals old_rest;
+        old_rest.add(o.b0, o.b1);
+        for (int k = 0; k < wins.n; ++k) old_rest.subtract(wins.v[k][0], wins.v[k][1], min_width);
+        if (old_rest.n == 0) {
+          o.b1 = o.b0;  // gone
+          continue;
+        }
+        o.b0 = old_rest.v[0][0];
+        o.b1 = old_rest.v[0][1];
+        for (int k = 1; k < old_rest.n; ++k) {
+          Window copy = out[i];
+          copy.b0 = old_rest.v[k][0];
+          copy.b1 = old_rest.v[k][1];
+          out.push_back(copy);
+        }
+      }
+      for (int k = 0; k < cand.n; ++k) {
+        Window piece = w;
+        piece.b0 = cand.v[k][0];
+        piece.b1 = cand.v[k][1];
+        out.push_back(piece);
+      }
+    }
+    ws.clear();
+    for (const Window& w : out)
+      if (w.b1 > w.b0) ws.push_back(w);
+  }
+
+  // The list of edge `eid`, side `side`, crosses its face.
+  void front_cross(std::uint32_t eid, int side) {
+    FrontList& list = front_lists[eid][side];
+    std::uint32_t id = list.head;
+    list = FrontList{};
+    const Edge& e = edges[eid];
+    const FaceId f = e.f[side];
+    const double len = e.length;
+    const Vec2 c2 = opp2[eid][side];
+    std::vector<Window>& ws = front_windows;
+    ws.clear();
+    while (id != kNoWindow) {
+      ws.push_back(windows[id]);
+      free_window(id);
+      id = ws.back().next;
+    }
+    if (ws.size() > 1) front_trim(ws, len);
+    // 1. Drop the dominated windows; the shortest path to c through the others, and where it
+    //    crosses the edge. A path through a window's end bends there: it is a real path, so it
+    //    serves for the split, but not as c's record (a record is a straight line to a source).
+    std::vector<FrontItem>& items = front_items;
+    items.clear();
+    double best = kInf, sp = 0;
+    std::uint32_t best_straight = kNoWindow;
+    for (std::uint32_t i = 0; i < ws.size(); ++i) {
+      const Window& w = ws[i];
+      const double nd0 = len2(w.b0 - w.sx, w.sy), nd1 = len2(w.b1 - w.sx, w.sy);
+      if (dominated(w, w.sigma + nd0, w.sigma + nd1)) continue;
+      const Vec2 r{c2.x - w.sx, c2.y + w.sy};  // from the source to c
+      const Vec2 d0{w.b0 - w.sx, w.sy}, d1{w.b1 - w.sx, w.sy};
+      const double rc = norm2(r);
+      items.push_back({i, nd0, nd1, rc});
+      double dc, x;
+      bool straight = false;
+      if (cross2(d0, r) <= kConeSlack * nd0 * rc && cross2(d1, r) >= -kConeSlack * nd1 * rc) {
+        dc = w.sigma + rc;
+        straight = true;
+        x = r.y > 0 ? std::clamp(w.sx + r.x * (w.sy / r.y), w.b0, w.b1) : std::clamp(c2.x, w.b0, w.b1);
+      } else if (cross2(d0, r) > 0) {  // c lies beyond the ray through b0
+        x = w.b0;
+        dc = w.sigma + nd0 + len2(c2.x - w.b0, c2.y);
+      } else {
+        x = w.b1;
+        dc = w.sigma + nd1 + len2(c2.x - w.b1, c2.y);
+      }
+      if (dc < best) {
+        best = dc;
+        sp = x;
+        best_straight = straight ? i : kNoWindow;
+      }
+    }
+    if (items.empty()) return;
+    if (best_straight != kNoWindow) front_offer(e.opp[side], best, window_record(ws[best_straight], static_cast<std::uint8_t>(side)));
+    // 2. Split at sp and cross.
+    std::uint32_t child_edge[2] = {kNoWindow, kNoWindow};  // at v[0], at v[1]
+    for (int k = 0; k < 3; ++k) {
+      const std::uint32_t ce = face_edges[f][k];
+      if (ce == eid) continue;
+      child_edge[edges[ce].v[0] == e.v[0] || edges[ce].v[1] == e.v[0] ? 0 : 1] = ce;
+    }
+    // Rounding must not leave a gap at sp: the two parts overlap by a sliver.
+    const double overlap = kMinWidth * len;
+    const Vec2 a2{0, 0}, b2{len, 0};
+    for (const FrontItem& it : items) {
+      const Window& w = ws[it.id];
+      ++stats.windows_propagated;
+      const Vec2 s{w.sx, -w.sy};
+      const double ra = len2(w.sx, w.sy), rb = len2(len - w.sx, w.sy);
+      for (int part = 0; part < 2; ++part) {
+        if (child_edge[part] == kNoWindow) continue;
+        Window piece = w;
+        double nd0 = it.nd0, nd1 = it.nd1;
+        if (part == 0) {
+          if (!(w.b0 < sp + overlap)) continue;
+          if (w.b1 > sp + overlap) piece.b1 = sp + overlap, nd1 = len2(piece.b1 - w.sx, w.sy);
+        } else {
+          if (!(w.b1 > sp - overlap)) continue;
+          if (w.b0 < sp - overlap) piece.b0 = sp - overlap, nd0 = len2(piece.b0 - w.sx, w.sy);
+        }
+        const Crossing cr{a2, b2, c2, s, {piece.b0 - w.sx, w.sy}, {piece.b1 - w.sx, w.sy}, nd0, nd1, ra, rb, it.rc};
+        Window child;
+        if (child_window(piece, cr, f, child_edge[part], child)) front_append(child);
+      }
+    }
+  }
+
+  // The front method's propagation from `source` (state reset by run()).
+  void front_run(VertexId source, std::size_t max_windows) {
+    const std::size_t nv = pos.size();
+    front_settled.assign(nv, 0);
+    front_lists.assign(edges.size(), {});
+    front_fifo.clear();
+    front_fifo_next = 0;
+    front_reemit.clear();
+    touch(source);
+    dist[source] = 0;
+    rec[source].kind = Record::source;
+    heap.push({0.0, source, 0});
+    stats.stop_reason = "exhausted";
+    while (!heap.empty()) {
+      const QueueEntry top = heap.top();
+      heap.pop();
+      const VertexId v = top.id;
+      if (front_settled[v] || top.key != dist[v]) continue;
+      front_settled[v] = 1;
+      if (pseudo[v] || v == source) front_emit(v);
+      // The lists entering v's faces may cross now.
+      for (std::uint32_t i = vf_offset[v]; i < vf_offset[v + 1]; ++i) {
+        const FaceId g = vf_faces[i];
+        for (int k = 0; k < 3; ++k) {
+          const std::uint32_t ed = face_edges[g][k];
+          const int side = edges[ed].f[0] == g ? 0 : 1;
+          FrontList& list = front_lists[ed][side];
+          if (list.head != kNoWindow && !list.queued) {
+            list.queued = true;
+            front_fifo.push_back(ed * 2 + side);
+          }
+        }
+      }
+      while (front_fifo_next < front_fifo.size() || !front_reemit.empty()) {
+        if (max_windows != 0 && stats.windows_created >= max_windows) {
+          stats.stop_reason = "window_cap";
+          return;
+        }
+        if (!front_reemit.empty()) {
+          const VertexId u = front_reemit.back();
+          front_reemit.pop_back();
+          front_emit(u);
+          continue;
+        }
+        const std::uint32_t code = front_fifo[front_fifo_next++];
+        front_cross(code >> 1, static_cast<int>(code & 1));
+      }
+      front_fifo.clear();
+      front_fifo_next = 0;
+    }
   }
 
   std::uint32_t find_edge(VertexId a, VertexId b) const {
@@ -1653,6 +1982,15 @@ struct GeodesicSolver::Impl {
         if (bary[k] >= 1) s = SurfacePoint::at_vertex(faces[sface][k]);
     }
     if (s.kind == SurfacePoint::Kind::vertex && s.vertex >= nv) return bad_source();
+    const bool whole_from_vertex = s.kind == SurfacePoint::Kind::vertex && options.targets.empty() &&
+                                   !std::isfinite(options.max_distance) && options.allowed_faces.empty() &&
+                                   options.allowed_face_list.empty();
+    if (options.method == GeodesicMethod::front && !whole_from_vertex)
+      return make_error(ErrorKind::invalid_option, "geodesic_bad_option",
+                        "the front method propagates over the whole mesh from a vertex: no targets, "
+                        "max_distance or face mask");
+    const bool use_front =
+        options.method == GeodesicMethod::front || (options.method == GeodesicMethod::automatic && whole_from_vertex);
     source_point = s;
 
     // Reset the per-query state where the previous query wrote it (touched vertices and edges
@@ -1720,6 +2058,21 @@ struct GeodesicSolver::Impl {
     if (targets_only) seed_target_bounds(s.vertex);
     source_faces = {kInvalidId, kInvalidId};
 
+    stats.method = use_front ? "front" : "windows";
+    if (use_front) {
+      front_run(s.vertex, options.max_windows);
+      complete = stats.stop_reason == "exhausted";
+      // The front's order is only about right: nothing is known final before it has run out.
+      settled = complete ? kInf : 0;
+      stats.complete = complete;
+      stats.settled_distance = settled;
+      stats.targets_settled = true;
+      last_targets_final = false;
+      if (options.dense_distance) stats.distance.assign(dist.begin(), dist.end());
+      has_run = true;
+      stats.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+      return stats;
+    }
     if (s.kind == SurfacePoint::Kind::vertex) {
       touch(s.vertex);
       dist[s.vertex] = 0;

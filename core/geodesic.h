@@ -24,7 +24,23 @@
 
 namespace pdemesh {
 
+// How a propagation is computed. Both are exact at the vertices and give the same paths.
+enum class GeodesicMethod : std::uint8_t {
+  // `front` for a full propagation from a vertex (no targets, max_distance, face mask or
+  // targets_only; retire_passed_edges left on), `windows` otherwise.
+  automatic,
+  // Surazhsky et al.'s windows (MMP): the exact distance field on every edge, in order of
+  // distance, so it can stop early at targets or a distance.
+  windows,
+  // Vertex-oriented triangle propagation after Qin, Han, Yu, Yu, Zhang (SIGGRAPH 2016): windows
+  // cross faces in batches, one list per edge and side, in the order in which the vertices are
+  // settled, and are not trimmed against each other; exact at the vertices only, and about 3x
+  // faster on a whole mesh. Full propagations from a vertex only (geodesic_bad_option otherwise).
+  front,
+};
+
 struct GeodesicOptions {
+  GeodesicMethod method = GeodesicMethod::automatic;
   // Stop as soon as every listed vertex has its final distance (empty: propagate over the whole
   // reachable surface). Other vertices then hold upper bounds only.
   std::vector<VertexId> targets;
@@ -75,6 +91,7 @@ struct GeodesicResult {
   std::size_t retire_fallbacks = 0;
   std::size_t pseudo_sources = 0;      // vertices that restarted the front
   double seconds = 0;                  // wall time of the propagation
+  std::string method;                  // "windows" or "front": the method that ran
 };
 
 // Precomputes the mesh adjacency once (edges, edge->faces, opposite vertices, corner angles,
