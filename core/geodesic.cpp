@@ -1584,7 +1584,8 @@ struct GeodesicSolver::Impl {
       if (k == 3) continue;
       for (int j = 1; j <= 2; ++j) {
         const VertexId n = faces[g][(k + j) % 3];
-        offer(n, sigma + distance(pos[v], pos[n]), direct_record(v));
+        if (front_mode) front_offer(n, sigma + distance(pos[v], pos[n]), direct_record(v));
+        else offer(n, sigma + distance(pos[v], pos[n]), direct_record(v));
       }
       emit_face(g, face_edges[g][(k + 1) % 3]);
     }
@@ -1595,7 +1596,9 @@ struct GeodesicSolver::Impl {
   void emit_window_from_point(std::uint32_t edge_id, FaceId g, const Vec3& p, double sigma, VertexId origin,
                               double t0, double t1) {
     Window w;
-    if (window_from_point(edge_id, g, p, sigma, origin, t0, t1, w)) insert(w);
+    if (!window_from_point(edge_id, g, p, sigma, origin, t0, t1, w)) return;
+    if (front_mode) front_append(w);
+    else insert(w);
   }
   bool window_from_point(std::uint32_t edge_id, FaceId g, const Vec3& p, double sigma, VertexId origin, double t0,
                          double t1, Window& w) const {
@@ -1652,6 +1655,7 @@ struct GeodesicSolver::Impl {
   std::vector<std::uint32_t> front_fifo;  // lists that may cross (edge * 2 + side)
   std::size_t front_fifo_next = 0;
   std::vector<VertexId> front_reemit;  // settled pseudo-sources that got shorter
+  bool front_mode = false;  // emit() offers and appends the front method's way
   std::vector<FrontItem> front_items;
   std::vector<Window> front_windows, front_trimmed;  // front_cross() scratch
 
@@ -1668,17 +1672,33 @@ struct GeodesicSolver::Impl {
     return front_settled[t[0]] || front_settled[t[1]] || front_settled[t[2]];
   }
 
+  // offer() for the front method. A settled pseudo-source emits again when it gets shorter, or
+  // when a geodesic of the same length arrives from another direction (it then emits everywhere,
+  // as the windows method does for a tie).
   void front_offer(VertexId v, double d, const Record& r) {
     if (vstamp[v] != query_stamp) touch(v);
-    if (!(d < dist[v])) return;
+    if (!(d < dist[v])) {
+      if (pseudo[v] && !tied[v] && d <= dist[v] * (1 + kTie) && distinct_directions(v, r, rec[v])) {
+        tied[v] = 1;
+        if (front_settled[v]) front_reemit.push_back(v);
+      }
+      return;
+    }
     const double old = dist[v];
+    bool emit_again = false;
+    if (pseudo[v]) {
+      const bool near = std::isfinite(old) && d >= old * (1 - kTie);
+      const bool was_tied = tied[v];
+      tied[v] = near && (tied[v] || distinct_directions(v, r, rec[v]));
+      emit_again = d < old * (1 - kTrimTolerance) || (tied[v] && !was_tied);
+    }
     dist[v] = d;
     rec[v] = r;
     if (!front_settled[v]) {
       heap.push({d, v, 0});
-    } else if (pseudo[v] && d < old * (1 - kTrimTolerance)) {
-      // Its windows were emitted from the longer distance: emit again (later, not from inside a
-      // crossing; a chain of such vertices would otherwise recurse).
+    } else if (emit_again) {
+      // Its windows were emitted from the longer distance or into a narrower shadow: emit again
+      // (later, not from inside a crossing; a chain of such vertices would otherwise recurse).
       front_reemit.push_back(v);
     }
   }
@@ -1709,24 +1729,6 @@ struct GeodesicSolver::Impl {
     if (!list.queued && front_face_settled(f)) {
       list.queued = true;
       front_fifo.push_back(w.edge * 2 + w.side);
-    }
-  }
-
-  void front_emit(VertexId v) {
-    ++stats.pseudo_sources;
-    const double sigma = dist[v];
-    for (std::uint32_t i = vf_offset[v]; i < vf_offset[v + 1]; ++i) {
-      const FaceId g = vf_faces[i];
-      if (!face_allowed(g)) continue;
-      int k = 0;
-      while (k < 3 && faces[g][k] != v) ++k;
-      if (k == 3) continue;
-      for (int j = 1; j <= 2; ++j) {
-        const VertexId n = faces[g][(k + j) % 3];
-        front_offer(n, sigma + distance(pos[v], pos[n]), direct_record(v));
-      }
-      Window w;
-      if (window_from_point(face_edges[g][(k + 1) % 3], g, pos[v], sigma, v, 0.0, 1.0, w)) front_append(w);
     }
   }
 
@@ -1872,6 +1874,7 @@ struct GeodesicSolver::Impl {
   // The front method's propagation from `source` (state reset by run()).
   void front_run(VertexId source, std::size_t max_windows) {
     const std::size_t nv = pos.size();
+    front_mode = true;
     front_settled.assign(nv, 0);
     front_lists.assign(edges.size(), {});
     front_fifo.clear();
@@ -1888,7 +1891,7 @@ struct GeodesicSolver::Impl {
       const VertexId v = top.id;
       if (front_settled[v] || top.key != dist[v]) continue;
       front_settled[v] = 1;
-      if (pseudo[v] || v == source) front_emit(v);
+      if (pseudo[v] || v == source) emit(v);
       // The lists entering v's faces may cross now.
       for (std::uint32_t i = vf_offset[v]; i < vf_offset[v + 1]; ++i) {
         const FaceId g = vf_faces[i];
@@ -1910,7 +1913,7 @@ struct GeodesicSolver::Impl {
         if (!front_reemit.empty()) {
           const VertexId u = front_reemit.back();
           front_reemit.pop_back();
-          front_emit(u);
+          emit(u);
           continue;
         }
         const std::uint32_t code = front_fifo[front_fifo_next++];
@@ -2059,8 +2062,10 @@ struct GeodesicSolver::Impl {
     source_faces = {kInvalidId, kInvalidId};
 
     stats.method = use_front ? "front" : "windows";
+    front_mode = false;
     if (use_front) {
       front_run(s.vertex, options.max_windows);
+      front_mode = false;
       complete = stats.stop_reason == "exhausted";
       // The front's order is only about right: nothing is known final before it has run out.
       settled = complete ? kInf : 0;
