@@ -1350,11 +1350,12 @@ struct GeodesicSolver::Impl {
     return dominated(w, window_distance(w, w.b0), window_distance(w, w.b1));
   }
   // The same with the window's distances at b0 and b1 given.
-  bool dominated(const Window& w, double d0, double d1) const {
-    const Edge& e = edges[w.edge];
+  bool dominated(const Window& w, double d0, double d1) const { return dominated(edges[w.edge], w.b0, w.b1, d0, d1); }
+  // The same for the piece [b0, b1] of a window on e.
+  bool dominated(const Edge& e, double b0, double b1, double d0, double d1) const {
     const double tol = kTrimTolerance * (d0 + d1 + e.length);
-    if (d1 > dist[e.v[0]] + w.b1 + tol) return true;
-    if (d0 > dist[e.v[1]] + (e.length - w.b0) + tol) return true;
+    if (d1 > dist[e.v[0]] + b1 + tol) return true;
+    if (d0 > dist[e.v[1]] + (e.length - b0) + tol) return true;
     return false;
   }
 
@@ -1646,8 +1647,14 @@ struct GeodesicSolver::Impl {
     std::uint32_t head = kNoWindow, tail = kNoWindow;
     bool queued = false;  // waits in front_fifo
   };
+  // A window of a crossing list, trimmed to [b0, b1]: the geometry stays in the pool (`id`).
+  struct FrontPiece {
+    double b0, b1;
+    std::uint32_t id;
+  };
+
   struct FrontItem {
-    std::uint32_t id;     // in front_windows
+    std::uint32_t id;     // in front_pieces
     double nd0, nd1, rc;  // distances from the source to the window's ends and to c
   };
   BigVector<std::array<FrontList, 2>> front_lists;  // per edge and side
@@ -1657,7 +1664,8 @@ struct GeodesicSolver::Impl {
   std::vector<VertexId> front_reemit;  // settled pseudo-sources that got shorter
   bool front_mode = false;  // emit() offers and appends the front method's way
   std::vector<FrontItem> front_items;
-  std::vector<Window> front_windows, front_trimmed;  // front_cross() scratch
+  std::vector<std::uint32_t> front_ids;  // front_cross() scratch
+  std::vector<FrontPiece> front_pieces, front_repl;
 
   void free_window(std::uint32_t id) {
     Window& w = windows[id];
@@ -1733,26 +1741,39 @@ struct GeodesicSolver::Impl {
   }
 
   // Trims the windows of one list against each other, as insert() does on an edge, so that each
-  // point of the edge keeps the shortest of them: the lists gather windows of several crossings
-  // (two parent lists, pseudo-sources) that would otherwise all go on.
-  void front_trim(std::vector<Window>& ws, double len) {
-    std::vector<Window>& out = front_trimmed;
-    out.clear();
+  // point of the edge keeps the shortest of them: a list gathers the windows of several crossings
+  // (the two other edges of the face behind, pseudo-sources) whose rays overlap. `pieces` stays
+  // sorted and disjoint, so a window meets only the pieces it overlaps.
+  void front_trim(const std::vector<std::uint32_t>& ids, double len, std::vector<FrontPiece>& pieces) {
+    pieces.clear();
     const double min_width = kMinWidth * len;
-    for (const Window& w : ws) {
+    std::vector<FrontPiece>& repl = front_repl;
+    for (const std::uint32_t id : ids) {
+      const Window& w = windows[id];
+      // The first piece that ends after w starts.
+      const std::size_t first = static_cast<std::size_t>(
+          std::partition_point(pieces.begin(), pieces.end(), [&](const FrontPiece& p) { return !(p.b1 > w.b0); }) -
+          pieces.begin());
+      std::size_t stop = first;
       Intervals cand;
       cand.add(w.b0, w.b1);
-      const std::size_t n = out.size();
-      for (std::size_t i = 0; i < n && cand.n > 0; ++i) {
-        Window& o = out[i];
+      repl.clear();
+      bool changed = false;
+      for (; stop < pieces.size() && pieces[stop].b0 < w.b1; ++stop) {
+        const FrontPiece o = pieces[stop];
         const double lo = std::max(o.b0, w.b0), hi = std::min(o.b1, w.b1);
-        if (!(o.b1 > o.b0) || !(hi - lo > 0)) continue;
-        Intervals& wins = wins_scratch;
-        new_wins(w, o, lo, hi, len, wins);
-        if (wins.n == 0) {
-          cand.subtract(lo, hi, min_width);
+        if (!(hi - lo > 0) || cand.n == 0) {
+          repl.push_back(o);
           continue;
         }
+        Intervals& wins = wins_scratch;
+        new_wins(w, windows[o.id], lo, hi, len, wins);
+        if (wins.n == 0) {  // the old piece is as short everywhere on the overlap
+          cand.subtract(lo, hi, min_width);
+          repl.push_back(o);
+          continue;
+        }
+        changed = true;
         Intervals keep_old;
         keep_old.add(lo, hi);
         for (int k = 0; k < wins.n; ++k) keep_old.subtract(wins.v[k][0], wins.v[k][1], 0.0);
@@ -1760,61 +1781,54 @@ struct GeodesicSolver::Impl {
         Intervals old_rest;
         old_rest.add(o.b0, o.b1);
         for (int k = 0; k < wins.n; ++k) old_rest.subtract(wins.v[k][0], wins.v[k][1], min_width);
-        if (old_rest.n == 0) {
-          o.b1 = o.b0;  // gone
-          continue;
-        }
-        o.b0 = old_rest.v[0][0];
-        o.b1 = old_rest.v[0][1];
-        for (int k = 1; k < old_rest.n; ++k) {
-          Window copy = out[i];
-          copy.b0 = old_rest.v[k][0];
-          copy.b1 = old_rest.v[k][1];
-          out.push_back(copy);
-        }
+        for (int k = 0; k < old_rest.n; ++k) repl.push_back({old_rest.v[k][0], old_rest.v[k][1], o.id});
       }
-      for (int k = 0; k < cand.n; ++k) {
-        Window piece = w;
-        piece.b0 = cand.v[k][0];
-        piece.b1 = cand.v[k][1];
-        out.push_back(piece);
+      for (int k = 0; k < cand.n; ++k) repl.push_back({cand.v[k][0], cand.v[k][1], id}), changed = true;
+      if (!changed) continue;
+      for (std::size_t i = 1; i < repl.size(); ++i)  // a handful of entries: insertion sort
+        for (std::size_t k = i; k > 0 && repl[k].b0 < repl[k - 1].b0; --k) std::swap(repl[k], repl[k - 1]);
+      const std::size_t old_count = stop - first;
+      if (repl.size() > old_count) {
+        pieces.insert(pieces.begin() + static_cast<std::ptrdiff_t>(stop), repl.size() - old_count, FrontPiece{});
+      } else if (repl.size() < old_count) {
+        pieces.erase(pieces.begin() + static_cast<std::ptrdiff_t>(first + repl.size()),
+                     pieces.begin() + static_cast<std::ptrdiff_t>(stop));
       }
+      std::copy(repl.begin(), repl.end(), pieces.begin() + static_cast<std::ptrdiff_t>(first));
     }
-    ws.clear();
-    for (const Window& w : out)
-      if (w.b1 > w.b0) ws.push_back(w);
   }
 
   // The list of edge `eid`, side `side`, crosses its face.
   void front_cross(std::uint32_t eid, int side) {
     FrontList& list = front_lists[eid][side];
-    std::uint32_t id = list.head;
+    std::vector<std::uint32_t>& ids = front_ids;
+    ids.clear();
+    for (std::uint32_t id = list.head; id != kNoWindow; id = windows[id].next) ids.push_back(id);
     list = FrontList{};
     const Edge& e = edges[eid];
     const FaceId f = e.f[side];
     const double len = e.length;
     const Vec2 c2 = opp2[eid][side];
-    std::vector<Window>& ws = front_windows;
-    ws.clear();
-    while (id != kNoWindow) {
-      ws.push_back(windows[id]);
-      free_window(id);
-      id = ws.back().next;
+    std::vector<FrontPiece>& pieces = front_pieces;
+    if (ids.size() > 1) {
+      front_trim(ids, len, pieces);
+    } else {
+      pieces.assign(1, {windows[ids[0]].b0, windows[ids[0]].b1, ids[0]});
     }
-    if (ws.size() > 1) front_trim(ws, len);
-    // 1. Drop the dominated windows; the shortest path to c through the others, and where it
-    //    crosses the edge. A path through a window's end bends there: it is a real path, so it
+    // 1. Drop the dominated pieces; the shortest path to c through the others, and where it
+    //    crosses the edge. A path through a piece's end bends there: it is a real path, so it
     //    serves for the split, but not as c's record (a record is a straight line to a source).
     std::vector<FrontItem>& items = front_items;
     items.clear();
     double best = kInf, sp = 0;
     std::uint32_t best_straight = kNoWindow;
-    for (std::uint32_t i = 0; i < ws.size(); ++i) {
-      const Window& w = ws[i];
-      const double nd0 = len2(w.b0 - w.sx, w.sy), nd1 = len2(w.b1 - w.sx, w.sy);
-      if (dominated(w, w.sigma + nd0, w.sigma + nd1)) continue;
+    for (std::uint32_t i = 0; i < pieces.size(); ++i) {
+      const FrontPiece& p = pieces[i];
+      const Window& w = windows[p.id];
+      const double nd0 = len2(p.b0 - w.sx, w.sy), nd1 = len2(p.b1 - w.sx, w.sy);
+      if (dominated(e, p.b0, p.b1, w.sigma + nd0, w.sigma + nd1)) continue;
       const Vec2 r{c2.x - w.sx, c2.y + w.sy};  // from the source to c
-      const Vec2 d0{w.b0 - w.sx, w.sy}, d1{w.b1 - w.sx, w.sy};
+      const Vec2 d0{p.b0 - w.sx, w.sy}, d1{p.b1 - w.sx, w.sy};
       const double rc = norm2(r);
       items.push_back({i, nd0, nd1, rc});
       double dc, x;
@@ -1822,22 +1836,22 @@ struct GeodesicSolver::Impl {
       if (cross2(d0, r) <= kConeSlack * nd0 * rc && cross2(d1, r) >= -kConeSlack * nd1 * rc) {
         dc = w.sigma + rc;
         straight = true;
-        x = r.y > 0 ? std::clamp(w.sx + r.x * (w.sy / r.y), w.b0, w.b1) : std::clamp(c2.x, w.b0, w.b1);
+        x = r.y > 0 ? std::clamp(w.sx + r.x * (w.sy / r.y), p.b0, p.b1) : std::clamp(c2.x, p.b0, p.b1);
       } else if (cross2(d0, r) > 0) {  // c lies beyond the ray through b0
-        x = w.b0;
-        dc = w.sigma + nd0 + len2(c2.x - w.b0, c2.y);
+        x = p.b0;
+        dc = w.sigma + nd0 + len2(c2.x - p.b0, c2.y);
       } else {
-        x = w.b1;
-        dc = w.sigma + nd1 + len2(c2.x - w.b1, c2.y);
+        x = p.b1;
+        dc = w.sigma + nd1 + len2(c2.x - p.b1, c2.y);
       }
       if (dc < best) {
         best = dc;
         sp = x;
-        best_straight = straight ? i : kNoWindow;
+        best_straight = straight ? p.id : kNoWindow;
       }
     }
-    if (items.empty()) return;
-    if (best_straight != kNoWindow) front_offer(e.opp[side], best, window_record(ws[best_straight], static_cast<std::uint8_t>(side)));
+    if (best_straight != kNoWindow)
+      front_offer(e.opp[side], best, window_record(windows[best_straight], static_cast<std::uint8_t>(side)));
     // 2. Split at sp and cross.
     std::uint32_t child_edge[2] = {kNoWindow, kNoWindow};  // at v[0], at v[1]
     for (int k = 0; k < 3; ++k) {
@@ -1849,26 +1863,28 @@ struct GeodesicSolver::Impl {
     const double overlap = kMinWidth * len;
     const Vec2 a2{0, 0}, b2{len, 0};
     for (const FrontItem& it : items) {
-      const Window& w = ws[it.id];
+      const FrontPiece& p = pieces[it.id];
+      const Window& w = windows[p.id];
       ++stats.windows_propagated;
       const Vec2 s{w.sx, -w.sy};
       const double ra = len2(w.sx, w.sy), rb = len2(len - w.sx, w.sy);
       for (int part = 0; part < 2; ++part) {
         if (child_edge[part] == kNoWindow) continue;
-        Window piece = w;
-        double nd0 = it.nd0, nd1 = it.nd1;
+        double b0 = p.b0, b1 = p.b1, nd0 = it.nd0, nd1 = it.nd1;
         if (part == 0) {
-          if (!(w.b0 < sp + overlap)) continue;
-          if (w.b1 > sp + overlap) piece.b1 = sp + overlap, nd1 = len2(piece.b1 - w.sx, w.sy);
+          if (!(b0 < sp + overlap)) continue;
+          if (b1 > sp + overlap) b1 = sp + overlap, nd1 = len2(b1 - w.sx, w.sy);
         } else {
-          if (!(w.b1 > sp - overlap)) continue;
-          if (w.b0 < sp - overlap) piece.b0 = sp - overlap, nd0 = len2(piece.b0 - w.sx, w.sy);
+          if (!(b1 > sp - overlap)) continue;
+          if (b0 < sp - overlap) b0 = sp - overlap, nd0 = len2(b0 - w.sx, w.sy);
         }
-        const Crossing cr{a2, b2, c2, s, {piece.b0 - w.sx, w.sy}, {piece.b1 - w.sx, w.sy}, nd0, nd1, ra, rb, it.rc};
+        const Crossing cr{a2, b2, c2, s, {b0 - w.sx, w.sy}, {b1 - w.sx, w.sy}, nd0, nd1, ra, rb, it.rc};
         Window child;
-        if (child_window(piece, cr, f, child_edge[part], child)) front_append(child);
+        if (child_window(w, cr, f, child_edge[part], child)) front_append(child);
       }
     }
+    // The children are made: the crossed windows go (not before, the children are read from them).
+    for (const std::uint32_t id : ids) free_window(id);
   }
 
   // The front method's propagation from `source` (state reset by run()).
