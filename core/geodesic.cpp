@@ -1748,8 +1748,11 @@ struct GeodesicSolver::Impl {
     pieces.clear();
     const double min_width = kMinWidth * len;
     std::vector<FrontPiece>& repl = front_repl;
+    const Edge& e = edges[windows[ids[0]].edge];
     for (const std::uint32_t id : ids) {
       const Window& w = windows[id];
+      // Dominated already: it would lose everywhere anyway, and the test is cheaper.
+      if (dominated(e, w.b0, w.b1, window_distance(w, w.b0), window_distance(w, w.b1))) continue;
       // The first piece that ends after w starts.
       const std::size_t first = static_cast<std::size_t>(
           std::partition_point(pieces.begin(), pieces.end(), [&](const FrontPiece& p) { return !(p.b1 > w.b0); }) -
