@@ -146,7 +146,6 @@ struct Window {
   std::uint32_t edge = 0;
   std::uint32_t version = 0;
   VertexId origin = kInvalidId;     // pseudo-source vertex; kInvalidId: the point source
-  std::uint32_t next = 0;           // front method: the next window of the same list
   std::uint8_t side = 0;
   bool alive = false;
   bool queued = false;  // still to be propagated
@@ -1497,7 +1496,8 @@ struct GeodesicSolver::Impl {
     clip(cross2(d0, p0 - s), cross2(d0, q), kConeSlack * cr.nd0 * reach);
     clip(-cross2(d1, p0 - s), -cross2(d1, q), kConeSlack * cr.nd1 * reach);
     if (!(hi - lo > kMinWidth)) return false;
-    const double ql = norm2(q);
+    // |q| is the edge's length up to rounding (the frame is built from the 3D lengths).
+    const double ql = ce.length;
     const Vec2 uq = q * (1.0 / ql);
     const Vec2 sc = s - p0;
     // The source must lie on f's side of the child edge (the child propagates away from f).
@@ -1664,6 +1664,9 @@ struct GeodesicSolver::Impl {
   std::vector<VertexId> front_reemit;  // settled pseudo-sources that got shorter
   bool front_mode = false;  // emit() offers and appends the front method's way
   std::vector<FrontItem> front_items;
+  // The lists' links, by window id: apart from the windows (64 bytes each), so that walking a list
+  // reads a few packed words instead of missing the cache at every window.
+  std::vector<std::uint32_t> front_next;
   std::vector<std::uint32_t> front_ids;  // front_cross() scratch
   std::vector<FrontPiece> front_pieces, front_repl;
 
@@ -1726,12 +1729,13 @@ struct GeodesicSolver::Impl {
     const FaceId f = e.f[w.side];
     if (!face_allowed(f)) return;  // a boundary edge: nothing to cross into
     const std::uint32_t id = new_window(w);
-    windows[id].next = kNoWindow;
+    if (id >= front_next.size()) front_next.resize(std::max<std::size_t>(2 * front_next.size(), id + 1024));
+    front_next[id] = kNoWindow;
     FrontList& list = front_lists[w.edge][w.side];
     if (list.tail == kNoWindow) {
       list.head = id;
     } else {
-      windows[list.tail].next = id;
+      front_next[list.tail] = id;
     }
     list.tail = id;
     if (!list.queued && front_face_settled(f)) {
@@ -1806,7 +1810,7 @@ struct GeodesicSolver::Impl {
     FrontList& list = front_lists[eid][side];
     std::vector<std::uint32_t>& ids = front_ids;
     ids.clear();
-    for (std::uint32_t id = list.head; id != kNoWindow; id = windows[id].next) ids.push_back(id);
+    for (std::uint32_t id = list.head; id != kNoWindow; id = front_next[id]) ids.push_back(id);
     list = FrontList{};
     const Edge& e = edges[eid];
     const FaceId f = e.f[side];
