@@ -1738,7 +1738,7 @@ struct GeodesicSolver::Impl {
       front_next[list.tail] = id;
     }
     list.tail = id;
-    if (!list.queued && front_face_settled(f)) {
+    if (!list.queued && (front_settled[e.v[0]] || front_settled[e.v[1]])) {
       list.queued = true;
       front_fifo.push_back(w.edge * 2 + w.side);
     }
@@ -1915,12 +1915,10 @@ struct GeodesicSolver::Impl {
       if (front_settled[v] || top.key != dist[v]) continue;
       front_settled[v] = 1;
       if (pseudo[v] || v == source) emit(v);
-      // The lists entering v's faces may cross now.
-      for (std::uint32_t i = vf_offset[v]; i < vf_offset[v + 1]; ++i) {
-        const FaceId g = vf_faces[i];
-        for (int k = 0; k < 3; ++k) {
-          const std::uint32_t ed = face_edges[g][k];
-          const int side = edges[ed].f[0] == g ? 0 : 1;
+      // The lists of v's edges may cross now.
+      for (std::uint32_t i = ve_offset[v]; i < ve_offset[v + 1]; ++i) {
+        const std::uint32_t ed = ve_edges[i].edge;
+        for (int side = 0; side < 2; ++side) {
           FrontList& list = front_lists[ed][side];
           if (list.head != kNoWindow && !list.queued) {
             list.queued = true;
