@@ -963,6 +963,12 @@ struct GeodesicSolver::Impl {
   // written to `kept` (an out-parameter: returning the 520-byte struct by value copied it, and
   // `Intervals{}` zeroed it, on every overlap).
   static void new_wins(const Window& n, const Window& o, double lo, double hi, double edge_len, Intervals& kept) {
+    new_wins(n, o, lo, hi, len2(lo - n.sx, n.sy), len2(hi - n.sx, n.sy), len2(lo - o.sx, o.sy), len2(hi - o.sx, o.sy),
+             edge_len, kept);
+  }
+  // The same with the distances from each source to lo and hi given (rn0 = |(lo - n.sx, n.sy)|...).
+  static void new_wins(const Window& n, const Window& o, double lo, double hi, double rn0, double rn1, double ro0,
+                       double ro1, double edge_len, Intervals& kept) {
     kept.n = 0;
     // g < 0 where the new window is shorter by more than the tolerance.
     auto g = [&](double x) {
@@ -974,8 +980,6 @@ struct GeodesicSolver::Impl {
     // settle the sign of g with a margin far above rounding, the sampling below would find that
     // same sign everywhere, and the answer is known without it.
     {
-      const double rn0 = len2(lo - n.sx, n.sy), rn1 = len2(hi - n.sx, n.sy);
-      const double ro0 = len2(lo - o.sx, o.sy), ro1 = len2(hi - o.sx, o.sy);
       const double dn0 = n.sigma + rn0, dn1 = n.sigma + rn1;  // window_distance at lo and hi
       const double do0 = o.sigma + ro0, do1 = o.sigma + ro1;
       const double dn_min = n.sx > lo && n.sx < hi ? n.sigma + n.sy : std::min(dn0, dn1);
@@ -1647,9 +1651,11 @@ struct GeodesicSolver::Impl {
     std::uint32_t head = kNoWindow, tail = kNoWindow;
     bool queued = false;  // waits in front_fifo
   };
-  // A window of a crossing list, trimmed to [b0, b1]: the geometry stays in the pool (`id`).
+  // A window of a crossing list, trimmed to [b0, b1]: the geometry stays in the pool (`id`). r0, r1:
+  // the distances from its source to b0 and b1 (each is needed three times, and square roots were
+  // a large part of a crossing).
   struct FrontPiece {
-    double b0, b1;
+    double b0, b1, r0, r1;
     std::uint32_t id;
   };
 
@@ -1667,6 +1673,7 @@ struct GeodesicSolver::Impl {
   // The lists' links, by window id: apart from the windows (64 bytes each), so that walking a list
   // reads a few packed words instead of missing the cache at every window.
   std::vector<std::uint32_t> front_next;
+  std::vector<std::array<double, 2>> front_r;  // per window id: FrontPiece's r0, r1 for the whole window
   std::vector<std::uint32_t> front_ids;  // front_cross() scratch
   std::vector<FrontPiece> front_pieces, front_repl;
 
@@ -1729,8 +1736,12 @@ struct GeodesicSolver::Impl {
     const FaceId f = e.f[w.side];
     if (!face_allowed(f)) return;  // a boundary edge: nothing to cross into
     const std::uint32_t id = new_window(w);
-    if (id >= front_next.size()) front_next.resize(std::max<std::size_t>(2 * front_next.size(), id + 1024));
+    if (id >= front_next.size()) {
+      front_next.resize(std::max<std::size_t>(2 * front_next.size(), id + 1024));
+      front_r.resize(front_next.size());
+    }
     front_next[id] = kNoWindow;
+    front_r[id] = {len2(w.b0 - w.sx, w.sy), len2(w.b1 - w.sx, w.sy)};
     FrontList& list = front_lists[w.edge][w.side];
     if (list.tail == kNoWindow) {
       list.head = id;
@@ -1753,10 +1764,15 @@ struct GeodesicSolver::Impl {
     const double min_width = kMinWidth * len;
     std::vector<FrontPiece>& repl = front_repl;
     const Edge& e = edges[windows[ids[0]].edge];
+    // A piece [a, b] of window w, from the ends of a piece p of it (its distances where they match).
+    auto piece_of = [](const Window& w, const FrontPiece& p, double a, double b) {
+      return FrontPiece{a, b, a == p.b0 ? p.r0 : len2(a - w.sx, w.sy), b == p.b1 ? p.r1 : len2(b - w.sx, w.sy), p.id};
+    };
     for (const std::uint32_t id : ids) {
       const Window& w = windows[id];
+      const FrontPiece whole{w.b0, w.b1, front_r[id][0], front_r[id][1], id};
       // Dominated already: it would lose everywhere anyway, and the test is cheaper.
-      if (dominated(e, w.b0, w.b1, window_distance(w, w.b0), window_distance(w, w.b1))) continue;
+      if (dominated(e, w.b0, w.b1, w.sigma + whole.r0, w.sigma + whole.r1)) continue;
       // The first piece that ends after w starts.
       const std::size_t first = static_cast<std::size_t>(
           std::partition_point(pieces.begin(), pieces.end(), [&](const FrontPiece& p) { return !(p.b1 > w.b0); }) -
@@ -1773,8 +1789,14 @@ struct GeodesicSolver::Impl {
           repl.push_back(o);
           continue;
         }
+        const Window& ow = windows[o.id];
+        // Each overlap end is an end of one of the two: its distance is known.
+        const double rn0 = lo == w.b0 ? whole.r0 : len2(lo - w.sx, w.sy);
+        const double rn1 = hi == w.b1 ? whole.r1 : len2(hi - w.sx, w.sy);
+        const double ro0 = lo == o.b0 ? o.r0 : len2(lo - ow.sx, ow.sy);
+        const double ro1 = hi == o.b1 ? o.r1 : len2(hi - ow.sx, ow.sy);
         Intervals& wins = wins_scratch;
-        new_wins(w, windows[o.id], lo, hi, len, wins);
+        new_wins(w, ow, lo, hi, rn0, rn1, ro0, ro1, len, wins);
         if (wins.n == 0) {  // the old piece is as short everywhere on the overlap
           cand.subtract(lo, hi, min_width);
           repl.push_back(o);
@@ -1788,9 +1810,9 @@ struct GeodesicSolver::Impl {
         Intervals old_rest;
         old_rest.add(o.b0, o.b1);
         for (int k = 0; k < wins.n; ++k) old_rest.subtract(wins.v[k][0], wins.v[k][1], min_width);
-        for (int k = 0; k < old_rest.n; ++k) repl.push_back({old_rest.v[k][0], old_rest.v[k][1], o.id});
+        for (int k = 0; k < old_rest.n; ++k) repl.push_back(piece_of(ow, o, old_rest.v[k][0], old_rest.v[k][1]));
       }
-      for (int k = 0; k < cand.n; ++k) repl.push_back({cand.v[k][0], cand.v[k][1], id}), changed = true;
+      for (int k = 0; k < cand.n; ++k) repl.push_back(piece_of(w, whole, cand.v[k][0], cand.v[k][1])), changed = true;
       if (!changed) continue;
       for (std::size_t i = 1; i < repl.size(); ++i)  // a handful of entries: insertion sort
         for (std::size_t k = i; k > 0 && repl[k].b0 < repl[k - 1].b0; --k) std::swap(repl[k], repl[k - 1]);
@@ -1820,7 +1842,7 @@ struct GeodesicSolver::Impl {
     if (ids.size() > 1) {
       front_trim(ids, len, pieces);
     } else {
-      pieces.assign(1, {windows[ids[0]].b0, windows[ids[0]].b1, ids[0]});
+      pieces.assign(1, {windows[ids[0]].b0, windows[ids[0]].b1, front_r[ids[0]][0], front_r[ids[0]][1], ids[0]});
     }
     // 1. Drop the dominated pieces; the shortest path to c through the others, and where it
     //    crosses the edge. A path through a piece's end bends there: it is a real path, so it
@@ -1832,7 +1854,7 @@ struct GeodesicSolver::Impl {
     for (std::uint32_t i = 0; i < pieces.size(); ++i) {
       const FrontPiece& p = pieces[i];
       const Window& w = windows[p.id];
-      const double nd0 = len2(p.b0 - w.sx, w.sy), nd1 = len2(p.b1 - w.sx, w.sy);
+      const double nd0 = p.r0, nd1 = p.r1;
       if (dominated(e, p.b0, p.b1, w.sigma + nd0, w.sigma + nd1)) continue;
       const Vec2 r{c2.x - w.sx, c2.y + w.sy};  // from the source to c
       const Vec2 d0{p.b0 - w.sx, w.sy}, d1{p.b1 - w.sx, w.sy};
@@ -1874,7 +1896,8 @@ struct GeodesicSolver::Impl {
       const Window& w = windows[p.id];
       ++stats.windows_propagated;
       const Vec2 s{w.sx, -w.sy};
-      const double ra = len2(w.sx, w.sy), rb = len2(len - w.sx, w.sy);
+      // Only scales of the cone slack (child_window): bounds by the triangle inequality do.
+      const double ra = p.r0 + p.b0, rb = p.r1 + (len - p.b1);
       for (int part = 0; part < 2; ++part) {
         if (child_edge[part] == kNoWindow) continue;
         double b0 = p.b0, b1 = p.b1, nd0 = it.nd0, nd1 = it.nd1;
