@@ -1476,7 +1476,8 @@ struct GeodesicSolver::Impl {
 
   // The window that w's rays (its cone, widened by kConeSlack) make on ce_id, one of the two
   // other edges of w's face f; false when they miss it or it is a tiny edge.
-  bool child_window(const Window& w, const Crossing& cr, FaceId f, std::uint32_t ce_id, Window& child) const {
+  bool child_window(const Window& w, const Crossing& cr, FaceId f, std::uint32_t ce_id, Window& child,
+                    double cone_slack = kConeSlack) const {
     const Edge& e = edges[w.edge];
     const Edge& ce = edges[ce_id];
     if (ce.length <= tiny_edge) return false;
@@ -1497,8 +1498,8 @@ struct GeodesicSolver::Impl {
         hi = -1;
       }
     };
-    clip(cross2(d0, p0 - s), cross2(d0, q), kConeSlack * cr.nd0 * reach);
-    clip(-cross2(d1, p0 - s), -cross2(d1, q), kConeSlack * cr.nd1 * reach);
+    clip(cross2(d0, p0 - s), cross2(d0, q), cone_slack * cr.nd0 * reach);
+    clip(-cross2(d1, p0 - s), -cross2(d1, q), cone_slack * cr.nd1 * reach);
     if (!(hi - lo > kMinWidth)) return false;
     // |q| is the edge's length up to rounding (the frame is built from the 3D lengths).
     const double ql = ce.length;
@@ -1910,7 +1911,7 @@ struct GeodesicSolver::Impl {
         }
         const Crossing cr{a2, b2, c2, s, {b0 - w.sx, w.sy}, {b1 - w.sx, w.sy}, nd0, nd1, ra, rb, it.rc};
         Window child;
-        if (child_window(w, cr, f, child_edge[part], child)) front_append(child);
+        if (child_window(w, cr, f, child_edge[part], child, 0.0)) front_append(child);
       }
     }
     // The children are made: the crossed windows go (not before, the children are read from them).
