@@ -1761,70 +1761,66 @@ struct GeodesicSolver::Impl {
   // (the two other edges of the face behind, pseudo-sources) whose rays overlap. `pieces` stays
   // sorted and disjoint, so a window meets only the pieces it overlaps.
   void front_trim(const std::vector<std::uint32_t>& ids, double len, std::vector<FrontPiece>& pieces) {
-    pieces.clear();
     const double min_width = kMinWidth * len;
-    std::vector<FrontPiece>& repl = front_repl;
     const Edge& e = edges[windows[ids[0]].edge];
-    // A piece [a, b] of window w, from the ends of a piece p of it (its distances where they match).
-    auto piece_of = [](const Window& w, const FrontPiece& p, double a, double b) {
-      return FrontPiece{a, b, a == p.b0 ? p.r0 : len2(a - w.sx, w.sy), b == p.b1 ? p.r1 : len2(b - w.sx, w.sy), p.id};
-    };
+    std::vector<FrontPiece>& in = front_repl;
+    in.clear();
     for (const std::uint32_t id : ids) {
       const Window& w = windows[id];
-      const FrontPiece whole{w.b0, w.b1, front_r[id][0], front_r[id][1], id};
+      const FrontPiece p{w.b0, w.b1, front_r[id][0], front_r[id][1], id};
       // Dominated already: it would lose everywhere anyway, and the test is cheaper.
-      if (dominated(e, w.b0, w.b1, w.sigma + whole.r0, w.sigma + whole.r1)) continue;
-      // The first piece that ends after w starts.
-      const std::size_t first = static_cast<std::size_t>(
-          std::partition_point(pieces.begin(), pieces.end(), [&](const FrontPiece& p) { return !(p.b1 > w.b0); }) -
-          pieces.begin());
-      std::size_t stop = first;
-      Intervals cand;
-      cand.add(w.b0, w.b1);
-      repl.clear();
-      bool changed = false;
-      for (; stop < pieces.size() && pieces[stop].b0 < w.b1; ++stop) {
-        const FrontPiece o = pieces[stop];
-        const double lo = std::max(o.b0, w.b0), hi = std::min(o.b1, w.b1);
-        if (!(hi - lo > 0) || cand.n == 0) {
-          repl.push_back(o);
-          continue;
-        }
+      if (!dominated(e, w.b0, w.b1, w.sigma + p.r0, w.sigma + p.r1)) in.push_back(p);
+    }
+    for (std::size_t i = 1; i < in.size(); ++i)  // a handful, mostly in order already: insertion sort
+      for (std::size_t k = i; k > 0 && in[k].b0 < in[k - 1].b0; --k) std::swap(in[k], in[k - 1]);
+    // A sweep by start: each piece is trimmed against the last one kept, which starts before it.
+    // The common outcomes (one of the two is shorter on the whole overlap, or they cross once) cut
+    // them apart; anything else keeps both as they are (always correct, only more work).
+    pieces.clear();
+    for (FrontPiece p : in) {
+      const Window& w = windows[p.id];
+      bool keep = true;
+      while (!pieces.empty()) {
+        FrontPiece& o = pieces.back();
+        if (!(o.b1 > p.b0)) break;
         const Window& ow = windows[o.id];
-        // Each overlap end is an end of one of the two: its distance is known.
-        const double rn0 = lo == w.b0 ? whole.r0 : len2(lo - w.sx, w.sy);
-        const double rn1 = hi == w.b1 ? whole.r1 : len2(hi - w.sx, w.sy);
-        const double ro0 = lo == o.b0 ? o.r0 : len2(lo - ow.sx, ow.sy);
-        const double ro1 = hi == o.b1 ? o.r1 : len2(hi - ow.sx, ow.sy);
+        const double lo = p.b0, hi = std::min(o.b1, p.b1);
+        const double rn0 = p.r0, rn1 = hi == p.b1 ? p.r1 : len2(hi - w.sx, w.sy);
+        const double ro0 = lo == o.b0 ? o.r0 : len2(lo - ow.sx, ow.sy), ro1 = hi == o.b1 ? o.r1 : len2(hi - ow.sx, ow.sy);
         Intervals& wins = wins_scratch;
         new_wins(w, ow, lo, hi, rn0, rn1, ro0, ro1, len, wins);
-        if (wins.n == 0) {  // the old piece is as short everywhere on the overlap
-          cand.subtract(lo, hi, min_width);
-          repl.push_back(o);
-          continue;
+        if (wins.n == 0) {  // o is as short on the whole overlap
+          if (!(p.b1 - hi > min_width)) keep = false;
+          else p.b0 = hi, p.r0 = rn1;
+          break;
         }
-        changed = true;
-        Intervals keep_old;
-        keep_old.add(lo, hi);
-        for (int k = 0; k < wins.n; ++k) keep_old.subtract(wins.v[k][0], wins.v[k][1], 0.0);
-        for (int k = 0; k < keep_old.n; ++k) cand.subtract(keep_old.v[k][0], keep_old.v[k][1], min_width);
-        Intervals old_rest;
-        old_rest.add(o.b0, o.b1);
-        for (int k = 0; k < wins.n; ++k) old_rest.subtract(wins.v[k][0], wins.v[k][1], min_width);
-        for (int k = 0; k < old_rest.n; ++k) repl.push_back(piece_of(ow, o, old_rest.v[k][0], old_rest.v[k][1]));
+        if (wins.n != 1) break;
+        const double x0 = wins.v[0][0], x1 = wins.v[0][1];
+        if (x0 == lo && x1 == hi) {  // p is shorter on the whole overlap
+          if (o.b1 > p.b1) {  // o goes on after p
+            const FrontPiece tail{hi, o.b1, ro1, o.r1, o.id};
+            o.b1 = lo, o.r1 = ro0;
+            if (!(o.b1 - o.b0 > min_width)) pieces.pop_back();
+            pieces.push_back(p);
+            pieces.push_back(tail);
+            keep = false;
+            break;
+          }
+          o.b1 = lo, o.r1 = ro0;
+          if (!(o.b1 - o.b0 > min_width)) {
+            pieces.pop_back();
+            continue;  // the piece before o ends before o started: no overlap, but look
+          }
+          break;
+        }
+        if (x1 == hi && hi == o.b1) {  // they cross once: o is shorter before x0, p after
+          o.b1 = x0, o.r1 = len2(x0 - ow.sx, ow.sy);
+          p.b0 = x0, p.r0 = len2(x0 - w.sx, w.sy);
+          break;
+        }
+        break;  // another shape: both stay
       }
-      for (int k = 0; k < cand.n; ++k) repl.push_back(piece_of(w, whole, cand.v[k][0], cand.v[k][1])), changed = true;
-      if (!changed) continue;
-      for (std::size_t i = 1; i < repl.size(); ++i)  // a handful of entries: insertion sort
-        for (std::size_t k = i; k > 0 && repl[k].b0 < repl[k - 1].b0; --k) std::swap(repl[k], repl[k - 1]);
-      const std::size_t old_count = stop - first;
-      if (repl.size() > old_count) {
-        pieces.insert(pieces.begin() + static_cast<std::ptrdiff_t>(stop), repl.size() - old_count, FrontPiece{});
-      } else if (repl.size() < old_count) {
-        pieces.erase(pieces.begin() + static_cast<std::ptrdiff_t>(first + repl.size()),
-                     pieces.begin() + static_cast<std::ptrdiff_t>(stop));
-      }
-      std::copy(repl.begin(), repl.end(), pieces.begin() + static_cast<std::ptrdiff_t>(first));
+      if (keep) pieces.push_back(p);
     }
   }
 
