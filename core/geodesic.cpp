@@ -1501,8 +1501,7 @@ struct GeodesicSolver::Impl {
     clip(cross2(d0, p0 - s), cross2(d0, q), cone_slack * cr.nd0 * reach);
     clip(-cross2(d1, p0 - s), -cross2(d1, q), cone_slack * cr.nd1 * reach);
     if (!(hi - lo > kMinWidth)) return false;
-    // |q| is the edge's length up to rounding (the frame is built from the 3D lengths).
-    const double ql = ce.length;
+    const double ql = norm2(q);
     const Vec2 uq = q * (1.0 / ql);
     const Vec2 sc = s - p0;
     // The source must lie on f's side of the child edge (the child propagates away from f).

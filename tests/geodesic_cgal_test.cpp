@@ -58,11 +58,14 @@ void compare_with_cgal(const std::string& relative, int sources) {
   std::uniform_int_distribution<VertexId> pick(0, static_cast<VertexId>(m.positions.size() - 1));
   for (int s = 0; s < sources; ++s) {
     const VertexId src = pick(rng);
-    auto ours = solver.propagate(src);
-    ASSERT_TRUE(ours.ok());
     ShortestPath reference(cm);
     reference.add_source_point(CgalMesh::Vertex_index(src));
     reference.build_sequence_tree();
+    for (const GeodesicMethod method : {GeodesicMethod::windows, GeodesicMethod::front}) {
+    GeodesicOptions options;
+    options.method = method;
+    auto ours = solver.propagate(src, options);
+    ASSERT_TRUE(ours.ok());
     std::size_t disagree = 0;
     double worst = 0, worst_mine = 0, worst_theirs = 0;
     VertexId worst_v = 0;
@@ -77,9 +80,10 @@ void compare_with_cgal(const std::string& relative, int sources) {
       if (rel > kAgreementRel) ++disagree;
       if (rel > worst) worst = rel, worst_v = v, worst_mine = mine, worst_theirs = theirs;
     }
-    EXPECT_EQ(disagree, 0u) << std::setprecision(17) << relative << " source " << src << ": worst relative difference " << worst
-                            << " at vertex " << worst_v << " (ours " << worst_mine << ", CGAL "
-                            << worst_theirs << ")";
+    EXPECT_EQ(disagree, 0u) << std::setprecision(17) << relative << " source " << src << " (" << ours->method
+                            << " method): worst relative difference " << worst << " at vertex " << worst_v
+                            << " (ours " << worst_mine << ", CGAL " << worst_theirs << ")";
+    }
   }
 }
 

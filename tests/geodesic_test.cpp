@@ -666,6 +666,47 @@ TEST(GeodesicOptions, EarlyStopMaxDistanceAndCap) {
   EXPECT_EQ(capped->stop_reason, "window_cap");
   EXPECT_FALSE(capped->complete);
   EXPECT_LE(capped->windows_created, 50u + 64u);  // one step creates a handful past the cap
+  EXPECT_EQ(capped->method, "front");
+  EXPECT_EQ(solver.trace_path(31 * 31 - 1).error().code, "geodesic_target_not_settled");
+}
+
+// The method is chosen by the query: the front method for a whole propagation from a vertex, the
+// windows method for everything it cannot do (asking the front method for it is an error).
+TEST(GeodesicTiny, MethodFollowsTheQuery) {
+  const TriangleMesh m = make_grid(9, 9, 0, 1, 0, 1);
+  GeodesicSolver solver(m);
+  auto full = solver.propagate(0);
+  ASSERT_TRUE(full.ok());
+  EXPECT_EQ(full->method, "front");
+  EXPECT_TRUE(full->complete);
+  EXPECT_EQ(full->settled_distance, std::numeric_limits<double>::infinity());
+  GeodesicOptions targets;
+  targets.targets = {40};
+  auto early = solver.propagate(0, targets);
+  ASSERT_TRUE(early.ok());
+  EXPECT_EQ(early->method, "windows");
+  EXPECT_NEAR(early->distance[40], full->distance[40], 1e-15);
+  auto from_face = solver.propagate(SurfacePoint::in_face(3, {0.2, 0.3, 0.5}));
+  ASSERT_TRUE(from_face.ok());
+  EXPECT_EQ(from_face->method, "windows");
+  GeodesicOptions windows;
+  windows.method = GeodesicMethod::windows;
+  auto w = solver.propagate(0, windows);
+  ASSERT_TRUE(w.ok());
+  EXPECT_EQ(w->method, "windows");
+  for (VertexId v = 0; v < m.positions.size(); ++v) EXPECT_NEAR(w->distance[v], full->distance[v], 1e-15) << v;
+  GeodesicOptions front = targets;
+  front.method = GeodesicMethod::front;
+  EXPECT_EQ(solver.propagate(0, front).error().code, "geodesic_bad_option");
+  front = GeodesicOptions{};
+  front.method = GeodesicMethod::front;
+  front.max_distance = 0.5;
+  EXPECT_EQ(solver.propagate(0, front).error().code, "geodesic_bad_option");
+  front.max_distance = std::numeric_limits<double>::infinity();
+  front.allowed_face_list = {0, 1, 2};
+  EXPECT_EQ(solver.propagate(0, front).error().code, "geodesic_bad_option");
+  front.allowed_face_list.clear();
+  EXPECT_EQ(solver.propagate(SurfacePoint::on_edge(0, 1, 0.5), front).error().code, "geodesic_bad_option");
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -770,10 +811,13 @@ TEST(GeodesicReal, RetiringPassedEdgesKeepsDistances) {
     GeodesicSolver solver(m);
     const VertexId s = static_cast<VertexId>(m.positions.size() / 3);
     GeodesicOptions keep;
+    keep.method = GeodesicMethod::windows;  // retiring is the windows method's
     keep.retire_passed_edges = false;
     auto all = solver.propagate(s, keep);
     ASSERT_TRUE(all.ok());
-    auto retired = solver.propagate(s);
+    GeodesicOptions retire;
+    retire.method = GeodesicMethod::windows;
+    auto retired = solver.propagate(s, retire);
     ASSERT_TRUE(retired.ok());
     EXPECT_TRUE(retired->complete);
     EXPECT_EQ(all->edges_retired, 0u);
@@ -789,6 +833,53 @@ TEST(GeodesicReal, RetiringPassedEdgesKeepsDistances) {
     EXPECT_EQ(differ, 0u) << relative;
     for (VertexId t : {VertexId{0}, static_cast<VertexId>(m.positions.size() - 1)})
       if (std::isfinite(retired->distance[t])) expect_path_ok(solver, m, s, t, retired->distance[t]);
+  }
+}
+
+// The two methods are exact at the vertices, so they agree there (to a few rounding errors; the
+// tests against CGAL check both), on meshes with boundaries, several components, genus and
+// needles. The front method keeps only the lists near the front, and its paths are valid.
+TEST(GeodesicReal, FrontMatchesWindows) {
+  for (const char* relative :
+       {"original/fandisk/fandisk.obj", "original/camelhead/camelhead.off", "original/3holes/3holes.off",
+        "dirty/beetle.obj", "dirty/truck.obj", "converted/camelhead.glb", "original/stanford-bunny/bunny_hr.obj"}) {
+    PDEMESH_SHARED_OR_SKIP(path, relative);
+    const TriangleMesh m = load_clean(path);
+    ASSERT_GT(m.faces.size(), 0u) << relative;
+    GeodesicSolver solver(m);
+    for (const VertexId s : {VertexId{0}, static_cast<VertexId>(m.positions.size() / 2)}) {
+      GeodesicOptions windows;
+      windows.method = GeodesicMethod::windows;
+      auto a = solver.propagate(s, windows);
+      ASSERT_TRUE(a.ok());
+      GeodesicOptions front;
+      front.method = GeodesicMethod::front;
+      auto b = solver.propagate(s, front);
+      ASSERT_TRUE(b.ok());
+      EXPECT_TRUE(b->complete);
+      EXPECT_EQ(b->method, "front");
+      EXPECT_LT(b->windows_peak, b->windows_created / 5 + 64) << relative;
+      std::size_t differ = 0, reached = 0;
+      double worst = 0;
+      for (VertexId v = 0; v < m.positions.size(); ++v) {
+        const double x = a->distance[v], y = b->distance[v];
+        if (std::isinf(x) != std::isinf(y)) {
+          ++differ;
+          continue;
+        }
+        if (std::isinf(x)) continue;
+        ++reached;
+        const double rel = std::abs(x - y) / std::max(x, 1e-300);
+        worst = std::max(worst, rel);
+        if (rel > 1e-12) ++differ;
+      }
+      EXPECT_EQ(differ, 0u) << relative << " source " << s << ": worst relative difference " << worst;
+      EXPECT_GT(reached, 1u) << relative;
+      for (std::size_t k = 1; k <= 8; ++k) {
+        const VertexId t = static_cast<VertexId>((k * 7919 + s) % m.positions.size());
+        if (t != s && std::isfinite(b->distance[t])) expect_path_ok(solver, m, s, t, b->distance[t]);
+      }
+    }
   }
 }
 
