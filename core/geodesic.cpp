@@ -979,6 +979,10 @@ struct GeodesicSolver::Impl {
     // so its extremes are bounded by the end values and the foot of the source; when these bounds
     // settle the sign of g with a margin far above rounding, the sampling below would find that
     // same sign everywhere, and the answer is known without it.
+    // g's values at lo and hi, and +1 / -1 when its slope bounds prove it (and dn - do) strictly
+    // increasing / decreasing on [lo, hi].
+    double g_lo = 0, g_hi = 0;
+    int monotone = 0;
     {
       const double dn0 = n.sigma + rn0, dn1 = n.sigma + rn1;  // window_distance at lo and hi
       const double do0 = o.sigma + ro0, do1 = o.sigma + ro1;
@@ -1015,6 +1019,9 @@ struct GeodesicSolver::Impl {
         if (hi - lo > kMinWidth * edge_len) kept.add(lo, hi);
         return;
       }
+      g_lo = g0, g_hi = g1;
+      if (s_lo > 2 * kTrimTolerance) monotone = 1;
+      else if (s_hi < -2 * kTrimTolerance) monotone = -1;
     }
     std::array<double, 16> xs{lo, hi};
     int count = 2;
@@ -1071,6 +1078,17 @@ struct GeodesicSolver::Impl {
     }
     for (int i = 1; i < count; ++i)  // a handful of values: insertion sort
       for (int j = i; j > 0 && xs[j] < xs[j - 1]; --j) std::swap(xs[j], xs[j - 1]);
+    // Crossing windows (nine in ten of the overlaps that get here): dn - do is monotone, its one
+    // root lies in (lo, hi) and g changes sign, so the new window is shorter on one side of the
+    // root only. No crossing can have been missed, and the sampling below is not needed. (The
+    // root is where the two are equal; the tolerance would move the cut by at most tolerance /
+    // slope, within which neither is shorter by more than the tolerance.)
+    if (monotone != 0 && count == 3 && (g_lo < 0) != (g_hi < 0)) {
+      const double x = xs[1];
+      const double a = g_lo < 0 ? lo : x, b = g_lo < 0 ? x : hi;
+      if (b - a > kMinWidth * edge_len) kept.add(a, b);
+      return;
+    }
     // Guard against a crossing the algebra still missed: three samples per piece must agree,
     // otherwise the sign change between two of them is found by bisection.
     std::array<double, 16> cut{};
