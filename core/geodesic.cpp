@@ -1494,17 +1494,24 @@ struct GeodesicSolver::Impl {
 
   // The window that w's rays (its cone, widened by kConeSlack) make on ce_id, one of the two
   // other edges of w's face f; false when they miss it or it is a tiny edge.
-  bool child_window(const Window& w, const Crossing& cr, FaceId f, std::uint32_t ce_id, Window& child,
-                    double cone_slack = kConeSlack) const {
+  bool child_window(const Window& w, const Crossing& cr, FaceId f, std::uint32_t ce_id, Window& child) const {
     const Edge& e = edges[w.edge];
     const Edge& ce = edges[ce_id];
     if (ce.length <= tiny_edge) return false;
-    const Vec2 s = cr.s, d0 = cr.d0, d1 = cr.d1;
     auto pos2 = [&](VertexId v) { return v == e.v[0] ? cr.a2 : (v == e.v[1] ? cr.b2 : cr.c2); };
     auto dist2 = [&](VertexId v) { return v == e.v[0] ? cr.ra : (v == e.v[1] ? cr.rb : cr.rc); };
-    const Vec2 p0 = pos2(ce.v[0]), p1 = pos2(ce.v[1]);
+    const Vec2 third = ce.v[0] != e.v[0] && ce.v[1] != e.v[0] ? cr.a2 : (ce.v[0] != e.v[1] && ce.v[1] != e.v[1] ? cr.b2 : cr.c2);
+    return child_across(w, cr, f, ce_id, pos2(ce.v[0]), pos2(ce.v[1]), third,
+                        std::max(dist2(ce.v[0]), dist2(ce.v[1])), kConeSlack, child);
+  }
+  // child_window() with the child edge's ends p0 (its v[0]) and p1 and the face's third corner
+  // given in the window's frame, `reach` (a bound of the distance from the source to the child
+  // edge's ends: the slack's scale) and the cone's slack.
+  bool child_across(const Window& w, const Crossing& cr, FaceId f, std::uint32_t ce_id, Vec2 p0, Vec2 p1, Vec2 third,
+                    double reach, double cone_slack, Window& child) const {
+    const Edge& ce = edges[ce_id];
+    const Vec2 s = cr.s, d0 = cr.d0, d1 = cr.d1;
     const Vec2 q = p1 - p0;
-    const double reach = std::max(dist2(ce.v[0]), dist2(ce.v[1]));
     double lo = 0, hi = 1;
     // cross(d0, P(t) - s) <= slack and -cross(d1, P(t) - s) <= slack: both linear in t.
     auto clip = [&](double a, double k_t, double slack) {
@@ -1525,7 +1532,6 @@ struct GeodesicSolver::Impl {
     // The source must lie on f's side of the child edge (the child propagates away from f).
     // A cone that reaches the child edge only through the slack, at its end vertex, can put it
     // on the other side: such a child describes no straight path and is dropped.
-    const Vec2 third = ce.v[0] != e.v[0] && ce.v[1] != e.v[0] ? cr.a2 : (ce.v[0] != e.v[1] && ce.v[1] != e.v[1] ? cr.b2 : cr.c2);
     // A zero-area f has no side: crossing it is crossing straight into the next face, and the
     // source is behind the child edge as seen from there.
     const double f_side = cross2(uq, third - p0);
@@ -1695,12 +1701,32 @@ struct GeodesicSolver::Impl {
   std::vector<std::uint32_t> front_ids;  // front_cross() scratch
   std::vector<FrontPiece> front_pieces, front_repl;
 
-  void free_window(std::uint32_t id) {
-    Window& w = windows[id];
-    w.alive = false;
-    ++w.version;
+  // The front method's windows: few are alive at once (those waiting in lists), so a flat pool
+  // with a free list, indexed directly, beats the windows method's chunked one.
+  std::vector<Window> front_pool;
+  std::vector<std::uint32_t> front_free_ids;
+  Window& fwin(std::uint32_t id) { return front_pool[id]; }
+  const Window& fwin(std::uint32_t id) const { return front_pool[id]; }
+  std::uint32_t front_new(const Window& w) {
+    std::uint32_t id;
+    if (!front_free_ids.empty()) {
+      id = front_free_ids.back();
+      front_free_ids.pop_back();
+      front_pool[id] = w;
+    } else {
+      id = static_cast<std::uint32_t>(front_pool.size());
+      front_pool.push_back(w);
+      front_next.push_back(kNoWindow);
+      front_r.push_back({});
+    }
+    ++stats.windows_created;
+    ++alive_windows;
+    stats.windows_peak = std::max(stats.windows_peak, alive_windows);
+    return id;
+  }
+  void front_free(std::uint32_t id) {
     --alive_windows;
-    free_windows.push_back(id);
+    front_free_ids.push_back(id);
   }
 
   bool front_face_settled(FaceId f) const {
@@ -1753,11 +1779,7 @@ struct GeodesicSolver::Impl {
     }
     const FaceId f = e.f[w.side];
     if (!face_allowed(f)) return;  // a boundary edge: nothing to cross into
-    const std::uint32_t id = new_window(w);
-    if (id >= front_next.size()) {
-      front_next.resize(std::max<std::size_t>(2 * front_next.size(), id + 1024));
-      front_r.resize(front_next.size());
-    }
+    const std::uint32_t id = front_new(w);
     front_next[id] = kNoWindow;
     front_r[id] = {len2(w.b0 - w.sx, w.sy), len2(w.b1 - w.sx, w.sy)};
     FrontList& list = front_lists[w.edge][w.side];
@@ -1779,11 +1801,11 @@ struct GeodesicSolver::Impl {
   // sorted and disjoint, so a window meets only the pieces it overlaps.
   void front_trim(const std::vector<std::uint32_t>& ids, double len, std::vector<FrontPiece>& pieces) {
     const double min_width = kMinWidth * len;
-    const Edge& e = edges[windows[ids[0]].edge];
+    const Edge& e = edges[fwin(ids[0]).edge];
     std::vector<FrontPiece>& in = front_repl;
     in.clear();
     for (const std::uint32_t id : ids) {
-      const Window& w = windows[id];
+      const Window& w = fwin(id);
       const FrontPiece p{w.b0, w.b1, front_r[id][0], front_r[id][1], id};
       // Dominated already: it would lose everywhere anyway, and the test is cheaper.
       if (!dominated(e, w.b0, w.b1, w.sigma + p.r0, w.sigma + p.r1)) in.push_back(p);
@@ -1795,12 +1817,12 @@ struct GeodesicSolver::Impl {
     // them apart; anything else keeps both as they are (always correct, only more work).
     pieces.clear();
     for (FrontPiece p : in) {
-      const Window& w = windows[p.id];
+      const Window& w = fwin(p.id);
       bool keep = true;
       while (!pieces.empty()) {
         FrontPiece& o = pieces.back();
         if (!(o.b1 > p.b0)) break;
-        const Window& ow = windows[o.id];
+        const Window& ow = fwin(o.id);
         const double lo = p.b0, hi = std::min(o.b1, p.b1);
         const double rn0 = p.r0, rn1 = hi == p.b1 ? p.r1 : len2(hi - w.sx, w.sy);
         const double ro0 = lo == o.b0 ? o.r0 : len2(lo - ow.sx, ow.sy), ro1 = hi == o.b1 ? o.r1 : len2(hi - ow.sx, ow.sy);
@@ -1856,7 +1878,7 @@ struct GeodesicSolver::Impl {
     if (ids.size() > 1) {
       front_trim(ids, len, pieces);
     } else {
-      pieces.assign(1, {windows[ids[0]].b0, windows[ids[0]].b1, front_r[ids[0]][0], front_r[ids[0]][1], ids[0]});
+      pieces.assign(1, {fwin(ids[0]).b0, fwin(ids[0]).b1, front_r[ids[0]][0], front_r[ids[0]][1], ids[0]});
     }
     // 1. Drop the dominated pieces; the shortest path to c through the others, and where it
     //    crosses the edge. A path through a piece's end bends there: it is a real path, so it
@@ -1867,7 +1889,7 @@ struct GeodesicSolver::Impl {
     std::uint32_t best_straight = kNoWindow;
     for (std::uint32_t i = 0; i < pieces.size(); ++i) {
       const FrontPiece& p = pieces[i];
-      const Window& w = windows[p.id];
+      const Window& w = fwin(p.id);
       const double nd0 = p.r0, nd1 = p.r1;
       if (dominated(e, p.b0, p.b1, w.sigma + nd0, w.sigma + nd1)) continue;
       const Vec2 r{c2.x - w.sx, c2.y + w.sy};  // from the source to c
@@ -1894,26 +1916,33 @@ struct GeodesicSolver::Impl {
       }
     }
     if (best_straight != kNoWindow)
-      front_offer(e.opp[side], best, window_record(windows[best_straight], static_cast<std::uint8_t>(side)));
-    // 2. Split at sp and cross.
-    std::uint32_t child_edge[2] = {kNoWindow, kNoWindow};  // at v[0], at v[1]
-    for (int k = 0; k < 3; ++k) {
-      const std::uint32_t ce = face_edges[f][k];
-      if (ce == eid) continue;
-      child_edge[edges[ce].v[0] == e.v[0] || edges[ce].v[1] == e.v[0] ? 0 : 1] = ce;
-    }
+      front_offer(e.opp[side], best, window_record(fwin(best_straight), static_cast<std::uint8_t>(side)));
+    // 2. Split at sp and cross: the part before sp through the child edge at v[0] (a, c), the part
+    //    after it through the one at v[1] (b, c). Each child list gets its windows in its own order
+    //    (the trimming sorts them by start), so the pieces are walked forward or backward.
     // Rounding must not leave a gap at sp: the two parts overlap by a sliver.
     const double overlap = kMinWidth * len;
     const Vec2 a2{0, 0}, b2{len, 0};
-    for (const FrontItem& it : items) {
-      const FrontPiece& p = pieces[it.id];
-      const Window& w = windows[p.id];
-      ++stats.windows_propagated;
-      const Vec2 s{w.sx, -w.sy};
-      // Only scales of the cone slack (child_window): bounds by the triangle inequality do.
-      const double ra = p.r0 + p.b0, rb = p.r1 + (len - p.b1);
-      for (int part = 0; part < 2; ++part) {
-        if (child_edge[part] == kNoWindow) continue;
+    stats.windows_propagated += items.size();
+    for (int part = 0; part < 2; ++part) {
+      std::uint32_t ce = kNoWindow;
+      for (int k = 0; k < 3; ++k) {
+        const std::uint32_t x = face_edges[f][k];
+        if (x != eid && (edges[x].v[0] == e.v[part] || edges[x].v[1] == e.v[part])) ce = x;
+      }
+      if (ce == kNoWindow || edges[ce].length <= tiny_edge) continue;
+      const Vec2 corner = part == 0 ? a2 : b2;
+      // The child edge's ends in this frame; walking e's pieces forward moves along it from the
+      // corner toward c when its v[0] is the corner, so the order is forward exactly then (for
+      // the part at v[1] the walk moves from c toward b: forward when its v[0] is c).
+      const bool from_corner = edges[ce].v[0] == e.v[part];
+      const Vec2 p0 = from_corner ? corner : c2, p1 = from_corner ? c2 : corner;
+      const bool forward = part == 0 ? from_corner : !from_corner;
+      const std::size_t n = items.size();
+      for (std::size_t i = 0; i < n; ++i) {
+        const FrontItem& it = items[forward ? i : n - 1 - i];
+        const FrontPiece& p = pieces[it.id];
+        const Window& w = fwin(p.id);
         double b0 = p.b0, b1 = p.b1, nd0 = it.nd0, nd1 = it.nd1;
         if (part == 0) {
           if (!(b0 < sp + overlap)) continue;
@@ -1922,19 +1951,25 @@ struct GeodesicSolver::Impl {
           if (!(b1 > sp - overlap)) continue;
           if (b0 < sp - overlap) b0 = sp - overlap, nd0 = len2(b0 - w.sx, w.sy);
         }
-        const Crossing cr{a2, b2, c2, s, {b0 - w.sx, w.sy}, {b1 - w.sx, w.sy}, nd0, nd1, ra, rb, it.rc};
+        // Only scales of the cone slack: bounds by the triangle inequality do.
+        const double reach = std::max(part == 0 ? p.r0 + p.b0 : p.r1 + (len - p.b1), it.rc);
+        const Crossing cr{a2, b2, c2, {w.sx, -w.sy}, {b0 - w.sx, w.sy}, {b1 - w.sx, w.sy}, nd0, nd1, 0, 0, it.rc};
         Window child;
-        if (child_window(w, cr, f, child_edge[part], child, 0.0)) front_append(child);
+        if (child_across(w, cr, f, ce, p0, p1, part == 0 ? b2 : a2, reach, 0.0, child)) front_append(child);
       }
     }
     // The children are made: the crossed windows go (not before, the children are read from them).
-    for (const std::uint32_t id : ids) free_window(id);
+    for (const std::uint32_t id : ids) front_free(id);
   }
 
   // The front method's propagation from `source` (state reset by run()).
   void front_run(VertexId source, std::size_t max_windows) {
     const std::size_t nv = pos.size();
     front_mode = true;
+    front_pool.clear();
+    front_free_ids.clear();
+    front_next.clear();
+    front_r.clear();
     front_settled.assign(nv, 0);
     front_lists.assign(edges.size(), {});
     front_fifo.clear();
