@@ -1924,13 +1924,22 @@ struct GeodesicSolver::Impl {
     const double overlap = kMinWidth * len;
     const Vec2 a2{0, 0}, b2{len, 0};
     stats.windows_propagated += items.size();
+    // The pieces are sorted by start: those that start before sp (part 0) are a prefix, and those
+    // that end after it (part 1) almost a suffix (a piece kept overlapping a longer one may end
+    // earlier: the test stays, but it is almost always true).
+    std::size_t before = 0;
+    while (before < items.size() && pieces[items[before].id].b0 < sp + overlap) ++before;
+    std::size_t after = 0;
+    while (after < items.size() && !(pieces[items[after].id].b1 > sp - overlap)) ++after;
+    // The child edges: c is corner k of f; the edge of corners (k, k+1) and of (k+2, k).
+    const Triangle& t = faces[f];
+    const VertexId c = e.opp[side];
+    const int k = t[0] == c ? 0 : (t[1] == c ? 1 : 2);
+    const std::uint32_t e_next = face_edges[f][k], e_prev = face_edges[f][(k + 2) % 3];
+    const bool next_at_v0 = t[(k + 1) % 3] == e.v[0];
     for (int part = 0; part < 2; ++part) {
-      std::uint32_t ce = kNoWindow;
-      for (int k = 0; k < 3; ++k) {
-        const std::uint32_t x = face_edges[f][k];
-        if (x != eid && (edges[x].v[0] == e.v[part] || edges[x].v[1] == e.v[part])) ce = x;
-      }
-      if (ce == kNoWindow || edges[ce].length <= tiny_edge) continue;
+      const std::uint32_t ce = (part == 0) == next_at_v0 ? e_next : e_prev;
+      if (edges[ce].length <= tiny_edge) continue;
       const Vec2 corner = part == 0 ? a2 : b2;
       // The child edge's ends in this frame; walking e's pieces forward moves along it from the
       // corner toward c when its v[0] is the corner, so the order is forward exactly then (for
@@ -1938,14 +1947,13 @@ struct GeodesicSolver::Impl {
       const bool from_corner = edges[ce].v[0] == e.v[part];
       const Vec2 p0 = from_corner ? corner : c2, p1 = from_corner ? c2 : corner;
       const bool forward = part == 0 ? from_corner : !from_corner;
-      const std::size_t n = items.size();
-      for (std::size_t i = 0; i < n; ++i) {
-        const FrontItem& it = items[forward ? i : n - 1 - i];
+      const std::size_t lo_i = part == 0 ? 0 : after, hi_i = part == 0 ? before : items.size();
+      for (std::size_t j = lo_i; j < hi_i; ++j) {
+        const FrontItem& it = items[forward ? j : lo_i + hi_i - 1 - j];
         const FrontPiece& p = pieces[it.id];
         const Window& w = fwin(p.id);
         double b0 = p.b0, b1 = p.b1, nd0 = it.nd0, nd1 = it.nd1;
         if (part == 0) {
-          if (!(b0 < sp + overlap)) continue;
           if (b1 > sp + overlap) b1 = sp + overlap, nd1 = len2(b1 - w.sx, w.sy);
         } else {
           if (!(b1 > sp - overlap)) continue;
