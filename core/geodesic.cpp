@@ -1765,21 +1765,22 @@ struct GeodesicSolver::Impl {
     }
   }
 
-  // Appends w to its list; a vertex it reaches at an end gets its distance, except `known`: the
-  // vertex the parent window has just given the same distance (the top of the face it crossed,
-  // which both children of the split reach: offering it again is a tie of a geodesic with
-  // itself, and telling that from a real tie costs two angle computations).
-  void front_append(Window w, VertexId known = kInvalidId) {
+  // Appends w to its list; a vertex it reaches at an end gets its distance, except `known` and
+  // `known2`: vertices its parent window gave the same distance along the same line (the top of
+  // the face it crossed, which both children of the split reach, or an end of the parent's edge
+  // where the parent began). Offering them again is a tie of a geodesic with itself, and telling
+  // that from a real tie costs two angle computations.
+  void front_append(Window w, VertexId known = kInvalidId, VertexId known2 = kInvalidId) {
     const Edge& e = edges[w.edge];
     const double len = e.length;
     const std::uint8_t came_from = static_cast<std::uint8_t>(1 - w.side);
     if (w.b0 <= kEndpointTolerance * len) {
       w.b0 = 0;
-      if (e.v[0] != known) front_offer(e.v[0], window_distance(w, 0), window_record(w, came_from));
+      if (e.v[0] != known && e.v[0] != known2) front_offer(e.v[0], window_distance(w, 0), window_record(w, came_from));
     }
     if (w.b1 >= (1 - kEndpointTolerance) * len) {
       w.b1 = len;
-      if (e.v[1] != known) front_offer(e.v[1], window_distance(w, len), window_record(w, came_from));
+      if (e.v[1] != known && e.v[1] != known2) front_offer(e.v[1], window_distance(w, len), window_record(w, came_from));
     }
     const FaceId f = e.f[w.side];
     if (!face_allowed(f)) return;  // a boundary edge: nothing to cross into
@@ -1968,7 +1969,8 @@ struct GeodesicSolver::Impl {
         const Crossing cr{a2, b2, c2, {w.sx, -w.sy}, {b0 - w.sx, w.sy}, {b1 - w.sx, w.sy}, nd0, nd1, 0, 0, it.rc};
         Window child;
         if (child_across(w, cr, f, ce, p0, p1, part == 0 ? b2 : a2, reach, 0.0, child))
-          front_append(child, p.id == best_straight ? c : kInvalidId);
+          front_append(child, p.id == best_straight ? c : kInvalidId,
+                       part == 0 ? (p.b0 == 0 ? e.v[0] : kInvalidId) : (p.b1 == len ? e.v[1] : kInvalidId));
       }
     }
     // The children are made: the crossed windows go (not before, the children are read from them).

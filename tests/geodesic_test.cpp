@@ -633,7 +633,11 @@ TEST(GeodesicAnalytic, IcosphereVersusGreatCircle) {
 TEST(GeodesicOptions, EarlyStopMaxDistanceAndCap) {
   const TriangleMesh m = make_grid(30, 30, 0, 3, 0, 3);
   GeodesicSolver solver(m);
-  auto full = solver.propagate(0);
+  // The early stops are the windows method's: compared with its own full propagation, they give
+  // the same values to the last bits.
+  GeodesicOptions whole;
+  whole.method = GeodesicMethod::windows;
+  auto full = solver.propagate(0, whole);
   ASSERT_TRUE(full.ok());
   GeodesicOptions o;
   o.targets = {31 * 2 + 2, 31 * 3 + 1};
