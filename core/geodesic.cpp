@@ -420,6 +420,44 @@ class WindowPool {
   std::size_t size_ = 0;
 };
 
+// A growable array of trivially copyable values whose push_back is a store and an increment (the
+// growth is out of line): std::vector's was not inlined in the front method's loops, and its calls
+// were a twentieth of a propagation.
+template <class T>
+class PodVector {
+ public:
+  PodVector() = default;
+  PodVector(const PodVector&) = delete;
+  PodVector& operator=(const PodVector&) = delete;
+  ~PodVector() { std::free(data_); }
+  void clear() { size_ = 0; }
+  std::size_t size() const { return size_; }
+  bool empty() const { return size_ == 0; }
+  T& operator[](std::size_t i) { return data_[i]; }
+  const T& operator[](std::size_t i) const { return data_[i]; }
+  T& back() { return data_[size_ - 1]; }
+  void push_back(const T& v) {
+    if (size_ == capacity_) grow();
+    data_[size_++] = v;
+  }
+  void pop_back() { --size_; }
+  T* begin() { return data_; }
+  T* end() { return data_ + size_; }
+  const T* begin() const { return data_; }
+  const T* end() const { return data_ + size_; }
+
+ private:
+  [[gnu::noinline]] void grow() {
+    const std::size_t capacity = capacity_ == 0 ? 64 : 2 * capacity_;
+    T* data = static_cast<T*>(std::realloc(data_, capacity * sizeof(T)));
+    if (data == nullptr) throw std::bad_alloc();
+    data_ = data;
+    capacity_ = capacity;
+  }
+  T* data_ = nullptr;
+  std::size_t size_ = 0, capacity_ = 0;
+};
+
 // The large arrays (mesh precomputation, per-vertex and per-edge query state) are on huge pages
 // from 512 KiB up (core/huge_pages.h): first-touch page faults of 4 KiB pages were about half of
 // building the solver on bunny_hr (the layout builds one per run).
@@ -1693,13 +1731,13 @@ struct GeodesicSolver::Impl {
   std::size_t front_fifo_next = 0;
   std::vector<VertexId> front_reemit;  // settled pseudo-sources that got shorter
   bool front_mode = false;  // emit() offers and appends the front method's way
-  std::vector<FrontItem> front_items;
+  PodVector<FrontItem> front_items;
   // The lists' links, by window id: apart from the windows (64 bytes each), so that walking a list
   // reads a few packed words instead of missing the cache at every window.
   std::vector<std::uint32_t> front_next;
   std::vector<std::array<double, 2>> front_r;  // per window id: FrontPiece's r0, r1 for the whole window
-  std::vector<std::uint32_t> front_ids;  // front_cross() scratch
-  std::vector<FrontPiece> front_pieces, front_repl;
+  PodVector<std::uint32_t> front_ids;  // front_cross() scratch
+  PodVector<FrontPiece> front_pieces, front_repl;
 
   // The front method's windows: few are alive at once (those waiting in lists), so a flat pool
   // with a free list, indexed directly, beats the windows method's chunked one.
@@ -1804,10 +1842,10 @@ struct GeodesicSolver::Impl {
   // point of the edge keeps the shortest of them: a list gathers the windows of several crossings
   // (the two other edges of the face behind, pseudo-sources) whose rays overlap. `pieces` stays
   // sorted and disjoint, so a window meets only the pieces it overlaps.
-  void front_trim(const std::vector<std::uint32_t>& ids, double len, std::vector<FrontPiece>& pieces) {
+  void front_trim(const PodVector<std::uint32_t>& ids, double len, PodVector<FrontPiece>& pieces) {
     const double min_width = kMinWidth * len;
     const Edge& e = edges[fwin(ids[0]).edge];
-    std::vector<FrontPiece>& in = front_repl;
+    PodVector<FrontPiece>& in = front_repl;
     in.clear();
     for (const std::uint32_t id : ids) {
       const Window& w = fwin(id);
@@ -1871,7 +1909,7 @@ struct GeodesicSolver::Impl {
   // The list of edge `eid`, side `side`, crosses its face.
   void front_cross(std::uint32_t eid, int side) {
     FrontList& list = front_lists[eid][side];
-    std::vector<std::uint32_t>& ids = front_ids;
+    PodVector<std::uint32_t>& ids = front_ids;
     ids.clear();
     for (std::uint32_t id = list.head; id != kNoWindow; id = front_next[id]) ids.push_back(id);
     list = FrontList{};
@@ -1879,16 +1917,17 @@ struct GeodesicSolver::Impl {
     const FaceId f = e.f[side];
     const double len = e.length;
     const Vec2 c2 = opp2[eid][side];
-    std::vector<FrontPiece>& pieces = front_pieces;
+    PodVector<FrontPiece>& pieces = front_pieces;
     if (ids.size() > 1) {
       front_trim(ids, len, pieces);
     } else {
-      pieces.assign(1, {fwin(ids[0]).b0, fwin(ids[0]).b1, front_r[ids[0]][0], front_r[ids[0]][1], ids[0]});
+      pieces.clear();
+      pieces.push_back({fwin(ids[0]).b0, fwin(ids[0]).b1, front_r[ids[0]][0], front_r[ids[0]][1], ids[0]});
     }
     // 1. Drop the dominated pieces; the shortest path to c through the others, and where it
     //    crosses the edge. A path through a piece's end bends there: it is a real path, so it
     //    serves for the split, but not as c's record (a record is a straight line to a source).
-    std::vector<FrontItem>& items = front_items;
+    PodVector<FrontItem>& items = front_items;
     items.clear();
     double best = kInf, sp = 0;
     std::uint32_t best_straight = kNoWindow;
