@@ -35,6 +35,10 @@ target_include_directories(pdemesh_core PUBLIC ${CMAKE_SOURCE_DIR})
 target_link_libraries(pdemesh_core
   PUBLIC Threads::Threads
   PRIVATE Eigen3::Eigen nlohmann_json::nlohmann_json draco::draco)
+# The exact geodesics' front method is 6 % faster at -O3 (bunny_hr, bench_geodesic), with
+# bit-identical results (no -ffast-math, no FMA); optimised builds only, so Debug stays -O0.
+set_source_files_properties(${CMAKE_SOURCE_DIR}/core/geodesic.cpp PROPERTIES
+  COMPILE_OPTIONS "$<$<NOT:$<CONFIG:Debug>>:-O3>")
 
 # ---- proto: the API contract (wire conversion); server and client depend on it ---------------
 file(GLOB PDEMESH_PROTO_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/proto/*.cpp)
