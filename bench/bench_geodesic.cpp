@@ -1,5 +1,6 @@
 // Benchmark of core/geodesic against CGAL's Surface_mesh_shortest_path on the same queries:
-//   1. full single-source propagation (bunny_hr; the dragon with --dragon),
+//   1. full single-source propagation (bunny_hr; the dragon with --dragon), by the front method
+//      (the default for it) and by the windows method,
 //   2. the layout's real use: from ~100 vertices to ~6 nearby vertices each, with early stop
 //      (CGAL has no early stop: it always builds the full sequence tree, so it runs on a sample of
 //      the queries and its per-query time is reported; --cgal-queries N changes the sample).
@@ -118,6 +119,25 @@ void bench_mesh(const std::string& name, const TriangleMesh& m, bool run_cgal_fu
   const double warm_cpu = cpu_now() - c;
   if (again) std::printf("ours: same propagation again (warm memory): cpu %.3f s, %.0f ns per window\n", warm_cpu,
                          1e9 * warm_cpu / static_cast<double>(again->windows_created));
+  // The windows method on the same query (what the early-stopping queries below use).
+  GeodesicOptions windows_method;
+  windows_method.method = GeodesicMethod::windows;
+  c = cpu_now();
+  auto mmp = solver.propagate(full_source, windows_method);
+  const double mmp_cpu = cpu_now() - c;
+  if (!mmp) {
+    std::printf("ours (windows method): error %s\n", mmp.error().code.c_str());
+    return;
+  }
+  double methods_worst = 0;
+  for (VertexId v = 0; v < m.positions.size(); ++v) {
+    const double a = full->distance[v], b = mmp->distance[v];
+    if (a > 0 && std::isfinite(a)) methods_worst = std::max(methods_worst, std::abs(a - b) / a);
+  }
+  std::printf("ours (windows method): full propagation: cpu %.3f s, %zu windows created, peak %zu alive, %zu edges "
+              "retired (%zu fallbacks); worst relative difference to the front method %.2e\n",
+              mmp_cpu, mmp->windows_created, mmp->windows_peak, mmp->edges_retired, mmp->retire_fallbacks,
+              methods_worst);
   CgalMesh cm;
   if (run_cgal_full || cgal_queries > 0) cm = to_cgal(m);
   if (run_cgal_full) {
@@ -126,14 +146,17 @@ void bench_mesh(const std::string& name, const TriangleMesh& m, bool run_cgal_fu
     sp.add_source_point(CgalMesh::Vertex_index(full_source));
     sp.build_sequence_tree();
     const double cgal_s = cpu_now() - c;
-    double worst = 0;
+    double worst = 0, worst_mmp = 0;
     for (VertexId v = 0; v < m.positions.size(); ++v) {
       const double theirs = sp.shortest_distance_to_source_points(CgalMesh::Vertex_index(v)).first;
-      if (theirs > 0) worst = std::max(worst, std::abs(full->distance[v] - theirs) / theirs);
+      if (theirs > 0) {
+        worst = std::max(worst, std::abs(full->distance[v] - theirs) / theirs);
+        worst_mmp = std::max(worst_mmp, std::abs(mmp->distance[v] - theirs) / theirs);
+      }
     }
-    std::printf("CGAL: full propagation: cpu %.3f s; ratio CGAL/ours (cpu) %.2f; worst relative difference %.2e; "
-                "peak RSS %.0f MB\n",
-                cgal_s, cgal_s / full_cpu, worst, peak_rss_mb());
+    std::printf("CGAL: full propagation: cpu %.3f s; ratio CGAL/ours (cpu) %.2f (windows method %.2f); worst relative "
+                "difference %.2e (windows method %.2e); peak RSS %.0f MB\n",
+                cgal_s, cgal_s / full_cpu, cgal_s / mmp_cpu, worst, worst_mmp, peak_rss_mb());
   }
 
   // 2. ~100 sources, ~6 targets each about 15 rings away (a 200-face base mesh's edge length).

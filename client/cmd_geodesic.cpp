@@ -1,7 +1,9 @@
-// `pdemesh geodesic INPUT --source V [--targets a,b,c] [--json]`: exact geodesic distances and
-// shortest paths (core/geodesic.h) from one vertex, for users and for independent checks.
-// Vertex ids are those of the cleaned mesh, which are the file's own when cleaning changes nothing
-// (a note on stderr says when it did). With targets the propagation stops once they are settled.
+// `pdemesh geodesic INPUT --source V [--targets a,b,c] [--method auto|windows|front] [--json]`:
+// exact geodesic distances and shortest paths (core/geodesic.h) from one vertex, for users and for
+// independent checks. Vertex ids are those of the cleaned mesh, which are the file's own when
+// cleaning changes nothing (a note on stderr says when it did). With targets the windows method
+// stops once they are settled; `--method front` propagates over the whole mesh instead and reads
+// the targets from it (the two methods check each other).
 #include <charconv>
 #include <chrono>
 #include <cmath>
@@ -19,7 +21,8 @@
 namespace pdemesh::cli {
 namespace {
 
-constexpr const char* kUsage = "pdemesh geodesic INPUT --source V [--targets a,b,c] [--json]";
+constexpr const char* kUsage =
+    "pdemesh geodesic INPUT --source V [--targets a,b,c] [--method auto|windows|front] [--json]";
 
 bool parse_id(const std::string& text, VertexId& out) {
   unsigned long long v = 0;
@@ -51,6 +54,7 @@ int cmd_geodesic(int argc, char** argv) {
   bool json = false, have_source = false;
   VertexId source = 0;
   std::vector<VertexId> targets;
+  GeodesicMethod method = GeodesicMethod::automatic;
   for (int i = 1; i < argc; ++i) {
     const std::string arg = argv[i];
     if (arg == "--help" || arg == "-h") {
@@ -67,6 +71,15 @@ int cmd_geodesic(int argc, char** argv) {
     } else if (arg == "--targets" && i + 1 < argc) {
       if (!parse_ids(argv[++i], targets)) {
         print_usage_error("--targets needs comma-separated vertex ids", kUsage);
+        return 2;
+      }
+    } else if (arg == "--method" && i + 1 < argc) {
+      const std::string m = argv[++i];
+      if (m == "auto") method = GeodesicMethod::automatic;
+      else if (m == "windows") method = GeodesicMethod::windows;
+      else if (m == "front") method = GeodesicMethod::front;
+      else {
+        print_usage_error("--method must be auto, windows or front", kUsage);
         return 2;
       }
     } else if (!arg.empty() && arg[0] == '-') {
@@ -100,7 +113,20 @@ int cmd_geodesic(int argc, char** argv) {
   const auto t0 = std::chrono::steady_clock::now();
   GeodesicSolver solver(mesh);
   GeodesicOptions options;
-  options.targets = targets;
+  options.method = method;
+  // The front method has no early stop: it propagates over the whole mesh, and the targets are
+  // read from that.
+  if (method != GeodesicMethod::front) {
+    options.targets = targets;
+  } else {
+    for (VertexId t : targets) {
+      if (t >= mesh.positions.size()) {
+        const Error e = make_error(ErrorKind::invalid_option, "geodesic_bad_target", "a target vertex does not exist");
+        print_error(e);
+        return exit_code_for(e);
+      }
+    }
+  }
   Result<GeodesicResult> run = solver.propagate(source, options);
   if (!run) {
     print_error(run.error());
@@ -142,14 +168,15 @@ int cmd_geodesic(int argc, char** argv) {
     j["vertices"] = mesh.positions.size();
     j["faces"] = mesh.faces.size();
     j["stop_reason"] = run->stop_reason;
+    j["method"] = run->method;
     j["windows_created"] = run->windows_created;
     j["windows_peak"] = run->windows_peak;
     std::printf("%s\n", j.dump(2).c_str());
     return 0;
   }
-  std::printf("source %u: %zu vertices, %zu faces; %s after %zu windows (at most %zu alive)\n", source,
-              mesh.positions.size(), mesh.faces.size(), run->stop_reason.c_str(), run->windows_created,
-              run->windows_peak);
+  std::printf("source %u: %zu vertices, %zu faces; %s method, %s after %zu windows (at most %zu alive)\n", source,
+              mesh.positions.size(), mesh.faces.size(), run->method.c_str(), run->stop_reason.c_str(),
+              run->windows_created, run->windows_peak);
   if (rows.empty()) {
     double farthest = 0;
     std::size_t reached = 0;

@@ -25,7 +25,8 @@ constexpr Command kCommands[] = {
     {"wait", pdemesh::cli::cmd_wait, "ID [--timeout S]: wait for a server job to end"},
     {"download", pdemesh::cli::cmd_download, "ID -o OUTDIR: a finished job's levels, manifest and report"},
     {"cancel", pdemesh::cli::cmd_cancel, "ID: cancel a queued/running job, delete a finished one"},
-    {"geodesic", pdemesh::cli::cmd_geodesic, "INPUT --source V [--targets a,b,c] [--json]: exact geodesic distances and paths"},
+    {"geodesic", pdemesh::cli::cmd_geodesic,
+     "INPUT --source V [--targets a,b,c] [--method auto|windows|front] [--json]: exact geodesic distances and paths"},
 };
 
 void print_help(std::FILE* out) {

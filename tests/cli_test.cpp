@@ -194,6 +194,7 @@ TEST_F(CliTest, GeodesicJsonGivesDistancesAndPathsOnAFlatGrid) {
   EXPECT_EQ(j["vertices"].get<int>(), 49);
   EXPECT_EQ(j["faces"].get<int>(), 72);
   EXPECT_EQ(j["stop_reason"].get<std::string>(), "targets_settled");
+  EXPECT_EQ(j["method"].get<std::string>(), "windows");
   EXPECT_GT(j["windows_created"].get<int>(), 0);
   EXPECT_LE(j["windows_peak"].get<int>(), j["windows_created"].get<int>());
 
@@ -203,8 +204,26 @@ TEST_F(CliTest, GeodesicJsonGivesDistancesAndPathsOnAFlatGrid) {
   ASSERT_TRUE(all.is_object()) << stdout_text;
   EXPECT_TRUE(all["targets"].empty());
   EXPECT_EQ(all["stop_reason"].get<std::string>(), "exhausted");
+  EXPECT_EQ(all["method"].get<std::string>(), "front");
   ASSERT_EQ(run("geodesic '" + grid + "' --source 24"), 0) << stderr_text;
   EXPECT_NE(stdout_text.find("reached 49 vertices"), std::string::npos) << stdout_text;
+  EXPECT_NE(stdout_text.find("front method"), std::string::npos) << stdout_text;
+
+  // The targets from the front method's whole propagation: the same distances and paths.
+  ASSERT_EQ(run("geodesic '" + grid + "' --source 0 --targets 48,17 --method front --json"), 0) << stderr_text;
+  const json front = json::parse(stdout_text, nullptr, false);
+  ASSERT_TRUE(front.is_object()) << stdout_text;
+  EXPECT_EQ(front["method"].get<std::string>(), "front");
+  EXPECT_EQ(front["stop_reason"].get<std::string>(), "exhausted");
+  ASSERT_EQ(front["targets"].size(), 2u);
+  for (int k = 0; k < 2; ++k) {
+    EXPECT_NEAR(front["targets"][k]["distance"].get<double>(), expected[k], 1e-12 * expected[k]);
+    EXPECT_NEAR(front["targets"][k]["path_length"].get<double>(), expected[k], 1e-12 * expected[k]);
+  }
+  ASSERT_EQ(run("geodesic '" + grid + "' --source 24 --method windows --json"), 0) << stderr_text;
+  const json windows = json::parse(stdout_text, nullptr, false);
+  ASSERT_TRUE(windows.is_object()) << stdout_text;
+  EXPECT_EQ(windows["method"].get<std::string>(), "windows");
 }
 
 TEST_F(CliTest, GeodesicBadArgumentsExitTwoWithAMessage) {
@@ -218,6 +237,10 @@ TEST_F(CliTest, GeodesicBadArgumentsExitTwoWithAMessage) {
   EXPECT_NE(stderr_text.find("geodesic_bad_source"), std::string::npos) << stderr_text;
   EXPECT_EQ(run("geodesic '" + grid + "' --source 0 --targets 3,99"), 2);
   EXPECT_NE(stderr_text.find("geodesic_bad_target"), std::string::npos) << stderr_text;
+  EXPECT_EQ(run("geodesic '" + grid + "' --source 0 --targets 3,99 --method front"), 2);
+  EXPECT_NE(stderr_text.find("geodesic_bad_target"), std::string::npos) << stderr_text;
+  EXPECT_EQ(run("geodesic '" + grid + "' --source 0 --method fastest"), 2);
+  EXPECT_NE(stderr_text.find("--method"), std::string::npos) << stderr_text;
   EXPECT_NE(run("geodesic '" + (root_ / "missing.obj").string() + "' --source 0"), 0);
   EXPECT_FALSE(stderr_text.empty());
   EXPECT_TRUE(stdout_text.empty()) << stdout_text;
