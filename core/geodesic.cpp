@@ -1082,6 +1082,8 @@ struct GeodesicSolver::Impl {
         const double rn = len2(x - n.sx, n.sy), ro = len2(x - o.sx, o.sy);
         if (!(rn > 0) || !(ro > 0)) break;
         const double h = (n.sigma + rn) - (o.sigma + ro);
+        // Equal to a few rounding errors: a Newton step could only move x by about as much.
+        if (std::abs(h) <= 4e-16 * (n.sigma + rn + o.sigma + ro)) break;
         const double dh = (x - n.sx) / rn - (x - o.sx) / ro;
         if (!(std::abs(dh) > 1e-300)) break;
         const double step = h / dh;
