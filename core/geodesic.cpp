@@ -2173,12 +2173,16 @@ struct GeodesicSolver::Impl {
     for (VertexId t : targets_set) is_target[t] = 0;
     targets_set.assign(options.targets.begin(), options.targets.end());
     for (VertexId t : options.targets) is_target[t] = 1;
-    if (edge_slot.size() != edges.size()) edge_slot.assign(edges.size(), EdgeSlot{});
-    for (std::uint32_t e : touched_edges) edge_slot[e] = EdgeSlot{};
-    touched_edges.clear();
-    slot_arena.clear();
-    windows.clear();
-    free_windows.clear();
+    // The windows method's edge state (2 MB on bunny_hr, first touched by its first query) is
+    // reset where it was written, and only when that method runs.
+    if (!use_front) {
+      if (edge_slot.size() != edges.size()) edge_slot.assign(edges.size(), EdgeSlot{});
+      for (std::uint32_t e : touched_edges) edge_slot[e] = EdgeSlot{};
+      touched_edges.clear();
+      slot_arena.clear();
+      windows.clear();
+      free_windows.clear();
+    }
     heap.clear();
     retire_queue.clear();
     retired_edges = retire_fallbacks = 0;
