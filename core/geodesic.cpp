@@ -1728,6 +1728,9 @@ struct GeodesicSolver::Impl {
     double nd0, nd1, rc;  // distances from the source to the window's ends and to c
   };
   BigVector<std::array<FrontList, 2>> front_lists;  // per edge and side
+  // Per edge: bit k set when list k holds windows that wait for a settled end (a byte per edge
+  // stays in cache; testing the lists themselves at every settled vertex missed it).
+  std::vector<std::uint8_t> front_waiting;
   std::vector<std::uint8_t> front_settled;
   std::vector<std::uint32_t> front_fifo;  // lists that may cross (edge * 2 + side)
   std::size_t front_fifo_next = 0;
@@ -1834,9 +1837,13 @@ struct GeodesicSolver::Impl {
       front_next[list.tail] = id;
     }
     list.tail = id;
-    if (!list.queued && (front_settled[e.v[0]] || front_settled[e.v[1]])) {
-      list.queued = true;
-      front_fifo.push_back(w.edge * 2 + w.side);
+    if (!list.queued) {
+      if (front_settled[e.v[0]] || front_settled[e.v[1]]) {
+        list.queued = true;
+        front_fifo.push_back(w.edge * 2 + w.side);
+      } else {
+        front_waiting[w.edge] |= static_cast<std::uint8_t>(1u << w.side);
+      }
     }
   }
 
@@ -2028,6 +2035,7 @@ struct GeodesicSolver::Impl {
     front_r.clear();
     front_settled.assign(nv, 0);
     front_lists.assign(edges.size(), {});
+    front_waiting.assign(edges.size(), 0);
     front_fifo.clear();
     front_fifo_next = 0;
     front_reemit.clear();
@@ -2043,10 +2051,14 @@ struct GeodesicSolver::Impl {
       if (front_settled[v] || top.key != dist[v]) continue;
       front_settled[v] = 1;
       if (pseudo[v] || v == source) emit(v);
-      // The lists of v's edges may cross now.
+      // The waiting lists of v's edges may cross now.
       for (std::uint32_t i = ve_offset[v]; i < ve_offset[v + 1]; ++i) {
         const std::uint32_t ed = ve_edges[i].edge;
+        const std::uint8_t waiting = front_waiting[ed];
+        if (waiting == 0) continue;
+        front_waiting[ed] = 0;
         for (int side = 0; side < 2; ++side) {
+          if (!(waiting & (1u << side))) continue;
           FrontList& list = front_lists[ed][side];
           if (list.head != kNoWindow && !list.queued) {
             list.queued = true;
