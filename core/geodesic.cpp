@@ -1541,14 +1541,14 @@ struct GeodesicSolver::Impl {
     auto pos2 = [&](VertexId v) { return v == e.v[0] ? cr.a2 : (v == e.v[1] ? cr.b2 : cr.c2); };
     auto dist2 = [&](VertexId v) { return v == e.v[0] ? cr.ra : (v == e.v[1] ? cr.rb : cr.rc); };
     const Vec2 third = ce.v[0] != e.v[0] && ce.v[1] != e.v[0] ? cr.a2 : (ce.v[0] != e.v[1] && ce.v[1] != e.v[1] ? cr.b2 : cr.c2);
-    return child_across(w, cr, f, ce_id, pos2(ce.v[0]), pos2(ce.v[1]), third,
+    return child_across(w.sigma, w.origin, cr, f, ce_id, pos2(ce.v[0]), pos2(ce.v[1]), third,
                         std::max(dist2(ce.v[0]), dist2(ce.v[1])), kConeSlack, child);
   }
   // child_window() with the child edge's ends p0 (its v[0]) and p1 and the face's third corner
   // given in the window's frame, `reach` (a bound of the distance from the source to the child
   // edge's ends: the slack's scale) and the cone's slack.
-  bool child_across(const Window& w, const Crossing& cr, FaceId f, std::uint32_t ce_id, Vec2 p0, Vec2 p1, Vec2 third,
-                    double reach, double cone_slack, Window& child) const {
+  bool child_across(double sigma, VertexId origin, const Crossing& cr, FaceId f, std::uint32_t ce_id, Vec2 p0, Vec2 p1,
+                    Vec2 third, double reach, double cone_slack, Window& child) const {
     const Edge& ce = edges[ce_id];
     const Vec2 s = cr.s, d0 = cr.d0, d1 = cr.d1;
     const Vec2 q = p1 - p0;
@@ -1584,8 +1584,8 @@ struct GeodesicSolver::Impl {
     child.b1 = hi * ce.length;
     child.sx = dot2(sc, uq);
     child.sy = std::max(0.0, sy_signed);
-    child.sigma = w.sigma;
-    child.origin = w.origin;
+    child.sigma = sigma;
+    child.origin = origin;
     child.side = ce.f[0] == f ? 1 : 0;
     return true;
   }
@@ -1723,9 +1723,14 @@ struct GeodesicSolver::Impl {
     std::uint32_t id;
   };
 
+  // A piece that crosses, with its window's geometry (the window's slot is freed before the
+  // children are made, so that they take slots that are still in cache).
   struct FrontItem {
     std::uint32_t id;     // in front_pieces
+    std::uint32_t window;
     double nd0, nd1, rc;  // distances from the source to the window's ends and to c
+    double sx, sy, sigma;
+    VertexId origin;
   };
   BigVector<std::array<FrontList, 2>> front_lists;  // per edge and side
   // Per edge: bit k set when list k holds windows that wait for a settled end (a byte per edge
@@ -1948,7 +1953,7 @@ struct GeodesicSolver::Impl {
       const Vec2 r{c2.x - w.sx, c2.y + w.sy};  // from the source to c
       const Vec2 d0{p.b0 - w.sx, w.sy}, d1{p.b1 - w.sx, w.sy};
       const double rc = norm2(r);
-      items.push_back({i, nd0, nd1, rc});
+      items.push_back({i, p.id, nd0, nd1, rc, w.sx, w.sy, w.sigma, w.origin});
       double dc, x;
       bool straight = false;
       if (cross2(d0, r) <= kConeSlack * nd0 * rc && cross2(d1, r) >= -kConeSlack * nd1 * rc) {
@@ -1970,6 +1975,7 @@ struct GeodesicSolver::Impl {
     }
     if (best_straight != kNoWindow)
       front_offer(e.opp[side], best, window_record(fwin(best_straight), static_cast<std::uint8_t>(side)));
+    for (const std::uint32_t id : ids) front_free(id);
     // 2. Split at sp and cross: the part before sp through the child edge at v[0] (a, c), the part
     //    after it through the one at v[1] (b, c). Each child list gets its windows in its own order
     //    (the trimming sorts them by start), so the pieces are walked forward or backward.
@@ -2004,25 +2010,22 @@ struct GeodesicSolver::Impl {
       for (std::size_t j = lo_i; j < hi_i; ++j) {
         const FrontItem& it = items[forward ? j : lo_i + hi_i - 1 - j];
         const FrontPiece& p = pieces[it.id];
-        const Window& w = fwin(p.id);
         double b0 = p.b0, b1 = p.b1, nd0 = it.nd0, nd1 = it.nd1;
         if (part == 0) {
-          if (b1 > sp + overlap) b1 = sp + overlap, nd1 = len2(b1 - w.sx, w.sy);
+          if (b1 > sp + overlap) b1 = sp + overlap, nd1 = len2(b1 - it.sx, it.sy);
         } else {
           if (!(b1 > sp - overlap)) continue;
-          if (b0 < sp - overlap) b0 = sp - overlap, nd0 = len2(b0 - w.sx, w.sy);
+          if (b0 < sp - overlap) b0 = sp - overlap, nd0 = len2(b0 - it.sx, it.sy);
         }
         // Only scales of the cone slack: bounds by the triangle inequality do.
         const double reach = std::max(part == 0 ? p.r0 + p.b0 : p.r1 + (len - p.b1), it.rc);
-        const Crossing cr{a2, b2, c2, {w.sx, -w.sy}, {b0 - w.sx, w.sy}, {b1 - w.sx, w.sy}, nd0, nd1, 0, 0, it.rc};
+        const Crossing cr{a2, b2, c2, {it.sx, -it.sy}, {b0 - it.sx, it.sy}, {b1 - it.sx, it.sy}, nd0, nd1, 0, 0, it.rc};
         Window child;
-        if (child_across(w, cr, f, ce, p0, p1, part == 0 ? b2 : a2, reach, 0.0, child))
-          front_append(child, p.id == best_straight ? c : kInvalidId,
+        if (child_across(it.sigma, it.origin, cr, f, ce, p0, p1, part == 0 ? b2 : a2, reach, 0.0, child))
+          front_append(child, it.window == best_straight ? c : kInvalidId,
                        part == 0 ? (p.b0 == 0 ? e.v[0] : kInvalidId) : (p.b1 == len ? e.v[1] : kInvalidId));
       }
     }
-    // The children are made: the crossed windows go (not before, the children are read from them).
-    for (const std::uint32_t id : ids) front_free(id);
   }
 
   // The front method's propagation from `source` (state reset by run()).
@@ -2078,6 +2081,14 @@ struct GeodesicSolver::Impl {
           continue;
         }
         const std::uint32_t code = front_fifo[front_fifo_next++];
+        // The next list's edge data is read soon: start loading it (the edges of a crossing are
+        // spread over the arrays, and their first reads were the crossing's largest stalls).
+        if (front_fifo_next < front_fifo.size()) {
+          const std::uint32_t next = front_fifo[front_fifo_next] >> 1;
+          __builtin_prefetch(&edges[next]);
+          __builtin_prefetch(&opp2[next]);
+          __builtin_prefetch(&front_lists[next]);
+        }
         front_cross(code >> 1, static_cast<int>(code & 1));
       }
       front_fifo.clear();
