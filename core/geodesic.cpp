@@ -11,17 +11,19 @@
 // - Vertex distances keep a record of how they were reached, so a path is recovered geometrically:
 //   walk from the vertex toward the record's unfolded source, unfolding face after face.
 //
-// The windows are not wasted: kept to the end, 1,250,476 of the 1,281,204 windows a full
-// propagation on bunny_hr creates are still the shortest on their piece of edge (dragon: 29.7 M
-// of 30.2 M), so no exact filter may drop them; 54 % of bunny_hr's vertices are saddles.
-// Measured and rejected: Xin and Wang's window filter (TOG 2009; a window is dropped when the path
-// through either face's opposite vertex is shorter on its whole interval) removed 3,304 of them
-// and cost 7 % more time. What is done instead: an edge's windows are freed once the front has
-// passed it (retire_passed_edges), so at most ~15k are alive at once on bunny_hr (dragon: 96k
-// instead of 29.7 M, 421 MB instead of 2.8 GB). What is left is instruction count, not memory:
-// about 2,000 instructions per window at ~2 per cycle (callgrind, bunny_hr full propagation:
-// queue 478 M, propagate_window 324 M, new_wins 309 M, the rest of insert 264 M, of which ~30
-// square roots per window); prefetching, a vertex reordering and -O3 changed nothing measurable.
+// The windows method: kept to the end, 1,250,476 of the 1,281,204 windows a full propagation on
+// bunny_hr creates are still the shortest on their piece of edge (dragon: 29.7 M of 30.2 M), so
+// no exact filter may drop many of them; 54 % of bunny_hr's vertices are saddles. Measured and
+// rejected: Xin and Wang's window filter (TOG 2009; a window is dropped when the path through
+// either face's opposite vertex is shorter on its whole interval) removed 3,304 of them and cost
+// 7 % more time. An edge's windows are freed once the front has passed it (retire_passed_edges),
+// so at most ~15k are alive at once on bunny_hr (dragon: 96k instead of 29.7 M). What is left is
+// instruction count: about 2,000 instructions per window (callgrind: the queue, the trimming and
+// its bookkeeping), 0.43 s on bunny_hr.
+// The front method (GeodesicMethod::front, below) makes about as many windows (1.30 M on bunny_hr)
+// but crosses them in batches without a queue entry, a run splice or a retirement per window, and
+// skips the ties of a geodesic with itself: 0.14-0.15 s on bunny_hr, 3.5 s on the dragon (the
+// published VTP code: 0.15 s and 3.6 s on this VM).
 #include "core/geodesic.h"
 
 #include <algorithm>
@@ -1692,9 +1694,12 @@ struct GeodesicSolver::Impl {
   // geodesic computation based on triangle-oriented wavefront propagation" (SIGGRAPH 2016),
   // written from the paper's ideas. The windows are the ones above, but a window is only a
   // crossing still to be made: every edge has one list per side of the windows waiting to cross
-  // into that side's face; a list crosses its face as one batch and is then empty, and the
-  // windows of an edge are never trimmed against each other (the trimming, its bookkeeping and a
-  // queue entry per window were most of the windows method's time). What keeps their number down:
+  // into that side's face. A list crosses its face as one batch and is then empty; its windows are
+  // trimmed against each other only (front_trim), never against those that crossed before. The
+  // queue entry, run splice and retirement per window of the windows method are gone. What keeps
+  // the number of windows down (1.30 M on bunny_hr, as many as the windows method's):
+  // - The trimming within a list: a list gathers the children of the two other edges of the face
+  //   behind, whose rays overlap.
   // - A window is dropped when a path through an end vertex of its edge is shorter at every point
   //   of it (dominated(), as above).
   // - One angle, one split: of a list's windows, the one with the shortest path to the face's
@@ -1703,14 +1708,15 @@ struct GeodesicSolver::Impl {
   //   (else the ray followed by the path's rest would reach c sooner than the shortest path
   //   through the list), so from there on it lies on no shortest path: what lies before sp goes
   //   on only through the child edge at v[0], what lies after sp only through the one at v[1].
-  // - A list crosses only once a vertex of the face it enters is settled, and vertices are
-  //   settled in order of distance (a vertex queue), so windows cross in about the order of their
-  //   distance and the dominance test meets good vertex distances.
+  // - A list crosses only once an end of its edge is settled, and vertices are settled in order
+  //   of distance (a vertex queue), so windows cross in about the order of their distance and the
+  //   dominance test meets good vertex distances.
   // The order is only about right, so a settled vertex can still get a shorter distance; a
-  // pseudo-source then emits again. Pseudo-sources emit into all directions (no shadow): outside
-  // the shadow their windows are dominated or lose the split within a face or two.
+  // pseudo-source then emits again (into its shadow, with emit() as above; a tie that arrives
+  // after it emitted makes it emit everywhere).
   // Exact at the vertices: every window is a real path and every rule drops only rays that lie on
-  // no shortest path; the tests compare it with the windows method and with CGAL.
+  // no shortest path. The tests compare it with the windows method and with CGAL; on the dragon it
+  // agrees with the published VTP code to 3e-13 at all 435k vertices.
   struct FrontList {
     std::uint32_t head = kNoWindow, tail = kNoWindow;
     bool queued = false;  // waits in front_fifo

@@ -1,11 +1,17 @@
 // Exact geodesic distances and shortest paths on a triangle mesh (PIPELINE.md §2).
 //
-// Algorithm: Surazhsky, Surazhsky, Kirsanov, Gortler, Hoppe, "Fast exact and approximate geodesics
-// on meshes" (SIGGRAPH 2005), the practical form of Mitchell-Mount-Papadimitriou's continuous
-// Dijkstra. Every edge is covered by "windows": intervals whose distance field comes from one source
-// unfolded into the plane of the edge's face; windows are propagated across faces in order of their
-// minimum distance; overlapping windows on an edge are trimmed so each point keeps the shorter one;
-// saddle, boundary and degenerate-neighbourhood vertices restart the front as pseudo-sources.
+// Two exact methods (GeodesicMethod), both built on "windows": intervals of an edge whose distance
+// field comes from one source unfolded into the plane of the edge's face; saddle, boundary and
+// degenerate-neighbourhood vertices restart the front as pseudo-sources.
+// - windows: Surazhsky, Surazhsky, Kirsanov, Gortler, Hoppe, "Fast exact and approximate geodesics
+//   on meshes" (SIGGRAPH 2005), the practical form of Mitchell-Mount-Papadimitriou's continuous
+//   Dijkstra. Windows are propagated across faces in order of their minimum distance, and the
+//   overlapping windows of an edge are trimmed so each point keeps the shorter one: the exact field
+//   on every edge, in order, so queries stop early at targets or a distance.
+// - front: vertex-oriented triangle propagation after Qin, Han, Yu, Yu, Zhang, "Fast and exact
+//   discrete geodesic computation based on triangle-oriented wavefront propagation" (SIGGRAPH
+//   2016). A face is crossed by the batch of windows waiting on one of its edges, in the order in
+//   which vertices settle; exact at the vertices, about 3x faster over a whole mesh.
 //
 // Input: a triangle mesh whose edges have at most two faces (a cleaned mesh: core/clean.h). It may
 // have boundaries, zero-area and needle triangles, zero-length edges. Orientation is not used (the
