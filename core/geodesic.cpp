@@ -1511,13 +1511,23 @@ struct GeodesicSolver::Impl {
     const Vec2 a2{0, 0}, b2{len, 0}, c2 = opp2[w.edge][w.side];
     const Vec2 s{w.sx, -w.sy};
     const double ra = norm2(a2 - s), rb = norm2(b2 - s), rc = norm2(c2 - s);
+    Crossing cr{a2, b2, c2, s, d0, d1, nd0, nd1, ra, rb, rc};
+    find_gaps(id, w, cr);
     {
       const Vec2 r = c2 - s;  // c2 inside the (slack-widened) cone of the window
-      if (cross2(d0, r) <= kConeSlack * nd0 * rc && cross2(d1, r) >= -kConeSlack * nd1 * rc)
-        offer(c, w.sigma + rc, window_record(w, w.side));
+      bool inside = cross2(d0, r) <= kConeSlack * nd0 * rc && cross2(d1, r) >= -kConeSlack * nd1 * rc;
+      // or in a wedge left open next to it (Crossing::gap0/gap1)
+      if (!inside && cr.gap1) {
+        const Vec2 pc = c2 - (s + d1);
+        inside = cross2(d1, pc) < 0 && cross2(cr.e1, pc) >= 0;
+      }
+      if (!inside && cr.gap0) {
+        const Vec2 pc = c2 - (s + d0);
+        inside = cross2(d0, pc) > 0 && cross2(cr.e0, pc) <= 0;
+      }
+      if (inside) offer(c, w.sigma + rc, window_record(w, w.side));
     }
 
-    const Crossing cr{a2, b2, c2, s, d0, d1, nd0, nd1, ra, rb, rc};
     for (int k = 0; k < 3; ++k) {
       const std::uint32_t ce_id = face_edges[f][k];
       if (ce_id == w.edge) continue;
@@ -1532,7 +1542,52 @@ struct GeodesicSolver::Impl {
   struct Crossing {
     Vec2 a2, b2, c2, s, d0, d1;
     double nd0, nd1, ra, rb, rc;
+    // A neighbour on the same side that touches the window at b0 (b1) and whose boundary ray there
+    // points away from the window's cone: the wedge between the two rays (e0 or e1 their
+    // directions) is covered by neither, so the window's cone is widened over it.
+    bool gap0 = false, gap1 = false;
+    Vec2 e0{}, e1{};
   };
+
+  // Largest angle (radians) between a window's boundary ray and its neighbour's at a shared end
+  // for which the wedge between them is given to the window. Trimming places the end between two
+  // windows whose fields are equal along a line (a saddle's shadow boundary: the passing front
+  // and the pseudo-source) anywhere within their tie tolerance, and their boundary rays through it
+  // can then part by up to ~1e-6 rad; wider wedges are not that and are left alone.
+  static constexpr double kGapAngle = 1e-5;
+
+  // Sets cr.gap0 / gap1 for window `id` from its neighbours in the edge's run.
+  void find_gaps(std::uint32_t id, const Window& w, Crossing& cr) const {
+    const EdgeSlot& sl = edge_slot[w.edge];
+    // The run is sorted by end: w's entry is the first that does not end before it.
+    std::uint32_t i = static_cast<std::uint32_t>(
+        std::partition_point(sl.run, sl.run + sl.count, [&](const SlotEntry& en) { return en.b1 < w.b1; }) - sl.run);
+    if (i == sl.count || sl.run[i].id != id) {
+      i = 0;
+      while (i < sl.count && sl.run[i].id != id) ++i;
+      if (i == sl.count) return;
+    }
+    auto direction_ok = [](Vec2 d, Vec2 e) {
+      const double nd = norm2(d), ne = norm2(e);
+      return nd > 0 && ne > 0 && std::abs(cross2(d, e)) <= kGapAngle * nd * ne && dot2(d, e) > 0;
+    };
+    if (i > 0) {
+      const SlotEntry& le = sl.run[i - 1];
+      const Window& l = windows[le.id];
+      if (l.side == w.side && le.b1 == w.b0 && l.origin != w.origin) {
+        const Vec2 e{w.b0 - l.sx, l.sy};
+        if (cross2(cr.d0, e) > 0 && direction_ok(cr.d0, e)) cr.gap0 = true, cr.e0 = e;
+      }
+    }
+    if (i + 1 < sl.count) {
+      const Window& r = windows[sl.run[i + 1].id];
+      if (r.side == w.side && r.b0 == w.b1 && r.origin != w.origin) {
+        const Vec2 e{w.b1 - r.sx, r.sy};
+        if (cross2(cr.d1, e) < 0 && direction_ok(cr.d1, e)) cr.gap1 = true, cr.e1 = e;
+      }
+    }
+  }
+
 
   // The window that w's rays (its cone, widened by kConeSlack) make on ce_id, one of the two
   // other edges of w's face f; false when they miss it or it is a tiny edge.
@@ -1568,6 +1623,22 @@ struct GeodesicSolver::Impl {
     clip(cross2(d0, p0 - s), cross2(d0, q), cone_slack * cr.nd0 * reach);
     clip(-cross2(d1, p0 - s), -cross2(d1, q), cone_slack * cr.nd1 * reach);
     if (!(hi - lo > kMinWidth)) return false;
+    // The wedges left between this window and a touching neighbour (Crossing::gap0/gap1): their
+    // part of the child edge joins the child (the rays there leave the window's interval at its
+    // end point, by a tiny angle: their straight distances are off by its square).
+    auto widen = [&](Vec2 d, Vec2 e, Vec2 at, bool at_b1) {
+      const double keep_lo = lo, keep_hi = hi;
+      lo = 0, hi = 1;
+      // Clockwise of d and counterclockwise of e at b1 (mirrored at b0), as half-planes in t.
+      const double sgn = at_b1 ? 1.0 : -1.0;
+      clip(sgn * cross2(d, p0 - at), sgn * cross2(d, q), 0.0);
+      clip(-sgn * cross2(e, p0 - at), -sgn * cross2(e, q), 0.0);
+      const double wlo = lo, whi = hi;
+      lo = keep_lo, hi = keep_hi;
+      if (whi > wlo && wlo <= hi + kMinWidth && whi >= lo - kMinWidth) lo = std::min(lo, wlo), hi = std::max(hi, whi);
+    };
+    if (cr.gap0) widen(d0, cr.e0, s + d0, false);
+    if (cr.gap1) widen(d1, cr.e1, s + d1, true);
     const double ql = norm2(q);
     const Vec2 uq = q * (1.0 / ql);
     const Vec2 sc = s - p0;
