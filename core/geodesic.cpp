@@ -1956,6 +1956,9 @@ struct GeodesicSolver::Impl {
       while (!pieces.empty()) {
         FrontPiece& o = pieces.back();
         if (!(o.b1 > p.b0)) break;
+        // The cuts below take o to start at or before p (the order of `in`). A piece cut from the
+        // left can start after a later one: then the two are not compared, and both stay.
+        if (o.b0 > p.b0) break;
         const Window& ow = fwin(o.id);
         const double lo = p.b0, hi = std::min(o.b1, p.b1);
         const double rn0 = p.r0, rn1 = hi == p.b1 ? p.r1 : len2(hi - w.sx, w.sy);
@@ -1995,6 +1998,10 @@ struct GeodesicSolver::Impl {
       }
       if (keep) pieces.push_back(p);
     }
+    // A piece cut from the left can now start after the next one: the split at sp (front_cross)
+    // needs them in order of start again. Rare, and nearly in order: insertion sort.
+    for (std::size_t i = 1; i < pieces.size(); ++i)
+      for (std::size_t k = i; k > 0 && pieces[k].b0 < pieces[k - 1].b0; --k) std::swap(pieces[k], pieces[k - 1]);
   }
 
   // The list of edge `eid`, side `side`, crosses its face.
