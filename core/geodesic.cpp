@@ -1571,10 +1571,10 @@ struct GeodesicSolver::Impl {
       const double nd = norm2(d), ne = norm2(e);
       return nd > 0 && ne > 0 && std::abs(cross2(d, e)) <= kGapAngle * nd * ne && dot2(d, e) > 0;
     };
-    if (i > 0) {
+    if (i > 0 && sl.run[i - 1].b1 == w.b0) {  // touching (tested before the window is loaded)
       const SlotEntry& le = sl.run[i - 1];
       const Window& l = windows[le.id];
-      if (l.side == w.side && le.b1 == w.b0 && l.origin != w.origin) {
+      if (le.b1 == w.b0 && l.side == w.side && l.origin != w.origin) {
         const Vec2 e{w.b0 - l.sx, l.sy};
         if (cross2(cr.d0, e) > 0 && direction_ok(cr.d0, e)) cr.gap0 = true, cr.e0 = e;
       }
