@@ -944,11 +944,12 @@ struct GeodesicSolver::Impl {
   // Two records of (nearly) the same distance that arrive from different directions.
   bool distinct_directions(VertexId v, const Record& a, const Record& b) const {
     double ta = 0, tb = 0;
-    // The same record twice (adjacent pieces of one trimmed window both reach v): one direction,
-    // when it can be told at all.
+    // The same record twice (adjacent pieces of one trimmed window both reach v, or a pseudo-source
+    // offers a neighbour from both faces of their edge): one direction. (When its angle cannot be
+    // told, v emits everywhere anyway: emit() needs the angle of its record to limit the shadow.)
     if (a.kind == b.kind && a.window_side == b.window_side && a.start_side == b.start_side && a.edge == b.edge &&
         a.origin == b.origin && a.sx == b.sx && a.sy == b.sy)
-      return !incoming_angle(v, a, ta);
+      return false;
     if (!incoming_angle(v, a, ta) || !incoming_angle(v, b, tb)) return true;
     double diff = std::abs(ta - tb);
     if (fan_closed[v]) {
