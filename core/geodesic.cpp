@@ -1730,8 +1730,38 @@ struct GeodesicSolver::Impl {
         if (front_mode) front_offer(n, sigma + distance(pos[v], pos[n]), direct_record(v));
         else offer(n, sigma + distance(pos[v], pos[n]), direct_record(v));
       }
-      emit_face(g, face_edges[g][(k + 1) % 3]);
+      const std::uint32_t far_edge = face_edges[g][(k + 1) % 3];
+      // v on the line of its far edge (a zero-area face): a window there would have its source on
+      // the edge, and its rays would run along it; it reaches the face beyond only through the
+      // source point itself, which the trimming can take from it at a tie. So v emits into that
+      // face directly, as a point of its edge does (everywhere: always correct).
+      if (const FaceId beyond = on_far_edge_line(g, far_edge, v); beyond != kInvalidId) {
+        if (face_allowed(beyond)) {
+          for (int j = 0; j < 3; ++j) {
+            const std::uint32_t be = face_edges[beyond][j];
+            if (be != far_edge) emit_window_from_point(be, beyond, pos[v], sigma, v, 0.0, 1.0);
+          }
+        }
+        continue;
+      }
+      emit_face(g, far_edge);
     }
+  }
+
+  // The face across far_edge from g when v (a corner of g) lies on far_edge's line within the
+  // degenerate-face tolerance; kInvalidId otherwise.
+  FaceId on_far_edge_line(FaceId g, std::uint32_t far_edge, VertexId v) const {
+    const Edge& e = edges[far_edge];
+    if (!(e.length > tiny_edge)) return kInvalidId;
+    const Vec3 a3 = pos[e.v[0]];
+    const Vec3 u = (pos[e.v[1]] - a3) / e.length;
+    const double off = norm(cross(u, pos[v] - a3));
+    if (off > kDegenerateArea * e.length) return kInvalidId;
+    // Strictly between the edge's ends: at an end (a zero-length edge) the window there is a
+    // vertex's own emission, and the rule for tiny edges handles it.
+    const double along = dot(u, pos[v] - a3) / e.length;
+    if (!(along > kEndpointTolerance && along < 1 - kEndpointTolerance)) return kInvalidId;
+    return e.f[0] == g ? e.f[1] : e.f[0];
   }
 
   // A window covering edge `edge_id` whose source is the 3D point p of face g (on g's side).
@@ -2451,6 +2481,25 @@ struct GeodesicSolver::Impl {
     path.push_back(p);
   }
 
+  // Whether p lies in the laid-out face, or within `tol` of it.
+  static bool point_in_face(const WalkFace& wf, Vec2 p, double tol) {
+    // Within tol of a side (a zero-area face has no inside: only this).
+    for (int j = 0; j < 3; ++j) {
+      const Vec2 a = wf.p[j], q = wf.p[(j + 1) % 3] - a;
+      const double qq = dot2(q, q);
+      const double t = qq > 0 ? std::clamp(dot2(p - a, q) / qq, 0.0, 1.0) : 0.0;
+      if (norm2(a + q * t - p) <= tol) return true;
+    }
+    const double area2 = cross2(wf.p[1] - wf.p[0], wf.p[2] - wf.p[0]);
+    if (!(std::abs(area2) > 0)) return false;
+    const double sgn = area2 > 0 ? 1.0 : -1.0;
+    for (int j = 0; j < 3; ++j) {
+      const Vec2 a = wf.p[j], b = wf.p[(j + 1) % 3];
+      if (sgn * cross2(b - a, p - a) < 0) return false;
+    }
+    return true;
+  }
+
   // Walks from vertex `from` along the straight unfolded line to the record's source; appends the
   // edge crossings and the end point. Returns false when the walk does not arrive.
   bool walk(VertexId from, const Record& r, std::vector<SurfacePoint>& path) const {
@@ -2472,6 +2521,12 @@ struct GeodesicSolver::Impl {
             append(path, SurfacePoint::at_vertex(r.origin));
             return true;
           }
+        }
+        // A pseudo-source on the line of an edge of this face (it emitted across a zero-area face
+        // into this one, see emit()): the line ends inside the face, at the origin.
+        if (point_in_face(wf, s, kSourceMatch * perimeter)) {
+          append(path, SurfacePoint::at_vertex(r.origin));
+          return true;
         }
       } else if (wf.f == source_faces[0] || wf.f == source_faces[1]) {
         path.push_back(source_point);
