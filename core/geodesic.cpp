@@ -961,18 +961,35 @@ struct GeodesicSolver::Impl {
     return diff > kShadowMargin;
   }
 
+  // A path of length d to v, reached as r says. A pseudo-source reached by two geodesics of
+  // (nearly) the same length from distinct directions is tied (it emits everywhere). The windows
+  // method schedules the vertex's event; the front method queues it, or, when it has already
+  // emitted (settled), has it emit again once it got shorter or tied (later, not from inside a
+  // crossing: a chain of such vertices would otherwise recurse).
   void offer(VertexId v, double d, const Record& r) {
     if (vstamp[v] != query_stamp) touch(v);
     if (!(d < dist[v])) {
-      if (pseudo[v] && !tied[v] && d <= dist[v] * (1 + kTie) && distinct_directions(v, r, rec[v])) tied[v] = 1;
+      if (pseudo[v] && !tied[v] && d <= dist[v] * (1 + kTie) && distinct_directions(v, r, rec[v])) {
+        tied[v] = 1;
+        if (front_mode && front_settled[v]) front_reemit.push_back(v);
+      }
       return;
     }
+    const double old = dist[v];
+    bool emit_again = false;
     if (pseudo[v]) {
-      const bool near = std::isfinite(dist[v]) && d >= dist[v] * (1 - kTie);
+      const bool near = std::isfinite(old) && d >= old * (1 - kTie);
+      const bool was_tied = tied[v];
       tied[v] = near && (tied[v] || distinct_directions(v, r, rec[v]));
+      emit_again = d < old * (1 - kTrimTolerance) || (tied[v] && !was_tied);
     }
     dist[v] = d;
     rec[v] = r;
+    if (front_mode) {
+      if (!front_settled[v]) heap.push({d, v, 0});
+      else if (emit_again) front_reemit.push_back(v);
+      return;
+    }
     if (is_target[v]) targets_dirty = true;
     const double key = d * (1 + kTie);
     if (pseudo[v] && key < event_key[v] - kTrimTolerance * d) {
@@ -1575,7 +1592,7 @@ struct GeodesicSolver::Impl {
     if (i > 0 && sl.run[i - 1].b1 == w.b0) {  // touching (tested before the window is loaded)
       const SlotEntry& le = sl.run[i - 1];
       const Window& l = windows[le.id];
-      if (le.b1 == w.b0 && l.side == w.side && l.origin != w.origin) {
+      if (l.side == w.side && l.origin != w.origin) {
         const Vec2 e{w.b0 - l.sx, l.sy};
         if (cross2(cr.d0, e) > 0 && direction_ok(cr.d0, e)) cr.gap0 = true, cr.e0 = e;
       }
@@ -1588,7 +1605,6 @@ struct GeodesicSolver::Impl {
       }
     }
   }
-
 
   // The window that w's rays (its cone, widened by kConeSlack) make on ce_id, one of the two
   // other edges of w's face f; false when they miss it or it is a tiny edge.
@@ -1727,8 +1743,7 @@ struct GeodesicSolver::Impl {
       if (k == 3) continue;
       for (int j = 1; j <= 2; ++j) {
         const VertexId n = faces[g][(k + j) % 3];
-        if (front_mode) front_offer(n, sigma + distance(pos[v], pos[n]), direct_record(v));
-        else offer(n, sigma + distance(pos[v], pos[n]), direct_record(v));
+        offer(n, sigma + distance(pos[v], pos[n]), direct_record(v));
       }
       const std::uint32_t far_edge = face_edges[g][(k + 1) % 3];
       // v on the line of its far edge (a zero-area face): a window there would have its source on
@@ -1848,7 +1863,7 @@ struct GeodesicSolver::Impl {
   std::vector<std::uint32_t> front_fifo;  // lists that may cross (edge * 2 + side)
   std::size_t front_fifo_next = 0;
   std::vector<VertexId> front_reemit;  // settled pseudo-sources that got shorter
-  bool front_mode = false;  // emit() offers and appends the front method's way
+  bool front_mode = false;  // offer() and emit() work the front method's way
   PodVector<FrontItem> front_items;
   // The lists' links, by window id: apart from the windows (64 bytes each), so that walking a list
   // reads a few packed words instead of missing the cache at every window.
@@ -1885,42 +1900,6 @@ struct GeodesicSolver::Impl {
     front_free_ids.push_back(id);
   }
 
-  bool front_face_settled(FaceId f) const {
-    const Triangle& t = faces[f];
-    return front_settled[t[0]] || front_settled[t[1]] || front_settled[t[2]];
-  }
-
-  // offer() for the front method. A settled pseudo-source emits again when it gets shorter, or
-  // when a geodesic of the same length arrives from another direction (it then emits everywhere,
-  // as the windows method does for a tie).
-  void front_offer(VertexId v, double d, const Record& r) {
-    if (vstamp[v] != query_stamp) touch(v);
-    if (!(d < dist[v])) {
-      if (pseudo[v] && !tied[v] && d <= dist[v] * (1 + kTie) && distinct_directions(v, r, rec[v])) {
-        tied[v] = 1;
-        if (front_settled[v]) front_reemit.push_back(v);
-      }
-      return;
-    }
-    const double old = dist[v];
-    bool emit_again = false;
-    if (pseudo[v]) {
-      const bool near = std::isfinite(old) && d >= old * (1 - kTie);
-      const bool was_tied = tied[v];
-      tied[v] = near && (tied[v] || distinct_directions(v, r, rec[v]));
-      emit_again = d < old * (1 - kTrimTolerance) || (tied[v] && !was_tied);
-    }
-    dist[v] = d;
-    rec[v] = r;
-    if (!front_settled[v]) {
-      heap.push({d, v, 0});
-    } else if (emit_again) {
-      // Its windows were emitted from the longer distance or into a narrower shadow: emit again
-      // (later, not from inside a crossing; a chain of such vertices would otherwise recurse).
-      front_reemit.push_back(v);
-    }
-  }
-
   // Appends w to its list; a vertex it reaches at an end gets its distance, except `known` and
   // `known2`: vertices its parent window gave the same distance along the same line (the top of
   // the face it crossed, which both children of the split reach, or an end of the parent's edge
@@ -1932,11 +1911,11 @@ struct GeodesicSolver::Impl {
     const std::uint8_t came_from = static_cast<std::uint8_t>(1 - w.side);
     if (w.b0 <= kEndpointTolerance * len) {
       w.b0 = 0;
-      if (e.v[0] != known && e.v[0] != known2) front_offer(e.v[0], window_distance(w, 0), window_record(w, came_from));
+      if (e.v[0] != known && e.v[0] != known2) offer(e.v[0], window_distance(w, 0), window_record(w, came_from));
     }
     if (w.b1 >= (1 - kEndpointTolerance) * len) {
       w.b1 = len;
-      if (e.v[1] != known && e.v[1] != known2) front_offer(e.v[1], window_distance(w, len), window_record(w, came_from));
+      if (e.v[1] != known && e.v[1] != known2) offer(e.v[1], window_distance(w, len), window_record(w, came_from));
     }
     const FaceId f = e.f[w.side];
     if (!face_allowed(f)) return;  // a boundary edge: nothing to cross into
@@ -2089,7 +2068,7 @@ struct GeodesicSolver::Impl {
       }
     }
     if (best_straight != kNoWindow)
-      front_offer(e.opp[side], best, window_record(fwin(best_straight), static_cast<std::uint8_t>(side)));
+      offer(e.opp[side], best, window_record(fwin(best_straight), static_cast<std::uint8_t>(side)));
     for (const std::uint32_t id : ids) front_free(id);
     // 2. Split at sp and cross: the part before sp through the child edge at v[0] (a, c), the part
     //    after it through the one at v[1] (b, c). Each child list gets its windows in its own order
@@ -2364,10 +2343,7 @@ struct GeodesicSolver::Impl {
       stats.settled_distance = settled;
       stats.targets_settled = true;
       last_targets_final = false;
-      if (options.dense_distance) stats.distance.assign(dist.begin(), dist.end());
-      has_run = true;
-      stats.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
-      return stats;
+      return finish(options, t_start);
     }
     if (s.kind == SurfacePoint::Kind::vertex) {
       touch(s.vertex);
@@ -2462,6 +2438,11 @@ struct GeodesicSolver::Impl {
       if (!(dist[t] <= settled) && !(targets_only && stats.stop_reason == "targets_settled"))
         stats.targets_settled = false;
     last_targets_final = targets_only && stats.targets_settled;
+    return finish(options, t_start);
+  }
+
+  // The end of run() for either method: the dense distances and the time.
+  GeodesicResult finish(const GeodesicOptions& options, std::chrono::steady_clock::time_point t_start) {
     if (options.dense_distance) {
       stats.distance.assign(dist.begin(), dist.end());
       if (std::isfinite(options.max_distance))

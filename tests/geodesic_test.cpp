@@ -173,6 +173,12 @@ double planar_distance_around(const Vec3& p, const Vec3& q, const std::vector<Re
 double rel_err(double a, double b) { return std::abs(a - b) / std::max(std::abs(b), 1e-300); }
 
 // Traces the path to `target` and checks its basic shape and length.
+GeodesicOptions with_method(GeodesicMethod method) {
+  GeodesicOptions o;
+  o.method = method;
+  return o;
+}
+
 void expect_path_ok(const GeodesicSolver& solver, const TriangleMesh& m, VertexId source, VertexId target,
                     double d) {
   auto path = solver.trace_path(target);
@@ -320,9 +326,7 @@ TEST(GeodesicTiny, VertexInsideTheEdgeOfAZeroAreaFace) {
     ASSERT_TRUE(solver.status().ok());
     for (const GeodesicMethod method : {GeodesicMethod::windows, GeodesicMethod::front}) {
       for (VertexId src : {VertexId{0}, VertexId{24}, mv, VertexId{8}}) {
-        GeodesicOptions o;
-        o.method = method;
-        auto r = solver.propagate(src, o);
+        auto r = solver.propagate(src, with_method(method));
         ASSERT_TRUE(r.ok());
         for (VertexId v = 0; v < m.positions.size(); ++v)
           EXPECT_NEAR(r->distance[v], distance(m.positions[v], m.positions[src]), 1e-12)
@@ -674,9 +678,7 @@ TEST(GeodesicOptions, EarlyStopMaxDistanceAndCap) {
   GeodesicSolver solver(m);
   // The early stops are the windows method's: compared with its own full propagation, they give
   // the same values to the last bits.
-  GeodesicOptions whole;
-  whole.method = GeodesicMethod::windows;
-  auto full = solver.propagate(0, whole);
+  auto full = solver.propagate(0, with_method(GeodesicMethod::windows));
   ASSERT_TRUE(full.ok());
   GeodesicOptions o;
   o.targets = {31 * 2 + 2, 31 * 3 + 1};
@@ -732,9 +734,7 @@ TEST(GeodesicTiny, MethodFollowsTheQuery) {
   auto from_face = solver.propagate(SurfacePoint::in_face(3, {0.2, 0.3, 0.5}));
   ASSERT_TRUE(from_face.ok());
   EXPECT_EQ(from_face->method, "windows");
-  GeodesicOptions windows;
-  windows.method = GeodesicMethod::windows;
-  auto w = solver.propagate(0, windows);
+  auto w = solver.propagate(0, with_method(GeodesicMethod::windows));
   ASSERT_TRUE(w.ok());
   EXPECT_EQ(w->method, "windows");
   for (VertexId v = 0; v < m.positions.size(); ++v) EXPECT_NEAR(w->distance[v], full->distance[v], 1e-15) << v;
@@ -853,14 +853,11 @@ TEST(GeodesicReal, RetiringPassedEdgesKeepsDistances) {
     ASSERT_GT(m.faces.size(), 0u);
     GeodesicSolver solver(m);
     const VertexId s = static_cast<VertexId>(m.positions.size() / 3);
-    GeodesicOptions keep;
-    keep.method = GeodesicMethod::windows;  // retiring is the windows method's
+    GeodesicOptions keep = with_method(GeodesicMethod::windows);  // retiring is the windows method's
     keep.retire_passed_edges = false;
     auto all = solver.propagate(s, keep);
     ASSERT_TRUE(all.ok());
-    GeodesicOptions retire;
-    retire.method = GeodesicMethod::windows;
-    auto retired = solver.propagate(s, retire);
+    auto retired = solver.propagate(s, with_method(GeodesicMethod::windows));
     ASSERT_TRUE(retired.ok());
     EXPECT_TRUE(retired->complete);
     EXPECT_EQ(all->edges_retired, 0u);
@@ -891,13 +888,9 @@ TEST(GeodesicReal, FrontMatchesWindows) {
     ASSERT_GT(m.faces.size(), 0u) << relative;
     GeodesicSolver solver(m);
     for (const VertexId s : {VertexId{0}, static_cast<VertexId>(m.positions.size() / 2)}) {
-      GeodesicOptions windows;
-      windows.method = GeodesicMethod::windows;
-      auto a = solver.propagate(s, windows);
+      auto a = solver.propagate(s, with_method(GeodesicMethod::windows));
       ASSERT_TRUE(a.ok());
-      GeodesicOptions front;
-      front.method = GeodesicMethod::front;
-      auto b = solver.propagate(s, front);
+      auto b = solver.propagate(s, with_method(GeodesicMethod::front));
       ASSERT_TRUE(b.ok());
       EXPECT_TRUE(b->complete);
       EXPECT_EQ(b->method, "front");
