@@ -94,7 +94,7 @@ int main(int argc, char** argv) {
     options.levels = finest;
     options.base_faces = base_faces;
     options.compute_metrics = false;
-    options.output.compression = Compression::none;
+    options.output.glb.compression = Compression::none;
     PipelineContext context;
     auto run = run_pipeline(raw->mesh, options, context);
     if (!run) {
@@ -102,7 +102,7 @@ int main(int argc, char** argv) {
       return 1;
     }
     for (const LevelArtifact& a : run->levels) {
-      auto level = read_mesh(a.glb);
+      auto level = read_mesh(a.bytes);
       if (!level) return 1;
       levels.push_back(std::move(level->mesh));
     }

@@ -58,7 +58,7 @@ void run(const char* name, const std::string& path, int levels, int base_faces, 
     std::printf("%s: failed [%s] %s\n", name, result.error().code.c_str(), result.error().message.c_str());
     return;
   }
-  const auto report = nlohmann::json::parse(result->report_json);
+  const auto report = nlohmann::json::parse(result->report.to_json());
   std::printf("%s (fit %s, levels 0..%d, %d base faces requested): %.3f s wall, %.3f s CPU, peak RSS %.0f MB\n",
               name, pdemesh::to_string(fit), levels, base_faces, wall, cpu, peak_rss_mb());
   std::printf("  stages:");
@@ -68,7 +68,7 @@ void run(const char* name, const std::string& path, int levels, int base_faces, 
   const pdemesh::LevelArtifact& finest = result->levels.back();
   std::printf("  level %d: %zu faces, Hausdorff %.4f %%, RMS %.5f %%, min Q %.3f, mean Q %.3f, %zu bytes\n",
               finest.level, finest.faces, finest.hausdorff_percent, finest.rms_percent, finest.min_quality,
-              finest.mean_quality, finest.glb.size());
+              finest.mean_quality, finest.bytes.size());
 }
 
 }  // namespace

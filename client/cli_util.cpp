@@ -4,13 +4,11 @@
 
 namespace pdemesh::cli {
 
-void print_error(const Error& error) {
-  std::fprintf(stderr, "pdemesh: error [%s]: %s\n", error.code.c_str(), error.message.c_str());
+void print_error(const std::string& code, const std::string& message) {
+  std::fprintf(stderr, "pdemesh: error [%s]: %s\n", code.c_str(), message.c_str());
 }
 
-void print_usage_error(const std::string& message, const char* usage) {
-  std::fprintf(stderr, "pdemesh: error [usage]: %s\nusage: %s\n", message.c_str(), usage);
-}
+void print_error(const Error& error) { print_error(error.code, error.message); }
 
 int exit_code_for(const Error& error) {
   switch (error.kind) {
@@ -18,13 +16,13 @@ int exit_code_for(const Error& error) {
     case ErrorKind::unsupported:
     case ErrorKind::too_large:
     case ErrorKind::invalid_option:
-      return 2;
+      return kExitUsage;
     case ErrorKind::cannot_process:
     case ErrorKind::canceled:
     case ErrorKind::internal:
-      return 1;
+      return kExitFailed;
   }
-  return 1;
+  return kExitFailed;
 }
 
 }  // namespace pdemesh::cli

@@ -1,4 +1,5 @@
-// Small helpers shared by the CLI subcommands (client/cmd_*.cpp).
+// Shared by the CLI subcommands (client/cmd_*.cpp): the one exit-code table and how errors are
+// printed. The argument parser is client/args.h.
 #pragma once
 
 #include <string>
@@ -7,11 +8,19 @@
 
 namespace pdemesh::cli {
 
+// The exit codes of every subcommand (README, `pdemesh --help`).
+enum ExitCode : int {
+  kExitOk = 0,
+  kExitFailed = 1,    // the job or the run failed, or an internal error
+  kExitUsage = 2,     // bad arguments, or an input/option the tool refuses
+  kExitNetwork = 3,   // the server could not be reached, or answered with an HTTP error
+  kExitTimeout = 4,   // `wait` / `submit --wait` ran out of time (the job keeps running)
+};
+
 // Prints "pdemesh: error [code]: message" on stderr.
 void print_error(const Error& error);
-// Prints "pdemesh: error [usage]: message" and the subcommand's usage line on stderr.
-void print_usage_error(const std::string& message, const char* usage);
-// CLI exit code for an error: 2 for bad input/options, 1 for internal or processing failures.
+void print_error(const std::string& code, const std::string& message);
+// kExitUsage for bad input/options/limits, kExitFailed for processing, canceled and internal.
 int exit_code_for(const Error& error);
 
 }  // namespace pdemesh::cli

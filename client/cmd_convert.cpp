@@ -1,66 +1,51 @@
-// `pdemesh convert INPUT OUTPUT.glb [--compression draco|none]`: read, clean, write one GLB.
+// `pdemesh convert INPUT OUTPUT[.glb|.obj|.ply] [--compression draco|none]`: read, clean, write one
+// mesh in the format the output's extension names (GLB when it names none of them).
 #include <cstdio>
-#include <fstream>
+#include <cctype>
+#include <filesystem>
 #include <string>
+#include <vector>
 
+#include "client/args.h"
 #include "client/cli_util.h"
 #include "client/commands.h"
+#include "core/atomic_file.h"
 #include "core/clean.h"
+#include "core/level_encoder.h"
 #include "core/mesh_io.h"
+#include "core/pipeline.h"
 
 namespace pdemesh::cli {
 namespace {
 constexpr const char* kUsage =
-    "pdemesh convert INPUT OUTPUT.glb [--compression draco|none] [--quantization BITS] "
+    "pdemesh convert INPUT OUTPUT(.glb|.obj|.ply) [--compression draco|none] [--quantization BITS] "
     "[--preserve-order] [--no-normals] [--no-clean]";
 }  // namespace
 
 int cmd_convert(int argc, char** argv) {
-  std::string input, output;
+  std::vector<std::string> files;
+  std::string compression = "draco";
   WriteOptions write_options;
-  bool clean = true;
-  for (int i = 1; i < argc; ++i) {
-    const std::string arg = argv[i];
-    if (arg == "--help" || arg == "-h") {
-      std::printf("usage: %s\n", kUsage);
-      return 0;
-    } else if (arg == "--compression" && i + 1 < argc) {
-      const std::string c = argv[++i];
-      if (c == "draco") write_options.compression = Compression::draco;
-      else if (c == "none") write_options.compression = Compression::none;
-      else {
-        print_usage_error("--compression must be draco or none", kUsage);
-        return 2;
-      }
-    } else if (arg == "--quantization" && i + 1 < argc) {
-      try {
-        write_options.position_quantization_bits = std::stoi(argv[++i]);
-      } catch (...) {
-        print_usage_error("--quantization needs an integer", kUsage);
-        return 2;
-      }
-    } else if (arg == "--preserve-order") {
-      write_options.preserve_order = true;
-    } else if (arg == "--no-normals") {
-      write_options.write_normals = false;
-    } else if (arg == "--no-clean") {
-      clean = false;
-    } else if (!arg.empty() && arg[0] == '-') {
-      print_usage_error("unknown option " + arg, kUsage);
-      return 2;
-    } else if (input.empty()) {
-      input = arg;
-    } else if (output.empty()) {
-      output = arg;
-    } else {
-      print_usage_error("too many arguments", kUsage);
-      return 2;
-    }
+  bool no_clean = false, no_normals = false;
+  ArgParser args(kUsage);
+  args.value("--compression", "draco|none", &compression, "GLB encoding (default draco)");
+  args.integer("--quantization", "BITS", &write_options.position_quantization_bits, kMinQuantizationBits,
+               kMaxQuantizationBits, "Draco position bits (default 16)");
+  args.flag("--preserve-order", &write_options.preserve_order, "keep vertex and face order (Draco sequential, larger)");
+  args.flag("--no-normals", &no_normals, "write positions only");
+  args.flag("--no-clean", &no_clean, "write the mesh as read (no welding or repair)");
+  args.positionals(&files, 2, 2, "INPUT OUTPUT");
+  if (args.parse(argc, argv) != ArgParser::Outcome::run) return args.exit_code();
+  if (compression == "draco") write_options.compression = Compression::draco;
+  else if (compression == "none") write_options.compression = Compression::none;
+  else {
+    args.print_usage_error("--compression must be draco or none");
+    return kExitUsage;
   }
-  if (input.empty() || output.empty()) {
-    print_usage_error("INPUT and OUTPUT are required", kUsage);
-    return 2;
-  }
+  write_options.write_normals = !no_normals;
+  const bool clean = !no_clean;
+  const std::string& input = files[0];
+  const std::string& output = files[1];
   Result<ReadResult> read = read_mesh_file(input);
   if (!read) {
     print_error(read.error());
@@ -78,20 +63,29 @@ int cmd_convert(int argc, char** argv) {
   if (write_options.write_normals && mesh.normals.size() != mesh.positions.size()) {
     mesh.normals = compute_vertex_normals(mesh);
   }
-  Result<std::vector<std::uint8_t>> glb = write_glb(std::span<const TriangleMesh>(&mesh, 1), write_options);
-  if (!glb) {
-    print_error(glb.error());
-    return exit_code_for(glb.error());
+  // The output format from the file's extension: .glb (default), .obj, .ply.
+  EncodeOptions encode;
+  encode.glb = write_options;
+  const std::string extension = std::filesystem::path(output).extension().string();
+  if (!extension.empty()) {
+    std::string lower = extension.substr(1);
+    for (char& c : lower) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+    encode.format = output_format_from_string(lower).value_or(OutputFormat::glb);
   }
-  std::ofstream out(output, std::ios::binary);
-  out.write(reinterpret_cast<const char*>(glb->data()), static_cast<std::streamsize>(glb->size()));
-  if (!out) {
-    print_error(make_error(ErrorKind::internal, "write_failed", "the output file cannot be written"));
-    return 1;
+  Result<std::vector<std::uint8_t>> bytes = encode_level(mesh, 0, encode);
+  if (!bytes) {
+    print_error(bytes.error());
+    return exit_code_for(bytes.error());
   }
-  std::printf("wrote %zu bytes: %zu vertices, %zu faces, compression %s\n", glb->size(),
-              mesh.positions.size(), mesh.faces.size(), to_string(write_options.compression));
-  return 0;
+  if (Status s = write_file_atomic(output, std::string_view(reinterpret_cast<const char*>(bytes->data()), bytes->size()));
+      !s) {
+    print_error(s.error());
+    return kExitFailed;
+  }
+  std::printf("wrote %zu bytes: %zu vertices, %zu faces, %s%s%s\n", bytes->size(), mesh.positions.size(),
+              mesh.faces.size(), to_string(encode.format), encode.format == OutputFormat::glb ? ", compression " : "",
+              encode.format == OutputFormat::glb ? to_string(write_options.compression) : "");
+  return kExitOk;
 }
 
 }  // namespace pdemesh::cli

@@ -12,6 +12,7 @@
 #include <string>
 #include <vector>
 
+#include "client/args.h"
 #include "client/cli_util.h"
 #include "client/commands.h"
 #include "core/clean.h"
@@ -50,52 +51,40 @@ bool parse_ids(const std::string& text, std::vector<VertexId>& out) {
 }  // namespace
 
 int cmd_geodesic(int argc, char** argv) {
-  std::string input;
-  bool json = false, have_source = false;
+  std::vector<std::string> inputs;
+  bool json = false;
+  std::string source_text, targets_text, method_text = "auto";
+  ArgParser args(kUsage);
+  args.value("--source", "V", &source_text, "source vertex id (of the cleaned mesh)");
+  args.value("--targets", "a,b,c", &targets_text, "target vertex ids; without them, every vertex");
+  args.value("--method", "auto|windows|front", &method_text,
+             "exact method (auto: front for a whole-mesh propagation, windows with targets)");
+  args.flag("--json", &json, "machine-readable output");
+  args.positionals(&inputs, 1, 1, "INPUT");
+  if (args.parse(argc, argv) != ArgParser::Outcome::run) return args.exit_code();
   VertexId source = 0;
   std::vector<VertexId> targets;
   GeodesicMethod method = GeodesicMethod::automatic;
-  for (int i = 1; i < argc; ++i) {
-    const std::string arg = argv[i];
-    if (arg == "--help" || arg == "-h") {
-      std::printf("usage: %s\n", kUsage);
-      return 0;
-    } else if (arg == "--json") {
-      json = true;
-    } else if (arg == "--source" && i + 1 < argc) {
-      if (!parse_id(argv[++i], source)) {
-        print_usage_error("--source needs a vertex id", kUsage);
-        return 2;
-      }
-      have_source = true;
-    } else if (arg == "--targets" && i + 1 < argc) {
-      if (!parse_ids(argv[++i], targets)) {
-        print_usage_error("--targets needs comma-separated vertex ids", kUsage);
-        return 2;
-      }
-    } else if (arg == "--method" && i + 1 < argc) {
-      const std::string m = argv[++i];
-      if (m == "auto") method = GeodesicMethod::automatic;
-      else if (m == "windows") method = GeodesicMethod::windows;
-      else if (m == "front") method = GeodesicMethod::front;
-      else {
-        print_usage_error("--method must be auto, windows or front", kUsage);
-        return 2;
-      }
-    } else if (!arg.empty() && arg[0] == '-') {
-      print_usage_error("unknown option " + arg, kUsage);
-      return 2;
-    } else if (input.empty()) {
-      input = arg;
-    } else {
-      print_usage_error("more than one input", kUsage);
-      return 2;
-    }
+  if (source_text.empty()) {
+    args.print_usage_error("no --source vertex");
+    return kExitUsage;
   }
-  if (input.empty() || !have_source) {
-    print_usage_error(input.empty() ? "no input file" : "no --source vertex", kUsage);
-    return 2;
+  if (!parse_id(source_text, source)) {
+    args.print_usage_error("--source needs a vertex id");
+    return kExitUsage;
   }
+  if (!targets_text.empty() && !parse_ids(targets_text, targets)) {
+    args.print_usage_error("--targets needs comma-separated vertex ids");
+    return kExitUsage;
+  }
+  if (method_text == "auto") method = GeodesicMethod::automatic;
+  else if (method_text == "windows") method = GeodesicMethod::windows;
+  else if (method_text == "front") method = GeodesicMethod::front;
+  else {
+    args.print_usage_error("--method must be auto, windows or front");
+    return kExitUsage;
+  }
+  const std::string& input = inputs[0];
   Result<ReadResult> read = read_mesh_file(input);
   if (!read) {
     print_error(read.error());
@@ -172,7 +161,7 @@ int cmd_geodesic(int argc, char** argv) {
     j["windows_created"] = run->windows_created;
     j["windows_peak"] = run->windows_peak;
     std::printf("%s\n", j.dump(2).c_str());
-    return 0;
+    return kExitOk;
   }
   std::printf("source %u: %zu vertices, %zu faces; %s method, %s after %zu windows (at most %zu alive)\n", source,
               mesh.positions.size(), mesh.faces.size(), run->method.c_str(), run->stop_reason.c_str(),
@@ -193,7 +182,7 @@ int cmd_geodesic(int argc, char** argv) {
                 r.path_length, r.path_points);
   }
   std::printf("%.3f s\n", seconds);
-  return 0;
+  return kExitOk;
 }
 
 }  // namespace pdemesh::cli

@@ -2,12 +2,16 @@
 // did. The JSON keys are a stable contract (later tools and tests parse them). The headline topology
 // (components, boundary_loops, genus, non-manifold counts) is that of the welded mesh as found,
 // with SOURCES.md's definitions; "repaired" describes the mesh the pipeline actually uses.
+#include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <iostream>
 #include <nlohmann/json.hpp>
 #include <string>
+#include <vector>
 
+#include "client/args.h"
 #include "client/cli_util.h"
 #include "client/commands.h"
 #include "core/clean.h"
@@ -21,37 +25,25 @@ constexpr const char* kUsage = "pdemesh info INPUT [--json] [--weld-tolerance RE
 }  // namespace
 
 int cmd_info(int argc, char** argv) {
-  std::string input;
+  std::vector<std::string> inputs;
   bool json = false;
+  std::string weld_tolerance;
   CleanOptions clean_options;
-  for (int i = 1; i < argc; ++i) {
-    const std::string arg = argv[i];
-    if (arg == "--help" || arg == "-h") {
-      std::printf("usage: %s\n", kUsage);
-      return 0;
-    } else if (arg == "--json") {
-      json = true;
-    } else if (arg == "--weld-tolerance" && i + 1 < argc) {
-      try {
-        clean_options.weld_tolerance = std::stod(argv[++i]);
-      } catch (...) {
-        print_usage_error("--weld-tolerance needs a number", kUsage);
-        return 2;
-      }
-    } else if (!arg.empty() && arg[0] == '-') {
-      print_usage_error("unknown option " + arg, kUsage);
-      return 2;
-    } else if (input.empty()) {
-      input = arg;
-    } else {
-      print_usage_error("more than one input", kUsage);
-      return 2;
+  ArgParser args(kUsage);
+  args.flag("--json", &json, "machine-readable output (keys are a stable contract)");
+  args.value("--weld-tolerance", "REL", &weld_tolerance,
+             "weld vertices closer than REL x the bounding-box diagonal (default 0: identical positions)");
+  args.positionals(&inputs, 1, 1, "INPUT");
+  if (args.parse(argc, argv) != ArgParser::Outcome::run) return args.exit_code();
+  if (!weld_tolerance.empty()) {
+    char* end = nullptr;
+    clean_options.weld_tolerance = std::strtod(weld_tolerance.c_str(), &end);
+    if (!end || *end || !(clean_options.weld_tolerance >= 0) || !std::isfinite(clean_options.weld_tolerance)) {
+      args.print_usage_error("--weld-tolerance needs a number >= 0");
+      return kExitUsage;
     }
   }
-  if (input.empty()) {
-    print_usage_error("no input file", kUsage);
-    return 2;
-  }
+  const std::string& input = inputs[0];
   Result<ReadResult> read = read_mesh_file(input);
   if (!read) {
     print_error(read.error());
@@ -70,7 +62,7 @@ int cmd_info(int argc, char** argv) {
     j["format"] = to_string(read->format);
     j["primitives"] = read->primitives;
     std::cout << j.dump(2) << "\n";
-    return 0;
+    return kExitOk;
   }
   std::printf("format            %s (%zu primitive%s)\n", to_string(read->format), read->primitives,
               read->primitives == 1 ? "" : "s");
@@ -91,7 +83,7 @@ int cmd_info(int argc, char** argv) {
               out.vertices, r.vertices_split, out.faces, out.components, out.boundary_loops);
   if (out.genus) std::printf("%d\n", *out.genus);
   else std::printf("n/a\n");
-  return 0;
+  return kExitOk;
 }
 
 }  // namespace pdemesh::cli

@@ -17,7 +17,10 @@
 #include <thread>
 #include <vector>
 
+#include "client/args.h"
+#include "client/cli_util.h"
 #include "client/commands.h"
+#include "core/output_dir.h"
 #include "core/pipeline.h"
 
 namespace pdemesh::cli {
@@ -25,20 +28,11 @@ namespace {
 
 using nlohmann::json;
 
-constexpr int kExitOk = 0;
-constexpr int kExitFailed = 1;
-constexpr int kExitUsage = 2;
-constexpr int kExitHttp = 3;
-constexpr int kExitTimeout = 4;
+constexpr int kExitHttp = kExitNetwork;
 // Poll interval of `wait`: responsive for small jobs, negligible load for long ones.
 constexpr double kPollSeconds = 0.5;
 // A POST is retried (same Idempotency-Key, so never twice accepted) when the connection fails.
 constexpr int kUploadAttempts = 3;
-
-constexpr const char* kCommonHelp =
-    "  --server URL   service address (default $PDEMESH_SERVER or http://127.0.0.1:8080)\n"
-    "  --token TOKEN  bearer token (default $PDEMESH_TOKEN)\n"
-    "  --json         machine-readable output on stdout\n";
 
 struct Common {
   std::string server;
@@ -47,8 +41,7 @@ struct Common {
   double timeout = 0;  // wait: 0 = forever
   std::vector<std::string> positional;
   std::string out_dir;
-  // submit
-  std::string levels, base_faces, fit, compression, quantization;
+  wire::JobOptions options;  // submit
   bool wait = false;
 };
 
@@ -57,79 +50,27 @@ std::string env_or(const char* name, const char* fallback) {
   return v && *v ? v : fallback;
 }
 
-void error_line(const std::string& code, const std::string& message) {
-  std::fprintf(stderr, "pdemesh: error [%s]: %s\n", code.c_str(), message.c_str());
-}
+void error_line(const std::string& code, const std::string& message) { print_error(code, message); }
 
-// Parses the shared flags; returns false (after printing) on a usage error.
-bool parse(int argc, char** argv, Common& c, const char* usage, bool submit_flags, bool& help) {
+// The flags every service command shares; `what` adds the command's own.
+enum Extra : unsigned { kNone = 0, kTimeout = 1, kOutDir = 2, kSubmit = 4 };
+
+ArgParser make_parser(Common& c, const std::string& synopsis, unsigned extra, std::size_t positionals,
+                      const std::string& positional_names) {
   c.server = env_or("PDEMESH_SERVER", "http://127.0.0.1:8080");
   c.token = env_or("PDEMESH_TOKEN", "");
-  help = false;
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    auto value = [&](std::string& out) {
-      if (i + 1 >= argc) return false;
-      out = argv[++i];
-      return true;
-    };
-    std::string v;
-    if (a == "--help" || a == "-h") {
-      help = true;
-      std::printf("%s%s", usage, kCommonHelp);
-      return true;
-    } else if (a == "--server") {
-      if (!value(c.server)) break;
-    } else if (a == "--token") {
-      if (!value(c.token)) break;
-    } else if (a == "--json") {
-      c.json = true;
-    } else if (a == "--timeout") {
-      if (!value(v)) break;
-      char* end = nullptr;
-      c.timeout = std::strtod(v.c_str(), &end);
-      if (!end || *end || c.timeout <= 0) {
-        error_line("usage", "--timeout needs a positive number of seconds");
-        return false;
-      }
-    } else if (a == "-o" || a == "--output") {
-      if (!value(c.out_dir)) break;
-    } else if (submit_flags && a == "--levels") {
-      if (!value(c.levels)) break;
-    } else if (submit_flags && a == "--base-faces") {
-      if (!value(c.base_faces)) break;
-    } else if (submit_flags && a == "--fit") {
-      if (!value(c.fit)) break;
-    } else if (submit_flags && a == "--compression") {
-      if (!value(c.compression)) break;
-    } else if (submit_flags && a == "--quantization") {
-      if (!value(c.quantization)) break;
-    } else if (submit_flags && a == "--wait") {
-      c.wait = true;
-    } else if (!a.empty() && a[0] == '-') {
-      error_line("usage", "unknown option " + a);
-      std::fprintf(stderr, "%s", usage);
-      return false;
-    } else {
-      c.positional.push_back(a);
-      continue;
-    }
-    continue;
+  ArgParser args(synopsis);
+  args.value("--server", "URL", &c.server, "service address (default $PDEMESH_SERVER or http://127.0.0.1:8080)");
+  args.value("--token", "TOKEN", &c.token, "bearer token (default $PDEMESH_TOKEN)");
+  args.flag("--json", &c.json, "machine-readable output on stdout");
+  if (extra & kSubmit) {
+    args.job_options(&c.options);
+    args.flag("--wait", &c.wait, "follow the job to its end (exit 0 succeeded, 1 failed, 4 timeout)");
   }
-  // A flag that needed a value and had none.
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    const bool takes = a == "--server" || a == "--token" || a == "--timeout" || a == "-o" || a == "--output" ||
-                       (submit_flags && (a == "--levels" || a == "--base-faces" || a == "--fit" || a == "--compression" ||
-                                         a == "--quantization"));
-    if (takes && i + 1 >= argc) {
-      error_line("usage", a + " needs a value");
-      std::fprintf(stderr, "%s", usage);
-      return false;
-    }
-    if (takes) ++i;
-  }
-  return true;
+  if (extra & kTimeout) args.positive_number("--timeout", "S", &c.timeout, "give up waiting after S seconds");
+  if (extra & kOutDir) args.value("--output", "OUTDIR", &c.out_dir, "download the levels, manifest and report here", "-o");
+  args.positionals(&c.positional, positionals, positionals, positional_names);
+  return args;
 }
 
 std::unique_ptr<httplib::Client> make_client(const Common& c, int read_timeout_s) {
@@ -259,35 +200,36 @@ int download(const Common& c, const std::string& id, const std::string& out_dir)
                                        (manifest.is_object() ? manifest.value("status", "?") : std::string("?")) + ")");
     return kExitFailed;
   }
-  PipelineResult result;
+  std::vector<LevelArtifact> levels;
   for (const json& l : manifest.value("levels", json::array())) {
     const std::string url = l.value("url", "");
     auto r = cli->Get(url);
     if (!r || r->status != 200) return http_failure(r, "cannot download " + url);
     LevelArtifact a;
     a.level = l.value("level", 0);
-    a.glb.assign(r->body.begin(), r->body.end());
+    // Checked again by write_output_dir: a name from the server never leaves OUTDIR.
+    a.file = l.value("file", level_file_name(a.level, OutputFormat::glb));
+    a.bytes.assign(r->body.begin(), r->body.end());
     a.vertices = l.value("vertices", std::size_t{0});
     a.faces = l.value("faces", std::size_t{0});
     a.hausdorff_percent = figure(l, "hausdorff_percent");
     a.rms_percent = figure(l, "rms_percent");
     a.min_quality = figure(l, "min_quality");
     a.mean_quality = figure(l, "mean_quality");
-    if (l.contains("bytes") && l["bytes"].is_number_unsigned() && l["bytes"].get<std::size_t>() != a.glb.size()) {
+    if (l.contains("bytes") && l["bytes"].is_number_unsigned() && l["bytes"].get<std::size_t>() != a.bytes.size()) {
       error_line("download_corrupt", "level " + std::to_string(a.level) + " arrived with a different size than the manifest says");
       return kExitHttp;
     }
-    result.levels.push_back(std::move(a));
+    levels.push_back(std::move(a));
   }
   auto rep = cli->Get("/v1/jobs/" + id + "/report");
   if (!rep || rep->status != 200) return http_failure(rep, "cannot download the report");
-  result.report_json = rep->body;
-  Status st = write_output_dir(out_dir, result);
+  Status st = write_output_dir(out_dir, levels, rep->body);
   if (!st.ok()) {
     error_line(st.error().code, st.error().message);
     return kExitFailed;
   }
-  if (!c.json) std::fprintf(stderr, "pdemesh: wrote %zu level(s), manifest.json and report.json to %s\n", result.levels.size(), out_dir.c_str());
+  if (!c.json) std::fprintf(stderr, "pdemesh: wrote %zu level(s), manifest.json and report.json to %s\n", levels.size(), out_dir.c_str());
   return kExitOk;
 }
 
@@ -304,12 +246,7 @@ std::string content_type_for(const std::string& path) {
   return "application/octet-stream";
 }
 
-int need_id(const Common& c, const char* usage) {
-  if (c.positional.size() != 1) {
-    error_line("usage", "expected one job id");
-    std::fprintf(stderr, "%s", usage);
-    return kExitUsage;
-  }
+int need_id(const Common& c) {
   if (!valid_id(c.positional[0])) {
     error_line("usage", "a job id is 32 hexadecimal digits");
     return kExitUsage;
@@ -320,17 +257,16 @@ int need_id(const Common& c, const char* usage) {
 }  // namespace
 
 int cmd_submit(int argc, char** argv) {
-  static const char* usage =
-      "usage: pdemesh submit INPUT [--levels L] [--base-faces N] [--fit pde|surface]\n"
-      "                      [--compression draco|none] [--quantization BITS] [--wait [--timeout S]] [-o OUTDIR]\n"
-      "Uploads INPUT (.glb, .gltf with data: URIs, .drc) and prints the job id.\n";
   Common c;
-  bool help = false;
-  if (!parse(argc, argv, c, usage, true, help)) return kExitUsage;
-  if (help) return kExitOk;
-  if (c.positional.size() != 1) {
-    error_line("usage", "expected one INPUT file");
-    std::fprintf(stderr, "%s", usage);
+  ArgParser args = make_parser(c,
+                               "pdemesh submit INPUT [--levels L] [--base-faces N] [--fit pde|surface] [--format glb|obj|ply]\n"
+                               "                      [--compression draco|none] [--quantization BITS] [--wait [--timeout S]] [-o OUTDIR]",
+                               kSubmit | kTimeout | kOutDir, 1, "INPUT");
+  args.epilog("Uploads INPUT (.glb, .gltf with data: URIs, .drc, .obj, .ply, .off, .stl) and prints the job id.");
+  if (args.parse(argc, argv) != ArgParser::Outcome::run) return args.exit_code();
+  // Refused here what the server would refuse, before the upload.
+  if (Status s = c.options.check(); !s) {
+    print_error(s.error());
     return kExitUsage;
   }
   if (!c.out_dir.empty() && !c.wait) c.wait = true;  // -o implies waiting for the result
@@ -344,11 +280,7 @@ int cmd_submit(int argc, char** argv) {
   const std::string body = buf.str();
 
   httplib::Params params;
-  if (!c.levels.empty()) params.emplace("levels", c.levels);
-  if (!c.base_faces.empty()) params.emplace("base_faces", c.base_faces);
-  if (!c.fit.empty()) params.emplace("fit", c.fit);
-  if (!c.compression.empty()) params.emplace("compression", c.compression);
-  if (!c.quantization.empty()) params.emplace("quantization", c.quantization);
+  for (const auto& [name, value] : c.options.given_values()) params.emplace(name, value);
   const std::string path = httplib::append_query_params("/v1/jobs", params);
   httplib::Headers headers = {{"Idempotency-Key", random_key()}};
 
@@ -383,12 +315,11 @@ int cmd_submit(int argc, char** argv) {
 }
 
 int cmd_status(int argc, char** argv) {
-  static const char* usage = "usage: pdemesh status ID [--json]\nPrints the job's status.\n";
   Common c;
-  bool help = false;
-  if (!parse(argc, argv, c, usage, false, help)) return kExitUsage;
-  if (help) return kExitOk;
-  if (int rc = need_id(c, usage)) return rc;
+  ArgParser args = make_parser(c, "pdemesh status ID [--json]", kNone, 1, "ID");
+  args.epilog("Prints the job's status.");
+  if (args.parse(argc, argv) != ArgParser::Outcome::run) return args.exit_code();
+  if (int rc = need_id(c)) return rc;
   auto cli = make_client(c, 30);
   auto r = cli->Get("/v1/jobs/" + c.positional[0]);
   if (!r || r->status != 200) return http_failure(r, "cannot read the job");
@@ -399,14 +330,11 @@ int cmd_status(int argc, char** argv) {
 }
 
 int cmd_wait(int argc, char** argv) {
-  static const char* usage =
-      "usage: pdemesh wait ID [--timeout S] [--json]\n"
-      "Waits for the job to end: exit 0 succeeded, 1 failed or canceled, 4 timeout.\n";
   Common c;
-  bool help = false;
-  if (!parse(argc, argv, c, usage, false, help)) return kExitUsage;
-  if (help) return kExitOk;
-  if (int rc = need_id(c, usage)) return rc;
+  ArgParser args = make_parser(c, "pdemesh wait ID [--timeout S] [--json]", kTimeout, 1, "ID");
+  args.epilog("Waits for the job to end: exit 0 succeeded, 1 failed or canceled, 4 timeout.");
+  if (args.parse(argc, argv) != ArgParser::Outcome::run) return args.exit_code();
+  if (int rc = need_id(c)) return rc;
   json final_job;
   const int rc = follow(c, c.positional[0], final_job);
   if (rc == kExitHttp) return rc;
@@ -416,14 +344,11 @@ int cmd_wait(int argc, char** argv) {
 }
 
 int cmd_download(int argc, char** argv) {
-  static const char* usage =
-      "usage: pdemesh download ID -o OUTDIR\n"
-      "Writes OUTDIR/level_<k>.glb, manifest.json and report.json (the `pdemesh remesh` layout).\n";
   Common c;
-  bool help = false;
-  if (!parse(argc, argv, c, usage, false, help)) return kExitUsage;
-  if (help) return kExitOk;
-  if (int rc = need_id(c, usage)) return rc;
+  ArgParser args = make_parser(c, "pdemesh download ID -o OUTDIR", kOutDir, 1, "ID");
+  args.epilog("Writes OUTDIR/level_<k>.<format>, manifest.json and report.json (the `pdemesh remesh` layout).");
+  if (args.parse(argc, argv) != ArgParser::Outcome::run) return args.exit_code();
+  if (int rc = need_id(c)) return rc;
   if (c.out_dir.empty()) {
     error_line("usage", "download needs -o OUTDIR");
     return kExitUsage;
@@ -432,13 +357,11 @@ int cmd_download(int argc, char** argv) {
 }
 
 int cmd_cancel(int argc, char** argv) {
-  static const char* usage =
-      "usage: pdemesh cancel ID [--json]\nCancels a queued or running job; deletes a finished one.\n";
   Common c;
-  bool help = false;
-  if (!parse(argc, argv, c, usage, false, help)) return kExitUsage;
-  if (help) return kExitOk;
-  if (int rc = need_id(c, usage)) return rc;
+  ArgParser args = make_parser(c, "pdemesh cancel ID [--json]", kNone, 1, "ID");
+  args.epilog("Cancels a queued or running job; deletes a finished one.");
+  if (args.parse(argc, argv) != ArgParser::Outcome::run) return args.exit_code();
+  if (int rc = need_id(c)) return rc;
   auto cli = make_client(c, 30);
   auto r = cli->Delete("/v1/jobs/" + c.positional[0]);
   if (!r || (r->status != 200 && r->status != 204)) return http_failure(r, "cannot cancel the job");

@@ -1,6 +1,6 @@
 // Subcommands of the `pdemesh` CLI. Each lives in its own client/cmd_<name>.cpp and returns the
-// process exit code: 0 ok, 1 job failed / internal failure, 2 usage or bad input, 3 network or HTTP
-// error, 4 timeout. main.cpp only dispatches and catches what escapes.
+// process exit code (the table in client/cli_util.h). main.cpp only dispatches and catches what
+// escapes.
 #pragma once
 
 namespace pdemesh::cli {
@@ -9,6 +9,8 @@ namespace pdemesh::cli {
 int cmd_info(int argc, char** argv);
 int cmd_convert(int argc, char** argv);
 int cmd_remesh(int argc, char** argv);
+// The job options' table (client/cmd_options.cpp).
+int cmd_options(int argc, char** argv);
 // Exact geodesic distances and paths from one vertex (client/cmd_geodesic.cpp).
 int cmd_geodesic(int argc, char** argv);
 // The remeshing service's client (client/cmd_jobs.cpp).

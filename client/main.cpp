@@ -5,6 +5,7 @@
 #include <exception>
 #include <new>
 
+#include "client/cli_util.h"
 #include "client/commands.h"
 
 namespace {
@@ -18,8 +19,9 @@ struct Command {
 // One line per subcommand.
 constexpr Command kCommands[] = {
     {"info", pdemesh::cli::cmd_info, "INPUT [--json]: counts, topology and what cleaning did"},
-    {"convert", pdemesh::cli::cmd_convert, "INPUT OUTPUT.glb [--compression draco|none]: re-encode a mesh"},
-    {"remesh", pdemesh::cli::cmd_remesh, "INPUT -o OUTDIR [--levels L] [--base-faces N] [--fit pde|surface]: semi-regular levels"},
+    {"convert", pdemesh::cli::cmd_convert, "INPUT OUTPUT(.glb|.obj|.ply) [--compression draco|none]: re-encode a mesh"},
+    {"remesh", pdemesh::cli::cmd_remesh, "INPUT -o OUTDIR [--levels L] [--base-faces N] [--fit pde|surface] [--format glb|obj|ply]: semi-regular levels"},
+    {"options", pdemesh::cli::cmd_options, "[--json]: the job options of remesh and submit, defaults and ranges"},
     {"submit", pdemesh::cli::cmd_submit, "INPUT [--levels L] [--wait] [-o OUTDIR]: send a job to pdemesh-server"},
     {"status", pdemesh::cli::cmd_status, "ID [--json]: a server job's status"},
     {"wait", pdemesh::cli::cmd_wait, "ID [--timeout S]: wait for a server job to end"},
@@ -32,8 +34,11 @@ constexpr Command kCommands[] = {
 void print_help(std::FILE* out) {
   std::fprintf(out, "usage: pdemesh <command> [arguments]\n\ncommands:\n");
   for (const Command& c : kCommands) std::fprintf(out, "  %-10s %s\n", c.name, c.summary);
-  std::fprintf(out, "\n`pdemesh <command> --help` describes a command. Exit codes: 0 ok, 1 failed,"
-                    " 2 usage or bad input, 3 network/HTTP error, 4 timeout.\n");
+  std::fprintf(out,
+               "\n`pdemesh <command> --help` describes a command. Exit codes: %d ok, %d failed, %d usage or bad input,"
+               " %d network/HTTP error, %d timeout.\n",
+               pdemesh::cli::kExitOk, pdemesh::cli::kExitFailed, pdemesh::cli::kExitUsage, pdemesh::cli::kExitNetwork,
+               pdemesh::cli::kExitTimeout);
 }
 
 }  // namespace
@@ -42,27 +47,27 @@ int main(int argc, char** argv) {
   try {
     if (argc < 2) {
       print_help(stderr);
-      return 2;
+      return pdemesh::cli::kExitUsage;
     }
     if (std::strcmp(argv[1], "--help") == 0 || std::strcmp(argv[1], "-h") == 0 ||
         std::strcmp(argv[1], "help") == 0) {
       print_help(stdout);
-      return 0;
+      return pdemesh::cli::kExitOk;
     }
     for (const Command& c : kCommands) {
       if (std::strcmp(argv[1], c.name) == 0) return c.run(argc - 1, argv + 1);
     }
     std::fprintf(stderr, "pdemesh: error [usage]: unknown command '%s'\n", argv[1]);
     print_help(stderr);
-    return 2;
+    return pdemesh::cli::kExitUsage;
   } catch (const std::bad_alloc&) {
     std::fprintf(stderr, "pdemesh: error [out_of_memory]: not enough memory\n");
-    return 1;
+    return pdemesh::cli::kExitFailed;
   } catch (const std::exception&) {
     std::fprintf(stderr, "pdemesh: error [internal]: unexpected internal failure\n");
-    return 1;
+    return pdemesh::cli::kExitFailed;
   } catch (...) {
     std::fprintf(stderr, "pdemesh: error [internal]: unexpected internal failure\n");
-    return 1;
+    return pdemesh::cli::kExitFailed;
   }
 }

@@ -73,4 +73,13 @@ struct WriteOptions {
 Result<std::vector<std::uint8_t>> write_glb(std::span<const TriangleMesh> meshes,
                                             const WriteOptions& options = {});
 
+// Wavefront OBJ text: `v` (and `vn` when the mesh has normals) in the mesh's vertex order, `f`
+// 1-based; coordinates are the shortest text that reads back to the same float32, the precision a
+// GLB stores. Vertex and face order are kept, so level k's vertices stay level k+1's first ones
+// (core/resample.h), which learning pipelines that read semi-regular OBJ rely on.
+Result<std::vector<std::uint8_t>> write_obj(const TriangleMesh& mesh, const std::string& comment = {});
+// Binary little-endian PLY: float x y z (+ nx ny nz), faces as uchar count + int indices; same
+// order guarantee as write_obj.
+Result<std::vector<std::uint8_t>> write_ply(const TriangleMesh& mesh, const std::string& comment = {});
+
 }  // namespace pdemesh

@@ -1,79 +1,50 @@
-// The OUTDIR layout shared by `pdemesh remesh`, `pdemesh download` and the server's job store:
-// level_<k>.glb, manifest.json, report.json. Every file is written to a temporary name in the same
-// folder, flushed, and renamed into place, so a reader (or a restart after kill -9) never sees half
-// a file.
-#include <fcntl.h>
-#include <unistd.h>
+#include "core/output_dir.h"
 
-#include <cerrno>
 #include <filesystem>
 #include <nlohmann/json.hpp>
 #include <string>
 
-#include "core/pipeline.h"
+#include "core/atomic_file.h"
 
 namespace pdemesh {
 namespace {
 
-Status write_file_atomically(const std::filesystem::path& path, const void* data, std::size_t size) {
-  const std::filesystem::path tmp = path.string() + ".tmp";
-  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-  if (fd < 0) {
-    return make_error(ErrorKind::internal, "output_write_failed",
-                      "cannot create an output file (" + path.filename().string() + ")");
-  }
-  const auto* p = static_cast<const char*>(data);
-  std::size_t left = size;
-  while (left > 0) {
-    const ssize_t n = ::write(fd, p, left);
-    if (n < 0) {
-      if (errno == EINTR) continue;
-      ::close(fd);
-      ::unlink(tmp.c_str());
-      return make_error(ErrorKind::internal, "output_write_failed",
-                        "cannot write an output file (" + path.filename().string() + ")");
-    }
-    p += n;
-    left -= static_cast<std::size_t>(n);
-  }
-  // fsync before rename: after a crash the new name must never point at unwritten blocks.
-  if (::fsync(fd) != 0 || ::close(fd) != 0) {
-    ::unlink(tmp.c_str());
-    return make_error(ErrorKind::internal, "output_write_failed",
-                      "cannot flush an output file (" + path.filename().string() + ")");
-  }
-  if (::rename(tmp.c_str(), path.c_str()) != 0) {
-    ::unlink(tmp.c_str());
-    return make_error(ErrorKind::internal, "output_write_failed",
-                      "cannot move an output file into place (" + path.filename().string() + ")");
-  }
-  return Status::success();
-}
-
-std::string level_file_name(int level) { return "level_" + std::to_string(level) + ".glb"; }
-
 // -1 marks "not measured": written as null so consumers can tell it from a real 0.
 nlohmann::json figure(double v) { return v < 0 ? nlohmann::json(nullptr) : nlohmann::json(v); }
 
-}  // namespace
-
-std::string manifest_json(const PipelineResult& result) {
-  nlohmann::json levels = nlohmann::json::array();
-  for (const LevelArtifact& l : result.levels) {
-    levels.push_back({{"level", l.level},
-                      {"file", level_file_name(l.level)},
-                      {"vertices", l.vertices},
-                      {"faces", l.faces},
-                      {"bytes", l.glb.size()},
-                      {"hausdorff_percent", figure(l.hausdorff_percent)},
-                      {"rms_percent", figure(l.rms_percent)},
-                      {"min_quality", figure(l.min_quality)},
-                      {"mean_quality", figure(l.mean_quality)}});
+bool is_level_file_name(const std::string& name) {
+  for (OutputFormat f : {OutputFormat::glb, OutputFormat::obj, OutputFormat::ply}) {
+    if (level_from_file_name(name, f)) return true;
   }
-  return nlohmann::json{{"levels", levels}}.dump(2) + "\n";
+  return false;
 }
 
-Status write_output_dir(const std::string& out_dir, const PipelineResult& result) {
+}  // namespace
+
+std::string manifest_json(std::span<const LevelArtifact> levels) {
+  nlohmann::json list = nlohmann::json::array();
+  for (const LevelArtifact& l : levels) {
+    list.push_back({{"level", l.level},
+                    {"file", l.file},
+                    {"vertices", l.vertices},
+                    {"faces", l.faces},
+                    {"bytes", l.bytes.size()},
+                    {"hausdorff_percent", figure(l.hausdorff_percent)},
+                    {"rms_percent", figure(l.rms_percent)},
+                    {"min_quality", figure(l.min_quality)},
+                    {"mean_quality", figure(l.mean_quality)}});
+  }
+  return nlohmann::json{{"levels", list}}.dump(2) + "\n";
+}
+
+Status write_output_dir(const std::string& out_dir, std::span<const LevelArtifact> levels,
+                        const std::string& report_json) {
+  for (const LevelArtifact& l : levels) {
+    if (!is_level_file_name(l.file)) {
+      return make_error(ErrorKind::invalid_input, "output_bad_file_name",
+                        "a level has no valid file name (level_<k>.glb|obj|ply)");
+    }
+  }
   std::error_code ec;
   std::filesystem::create_directories(out_dir, ec);
   if (ec || !std::filesystem::is_directory(out_dir, ec)) {
@@ -81,16 +52,12 @@ Status write_output_dir(const std::string& out_dir, const PipelineResult& result
                       "the output folder cannot be created");
   }
   const std::filesystem::path dir(out_dir);
-  for (const LevelArtifact& l : result.levels) {
-    Status s = write_file_atomically(dir / level_file_name(l.level), l.glb.data(), l.glb.size());
-    if (!s) return s;
+  for (const LevelArtifact& l : levels) {
+    const std::string_view bytes(reinterpret_cast<const char*>(l.bytes.data()), l.bytes.size());
+    if (Status s = write_file_atomic((dir / l.file).string(), bytes); !s) return s;
   }
-  // The manifest goes last: its presence says every level it lists is complete.
-  Status s = write_file_atomically(dir / "report.json", result.report_json.data(),
-                                   result.report_json.size());
-  if (!s) return s;
-  const std::string manifest = manifest_json(result);
-  return write_file_atomically(dir / "manifest.json", manifest.data(), manifest.size());
+  if (Status s = write_file_atomic((dir / "report.json").string(), report_json); !s) return s;
+  return write_file_atomic((dir / "manifest.json").string(), manifest_json(levels));
 }
 
 }  // namespace pdemesh

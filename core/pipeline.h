@@ -1,23 +1,28 @@
 // run_pipeline: the only place that chains the stages (STYLE.md habit 6). The CLI (`pdemesh
 // remesh`) and the server's job worker both call it, so a local run and a server job take the same
-// code path.
+// code path. It reads top to bottom in three steps:
 //
-//   raw mesh -> clean (§0) -> decimate to a base mesh (§1) -> patch layout by exact geodesics (§2)
-//   -> mean-value parameterization (§3) -> boundary curves + PDE patches (§4-5)
-//   -> subdivision-connectivity levels 0..L (§6) -> metrics -> GLB per level + report
+//   build:  raw mesh -> clean (§0) -> decimate to a base mesh (§1) -> patch layout by exact
+//           geodesics (§2) -> mean-value parameterization (§3) -> boundary curves + PDE patches
+//           (§4-5) -> subdivision-connectivity levels 0..L (§6)
+//   finish: every level encoded into its file (core/level_encoder.h) while the metrics measure it
+//   report: a typed PipelineReport (core/pipeline_report.h), report.json by its to_json()
 #pragma once
 
 #include <atomic>
 #include <cstdint>
 #include <functional>
+#include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "core/decimate.h"
 #include "core/layout.h"
+#include "core/level_encoder.h"
 #include "core/mesh.h"
-#include "core/mesh_io.h"
 #include "core/pde_patch.h"
+#include "core/pipeline_report.h"
 #include "core/status.h"
 
 namespace pdemesh {
@@ -27,38 +32,49 @@ enum class Fit {
   surface,  // grid points mapped through the inverse parameterization onto the original surface
 };
 const char* to_string(Fit fit);
+std::optional<Fit> fit_from_string(std::string_view name);
+
+// The ranges validate() enforces. proto/job_options.cpp builds the service's and the CLI's option
+// table from these, so no caller can accept what the pipeline would refuse.
+inline constexpr int kMaxLevels = 8;           // level 8 of 2,000 base faces is 131M faces
+inline constexpr int kMinBaseFaces = 4;        // a tetrahedron; 0 means "chosen from the input"
+inline constexpr int kMaxBaseFaces = 100000;   // level 0 of a base this big is already a dense mesh
+inline constexpr int kMinQuantizationBits = 1;
+inline constexpr int kMaxQuantizationBits = 30;  // Draco's limit for position quantization
 
 struct PipelineOptions {
-  int levels = 4;          // finest level L (0..8); level k has base_faces * 4^k faces
+  int levels = 4;          // finest level L (0..kMaxLevels); level k has base_faces * 4^k faces
   int base_faces = 0;      // target base-mesh faces; 0 = chosen from the input (see decimate.h)
   // surface by default: it stays closer to the original than the PDE patches (bunny_hr level 5:
-  // Hausdorff 0.22 % vs 0.90 %) and has no polar-centre artifacts; pde is the paper's fit.
+  // Hausdorff 0.19 % vs 0.53 %) and has no polar-centre artifacts; pde is the paper's fit.
   Fit fit = Fit::surface;
-  WriteOptions output;     // GLB encoding of every level (Draco by default)
-  int threads = 0;         // worker threads for per-patch work; 0 = all cores
-  bool compute_metrics = true;  // two-sided distance / quality per level (costs a few % of the run)
+  EncodeOptions output;    // file format of every level (GLB with Draco by default)
+  int threads = 0;         // worker threads for per-patch and per-level work; 0 = all cores
+  bool compute_metrics = true;  // two-sided distance / quality per level
   // Stage options for experts and experiments; base_faces above overrides decimation.target_faces.
   DecimateOptions decimation;
-  // Turn on the decimation's base-quality options (flip_between_levels, move_within_trees: no
-  // vertex is created, base vertices stay original vertices) whenever the layout traces exact
-  // geodesics (up to geodesic_face_limit faces). Every level inherits the base faces' shapes; with
-  // the layout's re-cuts of thin corners, bunny_hr at 200 base faces, level 5: mean Q 0.70 -> 0.84,
-  // min Q 0.114 -> 0.218, Hausdorff 0.22 -> 0.19 %, decimation 0.09 -> 0.18 s. Above the limit
-  // (edge-path layout) they were measured worse: dragon level-4 Hausdorff 0.27 -> 0.49 %, +1.5 s.
+  // Turns on the decimation's base-quality options (flip_between_levels, move_within_trees) when
+  // the layout traces exact geodesics: every level inherits the base faces' shapes (bunny_hr,
+  // level 5: min Q 0.114 -> 0.218). Measured worse with edge-graph paths, so off above the
+  // geodesic limit (docs/decisions/pipeline.md).
   bool improve_base = true;
   LayoutOptions layout;
-  // Exact-geodesic paths cost ~5 s on bunny_hr (60k faces) here and minutes on the 871k-face
-  // dragon; above this many original faces the layout uses edge-graph paths on the cut surface
-  // instead (still a valid layout by construction; the dragon then takes ~25 s end to end).
-  // 0 = geodesics whatever the size. The report says which was used.
+  // Above this many original faces the layout uses edge-graph paths on the cut surface instead of
+  // exact geodesics (still a valid layout by construction): exact paths cost ~5 s on bunny_hr and
+  // minutes on the 871k-face dragon. 0 = geodesics whatever the size. The report says which ran.
   std::size_t geodesic_face_limit = 250000;
   PdePatchOptions pde;
 };
 
-// One finished level, as it will be served and written to OUTDIR/level_<k>.glb.
+// Refuses what the pipeline cannot run (invalid_option: invalid_levels, invalid_base_faces,
+// invalid_threads, invalid_quantization), before any work.
+Status validate(const PipelineOptions& options);
+
+// One finished level, as it will be served and written to OUTDIR/<file>.
 struct LevelArtifact {
   int level = 0;
-  std::vector<std::uint8_t> glb;
+  std::string file;                // level_file_name(level, format), e.g. "level_3.glb"
+  std::vector<std::uint8_t> bytes;  // the encoded file
   std::size_t vertices = 0;
   std::size_t faces = 0;
   double hausdorff_percent = -1;  // two-sided Hausdorff distance to the original, % of bbox diagonal
@@ -70,28 +86,19 @@ struct LevelArtifact {
 struct PipelineContext {
   // Overall progress: the stage name (e.g. "decimate", "layout", "level_3") and 0..100.
   std::function<void(const std::string& stage, double percent)> on_progress;
-  // Called once per level, coarse to fine, as soon as its GLB is encoded.
+  // Called once per level, coarse to fine, as soon as its file is encoded and measured.
   std::function<void(const LevelArtifact& level)> on_level_ready;
   // Set to true from any thread to stop the run; run_pipeline then returns ErrorKind::canceled
-  // promptly (checked between stages and between patches).
+  // promptly (checked between stages, between patches and between levels).
   const std::atomic<bool>* cancel = nullptr;
 };
 
 struct PipelineResult {
   std::vector<LevelArtifact> levels;  // 0..L
-  std::string report_json;            // the report.json document (see README "report.json")
+  PipelineReport report;              // report.json: report.to_json()
 };
 
 Result<PipelineResult> run_pipeline(const TriangleMesh& raw_mesh, const PipelineOptions& options,
                                     PipelineContext& context);
-
-// Writes OUTDIR/level_<k>.glb, OUTDIR/manifest.json and OUTDIR/report.json, each atomically
-// (temporary file + rename), creating OUTDIR if needed. Shared by `pdemesh remesh`,
-// `pdemesh download` and the server's job store, so all three produce the same layout.
-Status write_output_dir(const std::string& out_dir, const PipelineResult& result);
-
-// The manifest document: {"levels": [{level, file, vertices, faces, bytes, hausdorff_percent,
-// rms_percent, min_quality}]}.
-std::string manifest_json(const PipelineResult& result);
 
 }  // namespace pdemesh

@@ -48,23 +48,31 @@ paths:
       parameters:
         - name: levels
           in: query
-          description: Finest level L (level k has base_faces * 4^k faces).
-          schema: {type: integer, minimum: 0, maximum: 6, default: 3}
+          description: Finest level L; level k has base_faces * 4^k faces.
+          schema: {type: integer, minimum: 0, maximum: 8, default: 4}
         - name: base_faces
           in: query
           description: Target base-mesh faces; 0 = chosen from the input.
-          schema: {type: integer, minimum: 0, maximum: 100000, default: 0}
+          schema:
+            default: 0
+            anyOf:
+              - {type: integer, const: 0}
+              - {type: integer, minimum: 4, maximum: 100000}
         - name: fit
           in: query
-          description: pde = the paper's PDE patches; surface = points on the original surface.
+          description: surface = level points on the original surface (closest); pde = the paper's PDE patches.
           schema: {type: string, enum: [pde, surface], default: surface}
+        - name: format
+          in: query
+          description: 'File format of every level: glb (glTF binary, for viewers), obj or ply (vertex order kept, for tools and learning pipelines).'
+          schema: {type: string, enum: [glb, obj, ply], default: glb}
         - name: compression
           in: query
-          description: GLB encoding of every level.
+          description: 'GLB encoding of every level: draco (KHR_draco_mesh_compression) or none. Only with format glb.'
           schema: {type: string, enum: [draco, none], default: draco}
         - name: quantization
           in: query
-          description: Draco position bits (a grid of 2^bits - 1 steps over the largest bounding-box side). Scans whose levels have near-coincident vertices need more than 16 to keep them apart for readers that weld by position.
+          description: Draco position bits (a grid of 2^bits - 1 steps over the largest bounding-box side); scans whose levels have near-coincident vertices need more than 16 to keep them apart for readers that weld by position. Only with format glb.
           schema: {type: integer, minimum: 1, maximum: 30, default: 16}
         - name: Idempotency-Key
           in: header
@@ -103,7 +111,7 @@ paths:
             application/json:
               schema: {$ref: '#/components/schemas/Job'}
         '400':
-          description: 'A bad query parameter or header: invalid_levels, invalid_base_faces, invalid_fit, invalid_compression, invalid_quantization, unknown_parameter, invalid_idempotency_key, bad_content_length, upload_incomplete.'
+          description: 'A bad query parameter or header: invalid_levels, invalid_base_faces, invalid_fit, invalid_format, invalid_compression, invalid_quantization, unknown_parameter, duplicate_parameter, option_not_applicable (a glb-only option with another format), invalid_idempotency_key, bad_content_length, upload_incomplete. The options, their defaults and ranges are also served by GET /v1/options.'
           content:
             application/problem+json:
               schema: {$ref: '#/components/schemas/Problem'}
@@ -213,14 +221,16 @@ paths:
         in: path
         required: true
         description: Level k, 0 (the base mesh) to the job's `options.levels`.
-        schema: {type: integer, minimum: 0, maximum: 6}
+        schema: {type: integer, minimum: 0, maximum: 8}
     get:
       tags: [jobs]
       operationId: getJobLevel
-      summary: One level as a GLB (immutable)
+      summary: One level in the job's format (immutable)
       description: |
         Available as soon as the level is ready (`level_ready`), also while the job runs. The bytes
         never change: a strong ETag, `If-None-Match` answers 304, and a single `Range` answers 206.
+        The content type follows the job's `format`: model/gltf-binary (glb), model/obj (obj),
+        application/octet-stream (ply).
       parameters:
         - name: If-None-Match
           in: header
@@ -243,6 +253,10 @@ paths:
           content:
             model/gltf-binary:
               schema: {type: string, format: binary}
+            model/obj:
+              schema: {type: string, format: binary}
+            application/octet-stream:
+              schema: {type: string, format: binary}
         '206':
           description: The requested byte range.
           headers:
@@ -252,6 +266,10 @@ paths:
               schema: {type: string}
           content:
             model/gltf-binary:
+              schema: {type: string, format: binary}
+            model/obj:
+              schema: {type: string, format: binary}
+            application/octet-stream:
               schema: {type: string, format: binary}
         '304':
           description: Not modified (If-None-Match matched the ETag).
@@ -291,6 +309,22 @@ paths:
           content:
             application/problem+json:
               schema: {$ref: '#/components/schemas/Problem'}
+  /v1/options:
+    get:
+      tags: [jobs]
+      operationId: getJobOptions
+      summary: The job options, their defaults and ranges
+      description: |
+        The table the query parameters of createJob are derived from (as are the CLI's flags): a
+        client or a form can build a valid upload from it.
+      security: []
+      responses:
+        '413': {$ref: '#/components/responses/BodyRefused'}
+        '200':
+          description: The option table.
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/OptionTable'}
   /healthz:
     get:
       tags: [operations]
@@ -416,13 +450,42 @@ components:
     JobOptions:
       type: object
       additionalProperties: false
-      required: [levels, base_faces, fit, compression]
+      description: Every job option with the value the job runs with (given or default).
+      required: [levels, base_faces, fit, format, compression, quantization]
       properties:
-        levels: {type: integer, minimum: 0, maximum: 6}
-        base_faces: {type: integer, minimum: 0, maximum: 100000}
+        levels: {type: integer, minimum: 0, maximum: 8}
+        base_faces:
+          anyOf:
+            - {type: integer, const: 0}
+            - {type: integer, minimum: 4, maximum: 100000}
         fit: {type: string, enum: [pde, surface]}
+        format: {type: string, enum: [glb, obj, ply]}
         compression: {type: string, enum: [draco, none]}
         quantization: {type: integer, minimum: 1, maximum: 30}
+    OptionTable:
+      type: object
+      additionalProperties: false
+      required: [options]
+      properties:
+        options:
+          type: array
+          items:
+            type: object
+            additionalProperties: false
+            required: [name, flag, type, default, unit, description, error_code, only_with_format]
+            properties:
+              name: {type: string, description: 'Query parameter and JSON key.'}
+              flag: {type: string, description: 'The CLI flag (pdemesh remesh / submit).'}
+              type: {type: string, enum: [integer, string]}
+              default: {type: [integer, string]}
+              minimum: {type: integer}
+              maximum: {type: integer}
+              automatic: {type: [integer, 'null'], description: 'A value outside minimum..maximum that means chosen from the input.'}
+              choices: {type: array, items: {type: string}}
+              unit: {type: string}
+              description: {type: string}
+              error_code: {type: string, description: 'The problem code of a bad value.'}
+              only_with_format: {type: [string, 'null']}
     Job:
       type: object
       additionalProperties: false
@@ -480,7 +543,7 @@ components:
       properties:
         level: {type: integer, minimum: 0}
         url: {type: string, description: '/v1/jobs/{id}/levels/{level}'}
-        file: {type: string, description: 'File name in a downloaded OUTDIR (level_<k>.glb).'}
+        file: {type: string, pattern: '^level_[0-9]+\.(glb|obj|ply)$', description: 'File name in a downloaded OUTDIR (level_<k>.<format>).'}
         vertices: {type: integer, minimum: 0}
         faces: {type: integer, minimum: 0}
         bytes: {type: integer, minimum: 0}

@@ -26,27 +26,10 @@ json problem_object(const Problem& p) {
   return j;
 }
 
-json options_object(const JobOptions& o) {
-  return {{"levels", o.levels},
-          {"base_faces", o.base_faces},
-          {"fit", o.fit},
-          {"compression", o.compression},
-          {"quantization", o.quantization}};
-}
+json options_object(const JobOptions& o) { return json::parse(o.to_json()); }
 
 json level_object(const LevelInfo& l) {
   return {{"level", l.level}, {"vertices", l.vertices}, {"faces", l.faces}, {"bytes", l.bytes}};
-}
-
-bool parse_int(const std::string& text, int& out) {
-  if (text.empty() || text.size() > 9) return false;
-  int v = 0;
-  for (char c : text) {
-    if (c < '0' || c > '9') return false;
-    v = v * 10 + (c - '0');
-  }
-  out = v;
-  return true;
 }
 
 }  // namespace
@@ -73,46 +56,6 @@ std::optional<JobStatus> job_status_from_string(const std::string& text) {
 bool is_terminal(JobStatus status) {
   return status == JobStatus::succeeded || status == JobStatus::failed ||
          status == JobStatus::canceled;
-}
-
-Result<JobOptions> parse_job_options(const std::multimap<std::string, std::string>& params) {
-  JobOptions o;
-  for (const auto& [key, value] : params) {
-    if (key == "levels") {
-      if (!parse_int(value, o.levels) || o.levels > kMaxLevels) {
-        return make_error(ErrorKind::invalid_option, "invalid_levels",
-                          "levels must be an integer from 0 to " + std::to_string(kMaxLevels));
-      }
-    } else if (key == "base_faces") {
-      if (!parse_int(value, o.base_faces) || o.base_faces > kMaxBaseFaces) {
-        return make_error(ErrorKind::invalid_option, "invalid_base_faces",
-                          "base_faces must be 0 (automatic) or an integer up to " +
-                              std::to_string(kMaxBaseFaces));
-      }
-    } else if (key == "fit") {
-      if (value != "pde" && value != "surface") {
-        return make_error(ErrorKind::invalid_option, "invalid_fit",
-                          "fit must be \"pde\" or \"surface\"");
-      }
-      o.fit = value;
-    } else if (key == "compression") {
-      if (value != "draco" && value != "none") {
-        return make_error(ErrorKind::invalid_option, "invalid_compression",
-                          "compression must be \"draco\" or \"none\"");
-      }
-      o.compression = value;
-    } else if (key == "quantization") {
-      if (!parse_int(value, o.quantization) || o.quantization < 1 || o.quantization > 30) {
-        return make_error(ErrorKind::invalid_option, "invalid_quantization",
-                          "quantization must be an integer from 1 to 30 (Draco position bits)");
-      }
-    } else {
-      return make_error(ErrorKind::invalid_option, "unknown_parameter",
-                        "unknown query parameter \"" + key.substr(0, 64) +
-                            "\" (known: levels, base_faces, fit, compression, quantization)");
-    }
-  }
-  return o;
 }
 
 int http_status(const Error& error) {
@@ -314,12 +257,10 @@ Result<JobRecord> job_from_store_json(const std::string& text) {
       r.levels.push_back({l.at("level").get<int>(), l.at("vertices").get<std::uint64_t>(),
                           l.at("faces").get<std::uint64_t>(), l.at("bytes").get<std::uint64_t>()});
     }
-    const json& o = j.at("options");
-    r.options.levels = o.at("levels").get<int>();
-    r.options.base_faces = o.at("base_faces").get<int>();
-    r.options.fit = o.at("fit").get<std::string>();
-    r.options.compression = o.at("compression").get<std::string>();
-    r.options.quantization = o.value("quantization", 16);  // records written before it existed
+    // Options missing in records of older versions take their defaults.
+    Result<JobOptions> options = job_options_from_json(j.at("options").dump());
+    if (!options) return bad;
+    r.options = std::move(options.value());
     r.input_bytes = j.value("input_bytes", std::uint64_t{0});
     r.input_sha256 = j.value("input_sha256", "");
     r.input_format = j.value("input_format", "");

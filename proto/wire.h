@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "core/status.h"
+#include "proto/job_options.h"
 
 namespace pdemesh::wire {
 
@@ -20,25 +21,6 @@ const char* to_string(JobStatus status);
 std::optional<JobStatus> job_status_from_string(const std::string& text);
 // succeeded, failed and canceled never change again.
 bool is_terminal(JobStatus status);
-
-// What a client asks for (query parameters of POST /v1/jobs).
-struct JobOptions {
-  int levels = 3;                     // finest level L, 0..kMaxLevels
-  int base_faces = 0;                 // target base-mesh faces; 0 = chosen from the input
-  std::string fit = "surface";        // "surface" (default, closest) | "pde" (the paper)
-  std::string compression = "draco";  // "draco" | "none"
-  // Draco position bits, 1..30 (scans with near-coincident vertices may need more than 16: README)
-  int quantization = 16;
-};
-
-// Upper bounds the service accepts: level 6 of a 1000-face base mesh is already 4M faces.
-inline constexpr int kMaxLevels = 6;
-inline constexpr int kMaxBaseFaces = 100000;
-
-// Parses and range-checks the query parameters; an unknown parameter is an error too, so a typo
-// ("level=2") is not silently ignored. Errors are invalid_option with codes "unknown_parameter",
-// "invalid_levels", "invalid_base_faces", "invalid_fit", "invalid_compression".
-Result<JobOptions> parse_job_options(const std::multimap<std::string, std::string>& params);
 
 // One finished level as the job reports it while it runs (the manifest adds error figures).
 struct LevelInfo {
@@ -56,7 +38,7 @@ struct JobRecord {
   std::string stage;     // pipeline stage of the last progress report; empty before the start
   double progress = 0;   // 0..100
   std::vector<LevelInfo> levels;  // levels ready so far, coarse to fine
-  JobOptions options;
+  JobOptions options;             // proto/job_options.h
   std::uint64_t input_bytes = 0;
   std::string input_sha256;  // hex digest of the upload as stored
   std::string input_format;  // as detected by the reader, e.g. "glb"
@@ -111,6 +93,7 @@ std::string public_manifest_json(const JobRecord& job, const std::string& stored
 
 std::string job_path(const std::string& id);  // "/v1/jobs/<id>"
 std::string level_url(const std::string& id, int level);
+inline constexpr const char* kOptionsPath = "/v1/options";
 
 // RFC 3339 UTC with milliseconds, e.g. "2026-12-12T01:07:13.123Z".
 std::string format_time(std::int64_t unix_ms);

@@ -159,6 +159,13 @@ class Api {
                                {"queue_capacity", jobs_.options().queue_size}}.dump());
     });
     s.Get("/metrics", [this](const httplib::Request&, httplib::Response& res) { metrics(res); });
+    // The job options, their defaults and ranges (proto/job_options.h): what a client or a form
+    // needs to build a valid upload.
+    s.Get(wire::kOptionsPath, [](const httplib::Request&, httplib::Response& res) {
+      res.status = 200;
+      res.set_header("Cache-Control", "public, max-age=300");
+      res.set_content(wire::job_option_table_json(), "application/json");
+    });
 
     s.Post("/v1/jobs", [this](const httplib::Request& req, httplib::Response& res,
                               const httplib::ContentReader& reader) { create_job(req, res, reader); });
@@ -579,9 +586,7 @@ class Api {
               const std::string& owner, const std::string& digest, const wire::JobOptions& o) {
     auto job = jobs_.get(id, owner);
     if (!job) return not_found(req, res);
-    if (job->input_sha256 != digest || job->options.levels != o.levels ||
-        job->options.base_faces != o.base_faces || job->options.fit != o.fit ||
-        job->options.compression != o.compression || job->options.quantization != o.quantization) {
+    if (job->input_sha256 != digest || !(job->options == o)) {
       send_problem(res, 422, "idempotency_key_reused",
                    "this Idempotency-Key was used for a different upload or different options", req.path);
       return;
@@ -610,9 +615,9 @@ class Api {
     const_cast<httplib::Request&>(req).ranges.clear();
     const std::string k_text = req.matches[2];
     if (k_text.empty() || k_text.size() > 2 || k_text.find_first_not_of("0123456789") != std::string::npos ||
-        std::stoi(k_text) > job.options.levels) {
+        std::stoi(k_text) > job.options.integer("levels")) {
       send_problem(res, 404, "level_not_found",
-                   "levels of this job are 0 to " + std::to_string(job.options.levels), req.path);
+                   "levels of this job are 0 to " + std::to_string(job.options.integer("levels")), req.path);
       return;
     }
     const int k = std::stoi(k_text);
@@ -673,7 +678,7 @@ class Api {
     jobs_.metrics().bytes_out += sent;
     // Status left unset: cpp-httplib answers 206 with Content-Range itself when Range is present.
     const_cast<httplib::Request&>(req).ranges = ranges;
-    res.set_content(std::move(*bytes), "model/gltf-binary");
+    res.set_content(std::move(*bytes), media_type(job.options.format()));
   }
 
   struct SseState {

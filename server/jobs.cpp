@@ -59,7 +59,7 @@ std::string JobManager::staging_dir(const std::string& id) const {
 
 bool JobManager::persist(const JobRecord& record) {
   const bool ok =
-      write_file_atomic((fs::path(job_dir(record.id)) / "state.json").string(), wire::job_store_json(record));
+      write_file_atomic((fs::path(job_dir(record.id)) / "state.json").string(), wire::job_store_json(record)).ok();
   if (!ok) log_job(record, "persist_failed");
   return ok;
 }
@@ -275,12 +275,7 @@ void JobManager::discard_staging(const std::string& id) { remove_tree(staging_di
 
 Status JobManager::commit(JobRecord record) {
   const fs::path staging = staging_dir(record.id);
-  json spec = {{"options",
-                {{"levels", record.options.levels},
-                 {"base_faces", record.options.base_faces},
-                 {"fit", record.options.fit},
-                 {"compression", record.options.compression},
-                 {"quantization", record.options.quantization}}},
+  json spec = {{"options", json::parse(record.options.to_json())},
                {"threads", options_.job_threads},
                {"test_hook", record.test_hook}};
   const Error store_error = make_error(ErrorKind::internal, "job_store_failed",
@@ -308,7 +303,7 @@ Status JobManager::commit(JobRecord record) {
     release_reservation();
     return store_error;
   }
-  fsync_dir((fs::path(options_.data_dir) / "jobs").string());
+  sync_directory((fs::path(options_.data_dir) / "jobs").string());
   if (reserved_ > 0) --reserved_;
   if (!record.idempotency_key.empty()) idempotency_[{record.owner, record.idempotency_key}] = record.id;
   queue_.push_back(record.id);
@@ -339,7 +334,7 @@ std::optional<std::string> JobManager::find_idempotent(const std::string& owner,
 }
 
 std::optional<std::string> JobManager::level_path(const JobRecord& job, int level) const {
-  const std::string name = "level_" + std::to_string(level) + ".glb";
+  const std::string name = level_file_name(level, job.options.format());
   std::error_code ec;
   if (job.status == JobStatus::succeeded) {
     const fs::path p = fs::path(job_dir(job.id)) / "result" / name;
@@ -576,7 +571,7 @@ void JobManager::run_one(const std::string& id) {
     remove_tree(dir / "result");
     fs::rename(dir / "result.tmp", dir / "result", ec);
     if (!ec) {
-      fsync_dir(dir.string());
+      sync_directory(dir.string());
       r.status = JobStatus::succeeded;
       r.progress = 100;
       r.stage = "done";

@@ -1,9 +1,11 @@
-// Small helpers of the server: clocks, random ids, digests, durable file writes, JSON-lines logs.
+// Small helpers of the server: clocks, random ids, digests, file reads, JSON-lines logs.
 #pragma once
 
 #include <cstdint>
 #include <optional>
 #include <string>
+
+#include "core/atomic_file.h"
 
 namespace pdemesh::server {
 
@@ -30,11 +32,8 @@ class Sha256 {
 };
 std::string sha256_hex(const std::string& data);
 
-// Writes `data` to `path` durably: temporary file in the same folder + fsync + rename + fsync of
-// the folder, so after kill -9 or a power cut the path holds the old or the new content, never half.
-bool write_file_atomic(const std::string& path, const std::string& data);
+// Durable writes are core's write_file_atomic and sync_directory (core/atomic_file.h).
 std::optional<std::string> read_file(const std::string& path, std::uint64_t max_bytes = 1ull << 32);
-bool fsync_dir(const std::string& dir);
 
 // One JSON object per line on stderr; `json_fields` is the object body without braces, already
 // escaped (use json_string for values). Thread-safe, one write(2) per line.

@@ -20,6 +20,7 @@
 #include <thread>
 
 #include "core/mesh_io.h"
+#include "core/output_dir.h"
 #include "core/pipeline.h"
 #include "proto/wire.h"
 #include "server/util.h"
@@ -137,14 +138,13 @@ int run_job_main(const std::string& job_dir, bool test_hooks) {
     if (test_hooks && !hook.empty() && hook.rfind("validate_", 0) != 0) apply_hook(hook);
     if (g_cancel.load()) return emit_error(make_error(ErrorKind::canceled, "job_canceled", "the job was canceled"));
 
-    const json& o = spec["options"];
-    PipelineOptions po;
-    po.levels = o.value("levels", 3);
-    po.base_faces = o.value("base_faces", 0);
-    po.fit = o.value("fit", "surface") == "pde" ? Fit::pde : Fit::surface;
-    po.output.compression =
-        o.value("compression", "draco") == "none" ? Compression::none : Compression::draco;
-    po.output.position_quantization_bits = o.value("quantization", 16);
+    // The options as the API accepted them (proto/job_options.h); a job.json that no longer
+    // parses or passes is a store problem, not the user's.
+    Result<wire::JobOptions> job_options = wire::job_options_from_json(spec["options"].dump());
+    if (!job_options) return emit_error(job_options.error());
+    Result<PipelineOptions> pipeline_options = job_options->to_pipeline_options();
+    if (!pipeline_options) return emit_error(pipeline_options.error());
+    PipelineOptions po = std::move(pipeline_options.value());
     po.threads = spec.value("threads", 1);
 
     auto input = read_upload((fs::path(job_dir) / "input").string());
@@ -166,14 +166,13 @@ int run_job_main(const std::string& job_dir, bool test_hooks) {
       emit({{"event", "progress"}, {"stage", stage}, {"percent", percent}});
     };
     ctx.on_level_ready = [&](const LevelArtifact& level) {
-      const std::string name = "level_" + std::to_string(level.level) + ".glb";
-      const std::string bytes(level.glb.begin(), level.glb.end());
-      if (!write_file_atomic((partial / name).string(), bytes)) return;
+      const std::string_view bytes(reinterpret_cast<const char*>(level.bytes.data()), level.bytes.size());
+      if (!write_file_atomic((partial / level.file).string(), bytes)) return;
       emit({{"event", "level"},
             {"level", level.level},
             {"vertices", level.vertices},
             {"faces", level.faces},
-            {"bytes", level.glb.size()}});
+            {"bytes", level.bytes.size()}});
     };
     const double t0 = monotonic_seconds();
     auto result = run_pipeline(input->mesh, po, ctx);
@@ -184,7 +183,7 @@ int run_job_main(const std::string& job_dir, bool test_hooks) {
     fs::remove_all(tmp, ec);
     Status st = write_output_dir(tmp.string(), *result);
     if (!st.ok()) return emit_error(st.error());
-    fsync_dir(tmp.string());
+    sync_directory(tmp.string());
     emit({{"event", "done"}, {"pipeline_seconds", pipeline_seconds}});
     return 0;
   } catch (const std::bad_alloc&) {

@@ -165,7 +165,42 @@ TEST_F(CliTest, RemeshBadInputAndOptionsExitTwoWithAMessage) {
   EXPECT_NE(stderr_text.find("quantization"), std::string::npos) << stderr_text;
   EXPECT_EQ(run("remesh '" + pdemesh::test::sample_model() + "' -o '" + out.string() + "' --quantization 31"), 2);
   EXPECT_EQ(run("remesh '" + pdemesh::test::sample_model() + "'"), 2);  // no -o
+  EXPECT_EQ(run("remesh '" + pdemesh::test::sample_model() + "' -o '" + out.string() + "' --base-faces 2"), 2);
+  EXPECT_NE(stderr_text.find("invalid_base_faces"), std::string::npos) << stderr_text;
+  EXPECT_EQ(run("remesh '" + pdemesh::test::sample_model() + "' -o '" + out.string() + "' --format obj --compression none"), 2);
+  EXPECT_NE(stderr_text.find("option_not_applicable"), std::string::npos) << stderr_text;
+  EXPECT_EQ(run("remesh '" + pdemesh::test::sample_model() + "' -o '" + out.string() + "' --levels"), 2);
+  EXPECT_NE(stderr_text.find("needs a value"), std::string::npos) << stderr_text;
+  EXPECT_EQ(run("remesh '" + pdemesh::test::sample_model() + "' -o '" + out.string() + "' --levle 2"), 2);
+  EXPECT_NE(stderr_text.find("unknown option --levle"), std::string::npos) << stderr_text;
   EXPECT_FALSE(fs::exists(out / "manifest.json"));
+}
+
+// --format obj|ply writes level_<k>.<format> files that read back with the counts the manifest
+// states; --levels=N works like --levels N; `pdemesh options --json` lists the same options.
+TEST_F(CliTest, RemeshFormatsAndTheOptionTable) {
+  for (const std::string format : {"obj", "ply"}) {
+    const fs::path out = root_ / format;
+    ASSERT_EQ(run("remesh '" + pdemesh::test::sample_model() + "' -o '" + out.string() + "' --levels=1 --no-metrics --format " + format), 0)
+        << stderr_text;
+    const json manifest = json::parse(read_text(out / "manifest.json"));
+    ASSERT_EQ(manifest["levels"].size(), 2u);
+    for (const json& l : manifest["levels"]) {
+      EXPECT_EQ(l["file"], "level_" + std::to_string(l["level"].get<int>()) + "." + format);
+      auto mesh = pdemesh::read_mesh_file((out / l["file"].get<std::string>()).string());
+      ASSERT_TRUE(mesh.ok()) << l.dump();
+      EXPECT_EQ(mesh->mesh.faces.size(), l["faces"].get<std::size_t>());
+      EXPECT_EQ(mesh->mesh.positions.size(), l["vertices"].get<std::size_t>());
+    }
+    EXPECT_EQ(json::parse(read_text(out / "report.json"))["options"]["format"], format);
+  }
+  ASSERT_EQ(run("options --json"), 0);
+  const json table = json::parse(stdout_text);
+  std::vector<std::string> names;
+  for (const json& o : table["options"]) names.push_back(o["name"]);
+  EXPECT_EQ(names, (std::vector<std::string>{"levels", "base_faces", "fit", "format", "compression", "quantization"}));
+  ASSERT_EQ(run("remesh --help"), 0);
+  for (const json& o : table["options"]) EXPECT_NE(stdout_text.find(o["flag"].get<std::string>()), std::string::npos);
 }
 
 }  // namespace

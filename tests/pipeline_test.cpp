@@ -13,6 +13,7 @@
 
 #include "core/clean.h"
 #include "core/mesh_io.h"
+#include "core/output_dir.h"
 #include "tests/test_support.h"
 
 namespace pdemesh {
@@ -27,7 +28,7 @@ TriangleMesh read_raw(const std::string& path) {
 }
 
 TriangleMesh decode_level(const LevelArtifact& level) {
-  Result<ReadResult> r = read_mesh(level.glb);
+  Result<ReadResult> r = read_mesh(level.bytes);
   EXPECT_TRUE(r.ok()) << "level " << level.level << ": " << (r.ok() ? "" : r.error().code);
   return r.ok() ? r->mesh : TriangleMesh{};
 }
@@ -42,7 +43,7 @@ Result<PipelineRun> run(const TriangleMesh& raw, PipelineOptions options) {
   Result<PipelineResult> r = run_pipeline(raw, options, context);
   if (!r) return r.error();
   PipelineRun out;
-  out.report = json::parse(r->report_json);
+  out.report = json::parse(r->report.to_json());
   out.result = std::move(r.value());
   return out;
 }
@@ -72,7 +73,7 @@ TEST(Pipeline, SampleTorusLevelsNestAndKeepTheTopology) {
   const TriangleMesh raw = read_raw(test::sample_model());
   PipelineOptions options;
   options.levels = 3;
-  options.output.compression = Compression::none;  // plain GLB keeps vertex order and float bits
+  options.output.glb.compression = Compression::none;  // plain GLB keeps vertex order and float bits
   Result<PipelineRun> r = run(raw, options);
   ASSERT_TRUE(r.ok()) << r.error().code << ": " << r.error().message;
   ASSERT_EQ(r->result.levels.size(), 4u);
@@ -133,6 +134,51 @@ TEST(Pipeline, OutputDirHasTheDocumentedLayout) {
   std::filesystem::remove_all(dir);
 }
 
+// OBJ and PLY levels (the encoder's other formats): the same meshes as the plain GLB's, in the same
+// vertex and face order (so the nesting survives for tools that read OBJ), float32-exact.
+TEST(Pipeline, ObjAndPlyLevelsAreTheGlbLevelsInTheSameOrder) {
+  const TriangleMesh raw = read_raw(test::sample_model());
+  PipelineOptions options;
+  options.levels = 2;
+  options.compute_metrics = false;
+  options.output.glb.compression = Compression::none;
+  Result<PipelineRun> glb = run(raw, options);
+  ASSERT_TRUE(glb.ok());
+  for (OutputFormat format : {OutputFormat::obj, OutputFormat::ply}) {
+    options.output.format = format;
+    Result<PipelineRun> r = run(raw, options);
+    ASSERT_TRUE(r.ok()) << to_string(format);
+    ASSERT_EQ(r->result.levels.size(), 3u);
+    EXPECT_EQ(r->report["options"]["format"], to_string(format));
+    for (int k = 0; k <= 2; ++k) {
+      const LevelArtifact& level = r->result.levels[k];
+      EXPECT_EQ(level.file, "level_" + std::to_string(k) + "." + to_string(format));
+      const TriangleMesh m = decode_level(level);
+      const TriangleMesh reference = decode_level(glb->result.levels[k]);
+      ASSERT_EQ(m.vertex_count(), reference.vertex_count()) << to_string(format) << " level " << k;
+      ASSERT_EQ(m.faces, reference.faces) << to_string(format) << " level " << k;
+      // OBJ text holds the shortest decimal of each float32: it reads back to the same float.
+      auto as_float = [](const Vec3& p) {
+        return std::array<float, 3>{static_cast<float>(p.x), static_cast<float>(p.y), static_cast<float>(p.z)};
+      };
+      for (std::size_t v = 0; v < m.vertex_count(); ++v) {
+        ASSERT_EQ(as_float(m.positions[v]), as_float(reference.positions[v]))
+            << to_string(format) << " level " << k << " vertex " << v;
+      }
+      // Normals are written too (our readers keep positions only, so look at the file itself).
+      const std::string text(level.bytes.begin(), level.bytes.end());
+      if (format == OutputFormat::obj) {
+        std::size_t vn = 0;
+        for (std::size_t at = text.find("\nvn "); at != std::string::npos; at = text.find("\nvn ", at + 1)) ++vn;
+        EXPECT_EQ(vn, m.vertex_count()) << "level " << k;
+      } else {
+        EXPECT_NE(text.find("property float nx\n"), std::string::npos) << "level " << k;
+      }
+    }
+    expect_level_structure(*r, std::string("torus ") + to_string(format));
+  }
+}
+
 TEST(Pipeline, RejectsBadOptionsWithStableCodes) {
   const TriangleMesh raw = read_raw(test::sample_model());
   PipelineOptions options;
@@ -147,7 +193,7 @@ TEST(Pipeline, RejectsBadOptionsWithStableCodes) {
   ASSERT_FALSE(r.ok());
   EXPECT_EQ(r.error().code, "invalid_base_faces");
   options.base_faces = 0;
-  options.output.position_quantization_bits = 31;  // refused before the run, not at the first encode
+  options.output.glb.position_quantization_bits = 31;  // refused before the run, not at the first encode
   r = run_pipeline(raw, options, context);
   ASSERT_FALSE(r.ok());
   EXPECT_EQ(r.error().code, "invalid_quantization");

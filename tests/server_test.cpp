@@ -249,7 +249,8 @@ json wait_terminal(httplib::Client& c, const std::string& id, double timeout = k
 
 // Every level of a succeeded job downloads, reads back with the project's reader, and has the
 // counts the manifest states.
-void expect_levels_match_manifest(httplib::Client& c, const std::string& id, int levels) {
+void expect_levels_match_manifest(httplib::Client& c, const std::string& id, int levels,
+                                  const std::string& content_type = "model/gltf-binary") {
   int status = 0;
   const json m = get_json(c, "/v1/jobs/" + id + "/manifest", &status);
   ASSERT_EQ(status, 200);
@@ -259,7 +260,7 @@ void expect_levels_match_manifest(httplib::Client& c, const std::string& id, int
     auto r = c.Get(l["url"].get<std::string>().c_str());
     ASSERT_TRUE(r);
     ASSERT_EQ(r->status, 200) << l.dump();
-    EXPECT_EQ(r->get_header_value("Content-Type"), "model/gltf-binary");
+    EXPECT_EQ(r->get_header_value("Content-Type"), content_type);
     EXPECT_EQ(r->body.size(), l["bytes"].get<std::size_t>());
     const auto* data = reinterpret_cast<const std::uint8_t*>(r->body.data());
     auto mesh = pdemesh::read_mesh(std::span<const std::uint8_t>(data, r->body.size()));
@@ -359,6 +360,40 @@ TEST_F(ServerTest, QuantizationParameterSetsTheDracoPositionBits) {
     bytes[k] = m["levels"][1]["bytes"].get<std::size_t>();
   }
   EXPECT_GT(bytes[1], bytes[0]);
+}
+
+// format=obj|ply reaches the encoder: the levels are served with the format's content type, read
+// back as the manifest says, and `pdemesh submit --format ply -o` writes level_<k>.ply; a GLB-only
+// option with another format and a base below a tetrahedron are refused at submit (400), not after.
+TEST_F(ServerTest, FormatParameterServesObjAndPlyLevels) {
+  ServerProcess& s = start_server();
+  auto c = s.client();
+  const std::string torus = read_bytes(pdemesh::test::sample_model());
+  for (const std::string format : {"obj", "ply"}) {
+    const Upload u = post_model(*c, torus, "levels=1&format=" + format);
+    ASSERT_EQ(u.status, 202) << u.body.dump();
+    EXPECT_EQ(u.body["options"].value("format", ""), format);
+    const std::string id = job_id(u);
+    ASSERT_EQ(wait_terminal(*c, id).value("status", ""), "succeeded");
+    expect_levels_match_manifest(*c, id, 1, format == "obj" ? "model/obj" : "application/octet-stream");
+    const json m = get_json(*c, "/v1/jobs/" + id + "/manifest");
+    EXPECT_EQ(m["levels"][1].value("file", ""), "level_1." + format);
+  }
+  for (const std::string query : {"format=obj&quantization=20", "base_faces=2", "levels=1&levels=2"}) {
+    const Upload u = post_model(*c, torus, query);
+    EXPECT_EQ(u.status, 400) << query;
+    EXPECT_EQ(u.content_type, "application/problem+json") << query;
+  }
+  const std::string cli = pdemesh::test::binary_dir() + "/pdemesh";
+  if (!fs::exists(cli)) return;
+  const fs::path out = root_ / "ply";
+  const std::string cmd = "PDEMESH_SERVER=" + s.url() + " '" + cli + "' submit '" + pdemesh::test::sample_model() +
+                          "' --levels 1 --format ply -o '" + out.string() + "' >/dev/null 2>&1";
+  ASSERT_EQ(std::system(cmd.c_str()), 0);
+  for (int k = 0; k <= 1; ++k) {
+    auto mesh = pdemesh::read_mesh_file((out / ("level_" + std::to_string(k) + ".ply")).string());
+    ASSERT_TRUE(mesh.ok()) << k;
+  }
 }
 
 TEST_F(ServerTest, LevelsAreImmutableWithStrongEtagRangeAnd304) {

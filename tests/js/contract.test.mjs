@@ -216,6 +216,10 @@ try {
   await call('empty', 'POST', '/v1/jobs', { body: Buffer.alloc(0), headers: glb });
   await call('random', 'POST', '/v1/jobs', { body: Buffer.from('not a mesh at all, not at all'), headers: { 'Content-Type': 'application/octet-stream' } });
   await call('bad levels', 'POST', '/v1/jobs?levels=42', { body: torus, headers: glb });
+  await call('options', 'GET', '/v1/options');
+  await call('glb-only option with obj', 'POST', '/v1/jobs?format=obj&compression=draco', { body: torus, headers: glb });
+  await call('repeated parameter', 'POST', '/v1/jobs?levels=1&levels=2', { body: torus, headers: glb });
+  await call('base faces below a tetrahedron', 'POST', '/v1/jobs?base_faces=2', { body: torus, headers: glb });
   await call('bad type', 'POST', '/v1/jobs', { body: torus, headers: { 'Content-Type': 'text/plain' } });
   await call('encoded', 'POST', '/v1/jobs', { body: torus, headers: { ...glb, 'Content-Encoding': 'gzip' } });
   await call('unknown job', 'GET', '/v1/jobs/0123456789abcdef0123456789abcdef');

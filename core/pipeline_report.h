@@ -1,0 +1,134 @@
+// The report of one run_pipeline call (report.json): what each stage did, how long it took, and
+// the figures of every level. A typed struct filled as the run goes, serialised by one to_json(),
+// so a new figure is one field plus one line there. The keys are a contract (README, report.json):
+// extend, never rename.
+#pragma once
+
+#include <cstddef>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "core/decimate.h"
+#include "core/layout.h"
+
+namespace pdemesh {
+
+struct StageTiming {
+  std::string name;  // "clean", "decimate", "layout", "parameterize", "pde", "resample", "metrics", "encode"
+  double seconds = 0;
+};
+
+// One extra base attempt after the lost-part check (run_pipeline).
+struct BaseRetry {
+  std::size_t base_faces = 0;         // the base that lost a part
+  double backward_max_percent = 0;    // its finest level's original-to-level distance
+  double forward_max_percent = 0;
+};
+
+struct DecimationReport {
+  std::size_t base_vertices = 0;
+  std::size_t base_faces = 0;
+  std::size_t target_faces = 0;
+  std::size_t components = 0;
+  std::size_t collapses = 0;
+  int freezing_levels = 0;
+  std::vector<std::size_t> collapses_per_level;
+  std::string stop_reason;
+  std::size_t level_flips = 0;
+  std::size_t base_flips = 0;
+  std::size_t tree_moves = 0;
+  std::size_t halves = 1;
+  std::size_t seam_vertices = 0;
+  std::size_t seam_pass_faces = 0;
+  std::vector<BaseRetry> retries;
+  DecimateResult::Refusals refusals;
+  double seconds = 0;
+};
+
+struct LayoutReport {
+  LayoutStats stats;
+  // From the parameterization of the patches (§3).
+  std::size_t inverted_parameter_triangles = 0;
+  std::size_t degenerate_parameter_triangles = 0;
+  std::size_t parameterization_edges_split = 0;
+  std::size_t parameterization_faces_split = 0;
+  bool geodesics_skipped_for_size = false;
+};
+
+struct PdeReport {
+  int modes = 0;
+  int modes_used_min = 0;
+  double a = 0, u1 = 0, u2 = 0;
+  int samples = 0;
+  double max_fit_residual_relative = 0;
+  double rms_fit_residual_relative = 0;
+  double max_curve_residual_relative = 0;
+  int guard_level = 0;
+  std::size_t guard_blended_patches = 0;
+  std::size_t guard_refused_faces = 0;
+  double guard_blended_node_fraction = 0;
+  std::size_t guard_unresolved_faces = 0;
+  double seconds = 0;
+};
+
+struct ResampleReport {
+  int relax_iterations = 0;
+  std::size_t relax_moves = 0;
+  std::size_t relax_refused = 0;
+  std::size_t evaluations = 0;
+};
+
+struct LevelDistanceReport {
+  double hausdorff_percent = 0;
+  double rms_percent = 0;
+  double forward_max_percent = 0;
+  double backward_max_percent = 0;
+  std::size_t samples_per_side = 0;
+  std::size_t degenerate_faces = 0;
+  // Normal deviation: measured on the finest level only.
+  std::optional<double> normal_deviation_mean_deg, normal_deviation_max_deg;
+  std::optional<std::size_t> normal_deviation_faces;
+};
+
+struct LevelReport {
+  int level = 0;
+  std::size_t vertices = 0;
+  std::size_t faces = 0;
+  std::size_t bytes = 0;
+  double min_quality = 0;
+  double mean_quality = 0;
+  std::optional<LevelDistanceReport> distance;  // absent with compute_metrics off
+  std::size_t components = 0;
+  std::size_t boundary_loops = 0;
+  std::optional<int> genus;  // nullopt: non-manifold
+  std::size_t non_manifold_edges = 0;
+  std::size_t non_manifold_vertices = 0;
+};
+
+struct OptionsReport {
+  int levels = 0;
+  int base_faces = 0;
+  std::string fit;
+  std::string format;
+  std::string compression;
+  int threads = 0;
+  bool improve_base = false;
+};
+
+struct PipelineReport {
+  std::string input_json;  // `pdemesh info --json` of the cleaned input (core/mesh_info.h)
+  OptionsReport options;
+  std::vector<StageTiming> stages;
+  DecimationReport decimation;
+  LayoutReport layout;
+  std::optional<PdeReport> pde;  // fit = pde only (null otherwise)
+  ResampleReport resample;
+  std::vector<LevelReport> levels;
+  double seconds = 0;
+
+  // The report.json document, pretty-printed, with a final newline.
+  std::string to_json() const;
+};
+
+}  // namespace pdemesh

@@ -1,0 +1,142 @@
+// The job options' one table (proto/job_options.h): its defaults are core's, its ranges are the
+// ones core enforces (every boundary value checked against core's validate()), what it refuses is
+// refused with the option's stable code, and stored job options round-trip (also from records of
+// older versions).
+#include "proto/job_options.h"
+
+#include <gtest/gtest.h>
+
+#include <nlohmann/json.hpp>
+#include <set>
+#include <string>
+
+#include "core/pipeline.h"
+
+namespace pdemesh::wire {
+namespace {
+
+// Sets one option straight on PipelineOptions, past the table's own range check, and asks core.
+Status core_verdict(const OptionSpec& spec, const std::string& value) {
+  PipelineOptions o;
+  spec.apply(o, value);
+  return validate(o);
+}
+
+TEST(JobOptions, DefaultsAreCoresDefaults) {
+  const JobOptions defaults;
+  Result<PipelineOptions> p = defaults.to_pipeline_options();
+  ASSERT_TRUE(p.ok()) << p.error().code;
+  const PipelineOptions core;
+  EXPECT_EQ(p->levels, core.levels);
+  EXPECT_EQ(p->base_faces, core.base_faces);
+  EXPECT_EQ(p->fit, core.fit);
+  EXPECT_EQ(p->output.format, core.output.format);
+  EXPECT_EQ(p->output.glb.compression, core.output.glb.compression);
+  EXPECT_EQ(p->output.glb.position_quantization_bits, core.output.glb.position_quantization_bits);
+  // Each row reads back what it applies, so the default text is what the job runs with.
+  for (const OptionSpec& s : job_option_table()) {
+    PipelineOptions o;
+    s.apply(o, s.default_value());
+    EXPECT_EQ(s.read(o), s.default_value()) << s.name;
+    EXPECT_TRUE(s.parse(s.default_value()).ok()) << s.name << ": the default must pass its own range";
+  }
+}
+
+TEST(JobOptions, IntegerRangesAreExactlyCoresRanges) {
+  for (const OptionSpec& s : job_option_table()) {
+    if (s.type != OptionType::integer) continue;
+    std::vector<int> accepted = {s.minimum, s.maximum};
+    if (s.automatic) accepted.push_back(*s.automatic);
+    for (int v : accepted) {
+      EXPECT_TRUE(s.parse(std::to_string(v)).ok()) << s.name << "=" << v;
+      EXPECT_TRUE(core_verdict(s, std::to_string(v)).ok()) << s.name << "=" << v << " passes the table but core refuses it";
+    }
+    for (int v : {s.minimum - 1, s.maximum + 1}) {
+      if (s.automatic && v == *s.automatic) continue;
+      Result<std::string> r = s.parse(std::to_string(v));
+      ASSERT_FALSE(r.ok()) << s.name << "=" << v;
+      EXPECT_EQ(r.error().code, s.error_code);
+      EXPECT_EQ(r.error().kind, ErrorKind::invalid_option);
+      Status c = core_verdict(s, std::to_string(v));
+      ASSERT_FALSE(c.ok()) << s.name << "=" << v << " is refused by the table but core would run it";
+      EXPECT_EQ(c.error().code, s.error_code) << "table and core name the problem alike";
+    }
+  }
+}
+
+TEST(JobOptions, ChoicesAreDistinctPipelineSettings) {
+  for (const OptionSpec& s : job_option_table()) {
+    if (s.type != OptionType::choice) continue;
+    std::set<std::string> read_back;
+    for (const std::string& c : s.choices) {
+      EXPECT_TRUE(s.parse(c).ok()) << s.name << "=" << c;
+      PipelineOptions o;
+      s.apply(o, c);
+      read_back.insert(s.read(o));
+    }
+    EXPECT_EQ(read_back.size(), s.choices.size()) << s.name << ": two choices set the same thing";
+    Result<std::string> bad = s.parse("nonsense");
+    ASSERT_FALSE(bad.ok());
+    EXPECT_EQ(bad.error().code, s.error_code);
+  }
+}
+
+TEST(JobOptions, QueryParsingRefusesWhatCoreWouldRefuse) {
+  auto code_of = [](std::multimap<std::string, std::string> params) {
+    Result<JobOptions> r = parse_job_options(params);
+    return r.ok() ? std::string("ok") : r.error().code;
+  };
+  EXPECT_EQ(code_of({{"base_faces", "2"}}), "invalid_base_faces");  // was 202, then a failed job
+  EXPECT_EQ(code_of({{"base_faces", "0"}}), "ok");
+  EXPECT_EQ(code_of({{"base_faces", "4"}}), "ok");
+  EXPECT_EQ(code_of({{"levels", "9"}}), "invalid_levels");
+  EXPECT_EQ(code_of({{"levels", "+1"}}), "invalid_levels");
+  EXPECT_EQ(code_of({{"levels", " 1"}}), "invalid_levels");
+  EXPECT_EQ(code_of({{"levels", "1e1"}}), "invalid_levels");
+  EXPECT_EQ(code_of({{"level", "2"}}), "unknown_parameter");
+  EXPECT_EQ(code_of({{"levels", "1"}, {"levels", "2"}}), "duplicate_parameter");
+  EXPECT_EQ(code_of({{"format", "stl"}}), "invalid_format");
+  EXPECT_EQ(code_of({{"format", "obj"}}), "ok");
+  EXPECT_EQ(code_of({{"format", "obj"}, {"compression", "none"}}), "option_not_applicable");
+  EXPECT_EQ(code_of({{"format", "ply"}, {"quantization", "20"}}), "option_not_applicable");
+  EXPECT_EQ(code_of({{"format", "glb"}, {"quantization", "20"}}), "ok");
+}
+
+TEST(JobOptions, StoredOptionsRoundTripAndOldRecordsTakeDefaults) {
+  Result<JobOptions> given = parse_job_options({{"levels", "2"}, {"fit", "pde"}, {"format", "ply"}});
+  ASSERT_TRUE(given.ok());
+  Result<JobOptions> back = job_options_from_json(given->to_json());
+  ASSERT_TRUE(back.ok()) << back.error().code;
+  EXPECT_TRUE(*back == *given);
+  EXPECT_EQ(back->integer("levels"), 2);
+  EXPECT_EQ(back->format(), OutputFormat::ply);
+  // A state.json written before `format` existed.
+  Result<JobOptions> old =
+      job_options_from_json(R"({"levels": 3, "base_faces": 0, "fit": "surface", "compression": "draco"})");
+  ASSERT_TRUE(old.ok()) << old.error().code;
+  EXPECT_EQ(old->integer("levels"), 3);
+  EXPECT_EQ(old->value("format"), "glb");
+  EXPECT_EQ(old->integer("quantization"), 16);
+  EXPECT_TRUE(old->check().ok());
+  // Corrupt records are the store's problem, never the user's.
+  for (const char* bad : {"[]", R"({"levels": "x"})", R"({"nonsense": 1})", R"({"levels": 1.5})"}) {
+    Result<JobOptions> r = job_options_from_json(bad);
+    ASSERT_FALSE(r.ok()) << bad;
+    EXPECT_EQ(r.error().code, "job_options_corrupt");
+  }
+}
+
+TEST(JobOptions, TableJsonListsEveryOptionWithItsDefault) {
+  const nlohmann::json j = nlohmann::json::parse(job_option_table_json());
+  ASSERT_EQ(j["options"].size(), job_option_table().size());
+  for (const nlohmann::json& o : j["options"]) {
+    const OptionSpec* s = find_job_option(o["name"].get<std::string>());
+    ASSERT_NE(s, nullptr);
+    EXPECT_EQ(find_job_option_by_flag(o["flag"].get<std::string>()), s);
+    if (s->type == OptionType::integer) EXPECT_EQ(std::to_string(o["default"].get<int>()), s->default_value());
+    else EXPECT_EQ(o["default"].get<std::string>(), s->default_value());
+  }
+}
+
+}  // namespace
+}  // namespace pdemesh::wire
