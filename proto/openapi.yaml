@@ -599,10 +599,11 @@ components:
     LevelReadyEvent:
       type: object
       additionalProperties: false
-      required: [level, url, bytes, vertices, faces]
+      required: [level, url, file, bytes, vertices, faces]
       properties:
         level: {type: integer, minimum: 0}
         url: {type: string}
+        file: {type: string, pattern: '^level_[0-9]+\.(glb|obj|ply)$', description: 'level_<k>.<format>: the format of the job.'}
         bytes: {type: integer, minimum: 0}
         vertices: {type: integer, minimum: 0}
         faces: {type: integer, minimum: 0}

@@ -202,6 +202,7 @@ std::string public_manifest_json(const JobRecord& job, const std::string& stored
     for (const LevelInfo& l : job.levels) {
       json o = level_object(l);
       o["url"] = level_url(job.id, l.level);
+      o["file"] = level_file_name(l.level, job.options.format());
       levels.push_back(std::move(o));
     }
   }

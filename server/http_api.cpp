@@ -757,7 +757,8 @@ class Api {
         const auto& l = job->levels[st->levels_sent++];
         wrote = true;
         if (!sse_write(sink, "level_ready",
-                       json{{"level", l.level}, {"url", wire::level_url(job->id, l.level)}, {"bytes", l.bytes},
+                       json{{"level", l.level}, {"url", wire::level_url(job->id, l.level)},
+                            {"file", level_file_name(l.level, job->options.format())}, {"bytes", l.bytes},
                             {"vertices", l.vertices}, {"faces", l.faces}}.dump()))
           return false;
       }

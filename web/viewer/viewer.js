@@ -9,6 +9,8 @@ import * as THREE from 'three';
 import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
 import { GLTFLoader } from 'three/addons/loaders/GLTFLoader.js';
 import { DRACOLoader } from 'three/addons/loaders/DRACOLoader.js';
+import { OBJLoader } from 'three/addons/loaders/OBJLoader.js';
+import { PLYLoader } from 'three/addons/loaders/PLYLoader.js';
 import { mergeGeometries } from 'three/addons/utils/BufferGeometryUtils.js';
 
 const DRACO_DECODER_PATH = '/viewer/vendor/three/examples/jsm/libs/draco/gltf/';
@@ -352,8 +354,17 @@ async function fetchLevel(info) {
   const downloadMs = performance.now() - t0;
   signals.bytesDownloaded += buffer.byteLength;
   const t1 = performance.now();
-  const gltf = await gltfLoader.parseAsync(buffer, '');
-  const geometry = extractGeometry(gltf);
+  // The job's format (the manifest's file name says it): glb, or obj / ply for tools.
+  const file = info.file || '';
+  let geometry;
+  if (file.endsWith('.ply')) {
+    geometry = new PLYLoader().parse(buffer);
+    if (!geometry.attributes.normal) geometry.computeVertexNormals();
+  } else if (file.endsWith('.obj')) {
+    geometry = extractGeometry({ scene: new OBJLoader().parse(new TextDecoder().decode(buffer)) });
+  } else {
+    geometry = extractGeometry(await gltfLoader.parseAsync(buffer, ''));
+  }
   const decodeMs = performance.now() - t1;
   return { level: info.level, url: info.url, bytes: buffer.byteLength, downloadMs, decodeMs, geometry, edges: null };
 }
@@ -529,7 +540,7 @@ function follow(id) {
   });
   events.addEventListener('level_ready', (e) => {
     const d = JSON.parse(e.data);
-    requestLevel({ level: d.level, url: d.url, bytes: d.bytes }, 'event');
+    requestLevel({ level: d.level, url: d.url, file: d.file, bytes: d.bytes }, 'event');
   });
   events.addEventListener('done', (e) => finish(JSON.parse(e.data)));
   events.addEventListener('error', (e) => {
@@ -629,10 +640,30 @@ function upload(file, levels, fit) {
   });
 }
 
+// The levels a job may have and the default, from the server's option table (GET /v1/options):
+// the form offers what the API accepts. The page's own list stays if the table cannot be read.
+async function offerLevels() {
+  try {
+    const res = await fetch('/v1/options');
+    if (!res.ok) return;
+    const levels = (await res.json()).options.find((o) => o.name === 'levels');
+    if (!levels) return;
+    const select = $('levels');
+    select.replaceChildren();
+    for (let k = levels.minimum; k <= levels.maximum; ++k) {
+      const option = document.createElement('option');
+      option.textContent = String(k);
+      option.selected = k === levels.default;
+      select.append(option);
+    }
+  } catch { /* keep the static list */ }
+}
+
 function setupUpload() {
   const form = $('upload');
   const drop = $('drop');
   form.hidden = false;
+  offerLevels();
   setState('upload');
   $('file').addEventListener('change', (e) => choose(e.target.files[0]));
   for (const t of ['dragenter', 'dragover']) {
