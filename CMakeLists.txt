@@ -128,6 +128,12 @@ foreach(t geodesic_cgal_test bench_geodesic)
   endif()
 endforeach()
 
+# The glTF cross-check compiles tinygltf itself (never Debian's libtinygltf.so) and asks the dynamic
+# linker (dladdr) whether its copy or libdraco's runs.
+if(TARGET gltf_crosscheck_test)
+  target_link_libraries(gltf_crosscheck_test PRIVATE ${CMAKE_DL_LIBS})
+endif()
+
 # ---- JavaScript checks (independent glTF validator, Draco decoder, browser): tests/js/*.test.mjs
 # Each runs with node from web/node_modules; they get the build folder and the source folder.
 if(PDEMESH_BUILD_TESTS)
