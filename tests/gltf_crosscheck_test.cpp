@@ -23,6 +23,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <iostream>
 #include <limits>
 #include <map>
@@ -44,7 +45,7 @@
 #define TINYGLTF_NO_INCLUDE_STB_IMAGE_WRITE
 #define TINYGLTF_NO_EXTERNAL_IMAGE
 // Hidden, or the executable exports these tinygltf:: names (libdraco.so refers to the same ones)
-// and libdraco's calls into its own older copy land in this newer one, with other struct layouts.
+// and libdraco's calls into its own older copy land in this newer one, whose structs may differ.
 // Every header tiny_gltf.h includes is included above, so only tinygltf's own names are hidden.
 #pragma GCC visibility push(hidden)
 #include <tiny_gltf.h>
@@ -346,7 +347,7 @@ Agreement compare(const ReadResult& ours, const Reference& ref) {
 }
 
 struct Totals {
-  std::size_t files = 0, triangles = 0, vertices = 0;
+  std::size_t inputs = 0, triangles = 0, vertices = 0;
   double max_difference = 0, max_relative_difference = 0;
 };
 Totals& totals() {
@@ -359,8 +360,8 @@ class PrintTotals : public ::testing::Environment {
  public:
   void TearDown() override {
     const Totals& t = totals();
-    if (t.files == 0) return;
-    std::cout << "[crosscheck] " << t.files << " files, " << t.vertices << " vertices, " << t.triangles
+    if (t.inputs == 0) return;
+    std::cout << "[crosscheck] " << t.inputs << " inputs, " << t.vertices << " vertices, " << t.triangles
               << " triangles agree; max position difference " << t.max_difference << " ("
               << t.max_relative_difference << " of the bbox diagonal)\n";
   }
@@ -373,7 +374,7 @@ void record(const std::string& name, const Agreement& a) {
   std::cout << "[crosscheck] " << name << ": " << a.primitives << " primitives, " << a.vertices << " vertices, "
             << a.triangles << " triangles, max difference " << diff << " (" << rel << " of the diagonal)\n";
   Totals& t = totals();
-  ++t.files;
+  ++t.inputs;
   t.vertices += a.vertices;
   t.triangles += a.triangles;
   t.max_difference = std::max(t.max_difference, diff);
@@ -382,15 +383,19 @@ void record(const std::string& name, const Agreement& a) {
 
 // ---- real files ------------------------------------------------------------------------------
 
-// Every non-Draco glTF in ../shared/data, named so a missing one is reported rather than skipped
-// silently; ConvertedFolderHasNoOthers catches a new file that this list does not name.
+// Every non-Draco glTF in ../shared/data, by name, so a missing file shows as a skipped test;
+// ConvertedFolderHasNoOthers catches a new file that this list does not name.
 const char* const kConvertedModels[] = {
-    "3holes", "beetle",  "bun_zipper", "bunny",  "bunny_hr", "camelhead",         "cube",       "dragon_vrip",
-    "dragon_vrip_res2", "fandisk", "non_manifold_wrap", "rocker-arm", "suzanne", "teapot", "test_nm",
-    "test_sphere", "torus", "truck"};
+    "3holes",  "beetle",      "bun_zipper",        "bunny",      "bunny_hr", "camelhead",
+    "cube",    "dragon_vrip", "dragon_vrip_res2",  "fandisk",    "non_manifold_wrap",
+    "rocker-arm", "suzanne",  "teapot",            "test_nm",    "test_sphere", "torus", "truck"};
 const char* const kKhronosSamples[] = {
-    "gltf/Box/glTF-Binary/Box.glb",     "gltf/Box/glTF/Box.gltf",  "gltf/BoxTextured/glTF-Embedded/BoxTextured.gltf",
-    "gltf/Duck/glTF-Binary/Duck.glb",   "gltf/Duck/glTF/Duck.gltf", "gltf/2CylinderEngine/glTF-Binary/2CylinderEngine.glb"};
+    "gltf/Box/glTF-Binary/Box.glb",
+    "gltf/Box/glTF/Box.gltf",
+    "gltf/BoxTextured/glTF-Embedded/BoxTextured.gltf",
+    "gltf/Duck/glTF-Binary/Duck.glb",
+    "gltf/Duck/glTF/Duck.gltf",
+    "gltf/2CylinderEngine/glTF-Binary/2CylinderEngine.glb"};
 
 std::vector<std::string> shared_files() {
   std::vector<std::string> files;
@@ -416,7 +421,9 @@ INSTANTIATE_TEST_SUITE_P(Data, SharedFile, ::testing::ValuesIn(shared_files()),
                            std::string name = std::filesystem::path(info.param).stem().string();
                            if (info.param.find("/glTF-Binary/") != std::string::npos) name += "_glb";
                            if (info.param.find("/glTF-Embedded/") != std::string::npos) name += "_embedded";
-                           std::replace_if(name.begin(), name.end(), [](char c) { return !std::isalnum(static_cast<unsigned char>(c)); }, '_');
+                           for (char& c : name) {
+                             if (!std::isalnum(static_cast<unsigned char>(c))) c = '_';
+                           }
                            return name;
                          });
 
@@ -504,12 +511,15 @@ std::vector<std::array<float, 3>> wavy_points(int n, float seed) {
   return p;
 }
 
-TEST(HandBuilt, EveryModeTransformAndIndexType) {
+// `edit` changes the JSON before it is written (e.g. drops the default scene).
+std::vector<std::uint8_t> hand_built_glb(const std::function<void(json&)>& edit = {}) {
   GlbBuilder b;
   const int pos_a = b.positions(wavy_points(6, 0.1f));
-  const int idx_u8 = b.indices(std::vector<std::uint8_t>{0, 1, 2, 2, 1, 3, 3, 4, 5}, TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE);
+  const int idx_u8 =
+      b.indices(std::vector<std::uint8_t>{0, 1, 2, 2, 1, 3, 3, 4, 5}, TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE);
   const int pos_strip = b.positions(wavy_points(7, 1.7f), 16);  // interleaved: 12 bytes + 4 padding
-  const int idx_u16 = b.indices(std::vector<std::uint16_t>{6, 0, 5, 1, 4, 2, 3}, TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT);
+  const int idx_u16 =
+      b.indices(std::vector<std::uint16_t>{6, 0, 5, 1, 4, 2, 3}, TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT);
   const int pos_fan = b.positions(wavy_points(6, 3.1f));
   const int pos_soup = b.positions(wavy_points(6, 4.4f));
   const int pos_line = b.positions(wavy_points(4, 5.0f));
@@ -520,7 +530,8 @@ TEST(HandBuilt, EveryModeTransformAndIndexType) {
                          static_cast<std::int16_t>(1234 * i - 4000), 0});
   }
   const int pos_q = b.accessor(b.view(quantized, 8), TINYGLTF_COMPONENT_TYPE_SHORT, quantized.size(), "VEC3", true);
-  const int idx_u32 = b.indices(std::vector<std::uint32_t>{0, 1, 2, 0, 2, 3, 0, 3, 4}, TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT);
+  const int idx_u32 =
+      b.indices(std::vector<std::uint32_t>{0, 1, 2, 0, 2, 3, 0, 3, 4}, TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT);
 
   json doc;
   doc["extensionsUsed"] = {"KHR_mesh_quantization"};
@@ -552,18 +563,43 @@ TEST(HandBuilt, EveryModeTransformAndIndexType) {
   });
   doc["scenes"] = json::array({{{"nodes", {4}}}, {{"nodes", {0, 3}}}});
   doc["scene"] = 1;
-  const std::vector<std::uint8_t> glb = b.glb(doc);
+  if (edit) edit(doc);
+  return b.glb(doc);
+}
 
-  const Reference ref = load_reference("hand-built", &glb);
+// Both readers on `glb`; the reference's primitive and triangle counts must be the expected ones.
+void check_hand_built(const std::string& name, const std::vector<std::uint8_t>& glb, std::size_t primitives,
+                      std::size_t triangles) {
+  const Reference ref = load_reference(name, &glb);
   ASSERT_TRUE(ref.error.empty()) << ref.error;
-  // Mesh 0's four triangle primitives twice, mesh 1's one once; the line strip is not merged.
-  EXPECT_EQ(ref.primitives, 9u);
-  // u8 list 3 + strip 5 + fan 4 + soup 2 per instance of mesh 0, 3 for mesh 1.
-  EXPECT_EQ(ref.faces.size(), 2u * (3 + 5 + 4 + 2) + 3);
+  EXPECT_EQ(ref.primitives, primitives);
+  EXPECT_EQ(ref.faces.size(), triangles);
   Result<ReadResult> ours = read_mesh(glb);
   ASSERT_TRUE(ours) << ours.error().code << ": " << ours.error().message;
   const Agreement a = compare(*ours, ref);
-  if (!HasFailure()) record("hand-built", a);
+  if (!::testing::Test::HasFailure()) record(name, a);
+}
+
+// Per instance of mesh 0: u8 list 3 + strip 5 + fan 4 + soup 2 triangles in four primitives (the
+// line strip is not merged); mesh 1: 3 triangles in one.
+constexpr std::size_t kMesh0Triangles = 3 + 5 + 4 + 2, kMesh1Triangles = 3;
+
+TEST(HandBuilt, EveryModeTransformAndIndexType) {
+  // Scene 1: mesh 0 twice (once mirrored), mesh 1 once.
+  check_hand_built("hand-built", hand_built_glb(), 2 * 4 + 1, 2 * kMesh0Triangles + kMesh1Triangles);
+}
+
+TEST(HandBuilt, NoDefaultSceneMeansSceneZero) {
+  const std::vector<std::uint8_t> glb = hand_built_glb([](json& doc) { doc.erase("scene"); });
+  check_hand_built("hand-built, no scene", glb, 1, kMesh1Triangles);
+}
+
+TEST(HandBuilt, NoScenesMeansEveryMeshOnce) {
+  const std::vector<std::uint8_t> glb = hand_built_glb([](json& doc) {
+    doc.erase("scene");
+    doc.erase("scenes");
+  });
+  check_hand_built("hand-built, no scenes", glb, 4 + 1, kMesh0Triangles + kMesh1Triangles);
 }
 
 // ---- linkage ---------------------------------------------------------------------------------
@@ -587,7 +623,9 @@ std::string loaded_draco() {
   std::string found;
   dl_iterate_phdr(
       [](dl_phdr_info* info, std::size_t, void* out) {
-        if (info->dlpi_name && std::strstr(info->dlpi_name, "libdraco")) *static_cast<std::string*>(out) = info->dlpi_name;
+        if (info->dlpi_name && std::strstr(info->dlpi_name, "libdraco")) {
+          *static_cast<std::string*>(out) = info->dlpi_name;
+        }
         return 0;
       },
       &found);
