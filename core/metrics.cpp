@@ -514,9 +514,9 @@ class OneSide {
   // `vertex_order`: the vertices to measure, in a spatially coherent order (read when the
   // vertices job is made).
   OneSide(const TriangleMesh& from, const MetricsOptions& options, std::uint64_t seed,
-          const std::vector<VertexId>* const& vertex_order)
+          const std::vector<VertexId>* const& vertex_order, bool include_vertices)
       : from_(from), sampler_(from, options.samples_per_side, seed), samples_(sampler_.count()),
-        include_vertices_(options.include_vertices), vertex_order_(vertex_order),
+        include_vertices_(include_vertices), vertex_order_(vertex_order),
         refine_(options.refine_maxima) {}
 
   // `to` is read when the job runs, so it may be built after the job is made.
@@ -727,17 +727,19 @@ double bbox_diagonal(const TriangleMesh& mesh) {
 }  // namespace
 
 MetricsOptions pipeline_level_metrics_options(std::size_t faces, bool finest, int threads) {
-  // Samples per side grow with the face count (one per 4 faces, 5k..100k): the local search of
-  // the maxima starts inside the faces of the largest samples, so a coarse level's few large faces
-  // need few samples, while a fine level's error peak must first be hit by a sample, and its
+  // Samples per side: at least 10k, and as many as the level has faces up to 20k, so that the RMS
+  // of a coarse level is within ~1 % of the referee's 200k-sample figure (meshjudge; with 5k, levels
+  // 3-4 of bunny_hr came out 2.3-2.5 % high, a sampling standard deviation of 1.3 %); a fine level
+  // takes one per 4 faces up to 100k, because its error peak must first be hit by a sample and its
   // heavy-tailed error needs many samples for the RMS (20k on the dragon's level 4 put it 6.8 %
-  // low). Against 1M samples per side (bench_metrics): bunny_hr levels 0-5 Hausdorff within
-  // 0.05 %, RMS within 0.8 %; dragon levels 0-4 Hausdorff equal, RMS within 1.2 %. The normal
-  // deviation on the finest level only, on 20k faces spread over it: mean 2.605 deg vs 2.584 over
-  // all of bunny_hr level 5's faces, 3.071 vs 3.154 on the dragon's level 4.
+  // low). The local search of the maxima starts inside the faces of the largest samples. The
+  // normal deviation on the finest level only, on 20k faces spread over it: mean 2.605 deg vs 2.584
+  // over all of bunny_hr level 5's faces, 3.071 vs 3.154 on the dragon's level 4. Figures and their
+  // history: docs/decisions/metrics.md.
   MetricsOptions options;
   options.threads = std::clamp(threads, 1, 64);
-  options.samples_per_side = std::clamp<std::size_t>(faces / 4, 5000, 100000);
+  options.samples_per_side =
+      std::clamp<std::size_t>(std::max(faces / 4, std::min<std::size_t>(faces, 20000)), 10000, 100000);
   options.normals = finest;
   options.max_normal_faces = 20000;
   return options;
@@ -832,9 +834,10 @@ Result<LevelMetrics> SurfaceDistance::measure(const TriangleMesh& candidate,
   std::vector<VertexId> candidate_order;
   const std::vector<VertexId>* candidate_order_ptr = &candidate_order;
   const std::vector<VertexId>* reference_order_ptr = &impl_->vertex_order;
-  OneSide forward_side(candidate, options, options.seed, candidate_order_ptr);
+  const bool forward_vertices = options.include_vertices && !options.candidate_vertices_on_reference;
+  OneSide forward_side(candidate, options, options.seed, candidate_order_ptr, forward_vertices);
   // Different seeds per side, so the two sample sets are independent.
-  OneSide backward_side(impl_->reference, options, mix(options.seed), reference_order_ptr);
+  OneSide backward_side(impl_->reference, options, mix(options.seed), reference_order_ptr, options.include_vertices);
   NormalDeviation normals(candidate, impl_->bvh, degenerate, options.max_normal_faces);
   // A large candidate's tree is built first on all threads (its build would otherwise be the
   // longest single task); a small one's on one thread while the others start the queries on the
@@ -843,7 +846,7 @@ Result<LevelMetrics> SurfaceDistance::measure(const TriangleMesh& candidate,
   auto build_candidate = [&] {
     candidate_bvh.emplace(candidate, degenerate, build_first ? threads : 1);
     candidate_tree = &*candidate_bvh;
-    if (options.include_vertices) candidate_order = candidate_bvh->vertex_order(candidate.positions.size());
+    if (forward_vertices) candidate_order = candidate_bvh->vertex_order(candidate.positions.size());
     out.quality = triangle_quality_figures(candidate, degenerate);
   };
   std::vector<Job> phase1 = {forward_side.samples_job(reference_tree)};

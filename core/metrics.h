@@ -25,6 +25,11 @@ struct MetricsOptions {
   // distance only when the tree cannot show it closer than the maximum of the samples, so the
   // maximum is the same as with every vertex measured exactly, at a fraction of the cost.
   bool include_vertices = true;
+  // The candidate's vertices are points of the reference surface (the pipeline's surface fit puts
+  // every level point on the original): their forward distance is rounding, so their bound is
+  // skipped (bunny_hr level 5: 102k queries that cannot raise the maximum). The reference's
+  // vertices are still bounded against the candidate.
+  bool candidate_vertices_on_reference = false;
   std::uint64_t seed = 1;         // sampling is deterministic for a given seed
   int threads = 2;                // query threads (std::thread); 1 = run on the caller's thread
   bool normals = true;            // also measure the normal deviation (one query per face)

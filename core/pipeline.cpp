@@ -379,8 +379,9 @@ Result<CheckedLevels> build_checked_levels(const BuildInput& in, const SurfaceDi
     const auto tm = Clock::now();
     TriangleMesh& finest = b.levels.levels.back();
     finest.normals = compute_vertex_normals(finest);
-    Result<LevelMetrics> r =
-        reference->measure(finest, pipeline_level_metrics_options(finest.face_count(), true, in.threads));
+    MetricsOptions metrics_options = pipeline_level_metrics_options(finest.face_count(), true, in.threads);
+    metrics_options.candidate_vertices_on_reference = in.options.fit == Fit::surface;
+    Result<LevelMetrics> r = reference->measure(finest, metrics_options);
     out.metrics_seconds += seconds_since(tm);
     return r;
   };
@@ -513,8 +514,9 @@ Result<FinishedLevels> finish_levels(std::vector<TriangleMesh>& levels, const Pi
       // Fewer samples than a stand-alone measurement: the local search of the maxima keeps the
       // Hausdorff figure within 0.05 % of a 1M-sample estimate and the RMS within ~1 % (see
       // pipeline_level_metrics_options and bench_metrics).
-      const MetricsOptions metrics_options =
-          pipeline_level_metrics_options(level_mesh.face_count(), k == finest, threads);
+      MetricsOptions metrics_options = pipeline_level_metrics_options(level_mesh.face_count(), k == finest, threads);
+      // The surface fit puts every level point on the original (core/metrics.h).
+      metrics_options.candidate_vertices_on_reference = options.fit == Fit::surface;
       Result<LevelMetrics> m = k == finest && finest_metrics ? Result<LevelMetrics>(*finest_metrics)
                                                              : reference->measure(level_mesh, metrics_options);
       out.metrics_seconds += seconds_since(tm);

@@ -109,6 +109,25 @@ TEST(SurfaceDistance, CoarseSphereAgainstFineSphereWithinChordBound) {
   EXPECT_LT(r->normals.max_degrees, 15.0);
 }
 
+// icosphere(2)'s vertices are vertices of icosphere(4) (subdivision keeps them), so they lie on the
+// reference: skipping their forward bound (the pipeline's surface fit) measures the same figures
+// without those queries.
+TEST(SurfaceDistance, CandidateVerticesOnTheReferenceNeedNoForwardBound) {
+  const TriangleMesh coarse = icosphere(2), fine = icosphere(4);
+  const SurfaceDistance ref(fine);
+  MetricsOptions all, skip;
+  skip.candidate_vertices_on_reference = true;
+  auto a = ref.measure(coarse, all);
+  auto b = ref.measure(coarse, skip);
+  ASSERT_TRUE(a.ok() && b.ok());
+  EXPECT_EQ(a->distance.forward_vertices, coarse.vertex_count());
+  EXPECT_EQ(b->distance.forward_vertices, 0u);
+  EXPECT_EQ(b->distance.backward_vertices, a->distance.backward_vertices);
+  EXPECT_EQ(a->distance.forward_max, b->distance.forward_max);
+  EXPECT_EQ(a->distance.hausdorff, b->distance.hausdorff);
+  EXPECT_EQ(a->distance.rms, b->distance.rms);
+}
+
 TEST(SurfaceDistance, ThreadCountDoesNotChangeTheSamples) {
   const TriangleMesh coarse = icosphere(2), fine = icosphere(4);
   const SurfaceDistance ref(fine);
