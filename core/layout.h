@@ -53,11 +53,11 @@ struct LayoutOptions {
   // (components that are not disks). Off only for experiments: the final patch checks stay on.
   bool check_topology = true;
   // Replace each edge-graph fallback path by the exact geodesic inside a corridor of faces around
-  // it, where that passes every layout check (see try_straightened in layout.cpp): edge paths
-  // zigzag and make sliver triangles in the fine levels. Needs use_geodesics.
+  // it, where that passes every layout check (see try_straightened in layout_edge_paths.cpp):
+  // edge paths zigzag and make sliver triangles in the fine levels. Needs use_geodesics.
   bool straighten_fallbacks = true;
   // Once every path is in place, replace each fallback path by the diagonal of its two patches
-  // mapped onto a square (see recut_along_diagonal in layout.cpp): a fallback runs beside the
+  // mapped onto a square (see recut_along_diagonal in layout_recut.cpp): a fallback runs beside the
   // neighbour whose geodesic it could not cross, and the thin wedge between them makes slivers in
   // every level. Needs use_geodesics: in an edge-path layout every path is a fallback, and
   // re-cutting them all costs more than the layout (dragon, 14,320 base faces: +5 s for 18k
