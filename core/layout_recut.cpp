@@ -30,6 +30,7 @@
 #include <Eigen/SparseCore>
 #include <Eigen/SparseLU>
 
+#include "core/mean_value.h"
 #include "core/parallel.h"
 
 namespace pdemesh::layout_detail {
@@ -102,7 +103,7 @@ bool solve_square_system(const SquareSystem& sq, Eigen::VectorXd& su, Eigen::Vec
 // Builds the square map's system for path e (see recut_along_diagonal) on the current cut mesh;
 // reads the mesh only, so several threads can build for different paths at once, each with its
 // own scratch. The scratch flags of sq.faces and sq.locals are left set (the caller clears them).
-// False: the union is not a disk with four corners or has a zero-length edge or flat angle.
+// False: the union is not a disk with four corners or has a zero-length edge.
 Result<bool> LayoutBuilder::build_square_system(std::uint32_t e, RecutScratch& scratch, SquareSystem& sq) const {
   const BaseEdge& be = edges_[e];
   const std::vector<VertexId>& old = paths_[e].vertices;
@@ -187,7 +188,7 @@ Result<bool> LayoutBuilder::build_square_system(std::uint32_t e, RecutScratch& s
   sq.first_unknown = n;
   if (locals.size() == n) return false;
 
-  // Floater's mean value weights: w_ij = (tan(alpha/2) + tan(beta/2)) / |x_j - x_i|.
+  // Floater's mean value weights (core/mean_value.h), as in the patches' parameterization.
   const Eigen::Index m = static_cast<Eigen::Index>(locals.size() - n);
   std::vector<Eigen::Triplet<double>>& triplets = sq.triplets;
   triplets.reserve(static_cast<std::size_t>(m) * 13);
@@ -211,13 +212,12 @@ Result<bool> LayoutBuilder::build_square_system(std::uint32_t e, RecutScratch& s
     for (const Spoke& s : sp) {
       if (s.out == kNone) return false;
       const VertexId w = s.w, x = cut_.dst(CutMesh::next(s.out));
-      const Vec3 dw = cut_.pos[w] - cut_.pos[c], dx = cut_.pos[x] - cut_.pos[c];
-      const double lw = norm(dw), lx = norm(dx);
-      const double denom = lw * lx + dot(dw, dx);
-      if (lw == 0 || lx == 0 || !(denom > 0)) return false;  // a zero-length edge or a flat angle
-      const double tan_half = norm(cross(dw, dx)) / denom;
-      add(w, tan_half / lw);
-      add(x, tan_half / lx);
+      if (distance(cut_.pos[c], cut_.pos[w]) == 0 || distance(cut_.pos[c], cut_.pos[x]) == 0)
+        return false;  // a zero-length edge
+      // A (nearly) flat angle gets the clamped weight; recut_along_diagonal refuses a map it folds.
+      const MeanValueShare share = mean_value_share(cut_.pos[c], cut_.pos[w], cut_.pos[x], 0);
+      add(w, share.p);
+      add(x, share.q);
     }
     triplets.emplace_back(r, r, diagonal);
   }

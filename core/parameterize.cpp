@@ -12,9 +12,10 @@
 #include <cmath>
 #include <cstdint>
 #include <limits>
-#include <numbers>
 #include <string>
 #include <utility>
+
+#include "core/mean_value.h"
 
 namespace pdemesh {
 
@@ -29,10 +30,6 @@ const char* to_string(ParameterSolver solver) {
 
 namespace {
 
-// Angles of needle / degenerate triangles are clamped away from 0 and pi: tan(theta / 2) is
-// infinite at pi. pi - 1e-9 keeps the largest weight ~2e9 times the typical one, still well within
-// what LU handles in double precision, and an exactly-zero angle just contributes nothing.
-constexpr double kMaxAngle = std::numbers::pi - 1e-9;
 // Edge lengths below this fraction of the patch's bounding-box diagonal are treated as this long
 // (coincident vertices would divide by zero); far below any meaningful feature.
 constexpr double kMinRelativeLength = 1e-14;
@@ -172,13 +169,6 @@ void split_degenerate_elements(PatchParameterization& out, std::vector<SideMask>
     }
     ++out.faces_split;
   }
-}
-
-// tan(theta / 2) of the angle at `apex` of the triangle (apex, p, q), clamped (see kMaxAngle).
-double tan_half_angle(const Vec3& apex, const Vec3& p, const Vec3& q) {
-  const Vec3 a = p - apex, b = q - apex;
-  const double theta = std::atan2(norm(cross(a, b)), dot(a, b));
-  return std::tan(0.5 * std::min(theta, kMaxAngle));
 }
 
 using SparseMatrix = Eigen::SparseMatrix<double>;
@@ -376,8 +366,8 @@ Result<PatchParameterization> parameterize_patch(const PatchDisk& patch,
   }
 
   if (unknowns > 0) {
-    // w_ij = (tan(alpha_ij / 2) + tan(beta_ij / 2)) / |v_j - v_i|: each face contributes the
-    // tangent of its angle at v_i to both of its edges at v_i.
+    // w_ij = (tan(alpha_ij / 2) + tan(beta_ij / 2)) / |v_j - v_i| (core/mean_value.h): each face
+    // contributes the tangent of its angle at v_i to both of its edges at v_i.
     struct Entry {
       std::uint32_t row;
       VertexId column;
@@ -392,12 +382,10 @@ Result<PatchParameterization> parameterize_patch(const PatchDisk& patch,
         if (unknown[i] == kInvalidId) continue;
         const VertexId j = t[(k + 1) % 3], l = t[(k + 2) % 3];
         const Vec3& pi = out.positions[i];
-        const double half = tan_half_angle(pi, out.positions[j], out.positions[l]);
-        const double wj = half / std::max(distance(pi, out.positions[j]), min_length);
-        const double wl = half / std::max(distance(pi, out.positions[l]), min_length);
-        entries.push_back({unknown[i], j, wj});
-        entries.push_back({unknown[i], l, wl});
-        row_sum[unknown[i]] += wj + wl;
+        const MeanValueShare w = mean_value_share(pi, out.positions[j], out.positions[l], min_length);
+        entries.push_back({unknown[i], j, w.p});
+        entries.push_back({unknown[i], l, w.q});
+        row_sum[unknown[i]] += w.p + w.q;
       }
     }
     std::vector<char> uniform(unknowns, 0);
