@@ -9,8 +9,8 @@
 #include <filesystem>
 #include <string>
 
-#include "core/clean.h"
 #include "core/mesh_io.h"
+#include "core/normals.h"
 
 namespace {
 

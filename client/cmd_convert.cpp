@@ -13,6 +13,7 @@
 #include "core/clean.h"
 #include "core/level_encoder.h"
 #include "core/mesh_io.h"
+#include "core/normals.h"
 #include "core/pipeline.h"
 
 namespace pdemesh::cli {

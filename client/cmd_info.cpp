@@ -15,6 +15,7 @@
 #include "client/cli_util.h"
 #include "client/commands.h"
 #include "core/clean.h"
+#include "core/mesh_info.h"
 #include "core/mesh_io.h"
 
 namespace pdemesh::cli {

@@ -3,8 +3,6 @@
 // than with hash maps of edges, and fans are found with one union-find over face corners.
 #include "core/clean.h"
 
-#include <nlohmann/json.hpp>
-
 #include <algorithm>
 #include <bit>
 #include <cmath>
@@ -12,6 +10,8 @@
 #include <numeric>
 #include <unordered_map>
 #include <vector>
+
+#include "core/topology_internal.h"
 
 namespace pdemesh {
 namespace {
@@ -23,96 +23,12 @@ constexpr double kZeroAreaRelative = 1e-9;
 // that a pathological configuration (a fan touching the same edge twice) leaves non-manifold.
 constexpr int kMaxRepairRounds = 4;
 
-class DisjointSets {
- public:
-  explicit DisjointSets(std::size_t n) : parent_(n) { std::iota(parent_.begin(), parent_.end(), 0u); }
-  std::uint32_t find(std::uint32_t x) {
-    while (parent_[x] != x) {
-      parent_[x] = parent_[parent_[x]];
-      x = parent_[x];
-    }
-    return x;
-  }
-  void unite(std::uint32_t a, std::uint32_t b) {
-    a = find(a);
-    b = find(b);
-    if (a == b) return;
-    if (a < b) std::swap(a, b);
-    parent_[a] = b;
-  }
-
- private:
-  std::vector<std::uint32_t> parent_;
-};
-
-bool has_repeated_index(const Triangle& t) { return t[0] == t[1] || t[1] == t[2] || t[0] == t[2]; }
-
-// One directed edge of a face: corner `local` to corner `local + 1`. Sorted by the undirected key,
-// equal keys are the faces sharing that edge.
-struct HalfEdge {
-  std::uint64_t key;
-  std::uint32_t face;
-  std::uint32_t local;
-};
-
-std::uint64_t edge_key(VertexId a, VertexId b) {
-  const VertexId lo = std::min(a, b), hi = std::max(a, b);
-  return (std::uint64_t{lo} << 32) | hi;
-}
-
-// Counting sort by the smaller end vertex, then insertion sort of each (tiny) bucket by the other
-// end: linear time, about 4x faster than std::sort on the dragon's 2.6M half-edges. Faces stay in
-// ascending order within an edge because they are placed in order and the bucket sort is stable.
-std::vector<HalfEdge> sorted_half_edges(const std::vector<Triangle>& faces, std::size_t vertex_count,
-                                        const std::vector<char>* skip = nullptr) {
-  std::vector<std::uint32_t> start(vertex_count + 1, 0);
-  for (std::uint32_t f = 0; f < faces.size(); ++f) {
-    if (skip && (*skip)[f]) continue;
-    const Triangle& t = faces[f];
-    for (std::uint32_t l = 0; l < 3; ++l) ++start[std::min(t[l], t[(l + 1) % 3]) + 1];
-  }
-  for (std::size_t v = 0; v < vertex_count; ++v) start[v + 1] += start[v];
-  std::vector<HalfEdge> edges(start[vertex_count]);
-  std::vector<std::uint32_t> fill(start.begin(), start.end() - 1);
-  for (std::uint32_t f = 0; f < faces.size(); ++f) {
-    if (skip && (*skip)[f]) continue;
-    const Triangle& t = faces[f];
-    for (std::uint32_t l = 0; l < 3; ++l) {
-      const VertexId a = t[l], b = t[(l + 1) % 3];
-      edges[fill[std::min(a, b)]++] = {edge_key(a, b), f, l};
-    }
-  }
-  for (std::size_t v = 0; v < vertex_count; ++v) {
-    for (std::uint32_t i = start[v] + 1; i < start[v + 1]; ++i) {
-      const HalfEdge e = edges[i];
-      std::uint32_t j = i;
-      while (j > start[v] && edges[j - 1].key > e.key) {
-        edges[j] = edges[j - 1];
-        --j;
-      }
-      edges[j] = e;
-    }
-  }
-  return edges;
-}
-
-// Corner index (face * 3 + k) of vertex v in face f.
-std::uint32_t corner_of(const std::vector<Triangle>& faces, std::uint32_t f, VertexId v) {
-  const Triangle& t = faces[f];
-  return f * 3 + (t[0] == v ? 0u : (t[1] == v ? 1u : 2u));
-}
-
-void compute_bbox(const std::vector<Vec3>& positions, MeshTopology& topo) {
-  if (positions.empty()) return;
-  topo.bbox_min = topo.bbox_max = positions[0];
-  for (const Vec3& p : positions) {
-    for (int i = 0; i < 3; ++i) {
-      topo.bbox_min[i] = std::min(topo.bbox_min[i], p[i]);
-      topo.bbox_max[i] = std::max(topo.bbox_max[i], p[i]);
-    }
-  }
-  topo.bbox_diagonal = norm(topo.bbox_max - topo.bbox_min);
-}
+using topology_detail::compute_bbox;
+using topology_detail::corner_of;
+using topology_detail::DisjointSets;
+using topology_detail::has_repeated_index;
+using topology_detail::HalfEdge;
+using topology_detail::sorted_half_edges;
 
 // Keeps the faces not marked in `drop` and the vertices they use (in their old order).
 TriangleMesh compact(const TriangleMesh& mesh, const std::vector<char>& drop) {
@@ -376,99 +292,6 @@ std::vector<char> faces_to_drop(const TriangleMesh& mesh) {
 
 }  // namespace
 
-MeshTopology analyze_topology(const TriangleMesh& mesh) {
-  MeshTopology topo;
-  compute_bbox(mesh.positions, topo);
-  const std::vector<Triangle>& faces = mesh.faces;
-  const std::size_t nv = mesh.positions.size();
-  std::vector<char> skip(faces.size(), 0);
-  for (std::size_t f = 0; f < faces.size(); ++f) skip[f] = has_repeated_index(faces[f]) ? 1 : 0;
-
-  DisjointSets vertex_sets(nv);
-  std::vector<char> referenced(nv, 0);
-  for (std::size_t f = 0; f < faces.size(); ++f) {
-    if (skip[f]) continue;
-    ++topo.faces;
-    const Triangle& t = faces[f];
-    for (VertexId v : t) referenced[v] = 1;
-    vertex_sets.unite(t[0], t[1]);
-    vertex_sets.unite(t[0], t[2]);
-  }
-
-  const std::vector<HalfEdge> edges = sorted_half_edges(faces, nv, &skip);
-  DisjointSets boundary_sets(nv);
-  std::vector<char> on_boundary(nv, 0);
-  DisjointSets corners(faces.size() * 3);
-  // Per component (indexed by its root): V - E + F and the boundary loop count.
-  std::vector<std::int64_t> euler(nv, 0), loops(nv, 0);
-  for (std::size_t i = 0; i < edges.size();) {
-    std::size_t j = i + 1;
-    while (j < edges.size() && edges[j].key == edges[i].key) ++j;
-    const VertexId a = static_cast<VertexId>(edges[i].key >> 32);
-    const VertexId b = static_cast<VertexId>(edges[i].key & 0xFFFFFFFFu);
-    ++topo.edges;
-    euler[vertex_sets.find(a)] -= 1;
-    const std::size_t count = j - i;
-    if (count == 1) {
-      boundary_sets.unite(a, b);
-      on_boundary[a] = on_boundary[b] = 1;
-    } else if (count > 2) {
-      ++topo.non_manifold_edges;
-    } else {
-      const HalfEdge& x = edges[i];
-      const HalfEdge& y = edges[i + 1];
-      if (faces[x.face][x.local] == faces[y.face][y.local]) ++topo.orientation_conflict_edges;
-    }
-    const std::uint32_t ca = corner_of(faces, edges[i].face, a);
-    const std::uint32_t cb = corner_of(faces, edges[i].face, b);
-    for (std::size_t k = i + 1; k < j; ++k) {
-      corners.unite(ca, corner_of(faces, edges[k].face, a));
-      corners.unite(cb, corner_of(faces, edges[k].face, b));
-    }
-    i = j;
-  }
-
-  std::vector<std::uint32_t> first_root(nv, kInvalidId);
-  std::vector<char> non_manifold_vertex(nv, 0);
-  for (std::uint32_t f = 0; f < faces.size(); ++f) {
-    if (skip[f]) continue;
-    euler[vertex_sets.find(faces[f][0])] += 1;
-    for (std::uint32_t k = 0; k < 3; ++k) {
-      const VertexId v = faces[f][k];
-      const std::uint32_t root = corners.find(f * 3 + k);
-      if (first_root[v] == kInvalidId) {
-        first_root[v] = root;
-      } else if (first_root[v] != root) {
-        non_manifold_vertex[v] = 1;
-      }
-    }
-  }
-  for (VertexId v = 0; v < nv; ++v) {
-    if (!referenced[v]) continue;
-    ++topo.vertices;
-    const std::uint32_t root = vertex_sets.find(v);
-    euler[root] += 1;
-    if (root == v) ++topo.components;
-    if (non_manifold_vertex[v]) ++topo.non_manifold_vertices;
-    if (on_boundary[v] && boundary_sets.find(v) == v) {
-      ++topo.boundary_loops;
-      ++loops[root];
-    }
-  }
-  if (topo.non_manifold_edges == 0 && topo.non_manifold_vertices == 0) {
-    std::int64_t twice_genus = 0;
-    bool orientable = true;
-    for (VertexId v = 0; v < nv; ++v) {
-      if (!referenced[v] || vertex_sets.find(v) != v) continue;
-      const std::int64_t g2 = 2 - euler[v] - loops[v];
-      if (g2 % 2 != 0) orientable = false;
-      twice_genus += g2;
-    }
-    if (orientable) topo.genus = static_cast<int>(twice_genus / 2);
-  }
-  return topo;
-}
-
 Result<CleanResult> clean_mesh(const TriangleMesh& raw, const CleanOptions& options) {
   if (raw.positions.empty() || raw.faces.empty()) {
     return make_error(ErrorKind::invalid_input, "empty_input", "the mesh has no vertices or no faces");
@@ -597,62 +420,6 @@ Result<CleanResult> clean_mesh(const TriangleMesh& raw, const CleanOptions& opti
   result.topology = topo;
   result.mesh = std::move(mesh);
   return result;
-}
-
-std::vector<Vec3> compute_vertex_normals(const TriangleMesh& mesh) {
-  std::vector<Vec3> normals(mesh.positions.size());
-  for (const Triangle& t : mesh.faces) {
-    if (t[0] >= normals.size() || t[1] >= normals.size() || t[2] >= normals.size()) continue;
-    const Vec3 n = triangle_normal_unnormalized(mesh.positions[t[0]], mesh.positions[t[1]],
-                                                mesh.positions[t[2]]);
-    for (VertexId v : t) normals[v] += n;
-  }
-  for (Vec3& n : normals) n = normalized(n);
-  return normals;
-}
-
-namespace {
-nlohmann::json info_vec_json(const Vec3& v) { return nlohmann::json::array({v.x, v.y, v.z}); }
-nlohmann::json info_genus_json(const MeshTopology& t) {
-  return t.genus ? nlohmann::json(*t.genus) : nlohmann::json(nullptr);
-}
-}  // namespace
-
-std::string mesh_info_json(const CleanResult& cleaned) {
-  const CleanReport& r = cleaned.report;
-  const MeshTopology& in = cleaned.input_topology;
-  const MeshTopology& out = cleaned.topology;
-  nlohmann::json j;
-  j["raw_vertices"] = r.raw_vertices;
-  j["raw_faces"] = r.raw_faces;
-  j["vertices"] = in.vertices;
-  // SOURCES.md's F: triangles as indexed, without those whose indices repeat in the file.
-  j["faces"] = r.raw_faces - r.raw_repeated_index_faces;
-  j["welded_faces"] = in.faces;
-  j["components"] = in.components;
-  j["boundary_loops"] = in.boundary_loops;
-  j["genus"] = info_genus_json(in);
-  j["non_manifold_edges"] = r.non_manifold_edges;
-  j["non_manifold_vertices"] = r.non_manifold_vertices;
-  j["orientation_conflict_edges"] = r.orientation_conflict_edges;
-  j["welded_vertices"] = r.welded_vertices;
-  j["unreferenced_vertices_removed"] = r.unreferenced_vertices_removed;
-  j["degenerate_faces_removed"] = r.degenerate_faces_removed;
-  j["zero_area_faces"] = r.zero_area_faces;
-  j["duplicate_faces_removed"] = r.duplicate_faces_removed;
-  j["bbox_min"] = info_vec_json(in.bbox_min);
-  j["bbox_max"] = info_vec_json(in.bbox_max);
-  j["bbox_diagonal"] = in.bbox_diagonal;
-  j["repaired"] = {{"vertices", out.vertices},
-                   {"faces", out.faces},
-                   {"components", out.components},
-                   {"boundary_loops", out.boundary_loops},
-                   {"genus", info_genus_json(out)},
-                   {"vertices_split", r.vertices_split},
-                   {"faces_removed_for_non_manifold", r.faces_removed_for_non_manifold},
-                   {"faces_flipped", r.faces_flipped},
-                   {"edges_cut_for_orientation", r.edges_cut_for_orientation}};
-  return j.dump();
 }
 
 }  // namespace pdemesh

@@ -8,12 +8,10 @@
 #pragma once
 
 #include <cstddef>
-#include <optional>
-#include <string>
 
 #include "core/mesh.h"
 #include "core/status.h"
-#include "core/vec3.h"
+#include "core/topology.h"
 
 namespace pdemesh {
 
@@ -48,23 +46,6 @@ struct CleanReport {
   int repair_rounds = 0;                          // split/orient passes run (0 for a clean mesh)
 };
 
-struct MeshTopology {
-  std::size_t vertices = 0;         // referenced by at least one face
-  std::size_t faces = 0;
-  std::size_t edges = 0;
-  std::size_t components = 0;       // connected through shared vertices
-  std::size_t boundary_loops = 0;   // connected components of the boundary-edge graph
-  std::optional<int> genus;         // sum over components of (2 - euler - loops) / 2; nullopt if non-manifold
-  std::size_t non_manifold_edges = 0;     // more than 2 incident faces
-  std::size_t non_manifold_vertices = 0;  // incident faces form more than one edge-connected fan
-  std::size_t orientation_conflict_edges = 0;  // 2 faces traversing the edge the same way
-  Vec3 bbox_min, bbox_max;          // over all positions
-  double bbox_diagonal = 0;
-};
-
-// Faces with a repeated index are ignored (SOURCES.md's definition); indices must be in range.
-MeshTopology analyze_topology(const TriangleMesh& mesh);
-
 struct CleanResult {
   TriangleMesh mesh;
   CleanReport report;
@@ -75,15 +56,5 @@ struct CleanResult {
 // Errors: empty_input, index_out_of_range, non_finite_position, invalid_option, no_triangles,
 // non_manifold (repair off), non_manifold_repair_failed.
 Result<CleanResult> clean_mesh(const TriangleMesh& raw, const CleanOptions& options = {});
-
-// The `pdemesh info --json` document of a cleaned mesh (stable keys: raw_vertices, vertices, faces,
-// components, boundary_loops, genus, non_manifold_edges, non_manifold_vertices,
-// degenerate_faces_removed, duplicate_faces_removed, bbox_min, bbox_max, bbox_diagonal, ...; the
-// headline topology is the welded mesh as found, "repaired" the mesh the pipeline uses). Shared by
-// the CLI and the pipeline's report.json, so both say the same.
-std::string mesh_info_json(const CleanResult& cleaned);
-
-// Area-weighted vertex normals (zero for isolated vertices).
-std::vector<Vec3> compute_vertex_normals(const TriangleMesh& mesh);
 
 }  // namespace pdemesh

@@ -37,8 +37,8 @@
 #include <unordered_map>
 #include <vector>
 
-#include "core/clean.h"
 #include "core/huge_pages.h"
+#include "core/normals.h"
 #include "core/parallel.h"
 
 namespace pdemesh {

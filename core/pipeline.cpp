@@ -21,12 +21,15 @@
 #include "core/decimate.h"
 #include "core/geodesic.h"
 #include "core/layout.h"
+#include "core/mesh_info.h"
 #include "core/metrics.h"
+#include "core/normals.h"
 #include "core/parallel.h"
 #include "core/parameter_triangle.h"
 #include "core/parameterize.h"
 #include "core/pde_patch.h"
 #include "core/resample.h"
+#include "core/topology.h"
 
 namespace pdemesh {
 

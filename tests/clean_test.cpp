@@ -7,6 +7,8 @@
 #include <limits>
 
 #include "core/clean.h"
+#include "core/normals.h"
+#include "core/topology.h"
 
 namespace pdemesh {
 namespace {

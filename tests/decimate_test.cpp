@@ -11,6 +11,7 @@
 
 #include "core/clean.h"
 #include "core/mesh_io.h"
+#include "core/topology.h"
 #include "tests/test_support.h"
 
 namespace pdemesh {

@@ -19,6 +19,8 @@
 
 #include "core/clean.h"
 #include "core/mesh_io.h"
+#include "core/normals.h"
+#include "core/topology.h"
 #include "test_support.h"
 
 namespace pdemesh {

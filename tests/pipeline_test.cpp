@@ -11,9 +11,9 @@
 #include <nlohmann/json.hpp>
 #include <string>
 
-#include "core/clean.h"
 #include "core/mesh_io.h"
 #include "core/output_dir.h"
+#include "core/topology.h"
 #include "tests/test_support.h"
 
 namespace pdemesh {
