@@ -37,6 +37,7 @@ struct LayoutInput {
   GeodesicSolver* geodesic_solver = nullptr;
 };
 
+// The measurements behind these defaults: docs/decisions/layout.md.
 struct LayoutOptions {
   // Threads for the per-base-vertex geodesic propagations (independent: each thread has its own
   // solver); 0 = all cores. The cut itself is sequential by construction.
@@ -57,11 +58,9 @@ struct LayoutOptions {
   // edge paths zigzag and make sliver triangles in the fine levels. Needs use_geodesics.
   bool straighten_fallbacks = true;
   // Once every path is in place, replace each fallback path by the diagonal of its two patches
-  // mapped onto a square (see recut_along_diagonal in layout_recut.cpp): a fallback runs beside the
-  // neighbour whose geodesic it could not cross, and the thin wedge between them makes slivers in
-  // every level. Needs use_geodesics: in an edge-path layout every path is a fallback, and
-  // re-cutting them all costs more than the layout (dragon, 14,320 base faces: +5 s for 18k
-  // re-cuts; level-4 RMS 0.0082 -> 0.0064 %).
+  // mapped onto a square (see layout_recut.cpp): a fallback runs beside the neighbour whose geodesic
+  // it could not cross, and the thin wedge between them makes slivers in every level. Needs
+  // use_geodesics: re-cutting an edge-path layout, all fallbacks, costs more than the layout.
   bool recut_fallbacks = true;
   // Then re-cut paths at patch corners thinner than 12 degrees (and than half the base triangle's
   // angle there), the same way: two geodesics from one base vertex may run side by side.

@@ -59,8 +59,8 @@ struct WriteOptions {
   Compression compression = Compression::draco;
   int position_quantization_bits = 16;  // Draco: 16 bits keeps ~1e-5 of the bbox (14 gave 1.4e-4)
   int normal_quantization_bits = 10;
-  // Draco encoder speed 0 (best) .. 10 (fastest). 6: the bytes of 5 for 25 % less time (bunny_hr
-  // level 5: 429 kB in 0.044 s vs 0.060 s; dragon level 4: 5.89 MB in 1.73 s vs 2.28 s; bench_encode).
+  // Draco encoder speed 0 (best) .. 10 (fastest). 6: the bytes of 5 for 25 % less time
+  // (bench_encode; docs/decisions/mesh_io.md).
   int draco_speed = 6;
   // Keep vertex and face order (Draco sequential encoding, ~8x larger). Needed when level k's
   // vertex ids must stay level k+1's first ids in the file.

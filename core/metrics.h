@@ -16,6 +16,7 @@
 
 namespace pdemesh {
 
+// The measurements behind these defaults: docs/decisions/metrics.md.
 struct MetricsOptions {
   // Random points per side, area-weighted and stratified (plus every vertex of that side), one
   // exact BVH query each (~0.5-1 us). 100k gives the RMS a sampling error well below 0.3 %; the
@@ -34,8 +35,7 @@ struct MetricsOptions {
   int threads = 2;                // query threads (std::thread); 1 = run on the caller's thread
   bool normals = true;            // also measure the normal deviation (one query per face)
   // Normal deviation on at most this many faces spread evenly over the face list (0 = all); the
-  // maximum is then over those faces only. bunny_hr level 5: 20k of 205k faces gave a mean of
-  // 2.605 deg against 2.584 deg over all faces.
+  // maximum is then over those faces only.
   std::size_t max_normal_faces = 0;
   // Local searches of the one-sided maximum, started at the largest samples of each side (on
   // distinct faces): the sampled maximum is a lower bound of the Hausdorff distance, and a

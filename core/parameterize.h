@@ -23,14 +23,14 @@
 
 namespace pdemesh {
 
+// The measurements behind these defaults: docs/decisions/parameterize.md.
 struct ParameterizeOptions {
   // Split interior edges / faces whose vertices all lie on one triangle side before solving (they
   // would map to degenerate segments). Off only to demonstrate the failure in tests.
   bool split_degenerate = true;
   // Interior-vertex count from which BiCGSTAB + incomplete LU (one ILUT for both coordinates) is
-  // used instead of SparseLU; 0 = always SparseLU. Measured on 200 bunny_hr disks of 300 faces:
-  // BiCGSTAB+ILUT 25-40 % faster than SparseLU (whose per-call set-up dominates small systems), same
-  // bijectivity; SparseLU remains the fallback whenever BiCGSTAB misses its tolerance.
+  // used instead of SparseLU (0 = always SparseLU): 25-40 % faster on ~300-face patches, where
+  // SparseLU's set-up dominates; SparseLU remains the fallback when BiCGSTAB misses its tolerance.
   std::size_t iterative_min_unknowns = 1;
   double iterative_tolerance = 1e-14;    // BiCGSTAB relative residual (then SparseLU if not reached)
   int iterative_max_iterations = 1000;   // BiCGSTAB iterations per coordinate

@@ -25,27 +25,14 @@ namespace pdemesh {
 // 3D point of the patch at a point of the parameter triangle. Called from one thread.
 using PdeSampler = std::function<Vec3(const Vec2& parameter_point)>;
 
-// Defaults measured on synthetic patches (bench/bench_pde.cpp prints the table; max distance to the
-// analytic surface over a level-5 grid, % of the patch diagonal, M = 384):
-//                 N=0 a=.25  N=1 a=.25  N=2 a=.25  N=2 a=.5  N=2 a=1  N=4 a=1  N=8 a=1
-//   sphere cap r=2  0.013      0.010      0.006      0.019     0.14     0.48     1.6
-//   saddle          0.004      0.009      0.015      0.065     0.31     0.82     2.8
-//   bump            0.127      0.129      0.132      0.152     0.26     0.45     1.5
-// The error grows with N and a: the truncated series rings at the triangle's corners (the boundary
-// curve has kinks there) and the remainder, nearly a cubic in u at small rates, does the work
-// (PIPELINE.md §5). The bump's ~0.13 % is detail between the curves, lost by construction. N = 2,
-// a = 0.25 is within 2x of the best on every case and keeps real Fourier modes with well-conditioned
-// systems (rate >= 0.25). u1/u2 = 1/3, 2/3 beat 0.25/0.5 and 0.5/0.8 (sphere cap: 0.022 % against
-// 0.049 % and 0.053 % parametric error, N = 2, a = 0.5); M beyond 192 changes nothing on the saddle
-// (0.79 % at M = 48, 0.23 % at 96, 0.056 % from 192 on, N = 2, a = 0.5).
-// Real patches (20 7-ring disks of bunny_hr, ~300 faces, mean value parameterized): with N <= 8 and
-// a <= 0.5 every setting gives 2.86 % worst / 1.17 % mean max distance to the patch and 0.23 % RMS
-// (patch diagonal; the patches are 0.11 of the mesh's diagonal); a = 1 starts to hurt (N = 8: 6.4 %),
-// a = 2 ruins it (N = 4: 14.6 %). The error there is detail between the curves, not the series.
+// Defaults measured on synthetic and real patches (bench/bench_pde.cpp; the tables are in
+// docs/decisions/pde_patch.md): the error grows with N and a, since the truncated series rings at
+// the triangle's kinked corners and the remainder does the work. N = 2, a = 0.25 is within 2x of
+// the best on every synthetic case and keeps real Fourier modes with well-conditioned systems.
 struct PdePatchOptions {
   int modes = 2;              // N: Fourier modes of the truncated series (0..64)
   double a = 0.25;            // Bloor-Wilson smoothing parameter a (0.05..1000); rate of mode n is a*n
-                              // (the paper asks a >= 1; smaller measured better, see above)
+                              // (the paper asks a >= 1; smaller measured better)
   double u1 = 1.0 / 3.0;      // u of the first inner curve C1, in (0, u2)
   double u2 = 2.0 / 3.0;      // u of the second inner curve C2, in (u1, 1)
   int samples = 384;          // M: samples per curve at equal steps of v, >= 2N+1 and >= 3; a
@@ -53,52 +40,19 @@ struct PdePatchOptions {
   int residual_test_level = 4;  // fit residuals measured at the barycentric grid points of this
                                 // level (0 = the three corners only; -1 = not measured)
   // A mode whose 4-point interpolation in u amplifies the curve data by more than this (its Lebesgue
-  // constant on [0, 1]) is dropped (the remainder takes its share); the remainder's own rate is
-  // lowered until it complies: beyond it the exponentials blow up between the curves and, for large
-  // a*n, overflow.
-  // It is a safeguard, not the accuracy knob: the constant is ~1.63 (cubic-like) up to rate 4, 3.6 at
-  // rate 10, 11 at 15, 44 at 20, 810 at 30, while the fit error already grows from rate ~2 on.
+  // constant on [0, 1]) is dropped and the remainder's rate lowered until it complies: beyond it the
+  // exponentials blow up between the curves. A safeguard, not the accuracy knob: 10 admits rates up
+  // to ~15, while the fit error already grows from rate ~2 on.
   double max_amplification = 10.0;  // >= 2
-  // Centre regularity. Between the curves each radial line is an interpolant in u, so it leaves the
-  // centre with its own slope dP/du(0, v); a surface smooth there needs the slope to be J q(v) (one
-  // linear map J, q(v) the boundary point). Curve detail makes the slopes disagree, the centre
-  // becomes a crumpled cone and fine levels fold there (bunny_hr, 200 base faces, level 5: min
-  // quality 0.009, a face 159 degrees off). With this on, a quadratic S(x, y) in the Cartesian
-  // parameters (through the centre, least squares on the C1 samples) is subtracted from the curves,
-  // the series + remainder are fitted to what is left, D, and P = S + h(u) D with h the smoothstep
-  // of u / u1 (h = 1 from C1 outwards, so all four curves are still met exactly): D and its slope
-  // vanish at the centre, where the patch is the smooth S plus O(u^3). Off: P = the series alone.
-  // Measured: bunny_hr level 5 min quality 0.009 -> 0.093, Hausdorff/RMS unchanged (0.90 %/0.054 %);
-  // the sphere cap above 0.008 % -> 0.013 % (the table predates it); a rich synthetic patch's
-  // centre defect |P(r d) + P(-r d) - 2 P(0)| / r at r = 1e-3: 1.07 -> 0.0012 of the diagonal.
+  // Centre regularity: every radial line leaves the centre with its own slope, so curve detail makes
+  // a crumpled cone there and fine levels fold. On: P = S + h(u) D, S a quadratic through the centre
+  // fitted to C1, D the series fitted to the rest, h = 1 from C1 outwards (bunny_hr level-5 min Q
+  // 0.009 -> 0.093). Off: P = the series alone.
   bool centre_regularity = true;
-  // Fold guard. Near a base-vertex corner the mean value map behaves like a power |p - corner|^k
-  // (k != 1 unless the patch's 3D corner angle suits the parameter triangle's 60 degrees), which no
-  // smooth interpolant in u follows: the PDE's first grid rows there move too little or too much
-  // against the shared boundary points, and with the grids' thin triangles where the map is
-  // anisotropic, faces flip (bunny_hr, 200 base faces, level 5: Q 0.093, a face 159 degrees off; a
-  // synthetic corner with k = 0.4 folds from level 5 on, more faces at every finer level). The guard
-  // builds the grids of levels 1..guard_level through the PDE and through the sampler (boundary
-  // points from the sampler, as the pipeline takes them from the shared paths) and refuses every
-  // PDE face that is folded against the sampled face (normal turned by more than
-  // guard_max_normal_deviation_deg) or of lower quality than the sampled face and than either
-  // guard_min_quality or guard_quality_ratio times the sampled face's. Refused faces set blend
-  // weights w = 1 at their nodes; a refused node within guard_corner_rings of a corner also sets
-  // w = 1 on every node at most as far from that corner (the singularity only gets worse towards
-  // it, at finer levels). w fades (smoothstep) to 0 over guard_rings rings, and the rounds repeat
-  // until no face is refused (at most guard_max_rounds). The guarded surface is
-  // B(p) = P(p) + w(p) (S(p) - P(p)), w(p) the piecewise-linear interpolation of the node weights
-  // and S the sampled surface (PdePatch::position with a surface): the sampled surface itself
-  // where w = 1, at every level. Levels above guard_level are not tested (the corner sectors hold
-  // there too: the k = 0.4 corner stays unfolded to level 8, bench_pde).
-  // Measured (HEAD base meshes, 200 base faces, levels 0-5; before -> after): bunny_hr min Q per
-  // level L4 0.060 -> 0.116, L5 0.093 -> 0.111 (= the surface fit's at every level), max normal
-  // deviation 159 -> 84 degrees (the surface fit's), Hausdorff 0.90 % -> 0.56 %, RMS 0.054 % ->
-  // 0.045 %, 3.9 % of the guard nodes blended (67 patches); at 90 degrees 1.9 % were blended, but
-  // a face 91 degrees off stayed. Fandisk, rocker-arm, camelhead: min Q and normal deviation
-  // become the surface fit's too (their sampled grids are themselves below Q 0.1 there; camelhead
-  // blends 11 % of the nodes, one patch needs 21 rounds). Cost: ~0.7 ms CPU per patch (2145
-  // sampler calls and PDE evaluations).
+  // Fold guard: near a base-vertex corner the mean value map behaves like |p - corner|^k, which no
+  // interpolant in u follows, so fine PDE levels fold there. Where a PDE face of levels
+  // 1..guard_level is folded or thinner than the sampler's (the guard_* bounds), the surface blends
+  // to the sampled one S: B = P + w (S - P). bunny_hr level 5: max normal deviation 159 -> 84 deg.
   int guard_level = 6;                          // -1 = off; 1..7 = grid of the weights and tests
   double guard_min_quality = 0.2;               // Q below this (and below the sampled face's) is refused
   double guard_quality_ratio = 0.5;             // Q below this fraction of the sampled face's is refused

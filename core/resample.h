@@ -41,21 +41,15 @@ struct LevelEvaluator {
   std::function<Vec3(FaceId f, const std::array<double, 3>& barycentric)> interior;
 };
 
+// The measurements behind these defaults: docs/decisions/resample.md.
 struct ResampleOptions {
   int levels = 4;                        // finest level L (0..10); level k has faces * 4^k faces
   int threads = 0;                       // worker threads for the evaluations; 0 = all cores
   // Relaxation of the interior points (beyond the paper): where the inverse parameterization is
-  // strongly non-uniform (next to a zigzag or kinked patch side) the uniform barycentric mask maps
-  // to slivers. After the uniform placement, each interior point with an incident sliver at any
-  // level it belongs to (quality < 0.15) is moved within its base face's barycentric domain, only
-  // when that raises the minimum quality of all its incident triangles at all those levels, lets no
-  // level's incident minimum fall below min(its value, 0.15), and inverts no parameter triangle. Edge points and base vertices
-  // never move, and a point has one position in every level, so nesting and watertightness are
-  // untouched. At most this many sweeps, coarse points first; 0 = the uniform mask, bit for bit.
-  // Measured (levels 3/4/5 min Q): bunny_hr 200 0.118/0.116/0.111 -> 0.118/0.119/0.112; with the
-  // tree-moved, flipped base 0.099/0.047/0.002 -> 0.109/0.100/0.092 (the rest is a base corner whose
-  // two paths leave at 4 deg: fixed points only); fandisk level 5 0.117 -> 0.150; distances within
-  // 0.1 %; trial evaluations capped per face (dragon: resample 1.2 -> 1.6 s).
+  // strongly non-uniform (next to a zigzag or kinked patch side) the uniform mask maps to slivers.
+  // A point with an incident sliver (Q < 0.15) moves within its base face where that raises its
+  // incident minimum Q at every level it belongs to; edge points and base vertices stay, so nesting
+  // and watertightness hold. At most this many sweeps; 0 = the uniform mask, bit for bit.
   int relax_iterations = 8;
   // Interior points new at levels 1..relax_levels may move (the finer ones stay where the uniform
   // mask puts them).
