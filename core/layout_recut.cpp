@@ -212,8 +212,7 @@ Result<bool> LayoutBuilder::build_square_system(std::uint32_t e, RecutScratch& s
     for (const Spoke& s : sp) {
       if (s.out == kNone) return false;
       const VertexId w = s.w, x = cut_.dst(CutMesh::next(s.out));
-      if (distance(cut_.pos[c], cut_.pos[w]) == 0 || distance(cut_.pos[c], cut_.pos[x]) == 0)
-        return false;  // a zero-length edge
+      if (cut_.pos[w] == cut_.pos[c] || cut_.pos[x] == cut_.pos[c]) return false;  // a zero-length edge
       // A (nearly) flat angle gets the clamped weight; recut_along_diagonal refuses a map it folds.
       const MeanValueShare share = mean_value_share(cut_.pos[c], cut_.pos[w], cut_.pos[x], 0);
       add(w, share.p);

@@ -32,11 +32,9 @@ TEST(MeanValueShare, EquilateralTriangleAndOrientationDoNotMatter) {
 TEST(MeanValueShare, FlatAngleIsClampedToAFiniteWeight) {
   // apex on the segment between p and q: theta = pi exactly.
   const MeanValueShare w = mean_value_share({0, 0, 0}, {-1, 0, 0}, {1, 0, 0}, 0);
-  const double clamped = std::tan(0.5 * kMeanValueMaxAngle);
-  EXPECT_TRUE(std::isfinite(w.p));
-  EXPECT_EQ(w.p, clamped);
-  EXPECT_EQ(w.q, clamped);
-  EXPECT_GT(clamped, 1e9);
+  EXPECT_EQ(w.p, kMeanValueMaxTan);
+  EXPECT_EQ(w.q, kMeanValueMaxTan);
+  EXPECT_NEAR(kMeanValueMaxTan, std::tan(0.5 * (std::numbers::pi - 1e-9)), 1e-6 * kMeanValueMaxTan);
 }
 
 TEST(MeanValueShare, ZeroAngleContributesNothing) {
@@ -46,13 +44,26 @@ TEST(MeanValueShare, ZeroAngleContributesNothing) {
 }
 
 TEST(MeanValueShare, NearlyFlatAngleKeepsItsDigits) {
-  // 1e-5 short of flat: tan(theta / 2) = 1 / tan(5e-6), met to 2e-11 (the rounding of q); the
-  // identity |a x b| / (|a||b| + a.b) is off by 8e-8 here.
+  // 1e-5 short of flat: tan(theta / 2) = 1 / tan(5e-6), met to ~2e-11 (the rounding of q); the
+  // one-sided |a x b| / (|a||b| + a.b) is off by 8e-8 here.
   const double delta = 1e-5;
   const Vec3 q{std::cos(std::numbers::pi - delta), std::sin(std::numbers::pi - delta), 0};
   const MeanValueShare w = mean_value_share({0, 0, 0}, {1, 0, 0}, q, 0);
   const double exact = 1 / std::tan(0.5 * delta);
   EXPECT_NEAR(w.p / exact, 1, 1e-9);
+}
+
+TEST(MeanValueShare, ObtuseAndAcuteAnglesAgreeWithTheHalfAngle) {
+  for (double theta : {0.3, 1.2, std::numbers::pi / 2, 2.0, 3.0}) {
+    const MeanValueShare w = mean_value_share({0, 0, 0}, {1, 0, 0}, {std::cos(theta), std::sin(theta), 0}, 0);
+    EXPECT_NEAR(w.p / std::tan(0.5 * theta), 1, 1e-14) << theta;  // q rounded to doubles
+  }
+}
+
+TEST(MeanValueShare, ZeroLengthSideContributesNothing) {
+  const MeanValueShare w = mean_value_share({0, 0, 0}, {0, 0, 0}, {0, 1, 0}, 0);
+  EXPECT_EQ(w.p, 0);
+  EXPECT_EQ(w.q, 0);
 }
 
 TEST(MeanValueShare, SidesShorterThanTheFloorCountAsTheFloor) {
