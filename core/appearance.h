@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "core/mesh.h"
+#include "core/vec2.h"
 #include "core/vec3.h"
 
 namespace pdemesh {

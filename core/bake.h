@@ -23,6 +23,7 @@
 
 #include "core/appearance.h"
 #include "core/mesh.h"
+#include "core/vec2.h"
 #include "core/status.h"
 
 namespace pdemesh {
