@@ -28,7 +28,6 @@
 
 #include <algorithm>
 #include <array>
-#include <bit>
 #include <chrono>
 #include <cmath>
 #include <cstring>
@@ -37,39 +36,17 @@
 #include <numeric>
 #include <utility>
 
-#include "core/huge_pages.h"
+#include "core/geodesic_internal.h"
 
-namespace pdemesh {
-namespace {
+namespace pdemesh::geodesic {
 
-constexpr double kInf = std::numeric_limits<double>::infinity();
-constexpr double kPi = 3.14159265358979323846;
-
-// Angular slack (radians) by which a window's visibility cone is widened when it is propagated.
-// Without it, a ray that passes exactly through a vertex (every ray of a regular grid does) can
-// miss the vertex in both neighbouring windows by one rounding error. A point taken in by the slack
-// gets the straight distance from the source instead of the path bent by < 1e-10 at the window's
-// end: a relative error of order 1e-20, far below anything measurable.
-constexpr double kConeSlack = 1e-10;
 // An interior vertex is a saddle (a pseudo-source) when its angle sum exceeds 2 pi by more than
 // this. It must stay below kConeSlack: behind a vertex with a smaller excess the two fronts that
 // pass on either side leave an uncovered wedge of at most that angle, which the slack covers.
 constexpr double kSaddleExcess = 1e-11;
-// A face is degenerate when twice its area is below this fraction of its longest edge squared;
-// angles there mean nothing, so its vertices become pseudo-sources (always correct, costs a little).
-constexpr double kDegenerateArea = 1e-12;
 // Edges shorter than this fraction of the mean edge length carry no windows: their two vertices are
 // joined directly through the pseudo-source rule above.
 constexpr double kTinyEdge = 1e-12;
-// Windows narrower than this fraction of their edge are dropped: they cannot hold a vertex that a
-// neighbouring (slack-widened) window does not also cover.
-constexpr double kMinWidth = 1e-12;
-// A new window replaces an old one only where it is shorter by this relative amount. Equal
-// distances arrive by several routes (symmetric meshes, rays along edges); keeping the old window
-// there stops the same front from being propagated again and again.
-constexpr double kTrimTolerance = 1e-13;
-// A window whose end lies within this fraction of the edge length of a vertex sets that vertex.
-constexpr double kEndpointTolerance = 1e-10;
 // Path tracing: an edge crossing within this fraction of the edge's length of a vertex is reported
 // as passing through the vertex (a geodesic along a grid diagonal passes exactly through vertices).
 constexpr double kVertexSnap = 1e-10;
@@ -115,2538 +92,1904 @@ constexpr double kRetireMargin = 1e-6;
 // windows would have dropped it too and it would set nothing.
 constexpr double kRetiredDrop = 2e-9;
 
-constexpr std::uint32_t kVertexEventBit = 0x80000000u;
-constexpr std::uint32_t kNoWindow = 0xFFFFFFFFu;
+// Largest angle (radians) between a window's boundary ray and its neighbour's at a shared end
+// for which the wedge between them is given to the window. Trimming places the end between two
+// windows whose fields are equal along a line (a saddle's shadow boundary: the passing front
+// and the pseudo-source) anywhere within their tie tolerance, and their boundary rays through it
+// can then part by up to ~1e-6 rad; wider wedges are not that and are left alone.
+constexpr double kGapAngle = 1e-5;
 
+Solver::Solver(const TriangleMesh& mesh) { build(mesh); }
 
-struct Vec2 {
-  double x = 0, y = 0;
-};
-inline Vec2 operator-(Vec2 a, Vec2 b) { return {a.x - b.x, a.y - b.y}; }
-inline Vec2 operator+(Vec2 a, Vec2 b) { return {a.x + b.x, a.y + b.y}; }
-inline Vec2 operator*(Vec2 a, double s) { return {a.x * s, a.y * s}; }
-inline double cross2(Vec2 a, Vec2 b) { return a.x * b.y - a.y * b.x; }
-inline double dot2(Vec2 a, Vec2 b) { return a.x * b.x + a.y * b.y; }
-// Plain square root of the sum of squares: std::hypot guards against overflow that mesh
-// coordinates never reach, and it was a third of the propagation time. Both are within an ulp.
-inline double len2(double x, double y) { return std::sqrt(x * x + y * y); }
-inline double norm2(Vec2 a) { return len2(a.x, a.y); }
+// The mesh precomputation of `o`, copied (a copy is an order of magnitude faster than build()).
+Solver::Solver(const Solver& o)
+    : pos(o.pos),
+      faces(o.faces),
+      face_ok(o.face_ok),
+      edges(o.edges),
+      face_edges(o.face_edges),
+      opp2(o.opp2),
+      vf_offset(o.vf_offset),
+      vf_faces(o.vf_faces),
+      ve_offset(o.ve_offset),
+      ve_edges(o.ve_edges),
+      vflags(o.vflags),
+      fan_offset(o.fan_offset),
+      fan(o.fan),
+      fan_closed(o.fan_closed),
+      tiny_edge(o.tiny_edge),
+      retry_step(o.retry_step),
+      boundary_edges(o.boundary_edges),
+      saddles(o.saddles),
+      pseudo_count(o.pseudo_count),
+      status(o.status) {}
 
-enum VertexFlag : std::uint8_t { kBoundary = 1, kSaddle = 2, kDegenerate = 4 };
-
-struct Edge {
-  std::array<VertexId, 2> v{kInvalidId, kInvalidId};
-  std::array<FaceId, 2> f{kInvalidId, kInvalidId};
-  std::array<VertexId, 2> opp{kInvalidId, kInvalidId};  // vertex of f[k] not on the edge
-  double length = 0;
-};
-
-struct Window {
-  double b0 = 0, b1 = 0;
-  double sx = 0, sy = 0;
-  double sigma = 0;
-  std::uint32_t edge = 0;
-  std::uint32_t version = 0;
-  VertexId origin = kInvalidId;     // pseudo-source vertex; kInvalidId: the point source
-  std::uint8_t side = 0;
-  bool alive = false;
-  bool queued = false;  // still to be propagated
-};
-
-// How a vertex got its distance.
-struct Record {
-  enum Kind : std::uint8_t { none, source, window, direct };
-  Kind kind = none;
-  std::uint8_t window_side = 0;  // the window's target side on `edge`
-  std::uint8_t start_side = 0;   // face of `edge` where the walk from the vertex starts
-  std::uint32_t edge = kInvalidId;
-  VertexId origin = kInvalidId;  // window's origin, or for `direct` the vertex reached (or source)
-  double sx = 0, sy = 0;
-};
-
-struct FanEntry {
-  FaceId face = kInvalidId;
-  VertexId first = kInvalidId;   // the fan edge (v, first) starts this face's angular range
-  VertexId second = kInvalidId;  // and (v, second) ends it
-  double start = 0, angle = 0;
-  // The face laid out around v: `first` at (l1, 0), `second` at q (angle `angle` from it); a
-  // pseudo-source clips its shadow against them at every emission.
-  double l1 = 0;
-  Vec2 q{};
-};
-
-struct QueueEntry {
-  double key;
-  std::uint32_t id;  // window id, or vertex id | kVertexEventBit
-  std::uint32_t version;
-};
-
-// Monotone priority queue of queue entries (a radix heap, Ahuja-Mehlhorn-Orlin-Tarjan): the keys
-// popped by the propagation never decrease, so an entry only needs the bucket of the highest bit
-// in which its key differs from the last key popped. A push is one bit scan, an append and a
-// running minimum; a pop takes the lowest non-empty bucket, makes its smallest key the new "last"
-// and spreads the bucket into lower ones (each entry moves down a few times in all). It replaced
-// a four-ary heap whose sift-downs were a fifth of a full propagation; a four-ary heap on the
-// 64-bit key alone, a radix heap of 4-bit digits and a bucket queue of fixed key width were each
-// 3-8 % slower than this one. Entries of equal key pop last in, first out: a fixed order, so
-// results are reproducible, and exactness does not depend on how ties are broken. The few
-// entries pushed below the last key popped (a pseudo-source pops at its delayed key, kTie, and
-// can emit windows nearer than that) wait in a small side heap that is always popped first.
-class RadixQueue {
- public:
-  bool empty() const { return n_ == 0; }
-  void clear() {
-    for (int b = 0; b < kBuckets; ++b) buckets_[b].clear();
-    std::fill(std::begin(bucket_min_), std::end(bucket_min_), kNone);
-    nonempty_ = 0;
-    below_.clear();
-    last_ = 0;
-    n_ = 0;
+// First write to v in this query: record it for the next reset and settle its pseudo-source
+// flag (a vertex between allowed and forbidden faces lies on the region's boundary).
+void Solver::touch(VertexId v) {
+  vstamp[v] = query_stamp;
+  touched_vertices.push_back(v);
+  std::uint8_t p = vflags[v];
+  if (mask != Mask::none) {
+    bool any_in = false, any_out = false;
+    for (std::uint32_t i = vf_offset[v]; i < vf_offset[v + 1]; ++i)
+      (mask_allows(vf_faces[i]) ? any_in : any_out) = true;
+    if (any_in && any_out) p = 1;
   }
-  QueueEntry top() {
-    if (!below_.empty()) return decode(below_.front());
-    settle();
-    return decode(buckets_[0].back());
-  }
-  void push(const QueueEntry& q) {
-    const Entry e{std::bit_cast<std::uint64_t>(q.key + 0.0), q.id, q.version};
-    ++n_;
-    if (e.key < last_) {
-      below_.push_back(e);
-      std::push_heap(below_.begin(), below_.end(), later);
+  pseudo[v] = p;
+}
+
+void Solver::build(const TriangleMesh& mesh) {
+  pos.assign(mesh.positions.begin(), mesh.positions.end());
+  faces.assign(mesh.faces.begin(), mesh.faces.end());
+  const std::size_t nv = pos.size(), nf = faces.size();
+  for (const Vec3& p : pos) {
+    if (!std::isfinite(p.x) || !std::isfinite(p.y) || !std::isfinite(p.z)) {
+      status = make_error(ErrorKind::invalid_input, "geodesic_non_finite_position",
+                          "a vertex position is not a finite number");
       return;
     }
-    put(e);
   }
-  void pop() {
-    --n_;
-    if (!below_.empty()) {
-      std::pop_heap(below_.begin(), below_.end(), later);
-      below_.pop_back();
+  face_ok.assign(nf, 1);
+  for (std::size_t f = 0; f < nf; ++f) {
+    const Triangle& t = faces[f];
+    if (t[0] >= nv || t[1] >= nv || t[2] >= nv) {
+      status = make_error(ErrorKind::invalid_input, "geodesic_index_out_of_range",
+                          "a face refers to a vertex that does not exist");
       return;
     }
-    settle();
-    buckets_[0].pop_back();
-    if (buckets_[0].empty()) nonempty_ &= ~std::uint64_t{1};
+    if (t[0] == t[1] || t[1] == t[2] || t[2] == t[0]) face_ok[f] = 0;
   }
-
- private:
-  // The key's bits sort as the key (a non-negative double).
-  struct Entry {
+  // Half-edges sorted by their undirected key give the edges and their faces.
+  struct HalfEdge {
     std::uint64_t key;
-    std::uint32_t id, version;
+    FaceId face;
+    std::uint8_t corner;
   };
-  // Keys are non-negative, so their top (sign) bit never differs: 64 buckets suffice.
-  static constexpr int kBuckets = 64;
-  static constexpr std::uint64_t kNone = ~std::uint64_t{0};
-  static bool later(const Entry& a, const Entry& b) { return a.key > b.key; }
-  static QueueEntry decode(const Entry& e) { return {std::bit_cast<double>(e.key), e.id, e.version}; }
-  // Bucket 0 holds entries whose key equals last_; bucket b > 0 those whose highest bit differing
-  // from last_ is bit b - 1.
-  int bucket_of(std::uint64_t key) const { return key == last_ ? 0 : 64 - std::countl_zero(key ^ last_); }
-  void put(const Entry& e) {
-    const int b = bucket_of(e.key);
-    buckets_[b].push_back(e);
-    bucket_min_[b] = std::min(bucket_min_[b], e.key);
-    nonempty_ |= std::uint64_t{1} << b;
-  }
-  // Makes bucket 0 non-empty (the queue is not empty and below_ is).
-  void settle() {
-    if (!buckets_[0].empty()) return;
-    const int b = std::countr_zero(nonempty_);
-    last_ = bucket_min_[b];
-    bucket_min_[b] = kNone;
-    nonempty_ &= ~(std::uint64_t{1} << b);
-    // Every entry of the bucket now differs from last_ below bit b - 1, so it moves to a lower
-    // bucket (the smallest to bucket 0); the bucket is swapped out first because put() never
-    // writes back into it.
-    scratch_.swap(buckets_[b]);
-    for (const Entry& e : scratch_) put(e);
-    scratch_.clear();
-  }
-  std::array<std::vector<Entry>, kBuckets> buckets_;
-  std::array<std::uint64_t, kBuckets> bucket_min_ = [] {
-    std::array<std::uint64_t, kBuckets> m{};
-    m.fill(kNone);
-    return m;
-  }();
-  std::uint64_t nonempty_ = 0;  // bit b: bucket b is not empty
-  std::vector<Entry> below_, scratch_;
-  std::uint64_t last_ = 0;
-  std::size_t n_ = 0;
-};
-
-inline double window_distance(const Window& w, double x) {
-  return w.sigma + len2(x - w.sx, w.sy);
-}
-inline double window_key(const Window& w) {
-  if (w.sx >= w.b0 && w.sx <= w.b1) return w.sigma + w.sy;
-  return w.sigma + std::min(len2(w.b0 - w.sx, w.sy), len2(w.b1 - w.sx, w.sy));
-}
-
-// Intervals on an edge, few enough that a small inline array beats std::vector. Left
-// uninitialised on purpose: only the first n entries are ever read, and zeroing 512 bytes per
-// temporary was a measurable part of the trimming step.
-struct Intervals {
-  std::array<std::array<double, 2>, 32> v;
-  int n = 0;
-  // On overflow the last interval is stretched instead: a window kept where another is shorter
-  // only costs work, a dropped piece would leave a hole in the front.
-  void add(double a, double b) {
-    if (n < static_cast<int>(v.size())) {
-      v[n++] = {a, b};
-    } else {
-      v[n - 1][1] = std::max(v[n - 1][1], b);
+  BigVector<HalfEdge> he;
+  he.reserve(3 * nf);
+  for (std::size_t f = 0; f < nf; ++f) {
+    if (!face_ok[f]) continue;
+    for (std::uint8_t i = 0; i < 3; ++i) {
+      const VertexId a = faces[f][i], b = faces[f][(i + 1) % 3];
+      const std::uint64_t key = (std::uint64_t{std::min(a, b)} << 32) | std::max(a, b);
+      he.push_back({key, static_cast<FaceId>(f), i});
     }
   }
-  // Removes [a, b] from every interval.
-  void subtract(double a, double b, double min_width) {
-    Intervals out;
-    for (int i = 0; i < n; ++i) {
-      const double lo = v[i][0], hi = v[i][1];
-      if (b <= lo || a >= hi) {
-        out.add(lo, hi);
-        continue;
-      }
-      if (a - lo > min_width) out.add(lo, a);
-      if (hi - b > min_width) out.add(b, hi);
-    }
-    n = out.n;
-    std::copy(out.v.begin(), out.v.begin() + out.n, v.begin());
-  }
-};
-
-// An edge's windows are disjoint; each edge keeps them sorted by position in a contiguous run of
-// these entries, so an insertion scans a few packed ends and reads only the windows it overlaps
-// (following a per-edge linked list missed the cache at almost every window). The start of a
-// window is not stored: the previous entry's end bounds it, and the windows an insertion reads
-// hold it (16-byte entries instead of 24: the runs' memory is first touched by the first query).
-struct SlotEntry {
-  double b1;
-  std::uint32_t id;
-};
-// An entry of insert()'s replacement list, with the start it is sorted by.
-struct ReplEntry {
-  double b0;
-  SlotEntry e;
-};
-// An edge's run: `count` entries at `run`, room for SlotArena::capacity(cap_class).
-struct EdgeSlot {
-  SlotEntry* run = nullptr;
-  std::uint32_t count = 0;
-  std::uint8_t cap_class = 0;
-  bool retired = false;  // the front has passed: its windows are freed
-  // Largest distance of any window inserted on the edge (at its ends; a window's distance is
-  // convex): trimming keeps the smaller distance, so the edge's field never exceeds it. Once
-  // retired: the bound of the whole field, gaps included (field_bound).
-  double max_distance = 0;
-};
-
-// Runs of SlotEntry carved from fixed chunks (never moved, so no copying growth). A run that
-// outgrows its room moves to one twice as large; the old run goes to a free list of its size and
-// is reused by the next edge that needs that size, so the live runs stay packed. The memory is
-// kept across queries, like the window pool's.
-class SlotArena {
- public:
-  static constexpr int kClasses = 26;  // room for 4 << k entries, k < kClasses
-  SlotArena() = default;
-  SlotArena(const SlotArena&) = delete;
-  SlotArena& operator=(const SlotArena&) = delete;
-  ~SlotArena() {
-    for (SlotEntry* c : chunks_) std::free(c);
-    for (SlotEntry* c : big_) std::free(c);
-  }
-  static std::uint32_t capacity(int cap_class) { return 4u << cap_class; }
-  void clear() {
-    chunk_ = 0;
-    used_ = 0;
-    for (auto& f : free_) f.clear();
-    for (SlotEntry* c : big_) std::free(c);
-    big_.clear();
-  }
-  SlotEntry* allocate(int cap_class) {
-    if (cap_class >= kClasses) throw std::bad_alloc();
-    if (!free_[cap_class].empty()) {
-      SlotEntry* r = free_[cap_class].back();
-      free_[cap_class].pop_back();
-      return r;
-    }
-    const std::size_t cap = capacity(cap_class);
-    if (cap > kChunkEntries) {  // a run longer than a chunk (pathological): a block of its own
-      big_.push_back(raw_block(cap * sizeof(SlotEntry)));
-      return big_.back();
-    }
-    if (used_ + cap > kChunkEntries) ++chunk_, used_ = 0;
-    if (chunk_ >= chunks_.size()) chunks_.push_back(raw_block(kChunkEntries * sizeof(SlotEntry)));
-    SlotEntry* r = chunks_[chunk_] + used_;
-    used_ += cap;
-    return r;
-  }
-  void release(SlotEntry* run, int cap_class) { free_[cap_class].push_back(run); }
-
- private:
-  static constexpr std::size_t kChunkEntries = kHugePageBytes / sizeof(SlotEntry);  // one huge page
-  static SlotEntry* raw_block(std::size_t bytes) { return static_cast<SlotEntry*>(allocate_huge_pages(bytes)); }
-  std::vector<SlotEntry*> chunks_, big_;
-  std::array<std::vector<SlotEntry*>, kClasses> free_;
-  std::size_t chunk_ = 0, used_ = 0;
-};
-
-// Window storage in fixed-size chunks: a full propagation creates over a million windows, and a
-// growing std::vector copied all of them at every doubling (and touched twice the memory). Chunks
-// are kept across queries, so repeated queries reuse the memory. A chunk is one 2 MiB huge page
-// where the kernel allows it: first-touch page faults were a tenth of a full propagation.
-class WindowPool {
- public:
-  static constexpr std::uint32_t kShift = 15, kChunk = 1u << kShift, kMask = kChunk - 1;
-  static constexpr std::size_t kChunkBytes = std::size_t{kChunk} * sizeof(Window);
-  WindowPool() = default;
-  WindowPool(const WindowPool&) = delete;
-  WindowPool& operator=(const WindowPool&) = delete;
-  ~WindowPool() {
-    for (Window* c : chunks_) std::free(c);
-  }
-  Window& operator[](std::uint32_t id) { return chunks_[id >> kShift][id & kMask]; }
-  const Window& operator[](std::uint32_t id) const { return chunks_[id >> kShift][id & kMask]; }
-  std::size_t size() const { return size_; }
-  void clear() { size_ = 0; }
-  void push_back(const Window& w) {
-    if ((size_ >> kShift) >= chunks_.size()) chunks_.push_back(static_cast<Window*>(allocate_huge_pages(kChunkBytes)));
-    Window* slot = &chunks_[size_ >> kShift][size_ & kMask];
-    new (slot) Window(w);
-    ++size_;
-  }
-
- private:
-  std::vector<Window*> chunks_;
-  std::size_t size_ = 0;
-};
-
-// A growable array of trivially copyable values whose push_back is a store and an increment (the
-// growth is out of line): std::vector's was not inlined in the front method's loops, and its calls
-// were a twentieth of a propagation.
-template <class T>
-class PodVector {
- public:
-  PodVector() = default;
-  PodVector(const PodVector&) = delete;
-  PodVector& operator=(const PodVector&) = delete;
-  ~PodVector() { std::free(data_); }
-  void clear() { size_ = 0; }
-  std::size_t size() const { return size_; }
-  bool empty() const { return size_ == 0; }
-  T& operator[](std::size_t i) { return data_[i]; }
-  const T& operator[](std::size_t i) const { return data_[i]; }
-  T& back() { return data_[size_ - 1]; }
-  void push_back(const T& v) {
-    if (size_ == capacity_) grow();
-    data_[size_++] = v;
-  }
-  void pop_back() { --size_; }
-  T* begin() { return data_; }
-  T* end() { return data_ + size_; }
-  const T* begin() const { return data_; }
-  const T* end() const { return data_ + size_; }
-
- private:
-  [[gnu::noinline]] void grow() {
-    const std::size_t capacity = capacity_ == 0 ? 64 : 2 * capacity_;
-    T* data = static_cast<T*>(std::realloc(data_, capacity * sizeof(T)));
-    if (data == nullptr) throw std::bad_alloc();
-    data_ = data;
-    capacity_ = capacity;
-  }
-  T* data_ = nullptr;
-  std::size_t size_ = 0, capacity_ = 0;
-};
-
-// The large arrays (mesh precomputation, per-vertex and per-edge query state) are on huge pages
-// from 512 KiB up (core/huge_pages.h): first-touch page faults of 4 KiB pages were about half of
-// building the solver on bunny_hr (the layout builds one per run).
-template <class T>
-using BigVector = HugePageVector<T, std::size_t{512} << 10>;
-
-}  // namespace
-
-struct GeodesicSolver::Impl {
-  // ---- mesh precomputation ----
-  BigVector<Vec3> pos;
-  BigVector<Triangle> faces;
-  std::vector<std::uint8_t> face_ok;  // false: repeated index, ignored
-  BigVector<Edge> edges;
-  BigVector<std::array<std::uint32_t, 3>> face_edges;  // edge of corners (i, i+1)
-  // Per edge and side: the opposite vertex in the edge's frame (v[0] at the origin, v[1] on +x),
-  // at y >= 0; every propagated window needs it.
-  BigVector<std::array<Vec2, 2>> opp2;
-  std::vector<std::uint32_t> vf_offset;
-  BigVector<std::uint32_t> vf_faces;        // vertex -> incident faces
-  // Vertex -> incident edges, with the far vertex and the length inline (the edge-graph search
-  // then reads one packed list per vertex).
-  struct VertexEdge {
-    double length;
-    VertexId other;
-    std::uint32_t edge;
-  };
-  std::vector<std::uint32_t> ve_offset;
-  BigVector<VertexEdge> ve_edges;
-  std::vector<std::uint8_t> vflags;
-  // Ordered fans of the saddle and boundary vertices (empty when the fan is not one strip).
-  std::vector<std::uint32_t> fan_offset;
-  BigVector<FanEntry> fan;
-  std::vector<std::uint8_t> fan_closed;
-  BigVector<std::array<double, 3>> corner_angles;  // build() scratch
-  double tiny_edge = 0;
-  // Retiring: how far the front moves before an edge whose field has no bound yet (a window
-  // still queued, a gap next to an unreached vertex) is looked at again: the mean edge length.
-  double retry_step = 0;
-  std::size_t boundary_edges = 0, saddles = 0, pseudo_count = 0;
-  Status status;
-
-  // ---- per query ----
-  bool has_run = false;
-  bool last_targets_final = false;  // targets_only query: its targets are final (not only <= settled)
-  SurfacePoint source_point;
-  std::array<FaceId, 2> source_faces{kInvalidId, kInvalidId};
-  BigVector<double> dist;
-  BigVector<Record> rec;
-  BigVector<double> event_key;  // key of the latest pseudo-source event pushed per vertex
-  std::vector<std::uint8_t> pseudo;  // effective pseudo-source flag (mesh flags + face mask)
-  std::vector<std::uint8_t> is_target;
-  std::vector<VertexId> targets_set;  // the flags set in is_target, cleared by the next query
-  // Per-vertex state is reset only where the previous query wrote it: a vertex is "touched" the
-  // first time a query offers it a distance (vstamp == query_stamp), which also decides its
-  // effective pseudo-source flag under the face mask.
-  BigVector<std::uint32_t> vstamp;
-  std::uint32_t query_stamp = 0;
-  std::vector<VertexId> touched_vertices;
-  // Face mask: none, the dense per-face flags, or the listed faces stamped in fstamp.
-  enum class Mask : std::uint8_t { none, dense, list };
-  Mask mask = Mask::none;
-  BigVector<std::uint32_t> fstamp;
-  std::uint32_t face_stamp = 0;
-  double last_max_distance = kInf;
-  std::vector<std::uint8_t> tied;  // pseudo-source reached by several shortest geodesics
-  WindowPool windows;
-  std::vector<std::uint32_t> free_windows;
-  BigVector<EdgeSlot> edge_slot;
-  SlotArena slot_arena;
-  std::vector<ReplEntry> slot_scratch;  // insert(): the replacement of the entries it overlapped
-  std::vector<std::uint32_t> touched_edges;
-  RadixQueue heap;
-  // Edges that hold windows, by the distance at which they may be retired (its keys rise with the
-  // front, so the window queue's kind of queue fits).
-  RadixQueue retire_queue;  // entries: (distance, edge, 0)
-  std::size_t retired_edges = 0, retire_fallbacks = 0;
-  bool retiring = true;  // GeodesicOptions::retire_passed_edges
-  std::vector<Window> split_scratch;
-  Intervals wins_scratch;
-  const std::vector<std::uint8_t>* allowed = nullptr;  // Mask::dense
-  bool targets_dirty = false;
-  // The stop bounds of the query: the loop stops at the first key above max_distance or at or
-  // above the farthest target's distance, so a window whose smallest distance is already beyond
-  // them is never propagated. It is not inserted either (exact: it could only trim other windows
-  // where they are beyond the bound too); `pruned` remembers that the front did not run out.
-  const std::vector<VertexId>* targets_now = nullptr;
-  double target_max = kInf;
-  double max_distance_now = kInf;
-  bool pruned = false;
-  // targets_only: per target, the best known distance (edge-graph seed, then the windows').
-  bool targets_only = false;
-  std::vector<double> target_ub;
-  std::size_t ellipse_first = 0;  // off_every_ellipse: the target tried first
-  BigVector<double> graph_dist;  // edge-graph search scratch, reset through graph_touched
-  std::vector<VertexId> graph_touched;
-  std::vector<std::pair<double, VertexId>> graph_queue;  // its heap, kept for the capacity
-  std::size_t alive_windows = 0;
-  GeodesicResult stats;
-  double settled = 0;
-  bool complete = false;
-
-  explicit Impl(const TriangleMesh& mesh) { build(mesh); }
-  // The mesh precomputation of `o`, copied (a copy is an order of magnitude faster than build()).
-  explicit Impl(const Impl& o)
-      : pos(o.pos),
-        faces(o.faces),
-        face_ok(o.face_ok),
-        edges(o.edges),
-        face_edges(o.face_edges),
-        opp2(o.opp2),
-        vf_offset(o.vf_offset),
-        vf_faces(o.vf_faces),
-        ve_offset(o.ve_offset),
-        ve_edges(o.ve_edges),
-        vflags(o.vflags),
-        fan_offset(o.fan_offset),
-        fan(o.fan),
-        fan_closed(o.fan_closed),
-        tiny_edge(o.tiny_edge),
-        retry_step(o.retry_step),
-        boundary_edges(o.boundary_edges),
-        saddles(o.saddles),
-        pseudo_count(o.pseudo_count),
-        status(o.status) {}
-
-  // For a face known to exist and be usable.
-  bool mask_allows(FaceId f) const {
-    switch (mask) {
-      case Mask::none:
-        return true;
-      case Mask::dense:
-        return (*allowed)[f] != 0;
-      case Mask::list:
-        return fstamp[f] == face_stamp;
-    }
-    return true;
-  }
-  bool face_allowed(FaceId f) const { return f != kInvalidId && face_ok[f] && mask_allows(f); }
-
-  // First write to v in this query: record it for the next reset and settle its pseudo-source
-  // flag (a vertex between allowed and forbidden faces lies on the region's boundary).
-  void touch(VertexId v) {
-    vstamp[v] = query_stamp;
-    touched_vertices.push_back(v);
-    std::uint8_t p = vflags[v];
-    if (mask != Mask::none) {
-      bool any_in = false, any_out = false;
-      for (std::uint32_t i = vf_offset[v]; i < vf_offset[v + 1]; ++i)
-        (mask_allows(vf_faces[i]) ? any_in : any_out) = true;
-      if (any_in && any_out) p = 1;
-    }
-    pseudo[v] = p;
-  }
-
-  void build(const TriangleMesh& mesh) {
-    pos.assign(mesh.positions.begin(), mesh.positions.end());
-    faces.assign(mesh.faces.begin(), mesh.faces.end());
-    const std::size_t nv = pos.size(), nf = faces.size();
-    for (const Vec3& p : pos) {
-      if (!std::isfinite(p.x) || !std::isfinite(p.y) || !std::isfinite(p.z)) {
-        status = make_error(ErrorKind::invalid_input, "geodesic_non_finite_position",
-                            "a vertex position is not a finite number");
-        return;
-      }
-    }
-    face_ok.assign(nf, 1);
-    for (std::size_t f = 0; f < nf; ++f) {
-      const Triangle& t = faces[f];
-      if (t[0] >= nv || t[1] >= nv || t[2] >= nv) {
-        status = make_error(ErrorKind::invalid_input, "geodesic_index_out_of_range",
-                            "a face refers to a vertex that does not exist");
-        return;
-      }
-      if (t[0] == t[1] || t[1] == t[2] || t[2] == t[0]) face_ok[f] = 0;
-    }
-    // Half-edges sorted by their undirected key give the edges and their faces.
-    struct HalfEdge {
-      std::uint64_t key;
-      FaceId face;
-      std::uint8_t corner;
+  // Sorted by (key, face): bucketed by the smaller vertex (a counting sort), then each bucket
+  // (a vertex's few edges) by (larger vertex, face); the same order as one comparison sort of
+  // the whole list, which was a tenth of the precomputation.
+  {
+    std::vector<std::uint32_t> start(nv + 1, 0);
+    for (const HalfEdge& h : he) ++start[(h.key >> 32) + 1];
+    for (std::size_t v = 0; v < nv; ++v) start[v + 1] += start[v];
+    BigVector<HalfEdge> sorted(he.size());
+    std::vector<std::uint32_t> fill(start.begin(), start.end() - 1);
+    for (const HalfEdge& h : he) sorted[fill[h.key >> 32]++] = h;
+    auto before = [](const HalfEdge& x, const HalfEdge& y) {
+      return x.key != y.key ? x.key < y.key : x.face < y.face;
     };
-    BigVector<HalfEdge> he;
-    he.reserve(3 * nf);
-    for (std::size_t f = 0; f < nf; ++f) {
-      if (!face_ok[f]) continue;
-      for (std::uint8_t i = 0; i < 3; ++i) {
-        const VertexId a = faces[f][i], b = faces[f][(i + 1) % 3];
-        const std::uint64_t key = (std::uint64_t{std::min(a, b)} << 32) | std::max(a, b);
-        he.push_back({key, static_cast<FaceId>(f), i});
-      }
+    for (std::size_t v = 0; v < nv; ++v) {
+      HalfEdge* b = sorted.data() + start[v];
+      const std::size_t n = start[v + 1] - start[v];
+      for (std::size_t i = 1; i < n; ++i)
+        for (std::size_t j = i; j > 0 && before(b[j], b[j - 1]); --j) std::swap(b[j], b[j - 1]);
     }
-    // Sorted by (key, face): bucketed by the smaller vertex (a counting sort), then each bucket
-    // (a vertex's few edges) by (larger vertex, face); the same order as one comparison sort of
-    // the whole list, which was a tenth of the precomputation.
-    {
-      std::vector<std::uint32_t> start(nv + 1, 0);
-      for (const HalfEdge& h : he) ++start[(h.key >> 32) + 1];
-      for (std::size_t v = 0; v < nv; ++v) start[v + 1] += start[v];
-      BigVector<HalfEdge> sorted(he.size());
-      std::vector<std::uint32_t> fill(start.begin(), start.end() - 1);
-      for (const HalfEdge& h : he) sorted[fill[h.key >> 32]++] = h;
-      auto before = [](const HalfEdge& x, const HalfEdge& y) {
-        return x.key != y.key ? x.key < y.key : x.face < y.face;
-      };
-      for (std::size_t v = 0; v < nv; ++v) {
-        HalfEdge* b = sorted.data() + start[v];
-        const std::size_t n = start[v + 1] - start[v];
-        for (std::size_t i = 1; i < n; ++i)
-          for (std::size_t j = i; j > 0 && before(b[j], b[j - 1]); --j) std::swap(b[j], b[j - 1]);
-      }
-      he = std::move(sorted);
+    he = std::move(sorted);
+  }
+  face_edges.assign(nf, {kInvalidId, kInvalidId, kInvalidId});
+  edges.reserve(he.size() / 2 + 16);
+  double length_sum = 0;
+  for (std::size_t i = 0; i < he.size();) {
+    std::size_t j = i;
+    while (j < he.size() && he[j].key == he[i].key) ++j;
+    if (j - i > 2) {
+      status = make_error(ErrorKind::invalid_input, "geodesic_non_manifold_edge",
+                          "an edge has more than two faces; clean the mesh first");
+      return;
     }
-    face_edges.assign(nf, {kInvalidId, kInvalidId, kInvalidId});
-    edges.reserve(he.size() / 2 + 16);
-    double length_sum = 0;
-    for (std::size_t i = 0; i < he.size();) {
-      std::size_t j = i;
-      while (j < he.size() && he[j].key == he[i].key) ++j;
-      if (j - i > 2) {
-        status = make_error(ErrorKind::invalid_input, "geodesic_non_manifold_edge",
-                            "an edge has more than two faces; clean the mesh first");
-        return;
-      }
-      Edge e;
-      e.v = {static_cast<VertexId>(he[i].key >> 32), static_cast<VertexId>(he[i].key & 0xFFFFFFFFu)};
-      for (std::size_t k = i; k < j; ++k) {
-        const FaceId f = he[k].face;
-        e.f[k - i] = f;
-        e.opp[k - i] = faces[f][(he[k].corner + 2) % 3];
-        face_edges[f][he[k].corner] = static_cast<std::uint32_t>(edges.size());
-      }
-      e.length = distance(pos[e.v[0]], pos[e.v[1]]);
-      length_sum += e.length;
-      if (j - i == 1) ++boundary_edges;
-      edges.push_back(e);
-      i = j;
+    Edge e;
+    e.v = {static_cast<VertexId>(he[i].key >> 32), static_cast<VertexId>(he[i].key & 0xFFFFFFFFu)};
+    for (std::size_t k = i; k < j; ++k) {
+      const FaceId f = he[k].face;
+      e.f[k - i] = f;
+      e.opp[k - i] = faces[f][(he[k].corner + 2) % 3];
+      face_edges[f][he[k].corner] = static_cast<std::uint32_t>(edges.size());
     }
-    opp2.assign(edges.size(), {});
-    for (std::size_t i = 0; i < edges.size(); ++i) {
-      const Edge& e = edges[i];
-      if (!(e.length > 0)) continue;
-      const Vec3 a3 = pos[e.v[0]];
-      const Vec3 u = (pos[e.v[1]] - a3) / e.length;
-      for (int k = 0; k < 2; ++k) {
-        if (e.opp[k] == kInvalidId) continue;
-        const Vec3 ac = pos[e.opp[k]] - a3;
-        opp2[i][k] = {dot(ac, u), norm(cross(u, ac))};
-      }
+    e.length = distance(pos[e.v[0]], pos[e.v[1]]);
+    length_sum += e.length;
+    if (j - i == 1) ++boundary_edges;
+    edges.push_back(e);
+    i = j;
+  }
+  opp2.assign(edges.size(), {});
+  for (std::size_t i = 0; i < edges.size(); ++i) {
+    const Edge& e = edges[i];
+    if (!(e.length > 0)) continue;
+    const Vec3 a3 = pos[e.v[0]];
+    const Vec3 u = (pos[e.v[1]] - a3) / e.length;
+    for (int k = 0; k < 2; ++k) {
+      if (e.opp[k] == kInvalidId) continue;
+      const Vec3 ac = pos[e.opp[k]] - a3;
+      opp2[i][k] = {dot(ac, u), norm(cross(u, ac))};
     }
-    tiny_edge = edges.empty() ? 0.0 : kTinyEdge * length_sum / static_cast<double>(edges.size());
-    retry_step = edges.empty() ? 0.0 : length_sum / static_cast<double>(edges.size());
+  }
+  tiny_edge = edges.empty() ? 0.0 : kTinyEdge * length_sum / static_cast<double>(edges.size());
+  retry_step = edges.empty() ? 0.0 : length_sum / static_cast<double>(edges.size());
 
-    vf_offset.assign(nv + 1, 0);
+  vf_offset.assign(nv + 1, 0);
+  for (std::size_t f = 0; f < nf; ++f)
+    if (face_ok[f])
+      for (VertexId v : faces[f]) ++vf_offset[v + 1];
+  for (std::size_t v = 0; v < nv; ++v) vf_offset[v + 1] += vf_offset[v];
+  vf_faces.resize(vf_offset[nv]);
+  {
+    std::vector<std::uint32_t> fill(vf_offset.begin(), vf_offset.end() - 1);
     for (std::size_t f = 0; f < nf; ++f)
       if (face_ok[f])
-        for (VertexId v : faces[f]) ++vf_offset[v + 1];
-    for (std::size_t v = 0; v < nv; ++v) vf_offset[v + 1] += vf_offset[v];
-    vf_faces.resize(vf_offset[nv]);
-    {
-      std::vector<std::uint32_t> fill(vf_offset.begin(), vf_offset.end() - 1);
-      for (std::size_t f = 0; f < nf; ++f)
-        if (face_ok[f])
-          for (VertexId v : faces[f]) vf_faces[fill[v]++] = static_cast<std::uint32_t>(f);
-    }
-
-    ve_offset.assign(nv + 1, 0);
-    for (const Edge& e : edges) ++ve_offset[e.v[0] + 1], ++ve_offset[e.v[1] + 1];
-    for (std::size_t v = 0; v < nv; ++v) ve_offset[v + 1] += ve_offset[v];
-    ve_edges.resize(ve_offset[nv]);
-    {
-      std::vector<std::uint32_t> fill(ve_offset.begin(), ve_offset.end() - 1);
-      for (std::size_t i = 0; i < edges.size(); ++i)
-        for (int k = 0; k < 2; ++k)
-          ve_edges[fill[edges[i].v[k]]++] = {edges[i].length, edges[i].v[1 - k], static_cast<std::uint32_t>(i)};
-    }
-
-    vflags.assign(nv, 0);
-    for (const Edge& e : edges)
-      if (e.f[1] == kInvalidId) vflags[e.v[0]] |= kBoundary, vflags[e.v[1]] |= kBoundary;
-    std::vector<double> angle_sum(nv, 0.0);
-    // Corner angles of the non-degenerate faces (the only ones in fans), for build_fans.
-    corner_angles.assign(nf, {0.0, 0.0, 0.0});
-    for (std::size_t f = 0; f < nf; ++f) {
-      if (!face_ok[f]) continue;
-      const Triangle& t = faces[f];
-      double max_len = 0;
-      for (int i = 0; i < 3; ++i) max_len = std::max(max_len, distance(pos[t[i]], pos[t[(i + 1) % 3]]));
-      const double twice_area = norm(cross(pos[t[1]] - pos[t[0]], pos[t[2]] - pos[t[0]]));
-      if (!(max_len > 0) || twice_area <= kDegenerateArea * max_len * max_len) {
-        for (VertexId v : t) vflags[v] |= kDegenerate;
-        continue;
-      }
-      for (int i = 0; i < 3; ++i) {
-        const Vec3 a = pos[t[(i + 1) % 3]] - pos[t[i]], b = pos[t[(i + 2) % 3]] - pos[t[i]];
-        corner_angles[f][i] = std::atan2(norm(cross(a, b)), dot(a, b));
-        angle_sum[t[i]] += corner_angles[f][i];
-      }
-    }
-    for (std::size_t v = 0; v < nv; ++v) {
-      if (!(vflags[v] & kBoundary) && angle_sum[v] > 2 * kPi + kSaddleExcess) {
-        vflags[v] |= kSaddle;
-        ++saddles;
-      }
-      if (vflags[v] != 0) ++pseudo_count;
-    }
-    build_fans();
-    corner_angles.clear();
-    corner_angles.shrink_to_fit();
-    status = Status::success();
+        for (VertexId v : faces[f]) vf_faces[fill[v]++] = static_cast<std::uint32_t>(f);
   }
 
-  static VertexId third_vertex(const Triangle& t, VertexId a, VertexId b) {
-    for (VertexId x : t)
-      if (x != a && x != b) return x;
-    return kInvalidId;
+  ve_offset.assign(nv + 1, 0);
+  for (const Edge& e : edges) ++ve_offset[e.v[0] + 1], ++ve_offset[e.v[1] + 1];
+  for (std::size_t v = 0; v < nv; ++v) ve_offset[v + 1] += ve_offset[v];
+  ve_edges.resize(ve_offset[nv]);
+  {
+    std::vector<std::uint32_t> fill(ve_offset.begin(), ve_offset.end() - 1);
+    for (std::size_t i = 0; i < edges.size(); ++i)
+      for (int k = 0; k < 2; ++k)
+        ve_edges[fill[edges[i].v[k]]++] = {edges[i].length, edges[i].v[1 - k], static_cast<std::uint32_t>(i)};
   }
 
-  FaceId face_across(FaceId g, VertexId a, VertexId b) const {
-    for (int k = 0; k < 3; ++k) {
-      const Edge& e = edges[face_edges[g][k]];
-      if ((e.v[0] == a && e.v[1] == b) || (e.v[0] == b && e.v[1] == a)) return e.f[0] == g ? e.f[1] : e.f[0];
-    }
-    return kInvalidId;
-  }
-
-  void build_fans() {
-    const std::size_t nv = pos.size();
-    fan_offset.assign(nv + 1, 0);
-    fan_closed.assign(nv, 0);
-    fan.clear();
-    std::vector<FanEntry> strip;
-    for (std::size_t vi = 0; vi < nv; ++vi) {
-      fan_offset[vi] = static_cast<std::uint32_t>(fan.size());
-      const VertexId v = static_cast<VertexId>(vi);
-      if (!(vflags[v] & (kSaddle | kBoundary)) || (vflags[v] & kDegenerate)) continue;
-      const std::uint32_t count = vf_offset[v + 1] - vf_offset[v];
-      if (count == 0) continue;
-      // Start at a boundary edge when there is one, so an open fan is walked end to end (only a
-      // boundary vertex has one).
-      FaceId start = vf_faces[vf_offset[v]];
-      VertexId first = kInvalidId;
-      for (std::uint32_t i = vf_offset[v]; i < vf_offset[v + 1] && first == kInvalidId && (vflags[v] & kBoundary); ++i) {
-        const FaceId g = vf_faces[i];
-        for (VertexId x : faces[g])
-          if (x != v && face_across(g, v, x) == kInvalidId) start = g, first = x;
-      }
-      bool closed = first == kInvalidId;
-      if (closed) first = faces[start][0] != v ? faces[start][0] : faces[start][1];
-      strip.clear();
-      FaceId g = start;
-      VertexId x = first;
-      double theta = 0;
-      while (g != kInvalidId && strip.size() <= count) {
-        const VertexId y = third_vertex(faces[g], v, x);
-        const Triangle& tg = faces[g];
-        const double a = corner_angles[g][tg[0] == v ? 0 : tg[1] == v ? 1 : 2];
-        const double l2 = distance(pos[v], pos[y]);
-        strip.push_back({g, x, y, theta, a, distance(pos[v], pos[x]), {l2 * std::cos(a), l2 * std::sin(a)}});
-        theta += a;
-        const FaceId next = face_across(g, v, y);
-        if (next == start) break;
-        g = next;
-        x = y;
-      }
-      if (strip.size() != count) continue;  // not a single strip: emit everywhere
-      fan_closed[v] = closed;
-      fan.insert(fan.end(), strip.begin(), strip.end());
-    }
-    fan_offset[nv] = static_cast<std::uint32_t>(fan.size());
-  }
-
-  // A face laid out in a window's edge frame: corners and their 2D positions.
-  struct WalkFace {
-    FaceId f = kInvalidId;
-    std::array<VertexId, 3> c{};
-    std::array<Vec2, 3> p{};
-  };
-
-  // The face a window record starts in, in that window's frame (edge v0 -> v1 along +x, the
-  // source at (sx, -sy)); false when that side of the edge has no face.
-  bool start_face(const Record& r, WalkFace& wf) const {
-    const Edge& e = edges[r.edge];
-    const FaceId f0 = e.f[r.start_side];
-    if (f0 == kInvalidId) return false;
-    // opp2 holds the opposite vertex in this frame, computed as (dot(ao, u), |u x ao|) (records
-    // exist only on edges longer than tiny_edge, where opp2 is set).
-    const Vec2 o = opp2[r.edge][r.start_side];
-    wf.f = f0;
-    for (int k = 0; k < 3; ++k) {
-      const VertexId v = faces[f0][k];
-      wf.c[k] = v;
-      if (v == e.v[0]) wf.p[k] = {0, 0};
-      else if (v == e.v[1]) wf.p[k] = {e.length, 0};
-      else wf.p[k] = {o.x, r.start_side == r.window_side ? o.y : -o.y};
-    }
-    return true;
-  }
-
-  // Angle, in v's fan, of the direction from v back along its shortest path; false if unknown.
-  bool incoming_angle(VertexId v, const Record& r, double& theta) const {
-    const std::uint32_t b = fan_offset[v], e_ = fan_offset[v + 1];
-    if (b == e_) return false;
-    if (r.kind == Record::direct) {
-      if (r.origin == kInvalidId) return false;
-      for (std::uint32_t i = b; i < e_; ++i) {
-        if (fan[i].first == r.origin) return theta = fan[i].start, true;
-        if (fan[i].second == r.origin) return theta = fan[i].start + fan[i].angle, true;
-      }
-      return false;
-    }
-    WalkFace wf;
-    if (r.kind != Record::window || !start_face(r, wf)) return false;
-    auto p2 = [&](VertexId x) { return wf.p[x == wf.c[0] ? 0 : x == wf.c[1] ? 1 : 2]; };
-    for (std::uint32_t i = b; i < e_; ++i) {
-      if (fan[i].face != wf.f) continue;
-      const Vec2 pv = p2(v), e1 = p2(fan[i].first) - pv, e2 = p2(fan[i].second) - pv;
-      const Vec2 dir = Vec2{r.sx, -r.sy} - pv;
-      const double sgn = cross2(e1, e2) >= 0 ? 1.0 : -1.0;
-      theta = fan[i].start + std::atan2(sgn * cross2(e1, dir), dot2(e1, dir));
-      return true;
-    }
-    return false;
-  }
-
-  // ---- queue and window pool ----
-  void push_window(std::uint32_t id) {
-    heap.push({window_key(windows[id]), id, windows[id].version});
-  }
-
-  std::uint32_t new_window(const Window& w) {
-    std::uint32_t id;
-    if (!free_windows.empty()) {
-      id = free_windows.back();
-      free_windows.pop_back();
-      const std::uint32_t version = windows[id].version + 1;
-      windows[id] = w;
-      windows[id].version = version;
-    } else {
-      id = static_cast<std::uint32_t>(windows.size());
-      windows.push_back(w);
-      windows[id].version = 0;
-    }
-    windows[id].alive = true;
-    ++stats.windows_created;
-    ++alive_windows;
-    stats.windows_peak = std::max(stats.windows_peak, alive_windows);
-    return id;
-  }
-
-  // Replaces the entries [first, stop) of the edge's run by `repl` (sorted, disjoint from the rest).
-  void splice_entries(std::uint32_t edge, std::uint32_t first, std::uint32_t stop, const std::vector<ReplEntry>& repl) {
-    EdgeSlot& sl = edge_slot[edge];
-    const std::uint32_t n = sl.count - (stop - first) + static_cast<std::uint32_t>(repl.size());
-    const bool grow = sl.run == nullptr || n > SlotArena::capacity(sl.cap_class);
-    if (grow) {
-      if (n == 0) return;
-      int k = sl.cap_class;
-      while (SlotArena::capacity(k) < n) ++k;
-      SlotEntry* dst = slot_arena.allocate(k);
-      if (sl.run == nullptr) {
-        touched_edges.push_back(edge);
-        if (retiring) {
-          retire_queue.push({sl.max_distance, edge, 0});
-        }
-      } else {
-        std::copy(sl.run, sl.run + first, dst);
-        std::copy(sl.run + stop, sl.run + sl.count, dst + first + repl.size());
-        slot_arena.release(sl.run, sl.cap_class);
-      }
-      for (std::size_t i = 0; i < repl.size(); ++i) dst[first + i] = repl[i].e;
-      sl.run = dst;
-      sl.cap_class = static_cast<std::uint8_t>(k);
-    } else {
-      if (stop != first + repl.size())
-        std::memmove(sl.run + first + repl.size(), sl.run + stop, (sl.count - stop) * sizeof(SlotEntry));
-      for (std::size_t i = 0; i < repl.size(); ++i) sl.run[first + i] = repl[i].e;
-    }
-    sl.count = n;
-  }
-
-  // Two records of (nearly) the same distance that arrive from different directions.
-  bool distinct_directions(VertexId v, const Record& a, const Record& b) const {
-    double ta = 0, tb = 0;
-    // The same record twice (adjacent pieces of one trimmed window both reach v, or a pseudo-source
-    // offers a neighbour from both faces of their edge): one direction. (When its angle cannot be
-    // told, v emits everywhere anyway: emit() needs the angle of its record to limit the shadow.)
-    if (a.kind == b.kind && a.window_side == b.window_side && a.start_side == b.start_side && a.edge == b.edge &&
-        a.origin == b.origin && a.sx == b.sx && a.sy == b.sy)
-      return false;
-    if (!incoming_angle(v, a, ta) || !incoming_angle(v, b, tb)) return true;
-    double diff = std::abs(ta - tb);
-    if (fan_closed[v]) {
-      const std::uint32_t last = fan_offset[v + 1] - 1;
-      const double total = fan[last].start + fan[last].angle;
-      diff = std::fmod(diff, total);
-      diff = std::min(diff, total - diff);
-    }
-    return diff > kShadowMargin;
-  }
-
-  // A path of length d to v, reached as r says. A pseudo-source reached by two geodesics of
-  // (nearly) the same length from distinct directions is tied (it emits everywhere). The windows
-  // method schedules the vertex's event; the front method queues it, or, when it has already
-  // emitted (settled), has it emit again once it got shorter or tied (later, not from inside a
-  // crossing: a chain of such vertices would otherwise recurse).
-  void offer(VertexId v, double d, const Record& r) {
-    if (vstamp[v] != query_stamp) touch(v);
-    if (!(d < dist[v])) {
-      if (pseudo[v] && !tied[v] && d <= dist[v] * (1 + kTie) && distinct_directions(v, r, rec[v])) {
-        tied[v] = 1;
-        if (front_mode && front_settled[v]) front_reemit.push_back(v);
-      }
-      return;
-    }
-    const double old = dist[v];
-    bool emit_again = false;
-    if (pseudo[v]) {
-      const bool near = std::isfinite(old) && d >= old * (1 - kTie);
-      const bool was_tied = tied[v];
-      tied[v] = near && (tied[v] || distinct_directions(v, r, rec[v]));
-      emit_again = d < old * (1 - kTrimTolerance) || (tied[v] && !was_tied);
-    }
-    dist[v] = d;
-    rec[v] = r;
-    if (front_mode) {
-      if (!front_settled[v]) heap.push({d, v, 0});
-      else if (emit_again) front_reemit.push_back(v);
-      return;
-    }
-    if (is_target[v]) targets_dirty = true;
-    const double key = d * (1 + kTie);
-    if (pseudo[v] && key < event_key[v] - kTrimTolerance * d) {
-      event_key[v] = key;
-      heap.push({key, v | kVertexEventBit, 0});
-    }
-  }
-
-  Record window_record(const Window& w, std::uint8_t start_side) const {
-    Record r;
-    r.kind = Record::window;
-    r.window_side = w.side;
-    r.start_side = start_side;
-    r.edge = w.edge;
-    r.origin = w.origin;
-    r.sx = w.sx;
-    r.sy = w.sy;
-    return r;
-  }
-
-  static Record direct_record(VertexId from) {
-    Record r;
-    r.kind = Record::direct;
-    r.origin = from;
-    return r;
-  }
-
-  // Splits the overlap [lo, hi] of windows n (new) and o (old) into the parts where n is shorter,
-  // written to `kept` (an out-parameter: returning the 520-byte struct by value copied it, and
-  // `Intervals{}` zeroed it, on every overlap).
-  static void new_wins(const Window& n, const Window& o, double lo, double hi, double edge_len, Intervals& kept) {
-    new_wins(n, o, lo, hi, len2(lo - n.sx, n.sy), len2(hi - n.sx, n.sy), len2(lo - o.sx, o.sy), len2(hi - o.sx, o.sy),
-             edge_len, kept);
-  }
-  // The same with the distances from each source to lo and hi given (rn0 = |(lo - n.sx, n.sy)|...).
-  static void new_wins(const Window& n, const Window& o, double lo, double hi, double rn0, double rn1, double ro0,
-                       double ro1, double edge_len, Intervals& kept) {
-    kept.n = 0;
-    // g < 0 where the new window is shorter by more than the tolerance.
-    auto g = [&](double x) {
-      const double dold = window_distance(o, x);
-      return window_distance(n, x) - dold + kTrimTolerance * (dold + edge_len);
-    };
-    // Most overlaps are won or lost as a whole. The distance of a window over [lo, hi] is convex,
-    // so its extremes are bounded by the end values and the foot of the source; when these bounds
-    // settle the sign of g with a margin far above rounding, the sampling below would find that
-    // same sign everywhere, and the answer is known without it.
-    // g's values at lo and hi, and +1 / -1 when its slope bounds prove it (and dn - do) strictly
-    // increasing / decreasing on [lo, hi].
-    double g_lo = 0, g_hi = 0;
-    int monotone = 0;
-    {
-      const double dn0 = n.sigma + rn0, dn1 = n.sigma + rn1;  // window_distance at lo and hi
-      const double do0 = o.sigma + ro0, do1 = o.sigma + ro1;
-      const double dn_min = n.sx > lo && n.sx < hi ? n.sigma + n.sy : std::min(dn0, dn1);
-      const double do_min = o.sx > lo && o.sx < hi ? o.sigma + o.sy : std::min(do0, do1);
-      const double dn_max = std::max(dn0, dn1), do_max = std::max(do0, do1);
-      const double margin = kBoundMargin * (dn_max + do_max + edge_len);
-      if (dn_min - do_max + kTrimTolerance * (do_min + edge_len) >= margin) return;
-      if (dn_max - do_min + kTrimTolerance * (do_max + edge_len) < -margin) {
-        if (hi - lo > kMinWidth * edge_len) kept.add(lo, hi);
-        return;
-      }
-      // Tighter bounds from the slopes (nine overlaps in ten got past the ones above): a
-      // window's distance is convex, so its slope over [lo, hi] lies between its end slopes, and
-      // g' = dn' - (1 - tol) do' lies in [s_lo, s_hi]. Between its end values g then stays
-      // above the two lines through them with these slopes (and below the other two).
-      auto slope = [](double x, double sx, double r, double none) {
-        return r > 0 ? std::clamp((x - sx) / r, -1.0, 1.0) : none;
-      };
-      const double c = 1 - kTrimTolerance;
-      const double s_lo = slope(lo, n.sx, rn0, -1.0) - c * slope(hi, o.sx, ro1, 1.0);
-      const double s_hi = slope(hi, n.sx, rn1, 1.0) - c * slope(lo, o.sx, ro0, -1.0);
-      const double g0 = dn0 - c * do0 + kTrimTolerance * edge_len, g1 = dn1 - c * do1 + kTrimTolerance * edge_len;
-      const double width = hi - lo;
-      // Lowest value of a function with end values ga, gb over [lo, hi] and slope in [sl, sh].
-      auto lowest = [width](double ga, double gb, double sl, double sh) {
-        if (sl >= 0) return ga;
-        if (sh <= 0) return gb;
-        const double t = std::clamp((ga - gb + sh * width) / (sh - sl), 0.0, width);
-        return std::max(ga + sl * t, gb - sh * (width - t));
-      };
-      if (lowest(g0, g1, s_lo, s_hi) >= margin) return;
-      if (-lowest(-g0, -g1, -s_hi, -s_lo) < -margin) {
-        if (hi - lo > kMinWidth * edge_len) kept.add(lo, hi);
-        return;
-      }
-      g_lo = g0, g_hi = g1;
-      if (s_lo > 2 * kTrimTolerance) monotone = 1;
-      else if (s_hi < -2 * kTrimTolerance) monotone = -1;
-    }
-    std::array<double, 16> xs{lo, hi};
-    int count = 2;
-    auto add_split = [&](double x) {
-      if (x > lo && x < hi && count < static_cast<int>(xs.size())) xs[count++] = x;
-    };
-    // Candidate crossings: sigma_n + |(x - pn, hn)| = sigma_o + |(x - po, ho)|. In y = x - po,
-    // squaring twice gives a quadratic whose real roots include every crossing. Spurious roots are
-    // harmless (each piece is classified by evaluating both distances); missed roots are not, so
-    // the equal-sigma case (the most common one: one pseudo-source, two unfoldings) is solved as
-    // the linear equation it is, a slightly negative discriminant counts as a double root, and each
-    // root is polished by Newton steps on the unsquared equation.
-    const double a = o.sigma - n.sigma;
-    const double pn = n.sx - o.sx;
-    const double alpha = -2.0 * pn;
-    const double beta = pn * pn + n.sy * n.sy - o.sy * o.sy - a * a;
-    auto polish = [&](double y) {
-      double x = y + o.sx;
-      for (int it = 0; it < 3; ++it) {
-        const double rn = len2(x - n.sx, n.sy), ro = len2(x - o.sx, o.sy);
-        if (!(rn > 0) || !(ro > 0)) break;
-        const double h = (n.sigma + rn) - (o.sigma + ro);
-        // Equal to a few rounding errors: a Newton step could only move x by about as much.
-        if (std::abs(h) <= 4e-16 * (n.sigma + rn + o.sigma + ro)) break;
-        const double dh = (x - n.sx) / rn - (x - o.sx) / ro;
-        if (!(std::abs(dh) > 1e-300)) break;
-        const double step = h / dh;
-        if (!std::isfinite(step)) break;
-        // Converged to the last bit: further steps would repeat this one exactly.
-        if (x - step == x) break;
-        x -= step;
-      }
-      if (std::isfinite(x)) add_split(x);
-    };
-    if (std::abs(a) <= 1e-15 * (std::abs(n.sigma) + std::abs(o.sigma))) {
-      if (alpha != 0) polish(-beta / alpha);
-    } else {
-      const double qa = alpha * alpha - 4 * a * a, qb = 2 * alpha * beta,
-                   qc = beta * beta - 4 * a * a * o.sy * o.sy;
-      if (qa != 0) {
-        double disc = qb * qb - 4 * qa * qc;
-        if (disc < 0 && disc >= -1e-9 * (qb * qb + std::abs(4 * qa * qc))) disc = 0;
-        if (disc >= 0) {
-          const double sq = std::sqrt(disc);
-          const double q = -0.5 * (qb + (qb >= 0 ? sq : -sq));
-          if (q != 0) {
-            polish(q / qa);
-            polish(qc / q);
-          } else {
-            polish(0.0);
-          }
-        }
-      } else if (qb != 0) {
-        polish(-qc / qb);
-      }
-    }
-    for (int i = 1; i < count; ++i)  // a handful of values: insertion sort
-      for (int j = i; j > 0 && xs[j] < xs[j - 1]; --j) std::swap(xs[j], xs[j - 1]);
-    // Crossing windows (nine in ten of the overlaps that get here): dn - do is monotone, its one
-    // root lies in (lo, hi) and g changes sign, so the new window is shorter on one side of the
-    // root only. No crossing can have been missed, and the sampling below is not needed. (The
-    // root is where the two are equal; the tolerance would move the cut by at most tolerance /
-    // slope, within which neither is shorter by more than the tolerance.)
-    if (monotone != 0 && count == 3 && (g_lo < 0) != (g_hi < 0)) {
-      const double x = xs[1];
-      const double a = g_lo < 0 ? lo : x, b = g_lo < 0 ? x : hi;
-      if (b - a > kMinWidth * edge_len) kept.add(a, b);
-      return;
-    }
-    // Guard against a crossing the algebra still missed: three samples per piece must agree,
-    // otherwise the sign change between two of them is found by bisection.
-    std::array<double, 16> cut{};
-    // A piece left whole keeps its middle sample, so that the classification below can reuse
-    // it where it is the very same point (g is then the same value).
-    std::array<double, 16> mid_x;
-    std::array<std::uint8_t, 16> mid_known{}, mid_in;
-    int cuts = 0;
-    for (int i = 0; i + 1 < count; ++i) {
-      const double x0 = xs[i], x1 = xs[i + 1];
-      const int piece = cuts;
-      cut[cuts++] = x0;
-      if (!(x1 - x0 > 0)) continue;
-      double prev_x = x0 + 0.25 * (x1 - x0);
-      bool prev_in = g(prev_x) < 0;
-      for (int k = 2; k <= 3; ++k) {
-        const double x = x0 + 0.25 * k * (x1 - x0);
-        const bool in = g(x) < 0;
-        if (k == 2) mid_x[piece] = x, mid_in[piece] = in;
-        if (in != prev_in && cuts < static_cast<int>(cut.size()) - 2) {
-          double l = prev_x, r = x;
-          for (int it = 0; it < 60 && r - l > 1e-15 * edge_len; ++it) {
-            const double mid = 0.5 * (l + r);
-            ((g(mid) < 0) == prev_in ? l : r) = mid;
-          }
-          cut[cuts++] = 0.5 * (l + r);
-        }
-        prev_x = x;
-        prev_in = in;
-      }
-      mid_known[piece] = cuts == piece + 1;
-    }
-    cut[cuts++] = hi;
-    Intervals out;
-    for (int i = 0; i + 1 < cuts; ++i) {
-      const double x0 = cut[i], x1 = cut[i + 1];
-      if (!(x1 - x0 > 0)) continue;
-      const double xm = 0.5 * (x0 + x1);
-      if (mid_known[i] && xm == mid_x[i] ? mid_in[i] != 0 : g(xm) < 0) {
-        if (out.n > 0 && out.v[out.n - 1][1] >= x0) {
-          out.v[out.n - 1][1] = x1;
-        } else {
-          out.add(x0, x1);
-        }
-      }
-    }
-    // Slivers below the minimum width are not worth a window of their own.
-    const double min_width = kMinWidth * edge_len;
-    for (int i = 0; i < out.n; ++i)
-      if (out.v[i][1] - out.v[i][0] > min_width) kept.add(out.v[i][0], out.v[i][1]);
-  }
-
-  // Inserts a window on its edge: sets the vertices it reaches, drops it if a vertex gives a
-  // shorter path everywhere, trims it against the windows already there (both directions).
-  void insert(Window w) {
-    const Edge& e = edges[w.edge];
-    const double len = e.length;
-    if (EdgeSlot& sl = edge_slot[w.edge]; sl.retired) {
-      if (window_key(w) > sl.max_distance * (1 + kRetiredDrop) + kMinWidth * len) return;
-      // Not provably longer (no window came this close in the meshes measured): the edge takes
-      // windows again, and no edge is retired for the rest of the query, since an edge retired
-      // and refilled over and over loses the trimming that bounds the work. Distances stay exact
-      // (every window is a real path, and the windows of shortest paths are not the ones lost).
-      sl.retired = false;
-      retiring = false;
-      ++retire_fallbacks;
-    }
-    if (w.b0 <= kEndpointTolerance * len) {
-      w.b0 = 0;
-      offer(e.v[0], window_distance(w, 0), window_record(w, static_cast<std::uint8_t>(1 - w.side)));
-    }
-    if (w.b1 >= (1 - kEndpointTolerance) * len) {
-      w.b1 = len;
-      offer(e.v[1], window_distance(w, len), window_record(w, static_cast<std::uint8_t>(1 - w.side)));
-    }
-    const double d_b0 = window_distance(w, w.b0), d_b1 = window_distance(w, w.b1);
-    if (dominated(w, d_b0, d_b1)) return;
-    // window_key(w), from the end distances already at hand (sigma + min(r0, r1) and
-    // min(sigma + r0, sigma + r1) round alike).
-    const double key = w.sx >= w.b0 && w.sx <= w.b1 ? w.sigma + w.sy : std::min(d_b0, d_b1);
-    if (beyond_bounds(key) || (targets_only && off_every_ellipse(w, key))) {
-      pruned = true;
-      return;
-    }
-
-    const double min_width = kMinWidth * len;
-    Intervals pieces;
-    pieces.add(w.b0, w.b1);
-    std::vector<Window>& extra = split_scratch;  // pieces of old windows split in two
-    extra.clear();
-    const EdgeSlot slot = edge_slot[w.edge];
-    const SlotEntry* run = slot.run;
-    std::uint32_t first = 0;
-    while (first < slot.count && !(run[first].b1 > w.b0)) ++first;
-    std::vector<ReplEntry>& repl = slot_scratch;
-    repl.clear();
-    bool changed = false;
-    std::uint32_t j = first;
-    for (; j < slot.count && pieces.n > 0; ++j) {
-      // Entry j starts where entry j - 1 ends or later.
-      if (j > first && !(run[j - 1].b1 < w.b1)) break;
-      const SlotEntry en = run[j];
-      const std::uint32_t id = en.id;
-      const double en_b0 = windows[id].b0;
-      if (!(en_b0 < w.b1)) break;
-      const double lo = std::max(en_b0, w.b0), hi = std::min(en.b1, w.b1);
-      if (!(hi - lo > 0)) {
-        repl.push_back({en_b0, en});
-        continue;
-      }
-      Intervals& wins = wins_scratch;
-      new_wins(w, windows[id], lo, hi, len, wins);
-      // The old window keeps the overlap except where the new one wins.
-      if (wins.n == 0) {
-        pieces.subtract(lo, hi, min_width);
-        repl.push_back({en_b0, en});
-        continue;
-      }
-      {
-        Intervals keep_new;
-        keep_new.add(lo, hi);
-        for (int i = 0; i < wins.n; ++i) keep_new.subtract(wins.v[i][0], wins.v[i][1], 0.0);
-        for (int i = 0; i < keep_new.n; ++i) pieces.subtract(keep_new.v[i][0], keep_new.v[i][1], min_width);
-      }
-      changed = true;
-      Intervals old_rest;
-      old_rest.add(en_b0, en.b1);
-      for (int i = 0; i < wins.n; ++i) old_rest.subtract(wins.v[i][0], wins.v[i][1], min_width);
-      Window& o = windows[id];
-      if (old_rest.n == 0) {
-        o.alive = false;
-        o.queued = false;
-        ++o.version;
-        --alive_windows;
-        free_windows.push_back(id);
-        continue;
-      }
-      // A trimmed window whose smallest distance did not change keeps its queue entry: the entry
-      // of a new version would have the same key and id, so it would leave the queue at the same
-      // point of the pop sequence (QueueEntry's total order); a quarter of the pushes were these.
-      const double old_key = o.queued ? window_key(o) : 0.0;
-      o.b0 = old_rest.v[0][0];
-      o.b1 = old_rest.v[0][1];
-      if (!o.queued) {
-        ++o.version;
-      } else if (window_key(o) != old_key) {
-        ++o.version;
-        push_window(id);
-      }
-      repl.push_back({o.b0, {o.b1, id}});
-      for (int i = 1; i < old_rest.n; ++i) {
-        Window copy = o;
-        copy.b0 = old_rest.v[i][0];
-        copy.b1 = old_rest.v[i][1];
-        extra.push_back(copy);
-      }
-    }
-    for (std::size_t i = 0; i < extra.size(); ++i) {
-      const bool queued = extra[i].queued;
-      const std::uint32_t id = new_window(extra[i]);
-      Window& c = windows[id];
-      // Pieces of an already propagated window stay propagated.
-      c.queued = queued;
-      if (queued) push_window(id);
-      repl.push_back({c.b0, {c.b1, id}});
-    }
-    const bool queued = face_allowed(e.f[w.side]);
-    for (int i = 0; i < pieces.n; ++i) {
-      Window piece = w;
-      piece.b0 = pieces.v[i][0];
-      piece.b1 = pieces.v[i][1];
-      const std::uint32_t id = new_window(piece);
-      windows[id].queued = queued;
-      if (queued) {
-        // Most windows go in whole: their key is known.
-        if (piece.b0 == w.b0 && piece.b1 == w.b1) heap.push({key, id, windows[id].version});
-        else push_window(id);
-      }
-      repl.push_back({piece.b0, {piece.b1, id}});
-      changed = true;
-    }
-    if (!changed) return;
-    if (pieces.n > 0) {
-      double& m = edge_slot[w.edge].max_distance;
-      m = std::max(m, std::max(d_b0, d_b1));
-    }
-    for (std::size_t i = 1; i < repl.size(); ++i)  // a handful of entries: insertion sort
-      for (std::size_t k = i; k > 0 && repl[k].b0 < repl[k - 1].b0; --k) std::swap(repl[k], repl[k - 1]);
-    splice_entries(w.edge, first, j, repl);
-  }
-
-  double target_bound() {
-    if (targets_dirty) {
-      target_max = 0;
-      for (VertexId t : *targets_now) target_max = std::max(target_max, dist[t]);
-      targets_dirty = false;
-    }
-    return target_max;
-  }
-
-  // Edge-graph Dijkstra from the source inside the allowed faces until every target is reached:
-  // real path lengths, so upper bounds of the targets' geodesic distances.
-  void seed_target_bounds(VertexId source) {
-    const std::vector<VertexId>& targets = *targets_now;
-    target_ub.assign(targets.size(), kInf);
-    if (graph_dist.size() != pos.size()) graph_dist.assign(pos.size(), kInf);
-    for (VertexId v : graph_touched) graph_dist[v] = kInf;
-    graph_touched.clear();
-    std::size_t left = 0;
-    for (VertexId t : targets) left += t != source;
-    std::vector<std::pair<double, VertexId>>& q = graph_queue;
-    q.assign(1, {0.0, source});
-    graph_dist[source] = 0;
-    graph_touched.push_back(source);
-    while (!q.empty() && left > 0) {
-      std::pop_heap(q.begin(), q.end(), std::greater<>());
-      const auto [d, v] = q.back();
-      q.pop_back();
-      if (d > graph_dist[v]) continue;
-      if (is_target[v]) {
-        for (std::size_t i = 0; i < targets.size(); ++i)
-          if (targets[i] == v && target_ub[i] == kInf) target_ub[i] = d, left -= v != source;
-      }
-      // The edges at v with an allowed face, with their stored lengths (the same value as the
-      // distance of the end points: the difference of the positions only changes sign). Walking
-      // v's edges instead of its faces' edges relaxes each once instead of twice; Dijkstra's
-      // distances do not depend on the order of the relaxations.
-      for (std::uint32_t i = ve_offset[v]; i < ve_offset[v + 1]; ++i) {
-        const VertexEdge& ve = ve_edges[i];
-        if (mask != Mask::none) {
-          const Edge& ed = edges[ve.edge];
-          if (!mask_allows(ed.f[0]) && !(ed.f[1] != kInvalidId && mask_allows(ed.f[1]))) continue;
-        }
-        const VertexId n = ve.other;
-        const double nd = d + ve.length;
-        if (nd < graph_dist[n]) {
-          if (graph_dist[n] == kInf) graph_touched.push_back(n);
-          graph_dist[n] = nd;
-          q.push_back({nd, n});
-          std::push_heap(q.begin(), q.end(), std::greater<>());
-        }
-      }
-    }
-    for (std::size_t i = 0; i < targets.size(); ++i)
-      if (targets[i] == source) target_ub[i] = 0;
-  }
-
-  // targets_only: no target can be reached through w faster than it already is.
-  bool off_every_ellipse(const Window& w) { return off_every_ellipse(w, window_key(w)); }
-  bool off_every_ellipse(const Window& w, double key) {
-    const Edge& e = edges[w.edge];
-    if (!(e.length > 0)) return false;
-    const Vec3 a3 = pos[e.v[0]];
-    const Vec3 u = (pos[e.v[1]] - a3) / e.length;
-    const std::vector<VertexId>& targets = *targets_now;
-    const std::size_t count = targets.size();
-    // The answer is an "and" over the targets, so their order is free: the target that kept the
-    // last window is tried first (neighbouring windows mostly lead to the same target).
-    for (std::size_t k = 0; k < count; ++k) {
-      const std::size_t i = (ellipse_first + k) % count;
-      const double ub = std::min(target_ub[i], dist[targets[i]]);
-      if (!std::isfinite(ub)) return ellipse_first = i, false;
-      // Straight distance from the target to the window's piece of the edge.
-      const Vec3 at = pos[targets[i]] - a3;
-      const double x = std::clamp(dot(at, u), w.b0, w.b1);
-      const double lb = key + norm(at - u * x);
-      if (lb <= ub * (1 + kEllipseMargin)) return ellipse_first = i, false;
-    }
-    return true;
-  }
-
-  bool beyond_bounds(double key) {
-    return key > max_distance_now || (!targets_now->empty() && key >= target_bound());
-  }
-
-  // A window is useless when a path through one end vertex and then along the edge is shorter
-  // at every point. D(x) - x is non-increasing, so comparing at the far end suffices (and alike
-  // for the other vertex).
-  bool dominated(const Window& w) const {
-    return dominated(w, window_distance(w, w.b0), window_distance(w, w.b1));
-  }
-  // The same with the window's distances at b0 and b1 given.
-  bool dominated(const Window& w, double d0, double d1) const { return dominated(edges[w.edge], w.b0, w.b1, d0, d1); }
-  // The same for the piece [b0, b1] of a window on e.
-  bool dominated(const Edge& e, double b0, double b1, double d0, double d1) const {
-    const double tol = kTrimTolerance * (d0 + d1 + e.length);
-    if (d1 > dist[e.v[0]] + b1 + tol) return true;
-    if (d0 > dist[e.v[1]] + (e.length - b0) + tol) return true;
-    return false;
-  }
-
-  // Upper bound of the distance field on edge e (see retire_passed_edges); infinity when a window
-  // is still queued or a gap has no finite bound yet.
-  double field_bound(std::uint32_t e) const {
-    const EdgeSlot& sl = edge_slot[e];
-    const Edge& ed = edges[e];
-    const double len = ed.length, min_width = kMinWidth * len;
-    const double d0 = dist[ed.v[0]], d1 = dist[ed.v[1]];
-    double bound = sl.max_distance, reach = 0;
-    auto gap = [&](double a, double b) {
-      if (b - a > min_width) bound = std::max(bound, std::min(d0 + b, d1 + (len - a)));
-    };
-    for (std::uint32_t i = 0; i < sl.count; ++i) {
-      const Window& w = windows[sl.run[i].id];
-      if (w.queued) return kInf;
-      gap(reach, w.b0);
-      reach = sl.run[i].b1;
-    }
-    gap(reach, len);
-    return bound;
-  }
-
-  // Frees the windows of edges the front has passed (kRetireMargin): none of them can be trimmed
-  // or propagated again, so a full propagation keeps only the windows near its front. That is a
-  // few percent of all windows, so the pool stays in cache and is not first-touched at every
-  // window: on this VM the first touch of a page costs about 1 ms per MB. `front`: the key just
-  // popped (later keys are at least about it).
-  void retire_passed_edges(double front) {
-    while (!retire_queue.empty() && retire_queue.top().key * (1 + kRetireMargin) < front) {
-      const QueueEntry next = retire_queue.top();
-      retire_queue.pop();
-      const std::uint32_t e = next.id;
-      EdgeSlot& sl = edge_slot[e];
-      if (sl.retired || sl.run == nullptr) continue;  // an entry left from before a retirement
-      // Farther windows arrived since it was scheduled: look again when the front is there. (Not
-      // left to field_bound: its gap terms can be far larger now and shrink later, as the end
-      // vertices' distances fall; rescheduling at them holds 50 % more windows on bunny_hr.)
-      if (sl.max_distance > next.key) {
-        retire_queue.push({sl.max_distance, e, 0});
-        continue;
-      }
-      // The edge's field is bounded by its windows and, in the gaps between them (where windows
-      // were dominated by a path through an end vertex, or none has come yet), by the paths
-      // through its end vertices: min(d(v0) + x, d(v1) + len - x) <= min(d(v0) + b, d(v1) + len - a)
-      // over a gap [a, b]. Every window must also have been propagated (its key is below the
-      // front, so it has, unless it waits in the queue behind a trim).
-      const double bound = field_bound(e);
-      if (!(bound * (1 + kRetireMargin) < front)) {  // farther windows came, or a gap is open
-        retire_queue.push({std::isfinite(bound) ? bound : front + retry_step, e, 0});
-        continue;
-      }
-      sl.max_distance = bound;
-      for (std::uint32_t i = 0; i < sl.count; ++i) {
-        const std::uint32_t id = sl.run[i].id;
-        Window& w = windows[id];
-        w.alive = false;
-        ++w.version;
-        --alive_windows;
-        free_windows.push_back(id);
-      }
-      slot_arena.release(sl.run, sl.cap_class);
-      sl.run = nullptr;
-      sl.count = 0;
-      sl.cap_class = 0;
-      sl.retired = true;
-      ++retired_edges;
-    }
-  }
-
-  void propagate_window(std::uint32_t id) {
-    const Window w = windows[id];
-    windows[id].queued = false;
-    const Edge& e = edges[w.edge];
-    const FaceId f = e.f[w.side];
-    if (!face_allowed(f)) return;
-    const Vec2 d0{w.b0 - w.sx, w.sy}, d1{w.b1 - w.sx, w.sy};
-    // The lengths used below, each computed once (the same expressions as window_distance's, so
-    // the same values): square roots were a large part of the propagation.
-    const double nd0 = norm2(d0), nd1 = norm2(d1);
-    if (dominated(w, w.sigma + nd0, w.sigma + nd1)) return;
-    if (targets_only && off_every_ellipse(w)) {
-      pruned = true;
-      return;
-    }
-    ++stats.windows_propagated;
-    const VertexId c = e.opp[w.side];
-    const double len = e.length;
-    const Vec2 a2{0, 0}, b2{len, 0}, c2 = opp2[w.edge][w.side];
-    const Vec2 s{w.sx, -w.sy};
-    const double ra = norm2(a2 - s), rb = norm2(b2 - s), rc = norm2(c2 - s);
-    Crossing cr{a2, b2, c2, s, d0, d1, nd0, nd1, ra, rb, rc};
-    find_gaps(id, w, cr);
-    {
-      const Vec2 r = c2 - s;  // c2 inside the (slack-widened) cone of the window
-      bool inside = cross2(d0, r) <= kConeSlack * nd0 * rc && cross2(d1, r) >= -kConeSlack * nd1 * rc;
-      // or in a wedge left open next to it (Crossing::gap0/gap1)
-      if (!inside && cr.gap1) {
-        const Vec2 pc = c2 - (s + d1);
-        inside = cross2(d1, pc) < 0 && cross2(cr.e1, pc) >= 0;
-      }
-      if (!inside && cr.gap0) {
-        const Vec2 pc = c2 - (s + d0);
-        inside = cross2(d0, pc) > 0 && cross2(cr.e0, pc) <= 0;
-      }
-      if (inside) offer(c, w.sigma + rc, window_record(w, w.side));
-    }
-
-    for (int k = 0; k < 3; ++k) {
-      const std::uint32_t ce_id = face_edges[f][k];
-      if (ce_id == w.edge) continue;
-      Window child;
-      if (child_window(w, cr, f, ce_id, child)) insert(child);
-    }
-  }
-
-  // A window crossing its face, unfolded in its edge's frame: the face's corners (v[0], v[1], the
-  // opposite vertex), the source s = (sx, -sy), the directions from s to the window's ends and
-  // their lengths, and the distances from s to the three corners.
-  struct Crossing {
-    Vec2 a2, b2, c2, s, d0, d1;
-    double nd0, nd1, ra, rb, rc;
-    // A neighbour on the same side that touches the window at b0 (b1) and whose boundary ray there
-    // points away from the window's cone: the wedge between the two rays (e0 or e1 their
-    // directions) is covered by neither, so the window's cone is widened over it.
-    bool gap0 = false, gap1 = false;
-    Vec2 e0{}, e1{};
-  };
-
-  // Largest angle (radians) between a window's boundary ray and its neighbour's at a shared end
-  // for which the wedge between them is given to the window. Trimming places the end between two
-  // windows whose fields are equal along a line (a saddle's shadow boundary: the passing front
-  // and the pseudo-source) anywhere within their tie tolerance, and their boundary rays through it
-  // can then part by up to ~1e-6 rad; wider wedges are not that and are left alone.
-  static constexpr double kGapAngle = 1e-5;
-
-  // Sets cr.gap0 / gap1 for window `id` from its neighbours in the edge's run.
-  void find_gaps(std::uint32_t id, const Window& w, Crossing& cr) const {
-    const EdgeSlot& sl = edge_slot[w.edge];
-    // The run is sorted by end: w's entry is the first that does not end before it.
-    std::uint32_t i = static_cast<std::uint32_t>(
-        std::partition_point(sl.run, sl.run + sl.count, [&](const SlotEntry& en) { return en.b1 < w.b1; }) - sl.run);
-    if (i == sl.count || sl.run[i].id != id) {
-      i = 0;
-      while (i < sl.count && sl.run[i].id != id) ++i;
-      if (i == sl.count) return;
-    }
-    auto direction_ok = [](Vec2 d, Vec2 e) {
-      const double nd = norm2(d), ne = norm2(e);
-      return nd > 0 && ne > 0 && std::abs(cross2(d, e)) <= kGapAngle * nd * ne && dot2(d, e) > 0;
-    };
-    if (i > 0 && sl.run[i - 1].b1 == w.b0) {  // touching (tested before the window is loaded)
-      const SlotEntry& le = sl.run[i - 1];
-      const Window& l = windows[le.id];
-      if (l.side == w.side && l.origin != w.origin) {
-        const Vec2 e{w.b0 - l.sx, l.sy};
-        if (cross2(cr.d0, e) > 0 && direction_ok(cr.d0, e)) cr.gap0 = true, cr.e0 = e;
-      }
-    }
-    if (i + 1 < sl.count) {
-      const Window& r = windows[sl.run[i + 1].id];
-      if (r.side == w.side && r.b0 == w.b1 && r.origin != w.origin) {
-        const Vec2 e{w.b1 - r.sx, r.sy};
-        if (cross2(cr.d1, e) < 0 && direction_ok(cr.d1, e)) cr.gap1 = true, cr.e1 = e;
-      }
-    }
-  }
-
-  // The window that w's rays (its cone, widened by kConeSlack) make on ce_id, one of the two
-  // other edges of w's face f; false when they miss it or it is a tiny edge.
-  bool child_window(const Window& w, const Crossing& cr, FaceId f, std::uint32_t ce_id, Window& child) const {
-    const Edge& e = edges[w.edge];
-    const Edge& ce = edges[ce_id];
-    if (ce.length <= tiny_edge) return false;
-    auto pos2 = [&](VertexId v) { return v == e.v[0] ? cr.a2 : (v == e.v[1] ? cr.b2 : cr.c2); };
-    auto dist2 = [&](VertexId v) { return v == e.v[0] ? cr.ra : (v == e.v[1] ? cr.rb : cr.rc); };
-    const Vec2 third = ce.v[0] != e.v[0] && ce.v[1] != e.v[0] ? cr.a2 : (ce.v[0] != e.v[1] && ce.v[1] != e.v[1] ? cr.b2 : cr.c2);
-    return child_across(w.sigma, w.origin, cr, f, ce_id, pos2(ce.v[0]), pos2(ce.v[1]), third,
-                        std::max(dist2(ce.v[0]), dist2(ce.v[1])), kConeSlack, child);
-  }
-  // child_window() with the child edge's ends p0 (its v[0]) and p1 and the face's third corner
-  // given in the window's frame, `reach` (a bound of the distance from the source to the child
-  // edge's ends: the slack's scale) and the cone's slack.
-  bool child_across(double sigma, VertexId origin, const Crossing& cr, FaceId f, std::uint32_t ce_id, Vec2 p0, Vec2 p1,
-                    Vec2 third, double reach, double cone_slack, Window& child) const {
-    const Edge& ce = edges[ce_id];
-    const Vec2 s = cr.s, d0 = cr.d0, d1 = cr.d1;
-    const Vec2 q = p1 - p0;
-    double lo = 0, hi = 1;
-    // cross(d0, P(t) - s) <= slack and -cross(d1, P(t) - s) <= slack: both linear in t.
-    auto clip = [&](double a, double k_t, double slack) {
-      if (k_t > 0) {
-        hi = std::min(hi, (slack - a) / k_t);
-      } else if (k_t < 0) {
-        lo = std::max(lo, (slack - a) / k_t);
-      } else if (a > slack) {
-        hi = -1;
-      }
-    };
-    clip(cross2(d0, p0 - s), cross2(d0, q), cone_slack * cr.nd0 * reach);
-    clip(-cross2(d1, p0 - s), -cross2(d1, q), cone_slack * cr.nd1 * reach);
-    if (!(hi - lo > kMinWidth)) return false;
-    // The wedges left between this window and a touching neighbour (Crossing::gap0/gap1): their
-    // part of the child edge joins the child (the rays there leave the window's interval at its
-    // end point, by a tiny angle: their straight distances are off by its square).
-    auto widen = [&](Vec2 d, Vec2 e, Vec2 at, bool at_b1) {
-      const double keep_lo = lo, keep_hi = hi;
-      lo = 0, hi = 1;
-      // Clockwise of d and counterclockwise of e at b1 (mirrored at b0), as half-planes in t.
-      const double sgn = at_b1 ? 1.0 : -1.0;
-      clip(sgn * cross2(d, p0 - at), sgn * cross2(d, q), 0.0);
-      clip(-sgn * cross2(e, p0 - at), -sgn * cross2(e, q), 0.0);
-      const double wlo = lo, whi = hi;
-      lo = keep_lo, hi = keep_hi;
-      if (whi > wlo && wlo <= hi + kMinWidth && whi >= lo - kMinWidth) lo = std::min(lo, wlo), hi = std::max(hi, whi);
-    };
-    if (cr.gap0) widen(d0, cr.e0, s + d0, false);
-    if (cr.gap1) widen(d1, cr.e1, s + d1, true);
-    const double ql = norm2(q);
-    const Vec2 uq = q * (1.0 / ql);
-    const Vec2 sc = s - p0;
-    // The source must lie on f's side of the child edge (the child propagates away from f).
-    // A cone that reaches the child edge only through the slack, at its end vertex, can put it
-    // on the other side: such a child describes no straight path and is dropped.
-    // A zero-area f has no side: crossing it is crossing straight into the next face, and the
-    // source is behind the child edge as seen from there.
-    const double f_side = cross2(uq, third - p0);
-    double sy_signed = cross2(uq, sc);
-    if (std::abs(f_side) <= kDegenerateArea * ql * ql) sy_signed = std::abs(sy_signed);
-    else if (f_side < 0) sy_signed = -sy_signed;
-    if (sy_signed < -kConeSlack * reach) return false;
-    child.edge = ce_id;
-    child.b0 = lo * ce.length;
-    child.b1 = hi * ce.length;
-    child.sx = dot2(sc, uq);
-    child.sy = std::max(0.0, sy_signed);
-    child.sigma = sigma;
-    child.origin = origin;
-    child.side = ce.f[0] == f ? 1 : 0;
-    return true;
-  }
-
-  // A pseudo-source: a window on the far edge of every face around v, and its neighbours directly.
-  void emit(VertexId v) {
-    ++stats.pseudo_sources;
-    const double sigma = dist[v];
-    // The shadow, as angular intervals of v's fan (everything when it cannot be told).
-    double theta = 0;
-    const bool limited = !tied[v] && vflags[v] == pseudo[v] && incoming_angle(v, rec[v], theta);
-    std::array<std::array<double, 2>, 2> shadow{};
-    int shadows = 0;
-    double total = 0;
-    if (limited) {
-      const std::uint32_t last = fan_offset[v + 1] - 1;
-      total = fan[last].start + fan[last].angle;
-      if (fan_closed[v]) {
-        shadow[shadows++] = {theta + kPi - kShadowMargin, theta + total - kPi + kShadowMargin};
-      } else {
-        shadow[shadows++] = {theta + kPi - kShadowMargin, kInf};
-        shadow[shadows++] = {-kInf, theta - kPi + kShadowMargin};
-      }
-    }
-    // Emits the window of face g's far edge, restricted to the shadow's directions.
-    auto emit_face = [&](FaceId g, std::uint32_t far_edge) {
-      if (!limited) {
-        emit_window_from_point(far_edge, g, pos[v], sigma, v, 0.0, 1.0);
-        return;
-      }
-      for (std::uint32_t i = fan_offset[v]; i < fan_offset[v + 1]; ++i) {
-        const FanEntry& fe = fan[i];
-        if (fe.face != g) continue;
-        const double lo = fe.start, hi = fe.start + fe.angle;
-        const Edge& e = edges[far_edge];
-        const Vec2 F{fe.l1, 0}, Q = fe.q;
-        auto param = [&](double phi) {  // where the ray at angle phi from (v, first) meets the far edge
-          if (phi <= 0) return 0.0;
-          if (phi >= fe.angle) return 1.0;
-          const Vec2 dir{std::cos(phi), std::sin(phi)};
-          const double den = cross2(Q - F, dir);
-          if (!(std::abs(den) > 0)) return phi < 0.5 * fe.angle ? 0.0 : 1.0;
-          return std::clamp(cross2(dir, F) / den, 0.0, 1.0);
-        };
-        for (int k = 0; k < shadows; ++k) {
-          for (int wrap = -1; wrap <= 1; ++wrap) {
-            if (!fan_closed[v] && wrap != 0) continue;
-            const double shift = wrap * total;
-            const double a = std::max(lo, shadow[k][0] + shift), b = std::min(hi, shadow[k][1] + shift);
-            if (!(a <= b)) continue;
-            double t0 = param(a - lo), t1 = param(b - lo);
-            if (e.v[0] != fe.first) std::swap(t0, t1), t0 = 1 - t0, t1 = 1 - t1;
-            emit_window_from_point(far_edge, g, pos[v], sigma, v, t0, t1);
-          }
-        }
-        return;
-      }
-      emit_window_from_point(far_edge, g, pos[v], sigma, v, 0.0, 1.0);
-    };
-    for (std::uint32_t i = vf_offset[v]; i < vf_offset[v + 1]; ++i) {
-      const FaceId g = vf_faces[i];
-      if (!face_allowed(g)) continue;
-      int k = 0;
-      while (k < 3 && faces[g][k] != v) ++k;
-      if (k == 3) continue;
-      for (int j = 1; j <= 2; ++j) {
-        const VertexId n = faces[g][(k + j) % 3];
-        offer(n, sigma + distance(pos[v], pos[n]), direct_record(v));
-      }
-      const std::uint32_t far_edge = face_edges[g][(k + 1) % 3];
-      // v on the line of its far edge (a zero-area face): a window there would have its source on
-      // the edge, and its rays would run along it; it reaches the face beyond only through the
-      // source point itself, which the trimming can take from it at a tie. So v emits into that
-      // face directly, as a point of its edge does (everywhere: always correct).
-      if (const FaceId beyond = on_far_edge_line(g, far_edge, v); beyond != kInvalidId) {
-        if (face_allowed(beyond)) {
-          for (int j = 0; j < 3; ++j) {
-            const std::uint32_t be = face_edges[beyond][j];
-            if (be != far_edge) emit_window_from_point(be, beyond, pos[v], sigma, v, 0.0, 1.0);
-          }
-        }
-        continue;
-      }
-      emit_face(g, far_edge);
-    }
-  }
-
-  // The face across far_edge from g when v (a corner of g) lies on far_edge's line within the
-  // degenerate-face tolerance; kInvalidId otherwise.
-  FaceId on_far_edge_line(FaceId g, std::uint32_t far_edge, VertexId v) const {
-    const Edge& e = edges[far_edge];
-    if (!(e.length > tiny_edge)) return kInvalidId;
-    const Vec3 a3 = pos[e.v[0]];
-    const Vec3 u = (pos[e.v[1]] - a3) / e.length;
-    const double off = norm(cross(u, pos[v] - a3));
-    if (off > kDegenerateArea * e.length) return kInvalidId;
-    // Strictly between the edge's ends: at an end (a zero-length edge) the window there is a
-    // vertex's own emission, and the rule for tiny edges handles it.
-    const double along = dot(u, pos[v] - a3) / e.length;
-    if (!(along > kEndpointTolerance && along < 1 - kEndpointTolerance)) return kInvalidId;
-    return e.f[0] == g ? e.f[1] : e.f[0];
-  }
-
-  // A window covering edge `edge_id` whose source is the 3D point p of face g (on g's side).
-  // t0, t1: the covered part of the edge, as fractions from e.v[0].
-  void emit_window_from_point(std::uint32_t edge_id, FaceId g, const Vec3& p, double sigma, VertexId origin,
-                              double t0, double t1) {
-    Window w;
-    if (!window_from_point(edge_id, g, p, sigma, origin, t0, t1, w)) return;
-    if (front_mode) front_append(w);
-    else insert(w);
-  }
-  bool window_from_point(std::uint32_t edge_id, FaceId g, const Vec3& p, double sigma, VertexId origin, double t0,
-                         double t1, Window& w) const {
-    const Edge& e = edges[edge_id];
-    if (e.length <= tiny_edge || !(t1 - t0 > kMinWidth)) return false;
-    const Vec3 a3 = pos[e.v[0]];
-    const Vec3 u = (pos[e.v[1]] - a3) / e.length;
-    const Vec3 ap = p - a3;
-    w.edge = edge_id;
-    w.b0 = t0 * e.length;
-    w.b1 = t1 * e.length;
-    w.sx = dot(ap, u);
-    w.sy = norm(cross(u, ap));
-    w.sigma = sigma;
-    w.origin = origin;
-    w.side = e.f[0] == g ? 1 : 0;
-    return true;
-  }
-
-  // ---- the front method (GeodesicMethod::front) ----
-  // Vertex-oriented triangle propagation, after Qin, Han, Yu, Yu, Zhang, "Fast and exact discrete
-  // geodesic computation based on triangle-oriented wavefront propagation" (SIGGRAPH 2016),
-  // written from the paper's ideas. The windows are the ones above, but a window is only a
-  // crossing still to be made: every edge has one list per side of the windows waiting to cross
-  // into that side's face. A list crosses its face as one batch and is then empty; its windows are
-  // trimmed against each other only (front_trim), never against those that crossed before. The
-  // queue entry, run splice and retirement per window of the windows method are gone. What keeps
-  // the number of windows down (1.30 M on bunny_hr, as many as the windows method's):
-  // - The trimming within a list: a list gathers the children of the two other edges of the face
-  //   behind, whose rays overlap.
-  // - A window is dropped when a path through an end vertex of its edge is shorter at every point
-  //   of it (dominated(), as above).
-  // - One angle, one split: of a list's windows, the one with the shortest path to the face's
-  //   opposite vertex c cuts the face along that path, from the point sp where it crosses the
-  //   edge to c. A ray of any window that crosses this path is at least as long as the path there
-  //   (else the ray followed by the path's rest would reach c sooner than the shortest path
-  //   through the list), so from there on it lies on no shortest path: what lies before sp goes
-  //   on only through the child edge at v[0], what lies after sp only through the one at v[1].
-  // - A list crosses only once an end of its edge is settled, and vertices are settled in order
-  //   of distance (a vertex queue), so windows cross in about the order of their distance and the
-  //   dominance test meets good vertex distances.
-  // The order is only about right, so a settled vertex can still get a shorter distance; a
-  // pseudo-source then emits again (into its shadow, with emit() as above; a tie that arrives
-  // after it emitted makes it emit everywhere).
-  // Exact at the vertices: every window is a real path and every rule drops only rays that lie on
-  // no shortest path. The tests compare it with the windows method and with CGAL; on the dragon it
-  // agrees with the published VTP code to 3e-13 at all 435k vertices.
-  struct FrontList {
-    std::uint32_t head = kNoWindow, tail = kNoWindow;
-    bool queued = false;  // waits in front_fifo
-  };
-  // A window of a crossing list, trimmed to [b0, b1]: the geometry stays in the pool (`id`). r0, r1:
-  // the distances from its source to b0 and b1 (each is needed three times, and square roots were
-  // a large part of a crossing).
-  struct FrontPiece {
-    double b0, b1, r0, r1;
-    std::uint32_t id;
-  };
-
-  // A piece that crosses, with its window's geometry (the window's slot is freed before the
-  // children are made, so that they take slots that are still in cache).
-  struct FrontItem {
-    std::uint32_t id;     // in front_pieces
-    std::uint32_t window;
-    double nd0, nd1, rc;  // distances from the source to the window's ends and to c
-    double sx, sy, sigma;
-    VertexId origin;
-  };
-  BigVector<std::array<FrontList, 2>> front_lists;  // per edge and side
-  // Per edge: bit k set when list k holds windows that wait for a settled end (a byte per edge
-  // stays in cache; testing the lists themselves at every settled vertex missed it).
-  std::vector<std::uint8_t> front_waiting;
-  std::vector<std::uint8_t> front_settled;
-  std::vector<std::uint32_t> front_fifo;  // lists that may cross (edge * 2 + side)
-  std::size_t front_fifo_next = 0;
-  std::vector<VertexId> front_reemit;  // settled pseudo-sources that got shorter
-  bool front_mode = false;  // offer() and emit() work the front method's way
-  PodVector<FrontItem> front_items;
-  // The lists' links, by window id: apart from the windows (64 bytes each), so that walking a list
-  // reads a few packed words instead of missing the cache at every window.
-  std::vector<std::uint32_t> front_next;
-  std::vector<std::array<double, 2>> front_r;  // per window id: FrontPiece's r0, r1 for the whole window
-  PodVector<std::uint32_t> front_ids;  // front_cross() scratch
-  PodVector<FrontPiece> front_pieces, front_repl;
-
-  // The front method's windows: few are alive at once (those waiting in lists), so a flat pool
-  // with a free list, indexed directly, beats the windows method's chunked one.
-  std::vector<Window> front_pool;
-  std::vector<std::uint32_t> front_free_ids;
-  Window& fwin(std::uint32_t id) { return front_pool[id]; }
-  const Window& fwin(std::uint32_t id) const { return front_pool[id]; }
-  std::uint32_t front_new(const Window& w) {
-    std::uint32_t id;
-    if (!front_free_ids.empty()) {
-      id = front_free_ids.back();
-      front_free_ids.pop_back();
-      front_pool[id] = w;
-    } else {
-      id = static_cast<std::uint32_t>(front_pool.size());
-      front_pool.push_back(w);
-      front_next.push_back(kNoWindow);
-      front_r.push_back({});
-    }
-    ++stats.windows_created;
-    ++alive_windows;
-    stats.windows_peak = std::max(stats.windows_peak, alive_windows);
-    return id;
-  }
-  void front_free(std::uint32_t id) {
-    --alive_windows;
-    front_free_ids.push_back(id);
-  }
-
-  // Appends w to its list; a vertex it reaches at an end gets its distance, except `known` and
-  // `known2`: vertices its parent window gave the same distance along the same line (the top of
-  // the face it crossed, which both children of the split reach, or an end of the parent's edge
-  // where the parent began). Offering them again is a tie of a geodesic with itself, and telling
-  // that from a real tie costs two angle computations.
-  void front_append(Window w, VertexId known = kInvalidId, VertexId known2 = kInvalidId) {
-    const Edge& e = edges[w.edge];
-    const double len = e.length;
-    const std::uint8_t came_from = static_cast<std::uint8_t>(1 - w.side);
-    if (w.b0 <= kEndpointTolerance * len) {
-      w.b0 = 0;
-      if (e.v[0] != known && e.v[0] != known2) offer(e.v[0], window_distance(w, 0), window_record(w, came_from));
-    }
-    if (w.b1 >= (1 - kEndpointTolerance) * len) {
-      w.b1 = len;
-      if (e.v[1] != known && e.v[1] != known2) offer(e.v[1], window_distance(w, len), window_record(w, came_from));
-    }
-    const FaceId f = e.f[w.side];
-    if (!face_allowed(f)) return;  // a boundary edge: nothing to cross into
-    const std::uint32_t id = front_new(w);
-    front_next[id] = kNoWindow;
-    front_r[id] = {len2(w.b0 - w.sx, w.sy), len2(w.b1 - w.sx, w.sy)};
-    FrontList& list = front_lists[w.edge][w.side];
-    if (list.tail == kNoWindow) {
-      list.head = id;
-    } else {
-      front_next[list.tail] = id;
-    }
-    list.tail = id;
-    if (!list.queued) {
-      if (front_settled[e.v[0]] || front_settled[e.v[1]]) {
-        list.queued = true;
-        front_fifo.push_back(w.edge * 2 + w.side);
-      } else {
-        front_waiting[w.edge] |= static_cast<std::uint8_t>(1u << w.side);
-      }
-    }
-  }
-
-  // Trims the windows of one list against each other, as insert() does on an edge, so that each
-  // point of the edge keeps the shortest of them: a list gathers the windows of several crossings
-  // (the two other edges of the face behind, pseudo-sources) whose rays overlap. `pieces` stays
-  // sorted and disjoint, so a window meets only the pieces it overlaps.
-  void front_trim(const PodVector<std::uint32_t>& ids, double len, PodVector<FrontPiece>& pieces) {
-    const double min_width = kMinWidth * len;
-    const Edge& e = edges[fwin(ids[0]).edge];
-    PodVector<FrontPiece>& in = front_repl;
-    in.clear();
-    for (const std::uint32_t id : ids) {
-      const Window& w = fwin(id);
-      const FrontPiece p{w.b0, w.b1, front_r[id][0], front_r[id][1], id};
-      // Dominated already: it would lose everywhere anyway, and the test is cheaper.
-      if (!dominated(e, w.b0, w.b1, w.sigma + p.r0, w.sigma + p.r1)) in.push_back(p);
-    }
-    for (std::size_t i = 1; i < in.size(); ++i)  // a handful, mostly in order already: insertion sort
-      for (std::size_t k = i; k > 0 && in[k].b0 < in[k - 1].b0; --k) std::swap(in[k], in[k - 1]);
-    // A sweep by start: each piece is trimmed against the last one kept, which starts before it.
-    // The common outcomes (one of the two is shorter on the whole overlap, or they cross once) cut
-    // them apart; anything else keeps both as they are (always correct, only more work).
-    pieces.clear();
-    for (FrontPiece p : in) {
-      const Window& w = fwin(p.id);
-      bool keep = true;
-      while (!pieces.empty()) {
-        FrontPiece& o = pieces.back();
-        if (!(o.b1 > p.b0)) break;
-        // The cuts below take o to start at or before p (the order of `in`). A piece cut from the
-        // left can start after a later one: then the two are not compared, and both stay.
-        if (o.b0 > p.b0) break;
-        const Window& ow = fwin(o.id);
-        const double lo = p.b0, hi = std::min(o.b1, p.b1);
-        const double rn0 = p.r0, rn1 = hi == p.b1 ? p.r1 : len2(hi - w.sx, w.sy);
-        const double ro0 = lo == o.b0 ? o.r0 : len2(lo - ow.sx, ow.sy), ro1 = hi == o.b1 ? o.r1 : len2(hi - ow.sx, ow.sy);
-        Intervals& wins = wins_scratch;
-        new_wins(w, ow, lo, hi, rn0, rn1, ro0, ro1, len, wins);
-        if (wins.n == 0) {  // o is as short on the whole overlap
-          if (!(p.b1 - hi > min_width)) keep = false;
-          else p.b0 = hi, p.r0 = rn1;
-          break;
-        }
-        if (wins.n != 1) break;
-        const double x0 = wins.v[0][0], x1 = wins.v[0][1];
-        if (x0 == lo && x1 == hi) {  // p is shorter on the whole overlap
-          if (o.b1 > p.b1) {  // o goes on after p
-            const FrontPiece tail{hi, o.b1, ro1, o.r1, o.id};
-            o.b1 = lo, o.r1 = ro0;
-            if (!(o.b1 - o.b0 > min_width)) pieces.pop_back();
-            pieces.push_back(p);
-            pieces.push_back(tail);
-            keep = false;
-            break;
-          }
-          o.b1 = lo, o.r1 = ro0;
-          if (!(o.b1 - o.b0 > min_width)) {
-            pieces.pop_back();
-            continue;  // the piece before o ends before o started: no overlap, but look
-          }
-          break;
-        }
-        if (x1 == hi && hi == o.b1) {  // they cross once: o is shorter before x0, p after
-          o.b1 = x0, o.r1 = len2(x0 - ow.sx, ow.sy);
-          p.b0 = x0, p.r0 = len2(x0 - w.sx, w.sy);
-          break;
-        }
-        break;  // another shape: both stay
-      }
-      if (keep) pieces.push_back(p);
-    }
-    // A piece cut from the left can now start after the next one: the split at sp (front_cross)
-    // needs them in order of start again. Rare, and nearly in order: insertion sort.
-    for (std::size_t i = 1; i < pieces.size(); ++i)
-      for (std::size_t k = i; k > 0 && pieces[k].b0 < pieces[k - 1].b0; --k) std::swap(pieces[k], pieces[k - 1]);
-  }
-
-  // The list of edge `eid`, side `side`, crosses its face.
-  void front_cross(std::uint32_t eid, int side) {
-    FrontList& list = front_lists[eid][side];
-    PodVector<std::uint32_t>& ids = front_ids;
-    ids.clear();
-    for (std::uint32_t id = list.head; id != kNoWindow; id = front_next[id]) ids.push_back(id);
-    list = FrontList{};
-    const Edge& e = edges[eid];
-    const FaceId f = e.f[side];
-    const double len = e.length;
-    const Vec2 c2 = opp2[eid][side];
-    PodVector<FrontPiece>& pieces = front_pieces;
-    if (ids.size() > 1) {
-      front_trim(ids, len, pieces);
-    } else {
-      pieces.clear();
-      pieces.push_back({fwin(ids[0]).b0, fwin(ids[0]).b1, front_r[ids[0]][0], front_r[ids[0]][1], ids[0]});
-    }
-    // 1. Drop the dominated pieces; the shortest path to c through the others, and where it
-    //    crosses the edge. A path through a piece's end bends there: it is a real path, so it
-    //    serves for the split, but not as c's record (a record is a straight line to a source).
-    PodVector<FrontItem>& items = front_items;
-    items.clear();
-    double best = kInf, sp = 0;
-    std::uint32_t best_straight = kNoWindow;
-    for (std::uint32_t i = 0; i < pieces.size(); ++i) {
-      const FrontPiece& p = pieces[i];
-      const Window& w = fwin(p.id);
-      const double nd0 = p.r0, nd1 = p.r1;
-      if (dominated(e, p.b0, p.b1, w.sigma + nd0, w.sigma + nd1)) continue;
-      const Vec2 r{c2.x - w.sx, c2.y + w.sy};  // from the source to c
-      const Vec2 d0{p.b0 - w.sx, w.sy}, d1{p.b1 - w.sx, w.sy};
-      const double rc = norm2(r);
-      items.push_back({i, p.id, nd0, nd1, rc, w.sx, w.sy, w.sigma, w.origin});
-      double dc, x;
-      bool straight = false;
-      if (cross2(d0, r) <= kConeSlack * nd0 * rc && cross2(d1, r) >= -kConeSlack * nd1 * rc) {
-        dc = w.sigma + rc;
-        straight = true;
-        x = r.y > 0 ? std::clamp(w.sx + r.x * (w.sy / r.y), p.b0, p.b1) : std::clamp(c2.x, p.b0, p.b1);
-      } else if (cross2(d0, r) > 0) {  // c lies beyond the ray through b0
-        x = p.b0;
-        dc = w.sigma + nd0 + len2(c2.x - p.b0, c2.y);
-      } else {
-        x = p.b1;
-        dc = w.sigma + nd1 + len2(c2.x - p.b1, c2.y);
-      }
-      if (dc < best) {
-        best = dc;
-        sp = x;
-        best_straight = straight ? p.id : kNoWindow;
-      }
-    }
-    if (best_straight != kNoWindow)
-      offer(e.opp[side], best, window_record(fwin(best_straight), static_cast<std::uint8_t>(side)));
-    for (const std::uint32_t id : ids) front_free(id);
-    // 2. Split at sp and cross: the part before sp through the child edge at v[0] (a, c), the part
-    //    after it through the one at v[1] (b, c). Each child list gets its windows in its own order
-    //    (the trimming sorts them by start), so the pieces are walked forward or backward.
-    // Rounding must not leave a gap at sp: the two parts overlap by a sliver.
-    const double overlap = kMinWidth * len;
-    const Vec2 a2{0, 0}, b2{len, 0};
-    stats.windows_propagated += items.size();
-    // The pieces are sorted by start: those that start before sp (part 0) are a prefix, and those
-    // that end after it (part 1) almost a suffix (a piece kept overlapping a longer one may end
-    // earlier: the test stays, but it is almost always true).
-    std::size_t before = 0;
-    while (before < items.size() && pieces[items[before].id].b0 < sp + overlap) ++before;
-    std::size_t after = 0;
-    while (after < items.size() && !(pieces[items[after].id].b1 > sp - overlap)) ++after;
-    // The child edges: c is corner k of f; the edge of corners (k, k+1) and of (k+2, k).
+  vflags.assign(nv, 0);
+  for (const Edge& e : edges)
+    if (e.f[1] == kInvalidId) vflags[e.v[0]] |= kBoundary, vflags[e.v[1]] |= kBoundary;
+  std::vector<double> angle_sum(nv, 0.0);
+  // Corner angles of the non-degenerate faces (the only ones in fans), for build_fans.
+  corner_angles.assign(nf, {0.0, 0.0, 0.0});
+  for (std::size_t f = 0; f < nf; ++f) {
+    if (!face_ok[f]) continue;
     const Triangle& t = faces[f];
-    const VertexId c = e.opp[side];
-    const int k = t[0] == c ? 0 : (t[1] == c ? 1 : 2);
-    const std::uint32_t e_next = face_edges[f][k], e_prev = face_edges[f][(k + 2) % 3];
-    const bool next_at_v0 = t[(k + 1) % 3] == e.v[0];
-    for (int part = 0; part < 2; ++part) {
-      const std::uint32_t ce = (part == 0) == next_at_v0 ? e_next : e_prev;
-      if (edges[ce].length <= tiny_edge) continue;
-      const Vec2 corner = part == 0 ? a2 : b2;
-      // The child edge's ends in this frame; walking e's pieces forward moves along it from the
-      // corner toward c when its v[0] is the corner, so the order is forward exactly then (for
-      // the part at v[1] the walk moves from c toward b: forward when its v[0] is c).
-      const bool from_corner = edges[ce].v[0] == e.v[part];
-      const Vec2 p0 = from_corner ? corner : c2, p1 = from_corner ? c2 : corner;
-      const bool forward = part == 0 ? from_corner : !from_corner;
-      const std::size_t lo_i = part == 0 ? 0 : after, hi_i = part == 0 ? before : items.size();
-      for (std::size_t j = lo_i; j < hi_i; ++j) {
-        const FrontItem& it = items[forward ? j : lo_i + hi_i - 1 - j];
-        const FrontPiece& p = pieces[it.id];
-        double b0 = p.b0, b1 = p.b1, nd0 = it.nd0, nd1 = it.nd1;
-        if (part == 0) {
-          if (b1 > sp + overlap) b1 = sp + overlap, nd1 = len2(b1 - it.sx, it.sy);
+    double max_len = 0;
+    for (int i = 0; i < 3; ++i) max_len = std::max(max_len, distance(pos[t[i]], pos[t[(i + 1) % 3]]));
+    const double twice_area = norm(cross(pos[t[1]] - pos[t[0]], pos[t[2]] - pos[t[0]]));
+    if (!(max_len > 0) || twice_area <= kDegenerateArea * max_len * max_len) {
+      for (VertexId v : t) vflags[v] |= kDegenerate;
+      continue;
+    }
+    for (int i = 0; i < 3; ++i) {
+      const Vec3 a = pos[t[(i + 1) % 3]] - pos[t[i]], b = pos[t[(i + 2) % 3]] - pos[t[i]];
+      corner_angles[f][i] = std::atan2(norm(cross(a, b)), dot(a, b));
+      angle_sum[t[i]] += corner_angles[f][i];
+    }
+  }
+  for (std::size_t v = 0; v < nv; ++v) {
+    if (!(vflags[v] & kBoundary) && angle_sum[v] > 2 * kPi + kSaddleExcess) {
+      vflags[v] |= kSaddle;
+      ++saddles;
+    }
+    if (vflags[v] != 0) ++pseudo_count;
+  }
+  build_fans();
+  corner_angles.clear();
+  corner_angles.shrink_to_fit();
+  status = Status::success();
+}
+
+VertexId Solver::third_vertex(const Triangle& t, VertexId a, VertexId b) {
+  for (VertexId x : t)
+    if (x != a && x != b) return x;
+  return kInvalidId;
+}
+
+FaceId Solver::face_across(FaceId g, VertexId a, VertexId b) const {
+  for (int k = 0; k < 3; ++k) {
+    const Edge& e = edges[face_edges[g][k]];
+    if ((e.v[0] == a && e.v[1] == b) || (e.v[0] == b && e.v[1] == a)) return e.f[0] == g ? e.f[1] : e.f[0];
+  }
+  return kInvalidId;
+}
+
+void Solver::build_fans() {
+  const std::size_t nv = pos.size();
+  fan_offset.assign(nv + 1, 0);
+  fan_closed.assign(nv, 0);
+  fan.clear();
+  std::vector<FanEntry> strip;
+  for (std::size_t vi = 0; vi < nv; ++vi) {
+    fan_offset[vi] = static_cast<std::uint32_t>(fan.size());
+    const VertexId v = static_cast<VertexId>(vi);
+    if (!(vflags[v] & (kSaddle | kBoundary)) || (vflags[v] & kDegenerate)) continue;
+    const std::uint32_t count = vf_offset[v + 1] - vf_offset[v];
+    if (count == 0) continue;
+    // Start at a boundary edge when there is one, so an open fan is walked end to end (only a
+    // boundary vertex has one).
+    FaceId start = vf_faces[vf_offset[v]];
+    VertexId first = kInvalidId;
+    for (std::uint32_t i = vf_offset[v]; i < vf_offset[v + 1] && first == kInvalidId && (vflags[v] & kBoundary); ++i) {
+      const FaceId g = vf_faces[i];
+      for (VertexId x : faces[g])
+        if (x != v && face_across(g, v, x) == kInvalidId) start = g, first = x;
+    }
+    bool closed = first == kInvalidId;
+    if (closed) first = faces[start][0] != v ? faces[start][0] : faces[start][1];
+    strip.clear();
+    FaceId g = start;
+    VertexId x = first;
+    double theta = 0;
+    while (g != kInvalidId && strip.size() <= count) {
+      const VertexId y = third_vertex(faces[g], v, x);
+      const Triangle& tg = faces[g];
+      const double a = corner_angles[g][tg[0] == v ? 0 : tg[1] == v ? 1 : 2];
+      const double l2 = distance(pos[v], pos[y]);
+      strip.push_back({g, x, y, theta, a, distance(pos[v], pos[x]), {l2 * std::cos(a), l2 * std::sin(a)}});
+      theta += a;
+      const FaceId next = face_across(g, v, y);
+      if (next == start) break;
+      g = next;
+      x = y;
+    }
+    if (strip.size() != count) continue;  // not a single strip: emit everywhere
+    fan_closed[v] = closed;
+    fan.insert(fan.end(), strip.begin(), strip.end());
+  }
+  fan_offset[nv] = static_cast<std::uint32_t>(fan.size());
+}
+
+// Angle, in v's fan, of the direction from v back along its shortest path; false if unknown.
+bool Solver::incoming_angle(VertexId v, const Record& r, double& theta) const {
+  const std::uint32_t b = fan_offset[v], e_ = fan_offset[v + 1];
+  if (b == e_) return false;
+  if (r.kind == Record::direct) {
+    if (r.origin == kInvalidId) return false;
+    for (std::uint32_t i = b; i < e_; ++i) {
+      if (fan[i].first == r.origin) return theta = fan[i].start, true;
+      if (fan[i].second == r.origin) return theta = fan[i].start + fan[i].angle, true;
+    }
+    return false;
+  }
+  WalkFace wf;
+  if (r.kind != Record::window || !start_face(r, wf)) return false;
+  auto p2 = [&](VertexId x) { return wf.p[x == wf.c[0] ? 0 : x == wf.c[1] ? 1 : 2]; };
+  for (std::uint32_t i = b; i < e_; ++i) {
+    if (fan[i].face != wf.f) continue;
+    const Vec2 pv = p2(v), e1 = p2(fan[i].first) - pv, e2 = p2(fan[i].second) - pv;
+    const Vec2 dir = Vec2{r.sx, -r.sy} - pv;
+    const double sgn = cross2(e1, e2) >= 0 ? 1.0 : -1.0;
+    theta = fan[i].start + std::atan2(sgn * cross2(e1, dir), dot2(e1, dir));
+    return true;
+  }
+  return false;
+}
+
+std::uint32_t Solver::new_window(const Window& w) {
+  std::uint32_t id;
+  if (!free_windows.empty()) {
+    id = free_windows.back();
+    free_windows.pop_back();
+    const std::uint32_t version = windows[id].version + 1;
+    windows[id] = w;
+    windows[id].version = version;
+  } else {
+    id = static_cast<std::uint32_t>(windows.size());
+    windows.push_back(w);
+    windows[id].version = 0;
+  }
+  windows[id].alive = true;
+  ++stats.windows_created;
+  ++alive_windows;
+  stats.windows_peak = std::max(stats.windows_peak, alive_windows);
+  return id;
+}
+
+// Replaces the entries [first, stop) of the edge's run by `repl` (sorted, disjoint from the rest).
+void Solver::splice_entries(std::uint32_t edge, std::uint32_t first, std::uint32_t stop,
+                            const std::vector<ReplEntry>& repl) {
+  EdgeSlot& sl = edge_slot[edge];
+  const std::uint32_t n = sl.count - (stop - first) + static_cast<std::uint32_t>(repl.size());
+  const bool grow = sl.run == nullptr || n > SlotArena::capacity(sl.cap_class);
+  if (grow) {
+    if (n == 0) return;
+    int k = sl.cap_class;
+    while (SlotArena::capacity(k) < n) ++k;
+    SlotEntry* dst = slot_arena.allocate(k);
+    if (sl.run == nullptr) {
+      touched_edges.push_back(edge);
+      if (retiring) {
+        retire_queue.push({sl.max_distance, edge, 0});
+      }
+    } else {
+      std::copy(sl.run, sl.run + first, dst);
+      std::copy(sl.run + stop, sl.run + sl.count, dst + first + repl.size());
+      slot_arena.release(sl.run, sl.cap_class);
+    }
+    for (std::size_t i = 0; i < repl.size(); ++i) dst[first + i] = repl[i].e;
+    sl.run = dst;
+    sl.cap_class = static_cast<std::uint8_t>(k);
+  } else {
+    if (stop != first + repl.size())
+      std::memmove(sl.run + first + repl.size(), sl.run + stop, (sl.count - stop) * sizeof(SlotEntry));
+    for (std::size_t i = 0; i < repl.size(); ++i) sl.run[first + i] = repl[i].e;
+  }
+  sl.count = n;
+}
+
+// Two records of (nearly) the same distance that arrive from different directions.
+bool Solver::distinct_directions(VertexId v, const Record& a, const Record& b) const {
+  double ta = 0, tb = 0;
+  // The same record twice (adjacent pieces of one trimmed window both reach v, or a pseudo-source
+  // offers a neighbour from both faces of their edge): one direction. (When its angle cannot be
+  // told, v emits everywhere anyway: emit() needs the angle of its record to limit the shadow.)
+  if (a.kind == b.kind && a.window_side == b.window_side && a.start_side == b.start_side && a.edge == b.edge &&
+      a.origin == b.origin && a.sx == b.sx && a.sy == b.sy)
+    return false;
+  if (!incoming_angle(v, a, ta) || !incoming_angle(v, b, tb)) return true;
+  double diff = std::abs(ta - tb);
+  if (fan_closed[v]) {
+    const std::uint32_t last = fan_offset[v + 1] - 1;
+    const double total = fan[last].start + fan[last].angle;
+    diff = std::fmod(diff, total);
+    diff = std::min(diff, total - diff);
+  }
+  return diff > kShadowMargin;
+}
+
+// A path of length d to v, reached as r says. A pseudo-source reached by two geodesics of
+// (nearly) the same length from distinct directions is tied (it emits everywhere). The windows
+// method schedules the vertex's event; the front method queues it, or, when it has already
+// emitted (settled), has it emit again once it got shorter or tied (later, not from inside a
+// crossing: a chain of such vertices would otherwise recurse).
+void Solver::offer(VertexId v, double d, const Record& r) {
+  if (vstamp[v] != query_stamp) touch(v);
+  if (!(d < dist[v])) {
+    if (pseudo[v] && !tied[v] && d <= dist[v] * (1 + kTie) && distinct_directions(v, r, rec[v])) {
+      tied[v] = 1;
+      if (front_mode && front_settled[v]) front_reemit.push_back(v);
+    }
+    return;
+  }
+  const double old = dist[v];
+  bool emit_again = false;
+  if (pseudo[v]) {
+    const bool near = std::isfinite(old) && d >= old * (1 - kTie);
+    const bool was_tied = tied[v];
+    tied[v] = near && (tied[v] || distinct_directions(v, r, rec[v]));
+    emit_again = d < old * (1 - kTrimTolerance) || (tied[v] && !was_tied);
+  }
+  dist[v] = d;
+  rec[v] = r;
+  if (front_mode) {
+    if (!front_settled[v]) heap.push({d, v, 0});
+    else if (emit_again) front_reemit.push_back(v);
+    return;
+  }
+  if (is_target[v]) targets_dirty = true;
+  const double key = d * (1 + kTie);
+  if (pseudo[v] && key < event_key[v] - kTrimTolerance * d) {
+    event_key[v] = key;
+    heap.push({key, v | kVertexEventBit, 0});
+  }
+}
+
+// Splits the overlap [lo, hi] of windows n (new) and o (old) into the parts where n is shorter,
+// written to `kept` (an out-parameter: returning the 520-byte struct by value copied it, and
+// `Intervals{}` zeroed it, on every overlap).
+void Solver::new_wins(const Window& n, const Window& o, double lo, double hi, double edge_len, Intervals& kept) {
+  new_wins(n, o, lo, hi, len2(lo - n.sx, n.sy), len2(hi - n.sx, n.sy), len2(lo - o.sx, o.sy), len2(hi - o.sx, o.sy),
+           edge_len, kept);
+}
+
+// The same with the distances from each source to lo and hi given (rn0 = |(lo - n.sx, n.sy)|...).
+void Solver::new_wins(const Window& n, const Window& o, double lo, double hi, double rn0, double rn1, double ro0,
+                      double ro1, double edge_len, Intervals& kept) {
+  kept.n = 0;
+  // g < 0 where the new window is shorter by more than the tolerance.
+  auto g = [&](double x) {
+    const double dold = window_distance(o, x);
+    return window_distance(n, x) - dold + kTrimTolerance * (dold + edge_len);
+  };
+  // Most overlaps are won or lost as a whole. The distance of a window over [lo, hi] is convex,
+  // so its extremes are bounded by the end values and the foot of the source; when these bounds
+  // settle the sign of g with a margin far above rounding, the sampling below would find that
+  // same sign everywhere, and the answer is known without it.
+  // g's values at lo and hi, and +1 / -1 when its slope bounds prove it (and dn - do) strictly
+  // increasing / decreasing on [lo, hi].
+  double g_lo = 0, g_hi = 0;
+  int monotone = 0;
+  {
+    const double dn0 = n.sigma + rn0, dn1 = n.sigma + rn1;  // window_distance at lo and hi
+    const double do0 = o.sigma + ro0, do1 = o.sigma + ro1;
+    const double dn_min = n.sx > lo && n.sx < hi ? n.sigma + n.sy : std::min(dn0, dn1);
+    const double do_min = o.sx > lo && o.sx < hi ? o.sigma + o.sy : std::min(do0, do1);
+    const double dn_max = std::max(dn0, dn1), do_max = std::max(do0, do1);
+    const double margin = kBoundMargin * (dn_max + do_max + edge_len);
+    if (dn_min - do_max + kTrimTolerance * (do_min + edge_len) >= margin) return;
+    if (dn_max - do_min + kTrimTolerance * (do_max + edge_len) < -margin) {
+      if (hi - lo > kMinWidth * edge_len) kept.add(lo, hi);
+      return;
+    }
+    // Tighter bounds from the slopes (nine overlaps in ten got past the ones above): a
+    // window's distance is convex, so its slope over [lo, hi] lies between its end slopes, and
+    // g' = dn' - (1 - tol) do' lies in [s_lo, s_hi]. Between its end values g then stays
+    // above the two lines through them with these slopes (and below the other two).
+    auto slope = [](double x, double sx, double r, double none) {
+      return r > 0 ? std::clamp((x - sx) / r, -1.0, 1.0) : none;
+    };
+    const double c = 1 - kTrimTolerance;
+    const double s_lo = slope(lo, n.sx, rn0, -1.0) - c * slope(hi, o.sx, ro1, 1.0);
+    const double s_hi = slope(hi, n.sx, rn1, 1.0) - c * slope(lo, o.sx, ro0, -1.0);
+    const double g0 = dn0 - c * do0 + kTrimTolerance * edge_len, g1 = dn1 - c * do1 + kTrimTolerance * edge_len;
+    const double width = hi - lo;
+    // Lowest value of a function with end values ga, gb over [lo, hi] and slope in [sl, sh].
+    auto lowest = [width](double ga, double gb, double sl, double sh) {
+      if (sl >= 0) return ga;
+      if (sh <= 0) return gb;
+      const double t = std::clamp((ga - gb + sh * width) / (sh - sl), 0.0, width);
+      return std::max(ga + sl * t, gb - sh * (width - t));
+    };
+    if (lowest(g0, g1, s_lo, s_hi) >= margin) return;
+    if (-lowest(-g0, -g1, -s_hi, -s_lo) < -margin) {
+      if (hi - lo > kMinWidth * edge_len) kept.add(lo, hi);
+      return;
+    }
+    g_lo = g0, g_hi = g1;
+    if (s_lo > 2 * kTrimTolerance) monotone = 1;
+    else if (s_hi < -2 * kTrimTolerance) monotone = -1;
+  }
+  std::array<double, 16> xs{lo, hi};
+  int count = 2;
+  auto add_split = [&](double x) {
+    if (x > lo && x < hi && count < static_cast<int>(xs.size())) xs[count++] = x;
+  };
+  // Candidate crossings: sigma_n + |(x - pn, hn)| = sigma_o + |(x - po, ho)|. In y = x - po,
+  // squaring twice gives a quadratic whose real roots include every crossing. Spurious roots are
+  // harmless (each piece is classified by evaluating both distances); missed roots are not, so
+  // the equal-sigma case (the most common one: one pseudo-source, two unfoldings) is solved as
+  // the linear equation it is, a slightly negative discriminant counts as a double root, and each
+  // root is polished by Newton steps on the unsquared equation.
+  const double a = o.sigma - n.sigma;
+  const double pn = n.sx - o.sx;
+  const double alpha = -2.0 * pn;
+  const double beta = pn * pn + n.sy * n.sy - o.sy * o.sy - a * a;
+  auto polish = [&](double y) {
+    double x = y + o.sx;
+    for (int it = 0; it < 3; ++it) {
+      const double rn = len2(x - n.sx, n.sy), ro = len2(x - o.sx, o.sy);
+      if (!(rn > 0) || !(ro > 0)) break;
+      const double h = (n.sigma + rn) - (o.sigma + ro);
+      // Equal to a few rounding errors: a Newton step could only move x by about as much.
+      if (std::abs(h) <= 4e-16 * (n.sigma + rn + o.sigma + ro)) break;
+      const double dh = (x - n.sx) / rn - (x - o.sx) / ro;
+      if (!(std::abs(dh) > 1e-300)) break;
+      const double step = h / dh;
+      if (!std::isfinite(step)) break;
+      // Converged to the last bit: further steps would repeat this one exactly.
+      if (x - step == x) break;
+      x -= step;
+    }
+    if (std::isfinite(x)) add_split(x);
+  };
+  if (std::abs(a) <= 1e-15 * (std::abs(n.sigma) + std::abs(o.sigma))) {
+    if (alpha != 0) polish(-beta / alpha);
+  } else {
+    const double qa = alpha * alpha - 4 * a * a, qb = 2 * alpha * beta,
+                 qc = beta * beta - 4 * a * a * o.sy * o.sy;
+    if (qa != 0) {
+      double disc = qb * qb - 4 * qa * qc;
+      if (disc < 0 && disc >= -1e-9 * (qb * qb + std::abs(4 * qa * qc))) disc = 0;
+      if (disc >= 0) {
+        const double sq = std::sqrt(disc);
+        const double q = -0.5 * (qb + (qb >= 0 ? sq : -sq));
+        if (q != 0) {
+          polish(q / qa);
+          polish(qc / q);
         } else {
-          if (!(b1 > sp - overlap)) continue;
-          if (b0 < sp - overlap) b0 = sp - overlap, nd0 = len2(b0 - it.sx, it.sy);
+          polish(0.0);
         }
-        // Only scales of the cone slack: bounds by the triangle inequality do.
-        const double reach = std::max(part == 0 ? p.r0 + p.b0 : p.r1 + (len - p.b1), it.rc);
-        const Crossing cr{a2, b2, c2, {it.sx, -it.sy}, {b0 - it.sx, it.sy}, {b1 - it.sx, it.sy}, nd0, nd1, 0, 0, it.rc};
-        Window child;
-        if (child_across(it.sigma, it.origin, cr, f, ce, p0, p1, part == 0 ? b2 : a2, reach, 0.0, child))
-          front_append(child, it.window == best_straight ? c : kInvalidId,
-                       part == 0 ? (p.b0 == 0 ? e.v[0] : kInvalidId) : (p.b1 == len ? e.v[1] : kInvalidId));
+      }
+    } else if (qb != 0) {
+      polish(-qc / qb);
+    }
+  }
+  for (int i = 1; i < count; ++i)  // a handful of values: insertion sort
+    for (int j = i; j > 0 && xs[j] < xs[j - 1]; --j) std::swap(xs[j], xs[j - 1]);
+  // Crossing windows (nine in ten of the overlaps that get here): dn - do is monotone, its one
+  // root lies in (lo, hi) and g changes sign, so the new window is shorter on one side of the
+  // root only. No crossing can have been missed, and the sampling below is not needed. (The
+  // root is where the two are equal; the tolerance would move the cut by at most tolerance /
+  // slope, within which neither is shorter by more than the tolerance.)
+  if (monotone != 0 && count == 3 && (g_lo < 0) != (g_hi < 0)) {
+    const double x = xs[1];
+    const double a = g_lo < 0 ? lo : x, b = g_lo < 0 ? x : hi;
+    if (b - a > kMinWidth * edge_len) kept.add(a, b);
+    return;
+  }
+  // Guard against a crossing the algebra still missed: three samples per piece must agree,
+  // otherwise the sign change between two of them is found by bisection.
+  std::array<double, 16> cut{};
+  // A piece left whole keeps its middle sample, so that the classification below can reuse
+  // it where it is the very same point (g is then the same value).
+  std::array<double, 16> mid_x;
+  std::array<std::uint8_t, 16> mid_known{}, mid_in;
+  int cuts = 0;
+  for (int i = 0; i + 1 < count; ++i) {
+    const double x0 = xs[i], x1 = xs[i + 1];
+    const int piece = cuts;
+    cut[cuts++] = x0;
+    if (!(x1 - x0 > 0)) continue;
+    double prev_x = x0 + 0.25 * (x1 - x0);
+    bool prev_in = g(prev_x) < 0;
+    for (int k = 2; k <= 3; ++k) {
+      const double x = x0 + 0.25 * k * (x1 - x0);
+      const bool in = g(x) < 0;
+      if (k == 2) mid_x[piece] = x, mid_in[piece] = in;
+      if (in != prev_in && cuts < static_cast<int>(cut.size()) - 2) {
+        double l = prev_x, r = x;
+        for (int it = 0; it < 60 && r - l > 1e-15 * edge_len; ++it) {
+          const double mid = 0.5 * (l + r);
+          ((g(mid) < 0) == prev_in ? l : r) = mid;
+        }
+        cut[cuts++] = 0.5 * (l + r);
+      }
+      prev_x = x;
+      prev_in = in;
+    }
+    mid_known[piece] = cuts == piece + 1;
+  }
+  cut[cuts++] = hi;
+  Intervals out;
+  for (int i = 0; i + 1 < cuts; ++i) {
+    const double x0 = cut[i], x1 = cut[i + 1];
+    if (!(x1 - x0 > 0)) continue;
+    const double xm = 0.5 * (x0 + x1);
+    if (mid_known[i] && xm == mid_x[i] ? mid_in[i] != 0 : g(xm) < 0) {
+      if (out.n > 0 && out.v[out.n - 1][1] >= x0) {
+        out.v[out.n - 1][1] = x1;
+      } else {
+        out.add(x0, x1);
       }
     }
   }
+  // Slivers below the minimum width are not worth a window of their own.
+  const double min_width = kMinWidth * edge_len;
+  for (int i = 0; i < out.n; ++i)
+    if (out.v[i][1] - out.v[i][0] > min_width) kept.add(out.v[i][0], out.v[i][1]);
+}
 
-  // The front method's propagation from `source` (state reset by run()).
-  void front_run(VertexId source, std::size_t max_windows) {
-    const std::size_t nv = pos.size();
-    front_mode = true;
-    front_pool.clear();
-    front_free_ids.clear();
-    front_next.clear();
-    front_r.clear();
-    front_settled.assign(nv, 0);
-    front_lists.assign(edges.size(), {});
-    front_waiting.assign(edges.size(), 0);
+// Inserts a window on its edge: sets the vertices it reaches, drops it if a vertex gives a
+// shorter path everywhere, trims it against the windows already there (both directions).
+void Solver::insert(Window w) {
+  const Edge& e = edges[w.edge];
+  const double len = e.length;
+  if (EdgeSlot& sl = edge_slot[w.edge]; sl.retired) {
+    if (window_key(w) > sl.max_distance * (1 + kRetiredDrop) + kMinWidth * len) return;
+    // Not provably longer (no window came this close in the meshes measured): the edge takes
+    // windows again, and no edge is retired for the rest of the query, since an edge retired
+    // and refilled over and over loses the trimming that bounds the work. Distances stay exact
+    // (every window is a real path, and the windows of shortest paths are not the ones lost).
+    sl.retired = false;
+    retiring = false;
+    ++retire_fallbacks;
+  }
+  if (w.b0 <= kEndpointTolerance * len) {
+    w.b0 = 0;
+    offer(e.v[0], window_distance(w, 0), window_record(w, static_cast<std::uint8_t>(1 - w.side)));
+  }
+  if (w.b1 >= (1 - kEndpointTolerance) * len) {
+    w.b1 = len;
+    offer(e.v[1], window_distance(w, len), window_record(w, static_cast<std::uint8_t>(1 - w.side)));
+  }
+  const double d_b0 = window_distance(w, w.b0), d_b1 = window_distance(w, w.b1);
+  if (dominated(w, d_b0, d_b1)) return;
+  // window_key(w), from the end distances already at hand (sigma + min(r0, r1) and
+  // min(sigma + r0, sigma + r1) round alike).
+  const double key = w.sx >= w.b0 && w.sx <= w.b1 ? w.sigma + w.sy : std::min(d_b0, d_b1);
+  if (beyond_bounds(key) || (targets_only && off_every_ellipse(w, key))) {
+    pruned = true;
+    return;
+  }
+
+  const double min_width = kMinWidth * len;
+  Intervals pieces;
+  pieces.add(w.b0, w.b1);
+  std::vector<Window>& extra = split_scratch;  // pieces of old windows split in two
+  extra.clear();
+  const EdgeSlot slot = edge_slot[w.edge];
+  const SlotEntry* run = slot.run;
+  std::uint32_t first = 0;
+  while (first < slot.count && !(run[first].b1 > w.b0)) ++first;
+  std::vector<ReplEntry>& repl = slot_scratch;
+  repl.clear();
+  bool changed = false;
+  std::uint32_t j = first;
+  for (; j < slot.count && pieces.n > 0; ++j) {
+    // Entry j starts where entry j - 1 ends or later.
+    if (j > first && !(run[j - 1].b1 < w.b1)) break;
+    const SlotEntry en = run[j];
+    const std::uint32_t id = en.id;
+    const double en_b0 = windows[id].b0;
+    if (!(en_b0 < w.b1)) break;
+    const double lo = std::max(en_b0, w.b0), hi = std::min(en.b1, w.b1);
+    if (!(hi - lo > 0)) {
+      repl.push_back({en_b0, en});
+      continue;
+    }
+    Intervals& wins = wins_scratch;
+    new_wins(w, windows[id], lo, hi, len, wins);
+    // The old window keeps the overlap except where the new one wins.
+    if (wins.n == 0) {
+      pieces.subtract(lo, hi, min_width);
+      repl.push_back({en_b0, en});
+      continue;
+    }
+    {
+      Intervals keep_new;
+      keep_new.add(lo, hi);
+      for (int i = 0; i < wins.n; ++i) keep_new.subtract(wins.v[i][0], wins.v[i][1], 0.0);
+      for (int i = 0; i < keep_new.n; ++i) pieces.subtract(keep_new.v[i][0], keep_new.v[i][1], min_width);
+    }
+    changed = true;
+    Intervals old_rest;
+    old_rest.add(en_b0, en.b1);
+    for (int i = 0; i < wins.n; ++i) old_rest.subtract(wins.v[i][0], wins.v[i][1], min_width);
+    Window& o = windows[id];
+    if (old_rest.n == 0) {
+      o.alive = false;
+      o.queued = false;
+      ++o.version;
+      --alive_windows;
+      free_windows.push_back(id);
+      continue;
+    }
+    // A trimmed window whose smallest distance did not change keeps its queue entry: the entry
+    // of a new version would have the same key and id, so it would leave the queue at the same
+    // point of the pop sequence (QueueEntry's total order); a quarter of the pushes were these.
+    const double old_key = o.queued ? window_key(o) : 0.0;
+    o.b0 = old_rest.v[0][0];
+    o.b1 = old_rest.v[0][1];
+    if (!o.queued) {
+      ++o.version;
+    } else if (window_key(o) != old_key) {
+      ++o.version;
+      push_window(id);
+    }
+    repl.push_back({o.b0, {o.b1, id}});
+    for (int i = 1; i < old_rest.n; ++i) {
+      Window copy = o;
+      copy.b0 = old_rest.v[i][0];
+      copy.b1 = old_rest.v[i][1];
+      extra.push_back(copy);
+    }
+  }
+  for (std::size_t i = 0; i < extra.size(); ++i) {
+    const bool queued = extra[i].queued;
+    const std::uint32_t id = new_window(extra[i]);
+    Window& c = windows[id];
+    // Pieces of an already propagated window stay propagated.
+    c.queued = queued;
+    if (queued) push_window(id);
+    repl.push_back({c.b0, {c.b1, id}});
+  }
+  const bool queued = face_allowed(e.f[w.side]);
+  for (int i = 0; i < pieces.n; ++i) {
+    Window piece = w;
+    piece.b0 = pieces.v[i][0];
+    piece.b1 = pieces.v[i][1];
+    const std::uint32_t id = new_window(piece);
+    windows[id].queued = queued;
+    if (queued) {
+      // Most windows go in whole: their key is known.
+      if (piece.b0 == w.b0 && piece.b1 == w.b1) heap.push({key, id, windows[id].version});
+      else push_window(id);
+    }
+    repl.push_back({piece.b0, {piece.b1, id}});
+    changed = true;
+  }
+  if (!changed) return;
+  if (pieces.n > 0) {
+    double& m = edge_slot[w.edge].max_distance;
+    m = std::max(m, std::max(d_b0, d_b1));
+  }
+  for (std::size_t i = 1; i < repl.size(); ++i)  // a handful of entries: insertion sort
+    for (std::size_t k = i; k > 0 && repl[k].b0 < repl[k - 1].b0; --k) std::swap(repl[k], repl[k - 1]);
+  splice_entries(w.edge, first, j, repl);
+}
+
+double Solver::target_bound() {
+  if (targets_dirty) {
+    target_max = 0;
+    for (VertexId t : *targets_now) target_max = std::max(target_max, dist[t]);
+    targets_dirty = false;
+  }
+  return target_max;
+}
+
+// Edge-graph Dijkstra from the source inside the allowed faces until every target is reached:
+// real path lengths, so upper bounds of the targets' geodesic distances.
+void Solver::seed_target_bounds(VertexId source) {
+  const std::vector<VertexId>& targets = *targets_now;
+  target_ub.assign(targets.size(), kInf);
+  if (graph_dist.size() != pos.size()) graph_dist.assign(pos.size(), kInf);
+  for (VertexId v : graph_touched) graph_dist[v] = kInf;
+  graph_touched.clear();
+  std::size_t left = 0;
+  for (VertexId t : targets) left += t != source;
+  std::vector<std::pair<double, VertexId>>& q = graph_queue;
+  q.assign(1, {0.0, source});
+  graph_dist[source] = 0;
+  graph_touched.push_back(source);
+  while (!q.empty() && left > 0) {
+    std::pop_heap(q.begin(), q.end(), std::greater<>());
+    const auto [d, v] = q.back();
+    q.pop_back();
+    if (d > graph_dist[v]) continue;
+    if (is_target[v]) {
+      for (std::size_t i = 0; i < targets.size(); ++i)
+        if (targets[i] == v && target_ub[i] == kInf) target_ub[i] = d, left -= v != source;
+    }
+    // The edges at v with an allowed face, with their stored lengths (the same value as the
+    // distance of the end points: the difference of the positions only changes sign). Walking
+    // v's edges instead of its faces' edges relaxes each once instead of twice; Dijkstra's
+    // distances do not depend on the order of the relaxations.
+    for (std::uint32_t i = ve_offset[v]; i < ve_offset[v + 1]; ++i) {
+      const VertexEdge& ve = ve_edges[i];
+      if (mask != Mask::none) {
+        const Edge& ed = edges[ve.edge];
+        if (!mask_allows(ed.f[0]) && !(ed.f[1] != kInvalidId && mask_allows(ed.f[1]))) continue;
+      }
+      const VertexId n = ve.other;
+      const double nd = d + ve.length;
+      if (nd < graph_dist[n]) {
+        if (graph_dist[n] == kInf) graph_touched.push_back(n);
+        graph_dist[n] = nd;
+        q.push_back({nd, n});
+        std::push_heap(q.begin(), q.end(), std::greater<>());
+      }
+    }
+  }
+  for (std::size_t i = 0; i < targets.size(); ++i)
+    if (targets[i] == source) target_ub[i] = 0;
+}
+
+bool Solver::off_every_ellipse(const Window& w, double key) {
+  const Edge& e = edges[w.edge];
+  if (!(e.length > 0)) return false;
+  const Vec3 a3 = pos[e.v[0]];
+  const Vec3 u = (pos[e.v[1]] - a3) / e.length;
+  const std::vector<VertexId>& targets = *targets_now;
+  const std::size_t count = targets.size();
+  // The answer is an "and" over the targets, so their order is free: the target that kept the
+  // last window is tried first (neighbouring windows mostly lead to the same target).
+  for (std::size_t k = 0; k < count; ++k) {
+    const std::size_t i = (ellipse_first + k) % count;
+    const double ub = std::min(target_ub[i], dist[targets[i]]);
+    if (!std::isfinite(ub)) return ellipse_first = i, false;
+    // Straight distance from the target to the window's piece of the edge.
+    const Vec3 at = pos[targets[i]] - a3;
+    const double x = std::clamp(dot(at, u), w.b0, w.b1);
+    const double lb = key + norm(at - u * x);
+    if (lb <= ub * (1 + kEllipseMargin)) return ellipse_first = i, false;
+  }
+  return true;
+}
+
+bool Solver::beyond_bounds(double key) {
+  return key > max_distance_now || (!targets_now->empty() && key >= target_bound());
+}
+
+// Upper bound of the distance field on edge e (see retire_passed_edges); infinity when a window
+// is still queued or a gap has no finite bound yet.
+double Solver::field_bound(std::uint32_t e) const {
+  const EdgeSlot& sl = edge_slot[e];
+  const Edge& ed = edges[e];
+  const double len = ed.length, min_width = kMinWidth * len;
+  const double d0 = dist[ed.v[0]], d1 = dist[ed.v[1]];
+  double bound = sl.max_distance, reach = 0;
+  auto gap = [&](double a, double b) {
+    if (b - a > min_width) bound = std::max(bound, std::min(d0 + b, d1 + (len - a)));
+  };
+  for (std::uint32_t i = 0; i < sl.count; ++i) {
+    const Window& w = windows[sl.run[i].id];
+    if (w.queued) return kInf;
+    gap(reach, w.b0);
+    reach = sl.run[i].b1;
+  }
+  gap(reach, len);
+  return bound;
+}
+
+// Frees the windows of edges the front has passed (kRetireMargin): none of them can be trimmed
+// or propagated again, so a full propagation keeps only the windows near its front. That is a
+// few percent of all windows, so the pool stays in cache and is not first-touched at every
+// window: on this VM the first touch of a page costs about 1 ms per MB. `front`: the key just
+// popped (later keys are at least about it).
+void Solver::retire_passed_edges(double front) {
+  while (!retire_queue.empty() && retire_queue.top().key * (1 + kRetireMargin) < front) {
+    const QueueEntry next = retire_queue.top();
+    retire_queue.pop();
+    const std::uint32_t e = next.id;
+    EdgeSlot& sl = edge_slot[e];
+    if (sl.retired || sl.run == nullptr) continue;  // an entry left from before a retirement
+    // Farther windows arrived since it was scheduled: look again when the front is there. (Not
+    // left to field_bound: its gap terms can be far larger now and shrink later, as the end
+    // vertices' distances fall; rescheduling at them holds 50 % more windows on bunny_hr.)
+    if (sl.max_distance > next.key) {
+      retire_queue.push({sl.max_distance, e, 0});
+      continue;
+    }
+    // The edge's field is bounded by its windows and, in the gaps between them (where windows
+    // were dominated by a path through an end vertex, or none has come yet), by the paths
+    // through its end vertices: min(d(v0) + x, d(v1) + len - x) <= min(d(v0) + b, d(v1) + len - a)
+    // over a gap [a, b]. Every window must also have been propagated (its key is below the
+    // front, so it has, unless it waits in the queue behind a trim).
+    const double bound = field_bound(e);
+    if (!(bound * (1 + kRetireMargin) < front)) {  // farther windows came, or a gap is open
+      retire_queue.push({std::isfinite(bound) ? bound : front + retry_step, e, 0});
+      continue;
+    }
+    sl.max_distance = bound;
+    for (std::uint32_t i = 0; i < sl.count; ++i) {
+      const std::uint32_t id = sl.run[i].id;
+      Window& w = windows[id];
+      w.alive = false;
+      ++w.version;
+      --alive_windows;
+      free_windows.push_back(id);
+    }
+    slot_arena.release(sl.run, sl.cap_class);
+    sl.run = nullptr;
+    sl.count = 0;
+    sl.cap_class = 0;
+    sl.retired = true;
+    ++retired_edges;
+  }
+}
+
+void Solver::propagate_window(std::uint32_t id) {
+  const Window w = windows[id];
+  windows[id].queued = false;
+  const Edge& e = edges[w.edge];
+  const FaceId f = e.f[w.side];
+  if (!face_allowed(f)) return;
+  const Vec2 d0{w.b0 - w.sx, w.sy}, d1{w.b1 - w.sx, w.sy};
+  // The lengths used below, each computed once (the same expressions as window_distance's, so
+  // the same values): square roots were a large part of the propagation.
+  const double nd0 = norm2(d0), nd1 = norm2(d1);
+  if (dominated(w, w.sigma + nd0, w.sigma + nd1)) return;
+  if (targets_only && off_every_ellipse(w)) {
+    pruned = true;
+    return;
+  }
+  ++stats.windows_propagated;
+  const VertexId c = e.opp[w.side];
+  const double len = e.length;
+  const Vec2 a2{0, 0}, b2{len, 0}, c2 = opp2[w.edge][w.side];
+  const Vec2 s{w.sx, -w.sy};
+  const double ra = norm2(a2 - s), rb = norm2(b2 - s), rc = norm2(c2 - s);
+  Crossing cr{a2, b2, c2, s, d0, d1, nd0, nd1, ra, rb, rc};
+  find_gaps(id, w, cr);
+  {
+    const Vec2 r = c2 - s;  // c2 inside the (slack-widened) cone of the window
+    bool inside = cross2(d0, r) <= kConeSlack * nd0 * rc && cross2(d1, r) >= -kConeSlack * nd1 * rc;
+    // or in a wedge left open next to it (Crossing::gap0/gap1)
+    if (!inside && cr.gap1) {
+      const Vec2 pc = c2 - (s + d1);
+      inside = cross2(d1, pc) < 0 && cross2(cr.e1, pc) >= 0;
+    }
+    if (!inside && cr.gap0) {
+      const Vec2 pc = c2 - (s + d0);
+      inside = cross2(d0, pc) > 0 && cross2(cr.e0, pc) <= 0;
+    }
+    if (inside) offer(c, w.sigma + rc, window_record(w, w.side));
+  }
+
+  for (int k = 0; k < 3; ++k) {
+    const std::uint32_t ce_id = face_edges[f][k];
+    if (ce_id == w.edge) continue;
+    Window child;
+    if (child_window(w, cr, f, ce_id, child)) insert(child);
+  }
+}
+
+// Sets cr.gap0 / gap1 for window `id` from its neighbours in the edge's run.
+void Solver::find_gaps(std::uint32_t id, const Window& w, Crossing& cr) const {
+  const EdgeSlot& sl = edge_slot[w.edge];
+  // The run is sorted by end: w's entry is the first that does not end before it.
+  std::uint32_t i = static_cast<std::uint32_t>(
+      std::partition_point(sl.run, sl.run + sl.count, [&](const SlotEntry& en) { return en.b1 < w.b1; }) - sl.run);
+  if (i == sl.count || sl.run[i].id != id) {
+    i = 0;
+    while (i < sl.count && sl.run[i].id != id) ++i;
+    if (i == sl.count) return;
+  }
+  auto direction_ok = [](Vec2 d, Vec2 e) {
+    const double nd = norm2(d), ne = norm2(e);
+    return nd > 0 && ne > 0 && std::abs(cross2(d, e)) <= kGapAngle * nd * ne && dot2(d, e) > 0;
+  };
+  if (i > 0 && sl.run[i - 1].b1 == w.b0) {  // touching (tested before the window is loaded)
+    const SlotEntry& le = sl.run[i - 1];
+    const Window& l = windows[le.id];
+    if (l.side == w.side && l.origin != w.origin) {
+      const Vec2 e{w.b0 - l.sx, l.sy};
+      if (cross2(cr.d0, e) > 0 && direction_ok(cr.d0, e)) cr.gap0 = true, cr.e0 = e;
+    }
+  }
+  if (i + 1 < sl.count) {
+    const Window& r = windows[sl.run[i + 1].id];
+    if (r.side == w.side && r.b0 == w.b1 && r.origin != w.origin) {
+      const Vec2 e{w.b1 - r.sx, r.sy};
+      if (cross2(cr.d1, e) < 0 && direction_ok(cr.d1, e)) cr.gap1 = true, cr.e1 = e;
+    }
+  }
+}
+
+// The window that w's rays (its cone, widened by kConeSlack) make on ce_id, one of the two
+// other edges of w's face f; false when they miss it or it is a tiny edge.
+bool Solver::child_window(const Window& w, const Crossing& cr, FaceId f, std::uint32_t ce_id, Window& child) const {
+  const Edge& e = edges[w.edge];
+  const Edge& ce = edges[ce_id];
+  if (ce.length <= tiny_edge) return false;
+  auto pos2 = [&](VertexId v) { return v == e.v[0] ? cr.a2 : (v == e.v[1] ? cr.b2 : cr.c2); };
+  auto dist2 = [&](VertexId v) { return v == e.v[0] ? cr.ra : (v == e.v[1] ? cr.rb : cr.rc); };
+  const Vec2 third = ce.v[0] != e.v[0] && ce.v[1] != e.v[0] ? cr.a2 : (ce.v[0] != e.v[1] && ce.v[1] != e.v[1] ? cr.b2 : cr.c2);
+  return child_across(w.sigma, w.origin, cr, f, ce_id, pos2(ce.v[0]), pos2(ce.v[1]), third,
+                      std::max(dist2(ce.v[0]), dist2(ce.v[1])), kConeSlack, child);
+}
+
+// A pseudo-source: a window on the far edge of every face around v, and its neighbours directly.
+void Solver::emit(VertexId v) {
+  ++stats.pseudo_sources;
+  const double sigma = dist[v];
+  // The shadow, as angular intervals of v's fan (everything when it cannot be told).
+  double theta = 0;
+  const bool limited = !tied[v] && vflags[v] == pseudo[v] && incoming_angle(v, rec[v], theta);
+  std::array<std::array<double, 2>, 2> shadow{};
+  int shadows = 0;
+  double total = 0;
+  if (limited) {
+    const std::uint32_t last = fan_offset[v + 1] - 1;
+    total = fan[last].start + fan[last].angle;
+    if (fan_closed[v]) {
+      shadow[shadows++] = {theta + kPi - kShadowMargin, theta + total - kPi + kShadowMargin};
+    } else {
+      shadow[shadows++] = {theta + kPi - kShadowMargin, kInf};
+      shadow[shadows++] = {-kInf, theta - kPi + kShadowMargin};
+    }
+  }
+  // Emits the window of face g's far edge, restricted to the shadow's directions.
+  auto emit_face = [&](FaceId g, std::uint32_t far_edge) {
+    if (!limited) {
+      emit_window_from_point(far_edge, g, pos[v], sigma, v, 0.0, 1.0);
+      return;
+    }
+    for (std::uint32_t i = fan_offset[v]; i < fan_offset[v + 1]; ++i) {
+      const FanEntry& fe = fan[i];
+      if (fe.face != g) continue;
+      const double lo = fe.start, hi = fe.start + fe.angle;
+      const Edge& e = edges[far_edge];
+      const Vec2 F{fe.l1, 0}, Q = fe.q;
+      auto param = [&](double phi) {  // where the ray at angle phi from (v, first) meets the far edge
+        if (phi <= 0) return 0.0;
+        if (phi >= fe.angle) return 1.0;
+        const Vec2 dir{std::cos(phi), std::sin(phi)};
+        const double den = cross2(Q - F, dir);
+        if (!(std::abs(den) > 0)) return phi < 0.5 * fe.angle ? 0.0 : 1.0;
+        return std::clamp(cross2(dir, F) / den, 0.0, 1.0);
+      };
+      for (int k = 0; k < shadows; ++k) {
+        for (int wrap = -1; wrap <= 1; ++wrap) {
+          if (!fan_closed[v] && wrap != 0) continue;
+          const double shift = wrap * total;
+          const double a = std::max(lo, shadow[k][0] + shift), b = std::min(hi, shadow[k][1] + shift);
+          if (!(a <= b)) continue;
+          double t0 = param(a - lo), t1 = param(b - lo);
+          if (e.v[0] != fe.first) std::swap(t0, t1), t0 = 1 - t0, t1 = 1 - t1;
+          emit_window_from_point(far_edge, g, pos[v], sigma, v, t0, t1);
+        }
+      }
+      return;
+    }
+    emit_window_from_point(far_edge, g, pos[v], sigma, v, 0.0, 1.0);
+  };
+  for (std::uint32_t i = vf_offset[v]; i < vf_offset[v + 1]; ++i) {
+    const FaceId g = vf_faces[i];
+    if (!face_allowed(g)) continue;
+    int k = 0;
+    while (k < 3 && faces[g][k] != v) ++k;
+    if (k == 3) continue;
+    for (int j = 1; j <= 2; ++j) {
+      const VertexId n = faces[g][(k + j) % 3];
+      offer(n, sigma + distance(pos[v], pos[n]), direct_record(v));
+    }
+    const std::uint32_t far_edge = face_edges[g][(k + 1) % 3];
+    // v on the line of its far edge (a zero-area face): a window there would have its source on
+    // the edge, and its rays would run along it; it reaches the face beyond only through the
+    // source point itself, which the trimming can take from it at a tie. So v emits into that
+    // face directly, as a point of its edge does (everywhere: always correct).
+    if (const FaceId beyond = on_far_edge_line(g, far_edge, v); beyond != kInvalidId) {
+      if (face_allowed(beyond)) {
+        for (int j = 0; j < 3; ++j) {
+          const std::uint32_t be = face_edges[beyond][j];
+          if (be != far_edge) emit_window_from_point(be, beyond, pos[v], sigma, v, 0.0, 1.0);
+        }
+      }
+      continue;
+    }
+    emit_face(g, far_edge);
+  }
+}
+
+// The face across far_edge from g when v (a corner of g) lies on far_edge's line within the
+// degenerate-face tolerance; kInvalidId otherwise.
+FaceId Solver::on_far_edge_line(FaceId g, std::uint32_t far_edge, VertexId v) const {
+  const Edge& e = edges[far_edge];
+  if (!(e.length > tiny_edge)) return kInvalidId;
+  const Vec3 a3 = pos[e.v[0]];
+  const Vec3 u = (pos[e.v[1]] - a3) / e.length;
+  const double off = norm(cross(u, pos[v] - a3));
+  if (off > kDegenerateArea * e.length) return kInvalidId;
+  // Strictly between the edge's ends: at an end (a zero-length edge) the window there is a
+  // vertex's own emission, and the rule for tiny edges handles it.
+  const double along = dot(u, pos[v] - a3) / e.length;
+  if (!(along > kEndpointTolerance && along < 1 - kEndpointTolerance)) return kInvalidId;
+  return e.f[0] == g ? e.f[1] : e.f[0];
+}
+
+// A window covering edge `edge_id` whose source is the 3D point p of face g (on g's side).
+// t0, t1: the covered part of the edge, as fractions from e.v[0].
+void Solver::emit_window_from_point(std::uint32_t edge_id, FaceId g, const Vec3& p, double sigma, VertexId origin,
+                                    double t0, double t1) {
+  Window w;
+  if (!window_from_point(edge_id, g, p, sigma, origin, t0, t1, w)) return;
+  if (front_mode) front_append(w);
+  else insert(w);
+}
+
+bool Solver::window_from_point(std::uint32_t edge_id, FaceId g, const Vec3& p, double sigma, VertexId origin, double t0,
+                               double t1, Window& w) const {
+  const Edge& e = edges[edge_id];
+  if (e.length <= tiny_edge || !(t1 - t0 > kMinWidth)) return false;
+  const Vec3 a3 = pos[e.v[0]];
+  const Vec3 u = (pos[e.v[1]] - a3) / e.length;
+  const Vec3 ap = p - a3;
+  w.edge = edge_id;
+  w.b0 = t0 * e.length;
+  w.b1 = t1 * e.length;
+  w.sx = dot(ap, u);
+  w.sy = norm(cross(u, ap));
+  w.sigma = sigma;
+  w.origin = origin;
+  w.side = e.f[0] == g ? 1 : 0;
+  return true;
+}
+
+// Vertex-oriented triangle propagation, after Qin, Han, Yu, Yu, Zhang, "Fast and exact discrete
+// geodesic computation based on triangle-oriented wavefront propagation" (SIGGRAPH 2016),
+// written from the paper's ideas. The windows are the ones above, but a window is only a
+// crossing still to be made: every edge has one list per side of the windows waiting to cross
+// into that side's face. A list crosses its face as one batch and is then empty; its windows are
+// trimmed against each other only (front_trim), never against those that crossed before. The
+// queue entry, run splice and retirement per window of the windows method are gone. What keeps
+// the number of windows down (1.30 M on bunny_hr, as many as the windows method's):
+// - The trimming within a list: a list gathers the children of the two other edges of the face
+//   behind, whose rays overlap.
+// - A window is dropped when a path through an end vertex of its edge is shorter at every point
+//   of it (dominated(), as above).
+// - One angle, one split: of a list's windows, the one with the shortest path to the face's
+//   opposite vertex c cuts the face along that path, from the point sp where it crosses the
+//   edge to c. A ray of any window that crosses this path is at least as long as the path there
+//   (else the ray followed by the path's rest would reach c sooner than the shortest path
+//   through the list), so from there on it lies on no shortest path: what lies before sp goes
+//   on only through the child edge at v[0], what lies after sp only through the one at v[1].
+// - A list crosses only once an end of its edge is settled, and vertices are settled in order
+//   of distance (a vertex queue), so windows cross in about the order of their distance and the
+//   dominance test meets good vertex distances.
+// The order is only about right, so a settled vertex can still get a shorter distance; a
+// pseudo-source then emits again (into its shadow, with emit() as above; a tie that arrives
+// after it emitted makes it emit everywhere).
+// Exact at the vertices: every window is a real path and every rule drops only rays that lie on
+// no shortest path. The tests compare it with the windows method and with CGAL; on the dragon it
+// agrees with the published VTP code to 3e-13 at all 435k vertices.
+
+std::uint32_t Solver::front_new(const Window& w) {
+  std::uint32_t id;
+  if (!front_free_ids.empty()) {
+    id = front_free_ids.back();
+    front_free_ids.pop_back();
+    front_pool[id] = w;
+  } else {
+    id = static_cast<std::uint32_t>(front_pool.size());
+    front_pool.push_back(w);
+    front_next.push_back(kNoWindow);
+    front_r.push_back({});
+  }
+  ++stats.windows_created;
+  ++alive_windows;
+  stats.windows_peak = std::max(stats.windows_peak, alive_windows);
+  return id;
+}
+
+void Solver::front_free(std::uint32_t id) {
+  --alive_windows;
+  front_free_ids.push_back(id);
+}
+
+// Appends w to its list; a vertex it reaches at an end gets its distance, except `known` and
+// `known2`: vertices its parent window gave the same distance along the same line (the top of
+// the face it crossed, which both children of the split reach, or an end of the parent's edge
+// where the parent began). Offering them again is a tie of a geodesic with itself, and telling
+// that from a real tie costs two angle computations.
+void Solver::front_append(Window w, VertexId known, VertexId known2) {
+  const Edge& e = edges[w.edge];
+  const double len = e.length;
+  const std::uint8_t came_from = static_cast<std::uint8_t>(1 - w.side);
+  if (w.b0 <= kEndpointTolerance * len) {
+    w.b0 = 0;
+    if (e.v[0] != known && e.v[0] != known2) offer(e.v[0], window_distance(w, 0), window_record(w, came_from));
+  }
+  if (w.b1 >= (1 - kEndpointTolerance) * len) {
+    w.b1 = len;
+    if (e.v[1] != known && e.v[1] != known2) offer(e.v[1], window_distance(w, len), window_record(w, came_from));
+  }
+  const FaceId f = e.f[w.side];
+  if (!face_allowed(f)) return;  // a boundary edge: nothing to cross into
+  const std::uint32_t id = front_new(w);
+  front_next[id] = kNoWindow;
+  front_r[id] = {len2(w.b0 - w.sx, w.sy), len2(w.b1 - w.sx, w.sy)};
+  FrontList& list = front_lists[w.edge][w.side];
+  if (list.tail == kNoWindow) {
+    list.head = id;
+  } else {
+    front_next[list.tail] = id;
+  }
+  list.tail = id;
+  if (!list.queued) {
+    if (front_settled[e.v[0]] || front_settled[e.v[1]]) {
+      list.queued = true;
+      front_fifo.push_back(w.edge * 2 + w.side);
+    } else {
+      front_waiting[w.edge] |= static_cast<std::uint8_t>(1u << w.side);
+    }
+  }
+}
+
+// Trims the windows of one list against each other, as insert() does on an edge, so that each
+// point of the edge keeps the shortest of them: a list gathers the windows of several crossings
+// (the two other edges of the face behind, pseudo-sources) whose rays overlap. `pieces` stays
+// sorted and disjoint, so a window meets only the pieces it overlaps.
+void Solver::front_trim(const PodVector<std::uint32_t>& ids, double len, PodVector<FrontPiece>& pieces) {
+  const double min_width = kMinWidth * len;
+  const Edge& e = edges[fwin(ids[0]).edge];
+  PodVector<FrontPiece>& in = front_repl;
+  in.clear();
+  for (const std::uint32_t id : ids) {
+    const Window& w = fwin(id);
+    const FrontPiece p{w.b0, w.b1, front_r[id][0], front_r[id][1], id};
+    // Dominated already: it would lose everywhere anyway, and the test is cheaper.
+    if (!dominated(e, w.b0, w.b1, w.sigma + p.r0, w.sigma + p.r1)) in.push_back(p);
+  }
+  for (std::size_t i = 1; i < in.size(); ++i)  // a handful, mostly in order already: insertion sort
+    for (std::size_t k = i; k > 0 && in[k].b0 < in[k - 1].b0; --k) std::swap(in[k], in[k - 1]);
+  // A sweep by start: each piece is trimmed against the last one kept, which starts before it.
+  // The common outcomes (one of the two is shorter on the whole overlap, or they cross once) cut
+  // them apart; anything else keeps both as they are (always correct, only more work).
+  pieces.clear();
+  for (FrontPiece p : in) {
+    const Window& w = fwin(p.id);
+    bool keep = true;
+    while (!pieces.empty()) {
+      FrontPiece& o = pieces.back();
+      if (!(o.b1 > p.b0)) break;
+      // The cuts below take o to start at or before p (the order of `in`). A piece cut from the
+      // left can start after a later one: then the two are not compared, and both stay.
+      if (o.b0 > p.b0) break;
+      const Window& ow = fwin(o.id);
+      const double lo = p.b0, hi = std::min(o.b1, p.b1);
+      const double rn0 = p.r0, rn1 = hi == p.b1 ? p.r1 : len2(hi - w.sx, w.sy);
+      const double ro0 = lo == o.b0 ? o.r0 : len2(lo - ow.sx, ow.sy), ro1 = hi == o.b1 ? o.r1 : len2(hi - ow.sx, ow.sy);
+      Intervals& wins = wins_scratch;
+      new_wins(w, ow, lo, hi, rn0, rn1, ro0, ro1, len, wins);
+      if (wins.n == 0) {  // o is as short on the whole overlap
+        if (!(p.b1 - hi > min_width)) keep = false;
+        else p.b0 = hi, p.r0 = rn1;
+        break;
+      }
+      if (wins.n != 1) break;
+      const double x0 = wins.v[0][0], x1 = wins.v[0][1];
+      if (x0 == lo && x1 == hi) {  // p is shorter on the whole overlap
+        if (o.b1 > p.b1) {  // o goes on after p
+          const FrontPiece tail{hi, o.b1, ro1, o.r1, o.id};
+          o.b1 = lo, o.r1 = ro0;
+          if (!(o.b1 - o.b0 > min_width)) pieces.pop_back();
+          pieces.push_back(p);
+          pieces.push_back(tail);
+          keep = false;
+          break;
+        }
+        o.b1 = lo, o.r1 = ro0;
+        if (!(o.b1 - o.b0 > min_width)) {
+          pieces.pop_back();
+          continue;  // the piece before o ends before o started: no overlap, but look
+        }
+        break;
+      }
+      if (x1 == hi && hi == o.b1) {  // they cross once: o is shorter before x0, p after
+        o.b1 = x0, o.r1 = len2(x0 - ow.sx, ow.sy);
+        p.b0 = x0, p.r0 = len2(x0 - w.sx, w.sy);
+        break;
+      }
+      break;  // another shape: both stay
+    }
+    if (keep) pieces.push_back(p);
+  }
+  // A piece cut from the left can now start after the next one: the split at sp (front_cross)
+  // needs them in order of start again. Rare, and nearly in order: insertion sort.
+  for (std::size_t i = 1; i < pieces.size(); ++i)
+    for (std::size_t k = i; k > 0 && pieces[k].b0 < pieces[k - 1].b0; --k) std::swap(pieces[k], pieces[k - 1]);
+}
+
+// The list of edge `eid`, side `side`, crosses its face.
+void Solver::front_cross(std::uint32_t eid, int side) {
+  FrontList& list = front_lists[eid][side];
+  PodVector<std::uint32_t>& ids = front_ids;
+  ids.clear();
+  for (std::uint32_t id = list.head; id != kNoWindow; id = front_next[id]) ids.push_back(id);
+  list = FrontList{};
+  const Edge& e = edges[eid];
+  const FaceId f = e.f[side];
+  const double len = e.length;
+  const Vec2 c2 = opp2[eid][side];
+  PodVector<FrontPiece>& pieces = front_pieces;
+  if (ids.size() > 1) {
+    front_trim(ids, len, pieces);
+  } else {
+    pieces.clear();
+    pieces.push_back({fwin(ids[0]).b0, fwin(ids[0]).b1, front_r[ids[0]][0], front_r[ids[0]][1], ids[0]});
+  }
+  // 1. Drop the dominated pieces; the shortest path to c through the others, and where it
+  //    crosses the edge. A path through a piece's end bends there: it is a real path, so it
+  //    serves for the split, but not as c's record (a record is a straight line to a source).
+  PodVector<FrontItem>& items = front_items;
+  items.clear();
+  double best = kInf, sp = 0;
+  std::uint32_t best_straight = kNoWindow;
+  for (std::uint32_t i = 0; i < pieces.size(); ++i) {
+    const FrontPiece& p = pieces[i];
+    const Window& w = fwin(p.id);
+    const double nd0 = p.r0, nd1 = p.r1;
+    if (dominated(e, p.b0, p.b1, w.sigma + nd0, w.sigma + nd1)) continue;
+    const Vec2 r{c2.x - w.sx, c2.y + w.sy};  // from the source to c
+    const Vec2 d0{p.b0 - w.sx, w.sy}, d1{p.b1 - w.sx, w.sy};
+    const double rc = norm2(r);
+    items.push_back({i, p.id, nd0, nd1, rc, w.sx, w.sy, w.sigma, w.origin});
+    double dc, x;
+    bool straight = false;
+    if (cross2(d0, r) <= kConeSlack * nd0 * rc && cross2(d1, r) >= -kConeSlack * nd1 * rc) {
+      dc = w.sigma + rc;
+      straight = true;
+      x = r.y > 0 ? std::clamp(w.sx + r.x * (w.sy / r.y), p.b0, p.b1) : std::clamp(c2.x, p.b0, p.b1);
+    } else if (cross2(d0, r) > 0) {  // c lies beyond the ray through b0
+      x = p.b0;
+      dc = w.sigma + nd0 + len2(c2.x - p.b0, c2.y);
+    } else {
+      x = p.b1;
+      dc = w.sigma + nd1 + len2(c2.x - p.b1, c2.y);
+    }
+    if (dc < best) {
+      best = dc;
+      sp = x;
+      best_straight = straight ? p.id : kNoWindow;
+    }
+  }
+  if (best_straight != kNoWindow)
+    offer(e.opp[side], best, window_record(fwin(best_straight), static_cast<std::uint8_t>(side)));
+  for (const std::uint32_t id : ids) front_free(id);
+  // 2. Split at sp and cross: the part before sp through the child edge at v[0] (a, c), the part
+  //    after it through the one at v[1] (b, c). Each child list gets its windows in its own order
+  //    (the trimming sorts them by start), so the pieces are walked forward or backward.
+  // Rounding must not leave a gap at sp: the two parts overlap by a sliver.
+  const double overlap = kMinWidth * len;
+  const Vec2 a2{0, 0}, b2{len, 0};
+  stats.windows_propagated += items.size();
+  // The pieces are sorted by start: those that start before sp (part 0) are a prefix, and those
+  // that end after it (part 1) almost a suffix (a piece kept overlapping a longer one may end
+  // earlier: the test stays, but it is almost always true).
+  std::size_t before = 0;
+  while (before < items.size() && pieces[items[before].id].b0 < sp + overlap) ++before;
+  std::size_t after = 0;
+  while (after < items.size() && !(pieces[items[after].id].b1 > sp - overlap)) ++after;
+  // The child edges: c is corner k of f; the edge of corners (k, k+1) and of (k+2, k).
+  const Triangle& t = faces[f];
+  const VertexId c = e.opp[side];
+  const int k = t[0] == c ? 0 : (t[1] == c ? 1 : 2);
+  const std::uint32_t e_next = face_edges[f][k], e_prev = face_edges[f][(k + 2) % 3];
+  const bool next_at_v0 = t[(k + 1) % 3] == e.v[0];
+  for (int part = 0; part < 2; ++part) {
+    const std::uint32_t ce = (part == 0) == next_at_v0 ? e_next : e_prev;
+    if (edges[ce].length <= tiny_edge) continue;
+    const Vec2 corner = part == 0 ? a2 : b2;
+    // The child edge's ends in this frame; walking e's pieces forward moves along it from the
+    // corner toward c when its v[0] is the corner, so the order is forward exactly then (for
+    // the part at v[1] the walk moves from c toward b: forward when its v[0] is c).
+    const bool from_corner = edges[ce].v[0] == e.v[part];
+    const Vec2 p0 = from_corner ? corner : c2, p1 = from_corner ? c2 : corner;
+    const bool forward = part == 0 ? from_corner : !from_corner;
+    const std::size_t lo_i = part == 0 ? 0 : after, hi_i = part == 0 ? before : items.size();
+    for (std::size_t j = lo_i; j < hi_i; ++j) {
+      const FrontItem& it = items[forward ? j : lo_i + hi_i - 1 - j];
+      const FrontPiece& p = pieces[it.id];
+      double b0 = p.b0, b1 = p.b1, nd0 = it.nd0, nd1 = it.nd1;
+      if (part == 0) {
+        if (b1 > sp + overlap) b1 = sp + overlap, nd1 = len2(b1 - it.sx, it.sy);
+      } else {
+        if (!(b1 > sp - overlap)) continue;
+        if (b0 < sp - overlap) b0 = sp - overlap, nd0 = len2(b0 - it.sx, it.sy);
+      }
+      // Only scales of the cone slack: bounds by the triangle inequality do.
+      const double reach = std::max(part == 0 ? p.r0 + p.b0 : p.r1 + (len - p.b1), it.rc);
+      const Crossing cr{a2, b2, c2, {it.sx, -it.sy}, {b0 - it.sx, it.sy}, {b1 - it.sx, it.sy}, nd0, nd1, 0, 0, it.rc};
+      Window child;
+      if (child_across(it.sigma, it.origin, cr, f, ce, p0, p1, part == 0 ? b2 : a2, reach, 0.0, child))
+        front_append(child, it.window == best_straight ? c : kInvalidId,
+                     part == 0 ? (p.b0 == 0 ? e.v[0] : kInvalidId) : (p.b1 == len ? e.v[1] : kInvalidId));
+    }
+  }
+}
+
+// The front method's propagation from `source` (state reset by run()).
+void Solver::front_run(VertexId source, std::size_t max_windows) {
+  const std::size_t nv = pos.size();
+  front_mode = true;
+  front_pool.clear();
+  front_free_ids.clear();
+  front_next.clear();
+  front_r.clear();
+  front_settled.assign(nv, 0);
+  front_lists.assign(edges.size(), {});
+  front_waiting.assign(edges.size(), 0);
+  front_fifo.clear();
+  front_fifo_next = 0;
+  front_reemit.clear();
+  touch(source);
+  dist[source] = 0;
+  rec[source].kind = Record::source;
+  heap.push({0.0, source, 0});
+  stats.stop_reason = "exhausted";
+  while (!heap.empty()) {
+    const QueueEntry top = heap.top();
+    heap.pop();
+    const VertexId v = top.id;
+    if (front_settled[v] || top.key != dist[v]) continue;
+    front_settled[v] = 1;
+    if (pseudo[v] || v == source) emit(v);
+    // The waiting lists of v's edges may cross now.
+    for (std::uint32_t i = ve_offset[v]; i < ve_offset[v + 1]; ++i) {
+      const std::uint32_t ed = ve_edges[i].edge;
+      const std::uint8_t waiting = front_waiting[ed];
+      if (waiting == 0) continue;
+      front_waiting[ed] = 0;
+      for (int side = 0; side < 2; ++side) {
+        if (!(waiting & (1u << side))) continue;
+        FrontList& list = front_lists[ed][side];
+        if (list.head != kNoWindow && !list.queued) {
+          list.queued = true;
+          front_fifo.push_back(ed * 2 + side);
+        }
+      }
+    }
+    while (front_fifo_next < front_fifo.size() || !front_reemit.empty()) {
+      if (max_windows != 0 && stats.windows_created >= max_windows) {
+        stats.stop_reason = "window_cap";
+        return;
+      }
+      if (!front_reemit.empty()) {
+        const VertexId u = front_reemit.back();
+        front_reemit.pop_back();
+        emit(u);
+        continue;
+      }
+      const std::uint32_t code = front_fifo[front_fifo_next++];
+      // The next list's edge data is read soon: start loading it (the edges of a crossing are
+      // spread over the arrays, and their first reads were the crossing's largest stalls).
+      if (front_fifo_next < front_fifo.size()) {
+        const std::uint32_t next = front_fifo[front_fifo_next] >> 1;
+        __builtin_prefetch(&edges[next]);
+        __builtin_prefetch(&opp2[next]);
+        __builtin_prefetch(&front_lists[next]);
+      }
+      front_cross(code >> 1, static_cast<int>(code & 1));
+    }
     front_fifo.clear();
     front_fifo_next = 0;
-    front_reemit.clear();
-    touch(source);
-    dist[source] = 0;
-    rec[source].kind = Record::source;
-    heap.push({0.0, source, 0});
-    stats.stop_reason = "exhausted";
-    while (!heap.empty()) {
-      const QueueEntry top = heap.top();
-      heap.pop();
-      const VertexId v = top.id;
-      if (front_settled[v] || top.key != dist[v]) continue;
-      front_settled[v] = 1;
-      if (pseudo[v] || v == source) emit(v);
-      // The waiting lists of v's edges may cross now.
-      for (std::uint32_t i = ve_offset[v]; i < ve_offset[v + 1]; ++i) {
-        const std::uint32_t ed = ve_edges[i].edge;
-        const std::uint8_t waiting = front_waiting[ed];
-        if (waiting == 0) continue;
-        front_waiting[ed] = 0;
-        for (int side = 0; side < 2; ++side) {
-          if (!(waiting & (1u << side))) continue;
-          FrontList& list = front_lists[ed][side];
-          if (list.head != kNoWindow && !list.queued) {
-            list.queued = true;
-            front_fifo.push_back(ed * 2 + side);
-          }
-        }
-      }
-      while (front_fifo_next < front_fifo.size() || !front_reemit.empty()) {
-        if (max_windows != 0 && stats.windows_created >= max_windows) {
-          stats.stop_reason = "window_cap";
-          return;
-        }
-        if (!front_reemit.empty()) {
-          const VertexId u = front_reemit.back();
-          front_reemit.pop_back();
-          emit(u);
-          continue;
-        }
-        const std::uint32_t code = front_fifo[front_fifo_next++];
-        // The next list's edge data is read soon: start loading it (the edges of a crossing are
-        // spread over the arrays, and their first reads were the crossing's largest stalls).
-        if (front_fifo_next < front_fifo.size()) {
-          const std::uint32_t next = front_fifo[front_fifo_next] >> 1;
-          __builtin_prefetch(&edges[next]);
-          __builtin_prefetch(&opp2[next]);
-          __builtin_prefetch(&front_lists[next]);
-        }
-        front_cross(code >> 1, static_cast<int>(code & 1));
-      }
-      front_fifo.clear();
-      front_fifo_next = 0;
+  }
+}
+
+std::uint32_t Solver::find_edge(VertexId a, VertexId b) const {
+  for (std::uint32_t i = vf_offset[a]; i < vf_offset[a + 1]; ++i) {
+    const FaceId f = vf_faces[i];
+    for (int k = 0; k < 3; ++k) {
+      const Edge& e = edges[face_edges[f][k]];
+      if ((e.v[0] == a && e.v[1] == b) || (e.v[0] == b && e.v[1] == a)) return face_edges[f][k];
     }
   }
+  return kInvalidId;
+}
 
-  std::uint32_t find_edge(VertexId a, VertexId b) const {
-    for (std::uint32_t i = vf_offset[a]; i < vf_offset[a + 1]; ++i) {
-      const FaceId f = vf_faces[i];
-      for (int k = 0; k < 3; ++k) {
-        const Edge& e = edges[face_edges[f][k]];
-        if ((e.v[0] == a && e.v[1] == b) || (e.v[0] == b && e.v[1] == a)) return face_edges[f][k];
-      }
+Result<GeodesicResult> Solver::run(const SurfacePoint& src, const GeodesicOptions& options) {
+  const auto t_start = std::chrono::steady_clock::now();
+  has_run = false;
+  if (!status.ok()) return status.error();
+  const std::size_t nv = pos.size(), nf = faces.size();
+  if (!options.allowed_faces.empty() && options.allowed_faces.size() != nf)
+    return make_error(ErrorKind::invalid_option, "geodesic_bad_face_mask",
+                      "the face mask must have one entry per face");
+  if (!options.allowed_faces.empty() && !options.allowed_face_list.empty())
+    return make_error(ErrorKind::invalid_option, "geodesic_bad_face_mask",
+                      "give the face mask either per face or as a list, not both");
+  for (FaceId f : options.allowed_face_list)
+    if (f >= nf)
+      return make_error(ErrorKind::invalid_option, "geodesic_bad_face_mask",
+                        "an allowed face does not exist");
+  if (std::isnan(options.max_distance) || options.max_distance < 0)
+    return make_error(ErrorKind::invalid_option, "geodesic_bad_option",
+                      "max_distance must be a non-negative number");
+  for (VertexId t : options.targets)
+    if (t >= nv)
+      return make_error(ErrorKind::invalid_option, "geodesic_bad_target", "a target vertex does not exist");
+
+  // Normalise the source: vertices stay vertices; edge and face points at a corner become it.
+  SurfacePoint s = src;
+  std::array<double, 3> bary{};
+  FaceId sface = kInvalidId;
+  std::uint32_t sedge = kInvalidId;
+  auto bad_source = [] {
+    return make_error(ErrorKind::invalid_option, "geodesic_bad_source",
+                      "the source is not a vertex or point of this mesh");
+  };
+  if (s.kind == SurfacePoint::Kind::edge) {
+    if (s.edge_a >= nv || s.edge_b >= nv || !(s.t >= 0 && s.t <= 1)) return bad_source();
+    if (s.t <= 0) s = SurfacePoint::at_vertex(s.edge_a);
+    else if (s.t >= 1) s = SurfacePoint::at_vertex(s.edge_b);
+    else {
+      sedge = find_edge(s.edge_a, s.edge_b);
+      if (sedge == kInvalidId) return bad_source();
     }
-    return kInvalidId;
+  } else if (s.kind == SurfacePoint::Kind::face) {
+    if (s.face >= nf || !face_ok[s.face]) return bad_source();
+    bary = s.barycentric;
+    const double sum = bary[0] + bary[1] + bary[2];
+    if (!(sum > 0) || bary[0] < 0 || bary[1] < 0 || bary[2] < 0) return bad_source();
+    for (double& b : bary) b /= sum;
+    sface = s.face;
+    for (int k = 0; k < 3; ++k)
+      if (bary[k] >= 1) s = SurfacePoint::at_vertex(faces[sface][k]);
   }
+  if (s.kind == SurfacePoint::Kind::vertex && s.vertex >= nv) return bad_source();
+  const bool whole_from_vertex = s.kind == SurfacePoint::Kind::vertex && options.targets.empty() &&
+                                 !std::isfinite(options.max_distance) && options.allowed_faces.empty() &&
+                                 options.allowed_face_list.empty();
+  if (options.method == GeodesicMethod::front && !whole_from_vertex)
+    return make_error(ErrorKind::invalid_option, "geodesic_bad_option",
+                      "the front method propagates over the whole mesh from a vertex: no targets, "
+                      "max_distance or face mask");
+  const bool use_front =
+      options.method == GeodesicMethod::front || (options.method == GeodesicMethod::automatic && whole_from_vertex);
+  source_point = s;
 
-  Result<GeodesicResult> run(const SurfacePoint& src, const GeodesicOptions& options) {
-    const auto t_start = std::chrono::steady_clock::now();
-    has_run = false;
-    if (!status.ok()) return status.error();
-    const std::size_t nv = pos.size(), nf = faces.size();
-    if (!options.allowed_faces.empty() && options.allowed_faces.size() != nf)
-      return make_error(ErrorKind::invalid_option, "geodesic_bad_face_mask",
-                        "the face mask must have one entry per face");
-    if (!options.allowed_faces.empty() && !options.allowed_face_list.empty())
-      return make_error(ErrorKind::invalid_option, "geodesic_bad_face_mask",
-                        "give the face mask either per face or as a list, not both");
-    for (FaceId f : options.allowed_face_list)
-      if (f >= nf)
-        return make_error(ErrorKind::invalid_option, "geodesic_bad_face_mask",
-                          "an allowed face does not exist");
-    if (std::isnan(options.max_distance) || options.max_distance < 0)
-      return make_error(ErrorKind::invalid_option, "geodesic_bad_option",
-                        "max_distance must be a non-negative number");
-    for (VertexId t : options.targets)
-      if (t >= nv)
-        return make_error(ErrorKind::invalid_option, "geodesic_bad_target", "a target vertex does not exist");
-
-    // Normalise the source: vertices stay vertices; edge and face points at a corner become it.
-    SurfacePoint s = src;
-    std::array<double, 3> bary{};
-    FaceId sface = kInvalidId;
-    std::uint32_t sedge = kInvalidId;
-    auto bad_source = [] {
-      return make_error(ErrorKind::invalid_option, "geodesic_bad_source",
-                        "the source is not a vertex or point of this mesh");
-    };
-    if (s.kind == SurfacePoint::Kind::edge) {
-      if (s.edge_a >= nv || s.edge_b >= nv || !(s.t >= 0 && s.t <= 1)) return bad_source();
-      if (s.t <= 0) s = SurfacePoint::at_vertex(s.edge_a);
-      else if (s.t >= 1) s = SurfacePoint::at_vertex(s.edge_b);
-      else {
-        sedge = find_edge(s.edge_a, s.edge_b);
-        if (sedge == kInvalidId) return bad_source();
-      }
-    } else if (s.kind == SurfacePoint::Kind::face) {
-      if (s.face >= nf || !face_ok[s.face]) return bad_source();
-      bary = s.barycentric;
-      const double sum = bary[0] + bary[1] + bary[2];
-      if (!(sum > 0) || bary[0] < 0 || bary[1] < 0 || bary[2] < 0) return bad_source();
-      for (double& b : bary) b /= sum;
-      sface = s.face;
-      for (int k = 0; k < 3; ++k)
-        if (bary[k] >= 1) s = SurfacePoint::at_vertex(faces[sface][k]);
-    }
-    if (s.kind == SurfacePoint::Kind::vertex && s.vertex >= nv) return bad_source();
-    const bool whole_from_vertex = s.kind == SurfacePoint::Kind::vertex && options.targets.empty() &&
-                                   !std::isfinite(options.max_distance) && options.allowed_faces.empty() &&
-                                   options.allowed_face_list.empty();
-    if (options.method == GeodesicMethod::front && !whole_from_vertex)
-      return make_error(ErrorKind::invalid_option, "geodesic_bad_option",
-                        "the front method propagates over the whole mesh from a vertex: no targets, "
-                        "max_distance or face mask");
-    const bool use_front =
-        options.method == GeodesicMethod::front || (options.method == GeodesicMethod::automatic && whole_from_vertex);
-    source_point = s;
-
-    // Reset the per-query state where the previous query wrote it (touched vertices and edges
-    // only, so early-stopped queries cost what they touch, not the mesh size).
-    if (dist.size() != nv) {
-      dist.assign(nv, kInf);
-      rec.assign(nv, Record{});
-      event_key.assign(nv, kInf);
-      is_target.assign(nv, 0);
-      tied.assign(nv, 0);
-      pseudo.assign(nv, 0);
-      vstamp.assign(nv, 0);
-      touched_vertices.clear();
-      targets_set.clear();
-      query_stamp = 0;
-    }
-    for (VertexId v : touched_vertices) {
-      dist[v] = kInf;
-      rec[v] = Record{};
-      event_key[v] = kInf;
-      tied[v] = 0;
-    }
+  // Reset the per-query state where the previous query wrote it (touched vertices and edges
+  // only, so early-stopped queries cost what they touch, not the mesh size).
+  if (dist.size() != nv) {
+    dist.assign(nv, kInf);
+    rec.assign(nv, Record{});
+    event_key.assign(nv, kInf);
+    is_target.assign(nv, 0);
+    tied.assign(nv, 0);
+    pseudo.assign(nv, 0);
+    vstamp.assign(nv, 0);
     touched_vertices.clear();
-    if (++query_stamp == 0) {
-      std::fill(vstamp.begin(), vstamp.end(), 0u);
-      query_stamp = 1;
+    targets_set.clear();
+    query_stamp = 0;
+  }
+  for (VertexId v : touched_vertices) {
+    dist[v] = kInf;
+    rec[v] = Record{};
+    event_key[v] = kInf;
+    tied[v] = 0;
+  }
+  touched_vertices.clear();
+  if (++query_stamp == 0) {
+    std::fill(vstamp.begin(), vstamp.end(), 0u);
+    query_stamp = 1;
+  }
+  for (VertexId t : targets_set) is_target[t] = 0;
+  targets_set.assign(options.targets.begin(), options.targets.end());
+  for (VertexId t : options.targets) is_target[t] = 1;
+  // The windows method's edge state (2 MB on bunny_hr, first touched by its first query) is
+  // reset where it was written, and only when that method runs.
+  if (!use_front) {
+    if (edge_slot.size() != edges.size()) edge_slot.assign(edges.size(), EdgeSlot{});
+    for (std::uint32_t e : touched_edges) edge_slot[e] = EdgeSlot{};
+    touched_edges.clear();
+    slot_arena.clear();
+    windows.clear();
+    free_windows.clear();
+  }
+  heap.clear();
+  retire_queue.clear();
+  retired_edges = retire_fallbacks = 0;
+  retiring = options.retire_passed_edges;
+  alive_windows = 0;
+  stats = GeodesicResult{};
+  allowed = nullptr;
+  mask = Mask::none;
+  if (!options.allowed_face_list.empty()) {
+    mask = Mask::list;
+    if (fstamp.size() != nf) fstamp.assign(nf, 0u), face_stamp = 0;
+    if (++face_stamp == 0) {
+      std::fill(fstamp.begin(), fstamp.end(), 0u);
+      face_stamp = 1;
     }
-    for (VertexId t : targets_set) is_target[t] = 0;
-    targets_set.assign(options.targets.begin(), options.targets.end());
-    for (VertexId t : options.targets) is_target[t] = 1;
-    // The windows method's edge state (2 MB on bunny_hr, first touched by its first query) is
-    // reset where it was written, and only when that method runs.
-    if (!use_front) {
-      if (edge_slot.size() != edges.size()) edge_slot.assign(edges.size(), EdgeSlot{});
-      for (std::uint32_t e : touched_edges) edge_slot[e] = EdgeSlot{};
-      touched_edges.clear();
-      slot_arena.clear();
-      windows.clear();
-      free_windows.clear();
-    }
-    heap.clear();
-    retire_queue.clear();
-    retired_edges = retire_fallbacks = 0;
-    retiring = options.retire_passed_edges;
-    alive_windows = 0;
-    stats = GeodesicResult{};
-    allowed = nullptr;
-    mask = Mask::none;
-    if (!options.allowed_face_list.empty()) {
-      mask = Mask::list;
-      if (fstamp.size() != nf) fstamp.assign(nf, 0u), face_stamp = 0;
-      if (++face_stamp == 0) {
-        std::fill(fstamp.begin(), fstamp.end(), 0u);
-        face_stamp = 1;
-      }
-      for (FaceId f : options.allowed_face_list) fstamp[f] = face_stamp;
-    } else if (!options.allowed_faces.empty()) {
-      mask = Mask::dense;
-      allowed = &options.allowed_faces;
-    }
-    last_max_distance = options.max_distance;
-    targets_now = &options.targets;
-    target_max = options.targets.empty() ? kInf : -1;
-    targets_dirty = true;
-    max_distance_now = options.max_distance;
-    pruned = false;
-    targets_only = options.targets_only && !options.targets.empty() && s.kind == SurfacePoint::Kind::vertex;
-    ellipse_first = 0;
-    if (targets_only) seed_target_bounds(s.vertex);
-    source_faces = {kInvalidId, kInvalidId};
+    for (FaceId f : options.allowed_face_list) fstamp[f] = face_stamp;
+  } else if (!options.allowed_faces.empty()) {
+    mask = Mask::dense;
+    allowed = &options.allowed_faces;
+  }
+  last_max_distance = options.max_distance;
+  targets_now = &options.targets;
+  target_max = options.targets.empty() ? kInf : -1;
+  targets_dirty = true;
+  max_distance_now = options.max_distance;
+  pruned = false;
+  targets_only = options.targets_only && !options.targets.empty() && s.kind == SurfacePoint::Kind::vertex;
+  ellipse_first = 0;
+  if (targets_only) seed_target_bounds(s.vertex);
+  source_faces = {kInvalidId, kInvalidId};
 
-    stats.method = use_front ? "front" : "windows";
+  stats.method = use_front ? "front" : "windows";
+  front_mode = false;
+  if (use_front) {
+    front_run(s.vertex, options.max_windows);
     front_mode = false;
-    if (use_front) {
-      front_run(s.vertex, options.max_windows);
-      front_mode = false;
-      complete = stats.stop_reason == "exhausted";
-      // The front's order is only about right: nothing is known final before it has run out.
-      settled = complete ? kInf : 0;
-      stats.complete = complete;
-      stats.settled_distance = settled;
-      stats.targets_settled = true;
-      last_targets_final = false;
-      return finish(options, t_start);
-    }
-    if (s.kind == SurfacePoint::Kind::vertex) {
-      touch(s.vertex);
-      dist[s.vertex] = 0;
-      rec[s.vertex].kind = Record::source;
-      if (is_target[s.vertex]) targets_dirty = true;
-      emit(s.vertex);
-    } else {
-      const Vec3 sp = s.kind == SurfacePoint::Kind::face
-                          ? pos[faces[sface][0]] * bary[0] + pos[faces[sface][1]] * bary[1] +
-                                pos[faces[sface][2]] * bary[2]
-                          : pos[s.edge_a] * (1 - s.t) + pos[s.edge_b] * s.t;
-      if (s.kind == SurfacePoint::Kind::face) {
-        source_faces = {sface, kInvalidId};
-      } else {
-        source_faces = edges[sedge].f;
-      }
-      for (FaceId g : source_faces) {
-        if (!face_allowed(g)) continue;
-        for (int k = 0; k < 3; ++k) {
-          offer(faces[g][k], distance(sp, pos[faces[g][k]]), direct_record(kInvalidId));
-          if (face_edges[g][k] != sedge) emit_window_from_point(face_edges[g][k], g, sp, 0.0, kInvalidId, 0.0, 1.0);
-        }
-      }
-    }
-
-    const std::vector<VertexId>& targets = options.targets;
-    complete = false;
-    settled = 0;
-    stats.stop_reason = "exhausted";
-    while (!heap.empty()) {
-      const QueueEntry top = heap.top();
-      const bool is_vertex = (top.id & kVertexEventBit) != 0;
-      const std::uint32_t id = top.id & ~kVertexEventBit;
-      const bool stale = is_vertex ? (top.key != event_key[id])
-                                   : (!windows[id].alive || windows[id].version != top.version);
-      if (stale) {
-        heap.pop();
-        continue;
-      }
-      if (!targets.empty()) {
-        if (top.key >= target_bound()) {
-          stats.stop_reason = "targets_settled";
-          break;
-        }
-      }
-      if (top.key > options.max_distance) {
-        stats.stop_reason = "max_distance";
-        break;
-      }
-      if (options.max_windows != 0 && stats.windows_created >= options.max_windows) {
-        stats.stop_reason = "window_cap";
-        break;
-      }
-      heap.pop();
-      // The next entry's window is read right after this one is processed: start loading it
-      // now (reading the popped window was the largest single cache miss of the loop).
-      if (!heap.empty()) {
-        const std::uint32_t next = heap.top().id;
-        if (!(next & kVertexEventBit)) __builtin_prefetch(&windows[next]);
-      }
-      settled = std::max(settled, top.key);
-      if (is_vertex) {
-        emit(id);
-      } else {
-        propagate_window(id);
-      }
-      if (retiring) retire_passed_edges(top.key);
-    }
-    complete = heap.empty() || stats.stop_reason == "exhausted";
-    if (complete) {
-      stats.stop_reason = "exhausted";
-      settled = kInf;
-    } else {
-      // Everything at most the next queued key is final.
-      settled = heap.top().key;
-    }
-    if (pruned) {
-      // Windows beyond the bounds were dropped: only what is within them is final.
-      const double bound = std::min(max_distance_now, targets.empty() ? kInf : target_bound());
-      if (complete) stats.stop_reason = bound == max_distance_now ? "max_distance" : "targets_settled";
-      complete = false;
-      settled = std::min(settled, bound);
-      if (targets_only) settled = 0;
-    }
+    complete = stats.stop_reason == "exhausted";
+    // The front's order is only about right: nothing is known final before it has run out.
+    settled = complete ? kInf : 0;
     stats.complete = complete;
-    stats.edges_retired = retired_edges;
-    stats.retire_fallbacks = retire_fallbacks;
     stats.settled_distance = settled;
     stats.targets_settled = true;
-    for (VertexId t : targets)
-      if (!(dist[t] <= settled) && !(targets_only && stats.stop_reason == "targets_settled"))
-        stats.targets_settled = false;
-    last_targets_final = targets_only && stats.targets_settled;
+    last_targets_final = false;
     return finish(options, t_start);
   }
-
-  // The end of run() for either method: the dense distances and the time.
-  GeodesicResult finish(const GeodesicOptions& options, std::chrono::steady_clock::time_point t_start) {
-    if (options.dense_distance) {
-      stats.distance.assign(dist.begin(), dist.end());
-      if (std::isfinite(options.max_distance))
-        for (double& d : stats.distance)
-          if (d > options.max_distance) d = kInf;
+  if (s.kind == SurfacePoint::Kind::vertex) {
+    touch(s.vertex);
+    dist[s.vertex] = 0;
+    rec[s.vertex].kind = Record::source;
+    if (is_target[s.vertex]) targets_dirty = true;
+    emit(s.vertex);
+  } else {
+    const Vec3 sp = s.kind == SurfacePoint::Kind::face
+                        ? pos[faces[sface][0]] * bary[0] + pos[faces[sface][1]] * bary[1] +
+                              pos[faces[sface][2]] * bary[2]
+                        : pos[s.edge_a] * (1 - s.t) + pos[s.edge_b] * s.t;
+    if (s.kind == SurfacePoint::Kind::face) {
+      source_faces = {sface, kInvalidId};
+    } else {
+      source_faces = edges[sedge].f;
     }
-    has_run = true;
-    stats.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
-    return stats;
+    for (FaceId g : source_faces) {
+      if (!face_allowed(g)) continue;
+      for (int k = 0; k < 3; ++k) {
+        offer(faces[g][k], distance(sp, pos[faces[g][k]]), direct_record(kInvalidId));
+        if (face_edges[g][k] != sedge) emit_window_from_point(face_edges[g][k], g, sp, 0.0, kInvalidId, 0.0, 1.0);
+      }
+    }
   }
 
-  // ---- path tracing ----
-  static void append(std::vector<SurfacePoint>& path, const SurfacePoint& p) {
-    if (p.kind == SurfacePoint::Kind::vertex && !path.empty() &&
-        path.back().kind == SurfacePoint::Kind::vertex && path.back().vertex == p.vertex)
-      return;
-    path.push_back(p);
-  }
-
-  // Whether p lies in the laid-out face, or within `tol` of it.
-  static bool point_in_face(const WalkFace& wf, Vec2 p, double tol) {
-    // Within tol of a side (a zero-area face has no inside: only this).
-    for (int j = 0; j < 3; ++j) {
-      const Vec2 a = wf.p[j], q = wf.p[(j + 1) % 3] - a;
-      const double qq = dot2(q, q);
-      const double t = qq > 0 ? std::clamp(dot2(p - a, q) / qq, 0.0, 1.0) : 0.0;
-      if (norm2(a + q * t - p) <= tol) return true;
+  const std::vector<VertexId>& targets = options.targets;
+  complete = false;
+  settled = 0;
+  stats.stop_reason = "exhausted";
+  while (!heap.empty()) {
+    const QueueEntry top = heap.top();
+    const bool is_vertex = (top.id & kVertexEventBit) != 0;
+    const std::uint32_t id = top.id & ~kVertexEventBit;
+    const bool stale = is_vertex ? (top.key != event_key[id])
+                                 : (!windows[id].alive || windows[id].version != top.version);
+    if (stale) {
+      heap.pop();
+      continue;
     }
-    const double area2 = cross2(wf.p[1] - wf.p[0], wf.p[2] - wf.p[0]);
-    if (!(std::abs(area2) > 0)) return false;
-    const double sgn = area2 > 0 ? 1.0 : -1.0;
-    for (int j = 0; j < 3; ++j) {
-      const Vec2 a = wf.p[j], b = wf.p[(j + 1) % 3];
-      if (sgn * cross2(b - a, p - a) < 0) return false;
+    if (!targets.empty()) {
+      if (top.key >= target_bound()) {
+        stats.stop_reason = "targets_settled";
+        break;
+      }
     }
-    return true;
+    if (top.key > options.max_distance) {
+      stats.stop_reason = "max_distance";
+      break;
+    }
+    if (options.max_windows != 0 && stats.windows_created >= options.max_windows) {
+      stats.stop_reason = "window_cap";
+      break;
+    }
+    heap.pop();
+    // The next entry's window is read right after this one is processed: start loading it
+    // now (reading the popped window was the largest single cache miss of the loop).
+    if (!heap.empty()) {
+      const std::uint32_t next = heap.top().id;
+      if (!(next & kVertexEventBit)) __builtin_prefetch(&windows[next]);
+    }
+    settled = std::max(settled, top.key);
+    if (is_vertex) {
+      emit(id);
+    } else {
+      propagate_window(id);
+    }
+    if (retiring) retire_passed_edges(top.key);
   }
+  complete = heap.empty() || stats.stop_reason == "exhausted";
+  if (complete) {
+    stats.stop_reason = "exhausted";
+    settled = kInf;
+  } else {
+    // Everything at most the next queued key is final.
+    settled = heap.top().key;
+  }
+  if (pruned) {
+    // Windows beyond the bounds were dropped: only what is within them is final.
+    const double bound = std::min(max_distance_now, targets.empty() ? kInf : target_bound());
+    if (complete) stats.stop_reason = bound == max_distance_now ? "max_distance" : "targets_settled";
+    complete = false;
+    settled = std::min(settled, bound);
+    if (targets_only) settled = 0;
+  }
+  stats.complete = complete;
+  stats.edges_retired = retired_edges;
+  stats.retire_fallbacks = retire_fallbacks;
+  stats.settled_distance = settled;
+  stats.targets_settled = true;
+  for (VertexId t : targets)
+    if (!(dist[t] <= settled) && !(targets_only && stats.stop_reason == "targets_settled"))
+      stats.targets_settled = false;
+  last_targets_final = targets_only && stats.targets_settled;
+  return finish(options, t_start);
+}
 
-  // Walks from vertex `from` along the straight unfolded line to the record's source; appends the
-  // edge crossings and the end point. Returns false when the walk does not arrive.
-  bool walk(VertexId from, const Record& r, std::vector<SurfacePoint>& path) const {
-    const Vec2 s{r.sx, -r.sy};
-    WalkFace wf;
-    if (!start_face(r, wf)) return false;
-    int at = -1;
-    for (int k = 0; k < 3; ++k)
-      if (wf.c[k] == from) at = k;
-    if (at < 0) return false;
-    Vec2 p = wf.p[at];
-    int entry = -1;  // edge (corner j, j+1) we came in through
-    const std::size_t max_steps = 4 * faces.size() + 16;
-    for (std::size_t step = 0; step < max_steps; ++step) {
-      const double perimeter = norm2(wf.p[1] - wf.p[0]) + norm2(wf.p[2] - wf.p[1]) + norm2(wf.p[0] - wf.p[2]);
-      if (r.origin != kInvalidId) {
-        for (int k = 0; k < 3; ++k) {
-          if (wf.c[k] == r.origin && norm2(wf.p[k] - s) <= kSourceMatch * perimeter) {
-            append(path, SurfacePoint::at_vertex(r.origin));
-            return true;
-          }
-        }
-        // A pseudo-source on the line of an edge of this face (it emitted across a zero-area face
-        // into this one, see emit()): the line ends inside the face, at the origin.
-        if (point_in_face(wf, s, kSourceMatch * perimeter)) {
+// The end of run() for either method: the dense distances and the time.
+GeodesicResult Solver::finish(const GeodesicOptions& options, std::chrono::steady_clock::time_point t_start) {
+  if (options.dense_distance) {
+    stats.distance.assign(dist.begin(), dist.end());
+    if (std::isfinite(options.max_distance))
+      for (double& d : stats.distance)
+        if (d > options.max_distance) d = kInf;
+  }
+  has_run = true;
+  stats.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+  return stats;
+}
+
+// ---- path tracing ----
+void Solver::append(std::vector<SurfacePoint>& path, const SurfacePoint& p) {
+  if (p.kind == SurfacePoint::Kind::vertex && !path.empty() &&
+      path.back().kind == SurfacePoint::Kind::vertex && path.back().vertex == p.vertex)
+    return;
+  path.push_back(p);
+}
+
+// Whether p lies in the laid-out face, or within `tol` of it.
+bool Solver::point_in_face(const WalkFace& wf, Vec2 p, double tol) {
+  // Within tol of a side (a zero-area face has no inside: only this).
+  for (int j = 0; j < 3; ++j) {
+    const Vec2 a = wf.p[j], q = wf.p[(j + 1) % 3] - a;
+    const double qq = dot2(q, q);
+    const double t = qq > 0 ? std::clamp(dot2(p - a, q) / qq, 0.0, 1.0) : 0.0;
+    if (norm2(a + q * t - p) <= tol) return true;
+  }
+  const double area2 = cross2(wf.p[1] - wf.p[0], wf.p[2] - wf.p[0]);
+  if (!(std::abs(area2) > 0)) return false;
+  const double sgn = area2 > 0 ? 1.0 : -1.0;
+  for (int j = 0; j < 3; ++j) {
+    const Vec2 a = wf.p[j], b = wf.p[(j + 1) % 3];
+    if (sgn * cross2(b - a, p - a) < 0) return false;
+  }
+  return true;
+}
+
+// Walks from vertex `from` along the straight unfolded line to the record's source; appends the
+// edge crossings and the end point. Returns false when the walk does not arrive.
+bool Solver::walk(VertexId from, const Record& r, std::vector<SurfacePoint>& path) const {
+  const Vec2 s{r.sx, -r.sy};
+  WalkFace wf;
+  if (!start_face(r, wf)) return false;
+  int at = -1;
+  for (int k = 0; k < 3; ++k)
+    if (wf.c[k] == from) at = k;
+  if (at < 0) return false;
+  Vec2 p = wf.p[at];
+  int entry = -1;  // edge (corner j, j+1) we came in through
+  const std::size_t max_steps = 4 * faces.size() + 16;
+  for (std::size_t step = 0; step < max_steps; ++step) {
+    const double perimeter = norm2(wf.p[1] - wf.p[0]) + norm2(wf.p[2] - wf.p[1]) + norm2(wf.p[0] - wf.p[2]);
+    if (r.origin != kInvalidId) {
+      for (int k = 0; k < 3; ++k) {
+        if (wf.c[k] == r.origin && norm2(wf.p[k] - s) <= kSourceMatch * perimeter) {
           append(path, SurfacePoint::at_vertex(r.origin));
           return true;
         }
-      } else if (wf.f == source_faces[0] || wf.f == source_faces[1]) {
-        path.push_back(source_point);
+      }
+      // A pseudo-source on the line of an edge of this face (it emitted across a zero-area face
+      // into this one, see emit()): the line ends inside the face, at the origin.
+      if (point_in_face(wf, s, kSourceMatch * perimeter)) {
+        append(path, SurfacePoint::at_vertex(r.origin));
         return true;
       }
-      const Vec2 dir = s - p;
-      const double dir_len = norm2(dir);
-      int best = -1;
-      double best_t = 0;
-      // P on a side of the face (at a vertex, or on the entry edge): the line leaves through that
-      // side right away when it points to the side's outer half-plane. This is what walks the fan
-      // around a vertex the path passes through, in the right rotational direction.
-      for (int j = 0; j < 3 && best < 0; ++j) {
+    } else if (wf.f == source_faces[0] || wf.f == source_faces[1]) {
+      path.push_back(source_point);
+      return true;
+    }
+    const Vec2 dir = s - p;
+    const double dir_len = norm2(dir);
+    int best = -1;
+    double best_t = 0;
+    // P on a side of the face (at a vertex, or on the entry edge): the line leaves through that
+    // side right away when it points to the side's outer half-plane. This is what walks the fan
+    // around a vertex the path passes through, in the right rotational direction.
+    for (int j = 0; j < 3 && best < 0; ++j) {
+      if (j == entry) continue;
+      const Vec2 q0 = wf.p[j], q = wf.p[(j + 1) % 3] - q0;
+      const double ql2 = dot2(q, q);
+      if (!(ql2 > 0)) continue;
+      const double t = std::clamp(dot2(p - q0, q) / ql2, 0.0, 1.0);
+      if (norm2(q0 + q * t - p) > kOnSide * perimeter) continue;
+      const double inner = cross2(q, wf.p[(j + 2) % 3] - q0);
+      const double out = cross2(q, dir);
+      if (std::abs(out) <= kOnSide * std::sqrt(ql2) * dir_len) continue;  // runs along the side
+      if ((inner > 0 && out < 0) || (inner < 0 && out > 0)) best = j, best_t = t;
+    }
+    if (best < 0) {
+      double best_u = -kInf;
+      int fallback = -1;
+      double fallback_violation = kInf, fallback_t = 0;
+      for (int j = 0; j < 3; ++j) {
         if (j == entry) continue;
         const Vec2 q0 = wf.p[j], q = wf.p[(j + 1) % 3] - q0;
-        const double ql2 = dot2(q, q);
-        if (!(ql2 > 0)) continue;
-        const double t = std::clamp(dot2(p - q0, q) / ql2, 0.0, 1.0);
-        if (norm2(q0 + q * t - p) > kOnSide * perimeter) continue;
-        const double inner = cross2(q, wf.p[(j + 2) % 3] - q0);
-        const double out = cross2(q, dir);
-        if (std::abs(out) <= kOnSide * std::sqrt(ql2) * dir_len) continue;  // runs along the side
-        if ((inner > 0 && out < 0) || (inner < 0 && out > 0)) best = j, best_t = t;
+        const double den = cross2(dir, q);
+        if (den == 0) continue;
+        const double uu = cross2(q0 - p, q) / den;
+        const double t = cross2(q0 - p, dir) / den;
+        if (t >= -kCrossingTolerance && t <= 1 + kCrossingTolerance && uu >= -kCrossingTolerance) {
+          if (uu > best_u) best = j, best_u = uu, best_t = t;
+        } else {
+          const double violation = std::max({-t, t - 1, -uu, 0.0});
+          if (violation < fallback_violation) fallback = j, fallback_violation = violation, fallback_t = t;
+        }
       }
       if (best < 0) {
-        double best_u = -kInf;
-        int fallback = -1;
-        double fallback_violation = kInf, fallback_t = 0;
-        for (int j = 0; j < 3; ++j) {
-          if (j == entry) continue;
-          const Vec2 q0 = wf.p[j], q = wf.p[(j + 1) % 3] - q0;
-          const double den = cross2(dir, q);
-          if (den == 0) continue;
-          const double uu = cross2(q0 - p, q) / den;
-          const double t = cross2(q0 - p, dir) / den;
-          if (t >= -kCrossingTolerance && t <= 1 + kCrossingTolerance && uu >= -kCrossingTolerance) {
-            if (uu > best_u) best = j, best_u = uu, best_t = t;
-          } else {
-            const double violation = std::max({-t, t - 1, -uu, 0.0});
-            if (violation < fallback_violation) fallback = j, fallback_violation = violation, fallback_t = t;
-          }
-        }
-        if (best < 0) {
-          if (fallback < 0) return false;
-          best = fallback;
-          best_t = fallback_t;
-        }
+        if (fallback < 0) return false;
+        best = fallback;
+        best_t = fallback_t;
       }
-      const double t = std::clamp(best_t, 0.0, 1.0);
-      const VertexId qa = wf.c[best], qb = wf.c[(best + 1) % 3];
-      if (t <= kVertexSnap) {
-        append(path, SurfacePoint::at_vertex(qa));
-      } else if (t >= 1 - kVertexSnap) {
-        append(path, SurfacePoint::at_vertex(qb));
-      } else {
-        path.push_back(SurfacePoint::on_edge(qa, qb, t));
-      }
-      const Vec2 q0 = wf.p[best], q1 = wf.p[(best + 1) % 3];
-      p = q0 + (q1 - q0) * t;
-      // Unfold the face across the crossed edge.
-      const Edge& ce = edges[face_edges[wf.f][best]];
-      const int side = ce.f[0] == wf.f ? 1 : 0;
-      const FaceId g = ce.f[side];
-      if (g == kInvalidId) return false;
-      const VertexId n = ce.opp[side];
-      const Vec3 qa3 = pos[qa];
-      const double len = distance(qa3, pos[qb]);
-      const Vec2 q = q1 - q0;
-      const double ql = norm2(q);
-      if (!(len > 0) || !(ql > 0)) return false;
-      const Vec3 u3 = (pos[qb] - qa3) / len;
-      const Vec3 an = pos[n] - qa3;
-      const double along = dot(an, u3), perp = norm(cross(u3, an));
-      const Vec2 uq = q * (1.0 / ql), nq{-uq.y, uq.x};
-      double third_side = cross2(q, wf.p[(best + 2) % 3] - q0);
-      if (std::abs(third_side) <= 1e-14 * ql * ql) third_side = -cross2(q, s - q0);
-      const Vec2 np = q0 + uq * along + nq * (third_side > 0 ? -perp : perp);
-      WalkFace next;
-      next.f = g;
-      int next_entry = -1;
-      for (int k = 0; k < 3; ++k) {
-        const VertexId v = faces[g][k];
-        next.c[k] = v;
-        next.p[k] = v == qa ? q0 : (v == qb ? q1 : np);
-      }
-      for (int k = 0; k < 3; ++k) {
-        const VertexId x = next.c[k], y = next.c[(k + 1) % 3];
-        if ((x == qa && y == qb) || (x == qb && y == qa)) next_entry = k;
-      }
-      wf = next;
-      entry = next_entry;
     }
-    return false;
+    const double t = std::clamp(best_t, 0.0, 1.0);
+    const VertexId qa = wf.c[best], qb = wf.c[(best + 1) % 3];
+    if (t <= kVertexSnap) {
+      append(path, SurfacePoint::at_vertex(qa));
+    } else if (t >= 1 - kVertexSnap) {
+      append(path, SurfacePoint::at_vertex(qb));
+    } else {
+      path.push_back(SurfacePoint::on_edge(qa, qb, t));
+    }
+    const Vec2 q0 = wf.p[best], q1 = wf.p[(best + 1) % 3];
+    p = q0 + (q1 - q0) * t;
+    // Unfold the face across the crossed edge.
+    const Edge& ce = edges[face_edges[wf.f][best]];
+    const int side = ce.f[0] == wf.f ? 1 : 0;
+    const FaceId g = ce.f[side];
+    if (g == kInvalidId) return false;
+    const VertexId n = ce.opp[side];
+    const Vec3 qa3 = pos[qa];
+    const double len = distance(qa3, pos[qb]);
+    const Vec2 q = q1 - q0;
+    const double ql = norm2(q);
+    if (!(len > 0) || !(ql > 0)) return false;
+    const Vec3 u3 = (pos[qb] - qa3) / len;
+    const Vec3 an = pos[n] - qa3;
+    const double along = dot(an, u3), perp = norm(cross(u3, an));
+    const Vec2 uq = q * (1.0 / ql), nq{-uq.y, uq.x};
+    double third_side = cross2(q, wf.p[(best + 2) % 3] - q0);
+    if (std::abs(third_side) <= 1e-14 * ql * ql) third_side = -cross2(q, s - q0);
+    const Vec2 np = q0 + uq * along + nq * (third_side > 0 ? -perp : perp);
+    WalkFace next;
+    next.f = g;
+    int next_entry = -1;
+    for (int k = 0; k < 3; ++k) {
+      const VertexId v = faces[g][k];
+      next.c[k] = v;
+      next.p[k] = v == qa ? q0 : (v == qb ? q1 : np);
+    }
+    for (int k = 0; k < 3; ++k) {
+      const VertexId x = next.c[k], y = next.c[(k + 1) % 3];
+      if ((x == qa && y == qb) || (x == qb && y == qa)) next_entry = k;
+    }
+    wf = next;
+    entry = next_entry;
   }
+  return false;
+}
 
-  Result<std::vector<SurfacePoint>> trace(VertexId target) const {
-    if (!has_run)
-      return make_error(ErrorKind::invalid_option, "geodesic_no_propagation",
-                        "trace_path needs a propagate() first");
-    if (target >= pos.size())
-      return make_error(ErrorKind::invalid_option, "geodesic_bad_target", "the target vertex does not exist");
-    if (!complete && !(dist[target] <= settled) && !(last_targets_final && is_target[target]))
-      return make_error(ErrorKind::cannot_process, "geodesic_target_not_settled",
-                        "the propagation stopped before the target's distance was final");
-    if (!std::isfinite(dist[target]))
-      return make_error(ErrorKind::cannot_process, "geodesic_unreachable",
-                        "the target is not reachable from the source");
-    std::vector<SurfacePoint> path;
-    path.push_back(SurfacePoint::at_vertex(target));
-    VertexId cur = target;
-    for (std::size_t guard = 0; guard <= pos.size() + 1; ++guard) {
-      const Record& r = rec[cur];
-      switch (r.kind) {
-        case Record::source:
+Result<std::vector<SurfacePoint>> Solver::trace(VertexId target) const {
+  if (!has_run)
+    return make_error(ErrorKind::invalid_option, "geodesic_no_propagation",
+                      "trace_path needs a propagate() first");
+  if (target >= pos.size())
+    return make_error(ErrorKind::invalid_option, "geodesic_bad_target", "the target vertex does not exist");
+  if (!complete && !(dist[target] <= settled) && !(last_targets_final && is_target[target]))
+    return make_error(ErrorKind::cannot_process, "geodesic_target_not_settled",
+                      "the propagation stopped before the target's distance was final");
+  if (!std::isfinite(dist[target]))
+    return make_error(ErrorKind::cannot_process, "geodesic_unreachable",
+                      "the target is not reachable from the source");
+  std::vector<SurfacePoint> path;
+  path.push_back(SurfacePoint::at_vertex(target));
+  VertexId cur = target;
+  for (std::size_t guard = 0; guard <= pos.size() + 1; ++guard) {
+    const Record& r = rec[cur];
+    switch (r.kind) {
+      case Record::source:
+        return path;
+      case Record::direct:
+        if (r.origin == kInvalidId) {
+          path.push_back(source_point);
           return path;
-        case Record::direct:
-          if (r.origin == kInvalidId) {
-            path.push_back(source_point);
-            return path;
-          }
-          append(path, SurfacePoint::at_vertex(r.origin));
-          cur = r.origin;
-          break;
-        case Record::window:
-          if (!walk(cur, r, path)) break;
-          if (r.origin == kInvalidId) return path;
-          cur = r.origin;
-          continue;
-        case Record::none:
-          break;
-      }
-      if (r.kind == Record::window || r.kind == Record::none) {
-        return make_error(ErrorKind::internal, "geodesic_trace_failed",
-                          "the shortest path could not be traced back to the source");
-      }
+        }
+        append(path, SurfacePoint::at_vertex(r.origin));
+        cur = r.origin;
+        break;
+      case Record::window:
+        if (!walk(cur, r, path)) break;
+        if (r.origin == kInvalidId) return path;
+        cur = r.origin;
+        continue;
+      case Record::none:
+        break;
     }
-    return make_error(ErrorKind::internal, "geodesic_trace_failed",
-                      "the shortest path did not reach the source");
+    if (r.kind == Record::window || r.kind == Record::none) {
+      return make_error(ErrorKind::internal, "geodesic_trace_failed",
+                        "the shortest path could not be traced back to the source");
+    }
   }
+  return make_error(ErrorKind::internal, "geodesic_trace_failed",
+                    "the shortest path did not reach the source");
+}
+
+}  // namespace pdemesh::geodesic
+
+namespace pdemesh {
+
+// The solver itself is geodesic::Solver, which the other geodesic files share; the public header
+// only names Impl.
+struct GeodesicSolver::Impl : geodesic::Solver {
+  using Solver::Solver;
 };
 
 GeodesicSolver::GeodesicSolver(const TriangleMesh& mesh) : impl_(std::make_unique<Impl>(mesh)) {}
@@ -2677,8 +2020,8 @@ Result<std::vector<SurfacePoint>> GeodesicSolver::trace_path(VertexId target) co
 }
 double GeodesicSolver::vertex_distance(VertexId v) const {
   const Impl& m = *impl_;
-  if (!m.has_run || v >= m.dist.size()) return kInf;
-  return m.dist[v] > m.last_max_distance ? kInf : m.dist[v];
+  if (!m.has_run || v >= m.dist.size()) return geodesic::kInf;
+  return m.dist[v] > m.last_max_distance ? geodesic::kInf : m.dist[v];
 }
 const std::vector<VertexId>& GeodesicSolver::reached_vertices() const { return impl_->touched_vertices; }
 std::size_t GeodesicSolver::edge_count() const { return impl_->edges.size(); }
