@@ -36,8 +36,10 @@ target_link_libraries(pdemesh_core
   PUBLIC Threads::Threads
   PRIVATE Eigen3::Eigen nlohmann_json::nlohmann_json draco::draco)
 # The exact geodesics' front method is 6 % faster at -O3 (bunny_hr, bench_geodesic), with
-# bit-identical results (no -ffast-math, no FMA); optimised builds only, so Debug stays -O0.
-set_source_files_properties(${CMAKE_SOURCE_DIR}/core/geodesic.cpp PROPERTIES
+# bit-identical results (no -ffast-math, no FMA); optimised builds only, so Debug stays -O0. All
+# of core/geodesic*.cpp: the solver is split over them, and its hot paths cross files.
+file(GLOB PDEMESH_GEODESIC_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/core/geodesic*.cpp)
+set_source_files_properties(${PDEMESH_GEODESIC_SOURCES} PROPERTIES
   COMPILE_OPTIONS "$<$<NOT:$<CONFIG:Debug>>:-O3>")
 
 # ---- proto: the API contract (wire conversion); server and client depend on it ---------------

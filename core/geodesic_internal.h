@@ -161,7 +161,7 @@ class WindowPool {
 // solver was one class in one file (whose members had internal linkage): without them the windows
 // method ran 4 % more instructions (callgrind, bunny_hr).
 struct Solver {
-  // ---- mesh precomputation ----
+  // ---- mesh precomputation (core/geodesic_mesh.cpp) ----
   BigVector<Vec3> pos;
   BigVector<Triangle> faces;
   std::vector<std::uint8_t> face_ok;  // false: repeated index, ignored
