@@ -154,6 +154,19 @@ class WindowPool {
   std::size_t size_ = 0;
 };
 
+// A window crossing its face, unfolded in its edge's frame: the face's corners (v[0], v[1], the
+// opposite vertex), the source s = (sx, -sy), the directions from s to the window's ends and
+// their lengths, and the distances from s to the three corners.
+struct Crossing {
+  Vec2 a2, b2, c2, s, d0, d1;
+  double nd0, nd1, ra, rb, rc;
+  // A neighbour on the same side that touches the window at b0 (b1) and whose boundary ray there
+  // points away from the window's cone: the wedge between the two rays (e0 or e1 their
+  // directions) is covered by neither, so the window's cone is widened over it.
+  bool gap0 = false, gap1 = false;
+  Vec2 e0{}, e1{};
+};
+
 // The solver: the mesh precomputation, the state of the last query and the methods working on
 // them (GeodesicSolver::Impl is this type). A member declared `inline` without a body here is
 // defined in, and used only by, the file of its section: the keyword, or always_inline where the
@@ -316,11 +329,7 @@ struct Solver {
   inline bool window_from_point(std::uint32_t edge_id, FaceId g, const Vec3& p, double sigma, VertexId origin,
                                 double t0, double t1, Window& w) const;
 
-  // ---- windows: trimming, dominance, crossing a face (both methods) ----
-  [[gnu::always_inline]] static inline void new_wins(const Window& n, const Window& o, double lo, double hi,
-                                                     double edge_len, Intervals& kept);
-  static void new_wins(const Window& n, const Window& o, double lo, double hi, double rn0, double rn1, double ro0,
-                       double ro1, double edge_len, Intervals& kept);
+  // ---- dominance by the end vertices (both methods; trimming and crossing: core/geodesic_kernels.h) ----
   // A window is useless when a path through one end vertex and then along the edge is shorter
   // at every point. D(x) - x is non-increasing, so comparing at the far end suffices (and alike
   // for the other vertex).
@@ -336,22 +345,6 @@ struct Solver {
     if (d0 > dist[e.v[1]] + (e.length - b0) + tol) return true;
     return false;
   }
-  // A window crossing its face, unfolded in its edge's frame: the face's corners (v[0], v[1], the
-  // opposite vertex), the source s = (sx, -sy), the directions from s to the window's ends and
-  // their lengths, and the distances from s to the three corners.
-  struct Crossing {
-    Vec2 a2, b2, c2, s, d0, d1;
-    double nd0, nd1, ra, rb, rc;
-    // A neighbour on the same side that touches the window at b0 (b1) and whose boundary ray there
-    // points away from the window's cone: the wedge between the two rays (e0 or e1 their
-    // directions) is covered by neither, so the window's cone is widened over it.
-    bool gap0 = false, gap1 = false;
-    Vec2 e0{}, e1{};
-  };
-  // Defined below (both methods cross faces with it).
-  [[gnu::always_inline]] bool child_across(double sigma, VertexId origin, const Crossing& cr, FaceId f,
-                                           std::uint32_t ce_id, Vec2 p0, Vec2 p1, Vec2 third, double reach,
-                                           double cone_slack, Window& child) const;
 
   // ---- the windows method ----
   void insert(Window w);
@@ -452,66 +445,5 @@ inline bool Solver::start_face(const Record& r, WalkFace& wf) const {
   return true;
 }
 
-// child_window() with the child edge's ends p0 (its v[0]) and p1 and the face's third corner
-// given in the window's frame, `reach` (a bound of the distance from the source to the child
-// edge's ends: the slack's scale) and the cone's slack.
-inline bool Solver::child_across(double sigma, VertexId origin, const Crossing& cr, FaceId f, std::uint32_t ce_id,
-                                 Vec2 p0, Vec2 p1, Vec2 third, double reach, double cone_slack, Window& child) const {
-  const Edge& ce = edges[ce_id];
-  const Vec2 s = cr.s, d0 = cr.d0, d1 = cr.d1;
-  const Vec2 q = p1 - p0;
-  double lo = 0, hi = 1;
-  // cross(d0, P(t) - s) <= slack and -cross(d1, P(t) - s) <= slack: both linear in t.
-  auto clip = [&](double a, double k_t, double slack) {
-    if (k_t > 0) {
-      hi = std::min(hi, (slack - a) / k_t);
-    } else if (k_t < 0) {
-      lo = std::max(lo, (slack - a) / k_t);
-    } else if (a > slack) {
-      hi = -1;
-    }
-  };
-  clip(cross2(d0, p0 - s), cross2(d0, q), cone_slack * cr.nd0 * reach);
-  clip(-cross2(d1, p0 - s), -cross2(d1, q), cone_slack * cr.nd1 * reach);
-  if (!(hi - lo > kMinWidth)) return false;
-  // The wedges left between this window and a touching neighbour (Crossing::gap0/gap1): their
-  // part of the child edge joins the child (the rays there leave the window's interval at its
-  // end point, by a tiny angle: their straight distances are off by its square).
-  auto widen = [&](Vec2 d, Vec2 e, Vec2 at, bool at_b1) {
-    const double keep_lo = lo, keep_hi = hi;
-    lo = 0, hi = 1;
-    // Clockwise of d and counterclockwise of e at b1 (mirrored at b0), as half-planes in t.
-    const double sgn = at_b1 ? 1.0 : -1.0;
-    clip(sgn * cross2(d, p0 - at), sgn * cross2(d, q), 0.0);
-    clip(-sgn * cross2(e, p0 - at), -sgn * cross2(e, q), 0.0);
-    const double wlo = lo, whi = hi;
-    lo = keep_lo, hi = keep_hi;
-    if (whi > wlo && wlo <= hi + kMinWidth && whi >= lo - kMinWidth) lo = std::min(lo, wlo), hi = std::max(hi, whi);
-  };
-  if (cr.gap0) widen(d0, cr.e0, s + d0, false);
-  if (cr.gap1) widen(d1, cr.e1, s + d1, true);
-  const double ql = norm2(q);
-  const Vec2 uq = q * (1.0 / ql);
-  const Vec2 sc = s - p0;
-  // The source must lie on f's side of the child edge (the child propagates away from f).
-  // A cone that reaches the child edge only through the slack, at its end vertex, can put it
-  // on the other side: such a child describes no straight path and is dropped.
-  // A zero-area f has no side: crossing it is crossing straight into the next face, and the
-  // source is behind the child edge as seen from there.
-  const double f_side = cross2(uq, third - p0);
-  double sy_signed = cross2(uq, sc);
-  if (std::abs(f_side) <= kDegenerateArea * ql * ql) sy_signed = std::abs(sy_signed);
-  else if (f_side < 0) sy_signed = -sy_signed;
-  if (sy_signed < -kConeSlack * reach) return false;
-  child.edge = ce_id;
-  child.b0 = lo * ce.length;
-  child.b1 = hi * ce.length;
-  child.sx = dot2(sc, uq);
-  child.sy = std::max(0.0, sy_signed);
-  child.sigma = sigma;
-  child.origin = origin;
-  child.side = ce.f[0] == f ? 1 : 0;
-  return true;
-}
 
 }  // namespace pdemesh::geodesic
