@@ -418,7 +418,7 @@ struct Solver {
   void front_cross(std::uint32_t eid, int side);
   void front_run(VertexId source, std::size_t max_windows);
 
-  // ---- path tracing ----
+  // ---- path tracing (core/geodesic_trace.cpp) ----
   static void append(std::vector<SurfacePoint>& path, const SurfacePoint& p);
   static inline bool point_in_face(const WalkFace& wf, Vec2 p, double tol);
   inline bool walk(VertexId from, const Record& r, std::vector<SurfacePoint>& path) const;
