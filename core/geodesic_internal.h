@@ -367,7 +367,7 @@ struct Solver {
   void retire_passed_edges(double front);
   inline double field_bound(std::uint32_t e) const;
 
-  // ---- the front method ----
+  // ---- the front method (core/geodesic_front.cpp) ----
   struct FrontList {
     std::uint32_t head = kNoWindow, tail = kNoWindow;
     bool queued = false;  // waits in front_fifo
