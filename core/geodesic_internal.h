@@ -293,7 +293,7 @@ struct Solver {
   Result<GeodesicResult> run(const SurfacePoint& src, const GeodesicOptions& options);
   GeodesicResult finish(const GeodesicOptions& options, std::chrono::steady_clock::time_point t_start);
 
-  // ---- vertex distances, their records and the pseudo-sources (both methods) ----
+  // ---- vertex distances, their records and the pseudo-sources: both methods (core/geodesic_vertices.cpp) ----
   void touch(VertexId v);
   void offer(VertexId v, double d, const Record& r);
   inline bool distinct_directions(VertexId v, const Record& a, const Record& b) const;
