@@ -289,7 +289,7 @@ struct Solver {
   }
   bool face_allowed(FaceId f) const { return f != kInvalidId && face_ok[f] && mask_allows(f); }
 
-  // ---- one query: checks, reset, the method's run, the result ----
+  // ---- one query: checks, reset, the method's run, the result (core/geodesic.cpp) ----
   Result<GeodesicResult> run(const SurfacePoint& src, const GeodesicOptions& options);
   GeodesicResult finish(const GeodesicOptions& options, std::chrono::steady_clock::time_point t_start);
 
@@ -346,7 +346,8 @@ struct Solver {
     return false;
   }
 
-  // ---- the windows method ----
+  // ---- the windows method (core/geodesic_windows.cpp) ----
+  void windows_run(const GeodesicOptions& options);
   void insert(Window w);
   [[gnu::always_inline]] void push_window(std::uint32_t id) {
     heap.push({window_key(windows[id]), id, windows[id].version});
