@@ -169,10 +169,10 @@ struct Crossing {
 
 // The solver: the mesh precomputation, the state of the last query and the methods working on
 // them (GeodesicSolver::Impl is this type). A member declared `inline` without a body here is
-// defined in, and used only by, the file of its section: the keyword, or always_inline where the
-// compiler's size limits still refused, keeps it inlined into its callers as it was when the
-// solver was one class in one file (whose members had internal linkage): without them the windows
-// method ran 4 % more instructions (callgrind, bunny_hr).
+// defined in, and used only by, the file of its section. The keyword (always_inline where the
+// compiler's size limits still refused) keeps these inlined into their callers as when the solver
+// was one class in one file, whose members had internal linkage: without it the windows method ran
+// 9 % more instructions, the front method 2 % (callgrind, bench_geodesic).
 struct Solver {
   // ---- mesh precomputation (core/geodesic_mesh.cpp) ----
   BigVector<Vec3> pos;
@@ -352,7 +352,7 @@ struct Solver {
   [[gnu::always_inline]] void push_window(std::uint32_t id) {
     heap.push({window_key(windows[id]), id, windows[id].version});
   }
-  [[gnu::always_inline]] inline std::uint32_t new_window(const Window& w);
+  inline std::uint32_t new_window(const Window& w);
   [[gnu::always_inline]] inline void splice_entries(std::uint32_t edge, std::uint32_t first, std::uint32_t stop,
                                                     const std::vector<ReplEntry>& repl);
   inline double target_bound();
@@ -362,9 +362,8 @@ struct Solver {
   bool off_every_ellipse(const Window& w) { return off_every_ellipse(w, window_key(w)); }
   bool off_every_ellipse(const Window& w, double key);
   void propagate_window(std::uint32_t id);
-  [[gnu::always_inline]] inline void find_gaps(std::uint32_t id, const Window& w, Crossing& cr) const;
-  [[gnu::always_inline]] inline bool child_window(const Window& w, const Crossing& cr, FaceId f, std::uint32_t ce_id,
-                                                  Window& child) const;
+  inline void find_gaps(std::uint32_t id, const Window& w, Crossing& cr) const;
+  inline bool child_window(const Window& w, const Crossing& cr, FaceId f, std::uint32_t ce_id, Window& child) const;
   void retire_passed_edges(double front);
   inline double field_bound(std::uint32_t e) const;
 
