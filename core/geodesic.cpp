@@ -1,8 +1,18 @@
 // Exact geodesics after Surazhsky, Surazhsky, Kirsanov, Gortler, Hoppe, "Fast exact and approximate
 // geodesics on meshes", SIGGRAPH 2005 (§3: windows, propagation, trimming, pseudo-sources), itself the
 // practical form of Mitchell, Mount, Papadimitriou 1987. Written from the paper's description.
+// This file: the public API, a query's checks and reset. The solver is split over
+//   core/geodesic_internal.h    its state and members (geodesic::Solver), constants and types
+//   core/geodesic_containers.h  the monotone queue, the pools and arrays
+//   core/geodesic_kernels.h     trimming two windows and crossing a face (both methods)
+//   core/geodesic_mesh.cpp      the mesh precomputation
+//   core/geodesic_vertices.cpp  vertex distances and records, pseudo-sources (both methods)
+//   core/geodesic_windows.cpp   the windows method
+//   core/geodesic_front.cpp     the front method
+//   core/geodesic_trace.cpp     path tracing
+// The measurements behind its choices: docs/decisions/geodesic.md.
 //
-// Conventions used throughout this file:
+// Conventions used throughout these files:
 // - An edge e has v[0] < v[1]; its local 2D frame puts v[0] at the origin and v[1] at (length, 0).
 // - A window on e covers [b0, b1] (distance along e from v[0]) and propagates into the face
 //   e.f[side]. In the frame above that face is at y > 0 and the unfolded source at (sx, -sy),
@@ -10,20 +20,6 @@
 //   (built from 3D lengths), so face orientation is never used.
 // - Vertex distances keep a record of how they were reached, so a path is recovered geometrically:
 //   walk from the vertex toward the record's unfolded source, unfolding face after face.
-//
-// The windows method: kept to the end, 1,250,476 of the 1,281,204 windows a full propagation on
-// bunny_hr creates are still the shortest on their piece of edge (dragon: 29.7 M of 30.2 M), so
-// no exact filter may drop many of them; 54 % of bunny_hr's vertices are saddles. Measured and
-// rejected: Xin and Wang's window filter (TOG 2009; a window is dropped when the path through
-// either face's opposite vertex is shorter on its whole interval) removed 3,304 of them and cost
-// 7 % more time. An edge's windows are freed once the front has passed it (retire_passed_edges),
-// so at most ~15k are alive at once on bunny_hr (dragon: 96k instead of 29.7 M). What is left is
-// instruction count: about 2,000 instructions per window (callgrind: the queue, the trimming and
-// its bookkeeping), 0.43 s on bunny_hr.
-// The front method (GeodesicMethod::front, below) makes about as many windows (1.30 M on bunny_hr)
-// but crosses them in batches without a queue entry, a run splice or a retirement per window, and
-// skips the ties of a geodesic with itself: 0.14-0.15 s on bunny_hr, 3.5 s on the dragon (the
-// published VTP code: 0.15 s and 3.6 s on this VM).
 #include "core/geodesic.h"
 
 #include <algorithm>

@@ -32,16 +32,15 @@ namespace pdemesh {
 
 // How a propagation is computed. Both are exact at the vertices and give the same paths.
 enum class GeodesicMethod : std::uint8_t {
-  // `front` for a full propagation from a vertex (no targets, max_distance, face mask or
-  // targets_only; retire_passed_edges left on), `windows` otherwise.
+  // `front` for a full propagation from a vertex (no targets, max_distance or face mask),
+  // `windows` otherwise.
   automatic,
   // Surazhsky et al.'s windows (MMP): the exact distance field on every edge, in order of
   // distance, so it can stop early at targets or a distance.
   windows,
   // Vertex-oriented triangle propagation after Qin, Han, Yu, Yu, Zhang (SIGGRAPH 2016): windows
-  // cross faces in batches, one list per edge and side, in the order in which the vertices are
-  // settled, and are not trimmed against each other; exact at the vertices only, and about 3x
-  // faster on a whole mesh. Full propagations from a vertex only (geodesic_bad_option otherwise).
+  // cross faces in batches, in the order in which the vertices settle; exact at the vertices only,
+  // about 3x faster over a whole mesh. Full propagations from a vertex only (else geodesic_bad_option).
   front,
 };
 
@@ -62,19 +61,15 @@ struct GeodesicOptions {
   // proportional to the list, not to the mesh. Non-empty: used instead of allowed_faces (giving
   // both is geodesic_bad_face_mask).
   std::vector<FaceId> allowed_face_list;
-  // With targets: only the targets' distances and paths are wanted. A window is then dropped when
-  // its smallest distance plus the straight 3D distance from its edge piece to a target exceeds
-  // that target's best known distance (seeded by an edge-graph search), for every target: it lies
-  // on no shortest path to a target (an ellipse test instead of the whole disk). The targets'
-  // distances and trace_path to them stay exact; other vertices hold upper bounds only
-  // (settled_distance is then 0).
+  // With targets: only the targets' distances and paths are wanted, so windows that lie on no
+  // shortest path to a target are dropped (an ellipse test around each target). The targets and
+  // trace_path to them stay exact; other vertices hold upper bounds only (settled_distance is 0).
   bool targets_only = false;
   // Fill GeodesicResult::distance (one entry per vertex). False: it stays empty and the distances
   // are read with GeodesicSolver::vertex_distance(), so a query costs what it touches, not the mesh size.
   bool dense_distance = true;
-  // Free the windows of an edge once the front has passed it (its field is then final, and every
-  // later window is longer there). Exact; it keeps a full propagation's windows to those near the
-  // front (bunny_hr: 15k alive at most instead of 1.25 M). False keeps every window, for checks.
+  // The windows method frees an edge's windows once the front has passed it (exact: every later
+  // window is longer there); bunny_hr: 15k alive at most instead of 1.25 M. False keeps them all.
   bool retire_passed_edges = true;
 };
 
@@ -90,9 +85,8 @@ struct GeodesicResult {
   std::size_t windows_created = 0;     // including the pieces made by trimming
   std::size_t windows_propagated = 0;  // windows pushed across a face
   std::size_t windows_peak = 0;        // most windows alive at once (memory driver)
-  // Edges whose windows were freed once the front had passed them (see geodesic.cpp), and
-  // windows that still reached such an edge without being provably longer (0 in every mesh
-  // measured; they cost work, not exactness).
+  // Edges whose windows were freed behind the front (retire_passed_edges), and windows that still
+  // reached one without being provably longer (0 in every mesh measured; work, not exactness).
   std::size_t edges_retired = 0;
   std::size_t retire_fallbacks = 0;
   std::size_t pseudo_sources = 0;      // vertices that restarted the front

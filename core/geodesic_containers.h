@@ -27,12 +27,11 @@ struct QueueEntry {
 // in which its key differs from the last key popped. A push is one bit scan, an append and a
 // running minimum; a pop takes the lowest non-empty bucket, makes its smallest key the new "last"
 // and spreads the bucket into lower ones (each entry moves down a few times in all). It replaced
-// a four-ary heap whose sift-downs were a fifth of a full propagation; a four-ary heap on the
-// 64-bit key alone, a radix heap of 4-bit digits and a bucket queue of fixed key width were each
-// 3-8 % slower than this one. Entries of equal key pop last in, first out: a fixed order, so
-// results are reproducible, and exactness does not depend on how ties are broken. The few
-// entries pushed below the last key popped (a pseudo-source pops at its delayed key, kTie, and
-// can emit windows nearer than that) wait in a small side heap that is always popped first.
+// a four-ary heap whose sift-downs were a fifth of a full propagation (three other queues were
+// 3-8 % slower: docs/decisions/geodesic.md). Entries of equal key pop last in, first out: a fixed
+// order, so results are reproducible, and exactness does not depend on how ties are broken. The
+// few entries pushed below the last key popped (a pseudo-source pops at its delayed key, kTie,
+// and can emit windows nearer than that) wait in a small side heap that is always popped first.
 class RadixQueue {
  public:
   bool empty() const { return n_ == 0; }

@@ -358,7 +358,7 @@ struct Solver {
   inline double target_bound();
   inline bool beyond_bounds(double key);
   void seed_target_bounds(VertexId source);
-  // targets_only: no target can be reached through w faster than it already is.
+  // targets_only: no target can be reached through w faster than it already is (windows.cpp).
   bool off_every_ellipse(const Window& w) { return off_every_ellipse(w, window_key(w)); }
   bool off_every_ellipse(const Window& w, double key);
   void propagate_window(std::uint32_t id);

@@ -288,6 +288,9 @@ void Solver::seed_target_bounds(VertexId source) {
     if (targets[i] == source) target_ub[i] = 0;
 }
 
+// For every target, the window's smallest distance (`key`) plus the straight 3D distance from its
+// piece of edge to the target exceeds the target's best known distance (the edge-graph seed, then
+// the windows'): it lies on no shortest path to a target (an ellipse test instead of the disk).
 bool Solver::off_every_ellipse(const Window& w, double key) {
   const Edge& e = edges[w.edge];
   if (!(e.length > 0)) return false;
