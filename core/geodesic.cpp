@@ -26,11 +26,9 @@
 #include <array>
 #include <chrono>
 #include <cmath>
-#include <cstring>
-#include <cstdlib>
+#include <memory>
 #include <new>
-#include <numeric>
-#include <utility>
+#include <vector>
 
 #include "core/geodesic_internal.h"
 
@@ -204,6 +202,7 @@ Result<GeodesicResult> Solver::run(const SurfacePoint& src, const GeodesicOption
       }
     }
   }
+
   windows_run(options);
   return finish(options, t_start);
 }
@@ -225,8 +224,8 @@ GeodesicResult Solver::finish(const GeodesicOptions& options, std::chrono::stead
 
 namespace pdemesh {
 
-// The solver itself is geodesic::Solver, which the other geodesic files share; the public header
-// only names Impl.
+// The solver is geodesic::Solver (core/geodesic_internal.h), shared by the core/geodesic*.cpp files;
+// the public header only names Impl.
 struct GeodesicSolver::Impl : geodesic::Solver {
   using Solver::Solver;
 };

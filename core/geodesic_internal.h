@@ -8,6 +8,7 @@
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
+#include <cstdlib>
 #include <limits>
 #include <new>
 #include <utility>
@@ -293,7 +294,7 @@ struct Solver {
   Result<GeodesicResult> run(const SurfacePoint& src, const GeodesicOptions& options);
   GeodesicResult finish(const GeodesicOptions& options, std::chrono::steady_clock::time_point t_start);
 
-  // ---- vertex distances, their records and the pseudo-sources: both methods (core/geodesic_vertices.cpp) ----
+  // ---- vertex distances and records, pseudo-sources: both methods (core/geodesic_vertices.cpp) ----
   void touch(VertexId v);
   void offer(VertexId v, double d, const Record& r);
   inline bool distinct_directions(VertexId v, const Record& a, const Record& b) const;
@@ -329,7 +330,7 @@ struct Solver {
   inline bool window_from_point(std::uint32_t edge_id, FaceId g, const Vec3& p, double sigma, VertexId origin,
                                 double t0, double t1, Window& w) const;
 
-  // ---- dominance by the end vertices (both methods; trimming and crossing: core/geodesic_kernels.h) ----
+  // ---- dominance by an edge's end vertices: both methods (their kernels: core/geodesic_kernels.h) ----
   // A window is useless when a path through one end vertex and then along the edge is shorter
   // at every point. D(x) - x is non-increasing, so comparing at the far end suffices (and alike
   // for the other vertex).
@@ -358,7 +359,7 @@ struct Solver {
   inline double target_bound();
   inline bool beyond_bounds(double key);
   void seed_target_bounds(VertexId source);
-  // targets_only: no target can be reached through w faster than it already is (windows.cpp).
+  // targets_only: no target can be reached through w faster than it already is.
   bool off_every_ellipse(const Window& w) { return off_every_ellipse(w, window_key(w)); }
   bool off_every_ellipse(const Window& w, double key);
   void propagate_window(std::uint32_t id);
