@@ -87,11 +87,12 @@ inline bool child_across(double sigma, VertexId origin, const Crossing& cr, Face
 
 // Splits the overlap [lo, hi] of windows n (new) and o (old) into the parts where n is shorter,
 // written to `kept` (an out-parameter: returning the 520-byte struct by value copied it, and
-// `Intervals{}` zeroed it, on every overlap).
-// rn0 = |(lo - n.sx, n.sy)|, rn1 the same at hi, ro0 and ro1 for o: the distances from each source
-// to lo and hi, given (the callers mostly have them).
-inline void new_wins(const Window& n, const Window& o, double lo, double hi, double rn0, double rn1, double ro0,
-                     double ro1, double edge_len, Intervals& kept) {
+// `Intervals{}` zeroed it, on every overlap). rn0 = |(lo - n.sx, n.sy)|, rn1 the same at hi, ro0
+// and ro1 for o: the distances from each source to lo and hi, given (the callers mostly have them).
+// Out of line, as when both methods called one copy: inlined into the front method's crossing
+// (its one caller there) it saved 2 % of the method's instructions and cost about 2 % of its time.
+[[gnu::noinline]] inline void new_wins(const Window& n, const Window& o, double lo, double hi, double rn0,
+                                       double rn1, double ro0, double ro1, double edge_len, Intervals& kept) {
   kept.n = 0;
   // g < 0 where the new window is shorter by more than the tolerance.
   auto g = [&](double x) {
