@@ -173,7 +173,7 @@ struct Crossing {
 // defined in, and used only by, the file of its section. The keyword (always_inline where the
 // compiler's size limits still refused) keeps these inlined into their callers as when the solver
 // was one class in one file, whose members had internal linkage: without it the windows method ran
-// 9 % more instructions, the front method 2 % (callgrind, bench_geodesic).
+// 9 % more instructions (callgrind, bench_geodesic).
 struct Solver {
   // ---- mesh precomputation (core/geodesic_mesh.cpp) ----
   BigVector<Vec3> pos;
