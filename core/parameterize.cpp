@@ -461,24 +461,43 @@ void PatchParameterization::build_locator(double tolerance) {
   cell_faces_.clear();
   grid_nx_ = grid_ny_ = 0;
   if (faces.empty() || uv.empty()) return;
-  Vec2 lo = uv[faces[0][0]], hi = lo;
+  // Faces naming a missing vertex leave the locator empty (nothing is found) rather than reading
+  // past uv; faces with a non-finite corner can contain no point and stay out of the grid.
+  auto finite = [&](const Triangle& t) {
+    for (VertexId v : t) {
+      if (!std::isfinite(uv[v].x) || !std::isfinite(uv[v].y)) return false;
+    }
+    return true;
+  };
+  bool any = false;
+  Vec2 lo, hi;
   for (const Triangle& t : faces) {
+    for (VertexId v : t) {
+      if (v >= uv.size()) return;
+    }
+    if (!finite(t)) continue;
+    if (!any) lo = hi = uv[t[0]];
+    any = true;
     for (VertexId v : t) {
       lo = {std::min(lo.x, uv[v].x), std::min(lo.y, uv[v].y)};
       hi = {std::max(hi.x, uv[v].x), std::max(hi.y, uv[v].y)};
     }
   }
+  if (!any) return;
   lo = lo - Vec2{grid_tolerance_, grid_tolerance_};
   hi = hi + Vec2{grid_tolerance_, grid_tolerance_};
   // About one face per cell: the cost of a query is one cell scan of a handful of faces. The cap
   // bounds memory for a degenerate (huge) uv extent.
   constexpr int kMaxCellsPerAxis = 4096;
   const double width = std::max(hi.x - lo.x, 1e-300), height = std::max(hi.y - lo.y, 1e-300);
-  grid_cell_ = std::sqrt(width * height / static_cast<double>(faces.size()));
-  if (!(grid_cell_ > 0) || !std::isfinite(grid_cell_)) grid_cell_ = std::max(width, height);
-  grid_nx_ = std::clamp(static_cast<int>(std::ceil(width / grid_cell_)), 1, kMaxCellsPerAxis);
-  grid_ny_ = std::clamp(static_cast<int>(std::ceil(height / grid_cell_)), 1, kMaxCellsPerAxis);
-  grid_cell_ = std::max(width / grid_nx_, height / grid_ny_);
+  auto set_grid = [&](double cell) {
+    grid_cell_ = cell;
+    if (!(grid_cell_ > 0) || !std::isfinite(grid_cell_)) grid_cell_ = std::max(width, height);
+    grid_nx_ = std::clamp(static_cast<int>(std::ceil(std::min(width / grid_cell_, 1e9))), 1, kMaxCellsPerAxis);
+    grid_ny_ = std::clamp(static_cast<int>(std::ceil(std::min(height / grid_cell_, 1e9))), 1, kMaxCellsPerAxis);
+    grid_cell_ = std::max(width / grid_nx_, height / grid_ny_);
+  };
+  set_grid(std::sqrt(width * height / static_cast<double>(faces.size())));
   grid_x0_ = lo.x;
   grid_y0_ = lo.y;
 
@@ -491,16 +510,48 @@ void PatchParameterization::build_locator(double tolerance) {
       by1 = std::max(by1, uv[t[k]].y);
     }
     auto cell_of = [&](double c, double origin, int count) {
-      return std::clamp(static_cast<int>(std::floor((c - origin) / grid_cell_)), 0, count - 1);
+      // Clamped before the conversion, which is undefined for values beyond int.
+      return static_cast<int>(
+          std::clamp(std::floor((c - origin) / grid_cell_), 0.0, static_cast<double>(count - 1)));
     };
     x0 = cell_of(bx0 - grid_tolerance_, grid_x0_, grid_nx_);
     x1 = cell_of(bx1 + grid_tolerance_, grid_x0_, grid_nx_);
     y0 = cell_of(by0 - grid_tolerance_, grid_y0_, grid_ny_);
     y1 = cell_of(by1 + grid_tolerance_, grid_y0_, grid_ny_);
   };
+  // Entries are counted in 64 bits before anything is allocated. A patch whose uv triangles are
+  // long slivers across the parameter triangle (a strip winding around other patches) lists most
+  // faces in thousands of cells: 2CylinderEngine.glb had a 725k-face patch needing 2.6e10 entries,
+  // which wrapped the 32-bit offsets and wrote past cell_faces_. Over the budget the grid gets
+  // coarser until it fits (at one cell it holds each face once). Which face a query finds does not
+  // depend on the grid, since every face within the tolerance of p is listed in p's cell and cells
+  // are scanned in face order; only the scan gets longer.
+  constexpr std::uint64_t kEntriesPerFace = 16;
+  constexpr std::uint64_t kMinEntryBudget = std::uint64_t{1} << 20;
+  const std::uint64_t budget =
+      std::min<std::uint64_t>(std::max(kEntriesPerFace * faces.size(), kMinEntryBudget),
+                              std::numeric_limits<std::uint32_t>::max());
+  for (;;) {
+    std::uint64_t entries = 0;
+    for (const Triangle& t : faces) {
+      if (!finite(t)) continue;
+      int x0, x1, y0, y1;
+      cell_range(t, x0, x1, y0, y1);
+      entries += static_cast<std::uint64_t>(x1 - x0 + 1) * static_cast<std::uint64_t>(y1 - y0 + 1);
+    }
+    if (entries <= budget) break;
+    if (grid_nx_ == 1 && grid_ny_ == 1) {  // more faces than 32-bit offsets can list
+      grid_nx_ = grid_ny_ = 0;
+      return;
+    }
+    // Entries of large faces fall with the square of the cell size; at least 1.5x per round, so
+    // the cell count falls strictly and the loop ends.
+    set_grid(grid_cell_ * std::max(1.5, std::sqrt(static_cast<double>(entries) / static_cast<double>(budget))));
+  }
   const std::size_t cells = static_cast<std::size_t>(grid_nx_) * grid_ny_;
   cell_start_.assign(cells + 1, 0);
   for (const Triangle& t : faces) {
+    if (!finite(t)) continue;
     int x0, x1, y0, y1;
     cell_range(t, x0, x1, y0, y1);
     for (int y = y0; y <= y1; ++y) {
@@ -511,6 +562,7 @@ void PatchParameterization::build_locator(double tolerance) {
   cell_faces_.resize(cell_start_[cells]);
   std::vector<std::uint32_t> fill(cell_start_.begin(), cell_start_.end() - 1);
   for (std::size_t f = 0; f < faces.size(); ++f) {
+    if (!finite(faces[f])) continue;
     int x0, x1, y0, y1;
     cell_range(faces[f], x0, x1, y0, y1);
     for (int y = y0; y <= y1; ++y) {
@@ -524,10 +576,11 @@ void PatchParameterization::build_locator(double tolerance) {
 PatchParameterization::Location PatchParameterization::locate(Vec2 p) const {
   Location result;
   if (grid_nx_ == 0 || !std::isfinite(p.x) || !std::isfinite(p.y)) return result;
-  const int cx = std::clamp(static_cast<int>(std::floor((p.x - grid_x0_) / grid_cell_)), 0,
-                            grid_nx_ - 1);
-  const int cy = std::clamp(static_cast<int>(std::floor((p.y - grid_y0_) / grid_cell_)), 0,
-                            grid_ny_ - 1);
+  // Clamped before the conversion: a far point's cell index may exceed int.
+  const int cx = static_cast<int>(
+      std::clamp(std::floor((p.x - grid_x0_) / grid_cell_), 0.0, static_cast<double>(grid_nx_ - 1)));
+  const int cy = static_cast<int>(
+      std::clamp(std::floor((p.y - grid_y0_) / grid_cell_), 0.0, static_cast<double>(grid_ny_ - 1)));
   const std::size_t cell = static_cast<std::size_t>(cy) * grid_nx_ + cx;
 
   FaceId best = kInvalidId;

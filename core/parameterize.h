@@ -87,7 +87,8 @@ struct PatchParameterization {
 
  private:
   // Uniform grid over the uv bounding box; every face is listed in each cell its bounding box,
-  // widened by the tolerance, overlaps, so a query only scans its own cell.
+  // widened by the tolerance, overlaps, so a query only scans its own cell. At most 16 entries
+  // per face (at least 2^20): a patch of long uv slivers gets a coarser grid instead.
   double grid_x0_ = 0, grid_y0_ = 0, grid_cell_ = 1, grid_tolerance_ = 0;
   int grid_nx_ = 0, grid_ny_ = 0;
   std::vector<std::uint32_t> cell_start_;  // CSR offsets, nx * ny + 1
