@@ -396,6 +396,83 @@ TEST(Locate, EveryVertexMapsBackToItsPosition) {
   }
 }
 
+// A strip of n sheared slivers, each reaching across the whole uv box (a patch winding around
+// its neighbours maps like this): with about one cell per face every face's bounding box covers
+// about half the grid, 2 n^2 cell entries in all, 5e9 here. The locator used to count them in 32
+// bits, allocate the wrapped count and write past it (2CylinderEngine.glb segfaulted so); its grid
+// now gets coarser instead, and still finds what a scan of every face finds.
+TEST(Locate, SliversAcrossTheWholePatchStillLocate) {
+  const int n = 50000;
+  PatchParameterization p;
+  for (int i = 0; i <= n; ++i) {
+    const double x = static_cast<double>(i) / n;
+    p.uv.push_back({x, 0.0});
+    p.uv.push_back({x + 1.0, 1.0});
+  }
+  for (const Vec2& q : p.uv) p.positions.push_back({q.x, q.y, 0.0});
+  for (int i = 0; i < n; ++i) {
+    const auto a = static_cast<VertexId>(2 * i), b = a + 1, a2 = a + 2, b2 = a + 3;
+    p.faces.push_back({a, a2, b2});
+    p.faces.push_back({a, b2, b});
+  }
+  p.source_face.resize(p.faces.size());
+  for (std::size_t f = 0; f < p.faces.size(); ++f) p.source_face[f] = static_cast<FaceId>(f);
+  p.corner_in_source.assign(p.faces.size(), {{{1, 0, 0}, {0, 1, 0}, {0, 0, 1}}});
+  p.build_locator(1e-9);
+
+  // The first face (in face order) whose barycentric coordinates are all >= 0, as locate() decides.
+  auto first_containing = [&](Vec2 q) {
+    for (std::size_t f = 0; f < p.faces.size(); ++f) {
+      const Vec2 a = p.uv[p.faces[f][0]], b = p.uv[p.faces[f][1]], c = p.uv[p.faces[f][2]];
+      const double doubled = cross(b - a, c - a);
+      const double l0 = cross(b - q, c - q) / doubled, l1 = cross(c - q, a - q) / doubled;
+      if (l0 >= 0 && l1 >= 0 && 1.0 - l0 - l1 >= 0) return static_cast<FaceId>(f);
+    }
+    return kInvalidId;
+  };
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  for (int k = 0; k < 200; ++k) {
+    const double y = u(rng);
+    const Vec2 q{y + u(rng), y};  // inside the strip
+    const auto loc = p.locate(q);
+    ASSERT_TRUE(loc.found());
+    EXPECT_EQ(loc.face, first_containing(q));
+    EXPECT_EQ(loc.snapped_distance, 0.0);
+    // A sliver's barycentric coordinates carry the rounding times its aspect ratio (~1e5).
+    EXPECT_LT(distance(loc.position, Vec3{q.x, q.y, 0.0}), 1e-9);
+  }
+  EXPECT_TRUE(p.locate({0.0, 0.0}).found());
+  EXPECT_TRUE(p.locate({2.0, 1.0}).found());
+  EXPECT_FALSE(p.locate({1.5, 0.1}).found());  // beyond the strip's right edge
+  EXPECT_FALSE(p.locate({1e300, -1e300}).found());
+}
+
+// build_locator is public: data it cannot index must leave it empty, not read out of bounds.
+TEST(Locate, BadLocatorInputIsNotFoundInsteadOfOutOfBounds) {
+  PatchParameterization p;
+  p.uv = {{0, 0}, {1, 0}, {0, 1}, {1, 1}};
+  p.positions = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {1, 1, 0}};
+  p.faces = {{0, 1, 2}, {1, 3, 2}};
+  p.source_face = {0, 1};
+  p.corner_in_source.assign(2, {{{1, 0, 0}, {0, 1, 0}, {0, 0, 1}}});
+  p.build_locator(1e-9);
+  ASSERT_TRUE(p.locate({0.75, 0.75}).found());
+
+  // A corner that is not finite takes its face out of the grid; the other still locates.
+  p.uv[3] = {std::nan(""), 1};
+  p.build_locator(1e-9);
+  EXPECT_FALSE(p.locate({0.75, 0.75}).found());
+  EXPECT_TRUE(p.locate({0.25, 0.25}).found());
+
+  p.uv[3] = {1, 1};
+  p.faces.push_back({0, 2, 7});  // vertex 7 does not exist
+  p.source_face.push_back(2);
+  p.corner_in_source.push_back({{{1, 0, 0}, {0, 1, 0}, {0, 0, 1}}});
+  p.build_locator(1e-9);
+  EXPECT_FALSE(p.locate({0.25, 0.25}).found());
+}
+
 TEST(Parameterize, TwoThreadsGiveIdenticalResults) {
   const GridPatch g = tilted_grid(20, 0.3, 4);
   Result<PatchParameterization> r1 = make_error(ErrorKind::internal, "unset", "");
