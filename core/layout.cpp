@@ -2064,6 +2064,19 @@ Result<PatchLayout> LayoutBuilder::run() {
   }
   order.insert(order.end(), rest.begin(), rest.end());
 
+  // See LayoutOptions::max_inserted_per_vertex: checked after every path, since once the
+  // cascade starts each path costs more than all before it.
+  const double max_inserted = opt_.max_inserted_per_vertex > 0
+                                  ? opt_.max_inserted_per_vertex * static_cast<double>(n_orig_) + 65536.0
+                                  : kInf;
+  auto outgrown = [&]() -> std::optional<Error> {
+    const std::size_t inserted = cut_.vertex_count() - n_orig_;
+    if (static_cast<double>(inserted) <= max_inserted) return std::nullopt;
+    return make_error(ErrorKind::cannot_process, "layout_too_complex",
+                      "the paths between base vertices were squeezed between each other until " +
+                          std::to_string(inserted) + " points had been inserted for " + std::to_string(n_orig_) +
+                          " original vertices; another base mesh may lay out");
+  };
   std::vector<std::uint32_t> queue = std::move(order);
   std::size_t rip_ups = 0;
   while (!queue.empty()) {
@@ -2072,6 +2085,7 @@ Result<PatchLayout> LayoutBuilder::run() {
       Result<bool> ok = try_edge(e);
       if (!ok) return ok.error();
       if (!*ok) deferred.push_back(e);
+      if (std::optional<Error> error = outgrown()) return *error;
     }
     if (deferred.size() == queue.size() && rip_ups < kMaxRipUps) {
       ++rip_ups;
@@ -2118,6 +2132,7 @@ Result<PatchLayout> LayoutBuilder::run() {
   stats_.recut_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_recut).count();
   presolved_ = {};
   presolve_scratch_ = {};
+  if (std::optional<Error> error = outgrown()) return *error;
 
   Result<PatchLayout> out = extract();
   if (out) {

@@ -73,6 +73,14 @@ struct LayoutOptions {
   // And the most bulging side of a base face whose level-1 middle triangle (its sides' midpoints)
   // has Q below 0.15 and below half the base face's (suzanne: level-1 min Q 0.018).
   bool recut_bulging_sides = true;
+  // Give up (layout_too_complex) once the cut mesh holds more than this many inserted points per
+  // original vertex, plus 65,536. An edge path squeezed between accepted paths runs through the
+  // refinement points beside them, and its own refinement triples those points for the next one.
+  // Once that starts it passes any limit within seconds (2CylinderEngine.gltf, 57k vertices: 3.0M
+  // points after 13 s), and the rest is slow: 2CylinderEngine.glb's whole layout took 266 s and
+  // 1.7 GB for 3.0M points. Without it: at most 9.8 per vertex (both engine files on the bases
+  // that lay out), beetle.obj 6.2, the scans below 1.5. 0 = no limit.
+  double max_inserted_per_vertex = 16;
 };
 
 struct LayoutPath {
@@ -131,7 +139,8 @@ struct PatchLayout {
 //     layout_non_manifold (original or base mesh not manifold / not consistently oriented),
 //     layout_boundary_mismatch (a base boundary edge does not follow an original boundary chain,
 //     or an original boundary loop holds no base vertex);
-//   cannot_process: layout_invalid (no valid set of paths found: names the base edge), and
+//   cannot_process: layout_invalid (no valid set of paths found: names the base edge),
+//     layout_too_complex (the cut mesh outgrew LayoutOptions::max_inserted_per_vertex), and
 //     layout_invalid_patch (the final cut failed a disk / corner / side / area check);
 //   internal: layout_internal (a broken invariant of the construction).
 Result<PatchLayout> build_layout(const LayoutInput& input, const LayoutOptions& options = {});

@@ -350,6 +350,21 @@ Result<PipelineResult> run_pipeline(const TriangleMesh& raw_mesh, const Pipeline
     });
   Result<LevelsBuild> built = build_levels(original, options, decimate_options, layout_options, solver_builder,
                                            geodesic_solver, threads, context, progress, stages);
+  // A base from the improving options can send the layout's paths squeezing between each other
+  // until it gives up (layout_too_complex). Another base then usually lays out, which one is not
+  // predictable: 2CylinderEngine.glb on the base with neither option (0.5M layout points, 12 s,
+  // level-2 Hausdorff distance 2.3 %; with both: 3.0M points, 266 s, 3.7 %) or the tree moves
+  // alone (3.0 %), its Draco version only on the latter. So the level flips go first, then the
+  // moves; the report's options.improve_base says the improved base was not kept.
+  for (const bool moves : {true, false}) {
+    if (built || built.error().code != "layout_too_complex") break;
+    if (moves && !decimate_options.move_within_trees) continue;
+    if (!decimate_options.flip_between_levels && decimate_options.move_within_trees == moves) continue;  // just tried
+    decimate_options.flip_between_levels = false;
+    decimate_options.move_within_trees = moves;
+    built = build_levels(original, options, decimate_options, layout_options, solver_builder, geodesic_solver,
+                         threads, context, progress, stages);
+  }
   if (!built) return built.error();
 
   std::optional<SurfaceDistance> reference;

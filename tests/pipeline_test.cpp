@@ -251,6 +251,26 @@ TEST(PipelineShared, EveryReferenceModelCompletesWithItsTopology) {
   }
 }
 
+// A CAD model (Khronos sample): 96 components, genus 157, 962 boundary loops (the Draco version
+// 134, 161, 706), slivers that stop the decimation at ~20k base faces. On the improved base the
+// layout's paths squeezed between each other until 3.0M points were inserted, and the locator of
+// a 725k-face patch of uv slivers segfaulted. Now the layout gives up early (layout_too_complex)
+// and the levels are built on a base without the level flips, with the topology kept.
+TEST(PipelineShared, CadEngineCompletesWithItsTopology) {
+  for (const char* rel : {"gltf/2CylinderEngine/glTF-Binary/2CylinderEngine.glb",
+                          "gltf/2CylinderEngine/glTF-Draco/2CylinderEngine.gltf"}) {
+    PDEMESH_SHARED_OR_SKIP(path, rel);
+    PipelineOptions options;
+    options.levels = 1;
+    options.compute_metrics = false;
+    Result<PipelineRun> r = run(read_raw(path), options);
+    ASSERT_TRUE(r.ok()) << rel << ": " << r.error().code << ": " << r.error().message;
+    expect_level_structure(*r, rel);
+    const std::size_t vertices = r->report["input"]["repaired"]["vertices"];
+    EXPECT_LT(r->report["layout"]["points_inserted"].get<std::size_t>(), 16 * vertices) << rel;
+  }
+}
+
 // Dirty inputs complete after repair or fail with a clear, stable code: never a crash.
 TEST(PipelineShared, DirtyModelsCompleteOrFailWithACode) {
   for (const char* rel : {"dirty/beetle.obj", "dirty/deg_faces.obj", "dirty/extra_vertex.obj",
