@@ -590,9 +590,24 @@ Result<PipelineResult> run_pipeline(const TriangleMesh& raw_mesh, const Pipeline
     reference.emplace(original);
     metrics_seconds += seconds_since(tm);
   }
-  const BuildInput build_input{original, options, decimation, layout, solver, threads};
+  BuildInput build_input{original, options, decimation, layout, solver, threads};
   Result<CheckedLevels> checked = build_checked_levels(build_input, reference ? &*reference : nullptr, context,
                                                        progress, report.stages);
+  // A base from the improving options can send the layout's paths squeezing between each other
+  // until it gives up (layout_too_complex). Another base then usually lays out, which one is not
+  // predictable: 2CylinderEngine.glb on the base with neither option (0.5M layout points, 12 s,
+  // level-2 Hausdorff distance 2.3 %; with both: 3.0M points, 266 s, 3.7 %) or the tree moves
+  // alone (3.0 %), its Draco version only on the latter. So the level flips go first, then the
+  // moves; the report's options.improve_base says the improved base was not kept.
+  for (const bool moves : {true, false}) {
+    if (checked || checked.error().code != "layout_too_complex") break;
+    if (moves && !decimation.move_within_trees) continue;
+    if (!decimation.flip_between_levels && decimation.move_within_trees == moves) continue;  // just tried
+    decimation.flip_between_levels = false;
+    decimation.move_within_trees = moves;
+    build_input.decimation = decimation;
+    checked = build_checked_levels(build_input, reference ? &*reference : nullptr, context, progress, report.stages);
+  }
   if (!checked) return checked.error();
   metrics_seconds += checked->metrics_seconds;
   BuiltLevels& built = checked->built;
