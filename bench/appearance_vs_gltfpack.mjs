@@ -6,7 +6,8 @@
 // Inputs default to Duck (GLB) and BoxTextured from the shared data folder ($PDEMESH_SHARED_DATA,
 // else ../shared/data); --synthetic adds tests/data/appearance/*.glb. For every level of
 // `pdemesh remesh --levels L` it runs `gltfpack -si R` with R = level triangles / input triangles
-// (capped at 1: gltfpack cannot add triangles, so levels finer than the input meet the input),
+// (capped at 1: gltfpack cannot add triangles, so a level finer than the input is shown next to the
+// input as gltfpack writes it, quantized, and the target does not apply to it),
 // the same with -cc (meshopt compression), and, when plain -si stops short of the count (its error
 // limit, -se 0.01 by default, does that on coarse targets; -sa alone stops at UV seams), with -sa
 // and the smallest error limit of SE_STEPS that reaches it. gltfpack: --gltfpack, $GLTFPACK,
@@ -119,7 +120,9 @@ try {
       const equal = reached ? plain : aggressive;
       const applies = l.faces >= QUARTER * inputTris;
       const delta = equal ? ours.psnr - equal.psnr : null;
-      const verdict = !applies ? 'n/a' : !equal ? 'gp short'
+      // gltfpack only removes triangles: for a level finer than the input there is nothing at its count.
+      const finer = l.faces > (1 + COUNT_TOLERANCE) * inputTris;
+      const verdict = !applies ? 'n/a' : finer ? 'n/a (finer than input)' : !equal ? 'gp short'
         : `${delta >= -MARGIN_DB ? 'met' : 'MISSED'}${reached ? '' : ' (vs -sa)'}`;
       rows.push({ input: name, inputTriangles: inputTris, level: l.level, triangles: l.faces,
                   ours: { psnr: ours.psnr, meanPsnr: ours.meanPsnr, iou: ours.iou },

@@ -5,8 +5,9 @@
 // Asserted: the finest level (at least as many triangles as the input) scores >= FINEST_FLOOR_DB;
 // on Duck and BoxTextured, every level with at least GLTFPACK_FROM_FRACTION of the input's
 // triangles scores no worse than `gltfpack -si` at the same triangle count minus GLTFPACK_MARGIN_DB
-// (when gltfpack, a devDependency in web/, is installed); an input without any material gets a
-// plain default material (metallicFactor 0).
+// (when gltfpack, a devDependency in web/, is installed; levels finer than the input have no such
+// count, gltfpack only removes triangles, and are not compared); an input without any material
+// gets a plain default material (metallicFactor 0).
 // SKIP (exit 77) while the levels carry no TEXCOORD_0 (textured output not there yet), unless
 // PDEMESH_APPEARANCE_FORCE=1 (then the figures are measured and the floors asserted anyway), and
 // without chromium or playwright-core.
@@ -163,12 +164,14 @@ try {
         packed.set(ratio, { tris, ...(await session.compare(c.file, out)) });
       }
       const p = packed.get(ratio);
-      const target = Math.min(level.faces, inputTris);
+      // A level finer than the input has no gltfpack counterpart (gltfpack only removes triangles):
+      // R = 1 gives the input itself, quantized, which is shown in the table but not compared.
+      const target = level.faces;
       const ours = await score(level);
       row(level, ours).gltfpack = { triangles: p.tris, psnr: p.psnr };
       if (Math.abs(p.tris - target) > GLTFPACK_COUNT_TOLERANCE * target) {
         console.log(`note: ${c.name} level ${level.level}: gltfpack -si ${ratio.toFixed(4)} made ${p.tris} triangles, ` +
-                    `not ${target}; not compared`);
+                    `not ${target}; not compared against it`);
         continue;
       }
       check(ours.psnr >= p.psnr - GLTFPACK_MARGIN_DB,
