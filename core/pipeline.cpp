@@ -41,6 +41,14 @@ std::optional<Fit> fit_from_string(std::string_view name) {
   return std::nullopt;
 }
 
+const char* to_string(TextureMode mode) { return mode == TextureMode::none ? "none" : "auto"; }
+
+std::optional<TextureMode> texture_mode_from_string(std::string_view name) {
+  if (name == "auto") return TextureMode::automatic;
+  if (name == "none") return TextureMode::none;
+  return std::nullopt;
+}
+
 Status validate(const PipelineOptions& options) {
   if (options.levels < 0 || options.levels > kMaxLevels) {
     return make_error(ErrorKind::invalid_option, "invalid_levels",
@@ -60,6 +68,12 @@ Status validate(const PipelineOptions& options) {
     return make_error(ErrorKind::invalid_option, "invalid_quantization",
                       "position quantization bits must be between " + std::to_string(kMinQuantizationBits) +
                           " and " + std::to_string(kMaxQuantizationBits));
+  }
+  const int size = options.appearance.texture_size;
+  if (size != 0 && (size < kMinTextureSize || size > kMaxTextureSize || (size & (size - 1)) != 0)) {
+    return make_error(ErrorKind::invalid_option, "invalid_texture_size",
+                      "texture_size must be 0 (from the input) or a power of two from " +
+                          std::to_string(kMinTextureSize) + " to " + std::to_string(kMaxTextureSize));
   }
   return Status::success();
 }

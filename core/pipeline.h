@@ -42,6 +42,24 @@ inline constexpr int kMaxBaseFaces = 100000;   // level 0 of a base this big is 
 inline constexpr int kMinQuantizationBits = 1;
 inline constexpr int kMaxQuantizationBits = 30;  // Draco's limit for position quantization
 
+// Appearance (issue 16): whether the levels get the input's materials baked into one texture set.
+enum class TextureMode {
+  automatic,  // bake when the input has a texture, vertex colours or more than one material
+  none,       // plain levels with default_material() (core/appearance.h)
+};
+const char* to_string(TextureMode mode);
+std::optional<TextureMode> texture_mode_from_string(std::string_view name);
+
+inline constexpr int kMinTextureSize = 64;
+inline constexpr int kMaxTextureSize = 4096;
+
+struct AppearanceOptions {
+  TextureMode textures = TextureMode::automatic;
+  // Atlas width = height in texels (a power of two, kMinTextureSize..kMaxTextureSize); 0 = chosen
+  // from the input's textures (their used texel area, capped at kMaxTextureSize).
+  int texture_size = 0;
+};
+
 struct PipelineOptions {
   int levels = 4;          // finest level L (0..kMaxLevels); level k has base_faces * 4^k faces
   int base_faces = 0;      // target base-mesh faces; 0 = chosen from the input (see decimate.h)
@@ -64,10 +82,11 @@ struct PipelineOptions {
   // minutes on the 871k-face dragon. 0 = geodesics whatever the size. The report says which ran.
   std::size_t geodesic_face_limit = 250000;
   PdePatchOptions pde;
+  AppearanceOptions appearance;
 };
 
 // Refuses what the pipeline cannot run (invalid_option: invalid_levels, invalid_base_faces,
-// invalid_threads, invalid_quantization), before any work.
+// invalid_threads, invalid_quantization, invalid_texture_size), before any work.
 Status validate(const PipelineOptions& options);
 
 // One finished level, as it will be served and written to OUTDIR/<file>.
@@ -93,8 +112,18 @@ struct PipelineContext {
   const std::atomic<bool>* cancel = nullptr;
 };
 
+// A file every level shares (a baked texture): stored once per job, named by the level files'
+// relative URIs.
+struct SharedFile {
+  std::string file;                 // e.g. "texture_base_color.jpg"
+  std::string media_type;           // "image/jpeg", "image/png"
+  std::string role;                 // "base_color", "orm", "emissive", "normal_level_<k>"
+  std::vector<std::uint8_t> bytes;
+};
+
 struct PipelineResult {
   std::vector<LevelArtifact> levels;  // 0..L
+  std::vector<SharedFile> textures;   // empty without baking
   PipelineReport report;              // report.json: report.to_json()
 };
 
