@@ -27,6 +27,10 @@ find_package(Eigen3 CONFIG REQUIRED)
 find_package(nlohmann_json CONFIG REQUIRED)
 find_package(draco CONFIG REQUIRED)
 find_package(PkgConfig REQUIRED)
+# PNG and JPEG textures (issue 16): both decode from memory with limits checked before any pixel
+# memory is allocated (core/image_io.cpp).
+pkg_check_modules(SPNG REQUIRED IMPORTED_TARGET spng)
+pkg_check_modules(TURBOJPEG REQUIRED IMPORTED_TARGET libturbojpeg)
 
 # ---- core: the pipeline library (knows nothing of HTTP) -------------------------------------
 file(GLOB PDEMESH_CORE_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/core/*.cpp)
@@ -34,7 +38,7 @@ add_library(pdemesh_core STATIC ${PDEMESH_CORE_SOURCES})
 target_include_directories(pdemesh_core PUBLIC ${CMAKE_SOURCE_DIR})
 target_link_libraries(pdemesh_core
   PUBLIC Threads::Threads
-  PRIVATE Eigen3::Eigen nlohmann_json::nlohmann_json draco::draco)
+  PRIVATE Eigen3::Eigen nlohmann_json::nlohmann_json draco::draco PkgConfig::SPNG PkgConfig::TURBOJPEG)
 # The exact geodesics' front method is 6 % faster at -O3 (bunny_hr, bench_geodesic), with
 # bit-identical results (no -ffast-math, no FMA); optimised builds only, so Debug stays -O0.
 set_source_files_properties(${CMAKE_SOURCE_DIR}/core/geodesic.cpp PROPERTIES
