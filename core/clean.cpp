@@ -120,8 +120,33 @@ std::vector<VertexId> weld_map(const std::vector<Vec3>& positions, double tolera
   return rep;
 }
 
+// Per face of the mesh being cleaned: the raw face and the raw vertex of each corner. Faces are only
+// dropped (compact) or flipped (repair), never reordered, so this follows them with two operations.
+struct Provenance {
+  std::vector<std::array<VertexId, 3>> corners;
+  std::vector<FaceId> face;
+
+  void drop(const std::vector<char>& dropped) {
+    std::size_t out = 0;
+    for (std::size_t f = 0; f < face.size(); ++f) {
+      if (dropped[f]) continue;
+      corners[out] = corners[f];
+      face[out] = face[f];
+      ++out;
+    }
+    corners.resize(out);
+    face.resize(out);
+  }
+  void flip(const std::vector<char>& flipped) {
+    for (std::size_t f = 0; f < face.size(); ++f) {
+      if (flipped[f]) std::swap(corners[f][1], corners[f][2]);
+    }
+  }
+};
+
 struct RepairRound {
   TriangleMesh mesh;
+  std::vector<char> flipped;  // per face: corners 1 and 2 were swapped
   std::size_t vertices_split = 0;
   std::size_t faces_flipped = 0;
   std::size_t edges_cut = 0;
@@ -267,6 +292,7 @@ RepairRound repair_round(const TriangleMesh& mesh, bool orient) {
     }
     out.mesh.faces[f] = t;
   }
+  out.flipped = std::move(flip);
   return out;
 }
 
@@ -332,7 +358,11 @@ Result<CleanResult> clean_mesh(const TriangleMesh& raw, const CleanOptions& opti
   for (VertexId v = 0; v < rep.size(); ++v) representatives += rep[v] == v ? 1 : 0;
   report.welded_vertices = raw.positions.size() - representatives;
   const double zero_area = 0.5 * (kZeroAreaRelative * diagonal) * (kZeroAreaRelative * diagonal);
-  for (const Triangle& t0 : raw.faces) {
+  Provenance provenance;
+  provenance.corners.reserve(raw.faces.size());
+  provenance.face.reserve(raw.faces.size());
+  for (FaceId raw_f = 0; raw_f < raw.faces.size(); ++raw_f) {
+    const Triangle& t0 = raw.faces[raw_f];
     if (has_repeated_index(t0)) ++report.raw_repeated_index_faces;
     const Triangle t{rep[t0[0]], rep[t0[1]], rep[t0[2]]};
     if (has_repeated_index(t)) {
@@ -348,6 +378,8 @@ Result<CleanResult> clean_mesh(const TriangleMesh& raw, const CleanOptions& opti
       }
     }
     welded.faces.push_back(t);
+    provenance.corners.push_back(t0);
+    provenance.face.push_back(raw_f);
   }
   welded = compact(welded, std::vector<char>(welded.faces.size(), 0));
   report.unreferenced_vertices_removed = representatives - welded.positions.size();
@@ -376,7 +408,10 @@ Result<CleanResult> clean_mesh(const TriangleMesh& raw, const CleanOptions& opti
         ++report.duplicate_faces_removed;
       }
     }
-    if (report.duplicate_faces_removed > 0) welded = compact(welded, drop);
+    if (report.duplicate_faces_removed > 0) {
+      welded = compact(welded, drop);
+      provenance.drop(drop);
+    }
   }
 
   TriangleMesh mesh = std::move(welded);
@@ -397,8 +432,10 @@ Result<CleanResult> clean_mesh(const TriangleMesh& raw, const CleanOptions& opti
       std::vector<char> drop = faces_to_drop(mesh);
       for (char d : drop) report.faces_removed_for_non_manifold += d ? 1 : 0;
       mesh = compact(mesh, drop);
+      provenance.drop(drop);
     }
     RepairRound r = repair_round(mesh, options.orient);
+    provenance.flip(r.flipped);
     report.vertices_split += r.vertices_split;
     report.faces_flipped += r.faces_flipped;
     report.edges_cut_for_orientation += r.edges_cut;
@@ -419,6 +456,8 @@ Result<CleanResult> clean_mesh(const TriangleMesh& raw, const CleanOptions& opti
   report.faces = mesh.faces.size();
   result.topology = topo;
   result.mesh = std::move(mesh);
+  result.raw_corners = std::move(provenance.corners);
+  result.raw_face = std::move(provenance.face);
   return result;
 }
 

@@ -7,7 +7,9 @@
 // triangles kept (removing those would open holes and change genus and boundary loops).
 #pragma once
 
+#include <array>
 #include <cstddef>
+#include <vector>
 
 #include "core/mesh.h"
 #include "core/status.h"
@@ -51,6 +53,12 @@ struct CleanResult {
   CleanReport report;
   MeshTopology input_topology;  // welded, before duplicate removal and repair (SOURCES.md "welded")
   MeshTopology topology;        // of the cleaned mesh
+  // The way back to the raw mesh, for what readers found per raw vertex and face (core/appearance.h).
+  // Welding merges raw vertices with equal positions but different UVs, colours or normals, so the
+  // link is per face corner: raw_corners[f][k] is the raw vertex corner k of cleaned face f came
+  // from (in the cleaned face's corner order, after any orientation flip), raw_face[f] the raw face.
+  std::vector<std::array<VertexId, 3>> raw_corners;
+  std::vector<FaceId> raw_face;
 };
 
 // Errors: empty_input, index_out_of_range, non_finite_position, invalid_option, no_triangles,

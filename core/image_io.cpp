@@ -107,7 +107,9 @@ struct TjFree {
   void operator()(void* h) const { tjDestroy(h); }
 };
 
-Status check_limits(const ImageInfo& info, const ImageLimits& limits) {
+}  // namespace
+
+Status check_image_limits(const ImageInfo& info, const ImageLimits& limits) {
   if (info.width > limits.max_side || info.height > limits.max_side ||
       std::uint64_t{info.width} * info.height > limits.max_pixels) {
     return make_error(ErrorKind::too_large, "image_too_large",
@@ -117,6 +119,8 @@ Status check_limits(const ImageInfo& info, const ImageLimits& limits) {
   }
   return Status::success();
 }
+
+namespace {
 
 Result<Image> decode_png(std::span<const std::uint8_t> bytes, const ImageInfo& info, const ImageLimits& limits) {
   std::unique_ptr<spng_ctx, SpngFree> ctx(spng_ctx_new(0));
@@ -242,7 +246,7 @@ Result<Image> decode_image(std::span<const std::uint8_t> bytes, const ImageLimit
     if (format == ImageFormat::png) {
       Result<ImageInfo> info = read_image_info(bytes);
       if (!info) return info.error();
-      Status s = check_limits(*info, limits);
+      Status s = check_image_limits(*info, limits);
       if (!s) return s.error();
       return decode_png(bytes, *info, limits);
     }
@@ -250,7 +254,7 @@ Result<Image> decode_image(std::span<const std::uint8_t> bytes, const ImageLimit
     if (!handle) throw std::bad_alloc();
     Result<ImageInfo> info = jpeg_info(bytes, handle.get());
     if (!info) return info.error();
-    Status s = check_limits(*info, limits);
+    Status s = check_image_limits(*info, limits);
     if (!s) return s.error();
     return decode_jpeg(bytes, *info, handle.get());
   } catch (const std::bad_alloc&) {

@@ -49,6 +49,10 @@ ImageFormat sniff_image(std::span<const std::uint8_t> bytes);
 // image_format_unsupported, image_corrupt. Limits are not checked here.
 Result<ImageInfo> read_image_info(std::span<const std::uint8_t> bytes);
 
+// too_large "image_too_large" when the header's size is over `limits` (what decode_image checks
+// first; callers that keep a budget over several images check each before adding it up).
+Status check_image_limits(const ImageInfo& info, const ImageLimits& limits);
+
 // Errors: image_format_unsupported, image_corrupt, image_too_large (checked before decoding).
 Result<Image> decode_image(std::span<const std::uint8_t> bytes, const ImageLimits& limits = {});
 

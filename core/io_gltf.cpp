@@ -5,19 +5,25 @@
 // overflows the stack on deeply nested JSON. Here: the JSON depth is pre-scanned before parsing;
 // every index into buffers/bufferViews/accessors/meshes/nodes is checked; every byte range is
 // computed with overflow checks; URIs are only data: URIs unless the caller names a resource folder,
-// and then only relative paths that stay inside it; images are never looked at.
+// and then only relative paths that stay inside it.
+//
+// Appearance (issue 16) is read after the geometry, and a problem there never fails a file whose
+// geometry is fine: a bad material, texture or attribute is a warning (Appearance::warnings, with
+// the code in brackets) and falls back to the default; only limits (an image over ReadLimits::image,
+// all images over max_image_bytes, decoded data over max_decoded_bytes) are errors.
 #include <algorithm>
 #include <array>
 #include <cmath>
 #include <cstring>
-#include <filesystem>
-#include <fstream>
+#include <limits>
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
 #include <string_view>
 #include <vector>
 
+#include "core/appearance.h"
+#include "core/image_io.h"
 #include "core/io_formats.h"
 
 namespace pdemesh::io {
@@ -151,7 +157,10 @@ std::array<double, 16> multiply(const std::array<double, 16>& a, const std::arra
 class GltfReader {
  public:
   GltfReader(const json& root, std::optional<Bytes> bin, const ReadOptions& options)
-      : root_(root), bin_(bin), options_(options) {}
+      : root_(root), bin_(bin), options_(options) {
+    auto materials = root_.find("materials");
+    if (materials != root_.end() && materials->is_array()) material_count_ = materials->size();
+  }
 
   Result<ReadResult> read() {
     Status s = check_extensions();
@@ -167,9 +176,14 @@ class GltfReader {
     }
     s = check_mesh(mesh_, options_.limits);
     if (!s) return s.error();
+    if (options_.appearance) {
+      s = read_materials();
+      if (!s) return s.error();
+    }
     ReadResult r;
     r.mesh = std::move(mesh_);
     r.primitives = primitives_;
+    r.appearance = std::move(appearance_);
     return r;
   }
 
@@ -188,6 +202,13 @@ class GltfReader {
                               name == "KHR_lights_punctual" || name == "EXT_texture_webp";
       if (!geometry_ok && !appearance) {
         return unsupported("gltf_unsupported_extension", "glTF: a required extension is not supported");
+      }
+      // Read: KHR_texture_transform and KHR_materials_emissive_strength. The others are ignored,
+      // and since the file says it needs them, the levels may look different: say so.
+      const bool read = name == "KHR_texture_transform" || name == "KHR_materials_emissive_strength";
+      if (appearance && !read && options_.appearance) {
+        appearance_.warnings.push_back("required extension " + printable(name) +
+                                       " is ignored [gltf_extension_ignored]");
       }
     }
     return Status::success();
@@ -293,9 +314,10 @@ class GltfReader {
     if (!mesh) return reference("a node refers to a mesh that does not exist");
     auto prims = mesh->find("primitives");
     if (prims == mesh->end() || !prims->is_array()) return structure("a mesh needs a primitives array");
-    for (const json& p : *prims) {
+    for (std::size_t i = 0; i < prims->size(); ++i) {
+      const json& p = (*prims)[i];
       if (!p.is_object()) return structure("a primitive must be an object");
-      Status s = add_primitive(p, world);
+      Status s = add_primitive(p, world, "mesh " + std::to_string(index) + " primitive " + std::to_string(i));
       if (!s) return s;
     }
     return Status::success();
@@ -326,7 +348,7 @@ class GltfReader {
     } else {
       if (!uri->is_string()) return structure("a buffer uri must be a string");
       if (!slot) {
-        Result<std::vector<std::uint8_t>> bytes = load_uri(uri->get<std::string>());
+        Result<std::vector<std::uint8_t>> bytes = load_uri(uri->get<std::string>(), "buffer");
         if (!bytes) return bytes.error();
         slot = std::move(*bytes);
       }
@@ -338,7 +360,8 @@ class GltfReader {
     return data.first(static_cast<std::size_t>(**length));
   }
 
-  Result<std::vector<std::uint8_t>> load_uri(const std::string& uri) {
+  // `what` names the referrer in messages ("buffer" or "image").
+  Result<std::vector<std::uint8_t>> load_uri(const std::string& uri, const char* what) {
     if (uri.rfind("data:", 0) == 0) {
       const std::size_t comma = uri.find(',');
       if (comma == std::string::npos || uri.substr(0, comma).find(";base64") == std::string::npos) {
@@ -350,7 +373,7 @@ class GltfReader {
       return decode_base64(std::string_view(uri).substr(comma + 1));
     }
     if (options_.resource_dir.empty()) {
-      return invalid("gltf_external_uri_denied", "glTF: external buffer URIs are not allowed for this input");
+      return invalid("gltf_external_uri_denied", std::string("glTF: external ") + what + " URIs are not allowed for this input");
     }
     // Percent-decode first, so "%2e%2e" is seen as ".." below.
     std::string path;
@@ -371,38 +394,21 @@ class GltfReader {
     if (colon != std::string::npos && (slash == std::string::npos || colon < slash)) {
       return invalid("gltf_external_uri_denied", "glTF: URIs with a scheme (file:, http:, ...) are not allowed");
     }
-    const std::filesystem::path relative(path);
-    if (relative.is_absolute() || path[0] == '/' || path[0] == '\\' || path.find('\\') != std::string::npos) {
-      return invalid("gltf_uri_outside_folder", "glTF: a buffer URI is an absolute path");
+    Resource r = read_resource(options_.resource_dir, path, options_.limits.max_input_bytes);
+    const std::string w = what;
+    switch (r.problem) {
+      case ResourceProblem::none: return std::move(r.bytes);
+      case ResourceProblem::denied:
+        return invalid("gltf_external_uri_denied", "glTF: external " + w + " URIs are not allowed for this input");
+      case ResourceProblem::bad_path: return invalid("gltf_bad_uri", "glTF: a URI is empty or has a NUL byte");
+      case ResourceProblem::outside_folder:
+        return invalid("gltf_uri_outside_folder", "glTF: a " + w + " URI leaves the file's folder");
+      case ResourceProblem::too_large:
+        return too_large("input_too_large", "glTF: an external " + w + " is larger than the input limit");
+      case ResourceProblem::missing: break;
     }
-    for (const auto& part : relative) {
-      if (part == "..") return invalid("gltf_uri_outside_folder", "glTF: a buffer URI leaves the file's folder");
-    }
-    std::error_code ec;
-    const std::filesystem::path base = std::filesystem::weakly_canonical(options_.resource_dir, ec);
-    if (ec) return invalid("gltf_buffer_missing", "glTF: the resource folder cannot be resolved");
-    const std::filesystem::path full = std::filesystem::weakly_canonical(base / relative, ec);
-    if (ec) return invalid("gltf_buffer_missing", "glTF: an external buffer cannot be found");
-    // Symbolic links may still point outside: compare the resolved paths component by component.
-    auto b = base.begin(), f = full.begin();
-    for (; b != base.end(); ++b, ++f) {
-      if (f == full.end() || *b != *f) {
-        return invalid("gltf_uri_outside_folder", "glTF: a buffer URI resolves outside the file's folder");
-      }
-    }
-    if (!std::filesystem::is_regular_file(full, ec)) {
-      return invalid("gltf_buffer_missing", "glTF: an external buffer file does not exist");
-    }
-    const std::uintmax_t size = std::filesystem::file_size(full, ec);
-    if (ec || size > options_.limits.max_input_bytes) {
-      return too_large("input_too_large", "glTF: an external buffer is larger than the input limit");
-    }
-    std::vector<std::uint8_t> bytes(static_cast<std::size_t>(size));
-    std::ifstream in(full, std::ios::binary);
-    if (!in || (size > 0 && !in.read(reinterpret_cast<char*>(bytes.data()), static_cast<std::streamsize>(size)))) {
-      return invalid("gltf_buffer_missing", "glTF: an external buffer cannot be read");
-    }
-    return bytes;
+    return invalid(w == "image" ? "gltf_image_missing" : "gltf_buffer_missing",
+                   "glTF: an external " + w + " file does not exist or cannot be read");
   }
 
   struct View {
@@ -434,8 +440,20 @@ class GltfReader {
     return view;
   }
 
-  // Reads an accessor into doubles, `components` per element (3 for positions, 1 for indices).
-  Result<std::vector<double>> accessor(std::uint64_t index, int components, bool want_indices) {
+  // Components per element of an accessor's type (0 when it is none of SCALAR, VEC2, VEC3, VEC4).
+  int accessor_components(std::uint64_t index) const {
+    const json* a = array_item(root_, "accessors", index);
+    if (!a) return 0;
+    auto type = a->find("type");
+    if (type == a->end() || !type->is_string()) return 0;
+    const std::string t = type->get<std::string>();
+    return t == "SCALAR" ? 1 : t == "VEC2" ? 2 : t == "VEC3" ? 3 : t == "VEC4" ? 4 : 0;
+  }
+
+  // Reads an accessor into doubles, `components` per element (3 for positions, 1 for indices,
+  // 2..4 for the other vertex attributes, named `what` in messages).
+  Result<std::vector<double>> accessor(std::uint64_t index, int components, bool want_indices,
+                                       const char* what = "POSITION") {
     const json* a = array_item(root_, "accessors", index);
     if (!a) return reference("a primitive refers to an accessor that does not exist");
     Result<std::optional<std::uint64_t>> count = get_uint(*a, "count");
@@ -450,10 +468,13 @@ class GltfReader {
       return structure("an accessor needs count, type and componentType");
     }
     const std::string type_name = type->get<std::string>();
-    const int expected_components = type_name == "SCALAR" ? 1 : type_name == "VEC3" ? 3 : -1;
+    const int expected_components = type_name == "SCALAR" ? 1 : type_name == "VEC2" ? 2 : type_name == "VEC3" ? 3
+                                    : type_name == "VEC4" ? 4 : -1;
     if (expected_components != components) {
-      return invalid("accessor_bad_type", want_indices ? "glTF: indices must be a SCALAR accessor"
-                                                      : "glTF: POSITION must be a VEC3 accessor");
+      static constexpr const char* kTypes[5] = {"", "SCALAR", "VEC2", "VEC3", "VEC4"};
+      return invalid("accessor_bad_type", want_indices ? std::string("glTF: indices must be a SCALAR accessor")
+                                                      : std::string("glTF: ") + what + " must be a " +
+                                                            kTypes[std::clamp(components, 0, 4)] + " accessor");
     }
     const int ct = component->get<int>();
     std::size_t size = 0;
@@ -520,7 +541,7 @@ class GltfReader {
 
   // ---- primitives ------------------------------------------------------------------------------
 
-  Status add_primitive(const json& p, const std::array<double, 16>& world) {
+  Status add_primitive(const json& p, const std::array<double, 16>& world, const std::string& where) {
     Result<std::optional<std::uint64_t>> mode = get_uint(p, "mode");
     if (!mode) return mode.error();
     const std::uint64_t m = mode->value_or(4);
@@ -531,8 +552,8 @@ class GltfReader {
     if (m > 6) return invalid("gltf_unsupported_mode", "glTF: a primitive has an unknown mode");
 
     std::vector<Vec3> positions;
-    std::vector<std::uint64_t> indices;
-    bool have_indices = false;
+    std::vector<Triangle> faces;
+    VertexAttributes attributes;
     const json* draco = nullptr;
     auto ext = p.find("extensions");
     if (ext != p.end() && ext->is_object()) {
@@ -555,19 +576,61 @@ class GltfReader {
       if (!position_id || !*position_id || **position_id > 0x7FFFFFFF) {
         return invalid("draco_bad_extension", "glTF: the Draco extension needs a POSITION attribute id");
       }
+      DracoAttributeIds ids;
+      ids.position = static_cast<int>(**position_id);
+      if (options_.appearance) {
+        for (auto [name, field] : {std::pair{"NORMAL", &ids.normal}, std::pair{"TANGENT", &ids.tangent},
+                                   std::pair{"TEXCOORD_0", &ids.texcoord0}, std::pair{"TEXCOORD_1", &ids.texcoord1},
+                                   std::pair{"COLOR_0", &ids.color0}}) {
+          Result<std::optional<std::uint64_t>> id = get_uint(*attrs, name);
+          if (!id || (*id && **id > 0x7FFFFFFF)) {
+            warn(where + ": Draco " + name + " is not an attribute id [draco_bad_extension]");
+          } else if (*id) {
+            *field = static_cast<int>(**id);
+          }
+        }
+      }
       Result<View> view = buffer_view(**view_index, "draco_bad_buffer_view");
       if (!view) return view.error();
       Status s = count_decoded(view->data.size());
       if (!s) return s;
-      Result<TriangleMesh> decoded = decode_draco(view->data, static_cast<int>(**position_id), options_.limits);
+      Result<DracoMesh> decoded = decode_draco(view->data, ids, false, options_.limits, options_.appearance);
       if (!decoded) return decoded.error();
-      s = count_decoded(decoded->positions.size() * sizeof(Vec3) + decoded->faces.size() * sizeof(Triangle));
+      s = count_decoded(decoded->mesh.positions.size() * sizeof(Vec3) + decoded->mesh.faces.size() * sizeof(Triangle));
       if (!s) return s;
-      positions = std::move(decoded->positions);
-      append(positions, decoded->faces, world);
-      return Status::success();
+      positions = std::move(decoded->mesh.positions);
+      faces = std::move(decoded->mesh.faces);
+      attributes = std::move(decoded->attributes);
+      for (const std::string& w : decoded->warnings) warn(where + ": " + w);
+      if (options_.appearance) {
+        // Attributes the extension does not list are stored uncompressed, in Draco's point order.
+        s = read_attributes(p, where, positions.size(), &ids, attributes);
+        if (!s) return s;
+      }
+    } else {
+      Status s = read_geometry(p, positions, faces, m);
+      if (!s) return s;
+      if (options_.appearance) {
+        s = read_attributes(p, where, positions.size(), nullptr, attributes);
+        if (!s) return s;
+      }
     }
+    std::uint32_t material = kInvalidId;
+    if (options_.appearance) {
+      Result<std::optional<std::uint64_t>> index = get_uint(p, "material");
+      if (!index) {
+        warn(where + ": material is not an index [gltf_bad_material]");
+      } else if (*index && **index >= material_count_) {
+        warn(where + ": material " + std::to_string(**index) + " does not exist [gltf_bad_reference]");
+      } else if (*index) {
+        material = static_cast<std::uint32_t>(**index);
+      }
+    }
+    append(positions, faces, world, attributes, material);
+    return Status::success();
+  }
 
+  Status read_geometry(const json& p, std::vector<Vec3>& positions, std::vector<Triangle>& faces, std::uint64_t m) {
     auto attrs = p.find("attributes");
     if (attrs == p.end() || !attrs->is_object()) return structure("a primitive needs attributes");
     Result<std::optional<std::uint64_t>> position_index = get_uint(*attrs, "POSITION");
@@ -579,6 +642,7 @@ class GltfReader {
     for (std::size_t i = 0; i < positions.size(); ++i) {
       positions[i] = Vec3{(*xyz)[3 * i], (*xyz)[3 * i + 1], (*xyz)[3 * i + 2]};
     }
+    std::vector<std::uint64_t> indices;
     Result<std::optional<std::uint64_t>> index_accessor = get_uint(p, "indices");
     if (!index_accessor) return index_accessor.error();
     if (*index_accessor) {
@@ -591,13 +655,10 @@ class GltfReader {
         }
         indices.push_back(static_cast<std::uint64_t>(v));
       }
-      have_indices = true;
     } else {
       indices.resize(positions.size());
       for (std::size_t i = 0; i < indices.size(); ++i) indices[i] = i;
     }
-    (void)have_indices;
-    std::vector<Triangle> faces;
     const std::size_t n = indices.size();
     auto tri = [&](std::size_t a, std::size_t b, std::size_t c) {
       faces.push_back({static_cast<VertexId>(indices[a]), static_cast<VertexId>(indices[b]),
@@ -613,12 +674,106 @@ class GltfReader {
     } else {
       for (std::size_t i = 1; i + 1 < n; ++i) tri(0, i, i + 1);
     }
-    append(positions, faces, world);
     return Status::success();
   }
 
+  // TEXCOORD_0/1, COLOR_0, NORMAL, TANGENT from accessors, `count` elements each (the primitive's
+  // POSITION count). Those in `draco` come from the Draco data instead. An unusable one is left
+  // out with a warning; only limits are errors.
+  Status read_attributes(const json& p, const std::string& where, std::size_t count, const DracoAttributeIds* draco,
+                         VertexAttributes& out) {
+    auto attrs = p.find("attributes");
+    if (attrs == p.end() || !attrs->is_object()) return Status::success();
+    enum Kind { uv0, uv1, color, normal, tangent };
+    struct Wanted {
+      const char* name;
+      Kind kind;
+      int components;  // 0: VEC3 or VEC4, as the accessor says
+      int draco_id;
+      bool have;
+    };
+    const Wanted wanted[] = {
+        {"TEXCOORD_0", uv0, 2, draco ? draco->texcoord0 : -1, !out.uv0.empty()},
+        {"TEXCOORD_1", uv1, 2, draco ? draco->texcoord1 : -1, !out.uv1.empty()},
+        {"COLOR_0", color, 0, draco ? draco->color0 : -1, !out.color0.empty()},
+        {"NORMAL", normal, 3, draco ? draco->normal : -1, !out.normals.empty()},
+        {"TANGENT", tangent, 4, draco ? draco->tangent : -1, !out.tangents.empty()},
+    };
+    for (const Wanted& w : wanted) {
+      if (w.have || w.draco_id >= 0) continue;
+      Result<std::optional<std::uint64_t>> index = get_uint(*attrs, w.name);
+      if (!index) {
+        warn(where + ": " + w.name + " is not an accessor index [gltf_bad_structure]");
+        continue;
+      }
+      if (!*index) continue;
+      int components = w.components;
+      if (components == 0) {
+        components = accessor_components(**index);
+        if (components != 3 && components != 4) {
+          warn(where + ": " + w.name + " must be a VEC3 or VEC4 accessor [accessor_bad_type]");
+          continue;
+        }
+      }
+      Result<std::vector<double>> values = accessor(**index, components, false, w.name);
+      if (!values) {
+        if (values.error().kind == ErrorKind::too_large) return values.error();
+        warn(where + ": " + w.name + " [" + values.error().code + "]");
+        continue;
+      }
+      const std::vector<double>& v = *values;
+      if (v.size() != count * static_cast<std::size_t>(components)) {
+        warn(where + ": " + w.name + " has another count than POSITION [gltf_attribute_count]");
+        continue;
+      }
+      const std::size_t c = static_cast<std::size_t>(components);
+      auto finite_or = [](double x, double fallback) { return std::isfinite(x) ? x : fallback; };
+      switch (w.kind) {
+        case uv0:
+        case uv1: {
+          std::vector<Vec2>& uv = w.kind == uv0 ? out.uv0 : out.uv1;
+          uv.resize(count);
+          for (std::size_t i = 0; i < count; ++i) uv[i] = Vec2{finite_or(v[2 * i], 0), finite_or(v[2 * i + 1], 0)};
+          break;
+        }
+        case color:
+          out.color0.resize(count);
+          for (std::size_t i = 0; i < count; ++i) {
+            for (std::size_t k = 0; k < 4; ++k) {
+              out.color0[i][k] = static_cast<float>(k < c ? finite_or(v[c * i + k], 1) : 1.0);
+            }
+          }
+          break;
+        case normal:
+          out.normals.resize(count);
+          for (std::size_t i = 0; i < count; ++i) out.normals[i] = Vec3{v[3 * i], v[3 * i + 1], v[3 * i + 2]};
+          break;
+        case tangent:
+          out.tangents.resize(count);
+          for (std::size_t i = 0; i < count; ++i) {
+            for (std::size_t k = 0; k < 4; ++k) out.tangents[i][k] = static_cast<float>(v[4 * i + k]);
+          }
+          break;
+      }
+    }
+    return Status::success();
+  }
+
+  // Appends one attribute of a primitive of `n` vertices at `offset`: primitives without it get
+  // `fallback`, so every vector is either empty or one entry per merged vertex.
+  template <class T>
+  static void merge(std::vector<T>& all, const std::vector<T>& part, std::size_t offset, std::size_t n,
+                    const T& fallback) {
+    if (part.size() != n) {
+      if (!all.empty()) all.resize(offset + n, fallback);
+      return;
+    }
+    if (all.empty()) all.resize(offset, fallback);
+    all.insert(all.end(), part.begin(), part.end());
+  }
+
   void append(const std::vector<Vec3>& positions, const std::vector<Triangle>& faces,
-              const std::array<double, 16>& m) {
+              const std::array<double, 16>& m, VertexAttributes& attributes, std::uint32_t material) {
     const VertexId offset = static_cast<VertexId>(mesh_.positions.size());
     for (const Vec3& p : positions) {
       mesh_.positions.push_back({m[0] * p.x + m[4] * p.y + m[8] * p.z + m[12],
@@ -634,7 +789,321 @@ class GltfReader {
       else mesh_.faces.push_back({t[0] + offset, t[1] + offset, t[2] + offset});
     }
     ++primitives_;
+    if (!options_.appearance) return;
+
+    // Directions: tangents transform with the matrix, normals with its inverse transpose, whose
+    // columns are the cross products of M's columns over det (the sign of det keeps them outward;
+    // the scale goes with the normalisation). A mirror also turns the bitangent: w flips.
+    const Vec3 a{m[0], m[1], m[2]}, b{m[4], m[5], m[6]}, c{m[8], m[9], m[10]};
+    const double sign = det < 0 ? -1.0 : 1.0;
+    const Vec3 bc = cross(b, c) * sign, ca = cross(c, a) * sign, ab = cross(a, b) * sign;
+    auto unit = [](const Vec3& v) {
+      const double len = norm(v);
+      return len > 0 && std::isfinite(len) ? v * (1.0 / len) : Vec3{0, 0, 0};
+    };
+    for (Vec3& n : attributes.normals) n = unit(bc * n.x + ca * n.y + ab * n.z);
+    for (std::array<float, 4>& t : attributes.tangents) {
+      const Vec3 d = unit(a * t[0] + b * t[1] + c * t[2]);
+      const float w = (t[3] < 0 ? -1.0f : 1.0f) * (flip ? -1.0f : 1.0f);
+      t = {static_cast<float>(d.x), static_cast<float>(d.y), static_cast<float>(d.z), w};
+    }
+    for (std::array<float, 4>& col : attributes.color0) {
+      for (float& x : col) x = std::isfinite(x) ? std::clamp(x, 0.0f, 1.0f) : 1.0f;
+    }
+    VertexAttributes& all = appearance_.attributes;
+    const std::size_t n = positions.size();
+    merge(all.uv0, attributes.uv0, offset, n, Vec2{0, 0});
+    merge(all.uv1, attributes.uv1, offset, n, Vec2{0, 0});
+    merge(all.color0, attributes.color0, offset, n, std::array<float, 4>{1, 1, 1, 1});
+    merge(all.normals, attributes.normals, offset, n, Vec3{0, 0, 0});
+    merge(all.tangents, attributes.tangents, offset, n, std::array<float, 4>{0, 0, 0, 1});
+    face_material_.insert(face_material_.end(), faces.size(), material);
   }
+
+  // ---- materials, textures, images ----------------------------------------------------------------
+
+  void warn(std::string text) {
+    if (appearance_.warnings.size() < kMaxWarnings) {
+      appearance_.warnings.push_back(std::move(text));
+    } else {
+      ++warnings_left_off_;
+    }
+  }
+
+  // Every material of the file in its own index (so "material 3" means the same here and in the
+  // file), then default_material() once if some primitive has none.
+  Status read_materials() {
+    appearance_.materials.reserve(material_count_ + 1);
+    for (std::uint64_t i = 0; i < material_count_; ++i) {
+      Result<Material> material = read_material(i);
+      if (!material) return material.error();
+      appearance_.materials.push_back(std::move(*material));
+    }
+    const std::uint32_t fallback = static_cast<std::uint32_t>(material_count_);
+    bool need_default = false;
+    for (std::uint32_t& f : face_material_) {
+      if (f == kInvalidId) {
+        f = fallback;
+        need_default = true;
+      }
+    }
+    if (need_default) appearance_.materials.push_back(default_material());
+    appearance_.face_material = std::move(face_material_);
+    if (warnings_left_off_ > 0) {
+      appearance_.warnings.push_back(std::to_string(warnings_left_off_) + " more warnings left off [warnings_truncated]");
+    }
+    return Status::success();
+  }
+
+  // An optional number member in [lo, hi]; anything else is a warning and keeps `out`.
+  void number(const json& o, const char* key, double lo, double hi, double& out, const std::string& where) {
+    auto it = o.find(key);
+    if (it == o.end()) return;
+    const double v = it->is_number() ? it->get<double>() : std::nan("");
+    if (!(v >= lo && v <= hi)) {
+      warn(where + ": " + key + " is not a number in range [gltf_bad_material]");
+      return;
+    }
+    out = v;
+  }
+  template <std::size_t N>
+  void numbers(const json& o, const char* key, double lo, double hi, std::array<double, N>& out,
+               const std::string& where) {
+    auto it = o.find(key);
+    if (it == o.end()) return;
+    std::array<double, N> v{};
+    bool ok = it->is_array() && it->size() == N;
+    for (std::size_t i = 0; ok && i < N; ++i) {
+      ok = (*it)[i].is_number() && (*it)[i].get<double>() >= lo && (*it)[i].get<double>() <= hi;
+      if (ok) v[i] = (*it)[i].get<double>();
+    }
+    if (!ok) {
+      warn(where + ": " + key + " is not " + std::to_string(N) + " numbers in range [gltf_bad_material]");
+      return;
+    }
+    out = v;
+  }
+
+  Result<Material> read_material(std::uint64_t index) {
+    const std::string where = "material " + std::to_string(index);
+    const json* mat = array_item(root_, "materials", index);
+    if (!mat) {
+      warn(where + ": not an object [gltf_bad_material]");
+      return default_material();
+    }
+    Material m;  // glTF's defaults: a material that says nothing is white, metallic 1, roughness 1
+    auto name = mat->find("name");
+    if (name != mat->end() && name->is_string()) m.name = printable(name->get<std::string>());
+    constexpr double kInf = std::numeric_limits<double>::infinity();
+    auto pbr = mat->find("pbrMetallicRoughness");
+    if (pbr != mat->end() && pbr->is_object()) {
+      numbers(*pbr, "baseColorFactor", 0, 1, m.base_color_factor, where);
+      number(*pbr, "metallicFactor", 0, 1, m.metallic_factor, where);
+      number(*pbr, "roughnessFactor", 0, 1, m.roughness_factor, where);
+      for (auto [key, ref] : {std::pair{"baseColorTexture", &m.base_color_texture},
+                              std::pair{"metallicRoughnessTexture", &m.metallic_roughness_texture}}) {
+        Status s = texture(*pbr, key, *ref, where);
+        if (!s) return s.error();
+      }
+    } else if (pbr != mat->end()) {
+      warn(where + ": pbrMetallicRoughness is not an object [gltf_bad_material]");
+    }
+    for (auto [key, ref] : {std::pair{"normalTexture", &m.normal_texture},
+                            std::pair{"occlusionTexture", &m.occlusion_texture},
+                            std::pair{"emissiveTexture", &m.emissive_texture}}) {
+      Status s = texture(*mat, key, *ref, where);
+      if (!s) return s.error();
+    }
+    auto normal = mat->find("normalTexture");
+    if (normal != mat->end() && normal->is_object()) number(*normal, "scale", -kInf, kInf, m.normal_scale, where);
+    auto occlusion = mat->find("occlusionTexture");
+    if (occlusion != mat->end() && occlusion->is_object()) {
+      number(*occlusion, "strength", 0, 1, m.occlusion_strength, where);
+    }
+    numbers(*mat, "emissiveFactor", 0, 1, m.emissive_factor, where);
+    auto alpha = mat->find("alphaMode");
+    if (alpha != mat->end()) {
+      const std::string mode = alpha->is_string() ? alpha->get<std::string>() : "";
+      if (mode == "OPAQUE") m.alpha_mode = AlphaMode::opaque;
+      else if (mode == "MASK") m.alpha_mode = AlphaMode::mask;
+      else if (mode == "BLEND") m.alpha_mode = AlphaMode::blend;
+      else warn(where + ": alphaMode is not OPAQUE, MASK or BLEND [gltf_bad_material]");
+    }
+    number(*mat, "alphaCutoff", 0, kInf, m.alpha_cutoff, where);
+    auto sided = mat->find("doubleSided");
+    if (sided != mat->end()) {
+      if (sided->is_boolean()) m.double_sided = sided->get<bool>();
+      else warn(where + ": doubleSided is not a boolean [gltf_bad_material]");
+    }
+    auto ext = mat->find("extensions");
+    if (ext != mat->end() && ext->is_object()) {
+      auto strength = ext->find("KHR_materials_emissive_strength");
+      if (strength != ext->end() && strength->is_object()) {
+        number(*strength, "emissiveStrength", 0, kInf, m.emissive_strength, where);
+      }
+    }
+    return m;
+  }
+
+  // A textureInfo: the texture, its sampler and image, the UV set and KHR_texture_transform. Any
+  // problem leaves `out` without an image and says why; only limits are errors.
+  Status texture(const json& parent, const char* key, TextureRef& out, const std::string& where) {
+    auto it = parent.find(key);
+    if (it == parent.end()) return Status::success();
+    const std::string slot = std::string(key) + " of " + where;
+    if (!it->is_object()) {
+      warn(slot + ": not an object [gltf_bad_material]");
+      return Status::success();
+    }
+    Result<std::optional<std::uint64_t>> index = get_uint(*it, "index");
+    if (!index || !*index) {
+      warn(slot + ": no texture index [gltf_bad_material]");
+      return Status::success();
+    }
+    TextureRef t;
+    Result<std::optional<std::uint64_t>> texcoord = get_uint(*it, "texCoord");
+    std::uint64_t set = texcoord ? texcoord->value_or(0) : 0;
+    if (!texcoord) warn(slot + ": texCoord is not an index [gltf_bad_material]");
+    auto ext = it->find("extensions");
+    if (ext != it->end() && ext->is_object()) {
+      auto tt = ext->find("KHR_texture_transform");
+      if (tt != ext->end() && tt->is_object()) {
+        constexpr double kInf = std::numeric_limits<double>::infinity();
+        std::array<double, 2> offset{0, 0}, scale{1, 1};
+        numbers(*tt, "offset", -kInf, kInf, offset, slot);
+        numbers(*tt, "scale", -kInf, kInf, scale, slot);
+        number(*tt, "rotation", -kInf, kInf, t.rotation, slot);
+        t.offset = Vec2{offset[0], offset[1]};
+        t.scale = Vec2{scale[0], scale[1]};
+        Result<std::optional<std::uint64_t>> override_set = get_uint(*tt, "texCoord");
+        if (!override_set) warn(slot + ": KHR_texture_transform texCoord is not an index [gltf_bad_material]");
+        else if (*override_set) set = **override_set;
+      }
+    }
+    if (set > 1) {
+      warn(slot + ": TEXCOORD_" + std::to_string(set) + " is not read [gltf_texcoord_unsupported]");
+      return Status::success();
+    }
+    t.texcoord = static_cast<int>(set);
+    const json* tex = array_item(root_, "textures", **index);
+    if (!tex) {
+      warn(slot + ": texture " + std::to_string(**index) + " does not exist [gltf_bad_reference]");
+      return Status::success();
+    }
+    sampler(*tex, t, slot);
+    Result<std::optional<std::uint64_t>> source = get_uint(*tex, "source");
+    if (!source || !*source) {
+      // KHR_texture_basisu, EXT_texture_webp and the like give the image in an extension only.
+      auto text = tex->find("extensions");
+      const bool elsewhere = text != tex->end() && text->is_object() && !text->empty();
+      warn(slot + ": texture " + std::to_string(**index) +
+           (elsewhere ? " has its image only in an extension [image_format_unsupported]"
+                      : " has no image [gltf_bad_reference]"));
+      return Status::success();
+    }
+    Result<LoadedImage> image = load_image(**source);
+    if (!image) return image.error();
+    if (image->index < 0) {
+      warn(slot + ": image " + std::to_string(**source) + " [" + image->code + "]");
+      return Status::success();
+    }
+    t.image = image->index;
+    out = t;
+    return Status::success();
+  }
+
+  void sampler(const json& tex, TextureRef& t, const std::string& slot) {
+    Result<std::optional<std::uint64_t>> index = get_uint(tex, "sampler");
+    if (!index || !*index) {
+      if (!index) warn(slot + ": sampler is not an index [gltf_bad_reference]");
+      return;  // no sampler: repeat and linear (auto) filtering
+    }
+    const json* s = array_item(root_, "samplers", **index);
+    if (!s) {
+      warn(slot + ": sampler " + std::to_string(**index) + " does not exist [gltf_bad_reference]");
+      return;
+    }
+    auto wrap = [&](const char* key, TextureWrap& out) {
+      Result<std::optional<std::uint64_t>> v = get_uint(*s, key);
+      if (v && !*v) return;
+      const std::uint64_t x = v ? **v : 0;
+      if (x == 10497) out = TextureWrap::repeat;
+      else if (x == 33071) out = TextureWrap::clamp_to_edge;
+      else if (x == 33648) out = TextureWrap::mirrored_repeat;
+      else warn(slot + ": sampler " + key + " is not a wrap mode [gltf_bad_sampler]");
+    };
+    // The mipmap filters' first word is the filter within a level (NEAREST_MIPMAP_LINEAR: nearest).
+    auto filter = [&](const char* key, TextureFilter& out, bool minifying) {
+      Result<std::optional<std::uint64_t>> v = get_uint(*s, key);
+      if (v && !*v) return;
+      const std::uint64_t x = v ? **v : 0;
+      if (x == 9728 || (minifying && (x == 9984 || x == 9986))) out = TextureFilter::nearest;
+      else if (x == 9729 || (minifying && (x == 9985 || x == 9987))) out = TextureFilter::linear;
+      else warn(slot + ": sampler " + key + " is not a filter [gltf_bad_sampler]");
+    };
+    wrap("wrapS", t.wrap_s);
+    wrap("wrapT", t.wrap_t);
+    filter("magFilter", t.mag_filter, false);
+    filter("minFilter", t.min_filter, true);
+  }
+
+  struct LoadedImage {
+    int index = -1;    // into Appearance::images; -1: not usable
+    std::string code;  // why not
+  };
+
+  // glTF image `index`, decoded once however many textures use it. A missing, unreadable or
+  // undecodable image is an outcome (index -1, a code); one over the limits is an error.
+  Result<LoadedImage> load_image(std::uint64_t index) {
+    const json* img = array_item(root_, "images", index);
+    if (!img) return LoadedImage{-1, "gltf_bad_reference"};
+    if (image_slots_.size() <= index) image_slots_.resize(static_cast<std::size_t>(index) + 1);
+    std::optional<LoadedImage>& slot = image_slots_[static_cast<std::size_t>(index)];
+    if (slot) return *slot;
+    Result<LoadedImage> loaded = decode_gltf_image(*img);
+    if (loaded) slot = *loaded;
+    return loaded;
+  }
+
+  Result<LoadedImage> decode_gltf_image(const json& img) {
+    auto usable = [](const Error& e) -> Result<LoadedImage> {
+      if (e.kind == ErrorKind::too_large) return e;
+      return LoadedImage{-1, e.code};
+    };
+    std::vector<std::uint8_t> owned;
+    Bytes bytes;
+    Result<std::optional<std::uint64_t>> view_index = get_uint(img, "bufferView");
+    auto uri = img.find("uri");
+    if (!view_index) return LoadedImage{-1, view_index.error().code};
+    if (*view_index) {
+      Result<View> view = buffer_view(**view_index, "buffer_view_out_of_range");
+      if (!view) return usable(view.error());
+      bytes = view->data;
+    } else if (uri != img.end() && uri->is_string()) {
+      Result<std::vector<std::uint8_t>> loaded = load_uri(uri->get<std::string>(), "image");
+      if (!loaded) return usable(loaded.error());
+      owned = std::move(*loaded);
+      bytes = Bytes(owned.data(), owned.size());
+    } else {
+      return LoadedImage{-1, "gltf_bad_structure"};
+    }
+    // The MIME type is not consulted: the bytes say what they are (image_io.h).
+    Result<ImageInfo> info = read_image_info(bytes);
+    if (!info) return usable(info.error());
+    Status s = check_image_limits(*info, options_.limits.image);
+    if (!s) return s.error();
+    if (!checked_add(image_bytes_, info->decoded_bytes(), image_bytes_) ||
+        image_bytes_ > options_.limits.max_image_bytes) {
+      return too_large("images_too_large", "glTF: the decoded images together exceed the configured limit");
+    }
+    Result<Image> image = decode_image(bytes, options_.limits.image);
+    if (!image) return usable(image.error());
+    appearance_.images.push_back(std::move(*image));
+    return LoadedImage{static_cast<int>(appearance_.images.size()) - 1, {}};
+  }
+
+  // More than this many warnings say nothing new (a file with 10,000 broken primitives).
+  static constexpr std::size_t kMaxWarnings = 100;
 
   const json& root_;
   std::optional<Bytes> bin_;
@@ -644,6 +1113,12 @@ class GltfReader {
   std::size_t primitives_ = 0;
   std::size_t skipped_non_triangle_ = 0;
   std::uint64_t decoded_bytes_ = 0;
+  std::uint64_t material_count_ = 0;
+  Appearance appearance_;
+  std::vector<std::uint32_t> face_material_;  // per merged face: glTF material, kInvalidId = none
+  std::vector<std::optional<LoadedImage>> image_slots_;
+  std::uint64_t image_bytes_ = 0;
+  std::size_t warnings_left_off_ = 0;
 };
 
 }  // namespace

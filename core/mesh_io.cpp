@@ -12,7 +12,16 @@
 // accessor_bad_type, count_overflow, buffer_out_of_range, buffer_view_out_of_range,
 // gltf_external_uri_denied, gltf_uri_outside_folder, gltf_bad_uri, gltf_bad_data_uri,
 // gltf_buffer_missing, gltf_unsupported_mode, gltf_sparse_unsupported, gltf_node_cycle, draco_bad_extension,
-// draco_bad_buffer_view, draco_decode_failed, draco_not_a_mesh, draco_missing_position.
+// draco_bad_buffer_view, draco_decode_failed, draco_not_a_mesh, draco_missing_position,
+// image_too_large, images_too_large.
+// Warning codes (in brackets at the end of Appearance::warnings; the read succeeds): image_corrupt,
+// image_format_unsupported, gltf_image_missing, gltf_external_uri_denied, gltf_uri_outside_folder,
+// gltf_bad_uri, gltf_bad_data_uri, gltf_bad_material, gltf_bad_reference, gltf_bad_sampler,
+// gltf_bad_structure, gltf_texcoord_unsupported, gltf_attribute_count, gltf_extension_ignored,
+// accessor_bad_type, accessor_out_of_range, buffer_view_out_of_range, count_overflow,
+// draco_bad_attribute, draco_bad_extension, obj_external_denied, obj_bad_file_name,
+// obj_file_outside_folder, obj_file_missing, obj_material_missing, obj_bad_texcoord,
+// off_partial_colors, warnings_truncated.
 // Writing: invalid_option, non_finite_position, index_out_of_range, draco_encode_failed,
 // output_too_large.
 #include <filesystem>
@@ -99,6 +108,49 @@ MeshFormat sniff(io::Bytes bytes) {
 
 }  // namespace
 
+namespace io {
+
+Resource read_resource(const std::string& dir, const std::string& relative_path, std::uint64_t max_bytes) {
+  Resource r;
+  auto fail = [&](ResourceProblem p) {
+    r.problem = p;
+    r.bytes.clear();
+    return std::move(r);
+  };
+  if (dir.empty()) return fail(ResourceProblem::denied);
+  if (relative_path.empty() || relative_path.find('\0') != std::string::npos) return fail(ResourceProblem::bad_path);
+  const std::filesystem::path relative(relative_path);
+  if (relative.is_absolute() || relative_path[0] == '/' || relative_path[0] == '\\' ||
+      relative_path.find('\\') != std::string::npos) {
+    return fail(ResourceProblem::outside_folder);
+  }
+  for (const auto& part : relative) {
+    if (part == "..") return fail(ResourceProblem::outside_folder);
+  }
+  std::error_code ec;
+  const std::filesystem::path base = std::filesystem::weakly_canonical(dir, ec);
+  if (ec) return fail(ResourceProblem::missing);
+  const std::filesystem::path full = std::filesystem::weakly_canonical(base / relative, ec);
+  if (ec) return fail(ResourceProblem::missing);
+  // Symbolic links may still point outside: compare the resolved paths component by component.
+  auto b = base.begin(), f = full.begin();
+  for (; b != base.end(); ++b, ++f) {
+    if (f == full.end() || *b != *f) return fail(ResourceProblem::outside_folder);
+  }
+  if (!std::filesystem::is_regular_file(full, ec)) return fail(ResourceProblem::missing);
+  const std::uintmax_t size = std::filesystem::file_size(full, ec);
+  if (ec) return fail(ResourceProblem::missing);
+  if (size > max_bytes) return fail(ResourceProblem::too_large);
+  r.bytes.resize(static_cast<std::size_t>(size));
+  std::ifstream in(full, std::ios::binary);
+  if (!in || (size > 0 && !in.read(reinterpret_cast<char*>(r.bytes.data()), static_cast<std::streamsize>(size)))) {
+    return fail(ResourceProblem::missing);
+  }
+  return r;
+}
+
+}  // namespace io
+
 Result<ReadResult> read_mesh(std::span<const std::uint8_t> bytes, const ReadOptions& options) {
   if (bytes.empty()) return io::invalid("empty_input", "the input is empty");
   if (bytes.size() > options.limits.max_input_bytes) {
@@ -113,13 +165,13 @@ Result<ReadResult> read_mesh(std::span<const std::uint8_t> bytes, const ReadOpti
     return io::unsupported("unknown_format", "the input is not a recognised mesh format");
   }
   switch (format) {
-    case MeshFormat::obj: return io::read_obj(bytes, options.limits);
-    case MeshFormat::off: return io::read_off(bytes, options.limits);
-    case MeshFormat::ply: return io::read_ply(bytes, options.limits);
+    case MeshFormat::obj: return io::read_obj(bytes, options);
+    case MeshFormat::off: return io::read_off(bytes, options);
+    case MeshFormat::ply: return io::read_ply(bytes, options);
     case MeshFormat::stl: return io::read_stl(bytes, options.limits);
     case MeshFormat::glb: return io::read_gltf(bytes, true, options);
     case MeshFormat::gltf: return io::read_gltf(bytes, false, options);
-    case MeshFormat::drc: return io::read_drc(bytes, options.limits);
+    case MeshFormat::drc: return io::read_drc(bytes, options);
     case MeshFormat::automatic: break;
   }
   return io::unsupported("unknown_format", "the input is not a recognised mesh format");
