@@ -154,6 +154,11 @@ if(PDEMESH_BUILD_TESTS)
   endforeach()
 endif()
 
+# The appearance test encodes Draco meshes with attributes to read them back.
+if(TARGET appearance_io_test)
+  target_link_libraries(appearance_io_test PRIVATE draco::draco)
+endif()
+
 # The CLI test runs the `pdemesh` binary.
 if(TARGET cli_test AND TARGET pdemesh)
   add_dependencies(cli_test pdemesh)

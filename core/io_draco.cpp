@@ -156,6 +156,10 @@ Result<DracoMesh> decode_draco(Bytes bytes, const DracoAttributeIds& ids, bool b
 Result<ReadResult> read_drc(Bytes bytes, const ReadOptions& options) {
   Result<DracoMesh> decoded = decode_draco(bytes, DracoAttributeIds{}, true, options.limits, options.appearance);
   if (!decoded) return decoded.error();
+  for (Vec3& n : decoded->attributes.normals) {
+    const double len = norm(n);
+    n = len > 0 ? n * (1.0 / len) : Vec3{0, 0, 0};
+  }
   // A raw .drc says nothing of colour spaces; its colours come from PLY/OBJ (8-bit display values),
   // so sRGB, as three.js's DRACOLoader takes them too. glTF's Draco colours are linear already.
   for (std::array<float, 4>& c : decoded->attributes.color0) {
