@@ -1377,5 +1377,55 @@ TEST(ObjShared, FilesWithMissingLibrariesStillReadTheSameGeometry) {
   }
 }
 
+// ---- cleaning keeps the way back ------------------------------------------------------------------
+
+// On real inputs with welding, degenerate and duplicate faces, non-manifold repair and flips: every
+// cleaned corner names a raw vertex at its place, and the raw face it came from.
+TEST(CleanProvenance, RealMeshesLeadBackToTheirRawVertices) {
+  for (const char* file : {"gltf/Duck/glTF-Binary/Duck.glb", "gltf/2CylinderEngine/glTF-Binary/2CylinderEngine.glb",
+                           "dirty/truck.obj", "dirty/beetle.obj", "dirty/teapot.obj", "drc/car.drc"}) {
+    PDEMESH_SHARED_OR_SKIP(path, file);
+    Result<ReadResult> r = read_mesh_file(path);
+    ASSERT_TRUE(r) << file << ": " << r.error().code;
+    Result<CleanResult> c = clean_mesh(r->mesh);
+    ASSERT_TRUE(c) << file << ": " << c.error().code;
+    ASSERT_EQ(c->raw_corners.size(), c->mesh.faces.size());
+    ASSERT_EQ(c->raw_face.size(), c->mesh.faces.size());
+    std::size_t mismatches = 0, flipped = 0;
+    for (std::size_t f = 0; f < c->mesh.faces.size(); ++f) {
+      ASSERT_LT(c->raw_face[f], r->mesh.faces.size());
+      const Triangle& raw = r->mesh.faces[c->raw_face[f]];
+      for (int k = 0; k < 3; ++k) {
+        const VertexId rv = c->raw_corners[f][static_cast<std::size_t>(k)];
+        ASSERT_LT(rv, r->mesh.positions.size());
+        mismatches += c->mesh.positions[c->mesh.faces[f][static_cast<std::size_t>(k)]] == r->mesh.positions[rv] ? 0 : 1;
+      }
+      const std::array<VertexId, 3>& rc = c->raw_corners[f];
+      const bool turned = rc == raw || rc == Triangle{raw[1], raw[2], raw[0]} || rc == Triangle{raw[2], raw[0], raw[1]};
+      flipped += turned ? 0 : 1;
+    }
+    EXPECT_EQ(mismatches, 0u) << file;
+    EXPECT_EQ(flipped, c->report.faces_flipped) << file;
+    if (!r->appearance.attributes.uv0.empty()) {
+      // The UV of a cleaned corner is its raw vertex's: the Duck's seams stay seams.
+      std::size_t seams = 0;
+      for (std::size_t f = 0; f < c->mesh.faces.size(); ++f) {
+        for (std::size_t g = f + 1; g < std::min(c->mesh.faces.size(), f + 8); ++g) {
+          for (std::size_t k = 0; k < 3; ++k) {
+            for (std::size_t l = 0; l < 3; ++l) {
+              if (c->mesh.faces[f][k] == c->mesh.faces[g][l] &&
+                  r->appearance.attributes.uv0[c->raw_corners[f][k]] != r->appearance.attributes.uv0[c->raw_corners[g][l]]) {
+                ++seams;
+              }
+            }
+          }
+        }
+      }
+      EXPECT_GT(seams, 0u) << file << ": welding joins vertices of different UVs, which is why the link is per corner";
+      std::cout << "[appearance] " << file << ": " << seams << " nearby corner pairs share a cleaned vertex but not a UV\n";
+    }
+  }
+}
+
 }  // namespace
 }  // namespace pdemesh

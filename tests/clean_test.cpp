@@ -250,6 +250,87 @@ TEST(CleanMesh, RejectsBadInputWithCodes) {
   EXPECT_EQ(clean_mesh(m).error().code, "no_triangles");
 }
 
+// ---- the way back to the raw mesh (raw_corners, raw_face) ------------------------------------------
+
+// Every cleaned corner came from a raw vertex at the same place (bit-identical: exact welding), in
+// a corner order that is the raw face's turned, or turned and mirrored where cleaning flipped it;
+// faces keep their order.
+void check_provenance(const TriangleMesh& raw, const CleanResult& c) {
+  ASSERT_EQ(c.raw_corners.size(), c.mesh.faces.size());
+  ASSERT_EQ(c.raw_face.size(), c.mesh.faces.size());
+  for (std::size_t f = 0; f < c.mesh.faces.size(); ++f) {
+    ASSERT_LT(c.raw_face[f], raw.faces.size());
+    if (f > 0) {
+      EXPECT_LT(c.raw_face[f - 1], c.raw_face[f]);
+    }
+    const Triangle& rf = raw.faces[c.raw_face[f]];
+    const std::array<VertexId, 3>& rc = c.raw_corners[f];
+    bool same = false;
+    for (int turn = 0; turn < 3 && !same; ++turn) {
+      const Triangle turned{rf[turn], rf[(turn + 1) % 3], rf[(turn + 2) % 3]};
+      const Triangle mirrored{turned[0], turned[2], turned[1]};
+      same = rc == turned || rc == mirrored;
+    }
+    EXPECT_TRUE(same) << "face " << f;
+    for (int k = 0; k < 3; ++k) {
+      ASSERT_LT(rc[k], raw.positions.size());
+      EXPECT_EQ(c.mesh.positions[c.mesh.faces[f][k]], raw.positions[rc[k]]) << "face " << f << " corner " << k;
+    }
+  }
+}
+
+TEST(CleanProvenance, WeldedDroppedAndFlippedFacesLeadBack) {
+  // The tetrahedron with every face on its own three vertices (as glTF splits them for UVs), one
+  // face flipped, a repeated-index face and a duplicate.
+  const TriangleMesh tet = tetrahedron();
+  TriangleMesh m;
+  for (const Triangle& t : tet.faces) {
+    const VertexId base = static_cast<VertexId>(m.positions.size());
+    for (VertexId v : t) m.positions.push_back(tet.positions[v]);
+    m.faces.push_back({base, base + 1, base + 2});
+  }
+  std::swap(m.faces[2][1], m.faces[2][2]);  // raw face 2 flipped
+  m.faces.insert(m.faces.begin() + 1, Triangle{0, 0, 1});  // raw face 1: repeated index, dropped
+  m.faces.push_back({1, 2, 0});                            // raw face 5: duplicate of raw face 0
+  const auto r = clean_mesh(m);
+  ASSERT_TRUE(r) << r.error().code;
+  ASSERT_EQ(r->mesh.faces.size(), 4u);
+  EXPECT_EQ(r->raw_face, (std::vector<FaceId>{0, 2, 3, 4}));
+  EXPECT_EQ(r->report.faces_flipped, 1u);
+  check_provenance(m, *r);
+  // The flipped one: raw {6, 8, 7} became the tetrahedron's third face again, corners following.
+  EXPECT_EQ(r->raw_corners[2], (std::array<VertexId, 3>{6, 7, 8}));
+  EXPECT_EQ(r->raw_corners[0], (std::array<VertexId, 3>{0, 1, 2}));
+}
+
+TEST(CleanProvenance, SplitVerticesAndRemovedFacesOnRepairedMeshes) {
+  // Non-manifold repair splits vertices and may drop faces; the corners still lead back.
+  TriangleMesh bowtie;
+  bowtie.positions = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {-1, 0, 0}, {0, -1, 0}};
+  bowtie.faces = {{0, 1, 2}, {0, 3, 4}};
+  auto r = clean_mesh(bowtie);
+  ASSERT_TRUE(r);
+  check_provenance(bowtie, *r);
+  TriangleMesh book;  // three faces on one edge
+  book.positions = {{0, 0, 0}, {0, 0, 1}, {1, 0, 0}, {0, 1, 0}, {-1, 0, 0}};
+  book.faces = {{0, 1, 2}, {1, 0, 3}, {0, 1, 4}};
+  r = clean_mesh(book);
+  ASSERT_TRUE(r);
+  check_provenance(book, *r);
+  const TriangleMesh strip = moebius(12);
+  r = clean_mesh(strip);
+  ASSERT_TRUE(r);
+  check_provenance(strip, *r);
+  const TriangleMesh t = torus(10, 6);
+  r = clean_mesh(t);
+  ASSERT_TRUE(r);
+  check_provenance(t, *r);
+  for (std::size_t f = 0; f < t.faces.size(); ++f) {
+    EXPECT_EQ(r->raw_face[f], f);
+    EXPECT_EQ(r->raw_corners[f], t.faces[f]);
+  }
+}
+
 TEST(VertexNormals, FlatAndClosedSurfaces) {
   TriangleMesh m;
   m.positions = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {1, 1, 0}, {7, 7, 7}};

@@ -70,6 +70,11 @@ using Matrix4 = Eigen::Matrix4d;
 struct Reference {
   std::vector<Eigen::Vector3d> positions;
   std::vector<std::array<std::uint32_t, 3>> faces;
+  // Appearance (issue 16): TEXCOORD_0 per merged vertex ((0, 0) where a primitive has none) and
+  // the glTF material index per merged face (-1: none).
+  std::vector<Eigen::Vector2d> uv0;
+  bool has_uv0 = false;
+  std::vector<int> face_material;
   std::size_t primitives = 0;
   std::string error;  // non-empty: the file uses something this reference does not handle
 };
@@ -260,6 +265,14 @@ class ReferenceMerge {
       const Eigen::Vector4d local(xyz[3 * i], xyz[3 * i + 1], xyz[3 * i + 2], 1.0);
       out_.positions.push_back((world * local).head<3>());
     }
+    out_.face_material.resize(out_.faces.size(), p.material);
+    std::vector<double> uv(vertices * 2, 0.0);
+    auto texcoord = p.attributes.find("TEXCOORD_0");
+    if (texcoord != p.attributes.end()) {
+      if (!read_accessor(model_, texcoord->second, 2, uv, out_.error)) return;
+      out_.has_uv0 = true;
+    }
+    for (std::size_t i = 0; i < vertices; ++i) out_.uv0.emplace_back(uv[2 * i], uv[2 * i + 1]);
     ++out_.primitives;
   }
 
@@ -281,7 +294,11 @@ Reference load_reference(const std::string& path, const std::vector<std::uint8_t
   } else {
     ok = loader.LoadASCIIFromFile(&model, &err, &warn, path);
   }
-  if (!ok) return Reference{{}, {}, 0, "tinygltf: " + err};
+  if (!ok) {
+    Reference failed;
+    failed.error = "tinygltf: " + err;
+    return failed;
+  }
   return ReferenceMerge(model).run();
 }
 
@@ -438,6 +455,91 @@ TEST(SharedFiles, ConvertedFolderHasNoOthers) {
         << name << " is not cross-checked: add it to kConvertedModels";
   }
 }
+
+// ---- appearance: UVs and materials of the textured samples -------------------------------------
+
+tinygltf::Model load_model(const std::string& path) {
+  tinygltf::TinyGLTF loader;
+  loader.SetImageLoader(no_images, nullptr);
+  tinygltf::Model model;
+  std::string err, warn;
+  const bool ok = std::filesystem::path(path).extension() == ".glb"
+                      ? loader.LoadBinaryFromFile(&model, &err, &warn, path)
+                      : loader.LoadASCIIFromFile(&model, &err, &warn, path);
+  EXPECT_TRUE(ok) << err;
+  return model;
+}
+
+class AppearanceFile : public ::testing::TestWithParam<std::string> {};
+
+TEST_P(AppearanceFile, UvsAndMaterialsAgree) {
+  PDEMESH_SHARED_OR_SKIP(path, GetParam());
+  const Reference ref = load_reference(path);
+  ASSERT_TRUE(ref.error.empty()) << ref.error;
+  Result<ReadResult> ours = read_mesh_file(path);
+  ASSERT_TRUE(ours) << ours.error().code;
+  const Appearance& a = ours->appearance;
+  EXPECT_TRUE(a.warnings.empty());
+  // TEXCOORD_0, vertex by vertex (both readers keep the merge order).
+  ASSERT_EQ(a.attributes.uv0.empty(), !ref.has_uv0);
+  if (ref.has_uv0) {
+    ASSERT_EQ(a.attributes.uv0.size(), ref.uv0.size());
+    double worst = 0;
+    for (std::size_t i = 0; i < ref.uv0.size(); ++i) {
+      worst = std::max(worst, (Eigen::Vector2d(a.attributes.uv0[i].x, a.attributes.uv0[i].y) - ref.uv0[i]).norm());
+    }
+    EXPECT_EQ(worst, 0) << "float32 UVs read into doubles must be the same numbers";
+  }
+  // Per-face material: the file's index, or our appended default where the file has none.
+  const tinygltf::Model model = load_model(path);
+  ASSERT_EQ(a.face_material.size(), ref.face_material.size());
+  for (std::size_t f = 0; f < ref.face_material.size(); ++f) {
+    const int expected = ref.face_material[f] >= 0 ? ref.face_material[f] : static_cast<int>(model.materials.size());
+    ASSERT_EQ(static_cast<int>(a.face_material[f]), expected) << "face " << f;
+  }
+  ASSERT_GE(a.materials.size(), model.materials.size());
+  for (std::size_t m = 0; m < model.materials.size(); ++m) {
+    const tinygltf::Material& theirs = model.materials[m];
+    const Material& mine = a.materials[m];
+    EXPECT_EQ(mine.name, theirs.name);
+    for (std::size_t k = 0; k < 4; ++k) {
+      EXPECT_EQ(mine.base_color_factor[k], theirs.pbrMetallicRoughness.baseColorFactor[k]) << m;
+    }
+    for (std::size_t k = 0; k < 3; ++k) EXPECT_EQ(mine.emissive_factor[k], theirs.emissiveFactor[k]) << m;
+    EXPECT_EQ(mine.metallic_factor, theirs.pbrMetallicRoughness.metallicFactor) << m;
+    EXPECT_EQ(mine.roughness_factor, theirs.pbrMetallicRoughness.roughnessFactor) << m;
+    EXPECT_EQ(mine.double_sided, theirs.doubleSided) << m;
+    const char* mode = mine.alpha_mode == AlphaMode::opaque ? "OPAQUE" : mine.alpha_mode == AlphaMode::mask ? "MASK" : "BLEND";
+    EXPECT_EQ(mode, theirs.alphaMode) << m;
+    EXPECT_EQ(mine.alpha_cutoff, theirs.alphaCutoff) << m;
+    // These samples' images all decode: a texture in the file is a texture here, same UV set.
+    const tinygltf::TextureInfo& base = theirs.pbrMetallicRoughness.baseColorTexture;
+    EXPECT_EQ(mine.base_color_texture.valid(), base.index >= 0) << m;
+    if (base.index >= 0) {
+      EXPECT_EQ(mine.base_color_texture.texcoord, base.texCoord);
+    }
+    EXPECT_EQ(mine.normal_texture.valid(), theirs.normalTexture.index >= 0) << m;
+    EXPECT_EQ(mine.emissive_texture.valid(), theirs.emissiveTexture.index >= 0) << m;
+  }
+  if (!HasFailure()) {
+    std::cout << "[crosscheck] " << GetParam() << ": " << a.materials.size() << " materials, "
+              << a.attributes.uv0.size() << " UVs agree\n";
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(Samples, AppearanceFile,
+                         ::testing::Values("gltf/Duck/glTF-Binary/Duck.glb", "gltf/Duck/glTF/Duck.gltf",
+                                           "gltf/BoxTextured/glTF-Embedded/BoxTextured.gltf",
+                                           "gltf/2CylinderEngine/glTF-Binary/2CylinderEngine.glb",
+                                           "converted/suzanne.glb"),
+                         [](const ::testing::TestParamInfo<std::string>& info) {
+                           std::string name = std::filesystem::path(info.param).stem().string();
+                           if (info.param.find("/glTF-Binary/") != std::string::npos) name += "_glb";
+                           for (char& c : name) {
+                             if (!std::isalnum(static_cast<unsigned char>(c))) c = '_';
+                           }
+                           return name;
+                         });
 
 // ---- a hand-built GLB with what the real files lack --------------------------------------------
 
