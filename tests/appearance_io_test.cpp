@@ -1427,5 +1427,51 @@ TEST(CleanProvenance, RealMeshesLeadBackToTheirRawVertices) {
   }
 }
 
+// ---- hostile bytes ----------------------------------------------------------------------------------
+
+// Flipped bytes anywhere in images and in a GLB full of them: every outcome is a value (run it
+// under the sanitizers: PDEMESH_SANITIZE=ON).
+TEST(Hostile, RandomByteFlipsNeverCrash) {
+  std::uint32_t state = 2024;
+  auto next = [&] {
+    state = state * 1664525u + 1013904223u;
+    return state >> 8;
+  };
+  const std::vector<Bytes> images = {png_of(noise(23, 17, 4)), png_of(gradient(9, 9, 1)), jpeg_of(noise(32, 24, 3)),
+                                     raw_png(2, 1, 8, 3, {0, 0, 1}, {{"PLTE", {255, 0, 0, 0, 0, 255}}, {"tRNS", {7}}})};
+  std::size_t decoded = 0, refused = 0;
+  for (const Bytes& original : images) {
+    for (int round = 0; round < 300; ++round) {
+      Bytes b = original;
+      const int flips = 1 + static_cast<int>(next() % 4);
+      for (int k = 0; k < flips; ++k) b[next() % b.size()] = static_cast<std::uint8_t>(next());
+      if (round % 7 == 0) b.resize(next() % b.size());
+      Result<Image> r = decode_image(b);
+      if (r) {
+        EXPECT_EQ(r->pixels.size(), static_cast<std::size_t>(r->width * r->height * r->channels));
+        ++decoded;
+      } else {
+        EXPECT_TRUE(r.error().code == "image_corrupt" || r.error().code == "image_format_unsupported" ||
+                    r.error().code == "image_too_large")
+            << r.error().code;
+        ++refused;
+      }
+    }
+  }
+  const Bytes glb = HandBuilt().glb();
+  std::size_t read_ok = 0;
+  for (int round = 0; round < 400; ++round) {
+    Bytes b = glb;
+    b[next() % b.size()] = static_cast<std::uint8_t>(next());
+    Result<ReadResult> r = read(b);
+    if (r) {
+      check_consistent(*r);
+      ++read_ok;
+    }
+  }
+  std::cout << "[appearance] flipped images: " << decoded << " decoded, " << refused << " refused; flipped GLBs: "
+            << read_ok << " of 400 read\n";
+}
+
 }  // namespace
 }  // namespace pdemesh
