@@ -645,6 +645,7 @@ Result<PatchLayout> LayoutBuilder::extract() {
         else ++interior_halfedges;
       }
       P.faces.push_back(lt);
+      P.source_face.push_back(f);
       patch_area += triangle_area(cut_.pos[cut_.tri[f][0]], cut_.pos[cut_.tri[f][1]], cut_.pos[cut_.tri[f][2]]);
     }
     for (int s = 0; s < 3; ++s)
@@ -684,6 +685,15 @@ Result<PatchLayout> LayoutBuilder::extract() {
   stats_.points_inserted = cut_.vertex_count() - n_orig_;
   L.cut_mesh.positions = cut_.pos;
   L.cut_mesh.faces = cut_.tri;
+  L.cut_face_original = cut_.parent;
+  L.cut_vertex_original.reserve(cut_.loc.size());
+  for (const Location& l : cut_.loc) {
+    switch (l.kind) {
+      case Location::Kind::vertex: L.cut_vertex_original.push_back(SurfacePoint::at_vertex(l.a)); break;
+      case Location::Kind::edge: L.cut_vertex_original.push_back(SurfacePoint::on_edge(l.a, l.b, l.t)); break;
+      case Location::Kind::face: L.cut_vertex_original.push_back(SurfacePoint::in_face(l.face, l.bary)); break;
+    }
+  }
   L.paths = std::move(paths_);
   stats_.extract_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   L.stats = stats_;

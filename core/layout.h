@@ -122,6 +122,11 @@ struct PatchLayout {
   // carry side_fractions from the path's arc_fraction.
   std::vector<PatchDisk> patches;
   std::vector<std::array<std::uint32_t, 3>> face_paths;  // base face -> path index of sides 0, 1, 2
+  // Where the cut mesh lies on the original (inserting path points splits original faces): per
+  // cut_mesh face the original face it is part of, and per cut_mesh vertex its point on the
+  // original (at_vertex / on_edge(a, b, t) with a < b / in_face). The baker maps texels through them.
+  std::vector<FaceId> cut_face_original;
+  std::vector<SurfacePoint> cut_vertex_original;
   LayoutStats stats;
 };
 

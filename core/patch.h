@@ -25,6 +25,10 @@ struct PatchDisk {
   std::array<std::vector<double>, 3> side_fractions;
   // Local vertex id -> vertex id in the mesh the patch was cut from (for attributes and checks).
   std::vector<VertexId> source_vertex;
+  // Local face id -> face id in the mesh the patch was cut from (the layout's cut mesh), so a
+  // point of the patch names a point of the original surface (the baker, core/surface_map.h).
+  // Empty when not known.
+  std::vector<FaceId> source_face;
 };
 
 }  // namespace pdemesh
