@@ -1,0 +1,768 @@
+// Baking the original's appearance into the atlas (core/bake.h): every atlas texel inside a chart
+// maps back to a base-face point, through the inverse parameterization to an original surface
+// point, where the original material is evaluated; per-level normal maps express the original's
+// shading normal there in each level's tangent frame.
+#include <algorithm>
+#include <array>
+#include <chrono>
+#include <cmath>
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <optional>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "core/bake.h"
+#include "core/bake_texture.h"
+#include "core/normals.h"
+#include "core/parallel.h"
+
+namespace pdemesh {
+
+namespace {
+
+using bake_detail::Rgba;
+using bake_detail::SourceTexture;
+using Clock = std::chrono::steady_clock;
+
+constexpr int kMaxSupersample = 4;
+
+Error bad_input(const std::string& what) {
+  return make_error(ErrorKind::invalid_input, "bake_bad_input", what);
+}
+
+// What a level gets when the input had no material. Same as default_material() (core/appearance.h),
+// kept here so that the baker does not depend on the readers' translation unit.
+Material plain_material() {
+  Material m;
+  m.name = "default";
+  m.base_color_factor = {0.8, 0.8, 0.8, 1};
+  m.metallic_factor = 0;
+  m.roughness_factor = 0.5;
+  return m;
+}
+
+int alpha_rank(AlphaMode m) { return m == AlphaMode::blend ? 2 : (m == AlphaMode::mask ? 1 : 0); }
+
+// A texture reference resolved for sampling: the pyramid and the UV transform as a 2x3 matrix.
+struct BoundTexture {
+  const SourceTexture* texture = nullptr;
+  int texcoord = 0;
+  double m00 = 1, m01 = 0, m10 = 0, m11 = 1, tx = 0, ty = 0;  // uv' = M uv + t
+  TextureWrap wrap_s = TextureWrap::repeat, wrap_t = TextureWrap::repeat;
+  TextureFilter mag = TextureFilter::linear;
+  explicit operator bool() const { return texture != nullptr; }
+
+  // jx, jy: how far one sample step moves in this texture's UV set (before the transform).
+  Rgba sample(const Vec2 uv[2], const Vec2 jx[2], const Vec2 jy[2]) const {
+    const Vec2& w = uv[texcoord];
+    const double u = m00 * w.x + m01 * w.y + tx, v = m10 * w.x + m11 * w.y + ty;
+    const Vec2& a = jx[texcoord];
+    const Vec2& b = jy[texcoord];
+    const double ax = (m00 * a.x + m01 * a.y) * texture->width(), ay = (m10 * a.x + m11 * a.y) * texture->height();
+    const double bx = (m00 * b.x + m01 * b.y) * texture->width(), by = (m10 * b.x + m11 * b.y) * texture->height();
+    const double footprint = std::sqrt(std::max(ax * ax + ay * ay, bx * bx + by * by));
+    return texture->sample(u, v, footprint, wrap_s, wrap_t, mag);
+  }
+};
+
+struct BoundMaterial {
+  Material m;
+  BoundTexture base, mr, normal, occlusion, emissive;
+  std::array<float, 3> emissive_linear{0, 0, 0};  // factor x strength
+};
+
+// Per sample: where it lies on the base and on the original, and the original's UVs there.
+struct Sample {
+  FaceId base_face = kInvalidId;
+  std::array<double, 3> base_bary{};
+  Vec2 atlas_uv;
+  OriginalPoint op;
+  Vec2 uv[2];
+  bool placed = false;  // inside a base face of the chart
+  bool mapped = false;  // and mapped onto the original
+};
+
+// A chart as the texel loop walks it: its texel box and the inverse affine maps of its faces.
+struct ChartWalk {
+  int x0 = 0, x1 = 0, y0 = 0, y1 = 0;  // texel box [x0, x1) x [y0, y1)
+  std::array<FaceId, 2> faces{kInvalidId, kInvalidId};
+  // Per face: bary[1..2] = inv * (uv - origin).
+  std::array<std::array<double, 6>, 2> inverse{};
+};
+
+// One level's normal-map frame lookup: the level face under an atlas point and its interpolated
+// normal and tangent.
+struct LevelFrame {
+  const TexturedLevel* level = nullptr;
+  int k = 0;
+  std::vector<std::array<FaceId, 3>> across;  // per face: the face across the side opposite corner i
+
+  void build(const TexturedLevel& l, std::size_t base_faces) {
+    level = &l;
+    k = 0;
+    while ((base_faces << (2 * k)) < l.mesh.faces.size()) ++k;
+    const std::size_t nf = l.mesh.faces.size();
+    across.assign(nf, {kInvalidId, kInvalidId, kInvalidId});
+    std::vector<std::pair<std::uint64_t, std::uint32_t>> half(3 * nf);
+    for (std::size_t f = 0; f < nf; ++f)
+      for (int i = 0; i < 3; ++i) {
+        const VertexId a = l.level_vertex[l.mesh.faces[f][(i + 1) % 3]], b = l.level_vertex[l.mesh.faces[f][(i + 2) % 3]];
+        half[3 * f + i] = {(std::uint64_t{std::min(a, b)} << 32) | std::max(a, b), static_cast<std::uint32_t>(3 * f + i)};
+      }
+    std::sort(half.begin(), half.end());
+    for (std::size_t i = 0; i + 1 < half.size(); ++i) {
+      if (half[i].first != half[i + 1].first) continue;
+      const std::uint32_t p = half[i].second, q = half[i + 1].second;
+      across[p / 3][p % 3] = q / 3;
+      across[q / 3][q % 3] = p / 3;
+      ++i;
+    }
+  }
+
+  std::array<double, 3> uv_weights(FaceId t, const Vec2& p) const {
+    const Triangle& c = level->mesh.faces[t];
+    const Vec2 a = level->uv[c[0]], b = level->uv[c[1]], d = level->uv[c[2]];
+    const double full = cross(b - a, d - a);
+    if (!(std::abs(full) > 0)) return {1.0 / 3, 1.0 / 3, 1.0 / 3};
+    const double l0 = cross(b - p, d - p) / full, l1 = cross(d - p, a - p) / full;
+    return {l0, l1, 1 - l0 - l1};
+  }
+
+  // The level face of base face f under atlas point p (barycentric weights `bary` in f): the
+  // uniform mask gives it directly; relaxed interior points move a face's corners a little, so
+  // a short walk in UV finishes the search.
+  void frame(FaceId f, const std::array<double, 3>& bary, const Vec2& p, Vec3& n, Vec3& t, float& w) const {
+    double l0 = bary[0], l1 = bary[1], l2 = bary[2];
+    std::size_t local = 0;
+    for (int j = 0; j < k; ++j) {
+      int child;
+      if (l0 >= 0.5) child = 0, l0 = 2 * l0 - 1, l1 *= 2, l2 *= 2;
+      else if (l1 >= 0.5) child = 1, l0 *= 2, l1 = 2 * l1 - 1, l2 *= 2;
+      else if (l2 >= 0.5) child = 2, l0 *= 2, l1 *= 2, l2 = 2 * l2 - 1;
+      else {
+        child = 3;
+        const double m0 = 1 - 2 * l2, m1 = 1 - 2 * l0, m2 = 1 - 2 * l1;
+        l0 = m0, l1 = m1, l2 = m2;
+      }
+      local = 4 * local + child;
+    }
+    const FaceId first = static_cast<FaceId>(std::size_t{f} << (2 * k));
+    FaceId face = static_cast<FaceId>(first + local);
+    std::array<double, 3> lw = uv_weights(face, p);
+    for (int step = 0; step < 16; ++step) {
+      const int worst = lw[0] <= lw[1] && lw[0] <= lw[2] ? 0 : (lw[1] <= lw[2] ? 1 : 2);
+      if (lw[worst] >= -1e-9) break;
+      const FaceId next = across[face][worst];
+      if (next == kInvalidId || (next >> (2 * k)) != f) break;
+      const std::array<double, 3> nw = uv_weights(next, p);
+      if (std::min({nw[0], nw[1], nw[2]}) <= lw[worst]) break;  // no progress: keep the nearer face
+      face = next;
+      lw = nw;
+    }
+    double sum = 0;
+    for (double& x : lw) sum += (x = std::max(0.0, x));
+    if (sum > 0)
+      for (double& x : lw) x /= sum;
+    const Triangle& c = level->mesh.faces[face];
+    n = Vec3{};
+    t = Vec3{};
+    for (int i = 0; i < 3; ++i) {
+      n += level->mesh.normals[c[i]] * lw[i];
+      const auto& tg = level->tangents[c[i]];
+      t += Vec3{tg[0], tg[1], tg[2]} * lw[i];
+    }
+    w = level->tangents[c[0]][3];
+  }
+};
+
+// Everything the texel loop reads, resolved once.
+struct Baker {
+  const BakeInput& in;
+  const BakeOptions& opt;
+  const TriangleMesh& original;
+  const Appearance& app;
+  const VertexAttributes& attr;
+  std::vector<BoundMaterial> materials;
+  std::map<std::pair<int, bool>, std::unique_ptr<SourceTexture>> textures;
+  std::vector<Vec3> original_normals;  // per cleaned vertex, when the input has no NORMAL
+  AlphaMode alpha_mode = AlphaMode::opaque;
+  double emissive_scale = 0;  // the largest emissive channel of any material (0: no emissive map)
+  std::vector<LevelFrame> frames;  // levels that get a normal map
+  std::vector<int> frame_level;    // their level index
+
+  Baker(const BakeInput& input, const BakeOptions& options)
+      : in(input), opt(options), original(*input.original), app(*input.appearance), attr(input.appearance->attributes) {}
+
+  const SourceTexture* texture(int image, bool srgb) {
+    if (image < 0 || image >= static_cast<int>(app.images.size()) || app.images[image].empty()) return nullptr;
+    auto& slot = textures[{image, srgb}];
+    if (!slot) slot = std::make_unique<SourceTexture>(app.images[image], srgb);
+    return slot->width() > 0 ? slot.get() : nullptr;
+  }
+
+  BoundTexture bind(const TextureRef& r, bool srgb) {
+    BoundTexture b;
+    if (!r.valid()) return b;
+    b.texture = texture(r.image, srgb);
+    if (!b.texture) return b;
+    b.texcoord = r.texcoord == 1 && !attr.uv1.empty() ? 1 : 0;
+    if (b.texcoord == 0 && attr.uv0.empty()) {
+      b.texture = nullptr;  // no UVs to look it up with
+      return b;
+    }
+    // KHR_texture_transform: T(offset) * R(rotation) * S(scale), the rotation matrix as the
+    // extension writes it (column-major mat3(cos, -sin, 0, sin, cos, 0, 0, 0, 1)).
+    const double c = std::cos(r.rotation), s = std::sin(r.rotation);
+    b.m00 = c * r.scale.x;
+    b.m01 = s * r.scale.y;
+    b.m10 = -s * r.scale.x;
+    b.m11 = c * r.scale.y;
+    b.tx = r.offset.x;
+    b.ty = r.offset.y;
+    b.wrap_s = r.wrap_s;
+    b.wrap_t = r.wrap_t;
+    b.mag = r.mag_filter;
+    return b;
+  }
+
+  Status prepare() {
+    const std::size_t nf = original.faces.size();
+    if (in.raw_corners->size() != nf || in.raw_face->size() != nf)
+      return bad_input("raw corners and raw faces must have one entry per cleaned face");
+    VertexId max_raw = 0;
+    for (const auto& c : *in.raw_corners)
+      for (VertexId v : c) max_raw = std::max(max_raw, v);
+    auto fits = [&](std::size_t n) { return n == 0 || (nf == 0 || max_raw < n); };
+    if (!fits(attr.uv0.size()) || !fits(attr.uv1.size()) || !fits(attr.color0.size()) || !fits(attr.normals.size()) ||
+        !fits(attr.tangents.size()))
+      return bad_input("a vertex attribute has fewer entries than the raw vertices the faces use");
+    std::vector<Material> source = app.materials;
+    if (source.empty()) source.push_back(plain_material());
+    // Which materials faces use (an unused one must not make the result blend or double-sided).
+    std::vector<std::uint8_t> used(source.size(), 0);
+    for (FaceId f = 0; f < nf; ++f) used[material_of(f, source.size())] = 1;
+    for (std::size_t i = 0; i < source.size(); ++i) {
+      BoundMaterial b;
+      b.m = source[i];
+      b.base = bind(b.m.base_color_texture, true);
+      b.mr = bind(b.m.metallic_roughness_texture, false);
+      b.normal = bind(b.m.normal_texture, false);
+      b.occlusion = bind(b.m.occlusion_texture, false);
+      b.emissive = bind(b.m.emissive_texture, true);
+      for (int c = 0; c < 3; ++c) b.emissive_linear[c] = static_cast<float>(b.m.emissive_factor[c] * b.m.emissive_strength);
+      if (used[i]) {
+        if (alpha_rank(b.m.alpha_mode) > alpha_rank(alpha_mode)) alpha_mode = b.m.alpha_mode;
+        for (float e : b.emissive_linear) emissive_scale = std::max(emissive_scale, static_cast<double>(e));
+      }
+      materials.push_back(std::move(b));
+    }
+    if (attr.normals.empty()) {
+      original_normals = original.normals.size() == original.positions.size() ? original.normals
+                                                                               : compute_vertex_normals(original);
+    }
+    return Status::success();
+  }
+
+  std::size_t material_of(FaceId f, std::size_t count) const {
+    const FaceId raw = (*in.raw_face)[f];
+    if (app.face_material.empty() || raw >= app.face_material.size()) return 0;
+    const std::uint32_t m = app.face_material[raw];
+    return m < count ? m : 0;
+  }
+
+  void interpolate_uv(Sample& s) const {
+    const auto& rc = (*in.raw_corners)[s.op.face];
+    const auto& b = s.op.barycentric;
+    for (int set = 0; set < 2; ++set) {
+      const std::vector<Vec2>& uv = set == 0 ? attr.uv0 : attr.uv1;
+      s.uv[set] = uv.empty() ? Vec2{} : uv[rc[0]] * b[0] + uv[rc[1]] * b[1] + uv[rc[2]] * b[2];
+    }
+  }
+
+  // The original's shading normal at a sample: its interpolated vertex normal, perturbed by its
+  // own normal map (in its tangent frame: TANGENT, or the face's dP/du where there is none).
+  Vec3 shading_normal(const Sample& s, const BoundMaterial& bm, const Vec2 jx[2], const Vec2 jy[2]) const {
+    const auto& rc = (*in.raw_corners)[s.op.face];
+    const Triangle& of = original.faces[s.op.face];
+    const auto& b = s.op.barycentric;
+    Vec3 n;
+    if (!attr.normals.empty()) {
+      n = attr.normals[rc[0]] * b[0] + attr.normals[rc[1]] * b[1] + attr.normals[rc[2]] * b[2];
+    } else {
+      n = original_normals[of[0]] * b[0] + original_normals[of[1]] * b[1] + original_normals[of[2]] * b[2];
+    }
+    const Vec3 face_n = normalized(cross(original.positions[of[1]] - original.positions[of[0]],
+                                         original.positions[of[2]] - original.positions[of[0]]));
+    n = normalized(n);
+    if (squared_norm(n) == 0) n = face_n;
+    if (!bm.normal) return n;
+    Vec3 t;
+    float w = 1;
+    if (!attr.tangents.empty()) {
+      for (int i = 0; i < 3; ++i) {
+        const auto& tg = attr.tangents[rc[i]];
+        t += Vec3{tg[0], tg[1], tg[2]} * b[i];
+      }
+      w = attr.tangents[rc[0]][3] < 0 ? -1.0f : 1.0f;
+    } else {
+      const std::vector<Vec2>& uv = bm.normal.texcoord == 1 ? attr.uv1 : attr.uv0;
+      const Vec3 e1 = original.positions[of[1]] - original.positions[of[0]], e2 = original.positions[of[2]] - original.positions[of[0]];
+      const Vec2 d1 = uv[rc[1]] - uv[rc[0]], d2 = uv[rc[2]] - uv[rc[0]];
+      const double det = cross(d1, d2);
+      if (std::abs(det) > 0) {
+        t = (e1 * d2.y - e2 * d1.y) / det;
+        const Vec3 pv = (e2 * d1.x - e1 * d2.x) / det;
+        w = dot(cross(n, t), pv) > 0 ? -1.0f : 1.0f;
+      }
+    }
+    t = normalized(t - n * dot(n, t));
+    if (squared_norm(t) == 0) return n;
+    const Vec3 bt = cross(n, t) * w;
+    const Rgba tex = bm.normal.sample(s.uv, jx, jy);
+    const double scale = bm.m.normal_scale;
+    const Vec3 local{(2.0 * tex[0] - 1.0) * scale, (2.0 * tex[1] - 1.0) * scale, 2.0 * tex[2] - 1.0};
+    const Vec3 out = normalized(t * local.x + bt * local.y + n * local.z);
+    return squared_norm(out) > 0 ? out : n;
+  }
+};
+
+// Inverse of the atlas's affine map of base face f: weights 1 and 2 from a UV.
+std::array<double, 6> inverse_placement(const ChartPlacement& p) {
+  const double det = cross(p.axis_u, p.axis_v);
+  const double inv = det != 0 ? 1.0 / det : 0.0;
+  // [u v] = [axis_u axis_v] [b1 b2]^T: b1 = cross(d, axis_v) / det, b2 = cross(axis_u, d) / det.
+  return {p.origin.x, p.origin.y, p.axis_v.y * inv, -p.axis_v.x * inv, -p.axis_u.y * inv, p.axis_u.x * inv};
+}
+
+std::array<double, 3> weights_at(const std::array<double, 6>& m, double u, double v) {
+  const double dx = u - m[0], dy = v - m[1];
+  const double b1 = m[2] * dx + m[3] * dy, b2 = m[4] * dx + m[5] * dy;
+  return {1 - b1 - b2, b1, b2};
+}
+
+// Nearest-filled-texel fill of every empty texel of a cell (chart plus its gutter), breadth first,
+// so that bilinear filtering and mipmaps near a chart's border see the chart's own colours.
+void dilate_cell(int x0, int y0, int x1, int y1, int size, const std::vector<std::uint8_t>& filled,
+                 std::vector<std::uint32_t>& source_of, std::vector<std::uint32_t>& queue) {
+  queue.clear();
+  for (int y = y0; y < y1; ++y)
+    for (int x = x0; x < x1; ++x) {
+      const std::uint32_t i = static_cast<std::uint32_t>(y) * size + x;
+      if (filled[i]) {
+        source_of[i] = i;
+        queue.push_back(i);
+      } else {
+        source_of[i] = kInvalidId;
+      }
+    }
+  for (std::size_t q = 0; q < queue.size(); ++q) {
+    const std::uint32_t i = queue[q];
+    const int x = static_cast<int>(i % size), y = static_cast<int>(i / size);
+    const int nx[4] = {x - 1, x + 1, x, x};
+    const int ny[4] = {y, y, y - 1, y + 1};
+    for (int d = 0; d < 4; ++d) {
+      if (nx[d] < x0 || nx[d] >= x1 || ny[d] < y0 || ny[d] >= y1) continue;
+      const std::uint32_t j = static_cast<std::uint32_t>(ny[d]) * size + nx[d];
+      if (source_of[j] != kInvalidId) continue;
+      source_of[j] = source_of[i];
+      queue.push_back(j);
+    }
+  }
+}
+
+}  // namespace
+
+Result<BakeResult> bake_appearance(const BakeInput& input, const BakeOptions& options,
+                                   const std::atomic<bool>* cancel) {
+  const auto t_start = Clock::now();
+  if (!input.original || !input.appearance || !input.raw_corners || !input.raw_face || !input.atlas ||
+      !input.base_to_original)
+    return bad_input("the bake input lacks the original, its appearance, its raw links, the atlas or the map");
+  if (options.supersample < 1 || options.supersample > kMaxSupersample)
+    return make_error(ErrorKind::invalid_option, "bake_bad_option", "supersample must be 1 to 4");
+  const Atlas& atlas = *input.atlas;
+  const std::size_t nb = atlas.faces.size();
+  if (atlas.size <= 0 || nb == 0) return bad_input("the atlas is empty");
+  for (const TexturedLevel* l : input.levels) {
+    if (!l) return bad_input("a level is missing");
+    std::size_t n = nb;
+    while (n < l->mesh.faces.size()) n *= 4;
+    if (n != l->mesh.faces.size() || l->uv.size() != l->mesh.positions.size() ||
+        l->tangents.size() != l->mesh.positions.size() || l->mesh.normals.size() != l->mesh.positions.size() ||
+        l->level_vertex.size() != l->mesh.positions.size())
+      return bad_input("a textured level does not match the atlas (faces = base faces x 4^k, one UV, normal and tangent per vertex)");
+  }
+  Baker baker(input, options);
+  if (Status s = baker.prepare(); !s) return s.error();
+
+  const int size = atlas.size;
+  const std::size_t texels = static_cast<std::size_t>(size) * size;
+  const bool has_emissive = baker.emissive_scale > 0;
+  BakeResult result;
+  result.has_vertex_colors = !baker.attr.color0.empty();
+
+  // Normal maps: levels whose own geometry does not yet carry the original's detail.
+  const double original_faces = static_cast<double>(baker.original.faces.size());
+  result.normal_map.assign(input.levels.size(), -1);
+  if (options.normal_maps) {
+    for (std::size_t k = 0; k < input.levels.size(); ++k) {
+      if (static_cast<double>(input.levels[k]->mesh.faces.size()) >= options.normal_map_face_ratio * original_faces) continue;
+      baker.frames.emplace_back();
+      baker.frames.back().build(*input.levels[k], nb);
+      baker.frame_level.push_back(static_cast<int>(k));
+    }
+  }
+  const std::size_t n_normal = baker.frames.size();
+
+  auto make_image = [&](int channels) {
+    Image im;
+    im.width = im.height = size;
+    im.channels = channels;
+    im.pixels.assign(texels * channels, 0);
+    return im;
+  };
+  Image base_color = make_image(4), orm = make_image(3), emissive = has_emissive ? make_image(3) : Image{};
+  std::vector<Image> normal_images(n_normal);
+  for (Image& im : normal_images) im = make_image(3);
+  std::vector<std::uint8_t> filled(texels, 0);
+
+  // Charts as texel boxes, and per texel row the charts crossing it.
+  std::vector<ChartWalk> charts(atlas.charts);
+  std::vector<int> chart_faces(atlas.charts, 0);
+  std::vector<std::array<double, 4>> box(atlas.charts, {1e300, 1e300, -1e300, -1e300});
+  for (FaceId f = 0; f < nb; ++f) {
+    const ChartPlacement& p = atlas.faces[f];
+    if (p.chart >= atlas.charts) return bad_input("an atlas face names no chart");
+    ChartWalk& c = charts[p.chart];
+    if (chart_faces[p.chart] >= 2) return bad_input("an atlas chart holds more than two faces");
+    c.faces[chart_faces[p.chart]] = f;
+    c.inverse[chart_faces[p.chart]] = inverse_placement(p);
+    ++chart_faces[p.chart];
+    for (const Vec2& q : {p.origin, p.origin + p.axis_u, p.origin + p.axis_v}) {
+      auto& b = box[p.chart];
+      b[0] = std::min(b[0], q.x * size);
+      b[1] = std::min(b[1], q.y * size);
+      b[2] = std::max(b[2], q.x * size);
+      b[3] = std::max(b[3], q.y * size);
+    }
+  }
+  std::vector<std::vector<std::uint32_t>> row_charts(size);
+  for (std::size_t c = 0; c < charts.size(); ++c) {
+    ChartWalk& w = charts[c];
+    w.x0 = std::clamp(static_cast<int>(std::floor(box[c][0])), 0, size);
+    w.y0 = std::clamp(static_cast<int>(std::floor(box[c][1])), 0, size);
+    w.x1 = std::clamp(static_cast<int>(std::ceil(box[c][2])), 0, size);
+    w.y1 = std::clamp(static_cast<int>(std::ceil(box[c][3])), 0, size);
+    for (int y = w.y0; y < w.y1; ++y) row_charts[y].push_back(static_cast<std::uint32_t>(c));
+  }
+
+  const int ss = options.supersample;
+  const double inv_size = 1.0 / size;
+  const bool any_uv = !baker.attr.uv0.empty() || !baker.attr.uv1.empty();
+  const bool opaque_out = baker.alpha_mode == AlphaMode::opaque;
+  const bool mask_out = baker.alpha_mode == AlphaMode::mask;
+  std::atomic<std::size_t> written{0}, empty{0};
+
+  const auto t_pass = Clock::now();
+  auto row = [&](std::size_t yi) {
+    const int y = static_cast<int>(yi);
+    Sample sub[kMaxSupersample * kMaxSupersample];
+    std::vector<Vec3> acc_n(n_normal);
+    std::size_t row_written = 0, row_empty = 0;
+    for (std::uint32_t ci : row_charts[y]) {
+      const ChartWalk& cw = charts[ci];
+      for (int x = cw.x0; x < cw.x1; ++x) {
+        // Place and map the sub-samples.
+        int placed = 0, mapped = 0;
+        for (int j = 0; j < ss; ++j)
+          for (int i = 0; i < ss; ++i) {
+            Sample& s = sub[j * ss + i];
+            s = Sample{};
+            const double u = (x + (i + 0.5) / ss) * inv_size, v = (y + (j + 0.5) / ss) * inv_size;
+            s.atlas_uv = {u, v};
+            int best = -1;
+            double best_min = -1e300;
+            std::array<double, 3> best_w{};
+            for (int k = 0; k < 2 && cw.faces[k] != kInvalidId; ++k) {
+              const std::array<double, 3> w = weights_at(cw.inverse[k], u, v);
+              const double m = std::min({w[0], w[1], w[2]});
+              if (m > best_min) best_min = m, best = k, best_w = w;
+            }
+            if (best < 0 || best_min < -1e-12) continue;
+            double sum = 0;
+            for (double& w : best_w) sum += (w = std::max(0.0, w));
+            for (double& w : best_w) w /= sum;
+            s.base_face = cw.faces[best];
+            s.base_bary = best_w;
+            s.placed = true;
+            ++placed;
+            s.op = input.base_to_original(s.base_face, s.base_bary);
+            if (s.op.face != kInvalidId && s.op.face < baker.original.faces.size()) {
+              s.mapped = true;
+              ++mapped;
+              if (any_uv) baker.interpolate_uv(s);
+            }
+          }
+        if (placed == 0) continue;
+        const std::size_t texel = static_cast<std::size_t>(y) * size + x;
+        if (mapped == 0) {
+          ++row_empty;
+          continue;
+        }
+        // Footprint: the smallest UV step between neighbouring mapped sub-samples (a UV seam
+        // between two makes one pair jump; another pair then still measures the real step);
+        // with a single sub-sample, one more mapped point half a texel away.
+        Vec2 jx[2] = {{0, 0}, {0, 0}}, jy[2] = {{0, 0}, {0, 0}};
+        if (any_uv) {
+          for (int set = 0; set < 2; ++set) {
+            double bx = 1e300, by = 1e300;
+            for (int j = 0; j < ss; ++j)
+              for (int i = 0; i < ss; ++i) {
+                const Sample& a = sub[j * ss + i];
+                if (!a.mapped) continue;
+                if (i + 1 < ss && sub[j * ss + i + 1].mapped) {
+                  const Vec2 d = sub[j * ss + i + 1].uv[set] - a.uv[set];
+                  if (dot(d, d) < bx) bx = dot(d, d), jx[set] = d;
+                }
+                if (j + 1 < ss && sub[(j + 1) * ss + i].mapped) {
+                  const Vec2 d = sub[(j + 1) * ss + i].uv[set] - a.uv[set];
+                  if (dot(d, d) < by) by = dot(d, d), jy[set] = d;
+                }
+              }
+          }
+          if (ss == 1 || mapped == 1) {
+            const Sample* a = nullptr;
+            for (int q = 0; q < ss * ss && !a; ++q)
+              if (sub[q].mapped) a = &sub[q];
+            const auto& inv = cw.inverse[cw.faces[0] == a->base_face ? 0 : 1];
+            for (int axis = 0; axis < 2; ++axis) {
+              const double step = 1.0 / ss * inv_size;
+              Vec2 q = a->atlas_uv + (axis == 0 ? Vec2{step, 0} : Vec2{0, step});
+              std::array<double, 3> w = weights_at(inv, q.x, q.y);
+              double sign = 1;
+              if (std::min({w[0], w[1], w[2]}) < 0) {
+                q = a->atlas_uv - (axis == 0 ? Vec2{step, 0} : Vec2{0, step});
+                w = weights_at(inv, q.x, q.y);
+                sign = -1;
+              }
+              if (std::min({w[0], w[1], w[2]}) < -1e-12) continue;
+              Sample e;
+              e.op = input.base_to_original(a->base_face, w);
+              if (e.op.face == kInvalidId || e.op.face >= baker.original.faces.size()) continue;
+              baker.interpolate_uv(e);
+              for (int set = 0; set < 2; ++set) (axis == 0 ? jx : jy)[set] = (e.uv[set] - a->uv[set]) * sign;
+            }
+          }
+        }
+        // Evaluate the material at every mapped sub-sample and average.
+        double acc_base[4] = {0, 0, 0, 0}, acc_orm[3] = {0, 0, 0}, acc_em[3] = {0, 0, 0};
+        std::fill(acc_n.begin(), acc_n.end(), Vec3{});
+        for (int q = 0; q < ss * ss; ++q) {
+          const Sample& s = sub[q];
+          if (!s.mapped) continue;
+          const FaceId of = s.op.face;
+          const BoundMaterial& bm = baker.materials[baker.material_of(of, baker.materials.size())];
+          Rgba c{static_cast<float>(bm.m.base_color_factor[0]), static_cast<float>(bm.m.base_color_factor[1]),
+                 static_cast<float>(bm.m.base_color_factor[2]), static_cast<float>(bm.m.base_color_factor[3])};
+          if (bm.base) {
+            const Rgba t = bm.base.sample(s.uv, jx, jy);
+            for (int k = 0; k < 4; ++k) c[k] *= t[k];
+          }
+          if (!baker.attr.color0.empty()) {
+            const auto& rc = (*input.raw_corners)[of];
+            const auto& b = s.op.barycentric;
+            for (int k = 0; k < 4; ++k)
+              c[k] *= static_cast<float>(baker.attr.color0[rc[0]][k] * b[0] + baker.attr.color0[rc[1]][k] * b[1] +
+                                         baker.attr.color0[rc[2]][k] * b[2]);
+          }
+          // One material for all: alpha as the output's mode reads it, each input keeping its look.
+          float alpha = c[3];
+          if (bm.m.alpha_mode == AlphaMode::opaque || opaque_out) alpha = 1;
+          else if (bm.m.alpha_mode == AlphaMode::mask) alpha = alpha >= bm.m.alpha_cutoff ? 1.0f : 0.0f;
+          else if (mask_out) alpha = alpha >= 0.5f ? 1.0f : 0.0f;
+          for (int k = 0; k < 3; ++k) acc_base[k] += c[k];
+          acc_base[3] += alpha;
+          double rough = bm.m.roughness_factor, metal = bm.m.metallic_factor, occl = 1;
+          if (bm.mr) {
+            const Rgba t = bm.mr.sample(s.uv, jx, jy);
+            rough *= t[1];
+            metal *= t[2];
+          }
+          if (bm.occlusion) {
+            const Rgba t = bm.occlusion.sample(s.uv, jx, jy);
+            occl = 1 + bm.m.occlusion_strength * (t[0] - 1);
+          }
+          acc_orm[0] += occl;
+          acc_orm[1] += rough;
+          acc_orm[2] += metal;
+          if (has_emissive) {
+            Rgba e{bm.emissive_linear[0], bm.emissive_linear[1], bm.emissive_linear[2], 1};
+            if (bm.emissive) {
+              const Rgba t = bm.emissive.sample(s.uv, jx, jy);
+              for (int k = 0; k < 3; ++k) e[k] *= t[k];
+            }
+            for (int k = 0; k < 3; ++k) acc_em[k] += e[k];
+          }
+          if (n_normal > 0) {
+            const Vec3 target = baker.shading_normal(s, bm, jx, jy);
+            for (std::size_t l = 0; l < n_normal; ++l) {
+              Vec3 n, t;
+              float w;
+              baker.frames[l].frame(s.base_face, s.base_bary, s.atlas_uv, n, t, w);
+              n = normalized(n);
+              t = normalized(t - n * dot(n, t));
+              if (squared_norm(n) == 0 || squared_norm(t) == 0) {
+                acc_n[l] += Vec3{0, 0, 1};
+                continue;
+              }
+              const Vec3 b = cross(n, t) * w;
+              acc_n[l] += Vec3{dot(target, t), dot(target, b), dot(target, n)};
+            }
+          }
+        }
+        const double inv = 1.0 / mapped;
+        std::uint8_t* pb = &base_color.pixels[4 * texel];
+        for (int k = 0; k < 3; ++k) pb[k] = bake_detail::linear_to_srgb8(static_cast<float>(acc_base[k] * inv));
+        pb[3] = bake_detail::unorm8(static_cast<float>(acc_base[3] * inv));
+        std::uint8_t* po = &orm.pixels[3 * texel];
+        for (int k = 0; k < 3; ++k) po[k] = bake_detail::unorm8(static_cast<float>(acc_orm[k] * inv));
+        if (has_emissive) {
+          std::uint8_t* pe = &emissive.pixels[3 * texel];
+          for (int k = 0; k < 3; ++k)
+            pe[k] = bake_detail::linear_to_srgb8(static_cast<float>(acc_em[k] * inv / baker.emissive_scale));
+        }
+        for (std::size_t l = 0; l < n_normal; ++l) {
+          Vec3 n = normalized(acc_n[l]);
+          if (squared_norm(n) == 0) n = {0, 0, 1};
+          std::uint8_t* pn = &normal_images[l].pixels[3 * texel];
+          for (int k = 0; k < 3; ++k) pn[k] = bake_detail::unorm8(static_cast<float>(0.5 * (n[k] + 1)));
+        }
+        filled[texel] = 1;
+        ++row_written;
+      }
+    }
+    written += row_written;
+    empty += row_empty;
+  };
+  try {
+    if (!parallel_for(static_cast<std::size_t>(size), options.threads, row, 1, cancel))
+      return make_error(ErrorKind::canceled, "canceled", "the bake was canceled");
+  } catch (const std::bad_alloc&) {
+    return make_error(ErrorKind::too_large, "bake_out_of_memory", "not enough memory to bake the atlas");
+  }
+  const double pass_seconds = std::chrono::duration<double>(Clock::now() - t_pass).count();
+
+  // Dilation: per cell (chart box plus its gutter), then the texels of no cell from the nearest
+  // cell texel, so that mipmaps do not bleed one chart into another.
+  const auto t_dilate = Clock::now();
+  std::vector<Image*> maps = {&base_color, &orm};
+  if (has_emissive) maps.push_back(&emissive);
+  for (Image& im : normal_images) maps.push_back(&im);
+  std::vector<std::uint32_t> source_of(texels, kInvalidId);
+  const int g = atlas.gutter;
+  parallel_for(charts.size(), options.threads, [&](std::size_t c) {
+    thread_local std::vector<std::uint32_t> queue;
+    const ChartWalk& w = charts[c];
+    dilate_cell(std::max(0, w.x0 - g), std::max(0, w.y0 - g), std::min(size, w.x1 + g), std::min(size, w.y1 + g), size,
+                filled, source_of, queue);
+  });
+  {
+    std::vector<std::uint8_t> in_cell(texels, 0);
+    std::vector<std::uint32_t> queue;
+    for (std::size_t i = 0; i < texels; ++i)
+      if (source_of[i] != kInvalidId) {
+        in_cell[i] = 1;
+        queue.push_back(static_cast<std::uint32_t>(i));
+      }
+    // The rest of the atlas (unused cells, the strip right of and below the grid): breadth first
+    // from the dilated cells, so its colours continue theirs.
+    for (std::size_t q = 0; q < queue.size(); ++q) {
+      const std::uint32_t i = queue[q];
+      const int x = static_cast<int>(i % size), y = static_cast<int>(i / size);
+      const int nx[4] = {x - 1, x + 1, x, x};
+      const int ny[4] = {y, y, y - 1, y + 1};
+      for (int d = 0; d < 4; ++d) {
+        if (nx[d] < 0 || nx[d] >= size || ny[d] < 0 || ny[d] >= size) continue;
+        const std::uint32_t j = static_cast<std::uint32_t>(ny[d]) * size + nx[d];
+        if (source_of[j] != kInvalidId) continue;
+        source_of[j] = source_of[i];
+        queue.push_back(j);
+      }
+    }
+  }
+  parallel_for(static_cast<std::size_t>(size), options.threads, [&](std::size_t y) {
+    for (std::size_t x = 0; x < static_cast<std::size_t>(size); ++x) {
+      const std::size_t i = y * size + x;
+      const std::uint32_t s = source_of[i];
+      if (s == kInvalidId || s == i) continue;
+      for (Image* im : maps) {
+        const int ch = im->channels;
+        std::copy_n(&im->pixels[static_cast<std::size_t>(s) * ch], ch, &im->pixels[i * ch]);
+      }
+    }
+  }, 16);
+  const double dilate_seconds = std::chrono::duration<double>(Clock::now() - t_dilate).count();
+
+  // The one material.
+  Material& m = result.material;
+  m.name = "baked";
+  m.base_color_factor = {1, 1, 1, 1};
+  m.metallic_factor = 1;
+  m.roughness_factor = 1;
+  m.alpha_mode = baker.alpha_mode;
+  m.alpha_cutoff = 0.5;
+  for (const BoundMaterial& b : baker.materials) m.double_sided = m.double_sided || b.m.double_sided;
+  auto atlas_texture = [](int image) {
+    TextureRef r;
+    r.image = image;
+    r.wrap_s = r.wrap_t = TextureWrap::clamp_to_edge;
+    return r;
+  };
+  result.images.push_back(std::move(base_color));
+  m.base_color_texture = atlas_texture(0);
+  result.images.push_back(std::move(orm));
+  m.metallic_roughness_texture = atlas_texture(1);
+  m.occlusion_texture = atlas_texture(1);
+  m.occlusion_strength = 1;
+  if (has_emissive) {
+    result.images.push_back(std::move(emissive));
+    m.emissive_texture = atlas_texture(2);
+    if (baker.emissive_scale <= 1) {
+      m.emissive_factor = {baker.emissive_scale, baker.emissive_scale, baker.emissive_scale};
+      m.emissive_strength = 1;
+    } else {
+      m.emissive_factor = {1, 1, 1};
+      m.emissive_strength = baker.emissive_scale;
+    }
+  } else {
+    m.emissive_factor = {0, 0, 0};
+  }
+  const std::size_t n_written = written.load(), n_empty = empty.load();
+  auto figures = [&](const std::string& name, double seconds) {
+    BakedMapFigures f;
+    f.name = name;
+    f.texels_written = n_written;
+    f.texels_empty = n_empty;
+    f.seconds = seconds;
+    result.maps.push_back(f);
+  };
+  // All maps come out of one pass over the texels: each reports that pass (and the dilation).
+  figures("base_color", pass_seconds + dilate_seconds);
+  figures("orm", pass_seconds + dilate_seconds);
+  if (has_emissive) figures("emissive", pass_seconds + dilate_seconds);
+  for (std::size_t l = 0; l < n_normal; ++l) {
+    result.normal_map[baker.frame_level[l]] = static_cast<int>(result.images.size());
+    result.images.push_back(std::move(normal_images[l]));
+    figures("normal_level_" + std::to_string(baker.frame_level[l]), pass_seconds + dilate_seconds);
+  }
+  for (const auto& [key, tex] : baker.textures)
+    if (tex->width() == 0)
+      result.warnings.push_back("image " + std::to_string(key.first) + " could not be sampled (empty or malformed)");
+  result.seconds = std::chrono::duration<double>(Clock::now() - t_start).count();
+  return result;
+}
+
+}  // namespace pdemesh
