@@ -28,6 +28,11 @@ using bake_detail::SourceTexture;
 using Clock = std::chrono::steady_clock;
 
 constexpr int kMaxSupersample = 4;
+// BakeOptions::supersample = 0 (auto) takes one sample a texel from this many texels per original
+// face on (see the loop).
+constexpr double kAutoTexelsPerFace = 64;
+// Texel rows per work item of the texel loop.
+constexpr int kBandRows = 4;
 
 Error bad_input(const std::string& what) {
   return make_error(ErrorKind::invalid_input, "bake_bad_input", what);
@@ -99,6 +104,7 @@ struct LevelFrame {
   const TexturedLevel* level = nullptr;
   int k = 0;
   std::vector<std::array<FaceId, 3>> across;  // per face: the face across the side opposite corner i
+  std::vector<std::array<double, 6>> inverse;  // per face: UV -> weights 1 and 2 (as inverse_placement)
 
   void build(const TexturedLevel& l, std::size_t base_faces) {
     level = &l;
@@ -113,6 +119,14 @@ struct LevelFrame {
         half[3 * f + i] = {(std::uint64_t{std::min(a, b)} << 32) | std::max(a, b), static_cast<std::uint32_t>(3 * f + i)};
       }
     std::sort(half.begin(), half.end());
+    inverse.resize(nf);
+    for (std::size_t f = 0; f < nf; ++f) {
+      const Triangle& c = l.mesh.faces[f];
+      const Vec2 a = l.uv[c[0]], du = l.uv[c[1]] - a, dv = l.uv[c[2]] - a;
+      const double det = cross(du, dv);
+      const double inv = det != 0 ? 1.0 / det : 0.0;
+      inverse[f] = {a.x, a.y, dv.y * inv, -dv.x * inv, -du.y * inv, du.x * inv};
+    }
     for (std::size_t i = 0; i + 1 < half.size(); ++i) {
       if (half[i].first != half[i + 1].first) continue;
       const std::uint32_t p = half[i].second, q = half[i + 1].second;
@@ -123,44 +137,51 @@ struct LevelFrame {
   }
 
   std::array<double, 3> uv_weights(FaceId t, const Vec2& p) const {
-    const Triangle& c = level->mesh.faces[t];
-    const Vec2 a = level->uv[c[0]], b = level->uv[c[1]], d = level->uv[c[2]];
-    const double full = cross(b - a, d - a);
-    if (!(std::abs(full) > 0)) return {1.0 / 3, 1.0 / 3, 1.0 / 3};
-    const double l0 = cross(b - p, d - p) / full, l1 = cross(d - p, a - p) / full;
-    return {l0, l1, 1 - l0 - l1};
+    const std::array<double, 6>& m = inverse[t];
+    const double dx = p.x - m[0], dy = p.y - m[1];
+    const double l1 = m[2] * dx + m[3] * dy, l2 = m[4] * dx + m[5] * dy;
+    return {1 - l1 - l2, l1, l2};
   }
 
   // The level face of base face f under atlas point p (barycentric weights `bary` in f): the
-  // uniform mask gives it directly; relaxed interior points move a face's corners a little, so
-  // a short walk in UV finishes the search.
-  void frame(FaceId f, const std::array<double, 3>& bary, const Vec2& p, Vec3& n, Vec3& t, float& w) const {
-    double l0 = bary[0], l1 = bary[1], l2 = bary[2];
-    std::size_t local = 0;
-    for (int j = 0; j < k; ++j) {
-      int child;
-      if (l0 >= 0.5) child = 0, l0 = 2 * l0 - 1, l1 *= 2, l2 *= 2;
-      else if (l1 >= 0.5) child = 1, l0 *= 2, l1 = 2 * l1 - 1, l2 *= 2;
-      else if (l2 >= 0.5) child = 2, l0 *= 2, l1 *= 2, l2 = 2 * l2 - 1;
-      else {
-        child = 3;
-        const double m0 = 1 - 2 * l2, m1 = 1 - 2 * l0, m2 = 1 - 2 * l1;
-        l0 = m0, l1 = m1, l2 = m2;
-      }
-      local = 4 * local + child;
+  // face found last (`cache`, per thread) when it still holds p, else the uniform mask's face;
+  // relaxed interior points move a face's corners a little, so a short walk in UV finishes.
+  void frame(FaceId f, const std::array<double, 3>& bary, const Vec2& p, FaceId& cache, Vec3& n, Vec3& t,
+             float& w) const {
+    FaceId face = kInvalidId;
+    std::array<double, 3> lw{};
+    if (cache != kInvalidId && (cache >> (2 * k)) == f) {
+      lw = uv_weights(cache, p);
+      if (std::min({lw[0], lw[1], lw[2]}) >= -1e-9) face = cache;
     }
-    const FaceId first = static_cast<FaceId>(std::size_t{f} << (2 * k));
-    FaceId face = static_cast<FaceId>(first + local);
-    std::array<double, 3> lw = uv_weights(face, p);
-    for (int step = 0; step < 16; ++step) {
-      const int worst = lw[0] <= lw[1] && lw[0] <= lw[2] ? 0 : (lw[1] <= lw[2] ? 1 : 2);
-      if (lw[worst] >= -1e-9) break;
-      const FaceId next = across[face][worst];
-      if (next == kInvalidId || (next >> (2 * k)) != f) break;
-      const std::array<double, 3> nw = uv_weights(next, p);
-      if (std::min({nw[0], nw[1], nw[2]}) <= lw[worst]) break;  // no progress: keep the nearer face
-      face = next;
-      lw = nw;
+    if (face == kInvalidId) {
+      double l0 = bary[0], l1 = bary[1], l2 = bary[2];
+      std::size_t local = 0;
+      for (int j = 0; j < k; ++j) {
+        int child;
+        if (l0 >= 0.5) child = 0, l0 = 2 * l0 - 1, l1 *= 2, l2 *= 2;
+        else if (l1 >= 0.5) child = 1, l0 *= 2, l1 = 2 * l1 - 1, l2 *= 2;
+        else if (l2 >= 0.5) child = 2, l0 *= 2, l1 *= 2, l2 = 2 * l2 - 1;
+        else {
+          child = 3;
+          const double m0 = 1 - 2 * l2, m1 = 1 - 2 * l0, m2 = 1 - 2 * l1;
+          l0 = m0, l1 = m1, l2 = m2;
+        }
+        local = 4 * local + child;
+      }
+      face = static_cast<FaceId>((std::size_t{f} << (2 * k)) + local);
+      lw = uv_weights(face, p);
+      for (int step = 0; step < 16; ++step) {
+        const int worst = lw[0] <= lw[1] && lw[0] <= lw[2] ? 0 : (lw[1] <= lw[2] ? 1 : 2);
+        if (lw[worst] >= -1e-9) break;
+        const FaceId next = across[face][worst];
+        if (next == kInvalidId || (next >> (2 * k)) != f) break;
+        const std::array<double, 3> nw = uv_weights(next, p);
+        if (std::min({nw[0], nw[1], nw[2]}) <= lw[worst]) break;  // no progress: keep the nearer face
+        face = next;
+        lw = nw;
+      }
+      cache = face;
     }
     double sum = 0;
     for (double& x : lw) sum += (x = std::max(0.0, x));
@@ -343,32 +364,43 @@ std::array<double, 3> weights_at(const std::array<double, 6>& m, double u, doubl
   return {1 - b1 - b2, b1, b2};
 }
 
-// Nearest-filled-texel fill of every empty texel of a cell (chart plus its gutter), breadth first,
-// so that bilinear filtering and mipmaps near a chart's border see the chart's own colours.
+// Nearest-filled-texel fill of every empty texel of a cell (chart box plus its gutter), breadth
+// first from the filled texels on the edge of the filled region, so that bilinear filtering and
+// mipmaps near a chart's border see the chart's own colours. Writes every map.
 void dilate_cell(int x0, int y0, int x1, int y1, int size, const std::vector<std::uint8_t>& filled,
-                 std::vector<std::uint32_t>& source_of, std::vector<std::uint32_t>& queue) {
+                 const std::vector<Image*>& maps) {
+  const int w = x1 - x0, h = y1 - y0;
+  if (w <= 0 || h <= 0) return;
+  thread_local std::vector<std::uint32_t> source, queue;
+  source.assign(static_cast<std::size_t>(w) * h, kInvalidId);
   queue.clear();
-  for (int y = y0; y < y1; ++y)
-    for (int x = x0; x < x1; ++x) {
-      const std::uint32_t i = static_cast<std::uint32_t>(y) * size + x;
-      if (filled[i]) {
-        source_of[i] = i;
-        queue.push_back(i);
-      } else {
-        source_of[i] = kInvalidId;
-      }
+  auto global = [&](std::uint32_t local) {
+    return static_cast<std::size_t>(y0 + static_cast<int>(local) / w) * size + x0 + static_cast<int>(local) % w;
+  };
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) {
+      const std::uint32_t i = static_cast<std::uint32_t>(y) * w + x;
+      if (!filled[global(i)]) continue;
+      source[i] = i;
+      const bool edge = (x > 0 && !filled[global(i - 1)]) || (x + 1 < w && !filled[global(i + 1)]) ||
+                        (y > 0 && !filled[global(i - w)]) || (y + 1 < h && !filled[global(i + w)]);
+      if (edge) queue.push_back(i);
     }
+  if (queue.empty()) return;  // nothing baked here, or nothing to fill
   for (std::size_t q = 0; q < queue.size(); ++q) {
     const std::uint32_t i = queue[q];
-    const int x = static_cast<int>(i % size), y = static_cast<int>(i / size);
-    const int nx[4] = {x - 1, x + 1, x, x};
-    const int ny[4] = {y, y, y - 1, y + 1};
-    for (int d = 0; d < 4; ++d) {
-      if (nx[d] < x0 || nx[d] >= x1 || ny[d] < y0 || ny[d] >= y1) continue;
-      const std::uint32_t j = static_cast<std::uint32_t>(ny[d]) * size + nx[d];
-      if (source_of[j] != kInvalidId) continue;
-      source_of[j] = source_of[i];
+    const int x = static_cast<int>(i) % w, y = static_cast<int>(i) / w;
+    const std::uint32_t next[4] = {x > 0 ? i - 1 : kInvalidId, x + 1 < w ? i + 1 : kInvalidId,
+                                   y > 0 ? i - w : kInvalidId, y + 1 < h ? i + w : kInvalidId};
+    for (std::uint32_t j : next) {
+      if (j == kInvalidId || source[j] != kInvalidId) continue;
+      source[j] = source[i];
       queue.push_back(j);
+      const std::size_t dst = global(j), src = global(source[i]);
+      for (Image* im : maps) {
+        const int ch = im->channels;
+        std::copy_n(&im->pixels[src * ch], ch, &im->pixels[dst * ch]);
+      }
     }
   }
 }
@@ -381,8 +413,8 @@ Result<BakeResult> bake_appearance(const BakeInput& input, const BakeOptions& op
   if (!input.original || !input.appearance || !input.raw_corners || !input.raw_face || !input.atlas ||
       !input.base_to_original)
     return bad_input("the bake input lacks the original, its appearance, its raw links, the atlas or the map");
-  if (options.supersample < 1 || options.supersample > kMaxSupersample)
-    return make_error(ErrorKind::invalid_option, "bake_bad_option", "supersample must be 1 to 4");
+  if (options.supersample < 0 || options.supersample > kMaxSupersample)
+    return make_error(ErrorKind::invalid_option, "bake_bad_option", "supersample must be 0 (auto) or 1 to 4");
   const Atlas& atlas = *input.atlas;
   const std::size_t nb = atlas.faces.size();
   if (atlas.size <= 0 || nb == 0) return bad_input("the atlas is empty");
@@ -424,10 +456,18 @@ Result<BakeResult> bake_appearance(const BakeInput& input, const BakeOptions& op
     im.pixels.assign(texels * channels, 0);
     return im;
   };
-  Image base_color = make_image(4), orm = make_image(3), emissive = has_emissive ? make_image(3) : Image{};
+  // Allocated (and so zeroed and faulted in) in parallel: at 4096^2 with five normal maps that is
+  // 350 MB.
+  Image base_color, orm, emissive;
   std::vector<Image> normal_images(n_normal);
-  for (Image& im : normal_images) im = make_image(3);
-  std::vector<std::uint8_t> filled(texels, 0);
+  std::vector<std::uint8_t> filled;
+  parallel_for(4 + n_normal, options.threads, [&](std::size_t i) {
+    if (i == 0) base_color = make_image(4);
+    else if (i == 1) orm = make_image(3);
+    else if (i == 2) { if (has_emissive) emissive = make_image(3); }
+    else if (i == 3) filled.assign(texels, 0);
+    else normal_images[i - 4] = make_image(3);
+  });
 
   // Charts as texel boxes, and per texel row the charts crossing it.
   std::vector<ChartWalk> charts(atlas.charts);
@@ -459,29 +499,46 @@ Result<BakeResult> bake_appearance(const BakeInput& input, const BakeOptions& op
     for (int y = w.y0; y < w.y1; ++y) row_charts[y].push_back(static_cast<std::uint32_t>(c));
   }
 
-  const int ss = options.supersample;
+  // Sub-samples per texel axis: "auto" supersamples only where a texel is coarse against the
+  // original's triangles (below kAutoTexelsPerFace texels per face); finer atlases gain nothing
+  // from it but the cost (bunny_hr at 4096^2: 222 texels a face).
+  int ss = options.supersample;
+  if (ss == 0) {
+    const double texels_per_face =
+        atlas.texel_utilisation * static_cast<double>(texels) / std::max(1.0, original_faces);
+    ss = texels_per_face >= kAutoTexelsPerFace ? 1 : 2;
+  }
   const double inv_size = 1.0 / size;
   const bool any_uv = !baker.attr.uv0.empty() || !baker.attr.uv1.empty();
   const bool opaque_out = baker.alpha_mode == AlphaMode::opaque;
   const bool mask_out = baker.alpha_mode == AlphaMode::mask;
   std::atomic<std::size_t> written{0}, empty{0};
+  const std::size_t n_orig_faces = baker.original.faces.size();
 
+  // Texel rows are baked in bands of kBandRows: within a band every sub-sample has neighbours on
+  // both axes, whose UV differences give the footprint without extra mappings.
+  const std::size_t bands = (static_cast<std::size_t>(size) + kBandRows - 1) / kBandRows;
   const auto t_pass = Clock::now();
-  auto row = [&](std::size_t yi) {
-    const int y = static_cast<int>(yi);
-    Sample sub[kMaxSupersample * kMaxSupersample];
+  auto band = [&](std::size_t bi) {
+    const int by0 = static_cast<int>(bi) * kBandRows, by1 = std::min(size, by0 + kBandRows);
+    thread_local std::vector<Sample> grid;
     std::vector<Vec3> acc_n(n_normal);
-    std::size_t row_written = 0, row_empty = 0;
-    for (std::uint32_t ci : row_charts[y]) {
-      const ChartWalk& cw = charts[ci];
-      for (int x = cw.x0; x < cw.x1; ++x) {
-        // Place and map the sub-samples.
-        int placed = 0, mapped = 0;
-        for (int j = 0; j < ss; ++j)
-          for (int i = 0; i < ss; ++i) {
-            Sample& s = sub[j * ss + i];
-            s = Sample{};
-            const double u = (x + (i + 0.5) / ss) * inv_size, v = (y + (j + 0.5) / ss) * inv_size;
+    std::vector<FaceId> frame_cache(n_normal, kInvalidId);
+    std::vector<std::uint32_t> seen;
+    std::size_t band_written = 0, band_empty = 0;
+    for (int y = by0; y < by1; ++y)
+      for (std::uint32_t ci : row_charts[y]) {
+        if (std::find(seen.begin(), seen.end(), ci) != seen.end()) continue;
+        seen.push_back(ci);
+        const ChartWalk& cw = charts[ci];
+        const int ty0 = std::max(by0, cw.y0), ty1 = std::min(by1, cw.y1);
+        const int W = (cw.x1 - cw.x0) * ss, H = (ty1 - ty0) * ss;
+        grid.assign(static_cast<std::size_t>(W) * H, Sample{});
+        // Place and map every sub-sample of the chart's rows in this band.
+        for (int sy = 0; sy < H; ++sy)
+          for (int sx = 0; sx < W; ++sx) {
+            Sample& s = grid[static_cast<std::size_t>(sy) * W + sx];
+            const double u = (cw.x0 + (sx + 0.5) / ss) * inv_size, v = (ty0 + (sy + 0.5) / ss) * inv_size;
             s.atlas_uv = {u, v};
             int best = -1;
             double best_min = -1e300;
@@ -498,157 +555,149 @@ Result<BakeResult> bake_appearance(const BakeInput& input, const BakeOptions& op
             s.base_face = cw.faces[best];
             s.base_bary = best_w;
             s.placed = true;
-            ++placed;
             s.op = input.base_to_original(s.base_face, s.base_bary);
-            if (s.op.face != kInvalidId && s.op.face < baker.original.faces.size()) {
+            if (s.op.face != kInvalidId && s.op.face < n_orig_faces) {
               s.mapped = true;
-              ++mapped;
               if (any_uv) baker.interpolate_uv(s);
             }
           }
-        if (placed == 0) continue;
-        const std::size_t texel = static_cast<std::size_t>(y) * size + x;
-        if (mapped == 0) {
-          ++row_empty;
-          continue;
-        }
-        // Footprint: the smallest UV step between neighbouring mapped sub-samples (a UV seam
-        // between two makes one pair jump; another pair then still measures the real step);
-        // with a single sub-sample, one more mapped point half a texel away.
-        Vec2 jx[2] = {{0, 0}, {0, 0}}, jy[2] = {{0, 0}, {0, 0}};
-        if (any_uv) {
+        auto at = [&](int sx, int sy) -> const Sample* {
+          if (sx < 0 || sy < 0 || sx >= W || sy >= H) return nullptr;
+          const Sample* s = &grid[static_cast<std::size_t>(sy) * W + sx];
+          return s->mapped ? s : nullptr;
+        };
+        // Footprint of a sub-sample: the smaller UV step to its two neighbours on each axis (a UV
+        // seam between two makes that step jump; the other side still measures the real one).
+        auto footprint = [&](int sx, int sy, Vec2 jx[2], Vec2 jy[2]) {
+          const Sample& s = grid[static_cast<std::size_t>(sy) * W + sx];
           for (int set = 0; set < 2; ++set) {
+            jx[set] = jy[set] = Vec2{0, 0};
             double bx = 1e300, by = 1e300;
+            for (const Sample* n : {at(sx - 1, sy), at(sx + 1, sy)})
+              if (n) {
+                const Vec2 d = n->uv[set] - s.uv[set];
+                if (dot(d, d) < bx) bx = dot(d, d), jx[set] = d;
+              }
+            for (const Sample* n : {at(sx, sy - 1), at(sx, sy + 1)})
+              if (n) {
+                const Vec2 d = n->uv[set] - s.uv[set];
+                if (dot(d, d) < by) by = dot(d, d), jy[set] = d;
+              }
+          }
+        };
+        for (int ty = ty0; ty < ty1; ++ty)
+          for (int tx = cw.x0; tx < cw.x1; ++tx) {
+            int placed = 0, mapped = 0;
+            double acc_base[4] = {0, 0, 0, 0}, acc_orm[3] = {0, 0, 0}, acc_em[3] = {0, 0, 0};
+            std::fill(acc_n.begin(), acc_n.end(), Vec3{});
             for (int j = 0; j < ss; ++j)
               for (int i = 0; i < ss; ++i) {
-                const Sample& a = sub[j * ss + i];
-                if (!a.mapped) continue;
-                if (i + 1 < ss && sub[j * ss + i + 1].mapped) {
-                  const Vec2 d = sub[j * ss + i + 1].uv[set] - a.uv[set];
-                  if (dot(d, d) < bx) bx = dot(d, d), jx[set] = d;
+                const int sx = (tx - cw.x0) * ss + i, sy = (ty - ty0) * ss + j;
+                const Sample& s = grid[static_cast<std::size_t>(sy) * W + sx];
+                placed += s.placed;
+                if (!s.mapped) continue;
+                ++mapped;
+                Vec2 jx[2], jy[2];
+                if (any_uv) footprint(sx, sy, jx, jy);
+                const FaceId of = s.op.face;
+                const BoundMaterial& bm = baker.materials[baker.material_of(of, baker.materials.size())];
+                Rgba c{static_cast<float>(bm.m.base_color_factor[0]), static_cast<float>(bm.m.base_color_factor[1]),
+                       static_cast<float>(bm.m.base_color_factor[2]), static_cast<float>(bm.m.base_color_factor[3])};
+                if (bm.base) {
+                  const Rgba t = bm.base.sample(s.uv, jx, jy);
+                  for (int k = 0; k < 4; ++k) c[k] *= t[k];
                 }
-                if (j + 1 < ss && sub[(j + 1) * ss + i].mapped) {
-                  const Vec2 d = sub[(j + 1) * ss + i].uv[set] - a.uv[set];
-                  if (dot(d, d) < by) by = dot(d, d), jy[set] = d;
+                if (!baker.attr.color0.empty()) {
+                  const auto& rc = (*input.raw_corners)[of];
+                  const auto& b = s.op.barycentric;
+                  for (int k = 0; k < 4; ++k)
+                    c[k] *= static_cast<float>(baker.attr.color0[rc[0]][k] * b[0] + baker.attr.color0[rc[1]][k] * b[1] +
+                                               baker.attr.color0[rc[2]][k] * b[2]);
+                }
+                // One material for all: alpha as the output's mode reads it, each input keeping its look.
+                float alpha = c[3];
+                if (bm.m.alpha_mode == AlphaMode::opaque || opaque_out) alpha = 1;
+                else if (bm.m.alpha_mode == AlphaMode::mask) alpha = alpha >= bm.m.alpha_cutoff ? 1.0f : 0.0f;
+                else if (mask_out) alpha = alpha >= 0.5f ? 1.0f : 0.0f;
+                for (int k = 0; k < 3; ++k) acc_base[k] += c[k];
+                acc_base[3] += alpha;
+                double rough = bm.m.roughness_factor, metal = bm.m.metallic_factor, occl = 1;
+                if (bm.mr) {
+                  const Rgba t = bm.mr.sample(s.uv, jx, jy);
+                  rough *= t[1];
+                  metal *= t[2];
+                }
+                if (bm.occlusion) {
+                  const Rgba t = bm.occlusion.sample(s.uv, jx, jy);
+                  occl = 1 + bm.m.occlusion_strength * (t[0] - 1);
+                }
+                acc_orm[0] += occl;
+                acc_orm[1] += rough;
+                acc_orm[2] += metal;
+                if (has_emissive) {
+                  Rgba e{bm.emissive_linear[0], bm.emissive_linear[1], bm.emissive_linear[2], 1};
+                  if (bm.emissive) {
+                    const Rgba t = bm.emissive.sample(s.uv, jx, jy);
+                    for (int k = 0; k < 3; ++k) e[k] *= t[k];
+                  }
+                  for (int k = 0; k < 3; ++k) acc_em[k] += e[k];
+                }
+                if (n_normal > 0) {
+                  const Vec3 target = baker.shading_normal(s, bm, jx, jy);
+                  for (std::size_t l = 0; l < n_normal; ++l) {
+                    Vec3 n, t;
+                    float w;
+                    baker.frames[l].frame(s.base_face, s.base_bary, s.atlas_uv, frame_cache[l], n, t, w);
+                    const double nn = dot(n, n);
+                    if (!(nn > 0)) {
+                      acc_n[l] += Vec3{0, 0, 1};
+                      continue;
+                    }
+                    n *= 1.0 / std::sqrt(nn);
+                    t -= n * dot(n, t);
+                    const double tt = dot(t, t);
+                    if (!(tt > 0)) {
+                      acc_n[l] += Vec3{0, 0, 1};
+                      continue;
+                    }
+                    t *= 1.0 / std::sqrt(tt);
+                    const Vec3 b = cross(n, t) * w;
+                    acc_n[l] += Vec3{dot(target, t), dot(target, b), dot(target, n)};
+                  }
                 }
               }
-          }
-          if (ss == 1 || mapped == 1) {
-            const Sample* a = nullptr;
-            for (int q = 0; q < ss * ss && !a; ++q)
-              if (sub[q].mapped) a = &sub[q];
-            const auto& inv = cw.inverse[cw.faces[0] == a->base_face ? 0 : 1];
-            for (int axis = 0; axis < 2; ++axis) {
-              const double step = 1.0 / ss * inv_size;
-              Vec2 q = a->atlas_uv + (axis == 0 ? Vec2{step, 0} : Vec2{0, step});
-              std::array<double, 3> w = weights_at(inv, q.x, q.y);
-              double sign = 1;
-              if (std::min({w[0], w[1], w[2]}) < 0) {
-                q = a->atlas_uv - (axis == 0 ? Vec2{step, 0} : Vec2{0, step});
-                w = weights_at(inv, q.x, q.y);
-                sign = -1;
-              }
-              if (std::min({w[0], w[1], w[2]}) < -1e-12) continue;
-              Sample e;
-              e.op = input.base_to_original(a->base_face, w);
-              if (e.op.face == kInvalidId || e.op.face >= baker.original.faces.size()) continue;
-              baker.interpolate_uv(e);
-              for (int set = 0; set < 2; ++set) (axis == 0 ? jx : jy)[set] = (e.uv[set] - a->uv[set]) * sign;
+            if (placed == 0) continue;
+            if (mapped == 0) {
+              ++band_empty;
+              continue;
             }
-          }
-        }
-        // Evaluate the material at every mapped sub-sample and average.
-        double acc_base[4] = {0, 0, 0, 0}, acc_orm[3] = {0, 0, 0}, acc_em[3] = {0, 0, 0};
-        std::fill(acc_n.begin(), acc_n.end(), Vec3{});
-        for (int q = 0; q < ss * ss; ++q) {
-          const Sample& s = sub[q];
-          if (!s.mapped) continue;
-          const FaceId of = s.op.face;
-          const BoundMaterial& bm = baker.materials[baker.material_of(of, baker.materials.size())];
-          Rgba c{static_cast<float>(bm.m.base_color_factor[0]), static_cast<float>(bm.m.base_color_factor[1]),
-                 static_cast<float>(bm.m.base_color_factor[2]), static_cast<float>(bm.m.base_color_factor[3])};
-          if (bm.base) {
-            const Rgba t = bm.base.sample(s.uv, jx, jy);
-            for (int k = 0; k < 4; ++k) c[k] *= t[k];
-          }
-          if (!baker.attr.color0.empty()) {
-            const auto& rc = (*input.raw_corners)[of];
-            const auto& b = s.op.barycentric;
-            for (int k = 0; k < 4; ++k)
-              c[k] *= static_cast<float>(baker.attr.color0[rc[0]][k] * b[0] + baker.attr.color0[rc[1]][k] * b[1] +
-                                         baker.attr.color0[rc[2]][k] * b[2]);
-          }
-          // One material for all: alpha as the output's mode reads it, each input keeping its look.
-          float alpha = c[3];
-          if (bm.m.alpha_mode == AlphaMode::opaque || opaque_out) alpha = 1;
-          else if (bm.m.alpha_mode == AlphaMode::mask) alpha = alpha >= bm.m.alpha_cutoff ? 1.0f : 0.0f;
-          else if (mask_out) alpha = alpha >= 0.5f ? 1.0f : 0.0f;
-          for (int k = 0; k < 3; ++k) acc_base[k] += c[k];
-          acc_base[3] += alpha;
-          double rough = bm.m.roughness_factor, metal = bm.m.metallic_factor, occl = 1;
-          if (bm.mr) {
-            const Rgba t = bm.mr.sample(s.uv, jx, jy);
-            rough *= t[1];
-            metal *= t[2];
-          }
-          if (bm.occlusion) {
-            const Rgba t = bm.occlusion.sample(s.uv, jx, jy);
-            occl = 1 + bm.m.occlusion_strength * (t[0] - 1);
-          }
-          acc_orm[0] += occl;
-          acc_orm[1] += rough;
-          acc_orm[2] += metal;
-          if (has_emissive) {
-            Rgba e{bm.emissive_linear[0], bm.emissive_linear[1], bm.emissive_linear[2], 1};
-            if (bm.emissive) {
-              const Rgba t = bm.emissive.sample(s.uv, jx, jy);
-              for (int k = 0; k < 3; ++k) e[k] *= t[k];
+            const std::size_t texel = static_cast<std::size_t>(ty) * size + tx;
+            const double inv = 1.0 / mapped;
+            std::uint8_t* pb = &base_color.pixels[4 * texel];
+            for (int k = 0; k < 3; ++k) pb[k] = bake_detail::linear_to_srgb8(static_cast<float>(acc_base[k] * inv));
+            pb[3] = bake_detail::unorm8(static_cast<float>(acc_base[3] * inv));
+            std::uint8_t* po = &orm.pixels[3 * texel];
+            for (int k = 0; k < 3; ++k) po[k] = bake_detail::unorm8(static_cast<float>(acc_orm[k] * inv));
+            if (has_emissive) {
+              std::uint8_t* pe = &emissive.pixels[3 * texel];
+              for (int k = 0; k < 3; ++k)
+                pe[k] = bake_detail::linear_to_srgb8(static_cast<float>(acc_em[k] * inv / baker.emissive_scale));
             }
-            for (int k = 0; k < 3; ++k) acc_em[k] += e[k];
-          }
-          if (n_normal > 0) {
-            const Vec3 target = baker.shading_normal(s, bm, jx, jy);
             for (std::size_t l = 0; l < n_normal; ++l) {
-              Vec3 n, t;
-              float w;
-              baker.frames[l].frame(s.base_face, s.base_bary, s.atlas_uv, n, t, w);
-              n = normalized(n);
-              t = normalized(t - n * dot(n, t));
-              if (squared_norm(n) == 0 || squared_norm(t) == 0) {
-                acc_n[l] += Vec3{0, 0, 1};
-                continue;
-              }
-              const Vec3 b = cross(n, t) * w;
-              acc_n[l] += Vec3{dot(target, t), dot(target, b), dot(target, n)};
+              Vec3 n = normalized(acc_n[l]);
+              if (squared_norm(n) == 0) n = {0, 0, 1};
+              std::uint8_t* pn = &normal_images[l].pixels[3 * texel];
+              for (int k = 0; k < 3; ++k) pn[k] = bake_detail::unorm8(static_cast<float>(0.5 * (n[k] + 1)));
             }
+            filled[texel] = 1;
+            ++band_written;
           }
-        }
-        const double inv = 1.0 / mapped;
-        std::uint8_t* pb = &base_color.pixels[4 * texel];
-        for (int k = 0; k < 3; ++k) pb[k] = bake_detail::linear_to_srgb8(static_cast<float>(acc_base[k] * inv));
-        pb[3] = bake_detail::unorm8(static_cast<float>(acc_base[3] * inv));
-        std::uint8_t* po = &orm.pixels[3 * texel];
-        for (int k = 0; k < 3; ++k) po[k] = bake_detail::unorm8(static_cast<float>(acc_orm[k] * inv));
-        if (has_emissive) {
-          std::uint8_t* pe = &emissive.pixels[3 * texel];
-          for (int k = 0; k < 3; ++k)
-            pe[k] = bake_detail::linear_to_srgb8(static_cast<float>(acc_em[k] * inv / baker.emissive_scale));
-        }
-        for (std::size_t l = 0; l < n_normal; ++l) {
-          Vec3 n = normalized(acc_n[l]);
-          if (squared_norm(n) == 0) n = {0, 0, 1};
-          std::uint8_t* pn = &normal_images[l].pixels[3 * texel];
-          for (int k = 0; k < 3; ++k) pn[k] = bake_detail::unorm8(static_cast<float>(0.5 * (n[k] + 1)));
-        }
-        filled[texel] = 1;
-        ++row_written;
       }
-    }
-    written += row_written;
-    empty += row_empty;
+    written += band_written;
+    empty += band_empty;
   };
   try {
-    if (!parallel_for(static_cast<std::size_t>(size), options.threads, row, 1, cancel))
+    if (!parallel_for(bands, options.threads, band, 1, cancel))
       return make_error(ErrorKind::canceled, "canceled", "the bake was canceled");
   } catch (const std::bad_alloc&) {
     return make_error(ErrorKind::too_large, "bake_out_of_memory", "not enough memory to bake the atlas");
@@ -656,54 +705,60 @@ Result<BakeResult> bake_appearance(const BakeInput& input, const BakeOptions& op
   const double pass_seconds = std::chrono::duration<double>(Clock::now() - t_pass).count();
 
   // Dilation: per cell (chart box plus its gutter), then the texels of no cell from the nearest
-  // cell texel, so that mipmaps do not bleed one chart into another.
+  // cell texel of their row (or the nearest row with cells), so that mipmaps do not bleed one
+  // chart into another.
   const auto t_dilate = Clock::now();
   std::vector<Image*> maps = {&base_color, &orm};
   if (has_emissive) maps.push_back(&emissive);
   for (Image& im : normal_images) maps.push_back(&im);
-  std::vector<std::uint32_t> source_of(texels, kInvalidId);
   const int g = atlas.gutter;
-  parallel_for(charts.size(), options.threads, [&](std::size_t c) {
-    thread_local std::vector<std::uint32_t> queue;
+  std::vector<std::array<int, 4>> cells(charts.size());
+  std::vector<std::vector<std::pair<int, int>>> row_cells(size);
+  for (std::size_t c = 0; c < charts.size(); ++c) {
     const ChartWalk& w = charts[c];
-    dilate_cell(std::max(0, w.x0 - g), std::max(0, w.y0 - g), std::min(size, w.x1 + g), std::min(size, w.y1 + g), size,
-                filled, source_of, queue);
+    cells[c] = {std::max(0, w.x0 - g), std::max(0, w.y0 - g), std::min(size, w.x1 + g), std::min(size, w.y1 + g)};
+    for (int y = cells[c][1]; y < cells[c][3]; ++y) row_cells[y].push_back({cells[c][0], cells[c][2]});
+  }
+  parallel_for(charts.size(), options.threads, [&](std::size_t c) {
+    dilate_cell(cells[c][0], cells[c][1], cells[c][2], cells[c][3], size, filled, maps);
   });
-  {
-    std::vector<std::uint8_t> in_cell(texels, 0);
-    std::vector<std::uint32_t> queue;
-    for (std::size_t i = 0; i < texels; ++i)
-      if (source_of[i] != kInvalidId) {
-        in_cell[i] = 1;
-        queue.push_back(static_cast<std::uint32_t>(i));
+  auto copy_texel = [&](std::size_t dst, std::size_t src) {
+    for (Image* im : maps) {
+      const int ch = im->channels;
+      std::copy_n(&im->pixels[src * ch], ch, &im->pixels[dst * ch]);
+    }
+  };
+  parallel_for(static_cast<std::size_t>(size), options.threads, [&](std::size_t yi) {
+    auto& spans = row_cells[yi];
+    if (spans.empty()) return;
+    std::sort(spans.begin(), spans.end());
+    const std::size_t row = yi * size;
+    int x = 0;
+    for (std::size_t s = 0; s <= spans.size(); ++s) {
+      const int gap_end = s < spans.size() ? spans[s].first : size;
+      for (; x < gap_end; ++x) {
+        const int left = s > 0 ? spans[s - 1].second - 1 : -1, right = s < spans.size() ? spans[s].first : -1;
+        const int from = left < 0 ? right : (right < 0 || x - left <= right - x ? left : right);
+        copy_texel(row + x, row + from);
       }
-    // The rest of the atlas (unused cells, the strip right of and below the grid): breadth first
-    // from the dilated cells, so its colours continue theirs.
-    for (std::size_t q = 0; q < queue.size(); ++q) {
-      const std::uint32_t i = queue[q];
-      const int x = static_cast<int>(i % size), y = static_cast<int>(i / size);
-      const int nx[4] = {x - 1, x + 1, x, x};
-      const int ny[4] = {y, y, y - 1, y + 1};
-      for (int d = 0; d < 4; ++d) {
-        if (nx[d] < 0 || nx[d] >= size || ny[d] < 0 || ny[d] >= size) continue;
-        const std::uint32_t j = static_cast<std::uint32_t>(ny[d]) * size + nx[d];
-        if (source_of[j] != kInvalidId) continue;
-        source_of[j] = source_of[i];
-        queue.push_back(j);
+      if (s < spans.size()) x = std::max(x, spans[s].second);
+    }
+  }, 8);
+  std::vector<int> cell_rows;
+  for (int y = 0; y < size; ++y)
+    if (!row_cells[y].empty()) cell_rows.push_back(y);
+  if (!cell_rows.empty()) {
+    for (int y = 0; y < size; ++y) {
+      if (!row_cells[y].empty()) continue;
+      const auto it = std::lower_bound(cell_rows.begin(), cell_rows.end(), y);
+      int from = it == cell_rows.end() ? cell_rows.back() : *it;
+      if (it != cell_rows.begin() && (it == cell_rows.end() || y - *(it - 1) <= *it - y)) from = *(it - 1);
+      for (Image* im : maps) {
+        const std::size_t bytes = static_cast<std::size_t>(size) * im->channels;
+        std::copy_n(&im->pixels[static_cast<std::size_t>(from) * bytes], bytes, &im->pixels[static_cast<std::size_t>(y) * bytes]);
       }
     }
   }
-  parallel_for(static_cast<std::size_t>(size), options.threads, [&](std::size_t y) {
-    for (std::size_t x = 0; x < static_cast<std::size_t>(size); ++x) {
-      const std::size_t i = y * size + x;
-      const std::uint32_t s = source_of[i];
-      if (s == kInvalidId || s == i) continue;
-      for (Image* im : maps) {
-        const int ch = im->channels;
-        std::copy_n(&im->pixels[static_cast<std::size_t>(s) * ch], ch, &im->pixels[i * ch]);
-      }
-    }
-  }, 16);
   const double dilate_seconds = std::chrono::duration<double>(Clock::now() - t_dilate).count();
 
   // The one material.

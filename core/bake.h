@@ -87,7 +87,11 @@ struct OriginalPoint {
 using BaseToOriginal = std::function<OriginalPoint(FaceId base_face, const std::array<double, 3>& bary)>;
 
 struct BakeOptions {
-  int supersample = 2;          // texel samples per axis (2 = 4 samples a texel): anti-aliasing
+  // Texel samples per axis (2 = 4 samples a texel): anti-aliasing. 0 = auto: 2 where the atlas has
+  // fewer than 64 texels per original face, else 1 (a texel then lies within one original
+  // triangle; the source textures are filtered at the texel's footprint either way). Changed from
+  // a fixed 2: at 4096^2 (bunny_hr: 222 texels a face) 4 samples cost 4x and change nothing visible.
+  int supersample = 0;
   bool normal_maps = true;      // one tangent-space normal map per level (not for the finest, see below)
   // A level whose faces are already this many times the original's needs no normal map: its own
   // geometry carries the shading (saves a map the size of the atlas for the finest level).

@@ -25,10 +25,10 @@ struct Tables {
   }
 };
 
-const Tables& tables() {
-  static const Tables t;
-  return t;
-}
+// Built before main (nothing samples a texture during static initialization), so that the hot
+// paths do not test a function-local static's guard.
+const Tables kTables;
+const Tables& tables() { return kTables; }
 
 int wrap(int i, int n, TextureWrap mode) {
   switch (mode) {
@@ -130,8 +130,10 @@ Rgba SourceTexture::bilinear(const Level& level, double u, double v, TextureWrap
   const double big = 1 << 30;
   const int ix = static_cast<int>(std::clamp(fx0, -big, big)), iy = static_cast<int>(std::clamp(fy0, -big, big));
   const float ax = static_cast<float>(x - fx0), ay = static_cast<float>(y - fy0);
-  const int x0 = wrap(ix, level.width, wrap_s), x1 = wrap(ix + 1, level.width, wrap_s);
-  const int y0 = wrap(iy, level.height, wrap_t), y1 = wrap(iy + 1, level.height, wrap_t);
+  // Inside the image no wrap mode changes anything (and wrap() divides).
+  int x0 = ix, x1 = ix + 1, y0 = iy, y1 = iy + 1;
+  if (ix < 0 || ix + 1 >= level.width) x0 = wrap(ix, level.width, wrap_s), x1 = wrap(ix + 1, level.width, wrap_s);
+  if (iy < 0 || iy + 1 >= level.height) y0 = wrap(iy, level.height, wrap_t), y1 = wrap(iy + 1, level.height, wrap_t);
   const Rgba a = fetch(level, x0, y0), b = fetch(level, x1, y0), c = fetch(level, x0, y1), d = fetch(level, x1, y1);
   Rgba r;
   for (int k = 0; k < 4; ++k) {

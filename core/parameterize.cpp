@@ -509,6 +509,36 @@ void PatchParameterization::build_locator(double tolerance) {
   }
 }
 
+PatchParameterization::Location PatchParameterization::locate(Vec2 p, FaceId hint) const {
+  if (hint < faces.size() && std::isfinite(p.x) && std::isfinite(p.y)) {
+    const Triangle& t = faces[hint];
+    const Vec2 a = uv[t[0]], b = uv[t[1]], c = uv[t[2]];
+    const double doubled = cross(b - a, c - a);
+    if (std::abs(doubled) > kMinUvDoubleArea) {
+      const double l0 = cross(b - p, c - p) / doubled;
+      const double l1 = cross(c - p, a - p) / doubled;
+      const double l2 = 1.0 - l0 - l1;
+      if (l0 >= 0 && l1 >= 0 && l2 >= 0) return location_in(hint, {l0, l1, l2}, 0);
+    }
+  }
+  return locate(p);
+}
+
+PatchParameterization::Location PatchParameterization::location_in(FaceId f, const std::array<double, 3>& bary,
+                                                                   double snapped) const {
+  Location result;
+  result.face = f;
+  result.barycentric = bary;
+  result.snapped_distance = snapped;
+  const Triangle& t = faces[f];
+  result.position = positions[t[0]] * bary[0] + positions[t[1]] * bary[1] + positions[t[2]] * bary[2];
+  result.source_face = source_face[f];
+  const auto& cb = corner_in_source[f];
+  for (int k = 0; k < 3; ++k)
+    result.source_barycentric[k] = cb[0][k] * bary[0] + cb[1][k] * bary[1] + cb[2][k] * bary[2];
+  return result;
+}
+
 PatchParameterization::Location PatchParameterization::locate(Vec2 p) const {
   Location result;
   if (grid_nx_ == 0 || !std::isfinite(p.x) || !std::isfinite(p.y)) return result;
@@ -560,20 +590,7 @@ PatchParameterization::Location PatchParameterization::locate(Vec2 p) const {
     }
   }
   if (best == kInvalidId || best_distance > grid_tolerance_) return result;
-
-  result.face = best;
-  result.barycentric = best_bary;
-  result.snapped_distance = best_distance;
-  const Triangle& t = faces[best];
-  result.position = positions[t[0]] * best_bary[0] + positions[t[1]] * best_bary[1] +
-                    positions[t[2]] * best_bary[2];
-  result.source_face = source_face[best];
-  const auto& cb = corner_in_source[best];
-  for (int k = 0; k < 3; ++k) {
-    result.source_barycentric[k] =
-        cb[0][k] * best_bary[0] + cb[1][k] * best_bary[1] + cb[2][k] * best_bary[2];
-  }
-  return result;
+  return location_in(best, best_bary, best_distance);
 }
 
 }  // namespace pdemesh

@@ -81,11 +81,16 @@ struct PatchParameterization {
   // Inverse map: the surface point whose parameter is p. Points within locate_tolerance outside
   // every parameter triangle snap onto the nearest one; farther points are not found.
   Location locate(Vec2 p) const;
+  // The same, trying face `hint` first (the face of a previous nearby query; kInvalidId: none):
+  // queries in scan order (the baker's texel rows) mostly stay in one face. Where p lies on an
+  // edge, the answer may be either face's (the same surface point).
+  Location locate(Vec2 p, FaceId hint) const;
 
   // (Re)builds the point locator from uv and faces; parameterize_patch calls it.
   void build_locator(double tolerance);
 
  private:
+  Location location_in(FaceId f, const std::array<double, 3>& bary, double snapped) const;
   // Uniform grid over the uv bounding box; every face is listed in each cell its bounding box,
   // widened by the tolerance, overlaps, so a query only scans its own cell.
   double grid_x0_ = 0, grid_y0_ = 0, grid_cell_ = 1, grid_tolerance_ = 0;

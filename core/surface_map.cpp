@@ -104,9 +104,18 @@ Result<BaseToOriginal> make_base_to_original(const TriangleMesh& original, const
   return BaseToOriginal([tables = std::move(tables), param](FaceId base_face, const std::array<double, 3>& bary) {
     OriginalPoint out;
     if (base_face >= param->size()) return out;
+    // The baker asks in scan order: the previous answer's face, per thread, is tried first (a
+    // stale hint is harmless: locate checks that it holds the point).
+    struct Hint {
+      const Tables* owner = nullptr;
+      FaceId base = kInvalidId, face = kInvalidId;
+    };
+    thread_local Hint hint;
+    const FaceId h = hint.owner == tables.get() && hint.base == base_face ? hint.face : kInvalidId;
     const PatchParameterization::Location l =
-        (*param)[base_face].locate(parameter_triangle::from_barycentric(bary));
+        (*param)[base_face].locate(parameter_triangle::from_barycentric(bary), h);
     if (!l.found()) return out;
+    hint = {tables.get(), base_face, l.face};
     const std::vector<FaceId>& disk_face = tables->disk_face[base_face];
     if (l.source_face >= disk_face.size()) return out;
     const FaceId c = disk_face[l.source_face];

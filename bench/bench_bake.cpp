@@ -1,0 +1,171 @@
+// Bake benchmark (issue 16): bunny_hr, 200 base faces, levels 0-4 (--fit surface), a synthetic
+// material (a 1024^2 sRGB base-colour texture and a 512^2 metallic-roughness texture on a planar
+// UV projection, vertex colours, NORMAL), baked into 1024^2 and 4096^2 atlases with a normal map
+// per level below the original's face count. Prints seconds (wall and CPU) per step; with --job,
+// also the whole pipeline's wall time for the same job, the reference for the "+50 %" target.
+// Targets: 4096^2 in <= 2 s on 2 cores; 1024^2 adds <= 50 % to the job's wall time.
+// Usage: bench_bake [--job] [--threads N] [--supersample N] [--size N] [--no-normal-maps]
+#include <sys/resource.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "core/bake.h"
+#include "core/normals.h"
+#include "core/pipeline.h"
+#include "core/surface_map.h"
+#include "tests/bake_support.h"
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double seconds_since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
+
+double cpu_seconds() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return static_cast<double>(u.ru_utime.tv_sec + u.ru_stime.tv_sec) +
+         1e-6 * static_cast<double>(u.ru_utime.tv_usec + u.ru_stime.tv_usec);
+}
+
+std::string shared(const std::string& rel) {
+  const char* env = std::getenv("PDEMESH_SHARED_DATA");
+  const std::filesystem::path p = std::filesystem::path(env && *env ? env : PDEMESH_SHARED_DATA_DEFAULT) / rel;
+  return std::filesystem::exists(p) ? p.string() : std::string();
+}
+
+pdemesh::Image synthetic_image(int size, int channels, bool data) {
+  pdemesh::Image im;
+  im.width = im.height = size;
+  im.channels = channels;
+  im.pixels.resize(static_cast<std::size_t>(size) * size * channels);
+  for (int y = 0; y < size; ++y)
+    for (int x = 0; x < size; ++x) {
+      std::uint8_t* p = &im.pixels[(static_cast<std::size_t>(y) * size + x) * channels];
+      const bool check = ((x / 32) + (y / 32)) % 2;
+      p[0] = static_cast<std::uint8_t>(data ? 255 : (check ? 230 : 40));
+      p[1] = static_cast<std::uint8_t>(data ? 64 + (x * 128) / size : (x * 255) / size);
+      p[2] = static_cast<std::uint8_t>(data ? (check ? 0 : 255) : (y * 255) / size);
+      if (channels == 4) p[3] = 255;
+    }
+  return im;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  using namespace pdemesh;
+  bool job = false, normal_maps = true;
+  int threads = 2, supersample = BakeOptions{}.supersample;
+  std::vector<int> sizes = {1024, 4096};
+  for (int i = 1; i < argc; ++i) {
+    if (!std::strcmp(argv[i], "--job")) job = true;
+    else if (!std::strcmp(argv[i], "--no-normal-maps")) normal_maps = false;
+    else if (!std::strcmp(argv[i], "--threads") && i + 1 < argc) threads = std::atoi(argv[++i]);
+    else if (!std::strcmp(argv[i], "--supersample") && i + 1 < argc) supersample = std::atoi(argv[++i]);
+    else if (!std::strcmp(argv[i], "--size") && i + 1 < argc) sizes = {std::atoi(argv[++i])};
+  }
+  const std::string path = shared("original/stanford-bunny/bunny_hr.obj");
+  if (path.empty()) {
+    std::printf("bunny_hr absent (../shared/data): skipped\n");
+    return 0;
+  }
+  auto t0 = Clock::now();
+  Result<test::RealLevels> real = test::build_real_levels(path, 200, 4);
+  if (!real) {
+    std::printf("levels failed [%s] %s\n", real.error().code.c_str(), real.error().message.c_str());
+    return 1;
+  }
+  std::printf("bunny_hr: %zu original faces, %zu base faces, levels 0-4 built in %.2f s\n", real->original.faces.size(),
+              real->base.faces.size(), seconds_since(t0));
+
+  // The synthetic appearance, per cleaned vertex (raw = cleaned here).
+  const TriangleMesh& orig = real->original;
+  Appearance app;
+  app.images.push_back(synthetic_image(1024, 3, false));
+  app.images.push_back(synthetic_image(512, 3, true));
+  Material m;
+  m.base_color_texture.image = 0;
+  m.metallic_roughness_texture.image = 1;
+  app.materials.push_back(m);
+  Vec3 lo{1e300, 1e300, 1e300}, hi{-1e300, -1e300, -1e300};
+  for (const Vec3& p : orig.positions)
+    for (int c = 0; c < 3; ++c) lo[c] = std::min(lo[c], p[c]), hi[c] = std::max(hi[c], p[c]);
+  for (const Vec3& p : orig.positions) {
+    app.attributes.uv0.push_back({(p.x - lo.x) / (hi.x - lo.x), (hi.y - p.y) / (hi.y - lo.y)});
+    app.attributes.color0.push_back({1.0f, static_cast<float>(0.5 + 0.5 * (p.z - lo.z) / (hi.z - lo.z)), 1.0f, 1.0f});
+  }
+  app.attributes.normals = compute_vertex_normals(orig);
+  std::vector<std::array<VertexId, 3>> raw_corners(orig.faces.begin(), orig.faces.end());
+  std::vector<FaceId> raw_face(orig.faces.size());
+  for (FaceId f = 0; f < raw_face.size(); ++f) raw_face[f] = f;
+
+  t0 = Clock::now();
+  Result<BaseToOriginal> map = make_base_to_original(orig, real->layout, real->params);
+  if (!map) return 1;
+  const double map_seconds = seconds_since(t0);
+
+  for (int size : sizes) {
+    const double c0 = cpu_seconds();
+    t0 = Clock::now();
+    Result<Atlas> atlas = build_atlas(real->base, {size, 4});
+    if (!atlas) return 1;
+    const double atlas_seconds = seconds_since(t0);
+    t0 = Clock::now();
+    std::vector<TexturedLevel> textured;
+    for (const TriangleMesh& l : real->levels.levels) {
+      Result<TexturedLevel> t = texture_level(l, real->levels.origins, real->base, *atlas);
+      if (!t) return 1;
+      textured.push_back(std::move(t.value()));
+    }
+    const double level_seconds = seconds_since(t0);
+    BakeInput in;
+    in.original = &orig;
+    in.appearance = &app;
+    in.raw_corners = &raw_corners;
+    in.raw_face = &raw_face;
+    in.base_to_original = *map;
+    in.atlas = &*atlas;
+    for (const TexturedLevel& t : textured) in.levels.push_back(&t);
+    BakeOptions o;
+    o.threads = threads;
+    o.supersample = supersample;
+    o.normal_maps = normal_maps;
+    t0 = Clock::now();
+    Result<BakeResult> r = bake_appearance(in, o);
+    const double bake_seconds = seconds_since(t0);
+    if (!r) {
+      std::printf("bake failed [%s] %s\n", r.error().code.c_str(), r.error().message.c_str());
+      return 1;
+    }
+    std::size_t normal_maps = 0;
+    for (int k : r->normal_map) normal_maps += k >= 0;
+    std::printf("atlas %d^2 (%zu charts, %zu paired faces, utilisation %.1f %%): map %.3f s, atlas %.3f s, "
+                "textured levels %.3f s, bake %.3f s (%zu texels, %zu empty; %zu normal maps), CPU %.2f s, "
+                "%d threads, supersample %d\n",
+                size, atlas->charts, atlas->paired_faces, 100 * atlas->texel_utilisation, map_seconds, atlas_seconds,
+                level_seconds, bake_seconds, r->maps[0].texels_written, r->maps[0].texels_empty, normal_maps,
+                cpu_seconds() - c0, threads, supersample);
+  }
+
+  if (job) {
+    Result<ReadResult> read = read_mesh_file(path);
+    if (!read) return 1;
+    PipelineOptions options;
+    options.levels = 4;
+    options.base_faces = 200;
+    options.threads = threads;
+    PipelineContext context;
+    t0 = Clock::now();
+    Result<PipelineResult> result = run_pipeline(read->mesh, options, context);
+    if (!result) return 1;
+    std::printf("job (bunny_hr, levels 0-4, 200 base faces, %d threads): %.2f s wall\n", threads, seconds_since(t0));
+  }
+  return 0;
+}
