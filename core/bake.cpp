@@ -30,7 +30,7 @@ using Clock = std::chrono::steady_clock;
 constexpr int kMaxSupersample = 4;
 // BakeOptions::supersample = 0 (auto) takes one sample a texel from this many texels per original
 // face on (see the loop).
-constexpr double kAutoTexelsPerFace = 64;
+constexpr double kAutoTexelsPerFace = 32;
 // Texel rows per work item of the texel loop.
 constexpr int kBandRows = 4;
 
@@ -405,6 +405,113 @@ void dilate_cell(int x0, int y0, int x1, int y1, int size, const std::vector<std
   }
 }
 
+// An atlas rasterized at one image size: the charts as texel boxes, per texel row the charts
+// crossing it, and which texels a pass filled.
+struct Raster {
+  int size = 0;
+  int gutter = 0;
+  std::vector<ChartWalk> charts;
+  std::vector<std::vector<std::uint32_t>> row_charts;
+  std::vector<std::uint8_t> filled;
+  std::size_t written = 0, empty = 0;
+};
+
+Result<Raster> make_raster(const Atlas& atlas, int size, int gutter) {
+  Raster R;
+  R.size = size;
+  R.gutter = gutter;
+  R.charts.resize(atlas.charts);
+  std::vector<int> chart_faces(atlas.charts, 0);
+  std::vector<std::array<double, 4>> box(atlas.charts, {1e300, 1e300, -1e300, -1e300});
+  for (FaceId f = 0; f < atlas.faces.size(); ++f) {
+    const ChartPlacement& p = atlas.faces[f];
+    if (p.chart >= atlas.charts) return bad_input("an atlas face names no chart");
+    ChartWalk& c = R.charts[p.chart];
+    if (chart_faces[p.chart] >= 2) return bad_input("an atlas chart holds more than two faces");
+    c.faces[chart_faces[p.chart]] = f;
+    c.inverse[chart_faces[p.chart]] = inverse_placement(p);
+    ++chart_faces[p.chart];
+    for (const Vec2& q : {p.origin, p.origin + p.axis_u, p.origin + p.axis_v}) {
+      auto& b = box[p.chart];
+      b[0] = std::min(b[0], q.x * size);
+      b[1] = std::min(b[1], q.y * size);
+      b[2] = std::max(b[2], q.x * size);
+      b[3] = std::max(b[3], q.y * size);
+    }
+  }
+  R.row_charts.resize(size);
+  for (std::size_t c = 0; c < R.charts.size(); ++c) {
+    ChartWalk& w = R.charts[c];
+    w.x0 = std::clamp(static_cast<int>(std::floor(box[c][0])), 0, size);
+    w.y0 = std::clamp(static_cast<int>(std::floor(box[c][1])), 0, size);
+    w.x1 = std::clamp(static_cast<int>(std::ceil(box[c][2])), 0, size);
+    w.y1 = std::clamp(static_cast<int>(std::ceil(box[c][3])), 0, size);
+    for (int y = w.y0; y < w.y1; ++y) R.row_charts[y].push_back(static_cast<std::uint32_t>(c));
+  }
+  R.filled.assign(static_cast<std::size_t>(size) * size, 0);
+  return R;
+}
+
+// Dilation: per cell (chart box plus its gutter), then the texels of no cell from the nearest
+// cell texel of their row (or the nearest row with cells), so that mipmaps do not bleed one
+// chart into another. Cells of a raster smaller than the atlas may share a texel (boxes round
+// outwards): then they are filled one after the other.
+void dilate(const Raster& R, const std::vector<Image*>& maps, int threads) {
+  const int size = R.size, g = R.gutter;
+  std::vector<std::array<int, 4>> cells(R.charts.size());
+  std::vector<std::vector<std::pair<int, int>>> row_cells(size);
+  for (std::size_t c = 0; c < R.charts.size(); ++c) {
+    const ChartWalk& w = R.charts[c];
+    cells[c] = {std::max(0, w.x0 - g), std::max(0, w.y0 - g), std::min(size, w.x1 + g), std::min(size, w.y1 + g)};
+    for (int y = cells[c][1]; y < cells[c][3]; ++y) row_cells[y].push_back({cells[c][0], cells[c][2]});
+  }
+  bool disjoint = true;
+  for (int y = 0; y < size && disjoint; ++y) {
+    auto spans = row_cells[y];
+    std::sort(spans.begin(), spans.end());
+    for (std::size_t i = 1; i < spans.size(); ++i) disjoint = disjoint && spans[i].first >= spans[i - 1].second;
+  }
+  parallel_for(R.charts.size(), disjoint ? threads : 1, [&](std::size_t c) {
+    dilate_cell(cells[c][0], cells[c][1], cells[c][2], cells[c][3], size, R.filled, maps);
+  });
+  auto copy_texel = [&](std::size_t dst, std::size_t src) {
+    for (Image* im : maps) {
+      const int ch = im->channels;
+      std::copy_n(&im->pixels[src * ch], ch, &im->pixels[dst * ch]);
+    }
+  };
+  parallel_for(static_cast<std::size_t>(size), threads, [&](std::size_t yi) {
+    auto& spans = row_cells[yi];
+    if (spans.empty()) return;
+    std::sort(spans.begin(), spans.end());
+    const std::size_t row = yi * size;
+    int x = 0;
+    for (std::size_t s = 0; s <= spans.size(); ++s) {
+      const int gap_end = s < spans.size() ? spans[s].first : size;
+      for (; x < gap_end; ++x) {
+        const int left = s > 0 ? spans[s - 1].second - 1 : -1, right = s < spans.size() ? spans[s].first : -1;
+        const int from = left < 0 ? right : (right < 0 || x - left <= right - x ? left : right);
+        copy_texel(row + x, row + from);
+      }
+      if (s < spans.size()) x = std::max(x, spans[s].second);
+    }
+  }, 8);
+  std::vector<int> cell_rows;
+  for (int y = 0; y < size; ++y)
+    if (!row_cells[y].empty()) cell_rows.push_back(y);
+  if (cell_rows.empty()) return;
+  for (int y = 0; y < size; ++y) {
+    if (!row_cells[y].empty()) continue;
+    const auto it = std::lower_bound(cell_rows.begin(), cell_rows.end(), y);
+    int from = it == cell_rows.end() ? cell_rows.back() : *it;
+    if (it != cell_rows.begin() && (it == cell_rows.end() || y - *(it - 1) <= *it - y)) from = *(it - 1);
+    for (Image* im : maps) {
+      const std::size_t bytes = static_cast<std::size_t>(size) * im->channels;
+      std::copy_n(&im->pixels[static_cast<std::size_t>(from) * bytes], bytes, &im->pixels[static_cast<std::size_t>(y) * bytes]);
+    }
+  }
+}
+
 }  // namespace
 
 Result<BakeResult> bake_appearance(const BakeInput& input, const BakeOptions& options,
@@ -431,7 +538,6 @@ Result<BakeResult> bake_appearance(const BakeInput& input, const BakeOptions& op
   if (Status s = baker.prepare(); !s) return s.error();
 
   const int size = atlas.size;
-  const std::size_t texels = static_cast<std::size_t>(size) * size;
   const bool has_emissive = baker.emissive_scale > 0;
   BakeResult result;
   result.has_vertex_colors = !baker.attr.color0.empty();
@@ -449,88 +555,75 @@ Result<BakeResult> bake_appearance(const BakeInput& input, const BakeOptions& op
   }
   const std::size_t n_normal = baker.frames.size();
 
-  auto make_image = [&](int channels) {
+  // Normal maps at most normal_map_size a side (same layout: UVs are fractions of the image).
+  int normal_size = size;
+  while (normal_size > std::max(64, options.normal_map_size)) normal_size /= 2;
+  Result<Raster> colour_raster = make_raster(atlas, size, atlas.gutter);
+  if (!colour_raster) return colour_raster.error();
+  Raster& CR = *colour_raster;
+  std::optional<Raster> normal_raster;
+  if (n_normal > 0 && normal_size < size) {
+    Result<Raster> r = make_raster(atlas, normal_size, std::max(1, atlas.gutter * normal_size / size));
+    if (!r) return r.error();
+    normal_raster = std::move(r.value());
+  }
+  Raster& NR = normal_raster ? *normal_raster : CR;
+
+  auto make_image = [](int side, int channels) {
     Image im;
-    im.width = im.height = size;
+    im.width = im.height = side;
     im.channels = channels;
-    im.pixels.assign(texels * channels, 0);
+    im.pixels.assign(static_cast<std::size_t>(side) * side * channels, 0);
     return im;
   };
   // Allocated (and so zeroed and faulted in) in parallel: at 4096^2 with five normal maps that is
   // 350 MB.
   Image base_color, orm, emissive;
   std::vector<Image> normal_images(n_normal);
-  std::vector<std::uint8_t> filled;
-  parallel_for(4 + n_normal, options.threads, [&](std::size_t i) {
-    if (i == 0) base_color = make_image(4);
-    else if (i == 1) orm = make_image(3);
-    else if (i == 2) { if (has_emissive) emissive = make_image(3); }
-    else if (i == 3) filled.assign(texels, 0);
-    else normal_images[i - 4] = make_image(3);
-  });
-
-  // Charts as texel boxes, and per texel row the charts crossing it.
-  std::vector<ChartWalk> charts(atlas.charts);
-  std::vector<int> chart_faces(atlas.charts, 0);
-  std::vector<std::array<double, 4>> box(atlas.charts, {1e300, 1e300, -1e300, -1e300});
-  for (FaceId f = 0; f < nb; ++f) {
-    const ChartPlacement& p = atlas.faces[f];
-    if (p.chart >= atlas.charts) return bad_input("an atlas face names no chart");
-    ChartWalk& c = charts[p.chart];
-    if (chart_faces[p.chart] >= 2) return bad_input("an atlas chart holds more than two faces");
-    c.faces[chart_faces[p.chart]] = f;
-    c.inverse[chart_faces[p.chart]] = inverse_placement(p);
-    ++chart_faces[p.chart];
-    for (const Vec2& q : {p.origin, p.origin + p.axis_u, p.origin + p.axis_v}) {
-      auto& b = box[p.chart];
-      b[0] = std::min(b[0], q.x * size);
-      b[1] = std::min(b[1], q.y * size);
-      b[2] = std::max(b[2], q.x * size);
-      b[3] = std::max(b[3], q.y * size);
+  parallel_for(3 + n_normal, options.threads, [&](std::size_t i) {
+    if (i == 0) base_color = make_image(size, 4);
+    else if (i == 1) orm = make_image(size, 3);
+    else if (i == 2) {
+      if (has_emissive) emissive = make_image(size, 3);
+    } else {
+      normal_images[i - 3] = make_image(NR.size, 3);
     }
-  }
-  std::vector<std::vector<std::uint32_t>> row_charts(size);
-  for (std::size_t c = 0; c < charts.size(); ++c) {
-    ChartWalk& w = charts[c];
-    w.x0 = std::clamp(static_cast<int>(std::floor(box[c][0])), 0, size);
-    w.y0 = std::clamp(static_cast<int>(std::floor(box[c][1])), 0, size);
-    w.x1 = std::clamp(static_cast<int>(std::ceil(box[c][2])), 0, size);
-    w.y1 = std::clamp(static_cast<int>(std::ceil(box[c][3])), 0, size);
-    for (int y = w.y0; y < w.y1; ++y) row_charts[y].push_back(static_cast<std::uint32_t>(c));
-  }
+  });
 
   // Sub-samples per texel axis: "auto" supersamples only where a texel is coarse against the
   // original's triangles (below kAutoTexelsPerFace texels per face); finer atlases gain nothing
   // from it but the cost (bunny_hr at 4096^2: 222 texels a face).
-  int ss = options.supersample;
-  if (ss == 0) {
-    const double texels_per_face =
-        atlas.texel_utilisation * static_cast<double>(texels) / std::max(1.0, original_faces);
-    ss = texels_per_face >= kAutoTexelsPerFace ? 1 : 2;
-  }
-  const double inv_size = 1.0 / size;
+  auto samples_per_axis = [&](int side) {
+    if (options.supersample > 0) return options.supersample;
+    const double texels_per_face = atlas.texel_utilisation * static_cast<double>(side) * side / std::max(1.0, original_faces);
+    return texels_per_face >= kAutoTexelsPerFace ? 1 : 2;
+  };
   const bool any_uv = !baker.attr.uv0.empty() || !baker.attr.uv1.empty();
   const bool opaque_out = baker.alpha_mode == AlphaMode::opaque;
   const bool mask_out = baker.alpha_mode == AlphaMode::mask;
-  std::atomic<std::size_t> written{0}, empty{0};
   const std::size_t n_orig_faces = baker.original.faces.size();
 
   // Texel rows are baked in bands of kBandRows: within a band every sub-sample has neighbours on
   // both axes, whose UV differences give the footprint without extra mappings.
+  // One pass over a raster: the colour maps, the normal maps, or both (same size).
+  auto run_pass = [&](Raster& R, bool colours, bool normals) -> bool {
+  const int ss = samples_per_axis(R.size);
+  const int size = R.size;
+  const double inv_size = 1.0 / size;
   const std::size_t bands = (static_cast<std::size_t>(size) + kBandRows - 1) / kBandRows;
-  const auto t_pass = Clock::now();
+  std::atomic<std::size_t> written{0}, empty{0};
   auto band = [&](std::size_t bi) {
     const int by0 = static_cast<int>(bi) * kBandRows, by1 = std::min(size, by0 + kBandRows);
     thread_local std::vector<Sample> grid;
-    std::vector<Vec3> acc_n(n_normal);
-    std::vector<FaceId> frame_cache(n_normal, kInvalidId);
+    std::vector<Vec3> acc_n(normals ? n_normal : 0);
+    std::vector<FaceId> frame_cache(normals ? n_normal : 0, kInvalidId);
     std::vector<std::uint32_t> seen;
     std::size_t band_written = 0, band_empty = 0;
     for (int y = by0; y < by1; ++y)
-      for (std::uint32_t ci : row_charts[y]) {
+      for (std::uint32_t ci : R.row_charts[y]) {
         if (std::find(seen.begin(), seen.end(), ci) != seen.end()) continue;
         seen.push_back(ci);
-        const ChartWalk& cw = charts[ci];
+        const ChartWalk& cw = R.charts[ci];
         const int ty0 = std::max(by0, cw.y0), ty1 = std::min(by1, cw.y1);
         const int W = (cw.x1 - cw.x0) * ss, H = (ty1 - ty0) * ss;
         grid.assign(static_cast<std::size_t>(W) * H, Sample{});
@@ -601,6 +694,7 @@ Result<BakeResult> bake_appearance(const BakeInput& input, const BakeOptions& op
                 if (any_uv) footprint(sx, sy, jx, jy);
                 const FaceId of = s.op.face;
                 const BoundMaterial& bm = baker.materials[baker.material_of(of, baker.materials.size())];
+                if (colours) {
                 Rgba c{static_cast<float>(bm.m.base_color_factor[0]), static_cast<float>(bm.m.base_color_factor[1]),
                        static_cast<float>(bm.m.base_color_factor[2]), static_cast<float>(bm.m.base_color_factor[3])};
                 if (bm.base) {
@@ -642,7 +736,8 @@ Result<BakeResult> bake_appearance(const BakeInput& input, const BakeOptions& op
                   }
                   for (int k = 0; k < 3; ++k) acc_em[k] += e[k];
                 }
-                if (n_normal > 0) {
+                }
+                if (normals) {
                   const Vec3 target = baker.shading_normal(s, bm, jx, jy);
                   for (std::size_t l = 0; l < n_normal; ++l) {
                     Vec3 n, t;
@@ -673,6 +768,7 @@ Result<BakeResult> bake_appearance(const BakeInput& input, const BakeOptions& op
             }
             const std::size_t texel = static_cast<std::size_t>(ty) * size + tx;
             const double inv = 1.0 / mapped;
+            if (colours) {
             std::uint8_t* pb = &base_color.pixels[4 * texel];
             for (int k = 0; k < 3; ++k) pb[k] = bake_detail::linear_to_srgb8(static_cast<float>(acc_base[k] * inv));
             pb[3] = bake_detail::unorm8(static_cast<float>(acc_base[3] * inv));
@@ -683,82 +779,42 @@ Result<BakeResult> bake_appearance(const BakeInput& input, const BakeOptions& op
               for (int k = 0; k < 3; ++k)
                 pe[k] = bake_detail::linear_to_srgb8(static_cast<float>(acc_em[k] * inv / baker.emissive_scale));
             }
-            for (std::size_t l = 0; l < n_normal; ++l) {
+            }
+            for (std::size_t l = 0; l < acc_n.size(); ++l) {
               Vec3 n = normalized(acc_n[l]);
               if (squared_norm(n) == 0) n = {0, 0, 1};
               std::uint8_t* pn = &normal_images[l].pixels[3 * texel];
               for (int k = 0; k < 3; ++k) pn[k] = bake_detail::unorm8(static_cast<float>(0.5 * (n[k] + 1)));
             }
-            filled[texel] = 1;
+            R.filled[texel] = 1;
             ++band_written;
           }
       }
     written += band_written;
     empty += band_empty;
   };
+  const bool done = parallel_for(bands, options.threads, band, 1, cancel);
+  R.written = written.load();
+  R.empty = empty.load();
+  return done;
+  };
+  const auto t_pass = Clock::now();
   try {
-    if (!parallel_for(bands, options.threads, band, 1, cancel))
+    if (!run_pass(CR, true, !normal_raster))
+      return make_error(ErrorKind::canceled, "canceled", "the bake was canceled");
+    if (normal_raster && !run_pass(NR, false, true))
       return make_error(ErrorKind::canceled, "canceled", "the bake was canceled");
   } catch (const std::bad_alloc&) {
     return make_error(ErrorKind::too_large, "bake_out_of_memory", "not enough memory to bake the atlas");
   }
   const double pass_seconds = std::chrono::duration<double>(Clock::now() - t_pass).count();
 
-  // Dilation: per cell (chart box plus its gutter), then the texels of no cell from the nearest
-  // cell texel of their row (or the nearest row with cells), so that mipmaps do not bleed one
-  // chart into another.
   const auto t_dilate = Clock::now();
-  std::vector<Image*> maps = {&base_color, &orm};
-  if (has_emissive) maps.push_back(&emissive);
-  for (Image& im : normal_images) maps.push_back(&im);
-  const int g = atlas.gutter;
-  std::vector<std::array<int, 4>> cells(charts.size());
-  std::vector<std::vector<std::pair<int, int>>> row_cells(size);
-  for (std::size_t c = 0; c < charts.size(); ++c) {
-    const ChartWalk& w = charts[c];
-    cells[c] = {std::max(0, w.x0 - g), std::max(0, w.y0 - g), std::min(size, w.x1 + g), std::min(size, w.y1 + g)};
-    for (int y = cells[c][1]; y < cells[c][3]; ++y) row_cells[y].push_back({cells[c][0], cells[c][2]});
-  }
-  parallel_for(charts.size(), options.threads, [&](std::size_t c) {
-    dilate_cell(cells[c][0], cells[c][1], cells[c][2], cells[c][3], size, filled, maps);
-  });
-  auto copy_texel = [&](std::size_t dst, std::size_t src) {
-    for (Image* im : maps) {
-      const int ch = im->channels;
-      std::copy_n(&im->pixels[src * ch], ch, &im->pixels[dst * ch]);
-    }
-  };
-  parallel_for(static_cast<std::size_t>(size), options.threads, [&](std::size_t yi) {
-    auto& spans = row_cells[yi];
-    if (spans.empty()) return;
-    std::sort(spans.begin(), spans.end());
-    const std::size_t row = yi * size;
-    int x = 0;
-    for (std::size_t s = 0; s <= spans.size(); ++s) {
-      const int gap_end = s < spans.size() ? spans[s].first : size;
-      for (; x < gap_end; ++x) {
-        const int left = s > 0 ? spans[s - 1].second - 1 : -1, right = s < spans.size() ? spans[s].first : -1;
-        const int from = left < 0 ? right : (right < 0 || x - left <= right - x ? left : right);
-        copy_texel(row + x, row + from);
-      }
-      if (s < spans.size()) x = std::max(x, spans[s].second);
-    }
-  }, 8);
-  std::vector<int> cell_rows;
-  for (int y = 0; y < size; ++y)
-    if (!row_cells[y].empty()) cell_rows.push_back(y);
-  if (!cell_rows.empty()) {
-    for (int y = 0; y < size; ++y) {
-      if (!row_cells[y].empty()) continue;
-      const auto it = std::lower_bound(cell_rows.begin(), cell_rows.end(), y);
-      int from = it == cell_rows.end() ? cell_rows.back() : *it;
-      if (it != cell_rows.begin() && (it == cell_rows.end() || y - *(it - 1) <= *it - y)) from = *(it - 1);
-      for (Image* im : maps) {
-        const std::size_t bytes = static_cast<std::size_t>(size) * im->channels;
-        std::copy_n(&im->pixels[static_cast<std::size_t>(from) * bytes], bytes, &im->pixels[static_cast<std::size_t>(y) * bytes]);
-      }
-    }
-  }
+  std::vector<Image*> colour_maps = {&base_color, &orm}, normal_maps;
+  if (has_emissive) colour_maps.push_back(&emissive);
+  for (Image& im : normal_images) (normal_raster ? normal_maps : colour_maps).push_back(&im);
+  dilate(CR, colour_maps, options.threads);
+  if (normal_raster) dilate(NR, normal_maps, options.threads);
   const double dilate_seconds = std::chrono::duration<double>(Clock::now() - t_dilate).count();
 
   // The one material.
@@ -795,23 +851,22 @@ Result<BakeResult> bake_appearance(const BakeInput& input, const BakeOptions& op
   } else {
     m.emissive_factor = {0, 0, 0};
   }
-  const std::size_t n_written = written.load(), n_empty = empty.load();
-  auto figures = [&](const std::string& name, double seconds) {
+  auto figures = [&](const std::string& name, double seconds, const Raster& R) {
     BakedMapFigures f;
     f.name = name;
-    f.texels_written = n_written;
-    f.texels_empty = n_empty;
+    f.texels_written = R.written;
+    f.texels_empty = R.empty;
     f.seconds = seconds;
     result.maps.push_back(f);
   };
-  // All maps come out of one pass over the texels: each reports that pass (and the dilation).
-  figures("base_color", pass_seconds + dilate_seconds);
-  figures("orm", pass_seconds + dilate_seconds);
-  if (has_emissive) figures("emissive", pass_seconds + dilate_seconds);
+  // The maps come out of one or two passes over the texels: each reports them (and the dilation).
+  figures("base_color", pass_seconds + dilate_seconds, CR);
+  figures("orm", pass_seconds + dilate_seconds, CR);
+  if (has_emissive) figures("emissive", pass_seconds + dilate_seconds, CR);
   for (std::size_t l = 0; l < n_normal; ++l) {
     result.normal_map[baker.frame_level[l]] = static_cast<int>(result.images.size());
     result.images.push_back(std::move(normal_images[l]));
-    figures("normal_level_" + std::to_string(baker.frame_level[l]), pass_seconds + dilate_seconds);
+    figures("normal_level_" + std::to_string(baker.frame_level[l]), pass_seconds + dilate_seconds, NR);
   }
   for (const auto& [key, tex] : baker.textures)
     if (tex->width() == 0)

@@ -88,7 +88,7 @@ using BaseToOriginal = std::function<OriginalPoint(FaceId base_face, const std::
 
 struct BakeOptions {
   // Texel samples per axis (2 = 4 samples a texel): anti-aliasing. 0 = auto: 2 where the atlas has
-  // fewer than 64 texels per original face, else 1 (a texel then lies within one original
+  // fewer than 32 texels per original face, else 1 (a texel then lies within one original
   // triangle; the source textures are filtered at the texel's footprint either way). Changed from
   // a fixed 2: at 4096^2 (bunny_hr: 222 texels a face) 4 samples cost 4x and change nothing visible.
   int supersample = 0;
@@ -96,6 +96,11 @@ struct BakeOptions {
   // A level whose faces are already this many times the original's needs no normal map: its own
   // geometry carries the shading (saves a map the size of the atlas for the finest level).
   double normal_map_face_ratio = 1.0;
+  // Largest side of a normal map (a power of two; the atlas's size when that is smaller): the maps
+  // share the atlas's layout at this resolution. Added with the implementation: at 4096^2 five
+  // normal maps cost twice the colour maps (bunny_hr levels 0-4: 3.8 of 7.3 s CPU), while 2048^2
+  // still gives the original's faces ~55 texels each.
+  int normal_map_size = 2048;
   int threads = 0;              // 0 = all cores
 };
 
@@ -121,8 +126,16 @@ struct BakedMapFigures {
 struct BakeResult {
   // One material for every level; textures refer to the images below by index into `images`.
   Material material;
-  std::vector<Image> images;        // base colour (sRGB RGBA), orm (linear RGB), emissive (sRGB RGB)
-  std::vector<int> normal_map;      // per level: index into images, -1 = none for that level
+  // Base colour (sRGB RGBA, atlas size), orm (linear RGB: R occlusion, G roughness, B metallic;
+  // the material's metallic-roughness AND occlusion texture), emissive (sRGB RGB, only when some
+  // input emits; emissive_factor / emissive_strength carry its scale), then the normal maps
+  // (linear RGB, at most BakeOptions::normal_map_size a side). Textures use TEXCOORD_0 and
+  // clamp_to_edge.
+  std::vector<Image> images;
+  // Per level: index into images, -1 = none for that level. The material leaves normal_texture
+  // empty: a level's file sets it to its own map (same UVs, glTF TANGENT semantics: bitangent =
+  // cross(normal, tangent) * w, pointing up the image).
+  std::vector<int> normal_map;
   bool has_vertex_colors = false;   // the input had COLOR_0 (baked into the base colour)
   std::vector<BakedMapFigures> maps;
   std::vector<std::string> warnings;

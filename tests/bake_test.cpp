@@ -596,6 +596,24 @@ TEST(BakeTest, FlatPlaneNormalMapIsStraightUp) {
         ASSERT_EQ(p[2], 255);
       }
   }
+  // Normal maps smaller than the atlas (normal_map_size) keep its layout at their resolution.
+  BakeOptions half;
+  half.normal_map_size = 64;
+  Result<BakeResult> rh = bake_appearance(plane.input(), half);
+  ASSERT_TRUE(rh.ok()) << rh.error().message;
+  EXPECT_EQ(rh->images[0].width, 128);
+  for (int k = 0; k < 3; ++k) {
+    const Image& nm = rh->images[rh->normal_map[k]];
+    ASSERT_EQ(nm.width, 64);
+    ASSERT_EQ(nm.height, 64);
+    for (std::size_t i = 0; i < nm.pixels.size(); i += 3) {
+      ASSERT_EQ(nm.pixels[i], 128);
+      ASSERT_EQ(nm.pixels[i + 1], 128);
+      ASSERT_EQ(nm.pixels[i + 2], 255);
+    }
+  }
+  EXPECT_EQ(rh->maps.back().name, "normal_level_2");
+  EXPECT_LT(rh->maps.back().texels_written, rh->maps[0].texels_written);
   // A level with as many faces as the original needs none.
   Plane fine(2, 2, {64, 2});  // 8 original faces; level 1 has 8
   Result<BakeResult> r2 = bake_appearance(fine.input(), {});
