@@ -68,8 +68,8 @@ struct BoundTexture {
     const Vec2& b = jy[texcoord];
     const double ax = (m00 * a.x + m01 * a.y) * texture->width(), ay = (m10 * a.x + m11 * a.y) * texture->height();
     const double bx = (m00 * b.x + m01 * b.y) * texture->width(), by = (m10 * b.x + m11 * b.y) * texture->height();
-    const double footprint = std::sqrt(std::max(ax * ax + ay * ay, bx * bx + by * by));
-    return texture->sample(u, v, footprint, wrap_s, wrap_t, mag);
+    const double footprint2 = std::max(ax * ax + ay * ay, bx * bx + by * by);
+    return texture->sample(u, v, footprint2, wrap_s, wrap_t, mag);
   }
 };
 
@@ -213,6 +213,8 @@ struct Baker {
   double emissive_scale = 0;  // the largest emissive channel of any material (0: no emissive map)
   std::vector<LevelFrame> frames;  // levels that get a normal map
   std::vector<int> frame_level;    // their level index
+  std::vector<std::string> warnings;
+  std::array<bool, 2> uv_used{false, false};  // some texture reads TEXCOORD_0 / _1
 
   Baker(const BakeInput& input, const BakeOptions& options)
       : in(input), opt(options), original(*input.original), app(*input.appearance), attr(input.appearance->attributes) {}
@@ -229,9 +231,11 @@ struct Baker {
     if (!r.valid()) return b;
     b.texture = texture(r.image, srgb);
     if (!b.texture) return b;
-    b.texcoord = r.texcoord == 1 && !attr.uv1.empty() ? 1 : 0;
-    if (b.texcoord == 0 && attr.uv0.empty()) {
-      b.texture = nullptr;  // no UVs to look it up with
+    b.texcoord = r.texcoord == 1 ? 1 : 0;
+    if ((b.texcoord == 0 ? attr.uv0 : attr.uv1).empty()) {
+      warnings.push_back("a texture uses TEXCOORD_" + std::to_string(b.texcoord) +
+                         ", which the mesh does not have: baked without it");
+      b.texture = nullptr;
       return b;
     }
     // KHR_texture_transform: T(offset) * R(rotation) * S(scale), the rotation matrix as the
@@ -273,6 +277,8 @@ struct Baker {
       b.normal = bind(b.m.normal_texture, false);
       b.occlusion = bind(b.m.occlusion_texture, false);
       b.emissive = bind(b.m.emissive_texture, true);
+      for (const BoundTexture* t : {&b.base, &b.mr, &b.normal, &b.occlusion, &b.emissive})
+        if (*t) uv_used[t->texcoord] = true;
       for (int c = 0; c < 3; ++c) b.emissive_linear[c] = static_cast<float>(b.m.emissive_factor[c] * b.m.emissive_strength);
       if (used[i]) {
         if (alpha_rank(b.m.alpha_mode) > alpha_rank(alpha_mode)) alpha_mode = b.m.alpha_mode;
@@ -299,7 +305,7 @@ struct Baker {
     const auto& b = s.op.barycentric;
     for (int set = 0; set < 2; ++set) {
       const std::vector<Vec2>& uv = set == 0 ? attr.uv0 : attr.uv1;
-      s.uv[set] = uv.empty() ? Vec2{} : uv[rc[0]] * b[0] + uv[rc[1]] * b[1] + uv[rc[2]] * b[2];
+      s.uv[set] = uv.empty() || !uv_used[set] ? Vec2{} : uv[rc[0]] * b[0] + uv[rc[1]] * b[1] + uv[rc[2]] * b[2];
     }
   }
 
@@ -598,205 +604,207 @@ Result<BakeResult> bake_appearance(const BakeInput& input, const BakeOptions& op
     const double texels_per_face = atlas.texel_utilisation * static_cast<double>(side) * side / std::max(1.0, original_faces);
     return texels_per_face >= kAutoTexelsPerFace ? 1 : 2;
   };
-  const bool any_uv = !baker.attr.uv0.empty() || !baker.attr.uv1.empty();
+  const bool any_uv = baker.uv_used[0] || baker.uv_used[1];
   const bool opaque_out = baker.alpha_mode == AlphaMode::opaque;
   const bool mask_out = baker.alpha_mode == AlphaMode::mask;
   const std::size_t n_orig_faces = baker.original.faces.size();
 
-  // Texel rows are baked in bands of kBandRows: within a band every sub-sample has neighbours on
-  // both axes, whose UV differences give the footprint without extra mappings.
-  // One pass over a raster: the colour maps, the normal maps, or both (same size).
+  // One pass over a raster: the colour maps, the normal maps, or both (same size). Texel rows are
+  // baked in bands of kBandRows: within a band every sub-sample has neighbours on both axes, whose
+  // UV differences give the footprint without extra mappings.
   auto run_pass = [&](Raster& R, bool colours, bool normals) -> bool {
-  const int ss = samples_per_axis(R.size);
-  const int size = R.size;
-  const double inv_size = 1.0 / size;
-  const std::size_t bands = (static_cast<std::size_t>(size) + kBandRows - 1) / kBandRows;
-  std::atomic<std::size_t> written{0}, empty{0};
-  auto band = [&](std::size_t bi) {
-    const int by0 = static_cast<int>(bi) * kBandRows, by1 = std::min(size, by0 + kBandRows);
-    thread_local std::vector<Sample> grid;
-    std::vector<Vec3> acc_n(normals ? n_normal : 0);
-    std::vector<FaceId> frame_cache(normals ? n_normal : 0, kInvalidId);
-    std::vector<std::uint32_t> seen;
-    std::size_t band_written = 0, band_empty = 0;
-    for (int y = by0; y < by1; ++y)
-      for (std::uint32_t ci : R.row_charts[y]) {
-        if (std::find(seen.begin(), seen.end(), ci) != seen.end()) continue;
-        seen.push_back(ci);
-        const ChartWalk& cw = R.charts[ci];
-        const int ty0 = std::max(by0, cw.y0), ty1 = std::min(by1, cw.y1);
-        const int W = (cw.x1 - cw.x0) * ss, H = (ty1 - ty0) * ss;
-        grid.assign(static_cast<std::size_t>(W) * H, Sample{});
-        // Place and map every sub-sample of the chart's rows in this band.
-        for (int sy = 0; sy < H; ++sy)
-          for (int sx = 0; sx < W; ++sx) {
-            Sample& s = grid[static_cast<std::size_t>(sy) * W + sx];
-            const double u = (cw.x0 + (sx + 0.5) / ss) * inv_size, v = (ty0 + (sy + 0.5) / ss) * inv_size;
-            s.atlas_uv = {u, v};
-            int best = -1;
-            double best_min = -1e300;
-            std::array<double, 3> best_w{};
-            for (int k = 0; k < 2 && cw.faces[k] != kInvalidId; ++k) {
-              const std::array<double, 3> w = weights_at(cw.inverse[k], u, v);
-              const double m = std::min({w[0], w[1], w[2]});
-              if (m > best_min) best_min = m, best = k, best_w = w;
-            }
-            if (best < 0 || best_min < -1e-12) continue;
-            double sum = 0;
-            for (double& w : best_w) sum += (w = std::max(0.0, w));
-            for (double& w : best_w) w /= sum;
-            s.base_face = cw.faces[best];
-            s.base_bary = best_w;
-            s.placed = true;
-            s.op = input.base_to_original(s.base_face, s.base_bary);
-            if (s.op.face != kInvalidId && s.op.face < n_orig_faces) {
-              s.mapped = true;
-              if (any_uv) baker.interpolate_uv(s);
-            }
-          }
-        auto at = [&](int sx, int sy) -> const Sample* {
-          if (sx < 0 || sy < 0 || sx >= W || sy >= H) return nullptr;
-          const Sample* s = &grid[static_cast<std::size_t>(sy) * W + sx];
-          return s->mapped ? s : nullptr;
-        };
-        // Footprint of a sub-sample: the smaller UV step to its two neighbours on each axis (a UV
-        // seam between two makes that step jump; the other side still measures the real one).
-        auto footprint = [&](int sx, int sy, Vec2 jx[2], Vec2 jy[2]) {
-          const Sample& s = grid[static_cast<std::size_t>(sy) * W + sx];
-          for (int set = 0; set < 2; ++set) {
-            jx[set] = jy[set] = Vec2{0, 0};
-            double bx = 1e300, by = 1e300;
-            for (const Sample* n : {at(sx - 1, sy), at(sx + 1, sy)})
-              if (n) {
-                const Vec2 d = n->uv[set] - s.uv[set];
-                if (dot(d, d) < bx) bx = dot(d, d), jx[set] = d;
+    const int ss = samples_per_axis(R.size);
+    const int size = R.size;
+    const double inv_size = 1.0 / size;
+    const std::size_t bands = (static_cast<std::size_t>(size) + kBandRows - 1) / kBandRows;
+    std::atomic<std::size_t> written{0}, empty{0};
+    auto band = [&](std::size_t bi) {
+      const int by0 = static_cast<int>(bi) * kBandRows, by1 = std::min(size, by0 + kBandRows);
+      thread_local std::vector<Sample> grid;
+      std::vector<Vec3> acc_n(normals ? n_normal : 0);
+      std::vector<FaceId> frame_cache(normals ? n_normal : 0, kInvalidId);
+      std::vector<std::uint32_t> seen;
+      std::size_t band_written = 0, band_empty = 0;
+      for (int y = by0; y < by1; ++y)
+        for (std::uint32_t ci : R.row_charts[y]) {
+          if (std::find(seen.begin(), seen.end(), ci) != seen.end()) continue;
+          seen.push_back(ci);
+          const ChartWalk& cw = R.charts[ci];
+          const int ty0 = std::max(by0, cw.y0), ty1 = std::min(by1, cw.y1);
+          const int W = (cw.x1 - cw.x0) * ss, H = (ty1 - ty0) * ss;
+          grid.resize(static_cast<std::size_t>(W) * H);  // every sample's flags are set below
+          // Place and map every sub-sample of the chart's rows in this band.
+          for (int sy = 0; sy < H; ++sy)
+            for (int sx = 0; sx < W; ++sx) {
+              Sample& s = grid[static_cast<std::size_t>(sy) * W + sx];
+              s.placed = s.mapped = false;
+              const double u = (cw.x0 + (sx + 0.5) / ss) * inv_size, v = (ty0 + (sy + 0.5) / ss) * inv_size;
+              s.atlas_uv = {u, v};
+              int best = -1;
+              double best_min = -1e300;
+              std::array<double, 3> best_w{};
+              for (int k = 0; k < 2 && cw.faces[k] != kInvalidId; ++k) {
+                const std::array<double, 3> w = weights_at(cw.inverse[k], u, v);
+                const double m = std::min({w[0], w[1], w[2]});
+                if (m > best_min) best_min = m, best = k, best_w = w;
               }
-            for (const Sample* n : {at(sx, sy - 1), at(sx, sy + 1)})
-              if (n) {
-                const Vec2 d = n->uv[set] - s.uv[set];
-                if (dot(d, d) < by) by = dot(d, d), jy[set] = d;
+              if (best < 0 || best_min < -1e-12) continue;
+              double sum = 0;
+              for (double& w : best_w) sum += (w = std::max(0.0, w));
+              for (double& w : best_w) w /= sum;
+              s.base_face = cw.faces[best];
+              s.base_bary = best_w;
+              s.placed = true;
+              s.op = input.base_to_original(s.base_face, s.base_bary);
+              if (s.op.face != kInvalidId && s.op.face < n_orig_faces) {
+                s.mapped = true;
+                if (any_uv) baker.interpolate_uv(s);
               }
-          }
-        };
-        for (int ty = ty0; ty < ty1; ++ty)
-          for (int tx = cw.x0; tx < cw.x1; ++tx) {
-            int placed = 0, mapped = 0;
-            double acc_base[4] = {0, 0, 0, 0}, acc_orm[3] = {0, 0, 0}, acc_em[3] = {0, 0, 0};
-            std::fill(acc_n.begin(), acc_n.end(), Vec3{});
-            for (int j = 0; j < ss; ++j)
-              for (int i = 0; i < ss; ++i) {
-                const int sx = (tx - cw.x0) * ss + i, sy = (ty - ty0) * ss + j;
-                const Sample& s = grid[static_cast<std::size_t>(sy) * W + sx];
-                placed += s.placed;
-                if (!s.mapped) continue;
-                ++mapped;
-                Vec2 jx[2], jy[2];
-                if (any_uv) footprint(sx, sy, jx, jy);
-                const FaceId of = s.op.face;
-                const BoundMaterial& bm = baker.materials[baker.material_of(of, baker.materials.size())];
-                if (colours) {
-                Rgba c{static_cast<float>(bm.m.base_color_factor[0]), static_cast<float>(bm.m.base_color_factor[1]),
-                       static_cast<float>(bm.m.base_color_factor[2]), static_cast<float>(bm.m.base_color_factor[3])};
-                if (bm.base) {
-                  const Rgba t = bm.base.sample(s.uv, jx, jy);
-                  for (int k = 0; k < 4; ++k) c[k] *= t[k];
+            }
+          auto at = [&](int sx, int sy) -> const Sample* {
+            if (sx < 0 || sy < 0 || sx >= W || sy >= H) return nullptr;
+            const Sample* s = &grid[static_cast<std::size_t>(sy) * W + sx];
+            return s->mapped ? s : nullptr;
+          };
+          // Footprint of a sub-sample: the smaller UV step to its two neighbours on each axis (a UV
+          // seam between two makes that step jump; the other side still measures the real one).
+          auto footprint = [&](int sx, int sy, Vec2 jx[2], Vec2 jy[2]) {
+            const Sample& s = grid[static_cast<std::size_t>(sy) * W + sx];
+            for (int set = 0; set < 2; ++set) {
+              jx[set] = jy[set] = Vec2{0, 0};
+              if (!baker.uv_used[set]) continue;
+              double bx = 1e300, by = 1e300;
+              for (const Sample* n : {at(sx - 1, sy), at(sx + 1, sy)})
+                if (n) {
+                  const Vec2 d = n->uv[set] - s.uv[set];
+                  if (dot(d, d) < bx) bx = dot(d, d), jx[set] = d;
                 }
-                if (!baker.attr.color0.empty()) {
-                  const auto& rc = (*input.raw_corners)[of];
-                  const auto& b = s.op.barycentric;
-                  for (int k = 0; k < 4; ++k)
-                    c[k] *= static_cast<float>(baker.attr.color0[rc[0]][k] * b[0] + baker.attr.color0[rc[1]][k] * b[1] +
-                                               baker.attr.color0[rc[2]][k] * b[2]);
+              for (const Sample* n : {at(sx, sy - 1), at(sx, sy + 1)})
+                if (n) {
+                  const Vec2 d = n->uv[set] - s.uv[set];
+                  if (dot(d, d) < by) by = dot(d, d), jy[set] = d;
                 }
-                // One material for all: alpha as the output's mode reads it, each input keeping its look.
-                float alpha = c[3];
-                if (bm.m.alpha_mode == AlphaMode::opaque || opaque_out) alpha = 1;
-                else if (bm.m.alpha_mode == AlphaMode::mask) alpha = alpha >= bm.m.alpha_cutoff ? 1.0f : 0.0f;
-                else if (mask_out) alpha = alpha >= 0.5f ? 1.0f : 0.0f;
-                for (int k = 0; k < 3; ++k) acc_base[k] += c[k];
-                acc_base[3] += alpha;
-                double rough = bm.m.roughness_factor, metal = bm.m.metallic_factor, occl = 1;
-                if (bm.mr) {
-                  const Rgba t = bm.mr.sample(s.uv, jx, jy);
-                  rough *= t[1];
-                  metal *= t[2];
+            }
+          };
+          for (int ty = ty0; ty < ty1; ++ty)
+            for (int tx = cw.x0; tx < cw.x1; ++tx) {
+              int placed = 0, mapped = 0;
+              double acc_base[4] = {0, 0, 0, 0}, acc_orm[3] = {0, 0, 0}, acc_em[3] = {0, 0, 0};
+              std::fill(acc_n.begin(), acc_n.end(), Vec3{});
+              for (int j = 0; j < ss; ++j)
+                for (int i = 0; i < ss; ++i) {
+                  const int sx = (tx - cw.x0) * ss + i, sy = (ty - ty0) * ss + j;
+                  const Sample& s = grid[static_cast<std::size_t>(sy) * W + sx];
+                  placed += s.placed;
+                  if (!s.mapped) continue;
+                  ++mapped;
+                  Vec2 jx[2], jy[2];
+                  if (any_uv) footprint(sx, sy, jx, jy);
+                  const FaceId of = s.op.face;
+                  const BoundMaterial& bm = baker.materials[baker.material_of(of, baker.materials.size())];
+                  if (colours) {
+                    Rgba c{static_cast<float>(bm.m.base_color_factor[0]), static_cast<float>(bm.m.base_color_factor[1]),
+                           static_cast<float>(bm.m.base_color_factor[2]), static_cast<float>(bm.m.base_color_factor[3])};
+                    if (bm.base) {
+                      const Rgba t = bm.base.sample(s.uv, jx, jy);
+                      for (int k = 0; k < 4; ++k) c[k] *= t[k];
+                    }
+                    if (!baker.attr.color0.empty()) {
+                      const auto& rc = (*input.raw_corners)[of];
+                      const auto& b = s.op.barycentric;
+                      for (int k = 0; k < 4; ++k)
+                        c[k] *= static_cast<float>(baker.attr.color0[rc[0]][k] * b[0] + baker.attr.color0[rc[1]][k] * b[1] +
+                                                   baker.attr.color0[rc[2]][k] * b[2]);
+                    }
+                    // One material for all: alpha as the output's mode reads it, each input keeping its look.
+                    float alpha = c[3];
+                    if (bm.m.alpha_mode == AlphaMode::opaque || opaque_out) alpha = 1;
+                    else if (bm.m.alpha_mode == AlphaMode::mask) alpha = alpha >= bm.m.alpha_cutoff ? 1.0f : 0.0f;
+                    else if (mask_out) alpha = alpha >= 0.5f ? 1.0f : 0.0f;
+                    for (int k = 0; k < 3; ++k) acc_base[k] += c[k];
+                    acc_base[3] += alpha;
+                    double rough = bm.m.roughness_factor, metal = bm.m.metallic_factor, occl = 1;
+                    if (bm.mr) {
+                      const Rgba t = bm.mr.sample(s.uv, jx, jy);
+                      rough *= t[1];
+                      metal *= t[2];
+                    }
+                    if (bm.occlusion) {
+                      const Rgba t = bm.occlusion.sample(s.uv, jx, jy);
+                      occl = 1 + bm.m.occlusion_strength * (t[0] - 1);
+                    }
+                    acc_orm[0] += occl;
+                    acc_orm[1] += rough;
+                    acc_orm[2] += metal;
+                    if (has_emissive) {
+                      Rgba e{bm.emissive_linear[0], bm.emissive_linear[1], bm.emissive_linear[2], 1};
+                      if (bm.emissive) {
+                        const Rgba t = bm.emissive.sample(s.uv, jx, jy);
+                        for (int k = 0; k < 3; ++k) e[k] *= t[k];
+                      }
+                      for (int k = 0; k < 3; ++k) acc_em[k] += e[k];
+                    }
+                  }
+                  if (normals) {
+                    const Vec3 target = baker.shading_normal(s, bm, jx, jy);
+                    for (std::size_t l = 0; l < n_normal; ++l) {
+                      Vec3 n, t;
+                      float w;
+                      baker.frames[l].frame(s.base_face, s.base_bary, s.atlas_uv, frame_cache[l], n, t, w);
+                      const double nn = dot(n, n);
+                      if (!(nn > 0)) {
+                        acc_n[l] += Vec3{0, 0, 1};
+                        continue;
+                      }
+                      n *= 1.0 / std::sqrt(nn);
+                      t -= n * dot(n, t);
+                      const double tt = dot(t, t);
+                      if (!(tt > 0)) {
+                        acc_n[l] += Vec3{0, 0, 1};
+                        continue;
+                      }
+                      t *= 1.0 / std::sqrt(tt);
+                      const Vec3 b = cross(n, t) * w;
+                      acc_n[l] += Vec3{dot(target, t), dot(target, b), dot(target, n)};
+                    }
+                  }
                 }
-                if (bm.occlusion) {
-                  const Rgba t = bm.occlusion.sample(s.uv, jx, jy);
-                  occl = 1 + bm.m.occlusion_strength * (t[0] - 1);
-                }
-                acc_orm[0] += occl;
-                acc_orm[1] += rough;
-                acc_orm[2] += metal;
+              if (placed == 0) continue;
+              if (mapped == 0) {
+                ++band_empty;
+                continue;
+              }
+              const std::size_t texel = static_cast<std::size_t>(ty) * size + tx;
+              const double inv = 1.0 / mapped;
+              if (colours) {
+                std::uint8_t* pb = &base_color.pixels[4 * texel];
+                for (int k = 0; k < 3; ++k) pb[k] = bake_detail::linear_to_srgb8(static_cast<float>(acc_base[k] * inv));
+                pb[3] = bake_detail::unorm8(static_cast<float>(acc_base[3] * inv));
+                std::uint8_t* po = &orm.pixels[3 * texel];
+                for (int k = 0; k < 3; ++k) po[k] = bake_detail::unorm8(static_cast<float>(acc_orm[k] * inv));
                 if (has_emissive) {
-                  Rgba e{bm.emissive_linear[0], bm.emissive_linear[1], bm.emissive_linear[2], 1};
-                  if (bm.emissive) {
-                    const Rgba t = bm.emissive.sample(s.uv, jx, jy);
-                    for (int k = 0; k < 3; ++k) e[k] *= t[k];
-                  }
-                  for (int k = 0; k < 3; ++k) acc_em[k] += e[k];
-                }
-                }
-                if (normals) {
-                  const Vec3 target = baker.shading_normal(s, bm, jx, jy);
-                  for (std::size_t l = 0; l < n_normal; ++l) {
-                    Vec3 n, t;
-                    float w;
-                    baker.frames[l].frame(s.base_face, s.base_bary, s.atlas_uv, frame_cache[l], n, t, w);
-                    const double nn = dot(n, n);
-                    if (!(nn > 0)) {
-                      acc_n[l] += Vec3{0, 0, 1};
-                      continue;
-                    }
-                    n *= 1.0 / std::sqrt(nn);
-                    t -= n * dot(n, t);
-                    const double tt = dot(t, t);
-                    if (!(tt > 0)) {
-                      acc_n[l] += Vec3{0, 0, 1};
-                      continue;
-                    }
-                    t *= 1.0 / std::sqrt(tt);
-                    const Vec3 b = cross(n, t) * w;
-                    acc_n[l] += Vec3{dot(target, t), dot(target, b), dot(target, n)};
-                  }
+                  std::uint8_t* pe = &emissive.pixels[3 * texel];
+                  for (int k = 0; k < 3; ++k)
+                    pe[k] = bake_detail::linear_to_srgb8(static_cast<float>(acc_em[k] * inv / baker.emissive_scale));
                 }
               }
-            if (placed == 0) continue;
-            if (mapped == 0) {
-              ++band_empty;
-              continue;
+              for (std::size_t l = 0; l < acc_n.size(); ++l) {
+                Vec3 n = normalized(acc_n[l]);
+                if (squared_norm(n) == 0) n = {0, 0, 1};
+                std::uint8_t* pn = &normal_images[l].pixels[3 * texel];
+                for (int k = 0; k < 3; ++k) pn[k] = bake_detail::unorm8(static_cast<float>(0.5 * (n[k] + 1)));
+              }
+              R.filled[texel] = 1;
+              ++band_written;
             }
-            const std::size_t texel = static_cast<std::size_t>(ty) * size + tx;
-            const double inv = 1.0 / mapped;
-            if (colours) {
-            std::uint8_t* pb = &base_color.pixels[4 * texel];
-            for (int k = 0; k < 3; ++k) pb[k] = bake_detail::linear_to_srgb8(static_cast<float>(acc_base[k] * inv));
-            pb[3] = bake_detail::unorm8(static_cast<float>(acc_base[3] * inv));
-            std::uint8_t* po = &orm.pixels[3 * texel];
-            for (int k = 0; k < 3; ++k) po[k] = bake_detail::unorm8(static_cast<float>(acc_orm[k] * inv));
-            if (has_emissive) {
-              std::uint8_t* pe = &emissive.pixels[3 * texel];
-              for (int k = 0; k < 3; ++k)
-                pe[k] = bake_detail::linear_to_srgb8(static_cast<float>(acc_em[k] * inv / baker.emissive_scale));
-            }
-            }
-            for (std::size_t l = 0; l < acc_n.size(); ++l) {
-              Vec3 n = normalized(acc_n[l]);
-              if (squared_norm(n) == 0) n = {0, 0, 1};
-              std::uint8_t* pn = &normal_images[l].pixels[3 * texel];
-              for (int k = 0; k < 3; ++k) pn[k] = bake_detail::unorm8(static_cast<float>(0.5 * (n[k] + 1)));
-            }
-            R.filled[texel] = 1;
-            ++band_written;
-          }
-      }
-    written += band_written;
-    empty += band_empty;
-  };
-  const bool done = parallel_for(bands, options.threads, band, 1, cancel);
-  R.written = written.load();
-  R.empty = empty.load();
-  return done;
+        }
+      written += band_written;
+      empty += band_empty;
+    };
+    const bool done = parallel_for(bands, options.threads, band, 1, cancel);
+    R.written = written.load();
+    R.empty = empty.load();
+    return done;
   };
   const auto t_pass = Clock::now();
   try {
@@ -868,6 +876,7 @@ Result<BakeResult> bake_appearance(const BakeInput& input, const BakeOptions& op
     result.images.push_back(std::move(normal_images[l]));
     figures("normal_level_" + std::to_string(baker.frame_level[l]), pass_seconds + dilate_seconds, NR);
   }
+  result.warnings = baker.warnings;
   for (const auto& [key, tex] : baker.textures)
     if (tex->width() == 0)
       result.warnings.push_back("image " + std::to_string(key.first) + " could not be sampled (empty or malformed)");

@@ -83,7 +83,7 @@ struct OriginalPoint {
 };
 // The inverse parameterization as the baker needs it: base face f, barycentric weights in f ->
 // the original surface point (run_pipeline builds it from the patch parameterizations and the
-// layout's cut faces). Must be thread-safe.
+// layout's cut faces: make_base_to_original, core/surface_map.h). Must be thread-safe.
 using BaseToOriginal = std::function<OriginalPoint(FaceId base_face, const std::array<double, 3>& bary)>;
 
 struct BakeOptions {

@@ -143,11 +143,11 @@ Rgba SourceTexture::bilinear(const Level& level, double u, double v, TextureWrap
   return r;
 }
 
-Rgba SourceTexture::sample(double u, double v, double footprint, TextureWrap wrap_s, TextureWrap wrap_t,
+Rgba SourceTexture::sample(double u, double v, double footprint2, TextureWrap wrap_s, TextureWrap wrap_t,
                            TextureFilter mag_filter) const {
   if (levels_.empty()) return {1, 1, 1, 1};
   if (!std::isfinite(u) || !std::isfinite(v)) u = v = 0;
-  const double lod = footprint > 1 ? std::log2(footprint) : 0.0;
+  const double lod = footprint2 > 1 ? 0.5 * std::log2(footprint2) : 0.0;
   if (lod <= 0) {
     const Level& l = levels_[0];
     if (mag_filter == TextureFilter::nearest) {

@@ -28,9 +28,9 @@ class SourceTexture {
   // Grey images give R = G = B; images without alpha give A = 1.
   SourceTexture(const Image& image, bool srgb);
 
-  // Linear RGBA at glTF UV `uv` ((0, 0) the top-left of the image), filtered over a footprint of
-  // `footprint` source texels (the larger side of the sample's extent on the image).
-  Rgba sample(double u, double v, double footprint, TextureWrap wrap_s, TextureWrap wrap_t,
+  // Linear RGBA at glTF UV (u, v) ((0, 0) the top-left of the image), filtered over a footprint
+  // whose larger side is sqrt(footprint2) source texels.
+  Rgba sample(double u, double v, double footprint2, TextureWrap wrap_s, TextureWrap wrap_t,
               TextureFilter mag_filter) const;
 
   int width() const { return levels_.empty() ? 0 : levels_[0].width; }
