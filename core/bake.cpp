@@ -75,6 +75,7 @@ struct BoundTexture {
 
 struct BoundMaterial {
   Material m;
+  bool used = false;  // some face has it
   BoundTexture base, mr, normal, occlusion, emissive;
   std::array<float, 3> emissive_linear{0, 0, 0};  // factor x strength
 };
@@ -280,6 +281,7 @@ struct Baker {
       for (const BoundTexture* t : {&b.base, &b.mr, &b.normal, &b.occlusion, &b.emissive})
         if (*t) uv_used[t->texcoord] = true;
       for (int c = 0; c < 3; ++c) b.emissive_linear[c] = static_cast<float>(b.m.emissive_factor[c] * b.m.emissive_strength);
+      b.used = used[i] != 0;
       if (used[i]) {
         if (alpha_rank(b.m.alpha_mode) > alpha_rank(alpha_mode)) alpha_mode = b.m.alpha_mode;
         for (float e : b.emissive_linear) emissive_scale = std::max(emissive_scale, static_cast<double>(e));
@@ -833,7 +835,7 @@ Result<BakeResult> bake_appearance(const BakeInput& input, const BakeOptions& op
   m.roughness_factor = 1;
   m.alpha_mode = baker.alpha_mode;
   m.alpha_cutoff = 0.5;
-  for (const BoundMaterial& b : baker.materials) m.double_sided = m.double_sided || b.m.double_sided;
+  for (const BoundMaterial& b : baker.materials) m.double_sided = m.double_sided || (b.used && b.m.double_sided);
   auto atlas_texture = [](int image) {
     TextureRef r;
     r.image = image;

@@ -681,6 +681,31 @@ TEST(BaseToOriginalTest, BunnyHrAgreesWithTheInverseMap) {
   PDEMESH_SHARED_OR_SKIP(path, "original/stanford-bunny/bunny_hr.obj");
   Result<test::RealLevels> real = test::build_real_levels(path, 200, 0);
   ASSERT_TRUE(real.ok()) << real.error().message;
+  // The provenance tables: every cut face lies on its original face (its corners' points there
+  // are the cut mesh's positions), every patch face is its cut face.
+  const PatchLayout& L = real->layout;
+  ASSERT_EQ(L.cut_face_original.size(), L.cut_mesh.faces.size());
+  ASSERT_EQ(L.cut_vertex_original.size(), L.cut_mesh.positions.size());
+  double worst_corner = 0;
+  for (FaceId c = 0; c < L.cut_mesh.faces.size(); ++c) {
+    const Triangle& of = real->original.faces.at(L.cut_face_original[c]);
+    for (VertexId v : L.cut_mesh.faces[c]) {
+      const SurfacePoint& sp = L.cut_vertex_original[v];
+      if (sp.kind == SurfacePoint::Kind::vertex) {
+        EXPECT_TRUE(sp.vertex == of[0] || sp.vertex == of[1] || sp.vertex == of[2]);
+      } else if (sp.kind == SurfacePoint::Kind::edge) {
+        EXPECT_LT(sp.edge_a, sp.edge_b);
+        EXPECT_NE(std::count(of.begin(), of.end(), sp.edge_a) + std::count(of.begin(), of.end(), sp.edge_b), 0);
+      }
+      worst_corner = std::max(worst_corner, distance(position_of(real->original, sp), L.cut_mesh.positions[v]));
+    }
+  }
+  for (const PatchDisk& disk : L.patches) {
+    ASSERT_EQ(disk.source_face.size(), disk.faces.size());
+    for (FaceId f = 0; f < disk.faces.size(); ++f)
+      for (int i = 0; i < 3; ++i)
+        EXPECT_EQ(disk.source_vertex[disk.faces[f][i]], L.cut_mesh.faces[disk.source_face[f]][i]);
+  }
   Result<BaseToOriginal> map = make_base_to_original(real->original, real->layout, real->params);
   ASSERT_TRUE(map.ok()) << map.error().message;
   Vec3 lo{1e300, 1e300, 1e300}, hi{-1e300, -1e300, -1e300};
@@ -721,9 +746,70 @@ TEST(BaseToOriginalTest, BunnyHrAgreesWithTheInverseMap) {
       worst = std::max(worst, distance(p, l.position));
     }
   }
-  std::cout << found << " of " << tried << " points located; worst distance " << worst / diagonal << " x diagonal\n";
+  std::cout << found << " of " << tried << " points located; worst distance " << worst / diagonal
+            << " x diagonal; cut corners on their original faces within " << worst_corner / diagonal << " x diagonal\n";
+  EXPECT_LE(worst_corner, 1e-12 * diagonal);
   EXPECT_EQ(found, tried);
   EXPECT_LE(worst, 1e-9 * diagonal);
+}
+
+// The whole chain on a real layout: every chart texel maps onto the original, a constant material
+// bakes to its colour everywhere, and the normal maps of the coarse levels hold the original's
+// detail (tilted away from straight up) while staying in the upper hemisphere of their frames.
+TEST(BakeRealTest, BunnyHrLevelsBakeCompletely) {
+  PDEMESH_SHARED_OR_SKIP(path, "original/stanford-bunny/bunny_hr.obj");
+  Result<test::RealLevels> real = test::build_real_levels(path, 200, 2);
+  ASSERT_TRUE(real.ok()) << real.error().message;
+  Result<BaseToOriginal> map = make_base_to_original(real->original, real->layout, real->params);
+  ASSERT_TRUE(map.ok());
+  Result<Atlas> atlas = build_atlas(real->base, {512, 4});
+  ASSERT_TRUE(atlas.ok());
+  std::vector<TexturedLevel> textured;
+  for (const TriangleMesh& l : real->levels.levels)
+    textured.push_back(std::move(texture_level(l, real->levels.origins, real->base, *atlas).value()));
+  Appearance app;
+  Material m;
+  m.base_color_factor = {0.25, 0.5, 0.75, 1};
+  app.materials.push_back(m);
+  std::vector<std::array<VertexId, 3>> raw_corners(real->original.faces.begin(), real->original.faces.end());
+  std::vector<FaceId> raw_face(real->original.faces.size());
+  for (FaceId f = 0; f < raw_face.size(); ++f) raw_face[f] = f;
+  BakeInput in;
+  in.original = &real->original;
+  in.appearance = &app;
+  in.raw_corners = &raw_corners;
+  in.raw_face = &raw_face;
+  in.base_to_original = *map;
+  in.atlas = &*atlas;
+  for (const TexturedLevel& t : textured) in.levels.push_back(&t);
+  Result<BakeResult> r = bake_appearance(in, {});
+  ASSERT_TRUE(r.ok()) << r.error().message;
+  EXPECT_EQ(r->maps[0].texels_empty, 0u);
+  EXPECT_GE(r->maps[0].texels_written, static_cast<std::size_t>(0.95 * atlas->texel_utilisation * 512 * 512));
+  const Image& bc = r->images[0];
+  for (std::size_t i = 0; i < bc.pixels.size(); i += 4) {
+    ASSERT_EQ(bc.pixels[i], bake_detail::linear_to_srgb8(0.25f));
+    ASSERT_EQ(bc.pixels[i + 1], bake_detail::linear_to_srgb8(0.5f));
+    ASSERT_EQ(bc.pixels[i + 2], bake_detail::linear_to_srgb8(0.75f));
+  }
+  for (int k = 0; k <= 2; ++k) {
+    ASSERT_GE(r->normal_map[k], 0);
+    const Image& nm = r->images[r->normal_map[k]];
+    double mean_z = 0, tilted = 0;
+    std::size_t below = 0, n = 0;
+    for (std::size_t i = 0; i < nm.pixels.size(); i += 3, ++n) {
+      const double z = nm.pixels[i + 2] / 127.5 - 1;
+      mean_z += z;
+      below += z < 0;
+      tilted += z < 0.95;
+    }
+    mean_z /= n;
+    std::cout << "level " << k << " normal map: mean z " << mean_z << ", " << 100 * tilted / n << " % of texels tilted by > 18 deg, "
+              << 100.0 * below / n << " % facing away\n";
+    EXPECT_GT(mean_z, 0.8);
+    EXPECT_LT(static_cast<double>(below) / n, 0.01);
+    EXPECT_GT(tilted / n, 0.01);  // the coarse level misses detail that its map carries
+  }
 }
 
 }  // namespace
