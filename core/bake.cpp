@@ -692,7 +692,8 @@ Result<BakeResult> bake_appearance(const BakeInput& input, const BakeOptions& op
             for (int tx = cw.x0; tx < cw.x1; ++tx) {
               int placed = 0, mapped = 0;
               double acc_base[4] = {0, 0, 0, 0}, acc_orm[3] = {0, 0, 0}, acc_em[3] = {0, 0, 0};
-              std::fill(acc_n.begin(), acc_n.end(), Vec3{});
+              Vec3 target_sum;
+              const Sample* first_mapped = nullptr;
               for (int j = 0; j < ss; ++j)
                 for (int i = 0; i < ss; ++i) {
                   const int sx = (tx - cw.x0) * ss + i, sy = (ty - ty0) * ss + j;
@@ -748,29 +749,36 @@ Result<BakeResult> bake_appearance(const BakeInput& input, const BakeOptions& op
                     }
                   }
                   if (normals) {
-                    const Vec3 target = baker.shading_normal(s, bm, jx, jy);
-                    for (std::size_t l = 0; l < n_normal; ++l) {
-                      Vec3 n, t;
-                      float w;
-                      baker.frames[l].frame(s.base_face, s.base_bary, s.atlas_uv, frame_cache[l], n, t, w);
-                      const double nn = dot(n, n);
-                      if (!(nn > 0)) {
-                        acc_n[l] += Vec3{0, 0, 1};
-                        continue;
-                      }
-                      n *= 1.0 / std::sqrt(nn);
-                      t -= n * dot(n, t);
-                      const double tt = dot(t, t);
-                      if (!(tt > 0)) {
-                        acc_n[l] += Vec3{0, 0, 1};
-                        continue;
-                      }
-                      t *= 1.0 / std::sqrt(tt);
-                      const Vec3 b = cross(n, t) * w;
-                      acc_n[l] += Vec3{dot(target, t), dot(target, b), dot(target, n)};
-                    }
+                    target_sum += baker.shading_normal(s, bm, jx, jy);
+                    if (!first_mapped) first_mapped = &s;
                   }
                 }
+              // The level's frame varies little within a texel: it is taken once, at the first
+              // mapped sub-sample, and the sub-samples' target normals are averaged in world space.
+              if (first_mapped) {
+                const Sample& s = *first_mapped;
+                const Vec3 target = normalized(target_sum);
+                for (std::size_t l = 0; l < n_normal; ++l) {
+                  Vec3 n, t;
+                  float w;
+                  baker.frames[l].frame(s.base_face, s.base_bary, s.atlas_uv, frame_cache[l], n, t, w);
+                  const double nn = dot(n, n);
+                  if (!(nn > 0)) {
+                    acc_n[l] = Vec3{0, 0, 1};
+                    continue;
+                  }
+                  n *= 1.0 / std::sqrt(nn);
+                  t -= n * dot(n, t);
+                  const double tt = dot(t, t);
+                  if (!(tt > 0)) {
+                    acc_n[l] = Vec3{0, 0, 1};
+                    continue;
+                  }
+                  t *= 1.0 / std::sqrt(tt);
+                  const Vec3 b = cross(n, t) * w;
+                  acc_n[l] = Vec3{dot(target, t), dot(target, b), dot(target, n)};
+                }
+              }
               if (placed == 0) continue;
               if (mapped == 0) {
                 ++band_empty;
