@@ -17,6 +17,7 @@
 #include <string_view>
 #include <vector>
 
+#include "core/appearance.h"
 #include "core/decimate.h"
 #include "core/layout.h"
 #include "core/level_encoder.h"
@@ -102,16 +103,6 @@ struct LevelArtifact {
   double mean_quality = -1;
 };
 
-struct PipelineContext {
-  // Overall progress: the stage name (e.g. "decimate", "layout", "level_3") and 0..100.
-  std::function<void(const std::string& stage, double percent)> on_progress;
-  // Called once per level, coarse to fine, as soon as its file is encoded and measured.
-  std::function<void(const LevelArtifact& level)> on_level_ready;
-  // Set to true from any thread to stop the run; run_pipeline then returns ErrorKind::canceled
-  // promptly (checked between stages, between patches and between levels).
-  const std::atomic<bool>* cancel = nullptr;
-};
-
 // A file every level shares (a baked texture): stored once per job, named by the level files'
 // relative URIs.
 struct SharedFile {
@@ -121,12 +112,35 @@ struct SharedFile {
   std::vector<std::uint8_t> bytes;
 };
 
+struct PipelineContext {
+  // Overall progress: the stage name (e.g. "decimate", "layout", "level_3") and 0..100.
+  std::function<void(const std::string& stage, double percent)> on_progress;
+  // Called once per level, coarse to fine, as soon as its file is encoded and measured.
+  std::function<void(const LevelArtifact& level)> on_level_ready;
+  // Set to true from any thread to stop the run; run_pipeline then returns ErrorKind::canceled
+  // promptly (checked between stages, between patches and between levels).
+  const std::atomic<bool>* cancel = nullptr;
+  // Called once, before the first on_level_ready, with the texture files every level refers to
+  // (PipelineResult::textures; not called without baking): a server stores them first, so a level
+  // handed out early never names a file that is not there yet.
+  std::function<void(const std::vector<SharedFile>& textures)> on_textures_ready;
+};
+
 struct PipelineResult {
   std::vector<LevelArtifact> levels;  // 0..L
   std::vector<SharedFile> textures;   // empty without baking
   PipelineReport report;              // report.json: report.to_json()
 };
 
+// The input as read (ReadResult::mesh and ::appearance): raw, not yet cleaned.
+struct PipelineInput {
+  const TriangleMesh* mesh = nullptr;
+  const Appearance* appearance = nullptr;  // nullptr or empty: geometry only, default_material()
+};
+
+Result<PipelineResult> run_pipeline(const PipelineInput& input, const PipelineOptions& options,
+                                    PipelineContext& context);
+// Geometry only (no appearance): run_pipeline({&raw_mesh, nullptr}, ...).
 Result<PipelineResult> run_pipeline(const TriangleMesh& raw_mesh, const PipelineOptions& options,
                                     PipelineContext& context);
 
