@@ -27,23 +27,24 @@ std::optional<int> parse_decimal(std::string_view text) {
 std::vector<std::string> fit_choices() { return {"pde", "surface"}; }
 std::vector<std::string> format_choices() { return {"glb", "obj", "ply"}; }
 std::vector<std::string> compression_choices() { return {"draco", "none"}; }
+std::vector<std::string> texture_choices() { return {"auto", "none"}; }
 
 // The table. Order = order of --help, GET /v1/options and the OpenAPI parameters.
 const std::vector<OptionSpec>& table() {
   static const std::vector<OptionSpec> kTable = {
-      {"levels", "--levels", OptionType::integer, 0, kMaxLevels, std::nullopt, {}, "",
+      {"levels", "--levels", OptionType::integer, 0, kMaxLevels, std::nullopt, {}, false, "",
        "Finest level L; level k has base_faces * 4^k faces.", "invalid_levels", nullptr,
        [](PipelineOptions& o, const std::string& v) { o.levels = to_int(v); },
        [](const PipelineOptions& o) { return std::to_string(o.levels); }},
-      {"base_faces", "--base-faces", OptionType::integer, kMinBaseFaces, kMaxBaseFaces, 0, {}, "faces",
+      {"base_faces", "--base-faces", OptionType::integer, kMinBaseFaces, kMaxBaseFaces, 0, {}, false, "faces",
        "Target base-mesh faces; 0 = chosen from the input.", "invalid_base_faces", nullptr,
        [](PipelineOptions& o, const std::string& v) { o.base_faces = to_int(v); },
        [](const PipelineOptions& o) { return std::to_string(o.base_faces); }},
-      {"fit", "--fit", OptionType::choice, 0, 0, std::nullopt, fit_choices(), "",
+      {"fit", "--fit", OptionType::choice, 0, 0, std::nullopt, fit_choices(), false, "",
        "surface = level points on the original surface (closest); pde = the paper's PDE patches.", "invalid_fit",
        nullptr, [](PipelineOptions& o, const std::string& v) { o.fit = fit_from_string(v).value_or(Fit::surface); },
        [](const PipelineOptions& o) { return std::string(to_string(o.fit)); }},
-      {"format", "--format", OptionType::choice, 0, 0, std::nullopt, format_choices(), "",
+      {"format", "--format", OptionType::choice, 0, 0, std::nullopt, format_choices(), false, "",
        "File format of every level: glb (glTF binary, for viewers), obj or ply (vertex order kept, for tools "
        "and learning pipelines).",
        "invalid_format", nullptr,
@@ -51,19 +52,34 @@ const std::vector<OptionSpec>& table() {
          o.output.format = output_format_from_string(v).value_or(OutputFormat::glb);
        },
        [](const PipelineOptions& o) { return std::string(to_string(o.output.format)); }},
-      {"compression", "--compression", OptionType::choice, 0, 0, std::nullopt, compression_choices(), "",
+      {"compression", "--compression", OptionType::choice, 0, 0, std::nullopt, compression_choices(), false, "",
        "GLB encoding of every level: draco (KHR_draco_mesh_compression) or none.", "invalid_compression", "glb",
        [](PipelineOptions& o, const std::string& v) {
          o.output.glb.compression = v == "none" ? Compression::none : Compression::draco;
        },
        [](const PipelineOptions& o) { return std::string(to_string(o.output.glb.compression)); }},
       {"quantization", "--quantization", OptionType::integer, kMinQuantizationBits, kMaxQuantizationBits,
-       std::nullopt, {}, "bits",
+       std::nullopt, {}, false, "bits",
        "Draco position bits (a grid of 2^bits - 1 steps over the largest bounding-box side); scans whose levels "
        "have near-coincident vertices need more than 16 to keep them apart for readers that weld by position.",
        "invalid_quantization", "glb",
        [](PipelineOptions& o, const std::string& v) { o.output.glb.position_quantization_bits = to_int(v); },
        [](const PipelineOptions& o) { return std::to_string(o.output.glb.position_quantization_bits); }},
+      {"textures", "--textures", OptionType::choice, 0, 0, std::nullopt, texture_choices(), false, "",
+       "auto = the input's materials, textures and vertex colours baked into one texture set every level "
+       "shares (when it has a texture, colours or more than one material); none = plain levels with a grey "
+       "default material.",
+       "invalid_textures", "glb",
+       [](PipelineOptions& o, const std::string& v) {
+         o.appearance.textures = texture_mode_from_string(v).value_or(TextureMode::automatic);
+       },
+       [](const PipelineOptions& o) { return std::string(to_string(o.appearance.textures)); }},
+      {"texture_size", "--texture-size", OptionType::integer, kMinTextureSize, kMaxTextureSize, 0, {}, true,
+       "texels",
+       "Side of the baked textures, a power of two; 0 = chosen from the input's texture detail and faces.",
+       "invalid_texture_size", "glb",
+       [](PipelineOptions& o, const std::string& v) { o.appearance.texture_size = to_int(v); },
+       [](const PipelineOptions& o) { return std::to_string(o.appearance.texture_size); }},
   };
   return kTable;
 }
@@ -83,6 +99,7 @@ std::string OptionSpec::range_text() const {
     return s;
   }
   std::string s = std::to_string(minimum) + ".." + std::to_string(maximum);
+  if (power_of_two) s = "a power of two in " + s;
   if (automatic) s = std::to_string(*automatic) + " (automatic) or " + s;
   return s;
 }
@@ -95,7 +112,8 @@ Result<std::string> OptionSpec::parse(std::string_view text) const {
     return option_error(*this, "must be one of " + range_text());
   }
   const std::optional<int> v = parse_decimal(text);
-  if (!v || ((*v < minimum || *v > maximum) && v != automatic)) {
+  const bool in_range = v && *v >= minimum && *v <= maximum && (!power_of_two || (*v & (*v - 1)) == 0);
+  if (!v || (!in_range && v != automatic)) {
     return option_error(*this, "must be an integer, " + range_text());
   }
   return std::to_string(*v);
@@ -132,6 +150,7 @@ std::string job_option_table_json() {
       o["minimum"] = s.minimum;
       o["maximum"] = s.maximum;
       o["automatic"] = s.automatic ? json(*s.automatic) : json(nullptr);
+      o["power_of_two"] = s.power_of_two;
     } else {
       o["default"] = s.default_value();
       o["choices"] = s.choices;

@@ -33,6 +33,7 @@ struct OptionSpec {
   int maximum = 0;
   std::optional<int> automatic;
   std::vector<std::string> choices;  // choice: the accepted values
+  bool power_of_two = false;         // integer: only powers of two in minimum..maximum (texture_size)
   const char* unit;                  // "" when none
   const char* doc;                   // one sentence for --help, GET /v1/options and OpenAPI
   const char* error_code;            // invalid_option code of a bad value, e.g. "invalid_levels"

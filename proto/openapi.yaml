@@ -74,6 +74,18 @@ paths:
           in: query
           description: Draco position bits (a grid of 2^bits - 1 steps over the largest bounding-box side); scans whose levels have near-coincident vertices need more than 16 to keep them apart for readers that weld by position. Only with format glb.
           schema: {type: integer, minimum: 1, maximum: 30, default: 16}
+        - name: textures
+          in: query
+          description: "auto = the input's materials, textures and vertex colours baked into one texture set every level shares (when it has a texture, colours or more than one material); none = plain levels with a grey default material. Only with format glb."
+          schema: {type: string, enum: [auto, none], default: auto}
+        - name: texture_size
+          in: query
+          description: "Side of the baked textures, a power of two; 0 = chosen from the input's texture detail and faces. Only with format glb."
+          schema:
+            default: 0
+            anyOf:
+              - {type: integer, const: 0}
+              - {type: integer, enum: [64, 128, 256, 512, 1024, 2048, 4096]}
         - name: Idempotency-Key
           in: header
           description: 1 to 200 visible ASCII characters; makes retrying an upload safe.
@@ -111,7 +123,7 @@ paths:
             application/json:
               schema: {$ref: '#/components/schemas/Job'}
         '400':
-          description: 'A bad query parameter or header: invalid_levels, invalid_base_faces, invalid_fit, invalid_format, invalid_compression, invalid_quantization, unknown_parameter, duplicate_parameter, option_not_applicable (a glb-only option with another format), invalid_idempotency_key, bad_content_length, upload_incomplete. The options, their defaults and ranges are also served by GET /v1/options.'
+          description: 'A bad query parameter or header: invalid_levels, invalid_base_faces, invalid_fit, invalid_format, invalid_compression, invalid_quantization, invalid_textures, invalid_texture_size, unknown_parameter, duplicate_parameter, option_not_applicable (a glb-only option with another format), invalid_idempotency_key, bad_content_length, upload_incomplete. The options, their defaults and ranges are also served by GET /v1/options.'
           content:
             application/problem+json:
               schema: {$ref: '#/components/schemas/Problem'}
@@ -451,7 +463,7 @@ components:
       type: object
       additionalProperties: false
       description: Every job option with the value the job runs with (given or default).
-      required: [levels, base_faces, fit, format, compression, quantization]
+      required: [levels, base_faces, fit, format, compression, quantization, textures, texture_size]
       properties:
         levels: {type: integer, minimum: 0, maximum: 8}
         base_faces:
@@ -462,6 +474,11 @@ components:
         format: {type: string, enum: [glb, obj, ply]}
         compression: {type: string, enum: [draco, none]}
         quantization: {type: integer, minimum: 1, maximum: 30}
+        textures: {type: string, enum: [auto, none]}
+        texture_size:
+          anyOf:
+            - {type: integer, const: 0}
+            - {type: integer, enum: [64, 128, 256, 512, 1024, 2048, 4096]}
     OptionTable:
       type: object
       additionalProperties: false
@@ -481,6 +498,7 @@ components:
               minimum: {type: integer}
               maximum: {type: integer}
               automatic: {type: [integer, 'null'], description: 'A value outside minimum..maximum that means chosen from the input.'}
+              power_of_two: {type: boolean, description: 'Integer options: only powers of two in minimum..maximum are accepted.'}
               choices: {type: array, items: {type: string}}
               unit: {type: string}
               description: {type: string}

@@ -198,7 +198,7 @@ TEST_F(CliTest, RemeshFormatsAndTheOptionTable) {
   const json table = json::parse(stdout_text);
   std::vector<std::string> names;
   for (const json& o : table["options"]) names.push_back(o["name"]);
-  EXPECT_EQ(names, (std::vector<std::string>{"levels", "base_faces", "fit", "format", "compression", "quantization"}));
+  EXPECT_EQ(names, (std::vector<std::string>{"levels", "base_faces", "fit", "format", "compression", "quantization", "textures", "texture_size"}));
   ASSERT_EQ(run("remesh --help"), 0);
   for (const json& o : table["options"]) EXPECT_NE(stdout_text.find(o["flag"].get<std::string>()), std::string::npos);
 }

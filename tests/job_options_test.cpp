@@ -100,6 +100,22 @@ TEST(JobOptions, QueryParsingRefusesWhatCoreWouldRefuse) {
   EXPECT_EQ(code_of({{"format", "obj"}, {"compression", "none"}}), "option_not_applicable");
   EXPECT_EQ(code_of({{"format", "ply"}, {"quantization", "20"}}), "option_not_applicable");
   EXPECT_EQ(code_of({{"format", "glb"}, {"quantization", "20"}}), "ok");
+  // Appearance (issue 16): texture sizes are powers of two, 0 means "from the input".
+  EXPECT_EQ(code_of({{"texture_size", "0"}}), "ok");
+  EXPECT_EQ(code_of({{"texture_size", "64"}}), "ok");
+  EXPECT_EQ(code_of({{"texture_size", "4096"}}), "ok");
+  EXPECT_EQ(code_of({{"texture_size", "1000"}}), "invalid_texture_size");
+  EXPECT_EQ(code_of({{"texture_size", "32"}}), "invalid_texture_size");
+  EXPECT_EQ(code_of({{"texture_size", "8192"}}), "invalid_texture_size");
+  EXPECT_EQ(code_of({{"textures", "none"}}), "ok");
+  EXPECT_EQ(code_of({{"textures", "yes"}}), "invalid_textures");
+  EXPECT_EQ(code_of({{"format", "obj"}, {"textures", "none"}}), "option_not_applicable");
+  EXPECT_EQ(code_of({{"format", "ply"}, {"texture_size", "512"}}), "option_not_applicable");
+  Result<JobOptions> sized = parse_job_options({{"texture_size", "2048"}, {"textures", "none"}});
+  ASSERT_TRUE(sized.ok());
+  ASSERT_TRUE(sized->to_pipeline_options().ok());
+  EXPECT_EQ(sized->to_pipeline_options()->appearance.texture_size, 2048);
+  EXPECT_EQ(sized->to_pipeline_options()->appearance.textures, TextureMode::none);
 }
 
 TEST(JobOptions, StoredOptionsRoundTripAndOldRecordsTakeDefaults) {

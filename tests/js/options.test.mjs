@@ -46,7 +46,12 @@ const same = (a, b) => JSON.stringify(a) === JSON.stringify(b);
 // The accepted values of one option as a JSON-schema fragment, as the table says them.
 function expectedRange(o) {
   if (o.type === 'string') return { type: 'string', enum: o.choices };
-  const range = { type: 'integer', minimum: o.minimum, maximum: o.maximum };
+  let range = { type: 'integer', minimum: o.minimum, maximum: o.maximum };
+  if (o.power_of_two) {
+    const powers = [];
+    for (let v = 1; v <= o.maximum; v *= 2) if (v >= o.minimum) powers.push(v);
+    range = { type: 'integer', enum: powers };
+  }
   return o.automatic === null ? range : { anyOf: [{ type: 'integer', const: o.automatic }, range] };
 }
 function rangeOf(s) {
