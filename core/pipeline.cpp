@@ -17,9 +17,11 @@
 #include <thread>
 #include <utility>
 
+#include "core/bake.h"
 #include "core/clean.h"
 #include "core/decimate.h"
 #include "core/geodesic.h"
+#include "core/image_io.h"
 #include "core/layout.h"
 #include "core/mesh_info.h"
 #include "core/metrics.h"
@@ -29,6 +31,7 @@
 #include "core/parameterize.h"
 #include "core/pde_patch.h"
 #include "core/resample.h"
+#include "core/surface_map.h"
 #include "core/topology.h"
 
 namespace pdemesh {
@@ -178,6 +181,7 @@ struct BuildInput {
 struct BuiltLevels {
   DecimateResult decimated;
   PatchLayout layout;
+  std::vector<PatchParameterization> params;  // per base face; the baker's way back to the original
   std::optional<PdeReport> pde;
   ResampleResult levels;
   std::size_t inverted = 0, degenerate_uv = 0, edges_split = 0, faces_split = 0;
@@ -315,6 +319,7 @@ Result<BuiltLevels> build_levels(const BuildInput& in, const DecimateOptions& de
   t0 = Clock::now();
   Result<std::vector<PatchParameterization>> params = parameterize_patches(built.layout, threads, context, built);
   if (!params) return params.error();
+  built.params = std::move(params.value());
   stages.push_back({"parameterize", seconds_since(t0)});
 
   std::vector<PdePatch> pde;
@@ -322,7 +327,7 @@ Result<BuiltLevels> build_levels(const BuildInput& in, const DecimateOptions& de
     progress.report("pde", 50);
     t0 = Clock::now();
     built.pde.emplace();
-    Result<std::vector<PdePatch>> fitted = fit_pde_patches(*params, in.options.pde, threads, context, *built.pde);
+    Result<std::vector<PdePatch>> fitted = fit_pde_patches(built.params, in.options.pde, threads, context, *built.pde);
     if (!fitted) return fitted.error();
     pde = std::move(fitted.value());
     stages.push_back({"pde", seconds_since(t0)});
@@ -348,7 +353,7 @@ Result<BuiltLevels> build_levels(const BuildInput& in, const DecimateOptions& de
     if (it == path_of_edge.end()) throw std::runtime_error("base edge without a layout path");
     return point_on_path(cut_mesh, built.layout.paths[it->second], reversed ? 1.0 - t : t);
   };
-  const std::vector<PatchParameterization>& param = *params;
+  const std::vector<PatchParameterization>& param = built.params;
   evaluator.interior = [&](FaceId f, const std::array<double, 3>& bary) {
     const Vec2 p = parameter_triangle::from_barycentric(bary);
     if (in.options.fit == Fit::pde) {
@@ -425,6 +430,226 @@ Result<CheckedLevels> build_checked_levels(const BuildInput& in, const SurfaceDi
   return out;
 }
 
+// ---- bake (issue 16) --------------------------------------------------------------------------
+
+// What bake_levels() made: every level split at the atlas's chart seams with its UVs and tangents,
+// the material its file gets (the shared one plus the level's own normal map), and the texture
+// files all levels refer to.
+struct BakedLevels {
+  std::vector<TexturedLevel> levels;
+  std::vector<Material> materials;       // per level
+  std::vector<std::string> image_files;  // per image index the materials use: its file name
+  std::vector<SharedFile> files;
+};
+
+// Which materials the raw faces use (face_material empty: material 0).
+std::vector<bool> used_materials(const Appearance& app, std::size_t raw_faces) {
+  std::vector<bool> used(app.materials.size(), false);
+  if (app.face_material.empty()) {
+    if (!used.empty()) used[0] = true;
+    return used;
+  }
+  for (std::size_t f = 0; f < raw_faces && f < app.face_material.size(); ++f) {
+    if (app.face_material[f] < used.size()) used[app.face_material[f]] = true;
+  }
+  return used;
+}
+
+// The atlas side when the user gave none: enough texels for the input's textures as its faces use
+// them (UV area x image texels, summed over faces: a texture tiled twice counts twice), and at
+// least two texels per original face (vertex colours, normal maps), over the share of the atlas the
+// charts fill; rounded up to a power of two in 256..kMaxTextureSize.
+int automatic_texture_size(const TriangleMesh& raw, const Appearance& app, std::size_t original_faces,
+                           double utilisation) {
+  double texels = 0;
+  const bool per_face = !app.face_material.empty();
+  for (std::size_t f = 0; f < raw.faces.size(); ++f) {
+    const std::size_t mi = per_face ? (f < app.face_material.size() ? app.face_material[f] : 0) : 0;
+    if (mi >= app.materials.size()) continue;
+    const Material& m = app.materials[mi];
+    double best = 0;
+    for (const TextureRef* t : {&m.base_color_texture, &m.metallic_roughness_texture, &m.normal_texture,
+                                &m.occlusion_texture, &m.emissive_texture}) {
+      if (!t->valid() || t->image >= static_cast<int>(app.images.size())) continue;
+      const std::vector<Vec2>& uv = t->texcoord == 1 ? app.attributes.uv1 : app.attributes.uv0;
+      const Triangle& tri = raw.faces[f];
+      if (tri[0] >= uv.size() || tri[1] >= uv.size() || tri[2] >= uv.size()) continue;
+      const Vec2 a = uv[tri[1]] - uv[tri[0]], b = uv[tri[2]] - uv[tri[0]];
+      const double area = 0.5 * std::abs(a.x * b.y - a.y * b.x) * std::abs(t->scale.x * t->scale.y);
+      const Image& im = app.images[t->image];
+      best = std::max(best, area * static_cast<double>(im.width) * static_cast<double>(im.height));
+    }
+    texels += best;
+  }
+  texels = std::max(texels, 2.0 * static_cast<double>(original_faces));
+  const double side = std::sqrt(texels / std::clamp(utilisation, 0.2, 1.0));
+  int size = 256;
+  while (size < kMaxTextureSize && size < side) size *= 2;
+  return size;
+}
+
+// Maps the input does not vary go into the material's factors instead of a texture: no used
+// material has a metallic-roughness texture and all agree on the factors -> no metallic-roughness
+// texture; none has an occlusion texture -> none (the baked value would be 1 everywhere).
+void fold_constant_maps(const Appearance& app, const std::vector<bool>& used, Material& m,
+                        std::vector<std::string>& folded) {
+  bool mr_texture = false, occlusion_texture = false, same_factors = true;
+  const Material* first = nullptr;
+  for (std::size_t i = 0; i < app.materials.size(); ++i) {
+    if (!used[i]) continue;
+    const Material& u = app.materials[i];
+    mr_texture = mr_texture || u.metallic_roughness_texture.valid();
+    occlusion_texture = occlusion_texture || u.occlusion_texture.valid();
+    if (!first) first = &u;
+    else same_factors = same_factors && u.metallic_factor == first->metallic_factor &&
+                        u.roughness_factor == first->roughness_factor;
+  }
+  const Material defaults = default_material();
+  if (!first) first = &defaults;
+  if (!mr_texture && same_factors) {
+    m.metallic_roughness_texture = TextureRef{};
+    m.metallic_factor = first->metallic_factor;
+    m.roughness_factor = first->roughness_factor;
+    folded.push_back("metallic_roughness");
+  }
+  if (!occlusion_texture) {
+    m.occlusion_texture = TextureRef{};
+    folded.push_back("occlusion");
+  }
+}
+
+// A baked image as a file: JPEG where it is opaque colour or a normal map (a tenth of the PNG's
+// bytes at quality 90, and the maps are filtered anyway), PNG where it has alpha.
+Result<SharedFile> encode_texture(Image& image, const std::string& role) {
+  if (image.channels == 4) {
+    bool opaque = true;
+    for (std::size_t i = 3; i < image.pixels.size() && opaque; i += 4) opaque = image.pixels[i] == 255;
+    if (opaque) {
+      std::vector<std::uint8_t> rgb(image.pixels.size() / 4 * 3);
+      for (std::size_t i = 0, j = 0; i < image.pixels.size(); i += 4, j += 3) {
+        rgb[j] = image.pixels[i];
+        rgb[j + 1] = image.pixels[i + 1];
+        rgb[j + 2] = image.pixels[i + 2];
+      }
+      image.pixels = std::move(rgb);
+      image.channels = 3;
+    }
+  }
+  SharedFile file;
+  file.role = role;
+  Result<std::vector<std::uint8_t>> bytes =
+      image.channels == 4 || image.channels == 2 ? encode_png(image) : encode_jpeg(image, 90);
+  if (!bytes) return bytes.error();
+  file.media_type = image.channels == 4 || image.channels == 2 ? "image/png" : "image/jpeg";
+  file.file = texture_file_name(role, file.media_type);
+  file.bytes = std::move(bytes.value());
+  return file;
+}
+
+// Why the levels are not baked, or "" when they are.
+std::string bake_skip_reason(const Appearance* app, const PipelineOptions& options) {
+  if (options.output.format != OutputFormat::glb) return "format_not_glb";
+  if (options.appearance.textures == TextureMode::none) return "textures_none";
+  if (!app || !app->worth_baking()) return "nothing_to_bake";
+  return "";
+}
+
+// The atlas, the levels split at its seams, the bake and its files (§ issue 16: one texture set for
+// every level, because levels nest).
+Result<BakedLevels> bake_levels(const TriangleMesh& raw_mesh, const Appearance& app, const CleanResult& cleaned,
+                                const BuiltLevels& built, const PipelineOptions& options, int threads,
+                                PipelineContext& context, BakeReport& report) {
+  const TriangleMesh& base = built.decimated.base_mesh;
+  const std::vector<TriangleMesh>& levels = built.levels.levels;
+  int size = options.appearance.texture_size;
+  report.texture_size_automatic = size == 0;
+  if (size == 0) {
+    Result<Atlas> probe = build_atlas(base, AtlasOptions{1024, 4});
+    if (!probe) return probe.error();
+    size = automatic_texture_size(raw_mesh, app, cleaned.mesh.face_count(), probe->texel_utilisation);
+  }
+  Result<Atlas> atlas = build_atlas(base, AtlasOptions{size, 4});
+  if (!atlas) return atlas.error();
+  report.texture_size = size;
+  report.charts = atlas->charts;
+  report.paired_faces = atlas->paired_faces;
+  report.texel_utilisation = atlas->texel_utilisation;
+
+  BakedLevels out;
+  out.levels.resize(levels.size());
+  std::vector<std::optional<Error>> errors(levels.size());
+  parallel_for(levels.size(), threads, [&](std::size_t k) {
+    Result<TexturedLevel> t = texture_level(levels[k], built.levels.origins, base, *atlas);
+    if (t) out.levels[k] = std::move(t.value());
+    else errors[k] = t.error();
+  });
+  for (const std::optional<Error>& e : errors) {
+    if (e) return *e;
+  }
+  if (canceled(context)) return canceled_error();
+
+  Result<BaseToOriginal> to_original = make_base_to_original(cleaned.mesh, built.layout, built.params);
+  if (!to_original) return to_original.error();
+  BakeInput input;
+  input.original = &cleaned.mesh;
+  input.appearance = &app;
+  input.raw_corners = &cleaned.raw_corners;
+  input.raw_face = &cleaned.raw_face;
+  input.base_to_original = std::move(to_original.value());
+  input.atlas = &*atlas;
+  for (const TexturedLevel& l : out.levels) input.levels.push_back(&l);
+  BakeOptions bake_options;
+  bake_options.threads = threads;
+  Result<BakeResult> baked = bake_appearance(input, bake_options, context.cancel);
+  if (!baked) return baked.error();
+  for (const BakedMapFigures& f : baked->maps) {
+    report.maps.push_back({f.name, f.texels_written, f.texels_empty, f.seconds});
+  }
+  for (const std::string& w : baked->warnings) report.warnings.push_back(w);
+
+  Material material = baked->material;
+  fold_constant_maps(app, used_materials(app, raw_mesh.faces.size()), material, report.folded_maps);
+  // Files for the images some level's material refers to, in image order.
+  std::vector<std::string> role(baked->images.size());
+  std::vector<bool> referenced(baked->images.size(), false);
+  auto mark = [&](const TextureRef& t, const std::string& name) {
+    if (!t.valid() || t.image >= static_cast<int>(role.size())) return;
+    referenced[t.image] = true;
+    role[t.image] = name;
+  };
+  mark(material.base_color_texture, "base_color");
+  mark(material.metallic_roughness_texture, "orm");
+  mark(material.occlusion_texture, "orm");
+  mark(material.emissive_texture, "emissive");
+  for (std::size_t k = 0; k < baked->normal_map.size(); ++k) {
+    if (baked->normal_map[k] < 0) continue;
+    TextureRef t;
+    t.image = baked->normal_map[k];
+    mark(t, "normal_level_" + std::to_string(k));
+  }
+  out.image_files.assign(baked->images.size(), "");
+  for (std::size_t i = 0; i < baked->images.size(); ++i) {
+    if (!referenced[i]) continue;
+    Result<SharedFile> file = encode_texture(baked->images[i], role[i]);
+    if (!file) return file.error();
+    out.image_files[i] = file->file;
+    report.textures.push_back({file->file, file->role, file->media_type, baked->images[i].width,
+                               baked->images[i].height, file->bytes.size()});
+    report.texture_bytes += file->bytes.size();
+    out.files.push_back(std::move(file.value()));
+  }
+  for (std::size_t k = 0; k < levels.size(); ++k) {
+    Material m = material;
+    if (k < baked->normal_map.size() && baked->normal_map[k] >= 0) {
+      m.normal_texture.image = baked->normal_map[k];
+      m.normal_texture.wrap_s = m.normal_texture.wrap_t = TextureWrap::clamp_to_edge;
+      m.normal_scale = 1;
+    }
+    out.materials.push_back(std::move(m));
+  }
+  return out;
+}
+
 // What finish_levels() made: the files and every level's report entry.
 struct FinishedLevels {
   std::vector<LevelArtifact> artifacts;
@@ -459,8 +684,8 @@ void fill_distance(const LevelMetrics& m, const MetricsOptions& metrics_options,
 // (Draco is single-threaded) runs on a thread of its own, level after level, while this thread
 // measures them with the metrics' own threads: the two share nothing but the read-only level
 // meshes, and a level is handed out once both are done with it.
-Result<FinishedLevels> finish_levels(std::vector<TriangleMesh>& levels, const PipelineOptions& options,
-                                     const SurfaceDistance* reference,
+Result<FinishedLevels> finish_levels(std::vector<TriangleMesh>& levels, const BakedLevels* baked,
+                                     const PipelineOptions& options, const SurfaceDistance* reference,
                                      const std::optional<LevelMetrics>& finest_metrics, int threads,
                                      PipelineContext& context, Progress& progress) {
   const int count = static_cast<int>(levels.size());
@@ -493,7 +718,18 @@ Result<FinishedLevels> finish_levels(std::vector<TriangleMesh>& levels, const Pi
     const auto te = Clock::now();
     for (int k = 0; k < count && !stop.load(); ++k) {
       if (canceled(context)) break;
-      Result<std::vector<std::uint8_t>> bytes = encode_level(levels[k], k, options.output);
+      auto encode = [&]() -> Result<std::vector<std::uint8_t>> {
+        if (!baked) return encode_level(levels[k], k, options.output);
+        // The level split at chart seams; metrics and topology use the level itself.
+        const TexturedLevel& t = baked->levels[k];
+        LevelAppearance appearance;
+        appearance.uv = &t.uv;
+        appearance.tangents = &t.tangents;
+        appearance.material = &baked->materials[k];
+        appearance.image_files = baked->image_files;
+        return encode_level(t.mesh, k, appearance, options.output);
+      };
+      Result<std::vector<std::uint8_t>> bytes = encode();
       std::lock_guard lock(mutex);
       if (!bytes) {
         encode_error = bytes.error();
@@ -565,7 +801,14 @@ Result<FinishedLevels> finish_levels(std::vector<TriangleMesh>& levels, const Pi
 
 Result<PipelineResult> run_pipeline(const TriangleMesh& raw_mesh, const PipelineOptions& options,
                                     PipelineContext& context) {
+  return run_pipeline(PipelineInput{&raw_mesh, nullptr}, options, context);
+}
+
+Result<PipelineResult> run_pipeline(const PipelineInput& input, const PipelineOptions& options,
+                                    PipelineContext& context) {
   const auto t_start = Clock::now();
+  if (!input.mesh) return make_error(ErrorKind::invalid_input, "empty_input", "no mesh given");
+  const TriangleMesh& raw_mesh = *input.mesh;
   if (Status s = validate(options); !s) return s.error();
   Progress progress(context);
   PipelineResult result;
@@ -626,8 +869,38 @@ Result<PipelineResult> run_pipeline(const TriangleMesh& raw_mesh, const Pipeline
   metrics_seconds += checked->metrics_seconds;
   BuiltLevels& built = checked->built;
 
+  // Bake: the input's materials, textures and colours onto one atlas every level shares.
+  std::optional<BakedLevels> baked;
+  BakeReport& bake_report = report.bake;
+  bake_report.reason = bake_skip_reason(input.appearance, options);
+  if (input.appearance) {
+    const Appearance& app = *input.appearance;
+    bake_report.input_materials = app.materials.size();
+    bake_report.input_images = app.images.size();
+    bake_report.input_uv = !app.attributes.uv0.empty();
+    bake_report.input_colors = !app.attributes.color0.empty();
+    bake_report.input_normals = !app.attributes.normals.empty();
+    bake_report.input_tangents = !app.attributes.tangents.empty();
+    bake_report.warnings = app.warnings;
+  }
+  if (bake_report.reason.empty()) {
+    progress.report("bake", 65);
+    t0 = Clock::now();
+    Result<BakedLevels> b = bake_levels(raw_mesh, *input.appearance, *cleaned, built, options, threads, context,
+                                        bake_report);
+    if (!b) return b.error();
+    bake_report.baked = true;
+    bake_report.reason = "baked";
+    bake_report.seconds = seconds_since(t0);
+    report.stages.push_back({"bake", bake_report.seconds});
+    baked = std::move(b.value());
+    result.textures = baked->files;
+    if (context.on_textures_ready) context.on_textures_ready(result.textures);
+  }
+
   // Finish: every level encoded and measured, handed out coarse to fine.
-  Result<FinishedLevels> finished = finish_levels(built.levels.levels, options, reference ? &*reference : nullptr,
+  Result<FinishedLevels> finished = finish_levels(built.levels.levels, baked ? &*baked : nullptr, options,
+                                                  reference ? &*reference : nullptr,
                                                   checked->finest_metrics, threads, context, progress);
   if (!finished) return finished.error();
   report.stages.push_back({"metrics", metrics_seconds + finished->metrics_seconds});
@@ -641,6 +914,8 @@ Result<PipelineResult> run_pipeline(const TriangleMesh& raw_mesh, const Pipeline
                     to_string(options.fit),
                     to_string(options.output.format),
                     to_string(options.output.glb.compression),
+                    to_string(options.appearance.textures),
+                    options.appearance.texture_size,
                     threads,
                     decimation.flip_between_levels && decimation.move_within_trees};
   const DecimateResult& d = built.decimated;

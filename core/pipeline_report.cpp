@@ -70,6 +70,38 @@ json layout_json(const LayoutReport& l) {
           {"seconds", s.seconds}};
 }
 
+json bake_json(const BakeReport& b) {
+  json maps = json::array(), textures = json::array();
+  for (const BakedMapReport& m : b.maps) {
+    maps.push_back({{"name", m.name}, {"texels_written", m.texels_written}, {"texels_empty", m.texels_empty},
+                    {"seconds", m.seconds}});
+  }
+  for (const TextureFileReport& t : b.textures) {
+    textures.push_back({{"file", t.file}, {"role", t.role}, {"media_type", t.media_type}, {"width", t.width},
+                        {"height", t.height}, {"bytes", t.bytes}});
+  }
+  return {{"baked", b.baked},
+          {"reason", b.reason},
+          {"input",
+           {{"materials", b.input_materials},
+            {"images", b.input_images},
+            {"uv", b.input_uv},
+            {"colors", b.input_colors},
+            {"normals", b.input_normals},
+            {"tangents", b.input_tangents}}},
+          {"texture_size", b.texture_size},
+          {"texture_size_automatic", b.texture_size_automatic},
+          {"charts", b.charts},
+          {"paired_faces", b.paired_faces},
+          {"texel_utilisation", b.texel_utilisation},
+          {"maps", maps},
+          {"textures", textures},
+          {"texture_bytes", b.texture_bytes},
+          {"folded_maps", b.folded_maps},
+          {"warnings", b.warnings},
+          {"seconds", b.seconds}};
+}
+
 json pde_json(const std::optional<PdeReport>& pde) {
   if (!pde) return nullptr;
   const PdeReport& p = *pde;
@@ -130,12 +162,15 @@ std::string PipelineReport::to_json() const {
                    {"fit", options.fit},
                    {"format", options.format},
                    {"compression", options.compression},
+                   {"textures", options.textures},
+                   {"texture_size", options.texture_size},
                    {"threads", options.threads},
                    {"improve_base", options.improve_base}}},
                  {"stages", stages_json(stages)},
                  {"decimation", decimation_json(decimation)},
                  {"layout", layout_json(layout)},
                  {"pde", pde_json(pde)},
+                 {"bake", bake_json(bake)},
                  {"resample",
                   {{"relax_iterations", resample.relax_iterations},
                    {"relax_moves", resample.relax_moves},

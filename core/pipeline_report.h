@@ -106,12 +106,52 @@ struct LevelReport {
   std::size_t non_manifold_vertices = 0;
 };
 
+// One baked texture file (PipelineResult::textures).
+struct TextureFileReport {
+  std::string file;
+  std::string role;        // "base_color", "orm", "emissive", "normal_level_<k>"
+  std::string media_type;
+  int width = 0, height = 0;
+  std::size_t bytes = 0;
+};
+
+struct BakedMapReport {
+  std::string name;
+  std::size_t texels_written = 0;
+  std::size_t texels_empty = 0;
+  double seconds = 0;
+};
+
+// Appearance (issue 16): what the input carried and what the levels got.
+struct BakeReport {
+  bool baked = false;
+  // Why (not): "baked", "textures_none" (option), "nothing_to_bake" (no texture, colours or second
+  // material), "format_not_glb" (obj/ply levels are geometry only).
+  std::string reason;
+  std::size_t input_materials = 0, input_images = 0;
+  bool input_uv = false, input_colors = false, input_normals = false, input_tangents = false;
+  int texture_size = 0;
+  bool texture_size_automatic = false;
+  std::size_t charts = 0, paired_faces = 0;
+  double texel_utilisation = 0;
+  std::vector<BakedMapReport> maps;
+  std::vector<TextureFileReport> textures;
+  std::size_t texture_bytes = 0;
+  // Constant maps folded into material factors instead of a file (e.g. an untextured metallic-
+  // roughness: "orm").
+  std::vector<std::string> folded_maps;
+  std::vector<std::string> warnings;  // the reader's and the baker's: what could not be carried
+  double seconds = 0;                 // atlas + textured levels + bake + image encoding
+};
+
 struct OptionsReport {
   int levels = 0;
   int base_faces = 0;
   std::string fit;
   std::string format;
   std::string compression;
+  std::string textures;
+  int texture_size = 0;  // as given: 0 = automatic (BakeReport::texture_size says what ran)
   int threads = 0;
   bool improve_base = false;
 };
@@ -124,6 +164,7 @@ struct PipelineReport {
   LayoutReport layout;
   std::optional<PdeReport> pde;  // fit = pde only (null otherwise)
   ResampleReport resample;
+  BakeReport bake;
   std::vector<LevelReport> levels;
   double seconds = 0;
 
