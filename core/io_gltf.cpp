@@ -231,6 +231,7 @@ class GltfReader {
           roots.push_back(n.get<std::uint64_t>());
         }
       }
+      if (Status forest = check_node_forest(roots); !forest) return forest;
       for (std::uint64_t n : roots) {
         Status s = visit_node(n, identity(), 0);
         if (!s) return s;
@@ -243,6 +244,54 @@ class GltfReader {
     for (std::uint64_t m = 0; m < meshes->size(); ++m) {
       Status s = add_mesh(m, identity());
       if (!s) return s;
+    }
+    return Status::success();
+  }
+
+  // glTF 2.0 (3.5.3 "Nodes and Hierarchy"): the hierarchy is a set of disjoint strict trees (at
+  // most one parent per node, no cycles) and a scene lists each root node once. A graph whose nodes
+  // share children instead expands exponentially when walked: a few hundred bytes of JSON that
+  // instance a mesh millions of times. Checked in one pass over the children arrays, before any
+  // walk; with it, the walk visits every node at most once. (Malformed entries are left to the walk,
+  // which names them.)
+  Status check_node_forest(const std::vector<std::uint64_t>& roots) {
+    auto nodes = root_.find("nodes");
+    const std::size_t count = nodes != root_.end() && nodes->is_array() ? nodes->size() : 0;
+    constexpr std::size_t kNone = static_cast<std::size_t>(-1);
+    std::vector<std::size_t> parent(count, kNone);
+    std::vector<std::uint8_t> listed(count, 0);
+    const Error cycle = invalid("gltf_node_cycle", "glTF: the node hierarchy has a cycle or is too deep");
+    for (std::size_t i = 0; i < count; ++i) {
+      const json& node = (*nodes)[i];
+      if (!node.is_object()) continue;
+      auto children = node.find("children");
+      if (children == node.end() || !children->is_array()) continue;
+      for (const json& c : *children) {
+        if (!c.is_number_unsigned() || c.get<std::uint64_t>() >= count) continue;
+        const std::size_t child = c.get<std::size_t>();
+        if (child == i) return cycle;
+        if (parent[child] != kNone) {
+          return invalid("gltf_node_not_a_forest", "glTF: node " + std::to_string(child) +
+                                                       " has more than one parent (the node hierarchy must be a "
+                                                       "set of disjoint trees)");
+        }
+        parent[child] = i;
+      }
+    }
+    for (std::uint64_t r : roots) {
+      if (r >= count) continue;
+      if (parent[r] != kNone) {
+        // With one parent each, the way up from r either returns to r (a cycle) or ends at a root.
+        std::size_t up = parent[r];
+        for (std::size_t steps = 0; up != kNone && up != r && steps < count; ++steps) up = parent[up];
+        if (up == r) return cycle;
+        return invalid("gltf_scene_node_not_root",
+                       "glTF: the scene lists node " + std::to_string(r) + ", which is another node's child");
+      }
+      if (listed[r]) {
+        return invalid("gltf_scene_node_repeated", "glTF: the scene lists node " + std::to_string(r) + " twice");
+      }
+      listed[r] = 1;
     }
     return Status::success();
   }

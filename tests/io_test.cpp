@@ -362,6 +362,37 @@ std::vector<BadInput> malformed_corpus() {
                "gltf_bad_reference"});
   c.push_back({"node cycle", glb_with([](json& d, Bytes&) { d["nodes"][0]["children"] = json::array({0}); }),
                "gltf_node_cycle"});
+  c.push_back({"two-node cycle", glb_with([](json& d, Bytes&) {
+                 d["nodes"][0]["children"] = json::array({1});
+                 d["nodes"].push_back({{"children", json::array({0})}});
+               }),
+               "gltf_node_cycle"});
+  // glTF 2.0 3.5.3: disjoint strict trees. A shared child is the instancing bomb's building block.
+  c.push_back({"shared child", glb_with([](json& d, Bytes&) {
+                 d["nodes"].push_back({{"children", json::array({2, 2})}});
+                 d["nodes"].push_back({{"mesh", 0}});
+                 d["scenes"][0]["nodes"] = json::array({0, 1});
+               }),
+               "gltf_node_not_a_forest"});
+  // 2^40 mesh instances from 81 nodes: pairs (2k+1, 2k+2) that both list the next pair as children.
+  c.push_back({"instancing bomb", glb_with([](json& d, Bytes&) {
+                 d["nodes"][0]["children"] = json::array({1, 2});
+                 for (int k = 0; k < 40; ++k) {
+                   const json next = k + 1 < 40 ? json::array({2 * k + 3, 2 * k + 4}) : json::array();
+                   d["nodes"].push_back({{"mesh", 0}, {"children", next}});
+                   d["nodes"].push_back({{"mesh", 0}, {"children", next}});
+                 }
+               }),
+               "gltf_node_not_a_forest"});
+  c.push_back({"scene lists a child", glb_with([](json& d, Bytes&) {
+                 d["nodes"][0]["children"] = json::array({1});
+                 d["nodes"].push_back({{"mesh", 0}});
+                 d["scenes"][0]["nodes"] = json::array({0, 1});
+               }),
+               "gltf_scene_node_not_root"});
+  c.push_back({"scene lists a root twice",
+               glb_with([](json& d, Bytes&) { d["scenes"][0]["nodes"] = json::array({0, 0}); }),
+               "gltf_scene_node_repeated"});
   c.push_back({"POSITION is VEC2", glb_with([](json& d, Bytes&) { d["accessors"][0]["type"] = "VEC2"; }),
                "accessor_bad_type"});
   c.push_back({"float indices", glb_with([](json& d, Bytes&) { d["accessors"][1]["componentType"] = 5126; }),
