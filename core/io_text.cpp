@@ -20,8 +20,11 @@
 namespace pdemesh::io {
 namespace {
 
-bool is_space(char c) { return c == ' ' || c == '\t' || c == '\r' || c == '\f' || c == '\v'; }
-bool is_blank(char c) { return is_space(c) || c == '\n'; }
+// Lines end in LF, CRLF or CR alone (classic Mac OS, and some exporters still: a Rhinoceros 6 binary
+// PLY has CR-only header lines), so '\r' ends a line rather than being a space.
+bool is_space(char c) { return c == ' ' || c == '\t' || c == '\f' || c == '\v'; }
+bool is_eol(char c) { return c == '\n' || c == '\r'; }
+bool is_blank(char c) { return is_space(c) || is_eol(c); }
 
 // A forward-only view over text with the few token operations the formats need.
 struct Text {
@@ -40,15 +43,16 @@ struct Text {
     for (;;) {
       skip_blanks();
       if (p < end && *p == '#') {
-        while (p < end && *p != '\n') ++p;
+        while (p < end && !is_eol(*p)) ++p;
         continue;
       }
       return;
     }
   }
   void skip_line() {
-    while (p < end && *p != '\n') ++p;
-    if (p < end) ++p;
+    while (p < end && !is_eol(*p)) ++p;
+    if (p < end && *p == '\r') ++p;
+    if (p < end && *p == '\n') ++p;
   }
   std::string_view token() {
     const char* start = p;
@@ -153,7 +157,7 @@ struct ObjCorner {
 std::string rest_of_line(Text& t) {
   t.skip_spaces();
   const char* start = t.p;
-  while (t.p < t.end && *t.p != '\n' && *t.p != '#') ++t.p;
+  while (t.p < t.end && !is_eol(*t.p) && *t.p != '#') ++t.p;
   const char* stop = t.p;
   while (stop > start && is_blank(stop[-1])) --stop;
   return std::string(start, static_cast<std::size_t>(stop - start));
@@ -409,7 +413,7 @@ Result<ReadResult> read_obj(Bytes bytes, const ReadOptions& options) {
       polygon.clear();
       for (;;) {
         t.skip_spaces();
-        if (t.done() || *t.p == '\n' || *t.p == '#') break;
+        if (t.done() || is_eol(*t.p) || *t.p == '#') break;
         std::int64_t index = 0;
         if (!t.read_int(index)) return parse_error("a face corner is not an integer index");
         ObjCorner corner;
@@ -604,7 +608,7 @@ Result<ReadResult> read_off(Bytes bytes, const ReadOptions& options) {
   t.skip_blanks_and_comments();
   if (!t.read_int(nf)) return invalid("off_bad_header", "the OFF header needs vertex and face counts");
   t.skip_spaces();
-  if (!t.done() && *t.p != '\n') t.read_int(ne);
+  if (!t.done() && !is_eol(*t.p)) t.read_int(ne);
   if (nv < 0 || nf < 0) return invalid("off_bad_header", "the OFF header has a negative count");
   if (static_cast<std::uint64_t>(nv) > limits.max_vertices) return too_many_vertices();
   if (static_cast<std::uint64_t>(nf) > limits.max_faces) return too_many_faces();
@@ -632,7 +636,7 @@ Result<ReadResult> read_off(Bytes bytes, const ReadOptions& options) {
       int n = 0;
       for (; n < 9; ++n) {
         t.skip_spaces();
-        if (t.done() || *t.p == '\n' || *t.p == '#' || !t.read_double(extra[n])) break;
+        if (t.done() || is_eol(*t.p) || *t.p == '#' || !t.read_double(extra[n])) break;
       }
       const int at = has_n ? 3 : 0;
       // One number instead of a colour is a colour-map index: no colour for us.
@@ -762,6 +766,10 @@ Result<ReadResult> read_ply(Bytes bytes, const ReadOptions& options) {
   Text t = text_of(bytes);
   auto bad_header = [](const std::string& what) { return invalid("ply_bad_header", "PLY header: " + what); };
   if (t.token() != "ply") return bad_header("the file must start with 'ply'");
+  // The line end of the first line is the header's: after end_header exactly that is skipped, as a
+  // binary body may begin with a byte that reads as '\n'.
+  t.skip_spaces();
+  const bool cr_only = t.p < t.end && *t.p == '\r' && (t.p + 1 >= t.end || t.p[1] != '\n');
   t.skip_line();
   PlyEncoding encoding = PlyEncoding::ascii;
   bool have_format = false;
@@ -808,6 +816,11 @@ Result<ReadResult> read_ply(Bytes bytes, const ReadOptions& options) {
       elements.back().properties.push_back(std::move(prop));
     } else if (key == "end_header") {
       ended = true;
+      if (cr_only) {
+        while (!t.done() && !is_eol(*t.p)) ++t.p;
+        if (!t.done()) ++t.p;
+        break;
+      }
     } else if (key != "comment" && key != "obj_info" && !key.empty()) {
       return bad_header("unknown header line");
     }

@@ -74,7 +74,7 @@ bool starts_with(io::Bytes b, std::string_view s) {
 MeshFormat sniff(io::Bytes bytes) {
   if (starts_with(bytes, "glTF")) return MeshFormat::glb;
   if (starts_with(bytes, "DRACO")) return MeshFormat::drc;
-  if (starts_with(bytes, "ply\n") || starts_with(bytes, "ply\r\n")) return MeshFormat::ply;
+  if (starts_with(bytes, "ply\n") || starts_with(bytes, "ply\r")) return MeshFormat::ply;
   if (io::looks_like_binary_stl(bytes)) return MeshFormat::stl;
   std::size_t i = 0;
   if (starts_with(bytes, "\xEF\xBB\xBF")) i = 3;
@@ -96,10 +96,10 @@ MeshFormat sniff(io::Bytes bytes) {
       if (token.size() >= 3 && token.size() <= 6 && token.ends_with("OFF")) return MeshFormat::off;
       break;
     }
-    while (k < limit && bytes[k] != '\n') ++k;
+    while (k < limit && bytes[k] != '\n' && bytes[k] != '\r') ++k;
   }
   for (std::size_t k = i; k + 2 < limit; ++k) {
-    if ((k == 0 || bytes[k - 1] == '\n') && bytes[k] == 'v' && (bytes[k + 1] == ' ' || bytes[k + 1] == '\t')) {
+    if ((k == 0 || bytes[k - 1] == '\n' || bytes[k - 1] == '\r') && bytes[k] == 'v' && (bytes[k + 1] == ' ' || bytes[k + 1] == '\t')) {
       return MeshFormat::obj;
     }
   }

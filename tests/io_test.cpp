@@ -181,6 +181,60 @@ TEST(ReadPly, AsciiAndBothBinaryByteOrdersAgree) {
   EXPECT_EQ(ascii->mesh.positions[2], (Vec3{0, -2, 0.25}));
 }
 
+// Line ends: LF, CRLF and CR alone read alike in every text format and header (issue 17: a Rhinoceros
+// 6 binary PLY has CR-only header lines).
+std::string with_line_ends(std::string text, const std::string& eol) {
+  std::string out;
+  for (char c : text) {
+    if (c == '\n') out += eol;
+    else out += c;
+  }
+  return out;
+}
+
+TEST(ReadText, CrLfAndCrAloneReadLikeLf) {
+  const std::vector<std::string> texts = {
+      "# a comment\nv 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\nf 1/1 2/2 3/3\n",
+      "OFF\n# comment\n3 1 0\n0 0 0 255 0 0\n1 0 0 0 255 0\n0 1 0 0 0 255\n3 0 1 2\n",
+      "ply\nformat ascii 1.0\ncomment x\nelement vertex 3\nproperty float x\nproperty float y\n"
+      "property float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n"
+      "0 0 0\n1.5 0 0\n0 -2 0.25\n3 2 1 0\n",
+      "solid t\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 0\nvertex 0 1 0\nendloop\n"
+      "endfacet\nendsolid t\n"};
+  for (const std::string& text : texts) {
+    const auto lf = read(bytes_of(text));
+    ASSERT_TRUE(lf) << lf.error().code << "\n" << text;
+    for (const std::string eol : {"\r\n", "\r"}) {
+      const auto other = read(bytes_of(with_line_ends(text, eol)));
+      ASSERT_TRUE(other) << other.error().code << " with " << (eol.size() == 2 ? "CRLF" : "CR") << "\n" << text;
+      EXPECT_EQ(other->format, lf->format);
+      EXPECT_EQ(other->mesh.positions, lf->mesh.positions);
+      EXPECT_EQ(other->mesh.faces, lf->mesh.faces);
+      EXPECT_EQ(other->appearance.attributes.uv0.size(), lf->appearance.attributes.uv0.size());
+      EXPECT_EQ(other->appearance.attributes.color0.size(), lf->appearance.attributes.color0.size());
+    }
+  }
+  // A binary PLY whose CR-only header is followed by a body starting with the byte 0x0A ('\n'):
+  // exactly one CR ends the header.
+  for (const std::string eol : {"\n", "\r\n", "\r"}) {
+    Bytes b = bytes_of(with_line_ends("ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\n"
+                                      "property float y\nproperty float z\nelement face 1\n"
+                                      "property list uchar int vertex_indices\nend_header\n",
+                                      eol));
+    const std::uint32_t bits = 0x3F80000Au;  // little-endian bytes 0A 00 80 3F
+    float first;
+    std::memcpy(&first, &bits, 4);
+    for (float v : {first, 0.f, 0.f, 1.f, 0.f, 0.f, 0.f, 1.f, 0.f}) put(b, v);
+    b.push_back(3);
+    for (std::int32_t i : {0, 1, 2}) put(b, i);
+    const auto r = read(b);
+    ASSERT_TRUE(r) << r.error().code << " with " << eol.size() << "-byte line ends";
+    ASSERT_EQ(r->mesh.positions.size(), 3u);
+    EXPECT_EQ(r->mesh.positions[0][0], static_cast<double>(first));
+    EXPECT_EQ(r->mesh.faces[0], (Triangle{0, 1, 2}));
+  }
+}
+
 TEST(ReadStl, AsciiAndBinaryGiveTheSameSoup) {
   const auto ascii = read(bytes_of("solid t\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 0\n"
                                    "vertex 0 1 0\nendloop\nendfacet\nendsolid t\n"));
