@@ -51,13 +51,47 @@ std::optional<int> level_from_file_name(std::string_view name, OutputFormat form
   return level;
 }
 
+std::string texture_file_name(std::string_view role, std::string_view media_type) {
+  return "texture_" + std::string(role) + (media_type == "image/jpeg" ? ".jpg" : ".png");
+}
+
+bool is_texture_file_name(std::string_view name) {
+  constexpr std::string_view prefix = "texture_";
+  if (name.size() < prefix.size() + 1 + 4 || name.substr(0, prefix.size()) != prefix) return false;
+  const std::string_view ext = name.substr(name.size() - 4);
+  if (ext != ".png" && ext != ".jpg") return false;
+  const std::string_view role = name.substr(prefix.size(), name.size() - prefix.size() - 4);
+  if (role.empty() || role.size() > 64) return false;
+  for (char c : role) {
+    if (!((c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') || c == '_')) return false;
+  }
+  return true;
+}
+
+const char* texture_media_type(std::string_view name) {
+  if (!is_texture_file_name(name)) return nullptr;
+  return name.substr(name.size() - 4) == ".png" ? "image/png" : "image/jpeg";
+}
+
 Result<std::vector<std::uint8_t>> encode_level(const TriangleMesh& level_mesh, int level,
                                                const EncodeOptions& options) {
+  return encode_level(level_mesh, level, LevelAppearance{}, options);
+}
+
+Result<std::vector<std::uint8_t>> encode_level(const TriangleMesh& level_mesh, int level,
+                                               const LevelAppearance& appearance, const EncodeOptions& options) {
+  if (options.format != OutputFormat::glb && (appearance.uv || appearance.tangents || appearance.colors)) {
+    return make_error(ErrorKind::invalid_option, "appearance_needs_glb",
+                      std::string("UVs, tangents and colours need the glb format; ") + to_string(options.format) +
+                          " levels keep the nested vertex order, which a mesh split at chart seams breaks");
+  }
   try {
     const std::string comment = "pdemesh level " + std::to_string(level);
     switch (options.format) {
       case OutputFormat::glb:
-        return write_glb(std::span<const TriangleMesh>(&level_mesh, 1), options.glb);
+        // Every GLB level gets a material, default_material() when there is none: glTF's own
+        // default (metallic 1) renders almost black in viewers without an environment map.
+        return write_level_glb(level_mesh, appearance, options.glb);
       case OutputFormat::obj:
         return write_obj(level_mesh, comment);
       case OutputFormat::ply:

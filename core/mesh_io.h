@@ -103,6 +103,14 @@ struct WriteOptions {
   // vertex ids must stay level k+1's first ids in the file.
   bool preserve_order = false;
   bool write_normals = true;            // when the mesh has normals
+  // Draco bits of the attributes of textured levels (write_level_glb, core/level_encoder.h), over
+  // each attribute's own value range. TEXCOORD_0: 14 bits over an atlas's [0, 1] move a UV by at
+  // most 1/32766, an eighth of a texel at 4096^2, so a chart's edge keeps sampling its own texels
+  // (12 bits: up to half a texel, into the gutter). Tangents: about 0.1 degree, like the normals'.
+  // Colours (linear): 10 bits, as 8 bits band dark tones after the sRGB curve.
+  int texcoord_quantization_bits = 14;
+  int tangent_quantization_bits = 10;
+  int color_quantization_bits = 10;
 };
 
 // One GLB holding one node+mesh per input mesh (levels coarse to fine, named "level_<k>" by

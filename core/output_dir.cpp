@@ -2,6 +2,7 @@
 
 #include <filesystem>
 #include <nlohmann/json.hpp>
+#include <set>
 #include <string>
 
 #include "core/atomic_file.h"
@@ -19,9 +20,32 @@ bool is_level_file_name(const std::string& name) {
   return false;
 }
 
+Error bad_name(const std::string& what) {
+  return make_error(ErrorKind::invalid_input, "output_bad_file_name", what);
+}
+
+Status check_names(std::span<const LevelArtifact> levels, std::span<const SharedFile> textures) {
+  std::set<std::string> seen;
+  for (const LevelArtifact& l : levels) {
+    if (!is_level_file_name(l.file)) return bad_name("a level has no valid file name (level_<k>.glb|obj|ply)");
+    if (!seen.insert(l.file).second) return bad_name("two levels have the same file name");
+  }
+  for (const SharedFile& t : textures) {
+    const char* type = texture_media_type(t.file);
+    if (!type) return bad_name("a texture has no valid file name (texture_<role>.png|jpg)");
+    if (t.media_type != type) return bad_name("a texture's media type is not the one its file name says");
+    if (!seen.insert(t.file).second) return bad_name("two textures have the same file name");
+  }
+  return Status::success();
+}
+
+Status write_bytes(const std::filesystem::path& path, const std::vector<std::uint8_t>& bytes) {
+  return write_file_atomic(path.string(), std::string_view(reinterpret_cast<const char*>(bytes.data()), bytes.size()));
+}
+
 }  // namespace
 
-std::string manifest_json(std::span<const LevelArtifact> levels) {
+std::string manifest_json(std::span<const LevelArtifact> levels, std::span<const SharedFile> textures) {
   nlohmann::json list = nlohmann::json::array();
   for (const LevelArtifact& l : levels) {
     list.push_back({{"level", l.level},
@@ -34,17 +58,18 @@ std::string manifest_json(std::span<const LevelArtifact> levels) {
                     {"min_quality", figure(l.min_quality)},
                     {"mean_quality", figure(l.mean_quality)}});
   }
-  return nlohmann::json{{"levels", list}}.dump(2) + "\n";
+  nlohmann::json files = nlohmann::json::array();
+  for (const SharedFile& t : textures) {
+    files.push_back({{"file", t.file}, {"media_type", t.media_type}, {"role", t.role}, {"bytes", t.bytes.size()}});
+  }
+  return nlohmann::json{{"levels", list}, {"textures", files}}.dump(2, ' ', false,
+                                                                    nlohmann::json::error_handler_t::replace) +
+         "\n";
 }
 
 Status write_output_dir(const std::string& out_dir, std::span<const LevelArtifact> levels,
-                        const std::string& report_json) {
-  for (const LevelArtifact& l : levels) {
-    if (!is_level_file_name(l.file)) {
-      return make_error(ErrorKind::invalid_input, "output_bad_file_name",
-                        "a level has no valid file name (level_<k>.glb|obj|ply)");
-    }
-  }
+                        std::span<const SharedFile> textures, const std::string& report_json) {
+  if (Status s = check_names(levels, textures); !s) return s;
   std::error_code ec;
   std::filesystem::create_directories(out_dir, ec);
   if (ec || !std::filesystem::is_directory(out_dir, ec)) {
@@ -52,12 +77,15 @@ Status write_output_dir(const std::string& out_dir, std::span<const LevelArtifac
                       "the output folder cannot be created");
   }
   const std::filesystem::path dir(out_dir);
+  // Textures before the levels that name them: a reader that finds a level finds its textures.
+  for (const SharedFile& t : textures) {
+    if (Status s = write_bytes(dir / t.file, t.bytes); !s) return s;
+  }
   for (const LevelArtifact& l : levels) {
-    const std::string_view bytes(reinterpret_cast<const char*>(l.bytes.data()), l.bytes.size());
-    if (Status s = write_file_atomic((dir / l.file).string(), bytes); !s) return s;
+    if (Status s = write_bytes(dir / l.file, l.bytes); !s) return s;
   }
   if (Status s = write_file_atomic((dir / "report.json").string(), report_json); !s) return s;
-  return write_file_atomic((dir / "manifest.json").string(), manifest_json(levels));
+  return write_file_atomic((dir / "manifest.json").string(), manifest_json(levels, textures));
 }
 
 }  // namespace pdemesh
