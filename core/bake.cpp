@@ -147,8 +147,10 @@ struct LevelFrame {
   // The level face of base face f under atlas point p (barycentric weights `bary` in f): the
   // face found last (`cache`, per thread) when it still holds p, else the uniform mask's face;
   // relaxed interior points move a face's corners a little, so a short walk in UV finishes.
+  // n, t: the interpolated vertex normal and tangent; b: the interpolated per-vertex bitangents
+  // cross(n, t) * w (unit), as three.js's vertex shader makes them; none normalized yet.
   void frame(FaceId f, const std::array<double, 3>& bary, const Vec2& p, FaceId& cache, Vec3& n, Vec3& t,
-             float& w) const {
+             Vec3& b, float& w) const {
     FaceId face = kInvalidId;
     std::array<double, 3> lw{};
     if (cache != kInvalidId && (cache >> (2 * k)) == f) {
@@ -191,14 +193,50 @@ struct LevelFrame {
     const Triangle& c = level->mesh.faces[face];
     n = Vec3{};
     t = Vec3{};
+    b = Vec3{};
     for (int i = 0; i < 3; ++i) {
-      n += level->mesh.normals[c[i]] * lw[i];
+      const Vec3& ni = level->mesh.normals[c[i]];
+      n += ni * lw[i];
       const auto& tg = level->tangents[c[i]];
-      t += Vec3{tg[0], tg[1], tg[2]} * lw[i];
+      const Vec3 ti{tg[0], tg[1], tg[2]};
+      t += ti * lw[i];
+      b += normalized(cross(ni, ti) * tg[3]) * lw[i];
     }
     w = level->tangents[c[0]][3];
   }
 };
+
+// The normal-map value that a viewer turns back into `target`. Viewers decode
+// normalize(T x + B y + N z) with T, B, N the interpolated tangent, bitangent and normal, each
+// normalized but not made orthogonal (three.js: bitangents from cross(n, t) * w per vertex, then
+// interpolated). Where a level's vertex normals vary a lot across a face (a box's corners: 55
+// degrees), that frame is far from orthonormal, and projecting onto an orthonormalized one left
+// BoxTextured level 0 at 35.8 dB; solving T x + B y + N z = target exactly and normalizing (the
+// decoder normalizes anyway) gives the viewer the target itself. Gram-Schmidt where the frame is
+// degenerate.
+Vec3 tangent_space(const Vec3& target, Vec3 n, Vec3 t, Vec3 b, float w) {
+  const double nn = dot(n, n);
+  if (!(nn > 0)) return Vec3{0, 0, 1};
+  n *= 1.0 / std::sqrt(nn);
+  const double tl = dot(t, t), bl = dot(b, b);
+  if (tl > 0 && bl > 0) {
+    t *= 1.0 / std::sqrt(tl);
+    b *= 1.0 / std::sqrt(bl);
+    // Cramer's rule on the columns t, b, n.
+    const double det = dot(t, cross(b, n));
+    if (std::abs(det) > 0.2) {
+      const Vec3 m{dot(target, cross(b, n)) / det, dot(t, cross(target, n)) / det, dot(t, cross(b, target)) / det};
+      const double mm = dot(m, m);
+      if (mm > 0 && m[2] > 0) return m * (1.0 / std::sqrt(mm));
+    }
+  }
+  t -= n * dot(n, t);
+  const double tt = dot(t, t);
+  if (!(tt > 0)) return Vec3{0, 0, 1};
+  t *= 1.0 / std::sqrt(tt);
+  const Vec3 bo = cross(n, t) * w;
+  return Vec3{dot(target, t), dot(target, bo), dot(target, n)};
+}
 
 // Everything the texel loop reads, resolved once.
 struct Baker {
@@ -759,24 +797,10 @@ Result<BakeResult> bake_appearance(const BakeInput& input, const BakeOptions& op
                 const Sample& s = *first_mapped;
                 const Vec3 target = normalized(target_sum);
                 for (std::size_t l = 0; l < n_normal; ++l) {
-                  Vec3 n, t;
+                  Vec3 n, t, b;
                   float w;
-                  baker.frames[l].frame(s.base_face, s.base_bary, s.atlas_uv, frame_cache[l], n, t, w);
-                  const double nn = dot(n, n);
-                  if (!(nn > 0)) {
-                    acc_n[l] = Vec3{0, 0, 1};
-                    continue;
-                  }
-                  n *= 1.0 / std::sqrt(nn);
-                  t -= n * dot(n, t);
-                  const double tt = dot(t, t);
-                  if (!(tt > 0)) {
-                    acc_n[l] = Vec3{0, 0, 1};
-                    continue;
-                  }
-                  t *= 1.0 / std::sqrt(tt);
-                  const Vec3 b = cross(n, t) * w;
-                  acc_n[l] = Vec3{dot(target, t), dot(target, b), dot(target, n)};
+                  baker.frames[l].frame(s.base_face, s.base_bary, s.atlas_uv, frame_cache[l], n, t, b, w);
+                  acc_n[l] = tangent_space(target, n, t, b, w);
                 }
               }
               if (placed == 0) continue;

@@ -8,6 +8,7 @@
 #include <chrono>
 #include <cmath>
 #include <condition_variable>
+#include <limits>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -518,8 +519,10 @@ void fold_constant_maps(const Appearance& app, const std::vector<bool>& used, Ma
   }
 }
 
-// A baked image as a file: JPEG where it is opaque colour or a normal map (a tenth of the PNG's
-// bytes at quality 90, and the maps are filtered anyway), PNG where it has alpha.
+// A baked image as a file: JPEG where it is opaque colour or a normal map, PNG where it has alpha.
+// Measured on BoxTextured level 0 (render PSNR against the original): PNG normal maps or JPEG
+// quality 98 change 40.94 dB by < 0.12 dB, at 2.3x (PNG) the bytes; a 2048 atlas instead of 1024
+// changes nothing either. The remaining error is at colour edges (resampling, mip chains).
 Result<SharedFile> encode_texture(Image& image, const std::string& role) {
   if (image.channels == 4) {
     bool opaque = true;
@@ -600,6 +603,9 @@ Result<BakedLevels> bake_levels(const TriangleMesh& raw_mesh, const Appearance& 
   for (const TexturedLevel& l : out.levels) input.levels.push_back(&l);
   BakeOptions bake_options;
   bake_options.threads = threads;
+  // Every level gets its normal map, the finest too: its own vertex normals round the input's
+  // creases and lose the input's normal map (two-material cube, level 1 without a map: 22.2 dB).
+  bake_options.normal_map_face_ratio = std::numeric_limits<double>::infinity();
   Result<BakeResult> baked = bake_appearance(input, bake_options, context.cancel);
   if (!baked) return baked.error();
   for (const BakedMapFigures& f : baked->maps) {

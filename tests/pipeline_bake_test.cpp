@@ -23,15 +23,15 @@ namespace {
 
 namespace fs = std::filesystem;
 
-struct Run {
+struct BakeRun {
   ReadResult input;
   PipelineResult result;
 };
 
-Result<Run> run_file(const std::string& path, PipelineOptions options) {
+Result<BakeRun> run_file(const std::string& path, PipelineOptions options) {
   Result<ReadResult> read = read_mesh_file(path);
   if (!read) return read.error();
-  Run run{std::move(read.value()), {}};
+  BakeRun run{std::move(read.value()), {}};
   PipelineContext context;
   std::size_t textures_seen = 0;
   bool level_before_textures = false;
@@ -44,7 +44,9 @@ Result<Run> run_file(const std::string& path, PipelineOptions options) {
   run.result = std::move(r.value());
   // Textures, when there are any, are announced before the first level.
   EXPECT_EQ(textures_seen, run.result.textures.size());
-  if (!run.result.textures.empty()) EXPECT_FALSE(level_before_textures);
+  if (!run.result.textures.empty()) {
+    EXPECT_FALSE(level_before_textures);
+  }
   return run;
 }
 
@@ -77,7 +79,7 @@ PipelineOptions small(int levels) {
 
 TEST(PipelineBake, DuckLevelsCarryUvsAndTheBakedMaterial) {
   PDEMESH_SHARED_OR_SKIP(path, "gltf/Duck/glTF-Binary/Duck.glb");
-  Result<Run> run = run_file(path, small(3));
+  Result<BakeRun> run = run_file(path, small(3));
   ASSERT_TRUE(run.ok()) << run.error().code << ": " << run.error().message;
   const PipelineResult& r = run->result;
   const BakeReport& bake = r.report.bake;
@@ -94,11 +96,10 @@ TEST(PipelineBake, DuckLevelsCarryUvsAndTheBakedMaterial) {
   ASSERT_TRUE(by_role.count("base_color"));
   EXPECT_EQ(by_role["base_color"]->media_type, "image/jpeg");  // opaque
   EXPECT_FALSE(by_role.count("orm"));
-  // Normal maps for the levels coarser than the input (4,212 faces), none for finer ones.
-  const std::size_t input_faces = run->input.mesh.face_count();
+  // A normal map for every level: the coarse ones carry the input's detail, the finer ones its
+  // shading where their own normals round it.
   for (const LevelArtifact& l : r.levels) {
-    const bool wants_map = l.faces < input_faces;
-    EXPECT_EQ(by_role.count("normal_level_" + std::to_string(l.level)) == 1, wants_map) << "level " << l.level;
+    EXPECT_EQ(by_role.count("normal_level_" + std::to_string(l.level)), 1u) << "level " << l.level;
   }
   std::size_t texels = 0, empty = 0;
   for (const BakedMapReport& m : bake.maps) {
@@ -126,7 +127,8 @@ TEST(PipelineBake, DuckLevelsCarryUvsAndTheBakedMaterial) {
     const Image& image = a.images.at(m.base_color_texture.image);
     EXPECT_EQ(image.width, bake.texture_size);
     EXPECT_EQ(m.metallic_factor, 0.0);  // the Duck's factor, not glTF's default 1
-    EXPECT_EQ(m.normal_texture.valid(), l.faces < input_faces) << l.file;
+    ASSERT_TRUE(m.normal_texture.valid()) << l.file;
+    EXPECT_NE(a.images.at(m.normal_texture.image).pixels, image.pixels) << l.file;
   }
   // The report says it, under its contract keys.
   const nlohmann::json j = nlohmann::json::parse(r.report.to_json());
@@ -139,7 +141,7 @@ TEST(PipelineBake, DuckLevelsCarryUvsAndTheBakedMaterial) {
 TEST(PipelineBake, TwoMaterialsBecomeOneTextureWithBothColours) {
   const std::string path = test::source_dir() + "/tests/data/appearance/two_material_cube.glb";
   ASSERT_TRUE(fs::exists(path)) << path;
-  Result<Run> run = run_file(path, small(2));
+  Result<BakeRun> run = run_file(path, small(2));
   ASSERT_TRUE(run.ok()) << run.error().code << ": " << run.error().message;
   const PipelineResult& r = run->result;
   ASSERT_TRUE(r.report.bake.baked) << r.report.bake.reason;
@@ -168,7 +170,7 @@ TEST(PipelineBake, SaysWhyItDidNotBake) {
   PDEMESH_SHARED_OR_SKIP(path, "gltf/Duck/glTF-Binary/Duck.glb");
   PipelineOptions none = small(1);
   none.appearance.textures = TextureMode::none;
-  Result<Run> run = run_file(path, none);
+  Result<BakeRun> run = run_file(path, none);
   ASSERT_TRUE(run.ok()) << run.error().code;
   EXPECT_FALSE(run->result.report.bake.baked);
   EXPECT_EQ(run->result.report.bake.reason, "textures_none");
@@ -193,12 +195,14 @@ TEST(PipelineBake, ATextureSizeGivenIsTheAtlasSize) {
   PDEMESH_SHARED_OR_SKIP(path, "gltf/Duck/glTF-Binary/Duck.glb");
   PipelineOptions o = small(1);
   o.appearance.texture_size = 256;
-  Result<Run> run = run_file(path, o);
+  Result<BakeRun> run = run_file(path, o);
   ASSERT_TRUE(run.ok()) << run.error().code;
   EXPECT_EQ(run->result.report.bake.texture_size, 256);
   EXPECT_FALSE(run->result.report.bake.texture_size_automatic);
   for (const TextureFileReport& t : run->result.report.bake.textures) {
-    if (t.role == "base_color") EXPECT_EQ(t.width, 256);
+    if (t.role == "base_color") {
+      EXPECT_EQ(t.width, 256);
+    }
   }
 }
 
