@@ -100,6 +100,27 @@ function lights(scene, mode) {
   return key;
 }
 
+// KHR_texture_transform as the extension defines it: uv' = T * R * S * uv. The GLTFLoader of the
+// three.js in web/ maps it onto Texture.offset/rotation/repeat, which three composes as T * S * R
+// (three.js issues 15831 and 34032, fixed upstream in July 2026): with a rotation and a
+// non-uniform scale the original then renders with a skewed texture, and a baker that follows the
+// spec scores as if it were wrong (texture_transform_plane: 18.7 dB). So the referee draws the spec.
+function specTextureTransforms(root) {
+  const slots = ['map', 'normalMap', 'roughnessMap', 'metalnessMap', 'aoMap', 'emissiveMap', 'alphaMap'];
+  root.traverse((o) => {
+    for (const m of [].concat(o.material || [])) {
+      for (const slot of slots) {
+        const t = m[slot];
+        if (!t || t.rotation === 0 || (t.repeat.x === t.repeat.y)) continue;
+        const c = Math.cos(t.rotation), s = Math.sin(t.rotation);
+        const sx = t.repeat.x, sy = t.repeat.y;
+        t.matrixAutoUpdate = false;
+        t.matrix.set(c * sx, s * sy, t.offset.x, -s * sx, c * sy, t.offset.y, 0, 0, 1);
+      }
+    }
+  });
+}
+
 window.renderCheck = {
   glRenderer() {
     const gl = renderer.getContext();
@@ -109,6 +130,7 @@ window.renderCheck = {
 
   async load(key, url) {
     const gltf = url.toLowerCase().endsWith('.drc') ? { scene: await loadDraco(url) } : await loader.loadAsync(url);
+    specTextureTransforms(gltf.scene);
     assets.set(key, gltf.scene);
     const box = new THREE.Box3().setFromObject(gltf.scene, true);
     // The frame: centred on the box, radius the farthest vertex from that centre (tighter than half
