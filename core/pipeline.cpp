@@ -606,6 +606,10 @@ Result<BakedLevels> bake_levels(const TriangleMesh& raw_mesh, const Appearance& 
   // Every level gets its normal map, the finest too: its own vertex normals round the input's
   // creases and lose the input's normal map (two-material cube, level 1 without a map: 22.2 dB).
   bake_options.normal_map_face_ratio = std::numeric_limits<double>::infinity();
+  // Normal maps at half the atlas's side: render PSNR within 0.04 dB of full size (Duck levels 0-4,
+  // BoxTextured, normal_map_plane), 2.4x fewer texture bytes and 2.8x less bake time on Duck (0.78 ->
+  // 0.28 s); a quarter costs BoxTextured 5 dB (40.9 -> 35.5).
+  bake_options.normal_map_size = std::clamp(size / 2, kMinTextureSize, bake_options.normal_map_size);
   Result<BakeResult> baked = bake_appearance(input, bake_options, context.cancel);
   if (!baked) return baked.error();
   for (const BakedMapFigures& f : baked->maps) {
