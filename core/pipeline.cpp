@@ -559,20 +559,44 @@ std::string bake_skip_reason(const Appearance* app, const PipelineOptions& optio
 
 // The atlas, the levels split at its seams, the bake and its files (§ issue 16: one texture set for
 // every level, because levels nest).
-Result<BakedLevels> bake_levels(const TriangleMesh& raw_mesh, const Appearance& app, const CleanResult& cleaned,
-                                const BuiltLevels& built, const PipelineOptions& options, int threads,
-                                PipelineContext& context, BakeReport& report) {
+// nullopt: the base has more faces than an atlas of kMaxTextureSize can hold charts for.
+Result<std::optional<BakedLevels>> bake_levels(const TriangleMesh& raw_mesh, const Appearance& app,
+                                               const CleanResult& cleaned, const BuiltLevels& built,
+                                               const PipelineOptions& options, int threads,
+                                               PipelineContext& context, BakeReport& report) {
   const TriangleMesh& base = built.decimated.base_mesh;
   const std::vector<TriangleMesh>& levels = built.levels.levels;
-  int size = options.appearance.texture_size;
-  report.texture_size_automatic = size == 0;
-  if (size == 0) {
-    Result<Atlas> probe = build_atlas(base, AtlasOptions{1024, 4});
-    if (!probe) return probe.error();
-    size = automatic_texture_size(raw_mesh, app, cleaned.mesh.face_count(), probe->texel_utilisation);
+  // The atlas: the size asked for (or chosen from the input), grown until every chart gets at
+  // least kMinChartTexels inside its gutters, at most kMaxTextureSize; past that the gutters narrow.
+  // A base of ~10k faces needs it (2CylinderEngine.glb: 10,649 charts do not fit 1024^2).
+  constexpr int kMinChartTexels = 8;
+  const int asked = options.appearance.texture_size;
+  report.texture_size_automatic = asked == 0;
+  std::optional<Atlas> atlas;
+  for (const int gutter : {4, 2, 1}) {
+    Result<Atlas> probe = build_atlas(base, AtlasOptions{kMaxTextureSize, gutter});
+    if (!probe) continue;
+    const int columns = static_cast<int>(std::ceil(std::sqrt(static_cast<double>(probe->charts))));
+    int size = asked != 0 ? asked
+                          : automatic_texture_size(raw_mesh, app, cleaned.mesh.face_count(), probe->texel_utilisation);
+    while (size < kMaxTextureSize && size / std::max(columns, 1) < 2 * gutter + kMinChartTexels) size *= 2;
+    Result<Atlas> a = build_atlas(base, AtlasOptions{size, gutter});
+    if (!a) continue;
+    if (size != asked && asked != 0) {
+      report.warnings.push_back("texture_size " + std::to_string(asked) + " has no room for " +
+                                std::to_string(a->charts) + " charts: baked at " + std::to_string(size) +
+                                " [texture_size_raised]");
+    }
+    if (gutter != 4) {
+      report.warnings.push_back("atlas gutters narrowed to " + std::to_string(gutter) + " texels for " +
+                                std::to_string(a->charts) + " charts: mipmaps may bleed at chart edges "
+                                "[atlas_gutter_narrowed]");
+    }
+    atlas = std::move(a.value());
+    break;
   }
-  Result<Atlas> atlas = build_atlas(base, AtlasOptions{size, 4});
-  if (!atlas) return atlas.error();
+  if (!atlas) return std::optional<BakedLevels>();  // the caller says why
+  const int size = atlas->size;
   report.texture_size = size;
   report.charts = atlas->charts;
   report.paired_faces = atlas->paired_faces;
@@ -657,7 +681,7 @@ Result<BakedLevels> bake_levels(const TriangleMesh& raw_mesh, const Appearance& 
     }
     out.materials.push_back(std::move(m));
   }
-  return out;
+  return std::optional<BakedLevels>(std::move(out));
 }
 
 // What finish_levels() made: the files and every level's report entry.
@@ -896,16 +920,24 @@ Result<PipelineResult> run_pipeline(const PipelineInput& input, const PipelineOp
   if (bake_report.reason.empty()) {
     progress.report("bake", 65);
     t0 = Clock::now();
-    Result<BakedLevels> b = bake_levels(raw_mesh, *input.appearance, *cleaned, built, options, threads, context,
-                                        bake_report);
+    Result<std::optional<BakedLevels>> b = bake_levels(raw_mesh, *input.appearance, *cleaned, built, options,
+                                                       threads, context, bake_report);
     if (!b) return b.error();
-    bake_report.baked = true;
-    bake_report.reason = "baked";
     bake_report.seconds = seconds_since(t0);
     report.stages.push_back({"bake", bake_report.seconds});
-    baked = std::move(b.value());
-    result.textures = baked->files;
-    if (context.on_textures_ready) context.on_textures_ready(result.textures);
+    if (*b) {
+      bake_report.baked = true;
+      bake_report.reason = "baked";
+      baked = std::move(**b);
+      result.textures = baked->files;
+      if (context.on_textures_ready) context.on_textures_ready(result.textures);
+    } else {
+      // The geometry is fine: the levels go out untextured, and the report says why.
+      bake_report.reason = "atlas_too_small";
+      bake_report.warnings.push_back("the base mesh has " + std::to_string(built.decimated.base_mesh.face_count()) +
+                                     " faces, more charts than a " + std::to_string(kMaxTextureSize) +
+                                     " atlas holds: levels are untextured [atlas_too_small]");
+    }
   }
 
   // Finish: every level encoded and measured, handed out coarse to fine.

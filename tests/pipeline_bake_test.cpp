@@ -206,5 +206,32 @@ TEST(PipelineBake, ATextureSizeGivenIsTheAtlasSize) {
   }
 }
 
+// A base with more charts than the asked size holds: the atlas grows (and says so) instead of
+// failing the job (2CylinderEngine.glb's 10,649 charts did not fit 1024^2).
+TEST(PipelineBake, ManyChartsGrowTheAtlasInsteadOfFailing) {
+  const TriangleMesh sphere = test::icosphere(4);  // 5,120 faces
+  Appearance app;
+  Material red = default_material(), blue = default_material();
+  red.base_color_factor = {0.8, 0.1, 0.1, 1};
+  blue.base_color_factor = {0.1, 0.1, 0.8, 1};
+  app.materials = {red, blue};
+  for (std::size_t f = 0; f < sphere.face_count(); ++f) app.face_material.push_back(sphere.positions[sphere.faces[f][0]].z > 0);
+  ASSERT_TRUE(app.worth_baking());
+  PipelineOptions o = small(1);
+  o.base_faces = 2000;
+  o.appearance.texture_size = 256;
+  PipelineContext context;
+  Result<PipelineResult> r = run_pipeline(PipelineInput{&sphere, &app}, o, context);
+  ASSERT_TRUE(r.ok()) << r.error().code << ": " << r.error().message;
+  const BakeReport& bake = r->report.bake;
+  ASSERT_TRUE(bake.baked) << bake.reason;
+  EXPECT_GT(bake.charts, 500u);
+  EXPECT_GT(bake.texture_size, 256);
+  bool said = false;
+  for (const std::string& w : bake.warnings) said = said || w.find("[texture_size_raised]") != std::string::npos;
+  EXPECT_TRUE(said);
+  EXPECT_FALSE(r->textures.empty());
+}
+
 }  // namespace
 }  // namespace pdemesh
