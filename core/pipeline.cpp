@@ -459,7 +459,9 @@ std::vector<bool> used_materials(const Appearance& app, std::size_t raw_faces) {
 // The atlas side when the user gave none: enough texels for the input's textures as its faces use
 // them (UV area x image texels, summed over faces: a texture tiled twice counts twice), and at
 // least two texels per original face (vertex colours, normal maps), over the share of the atlas the
-// charts fill; rounded up to a power of two in 256..kMaxTextureSize.
+// charts fill; rounded up to a power of two in 512..kMaxTextureSize. The floor is for small, sharp
+// textures, which a resampling at 1:1 blurs: checker_sphere (a 64^2 checkerboard) level 4 renders at
+// 28.1 dB in a 256 atlas, 30.2 in 512, 30.5 in 1024; Duck gains 0.05 dB from 1024 to 2048.
 int automatic_texture_size(const TriangleMesh& raw, const Appearance& app, std::size_t original_faces,
                            double utilisation) {
   double texels = 0;
@@ -484,7 +486,7 @@ int automatic_texture_size(const TriangleMesh& raw, const Appearance& app, std::
   }
   texels = std::max(texels, 2.0 * static_cast<double>(original_faces));
   const double side = std::sqrt(texels / std::clamp(utilisation, 0.2, 1.0));
-  int size = 256;
+  int size = 512;
   while (size < kMaxTextureSize && size < side) size *= 2;
   return size;
 }
