@@ -19,11 +19,13 @@
 #include <optional>
 #include <string>
 #include <string_view>
+#include <utility>
 #include <vector>
 
 #include "core/appearance.h"
 #include "core/io_formats.h"
 #include "core/io_gltf_internal.h"
+#include "core/vec3.h"
 
 namespace pdemesh::io {
 namespace gltf_detail {
@@ -76,6 +78,44 @@ std::array<double, 16> multiply(const std::array<double, 16>& a, const std::arra
   return r;
 }
 
+// glTF 2.0 3.2: "major.minor", each 0 or a number without a leading zero of at most 9 digits.
+std::optional<std::pair<std::uint64_t, std::uint64_t>> parse_version(const std::string& v) {
+  const std::size_t dot = v.find('.');
+  if (dot == std::string::npos) return std::nullopt;
+  std::uint64_t parts[2] = {0, 0};
+  const std::string_view pieces[2] = {std::string_view(v).substr(0, dot), std::string_view(v).substr(dot + 1)};
+  for (int i = 0; i < 2; ++i) {
+    const std::string_view p = pieces[i];
+    if (p.empty() || p.size() > 9 || (p.size() > 1 && p[0] == '0')) return std::nullopt;
+    for (char c : p) {
+      if (c < '0' || c > '9') return std::nullopt;
+      parts[i] = parts[i] * 10 + static_cast<std::uint64_t>(c - '0');
+    }
+  }
+  return std::pair{parts[0], parts[1]};
+}
+
+// asset.version (a 2.x already) and asset.minVersion: the syntax, minVersion <= version, and a
+// minVersion this reader supports. glTF 2.0 is all it knows, so anything that needs 2.1 or later
+// to load is refused rather than misread.
+Status check_versions(const json& asset) {
+  const auto version = parse_version(asset["version"].get<std::string>());
+  const Error syntax = invalid("gltf_version_syntax", "glTF: asset.version or asset.minVersion is not \"major.minor\"");
+  if (!version) return syntax;
+  auto min_version = asset.find("minVersion");
+  if (min_version == asset.end()) return Status::success();
+  if (!min_version->is_string()) return syntax;
+  const auto minimum = parse_version(min_version->get<std::string>());
+  if (!minimum) return syntax;
+  if (*minimum > *version) {
+    return invalid("gltf_min_version_above_version", "glTF: asset.minVersion is greater than asset.version");
+  }
+  if (*minimum > std::pair<std::uint64_t, std::uint64_t>{2, 0}) {
+    return unsupported("gltf_min_version_unsupported", "glTF: the file needs a glTF version newer than 2.0 to load");
+  }
+  return Status::success();
+}
+
 }  // namespace
 
 Result<ReadResult> GltfReader::read() {
@@ -92,6 +132,8 @@ Result<ReadResult> GltfReader::read() {
   }
   s = check_mesh(mesh_, options_.limits);
   if (!s) return s.error();
+  s = check_some_area();
+  if (!s) return s.error();
   if (options_.appearance) {
     s = read_materials();
     if (!s) return s.error();
@@ -103,7 +145,34 @@ Result<ReadResult> GltfReader::read() {
   return r;
 }
 
+// A mesh whose every triangle is degenerate (repeated index) or collinear has no surface to
+// remesh: refused here with clean_mesh's code for "nothing left", rather than deep in the pipeline.
+// Zero area is SOURCES.md's (and core/clean.cpp's) definition: below (1e-9 bbox diagonal)^2 / 2.
+Status GltfReader::check_some_area() const {
+  constexpr double kZeroAreaRelative = 1e-9;
+  Vec3 lo = mesh_.positions[0], hi = lo;
+  for (const Vec3& p : mesh_.positions) {
+    lo = Vec3{std::min(lo.x, p.x), std::min(lo.y, p.y), std::min(lo.z, p.z)};
+    hi = Vec3{std::max(hi.x, p.x), std::max(hi.y, p.y), std::max(hi.z, p.z)};
+  }
+  const double d = kZeroAreaRelative * norm(hi - lo);
+  const double zero_area = 0.5 * d * d;
+  for (const Triangle& t : mesh_.faces) {
+    if (triangle_area(mesh_.positions[t[0]], mesh_.positions[t[1]], mesh_.positions[t[2]]) > zero_area) {
+      return Status::success();
+    }
+  }
+  return invalid("no_triangles", "glTF: every triangle of the scene is degenerate or collinear (zero area)");
+}
+
 Status GltfReader::check_extensions() {
+  // KHR_mesh_quantization widens the component types of vertex attributes; declaring it is what
+  // makes integer positions legal (glTF 2.0 3.7.2.1).
+  for (const char* list : {"extensionsUsed", "extensionsRequired"}) {
+    auto declared = root_.find(list);
+    if (declared == root_.end() || !declared->is_array()) continue;
+    for (const json& e : *declared) quantized_ = quantized_ || (e.is_string() && e == "KHR_mesh_quantization");
+  }
   auto it = root_.find("extensionsRequired");
   if (it == root_.end()) return Status::success();
   if (!it->is_array()) return structure("extensionsRequired must be an array");
@@ -211,6 +280,25 @@ Status GltfReader::check_node_forest(const std::vector<std::uint64_t>& roots) {
   return Status::success();
 }
 
+namespace {
+
+// glTF 2.0 3.5.3: a node matrix must decompose into TRS. Refused here are the two ways it cannot
+// that would be misread: a last row other than (0, 0, 0, 1), which the affine transform below would
+// silently drop, and a zero determinant (no scale undoes it). A shear is applied as written: the
+// Khronos validator refuses it too (NODE_MATRIX_NON_TRS), but it maps a surface to a surface.
+Status check_trs_matrix(const std::array<double, 16>& m) {
+  const double det = m[0] * (m[5] * m[10] - m[9] * m[6]) - m[4] * (m[1] * m[10] - m[9] * m[2]) +
+                     m[8] * (m[1] * m[6] - m[5] * m[2]);
+  if (m[3] != 0 || m[7] != 0 || m[11] != 0 || m[15] != 1 || det == 0) {
+    return invalid("node_matrix_not_trs",
+                   "glTF: a node matrix is not a translation, rotation and scale (its last row is not 0 0 0 1, "
+                   "or it has no inverse)");
+  }
+  return Status::success();
+}
+
+}  // namespace
+
 Result<std::array<double, 16>> GltfReader::local_matrix(const json& node) {
   std::array<double, 16> m = identity();
   auto numbers = [&](const char* key, std::size_t n, double* out) -> Status {
@@ -224,8 +312,14 @@ Result<std::array<double, 16>> GltfReader::local_matrix(const json& node) {
     }
     return Status::success();
   };
+  // glTF 2.0 3.5.3: a node has a matrix or translation/rotation/scale, never both.
   if (node.contains("matrix")) {
+    if (node.contains("translation") || node.contains("rotation") || node.contains("scale")) {
+      return invalid("node_matrix_and_trs", "glTF: a node has both a matrix and translation, rotation or scale");
+    }
     Status s = numbers("matrix", 16, m.data());
+    if (!s) return s.error();
+    s = check_trs_matrix(m);
     if (!s) return s.error();
     return m;
   }
@@ -234,6 +328,15 @@ Result<std::array<double, 16>> GltfReader::local_matrix(const json& node) {
                              std::tuple{"scale", 3, sc}}) {
     Status s = numbers(key, static_cast<std::size_t>(n), out);
     if (!s) return s.error();
+  }
+  // glTF 2.0 3.5.3: rotation is a unit quaternion. The tolerance is the Khronos validator's
+  // (0.00769 on the length; its schema also bounds each component to [-1, 1]), so a file it passes
+  // reads here. The quaternion is used as written, not renormalised, as before issue 17.
+  constexpr double kUnitQuaternionTolerance = 0.00769;
+  const double length = std::sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2] + r[3] * r[3]);
+  if (std::abs(length - 1) > kUnitQuaternionTolerance ||
+      std::any_of(r, r + 4, [](double q) { return q < -1 || q > 1; })) {
+    return invalid("node_rotation_not_unit", "glTF: a node rotation is not a unit quaternion");
   }
   const double x = r[0], y = r[1], z = r[2], w = r[3];
   const double rot[9] = {1 - 2 * (y * y + z * z), 2 * (x * y + z * w), 2 * (x * z - y * w),
@@ -382,7 +485,7 @@ Status GltfReader::read_geometry(const json& p, std::vector<Vec3>& positions, st
   Result<std::optional<std::uint64_t>> position_index = get_uint(*attrs, "POSITION");
   if (!position_index) return position_index.error();
   if (!*position_index) return structure("a primitive has no POSITION attribute");
-  Result<std::vector<double>> xyz = accessor(**position_index, 3, false);
+  Result<std::vector<double>> xyz = accessor(**position_index, 3, Use::position, "POSITION");
   if (!xyz) return xyz.error();
   positions.resize(xyz->size() / 3);
   for (std::size_t i = 0; i < positions.size(); ++i) {
@@ -392,7 +495,7 @@ Status GltfReader::read_geometry(const json& p, std::vector<Vec3>& positions, st
   Result<std::optional<std::uint64_t>> index_accessor = get_uint(p, "indices");
   if (!index_accessor) return index_accessor.error();
   if (*index_accessor) {
-    Result<std::vector<double>> idx = accessor(**index_accessor, 1, true);
+    Result<std::vector<double>> idx = accessor(**index_accessor, 1, Use::indices, "indices");
     if (!idx) return idx.error();
     indices.reserve(idx->size());
     for (double v : *idx) {
@@ -406,6 +509,12 @@ Status GltfReader::read_geometry(const json& p, std::vector<Vec3>& positions, st
     for (std::size_t i = 0; i < indices.size(); ++i) indices[i] = i;
   }
   const std::size_t n = indices.size();
+  // glTF 2.0 3.7.2.1: triangles need a non-zero multiple of 3 vertices, strips and fans at least 3.
+  if ((m == 4 && (n == 0 || n % 3 != 0)) || (m != 4 && n < 3)) {
+    return invalid("primitive_count_mode_mismatch",
+                   "glTF: a primitive's index (or vertex) count of " + std::to_string(n) + " does not fit its " +
+                       (m == 4 ? "triangles" : m == 5 ? "triangle strip" : "triangle fan") + " mode");
+  }
   auto tri = [&](std::size_t a, std::size_t b, std::size_t c) {
     faces.push_back({static_cast<VertexId>(indices[a]), static_cast<VertexId>(indices[b]),
                      static_cast<VertexId>(indices[c])});
@@ -461,7 +570,7 @@ Status GltfReader::read_attributes(const json& p, const std::string& where, std:
         continue;
       }
     }
-    Result<std::vector<double>> values = accessor(**index, components, false, w.name);
+    Result<std::vector<double>> values = accessor(**index, components, Use::attribute, w.name);
     if (!values) {
       if (values.error().kind == ErrorKind::too_large) return values.error();
       warn(where + ": " + w.name + " [" + values.error().code + "]");
@@ -576,20 +685,29 @@ Result<ReadResult> read_gltf(Bytes bytes, bool binary, const ReadOptions& option
     if (le32(bytes.data() + 4) != 2) return unsupported("glb_bad_version", "GLB: only container version 2 is supported");
     const std::uint32_t total = le32(bytes.data() + 8);
     if (total > bytes.size()) return invalid("glb_truncated", "GLB: the file is shorter than its header says");
+    if (total < bytes.size()) {
+      return invalid("glb_length_mismatch", "GLB: the file is longer than the length its header declares");
+    }
     if (total < 20) return invalid("glb_chunk_length", "GLB: the declared length leaves no room for a chunk");
+    // glTF 2.0 4.4: chunks 4-byte aligned; JSON first, then at most one BIN, which must be the second
+    // chunk; chunks of other types are skipped.
     std::size_t pos = 12;
     bool first = true;
-    while (pos < total) {
+    for (std::size_t index = 0; pos < total; ++index) {
       if (total - pos < 8) return invalid("glb_chunk_length", "GLB: a chunk header is cut off");
       const std::uint32_t length = le32(bytes.data() + pos);
       const std::uint32_t type = le32(bytes.data() + pos + 4);
       if (length > total - pos - 8) return invalid("glb_chunk_length", "GLB: a chunk is longer than the file");
+      if (length % 4 != 0) return invalid("glb_chunk_unaligned", "GLB: a chunk length is not a multiple of 4");
       const Bytes chunk = bytes.subspan(pos + 8, length);
       if (first) {
         if (type != kChunkJson) return invalid("glb_no_json", "GLB: the first chunk is not JSON");
         text = std::string_view(reinterpret_cast<const char*>(chunk.data()), chunk.size());
         first = false;
-      } else if (type == kChunkBin && !bin) {
+      } else if (type == kChunkJson || (type == kChunkBin && bin)) {
+        return invalid("glb_duplicate_chunk", "GLB: a JSON or BIN chunk appears twice");
+      } else if (type == kChunkBin) {
+        if (index != 1) return invalid("glb_bin_chunk_misplaced", "GLB: the BIN chunk is not the second chunk");
         bin = chunk;
       }
       pos += 8 + static_cast<std::size_t>(length);
@@ -612,6 +730,8 @@ Result<ReadResult> read_gltf(Bytes bytes, bool binary, const ReadOptions& option
     if (version == asset->end() || !version->is_string() || version->get<std::string>().rfind("2.", 0) != 0) {
       return unsupported("gltf_bad_version", "glTF: only glTF 2.x is supported");
     }
+    Status s = check_versions(*asset);
+    if (!s) return s.error();
     GltfReader reader(root, bin, options);
     Result<ReadResult> result = reader.read();
     if (result) result->format = binary ? MeshFormat::glb : MeshFormat::gltf;

@@ -53,6 +53,7 @@ class GltfReader {
 
  private:
   // ---- scene, nodes, primitives (core/io_gltf.cpp) ----------------------------------------------
+  Status check_some_area() const;
   Status check_extensions();
   Status walk_scene();
   Status check_node_forest(const std::vector<std::uint64_t>& roots);
@@ -72,16 +73,31 @@ class GltfReader {
 
   // ---- buffers, bufferViews, accessors (core/io_gltf_accessors.cpp) -----------------------------
   struct View {
-    Bytes data;                // exactly the view's bytes
-    std::uint64_t stride = 0;  // 0 = tightly packed
+    Bytes data;                 // exactly the view's bytes
+    std::uint64_t index = 0;    // in bufferViews
+    std::uint64_t offset = 0;   // its byteOffset in the buffer
+    bool has_stride = false;    // byteStride given (else tightly packed)
+    std::uint64_t stride = 0;
+    std::uint64_t target = 0;   // 0: none given
   };
+  // What an accessor is read for. Geometry (POSITION, indices) gets every rule of glTF 2.0 and a
+  // broken one fails the read. The other vertex attributes are read for the appearance only and keep
+  // its contract (core/mesh_io.h): the caller turns a problem into a warning and drops the attribute;
+  // they get the rules on type, component type and range, but not the layout rules (alignment,
+  // bufferView use), which only a GPU upload needs and which files read before issue 17 broke.
+  enum class Use { position, indices, attribute };
+  enum class ViewUse : std::uint8_t { none, vertex, index, other };
+  static constexpr std::uint64_t kNoAccessor = ~std::uint64_t{0};
   Status count_decoded(std::uint64_t bytes);
   Result<Bytes> buffer(std::uint64_t index);
   Result<std::vector<std::uint8_t>> load_uri(const std::string& uri, const char* what);
   Result<View> buffer_view(std::uint64_t index, const char* bad_code);
   int accessor_components(std::uint64_t index) const;
-  Result<std::vector<double>> accessor(std::uint64_t index, int components, bool want_indices,
-                                       const char* what = "POSITION");
+  Result<std::vector<double>> accessor(std::uint64_t index, int components, Use use, const char* what);
+  Status apply_sparse(const json& sparse, std::uint64_t count, int ct, bool normalized, int components, Use use,
+                      const char* what, std::vector<double>& out);
+  Status check_layout(const View& view, std::uint64_t offset, std::size_t size, const char* what);
+  Status use_view(const View& view, ViewUse use, std::uint64_t accessor);
 
   // ---- materials, textures, images (core/io_gltf_materials.cpp) ---------------------------------
   struct LoadedImage {
@@ -111,6 +127,9 @@ class GltfReader {
   std::size_t primitives_ = 0;
   std::size_t skipped_non_triangle_ = 0;
   std::uint64_t decoded_bytes_ = 0;
+  bool quantized_ = false;                          // KHR_mesh_quantization declared
+  std::vector<ViewUse> view_use_;                   // per bufferView, as geometry used it so far
+  std::vector<std::uint64_t> view_vertex_accessor_; // per bufferView: first vertex accessor, kNoAccessor
   std::uint64_t material_count_ = 0;
   Appearance appearance_;
   std::vector<std::uint32_t> face_material_;  // per merged face: glTF material, kInvalidId = none

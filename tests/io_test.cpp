@@ -451,9 +451,9 @@ std::vector<BadInput> malformed_corpus() {
                "accessor_bad_type"});
   c.push_back({"float indices", glb_with([](json& d, Bytes&) { d["accessors"][1]["componentType"] = 5126; }),
                "accessor_bad_type"});
-  c.push_back({"sparse accessor",
+  c.push_back({"sparse accessor without indices and values",
                glb_with([](json& d, Bytes&) { d["accessors"][0]["sparse"] = json::object({{"count", 1}}); }),
-               "gltf_sparse_unsupported"});
+               "accessor_sparse_bad_structure"});
   c.push_back({"points only", glb_with([](json& d, Bytes&) { d["meshes"][0]["primitives"][0]["mode"] = 0; }),
                "gltf_unsupported_mode"});
   c.push_back({"unknown required extension",
