@@ -166,19 +166,16 @@ Status GltfReader::check_some_area() const {
 }
 
 Status GltfReader::check_extensions() {
-  // KHR_mesh_quantization widens the component types of vertex attributes; declaring it is what
-  // makes integer positions legal (glTF 2.0 3.7.2.1).
-  for (const char* list : {"extensionsUsed", "extensionsRequired"}) {
-    auto declared = root_.find(list);
-    if (declared == root_.end() || !declared->is_array()) continue;
-    for (const json& e : *declared) quantized_ = quantized_ || (e.is_string() && e == "KHR_mesh_quantization");
-  }
   auto it = root_.find("extensionsRequired");
   if (it == root_.end()) return Status::success();
   if (!it->is_array()) return structure("extensionsRequired must be an array");
   for (const json& e : *it) {
     if (!e.is_string()) return structure("extensionsRequired must hold strings");
     const std::string name = e.get<std::string>();
+    // KHR_mesh_quantization widens the component types of vertex attributes (glTF 2.0 3.7.2.1). The
+    // extension "is not optional": a file that uses it lists it here, and only then are integer
+    // positions legal (the validator refuses it in extensionsUsed alone: NON_REQUIRED_EXTENSION).
+    if (name == "KHR_mesh_quantization") quantized_ = true;
     // Extensions that change where geometry comes from must be understood; the rest only touch
     // materials, textures or lights, which a remesher ignores.
     const bool geometry_ok = name == "KHR_draco_mesh_compression" || name == "KHR_mesh_quantization";

@@ -312,7 +312,7 @@ Result<std::vector<double>> GltfReader::accessor(std::uint64_t index, int compon
                    std::string("glTF: ") + what + " may not use this component type" +
                        (quantized_ || std::string_view(what).rfind("COLOR_", 0) == 0
                             ? ""
-                            : " (integer types need KHR_mesh_quantization in extensionsUsed)"));
+                            : " (integer types need KHR_mesh_quantization in extensionsRequired)"));
   }
   const std::uint64_t n = **count;
   std::uint64_t values = 0, bytes = 0;

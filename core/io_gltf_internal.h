@@ -127,7 +127,7 @@ class GltfReader {
   std::size_t primitives_ = 0;
   std::size_t skipped_non_triangle_ = 0;
   std::uint64_t decoded_bytes_ = 0;
-  bool quantized_ = false;                          // KHR_mesh_quantization declared
+  bool quantized_ = false;                          // KHR_mesh_quantization required
   std::vector<ViewUse> view_use_;                   // per bufferView, as geometry used it so far
   std::vector<std::uint64_t> view_vertex_accessor_; // per bufferView: first vertex accessor, kNoAccessor
   std::uint64_t material_count_ = 0;
