@@ -83,7 +83,8 @@ std::optional<std::pair<std::uint64_t, std::uint64_t>> parse_version(const std::
   const std::size_t dot = v.find('.');
   if (dot == std::string::npos) return std::nullopt;
   std::uint64_t parts[2] = {0, 0};
-  const std::string_view pieces[2] = {std::string_view(v).substr(0, dot), std::string_view(v).substr(dot + 1)};
+  const std::string_view all(v);
+  const std::string_view pieces[2] = {all.substr(0, dot), all.substr(dot + 1)};
   for (int i = 0; i < 2; ++i) {
     const std::string_view p = pieces[i];
     if (p.empty() || p.size() > 9 || (p.size() > 1 && p[0] == '0')) return std::nullopt;
@@ -100,7 +101,8 @@ std::optional<std::pair<std::uint64_t, std::uint64_t>> parse_version(const std::
 // to load is refused rather than misread.
 Status check_versions(const json& asset) {
   const auto version = parse_version(asset["version"].get<std::string>());
-  const Error syntax = invalid("gltf_version_syntax", "glTF: asset.version or asset.minVersion is not \"major.minor\"");
+  const Error syntax =
+      invalid("gltf_version_syntax", "glTF: asset.version or asset.minVersion is not \"major.minor\"");
   if (!version) return syntax;
   auto min_version = asset.find("minVersion");
   if (min_version == asset.end()) return Status::success();
@@ -111,7 +113,8 @@ Status check_versions(const json& asset) {
     return invalid("gltf_min_version_above_version", "glTF: asset.minVersion is greater than asset.version");
   }
   if (*minimum > std::pair<std::uint64_t, std::uint64_t>{2, 0}) {
-    return unsupported("gltf_min_version_unsupported", "glTF: the file needs a glTF version newer than 2.0 to load");
+    return unsupported("gltf_min_version_unsupported",
+                       "glTF: the file needs a glTF version newer than 2.0 to load");
   }
   return Status::success();
 }
@@ -213,6 +216,7 @@ Status GltfReader::walk_scene() {
       }
     }
     if (Status forest = check_node_forest(roots); !forest) return forest;
+    if (Status budget = check_instance_budget(&roots); !budget) return budget;
     for (std::uint64_t n : roots) {
       Status s = visit_node(n, identity(), 0);
       if (!s) return s;
@@ -222,9 +226,101 @@ Status GltfReader::walk_scene() {
   // No scene: every mesh once, untransformed (the spec leaves this to the application).
   auto meshes = root_.find("meshes");
   if (meshes == root_.end() || !meshes->is_array()) return Status::success();
+  if (Status budget = check_instance_budget(nullptr); !budget) return budget;
   for (std::uint64_t m = 0; m < meshes->size(); ++m) {
     Status s = add_mesh(m, identity());
     if (!s) return s;
+  }
+  return Status::success();
+}
+
+// The budget of issue 17: the vertices and triangles the scene will have once every mesh instance
+// is expanded, from the accessor counts the JSON declares, against ReadLimits before a byte is
+// decoded. A forest expands linearly, but 100,000 nodes that each instance a mesh of 10,000
+// triangles are still a billion triangles from a few megabytes of JSON. Without `roots` (a file
+// with no scene), every mesh counts once. Malformed entries count nothing, nor does an accessor
+// over the limit alone: the walk names them with their own codes.
+Status GltfReader::check_instance_budget(const std::vector<std::uint64_t>* roots) {
+  auto count_of = [&](const json& object, const char* key, std::uint64_t limit) -> std::uint64_t {
+    Result<std::optional<std::uint64_t>> index = get_uint(object, key);
+    if (!index || !*index) return 0;
+    const json* a = array_item(root_, "accessors", **index);
+    if (!a) return 0;
+    Result<std::optional<std::uint64_t>> n = get_uint(*a, "count");
+    return n && *n && **n <= limit ? **n : 0;
+  };
+  const std::uint64_t max_vertices = options_.limits.max_vertices;
+  std::uint64_t max_corners = 0;
+  if (!checked_mul(options_.limits.max_faces, 3, max_corners)) max_corners = ~std::uint64_t{0};
+  auto saturating_add = [](std::uint64_t a, std::uint64_t b) {
+    std::uint64_t r = 0;
+    return checked_add(a, b, r) ? r : ~std::uint64_t{0};
+  };
+  auto saturating_mul = [](std::uint64_t a, std::uint64_t b) {
+    std::uint64_t r = 0;
+    return checked_mul(a, b, r) ? r : ~std::uint64_t{0};
+  };
+  // Per mesh: {vertices, triangles}, from its triangle primitives.
+  std::vector<std::optional<std::pair<std::uint64_t, std::uint64_t>>> sizes;
+  auto mesh_size = [&](std::uint64_t index) -> std::pair<std::uint64_t, std::uint64_t> {
+    if (sizes.size() <= index) sizes.resize(static_cast<std::size_t>(index) + 1);
+    std::optional<std::pair<std::uint64_t, std::uint64_t>>& slot = sizes[static_cast<std::size_t>(index)];
+    if (slot) return *slot;
+    std::pair<std::uint64_t, std::uint64_t> size{0, 0};
+    const json* mesh = array_item(root_, "meshes", index);
+    auto prims = mesh ? mesh->find("primitives") : root_.end();
+    if (mesh && prims != mesh->end() && prims->is_array()) {
+      for (const json& p : *prims) {
+        if (!p.is_object()) continue;
+        Result<std::optional<std::uint64_t>> mode = get_uint(p, "mode");
+        const std::uint64_t m = mode ? mode->value_or(4) : 0;
+        if (m < 4 || m > 6) continue;
+        auto attrs = p.find("attributes");
+        const std::uint64_t vertices =
+            attrs != p.end() && attrs->is_object() ? count_of(*attrs, "POSITION", max_vertices) : 0;
+        const std::uint64_t corners = p.contains("indices") ? count_of(p, "indices", max_corners) : vertices;
+        size.first = saturating_add(size.first, vertices);
+        size.second = saturating_add(size.second, m == 4 ? corners / 3 : corners >= 2 ? corners - 2 : 0);
+      }
+    }
+    slot = size;
+    return size;
+  };
+  std::uint64_t vertices = 0, triangles = 0;
+  auto add = [&](std::uint64_t mesh, std::uint64_t times) {
+    const auto [v, t] = mesh_size(mesh);
+    vertices = saturating_add(vertices, saturating_mul(v, times));
+    triangles = saturating_add(triangles, saturating_mul(t, times));
+  };
+  auto meshes = root_.find("meshes");
+  auto nodes = root_.find("nodes");
+  if (!roots) {
+    if (meshes != root_.end() && meshes->is_array()) {
+      for (std::uint64_t m = 0; m < meshes->size(); ++m) add(m, 1);
+    }
+  } else if (nodes != root_.end() && nodes->is_array()) {
+    // The forest is checked: every node below the roots is met once; the bound on steps is a guard.
+    std::vector<std::uint64_t> stack(roots->rbegin(), roots->rend());
+    for (std::size_t steps = 0; !stack.empty() && steps <= nodes->size(); ++steps) {
+      const json* node = array_item(root_, "nodes", stack.back());
+      stack.pop_back();
+      if (!node) continue;
+      Result<std::optional<std::uint64_t>> mesh = get_uint(*node, "mesh");
+      if (mesh && *mesh) add(**mesh, 1);
+      auto children = node->find("children");
+      if (children == node->end() || !children->is_array()) continue;
+      for (const json& c : *children) {
+        if (c.is_number_unsigned()) stack.push_back(c.get<std::uint64_t>());
+      }
+    }
+  }
+  if (triangles > options_.limits.max_faces) {
+    return too_large("too_many_faces",
+                     "glTF: the scene's mesh instances have more triangles than the configured limit");
+  }
+  if (vertices > options_.limits.max_vertices) {
+    return too_large("too_many_vertices",
+                     "glTF: the scene's mesh instances have more vertices than the configured limit");
   }
   return Status::success();
 }

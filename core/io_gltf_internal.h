@@ -57,6 +57,7 @@ class GltfReader {
   Status check_extensions();
   Status walk_scene();
   Status check_node_forest(const std::vector<std::uint64_t>& roots);
+  Status check_instance_budget(const std::vector<std::uint64_t>* roots);  // nullptr: no scene
   Result<std::array<double, 16>> local_matrix(const json& node);
   Status visit_node(std::uint64_t index, const std::array<double, 16>& parent, std::size_t depth);
   Status add_mesh(std::uint64_t index, const std::array<double, 16>& world);

@@ -11,14 +11,26 @@
 // gltf_bad_structure, gltf_bad_reference, gltf_unsupported_extension, accessor_out_of_range,
 // accessor_bad_type, count_overflow, buffer_out_of_range, buffer_view_out_of_range,
 // gltf_external_uri_denied, gltf_uri_outside_folder, gltf_bad_uri, gltf_bad_data_uri,
-// gltf_buffer_missing, gltf_unsupported_mode, gltf_sparse_unsupported, gltf_node_cycle, draco_bad_extension,
+// gltf_buffer_missing, gltf_unsupported_mode, gltf_node_cycle, draco_bad_extension,
 // draco_bad_buffer_view, draco_decode_failed, draco_not_a_mesh, draco_missing_position,
-// image_too_large, images_too_large.
+// image_too_large, images_too_large; glTF 2.0's requirements (issue 17, docs/decisions/gltf_conformance.md):
+// glb_chunk_unaligned, glb_bin_chunk_misplaced, glb_duplicate_chunk, glb_length_mismatch,
+// gltf_version_syntax, gltf_min_version_above_version, gltf_min_version_unsupported,
+// gltf_node_not_a_forest, gltf_scene_node_not_root, gltf_scene_node_repeated, node_rotation_not_unit,
+// node_matrix_and_trs, node_matrix_not_trs, accessor_offset_misaligned, accessor_total_offset_misaligned,
+// attribute_misaligned, attribute_bad_component_type, accessor_normalized_invalid, buffer_view_bad_stride,
+// buffer_view_stride_too_long, buffer_view_stride_not_allowed, buffer_view_shared_without_stride,
+// buffer_view_mixed_use, index_primitive_restart, primitive_count_mode_mismatch,
+// accessor_sparse_bad_structure, accessor_sparse_count_out_of_range, accessor_sparse_not_increasing,
+// accessor_sparse_index_out_of_range. (gltf_sparse_unsupported is no longer given: sparse accessors
+// are read.)
 // Warning codes (in brackets at the end of Appearance::warnings; the read succeeds): image_corrupt,
 // image_format_unsupported, gltf_image_missing, gltf_external_uri_denied, gltf_uri_outside_folder,
 // gltf_bad_uri, gltf_bad_data_uri, gltf_bad_material, gltf_bad_reference, gltf_bad_sampler,
 // gltf_bad_structure, gltf_texcoord_unsupported, gltf_attribute_count, gltf_extension_ignored,
 // accessor_bad_type, accessor_out_of_range, buffer_view_out_of_range, count_overflow,
+// attribute_bad_component_type, accessor_normalized_invalid, accessor_sparse_* (a vertex attribute
+// other than POSITION that breaks the rule is dropped),
 // draco_bad_attribute, draco_bad_extension, obj_external_denied, obj_bad_file_name,
 // obj_file_outside_folder, obj_file_missing, obj_material_missing, obj_bad_texcoord,
 // off_partial_colors, warnings_truncated.

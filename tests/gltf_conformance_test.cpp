@@ -261,6 +261,14 @@ std::vector<Case> conformance_cases() {
                "attribute_bad_component_type", "MESH_PRIMITIVE_ATTRIBUTES_ACCESSOR_INVALID_FORMAT", "", ""});
   c.push_back({"position_ushort_quantization_not_required", quantized(ushort_positions(8), true, false),
                "attribute_bad_component_type", "NON_REQUIRED_EXTENSION", "", ""});
+  c.push_back({"position_without_min_max", edited([](Gltf& g) {
+                 g.accessor(0).erase("min");
+                 g.accessor(0).erase("max");
+               }),
+               "", "MESH_PRIMITIVE_POSITION_ACCESSOR_WITHOUT_BOUNDS",
+               "POSITION's min and max are not needed to read (the bounds are computed from the data), and files "
+               "without them read before issue 17, including the project's own tests' GLBs",
+               ""});
   c.push_back({"position_normalized_float", edited([](Gltf& g) { g.accessor(0)["normalized"] = true; }),
                "accessor_normalized_invalid", "ACCESSOR_NORMALIZED_INVALID", "", ""});
   c.push_back({"indices_normalized", edited([](Gltf& g) { g.accessor(1)["normalized"] = true; }), "accessor_bad_type",
@@ -574,6 +582,45 @@ TEST(GltfConformance, SparseAccessorsCountAgainstTheLimits) {
   tight.limits.max_vertices = 2;
   tight.limits.max_decoded_bytes = 1 << 20;
   EXPECT_EQ(read(c.bytes, tight).error().code, "too_many_vertices");
+}
+
+// The instance budget (issue 17): triangles and vertices of all mesh instances, from the declared
+// accessor counts, against the limits before anything is decoded.
+TEST(GltfConformance, InstancesAreBudgetedBeforeDecoding) {
+  // 3,000 nodes instancing one mesh of 10,000 triangles: 30 million, over the default 20 million.
+  std::vector<std::uint16_t> corners;
+  for (int k = 0; k < 10000; ++k) corners.insert(corners.end(), {0, 1, 2});
+  Gltf g = triangle(positions(), indices(corners));
+  json children = json::array();
+  for (int k = 1; k <= 3000; ++k) {
+    g.doc["nodes"].push_back({{"mesh", 0}});
+    children.push_back(k);
+  }
+  g.doc["nodes"][0] = {{"children", children}};
+  // Decoding even one instance in two would pass 100 MB: the budget must refuse first.
+  ReadOptions small_decode;
+  small_decode.limits.max_decoded_bytes = 100ull << 20;
+  const Result<ReadResult> r = read(g.glb(), small_decode);
+  ASSERT_FALSE(r);
+  EXPECT_EQ(r.error().code, "too_many_faces");
+  EXPECT_EQ(r.error().kind, ErrorKind::too_large);
+  // Just at the limit, it reads.
+  ReadOptions exact;
+  exact.limits.max_faces = 30'000'000 / 1000;
+  g.doc["nodes"].erase(g.doc["nodes"].begin() + 4, g.doc["nodes"].end());  // three instances
+  g.doc["nodes"][0]["children"] = {1, 2, 3};
+  const Result<ReadResult> three = read(g.glb(), exact);
+  ASSERT_TRUE(three) << three.error().code;
+  EXPECT_EQ(three->mesh.faces.size(), 30'000u);
+  exact.limits.max_faces -= 1;
+  EXPECT_EQ(read(g.glb(), exact).error().code, "too_many_faces");
+  // Vertices the same way, and a file without scenes counts each mesh once.
+  ReadOptions few;
+  few.limits.max_vertices = 8;
+  EXPECT_EQ(read(g.glb(), few).error().code, "too_many_vertices");
+  g.doc.erase("scenes");
+  g.doc.erase("scene");
+  EXPECT_TRUE(read(g.glb(), few));
 }
 
 // For tests/js/gltf_conformance.test.mjs: every case as <name>.glb and manifest.json in
