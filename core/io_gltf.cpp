@@ -11,6 +11,12 @@
 // geometry is fine: a bad material, texture or attribute is a warning (Appearance::warnings, with
 // the code in brackets) and falls back to the default; only limits (an image over ReadLimits::image,
 // all images over max_image_bytes, decoded data over max_decoded_bytes) are errors.
+//
+// glTF 2.0's requirements on what is read (issue 17) each fail the read with their own code: the
+// GLB framing, asset versions, the node forest and transforms, accessor and bufferView layout,
+// component types, index counts per mode; the rules, their codes, the Khronos validator's codes and
+// where we deliberately differ from it are in docs/decisions/gltf_conformance.md. The mesh
+// instances are budgeted against ReadLimits before any accessor is decoded.
 #include <algorithm>
 #include <array>
 #include <cmath>
