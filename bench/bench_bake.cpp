@@ -1,18 +1,21 @@
 // Bake benchmark (issue 16): bunny_hr, 200 base faces, levels 0-4 (--fit surface), a synthetic
 // material (a 1024^2 sRGB base-colour texture and a 512^2 metallic-roughness texture on a planar
 // UV projection, vertex colours, NORMAL), baked into 1024^2 and 4096^2 atlases with a normal map
-// per level below the original's face count. Prints seconds (wall and CPU) per step; with --job,
-// also the whole pipeline's wall time for the same job, the reference for the "+50 %" target.
+// per level at half the atlas's side (as run_pipeline bakes). Prints seconds (wall and CPU) per step;
+// with --job, also the whole job through run_pipeline with textures none and auto at each size,
+// the reference for the "+50 %" target.
 // Targets: 4096^2 in <= 2 s on 2 cores; 1024^2 adds <= 50 % to the job's wall time.
 // Usage: bench_bake [--job] [--threads N] [--supersample N] [--size N] [--no-normal-maps]
 #include <sys/resource.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -137,6 +140,9 @@ int main(int argc, char** argv) {
     o.threads = threads;
     o.supersample = supersample;
     o.normal_maps = normal_maps;
+    // As run_pipeline bakes: a normal map for every level, at half the atlas's side.
+    o.normal_map_face_ratio = std::numeric_limits<double>::infinity();
+    o.normal_map_size = std::clamp(size / 2, 64, o.normal_map_size);
     t0 = Clock::now();
     Result<BakeResult> r = bake_appearance(in, o);
     const double bake_seconds = seconds_since(t0);
@@ -155,17 +161,35 @@ int main(int argc, char** argv) {
   }
 
   if (job) {
-    Result<ReadResult> read = read_mesh_file(path);
-    if (!read) return 1;
+    // The whole job through run_pipeline, the same mesh and appearance (raw = cleaned here), plain
+    // and baked: the "+50 %" target is the baked job's wall time over the plain one's.
     PipelineOptions options;
     options.levels = 4;
     options.base_faces = 200;
     options.threads = threads;
-    PipelineContext context;
-    t0 = Clock::now();
-    Result<PipelineResult> result = run_pipeline(read->mesh, options, context);
-    if (!result) return 1;
-    std::printf("job (bunny_hr, levels 0-4, 200 base faces, %d threads): %.2f s wall\n", threads, seconds_since(t0));
+    auto run = [&](TextureMode mode, int size) -> double {
+      options.appearance.textures = mode;
+      options.appearance.texture_size = size;
+      PipelineContext context;
+      const auto start = Clock::now();
+      Result<PipelineResult> result = run_pipeline(PipelineInput{&orig, &app}, options, context);
+      const double wall = seconds_since(start);
+      if (!result) {
+        std::printf("job failed [%s] %s\n", result.error().code.c_str(), result.error().message.c_str());
+        return -1;
+      }
+      const BakeReport& b = result->report.bake;
+      std::printf("job (bunny_hr, levels 0-4, 200 base faces, %d threads), textures %s: %.2f s wall", threads,
+                  mode == TextureMode::none ? "none" : "auto", wall);
+      if (b.baked) std::printf(", atlas %d^2, bake %.2f s, %zu texture bytes", b.texture_size, b.seconds, b.texture_bytes);
+      std::printf("\n");
+      return wall;
+    };
+    const double plain = run(TextureMode::none, 0);
+    for (int size : sizes) {
+      const double baked = run(TextureMode::automatic, size);
+      if (plain > 0 && baked > 0) std::printf("  baking at %d^2 adds %.0f %% to the job's wall time\n", size, 100 * (baked / plain - 1));
+    }
   }
   return 0;
 }
