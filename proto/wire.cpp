@@ -1,5 +1,6 @@
 #include "proto/wire.h"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -30,6 +31,28 @@ json options_object(const JobOptions& o) { return json::parse(o.to_json()); }
 
 json level_object(const LevelInfo& l) {
   return {{"level", l.level}, {"vertices", l.vertices}, {"faces", l.faces}, {"bytes", l.bytes}};
+}
+
+json texture_object(const TextureInfo& t) {
+  return {{"file", t.file}, {"media_type", t.media_type}, {"role", t.role}, {"bytes", t.bytes}};
+}
+
+std::vector<TextureInfo> textures_from(const json& list) {
+  std::vector<TextureInfo> out;
+  if (!list.is_array()) return out;
+  for (const json& t : list) {
+    if (!t.is_object() || !t.contains("file") || !t["file"].is_string()) continue;
+    TextureInfo info;
+    info.file = t["file"].get<std::string>();
+    const char* type = texture_media_type(info.file);
+    if (!type || t.value("media_type", "") != type) continue;
+    info.media_type = type;
+    info.role = t.contains("role") && t["role"].is_string() ? t["role"].get<std::string>() : "";
+    info.bytes = t.contains("bytes") && t["bytes"].is_number_unsigned() ? t["bytes"].get<std::uint64_t>() : 0;
+    if (std::any_of(out.begin(), out.end(), [&](const TextureInfo& o) { return o.file == info.file; })) continue;
+    out.push_back(std::move(info));
+  }
+  return out;
 }
 
 }  // namespace
@@ -112,6 +135,21 @@ std::string job_path(const std::string& id) { return "/v1/jobs/" + id; }
 std::string level_url(const std::string& id, int level) {
   return job_path(id) + "/levels/" + std::to_string(level);
 }
+std::string texture_url(const std::string& id, const std::string& file) { return job_path(id) + "/levels/" + file; }
+std::string input_url(const std::string& id) { return job_path(id) + "/input"; }
+
+const char* input_media_type(const std::string& format) {
+  if (format == "glb") return "model/gltf-binary";
+  if (format == "gltf") return "model/gltf+json";
+  if (format == "obj") return "model/obj";
+  if (format == "stl") return "model/stl";
+  // PLY, OFF and Draco have no registered media type.
+  return "application/octet-stream";
+}
+
+std::vector<TextureInfo> textures_from_json(const std::string& array_json) {
+  return textures_from(json::parse(array_json, nullptr, false));
+}
 
 std::string format_time(std::int64_t unix_ms) {
   const std::time_t secs = static_cast<std::time_t>(unix_ms / 1000);
@@ -175,7 +213,8 @@ std::string job_public_json(const JobRecord& job, const std::string& manifest_js
        {{"self", self},
         {"events", self + "/events"},
         {"manifest", self + "/manifest"},
-        {"report", self + "/report"}}},
+        {"report", self + "/report"},
+        {"input", input_url(job.id)}}},
   };
   if (!manifest_json.empty()) {
     json m = json::parse(manifest_json, nullptr, false);
@@ -198,6 +237,7 @@ std::string public_manifest_json(const JobRecord& job, const std::string& stored
       }
     }
   }
+  std::vector<TextureInfo> listed = job.textures;
   if (!complete) {
     for (const LevelInfo& l : job.levels) {
       json o = level_object(l);
@@ -205,23 +245,35 @@ std::string public_manifest_json(const JobRecord& job, const std::string& stored
       o["file"] = level_file_name(l.level, job.options.format());
       levels.push_back(std::move(o));
     }
+  } else {
+    listed = textures_from(json::parse(stored_manifest_json, nullptr, false).value("textures", json::array()));
+  }
+  json textures = json::array();
+  for (const TextureInfo& t : listed) {
+    json o = texture_object(t);
+    o["url"] = texture_url(job.id, t.file);
+    textures.push_back(std::move(o));
   }
   return json{{"job", job.id},
               {"status", to_string(job.status)},
               {"complete", complete},
-              {"levels", levels}}
+              {"levels", levels},
+              {"textures", textures}}
       .dump();
 }
 
 std::string job_store_json(const JobRecord& job) {
   json levels = json::array();
   for (const LevelInfo& l : job.levels) levels.push_back(level_object(l));
+  json textures = json::array();
+  for (const TextureInfo& t : job.textures) textures.push_back(texture_object(t));
   json j = {{"format", 1},
             {"id", job.id},
             {"status", to_string(job.status)},
             {"stage", job.stage},
             {"progress", job.progress},
             {"levels", levels},
+            {"textures", textures},
             {"options", options_object(job.options)},
             {"input_bytes", job.input_bytes},
             {"input_sha256", job.input_sha256},
@@ -258,6 +310,8 @@ Result<JobRecord> job_from_store_json(const std::string& text) {
       r.levels.push_back({l.at("level").get<int>(), l.at("vertices").get<std::uint64_t>(),
                           l.at("faces").get<std::uint64_t>(), l.at("bytes").get<std::uint64_t>()});
     }
+    // Records of older versions have no textures.
+    r.textures = textures_from(j.value("textures", json::array()));
     // Options missing in records of older versions take their defaults.
     Result<JobOptions> options = job_options_from_json(j.at("options").dump());
     if (!options) return bad;

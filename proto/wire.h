@@ -30,6 +30,20 @@ struct LevelInfo {
   std::uint64_t bytes = 0;
 };
 
+// A texture file every level of the job refers to (core/pipeline.h SharedFile, without the bytes):
+// announced by the worker before the first level, served next to the levels.
+struct TextureInfo {
+  std::string file;        // texture_<role>.png|jpg (core/level_encoder.h is_texture_file_name)
+  std::string media_type;  // "image/png" or "image/jpeg"
+  std::string role;        // "base_color", "orm", "emissive", "normal_level_<k>"
+  std::uint64_t bytes = 0;
+  bool operator==(const TextureInfo&) const = default;
+};
+// The entries of a JSON array [{file, media_type, role, bytes}] (a worker's event, a manifest) that
+// name a valid texture file with the media type its name says; anything else is dropped, so a name
+// from there never becomes a path outside the job.
+std::vector<TextureInfo> textures_from_json(const std::string& array_json);
+
 // Everything the job store keeps about a job (state.json). `owner`, `idempotency_*` and
 // `test_hook` are internal and never appear in the public job document.
 struct JobRecord {
@@ -38,6 +52,7 @@ struct JobRecord {
   std::string stage;     // pipeline stage of the last progress report; empty before the start
   double progress = 0;   // 0..100
   std::vector<LevelInfo> levels;  // levels ready so far, coarse to fine
+  std::vector<TextureInfo> textures;  // textures stored so far (all before the first level)
   JobOptions options;             // proto/job_options.h
   std::uint64_t input_bytes = 0;
   std::string input_sha256;  // hex digest of the upload as stored
@@ -87,12 +102,19 @@ std::string job_public_json(const JobRecord& job, const std::string& manifest_js
 std::string job_store_json(const JobRecord& job);
 Result<JobRecord> job_from_store_json(const std::string& text);
 
-// The public manifest: the pipeline's manifest.json with a `url` per level, plus `job` and
-// `complete`. Without a finished manifest it lists the levels ready so far.
+// The public manifest: the pipeline's manifest.json with a `url` per level and per texture, plus
+// `job` and `complete`. Without a finished manifest it lists the levels and textures ready so far.
 std::string public_manifest_json(const JobRecord& job, const std::string& stored_manifest_json);
 
 std::string job_path(const std::string& id);  // "/v1/jobs/<id>"
 std::string level_url(const std::string& id, int level);
+// "/v1/jobs/<id>/levels/<file>": beside the levels, so that a level's relative URI resolves there.
+std::string texture_url(const std::string& id, const std::string& file);
+std::string input_url(const std::string& id);  // "/v1/jobs/<id>/input": the upload as stored
+// The media type the upload is served with, from the format the reader detected ("glb" ->
+// model/gltf-binary, "gltf" -> model/gltf+json, "obj" -> model/obj, "stl" -> model/stl, others
+// application/octet-stream).
+const char* input_media_type(const std::string& format);
 inline constexpr const char* kOptionsPath = "/v1/options";
 
 // RFC 3339 UTC with milliseconds, e.g. "2026-12-12T01:07:13.123Z".

@@ -14,6 +14,7 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
+#include "core/level_encoder.h"
 #include "proto/wire.h"
 #include "server/jobs.h"
 #include "server/util.h"
@@ -193,7 +194,12 @@ class Api {
       });
     });
     s.Get(R"(/v1/jobs/([^/]+)/levels/([^/]+))", [this](const httplib::Request& req, httplib::Response& res) {
-      with_job(req, res, [&](const JobRecord& job) { serve_level(req, res, job); });
+      const httplib::Ranges ranges = take_ranges(req);
+      with_job(req, res, [&](const JobRecord& job) { serve_level(req, res, job, ranges); });
+    });
+    s.Get(R"(/v1/jobs/([^/]+)/input)", [this](const httplib::Request& req, httplib::Response& res) {
+      const httplib::Ranges ranges = take_ranges(req);
+      with_job(req, res, [&](const JobRecord& job) { serve_input(req, res, job, ranges); });
     });
     s.Get(R"(/v1/jobs/([^/]+)/events)", [this](const httplib::Request& req, httplib::Response& res) {
       with_job(req, res, [&](const JobRecord& job) { serve_events(req, res, job); });
@@ -608,19 +614,20 @@ class Api {
     return tag;
   }
 
-  void serve_level(const httplib::Request& req, httplib::Response& res, const JobRecord& job) {
-    // Byte ranges apply to the GLB only: cpp-httplib would cut any answer to the requested range,
-    // so they are dropped (Request is not const underneath) unless the level itself is sent.
-    const httplib::Ranges ranges = req.ranges;
-    const_cast<httplib::Request&>(req).ranges.clear();
-    const std::string k_text = req.matches[2];
-    if (k_text.empty() || k_text.size() > 2 || k_text.find_first_not_of("0123456789") != std::string::npos ||
-        std::stoi(k_text) > job.options.integer("levels")) {
+  // GET /levels/{name}: a level by its number (3) or file name (level_3.glb), or one of the job's
+  // texture files (texture_base_color.jpg), which the levels name by relative URI.
+  void serve_level(const httplib::Request& req, httplib::Response& res, const JobRecord& job,
+                   const httplib::Ranges& ranges) {
+    const std::string name = req.matches[2];
+    const std::optional<int> by_file = level_from_file_name(name, job.options.format());
+    const bool digits = !name.empty() && name.size() <= 2 && name.find_first_not_of("0123456789") == std::string::npos;
+    if (!by_file && !digits) return serve_texture(req, res, job, name, ranges);
+    const int k = by_file ? *by_file : std::stoi(name);
+    if (k > job.options.integer("levels")) {
       send_problem(res, 404, "level_not_found",
                    "levels of this job are 0 to " + std::to_string(job.options.integer("levels")), req.path);
       return;
     }
-    const int k = std::stoi(k_text);
     auto path = jobs_.level_path(job, k);
     if (!path) {
       const bool pending = job.status == JobStatus::queued || job.status == JobStatus::running;
@@ -631,12 +638,58 @@ class Api {
                    req.path);
       return;
     }
-    auto bytes = read_file(*path);
-    if (!bytes) {
-      send_problem(res, 404, "level_not_available", "the level is no longer available", req.path);
+    send_stored_file(req, res, ranges, *path, media_type(job.options.format()), "level_not_available", "level");
+  }
+
+  void serve_texture(const httplib::Request& req, httplib::Response& res, const JobRecord& job,
+                     const std::string& name, const httplib::Ranges& ranges) {
+    // Never a path: the name must be a texture file name the job itself listed.
+    auto path = jobs_.texture_path(job, name);
+    if (!path) {
+      const bool texture = is_texture_file_name(name);
+      send_problem(res, 404, texture ? "texture_not_found" : "level_not_found",
+                   texture ? "this job has no such texture (yet); the manifest lists its textures"
+                           : "levels of this job are 0 to " + std::to_string(job.options.integer("levels")) +
+                                 " (or level_<k>." + to_string(job.options.format()) +
+                                 "); textures are named texture_<role>.png|jpg",
+                   req.path);
       return;
     }
-    const std::string etag = etag_of(*path, *bytes);
+    send_stored_file(req, res, ranges, *path, texture_media_type(name), "texture_not_found", "texture");
+  }
+
+  // GET /input: the upload as stored, with the media type of the format the reader found.
+  void serve_input(const httplib::Request& req, httplib::Response& res, const JobRecord& job,
+                   const httplib::Ranges& ranges) {
+    auto path = jobs_.input_path(job);
+    if (!path) {
+      send_problem(res, 404, "input_not_available", "the job's upload is no longer stored", req.path);
+      return;
+    }
+    send_stored_file(req, res, ranges, *path, wire::input_media_type(job.input_format), "input_not_available",
+                     "upload");
+  }
+
+  // cpp-httplib cuts any answer to the requested byte range, a problem+json too, so routes that
+  // serve files take the ranges out of the request first (Request is not const underneath) and
+  // put them back only when the file itself is sent.
+  static httplib::Ranges take_ranges(const httplib::Request& req) {
+    httplib::Ranges ranges = req.ranges;
+    const_cast<httplib::Request&>(req).ranges.clear();
+    return ranges;
+  }
+
+  // An immutable file of the job store: strong ETag, If-None-Match -> 304, one byte range -> 206,
+  // cached for a year.
+  void send_stored_file(const httplib::Request& req, httplib::Response& res, const httplib::Ranges& ranges,
+                        const std::string& path, const char* content_type, const char* gone_code,
+                        const std::string& what) {
+    auto bytes = read_file(path);
+    if (!bytes) {
+      send_problem(res, 404, gone_code, "the " + what + " is no longer available", req.path);
+      return;
+    }
+    const std::string etag = etag_of(path, *bytes);
     res.set_header("ETag", etag);
     res.set_header("Accept-Ranges", "bytes");
     res.set_header("Cache-Control", options_.token_digests.empty() ? "public, max-age=31536000, immutable"
@@ -667,7 +720,7 @@ class Api {
                        (first < 0 && last <= 0);
       if (bad) {
         send_problem(res, 416, "range_not_satisfiable",
-                     "the range lies outside the " + std::to_string(size) + "-byte level", req.path);
+                     "the range lies outside the " + std::to_string(size) + "-byte " + what, req.path);
         res.set_header("Content-Range", "bytes */" + std::to_string(size));
         return;
       }
@@ -678,7 +731,7 @@ class Api {
     jobs_.metrics().bytes_out += sent;
     // Status left unset: cpp-httplib answers 206 with Content-Range itself when Range is present.
     const_cast<httplib::Request&>(req).ranges = ranges;
-    res.set_content(std::move(*bytes), media_type(job.options.format()));
+    res.set_content(std::move(*bytes), content_type);
   }
 
   struct SseState {

@@ -8,6 +8,7 @@
 #include <filesystem>
 #include <nlohmann/json.hpp>
 
+#include "core/level_encoder.h"
 #include "server/util.h"
 
 namespace pdemesh::server {
@@ -27,6 +28,15 @@ Error canceled_error(bool running) {
   return make_error(ErrorKind::canceled, "job_canceled",
                     running ? "the job was canceled by its owner while it was running"
                             : "the job was canceled by its owner before it started");
+}
+
+// The textures a finished result holds, as its manifest.json lists them (the files that are there).
+std::vector<wire::TextureInfo> result_textures(const fs::path& result_dir) {
+  const auto text = read_file((result_dir / "manifest.json").string(), 16 << 20);
+  if (!text) return {};
+  const json m = json::parse(*text, nullptr, false);
+  if (!m.is_object() || !m.contains("textures")) return {};
+  return wire::textures_from_json(m["textures"].dump());
 }
 
 std::string signal_name(int sig) {
@@ -105,6 +115,7 @@ Status JobManager::open() {
         r.status = JobStatus::succeeded;
         r.progress = 100;
         if (r.finished_at_ms == 0) r.finished_at_ms = now_ms();
+        r.textures = result_textures(entry.path() / "result");
         ++completed;
       } else if (r.attempts >= options_.max_attempts) {
         r.status = JobStatus::failed;
@@ -119,13 +130,15 @@ Status JobManager::open() {
         r.stage.clear();
         r.progress = 0;
         r.levels.clear();
+        r.textures.clear();
         ++requeued;
       }
     }
     if (r.status != JobStatus::succeeded) remove_tree(entry.path() / "result");
     remove_tree(entry.path() / "partial");
-    if (r.status == JobStatus::queued && !r.levels.empty()) {
+    if (r.status == JobStatus::queued && (!r.levels.empty() || !r.textures.empty())) {
       r.levels.clear();
+      r.textures.clear();
       changed = true;
     }
     if (changed && !persist(r)) {
@@ -352,6 +365,29 @@ std::optional<std::string> JobManager::level_path(const JobRecord& job, int leve
   return std::nullopt;
 }
 
+std::optional<std::string> JobManager::texture_path(const JobRecord& job, const std::string& file) const {
+  // Only a name the job itself listed, and that name only as a file of the job's own folder.
+  if (!is_texture_file_name(file)) return std::nullopt;
+  if (std::none_of(job.textures.begin(), job.textures.end(), [&](const wire::TextureInfo& t) { return t.file == file; })) {
+    return std::nullopt;
+  }
+  const char* folder = job.status == JobStatus::succeeded ? "result"
+                       : job.status == JobStatus::running ? "partial"
+                                                          : nullptr;
+  if (!folder) return std::nullopt;
+  const fs::path p = fs::path(job_dir(job.id)) / folder / file;
+  std::error_code ec;
+  if (!fs::is_regular_file(fs::symlink_status(p, ec))) return std::nullopt;
+  return p.string();
+}
+
+std::optional<std::string> JobManager::input_path(const JobRecord& job) const {
+  const fs::path p = fs::path(job_dir(job.id)) / "input";
+  std::error_code ec;
+  if (!fs::is_regular_file(fs::symlink_status(p, ec))) return std::nullopt;
+  return p.string();
+}
+
 std::string JobManager::stored_manifest(const JobRecord& job) const {
   if (job.status != JobStatus::succeeded) return {};
   return read_file((fs::path(job_dir(job.id)) / "result" / "manifest.json").string(), 16 << 20)
@@ -464,6 +500,7 @@ void JobManager::run_one(const std::string& id) {
     r.stage.clear();
     r.progress = 0;
     r.levels.clear();
+    r.textures.clear();
     r.error.reset();
     persist(r);  // attempts are counted before the run, so a crash loop cannot run forever
     log_job(r, "started");
@@ -523,6 +560,10 @@ void JobManager::run_one(const std::string& id) {
             r.progress = std::clamp(j.value("percent", 0.0), 0.0, 100.0);
           }
           notify();
+        } else if (ev == "textures" && j.contains("textures") && r.levels.empty()) {
+          r.textures = wire::textures_from_json(j["textures"].dump());
+          persist(r);
+          notify();
         } else if (ev == "level") {
           r.levels.push_back({j.value("level", 0), j.value("vertices", std::uint64_t{0}),
                               j.value("faces", std::uint64_t{0}), j.value("bytes", std::uint64_t{0})});
@@ -559,6 +600,7 @@ void JobManager::run_one(const std::string& id) {
     r.stage.clear();
     r.progress = 0;
     r.levels.clear();
+    r.textures.clear();
     remove_tree(dir / "partial");
     remove_tree(dir / "result.tmp");
     persist(r);
@@ -572,6 +614,7 @@ void JobManager::run_one(const std::string& id) {
     fs::rename(dir / "result.tmp", dir / "result", ec);
     if (!ec) {
       sync_directory(dir.string());
+      r.textures = result_textures(dir / "result");
       r.status = JobStatus::succeeded;
       r.progress = 100;
       r.stage = "done";

@@ -1,7 +1,8 @@
 // The job store and queue: jobs live in DATA/jobs/<id>/ (input, job.json, state.json, partial/,
-// result/), every state change is written atomically, and open() recovers whatever a kill -9 left:
-// queued jobs are queued again, interrupted runs are re-run (or failed once they used up their
-// attempts), half-written uploads and results are removed. Nothing stays "running".
+// result/; a baking job's textures sit beside its levels in both), every state change is written
+// atomically, and open() recovers whatever a kill -9 left: queued jobs are queued again,
+// interrupted runs are re-run (or failed once they used up their attempts), half-written uploads
+// and results are removed. Nothing stays "running".
 #pragma once
 
 #include <atomic>
@@ -81,6 +82,11 @@ class JobManager {
   std::optional<std::string> find_idempotent(const std::string& owner, const std::string& key) const;
   // Path of a level's GLB when it can be served now (succeeded: result/, running: partial/).
   std::optional<std::string> level_path(const wire::JobRecord& job, int level) const;
+  // Path of one of the job's texture files when it can be served now (a name the job lists, from
+  // result/ or, while it runs, partial/); nullopt for any other name.
+  std::optional<std::string> texture_path(const wire::JobRecord& job, const std::string& file) const;
+  // Path of the upload as stored (kept until the job is deleted or expires).
+  std::optional<std::string> input_path(const wire::JobRecord& job) const;
   std::string stored_manifest(const wire::JobRecord& job) const;
   std::optional<std::string> stored_report(const wire::JobRecord& job) const;
   std::int64_t expires_at_ms(const wire::JobRecord& job) const;

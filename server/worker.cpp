@@ -19,6 +19,8 @@
 #include <nlohmann/json.hpp>
 #include <thread>
 
+#include "core/image_io.h"
+#include "core/level_encoder.h"
 #include "core/mesh_io.h"
 #include "core/output_dir.h"
 #include "core/pipeline.h"
@@ -77,6 +79,24 @@ void apply_hook(const std::string& hook) {
       std::this_thread::sleep_for(std::chrono::milliseconds(20));
     }
   }
+}
+
+// "fake_texture": the job announces, stores and keeps one small texture, as a baking run would,
+// so the server's handling of textures is tested whatever the pipeline bakes.
+SharedFile fake_texture_file() {
+  Image im;
+  im.width = im.height = 4;
+  im.channels = 3;
+  im.pixels.assign(4 * 4 * 3, 200);
+  SharedFile f;
+  f.role = "base_color";
+  f.media_type = "image/png";
+  f.file = texture_file_name(f.role, f.media_type);
+  if (auto png = encode_png(im)) f.bytes = std::move(*png);
+  return f;
+}
+void fake_texture(PipelineContext& ctx) {
+  if (ctx.on_textures_ready) ctx.on_textures_ready({fake_texture_file()});
 }
 
 Result<ReadResult> read_upload(const std::string& path) {
@@ -158,6 +178,23 @@ int run_job_main(const std::string& job_dir, bool test_hooks) {
     double last_percent = -100;
     PipelineContext ctx;
     ctx.cancel = &g_cancel;
+    // The textures go into partial/ and are announced before any level: a level handed out while
+    // the job runs names them by relative URI, so they must already be servable.
+    bool textures_failed = false;
+    ctx.on_textures_ready = [&](const std::vector<SharedFile>& textures) {
+      json list = json::array();
+      for (const SharedFile& t : textures) {
+        const std::string_view bytes(reinterpret_cast<const char*>(t.bytes.data()), t.bytes.size());
+        const char* type = texture_media_type(t.file);
+        if (!type || t.media_type != type || !write_file_atomic((partial / t.file).string(), bytes)) {
+          textures_failed = true;
+          g_cancel.store(true);  // stops the run: its levels would name a file that is not there
+          return;
+        }
+        list.push_back({{"file", t.file}, {"media_type", t.media_type}, {"role", t.role}, {"bytes", t.bytes.size()}});
+      }
+      emit({{"event", "textures"}, {"textures", list}});
+    };
     ctx.on_progress = [&](const std::string& stage, double percent) {
       // One line per stage change or whole percent: enough for a progress bar, cheap for the pipe.
       if (stage == last_stage && percent - last_percent < 1.0) return;
@@ -174,10 +211,20 @@ int run_job_main(const std::string& job_dir, bool test_hooks) {
             {"faces", level.faces},
             {"bytes", level.bytes.size()}});
     };
+    // "fake_texture" or "fake_texture,sleep=MS" (the texture is then servable while the job runs).
+    const bool fake = test_hooks && (hook == "fake_texture" || hook.rfind("fake_texture,", 0) == 0);
+    if (fake) {
+      fake_texture(ctx);
+      if (hook.size() > 13) apply_hook(hook.substr(13));
+    }
     const double t0 = monotonic_seconds();
-    auto result = run_pipeline(input->mesh, po, ctx);
+    auto result = run_pipeline(PipelineInput{&input->mesh, &input->appearance}, po, ctx);
     const double pipeline_seconds = monotonic_seconds() - t0;
+    if (textures_failed) {
+      return emit_error(make_error(ErrorKind::internal, "job_store_failed", "the job's textures could not be stored"));
+    }
     if (!result.ok()) return emit_error(result.error());
+    if (fake) result->textures.push_back(fake_texture_file());
 
     const fs::path tmp = fs::path(job_dir) / "result.tmp";
     fs::remove_all(tmp, ec);

@@ -6,6 +6,7 @@
 //
 // The child speaks JSON lines on stdout (its only channel to the parent):
 //   {"event":"progress","stage":"decimate","percent":12.5}
+//   {"event":"textures","textures":[{"file":..,"media_type":..,"role":..,"bytes":..}]}  (before any level)
 //   {"event":"level","level":0,"vertices":..,"faces":..,"bytes":..}
 //   {"event":"valid","format":"glb","vertices":..,"faces":..}      (validation mode)
 //   {"event":"done","pipeline_seconds":1.23}
@@ -41,8 +42,9 @@ ChildOutcome run_child(const std::vector<std::string>& args, const ChildLimits& 
                        const std::function<bool()>& should_stop);
 
 // Worker modes (called from main before anything else starts).
-// --run-job JOBDIR: reads JOBDIR/input and JOBDIR/job.json, writes levels to JOBDIR/partial/ as they
-// finish and the whole result to JOBDIR/result.tmp/ (the parent renames it into place).
+// --run-job JOBDIR: reads JOBDIR/input and JOBDIR/job.json, writes the textures (if the job bakes
+// any) and then the levels to JOBDIR/partial/ as they finish, and the whole result to
+// JOBDIR/result.tmp/ (the parent renames it into place).
 int run_job_main(const std::string& job_dir, bool test_hooks);
 // --validate FILE: reads the upload exactly as a job will and reports its counts or the error.
 int validate_main(const std::string& input_path, bool test_hooks, const std::string& test_hook);

@@ -14,6 +14,7 @@
 #include <atomic>
 #include <chrono>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <httplib.h>
@@ -919,6 +920,274 @@ TEST_F(ServerTest, FinishedJobsExpireAfterTheConfiguredTime) {
   }
   EXPECT_EQ(status, 404);
   EXPECT_FALSE(fs::exists(root_ / "data" / "jobs" / job_id(u)));
+}
+
+// ---- textures and the kept upload (issue 16) ------------------------------------------------------
+//
+// The worker's "fake_texture" hook announces, stores and keeps one small PNG as a baking run would
+// (core/pipeline.h on_textures_ready, then PipelineResult::textures), so these tests hold whatever
+// the pipeline bakes; a real textured upload is followed in TexturedUploadServesItsBakedTextures.
+
+std::string fetch(httplib::Client& c, const std::string& path, int* status, std::string* type = nullptr,
+                  httplib::Headers headers = {}) {
+  auto r = c.Get(path.c_str(), headers);
+  *status = r ? r->status : 0;
+  if (type) *type = r ? r->get_header_value("Content-Type") : "";
+  return r ? r->body : "";
+}
+
+TEST_F(ServerTest, TexturesAreServedBesideTheLevelsListedInTheManifestAndKeptOverARestart) {
+  ServerProcess& s = start_server();
+  auto c = s.client();
+  const Upload u = post_model(*c, read_bytes(pdemesh::test::sample_model()), "levels=1", "model/gltf-binary",
+                              {{"X-Pdemesh-Test-Hook", "fake_texture"}});
+  ASSERT_EQ(u.status, 202) << u.body.dump();
+  const std::string id = job_id(u);
+  const json done = wait_terminal(*c, id);
+  ASSERT_EQ(done.value("status", ""), "succeeded") << done.dump();
+  int status = 0;
+  const json m = get_json(*c, "/v1/jobs/" + id + "/manifest", &status);
+  ASSERT_EQ(status, 200);
+  ASSERT_EQ(m["textures"].size(), 1u) << m.dump();
+  const json& t = m["textures"][0];
+  EXPECT_EQ(t["file"], "texture_base_color.png");
+  EXPECT_EQ(t["media_type"], "image/png");
+  EXPECT_EQ(t["role"], "base_color");
+  // The URL a level's relative URI resolves to: /v1/jobs/<id>/levels/<file>.
+  EXPECT_EQ(t["url"], "/v1/jobs/" + id + "/levels/texture_base_color.png");
+  EXPECT_EQ(done["manifest"]["textures"], m["textures"]) << "the job document embeds the same list";
+  EXPECT_EQ(done["links"]["input"], "/v1/jobs/" + id + "/input");
+
+  std::string type;
+  const std::string png = fetch(*c, t["url"], &status, &type);
+  ASSERT_EQ(status, 200);
+  EXPECT_EQ(type, "image/png");
+  EXPECT_EQ(png.size(), t["bytes"].get<std::size_t>());
+  EXPECT_EQ(png.substr(1, 3), "PNG");
+  EXPECT_EQ(png, read_bytes((root_ / "data" / "jobs" / id / "result" / "texture_base_color.png").string()));
+  auto r = c->Get(t["url"].get<std::string>().c_str());
+  ASSERT_TRUE(r);
+  const std::string etag = r->get_header_value("ETag");
+  EXPECT_EQ(etag.front(), '"');
+  EXPECT_NE(r->get_header_value("Cache-Control").find("immutable"), std::string::npos);
+  fetch(*c, t["url"], &status, nullptr, {{"If-None-Match", etag}});
+  EXPECT_EQ(status, 304);
+  // A level by its file name is the level by its number.
+  const std::string by_number = fetch(*c, "/v1/jobs/" + id + "/levels/1", &status);
+  ASSERT_EQ(status, 200);
+  EXPECT_EQ(fetch(*c, "/v1/jobs/" + id + "/levels/level_1.glb", &status), by_number);
+  EXPECT_EQ(status, 200);
+  // The worker announced the texture before the first level, and the store keeps the list.
+  const json state = json::parse(read_bytes((root_ / "data" / "jobs" / id / "state.json").string()), nullptr, false);
+  ASSERT_EQ(state["textures"].size(), 1u);
+
+  // A restart reloads the finished job with its textures.
+  s.stop();
+  ASSERT_TRUE(s.start()) << s.log();
+  auto c2 = s.client();
+  EXPECT_EQ(fetch(*c2, t["url"], &status, &type), png);
+  EXPECT_EQ(status, 200);
+  EXPECT_EQ(get_json(*c2, "/v1/jobs/" + id + "/manifest")["textures"], m["textures"]);
+
+  // Deleting the job removes its textures and its upload with it.
+  auto del = c2->Delete(("/v1/jobs/" + id).c_str());
+  ASSERT_TRUE(del);
+  EXPECT_EQ(del->status, 204);
+  fetch(*c2, t["url"], &status);
+  EXPECT_EQ(status, 404);
+  fetch(*c2, "/v1/jobs/" + id + "/input", &status);
+  EXPECT_EQ(status, 404);
+  EXPECT_FALSE(fs::exists(root_ / "data" / "jobs" / id));
+}
+
+TEST_F(ServerTest, TexturesAreServedWhileTheJobRunsAndGoWithACancel) {
+  ServerProcess& s = start_server();
+  auto c = s.client();
+  const Upload u = post_model(*c, read_bytes(pdemesh::test::sample_model()), "levels=1", "model/gltf-binary",
+                              {{"X-Pdemesh-Test-Hook", "fake_texture,sleep=30000"}});
+  ASSERT_EQ(u.status, 202);
+  const std::string id = job_id(u);
+  json m;
+  const double deadline = now_s() + kJobDeadlineSeconds;
+  while (now_s() < deadline) {
+    m = get_json(*c, "/v1/jobs/" + id + "/manifest");
+    if (m.is_object() && !m["textures"].empty()) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  ASSERT_EQ(m["textures"].size(), 1u) << m.dump();
+  EXPECT_FALSE(m.value("complete", true));
+  EXPECT_TRUE(m["levels"].empty()) << "textures come before the first level";
+  int status = 0;
+  std::string type;
+  const std::string png = fetch(*c, m["textures"][0]["url"], &status, &type);
+  EXPECT_EQ(status, 200);
+  EXPECT_EQ(type, "image/png");
+  EXPECT_EQ(png.size(), m["textures"][0]["bytes"].get<std::size_t>());
+  auto del = c->Delete(("/v1/jobs/" + id).c_str());
+  ASSERT_TRUE(del);
+  EXPECT_EQ(del->status, 200);
+  EXPECT_EQ(wait_terminal(*c, id).value("status", ""), "canceled");
+  fetch(*c, m["textures"][0]["url"], &status);
+  EXPECT_EQ(status, 404);
+}
+
+TEST_F(ServerTest, UnknownTextureNamesAndPathTraversalAre404ProblemsNeverAFile) {
+  ServerProcess& s = start_server();
+  auto c = s.client();
+  const std::string torus = read_bytes(pdemesh::test::sample_model());
+  const Upload u = post_model(*c, torus, "levels=1", "model/gltf-binary", {{"X-Pdemesh-Test-Hook", "fake_texture"}});
+  ASSERT_EQ(u.status, 202);
+  const std::string id = job_id(u);
+  ASSERT_EQ(wait_terminal(*c, id).value("status", ""), "succeeded");
+  const std::string base = "/v1/jobs/" + id + "/levels/";
+  const std::string state = read_bytes((root_ / "data" / "jobs" / id / "state.json").string());
+  const std::string job_spec = read_bytes((root_ / "data" / "jobs" / id / "job.json").string());
+  // name -> code (empty: any 404 problem; the path does not even reach the route)
+  const std::vector<std::pair<std::string, std::string>> cases = {
+      {"texture_orm.png", "texture_not_found"},          // a texture name the job does not have
+      {"texture_base_color.jpg", "texture_not_found"},   // the right role, the wrong type
+      {"texture_Base_color.png", "level_not_found"},
+      {"%2e%2e", "level_not_found"},
+      {"..", ""},
+      {"..%2Fstate.json", ""},
+      {"..%2f..%2f..%2fjobs%2f" + id + "%2fjob.json", ""},
+      {"%2e%2e%2fstate.json", ""},
+      {"../state.json", ""},
+      {"../../" + id + "/job.json", ""},
+      {"state.json", "level_not_found"},
+      {"input", "level_not_found"},
+      {"manifest.json", "level_not_found"},
+      {"report.json", "level_not_found"},
+      {"texture_base_color.png%00", "level_not_found"},
+      {"texture_base_color.png%2F", ""},
+      {"level_9.glb", "level_not_found"},
+      {"level_1.obj", "level_not_found"},
+      {"-1", "level_not_found"},
+      {"999", "level_not_found"},
+  };
+  for (const auto& [name, code] : cases) {
+    auto r = c->Get((base + name).c_str());
+    ASSERT_TRUE(r) << name;
+    EXPECT_EQ(r->status, 404) << name;
+    EXPECT_EQ(r->get_header_value("Content-Type"), "application/problem+json") << name;
+    EXPECT_NE(r->body, state) << name;
+    EXPECT_NE(r->body, job_spec) << name;
+    EXPECT_NE(r->body, torus) << name;
+    const json p = json::parse(r->body, nullptr, false);
+    ASSERT_TRUE(p.is_object()) << name << ": " << r->body;
+    if (!code.empty()) {
+      EXPECT_EQ(p.value("code", ""), code) << name;
+    }
+  }
+  // Another job's texture is not this job's.
+  const Upload plain = post_model(*c, torus, "levels=1");
+  ASSERT_EQ(plain.status, 202);
+  ASSERT_EQ(wait_terminal(*c, job_id(plain)).value("status", ""), "succeeded");
+  int status = 0;
+  const json p = json::parse(fetch(*c, "/v1/jobs/" + job_id(plain) + "/levels/texture_base_color.png", &status),
+                             nullptr, false);
+  EXPECT_EQ(status, 404);
+  EXPECT_EQ(p.value("code", ""), "texture_not_found");
+  EXPECT_EQ(get_json(*c, "/v1/jobs/" + job_id(plain) + "/manifest")["textures"], json::array());
+}
+
+TEST_F(ServerTest, TheUploadIsKeptAndServedWithItsMediaType) {
+  ServerProcess& s = start_server();
+  auto c = s.client();
+  const std::string torus = read_bytes(pdemesh::test::sample_model());
+  const std::string obj = tetra_obj(5);
+  const Upload g = post_model(*c, torus, "levels=1", "model/gltf-binary", {{"X-Pdemesh-Test-Hook", "sleep=30000"}});
+  const Upload o = post_model(*c, obj, "levels=1", "application/octet-stream");
+  ASSERT_EQ(g.status, 202);
+  ASSERT_EQ(o.status, 202);
+  int status = 0;
+  std::string type;
+  // Queued or running: the upload is there from the start.
+  EXPECT_EQ(fetch(*c, "/v1/jobs/" + job_id(g) + "/input", &status, &type), torus);
+  EXPECT_EQ(status, 200);
+  EXPECT_EQ(type, "model/gltf-binary");
+  auto part = c->Get(("/v1/jobs/" + job_id(g) + "/input").c_str(), httplib::Headers{{"Range", "bytes=0-3"}});
+  ASSERT_TRUE(part);
+  EXPECT_EQ(part->status, 206);
+  EXPECT_EQ(part->body, "glTF");
+  auto r = c->Get(("/v1/jobs/" + job_id(g) + "/input").c_str());
+  ASSERT_TRUE(r);
+  fetch(*c, "/v1/jobs/" + job_id(g) + "/input", &status, nullptr, {{"If-None-Match", r->get_header_value("ETag")}});
+  EXPECT_EQ(status, 304);
+  c->Delete(("/v1/jobs/" + job_id(g)).c_str());
+  // Uploaded as application/octet-stream, served as what the reader found it to be.
+  EXPECT_EQ(wait_terminal(*c, job_id(o)).value("status", ""), "succeeded");
+  EXPECT_EQ(fetch(*c, "/v1/jobs/" + job_id(o) + "/input", &status, &type), obj);
+  EXPECT_EQ(status, 200);
+  EXPECT_EQ(type, "model/obj");
+  fetch(*c, "/v1/jobs/0123456789abcdef0123456789abcdef/input", &status, &type);
+  EXPECT_EQ(status, 404);
+  EXPECT_EQ(type, "application/problem+json");
+}
+
+TEST_F(ServerTest, CliDownloadFetchesTheTextures) {
+  const std::string cli = pdemesh::test::binary_dir() + "/pdemesh";
+  if (!fs::exists(cli)) GTEST_SKIP() << "pdemesh CLI is not built";
+  ServerProcess& s = start_server();
+  auto c = s.client();
+  const Upload u = post_model(*c, read_bytes(pdemesh::test::sample_model()), "levels=1", "model/gltf-binary",
+                              {{"X-Pdemesh-Test-Hook", "fake_texture"}});
+  ASSERT_EQ(u.status, 202);
+  const std::string id = job_id(u);
+  ASSERT_EQ(wait_terminal(*c, id).value("status", ""), "succeeded");
+  const fs::path out = root_ / "out";
+  const std::string cmd = "PDEMESH_SERVER=" + s.url() + " '" + cli + "' download " + id + " -o '" + out.string() +
+                          "' 2>'" + (root_ / "cli.log").string() + "'";
+  const int rc = std::system(cmd.c_str());
+  ASSERT_TRUE(WIFEXITED(rc) && WEXITSTATUS(rc) == 0) << read_bytes((root_ / "cli.log").string());
+  EXPECT_EQ(read_bytes((out / "texture_base_color.png").string()),
+            read_bytes((root_ / "data" / "jobs" / id / "result" / "texture_base_color.png").string()));
+  // OUTDIR is the job's result folder, file for file.
+  EXPECT_EQ(read_bytes((out / "manifest.json").string()),
+            read_bytes((root_ / "data" / "jobs" / id / "result" / "manifest.json").string()));
+  std::set<std::string> files, stored;
+  for (const auto& e : fs::directory_iterator(out)) files.insert(e.path().filename().string());
+  for (const auto& e : fs::directory_iterator(root_ / "data" / "jobs" / id / "result")) stored.insert(e.path().filename().string());
+  EXPECT_EQ(files, stored);
+}
+
+// A real textured upload: every texture the baked levels name is served where their relative URIs
+// point. Skipped while the pipeline does not bake (before run_pipeline(PipelineInput) does).
+TEST_F(ServerTest, TexturedUploadServesItsBakedTextures) {
+  const std::string asset = pdemesh::test::source_dir() + "/tests/data/appearance/checker_sphere.glb";
+  ServerProcess& s = start_server();
+  auto c = s.client();
+  const Upload u = post_model(*c, read_bytes(asset), "levels=2");
+  ASSERT_EQ(u.status, 202) << u.body.dump();
+  const std::string id = job_id(u);
+  ASSERT_EQ(wait_terminal(*c, id).value("status", ""), "succeeded");
+  const json m = get_json(*c, "/v1/jobs/" + id + "/manifest");
+  if (m["textures"].empty()) GTEST_SKIP() << "this build's pipeline did not bake checker_sphere.glb";
+  std::set<std::string> listed;
+  for (const json& t : m["textures"]) {
+    int status = 0;
+    std::string type;
+    const std::string bytes = fetch(*c, t["url"], &status, &type);
+    EXPECT_EQ(status, 200) << t.dump();
+    EXPECT_EQ(type, t["media_type"]);
+    EXPECT_EQ(bytes.size(), t["bytes"].get<std::size_t>());
+    listed.insert(t["file"].get<std::string>());
+  }
+  for (const json& l : m["levels"]) {
+    int status = 0;
+    const std::string glb = fetch(*c, l["url"], &status);
+    ASSERT_EQ(status, 200);
+    std::uint32_t length = 0;
+    std::memcpy(&length, glb.data() + 12, 4);
+    const json doc = json::parse(glb.substr(20, length), nullptr, false);
+    for (const json& image : doc.value("images", json::array())) {
+      const std::string uri = image.value("uri", "");
+      EXPECT_TRUE(listed.count(uri)) << "level " << l["level"] << " names " << uri;
+      // Resolved against the level's own URL, as a viewer does.
+      fetch(*c, "/v1/jobs/" + id + "/levels/" + uri, &status);
+      EXPECT_EQ(status, 200) << uri;
+    }
+  }
 }
 
 }  // namespace
