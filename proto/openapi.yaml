@@ -220,17 +220,26 @@ paths:
       - name: level
         in: path
         required: true
-        description: Level k, 0 (the base mesh) to the job's `options.levels`.
-        schema: {type: integer, minimum: 0, maximum: 8}
+        description: |
+          Level k, 0 (the base mesh) to the job's `options.levels`, by number (`3`) or by file name
+          (`level_3.glb`); or one of the job's texture files (`texture_base_color.jpg`, as the
+          manifest's `textures` list them), which sit beside the levels so that a level's relative
+          image URIs resolve here.
+        schema:
+          oneOf:
+            - {type: integer, minimum: 0, maximum: 8}
+            - {type: string, pattern: '^level_[0-9]+\.(glb|obj|ply)$'}
+            - {type: string, pattern: '^texture_[a-z0-9_]{1,64}\.(png|jpg)$'}
     get:
       tags: [jobs]
       operationId: getJobLevel
-      summary: One level in the job's format (immutable)
+      summary: One level in the job's format, or one of its texture files (immutable)
       description: |
-        Available as soon as the level is ready (`level_ready`), also while the job runs. The bytes
-        never change: a strong ETag, `If-None-Match` answers 304, and a single `Range` answers 206.
-        The content type follows the job's `format`: model/gltf-binary (glb), model/obj (obj),
-        application/octet-stream (ply).
+        Available as soon as the level is ready (`level_ready`), also while the job runs; a job's
+        textures are stored before its first level, so a level never names a texture that is not
+        there yet. The bytes never change: a strong ETag, `If-None-Match` answers 304, and a single
+        `Range` answers 206. The content type follows the job's `format`: model/gltf-binary (glb),
+        model/obj (obj), application/octet-stream (ply); textures are image/png or image/jpeg.
       parameters:
         - name: If-None-Match
           in: header
@@ -241,7 +250,7 @@ paths:
           schema: {type: string}
       responses:
         '200':
-          description: The level.
+          description: The level or the texture.
           headers:
             ETag: {$ref: '#/components/headers/ETag'}
             Accept-Ranges:
@@ -257,6 +266,10 @@ paths:
               schema: {type: string, format: binary}
             application/octet-stream:
               schema: {type: string, format: binary}
+            image/png:
+              schema: {type: string, format: binary}
+            image/jpeg:
+              schema: {type: string, format: binary}
         '206':
           description: The requested byte range.
           headers:
@@ -271,13 +284,94 @@ paths:
               schema: {type: string, format: binary}
             application/octet-stream:
               schema: {type: string, format: binary}
+            image/png:
+              schema: {type: string, format: binary}
+            image/jpeg:
+              schema: {type: string, format: binary}
         '304':
           description: Not modified (If-None-Match matched the ETag).
           headers:
             ETag: {$ref: '#/components/headers/ETag'}
         '401': {$ref: '#/components/responses/Unauthorized'}
         '404':
-          description: 'job_not_found, level_not_found (k outside 0..levels), level_not_ready (still being computed) or level_not_available (the job ended without it).'
+          description: 'job_not_found, level_not_found (k outside 0..levels, or a name that is neither a level nor a texture file), level_not_ready (still being computed), level_not_available (the job ended without it), or texture_not_found (a texture file name the job does not list, or not while the job is queued, failed or canceled).'
+          content:
+            application/problem+json:
+              schema: {$ref: '#/components/schemas/Problem'}
+        '416':
+          description: 'range_not_satisfiable (outside the file, or several ranges).'
+          headers:
+            Content-Range:
+              description: bytes */SIZE
+              schema: {type: string}
+          content:
+            application/problem+json:
+              schema: {$ref: '#/components/schemas/Problem'}
+  /v1/jobs/{id}/input:
+    parameters:
+      - $ref: '#/components/parameters/JobId'
+    get:
+      tags: [jobs]
+      operationId: getJobInput
+      summary: The uploaded model as stored (immutable)
+      description: |
+        The upload, byte for byte, kept until the job is deleted or expires: what the viewer's
+        "original" view draws beside the levels. The content type is that of the format the reader
+        found (`input.format`): model/gltf-binary (glb), model/gltf+json (gltf), model/obj (obj),
+        model/stl (stl), application/octet-stream (drc, ply, off). A strong ETag, `If-None-Match`
+        answers 304, and a single `Range` answers 206.
+      parameters:
+        - name: If-None-Match
+          in: header
+          schema: {type: string}
+        - name: Range
+          in: header
+          description: A single byte range, e.g. bytes=0-1023.
+          schema: {type: string}
+      responses:
+        '200':
+          description: The upload.
+          headers:
+            ETag: {$ref: '#/components/headers/ETag'}
+            Cache-Control:
+              description: 'public (private with tokens), max-age=31536000, immutable.'
+              schema: {type: string}
+          content:
+            model/gltf-binary:
+              schema: {type: string, format: binary}
+            model/gltf+json:
+              schema: {type: string, format: binary}
+            model/obj:
+              schema: {type: string, format: binary}
+            model/stl:
+              schema: {type: string, format: binary}
+            application/octet-stream:
+              schema: {type: string, format: binary}
+        '206':
+          description: The requested byte range.
+          headers:
+            ETag: {$ref: '#/components/headers/ETag'}
+            Content-Range:
+              description: bytes FIRST-LAST/SIZE
+              schema: {type: string}
+          content:
+            model/gltf-binary:
+              schema: {type: string, format: binary}
+            model/gltf+json:
+              schema: {type: string, format: binary}
+            model/obj:
+              schema: {type: string, format: binary}
+            model/stl:
+              schema: {type: string, format: binary}
+            application/octet-stream:
+              schema: {type: string, format: binary}
+        '304':
+          description: Not modified (If-None-Match matched the ETag).
+          headers:
+            ETag: {$ref: '#/components/headers/ETag'}
+        '401': {$ref: '#/components/responses/Unauthorized'}
+        '404':
+          description: 'job_not_found, or input_not_available (the stored upload is gone).'
           content:
             application/problem+json:
               schema: {$ref: '#/components/schemas/Problem'}
@@ -530,12 +624,13 @@ components:
         links:
           type: object
           additionalProperties: false
-          required: [self, events, manifest, report]
+          required: [self, events, manifest, report, input]
           properties:
             self: {type: string}
             events: {type: string}
             manifest: {type: string}
             report: {type: string}
+            input: {type: string, description: '/v1/jobs/{id}/input: the upload as stored.'}
         manifest: {$ref: '#/components/schemas/Manifest'}
     ManifestLevel:
       type: object
@@ -551,10 +646,21 @@ components:
         rms_percent: {type: [number, 'null'], description: 'Two-sided RMS distance, % of the bbox diagonal.'}
         min_quality: {type: [number, 'null']}
         mean_quality: {type: [number, 'null']}
+    ManifestTexture:
+      type: object
+      additionalProperties: false
+      required: [file, media_type, role, bytes, url]
+      description: A texture file every level of the job refers to by relative URI (stored once per job).
+      properties:
+        file: {type: string, pattern: '^texture_[a-z0-9_]{1,64}\.(png|jpg)$', description: 'File name in OUTDIR and the levels'' image URI.'}
+        media_type: {type: string, enum: [image/png, image/jpeg]}
+        role: {type: string, description: 'base_color, orm (occlusion, roughness, metallic), emissive, normal_level_<k> (one per level).'}
+        bytes: {type: integer, minimum: 0}
+        url: {type: string, description: '/v1/jobs/{id}/levels/{file}: beside the levels.'}
     Manifest:
       type: object
       additionalProperties: false
-      required: [job, status, complete, levels]
+      required: [job, status, complete, levels, textures]
       properties:
         job: {type: string, pattern: '^[0-9a-f]{32}$'}
         status: {type: string, enum: [queued, running, succeeded, failed, canceled]}
@@ -562,6 +668,10 @@ components:
         levels:
           type: array
           items: {$ref: '#/components/schemas/ManifestLevel'}
+        textures:
+          type: array
+          description: 'The job''s texture files (empty without baking); while it runs, the ones stored so far, which is all of them from its first level on.'
+          items: {$ref: '#/components/schemas/ManifestTexture'}
     Report:
       type: object
       description: The pipeline's report.json, as `pdemesh remesh` writes it.

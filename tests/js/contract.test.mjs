@@ -196,6 +196,27 @@ try {
   await call('level range', 'GET', manifest.json.levels[0].url, { headers: { Range: 'bytes=0-15' } });
   await call('level range 416', 'GET', manifest.json.levels[0].url, { headers: { Range: 'bytes=99999999-' } });
   await call('level missing', 'GET', `/v1/jobs/${id}/levels/5`);
+  await call('level by file name', 'GET', `/v1/jobs/${id}/levels/level_0.glb`);
+  await call('texture missing', 'GET', `/v1/jobs/${id}/levels/texture_base_color.jpg`);
+  await call('neither level nor texture', 'GET', `/v1/jobs/${id}/levels/%2e%2e`);
+  const input = await call('input', 'GET', `/v1/jobs/${id}/input`);
+  if (Buffer.from(input.text, 'latin1').compare(torus) !== 0) fail('input: the upload did not come back byte for byte');
+  await call('input range', 'GET', `/v1/jobs/${id}/input`, { headers: { Range: 'bytes=0-3' } });
+  await call('input 304', 'GET', `/v1/jobs/${id}/input`, { headers: { 'If-None-Match': input.res.headers.get('etag') } });
+  await call('input of an unknown job', 'GET', '/v1/jobs/0123456789abcdef0123456789abcdef/input');
+
+  // A job with a texture (the worker's fake_texture hook stores one as a baking run would).
+  const textured = await call('create textured', 'POST', '/v1/jobs?levels=1', { body: torus, headers: { ...glb, 'X-Pdemesh-Test-Hook': 'fake_texture' } });
+  const texturedDone = await waitTerminal(textured.json.id);
+  if (!texturedDone || texturedDone.status !== 'succeeded') fail(`textured job ended ${texturedDone && texturedDone.status}`);
+  const tm = await call('textured manifest', 'GET', `/v1/jobs/${textured.json.id}/manifest`);
+  if (!tm.json || tm.json.textures.length !== 1) fail(`textured manifest lists ${tm.json && tm.json.textures.length} texture(s)`);
+  else {
+    const tex = await call('texture', 'GET', tm.json.textures[0].url);
+    await call('texture 304', 'GET', tm.json.textures[0].url, { headers: { 'If-None-Match': tex.res.headers.get('etag') } });
+  }
+  await call('textured job', 'GET', `/v1/jobs/${textured.json.id}`);
+  await call('delete textured', 'DELETE', `/v1/jobs/${textured.json.id}`);
   const replay1 = await call('idempotent 1', 'POST', '/v1/jobs?levels=1', { body: torus, headers: { ...glb, 'Idempotency-Key': 'k1', 'X-Pdemesh-Test-Hook': 'sleep=30000' } });
   const replay2 = await call('idempotent 2', 'POST', '/v1/jobs?levels=1', { body: torus, headers: { ...glb, 'Idempotency-Key': 'k1', 'X-Pdemesh-Test-Hook': 'sleep=30000' } });
   if (replay2.res.status !== 200 || replay2.json.id !== replay1.json.id) fail('idempotent replay did not return the first job');
