@@ -222,14 +222,36 @@ int download(const Common& c, const std::string& id, const std::string& out_dir)
     }
     levels.push_back(std::move(a));
   }
+  // The textures the levels name by relative URI, so that OUTDIR opens like a local remesh's.
+  std::vector<SharedFile> textures;
+  for (const json& t : manifest.value("textures", json::array())) {
+    if (!t.is_object()) continue;
+    const std::string url = t.value("url", "");
+    auto r = cli->Get(url);
+    if (!r || r->status != 200) return http_failure(r, "cannot download " + url);
+    SharedFile f;
+    // Checked again by write_output_dir: a name from the server never leaves OUTDIR.
+    f.file = t.value("file", "");
+    f.media_type = t.value("media_type", "");
+    f.role = t.value("role", "");
+    f.bytes.assign(r->body.begin(), r->body.end());
+    if (t.contains("bytes") && t["bytes"].is_number_unsigned() && t["bytes"].get<std::size_t>() != f.bytes.size()) {
+      error_line("download_corrupt", "texture " + f.file + " arrived with a different size than the manifest says");
+      return kExitHttp;
+    }
+    textures.push_back(std::move(f));
+  }
   auto rep = cli->Get("/v1/jobs/" + id + "/report");
   if (!rep || rep->status != 200) return http_failure(rep, "cannot download the report");
-  Status st = write_output_dir(out_dir, levels, rep->body);
+  Status st = write_output_dir(out_dir, levels, textures, rep->body);
   if (!st.ok()) {
     error_line(st.error().code, st.error().message);
     return kExitFailed;
   }
-  if (!c.json) std::fprintf(stderr, "pdemesh: wrote %zu level(s), manifest.json and report.json to %s\n", levels.size(), out_dir.c_str());
+  if (!c.json) {
+    std::fprintf(stderr, "pdemesh: wrote %zu level(s), %zu texture(s), manifest.json and report.json to %s\n",
+                 levels.size(), textures.size(), out_dir.c_str());
+  }
   return kExitOk;
 }
 
@@ -346,7 +368,8 @@ int cmd_wait(int argc, char** argv) {
 int cmd_download(int argc, char** argv) {
   Common c;
   ArgParser args = make_parser(c, "pdemesh download ID -o OUTDIR", kOutDir, 1, "ID");
-  args.epilog("Writes OUTDIR/level_<k>.<format>, manifest.json and report.json (the `pdemesh remesh` layout).");
+  args.epilog("Writes OUTDIR/level_<k>.<format>, the job's texture files, manifest.json and report.json (the\n"
+              "`pdemesh remesh` layout).");
   if (args.parse(argc, argv) != ArgParser::Outcome::run) return args.exit_code();
   if (int rc = need_id(c)) return rc;
   if (c.out_dir.empty()) {

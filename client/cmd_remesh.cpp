@@ -88,7 +88,7 @@ int cmd_remesh(int argc, char** argv) {
     }
     std::fprintf(stderr, "\n");
   };
-  Result<PipelineResult> result = run_pipeline(read->mesh, options, context);
+  Result<PipelineResult> result = run_pipeline(PipelineInput{&read->mesh, &read->appearance}, options, context);
   if (tty && !quiet) std::fprintf(stderr, "\n");
   if (!result) {
     print_error(result.error());
