@@ -249,6 +249,33 @@ try {
   const wire1 = await countPixels(page, await canvasShot(page, 'viewer-level1-wireframe.png'));
   check(wire1.edgeColoured > 50 && wire1.drawn > 0.03 * wire1.total, 'level 1 drawn with its split edges',
         JSON.stringify(wire1));
+  // The "original" toggle: the upload (GET /v1/jobs/{id}/input) instead of the level, same camera.
+  const jobDoc = await (await fetch(`${base}/v1/jobs/${jobId}`)).json();
+  const cameraOf = () => page.evaluate(() => window.pdemeshViewerCamera && window.pdemeshViewerCamera());
+  const cameraBefore = await cameraOf();
+  const inputRequests = [];
+  page.on('request', (r) => { if (r.url().endsWith(`/v1/jobs/${jobId}/input`)) inputRequests.push(r.url()); });
+  await page.click('#original');
+  await page.waitForSelector('body[data-original="shown"]', { timeout: 30000 }).catch(() => {});
+  const original = await page.evaluate(() => window.pdemeshViewer.original);
+  check(original && original.state === 'shown', 'the original toggle shows the upload', JSON.stringify(original));
+  check(inputRequests.length === 1, 'the page fetched the job\'s /input once', JSON.stringify(inputRequests));
+  check(original && original.bytes === jobDoc.input.bytes && original.triangles === jobDoc.input.faces,
+        `the original drawn is the upload (${jobDoc.input.faces} triangles, ${jobDoc.input.bytes} bytes)`,
+        JSON.stringify(original));
+  check(JSON.stringify(await cameraOf()) === JSON.stringify(cameraBefore), 'from the same camera');
+  const originalPixels = await countPixels(page, await canvasShot(page, 'viewer-original.png'));
+  check(originalPixels.drawn > 0.03 * originalPixels.total && originalPixels.edgeColoured < 50,
+        'the original covers part of the canvas, without the level\'s wireframe', JSON.stringify(originalPixels));
+  await page.click('#original');
+  await page.waitForSelector('body[data-original="hidden"]', { timeout: 10000 }).catch(() => {});
+  check(await page.evaluate(() => document.body.dataset.original === 'hidden' && window.pdemeshViewer.levelDrawn === 1),
+        'toggled off, the level is back');
+  await page.click('#original');
+  await page.waitForSelector('body[data-original="shown"]', { timeout: 10000 }).catch(() => {});
+  check(inputRequests.length === 1, 'showing the original again downloads nothing', JSON.stringify(inputRequests));
+  await page.click('#original');
+  await page.waitForSelector('body[data-original="hidden"]', { timeout: 10000 }).catch(() => {});
   if (process.env.PDEMESH_VIEWER_DOCS_SCREENSHOT) {
     await page.$eval('#level-slider', (el) => { el.value = '2'; el.dispatchEvent(new Event('input')); });
     await page.waitForSelector('body[data-level-drawn="2"]', { timeout: 10000 });

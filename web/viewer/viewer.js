@@ -2,16 +2,23 @@
 // (SSE `level_ready`, or the manifest of a finished job), or uploads a model and then does so.
 // Endpoints and JSON shapes are those of server/http_api.cpp and proto/wire.cpp.
 //
+// Textured levels (issue 16) are drawn with their own material; the texture files they name by
+// relative URI (beside the level, /v1/jobs/<id>/levels/texture_*.png|jpg) are fetched once for all
+// levels (THREE.Cache). The "original" toggle draws the job's upload (/v1/jobs/<id>/input) in place
+// of the level, from the same camera.
+//
 // Signals for tests and scripts: window.pdemeshViewer (state, levelsShown, error, ...), and on
 // <body> data-state, data-level-drawn (the level last drawn), data-levels-shown ("0,1,2"),
-// data-complete (every level of a finished job drawn) and data-wireframe.
+// data-complete (every level of a finished job drawn), data-wireframe and data-original
+// (hidden | loading | shown | error).
 import * as THREE from 'three';
 import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
 import { GLTFLoader } from 'three/addons/loaders/GLTFLoader.js';
 import { DRACOLoader } from 'three/addons/loaders/DRACOLoader.js';
 import { OBJLoader } from 'three/addons/loaders/OBJLoader.js';
 import { PLYLoader } from 'three/addons/loaders/PLYLoader.js';
-import { mergeGeometries } from 'three/addons/utils/BufferGeometryUtils.js';
+import { STLLoader } from 'three/addons/loaders/STLLoader.js';
+import { mergeGeometries, mergeVertices } from 'three/addons/utils/BufferGeometryUtils.js';
 
 const DRACO_DECODER_PATH = '/viewer/vendor/three/examples/jsm/libs/draco/gltf/';
 const BACKGROUND = 0xe9ecf1;
@@ -40,7 +47,9 @@ const signals = {
   wireframe: false,
   wireframeClasses: {},  // level -> 'split' (1-to-4 classes found) | 'plain'
   levelSources: {},      // level -> how the page learned of it: 'event' | 'manifest' | 'poll'
-  bytesDownloaded: 0,
+  bytesDownloaded: 0,     // level files plus texture files, as fetched from the network
+  textureFetches: {},     // texture file -> network fetches (1 each: shared by the levels)
+  original: null,         // {state, format, bytes, triangles, error} once the toggle was used
   error: null,           // {title, message, code}
 };
 window.pdemeshViewer = signals;
@@ -73,6 +82,8 @@ headLight.position.set(0.5, 0.8, 1);
 camera.add(headLight);
 const controls = new OrbitControls(camera, canvas);
 controls.addEventListener('change', requestRender);
+// For tests: where the camera is (the original and the levels are drawn from the same one).
+window.pdemeshViewerCamera = () => ({ position: camera.position.toArray(), target: controls.target.toArray() });
 
 const material = new THREE.MeshStandardMaterial({
   color: MESH_COLOR, roughness: 0.7, metalness: 0.0, side: THREE.DoubleSide,
@@ -131,7 +142,16 @@ const dracoLoader = new DRACOLoader();
 dracoLoader.setDecoderPath(DRACO_DECODER_PATH);
 // Fetches and compiles the decoder now, so "decode time" measures decoding, not the start-up.
 dracoLoader.preload();
-const gltfLoader = new GLTFLoader();
+// Texture images by URL, across levels: every level names the same files, so each is fetched and
+// decoded once (the image bitmaps are shared; each level's material gets its own GPU texture).
+THREE.Cache.enabled = true;
+const loadingManager = new THREE.LoadingManager();
+loadingManager.setURLModifier((url) => {
+  const m = /\/levels\/(texture_[a-z0-9_]+\.(?:png|jpg))$/.exec(url);
+  if (m && THREE.Cache.get(url) === undefined) signals.textureFetches[m[1]] = (signals.textureFetches[m[1]] || 0) + 1;
+  return url;
+});
+const gltfLoader = new GLTFLoader(loadingManager);
 gltfLoader.setDRACOLoader(dracoLoader);
 
 // level -> {level, url, bytes, decodeMs, geometry, edges: {old, fresh} | null}. Geometries stay in
@@ -143,21 +163,37 @@ let finalLevelCount = null; // levels 0..L of a succeeded job: L + 1
 let followFinest = true;    // the slider follows new levels until the user moves it
 let loadChain = Promise.resolve();
 
+// The level's mesh as one geometry, and its material when the file carries a texture or vertex
+// colours (then the UVs, tangents and colours stay); a plain level gets the viewer's own material.
 function extractGeometry(gltf) {
   const parts = [];
+  let levelMaterial = null;
   gltf.scene.updateMatrixWorld(true);
   gltf.scene.traverse((o) => {
     if (!o.isMesh) return;
     const g = o.geometry.clone();
     g.applyMatrix4(o.matrixWorld);
+    const m = Array.isArray(o.material) ? null : o.material;
+    const textured = parts.length === 0 && m && (m.map || m.normalMap || m.roughnessMap || m.metalnessMap ||
+                                                m.aoMap || m.emissiveMap || (m.vertexColors && g.attributes.color));
     for (const name of Object.keys(g.attributes)) {
-      if (name !== 'position' && name !== 'normal') g.deleteAttribute(name);
+      const keep = name === 'position' || name === 'normal' || (textured && ['uv', 'tangent', 'color'].includes(name));
+      if (!keep) g.deleteAttribute(name);
     }
     parts.push(g);
     o.geometry.dispose();
-    for (const m of Array.isArray(o.material) ? o.material : [o.material]) m.dispose();
+    if (textured) {
+      levelMaterial = m;
+    } else {
+      for (const x of Array.isArray(o.material) ? o.material : [o.material]) x.dispose();
+    }
   });
   if (parts.length === 0) throw new Error('the level file contains no triangle mesh');
+  if (parts.length > 1 && levelMaterial) {
+    levelMaterial.dispose();  // several parts: drawn plain, as before textures
+    levelMaterial = null;
+    for (const g of parts) for (const name of ['uv', 'tangent', 'color']) g.deleteAttribute(name);
+  }
   const g = parts.length === 1 ? parts[0] : mergeGeometries(parts);
   if (!g) throw new Error('the level file has meshes that cannot be combined');
   if (!g.index) {
@@ -167,7 +203,24 @@ function extractGeometry(gltf) {
     g.setIndex(new THREE.BufferAttribute(idx, 1));
   }
   if (!g.attributes.normal) g.computeVertexNormals();
-  return g;
+  if (levelMaterial) {
+    // Like the viewer's own material: the wireframe's lines win the depth test on the faces.
+    levelMaterial.polygonOffset = true;
+    levelMaterial.polygonOffsetFactor = 1;
+    levelMaterial.polygonOffsetUnits = 1;
+  }
+  return { geometry: g, material: levelMaterial };
+}
+
+// The level's connectivity for the wireframe and the vertex match: a textured level's vertices are
+// split where the level crosses atlas charts, with bit-identical positions, so they are welded back
+// by position (the manifest counts the level's own vertices).
+function topologyOf(geometry, textured) {
+  if (!textured) return geometry;
+  const g = new THREE.BufferGeometry();
+  g.setAttribute('position', geometry.attributes.position);
+  g.setIndex(geometry.index);
+  return mergeVertices(g, 0);
 }
 
 // Which vertices of `fine` already existed in `coarse` (levels nest: level k-1's vertices are the
@@ -246,11 +299,11 @@ function matchOldVertices(fine, coarse) {
 // edges running "downhill" rather than the page its memory.
 const BOUNDARY_LOOKUP_MAX_VERTICES = 1 << 20;
 function buildEdges(entry) {
-  const g = entry.geometry;
+  const g = entry.topology;
   const index = g.index.array;
   const nv = g.attributes.position.count;
   const coarse = levels.get(entry.level - 1);
-  const isOld = entry.level > 0 && coarse ? matchOldVertices(g, coarse.geometry) : null;
+  const isOld = entry.level > 0 && coarse ? matchOldVertices(g, coarse.topology) : null;
   signals.wireframeClasses[entry.level] = isOld ? 'split' : 'plain';
   let forward = null;
   if (nv <= BOUNDARY_LOOKUP_MAX_VERTICES) {
@@ -290,11 +343,11 @@ function updateWireframe() {
   const on = signals.wireframe && !!entry;
   if (on) {
     if (!entry.edges) entry.edges = buildEdges(entry);
-    setLineGeometry(oldLines, entry.geometry.attributes.position, entry.edges.old);
-    setLineGeometry(newLines, entry.geometry.attributes.position, entry.edges.fresh);
+    setLineGeometry(oldLines, entry.topology.attributes.position, entry.edges.old);
+    setLineGeometry(newLines, entry.topology.attributes.position, entry.edges.fresh);
   }
-  oldLines.visible = on;
-  newLines.visible = on && entry.edges.fresh.length > 0;
+  oldLines.visible = on && !originalShown;
+  newLines.visible = on && !originalShown && entry.edges.fresh.length > 0;
   $('legend').hidden = !(on && entry.edges.fresh.length > 0);
   body.dataset.wireframe = on ? 'on' : 'off';
   requestRender();
@@ -310,7 +363,9 @@ function show(level) {
     newLines.geometry.dispose();
     if (!framed) frame(entry.geometry);
     mesh.geometry = entry.geometry;
-    mesh.visible = true;
+    // A textured level's own material; the previous level's stays with its entry (CPU side).
+    mesh.material = entry.material || material;
+    mesh.visible = !originalShown;
   }
   signals.levelDrawn = level;
   $('level-slider').value = String(level);
@@ -324,10 +379,13 @@ function show(level) {
     if (!signals.levelsShown.some((s) => s.level === level)) {
       signals.levelsShown.push({
         level,
-        vertices: entry.geometry.attributes.position.count,
+        vertices: entry.topology.attributes.position.count,
         triangles: entry.geometry.index.count / 3,
         bytes: entry.bytes,
         decodeMs: entry.decodeMs,
+        textured: !!entry.material,
+        maps: entry.material ? ['map', 'normalMap', 'roughnessMap', 'metalnessMap', 'aoMap', 'emissiveMap']
+          .filter((k) => entry.material[k]) : [],
       });
       body.dataset.levelsShown = signals.levelsShown.map((s) => s.level).join(',');
     }
@@ -357,16 +415,35 @@ async function fetchLevel(info) {
   // The job's format (the manifest's file name says it): glb, or obj / ply for tools.
   const file = info.file || '';
   let geometry;
+  let levelMaterial = null;
   if (file.endsWith('.ply')) {
     geometry = new PLYLoader().parse(buffer);
     if (!geometry.attributes.normal) geometry.computeVertexNormals();
   } else if (file.endsWith('.obj')) {
-    geometry = extractGeometry({ scene: new OBJLoader().parse(new TextDecoder().decode(buffer)) });
+    ({ geometry } = extractGeometry({ scene: new OBJLoader().parse(new TextDecoder().decode(buffer)) }));
   } else {
-    geometry = extractGeometry(await gltfLoader.parseAsync(buffer, ''));
+    // Relative image URIs resolve against the level's own URL, where the server keeps the textures.
+    const base = THREE.LoaderUtils.extractUrlBase(new URL(info.url, location.href).href);
+    ({ geometry, material: levelMaterial } = extractGeometry(await gltfLoader.parseAsync(buffer, base)));
+    signals.bytesDownloaded += newTextureBytes();
   }
   const decodeMs = performance.now() - t1;
-  return { level: info.level, url: info.url, bytes: buffer.byteLength, downloadMs, decodeMs, geometry, edges: null };
+  return { level: info.level, url: info.url, bytes: buffer.byteLength, downloadMs, decodeMs, geometry,
+           topology: topologyOf(geometry, !!levelMaterial), material: levelMaterial, edges: null };
+}
+
+// Bytes of the texture files fetched since the last call (resource timing: what came over the
+// network, so a texture shared by the levels counts once).
+const countedTextures = new Set();
+if (performance.setResourceTimingBufferSize) performance.setResourceTimingBufferSize(5000);
+function newTextureBytes() {
+  let n = 0;
+  for (const e of performance.getEntriesByType('resource')) {
+    if (!/\/levels\/texture_[a-z0-9_]+\.(png|jpg)$/.test(e.name) || countedTextures.has(e)) continue;
+    countedTextures.add(e);
+    n += e.encodedBodySize || 0;
+  }
+  return n;
 }
 
 function requestLevel(info, source) {
@@ -388,6 +465,131 @@ function requestLevel(info, source) {
     checkComplete();
   }).catch((err) => fail('A level could not be shown', err));
 }
+
+// ---- the original upload ----------------------------------------------------------------------
+
+let jobDoc = null;           // the job document last read (input format, links)
+let originalShown = false;
+let originalObject = null;   // the upload as drawn, once loaded
+let originalLoad = null;     // its loading promise
+
+// OFF, which three.js has no loader for: a header ("OFF", "COFF", ... possibly with the counts on
+// the same line), the counts, one vertex a line (colours after x y z ignored), one polygon a line
+// (fan-triangulated); '#' starts a comment.
+function parseOff(text) {
+  const lines = text.split(/\r\n|\r|\n/).map((l) => l.replace(/#.*/, '').trim()).filter((l) => l.length);
+  let counts = lines.shift() || '';
+  if (/^[A-Z]*OFF/.test(counts)) counts = counts.replace(/^[A-Z]*OFF/, '').trim() || lines.shift() || '';
+  const [nv, nf] = counts.split(/\s+/).map(Number);
+  if (!(nv > 0) || !(nf > 0) || lines.length < nv + nf) throw new Error('the OFF file is incomplete');
+  const positions = new Float32Array(nv * 3);
+  for (let i = 0; i < nv; ++i) {
+    const xyz = lines[i].split(/\s+/);
+    for (let k = 0; k < 3; ++k) positions[3 * i + k] = Number(xyz[k]);
+  }
+  const index = [];
+  for (let f = 0; f < nf; ++f) {
+    const v = lines[nv + f].split(/\s+/).map(Number);
+    for (let k = 2; k < v[0]; ++k) index.push(v[1], v[k], v[k + 1]);
+  }
+  const g = new THREE.BufferGeometry();
+  g.setAttribute('position', new THREE.BufferAttribute(positions, 3));
+  g.setIndex(index);
+  return g;
+}
+
+function decodeDraco(buffer) {
+  return new Promise((resolve, reject) => dracoLoader.parse(buffer, resolve, reject));
+}
+
+// The upload as the viewer can draw it: glTF with its own materials (primitives without one get
+// the viewer's grey, not three.js's metallic default), other formats as a mesh (with vertex colours
+// where the file has them).
+async function loadOriginal() {
+  const url = jobDoc?.links?.input || `/v1/jobs/${signals.job}/input`;
+  const format = jobDoc?.input?.format || 'glb';
+  const res = await fetch(url);
+  if (!res.ok) throw await problemError(res, 'the original upload could not be downloaded');
+  const buffer = await res.arrayBuffer();
+  let object;
+  if (format === 'glb' || format === 'gltf') {
+    const base = THREE.LoaderUtils.extractUrlBase(new URL(url, location.href).href);
+    const gltf = await gltfLoader.parseAsync(buffer, base);
+    gltf.scene.traverse((o) => {
+      if (o.isMesh && !Array.isArray(o.material) && !gltf.parser.associations.get(o.material)) o.material = material;
+    });
+    object = gltf.scene;
+  } else {
+    const text = () => new TextDecoder().decode(buffer);
+    let geometry;
+    if (format === 'ply') geometry = new PLYLoader().parse(buffer);
+    else if (format === 'stl') geometry = new STLLoader().parse(buffer);
+    else if (format === 'obj') ({ geometry } = extractGeometry({ scene: new OBJLoader().parse(text()) }));
+    else if (format === 'drc') geometry = await decodeDraco(buffer);
+    else if (format === 'off') geometry = parseOff(text());
+    else throw new Error(`the viewer cannot draw ${format} files`);
+    if (!geometry.attributes.normal) geometry.computeVertexNormals();
+    const m = geometry.attributes.color
+      ? new THREE.MeshStandardMaterial({ vertexColors: true, roughness: 0.7, metalness: 0, side: THREE.DoubleSide })
+      : material;
+    object = new THREE.Mesh(geometry, m);
+  }
+  let triangles = 0;
+  object.updateMatrixWorld(true);
+  object.traverse((o) => {
+    if (!o.isMesh) return;
+    const g = o.geometry;
+    triangles += (g.index ? g.index.count : g.attributes.position.count) / 3;
+  });
+  return { object, format, bytes: buffer.byteLength, triangles };
+}
+
+function applyOriginal() {
+  if (originalObject) originalObject.visible = originalShown;
+  mesh.visible = !originalShown && signals.levelDrawn !== null;
+  updateWireframe();
+  const info = $('original-info');
+  info.hidden = !originalShown || !signals.original;
+  if (signals.original && signals.original.state !== 'error') {
+    const o = signals.original;
+    info.textContent = `original (${o.format}): ${o.triangles.toLocaleString('en')} triangles, ${formatBytes(o.bytes)}`;
+  }
+  if (renderer) renderer.render(scene, camera);
+  // As for levels: shown once the frame is on screen.
+  const state = originalShown ? 'shown' : 'hidden';
+  requestAnimationFrame(() => {
+    if ((originalShown ? 'shown' : 'hidden') !== state) return;
+    if (signals.original && signals.original.state !== 'error') signals.original.state = state;
+    body.dataset.original = state;
+  });
+}
+
+async function toggleOriginal(on) {
+  originalShown = on;
+  if (on && !originalObject) {
+    body.dataset.original = 'loading';
+    try {
+      const loaded = await (originalLoad ||= loadOriginal());
+      if (!originalObject) {
+        originalObject = loaded.object;
+        scene.add(originalObject);
+        signals.original = { state: 'loading', format: loaded.format, bytes: loaded.bytes, triangles: loaded.triangles };
+      }
+    } catch (err) {
+      originalLoad = null;
+      originalShown = false;
+      $('original').checked = false;
+      signals.original = { state: 'error', error: err.message };
+      const info = $('original-info');
+      info.textContent = `The original cannot be shown: ${err.message}`;
+      info.hidden = false;
+      body.dataset.original = 'error';
+      return;
+    }
+  }
+  applyOriginal();
+}
+$('original').addEventListener('change', (e) => toggleOriginal(e.target.checked));
 
 // ---- panel -----------------------------------------------------------------------------------
 
@@ -412,7 +614,7 @@ function updateStats() {
   if (!entry) return;
   const m = manifest ? manifest.levels.find((l) => l.level === level) : null;
   $('s-level').textContent = String(level);
-  $('s-vertices').textContent = entry.geometry.attributes.position.count.toLocaleString('en');
+  $('s-vertices').textContent = entry.topology.attributes.position.count.toLocaleString('en');
   $('s-triangles').textContent = (entry.geometry.index.count / 3).toLocaleString('en');
   $('s-bytes').textContent = formatBytes(entry.bytes);
   $('s-downloaded').textContent = formatBytes(signals.bytesDownloaded);
@@ -492,6 +694,7 @@ function showStatus(status, stage, progress) {
 // failed and canceled say why.
 function finish(job) {
   stopWatching();
+  jobDoc = job;
   showStatus(job.status, null, job.status === 'succeeded' ? 100 : signals.progress);
   if (job.status === 'succeeded') {
     const m = job.manifest;
@@ -594,6 +797,7 @@ async function watchJob(id) {
     if (res.status === 404) throw unknownJob(id);
     if (!res.ok) throw await problemError(res, 'the job could not be read');
     const job = await res.json();
+    jobDoc = job;
     showStatus(job.status, job.stage, job.progress);
     if (['succeeded', 'failed', 'canceled'].includes(job.status)) finish(job);
     else follow(id);
