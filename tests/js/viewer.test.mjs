@@ -296,6 +296,66 @@ try {
         `${shownAgain.join(',')} ${JSON.stringify(againSignals.levelSources)}`);
   await again.close();
 
+  // A textured job (issue 16): every level drawn with its baked material, each texture file fetched
+  // once for all levels, the checkerboard visible. Noted, not failed, when the pipeline did not bake.
+  const checker = path.join(sourceDir, 'tests', 'data', 'appearance', 'checker_sphere.glb');
+  const texRes = await fetch(`${base}/v1/jobs?levels=2`, {
+    method: 'POST', body: fs.readFileSync(checker), headers: { 'Content-Type': 'model/gltf-binary' },
+  });
+  const texJob = await texRes.json();
+  check(texRes.status === 202, 'the textured asset was accepted', String(texRes.status));
+  const tex = await browser.newPage({ viewport: { width: 900, height: 600 } });
+  tex.on('pageerror', (e) => pageErrors.push(String(e)));
+  tex.on('console', (m) => { if (m.type() === 'error') pageErrors.push(m.text()); });
+  await tex.goto(`${base}/viewer/?job=${texJob.id}`);
+  await tex.waitForSelector('body[data-complete="true"]', { timeout: JOB_TIMEOUT_MS }).catch(() => {});
+  const texManifest = await (await fetch(`${base}/v1/jobs/${texJob.id}/manifest`)).json();
+  const texSignals = await tex.evaluate(() => JSON.parse(JSON.stringify(window.pdemeshViewer)));
+  check(texSignals.complete === true, 'the textured job\'s levels were all drawn', `state ${texSignals.state}`);
+  if (texManifest.textures && texManifest.textures.length) {
+    check(texSignals.levelsShown.every((l) => l.textured && l.maps.includes('map')),
+          'every level is drawn with its base-colour texture', JSON.stringify(texSignals.levelsShown.map((l) => l.maps)));
+    const named = new Set(texManifest.textures.map((t) => t.file));
+    const fetched = Object.entries(texSignals.textureFetches);
+    check(fetched.length > 0 && fetched.every(([f, n]) => named.has(f) && n === 1),
+          'each texture file the levels name was fetched once, for all levels', JSON.stringify(texSignals.textureFetches));
+    const levelBytes = texManifest.levels.reduce((a, l) => a + l.bytes, 0);
+    const textureBytes = texManifest.textures.filter((t) => texSignals.textureFetches[t.file])
+      .reduce((a, t) => a + t.bytes, 0);
+    check(texSignals.bytesDownloaded === levelBytes + textureBytes,
+          `downloaded: levels ${levelBytes} + textures ${textureBytes} bytes`, String(texSignals.bytesDownloaded));
+    for (const l of texManifest.levels) {
+      const s = texSignals.levelsShown.find((x) => x.level === l.level);
+      check(s && s.vertices === l.vertices && s.triangles === l.faces,
+            `textured level ${l.level}: the manifest's ${l.vertices} vertices (welded at chart seams) and ${l.faces} triangles`,
+            JSON.stringify(s));
+    }
+    // The checkerboard: many dark and many light pixels on the sphere, not a flat grey.
+    await tex.evaluate(() => new Promise((r) => requestAnimationFrame(() => requestAnimationFrame(r))));
+    const shot = await tex.locator('#canvas').screenshot();
+    fs.writeFileSync(path.join(shotDir, 'viewer-textured.png'), shot);
+    const tones = await tex.evaluate(async (b64) => {
+      const bytes = Uint8Array.from(atob(b64), (c) => c.charCodeAt(0));
+      const bitmap = await createImageBitmap(new Blob([bytes], { type: 'image/png' }));
+      const c = new OffscreenCanvas(bitmap.width, bitmap.height);
+      const ctx = c.getContext('2d');
+      ctx.drawImage(bitmap, 0, 0);
+      const d = ctx.getImageData(0, 0, bitmap.width, bitmap.height).data;
+      let dark = 0, light = 0;
+      for (let i = 0; i < d.length; i += 4) {
+        const y = 0.3 * d[i] + 0.59 * d[i + 1] + 0.11 * d[i + 2];
+        if (y < 60) ++dark;
+        else if (y > 150 && !(d[i] === 0xe9 && d[i + 1] === 0xec)) ++light;
+      }
+      return { dark, light, total: bitmap.width * bitmap.height };
+    }, shot.toString('base64'));
+    check(tones.dark > 0.02 * tones.total && tones.light > 0.02 * tones.total,
+          'the textured level shows the checkerboard (dark and light texels)', JSON.stringify(tones));
+  } else {
+    console.log('note: the pipeline did not bake checker_sphere.glb (no textures): textured drawing not checked');
+  }
+  await tex.close();
+
   // Error paths.
   const errorOf = async (url) => {
     const p = await browser.newPage();

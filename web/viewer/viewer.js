@@ -18,7 +18,7 @@ import { DRACOLoader } from 'three/addons/loaders/DRACOLoader.js';
 import { OBJLoader } from 'three/addons/loaders/OBJLoader.js';
 import { PLYLoader } from 'three/addons/loaders/PLYLoader.js';
 import { STLLoader } from 'three/addons/loaders/STLLoader.js';
-import { mergeGeometries, mergeVertices } from 'three/addons/utils/BufferGeometryUtils.js';
+import { mergeGeometries } from 'three/addons/utils/BufferGeometryUtils.js';
 
 const DRACO_DECODER_PATH = '/viewer/vendor/three/examples/jsm/libs/draco/gltf/';
 const BACKGROUND = 0xe9ecf1;
@@ -213,14 +213,36 @@ function extractGeometry(gltf) {
 }
 
 // The level's connectivity for the wireframe and the vertex match: a textured level's vertices are
-// split where the level crosses atlas charts, with bit-identical positions, so they are welded back
-// by position (the manifest counts the level's own vertices).
+// split where the level crosses atlas charts, the copies with the level vertex's very position and
+// normal (only UV and tangent differ), so they are welded back by both (the manifest counts the
+// level's own vertices). Position alone would also weld distinct vertices that Draco's quantization
+// put on one grid point.
+// (Exact: BufferGeometryUtils.mergeVertices hashes through int32, where a tolerance this small
+// wraps around.)
 function topologyOf(geometry, textured) {
   if (!textured) return geometry;
+  const p = geometry.attributes.position;
+  const n = geometry.attributes.normal;
+  const ids = new Map();
+  const remap = new Uint32Array(p.count);
+  const positions = [];
+  for (let i = 0; i < p.count; ++i) {
+    const key = `${p.getX(i)},${p.getY(i)},${p.getZ(i)},${n.getX(i)},${n.getY(i)},${n.getZ(i)}`;
+    let v = ids.get(key);
+    if (v === undefined) {
+      v = ids.size;
+      ids.set(key, v);
+      positions.push(p.getX(i), p.getY(i), p.getZ(i));
+    }
+    remap[i] = v;
+  }
+  const index = geometry.index.array;
+  const welded = new Uint32Array(index.length);
+  for (let t = 0; t < index.length; ++t) welded[t] = remap[index[t]];
   const g = new THREE.BufferGeometry();
-  g.setAttribute('position', geometry.attributes.position);
-  g.setIndex(geometry.index);
-  return mergeVertices(g, 0);
+  g.setAttribute('position', new THREE.Float32BufferAttribute(positions, 3));
+  g.setIndex(new THREE.BufferAttribute(welded, 1));
+  return g;
 }
 
 // Which vertices of `fine` already existed in `coarse` (levels nest: level k-1's vertices are the
