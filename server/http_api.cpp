@@ -862,7 +862,7 @@ class Api {
     counter("pdemesh_worker_crashes_total", "Worker processes that died from a signal.", m.worker_crashes.load());
     counter("pdemesh_worker_timeouts_total", "Jobs stopped by the wall-clock limit.", m.worker_timeouts.load());
     counter("pdemesh_bytes_received_total", "Upload bytes received.", m.bytes_in.load());
-    counter("pdemesh_bytes_sent_total", "Level bytes sent.", m.bytes_out.load());
+    counter("pdemesh_bytes_sent_total", "Level, texture and upload bytes sent.", m.bytes_out.load());
     o << "# HELP pdemesh_stage_seconds Time spent per pipeline stage, as seen by the server.\n"
       << "# TYPE pdemesh_stage_seconds summary\n";
     for (const auto& [stage, acc] : s.stage_seconds) {
