@@ -19,6 +19,7 @@ import { OBJLoader } from 'three/addons/loaders/OBJLoader.js';
 import { PLYLoader } from 'three/addons/loaders/PLYLoader.js';
 import { STLLoader } from 'three/addons/loaders/STLLoader.js';
 import { mergeGeometries } from 'three/addons/utils/BufferGeometryUtils.js';
+import { specTextureTransforms } from './texture_transform.js';
 
 const DRACO_DECODER_PATH = '/viewer/vendor/three/examples/jsm/libs/draco/gltf/';
 const BACKGROUND = 0xe9ecf1;
@@ -540,6 +541,7 @@ async function loadOriginal() {
     gltf.scene.traverse((o) => {
       if (o.isMesh && !Array.isArray(o.material) && !gltf.parser.associations.get(o.material)) o.material = material;
     });
+    specTextureTransforms(gltf.scene);
     object = gltf.scene;
   } else {
     const text = () => new TextDecoder().decode(buffer);

@@ -135,6 +135,7 @@ export class RenderSession {
     let file = null;
     if (u === '/index.html') return route.fulfill({ status: 200, contentType: 'text/html', body: PAGE });
     if (u === '/lib/render_page.mjs' || u === '/lib/render_metrics.mjs') file = path.join(here, path.basename(u));
+    else if (u === '/viewer/texture_transform.js') file = path.join(here, '..', '..', '..', 'web', 'viewer', 'texture_transform.js');
     else if (u.startsWith('/three/')) {
       const f = path.join(this.threeDir, u.slice('/three/'.length));
       if (inside(this.threeDir, f)) file = f;

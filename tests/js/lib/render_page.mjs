@@ -4,6 +4,7 @@
 // silhouette does not depend on guessing which pixels are background.
 import * as THREE from 'three';
 import { GLTFLoader } from 'three/addons/loaders/GLTFLoader.js';
+import { specTextureTransforms } from '/viewer/texture_transform.js';
 import { DRACOLoader } from 'three/addons/loaders/DRACOLoader.js';
 import { RoomEnvironment } from 'three/addons/environments/RoomEnvironment.js';
 import { MeshoptDecoder } from 'three/addons/libs/meshopt_decoder.module.js';
@@ -98,27 +99,6 @@ function lights(scene, mode) {
     scene.add(new THREE.HemisphereLight(0xffffff, 0x666666, 1.0));
   }
   return key;
-}
-
-// KHR_texture_transform as the extension defines it: uv' = T * R * S * uv. The GLTFLoader of the
-// three.js in web/ maps it onto Texture.offset/rotation/repeat, which three composes as T * S * R
-// (three.js issues 15831 and 34032, fixed upstream in July 2026): with a rotation and a
-// non-uniform scale the original then renders with a skewed texture, and a baker that follows the
-// spec scores as if it were wrong (texture_transform_plane: 18.7 dB). So the referee draws the spec.
-function specTextureTransforms(root) {
-  const slots = ['map', 'normalMap', 'roughnessMap', 'metalnessMap', 'aoMap', 'emissiveMap', 'alphaMap'];
-  root.traverse((o) => {
-    for (const m of [].concat(o.material || [])) {
-      for (const slot of slots) {
-        const t = m[slot];
-        if (!t || t.rotation === 0 || (t.repeat.x === t.repeat.y)) continue;
-        const c = Math.cos(t.rotation), s = Math.sin(t.rotation);
-        const sx = t.repeat.x, sy = t.repeat.y;
-        t.matrixAutoUpdate = false;
-        t.matrix.set(c * sx, s * sy, t.offset.x, -s * sx, c * sy, t.offset.y, 0, 0, 1);
-      }
-    }
-  });
 }
 
 window.renderCheck = {
