@@ -28,7 +28,9 @@
 namespace {
 
 using Clock = std::chrono::steady_clock;
-double seconds_since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
+double seconds_since(Clock::time_point t0) {
+  return std::chrono::duration<double>(Clock::now() - t0).count();
+}
 
 double cpu_seconds() {
   rusage u{};
@@ -39,7 +41,8 @@ double cpu_seconds() {
 
 std::string shared(const std::string& rel) {
   const char* env = std::getenv("PDEMESH_SHARED_DATA");
-  const std::filesystem::path p = std::filesystem::path(env && *env ? env : PDEMESH_SHARED_DATA_DEFAULT) / rel;
+  const std::filesystem::path p =
+      std::filesystem::path(env && *env ? env : PDEMESH_SHARED_DATA_DEFAULT) / rel;
   return std::filesystem::exists(p) ? p.string() : std::string();
 }
 
@@ -68,11 +71,16 @@ int main(int argc, char** argv) {
   int threads = 2, supersample = BakeOptions{}.supersample;
   std::vector<int> sizes = {1024, 4096};
   for (int i = 1; i < argc; ++i) {
-    if (!std::strcmp(argv[i], "--job")) job = true;
-    else if (!std::strcmp(argv[i], "--no-normal-maps")) normal_maps = false;
-    else if (!std::strcmp(argv[i], "--threads") && i + 1 < argc) threads = std::atoi(argv[++i]);
-    else if (!std::strcmp(argv[i], "--supersample") && i + 1 < argc) supersample = std::atoi(argv[++i]);
-    else if (!std::strcmp(argv[i], "--size") && i + 1 < argc) sizes = {std::atoi(argv[++i])};
+    if (!std::strcmp(argv[i], "--job"))
+      job = true;
+    else if (!std::strcmp(argv[i], "--no-normal-maps"))
+      normal_maps = false;
+    else if (!std::strcmp(argv[i], "--threads") && i + 1 < argc)
+      threads = std::atoi(argv[++i]);
+    else if (!std::strcmp(argv[i], "--supersample") && i + 1 < argc)
+      supersample = std::atoi(argv[++i]);
+    else if (!std::strcmp(argv[i], "--size") && i + 1 < argc)
+      sizes = {std::atoi(argv[++i])};
   }
   const std::string path = shared("original/stanford-bunny/bunny_hr.obj");
   if (path.empty()) {
@@ -85,8 +93,8 @@ int main(int argc, char** argv) {
     std::printf("levels failed [%s] %s\n", real.error().code.c_str(), real.error().message.c_str());
     return 1;
   }
-  std::printf("bunny_hr: %zu original faces, %zu base faces, levels 0-4 built in %.2f s\n", real->original.faces.size(),
-              real->base.faces.size(), seconds_since(t0));
+  std::printf("bunny_hr: %zu original faces, %zu base faces, levels 0-4 built in %.2f s\n",
+              real->original.faces.size(), real->base.faces.size(), seconds_since(t0));
 
   // The synthetic appearance, per cleaned vertex (raw = cleaned here).
   const TriangleMesh& orig = real->original;
@@ -102,7 +110,8 @@ int main(int argc, char** argv) {
     for (int c = 0; c < 3; ++c) lo[c] = std::min(lo[c], p[c]), hi[c] = std::max(hi[c], p[c]);
   for (const Vec3& p : orig.positions) {
     app.attributes.uv0.push_back({(p.x - lo.x) / (hi.x - lo.x), (hi.y - p.y) / (hi.y - lo.y)});
-    app.attributes.color0.push_back({1.0f, static_cast<float>(0.5 + 0.5 * (p.z - lo.z) / (hi.z - lo.z)), 1.0f, 1.0f});
+    app.attributes.color0.push_back(
+        {1.0f, static_cast<float>(0.5 + 0.5 * (p.z - lo.z) / (hi.z - lo.z)), 1.0f, 1.0f});
   }
   app.attributes.normals = compute_vertex_normals(orig);
   std::vector<std::array<VertexId, 3>> raw_corners(orig.faces.begin(), orig.faces.end());
@@ -152,12 +161,13 @@ int main(int argc, char** argv) {
     }
     std::size_t normal_maps = 0;
     for (int k : r->normal_map) normal_maps += k >= 0;
-    std::printf("atlas %d^2 (%zu charts, %zu paired faces, utilisation %.1f %%): map %.3f s, atlas %.3f s, "
-                "textured levels %.3f s, bake %.3f s (%zu texels, %zu empty; %zu normal maps), CPU %.2f s, "
-                "%d threads, supersample %d\n",
-                size, atlas->charts, atlas->paired_faces, 100 * atlas->texel_utilisation, map_seconds, atlas_seconds,
-                level_seconds, bake_seconds, r->maps[0].texels_written, r->maps[0].texels_empty, normal_maps,
-                cpu_seconds() - c0, threads, supersample);
+    std::printf(
+        "atlas %d^2 (%zu charts, %zu paired faces, utilisation %.1f %%): map %.3f s, atlas %.3f s, "
+        "textured levels %.3f s, bake %.3f s (%zu texels, %zu empty; %zu normal maps), CPU %.2f s, "
+        "%d threads, supersample %d\n",
+        size, atlas->charts, atlas->paired_faces, 100 * atlas->texel_utilisation, map_seconds, atlas_seconds,
+        level_seconds, bake_seconds, r->maps[0].texels_written, r->maps[0].texels_empty, normal_maps,
+        cpu_seconds() - c0, threads, supersample);
   }
 
   if (job) {
@@ -181,14 +191,18 @@ int main(int argc, char** argv) {
       const BakeReport& b = result->report.bake;
       std::printf("job (bunny_hr, levels 0-4, 200 base faces, %d threads), textures %s: %.2f s wall", threads,
                   mode == TextureMode::none ? "none" : "auto", wall);
-      if (b.baked) std::printf(", atlas %d^2, bake %.2f s, %zu texture bytes", b.texture_size, b.seconds, b.texture_bytes);
+      if (b.baked)
+        std::printf(", atlas %d^2, bake %.2f s, %zu texture bytes", b.texture_size, b.seconds,
+                    b.texture_bytes);
       std::printf("\n");
       return wall;
     };
     const double plain = run(TextureMode::none, 0);
     for (int size : sizes) {
       const double baked = run(TextureMode::automatic, size);
-      if (plain > 0 && baked > 0) std::printf("  baking at %d^2 adds %.0f %% to the job's wall time\n", size, 100 * (baked / plain - 1));
+      if (plain > 0 && baked > 0)
+        std::printf("  baking at %d^2 adds %.0f %% to the job's wall time\n", size,
+                    100 * (baked / plain - 1));
     }
   }
   return 0;

@@ -10,8 +10,8 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdint>
-#include <ctime>
 #include <cstdio>
+#include <ctime>
 #include <filesystem>
 #include <string>
 
@@ -29,7 +29,9 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-double seconds_since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
+double seconds_since(Clock::time_point t0) {
+  return std::chrono::duration<double>(Clock::now() - t0).count();
+}
 
 // CPU time of the process: the machine is shared, so wall time alone mostly measures the load.
 double cpu_seconds() {
@@ -65,7 +67,8 @@ PeerTimes run_openmesh(const pdemesh::TriangleMesh& m, std::size_t target_faces)
   std::vector<OMesh::VertexHandle> vh;
   vh.reserve(m.positions.size());
   for (const pdemesh::Vec3& p : m.positions) {
-    vh.push_back(mesh.add_vertex(OMesh::Point(static_cast<float>(p.x), static_cast<float>(p.y), static_cast<float>(p.z))));
+    vh.push_back(mesh.add_vertex(
+        OMesh::Point(static_cast<float>(p.x), static_cast<float>(p.y), static_cast<float>(p.z))));
   }
   for (const pdemesh::Triangle& f : m.faces) mesh.add_face(vh[f[0]], vh[f[1]], vh[f[2]]);
   t.build = seconds_since(t0);
@@ -85,9 +88,9 @@ PeerTimes run_openmesh(const pdemesh::TriangleMesh& m, std::size_t target_faces)
 #endif
 
 struct Flags {
-  bool peer = true;     // --no-peer skips OpenMesh
-  bool relax = true;    // --strict: the default options (no staged bounds)
-  std::string only;     // --only NAME: one case
+  bool peer = true;          // --no-peer skips OpenMesh
+  bool relax = true;         // --strict: the default options (no staged bounds)
+  std::string only;          // --only NAME: one case
   bool level_flips = false;  // --level-flips: flips between the freezing levels
   bool moves = false;        // --moves: tree moves of base vertices
   bool whole = false;        // --whole: never split (one thread)
@@ -152,16 +155,18 @@ bool run_case(const std::string& name, const std::string& path, std::size_t targ
     std::printf("  pdemesh: error %s\n", result.error().code.c_str());
     return false;
   }
-  std::printf("  pdemesh decimate: %.3f s wall, %.3f s CPU -> %zu faces, %d levels, %s, peak RSS %.0f MB, %ld page faults\n",
-              ours, ours_cpu, result->base_mesh.face_count(), result->freezing_levels, result->stop_reason.c_str(),
-              peak_rss_mb(), faults);
+  std::printf(
+      "  pdemesh decimate: %.3f s wall, %.3f s CPU -> %zu faces, %d levels, %s, peak RSS %.0f MB, %ld page "
+      "faults\n",
+      ours, ours_cpu, result->base_mesh.face_count(), result->freezing_levels, result->stop_reason.c_str(),
+      peak_rss_mb(), faults);
   const auto& r = result->refusals;
-  std::printf("  refusals: link %zu, quality %zu, normal %zu, boundary %zu, valence %zu, topology %zu\n", r.link,
-              r.quality, r.normal, r.boundary, r.valence, r.topology_minimum);
+  std::printf("  refusals: link %zu, quality %zu, normal %zu, boundary %zu, valence %zu, topology %zu\n",
+              r.link, r.quality, r.normal, r.boundary, r.valence, r.topology_minimum);
   double mean_q = 0, min_q = 0;
   quality_stats(result->base_mesh, mean_q, min_q);
-  std::printf("  base Q: mean %.4f, min %.4f; flips: %zu between levels, %zu on the base; %zu tree moves\n", mean_q,
-              min_q, result->level_flips, result->quality_flips, result->tree_moves);
+  std::printf("  base Q: mean %.4f, min %.4f; flips: %zu between levels, %zu on the base; %zu tree moves\n",
+              mean_q, min_q, result->level_flips, result->quality_flips, result->tree_moves);
   std::printf("  base digest: %016llx\n", static_cast<unsigned long long>(base_digest(*result)));
   if (result->halves > 1) {
     std::printf("  split in %zu halves: %zu seam vertices, final pass from %zu faces\n", result->halves,
@@ -169,16 +174,20 @@ bool run_case(const std::string& name, const std::string& path, std::size_t targ
   } else {
     std::printf("  decimated in one piece (one thread)\n");
   }
-  std::printf("  staged bounds: %zu collapses relaxed, quality floor %.2f, normal bound %.0f deg, original-normal bound %.0f deg\n",
-              result->relaxed_collapses, result->quality_floor_used, result->normal_bound_used_deg,
-              result->original_normal_bound_used_deg);
+  std::printf(
+      "  staged bounds: %zu collapses relaxed, quality floor %.2f, normal bound %.0f deg, original-normal "
+      "bound %.0f deg\n",
+      result->relaxed_collapses, result->quality_floor_used, result->normal_bound_used_deg,
+      result->original_normal_bound_used_deg);
 #ifdef PDEMESH_HAVE_OPENMESH
   if (!flags.peer) return true;
   const PeerTimes peer = run_openmesh(mesh, target);
-  std::printf("  OpenMesh Decimater<ModQuadricT>: build %.3f s + decimate %.3f s wall (%.3f s CPU) -> %zu faces\n",
-              peer.build, peer.decimate, peer.decimate_cpu, peer.faces);
-  std::printf("  ratio (OpenMesh decimate / ours): %.1fx wall, %.1fx CPU; incl. OpenMesh mesh build: %.1fx wall\n",
-              peer.decimate / ours, peer.decimate_cpu / ours_cpu, (peer.build + peer.decimate) / ours);
+  std::printf(
+      "  OpenMesh Decimater<ModQuadricT>: build %.3f s + decimate %.3f s wall (%.3f s CPU) -> %zu faces\n",
+      peer.build, peer.decimate, peer.decimate_cpu, peer.faces);
+  std::printf(
+      "  ratio (OpenMesh decimate / ours): %.1fx wall, %.1fx CPU; incl. OpenMesh mesh build: %.1fx wall\n",
+      peer.decimate / ours, peer.decimate_cpu / ours_cpu, (peer.build + peer.decimate) / ours);
 #else
   std::printf("  OpenMesh not found: no peer figures\n");
 #endif

@@ -41,8 +41,10 @@ int main(int argc, char** argv) {
               repeats);
   for (int speed = -1; speed <= 10; ++speed) {
     WriteOptions options;
-    if (speed < 0) options.compression = Compression::none;
-    else options.draco_speed = speed;
+    if (speed < 0)
+      options.compression = Compression::none;
+    else
+      options.draco_speed = speed;
     double best = 1e300;
     std::size_t bytes = 0;
     for (int r = 0; r < repeats; ++r) {
@@ -55,8 +57,10 @@ int main(int argc, char** argv) {
       }
       bytes = glb->size();
     }
-    if (speed < 0) std::printf("uncompressed : %10zu bytes %.4f s cpu\n", bytes, best);
-    else std::printf("draco speed %2d: %10zu bytes %.4f s cpu\n", speed, bytes, best);
+    if (speed < 0)
+      std::printf("uncompressed : %10zu bytes %.4f s cpu\n", bytes, best);
+    else
+      std::printf("draco speed %2d: %10zu bytes %.4f s cpu\n", speed, bytes, best);
   }
   return 0;
 }

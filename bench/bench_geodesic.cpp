@@ -98,7 +98,8 @@ void bench_mesh(const std::string& name, const TriangleMesh& m, bool run_cgal_fu
   double t = now();
   GeodesicSolver solver(m);
   std::printf("ours: precomputation %.3f s, %zu edges, %zu saddles, %zu pseudo-source candidates\n",
-              now() - t, solver.edge_count(), solver.saddle_vertex_count(), solver.pseudo_source_vertex_count());
+              now() - t, solver.edge_count(), solver.saddle_vertex_count(),
+              solver.pseudo_source_vertex_count());
 
   // 1. Full propagation.
   const VertexId full_source = static_cast<VertexId>(m.positions.size() / 3);
@@ -109,16 +110,20 @@ void bench_mesh(const std::string& name, const TriangleMesh& m, bool run_cgal_fu
     std::printf("ours: error %s\n", full.error().code.c_str());
     return;
   }
-  std::printf("ours: full propagation (%s method) from %u: %.3f s (cpu %.3f s), %zu windows created, %zu propagated, peak %zu alive, "
-              "%zu pseudo-sources, %zu edges retired (%zu fallbacks); peak RSS %.0f MB\n",
-              full->method.c_str(), full_source, full->seconds, full_cpu, full->windows_created, full->windows_propagated, full->windows_peak,
-              full->pseudo_sources, full->edges_retired, full->retire_fallbacks, peak_rss_mb());
+  std::printf(
+      "ours: full propagation (%s method) from %u: %.3f s (cpu %.3f s), %zu windows created, %zu propagated, "
+      "peak %zu alive, "
+      "%zu pseudo-sources, %zu edges retired (%zu fallbacks); peak RSS %.0f MB\n",
+      full->method.c_str(), full_source, full->seconds, full_cpu, full->windows_created,
+      full->windows_propagated, full->windows_peak, full->pseudo_sources, full->edges_retired,
+      full->retire_fallbacks, peak_rss_mb());
   // Again on the same solver: the window memory is now warm, as in the layout's many queries.
   c = cpu_now();
   auto again = solver.propagate(full_source);
   const double warm_cpu = cpu_now() - c;
-  if (again) std::printf("ours: same propagation again (warm memory): cpu %.3f s, %.0f ns per window\n", warm_cpu,
-                         1e9 * warm_cpu / static_cast<double>(again->windows_created));
+  if (again)
+    std::printf("ours: same propagation again (warm memory): cpu %.3f s, %.0f ns per window\n", warm_cpu,
+                1e9 * warm_cpu / static_cast<double>(again->windows_created));
   // The windows method on the same query (what the early-stopping queries below use).
   GeodesicOptions windows_method;
   windows_method.method = GeodesicMethod::windows;
@@ -134,10 +139,11 @@ void bench_mesh(const std::string& name, const TriangleMesh& m, bool run_cgal_fu
     const double a = full->distance[v], b = mmp->distance[v];
     if (a > 0 && std::isfinite(a)) methods_worst = std::max(methods_worst, std::abs(a - b) / a);
   }
-  std::printf("ours (windows method): full propagation: cpu %.3f s, %zu windows created, peak %zu alive, %zu edges "
-              "retired (%zu fallbacks); worst relative difference to the front method %.2e\n",
-              mmp_cpu, mmp->windows_created, mmp->windows_peak, mmp->edges_retired, mmp->retire_fallbacks,
-              methods_worst);
+  std::printf(
+      "ours (windows method): full propagation: cpu %.3f s, %zu windows created, peak %zu alive, %zu edges "
+      "retired (%zu fallbacks); worst relative difference to the front method %.2e\n",
+      mmp_cpu, mmp->windows_created, mmp->windows_peak, mmp->edges_retired, mmp->retire_fallbacks,
+      methods_worst);
   CgalMesh cm;
   if (run_cgal_full || cgal_queries > 0) cm = to_cgal(m);
   if (run_cgal_full) {
@@ -154,9 +160,11 @@ void bench_mesh(const std::string& name, const TriangleMesh& m, bool run_cgal_fu
         worst_mmp = std::max(worst_mmp, std::abs(mmp->distance[v] - theirs) / theirs);
       }
     }
-    std::printf("CGAL: full propagation: cpu %.3f s; ratio CGAL/ours (cpu) %.2f (windows method %.2f); worst relative "
-                "difference %.2e (windows method %.2e); peak RSS %.0f MB\n",
-                cgal_s, cgal_s / full_cpu, cgal_s / mmp_cpu, worst, worst_mmp, peak_rss_mb());
+    std::printf(
+        "CGAL: full propagation: cpu %.3f s; ratio CGAL/ours (cpu) %.2f (windows method %.2f); worst "
+        "relative "
+        "difference %.2e (windows method %.2e); peak RSS %.0f MB\n",
+        cgal_s, cgal_s / full_cpu, cgal_s / mmp_cpu, worst, worst_mmp, peak_rss_mb());
   }
 
   // 2. ~100 sources, ~6 targets each about 15 rings away (a 200-face base mesh's edge length).
@@ -189,10 +197,12 @@ void bench_mesh(const std::string& name, const TriangleMesh& m, bool run_cgal_fu
   }
   ours_total = cpu_now() - c;
   const double ours_wall = now() - t;
-  std::printf("ours: %zu queries x 6 targets (%d rings away), early stop + paths: %.3f s wall, cpu %.3f s, %.2f ms/query cpu, "
-              "%.0f windows/query, %zu/%zu paths traced; peak RSS %.0f MB\n",
-              qs.size(), rings, ours_wall, ours_total, 1e3 * ours_total / qs.size(), double(windows) / qs.size(), paths,
-              qs.size() * 6, peak_rss_mb());
+  std::printf(
+      "ours: %zu queries x 6 targets (%d rings away), early stop + paths: %.3f s wall, cpu %.3f s, %.2f "
+      "ms/query cpu, "
+      "%.0f windows/query, %zu/%zu paths traced; peak RSS %.0f MB\n",
+      qs.size(), rings, ours_wall, ours_total, 1e3 * ours_total / qs.size(), double(windows) / qs.size(),
+      paths, qs.size() * 6, peak_rss_mb());
   if (cgal_queries > 0) {
     c = cpu_now();
     const int n = std::min<int>(cgal_queries, static_cast<int>(qs.size()));
@@ -206,8 +216,9 @@ void bench_mesh(const std::string& name, const TriangleMesh& m, bool run_cgal_fu
       }
     }
     const double per = (cpu_now() - c) / n;
-    std::printf("CGAL: same queries (first %d, no early stop in CGAL): %.2f ms/query cpu; ratio CGAL/ours %.2f\n", n,
-                1e3 * per, per / (ours_total / qs.size()));
+    std::printf(
+        "CGAL: same queries (first %d, no early stop in CGAL): %.2f ms/query cpu; ratio CGAL/ours %.2f\n", n,
+        1e3 * per, per / (ours_total / qs.size()));
   }
 }
 
@@ -218,14 +229,20 @@ int main(int argc, char** argv) {
   int queries = 100, cgal_queries = 5;
   bool cgal = true;
   for (int i = 1; i < argc; ++i) {
-    if (!std::strcmp(argv[i], "--dragon")) dragon = true;
-    else if (!std::strcmp(argv[i], "--cgal-dragon")) cgal_dragon = dragon = true;
-    else if (!std::strcmp(argv[i], "--no-cgal")) cgal = false;
-    else if (!std::strcmp(argv[i], "--queries") && i + 1 < argc) queries = std::atoi(argv[++i]);
-    else if (!std::strcmp(argv[i], "--cgal-queries") && i + 1 < argc) cgal_queries = std::atoi(argv[++i]);
+    if (!std::strcmp(argv[i], "--dragon"))
+      dragon = true;
+    else if (!std::strcmp(argv[i], "--cgal-dragon"))
+      cgal_dragon = dragon = true;
+    else if (!std::strcmp(argv[i], "--no-cgal"))
+      cgal = false;
+    else if (!std::strcmp(argv[i], "--queries") && i + 1 < argc)
+      queries = std::atoi(argv[++i]);
+    else if (!std::strcmp(argv[i], "--cgal-queries") && i + 1 < argc)
+      cgal_queries = std::atoi(argv[++i]);
   }
   TriangleMesh m;
-  if (load("original/stanford-bunny/bunny_hr.obj", m)) bench_mesh("bunny_hr", m, cgal, queries, cgal ? cgal_queries : 0);
+  if (load("original/stanford-bunny/bunny_hr.obj", m))
+    bench_mesh("bunny_hr", m, cgal, queries, cgal ? cgal_queries : 0);
   if (dragon && load("converted/dragon_vrip.glb", m))
     bench_mesh("dragon_vrip", m, cgal_dragon, queries, cgal_dragon ? cgal_queries : 0);
   if (!dragon) std::printf("\n(dragon skipped: pass --dragon, and --cgal-dragon for CGAL on it)\n");

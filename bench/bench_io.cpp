@@ -44,7 +44,8 @@ int main(int argc, char** argv) {
     pdemesh::Result<pdemesh::ReadResult> read = pdemesh::read_mesh_file(file);
     const double t_read = seconds_since(t0);
     if (!read) {
-      std::printf("%s: error [%s] %s\n", file.c_str(), read.error().code.c_str(), read.error().message.c_str());
+      std::printf("%s: error [%s] %s\n", file.c_str(), read.error().code.c_str(),
+                  read.error().message.c_str());
       continue;
     }
     const double c1 = cpu_seconds();
@@ -56,10 +57,11 @@ int main(int argc, char** argv) {
       std::printf("%s: clean error [%s]\n", file.c_str(), cleaned.error().code.c_str());
       continue;
     }
-    std::printf("bench_io %s: %zu faces -> %zu faces; read %.3f s, clean %.3f s, total %.3f s wall (CPU: read %.3f s, clean %.3f s); %d repair rounds; peak RSS %ld MB\n",
-                file.substr(file.find_last_of('/') + 1).c_str(), read->mesh.faces.size(),
-                cleaned->mesh.faces.size(), t_read, t_clean, t_read + t_clean, c1 - c0, c2 - c1,
-                cleaned->report.repair_rounds, peak_rss_mb());
+    std::printf(
+        "bench_io %s: %zu faces -> %zu faces; read %.3f s, clean %.3f s, total %.3f s wall (CPU: read %.3f "
+        "s, clean %.3f s); %d repair rounds; peak RSS %ld MB\n",
+        file.substr(file.find_last_of('/') + 1).c_str(), read->mesh.faces.size(), cleaned->mesh.faces.size(),
+        t_read, t_clean, t_read + t_clean, c1 - c0, c2 - c1, cleaned->report.repair_rounds, peak_rss_mb());
   }
   return 0;
 }

@@ -27,7 +27,9 @@
 namespace {
 
 using Clock = std::chrono::steady_clock;
-double seconds_since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
+double seconds_since(Clock::time_point t0) {
+  return std::chrono::duration<double>(Clock::now() - t0).count();
+}
 
 // CPU time of the process: the machine is shared, so wall time alone mostly measures the load.
 double cpu_seconds() {
@@ -54,8 +56,8 @@ bool g_edge_only = false;
 bool g_relax = false;
 
 void run(const std::string& path, std::size_t base_faces, double target_seconds, bool relax) {
-  std::printf("== %s, %zu base faces (target: layout + parameterization < %.1f s)\n", path.c_str(), base_faces,
-              target_seconds);
+  std::printf("== %s, %zu base faces (target: layout + parameterization < %.1f s)\n", path.c_str(),
+              base_faces, target_seconds);
   auto t0 = Clock::now();
   pdemesh::Result<pdemesh::ReadResult> read = pdemesh::read_mesh_file(path);
   if (!read) {
@@ -95,25 +97,34 @@ void run(const std::string& path, std::size_t base_faces, double target_seconds,
     const double layout_s = seconds_since(t1);
     const double layout_cpu = cpu_seconds() - c0;
     if (!layout) {
-      std::printf("   layout (%s) failed: %s: %s\n", label, layout.error().code.c_str(), layout.error().message.c_str());
+      std::printf("   layout (%s) failed: %s: %s\n", label, layout.error().code.c_str(),
+                  layout.error().message.c_str());
       return;
     }
     const pdemesh::LayoutStats& s = layout->stats;
-    std::printf("   layout (%s): %.3f s wall, %.3f s cpu = geodesics %.3f + paths/cut %.3f + re-cuts %.3f + patches %.3f\n",
-                label, layout_s, layout_cpu, s.geodesic_seconds,
-                s.seconds - s.geodesic_seconds - s.recut_seconds - s.extract_seconds, s.recut_seconds,
-                s.extract_seconds);
-    std::printf("     paths %zu: geodesic %zu, fallback %zu (forest-restricted %zu, re-cut %zu), boundary %zu; refused: "
-                "cut %zu, sector %zu, topology %zu, unavailable %zu\n",
-                s.paths, s.geodesic_paths, s.fallback_paths, s.forest_restricted_paths, s.recut_paths, s.boundary_paths,
-                s.geodesic_refused_cut, s.geodesic_refused_sector, s.geodesic_refused_topology, s.geodesic_unavailable);
-    std::printf("     re-cut attempts solved ahead in parallel %zu; paths taken out and re-traced around stuck edges %zu\n",
-                s.recut_presolved, s.ripped_paths);
+    std::printf(
+        "   layout (%s): %.3f s wall, %.3f s cpu = geodesics %.3f + paths/cut %.3f + re-cuts %.3f + patches "
+        "%.3f\n",
+        label, layout_s, layout_cpu, s.geodesic_seconds,
+        s.seconds - s.geodesic_seconds - s.recut_seconds - s.extract_seconds, s.recut_seconds,
+        s.extract_seconds);
+    std::printf(
+        "     paths %zu: geodesic %zu, fallback %zu (forest-restricted %zu, re-cut %zu), boundary %zu; "
+        "refused: "
+        "cut %zu, sector %zu, topology %zu, unavailable %zu\n",
+        s.paths, s.geodesic_paths, s.fallback_paths, s.forest_restricted_paths, s.recut_paths,
+        s.boundary_paths, s.geodesic_refused_cut, s.geodesic_refused_sector, s.geodesic_refused_topology,
+        s.geodesic_unavailable);
+    std::printf(
+        "     re-cut attempts solved ahead in parallel %zu; paths taken out and re-traced around stuck edges "
+        "%zu\n",
+        s.recut_presolved, s.ripped_paths);
     std::printf("     geodesic windows %zu\n", s.geodesic_windows);
-    std::printf("     points inserted %zu (refinement splits %zu), topology checks %zu, deferred %zu, "
-                "non-disk %zu, area error %.2e\n",
-                s.points_inserted, s.refinement_splits, s.topology_checks, s.deferred_edges, s.non_disk_patches,
-                s.area_relative_error);
+    std::printf(
+        "     points inserted %zu (refinement splits %zu), topology checks %zu, deferred %zu, "
+        "non-disk %zu, area error %.2e\n",
+        s.points_inserted, s.refinement_splits, s.topology_checks, s.deferred_edges, s.non_disk_patches,
+        s.area_relative_error);
 
     t1 = Clock::now();
     const double c1 = cpu_seconds();
@@ -134,8 +145,10 @@ void run(const std::string& path, std::size_t base_faces, double target_seconds,
       }
     });
     const double param_s = seconds_since(t1);
-    std::printf("   parameterization (all cores): %.3f s wall, %.3f s cpu; failed %zu, inverted %zu, degenerate %zu\n",
-                param_s, cpu_seconds() - c1, failed.load(), inverted.load(), degenerate.load());
+    std::printf(
+        "   parameterization (all cores): %.3f s wall, %.3f s cpu; failed %zu, inverted %zu, degenerate "
+        "%zu\n",
+        param_s, cpu_seconds() - c1, failed.load(), inverted.load(), degenerate.load());
     std::size_t largest = 0, slowest = 0, total_faces = 0;
     for (std::size_t k = 0; k < patches.size(); ++k) {
       total_faces += patches[k].faces.size();
@@ -143,15 +156,17 @@ void run(const std::string& path, std::size_t base_faces, double target_seconds,
       if (patch_seconds[k] > patch_seconds[slowest]) slowest = k;
     }
     if (!patches.empty()) {
-      std::printf("     largest patch %zu: %zu faces (%.1f %% of the cut mesh, mean %.0f), param %.3f s; slowest patch %zu: "
-                  "%zu faces, %zu unknowns, param %.3f s\n",
-                  largest, patches[largest].faces.size(), 100.0 * static_cast<double>(patches[largest].faces.size()) /
-                  static_cast<double>(total_faces), static_cast<double>(total_faces) / static_cast<double>(patches.size()),
-                  patch_seconds[largest], slowest, patches[slowest].faces.size(), patch_unknowns[slowest],
-                  patch_seconds[slowest]);
+      std::printf(
+          "     largest patch %zu: %zu faces (%.1f %% of the cut mesh, mean %.0f), param %.3f s; slowest "
+          "patch %zu: "
+          "%zu faces, %zu unknowns, param %.3f s\n",
+          largest, patches[largest].faces.size(),
+          100.0 * static_cast<double>(patches[largest].faces.size()) / static_cast<double>(total_faces),
+          static_cast<double>(total_faces) / static_cast<double>(patches.size()), patch_seconds[largest],
+          slowest, patches[slowest].faces.size(), patch_unknowns[slowest], patch_seconds[slowest]);
     }
-    std::printf("     peak RSS of this measurement %.0f MB (%.0f MB resident before it)\n", status_mb("VmHWM:"),
-                rss_before);
+    std::printf("     peak RSS of this measurement %.0f MB (%.0f MB resident before it)\n",
+                status_mb("VmHWM:"), rss_before);
     std::printf("   TOTAL layout + parameterization: %.3f s (target %.1f s: %s)\n", layout_s + param_s,
                 target_seconds, layout_s + param_s < target_seconds ? "met" : "NOT met");
   };
@@ -185,9 +200,10 @@ void run(const std::string& path, std::size_t base_faces, double target_seconds,
     std::printf("   decimate (base-quality options) failed: %s\n", improved.error().message.c_str());
     return;
   }
-  std::printf("   pipeline configuration: base-quality decimation %.3f s, geodesic solver built %.3f s "
-              "(both not counted: the pipeline builds the solver during the decimation)\n",
-              improved_s, solver_s);
+  std::printf(
+      "   pipeline configuration: base-quality decimation %.3f s, geodesic solver built %.3f s "
+      "(both not counted: the pipeline builds the solver during the decimation)\n",
+      improved_s, solver_s);
   pdemesh::LayoutInput pin = layout_input(*improved);
   pin.geodesic_solver = &solver;
   measure(pin, pdemesh::LayoutOptions{}, "pipeline: improved base, prebuilt solver");
@@ -200,11 +216,16 @@ int main(int argc, char** argv) {
   bool dragon = true, bunny = true;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
-    if (a == "--no-dragon") dragon = false;
-    else if (a == "--edge-only") g_edge_only = true;
-    else if (a == "--relax") g_relax = true;
-    else if (a == "--no-bunny") bunny = false;
-    else dir = a;
+    if (a == "--no-dragon")
+      dragon = false;
+    else if (a == "--edge-only")
+      g_edge_only = true;
+    else if (a == "--relax")
+      g_relax = true;
+    else if (a == "--no-bunny")
+      bunny = false;
+    else
+      dir = a;
   }
   if (bunny) run(dir + "/original/stanford-bunny/bunny_hr.obj", 200, 0.3, false);
   if (dragon) run(dir + "/converted/dragon_vrip.glb", 2000, 6.0, g_relax);

@@ -122,19 +122,20 @@ int main(int argc, char** argv) {
     const TriangleMesh& level = levels[static_cast<std::size_t>(k)];
     MetricsOptions options = pipeline_level_metrics_options(level.faces.size(), k == finest, 2);
     // Experiments: BENCH_METRICS_SAMPLES=N overrides the samples per side of every level.
-    if (const char* n = std::getenv("BENCH_METRICS_SAMPLES")) options.samples_per_side = std::strtoull(n, nullptr, 10);
+    if (const char* n = std::getenv("BENCH_METRICS_SAMPLES"))
+      options.samples_per_side = std::strtoull(n, nullptr, 10);
     // Best of 3 for the small levels (the machine is shared); the large ones once.
     const Timed p = measure(ref, level, options, level.faces.size() < 500000 ? 3 : 1);
     total_cpu += p.cpu;
     total_wall += p.wall;
-    std::printf("level %d (%zu faces): %.4f s wall %.4f s cpu, samples %zu+%zu vertices %zu+%zu normals %zu: "
-                "H %.4f %% (fwd %.4f bwd %.4f) RMS %.5f %% normals mean %.3f max %.2f deg\n",
-                k, level.faces.size(), p.wall, p.cpu, p.m.distance.forward_samples,
-                p.m.distance.backward_samples, p.m.distance.forward_vertices, p.m.distance.backward_vertices,
-                p.m.normals.faces_measured, p.m.distance.hausdorff_percent,
-                100 * p.m.distance.forward_max / p.m.reference_diagonal,
-                100 * p.m.distance.backward_max / p.m.reference_diagonal, p.m.distance.rms_percent,
-                p.m.normals.mean_degrees, p.m.normals.max_degrees);
+    std::printf(
+        "level %d (%zu faces): %.4f s wall %.4f s cpu, samples %zu+%zu vertices %zu+%zu normals %zu: "
+        "H %.4f %% (fwd %.4f bwd %.4f) RMS %.5f %% normals mean %.3f max %.2f deg\n",
+        k, level.faces.size(), p.wall, p.cpu, p.m.distance.forward_samples, p.m.distance.backward_samples,
+        p.m.distance.forward_vertices, p.m.distance.backward_vertices, p.m.normals.faces_measured,
+        p.m.distance.hausdorff_percent, 100 * p.m.distance.forward_max / p.m.reference_diagonal,
+        100 * p.m.distance.backward_max / p.m.reference_diagonal, p.m.distance.rms_percent,
+        p.m.normals.mean_degrees, p.m.normals.max_degrees);
     if (!dense) continue;
     MetricsOptions no_refine = options;
     no_refine.refine_maxima = 0;
@@ -145,13 +146,14 @@ int main(int argc, char** argv) {
     big.normals = true;
     const Timed d = measure(ref, level, big, 1);
     const double rms_rel = p.m.distance.rms / d.m.distance.rms - 1;
-    std::printf("        dense 1M (%.2f s cpu): H %.4f %% (fwd %.4f bwd %.4f) RMS %.5f %% normals mean %.3f max %.2f; "
-                "pipeline H / dense H = %.4f (without local search %.4f), RMS rel. diff %+.2f %%\n",
-                d.cpu, d.m.distance.hausdorff_percent, 100 * d.m.distance.forward_max / d.m.reference_diagonal,
-                100 * d.m.distance.backward_max / d.m.reference_diagonal, d.m.distance.rms_percent,
-                d.m.normals.mean_degrees, d.m.normals.max_degrees,
-                p.m.distance.hausdorff / d.m.distance.hausdorff, n.m.distance.hausdorff / d.m.distance.hausdorff,
-                100 * rms_rel);
+    std::printf(
+        "        dense 1M (%.2f s cpu): H %.4f %% (fwd %.4f bwd %.4f) RMS %.5f %% normals mean %.3f max "
+        "%.2f; "
+        "pipeline H / dense H = %.4f (without local search %.4f), RMS rel. diff %+.2f %%\n",
+        d.cpu, d.m.distance.hausdorff_percent, 100 * d.m.distance.forward_max / d.m.reference_diagonal,
+        100 * d.m.distance.backward_max / d.m.reference_diagonal, d.m.distance.rms_percent,
+        d.m.normals.mean_degrees, d.m.normals.max_degrees, p.m.distance.hausdorff / d.m.distance.hausdorff,
+        n.m.distance.hausdorff / d.m.distance.hausdorff, 100 * rms_rel);
   }
   std::printf("all levels with the pipeline's sampling: %.3f s wall, %.3f s cpu\n", total_wall, total_cpu);
   return 0;

@@ -15,17 +15,14 @@
 namespace {
 
 using Clock = std::chrono::steady_clock;
-double seconds_since(Clock::time_point t) {
-  return std::chrono::duration<double>(Clock::now() - t).count();
-}
+double seconds_since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
 }  // namespace
 
 int main(int argc, char** argv) {
   using namespace pdemesh;
-  const std::string path = argc > 1 ? argv[1]
-                                    : std::string(PDEMESH_SHARED_DATA_DEFAULT) +
-                                          "/original/stanford-bunny/bunny_hr.obj";
+  const std::string path =
+      argc > 1 ? argv[1] : std::string(PDEMESH_SHARED_DATA_DEFAULT) + "/original/stanford-bunny/bunny_hr.obj";
   if (!std::filesystem::exists(path)) {
     std::printf("bench_parameterize: %s is absent, skipping\n", path.c_str());
     return 0;
@@ -43,8 +40,8 @@ int main(int argc, char** argv) {
   std::size_t faces = 0;
   for (const auto& d : disks) faces += d.faces.size();
   std::printf("mesh %s: %zu faces (load+clean %.3f s); %zu disks, %zu faces total (grown in %.3f s)\n",
-              std::filesystem::path(path).filename().c_str(), mesh->faces.size(), load_s,
-              disks.size(), faces, grow_s);
+              std::filesystem::path(path).filename().c_str(), mesh->faces.size(), load_s, disks.size(), faces,
+              grow_s);
 
   // Each figure is the best of 5 runs: the machine is shared, the minimum is the least disturbed.
   constexpr int kRepeats = 5;
@@ -69,10 +66,11 @@ int main(int argc, char** argv) {
       }
       best = std::min(best, seconds_since(t));
     }
-    std::printf("  %.4f s (%.0f us/patch); failed %zu, inverted %zu, degenerate %zu, splits %zu, "
-                "BiCGSTAB fell back %zu\n",
-                best, 1e6 * best / static_cast<double>(disks.size()), failed, inverted, degenerate,
-                splits, fell_back);
+    std::printf(
+        "  %.4f s (%.0f us/patch); failed %zu, inverted %zu, degenerate %zu, splits %zu, "
+        "BiCGSTAB fell back %zu\n",
+        best, 1e6 * best / static_cast<double>(disks.size()), failed, inverted, degenerate, splits,
+        fell_back);
   };
   std::printf("parameterize, 1 thread, defaults (BiCGSTAB + ILUT):\n");
   run_one_thread(ParameterizeOptions{}, true);
@@ -108,8 +106,8 @@ int main(int argc, char** argv) {
     if (p.faces.empty()) continue;
     for (int i = 0; i <= n; ++i) {
       for (int j = 0; i + j <= n; ++j) {
-        const std::array<double, 3> b = {static_cast<double>(n - i - j) / n,
-                                         static_cast<double>(i) / n, static_cast<double>(j) / n};
+        const std::array<double, 3> b = {static_cast<double>(n - i - j) / n, static_cast<double>(i) / n,
+                                         static_cast<double>(j) / n};
         const auto loc = p.locate(parameter_triangle::from_barycentric(b));
         ++queries;
         if (!loc.found()) ++missed;
@@ -118,7 +116,7 @@ int main(int argc, char** argv) {
     }
   }
   const double locate_s = seconds_since(t0);
-  std::printf("locate: %zu queries in %.4f s (%.3f us each), not found %zu (checksum %.3f)\n",
-              queries, locate_s, 1e6 * locate_s / static_cast<double>(queries), missed, checksum);
+  std::printf("locate: %zu queries in %.4f s (%.3f us each), not found %zu (checksum %.3f)\n", queries,
+              locate_s, 1e6 * locate_s / static_cast<double>(queries), missed, checksum);
   return 0;
 }

@@ -2,9 +2,9 @@
 // (the table behind the PdePatchOptions defaults), then the time to fit 200 patches and to evaluate
 // their level-5 grids through resample_levels (200 * 1024 faces).
 #include <chrono>
-#include <ctime>
 #include <cmath>
 #include <cstdio>
+#include <ctime>
 #include <functional>
 #include <vector>
 
@@ -39,11 +39,20 @@ double cpu_seconds() { return static_cast<double>(std::clock()) / CLOCKS_PER_SEC
 int main() {
   const double radius = 2.0;
   std::vector<Case> cases = {
-      {"sphere cap r=2", [&](const Vec2& p) { return Vec3{p.x, p.y, std::sqrt(radius * radius - p.x * p.x - p.y * p.y)}; },
+      {"sphere cap r=2",
+       [&](const Vec2& p) {
+         return Vec3{p.x, p.y, std::sqrt(radius * radius - p.x * p.x - p.y * p.y)};
+       },
        [&](const Vec3& q) { return std::abs(pdemesh::norm(q) - radius); }},
-      {"saddle z=0.5(x2-y2)", [](const Vec2& p) { return Vec3{p.x, p.y, 0.5 * (p.x * p.x - p.y * p.y)}; },
+      {"saddle z=0.5(x2-y2)",
+       [](const Vec2& p) {
+         return Vec3{p.x, p.y, 0.5 * (p.x * p.x - p.y * p.y)};
+       },
        [](const Vec3& q) { return std::abs(q.z - 0.5 * (q.x * q.x - q.y * q.y)); }},
-      {"bump z=0.3exp(-2r2)", [](const Vec2& p) { return Vec3{p.x, p.y, 0.3 * std::exp(-2 * (p.x * p.x + p.y * p.y))}; },
+      {"bump z=0.3exp(-2r2)",
+       [](const Vec2& p) {
+         return Vec3{p.x, p.y, 0.3 * std::exp(-2 * (p.x * p.x + p.y * p.y))};
+       },
        [](const Vec3& q) { return std::abs(q.z - 0.3 * std::exp(-2 * (q.x * q.x + q.y * q.y))); }},
   };
   std::printf("PDE fit error, %% of the patch diagonal, level-5 grid (561 points), M = 384\n");
@@ -68,16 +77,17 @@ int main() {
         int count = 0;
         for (int i = 0; i <= kGrid; ++i)
           for (int j = 0; i + j <= kGrid; ++j) {
-            const Vec2 p = pt::from_barycentric({double(i) / kGrid, double(j) / kGrid, double(kGrid - i - j) / kGrid});
+            const Vec2 p =
+                pt::from_barycentric({double(i) / kGrid, double(j) / kGrid, double(kGrid - i - j) / kGrid});
             const double d = c.distance(fit->patch.position(p));
             geo_max = std::max(geo_max, d);
             geo_sq += d * d;
             ++count;
           }
         const double diag = fit->patch_diagonal;
-        std::printf("%-22s %3d %5.2f %9.4f%% %9.4f%% %9.4f%% %5d %6.2f%s\n", c.name, n, a, 100 * geo_max / diag,
-                    100 * std::sqrt(geo_sq / count) / diag, 100 * fit->max_residual, fit->modes_used,
-                    fit->remainder_rate, fit->remainder_rate_clamped ? " clamped" : "");
+        std::printf("%-22s %3d %5.2f %9.4f%% %9.4f%% %9.4f%% %5d %6.2f%s\n", c.name, n, a,
+                    100 * geo_max / diag, 100 * std::sqrt(geo_sq / count) / diag, 100 * fit->max_residual,
+                    fit->modes_used, fit->remainder_rate, fit->remainder_rate_clamped ? " clamped" : "");
       }
     }
   }
@@ -102,7 +112,8 @@ int main() {
   // Real patches: 7-ring disks of bunny_hr (~300 faces each, the size of a patch of a 200-face base
   // mesh), mean value parameterized; error = distance from the PDE grid points to the patch.
   {
-    const std::string path = std::string(PDEMESH_SHARED_DATA_DEFAULT) + "/original/stanford-bunny/bunny_hr.obj";
+    const std::string path =
+        std::string(PDEMESH_SHARED_DATA_DEFAULT) + "/original/stanford-bunny/bunny_hr.obj";
     auto read = pdemesh::read_mesh_file(path);
     if (!read.ok()) {
       std::printf("bunny_hr not readable (%s): real-patch table skipped\n", read.error().code.c_str());
@@ -111,7 +122,8 @@ int main() {
       std::vector<pdemesh::PatchDisk> disks;
       std::vector<pdemesh::PatchParameterization> params;
       for (int k = 0; k < 40 && disks.size() < 20; ++k) {
-        auto disk = pdemesh::test::ring_disk(mesh, static_cast<pdemesh::VertexId>((k * 7919u) % mesh.vertex_count()), 7);
+        auto disk = pdemesh::test::ring_disk(
+            mesh, static_cast<pdemesh::VertexId>((k * 7919u) % mesh.vertex_count()), 7);
         if (!disk) continue;
         auto param = pdemesh::parameterize_patch(*disk);
         if (!param.ok() || param->inverted_triangles > 0) continue;
@@ -122,9 +134,10 @@ int main() {
       whole.positions = mesh.positions;
       double mean_diag = 0;
       for (const auto& d : disks) mean_diag += pdemesh::test::patch_diagonal(d) / disks.size();
-      std::printf("\nreal patches: %zu 7-ring disks of bunny_hr (mean patch diagonal %.3f of the mesh's)\n"
-                  "distance PDE -> patch, %% of patch diagonal, level-5 grid\n",
-                  disks.size(), mean_diag / pdemesh::test::patch_diagonal(whole));
+      std::printf(
+          "\nreal patches: %zu 7-ring disks of bunny_hr (mean patch diagonal %.3f of the mesh's)\n"
+          "distance PDE -> patch, %% of patch diagonal, level-5 grid\n",
+          disks.size(), mean_diag / pdemesh::test::patch_diagonal(whole));
       std::printf("%3s %5s %12s %12s %12s\n", "N", "a", "worst max", "mean max", "mean rms");
       for (int n : {0, 1, 2, 3, 4, 8}) {
         for (double a : {0.1, 0.25, 0.5, 1.0, 2.0}) {
@@ -143,7 +156,8 @@ int main() {
             int count = 0;
             for (int i = 0; i <= kGrid; ++i)
               for (int j = 0; i + j <= kGrid; ++j) {
-                const Vec2 p = pt::from_barycentric({double(i) / kGrid, double(j) / kGrid, double(kGrid - i - j) / kGrid});
+                const Vec2 p = pt::from_barycentric(
+                    {double(i) / kGrid, double(j) / kGrid, double(kGrid - i - j) / kGrid});
                 const double e = pdemesh::test::distance_to_patch(fit->patch.position(p), disks[d]) / diag;
                 mx = std::max(mx, e);
                 sq += e * e;
@@ -153,7 +167,8 @@ int main() {
             mean_max += mx / disks.size();
             mean_rms += std::sqrt(sq / count) / disks.size();
           }
-          std::printf("%3d %5.2f %11.4f%% %11.4f%% %11.4f%%\n", n, a, 100 * worst, 100 * mean_max, 100 * mean_rms);
+          std::printf("%3d %5.2f %11.4f%% %11.4f%% %11.4f%%\n", n, a, 100 * worst, 100 * mean_max,
+                      100 * mean_rms);
         }
       }
     }
@@ -162,7 +177,8 @@ int main() {
   // Fold guard (PdePatchOptions::guard_level): a planar patch with a power singularity
   // |p - corner 0|^k at corner 0, as a mean value map has at a base-vertex corner whose 3D angle is
   // k * 60 degrees. Faces of the level grids folded against the sampled grid, PDE alone / guarded.
-  std::printf("\nfold guard: corner power k, folded faces per level (plain / guarded), guard-grid nodes blended\n");
+  std::printf(
+      "\nfold guard: corner power k, folded faces per level (plain / guarded), guard-grid nodes blended\n");
   for (double k : {0.3, 0.4, 0.6, 0.8, 1.5, 2.5}) {
     const Vec2 c0 = pt::kCorners[0];
     const pdemesh::PdeSampler corner = [&](const Vec2& p) {
@@ -212,7 +228,10 @@ int main() {
   for (int k = 0; k < kPatches; ++k) {
     const double s = 0.2 + 0.003 * k;
     auto fit = pdemesh::fit_pde_patch(
-        [&](const Vec2& p) { return Vec3{p.x, p.y, s * (p.x * p.x - p.y * p.y) + 0.1 * std::sin(3 * p.x + k)}; }, o);
+        [&](const Vec2& p) {
+          return Vec3{p.x, p.y, s * (p.x * p.x - p.y * p.y) + 0.1 * std::sin(3 * p.x + k)};
+        },
+        o);
     if (!fit.ok()) return 1;
     patches.push_back(fit->patch);
   }
@@ -224,7 +243,9 @@ int main() {
     for (int k = 0; k < kPatches; ++k) {
       const double s = 0.2 + 0.003 * k;
       auto fit = pdemesh::fit_pde_patch(
-          [&](const Vec2& p) { return Vec3{p.x, p.y, s * (p.x * p.x - p.y * p.y) + 0.1 * std::sin(3 * p.x + k)}; },
+          [&](const Vec2& p) {
+            return Vec3{p.x, p.y, s * (p.x * p.x - p.y * p.y) + 0.1 * std::sin(3 * p.x + k)};
+          },
           unguarded);
       if (!fit.ok()) return 1;
     }
@@ -243,8 +264,12 @@ int main() {
     faces.push_back({a, e, d});
   }
   pdemesh::LevelEvaluator ev;
-  ev.vertex = [&](pdemesh::VertexId v) { return Vec3{double(v % (columns + 1)), double(v / (columns + 1)), 0}; };
-  ev.edge = [&](pdemesh::VertexId a, pdemesh::VertexId b, double t) { return ev.vertex(a) * (1 - t) + ev.vertex(b) * t; };
+  ev.vertex = [&](pdemesh::VertexId v) {
+    return Vec3{double(v % (columns + 1)), double(v / (columns + 1)), 0};
+  };
+  ev.edge = [&](pdemesh::VertexId a, pdemesh::VertexId b, double t) {
+    return ev.vertex(a) * (1 - t) + ev.vertex(b) * t;
+  };
   ev.interior = [&](pdemesh::FaceId f, const std::array<double, 3>& bary) {
     return patches[f].position(pt::from_barycentric(bary));
   };
@@ -263,13 +288,16 @@ int main() {
   t0 = std::chrono::steady_clock::now();
   auto levels1 = pdemesh::resample_levels(2 * (columns + 1), faces, ev, ro);
   const double level_time1 = seconds_since(t0);
-  std::printf("fit %d patches (N=%d, a=%.2f, M=%d, residual level %d): %.1f ms wall, %.1f ms CPU (%.3f ms per patch)\n",
-              kPatches, o.modes, o.a, o.samples, o.residual_test_level, 1e3 * fit_time, 1e3 * fit_cpu,
-              1e3 * fit_cpu / kPatches);
-  std::printf("levels 0..5 of %zu base faces (%zu faces, %zu vertices at level 5), PDE evaluated: "
-              "%.1f ms wall / %.1f ms CPU on 2 threads, %.1f ms wall on 1\n",
-              faces.size(), levels->levels.back().face_count(), levels->levels.back().vertex_count(),
-              1e3 * level_time, 1e3 * level_cpu, 1e3 * level_time1);
+  std::printf(
+      "fit %d patches (N=%d, a=%.2f, M=%d, residual level %d): %.1f ms wall, %.1f ms CPU (%.3f ms per "
+      "patch)\n",
+      kPatches, o.modes, o.a, o.samples, o.residual_test_level, 1e3 * fit_time, 1e3 * fit_cpu,
+      1e3 * fit_cpu / kPatches);
+  std::printf(
+      "levels 0..5 of %zu base faces (%zu faces, %zu vertices at level 5), PDE evaluated: "
+      "%.1f ms wall / %.1f ms CPU on 2 threads, %.1f ms wall on 1\n",
+      faces.size(), levels->levels.back().face_count(), levels->levels.back().vertex_count(),
+      1e3 * level_time, 1e3 * level_cpu, 1e3 * level_time1);
   // Dragon scale: 2,000 base faces, levels 0..4, cheap evaluator (connectivity and memory cost).
   {
     std::vector<pdemesh::Triangle> big;
@@ -280,9 +308,15 @@ int main() {
       big.push_back({a, e, d});
     }
     pdemesh::LevelEvaluator flat;
-    flat.vertex = [&](pdemesh::VertexId v) { return Vec3{double(v % (cols + 1)), double(v / (cols + 1)), 0}; };
-    flat.edge = [&](pdemesh::VertexId a, pdemesh::VertexId b, double t) { return flat.vertex(a) * (1 - t) + flat.vertex(b) * t; };
-    flat.interior = [&](pdemesh::FaceId f, const std::array<double, 3>& w) { return Vec3{w[0] + f, w[1], w[2]}; };
+    flat.vertex = [&](pdemesh::VertexId v) {
+      return Vec3{double(v % (cols + 1)), double(v / (cols + 1)), 0};
+    };
+    flat.edge = [&](pdemesh::VertexId a, pdemesh::VertexId b, double t) {
+      return flat.vertex(a) * (1 - t) + flat.vertex(b) * t;
+    };
+    flat.interior = [&](pdemesh::FaceId f, const std::array<double, 3>& w) {
+      return Vec3{w[0] + f, w[1], w[2]};
+    };
     pdemesh::ResampleOptions bo;
     bo.levels = 4;
     bo.threads = 2;
@@ -290,8 +324,9 @@ int main() {
     c0 = cpu_seconds();
     auto r = pdemesh::resample_levels(2 * (cols + 1), big, flat, bo);
     if (!r.ok()) return 1;
-    std::printf("levels 0..4 of %zu base faces (%zu faces at level 4): %.1f ms wall / %.1f ms CPU\n", big.size(),
-                r->levels.back().face_count(), 1e3 * seconds_since(t0), 1e3 * (cpu_seconds() - c0));
+    std::printf("levels 0..4 of %zu base faces (%zu faces at level 4): %.1f ms wall / %.1f ms CPU\n",
+                big.size(), r->levels.back().face_count(), 1e3 * seconds_since(t0),
+                1e3 * (cpu_seconds() - c0));
   }
   return levels1.ok() ? 0 : 1;
 }

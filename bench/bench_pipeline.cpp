@@ -7,6 +7,7 @@
 // Usage: bench_pipeline [--no-dragon] [--repeat N]
 #include <sys/resource.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
@@ -15,7 +16,6 @@
 #include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
-#include <algorithm>
 
 #include "core/pipeline.h"
 
@@ -36,7 +36,8 @@ double cpu_seconds() {
 
 std::string shared(const std::string& rel) {
   const char* env = std::getenv("PDEMESH_SHARED_DATA");
-  const std::filesystem::path p = std::filesystem::path(env && *env ? env : PDEMESH_SHARED_DATA_DEFAULT) / rel;
+  const std::filesystem::path p =
+      std::filesystem::path(env && *env ? env : PDEMESH_SHARED_DATA_DEFAULT) / rel;
   return std::filesystem::exists(p) ? p.string() : std::string();
 }
 
@@ -46,7 +47,8 @@ double run_naive(const std::string& path, int levels, int base_faces) {
   if (!exe || !*exe || path.empty()) return -1;
   const std::string out = (std::filesystem::temp_directory_path() / "pdemesh_bench_naive").string();
   const std::string cmd = std::string("'") + exe + "' '" + path + "' '" + out + "' --base-faces " +
-                          std::to_string(base_faces) + " --levels " + std::to_string(levels) + " >/dev/null 2>&1";
+                          std::to_string(base_faces) + " --levels " + std::to_string(levels) +
+                          " >/dev/null 2>&1";
   const auto t0 = std::chrono::steady_clock::now();
   const int rc = std::system(cmd.c_str());
   const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -78,12 +80,15 @@ double run(const char* name, const std::string& path, int levels, int base_faces
     return -1;
   }
   const auto report = nlohmann::json::parse(result->report.to_json());
-  std::printf("%s (fit %s, levels 0..%d, %d base faces requested): %.3f s wall, %.3f s CPU, peak RSS %.0f MB\n",
-              name, pdemesh::to_string(fit), levels, base_faces, wall, cpu, peak_rss_mb());
+  std::printf(
+      "%s (fit %s, levels 0..%d, %d base faces requested): %.3f s wall, %.3f s CPU, peak RSS %.0f MB\n", name,
+      pdemesh::to_string(fit), levels, base_faces, wall, cpu, peak_rss_mb());
   std::printf("  stages:");
-  for (const auto& s : report["stages"]) std::printf(" %s %.3f", s["name"].get<std::string>().c_str(), s["seconds"].get<double>());
-  std::printf("\n  base faces %zu, geodesic paths %zu / %zu\n", report["decimation"]["base_faces"].get<std::size_t>(),
-              report["layout"]["geodesic_paths"].get<std::size_t>(), report["layout"]["paths"].get<std::size_t>());
+  for (const auto& s : report["stages"])
+    std::printf(" %s %.3f", s["name"].get<std::string>().c_str(), s["seconds"].get<double>());
+  std::printf(
+      "\n  base faces %zu, geodesic paths %zu / %zu\n", report["decimation"]["base_faces"].get<std::size_t>(),
+      report["layout"]["geodesic_paths"].get<std::size_t>(), report["layout"]["paths"].get<std::size_t>());
   const pdemesh::LevelArtifact& finest = result->levels.back();
   std::printf("  level %d: %zu faces, Hausdorff %.4f %%, RMS %.5f %%, min Q %.3f, mean Q %.3f, %zu bytes\n",
               finest.level, finest.faces, finest.hausdorff_percent, finest.rms_percent, finest.min_quality,
@@ -97,8 +102,10 @@ int main(int argc, char** argv) {
   bool dragon = true;
   int repeat = 1;
   for (int i = 1; i < argc; ++i) {
-    if (std::strcmp(argv[i], "--no-dragon") == 0) dragon = false;
-    else if (std::strcmp(argv[i], "--repeat") == 0 && i + 1 < argc) repeat = std::max(1, std::atoi(argv[++i]));
+    if (std::strcmp(argv[i], "--no-dragon") == 0)
+      dragon = false;
+    else if (std::strcmp(argv[i], "--repeat") == 0 && i + 1 < argc)
+      repeat = std::max(1, std::atoi(argv[++i]));
   }
   const std::string bunny = shared("original/stanford-bunny/bunny_hr.obj");
   std::vector<double> ours, naive;
@@ -111,8 +118,10 @@ int main(int argc, char** argv) {
     std::sort(ours.begin(), ours.end());
     std::sort(naive.begin(), naive.end());
     const double o = ours[ours.size() / 2], n = naive[naive.size() / 2];
-    std::printf("naive route (QEM + 1-to-4 + projection), bunny_hr levels 0..5, 200 base faces: median %.3f s wall "
-                "over %zu runs; ours median %.3f s: %.2fx\n", n, naive.size(), o, n / o);
+    std::printf(
+        "naive route (QEM + 1-to-4 + projection), bunny_hr levels 0..5, 200 base faces: median %.3f s wall "
+        "over %zu runs; ours median %.3f s: %.2fx\n",
+        n, naive.size(), o, n / o);
   }
   run("bunny_hr", bunny, 5, 200, pdemesh::Fit::pde);
   if (dragon) run("dragon", shared("converted/dragon_vrip.glb"), 4, 2000, pdemesh::Fit::surface);

@@ -11,6 +11,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <httplib.h>
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -18,7 +19,6 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
-#include <httplib.h>
 #include <mutex>
 #include <nlohmann/json.hpp>
 #include <sstream>
@@ -81,8 +81,17 @@ struct Server {
 Server start_server(const std::string& exe, const fs::path& dir) {
   Server s;
   const std::string log = (dir / "server.log").string();
-  std::vector<std::string> args = {exe, "--listen", "127.0.0.1:0", "--data", (dir / "data").string(),
-                                   "--workers", "2", "--queue-size", "1000", "--max-upload-bytes", "64M",
+  std::vector<std::string> args = {exe,
+                                   "--listen",
+                                   "127.0.0.1:0",
+                                   "--data",
+                                   (dir / "data").string(),
+                                   "--workers",
+                                   "2",
+                                   "--queue-size",
+                                   "1000",
+                                   "--max-upload-bytes",
+                                   "64M",
                                    "--enable-test-hooks"};
   std::vector<char*> argv;
   for (auto& a : args) argv.push_back(a.data());
@@ -126,9 +135,12 @@ int main(int argc, char** argv) {
   int jobs = 4, levels = 3, uploads_per_client = 5;
   for (int i = 1; i + 1 < argc; i += 2) {
     const std::string a = argv[i];
-    if (a == "--jobs") jobs = std::max(1, std::atoi(argv[i + 1]));
-    else if (a == "--levels") levels = std::atoi(argv[i + 1]);
-    else if (a == "--uploads-per-client") uploads_per_client = std::max(1, std::atoi(argv[i + 1]));
+    if (a == "--jobs")
+      jobs = std::max(1, std::atoi(argv[i + 1]));
+    else if (a == "--levels")
+      levels = std::atoi(argv[i + 1]);
+    else if (a == "--uploads-per-client")
+      uploads_per_client = std::max(1, std::atoi(argv[i + 1]));
   }
   const std::string exe = (fs::read_symlink("/proc/self/exe").parent_path() / "pdemesh-server").string();
   if (!fs::exists(exe)) {
@@ -155,15 +167,15 @@ int main(int argc, char** argv) {
     std::vector<std::string> solo_ids;
     for (int k = 0; k < 5; ++k) {
       const double a = now_s();
-      auto r = cli.Post("/v1/jobs?levels=1", httplib::Headers{{"X-Pdemesh-Test-Hook", "sleep=600000"}}, upload,
-                        "model/gltf-binary");
+      auto r = cli.Post("/v1/jobs?levels=1", httplib::Headers{{"X-Pdemesh-Test-Hook", "sleep=600000"}},
+                        upload, "model/gltf-binary");
       if (r && r->status == 202) {
         solo.push_back(now_s() - a);
         solo_ids.push_back(json::parse(r->body).value("id", ""));
       }
     }
-    std::printf("\n[upload] one client alone, %zu uploads: POST-to-202 p50 %.1f ms, max %.1f ms\n", solo.size(),
-                percentile(solo, 0.5) * 1e3, percentile(solo, 1.0) * 1e3);
+    std::printf("\n[upload] one client alone, %zu uploads: POST-to-202 p50 %.1f ms, max %.1f ms\n",
+                solo.size(), percentile(solo, 0.5) * 1e3, percentile(solo, 1.0) * 1e3);
     for (const auto& id : solo_ids) cli.Delete(("/v1/jobs/" + id).c_str());
     for (const auto& id : solo_ids) cli.Delete(("/v1/jobs/" + id).c_str());
   }
@@ -180,8 +192,8 @@ int main(int argc, char** argv) {
       cli.set_write_timeout(60, 0);
       for (int k = 0; k < uploads_per_client; ++k) {
         const double a = now_s();
-        auto r = cli.Post("/v1/jobs?levels=1", httplib::Headers{{"X-Pdemesh-Test-Hook", "sleep=600000"}}, upload,
-                          "model/gltf-binary");
+        auto r = cli.Post("/v1/jobs?levels=1", httplib::Headers{{"X-Pdemesh-Test-Hook", "sleep=600000"}},
+                          upload, "model/gltf-binary");
         const double b = now_s();
         std::lock_guard lock(mutex);
         if (r && r->status == 202) {
@@ -197,15 +209,18 @@ int main(int argc, char** argv) {
   }
   for (auto& t : threads) t.join();
   const double wall = now_s() - t0;
-  std::printf("[upload] %zu-byte GLB, %d concurrent clients x %d uploads: %zu accepted, %d refused, %d failed\n",
-              upload.size(), kClients, uploads_per_client, latencies.size(), refused, failed);
-  std::printf("[upload] POST-to-202 latency: p50 %.1f ms, p99 %.1f ms, max %.1f ms; %.1f uploads/s, %.1f MB/s\n",
-              percentile(latencies, 0.5) * 1e3, percentile(latencies, 0.99) * 1e3, percentile(latencies, 1.0) * 1e3,
-              latencies.size() / wall, latencies.size() * upload.size() / wall / 1e6);
+  std::printf(
+      "[upload] %zu-byte GLB, %d concurrent clients x %d uploads: %zu accepted, %d refused, %d failed\n",
+      upload.size(), kClients, uploads_per_client, latencies.size(), refused, failed);
+  std::printf(
+      "[upload] POST-to-202 latency: p50 %.1f ms, p99 %.1f ms, max %.1f ms; %.1f uploads/s, %.1f MB/s\n",
+      percentile(latencies, 0.5) * 1e3, percentile(latencies, 0.99) * 1e3, percentile(latencies, 1.0) * 1e3,
+      latencies.size() / wall, latencies.size() * upload.size() / wall / 1e6);
   {
     httplib::Client cli("127.0.0.1", s.port);
     for (const auto& id : ids) cli.Delete(("/v1/jobs/" + id).c_str());
-    for (const auto& id : ids) cli.Delete(("/v1/jobs/" + id).c_str());  // second call deletes the canceled job
+    for (const auto& id : ids)
+      cli.Delete(("/v1/jobs/" + id).c_str());  // second call deletes the canceled job
   }
 
   // ---- 2. throughput and overhead on bunny_hr --------------------------------------------------
@@ -255,13 +270,15 @@ int main(int argc, char** argv) {
       run += j["timings"].value("run_seconds", 0.0);
       pipeline += j["timings"].value("pipeline_seconds", 0.0);
     }
-    std::printf("\n[jobs] bunny_hr.glb (%zu bytes), levels %d, %d jobs on 2 workers: %d succeeded in %.1f s"
-                " -> %.2f jobs/minute\n",
-                bunny.size(), levels, jobs, ok, makespan, ok / makespan * 60);
+    std::printf(
+        "\n[jobs] bunny_hr.glb (%zu bytes), levels %d, %d jobs on 2 workers: %d succeeded in %.1f s"
+        " -> %.2f jobs/minute\n",
+        bunny.size(), levels, jobs, ok, makespan, ok / makespan * 60);
     if (ok > 0) {
-      std::printf("[jobs] per job: worker wall %.2f s, inside run_pipeline %.2f s, server overhead %.3f s = %.1f %%"
-                  " of the job's wall time\n",
-                  run / ok, pipeline / ok, (run - pipeline) / ok, 100 * (run - pipeline) / run);
+      std::printf(
+          "[jobs] per job: worker wall %.2f s, inside run_pipeline %.2f s, server overhead %.3f s = %.1f %%"
+          " of the job's wall time\n",
+          run / ok, pipeline / ok, (run - pipeline) / ok, 100 * (run - pipeline) / run);
     }
   }
   ::kill(s.pid, SIGTERM);

@@ -44,8 +44,8 @@ void ArgParser::value(const std::string& name, const std::string& metavar, std::
   options_.push_back(std::move(o));
 }
 
-void ArgParser::integer(const std::string& name, const std::string& metavar, int* out, int minimum, int maximum,
-                        const std::string& help) {
+void ArgParser::integer(const std::string& name, const std::string& metavar, int* out, int minimum,
+                        int maximum, const std::string& help) {
   Option o;
   o.name = name;
   o.metavar = metavar;
@@ -54,7 +54,8 @@ void ArgParser::integer(const std::string& name, const std::string& metavar, int
   o.set = [=](const std::string& v, std::string& error, std::string&) {
     int parsed = 0;
     const auto r = std::from_chars(v.data(), v.data() + v.size(), parsed);
-    if (v.empty() || r.ec != std::errc() || r.ptr != v.data() + v.size() || parsed < minimum || parsed > maximum) {
+    if (v.empty() || r.ec != std::errc() || r.ptr != v.data() + v.size() || parsed < minimum ||
+        parsed > maximum) {
       error = name + " needs an integer from " + std::to_string(minimum) + " to " + std::to_string(maximum);
       return false;
     }
@@ -88,9 +89,11 @@ void ArgParser::job_options(wire::JobOptions* out) {
   for (const wire::OptionSpec& spec : wire::job_option_table()) {
     Option o;
     o.name = spec.flag;
-    o.metavar = spec.type == wire::OptionType::choice ? spec.range_text() : std::string(spec.unit[0] ? spec.unit : "N");
+    o.metavar = spec.type == wire::OptionType::choice ? spec.range_text()
+                                                      : std::string(spec.unit[0] ? spec.unit : "N");
     for (char& c : o.metavar) {
-      if (spec.type != wire::OptionType::choice) c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
+      if (spec.type != wire::OptionType::choice)
+        c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
     }
     o.help = std::string(spec.doc) + " Default " + spec.default_value() +
              (spec.type == wire::OptionType::integer ? ", " + spec.range_text() : std::string()) + ".";
@@ -132,15 +135,18 @@ void ArgParser::print_help() const {
   for (const Option& o : options_) {
     std::string left = "  " + (o.alias.empty() ? "" : o.alias + ", ") + o.name;
     if (o.takes_value) left += " " + o.metavar;
-    if (left.size() < 28) left.resize(28, ' ');
-    else left += "\n" + std::string(28, ' ');
+    if (left.size() < 28)
+      left.resize(28, ' ');
+    else
+      left += "\n" + std::string(28, ' ');
     std::printf("%s %s\n", left.c_str(), o.help.c_str());
   }
   if (!epilog_.empty()) std::printf("\n%s\n", epilog_.c_str());
 }
 
 void ArgParser::print_usage_error(const std::string& message, const std::string& code) const {
-  std::fprintf(stderr, "pdemesh: error [%s]: %s\nusage: %s\n", code.c_str(), message.c_str(), synopsis_.c_str());
+  std::fprintf(stderr, "pdemesh: error [%s]: %s\nusage: %s\n", code.c_str(), message.c_str(),
+               synopsis_.c_str());
 }
 
 ArgParser::Outcome ArgParser::parse(int argc, char** argv) {
@@ -176,9 +182,12 @@ ArgParser::Outcome ArgParser::parse(int argc, char** argv) {
     }
     std::string v;
     if (o->takes_value) {
-      if (has_inline) v = inline_value;
-      else if (i + 1 < argc) v = argv[++i];
-      else return fail(arg + " needs a value (" + o->metavar + ")");
+      if (has_inline)
+        v = inline_value;
+      else if (i + 1 < argc)
+        v = argv[++i];
+      else
+        return fail(arg + " needs a value (" + o->metavar + ")");
     } else if (has_inline) {
       return fail(arg + " takes no value");
     }

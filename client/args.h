@@ -26,7 +26,8 @@ class ArgParser {
   void integer(const std::string& name, const std::string& metavar, int* out, int minimum, int maximum,
                const std::string& help);
   // A positive number of seconds (or any positive real).
-  void positive_number(const std::string& name, const std::string& metavar, double* out, const std::string& help);
+  void positive_number(const std::string& name, const std::string& metavar, double* out,
+                       const std::string& help);
   // Every job option of proto/job_options.h as a flag (--levels L, ...), validated into *out.
   void job_options(wire::JobOptions* out);
   // Positional arguments: `names` as shown in errors ("INPUT"), at least `min`, at most `max`.

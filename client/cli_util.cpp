@@ -15,12 +15,10 @@ int exit_code_for(const Error& error) {
     case ErrorKind::invalid_input:
     case ErrorKind::unsupported:
     case ErrorKind::too_large:
-    case ErrorKind::invalid_option:
-      return kExitUsage;
+    case ErrorKind::invalid_option: return kExitUsage;
     case ErrorKind::cannot_process:
     case ErrorKind::canceled:
-    case ErrorKind::internal:
-      return kExitFailed;
+    case ErrorKind::internal: return kExitFailed;
   }
   return kExitFailed;
 }

@@ -11,10 +11,10 @@ namespace pdemesh::cli {
 // The exit codes of every subcommand (README, `pdemesh --help`).
 enum ExitCode : int {
   kExitOk = 0,
-  kExitFailed = 1,    // the job or the run failed, or an internal error
-  kExitUsage = 2,     // bad arguments, or an input/option the tool refuses
-  kExitNetwork = 3,   // the server could not be reached, or answered with an HTTP error
-  kExitTimeout = 4,   // `wait` / `submit --wait` ran out of time (the job keeps running)
+  kExitFailed = 1,   // the job or the run failed, or an internal error
+  kExitUsage = 2,    // bad arguments, or an input/option the tool refuses
+  kExitNetwork = 3,  // the server could not be reached, or answered with an HTTP error
+  kExitTimeout = 4,  // `wait` / `submit --wait` ran out of time (the job keeps running)
 };
 
 // Prints "pdemesh: error [code]: message" on stderr.

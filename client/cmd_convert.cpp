@@ -1,7 +1,7 @@
 // `pdemesh convert INPUT OUTPUT[.glb|.obj|.ply] [--compression draco|none]`: read, clean, write one
 // mesh in the format the output's extension names (GLB when it names none of them).
-#include <cstdio>
 #include <cctype>
+#include <cstdio>
 #include <filesystem>
 #include <string>
 #include <vector>
@@ -32,13 +32,16 @@ int cmd_convert(int argc, char** argv) {
   args.value("--compression", "draco|none", &compression, "GLB encoding (default draco)");
   args.integer("--quantization", "BITS", &write_options.position_quantization_bits, kMinQuantizationBits,
                kMaxQuantizationBits, "Draco position bits (default 16)");
-  args.flag("--preserve-order", &write_options.preserve_order, "keep vertex and face order (Draco sequential, larger)");
+  args.flag("--preserve-order", &write_options.preserve_order,
+            "keep vertex and face order (Draco sequential, larger)");
   args.flag("--no-normals", &no_normals, "write positions only");
   args.flag("--no-clean", &no_clean, "write the mesh as read (no welding or repair)");
   args.positionals(&files, 2, 2, "INPUT OUTPUT");
   if (args.parse(argc, argv) != ArgParser::Outcome::run) return args.exit_code();
-  if (compression == "draco") write_options.compression = Compression::draco;
-  else if (compression == "none") write_options.compression = Compression::none;
+  if (compression == "draco")
+    write_options.compression = Compression::draco;
+  else if (compression == "none")
+    write_options.compression = Compression::none;
   else {
     args.print_usage_error("--compression must be draco or none");
     return kExitUsage;
@@ -78,13 +81,15 @@ int cmd_convert(int argc, char** argv) {
     print_error(bytes.error());
     return exit_code_for(bytes.error());
   }
-  if (Status s = write_file_atomic(output, std::string_view(reinterpret_cast<const char*>(bytes->data()), bytes->size()));
+  if (Status s = write_file_atomic(
+          output, std::string_view(reinterpret_cast<const char*>(bytes->data()), bytes->size()));
       !s) {
     print_error(s.error());
     return kExitFailed;
   }
   std::printf("wrote %zu bytes: %zu vertices, %zu faces, %s%s%s\n", bytes->size(), mesh.positions.size(),
-              mesh.faces.size(), to_string(encode.format), encode.format == OutputFormat::glb ? ", compression " : "",
+              mesh.faces.size(), to_string(encode.format),
+              encode.format == OutputFormat::glb ? ", compression " : "",
               encode.format == OutputFormat::glb ? to_string(write_options.compression) : "");
   return kExitOk;
 }

@@ -38,7 +38,8 @@ bool parse_ids(const std::string& text, std::vector<VertexId>& out) {
   std::size_t start = 0;
   while (start <= text.size()) {
     const std::size_t comma = text.find(',', start);
-    const std::string part = text.substr(start, comma == std::string::npos ? std::string::npos : comma - start);
+    const std::string part =
+        text.substr(start, comma == std::string::npos ? std::string::npos : comma - start);
     VertexId v;
     if (!parse_id(part, v)) return false;
     out.push_back(v);
@@ -77,9 +78,12 @@ int cmd_geodesic(int argc, char** argv) {
     args.print_usage_error("--targets needs comma-separated vertex ids");
     return kExitUsage;
   }
-  if (method_text == "auto") method = GeodesicMethod::automatic;
-  else if (method_text == "windows") method = GeodesicMethod::windows;
-  else if (method_text == "front") method = GeodesicMethod::front;
+  if (method_text == "auto")
+    method = GeodesicMethod::automatic;
+  else if (method_text == "windows")
+    method = GeodesicMethod::windows;
+  else if (method_text == "front")
+    method = GeodesicMethod::front;
   else {
     args.print_usage_error("--method must be auto, windows or front");
     return kExitUsage;
@@ -110,7 +114,8 @@ int cmd_geodesic(int argc, char** argv) {
   } else {
     for (VertexId t : targets) {
       if (t >= mesh.positions.size()) {
-        const Error e = make_error(ErrorKind::invalid_option, "geodesic_bad_target", "a target vertex does not exist");
+        const Error e =
+            make_error(ErrorKind::invalid_option, "geodesic_bad_target", "a target vertex does not exist");
         print_error(e);
         return exit_code_for(e);
       }
@@ -163,8 +168,8 @@ int cmd_geodesic(int argc, char** argv) {
     std::printf("%s\n", j.dump(2).c_str());
     return kExitOk;
   }
-  std::printf("source %u: %zu vertices, %zu faces; %s method, %s after %zu windows (at most %zu alive)\n", source,
-              mesh.positions.size(), mesh.faces.size(), run->method.c_str(), run->stop_reason.c_str(),
+  std::printf("source %u: %zu vertices, %zu faces; %s method, %s after %zu windows (at most %zu alive)\n",
+              source, mesh.positions.size(), mesh.faces.size(), run->method.c_str(), run->stop_reason.c_str(),
               run->windows_created, run->windows_peak);
   if (rows.empty()) {
     double farthest = 0;

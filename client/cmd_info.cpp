@@ -39,7 +39,8 @@ int cmd_info(int argc, char** argv) {
   if (!weld_tolerance.empty()) {
     char* end = nullptr;
     clean_options.weld_tolerance = std::strtod(weld_tolerance.c_str(), &end);
-    if (!end || *end || !(clean_options.weld_tolerance >= 0) || !std::isfinite(clean_options.weld_tolerance)) {
+    if (!end || *end || !(clean_options.weld_tolerance >= 0) ||
+        !std::isfinite(clean_options.weld_tolerance)) {
       args.print_usage_error("--weld-tolerance needs a number >= 0");
       return kExitUsage;
     }
@@ -68,12 +69,15 @@ int cmd_info(int argc, char** argv) {
   std::printf("format            %s (%zu primitive%s)\n", to_string(read->format), read->primitives,
               read->primitives == 1 ? "" : "s");
   std::printf("raw               %zu vertices, %zu faces\n", r.raw_vertices, r.raw_faces);
-  std::printf("as indexed        %zu faces without a repeated index\n", r.raw_faces - r.raw_repeated_index_faces);
+  std::printf("as indexed        %zu faces without a repeated index\n",
+              r.raw_faces - r.raw_repeated_index_faces);
   std::printf("welded            %zu vertices, %zu faces\n", in.vertices, in.faces);
   std::printf("components        %zu\n", in.components);
   std::printf("boundary loops    %zu\n", in.boundary_loops);
-  if (in.genus) std::printf("genus             %d\n", *in.genus);
-  else std::printf("genus             n/a (non-manifold)\n");
+  if (in.genus)
+    std::printf("genus             %d\n", *in.genus);
+  else
+    std::printf("genus             n/a (non-manifold)\n");
   std::printf("non-manifold      %zu edges, %zu vertices\n", r.non_manifold_edges, r.non_manifold_vertices);
   std::printf("removed           %zu degenerate, %zu duplicate faces, %zu unreferenced vertices\n",
               r.degenerate_faces_removed, r.duplicate_faces_removed, r.unreferenced_vertices_removed);
@@ -82,8 +86,10 @@ int cmd_info(int argc, char** argv) {
               in.bbox_min.z, in.bbox_max.x, in.bbox_max.y, in.bbox_max.z, in.bbox_diagonal);
   std::printf("repaired          %zu vertices (%zu split), %zu faces, %zu components, %zu loops, genus ",
               out.vertices, r.vertices_split, out.faces, out.components, out.boundary_loops);
-  if (out.genus) std::printf("%d\n", *out.genus);
-  else std::printf("n/a\n");
+  if (out.genus)
+    std::printf("%d\n", *out.genus);
+  else
+    std::printf("n/a\n");
   return kExitOk;
 }
 

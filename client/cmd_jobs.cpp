@@ -4,12 +4,12 @@
 #include <sys/random.h>
 #include <unistd.h>
 
+#include <httplib.h>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <fstream>
-#include <httplib.h>
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <sstream>
@@ -60,7 +60,8 @@ ArgParser make_parser(Common& c, const std::string& synopsis, unsigned extra, st
   c.server = env_or("PDEMESH_SERVER", "http://127.0.0.1:8080");
   c.token = env_or("PDEMESH_TOKEN", "");
   ArgParser args(synopsis);
-  args.value("--server", "URL", &c.server, "service address (default $PDEMESH_SERVER or http://127.0.0.1:8080)");
+  args.value("--server", "URL", &c.server,
+             "service address (default $PDEMESH_SERVER or http://127.0.0.1:8080)");
   args.value("--token", "TOKEN", &c.token, "bearer token (default $PDEMESH_TOKEN)");
   args.flag("--json", &c.json, "machine-readable output on stdout");
   if (extra & kSubmit) {
@@ -68,7 +69,8 @@ ArgParser make_parser(Common& c, const std::string& synopsis, unsigned extra, st
     args.flag("--wait", &c.wait, "follow the job to its end (exit 0 succeeded, 1 failed, 4 timeout)");
   }
   if (extra & kTimeout) args.positive_number("--timeout", "S", &c.timeout, "give up waiting after S seconds");
-  if (extra & kOutDir) args.value("--output", "OUTDIR", &c.out_dir, "download the levels, manifest and report here", "-o");
+  if (extra & kOutDir)
+    args.value("--output", "OUTDIR", &c.out_dir, "download the levels, manifest and report here", "-o");
   args.positionals(&c.positional, positionals, positionals, positional_names);
   return args;
 }
@@ -91,8 +93,8 @@ int http_failure(const httplib::Result& r, const std::string& what) {
   json p = json::parse(r->body, nullptr, false);
   if (p.is_object() && p.contains("code")) {
     std::string detail = p.value("detail", "");
-    if (p.contains("issues") && p["issues"].is_array() && !p["issues"].empty() && p["issues"][0].is_string() &&
-        p["issues"][0].get<std::string>() != detail) {
+    if (p.contains("issues") && p["issues"].is_array() && !p["issues"].empty() &&
+        p["issues"][0].is_string() && p["issues"][0].get<std::string>() != detail) {
       detail += " (" + p["issues"][0].get<std::string>() + ")";
     }
     error_line(p.value("code", "http_error"), detail + " [HTTP " + std::to_string(r->status) + "]");
@@ -126,11 +128,14 @@ bool valid_id(const std::string& id) {
 
 void print_job_line(const json& j) {
   std::printf("%s %s", j.value("id", "").c_str(), j.value("status", "").c_str());
-  if (j.contains("stage") && j["stage"].is_string()) std::printf(" stage=%s", j["stage"].get<std::string>().c_str());
-  if (j.contains("progress") && j["progress"].is_number()) std::printf(" progress=%.0f%%", j["progress"].get<double>());
+  if (j.contains("stage") && j["stage"].is_string())
+    std::printf(" stage=%s", j["stage"].get<std::string>().c_str());
+  if (j.contains("progress") && j["progress"].is_number())
+    std::printf(" progress=%.0f%%", j["progress"].get<double>());
   std::printf(" levels_ready=%d", j.value("levels_ready", 0));
   if (j.contains("error") && j["error"].is_object()) {
-    std::printf(" error=%s (%s)", j["error"].value("code", "").c_str(), j["error"].value("detail", "").c_str());
+    std::printf(" error=%s (%s)", j["error"].value("code", "").c_str(),
+                j["error"].value("detail", "").c_str());
   }
   std::printf("\n");
 }
@@ -158,7 +163,8 @@ int follow(const Common& c, const std::string& id, json& final_job) {
       const int filled = static_cast<int>(p / 100 * 30);
       std::string bar(static_cast<std::size_t>(std::clamp(filled, 0, 30)), '#');
       bar.resize(30, '.');
-      const std::string stage = j.contains("stage") && j["stage"].is_string() ? j["stage"].get<std::string>() : status;
+      const std::string stage =
+          j.contains("stage") && j["stage"].is_string() ? j["stage"].get<std::string>() : status;
       char line[160];
       last_width = std::snprintf(line, sizeof line, "\r[%s] %3.0f%% %-20s", bar.c_str(), p, stage.c_str());
       std::fputs(line, stderr);
@@ -178,7 +184,8 @@ int follow(const Common& c, const std::string& id, json& final_job) {
     if (c.timeout > 0 &&
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count() > c.timeout) {
       if (tty) std::fprintf(stderr, "\n");
-      error_line("timeout", "the job did not finish within " + std::to_string(c.timeout) + " s (it keeps running)");
+      error_line("timeout",
+                 "the job did not finish within " + std::to_string(c.timeout) + " s (it keeps running)");
       final_job = j;
       return kExitTimeout;
     }
@@ -196,8 +203,9 @@ int download(const Common& c, const std::string& id, const std::string& out_dir)
   if (!m || m->status != 200) return http_failure(m, "cannot read the manifest");
   json manifest = json::parse(m->body, nullptr, false);
   if (!manifest.is_object() || !manifest.value("complete", false)) {
-    error_line("job_not_finished", "the job has not succeeded (status: " +
-                                       (manifest.is_object() ? manifest.value("status", "?") : std::string("?")) + ")");
+    error_line("job_not_finished",
+               "the job has not succeeded (status: " +
+                   (manifest.is_object() ? manifest.value("status", "?") : std::string("?")) + ")");
     return kExitFailed;
   }
   std::vector<LevelArtifact> levels;
@@ -216,8 +224,10 @@ int download(const Common& c, const std::string& id, const std::string& out_dir)
     a.rms_percent = figure(l, "rms_percent");
     a.min_quality = figure(l, "min_quality");
     a.mean_quality = figure(l, "mean_quality");
-    if (l.contains("bytes") && l["bytes"].is_number_unsigned() && l["bytes"].get<std::size_t>() != a.bytes.size()) {
-      error_line("download_corrupt", "level " + std::to_string(a.level) + " arrived with a different size than the manifest says");
+    if (l.contains("bytes") && l["bytes"].is_number_unsigned() &&
+        l["bytes"].get<std::size_t>() != a.bytes.size()) {
+      error_line("download_corrupt", "level " + std::to_string(a.level) +
+                                         " arrived with a different size than the manifest says");
       return kExitHttp;
     }
     levels.push_back(std::move(a));
@@ -235,8 +245,10 @@ int download(const Common& c, const std::string& id, const std::string& out_dir)
     f.media_type = t.value("media_type", "");
     f.role = t.value("role", "");
     f.bytes.assign(r->body.begin(), r->body.end());
-    if (t.contains("bytes") && t["bytes"].is_number_unsigned() && t["bytes"].get<std::size_t>() != f.bytes.size()) {
-      error_line("download_corrupt", "texture " + f.file + " arrived with a different size than the manifest says");
+    if (t.contains("bytes") && t["bytes"].is_number_unsigned() &&
+        t["bytes"].get<std::size_t>() != f.bytes.size()) {
+      error_line("download_corrupt",
+                 "texture " + f.file + " arrived with a different size than the manifest says");
       return kExitHttp;
     }
     textures.push_back(std::move(f));
@@ -280,11 +292,14 @@ int need_id(const Common& c) {
 
 int cmd_submit(int argc, char** argv) {
   Common c;
-  ArgParser args = make_parser(c,
-                               "pdemesh submit INPUT [--levels L] [--base-faces N] [--fit pde|surface] [--format glb|obj|ply]\n"
-                               "                      [--compression draco|none] [--quantization BITS] [--wait [--timeout S]] [-o OUTDIR]",
-                               kSubmit | kTimeout | kOutDir, 1, "INPUT");
-  args.epilog("Uploads INPUT (.glb, .gltf with data: URIs, .drc, .obj, .ply, .off, .stl) and prints the job id.");
+  ArgParser args = make_parser(
+      c,
+      "pdemesh submit INPUT [--levels L] [--base-faces N] [--fit pde|surface] [--format glb|obj|ply]\n"
+      "                      [--compression draco|none] [--quantization BITS] [--wait [--timeout S]] [-o "
+      "OUTDIR]",
+      kSubmit | kTimeout | kOutDir, 1, "INPUT");
+  args.epilog(
+      "Uploads INPUT (.glb, .gltf with data: URIs, .drc, .obj, .ply, .off, .stl) and prints the job id.");
   if (args.parse(argc, argv) != ArgParser::Outcome::run) return args.exit_code();
   // Refused here what the server would refuse, before the upload.
   if (Status s = c.options.check(); !s) {
@@ -321,8 +336,10 @@ int cmd_submit(int argc, char** argv) {
     return kExitHttp;
   }
   if (!c.wait) {
-    if (c.json) std::printf("%s\n", job.dump().c_str());
-    else std::printf("%s\n", id.c_str());
+    if (c.json)
+      std::printf("%s\n", job.dump().c_str());
+    else
+      std::printf("%s\n", id.c_str());
     return kExitOk;
   }
   json final_job;
@@ -331,8 +348,10 @@ int cmd_submit(int argc, char** argv) {
     const int d = download(c, id, c.out_dir);
     if (d != kExitOk) return d;
   }
-  if (c.json) std::printf("%s\n", final_job.dump().c_str());
-  else std::printf("%s\n", id.c_str());
+  if (c.json)
+    std::printf("%s\n", final_job.dump().c_str());
+  else
+    std::printf("%s\n", id.c_str());
   return rc;
 }
 
@@ -346,8 +365,10 @@ int cmd_status(int argc, char** argv) {
   auto r = cli->Get("/v1/jobs/" + c.positional[0]);
   if (!r || r->status != 200) return http_failure(r, "cannot read the job");
   json j = json::parse(r->body, nullptr, false);
-  if (c.json) std::printf("%s\n", r->body.c_str());
-  else if (j.is_object()) print_job_line(j);
+  if (c.json)
+    std::printf("%s\n", r->body.c_str());
+  else if (j.is_object())
+    print_job_line(j);
   return kExitOk;
 }
 
@@ -360,16 +381,19 @@ int cmd_wait(int argc, char** argv) {
   json final_job;
   const int rc = follow(c, c.positional[0], final_job);
   if (rc == kExitHttp) return rc;
-  if (c.json) std::printf("%s\n", final_job.dump().c_str());
-  else if (final_job.is_object()) print_job_line(final_job);
+  if (c.json)
+    std::printf("%s\n", final_job.dump().c_str());
+  else if (final_job.is_object())
+    print_job_line(final_job);
   return rc;
 }
 
 int cmd_download(int argc, char** argv) {
   Common c;
   ArgParser args = make_parser(c, "pdemesh download ID -o OUTDIR", kOutDir, 1, "ID");
-  args.epilog("Writes OUTDIR/level_<k>.<format>, the job's texture files, manifest.json and report.json (the\n"
-              "`pdemesh remesh` layout).");
+  args.epilog(
+      "Writes OUTDIR/level_<k>.<format>, the job's texture files, manifest.json and report.json (the\n"
+      "`pdemesh remesh` layout).");
   if (args.parse(argc, argv) != ArgParser::Outcome::run) return args.exit_code();
   if (int rc = need_id(c)) return rc;
   if (c.out_dir.empty()) {
@@ -389,11 +413,14 @@ int cmd_cancel(int argc, char** argv) {
   auto r = cli->Delete("/v1/jobs/" + c.positional[0]);
   if (!r || (r->status != 200 && r->status != 204)) return http_failure(r, "cannot cancel the job");
   if (r->status == 204) {
-    if (c.json) std::printf("{\"id\":\"%s\",\"deleted\":true}\n", c.positional[0].c_str());
-    else std::printf("%s deleted\n", c.positional[0].c_str());
+    if (c.json)
+      std::printf("{\"id\":\"%s\",\"deleted\":true}\n", c.positional[0].c_str());
+    else
+      std::printf("%s deleted\n", c.positional[0].c_str());
     return kExitOk;
   }
-  if (c.json) std::printf("%s\n", r->body.c_str());
+  if (c.json)
+    std::printf("%s\n", r->body.c_str());
   else {
     json j = json::parse(r->body, nullptr, false);
     if (j.is_object()) print_job_line(j);

@@ -31,7 +31,8 @@ int cmd_remesh(int argc, char** argv) {
   int threads = 0;
   bool quiet = false, no_metrics = false;
   ArgParser args(kUsage);
-  args.value("--output", "OUTDIR", &out_dir, "folder for level_<k>.<format>, manifest.json, report.json", "-o");
+  args.value("--output", "OUTDIR", &out_dir, "folder for level_<k>.<format>, manifest.json, report.json",
+             "-o");
   args.job_options(&job_options);
   args.integer("--threads", "N", &threads, 0, 1024, "worker threads (default 0: all cores)");
   args.flag("--no-metrics", &no_metrics, "skip the distance figures (faster; no lost-part check)");
@@ -80,15 +81,16 @@ int cmd_remesh(int argc, char** argv) {
   context.on_level_ready = [&](const LevelArtifact& level) {
     if (quiet) return;
     if (tty) std::fprintf(stderr, "\r");
-    std::fprintf(stderr, "pdemesh: level %d: %zu vertices, %zu faces, %zu bytes", level.level,
-                 level.vertices, level.faces, level.bytes.size());
+    std::fprintf(stderr, "pdemesh: level %d: %zu vertices, %zu faces, %zu bytes", level.level, level.vertices,
+                 level.faces, level.bytes.size());
     if (level.hausdorff_percent >= 0) {
       std::fprintf(stderr, ", hausdorff %.4f%%, rms %.5f%%, min Q %.3f, mean Q %.3f", level.hausdorff_percent,
                    level.rms_percent, level.min_quality, level.mean_quality);
     }
     std::fprintf(stderr, "\n");
   };
-  Result<PipelineResult> result = run_pipeline(PipelineInput{&read->mesh, &read->appearance}, options, context);
+  Result<PipelineResult> result =
+      run_pipeline(PipelineInput{&read->mesh, &read->appearance}, options, context);
   if (tty && !quiet) std::fprintf(stderr, "\n");
   if (!result) {
     print_error(result.error());
@@ -103,10 +105,11 @@ int cmd_remesh(int argc, char** argv) {
     // user asked for another size: say why they got this one.
     const DecimationReport& d = result->report.decimation;
     if (d.stop_reason == "no_legal_collapse") {
-      std::fprintf(stderr,
-                   "pdemesh: note: the base mesh has %zu faces, not the %zu targeted: no further collapse keeps "
-                   "the topology and the triangle-shape bounds (report.json: decimation.stop_reason)\n",
-                   d.base_faces, d.target_faces);
+      std::fprintf(
+          stderr,
+          "pdemesh: note: the base mesh has %zu faces, not the %zu targeted: no further collapse keeps "
+          "the topology and the triangle-shape bounds (report.json: decimation.stop_reason)\n",
+          d.base_faces, d.target_faces);
     }
     std::fprintf(stderr, "pdemesh: wrote %zu levels, manifest.json and report.json to %s\n",
                  result->levels.size(), out_dir.c_str());

@@ -19,26 +19,33 @@ struct Command {
 // One line per subcommand.
 constexpr Command kCommands[] = {
     {"info", pdemesh::cli::cmd_info, "INPUT [--json]: counts, topology and what cleaning did"},
-    {"convert", pdemesh::cli::cmd_convert, "INPUT OUTPUT(.glb|.obj|.ply) [--compression draco|none]: re-encode a mesh"},
-    {"remesh", pdemesh::cli::cmd_remesh, "INPUT -o OUTDIR [--levels L] [--base-faces N] [--fit pde|surface] [--format glb|obj|ply]: semi-regular levels"},
-    {"options", pdemesh::cli::cmd_options, "[--json]: the job options of remesh and submit, defaults and ranges"},
-    {"submit", pdemesh::cli::cmd_submit, "INPUT [--levels L] [--wait] [-o OUTDIR]: send a job to pdemesh-server"},
+    {"convert", pdemesh::cli::cmd_convert,
+     "INPUT OUTPUT(.glb|.obj|.ply) [--compression draco|none]: re-encode a mesh"},
+    {"remesh", pdemesh::cli::cmd_remesh,
+     "INPUT -o OUTDIR [--levels L] [--base-faces N] [--fit pde|surface] [--format glb|obj|ply]: semi-regular "
+     "levels"},
+    {"options", pdemesh::cli::cmd_options,
+     "[--json]: the job options of remesh and submit, defaults and ranges"},
+    {"submit", pdemesh::cli::cmd_submit,
+     "INPUT [--levels L] [--wait] [-o OUTDIR]: send a job to pdemesh-server"},
     {"status", pdemesh::cli::cmd_status, "ID [--json]: a server job's status"},
     {"wait", pdemesh::cli::cmd_wait, "ID [--timeout S]: wait for a server job to end"},
     {"download", pdemesh::cli::cmd_download, "ID -o OUTDIR: a finished job's levels, manifest and report"},
     {"cancel", pdemesh::cli::cmd_cancel, "ID: cancel a queued/running job, delete a finished one"},
     {"geodesic", pdemesh::cli::cmd_geodesic,
-     "INPUT --source V [--targets a,b,c] [--method auto|windows|front] [--json]: exact geodesic distances and paths"},
+     "INPUT --source V [--targets a,b,c] [--method auto|windows|front] [--json]: exact geodesic distances "
+     "and paths"},
 };
 
 void print_help(std::FILE* out) {
   std::fprintf(out, "usage: pdemesh <command> [arguments]\n\ncommands:\n");
   for (const Command& c : kCommands) std::fprintf(out, "  %-10s %s\n", c.name, c.summary);
-  std::fprintf(out,
-               "\n`pdemesh <command> --help` describes a command. Exit codes: %d ok, %d failed, %d usage or bad input,"
-               " %d network/HTTP error, %d timeout.\n",
-               pdemesh::cli::kExitOk, pdemesh::cli::kExitFailed, pdemesh::cli::kExitUsage, pdemesh::cli::kExitNetwork,
-               pdemesh::cli::kExitTimeout);
+  std::fprintf(
+      out,
+      "\n`pdemesh <command> --help` describes a command. Exit codes: %d ok, %d failed, %d usage or bad input,"
+      " %d network/HTTP error, %d timeout.\n",
+      pdemesh::cli::kExitOk, pdemesh::cli::kExitFailed, pdemesh::cli::kExitUsage, pdemesh::cli::kExitNetwork,
+      pdemesh::cli::kExitTimeout);
 }
 
 }  // namespace

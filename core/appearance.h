@@ -35,8 +35,8 @@ enum class TextureFilter : std::uint8_t { nearest, linear };
 
 // A texture as a material uses it: which image, which UV set, the sampler and KHR_texture_transform.
 struct TextureRef {
-  int image = -1;     // index into Appearance::images; -1 = no texture (or it could not be read)
-  int texcoord = 0;   // 0 = TEXCOORD_0, 1 = TEXCOORD_1 (KHR_texture_transform may override it)
+  int image = -1;    // index into Appearance::images; -1 = no texture (or it could not be read)
+  int texcoord = 0;  // 0 = TEXCOORD_0, 1 = TEXCOORD_1 (KHR_texture_transform may override it)
   TextureWrap wrap_s = TextureWrap::repeat;
   TextureWrap wrap_t = TextureWrap::repeat;
   TextureFilter mag_filter = TextureFilter::linear;
@@ -61,11 +61,11 @@ struct Material {
   TextureRef metallic_roughness_texture;  // G = roughness, B = metallic
   TextureRef normal_texture;
   double normal_scale = 1;
-  TextureRef occlusion_texture;           // R = occlusion
+  TextureRef occlusion_texture;  // R = occlusion
   double occlusion_strength = 1;
   std::array<double, 3> emissive_factor{0, 0, 0};
   TextureRef emissive_texture;
-  double emissive_strength = 1;           // KHR_materials_emissive_strength
+  double emissive_strength = 1;  // KHR_materials_emissive_strength
   AlphaMode alpha_mode = AlphaMode::opaque;
   double alpha_cutoff = 0.5;
   bool double_sided = false;

@@ -90,7 +90,8 @@ Result<Atlas> build_atlas(const TriangleMesh& base, const AtlasOptions& options)
   for (const Triangle& t : base.faces)
     for (VertexId v : t)
       if (v >= base.positions.size())
-        return make_error(ErrorKind::invalid_input, "bake_bad_input", "a base face refers to a vertex that does not exist");
+        return make_error(ErrorKind::invalid_input, "bake_bad_input",
+                          "a base face refers to a vertex that does not exist");
 
   // Dual edges: base edges with exactly two faces.
   std::map<std::pair<VertexId, VertexId>, std::vector<FaceId>> edge_faces;
@@ -111,8 +112,9 @@ Result<Atlas> build_atlas(const TriangleMesh& base, const AtlasOptions& options)
     d.side_g = side_of(base.faces[d.g], e.first, e.second);
     const Triangle& tf = base.faces[d.f];
     const Triangle& tg = base.faces[d.g];
-    d.score = std::max(half_square_distortion(P[tf[d.side_f]], P[tf[(d.side_f + 1) % 3]], P[tf[(d.side_f + 2) % 3]]),
-                       half_square_distortion(P[tg[d.side_g]], P[tg[(d.side_g + 1) % 3]], P[tg[(d.side_g + 2) % 3]]));
+    d.score = std::max(
+        half_square_distortion(P[tf[d.side_f]], P[tf[(d.side_f + 1) % 3]], P[tf[(d.side_f + 2) % 3]]),
+        half_square_distortion(P[tg[d.side_g]], P[tg[(d.side_g + 1) % 3]], P[tg[(d.side_g + 2) % 3]]));
     dual_of[d.f].push_back(static_cast<std::uint32_t>(dual.size()));
     dual_of[d.g].push_back(static_cast<std::uint32_t>(dual.size()));
     dual.push_back(d);
@@ -122,7 +124,8 @@ Result<Atlas> build_atlas(const TriangleMesh& base, const AtlasOptions& options)
   // u becomes f = g, h = u) take up most faces greedy left single.
   std::vector<std::uint32_t> order(dual.size());
   std::iota(order.begin(), order.end(), 0u);
-  std::stable_sort(order.begin(), order.end(), [&](std::uint32_t a, std::uint32_t b) { return dual[a].score < dual[b].score; });
+  std::stable_sort(order.begin(), order.end(),
+                   [&](std::uint32_t a, std::uint32_t b) { return dual[a].score < dual[b].score; });
   constexpr std::uint32_t kNone = kInvalidId;
   std::vector<std::uint32_t> mate(nf, kNone);  // dual edge of the face's pair
   auto other = [&](std::uint32_t e, FaceId f) { return dual[e].f == f ? dual[e].g : dual[e].f; };
@@ -186,8 +189,8 @@ Result<Atlas> build_atlas(const TriangleMesh& base, const AtlasOptions& options)
     // Square corners in texels: the diagonal runs from the top-left to the bottom-right corner, the
     // first face takes the top-right half and its partner the bottom-left one, both keeping the
     // base face's orientation (clockwise in UV with v down, i.e. unmirrored seen from outside).
-    const Vec2 tl{x0 * inv, y0 * inv}, tr{(x0 + side) * inv, y0 * inv}, br{(x0 + side) * inv, (y0 + side) * inv},
-        bl{x0 * inv, (y0 + side) * inv};
+    const Vec2 tl{x0 * inv, y0 * inv}, tr{(x0 + side) * inv, y0 * inv},
+        br{(x0 + side) * inv, (y0 + side) * inv}, bl{x0 * inv, (y0 + side) * inv};
     auto place = [&](FaceId f, int diagonal_side, const Vec2& from, const Vec2& to, const Vec2& apex) {
       std::array<Vec2, 3> corner;
       corner[diagonal_side] = from;
@@ -220,8 +223,8 @@ Result<Atlas> build_atlas(const TriangleMesh& base, const AtlasOptions& options)
       place(f, longest, tl, br, tr);
     }
   }
-  atlas.texel_utilisation = 0.5 * static_cast<double>(covered_half_squares) * side * side /
-                            (static_cast<double>(size) * size);
+  atlas.texel_utilisation =
+      0.5 * static_cast<double>(covered_half_squares) * side * side / (static_cast<double>(size) * size);
   return atlas;
 }
 
@@ -234,7 +237,8 @@ Result<TexturedLevel> texture_level(const TriangleMesh& level, const std::vector
   int k = 0;
   while ((nb << (2 * k)) < nf && k < 15) ++k;
   if ((nb << (2 * k)) != nf)
-    return make_error(ErrorKind::invalid_input, "bake_bad_input", "the level's face count is not base faces x 4^k");
+    return make_error(ErrorKind::invalid_input, "bake_bad_input",
+                      "the level's face count is not base faces x 4^k");
   const std::size_t nv = level.positions.size();
   if (origins.size() < nv)
     return make_error(ErrorKind::invalid_input, "bake_bad_input", "fewer origins than level vertices");
@@ -251,14 +255,17 @@ Result<TexturedLevel> texture_level(const TriangleMesh& level, const std::vector
     const std::uint32_t chart = atlas.faces[f].chart;
     for (int i = 0; i < 3; ++i) {
       const VertexId v = level.faces[t][i];
-      if (v >= nv) return make_error(ErrorKind::invalid_input, "bake_bad_input", "a level face refers to a vertex that does not exist");
+      if (v >= nv)
+        return make_error(ErrorKind::invalid_input, "bake_bad_input",
+                          "a level face refers to a vertex that does not exist");
       std::uint32_t c = first_copy[v];
       while (c != kInvalidId && copy_chart[c] != chart) c = next_copy[c];
       if (c == kInvalidId) {
         std::array<double, 3> w;
         if (!origin_in_face(origins[v], f, base.faces[f], w))
           return make_error(ErrorKind::internal, "bake_bad_origin",
-                            "level vertex " + std::to_string(v) + " has an origin outside its base face " + std::to_string(f));
+                            "level vertex " + std::to_string(v) + " has an origin outside its base face " +
+                                std::to_string(f));
         c = static_cast<std::uint32_t>(out.uv.size());
         out.uv.push_back(atlas.uv(f, w));
         out.level_vertex.push_back(v);

@@ -66,8 +66,10 @@ struct BoundTexture {
     const double u = m00 * w.x + m01 * w.y + tx, v = m10 * w.x + m11 * w.y + ty;
     const Vec2& a = jx[texcoord];
     const Vec2& b = jy[texcoord];
-    const double ax = (m00 * a.x + m01 * a.y) * texture->width(), ay = (m10 * a.x + m11 * a.y) * texture->height();
-    const double bx = (m00 * b.x + m01 * b.y) * texture->width(), by = (m10 * b.x + m11 * b.y) * texture->height();
+    const double ax = (m00 * a.x + m01 * a.y) * texture->width(),
+                 ay = (m10 * a.x + m11 * a.y) * texture->height();
+    const double bx = (m00 * b.x + m01 * b.y) * texture->width(),
+                 by = (m10 * b.x + m11 * b.y) * texture->height();
     const double footprint2 = std::max(ax * ax + ay * ay, bx * bx + by * by);
     return texture->sample(u, v, footprint2, wrap_s, wrap_t, mag);
   }
@@ -104,7 +106,7 @@ struct ChartWalk {
 struct LevelFrame {
   const TexturedLevel* level = nullptr;
   int k = 0;
-  std::vector<std::array<FaceId, 3>> across;  // per face: the face across the side opposite corner i
+  std::vector<std::array<FaceId, 3>> across;   // per face: the face across the side opposite corner i
   std::vector<std::array<double, 6>> inverse;  // per face: UV -> weights 1 and 2 (as inverse_placement)
 
   void build(const TexturedLevel& l, std::size_t base_faces) {
@@ -116,8 +118,10 @@ struct LevelFrame {
     std::vector<std::pair<std::uint64_t, std::uint32_t>> half(3 * nf);
     for (std::size_t f = 0; f < nf; ++f)
       for (int i = 0; i < 3; ++i) {
-        const VertexId a = l.level_vertex[l.mesh.faces[f][(i + 1) % 3]], b = l.level_vertex[l.mesh.faces[f][(i + 2) % 3]];
-        half[3 * f + i] = {(std::uint64_t{std::min(a, b)} << 32) | std::max(a, b), static_cast<std::uint32_t>(3 * f + i)};
+        const VertexId a = l.level_vertex[l.mesh.faces[f][(i + 1) % 3]],
+                       b = l.level_vertex[l.mesh.faces[f][(i + 2) % 3]];
+        half[3 * f + i] = {(std::uint64_t{std::min(a, b)} << 32) | std::max(a, b),
+                           static_cast<std::uint32_t>(3 * f + i)};
       }
     std::sort(half.begin(), half.end());
     inverse.resize(nf);
@@ -162,9 +166,12 @@ struct LevelFrame {
       std::size_t local = 0;
       for (int j = 0; j < k; ++j) {
         int child;
-        if (l0 >= 0.5) child = 0, l0 = 2 * l0 - 1, l1 *= 2, l2 *= 2;
-        else if (l1 >= 0.5) child = 1, l0 *= 2, l1 = 2 * l1 - 1, l2 *= 2;
-        else if (l2 >= 0.5) child = 2, l0 *= 2, l1 *= 2, l2 = 2 * l2 - 1;
+        if (l0 >= 0.5)
+          child = 0, l0 = 2 * l0 - 1, l1 *= 2, l2 *= 2;
+        else if (l1 >= 0.5)
+          child = 1, l0 *= 2, l1 = 2 * l1 - 1, l2 *= 2;
+        else if (l2 >= 0.5)
+          child = 2, l0 *= 2, l1 *= 2, l2 = 2 * l2 - 1;
         else {
           child = 3;
           const double m0 = 1 - 2 * l2, m1 = 1 - 2 * l0, m2 = 1 - 2 * l1;
@@ -225,7 +232,8 @@ Vec3 tangent_space(const Vec3& target, Vec3 n, Vec3 t, Vec3 b, float w) {
     // Cramer's rule on the columns t, b, n.
     const double det = dot(t, cross(b, n));
     if (std::abs(det) > 0.2) {
-      const Vec3 m{dot(target, cross(b, n)) / det, dot(t, cross(target, n)) / det, dot(t, cross(b, target)) / det};
+      const Vec3 m{dot(target, cross(b, n)) / det, dot(t, cross(target, n)) / det,
+                   dot(t, cross(b, target)) / det};
       const double mm = dot(m, m);
       if (mm > 0 && m[2] > 0) return m * (1.0 / std::sqrt(mm));
     }
@@ -249,17 +257,22 @@ struct Baker {
   std::map<std::pair<int, bool>, std::unique_ptr<SourceTexture>> textures;
   std::vector<Vec3> original_normals;  // per cleaned vertex, when the input has no NORMAL
   AlphaMode alpha_mode = AlphaMode::opaque;
-  double emissive_scale = 0;  // the largest emissive channel of any material (0: no emissive map)
+  double emissive_scale = 0;       // the largest emissive channel of any material (0: no emissive map)
   std::vector<LevelFrame> frames;  // levels that get a normal map
   std::vector<int> frame_level;    // their level index
   std::vector<std::string> warnings;
   std::array<bool, 2> uv_used{false, false};  // some texture reads TEXCOORD_0 / _1
 
   Baker(const BakeInput& input, const BakeOptions& options)
-      : in(input), opt(options), original(*input.original), app(*input.appearance), attr(input.appearance->attributes) {}
+      : in(input),
+        opt(options),
+        original(*input.original),
+        app(*input.appearance),
+        attr(input.appearance->attributes) {}
 
   const SourceTexture* texture(int image, bool srgb) {
-    if (image < 0 || image >= static_cast<int>(app.images.size()) || app.images[image].empty()) return nullptr;
+    if (image < 0 || image >= static_cast<int>(app.images.size()) || app.images[image].empty())
+      return nullptr;
     auto& slot = textures[{image, srgb}];
     if (!slot) slot = std::make_unique<SourceTexture>(app.images[image], srgb);
     return slot->width() > 0 ? slot.get() : nullptr;
@@ -300,8 +313,8 @@ struct Baker {
     for (const auto& c : *in.raw_corners)
       for (VertexId v : c) max_raw = std::max(max_raw, v);
     auto fits = [&](std::size_t n) { return n == 0 || (nf == 0 || max_raw < n); };
-    if (!fits(attr.uv0.size()) || !fits(attr.uv1.size()) || !fits(attr.color0.size()) || !fits(attr.normals.size()) ||
-        !fits(attr.tangents.size()))
+    if (!fits(attr.uv0.size()) || !fits(attr.uv1.size()) || !fits(attr.color0.size()) ||
+        !fits(attr.normals.size()) || !fits(attr.tangents.size()))
       return bad_input("a vertex attribute has fewer entries than the raw vertices the faces use");
     std::vector<Material> source = app.materials;
     if (source.empty()) source.push_back(plain_material());
@@ -318,7 +331,8 @@ struct Baker {
       b.emissive = bind(b.m.emissive_texture, true);
       for (const BoundTexture* t : {&b.base, &b.mr, &b.normal, &b.occlusion, &b.emissive})
         if (*t) uv_used[t->texcoord] = true;
-      for (int c = 0; c < 3; ++c) b.emissive_linear[c] = static_cast<float>(b.m.emissive_factor[c] * b.m.emissive_strength);
+      for (int c = 0; c < 3; ++c)
+        b.emissive_linear[c] = static_cast<float>(b.m.emissive_factor[c] * b.m.emissive_strength);
       b.used = used[i] != 0;
       if (used[i]) {
         if (alpha_rank(b.m.alpha_mode) > alpha_rank(alpha_mode)) alpha_mode = b.m.alpha_mode;
@@ -327,8 +341,9 @@ struct Baker {
       materials.push_back(std::move(b));
     }
     if (attr.normals.empty()) {
-      original_normals = original.normals.size() == original.positions.size() ? original.normals
-                                                                               : compute_vertex_normals(original);
+      original_normals = original.normals.size() == original.positions.size()
+                             ? original.normals
+                             : compute_vertex_normals(original);
     }
     return Status::success();
   }
@@ -345,7 +360,8 @@ struct Baker {
     const auto& b = s.op.barycentric;
     for (int set = 0; set < 2; ++set) {
       const std::vector<Vec2>& uv = set == 0 ? attr.uv0 : attr.uv1;
-      s.uv[set] = uv.empty() || !uv_used[set] ? Vec2{} : uv[rc[0]] * b[0] + uv[rc[1]] * b[1] + uv[rc[2]] * b[2];
+      s.uv[set] =
+          uv.empty() || !uv_used[set] ? Vec2{} : uv[rc[0]] * b[0] + uv[rc[1]] * b[1] + uv[rc[2]] * b[2];
     }
   }
 
@@ -376,7 +392,8 @@ struct Baker {
       w = attr.tangents[rc[0]][3] < 0 ? -1.0f : 1.0f;
     } else {
       const std::vector<Vec2>& uv = bm.normal.texcoord == 1 ? attr.uv1 : attr.uv0;
-      const Vec3 e1 = original.positions[of[1]] - original.positions[of[0]], e2 = original.positions[of[2]] - original.positions[of[0]];
+      const Vec3 e1 = original.positions[of[1]] - original.positions[of[0]],
+                 e2 = original.positions[of[2]] - original.positions[of[0]];
       const Vec2 d1 = uv[rc[1]] - uv[rc[0]], d2 = uv[rc[2]] - uv[rc[0]];
       const double det = cross(d1, d2);
       if (std::abs(det) > 0) {
@@ -421,7 +438,8 @@ void dilate_cell(int x0, int y0, int x1, int y1, int size, const std::vector<std
   source.assign(static_cast<std::size_t>(w) * h, kInvalidId);
   queue.clear();
   auto global = [&](std::uint32_t local) {
-    return static_cast<std::size_t>(y0 + static_cast<int>(local) / w) * size + x0 + static_cast<int>(local) % w;
+    return static_cast<std::size_t>(y0 + static_cast<int>(local) / w) * size + x0 +
+           static_cast<int>(local) % w;
   };
   for (int y = 0; y < h; ++y)
     for (int x = 0; x < w; ++x) {
@@ -508,14 +526,16 @@ void dilate(const Raster& R, const std::vector<Image*>& maps, int threads) {
   std::vector<std::vector<std::pair<int, int>>> row_cells(size);
   for (std::size_t c = 0; c < R.charts.size(); ++c) {
     const ChartWalk& w = R.charts[c];
-    cells[c] = {std::max(0, w.x0 - g), std::max(0, w.y0 - g), std::min(size, w.x1 + g), std::min(size, w.y1 + g)};
+    cells[c] = {std::max(0, w.x0 - g), std::max(0, w.y0 - g), std::min(size, w.x1 + g),
+                std::min(size, w.y1 + g)};
     for (int y = cells[c][1]; y < cells[c][3]; ++y) row_cells[y].push_back({cells[c][0], cells[c][2]});
   }
   bool disjoint = true;
   for (int y = 0; y < size && disjoint; ++y) {
     auto spans = row_cells[y];
     std::sort(spans.begin(), spans.end());
-    for (std::size_t i = 1; i < spans.size(); ++i) disjoint = disjoint && spans[i].first >= spans[i - 1].second;
+    for (std::size_t i = 1; i < spans.size(); ++i)
+      disjoint = disjoint && spans[i].first >= spans[i - 1].second;
   }
   parallel_for(R.charts.size(), disjoint ? threads : 1, [&](std::size_t c) {
     dilate_cell(cells[c][0], cells[c][1], cells[c][2], cells[c][3], size, R.filled, maps);
@@ -526,22 +546,26 @@ void dilate(const Raster& R, const std::vector<Image*>& maps, int threads) {
       std::copy_n(&im->pixels[src * ch], ch, &im->pixels[dst * ch]);
     }
   };
-  parallel_for(static_cast<std::size_t>(size), threads, [&](std::size_t yi) {
-    auto& spans = row_cells[yi];
-    if (spans.empty()) return;
-    std::sort(spans.begin(), spans.end());
-    const std::size_t row = yi * size;
-    int x = 0;
-    for (std::size_t s = 0; s <= spans.size(); ++s) {
-      const int gap_end = s < spans.size() ? spans[s].first : size;
-      for (; x < gap_end; ++x) {
-        const int left = s > 0 ? spans[s - 1].second - 1 : -1, right = s < spans.size() ? spans[s].first : -1;
-        const int from = left < 0 ? right : (right < 0 || x - left <= right - x ? left : right);
-        copy_texel(row + x, row + from);
-      }
-      if (s < spans.size()) x = std::max(x, spans[s].second);
-    }
-  }, 8);
+  parallel_for(
+      static_cast<std::size_t>(size), threads,
+      [&](std::size_t yi) {
+        auto& spans = row_cells[yi];
+        if (spans.empty()) return;
+        std::sort(spans.begin(), spans.end());
+        const std::size_t row = yi * size;
+        int x = 0;
+        for (std::size_t s = 0; s <= spans.size(); ++s) {
+          const int gap_end = s < spans.size() ? spans[s].first : size;
+          for (; x < gap_end; ++x) {
+            const int left = s > 0 ? spans[s - 1].second - 1 : -1,
+                      right = s < spans.size() ? spans[s].first : -1;
+            const int from = left < 0 ? right : (right < 0 || x - left <= right - x ? left : right);
+            copy_texel(row + x, row + from);
+          }
+          if (s < spans.size()) x = std::max(x, spans[s].second);
+        }
+      },
+      8);
   std::vector<int> cell_rows;
   for (int y = 0; y < size; ++y)
     if (!row_cells[y].empty()) cell_rows.push_back(y);
@@ -553,7 +577,8 @@ void dilate(const Raster& R, const std::vector<Image*>& maps, int threads) {
     if (it != cell_rows.begin() && (it == cell_rows.end() || y - *(it - 1) <= *it - y)) from = *(it - 1);
     for (Image* im : maps) {
       const std::size_t bytes = static_cast<std::size_t>(size) * im->channels;
-      std::copy_n(&im->pixels[static_cast<std::size_t>(from) * bytes], bytes, &im->pixels[static_cast<std::size_t>(y) * bytes]);
+      std::copy_n(&im->pixels[static_cast<std::size_t>(from) * bytes], bytes,
+                  &im->pixels[static_cast<std::size_t>(y) * bytes]);
     }
   }
 }
@@ -565,7 +590,8 @@ Result<BakeResult> bake_appearance(const BakeInput& input, const BakeOptions& op
   const auto t_start = Clock::now();
   if (!input.original || !input.appearance || !input.raw_corners || !input.raw_face || !input.atlas ||
       !input.base_to_original)
-    return bad_input("the bake input lacks the original, its appearance, its raw links, the atlas or the map");
+    return bad_input(
+        "the bake input lacks the original, its appearance, its raw links, the atlas or the map");
   if (options.supersample < 0 || options.supersample > kMaxSupersample)
     return make_error(ErrorKind::invalid_option, "bake_bad_option", "supersample must be 0 (auto) or 1 to 4");
   const Atlas& atlas = *input.atlas;
@@ -576,9 +602,12 @@ Result<BakeResult> bake_appearance(const BakeInput& input, const BakeOptions& op
     std::size_t n = nb;
     while (n < l->mesh.faces.size()) n *= 4;
     if (n != l->mesh.faces.size() || l->uv.size() != l->mesh.positions.size() ||
-        l->tangents.size() != l->mesh.positions.size() || l->mesh.normals.size() != l->mesh.positions.size() ||
+        l->tangents.size() != l->mesh.positions.size() ||
+        l->mesh.normals.size() != l->mesh.positions.size() ||
         l->level_vertex.size() != l->mesh.positions.size())
-      return bad_input("a textured level does not match the atlas (faces = base faces x 4^k, one UV, normal and tangent per vertex)");
+      return bad_input(
+          "a textured level does not match the atlas (faces = base faces x 4^k, one UV, normal and tangent "
+          "per vertex)");
   }
   Baker baker(input, options);
   if (Status s = baker.prepare(); !s) return s.error();
@@ -593,7 +622,9 @@ Result<BakeResult> bake_appearance(const BakeInput& input, const BakeOptions& op
   result.normal_map.assign(input.levels.size(), -1);
   if (options.normal_maps) {
     for (std::size_t k = 0; k < input.levels.size(); ++k) {
-      if (static_cast<double>(input.levels[k]->mesh.faces.size()) >= options.normal_map_face_ratio * original_faces) continue;
+      if (static_cast<double>(input.levels[k]->mesh.faces.size()) >=
+          options.normal_map_face_ratio * original_faces)
+        continue;
       baker.frames.emplace_back();
       baker.frames.back().build(*input.levels[k], nb);
       baker.frame_level.push_back(static_cast<int>(k));
@@ -627,8 +658,10 @@ Result<BakeResult> bake_appearance(const BakeInput& input, const BakeOptions& op
   Image base_color, orm, emissive;
   std::vector<Image> normal_images(n_normal);
   parallel_for(3 + n_normal, options.threads, [&](std::size_t i) {
-    if (i == 0) base_color = make_image(size, 4);
-    else if (i == 1) orm = make_image(size, 3);
+    if (i == 0)
+      base_color = make_image(size, 4);
+    else if (i == 1)
+      orm = make_image(size, 3);
     else if (i == 2) {
       if (has_emissive) emissive = make_image(size, 3);
     } else {
@@ -641,7 +674,8 @@ Result<BakeResult> bake_appearance(const BakeInput& input, const BakeOptions& op
   // from it but the cost (bunny_hr at 4096^2: 222 texels a face).
   auto samples_per_axis = [&](int side) {
     if (options.supersample > 0) return options.supersample;
-    const double texels_per_face = atlas.texel_utilisation * static_cast<double>(side) * side / std::max(1.0, original_faces);
+    const double texels_per_face =
+        atlas.texel_utilisation * static_cast<double>(side) * side / std::max(1.0, original_faces);
     return texels_per_face >= kAutoTexelsPerFace ? 1 : 2;
   };
   const bool any_uv = baker.uv_used[0] || baker.uv_used[1];
@@ -744,8 +778,10 @@ Result<BakeResult> bake_appearance(const BakeInput& input, const BakeOptions& op
                   const FaceId of = s.op.face;
                   const BoundMaterial& bm = baker.materials[baker.material_of(of, baker.materials.size())];
                   if (colours) {
-                    Rgba c{static_cast<float>(bm.m.base_color_factor[0]), static_cast<float>(bm.m.base_color_factor[1]),
-                           static_cast<float>(bm.m.base_color_factor[2]), static_cast<float>(bm.m.base_color_factor[3])};
+                    Rgba c{static_cast<float>(bm.m.base_color_factor[0]),
+                           static_cast<float>(bm.m.base_color_factor[1]),
+                           static_cast<float>(bm.m.base_color_factor[2]),
+                           static_cast<float>(bm.m.base_color_factor[3])};
                     if (bm.base) {
                       const Rgba t = bm.base.sample(s.uv, jx, jy);
                       for (int k = 0; k < 4; ++k) c[k] *= t[k];
@@ -754,14 +790,18 @@ Result<BakeResult> bake_appearance(const BakeInput& input, const BakeOptions& op
                       const auto& rc = (*input.raw_corners)[of];
                       const auto& b = s.op.barycentric;
                       for (int k = 0; k < 4; ++k)
-                        c[k] *= static_cast<float>(baker.attr.color0[rc[0]][k] * b[0] + baker.attr.color0[rc[1]][k] * b[1] +
+                        c[k] *= static_cast<float>(baker.attr.color0[rc[0]][k] * b[0] +
+                                                   baker.attr.color0[rc[1]][k] * b[1] +
                                                    baker.attr.color0[rc[2]][k] * b[2]);
                     }
                     // One material for all: alpha as the output's mode reads it, each input keeping its look.
                     float alpha = c[3];
-                    if (bm.m.alpha_mode == AlphaMode::opaque || opaque_out) alpha = 1;
-                    else if (bm.m.alpha_mode == AlphaMode::mask) alpha = alpha >= bm.m.alpha_cutoff ? 1.0f : 0.0f;
-                    else if (mask_out) alpha = alpha >= 0.5f ? 1.0f : 0.0f;
+                    if (bm.m.alpha_mode == AlphaMode::opaque || opaque_out)
+                      alpha = 1;
+                    else if (bm.m.alpha_mode == AlphaMode::mask)
+                      alpha = alpha >= bm.m.alpha_cutoff ? 1.0f : 0.0f;
+                    else if (mask_out)
+                      alpha = alpha >= 0.5f ? 1.0f : 0.0f;
                     for (int k = 0; k < 3; ++k) acc_base[k] += c[k];
                     acc_base[3] += alpha;
                     double rough = bm.m.roughness_factor, metal = bm.m.metallic_factor, occl = 1;
@@ -812,14 +852,16 @@ Result<BakeResult> bake_appearance(const BakeInput& input, const BakeOptions& op
               const double inv = 1.0 / mapped;
               if (colours) {
                 std::uint8_t* pb = &base_color.pixels[4 * texel];
-                for (int k = 0; k < 3; ++k) pb[k] = bake_detail::linear_to_srgb8(static_cast<float>(acc_base[k] * inv));
+                for (int k = 0; k < 3; ++k)
+                  pb[k] = bake_detail::linear_to_srgb8(static_cast<float>(acc_base[k] * inv));
                 pb[3] = bake_detail::unorm8(static_cast<float>(acc_base[3] * inv));
                 std::uint8_t* po = &orm.pixels[3 * texel];
                 for (int k = 0; k < 3; ++k) po[k] = bake_detail::unorm8(static_cast<float>(acc_orm[k] * inv));
                 if (has_emissive) {
                   std::uint8_t* pe = &emissive.pixels[3 * texel];
                   for (int k = 0; k < 3; ++k)
-                    pe[k] = bake_detail::linear_to_srgb8(static_cast<float>(acc_em[k] * inv / baker.emissive_scale));
+                    pe[k] = bake_detail::linear_to_srgb8(
+                        static_cast<float>(acc_em[k] * inv / baker.emissive_scale));
                 }
               }
               for (std::size_t l = 0; l < acc_n.size(); ++l) {
@@ -867,7 +909,8 @@ Result<BakeResult> bake_appearance(const BakeInput& input, const BakeOptions& op
   m.roughness_factor = 1;
   m.alpha_mode = baker.alpha_mode;
   m.alpha_cutoff = 0.5;
-  for (const BoundMaterial& b : baker.materials) m.double_sided = m.double_sided || (b.used && b.m.double_sided);
+  for (const BoundMaterial& b : baker.materials)
+    m.double_sided = m.double_sided || (b.used && b.m.double_sided);
   auto atlas_texture = [](int image) {
     TextureRef r;
     r.image = image;
@@ -913,7 +956,8 @@ Result<BakeResult> bake_appearance(const BakeInput& input, const BakeOptions& op
   result.warnings = baker.warnings;
   for (const auto& [key, tex] : baker.textures)
     if (tex->width() == 0)
-      result.warnings.push_back("image " + std::to_string(key.first) + " could not be sampled (empty or malformed)");
+      result.warnings.push_back("image " + std::to_string(key.first) +
+                                " could not be sampled (empty or malformed)");
   result.seconds = std::chrono::duration<double>(Clock::now() - t_start).count();
   return result;
 }

@@ -23,16 +23,16 @@
 
 #include "core/appearance.h"
 #include "core/mesh.h"
-#include "core/vec2.h"
 #include "core/status.h"
+#include "core/vec2.h"
 
 namespace pdemesh {
 
 // ---- atlas ------------------------------------------------------------------------------------
 
 struct AtlasOptions {
-  int size = 1024;   // atlas width = height in texels (a power of two, 64..4096)
-  int gutter = 4;    // texels of dilated border around every chart (>= 2^m keeps m mip levels clean)
+  int size = 1024;  // atlas width = height in texels (a power of two, 64..4096)
+  int gutter = 4;   // texels of dilated border around every chart (>= 2^m keeps m mip levels clean)
 };
 
 // Where one base face lies in the atlas: UV = origin + bary[1] * axis_u + bary[2] * axis_v
@@ -49,8 +49,8 @@ struct Atlas {
   int gutter = 0;
   std::vector<ChartPlacement> faces;  // per base face
   std::size_t charts = 0;
-  std::size_t paired_faces = 0;       // base faces sharing a square chart with a neighbour
-  double texel_utilisation = 0;       // fraction of atlas texels inside some face
+  std::size_t paired_faces = 0;  // base faces sharing a square chart with a neighbour
+  double texel_utilisation = 0;  // fraction of atlas texels inside some face
   // UV of a point of base face f given by its barycentric weights (of f's corners, in order).
   Vec2 uv(FaceId f, const std::array<double, 3>& bary) const;
 };
@@ -62,10 +62,10 @@ Result<Atlas> build_atlas(const TriangleMesh& base, const AtlasOptions& options 
 // (so each copy has one UV), with the level's own vertex normals and tangents (the frame the
 // normal map of this level is baked in; written as TANGENT so viewers need not recompute it).
 struct TexturedLevel {
-  TriangleMesh mesh;                          // positions, faces (same order as the level), normals
-  std::vector<Vec2> uv;                       // per vertex of mesh (TEXCOORD_0)
-  std::vector<std::array<float, 4>> tangents; // per vertex: xyz unit, w = +-1 (glTF TANGENT)
-  std::vector<VertexId> level_vertex;         // per vertex of mesh: the level vertex it copies
+  TriangleMesh mesh;                           // positions, faces (same order as the level), normals
+  std::vector<Vec2> uv;                        // per vertex of mesh (TEXCOORD_0)
+  std::vector<std::array<float, 4>> tangents;  // per vertex: xyz unit, w = +-1 (glTF TANGENT)
+  std::vector<VertexId> level_vertex;          // per vertex of mesh: the level vertex it copies
 };
 
 // `level`: a level of ResampleResult (face t of level k lies in base face t >> 2k); `origins`:
@@ -92,7 +92,7 @@ struct BakeOptions {
   // triangle; the source textures are filtered at the texel's footprint either way). Changed from
   // a fixed 2: at 4096^2 (bunny_hr: 222 texels a face) 4 samples cost 4x and change nothing visible.
   int supersample = 0;
-  bool normal_maps = true;      // one tangent-space normal map per level (not for the finest, see below)
+  bool normal_maps = true;  // one tangent-space normal map per level (not for the finest, see below)
   // A level whose faces are already this many times the original's needs no normal map: its own
   // geometry carries the shading (saves a map the size of the atlas for the finest level).
   double normal_map_face_ratio = 1.0;
@@ -101,7 +101,7 @@ struct BakeOptions {
   // normal maps cost twice the colour maps (bunny_hr levels 0-4: 3.8 of 7.3 s CPU), while 2048^2
   // still gives the original's faces ~55 texels each.
   int normal_map_size = 2048;
-  int threads = 0;              // 0 = all cores
+  int threads = 0;  // 0 = all cores
 };
 
 struct BakeInput {
@@ -117,7 +117,7 @@ struct BakeInput {
 };
 
 struct BakedMapFigures {
-  std::string name;              // "base_color", "orm", "emissive", "normal_level_<k>"
+  std::string name;  // "base_color", "orm", "emissive", "normal_level_<k>"
   std::size_t texels_written = 0;
   std::size_t texels_empty = 0;  // inside charts but mapping nowhere (filled by dilation)
   double seconds = 0;
@@ -136,7 +136,7 @@ struct BakeResult {
   // empty: a level's file sets it to its own map (same UVs, glTF TANGENT semantics: bitangent =
   // cross(normal, tangent) * w, pointing up the image).
   std::vector<int> normal_map;
-  bool has_vertex_colors = false;   // the input had COLOR_0 (baked into the base colour)
+  bool has_vertex_colors = false;  // the input had COLOR_0 (baked into the base colour)
   std::vector<BakedMapFigures> maps;
   std::vector<std::string> warnings;
   double seconds = 0;

@@ -9,7 +9,9 @@ namespace pdemesh::bake_detail {
 namespace {
 
 float srgb_decode(float c) { return c <= 0.04045f ? c / 12.92f : std::pow((c + 0.055f) / 1.055f, 2.4f); }
-float srgb_encode(float l) { return l <= 0.0031308f ? l * 12.92f : 1.055f * std::pow(l, 1.0f / 2.4f) - 0.055f; }
+float srgb_encode(float l) {
+  return l <= 0.0031308f ? l * 12.92f : 1.055f * std::pow(l, 1.0f / 2.4f) - 0.055f;
+}
 
 struct Tables {
   std::array<float, 256> to_linear{};
@@ -21,7 +23,8 @@ struct Tables {
     for (int i = 0; i < 256; ++i) to_linear[i] = srgb_decode(static_cast<float>(i) / 255.0f);
     to_srgb.resize(kSteps + 1);
     for (int i = 0; i <= kSteps; ++i)
-      to_srgb[i] = static_cast<std::uint8_t>(std::lround(srgb_encode(static_cast<float>(i) / kSteps) * 255.0f));
+      to_srgb[i] =
+          static_cast<std::uint8_t>(std::lround(srgb_encode(static_cast<float>(i) / kSteps) * 255.0f));
   }
 };
 
@@ -32,8 +35,7 @@ const Tables& tables() { return kTables; }
 
 int wrap(int i, int n, TextureWrap mode) {
   switch (mode) {
-    case TextureWrap::clamp_to_edge:
-      return std::clamp(i, 0, n - 1);
+    case TextureWrap::clamp_to_edge: return std::clamp(i, 0, n - 1);
     case TextureWrap::mirrored_repeat: {
       const int period = 2 * n;
       int m = i % period;
@@ -101,8 +103,8 @@ SourceTexture::SourceTexture(const Image& image, bool srgb) : srgb_(srgb) {
         std::uint8_t* q = &dst.rgba[4 * (static_cast<std::size_t>(y) * dst.width + x)];
         for (int c = 0; c < 4; ++c) {
           if (srgb_ && c < 3) {
-            const float l = 0.25f * (tab.to_linear[p[0][c]] + tab.to_linear[p[1][c]] + tab.to_linear[p[2][c]] +
-                                     tab.to_linear[p[3][c]]);
+            const float l = 0.25f * (tab.to_linear[p[0][c]] + tab.to_linear[p[1][c]] +
+                                     tab.to_linear[p[2][c]] + tab.to_linear[p[3][c]]);
             q[c] = linear_to_srgb8(l);
           } else {
             q[c] = static_cast<std::uint8_t>((p[0][c] + p[1][c] + p[2][c] + p[3][c] + 2) / 4);
@@ -123,18 +125,23 @@ Rgba SourceTexture::fetch(const Level& level, int x, int y) const {
   return {p[0] / 255.0f, p[1] / 255.0f, p[2] / 255.0f, p[3] / 255.0f};
 }
 
-Rgba SourceTexture::bilinear(const Level& level, double u, double v, TextureWrap wrap_s, TextureWrap wrap_t) const {
+Rgba SourceTexture::bilinear(const Level& level, double u, double v, TextureWrap wrap_s,
+                             TextureWrap wrap_t) const {
   const double x = u * level.width - 0.5, y = v * level.height - 0.5;
   const double fx0 = std::floor(x), fy0 = std::floor(y);
   // Coordinates far outside [0, 1] (a repeating texture) stay exact in int after reduction.
   const double big = 1 << 30;
-  const int ix = static_cast<int>(std::clamp(fx0, -big, big)), iy = static_cast<int>(std::clamp(fy0, -big, big));
+  const int ix = static_cast<int>(std::clamp(fx0, -big, big)),
+            iy = static_cast<int>(std::clamp(fy0, -big, big));
   const float ax = static_cast<float>(x - fx0), ay = static_cast<float>(y - fy0);
   // Inside the image no wrap mode changes anything (and wrap() divides).
   int x0 = ix, x1 = ix + 1, y0 = iy, y1 = iy + 1;
-  if (ix < 0 || ix + 1 >= level.width) x0 = wrap(ix, level.width, wrap_s), x1 = wrap(ix + 1, level.width, wrap_s);
-  if (iy < 0 || iy + 1 >= level.height) y0 = wrap(iy, level.height, wrap_t), y1 = wrap(iy + 1, level.height, wrap_t);
-  const Rgba a = fetch(level, x0, y0), b = fetch(level, x1, y0), c = fetch(level, x0, y1), d = fetch(level, x1, y1);
+  if (ix < 0 || ix + 1 >= level.width)
+    x0 = wrap(ix, level.width, wrap_s), x1 = wrap(ix + 1, level.width, wrap_s);
+  if (iy < 0 || iy + 1 >= level.height)
+    y0 = wrap(iy, level.height, wrap_t), y1 = wrap(iy + 1, level.height, wrap_t);
+  const Rgba a = fetch(level, x0, y0), b = fetch(level, x1, y0), c = fetch(level, x0, y1),
+             d = fetch(level, x1, y1);
   Rgba r;
   for (int k = 0; k < 4; ++k) {
     const float top = a[k] + (b[k] - a[k]) * ax, bottom = c[k] + (d[k] - c[k]) * ax;

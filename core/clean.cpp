@@ -26,8 +26,8 @@ constexpr int kMaxRepairRounds = 4;
 using topology_detail::compute_bbox;
 using topology_detail::corner_of;
 using topology_detail::DisjointSets;
-using topology_detail::has_repeated_index;
 using topology_detail::HalfEdge;
+using topology_detail::has_repeated_index;
 using topology_detail::sorted_half_edges;
 
 // Keeps the faces not marked in `drop` and the vertices they use (in their old order).
@@ -423,8 +423,8 @@ Result<CleanResult> clean_mesh(const TriangleMesh& raw, const CleanOptions& opti
   };
   if (!options.repair_non_manifold && (topo.non_manifold_edges > 0 || topo.non_manifold_vertices > 0)) {
     return make_error(ErrorKind::cannot_process, "non_manifold",
-                      "the mesh has " + std::to_string(topo.non_manifold_edges) +
-                          " non-manifold edges and " + std::to_string(topo.non_manifold_vertices) +
+                      "the mesh has " + std::to_string(topo.non_manifold_edges) + " non-manifold edges and " +
+                          std::to_string(topo.non_manifold_vertices) +
                           " non-manifold vertices and repair is off");
   }
   for (int round = 0; round < kMaxRepairRounds && needs_repair(topo); ++round) {

@@ -18,9 +18,9 @@
 namespace pdemesh {
 
 struct CleanOptions {
-  double weld_tolerance = 0;         // relative to the bbox diagonal; 0 = identical positions (bitwise, -0 == 0)
-  bool repair_non_manifold = true;   // split non-manifold edges/vertices; false = error if any
-  bool orient = true;                // make orientation consistent per component
+  double weld_tolerance = 0;  // relative to the bbox diagonal; 0 = identical positions (bitwise, -0 == 0)
+  bool repair_non_manifold = true;  // split non-manifold edges/vertices; false = error if any
+  bool orient = true;               // make orientation consistent per component
   // Drop triangles with area below (1e-9 * bbox diagonal)^2 / 2 (SOURCES.md's definition). Off by
   // default: on scanned meshes (the dragon has 14.5k of them) removing them opens holes and changes
   // the topology that later stages must preserve; decimation collapses them instead.
@@ -28,24 +28,24 @@ struct CleanOptions {
 };
 
 struct CleanReport {
-  std::size_t raw_vertices = 0;                   // positions in the input
-  std::size_t raw_faces = 0;                      // triangles in the input
-  std::size_t raw_repeated_index_faces = 0;       // of those, with a repeated index as indexed
-  std::size_t vertices = 0;                       // in the cleaned mesh (after splitting)
-  std::size_t faces = 0;                          // in the cleaned mesh
-  std::size_t welded_vertices = 0;                // input positions merged into another one
-  std::size_t unreferenced_vertices_removed = 0;  // welded vertices used by no kept face
-  std::size_t degenerate_faces_removed = 0;       // repeated index after welding (+ zero area if asked)
-  std::size_t zero_area_faces = 0;                // found (kept unless remove_zero_area_faces)
-  std::size_t duplicate_faces_removed = 0;        // same three vertices as an earlier face
-  std::size_t non_manifold_edges = 0;             // as found after welding, before repair
-  std::size_t non_manifold_vertices = 0;          // as found after welding, before repair
-  std::size_t orientation_conflict_edges = 0;     // as found: edges whose two faces disagree
-  std::size_t vertices_split = 0;                 // copies added to make vertices manifold
-  std::size_t faces_removed_for_non_manifold = 0; // last resort when splitting did not suffice
-  std::size_t faces_flipped = 0;                  // to make orientation consistent
-  std::size_t edges_cut_for_orientation = 0;      // non-orientable components cut open
-  int repair_rounds = 0;                          // split/orient passes run (0 for a clean mesh)
+  std::size_t raw_vertices = 0;                    // positions in the input
+  std::size_t raw_faces = 0;                       // triangles in the input
+  std::size_t raw_repeated_index_faces = 0;        // of those, with a repeated index as indexed
+  std::size_t vertices = 0;                        // in the cleaned mesh (after splitting)
+  std::size_t faces = 0;                           // in the cleaned mesh
+  std::size_t welded_vertices = 0;                 // input positions merged into another one
+  std::size_t unreferenced_vertices_removed = 0;   // welded vertices used by no kept face
+  std::size_t degenerate_faces_removed = 0;        // repeated index after welding (+ zero area if asked)
+  std::size_t zero_area_faces = 0;                 // found (kept unless remove_zero_area_faces)
+  std::size_t duplicate_faces_removed = 0;         // same three vertices as an earlier face
+  std::size_t non_manifold_edges = 0;              // as found after welding, before repair
+  std::size_t non_manifold_vertices = 0;           // as found after welding, before repair
+  std::size_t orientation_conflict_edges = 0;      // as found: edges whose two faces disagree
+  std::size_t vertices_split = 0;                  // copies added to make vertices manifold
+  std::size_t faces_removed_for_non_manifold = 0;  // last resort when splitting did not suffice
+  std::size_t faces_flipped = 0;                   // to make orientation consistent
+  std::size_t edges_cut_for_orientation = 0;       // non-orientable components cut open
+  int repair_rounds = 0;                           // split/orient passes run (0 for a clean mesh)
 };
 
 struct CleanResult {

@@ -27,13 +27,16 @@ Result<DecimateResult> decimate(const TriangleMesh& original, const DecimateOpti
     return make_error(ErrorKind::invalid_option, "decimate_bad_option", "min_quality must lie in [0, 1]");
   }
   if (!(options.max_normal_change_deg > 0 && options.max_normal_change_deg <= 180)) {
-    return make_error(ErrorKind::invalid_option, "decimate_bad_option", "max_normal_change_deg must lie in (0, 180]");
+    return make_error(ErrorKind::invalid_option, "decimate_bad_option",
+                      "max_normal_change_deg must lie in (0, 180]");
   }
   if (!(options.max_original_normal_deviation_deg > 0 && options.max_original_normal_deviation_deg <= 180)) {
-    return make_error(ErrorKind::invalid_option, "decimate_bad_option", "max_original_normal_deviation_deg must lie in (0, 180]");
+    return make_error(ErrorKind::invalid_option, "decimate_bad_option",
+                      "max_original_normal_deviation_deg must lie in (0, 180]");
   }
   if (!(options.boundary_corner_deg > 0 && options.boundary_corner_deg <= 180)) {
-    return make_error(ErrorKind::invalid_option, "decimate_bad_option", "boundary_corner_deg must lie in (0, 180]");
+    return make_error(ErrorKind::invalid_option, "decimate_bad_option",
+                      "boundary_corner_deg must lie in (0, 180]");
   }
   if (options.threads < 0) {
     return make_error(ErrorKind::invalid_option, "decimate_bad_option", "threads must be >= 0");
@@ -44,7 +47,8 @@ Result<DecimateResult> decimate(const TriangleMesh& original, const DecimateOpti
   BigVector<Vec3> split_normals;
   const BigVector<Vec3>* normals = &split_normals;
   const int threads = resolve_thread_count(options.threads);
-  const bool split = options.split_min_faces > 0 && threads >= 2 && original.faces.size() >= options.split_min_faces &&
+  const bool split = options.split_min_faces > 0 && threads >= 2 &&
+                     original.faces.size() >= options.split_min_faces &&
                      decimate_in_halves(original, options, threads, result, split_normals);
   if (!split) {
     result = DecimateResult{};
@@ -52,7 +56,8 @@ Result<DecimateResult> decimate(const TriangleMesh& original, const DecimateOpti
     if (Status s = dec->build(); !s.ok()) return s.error();
     std::size_t target = options.target_faces;
     if (target == 0) {
-      target = std::max<std::size_t>(original.faces.size() / 300, 100 + 50 * static_cast<std::size_t>(std::max(0, dec->total_genus())));
+      target = std::max<std::size_t>(original.faces.size() / 300,
+                                     100 + 50 * static_cast<std::size_t>(std::max(0, dec->total_genus())));
     }
     target = std::min(target, original.faces.size());
     result.target_faces = target;

@@ -24,7 +24,7 @@ struct DecimateOptions {
   // removed vertex are already worse, their worst Q is the floor instead (a collapse never makes
   // the local minimum worse), so sliver-rich scans still decimate.
   double min_quality = 0.25;
-  double max_normal_change_deg = 60;    // a face around v may turn by at most this much per collapse
+  double max_normal_change_deg = 60;  // a face around v may turn by at most this much per collapse
   // A face created by a collapse must also stay within this angle of each of its corners' original
   // (area-weighted) vertex normals: the per-collapse bound alone lets normals drift over many
   // collapses. 180 switches the test off.
@@ -69,7 +69,7 @@ struct DecimateResult {
   // Original vertex id -> base vertex id at the root of its tree (kInvalidId only for vertices
   // used by no face, which are dropped).
   std::vector<VertexId> forest_root_base;
-  int freezing_levels = 0;                     // levels that performed at least one collapse (max over components)
+  int freezing_levels = 0;  // levels that performed at least one collapse (max over components)
   std::vector<std::size_t> collapses_per_level;  // summed over components, level 1 first
   std::string stop_reason;  // "target_reached" | "no_legal_collapse" (some component could go no further)
   struct Refusals {
@@ -96,7 +96,7 @@ struct DecimateResult {
   double normal_bound_used_deg = 0;           // largest per-collapse normal bound used (degrees)
   double original_normal_bound_used_deg = 0;  // largest original-normal bound used (degrees)
   std::size_t relaxed_collapses = 0;
-  std::size_t components = 0;       // connected components decimated (each kept)
+  std::size_t components = 0;  // connected components decimated (each kept)
   // Split decimation (DecimateOptions::split_min_faces): 2 when the input was decimated in two
   // halves, else 1; the halves' seam vertices; the faces of the glued halves that the final
   // one-piece pass started from. freezing_levels and collapses_per_level then count the halves'
@@ -104,7 +104,7 @@ struct DecimateResult {
   std::size_t halves = 1;
   std::size_t seam_vertices = 0;
   std::size_t seam_pass_faces = 0;
-  std::size_t target_faces = 0;     // the target actually used (after choosing the default)
+  std::size_t target_faces = 0;  // the target actually used (after choosing the default)
   double seconds = 0;
 };
 

@@ -51,8 +51,8 @@ struct RelaxedStage {
   // (what "flipped" means for the base mesh), so thin parts (the dragon's claws) cannot fold.
   double max_original_normal_deviation_deg;
 };
-constexpr RelaxedStage kRelaxedStages[] = {{0.15, 0, 0},  {0.08, 0, 0},  {0.04, 0, 0},   {0.02, 0, 0},
-                                           {0.01, 0, 0},  {0.0, 0, 0},   {0.0, 90, 0},   {0.0, 120, 120},
+constexpr RelaxedStage kRelaxedStages[] = {{0.15, 0, 0},    {0.08, 0, 0},   {0.04, 0, 0}, {0.02, 0, 0},
+                                           {0.01, 0, 0},    {0.0, 0, 0},    {0.0, 90, 0}, {0.0, 120, 120},
                                            {0.0, 120, 150}, {0.0, 120, 180}};
 
 // std heap functions build a max-heap; this "greater" order turns it into a min-heap.
@@ -97,21 +97,26 @@ Status Decimator::build() {
   const std::size_t nf = fr_.size();
   if (nf == 0) return make_error(ErrorKind::invalid_input, "decimate_empty_input", "the mesh has no faces");
   if (nf * 3 >= kNone / 2) {
-    return make_error(ErrorKind::invalid_input, "decimate_too_many_faces", "the mesh has too many faces to decimate");
+    return make_error(ErrorKind::invalid_input, "decimate_too_many_faces",
+                      "the mesh has too many faces to decimate");
   }
   for (const Vec3& p : pos_) {
     if (!std::isfinite(p.x) || !std::isfinite(p.y) || !std::isfinite(p.z)) {
-      return make_error(ErrorKind::invalid_input, "decimate_non_finite_position", "a vertex position is NaN or infinite");
+      return make_error(ErrorKind::invalid_input, "decimate_non_finite_position",
+                        "a vertex position is NaN or infinite");
     }
   }
   std::vector<std::uint32_t> offset(nv + 1, 0);
   for (const FaceRecord& r : fr_) {
     const Triangle& t = r.t;
     for (VertexId x : t) {
-      if (x >= nv) return make_error(ErrorKind::invalid_input, "decimate_index_out_of_range", "a face names a vertex that does not exist");
+      if (x >= nv)
+        return make_error(ErrorKind::invalid_input, "decimate_index_out_of_range",
+                          "a face names a vertex that does not exist");
     }
     if (t[0] == t[1] || t[1] == t[2] || t[0] == t[2]) {
-      return make_error(ErrorKind::invalid_input, "decimate_degenerate_face", "a face repeats a vertex (clean the mesh first)");
+      return make_error(ErrorKind::invalid_input, "decimate_degenerate_face",
+                        "a face repeats a vertex (clean the mesh first)");
     }
     for (VertexId x : t) ++offset[x + 1];
   }
@@ -139,10 +144,12 @@ Status Decimator::build() {
         }
       }
       if (same + reverse > 2) {
-        return make_error(ErrorKind::invalid_input, "decimate_non_manifold_edge", "an edge has more than two faces (clean the mesh first)");
+        return make_error(ErrorKind::invalid_input, "decimate_non_manifold_edge",
+                          "an edge has more than two faces (clean the mesh first)");
       }
       if (same > 1) {
-        return make_error(ErrorKind::invalid_input, "decimate_inconsistent_orientation", "two faces on an edge disagree in orientation (clean the mesh first)");
+        return make_error(ErrorKind::invalid_input, "decimate_inconsistent_orientation",
+                          "two faces on an edge disagree in orientation (clean the mesh first)");
       }
       twin(out[i]) = reverse == 1 ? found : kNone;
       any_boundary = any_boundary || reverse == 0;
@@ -168,7 +175,8 @@ Status Decimator::build() {
     }
     gather_out(x, out_x_);
     if (out_x_.size() != offset[x + 1] - offset[x]) {
-      return make_error(ErrorKind::invalid_input, "decimate_non_manifold_vertex", "the faces around a vertex do not form one fan (clean the mesh first)");
+      return make_error(ErrorKind::invalid_input, "decimate_non_manifold_vertex",
+                        "the faces around a vertex do not form one fan (clean the mesh first)");
     }
     valence_[x] = static_cast<std::uint32_t>(out_x_.size() + (is_boundary(x) ? 1 : 0));
   }
@@ -253,7 +261,8 @@ Status Decimator::build() {
 double Decimator::curvature(std::size_t face1, std::size_t face2) const {
   const std::size_t k = normals_u_.size();
   double c = 0;
-  for (std::size_t i = 0; i < k; ++i) c = std::max(c, 1.0 - std::max(gram_[i * k + face1], gram_[i * k + face2]));
+  for (std::size_t i = 0; i < k; ++i)
+    c = std::max(c, 1.0 - std::max(gram_[i * k + face1], gram_[i * k + face2]));
   return 0.5 * c;
 }
 
@@ -271,7 +280,8 @@ bool Decimator::push_best(VertexId x) {
   // gives the same values as computing each product where it is used.
   gram_.resize(k * k);
   for (std::size_t i = 0; i < k; ++i) {
-    for (std::size_t j = i; j < k; ++j) gram_[i * k + j] = gram_[j * k + i] = dot(normals_u_[i], normals_u_[j]);
+    for (std::size_t j = i; j < k; ++j)
+      gram_[i * k + j] = gram_[j * k + i] = dot(normals_u_[i], normals_u_[j]);
   }
   const double deg = valence_[x];
   const double deg2 = deg * deg;
@@ -379,7 +389,8 @@ Refusal Decimator::check(VertexId u, VertexId v, std::uint32_t e1) {
       if (squared_norm(orig_vnormal_[x]) > 0 && dot(orig_vnormal_[x], n) < cos_original) bad_normal = true;
       around += orig_vnormal_[x];
     }
-    if (opt_.max_original_normal_deviation_deg < 180 && squared_norm(around) > 0 && dot(around, n) <= 0) bad_normal = true;
+    if (opt_.max_original_normal_deviation_deg < 180 && squared_norm(around) > 0 && dot(around, n) <= 0)
+      bad_normal = true;
   }
   if (bad_normal) return Refusal::normal;
 
@@ -492,7 +503,7 @@ void Decimator::collapse(VertexId u, VertexId v, std::uint32_t e1) {
 // valence >= 3, no interior edge joins two boundary vertices and the new faces pass the same
 // original-normal tests as a collapse. No vertex moves, so the forest is untouched.
 bool Decimator::try_flip(std::uint32_t e1) {
-  constexpr double kMinGain = 1e-3;  // ignore flips that improve Q by rounding noise
+  constexpr double kMinGain = 1e-3;       // ignore flips that improve Q by rounding noise
   constexpr double kRoundingBand = 1e-9;  // far above the rounding of Q (a few 1e-16)
   if (!face_alive_[e1 / 3]) return false;
   const std::uint32_t e2 = twin(e1);
@@ -519,7 +530,8 @@ bool Decimator::try_flip(std::uint32_t e1) {
   if (dot(m1, m2) < cos_flip_) return false;
   // The old pair's bend is only measured between faces whose normals mean something.
   if (q1 >= kSliverQuality && q2 >= kSliverQuality && dot(nrm(f1), nrm(f2)) < cos_flip_) return false;
-  const Vec3 mean_old = normalized(triangle_normal_unnormalized(pa, pb, pc) + triangle_normal_unnormalized(pb, pa, pd));
+  const Vec3 mean_old =
+      normalized(triangle_normal_unnormalized(pa, pb, pc) + triangle_normal_unnormalized(pb, pa, pd));
   if (dot(m1, mean_old) < cos_flip_ || dot(m2, mean_old) < cos_flip_) return false;
   for (const auto& [n, x, y, z] : {std::tuple{m1, a, d, c}, std::tuple{m2, b, c, d}}) {
     Vec3 around;
@@ -617,7 +629,9 @@ std::size_t Decimator::flip_sweep(const std::vector<VertexId>& vertices, bool re
 
 void Decimator::run(std::size_t target_total, DecimateResult& result) {
   cos_normal_ = std::cos(opt_.max_normal_change_deg * kPi / 180.0);
-  cos_original_ = opt_.max_original_normal_deviation_deg >= 180 ? -2.0 : std::cos(opt_.max_original_normal_deviation_deg * kPi / 180.0);
+  cos_original_ = opt_.max_original_normal_deviation_deg >= 180
+                      ? -2.0
+                      : std::cos(opt_.max_original_normal_deviation_deg * kPi / 180.0);
   cos_corner_ = opt_.boundary_corner_deg >= 180 ? -2.0 : std::cos(opt_.boundary_corner_deg * kPi / 180.0);
   cos_flip_ = opt_.flip_max_dihedral_deg > 0 ? std::cos(opt_.flip_max_dihedral_deg * kPi / 180.0) : 1.0;
 
@@ -632,9 +646,9 @@ void Decimator::run(std::size_t target_total, DecimateResult& result) {
     // The target is shared in proportion to face counts; rounding to nearest keeps the sum close.
     const std::size_t share_faces =
         share_faces_of_vertex_.empty() ? comp.faces : share_faces_of_vertex_[comp_vertices[ci].front()];
-    comp.target = static_cast<std::size_t>(std::llround(static_cast<double>(target_total * share_scale_) *
-                                                        static_cast<double>(share_faces) /
-                                                        static_cast<double>(total_faces)));
+    comp.target = static_cast<std::size_t>(
+        std::llround(static_cast<double>(target_total * share_scale_) * static_cast<double>(share_faces) /
+                     static_cast<double>(total_faces)));
     comp.target = std::max<std::size_t>(comp.target, 1);
     heap_.clear();
     deferred_.clear();
@@ -666,7 +680,8 @@ void Decimator::run(std::size_t target_total, DecimateResult& result) {
         cos_normal_ = std::cos(normal_deg_ * kPi / 180.0);
         original_deg_ = std::max(original_deg_, st.max_original_normal_deviation_deg);
         cos_original_ = original_deg_ >= 180 ? -2.0 : std::cos(original_deg_ * kPi / 180.0);
-        result.original_normal_bound_used_deg = std::max(result.original_normal_bound_used_deg, original_deg_);
+        result.original_normal_bound_used_deg =
+            std::max(result.original_normal_bound_used_deg, original_deg_);
         result.quality_floor_used = std::min(result.quality_floor_used, min_quality_);
         result.normal_bound_used_deg = std::max(result.normal_bound_used_deg, normal_deg_);
         ++level_id_;
@@ -763,8 +778,8 @@ void Decimator::assemble(DecimateResult& result) const {
   for (std::size_t f = 0; f < fr_.size(); ++f) {
     if (!face_alive_[f]) continue;
     const Triangle& t = tri(f);
-    result.base_mesh.faces.push_back(
-        Triangle{result.original_to_base[t[0]], result.original_to_base[t[1]], result.original_to_base[t[2]]});
+    result.base_mesh.faces.push_back(Triangle{result.original_to_base[t[0]], result.original_to_base[t[1]],
+                                              result.original_to_base[t[2]]});
     if (triangle_quality(pos_[t[0]], pos_[t[1]], pos_[t[2]]) < opt_.min_quality) ++result.low_quality_faces;
   }
   result.collapsed_into = collapsed_into_;

@@ -35,9 +35,9 @@ namespace {
 constexpr std::size_t kHalfTargetScale = 16;
 
 struct Half {
-  TriangleMesh mesh;                  // the half's faces on its own vertex ids
-  std::vector<VertexId> to_global;    // half vertex -> original vertex
-  std::vector<std::uint8_t> pinned;   // per half vertex: on the seam
+  TriangleMesh mesh;                 // the half's faces on its own vertex ids
+  std::vector<VertexId> to_global;   // half vertex -> original vertex
+  std::vector<std::uint8_t> pinned;  // per half vertex: on the seam
   std::unique_ptr<Decimator> dec;
   DecimateResult result;
   bool built = false;
@@ -112,7 +112,8 @@ void cut_half(const TriangleMesh& original, const std::vector<std::uint8_t>& sid
     i = j;
   }
   h.mesh.positions.resize(h.to_global.size());
-  for (std::size_t l = 0; l < h.to_global.size(); ++l) h.mesh.positions[l] = original.positions[h.to_global[l]];
+  for (std::size_t l = 0; l < h.to_global.size(); ++l)
+    h.mesh.positions[l] = original.positions[h.to_global[l]];
 }
 
 struct UnionFind {
@@ -230,10 +231,12 @@ bool decimate_in_halves(const TriangleMesh& original, const DecimateOptions& opt
     for (VertexId x = 0; x < nv; ++x) loop_count += on_boundary[x] && loops.find(x) == x;
     const long edges = static_cast<long>((3 * nf + boundary_half_edges) / 2);
     const long chi = static_cast<long>(used_vertices) - edges + static_cast<long>(nf);
-    return static_cast<int>((2 * static_cast<long>(component_count) - chi - static_cast<long>(loop_count)) / 2);
+    return static_cast<int>((2 * static_cast<long>(component_count) - chi - static_cast<long>(loop_count)) /
+                            2);
   };
   std::size_t target = options.target_faces;
-  if (target == 0) target = std::max<std::size_t>(nf / 300, 100 + 50 * static_cast<std::size_t>(std::max(0, genus())));
+  if (target == 0)
+    target = std::max<std::size_t>(nf / 300, 100 + 50 * static_cast<std::size_t>(std::max(0, genus())));
   target = std::min(target, nf);
 
   parallel_for(2, threads, [&](std::size_t p) {
@@ -265,7 +268,8 @@ bool decimate_in_halves(const TriangleMesh& original, const DecimateOptions& opt
     }
   }
   merged.positions.resize(merged_to_global.size());
-  for (std::size_t m = 0; m < merged_to_global.size(); ++m) merged.positions[m] = original.positions[merged_to_global[m]];
+  for (std::size_t m = 0; m < merged_to_global.size(); ++m)
+    merged.positions[m] = original.positions[merged_to_global[m]];
   DecimateResult seam_result;
   seam_result.quality_floor_used = options.min_quality;
   seam_result.normal_bound_used_deg = options.max_normal_change_deg;
@@ -296,7 +300,8 @@ bool decimate_in_halves(const TriangleMesh& original, const DecimateOptions& opt
   result.collapsed_into.assign(nv, kNone);
   for (const Half& h : halves) {
     for (std::size_t l = 0; l < h.to_global.size(); ++l) {
-      if (h.result.collapsed_into[l] != kNone) result.collapsed_into[h.to_global[l]] = h.to_global[h.result.collapsed_into[l]];
+      if (h.result.collapsed_into[l] != kNone)
+        result.collapsed_into[h.to_global[l]] = h.to_global[h.result.collapsed_into[l]];
     }
   }
   for (std::size_t m = 0; m < merged_to_global.size(); ++m) {

@@ -25,7 +25,8 @@ constexpr int kMoveRounds = 3;
 // the pass cap only bounds the work on pathological inputs.
 // corner_normal: per base vertex, its unit original normal; a flip must not create a face that
 // opposes the sum of its corners' normals (the collapses guarantee the same, see Decimator::check).
-std::size_t flip_for_quality(TriangleMesh& mesh, double max_dihedral_deg, const std::vector<Vec3>& corner_normal) {
+std::size_t flip_for_quality(TriangleMesh& mesh, double max_dihedral_deg,
+                             const std::vector<Vec3>& corner_normal) {
   if (!(max_dihedral_deg > 0)) return 0;
   constexpr int kMaxPasses = 20;
   constexpr double kMinGain = 1e-3;  // ignore flips that improve Q by rounding noise
@@ -261,8 +262,8 @@ double TreeMover::region_error(std::uint32_t b, double limit_sq, double stop_sq)
 }
 
 std::size_t TreeMover::round(DecimateResult& r) {
-  constexpr double kKeepMinQ = 0.5;   // above this, trading some of the fan's worst Q for its mean is fine
-  constexpr double kMinGain = 1e-3;   // score gain below rounding noise is no gain
+  constexpr double kKeepMinQ = 0.5;  // above this, trading some of the fan's worst Q for its mean is fine
+  constexpr double kMinGain = 1e-3;  // score gain below rounding noise is no gain
   constexpr std::size_t kFidelityTries = 8;  // best-scoring candidates tried against the error bound
   // Rounding allowance of the score bound (Q of a face never exceeds 1 by more than rounding).
   constexpr double kScoreSlack = 1e-9;
@@ -289,7 +290,7 @@ std::size_t TreeMover::round(DecimateResult& r) {
     if (on_boundary_[b] || !dirty_[b]) continue;
     dirty_[b] = 0;
     const VertexId current = r.base_to_original[b];
-    auto fan_corners = [&](std::uint32_t f, const Vec3& at, Vec3 (&c)[3]) {
+    auto fan_corners = [&](std::uint32_t f, const Vec3& at, Vec3(&c)[3]) {
       for (int k = 0; k < 3; ++k) c[k] = base.faces[f][k] == b ? at : base.positions[base.faces[f][k]];
     };
     auto fan_shape = [&](const Vec3& at, double& min_q, double& mean_q) {
@@ -364,7 +365,8 @@ std::size_t TreeMover::round(DecimateResult& r) {
     // until it is large enough for that (the usual case: 188 of 249 on bunny_hr); only when the
     // first candidate fails is the current error needed exactly, for the others.
     constexpr double kInf = std::numeric_limits<double>::infinity();
-    constexpr double kStopSlack = 1e-9;  // the stop test is squared; the decision is re-checked as the bound is computed
+    constexpr double kStopSlack =
+        1e-9;  // the stop test is squared; the decision is re-checked as the bound is computed
     load_fan(P[scored[0].candidate]);
     const double first = std::sqrt(region_error(b, kInf));
     load_fan(P[current]);
@@ -406,10 +408,11 @@ std::size_t TreeMover::round(DecimateResult& r) {
 
 }  // namespace
 
-void improve_base(const TriangleMesh& original, const DecimateOptions& options, const BigVector<Vec3>& normals,
-                  DecimateResult& result) {
+void improve_base(const TriangleMesh& original, const DecimateOptions& options,
+                  const BigVector<Vec3>& normals, DecimateResult& result) {
   std::vector<Vec3> corner_normal(result.base_to_original.size());
-  for (std::size_t b = 0; b < corner_normal.size(); ++b) corner_normal[b] = normals[result.base_to_original[b]];
+  for (std::size_t b = 0; b < corner_normal.size(); ++b)
+    corner_normal[b] = normals[result.base_to_original[b]];
   result.quality_flips = flip_for_quality(result.base_mesh, options.flip_max_dihedral_deg, corner_normal);
   if (options.move_within_trees) {
     const double cos_normal = std::cos(options.max_normal_change_deg * kPi / 180.0);
@@ -422,9 +425,11 @@ void improve_base(const TriangleMesh& original, const DecimateOptions& options, 
       const std::size_t moved = mover.round(result);
       result.tree_moves += moved;
       if (moved == 0) break;
-      for (std::size_t b = 0; b < corner_normal.size(); ++b) corner_normal[b] = normals[result.base_to_original[b]];
+      for (std::size_t b = 0; b < corner_normal.size(); ++b)
+        corner_normal[b] = normals[result.base_to_original[b]];
       before = result.base_mesh.faces;
-      result.quality_flips += flip_for_quality(result.base_mesh, options.flip_max_dihedral_deg, corner_normal);
+      result.quality_flips +=
+          flip_for_quality(result.base_mesh, options.flip_max_dihedral_deg, corner_normal);
       mover.faces_changed(before, result.base_mesh.faces);
     }
   }

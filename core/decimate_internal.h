@@ -60,8 +60,7 @@ void find_forest_roots(const std::vector<std::uint8_t>& used, DecimateResult& re
 
 class Decimator {
  public:
-  Decimator(const TriangleMesh& mesh, const DecimateOptions& options)
-      : pos_(mesh.positions), opt_(options) {
+  Decimator(const TriangleMesh& mesh, const DecimateOptions& options) : pos_(mesh.positions), opt_(options) {
     fr_.resize(mesh.faces.size());
     for (std::size_t f = 0; f < fr_.size(); ++f) fr_[f].t = mesh.faces[f];
   }
@@ -172,9 +171,9 @@ class Decimator {
   // sweep is a chain of dependent loads (twin after twin), and the candidates' weights and tests
   // then read the corners, normal, freeze level and refusal stamps of the same faces.
   struct alignas(64) FaceRecord {
-    Triangle t;                                     // corners; half-edge 3f + i runs t[i] -> t[i + 1]
+    Triangle t;                                    // corners; half-edge 3f + i runs t[i] -> t[i + 1]
     std::uint32_t opp[3] = {kNone, kNone, kNone};  // twin half-edges, kNone on the boundary
-    std::uint32_t frozen = 0;                       // level id that froze this face's edges
+    std::uint32_t frozen = 0;                      // level id that froze this face's edges
     // Per half-edge: stamp of u + 1 when the collapse from(h) -> to(h) was refused.
     std::uint32_t refused[3] = {};
     Vec3 n;  // unit normal
@@ -214,8 +213,8 @@ class Decimator {
   std::uint32_t mark_id_ = 0;
   std::vector<std::uint32_t> waiting_;  // per vertex: level id when it was put on deferred_
   BigVector<Candidate> heap_;
-  Candidate pushed_{};  // the entry push_best pushed last
-  std::vector<VertexId> deferred_;      // vertices whose candidates were all frozen this level
+  Candidate pushed_{};              // the entry push_best pushed last
+  std::vector<VertexId> deferred_;  // vertices whose candidates were all frozen this level
   std::vector<VertexId> waiting_list_;
   std::uint32_t level_id_ = 1;
   std::vector<std::uint32_t> comp_of_;  // per vertex
@@ -227,7 +226,7 @@ class Decimator {
   double original_deg_ = 90;   // the original-normal bound of the current stage
   std::size_t stage_ = 0;      // next entry of kRelaxedStages
   double cos_normal_ = 0.5;
-  double opt_cos_normal_ = 0.5;      // the options' own bounds, for well-shaped regions
+  double opt_cos_normal_ = 0.5;  // the options' own bounds, for well-shaped regions
   double opt_cos_original_ = 0.0;
   double cos_original_ = 0.0;
   double cos_corner_ = -1.0;
@@ -247,7 +246,7 @@ class Decimator {
   std::vector<VertexId> ring_f_;
   std::vector<std::uint32_t> out_f_;
   double cos_flip_ = 1.0;
-  std::vector<std::uint8_t> pinned_;  // per vertex (empty: none); see pin()
+  std::vector<std::uint8_t> pinned_;   // per vertex (empty: none); see pin()
   std::size_t share_total_faces_ = 0;  // see share_targets(); 0: this mesh's own face count
   std::size_t share_scale_ = 1;
   std::vector<std::size_t> share_faces_of_vertex_;
@@ -261,7 +260,7 @@ bool decimate_in_halves(const TriangleMesh& original, const DecimateOptions& opt
 
 // The base flips (DecimateOptions::flip_max_dihedral_deg) and, with move_within_trees, the rounds
 // of tree moves, each followed by base flips; `normals` are the original vertex normals.
-void improve_base(const TriangleMesh& original, const DecimateOptions& options, const BigVector<Vec3>& normals,
-                  DecimateResult& result);
+void improve_base(const TriangleMesh& original, const DecimateOptions& options,
+                  const BigVector<Vec3>& normals, DecimateResult& result);
 
 }  // namespace pdemesh::decimate_detail

@@ -67,8 +67,10 @@ Result<GeodesicResult> Solver::run(const SurfacePoint& src, const GeodesicOption
   };
   if (s.kind == SurfacePoint::Kind::edge) {
     if (s.edge_a >= nv || s.edge_b >= nv || !(s.t >= 0 && s.t <= 1)) return bad_source();
-    if (s.t <= 0) s = SurfacePoint::at_vertex(s.edge_a);
-    else if (s.t >= 1) s = SurfacePoint::at_vertex(s.edge_b);
+    if (s.t <= 0)
+      s = SurfacePoint::at_vertex(s.edge_a);
+    else if (s.t >= 1)
+      s = SurfacePoint::at_vertex(s.edge_b);
     else {
       sedge = find_edge(s.edge_a, s.edge_b);
       if (sedge == kInvalidId) return bad_source();
@@ -91,8 +93,8 @@ Result<GeodesicResult> Solver::run(const SurfacePoint& src, const GeodesicOption
     return make_error(ErrorKind::invalid_option, "geodesic_bad_option",
                       "the front method propagates over the whole mesh from a vertex: no targets, "
                       "max_distance or face mask");
-  const bool use_front =
-      options.method == GeodesicMethod::front || (options.method == GeodesicMethod::automatic && whole_from_vertex);
+  const bool use_front = options.method == GeodesicMethod::front ||
+                         (options.method == GeodesicMethod::automatic && whole_from_vertex);
   source_point = s;
 
   // Reset the per-query state where the previous query wrote it (touched vertices and edges
@@ -185,10 +187,10 @@ Result<GeodesicResult> Solver::run(const SurfacePoint& src, const GeodesicOption
     if (is_target[s.vertex]) targets_dirty = true;
     emit(s.vertex);
   } else {
-    const Vec3 sp = s.kind == SurfacePoint::Kind::face
-                        ? pos[faces[sface][0]] * bary[0] + pos[faces[sface][1]] * bary[1] +
-                              pos[faces[sface][2]] * bary[2]
-                        : pos[s.edge_a] * (1 - s.t) + pos[s.edge_b] * s.t;
+    const Vec3 sp =
+        s.kind == SurfacePoint::Kind::face
+            ? pos[faces[sface][0]] * bary[0] + pos[faces[sface][1]] * bary[1] + pos[faces[sface][2]] * bary[2]
+            : pos[s.edge_a] * (1 - s.t) + pos[s.edge_b] * s.t;
     if (s.kind == SurfacePoint::Kind::face) {
       source_faces = {sface, kInvalidId};
     } else {
@@ -198,7 +200,8 @@ Result<GeodesicResult> Solver::run(const SurfacePoint& src, const GeodesicOption
       if (!face_allowed(g)) continue;
       for (int k = 0; k < 3; ++k) {
         offer(faces[g][k], distance(sp, pos[faces[g][k]]), direct_record(kInvalidId));
-        if (face_edges[g][k] != sedge) emit_window_from_point(face_edges[g][k], g, sp, 0.0, kInvalidId, 0.0, 1.0);
+        if (face_edges[g][k] != sedge)
+          emit_window_from_point(face_edges[g][k], g, sp, 0.0, kInvalidId, 0.0, 1.0);
       }
     }
   }

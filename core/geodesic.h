@@ -81,7 +81,7 @@ struct GeodesicResult {
   bool targets_settled = false;  // every requested target has its final distance
   // "exhausted" (front ran out), "targets_settled", "max_distance", "window_cap".
   std::string stop_reason;
-  double settled_distance = 0;  // all vertices with distance <= this are final
+  double settled_distance = 0;         // all vertices with distance <= this are final
   std::size_t windows_created = 0;     // including the pieces made by trimming
   std::size_t windows_propagated = 0;  // windows pushed across a face
   std::size_t windows_peak = 0;        // most windows alive at once (memory driver)
@@ -89,9 +89,9 @@ struct GeodesicResult {
   // reached one without being provably longer (0 in every mesh measured; work, not exactness).
   std::size_t edges_retired = 0;
   std::size_t retire_fallbacks = 0;
-  std::size_t pseudo_sources = 0;      // vertices that restarted the front
-  double seconds = 0;                  // wall time of the propagation
-  std::string method;                  // "windows" or "front": the method that ran
+  std::size_t pseudo_sources = 0;  // vertices that restarted the front
+  double seconds = 0;              // wall time of the propagation
+  std::string method;              // "windows" or "front": the method that ran
 };
 
 // Precomputes the mesh adjacency once (edges, edge->faces, opposite vertices, corner angles,
@@ -136,7 +136,7 @@ class GeodesicSolver {
   // Mesh statistics from the precomputation.
   std::size_t edge_count() const;
   std::size_t boundary_edge_count() const;
-  std::size_t saddle_vertex_count() const;      // interior, angle sum > 2 pi
+  std::size_t saddle_vertex_count() const;         // interior, angle sum > 2 pi
   std::size_t pseudo_source_vertex_count() const;  // saddle + boundary + next to degenerate faces
 
  private:

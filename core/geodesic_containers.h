@@ -202,7 +202,9 @@ class SlotArena {
 
  private:
   static constexpr std::size_t kChunkEntries = kHugePageBytes / sizeof(SlotEntry);  // one huge page
-  static SlotEntry* raw_block(std::size_t bytes) { return static_cast<SlotEntry*>(allocate_huge_pages(bytes)); }
+  static SlotEntry* raw_block(std::size_t bytes) {
+    return static_cast<SlotEntry*>(allocate_huge_pages(bytes));
+  }
   std::vector<SlotEntry*> chunks_, big_;
   std::array<std::vector<SlotEntry*>, kClasses> free_;
   std::size_t chunk_ = 0, used_ = 0;

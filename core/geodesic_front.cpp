@@ -70,11 +70,13 @@ void Solver::front_append(Window w, VertexId known, VertexId known2) {
   const std::uint8_t came_from = static_cast<std::uint8_t>(1 - w.side);
   if (w.b0 <= kEndpointTolerance * len) {
     w.b0 = 0;
-    if (e.v[0] != known && e.v[0] != known2) offer(e.v[0], window_distance(w, 0), window_record(w, came_from));
+    if (e.v[0] != known && e.v[0] != known2)
+      offer(e.v[0], window_distance(w, 0), window_record(w, came_from));
   }
   if (w.b1 >= (1 - kEndpointTolerance) * len) {
     w.b1 = len;
-    if (e.v[1] != known && e.v[1] != known2) offer(e.v[1], window_distance(w, len), window_record(w, came_from));
+    if (e.v[1] != known && e.v[1] != known2)
+      offer(e.v[1], window_distance(w, len), window_record(w, came_from));
   }
   const FaceId f = e.f[w.side];
   if (!face_allowed(f)) return;  // a boundary edge: nothing to cross into
@@ -131,18 +133,21 @@ void Solver::front_trim(const PodVector<std::uint32_t>& ids, double len, PodVect
       const Window& ow = fwin(o.id);
       const double lo = p.b0, hi = std::min(o.b1, p.b1);
       const double rn0 = p.r0, rn1 = hi == p.b1 ? p.r1 : len2(hi - w.sx, w.sy);
-      const double ro0 = lo == o.b0 ? o.r0 : len2(lo - ow.sx, ow.sy), ro1 = hi == o.b1 ? o.r1 : len2(hi - ow.sx, ow.sy);
+      const double ro0 = lo == o.b0 ? o.r0 : len2(lo - ow.sx, ow.sy),
+                   ro1 = hi == o.b1 ? o.r1 : len2(hi - ow.sx, ow.sy);
       Intervals& wins = wins_scratch;
       new_wins(w, ow, lo, hi, rn0, rn1, ro0, ro1, len, wins);
       if (wins.n == 0) {  // o is as short on the whole overlap
-        if (!(p.b1 - hi > min_width)) keep = false;
-        else p.b0 = hi, p.r0 = rn1;
+        if (!(p.b1 - hi > min_width))
+          keep = false;
+        else
+          p.b0 = hi, p.r0 = rn1;
         break;
       }
       if (wins.n != 1) break;
       const double x0 = wins.v[0][0], x1 = wins.v[0][1];
       if (x0 == lo && x1 == hi) {  // p is shorter on the whole overlap
-        if (o.b1 > p.b1) {  // o goes on after p
+        if (o.b1 > p.b1) {         // o goes on after p
           const FrontPiece tail{hi, o.b1, ro1, o.r1, o.id};
           o.b1 = lo, o.r1 = ro0;
           if (!(o.b1 - o.b0 > min_width)) pieces.pop_back();
@@ -170,7 +175,8 @@ void Solver::front_trim(const PodVector<std::uint32_t>& ids, double len, PodVect
   // A piece cut from the left can now start after the next one: the split at sp (front_cross)
   // needs them in order of start again. Rare, and nearly in order: insertion sort.
   for (std::size_t i = 1; i < pieces.size(); ++i)
-    for (std::size_t k = i; k > 0 && pieces[k].b0 < pieces[k - 1].b0; --k) std::swap(pieces[k], pieces[k - 1]);
+    for (std::size_t k = i; k > 0 && pieces[k].b0 < pieces[k - 1].b0; --k)
+      std::swap(pieces[k], pieces[k - 1]);
 }
 
 // The list of edge `eid`, side `side`, crosses its face.
@@ -272,9 +278,11 @@ void Solver::front_cross(std::uint32_t eid, int side) {
       }
       // Only scales of the cone slack: bounds by the triangle inequality do.
       const double reach = std::max(part == 0 ? p.r0 + p.b0 : p.r1 + (len - p.b1), it.rc);
-      const Crossing cr{a2, b2, c2, {it.sx, -it.sy}, {b0 - it.sx, it.sy}, {b1 - it.sx, it.sy}, nd0, nd1, 0, 0, it.rc};
+      const Crossing cr{a2, b2, c2,   {it.sx, -it.sy}, {b0 - it.sx, it.sy}, {b1 - it.sx, it.sy}, nd0, nd1,
+                        0,  0,  it.rc};
       Window child;
-      if (child_across(it.sigma, it.origin, cr, f, ce, edges[ce], p0, p1, part == 0 ? b2 : a2, reach, 0.0, child))
+      if (child_across(it.sigma, it.origin, cr, f, ce, edges[ce], p0, p1, part == 0 ? b2 : a2, reach, 0.0,
+                       child))
         front_append(child, it.window == best_straight ? c : kInvalidId,
                      part == 0 ? (p.b0 == 0 ? e.v[0] : kInvalidId) : (p.b1 == len ? e.v[1] : kInvalidId));
     }

@@ -72,7 +72,7 @@ struct Window {
   double sigma = 0;
   std::uint32_t edge = 0;
   std::uint32_t version = 0;
-  VertexId origin = kInvalidId;     // pseudo-source vertex; kInvalidId: the point source
+  VertexId origin = kInvalidId;  // pseudo-source vertex; kInvalidId: the point source
   std::uint8_t side = 0;
   bool alive = false;
   bool queued = false;  // still to be propagated
@@ -100,9 +100,7 @@ struct FanEntry {
   Vec2 q{};
 };
 
-inline double window_distance(const Window& w, double x) {
-  return w.sigma + len2(x - w.sx, w.sy);
-}
+inline double window_distance(const Window& w, double x) { return w.sigma + len2(x - w.sx, w.sy); }
 inline double window_key(const Window& w) {
   if (w.sx >= w.b0 && w.sx <= w.b1) return w.sigma + w.sy;
   return w.sigma + std::min(len2(w.b0 - w.sx, w.sy), len2(w.b1 - w.sx, w.sy));
@@ -144,7 +142,8 @@ class WindowPool {
   std::size_t size() const { return size_; }
   void clear() { size_ = 0; }
   void push_back(const Window& w) {
-    if ((size_ >> kShift) >= chunks_.size()) chunks_.push_back(static_cast<Window*>(allocate_huge_pages(kChunkBytes)));
+    if ((size_ >> kShift) >= chunks_.size())
+      chunks_.push_back(static_cast<Window*>(allocate_huge_pages(kChunkBytes)));
     Window* slot = &chunks_[size_ >> kShift][size_ & kMask];
     new (slot) Window(w);
     ++size_;
@@ -185,7 +184,7 @@ struct Solver {
   // at y >= 0; every propagated window needs it.
   BigVector<std::array<Vec2, 2>> opp2;
   std::vector<std::uint32_t> vf_offset;
-  BigVector<std::uint32_t> vf_faces;        // vertex -> incident faces
+  BigVector<std::uint32_t> vf_faces;  // vertex -> incident faces
   // Vertex -> incident edges, with the far vertex and the length inline (the edge-graph search
   // then reads one packed list per vertex).
   struct VertexEdge {
@@ -223,7 +222,7 @@ struct Solver {
   std::array<FaceId, 2> source_faces{kInvalidId, kInvalidId};
   BigVector<double> dist;
   BigVector<Record> rec;
-  BigVector<double> event_key;  // key of the latest pseudo-source event pushed per vertex
+  BigVector<double> event_key;       // key of the latest pseudo-source event pushed per vertex
   std::vector<std::uint8_t> pseudo;  // effective pseudo-source flag (mesh flags + face mask)
   std::vector<std::uint8_t> is_target;
   std::vector<VertexId> targets_set;  // the flags set in is_target, cleared by the next query
@@ -268,7 +267,7 @@ struct Solver {
   bool targets_only = false;
   std::vector<double> target_ub;
   std::size_t ellipse_first = 0;  // off_every_ellipse: the target tried first
-  BigVector<double> graph_dist;  // edge-graph search scratch, reset through graph_touched
+  BigVector<double> graph_dist;   // edge-graph search scratch, reset through graph_touched
   std::vector<VertexId> graph_touched;
   std::vector<std::pair<double, VertexId>> graph_queue;  // its heap, kept for the capacity
   std::size_t alive_windows = 0;
@@ -279,12 +278,9 @@ struct Solver {
   // For a face known to exist and be usable.
   bool mask_allows(FaceId f) const {
     switch (mask) {
-      case Mask::none:
-        return true;
-      case Mask::dense:
-        return (*allowed)[f] != 0;
-      case Mask::list:
-        return fstamp[f] == face_stamp;
+      case Mask::none: return true;
+      case Mask::dense: return (*allowed)[f] != 0;
+      case Mask::list: return fstamp[f] == face_stamp;
     }
     return true;
   }
@@ -338,7 +334,9 @@ struct Solver {
     return dominated(w, window_distance(w, w.b0), window_distance(w, w.b1));
   }
   // The same with the window's distances at b0 and b1 given.
-  bool dominated(const Window& w, double d0, double d1) const { return dominated(edges[w.edge], w.b0, w.b1, d0, d1); }
+  bool dominated(const Window& w, double d0, double d1) const {
+    return dominated(edges[w.edge], w.b0, w.b1, d0, d1);
+  }
   // The same for the piece [b0, b1] of a window on e.
   bool dominated(const Edge& e, double b0, double b1, double d0, double d1) const {
     const double tol = kTrimTolerance * (d0 + d1 + e.length);
@@ -354,8 +352,8 @@ struct Solver {
     heap.push({window_key(windows[id]), id, windows[id].version});
   }
   inline std::uint32_t new_window(const Window& w);
-  [[gnu::always_inline]] inline void splice_entries(std::uint32_t edge, std::uint32_t first, std::uint32_t stop,
-                                                    const std::vector<ReplEntry>& repl);
+  [[gnu::always_inline]] inline void splice_entries(std::uint32_t edge, std::uint32_t first,
+                                                    std::uint32_t stop, const std::vector<ReplEntry>& repl);
   inline double target_bound();
   inline bool beyond_bounds(double key);
   void seed_target_bounds(VertexId source);
@@ -364,7 +362,8 @@ struct Solver {
   bool off_every_ellipse(const Window& w, double key);
   void propagate_window(std::uint32_t id);
   inline void find_gaps(std::uint32_t id, const Window& w, Crossing& cr) const;
-  inline bool child_window(const Window& w, const Crossing& cr, FaceId f, std::uint32_t ce_id, Window& child) const;
+  inline bool child_window(const Window& w, const Crossing& cr, FaceId f, std::uint32_t ce_id,
+                           Window& child) const;
   void retire_passed_edges(double front);
   inline double field_bound(std::uint32_t e) const;
 
@@ -383,7 +382,7 @@ struct Solver {
   // A piece that crosses, with its window's geometry (the window's slot is freed before the
   // children are made, so that they take slots that are still in cache).
   struct FrontItem {
-    std::uint32_t id;     // in front_pieces
+    std::uint32_t id;  // in front_pieces
     std::uint32_t window;
     double nd0, nd1, rc;  // distances from the source to the window's ends and to c
     double sx, sy, sigma;
@@ -397,13 +396,13 @@ struct Solver {
   std::vector<std::uint32_t> front_fifo;  // lists that may cross (edge * 2 + side)
   std::size_t front_fifo_next = 0;
   std::vector<VertexId> front_reemit;  // settled pseudo-sources that got shorter
-  bool front_mode = false;  // offer() and emit() work the front method's way
+  bool front_mode = false;             // offer() and emit() work the front method's way
   PodVector<FrontItem> front_items;
   // The lists' links, by window id: apart from the windows (64 bytes each), so that walking a list
   // reads a few packed words instead of missing the cache at every window.
   std::vector<std::uint32_t> front_next;
   std::vector<std::array<double, 2>> front_r;  // per window id: FrontPiece's r0, r1 for the whole window
-  PodVector<std::uint32_t> front_ids;  // front_cross() scratch
+  PodVector<std::uint32_t> front_ids;          // front_cross() scratch
   PodVector<FrontPiece> front_pieces, front_repl;
 
   // The front method's windows: few are alive at once (those waiting in lists), so a flat pool
@@ -439,12 +438,14 @@ inline bool Solver::start_face(const Record& r, WalkFace& wf) const {
   for (int k = 0; k < 3; ++k) {
     const VertexId v = faces[f0][k];
     wf.c[k] = v;
-    if (v == e.v[0]) wf.p[k] = {0, 0};
-    else if (v == e.v[1]) wf.p[k] = {e.length, 0};
-    else wf.p[k] = {o.x, r.start_side == r.window_side ? o.y : -o.y};
+    if (v == e.v[0])
+      wf.p[k] = {0, 0};
+    else if (v == e.v[1])
+      wf.p[k] = {e.length, 0};
+    else
+      wf.p[k] = {o.x, r.start_side == r.window_side ? o.y : -o.y};
   }
   return true;
 }
-
 
 }  // namespace pdemesh::geodesic

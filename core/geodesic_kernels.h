@@ -28,7 +28,8 @@ constexpr double kBoundMargin = 1e-14;
 // given in the window's frame, `reach` is a bound of the distance from the source to the child
 // edge's ends (the slack's scale).
 inline bool child_across(double sigma, VertexId origin, const Crossing& cr, FaceId f, std::uint32_t ce_id,
-                         const Edge& ce, Vec2 p0, Vec2 p1, Vec2 third, double reach, double cone_slack, Window& child) {
+                         const Edge& ce, Vec2 p0, Vec2 p1, Vec2 third, double reach, double cone_slack,
+                         Window& child) {
   const Vec2 s = cr.s, d0 = cr.d0, d1 = cr.d1;
   const Vec2 q = p1 - p0;
   double lo = 0, hi = 1;
@@ -57,7 +58,8 @@ inline bool child_across(double sigma, VertexId origin, const Crossing& cr, Face
     clip(-sgn * cross2(e, p0 - at), -sgn * cross2(e, q), 0.0);
     const double wlo = lo, whi = hi;
     lo = keep_lo, hi = keep_hi;
-    if (whi > wlo && wlo <= hi + kMinWidth && whi >= lo - kMinWidth) lo = std::min(lo, wlo), hi = std::max(hi, whi);
+    if (whi > wlo && wlo <= hi + kMinWidth && whi >= lo - kMinWidth)
+      lo = std::min(lo, wlo), hi = std::max(hi, whi);
   };
   if (cr.gap0) widen(d0, cr.e0, s + d0, false);
   if (cr.gap1) widen(d1, cr.e1, s + d1, true);
@@ -71,8 +73,10 @@ inline bool child_across(double sigma, VertexId origin, const Crossing& cr, Face
   // source is behind the child edge as seen from there.
   const double f_side = cross2(uq, third - p0);
   double sy_signed = cross2(uq, sc);
-  if (std::abs(f_side) <= kDegenerateArea * ql * ql) sy_signed = std::abs(sy_signed);
-  else if (f_side < 0) sy_signed = -sy_signed;
+  if (std::abs(f_side) <= kDegenerateArea * ql * ql)
+    sy_signed = std::abs(sy_signed);
+  else if (f_side < 0)
+    sy_signed = -sy_signed;
   if (sy_signed < -kConeSlack * reach) return false;
   child.edge = ce_id;
   child.b0 = lo * ce.length;
@@ -129,7 +133,8 @@ inline bool child_across(double sigma, VertexId origin, const Crossing& cr, Face
     const double c = 1 - kTrimTolerance;
     const double s_lo = slope(lo, n.sx, rn0, -1.0) - c * slope(hi, o.sx, ro1, 1.0);
     const double s_hi = slope(hi, n.sx, rn1, 1.0) - c * slope(lo, o.sx, ro0, -1.0);
-    const double g0 = dn0 - c * do0 + kTrimTolerance * edge_len, g1 = dn1 - c * do1 + kTrimTolerance * edge_len;
+    const double g0 = dn0 - c * do0 + kTrimTolerance * edge_len,
+                 g1 = dn1 - c * do1 + kTrimTolerance * edge_len;
     const double width = hi - lo;
     // Lowest value of a function with end values ga, gb over [lo, hi] and slope in [sl, sh].
     auto lowest = [width](double ga, double gb, double sl, double sh) {
@@ -144,8 +149,10 @@ inline bool child_across(double sigma, VertexId origin, const Crossing& cr, Face
       return;
     }
     g_lo = g0, g_hi = g1;
-    if (s_lo > 2 * kTrimTolerance) monotone = 1;
-    else if (s_hi < -2 * kTrimTolerance) monotone = -1;
+    if (s_lo > 2 * kTrimTolerance)
+      monotone = 1;
+    else if (s_hi < -2 * kTrimTolerance)
+      monotone = -1;
   }
   std::array<double, 16> xs{lo, hi};
   int count = 2;
@@ -268,9 +275,10 @@ inline bool child_across(double sigma, VertexId origin, const Crossing& cr, Face
 }
 
 // The same, computing those distances.
-inline void new_wins(const Window& n, const Window& o, double lo, double hi, double edge_len, Intervals& kept) {
-  new_wins(n, o, lo, hi, len2(lo - n.sx, n.sy), len2(hi - n.sx, n.sy), len2(lo - o.sx, o.sy), len2(hi - o.sx, o.sy),
-           edge_len, kept);
+inline void new_wins(const Window& n, const Window& o, double lo, double hi, double edge_len,
+                     Intervals& kept) {
+  new_wins(n, o, lo, hi, len2(lo - n.sx, n.sy), len2(hi - n.sx, n.sy), len2(lo - o.sx, o.sy),
+           len2(hi - o.sx, o.sy), edge_len, kept);
 }
 
 }  // namespace

@@ -234,7 +234,8 @@ void Solver::build_fans() {
     // boundary vertex has one).
     FaceId start = vf_faces[vf_offset[v]];
     VertexId first = kInvalidId;
-    for (std::uint32_t i = vf_offset[v]; i < vf_offset[v + 1] && first == kInvalidId && (vflags[v] & kBoundary); ++i) {
+    for (std::uint32_t i = vf_offset[v];
+         i < vf_offset[v + 1] && first == kInvalidId && (vflags[v] & kBoundary); ++i) {
       const FaceId g = vf_faces[i];
       for (VertexId x : faces[g])
         if (x != v && face_across(g, v, x) == kInvalidId) start = g, first = x;

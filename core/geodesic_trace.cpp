@@ -190,8 +190,7 @@ Result<std::vector<SurfacePoint>> Solver::trace(VertexId target) const {
   for (std::size_t guard = 0; guard <= pos.size() + 1; ++guard) {
     const Record& r = rec[cur];
     switch (r.kind) {
-      case Record::source:
-        return path;
+      case Record::source: return path;
       case Record::direct:
         if (r.origin == kInvalidId) {
           path.push_back(source_point);
@@ -205,8 +204,7 @@ Result<std::vector<SurfacePoint>> Solver::trace(VertexId target) const {
         if (r.origin == kInvalidId) return path;
         cur = r.origin;
         continue;
-      case Record::none:
-        break;
+      case Record::none: break;
     }
     if (r.kind == Record::window || r.kind == Record::none) {
       return make_error(ErrorKind::internal, "geodesic_trace_failed",

@@ -70,8 +70,8 @@ bool Solver::distinct_directions(VertexId v, const Record& a, const Record& b) c
   // The same record twice (adjacent pieces of one trimmed window both reach v, or a pseudo-source
   // offers a neighbour from both faces of their edge): one direction. (When its angle cannot be
   // told, v emits everywhere anyway: emit() needs the angle of its record to limit the shadow.)
-  if (a.kind == b.kind && a.window_side == b.window_side && a.start_side == b.start_side && a.edge == b.edge &&
-      a.origin == b.origin && a.sx == b.sx && a.sy == b.sy)
+  if (a.kind == b.kind && a.window_side == b.window_side && a.start_side == b.start_side &&
+      a.edge == b.edge && a.origin == b.origin && a.sx == b.sx && a.sy == b.sy)
     return false;
   if (!incoming_angle(v, a, ta) || !incoming_angle(v, b, tb)) return true;
   double diff = std::abs(ta - tb);
@@ -109,8 +109,10 @@ void Solver::offer(VertexId v, double d, const Record& r) {
   dist[v] = d;
   rec[v] = r;
   if (front_mode) {
-    if (!front_settled[v]) heap.push({d, v, 0});
-    else if (emit_again) front_reemit.push_back(v);
+    if (!front_settled[v])
+      heap.push({d, v, 0});
+    else if (emit_again)
+      front_reemit.push_back(v);
     return;
   }
   if (is_target[v]) targets_dirty = true;
@@ -222,16 +224,18 @@ FaceId Solver::on_far_edge_line(FaceId g, std::uint32_t far_edge, VertexId v) co
 
 // A window covering edge `edge_id` whose source is the 3D point p of face g (on g's side).
 // t0, t1: the covered part of the edge, as fractions from e.v[0].
-void Solver::emit_window_from_point(std::uint32_t edge_id, FaceId g, const Vec3& p, double sigma, VertexId origin,
-                                    double t0, double t1) {
+void Solver::emit_window_from_point(std::uint32_t edge_id, FaceId g, const Vec3& p, double sigma,
+                                    VertexId origin, double t0, double t1) {
   Window w;
   if (!window_from_point(edge_id, g, p, sigma, origin, t0, t1, w)) return;
-  if (front_mode) front_append(w);
-  else insert(w);
+  if (front_mode)
+    front_append(w);
+  else
+    insert(w);
 }
 
-bool Solver::window_from_point(std::uint32_t edge_id, FaceId g, const Vec3& p, double sigma, VertexId origin, double t0,
-                               double t1, Window& w) const {
+bool Solver::window_from_point(std::uint32_t edge_id, FaceId g, const Vec3& p, double sigma, VertexId origin,
+                               double t0, double t1, Window& w) const {
   const Edge& e = edges[edge_id];
   if (e.length <= tiny_edge || !(t1 - t0 > kMinWidth)) return false;
   const Vec3 a3 = pos[e.v[0]];

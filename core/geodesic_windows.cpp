@@ -216,8 +216,10 @@ void Solver::insert(Window w) {
     windows[id].queued = queued;
     if (queued) {
       // Most windows go in whole: their key is known.
-      if (piece.b0 == w.b0 && piece.b1 == w.b1) heap.push({key, id, windows[id].version});
-      else push_window(id);
+      if (piece.b0 == w.b0 && piece.b1 == w.b1)
+        heap.push({key, id, windows[id].version});
+      else
+        push_window(id);
     }
     repl.push_back({piece.b0, {piece.b1, id}});
     changed = true;
@@ -436,7 +438,8 @@ void Solver::find_gaps(std::uint32_t id, const Window& w, Crossing& cr) const {
   const EdgeSlot& sl = edge_slot[w.edge];
   // The run is sorted by end: w's entry is the first that does not end before it.
   std::uint32_t i = static_cast<std::uint32_t>(
-      std::partition_point(sl.run, sl.run + sl.count, [&](const SlotEntry& en) { return en.b1 < w.b1; }) - sl.run);
+      std::partition_point(sl.run, sl.run + sl.count, [&](const SlotEntry& en) { return en.b1 < w.b1; }) -
+      sl.run);
   if (i == sl.count || sl.run[i].id != id) {
     i = 0;
     while (i < sl.count && sl.run[i].id != id) ++i;
@@ -465,13 +468,16 @@ void Solver::find_gaps(std::uint32_t id, const Window& w, Crossing& cr) const {
 
 // The window that w's rays (its cone, widened by kConeSlack) make on ce_id, one of the two
 // other edges of w's face f; false when they miss it or it is a tiny edge.
-bool Solver::child_window(const Window& w, const Crossing& cr, FaceId f, std::uint32_t ce_id, Window& child) const {
+bool Solver::child_window(const Window& w, const Crossing& cr, FaceId f, std::uint32_t ce_id,
+                          Window& child) const {
   const Edge& e = edges[w.edge];
   const Edge& ce = edges[ce_id];
   if (ce.length <= tiny_edge) return false;
   auto pos2 = [&](VertexId v) { return v == e.v[0] ? cr.a2 : (v == e.v[1] ? cr.b2 : cr.c2); };
   auto dist2 = [&](VertexId v) { return v == e.v[0] ? cr.ra : (v == e.v[1] ? cr.rb : cr.rc); };
-  const Vec2 third = ce.v[0] != e.v[0] && ce.v[1] != e.v[0] ? cr.a2 : (ce.v[0] != e.v[1] && ce.v[1] != e.v[1] ? cr.b2 : cr.c2);
+  const Vec2 third = ce.v[0] != e.v[0] && ce.v[1] != e.v[0]
+                         ? cr.a2
+                         : (ce.v[0] != e.v[1] && ce.v[1] != e.v[1] ? cr.b2 : cr.c2);
   return child_across(w.sigma, w.origin, cr, f, ce_id, ce, pos2(ce.v[0]), pos2(ce.v[1]), third,
                       std::max(dist2(ce.v[0]), dist2(ce.v[1])), kConeSlack, child);
 }
@@ -488,8 +494,8 @@ void Solver::windows_run(const GeodesicOptions& options) {
     const QueueEntry top = heap.top();
     const bool is_vertex = (top.id & kVertexEventBit) != 0;
     const std::uint32_t id = top.id & ~kVertexEventBit;
-    const bool stale = is_vertex ? (top.key != event_key[id])
-                                 : (!windows[id].alive || windows[id].version != top.version);
+    const bool stale =
+        is_vertex ? (top.key != event_key[id]) : (!windows[id].alive || windows[id].version != top.version);
     if (stale) {
       heap.pop();
       continue;

@@ -29,15 +29,18 @@ struct HugePageAllocator {
   };
   HugePageAllocator() = default;
   template <class U>
-  HugePageAllocator(const HugePageAllocator<U, kMinBytes>&) noexcept {}  // NOLINT(google-explicit-constructor)
+  HugePageAllocator(const HugePageAllocator<U, kMinBytes>&) noexcept {
+  }  // NOLINT(google-explicit-constructor)
   T* allocate(std::size_t n) {
     const std::size_t bytes = n * sizeof(T);
-    if (bytes < kMinBytes) return static_cast<T*>(::operator new(bytes, std::align_val_t{alignof(T)}));
+    if (bytes < kMinBytes) return static_cast<T*>(::operator new (bytes, std::align_val_t{alignof(T)}));
     return static_cast<T*>(allocate_huge_pages(bytes));
   }
   void deallocate(T* p, std::size_t n) noexcept {
-    if (n * sizeof(T) < kMinBytes) ::operator delete(p, std::align_val_t{alignof(T)});
-    else std::free(p);
+    if (n * sizeof(T) < kMinBytes)
+      ::operator delete (p, std::align_val_t{alignof(T)});
+    else
+      std::free(p);
   }
   template <class U>
   bool operator==(const HugePageAllocator<U, kMinBytes>&) const noexcept {

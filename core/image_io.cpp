@@ -37,7 +37,8 @@ Error encode_failed(const std::string& what) {
 }
 
 std::uint32_t be32(const std::uint8_t* p) {
-  return std::uint32_t{p[0]} << 24 | std::uint32_t{p[1]} << 16 | std::uint32_t{p[2]} << 8 | std::uint32_t{p[3]};
+  return std::uint32_t{p[0]} << 24 | std::uint32_t{p[1]} << 16 | std::uint32_t{p[2]} << 8 |
+         std::uint32_t{p[3]};
 }
 
 struct PngHeader {
@@ -61,8 +62,10 @@ Result<PngHeader> png_header(std::span<const std::uint8_t> bytes) {
   if (h.width == 0 || h.height == 0 || h.width > 0x7FFFFFFFu || h.height > 0x7FFFFFFFu) {
     return corrupt("the PNG has an invalid size");
   }
-  const bool depth_ok = h.bit_depth == 1 || h.bit_depth == 2 || h.bit_depth == 4 || h.bit_depth == 8 || h.bit_depth == 16;
-  const bool type_ok = h.color_type == 0 || h.color_type == 2 || h.color_type == 3 || h.color_type == 4 || h.color_type == 6;
+  const bool depth_ok =
+      h.bit_depth == 1 || h.bit_depth == 2 || h.bit_depth == 4 || h.bit_depth == 8 || h.bit_depth == 16;
+  const bool type_ok =
+      h.color_type == 0 || h.color_type == 2 || h.color_type == 3 || h.color_type == 4 || h.color_type == 6;
   if (!depth_ok || !type_ok) return corrupt("the PNG has an invalid bit depth or colour type");
   std::size_t pos = 8;
   while (pos + 8 <= bytes.size()) {
@@ -81,7 +84,8 @@ int png_channels(const PngHeader& h) {
   switch (h.color_type) {
     case 0: return h.has_trns ? 2 : 1;
     case 4: return 2;
-    case 2: case 3: return h.has_trns ? 4 : 3;
+    case 2:
+    case 3: return h.has_trns ? 4 : 3;
     default: return 4;
   }
 }
@@ -114,20 +118,22 @@ Status check_image_limits(const ImageInfo& info, const ImageLimits& limits) {
       std::uint64_t{info.width} * info.height > limits.max_pixels) {
     return make_error(ErrorKind::too_large, "image_too_large",
                       "image: " + std::to_string(info.width) + " x " + std::to_string(info.height) +
-                          " pixels is over the limit of " + std::to_string(limits.max_side) + " per side and " +
-                          std::to_string(limits.max_pixels) + " pixels");
+                          " pixels is over the limit of " + std::to_string(limits.max_side) +
+                          " per side and " + std::to_string(limits.max_pixels) + " pixels");
   }
   return Status::success();
 }
 
 namespace {
 
-Result<Image> decode_png(std::span<const std::uint8_t> bytes, const ImageInfo& info, const ImageLimits& limits) {
+Result<Image> decode_png(std::span<const std::uint8_t> bytes, const ImageInfo& info,
+                         const ImageLimits& limits) {
   std::unique_ptr<spng_ctx, SpngFree> ctx(spng_ctx_new(0));
   if (!ctx) throw std::bad_alloc();
   spng_set_image_limits(ctx.get(), limits.max_side, limits.max_side);
   spng_set_chunk_limits(ctx.get(), bytes.size(), kPngChunkCache);
-  if (spng_set_png_buffer(ctx.get(), bytes.data(), bytes.size()) != 0) return corrupt("the PNG cannot be read");
+  if (spng_set_png_buffer(ctx.get(), bytes.data(), bytes.size()) != 0)
+    return corrupt("the PNG cannot be read");
   spng_ihdr ihdr{};
   if (spng_get_ihdr(ctx.get(), &ihdr) != 0 || ihdr.width != info.width || ihdr.height != info.height) {
     return corrupt("the PNG header does not decode");
@@ -194,9 +200,9 @@ Result<Image> decode_jpeg(std::span<const std::uint8_t> bytes, const ImageInfo& 
   image.mime_type = "image/jpeg";
   image.pixels.resize(static_cast<std::size_t>(info.decoded_bytes()));
   // LIMITSCANS: a progressive JPEG with thousands of tiny scans is the CPU form of a bomb.
-  const int rc = tjDecompress2(handle, bytes.data(), static_cast<unsigned long>(bytes.size()), image.pixels.data(),
-                               image.width, 0, image.height, info.channels == 1 ? TJPF_GRAY : TJPF_RGB,
-                               TJFLAG_LIMITSCANS);
+  const int rc = tjDecompress2(handle, bytes.data(), static_cast<unsigned long>(bytes.size()),
+                               image.pixels.data(), image.width, 0, image.height,
+                               info.channels == 1 ? TJPF_GRAY : TJPF_RGB, TJFLAG_LIMITSCANS);
   if (rc != 0 && !(tjGetErrorCode(handle) == TJERR_WARNING && jpeg_ends_complete(bytes))) {
     return corrupt("the JPEG data does not decode");
   }
@@ -205,7 +211,8 @@ Result<Image> decode_jpeg(std::span<const std::uint8_t> bytes, const ImageInfo& 
 
 bool consistent(const Image& image) {
   return image.width > 0 && image.height > 0 && image.channels >= 1 && image.channels <= 4 &&
-         image.pixels.size() == static_cast<std::size_t>(image.width) * static_cast<std::size_t>(image.height) *
+         image.pixels.size() == static_cast<std::size_t>(image.width) *
+                                    static_cast<std::size_t>(image.height) *
                                     static_cast<std::size_t>(image.channels);
 }
 
@@ -258,7 +265,8 @@ Result<Image> decode_image(std::span<const std::uint8_t> bytes, const ImageLimit
     if (!s) return s.error();
     return decode_jpeg(bytes, *info, handle.get());
   } catch (const std::bad_alloc&) {
-    return make_error(ErrorKind::too_large, "image_too_large", "image: not enough memory to decode the image");
+    return make_error(ErrorKind::too_large, "image_too_large",
+                      "image: not enough memory to decode the image");
   }
 }
 
@@ -266,14 +274,16 @@ Result<std::vector<std::uint8_t>> encode_png(const Image& image) {
   if (!consistent(image)) return bad_input("the image to encode has an inconsistent size or channel count");
   std::unique_ptr<spng_ctx, SpngFree> ctx(spng_ctx_new(SPNG_CTX_ENCODER));
   if (!ctx) return encode_failed("the PNG encoder cannot start");
-  static constexpr std::uint8_t kColorType[5] = {0, 0, 4, 2, 6};  // by channel count: grey, grey+alpha, RGB, RGBA
+  static constexpr std::uint8_t kColorType[5] = {0, 0, 4, 2,
+                                                 6};  // by channel count: grey, grey+alpha, RGB, RGBA
   spng_ihdr ihdr{};
   ihdr.width = static_cast<std::uint32_t>(image.width);
   ihdr.height = static_cast<std::uint32_t>(image.height);
   ihdr.bit_depth = 8;
   ihdr.color_type = kColorType[image.channels];
   if (spng_set_option(ctx.get(), SPNG_ENCODE_TO_BUFFER, 1) != 0 || spng_set_ihdr(ctx.get(), &ihdr) != 0 ||
-      spng_encode_image(ctx.get(), image.pixels.data(), image.pixels.size(), SPNG_FMT_PNG, SPNG_ENCODE_FINALIZE) != 0) {
+      spng_encode_image(ctx.get(), image.pixels.data(), image.pixels.size(), SPNG_FMT_PNG,
+                        SPNG_ENCODE_FINALIZE) != 0) {
     return encode_failed("the PNG encoder failed");
   }
   std::size_t size = 0;
@@ -283,7 +293,8 @@ Result<std::vector<std::uint8_t>> encode_png(const Image& image) {
     std::free(buffer);
     return encode_failed("the PNG encoder returned no data");
   }
-  std::vector<std::uint8_t> out(static_cast<const std::uint8_t*>(buffer), static_cast<const std::uint8_t*>(buffer) + size);
+  std::vector<std::uint8_t> out(static_cast<const std::uint8_t*>(buffer),
+                                static_cast<const std::uint8_t*>(buffer) + size);
   std::free(buffer);  // spng_get_png_buffer hands the buffer over, allocated with malloc
   return out;
 }
@@ -291,7 +302,8 @@ Result<std::vector<std::uint8_t>> encode_png(const Image& image) {
 Result<std::vector<std::uint8_t>> encode_jpeg(const Image& image, int quality) {
   if (!consistent(image)) return bad_input("the image to encode has an inconsistent size or channel count");
   if (quality < 1 || quality > 100) return bad_input("JPEG quality must be in 1..100");
-  if (image.width > 65535 || image.height > 65535) return bad_input("JPEG images are at most 65535 pixels a side");
+  if (image.width > 65535 || image.height > 65535)
+    return bad_input("JPEG images are at most 65535 pixels a side");
   std::unique_ptr<void, TjFree> handle(tjInitCompress());
   if (!handle) return encode_failed("the JPEG encoder cannot start");
   const unsigned char* pixels = image.pixels.data();
@@ -313,8 +325,8 @@ Result<std::vector<std::uint8_t>> encode_jpeg(const Image& image, int quality) {
   const int subsampling = format == TJPF_GRAY ? TJSAMP_GRAY : (quality >= 90 ? TJSAMP_444 : TJSAMP_420);
   unsigned char* out = nullptr;
   unsigned long size = 0;
-  const int rc = tjCompress2(handle.get(), pixels, image.width, 0, image.height, format, &out, &size, subsampling,
-                             quality, TJFLAG_ACCURATEDCT);
+  const int rc = tjCompress2(handle.get(), pixels, image.width, 0, image.height, format, &out, &size,
+                             subsampling, quality, TJFLAG_ACCURATEDCT);
   if (rc != 0 || !out) {
     tjFree(out);
     return encode_failed("the JPEG encoder failed");

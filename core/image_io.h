@@ -39,7 +39,9 @@ struct ImageInfo {
   std::uint32_t width = 0;
   std::uint32_t height = 0;
   int channels = 0;
-  std::uint64_t decoded_bytes() const { return std::uint64_t{width} * height * static_cast<std::uint64_t>(channels); }
+  std::uint64_t decoded_bytes() const {
+    return std::uint64_t{width} * height * static_cast<std::uint64_t>(channels);
+  }
 };
 
 // From the magic bytes only (PNG signature, JPEG SOI marker).

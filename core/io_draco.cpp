@@ -66,8 +66,8 @@ bool read_points(const draco::Mesh& dm, const draco::PointAttribute& a, int comp
 
 }  // namespace
 
-Result<DracoMesh> decode_draco(Bytes bytes, const DracoAttributeIds& ids, bool by_type, const ReadLimits& limits,
-                               bool appearance) {
+Result<DracoMesh> decode_draco(Bytes bytes, const DracoAttributeIds& ids, bool by_type,
+                               const ReadLimits& limits, bool appearance) {
   if (bytes.empty()) return invalid("draco_decode_failed", "the Draco data is empty");
   draco::DecoderBuffer buffer;
   buffer.Init(reinterpret_cast<const char*>(bytes.data()), bytes.size());
@@ -126,11 +126,14 @@ Result<DracoMesh> decode_draco(Bytes bytes, const DracoAttributeIds& ids, bool b
                        int components, bool unit_scale) -> bool {
     const draco::PointAttribute* a = find_attribute(dm, id, by_type, draco_type, nth);
     if (!a) {
-      if (id >= 0) out.warnings.push_back(std::string("Draco ") + name + ": attribute id names nothing [draco_bad_attribute]");
+      if (id >= 0)
+        out.warnings.push_back(std::string("Draco ") + name +
+                               ": attribute id names nothing [draco_bad_attribute]");
       return false;
     }
     if (a->num_components() < min_components || !read_points(dm, *a, components, unit_scale, values)) {
-      out.warnings.push_back(std::string("Draco ") + name + ": attribute cannot be read [draco_bad_attribute]");
+      out.warnings.push_back(std::string("Draco ") + name +
+                             ": attribute cannot be read [draco_bad_attribute]");
       return false;
     }
     return true;
@@ -138,10 +141,12 @@ Result<DracoMesh> decode_draco(Bytes bytes, const DracoAttributeIds& ids, bool b
   VertexAttributes& attrs = out.attributes;
   if (attribute("NORMAL", ids.normal, T::NORMAL, 0, 3, 3, false)) {
     attrs.normals.resize(values.size());
-    for (std::size_t i = 0; i < values.size(); ++i) attrs.normals[i] = Vec3{values[i][0], values[i][1], values[i][2]};
+    for (std::size_t i = 0; i < values.size(); ++i)
+      attrs.normals[i] = Vec3{values[i][0], values[i][1], values[i][2]};
   }
   // Tangents have no Draco type of their own: only by glTF id.
-  if (ids.tangent >= 0 && attribute("TANGENT", ids.tangent, T::GENERIC, 0, 4, 4, false)) attrs.tangents = values;
+  if (ids.tangent >= 0 && attribute("TANGENT", ids.tangent, T::GENERIC, 0, 4, 4, false))
+    attrs.tangents = values;
   for (int set = 0; set < 2; ++set) {
     const int id = set == 0 ? ids.texcoord0 : ids.texcoord1;
     if (!attribute(set == 0 ? "TEXCOORD_0" : "TEXCOORD_1", id, T::TEX_COORD, set, 2, 2, true)) continue;
@@ -154,7 +159,8 @@ Result<DracoMesh> decode_draco(Bytes bytes, const DracoAttributeIds& ids, bool b
 }
 
 Result<ReadResult> read_drc(Bytes bytes, const ReadOptions& options) {
-  Result<DracoMesh> decoded = decode_draco(bytes, DracoAttributeIds{}, true, options.limits, options.appearance);
+  Result<DracoMesh> decoded =
+      decode_draco(bytes, DracoAttributeIds{}, true, options.limits, options.appearance);
   if (!decoded) return decoded.error();
   for (Vec3& n : decoded->attributes.normals) {
     const double len = norm(n);
@@ -163,7 +169,8 @@ Result<ReadResult> read_drc(Bytes bytes, const ReadOptions& options) {
   // A raw .drc says nothing of colour spaces; its colours come from PLY/OBJ (8-bit display values),
   // so sRGB, as three.js's DRACOLoader takes them too. glTF's Draco colours are linear already.
   for (std::array<float, 4>& c : decoded->attributes.color0) {
-    for (int k = 0; k < 3; ++k) c[static_cast<std::size_t>(k)] = static_cast<float>(srgb_to_linear(c[static_cast<std::size_t>(k)]));
+    for (int k = 0; k < 3; ++k)
+      c[static_cast<std::size_t>(k)] = static_cast<float>(srgb_to_linear(c[static_cast<std::size_t>(k)]));
   }
   Status s = check_mesh(decoded->mesh, options.limits);
   if (!s) return s.error();

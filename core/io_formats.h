@@ -62,8 +62,8 @@ struct DracoMesh {
 // Decodes one Draco mesh: positions, faces as stored and (when `appearance`) the attributes `ids`
 // names, or with `by_type` (raw .drc) the first NORMAL, COLOR and two TEX_COORD attributes. Shared by
 // .drc and KHR_draco_mesh_compression.
-Result<DracoMesh> decode_draco(Bytes bytes, const DracoAttributeIds& ids, bool by_type, const ReadLimits& limits,
-                               bool appearance);
+Result<DracoMesh> decode_draco(Bytes bytes, const DracoAttributeIds& ids, bool by_type,
+                               const ReadLimits& limits, bool appearance);
 
 // A file that a mesh refers to (glTF buffers and images, OBJ mtllib and map_Kd), read only from
 // inside `dir`: `relative` (percent-decoding already done) must be a relative path without "..",

@@ -37,10 +37,10 @@ namespace pdemesh::io {
 namespace gltf_detail {
 namespace {
 
-constexpr std::uint32_t kGlbMagic = 0x46546C67;      // "glTF"
-constexpr std::uint32_t kChunkJson = 0x4E4F534A;     // "JSON"
-constexpr std::uint32_t kChunkBin = 0x004E4942;      // "BIN\0"
-constexpr std::size_t kMaxNodeDepth = 1024;          // node hierarchy; deeper is a cycle or an attack
+constexpr std::uint32_t kGlbMagic = 0x46546C67;   // "glTF"
+constexpr std::uint32_t kChunkJson = 0x4E4F534A;  // "JSON"
+constexpr std::uint32_t kChunkBin = 0x004E4942;   // "BIN\0"
+constexpr std::size_t kMaxNodeDepth = 1024;       // node hierarchy; deeper is a cycle or an attack
 
 std::uint32_t le32(const std::uint8_t* p) {
   return std::uint32_t{p[0]} | std::uint32_t{p[1]} << 8 | std::uint32_t{p[2]} << 16 |
@@ -53,12 +53,16 @@ std::size_t json_depth(std::string_view text, std::size_t stop_after) {
   bool in_string = false, escaped = false;
   for (char c : text) {
     if (in_string) {
-      if (escaped) escaped = false;
-      else if (c == '\\') escaped = true;
-      else if (c == '"') in_string = false;
+      if (escaped)
+        escaped = false;
+      else if (c == '\\')
+        escaped = true;
+      else if (c == '"')
+        in_string = false;
       continue;
     }
-    if (c == '"') in_string = true;
+    if (c == '"')
+      in_string = true;
     else if (c == '[' || c == '{') {
       max_depth = std::max(max_depth, ++depth);
       if (max_depth > stop_after) return max_depth;
@@ -77,7 +81,8 @@ std::array<double, 16> multiply(const std::array<double, 16>& a, const std::arra
   for (int c = 0; c < 4; ++c) {
     for (int row = 0; row < 4; ++row) {
       double s = 0;
-      for (int k = 0; k < 4; ++k) s += a[static_cast<std::size_t>(k * 4 + row)] * b[static_cast<std::size_t>(c * 4 + k)];
+      for (int k = 0; k < 4; ++k)
+        s += a[static_cast<std::size_t>(k * 4 + row)] * b[static_cast<std::size_t>(c * 4 + k)];
       r[static_cast<std::size_t>(c * 4 + row)] = s;
     }
   }
@@ -354,9 +359,10 @@ Status GltfReader::check_node_forest(const std::vector<std::uint64_t>& roots) {
       const std::size_t child = c.get<std::size_t>();
       if (child == i) return cycle;
       if (parent[child] != kNone) {
-        return invalid("gltf_node_not_a_forest", "glTF: node " + std::to_string(child) +
-                                                     " has more than one parent (the node hierarchy must be a "
-                                                     "set of disjoint trees)");
+        return invalid("gltf_node_not_a_forest",
+                       "glTF: node " + std::to_string(child) +
+                           " has more than one parent (the node hierarchy must be a "
+                           "set of disjoint trees)");
       }
       parent[child] = i;
     }
@@ -372,7 +378,8 @@ Status GltfReader::check_node_forest(const std::vector<std::uint64_t>& roots) {
                      "glTF: the scene lists node " + std::to_string(r) + ", which is another node's child");
     }
     if (listed[r]) {
-      return invalid("gltf_scene_node_repeated", "glTF: the scene lists node " + std::to_string(r) + " twice");
+      return invalid("gltf_scene_node_repeated",
+                     "glTF: the scene lists node " + std::to_string(r) + " twice");
     }
     listed[r] = 1;
   }
@@ -389,9 +396,10 @@ Status check_trs_matrix(const std::array<double, 16>& m) {
   const double det = m[0] * (m[5] * m[10] - m[9] * m[6]) - m[4] * (m[1] * m[10] - m[9] * m[2]) +
                      m[8] * (m[1] * m[6] - m[5] * m[2]);
   if (m[3] != 0 || m[7] != 0 || m[11] != 0 || m[15] != 1 || det == 0) {
-    return invalid("node_matrix_not_trs",
-                   "glTF: a node matrix is not a translation, rotation and scale (its last row is not 0 0 0 1, "
-                   "or it has no inverse)");
+    return invalid(
+        "node_matrix_not_trs",
+        "glTF: a node matrix is not a translation, rotation and scale (its last row is not 0 0 0 1, "
+        "or it has no inverse)");
   }
   return Status::success();
 }
@@ -403,18 +411,21 @@ Result<std::array<double, 16>> GltfReader::local_matrix(const json& node) {
   auto numbers = [&](const char* key, std::size_t n, double* out) -> Status {
     auto it = node.find(key);
     if (it == node.end()) return Status::success();
-    if (!it->is_array() || it->size() != n) return structure(std::string("node ") + key + " has the wrong size");
+    if (!it->is_array() || it->size() != n)
+      return structure(std::string("node ") + key + " has the wrong size");
     for (std::size_t i = 0; i < n; ++i) {
       if (!(*it)[i].is_number()) return structure(std::string("node ") + key + " must hold numbers");
       out[i] = (*it)[i].get<double>();
-      if (!std::isfinite(out[i])) return invalid("non_finite_position", "glTF: a node transform is not finite");
+      if (!std::isfinite(out[i]))
+        return invalid("non_finite_position", "glTF: a node transform is not finite");
     }
     return Status::success();
   };
   // glTF 2.0 3.5.3: a node has a matrix or translation/rotation/scale, never both.
   if (node.contains("matrix")) {
     if (node.contains("translation") || node.contains("rotation") || node.contains("scale")) {
-      return invalid("node_matrix_and_trs", "glTF: a node has both a matrix and translation, rotation or scale");
+      return invalid("node_matrix_and_trs",
+                     "glTF: a node has both a matrix and translation, rotation or scale");
     }
     Status s = numbers("matrix", 16, m.data());
     if (!s) return s.error();
@@ -423,8 +434,8 @@ Result<std::array<double, 16>> GltfReader::local_matrix(const json& node) {
     return m;
   }
   double t[3] = {0, 0, 0}, r[4] = {0, 0, 0, 1}, sc[3] = {1, 1, 1};
-  for (auto [key, n, out] : {std::tuple{"translation", 3, t}, std::tuple{"rotation", 4, r},
-                             std::tuple{"scale", 3, sc}}) {
+  for (auto [key, n, out] :
+       {std::tuple{"translation", 3, t}, std::tuple{"rotation", 4, r}, std::tuple{"scale", 3, sc}}) {
     Status s = numbers(key, static_cast<std::size_t>(n), out);
     if (!s) return s.error();
   }
@@ -438,9 +449,9 @@ Result<std::array<double, 16>> GltfReader::local_matrix(const json& node) {
     return invalid("node_rotation_not_unit", "glTF: a node rotation is not a unit quaternion");
   }
   const double x = r[0], y = r[1], z = r[2], w = r[3];
-  const double rot[9] = {1 - 2 * (y * y + z * z), 2 * (x * y + z * w), 2 * (x * z - y * w),
-                         2 * (x * y - z * w), 1 - 2 * (x * x + z * z), 2 * (y * z + x * w),
-                         2 * (x * z + y * w), 2 * (y * z - x * w), 1 - 2 * (x * x + y * y)};
+  const double rot[9] = {1 - 2 * (y * y + z * z), 2 * (x * y + z * w),     2 * (x * z - y * w),
+                         2 * (x * y - z * w),     1 - 2 * (x * x + z * z), 2 * (y * z + x * w),
+                         2 * (x * z + y * w),     2 * (y * z - x * w),     1 - 2 * (x * x + y * y)};
   for (int c = 0; c < 3; ++c) {
     for (int row = 0; row < 3; ++row) m[static_cast<std::size_t>(c * 4 + row)] = rot[c * 3 + row] * sc[c];
   }
@@ -451,7 +462,8 @@ Result<std::array<double, 16>> GltfReader::local_matrix(const json& node) {
 }
 
 Status GltfReader::visit_node(std::uint64_t index, const std::array<double, 16>& parent, std::size_t depth) {
-  if (depth > kMaxNodeDepth) return invalid("gltf_node_cycle", "glTF: the node hierarchy has a cycle or is too deep");
+  if (depth > kMaxNodeDepth)
+    return invalid("gltf_node_cycle", "glTF: the node hierarchy has a cycle or is too deep");
   const json* node = array_item(root_, "nodes", index);
   if (!node) return reference("a scene refers to a node that does not exist");
   Result<std::array<double, 16>> local = local_matrix(*node);
@@ -489,7 +501,8 @@ Status GltfReader::add_mesh(std::uint64_t index, const std::array<double, 16>& w
   return Status::success();
 }
 
-Status GltfReader::add_primitive(const json& p, const std::array<double, 16>& world, const std::string& where) {
+Status GltfReader::add_primitive(const json& p, const std::array<double, 16>& world,
+                                 const std::string& where) {
   Result<std::optional<std::uint64_t>> mode = get_uint(p, "mode");
   if (!mode) return mode.error();
   const std::uint64_t m = mode->value_or(4);
@@ -507,7 +520,8 @@ Status GltfReader::add_primitive(const json& p, const std::array<double, 16>& wo
   if (ext != p.end() && ext->is_object()) {
     auto d = ext->find("KHR_draco_mesh_compression");
     if (d != ext->end()) {
-      if (!d->is_object()) return invalid("draco_bad_extension", "glTF: the Draco extension must be an object");
+      if (!d->is_object())
+        return invalid("draco_bad_extension", "glTF: the Draco extension must be an object");
       draco = &*d;
     }
   }
@@ -527,9 +541,10 @@ Status GltfReader::add_primitive(const json& p, const std::array<double, 16>& wo
     DracoAttributeIds ids;
     ids.position = static_cast<int>(**position_id);
     if (options_.appearance) {
-      for (auto [name, field] : {std::pair{"NORMAL", &ids.normal}, std::pair{"TANGENT", &ids.tangent},
-                                 std::pair{"TEXCOORD_0", &ids.texcoord0}, std::pair{"TEXCOORD_1", &ids.texcoord1},
-                                 std::pair{"COLOR_0", &ids.color0}}) {
+      for (auto [name, field] :
+           {std::pair{"NORMAL", &ids.normal}, std::pair{"TANGENT", &ids.tangent},
+            std::pair{"TEXCOORD_0", &ids.texcoord0}, std::pair{"TEXCOORD_1", &ids.texcoord1},
+            std::pair{"COLOR_0", &ids.color0}}) {
         Result<std::optional<std::uint64_t>> id = get_uint(*attrs, name);
         if (!id || (*id && **id > 0x7FFFFFFF)) {
           warn(where + ": Draco " + name + " is not an attribute id [draco_bad_extension]");
@@ -544,7 +559,8 @@ Status GltfReader::add_primitive(const json& p, const std::array<double, 16>& wo
     if (!s) return s;
     Result<DracoMesh> decoded = decode_draco(view->data, ids, false, options_.limits, options_.appearance);
     if (!decoded) return decoded.error();
-    s = count_decoded(decoded->mesh.positions.size() * sizeof(Vec3) + decoded->mesh.faces.size() * sizeof(Triangle));
+    s = count_decoded(decoded->mesh.positions.size() * sizeof(Vec3) +
+                      decoded->mesh.faces.size() * sizeof(Triangle));
     if (!s) return s;
     positions = std::move(decoded->mesh.positions);
     faces = std::move(decoded->mesh.faces);
@@ -578,7 +594,8 @@ Status GltfReader::add_primitive(const json& p, const std::array<double, 16>& wo
   return Status::success();
 }
 
-Status GltfReader::read_geometry(const json& p, std::vector<Vec3>& positions, std::vector<Triangle>& faces, std::uint64_t m) {
+Status GltfReader::read_geometry(const json& p, std::vector<Vec3>& positions, std::vector<Triangle>& faces,
+                                 std::uint64_t m) {
   auto attrs = p.find("attributes");
   if (attrs == p.end() || !attrs->is_object()) return structure("a primitive needs attributes");
   Result<std::optional<std::uint64_t>> position_index = get_uint(*attrs, "POSITION");
@@ -610,9 +627,12 @@ Status GltfReader::read_geometry(const json& p, std::vector<Vec3>& positions, st
   const std::size_t n = indices.size();
   // glTF 2.0 3.7.2.1: triangles need a non-zero multiple of 3 vertices, strips and fans at least 3.
   if ((m == 4 && (n == 0 || n % 3 != 0)) || (m != 4 && n < 3)) {
-    return invalid("primitive_count_mode_mismatch",
-                   "glTF: a primitive's index (or vertex) count of " + std::to_string(n) + " does not fit its " +
-                       (m == 4 ? "triangles" : m == 5 ? "triangle strip" : "triangle fan") + " mode");
+    return invalid("primitive_count_mode_mismatch", "glTF: a primitive's index (or vertex) count of " +
+                                                        std::to_string(n) + " does not fit its " +
+                                                        (m == 4   ? "triangles"
+                                                         : m == 5 ? "triangle strip"
+                                                                  : "triangle fan") +
+                                                        " mode");
   }
   auto tri = [&](std::size_t a, std::size_t b, std::size_t c) {
     faces.push_back({static_cast<VertexId>(indices[a]), static_cast<VertexId>(indices[b]),
@@ -622,8 +642,10 @@ Status GltfReader::read_geometry(const json& p, std::vector<Vec3>& positions, st
     for (std::size_t i = 0; i + 2 < n; i += 3) tri(i, i + 1, i + 2);
   } else if (m == 5) {
     for (std::size_t i = 0; i + 2 < n; ++i) {
-      if (i % 2 == 0) tri(i, i + 1, i + 2);
-      else tri(i + 1, i, i + 2);
+      if (i % 2 == 0)
+        tri(i, i + 1, i + 2);
+      else
+        tri(i + 1, i, i + 2);
     }
   } else {
     for (std::size_t i = 1; i + 1 < n; ++i) tri(0, i, i + 1);
@@ -634,8 +656,8 @@ Status GltfReader::read_geometry(const json& p, std::vector<Vec3>& positions, st
 // TEXCOORD_0/1, COLOR_0, NORMAL, TANGENT from accessors, `count` elements each (the primitive's
 // POSITION count). Those in `draco` come from the Draco data instead. An unusable one is left
 // out with a warning; only limits are errors.
-Status GltfReader::read_attributes(const json& p, const std::string& where, std::size_t count, const DracoAttributeIds* draco,
-                       VertexAttributes& out) {
+Status GltfReader::read_attributes(const json& p, const std::string& where, std::size_t count,
+                                   const DracoAttributeIds* draco, VertexAttributes& out) {
   auto attrs = p.find("attributes");
   if (attrs == p.end() || !attrs->is_object()) return Status::success();
   enum Kind { uv0, uv1, color, normal, tangent };
@@ -687,7 +709,8 @@ Status GltfReader::read_attributes(const json& p, const std::string& where, std:
       case uv1: {
         std::vector<Vec2>& uv = w.kind == uv0 ? out.uv0 : out.uv1;
         uv.resize(count);
-        for (std::size_t i = 0; i < count; ++i) uv[i] = Vec2{finite_or(v[2 * i], 0), finite_or(v[2 * i + 1], 0)};
+        for (std::size_t i = 0; i < count; ++i)
+          uv[i] = Vec2{finite_or(v[2 * i], 0), finite_or(v[2 * i + 1], 0)};
         break;
       }
       case color:
@@ -715,7 +738,7 @@ Status GltfReader::read_attributes(const json& p, const std::string& where, std:
 
 template <class T>
 void GltfReader::merge(std::vector<T>& all, const std::vector<T>& part, std::size_t offset, std::size_t n,
-                  const T& fallback) {
+                       const T& fallback) {
   if (part.size() != n) {
     if (!all.empty()) all.resize(offset + n, fallback);
     return;
@@ -725,7 +748,8 @@ void GltfReader::merge(std::vector<T>& all, const std::vector<T>& part, std::siz
 }
 
 void GltfReader::append(const std::vector<Vec3>& positions, const std::vector<Triangle>& faces,
-            const std::array<double, 16>& m, VertexAttributes& attributes, std::uint32_t material) {
+                        const std::array<double, 16>& m, VertexAttributes& attributes,
+                        std::uint32_t material) {
   const VertexId offset = static_cast<VertexId>(mesh_.positions.size());
   for (const Vec3& p : positions) {
     mesh_.positions.push_back({m[0] * p.x + m[4] * p.y + m[8] * p.z + m[12],
@@ -737,8 +761,10 @@ void GltfReader::append(const std::vector<Vec3>& positions, const std::vector<Tr
   // A mirroring transform turns counter-clockwise into clockwise: flip to keep outward normals.
   const bool flip = det < 0;
   for (const Triangle& t : faces) {
-    if (flip) mesh_.faces.push_back({t[0] + offset, t[2] + offset, t[1] + offset});
-    else mesh_.faces.push_back({t[0] + offset, t[1] + offset, t[2] + offset});
+    if (flip)
+      mesh_.faces.push_back({t[0] + offset, t[2] + offset, t[1] + offset});
+    else
+      mesh_.faces.push_back({t[0] + offset, t[1] + offset, t[2] + offset});
   }
   ++primitives_;
   if (!options_.appearance) return;
@@ -780,10 +806,13 @@ Result<ReadResult> read_gltf(Bytes bytes, bool binary, const ReadOptions& option
   std::optional<Bytes> bin;
   if (binary) {
     if (bytes.size() < 12) return invalid("glb_truncated", "GLB: the file is shorter than its header");
-    if (le32(bytes.data()) != kGlbMagic) return invalid("glb_bad_magic", "GLB: the file does not start with 'glTF'");
-    if (le32(bytes.data() + 4) != 2) return unsupported("glb_bad_version", "GLB: only container version 2 is supported");
+    if (le32(bytes.data()) != kGlbMagic)
+      return invalid("glb_bad_magic", "GLB: the file does not start with 'glTF'");
+    if (le32(bytes.data() + 4) != 2)
+      return unsupported("glb_bad_version", "GLB: only container version 2 is supported");
     const std::uint32_t total = le32(bytes.data() + 8);
-    if (total > bytes.size()) return invalid("glb_truncated", "GLB: the file is shorter than its header says");
+    if (total > bytes.size())
+      return invalid("glb_truncated", "GLB: the file is shorter than its header says");
     if (total < bytes.size()) {
       return invalid("glb_length_mismatch", "GLB: the file is longer than the length its header declares");
     }
@@ -796,8 +825,10 @@ Result<ReadResult> read_gltf(Bytes bytes, bool binary, const ReadOptions& option
       if (total - pos < 8) return invalid("glb_chunk_length", "GLB: a chunk header is cut off");
       const std::uint32_t length = le32(bytes.data() + pos);
       const std::uint32_t type = le32(bytes.data() + pos + 4);
-      if (length > total - pos - 8) return invalid("glb_chunk_length", "GLB: a chunk is longer than the file");
-      if (length % 4 != 0) return invalid("glb_chunk_unaligned", "GLB: a chunk length is not a multiple of 4");
+      if (length > total - pos - 8)
+        return invalid("glb_chunk_length", "GLB: a chunk is longer than the file");
+      if (length % 4 != 0)
+        return invalid("glb_chunk_unaligned", "GLB: a chunk length is not a multiple of 4");
       const Bytes chunk = bytes.subspan(pos + 8, length);
       if (first) {
         if (type != kChunkJson) return invalid("glb_no_json", "GLB: the first chunk is not JSON");
@@ -806,7 +837,8 @@ Result<ReadResult> read_gltf(Bytes bytes, bool binary, const ReadOptions& option
       } else if (type == kChunkJson || (type == kChunkBin && bin)) {
         return invalid("glb_duplicate_chunk", "GLB: a JSON or BIN chunk appears twice");
       } else if (type == kChunkBin) {
-        if (index != 1) return invalid("glb_bin_chunk_misplaced", "GLB: the BIN chunk is not the second chunk");
+        if (index != 1)
+          return invalid("glb_bin_chunk_misplaced", "GLB: the BIN chunk is not the second chunk");
         bin = chunk;
       }
       pos += 8 + static_cast<std::size_t>(length);

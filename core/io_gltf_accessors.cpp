@@ -45,17 +45,20 @@ Result<std::vector<std::uint8_t>> decode_base64(std::string_view s) {
 // Bytes per component of a glTF component type; 0 for anything else.
 std::size_t component_size(int ct) {
   switch (ct) {
-    case kByte: case kUnsignedByte: return 1;
-    case kShort: case kUnsignedShort: return 2;
-    case kUnsignedInt: case kFloat: return 4;
+    case kByte:
+    case kUnsignedByte: return 1;
+    case kShort:
+    case kUnsignedShort: return 2;
+    case kUnsignedInt:
+    case kFloat: return 4;
     default: return 0;
   }
 }
 
 // `n` elements of `components` components each, `stride` bytes apart, into out[n * components]
 // (glTF 2.0 3.11 for the normalized ones). The caller has checked every byte range.
-void decode(const std::uint8_t* base, std::uint64_t n, std::uint64_t stride, int ct, bool normalized, int components,
-            double* out) {
+void decode(const std::uint8_t* base, std::uint64_t n, std::uint64_t stride, int ct, bool normalized,
+            int components, double* out) {
   const std::size_t size = component_size(ct);
   for (std::uint64_t i = 0; i < n; ++i) {
     const std::uint8_t* e = base + i * stride;
@@ -63,12 +66,37 @@ void decode(const std::uint8_t* base, std::uint64_t n, std::uint64_t stride, int
       const std::uint8_t* p = e + static_cast<std::size_t>(c) * size;
       double v = 0;
       switch (ct) {
-        case kByte: { std::int8_t x; std::memcpy(&x, p, 1); v = normalized ? std::max(x / 127.0, -1.0) : x; break; }
+        case kByte: {
+          std::int8_t x;
+          std::memcpy(&x, p, 1);
+          v = normalized ? std::max(x / 127.0, -1.0) : x;
+          break;
+        }
         case kUnsignedByte: v = normalized ? p[0] / 255.0 : p[0]; break;
-        case kShort: { std::int16_t x; std::memcpy(&x, p, 2); v = normalized ? std::max(x / 32767.0, -1.0) : x; break; }
-        case kUnsignedShort: { std::uint16_t x; std::memcpy(&x, p, 2); v = normalized ? x / 65535.0 : x; break; }
-        case kUnsignedInt: { std::uint32_t x; std::memcpy(&x, p, 4); v = x; break; }
-        case kFloat: { float x; std::memcpy(&x, p, 4); v = x; break; }
+        case kShort: {
+          std::int16_t x;
+          std::memcpy(&x, p, 2);
+          v = normalized ? std::max(x / 32767.0, -1.0) : x;
+          break;
+        }
+        case kUnsignedShort: {
+          std::uint16_t x;
+          std::memcpy(&x, p, 2);
+          v = normalized ? x / 65535.0 : x;
+          break;
+        }
+        case kUnsignedInt: {
+          std::uint32_t x;
+          std::memcpy(&x, p, 4);
+          v = x;
+          break;
+        }
+        case kFloat: {
+          float x;
+          std::memcpy(&x, p, 4);
+          v = x;
+          break;
+        }
         default: break;
       }
       out[i * static_cast<std::uint64_t>(components) + static_cast<std::uint64_t>(c)] = v;
@@ -114,7 +142,8 @@ Result<std::optional<std::uint64_t>> get_uint(const json& object, const char* ke
     const double d = it->get<double>();
     if (d >= 0 && d == std::floor(d)) {
       // Integers too large for 64 bits arrive as floats: a count that cannot be real.
-      if (d >= 18446744073709551615.0) return invalid("count_overflow", std::string("glTF: '") + key + "' is too large");
+      if (d >= 18446744073709551615.0)
+        return invalid("count_overflow", std::string("glTF: '") + key + "' is too large");
       return std::optional<std::uint64_t>{static_cast<std::uint64_t>(d)};
     }
   }
@@ -129,7 +158,8 @@ const json* array_item(const json& root, const char* array, std::uint64_t index)
 }
 
 Status GltfReader::count_decoded(std::uint64_t bytes) {
-  if (!checked_add(decoded_bytes_, bytes, decoded_bytes_) || decoded_bytes_ > options_.limits.max_decoded_bytes) {
+  if (!checked_add(decoded_bytes_, bytes, decoded_bytes_) ||
+      decoded_bytes_ > options_.limits.max_decoded_bytes) {
     return too_large("decoded_too_large", "glTF: the decoded data exceeds the configured limit");
   }
   return Status::success();
@@ -146,7 +176,8 @@ Result<Bytes> GltfReader::buffer(std::uint64_t index) {
   Bytes data;
   auto uri = b->find("uri");
   if (uri == b->end()) {
-    if (index != 0 || !bin_) return invalid("gltf_buffer_missing", "glTF: a buffer has no uri and no GLB binary chunk");
+    if (index != 0 || !bin_)
+      return invalid("gltf_buffer_missing", "glTF: a buffer has no uri and no GLB binary chunk");
     data = *bin_;
   } else {
     if (!uri->is_string()) return structure("a buffer uri must be a string");
@@ -176,7 +207,8 @@ Result<std::vector<std::uint8_t>> GltfReader::load_uri(const std::string& uri, c
     return decode_base64(std::string_view(uri).substr(comma + 1));
   }
   if (options_.resource_dir.empty()) {
-    return invalid("gltf_external_uri_denied", std::string("glTF: external ") + what + " URIs are not allowed for this input");
+    return invalid("gltf_external_uri_denied",
+                   std::string("glTF: external ") + what + " URIs are not allowed for this input");
   }
   // Percent-decode first, so "%2e%2e" is seen as ".." below.
   std::string path;
@@ -191,18 +223,21 @@ Result<std::vector<std::uint8_t>> GltfReader::load_uri(const std::string& uri, c
       path.push_back(uri[i]);
     }
   }
-  if (path.find('\0') != std::string::npos || path.empty()) return invalid("gltf_bad_uri", "glTF: a URI is empty or has a NUL byte");
+  if (path.find('\0') != std::string::npos || path.empty())
+    return invalid("gltf_bad_uri", "glTF: a URI is empty or has a NUL byte");
   const std::size_t colon = path.find(':');
   const std::size_t slash = path.find('/');
   if (colon != std::string::npos && (slash == std::string::npos || colon < slash)) {
-    return invalid("gltf_external_uri_denied", "glTF: URIs with a scheme (file:, http:, ...) are not allowed");
+    return invalid("gltf_external_uri_denied",
+                   "glTF: URIs with a scheme (file:, http:, ...) are not allowed");
   }
   Resource r = read_resource(options_.resource_dir, path, options_.limits.max_input_bytes);
   const std::string w = what;
   switch (r.problem) {
     case ResourceProblem::none: return std::move(r.bytes);
     case ResourceProblem::denied:
-      return invalid("gltf_external_uri_denied", "glTF: external " + w + " URIs are not allowed for this input");
+      return invalid("gltf_external_uri_denied",
+                     "glTF: external " + w + " URIs are not allowed for this input");
     case ResourceProblem::bad_path: return invalid("gltf_bad_uri", "glTF: a URI is empty or has a NUL byte");
     case ResourceProblem::outside_folder:
       return invalid("gltf_uri_outside_folder", "glTF: a " + w + " URI leaves the file's folder");
@@ -279,17 +314,22 @@ Result<std::vector<double>> GltfReader::accessor(std::uint64_t index, int compon
   }
   auto type = a->find("type");
   auto component = a->find("componentType");
-  if (!*count || type == a->end() || !type->is_string() || component == a->end() || !component->is_number_integer()) {
+  if (!*count || type == a->end() || !type->is_string() || component == a->end() ||
+      !component->is_number_integer()) {
     return structure("an accessor needs count, type and componentType");
   }
   const std::string type_name = type->get<std::string>();
-  const int expected_components = type_name == "SCALAR" ? 1 : type_name == "VEC2" ? 2 : type_name == "VEC3" ? 3
-                                  : type_name == "VEC4" ? 4 : -1;
+  const int expected_components = type_name == "SCALAR" ? 1
+                                  : type_name == "VEC2" ? 2
+                                  : type_name == "VEC3" ? 3
+                                  : type_name == "VEC4" ? 4
+                                                        : -1;
   if (expected_components != components) {
     static constexpr const char* kTypes[5] = {"", "SCALAR", "VEC2", "VEC3", "VEC4"};
-    return invalid("accessor_bad_type", want_indices ? std::string("glTF: indices must be a SCALAR accessor")
-                                                    : std::string("glTF: ") + what + " must be a " +
-                                                          kTypes[std::clamp(components, 0, 4)] + " accessor");
+    return invalid("accessor_bad_type", want_indices
+                                            ? std::string("glTF: indices must be a SCALAR accessor")
+                                            : std::string("glTF: ") + what + " must be a " +
+                                                  kTypes[std::clamp(components, 0, 4)] + " accessor");
   }
   const int ct = component->get<int>();
   const std::size_t size = component_size(ct);
@@ -338,19 +378,22 @@ Result<std::vector<double>> GltfReader::accessor(std::uint64_t index, int compon
       if (!s) return s.error();
       // glTF 2.0 3.6.7: byteStride is for vertex attributes only; indices are tightly packed.
       if (use == Use::indices && view->has_stride) {
-        return invalid("buffer_view_stride_not_allowed", "glTF: the bufferView of indices may not have a byteStride");
+        return invalid("buffer_view_stride_not_allowed",
+                       "glTF: the bufferView of indices may not have a byteStride");
       }
       // glTF 2.0 3.6.2.4: every element of a vertex attribute starts on a 4-byte boundary.
       if (use == Use::position && (off % 4 != 0 || (element % 4 != 0 && !view->has_stride))) {
         return invalid("attribute_misaligned",
-                       std::string("glTF: ") + what + " elements must start on 4-byte boundaries (byteOffset and "
-                       "byteStride multiples of 4)");
+                       std::string("glTF: ") + what +
+                           " elements must start on 4-byte boundaries (byteOffset and "
+                           "byteStride multiples of 4)");
       }
       s = use_view(*view, use == Use::indices ? ViewUse::index : ViewUse::vertex, index);
       if (!s) return s.error();
     }
     const std::uint64_t stride = view->has_stride ? view->stride : element;
-    if (stride < element) return invalid("accessor_out_of_range", "glTF: a byteStride is smaller than an element");
+    if (stride < element)
+      return invalid("accessor_out_of_range", "glTF: a byteStride is smaller than an element");
     // Last byte read: offset + (n - 1) * stride + element, all overflow-checked.
     std::uint64_t span = 0, end = 0;
     if (n > 0 && (!checked_mul(n - 1, stride, span) || !checked_add(span, element, span))) {
@@ -369,8 +412,9 @@ Result<std::vector<double>> GltfReader::accessor(std::uint64_t index, int compon
     // glTF 2.0 3.7.2.1: the largest value of the type restarts a strip in some graphics APIs.
     const double restart = ct == kUnsignedByte ? 255.0 : ct == kUnsignedShort ? 65535.0 : 4294967295.0;
     if (std::find(out.begin(), out.end(), restart) != out.end()) {
-      return invalid("index_primitive_restart",
-                     "glTF: an index has the largest value of its type (primitive restart), which glTF forbids");
+      return invalid(
+          "index_primitive_restart",
+          "glTF: an index has the largest value of its type (primitive restart), which glTF forbids");
     }
   }
   return out;
@@ -378,15 +422,17 @@ Result<std::vector<double>> GltfReader::accessor(std::uint64_t index, int compon
 
 // glTF 2.0 3.6.2.3: `sparse` overrides some elements: `count` strictly increasing element indices
 // below the accessor's count, and as many tightly packed values of the accessor's type.
-Status GltfReader::apply_sparse(const json& sparse, std::uint64_t count, int ct, bool normalized, int components,
-                                Use use, const char* what, std::vector<double>& out) {
-  const Error bad = invalid("accessor_sparse_bad_structure",
-                            std::string("glTF: the sparse part of ") + what +
-                                " needs count, indices (bufferView, unsigned componentType) and values (bufferView)");
+Status GltfReader::apply_sparse(const json& sparse, std::uint64_t count, int ct, bool normalized,
+                                int components, Use use, const char* what, std::vector<double>& out) {
+  const Error bad =
+      invalid("accessor_sparse_bad_structure",
+              std::string("glTF: the sparse part of ") + what +
+                  " needs count, indices (bufferView, unsigned componentType) and values (bufferView)");
   if (!sparse.is_object()) return bad;
   auto indices = sparse.find("indices");
   auto values = sparse.find("values");
-  if (indices == sparse.end() || !indices->is_object() || values == sparse.end() || !values->is_object()) return bad;
+  if (indices == sparse.end() || !indices->is_object() || values == sparse.end() || !values->is_object())
+    return bad;
   Result<std::optional<std::uint64_t>> k = get_uint(sparse, "count");
   Result<std::optional<std::uint64_t>> index_view = get_uint(*indices, "bufferView");
   Result<std::optional<std::uint64_t>> index_offset = get_uint(*indices, "byteOffset");
@@ -429,7 +475,8 @@ Status GltfReader::apply_sparse(const json& sparse, std::uint64_t count, int ct,
   std::uint64_t ibytes = 0, vbytes = 0, iend = 0, vend = 0;
   if (!checked_mul(m, index_size, ibytes) || !checked_add(ioff, ibytes, iend) || iend > iv->data.size() ||
       !checked_mul(m, element, vbytes) || !checked_add(voff, vbytes, vend) || vend > vv->data.size()) {
-    return invalid("accessor_out_of_range", "glTF: sparse indices or values reach past the end of their bufferView");
+    return invalid("accessor_out_of_range",
+                   "glTF: sparse indices or values reach past the end of their bufferView");
   }
   std::vector<double> at(static_cast<std::size_t>(m));
   decode(iv->data.data() + ioff, m, index_size, static_cast<int>(it), false, 1, at.data());

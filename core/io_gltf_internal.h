@@ -74,12 +74,12 @@ class GltfReader {
 
   // ---- buffers, bufferViews, accessors (core/io_gltf_accessors.cpp) -----------------------------
   struct View {
-    Bytes data;                 // exactly the view's bytes
-    std::uint64_t index = 0;    // in bufferViews
-    std::uint64_t offset = 0;   // its byteOffset in the buffer
-    bool has_stride = false;    // byteStride given (else tightly packed)
+    Bytes data;                // exactly the view's bytes
+    std::uint64_t index = 0;   // in bufferViews
+    std::uint64_t offset = 0;  // its byteOffset in the buffer
+    bool has_stride = false;   // byteStride given (else tightly packed)
     std::uint64_t stride = 0;
-    std::uint64_t target = 0;   // 0: none given
+    std::uint64_t target = 0;  // 0: none given
   };
   // What an accessor is read for. Geometry (POSITION, indices) gets every rule of glTF 2.0 and a
   // broken one fails the read. The other vertex attributes are read for the appearance only and keep
@@ -95,8 +95,8 @@ class GltfReader {
   Result<View> buffer_view(std::uint64_t index, const char* bad_code);
   int accessor_components(std::uint64_t index) const;
   Result<std::vector<double>> accessor(std::uint64_t index, int components, Use use, const char* what);
-  Status apply_sparse(const json& sparse, std::uint64_t count, int ct, bool normalized, int components, Use use,
-                      const char* what, std::vector<double>& out);
+  Status apply_sparse(const json& sparse, std::uint64_t count, int ct, bool normalized, int components,
+                      Use use, const char* what, std::vector<double>& out);
   Status check_layout(const View& view, std::uint64_t offset, std::size_t size, const char* what);
   Status use_view(const View& view, ViewUse use, std::uint64_t accessor);
 
@@ -128,9 +128,9 @@ class GltfReader {
   std::size_t primitives_ = 0;
   std::size_t skipped_non_triangle_ = 0;
   std::uint64_t decoded_bytes_ = 0;
-  bool quantized_ = false;                          // KHR_mesh_quantization required
-  std::vector<ViewUse> view_use_;                   // per bufferView, as geometry used it so far
-  std::vector<std::uint64_t> view_vertex_accessor_; // per bufferView: first vertex accessor, kNoAccessor
+  bool quantized_ = false;                           // KHR_mesh_quantization required
+  std::vector<ViewUse> view_use_;                    // per bufferView, as geometry used it so far
+  std::vector<std::uint64_t> view_vertex_accessor_;  // per bufferView: first vertex accessor, kNoAccessor
   std::uint64_t material_count_ = 0;
   Appearance appearance_;
   std::vector<std::uint32_t> face_material_;  // per merged face: glTF material, kInvalidId = none

@@ -43,13 +43,15 @@ Status GltfReader::read_materials() {
   if (need_default) appearance_.materials.push_back(default_material());
   appearance_.face_material = std::move(face_material_);
   if (warnings_left_off_ > 0) {
-    appearance_.warnings.push_back(std::to_string(warnings_left_off_) + " more warnings left off [warnings_truncated]");
+    appearance_.warnings.push_back(std::to_string(warnings_left_off_) +
+                                   " more warnings left off [warnings_truncated]");
   }
   return Status::success();
 }
 
 // An optional number member in [lo, hi]; anything else is a warning and keeps `out`.
-void GltfReader::number(const json& o, const char* key, double lo, double hi, double& out, const std::string& where) {
+void GltfReader::number(const json& o, const char* key, double lo, double hi, double& out,
+                        const std::string& where) {
   auto it = o.find(key);
   if (it == o.end()) return;
   const double v = it->is_number() ? it->get<double>() : std::nan("");
@@ -62,7 +64,7 @@ void GltfReader::number(const json& o, const char* key, double lo, double hi, do
 
 template <std::size_t N>
 void GltfReader::numbers(const json& o, const char* key, double lo, double hi, std::array<double, N>& out,
-             const std::string& where) {
+                         const std::string& where) {
   auto it = o.find(key);
   if (it == o.end()) return;
   std::array<double, N> v{};
@@ -102,14 +104,15 @@ Result<Material> GltfReader::read_material(std::uint64_t index) {
   } else if (pbr != mat->end()) {
     warn(where + ": pbrMetallicRoughness is not an object [gltf_bad_material]");
   }
-  for (auto [key, ref] : {std::pair{"normalTexture", &m.normal_texture},
-                          std::pair{"occlusionTexture", &m.occlusion_texture},
-                          std::pair{"emissiveTexture", &m.emissive_texture}}) {
+  for (auto [key, ref] :
+       {std::pair{"normalTexture", &m.normal_texture}, std::pair{"occlusionTexture", &m.occlusion_texture},
+        std::pair{"emissiveTexture", &m.emissive_texture}}) {
     Status s = texture(*mat, key, *ref, where);
     if (!s) return s.error();
   }
   auto normal = mat->find("normalTexture");
-  if (normal != mat->end() && normal->is_object()) number(*normal, "scale", -kInf, kInf, m.normal_scale, where);
+  if (normal != mat->end() && normal->is_object())
+    number(*normal, "scale", -kInf, kInf, m.normal_scale, where);
   auto occlusion = mat->find("occlusionTexture");
   if (occlusion != mat->end() && occlusion->is_object()) {
     number(*occlusion, "strength", 0, 1, m.occlusion_strength, where);
@@ -118,16 +121,22 @@ Result<Material> GltfReader::read_material(std::uint64_t index) {
   auto alpha = mat->find("alphaMode");
   if (alpha != mat->end()) {
     const std::string mode = alpha->is_string() ? alpha->get<std::string>() : "";
-    if (mode == "OPAQUE") m.alpha_mode = AlphaMode::opaque;
-    else if (mode == "MASK") m.alpha_mode = AlphaMode::mask;
-    else if (mode == "BLEND") m.alpha_mode = AlphaMode::blend;
-    else warn(where + ": alphaMode is not OPAQUE, MASK or BLEND [gltf_bad_material]");
+    if (mode == "OPAQUE")
+      m.alpha_mode = AlphaMode::opaque;
+    else if (mode == "MASK")
+      m.alpha_mode = AlphaMode::mask;
+    else if (mode == "BLEND")
+      m.alpha_mode = AlphaMode::blend;
+    else
+      warn(where + ": alphaMode is not OPAQUE, MASK or BLEND [gltf_bad_material]");
   }
   number(*mat, "alphaCutoff", 0, kInf, m.alpha_cutoff, where);
   auto sided = mat->find("doubleSided");
   if (sided != mat->end()) {
-    if (sided->is_boolean()) m.double_sided = sided->get<bool>();
-    else warn(where + ": doubleSided is not a boolean [gltf_bad_material]");
+    if (sided->is_boolean())
+      m.double_sided = sided->get<bool>();
+    else
+      warn(where + ": doubleSided is not a boolean [gltf_bad_material]");
   }
   auto ext = mat->find("extensions");
   if (ext != mat->end() && ext->is_object()) {
@@ -170,8 +179,10 @@ Status GltfReader::texture(const json& parent, const char* key, TextureRef& out,
       t.offset = Vec2{offset[0], offset[1]};
       t.scale = Vec2{scale[0], scale[1]};
       Result<std::optional<std::uint64_t>> override_set = get_uint(*tt, "texCoord");
-      if (!override_set) warn(slot + ": KHR_texture_transform texCoord is not an index [gltf_bad_material]");
-      else if (*override_set) set = **override_set;
+      if (!override_set)
+        warn(slot + ": KHR_texture_transform texCoord is not an index [gltf_bad_material]");
+      else if (*override_set)
+        set = **override_set;
     }
   }
   if (set > 1) {
@@ -221,19 +232,26 @@ void GltfReader::sampler(const json& tex, TextureRef& t, const std::string& slot
     Result<std::optional<std::uint64_t>> v = get_uint(*s, key);
     if (v && !*v) return;
     const std::uint64_t x = v ? **v : 0;
-    if (x == 10497) out = TextureWrap::repeat;
-    else if (x == 33071) out = TextureWrap::clamp_to_edge;
-    else if (x == 33648) out = TextureWrap::mirrored_repeat;
-    else warn(slot + ": sampler " + key + " is not a wrap mode [gltf_bad_sampler]");
+    if (x == 10497)
+      out = TextureWrap::repeat;
+    else if (x == 33071)
+      out = TextureWrap::clamp_to_edge;
+    else if (x == 33648)
+      out = TextureWrap::mirrored_repeat;
+    else
+      warn(slot + ": sampler " + key + " is not a wrap mode [gltf_bad_sampler]");
   };
   // The mipmap filters' first word is the filter within a level (NEAREST_MIPMAP_LINEAR: nearest).
   auto filter = [&](const char* key, TextureFilter& out, bool minifying) {
     Result<std::optional<std::uint64_t>> v = get_uint(*s, key);
     if (v && !*v) return;
     const std::uint64_t x = v ? **v : 0;
-    if (x == 9728 || (minifying && (x == 9984 || x == 9986))) out = TextureFilter::nearest;
-    else if (x == 9729 || (minifying && (x == 9985 || x == 9987))) out = TextureFilter::linear;
-    else warn(slot + ": sampler " + key + " is not a filter [gltf_bad_sampler]");
+    if (x == 9728 || (minifying && (x == 9984 || x == 9986)))
+      out = TextureFilter::nearest;
+    else if (x == 9729 || (minifying && (x == 9985 || x == 9987)))
+      out = TextureFilter::linear;
+    else
+      warn(slot + ": sampler " + key + " is not a filter [gltf_bad_sampler]");
   };
   wrap("wrapS", t.wrap_s);
   wrap("wrapT", t.wrap_t);

@@ -190,7 +190,7 @@ const char* resource_code(ResourceProblem p) {
 
 struct MtlMaterial {
   Material material;
-  std::string map_kd;   // relative to the resource folder; empty = none
+  std::string map_kd;  // relative to the resource folder; empty = none
   Vec2 map_offset{0, 0};
   Vec2 map_scale{1, 1};
   bool map_clamp = false;
@@ -272,7 +272,8 @@ void parse_mtl(Bytes bytes, const std::string& folder, std::vector<MtlMaterial>&
 // Reads the images of the materials (each file once) under the resource rule.
 class ObjTextures {
  public:
-  ObjTextures(const ReadOptions& options, Appearance& appearance) : options_(options), appearance_(appearance) {}
+  ObjTextures(const ReadOptions& options, Appearance& appearance)
+      : options_(options), appearance_(appearance) {}
 
   Status attach(const MtlMaterial& m, Material& material, const std::string& slot) {
     if (m.map_kd.empty()) return Status::success();
@@ -346,7 +347,7 @@ Result<ReadResult> read_obj(Bytes bytes, const ReadOptions& options) {
   const bool appearance = options.appearance;
   Text t = text_of(bytes);
   TriangleMesh mesh;
-  std::vector<Vec2> texcoords;               // vt, v already flipped
+  std::vector<Vec2> texcoords;                // vt, v already flipped
   std::vector<std::array<double, 4>> colors;  // per v: r g b, [3] = 1 when the line had colours
   bool any_color = false;
   double max_color = 0;
@@ -394,7 +395,8 @@ Result<ReadResult> read_obj(Bytes bytes, const ReadOptions& options) {
           const double* first = extra + (n - 3);
           rgb = {first[0], first[1], first[2], 1};
           any_color = true;
-          for (int k = 0; k < 3; ++k) max_color = std::max(max_color, std::isfinite(first[k]) ? first[k] : 0.0);
+          for (int k = 0; k < 3; ++k)
+            max_color = std::max(max_color, std::isfinite(first[k]) ? first[k] : 0.0);
         }
         colors.push_back(rgb);
       }
@@ -419,8 +421,8 @@ Result<ReadResult> read_obj(Bytes bytes, const ReadOptions& options) {
         ObjCorner corner;
         std::int64_t resolved = 0;
         if (!resolve(index, mesh.positions.size(), resolved)) {
-          return invalid("index_out_of_range", "OBJ line " + std::to_string(line) +
-                                                   ": a face index is zero or out of range");
+          return invalid("index_out_of_range",
+                         "OBJ line " + std::to_string(line) + ": a face index is zero or out of range");
         }
         corner.v = static_cast<VertexId>(resolved);
         // v/vt/vn: the texture coordinate when there is one; vn is not read.
@@ -429,7 +431,8 @@ Result<ReadResult> read_obj(Bytes bytes, const ReadOptions& options) {
           std::int64_t vt = 0;
           if (!t.done() && *t.p != '/' && t.read_int(vt)) {
             // Before issue 16 vt was not read at all, so a bad one costs the UV, not the file.
-            if (resolve(vt, texcoords.size(), resolved) && static_cast<std::size_t>(resolved) < texcoords.size()) {
+            if (resolve(vt, texcoords.size(), resolved) &&
+                static_cast<std::size_t>(resolved) < texcoords.size()) {
               corner.vt = static_cast<std::uint32_t>(resolved);
             } else {
               ++bad_texcoords;
@@ -471,7 +474,8 @@ Result<ReadResult> read_obj(Bytes bytes, const ReadOptions& options) {
   // after all positions as bit-identical copies (cleaning welds them back; see core/mesh_io.h).
   // Corners without vt use v itself.
   const std::size_t positions = mesh.positions.size();
-  std::vector<std::uint32_t> claimed(positions, kInvalidId - 1);  // vt that owns v; kInvalidId - 1 = unclaimed
+  std::vector<std::uint32_t> claimed(positions,
+                                     kInvalidId - 1);  // vt that owns v; kInvalidId - 1 = unclaimed
   std::unordered_map<std::uint64_t, VertexId> copies;
   std::vector<VertexId> copy_of;  // per appended vertex: its position
   std::vector<std::uint32_t> copy_vt;
@@ -509,7 +513,8 @@ Result<ReadResult> read_obj(Bytes bytes, const ReadOptions& options) {
 
   Appearance& app = result.appearance;
   if (bad_texcoords > 0) {
-    app.warnings.push_back(std::to_string(bad_texcoords) + " face corners name a vt that does not exist [obj_bad_texcoord]");
+    app.warnings.push_back(std::to_string(bad_texcoords) +
+                           " face corners name a vt that does not exist [obj_bad_texcoord]");
   }
   const std::size_t vertices = result.mesh.positions.size();
   if (!texcoords.empty()) {
@@ -527,7 +532,8 @@ Result<ReadResult> read_obj(Bytes bytes, const ReadOptions& options) {
     app.attributes.color0.resize(vertices);
     for (std::size_t v = 0; v < vertices; ++v) {
       const std::array<double, 4>& c = colors[v < positions ? v : copy_of[v - positions]];
-      app.attributes.color0[v] = c[3] > 0 ? linear_color(c.data(), 3, scale) : std::array<float, 4>{1, 1, 1, 1};
+      app.attributes.color0[v] =
+          c[3] > 0 ? linear_color(c.data(), 3, scale) : std::array<float, 4>{1, 1, 1, 1};
     }
   }
 
@@ -555,15 +561,16 @@ Result<ReadResult> read_obj(Bytes bytes, const ReadOptions& options) {
     }
     if (!found) {
       if (app.warnings.size() < 100) {
-        app.warnings.push_back("usemtl " + printable(used_names[i]) + ": not defined by any mtllib [obj_material_missing]");
+        app.warnings.push_back("usemtl " + printable(used_names[i]) +
+                               ": not defined by any mtllib [obj_material_missing]");
       }
       continue;
     }
     slot_material[i] = static_cast<std::uint32_t>(app.materials.size());
     app.materials.push_back(found->material);
-    Status st = textures.attach(*found, app.materials.back(),
-                                "map_Kd of material " + std::to_string(slot_material[i]) + " (" +
-                                    printable(used_names[i]) + ")");
+    Status st = textures.attach(
+        *found, app.materials.back(),
+        "map_Kd of material " + std::to_string(slot_material[i]) + " (" + printable(used_names[i]) + ")");
     if (!st) return st.error();
   }
   std::uint32_t fallback = kInvalidId;
@@ -614,7 +621,8 @@ Result<ReadResult> read_off(Bytes bytes, const ReadOptions& options) {
   if (static_cast<std::uint64_t>(nf) > limits.max_faces) return too_many_faces();
   // Each vertex needs at least 6 characters ("0 0 0\n"); reject impossible counts before reserving.
   const auto remaining = static_cast<std::uint64_t>(t.end - t.p);
-  if (static_cast<std::uint64_t>(nv) > remaining / 6 + 1 || static_cast<std::uint64_t>(nf) > remaining / 8 + 1) {
+  if (static_cast<std::uint64_t>(nv) > remaining / 6 + 1 ||
+      static_cast<std::uint64_t>(nf) > remaining / 8 + 1) {
     return invalid("off_truncated", "the OFF counts promise more data than the file holds");
   }
   TriangleMesh mesh;
@@ -643,7 +651,10 @@ Result<ReadResult> read_off(Bytes bytes, const ReadOptions& options) {
       const int count = has_c ? n - at - (has_st ? 2 : 0) : (!has_n && !has_st ? n : 0);
       if (count == 3 || count == 4) {
         std::array<double, 4> c{extra[at], extra[at + 1], extra[at + 2], count == 4 ? extra[at + 3] : -1};
-        for (int k = 0; k < count; ++k) max_color = std::max(max_color, std::isfinite(c[static_cast<std::size_t>(k)]) ? c[static_cast<std::size_t>(k)] : 0.0);
+        for (int k = 0; k < count; ++k)
+          max_color =
+              std::max(max_color,
+                       std::isfinite(c[static_cast<std::size_t>(k)]) ? c[static_cast<std::size_t>(k)] : 0.0);
         if (colors.empty()) colors.reserve(static_cast<std::size_t>(nv));
         colors.resize(mesh.positions.size() - 1, {1, 1, 1, -2});
         colors.push_back(c);
@@ -690,7 +701,8 @@ Result<ReadResult> read_off(Bytes bytes, const ReadOptions& options) {
         out[v] = linear_color(c.data(), n, scale);
       }
     } else {
-      result.appearance.warnings.push_back("OFF colours on only some vertices are not read [off_partial_colors]");
+      result.appearance.warnings.push_back(
+          "OFF colours on only some vertices are not read [off_partial_colors]");
     }
   }
   return result;
@@ -716,9 +728,13 @@ PlyType ply_type(std::string_view s) {
 
 std::size_t ply_size(PlyType t) {
   switch (t) {
-    case PlyType::i8: case PlyType::u8: return 1;
-    case PlyType::i16: case PlyType::u16: return 2;
-    case PlyType::i32: case PlyType::u32: case PlyType::f32: return 4;
+    case PlyType::i8:
+    case PlyType::u8: return 1;
+    case PlyType::i16:
+    case PlyType::u16: return 2;
+    case PlyType::i32:
+    case PlyType::u32:
+    case PlyType::f32: return 4;
     case PlyType::f64: return 8;
     case PlyType::none: return 0;
   }
@@ -727,7 +743,7 @@ std::size_t ply_size(PlyType t) {
 
 struct PlyProperty {
   std::string name;
-  PlyType type = PlyType::none;       // scalar type, or list item type
+  PlyType type = PlyType::none;        // scalar type, or list item type
   PlyType count_type = PlyType::none;  // set for lists
 };
 
@@ -746,14 +762,42 @@ double read_binary(const std::uint8_t* p, PlyType type, bool swap) {
   std::memcpy(b, p, n);
   if (swap) std::reverse(b, b + n);
   switch (type) {
-    case PlyType::i8: { std::int8_t v; std::memcpy(&v, b, 1); return v; }
+    case PlyType::i8: {
+      std::int8_t v;
+      std::memcpy(&v, b, 1);
+      return v;
+    }
     case PlyType::u8: return b[0];
-    case PlyType::i16: { std::int16_t v; std::memcpy(&v, b, 2); return v; }
-    case PlyType::u16: { std::uint16_t v; std::memcpy(&v, b, 2); return v; }
-    case PlyType::i32: { std::int32_t v; std::memcpy(&v, b, 4); return v; }
-    case PlyType::u32: { std::uint32_t v; std::memcpy(&v, b, 4); return v; }
-    case PlyType::f32: { float v; std::memcpy(&v, b, 4); return v; }
-    case PlyType::f64: { double v; std::memcpy(&v, b, 8); return v; }
+    case PlyType::i16: {
+      std::int16_t v;
+      std::memcpy(&v, b, 2);
+      return v;
+    }
+    case PlyType::u16: {
+      std::uint16_t v;
+      std::memcpy(&v, b, 2);
+      return v;
+    }
+    case PlyType::i32: {
+      std::int32_t v;
+      std::memcpy(&v, b, 4);
+      return v;
+    }
+    case PlyType::u32: {
+      std::uint32_t v;
+      std::memcpy(&v, b, 4);
+      return v;
+    }
+    case PlyType::f32: {
+      float v;
+      std::memcpy(&v, b, 4);
+      return v;
+    }
+    case PlyType::f64: {
+      double v;
+      std::memcpy(&v, b, 8);
+      return v;
+    }
     case PlyType::none: return 0;
   }
   return 0;
@@ -781,10 +825,14 @@ Result<ReadResult> read_ply(Bytes bytes, const ReadOptions& options) {
     t.skip_spaces();
     if (key == "format") {
       const std::string_view f = t.token();
-      if (f == "ascii") encoding = PlyEncoding::ascii;
-      else if (f == "binary_little_endian") encoding = PlyEncoding::little;
-      else if (f == "binary_big_endian") encoding = PlyEncoding::big;
-      else return bad_header("unknown format");
+      if (f == "ascii")
+        encoding = PlyEncoding::ascii;
+      else if (f == "binary_little_endian")
+        encoding = PlyEncoding::little;
+      else if (f == "binary_big_endian")
+        encoding = PlyEncoding::big;
+      else
+        return bad_header("unknown format");
       have_format = true;
     } else if (key == "element") {
       PlyElement e;
@@ -855,8 +903,7 @@ Result<ReadResult> read_ply(Bytes bytes, const ReadOptions& options) {
         if (p.name == "green" || p.name == "diffuse_green" || p.name == "g") rgba[1] = i;
         if (p.name == "blue" || p.name == "diffuse_blue" || p.name == "b") rgba[2] = i;
         if (p.name == "alpha" || p.name == "diffuse_alpha" || p.name == "a") rgba[3] = i;
-      } else if (p.name == "vertex_indices" || p.name == "vertex_index" ||
-                 (index_list < 0 && is_face)) {
+      } else if (p.name == "vertex_indices" || p.name == "vertex_index" || (index_list < 0 && is_face)) {
         index_list = i;
       }
     }
@@ -883,8 +930,9 @@ Result<ReadResult> read_ply(Bytes bytes, const ReadOptions& options) {
       for (int k = 0; k < 4; ++k) {
         if (rgba[k] < 0) continue;
         const PlyType type = e.properties[static_cast<std::size_t>(rgba[k])].type;
-        color_scale[k] = type == PlyType::u16 || type == PlyType::i16 ? 1.0 / 65535
-                         : type == PlyType::f32 || type == PlyType::f64 ? 1.0 : 1.0 / 255;
+        color_scale[k] = type == PlyType::u16 || type == PlyType::i16   ? 1.0 / 65535
+                         : type == PlyType::f32 || type == PlyType::f64 ? 1.0
+                                                                        : 1.0 / 255;
       }
       colors.reserve(static_cast<std::size_t>(e.count));
     }
@@ -963,8 +1011,8 @@ Result<ReadResult> read_ply(Bytes bytes, const ReadOptions& options) {
 // ---- STL ---------------------------------------------------------------------------------------
 
 namespace {
-constexpr std::size_t kStlHeader = 84;     // 80-byte comment + uint32 triangle count
-constexpr std::size_t kStlTriangle = 50;   // normal, 3 corners (float32 x 3 each), 2 attribute bytes
+constexpr std::size_t kStlHeader = 84;    // 80-byte comment + uint32 triangle count
+constexpr std::size_t kStlTriangle = 50;  // normal, 3 corners (float32 x 3 each), 2 attribute bytes
 }  // namespace
 
 bool looks_like_binary_stl(Bytes bytes) {
@@ -990,8 +1038,8 @@ Result<ReadResult> read_stl(Bytes bytes, const ReadLimits& limits) {
       Triangle tri;
       for (int c = 0; c < 3; ++c) {
         Vec3 v;
-        for (int k = 0; k < 3; ++k) v[k] = read_binary(p + 12 * c + 4 * k, PlyType::f32,
-                                                       std::endian::native == std::endian::big);
+        for (int k = 0; k < 3; ++k)
+          v[k] = read_binary(p + 12 * c + 4 * k, PlyType::f32, std::endian::native == std::endian::big);
         if (!finite(v)) return non_finite();
         tri[static_cast<std::size_t>(c)] = static_cast<VertexId>(mesh.positions.size());
         mesh.positions.push_back(v);
@@ -1021,7 +1069,8 @@ Result<ReadResult> read_stl(Bytes bytes, const ReadLimits& limits) {
       } else if (key == "endloop" || key == "endfacet") {
         if (key == "endloop") {
           if (corners < 3) return invalid("stl_parse_error", "an STL facet has fewer than 3 vertices");
-          const VertexId first = static_cast<VertexId>(mesh.positions.size() - static_cast<std::size_t>(corners));
+          const VertexId first =
+              static_cast<VertexId>(mesh.positions.size() - static_cast<std::size_t>(corners));
           std::vector<VertexId> polygon;
           for (int c = 0; c < corners; ++c) polygon.push_back(first + static_cast<VertexId>(c));
           Status s = add_polygon(polygon, mesh.faces, limits);

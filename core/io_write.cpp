@@ -21,8 +21,8 @@ namespace glb {
 namespace {
 
 // Draco's edgebreaker (the default) renumbers vertices; sequential keeps them (DEPENDENCIES.md).
-constexpr int kDracoSequential = 0;  // draco::MESH_SEQUENTIAL_ENCODING
-constexpr int kDracoEdgebreaker = 1; // draco::MESH_EDGEBREAKER_ENCODING
+constexpr int kDracoSequential = 0;   // draco::MESH_SEQUENTIAL_ENCODING
+constexpr int kDracoEdgebreaker = 1;  // draco::MESH_EDGEBREAKER_ENCODING
 
 void pad_to_4(std::vector<std::uint8_t>& bytes, std::uint8_t fill) {
   while (bytes.size() % 4 != 0) bytes.push_back(fill);
@@ -69,9 +69,11 @@ std::vector<float> unit_normals(const std::vector<Vec3>& normals) {
 
 json min_max(const std::vector<float>& xyz, bool want_max) {
   float m[3];
-  for (int k = 0; k < 3; ++k) m[k] = want_max ? -std::numeric_limits<float>::max() : std::numeric_limits<float>::max();
+  for (int k = 0; k < 3; ++k)
+    m[k] = want_max ? -std::numeric_limits<float>::max() : std::numeric_limits<float>::max();
   for (std::size_t i = 0; i < xyz.size(); i += 3) {
-    for (std::size_t k = 0; k < 3; ++k) m[k] = want_max ? std::max(m[k], xyz[i + k]) : std::min(m[k], xyz[i + k]);
+    for (std::size_t k = 0; k < 3; ++k)
+      m[k] = want_max ? std::max(m[k], xyz[i + k]) : std::min(m[k], xyz[i + k]);
   }
   return json::array({m[0], m[1], m[2]});
 }
@@ -85,17 +87,20 @@ std::vector<std::uint32_t> flat_indices(const TriangleMesh& mesh) {
 
 Status check_mesh_to_write(const TriangleMesh& mesh) {
   if (mesh.positions.empty() || mesh.faces.empty()) {
-    return make_error(ErrorKind::invalid_option, "invalid_option", "a mesh to write has no vertices or faces");
+    return make_error(ErrorKind::invalid_option, "invalid_option",
+                      "a mesh to write has no vertices or faces");
   }
   for (const Vec3& p : mesh.positions) {
     if (!std::isfinite(p.x) || !std::isfinite(p.y) || !std::isfinite(p.z)) {
-      return make_error(ErrorKind::invalid_input, "non_finite_position", "a mesh to write has a non-finite vertex");
+      return make_error(ErrorKind::invalid_input, "non_finite_position",
+                        "a mesh to write has a non-finite vertex");
     }
   }
   for (const Triangle& t : mesh.faces) {
     for (VertexId v : t) {
       if (v >= mesh.positions.size()) {
-        return make_error(ErrorKind::invalid_input, "index_out_of_range", "a mesh to write has a bad face index");
+        return make_error(ErrorKind::invalid_input, "index_out_of_range",
+                          "a mesh to write has a bad face index");
       }
     }
   }
@@ -125,23 +130,31 @@ std::size_t GlbParts::add_view(const std::vector<std::uint8_t>& data, int target
   return views.size() - 1;
 }
 
-std::size_t GlbParts::add_float_accessor(const std::vector<float>& values, std::size_t count, const char* type) {
+std::size_t GlbParts::add_float_accessor(const std::vector<float>& values, std::size_t count,
+                                         const char* type) {
   std::vector<std::uint8_t> data;
   append_raw(data, values);
-  accessors.push_back({{"componentType", kFloat}, {"count", count}, {"type", type},
-                       {"bufferView", add_view(data, kArrayBuffer)}, {"byteOffset", 0}});
+  accessors.push_back({{"componentType", kFloat},
+                       {"count", count},
+                       {"type", type},
+                       {"bufferView", add_view(data, kArrayBuffer)},
+                       {"byteOffset", 0}});
   return accessors.size() - 1;
 }
 
 std::size_t GlbParts::add_index_accessor(const TriangleMesh& mesh) {
   std::vector<std::uint8_t> data;
   append_raw(data, flat_indices(mesh));
-  accessors.push_back({{"componentType", kUnsignedInt}, {"count", mesh.faces.size() * 3}, {"type", "SCALAR"},
-                       {"bufferView", add_view(data, kElementArrayBuffer)}, {"byteOffset", 0}});
+  accessors.push_back({{"componentType", kUnsignedInt},
+                       {"count", mesh.faces.size() * 3},
+                       {"type", "SCALAR"},
+                       {"bufferView", add_view(data, kElementArrayBuffer)},
+                       {"byteOffset", 0}});
   return accessors.size() - 1;
 }
 
-Result<std::vector<std::uint8_t>> draco_encode(const TriangleMesh& mesh, std::vector<DracoAttribute>& attributes,
+Result<std::vector<std::uint8_t>> draco_encode(const TriangleMesh& mesh,
+                                               std::vector<DracoAttribute>& attributes,
                                                const WriteOptions& options) {
   draco::Mesh dm;
   const auto n = static_cast<std::uint32_t>(mesh.positions.size());
@@ -209,7 +222,8 @@ Result<std::vector<std::uint8_t>> assemble_glb(json& doc, GlbParts& parts) {
 
 }  // namespace glb
 
-Result<std::vector<std::uint8_t>> write_glb(std::span<const TriangleMesh> meshes, const WriteOptions& options) {
+Result<std::vector<std::uint8_t>> write_glb(std::span<const TriangleMesh> meshes,
+                                            const WriteOptions& options) {
   using glb::json;
   if (meshes.empty()) return make_error(ErrorKind::invalid_option, "invalid_option", "no mesh to write");
   const bool draco = options.compression == Compression::draco;
@@ -232,7 +246,8 @@ Result<std::vector<std::uint8_t>> write_glb(std::span<const TriangleMesh> meshes
     std::size_t position = 0, normal = 0;
     if (draco) {
       using Kind = glb::DracoAttribute::Kind;
-      std::vector<glb::DracoAttribute> attributes = {{Kind::position, 3, &xyz, options.position_quantization_bits}};
+      std::vector<glb::DracoAttribute> attributes = {
+          {Kind::position, 3, &xyz, options.position_quantization_bits}};
       if (with_normals) attributes.push_back({Kind::normal, 3, &normals, options.normal_quantization_bits});
       Result<std::vector<std::uint8_t>> encoded = glb::draco_encode(mesh, attributes, options);
       if (!encoded) return encoded.error();
@@ -240,10 +255,12 @@ Result<std::vector<std::uint8_t>> write_glb(std::span<const TriangleMesh> meshes
       json ids = {{"POSITION", attributes[0].unique_id}};
       if (with_normals) ids["NORMAL"] = attributes[1].unique_id;
       primitive["extensions"]["KHR_draco_mesh_compression"] = {{"bufferView", view}, {"attributes", ids}};
-      parts.accessors.push_back({{"componentType", glb::kFloat}, {"count", mesh.positions.size()}, {"type", "VEC3"}});
+      parts.accessors.push_back(
+          {{"componentType", glb::kFloat}, {"count", mesh.positions.size()}, {"type", "VEC3"}});
       position = parts.accessors.size() - 1;
       if (with_normals) {
-        parts.accessors.push_back({{"componentType", glb::kFloat}, {"count", mesh.positions.size()}, {"type", "VEC3"}});
+        parts.accessors.push_back(
+            {{"componentType", glb::kFloat}, {"count", mesh.positions.size()}, {"type", "VEC3"}});
         normal = parts.accessors.size() - 1;
       }
       parts.accessors.push_back(

@@ -55,7 +55,8 @@ struct DracoAttribute {
 
 // The mesh's faces and the attributes in the order given (POSITION first): the order fixes the
 // bytes. Errors: internal "draco_encode_failed".
-Result<std::vector<std::uint8_t>> draco_encode(const TriangleMesh& mesh, std::vector<DracoAttribute>& attributes,
+Result<std::vector<std::uint8_t>> draco_encode(const TriangleMesh& mesh,
+                                               std::vector<DracoAttribute>& attributes,
                                                const WriteOptions& options);
 
 // doc + parts -> the GLB container (sets accessors, bufferViews, buffers). Errors: too_large

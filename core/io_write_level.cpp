@@ -106,8 +106,10 @@ class TextureTable {
     auto s = samplers_.find(sampler_key);
     if (s == samplers_.end()) {
       s = samplers_.emplace(sampler_key, sampler_json_.size()).first;
-      sampler_json_.push_back({{"wrapS", std::get<0>(sampler_key)}, {"wrapT", std::get<1>(sampler_key)},
-                               {"magFilter", mag}, {"minFilter", min}});
+      sampler_json_.push_back({{"wrapS", std::get<0>(sampler_key)},
+                               {"wrapT", std::get<1>(sampler_key)},
+                               {"magFilter", mag},
+                               {"minFilter", min}});
     }
     const auto texture_key = std::pair{image, s->second};
     auto tex = textures_.find(texture_key);
@@ -167,11 +169,14 @@ Result<json> material_json(const Material& m, TextureTable& textures, bool& emis
   if (Status s = slot(m.metallic_roughness_texture, "metallicRoughnessTexture", pbr); !s) return s.error();
   mat["pbrMetallicRoughness"] = std::move(pbr);
   if (Status s = slot(m.normal_texture, "normalTexture", mat); !s) return s.error();
-  if (mat.contains("normalTexture")) mat["normalTexture"]["scale"] = std::isfinite(m.normal_scale) ? m.normal_scale : 1.0;
+  if (mat.contains("normalTexture"))
+    mat["normalTexture"]["scale"] = std::isfinite(m.normal_scale) ? m.normal_scale : 1.0;
   if (Status s = slot(m.occlusion_texture, "occlusionTexture", mat); !s) return s.error();
-  if (mat.contains("occlusionTexture")) mat["occlusionTexture"]["strength"] = factor(m.occlusion_strength, 0, 1, 1);
+  if (mat.contains("occlusionTexture"))
+    mat["occlusionTexture"]["strength"] = factor(m.occlusion_strength, 0, 1, 1);
   if (Status s = slot(m.emissive_texture, "emissiveTexture", mat); !s) return s.error();
-  const std::array<double, 3> emissive = {factor(m.emissive_factor[0], 0, 1, 0), factor(m.emissive_factor[1], 0, 1, 0),
+  const std::array<double, 3> emissive = {factor(m.emissive_factor[0], 0, 1, 0),
+                                          factor(m.emissive_factor[1], 0, 1, 0),
                                           factor(m.emissive_factor[2], 0, 1, 0)};
   const bool emits = emissive[0] > 0 || emissive[1] > 0 || emissive[2] > 0;
   if (emits) mat["emissiveFactor"] = emissive;
@@ -250,8 +255,10 @@ Result<std::vector<std::uint8_t>> write_level_glb(const TriangleMesh& mesh, cons
     const char* type;
     glb::DracoAttribute draco;
   };
-  std::vector<Slot> slots = {{"POSITION", "VEC3", {Kind::position, 3, &xyz, options.position_quantization_bits}}};
-  if (with_normals) slots.push_back({"NORMAL", "VEC3", {Kind::normal, 3, &normals, options.normal_quantization_bits}});
+  std::vector<Slot> slots = {
+      {"POSITION", "VEC3", {Kind::position, 3, &xyz, options.position_quantization_bits}}};
+  if (with_normals)
+    slots.push_back({"NORMAL", "VEC3", {Kind::normal, 3, &normals, options.normal_quantization_bits}});
   if (with_tangents) {
     slots.push_back({"TANGENT", "VEC4", {Kind::generic, 4, &tangents, options.tangent_quantization_bits}});
   }
@@ -280,7 +287,8 @@ Result<std::vector<std::uint8_t>> write_level_glb(const TriangleMesh& mesh, cons
     parts.accessors.push_back(
         {{"componentType", glb::kUnsignedInt}, {"count", mesh.faces.size() * 3}, {"type", "SCALAR"}});
   } else {
-    for (const Slot& s : slots) primitive["attributes"][s.name] = parts.add_float_accessor(*s.draco.values, n, s.type);
+    for (const Slot& s : slots)
+      primitive["attributes"][s.name] = parts.add_float_accessor(*s.draco.values, n, s.type);
     parts.add_index_accessor(mesh);
   }
   primitive["indices"] = parts.accessors.size() - 1;

@@ -39,12 +39,14 @@ std::string one_line(const std::string& text) {
 
 Status check_writable(const TriangleMesh& mesh) {
   if (!mesh.normals.empty() && mesh.normals.size() != mesh.positions.size()) {
-    return make_error(ErrorKind::internal, "write_bad_normals", "the mesh has a normal count unlike its vertex count");
+    return make_error(ErrorKind::internal, "write_bad_normals",
+                      "the mesh has a normal count unlike its vertex count");
   }
   for (const Triangle& t : mesh.faces) {
     for (VertexId v : t) {
       if (v >= mesh.positions.size()) {
-        return make_error(ErrorKind::internal, "write_bad_index", "a face names a vertex the mesh does not have");
+        return make_error(ErrorKind::internal, "write_bad_index",
+                          "a face names a vertex the mesh does not have");
       }
     }
   }
@@ -108,7 +110,8 @@ Result<std::vector<std::uint8_t>> write_obj(const TriangleMesh& mesh, const std:
 Result<std::vector<std::uint8_t>> write_ply(const TriangleMesh& mesh, const std::string& comment) {
   if (Status s = check_writable(mesh); !s) return s.error();
   if (mesh.positions.size() > 0x7FFFFFFFu) {
-    return make_error(ErrorKind::too_large, "write_too_many_vertices", "PLY int indices hold at most 2^31 - 1 vertices");
+    return make_error(ErrorKind::too_large, "write_too_many_vertices",
+                      "PLY int indices hold at most 2^31 - 1 vertices");
   }
   const bool normals = !mesh.normals.empty();
   std::string header = "ply\nformat binary_little_endian 1.0\n";

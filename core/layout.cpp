@@ -46,7 +46,8 @@ Status LayoutBuilder::setup() {
   const TriangleMesh& orig = *in_.original;
   n_orig_ = orig.vertex_count();
   if (orig.faces.empty() || in_.base_faces.empty())
-    return make_error(ErrorKind::invalid_input, "layout_bad_input", "the original or the base mesh has no faces");
+    return make_error(ErrorKind::invalid_input, "layout_bad_input",
+                      "the original or the base mesh has no faces");
   if (!in_.collapsed_into.empty() && in_.collapsed_into.size() != n_orig_)
     return make_error(ErrorKind::invalid_input, "layout_bad_input",
                       "the decimation forest does not have one entry per original vertex");
@@ -66,9 +67,11 @@ Status LayoutBuilder::setup() {
     for (int k = 0; k < 3; ++k) {
       const VertexId v = f[k];
       if (v >= n_orig_)
-        return make_error(ErrorKind::invalid_input, "layout_bad_input", "a base face refers to a vertex that is not an original vertex");
+        return make_error(ErrorKind::invalid_input, "layout_bad_input",
+                          "a base face refers to a vertex that is not an original vertex");
       if (cut_.vface[v] == kNone)
-        return make_error(ErrorKind::invalid_input, "layout_bad_input", "a base vertex is not used by any original face");
+        return make_error(ErrorKind::invalid_input, "layout_bad_input",
+                          "a base vertex is not used by any original face");
       if (compact_[v] == kNone) {
         compact_[v] = static_cast<std::uint32_t>(base_vertices_.size());
         base_vertices_.push_back(v);
@@ -118,10 +121,13 @@ Status LayoutBuilder::setup() {
       std::size_t steps = 0;
       while (in_.collapsed_into[r] != kNone && steps <= n_orig_) {
         r = in_.collapsed_into[r];
-        if (r >= n_orig_) return make_error(ErrorKind::invalid_input, "layout_bad_input", "the decimation forest refers to a vertex that does not exist");
+        if (r >= n_orig_)
+          return make_error(ErrorKind::invalid_input, "layout_bad_input",
+                            "the decimation forest refers to a vertex that does not exist");
         ++steps;
       }
-      if (steps > n_orig_) return make_error(ErrorKind::invalid_input, "layout_bad_input", "the decimation forest has a cycle");
+      if (steps > n_orig_)
+        return make_error(ErrorKind::invalid_input, "layout_bad_input", "the decimation forest has a cycle");
       cut_.cell[v] = r;
     }
   }
@@ -168,12 +174,12 @@ Status LayoutBuilder::accept_boundary_paths() {
       v = first.w;
       chain.push_back(v);
       if (base_id(v) != kNone) break;
-      if (chain.size() > n_orig_)
-        return internal_error("boundary chain does not close");
+      if (chain.size() > n_orig_) return internal_error("boundary chain does not close");
     }
     if (v != y)
-      return make_error(ErrorKind::invalid_input, "layout_boundary_mismatch",
-                        "a base boundary edge does not follow the original boundary chain between its vertices");
+      return make_error(
+          ErrorKind::invalid_input, "layout_boundary_mismatch",
+          "a base boundary edge does not follow the original boundary chain between its vertices");
     if (x > y) std::reverse(chain.begin(), chain.end());
     if (Status s = mark_path(e, chain); !s) return s;
     mark_base(e, static_cast<std::int32_t>(e));
@@ -281,7 +287,8 @@ Status LayoutBuilder::commit_path(std::uint32_t e, std::vector<VertexId> verts, 
 // ending at any of their base vertices are taken out again (edges uncut, inner vertices freed, the
 // refinement invariant restored), and the stuck edges are traced first: on the dragon one round
 // (30 stuck edges, 102 paths re-traced) completes the layout.
-Status LayoutBuilder::rip_up_around(const std::vector<std::uint32_t>& stuck, std::vector<std::uint32_t>& ripped) {
+Status LayoutBuilder::rip_up_around(const std::vector<std::uint32_t>& stuck,
+                                    std::vector<std::uint32_t>& ripped) {
   std::vector<VertexId> ends;
   for (std::uint32_t e : stuck) {
     ends.push_back(edges_[e].a);
@@ -302,8 +309,10 @@ Status LayoutBuilder::rip_up_around(const std::vector<std::uint32_t>& stuck, std
     for (std::size_t i = 1; i + 1 < vs.size(); ++i) cut_.unblock(vs[i]);
     mark_base(e, -1);
     accepted_[e] = 0;
-    if (paths_[e].kind == LayoutPath::Kind::geodesic) --stats_.geodesic_paths;
-    else --stats_.fallback_paths;
+    if (paths_[e].kind == LayoutPath::Kind::geodesic)
+      --stats_.geodesic_paths;
+    else
+      --stats_.fallback_paths;
     stats_.straightened_paths -= straightened_[e];
     stats_.forest_restricted_paths -= forest_restricted_[e];
     straightened_[e] = forest_restricted_[e] = 0;
@@ -431,9 +440,8 @@ Result<PatchLayout> LayoutBuilder::run() {
   std::vector<std::uint32_t> interior;
   for (std::uint32_t e = 0; e < edges_.size(); ++e)
     if (!accepted_[e]) interior.push_back(e);
-  std::stable_sort(interior.begin(), interior.end(), [&](std::uint32_t x, std::uint32_t y) {
-    return edges_[x].length < edges_[y].length;
-  });
+  std::stable_sort(interior.begin(), interior.end(),
+                   [&](std::uint32_t x, std::uint32_t y) { return edges_[x].length < edges_[y].length; });
   std::vector<std::uint32_t> uf(base_vertices_.size());
   std::iota(uf.begin(), uf.end(), 0u);
   std::function<std::uint32_t(std::uint32_t)> find = [&](std::uint32_t x) {
@@ -464,8 +472,8 @@ Result<PatchLayout> LayoutBuilder::run() {
     if (static_cast<double>(inserted) <= max_inserted) return std::nullopt;
     return make_error(ErrorKind::cannot_process, "layout_too_complex",
                       "the paths between base vertices were squeezed between each other until " +
-                          std::to_string(inserted) + " points had been inserted for " + std::to_string(n_orig_) +
-                          " original vertices; another base mesh may lay out");
+                          std::to_string(inserted) + " points had been inserted for " +
+                          std::to_string(n_orig_) + " original vertices; another base mesh may lay out");
   };
   std::vector<std::uint32_t> queue = std::move(order);
   std::size_t rip_ups = 0;
@@ -483,8 +491,9 @@ Result<PatchLayout> LayoutBuilder::run() {
       if (Status s = rip_up_around(deferred, ripped); !s) return s.error();
       if (!ripped.empty()) {
         // The stuck edges first, then the paths taken out, shortest first again.
-        std::stable_sort(ripped.begin(), ripped.end(),
-                         [&](std::uint32_t x, std::uint32_t y) { return edges_[x].length < edges_[y].length; });
+        std::stable_sort(ripped.begin(), ripped.end(), [&](std::uint32_t x, std::uint32_t y) {
+          return edges_[x].length < edges_[y].length;
+        });
         deferred.insert(deferred.end(), ripped.begin(), ripped.end());
         queue = std::move(deferred);
         continue;
@@ -493,9 +502,9 @@ Result<PatchLayout> LayoutBuilder::run() {
     if (deferred.size() == queue.size()) {
       const BaseEdge& be = edges_[deferred.front()];
       return make_error(ErrorKind::cannot_process, "layout_invalid",
-                        "no valid path found for base edge between original vertices " + std::to_string(be.a) +
-                            " and " + std::to_string(be.b) + " (" + std::to_string(deferred.size()) +
-                            " base edges left without a path)");
+                        "no valid path found for base edge between original vertices " +
+                            std::to_string(be.a) + " and " + std::to_string(be.b) + " (" +
+                            std::to_string(deferred.size()) + " base edges left without a path)");
     }
     stats_.deferred_edges += deferred.size();
     queue = std::move(deferred);
@@ -590,8 +599,10 @@ Result<PatchLayout> LayoutBuilder::extract() {
       region_bad[r] = 1;
       continue;
     }
-    if (region_face[r] == kNone) region_face[r] = bf;
-    else if (region_face[r] != bf) region_bad[r] = 1;
+    if (region_face[r] == kNone)
+      region_face[r] = bf;
+    else if (region_face[r] != bf)
+      region_bad[r] = 1;
   }
   for (std::uint32_t r = 0; r < nr; ++r) {
     if (region_bad[r] || region_face[r] == kNone) {
@@ -601,7 +612,8 @@ Result<PatchLayout> LayoutBuilder::extract() {
     ++face_region_count[region_face[r]];
   }
   for (std::size_t k = 0; k < nb; ++k)
-    if (face_region_count[k] != 1) note("a base face has " + std::to_string(face_region_count[k]) + " regions");
+    if (face_region_count[k] != 1)
+      note("a base face has " + std::to_string(face_region_count[k]) + " regions");
 
   L.face_patch.assign(nf, kNone);
   for (FaceId f = 0; f < nf; ++f) {
@@ -656,12 +668,15 @@ Result<PatchLayout> LayoutBuilder::extract() {
         }
         lt[i] = local[v];
         const std::uint32_t h = 3 * f + i;
-        if (cut_.is_cut(h)) ++boundary_halfedges;
-        else ++interior_halfedges;
+        if (cut_.is_cut(h))
+          ++boundary_halfedges;
+        else
+          ++interior_halfedges;
       }
       P.faces.push_back(lt);
       P.source_face.push_back(f);
-      patch_area += triangle_area(cut_.pos[cut_.tri[f][0]], cut_.pos[cut_.tri[f][1]], cut_.pos[cut_.tri[f][2]]);
+      patch_area +=
+          triangle_area(cut_.pos[cut_.tri[f][0]], cut_.pos[cut_.tri[f][1]], cut_.pos[cut_.tri[f][2]]);
     }
     for (int s = 0; s < 3; ++s)
       for (VertexId& v : P.sides[s]) {
@@ -686,8 +701,8 @@ Result<PatchLayout> LayoutBuilder::extract() {
   }
   if (bad) {
     return make_error(ErrorKind::cannot_process, "layout_invalid_patch",
-                      "the cut along the paths failed its checks (" + std::to_string(bad) + " problems; first: " +
-                          first_problem + ")");
+                      "the cut along the paths failed its checks (" + std::to_string(bad) +
+                          " problems; first: " + first_problem + ")");
   }
   double area = 0;
   const TriangleMesh& orig = *in_.original;
@@ -706,7 +721,9 @@ Result<PatchLayout> LayoutBuilder::extract() {
     switch (l.kind) {
       case Location::Kind::vertex: L.cut_vertex_original.push_back(SurfacePoint::at_vertex(l.a)); break;
       case Location::Kind::edge: L.cut_vertex_original.push_back(SurfacePoint::on_edge(l.a, l.b, l.t)); break;
-      case Location::Kind::face: L.cut_vertex_original.push_back(SurfacePoint::in_face(l.face, l.bary)); break;
+      case Location::Kind::face:
+        L.cut_vertex_original.push_back(SurfacePoint::in_face(l.face, l.bary));
+        break;
     }
   }
   L.paths = std::move(paths_);

@@ -85,24 +85,24 @@ struct LayoutOptions {
 struct LayoutPath {
   VertexId base_a = kInvalidId;  // original vertex ids, base_a < base_b
   VertexId base_b = kInvalidId;
-  std::vector<VertexId> vertices;     // ids in cut_mesh, from base_a to base_b
-  std::vector<double> arc_fraction;   // 0 .. 1 along the path (arc length), same length as vertices
+  std::vector<VertexId> vertices;    // ids in cut_mesh, from base_a to base_b
+  std::vector<double> arc_fraction;  // 0 .. 1 along the path (arc length), same length as vertices
   enum class Kind { geodesic, fallback, boundary } kind = Kind::fallback;
 };
 
 struct LayoutStats {
   std::size_t patches = 0;
   std::size_t paths = 0;
-  std::size_t geodesic_paths = 0;   // exact geodesic kept as is
-  std::size_t fallback_paths = 0;   // edge-graph path on the cut surface (geodesic refused or off)
-  std::size_t boundary_paths = 0;   // base edges on the mesh boundary: the boundary chain
-  std::size_t points_inserted = 0;  // cut_mesh vertices that are not original vertices
-  std::size_t non_disk_patches = 0; // patches failing the disk / corner / side checks (0 on success)
-  double area_relative_error = 0;   // |sum of patch areas - original area| / original area
-  double seconds = 0;               // wall time of build_layout
-  double geodesic_seconds = 0;      // of which: exact geodesic propagations and tracing
-  double extract_seconds = 0;       // of which: cutting into patches and checking them
-  double recut_seconds = 0;         // of which: re-cutting fallbacks and thin corners (recut_paths)
+  std::size_t geodesic_paths = 0;    // exact geodesic kept as is
+  std::size_t fallback_paths = 0;    // edge-graph path on the cut surface (geodesic refused or off)
+  std::size_t boundary_paths = 0;    // base edges on the mesh boundary: the boundary chain
+  std::size_t points_inserted = 0;   // cut_mesh vertices that are not original vertices
+  std::size_t non_disk_patches = 0;  // patches failing the disk / corner / side checks (0 on success)
+  double area_relative_error = 0;    // |sum of patch areas - original area| / original area
+  double seconds = 0;                // wall time of build_layout
+  double geodesic_seconds = 0;       // of which: exact geodesic propagations and tracing
+  double extract_seconds = 0;        // of which: cutting into patches and checking them
+  double recut_seconds = 0;          // of which: re-cutting fallbacks and thin corners (recut_paths)
   // Why geodesics were refused (each refused geodesic counts once, under its first reason).
   std::size_t geodesic_refused_cut = 0;       // touched or crossed the cut / another base vertex
   std::size_t geodesic_refused_sector = 0;    // left or arrived in the wrong sector
@@ -111,21 +111,24 @@ struct LayoutStats {
   std::size_t geodesic_windows = 0;           // windows created by all propagations (solver effort)
   std::size_t topology_checks = 0;            // cut-original vs cut-base comparisons run
   std::size_t topology_rejections = 0;        // candidate paths undone by such a comparison
-  std::size_t straightened_paths = 0;         // fallbacks replaced by a corridor geodesic (counted in fallback_paths)
-  std::size_t recut_paths = 0;                // fallbacks replaced by the diagonal of their two patches (counted in fallback_paths)
-  std::size_t recut_wide_corners = 0;         // paths re-cut to narrow a patch corner wider than 160 degrees
-  std::size_t recut_bulging_sides = 0;        // paths re-cut to straighten a side that flattens level 1's middle triangle
-  std::size_t recut_presolved = 0;            // re-cut attempts whose square map was solved ahead, in parallel
-  std::size_t forest_restricted_paths = 0;    // fallbacks restricted to the forest regions of the two faces
-  std::size_t deferred_edges = 0;             // edges retried after later edges were accepted
-  std::size_t ripped_paths = 0;               // accepted paths taken out again around edges no path fitted (re-traced)
-  std::size_t refinement_splits = 0;          // edges split so that every sector has a free edge
+  std::size_t straightened_paths =
+      0;  // fallbacks replaced by a corridor geodesic (counted in fallback_paths)
+  std::size_t recut_paths =
+      0;  // fallbacks replaced by the diagonal of their two patches (counted in fallback_paths)
+  std::size_t recut_wide_corners = 0;  // paths re-cut to narrow a patch corner wider than 160 degrees
+  std::size_t recut_bulging_sides =
+      0;  // paths re-cut to straighten a side that flattens level 1's middle triangle
+  std::size_t recut_presolved = 0;          // re-cut attempts whose square map was solved ahead, in parallel
+  std::size_t forest_restricted_paths = 0;  // fallbacks restricted to the forest regions of the two faces
+  std::size_t deferred_edges = 0;           // edges retried after later edges were accepted
+  std::size_t ripped_paths = 0;  // accepted paths taken out again around edges no path fitted (re-traced)
+  std::size_t refinement_splits = 0;  // edges split so that every sector has a free edge
 };
 
 struct PatchLayout {
-  TriangleMesh cut_mesh;               // original with path points inserted (no vertex duplicated)
-  std::vector<LayoutPath> paths;       // one per base edge
-  std::vector<FaceId> face_patch;      // cut_mesh face -> base face index (patch id)
+  TriangleMesh cut_mesh;           // original with path points inserted (no vertex duplicated)
+  std::vector<LayoutPath> paths;   // one per base edge
+  std::vector<FaceId> face_patch;  // cut_mesh face -> base face index (patch id)
   // One per base face, same order as base_faces; sides follow the base face's (a, b, c) order and
   // carry side_fractions from the path's arc_fraction.
   std::vector<PatchDisk> patches;

@@ -25,7 +25,9 @@ Status CutMesh::build(std::vector<Vec3> positions, const std::vector<Triangle>& 
   for (std::size_t f = 0; f < tri.size(); ++f) {
     for (int i = 0; i < 3; ++i) {
       const VertexId v = tri[f][i];
-      if (v >= nv) return make_error(ErrorKind::invalid_input, "layout_bad_input", "a face refers to a vertex that does not exist");
+      if (v >= nv)
+        return make_error(ErrorKind::invalid_input, "layout_bad_input",
+                          "a face refers to a vertex that does not exist");
       ++start[v + 1];
     }
     if (tri[f][0] == tri[f][1] || tri[f][1] == tri[f][2] || tri[f][0] == tri[f][2])
@@ -39,8 +41,9 @@ Status CutMesh::build(std::vector<Vec3> positions, const std::vector<Triangle>& 
     const VertexId u = src(h), v = dst(h);
     for (std::uint32_t k = start[u]; k < start[u + 1]; ++k) {
       if (out[k] != h && dst(out[k]) == v)
-        return make_error(ErrorKind::invalid_input, "layout_non_manifold",
-                          "an edge is used twice in the same direction (non-manifold edge or inconsistent orientation)");
+        return make_error(
+            ErrorKind::invalid_input, "layout_non_manifold",
+            "an edge is used twice in the same direction (non-manifold edge or inconsistent orientation)");
     }
     for (std::uint32_t k = start[v]; k < start[v + 1]; ++k) {
       if (dst(out[k]) == u) {

@@ -17,7 +17,6 @@
 
 namespace pdemesh::layout_detail {
 
-
 // One exact-geodesic propagation per base vertex, to its neighbours with a larger original id
 // (so each base edge is traced once), stopped as soon as those targets are settled. With a
 // decimation forest the propagation is restricted to the forest regions of the vertex and its base
@@ -109,7 +108,8 @@ Status LayoutBuilder::compute_geodesics() {
   };
   std::vector<std::thread> pool;
   std::vector<std::unique_ptr<GeodesicSolver>> solvers;
-  for (int t = 1; t < n_threads; ++t) solvers.push_back(std::make_unique<GeodesicSolver>(solver.copy_precomputation()));
+  for (int t = 1; t < n_threads; ++t)
+    solvers.push_back(std::make_unique<GeodesicSolver>(solver.copy_precomputation()));
   for (int t = 1; t < n_threads; ++t) pool.emplace_back(work, t, std::ref(*solvers[t - 1]));
   work(0, solver);
   for (std::thread& th : pool) th.join();
@@ -198,8 +198,10 @@ Status LayoutBuilder::insert_polyline(std::uint32_t e, const std::vector<Surface
       double split_s = 0;
       if (lc < -kOnEdge) {  // q lies beyond edge x - y: cross it
         const double s = ly / (lx + ly);
-        if (s <= snap) nxt = x;
-        else if (s >= 1 - snap) nxt = y;
+        if (s <= snap)
+          nxt = x;
+        else if (s >= 1 - snap)
+          nxt = y;
         else {
           split_h = h_xy;
           split_s = s;
@@ -208,22 +210,26 @@ Status LayoutBuilder::insert_polyline(std::uint32_t e, const std::vector<Surface
         reached = true;
         if (lc <= kOnEdge) {  // q on edge x - y
           const double s = ly / (lx + ly);
-          if (s <= snap) nxt = x;
-          else if (s >= 1 - snap) nxt = y;
+          if (s <= snap)
+            nxt = x;
+          else if (s >= 1 - snap)
+            nxt = y;
           else {
             split_h = h_xy;
             split_s = s;
           }
         } else if (ly <= kOnEdge) {  // on edge cur - x
           if (lx <= snap) break;
-          if (lx >= 1 - snap) nxt = x;
+          if (lx >= 1 - snap)
+            nxt = x;
           else {
             split_h = h_cx;
             split_s = lx;
           }
         } else if (lx <= kOnEdge) {  // on edge cur - y
           if (ly <= snap) break;
-          if (ly >= 1 - snap) nxt = y;
+          if (ly >= 1 - snap)
+            nxt = y;
           else {
             split_h = h_yc;
             split_s = lc;

@@ -34,15 +34,15 @@ inline constexpr double kPi = 3.14159265358979323846;
 // Where a cut-mesh vertex lies on the ORIGINAL surface.
 struct Location {
   enum class Kind : std::uint8_t { vertex, edge, face } kind = Kind::vertex;
-  VertexId a = kNone;  // vertex: the original vertex; edge: lower original end id
-  VertexId b = kNone;  // edge: higher original end id
-  double t = 0;        // edge: 0 at a, 1 at b
+  VertexId a = kNone;   // vertex: the original vertex; edge: lower original end id
+  VertexId b = kNone;   // edge: higher original end id
+  double t = 0;         // edge: 0 at a, 1 at b
   FaceId face = kNone;  // face: the original face
   std::array<double, 3> bary{};
 };
 
 struct Spoke {
-  VertexId w = kNone;     // neighbour
+  VertexId w = kNone;         // neighbour
   std::uint32_t out = kNone;  // half-edge v -> w (kNone at the end of a boundary fan)
   std::uint32_t in = kNone;   // half-edge w -> v (kNone at the start of a boundary fan)
 };
@@ -57,21 +57,17 @@ class CutMesh {
   std::vector<FaceId> parent;       // original face containing this face
   std::vector<FaceId> vface;        // one face around each vertex (kNone: unreferenced)
   std::vector<std::uint8_t> blocked;
-  std::vector<Location> loc;        // empty for the base mesh
-  std::vector<VertexId> cell;       // decimation-forest root (base vertex, original id) or kNone
-  std::vector<Triangle> orig_tri;   // the original faces, for locations
+  std::vector<Location> loc;       // empty for the base mesh
+  std::vector<VertexId> cell;      // decimation-forest root (base vertex, original id) or kNone
+  std::vector<Triangle> orig_tri;  // the original faces, for locations
 
   static std::uint32_t next(std::uint32_t h) { return h - h % 3 + (h % 3 + 1) % 3; }
   static std::uint32_t prev(std::uint32_t h) { return h - h % 3 + (h % 3 + 2) % 3; }
   VertexId src(std::uint32_t h) const { return tri[h / 3][h % 3]; }
   VertexId dst(std::uint32_t h) const { return tri[h / 3][(h % 3 + 1) % 3]; }
   bool is_cut(std::uint32_t h) const { return opp[h] == kNone || label[h] >= 0; }
-  bool spoke_cut(const Spoke& s) const {
-    return s.out == kNone || s.in == kNone || label[s.out] >= 0;
-  }
-  std::int32_t spoke_label(const Spoke& s) const {
-    return s.out != kNone ? label[s.out] : label[s.in];
-  }
+  bool spoke_cut(const Spoke& s) const { return s.out == kNone || s.in == kNone || label[s.out] >= 0; }
+  std::int32_t spoke_label(const Spoke& s) const { return s.out != kNone ? label[s.out] : label[s.in]; }
   std::size_t vertex_count() const { return pos.size(); }
   std::size_t face_count() const { return tri.size(); }
 
@@ -149,7 +145,9 @@ class CutMesh {
   void rollback();
   void touch(FaceId f) {
     if (journal_on && f < mark_faces)
-      jfaces.push_back(FaceRecord{f, tri[f], {opp[3 * f], opp[3 * f + 1], opp[3 * f + 2]},
+      jfaces.push_back(FaceRecord{f,
+                                  tri[f],
+                                  {opp[3 * f], opp[3 * f + 1], opp[3 * f + 2]},
                                   {label[3 * f], label[3 * f + 1], label[3 * f + 2]}});
   }
   void set_vface(VertexId v, FaceId f) {
@@ -186,9 +184,7 @@ class CutMesh {
           if (t[k] == l.b) r[k] = l.t;
         }
         break;
-      case Location::Kind::face:
-        r = l.bary;
-        break;
+      case Location::Kind::face: r = l.bary; break;
     }
     return r;
   }
@@ -255,7 +251,7 @@ bool trace_edge_path(const CutMesh& m, VertexId a, const std::vector<VertexId>& 
 // ---- the layout builder -------------------------------------------------------------------------
 
 struct BaseEdge {
-  VertexId a = kNone, b = kNone;    // original ids, a < b
+  VertexId a = kNone, b = kNone;         // original ids, a < b
   std::uint32_t ca = kNone, cb = kNone;  // compact base ids
   FaceId left = kNone, right = kNone;    // base faces holding a -> b and b -> a
   bool boundary = false;
@@ -289,7 +285,7 @@ struct SquareSystem {
   std::vector<FaceId> faces;     // the union's faces
   std::vector<VertexId> locals;  // local index -> cut-mesh vertex: the boundary loop, then the unknowns
   std::size_t first_unknown = 0;
-  std::vector<double> pu, pv;    // per local index; the loop's are set, the unknowns' 0 until solved
+  std::vector<double> pu, pv;  // per local index; the loop's are set, the unknowns' 0 until solved
   std::vector<Eigen::Triplet<double>> triplets;
   Eigen::VectorXd rhs_u, rhs_v;
 
@@ -329,7 +325,8 @@ class LayoutBuilder {
   std::vector<std::uint8_t> side_, base_side_;
   std::array<std::vector<FaceId>, 2> visited_, base_visited_;
   Result<bool> try_edge(std::uint32_t e);
-  Result<bool> keep_if_topology_ok(std::uint32_t e, const std::vector<VertexId>& verts, LayoutPath::Kind kind);
+  Result<bool> keep_if_topology_ok(std::uint32_t e, const std::vector<VertexId>& verts,
+                                   LayoutPath::Kind kind);
   Status commit_path(std::uint32_t e, std::vector<VertexId> verts, LayoutPath::Kind kind);
   Status rip_up_around(const std::vector<std::uint32_t>& stuck, std::vector<std::uint32_t>& ripped);
   Result<PatchLayout> extract();
@@ -344,7 +341,8 @@ class LayoutBuilder {
   enum class RecutGoal { keep_corners, open_thin, narrow_wide, straighten };
   Result<bool> recut_along_diagonal(std::uint32_t e, RecutGoal goal);
   Result<bool> build_square_system(std::uint32_t e, RecutScratch& scratch, SquareSystem& sq) const;
-  void presolve_ahead(std::size_t i, std::size_t count, const std::function<std::uint32_t(std::size_t)>& expected);
+  void presolve_ahead(std::size_t i, std::size_t count,
+                      const std::function<std::uint32_t(std::size_t)>& expected);
   bool presolved_current(std::uint32_t e) const;
   struct CornerSpan {
     double smallest = 180, widest = 0;  // degrees
@@ -374,21 +372,20 @@ class LayoutBuilder {
   }
   std::vector<std::uint32_t> cut_uf_;
 
-  std::uint32_t base_id(VertexId v) const {
-    return v < compact_.size() ? compact_[v] : kNone;
-  }
+  std::uint32_t base_id(VertexId v) const { return v < compact_.size() ? compact_[v] : kNone; }
 
   const LayoutInput& in_;
   const LayoutOptions& opt_;
   std::size_t n_orig_ = 0;
   CutMesh cut_;
-  CutMesh base_;                       // base mesh over compact ids, labels = accepted edge ids
+  CutMesh base_;                         // base mesh over compact ids, labels = accepted edge ids
   std::vector<VertexId> base_vertices_;  // compact -> original id
   std::vector<std::uint32_t> compact_;   // original id -> compact (kNone for non-base)
   std::vector<BaseEdge> edges_;
   std::unordered_map<std::uint64_t, std::uint32_t> edge_index_;  // (ca, cb) sorted -> edge
   std::vector<std::uint8_t> accepted_;
-  std::vector<std::uint8_t> straightened_, forest_restricted_;  // per edge: how its path was found (for the counts)
+  std::vector<std::uint8_t> straightened_,
+      forest_restricted_;  // per edge: how its path was found (for the counts)
   std::vector<LayoutPath> paths_;
   LayoutStats stats_;
   DijkstraWorkspace ws_;

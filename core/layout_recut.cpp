@@ -104,7 +104,8 @@ bool solve_square_system(const SquareSystem& sq, Eigen::VectorXd& su, Eigen::Vec
 // reads the mesh only, so several threads can build for different paths at once, each with its
 // own scratch. The scratch flags of sq.faces and sq.locals are left set (the caller clears them).
 // False: the union is not a disk with four corners or has a zero-length edge.
-Result<bool> LayoutBuilder::build_square_system(std::uint32_t e, RecutScratch& scratch, SquareSystem& sq) const {
+Result<bool> LayoutBuilder::build_square_system(std::uint32_t e, RecutScratch& scratch,
+                                                SquareSystem& sq) const {
   const BaseEdge& be = edges_[e];
   const std::vector<VertexId>& old = paths_[e].vertices;
   const std::int32_t lab = static_cast<std::int32_t>(e);
@@ -295,7 +296,8 @@ void LayoutBuilder::presolve_ahead(std::size_t i, std::size_t count,
 bool LayoutBuilder::presolved_current(std::uint32_t e) const {
   if (e >= presolved_.size() || !presolved_[e].valid) return false;
   const BaseEdge& be = edges_[e];
-  return presolved_[e].versions == std::array<std::uint32_t, 2>{patch_version_[be.left], patch_version_[be.right]};
+  return presolved_[e].versions ==
+         std::array<std::uint32_t, 2>{patch_version_[be.left], patch_version_[be.right]};
 }
 
 Result<bool> LayoutBuilder::recut_along_diagonal(std::uint32_t e, RecutGoal goal) {
@@ -440,7 +442,8 @@ Result<bool> LayoutBuilder::recut_along_diagonal(std::uint32_t e, RecutGoal goal
     case RecutGoal::open_thin: kept = after.smallest > before.smallest; break;
     case RecutGoal::narrow_wide: kept = keep_thin_open && after.widest < before.widest; break;
     case RecutGoal::straighten:  // better, without a new wide corner
-      kept = keep_thin_open && middle() > middle_before && after.widest <= std::max(before.widest, kWideCornerDeg);
+      kept = keep_thin_open && middle() > middle_before &&
+             after.widest <= std::max(before.widest, kWideCornerDeg);
       break;
   }
   if (!kept) {
@@ -465,7 +468,8 @@ LayoutBuilder::CornerSpan LayoutBuilder::corners_along(std::uint32_t e) const {
     if (f == kNone) continue;
     const Triangle& t = in_.base_faces[f];
     for (VertexId v : {be.a, be.b}) {
-      const VertexId other = t[0] != be.a && t[0] != be.b ? t[0] : (t[1] != be.a && t[1] != be.b ? t[1] : t[2]);
+      const VertexId other =
+          t[0] != be.a && t[0] != be.b ? t[0] : (t[1] != be.a && t[1] != be.b ? t[1] : t[2]);
       const std::uint32_t side = edge_of(compact_[v], compact_[other]);
       if (side == kNone) continue;
       const CornerSpan c = corner_angles(v, e, side);
@@ -574,7 +578,9 @@ Status LayoutBuilder::recut_bulging_sides() {
   for (FaceId f = 0; f < in_.base_faces.size(); ++f)
     if (is_bad(f)) bad.push_back({middle_quality(f), f});
   std::sort(bad.begin(), bad.end());
-  auto expected = [&](std::size_t j) { return is_bad(bad[j].second) ? sides_by_bulge(bad[j].second)[0].second : kNone; };
+  auto expected = [&](std::size_t j) {
+    return is_bad(bad[j].second) ? sides_by_bulge(bad[j].second)[0].second : kNone;
+  };
   for (std::size_t i = 0; i < bad.size(); ++i) {
     // The most bulging side first; when its re-cut does not help, the next.
     for (const auto& [bulge, e] : sides_by_bulge(bad[i].second)) {

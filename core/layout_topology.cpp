@@ -63,7 +63,8 @@ SurfaceTopology cut_topology(const CutMesh& m, const std::function<std::uint32_t
       auto& c = r.components[r.face_component[sp[i].out / 3]];
       c.chi += 1;
       if (bid != kNone)
-        c.corners.push_back((std::uint64_t{bid} << 32) | static_cast<std::uint32_t>(m.spoke_label(sp[i]) + 1));
+        c.corners.push_back((std::uint64_t{bid} << 32) |
+                            static_cast<std::uint32_t>(m.spoke_label(sp[i]) + 1));
     }
     if (!any_cut) {
       auto& c = r.components[r.face_component[m.vface[v]]];
@@ -179,7 +180,8 @@ ComponentTopology piece_topology(const CutMesh& m, const std::vector<FaceId>& fa
       if (flags[sp[i].out / 3] != flag) continue;
       c.chi += 1;
       if (bid != kNone)
-        c.corners.push_back((std::uint64_t{bid} << 32) | static_cast<std::uint32_t>(m.spoke_label(sp[i]) + 1));
+        c.corners.push_back((std::uint64_t{bid} << 32) |
+                            static_cast<std::uint32_t>(m.spoke_label(sp[i]) + 1));
     }
     if (!any_cut) {
       c.chi += 1;
@@ -231,7 +233,8 @@ bool LayoutBuilder::topology_ok(std::uint32_t e, const std::vector<VertexId>& ve
   if (h_cut == kNone || cut_.opp[h_cut] == kNone) return false;
   std::uint32_t h_base = base_.find_halfedge(edges_[e].ca, edges_[e].cb, scratch_);
   if (h_base == kNone || base_.opp[h_base] == kNone) return false;
-  if (base_vertices_[base_.src(h_base)] != verts[0]) h_base = base_.opp[h_base];  // same direction as the path
+  if (base_vertices_[base_.src(h_base)] != verts[0])
+    h_base = base_.opp[h_base];  // same direction as the path
 
   const int cut_side = grow_sides(cut_, h_cut, -1, side_, visited_);
   const int base_side = grow_sides(base_, h_base, cut_side < 0 ? 0 : cut_side, base_side_, base_visited_);

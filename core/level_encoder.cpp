@@ -79,10 +79,12 @@ Result<std::vector<std::uint8_t>> encode_level(const TriangleMesh& level_mesh, i
 }
 
 Result<std::vector<std::uint8_t>> encode_level(const TriangleMesh& level_mesh, int level,
-                                               const LevelAppearance& appearance, const EncodeOptions& options) {
+                                               const LevelAppearance& appearance,
+                                               const EncodeOptions& options) {
   if (options.format != OutputFormat::glb && (appearance.uv || appearance.tangents || appearance.colors)) {
     return make_error(ErrorKind::invalid_option, "appearance_needs_glb",
-                      std::string("UVs, tangents and colours need the glb format; ") + to_string(options.format) +
+                      std::string("UVs, tangents and colours need the glb format; ") +
+                          to_string(options.format) +
                           " levels keep the nested vertex order, which a mesh split at chart seams breaks");
   }
   try {
@@ -92,10 +94,8 @@ Result<std::vector<std::uint8_t>> encode_level(const TriangleMesh& level_mesh, i
         // Every GLB level gets a material, default_material() when there is none: glTF's own
         // default (metallic 1) renders almost black in viewers without an environment map.
         return write_level_glb(level_mesh, appearance, options.glb);
-      case OutputFormat::obj:
-        return write_obj(level_mesh, comment);
-      case OutputFormat::ply:
-        return write_ply(level_mesh, comment);
+      case OutputFormat::obj: return write_obj(level_mesh, comment);
+      case OutputFormat::ply: return write_ply(level_mesh, comment);
     }
     return make_error(ErrorKind::internal, "encode_failed", "unknown output format");
   } catch (const std::bad_alloc&) {

@@ -80,7 +80,8 @@ Result<std::vector<std::uint8_t>> encode_level(const TriangleMesh& level_mesh, i
 // or colours given with format obj/ply are refused (invalid_option "appearance_needs_glb"); a
 // material alone is ignored there. Errors besides encode_level's: write_level_glb's.
 Result<std::vector<std::uint8_t>> encode_level(const TriangleMesh& level_mesh, int level,
-                                               const LevelAppearance& appearance, const EncodeOptions& options);
+                                               const LevelAppearance& appearance,
+                                               const EncodeOptions& options);
 
 // One level's GLB (a single node and mesh "level"; io_write.cpp). Errors: write_glb's, and
 // invalid_input "level_attribute_count" (an attribute whose size is not the vertex count),

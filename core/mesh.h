@@ -32,11 +32,11 @@ struct TriangleMesh {
 struct SurfacePoint {
   enum class Kind : std::uint8_t { vertex, edge, face };
   Kind kind = Kind::vertex;
-  VertexId vertex = kInvalidId;   // kind == vertex
-  VertexId edge_a = kInvalidId;   // kind == edge
-  VertexId edge_b = kInvalidId;   // kind == edge
-  double t = 0.0;                 // kind == edge: 0 at edge_a, 1 at edge_b
-  FaceId face = kInvalidId;       // kind == face
+  VertexId vertex = kInvalidId;         // kind == vertex
+  VertexId edge_a = kInvalidId;         // kind == edge
+  VertexId edge_b = kInvalidId;         // kind == edge
+  double t = 0.0;                       // kind == edge: 0 at edge_a, 1 at edge_b
+  FaceId face = kInvalidId;             // kind == face
   std::array<double, 3> barycentric{};  // kind == face: weights of the face's three corners
 
   static SurfacePoint at_vertex(VertexId v) {
@@ -64,8 +64,7 @@ struct SurfacePoint {
 
 inline Vec3 position_of(const TriangleMesh& mesh, const SurfacePoint& p) {
   switch (p.kind) {
-    case SurfacePoint::Kind::vertex:
-      return mesh.positions[p.vertex];
+    case SurfacePoint::Kind::vertex: return mesh.positions[p.vertex];
     case SurfacePoint::Kind::edge:
       return mesh.positions[p.edge_a] * (1.0 - p.t) + mesh.positions[p.edge_b] * p.t;
     case SurfacePoint::Kind::face: {

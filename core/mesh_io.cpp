@@ -78,8 +78,9 @@ MeshFormat format_from_extension(const std::string& file_name) {
 namespace {
 
 bool starts_with(io::Bytes b, std::string_view s) {
-  return b.size() >= s.size() && std::equal(s.begin(), s.end(), b.begin(),
-                                            [](char c, std::uint8_t u) { return static_cast<std::uint8_t>(c) == u; });
+  return b.size() >= s.size() && std::equal(s.begin(), s.end(), b.begin(), [](char c, std::uint8_t u) {
+           return static_cast<std::uint8_t>(c) == u;
+         });
 }
 
 // Magic bytes first, then the shape of the text. Only the first 64 KiB of text are looked at.
@@ -111,7 +112,8 @@ MeshFormat sniff(io::Bytes bytes) {
     while (k < limit && bytes[k] != '\n' && bytes[k] != '\r') ++k;
   }
   for (std::size_t k = i; k + 2 < limit; ++k) {
-    if ((k == 0 || bytes[k - 1] == '\n' || bytes[k - 1] == '\r') && bytes[k] == 'v' && (bytes[k + 1] == ' ' || bytes[k + 1] == '\t')) {
+    if ((k == 0 || bytes[k - 1] == '\n' || bytes[k - 1] == '\r') && bytes[k] == 'v' &&
+        (bytes[k + 1] == ' ' || bytes[k + 1] == '\t')) {
       return MeshFormat::obj;
     }
   }
@@ -130,7 +132,8 @@ Resource read_resource(const std::string& dir, const std::string& relative_path,
     return std::move(r);
   };
   if (dir.empty()) return fail(ResourceProblem::denied);
-  if (relative_path.empty() || relative_path.find('\0') != std::string::npos) return fail(ResourceProblem::bad_path);
+  if (relative_path.empty() || relative_path.find('\0') != std::string::npos)
+    return fail(ResourceProblem::bad_path);
   const std::filesystem::path relative(relative_path);
   if (relative.is_absolute() || relative_path[0] == '/' || relative_path[0] == '\\' ||
       relative_path.find('\\') != std::string::npos) {
@@ -155,7 +158,8 @@ Resource read_resource(const std::string& dir, const std::string& relative_path,
   if (size > max_bytes) return fail(ResourceProblem::too_large);
   r.bytes.resize(static_cast<std::size_t>(size));
   std::ifstream in(full, std::ios::binary);
-  if (!in || (size > 0 && !in.read(reinterpret_cast<char*>(r.bytes.data()), static_cast<std::streamsize>(size)))) {
+  if (!in ||
+      (size > 0 && !in.read(reinterpret_cast<char*>(r.bytes.data()), static_cast<std::streamsize>(size)))) {
     return fail(ResourceProblem::missing);
   }
   return r;
@@ -202,7 +206,8 @@ Result<ReadResult> read_mesh_file(const std::string& path, ReadOptions options) 
   }
   std::vector<std::uint8_t> bytes(static_cast<std::size_t>(size));
   std::ifstream in(file, std::ios::binary);
-  if (!in || (size > 0 && !in.read(reinterpret_cast<char*>(bytes.data()), static_cast<std::streamsize>(size)))) {
+  if (!in ||
+      (size > 0 && !in.read(reinterpret_cast<char*>(bytes.data()), static_cast<std::streamsize>(size)))) {
     return io::invalid("file_unreadable", "the input file cannot be read");
   }
   if (options.resource_dir.empty()) {

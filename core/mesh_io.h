@@ -56,13 +56,13 @@ const char* to_string(MeshFormat format);
 MeshFormat format_from_extension(const std::string& file_name);
 
 struct ReadLimits {
-  std::uint64_t max_input_bytes = 512ull << 20;    // whole upload / file
-  std::uint64_t max_vertices = 20'000'000;          // after merging all primitives
-  std::uint64_t max_faces = 20'000'000;             // triangles after merging all primitives
-  std::uint64_t max_decoded_bytes = 2ull << 30;     // Draco output and accessor data, summed
-  int max_json_depth = 64;                          // glTF JSON nesting, checked before parsing
-  ImageLimits image;                                // each texture image, checked from its header
-  std::uint64_t max_image_bytes = 1ull << 30;       // decoded pixels of all images, summed
+  std::uint64_t max_input_bytes = 512ull << 20;  // whole upload / file
+  std::uint64_t max_vertices = 20'000'000;       // after merging all primitives
+  std::uint64_t max_faces = 20'000'000;          // triangles after merging all primitives
+  std::uint64_t max_decoded_bytes = 2ull << 30;  // Draco output and accessor data, summed
+  int max_json_depth = 64;                       // glTF JSON nesting, checked before parsing
+  ImageLimits image;                             // each texture image, checked from its header
+  std::uint64_t max_image_bytes = 1ull << 30;    // decoded pixels of all images, summed
 };
 
 struct ReadOptions {
@@ -77,7 +77,7 @@ struct ReadOptions {
 };
 
 struct ReadResult {
-  TriangleMesh mesh;           // raw: as indexed in the file(s), merged, world space
+  TriangleMesh mesh;  // raw: as indexed in the file(s), merged, world space
   MeshFormat format = MeshFormat::automatic;
   std::size_t primitives = 0;  // triangle primitives merged (1 for non-glTF formats)
   Appearance appearance;       // indexed like mesh (raw vertices and faces); see the top of this file
@@ -102,7 +102,7 @@ struct WriteOptions {
   // Keep vertex and face order (Draco sequential encoding, ~8x larger). Needed when level k's
   // vertex ids must stay level k+1's first ids in the file.
   bool preserve_order = false;
-  bool write_normals = true;            // when the mesh has normals
+  bool write_normals = true;  // when the mesh has normals
   // Draco bits of the attributes of textured levels (write_level_glb, core/level_encoder.h), over
   // each attribute's own value range. TEXCOORD_0: 14 bits over an atlas's [0, 1] move a UV by at
   // most 1/32766, an eighth of a texel at 4096^2, so a chart's edge keeps sampling its own texels

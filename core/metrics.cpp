@@ -7,14 +7,14 @@
 #include <algorithm>
 #include <array>
 #include <atomic>
-#include <functional>
-#include <optional>
 #include <chrono>
 #include <cmath>
 #include <cstdlib>
-#include <new>
+#include <functional>
 #include <limits>
+#include <new>
 #include <numbers>
+#include <optional>
 #include <thread>
 #include <vector>
 
@@ -58,10 +58,10 @@ struct Box {
 // index. Storing the corners too (112 bytes) cost the dragon's 3.7M-face level 400 MB of fresh
 // pages per measurement, and page faults were a third of its build time.
 struct Tri {
-  Vec3 normal;                   // unit; zero when degenerate (a zero plane never rejects)
-  double offset;                 // dot(normal, corner 0)
-  std::array<VertexId, 3> v;     // corners in the mesh
-  std::uint32_t degenerate;      // zero area: handled as three segments
+  Vec3 normal;                // unit; zero when degenerate (a zero plane never rejects)
+  double offset;              // dot(normal, corner 0)
+  std::array<VertexId, 3> v;  // corners in the mesh
+  std::uint32_t degenerate;   // zero area: handled as three segments
 };
 
 Vec3 closest_on_segment(const Vec3& p, const Vec3& a, const Vec3& b) {
@@ -122,7 +122,8 @@ class Bvh {
   // ~2x slower on a 240k-face level, a bad trade since queries dominate. The two halves below the
   // root are built on two threads when `threads` > 1 (large levels: the build is then no longer
   // the longest task of a measurement). `mesh` must outlive the tree (corners are read from it).
-  Bvh(const TriangleMesh& mesh, double degenerate_doubled_area, int threads = 1) : positions_(&mesh.positions) {
+  Bvh(const TriangleMesh& mesh, double degenerate_doubled_area, int threads = 1)
+      : positions_(&mesh.positions) {
     const std::size_t n = mesh.faces.size();
     if (n == 0) return;
     // Centroids travel with their face ids, so the median splits move contiguous records
@@ -236,11 +237,14 @@ class Bvh {
     const std::uint32_t half = count / 2;
     const auto begin = items.begin() + first, middle = begin + half, end = begin + count;
     if (axis == 0) {
-      std::nth_element(begin, middle, end, [](const Item& x, const Item& y) { return x.centre.x < y.centre.x; });
+      std::nth_element(begin, middle, end,
+                       [](const Item& x, const Item& y) { return x.centre.x < y.centre.x; });
     } else if (axis == 1) {
-      std::nth_element(begin, middle, end, [](const Item& x, const Item& y) { return x.centre.y < y.centre.y; });
+      std::nth_element(begin, middle, end,
+                       [](const Item& x, const Item& y) { return x.centre.y < y.centre.y; });
     } else {
-      std::nth_element(begin, middle, end, [](const Item& x, const Item& y) { return x.centre.z < y.centre.z; });
+      std::nth_element(begin, middle, end,
+                       [](const Item& x, const Item& y) { return x.centre.z < y.centre.z; });
     }
     return half;
   }
@@ -374,8 +378,8 @@ class Sampler {
     cumulative_.resize(mesh.faces.size() + 1, 0.0);
     for (std::size_t f = 0; f < mesh.faces.size(); ++f) {
       const Triangle& t = mesh.faces[f];
-      cumulative_[f + 1] = cumulative_[f] + triangle_area(mesh.positions[t[0]], mesh.positions[t[1]],
-                                                          mesh.positions[t[2]]);
+      cumulative_[f + 1] =
+          cumulative_[f] + triangle_area(mesh.positions[t[0]], mesh.positions[t[1]], mesh.positions[t[2]]);
     }
     if (!(cumulative_.back() > 0)) count_ = 0;  // no area to sample: vertices only
   }
@@ -384,8 +388,8 @@ class Sampler {
   // Face holding the cumulative area `target`, searching forward from `face`.
   std::size_t face_at(double target, std::size_t face) const {
     if (face >= mesh_.faces.size() || cumulative_[face] > target) {
-      face = static_cast<std::size_t>(
-          std::upper_bound(cumulative_.begin(), cumulative_.end(), target) - cumulative_.begin());
+      face = static_cast<std::size_t>(std::upper_bound(cumulative_.begin(), cumulative_.end(), target) -
+                                      cumulative_.begin());
       face = face > 0 ? face - 1 : 0;
     }
     while (face + 1 < mesh_.faces.size() && cumulative_[face + 1] <= target) ++face;
@@ -396,8 +400,8 @@ class Sampler {
   void locate(std::size_t i, std::size_t& face, double& w1, double& w2) const {
     const std::uint64_t h = mix(seed_ ^ mix(i));
     const double jitter = unit(h), r1 = unit(mix(h)), r2 = unit(mix(h ^ 0x5851F42D4C957F2Dull));
-    const double target = (static_cast<double>(i) + jitter) / static_cast<double>(count_) *
-                          cumulative_.back();
+    const double target =
+        (static_cast<double>(i) + jitter) / static_cast<double>(count_) * cumulative_.back();
     face = face_at(target, face);
     const double s = std::sqrt(r1);
     w1 = s * (1.0 - r2);
@@ -406,8 +410,7 @@ class Sampler {
 
   Vec3 point(std::size_t face, double w1, double w2) const {
     const Triangle& t = mesh_.faces[face];
-    return mesh_.positions[t[0]] * (1.0 - w1 - w2) + mesh_.positions[t[1]] * w1 +
-           mesh_.positions[t[2]] * w2;
+    return mesh_.positions[t[0]] * (1.0 - w1 - w2) + mesh_.positions[t[1]] * w1 + mesh_.positions[t[2]] * w2;
   }
 
  private:
@@ -418,8 +421,8 @@ class Sampler {
 };
 
 struct SideStats {
-  double max = 0;           // squared until finished
-  double sum_squares = 0;   // over the area-weighted samples
+  double max = 0;          // squared until finished
+  double sum_squares = 0;  // over the area-weighted samples
   std::size_t samples = 0;
   std::size_t vertices = 0;
 };
@@ -499,9 +502,8 @@ void keep_top(std::array<TopSample, kTopPerChunk>& top, const TopSample& s) {
   }
   if (s.squared_distance <= top.back().squared_distance) return;
   top.back() = s;
-  std::sort(top.begin(), top.end(), [](const TopSample& x, const TopSample& y) {
-    return x.squared_distance > y.squared_distance;
-  });
+  std::sort(top.begin(), top.end(),
+            [](const TopSample& x, const TopSample& y) { return x.squared_distance > y.squared_distance; });
 }
 
 // One-sided distances from `from` to the surface in `to`, in three passes: the area-weighted
@@ -515,15 +517,19 @@ class OneSide {
   // vertices job is made).
   OneSide(const TriangleMesh& from, const MetricsOptions& options, std::uint64_t seed,
           const std::vector<VertexId>* const& vertex_order, bool include_vertices)
-      : from_(from), sampler_(from, options.samples_per_side, seed), samples_(sampler_.count()),
-        include_vertices_(include_vertices), vertex_order_(vertex_order),
+      : from_(from),
+        sampler_(from, options.samples_per_side, seed),
+        samples_(sampler_.count()),
+        include_vertices_(include_vertices),
+        vertex_order_(vertex_order),
         refine_(options.refine_maxima) {}
 
   // `to` is read when the job runs, so it may be built after the job is made.
   Job samples_job(const Bvh* const& to) {
     part_.assign((samples_ + kSampleChunk - 1) / kSampleChunk, SideStats{});
     top_.assign(part_.size(), {});
-    return Job{samples_, [this, &to](std::size_t chunk, std::size_t begin, std::size_t end) {
+    return Job{samples_,
+               [this, &to](std::size_t chunk, std::size_t begin, std::size_t end) {
                  SideStats s;
                  std::array<TopSample, kTopPerChunk> top{};
                  std::uint32_t hint = kInvalidId;
@@ -561,8 +567,8 @@ class OneSide {
     starts_.clear();
     for (const TopSample& t : all) {
       if (starts_.size() >= refine_) break;
-      const bool seen = std::any_of(starts_.begin(), starts_.end(),
-                                    [&](const TopSample& u) { return u.face == t.face; });
+      const bool seen =
+          std::any_of(starts_.begin(), starts_.end(), [&](const TopSample& u) { return u.face == t.face; });
       if (!seen) starts_.push_back(t);
     }
     refined_.assign(starts_.size(), 0.0);
@@ -650,9 +656,7 @@ class OneSide {
   double threshold_ = 0;  // squared
 };
 
-Vec3 face_normal(const Vec3& a, const Vec3& b, const Vec3& c) {
-  return normalized(cross(b - a, c - a));
-}
+Vec3 face_normal(const Vec3& a, const Vec3& b, const Vec3& c) { return normalized(cross(b - a, c - a)); }
 
 // Angle between each measured candidate face's normal and the reference face at its centroid's
 // closest point; `count` faces spread evenly over the face list (all of them when count >= F).
@@ -660,7 +664,9 @@ class NormalDeviation {
  public:
   NormalDeviation(const TriangleMesh& candidate, const Bvh& reference, double degenerate,
                   std::size_t max_faces)
-      : candidate_(candidate), reference_(reference), degenerate_(degenerate),
+      : candidate_(candidate),
+        reference_(reference),
+        degenerate_(degenerate),
         count_(max_faces == 0 ? candidate.faces.size() : std::min(max_faces, candidate.faces.size())) {}
 
   Job job() {
@@ -771,7 +777,9 @@ struct SurfaceDistance::Impl {
   std::vector<VertexId> vertex_order;  // the reference's vertices in tree order
 
   Impl(const TriangleMesh& mesh, double diag, double degenerate)
-      : reference(mesh), diagonal(diag), degenerate_doubled_area(degenerate),
+      : reference(mesh),
+        diagonal(diag),
+        degenerate_doubled_area(degenerate),
         valid(!mesh.faces.empty() && indices_valid(mesh)),
         bvh(valid ? reference : empty_mesh(), degenerate),
         vertex_order(bvh.vertex_order(reference.positions.size())) {}
@@ -808,8 +816,7 @@ Result<LevelMetrics> SurfaceDistance::measure(const TriangleMesh& candidate,
                       "the reference mesh has no usable faces");
   }
   if (candidate.faces.empty()) {
-    return make_error(ErrorKind::invalid_input, "metrics_empty_candidate",
-                      "the measured mesh has no faces");
+    return make_error(ErrorKind::invalid_input, "metrics_empty_candidate", "the measured mesh has no faces");
   }
   if (!indices_valid(candidate)) {
     return make_error(ErrorKind::invalid_input, "metrics_bad_index",
@@ -837,7 +844,8 @@ Result<LevelMetrics> SurfaceDistance::measure(const TriangleMesh& candidate,
   const bool forward_vertices = options.include_vertices && !options.candidate_vertices_on_reference;
   OneSide forward_side(candidate, options, options.seed, candidate_order_ptr, forward_vertices);
   // Different seeds per side, so the two sample sets are independent.
-  OneSide backward_side(impl_->reference, options, mix(options.seed), reference_order_ptr, options.include_vertices);
+  OneSide backward_side(impl_->reference, options, mix(options.seed), reference_order_ptr,
+                        options.include_vertices);
   NormalDeviation normals(candidate, impl_->bvh, degenerate, options.max_normal_faces);
   // A large candidate's tree is built first on all threads (its build would otherwise be the
   // longest single task); a small one's on one thread while the others start the queries on the
@@ -855,12 +863,16 @@ Result<LevelMetrics> SurfaceDistance::measure(const TriangleMesh& candidate,
     build_candidate();
     phase1.push_back(backward_side.samples_job(candidate_tree));
     run_jobs(phase1, threads, {});
-    run_jobs({forward_side.refine_job(reference_tree), backward_side.refine_job(candidate_tree)}, threads, {});
-    run_jobs({forward_side.vertices_job(reference_tree), backward_side.vertices_job(candidate_tree)}, threads, {});
+    run_jobs({forward_side.refine_job(reference_tree), backward_side.refine_job(candidate_tree)}, threads,
+             {});
+    run_jobs({forward_side.vertices_job(reference_tree), backward_side.vertices_job(candidate_tree)}, threads,
+             {});
   } else {
     run_jobs(phase1, threads, build_candidate);
-    run_jobs({backward_side.samples_job(candidate_tree), forward_side.refine_job(reference_tree)}, threads, {});
-    run_jobs({backward_side.refine_job(candidate_tree), forward_side.vertices_job(reference_tree)}, threads, {});
+    run_jobs({backward_side.samples_job(candidate_tree), forward_side.refine_job(reference_tree)}, threads,
+             {});
+    run_jobs({backward_side.refine_job(candidate_tree), forward_side.vertices_job(reference_tree)}, threads,
+             {});
     run_jobs({backward_side.vertices_job(candidate_tree)}, threads, {});
   }
   const SideStats forward = forward_side.result();

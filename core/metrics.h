@@ -31,9 +31,9 @@ struct MetricsOptions {
   // skipped (bunny_hr level 5: 102k queries that cannot raise the maximum). The reference's
   // vertices are still bounded against the candidate.
   bool candidate_vertices_on_reference = false;
-  std::uint64_t seed = 1;         // sampling is deterministic for a given seed
-  int threads = 2;                // query threads (std::thread); 1 = run on the caller's thread
-  bool normals = true;            // also measure the normal deviation (one query per face)
+  std::uint64_t seed = 1;  // sampling is deterministic for a given seed
+  int threads = 2;         // query threads (std::thread); 1 = run on the caller's thread
+  bool normals = true;     // also measure the normal deviation (one query per face)
   // Normal deviation on at most this many faces spread evenly over the face list (0 = all); the
   // maximum is then over those faces only.
   std::size_t max_normal_faces = 0;
@@ -52,9 +52,9 @@ struct DistanceFigures {
   double rms = 0;                // over the area-weighted samples of both sides, absolute
   double hausdorff_percent = 0;  // of the reference bounding-box diagonal
   double rms_percent = 0;
-  double forward_max = 0;        // candidate samples -> reference surface
+  double forward_max = 0;  // candidate samples -> reference surface
   double forward_rms = 0;
-  double backward_max = 0;       // reference samples -> candidate surface
+  double backward_max = 0;  // reference samples -> candidate surface
   double backward_rms = 0;
   // Area-weighted samples (in RMS and max) and vertices (in the max only: counting them in the RMS
   // would bias it by the vertex density; with 200k vs 1M samples it moved the RMS by 7 %). The
@@ -66,15 +66,15 @@ struct DistanceFigures {
 };
 
 struct QualityFigures {
-  double min_quality = 0;        // over all faces (a degenerate face has Q ~ 0)
+  double min_quality = 0;  // over all faces (a degenerate face has Q ~ 0)
   double mean_quality = 0;
   std::size_t degenerate_faces = 0;
   std::size_t faces = 0;
 };
 
 struct NormalFigures {
-  double mean_degrees = 0;       // angle between a candidate face's normal and the reference
-  double max_degrees = 0;        // face normal at the closest point of its centroid
+  double mean_degrees = 0;         // angle between a candidate face's normal and the reference
+  double max_degrees = 0;          // face normal at the closest point of its centroid
   std::size_t faces_measured = 0;  // degenerate faces (no normal) are skipped
 };
 

@@ -27,7 +27,8 @@ Error bad_name(const std::string& what) {
 Status check_names(std::span<const LevelArtifact> levels, std::span<const SharedFile> textures) {
   std::set<std::string> seen;
   for (const LevelArtifact& l : levels) {
-    if (!is_level_file_name(l.file)) return bad_name("a level has no valid file name (level_<k>.glb|obj|ply)");
+    if (!is_level_file_name(l.file))
+      return bad_name("a level has no valid file name (level_<k>.glb|obj|ply)");
     if (!seen.insert(l.file).second) return bad_name("two levels have the same file name");
   }
   for (const SharedFile& t : textures) {
@@ -40,7 +41,8 @@ Status check_names(std::span<const LevelArtifact> levels, std::span<const Shared
 }
 
 Status write_bytes(const std::filesystem::path& path, const std::vector<std::uint8_t>& bytes) {
-  return write_file_atomic(path.string(), std::string_view(reinterpret_cast<const char*>(bytes.data()), bytes.size()));
+  return write_file_atomic(path.string(),
+                           std::string_view(reinterpret_cast<const char*>(bytes.data()), bytes.size()));
 }
 
 }  // namespace
@@ -60,10 +62,11 @@ std::string manifest_json(std::span<const LevelArtifact> levels, std::span<const
   }
   nlohmann::json files = nlohmann::json::array();
   for (const SharedFile& t : textures) {
-    files.push_back({{"file", t.file}, {"media_type", t.media_type}, {"role", t.role}, {"bytes", t.bytes.size()}});
+    files.push_back(
+        {{"file", t.file}, {"media_type", t.media_type}, {"role", t.role}, {"bytes", t.bytes.size()}});
   }
-  return nlohmann::json{{"levels", list}, {"textures", files}}.dump(2, ' ', false,
-                                                                    nlohmann::json::error_handler_t::replace) +
+  return nlohmann::json{{"levels", list}, {"textures", files}}.dump(
+             2, ' ', false, nlohmann::json::error_handler_t::replace) +
          "\n";
 }
 

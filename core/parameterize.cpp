@@ -3,8 +3,8 @@
 #include "core/parameterize.h"
 
 #include <Eigen/IterativeLinearSolvers>
-#include <Eigen/SparseCore>
 #include <Eigen/OrderingMethods>
+#include <Eigen/SparseCore>
 #include <Eigen/SparseLU>
 
 #include <algorithm>
@@ -114,8 +114,8 @@ void split_degenerate_elements(PatchParameterization& out, std::vector<SideMask>
   std::sort(bad_face.begin(), bad_face.end());
   auto bad_slot = [&](VertexId a, VertexId b) -> FaceId* {
     const std::uint64_t key = edge_key(a, b);
-    const auto it = std::lower_bound(bad_face.begin(), bad_face.end(),
-                                     std::pair<std::uint64_t, FaceId>{key, 0});
+    const auto it =
+        std::lower_bound(bad_face.begin(), bad_face.end(), std::pair<std::uint64_t, FaceId>{key, 0});
     return it != bad_face.end() && it->first == key ? &it->second : nullptr;
   };
 
@@ -153,8 +153,7 @@ void split_degenerate_elements(PatchParameterization& out, std::vector<SideMask>
     const Triangle t = out.faces[f];
     if ((mask[t[0]] & mask[t[1]] & mask[t[2]]) == 0) continue;
     const auto m = static_cast<VertexId>(out.positions.size());
-    out.positions.push_back((out.positions[t[0]] + out.positions[t[1]] + out.positions[t[2]]) /
-                            3.0);
+    out.positions.push_back((out.positions[t[0]] + out.positions[t[1]] + out.positions[t[2]]) / 3.0);
     out.source_vertex.push_back(kInvalidId);
     mask.push_back(0);
     const CornerBary cb = out.corner_in_source[f];
@@ -208,8 +207,7 @@ bool solve_system(const SparseMatrix& a, const Eigen::MatrixXd& b, const Paramet
 
 }  // namespace
 
-Result<PatchParameterization> parameterize_patch(const PatchDisk& patch,
-                                                 const ParameterizeOptions& options) {
+Result<PatchParameterization> parameterize_patch(const PatchDisk& patch, const ParameterizeOptions& options) {
   const auto start = std::chrono::steady_clock::now();
   const std::size_t n = patch.positions.size();
   if (patch.faces.empty() || n < 3) return input_error("patch_empty", "the patch has no faces");
@@ -261,8 +259,8 @@ Result<PatchParameterization> parameterize_patch(const PatchDisk& patch,
       }
       for (std::size_t i = 0; i < side.size(); ++i) {
         // A side of zero length (coincident vertices) is spread by vertex count instead.
-        fraction[i] = total > 0 ? fraction[i] / total
-                                : static_cast<double>(i) / static_cast<double>(side.size() - 1);
+        fraction[i] =
+            total > 0 ? fraction[i] / total : static_cast<double>(i) / static_cast<double>(side.size() - 1);
       }
       fraction.back() = 1.0;
     }
@@ -273,9 +271,12 @@ Result<PatchParameterization> parameterize_patch(const PatchDisk& patch,
         return input_error("patch_boundary_not_simple", "a boundary vertex appears twice");
       }
       mask[v] |= static_cast<SideMask>(1u << s);
-      if (i == 0) boundary_uv[v] = parameter_triangle::kCorners[s];
-      else if (i + 1 == side.size()) boundary_uv[v] = parameter_triangle::kCorners[(s + 1) % 3];
-      else boundary_uv[v] = parameter_triangle::side_point(s, fraction[i]);
+      if (i == 0)
+        boundary_uv[v] = parameter_triangle::kCorners[s];
+      else if (i + 1 == side.size())
+        boundary_uv[v] = parameter_triangle::kCorners[(s + 1) % 3];
+      else
+        boundary_uv[v] = parameter_triangle::side_point(s, fraction[i]);
       if (i + 1 < side.size()) walk.push_back(v);
     }
   }
@@ -312,8 +313,7 @@ Result<PatchParameterization> parameterize_patch(const PatchDisk& patch,
     const bool forward = half_edges.find(a, b) != kInvalidId;
     const bool backward = half_edges.find(b, a) != kInvalidId;
     if (!forward && backward) {
-      return input_error("patch_orientation_mismatch",
-                         "the sides run clockwise around the patch faces");
+      return input_error("patch_orientation_mismatch", "the sides run clockwise around the patch faces");
     }
     if (!forward || backward) {
       return input_error("patch_sides_mismatch", "the sides are not the patch's boundary");
@@ -322,8 +322,8 @@ Result<PatchParameterization> parameterize_patch(const PatchDisk& patch,
   if (boundary_half_edges != walk.size()) {
     return input_error("patch_sides_mismatch", "the patch has boundary edges off its sides");
   }
-  const long long euler = static_cast<long long>(n) - static_cast<long long>(edges) +
-                          static_cast<long long>(patch.faces.size());
+  const long long euler =
+      static_cast<long long>(n) - static_cast<long long>(edges) + static_cast<long long>(patch.faces.size());
   if (euler != 1) return input_error("patch_not_disk", "the patch is not a topological disk");
 
   // ---- copy, then split what would map onto a side ----
@@ -332,13 +332,11 @@ Result<PatchParameterization> parameterize_patch(const PatchDisk& patch,
   out.faces = patch.faces;
   out.source_vertex.resize(n);
   for (std::size_t v = 0; v < n; ++v) {
-    out.source_vertex[v] = patch.source_vertex.empty() ? static_cast<VertexId>(v)
-                                                       : patch.source_vertex[v];
+    out.source_vertex[v] = patch.source_vertex.empty() ? static_cast<VertexId>(v) : patch.source_vertex[v];
   }
   out.source_face.resize(out.faces.size());
   for (std::size_t f = 0; f < out.faces.size(); ++f) out.source_face[f] = static_cast<FaceId>(f);
-  out.corner_in_source.assign(out.faces.size(),
-                              CornerBary{Bary{1, 0, 0}, Bary{0, 1, 0}, Bary{0, 0, 1}});
+  out.corner_in_source.assign(out.faces.size(), CornerBary{Bary{1, 0, 0}, Bary{0, 1, 0}, Bary{0, 0, 1}});
   if (options.split_degenerate) split_degenerate_elements(out, mask, half_edges);
 
   // ---- mean value system ----
@@ -350,8 +348,8 @@ Result<PatchParameterization> parameterize_patch(const PatchDisk& patch,
       hi[k] = std::max(hi[k], p[k]);
     }
   }
-  const double min_length = std::max(kMinRelativeLength * distance(lo, hi),
-                                     std::numeric_limits<double>::min());
+  const double min_length =
+      std::max(kMinRelativeLength * distance(lo, hi), std::numeric_limits<double>::min());
 
   std::vector<std::uint32_t> unknown(nv, kInvalidId);
   std::uint32_t unknowns = 0;
@@ -434,8 +432,10 @@ Result<PatchParameterization> parameterize_patch(const PatchDisk& patch,
   // ---- check: every parameter triangle counter-clockwise and not degenerate ----
   for (const Triangle& t : out.faces) {
     const double doubled = cross(out.uv[t[1]] - out.uv[t[0]], out.uv[t[2]] - out.uv[t[0]]);
-    if (doubled < -kMinUvDoubleArea) ++out.inverted_triangles;
-    else if (!(doubled > kMinUvDoubleArea)) ++out.degenerate_triangles;
+    if (doubled < -kMinUvDoubleArea)
+      ++out.inverted_triangles;
+    else if (!(doubled > kMinUvDoubleArea))
+      ++out.degenerate_triangles;
   }
 
   out.build_locator(options.locate_tolerance);
@@ -481,8 +481,10 @@ void PatchParameterization::build_locator(double tolerance) {
   auto set_grid = [&](double cell) {
     grid_cell_ = cell;
     if (!(grid_cell_ > 0) || !std::isfinite(grid_cell_)) grid_cell_ = std::max(width, height);
-    grid_nx_ = std::clamp(static_cast<int>(std::ceil(std::min(width / grid_cell_, 1e9))), 1, kMaxCellsPerAxis);
-    grid_ny_ = std::clamp(static_cast<int>(std::ceil(std::min(height / grid_cell_, 1e9))), 1, kMaxCellsPerAxis);
+    grid_nx_ =
+        std::clamp(static_cast<int>(std::ceil(std::min(width / grid_cell_, 1e9))), 1, kMaxCellsPerAxis);
+    grid_ny_ =
+        std::clamp(static_cast<int>(std::ceil(std::min(height / grid_cell_, 1e9))), 1, kMaxCellsPerAxis);
     grid_cell_ = std::max(width / grid_nx_, height / grid_ny_);
   };
   set_grid(std::sqrt(width * height / static_cast<double>(faces.size())));
@@ -516,9 +518,8 @@ void PatchParameterization::build_locator(double tolerance) {
   // are scanned in face order; only the scan gets longer.
   constexpr std::uint64_t kEntriesPerFace = 16;
   constexpr std::uint64_t kMinEntryBudget = std::uint64_t{1} << 20;
-  const std::uint64_t budget =
-      std::min<std::uint64_t>(std::max(kEntriesPerFace * faces.size(), kMinEntryBudget),
-                              std::numeric_limits<std::uint32_t>::max());
+  const std::uint64_t budget = std::min<std::uint64_t>(
+      std::max(kEntriesPerFace * faces.size(), kMinEntryBudget), std::numeric_limits<std::uint32_t>::max());
   for (;;) {
     std::uint64_t entries = 0;
     for (const Triangle& t : faces) {
@@ -534,7 +535,8 @@ void PatchParameterization::build_locator(double tolerance) {
     }
     // Entries of large faces fall with the square of the cell size; at least 1.5x per round, so
     // the cell count falls strictly and the loop ends.
-    set_grid(grid_cell_ * std::max(1.5, std::sqrt(static_cast<double>(entries) / static_cast<double>(budget))));
+    set_grid(grid_cell_ *
+             std::max(1.5, std::sqrt(static_cast<double>(entries) / static_cast<double>(budget))));
   }
   const std::size_t cells = static_cast<std::size_t>(grid_nx_) * grid_ny_;
   cell_start_.assign(cells + 1, 0);
@@ -576,7 +578,8 @@ PatchParameterization::Location PatchParameterization::locate(Vec2 p, FaceId hin
   return locate(p);
 }
 
-PatchParameterization::Location PatchParameterization::location_in(FaceId f, const std::array<double, 3>& bary,
+PatchParameterization::Location PatchParameterization::location_in(FaceId f,
+                                                                   const std::array<double, 3>& bary,
                                                                    double snapped) const {
   Location result;
   result.face = f;

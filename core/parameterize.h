@@ -32,8 +32,8 @@ struct ParameterizeOptions {
   // used instead of SparseLU (0 = always SparseLU): 25-40 % faster on ~300-face patches, where
   // SparseLU's set-up dominates; SparseLU remains the fallback when BiCGSTAB misses its tolerance.
   std::size_t iterative_min_unknowns = 1;
-  double iterative_tolerance = 1e-14;    // BiCGSTAB relative residual (then SparseLU if not reached)
-  int iterative_max_iterations = 1000;   // BiCGSTAB iterations per coordinate
+  double iterative_tolerance = 1e-14;   // BiCGSTAB relative residual (then SparseLU if not reached)
+  int iterative_max_iterations = 1000;  // BiCGSTAB iterations per coordinate
   // Parameter points up to this far outside every parameter triangle (parameter units; the triangle
   // has circumradius 1) still locate, snapped onto the nearest triangle: covers rounding of grid
   // points computed from barycentric coordinates (~1e-16) with a wide margin.
@@ -58,24 +58,24 @@ struct PatchParameterization {
   std::vector<std::array<std::array<double, 3>, 3>> corner_in_source;
 
   std::size_t boundary_vertices = 0;
-  std::size_t interior_vertices = 0;       // unknowns of the linear system
-  std::size_t edges_split = 0;             // interior edges joining two vertices of one side
-  std::size_t faces_split = 0;             // faces with all three vertices on one side
-  std::size_t uniform_weight_rows = 0;     // interior vertices whose mean value weights all vanished
-                                           // (fully degenerate 1-ring): uniform weights used instead
-  std::size_t inverted_triangles = 0;      // signed uv area below -kMinUvDoubleArea (clockwise)
-  std::size_t degenerate_triangles = 0;    // |signed uv area| within kMinUvDoubleArea
+  std::size_t interior_vertices = 0;     // unknowns of the linear system
+  std::size_t edges_split = 0;           // interior edges joining two vertices of one side
+  std::size_t faces_split = 0;           // faces with all three vertices on one side
+  std::size_t uniform_weight_rows = 0;   // interior vertices whose mean value weights all vanished
+                                         // (fully degenerate 1-ring): uniform weights used instead
+  std::size_t inverted_triangles = 0;    // signed uv area below -kMinUvDoubleArea (clockwise)
+  std::size_t degenerate_triangles = 0;  // |signed uv area| within kMinUvDoubleArea
   ParameterSolver solver = ParameterSolver::none;
-  bool iterative_fell_back = false;        // BiCGSTAB missed its tolerance; SparseLU was used
+  bool iterative_fell_back = false;  // BiCGSTAB missed its tolerance; SparseLU was used
   double seconds = 0;
 
   struct Location {
-    FaceId face = kInvalidId;                  // face of `faces`; kInvalidId: not found
-    std::array<double, 3> barycentric{};       // weights of faces[face]'s corners, >= 0, sum 1
-    Vec3 position;                             // the surface point
-    FaceId source_face = kInvalidId;           // input face of the PatchDisk
+    FaceId face = kInvalidId;                    // face of `faces`; kInvalidId: not found
+    std::array<double, 3> barycentric{};         // weights of faces[face]'s corners, >= 0, sum 1
+    Vec3 position;                               // the surface point
+    FaceId source_face = kInvalidId;             // input face of the PatchDisk
     std::array<double, 3> source_barycentric{};  // weights of the input face's corners
-    double snapped_distance = 0;               // > 0 when p lay outside and was snapped
+    double snapped_distance = 0;                 // > 0 when p lay outside and was snapped
     bool found() const { return face != kInvalidId; }
   };
   // Inverse map: the surface point whose parameter is p. Points within locate_tolerance outside

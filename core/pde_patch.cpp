@@ -192,8 +192,7 @@ struct PdePatchBuilder {
 namespace {
 
 // Series without the remainder at (u, v).
-Vec3 truncated(const Vec3* a0, const std::vector<double>& rate,
-               const std::vector<std::array<Vec3, 4>>& alpha,
+Vec3 truncated(const Vec3* a0, const std::vector<double>& rate, const std::vector<std::array<Vec3, 4>>& alpha,
                const std::vector<std::array<Vec3, 4>>& beta, double u, double v) {
   Vec3 p = a0[0] + (a0[1] + (a0[2] + a0[3] * u) * u) * u;
   if (rate.empty()) return p;
@@ -408,8 +407,8 @@ Result<PdePatchResult> fit_pde_patch(const PdeSampler& sampler, const PdePatchOp
   };
   const Error non_finite_error = make_error(ErrorKind::cannot_process, "pde_sampler_non_finite",
                                             "the boundary-condition sampler returned a non-finite point");
-  const Error threw_error = make_error(ErrorKind::cannot_process, "pde_sampler_failed",
-                                       "the boundary-condition sampler failed");
+  const Error threw_error =
+      make_error(ErrorKind::cannot_process, "pde_sampler_failed", "the boundary-condition sampler failed");
   auto non_finite = [&]() { return sampler_threw ? threw_error : non_finite_error; };
   Vec3 centre;
   if (!take(Vec2{0, 0}, &centre)) return non_finite();
@@ -533,8 +532,7 @@ Result<PdePatchResult> fit_pde_patch(const PdeSampler& sampler, const PdePatchOp
   const Vec3* a0 = PdePatchBuilder::a0(patch);
   for (int m = 0; m < m_count; ++m) {
     std::array<Vec3, 4> residual;
-    for (int i = 0; i < 4; ++i)
-      residual[i] = data[i][m] - truncated(a0, rate, alpha, beta, us[i], angles[m]);
+    for (int i = 0; i < 4; ++i) residual[i] = data[i][m] - truncated(a0, rate, alpha, beta, us[i], angles[m]);
     remainder[m] = solve_with(rem.inverse, residual);
   }
 
@@ -565,8 +563,7 @@ Result<PdePatchResult> fit_pde_patch(const PdeSampler& sampler, const PdePatchOp
     result.max_residual = max_err / unit;
     result.rms_residual = std::sqrt(sum_sq / result.test_points) / unit;
   }
-  if (!std::isfinite(result.curve_residual) || !std::isfinite(result.max_residual))
-    return solve_failed;
+  if (!std::isfinite(result.curve_residual) || !std::isfinite(result.max_residual)) return solve_failed;
   return result;
 }
 
@@ -596,9 +593,7 @@ RemainderSpan remainder_span(std::size_t count, double v0, double v) {
 
 }  // namespace
 
-double PdePatch::sample_angle(int m, int samples) {
-  return kFirstSampleAngle + kTwoPi * m / samples;
-}
+double PdePatch::sample_angle(int m, int samples) { return kFirstSampleAngle + kTwoPi * m / samples; }
 
 Vec3 PdePatch::position_uv(double u, double v) const {
   const Vec3 d = series_uv(u, v);
@@ -619,8 +614,10 @@ double PdePatch::blend_weight(const Vec2& parameter_point) const {
   }
   int i = static_cast<int>(std::floor(x)), j = static_cast<int>(std::floor(y));
   if (i + j >= g) {  // a node on the side opposite corner 2: use the cell below it
-    if (i > 0) --i;
-    else --j;
+    if (i > 0)
+      --i;
+    else
+      --j;
   }
   const double fx = x - i, fy = y - j;
   if (fx + fy <= 1.0)
@@ -644,8 +641,7 @@ Vec3 PdePatch::series_uv(double u, double v) const {
   if (remainder_.empty()) return p;
   const RemainderSpan s = remainder_span(remainder_.size(), v0_, v);
   const auto b = basis(w_, u);
-  for (int j = 0; j < 4; ++j)
-    p += (remainder_[s.m0][j] * (1.0 - s.f) + remainder_[s.m1][j] * s.f) * b[j];
+  for (int j = 0; j < 4; ++j) p += (remainder_[s.m0][j] * (1.0 - s.f) + remainder_[s.m1][j] * s.f) * b[j];
   return p;
 }
 

@@ -30,13 +30,13 @@ using PdeSampler = std::function<Vec3(const Vec2& parameter_point)>;
 // the triangle's kinked corners and the remainder does the work. N = 2, a = 0.25 is within 2x of
 // the best on every synthetic case and keeps real Fourier modes with well-conditioned systems.
 struct PdePatchOptions {
-  int modes = 2;              // N: Fourier modes of the truncated series (0..64)
-  double a = 0.25;            // Bloor-Wilson smoothing parameter a (0.05..1000); rate of mode n is a*n
-                              // (the paper asks a >= 1; smaller measured better)
-  double u1 = 1.0 / 3.0;      // u of the first inner curve C1, in (0, u2)
-  double u2 = 2.0 / 3.0;      // u of the second inner curve C2, in (u1, 1)
-  int samples = 384;          // M: samples per curve at equal steps of v, >= 2N+1 and >= 3; a
-                              // multiple of 3 puts the triangle's corners on samples
+  int modes = 2;                // N: Fourier modes of the truncated series (0..64)
+  double a = 0.25;              // Bloor-Wilson smoothing parameter a (0.05..1000); rate of mode n is a*n
+                                // (the paper asks a >= 1; smaller measured better)
+  double u1 = 1.0 / 3.0;        // u of the first inner curve C1, in (0, u2)
+  double u2 = 2.0 / 3.0;        // u of the second inner curve C2, in (u1, 1)
+  int samples = 384;            // M: samples per curve at equal steps of v, >= 2N+1 and >= 3; a
+                                // multiple of 3 puts the triangle's corners on samples
   int residual_test_level = 4;  // fit residuals measured at the barycentric grid points of this
                                 // level (0 = the three corners only; -1 = not measured)
   // A mode whose 4-point interpolation in u amplifies the curve data by more than this (its Lebesgue
@@ -53,13 +53,13 @@ struct PdePatchOptions {
   // interpolant in u follows, so fine PDE levels fold there. Where a PDE face of levels
   // 1..guard_level is folded or thinner than the sampler's (the guard_* bounds), the surface blends
   // to the sampled one S: B = P + w (S - P). bunny_hr level 5: max normal deviation 159 -> 84 deg.
-  int guard_level = 6;                          // -1 = off; 1..7 = grid of the weights and tests
-  double guard_min_quality = 0.2;               // Q below this (and below the sampled face's) is refused
-  double guard_quality_ratio = 0.5;             // Q below this fraction of the sampled face's is refused
-  double guard_max_normal_deviation_deg = 60;   // normal turned further from the sampled face: refused
-  int guard_rings = 2;                          // width of the fade from w = 1 to w = 0, grid rings
-  int guard_corner_rings = 8;                   // refusals this close to a corner blend the corner
-  int guard_max_rounds = 64;                    // refuse-and-blend rounds before giving up (counted)
+  int guard_level = 6;                         // -1 = off; 1..7 = grid of the weights and tests
+  double guard_min_quality = 0.2;              // Q below this (and below the sampled face's) is refused
+  double guard_quality_ratio = 0.5;            // Q below this fraction of the sampled face's is refused
+  double guard_max_normal_deviation_deg = 60;  // normal turned further from the sampled face: refused
+  int guard_rings = 2;                         // width of the fade from w = 1 to w = 0, grid rings
+  int guard_corner_rings = 8;                  // refusals this close to a corner blend the corner
+  int guard_max_rounds = 64;                   // refuse-and-blend rounds before giving up (counted)
 };
 
 // The fitted surface: coefficients only, cheap to copy, safe to evaluate from many threads.
@@ -124,8 +124,8 @@ class PdePatch {
 struct PdePatchResult {
   PdePatch patch;
   int modes_requested = 0;
-  int modes_used = 0;          // modes kept; the others exceeded max_amplification (zeroed)
-  double remainder_rate = 0;   // w actually used: a(N+1), or lower when that exceeded the bound
+  int modes_used = 0;         // modes kept; the others exceeded max_amplification (zeroed)
+  double remainder_rate = 0;  // w actually used: a(N+1), or lower when that exceeded the bound
   bool remainder_rate_clamped = false;
   int sampler_calls = 0;
   // Curve residual: max |P(u_i, v_m) - C_i(v_m)| over all samples of the four curves, relative to

@@ -60,8 +60,8 @@ Status validate(const PipelineOptions& options) {
   }
   if (options.base_faces != 0 && (options.base_faces < kMinBaseFaces || options.base_faces > kMaxBaseFaces)) {
     return make_error(ErrorKind::invalid_option, "invalid_base_faces",
-                      "base_faces must be 0 (automatic) or between " + std::to_string(kMinBaseFaces) + " and " +
-                          std::to_string(kMaxBaseFaces));
+                      "base_faces must be 0 (automatic) or between " + std::to_string(kMinBaseFaces) +
+                          " and " + std::to_string(kMaxBaseFaces));
   }
   if (options.threads < 0) {
     return make_error(ErrorKind::invalid_option, "invalid_threads", "threads must be >= 0");
@@ -109,9 +109,7 @@ bool canceled(const PipelineContext& context) {
   return context.cancel && context.cancel->load(std::memory_order_relaxed);
 }
 
-Error canceled_error() {
-  return make_error(ErrorKind::canceled, "canceled", "the run was canceled");
-}
+Error canceled_error() { return make_error(ErrorKind::canceled, "canceled", "the run was canceled"); }
 
 // A point of a layout path at arc fraction t (0 at path.vertices.front()).
 Vec3 point_on_path(const TriangleMesh& cut_mesh, const LayoutPath& path, double t) {
@@ -123,8 +121,7 @@ Vec3 point_on_path(const TriangleMesh& cut_mesh, const LayoutPath& path, double 
   const std::size_t lo = hi - 1;
   const double span = f[hi] - f[lo];
   const double s = span > 0 ? (t - f[lo]) / span : 0.0;
-  return cut_mesh.positions[path.vertices[lo]] * (1.0 - s) +
-         cut_mesh.positions[path.vertices[hi]] * s;
+  return cut_mesh.positions[path.vertices[lo]] * (1.0 - s) + cut_mesh.positions[path.vertices[hi]] * s;
 }
 
 // Lost-part check (build_checked_levels): a finest level whose backward distance exceeds this
@@ -192,7 +189,8 @@ struct BuiltLevels {
 // §3 Mean-value parameterization of every patch (independent: all cores). A folded map would
 // place grid points on the wrong part of the surface: refused, never a wrong mesh.
 Result<std::vector<PatchParameterization>> parameterize_patches(const PatchLayout& layout, int threads,
-                                                                 PipelineContext& context, BuiltLevels& built) {
+                                                                PipelineContext& context,
+                                                                BuiltLevels& built) {
   const std::size_t patch_count = layout.patches.size();
   std::vector<std::optional<PatchParameterization>> params(patch_count);
   std::vector<std::optional<Error>> errors(patch_count);
@@ -200,8 +198,10 @@ Result<std::vector<PatchParameterization>> parameterize_patches(const PatchLayou
       patch_count, threads,
       [&](std::size_t i) {
         Result<PatchParameterization> p = parameterize_patch(layout.patches[i]);
-        if (p) params[i] = std::move(p.value());
-        else errors[i] = p.error();
+        if (p)
+          params[i] = std::move(p.value());
+        else
+          errors[i] = p.error();
       },
       1, context.cancel);
   if (!complete) return canceled_error();
@@ -243,8 +243,10 @@ Result<std::vector<PdePatch>> fit_pde_patches(const std::vector<PatchParameteriz
         // vertices, which are the shared path's points at their arc fractions.
         auto sampler = [&param](const Vec2& p) { return param.locate(p).position; };
         Result<PdePatchResult> r = fit_pde_patch(sampler, pde_options);
-        if (r) fits[i] = std::move(r.value());
-        else errors[i] = r.error();
+        if (r)
+          fits[i] = std::move(r.value());
+        else
+          errors[i] = r.error();
       },
       1, context.cancel);
   if (!complete) return canceled_error();
@@ -273,7 +275,8 @@ Result<std::vector<PdePatch>> fit_pde_patches(const std::vector<PatchParameteriz
     nodes += f.guard_nodes;
     report.guard_unresolved_faces += f.guard_unresolved_faces;
   }
-  report.rms_fit_residual_relative = patch_count ? std::sqrt(rms_sum / static_cast<double>(patch_count)) : 0.0;
+  report.rms_fit_residual_relative =
+      patch_count ? std::sqrt(rms_sum / static_cast<double>(patch_count)) : 0.0;
   report.guard_blended_node_fraction =
       nodes ? static_cast<double>(blended_nodes) / static_cast<double>(nodes) : 0.0;
   report.seconds = seconds_since(t0);
@@ -318,7 +321,8 @@ Result<BuiltLevels> build_levels(const BuildInput& in, const DecimateOptions& de
 
   progress.report("parameterize", 35);
   t0 = Clock::now();
-  Result<std::vector<PatchParameterization>> params = parameterize_patches(built.layout, threads, context, built);
+  Result<std::vector<PatchParameterization>> params =
+      parameterize_patches(built.layout, threads, context, built);
   if (!params) return params.error();
   built.params = std::move(params.value());
   stages.push_back({"parameterize", seconds_since(t0)});
@@ -328,7 +332,8 @@ Result<BuiltLevels> build_levels(const BuildInput& in, const DecimateOptions& de
     progress.report("pde", 50);
     t0 = Clock::now();
     built.pde.emplace();
-    Result<std::vector<PdePatch>> fitted = fit_pde_patches(built.params, in.options.pde, threads, context, *built.pde);
+    Result<std::vector<PdePatch>> fitted =
+        fit_pde_patches(built.params, in.options.pde, threads, context, *built.pde);
     if (!fitted) return fitted.error();
     pde = std::move(fitted.value());
     stages.push_back({"pde", seconds_since(t0)});
@@ -367,7 +372,8 @@ Result<BuiltLevels> build_levels(const BuildInput& in, const DecimateOptions& de
   resample_options.levels = in.options.levels;
   resample_options.threads = threads;
   resample_options.cancel = context.cancel;
-  Result<ResampleResult> levels = resample_levels(base.positions.size(), base.faces, evaluator, resample_options);
+  Result<ResampleResult> levels =
+      resample_levels(base.positions.size(), base.faces, evaluator, resample_options);
   if (!levels) return levels.error();
   built.levels = std::move(levels.value());
   built.relax_iterations = resample_options.relax_iterations;
@@ -503,9 +509,11 @@ void fold_constant_maps(const Appearance& app, const std::vector<bool>& used, Ma
     const Material& u = app.materials[i];
     mr_texture = mr_texture || u.metallic_roughness_texture.valid();
     occlusion_texture = occlusion_texture || u.occlusion_texture.valid();
-    if (!first) first = &u;
-    else same_factors = same_factors && u.metallic_factor == first->metallic_factor &&
-                        u.roughness_factor == first->roughness_factor;
+    if (!first)
+      first = &u;
+    else
+      same_factors = same_factors && u.metallic_factor == first->metallic_factor &&
+                     u.roughness_factor == first->roughness_factor;
   }
   const Material defaults = default_material();
   if (!first) first = &defaults;
@@ -580,7 +588,8 @@ Result<std::optional<BakedLevels>> bake_levels(const TriangleMesh& raw_mesh, con
     if (!probe) continue;
     const int columns = static_cast<int>(std::ceil(std::sqrt(static_cast<double>(probe->charts))));
     int size = asked != 0 ? asked
-                          : automatic_texture_size(raw_mesh, app, cleaned.mesh.face_count(), probe->texel_utilisation);
+                          : automatic_texture_size(raw_mesh, app, cleaned.mesh.face_count(),
+                                                   probe->texel_utilisation);
     while (size < kMaxTextureSize && size / std::max(columns, 1) < 2 * gutter + kMinChartTexels) size *= 2;
     Result<Atlas> a = build_atlas(base, AtlasOptions{size, gutter});
     if (!a) continue;
@@ -591,7 +600,8 @@ Result<std::optional<BakedLevels>> bake_levels(const TriangleMesh& raw_mesh, con
     }
     if (gutter != 4) {
       report.warnings.push_back("atlas gutters narrowed to " + std::to_string(gutter) + " texels for " +
-                                std::to_string(a->charts) + " charts: mipmaps may bleed at chart edges "
+                                std::to_string(a->charts) +
+                                " charts: mipmaps may bleed at chart edges "
                                 "[atlas_gutter_narrowed]");
     }
     atlas = std::move(a.value());
@@ -609,8 +619,10 @@ Result<std::optional<BakedLevels>> bake_levels(const TriangleMesh& raw_mesh, con
   std::vector<std::optional<Error>> errors(levels.size());
   parallel_for(levels.size(), threads, [&](std::size_t k) {
     Result<TexturedLevel> t = texture_level(levels[k], built.levels.origins, base, *atlas);
-    if (t) out.levels[k] = std::move(t.value());
-    else errors[k] = t.error();
+    if (t)
+      out.levels[k] = std::move(t.value());
+    else
+      errors[k] = t.error();
   });
   for (const std::optional<Error>& e : errors) {
     if (e) return *e;
@@ -803,11 +815,13 @@ Result<FinishedLevels> finish_levels(std::vector<TriangleMesh>& levels, const Ba
       // Fewer samples than a stand-alone measurement: the local search of the maxima keeps the
       // Hausdorff figure within 0.05 % of a 1M-sample estimate and the RMS within ~1 % (see
       // pipeline_level_metrics_options and bench_metrics).
-      MetricsOptions metrics_options = pipeline_level_metrics_options(level_mesh.face_count(), k == finest, threads);
+      MetricsOptions metrics_options =
+          pipeline_level_metrics_options(level_mesh.face_count(), k == finest, threads);
       // The surface fit puts every level point on the original (core/metrics.h).
       metrics_options.candidate_vertices_on_reference = options.fit == Fit::surface;
-      Result<LevelMetrics> m = k == finest && finest_metrics ? Result<LevelMetrics>(*finest_metrics)
-                                                             : reference->measure(level_mesh, metrics_options);
+      Result<LevelMetrics> m = k == finest && finest_metrics
+                                   ? Result<LevelMetrics>(*finest_metrics)
+                                   : reference->measure(level_mesh, metrics_options);
       out.metrics_seconds += seconds_since(tm);
       if (!m) return m.error();
       fill_distance(*m, metrics_options, artifact, report);
@@ -884,8 +898,8 @@ Result<PipelineResult> run_pipeline(const PipelineInput& input, const PipelineOp
     metrics_seconds += seconds_since(tm);
   }
   BuildInput build_input{original, options, decimation, layout, solver, threads};
-  Result<CheckedLevels> checked = build_checked_levels(build_input, reference ? &*reference : nullptr, context,
-                                                       progress, report.stages);
+  Result<CheckedLevels> checked =
+      build_checked_levels(build_input, reference ? &*reference : nullptr, context, progress, report.stages);
   // A base from the improving options can send the layout's paths squeezing between each other
   // until it gives up (layout_too_complex). Another base then usually lays out, which one is not
   // predictable: 2CylinderEngine.glb on the base with neither option (0.5M layout points, 12 s,
@@ -899,7 +913,8 @@ Result<PipelineResult> run_pipeline(const PipelineInput& input, const PipelineOp
     decimation.flip_between_levels = false;
     decimation.move_within_trees = moves;
     build_input.decimation = decimation;
-    checked = build_checked_levels(build_input, reference ? &*reference : nullptr, context, progress, report.stages);
+    checked = build_checked_levels(build_input, reference ? &*reference : nullptr, context, progress,
+                                   report.stages);
   }
   if (!checked) return checked.error();
   metrics_seconds += checked->metrics_seconds;
@@ -922,8 +937,8 @@ Result<PipelineResult> run_pipeline(const PipelineInput& input, const PipelineOp
   if (bake_report.reason.empty()) {
     progress.report("bake", 65);
     t0 = Clock::now();
-    Result<std::optional<BakedLevels>> b = bake_levels(raw_mesh, *input.appearance, *cleaned, built, options,
-                                                       threads, context, bake_report);
+    Result<std::optional<BakedLevels>> b =
+        bake_levels(raw_mesh, *input.appearance, *cleaned, built, options, threads, context, bake_report);
     if (!b) return b.error();
     bake_report.seconds = seconds_since(t0);
     report.stages.push_back({"bake", bake_report.seconds});
@@ -936,16 +951,17 @@ Result<PipelineResult> run_pipeline(const PipelineInput& input, const PipelineOp
     } else {
       // The geometry is fine: the levels go out untextured, and the report says why.
       bake_report.reason = "atlas_too_small";
-      bake_report.warnings.push_back("the base mesh has " + std::to_string(built.decimated.base_mesh.face_count()) +
+      bake_report.warnings.push_back("the base mesh has " +
+                                     std::to_string(built.decimated.base_mesh.face_count()) +
                                      " faces, more charts than a " + std::to_string(kMaxTextureSize) +
                                      " atlas holds: levels are untextured [atlas_too_small]");
     }
   }
 
   // Finish: every level encoded and measured, handed out coarse to fine.
-  Result<FinishedLevels> finished = finish_levels(built.levels.levels, baked ? &*baked : nullptr, options,
-                                                  reference ? &*reference : nullptr,
-                                                  checked->finest_metrics, threads, context, progress);
+  Result<FinishedLevels> finished =
+      finish_levels(built.levels.levels, baked ? &*baked : nullptr, options,
+                    reference ? &*reference : nullptr, checked->finest_metrics, threads, context, progress);
   if (!finished) return finished.error();
   report.stages.push_back({"metrics", metrics_seconds + finished->metrics_seconds});
   report.stages.push_back({"encode", finished->encode_seconds});

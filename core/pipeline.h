@@ -37,9 +37,9 @@ std::optional<Fit> fit_from_string(std::string_view name);
 
 // The ranges validate() enforces. proto/job_options.cpp builds the service's and the CLI's option
 // table from these, so no caller can accept what the pipeline would refuse.
-inline constexpr int kMaxLevels = 8;           // level 8 of 2,000 base faces is 131M faces
-inline constexpr int kMinBaseFaces = 4;        // a tetrahedron; 0 means "chosen from the input"
-inline constexpr int kMaxBaseFaces = 100000;   // level 0 of a base this big is already a dense mesh
+inline constexpr int kMaxLevels = 8;          // level 8 of 2,000 base faces is 131M faces
+inline constexpr int kMinBaseFaces = 4;       // a tetrahedron; 0 means "chosen from the input"
+inline constexpr int kMaxBaseFaces = 100000;  // level 0 of a base this big is already a dense mesh
 inline constexpr int kMinQuantizationBits = 1;
 inline constexpr int kMaxQuantizationBits = 30;  // Draco's limit for position quantization
 
@@ -62,13 +62,13 @@ struct AppearanceOptions {
 };
 
 struct PipelineOptions {
-  int levels = 4;          // finest level L (0..kMaxLevels); level k has base_faces * 4^k faces
-  int base_faces = 0;      // target base-mesh faces; 0 = chosen from the input (see decimate.h)
+  int levels = 4;      // finest level L (0..kMaxLevels); level k has base_faces * 4^k faces
+  int base_faces = 0;  // target base-mesh faces; 0 = chosen from the input (see decimate.h)
   // surface by default: it stays closer to the original than the PDE patches (bunny_hr level 5:
   // Hausdorff 0.19 % vs 0.53 %) and has no polar-centre artifacts; pde is the paper's fit.
   Fit fit = Fit::surface;
-  EncodeOptions output;    // file format of every level (GLB with Draco by default)
-  int threads = 0;         // worker threads for per-patch and per-level work; 0 = all cores
+  EncodeOptions output;         // file format of every level (GLB with Draco by default)
+  int threads = 0;              // worker threads for per-patch and per-level work; 0 = all cores
   bool compute_metrics = true;  // two-sided distance / quality per level
   // Stage options for experts and experiments; base_faces above overrides decimation.target_faces.
   DecimateOptions decimation;
@@ -93,7 +93,7 @@ Status validate(const PipelineOptions& options);
 // One finished level, as it will be served and written to OUTDIR/<file>.
 struct LevelArtifact {
   int level = 0;
-  std::string file;                // level_file_name(level, format), e.g. "level_3.glb"
+  std::string file;                 // level_file_name(level, format), e.g. "level_3.glb"
   std::vector<std::uint8_t> bytes;  // the encoded file
   std::size_t vertices = 0;
   std::size_t faces = 0;
@@ -106,9 +106,9 @@ struct LevelArtifact {
 // A file every level shares (a baked texture): stored once per job, named by the level files'
 // relative URIs.
 struct SharedFile {
-  std::string file;                 // e.g. "texture_base_color.jpg"
-  std::string media_type;           // "image/jpeg", "image/png"
-  std::string role;                 // "base_color", "orm", "emissive", "normal_level_<k>"
+  std::string file;        // e.g. "texture_base_color.jpg"
+  std::string media_type;  // "image/jpeg", "image/png"
+  std::string role;        // "base_color", "orm", "emissive", "normal_level_<k>"
   std::vector<std::uint8_t> bytes;
 };
 

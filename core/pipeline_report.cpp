@@ -73,12 +73,18 @@ json layout_json(const LayoutReport& l) {
 json bake_json(const BakeReport& b) {
   json maps = json::array(), textures = json::array();
   for (const BakedMapReport& m : b.maps) {
-    maps.push_back({{"name", m.name}, {"texels_written", m.texels_written}, {"texels_empty", m.texels_empty},
+    maps.push_back({{"name", m.name},
+                    {"texels_written", m.texels_written},
+                    {"texels_empty", m.texels_empty},
                     {"seconds", m.seconds}});
   }
   for (const TextureFileReport& t : b.textures) {
-    textures.push_back({{"file", t.file}, {"role", t.role}, {"media_type", t.media_type}, {"width", t.width},
-                        {"height", t.height}, {"bytes", t.bytes}});
+    textures.push_back({{"file", t.file},
+                        {"role", t.role},
+                        {"media_type", t.media_type},
+                        {"width", t.width},
+                        {"height", t.height},
+                        {"bytes", t.bytes}});
   }
   return {{"baked", b.baked},
           {"reason", b.reason},

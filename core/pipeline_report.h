@@ -21,8 +21,8 @@ struct StageTiming {
 
 // One extra base attempt after the lost-part check (run_pipeline).
 struct BaseRetry {
-  std::size_t base_faces = 0;         // the base that lost a part
-  double backward_max_percent = 0;    // its finest level's original-to-level distance
+  std::size_t base_faces = 0;       // the base that lost a part
+  double backward_max_percent = 0;  // its finest level's original-to-level distance
   double forward_max_percent = 0;
 };
 
@@ -109,7 +109,7 @@ struct LevelReport {
 // One baked texture file (PipelineResult::textures).
 struct TextureFileReport {
   std::string file;
-  std::string role;        // "base_color", "orm", "emissive", "normal_level_<k>"
+  std::string role;  // "base_color", "orm", "emissive", "normal_level_<k>"
   std::string media_type;
   int width = 0, height = 0;
   std::size_t bytes = 0;

@@ -41,7 +41,9 @@ std::vector<std::vector<GridTriangle>> mask_triangles(int levels) {
   const std::uint32_t g = 1u << levels;
   std::vector<std::vector<GridTriangle>> out(levels + 1);
   out[0].push_back({GridPoint{g, 0}, GridPoint{0, g}, GridPoint{0, 0}});
-  auto mid = [](const GridPoint& a, const GridPoint& b) { return GridPoint{(a.w0 + b.w0) / 2, (a.w1 + b.w1) / 2}; };
+  auto mid = [](const GridPoint& a, const GridPoint& b) {
+    return GridPoint{(a.w0 + b.w0) / 2, (a.w1 + b.w1) / 2};
+  };
   for (int k = 1; k <= levels; ++k) {
     out[k].reserve(out[k - 1].size() * 4);
     for (const GridTriangle& t : out[k - 1]) {
@@ -113,8 +115,10 @@ void relax_face(FaceId face, const VertexId* row, std::uint32_t g, int L, int re
       const std::size_t i = grid_index(g, w0, w1);
       // Exactly the uniform mask's barycentrics.
       b[i] = {w0 * inv_g, w1 * inv_g, w2 * inv_g};
-      if (w0 != 0 && w1 != 0 && w2 != 0) x[i] = evaluator.interior(face, b[i]);
-      else x[i] = positions[row[i]];
+      if (w0 != 0 && w1 != 0 && w2 != 0)
+        x[i] = evaluator.interior(face, b[i]);
+      else
+        x[i] = positions[row[i]];
     }
   // Movable points in coarse-to-fine order with the level each is new at.
   struct Movable {
@@ -289,19 +293,17 @@ Error input_error(const char* code, const std::string& message) {
 
 }  // namespace
 
-Result<ResampleResult> resample_levels(std::size_t base_vertex_count,
-                                       const std::vector<Triangle>& base_faces,
-                                       const LevelEvaluator& evaluator,
-                                       const ResampleOptions& options) {
+Result<ResampleResult> resample_levels(std::size_t base_vertex_count, const std::vector<Triangle>& base_faces,
+                                       const LevelEvaluator& evaluator, const ResampleOptions& options) {
   const int L = options.levels;
   if (L < 0 || L > kMaxLevels ||
       (static_cast<std::uint64_t>(base_faces.size()) << (2 * L)) >= kMaxFinestFaces)
     return make_error(ErrorKind::invalid_option, "resample_invalid_levels",
                       "levels must be in 0..10 and the finest level must stay below 2^31 faces");
   if (!evaluator.vertex || !evaluator.edge || !evaluator.interior)
-    return input_error("resample_missing_evaluator", "the level evaluator lacks a vertex, edge or interior function");
-  if (base_vertex_count >= kInvalidId)
-    return input_error("resample_bad_vertex_id", "too many base vertices");
+    return input_error("resample_missing_evaluator",
+                       "the level evaluator lacks a vertex, edge or interior function");
+  if (base_vertex_count >= kInvalidId) return input_error("resample_bad_vertex_id", "too many base vertices");
 
   // Base edges in order of first appearance (face by face, side by side), with the manifold and
   // orientation checks that make "shared by both faces in one order" well defined.
@@ -314,7 +316,8 @@ Result<ResampleResult> resample_levels(std::size_t base_vertex_count,
     const Triangle& t = base_faces[f];
     for (int s = 0; s < 3; ++s) {
       if (t[s] >= base_vertex_count)
-        return input_error("resample_bad_vertex_id", "base face " + std::to_string(f) + " names a vertex out of range");
+        return input_error("resample_bad_vertex_id",
+                           "base face " + std::to_string(f) + " names a vertex out of range");
       used[t[s]] = 1;
     }
     if (t[0] == t[1] || t[1] == t[2] || t[2] == t[0])
@@ -327,8 +330,9 @@ Result<ResampleResult> resample_levels(std::size_t base_vertex_count,
       if (inserted) edges.push_back(BaseEdge{lo, hi, 0, a < b});
       BaseEdge& e = edges[it->second];
       if (e.uses >= 2)
-        return input_error("resample_non_manifold_edge",
-                           "base edge (" + std::to_string(lo) + ", " + std::to_string(hi) + ") is in more than two faces");
+        return input_error(
+            "resample_non_manifold_edge",
+            "base edge (" + std::to_string(lo) + ", " + std::to_string(hi) + ") is in more than two faces");
       if (e.uses == 1 && e.first_forward == (a < b))
         return input_error("resample_inconsistent_orientation",
                            "base edge (" + std::to_string(lo) + ", " + std::to_string(hi) +
@@ -338,7 +342,8 @@ Result<ResampleResult> resample_levels(std::size_t base_vertex_count,
     }
   }
   for (std::size_t v = 0; v < base_vertex_count; ++v)
-    if (!used[v]) return input_error("resample_unused_vertex", "base vertex " + std::to_string(v) + " is in no face");
+    if (!used[v])
+      return input_error("resample_unused_vertex", "base vertex " + std::to_string(v) + " is in no face");
 
   try {
     const std::size_t n = base_vertex_count, E = edges.size(), F = base_faces.size();
@@ -358,7 +363,8 @@ Result<ResampleResult> resample_levels(std::size_t base_vertex_count,
           const std::uint32_t l = gk - i - j;
           const bool interior = i > 0 && j > 0 && l > 0;
           const bool is_new = (i | j | l) & 1u;
-          if (interior && is_new) new_interior[k][grid_index(gk, i, j)] = static_cast<std::uint32_t>(interior_count[k]++);
+          if (interior && is_new)
+            new_interior[k][grid_index(gk, i, j)] = static_cast<std::uint32_t>(interior_count[k]++);
         }
       edge_block[k] = offset;
       offset += E * (std::size_t{1} << (k - 1));
@@ -367,7 +373,8 @@ Result<ResampleResult> resample_levels(std::size_t base_vertex_count,
     }
     const std::size_t total = offset;
     if (total >= kInvalidId)
-      return make_error(ErrorKind::invalid_option, "resample_invalid_levels", "the finest level has too many vertices");
+      return make_error(ErrorKind::invalid_option, "resample_invalid_levels",
+                        "the finest level has too many vertices");
 
     auto edge_point_id = [&](std::size_t e, std::uint32_t p) {  // p in 1..g-1 from the lower id
       const int tz = std::countr_zero(p);
@@ -446,7 +453,8 @@ Result<ResampleResult> resample_levels(std::size_t base_vertex_count,
         for (std::uint32_t w0 = 1; w0 < g; ++w0)
           for (std::uint32_t w1 = 1; w0 + w1 < g; ++w1) {
             const std::array<double, 3> bary = {w0 * inv_g, w1 * inv_g, (g - w0 - w1) * inv_g};
-            store(row[grid_index(g, w0, w1)], evaluator.interior(face, bary), SurfacePoint::in_face(face, bary));
+            store(row[grid_index(g, w0, w1)], evaluator.interior(face, bary),
+                  SurfacePoint::in_face(face, bary));
           }
         return;
       }
@@ -454,7 +462,8 @@ Result<ResampleResult> resample_levels(std::size_t base_vertex_count,
     };
     const std::size_t frame_items = E + vertex_items;
     const std::size_t items = frame_items + F;
-    result.threads_used = std::max(1, std::min<int>(resolve_thread_count(options.threads), static_cast<int>(std::max<std::size_t>(items, 1))));
+    result.threads_used = std::max(1, std::min<int>(resolve_thread_count(options.threads),
+                                                    static_cast<int>(std::max<std::size_t>(items, 1))));
     bool finished = false;
     try {
       finished = parallel_for(frame_items, options.threads, frame_body, 1, options.cancel) &&
@@ -487,7 +496,8 @@ Result<ResampleResult> resample_levels(std::size_t base_vertex_count,
       for (std::size_t f = 0; f < F; ++f) {
         const VertexId* row = ids.data() + f * points_per_face;
         for (const GridTriangle& tri : masks[k])
-          mesh.faces.push_back({row[grid_index(g, tri[0].w0, tri[0].w1)], row[grid_index(g, tri[1].w0, tri[1].w1)],
+          mesh.faces.push_back({row[grid_index(g, tri[0].w0, tri[0].w1)],
+                                row[grid_index(g, tri[1].w0, tri[1].w1)],
                                 row[grid_index(g, tri[2].w0, tri[2].w1)]});
       }
     }
@@ -495,7 +505,8 @@ Result<ResampleResult> resample_levels(std::size_t base_vertex_count,
     for (const BaseEdge& e : edges) result.boundary_edges += e.uses == 1;
     return result;
   } catch (const std::bad_alloc&) {
-    return make_error(ErrorKind::too_large, "resample_out_of_memory", "not enough memory for the subdivision levels");
+    return make_error(ErrorKind::too_large, "resample_out_of_memory",
+                      "not enough memory for the subdivision levels");
   }
 }
 

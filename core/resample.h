@@ -43,8 +43,8 @@ struct LevelEvaluator {
 
 // The measurements behind these defaults: docs/decisions/resample.md.
 struct ResampleOptions {
-  int levels = 4;                        // finest level L (0..10); level k has faces * 4^k faces
-  int threads = 0;                       // worker threads for the evaluations; 0 = all cores
+  int levels = 4;   // finest level L (0..10); level k has faces * 4^k faces
+  int threads = 0;  // worker threads for the evaluations; 0 = all cores
   // Relaxation of the interior points (beyond the paper): where the inverse parameterization is
   // strongly non-uniform (next to a zigzag or kinked patch side) the uniform mask maps to slivers.
   // A point with an incident sliver (Q < 0.15) moves within its base face where that raises its
@@ -67,7 +67,8 @@ struct ResampleResult {
   std::size_t boundary_edges = 0;  // base edges with one face
   std::size_t evaluations = 0;     // evaluator calls (finest level's vertex count + relaxation trials)
   std::size_t relax_moves = 0;     // relaxation moves taken (points moved, summed over sweeps)
-  std::size_t relax_refused = 0;   // points with a sliver for which no improving move was found (summed over sweeps)
+  std::size_t relax_refused =
+      0;  // points with a sliver for which no improving move was found (summed over sweeps)
   int threads_used = 0;
 };
 
@@ -97,9 +98,7 @@ inline std::array<double, 3> edge_barycentric(const Triangle& face, VertexId a, 
 // invalid_input "resample_missing_evaluator"; cannot_process "resample_non_finite_position" (an
 // evaluator returned NaN/inf), "resample_evaluator_failed" (an evaluator threw); too_large
 // "resample_out_of_memory"; canceled "canceled".
-Result<ResampleResult> resample_levels(std::size_t base_vertex_count,
-                                       const std::vector<Triangle>& base_faces,
-                                       const LevelEvaluator& evaluator,
-                                       const ResampleOptions& options = {});
+Result<ResampleResult> resample_levels(std::size_t base_vertex_count, const std::vector<Triangle>& base_faces,
+                                       const LevelEvaluator& evaluator, const ResampleOptions& options = {});
 
 }  // namespace pdemesh

@@ -59,7 +59,7 @@ std::array<double, 3> project_weights(const Vec3& a, const Vec3& b, const Vec3& 
 
 struct Tables {
   std::vector<FaceId> cut_face_original;
-  std::vector<Corners> corners;             // per cut face
+  std::vector<Corners> corners;                // per cut face
   std::vector<std::vector<FaceId>> disk_face;  // per base face: PatchDisk face -> cut face
 };
 
@@ -101,37 +101,39 @@ Result<BaseToOriginal> make_base_to_original(const TriangleMesh& original, const
     tables->disk_face[p] = disk.source_face;
   }
   const std::vector<PatchParameterization>* param = &params;
-  return BaseToOriginal([tables = std::move(tables), param](FaceId base_face, const std::array<double, 3>& bary) {
-    OriginalPoint out;
-    if (base_face >= param->size()) return out;
-    // The baker asks in scan order: the previous answer's face, per thread, is tried first (a
-    // stale hint is harmless: locate checks that it holds the point).
-    struct Hint {
-      const Tables* owner = nullptr;
-      FaceId base = kInvalidId, face = kInvalidId;
-    };
-    thread_local Hint hint;
-    const FaceId h = hint.owner == tables.get() && hint.base == base_face ? hint.face : kInvalidId;
-    const PatchParameterization::Location l =
-        (*param)[base_face].locate(parameter_triangle::from_barycentric(bary), h);
-    if (!l.found()) return out;
-    hint = {tables.get(), base_face, l.face};
-    const std::vector<FaceId>& disk_face = tables->disk_face[base_face];
-    if (l.source_face >= disk_face.size()) return out;
-    const FaceId c = disk_face[l.source_face];
-    const Corners& corner = tables->corners[c];
-    double sum = 0;
-    for (int k = 0; k < 3; ++k) {
-      const double w = std::max(0.0, l.source_barycentric[0] * corner[0][k] + l.source_barycentric[1] * corner[1][k] +
-                                         l.source_barycentric[2] * corner[2][k]);
-      out.barycentric[k] = w;
-      sum += w;
-    }
-    if (!(sum > 0)) return OriginalPoint{};
-    for (double& w : out.barycentric) w /= sum;
-    out.face = tables->cut_face_original[c];
-    return out;
-  });
+  return BaseToOriginal(
+      [tables = std::move(tables), param](FaceId base_face, const std::array<double, 3>& bary) {
+        OriginalPoint out;
+        if (base_face >= param->size()) return out;
+        // The baker asks in scan order: the previous answer's face, per thread, is tried first (a
+        // stale hint is harmless: locate checks that it holds the point).
+        struct Hint {
+          const Tables* owner = nullptr;
+          FaceId base = kInvalidId, face = kInvalidId;
+        };
+        thread_local Hint hint;
+        const FaceId h = hint.owner == tables.get() && hint.base == base_face ? hint.face : kInvalidId;
+        const PatchParameterization::Location l =
+            (*param)[base_face].locate(parameter_triangle::from_barycentric(bary), h);
+        if (!l.found()) return out;
+        hint = {tables.get(), base_face, l.face};
+        const std::vector<FaceId>& disk_face = tables->disk_face[base_face];
+        if (l.source_face >= disk_face.size()) return out;
+        const FaceId c = disk_face[l.source_face];
+        const Corners& corner = tables->corners[c];
+        double sum = 0;
+        for (int k = 0; k < 3; ++k) {
+          const double w =
+              std::max(0.0, l.source_barycentric[0] * corner[0][k] + l.source_barycentric[1] * corner[1][k] +
+                                l.source_barycentric[2] * corner[2][k]);
+          out.barycentric[k] = w;
+          sum += w;
+        }
+        if (!(sum > 0)) return OriginalPoint{};
+        for (double& w : out.barycentric) w /= sum;
+        out.face = tables->cut_face_original[c];
+        return out;
+      });
 }
 
 }  // namespace pdemesh

@@ -70,8 +70,8 @@ void compute_bbox(const std::vector<Vec3>& positions, MeshTopology& topo) {
 using topology_detail::compute_bbox;
 using topology_detail::corner_of;
 using topology_detail::DisjointSets;
-using topology_detail::has_repeated_index;
 using topology_detail::HalfEdge;
+using topology_detail::has_repeated_index;
 using topology_detail::sorted_half_edges;
 
 MeshTopology analyze_topology(const TriangleMesh& mesh) {

@@ -32,17 +32,38 @@ std::vector<std::string> texture_choices() { return {"auto", "none"}; }
 // The table. Order = order of --help, GET /v1/options and the OpenAPI parameters.
 const std::vector<OptionSpec>& table() {
   static const std::vector<OptionSpec> kTable = {
-      {"levels", "--levels", OptionType::integer, 0, kMaxLevels, std::nullopt, {}, false, "",
-       "Finest level L; level k has base_faces * 4^k faces.", "invalid_levels", nullptr,
+      {"levels",
+       "--levels",
+       OptionType::integer,
+       0,
+       kMaxLevels,
+       std::nullopt,
+       {},
+       false,
+       "",
+       "Finest level L; level k has base_faces * 4^k faces.",
+       "invalid_levels",
+       nullptr,
        [](PipelineOptions& o, const std::string& v) { o.levels = to_int(v); },
        [](const PipelineOptions& o) { return std::to_string(o.levels); }},
-      {"base_faces", "--base-faces", OptionType::integer, kMinBaseFaces, kMaxBaseFaces, 0, {}, false, "faces",
-       "Target base-mesh faces; 0 = chosen from the input.", "invalid_base_faces", nullptr,
+      {"base_faces",
+       "--base-faces",
+       OptionType::integer,
+       kMinBaseFaces,
+       kMaxBaseFaces,
+       0,
+       {},
+       false,
+       "faces",
+       "Target base-mesh faces; 0 = chosen from the input.",
+       "invalid_base_faces",
+       nullptr,
        [](PipelineOptions& o, const std::string& v) { o.base_faces = to_int(v); },
        [](const PipelineOptions& o) { return std::to_string(o.base_faces); }},
       {"fit", "--fit", OptionType::choice, 0, 0, std::nullopt, fit_choices(), false, "",
-       "surface = level points on the original surface (closest); pde = the paper's PDE patches.", "invalid_fit",
-       nullptr, [](PipelineOptions& o, const std::string& v) { o.fit = fit_from_string(v).value_or(Fit::surface); },
+       "surface = level points on the original surface (closest); pde = the paper's PDE patches.",
+       "invalid_fit", nullptr,
+       [](PipelineOptions& o, const std::string& v) { o.fit = fit_from_string(v).value_or(Fit::surface); },
        [](const PipelineOptions& o) { return std::string(to_string(o.fit)); }},
       {"format", "--format", OptionType::choice, 0, 0, std::nullopt, format_choices(), false, "",
        "File format of every level: glb (glTF binary, for viewers), obj or ply (vertex order kept, for tools "
@@ -52,17 +73,28 @@ const std::vector<OptionSpec>& table() {
          o.output.format = output_format_from_string(v).value_or(OutputFormat::glb);
        },
        [](const PipelineOptions& o) { return std::string(to_string(o.output.format)); }},
-      {"compression", "--compression", OptionType::choice, 0, 0, std::nullopt, compression_choices(), false, "",
-       "GLB encoding of every level: draco (KHR_draco_mesh_compression) or none.", "invalid_compression", "glb",
+      {"compression", "--compression", OptionType::choice, 0, 0, std::nullopt, compression_choices(), false,
+       "", "GLB encoding of every level: draco (KHR_draco_mesh_compression) or none.", "invalid_compression",
+       "glb",
        [](PipelineOptions& o, const std::string& v) {
          o.output.glb.compression = v == "none" ? Compression::none : Compression::draco;
        },
        [](const PipelineOptions& o) { return std::string(to_string(o.output.glb.compression)); }},
-      {"quantization", "--quantization", OptionType::integer, kMinQuantizationBits, kMaxQuantizationBits,
-       std::nullopt, {}, false, "bits",
-       "Draco position bits (a grid of 2^bits - 1 steps over the largest bounding-box side); scans whose levels "
-       "have near-coincident vertices need more than 16 to keep them apart for readers that weld by position.",
-       "invalid_quantization", "glb",
+      {"quantization",
+       "--quantization",
+       OptionType::integer,
+       kMinQuantizationBits,
+       kMaxQuantizationBits,
+       std::nullopt,
+       {},
+       false,
+       "bits",
+       "Draco position bits (a grid of 2^bits - 1 steps over the largest bounding-box side); scans whose "
+       "levels "
+       "have near-coincident vertices need more than 16 to keep them apart for readers that weld by "
+       "position.",
+       "invalid_quantization",
+       "glb",
        [](PipelineOptions& o, const std::string& v) { o.output.glb.position_quantization_bits = to_int(v); },
        [](const PipelineOptions& o) { return std::to_string(o.output.glb.position_quantization_bits); }},
       {"textures", "--textures", OptionType::choice, 0, 0, std::nullopt, texture_choices(), false, "",
@@ -74,10 +106,18 @@ const std::vector<OptionSpec>& table() {
          o.appearance.textures = texture_mode_from_string(v).value_or(TextureMode::automatic);
        },
        [](const PipelineOptions& o) { return std::string(to_string(o.appearance.textures)); }},
-      {"texture_size", "--texture-size", OptionType::integer, kMinTextureSize, kMaxTextureSize, 0, {}, true,
+      {"texture_size",
+       "--texture-size",
+       OptionType::integer,
+       kMinTextureSize,
+       kMaxTextureSize,
+       0,
+       {},
+       true,
        "texels",
        "Side of the baked textures, a power of two; 0 = chosen from the input's texture detail and faces.",
-       "invalid_texture_size", "glb",
+       "invalid_texture_size",
+       "glb",
        [](PipelineOptions& o, const std::string& v) { o.appearance.texture_size = to_int(v); },
        [](const PipelineOptions& o) { return std::to_string(o.appearance.texture_size); }},
   };
@@ -195,8 +235,8 @@ Status JobOptions::check() const {
   for (const OptionSpec& s : table()) {
     if (s.only_with_format && given(s.name) && value("format") != s.only_with_format) {
       return make_error(ErrorKind::invalid_option, "option_not_applicable",
-                        std::string(s.name) + " applies to format " + s.only_with_format + " only (format is " +
-                            value("format") + ")");
+                        std::string(s.name) + " applies to format " + s.only_with_format +
+                            " only (format is " + value("format") + ")");
     }
   }
   Result<PipelineOptions> p = to_pipeline_options();
@@ -214,8 +254,10 @@ Result<PipelineOptions> JobOptions::to_pipeline_options() const {
 std::string JobOptions::to_json() const {
   json j = json::object();
   for (const OptionSpec& s : table()) {
-    if (s.type == OptionType::integer) j[s.name] = integer(s.name);
-    else j[s.name] = value(s.name);
+    if (s.type == OptionType::integer)
+      j[s.name] = integer(s.name);
+    else
+      j[s.name] = value(s.name);
   }
   return j.dump();
 }
@@ -240,15 +282,19 @@ Result<JobOptions> parse_job_options(const std::multimap<std::string, std::strin
 }
 
 Result<JobOptions> job_options_from_json(std::string_view json_object) {
-  const Error corrupt = make_error(ErrorKind::internal, "job_options_corrupt", "stored job options cannot be read");
+  const Error corrupt =
+      make_error(ErrorKind::internal, "job_options_corrupt", "stored job options cannot be read");
   const json j = json::parse(json_object, nullptr, false);
   if (!j.is_object()) return corrupt;
   JobOptions o;
   for (const auto& [key, v] : j.items()) {
     std::string text;
-    if (v.is_number_integer()) text = std::to_string(v.get<long long>());
-    else if (v.is_string()) text = v.get<std::string>();
-    else return corrupt;
+    if (v.is_number_integer())
+      text = std::to_string(v.get<long long>());
+    else if (v.is_string())
+      text = v.get<std::string>();
+    else
+      return corrupt;
     if (!o.set(key, text)) return corrupt;
   }
   // Stored values are what the job runs with, not what its client gave.

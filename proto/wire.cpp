@@ -49,7 +49,8 @@ std::vector<TextureInfo> textures_from(const json& list) {
     info.media_type = type;
     info.role = t.contains("role") && t["role"].is_string() ? t["role"].get<std::string>() : "";
     info.bytes = t.contains("bytes") && t["bytes"].is_number_unsigned() ? t["bytes"].get<std::uint64_t>() : 0;
-    if (std::any_of(out.begin(), out.end(), [&](const TextureInfo& o) { return o.file == info.file; })) continue;
+    if (std::any_of(out.begin(), out.end(), [&](const TextureInfo& o) { return o.file == info.file; }))
+      continue;
     out.push_back(std::move(info));
   }
   return out;
@@ -69,16 +70,15 @@ const char* to_string(JobStatus status) {
 }
 
 std::optional<JobStatus> job_status_from_string(const std::string& text) {
-  for (JobStatus s : {JobStatus::queued, JobStatus::running, JobStatus::succeeded,
-                      JobStatus::failed, JobStatus::canceled}) {
+  for (JobStatus s : {JobStatus::queued, JobStatus::running, JobStatus::succeeded, JobStatus::failed,
+                      JobStatus::canceled}) {
     if (text == to_string(s)) return s;
   }
   return std::nullopt;
 }
 
 bool is_terminal(JobStatus status) {
-  return status == JobStatus::succeeded || status == JobStatus::failed ||
-         status == JobStatus::canceled;
+  return status == JobStatus::succeeded || status == JobStatus::failed || status == JobStatus::canceled;
 }
 
 int http_status(const Error& error) {
@@ -135,7 +135,9 @@ std::string job_path(const std::string& id) { return "/v1/jobs/" + id; }
 std::string level_url(const std::string& id, int level) {
   return job_path(id) + "/levels/" + std::to_string(level);
 }
-std::string texture_url(const std::string& id, const std::string& file) { return job_path(id) + "/levels/" + file; }
+std::string texture_url(const std::string& id, const std::string& file) {
+  return job_path(id) + "/levels/" + file;
+}
 std::string input_url(const std::string& id) { return job_path(id) + "/input"; }
 
 const char* input_media_type(const std::string& format) {
@@ -156,24 +158,22 @@ std::string format_time(std::int64_t unix_ms) {
   std::tm tm{};
   gmtime_r(&secs, &tm);
   char buf[96];
-  std::snprintf(buf, sizeof buf, "%04d-%02d-%02dT%02d:%02d:%02d.%03dZ", tm.tm_year + 1900,
-                tm.tm_mon + 1, tm.tm_mday, tm.tm_hour, tm.tm_min, tm.tm_sec,
-                static_cast<int>(unix_ms % 1000));
+  std::snprintf(buf, sizeof buf, "%04d-%02d-%02dT%02d:%02d:%02d.%03dZ", tm.tm_year + 1900, tm.tm_mon + 1,
+                tm.tm_mday, tm.tm_hour, tm.tm_min, tm.tm_sec, static_cast<int>(unix_ms % 1000));
   return buf;
 }
 
 std::optional<ErrorKind> error_kind_from_string(const std::string& text) {
-  for (ErrorKind k : {ErrorKind::invalid_input, ErrorKind::unsupported, ErrorKind::too_large,
-                      ErrorKind::invalid_option, ErrorKind::cannot_process, ErrorKind::canceled,
-                      ErrorKind::internal}) {
+  for (ErrorKind k :
+       {ErrorKind::invalid_input, ErrorKind::unsupported, ErrorKind::too_large, ErrorKind::invalid_option,
+        ErrorKind::cannot_process, ErrorKind::canceled, ErrorKind::internal}) {
     if (text == to_string(k)) return k;
   }
   return std::nullopt;
 }
 
 std::string error_to_json(const Error& error) {
-  return json{{"kind", to_string(error.kind)}, {"code", error.code}, {"message", error.message}}
-      .dump();
+  return json{{"kind", to_string(error.kind)}, {"code", error.code}, {"message", error.message}}.dump();
 }
 
 std::optional<Error> error_from_json(const std::string& text) {
@@ -246,7 +246,8 @@ std::string public_manifest_json(const JobRecord& job, const std::string& stored
       levels.push_back(std::move(o));
     }
   } else {
-    listed = textures_from(json::parse(stored_manifest_json, nullptr, false).value("textures", json::array()));
+    listed =
+        textures_from(json::parse(stored_manifest_json, nullptr, false).value("textures", json::array()));
   }
   json textures = json::array();
   for (const TextureInfo& t : listed) {
@@ -294,8 +295,8 @@ std::string job_store_json(const JobRecord& job) {
 }
 
 Result<JobRecord> job_from_store_json(const std::string& text) {
-  const Error bad = make_error(ErrorKind::internal, "job_state_corrupt",
-                               "a stored job state could not be read");
+  const Error bad =
+      make_error(ErrorKind::internal, "job_state_corrupt", "a stored job state could not be read");
   json j = json::parse(text, nullptr, false);
   if (!j.is_object()) return bad;
   try {

@@ -49,26 +49,26 @@ std::vector<TextureInfo> textures_from_json(const std::string& array_json);
 struct JobRecord {
   std::string id;  // 32 lowercase hex digits (128 random bits)
   JobStatus status = JobStatus::queued;
-  std::string stage;     // pipeline stage of the last progress report; empty before the start
-  double progress = 0;   // 0..100
-  std::vector<LevelInfo> levels;  // levels ready so far, coarse to fine
+  std::string stage;                  // pipeline stage of the last progress report; empty before the start
+  double progress = 0;                // 0..100
+  std::vector<LevelInfo> levels;      // levels ready so far, coarse to fine
   std::vector<TextureInfo> textures;  // textures stored so far (all before the first level)
-  JobOptions options;             // proto/job_options.h
+  JobOptions options;                 // proto/job_options.h
   std::uint64_t input_bytes = 0;
   std::string input_sha256;  // hex digest of the upload as stored
   std::string input_format;  // as detected by the reader, e.g. "glb"
   std::uint64_t input_vertices = 0;
   std::uint64_t input_faces = 0;
-  std::int64_t created_at_ms = 0;   // Unix epoch milliseconds; 0 = not yet
+  std::int64_t created_at_ms = 0;  // Unix epoch milliseconds; 0 = not yet
   std::int64_t started_at_ms = 0;
   std::int64_t finished_at_ms = 0;
-  int attempts = 0;                 // worker runs started (a restart during a run re-runs it)
-  double run_seconds = 0;           // wall time of the last worker process, spawn to exit
-  double pipeline_seconds = 0;      // time inside run_pipeline, as the worker measured it
-  std::optional<Error> error;       // set when failed (and canceled: why)
-  std::string owner;                // SHA-256 of the bearer token that created it; empty = open
+  int attempts = 0;             // worker runs started (a restart during a run re-runs it)
+  double run_seconds = 0;       // wall time of the last worker process, spawn to exit
+  double pipeline_seconds = 0;  // time inside run_pipeline, as the worker measured it
+  std::optional<Error> error;   // set when failed (and canceled: why)
+  std::string owner;            // SHA-256 of the bearer token that created it; empty = open
   std::string idempotency_key;
-  std::string test_hook;            // only with --enable-test-hooks: "crash", "sleep=MS", "hang"
+  std::string test_hook;  // only with --enable-test-hooks: "crash", "sleep=MS", "hang"
 };
 
 // RFC 9457 problem details, plus the stable `code` and the optional extension members the API

@@ -3,11 +3,11 @@
 #include <fcntl.h>
 #include <unistd.h>
 
+#include <httplib.h>
 #include <algorithm>
 #include <cctype>
 #include <cstdio>
 #include <filesystem>
-#include <httplib.h>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -60,8 +60,8 @@ void send_problem(httplib::Response& res, wire::Problem p) {
   res.set_content(wire::problem_json(p), wire::kProblemContentType);
 }
 
-void send_problem(httplib::Response& res, int status, const std::string& code,
-                  const std::string& detail, const std::string& instance) {
+void send_problem(httplib::Response& res, int status, const std::string& code, const std::string& detail,
+                  const std::string& instance) {
   wire::Problem p;
   p.status = status;
   p.code = code;
@@ -94,14 +94,11 @@ class Api {
       t_request_start = monotonic_seconds();
       return pre_route(req, res);
     });
-    s.set_post_routing_handler([this](const httplib::Request& req, httplib::Response& res) {
-      add_common_headers(req, res);
-    });
+    s.set_post_routing_handler(
+        [this](const httplib::Request& req, httplib::Response& res) { add_common_headers(req, res); });
     s.set_expect_100_continue_handler(
         [this](const httplib::Request& req, httplib::Response& res) { return expect_continue(req, res); });
-    s.set_logger([this](const httplib::Request& req, const httplib::Response& res) {
-      access_log(req, res);
-    });
+    s.set_logger([this](const httplib::Request& req, const httplib::Response& res) { access_log(req, res); });
     s.set_error_handler([](const httplib::Request& req, httplib::Response& res) {
       if (!res.body.empty() || res.is_chunked_content_provider_) return;
       std::string code = "http_error";
@@ -133,7 +130,8 @@ class Api {
       // first: the general /viewer mount would otherwise shadow the vendor folder.
       // Trailing slashes: cpp-httplib 0.11.4 does not map "/viewer/" to index.html under a
       // "/viewer" mount point.
-      s.set_mount_point("/viewer/vendor/three/", (fs::path(options_.web_root) / "node_modules" / "three").string());
+      s.set_mount_point("/viewer/vendor/three/",
+                        (fs::path(options_.web_root) / "node_modules" / "three").string());
       s.set_mount_point("/viewer/", (fs::path(options_.web_root) / "viewer").string());
       s.set_file_extension_and_mimetype_mapping("mjs", "text/javascript");
       s.set_file_extension_and_mimetype_mapping("wasm", "application/wasm");
@@ -156,8 +154,11 @@ class Api {
         send_problem(res, p);
         return;
       }
-      send_json(res, 200, json{{"status", "ready"}, {"queue_depth", snap.queue_depth},
-                               {"queue_capacity", jobs_.options().queue_size}}.dump());
+      send_json(res, 200,
+                json{{"status", "ready"},
+                     {"queue_depth", snap.queue_depth},
+                     {"queue_capacity", jobs_.options().queue_size}}
+                    .dump());
     });
     s.Get("/metrics", [this](const httplib::Request&, httplib::Response& res) { metrics(res); });
     // The job options, their defaults and ranges (proto/job_options.h): what a client or a form
@@ -213,12 +214,8 @@ class Api {
         case JobManager::DeleteOutcome::canceled:
           send_json(res, 200, wire::job_public_json(after, {}, jobs_.expires_at_ms(after)));
           return;
-        case JobManager::DeleteOutcome::deleted:
-          res.status = 204;
-          return;
-        case JobManager::DeleteOutcome::not_found:
-          not_found(req, res);
-          return;
+        case JobManager::DeleteOutcome::deleted: res.status = 204; return;
+        case JobManager::DeleteOutcome::not_found: not_found(req, res); return;
       }
     });
     s.Options(R"(.*)", [this](const httplib::Request& req, httplib::Response& res) {
@@ -330,8 +327,8 @@ class Api {
     std::snprintf(ms_text, sizeof ms_text, "%.2f", ms);
     log_line("access", "\"method\":" + json_string(req.method) + ",\"path\":" + json_string(req.path) +
                            ",\"status\":" + std::to_string(res.status) +
-                           ",\"bytes_out\":" + std::to_string(res.body.size()) +
-                           ",\"ms\":" + ms_text + ",\"remote\":" + json_string(req.remote_addr));
+                           ",\"bytes_out\":" + std::to_string(res.body.size()) + ",\"ms\":" + ms_text +
+                           ",\"remote\":" + json_string(req.remote_addr));
   }
 
   // Fills `owner` (the token digest, or empty when the server is open). Answers 401 on failure.
@@ -346,8 +343,8 @@ class Api {
         return true;
       }
     }
-    send_problem(res, 401, "unauthorized",
-                 "a valid bearer token is required (Authorization: Bearer <token>)", req.path);
+    send_problem(res, 401, "unauthorized", "a valid bearer token is required (Authorization: Bearer <token>)",
+                 req.path);
     res.set_header("WWW-Authenticate", "Bearer realm=\"pdemesh\"");
     return false;
   }
@@ -390,7 +387,8 @@ class Api {
       wire::Problem p;
       p.status = 413;
       p.code = "upload_too_large";
-      p.detail = "the upload is " + cl + " bytes; the limit is " + std::to_string(options_.max_upload_bytes) + " bytes";
+      p.detail = "the upload is " + cl + " bytes; the limit is " + std::to_string(options_.max_upload_bytes) +
+                 " bytes";
       p.instance = req.path;
       p.limit = options_.max_upload_bytes;
       send_problem(res, p);
@@ -437,7 +435,9 @@ class Api {
       wire::Problem p;
       p.status = 415;
       p.code = "unsupported_media_type";
-      p.detail = "send the model as model/gltf-binary, model/gltf+json or application/octet-stream (e.g. curl -H 'Content-Type: model/gltf-binary' --data-binary @model.glb)";
+      p.detail =
+          "send the model as model/gltf-binary, model/gltf+json or application/octet-stream (e.g. curl -H "
+          "'Content-Type: model/gltf-binary' --data-binary @model.glb)";
       return reject(p);
     }
     const std::string key = req.get_header_value("Idempotency-Key");
@@ -576,7 +576,8 @@ class Api {
     }
     char timing[160];
     std::snprintf(timing, sizeof timing, "\"read_ms\":%.1f,\"validate_ms\":%.1f,\"commit_ms\":%.1f",
-                  (t_validate - t_read) * 1e3, (t_commit - t_validate) * 1e3, (monotonic_seconds() - t_commit) * 1e3);
+                  (t_validate - t_read) * 1e3, (t_commit - t_validate) * 1e3,
+                  (monotonic_seconds() - t_commit) * 1e3);
     log_line("upload", "\"job\":" + json_string(id) + ",\"bytes\":" + std::to_string(total) + "," + timing);
     res.status = 202;
     res.set_header("Location", wire::job_path(id));
@@ -620,7 +621,8 @@ class Api {
                    const httplib::Ranges& ranges) {
     const std::string name = req.matches[2];
     const std::optional<int> by_file = level_from_file_name(name, job.options.format());
-    const bool digits = !name.empty() && name.size() <= 2 && name.find_first_not_of("0123456789") == std::string::npos;
+    const bool digits =
+        !name.empty() && name.size() <= 2 && name.find_first_not_of("0123456789") == std::string::npos;
     if (!by_file && !digits) return serve_texture(req, res, job, name, ranges);
     const int k = by_file ? *by_file : std::stoi(name);
     if (k > job.options.integer("levels")) {
@@ -638,7 +640,8 @@ class Api {
                    req.path);
       return;
     }
-    send_stored_file(req, res, ranges, *path, media_type(job.options.format()), "level_not_available", "level");
+    send_stored_file(req, res, ranges, *path, media_type(job.options.format()), "level_not_available",
+                     "level");
   }
 
   void serve_texture(const httplib::Request& req, httplib::Response& res, const JobRecord& job,
@@ -693,7 +696,7 @@ class Api {
     res.set_header("ETag", etag);
     res.set_header("Accept-Ranges", "bytes");
     res.set_header("Cache-Control", options_.token_digests.empty() ? "public, max-age=31536000, immutable"
-                                                                    : "private, max-age=31536000, immutable");
+                                                                   : "private, max-age=31536000, immutable");
     const std::string inm = req.get_header_value("If-None-Match");
     if (!inm.empty()) {
       std::stringstream ss(inm);
@@ -716,8 +719,8 @@ class Api {
         return;
       }
       const auto [first, last] = ranges[0];
-      const bool bad = (first >= 0 && (first >= size || (last >= 0 && last < first))) ||
-                       (first < 0 && last <= 0);
+      const bool bad =
+          (first >= 0 && (first >= size || (last >= 0 && last < first))) || (first < 0 && last <= 0);
       if (bad) {
         send_problem(res, 416, "range_not_satisfiable",
                      "the range lies outside the " + std::to_string(size) + "-byte " + what, req.path);
@@ -763,8 +766,10 @@ class Api {
         sink.done();
         return true;
       }
-      if (st->started) st->version = jobs_.wait_change(st->version, 1.0);
-      else st->version = jobs_.version();
+      if (st->started)
+        st->version = jobs_.wait_change(st->version, 1.0);
+      else
+        st->version = jobs_.version();
       if (jobs_.stopping()) {
         // Shutdown: the stream ends (EventSource clients reconnect after `retry`), or the pool
         // thread holding it would keep the server from exiting.
@@ -794,8 +799,10 @@ class Api {
       if (status != st->status) {
         st->status = status;
         wrote = true;
-        if (!sse_write(sink, "status",
-                       json{{"id", job->id}, {"status", status}, {"stage", job->stage}, {"progress", job->progress}}.dump()))
+        if (!sse_write(
+                sink, "status",
+                json{{"id", job->id}, {"status", status}, {"stage", job->stage}, {"progress", job->progress}}
+                    .dump()))
           return false;
       }
       if (job->stage != st->stage || job->progress != st->progress) {
@@ -803,26 +810,34 @@ class Api {
         st->progress = job->progress;
         if (job->status == JobStatus::running) {
           wrote = true;
-          if (!sse_write(sink, "progress", json{{"stage", job->stage}, {"percent", job->progress}}.dump())) return false;
+          if (!sse_write(sink, "progress", json{{"stage", job->stage}, {"percent", job->progress}}.dump()))
+            return false;
         }
       }
       while (st->levels_sent < job->levels.size()) {
         const auto& l = job->levels[st->levels_sent++];
         wrote = true;
         if (!sse_write(sink, "level_ready",
-                       json{{"level", l.level}, {"url", wire::level_url(job->id, l.level)},
-                            {"file", level_file_name(l.level, job->options.format())}, {"bytes", l.bytes},
-                            {"vertices", l.vertices}, {"faces", l.faces}}.dump()))
+                       json{{"level", l.level},
+                            {"url", wire::level_url(job->id, l.level)},
+                            {"file", level_file_name(l.level, job->options.format())},
+                            {"bytes", l.bytes},
+                            {"vertices", l.vertices},
+                            {"faces", l.faces}}
+                           .dump()))
           return false;
       }
       if (wire::is_terminal(job->status)) {
         st->finished = true;
-        const bool ok = job->status == JobStatus::succeeded
-                            ? sse_write(sink, "done", wire::job_public_json(*job, manifest_with_urls(*job), jobs_.expires_at_ms(*job)))
-                            : sse_write(sink, "error",
-                                        wire::problem_json(wire::problem_from_error(
-                                            job->error.value_or(make_error(ErrorKind::internal, "job_failed", "the job failed")),
-                                            wire::job_path(job->id))));
+        const bool ok =
+            job->status == JobStatus::succeeded
+                ? sse_write(sink, "done",
+                            wire::job_public_json(*job, manifest_with_urls(*job), jobs_.expires_at_ms(*job)))
+                : sse_write(sink, "error",
+                            wire::problem_json(wire::problem_from_error(
+                                job->error.value_or(
+                                    make_error(ErrorKind::internal, "job_failed", "the job failed")),
+                                wire::job_path(job->id))));
         if (!ok) return false;
         sink.done();
         return true;
@@ -843,24 +858,29 @@ class Api {
     auto& m = jobs_.metrics();
     std::ostringstream o;
     o << "# HELP pdemesh_jobs Jobs in the store by status.\n# TYPE pdemesh_jobs gauge\n";
-    for (const auto& [status, n] : s.jobs_by_status) o << "pdemesh_jobs{status=\"" << status << "\"} " << n << "\n";
+    for (const auto& [status, n] : s.jobs_by_status)
+      o << "pdemesh_jobs{status=\"" << status << "\"} " << n << "\n";
     o << "# HELP pdemesh_queue_depth Jobs waiting for a worker.\n# TYPE pdemesh_queue_depth gauge\n"
       << "pdemesh_queue_depth " << s.queue_depth << "\n";
     o << "# HELP pdemesh_queue_capacity Maximum queued jobs.\n# TYPE pdemesh_queue_capacity gauge\n"
       << "pdemesh_queue_capacity " << jobs_.options().queue_size << "\n";
-    o << "# HELP pdemesh_uploads_in_progress Uploads holding a queue slot while they are read and validated.\n"
+    o << "# HELP pdemesh_uploads_in_progress Uploads holding a queue slot while they are read and "
+         "validated.\n"
       << "# TYPE pdemesh_uploads_in_progress gauge\npdemesh_uploads_in_progress " << s.reserved << "\n";
     o << "# HELP pdemesh_workers_busy Worker processes running a job.\n# TYPE pdemesh_workers_busy gauge\n"
       << "pdemesh_workers_busy " << s.busy_workers << "\n";
     o << "# HELP pdemesh_workers Configured workers.\n# TYPE pdemesh_workers gauge\npdemesh_workers "
       << jobs_.options().workers << "\n";
     auto counter = [&](const char* name, const char* help, std::uint64_t v) {
-      o << "# HELP " << name << " " << help << "\n# TYPE " << name << " counter\n" << name << " " << v << "\n";
+      o << "# HELP " << name << " " << help << "\n# TYPE " << name << " counter\n"
+        << name << " " << v << "\n";
     };
     counter("pdemesh_jobs_created_total", "Jobs accepted.", m.jobs_created.load());
     counter("pdemesh_uploads_rejected_total", "Uploads refused with an error.", m.uploads_rejected.load());
-    counter("pdemesh_worker_crashes_total", "Worker processes that died from a signal.", m.worker_crashes.load());
-    counter("pdemesh_worker_timeouts_total", "Jobs stopped by the wall-clock limit.", m.worker_timeouts.load());
+    counter("pdemesh_worker_crashes_total", "Worker processes that died from a signal.",
+            m.worker_crashes.load());
+    counter("pdemesh_worker_timeouts_total", "Jobs stopped by the wall-clock limit.",
+            m.worker_timeouts.load());
     counter("pdemesh_bytes_received_total", "Upload bytes received.", m.bytes_in.load());
     counter("pdemesh_bytes_sent_total", "Level, texture and upload bytes sent.", m.bytes_out.load());
     o << "# HELP pdemesh_stage_seconds Time spent per pipeline stage, as seen by the server.\n"
@@ -869,16 +889,20 @@ class Api {
       o << "pdemesh_stage_seconds_sum{stage=\"" << stage << "\"} " << acc.first << "\n"
         << "pdemesh_stage_seconds_count{stage=\"" << stage << "\"} " << acc.second << "\n";
     }
-    o << "# HELP pdemesh_job_run_seconds Wall time of successful worker runs.\n# TYPE pdemesh_job_run_seconds summary\n"
-      << "pdemesh_job_run_seconds_sum " << s.run_seconds_sum << "\npdemesh_job_run_seconds_count " << s.runs << "\n";
+    o << "# HELP pdemesh_job_run_seconds Wall time of successful worker runs.\n# TYPE "
+         "pdemesh_job_run_seconds summary\n"
+      << "pdemesh_job_run_seconds_sum " << s.run_seconds_sum << "\npdemesh_job_run_seconds_count " << s.runs
+      << "\n";
     o << "# HELP pdemesh_job_pipeline_seconds Time inside run_pipeline of successful runs.\n"
       << "# TYPE pdemesh_job_pipeline_seconds summary\n"
-      << "pdemesh_job_pipeline_seconds_sum " << s.pipeline_seconds_sum << "\npdemesh_job_pipeline_seconds_count "
-      << s.runs << "\n";
-    o << "# HELP pdemesh_http_requests_total HTTP responses by status code.\n# TYPE pdemesh_http_requests_total counter\n";
+      << "pdemesh_job_pipeline_seconds_sum " << s.pipeline_seconds_sum
+      << "\npdemesh_job_pipeline_seconds_count " << s.runs << "\n";
+    o << "# HELP pdemesh_http_requests_total HTTP responses by status code.\n# TYPE "
+         "pdemesh_http_requests_total counter\n";
     {
       std::lock_guard lock(http_mutex_);
-      for (const auto& [code, n] : http_requests_) o << "pdemesh_http_requests_total{code=\"" << code << "\"} " << n << "\n";
+      for (const auto& [code, n] : http_requests_)
+        o << "pdemesh_http_requests_total{code=\"" << code << "\"} " << n << "\n";
     }
     res.set_header("Cache-Control", "no-store");
     res.set_content(o.str(), "text/plain; version=0.0.4");

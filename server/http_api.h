@@ -17,9 +17,9 @@ namespace pdemesh::server {
 class JobManager;
 
 struct ApiOptions {
-  std::set<std::string> token_digests;   // SHA-256 hex of the accepted bearer tokens; empty = open
-  std::vector<std::string> cors_origins; // exact origins allowed to read responses; "*" = any
-  std::string web_root;                  // web/ folder: its viewer/ at /viewer/ (empty: no viewer)
+  std::set<std::string> token_digests;    // SHA-256 hex of the accepted bearer tokens; empty = open
+  std::vector<std::string> cors_origins;  // exact origins allowed to read responses; "*" = any
+  std::string web_root;                   // web/ folder: its viewer/ at /viewer/ (empty: no viewer)
   std::uint64_t max_upload_bytes = 256ull << 20;
   bool test_hooks = false;
 };

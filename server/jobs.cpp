@@ -69,7 +69,8 @@ std::string JobManager::staging_dir(const std::string& id) const {
 
 bool JobManager::persist(const JobRecord& record) {
   const bool ok =
-      write_file_atomic((fs::path(job_dir(record.id)) / "state.json").string(), wire::job_store_json(record)).ok();
+      write_file_atomic((fs::path(job_dir(record.id)) / "state.json").string(), wire::job_store_json(record))
+          .ok();
   if (!ok) log_job(record, "persist_failed");
   return ok;
 }
@@ -120,8 +121,8 @@ Status JobManager::open() {
       } else if (r.attempts >= options_.max_attempts) {
         r.status = JobStatus::failed;
         r.error = make_error(ErrorKind::internal, "job_interrupted",
-                             "the server stopped while this job was running, " +
-                                 std::to_string(r.attempts) + " time(s); it was not retried again");
+                             "the server stopped while this job was running, " + std::to_string(r.attempts) +
+                                 " time(s); it was not retried again");
         r.finished_at_ms = now_ms();
         remove_tree(entry.path() / "result");
         ++interrupted;
@@ -142,16 +143,14 @@ Status JobManager::open() {
       changed = true;
     }
     if (changed && !persist(r)) {
-      return make_error(ErrorKind::internal, "data_dir_unwritable",
-                        "the job store cannot be written");
+      return make_error(ErrorKind::internal, "data_dir_unwritable", "the job store cannot be written");
     }
     auto job = std::make_shared<Job>();
     job->record = std::move(r);
     loaded.push_back(std::move(job));
   }
-  std::sort(loaded.begin(), loaded.end(), [](const auto& a, const auto& b) {
-    return a->record.created_at_ms < b->record.created_at_ms;
-  });
+  std::sort(loaded.begin(), loaded.end(),
+            [](const auto& a, const auto& b) { return a->record.created_at_ms < b->record.created_at_ms; });
   std::lock_guard lock(mutex_);
   for (auto& job : loaded) {
     const JobRecord& r = job->record;
@@ -159,12 +158,11 @@ Status JobManager::open() {
     if (r.status == JobStatus::queued) queue_.push_back(r.id);
     jobs_[r.id] = job;
   }
-  log_line("store", "\"event\":\"opened\",\"jobs\":" + std::to_string(jobs_.size()) +
-                        ",\"queued\":" + std::to_string(queue_.size()) +
-                        ",\"requeued\":" + std::to_string(requeued) +
-                        ",\"interrupted\":" + std::to_string(interrupted) +
-                        ",\"completed\":" + std::to_string(completed) +
-                        ",\"dropped\":" + std::to_string(dropped));
+  log_line("store",
+           "\"event\":\"opened\",\"jobs\":" + std::to_string(jobs_.size()) +
+               ",\"queued\":" + std::to_string(queue_.size()) + ",\"requeued\":" + std::to_string(requeued) +
+               ",\"interrupted\":" + std::to_string(interrupted) +
+               ",\"completed\":" + std::to_string(completed) + ",\"dropped\":" + std::to_string(dropped));
   return Status::success();
 }
 
@@ -218,8 +216,7 @@ int JobManager::retry_after_seconds() const {
   return static_cast<int>(std::clamp(est, 1.0, 300.0));
 }
 
-Result<UploadInfo> JobManager::validate_upload(const std::string& input_path,
-                                               const std::string& test_hook) {
+Result<UploadInfo> JobManager::validate_upload(const std::string& input_path, const std::string& test_hook) {
   std::vector<std::string> args = {"--validate", input_path};
   if (options_.test_hooks) {
     args.push_back("--enable-test-hooks");
@@ -236,7 +233,8 @@ Result<UploadInfo> JobManager::validate_upload(const std::string& input_path,
   // allowed job_memory_bytes.
   {
     std::unique_lock lock(mutex_);
-    validation_cv_.wait(lock, [&] { return stopping_ || validations_ < std::max(1, options_.max_validations); });
+    validation_cv_.wait(lock,
+                        [&] { return stopping_ || validations_ < std::max(1, options_.max_validations); });
     ++validations_;
   }
   struct Release {
@@ -271,8 +269,9 @@ Result<UploadInfo> JobManager::validate_upload(const std::string& input_path,
   if (out.end == ChildOutcome::End::exited && out.exit_code == 0 && info) return *info;
   if (out.end == ChildOutcome::End::exited && error) return *error;
   if (out.end == ChildOutcome::End::timed_out) {
-    return make_error(ErrorKind::invalid_input, "model_read_timeout",
-                      "reading the model took longer than the validation limit; the file is probably malformed");
+    return make_error(
+        ErrorKind::invalid_input, "model_read_timeout",
+        "reading the model took longer than the validation limit; the file is probably malformed");
   }
   if (out.end == ChildOutcome::End::signaled) {
     ++metrics_.worker_crashes;
@@ -291,8 +290,8 @@ Status JobManager::commit(JobRecord record) {
   json spec = {{"options", json::parse(record.options.to_json())},
                {"threads", options_.job_threads},
                {"test_hook", record.test_hook}};
-  const Error store_error = make_error(ErrorKind::internal, "job_store_failed",
-                                       "the job could not be stored");
+  const Error store_error =
+      make_error(ErrorKind::internal, "job_store_failed", "the job could not be stored");
   if (!write_file_atomic((staging / "job.json").string(), spec.dump(2)) ||
       !write_file_atomic((staging / "state.json").string(), wire::job_store_json(record))) {
     discard_staging(record.id);
@@ -300,8 +299,7 @@ Status JobManager::commit(JobRecord record) {
     return store_error;
   }
   std::unique_lock lock(mutex_);
-  if (!record.idempotency_key.empty() &&
-      idempotency_.count({record.owner, record.idempotency_key})) {
+  if (!record.idempotency_key.empty() && idempotency_.count({record.owner, record.idempotency_key})) {
     lock.unlock();
     discard_staging(record.id);
     release_reservation();
@@ -368,7 +366,8 @@ std::optional<std::string> JobManager::level_path(const JobRecord& job, int leve
 std::optional<std::string> JobManager::texture_path(const JobRecord& job, const std::string& file) const {
   // Only a name the job itself listed, and that name only as a file of the job's own folder.
   if (!is_texture_file_name(file)) return std::nullopt;
-  if (std::none_of(job.textures.begin(), job.textures.end(), [&](const wire::TextureInfo& t) { return t.file == file; })) {
+  if (std::none_of(job.textures.begin(), job.textures.end(),
+                   [&](const wire::TextureInfo& t) { return t.file == file; })) {
     return std::nullopt;
   }
   const char* folder = job.status == JobStatus::succeeded ? "result"
@@ -390,8 +389,7 @@ std::optional<std::string> JobManager::input_path(const JobRecord& job) const {
 
 std::string JobManager::stored_manifest(const JobRecord& job) const {
   if (job.status != JobStatus::succeeded) return {};
-  return read_file((fs::path(job_dir(job.id)) / "result" / "manifest.json").string(), 16 << 20)
-      .value_or("");
+  return read_file((fs::path(job_dir(job.id)) / "result" / "manifest.json").string(), 16 << 20).value_or("");
 }
 
 std::optional<std::string> JobManager::stored_report(const JobRecord& job) const {
@@ -412,8 +410,7 @@ void JobManager::remove_job_files(const std::string& id) {
   remove_tree(ec ? dir : trash);
 }
 
-JobManager::DeleteOutcome JobManager::cancel_or_delete(const std::string& id,
-                                                       const std::string& owner,
+JobManager::DeleteOutcome JobManager::cancel_or_delete(const std::string& id, const std::string& owner,
                                                        JobRecord* after) {
   std::unique_lock lock(mutex_);
   auto it = jobs_.find(id);
@@ -457,8 +454,8 @@ std::uint64_t JobManager::wait_change(std::uint64_t version, double timeout_seco
 JobManager::Snapshot JobManager::snapshot() const {
   std::lock_guard lock(mutex_);
   Snapshot s;
-  for (JobStatus st : {JobStatus::queued, JobStatus::running, JobStatus::succeeded,
-                       JobStatus::failed, JobStatus::canceled}) {
+  for (JobStatus st : {JobStatus::queued, JobStatus::running, JobStatus::succeeded, JobStatus::failed,
+                       JobStatus::canceled}) {
     s.jobs_by_status[wire::to_string(st)] = 0;
   }
   for (const auto& [id, job] : jobs_) ++s.jobs_by_status[wire::to_string(job->record.status)];
@@ -517,8 +514,8 @@ void JobManager::run_one(const std::string& id) {
   limits.memory_bytes = options_.job_memory_bytes;
   limits.wall_seconds = options_.job_timeout_seconds;
   // CPU time may exceed wall time by the thread count; the wall clock is the real bound.
-  limits.cpu_seconds = static_cast<std::uint64_t>(options_.job_timeout_seconds *
-                                                  std::max(1, options_.job_threads)) + 5;
+  limits.cpu_seconds =
+      static_cast<std::uint64_t>(options_.job_timeout_seconds * std::max(1, options_.job_threads)) + 5;
   std::optional<Error> child_error;
   bool done = false;
   double pipeline_seconds = 0;
@@ -640,10 +637,10 @@ void JobManager::run_one(const std::string& id) {
         r.error = make_error(ErrorKind::too_large, "job_cpu_limit",
                              "the job used more CPU time than its limit and was stopped");
       } else {
-        r.error = make_error(ErrorKind::internal, "worker_crashed",
-                             "the worker process running the job was terminated by " +
-                                 signal_name(out.signal) +
-                                 " (a crash or the memory limit); other jobs are unaffected");
+        r.error =
+            make_error(ErrorKind::internal, "worker_crashed",
+                       "the worker process running the job was terminated by " + signal_name(out.signal) +
+                           " (a crash or the memory limit); other jobs are unaffected");
       }
     } else if (child_error) {
       r.error = *child_error;
@@ -651,9 +648,9 @@ void JobManager::run_one(const std::string& id) {
       r.error = make_error(ErrorKind::internal, "worker_spawn_failed",
                            "no worker process could be started for the job");
     } else {
-      r.error = make_error(ErrorKind::internal, "worker_failed",
-                           "the worker process ended with status " + std::to_string(out.exit_code) +
-                               " without a result");
+      r.error = make_error(
+          ErrorKind::internal, "worker_failed",
+          "the worker process ended with status " + std::to_string(out.exit_code) + " without a result");
     }
     remove_tree(dir / "result.tmp");
   }

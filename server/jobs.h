@@ -24,18 +24,18 @@
 namespace pdemesh::server {
 
 struct ServiceOptions {
-  std::string data_dir = "./pdemesh-data";     // job store root
-  int workers = 2;                              // concurrent job processes
-  int queue_size = 32;                          // queued jobs accepted beyond the running ones
+  std::string data_dir = "./pdemesh-data";        // job store root
+  int workers = 2;                                // concurrent job processes
+  int queue_size = 32;                            // queued jobs accepted beyond the running ones
   std::uint64_t max_upload_bytes = 256ull << 20;  // request body limit (413 above)
-  double job_timeout_seconds = 900;             // wall clock per worker run
-  std::uint64_t job_memory_bytes = 8ull << 30;  // address-space limit per worker process
-  double validate_timeout_seconds = 30;         // wall clock of the upload check
-  int max_validations = 4;                      // upload checks running at once (each is a process)
-  std::int64_t result_ttl_seconds = 86400;      // finished jobs are deleted this long after the end
-  int max_attempts = 2;                         // runs interrupted by a server stop before failing
-  int job_threads = 1;                          // pipeline threads per job (workers x threads <= cores)
-  bool test_hooks = false;                      // honour X-Pdemesh-Test-Hook (tests only)
+  double job_timeout_seconds = 900;               // wall clock per worker run
+  std::uint64_t job_memory_bytes = 8ull << 30;    // address-space limit per worker process
+  double validate_timeout_seconds = 30;           // wall clock of the upload check
+  int max_validations = 4;                        // upload checks running at once (each is a process)
+  std::int64_t result_ttl_seconds = 86400;        // finished jobs are deleted this long after the end
+  int max_attempts = 2;                           // runs interrupted by a server stop before failing
+  int job_threads = 1;                            // pipeline threads per job (workers x threads <= cores)
+  bool test_hooks = false;                        // honour X-Pdemesh-Test-Hook (tests only)
 };
 
 // Counters for /metrics.
@@ -61,9 +61,9 @@ class JobManager {
   JobManager(const JobManager&) = delete;
   JobManager& operator=(const JobManager&) = delete;
 
-  Status open();   // creates/scans the store and recovers; call once before start()
-  void start();    // worker and janitor threads
-  void stop();     // stops accepting work, stops running children, joins threads
+  Status open();  // creates/scans the store and recovers; call once before start()
+  void start();   // worker and janitor threads
+  void stop();    // stops accepting work, stops running children, joins threads
 
   // ---- uploads: reserve a queue slot, stream the body to a staging folder, validate, commit ----
   // A reservation counts against the queue bound from the moment it is made, so twenty concurrent
@@ -93,8 +93,7 @@ class JobManager {
 
   // DELETE: cancels a queued/running job (returns it), or deletes a finished one (nullopt).
   enum class DeleteOutcome { canceled, deleted, not_found };
-  DeleteOutcome cancel_or_delete(const std::string& id, const std::string& owner,
-                                 wire::JobRecord* after);
+  DeleteOutcome cancel_or_delete(const std::string& id, const std::string& owner, wire::JobRecord* after);
 
   // Blocks until the job changed after `version` or timeout; returns the current version.
   std::uint64_t wait_change(std::uint64_t version, double timeout_seconds) const;

@@ -4,10 +4,10 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include <httplib.h>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
-#include <httplib.h>
 #include <iostream>
 #include <sstream>
 #include <string>
@@ -57,7 +57,8 @@ bool parse_size(const std::string& text, std::uint64_t& out) {
     mult = last == 'K' ? 1ull << 10 : last == 'M' ? 1ull << 20 : 1ull << 30;
     digits.pop_back();
   }
-  if (digits.empty() || digits.size() > 15 || digits.find_first_not_of("0123456789") != std::string::npos) return false;
+  if (digits.empty() || digits.size() > 15 || digits.find_first_not_of("0123456789") != std::string::npos)
+    return false;
   out = std::stoull(digits) * mult;
   return true;
 }
@@ -146,7 +147,8 @@ int main(int argc, char** argv) {
         if (!value(so.data_dir)) return usage_error("--data needs a folder");
       } else if (a == "--workers" || a == "--queue-size" || a == "--job-threads" || a == "--max-attempts" ||
                  a == "--max-validations") {
-        if (!value(v) || !parse_size(v, n) || n < 1 || n > 1024 || std::isalpha(static_cast<unsigned char>(v.back())))
+        if (!value(v) || !parse_size(v, n) || n < 1 || n > 1024 ||
+            std::isalpha(static_cast<unsigned char>(v.back())))
           return usage_error(a + " needs an integer from 1 to 1024");
         (a == "--workers"        ? so.workers
          : a == "--queue-size"   ? so.queue_size
@@ -163,7 +165,8 @@ int main(int argc, char** argv) {
         if (!value(v) || !parse_number(v, d) || d <= 0) return usage_error("--job-timeout needs seconds");
         so.job_timeout_seconds = d;
       } else if (a == "--validate-timeout") {
-        if (!value(v) || !parse_number(v, d) || d <= 0) return usage_error("--validate-timeout needs seconds");
+        if (!value(v) || !parse_number(v, d) || d <= 0)
+          return usage_error("--validate-timeout needs seconds");
         so.validate_timeout_seconds = d;
       } else if (a == "--result-ttl") {
         if (!value(v) || !parse_number(v, d) || d <= 0) return usage_error("--result-ttl needs seconds");
@@ -189,7 +192,8 @@ int main(int argc, char** argv) {
     if (colon == std::string::npos) return usage_error("--listen needs HOST:PORT");
     const std::string host = listen.substr(0, colon);
     std::uint64_t port = 0;
-    if (!parse_size(listen.substr(colon + 1), port) || port > 65535) return usage_error("bad port in --listen");
+    if (!parse_size(listen.substr(colon + 1), port) || port > 65535)
+      return usage_error("bad port in --listen");
 
     if (!token_file.empty()) {
       auto text = read_file(token_file, 1 << 20);
@@ -197,7 +201,8 @@ int main(int argc, char** argv) {
       std::stringstream ss(*text);
       std::string line;
       while (std::getline(ss, line)) {
-        while (!line.empty() && (line.back() == '\r' || line.back() == ' ' || line.back() == '\t')) line.pop_back();
+        while (!line.empty() && (line.back() == '\r' || line.back() == ' ' || line.back() == '\t'))
+          line.pop_back();
         const auto b = line.find_first_not_of(" \t");
         if (b == std::string::npos || line[b] == '#') continue;
         ao.token_digests.insert(sha256_hex(line.substr(b)));
@@ -215,7 +220,8 @@ int main(int argc, char** argv) {
     pthread_sigmask(SIG_BLOCK, &stop_signals, nullptr);
     JobManager jobs(so);
     if (auto st = jobs.open(); !st.ok()) {
-      std::fprintf(stderr, "pdemesh-server: error [%s]: %s\n", st.error().code.c_str(), st.error().message.c_str());
+      std::fprintf(stderr, "pdemesh-server: error [%s]: %s\n", st.error().code.c_str(),
+                   st.error().message.c_str());
       return 1;
     }
 
@@ -253,10 +259,10 @@ int main(int argc, char** argv) {
 
     std::fprintf(stderr, "pdemesh-server listening on http://%s:%d\n", host.c_str(), bound);
     std::fflush(stderr);
-    log_line("server", "\"event\":\"listening\",\"url\":" +
-                           json_string("http://" + host + ":" + std::to_string(bound)) +
-                           ",\"pid\":" + std::to_string(::getpid()) +
-                           ",\"workers\":" + std::to_string(so.workers));
+    log_line(
+        "server",
+        "\"event\":\"listening\",\"url\":" + json_string("http://" + host + ":" + std::to_string(bound)) +
+            ",\"pid\":" + std::to_string(::getpid()) + ",\"workers\":" + std::to_string(so.workers));
     server.listen_after_bind();
     log_line("server", "\"event\":\"stopping\"");
     jobs.stop();

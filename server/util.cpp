@@ -102,11 +102,12 @@ std::optional<std::string> read_file(const std::string& path, std::uint64_t max_
   return out;
 }
 
-std::string json_string(const std::string& text) { return nlohmann::json(text).dump(-1, ' ', false, nlohmann::json::error_handler_t::replace); }
+std::string json_string(const std::string& text) {
+  return nlohmann::json(text).dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
+}
 
 void log_line(const std::string& type, const std::string& json_fields) {
-  std::string line = "{\"ts\":" + json_string(wire::format_time(now_ms())) +
-                     ",\"type\":" + json_string(type);
+  std::string line = "{\"ts\":" + json_string(wire::format_time(now_ms())) + ",\"type\":" + json_string(type);
   if (!json_fields.empty()) line += "," + json_fields;
   line += "}\n";
   static std::mutex mutex;

@@ -106,14 +106,13 @@ Result<ReadResult> read_upload(const std::string& path) {
   const auto* data = reinterpret_cast<const std::uint8_t*>(bytes->data());
   auto r = read_mesh(std::span<const std::uint8_t>(data, bytes->size()), ro);
   if (r.ok() && r->mesh.faces.empty()) {
-    return make_error(ErrorKind::invalid_input, "model_has_no_triangles",
-                      "the model holds no triangles");
+    return make_error(ErrorKind::invalid_input, "model_has_no_triangles", "the model holds no triangles");
   }
   return r;
 }
 
 void install_child_signals() {
-  struct sigaction sa{};
+  struct sigaction sa {};
   sa.sa_handler = on_sigterm;
   sigemptyset(&sa.sa_mask);
   ::sigaction(SIGTERM, &sa, nullptr);
@@ -134,8 +133,8 @@ int validate_main(const std::string& input_path, bool test_hooks, const std::str
           {"faces", r->mesh.faces.size()}});
     return 0;
   } catch (const std::bad_alloc&) {
-    return emit_error(make_error(ErrorKind::too_large, "out_of_memory",
-                                 "reading the model exceeded the memory limit"));
+    return emit_error(
+        make_error(ErrorKind::too_large, "out_of_memory", "reading the model exceeded the memory limit"));
   } catch (...) {
     return emit_error(make_error(ErrorKind::internal, "validation_internal_error",
                                  "an internal error occurred while reading the model"));
@@ -148,15 +147,18 @@ int run_job_main(const std::string& job_dir, bool test_hooks) {
   try {
     const auto spec_text = read_file((fs::path(job_dir) / "job.json").string(), 1 << 20);
     if (!spec_text) {
-      return emit_error(make_error(ErrorKind::internal, "job_spec_unreadable", "the job description cannot be read"));
+      return emit_error(
+          make_error(ErrorKind::internal, "job_spec_unreadable", "the job description cannot be read"));
     }
     const json spec = json::parse(*spec_text, nullptr, false);
     if (!spec.is_object() || !spec.contains("options")) {
-      return emit_error(make_error(ErrorKind::internal, "job_spec_unreadable", "the job description is corrupt"));
+      return emit_error(
+          make_error(ErrorKind::internal, "job_spec_unreadable", "the job description is corrupt"));
     }
     const std::string hook = spec.value("test_hook", "");
     if (test_hooks && !hook.empty() && hook.rfind("validate_", 0) != 0) apply_hook(hook);
-    if (g_cancel.load()) return emit_error(make_error(ErrorKind::canceled, "job_canceled", "the job was canceled"));
+    if (g_cancel.load())
+      return emit_error(make_error(ErrorKind::canceled, "job_canceled", "the job was canceled"));
 
     // The options as the API accepted them (proto/job_options.h); a job.json that no longer
     // parses or passes is a store problem, not the user's.
@@ -191,7 +193,8 @@ int run_job_main(const std::string& job_dir, bool test_hooks) {
           g_cancel.store(true);  // stops the run: its levels would name a file that is not there
           return;
         }
-        list.push_back({{"file", t.file}, {"media_type", t.media_type}, {"role", t.role}, {"bytes", t.bytes.size()}});
+        list.push_back(
+            {{"file", t.file}, {"media_type", t.media_type}, {"role", t.role}, {"bytes", t.bytes.size()}});
       }
       emit({{"event", "textures"}, {"textures", list}});
     };
@@ -221,7 +224,8 @@ int run_job_main(const std::string& job_dir, bool test_hooks) {
     auto result = run_pipeline(PipelineInput{&input->mesh, &input->appearance}, po, ctx);
     const double pipeline_seconds = monotonic_seconds() - t0;
     if (textures_failed) {
-      return emit_error(make_error(ErrorKind::internal, "job_store_failed", "the job's textures could not be stored"));
+      return emit_error(
+          make_error(ErrorKind::internal, "job_store_failed", "the job's textures could not be stored"));
     }
     if (!result.ok()) return emit_error(result.error());
     if (fake) result->textures.push_back(fake_texture_file());
@@ -234,8 +238,7 @@ int run_job_main(const std::string& job_dir, bool test_hooks) {
     emit({{"event", "done"}, {"pipeline_seconds", pipeline_seconds}});
     return 0;
   } catch (const std::bad_alloc&) {
-    return emit_error(make_error(ErrorKind::too_large, "out_of_memory",
-                                 "the job exceeded its memory limit"));
+    return emit_error(make_error(ErrorKind::too_large, "out_of_memory", "the job exceeded its memory limit"));
   } catch (...) {
     return emit_error(make_error(ErrorKind::internal, "worker_internal_error",
                                  "an internal error occurred in the job worker"));
@@ -261,11 +264,15 @@ ChildOutcome run_child(const std::vector<std::string>& args, const ChildLimits& 
   for (auto& a : argv_store) argv.push_back(a.data());
   argv.push_back(nullptr);
   const pid_t parent = ::getpid();
-  struct rlimit as_limit{static_cast<rlim_t>(limits.memory_bytes),
-                         static_cast<rlim_t>(limits.memory_bytes)};
-  struct rlimit cpu_limit{static_cast<rlim_t>(limits.cpu_seconds),
-                          static_cast<rlim_t>(limits.cpu_seconds + 5)};
-  struct rlimit no_core{0, 0};
+  struct rlimit as_limit {
+    static_cast<rlim_t>(limits.memory_bytes), static_cast<rlim_t>(limits.memory_bytes)
+  };
+  struct rlimit cpu_limit {
+    static_cast<rlim_t>(limits.cpu_seconds), static_cast<rlim_t>(limits.cpu_seconds + 5)
+  };
+  struct rlimit no_core {
+    0, 0
+  };
   sigset_t no_signals;
   sigemptyset(&no_signals);
 
@@ -321,7 +328,9 @@ ChildOutcome run_child(const std::vector<std::string>& args, const ChildLimits& 
       killed = true;
     }
     if (!eof) {
-      struct pollfd p{fds[0], POLLIN, 0};
+      struct pollfd p {
+        fds[0], POLLIN, 0
+      };
       const int r = ::poll(&p, 1, 50);
       if (r > 0) {
         const ssize_t n = ::read(fds[0], chunk, sizeof chunk);

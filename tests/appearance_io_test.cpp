@@ -66,7 +66,9 @@ void write_file(const std::filesystem::path& path, const Bytes& bytes) {
   std::ofstream out(path, std::ios::binary);
   out.write(reinterpret_cast<const char*>(bytes.data()), static_cast<std::streamsize>(bytes.size()));
 }
-void write_file(const std::filesystem::path& path, const std::string& text) { write_file(path, bytes_of(text)); }
+void write_file(const std::filesystem::path& path, const std::string& text) {
+  write_file(path, bytes_of(text));
+}
 
 Result<ReadResult> read(const Bytes& b, ReadOptions options = {}) {
   return read_mesh(std::span<const std::uint8_t>(b.data(), b.size()), options);
@@ -156,7 +158,8 @@ Bytes zlib_stored(const Bytes& raw) {
     z.push_back(static_cast<std::uint8_t>(n >> 8));
     z.push_back(static_cast<std::uint8_t>(~n));
     z.push_back(static_cast<std::uint8_t>(~n >> 8));
-    z.insert(z.end(), raw.begin() + static_cast<std::ptrdiff_t>(pos), raw.begin() + static_cast<std::ptrdiff_t>(pos + n));
+    z.insert(z.end(), raw.begin() + static_cast<std::ptrdiff_t>(pos),
+             raw.begin() + static_cast<std::ptrdiff_t>(pos + n));
     pos += n;
   } while (pos < raw.size());
   std::uint32_t a = 1, b = 0;
@@ -282,10 +285,12 @@ TEST(ImageIo, CorruptTruncatedAndUnknownDataAreErrorsNotCrashes) {
   EXPECT_EQ(a.error().kind, ErrorKind::invalid_input);
   // Cut anywhere before the last pixel data: never a crash, always a code. (A file cut only after
   // its pixel data, in the last CRC or IEND, still decodes completely, and that is fine.)
-  for (std::size_t cut : {std::size_t{4}, std::size_t{20}, std::size_t{40}, png.size() / 2, png.size() - 30}) {
+  for (std::size_t cut :
+       {std::size_t{4}, std::size_t{20}, std::size_t{40}, png.size() / 2, png.size() - 30}) {
     Result<Image> r = decode_image(std::span<const std::uint8_t>(png.data(), cut));
     ASSERT_FALSE(r) << "cut at " << cut;
-    EXPECT_TRUE(r.error().code == "image_corrupt" || r.error().code == "image_format_unsupported") << r.error().code;
+    EXPECT_TRUE(r.error().code == "image_corrupt" || r.error().code == "image_format_unsupported")
+        << r.error().code;
   }
   const Bytes jpg = jpeg_of(noise(64, 64, 3));
   for (std::size_t cut : {std::size_t{3}, std::size_t{100}, jpg.size() / 2, jpg.size() - 2}) {
@@ -336,7 +341,8 @@ TEST(ImageIo, HugeHeaderAllocatesNothing) {
     long pages = 0;
     std::ifstream statm("/proc/self/statm");
     statm >> pages;
-    const rlim_t limit = static_cast<rlim_t>(pages) * static_cast<rlim_t>(::sysconf(_SC_PAGESIZE)) + (64u << 20);
+    const rlim_t limit =
+        static_cast<rlim_t>(pages) * static_cast<rlim_t>(::sysconf(_SC_PAGESIZE)) + (64u << 20);
     const rlimit rl{limit, limit};
     if (::setrlimit(RLIMIT_AS, &rl) != 0) ::_exit(10);
     int failures = 0;
@@ -356,8 +362,10 @@ TEST(ImageIo, HugeHeaderAllocatesNothing) {
   }
   int status = 0;
   ASSERT_EQ(::waitpid(child, &status, 0), child);
-  ASSERT_TRUE(WIFEXITED(status)) << "the child crashed (signal " << (WIFSIGNALED(status) ? WTERMSIG(status) : 0) << ")";
-  EXPECT_EQ(WEXITSTATUS(status), 0) << "bit 1: default limits, bit 2: raised limits, bit 4: the limit does not bite, 10: setrlimit";
+  ASSERT_TRUE(WIFEXITED(status)) << "the child crashed (signal "
+                                 << (WIFSIGNALED(status) ? WTERMSIG(status) : 0) << ")";
+  EXPECT_EQ(WEXITSTATUS(status), 0)
+      << "bit 1: default limits, bit 2: raised limits, bit 4: the limit does not bite, 10: setrlimit";
 }
 
 TEST(ImageIo, EncodingRefusesInconsistentImages) {
@@ -519,7 +527,8 @@ TEST(GltfAssets, DuckGltfWithoutItsImageReadsUntexturedWithAWarning) {
   EXPECT_FALSE(r->appearance.worth_baking());
   // A cut-off file in its place: the same, with the decoder's code.
   const Bytes png = png_of(gradient(64, 64, 3));
-  write_file(dir.path / "DuckCM.png", Bytes(png.begin(), png.begin() + static_cast<std::ptrdiff_t>(png.size() / 2)));
+  write_file(dir.path / "DuckCM.png",
+             Bytes(png.begin(), png.begin() + static_cast<std::ptrdiff_t>(png.size() / 2)));
   r = read_mesh_file((dir.path / "Duck.gltf").string());
   ASSERT_TRUE(r) << r.error().code;
   ASSERT_EQ(r->appearance.warnings.size(), 1u);
@@ -582,7 +591,8 @@ TEST(GltfAssets, TwoCylinderEngineHasManyMaterialsAndNoTextures) {
     EXPECT_EQ(a.materials[0].name, "Material_20");
     EXPECT_EQ(a.materials[0].metallic_factor, 0);
     EXPECT_NEAR(a.materials[0].base_color_factor[0], 0.85, kFloatTolerance);
-    std::cout << "[appearance] " << file << ": " << count << " of " << a.materials.size() << " materials used\n";
+    std::cout << "[appearance] " << file << ": " << count << " of " << a.materials.size()
+              << " materials used\n";
   }
 }
 
@@ -619,9 +629,9 @@ TEST(DracoAssets, CarDrcHasNormalsAndTexcoords) {
   EXPECT_TRUE(a.materials.empty());
   EXPECT_EQ(a.attributes.normals.size(), r->mesh.positions.size());
   EXPECT_EQ(a.attributes.uv0.size(), r->mesh.positions.size());
-  std::cout << "[appearance] car.drc: " << r->mesh.positions.size() << " points, normals " << a.attributes.normals.size()
-            << ", uv0 " << a.attributes.uv0.size() << ", uv1 " << a.attributes.uv1.size() << ", colours "
-            << a.attributes.color0.size() << "\n";
+  std::cout << "[appearance] car.drc: " << r->mesh.positions.size() << " points, normals "
+            << a.attributes.normals.size() << ", uv0 " << a.attributes.uv0.size() << ", uv1 "
+            << a.attributes.uv1.size() << ", colours " << a.attributes.color0.size() << "\n";
 }
 // ---- glTF: hand-built files with exact answers ------------------------------------------------
 
@@ -640,7 +650,8 @@ struct GlbBuilder {
   }
   int view(const Bytes& b) { return view(b.data(), b.size()); }
   template <class T>
-  int accessor(const std::vector<T>& values, int component, const char* type, std::size_t count, bool normalized = false) {
+  int accessor(const std::vector<T>& values, int component, const char* type, std::size_t count,
+               bool normalized = false) {
     json a = {{"bufferView", view(values.data(), values.size() * sizeof(T))},
               {"componentType", component},
               {"count", count},
@@ -683,7 +694,8 @@ std::string base64(const Bytes& b) {
   static const char* k = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
   std::string s;
   for (std::size_t i = 0; i < b.size(); i += 3) {
-    const std::uint32_t v = std::uint32_t{b[i]} << 16 | (i + 1 < b.size() ? std::uint32_t{b[i + 1]} << 8 : 0) |
+    const std::uint32_t v = std::uint32_t{b[i]} << 16 |
+                            (i + 1 < b.size() ? std::uint32_t{b[i + 1]} << 8 : 0) |
                             (i + 2 < b.size() ? b[i + 2] : 0);
     s += k[v >> 18];
     s += k[(v >> 12) & 63];
@@ -713,11 +725,12 @@ struct HandBuilt {
     const int quad_nrm = b.floats({s, s, 0, s, s, 0, 0, 0, 1, 0, 0, 1}, "VEC3", 3);
     const int quad_tan = b.floats({1, 0, 0, 1, 1, 0, 0, 1, 1, 0, 0, -1, 0, 1, 0, 1}, "VEC4", 4);
     const int quad_uv0 = b.floats({0, 0, 1, 0, 1, 1, 0, 1}, "VEC2", 2);
-    const int quad_uv1 = b.accessor(std::vector<std::uint16_t>{0, 65535, 65535, 0, 32768, 16384, 0, 0}, kUnsignedShort,
-                                    "VEC2", 4, true);
+    const int quad_uv1 = b.accessor(std::vector<std::uint16_t>{0, 65535, 65535, 0, 32768, 16384, 0, 0},
+                                    kUnsignedShort, "VEC2", 4, true);
     const int quad_col = b.accessor(std::vector<std::uint8_t>{255, 0, 0, 0, 255, 0, 0, 0, 255, 51, 102, 153},
                                     kUnsignedByte, "VEC3", 4, true);
-    const int quad_idx = b.accessor(std::vector<std::uint16_t>{0, 1, 2, 0, 2, 3}, kUnsignedShort, "SCALAR", 6);
+    const int quad_idx =
+        b.accessor(std::vector<std::uint16_t>{0, 1, 2, 0, 2, 3}, kUnsignedShort, "SCALAR", 6);
     const int tri_pos = b.floats({0, 0, 1, 1, 0, 1, 0, 1, 1}, "VEC3", 3);
     const int tri2_pos = b.floats({0, 0, 2, 1, 0, 2, 0, 1, 2}, "VEC3", 3);
     const int tri2_col = b.floats({0.5f, 0.25f, 0.125f, 0.5f, 1, 1, 1, 1, 2.0f, -1.0f, 0, 1}, "VEC4", 4);
@@ -727,7 +740,8 @@ struct HandBuilt {
     const int png_view = b.view(png);
     const int cut_png_view = b.view(Bytes(png.begin(), png.begin() + 40));
     const int gif_view = b.view(gif_bytes());
-    const int cut_jpg_view = b.view(Bytes(jpg.begin(), jpg.begin() + static_cast<std::ptrdiff_t>(jpg.size() / 2)));
+    const int cut_jpg_view =
+        b.view(Bytes(jpg.begin(), jpg.begin() + static_cast<std::ptrdiff_t>(jpg.size() / 2)));
 
     doc["extensionsUsed"] = {"KHR_texture_transform", "KHR_materials_emissive_strength"};
     doc["extensionsRequired"] = {"KHR_texture_transform"};
@@ -736,8 +750,8 @@ struct HandBuilt {
                                  {{"bufferView", cut_png_view}, {"mimeType", "image/png"}},
                                  {{"bufferView", gif_view}, {"mimeType", "image/gif"}},
                                  {{"bufferView", cut_jpg_view}, {"mimeType", "image/jpeg"}}});
-    doc["samplers"] = json::array({{{"wrapS", 33071}, {"wrapT", 33648}, {"magFilter", 9728}, {"minFilter", 9987}},
-                                   json::object()});
+    doc["samplers"] = json::array(
+        {{{"wrapS", 33071}, {"wrapT", 33648}, {"magFilter", 9728}, {"minFilter", 9987}}, json::object()});
     doc["textures"] = json::array({{{"sampler", 0}, {"source", 0}},
                                    {{"sampler", 1}, {"source", 1}},
                                    {{"source", 2}},
@@ -750,7 +764,8 @@ struct HandBuilt {
            {"baseColorTexture",
             {{"index", 0},
              {"extensions",
-              {{"KHR_texture_transform", {{"offset", {0.5, 0.25}}, {"rotation", 0.3}, {"scale", {2, 3}}, {"texCoord", 1}}}}}}},
+              {{"KHR_texture_transform",
+                {{"offset", {0.5, 0.25}}, {"rotation", 0.3}, {"scale", {2, 3}}, {"texCoord", 1}}}}}}},
            {"metallicFactor", 0.2},
            {"roughnessFactor", 0.7},
            {"metallicRoughnessTexture", {{"index", 1}}}}},
@@ -764,20 +779,27 @@ struct HandBuilt {
          {"extensions", {{"KHR_materials_emissive_strength", {{"emissiveStrength", 5}}}}}},
         {{"name", "broken"},
          {"alphaMode", "BLEND"},
-         {"pbrMetallicRoughness", {{"baseColorTexture", {{"index", 3}}}, {"metallicRoughnessTexture", {{"index", 2}}}}},
+         {"pbrMetallicRoughness",
+          {{"baseColorTexture", {{"index", 3}}}, {"metallicRoughnessTexture", {{"index", 2}}}}},
          {"occlusionTexture", {{"index", 4}}},
          {"normalTexture", {{"index", 0}, {"texCoord", 2}}},
          {"emissiveTexture", {{"index", 9}}}},
     });
-    doc["meshes"] = json::array({{{"primitives", json::array({
-        {{"attributes",
-          {{"POSITION", quad_pos}, {"NORMAL", quad_nrm}, {"TANGENT", quad_tan}, {"TEXCOORD_0", quad_uv0},
-           {"TEXCOORD_1", quad_uv1}, {"COLOR_0", quad_col}}},
-         {"indices", quad_idx},
-         {"material", 0}},
-        {{"attributes", {{"POSITION", tri_pos}}}},
-        {{"attributes", {{"POSITION", tri2_pos}, {"COLOR_0", tri2_col}}}, {"material", 1}},
-    })}}});
+    doc["meshes"] =
+        json::array({{{"primitives",
+                       json::array({
+                           {{"attributes",
+                             {{"POSITION", quad_pos},
+                              {"NORMAL", quad_nrm},
+                              {"TANGENT", quad_tan},
+                              {"TEXCOORD_0", quad_uv0},
+                              {"TEXCOORD_1", quad_uv1},
+                              {"COLOR_0", quad_col}}},
+                            {"indices", quad_idx},
+                            {"material", 0}},
+                           {{"attributes", {{"POSITION", tri_pos}}}},
+                           {{"attributes", {{"POSITION", tri2_pos}, {"COLOR_0", tri2_col}}}, {"material", 1}},
+                       })}}});
     // x mirrored and doubled, z halved: normals go through the inverse transpose diag(-1/2, 1, 2).
     doc["nodes"] = json::array({{{"mesh", 0}, {"scale", {-2, 1, 0.5}}, {"translation", {0, 0, 3}}}});
     doc["scenes"] = json::array({{{"nodes", {0}}}});
@@ -835,8 +857,8 @@ TEST(GltfHandBuilt, MaterialsTexturesAndTransformsAsWritten) {
   const Material& broken = a.materials[1];
   EXPECT_EQ(broken.alpha_mode, AlphaMode::blend);
   EXPECT_EQ(broken.metallic_factor, 1);  // glTF's default, as the file says nothing
-  for (const TextureRef* t : {&broken.base_color_texture, &broken.metallic_roughness_texture, &broken.normal_texture,
-                              &broken.occlusion_texture, &broken.emissive_texture}) {
+  for (const TextureRef* t : {&broken.base_color_texture, &broken.metallic_roughness_texture,
+                              &broken.normal_texture, &broken.occlusion_texture, &broken.emissive_texture}) {
     EXPECT_FALSE(t->valid());
   }
   EXPECT_EQ(a.materials[2].metallic_factor, 0);  // default_material()
@@ -936,7 +958,8 @@ TEST(GltfHandBuilt, ExternalImagesFollowTheBufferFolderRule) {
   // Bytes alone (the server): no folder, so every external image is a warning.
   Result<ReadResult> r = read(glb);
   ASSERT_TRUE(r) << r.error().code;
-  EXPECT_TRUE(has_warning(r->appearance, "baseColorTexture of material 0: image 0 [gltf_external_uri_denied]"))
+  EXPECT_TRUE(
+      has_warning(r->appearance, "baseColorTexture of material 0: image 0 [gltf_external_uri_denied]"))
       << all_warnings(r->appearance);
   EXPECT_TRUE(r->appearance.images.empty());
   // With the folder: the file next to it is read, the others still refused.
@@ -947,7 +970,8 @@ TEST(GltfHandBuilt, ExternalImagesFollowTheBufferFolderRule) {
   ASSERT_TRUE(r) << r.error().code;
   ASSERT_TRUE(r->appearance.materials[0].base_color_texture.valid());
   EXPECT_EQ(r->appearance.images[0].pixels, h.png_image.pixels);
-  EXPECT_TRUE(has_warning(r->appearance, "metallicRoughnessTexture of material 0: image 1 [gltf_uri_outside_folder]"))
+  EXPECT_TRUE(
+      has_warning(r->appearance, "metallicRoughnessTexture of material 0: image 1 [gltf_uri_outside_folder]"))
       << all_warnings(r->appearance);
   EXPECT_TRUE(has_warning(r->appearance, "emissiveTexture of material 0: image 2 [gltf_external_uri_denied]"))
       << all_warnings(r->appearance);
@@ -959,7 +983,8 @@ TEST(GltfHandBuilt, RequiredExtensions) {
                                  "KHR_materials_clearcoat"};
   Result<ReadResult> r = read(h.glb());
   ASSERT_TRUE(r) << r.error().code;
-  EXPECT_TRUE(has_warning(r->appearance, "required extension KHR_materials_clearcoat is ignored [gltf_extension_ignored]"));
+  EXPECT_TRUE(has_warning(r->appearance,
+                          "required extension KHR_materials_clearcoat is ignored [gltf_extension_ignored]"));
   EXPECT_FALSE(has_warning(r->appearance, "KHR_texture_transform is ignored"));
   // Geometry extensions we do not know are still errors.
   h.doc["extensionsRequired"] = {"KHR_texture_transform", "EXT_meshopt_compression"};
@@ -971,23 +996,91 @@ TEST(GltfHandBuilt, RequiredExtensions) {
 TEST(GltfHandBuilt, MalformedAppearanceIsAWarningNeverAnError) {
   // Each edit breaks one thing; the geometry must still read, with a warning.
   const std::vector<std::pair<std::string, std::function<void(HandBuilt&)>>> edits = {
-      {"gltf_bad_reference", [](HandBuilt& h) { json& d = h.doc; d["meshes"][0]["primitives"][0]["material"] = 17; }},
-      {"gltf_bad_material", [](HandBuilt& h) { json& d = h.doc; d["meshes"][0]["primitives"][0]["material"] = "zero"; }},
-      {"gltf_bad_material", [](HandBuilt& h) { json& d = h.doc; d["materials"][0]["pbrMetallicRoughness"]["baseColorFactor"] = {2, 0, 0, 1}; }},
-      {"gltf_bad_material", [](HandBuilt& h) { json& d = h.doc; d["materials"][0]["alphaMode"] = "MAYBE"; }},
-      {"gltf_bad_material", [](HandBuilt& h) { json& d = h.doc; d["materials"][0]["doubleSided"] = 1; }},
-      {"gltf_bad_material", [](HandBuilt& h) { json& d = h.doc; d["materials"][0]["normalTexture"] = 3; }},
-      {"gltf_bad_material", [](HandBuilt& h) { json& d = h.doc; d["materials"][1] = 5; }},
-      {"gltf_bad_sampler", [](HandBuilt& h) { json& d = h.doc; d["samplers"][0]["wrapS"] = 1234; }},
-      {"gltf_bad_reference", [](HandBuilt& h) { json& d = h.doc; d["textures"][0]["sampler"] = 99; }},
-      {"gltf_bad_reference", [](HandBuilt& h) { json& d = h.doc; d["textures"][0]["source"] = 99; }},
-      {"image_format_unsupported", [](HandBuilt& h) { json& d = h.doc; d["textures"][0] = {{"extensions", {{"EXT_texture_webp", {{"source", 0}}}}}}; }},
-      {"gltf_bad_structure", [](HandBuilt& h) { json& d = h.doc; d["images"][0] = {{"mimeType", "image/png"}}; }},
-      {"buffer_view_out_of_range", [](HandBuilt& h) { json& d = h.doc; d["images"][0]["bufferView"] = 999; }},
-      {"gltf_bad_data_uri", [](HandBuilt& h) { json& d = h.doc; d["images"][1]["uri"] = "data:image/png,notbase64"; }},
-      {"accessor_bad_type", [](HandBuilt& h) { json& d = h.doc; d["meshes"][0]["primitives"][0]["attributes"]["TEXCOORD_0"] = 0; }},
-      {"gltf_attribute_count", [](HandBuilt& h) { json& d = h.doc; d["meshes"][0]["primitives"][2]["attributes"]["COLOR_0"] = 5; }},
-      {"gltf_bad_reference", [](HandBuilt& h) { json& d = h.doc; d["meshes"][0]["primitives"][0]["attributes"]["NORMAL"] = 99; }},
+      {"gltf_bad_reference",
+       [](HandBuilt& h) {
+         json& d = h.doc;
+         d["meshes"][0]["primitives"][0]["material"] = 17;
+       }},
+      {"gltf_bad_material",
+       [](HandBuilt& h) {
+         json& d = h.doc;
+         d["meshes"][0]["primitives"][0]["material"] = "zero";
+       }},
+      {"gltf_bad_material",
+       [](HandBuilt& h) {
+         json& d = h.doc;
+         d["materials"][0]["pbrMetallicRoughness"]["baseColorFactor"] = {2, 0, 0, 1};
+       }},
+      {"gltf_bad_material",
+       [](HandBuilt& h) {
+         json& d = h.doc;
+         d["materials"][0]["alphaMode"] = "MAYBE";
+       }},
+      {"gltf_bad_material",
+       [](HandBuilt& h) {
+         json& d = h.doc;
+         d["materials"][0]["doubleSided"] = 1;
+       }},
+      {"gltf_bad_material",
+       [](HandBuilt& h) {
+         json& d = h.doc;
+         d["materials"][0]["normalTexture"] = 3;
+       }},
+      {"gltf_bad_material",
+       [](HandBuilt& h) {
+         json& d = h.doc;
+         d["materials"][1] = 5;
+       }},
+      {"gltf_bad_sampler",
+       [](HandBuilt& h) {
+         json& d = h.doc;
+         d["samplers"][0]["wrapS"] = 1234;
+       }},
+      {"gltf_bad_reference",
+       [](HandBuilt& h) {
+         json& d = h.doc;
+         d["textures"][0]["sampler"] = 99;
+       }},
+      {"gltf_bad_reference",
+       [](HandBuilt& h) {
+         json& d = h.doc;
+         d["textures"][0]["source"] = 99;
+       }},
+      {"image_format_unsupported",
+       [](HandBuilt& h) {
+         json& d = h.doc;
+         d["textures"][0] = {{"extensions", {{"EXT_texture_webp", {{"source", 0}}}}}};
+       }},
+      {"gltf_bad_structure",
+       [](HandBuilt& h) {
+         json& d = h.doc;
+         d["images"][0] = {{"mimeType", "image/png"}};
+       }},
+      {"buffer_view_out_of_range",
+       [](HandBuilt& h) {
+         json& d = h.doc;
+         d["images"][0]["bufferView"] = 999;
+       }},
+      {"gltf_bad_data_uri",
+       [](HandBuilt& h) {
+         json& d = h.doc;
+         d["images"][1]["uri"] = "data:image/png,notbase64";
+       }},
+      {"accessor_bad_type",
+       [](HandBuilt& h) {
+         json& d = h.doc;
+         d["meshes"][0]["primitives"][0]["attributes"]["TEXCOORD_0"] = 0;
+       }},
+      {"gltf_attribute_count",
+       [](HandBuilt& h) {
+         json& d = h.doc;
+         d["meshes"][0]["primitives"][2]["attributes"]["COLOR_0"] = 5;
+       }},
+      {"gltf_bad_reference",
+       [](HandBuilt& h) {
+         json& d = h.doc;
+         d["meshes"][0]["primitives"][0]["attributes"]["NORMAL"] = 99;
+       }},
       {"accessor_out_of_range", [](HandBuilt& h) { h.b.accessors[1]["byteOffset"] = 4000; }},
   };
   for (const auto& [code, edit] : edits) {
@@ -1032,7 +1125,7 @@ TEST(GltfHandBuilt, DracoPrimitiveAttributes) {
   const float p[6][3] = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {2, 0, 0}, {3, 0, 0}, {2, 1, 0}};
   const float n[3] = {0, 0, 1};
   const float t[6][2] = {{0, 0}, {0.5f, 0}, {0, 0.5f}, {0.25f, 0.25f}, {0.75f, 0.25f}, {0.25f, 0.75f}};
-  const std::uint8_t c[6][4] = {{255, 0, 0, 255}, {0, 255, 0, 255}, {0, 0, 255, 255},
+  const std::uint8_t c[6][4] = {{255, 0, 0, 255},   {0, 255, 0, 255},   {0, 0, 255, 255},
                                 {255, 255, 0, 128}, {0, 255, 255, 128}, {255, 0, 255, 128}};
   for (int f = 0; f < 2; ++f) {
     const draco::FaceIndex fi(static_cast<std::uint32_t>(f));
@@ -1058,19 +1151,28 @@ TEST(GltfHandBuilt, DracoPrimitiveAttributes) {
     b.accessors.push_back({{"componentType", component}, {"count", count}, {"type", type}});
     return static_cast<int>(b.accessors.size()) - 1;
   };
-  const int a_pos = no_view("VEC3", 6, kFloat), a_nrm = no_view("VEC3", 6, kFloat), a_uv = no_view("VEC2", 6, kFloat);
+  const int a_pos = no_view("VEC3", 6, kFloat), a_nrm = no_view("VEC3", 6, kFloat),
+            a_uv = no_view("VEC2", 6, kFloat);
   const int a_col = no_view("VEC4", 6, kUnsignedByte), a_idx = no_view("SCALAR", 6, kUnsignedShort);
   const int a_uv1 = b.floats({1, 1, 2, 2, 3, 3, 4, 4, 5, 5, 6, 6}, "VEC2", 2);
   json doc;
   doc["extensionsUsed"] = {"KHR_draco_mesh_compression"};
   doc["extensionsRequired"] = {"KHR_draco_mesh_compression"};
-  doc["meshes"] = json::array({{{"primitives", json::array({
-      {{"attributes", {{"POSITION", a_pos}, {"NORMAL", a_nrm}, {"TEXCOORD_0", a_uv}, {"COLOR_0", a_col}, {"TEXCOORD_1", a_uv1}}},
-       {"indices", a_idx},
-       {"extensions",
-        {{"KHR_draco_mesh_compression",
-          {{"bufferView", draco_view},
-           {"attributes", {{"POSITION", id_pos}, {"NORMAL", id_nrm}, {"TEXCOORD_0", id_uv}, {"COLOR_0", id_col}}}}}}}}})}}});
+  doc["meshes"] = json::array({{{"primitives", json::array({{{"attributes",
+                                                              {{"POSITION", a_pos},
+                                                               {"NORMAL", a_nrm},
+                                                               {"TEXCOORD_0", a_uv},
+                                                               {"COLOR_0", a_col},
+                                                               {"TEXCOORD_1", a_uv1}}},
+                                                             {"indices", a_idx},
+                                                             {"extensions",
+                                                              {{"KHR_draco_mesh_compression",
+                                                                {{"bufferView", draco_view},
+                                                                 {"attributes",
+                                                                  {{"POSITION", id_pos},
+                                                                   {"NORMAL", id_nrm},
+                                                                   {"TEXCOORD_0", id_uv},
+                                                                   {"COLOR_0", id_col}}}}}}}}})}}});
   doc["nodes"] = json::array({{{"mesh", 0}, {"scale", {1, 1, -1}}}});
   doc["scenes"] = json::array({{{"nodes", {0}}}});
   Result<ReadResult> r = read(b.glb(doc));
@@ -1162,7 +1264,8 @@ TEST(Obj, MtllibMaterialsTextureAndSplitVertices) {
   EXPECT_EQ(t.offset, (Vec2{0.5, 1 - 2 - 0.25}));  // -o/-s act on OBJ's bottom-up v
   EXPECT_EQ(a.materials[2].name, "default");
   EXPECT_EQ(a.face_material, (std::vector<std::uint32_t>{2, 2, 0, 0, 0, 0, 1, 1, 1, 1, 2, 2}));
-  EXPECT_TRUE(has_warning(a, "usemtl nowhere: not defined by any mtllib [obj_material_missing]")) << all_warnings(a);
+  EXPECT_TRUE(has_warning(a, "usemtl nowhere: not defined by any mtllib [obj_material_missing]"))
+      << all_warnings(a);
   // vt: v flipped; one raw vertex per (v, vt) pair, the first keeping v's index.
   ASSERT_EQ(a.attributes.uv0.size(), r->mesh.positions.size());
   EXPECT_GT(r->mesh.positions.size(), 8u);
@@ -1187,11 +1290,14 @@ TEST(Obj, MtllibMaterialsTextureAndSplitVertices) {
       for (VertexId v : f) pairs.push_back({v, a.attributes.uv0[v]});
     }
     std::sort(pairs.begin(), pairs.end(), [](const auto& x, const auto& y) {
-      return x.first != y.first ? x.first < y.first : (x.second.x != y.second.x ? x.second.x < y.second.x : x.second.y < y.second.y);
+      return x.first != y.first
+                 ? x.first < y.first
+                 : (x.second.x != y.second.x ? x.second.x < y.second.x : x.second.y < y.second.y);
     });
     pairs.erase(std::unique(pairs.begin(), pairs.end()), pairs.end());
     distinct_pairs = pairs.size();
-    for (std::size_t i = 1; i < pairs.size(); ++i) EXPECT_NE(pairs[i].first, pairs[i - 1].first) << "one UV per raw vertex";
+    for (std::size_t i = 1; i < pairs.size(); ++i)
+      EXPECT_NE(pairs[i].first, pairs[i - 1].first) << "one UV per raw vertex";
   }
   EXPECT_EQ(distinct_pairs, r->mesh.positions.size());
   EXPECT_TRUE(a.worth_baking());
@@ -1223,19 +1329,22 @@ TEST(Obj, MissingAndForbiddenFilesAreWarnings) {
   Result<ReadResult> r = read_mesh_file((dir.path / "cube.obj").string());
   ASSERT_TRUE(r) << r.error().code;
   check_consistent(*r);
-  EXPECT_TRUE(has_warning(r->appearance, "mtllib cube.mtl [obj_file_missing]")) << all_warnings(r->appearance);
+  EXPECT_TRUE(has_warning(r->appearance, "mtllib cube.mtl [obj_file_missing]"))
+      << all_warnings(r->appearance);
   ASSERT_EQ(r->appearance.materials.size(), 1u);
   EXPECT_EQ(r->appearance.face_material, std::vector<std::uint32_t>(12, 0));
   EXPECT_FALSE(r->appearance.worth_baking());
   // Bytes alone (the server): the library is not even looked for.
   r = read(bytes_of(kCubeObj));
   ASSERT_TRUE(r) << r.error().code;
-  EXPECT_TRUE(has_warning(r->appearance, "mtllib cube.mtl [obj_external_denied]")) << all_warnings(r->appearance);
+  EXPECT_TRUE(has_warning(r->appearance, "mtllib cube.mtl [obj_external_denied]"))
+      << all_warnings(r->appearance);
   // The texture is missing, or outside the folder.
   write_file(dir.path / "cube.mtl", std::string(kCubeMtl));
   r = read_mesh_file((dir.path / "cube.obj").string());
   ASSERT_TRUE(r) << r.error().code;
-  EXPECT_TRUE(has_warning(r->appearance, "map_Kd of material 1 (wood): image tex/wood.png [obj_file_missing]"))
+  EXPECT_TRUE(
+      has_warning(r->appearance, "map_Kd of material 1 (wood): image tex/wood.png [obj_file_missing]"))
       << all_warnings(r->appearance);
   EXPECT_FALSE(r->appearance.materials[1].base_color_texture.valid());
   std::string mtl = kCubeMtl;
@@ -1250,7 +1359,8 @@ TEST(Obj, MissingAndForbiddenFilesAreWarnings) {
   write_file(dir.path / "wood.png", gif_bytes());
   r = read_mesh_file((dir.path / "cube.obj").string());
   ASSERT_TRUE(r) << r.error().code;
-  EXPECT_TRUE(has_warning(r->appearance, "image wood.png [image_format_unsupported]")) << all_warnings(r->appearance);
+  EXPECT_TRUE(has_warning(r->appearance, "image wood.png [image_format_unsupported]"))
+      << all_warnings(r->appearance);
   write_file(dir.path / "wood.png", bomb_png(50000, 50000));
   r = read_mesh_file((dir.path / "cube.obj").string());
   ASSERT_FALSE(r);
@@ -1258,8 +1368,9 @@ TEST(Obj, MissingAndForbiddenFilesAreWarnings) {
 }
 
 TEST(Obj, VertexColoursAndBadTexcoordIndices) {
-  Result<ReadResult> r = read(bytes_of("v 0 0 0 1 0 0\nv 1 0 0 0 1 0\nv 0 1 0 1 1 1\nv 0 0 1\nvt 0.5 0.5\n"
-                                       "f 1/1 2/7 3\nf 1 3 4\n"));
+  Result<ReadResult> r =
+      read(bytes_of("v 0 0 0 1 0 0\nv 1 0 0 0 1 0\nv 0 1 0 1 1 1\nv 0 0 1\nvt 0.5 0.5\n"
+                    "f 1/1 2/7 3\nf 1 3 4\n"));
   ASSERT_TRUE(r) << r.error().code;
   check_consistent(*r);
   const VertexAttributes& v = r->appearance.attributes;
@@ -1276,26 +1387,32 @@ TEST(Obj, VertexColoursAndBadTexcoordIndices) {
 
 TEST(PlyOff, VertexColoursAreReadAsSrgbAndStoredLinear) {
   const double half = srgb_to_linear(128 / 255.0);
-  const std::string header = "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
-                             "property float z\n";
+  const std::string header =
+      "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+      "property float z\n";
   const std::string faces = "element face 1\nproperty list uchar int vertex_indices\nend_header\n";
-  Result<ReadResult> u8 = read(bytes_of(header + "property uchar red\nproperty uchar green\nproperty uchar blue\n" +
-                                        faces + "0 0 0 255 0 128\n1 0 0 0 255 0\n0 1 0 0 0 0\n3 0 1 2\n"));
+  Result<ReadResult> u8 =
+      read(bytes_of(header + "property uchar red\nproperty uchar green\nproperty uchar blue\n" + faces +
+                    "0 0 0 255 0 128\n1 0 0 0 255 0\n0 1 0 0 0 0\n3 0 1 2\n"));
   ASSERT_TRUE(u8) << u8.error().code;
   check_consistent(*u8);
   ASSERT_EQ(u8->appearance.attributes.color0.size(), 3u);
   EXPECT_EQ(u8->appearance.attributes.color0[0][0], 1);
   EXPECT_NEAR(u8->appearance.attributes.color0[0][2], half, kFloatTolerance);
   EXPECT_EQ(u8->appearance.attributes.color0[0][3], 1);
-  Result<ReadResult> f = read(bytes_of(header + "property float red\nproperty float green\nproperty float blue\n"
-                                       "property float alpha\n" + faces +
-                                       "0 0 0 0.5 1 0 0.25\n1 0 0 0 1 0 1\n0 1 0 0 0 0 1\n3 0 1 2\n"));
+  Result<ReadResult> f =
+      read(bytes_of(header +
+                    "property float red\nproperty float green\nproperty float blue\n"
+                    "property float alpha\n" +
+                    faces + "0 0 0 0.5 1 0 0.25\n1 0 0 0 1 0 1\n0 1 0 0 0 0 1\n3 0 1 2\n"));
   ASSERT_TRUE(f) << f.error().code;
   EXPECT_NEAR(f->appearance.attributes.color0[0][0], srgb_to_linear(0.5), kFloatTolerance);
   EXPECT_EQ(f->appearance.attributes.color0[0][3], 0.25f);  // alpha is linear already
   // Binary, with the colours between other properties.
-  std::string bin = "ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\nproperty uchar red\n"
-                    "property float y\nproperty uchar green\nproperty uchar blue\nproperty float z\n" + faces;
+  std::string bin =
+      "ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\nproperty uchar red\n"
+      "property float y\nproperty uchar green\nproperty uchar blue\nproperty float z\n" +
+      faces;
   for (int i = 0; i < 3; ++i) {
     const float x = static_cast<float>(i == 1), y = static_cast<float>(i == 2), z = 0;
     auto put = [&](const void* p, std::size_t n) { bin.append(static_cast<const char*>(p), n); };
@@ -1316,7 +1433,8 @@ TEST(PlyOff, VertexColoursAreReadAsSrgbAndStoredLinear) {
   EXPECT_EQ(b->mesh.positions[2], (Vec3{0, 1, 0}));
 
   // OFF: COFF with 0..255 integers and alpha; OFF with 0..1 floats after the coordinates.
-  Result<ReadResult> coff = read(bytes_of("COFF\n3 1 0\n0 0 0 255 0 128 255\n1 0 0 0 255 0 128\n0 1 0 0 0 0 0\n3 0 1 2\n"));
+  Result<ReadResult> coff =
+      read(bytes_of("COFF\n3 1 0\n0 0 0 255 0 128 255\n1 0 0 0 255 0 128\n0 1 0 0 0 0 0\n3 0 1 2\n"));
   ASSERT_TRUE(coff) << coff.error().code;
   check_consistent(*coff);
   ASSERT_EQ(coff->appearance.attributes.color0.size(), 3u);
@@ -1331,7 +1449,8 @@ TEST(PlyOff, VertexColoursAreReadAsSrgbAndStoredLinear) {
   Result<ReadResult> noff = read(bytes_of("NOFF\n3 1\n0 0 0 0 0 1\n1 0 0 0 0 1\n0 1 0 0 0 1\n3 0 1 2\n"));
   ASSERT_TRUE(noff) << noff.error().code;
   EXPECT_TRUE(noff->appearance.attributes.color0.empty());
-  Result<ReadResult> cnoff = read(bytes_of("CNOFF\n3 1\n0 0 0 0 0 1 1 0 0\n1 0 0 0 0 1 0 1 0\n0 1 0 0 0 1 0 0 1\n3 0 1 2\n"));
+  Result<ReadResult> cnoff =
+      read(bytes_of("CNOFF\n3 1\n0 0 0 0 0 1 1 0 0\n1 0 0 0 0 1 0 1 0\n0 1 0 0 0 1 0 0 1\n3 0 1 2\n"));
   ASSERT_TRUE(cnoff) << cnoff.error().code;
   ASSERT_EQ(cnoff->appearance.attributes.color0.size(), 3u);
   EXPECT_EQ(cnoff->appearance.attributes.color0[2], (std::array<float, 4>{0, 0, 1, 1}));
@@ -1357,7 +1476,8 @@ TEST(PlyOff, SharedModelsWithoutColoursHaveNone) {
 }
 
 TEST(ObjShared, FilesWithMissingLibrariesStillReadTheSameGeometry) {
-  for (const char* file : {"dirty/beetle.obj", "original/test-sphere/test_sphere.obj", "original/cube/cube.obj"}) {
+  for (const char* file :
+       {"dirty/beetle.obj", "original/test-sphere/test_sphere.obj", "original/cube/cube.obj"}) {
     PDEMESH_SHARED_OR_SKIP(path, file);
     Result<ReadResult> r = read_mesh_file(path);
     ASSERT_TRUE(r) << file << ": " << r.error().code;
@@ -1371,9 +1491,9 @@ TEST(ObjShared, FilesWithMissingLibrariesStillReadTheSameGeometry) {
     ASSERT_TRUE(c1 && c2);
     EXPECT_EQ(c1->mesh.positions, c2->mesh.positions) << file;
     EXPECT_EQ(c1->mesh.faces, c2->mesh.faces) << file;
-    std::cout << "[appearance] " << file << ": " << g->mesh.positions.size() << " -> " << r->mesh.positions.size()
-              << " raw vertices, " << r->appearance.materials.size() << " materials, "
-              << r->appearance.warnings.size() << " warnings\n";
+    std::cout << "[appearance] " << file << ": " << g->mesh.positions.size() << " -> "
+              << r->mesh.positions.size() << " raw vertices, " << r->appearance.materials.size()
+              << " materials, " << r->appearance.warnings.size() << " warnings\n";
   }
 }
 
@@ -1382,8 +1502,9 @@ TEST(ObjShared, FilesWithMissingLibrariesStillReadTheSameGeometry) {
 // On real inputs with welding, degenerate and duplicate faces, non-manifold repair and flips: every
 // cleaned corner names a raw vertex at its place, and the raw face it came from.
 TEST(CleanProvenance, RealMeshesLeadBackToTheirRawVertices) {
-  for (const char* file : {"gltf/Duck/glTF-Binary/Duck.glb", "gltf/2CylinderEngine/glTF-Binary/2CylinderEngine.glb",
-                           "dirty/truck.obj", "dirty/beetle.obj", "dirty/teapot.obj", "drc/car.drc"}) {
+  for (const char* file :
+       {"gltf/Duck/glTF-Binary/Duck.glb", "gltf/2CylinderEngine/glTF-Binary/2CylinderEngine.glb",
+        "dirty/truck.obj", "dirty/beetle.obj", "dirty/teapot.obj", "drc/car.drc"}) {
     PDEMESH_SHARED_OR_SKIP(path, file);
     Result<ReadResult> r = read_mesh_file(path);
     ASSERT_TRUE(r) << file << ": " << r.error().code;
@@ -1398,10 +1519,12 @@ TEST(CleanProvenance, RealMeshesLeadBackToTheirRawVertices) {
       for (int k = 0; k < 3; ++k) {
         const VertexId rv = c->raw_corners[f][static_cast<std::size_t>(k)];
         ASSERT_LT(rv, r->mesh.positions.size());
-        mismatches += c->mesh.positions[c->mesh.faces[f][static_cast<std::size_t>(k)]] == r->mesh.positions[rv] ? 0 : 1;
+        mismatches +=
+            c->mesh.positions[c->mesh.faces[f][static_cast<std::size_t>(k)]] == r->mesh.positions[rv] ? 0 : 1;
       }
       const std::array<VertexId, 3>& rc = c->raw_corners[f];
-      const bool turned = rc == raw || rc == Triangle{raw[1], raw[2], raw[0]} || rc == Triangle{raw[2], raw[0], raw[1]};
+      const bool turned =
+          rc == raw || rc == Triangle{raw[1], raw[2], raw[0]} || rc == Triangle{raw[2], raw[0], raw[1]};
       flipped += turned ? 0 : 1;
     }
     EXPECT_EQ(mismatches, 0u) << file;
@@ -1414,15 +1537,18 @@ TEST(CleanProvenance, RealMeshesLeadBackToTheirRawVertices) {
           for (std::size_t k = 0; k < 3; ++k) {
             for (std::size_t l = 0; l < 3; ++l) {
               if (c->mesh.faces[f][k] == c->mesh.faces[g][l] &&
-                  r->appearance.attributes.uv0[c->raw_corners[f][k]] != r->appearance.attributes.uv0[c->raw_corners[g][l]]) {
+                  r->appearance.attributes.uv0[c->raw_corners[f][k]] !=
+                      r->appearance.attributes.uv0[c->raw_corners[g][l]]) {
                 ++seams;
               }
             }
           }
         }
       }
-      EXPECT_GT(seams, 0u) << file << ": welding joins vertices of different UVs, which is why the link is per corner";
-      std::cout << "[appearance] " << file << ": " << seams << " nearby corner pairs share a cleaned vertex but not a UV\n";
+      EXPECT_GT(seams, 0u)
+          << file << ": welding joins vertices of different UVs, which is why the link is per corner";
+      std::cout << "[appearance] " << file << ": " << seams
+                << " nearby corner pairs share a cleaned vertex but not a UV\n";
     }
   }
 }
@@ -1437,8 +1563,9 @@ TEST(Hostile, RandomByteFlipsNeverCrash) {
     state = state * 1664525u + 1013904223u;
     return state >> 8;
   };
-  const std::vector<Bytes> images = {png_of(noise(23, 17, 4)), png_of(gradient(9, 9, 1)), jpeg_of(noise(32, 24, 3)),
-                                     raw_png(2, 1, 8, 3, {0, 0, 1}, {{"PLTE", {255, 0, 0, 0, 0, 255}}, {"tRNS", {7}}})};
+  const std::vector<Bytes> images = {
+      png_of(noise(23, 17, 4)), png_of(gradient(9, 9, 1)), jpeg_of(noise(32, 24, 3)),
+      raw_png(2, 1, 8, 3, {0, 0, 1}, {{"PLTE", {255, 0, 0, 0, 0, 255}}, {"tRNS", {7}}})};
   std::size_t decoded = 0, refused = 0;
   for (const Bytes& original : images) {
     for (int round = 0; round < 300; ++round) {
@@ -1469,8 +1596,8 @@ TEST(Hostile, RandomByteFlipsNeverCrash) {
       ++read_ok;
     }
   }
-  std::cout << "[appearance] flipped images: " << decoded << " decoded, " << refused << " refused; flipped GLBs: "
-            << read_ok << " of 400 read\n";
+  std::cout << "[appearance] flipped images: " << decoded << " decoded, " << refused
+            << " refused; flipped GLBs: " << read_ok << " of 400 read\n";
 }
 
 }  // namespace

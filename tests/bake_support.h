@@ -48,7 +48,8 @@ inline Result<RealLevels> build_real_levels(const std::string& path, std::size_t
   LayoutInput in;
   in.original = &out.original;
   for (const Triangle& f : dec->base_mesh.faces)
-    in.base_faces.push_back({dec->base_to_original[f[0]], dec->base_to_original[f[1]], dec->base_to_original[f[2]]});
+    in.base_faces.push_back(
+        {dec->base_to_original[f[0]], dec->base_to_original[f[1]], dec->base_to_original[f[2]]});
   in.collapsed_into = dec->collapsed_into;
   Result<PatchLayout> layout = build_layout(in);
   if (!layout) return layout.error();

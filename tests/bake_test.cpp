@@ -129,8 +129,8 @@ TEST(AtlasTest, TetrahedronAndIcosahedron) {
 
 TEST(AtlasTest, RefusesBadOptions) {
   const TriangleMesh m = octahedron();
-  for (AtlasOptions o : {AtlasOptions{100, 4}, AtlasOptions{8192, 4}, AtlasOptions{32, 4}, AtlasOptions{256, -1},
-                         AtlasOptions{64, 20}}) {
+  for (AtlasOptions o : {AtlasOptions{100, 4}, AtlasOptions{8192, 4}, AtlasOptions{32, 4},
+                         AtlasOptions{256, -1}, AtlasOptions{64, 20}}) {
     Result<Atlas> a = build_atlas(m, o);
     ASSERT_FALSE(a.ok()) << o.size << " " << o.gutter;
     EXPECT_EQ(a.error().code, "bake_bad_option");
@@ -157,8 +157,9 @@ TEST(AtlasRealTest, PairingRate) {
     ASSERT_TRUE(a.ok());
     expect_valid_atlas(d->base_mesh, *a);
     const double rate = static_cast<double>(a->paired_faces) / d->base_mesh.faces.size();
-    std::cout << rel << ": " << d->base_mesh.faces.size() << " base faces, " << a->charts << " charts, paired "
-              << 100 * rate << " %, texel utilisation " << 100 * a->texel_utilisation << " %\n";
+    std::cout << rel << ": " << d->base_mesh.faces.size() << " base faces, " << a->charts
+              << " charts, paired " << 100 * rate << " %, texel utilisation " << 100 * a->texel_utilisation
+              << " %\n";
     EXPECT_GE(rate, 0.9);
   }
 }
@@ -172,7 +173,8 @@ ResampleResult sphere_levels(const TriangleMesh& base, int levels) {
   };
   ev.interior = [&](FaceId f, const std::array<double, 3>& w) {
     const Triangle& t = base.faces[f];
-    return normalized(base.positions[t[0]] * w[0] + base.positions[t[1]] * w[1] + base.positions[t[2]] * w[2]);
+    return normalized(base.positions[t[0]] * w[0] + base.positions[t[1]] * w[1] +
+                      base.positions[t[2]] * w[2]);
   };
   ResampleOptions o;
   o.levels = levels;
@@ -202,7 +204,8 @@ TEST(TextureLevelTest, IcosphereSplitsAtChartSeams) {
     const std::vector<Vec3> level_normals = [&] {
       std::vector<Vec3> n(level.positions.size());
       for (const Triangle& f : level.faces) {
-        const Vec3 c = cross(level.positions[f[1]] - level.positions[f[0]], level.positions[f[2]] - level.positions[f[0]]);
+        const Vec3 c = cross(level.positions[f[1]] - level.positions[f[0]],
+                             level.positions[f[2]] - level.positions[f[0]]);
         for (VertexId v : f) n[v] += c;
       }
       for (Vec3& x : n) x = normalized(x);
@@ -241,7 +244,8 @@ TEST(TextureLevelTest, IcosphereSplitsAtChartSeams) {
     }
     // The tangent follows +u: on every face, dP/du points along the corners' mean tangent.
     for (const Triangle& f : t->mesh.faces) {
-      const Vec3 e1 = t->mesh.positions[f[1]] - t->mesh.positions[f[0]], e2 = t->mesh.positions[f[2]] - t->mesh.positions[f[0]];
+      const Vec3 e1 = t->mesh.positions[f[1]] - t->mesh.positions[f[0]],
+                 e2 = t->mesh.positions[f[2]] - t->mesh.positions[f[0]];
       const Vec2 d1 = t->uv[f[1]] - t->uv[f[0]], d2 = t->uv[f[2]] - t->uv[f[0]];
       const Vec3 pu = (e1 * d2.y - e2 * d1.y) / cross(d1, d2);
       Vec3 mean;
@@ -308,13 +312,17 @@ struct Plane {
       const double s = p.x * grid - i, r = p.y * grid - j;
       OriginalPoint o;
       const FaceId cell = static_cast<FaceId>(2 * (j * grid + i));
-      if (s >= r) o = {cell, {1 - s, s - r, r}};
-      else o = {cell + 1, {1 - r, s, r - s}};
+      if (s >= r)
+        o = {cell, {1 - s, s - r, r}};
+      else
+        o = {cell + 1, {1 - r, s, r - s}};
       return o;
     };
     LevelEvaluator ev;
     ev.vertex = [&](VertexId v) { return base.positions[v]; };
-    ev.edge = [&](VertexId a, VertexId c, double t) { return base.positions[a] * (1 - t) + base.positions[c] * t; };
+    ev.edge = [&](VertexId a, VertexId c, double t) {
+      return base.positions[a] * (1 - t) + base.positions[c] * t;
+    };
     ev.interior = [&](FaceId f, const std::array<double, 3>& w) {
       const Triangle& t = base.faces[f];
       return base.positions[t[0]] * w[0] + base.positions[t[1]] * w[1] + base.positions[t[2]] * w[2];
@@ -323,7 +331,8 @@ struct Plane {
     ro.levels = level_count - 1;
     levels = std::move(resample_levels(4, base.faces, ev, ro).value());
     atlas = std::move(build_atlas(base, atlas_options).value());
-    for (const TriangleMesh& l : levels.levels) textured.push_back(std::move(texture_level(l, levels.origins, base, atlas).value()));
+    for (const TriangleMesh& l : levels.levels)
+      textured.push_back(std::move(texture_level(l, levels.origins, base, atlas).value()));
   }
 
   // `map` captures the address of `base`: no copies.
@@ -433,7 +442,8 @@ TEST(BakeTest, CheckerboardReproduces) {
       if (!plane.original_uv_at(x, y, uv)) continue;
       const double px = uv.x * 64, py = uv.y * 64;
       // Skip texels within 2 atlas texels (~0.6 image pixels) of a square's edge.
-      const double ex = std::abs(px / 8 - std::round(px / 8)) * 8, ey = std::abs(py / 8 - std::round(py / 8)) * 8;
+      const double ex = std::abs(px / 8 - std::round(px / 8)) * 8,
+                   ey = std::abs(py / 8 - std::round(py / 8)) * 8;
       if (ex < 0.7 || ey < 0.7) continue;
       const int expect = ((static_cast<int>(px) / 8 + static_cast<int>(py) / 8) % 2) ? 255 : 0;
       ++checked;
@@ -464,7 +474,8 @@ TEST(BakeTest, LinearGradientReproduces) {
     for (int x = 0; x < plane.atlas.size; ++x) {
       Vec2 uv;
       if (!plane.original_uv_at(x, y, uv)) continue;
-      const double gx = std::clamp(uv.x * 256 - 0.5, 0.0, 255.0), gy = std::clamp(uv.y * 256 - 0.5, 0.0, 255.0);
+      const double gx = std::clamp(uv.x * 256 - 0.5, 0.0, 255.0),
+                   gy = std::clamp(uv.y * 256 - 0.5, 0.0, 255.0);
       const std::uint8_t* p = texel(orm, x, y);
       worst = std::max({worst, std::abs(p[1] - gx), std::abs(p[2] - gy)});
       ++checked;
@@ -502,7 +513,8 @@ TEST(BakeTest, TwoMaterialsAndVertexColours) {
   blue.double_sided = true;
   plane.appearance.materials = {red, blue};
   // Left column of cells red, right column blue; vertex colours halve the green-free channels.
-  for (FaceId f = 0; f < plane.original.faces.size(); ++f) plane.appearance.face_material.push_back((f / 2) % 2);
+  for (FaceId f = 0; f < plane.original.faces.size(); ++f)
+    plane.appearance.face_material.push_back((f / 2) % 2);
   plane.appearance.attributes.color0.assign(plane.original.positions.size(), {0.5f, 1, 0.5f, 1});
   BakeOptions o;
   o.normal_maps = false;
@@ -631,7 +643,8 @@ TEST(BakeTest, NormalMapRoundTripsThroughTheLevelFrame) {
   plane.appearance.attributes.normals.assign(plane.original.positions.size(), tilt);
   // The original's own normal map leans its normal towards +u (the tangent: u = x) by 0.2.
   plane.appearance.images.push_back(rgba_image(4, 4, [](int, int) {
-    return std::array<std::uint8_t, 4>{static_cast<std::uint8_t>(std::lround((0.2 + 1) * 127.5)), 128, 255, 255};
+    return std::array<std::uint8_t, 4>{static_cast<std::uint8_t>(std::lround((0.2 + 1) * 127.5)), 128, 255,
+                                       255};
   }));
   Material m;
   m.normal_texture.image = 0;
@@ -695,9 +708,11 @@ TEST(BaseToOriginalTest, BunnyHrAgreesWithTheInverseMap) {
         EXPECT_TRUE(sp.vertex == of[0] || sp.vertex == of[1] || sp.vertex == of[2]);
       } else if (sp.kind == SurfacePoint::Kind::edge) {
         EXPECT_LT(sp.edge_a, sp.edge_b);
-        EXPECT_NE(std::count(of.begin(), of.end(), sp.edge_a) + std::count(of.begin(), of.end(), sp.edge_b), 0);
+        EXPECT_NE(std::count(of.begin(), of.end(), sp.edge_a) + std::count(of.begin(), of.end(), sp.edge_b),
+                  0);
       }
-      worst_corner = std::max(worst_corner, distance(position_of(real->original, sp), L.cut_mesh.positions[v]));
+      worst_corner =
+          std::max(worst_corner, distance(position_of(real->original, sp), L.cut_mesh.positions[v]));
     }
   }
   for (const PatchDisk& disk : L.patches) {
@@ -733,7 +748,8 @@ TEST(BaseToOriginalTest, BunnyHrAgreesWithTheInverseMap) {
         w = {1 - a - b, a, b};
       }
       ++tried;
-      const PatchParameterization::Location l = real->params[f].locate(parameter_triangle::from_barycentric(w));
+      const PatchParameterization::Location l =
+          real->params[f].locate(parameter_triangle::from_barycentric(w));
       const OriginalPoint o = (*map)(f, w);
       ASSERT_EQ(l.found(), o.face != kInvalidId);
       if (!l.found()) continue;
@@ -741,13 +757,15 @@ TEST(BaseToOriginalTest, BunnyHrAgreesWithTheInverseMap) {
       ASSERT_LT(o.face, real->original.faces.size());
       const Triangle& t = real->original.faces[o.face];
       EXPECT_GE(std::min({o.barycentric[0], o.barycentric[1], o.barycentric[2]}), 0.0);
-      const Vec3 p = real->original.positions[t[0]] * o.barycentric[0] + real->original.positions[t[1]] * o.barycentric[1] +
+      const Vec3 p = real->original.positions[t[0]] * o.barycentric[0] +
+                     real->original.positions[t[1]] * o.barycentric[1] +
                      real->original.positions[t[2]] * o.barycentric[2];
       worst = std::max(worst, distance(p, l.position));
     }
   }
   std::cout << found << " of " << tried << " points located; worst distance " << worst / diagonal
-            << " x diagonal; cut corners on their original faces within " << worst_corner / diagonal << " x diagonal\n";
+            << " x diagonal; cut corners on their original faces within " << worst_corner / diagonal
+            << " x diagonal\n";
   EXPECT_LE(worst_corner, 1e-12 * diagonal);
   EXPECT_EQ(found, tried);
   EXPECT_LE(worst, 1e-9 * diagonal);
@@ -804,8 +822,8 @@ TEST(BakeRealTest, BunnyHrLevelsBakeCompletely) {
       tilted += z < 0.95;
     }
     mean_z /= n;
-    std::cout << "level " << k << " normal map: mean z " << mean_z << ", " << 100 * tilted / n << " % of texels tilted by > 18 deg, "
-              << 100.0 * below / n << " % facing away\n";
+    std::cout << "level " << k << " normal map: mean z " << mean_z << ", " << 100 * tilted / n
+              << " % of texels tilted by > 18 deg, " << 100.0 * below / n << " % facing away\n";
     EXPECT_GT(mean_z, 0.8);
     EXPECT_LT(static_cast<double>(below) / n, 0.01);
     EXPECT_GT(tilted / n, 0.01);  // the coarse level misses detail that its map carries

@@ -27,7 +27,8 @@ TriangleMesh torus(int n, int m) {
   for (int i = 0; i < n; ++i) {
     for (int j = 0; j < m; ++j) {
       const double u = 2 * pi * i / n, v = 2 * pi * j / m;
-      t.positions.push_back({(2 + 0.5 * std::cos(v)) * std::cos(u), (2 + 0.5 * std::cos(v)) * std::sin(u), 0.5 * std::sin(v)});
+      t.positions.push_back(
+          {(2 + 0.5 * std::cos(v)) * std::cos(u), (2 + 0.5 * std::cos(v)) * std::sin(u), 0.5 * std::sin(v)});
     }
   }
   auto id = [&](int i, int j) { return static_cast<VertexId>(((i + n) % n) * m + (j + m) % m); };
@@ -274,7 +275,8 @@ void check_provenance(const TriangleMesh& raw, const CleanResult& c) {
     EXPECT_TRUE(same) << "face " << f;
     for (int k = 0; k < 3; ++k) {
       ASSERT_LT(rc[k], raw.positions.size());
-      EXPECT_EQ(c.mesh.positions[c.mesh.faces[f][k]], raw.positions[rc[k]]) << "face " << f << " corner " << k;
+      EXPECT_EQ(c.mesh.positions[c.mesh.faces[f][k]], raw.positions[rc[k]])
+          << "face " << f << " corner " << k;
     }
   }
 }
@@ -289,7 +291,7 @@ TEST(CleanProvenance, WeldedDroppedAndFlippedFacesLeadBack) {
     for (VertexId v : t) m.positions.push_back(tet.positions[v]);
     m.faces.push_back({base, base + 1, base + 2});
   }
-  std::swap(m.faces[2][1], m.faces[2][2]);  // raw face 2 flipped
+  std::swap(m.faces[2][1], m.faces[2][2]);                 // raw face 2 flipped
   m.faces.insert(m.faces.begin() + 1, Triangle{0, 0, 1});  // raw face 1: repeated index, dropped
   m.faces.push_back({1, 2, 0});                            // raw face 5: duplicate of raw face 0
   const auto r = clean_mesh(m);

@@ -6,12 +6,12 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
-#include <functional>
-#include <utility>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <sstream>
 #include <string>
+#include <utility>
 
 #include <nlohmann/json.hpp>
 
@@ -65,8 +65,10 @@ std::string write_grid_obj(const fs::path& path, int n) {
   for (int j = 0; j + 1 < n; ++j)
     for (int i = 0; i + 1 < n; ++i) {
       const int a = 1 + i + n * j, b = a + 1, c = a + n, d = c + 1;
-      if ((i + j) % 2 == 0) out << "f " << a << " " << b << " " << d << "\nf " << a << " " << d << " " << c << "\n";
-      else out << "f " << a << " " << b << " " << c << "\nf " << b << " " << d << " " << c << "\n";
+      if ((i + j) % 2 == 0)
+        out << "f " << a << " " << b << " " << d << "\nf " << a << " " << d << " " << c << "\n";
+      else
+        out << "f " << a << " " << b << " " << c << "\nf " << b << " " << d << " " << c << "\n";
     }
   return path.string();
 }
@@ -86,7 +88,8 @@ TEST_F(CliTest, RemeshWritesTheDocumentedOutput) {
     ASSERT_TRUE(mesh.ok()) << l["file"];
     EXPECT_EQ(mesh->mesh.faces.size(), l["faces"].get<std::size_t>());
     if (k == 0) base_faces = l["faces"].get<std::size_t>();
-    EXPECT_EQ(l["faces"].get<std::size_t>(), base_faces << (2 * k)) << "level " << k << " is not 4^k base faces";
+    EXPECT_EQ(l["faces"].get<std::size_t>(), base_faces << (2 * k))
+        << "level " << k << " is not 4^k base faces";
     EXPECT_GE(l["hausdorff_percent"].get<double>(), 0.0);
     EXPECT_GT(l["min_quality"].get<double>(), 0.0);
     EXPECT_GE(l["mean_quality"].get<double>(), l["min_quality"].get<double>());
@@ -121,13 +124,14 @@ TEST_F(CliTest, RemeshSaysWhenTheBaseCannotReachTheTarget) {
 TEST_F(CliTest, RemeshQuantizationSetsThePositionPrecision) {
   auto level_2 = [&](const std::string& flags) {
     const fs::path out = root_ / ("out" + std::to_string(std::hash<std::string>{}(flags)));
-    EXPECT_EQ(run("remesh '" + pdemesh::test::sample_model() + "' -o '" + out.string() + "' --levels 2 --no-metrics " +
-                  flags),
+    EXPECT_EQ(run("remesh '" + pdemesh::test::sample_model() + "' -o '" + out.string() +
+                  "' --levels 2 --no-metrics " + flags),
               0)
         << stderr_text;
     auto mesh = pdemesh::read_mesh_file((out / "level_2.glb").string());
     EXPECT_TRUE(mesh.ok());
-    return std::make_pair(mesh.ok() ? mesh->mesh : pdemesh::TriangleMesh{}, fs::file_size(out / "level_2.glb"));
+    return std::make_pair(mesh.ok() ? mesh->mesh : pdemesh::TriangleMesh{},
+                          fs::file_size(out / "level_2.glb"));
   };
   const auto exact = level_2("--compression none");
   const auto coarse = level_2("--quantization 10");
@@ -138,7 +142,8 @@ TEST_F(CliTest, RemeshQuantizationSetsThePositionPrecision) {
     double worst = 0;
     for (const pdemesh::Vec3& p : m.positions) {
       double nearest = 1e300;
-      for (const pdemesh::Vec3& q : exact.first.positions) nearest = std::min(nearest, pdemesh::distance(p, q));
+      for (const pdemesh::Vec3& q : exact.first.positions)
+        nearest = std::min(nearest, pdemesh::distance(p, q));
       worst = std::max(worst, nearest);
     }
     return worst;
@@ -161,13 +166,18 @@ TEST_F(CliTest, RemeshBadInputAndOptionsExitTwoWithAMessage) {
   EXPECT_EQ(run("remesh '" + pdemesh::test::sample_model() + "' -o '" + out.string() + "' --levels 99"), 2);
   EXPECT_NE(stderr_text.find("levels"), std::string::npos) << stderr_text;
   EXPECT_EQ(run("remesh '" + pdemesh::test::sample_model() + "' -o '" + out.string() + "' --fit spline"), 2);
-  EXPECT_EQ(run("remesh '" + pdemesh::test::sample_model() + "' -o '" + out.string() + "' --quantization 0"), 2);
+  EXPECT_EQ(run("remesh '" + pdemesh::test::sample_model() + "' -o '" + out.string() + "' --quantization 0"),
+            2);
   EXPECT_NE(stderr_text.find("quantization"), std::string::npos) << stderr_text;
-  EXPECT_EQ(run("remesh '" + pdemesh::test::sample_model() + "' -o '" + out.string() + "' --quantization 31"), 2);
+  EXPECT_EQ(run("remesh '" + pdemesh::test::sample_model() + "' -o '" + out.string() + "' --quantization 31"),
+            2);
   EXPECT_EQ(run("remesh '" + pdemesh::test::sample_model() + "'"), 2);  // no -o
-  EXPECT_EQ(run("remesh '" + pdemesh::test::sample_model() + "' -o '" + out.string() + "' --base-faces 2"), 2);
+  EXPECT_EQ(run("remesh '" + pdemesh::test::sample_model() + "' -o '" + out.string() + "' --base-faces 2"),
+            2);
   EXPECT_NE(stderr_text.find("invalid_base_faces"), std::string::npos) << stderr_text;
-  EXPECT_EQ(run("remesh '" + pdemesh::test::sample_model() + "' -o '" + out.string() + "' --format obj --compression none"), 2);
+  EXPECT_EQ(run("remesh '" + pdemesh::test::sample_model() + "' -o '" + out.string() +
+                "' --format obj --compression none"),
+            2);
   EXPECT_NE(stderr_text.find("option_not_applicable"), std::string::npos) << stderr_text;
   EXPECT_EQ(run("remesh '" + pdemesh::test::sample_model() + "' -o '" + out.string() + "' --levels"), 2);
   EXPECT_NE(stderr_text.find("needs a value"), std::string::npos) << stderr_text;
@@ -181,7 +191,9 @@ TEST_F(CliTest, RemeshBadInputAndOptionsExitTwoWithAMessage) {
 TEST_F(CliTest, RemeshFormatsAndTheOptionTable) {
   for (const std::string format : {"obj", "ply"}) {
     const fs::path out = root_ / format;
-    ASSERT_EQ(run("remesh '" + pdemesh::test::sample_model() + "' -o '" + out.string() + "' --levels=1 --no-metrics --format " + format), 0)
+    ASSERT_EQ(run("remesh '" + pdemesh::test::sample_model() + "' -o '" + out.string() +
+                  "' --levels=1 --no-metrics --format " + format),
+              0)
         << stderr_text;
     const json manifest = json::parse(read_text(out / "manifest.json"));
     ASSERT_EQ(manifest["levels"].size(), 2u);
@@ -198,9 +210,11 @@ TEST_F(CliTest, RemeshFormatsAndTheOptionTable) {
   const json table = json::parse(stdout_text);
   std::vector<std::string> names;
   for (const json& o : table["options"]) names.push_back(o["name"]);
-  EXPECT_EQ(names, (std::vector<std::string>{"levels", "base_faces", "fit", "format", "compression", "quantization", "textures", "texture_size"}));
+  EXPECT_EQ(names, (std::vector<std::string>{"levels", "base_faces", "fit", "format", "compression",
+                                             "quantization", "textures", "texture_size"}));
   ASSERT_EQ(run("remesh --help"), 0);
-  for (const json& o : table["options"]) EXPECT_NE(stdout_text.find(o["flag"].get<std::string>()), std::string::npos);
+  for (const json& o : table["options"])
+    EXPECT_NE(stdout_text.find(o["flag"].get<std::string>()), std::string::npos);
 }
 
 }  // namespace
@@ -245,7 +259,8 @@ TEST_F(CliTest, GeodesicJsonGivesDistancesAndPathsOnAFlatGrid) {
   EXPECT_NE(stdout_text.find("front method"), std::string::npos) << stdout_text;
 
   // The targets from the front method's whole propagation: the same distances and paths.
-  ASSERT_EQ(run("geodesic '" + grid + "' --source 0 --targets 48,17 --method front --json"), 0) << stderr_text;
+  ASSERT_EQ(run("geodesic '" + grid + "' --source 0 --targets 48,17 --method front --json"), 0)
+      << stderr_text;
   const json front = json::parse(stdout_text, nullptr, false);
   ASSERT_TRUE(front.is_object()) << stdout_text;
   EXPECT_EQ(front["method"].get<std::string>(), "front");
@@ -319,7 +334,7 @@ TEST_F(CliTest, ConvertWritesAReadableGlbEitherWay) {
   for (const char* compression : {"none", "draco"}) {
     const fs::path out = root_ / (std::string("torus_") + compression + ".glb");
     ASSERT_EQ(run("convert '" + pdemesh::test::sample_model() + "' '" + out.string() + "' --compression " +
-                          compression),
+                  compression),
               0)
         << stderr_text;
     auto mesh = pdemesh::read_mesh_file(out.string());
@@ -327,7 +342,7 @@ TEST_F(CliTest, ConvertWritesAReadableGlbEitherWay) {
     EXPECT_EQ(mesh->mesh.faces.size(), 4608u) << compression;
   }
   EXPECT_EQ(run("convert '" + pdemesh::test::sample_model() + "' '" + (root_ / "x.glb").string() +
-                        "' --compression zip"),
+                "' --compression zip"),
             2);
   EXPECT_FALSE(fs::exists(root_ / "x.glb"));
   EXPECT_EQ(run("convert '" + pdemesh::test::sample_model() + "'"), 2);

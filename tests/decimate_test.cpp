@@ -28,9 +28,11 @@ TriangleMesh tetrahedron() {
 
 TriangleMesh cube() {
   TriangleMesh m;
-  for (int i = 0; i < 8; ++i) m.positions.push_back({double(i & 1), double((i >> 1) & 1), double((i >> 2) & 1)});
+  for (int i = 0; i < 8; ++i)
+    m.positions.push_back({double(i & 1), double((i >> 1) & 1), double((i >> 2) & 1)});
   // Quads (outward, counter-clockwise) split along one diagonal.
-  const int quads[6][4] = {{0, 2, 3, 1}, {4, 5, 7, 6}, {0, 1, 5, 4}, {2, 6, 7, 3}, {0, 4, 6, 2}, {1, 3, 7, 5}};
+  const int quads[6][4] = {{0, 2, 3, 1}, {4, 5, 7, 6}, {0, 1, 5, 4},
+                           {2, 6, 7, 3}, {0, 4, 6, 2}, {1, 3, 7, 5}};
   for (const auto& q : quads) {
     m.faces.push_back({VertexId(q[0]), VertexId(q[1]), VertexId(q[2])});
     m.faces.push_back({VertexId(q[0]), VertexId(q[2]), VertexId(q[3])});
@@ -59,7 +61,6 @@ TriangleMesh grid(int n, Vec3 offset = {}) {
   return m;
 }
 
-
 using test::icosphere;
 
 TriangleMesh load_clean(const std::string& path) {
@@ -83,7 +84,8 @@ void expect_consistent_maps(const TriangleMesh& original, const DecimateResult& 
   for (std::size_t b = 0; b < r.base_to_original.size(); ++b) {
     const VertexId o = r.base_to_original[b];
     ASSERT_LT(o, original.positions.size());
-    EXPECT_EQ(std::memcmp(&r.base_mesh.positions[b], &original.positions[o], sizeof(Vec3)), 0) << "base vertex " << b;
+    EXPECT_EQ(std::memcmp(&r.base_mesh.positions[b], &original.positions[o], sizeof(Vec3)), 0)
+        << "base vertex " << b;
     EXPECT_EQ(r.original_to_base[o], b);
     EXPECT_EQ(r.collapsed_into[o], kInvalidId);
     EXPECT_EQ(r.forest_root_base[o], b);
@@ -134,7 +136,8 @@ std::size_t count_low_quality_new_faces(const TriangleMesh& original, const Deci
 std::size_t count_opposed_faces(const TriangleMesh& original, const DecimateResult& r) {
   std::vector<Vec3> vn(original.positions.size());
   for (const Triangle& f : original.faces) {
-    const Vec3 n = triangle_normal_unnormalized(original.positions[f[0]], original.positions[f[1]], original.positions[f[2]]);
+    const Vec3 n = triangle_normal_unnormalized(original.positions[f[0]], original.positions[f[1]],
+                                                original.positions[f[2]]);
     for (VertexId x : f) vn[x] += n;
   }
   std::size_t opposed = 0;
@@ -272,7 +275,8 @@ TEST(Decimate, FreezingLevelsSpreadTheCollapses) {
   ASSERT_TRUE(r.ok());
   ASSERT_EQ(r->collapses_per_level.size(), std::size_t(r->freezing_levels));
   EXPECT_GE(r->freezing_levels, 3);
-  EXPECT_EQ(std::accumulate(r->collapses_per_level.begin(), r->collapses_per_level.end(), std::size_t{0}), r->collapses);
+  EXPECT_EQ(std::accumulate(r->collapses_per_level.begin(), r->collapses_per_level.end(), std::size_t{0}),
+            r->collapses);
   // Freezing the faces around each survivor forbids collapsing next to it within a level, so a
   // level can remove at most a fraction of the vertices: without freezing level 1 would do all.
   for (std::size_t c : r->collapses_per_level) EXPECT_GT(c, 0u);
@@ -292,7 +296,8 @@ TriangleMesh two_grids(VertexId& shift) {
 }
 
 // Base faces of two_grids()' result on the small and on the large grid, checked consistent.
-std::pair<std::size_t, std::size_t> faces_per_grid(const TriangleMesh& m, VertexId shift, const DecimateResult& r) {
+std::pair<std::size_t, std::size_t> faces_per_grid(const TriangleMesh& m, VertexId shift,
+                                                   const DecimateResult& r) {
   expect_consistent_maps(m, r);
   EXPECT_EQ(r.components, 2u);
   std::size_t small = 0, large = 0;
@@ -385,7 +390,8 @@ TEST_P(DecimateReal, KeepsTopologyPositionsOrientationAndQuality) {
   // worst new face is at least as good as min(min_quality, the worst original face).
   double worst_original = 1;
   for (const Triangle& f : m.faces)
-    worst_original = std::min(worst_original, triangle_quality(m.positions[f[0]], m.positions[f[1]], m.positions[f[2]]));
+    worst_original =
+        std::min(worst_original, triangle_quality(m.positions[f[0]], m.positions[f[1]], m.positions[f[2]]));
   EXPECT_EQ(count_low_quality_new_faces(m, *r, std::min(o.min_quality, worst_original)), 0u);
   EXPECT_EQ(count_opposed_faces(m, *r), 0u);
   EXPECT_LT(r->base_mesh.faces.size(), m.faces.size() / 4);
@@ -458,7 +464,8 @@ TEST(DecimateShared, SliverScanReachesTheTargetWithStagedBounds) {
   for (const Triangle& f : m.faces) originals.insert(face_key(f));
   DecimateResult made = *r;
   std::erase_if(made.base_mesh.faces, [&](const Triangle& f) {
-    return originals.count(face_key(Triangle{r->base_to_original[f[0]], r->base_to_original[f[1]], r->base_to_original[f[2]]})) > 0;
+    return originals.count(face_key(Triangle{r->base_to_original[f[0]], r->base_to_original[f[1]],
+                                             r->base_to_original[f[2]]})) > 0;
   });
   EXPECT_GT(made.base_mesh.faces.size(), r->base_mesh.faces.size() / 2);
   EXPECT_EQ(count_opposed_faces(m, made), 0u);
@@ -490,7 +497,8 @@ TEST(DecimateShared, DefaultTargetScalesWithTheInput) {
 
 double mean_quality(const TriangleMesh& m) {
   double sum = 0;
-  for (const Triangle& t : m.faces) sum += triangle_quality(m.positions[t[0]], m.positions[t[1]], m.positions[t[2]]);
+  for (const Triangle& t : m.faces)
+    sum += triangle_quality(m.positions[t[0]], m.positions[t[1]], m.positions[t[2]]);
   return m.faces.empty() ? 0 : sum / static_cast<double>(m.faces.size());
 }
 
@@ -642,7 +650,9 @@ TEST(Decimate, LevelFlipsNeverLowerTheWorstQualityOfAFlatMesh) {
     }
   }
   double min_before = 1;
-  for (const Triangle& t : m.faces) min_before = std::min(min_before, triangle_quality(m.positions[t[0]], m.positions[t[1]], m.positions[t[2]]));
+  for (const Triangle& t : m.faces)
+    min_before =
+        std::min(min_before, triangle_quality(m.positions[t[0]], m.positions[t[1]], m.positions[t[2]]));
   DecimateOptions o;
   o.target_faces = m.faces.size();
   o.flip_between_levels = true;
@@ -666,11 +676,11 @@ TEST(Decimate, LevelFlipsNeverLowerTheWorstQualityOfAFlatMesh) {
   EXPECT_EQ(t.non_manifold_edges, 0u);
 }
 
-
 // ---- split decimation (two halves on two threads, then the seam) ------------------------------
 
 // Every structural promise of decimate() for a split run, and that it was split.
-void expect_valid_split(const TriangleMesh& m, const DecimateResult& r, const DecimateOptions& o, const char* what) {
+void expect_valid_split(const TriangleMesh& m, const DecimateResult& r, const DecimateOptions& o,
+                        const char* what) {
   SCOPED_TRACE(what);
   EXPECT_EQ(r.halves, 2u);
   EXPECT_GT(r.seam_vertices, 0u);
@@ -685,7 +695,8 @@ void expect_valid_split(const TriangleMesh& m, const DecimateResult& r, const De
   EXPECT_EQ(after.orientation_conflict_edges, 0u);
   double worst_original = 1;
   for (const Triangle& f : m.faces)
-    worst_original = std::min(worst_original, triangle_quality(m.positions[f[0]], m.positions[f[1]], m.positions[f[2]]));
+    worst_original =
+        std::min(worst_original, triangle_quality(m.positions[f[0]], m.positions[f[1]], m.positions[f[2]]));
   EXPECT_EQ(count_low_quality_new_faces(m, r, std::min(o.min_quality, worst_original)), 0u);
   EXPECT_EQ(count_opposed_faces(m, r), 0u);
 }
@@ -698,9 +709,9 @@ TEST(DecimateShared, SplitDecimationKeepsTopologyForestAndShape) {
     const char* path;
     std::size_t target;  // 0: the default
   };
-  for (const Case c : {Case{"original/stanford-bunny/bunny_hr.obj", 200}, Case{"original/3holes/3holes.off", 0},
-                       Case{"original/camelhead/camelhead.off", 200},
-                       Case{"original/stanford-bunny/bun_zipper.ply", 300}}) {
+  for (const Case c :
+       {Case{"original/stanford-bunny/bunny_hr.obj", 200}, Case{"original/3holes/3holes.off", 0},
+        Case{"original/camelhead/camelhead.off", 200}, Case{"original/stanford-bunny/bun_zipper.ply", 300}}) {
     PDEMESH_SHARED_OR_SKIP(path, c.path);
     const TriangleMesh m = load_clean(path);
     ASSERT_FALSE(m.faces.empty()) << c.path;
@@ -724,9 +735,10 @@ TEST(DecimateShared, SplitDecimationKeepsTopologyForestAndShape) {
     // Another order of collapses gives another base: mean Q moves by a few hundredths either way
     // (scale 16 in decimate.cpp: bunny_hr 0.711 -> 0.732, camelhead 0.603 -> 0.577).
     EXPECT_GT(mean_quality(b->base_mesh), mean_quality(a->base_mesh) - 0.05) << c.path;
-    std::cout << c.path << ": whole " << a->base_mesh.faces.size() << " faces mean Q " << mean_quality(a->base_mesh)
-              << ", split " << b->base_mesh.faces.size() << " faces mean Q " << mean_quality(b->base_mesh) << " ("
-              << b->seam_vertices << " seam vertices, seam pass from " << b->seam_pass_faces << " faces)\n";
+    std::cout << c.path << ": whole " << a->base_mesh.faces.size() << " faces mean Q "
+              << mean_quality(a->base_mesh) << ", split " << b->base_mesh.faces.size() << " faces mean Q "
+              << mean_quality(b->base_mesh) << " (" << b->seam_vertices << " seam vertices, seam pass from "
+              << b->seam_pass_faces << " faces)\n";
   }
 }
 
@@ -740,7 +752,8 @@ TEST(Decimate, SplitAtAVertexTheCutPassesSeveralTimes) {
   for (int r = 1; r <= kRings; ++r) {
     for (int s = 0; s < kSectors; ++s) {
       const double rho = double(r) / kRings, theta = 2 * 3.14159265358979323846 * s / kSectors;
-      m.positions.push_back({rho * std::cos(theta), rho * std::sin(theta), 10 * rho * rho * rho * std::cos(3 * theta)});
+      m.positions.push_back(
+          {rho * std::cos(theta), rho * std::sin(theta), 10 * rho * rho * rho * std::cos(3 * theta)});
     }
   }
   auto at = [&](int r, int s) { return VertexId(r == 0 ? 0 : 1 + (r - 1) * kSectors + (s % kSectors)); };
@@ -753,7 +766,8 @@ TEST(Decimate, SplitAtAVertexTheCutPassesSeveralTimes) {
   }
   // The centre's faces alternate sides of the median centroid height: six sign changes around it.
   std::vector<double> keys;
-  for (const Triangle& t : m.faces) keys.push_back(m.positions[t[0]].z + m.positions[t[1]].z + m.positions[t[2]].z);
+  for (const Triangle& t : m.faces)
+    keys.push_back(m.positions[t[0]].z + m.positions[t[1]].z + m.positions[t[2]].z);
   std::vector<double> sorted = keys;
   std::sort(sorted.begin(), sorted.end());
   const double median = sorted[sorted.size() / 2];
@@ -785,7 +799,8 @@ TEST(Decimate, SplitKeepsEveryComponentsShare) {
   EXPECT_GT(small, 0u);
   EXPECT_LE(small, 21u);
   EXPECT_LE(large, 81u);
-  EXPECT_GE(small + large, 98u);  // a boundary collapse removes 1 face, an interior one 2: each may end 1 below
+  EXPECT_GE(small + large,
+            98u);  // a boundary collapse removes 1 face, an interior one 2: each may end 1 below
 }
 
 }  // namespace

@@ -62,27 +62,28 @@ void compare_with_cgal(const std::string& relative, int sources) {
     reference.add_source_point(CgalMesh::Vertex_index(src));
     reference.build_sequence_tree();
     for (const GeodesicMethod method : {GeodesicMethod::windows, GeodesicMethod::front}) {
-    GeodesicOptions options;
-    options.method = method;
-    auto ours = solver.propagate(src, options);
-    ASSERT_TRUE(ours.ok());
-    std::size_t disagree = 0;
-    double worst = 0, worst_mine = 0, worst_theirs = 0;
-    VertexId worst_v = 0;
-    for (VertexId v = 0; v < m.positions.size(); ++v) {
-      const double theirs = reference.shortest_distance_to_source_points(CgalMesh::Vertex_index(v)).first;
-      const double mine = ours->distance[v];
-      if (theirs < 0) {  // CGAL: unreachable
-        EXPECT_TRUE(std::isinf(mine)) << v;
-        continue;
+      GeodesicOptions options;
+      options.method = method;
+      auto ours = solver.propagate(src, options);
+      ASSERT_TRUE(ours.ok());
+      std::size_t disagree = 0;
+      double worst = 0, worst_mine = 0, worst_theirs = 0;
+      VertexId worst_v = 0;
+      for (VertexId v = 0; v < m.positions.size(); ++v) {
+        const double theirs = reference.shortest_distance_to_source_points(CgalMesh::Vertex_index(v)).first;
+        const double mine = ours->distance[v];
+        if (theirs < 0) {  // CGAL: unreachable
+          EXPECT_TRUE(std::isinf(mine)) << v;
+          continue;
+        }
+        const double rel = std::abs(mine - theirs) / std::max(theirs, 1e-12);
+        if (rel > kAgreementRel) ++disagree;
+        if (rel > worst) worst = rel, worst_v = v, worst_mine = mine, worst_theirs = theirs;
       }
-      const double rel = std::abs(mine - theirs) / std::max(theirs, 1e-12);
-      if (rel > kAgreementRel) ++disagree;
-      if (rel > worst) worst = rel, worst_v = v, worst_mine = mine, worst_theirs = theirs;
-    }
-    EXPECT_EQ(disagree, 0u) << std::setprecision(17) << relative << " source " << src << " (" << ours->method
-                            << " method): worst relative difference " << worst << " at vertex " << worst_v
-                            << " (ours " << worst_mine << ", CGAL " << worst_theirs << ")";
+      EXPECT_EQ(disagree, 0u) << std::setprecision(17) << relative << " source " << src << " ("
+                              << ours->method << " method): worst relative difference " << worst
+                              << " at vertex " << worst_v << " (ours " << worst_mine << ", CGAL "
+                              << worst_theirs << ")";
     }
   }
 }

@@ -117,7 +117,6 @@ TriangleMesh make_cylinder(int segments, int rings, double radius, double height
   return m;
 }
 
-
 // ---------------------------------------------------------------------------------------------
 // References
 
@@ -138,8 +137,10 @@ bool segment_hits_interior(const Vec3& a, const Vec3& b, const Rect& r) {
       if (q[i] <= 0) return false;
     } else {
       const double t = q[i] / p[i];
-      if (p[i] < 0) t0 = std::max(t0, t);
-      else t1 = std::min(t1, t);
+      if (p[i] < 0)
+        t0 = std::max(t0, t);
+      else
+        t1 = std::min(t1, t);
     }
   }
   return t1 - t0 > 1e-12;
@@ -336,7 +337,8 @@ TEST(GeodesicTiny, VertexInsideTheEdgeOfAZeroAreaFace) {
           // Known and open: with the vertex exactly on the diagonal, the front method's trace from
           // one grid corner to the other along it (through three pseudo-sources in a row) fails;
           // the distance is right.
-          const bool diagonal = offset == 0 && method == GeodesicMethod::front && src + t == 24 && (src == 0 || t == 0);
+          const bool diagonal =
+              offset == 0 && method == GeodesicMethod::front && src + t == 24 && (src == 0 || t == 0);
           if (!diagonal) expect_path_ok(solver, m, src, t, r->distance[t]);
         }
       }
@@ -425,8 +427,7 @@ double cube_distance_from_origin(const Vec3& p) {
   for (int k = 0; k < 3; ++k) {
     const double a = p[(k + 1) % 3], b = p[(k + 2) % 3];
     if (std::abs(p[k]) < 1e-12) best = std::min(best, norm(p));
-    if (std::abs(p[k] - 1) < 1e-12)
-      best = std::min({best, std::hypot(a, 1 + b), std::hypot(b, 1 + a)});
+    if (std::abs(p[k] - 1) < 1e-12) best = std::min({best, std::hypot(a, 1 + b), std::hypot(b, 1 + a)});
   }
   return best;
 }
@@ -700,8 +701,10 @@ TEST(GeodesicOptions, EarlyStopMaxDistanceAndCap) {
   ASSERT_TRUE(near.ok());
   EXPECT_EQ(near->stop_reason, "max_distance");
   for (VertexId v = 0; v < m.positions.size(); ++v) {
-    if (full->distance[v] <= 1.0) EXPECT_DOUBLE_EQ(near->distance[v], full->distance[v]);
-    else EXPECT_TRUE(std::isinf(near->distance[v]));
+    if (full->distance[v] <= 1.0)
+      EXPECT_DOUBLE_EQ(near->distance[v], full->distance[v]);
+    else
+      EXPECT_TRUE(std::isinf(near->distance[v]));
   }
 
   GeodesicOptions cap;
@@ -737,7 +740,8 @@ TEST(GeodesicTiny, MethodFollowsTheQuery) {
   auto w = solver.propagate(0, with_method(GeodesicMethod::windows));
   ASSERT_TRUE(w.ok());
   EXPECT_EQ(w->method, "windows");
-  for (VertexId v = 0; v < m.positions.size(); ++v) EXPECT_NEAR(w->distance[v], full->distance[v], 1e-15) << v;
+  for (VertexId v = 0; v < m.positions.size(); ++v)
+    EXPECT_NEAR(w->distance[v], full->distance[v], 1e-15) << v;
   GeodesicOptions front = targets;
   front.method = GeodesicMethod::front;
   EXPECT_EQ(solver.propagate(0, front).error().code, "geodesic_bad_option");
@@ -834,7 +838,8 @@ TEST(GeodesicReal, TargetsOnlyKeepsTargetDistancesAndPaths) {
     EXPECT_TRUE(only->targets_settled);
     windows_only += only->windows_created;
     for (VertexId t : targets) {
-      EXPECT_LE(std::abs(only->distance[t] - full->distance[t]), 1e-12 * full->distance[t]) << s << " -> " << t;
+      EXPECT_LE(std::abs(only->distance[t] - full->distance[t]), 1e-12 * full->distance[t])
+          << s << " -> " << t;
       expect_path_ok(solver, m, s, t, only->distance[t]);
     }
   }
@@ -880,9 +885,9 @@ TEST(GeodesicReal, RetiringPassedEdgesKeepsDistances) {
 // tests against CGAL check both), on meshes with boundaries, several components, genus and
 // needles. The front method keeps only the lists near the front, and its paths are valid.
 TEST(GeodesicReal, FrontMatchesWindows) {
-  for (const char* relative :
-       {"original/fandisk/fandisk.obj", "original/camelhead/camelhead.off", "original/3holes/3holes.off",
-        "dirty/beetle.obj", "dirty/truck.obj", "converted/camelhead.glb", "original/stanford-bunny/bunny_hr.obj"}) {
+  for (const char* relative : {"original/fandisk/fandisk.obj", "original/camelhead/camelhead.off",
+                               "original/3holes/3holes.off", "dirty/beetle.obj", "dirty/truck.obj",
+                               "converted/camelhead.glb", "original/stanford-bunny/bunny_hr.obj"}) {
     PDEMESH_SHARED_OR_SKIP(path, relative);
     const TriangleMesh m = load_clean(path);
     ASSERT_GT(m.faces.size(), 0u) << relative;

@@ -134,7 +134,8 @@ Part positions(const std::vector<float>& xyz = kTriangle) {
           {{"target", kArrayBuffer}}};
 }
 Part indices(const std::vector<std::uint16_t>& i = {0, 1, 2}) {
-  return {u16s(i), {{"componentType", kUnsignedShort}, {"count", i.size()}, {"type", "SCALAR"}},
+  return {u16s(i),
+          {{"componentType", kUnsignedShort}, {"count", i.size()}, {"type", "SCALAR"}},
           {{"target", kElementArrayBuffer}}};
 }
 
@@ -153,15 +154,19 @@ Part ushort_positions(int stride) {
     v.insert(v.end(), {static_cast<std::uint16_t>(k == 1), static_cast<std::uint16_t>(k == 2), 0});
     if (stride == 8) v.push_back(0);
   }
-  Part p{u16s(v), {{"componentType", kUnsignedShort}, {"count", 3}, {"type", "VEC3"}, {"min", {0, 0, 0}},
-                   {"max", {1, 1, 0}}},
+  Part p{u16s(v),
+         {{"componentType", kUnsignedShort},
+          {"count", 3},
+          {"type", "VEC3"},
+          {"min", {0, 0, 0}},
+          {"max", {1, 1, 0}}},
          {{"target", kArrayBuffer}}};
   if (stride) p.view["byteStride"] = stride;
   return p;
 }
 
 struct Case {
-  std::string name;       // file name without .glb
+  std::string name;  // file name without .glb
   Bytes bytes;
   std::string code;       // ours: empty = must read
   std::string validator;  // the validator's issue code for this rule (empty: it has none)
@@ -191,17 +196,18 @@ std::vector<Case> conformance_cases() {
                "GLB_DUPLICATE_CHUNK", "", ""});
   c.push_back({"glb_two_json_chunks", glb_of({json_chunk, bin_chunk, json_chunk}), "glb_duplicate_chunk",
                "GLB_DUPLICATE_CHUNK", "", ""});
-  c.push_back({"glb_first_chunk_bin", glb_of({bin_chunk, json_chunk}), "glb_no_json", "GLB_UNEXPECTED_FIRST_CHUNK",
-               "", ""});
-  c.push_back({"glb_declared_longer", glb_of({json_chunk, bin_chunk}, 8), "glb_truncated", "GLB_LENGTH_MISMATCH",
-               "", ""});
+  c.push_back({"glb_first_chunk_bin", glb_of({bin_chunk, json_chunk}), "glb_no_json",
+               "GLB_UNEXPECTED_FIRST_CHUNK", "", ""});
+  c.push_back({"glb_declared_longer", glb_of({json_chunk, bin_chunk}, 8), "glb_truncated",
+               "GLB_LENGTH_MISMATCH", "", ""});
   {
     Bytes b = glb_of({json_chunk, bin_chunk});
     b.insert(b.end(), 4, 0);
-    c.push_back({"glb_bytes_after_declared_end", b, "glb_length_mismatch", "GLB_EXTRA_DATA",
-                 "the validator only warns about bytes after the declared end; the declared length is the GLB's "
-                 "only framing, so a file that disagrees with it is refused",
-                 ""});
+    c.push_back(
+        {"glb_bytes_after_declared_end", b, "glb_length_mismatch", "GLB_EXTRA_DATA",
+         "the validator only warns about bytes after the declared end; the declared length is the GLB's "
+         "only framing, so a file that disagrees with it is refused",
+         ""});
   }
   c.push_back({"glb_unknown_chunk_after_bin", glb_of({json_chunk, bin_chunk, other_chunk}), "",
                "GLB_UNKNOWN_CHUNK_TYPE", "", ""});
@@ -209,21 +215,23 @@ std::vector<Case> conformance_cases() {
   // ---- asset (3.2) ----
   c.push_back({"version_three_parts", edited([](Gltf& g) { g.doc["asset"]["version"] = "2.0.1"; }),
                "gltf_version_syntax", "PATTERN_MISMATCH", "", ""});
-  c.push_back({"version_leading_zero", edited([](Gltf& g) { g.doc["asset"]["version"] = "2.00"; }),
-               "gltf_version_syntax", "",
-               "glTF 2.0 3.2 forbids leading zeros in a version component; the validator's pattern allows them", ""});
+  c.push_back(
+      {"version_leading_zero", edited([](Gltf& g) { g.doc["asset"]["version"] = "2.00"; }),
+       "gltf_version_syntax", "",
+       "glTF 2.0 3.2 forbids leading zeros in a version component; the validator's pattern allows them", ""});
   c.push_back({"version_3", edited([](Gltf& g) { g.doc["asset"]["version"] = "3.0"; }), "gltf_bad_version",
                "UNKNOWN_ASSET_MAJOR_VERSION", "", ""});
   c.push_back({"min_version_above_version", edited([](Gltf& g) { g.doc["asset"]["minVersion"] = "2.1"; }),
                "gltf_min_version_above_version", "ASSET_MIN_VERSION_GREATER_THAN_VERSION", "", ""});
-  c.push_back({"min_version_2_1", edited([](Gltf& g) {
-                 g.doc["asset"]["version"] = "2.1";
-                 g.doc["asset"]["minVersion"] = "2.1";
-               }),
-               "gltf_min_version_unsupported", "UNKNOWN_ASSET_MINOR_VERSION",
-               "the validator only warns about minor version 1; glTF 2.0 3.2 says a client must support minVersion "
-               "to load the file, and this reader knows 2.0 only",
-               ""});
+  c.push_back(
+      {"min_version_2_1", edited([](Gltf& g) {
+         g.doc["asset"]["version"] = "2.1";
+         g.doc["asset"]["minVersion"] = "2.1";
+       }),
+       "gltf_min_version_unsupported", "UNKNOWN_ASSET_MINOR_VERSION",
+       "the validator only warns about minor version 1; glTF 2.0 3.2 says a client must support minVersion "
+       "to load the file, and this reader knows 2.0 only",
+       ""});
   c.push_back({"version_2_1_min_version_2_0", edited([](Gltf& g) {
                  g.doc["asset"]["version"] = "2.1";
                  g.doc["asset"]["minVersion"] = "2.0";
@@ -254,35 +262,37 @@ std::vector<Case> conformance_cases() {
     if (required) g.doc["extensionsRequired"] = {"KHR_mesh_quantization"};
     return g.glb();
   };
-  c.push_back({"position_ushort_tightly_packed", quantized(ushort_positions(0), true, true), "attribute_misaligned",
-               "MESH_PRIMITIVE_ACCESSOR_UNALIGNED", "", ""});
+  c.push_back({"position_ushort_tightly_packed", quantized(ushort_positions(0), true, true),
+               "attribute_misaligned", "MESH_PRIMITIVE_ACCESSOR_UNALIGNED", "", ""});
   c.push_back({"position_ushort_quantized", quantized(ushort_positions(8), true, true), "", "", "", ""});
   c.push_back({"position_ushort_without_quantization", quantized(ushort_positions(8), false, false),
                "attribute_bad_component_type", "MESH_PRIMITIVE_ATTRIBUTES_ACCESSOR_INVALID_FORMAT", "", ""});
   c.push_back({"position_ushort_quantization_not_required", quantized(ushort_positions(8), true, false),
                "attribute_bad_component_type", "NON_REQUIRED_EXTENSION", "", ""});
-  c.push_back({"position_without_min_max", edited([](Gltf& g) {
-                 g.accessor(0).erase("min");
-                 g.accessor(0).erase("max");
-               }),
-               "", "MESH_PRIMITIVE_POSITION_ACCESSOR_WITHOUT_BOUNDS",
-               "POSITION's min and max are not needed to read (the bounds are computed from the data), and files "
-               "without them read before issue 17, including the project's own tests' GLBs",
-               ""});
+  c.push_back(
+      {"position_without_min_max", edited([](Gltf& g) {
+         g.accessor(0).erase("min");
+         g.accessor(0).erase("max");
+       }),
+       "", "MESH_PRIMITIVE_POSITION_ACCESSOR_WITHOUT_BOUNDS",
+       "POSITION's min and max are not needed to read (the bounds are computed from the data), and files "
+       "without them read before issue 17, including the project's own tests' GLBs",
+       ""});
   c.push_back({"position_normalized_float", edited([](Gltf& g) { g.accessor(0)["normalized"] = true; }),
                "accessor_normalized_invalid", "ACCESSOR_NORMALIZED_INVALID", "", ""});
-  c.push_back({"indices_normalized", edited([](Gltf& g) { g.accessor(1)["normalized"] = true; }), "accessor_bad_type",
-               "MESH_PRIMITIVE_INDICES_ACCESSOR_INVALID_FORMAT", "", ""});
+  c.push_back({"indices_normalized", edited([](Gltf& g) { g.accessor(1)["normalized"] = true; }),
+               "accessor_bad_type", "MESH_PRIMITIVE_INDICES_ACCESSOR_INVALID_FORMAT", "", ""});
   c.push_back({"indices_signed_short", edited([](Gltf& g) { g.accessor(1)["componentType"] = kShort; }),
                "accessor_bad_type", "MESH_PRIMITIVE_INDICES_ACCESSOR_INVALID_FORMAT", "", ""});
   for (auto [name, stride, code, issue] :
        {std::tuple{"stride_not_multiple_of_4", 14, "buffer_view_bad_stride", "VALUE_MULTIPLE_OF"},
         std::tuple{"stride_below_4", 2, "buffer_view_bad_stride", "VALUE_NOT_IN_RANGE"},
         std::tuple{"stride_above_252", 256, "buffer_view_bad_stride", "VALUE_NOT_IN_RANGE"},
-        std::tuple{"stride_longer_than_view", 40, "buffer_view_stride_too_long", "BUFFER_VIEW_TOO_BIG_BYTE_STRIDE"},
+        std::tuple{"stride_longer_than_view", 40, "buffer_view_stride_too_long",
+                   "BUFFER_VIEW_TOO_BIG_BYTE_STRIDE"},
         std::tuple{"stride_shorter_than_element", 8, "accessor_out_of_range", "ACCESSOR_SMALL_BYTESTRIDE"}}) {
-    c.push_back({name, edited([stride = stride](Gltf& g) { g.buffer_view(0)["byteStride"] = stride; }), code, issue,
-                 "", ""});
+    c.push_back({name, edited([stride = stride](Gltf& g) { g.buffer_view(0)["byteStride"] = stride; }), code,
+                 issue, "", ""});
   }
   c.push_back({"indices_view_with_stride", edited([](Gltf& g) { g.buffer_view(1)["byteStride"] = 4; }),
                "buffer_view_stride_not_allowed", "MESH_PRIMITIVE_INDICES_ACCESSOR_WITH_BYTESTRIDE", "", ""});
@@ -297,8 +307,8 @@ std::vector<Case> conformance_cases() {
     second["max"] = {1, 1, 1};
     g.doc["accessors"].push_back(second);
     g.doc["meshes"][0]["primitives"].push_back({{"attributes", {{"POSITION", 2}}}, {"indices", 1}});
-    c.push_back({"two_position_accessors_share_view_without_stride", g.glb(), "buffer_view_shared_without_stride",
-                 "MESH_PRIMITIVE_ACCESSOR_WITHOUT_BYTESTRIDE", "", ""});
+    c.push_back({"two_position_accessors_share_view_without_stride", g.glb(),
+                 "buffer_view_shared_without_stride", "MESH_PRIMITIVE_ACCESSOR_WITHOUT_BYTESTRIDE", "", ""});
     g.buffer_view(0)["byteStride"] = 12;
     c.push_back({"two_position_accessors_share_view_with_stride", g.glb(), "", "", "", ""});
   }
@@ -311,13 +321,15 @@ std::vector<Case> conformance_cases() {
     Gltf g = triangle(p);
     g.accessor(1)["bufferView"] = 0;
     g.accessor(1)["byteOffset"] = 36;
-    c.push_back({"indices_and_positions_share_view", g.glb(), "buffer_view_mixed_use", "BUFFER_VIEW_TARGET_OVERRIDE",
-                 "", ""});
+    c.push_back({"indices_and_positions_share_view", g.glb(), "buffer_view_mixed_use",
+                 "BUFFER_VIEW_TARGET_OVERRIDE", "", ""});
   }
-  c.push_back({"indices_view_targets_vertices", edited([](Gltf& g) { g.buffer_view(1)["target"] = kArrayBuffer; }),
-               "buffer_view_mixed_use", "BUFFER_VIEW_TARGET_OVERRIDE", "", ""});
+  c.push_back({"indices_view_targets_vertices",
+               edited([](Gltf& g) { g.buffer_view(1)["target"] = kArrayBuffer; }), "buffer_view_mixed_use",
+               "BUFFER_VIEW_TARGET_OVERRIDE", "", ""});
   {
-    Part i{u8s({0, 1, 255}), {{"componentType", kUnsignedByte}, {"count", 3}, {"type", "SCALAR"}},
+    Part i{u8s({0, 1, 255}),
+           {{"componentType", kUnsignedByte}, {"count", 3}, {"type", "SCALAR"}},
            {{"target", kElementArrayBuffer}}};
     c.push_back({"index_primitive_restart", triangle(positions(), i).glb(), "index_primitive_restart",
                  "ACCESSOR_INDEX_PRIMITIVE_RESTART", "", ""});
@@ -326,12 +338,14 @@ std::vector<Case> conformance_cases() {
                "ACCESSOR_INDEX_OOB", "", ""});
 
   // ---- primitives (3.7.2) ----
-  c.push_back({"triangles_with_4_indices", triangle(positions(), indices({0, 1, 2, 0})).glb(),
-               "primitive_count_mode_mismatch", "MESH_PRIMITIVE_INCOMPATIBLE_MODE",
-               "the validator only warns; glTF 2.0 3.7.2.1 says the count MUST fit the mode, and a dangling index "
-               "is a broken file, not a triangle",
-               ""});
-  c.push_back({"strip_with_2_indices", [&] {
+  c.push_back(
+      {"triangles_with_4_indices", triangle(positions(), indices({0, 1, 2, 0})).glb(),
+       "primitive_count_mode_mismatch", "MESH_PRIMITIVE_INCOMPATIBLE_MODE",
+       "the validator only warns; glTF 2.0 3.7.2.1 says the count MUST fit the mode, and a dangling index "
+       "is a broken file, not a triangle",
+       ""});
+  c.push_back({"strip_with_2_indices",
+               [&] {
                  Gltf g = triangle(positions(), indices({0, 1}));
                  g.primitive()["mode"] = 5;
                  return g.glb();
@@ -345,12 +359,14 @@ std::vector<Case> conformance_cases() {
     // Appearance attributes keep issue 16's contract: the geometry reads, the attribute is dropped.
     Gltf g = triangle();
     g.primitive()["attributes"]["NORMAL"] =
-        g.add({floats({0, 0, 1, 0, 0, 1}), {{"componentType", kFloat}, {"count", 2}, {"type", "VEC3"}},
+        g.add({floats({0, 0, 1, 0, 0, 1}),
+               {{"componentType", kFloat}, {"count", 2}, {"type", "VEC3"}},
                {{"target", kArrayBuffer}}});
-    c.push_back({"normal_count_differs", g.glb(), "", "MESH_PRIMITIVE_UNEQUAL_ACCESSOR_COUNT",
-                 "a vertex attribute other than POSITION is read for the appearance only: it is dropped with a "
-                 "warning and the geometry reads (issue 16's contract)",
-                 "gltf_attribute_count"});
+    c.push_back(
+        {"normal_count_differs", g.glb(), "", "MESH_PRIMITIVE_UNEQUAL_ACCESSOR_COUNT",
+         "a vertex attribute other than POSITION is read for the appearance only: it is dropped with a "
+         "warning and the geometry reads (issue 16's contract)",
+         "gltf_attribute_count"});
   }
   {
     Gltf g = triangle();
@@ -358,9 +374,10 @@ std::vector<Case> conformance_cases() {
         g.add({u8s({0, 0, 255, 0, 0, 0, 255, 0, 0, 0, 255, 0}),
                {{"componentType", kUnsignedByte}, {"normalized", true}, {"count", 3}, {"type", "VEC3"}},
                {{"target", kArrayBuffer}, {"byteStride", 4}}});
-    c.push_back({"normal_ubyte", g.glb(), "", "MESH_PRIMITIVE_ATTRIBUTES_ACCESSOR_INVALID_FORMAT",
-                 "a NORMAL of a component type glTF does not allow is dropped with a warning; the geometry reads",
-                 "attribute_bad_component_type"});
+    c.push_back(
+        {"normal_ubyte", g.glb(), "", "MESH_PRIMITIVE_ATTRIBUTES_ACCESSOR_INVALID_FORMAT",
+         "a NORMAL of a component type glTF does not allow is dropped with a warning; the geometry reads",
+         "attribute_bad_component_type"});
   }
   {
     Gltf g = triangle();
@@ -368,33 +385,33 @@ std::vector<Case> conformance_cases() {
         g.add({u8s({255, 0, 0, 0, 255, 0, 0, 0, 255}),
                {{"componentType", kUnsignedByte}, {"normalized", true}, {"count", 3}, {"type", "VEC3"}},
                {{"target", kArrayBuffer}}});
-    c.push_back({"color_ubyte_tightly_packed", g.glb(), "", "MESH_PRIMITIVE_ACCESSOR_UNALIGNED",
-                 "the 4-byte layout rules are applied to geometry only: an unaligned colour is read byte by byte "
-                 "(it is never uploaded to a GPU as is), as issue 16's tests require",
-                 ""});
+    c.push_back(
+        {"color_ubyte_tightly_packed", g.glb(), "", "MESH_PRIMITIVE_ACCESSOR_UNALIGNED",
+         "the 4-byte layout rules are applied to geometry only: an unaligned colour is read byte by byte "
+         "(it is never uploaded to a GPU as is), as issue 16's tests require",
+         ""});
   }
 
   // ---- nodes (3.5) ----
-  auto node = [&](const json& fields) {
-    return edited([&](Gltf& g) { g.doc["nodes"][0].update(fields); });
-  };
+  auto node = [&](const json& fields) { return edited([&](Gltf& g) { g.doc["nodes"][0].update(fields); }); };
   c.push_back({"rotation_not_unit", node({{"rotation", {0, 0, 0, 0.9}}}), "node_rotation_not_unit",
                "ROTATION_NON_UNIT", "", ""});
   c.push_back({"rotation_component_above_1", node({{"rotation", {0, 0, 0, 1.005}}}), "node_rotation_not_unit",
                "VALUE_NOT_IN_RANGE", "", ""});
   c.push_back({"rotation_within_tolerance", node({{"rotation", {0.712, 0, 0, 0.712}}}), "", "", "", ""});
-  c.push_back({"matrix_and_scale", node({{"matrix", {1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 5, 0, 0, 1}},
-                                         {"scale", {2, 2, 2}}}),
+  c.push_back({"matrix_and_scale",
+               node({{"matrix", {1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 5, 0, 0, 1}}, {"scale", {2, 2, 2}}}),
                "node_matrix_and_trs", "NODE_MATRIX_TRS", "", ""});
   c.push_back({"matrix_projective", node({{"matrix", {1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0.5, 0, 0, 0, 1}}}),
                "node_matrix_not_trs", "NODE_MATRIX_NON_TRS", "", ""});
   c.push_back({"matrix_zero_scale", node({{"matrix", {1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1}}}),
                "node_matrix_not_trs", "NODE_MATRIX_NON_TRS", "", ""});
-  c.push_back({"matrix_shear", node({{"matrix", {1, 0, 0, 0, 0.5, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1}}}), "",
-               "NODE_MATRIX_NON_TRS",
-               "a shear is applied as written: it maps a surface to a surface, and the tinygltf cross-check reads "
-               "such a file on purpose (tests/gltf_crosscheck_test.cpp)",
-               ""});
+  c.push_back(
+      {"matrix_shear", node({{"matrix", {1, 0, 0, 0, 0.5, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1}}}), "",
+       "NODE_MATRIX_NON_TRS",
+       "a shear is applied as written: it maps a surface to a surface, and the tinygltf cross-check reads "
+       "such a file on purpose (tests/gltf_crosscheck_test.cpp)",
+       ""});
   c.push_back({"node_two_parents", edited([](Gltf& g) {
                  g.doc["nodes"] = json::parse(R"([{"children": [2]}, {"children": [2]}, {"mesh": 0}])");
                  g.doc["scenes"][0]["nodes"] = {0, 1};
@@ -409,19 +426,23 @@ std::vector<Case> conformance_cases() {
                  g.doc["scenes"][0]["nodes"] = {0, 1};
                }),
                "gltf_scene_node_not_root", "SCENE_NON_ROOT_NODE", "", ""});
-  c.push_back({"scene_lists_root_twice", edited([](Gltf& g) { g.doc["scenes"][0]["nodes"] = {0, 0}; }),
+  c.push_back({"scene_lists_root_twice", edited([](Gltf& g) {
+                 g.doc["scenes"][0]["nodes"] = {0, 0};
+               }),
                "gltf_scene_node_repeated", "DUPLICATE_ELEMENTS", "", ""});
 
   // ---- no surface ----
-  c.push_back({"all_triangles_collinear", triangle(positions({0, 0, 0, 1, 0, 0, 2, 0, 0})).glb(), "no_triangles", "",
-               "a remesher needs a surface: a scene of zero-area triangles is refused, which the validator has no "
-               "rule for",
-               ""});
-  c.push_back({"all_triangles_repeat_an_index", triangle(positions(), indices({0, 0, 1})).glb(), "no_triangles",
-               "ACCESSOR_INDEX_TRIANGLE_DEGENERATE",
-               "the validator only informs about degenerate triangles; a scene of nothing else is refused (no "
-               "surface to remesh)",
-               ""});
+  c.push_back(
+      {"all_triangles_collinear", triangle(positions({0, 0, 0, 1, 0, 0, 2, 0, 0})).glb(), "no_triangles", "",
+       "a remesher needs a surface: a scene of zero-area triangles is refused, which the validator has no "
+       "rule for",
+       ""});
+  c.push_back(
+      {"all_triangles_repeat_an_index", triangle(positions(), indices({0, 0, 1})).glb(), "no_triangles",
+       "ACCESSOR_INDEX_TRIANGLE_DEGENERATE",
+       "the validator only informs about degenerate triangles; a scene of nothing else is refused (no "
+       "surface to remesh)",
+       ""});
 
   // ---- sparse accessors (3.6.2.3) ----
   auto sparse = [](const Gltf& g0, std::vector<std::uint8_t> at, const std::vector<float>& values, int count,
@@ -449,7 +470,8 @@ std::vector<Case> conformance_cases() {
     g.doc["accessors"].push_back(positions().accessor);
     g.primitive()["attributes"]["POSITION"] = 0;
     g.primitive()["indices"] = g.add(indices());
-    c.push_back({"sparse_position_without_base", sparse(g, {0, 1, 2}, kTriangle, 3, false, 0).glb(), "", "", "", ""});
+    c.push_back(
+        {"sparse_position_without_base", sparse(g, {0, 1, 2}, kTriangle, 3, false, 0).glb(), "", "", "", ""});
   }
   {
     // TEXCOORD_0 all zeros but vertex 1's, which sparse sets.
@@ -463,7 +485,8 @@ std::vector<Case> conformance_cases() {
                                {"values", {{"bufferView", vv}}}};
     c.push_back({"sparse_texcoord", g.glb(), "", "", "", ""});
   }
-  c.push_back({"sparse_indices_not_increasing", sparse(triangle(), {2, 1}, {0, 2, 0, 2, 0, 0}, 2, true, 0).glb(),
+  c.push_back({"sparse_indices_not_increasing",
+               sparse(triangle(), {2, 1}, {0, 2, 0, 2, 0, 0}, 2, true, 0).glb(),
                "accessor_sparse_not_increasing", "ACCESSOR_SPARSE_INDICES_NON_INCREASING", "", ""});
   c.push_back({"sparse_index_past_count", sparse(triangle(), {0, 5}, {0, 2, 0, 2, 0, 0}, 2, true, 0).glb(),
                "accessor_sparse_index_out_of_range", "ACCESSOR_SPARSE_INDEX_OOB", "", ""});
@@ -473,8 +496,8 @@ std::vector<Case> conformance_cases() {
   {
     Gltf g = sparse(triangle(), {2}, {0, 2, 0}, 1, true, 0);
     g.accessor(0)["sparse"]["values"].erase("bufferView");
-    c.push_back({"sparse_values_without_view", g.glb(), "accessor_sparse_bad_structure", "UNDEFINED_PROPERTY", "",
-                 ""});
+    c.push_back({"sparse_values_without_view", g.glb(), "accessor_sparse_bad_structure", "UNDEFINED_PROPERTY",
+                 "", ""});
   }
   c.push_back({"sparse_indices_view_with_stride", sparse(triangle(), {2}, {0, 2, 0}, 1, true, 4).glb(),
                "buffer_view_stride_not_allowed", "BUFFER_VIEW_INVALID_BYTE_STRIDE", "", ""});
@@ -532,16 +555,32 @@ TEST(GltfConformance, GeometryOnlyReadsGiveTheSameVerdicts) {
 TEST(GltfConformance, EveryNewRuleHasACase) {
   std::set<std::string> codes;
   for (const Case& c : conformance_cases()) codes.insert(c.code.empty() ? c.warning : c.code);
-  for (const char* code :
-       {"glb_chunk_unaligned", "glb_bin_chunk_misplaced", "glb_duplicate_chunk", "glb_length_mismatch",
-        "gltf_version_syntax", "gltf_min_version_above_version", "gltf_min_version_unsupported",
-        "accessor_offset_misaligned", "accessor_total_offset_misaligned", "attribute_misaligned",
-        "attribute_bad_component_type", "accessor_normalized_invalid", "buffer_view_bad_stride",
-        "buffer_view_stride_too_long", "buffer_view_stride_not_allowed", "buffer_view_shared_without_stride",
-        "buffer_view_mixed_use", "index_primitive_restart", "primitive_count_mode_mismatch",
-        "node_rotation_not_unit", "node_matrix_and_trs", "node_matrix_not_trs", "accessor_sparse_not_increasing",
-        "accessor_sparse_index_out_of_range", "accessor_sparse_count_out_of_range",
-        "accessor_sparse_bad_structure"}) {
+  for (const char* code : {"glb_chunk_unaligned",
+                           "glb_bin_chunk_misplaced",
+                           "glb_duplicate_chunk",
+                           "glb_length_mismatch",
+                           "gltf_version_syntax",
+                           "gltf_min_version_above_version",
+                           "gltf_min_version_unsupported",
+                           "accessor_offset_misaligned",
+                           "accessor_total_offset_misaligned",
+                           "attribute_misaligned",
+                           "attribute_bad_component_type",
+                           "accessor_normalized_invalid",
+                           "buffer_view_bad_stride",
+                           "buffer_view_stride_too_long",
+                           "buffer_view_stride_not_allowed",
+                           "buffer_view_shared_without_stride",
+                           "buffer_view_mixed_use",
+                           "index_primitive_restart",
+                           "primitive_count_mode_mismatch",
+                           "node_rotation_not_unit",
+                           "node_matrix_and_trs",
+                           "node_matrix_not_trs",
+                           "accessor_sparse_not_increasing",
+                           "accessor_sparse_index_out_of_range",
+                           "accessor_sparse_count_out_of_range",
+                           "accessor_sparse_bad_structure"}) {
     EXPECT_TRUE(codes.count(code)) << code;
   }
 }
@@ -635,8 +674,12 @@ TEST(GltfConformance, CorpusIsWritten) {
     const std::string file = c.name + ".glb";
     std::ofstream(folder / file, std::ios::binary)
         .write(reinterpret_cast<const char*>(c.bytes.data()), static_cast<std::streamsize>(c.bytes.size()));
-    manifest.push_back({{"name", c.name}, {"file", file}, {"code", c.code}, {"validator", c.validator},
-                        {"exception", c.exception}, {"warning", c.warning}});
+    manifest.push_back({{"name", c.name},
+                        {"file", file},
+                        {"code", c.code},
+                        {"validator", c.validator},
+                        {"exception", c.exception},
+                        {"warning", c.warning}});
   }
   std::ofstream(folder / "manifest.json") << manifest.dump(2) << "\n";
   EXPECT_TRUE(std::filesystem::exists(folder / "manifest.json"));

@@ -113,7 +113,8 @@ bool read_accessor(const tinygltf::Model& model, int index, int components, std:
   }
   const std::size_t element = static_cast<std::size_t>(size) * static_cast<std::size_t>(components);
   const std::size_t begin = view.byteOffset + a.byteOffset;
-  const std::size_t end = a.count == 0 ? begin : begin + (a.count - 1) * static_cast<std::size_t>(stride) + element;
+  const std::size_t end =
+      a.count == 0 ? begin : begin + (a.count - 1) * static_cast<std::size_t>(stride) + element;
   if (end > view.byteOffset + view.byteLength || end > buffer.data.size()) {
     error = "accessor reaches past its bufferView";
     return false;
@@ -320,7 +321,8 @@ Agreement compare(const ReadResult& ours, const Reference& ref) {
   EXPECT_EQ(ours.primitives, ref.primitives);
   EXPECT_EQ(ours.mesh.positions.size(), ref.positions.size());
   EXPECT_EQ(ours.mesh.faces.size(), ref.faces.size());
-  if (ours.mesh.positions.size() != ref.positions.size() || ours.mesh.faces.size() != ref.faces.size()) return a;
+  if (ours.mesh.positions.size() != ref.positions.size() || ours.mesh.faces.size() != ref.faces.size())
+    return a;
   if (ref.positions.empty()) return a;
   Eigen::Vector3d lo = ref.positions[0], hi = ref.positions[0];
   for (const Eigen::Vector3d& p : ref.positions) {
@@ -333,8 +335,8 @@ Agreement compare(const ReadResult& ours, const Reference& ref) {
     return Eigen::Vector3d(p.x, p.y, p.z);
   };
   for (std::size_t i = 0; i < ref.positions.size(); ++i) {
-    a.max_vertex_difference =
-        std::max(a.max_vertex_difference, (our_position(static_cast<std::uint32_t>(i)) - ref.positions[i]).norm());
+    a.max_vertex_difference = std::max(
+        a.max_vertex_difference, (our_position(static_cast<std::uint32_t>(i)) - ref.positions[i]).norm());
   }
   std::size_t index_mismatches = 0;
   for (std::size_t f = 0; f < ref.faces.size(); ++f) {
@@ -388,8 +390,9 @@ class PrintTotals : public ::testing::Environment {
 void record(const std::string& name, const Agreement& a) {
   const double diff = std::max(a.max_vertex_difference, a.max_triangle_difference);
   const double rel = a.diagonal > 0 ? diff / a.diagonal : 0;
-  std::cout << "[crosscheck] " << name << ": " << a.primitives << " primitives, " << a.vertices << " vertices, "
-            << a.triangles << " triangles, max difference " << diff << " (" << rel << " of the diagonal)\n";
+  std::cout << "[crosscheck] " << name << ": " << a.primitives << " primitives, " << a.vertices
+            << " vertices, " << a.triangles << " triangles, max difference " << diff << " (" << rel
+            << " of the diagonal)\n";
   Totals& t = totals();
   ++t.inputs;
   t.vertices += a.vertices;
@@ -402,17 +405,30 @@ void record(const std::string& name, const Agreement& a) {
 
 // Every non-Draco glTF in ../shared/data, by name, so a missing file shows as a skipped test;
 // ConvertedFolderHasNoOthers catches a new file that this list does not name.
-const char* const kConvertedModels[] = {
-    "3holes",  "beetle",      "bun_zipper",        "bunny",      "bunny_hr", "camelhead",
-    "cube",    "dragon_vrip", "dragon_vrip_res2",  "fandisk",    "non_manifold_wrap",
-    "rocker-arm", "suzanne",  "teapot",            "test_nm",    "test_sphere", "torus", "truck"};
-const char* const kKhronosSamples[] = {
-    "gltf/Box/glTF-Binary/Box.glb",
-    "gltf/Box/glTF/Box.gltf",
-    "gltf/BoxTextured/glTF-Embedded/BoxTextured.gltf",
-    "gltf/Duck/glTF-Binary/Duck.glb",
-    "gltf/Duck/glTF/Duck.gltf",
-    "gltf/2CylinderEngine/glTF-Binary/2CylinderEngine.glb"};
+const char* const kConvertedModels[] = {"3holes",
+                                        "beetle",
+                                        "bun_zipper",
+                                        "bunny",
+                                        "bunny_hr",
+                                        "camelhead",
+                                        "cube",
+                                        "dragon_vrip",
+                                        "dragon_vrip_res2",
+                                        "fandisk",
+                                        "non_manifold_wrap",
+                                        "rocker-arm",
+                                        "suzanne",
+                                        "teapot",
+                                        "test_nm",
+                                        "test_sphere",
+                                        "torus",
+                                        "truck"};
+const char* const kKhronosSamples[] = {"gltf/Box/glTF-Binary/Box.glb",
+                                       "gltf/Box/glTF/Box.gltf",
+                                       "gltf/BoxTextured/glTF-Embedded/BoxTextured.gltf",
+                                       "gltf/Duck/glTF-Binary/Duck.glb",
+                                       "gltf/Duck/glTF/Duck.gltf",
+                                       "gltf/2CylinderEngine/glTF-Binary/2CylinderEngine.glb"};
 
 std::vector<std::string> shared_files() {
   std::vector<std::string> files;
@@ -486,7 +502,8 @@ TEST_P(AppearanceFile, UvsAndMaterialsAgree) {
     ASSERT_EQ(a.attributes.uv0.size(), ref.uv0.size());
     double worst = 0;
     for (std::size_t i = 0; i < ref.uv0.size(); ++i) {
-      worst = std::max(worst, (Eigen::Vector2d(a.attributes.uv0[i].x, a.attributes.uv0[i].y) - ref.uv0[i]).norm());
+      worst = std::max(worst,
+                       (Eigen::Vector2d(a.attributes.uv0[i].x, a.attributes.uv0[i].y) - ref.uv0[i]).norm());
     }
     EXPECT_EQ(worst, 0) << "float32 UVs read into doubles must be the same numbers";
   }
@@ -494,7 +511,8 @@ TEST_P(AppearanceFile, UvsAndMaterialsAgree) {
   const tinygltf::Model model = load_model(path);
   ASSERT_EQ(a.face_material.size(), ref.face_material.size());
   for (std::size_t f = 0; f < ref.face_material.size(); ++f) {
-    const int expected = ref.face_material[f] >= 0 ? ref.face_material[f] : static_cast<int>(model.materials.size());
+    const int expected =
+        ref.face_material[f] >= 0 ? ref.face_material[f] : static_cast<int>(model.materials.size());
     ASSERT_EQ(static_cast<int>(a.face_material[f]), expected) << "face " << f;
   }
   ASSERT_GE(a.materials.size(), model.materials.size());
@@ -509,7 +527,9 @@ TEST_P(AppearanceFile, UvsAndMaterialsAgree) {
     EXPECT_EQ(mine.metallic_factor, theirs.pbrMetallicRoughness.metallicFactor) << m;
     EXPECT_EQ(mine.roughness_factor, theirs.pbrMetallicRoughness.roughnessFactor) << m;
     EXPECT_EQ(mine.double_sided, theirs.doubleSided) << m;
-    const char* mode = mine.alpha_mode == AlphaMode::opaque ? "OPAQUE" : mine.alpha_mode == AlphaMode::mask ? "MASK" : "BLEND";
+    const char* mode = mine.alpha_mode == AlphaMode::opaque ? "OPAQUE"
+                       : mine.alpha_mode == AlphaMode::mask ? "MASK"
+                                                            : "BLEND";
     EXPECT_EQ(mode, theirs.alphaMode) << m;
     EXPECT_EQ(mine.alpha_cutoff, theirs.alphaCutoff) << m;
     // These samples' images all decode: a texture in the file is a texture here, same UV set.
@@ -608,7 +628,8 @@ std::vector<std::array<float, 3>> wavy_points(int n, float seed) {
   std::vector<std::array<float, 3>> p;
   for (int i = 0; i < n; ++i) {
     const float t = seed + 0.7f * static_cast<float>(i);
-    p.push_back({std::cos(t) * (1 + 0.1f * i), std::sin(1.3f * t), 0.25f * static_cast<float>(i % 3) - t * 0.05f});
+    p.push_back(
+        {std::cos(t) * (1 + 0.1f * i), std::sin(1.3f * t), 0.25f * static_cast<float>(i % 3) - t * 0.05f});
   }
   return p;
 }
@@ -628,10 +649,12 @@ std::vector<std::uint8_t> hand_built_glb(const std::function<void(json&)>& edit 
   // KHR_mesh_quantization: normalized int16 positions, 32-bit indices.
   std::vector<std::array<std::int16_t, 4>> quantized;  // VEC3 padded to 8 bytes, as the extension requires
   for (int i = 0; i < 5; ++i) {
-    quantized.push_back({static_cast<std::int16_t>(-32768 + 9000 * i), static_cast<std::int16_t>(32767 - 7000 * i),
+    quantized.push_back({static_cast<std::int16_t>(-32768 + 9000 * i),
+                         static_cast<std::int16_t>(32767 - 7000 * i),
                          static_cast<std::int16_t>(1234 * i - 4000), 0});
   }
-  const int pos_q = b.accessor(b.view(quantized, 8), TINYGLTF_COMPONENT_TYPE_SHORT, quantized.size(), "VEC3", true);
+  const int pos_q =
+      b.accessor(b.view(quantized, 8), TINYGLTF_COMPONENT_TYPE_SHORT, quantized.size(), "VEC3", true);
   const int idx_u32 =
       b.indices(std::vector<std::uint32_t>{0, 1, 2, 0, 2, 3, 0, 3, 4}, TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT);
 
@@ -640,19 +663,23 @@ std::vector<std::uint8_t> hand_built_glb(const std::function<void(json&)>& edit 
   doc["extensionsRequired"] = {"KHR_mesh_quantization"};
   doc["meshes"] = json::array({
       {{"primitives", json::array({
-           {{"attributes", {{"POSITION", pos_a}}}, {"indices", idx_u8}},
-           {{"attributes", {{"POSITION", pos_strip}}}, {"indices", idx_u16}, {"mode", TINYGLTF_MODE_TRIANGLE_STRIP}},
-           {{"attributes", {{"POSITION", pos_fan}}}, {"mode", TINYGLTF_MODE_TRIANGLE_FAN}},
-           {{"attributes", {{"POSITION", pos_line}}}, {"mode", TINYGLTF_MODE_LINE_STRIP}},
-           {{"attributes", {{"POSITION", pos_soup}}}, {"mode", TINYGLTF_MODE_TRIANGLES}},
-       })}},
+                          {{"attributes", {{"POSITION", pos_a}}}, {"indices", idx_u8}},
+                          {{"attributes", {{"POSITION", pos_strip}}},
+                           {"indices", idx_u16},
+                           {"mode", TINYGLTF_MODE_TRIANGLE_STRIP}},
+                          {{"attributes", {{"POSITION", pos_fan}}}, {"mode", TINYGLTF_MODE_TRIANGLE_FAN}},
+                          {{"attributes", {{"POSITION", pos_line}}}, {"mode", TINYGLTF_MODE_LINE_STRIP}},
+                          {{"attributes", {{"POSITION", pos_soup}}}, {"mode", TINYGLTF_MODE_TRIANGLES}},
+                      })}},
       {{"primitives", json::array({{{"attributes", {{"POSITION", pos_q}}}, {"indices", idx_u32}}})}},
   });
   // A rotation without round numbers, so the two readers' arithmetic is really compared.
   const Eigen::Quaterniond q = Eigen::Quaterniond(0.83, -0.21, 0.37, 0.11).normalized();
   doc["nodes"] = json::array({
       // 0: TRS parent of 1 and 2
-      {{"translation", {1.5, -2.0, 0.25}}, {"rotation", {q.x(), q.y(), q.z(), q.w()}}, {"scale", {2.0, 0.5, 1.25}},
+      {{"translation", {1.5, -2.0, 0.25}},
+       {"rotation", {q.x(), q.y(), q.z(), q.w()}},
+       {"scale", {2.0, 0.5, 1.25}},
        {"children", {1, 2}}},
       // 1: a mirroring matrix (x -> -x, with shear and translation), column-major
       {{"matrix", {-1, 0, 0, 0, 0.2, 1, 0, 0, 0, 0.3, 1, 0, 4, 5, 6, 1}}, {"mesh", 0}},
@@ -758,13 +785,15 @@ TEST(Linkage, OurTinygltfRunsNotDracosCopy) {
   if (draco.empty()) GTEST_SKIP() << "libdraco is not loaded (static Draco?): no second copy to tell apart";
   void* handle = dlopen(draco.c_str(), RTLD_LAZY | RTLD_NOLOAD);
   ASSERT_NE(handle, nullptr);
-  void* theirs = dlsym(handle, "_ZN8tinygltf9IsDataURIERKNSt7__cxx1112basic_stringIcSt11char_traitsIcESaIcEEE");
+  void* theirs =
+      dlsym(handle, "_ZN8tinygltf9IsDataURIERKNSt7__cxx1112basic_stringIcSt11char_traitsIcESaIcEEE");
   if (theirs) {
     EXPECT_NE(theirs, reinterpret_cast<void*>(&tinygltf::IsDataURI));
     EXPECT_EQ(object_of(theirs), draco);
   }
   // And the other way round: libdraco's own calls still find its copy, not this file's.
-  void* global = dlsym(RTLD_DEFAULT, "_ZN8tinygltf9IsDataURIERKNSt7__cxx1112basic_stringIcSt11char_traitsIcESaIcEEE");
+  void* global =
+      dlsym(RTLD_DEFAULT, "_ZN8tinygltf9IsDataURIERKNSt7__cxx1112basic_stringIcSt11char_traitsIcESaIcEEE");
   if (theirs) {
     EXPECT_EQ(global, theirs) << "this executable exports its tinygltf:: symbols";
   }

@@ -123,8 +123,9 @@ std::string code_of(const Result<ReadResult>& r) { return r ? std::string("ok") 
 // ---- hand-built inputs of each format ------------------------------------------------------------
 
 TEST(ReadObj, QuadsNegativeIndicesAndCornerAttributes) {
-  const auto r = read(bytes_of("# comment\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvt 0 0\n"
-                               "f 1/1 2/1 3/1 4/1\nf -4 -2 -1\n"));
+  const auto r =
+      read(bytes_of("# comment\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvt 0 0\n"
+                    "f 1/1 2/1 3/1 4/1\nf -4 -2 -1\n"));
   ASSERT_TRUE(r) << r.error().code;
   EXPECT_EQ(r->format, MeshFormat::obj);
   ASSERT_EQ(r->mesh.positions.size(), 4u);
@@ -145,9 +146,10 @@ TEST(ReadOff, HeaderCommentsAndPolygon) {
 }
 
 Bytes ply_binary(bool big_endian) {
-  std::string header = std::string("ply\nformat ") + (big_endian ? "binary_big_endian" : "binary_little_endian") +
-                       " 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
-                       "property uchar red\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n";
+  std::string header =
+      std::string("ply\nformat ") + (big_endian ? "binary_big_endian" : "binary_little_endian") +
+      " 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
+      "property uchar red\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n";
   Bytes out = bytes_of(header);
   auto put_be = [&](auto v) {
     Bytes tmp;
@@ -166,10 +168,11 @@ Bytes ply_binary(bool big_endian) {
 }
 
 TEST(ReadPly, AsciiAndBothBinaryByteOrdersAgree) {
-  const auto ascii = read(bytes_of("ply\nformat ascii 1.0\ncomment x\nelement vertex 3\nproperty float x\n"
-                                   "property float y\nproperty float z\nproperty uchar red\nelement face 1\n"
-                                   "property list uchar int vertex_indices\nend_header\n"
-                                   "0 0 0 200\n1.5 0 0 200\n0 -2 0.25 200\n3 2 1 0\n"));
+  const auto ascii =
+      read(bytes_of("ply\nformat ascii 1.0\ncomment x\nelement vertex 3\nproperty float x\n"
+                    "property float y\nproperty float z\nproperty uchar red\nelement face 1\n"
+                    "property list uchar int vertex_indices\nend_header\n"
+                    "0 0 0 200\n1.5 0 0 200\n0 -2 0.25 200\n3 2 1 0\n"));
   ASSERT_TRUE(ascii) << ascii.error().code;
   for (bool be : {false, true}) {
     const auto bin = read(ply_binary(be));
@@ -186,8 +189,10 @@ TEST(ReadPly, AsciiAndBothBinaryByteOrdersAgree) {
 std::string with_line_ends(std::string text, const std::string& eol) {
   std::string out;
   for (char c : text) {
-    if (c == '\n') out += eol;
-    else out += c;
+    if (c == '\n')
+      out += eol;
+    else
+      out += c;
   }
   return out;
 }
@@ -206,7 +211,8 @@ TEST(ReadText, CrLfAndCrAloneReadLikeLf) {
     ASSERT_TRUE(lf) << lf.error().code << "\n" << text;
     for (const std::string eol : {"\r\n", "\r"}) {
       const auto other = read(bytes_of(with_line_ends(text, eol)));
-      ASSERT_TRUE(other) << other.error().code << " with " << (eol.size() == 2 ? "CRLF" : "CR") << "\n" << text;
+      ASSERT_TRUE(other) << other.error().code << " with " << (eol.size() == 2 ? "CRLF" : "CR") << "\n"
+                         << text;
       EXPECT_EQ(other->format, lf->format);
       EXPECT_EQ(other->mesh.positions, lf->mesh.positions);
       EXPECT_EQ(other->mesh.faces, lf->mesh.faces);
@@ -217,10 +223,11 @@ TEST(ReadText, CrLfAndCrAloneReadLikeLf) {
   // A binary PLY whose CR-only header is followed by a body starting with the byte 0x0A ('\n'):
   // exactly one CR ends the header.
   for (const std::string eol : {"\n", "\r\n", "\r"}) {
-    Bytes b = bytes_of(with_line_ends("ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\n"
-                                      "property float y\nproperty float z\nelement face 1\n"
-                                      "property list uchar int vertex_indices\nend_header\n",
-                                      eol));
+    Bytes b =
+        bytes_of(with_line_ends("ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\n"
+                                "property float y\nproperty float z\nelement face 1\n"
+                                "property list uchar int vertex_indices\nend_header\n",
+                                eol));
     const std::uint32_t bits = 0x3F80000Au;  // little-endian bytes 0A 00 80 3F
     float first;
     std::memcpy(&first, &bits, 4);
@@ -236,8 +243,9 @@ TEST(ReadText, CrLfAndCrAloneReadLikeLf) {
 }
 
 TEST(ReadStl, AsciiAndBinaryGiveTheSameSoup) {
-  const auto ascii = read(bytes_of("solid t\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 0\n"
-                                   "vertex 0 1 0\nendloop\nendfacet\nendsolid t\n"));
+  const auto ascii =
+      read(bytes_of("solid t\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 0\n"
+                    "vertex 0 1 0\nendloop\nendfacet\nendsolid t\n"));
   ASSERT_TRUE(ascii) << ascii.error().code;
   Bytes bin(80, ' ');
   put32(bin, 1);
@@ -276,7 +284,8 @@ TEST(ReadGltf, NodeTransformsAndMirrorFlipWinding) {
   ASSERT_TRUE(r) << r.error().code;
   EXPECT_EQ(r->mesh.positions[1], (Vec3{9, 0, 0}));
   EXPECT_EQ(r->mesh.faces[0], (Triangle{0, 2, 1}));
-  const Vec3 n = triangle_normal_unnormalized(r->mesh.positions[0], r->mesh.positions[2], r->mesh.positions[1]);
+  const Vec3 n =
+      triangle_normal_unnormalized(r->mesh.positions[0], r->mesh.positions[2], r->mesh.positions[1]);
   EXPECT_GT(n.z, 0) << "mirroring must keep the normal pointing the same way";
 }
 
@@ -303,7 +312,8 @@ TEST(ReadGltf, ExternalBufferInsideFolderOnly) {
   const auto dir = std::filesystem::temp_directory_path() / ("pdemesh_io_test_" + std::to_string(::getpid()));
   std::filesystem::create_directories(dir / "sub");
   const Bytes bin = triangle_bin();
-  std::ofstream(dir / "sub" / "tri.bin", std::ios::binary).write(reinterpret_cast<const char*>(bin.data()), 44);
+  std::ofstream(dir / "sub" / "tri.bin", std::ios::binary)
+      .write(reinterpret_cast<const char*>(bin.data()), 44);
   json doc = triangle_doc();
   doc["buffers"][0]["uri"] = "sub/tri.bin";
   std::ofstream(dir / "ok.gltf") << doc.dump();
@@ -366,7 +376,8 @@ std::vector<BadInput> malformed_corpus() {
     b[4] = 1;
     c.push_back({"glb version 1", b, "glb_bad_version"});
   }
-  c.push_back({"glb truncated in half", Bytes(good.begin(), good.begin() + good.size() / 2), "glb_truncated"});
+  c.push_back(
+      {"glb truncated in half", Bytes(good.begin(), good.begin() + good.size() / 2), "glb_truncated"});
   {
     Bytes b = good;
     b[12] = 0xFF;
@@ -390,27 +401,35 @@ std::vector<BadInput> malformed_corpus() {
   }
   c.push_back({"json syntax", bytes_of("{\"asset\": {\"version\": \"2.0\"}, "), "gltf_json_invalid"});
   c.push_back({"json top-level array", bytes_of("{}") /*placeholder replaced below*/, "gltf_bad_structure"});
-  c.push_back({"20000-deep json", bytes_of("{\"a\":" + std::string(20000, '[') + std::string(20000, ']') + "}"),
+  c.push_back({"20000-deep json",
+               bytes_of("{\"a\":" + std::string(20000, '[') + std::string(20000, ']') + "}"),
                "gltf_json_too_deep"});
-  c.push_back({"asset version 1.0", gltf_with([](json& d) { d["asset"]["version"] = "1.0"; }), "gltf_bad_version"});
+  c.push_back(
+      {"asset version 1.0", gltf_with([](json& d) { d["asset"]["version"] = "1.0"; }), "gltf_bad_version"});
   c.push_back({"accessor past bufferView",
-               glb_with([](json& d, Bytes&) { d["accessors"][0]["count"] = 1000; }), "accessor_out_of_range"});
+               glb_with([](json& d, Bytes&) { d["accessors"][0]["count"] = 1000; }),
+               "accessor_out_of_range"});
   c.push_back({"accessor byteOffset huge",
                glb_with([](json& d, Bytes&) { d["accessors"][0]["byteOffset"] = std::uint64_t{1} << 63; }),
                "accessor_out_of_range"});
   c.push_back({"accessor count overflows bytes",
-               glb_with([](json& d, Bytes&) { d["accessors"][0]["count"] = std::uint64_t{1} << 62; }), "count_overflow"});
+               glb_with([](json& d, Bytes&) { d["accessors"][0]["count"] = std::uint64_t{1} << 62; }),
+               "count_overflow"});
   c.push_back({"accessor count 4e9 on 36 bytes",
-               glb_with([](json& d, Bytes&) { d["accessors"][0]["count"] = 4000000000u; }), "too_many_vertices"});
-  c.push_back({"accessor count negative",
-               glb_with([](json& d, Bytes&) { d["accessors"][0]["count"] = -3; }), "gltf_bad_structure"});
+               glb_with([](json& d, Bytes&) { d["accessors"][0]["count"] = 4000000000u; }),
+               "too_many_vertices"});
+  c.push_back({"accessor count negative", glb_with([](json& d, Bytes&) { d["accessors"][0]["count"] = -3; }),
+               "gltf_bad_structure"});
   c.push_back({"bufferView past buffer",
-               glb_with([](json& d, Bytes&) { d["bufferViews"][0]["byteLength"] = 1000; }), "buffer_view_out_of_range"});
+               glb_with([](json& d, Bytes&) { d["bufferViews"][0]["byteLength"] = 1000; }),
+               "buffer_view_out_of_range"});
   c.push_back({"buffer longer than bin chunk",
-               glb_with([](json& d, Bytes&) { d["buffers"][0]["byteLength"] = 4000; }), "buffer_out_of_range"});
+               glb_with([](json& d, Bytes&) { d["buffers"][0]["byteLength"] = 4000; }),
+               "buffer_out_of_range"});
   c.push_back({"index out of range", glb_with([](json&, Bytes& b) { b[40] = 7; }), "index_out_of_range"});
-  c.push_back({"POSITION accessor missing",
-               glb_with([](json& d, Bytes&) { d["meshes"][0]["primitives"][0]["attributes"]["POSITION"] = 99; }),
+  c.push_back({"POSITION accessor missing", glb_with([](json& d, Bytes&) {
+                 d["meshes"][0]["primitives"][0]["attributes"]["POSITION"] = 99;
+               }),
                "gltf_bad_reference"});
   c.push_back({"node names missing mesh", glb_with([](json& d, Bytes&) { d["nodes"][0]["mesh"] = 5; }),
                "gltf_bad_reference"});
@@ -444,20 +463,23 @@ std::vector<BadInput> malformed_corpus() {
                  d["scenes"][0]["nodes"] = json::array({0, 1});
                }),
                "gltf_scene_node_not_root"});
-  c.push_back({"scene lists a root twice",
-               glb_with([](json& d, Bytes&) { d["scenes"][0]["nodes"] = json::array({0, 0}); }),
+  c.push_back({"scene lists a root twice", glb_with([](json& d, Bytes&) {
+                 d["scenes"][0]["nodes"] = json::array({0, 0});
+               }),
                "gltf_scene_node_repeated"});
   c.push_back({"POSITION is VEC2", glb_with([](json& d, Bytes&) { d["accessors"][0]["type"] = "VEC2"; }),
                "accessor_bad_type"});
   c.push_back({"float indices", glb_with([](json& d, Bytes&) { d["accessors"][1]["componentType"] = 5126; }),
                "accessor_bad_type"});
-  c.push_back({"sparse accessor without indices and values",
-               glb_with([](json& d, Bytes&) { d["accessors"][0]["sparse"] = json::object({{"count", 1}}); }),
+  c.push_back({"sparse accessor without indices and values", glb_with([](json& d, Bytes&) {
+                 d["accessors"][0]["sparse"] = json::object({{"count", 1}});
+               }),
                "accessor_sparse_bad_structure"});
   c.push_back({"points only", glb_with([](json& d, Bytes&) { d["meshes"][0]["primitives"][0]["mode"] = 0; }),
                "gltf_unsupported_mode"});
-  c.push_back({"unknown required extension",
-               glb_with([](json& d, Bytes&) { d["extensionsRequired"] = json::array({"EXT_meshopt_compression"}); }),
+  c.push_back({"unknown required extension", glb_with([](json& d, Bytes&) {
+                 d["extensionsRequired"] = json::array({"EXT_meshopt_compression"});
+               }),
                "gltf_unsupported_extension"});
   c.push_back({"NaN coordinate", glb_with([](json&, Bytes& b) {
                  const float nan = std::numeric_limits<float>::quiet_NaN();
@@ -465,25 +487,28 @@ std::vector<BadInput> malformed_corpus() {
                }),
                "non_finite_position"});
   c.push_back({"uri ../../etc/passwd, bytes only",
-               gltf_with([](json& d) { d["buffers"][0]["uri"] = "../../etc/passwd"; }), "gltf_external_uri_denied"});
+               gltf_with([](json& d) { d["buffers"][0]["uri"] = "../../etc/passwd"; }),
+               "gltf_external_uri_denied"});
   c.push_back({"uri ../../etc/passwd, in folder",
-               gltf_with([](json& d) { d["buffers"][0]["uri"] = "../../etc/passwd"; }), "gltf_uri_outside_folder",
-               in_folder});
+               gltf_with([](json& d) { d["buffers"][0]["uri"] = "../../etc/passwd"; }),
+               "gltf_uri_outside_folder", in_folder});
   c.push_back({"uri %2e%2e/%2e%2e/etc/passwd",
                gltf_with([](json& d) { d["buffers"][0]["uri"] = "%2e%2e/%2e%2e/etc/passwd"; }),
                "gltf_uri_outside_folder", in_folder});
   c.push_back({"uri file:///etc/passwd",
-               gltf_with([](json& d) { d["buffers"][0]["uri"] = "file:///etc/passwd"; }), "gltf_external_uri_denied",
-               in_folder});
-  c.push_back({"uri absolute /etc/passwd",
-               gltf_with([](json& d) { d["buffers"][0]["uri"] = "/etc/passwd"; }), "gltf_uri_outside_folder", in_folder});
+               gltf_with([](json& d) { d["buffers"][0]["uri"] = "file:///etc/passwd"; }),
+               "gltf_external_uri_denied", in_folder});
+  c.push_back({"uri absolute /etc/passwd", gltf_with([](json& d) { d["buffers"][0]["uri"] = "/etc/passwd"; }),
+               "gltf_uri_outside_folder", in_folder});
   c.push_back({"uri http", gltf_with([](json& d) { d["buffers"][0]["uri"] = "http://example.com/a.bin"; }),
                "gltf_external_uri_denied"});
-  c.push_back({"data uri not base64",
-               gltf_with([](json& d) { d["buffers"][0]["uri"] = "data:application/octet-stream;base64,@@@@"; }),
+  c.push_back({"data uri not base64", gltf_with([](json& d) {
+                 d["buffers"][0]["uri"] = "data:application/octet-stream;base64,@@@@";
+               }),
                "gltf_bad_data_uri"});
   c.push_back({"OBJ NaN", bytes_of("v nan 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n"), "non_finite_position"});
-  c.push_back({"OBJ index past vertices", bytes_of("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n"), "index_out_of_range"});
+  c.push_back(
+      {"OBJ index past vertices", bytes_of("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n"), "index_out_of_range"});
   c.push_back({"OBJ two-corner face", bytes_of("v 0 0 0\nv 1 0 0\nf 1 2\n"), "obj_parse_error"});
   c.push_back({"OBJ without faces", bytes_of("v 0 0 0\nv 1 0 0\nv 0 1 0\n"), "no_triangles"});
   c.push_back({"PLY no end_header", bytes_of("ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\n"),
@@ -498,8 +523,8 @@ std::vector<BadInput> malformed_corpus() {
                         "property float y\nproperty float z\nend_header\n\x01\x02"),
                "ply_truncated"});
   c.push_back({"OFF counts larger than body", bytes_of("OFF\n100000 100000 0\n0 0 0\n"), "off_truncated"});
-  c.push_back({"STL ascii vertex missing numbers", bytes_of("solid x\nfacet normal 0 0 1\nouter loop\nvertex 0 0\n"),
-               "stl_parse_error"});
+  c.push_back({"STL ascii vertex missing numbers",
+               bytes_of("solid x\nfacet normal 0 0 1\nouter loop\nvertex 0 0\n"), "stl_parse_error"});
   c.push_back({"raw Draco garbage", bytes_of("DRACO\x02\x02\x01\x01garbage-garbage"), "draco_decode_failed"});
   {
     ReadOptions tiny;
@@ -509,7 +534,8 @@ std::vector<BadInput> malformed_corpus() {
   {
     ReadOptions few;
     few.limits.max_faces = 1;
-    c.push_back({"faces over limit", bytes_of("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nf 1 2 3 4\n"), "too_many_faces", few});
+    c.push_back({"faces over limit", bytes_of("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nf 1 2 3 4\n"),
+                 "too_many_faces", few});
   }
   // Draco extension cases start from a valid Draco GLB written by write_glb.
   {
@@ -530,8 +556,8 @@ std::vector<BadInput> malformed_corpus() {
     };
     c.push_back({"draco bufferView missing", draco_with([](json& e, Bytes&) { e["bufferView"] = 42; }),
                  "draco_bad_buffer_view"});
-    c.push_back({"draco bufferView not a number", draco_with([](json& e, Bytes&) { e["bufferView"] = "zero"; }),
-                 "draco_bad_buffer_view"});
+    c.push_back({"draco bufferView not a number",
+                 draco_with([](json& e, Bytes&) { e["bufferView"] = "zero"; }), "draco_bad_buffer_view"});
     c.push_back({"draco without attributes", draco_with([](json& e, Bytes&) { e.erase("attributes"); }),
                  "draco_bad_extension"});
     c.push_back({"draco bytes garbled", draco_with([](json&, Bytes& b) {
@@ -539,7 +565,8 @@ std::vector<BadInput> malformed_corpus() {
                  }),
                  "draco_decode_failed"});
     c.push_back({"draco POSITION id not in data",
-                 draco_with([](json& e, Bytes&) { e["attributes"]["POSITION"] = 77; }), "draco_missing_position"});
+                 draco_with([](json& e, Bytes&) { e["attributes"]["POSITION"] = 77; }),
+                 "draco_missing_position"});
   }
   // The placeholder above: a top-level JSON value that is valid but not a glTF object.
   for (BadInput& b : c) {
@@ -611,7 +638,8 @@ TEST(WriteGlb, PlainRoundTripIsExactInFloat) {
   ASSERT_EQ(r->mesh.positions.size(), m.positions.size());
   EXPECT_EQ(r->mesh.faces, m.faces);
   for (std::size_t i = 0; i < m.positions.size(); ++i) {
-    for (int k = 0; k < 3; ++k) EXPECT_EQ(r->mesh.positions[i][k], static_cast<double>(static_cast<float>(m.positions[i][k])));
+    for (int k = 0; k < 3; ++k)
+      EXPECT_EQ(r->mesh.positions[i][k], static_cast<double>(static_cast<float>(m.positions[i][k])));
   }
 }
 
@@ -692,7 +720,7 @@ struct Expected {
   std::size_t faces;     // as indexed, without repeated-index triangles
   std::size_t components;
   std::size_t boundary_loops;
-  int genus;             // -1: n/a (non-manifold)
+  int genus;  // -1: n/a (non-manifold)
   std::size_t non_manifold_edges;
   std::size_t non_manifold_vertices;
 };
@@ -812,7 +840,8 @@ INSTANTIATE_TEST_SUITE_P(Sources, SharedModel, ::testing::ValuesIn(kSources),
                          });
 
 TEST(SharedModels, DracoAndPlainVariantsHaveTheSameTopology) {
-  for (const char* name : {"torus", "3holes", "bunny", "camelhead", "fandisk", "rocker-arm", "test_sphere", "cube"}) {
+  for (const char* name :
+       {"torus", "3holes", "bunny", "camelhead", "fandisk", "rocker-arm", "test_sphere", "cube"}) {
     PDEMESH_SHARED_OR_SKIP(plain, std::string("converted/") + name + ".glb");
     PDEMESH_SHARED_OR_SKIP(draco, std::string("converted/") + name + ".draco.glb");
     SCOPED_TRACE(name);

@@ -49,7 +49,8 @@ TEST(JobOptions, IntegerRangesAreExactlyCoresRanges) {
     if (s.automatic) accepted.push_back(*s.automatic);
     for (int v : accepted) {
       EXPECT_TRUE(s.parse(std::to_string(v)).ok()) << s.name << "=" << v;
-      EXPECT_TRUE(core_verdict(s, std::to_string(v)).ok()) << s.name << "=" << v << " passes the table but core refuses it";
+      EXPECT_TRUE(core_verdict(s, std::to_string(v)).ok())
+          << s.name << "=" << v << " passes the table but core refuses it";
     }
     for (int v : {s.minimum - 1, s.maximum + 1}) {
       if (s.automatic && v == *s.automatic) continue;
@@ -149,8 +150,10 @@ TEST(JobOptions, TableJsonListsEveryOptionWithItsDefault) {
     const OptionSpec* s = find_job_option(o["name"].get<std::string>());
     ASSERT_NE(s, nullptr);
     EXPECT_EQ(find_job_option_by_flag(o["flag"].get<std::string>()), s);
-    if (s->type == OptionType::integer) EXPECT_EQ(std::to_string(o["default"].get<int>()), s->default_value());
-    else EXPECT_EQ(o["default"].get<std::string>(), s->default_value());
+    if (s->type == OptionType::integer)
+      EXPECT_EQ(std::to_string(o["default"].get<int>()), s->default_value());
+    else
+      EXPECT_EQ(o["default"].get<std::string>(), s->default_value());
   }
 }
 

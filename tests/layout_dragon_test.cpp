@@ -45,7 +45,8 @@ TEST(LayoutDragon, EdgesNoPathFitsAreTracedAfterTakingNeighbouringPathsOut) {
   in.base_faces = read_base_faces(test::source_dir() + "/tests/data/dragon_split_relaxed_base_2000.txt");
   ASSERT_EQ(in.base_faces.size(), 2000u);
   for (const Triangle& f : in.base_faces)
-    for (VertexId v : f) ASSERT_LT(v, mesh.vertex_count()) << "the stored base no longer matches the cleaned dragon";
+    for (VertexId v : f)
+      ASSERT_LT(v, mesh.vertex_count()) << "the stored base no longer matches the cleaned dragon";
   LayoutOptions options;
   options.use_geodesics = false;  // the pipeline's layout above 250k faces
   Result<PatchLayout> layout = build_layout(in, options);
@@ -72,7 +73,8 @@ TEST(LayoutDragon, EdgesNoPathFitsAreTracedAfterTakingNeighbouringPathsOut) {
     EXPECT_EQ(patch.faces.size(), faces_per_patch[k]) << "patch " << k;
     for (int c = 0; c < 3; ++c) {
       ASSERT_FALSE(patch.sides[c].empty());
-      EXPECT_EQ(patch.source_vertex[patch.sides[c].front()], in.base_faces[k][c]) << "patch " << k << " corner " << c;
+      EXPECT_EQ(patch.source_vertex[patch.sides[c].front()], in.base_faces[k][c])
+          << "patch " << k << " corner " << c;
     }
   }
 }

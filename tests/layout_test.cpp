@@ -8,12 +8,12 @@
 
 #include <algorithm>
 #include <cmath>
-#include <map>
 #include <iostream>
+#include <limits>
+#include <map>
 #include <numbers>
 #include <optional>
 #include <queue>
-#include <limits>
 #include <set>
 #include <string>
 #include <vector>
@@ -69,12 +69,12 @@ TriangleMesh octahedron() {
 TriangleMesh icosahedron() {
   const double t = (1 + std::sqrt(5.0)) / 2;
   TriangleMesh m;
-  m.positions = {{-1, t, 0}, {1, t, 0}, {-1, -t, 0}, {1, -t, 0}, {0, -1, t}, {0, 1, t},
-                 {0, -1, -t}, {0, 1, -t}, {t, 0, -1}, {t, 0, 1}, {-t, 0, -1}, {-t, 0, 1}};
+  m.positions = {{-1, t, 0},  {1, t, 0},  {-1, -t, 0}, {1, -t, 0}, {0, -1, t},  {0, 1, t},
+                 {0, -1, -t}, {0, 1, -t}, {t, 0, -1},  {t, 0, 1},  {-t, 0, -1}, {-t, 0, 1}};
   for (Vec3& p : m.positions) p = normalized(p);
-  m.faces = {{0, 11, 5}, {0, 5, 1},  {0, 1, 7},   {0, 7, 10}, {0, 10, 11}, {1, 5, 9}, {5, 11, 4},
+  m.faces = {{0, 11, 5},  {0, 5, 1},  {0, 1, 7},  {0, 7, 10}, {0, 10, 11}, {1, 5, 9}, {5, 11, 4},
              {11, 10, 2}, {10, 7, 6}, {7, 1, 8},  {3, 9, 4},  {3, 4, 2},   {3, 2, 6}, {3, 6, 8},
-             {3, 8, 9},  {4, 9, 5},  {2, 4, 11}, {6, 2, 10}, {8, 6, 7},   {9, 8, 1}};
+             {3, 8, 9},   {4, 9, 5},  {2, 4, 11}, {6, 2, 10}, {8, 6, 7},   {9, 8, 1}};
   return m;
 }
 
@@ -99,10 +99,11 @@ GridSurface grid_surface(int n_u, int n_v, int step, bool torus) {
     for (int j = 0; j < vv; ++j) {
       if (torus) {
         const double th = 2 * std::numbers::pi * i / n_u, ph = 2 * std::numbers::pi * j / n_v;
-        g.mesh.positions.push_back({(2 + 0.7 * std::cos(ph)) * std::cos(th), (2 + 0.7 * std::cos(ph)) * std::sin(th),
-                                    0.7 * std::sin(ph)});
+        g.mesh.positions.push_back({(2 + 0.7 * std::cos(ph)) * std::cos(th),
+                                    (2 + 0.7 * std::cos(ph)) * std::sin(th), 0.7 * std::sin(ph)});
       } else {
-        g.mesh.positions.push_back({double(i) / n_u, double(j) / n_v, 0.05 * std::sin(3.0 * i / n_u + 2.0 * j / n_v)});
+        g.mesh.positions.push_back(
+            {double(i) / n_u, double(j) / n_v, 0.05 * std::sin(3.0 * i / n_u + 2.0 * j / n_v)});
       }
     }
   auto quads = [&](int nu, int nv, int s, std::vector<Triangle>& out) {
@@ -158,7 +159,8 @@ std::vector<std::vector<std::uint32_t>> faces_around(const std::vector<Triangle>
 
 double mesh_area(const TriangleMesh& m) {
   double a = 0;
-  for (const Triangle& t : m.faces) a += triangle_area(m.positions[t[0]], m.positions[t[1]], m.positions[t[2]]);
+  for (const Triangle& t : m.faces)
+    a += triangle_area(m.positions[t[0]], m.positions[t[1]], m.positions[t[2]]);
   return a;
 }
 
@@ -185,13 +187,15 @@ void expect_valid_layout(const LayoutInput& in, const PatchLayout& L) {
   for (const Triangle& f : in.base_faces) base.insert(f.begin(), f.end());
   std::set<std::pair<VertexId, VertexId>> base_edges;
   for (const Triangle& f : in.base_faces)
-    for (int k = 0; k < 3; ++k) base_edges.insert({std::min(f[k], f[(k + 1) % 3]), std::max(f[k], f[(k + 1) % 3])});
+    for (int k = 0; k < 3; ++k)
+      base_edges.insert({std::min(f[k], f[(k + 1) % 3]), std::max(f[k], f[(k + 1) % 3])});
   ASSERT_EQ(L.paths.size(), base_edges.size());
 
   // Paths: simple, along cut-mesh edges, meeting only at base vertices, one per base edge.
   std::set<std::pair<VertexId, VertexId>> cut_edges;
   for (const Triangle& t : cut.faces)
-    for (int k = 0; k < 3; ++k) cut_edges.insert({std::min(t[k], t[(k + 1) % 3]), std::max(t[k], t[(k + 1) % 3])});
+    for (int k = 0; k < 3; ++k)
+      cut_edges.insert({std::min(t[k], t[(k + 1) % 3]), std::max(t[k], t[(k + 1) % 3])});
   std::set<std::pair<VertexId, VertexId>> seen_paths;
   std::map<VertexId, int> interior_use;
   for (const LayoutPath& p : L.paths) {
@@ -275,7 +279,8 @@ void expect_valid_layout(const LayoutInput& in, const PatchLayout& L) {
     ASSERT_EQ(P.source_vertex.size(), P.positions.size());
     for (int s = 0; s < 3; ++s) {
       ASSERT_GE(P.sides[s].size(), 2u);
-      EXPECT_EQ(P.source_vertex[P.sides[s].front()], in.base_faces[k][s]) << "corner " << s << " of patch " << k;
+      EXPECT_EQ(P.source_vertex[P.sides[s].front()], in.base_faces[k][s])
+          << "corner " << s << " of patch " << k;
       EXPECT_EQ(P.sides[s].back(), P.sides[(s + 1) % 3].front());
       ASSERT_EQ(P.side_fractions[s].size(), P.sides[s].size());
       EXPECT_EQ(P.side_fractions[s].front(), 0.0);
@@ -306,7 +311,8 @@ void expect_valid_layout(const LayoutInput& in, const PatchLayout& L) {
     }
     std::set<std::pair<VertexId, VertexId>> sides;
     for (int s = 0; s < 3; ++s)
-      for (std::size_t i = 0; i + 1 < P.sides[s].size(); ++i) sides.insert({P.sides[s][i], P.sides[s][i + 1]});
+      for (std::size_t i = 0; i + 1 < P.sides[s].size(); ++i)
+        sides.insert({P.sides[s][i], P.sides[s][i + 1]});
     EXPECT_EQ(boundary, sides) << "patch " << k << " is not bounded by exactly its three paths";
     const long long chi = static_cast<long long>(P.positions.size()) - static_cast<long long>(undirected) +
                           static_cast<long long>(P.faces.size());
@@ -429,7 +435,9 @@ TEST(LayoutTest, TwistedBaseForcesFallback) {
   EXPECT_EQ(r->paths.size(), 11u);
   EXPECT_EQ(r->stats.boundary_paths, 4u);
   EXPECT_GT(r->stats.fallback_paths, 0u);
-  EXPECT_GT(r->stats.geodesic_refused_cut + r->stats.geodesic_refused_sector + r->stats.geodesic_refused_topology, 0u);
+  EXPECT_GT(
+      r->stats.geodesic_refused_cut + r->stats.geodesic_refused_sector + r->stats.geodesic_refused_topology,
+      0u);
   EXPECT_GT(r->stats.geodesic_paths, 0u);
 }
 
@@ -440,7 +448,9 @@ TEST(LayoutTest, TwistedBaseForcesFallback) {
 TEST(LayoutTest, TangledTorusBase) {
   GridSurface g = grid_surface(24, 18, 6, true);
   const int ring[4] = {0, 2, 1, 3};
-  auto id = [&](int i, int j) { return static_cast<VertexId>(((6 * ring[i % 4]) % 24) * 18 + (6 * (j % 3)) % 18); };
+  auto id = [&](int i, int j) {
+    return static_cast<VertexId>(((6 * ring[i % 4]) % 24) * 18 + (6 * (j % 3)) % 18);
+  };
   std::vector<Triangle> base;
   for (int i = 0; i < 4; ++i)
     for (int j = 0; j < 3; ++j) {
@@ -524,7 +534,8 @@ std::optional<Decimated> load_and_decimate(const std::string& path, std::size_t 
   Decimated d;
   d.original = std::move(clean->mesh);
   for (const Triangle& f : dec->base_mesh.faces)
-    d.base_faces.push_back({dec->base_to_original[f[0]], dec->base_to_original[f[1]], dec->base_to_original[f[2]]});
+    d.base_faces.push_back(
+        {dec->base_to_original[f[0]], dec->base_to_original[f[1]], dec->base_to_original[f[2]]});
   d.collapsed_into = dec->collapsed_into;
   return d;
 }
@@ -550,10 +561,11 @@ void check_real(const std::string& relative, std::size_t target_faces, bool geod
   const LayoutStats& s = r->stats;
   std::cout << relative << ": " << s.patches << " patches, " << s.paths << " paths (" << s.geodesic_paths
             << " geodesic, " << s.fallback_paths << " fallback, " << s.boundary_paths << " boundary), "
-            << s.points_inserted << " points, " << s.topology_checks << " topology checks; geodesics refused: "
-            << s.geodesic_refused_cut << " cut, " << s.geodesic_refused_sector << " sector, "
-            << s.geodesic_refused_topology << " topology, " << s.geodesic_unavailable << " unavailable; "
-            << s.seconds << " s (geodesics " << s.geodesic_seconds << " s)\n";
+            << s.points_inserted << " points, " << s.topology_checks
+            << " topology checks; geodesics refused: " << s.geodesic_refused_cut << " cut, "
+            << s.geodesic_refused_sector << " sector, " << s.geodesic_refused_topology << " topology, "
+            << s.geodesic_unavailable << " unavailable; " << s.seconds << " s (geodesics "
+            << s.geodesic_seconds << " s)\n";
 }
 
 // Fallback paths are edge-graph paths (they zigzag, and the fine levels turn the zigzag into
@@ -579,7 +591,8 @@ TEST(LayoutRealTest, BunnyHrFallbackPathsAreStraightened) {
       double length = 0;
       for (std::size_t i = 1; i < p.vertices.size(); ++i)
         length += norm(r->cut_mesh.positions[p.vertices[i]] - r->cut_mesh.positions[p.vertices[i - 1]]);
-      if (length < test::edge_graph_distances(d->original, p.base_a)[p.base_b] * (1 - 1e-9)) ++shorter_than_graph;
+      if (length < test::edge_graph_distances(d->original, p.base_a)[p.base_b] * (1 - 1e-9))
+        ++shorter_than_graph;
     }
     if (straighten) {
       EXPECT_GT(r->stats.straightened_paths, 0u);
@@ -694,7 +707,8 @@ double worst_middle_triangle_quality(const PatchLayout& L) {
   const std::vector<Vec3>& P = L.cut_mesh.positions;
   auto midpoint = [&](const LayoutPath& p) {
     double total = 0;
-    for (std::size_t i = 1; i < p.vertices.size(); ++i) total += norm(P[p.vertices[i]] - P[p.vertices[i - 1]]);
+    for (std::size_t i = 1; i < p.vertices.size(); ++i)
+      total += norm(P[p.vertices[i]] - P[p.vertices[i - 1]]);
     double run = 0;
     for (std::size_t i = 1; i < p.vertices.size(); ++i) {
       const Vec3 a = P[p.vertices[i - 1]], b = P[p.vertices[i]];
@@ -706,7 +720,8 @@ double worst_middle_triangle_quality(const PatchLayout& L) {
   };
   double worst = 1;
   for (const auto& sides : L.face_paths) {
-    const Vec3 m0 = midpoint(L.paths[sides[0]]), m1 = midpoint(L.paths[sides[1]]), m2 = midpoint(L.paths[sides[2]]);
+    const Vec3 m0 = midpoint(L.paths[sides[0]]), m1 = midpoint(L.paths[sides[1]]),
+               m2 = midpoint(L.paths[sides[2]]);
     worst = std::min(worst, triangle_quality(m0, m1, m2));
   }
   return worst;

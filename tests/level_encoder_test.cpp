@@ -64,8 +64,8 @@ struct TempDir {
   fs::path path;
   TempDir() {
     const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-    path = fs::temp_directory_path() / ("pdemesh_level_" + std::string(info->test_suite_name()) + "_" + info->name() +
-                                        "_" + std::to_string(::getpid()));
+    path = fs::temp_directory_path() / ("pdemesh_level_" + std::string(info->test_suite_name()) + "_" +
+                                        info->name() + "_" + std::to_string(::getpid()));
     fs::remove_all(path);
     fs::create_directories(path);
   }
@@ -148,7 +148,8 @@ Image solid(int size, int channels, std::array<std::uint8_t, 4> rgba) {
   im.width = im.height = size;
   im.channels = channels;
   im.pixels.resize(static_cast<std::size_t>(size * size * channels));
-  for (std::size_t i = 0; i < im.pixels.size(); ++i) im.pixels[i] = rgba[i % static_cast<std::size_t>(channels)];
+  for (std::size_t i = 0; i < im.pixels.size(); ++i)
+    im.pixels[i] = rgba[i % static_cast<std::size_t>(channels)];
   return im;
 }
 
@@ -181,15 +182,16 @@ Material baked_material() {
   return m;
 }
 
-const std::vector<std::string> kImageFiles = {"texture_base_color.jpg", "texture_orm.png", "texture_emissive.jpg",
-                                              "texture_normal_level_2.png"};
+const std::vector<std::string> kImageFiles = {"texture_base_color.jpg", "texture_orm.png",
+                                              "texture_emissive.jpg", "texture_normal_level_2.png"};
 
 // The four texture files of baked_material(), written into `dir`.
 void write_textures(const fs::path& dir) {
   const std::vector<Image> images = {solid(64, 3, {200, 150, 100, 255}), solid(64, 3, {255, 128, 64, 255}),
                                      solid(64, 3, {50, 60, 70, 255}), solid(32, 3, {128, 128, 255, 255})};
   for (std::size_t i = 0; i < images.size(); ++i) {
-    Result<Bytes> bytes = kImageFiles[i].ends_with(".jpg") ? encode_jpeg(images[i], 90) : encode_png(images[i]);
+    Result<Bytes> bytes =
+        kImageFiles[i].ends_with(".jpg") ? encode_jpeg(images[i], 90) : encode_png(images[i]);
     ASSERT_TRUE(bytes) << bytes.error().code;
     write_bytes(dir / kImageFiles[i], *bytes);
   }
@@ -223,17 +225,19 @@ TEST(TextureFileName, NamesByRoleAndMediaType) {
 }
 
 TEST(TextureFileName, AcceptsOnlyPlainTextureNames) {
-  for (const char* good : {"texture_a.png", "texture_base_color.jpg", "texture_normal_level_12.png", "texture_0.jpg"}) {
+  for (const char* good :
+       {"texture_a.png", "texture_base_color.jpg", "texture_normal_level_12.png", "texture_0.jpg"}) {
     EXPECT_TRUE(is_texture_file_name(good)) << good;
   }
   const std::string longest = "texture_" + std::string(64, 'a') + ".png";
   EXPECT_TRUE(is_texture_file_name(longest));
-  for (const std::string& bad : {std::string("texture_.png"), std::string("texture_A.png"), std::string("texture_a.gif"),
-                                std::string("texture_a.jpeg"), std::string("texture_a.PNG"), std::string("../texture_a.png"),
-                                std::string("texture_../a.png"), std::string("texture_a.png/"), std::string("texture_a/b.png"),
-                                std::string("texture_a..png"), std::string("texture_a.png\0", 14), std::string("texture_a b.png"),
-                                std::string("texture_a%2e.png"), std::string("level_3.glb"), std::string("manifest.json"),
-                                std::string(""), "texture_" + std::string(65, 'a') + ".png"}) {
+  for (const std::string& bad :
+       {std::string("texture_.png"), std::string("texture_A.png"), std::string("texture_a.gif"),
+        std::string("texture_a.jpeg"), std::string("texture_a.PNG"), std::string("../texture_a.png"),
+        std::string("texture_../a.png"), std::string("texture_a.png/"), std::string("texture_a/b.png"),
+        std::string("texture_a..png"), std::string("texture_a.png\0", 14), std::string("texture_a b.png"),
+        std::string("texture_a%2e.png"), std::string("level_3.glb"), std::string("manifest.json"),
+        std::string(""), "texture_" + std::string(65, 'a') + ".png"}) {
     EXPECT_FALSE(is_texture_file_name(bad)) << bad;
     EXPECT_EQ(texture_media_type(bad), nullptr) << bad;
   }
@@ -300,7 +304,8 @@ void check_read_back(const fs::path& dir, const SampleLevel& s, bool draco) {
     ++copies[{m.positions[v].x, m.positions[v].y, m.positions[v].z}];
     // The grid point the vertex was written at, so that only the attribute's own quantization is
     // measured below (not the position's).
-    const Vec3 p{std::round(m.positions[v].x * kGrid) / kGrid, std::round(m.positions[v].y * kGrid) / kGrid, 0};
+    const Vec3 p{std::round(m.positions[v].x * kGrid) / kGrid, std::round(m.positions[v].y * kGrid) / kGrid,
+                 0};
     EXPECT_NEAR(distance(p, m.positions[v]), 0, pos_tolerance);
     // Which chart the vertex belongs to: the seam column has a copy in each.
     const Vec2 uv = a.attributes.uv0[v];
@@ -329,7 +334,8 @@ void check_read_back(const fs::path& dir, const SampleLevel& s, bool draco) {
   const Material& got = a.materials[0];
   const Material want = baked_material();
   EXPECT_EQ(got.name, "baked");
-  for (int k = 0; k < 4; ++k) EXPECT_NEAR(got.base_color_factor[k], want.base_color_factor[k], kFloatTolerance);
+  for (int k = 0; k < 4; ++k)
+    EXPECT_NEAR(got.base_color_factor[k], want.base_color_factor[k], kFloatTolerance);
   EXPECT_NEAR(got.metallic_factor, 0.25, kFloatTolerance);
   EXPECT_NEAR(got.roughness_factor, 0.75, kFloatTolerance);
   EXPECT_NEAR(got.normal_scale, 0.7, kFloatTolerance);
@@ -340,9 +346,11 @@ void check_read_back(const fs::path& dir, const SampleLevel& s, bool draco) {
   EXPECT_NEAR(got.alpha_cutoff, 0.3, kFloatTolerance);
   EXPECT_TRUE(got.double_sided);
   // Texture references: each slot names the image of its file, decoded from the file next to the GLB.
-  const std::vector<std::pair<const TextureRef*, int>> slots = {
-      {&got.base_color_texture, 64}, {&got.metallic_roughness_texture, 64}, {&got.occlusion_texture, 64},
-      {&got.emissive_texture, 64}, {&got.normal_texture, 32}};
+  const std::vector<std::pair<const TextureRef*, int>> slots = {{&got.base_color_texture, 64},
+                                                                {&got.metallic_roughness_texture, 64},
+                                                                {&got.occlusion_texture, 64},
+                                                                {&got.emissive_texture, 64},
+                                                                {&got.normal_texture, 32}};
   for (const auto& [t, size] : slots) {
     ASSERT_TRUE(t->valid());
     ASSERT_LT(static_cast<std::size_t>(t->image), a.images.size());
@@ -422,8 +430,8 @@ TEST(LevelGlb, EncodeLevelWritesTheAppearanceIntoGlbOnly) {
 
 TEST(LevelGlb, TangentsAreUnitWithASignAndColoursClamped) {
   SampleLevel s = sample_level();
-  s.tangents[0] = {3, 0, 0, 0.2f};   // long, w not a sign
-  s.tangents[1] = {0, 0, 0, -5};     // degenerate
+  s.tangents[0] = {3, 0, 0, 0.2f};  // long, w not a sign
+  s.tangents[1] = {0, 0, 0, -5};    // degenerate
   s.colors[2] = {1.5f, -0.5f, 0.5f, 2};
   Result<Bytes> glb = write_level_glb(s.mesh, appearance_of(s, nullptr), plain());
   ASSERT_TRUE(glb) << glb.error().code;
@@ -571,14 +579,16 @@ TEST(LevelGlb, DuckWrittenAsATexturedLevelReadsBackWithItsTexture) {
         EXPECT_NEAR(back->appearance.attributes.uv0[v].y, in.attributes.uv0[v].y, kFloatTolerance);
       }
     }
-    std::printf("  Duck as a level (%s): %zu bytes + %zu bytes of texture\n", to_string(c), glb->size(), png->size());
+    std::printf("  Duck as a level (%s): %zu bytes + %zu bytes of texture\n", to_string(c), glb->size(),
+                png->size());
   }
 }
 
 // Writes the validator's samples (tests/js/level_glb.test.mjs) when it asks for them.
 TEST(LevelSample, WritesValidatorSamples) {
   const char* out = std::getenv("PDEMESH_LEVEL_SAMPLE_DIR");
-  if (!out || !*out) GTEST_SKIP() << "PDEMESH_LEVEL_SAMPLE_DIR is not set (tests/js/level_glb.test.mjs sets it)";
+  if (!out || !*out)
+    GTEST_SKIP() << "PDEMESH_LEVEL_SAMPLE_DIR is not set (tests/js/level_glb.test.mjs sets it)";
   const fs::path dir(out);
   fs::create_directories(dir);
   write_textures(dir);
@@ -603,7 +613,8 @@ std::vector<LevelArtifact> two_levels() {
   for (int k = 0; k < 2; ++k) {
     levels[static_cast<std::size_t>(k)].level = k;
     levels[static_cast<std::size_t>(k)].file = level_file_name(k, OutputFormat::glb);
-    levels[static_cast<std::size_t>(k)].bytes = Bytes(static_cast<std::size_t>(10 + k), static_cast<std::uint8_t>(k));
+    levels[static_cast<std::size_t>(k)].bytes =
+        Bytes(static_cast<std::size_t>(10 + k), static_cast<std::uint8_t>(k));
     levels[static_cast<std::size_t>(k)].faces = static_cast<std::size_t>(20 << (2 * k));
   }
   return levels;
@@ -628,8 +639,10 @@ TEST(OutputDir, WritesTexturesAndListsThemInTheManifest) {
   ASSERT_EQ(manifest["levels"].size(), 2u);
   EXPECT_EQ(manifest["levels"][1]["file"], "level_1.glb");
   ASSERT_EQ(manifest["textures"].size(), 2u);
-  EXPECT_EQ(manifest["textures"][0], json({{"file", "texture_base_color.jpg"}, {"media_type", "image/jpeg"},
-                                            {"role", "base_color"}, {"bytes", 7}}));
+  EXPECT_EQ(manifest["textures"][0], json({{"file", "texture_base_color.jpg"},
+                                           {"media_type", "image/jpeg"},
+                                           {"role", "base_color"},
+                                           {"bytes", 7}}));
   EXPECT_EQ(manifest["textures"][1]["role"], "normal_level_0");
   // No temporary files left behind by the atomic writes.
   std::size_t files = 0;
@@ -650,7 +663,7 @@ TEST(OutputDir, RefusesTextureNamesThatCouldLeaveIt) {
   TempDir dir;
   const fs::path out = dir.path / "out";
   for (const char* bad : {"../texture_a.png", "texture_a.png/../../x", "/tmp/texture_a.png", "texture_A.png",
-                                "level_0.glb", "manifest.json", ""}) {
+                          "level_0.glb", "manifest.json", ""}) {
     std::vector<SharedFile> t = {{bad, "image/png", "a", Bytes(3, 0)}};
     Status s = write_output_dir(out.string(), two_levels(), t, "{}\n");
     ASSERT_FALSE(s) << bad;
@@ -658,7 +671,8 @@ TEST(OutputDir, RefusesTextureNamesThatCouldLeaveIt) {
   }
   EXPECT_FALSE(fs::exists(out)) << "nothing is written when a name is refused";
   std::vector<SharedFile> wrong_type = {{"texture_a.png", "image/jpeg", "a", Bytes(3, 0)}};
-  EXPECT_EQ(write_output_dir(out.string(), two_levels(), wrong_type, "{}\n").error().code, "output_bad_file_name");
+  EXPECT_EQ(write_output_dir(out.string(), two_levels(), wrong_type, "{}\n").error().code,
+            "output_bad_file_name");
   std::vector<SharedFile> twice = two_textures();
   twice.push_back(twice[0]);
   EXPECT_EQ(write_output_dir(out.string(), two_levels(), twice, "{}\n").error().code, "output_bad_file_name");

@@ -25,12 +25,13 @@ using test::icosphere;
 
 TriangleMesh square(double z, double size = 1.0, double offset = 0.0) {
   TriangleMesh m;
-  m.positions = {{offset, offset, z}, {offset + size, offset, z}, {offset + size, offset + size, z},
+  m.positions = {{offset, offset, z},
+                 {offset + size, offset, z},
+                 {offset + size, offset + size, z},
                  {offset, offset + size, z}};
   m.faces = {{0, 1, 2}, {0, 2, 3}};
   return m;
 }
-
 
 // 1 - (smallest distance from the centre to a face plane): how far an inscribed mesh dips below
 // the unit sphere (attained at the face's circumcentre, inside these near-equilateral faces).
@@ -165,7 +166,8 @@ double brute_triangle_distance(const Vec3& p, const Vec3& a, const Vec3& b, cons
 double brute_mesh_distance(const Vec3& p, const TriangleMesh& m) {
   double best = std::numeric_limits<double>::infinity();
   for (const Triangle& f : m.faces) {
-    best = std::min(best, brute_triangle_distance(p, m.positions[f[0]], m.positions[f[1]], m.positions[f[2]]));
+    best =
+        std::min(best, brute_triangle_distance(p, m.positions[f[0]], m.positions[f[1]], m.positions[f[2]]));
   }
   return best;
 }
@@ -228,7 +230,8 @@ TEST(SurfaceDistance, VertexMaximumEqualsTheExactMaximumOverAllVertices) {
   for (const Vec3& p : sphere.positions) {
     backward_vertex_max = std::max(backward_vertex_max, brute_mesh_distance(p, bumpy));
   }
-  EXPECT_NEAR(with->distance.backward_max, std::max(without->distance.backward_max, backward_vertex_max), kExact);
+  EXPECT_NEAR(with->distance.backward_max, std::max(without->distance.backward_max, backward_vertex_max),
+              kExact);
 }
 
 TEST(NormalDeviation, FaceSubsetMeasuresTheRequestedCountAndKeepsTheMean) {

@@ -36,8 +36,7 @@ VertexId grid_id(int n, int i, int j) {
   return static_cast<VertexId>(id + i);
 }
 
-GridPatch make_grid(int n, Vec3 a, Vec3 b, Vec3 c, double jitter, unsigned seed,
-                    double height = 0.0) {
+GridPatch make_grid(int n, Vec3 a, Vec3 b, Vec3 c, double jitter, unsigned seed, double height = 0.0) {
   GridPatch g;
   g.a = a;
   g.b = b;
@@ -52,8 +51,10 @@ GridPatch make_grid(int n, Vec3 a, Vec3 b, Vec3 c, double jitter, unsigned seed,
       const bool side0 = j == 0, side1 = i + j == n, side2 = i == 0;
       const bool corner = (side0 && side1) || (side1 && side2) || (side2 && side0);
       if (!corner) {
-        if (side0) bi += jitter * h * u(rng);
-        else if (side2) bj += jitter * h * u(rng);
+        if (side0)
+          bi += jitter * h * u(rng);
+        else if (side2)
+          bj += jitter * h * u(rng);
         else if (side1) {
           const double t = jitter * h * u(rng);
           bi += t;
@@ -75,8 +76,7 @@ GridPatch make_grid(int n, Vec3 a, Vec3 b, Vec3 c, double jitter, unsigned seed,
     for (int i = 0; i + j < n; ++i) {
       g.disk.faces.push_back({grid_id(n, i, j), grid_id(n, i + 1, j), grid_id(n, i, j + 1)});
       if (i + j + 1 < n) {
-        g.disk.faces.push_back(
-            {grid_id(n, i + 1, j), grid_id(n, i + 1, j + 1), grid_id(n, i, j + 1)});
+        g.disk.faces.push_back({grid_id(n, i + 1, j), grid_id(n, i + 1, j + 1), grid_id(n, i, j + 1)});
       }
     }
   }
@@ -176,9 +176,7 @@ PatchDisk with_side_chord(GridPatch g, int n) {
   const VertexId b1 = grid_id(n, 1, 0), b2 = grid_id(n, 2, 0), b3 = grid_id(n, 3, 0);
   const VertexId v11 = grid_id(n, 1, 1), v21 = grid_id(n, 2, 1);
   auto& faces = g.disk.faces;
-  std::erase_if(faces, [&](const Triangle& t) {
-    return std::find(t.begin(), t.end(), b2) != t.end();
-  });
+  std::erase_if(faces, [&](const Triangle& t) { return std::find(t.begin(), t.end(), b2) != t.end(); });
   faces.push_back({b1, b2, b3});
   faces.push_back({b1, b3, v21});
   faces.push_back({b1, v21, v11});
@@ -227,8 +225,7 @@ TEST(Parameterize, CornerToCornerChordIsSplit) {
   d.positions = {{0, 0, 0}, {1, 0, 0}, {0.5, 0.9, 0}, {0.5, -0.5, 0.2}};
   // corners: 0 -> 1 along side 0 via vertex 3 (below), side 1: 1 -> 2, side 2: 2 -> 0.
   d.faces = {{0, 1, 2}, {0, 3, 1}};
-  d.sides = {std::vector<VertexId>{0, 3, 1}, std::vector<VertexId>{1, 2},
-             std::vector<VertexId>{2, 0}};
+  d.sides = {std::vector<VertexId>{0, 3, 1}, std::vector<VertexId>{1, 2}, std::vector<VertexId>{2, 0}};
   auto result = parameterize_patch(d);
   ASSERT_TRUE(result.ok()) << result.error().code;
   EXPECT_EQ(result->edges_split, 1u);
@@ -243,8 +240,7 @@ TEST(Parameterize, StraightAngleNeedleStaysNearlyAffine) {
   // Interior vertex v(2, 2) moved onto its neighbours' edge v(1, 2)-v(2, 1): a zero-area face
   // with a straight angle (tan(pi / 2) would be infinite without the clamp).
   const VertexId v = grid_id(n, 2, 2);
-  g.disk.positions[v] =
-      (g.disk.positions[grid_id(n, 1, 2)] + g.disk.positions[grid_id(n, 2, 1)]) * 0.5;
+  g.disk.positions[v] = (g.disk.positions[grid_id(n, 1, 2)] + g.disk.positions[grid_id(n, 2, 1)]) * 0.5;
   g.bary[v] = {1.0 - 3.0 / n, 1.5 / n, 1.5 / n};
   auto result = parameterize_patch(g.disk);
   ASSERT_TRUE(result.ok()) << result.error().code;

@@ -73,8 +73,8 @@ TEST(PdePatch, RemainderMeetsTheSampledCurvesExactly) {
       EXPECT_LE(distance(fit->patch.position_uv(u, v), s), kRoundOff * diag) << u << " " << m;
       // Half-way between samples the linear interpolation of the remainder is not exact.
       const double vh = PdePatch::sample_angle(m, options.samples) + std::numbers::pi / options.samples;
-      worst_between = std::max(
-          worst_between, distance(fit->patch.position_uv(u, vh), sampler(pt::from_polar({u, vh}))));
+      worst_between =
+          std::max(worst_between, distance(fit->patch.position_uv(u, vh), sampler(pt::from_polar({u, vh}))));
     }
   }
   EXPECT_GT(worst_between, 1e3 * kRoundOff * diag);  // so the check above could fail
@@ -88,7 +88,9 @@ TEST(PdePatch, ReproducesASurfaceInsideTheSolutionSpace) {
   // one point) and g cubic: the DFT sees modes 0 and 1 only and the remainder is zero, so the fit
   // must equal this surface at every (u, v), not only on the curves.
   const double a = 0.7;
-  auto A = [&](double u) { return std::exp(a * (u - 1)) - std::exp(-a) * std::exp(-a * u) + 0.5 * u * std::exp(-a * u); };
+  auto A = [&](double u) {
+    return std::exp(a * (u - 1)) - std::exp(-a) * std::exp(-a * u) + 0.5 * u * std::exp(-a * u);
+  };
   auto g = [](double u) { return 0.2 - 0.4 * u + 0.9 * u * u - 0.3 * u * u * u; };
   auto surface = [&](const pt::Polar& q) {
     return Vec3{A(q.u) * std::cos(q.v), A(q.u) * std::sin(q.v), g(q.u)};
@@ -321,9 +323,10 @@ void for_each_grid_face(int level, const PdeSampler& sampler, Position&& positio
 template <class Position>
 int folded_faces(int level, const PdeSampler& sampler, Position&& position) {
   int folded = 0;
-  for_each_grid_face(level, sampler, position, [&](const std::array<Vec3, 3>& f, const std::array<Vec3, 3>& s) {
-    folded += dot(cross(f[1] - f[0], f[2] - f[0]), cross(s[1] - s[0], s[2] - s[0])) <= 0;
-  });
+  for_each_grid_face(level, sampler, position,
+                     [&](const std::array<Vec3, 3>& f, const std::array<Vec3, 3>& s) {
+                       folded += dot(cross(f[1] - f[0], f[2] - f[0]), cross(s[1] - s[0], s[2] - s[0])) <= 0;
+                     });
   return folded;
 }
 
@@ -332,13 +335,14 @@ int folded_faces(int level, const PdeSampler& sampler, Position&& position) {
 template <class Position>
 int guard_violations(int level, const PdeSampler& sampler, Position&& position, const PdePatchOptions& o) {
   int bad = 0;
-  for_each_grid_face(level, sampler, position, [&](const std::array<Vec3, 3>& f, const std::array<Vec3, 3>& s) {
-    const double q = triangle_quality(f[0], f[1], f[2]);
-    const double qs = triangle_quality(s[0], s[1], s[2]);
-    const bool thin = q < qs - 1e-9 && (q < o.guard_min_quality || q < o.guard_quality_ratio * qs);
-    const bool folded = dot(cross(f[1] - f[0], f[2] - f[0]), cross(s[1] - s[0], s[2] - s[0])) <= 0;
-    bad += thin || folded;
-  });
+  for_each_grid_face(
+      level, sampler, position, [&](const std::array<Vec3, 3>& f, const std::array<Vec3, 3>& s) {
+        const double q = triangle_quality(f[0], f[1], f[2]);
+        const double qs = triangle_quality(s[0], s[1], s[2]);
+        const bool thin = q < qs - 1e-9 && (q < o.guard_min_quality || q < o.guard_quality_ratio * qs);
+        const bool folded = dot(cross(f[1] - f[0], f[2] - f[0]), cross(s[1] - s[0], s[2] - s[0])) <= 0;
+        bad += thin || folded;
+      });
   return bad;
 }
 
@@ -496,7 +500,8 @@ TEST(PdePatchRealMesh, BunnyPatchesFitWithinBound) {
     const double diag = test::patch_diagonal(*disk);
     Vec3 patch_normal;
     for (const Triangle& t : disk->faces)
-      patch_normal += triangle_normal_unnormalized(disk->positions[t[0]], disk->positions[t[1]], disk->positions[t[2]]);
+      patch_normal +=
+          triangle_normal_unnormalized(disk->positions[t[0]], disk->positions[t[1]], disk->positions[t[2]]);
     double worst = 0, sum_sq = 0;
     int count = 0;
     const int g = 16;

@@ -39,7 +39,8 @@ Result<BakeRun> run_file(const std::string& path, PipelineOptions options) {
   context.on_level_ready = [&](const LevelArtifact&) {
     if (textures_seen == 0) level_before_textures = true;
   };
-  Result<PipelineResult> r = run_pipeline(PipelineInput{&run.input.mesh, &run.input.appearance}, options, context);
+  Result<PipelineResult> r =
+      run_pipeline(PipelineInput{&run.input.mesh, &run.input.appearance}, options, context);
   if (!r) return r.error();
   run.result = std::move(r.value());
   // Textures, when there are any, are announced before the first level.
@@ -57,7 +58,8 @@ fs::path write_files(const PipelineResult& result, const std::string& name) {
   fs::remove_all(dir);
   fs::create_directories(dir);
   auto put = [&](const std::string& file, const std::vector<std::uint8_t>& bytes) {
-    std::ofstream(dir / file, std::ios::binary).write(reinterpret_cast<const char*>(bytes.data()), bytes.size());
+    std::ofstream(dir / file, std::ios::binary)
+        .write(reinterpret_cast<const char*>(bytes.data()), bytes.size());
   };
   for (const LevelArtifact& l : result.levels) put(l.file, l.bytes);
   for (const SharedFile& t : result.textures) put(t.file, t.bytes);
@@ -117,7 +119,8 @@ TEST(PipelineBake, DuckLevelsCarryUvsAndTheBakedMaterial) {
     EXPECT_TRUE(a.warnings.empty()) << l.file << ": " << (a.warnings.empty() ? "" : a.warnings.front());
     ASSERT_EQ(a.attributes.uv0.size(), back->mesh.positions.size()) << l.file;
     for (const Vec2& uv : a.attributes.uv0) {
-      ASSERT_TRUE(uv.x >= 0 && uv.x <= 1 && uv.y >= 0 && uv.y <= 1) << l.file << " UV " << uv.x << "," << uv.y;
+      ASSERT_TRUE(uv.x >= 0 && uv.x <= 1 && uv.y >= 0 && uv.y <= 1)
+          << l.file << " UV " << uv.x << "," << uv.y;
     }
     EXPECT_EQ(a.attributes.tangents.size(), back->mesh.positions.size()) << l.file;
     EXPECT_EQ(back->mesh.face_count(), l.faces) << l.file;
@@ -215,7 +218,8 @@ TEST(PipelineBake, ManyChartsGrowTheAtlasInsteadOfFailing) {
   red.base_color_factor = {0.8, 0.1, 0.1, 1};
   blue.base_color_factor = {0.1, 0.1, 0.8, 1};
   app.materials = {red, blue};
-  for (std::size_t f = 0; f < sphere.face_count(); ++f) app.face_material.push_back(sphere.positions[sphere.faces[f][0]].z > 0);
+  for (std::size_t f = 0; f < sphere.face_count(); ++f)
+    app.face_material.push_back(sphere.positions[sphere.faces[f][0]].z > 0);
   ASSERT_TRUE(app.worth_baking());
   PipelineOptions o = small(1);
   o.base_faces = 2000;
@@ -228,7 +232,8 @@ TEST(PipelineBake, ManyChartsGrowTheAtlasInsteadOfFailing) {
   EXPECT_GT(bake.charts, 500u);
   EXPECT_GT(bake.texture_size, 256);
   bool said = false;
-  for (const std::string& w : bake.warnings) said = said || w.find("[texture_size_raised]") != std::string::npos;
+  for (const std::string& w : bake.warnings)
+    said = said || w.find("[texture_size_raised]") != std::string::npos;
   EXPECT_TRUE(said);
   EXPECT_FALSE(r->textures.empty());
 }

@@ -89,9 +89,9 @@ TEST(Pipeline, SampleTorusLevelsNestAndKeepTheTopology) {
   }
   // The report carries what the issues promise.
   const json& layout = r->report["layout"];
-  for (const char* key : {"patches", "paths", "geodesic_paths", "fallback_paths", "boundary_paths",
-                          "points_inserted", "non_disk_patches", "inverted_parameter_triangles",
-                          "area_relative_error", "seconds"}) {
+  for (const char* key :
+       {"patches", "paths", "geodesic_paths", "fallback_paths", "boundary_paths", "points_inserted",
+        "non_disk_patches", "inverted_parameter_triangles", "area_relative_error", "seconds"}) {
     EXPECT_TRUE(layout.contains(key)) << key;
   }
   EXPECT_EQ(layout["non_disk_patches"], 0);
@@ -159,7 +159,8 @@ TEST(Pipeline, ObjAndPlyLevelsAreTheGlbLevelsInTheSameOrder) {
       ASSERT_EQ(m.faces, reference.faces) << to_string(format) << " level " << k;
       // OBJ text holds the shortest decimal of each float32: it reads back to the same float.
       auto as_float = [](const Vec3& p) {
-        return std::array<float, 3>{static_cast<float>(p.x), static_cast<float>(p.y), static_cast<float>(p.z)};
+        return std::array<float, 3>{static_cast<float>(p.x), static_cast<float>(p.y),
+                                    static_cast<float>(p.z)};
       };
       for (std::size_t v = 0; v < m.vertex_count(); ++v) {
         ASSERT_EQ(as_float(m.positions[v]), as_float(reference.positions[v]))
@@ -169,7 +170,8 @@ TEST(Pipeline, ObjAndPlyLevelsAreTheGlbLevelsInTheSameOrder) {
       const std::string text(level.bytes.begin(), level.bytes.end());
       if (format == OutputFormat::obj) {
         std::size_t vn = 0;
-        for (std::size_t at = text.find("\nvn "); at != std::string::npos; at = text.find("\nvn ", at + 1)) ++vn;
+        for (std::size_t at = text.find("\nvn "); at != std::string::npos; at = text.find("\nvn ", at + 1))
+          ++vn;
         EXPECT_EQ(vn, m.vertex_count()) << "level " << k;
       } else {
         EXPECT_NE(text.find("property float nx\n"), std::string::npos) << "level " << k;
@@ -266,7 +268,8 @@ TEST(PipelineShared, LostPartIsBuiltAgainFromALargerBase) {
   const json& retries = r->report["decimation"]["retries"];
   ASSERT_GE(retries.size(), 1u);
   EXPECT_GT(retries[0]["backward_max_percent"].get<double>(), 5.0);
-  EXPECT_GT(r->report["decimation"]["base_faces"].get<std::size_t>(), retries[0]["base_faces"].get<std::size_t>());
+  EXPECT_GT(r->report["decimation"]["base_faces"].get<std::size_t>(),
+            retries[0]["base_faces"].get<std::size_t>());
   const json& finest = r->report["levels"].back();
   EXPECT_LT(finest["backward_max_percent"].get<double>(), 3.0);
   EXPECT_LT(finest["hausdorff_percent"].get<double>(), 3.0);
@@ -283,9 +286,9 @@ TEST(PipelineShared, EveryReferenceModelCompletesWithItsTopology) {
   for (const char* rel :
        {"original/torus/torus.obj", "original/3holes/3holes.off", "original/camelhead/camelhead.off",
         "original/fandisk/fandisk.obj", "original/rocker-arm/rocker-arm.obj",
-        "original/stanford-bunny/bunny.off", "original/cube/cube.obj",
-        "original/test-sphere/test_sphere.obj", "original/stanford-bunny/bun_zipper.ply",
-        "converted/bunny.draco.glb", "converted/camelhead.draco.glb"}) {
+        "original/stanford-bunny/bunny.off", "original/cube/cube.obj", "original/test-sphere/test_sphere.obj",
+        "original/stanford-bunny/bun_zipper.ply", "converted/bunny.draco.glb",
+        "converted/camelhead.draco.glb"}) {
     PDEMESH_SHARED_OR_SKIP(path, rel);
     const TriangleMesh raw = read_raw(path);
     PipelineOptions options;
@@ -334,8 +337,8 @@ TEST(PipelineShared, DirtyModelsCompleteOrFailWithACode) {
       expect_level_structure(*r, rel);  // the repaired input's topology, at every level
     } else {
       EXPECT_FALSE(r.error().code.empty()) << rel;
-      EXPECT_NE(r.error().kind, ErrorKind::internal) << rel << ": " << r.error().code << ": "
-                                                     << r.error().message;
+      EXPECT_NE(r.error().kind, ErrorKind::internal)
+          << rel << ": " << r.error().code << ": " << r.error().message;
     }
   }
 }

@@ -105,7 +105,8 @@ inline double point_triangle_distance(const Vec3& p, const Vec3& a, const Vec3& 
 inline double distance_to_patch(const Vec3& p, const PatchDisk& disk) {
   double best = 1e300;
   for (const Triangle& t : disk.faces)
-    best = std::min(best, point_triangle_distance(p, disk.positions[t[0]], disk.positions[t[1]], disk.positions[t[2]]));
+    best = std::min(
+        best, point_triangle_distance(p, disk.positions[t[0]], disk.positions[t[1]], disk.positions[t[2]]));
   return best;
 }
 

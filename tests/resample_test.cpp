@@ -3,10 +3,10 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
-#include <cmath>
 #include <atomic>
-#include <fstream>
+#include <cmath>
 #include <cstdint>
+#include <fstream>
 #include <set>
 #include <sstream>
 #include <stdexcept>
@@ -24,7 +24,8 @@ std::size_t expected_vertices(std::size_t v, std::size_t e, std::size_t f, int k
 std::size_t undirected_edge_count(const std::vector<Triangle>& faces) {
   std::set<std::pair<VertexId, VertexId>> edges;
   for (const Triangle& t : faces)
-    for (int s = 0; s < 3; ++s) edges.insert({std::min(t[s], t[(s + 1) % 3]), std::max(t[s], t[(s + 1) % 3])});
+    for (int s = 0; s < 3; ++s)
+      edges.insert({std::min(t[s], t[(s + 1) % 3]), std::max(t[s], t[(s + 1) % 3])});
   return edges.size();
 }
 
@@ -32,9 +33,11 @@ std::size_t undirected_edge_count(const std::vector<Triangle>& faces) {
 struct Topology {
   std::size_t vertices = 0, edges = 0, faces = 0;
   std::size_t boundary_edges = 0, boundary_loops = 0;
-  std::size_t non_manifold_edges = 0;  // > 2 faces
+  std::size_t non_manifold_edges = 0;     // > 2 faces
   std::size_t orientation_conflicts = 0;  // a directed edge used twice
-  long euler() const { return static_cast<long>(vertices) - static_cast<long>(edges) + static_cast<long>(faces); }
+  long euler() const {
+    return static_cast<long>(vertices) - static_cast<long>(edges) + static_cast<long>(faces);
+  }
 };
 
 Topology topology(const TriangleMesh& mesh) {
@@ -57,7 +60,8 @@ Topology topology(const TriangleMesh& mesh) {
     while (j < directed.size() && directed[j] == directed[i]) ++j;
     if (j - i > 1) ++t.orientation_conflicts;
     const auto a = static_cast<VertexId>(directed[i] >> 32), b = static_cast<VertexId>(directed[i]);
-    for (std::size_t k = i; k < j; ++k) undirected.push_back((std::uint64_t{std::min(a, b)} << 32) | std::max(a, b));
+    for (std::size_t k = i; k < j; ++k)
+      undirected.push_back((std::uint64_t{std::min(a, b)} << 32) | std::max(a, b));
     i = j;
   }
   std::sort(undirected.begin(), undirected.end());
@@ -123,12 +127,12 @@ BaseMesh octahedron() {
 BaseMesh icosahedron() {
   const double p = (1 + std::sqrt(5.0)) / 2;
   BaseMesh m;
-  m.positions = {{-1, p, 0}, {1, p, 0}, {-1, -p, 0}, {1, -p, 0}, {0, -1, p}, {0, 1, p},
-                 {0, -1, -p}, {0, 1, -p}, {p, 0, -1}, {p, 0, 1}, {-p, 0, -1}, {-p, 0, 1}};
+  m.positions = {{-1, p, 0},  {1, p, 0},  {-1, -p, 0}, {1, -p, 0}, {0, -1, p},  {0, 1, p},
+                 {0, -1, -p}, {0, 1, -p}, {p, 0, -1},  {p, 0, 1},  {-p, 0, -1}, {-p, 0, 1}};
   for (Vec3& v : m.positions) v = normalized(v);
-  m.faces = {{0, 11, 5}, {0, 5, 1},  {0, 1, 7},   {0, 7, 10}, {0, 10, 11}, {1, 5, 9}, {5, 11, 4},
+  m.faces = {{0, 11, 5},  {0, 5, 1},  {0, 1, 7},  {0, 7, 10}, {0, 10, 11}, {1, 5, 9}, {5, 11, 4},
              {11, 10, 2}, {10, 7, 6}, {7, 1, 8},  {3, 9, 4},  {3, 4, 2},   {3, 2, 6}, {3, 6, 8},
-             {3, 8, 9},  {4, 9, 5},  {2, 4, 11},  {6, 2, 10}, {8, 6, 7},   {9, 8, 1}};
+             {3, 8, 9},   {4, 9, 5},  {2, 4, 11}, {6, 2, 10}, {8, 6, 7},   {9, 8, 1}};
   return m;
 }
 
@@ -353,7 +357,8 @@ TEST(Resample, CancellationReturnsPromptly) {
 TEST(Resample, RejectsBadInput) {
   const BaseMesh oct = octahedron();
   const LevelEvaluator ev = sphere_evaluator(oct.positions, oct.faces);
-  auto code = [&](std::size_t n, const std::vector<Triangle>& faces, const LevelEvaluator& e, int levels = 2) {
+  auto code = [&](std::size_t n, const std::vector<Triangle>& faces, const LevelEvaluator& e,
+                  int levels = 2) {
     ResampleOptions o;
     o.levels = levels;
     auto r = resample_levels(n, faces, e, o);
@@ -476,7 +481,8 @@ struct WarpedFace {
 
 double min_quality(const TriangleMesh& m) {
   double q = 1;
-  for (const Triangle& t : m.faces) q = std::min(q, triangle_quality(m.positions[t[0]], m.positions[t[1]], m.positions[t[2]]));
+  for (const Triangle& t : m.faces)
+    q = std::min(q, triangle_quality(m.positions[t[0]], m.positions[t[1]], m.positions[t[2]]));
   return q;
 }
 
@@ -521,14 +527,17 @@ TEST(ResampleRelax, KeepsFrameNestingAndParameterOrientationAndRaisesMinQuality)
       std::array<std::array<double, 2>, 3> p{};
       for (int c = 0; c < 3; ++c) {
         const SurfacePoint& o = b->origins[t[c]];
-        if (o.kind == SurfacePoint::Kind::face) p[c] = {o.barycentric[0], o.barycentric[1]};
-        else if (o.kind == SurfacePoint::Kind::vertex) p[c] = {o.vertex == 0 ? 1.0 : 0.0, o.vertex == 1 ? 1.0 : 0.0};
+        if (o.kind == SurfacePoint::Kind::face)
+          p[c] = {o.barycentric[0], o.barycentric[1]};
+        else if (o.kind == SurfacePoint::Kind::vertex)
+          p[c] = {o.vertex == 0 ? 1.0 : 0.0, o.vertex == 1 ? 1.0 : 0.0};
         else {
           const auto w = edge_barycentric(faces[0], o.edge_a, o.edge_b, o.t);
           p[c] = {w[0], w[1]};
         }
       }
-      const double area = (p[1][0] - p[0][0]) * (p[2][1] - p[0][1]) - (p[1][1] - p[0][1]) * (p[2][0] - p[0][0]);
+      const double area =
+          (p[1][0] - p[0][0]) * (p[2][1] - p[0][1]) - (p[1][1] - p[0][1]) * (p[2][0] - p[0][0]);
       EXPECT_GT(area, 0);
     }
   // The warp leaves slivers at the finest levels; relaxation raises them and lets no level's

@@ -11,13 +11,13 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <httplib.h>
 #include <atomic>
 #include <chrono>
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
-#include <httplib.h>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <set>
@@ -79,8 +79,8 @@ class ServerProcess {
 
   bool start() {
     log_path_ = data_dir_.string() + ".log." + std::to_string(++starts_);
-    std::vector<std::string> args = {test_binary(), "--listen", "127.0.0.1:0", "--data",
-                                     data_dir_.string(), "--enable-test-hooks"};
+    std::vector<std::string> args = {test_binary(), "--listen",         "127.0.0.1:0",
+                                     "--data",      data_dir_.string(), "--enable-test-hooks"};
     args.insert(args.end(), extra_.begin(), extra_.end());
     std::vector<char*> argv;
     for (auto& a : args) argv.push_back(a.data());
@@ -388,8 +388,9 @@ TEST_F(ServerTest, FormatParameterServesObjAndPlyLevels) {
   const std::string cli = pdemesh::test::binary_dir() + "/pdemesh";
   if (!fs::exists(cli)) return;
   const fs::path out = root_ / "ply";
-  const std::string cmd = "PDEMESH_SERVER=" + s.url() + " '" + cli + "' submit '" + pdemesh::test::sample_model() +
-                          "' --levels 1 --format ply -o '" + out.string() + "' >/dev/null 2>&1";
+  const std::string cmd = "PDEMESH_SERVER=" + s.url() + " '" + cli + "' submit '" +
+                          pdemesh::test::sample_model() + "' --levels 1 --format ply -o '" + out.string() +
+                          "' >/dev/null 2>&1";
   ASSERT_EQ(std::system(cmd.c_str()), 0);
   for (int k = 0; k <= 1; ++k) {
     auto mesh = pdemesh::read_mesh_file((out / ("level_" + std::to_string(k) + ".ply")).string());
@@ -423,7 +424,8 @@ TEST_F(ServerTest, LevelsAreImmutableWithStrongEtagRangeAnd304) {
   EXPECT_EQ(part->status, 206);
   EXPECT_EQ(part->body, full->body.substr(10, 100));
   EXPECT_EQ(part->get_header_value("Content-Range"), "bytes 10-109/" + std::to_string(full->body.size()));
-  auto outside = c->Get(path.c_str(), httplib::Headers{{"Range", "bytes=" + std::to_string(full->body.size() + 10) + "-"}});
+  auto outside = c->Get(path.c_str(),
+                        httplib::Headers{{"Range", "bytes=" + std::to_string(full->body.size() + 10) + "-"}});
   ASSERT_TRUE(outside);
   EXPECT_EQ(outside->status, 416);
   auto missing = c->Get(("/v1/jobs/" + id + "/levels/7").c_str());
@@ -444,7 +446,8 @@ TEST_F(ServerTest, CliSubmitWaitStatusDownloadCancel) {
     const int rc = std::system(cmd.c_str());
     return WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
   };
-  ASSERT_EQ(run("submit '" + pdemesh::test::sample_model() + "' --levels 2 --wait -o '" + out.string() + "'"), 0)
+  ASSERT_EQ(run("submit '" + pdemesh::test::sample_model() + "' --levels 2 --wait -o '" + out.string() + "'"),
+            0)
       << read_bytes((root_ / "cli.log").string());
   std::string id = read_bytes(ids.string());
   while (!id.empty() && (id.back() == '\n' || id.back() == '\r')) id.pop_back();
@@ -476,12 +479,12 @@ TEST_F(ServerTest, CliSubmitWaitStatusDownloadCancel) {
   EXPECT_EQ(run("status not-an-id"), 2);
   EXPECT_EQ(run("status " + id + " --server http://127.0.0.1:1"), 3);
   auto c = s.client();
-  const Upload crash = post_model(*c, read_bytes(pdemesh::test::sample_model()), "levels=1", "model/gltf-binary",
-                                  {{"X-Pdemesh-Test-Hook", "crash"}});
+  const Upload crash = post_model(*c, read_bytes(pdemesh::test::sample_model()), "levels=1",
+                                  "model/gltf-binary", {{"X-Pdemesh-Test-Hook", "crash"}});
   ASSERT_EQ(crash.status, 202);
   EXPECT_EQ(run("wait " + job_id(crash)), 1);
-  const Upload slow = post_model(*c, read_bytes(pdemesh::test::sample_model()), "levels=1", "model/gltf-binary",
-                                 {{"X-Pdemesh-Test-Hook", "sleep=30000"}});
+  const Upload slow = post_model(*c, read_bytes(pdemesh::test::sample_model()), "levels=1",
+                                 "model/gltf-binary", {{"X-Pdemesh-Test-Hook", "sleep=30000"}});
   ASSERT_EQ(slow.status, 202);
   EXPECT_EQ(run("wait " + job_id(slow) + " --timeout 0.5"), 4);
   EXPECT_EQ(run("cancel " + job_id(slow)), 0);
@@ -581,7 +584,8 @@ TEST_F(ServerTest, RequestErrorsAreProblemsWithStableCodes) {
     EXPECT_EQ(u.content_type, "application/problem+json");
   }
   int status = 0;
-  EXPECT_EQ(get_json(*c, "/v1/jobs/0123456789abcdef0123456789abcdef", &status).value("code", ""), "job_not_found");
+  EXPECT_EQ(get_json(*c, "/v1/jobs/0123456789abcdef0123456789abcdef", &status).value("code", ""),
+            "job_not_found");
   EXPECT_EQ(status, 404);
   EXPECT_EQ(get_json(*c, "/v1/jobs/not-a-job-id", &status).value("code", ""), "job_not_found");
   EXPECT_EQ(status, 404);
@@ -601,7 +605,8 @@ TEST_F(ServerTest, OversizeGets413BeforeTheBodyIsReadAndChunkedOrEncodedUploadsA
   ASSERT_EQ(::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr), 0);
   const std::string head =
       "POST /v1/jobs?levels=1 HTTP/1.1\r\nHost: x\r\nContent-Type: model/gltf-binary\r\n"
-      "Content-Length: 50000000\r\n\r\n" + std::string(1024, 'x');
+      "Content-Length: 50000000\r\n\r\n" +
+      std::string(1024, 'x');
   ASSERT_EQ(::send(fd, head.data(), head.size(), 0), static_cast<ssize_t>(head.size()));
   timeval tv{10, 0};
   ::setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
@@ -692,8 +697,10 @@ TEST_F(ServerTest, CrashingOrHangingWorkerFailsTheJobWithAReasonAndServerLivesOn
   auto c = s.client();
   const pid_t pid = s.pid();
   const std::string torus = read_bytes(pdemesh::test::sample_model());
-  const Upload crash = post_model(*c, torus, "levels=1", "model/gltf-binary", {{"X-Pdemesh-Test-Hook", "crash"}});
-  const Upload hang = post_model(*c, torus, "levels=1", "model/gltf-binary", {{"X-Pdemesh-Test-Hook", "hang"}});
+  const Upload crash =
+      post_model(*c, torus, "levels=1", "model/gltf-binary", {{"X-Pdemesh-Test-Hook", "crash"}});
+  const Upload hang =
+      post_model(*c, torus, "levels=1", "model/gltf-binary", {{"X-Pdemesh-Test-Hook", "hang"}});
   ASSERT_EQ(crash.status, 202);
   ASSERT_EQ(hang.status, 202);
   const json cj = wait_terminal(*c, job_id(crash));
@@ -704,7 +711,8 @@ TEST_F(ServerTest, CrashingOrHangingWorkerFailsTheJobWithAReasonAndServerLivesOn
   EXPECT_EQ(hj.value("status", ""), "failed");
   EXPECT_EQ(hj["error"].value("code", ""), "job_timeout");
   // A decoder crash during validation refuses the upload instead.
-  const Upload vcrash = post_model(*c, torus, "levels=1", "model/gltf-binary", {{"X-Pdemesh-Test-Hook", "validate_crash"}});
+  const Upload vcrash =
+      post_model(*c, torus, "levels=1", "model/gltf-binary", {{"X-Pdemesh-Test-Hook", "validate_crash"}});
   EXPECT_EQ(vcrash.status, 422);
   EXPECT_EQ(vcrash.body.value("code", ""), "model_reader_crashed");
   EXPECT_TRUE(s.alive());
@@ -717,7 +725,9 @@ TEST_F(ServerTest, CrashingOrHangingWorkerFailsTheJobWithAReasonAndServerLivesOn
 bool worker_processes_of(const fs::path& data_dir) {
   for (const auto& e : fs::directory_iterator("/proc")) {
     const std::string cmdline = read_bytes((e.path() / "cmdline").string());
-    if (cmdline.find("--run-job") != std::string::npos && cmdline.find(data_dir.string()) != std::string::npos) return true;
+    if (cmdline.find("--run-job") != std::string::npos &&
+        cmdline.find(data_dir.string()) != std::string::npos)
+      return true;
   }
   return false;
 }
@@ -728,7 +738,8 @@ TEST_F(ServerTest, KillNineWithJobsRunningAndQueuedThenRestartFinishesEveryJob) 
   ServerProcess& s = start_server({"--workers", "1"});
   auto c = s.client();
   const std::string torus = read_bytes(pdemesh::test::sample_model());
-  const Upload a = post_model(*c, torus, "levels=1", "model/gltf-binary", {{"X-Pdemesh-Test-Hook", "sleep=1500"}});
+  const Upload a =
+      post_model(*c, torus, "levels=1", "model/gltf-binary", {{"X-Pdemesh-Test-Hook", "sleep=1500"}});
   const Upload b = post_model(*c, torus, "levels=1");
   const Upload q = post_model(*c, torus, "levels=1");
   ASSERT_EQ(a.status, 202);
@@ -738,7 +749,8 @@ TEST_F(ServerTest, KillNineWithJobsRunningAndQueuedThenRestartFinishesEveryJob) 
   s.kill9();
   // The worker dies with the server (PR_SET_PDEATHSIG): nobody writes into the store any more.
   const double deadline = now_s() + 5;
-  while (worker_processes_of(root_ / "data") && now_s() < deadline) std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  while (worker_processes_of(root_ / "data") && now_s() < deadline)
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
   EXPECT_FALSE(worker_processes_of(root_ / "data"));
 
   ASSERT_TRUE(s.start()) << s.log();
@@ -759,7 +771,8 @@ TEST_F(ServerTest, KillNineWithJobsRunningAndQueuedThenRestartFinishesEveryJob) 
   EXPECT_EQ(aj.value("attempts", 0), 2);
   for (const auto& e : fs::recursive_directory_iterator(root_ / "data")) {
     const std::string name = e.path().filename().string();
-    EXPECT_TRUE(name != "partial" && name != "result.tmp" && name.find(".tmp") == std::string::npos) << e.path();
+    EXPECT_TRUE(name != "partial" && name != "result.tmp" && name.find(".tmp") == std::string::npos)
+        << e.path();
   }
 }
 
@@ -840,10 +853,11 @@ TEST_F(ServerTest, TwentyConcurrentUploadsAreAllAcceptedOrRefusedAndNoneIsLostOr
     }
   }
   EXPECT_EQ(accepted + refused, kClients);
-  EXPECT_GE(accepted, 8);   // the queue holds 8, the worker takes one more
+  EXPECT_GE(accepted, 8);  // the queue holds 8, the worker takes one more
   EXPECT_LE(accepted, 9);
   const std::string metrics = c->Get("/metrics")->body;
-  EXPECT_NE(metrics.find("pdemesh_jobs_created_total " + std::to_string(accepted)), std::string::npos) << metrics;
+  EXPECT_NE(metrics.find("pdemesh_jobs_created_total " + std::to_string(accepted)), std::string::npos)
+      << metrics;
   for (const auto& id : ids) c->Delete(("/v1/jobs/" + id).c_str());
 }
 
@@ -865,7 +879,8 @@ TEST_F(ServerTest, IdempotencyKeyReplaysTheJobAndRefusesADifferentUpload) {
 TEST_F(ServerTest, BearerTokensIsolateJobsAndCorsFollowsTheAllowlist) {
   const fs::path tokens = root_ / "tokens.txt";
   std::ofstream(tokens) << "# two users\nalpha-token\nbeta-token\n";
-  ServerProcess& s = start_server({"--token-file", tokens.string(), "--cors-origin", "http://viewer.example"});
+  ServerProcess& s =
+      start_server({"--token-file", tokens.string(), "--cors-origin", "http://viewer.example"});
   auto anon = s.client();
   const Upload refused = post_model(*anon, tetra_obj(0), "levels=1", "application/octet-stream");
   EXPECT_EQ(refused.status, 401);
@@ -897,7 +912,7 @@ TEST_F(ServerTest, BearerTokensIsolateJobsAndCorsFollowsTheAllowlist) {
   ASSERT_TRUE(other);
   EXPECT_FALSE(other->has_header("Access-Control-Allow-Origin"));
   auto pre = anon->Options("/v1/jobs", httplib::Headers{{"Origin", "http://viewer.example"},
-                                                         {"Access-Control-Request-Method", "POST"}});
+                                                        {"Access-Control-Request-Method", "POST"}});
   ASSERT_TRUE(pre);
   EXPECT_EQ(pre->status, 204);
   EXPECT_NE(pre->get_header_value("Access-Control-Allow-Methods").find("POST"), std::string::npos);
@@ -907,7 +922,8 @@ TEST_F(ServerTest, BearerTokensIsolateJobsAndCorsFollowsTheAllowlist) {
 TEST_F(ServerTest, FinishedJobsExpireAfterTheConfiguredTime) {
   ServerProcess& s = start_server({"--result-ttl", "1"});
   auto c = s.client();
-  const Upload u = post_model(*c, tetra_obj(3), "levels=1", "application/octet-stream", {{"X-Pdemesh-Test-Hook", "crash"}});
+  const Upload u = post_model(*c, tetra_obj(3), "levels=1", "application/octet-stream",
+                              {{"X-Pdemesh-Test-Hook", "crash"}});
   ASSERT_EQ(u.status, 202);
   const json j = wait_terminal(*c, job_id(u));
   ASSERT_EQ(j.value("status", ""), "failed");
@@ -978,7 +994,8 @@ TEST_F(ServerTest, TexturesAreServedBesideTheLevelsListedInTheManifestAndKeptOve
   EXPECT_EQ(fetch(*c, "/v1/jobs/" + id + "/levels/level_1.glb", &status), by_number);
   EXPECT_EQ(status, 200);
   // The worker announced the texture before the first level, and the store keeps the list.
-  const json state = json::parse(read_bytes((root_ / "data" / "jobs" / id / "state.json").string()), nullptr, false);
+  const json state =
+      json::parse(read_bytes((root_ / "data" / "jobs" / id / "state.json").string()), nullptr, false);
   ASSERT_EQ(state["textures"].size(), 1u);
 
   // A restart reloads the finished job with its textures.
@@ -1035,7 +1052,8 @@ TEST_F(ServerTest, UnknownTextureNamesAndPathTraversalAre404ProblemsNeverAFile) 
   ServerProcess& s = start_server();
   auto c = s.client();
   const std::string torus = read_bytes(pdemesh::test::sample_model());
-  const Upload u = post_model(*c, torus, "levels=1", "model/gltf-binary", {{"X-Pdemesh-Test-Hook", "fake_texture"}});
+  const Upload u =
+      post_model(*c, torus, "levels=1", "model/gltf-binary", {{"X-Pdemesh-Test-Hook", "fake_texture"}});
   ASSERT_EQ(u.status, 202);
   const std::string id = job_id(u);
   ASSERT_EQ(wait_terminal(*c, id).value("status", ""), "succeeded");
@@ -1044,8 +1062,8 @@ TEST_F(ServerTest, UnknownTextureNamesAndPathTraversalAre404ProblemsNeverAFile) 
   const std::string job_spec = read_bytes((root_ / "data" / "jobs" / id / "job.json").string());
   // name -> code (empty: any 404 problem; the path does not even reach the route)
   const std::vector<std::pair<std::string, std::string>> cases = {
-      {"texture_orm.png", "texture_not_found"},          // a texture name the job does not have
-      {"texture_base_color.jpg", "texture_not_found"},   // the right role, the wrong type
+      {"texture_orm.png", "texture_not_found"},         // a texture name the job does not have
+      {"texture_base_color.jpg", "texture_not_found"},  // the right role, the wrong type
       {"texture_Base_color.png", "level_not_found"},
       {"%2e%2e", "level_not_found"},
       {"..", ""},
@@ -1084,8 +1102,8 @@ TEST_F(ServerTest, UnknownTextureNamesAndPathTraversalAre404ProblemsNeverAFile) 
   ASSERT_EQ(plain.status, 202);
   ASSERT_EQ(wait_terminal(*c, job_id(plain)).value("status", ""), "succeeded");
   int status = 0;
-  const json p = json::parse(fetch(*c, "/v1/jobs/" + job_id(plain) + "/levels/texture_base_color.png", &status),
-                             nullptr, false);
+  const json p = json::parse(
+      fetch(*c, "/v1/jobs/" + job_id(plain) + "/levels/texture_base_color.png", &status), nullptr, false);
   EXPECT_EQ(status, 404);
   EXPECT_EQ(p.value("code", ""), "texture_not_found");
   EXPECT_EQ(get_json(*c, "/v1/jobs/" + job_id(plain) + "/manifest")["textures"], json::array());
@@ -1096,7 +1114,8 @@ TEST_F(ServerTest, TheUploadIsKeptAndServedWithItsMediaType) {
   auto c = s.client();
   const std::string torus = read_bytes(pdemesh::test::sample_model());
   const std::string obj = tetra_obj(5);
-  const Upload g = post_model(*c, torus, "levels=1", "model/gltf-binary", {{"X-Pdemesh-Test-Hook", "sleep=30000"}});
+  const Upload g =
+      post_model(*c, torus, "levels=1", "model/gltf-binary", {{"X-Pdemesh-Test-Hook", "sleep=30000"}});
   const Upload o = post_model(*c, obj, "levels=1", "application/octet-stream");
   ASSERT_EQ(g.status, 202);
   ASSERT_EQ(o.status, 202);
@@ -1112,7 +1131,8 @@ TEST_F(ServerTest, TheUploadIsKeptAndServedWithItsMediaType) {
   EXPECT_EQ(part->body, "glTF");
   auto r = c->Get(("/v1/jobs/" + job_id(g) + "/input").c_str());
   ASSERT_TRUE(r);
-  fetch(*c, "/v1/jobs/" + job_id(g) + "/input", &status, nullptr, {{"If-None-Match", r->get_header_value("ETag")}});
+  fetch(*c, "/v1/jobs/" + job_id(g) + "/input", &status, nullptr,
+        {{"If-None-Match", r->get_header_value("ETag")}});
   EXPECT_EQ(status, 304);
   c->Delete(("/v1/jobs/" + job_id(g)).c_str());
   // Uploaded as application/octet-stream, served as what the reader found it to be.
@@ -1136,8 +1156,8 @@ TEST_F(ServerTest, CliDownloadFetchesTheTextures) {
   const std::string id = job_id(u);
   ASSERT_EQ(wait_terminal(*c, id).value("status", ""), "succeeded");
   const fs::path out = root_ / "out";
-  const std::string cmd = "PDEMESH_SERVER=" + s.url() + " '" + cli + "' download " + id + " -o '" + out.string() +
-                          "' 2>'" + (root_ / "cli.log").string() + "'";
+  const std::string cmd = "PDEMESH_SERVER=" + s.url() + " '" + cli + "' download " + id + " -o '" +
+                          out.string() + "' 2>'" + (root_ / "cli.log").string() + "'";
   const int rc = std::system(cmd.c_str());
   ASSERT_TRUE(WIFEXITED(rc) && WEXITSTATUS(rc) == 0) << read_bytes((root_ / "cli.log").string());
   EXPECT_EQ(read_bytes((out / "texture_base_color.png").string()),
@@ -1147,7 +1167,8 @@ TEST_F(ServerTest, CliDownloadFetchesTheTextures) {
             read_bytes((root_ / "data" / "jobs" / id / "result" / "manifest.json").string()));
   std::set<std::string> files, stored;
   for (const auto& e : fs::directory_iterator(out)) files.insert(e.path().filename().string());
-  for (const auto& e : fs::directory_iterator(root_ / "data" / "jobs" / id / "result")) stored.insert(e.path().filename().string());
+  for (const auto& e : fs::directory_iterator(root_ / "data" / "jobs" / id / "result"))
+    stored.insert(e.path().filename().string());
   EXPECT_EQ(files, stored);
 }
 

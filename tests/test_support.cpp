@@ -1,8 +1,8 @@
 #include "tests/test_support.h"
 
-#include <cstdlib>
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <filesystem>
 #include <functional>
 #include <limits>
@@ -28,7 +28,9 @@ std::string shared_data(const std::string& relative_path) {
   return std::filesystem::exists(p, ec) ? p.string() : std::string();
 }
 
-std::string sample_model() { return (std::filesystem::path(PDEMESH_SOURCE_DIR) / "tests/data/torus.glb").string(); }
+std::string sample_model() {
+  return (std::filesystem::path(PDEMESH_SOURCE_DIR) / "tests/data/torus.glb").string();
+}
 std::string source_dir() { return PDEMESH_SOURCE_DIR; }
 std::string binary_dir() { return PDEMESH_BINARY_DIR; }
 
@@ -56,11 +58,11 @@ std::vector<double> edge_graph_distances(const TriangleMesh& m, VertexId source)
 TriangleMesh icosphere(int levels) {
   const double t = (1.0 + std::sqrt(5.0)) / 2.0;
   TriangleMesh m;
-  m.positions = {{-1, t, 0}, {1, t, 0}, {-1, -t, 0}, {1, -t, 0}, {0, -1, t}, {0, 1, t},
-                 {0, -1, -t}, {0, 1, -t}, {t, 0, -1}, {t, 0, 1}, {-t, 0, -1}, {-t, 0, 1}};
-  m.faces = {{0, 11, 5}, {0, 5, 1}, {0, 1, 7}, {0, 7, 10}, {0, 10, 11}, {1, 5, 9}, {5, 11, 4},
-             {11, 10, 2}, {10, 7, 6}, {7, 1, 8}, {3, 9, 4}, {3, 4, 2}, {3, 2, 6}, {3, 6, 8},
-             {3, 8, 9}, {4, 9, 5}, {2, 4, 11}, {6, 2, 10}, {8, 6, 7}, {9, 8, 1}};
+  m.positions = {{-1, t, 0},  {1, t, 0},  {-1, -t, 0}, {1, -t, 0}, {0, -1, t},  {0, 1, t},
+                 {0, -1, -t}, {0, 1, -t}, {t, 0, -1},  {t, 0, 1},  {-t, 0, -1}, {-t, 0, 1}};
+  m.faces = {{0, 11, 5},  {0, 5, 1},  {0, 1, 7},  {0, 7, 10}, {0, 10, 11}, {1, 5, 9}, {5, 11, 4},
+             {11, 10, 2}, {10, 7, 6}, {7, 1, 8},  {3, 9, 4},  {3, 4, 2},   {3, 2, 6}, {3, 6, 8},
+             {3, 8, 9},   {4, 9, 5},  {2, 4, 11}, {6, 2, 10}, {8, 6, 7},   {9, 8, 1}};
   for (Vec3& p : m.positions) p = normalized(p);
   for (int l = 0; l < levels; ++l) {
     std::map<std::pair<VertexId, VertexId>, VertexId> mid;

@@ -33,7 +33,7 @@ std::vector<double> edge_graph_distances(const TriangleMesh& m, VertexId source)
 // Skips the current test with a clear message when a shared mesh is missing.
 #define PDEMESH_SHARED_OR_SKIP(var, relative_path)                                        \
   const std::string var = ::pdemesh::test::shared_data(relative_path);                    \
-  if (var.empty()) {                                                                       \
-    GTEST_SKIP() << "../shared/data/" << (relative_path)                                   \
+  if (var.empty()) {                                                                      \
+    GTEST_SKIP() << "../shared/data/" << (relative_path)                                  \
                  << " is absent (set PDEMESH_SHARED_DATA): skipping this real-mesh test"; \
   }
