@@ -156,6 +156,12 @@ if(PDEMESH_BUILD_TESTS)
   endforeach()
 endif()
 
+# The code format (.clang-format): the sources as committed must be formatted (scripts/format.sh).
+if(PDEMESH_BUILD_TESTS)
+  add_test(NAME format_check COMMAND bash ${CMAKE_SOURCE_DIR}/scripts/format.sh --check)
+  set_tests_properties(format_check PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)
+endif()
+
 # The appearance test encodes Draco meshes with attributes to read them back.
 if(TARGET appearance_io_test)
   target_link_libraries(appearance_io_test PRIVATE draco::draco)
