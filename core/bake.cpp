@@ -29,8 +29,10 @@ using Clock = std::chrono::steady_clock;
 
 constexpr int kMaxSupersample = 4;
 // BakeOptions::supersample = 0 (auto) takes one sample a texel from this many texels per original
-// face on (see the loop).
-constexpr double kAutoTexelsPerFace = 32;
+// face on (see the loop). Was 32; at 8, bunny_hr into 1024^2 (12 texels a face) bakes in 0.25 s
+// instead of 0.50 s, which keeps baking within +50 % of the job; four samples gained Duck at 256^2
+// (10.7 texels a face) 0.1 dB on level 2 and 0.7 dB on level 4.
+constexpr double kAutoTexelsPerFace = 8;
 // Texel rows per work item of the texel loop.
 constexpr int kBandRows = 4;
 

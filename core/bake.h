@@ -88,11 +88,11 @@ using BaseToOriginal = std::function<OriginalPoint(FaceId base_face, const std::
 
 struct BakeOptions {
   // Texel samples per axis (2 = 4 samples a texel): anti-aliasing. 0 = auto: 2 where the atlas has
-  // fewer than 32 texels per original face, else 1 (a texel then lies within one original
+  // fewer than 8 texels per original face, else 1 (a texel then lies within one original
   // triangle; the source textures are filtered at the texel's footprint either way). Changed from
   // a fixed 2: at 4096^2 (bunny_hr: 222 texels a face) 4 samples cost 4x and change nothing visible.
   int supersample = 0;
-  bool normal_maps = true;  // one tangent-space normal map per level (not for the finest, see below)
+  bool normal_maps = true;  // one tangent-space normal map per level (run_pipeline: every level)
   // A level whose faces are already this many times the original's needs no normal map: its own
   // geometry carries the shading (saves a map the size of the atlas for the finest level).
   double normal_map_face_ratio = 1.0;
