@@ -96,7 +96,7 @@ void ArgParser::job_options(wire::JobOptions* out) {
         c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
     }
     o.help = std::string(spec.doc) + " Default " + spec.default_value() +
-             (spec.type == wire::OptionType::integer ? ", " + spec.range_text() : std::string()) + ".";
+             (spec.type != wire::OptionType::choice ? ", " + spec.range_text() : std::string()) + ".";
     o.takes_value = true;
     const std::string name = spec.name;
     const std::string flag = spec.flag;

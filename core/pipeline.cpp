@@ -73,6 +73,15 @@ Status validate(const PipelineOptions& options) {
                       "position quantization bits must be between " + std::to_string(kMinQuantizationBits) +
                           " and " + std::to_string(kMaxQuantizationBits));
   }
+  const double tol = options.tolerance_percent;
+  if (!std::isfinite(tol) || (tol != 0 && (tol < kMinTolerancePercent || tol > kMaxTolerancePercent))) {
+    return make_error(ErrorKind::invalid_option, "invalid_tolerance",
+                      "tolerance must be 0 (off) or a percentage from 0.001 to 100");
+  }
+  if (tol > 0 && !options.compute_metrics) {
+    return make_error(ErrorKind::invalid_option, "tolerance_needs_metrics",
+                      "a tolerance needs the level metrics (they measure the distance it stops at)");
+  }
   const int size = options.appearance.texture_size;
   if (size != 0 && (size < kMinTextureSize || size > kMaxTextureSize || (size & (size - 1)) != 0)) {
     return make_error(ErrorKind::invalid_option, "invalid_texture_size",
@@ -734,7 +743,7 @@ void fill_distance(const LevelMetrics& m, const MetricsOptions& metrics_options,
 // meshes, and a level is handed out once both are done with it.
 Result<FinishedLevels> finish_levels(std::vector<TriangleMesh>& levels, const BakedLevels* baked,
                                      const PipelineOptions& options, const SurfaceDistance* reference,
-                                     const std::optional<LevelMetrics>& finest_metrics, int threads,
+                                     const std::vector<std::optional<LevelMetrics>>& measured, int threads,
                                      PipelineContext& context, Progress& progress) {
   const int count = static_cast<int>(levels.size());
   const int finest = count - 1;
@@ -743,7 +752,7 @@ Result<FinishedLevels> finish_levels(std::vector<TriangleMesh>& levels, const Ba
   out.reports.resize(count);
   for (int k = 0; k < count; ++k) {
     // The finest level's normals were set by the lost-part check when it ran.
-    if (!(k == finest && finest_metrics)) levels[k].normals = compute_vertex_normals(levels[k]);
+    if (levels[k].normals.size() != levels[k].positions.size()) levels[k].normals = compute_vertex_normals(levels[k]);
     LevelArtifact& a = out.artifacts[k];
     a.level = k;
     a.file = level_file_name(k, options.output.format);
@@ -819,8 +828,8 @@ Result<FinishedLevels> finish_levels(std::vector<TriangleMesh>& levels, const Ba
           pipeline_level_metrics_options(level_mesh.face_count(), k == finest, threads);
       // The surface fit puts every level point on the original (core/metrics.h).
       metrics_options.candidate_vertices_on_reference = options.fit == Fit::surface;
-      Result<LevelMetrics> m = k == finest && finest_metrics
-                                   ? Result<LevelMetrics>(*finest_metrics)
+      Result<LevelMetrics> m = k < static_cast<int>(measured.size()) && measured[k]
+                                   ? Result<LevelMetrics>(*measured[k])
                                    : reference->measure(level_mesh, metrics_options);
       out.metrics_seconds += seconds_since(tm);
       if (!m) return m.error();
@@ -920,6 +929,42 @@ Result<PipelineResult> run_pipeline(const PipelineInput& input, const PipelineOp
   metrics_seconds += checked->metrics_seconds;
   BuiltLevels& built = checked->built;
 
+  // Levels measured before finish (the lost-part check's finest, the tolerance's), reused there.
+  std::vector<std::optional<LevelMetrics>> measured(built.levels.levels.size());
+  if (checked->finest_metrics) measured.back() = std::move(checked->finest_metrics);
+  // Error-driven levels: measured coarse to fine until one is within the tolerance; the finer
+  // ones are dropped before anything is baked or handed out.
+  if (options.tolerance_percent > 0 && reference) {
+    progress.report("tolerance", 62);
+    const auto tm = Clock::now();
+    ToleranceReport& tr = report.tolerance.emplace();
+    tr.percent = options.tolerance_percent;
+    std::vector<TriangleMesh>& levels = built.levels.levels;
+    for (std::size_t k = 0; k < levels.size(); ++k) {
+      if (canceled(context)) return canceled_error();
+      if (!measured[k]) {
+        const bool finest = k + 1 == levels.size();
+        levels[k].normals = compute_vertex_normals(levels[k]);
+        MetricsOptions mo = pipeline_level_metrics_options(levels[k].face_count(), finest, threads);
+        mo.candidate_vertices_on_reference = options.fit == Fit::surface;
+        Result<LevelMetrics> m = reference->measure(levels[k], mo);
+        if (!m) return m.error();
+        measured[k] = std::move(m.value());
+      }
+      if (measured[k]->distance.hausdorff_percent <= tr.percent) {
+        tr.met_at_level = static_cast<int>(k);
+        break;
+      }
+    }
+    if (tr.met_at_level && static_cast<std::size_t>(*tr.met_at_level) + 1 < levels.size()) {
+      levels.resize(*tr.met_at_level + 1);
+      measured.resize(levels.size());
+      measured.back().reset();  // measured as a coarse level: the finest's figures (normals) differ
+    }
+    tr.finest_level = static_cast<int>(levels.size()) - 1;
+    metrics_seconds += seconds_since(tm);
+  }
+
   // Bake: the input's materials, textures and colours onto one atlas every level shares.
   std::optional<BakedLevels> baked;
   BakeReport& bake_report = report.bake;
@@ -961,7 +1006,7 @@ Result<PipelineResult> run_pipeline(const PipelineInput& input, const PipelineOp
   // Finish: every level encoded and measured, handed out coarse to fine.
   Result<FinishedLevels> finished =
       finish_levels(built.levels.levels, baked ? &*baked : nullptr, options,
-                    reference ? &*reference : nullptr, checked->finest_metrics, threads, context, progress);
+                    reference ? &*reference : nullptr, measured, threads, context, progress);
   if (!finished) return finished.error();
   report.stages.push_back({"metrics", metrics_seconds + finished->metrics_seconds});
   report.stages.push_back({"encode", finished->encode_seconds});
@@ -976,6 +1021,7 @@ Result<PipelineResult> run_pipeline(const PipelineInput& input, const PipelineOp
                     to_string(options.output.glb.compression),
                     to_string(options.appearance.textures),
                     options.appearance.texture_size,
+                    options.tolerance_percent,
                     threads,
                     decimation.flip_between_levels && decimation.move_within_trees};
   const DecimateResult& d = built.decimated;
@@ -1003,6 +1049,9 @@ Result<PipelineResult> run_pipeline(const PipelineInput& input, const PipelineOp
   report.resample = {built.relax_iterations, built.levels.relax_moves, built.levels.relax_refused,
                      built.levels.evaluations};
   report.levels = std::move(finished->reports);
+  if (report.tolerance && !report.levels.empty() && report.levels.back().distance) {
+    report.tolerance->finest_hausdorff_percent = report.levels.back().distance->hausdorff_percent;
+  }
   report.seconds = seconds_since(t_start);
   progress.report("done", 100);
   return result;

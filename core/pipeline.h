@@ -54,6 +54,10 @@ std::optional<TextureMode> texture_mode_from_string(std::string_view name);
 inline constexpr int kMinTextureSize = 64;
 inline constexpr int kMaxTextureSize = 4096;
 
+// Error-driven levels (issue 20): a tolerance in percent of the bounding-box diagonal; 0 = off.
+inline constexpr double kMinTolerancePercent = 0.001;
+inline constexpr double kMaxTolerancePercent = 100;
+
 struct AppearanceOptions {
   TextureMode textures = TextureMode::automatic;
   // Atlas width = height in texels (a power of two, kMinTextureSize..kMaxTextureSize); 0 = chosen
@@ -84,10 +88,16 @@ struct PipelineOptions {
   std::size_t geodesic_face_limit = 250000;
   PdePatchOptions pde;
   AppearanceOptions appearance;
+  // > 0: the levels stop at the first whose two-sided Hausdorff distance to the cleaned input is at
+  // most this percentage of its bounding-box diagonal; `levels` is then the most written. The
+  // distance is the pipeline's own estimate (core/metrics.h: within 0.05 % of a 1M-sample
+  // figure), so it needs compute_metrics. 0 = every level up to `levels`.
+  double tolerance_percent = 0;
 };
 
 // Refuses what the pipeline cannot run (invalid_option: invalid_levels, invalid_base_faces,
-// invalid_threads, invalid_quantization, invalid_texture_size), before any work.
+// invalid_threads, invalid_quantization, invalid_texture_size, invalid_tolerance,
+// tolerance_needs_metrics), before any work.
 Status validate(const PipelineOptions& options);
 
 // One finished level, as it will be served and written to OUTDIR/<file>.

@@ -108,6 +108,15 @@ json bake_json(const BakeReport& b) {
           {"seconds", b.seconds}};
 }
 
+json tolerance_json(const std::optional<ToleranceReport>& t) {
+  if (!t) return nullptr;
+  return {{"percent", t->percent},
+          {"met", t->met_at_level.has_value()},
+          {"met_at_level", t->met_at_level ? json(*t->met_at_level) : json(nullptr)},
+          {"finest_level", t->finest_level},
+          {"finest_hausdorff_percent", t->finest_hausdorff_percent}};
+}
+
 json pde_json(const std::optional<PdeReport>& pde) {
   if (!pde) return nullptr;
   const PdeReport& p = *pde;
@@ -170,6 +179,7 @@ std::string PipelineReport::to_json() const {
                    {"compression", options.compression},
                    {"textures", options.textures},
                    {"texture_size", options.texture_size},
+                   {"tolerance", options.tolerance},
                    {"threads", options.threads},
                    {"improve_base", options.improve_base}}},
                  {"stages", stages_json(stages)},
@@ -177,6 +187,7 @@ std::string PipelineReport::to_json() const {
                  {"layout", layout_json(layout)},
                  {"pde", pde_json(pde)},
                  {"bake", bake_json(bake)},
+                 {"tolerance", tolerance_json(tolerance)},
                  {"resample",
                   {{"relax_iterations", resample.relax_iterations},
                    {"relax_moves", resample.relax_moves},

@@ -144,6 +144,14 @@ struct BakeReport {
   double seconds = 0;                 // atlas + textured levels + bake + image encoding
 };
 
+// Error-driven levels (PipelineOptions::tolerance_percent).
+struct ToleranceReport {
+  double percent = 0;
+  std::optional<int> met_at_level;  // the first level within the tolerance; nullopt: none up to `levels`
+  int finest_level = 0;             // the finest level written
+  double finest_hausdorff_percent = 0;
+};
+
 struct OptionsReport {
   int levels = 0;
   int base_faces = 0;
@@ -152,6 +160,7 @@ struct OptionsReport {
   std::string compression;
   std::string textures;
   int texture_size = 0;  // as given: 0 = automatic (BakeReport::texture_size says what ran)
+  double tolerance = 0;  // percent; 0 = off
   int threads = 0;
   bool improve_base = false;
 };
@@ -165,6 +174,7 @@ struct PipelineReport {
   std::optional<PdeReport> pde;  // fit = pde only (null otherwise)
   ResampleReport resample;
   BakeReport bake;
+  std::optional<ToleranceReport> tolerance;  // null without a tolerance
   std::vector<LevelReport> levels;
   double seconds = 0;
 

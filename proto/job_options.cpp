@@ -1,12 +1,36 @@
 #include "proto/job_options.h"
 
 #include <charconv>
+#include <cstdlib>
 #include <nlohmann/json.hpp>
 
 namespace pdemesh::wire {
 namespace {
 
 using nlohmann::json;
+
+// The shortest text that reads back as the same double ("0.25", "1", "0.001").
+std::string number_text(double v) {
+  char buf[32];
+  const auto r = std::to_chars(buf, buf + sizeof buf, v);
+  return std::string(buf, r.ptr);
+}
+
+// Plain decimal text: digits with at most one '.', 1 to 12 characters; no sign, exponent or spaces.
+std::optional<double> parse_plain_number(std::string_view text) {
+  if (text.empty() || text.size() > 12) return std::nullopt;
+  int dots = 0, digits = 0;
+  for (char c : text) {
+    if (c == '.') ++dots;
+    else if (c >= '0' && c <= '9') ++digits;
+    else return std::nullopt;
+  }
+  if (dots > 1 || digits == 0) return std::nullopt;
+  double v = 0;
+  const auto r = std::from_chars(text.data(), text.data() + text.size(), v);
+  if (r.ec != std::errc() || r.ptr != text.data() + text.size()) return std::nullopt;
+  return v;
+}
 
 int to_int(const std::string& text) {
   int v = 0;
@@ -120,6 +144,13 @@ const std::vector<OptionSpec>& table() {
        "glb",
        [](PipelineOptions& o, const std::string& v) { o.appearance.texture_size = to_int(v); },
        [](const PipelineOptions& o) { return std::to_string(o.appearance.texture_size); }},
+      {"tolerance", "--tolerance", OptionType::number, 0, 0, 0, {}, false, "percent",
+       "Stop at the first level whose two-sided Hausdorff distance to the input is at most this "
+       "percentage of the bounding-box diagonal (levels is then the most it writes); 0 = off.",
+       "invalid_tolerance", nullptr,
+       [](PipelineOptions& o, const std::string& v) { o.tolerance_percent = std::strtod(v.c_str(), nullptr); },
+       [](const PipelineOptions& o) { return number_text(o.tolerance_percent); }, kMinTolerancePercent,
+       kMaxTolerancePercent},
   };
   return kTable;
 }
@@ -138,6 +169,7 @@ std::string OptionSpec::range_text() const {
     for (const std::string& c : choices) s += (s.empty() ? "" : "|") + c;
     return s;
   }
+  if (type == OptionType::number) return "0 (off) or " + number_text(number_minimum) + ".." + number_text(number_maximum);
   std::string s = std::to_string(minimum) + ".." + std::to_string(maximum);
   if (power_of_two) s = "a power of two in " + s;
   if (automatic) s = std::to_string(*automatic) + " (automatic) or " + s;
@@ -150,6 +182,13 @@ Result<std::string> OptionSpec::parse(std::string_view text) const {
       if (text == c) return c;
     }
     return option_error(*this, "must be one of " + range_text());
+  }
+  if (type == OptionType::number) {
+    const std::optional<double> v = parse_plain_number(text);
+    if (!v || !(*v == 0 || (*v >= number_minimum && *v <= number_maximum))) {
+      return option_error(*this, "must be a decimal number, " + range_text());
+    }
+    return number_text(*v);
   }
   const std::optional<int> v = parse_decimal(text);
   const bool in_range = v && *v >= minimum && *v <= maximum && (!power_of_two || (*v & (*v - 1)) == 0);
@@ -180,12 +219,17 @@ std::string job_option_table_json() {
   for (const OptionSpec& s : table()) {
     json o = {{"name", s.name},
               {"flag", s.flag},
-              {"type", s.type == OptionType::integer ? "integer" : "string"},
+              {"type", s.type == OptionType::integer ? "integer" : (s.type == OptionType::number ? "number" : "string")},
               {"unit", s.unit},
               {"description", s.doc},
               {"error_code", s.error_code},
               {"only_with_format", s.only_with_format ? json(s.only_with_format) : json(nullptr)}};
-    if (s.type == OptionType::integer) {
+    if (s.type == OptionType::number) {
+      o["default"] = std::strtod(s.default_value().c_str(), nullptr);
+      o["minimum"] = s.number_minimum;
+      o["maximum"] = s.number_maximum;
+      o["automatic"] = 0;
+    } else if (s.type == OptionType::integer) {
       o["default"] = to_int(s.default_value());
       o["minimum"] = s.minimum;
       o["maximum"] = s.maximum;
@@ -256,6 +300,8 @@ std::string JobOptions::to_json() const {
   for (const OptionSpec& s : table()) {
     if (s.type == OptionType::integer)
       j[s.name] = integer(s.name);
+    else if (s.type == OptionType::number)
+      j[s.name] = std::strtod(value(s.name).c_str(), nullptr);
     else
       j[s.name] = value(s.name);
   }
@@ -291,6 +337,8 @@ Result<JobOptions> job_options_from_json(std::string_view json_object) {
     std::string text;
     if (v.is_number_integer())
       text = std::to_string(v.get<long long>());
+    else if (v.is_number_float())
+      text = number_text(v.get<double>());
     else if (v.is_string())
       text = v.get<std::string>();
     else

@@ -21,7 +21,7 @@
 
 namespace pdemesh::wire {
 
-enum class OptionType { integer, choice };
+enum class OptionType { integer, choice, number };
 
 struct OptionSpec {
   const char* name;  // query parameter and JSON key, snake_case
@@ -42,6 +42,10 @@ struct OptionSpec {
   const char* only_with_format;
   void (*apply)(PipelineOptions& options, const std::string& value);
   std::string (*read)(const PipelineOptions& options);  // the value PipelineOptions holds, as text
+  // number: the accepted range, inclusive (decimal text such as "0.25", no sign or exponent);
+  // `automatic` (0) is the one more value, meaning off (tolerance).
+  double number_minimum = 0;
+  double number_maximum = 0;
 
   std::string default_value() const;  // read(PipelineOptions{})
   // The value text if it is acceptable, else the option's error (invalid_option, error_code).

@@ -86,6 +86,14 @@ paths:
             anyOf:
               - {type: integer, const: 0}
               - {type: integer, enum: [64, 128, 256, 512, 1024, 2048, 4096]}
+        - name: tolerance
+          in: query
+          description: "Stop at the first level whose two-sided Hausdorff distance to the input is at most this percentage of the bounding-box diagonal (levels is then the most it writes); 0 = off. Decimal text such as 0.25 (no sign or exponent). The report's tolerance object says which level met it, or that none up to levels did."
+          schema:
+            default: 0
+            anyOf:
+              - {type: number, const: 0}
+              - {type: number, minimum: 0.001, maximum: 100}
         - name: Idempotency-Key
           in: header
           description: 1 to 200 visible ASCII characters; makes retrying an upload safe.
@@ -123,7 +131,7 @@ paths:
             application/json:
               schema: {$ref: '#/components/schemas/Job'}
         '400':
-          description: 'A bad query parameter or header: invalid_levels, invalid_base_faces, invalid_fit, invalid_format, invalid_compression, invalid_quantization, invalid_textures, invalid_texture_size, unknown_parameter, duplicate_parameter, option_not_applicable (a glb-only option with another format), invalid_idempotency_key, bad_content_length, upload_incomplete. The options, their defaults and ranges are also served by GET /v1/options.'
+          description: 'A bad query parameter or header: invalid_levels, invalid_base_faces, invalid_fit, invalid_format, invalid_compression, invalid_quantization, invalid_textures, invalid_texture_size, invalid_tolerance, unknown_parameter, duplicate_parameter, option_not_applicable (a glb-only option with another format), invalid_idempotency_key, bad_content_length, upload_incomplete. The options, their defaults and ranges are also served by GET /v1/options.'
           content:
             application/problem+json:
               schema: {$ref: '#/components/schemas/Problem'}
@@ -557,7 +565,7 @@ components:
       type: object
       additionalProperties: false
       description: Every job option with the value the job runs with (given or default).
-      required: [levels, base_faces, fit, format, compression, quantization, textures, texture_size]
+      required: [levels, base_faces, fit, format, compression, quantization, textures, texture_size, tolerance]
       properties:
         levels: {type: integer, minimum: 0, maximum: 8}
         base_faces:
@@ -573,6 +581,10 @@ components:
           anyOf:
             - {type: integer, const: 0}
             - {type: integer, enum: [64, 128, 256, 512, 1024, 2048, 4096]}
+        tolerance:
+          anyOf:
+            - {type: number, const: 0}
+            - {type: number, minimum: 0.001, maximum: 100}
     OptionTable:
       type: object
       additionalProperties: false
@@ -587,10 +599,10 @@ components:
             properties:
               name: {type: string, description: 'Query parameter and JSON key.'}
               flag: {type: string, description: 'The CLI flag (pdemesh remesh / submit).'}
-              type: {type: string, enum: [integer, string]}
-              default: {type: [integer, string]}
-              minimum: {type: integer}
-              maximum: {type: integer}
+              type: {type: string, enum: [integer, number, string]}
+              default: {type: [number, string]}
+              minimum: {type: number}
+              maximum: {type: number}
               automatic: {type: [integer, 'null'], description: 'A value outside minimum..maximum that means chosen from the input.'}
               power_of_two: {type: boolean, description: 'Integer options: only powers of two in minimum..maximum are accepted.'}
               choices: {type: array, items: {type: string}}

@@ -117,6 +117,19 @@ TEST(JobOptions, QueryParsingRefusesWhatCoreWouldRefuse) {
   ASSERT_TRUE(sized->to_pipeline_options().ok());
   EXPECT_EQ(sized->to_pipeline_options()->appearance.texture_size, 2048);
   EXPECT_EQ(sized->to_pipeline_options()->appearance.textures, TextureMode::none);
+  // Error-driven levels (issue 20): a plain decimal percentage, 0 = off.
+  for (const char* ok : {"0", "0.25", "1", "100", "0.001", "2.50"}) EXPECT_EQ(code_of({{"tolerance", ok}}), "ok") << ok;
+  for (const char* bad : {"-1", "1e-1", "101", "0.0001", " 0.2", "0.2.1", ".", "nan", "inf", "+1", "0x1"}) {
+    EXPECT_EQ(code_of({{"tolerance", bad}}), "invalid_tolerance") << bad;
+  }
+  Result<JobOptions> tol = parse_job_options({{"tolerance", "2.50"}});
+  ASSERT_TRUE(tol.ok());
+  EXPECT_EQ(tol->value("tolerance"), "2.5");  // one spelling per value (idempotency compares them)
+  ASSERT_TRUE(tol->to_pipeline_options().ok());
+  EXPECT_DOUBLE_EQ(tol->to_pipeline_options()->tolerance_percent, 2.5);
+  Result<JobOptions> back = job_options_from_json(tol->to_json());
+  ASSERT_TRUE(back.ok()) << back.error().code;
+  EXPECT_TRUE(*back == *tol);
 }
 
 TEST(JobOptions, StoredOptionsRoundTripAndOldRecordsTakeDefaults) {
@@ -152,6 +165,8 @@ TEST(JobOptions, TableJsonListsEveryOptionWithItsDefault) {
     EXPECT_EQ(find_job_option_by_flag(o["flag"].get<std::string>()), s);
     if (s->type == OptionType::integer)
       EXPECT_EQ(std::to_string(o["default"].get<int>()), s->default_value());
+    else if (s->type == OptionType::number)
+      EXPECT_EQ(o["default"].get<double>(), std::stod(s->default_value()));
     else
       EXPECT_EQ(o["default"].get<std::string>(), s->default_value());
   }

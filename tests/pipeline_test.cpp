@@ -202,6 +202,61 @@ TEST(Pipeline, RejectsBadOptionsWithStableCodes) {
   EXPECT_EQ(r.error().kind, ErrorKind::invalid_option);
 }
 
+// Error-driven levels (issue 20): the levels stop at the first within the tolerance.
+TEST(Pipeline, ToleranceStopsAtTheFirstLevelWithinIt) {
+  const TriangleMesh raw = read_raw(test::sample_model());
+  PipelineOptions options;
+  options.levels = 4;
+  PipelineContext context;
+  Result<PipelineResult> all = run_pipeline(raw, options, context);
+  ASSERT_TRUE(all.ok()) << all.error().code;
+  EXPECT_FALSE(all->report.tolerance.has_value());
+  std::vector<double> hausdorff;
+  for (const LevelReport& l : all->report.levels) hausdorff.push_back(l.distance->hausdorff_percent);
+  ASSERT_EQ(hausdorff.size(), 5u);
+  // A tolerance between levels 1 and 2's distances: levels 0-2 are written, and the figures are the
+  // same as without a tolerance (same levels, same samples).
+  ASSERT_GT(hausdorff[1], hausdorff[2]);
+  options.tolerance_percent = 0.5 * (hausdorff[1] + hausdorff[2]);
+  std::vector<int> handed_out;
+  context.on_level_ready = [&](const LevelArtifact& a) { handed_out.push_back(a.level); };
+  Result<PipelineResult> r = run_pipeline(raw, options, context);
+  ASSERT_TRUE(r.ok()) << r.error().code;
+  ASSERT_TRUE(r->report.tolerance.has_value());
+  const ToleranceReport& t = *r->report.tolerance;
+  ASSERT_TRUE(t.met_at_level.has_value());
+  EXPECT_EQ(*t.met_at_level, 2);
+  EXPECT_EQ(t.finest_level, 2);
+  EXPECT_EQ(r->levels.size(), 3u);
+  EXPECT_EQ(handed_out, (std::vector<int>{0, 1, 2}));
+  for (int k = 0; k < 3; ++k) {
+    EXPECT_EQ(r->levels[k].bytes, all->levels[k].bytes) << k;
+    EXPECT_DOUBLE_EQ(r->report.levels[k].distance->hausdorff_percent, hausdorff[k]) << k;
+  }
+  EXPECT_LE(t.finest_hausdorff_percent, options.tolerance_percent);
+  const nlohmann::json j = nlohmann::json::parse(r->report.to_json());
+  EXPECT_EQ(j["tolerance"]["met_at_level"], 2);
+  EXPECT_EQ(j["options"]["tolerance"], options.tolerance_percent);
+  // Out of reach: every level, and the report says it was not met.
+  options.tolerance_percent = 0.001;
+  handed_out.clear();
+  r = run_pipeline(raw, options, context);
+  ASSERT_TRUE(r.ok()) << r.error().code;
+  EXPECT_FALSE(r->report.tolerance->met_at_level.has_value());
+  EXPECT_EQ(r->levels.size(), 5u);
+  EXPECT_EQ(handed_out.size(), 5u);
+  // A tolerance needs the metrics; bad values are refused before the run.
+  options.compute_metrics = false;
+  r = run_pipeline(raw, options, context);
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.error().code, "tolerance_needs_metrics");
+  options.compute_metrics = true;
+  options.tolerance_percent = -1;
+  r = run_pipeline(raw, options, context);
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.error().code, "invalid_tolerance");
+}
+
 TEST(Pipeline, CancellationMidRunReturnsPromptly) {
   const TriangleMesh raw = read_raw(test::sample_model());
   PipelineOptions options;

@@ -46,13 +46,13 @@ const same = (a, b) => JSON.stringify(a) === JSON.stringify(b);
 // The accepted values of one option as a JSON-schema fragment, as the table says them.
 function expectedRange(o) {
   if (o.type === 'string') return { type: 'string', enum: o.choices };
-  let range = { type: 'integer', minimum: o.minimum, maximum: o.maximum };
+  let range = { type: o.type, minimum: o.minimum, maximum: o.maximum };
   if (o.power_of_two) {
     const powers = [];
     for (let v = 1; v <= o.maximum; v *= 2) if (v >= o.minimum) powers.push(v);
     range = { type: 'integer', enum: powers };
   }
-  return o.automatic === null ? range : { anyOf: [{ type: 'integer', const: o.automatic }, range] };
+  return o.automatic === null ? range : { anyOf: [{ type: o.type, const: o.automatic }, range] };
 }
 function rangeOf(s) {
   const { default: _d, description: _x, ...rest } = s;
