@@ -113,13 +113,16 @@ int cmd_remesh(int argc, char** argv) {
     }
     if (const std::optional<ToleranceReport>& t = result->report.tolerance) {
       if (t->met_at_level) {
-        std::fprintf(stderr, "pdemesh: tolerance %g %% met at level %d (Hausdorff %.4f %%): finer levels not written\n",
-                     t->percent, *t->met_at_level, t->finest_hausdorff_percent);
+        std::fprintf(
+            stderr,
+            "pdemesh: tolerance %g %% met at level %d (Hausdorff %.4f %%): finer levels not written\n",
+            t->percent, *t->met_at_level, t->finest_hausdorff_percent);
       } else {
-        std::fprintf(stderr,
-                     "pdemesh: note: no level up to --levels %d is within the tolerance %g %%: the finest, level "
-                     "%d, is at %.4f %% (report.json: tolerance)\n",
-                     t->finest_level, t->percent, t->finest_level, t->finest_hausdorff_percent);
+        std::fprintf(
+            stderr,
+            "pdemesh: note: no level up to --levels %d is within the tolerance %g %%: the finest, level "
+            "%d, is at %.4f %% (report.json: tolerance)\n",
+            t->finest_level, t->percent, t->finest_level, t->finest_hausdorff_percent);
       }
     }
     std::fprintf(stderr, "pdemesh: wrote %zu levels, manifest.json and report.json to %s\n",

@@ -752,7 +752,8 @@ Result<FinishedLevels> finish_levels(std::vector<TriangleMesh>& levels, const Ba
   out.reports.resize(count);
   for (int k = 0; k < count; ++k) {
     // The finest level's normals were set by the lost-part check when it ran.
-    if (levels[k].normals.size() != levels[k].positions.size()) levels[k].normals = compute_vertex_normals(levels[k]);
+    if (levels[k].normals.size() != levels[k].positions.size())
+      levels[k].normals = compute_vertex_normals(levels[k]);
     LevelArtifact& a = out.artifacts[k];
     a.level = k;
     a.file = level_file_name(k, options.output.format);

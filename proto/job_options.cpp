@@ -21,9 +21,12 @@ std::optional<double> parse_plain_number(std::string_view text) {
   if (text.empty() || text.size() > 12) return std::nullopt;
   int dots = 0, digits = 0;
   for (char c : text) {
-    if (c == '.') ++dots;
-    else if (c >= '0' && c <= '9') ++digits;
-    else return std::nullopt;
+    if (c == '.')
+      ++dots;
+    else if (c >= '0' && c <= '9')
+      ++digits;
+    else
+      return std::nullopt;
   }
   if (dots > 1 || digits == 0) return std::nullopt;
   double v = 0;
@@ -144,12 +147,24 @@ const std::vector<OptionSpec>& table() {
        "glb",
        [](PipelineOptions& o, const std::string& v) { o.appearance.texture_size = to_int(v); },
        [](const PipelineOptions& o) { return std::to_string(o.appearance.texture_size); }},
-      {"tolerance", "--tolerance", OptionType::number, 0, 0, 0, {}, false, "percent",
+      {"tolerance",
+       "--tolerance",
+       OptionType::number,
+       0,
+       0,
+       0,
+       {},
+       false,
+       "percent",
        "Stop at the first level whose two-sided Hausdorff distance to the input is at most this "
        "percentage of the bounding-box diagonal (levels is then the most it writes); 0 = off.",
-       "invalid_tolerance", nullptr,
-       [](PipelineOptions& o, const std::string& v) { o.tolerance_percent = std::strtod(v.c_str(), nullptr); },
-       [](const PipelineOptions& o) { return number_text(o.tolerance_percent); }, kMinTolerancePercent,
+       "invalid_tolerance",
+       nullptr,
+       [](PipelineOptions& o, const std::string& v) {
+         o.tolerance_percent = std::strtod(v.c_str(), nullptr);
+       },
+       [](const PipelineOptions& o) { return number_text(o.tolerance_percent); },
+       kMinTolerancePercent,
        kMaxTolerancePercent},
   };
   return kTable;
@@ -169,7 +184,8 @@ std::string OptionSpec::range_text() const {
     for (const std::string& c : choices) s += (s.empty() ? "" : "|") + c;
     return s;
   }
-  if (type == OptionType::number) return "0 (off) or " + number_text(number_minimum) + ".." + number_text(number_maximum);
+  if (type == OptionType::number)
+    return "0 (off) or " + number_text(number_minimum) + ".." + number_text(number_maximum);
   std::string s = std::to_string(minimum) + ".." + std::to_string(maximum);
   if (power_of_two) s = "a power of two in " + s;
   if (automatic) s = std::to_string(*automatic) + " (automatic) or " + s;
@@ -219,7 +235,8 @@ std::string job_option_table_json() {
   for (const OptionSpec& s : table()) {
     json o = {{"name", s.name},
               {"flag", s.flag},
-              {"type", s.type == OptionType::integer ? "integer" : (s.type == OptionType::number ? "number" : "string")},
+              {"type", s.type == OptionType::integer ? "integer"
+                                                     : (s.type == OptionType::number ? "number" : "string")},
               {"unit", s.unit},
               {"description", s.doc},
               {"error_code", s.error_code},

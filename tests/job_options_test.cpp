@@ -118,7 +118,8 @@ TEST(JobOptions, QueryParsingRefusesWhatCoreWouldRefuse) {
   EXPECT_EQ(sized->to_pipeline_options()->appearance.texture_size, 2048);
   EXPECT_EQ(sized->to_pipeline_options()->appearance.textures, TextureMode::none);
   // Error-driven levels (issue 20): a plain decimal percentage, 0 = off.
-  for (const char* ok : {"0", "0.25", "1", "100", "0.001", "2.50"}) EXPECT_EQ(code_of({{"tolerance", ok}}), "ok") << ok;
+  for (const char* ok : {"0", "0.25", "1", "100", "0.001", "2.50"})
+    EXPECT_EQ(code_of({{"tolerance", ok}}), "ok") << ok;
   for (const char* bad : {"-1", "1e-1", "101", "0.0001", " 0.2", "0.2.1", ".", "nan", "inf", "+1", "0x1"}) {
     EXPECT_EQ(code_of({{"tolerance", bad}}), "invalid_tolerance") << bad;
   }
