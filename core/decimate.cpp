@@ -38,6 +38,11 @@ Result<DecimateResult> decimate(const TriangleMesh& original, const DecimateOpti
     return make_error(ErrorKind::invalid_option, "decimate_bad_option",
                       "boundary_corner_deg must lie in (0, 180]");
   }
+  if (!(options.boundary_feature_deg >= 0 && options.boundary_feature_deg <= 180) ||
+      !(options.boundary_feature_scale > 0)) {
+    return make_error(ErrorKind::invalid_option, "decimate_bad_option",
+                      "boundary_feature_deg must lie in [0, 180] and boundary_feature_scale be positive");
+  }
   if (options.threads < 0) {
     return make_error(ErrorKind::invalid_option, "decimate_bad_option", "threads must be >= 0");
   }
@@ -47,13 +52,27 @@ Result<DecimateResult> decimate(const TriangleMesh& original, const DecimateOpti
   BigVector<Vec3> split_normals;
   const BigVector<Vec3>* normals = &split_normals;
   const int threads = resolve_thread_count(options.threads);
+  // Boundary corners, found once on the original and kept by every Decimator.
+  std::vector<std::uint8_t> corners;
+  if (options.boundary_feature_deg > 0 && !original.positions.empty()) {
+    Vec3 lo = original.positions[0], hi = lo;
+    for (const Vec3& p : original.positions) {
+      for (int c = 0; c < 3; ++c) {
+        lo[c] = std::min(lo[c], p[c]);
+        hi[c] = std::max(hi[c], p[c]);
+      }
+    }
+    corners = decimate_detail::boundary_feature_corners(original, options.boundary_feature_deg,
+                                                        options.boundary_feature_scale * distance(lo, hi));
+  }
   const bool split = options.split_min_faces > 0 && threads >= 2 &&
                      original.faces.size() >= options.split_min_faces &&
-                     decimate_in_halves(original, options, threads, result, split_normals);
+                     decimate_in_halves(original, options, threads, corners, result, split_normals);
   if (!split) {
     result = DecimateResult{};
     dec = std::make_unique<Decimator>(original, options);
     if (Status s = dec->build(); !s.ok()) return s.error();
+    if (!corners.empty()) dec->keep(corners);
     std::size_t target = options.target_faces;
     if (target == 0) {
       target = std::max<std::size_t>(original.faces.size() / 300,
@@ -69,6 +88,8 @@ Result<DecimateResult> decimate(const TriangleMesh& original, const DecimateOpti
     normals = &dec->original_normals();
   }
   improve_base(original, options, *normals, result);
+  result.boundary_corners =
+      static_cast<std::size_t>(std::count(corners.begin(), corners.end(), std::uint8_t{1}));
   result.low_quality_faces = 0;
   for (const Triangle& t : result.base_mesh.faces) {
     const auto& P = result.base_mesh.positions;

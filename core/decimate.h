@@ -33,6 +33,14 @@ struct DecimateOptions {
   // the surface) are kept as shape corners. 180 (default) keeps none: scanned holes are jagged,
   // and keeping every jag would stop the reduction long before the target.
   double boundary_corner_deg = 180;
+  // Boundary corners kept as base vertices (never removed): where the boundary turns by more than
+  // this angle (degrees) between chords reaching boundary_feature_scale x the bounding-box diagonal
+  // along it on either side (the loop's length / 8 for smaller loops), the sharpest vertex near
+  // each. At that scale a plane's corners keep their 90 degrees while a scan's jagged holes do not
+  // turn (core/decimate_corners.cpp). 0 = off. Before it, normal_map_plane's base cut three of its
+  // four corners (level 0 silhouette IoU 0.94).
+  double boundary_feature_deg = 75;
+  double boundary_feature_scale = 0.01;
   // Beyond the paper: after the collapses, flip base edges where that raises the worse Q of the two
   // faces (every level inherits the base faces' shapes) and the old and new pair both bend by less
   // than this (degrees; 20 measured best), so ridges are never flipped away. 0: no flips.
@@ -71,6 +79,7 @@ struct DecimateResult {
   std::vector<VertexId> forest_root_base;
   int freezing_levels = 0;  // levels that performed at least one collapse (max over components)
   std::vector<std::size_t> collapses_per_level;  // summed over components, level 1 first
+  std::size_t boundary_corners = 0;              // vertices kept as boundary corners (boundary_feature_deg)
   std::string stop_reason;  // "target_reached" | "no_legal_collapse" (some component could go no further)
   struct Refusals {
     std::size_t link = 0;              // link condition failed (would change topology)

@@ -271,7 +271,7 @@ double Decimator::curvature(std::size_t face1, std::size_t face2) const {
 // heap about six times smaller; the next one is pushed when this one is refused. A vertex whose
 // remaining candidates are all frozen waits for the next level.
 bool Decimator::push_best(VertexId x) {
-  if (pinned(x)) return false;
+  if (pinned(x) || kept(x)) return false;
   gather_out(x, out_x_);
   const std::size_t k = out_x_.size();
   normals_u_.resize(k);

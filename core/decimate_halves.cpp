@@ -133,7 +133,8 @@ struct UnionFind {
 }  // namespace
 
 bool decimate_in_halves(const TriangleMesh& original, const DecimateOptions& options, int threads,
-                        DecimateResult& result, BigVector<Vec3>& normals) {
+                        const std::vector<std::uint8_t>& corners, DecimateResult& result,
+                        BigVector<Vec3>& normals) {
   const std::size_t nv = original.positions.size();
   const std::size_t nf = original.faces.size();
   if (nf < 2 || nf * 3 >= kNone / 2) return false;
@@ -242,6 +243,11 @@ bool decimate_in_halves(const TriangleMesh& original, const DecimateOptions& opt
   parallel_for(2, threads, [&](std::size_t p) {
     Half& h = halves[p];
     h.dec->pin(h.pinned);
+    if (!corners.empty()) {
+      std::vector<std::uint8_t> kept(h.to_global.size());
+      for (std::size_t l = 0; l < kept.size(); ++l) kept[l] = corners[h.to_global[l]];
+      h.dec->keep(std::move(kept));
+    }
     h.dec->use_original_normals(normals, h.to_global);
     h.dec->share_targets(nf, kHalfTargetScale, {});
     h.dec->run(target, h.result);
@@ -278,6 +284,11 @@ bool decimate_in_halves(const TriangleMesh& original, const DecimateOptions& opt
     Decimator dec(merged, options);
     if (!dec.build().ok()) return false;  // cannot happen for a cleaned input (see above)
     dec.use_original_normals(normals, merged_to_global);
+    if (!corners.empty()) {
+      std::vector<std::uint8_t> kept(merged_to_global.size());
+      for (std::size_t m = 0; m < kept.size(); ++m) kept[m] = corners[merged_to_global[m]];
+      dec.keep(std::move(kept));
+    }
     std::vector<std::size_t> faces_of_vertex(merged_to_global.size());
     for (std::size_t m = 0; m < merged_to_global.size(); ++m)
       faces_of_vertex[m] = component_faces[components.find(merged_to_global[m])];

@@ -58,6 +58,10 @@ struct Component {
 // marked used (those of some face; the others stay kInvalidId).
 void find_forest_roots(const std::vector<std::uint8_t>& used, DecimateResult& result);
 
+// Boundary corners of `mesh` per vertex (empty when there are none or turn_deg is 0); see
+// DecimateOptions::boundary_feature_deg. `scale` is in the mesh's units.
+std::vector<std::uint8_t> boundary_feature_corners(const TriangleMesh& mesh, double turn_deg, double scale);
+
 class Decimator {
  public:
   Decimator(const TriangleMesh& mesh, const DecimateOptions& options) : pos_(mesh.positions), opt_(options) {
@@ -79,6 +83,8 @@ class Decimator {
   // Pinned vertices are never removed nor collapsed into, and keep 2 faces on their side as if
   // they were interior: they are a half's seam, whose other side another Decimator changes.
   void pin(std::vector<std::uint8_t> pinned) { pinned_ = std::move(pinned); }
+  // Kept vertices are never removed (other vertices may collapse into them): boundary corners.
+  void keep(std::vector<std::uint8_t> kept) { kept_ = std::move(kept); }
   // The original surface's vertex normals (a half sees only its side of a seam vertex's faces;
   // the seam's mesh only the base faces).
   void use_original_normals(const BigVector<Vec3>& normals, const std::vector<VertexId>& to_global) {
@@ -103,6 +109,7 @@ class Decimator {
   VertexId to(std::uint32_t h) const { return tri(h / 3)[(h % 3 + 1) % 3]; }
   bool is_boundary(VertexId x) const { return boundary_[x] != 0; }
   bool pinned(VertexId x) const { return !pinned_.empty() && pinned_[x] != 0; }
+  bool kept(VertexId x) const { return !kept_.empty() && kept_[x] != 0; }
   bool frozen(std::uint32_t h) const {
     return fr_[h / 3].frozen == level_id_ || (twin(h) != kNone && fr_[twin(h) / 3].frozen == level_id_);
   }
@@ -247,6 +254,7 @@ class Decimator {
   std::vector<std::uint32_t> out_f_;
   double cos_flip_ = 1.0;
   std::vector<std::uint8_t> pinned_;   // per vertex (empty: none); see pin()
+  std::vector<std::uint8_t> kept_;     // per vertex (empty: none); see keep()
   std::size_t share_total_faces_ = 0;  // see share_targets(); 0: this mesh's own face count
   std::size_t share_scale_ = 1;
   std::vector<std::size_t> share_faces_of_vertex_;
@@ -255,8 +263,10 @@ class Decimator {
 // The result before the base flips and tree moves, as decimate() would get it from one Decimator,
 // and the original vertex normals. Returns false when the split is not possible (then nothing
 // was decided: the caller decimates in one piece, which also reports any input error).
+// `corners`: boundary_feature_corners of the original (empty: none), kept in both passes.
 bool decimate_in_halves(const TriangleMesh& original, const DecimateOptions& options, int threads,
-                        DecimateResult& result, BigVector<Vec3>& normals);
+                        const std::vector<std::uint8_t>& corners, DecimateResult& result,
+                        BigVector<Vec3>& normals);
 
 // The base flips (DecimateOptions::flip_max_dihedral_deg) and, with move_within_trees, the rounds
 // of tree moves, each followed by base flips; `normals` are the original vertex normals.

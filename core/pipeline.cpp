@@ -1040,6 +1040,7 @@ Result<PipelineResult> run_pipeline(const PipelineInput& input, const PipelineOp
   dr.tree_moves = d.tree_moves;
   dr.halves = d.halves;
   dr.seam_vertices = d.seam_vertices;
+  dr.boundary_corners = d.boundary_corners;
   dr.seam_pass_faces = d.seam_pass_faces;
   dr.retries = checked->retries;
   dr.refusals = d.refusals;

@@ -33,6 +33,7 @@ json decimation_json(const DecimationReport& d) {
           {"tree_moves", d.tree_moves},
           {"halves", d.halves},
           {"seam_vertices", d.seam_vertices},
+          {"boundary_corners", d.boundary_corners},
           {"seam_pass_faces", d.seam_pass_faces},
           {"retries", retries},
           {"refusals",

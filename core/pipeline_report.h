@@ -40,6 +40,7 @@ struct DecimationReport {
   std::size_t tree_moves = 0;
   std::size_t halves = 1;
   std::size_t seam_vertices = 0;
+  std::size_t boundary_corners = 0;
   std::size_t seam_pass_faces = 0;
   std::vector<BaseRetry> retries;
   DecimateResult::Refusals refusals;

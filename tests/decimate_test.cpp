@@ -220,6 +220,51 @@ TEST(Decimate, PlanarGridReducesFarAndKeepsItsCorners) {
   }
 }
 
+// The default keeps a square's corners through its shape-scale turn (boundary_feature_deg), with
+// the local test off; a jagged round hole gets no corner however many of its jags turn sharply.
+TEST(Decimate, BoundaryCornersAtTheShapesScaleAreKeptJagsAreNot) {
+  const TriangleMesh m = grid(20);
+  DecimateOptions o;
+  o.target_faces = 2;
+  ASSERT_EQ(o.boundary_corner_deg, 180);
+  auto r = decimate(m, o);
+  ASSERT_TRUE(r.ok()) << r.error().code;
+  EXPECT_EQ(r->boundary_corners, 4u);
+  for (VertexId corner : {VertexId(0), VertexId(20), VertexId(21 * 20), VertexId(21 * 21 - 1)})
+    EXPECT_NE(r->original_to_base[corner], kInvalidId) << "corner " << corner;
+  o.boundary_feature_deg = 0;
+  r = decimate(m, o);
+  ASSERT_TRUE(r.ok());
+  EXPECT_EQ(r->boundary_corners, 0u);
+
+  // A disc of 768 rim vertices whose radius zigzags by 0.8 %, as much as their spacing: every
+  // rim vertex turns by ~90 degrees between its own edges, but its chords reaching 1 % of the
+  // diagonal (three to four edges) turn by less than 35: no corner at the shape's scale.
+  TriangleMesh disc;
+  const int n = 768;
+  disc.positions.push_back({0, 0, 0});
+  for (int ring = 1; ring <= 3; ++ring) {
+    for (int i = 0; i < n; ++i) {
+      const double a = 2 * 3.14159265358979323846 * i / n;
+      const double radius = ring == 3 ? (i % 2 ? 1.0 : 0.992) : ring / 3.0;
+      disc.positions.push_back({radius * std::cos(a), radius * std::sin(a), 0});
+    }
+  }
+  auto at = [&](int ring, int i) { return static_cast<VertexId>(1 + (ring - 1) * n + (i % n)); };
+  for (int i = 0; i < n; ++i) {
+    disc.faces.push_back({0, at(1, i), at(1, i + 1)});
+    for (int ring = 1; ring < 3; ++ring) {
+      disc.faces.push_back({at(ring, i), at(ring + 1, i), at(ring + 1, i + 1)});
+      disc.faces.push_back({at(ring, i), at(ring + 1, i + 1), at(ring, i + 1)});
+    }
+  }
+  DecimateOptions d;
+  d.target_faces = 50;
+  auto rd = decimate(disc, d);
+  ASSERT_TRUE(rd.ok()) << rd.error().code;
+  EXPECT_EQ(rd->boundary_corners, 0u);
+}
+
 TEST(Decimate, CurvedRegionsKeepMoreVerticesThanFlatOnes) {
   // A 30 x 30 grid with a smooth bump of radius ~5 in the middle: the weight (curvature times
   // length times valence^2) is zero on the flat part, so it must lose vertices first.
