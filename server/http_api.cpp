@@ -16,6 +16,7 @@
 
 #include "core/level_encoder.h"
 #include "proto/wire.h"
+#include "server/http_guard.h"
 #include "server/jobs.h"
 #include "server/util.h"
 
@@ -70,14 +71,9 @@ void send_problem(httplib::Response& res, int status, const std::string& code, c
   send_problem(res, std::move(p));
 }
 
-// Announces "Connection: close" on a refusal whose body is still on the wire. cpp-httplib 0.11.4
-// writes that header when the request carries it (the Request object itself is not const), but its
-// keep-alive loop was decided before routing: the unread body is then consumed as a bad request
-// line until the client closes or the 5 s read timeout ends the connection. Closing the socket
-// here instead would risk a TCP reset that destroys the 413 before the client reads it.
-void close_after(const httplib::Request& req, httplib::Response&) {
-  const_cast<httplib::Request&>(req).set_header("Connection", "close");
-}
+// A refusal whose body is still on the wire: the connection ends once the answer is out
+// (server/http_guard.h), or cpp-httplib would parse the unread body as further requests.
+void close_after(const httplib::Request& req, httplib::Response&) { end_connection_after_answer(req); }
 
 void send_json(httplib::Response& res, int status, const std::string& body) {
   res.status = status;
@@ -266,6 +262,15 @@ class Api {
       length = std::stoull(cl);
     }
     if (upload) {
+      // Checked here, before the body, so a bad key costs no upload.
+      const std::string key = req.get_header_value("Idempotency-Key");
+      if (key.size() > kMaxIdempotencyKey ||
+          std::any_of(key.begin(), key.end(), [](unsigned char c) { return c < 0x21 || c > 0x7e; })) {
+        send_problem(res, 400, "invalid_idempotency_key",
+                     "Idempotency-Key must be 1 to 200 visible ASCII characters", req.path);
+        close_after(req, res);
+        return HR::Handled;
+      }
       if (cl.empty()) {
         send_problem(res, 411, "length_required", "uploads need a Content-Length header", req.path);
         close_after(req, res);

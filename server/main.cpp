@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "server/http_api.h"
+#include "server/http_guard.h"
 #include "server/jobs.h"
 #include "server/util.h"
 #include "server/worker.h"
@@ -68,14 +69,6 @@ bool parse_number(const std::string& text, double& out) {
   out = std::strtod(text.c_str(), &end);
   return !text.empty() && end && *end == '\0' && out >= 0;
 }
-
-// cpp-httplib 0.11.4 listens with a backlog of 5: twenty clients connecting at once overflow it and
-// some connections stall for a SYN retransmission and then fail. listen(2) again on the bound
-// socket raises the backlog (Linux updates it in place).
-class ListeningServer : public httplib::Server {
- public:
-  void raise_backlog() { ::listen(svr_sock_, SOMAXCONN); }
-};
 
 int usage_error(const std::string& message) {
   std::fprintf(stderr, "pdemesh-server: %s\n(see pdemesh-server --help)\n", message.c_str());
@@ -225,7 +218,7 @@ int main(int argc, char** argv) {
       return 1;
     }
 
-    ListeningServer server;
+    GuardedServer server;
     // SSE streams hold a thread each; the default pool of 8 would let 8 viewers starve uploads.
     server.new_task_queue = [] { return new httplib::ThreadPool(64); };
     server.set_payload_max_length(so.max_upload_bytes);
@@ -241,6 +234,8 @@ int main(int argc, char** argv) {
     } else if (!server.bind_to_port(host, bound)) {
       return usage_error("cannot bind " + listen);
     }
+    // cpp-httplib 0.11.4 listens with a backlog of 5: twenty clients connecting at once overflow it
+    // and some connections stall for a SYN retransmission and then fail.
     server.raise_backlog();
     jobs.start();
 

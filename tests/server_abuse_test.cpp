@@ -52,11 +52,8 @@ class Server {
     std::string tmpl = (fs::temp_directory_path() / "pdemesh-abuse-XXXXXX").string();
     if (::mkdtemp(tmpl.data())) dir_ = tmpl;
     log_ = (dir_ / "log").string();
-    std::vector<std::string> args = {pdemesh::test::binary_dir() + "/pdemesh-server",
-                                     "--listen",
-                                     "127.0.0.1:0",
-                                     "--data",
-                                     (dir_ / "data").string()};
+    std::vector<std::string> args = {pdemesh::test::binary_dir() + "/pdemesh-server", "--listen",
+                                     "127.0.0.1:0", "--data", (dir_ / "data").string()};
     args.insert(args.end(), extra.begin(), extra.end());
     std::vector<char*> argv;
     for (auto& a : args) argv.push_back(a.data());
@@ -239,12 +236,14 @@ void expect_refused(const Outcome& o, int status, const std::string& code, const
   EXPECT_LT(body_before, kBodyBudget) << what;
   EXPECT_TRUE(o.ended) << what << ": the server kept the connection after the refusal";
   std::printf("  %-34s -> %d %-28s sent before answer %8llu B (body %6llu B), taken in all %9llu B%s\n",
-              what.c_str(), o.status, (o.problem.is_object() ? o.problem.value("code", "?") : "-").c_str(), static_cast<unsigned long long>(o.sent_before_answer),
+              what.c_str(), o.status, (o.problem.is_object() ? o.problem.value("code", "?") : "-").c_str(),
+              static_cast<unsigned long long>(o.sent_before_answer),
               static_cast<unsigned long long>(body_before), static_cast<unsigned long long>(o.sent_total),
               o.ended ? ", closed" : "");
 }
 
-const std::string kUploadHead = "POST /v1/jobs?levels=1 HTTP/1.1\r\nHost: x\r\nContent-Type: model/gltf-binary\r\n";
+const std::string kUploadHead =
+    "POST /v1/jobs?levels=1 HTTP/1.1\r\nHost: x\r\nContent-Type: model/gltf-binary\r\n";
 
 class ServerAbuseTest : public ::testing::Test {
  protected:
@@ -261,8 +260,8 @@ TEST_F(ServerAbuseTest, BodyFramingTricksAreRefusedBeforeTheBodyIsRead) {
   int i = 0;
   {
     const std::string head = kUploadHead + "\r\n";
-    expect_refused(exchange(s.port(), bytes_of(head, 4 * mib)), 411, "length_required", "POST without Content-Length",
-                   head.size());
+    expect_refused(exchange(s.port(), bytes_of(head, 4 * mib)), 411, "length_required",
+                   "POST without Content-Length", head.size());
     expect_still_serving(s, ++i);
   }
   {
@@ -285,8 +284,8 @@ TEST_F(ServerAbuseTest, BodyFramingTricksAreRefusedBeforeTheBodyIsRead) {
       const std::size_t at = static_cast<std::size_t>((off - head.size()) % chunk.size());
       return chunk.substr(at, max);
     };
-    expect_refused(exchange(s.port(), src), 400, "ambiguous_body_length", "Content-Length + Transfer-Encoding",
-                   head.size());
+    expect_refused(exchange(s.port(), src), 400, "ambiguous_body_length",
+                   "Content-Length + Transfer-Encoding", head.size());
     expect_still_serving(s, ++i);
   }
   {
@@ -320,8 +319,8 @@ TEST_F(ServerAbuseTest, BodyFramingTricksAreRefusedBeforeTheBodyIsRead) {
     Source src = [all](std::uint64_t off, std::size_t max) {
       return off < all.size() ? all.substr(static_cast<std::size_t>(off), max) : std::string();
     };
-    expect_refused(exchange(s.port(), src), 415, "content_encoding_unsupported", "gzip bomb (128 MiB inflated)",
-                   head.size());
+    expect_refused(exchange(s.port(), src), 415, "content_encoding_unsupported",
+                   "gzip bomb (128 MiB inflated)", head.size());
     expect_still_serving(s, ++i);
   }
 }
@@ -340,7 +339,8 @@ TEST_F(ServerAbuseTest, HeaderFloodsAndInjectedLineBreaksAreRefused) {
     expect_still_serving(s, ++i);
   }
   {
-    const std::string head = "GET /healthz HTTP/1.1\r\nHost: x\r\nX-Big: " + std::string(1 << 20, 'a') + "\r\n\r\n";
+    const std::string head =
+        "GET /healthz HTTP/1.1\r\nHost: x\r\nX-Big: " + std::string(1 << 20, 'a') + "\r\n\r\n";
     const Outcome o = exchange(s.port(), bytes_of(head, 0));
     expect_refused(o, 431, "header_too_large", "1 MiB header line", 0);
     EXPECT_LT(o.sent_before_answer, kBodyBudget);
@@ -373,6 +373,33 @@ TEST_F(ServerAbuseTest, HeaderFloodsAndInjectedLineBreaksAreRefused) {
   }
 }
 
+// The screen judges every request of a keep-alive connection, not only the first: pipelined
+// requests are both answered, and a flood after a good request is refused like a first one.
+TEST_F(ServerAbuseTest, EveryRequestOfAKeepAliveConnectionIsScreened) {
+  Server s({});
+  ASSERT_GT(s.port(), 0) << s.log();
+  const std::string good = "GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n";
+  {
+    const Outcome o = exchange(
+        s.port(), bytes_of(good + good + "GET /healthz HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n", 0));
+    std::size_t answers = 0;
+    for (auto at = o.answer.find("HTTP/1.1 200 OK"); at != std::string::npos;
+         at = o.answer.find("HTTP/1.1 200", at + 1))
+      ++answers;
+    EXPECT_EQ(answers, 3u) << o.answer;
+  }
+  std::string flood = good + "GET /healthz HTTP/1.1\r\nHost: x\r\n";
+  for (int k = 0; k < 100000; ++k) flood += "X-H" + std::to_string(k) + ": v\r\n";
+  flood += "\r\n";
+  const Outcome o = exchange(s.port(), bytes_of(flood, 0));
+  EXPECT_EQ(o.answer.rfind("HTTP/1.1 200 OK", 0), 0u) << o.answer.substr(0, 200);
+  EXPECT_NE(o.answer.find("HTTP/1.1 431 "), std::string::npos) << o.answer;
+  EXPECT_NE(o.answer.find("\"code\":\"too_many_headers\""), std::string::npos);
+  EXPECT_LT(o.sent_total, 256u * 1024) << "the server read the flood on a kept-alive connection";
+  EXPECT_TRUE(o.ended);
+  expect_still_serving(s, 1);
+}
+
 TEST_F(ServerAbuseTest, TwoHundredOverlappingRangesOnALevelAreRefused) {
   Server s({});
   ASSERT_GT(s.port(), 0) << s.log();
@@ -382,7 +409,8 @@ TEST_F(ServerAbuseTest, TwoHundredOverlappingRangesOnALevelAreRefused) {
   ASSERT_EQ(u->status, 202) << u->body;
   const std::string id = json::parse(u->body).value("id", "");
   std::string status;
-  for (const double deadline = now_s() + 120; now_s() < deadline && status != "succeeded" && status != "failed";) {
+  for (const double deadline = now_s() + 120;
+       now_s() < deadline && status != "succeeded" && status != "failed";) {
     auto r = c.Get(("/v1/jobs/" + id).c_str());
     if (r) status = json::parse(r->body, nullptr, false).value("status", "");
     std::this_thread::sleep_for(std::chrono::milliseconds(100));
@@ -390,7 +418,8 @@ TEST_F(ServerAbuseTest, TwoHundredOverlappingRangesOnALevelAreRefused) {
   ASSERT_EQ(status, "succeeded");
   std::string ranges = "bytes=0-";
   for (int k = 1; k < 200; ++k) ranges += "," + std::to_string(k) + "-";
-  const std::string head = "GET /v1/jobs/" + id + "/levels/1 HTTP/1.1\r\nHost: x\r\nRange: " + ranges + "\r\n\r\n";
+  const std::string head =
+      "GET /v1/jobs/" + id + "/levels/1 HTTP/1.1\r\nHost: x\r\nRange: " + ranges + "\r\n\r\n";
   const Outcome o = exchange(s.port(), bytes_of(head, 0));
   EXPECT_EQ(o.status, 416) << o.answer.substr(0, 400);
   EXPECT_EQ(o.content_type, "application/problem+json");

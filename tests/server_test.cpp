@@ -631,8 +631,10 @@ TEST_F(ServerTest, OversizeGets413BeforeTheBodyIsReadAndChunkedOrEncodedUploadsA
   httplib::Headers chunked = {{"Transfer-Encoding", "chunked"}};
   auto r = c->Post("/v1/jobs", chunked, std::string("5\r\nhello\r\n0\r\n\r\n"), "model/gltf-binary");
   ASSERT_TRUE(r);
-  EXPECT_EQ(r->status, 411);
-  EXPECT_EQ(json::parse(r->body, nullptr, false).value("code", ""), "chunked_upload_refused");
+  // cpp-httplib's client adds a Content-Length: both framings at once (chunked alone is in
+  // server_abuse_test).
+  EXPECT_EQ(r->status, 400);
+  EXPECT_EQ(json::parse(r->body, nullptr, false).value("code", ""), "ambiguous_body_length");
   auto c2 = s.client();
   const Upload gz = post_model(*c2, "abc", "levels=1", "model/gltf-binary", {{"Content-Encoding", "gzip"}});
   EXPECT_EQ(gz.status, 415);
