@@ -19,6 +19,16 @@ info:
       with a `Content-Encoding` other than `identity` with 415 (`content_encoding_unsupported`),
       and bodies over 64 KiB on any route but the upload with 413 (`body_too_large`), all before
       the body is read.
+    * Every request head is checked before anything else, on every route: a POST, PUT or PATCH
+      without Content-Length gets 411 (`length_required`); two Content-Length headers 400
+      (`duplicate_content_length`), Content-Length with Transfer-Encoding 400
+      (`ambiguous_body_length`), a control character in a header value, raw or percent-encoded
+      (CR, LF, NUL ...), a bare LF or a folded line 400 (`bad_header`), a malformed request line
+      400 (`bad_request`); a request line over 8 KiB 414 (`uri_too_long`); a header line over
+      8 KiB or a head over 64 KiB 431 (`header_too_large`), more than 100 header fields 431
+      (`too_many_headers`); more than 16 Range parts 416 (`range_not_satisfiable`); a head not
+      complete 10 s after its first byte 408 (`request_timeout`). A refused request's connection
+      is closed after the answer.
     * CORS: origins given with `--cors-origin` get `Access-Control-Allow-Origin` (and `OPTIONS`
       preflight answers 204 with the allowed methods and headers); others get no CORS headers.
     * Finished jobs expire `--result-ttl` seconds after they end (`expires_at`); then 404.
@@ -123,7 +133,7 @@ paths:
             application/json:
               schema: {$ref: '#/components/schemas/Job'}
         '400':
-          description: 'A bad query parameter or header: invalid_levels, invalid_base_faces, invalid_fit, invalid_format, invalid_compression, invalid_quantization, invalid_textures, invalid_texture_size, unknown_parameter, duplicate_parameter, option_not_applicable (a glb-only option with another format), invalid_idempotency_key, bad_content_length, upload_incomplete. The options, their defaults and ranges are also served by GET /v1/options.'
+          description: 'A bad query parameter or header: invalid_levels, invalid_base_faces, invalid_fit, invalid_format, invalid_compression, invalid_quantization, invalid_textures, invalid_texture_size, unknown_parameter, duplicate_parameter, option_not_applicable (a glb-only option with another format), invalid_idempotency_key, bad_content_length, duplicate_content_length, ambiguous_body_length (Content-Length with Transfer-Encoding), bad_header (a control character in a header value, raw or percent-encoded), bad_request, upload_incomplete. The options, their defaults and ranges are also served by GET /v1/options.'
           content:
             application/problem+json:
               schema: {$ref: '#/components/schemas/Problem'}
@@ -131,6 +141,11 @@ paths:
         '404': {$ref: '#/components/responses/NotFound'}
         '411':
           description: 'No Content-Length (length_required) or a Transfer-Encoding (chunked_upload_refused).'
+          content:
+            application/problem+json:
+              schema: {$ref: '#/components/schemas/Problem'}
+        '431':
+          description: 'A header line over 8 KiB or a request head over 64 KiB (header_too_large), or more than 100 header fields (too_many_headers); answered before the body is read.'
           content:
             application/problem+json:
               schema: {$ref: '#/components/schemas/Problem'}
