@@ -255,6 +255,7 @@ Screen screen(int sock, std::string_view pending, double idle_seconds, const htt
   double first_byte = 0;
   std::size_t have = 0;
   Screen result = Screen::pass;
+  bool peer_closed = false;
   for (;;) {
     ssize_t n = 0;
     if (pending.size() < buf.size()) {
@@ -276,6 +277,9 @@ Screen screen(int sock, std::string_view pending, double idle_seconds, const htt
       if (v.complete) break;
       have = static_cast<std::size_t>(n);
     }
+    // The client stopped sending in mid-head (judged after a last look at what came): the library
+    // reads the rest and ends the connection.
+    if (peer_closed) break;
     if (!server.is_running()) {
       result = Screen::gone;
       break;
@@ -293,10 +297,10 @@ Screen screen(int sock, std::string_view pending, double idle_seconds, const htt
     }
     // Woken only when more bytes than already seen are there; a short pause bounds the re-peeks
     // of a head that trickles in byte by byte.
-    const int lowat = static_cast<int>(have + 1);
+    const int lowat = static_cast<int>(have - std::min(have, pending.size()) + 1);
     ::setsockopt(sock, SOL_SOCKET, SO_RCVLOWAT, &lowat, sizeof lowat);
-    pollfd p{sock, POLLIN, 0};
-    ::poll(&p, 1, 100);
+    pollfd p{sock, POLLIN | POLLRDHUP, 0};
+    if (::poll(&p, 1, 100) > 0 && (p.revents & (POLLRDHUP | POLLHUP | POLLERR))) peer_closed = true;
     if (have > 0) std::this_thread::sleep_for(std::chrono::milliseconds(5));
   }
   const int one = 1;
