@@ -35,7 +35,12 @@ Vec3 point_at(const std::vector<Vec3>& p, const std::vector<double>& arc, double
 std::vector<std::uint8_t> boundary_feature_corners(const TriangleMesh& mesh, double turn_deg, double scale) {
   const std::size_t nv = mesh.positions.size();
   std::vector<std::uint8_t> keep;
-  if (!(turn_deg > 0) || nv == 0) return keep;
+  if (!(turn_deg > 0) || nv == 0 || !(scale >= 0)) return keep;
+  // Runs before the Decimator checks its input: a face naming a vertex that does not exist leaves
+  // the corners empty, and build() reports it.
+  for (const Triangle& t : mesh.faces) {
+    if (t[0] >= nv || t[1] >= nv || t[2] >= nv) return keep;
+  }
   // Directed boundary edges: a face edge a -> b whose reverse no face has.
   std::unordered_map<std::uint64_t, std::uint32_t> directed;
   directed.reserve(mesh.faces.size() * 3);
