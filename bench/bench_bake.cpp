@@ -6,7 +6,6 @@
 // the reference for the "+50 %" target.
 // Targets: 4096^2 in <= 2 s on 2 cores; 1024^2 adds <= 50 % to the job's wall time.
 // Usage: bench_bake [--job] [--threads N] [--supersample N] [--size N] [--no-normal-maps]
-#include <sys/resource.h>
 
 #include <algorithm>
 #include <chrono>
@@ -19,6 +18,7 @@
 #include <string>
 #include <vector>
 
+#include "bench/bench_support.h"
 #include "core/bake.h"
 #include "core/normals.h"
 #include "core/pipeline.h"
@@ -27,24 +27,7 @@
 
 namespace {
 
-using Clock = std::chrono::steady_clock;
-double seconds_since(Clock::time_point t0) {
-  return std::chrono::duration<double>(Clock::now() - t0).count();
-}
-
-double cpu_seconds() {
-  rusage u{};
-  getrusage(RUSAGE_SELF, &u);
-  return static_cast<double>(u.ru_utime.tv_sec + u.ru_stime.tv_sec) +
-         1e-6 * static_cast<double>(u.ru_utime.tv_usec + u.ru_stime.tv_usec);
-}
-
-std::string shared(const std::string& rel) {
-  const char* env = std::getenv("PDEMESH_SHARED_DATA");
-  const std::filesystem::path p =
-      std::filesystem::path(env && *env ? env : PDEMESH_SHARED_DATA_DEFAULT) / rel;
-  return std::filesystem::exists(p) ? p.string() : std::string();
-}
+using namespace pdemesh::bench;
 
 pdemesh::Image synthetic_image(int size, int channels, bool data) {
   pdemesh::Image im;

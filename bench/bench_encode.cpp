@@ -1,7 +1,6 @@
 // Benchmark of the level encoder (write_glb): bytes and CPU seconds of one level for every Draco
 // speed setting, and uncompressed. Prints figures; never run by the tests.
 // Usage: bench_encode LEVEL.glb [REPEATS]   (e.g. a level written by `pdemesh remesh --compression none`)
-#include <sys/resource.h>
 
 #include <algorithm>
 #include <cstdio>
@@ -9,19 +8,11 @@
 #include <filesystem>
 #include <string>
 
+#include "bench/bench_support.h"
 #include "core/mesh_io.h"
 #include "core/normals.h"
 
-namespace {
-
-double cpu_seconds() {
-  rusage u{};
-  getrusage(RUSAGE_SELF, &u);
-  return static_cast<double>(u.ru_utime.tv_sec + u.ru_stime.tv_sec) +
-         1e-6 * static_cast<double>(u.ru_utime.tv_usec + u.ru_stime.tv_usec);
-}
-
-}  // namespace
+using namespace pdemesh::bench;
 
 int main(int argc, char** argv) {
   using namespace pdemesh;

@@ -16,6 +16,7 @@
 #include <string>
 #include <vector>
 
+#include "bench/bench_support.h"
 #include "core/clean.h"
 #include "core/decimate.h"
 #include "core/geodesic.h"
@@ -26,17 +27,7 @@
 
 namespace {
 
-using Clock = std::chrono::steady_clock;
-double seconds_since(Clock::time_point t0) {
-  return std::chrono::duration<double>(Clock::now() - t0).count();
-}
-
-// CPU time of the process: the machine is shared, so wall time alone mostly measures the load.
-double cpu_seconds() {
-  timespec ts{};
-  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
-  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
-}
+using namespace pdemesh::bench;
 
 // A /proc/self/status figure in MB ("VmHWM:": peak resident set size since the last
 // reset_peak_rss(); "VmRSS:": current); -1 when unavailable.

@@ -6,7 +6,6 @@
 // CPU and wall seconds and how far the pipeline's figures are from the dense ones.
 // Usage: bench_metrics [REFERENCE [LEVELS_DIR [FINEST_LEVEL [BASE_FACES]]]]
 //        (defaults: bunny_hr, levels made here, 5, 200)
-#include <sys/resource.h>
 
 #include <algorithm>
 #include <chrono>
@@ -18,6 +17,7 @@
 #include <string>
 #include <vector>
 
+#include "bench/bench_support.h"
 #include "core/clean.h"
 #include "core/mesh_io.h"
 #include "core/metrics.h"
@@ -25,14 +25,7 @@
 
 namespace {
 
-using Clock = std::chrono::steady_clock;
-
-double cpu_seconds() {
-  rusage u{};
-  getrusage(RUSAGE_SELF, &u);
-  return static_cast<double>(u.ru_utime.tv_sec + u.ru_stime.tv_sec) +
-         1e-6 * static_cast<double>(u.ru_utime.tv_usec + u.ru_stime.tv_usec);
-}
+using namespace pdemesh::bench;
 
 struct Timed {
   pdemesh::LevelMetrics m;

@@ -5,7 +5,6 @@
 // splits, closest-point projection) runs on the same mesh in the same run, interleaved with ours,
 // and the speed ratio is printed (issue 19's target: >= 5x on bunny_hr levels 0-5).
 // Usage: bench_pipeline [--no-dragon] [--repeat N]
-#include <sys/resource.h>
 
 #include <algorithm>
 #include <chrono>
@@ -17,29 +16,12 @@
 #include <string>
 #include <vector>
 
+#include "bench/bench_support.h"
 #include "core/pipeline.h"
 
 namespace {
 
-double peak_rss_mb() {
-  rusage u{};
-  getrusage(RUSAGE_SELF, &u);
-  return static_cast<double>(u.ru_maxrss) / 1024.0;
-}
-
-double cpu_seconds() {
-  rusage u{};
-  getrusage(RUSAGE_SELF, &u);
-  return static_cast<double>(u.ru_utime.tv_sec + u.ru_stime.tv_sec) +
-         1e-6 * static_cast<double>(u.ru_utime.tv_usec + u.ru_stime.tv_usec);
-}
-
-std::string shared(const std::string& rel) {
-  const char* env = std::getenv("PDEMESH_SHARED_DATA");
-  const std::filesystem::path p =
-      std::filesystem::path(env && *env ? env : PDEMESH_SHARED_DATA_DEFAULT) / rel;
-  return std::filesystem::exists(p) ? p.string() : std::string();
-}
+using namespace pdemesh::bench;
 
 // Wall seconds of one run of the naive route, or a negative value when it is not available.
 double run_naive(const std::string& path, int levels, int base_faces) {

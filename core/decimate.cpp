@@ -13,6 +13,7 @@
 
 #include "core/decimate_internal.h"
 #include "core/parallel.h"
+#include "core/topology_internal.h"
 
 namespace pdemesh {
 
@@ -54,16 +55,11 @@ Result<DecimateResult> decimate(const TriangleMesh& original, const DecimateOpti
   const int threads = resolve_thread_count(options.threads);
   // Boundary corners, found once on the original and kept by every Decimator.
   std::vector<std::uint8_t> corners;
-  if (options.boundary_feature_deg > 0 && !original.positions.empty()) {
-    Vec3 lo = original.positions[0], hi = lo;
-    for (const Vec3& p : original.positions) {
-      for (int c = 0; c < 3; ++c) {
-        lo[c] = std::min(lo[c], p[c]);
-        hi[c] = std::max(hi[c], p[c]);
-      }
-    }
+  if (options.boundary_feature_deg > 0) {
+    MeshTopology box;
+    topology_detail::compute_bbox(original.positions, box);
     corners = decimate_detail::boundary_feature_corners(original, options.boundary_feature_deg,
-                                                        options.boundary_feature_scale * distance(lo, hi));
+                                                        options.boundary_feature_scale * box.bbox_diagonal);
   }
   const bool split = options.split_min_faces > 0 && threads >= 2 &&
                      original.faces.size() >= options.split_min_faces &&

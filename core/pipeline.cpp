@@ -471,14 +471,10 @@ std::vector<bool> used_materials(const Appearance& app, std::size_t raw_faces) {
   return used;
 }
 
-// The atlas side when the user gave none: enough texels for the input's textures as its faces use
-// them (UV area x image texels, summed over faces: a texture tiled twice counts twice), and at
-// least two texels per original face (vertex colours, normal maps), over the share of the atlas the
-// charts fill; rounded up to a power of two in 512..kMaxTextureSize. The floor is for small, sharp
-// textures, which a resampling at 1:1 blurs: checker_sphere (a 64^2 checkerboard) level 4 renders at
-// 28.1 dB in a 256 atlas, 30.2 in 512, 30.5 in 1024; Duck gains 0.05 dB from 1024 to 2048.
-int automatic_texture_size(const TriangleMesh& raw, const Appearance& app, std::size_t original_faces,
-                           double utilisation) {
+// The texels the input's textures cover as its faces use them (UV area x image texels, summed over
+// faces: a texture tiled twice counts twice), and at least two per original face (vertex colours,
+// normal maps).
+double used_texels(const TriangleMesh& raw, const Appearance& app, std::size_t original_faces) {
   double texels = 0;
   const bool per_face = !app.face_material.empty();
   for (std::size_t f = 0; f < raw.faces.size(); ++f) {
@@ -499,7 +495,14 @@ int automatic_texture_size(const TriangleMesh& raw, const Appearance& app, std::
     }
     texels += best;
   }
-  texels = std::max(texels, 2.0 * static_cast<double>(original_faces));
+  return std::max(texels, 2.0 * static_cast<double>(original_faces));
+}
+
+// The atlas side when the user gave none: the used texels over the share of the atlas the charts
+// fill, rounded up to a power of two in 512..kMaxTextureSize. The floor is for small, sharp
+// textures, which a resampling at 1:1 blurs: checker_sphere (a 64^2 checkerboard) level 4 renders at
+// 28.1 dB in a 256 atlas, 30.2 in 512, 30.5 in 1024; Duck gains 0.05 dB from 1024 to 2048.
+int automatic_texture_size(double texels, double utilisation) {
   const double side = std::sqrt(texels / std::clamp(utilisation, 0.2, 1.0));
   int size = 512;
   while (size < kMaxTextureSize && size < side) size *= 2;
@@ -592,15 +595,15 @@ Result<std::optional<BakedLevels>> bake_levels(const TriangleMesh& raw_mesh, con
   const int asked = options.appearance.texture_size;
   report.texture_size_automatic = asked == 0;
   std::optional<Atlas> atlas;
+  const double texels = asked != 0 ? 0.0 : used_texels(raw_mesh, app, cleaned.mesh.face_count());
   for (const int gutter : {4, 2, 1}) {
     Result<Atlas> probe = build_atlas(base, AtlasOptions{kMaxTextureSize, gutter});
     if (!probe) continue;
     const int columns = static_cast<int>(std::ceil(std::sqrt(static_cast<double>(probe->charts))));
-    int size = asked != 0 ? asked
-                          : automatic_texture_size(raw_mesh, app, cleaned.mesh.face_count(),
-                                                   probe->texel_utilisation);
+    int size = asked != 0 ? asked : automatic_texture_size(texels, probe->texel_utilisation);
     while (size < kMaxTextureSize && size / std::max(columns, 1) < 2 * gutter + kMinChartTexels) size *= 2;
-    Result<Atlas> a = build_atlas(base, AtlasOptions{size, gutter});
+    Result<Atlas> a =
+        size == kMaxTextureSize ? std::move(probe) : build_atlas(base, AtlasOptions{size, gutter});
     if (!a) continue;
     if (size != asked && asked != 0) {
       report.warnings.push_back("texture_size " + std::to_string(asked) + " has no room for " +

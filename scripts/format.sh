@@ -8,7 +8,7 @@ cd "$(dirname "$0")/.."
 command -v clang-format >/dev/null || { echo "SKIP: clang-format is not installed (scripts/setup.sh)"; exit 77; }
 git rev-parse --is-inside-work-tree >/dev/null 2>&1 || { echo "SKIP: not a git checkout"; exit 77; }
 mapfile -t files < <(git ls-files 'core/*.h' 'core/*.cpp' 'proto/*.h' 'proto/*.cpp' 'server/*.h' 'server/*.cpp' \
-                                  'client/*.h' 'client/*.cpp' 'tests/*.h' 'tests/*.cpp' 'bench/*.cpp')
+                                  'client/*.h' 'client/*.cpp' 'tests/*.h' 'tests/*.cpp' 'bench/*.h' 'bench/*.cpp')
 if [ "${1:-}" = "--check" ]; then
   bad=0
   for f in "${files[@]}"; do
