@@ -17,7 +17,7 @@
 #include "core/level_encoder.h"
 #include "proto/wire.h"
 #include "server/http_guard.h"
-#include "server/jobs.h"
+#include "server/job_service.h"
 #include "server/util.h"
 
 namespace pdemesh::server {
@@ -83,7 +83,7 @@ void send_json(httplib::Response& res, int status, const std::string& body) {
 
 class Api {
  public:
-  Api(JobManager& jobs, ApiOptions options) : jobs_(jobs), options_(std::move(options)) {}
+  Api(JobService& jobs, ApiOptions options) : jobs_(jobs), options_(std::move(options)) {}
 
   void install(httplib::Server& s) {
     s.set_pre_routing_handler([this](const httplib::Request& req, httplib::Response& res) {
@@ -145,6 +145,7 @@ class Api {
         p.status = 503;
         p.code = "not_ready";
         p.detail = "the server is not accepting jobs (queue full or shutting down)";
+        if (auto why = jobs_.unavailable()) p.detail = "the server is not accepting jobs: " + why->message;
         p.instance = req.path;
         p.retry_after = jobs_.retry_after_seconds();
         send_problem(res, p);
@@ -207,11 +208,11 @@ class Api {
       const std::string id = req.matches[1];
       JobRecord after;
       switch (jobs_.cancel_or_delete(id, owner, &after)) {
-        case JobManager::DeleteOutcome::canceled:
+        case JobService::DeleteOutcome::canceled:
           send_json(res, 200, wire::job_public_json(after, {}, jobs_.expires_at_ms(after)));
           return;
-        case JobManager::DeleteOutcome::deleted: res.status = 204; return;
-        case JobManager::DeleteOutcome::not_found: not_found(req, res); return;
+        case JobService::DeleteOutcome::deleted: res.status = 204; return;
+        case JobService::DeleteOutcome::not_found: not_found(req, res); return;
       }
     });
     s.Options(R"(.*)", [this](const httplib::Request& req, httplib::Response& res) {
@@ -475,6 +476,10 @@ class Api {
       p.status = 503;
       p.code = "queue_full";
       p.detail = "the job queue is full; retry later";
+      if (auto why = jobs_.unavailable()) {
+        p.code = why->code;
+        p.detail = why->message;
+      }
       p.retry_after = jobs_.retry_after_seconds();
       return reject(p);
     }
@@ -577,7 +582,13 @@ class Api {
           return replay(req, res, *existing, owner, digest, *options);
         }
       }
-      return reject(wire::problem_from_error(st.error()));
+      wire::Problem p = wire::problem_from_error(st.error());
+      if (st.error().code == "store_unavailable") {
+        // Nothing was accepted: the client may send the same upload again.
+        p.status = 503;
+        p.retry_after = jobs_.retry_after_seconds();
+      }
+      return reject(p);
     }
     char timing[160];
     std::snprintf(timing, sizeof timing, "\"read_ms\":%.1f,\"validate_ms\":%.1f,\"commit_ms\":%.1f",
@@ -755,15 +766,30 @@ class Api {
     double last_write = 0;
   };
 
-  static bool sse_write(httplib::DataSink& sink, const std::string& event, const std::string& data) {
-    const std::string msg = "event: " + event + "\ndata: " + data + "\n\n";
+  static bool sse_write(httplib::DataSink& sink, const std::string& event, const std::string& data,
+                        const std::string& event_id = {}) {
+    const std::string msg =
+        (event_id.empty() ? "" : "id: " + event_id + "\n") + "event: " + event + "\ndata: " + data + "\n\n";
     return sink.write(msg.data(), msg.size());
   }
 
-  void serve_events(const httplib::Request&, httplib::Response& res, const JobRecord& first) {
+  // Resuming: a level_ready event's id is the number of levels announced up to and including it,
+  // a position in the job record's level list rather than a per-connection counter, so every node
+  // of a cluster (which all read the same record) gives the same event the same id. A client that
+  // reconnects with Last-Event-ID (EventSource does so by itself), to this node or another, gets
+  // the levels it has not seen, none twice; status and progress are state and are sent afresh.
+  static std::size_t levels_seen(const httplib::Request& req) {
+    const std::string last = trim(req.get_header_value("Last-Event-ID"));
+    if (last.empty() || last.size() > 4 || last.find_first_not_of("0123456789") != std::string::npos)
+      return 0;
+    return static_cast<std::size_t>(std::stoul(last));
+  }
+
+  void serve_events(const httplib::Request& req, httplib::Response& res, const JobRecord& first) {
     auto st = std::make_shared<SseState>();
     st->id = first.id;
     st->owner = first.owner;
+    st->levels_sent = levels_seen(req);
     res.set_header("Cache-Control", "no-store");
     res.set_header("X-Accel-Buffering", "no");
     res.set_chunked_content_provider("text/event-stream", [this, st](std::size_t, httplib::DataSink& sink) {
@@ -829,7 +855,8 @@ class Api {
                             {"bytes", l.bytes},
                             {"vertices", l.vertices},
                             {"faces", l.faces}}
-                           .dump()))
+                           .dump(),
+                       std::to_string(st->levels_sent)))
           return false;
       }
       if (wire::is_terminal(job->status)) {
@@ -913,7 +940,7 @@ class Api {
     res.set_content(o.str(), "text/plain; version=0.0.4");
   }
 
-  JobManager& jobs_;
+  JobService& jobs_;
   ApiOptions options_;
   std::mutex etag_mutex_;
   std::map<std::string, std::string> etags_;
@@ -923,7 +950,7 @@ class Api {
 
 }  // namespace
 
-void install_api(httplib::Server& server, JobManager& jobs, const ApiOptions& options) {
+void install_api(httplib::Server& server, JobService& jobs, const ApiOptions& options) {
   // The Api lives as long as the process: handlers capture it.
   static std::unique_ptr<Api> api;
   api = std::make_unique<Api>(jobs, options);

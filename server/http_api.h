@@ -14,7 +14,7 @@ class Server;
 
 namespace pdemesh::server {
 
-class JobManager;
+class JobService;
 
 struct ApiOptions {
   std::set<std::string> token_digests;    // SHA-256 hex of the accepted bearer tokens; empty = open
@@ -24,6 +24,6 @@ struct ApiOptions {
   bool test_hooks = false;
 };
 
-void install_api(httplib::Server& server, JobManager& jobs, const ApiOptions& options);
+void install_api(httplib::Server& server, JobService& jobs, const ApiOptions& options);
 
 }  // namespace pdemesh::server

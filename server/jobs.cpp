@@ -1,14 +1,12 @@
 #include "server/jobs.h"
 
-#include <signal.h>
-
 #include <algorithm>
 #include <chrono>
-#include <cstring>
 #include <filesystem>
 #include <nlohmann/json.hpp>
 
 #include "core/level_encoder.h"
+#include "server/job_run.h"
 #include "server/util.h"
 
 namespace pdemesh::server {
@@ -37,11 +35,6 @@ std::vector<wire::TextureInfo> result_textures(const fs::path& result_dir) {
   const json m = json::parse(*text, nullptr, false);
   if (!m.is_object() || !m.contains("textures")) return {};
   return wire::textures_from_json(m["textures"].dump());
-}
-
-std::string signal_name(int sig) {
-  const char* abbrev = sigabbrev_np(sig);
-  return abbrev ? std::string("SIG") + abbrev : "signal " + std::to_string(sig);
 }
 
 void log_job(const JobRecord& r, const std::string& event, const std::string& extra = {}) {
@@ -217,18 +210,6 @@ int JobManager::retry_after_seconds() const {
 }
 
 Result<UploadInfo> JobManager::validate_upload(const std::string& input_path, const std::string& test_hook) {
-  std::vector<std::string> args = {"--validate", input_path};
-  if (options_.test_hooks) {
-    args.push_back("--enable-test-hooks");
-    if (!test_hook.empty()) {
-      args.push_back("--test-hook");
-      args.push_back(test_hook);
-    }
-  }
-  ChildLimits limits;
-  limits.memory_bytes = options_.job_memory_bytes;
-  limits.wall_seconds = options_.validate_timeout_seconds;
-  limits.cpu_seconds = static_cast<std::uint64_t>(options_.validate_timeout_seconds) + 1;
   // Bounded: twenty concurrent uploads must not become twenty decoder processes at once, each
   // allowed job_memory_bytes.
   {
@@ -247,40 +228,10 @@ Result<UploadInfo> JobManager::validate_upload(const std::string& input_path, co
       self->validation_cv_.notify_one();
     }
   } release{this};
-  std::optional<UploadInfo> info;
-  std::optional<Error> error;
-  const ChildOutcome out = run_child(
-      args, limits,
-      [&](const std::string& line) {
-        json j = json::parse(line, nullptr, false);
-        if (!j.is_object()) return;
-        const std::string ev = j.value("event", "");
-        if (ev == "valid") {
-          info = UploadInfo{j.value("format", ""), j.value("vertices", std::uint64_t{0}),
-                            j.value("faces", std::uint64_t{0})};
-        } else if (ev == "error" && j.contains("error")) {
-          error = wire::error_from_json(j["error"].dump());
-        }
-      },
-      [this] {
-        std::lock_guard lock(mutex_);
-        return stopping_;
-      });
-  if (out.end == ChildOutcome::End::exited && out.exit_code == 0 && info) return *info;
-  if (out.end == ChildOutcome::End::exited && error) return *error;
-  if (out.end == ChildOutcome::End::timed_out) {
-    return make_error(
-        ErrorKind::invalid_input, "model_read_timeout",
-        "reading the model took longer than the validation limit; the file is probably malformed");
-  }
-  if (out.end == ChildOutcome::End::signaled) {
-    ++metrics_.worker_crashes;
-    return make_error(ErrorKind::invalid_input, "model_reader_crashed",
-                      "reading the model crashed the reader process (" + signal_name(out.signal) +
-                          "); the file is probably malformed");
-  }
-  return make_error(ErrorKind::internal, "validation_failed",
-                    "the upload could not be validated (worker process unavailable)");
+  return check_upload_in_child(options_, input_path, test_hook, metrics_, [this] {
+    std::lock_guard lock(mutex_);
+    return stopping_;
+  });
 }
 
 void JobManager::discard_staging(const std::string& id) { remove_tree(staging_dir(id)); }
@@ -508,14 +459,8 @@ void JobManager::run_one(const std::string& id) {
   remove_tree(dir / "partial");
   remove_tree(dir / "result.tmp");
 
-  std::vector<std::string> args = {"--run-job", dir.string()};
-  if (options_.test_hooks) args.push_back("--enable-test-hooks");
-  ChildLimits limits;
-  limits.memory_bytes = options_.job_memory_bytes;
-  limits.wall_seconds = options_.job_timeout_seconds;
-  // CPU time may exceed wall time by the thread count; the wall clock is the real bound.
-  limits.cpu_seconds =
-      static_cast<std::uint64_t>(options_.job_timeout_seconds * std::max(1, options_.job_threads)) + 5;
+  const std::vector<std::string> args = run_job_args(options_, dir.string(), {});
+  const ChildLimits limits = run_job_limits(options_);
   std::optional<Error> child_error;
   bool done = false;
   double pipeline_seconds = 0;
@@ -625,33 +570,7 @@ void JobManager::run_one(const std::string& id) {
     }
   } else {
     r.status = JobStatus::failed;
-    if (out.end == ChildOutcome::End::timed_out) {
-      ++metrics_.worker_timeouts;
-      r.error = make_error(ErrorKind::too_large, "job_timeout",
-                           "the job ran longer than the limit of " +
-                               std::to_string(static_cast<long long>(options_.job_timeout_seconds)) +
-                               " s and was stopped");
-    } else if (out.end == ChildOutcome::End::signaled) {
-      ++metrics_.worker_crashes;
-      if (out.signal == SIGXCPU) {
-        r.error = make_error(ErrorKind::too_large, "job_cpu_limit",
-                             "the job used more CPU time than its limit and was stopped");
-      } else {
-        r.error =
-            make_error(ErrorKind::internal, "worker_crashed",
-                       "the worker process running the job was terminated by " + signal_name(out.signal) +
-                           " (a crash or the memory limit); other jobs are unaffected");
-      }
-    } else if (child_error) {
-      r.error = *child_error;
-    } else if (out.end == ChildOutcome::End::spawn_failed) {
-      r.error = make_error(ErrorKind::internal, "worker_spawn_failed",
-                           "no worker process could be started for the job");
-    } else {
-      r.error = make_error(
-          ErrorKind::internal, "worker_failed",
-          "the worker process ended with status " + std::to_string(out.exit_code) + " without a result");
-    }
+    r.error = run_failure(out, child_error, options_, metrics_);
     remove_tree(dir / "result.tmp");
   }
   remove_tree(dir / "partial");

@@ -19,45 +19,15 @@
 
 #include "core/status.h"
 #include "proto/wire.h"
+#include "server/job_service.h"
 #include "server/worker.h"
 
 namespace pdemesh::server {
 
-struct ServiceOptions {
-  std::string data_dir = "./pdemesh-data";        // job store root
-  int workers = 2;                                // concurrent job processes
-  int queue_size = 32;                            // queued jobs accepted beyond the running ones
-  std::uint64_t max_upload_bytes = 256ull << 20;  // request body limit (413 above)
-  double job_timeout_seconds = 900;               // wall clock per worker run
-  std::uint64_t job_memory_bytes = 8ull << 30;    // address-space limit per worker process
-  double validate_timeout_seconds = 30;           // wall clock of the upload check
-  int max_validations = 4;                        // upload checks running at once (each is a process)
-  std::int64_t result_ttl_seconds = 86400;        // finished jobs are deleted this long after the end
-  int max_attempts = 2;                           // runs interrupted by a server stop before failing
-  int job_threads = 1;                            // pipeline threads per job (workers x threads <= cores)
-  bool test_hooks = false;                        // honour X-Pdemesh-Test-Hook (tests only)
-};
-
-// Counters for /metrics.
-struct ServiceMetrics {
-  std::atomic<std::uint64_t> bytes_in{0};
-  std::atomic<std::uint64_t> bytes_out{0};
-  std::atomic<std::uint64_t> jobs_created{0};
-  std::atomic<std::uint64_t> uploads_rejected{0};
-  std::atomic<std::uint64_t> worker_crashes{0};
-  std::atomic<std::uint64_t> worker_timeouts{0};
-};
-
-struct UploadInfo {
-  std::string format;
-  std::uint64_t vertices = 0;
-  std::uint64_t faces = 0;
-};
-
-class JobManager {
+class JobManager : public JobService {
  public:
   explicit JobManager(ServiceOptions options);
-  ~JobManager();
+  ~JobManager() override;
   JobManager(const JobManager&) = delete;
   JobManager& operator=(const JobManager&) = delete;
 
@@ -68,55 +38,45 @@ class JobManager {
   // ---- uploads: reserve a queue slot, stream the body to a staging folder, validate, commit ----
   // A reservation counts against the queue bound from the moment it is made, so twenty concurrent
   // uploads cannot overshoot the queue.
-  bool try_reserve();
-  void release_reservation();
+  bool try_reserve() override;
+  void release_reservation() override;
   // Staging folder for one upload (DATA/jobs/.tmp-<id>); removed at the next open() if abandoned.
-  std::string staging_dir(const std::string& id) const;
-  Result<UploadInfo> validate_upload(const std::string& input_path, const std::string& test_hook);
+  std::string staging_dir(const std::string& id) const override;
+  Result<UploadInfo> validate_upload(const std::string& input_path, const std::string& test_hook) override;
   // Moves the staging folder into place and queues the job (consumes the reservation).
-  Status commit(wire::JobRecord record);
-  void discard_staging(const std::string& id);
+  Status commit(wire::JobRecord record) override;
+  void discard_staging(const std::string& id) override;
 
   // ---- queries (owner must match; a mismatch looks exactly like a missing job) ----
-  std::optional<wire::JobRecord> get(const std::string& id, const std::string& owner) const;
-  std::optional<std::string> find_idempotent(const std::string& owner, const std::string& key) const;
+  std::optional<wire::JobRecord> get(const std::string& id, const std::string& owner) const override;
+  std::optional<std::string> find_idempotent(const std::string& owner, const std::string& key) const override;
   // Path of a level's GLB when it can be served now (succeeded: result/, running: partial/).
-  std::optional<std::string> level_path(const wire::JobRecord& job, int level) const;
+  std::optional<std::string> level_path(const wire::JobRecord& job, int level) const override;
   // Path of one of the job's texture files when it can be served now (a name the job lists, from
   // result/ or, while it runs, partial/); nullopt for any other name.
-  std::optional<std::string> texture_path(const wire::JobRecord& job, const std::string& file) const;
+  std::optional<std::string> texture_path(const wire::JobRecord& job, const std::string& file) const override;
   // Path of the upload as stored (kept until the job is deleted or expires).
-  std::optional<std::string> input_path(const wire::JobRecord& job) const;
-  std::string stored_manifest(const wire::JobRecord& job) const;
-  std::optional<std::string> stored_report(const wire::JobRecord& job) const;
-  std::int64_t expires_at_ms(const wire::JobRecord& job) const;
+  std::optional<std::string> input_path(const wire::JobRecord& job) const override;
+  std::string stored_manifest(const wire::JobRecord& job) const override;
+  std::optional<std::string> stored_report(const wire::JobRecord& job) const override;
+  std::int64_t expires_at_ms(const wire::JobRecord& job) const override;
 
   // DELETE: cancels a queued/running job (returns it), or deletes a finished one (nullopt).
-  enum class DeleteOutcome { canceled, deleted, not_found };
-  DeleteOutcome cancel_or_delete(const std::string& id, const std::string& owner, wire::JobRecord* after);
+  DeleteOutcome cancel_or_delete(const std::string& id, const std::string& owner,
+                                 wire::JobRecord* after) override;
 
   // Blocks until the job changed after `version` or timeout; returns the current version.
-  std::uint64_t wait_change(std::uint64_t version, double timeout_seconds) const;
-  std::uint64_t version() const;
+  std::uint64_t wait_change(std::uint64_t version, double timeout_seconds) const override;
+  std::uint64_t version() const override;
 
   // ---- state for /readyz and /metrics ----
-  struct Snapshot {
-    std::map<std::string, std::uint64_t> jobs_by_status;
-    std::size_t queue_depth = 0;
-    std::size_t reserved = 0;
-    int busy_workers = 0;
-    std::map<std::string, std::pair<double, std::uint64_t>> stage_seconds;  // sum, count
-    double run_seconds_sum = 0;
-    double pipeline_seconds_sum = 0;
-    std::uint64_t runs = 0;
-  };
-  Snapshot snapshot() const;
-  bool accepting() const;
-  bool stopping() const;  // stop() was called: long-lived responses (SSE) should end
-  int retry_after_seconds() const;
+  Snapshot snapshot() const override;
+  bool accepting() const override;
+  bool stopping() const override;  // stop() was called: long-lived responses (SSE) should end
+  int retry_after_seconds() const override;
 
-  ServiceMetrics& metrics() { return metrics_; }
-  const ServiceOptions& options() const { return options_; }
+  ServiceMetrics& metrics() override { return metrics_; }
+  const ServiceOptions& options() const override { return options_; }
 
  private:
   struct Job {
