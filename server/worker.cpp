@@ -141,7 +141,7 @@ int validate_main(const std::string& input_path, bool test_hooks, const std::str
   }
 }
 
-int run_job_main(const std::string& job_dir, bool test_hooks) {
+int run_job_main(const std::string& job_dir, bool test_hooks, const std::string& out_dir) {
   install_child_signals();
   namespace fs = std::filesystem;
   try {
@@ -172,7 +172,10 @@ int run_job_main(const std::string& job_dir, bool test_hooks) {
     auto input = read_upload((fs::path(job_dir) / "input").string());
     if (!input.ok()) return emit_error(input.error());
 
-    const fs::path partial = fs::path(job_dir) / "partial";
+    // A cluster's attempts each write into their own folder (out_dir), so a late duplicate of a
+    // reclaimed job never writes where the published result is.
+    const fs::path out = out_dir.empty() ? fs::path(job_dir) : fs::path(out_dir);
+    const fs::path partial = out / "partial";
     std::error_code ec;
     fs::create_directories(partial, ec);
 
@@ -213,6 +216,8 @@ int run_job_main(const std::string& job_dir, bool test_hooks) {
             {"vertices", level.vertices},
             {"faces", level.faces},
             {"bytes", level.bytes.size()}});
+      // "level_sleep=MS": a pause after each level, so a test can act between two level events.
+      if (test_hooks && hook.rfind("level_sleep=", 0) == 0) apply_hook(hook.substr(6));
     };
     // "fake_texture" or "fake_texture,sleep=MS" (the texture is then servable while the job runs).
     const bool fake = test_hooks && (hook == "fake_texture" || hook.rfind("fake_texture,", 0) == 0);
@@ -230,7 +235,7 @@ int run_job_main(const std::string& job_dir, bool test_hooks) {
     if (!result.ok()) return emit_error(result.error());
     if (fake) result->textures.push_back(fake_texture_file());
 
-    const fs::path tmp = fs::path(job_dir) / "result.tmp";
+    const fs::path tmp = out / "result.tmp";
     fs::remove_all(tmp, ec);
     Status st = write_output_dir(tmp.string(), *result);
     if (!st.ok()) return emit_error(st.error());

@@ -42,10 +42,10 @@ ChildOutcome run_child(const std::vector<std::string>& args, const ChildLimits& 
                        const std::function<bool()>& should_stop);
 
 // Worker modes (called from main before anything else starts).
-// --run-job JOBDIR: reads JOBDIR/input and JOBDIR/job.json, writes the textures (if the job bakes
-// any) and then the levels to JOBDIR/partial/ as they finish, and the whole result to
-// JOBDIR/result.tmp/ (the parent renames it into place).
-int run_job_main(const std::string& job_dir, bool test_hooks);
+// --run-job JOBDIR [--out OUTDIR]: reads JOBDIR/input and JOBDIR/job.json, writes the textures (if
+// the job bakes any) and then the levels to OUTDIR/partial/ as they finish, and the whole result to
+// OUTDIR/result.tmp/ (the parent renames it into place). OUTDIR defaults to JOBDIR.
+int run_job_main(const std::string& job_dir, bool test_hooks, const std::string& out_dir = {});
 // --validate FILE: reads the upload exactly as a job will and reports its counts or the error.
 int validate_main(const std::string& input_path, bool test_hooks, const std::string& test_hook);
 
