@@ -70,9 +70,13 @@ endif()
 # ---- server ---------------------------------------------------------------------------------
 file(GLOB PDEMESH_SERVER_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/server/*.cpp)
 if(PDEMESH_SERVER_SOURCES AND HTTPLIB_FOUND)
+  # hiredis: the cluster mode's Redis client (server/redis_client.cpp only; never in core/ or
+  # proto/). Required rather than optional so that every build has both modes and the cluster
+  # tests compile; scripts/setup.sh installs it.
+  pkg_check_modules(HIREDIS REQUIRED IMPORTED_TARGET hiredis)
   add_executable(pdemesh-server ${PDEMESH_SERVER_SOURCES})
   target_link_libraries(pdemesh-server PRIVATE pdemesh_proto pdemesh_core PkgConfig::HTTPLIB
-                        nlohmann_json::nlohmann_json)
+                        nlohmann_json::nlohmann_json PkgConfig::HIREDIS)
 endif()
 
 # ---- tests: one GoogleTest executable per tests/*_test.cpp ----------------------------------
@@ -182,6 +186,10 @@ if(TARGET pdemesh-server)
     add_dependencies(server_test pdemesh-server)
     if(TARGET server_abuse_test)
       add_dependencies(server_abuse_test pdemesh-server)
+    endif()
+    if(TARGET server_redis_test)
+      target_link_libraries(server_redis_test PRIVATE OpenSSL::Crypto)
+      add_dependencies(server_redis_test pdemesh-server)
     endif()
     if(TARGET pdemesh)
       add_dependencies(server_test pdemesh)

@@ -12,6 +12,8 @@ APT_PACKAGES=(
   libcgal-dev            # exact-geodesic reference in tests and benchmarks only
   clang-format           # the code format (.clang-format), checked by the test suite (format_check)
   libspng-dev libturbojpeg0-dev  # PNG and JPEG textures, decoded from memory with header-checked limits
+  libhiredis-dev         # the server's cluster mode (--redis): job state, queue and events in Redis
+  redis-server           # the cluster tests start their own (tests/server_redis_test.cpp); skipped without
   nodejs npm chromium     # npm checkers (gltf-validator, draco3d) and the viewer's browser test
 )
 

@@ -9,6 +9,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <iostream>
+#include <memory>
 #include <sstream>
 #include <string>
 #include <thread>
@@ -17,6 +18,7 @@
 #include "server/http_api.h"
 #include "server/http_guard.h"
 #include "server/jobs.h"
+#include "server/redis_jobs.h"
 #include "server/util.h"
 #include "server/worker.h"
 
@@ -44,6 +46,14 @@ constexpr const char* kUsage = R"(usage: pdemesh-server [options]
                            DIR/node_modules/three at /viewer/vendor/three/ (default: the
                            web/ folder beside the executable's folder, or ./web)
   --enable-test-hooks      honour X-Pdemesh-Test-Hook (tests only; never in production)
+
+Cluster mode (job state, queue and events in Redis; --data is the blob folder every node mounts):
+  --redis redis://HOST:PORT[/DB]  the Redis 7 that holds the cluster's state (no default: without
+                           it the server is the single process above)
+  --role all|api|worker    api: serves HTTP, runs no jobs; worker: runs --workers jobs, opens no
+                           port; all: both (default all)
+  --lease-seconds S        a running job whose worker renewed nothing for S seconds is given to
+                           another worker (default 15)
 
 Exposure: the server binds to loopback by default; put it behind a reverse proxy that terminates
 TLS and limits header sizes before exposing it to a network.
@@ -103,7 +113,11 @@ int main(int argc, char** argv) {
   // Worker modes first: they must not start threads or touch the store.
   if (!args.empty() && args[0] == "--run-job") {
     if (args.size() < 2) return usage_error("--run-job needs a job folder");
-    return run_job_main(args[1], test_hooks);
+    std::string out_dir;
+    for (std::size_t i = 2; i + 1 < args.size(); ++i) {
+      if (args[i] == "--out") out_dir = args[i + 1];
+    }
+    return run_job_main(args[1], test_hooks, out_dir);
   }
   if (!args.empty() && args[0] == "--validate") {
     if (args.size() < 2) return usage_error("--validate needs a file");
@@ -119,6 +133,9 @@ int main(int argc, char** argv) {
     ApiOptions ao;
     std::string listen = "127.0.0.1:8080";
     std::string token_file;
+    std::string redis_url;
+    std::string role = "all";
+    ClusterOptions co;
     for (std::size_t i = 0; i < args.size(); ++i) {
       const std::string& a = args[i];
       auto value = [&](std::string& out) {
@@ -176,11 +193,30 @@ int main(int argc, char** argv) {
         }
       } else if (a == "--web-root") {
         if (!value(ao.web_root)) return usage_error("--web-root needs a folder");
+      } else if (a == "--redis") {
+        if (!value(redis_url)) return usage_error("--redis needs redis://HOST:PORT[/DB]");
+      } else if (a == "--role") {
+        if (!value(role) || (role != "all" && role != "api" && role != "worker"))
+          return usage_error("--role needs all, api or worker");
+      } else if (a == "--lease-seconds") {
+        // Below half a second the renewals (a third of the lease) would be most of Redis's work.
+        if (!value(v) || !parse_number(v, d) || d < 0.5 || d > 3600)
+          return usage_error("--lease-seconds needs seconds from 0.5 to 3600");
+        co.lease_seconds = d;
       } else {
         return usage_error("unknown option " + a);
       }
     }
     if (ao.web_root.empty()) ao.web_root = default_web_root();
+    const bool clustered = !redis_url.empty();
+    if (!clustered && role != "all") return usage_error("--role needs --redis");
+    if (clustered) {
+      auto ep = parse_redis_url(redis_url);
+      if (!ep) return usage_error(ep.error().message);
+      co.redis = *ep;
+      co.serve_api = role != "worker";
+      co.run_jobs = role != "api";
+    }
     const auto colon = listen.rfind(':');
     if (colon == std::string::npos) return usage_error("--listen needs HOST:PORT");
     const std::string host = listen.substr(0, colon);
@@ -211,11 +247,45 @@ int main(int argc, char** argv) {
     sigaddset(&stop_signals, SIGINT);
     sigaddset(&stop_signals, SIGTERM);
     pthread_sigmask(SIG_BLOCK, &stop_signals, nullptr);
-    JobManager jobs(so);
-    if (auto st = jobs.open(); !st.ok()) {
-      std::fprintf(stderr, "pdemesh-server: error [%s]: %s\n", st.error().code.c_str(),
-                   st.error().message.c_str());
+    // One of the two job services behind the same HTTP layer (server/job_service.h).
+    std::unique_ptr<JobManager> embedded;
+    std::unique_ptr<RedisJobService> cluster;
+    JobService* service = nullptr;
+    pdemesh::Status opened = pdemesh::Status::success();
+    if (clustered) {
+      cluster = std::make_unique<RedisJobService>(so, co);
+      opened = cluster->open();
+      service = cluster.get();
+    } else {
+      embedded = std::make_unique<JobManager>(so);
+      opened = embedded->open();
+      service = embedded.get();
+    }
+    if (!opened.ok()) {
+      std::fprintf(stderr, "pdemesh-server: error [%s]: %s\n", opened.error().code.c_str(),
+                   opened.error().message.c_str());
       return 1;
+    }
+    auto start_jobs = [&] { clustered ? cluster->start() : embedded->start(); };
+    auto stop_jobs = [&] { clustered ? cluster->stop() : embedded->stop(); };
+
+    sigset_t wait_set;
+    sigemptyset(&wait_set);
+    sigaddset(&wait_set, SIGINT);
+    sigaddset(&wait_set, SIGTERM);
+    if (clustered && !co.serve_api) {
+      // A worker node opens no port: it runs jobs until SIGINT/SIGTERM.
+      start_jobs();
+      std::fprintf(stderr, "pdemesh-server worker ready (redis %s:%d, %d workers)\n", co.redis.host.c_str(),
+                   co.redis.port, so.workers);
+      std::fflush(stderr);
+      log_line("server", "\"event\":\"worker_ready\",\"pid\":" + std::to_string(::getpid()) +
+                             ",\"workers\":" + std::to_string(so.workers));
+      int sig = 0;
+      sigwait(&wait_set, &sig);
+      log_line("server", "\"event\":\"stopping\"");
+      stop_jobs();
+      return 0;
     }
 
     GuardedServer server;
@@ -225,7 +295,7 @@ int main(int argc, char** argv) {
     server.set_read_timeout(5, 0);
     server.set_write_timeout(5, 0);
     server.set_keep_alive_max_count(100);
-    install_api(server, jobs, ao);
+    install_api(server, *service, ao);
 
     int bound = static_cast<int>(port);
     if (port == 0) {
@@ -237,18 +307,14 @@ int main(int argc, char** argv) {
     // cpp-httplib 0.11.4 listens with a backlog of 5: twenty clients connecting at once overflow it
     // and some connections stall for a SYN retransmission and then fail.
     server.raise_backlog();
-    jobs.start();
+    start_jobs();
 
     // SIGINT/SIGTERM are taken by a thread with sigwait (the pool threads inherit the mask), so the
     // stop runs in normal thread context; children unblock them again (worker.cpp).
-    std::thread([&server, &jobs] {
-      sigset_t set;
-      sigemptyset(&set);
-      sigaddset(&set, SIGINT);
-      sigaddset(&set, SIGTERM);
+    std::thread([&server, &stop_jobs, wait_set] {
       int sig = 0;
-      sigwait(&set, &sig);
-      jobs.stop();  // first: running jobs are re-queued and open event streams end
+      sigwait(&wait_set, &sig);
+      stop_jobs();  // first: running jobs are re-queued and open event streams end
       server.stop();
     }).detach();
 
@@ -260,7 +326,7 @@ int main(int argc, char** argv) {
             ",\"pid\":" + std::to_string(::getpid()) + ",\"workers\":" + std::to_string(so.workers));
     server.listen_after_bind();
     log_line("server", "\"event\":\"stopping\"");
-    jobs.stop();
+    stop_jobs();
     return 0;
   } catch (const std::exception&) {
     std::fprintf(stderr, "pdemesh-server: internal error\n");
