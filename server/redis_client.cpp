@@ -4,10 +4,13 @@
 #include <openssl/evp.h>
 #include <sys/time.h>
 
+#include <atomic>
 #include <cmath>
 
 namespace pdemesh::server {
 namespace {
+
+std::atomic<std::uint64_t> g_round_trips{0};
 
 Error unavailable(const std::string& what) {
   return make_error(ErrorKind::internal, kStoreUnavailable, "the job store (Redis) is unreachable: " + what);
@@ -56,6 +59,8 @@ timeval to_timeval(double seconds) {
 }  // namespace
 
 bool is_unavailable(const Error& error) { return error.code == kStoreUnavailable; }
+
+std::uint64_t redis_round_trips() { return g_round_trips.load(); }
 
 Result<RedisEndpoint> parse_redis_url(const std::string& url) {
   const Error bad =
@@ -139,6 +144,7 @@ Result<RedisValue> RedisClient::once(const std::vector<std::string>& args) {
     argv.push_back(a.data());
     lens.push_back(a.size());
   }
+  ++g_round_trips;
   auto* r =
       static_cast<redisReply*>(redisCommandArgv(c, static_cast<int>(argv.size()), argv.data(), lens.data()));
   if (!r) {
@@ -175,6 +181,7 @@ Result<std::vector<RedisValue>> RedisClient::pipeline(const std::vector<std::vec
       }
       redisAppendCommandArgv(c, static_cast<int>(argv.size()), argv.data(), lens.data());
     }
+    ++g_round_trips;
     std::vector<RedisValue> out;
     std::optional<Error> error;
     bool transport = false;

@@ -100,6 +100,10 @@ class RedisPool {
   std::vector<std::unique_ptr<RedisClient>> idle_;
 };
 
+// Round trips to Redis by every client of this process since it started (a pipeline is one): the
+// figure the benchmark reads from the node's last log line.
+std::uint64_t redis_round_trips();
+
 // Error codes of the channel.
 inline constexpr const char* kStoreUnavailable = "store_unavailable";
 bool is_unavailable(const Error& error);

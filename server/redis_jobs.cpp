@@ -31,8 +31,13 @@ const std::string kGroup = "workers";
 // The events stream is a wake-up channel, not the record: it is trimmed (approximately, which is
 // cheap) to this many entries; a node that was away longer than that re-reads the records anyway.
 const std::string kEventsKept = "100000";
-// Progress alone is written at most this often (levels, textures and stage changes at once).
+// Stage and progress are written at most this often (levels and textures at once): each write is
+// a round trip and an event every node reads, and a viewer's progress bar needs no more.
 constexpr double kProgressWriteSeconds = 0.5;
+// After a read that returned events the reader waits this long before the next, so that a busy
+// cluster's events arrive in batches (a bounded number of reads per second per node, whatever the
+// job rate) at the cost of this much latency for event streams and for cancel.
+constexpr double kEventBatchSeconds = 0.05;
 // An upload staging folder older than this belongs to a node that died mid-upload.
 constexpr double kStaleStagingSeconds = 3600;
 
@@ -263,6 +268,7 @@ void RedisJobService::stop() {
     if (t.joinable()) t.join();
   }
   threads_.clear();
+  log_line("store", "\"event\":\"stopped\",\"redis_round_trips\":" + std::to_string(redis_round_trips()));
 }
 
 bool RedisJobService::stopping() const {
@@ -657,7 +663,10 @@ void RedisJobService::event_loop() {
         }
       }
     }
-    if (any) bump();
+    if (any) {
+      bump();
+      sleep_s(kEventBatchSeconds);
+    }
   }
 }
 
@@ -863,10 +872,8 @@ void RedisJobService::run_entry(RedisClient& redis, const std::string& consumer,
             stage = st;
             stage_t0 = now;
             r.stage = st;
-            now_write = true;
-          } else if (now - last_progress_write >= kProgressWriteSeconds) {
-            now_write = true;
           }
+          now_write = now - last_progress_write >= kProgressWriteSeconds;
         } else if (ev == "textures" && j.contains("textures") && r.levels.empty()) {
           r.textures = wire::textures_from_json(j["textures"].dump());
           now_write = true;
