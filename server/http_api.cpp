@@ -356,6 +356,17 @@ class Api {
   }
 
   void not_found(const httplib::Request& req, httplib::Response& res) const {
+    // A job store that cannot be asked (Redis away) must not look like a job that does not exist.
+    if (auto why = jobs_.unavailable()) {
+      wire::Problem p;
+      p.status = 503;
+      p.code = why->code;
+      p.detail = why->message;
+      p.instance = req.path;
+      p.retry_after = jobs_.retry_after_seconds();
+      send_problem(res, p);
+      return;
+    }
     send_problem(res, 404, "job_not_found", "no such job (it may have expired or been deleted)", req.path);
   }
 
@@ -813,6 +824,15 @@ class Api {
         st->started = true;
         const std::string retry = "retry: 2000\n\n";
         if (!sink.write(retry.data(), retry.size())) return false;
+      }
+      if (!job && jobs_.unavailable()) {
+        // The store is away for a moment (Redis restarting): the stream waits for it.
+        if (now - st->last_write > kSseKeepAliveSeconds) {
+          st->last_write = now;
+          const std::string ping = ": keep-alive\n\n";
+          if (!sink.write(ping.data(), ping.size())) return false;
+        }
+        return true;
       }
       if (!job) {
         wire::Problem p;

@@ -19,6 +19,7 @@
 #include <fstream>
 #include <map>
 #include <memory>
+#include <mutex>
 #include <nlohmann/json.hpp>
 #include <set>
 #include <sstream>
@@ -214,6 +215,23 @@ std::size_t count_of(const std::string& text, const std::string& needle) {
   for (auto at = text.find(needle); at != std::string::npos; at = text.find(needle, at + 1)) ++n;
   return n;
 }
+
+// An event stream's text as one thread reads it and another looks at it.
+class SharedText {
+ public:
+  void append(const char* d, std::size_t n) {
+    std::lock_guard lock(mutex_);
+    text_.append(d, n);
+  }
+  std::string get() const {
+    std::lock_guard lock(mutex_);
+    return text_;
+  }
+
+ private:
+  mutable std::mutex mutex_;
+  std::string text_;
+};
 
 // The levels of the level_ready events in an SSE text, in order, and the last event id.
 std::vector<int> ready_levels(const std::string& sse, std::string* last_id = nullptr) {
@@ -523,22 +541,23 @@ TEST_F(ClusterTest, ApiNodeKilledDuringAnEventStreamResumesOnTheOtherWithNoLevel
                               {{"X-Pdemesh-Test-Hook", "level_sleep=1200"}});
   ASSERT_EQ(u.status, 202);
   const std::string id = job_id(u);
-  std::string first;
+  SharedText stream;
   std::atomic<bool> ended{false};
   std::thread sse([&] {
     httplib::Client c("127.0.0.1", api_a_);
     c.set_read_timeout(60, 0);
     c.Get(("/v1/jobs/" + id + "/events").c_str(), [&](const char* d, std::size_t n) {
-      first.append(d, n);
+      stream.append(d, n);
       return true;
     });
     ended = true;
   });
   // Node A dies once the viewer has seen the first level (and before the last).
   const double deadline = now_s() + kJobDeadlineSeconds;
-  while (now_s() < deadline && count_of(first, "event: level_ready") == 0 && !ended) sleep_s(0.02);
+  while (now_s() < deadline && count_of(stream.get(), "event: level_ready") == 0 && !ended) sleep_s(0.02);
   nodes_[0]->kill9();
   sse.join();
+  const std::string first = stream.get();
   std::string last_id;
   const std::vector<int> seen = ready_levels(first, &last_id);
   ASSERT_FALSE(seen.empty()) << first;
@@ -569,6 +588,22 @@ TEST_F(ClusterTest, RedisRestartLosesNoAcceptedJob) {
     ASSERT_EQ(u.status, 202);
     ids.push_back(job_id(u));
   }
+  // A viewer following the last job keeps its stream through the outage.
+  SharedText stream;
+  std::thread sse([&] {
+    httplib::Client c("127.0.0.1", api_a_);
+    c.set_read_timeout(60, 0);
+    c.Get(("/v1/jobs/" + ids.back() + "/events").c_str(), [&](const char* d, std::size_t n) {
+      stream.append(d, n);
+      return true;
+    });
+  });
+  for (int i = 0; i < 500 && count_of(stream.get(), "event: status") == 0; ++i) sleep_s(0.01);
+  if (count_of(stream.get(), "event: status") == 0) {
+    nodes_[0]->kill9();  // ends the reader's request, so that it can be joined
+    sse.join();
+    FAIL() << "the event stream did not start: " << stream.get();
+  }
   redis_->kill9();
   // While Redis is away: not ready, and uploads are refused with a reason and a retry time.
   const double down = now_s() + 10;
@@ -582,12 +617,19 @@ TEST_F(ClusterTest, RedisRestartLosesNoAcceptedJob) {
   EXPECT_EQ(refused.status, 503) << refused.body.dump();
   EXPECT_EQ(refused.body.value("code", ""), "store_unavailable");
   EXPECT_FALSE(refused.retry_after.empty());
+  int during = 0;
+  const json gone = get_json(*a, "/v1/jobs/" + ids[0], &during);
+  EXPECT_EQ(during, 503) << gone.dump();  // unknown now, not "no such job"
   sleep_s(1.0);
   ASSERT_TRUE(start_redis()) << read_bytes((root_ / "redis.log").string());
   for (const auto& id : ids) {
     const json done = wait_terminal(*a, id);
     EXPECT_EQ(done.value("status", ""), "succeeded") << id << " " << done.dump();
   }
+  sse.join();
+  const std::string events = stream.get();
+  EXPECT_EQ(count_of(events, "event: done"), 1u) << events;
+  EXPECT_EQ(count_of(events, "job_not_found"), 0u) << events;
   int status = 0;
   for (int i = 0; i < 100 && status != 200; ++i, sleep_s(0.1)) get_json(*b, "/readyz", &status);
   EXPECT_EQ(status, 200);
