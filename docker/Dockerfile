@@ -11,7 +11,7 @@ RUN apt-get update \
  && DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends \
       build-essential cmake ninja-build pkg-config ca-certificates \
       libcpp-httplib-dev libssl-dev nlohmann-json3-dev libtinygltf-dev libdraco-dev libeigen3-dev \
-      libspng-dev libturbojpeg0-dev \
+      libspng-dev libturbojpeg0-dev libhiredis-dev \
       nodejs npm \
  && rm -rf /var/lib/apt/lists/*
 WORKDIR /src
@@ -28,7 +28,7 @@ RUN mkdir -p /out/web \
 FROM debian:bookworm-slim
 RUN apt-get update \
  && DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends \
-      libcpp-httplib0.11 libdraco7 libspng0 libturbojpeg0 curl \
+      libcpp-httplib0.11 libdraco7 libspng0 libturbojpeg0 libhiredis0.14 curl \
  && rm -rf /var/lib/apt/lists/* \
  && useradd --system --home-dir /var/lib/pdemesh --shell /usr/sbin/nologin pdemesh \
  && mkdir -p /var/lib/pdemesh && chown pdemesh:pdemesh /var/lib/pdemesh
