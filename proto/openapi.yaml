@@ -174,7 +174,7 @@ paths:
               schema: {$ref: '#/components/schemas/Problem'}
         '500': {$ref: '#/components/responses/InternalError'}
         '503':
-          description: 'The queue is full (queue_full, with `retry_after`).'
+          description: 'The queue is full (queue_full), or in cluster mode the job store (Redis) is unreachable and nothing was accepted (store_unavailable); both with `retry_after`.'
           headers:
             Retry-After:
               description: Seconds after which a retry is likely to be accepted.
@@ -226,6 +226,10 @@ paths:
         or the job disappeared), after which the server ends the stream. Comment lines
         (`: keep-alive`) are sent every few seconds while nothing happens. When the server shuts
         down the stream ends without a final event; reconnecting resumes from the current state.
+        Each `level_ready` event has an `id`: the number of levels announced up to and including it.
+        A reconnect with `Last-Event-ID` (EventSource sends it by itself) gets only the later
+        levels; in cluster mode the ids are the same on every API node, so the stream may resume
+        on another node.
       responses:
         '200':
           description: The event stream.
@@ -481,7 +485,7 @@ paths:
             application/json:
               schema: {$ref: '#/components/schemas/Ready'}
         '503':
-          description: 'not_ready: the queue is full or the server is stopping.'
+          description: 'not_ready: the queue is full, the server is stopping, or (cluster mode) Redis is unreachable.'
           headers:
             Retry-After:
               description: Seconds after which the server is likely ready again.

@@ -14,6 +14,7 @@
 #include <httplib.h>
 #include <atomic>
 #include <chrono>
+#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -446,6 +447,7 @@ TEST_F(ClusterTest, CancelOnOneApiNodeStopsTheRunOnAWorkerWithinASecond) {
     sleep_s(0.02);
   }
   ASSERT_GT(seen, 0) << w->log();
+  std::printf("cancel reached the worker node and its child exited after %.3f s\n", seen);
   EXPECT_LT(seen, 1.0) << "cancel took " << seen << " s to reach the worker";
   EXPECT_EQ(get_json(*a, "/v1/jobs/" + id).value("status", ""), "canceled");
 }
