@@ -24,7 +24,9 @@ const std::string kJob = "pdemesh:job:";
 const std::string kIdem = "pdemesh:idem:";
 const std::string kQueue = "pdemesh:queue";
 const std::string kEvents = "pdemesh:events";
-const std::string kExpiry = "pdemesh:expiry";
+// Finished jobs by their end time; each API node deletes those older than its own --result-ttl (the
+// expiry is the API side's policy, as the expires_at it shows: workers need not know it).
+const std::string kFinished = "pdemesh:finished";
 const std::string kCounts = "pdemesh:counts";
 const std::string kStats = "pdemesh:stats";
 const std::string kGroup = "workers";
@@ -60,8 +62,8 @@ redis.call('XADD', KEYS[4], 'MAXLEN', '~', ARGV[5], '*', 'job', ARGV[1], 'status
 return {1, ARGV[1]}
 )lua");
 
-// KEYS: job, queue, events, counts, expiry. ARGV: ver, record, status, attempt, ack, group, id,
-// publish, expires_at_ms (0 = none), levels, events kept.
+// KEYS: job, queue, events, counts, finished. ARGV: ver, record, status, attempt, ack, group, id,
+// publish, finished_at_ms (0 = not finished), levels, events kept.
 // Compare-and-set on `ver`: -1 the job is gone, 0 someone else wrote first, else the new version.
 const RedisScript kPut(R"lua(
 local cur = redis.call('HMGET', KEYS[1], 'ver', 'status', 'published', 'entry')
@@ -85,7 +87,7 @@ redis.call('XADD', KEYS[3], 'MAXLEN', '~', ARGV[11], '*', 'job', ARGV[7], 'statu
 return nv
 )lua");
 
-// KEYS: job, idem, expiry, counts, events, queue. ARGV: id, ver, has_idem, events kept, group.
+// KEYS: job, idem, finished, counts, events, queue. ARGV: id, ver, has_idem, events kept, group.
 // Deletes a finished job unless it changed since it was read: 1 deleted, 0 gone, -1 changed.
 const RedisScript kDelete(R"lua(
 local cur = redis.call('HMGET', KEYS[1], 'ver', 'status', 'entry')
@@ -306,11 +308,11 @@ Result<std::optional<RedisJobService::Stored>> RedisJobService::read(RedisClient
 
 Result<long long> RedisJobService::put(RedisClient& redis, std::uint64_t ver, const JobRecord& r,
                                        Put how) const {
-  const std::int64_t exp = expires_at_ms(r);
-  auto v = redis.eval(kPut, {kJob + r.id, kQueue, kEvents, kCounts, kExpiry},
+  const std::int64_t finished = wire::is_terminal(r.status) ? r.finished_at_ms : 0;
+  auto v = redis.eval(kPut, {kJob + r.id, kQueue, kEvents, kCounts, kFinished},
                       {std::to_string(ver), wire::job_store_json(r), wire::to_string(r.status),
                        std::to_string(r.attempts), how.ack ? "1" : "0", kGroup, r.id, how.publish ? "1" : "0",
-                       std::to_string(exp), std::to_string(r.levels.size()), kEventsKept});
+                       std::to_string(finished), std::to_string(r.levels.size()), kEventsKept});
   if (!v) {
     if (is_unavailable(v.error())) mark(false);
     return v.error();
@@ -323,7 +325,7 @@ Result<long long> RedisJobService::remove(RedisClient& redis, const Stored& job)
   const JobRecord& r = job.record;
   const bool idem = !r.idempotency_key.empty();
   auto v = redis.eval(kDelete,
-                      {kJob + r.id, idem ? idem_key(r.owner, r.idempotency_key) : kIdem + "-", kExpiry,
+                      {kJob + r.id, idem ? idem_key(r.owner, r.idempotency_key) : kIdem + "-", kFinished,
                        kCounts, kEvents, kQueue},
                       {r.id, std::to_string(job.ver), idem ? "1" : "0", kEventsKept, kGroup});
   if (!v) return v.error();
@@ -680,14 +682,15 @@ void RedisJobService::janitor_loop() {
       if (stopping_) return;
     }
     auto due =
-        redis->command({"ZRANGEBYSCORE", kExpiry, "-inf", std::to_string(now_ms()), "LIMIT", "0", "100"});
+        redis->command({"ZRANGEBYSCORE", kFinished, "-inf",
+                        std::to_string(now_ms() - options_.result_ttl_seconds * 1000), "LIMIT", "0", "100"});
     if (!due) continue;
     for (const auto& v : due->elements) {
       const std::string id = v.str;
       auto s = read(*redis, id);
       if (!s) break;
       if (!*s) {
-        redis->command({"ZREM", kExpiry, id});
+        redis->command({"ZREM", kFinished, id});
         continue;
       }
       const std::int64_t exp = expires_at_ms((*s)->record);

@@ -8,7 +8,7 @@
 //   queue               stream + consumer group "workers": one entry per job until it ends
 //   events              stream of every state change {job, status, attempt, levels}: wakes event
 //                       streams on every API node and tells a worker its job was canceled
-//   expiry              sorted set: finished jobs by the time they expire
+//   finished            sorted set: finished jobs by their end (each API node expires by its TTL)
 //   counts, stats       hashes: jobs by status; run time sums for /metrics and Retry-After
 // Every write is a Lua script that checks `ver` first, so two nodes never both win a transition:
 // a worker whose lease expired and whose job was reclaimed finds its next write refused and stops;

@@ -482,6 +482,35 @@ TEST_F(ClusterTest, IdempotencyKeysAndTokensHoldAcrossApiNodes) {
   beta->Delete(("/v1/jobs/" + job_id(other_owner)).c_str());
 }
 
+TEST_F(ClusterTest, FinishedJobsExpireOnceWithTheirFilesWhileTwoApiNodesSweep) {
+  start_cluster({"--result-ttl", "1"});
+  auto a = client(api_a_);
+  auto b = client(api_b_);
+  const Upload u = post_model(*a, read_bytes(pdemesh::test::sample_model()), "levels=1");
+  ASSERT_EQ(u.status, 202);
+  const std::string id = job_id(u);
+  const json done = wait_terminal(*b, id);
+  ASSERT_EQ(done.value("status", ""), "succeeded");
+  EXPECT_FALSE(done.value("expires_at", "").empty());
+  int status = 200;
+  const double deadline = now_s() + 20;
+  while (now_s() < deadline && status != 404) {
+    get_json(*b, "/v1/jobs/" + id, &status);
+    if (status != 404) sleep_s(0.1);
+  }
+  EXPECT_EQ(status, 404);
+  get_json(*a, "/v1/jobs/" + id, &status);
+  EXPECT_EQ(status, 404);
+  for (int i = 0; i < 50 && fs::exists(root_ / "data" / "jobs" / id); ++i) sleep_s(0.1);
+  EXPECT_FALSE(fs::exists(root_ / "data" / "jobs" / id));
+  // Exactly one of the two sweeping nodes deleted it.
+  const std::string expired = "\"job\":\"" + id + "\",\"event\":\"expired\"";
+  EXPECT_EQ(count_of(nodes_[0]->log(), expired) + count_of(nodes_[1]->log(), expired), 1u);
+  auto m = a->Get("/metrics");
+  ASSERT_TRUE(m);
+  EXPECT_NE(m->body.find("pdemesh_jobs{status=\"succeeded\"} 0"), std::string::npos) << m->body;
+}
+
 TEST_F(ClusterTest, WorkerKilledMidJobFinishesOnTheOtherWorker) {
   start_cluster();
   auto a = client(api_a_);
