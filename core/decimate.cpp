@@ -12,6 +12,7 @@
 #include <memory>
 
 #include "core/decimate_internal.h"
+#include "core/features.h"
 #include "core/parallel.h"
 #include "core/topology_internal.h"
 
@@ -44,6 +45,9 @@ Result<DecimateResult> decimate(const TriangleMesh& original, const DecimateOpti
     return make_error(ErrorKind::invalid_option, "decimate_bad_option",
                       "boundary_feature_deg must lie in [0, 180] and boundary_feature_scale be positive");
   }
+  if (!(options.feature_angle_deg >= 0 && options.feature_angle_deg <= 180)) {
+    return make_error(ErrorKind::invalid_option, "decimate_bad_option", "feature_angle_deg must lie in [0, 180]");
+  }
   if (options.threads < 0) {
     return make_error(ErrorKind::invalid_option, "decimate_bad_option", "threads must be >= 0");
   }
@@ -61,7 +65,18 @@ Result<DecimateResult> decimate(const TriangleMesh& original, const DecimateOpti
     corners = decimate_detail::boundary_feature_corners(original, options.boundary_feature_deg,
                                                         options.boundary_feature_scale * box.bbox_diagonal);
   }
-  const bool split = options.split_min_faces > 0 && threads >= 2 &&
+  // Sharp features, found once on the original: their corners are kept like the boundary's.
+  const FeatureGraph features = detect_features(original, options.feature_angle_deg);
+  std::vector<std::uint8_t> crease_vertex;
+  if (!features.empty()) {
+    if (corners.empty()) corners.assign(original.positions.size(), 0);
+    crease_vertex = features.on_crease;
+    for (VertexId x = 0; x < original.positions.size(); ++x) {
+      if (features.corner[x]) corners[x] = 1;
+    }
+  }
+  // The halves do not carry the creases' half-edge flags across their seams: one piece then.
+  const bool split = features.empty() && options.split_min_faces > 0 && threads >= 2 &&
                      original.faces.size() >= options.split_min_faces &&
                      decimate_in_halves(original, options, threads, corners, result, split_normals);
   if (!split) {
@@ -69,6 +84,7 @@ Result<DecimateResult> decimate(const TriangleMesh& original, const DecimateOpti
     dec = std::make_unique<Decimator>(original, options);
     if (Status s = dec->build(); !s.ok()) return s.error();
     if (!corners.empty()) dec->keep(corners);
+    dec->use_features(features);
     std::size_t target = options.target_faces;
     if (target == 0) {
       target = std::max<std::size_t>(original.faces.size() / 300,
@@ -83,9 +99,27 @@ Result<DecimateResult> decimate(const TriangleMesh& original, const DecimateOpti
     dec->assemble(result);
     normals = &dec->original_normals();
   }
-  improve_base(original, options, *normals, result);
-  result.boundary_corners =
-      static_cast<std::size_t>(std::count(corners.begin(), corners.end(), std::uint8_t{1}));
+  improve_base(original, options, *normals, crease_vertex, result);
+  // Boundary corners only (crease corners are counted in result.features).
+  result.boundary_corners = 0;
+  for (std::size_t x = 0; x < corners.size(); ++x)
+    result.boundary_corners += corners[x] && (features.empty() || !features.corner[x] || !crease_vertex[x]);
+  result.features.angle_deg = options.feature_angle_deg;
+  if (!features.empty()) {
+    DecimateResult::Features& f = result.features;
+    f.crease_edges = features.crease_edges;
+    f.boundary_edges = features.boundary_edges;
+    f.curves = features.curves;
+    f.corners = features.corners;
+    std::vector<std::uint8_t> is_base(original.positions.size(), 0);
+    for (VertexId x : result.base_to_original) {
+      is_base[x] = 1;
+      f.base_vertices += crease_vertex[x];
+    }
+    f.base_edges = result.base_feature_edges.size();
+    result.feature_paths = feature_chains(original, features, is_base, result.base_feature_edges);
+    f.paths = result.feature_paths.size();
+  }
   result.low_quality_faces = 0;
   for (const Triangle& t : result.base_mesh.faces) {
     const auto& P = result.base_mesh.positions;

@@ -41,6 +41,12 @@ struct DecimateOptions {
   // four corners (level 0 silhouette IoU 0.94).
   double boundary_feature_deg = 75;
   double boundary_feature_scale = 0.01;
+  // Sharp features (core/features.h): edges whose faces' normals differ by more than this angle
+  // (degrees) are creases; their corners are kept as base vertices, their other vertices removed
+  // only along their curve, and DecimateResult::feature_paths gives the layout each base edge's
+  // crease chain. 0 (the stage's default) = off; the pipeline's default is kDefaultFeatureAngleDeg.
+  // Inputs with creases are decimated in one piece (split_min_faces is not used).
+  double feature_angle_deg = 0;
   // Beyond the paper: after the collapses, flip base edges where that raises the worse Q of the two
   // faces (every level inherits the base faces' shapes) and the old and new pair both bend by less
   // than this (degrees; 20 measured best), so ridges are never flipped away. 0: no flips.
@@ -88,7 +94,24 @@ struct DecimateResult {
     std::size_t boundary = 0;          // boundary rules (incl. interior edge between two boundary vertices)
     std::size_t valence = 0;           // a vertex would drop below valence 3 (2 on the boundary)
     std::size_t topology_minimum = 0;  // the component would drop below the minimum for its genus
+    std::size_t feature = 0;           // a crease vertex would leave its curve
   } refusals;
+  // What feature_angle_deg found and kept (all 0 when off or when the input has no crease).
+  struct Features {
+    double angle_deg = 0;            // the threshold used (0: off)
+    std::size_t crease_edges = 0;    // original edges over the angle
+    std::size_t boundary_edges = 0;  // original boundary edges (feature edges too)
+    std::size_t curves = 0;          // crease curves between corners
+    std::size_t corners = 0;         // crease corners, all kept as base vertices
+    std::size_t base_vertices = 0;   // base vertices on creases (corners included)
+    std::size_t base_edges = 0;      // base edges standing for a crease chain
+    std::size_t paths = 0;           // of which the chain was found (feature_paths; = base_edges)
+  } features;
+  // Per base crease edge: its chain of original crease edges as original vertex ids, lower end
+  // first (LayoutInput::fixed_paths).
+  std::vector<std::vector<VertexId>> feature_paths;
+  // The base crease edges as (lower original id << 32 | higher).
+  std::vector<std::uint64_t> base_feature_edges;
   std::size_t collapses = 0;
   // Base faces with Q below min_quality: left where the original was already worse (see
   // min_quality); 0 on well-shaped inputs.

@@ -252,6 +252,23 @@ Status Decimator::build() {
   return Status::success();
 }
 
+void Decimator::use_features(const FeatureGraph& features) {
+  crease_he_.clear();
+  crease_vertex_.clear();
+  if (features.empty() || features.neighbours.size() != pos_.size()) return;
+  crease_he_.assign(fr_.size() * 3, 0);
+  crease_vertex_.assign(pos_.size(), 0);
+  for (std::uint32_t h = 0; h < fr_.size() * 3; ++h) {
+    // Boundary edges are feature edges too, but the boundary rules already keep them.
+    if (twin(h) == kNone || !features.is_feature_edge(from(h), to(h))) continue;
+    crease_he_[h] = 1;
+    crease_vertex_[from(h)] = crease_vertex_[to(h)] = 1;
+  }
+  for (VertexId x = 0; x < pos_.size(); ++x) {
+    if (is_boundary(x)) crease_vertex_[x] = 0;  // a crease reaching the boundary ends at a corner
+  }
+}
+
 // C(u, v) of PIPELINE.md §1: max over the faces around u of the min over the faces on the edge of
 // (1 - ni.nj) / 2.
 // The edge faces are given as indices into normals_u_ (the faces around u in sweep order);
@@ -291,6 +308,7 @@ bool Decimator::push_best(VertexId x) {
   auto consider = [&](std::uint32_t h, std::uint32_t dir, VertexId v, std::size_t f1, std::size_t f2) {
     const std::uint32_t code = h * 2 + dir;
     if (refused(code) == stamp_[x] + 1 || pinned(v)) return;
+    if (crease_vertex(x) && !crease_edge(h)) return;  // only along its curve (check() says why)
     if (frozen(h)) {
       waits = true;
       return;
@@ -328,6 +346,7 @@ Refusal Decimator::check(VertexId u, VertexId v, std::uint32_t e1) {
   const bool edge_boundary = e2 == kNone;
   const bool ub = is_boundary(u), vb = is_boundary(v);
   if (ub && !edge_boundary) return Refusal::boundary;
+  if (crease_vertex(u) && !crease_edge(e1)) return Refusal::feature;
 
   const std::uint32_t f1 = e1 / 3, f2 = edge_boundary ? kNone : e2 / 3;
   const VertexId a = from(prev_he(e1));
@@ -432,6 +451,12 @@ void Decimator::collapse(VertexId u, VertexId v, std::uint32_t e1) {
     const std::uint32_t x = twin(next_he(e)), y = twin(prev_he(e));
     if (x != kNone) twin(x) = y;
     if (y != kNone) twin(y) = x;
+    if (!crease_he_.empty()) {
+      // The two edges become one: a crease if either was (the curve runs on through v).
+      const std::uint8_t c = (x != kNone && crease_he_[x]) || (y != kNone && crease_he_[y]);
+      if (x != kNone) crease_he_[x] = c;
+      if (y != kNone) crease_he_[y] = c;
+    }
     glued[2 * k] = x;
     glued[2 * k + 1] = y;
     face_alive_[e / 3] = 0;
@@ -507,7 +532,7 @@ bool Decimator::try_flip(std::uint32_t e1) {
   constexpr double kRoundingBand = 1e-9;  // far above the rounding of Q (a few 1e-16)
   if (!face_alive_[e1 / 3]) return false;
   const std::uint32_t e2 = twin(e1);
-  if (e2 == kNone) return false;
+  if (e2 == kNone || crease_edge(e1)) return false;
   const std::uint32_t f1 = e1 / 3, f2 = e2 / 3;
   const VertexId a = from(e1), b = to(e1), c = from(prev_he(e1)), d = from(prev_he(e2));
   if (c == d || valence_[a] <= 3 || valence_[b] <= 3) return false;
@@ -554,6 +579,8 @@ bool Decimator::try_flip(std::uint32_t e1) {
     if (!refused_reverse_.empty()) refused_reverse_[h] = 0;
     twin(h) = o;
     if (o != kNone) twin(o) = h;
+    // The outer edges get new half-edge ids: their crease flag goes with them.
+    if (!crease_he_.empty()) crease_he_[h] = o != kNone ? crease_he_[o] : 0;
   };
   link(3 * f1, o_ad);
   link(3 * f1 + 2, o_ca);
@@ -735,6 +762,7 @@ void Decimator::run(std::size_t target_total, DecimateResult& result) {
           case Refusal::boundary: ++refusals_.boundary; break;
           case Refusal::valence: ++refusals_.valence; break;
           case Refusal::topology_minimum: ++refusals_.topology_minimum; break;
+          case Refusal::feature: ++refusals_.feature; break;
           case Refusal::none: break;
         }
         refused(c.code) = stamp_[u] + 1;
@@ -781,6 +809,15 @@ void Decimator::assemble(DecimateResult& result) const {
     result.base_mesh.faces.push_back(Triangle{result.original_to_base[t[0]], result.original_to_base[t[1]],
                                               result.original_to_base[t[2]]});
     if (triangle_quality(pos_[t[0]], pos_[t[1]], pos_[t[2]]) < opt_.min_quality) ++result.low_quality_faces;
+  }
+  result.base_feature_edges.clear();
+  if (!crease_he_.empty()) {
+    for (std::uint32_t h = 0; h < fr_.size() * 3; ++h) {
+      if (!face_alive_[h / 3] || !crease_he_[h] || twin(h) == kNone || h > twin(h)) continue;
+      const VertexId x = from(h), y = to(h);
+      result.base_feature_edges.push_back((std::uint64_t{std::min(x, y)} << 32) | std::max(x, y));
+    }
+    std::sort(result.base_feature_edges.begin(), result.base_feature_edges.end());
   }
   result.collapsed_into = collapsed_into_;
   std::vector<std::uint8_t> used(nv);

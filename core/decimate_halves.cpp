@@ -326,6 +326,7 @@ bool decimate_in_halves(const TriangleMesh& original, const DecimateOptions& opt
     result.refusals.quality += r.quality;
     result.refusals.normal += r.normal;
     result.refusals.boundary += r.boundary;
+    result.refusals.feature += r.feature;
     result.refusals.valence += r.valence;
     result.refusals.topology_minimum += r.topology_minimum;
   };

@@ -25,8 +25,9 @@ constexpr int kMoveRounds = 3;
 // the pass cap only bounds the work on pathological inputs.
 // corner_normal: per base vertex, its unit original normal; a flip must not create a face that
 // opposes the sum of its corners' normals (the collapses guarantee the same, see Decimator::check).
-std::size_t flip_for_quality(TriangleMesh& mesh, double max_dihedral_deg,
-                             const std::vector<Vec3>& corner_normal) {
+// fixed: base edges never flipped (crease chains), as (lower << 32 | higher) base ids, sorted.
+std::size_t flip_for_quality(TriangleMesh& mesh, double max_dihedral_deg, const std::vector<Vec3>& corner_normal,
+                             const std::vector<std::uint64_t>& fixed) {
   if (!(max_dihedral_deg > 0)) return 0;
   constexpr int kMaxPasses = 20;
   constexpr double kMinGain = 1e-3;  // ignore flips that improve Q by rounding noise
@@ -66,6 +67,7 @@ std::size_t flip_for_quality(TriangleMesh& mesh, double max_dihedral_deg,
         const VertexId c = third(tf, a, b), d = third(mesh.faces[g], a, b);
         if (c == d || c == kInvalidId || d == kInvalidId) continue;
         if (half_edge_face.count(key(c, d)) || half_edge_face.count(key(d, c))) continue;
+        if (!fixed.empty() && std::binary_search(fixed.begin(), fixed.end(), key(a, b))) continue;
         // Faces around a and b drop by one: an interior vertex keeps valence >= 3.
         if (face_count[a] < 4 || face_count[b] < 4) continue;
         const Vec3 n1 = unit_normal(a, b, c), n2 = unit_normal(b, a, d);
@@ -156,7 +158,8 @@ struct DistanceTriangle {
 class TreeMover {
  public:
   TreeMover(const TriangleMesh& original, const DecimateResult& r, const BigVector<Vec3>& orig_vnormal,
-            double max_error_growth, double cos_normal, double cos_original)
+            double max_error_growth, double cos_normal, double cos_original,
+            const std::vector<std::uint8_t>& crease_vertex)
       : P_(original.positions),
         orig_vnormal_(orig_vnormal),
         max_error_growth_(max_error_growth),
@@ -195,6 +198,10 @@ class TreeMover {
       if (uses != 1) continue;
       on_boundary_[key >> 32] = 1;
       on_boundary_[key & 0xffffffffu] = 1;
+    }
+    // Base vertices on creases stay too: their decimation tree holds vertices off the crease.
+    if (!crease_vertex.empty()) {
+      for (std::size_t b = 0; b < nb; ++b) on_boundary_[b] |= crease_vertex[r.base_to_original[b]];
     }
     dirty_.assign(nb, 1);
   }
@@ -409,17 +416,27 @@ std::size_t TreeMover::round(DecimateResult& r) {
 }  // namespace
 
 void improve_base(const TriangleMesh& original, const DecimateOptions& options,
-                  const BigVector<Vec3>& normals, DecimateResult& result) {
+                  const BigVector<Vec3>& normals, const std::vector<std::uint8_t>& crease_vertex,
+                  DecimateResult& result) {
   std::vector<Vec3> corner_normal(result.base_to_original.size());
   for (std::size_t b = 0; b < corner_normal.size(); ++b)
     corner_normal[b] = normals[result.base_to_original[b]];
-  result.quality_flips = flip_for_quality(result.base_mesh, options.flip_max_dihedral_deg, corner_normal);
+  // The base crease edges in base ids (crease vertices never move, so these stay valid).
+  std::vector<std::uint64_t> fixed;
+  for (std::uint64_t k : result.base_feature_edges) {
+    const VertexId x = result.original_to_base[k >> 32], y = result.original_to_base[k & 0xffffffffu];
+    fixed.push_back((std::uint64_t{std::min(x, y)} << 32) | std::max(x, y));
+  }
+  std::sort(fixed.begin(), fixed.end());
+  result.quality_flips =
+      flip_for_quality(result.base_mesh, options.flip_max_dihedral_deg, corner_normal, fixed);
   if (options.move_within_trees) {
     const double cos_normal = std::cos(options.max_normal_change_deg * kPi / 180.0);
     const double cos_original = options.max_original_normal_deviation_deg >= 180
                                     ? -2.0
                                     : std::cos(options.max_original_normal_deviation_deg * kPi / 180.0);
-    TreeMover mover(original, result, normals, options.move_max_error_growth, cos_normal, cos_original);
+    TreeMover mover(original, result, normals, options.move_max_error_growth, cos_normal, cos_original,
+                    crease_vertex);
     std::vector<Triangle> before;
     for (int round = 0; round < kMoveRounds; ++round) {
       const std::size_t moved = mover.round(result);
@@ -429,7 +446,7 @@ void improve_base(const TriangleMesh& original, const DecimateOptions& options,
         corner_normal[b] = normals[result.base_to_original[b]];
       before = result.base_mesh.faces;
       result.quality_flips +=
-          flip_for_quality(result.base_mesh, options.flip_max_dihedral_deg, corner_normal);
+          flip_for_quality(result.base_mesh, options.flip_max_dihedral_deg, corner_normal, fixed);
       mover.faces_changed(before, result.base_mesh.faces);
     }
   }

@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "core/decimate.h"
+#include "core/features.h"
 #include "core/huge_pages.h"
 #include "core/mesh.h"
 #include "core/status.h"
@@ -42,7 +43,7 @@ struct Candidate {
   std::uint32_t stamp;  // stamp of u when the entry was made
 };
 
-enum class Refusal { none, link, quality, normal, boundary, valence, topology_minimum };
+enum class Refusal { none, link, quality, normal, boundary, valence, topology_minimum, feature };
 
 struct Component {
   std::size_t vertices = 0;
@@ -85,6 +86,10 @@ class Decimator {
   void pin(std::vector<std::uint8_t> pinned) { pinned_ = std::move(pinned); }
   // Kept vertices are never removed (other vertices may collapse into them): boundary corners.
   void keep(std::vector<std::uint8_t> kept) { kept_ = std::move(kept); }
+  // Sharp features (core/features.h): a crease vertex is removed only along one of its crease
+  // edges (into the next vertex of its curve), and crease edges are never flipped, so every
+  // crease stays a chain of edges of the working mesh. Its corners are kept (keep()).
+  void use_features(const FeatureGraph& features);
   // The original surface's vertex normals (a half sees only its side of a seam vertex's faces;
   // the seam's mesh only the base faces).
   void use_original_normals(const BigVector<Vec3>& normals, const std::vector<VertexId>& to_global) {
@@ -110,6 +115,8 @@ class Decimator {
   bool is_boundary(VertexId x) const { return boundary_[x] != 0; }
   bool pinned(VertexId x) const { return !pinned_.empty() && pinned_[x] != 0; }
   bool kept(VertexId x) const { return !kept_.empty() && kept_[x] != 0; }
+  bool crease_vertex(VertexId x) const { return !crease_vertex_.empty() && crease_vertex_[x] != 0; }
+  bool crease_edge(std::uint32_t h) const { return !crease_he_.empty() && crease_he_[h] != 0; }
   bool frozen(std::uint32_t h) const {
     return fr_[h / 3].frozen == level_id_ || (twin(h) != kNone && fr_[twin(h) / 3].frozen == level_id_);
   }
@@ -255,6 +262,10 @@ class Decimator {
   double cos_flip_ = 1.0;
   std::vector<std::uint8_t> pinned_;   // per vertex (empty: none); see pin()
   std::vector<std::uint8_t> kept_;     // per vertex (empty: none); see keep()
+  // See use_features(); empty without creases. Per half-edge, equal on both halves of an edge and
+  // carried along when a collapse glues two edges or a flip renumbers them.
+  std::vector<std::uint8_t> crease_he_;
+  std::vector<std::uint8_t> crease_vertex_;  // per vertex: on a crease (and not on the boundary)
   std::size_t share_total_faces_ = 0;  // see share_targets(); 0: this mesh's own face count
   std::size_t share_scale_ = 1;
   std::vector<std::size_t> share_faces_of_vertex_;
@@ -270,7 +281,9 @@ bool decimate_in_halves(const TriangleMesh& original, const DecimateOptions& opt
 
 // The base flips (DecimateOptions::flip_max_dihedral_deg) and, with move_within_trees, the rounds
 // of tree moves, each followed by base flips; `normals` are the original vertex normals.
+// Crease vertices and base crease edges (result.base_feature_edges) stay as they are.
 void improve_base(const TriangleMesh& original, const DecimateOptions& options,
-                  const BigVector<Vec3>& normals, DecimateResult& result);
+                  const BigVector<Vec3>& normals, const std::vector<std::uint8_t>& crease_vertex,
+                  DecimateResult& result);
 
 }  // namespace pdemesh::decimate_detail

@@ -96,6 +96,7 @@ Status LayoutBuilder::setup() {
     e.left = h / 3;
     e.right = base_.opp[h] == kNone ? kNone : base_.opp[h] / 3;
     e.boundary = base_.opp[h] == kNone;
+    e.fixed = e.boundary;
     if (e.a > e.b) {
       std::swap(e.a, e.b);
       std::swap(e.ca, e.cb);
@@ -200,6 +201,45 @@ Status LayoutBuilder::accept_boundary_paths() {
   return Status::success();
 }
 
+// The given chains (LayoutInput::fixed_paths), before anything is traced: each is a chain of
+// original edges, so marking it cuts the original along it with no point inserted.
+Status LayoutBuilder::accept_fixed_paths() {
+  for (const std::vector<VertexId>& given : in_.fixed_paths) {
+    bool usable = given.size() >= 2;
+    for (VertexId v : given) usable = usable && v < n_orig_;
+    const std::uint32_t e =
+        usable ? edge_of(base_id(given.front()), base_id(given.back())) : kNone;
+    if (e == kNone || accepted_[e] || edges_[e].boundary) {
+      ++stats_.fixed_refused;
+      continue;
+    }
+    // Inner vertices must be free (no base vertex, no other chain) and every step an uncut edge.
+    for (std::size_t i = 1; i + 1 < given.size() && usable; ++i) usable = !cut_.blocked[given[i]];
+    for (std::size_t i = 0; i + 1 < given.size() && usable; ++i) {
+      const std::uint32_t h = cut_.find_halfedge(given[i], given[i + 1], scratch_);
+      usable = h != kNone && !cut_.is_cut(h);
+    }
+    if (!usable) {
+      ++stats_.fixed_refused;
+      continue;
+    }
+    std::vector<VertexId> chain = given;
+    if (chain.front() > chain.back()) std::reverse(chain.begin(), chain.end());
+    if (Status s = mark_path(e, chain); !s) return s;
+    mark_base(e, static_cast<std::int32_t>(e));
+    LayoutPath& p = paths_[e];
+    p.base_a = edges_[e].a;
+    p.base_b = edges_[e].b;
+    p.vertices = std::move(chain);
+    p.kind = LayoutPath::Kind::fixed;
+    edges_[e].fixed = true;
+    accepted_[e] = 1;
+    cut_uf_[cut_component(edges_[e].ca)] = cut_component(edges_[e].cb);
+    ++stats_.fixed_paths;
+  }
+  return Status::success();
+}
+
 // Restores the refinement invariant at v: split every uncut edge from v to a blocked vertex.
 Status LayoutBuilder::refine_around(VertexId v) {
   std::vector<Spoke> sp;
@@ -298,7 +338,7 @@ Status LayoutBuilder::rip_up_around(const std::vector<std::uint32_t>& stuck,
   ends.erase(std::unique(ends.begin(), ends.end()), ends.end());
   auto is_end = [&](VertexId v) { return std::binary_search(ends.begin(), ends.end(), v); };
   for (std::uint32_t e = 0; e < edges_.size(); ++e) {
-    if (!accepted_[e] || edges_[e].boundary || (!is_end(edges_[e].a) && !is_end(edges_[e].b))) continue;
+    if (!accepted_[e] || edges_[e].fixed || (!is_end(edges_[e].a) && !is_end(edges_[e].b))) continue;
     const std::vector<VertexId>& vs = paths_[e].vertices;
     for (std::size_t i = 0; i + 1 < vs.size(); ++i) {
       const std::uint32_t h = cut_.find_halfedge(vs[i], vs[i + 1], scratch_);
@@ -424,6 +464,7 @@ Result<PatchLayout> LayoutBuilder::run() {
   const auto t0 = std::chrono::steady_clock::now();
   if (Status s = setup(); !s) return s.error();
   if (Status s = accept_boundary_paths(); !s) return s.error();
+  if (Status s = accept_fixed_paths(); !s) return s.error();
   for (VertexId v : base_vertices_)
     if (Status s = refine_around(v); !s) return s.error();
   for (std::uint32_t e = 0; e < edges_.size(); ++e)

@@ -35,6 +35,11 @@ struct LayoutInput {
   // only on the original, so the pipeline builds it while the base mesh is decimated). Not owned;
   // the layout runs its propagations on it. Null: the layout builds its own.
   GeodesicSolver* geodesic_solver = nullptr;
+  // Patch boundaries given in advance (sharp features, DecimateResult::feature_paths): chains of
+  // original edges, as original vertex ids, each between the two vertices of a base edge and
+  // through no other base vertex. Taken as they are, like boundary chains, and never re-cut; a
+  // chain that is no base edge's, or crosses an accepted one, is left out (LayoutStats counts it).
+  std::vector<std::vector<VertexId>> fixed_paths;
 };
 
 // The measurements behind these defaults: docs/decisions/layout.md.
@@ -87,7 +92,7 @@ struct LayoutPath {
   VertexId base_b = kInvalidId;
   std::vector<VertexId> vertices;    // ids in cut_mesh, from base_a to base_b
   std::vector<double> arc_fraction;  // 0 .. 1 along the path (arc length), same length as vertices
-  enum class Kind { geodesic, fallback, boundary } kind = Kind::fallback;
+  enum class Kind { geodesic, fallback, boundary, fixed } kind = Kind::fallback;
 };
 
 struct LayoutStats {
@@ -96,6 +101,8 @@ struct LayoutStats {
   std::size_t geodesic_paths = 0;    // exact geodesic kept as is
   std::size_t fallback_paths = 0;    // edge-graph path on the cut surface (geodesic refused or off)
   std::size_t boundary_paths = 0;    // base edges on the mesh boundary: the boundary chain
+  std::size_t fixed_paths = 0;       // base edges given their chain (LayoutInput::fixed_paths)
+  std::size_t fixed_refused = 0;     // given chains left out (no such base edge, or in the way)
   std::size_t points_inserted = 0;   // cut_mesh vertices that are not original vertices
   std::size_t non_disk_patches = 0;  // patches failing the disk / corner / side checks (0 on success)
   double area_relative_error = 0;    // |sum of patch areas - original area| / original area

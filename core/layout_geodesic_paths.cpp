@@ -63,7 +63,7 @@ Status LayoutBuilder::compute_geodesics() {
   }
   std::vector<std::vector<std::uint32_t>> edges_from(nb);
   for (std::uint32_t e = 0; e < edges_.size(); ++e)
-    if (!edges_[e].boundary) edges_from[edges_[e].ca].push_back(e);
+    if (!edges_[e].fixed) edges_from[edges_[e].ca].push_back(e);
   // The propagations are independent (each writes only its own edges' geodesics): spread them
   // over threads, each with its own solver, face mask and scratch.
   const int n_threads = std::max(1, std::min<int>(resolve_thread_count(opt_.threads), static_cast<int>(nb)));

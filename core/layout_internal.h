@@ -255,6 +255,7 @@ struct BaseEdge {
   std::uint32_t ca = kNone, cb = kNone;  // compact base ids
   FaceId left = kNone, right = kNone;    // base faces holding a -> b and b -> a
   bool boundary = false;
+  bool fixed = false;  // boundary, or a given chain (LayoutInput::fixed_paths): never traced or re-cut
   double length = 0;
 };
 
@@ -316,6 +317,7 @@ class LayoutBuilder {
  private:
   Status setup();
   Status accept_boundary_paths();
+  Status accept_fixed_paths();
   Status refine_around(VertexId v);
   Status sector(std::uint32_t e, bool at_a, std::vector<VertexId>& allowed);
   Status mark_path(std::uint32_t e, const std::vector<VertexId>& verts);

@@ -247,7 +247,7 @@ void LayoutBuilder::presolve_ahead(std::size_t i, std::size_t count,
     const std::uint32_t e = expected(j);
     if (e == kNone) continue;
     const BaseEdge& be = edges_[e];
-    if (be.boundary || be.left == kNone || be.right == kNone) continue;
+    if (be.fixed || be.left == kNone || be.right == kNone) continue;
     const bool conflict = contains(claimed, be.left) || contains(claimed, be.right);
     claimed.push_back(be.left);
     claimed.push_back(be.right);
@@ -302,7 +302,7 @@ bool LayoutBuilder::presolved_current(std::uint32_t e) const {
 
 Result<bool> LayoutBuilder::recut_along_diagonal(std::uint32_t e, RecutGoal goal) {
   const BaseEdge& be = edges_[e];
-  if (be.boundary || be.left == kNone || be.right == kNone) return false;
+  if (be.fixed || be.left == kNone || be.right == kNone) return false;
   const std::vector<VertexId> old = paths_[e].vertices;
   if (old.size() < 2) return false;
   // Scratch flags stay all clear between calls (cleared on every return), so the cost is that of
@@ -566,7 +566,7 @@ Status LayoutBuilder::recut_bulging_sides() {
     for (int k = 0; k < 3; ++k) {
       const std::uint32_t e = edge_of(compact_[t[k]], compact_[t[(k + 1) % 3]]);
       sides[k] = {-1.0, kNone};
-      if (e == kNone || edges_[e].boundary) continue;
+      if (e == kNone || edges_[e].fixed) continue;
       const Vec3 a = cut_.pos[t[k]], b = cut_.pos[t[(k + 1) % 3]];
       const double chord = distance(a, b);
       sides[k] = {chord > 0 ? distance(path_midpoint(e), 0.5 * (a + b)) / chord : 0, e};
@@ -640,7 +640,7 @@ Status LayoutBuilder::recut_bad_corners() {
     double best = thin ? -1 : 361;
     for (int step : {1, 2}) {
       const std::uint32_t e = side(c.face, c.corner, step);
-      if (e == kNone || edges_[e].boundary) continue;
+      if (e == kNone || edges_[e].fixed) continue;
       const FaceId other = edges_[e].left == c.face ? edges_[e].right : edges_[e].left;
       if (other == kNone) continue;
       int ko = 0;

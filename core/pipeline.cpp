@@ -78,6 +78,11 @@ Status validate(const PipelineOptions& options) {
     return make_error(ErrorKind::invalid_option, "invalid_tolerance",
                       "tolerance must be 0 (off) or a percentage from 0.001 to 100");
   }
+  const double fa = options.feature_angle_deg;
+  if (!std::isfinite(fa) || (fa != 0 && (fa < kMinFeatureAngleDeg || fa > kMaxFeatureAngleDeg))) {
+    return make_error(ErrorKind::invalid_option, "invalid_feature_angle",
+                      "feature_angle must be 0 (off) or an angle from 1 to 180 degrees");
+  }
   if (tol > 0 && !options.compute_metrics) {
     return make_error(ErrorKind::invalid_option, "tolerance_needs_metrics",
                       "a tolerance needs the level metrics (they measure the distance it stops at)");
@@ -321,6 +326,7 @@ Result<BuiltLevels> build_levels(const BuildInput& in, const DecimateOptions& de
         {d.base_to_original[f[0]], d.base_to_original[f[1]], d.base_to_original[f[2]]});
   }
   layout_input.collapsed_into = d.collapsed_into;
+  layout_input.fixed_paths = d.feature_paths;
   layout_input.geodesic_solver = in.layout.use_geodesics ? in.solver.get() : nullptr;
   Result<PatchLayout> layout = build_layout(layout_input, in.layout);
   if (!layout) return layout.error();
@@ -891,6 +897,7 @@ Result<PipelineResult> run_pipeline(const PipelineInput& input, const PipelineOp
   DecimateOptions decimation = options.decimation;
   decimation.target_faces = static_cast<std::size_t>(options.base_faces);
   if (decimation.threads == 0) decimation.threads = threads;
+  decimation.feature_angle_deg = options.feature_angle_deg;
   LayoutOptions layout = options.layout;
   if (layout.threads == 0) layout.threads = threads;
   const bool geodesics_skipped_for_size = layout.use_geodesics && options.geodesic_face_limit > 0 &&
@@ -1044,6 +1051,7 @@ Result<PipelineResult> run_pipeline(const PipelineInput& input, const PipelineOp
   dr.halves = d.halves;
   dr.seam_vertices = d.seam_vertices;
   dr.boundary_corners = d.boundary_corners;
+  dr.features = d.features;
   dr.seam_pass_faces = d.seam_pass_faces;
   dr.retries = checked->retries;
   dr.refusals = d.refusals;

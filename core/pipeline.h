@@ -19,6 +19,7 @@
 
 #include "core/appearance.h"
 #include "core/decimate.h"
+#include "core/features.h"
 #include "core/layout.h"
 #include "core/level_encoder.h"
 #include "core/mesh.h"
@@ -57,6 +58,9 @@ inline constexpr int kMaxTextureSize = 4096;
 // Error-driven levels (issue 20): a tolerance in percent of the bounding-box diagonal; 0 = off.
 inline constexpr double kMinTolerancePercent = 0.001;
 inline constexpr double kMaxTolerancePercent = 100;
+// Range of feature_angle_deg besides 0 (off): below 1 degree every tessellated curve is a crease.
+inline constexpr double kMinFeatureAngleDeg = 1;
+inline constexpr double kMaxFeatureAngleDeg = 180;
 
 struct AppearanceOptions {
   TextureMode textures = TextureMode::automatic;
@@ -93,6 +97,11 @@ struct PipelineOptions {
   // distance is the pipeline's own estimate (core/metrics.h: within 0.05 % of a 1M-sample
   // figure), so it needs compute_metrics. 0 = every level up to `levels`.
   double tolerance_percent = 0;
+  // Sharp features (issue 20; core/features.h): edges whose faces' normals differ by more than this
+  // many degrees are creases that the base keeps (corners as base vertices, the curves as chains
+  // of base edges) and the patch boundaries follow, so every level has vertices on them and none
+  // across. 0 = off. The default and its measurements: docs/decisions/features.md.
+  double feature_angle_deg = kDefaultFeatureAngleDeg;
 };
 
 // Refuses what the pipeline cannot run (invalid_option: invalid_levels, invalid_base_faces,

@@ -42,7 +42,17 @@ json decimation_json(const DecimationReport& d) {
             {"normal", d.refusals.normal},
             {"boundary", d.refusals.boundary},
             {"valence", d.refusals.valence},
-            {"topology_minimum", d.refusals.topology_minimum}}},
+            {"topology_minimum", d.refusals.topology_minimum},
+            {"feature", d.refusals.feature}}},
+          {"features",
+           {{"angle_deg", d.features.angle_deg},
+            {"crease_edges", d.features.crease_edges},
+            {"boundary_edges", d.features.boundary_edges},
+            {"curves", d.features.curves},
+            {"corners", d.features.corners},
+            {"base_vertices", d.features.base_vertices},
+            {"base_edges", d.features.base_edges},
+            {"paths", d.features.paths}}},
           {"seconds", d.seconds}};
 }
 
@@ -57,6 +67,8 @@ json layout_json(const LayoutReport& l) {
           {"recut_wide_corners", s.recut_wide_corners},
           {"recut_bulging_sides", s.recut_bulging_sides},
           {"boundary_paths", s.boundary_paths},
+          {"feature_paths", s.fixed_paths},
+          {"feature_paths_refused", s.fixed_refused},
           {"points_inserted", s.points_inserted},
           {"non_disk_patches", s.non_disk_patches},
           {"inverted_parameter_triangles", l.inverted_parameter_triangles},

@@ -44,6 +44,7 @@ struct DecimationReport {
   std::size_t seam_pass_faces = 0;
   std::vector<BaseRetry> retries;
   DecimateResult::Refusals refusals;
+  DecimateResult::Features features;  // sharp features found and kept (PipelineOptions::feature_angle_deg)
   double seconds = 0;
 };
 

@@ -166,6 +166,26 @@ const std::vector<OptionSpec>& table() {
        [](const PipelineOptions& o) { return number_text(o.tolerance_percent); },
        kMinTolerancePercent,
        kMaxTolerancePercent},
+      {"feature_angle",
+       "--feature-angle",
+       OptionType::number,
+       0,
+       0,
+       0,
+       {},
+       false,
+       "degrees",
+       "Edges whose two faces' normals differ by more than this angle are sharp features: the base keeps "
+       "their corners and follows their curves, so every level has vertices on the creases and none "
+       "across them; 0 = off.",
+       "invalid_feature_angle",
+       nullptr,
+       [](PipelineOptions& o, const std::string& v) {
+         o.feature_angle_deg = std::strtod(v.c_str(), nullptr);
+       },
+       [](const PipelineOptions& o) { return number_text(o.feature_angle_deg); },
+       kMinFeatureAngleDeg,
+       kMaxFeatureAngleDeg},
   };
   return kTable;
 }

@@ -104,6 +104,14 @@ paths:
             anyOf:
               - {type: number, const: 0}
               - {type: number, minimum: 0.001, maximum: 100}
+        - name: feature_angle
+          in: query
+          description: "Edges whose two faces' normals differ by more than this angle are sharp features: the base keeps their corners and follows their curves, so every level has vertices on the creases and none across them; 0 = off. Degrees, decimal text such as 40 (no sign or exponent). The report's decimation.features object says how many crease edges, curves and corners were found and kept."
+          schema:
+            default: 40
+            anyOf:
+              - {type: number, const: 0}
+              - {type: number, minimum: 1, maximum: 180}
         - name: Idempotency-Key
           in: header
           description: 1 to 200 visible ASCII characters; makes retrying an upload safe.
@@ -141,7 +149,7 @@ paths:
             application/json:
               schema: {$ref: '#/components/schemas/Job'}
         '400':
-          description: 'A bad query parameter or header: invalid_levels, invalid_base_faces, invalid_fit, invalid_format, invalid_compression, invalid_quantization, invalid_textures, invalid_texture_size, invalid_tolerance, unknown_parameter, duplicate_parameter, option_not_applicable (a glb-only option with another format), invalid_idempotency_key, bad_content_length, duplicate_content_length, ambiguous_body_length (Content-Length with Transfer-Encoding), bad_header (a control character in a header value, raw or percent-encoded), bad_request, upload_incomplete. The options, their defaults and ranges are also served by GET /v1/options.'
+          description: 'A bad query parameter or header: invalid_levels, invalid_base_faces, invalid_fit, invalid_format, invalid_compression, invalid_quantization, invalid_textures, invalid_texture_size, invalid_tolerance, invalid_feature_angle, unknown_parameter, duplicate_parameter, option_not_applicable (a glb-only option with another format), invalid_idempotency_key, bad_content_length, duplicate_content_length, ambiguous_body_length (Content-Length with Transfer-Encoding), bad_header (a control character in a header value, raw or percent-encoded), bad_request, upload_incomplete. The options, their defaults and ranges are also served by GET /v1/options.'
           content:
             application/problem+json:
               schema: {$ref: '#/components/schemas/Problem'}
@@ -580,7 +588,7 @@ components:
       type: object
       additionalProperties: false
       description: Every job option with the value the job runs with (given or default).
-      required: [levels, base_faces, fit, format, compression, quantization, textures, texture_size, tolerance]
+      required: [levels, base_faces, fit, format, compression, quantization, textures, texture_size, tolerance, feature_angle]
       properties:
         levels: {type: integer, minimum: 0, maximum: 8}
         base_faces:
@@ -600,6 +608,10 @@ components:
           anyOf:
             - {type: number, const: 0}
             - {type: number, minimum: 0.001, maximum: 100}
+        feature_angle:
+          anyOf:
+            - {type: number, const: 0}
+            - {type: number, minimum: 1, maximum: 180}
     OptionTable:
       type: object
       additionalProperties: false
