@@ -43,40 +43,96 @@ FeatureGraph detect_features(const TriangleMesh& mesh, double angle_deg) {
     return normalized(triangle_normal_unnormalized(P[t[0]], P[t[1]], P[t[2]]));
   };
   const double cos_angle = std::cos(angle_deg * kPi / 180.0);
-  g.neighbours.assign(nv, {});
-  std::vector<std::uint8_t> crease_at(nv, 0), boundary_at(nv, 0);
-  std::unordered_set<std::uint64_t> crease;
+  std::vector<std::pair<VertexId, VertexId>> creases, boundary;
   for (std::uint32_t f = 0; f < mesh.faces.size(); ++f) {
     const Triangle& t = mesh.faces[f];
     for (int i = 0; i < 3; ++i) {
       const VertexId a = t[i], b = t[(i + 1) % 3];
       const auto twin = directed.find((std::uint64_t{b} << 32) | a);
       if (twin == directed.end()) {
-        g.neighbours[a].push_back(b);
-        g.neighbours[b].push_back(a);
-        boundary_at[a] = boundary_at[b] = 1;
-        ++g.boundary_edges;
+        boundary.push_back({a, b});
         continue;
       }
       if (a > b) continue;  // each interior edge once
       const Vec3 n1 = unit_normal(f), n2 = unit_normal(twin->second);
       // A zero-area face has no normal to measure a crease with.
       if (squared_norm(n1) == 0 || squared_norm(n2) == 0 || dot(n1, n2) >= cos_angle) continue;
-      g.neighbours[a].push_back(b);
-      g.neighbours[b].push_back(a);
-      crease_at[a] = crease_at[b] = 1;
-      crease.insert(edge_key(a, b));
-      ++g.crease_edges;
+      creases.push_back({a, b});
     }
   }
-  if (g.crease_edges == 0) {
-    g.neighbours.assign(nv, {});
-    g.boundary_edges = 0;
-    return g;
+  if (creases.empty()) return g;
+  // Scans have sharp edges everywhere at any angle (bunny_hr: 446 at 40 degrees, 33 at 70), in
+  // short wiggly runs; a modelled crease is long and turns rarely. So creases are kept per
+  // connected network: at least kFeatureMinLength of the bounding-box diagonal long, with at most
+  // kFeatureMaxCornerDensity corners (vertices with != 2 feature edges or a sharp turn) per
+  // diagonal of length (docs/decisions/features.md: fandisk 900 % and 2.8; the scans' longest
+  // 22-59 % with 12-45).
+  Vec3 lo = P[mesh.faces[0][0]], hi = lo;
+  for (const Triangle& t : mesh.faces) {
+    for (VertexId x : t) {
+      lo = {std::min(lo.x, P[x].x), std::min(lo.y, P[x].y), std::min(lo.z, P[x].z)};
+      hi = {std::max(hi.x, P[x].x), std::max(hi.y, P[x].y), std::max(hi.z, P[x].z)};
+    }
   }
+  const double diagonal = distance(lo, hi);
+  std::vector<std::uint32_t> degree(nv, 0);
+  std::vector<std::uint8_t> boundary_at(nv, 0);
+  for (const auto& [a, b] : boundary) {
+    ++degree[a];
+    ++degree[b];
+    boundary_at[a] = boundary_at[b] = 1;
+  }
+  std::vector<std::vector<VertexId>> crease_nb(nv);
+  for (const auto& [a, b] : creases) {
+    ++degree[a];
+    ++degree[b];
+    crease_nb[a].push_back(b);
+    crease_nb[b].push_back(a);
+  }
+  const double cos_turn = std::cos(kFeatureTurnDeg * kPi / 180.0);
+  auto sharp_turn = [&](VertexId v) {
+    const std::vector<VertexId>& n = crease_nb[v];
+    if (boundary_at[v] || n.size() != 2) return false;
+    return dot(normalized(P[v] - P[n[0]]), normalized(P[n[1]] - P[v])) < cos_turn;
+  };
+  std::vector<VertexId> parent(nv);
+  for (VertexId v = 0; v < nv; ++v) parent[v] = v;
+  auto find = [&](VertexId x) {
+    while (parent[x] != x) x = parent[x] = parent[parent[x]];
+    return x;
+  };
+  for (const auto& [a, b] : creases) parent[find(a)] = find(b);
+  std::unordered_map<VertexId, std::pair<double, std::size_t>> network;  // root -> length, corners
+  for (const auto& [a, b] : creases) network[find(a)].first += distance(P[a], P[b]);
+  for (VertexId v = 0; v < nv; ++v) {
+    if (!crease_nb[v].empty() && (degree[v] != 2 || sharp_turn(v))) ++network[find(v)].second;
+  }
+  std::vector<std::pair<VertexId, VertexId>> kept;
+  for (const auto& e : creases) {
+    const auto& [length, corners] = network[find(e.first)];
+    if (length >= kFeatureMinLength * diagonal &&
+        static_cast<double>(corners) <= kFeatureMaxCornerDensity * length / diagonal) {
+      kept.push_back(e);
+    }
+  }
+  if (kept.empty()) return g;
+  g.neighbours.assign(nv, {});
+  std::vector<std::uint8_t> crease_at(nv, 0);
+  std::unordered_set<std::uint64_t> crease;
+  for (const auto& [a, b] : boundary) {
+    g.neighbours[a].push_back(b);
+    g.neighbours[b].push_back(a);
+  }
+  g.boundary_edges = boundary.size();
+  for (const auto& [a, b] : kept) {
+    g.neighbours[a].push_back(b);
+    g.neighbours[b].push_back(a);
+    crease_at[a] = crease_at[b] = 1;
+    crease.insert(edge_key(a, b));
+  }
+  g.crease_edges = kept.size();
   g.corner.assign(nv, 0);
   g.on_crease = crease_at;
-  const double cos_turn = std::cos(kFeatureTurnDeg * kPi / 180.0);
   for (VertexId v = 0; v < nv; ++v) {
     const std::vector<VertexId>& n = g.neighbours[v];
     if (n.empty()) continue;

@@ -17,6 +17,11 @@ namespace pdemesh {
 inline constexpr double kDefaultFeatureAngleDeg = 40;
 // A vertex with two crease edges whose directions turn by more than this is a corner.
 inline constexpr double kFeatureTurnDeg = 50;
+// A network of connected creases is kept only when it is at least this share of the bounding-box
+// diagonal long and has at most this many corners per diagonal of its length (scan noise is short
+// and wiggly).
+inline constexpr double kFeatureMinLength = 0.5;
+inline constexpr double kFeatureMaxCornerDensity = 8;
 
 struct FeatureGraph {
   // Per vertex: its feature edges as neighbour ids (creases and boundary edges alike).
