@@ -190,6 +190,10 @@ Status Decimator::build() {
     nrm(f) = normalized(n);
     fq(f) = triangle_quality(pos_[t[0]], pos_[t[1]], pos_[t[2]]);
     for (VertexId x : t) orig_vnormal_[x] += n;
+    if (fq(f) < kSliverQuality) {
+      if (sliver_corner_.empty()) sliver_corner_.assign(nv, 0);
+      for (VertexId x : t) sliver_corner_[x] = 1;
+    }
   }
   for (Vec3& n : orig_vnormal_) n = normalized(n);
   stamp_.assign(nv, 0);
@@ -264,9 +268,49 @@ void Decimator::use_features(const FeatureGraph& features) {
     crease_he_[h] = 1;
     crease_vertex_[from(h)] = crease_vertex_[to(h)] = 1;
   }
+  crease_nb_.assign(pos_.size(), {kNone, kNone});
   for (VertexId x = 0; x < pos_.size(); ++x) {
     if (is_boundary(x)) crease_vertex_[x] = 0;  // a crease reaching the boundary ends at a corner
+    if (crease_vertex_[x] && features.neighbours[x].size() == 2)
+      crease_nb_[x] = {features.neighbours[x][0], features.neighbours[x][1]};
   }
+}
+
+// The chain that removing u leaves between the surviving vertices on either side of it along its
+// curve (through the crease vertices removed before) must stay within kMaxChainBulge of its
+// length from the straight base edge: the layout takes the chain as that edge's patch boundary, and
+// a bulging side makes thin level triangles (fandisk at 100 base faces: level-1 min Q 0.055).
+bool Decimator::chain_bulges(VertexId u) const {
+  constexpr double kMaxChainBulge = 0.1;
+  if (crease_nb_.empty() || crease_nb_[u][0] == kNone) return false;
+  VertexId ends[2];
+  for (int side = 0; side < 2; ++side) {
+    VertexId prev = u, x = crease_nb_[u][side];
+    for (std::size_t guard = 0; removed_[x] && crease_nb_[x][0] != kNone && guard < pos_.size(); ++guard) {
+      const VertexId next = crease_nb_[x][0] == prev ? crease_nb_[x][1] : crease_nb_[x][0];
+      prev = x;
+      x = next;
+    }
+    ends[side] = x;
+  }
+  const Vec3 a = pos_[ends[0]], d = pos_[ends[1]] - a;
+  const double dd = squared_norm(d);
+  auto off_chord = [&](VertexId x) {
+    const double t = dd > 0 ? std::clamp(dot(pos_[x] - a, d) / dd, 0.0, 1.0) : 0.0;
+    return squared_norm(pos_[x] - (a + d * t));
+  };
+  const double limit = kMaxChainBulge * kMaxChainBulge * dd;
+  if (off_chord(u) > limit) return true;
+  for (int side = 0; side < 2; ++side) {
+    VertexId prev = u, x = crease_nb_[u][side];
+    for (std::size_t guard = 0; x != ends[side] && guard < pos_.size(); ++guard) {
+      if (off_chord(x) > limit) return true;
+      const VertexId next = crease_nb_[x][0] == prev ? crease_nb_[x][1] : crease_nb_[x][0];
+      prev = x;
+      x = next;
+    }
+  }
+  return false;
 }
 
 // C(u, v) of PIPELINE.md §1: max over the faces around u of the min over the faces on the edge of
@@ -346,7 +390,7 @@ Refusal Decimator::check(VertexId u, VertexId v, std::uint32_t e1) {
   const bool edge_boundary = e2 == kNone;
   const bool ub = is_boundary(u), vb = is_boundary(v);
   if (ub && !edge_boundary) return Refusal::boundary;
-  if (crease_vertex(u) && !crease_edge(e1)) return Refusal::feature;
+  if (crease_vertex(u) && (!crease_edge(e1) || chain_bulges(u))) return Refusal::feature;
 
   const std::uint32_t f1 = e1 / 3, f2 = edge_boundary ? kNone : e2 / 3;
   const VertexId a = from(prev_he(e1));
@@ -405,7 +449,8 @@ Refusal Decimator::check(VertexId u, VertexId v, std::uint32_t e1) {
     if (!sliver && dot(nrm(f), n) < cos_normal) bad_normal = true;
     Vec3 around;
     for (VertexId x : t) {
-      if (squared_norm(orig_vnormal_[x]) > 0 && dot(orig_vnormal_[x], n) < cos_original) bad_normal = true;
+      if (squared_norm(orig_vnormal_[x]) > 0 && !sliver_corner(x) && dot(orig_vnormal_[x], n) < cos_original)
+        bad_normal = true;
       around += orig_vnormal_[x];
     }
     if (opt_.max_original_normal_deviation_deg < 180 && squared_norm(around) > 0 && dot(around, n) <= 0)
@@ -561,7 +606,8 @@ bool Decimator::try_flip(std::uint32_t e1) {
   for (const auto& [n, x, y, z] : {std::tuple{m1, a, d, c}, std::tuple{m2, b, c, d}}) {
     Vec3 around;
     for (VertexId w : {x, y, z}) {
-      if (squared_norm(orig_vnormal_[w]) > 0 && dot(orig_vnormal_[w], n) < cos_original_) return false;
+      if (squared_norm(orig_vnormal_[w]) > 0 && !sliver_corner(w) && dot(orig_vnormal_[w], n) < cos_original_)
+        return false;
       around += orig_vnormal_[w];
     }
     if (squared_norm(around) > 0 && dot(around, n) <= 0) return false;

@@ -6,6 +6,7 @@
 #pragma once
 
 #include <algorithm>
+#include <array>
 #include <cstddef>
 #include <cstdint>
 #include <iterator>
@@ -115,6 +116,7 @@ class Decimator {
   bool is_boundary(VertexId x) const { return boundary_[x] != 0; }
   bool pinned(VertexId x) const { return !pinned_.empty() && pinned_[x] != 0; }
   bool kept(VertexId x) const { return !kept_.empty() && kept_[x] != 0; }
+  bool sliver_corner(VertexId x) const { return !sliver_corner_.empty() && sliver_corner_[x] != 0; }
   bool crease_vertex(VertexId x) const { return !crease_vertex_.empty() && crease_vertex_[x] != 0; }
   bool crease_edge(std::uint32_t h) const { return !crease_he_.empty() && crease_he_[h] != 0; }
   bool frozen(std::uint32_t h) const {
@@ -266,6 +268,15 @@ class Decimator {
   // carried along when a collapse glues two edges or a flip renumbers them.
   std::vector<std::uint8_t> crease_he_;
   std::vector<std::uint8_t> crease_vertex_;  // per vertex: on a crease (and not on the boundary)
+  // Per crease vertex that may be removed (not a corner): its two original crease neighbours.
+  std::vector<std::array<VertexId, 2>> crease_nb_;
+  // Whether removing crease vertex u would leave a base edge whose chain bulges too far from it.
+  inline bool chain_bulges(VertexId u) const;
+  // Per vertex (empty: none): a corner of an original sliver (Q < kSliverQuality). Its original
+  // normal is then not held against new faces, only their sum's orientation: the slivers' normals
+  // are noise, and camelhead's cluster of them (Q 0.017, around vertex 8) was never collapsed,
+  // leaving original slivers in the base and every level.
+  std::vector<std::uint8_t> sliver_corner_;
   std::size_t share_total_faces_ = 0;  // see share_targets(); 0: this mesh's own face count
   std::size_t share_scale_ = 1;
   std::vector<std::size_t> share_faces_of_vertex_;

@@ -118,23 +118,39 @@ TriangleMesh read_or_fail(const std::string& path) {
   return r.ok() ? r->mesh : TriangleMesh{};
 }
 
-// Issue 20's targets on fandisk (meshjudge 50k samples agrees with our metrics within ~1.5 %):
-// level 3 Hausdorff <= 0.6 %, level 5 <= 0.15 % (here level 3 only: level 5 takes longer than a
-// test should; the measured figures are in docs/decisions/features.md).
-TEST(Features, FandiskLevelThreeFollowsTheCreases) {
+// Issue 20's targets on fandisk at 200 base faces (our metrics agree with meshjudge's 50k samples
+// within ~1.5 %): level 3 Hausdorff <= 0.6 %, level 5 <= 0.15 % (measured 0.37 and 0.09; without
+// the features 1.29 and 0.30), and the quality floor at every level.
+TEST(Features, FandiskLevelsFollowTheCreases) {
   PDEMESH_SHARED_OR_SKIP(path, "original/fandisk/fandisk.obj");
   PipelineOptions o;
-  o.levels = 3;
+  o.levels = 5;
   o.base_faces = 200;
   PipelineContext context;
   Result<PipelineResult> r = run_pipeline(read_or_fail(path), o, context);
   ASSERT_TRUE(r.ok()) << r.error().message;
   const DecimationReport& d = r->report.decimation;
-  EXPECT_GT(d.features.crease_edges, 0u);
+  EXPECT_EQ(d.features.crease_edges, 710u);
+  EXPECT_EQ(d.features.corners, 25u);
   EXPECT_EQ(d.features.paths, d.features.base_edges);
   EXPECT_EQ(r->report.layout.stats.fixed_paths, d.features.paths);
-  ASSERT_EQ(r->report.levels.size(), 4u);
+  EXPECT_EQ(r->report.layout.stats.fixed_refused, 0u);
+  ASSERT_EQ(r->report.levels.size(), 6u);
   EXPECT_LE(r->report.levels[3].distance->hausdorff_percent, 0.6);
+  EXPECT_LE(r->report.levels[5].distance->hausdorff_percent, 0.15);
+  for (const LevelReport& l : r->report.levels) EXPECT_GE(l.min_quality, 0.15) << "level " << l.level;
+}
+
+// Item 2: camelhead's base kept a cluster of the original's slivers (Q 0.017 at every level):
+// their vertex normals are noise, and held against new faces they refused every collapse there.
+TEST(Features, CamelheadHasNoSlivers) {
+  PDEMESH_SHARED_OR_SKIP(path, "original/camelhead/camelhead.off");
+  PipelineOptions o;
+  o.levels = 2;
+  PipelineContext context;
+  Result<PipelineResult> r = run_pipeline(read_or_fail(path), o, context);
+  ASSERT_TRUE(r.ok()) << r.error().message;
+  ASSERT_EQ(r->report.levels.size(), 3u);
   for (const LevelReport& l : r->report.levels) EXPECT_GE(l.min_quality, 0.15) << "level " << l.level;
 }
 

@@ -131,6 +131,16 @@ TEST(JobOptions, QueryParsingRefusesWhatCoreWouldRefuse) {
   Result<JobOptions> back = job_options_from_json(tol->to_json());
   ASSERT_TRUE(back.ok()) << back.error().code;
   EXPECT_TRUE(*back == *tol);
+  // Sharp features (issue 20): degrees, 0 = off, default kDefaultFeatureAngleDeg.
+  EXPECT_EQ(JobOptions().value("feature_angle"), "40");
+  for (const char* ok : {"0", "1", "40", "60.5", "180"}) EXPECT_EQ(code_of({{"feature_angle", ok}}), "ok") << ok;
+  for (const char* bad : {"-1", "0.5", "181", "4e1", "", "nan"}) {
+    EXPECT_EQ(code_of({{"feature_angle", bad}}), "invalid_feature_angle") << bad;
+  }
+  Result<JobOptions> off = parse_job_options({{"feature_angle", "0"}});
+  ASSERT_TRUE(off.ok());
+  ASSERT_TRUE(off->to_pipeline_options().ok());
+  EXPECT_EQ(off->to_pipeline_options()->feature_angle_deg, 0.0);
 }
 
 TEST(JobOptions, StoredOptionsRoundTripAndOldRecordsTakeDefaults) {
