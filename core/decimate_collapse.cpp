@@ -433,6 +433,14 @@ Refusal Decimator::check(VertexId u, VertexId v, std::uint32_t e1) {
   const bool poor_region = local_min < opt_.min_quality;
   const double cos_normal = poor_region ? cos_normal_ : opt_cos_normal_;
   const double cos_original = poor_region ? cos_original_ : opt_cos_original_;
+  // Removing a sliver's short edge (at most a quarter of u's longest) moves the surface by less than
+  // that edge: its corners' noisy original normals are then not held against the new faces.
+  bool short_sliver_edge = false;
+  if (sliver_corner(u)) {
+    double longest = 0;
+    for (VertexId x : ring_u_) longest = std::max(longest, squared_norm(pos_[u] - pos_[x]));
+    short_sliver_edge = squared_norm(pos_[u] - pos_[v]) * 16 <= longest;
+  }
   // The faces around u that survive, with u replaced by v.
   bool bad_normal = false;
   for (std::uint32_t h : out_u_) {
@@ -449,7 +457,8 @@ Refusal Decimator::check(VertexId u, VertexId v, std::uint32_t e1) {
     if (!sliver && dot(nrm(f), n) < cos_normal) bad_normal = true;
     Vec3 around;
     for (VertexId x : t) {
-      if (squared_norm(orig_vnormal_[x]) > 0 && !sliver_corner(x) && dot(orig_vnormal_[x], n) < cos_original)
+      if (squared_norm(orig_vnormal_[x]) > 0 && !(short_sliver_edge && sliver_corner(x)) &&
+          dot(orig_vnormal_[x], n) < cos_original)
         bad_normal = true;
       around += orig_vnormal_[x];
     }
@@ -606,8 +615,7 @@ bool Decimator::try_flip(std::uint32_t e1) {
   for (const auto& [n, x, y, z] : {std::tuple{m1, a, d, c}, std::tuple{m2, b, c, d}}) {
     Vec3 around;
     for (VertexId w : {x, y, z}) {
-      if (squared_norm(orig_vnormal_[w]) > 0 && !sliver_corner(w) && dot(orig_vnormal_[w], n) < cos_original_)
-        return false;
+      if (squared_norm(orig_vnormal_[w]) > 0 && dot(orig_vnormal_[w], n) < cos_original_) return false;
       around += orig_vnormal_[w];
     }
     if (squared_norm(around) > 0 && dot(around, n) <= 0) return false;

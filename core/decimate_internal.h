@@ -272,10 +272,11 @@ class Decimator {
   std::vector<std::array<VertexId, 2>> crease_nb_;
   // Whether removing crease vertex u would leave a base edge whose chain bulges too far from it.
   inline bool chain_bulges(VertexId u) const;
-  // Per vertex (empty: none): a corner of an original sliver (Q < kSliverQuality). Its original
-  // normal is then not held against new faces, only their sum's orientation: the slivers' normals
-  // are noise, and camelhead's cluster of them (Q 0.017, around vertex 8) was never collapsed,
-  // leaving original slivers in the base and every level.
+  // Per vertex (empty: none): a corner of an original sliver (Q < kSliverQuality). When a collapse
+  // removes a short edge of such a vertex, the sliver corners' original normals are not held against
+  // the new faces, only their sum's orientation: those normals are noise, and camelhead's cluster
+  // of slivers (Q 0.017, around vertex 8, an edge 1 % as long as its neighbours) was never
+  // collapsed, leaving original slivers in the base and every level.
   std::vector<std::uint8_t> sliver_corner_;
   std::size_t share_total_faces_ = 0;  // see share_targets(); 0: this mesh's own face count
   std::size_t share_scale_ = 1;

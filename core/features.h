@@ -14,7 +14,7 @@
 namespace pdemesh {
 
 // The measurements behind these values: docs/decisions/features.md.
-inline constexpr double kDefaultFeatureAngleDeg = 40;
+inline constexpr double kDefaultFeatureAngleDeg = 60;
 // A vertex with two crease edges whose directions turn by more than this is a corner.
 inline constexpr double kFeatureTurnDeg = 50;
 // A network of connected creases is kept only when it is at least this share of the bounding-box

@@ -39,7 +39,7 @@ struct LayoutInput {
   // original edges, as original vertex ids, each between the two vertices of a base edge and
   // through no other base vertex. Taken as they are, like boundary chains, and never re-cut; a
   // chain that is no base edge's, or crosses an accepted one, is left out (LayoutStats counts it).
-  std::vector<std::vector<VertexId>> fixed_paths;
+  std::vector<std::vector<VertexId>> fixed_paths = {};
 };
 
 // The measurements behind these defaults: docs/decisions/layout.md.

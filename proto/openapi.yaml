@@ -106,9 +106,9 @@ paths:
               - {type: number, minimum: 0.001, maximum: 100}
         - name: feature_angle
           in: query
-          description: "Edges whose two faces' normals differ by more than this angle are sharp features: the base keeps their corners and follows their curves, so every level has vertices on the creases and none across them; 0 = off. Degrees, decimal text such as 40 (no sign or exponent). The report's decimation.features object says how many crease edges, curves and corners were found and kept."
+          description: "Edges whose two faces' normals differ by more than this angle are sharp features: the base keeps their corners and follows their curves, so every level has vertices on the creases and none across them; 0 = off. Degrees, decimal text such as 60 (no sign or exponent). The report's decimation.features object says how many crease edges, curves and corners were found and kept."
           schema:
-            default: 40
+            default: 60
             anyOf:
               - {type: number, const: 0}
               - {type: number, minimum: 1, maximum: 180}

@@ -119,7 +119,7 @@ TriangleMesh read_or_fail(const std::string& path) {
 }
 
 // Issue 20's targets on fandisk at 200 base faces (our metrics agree with meshjudge's 50k samples
-// within ~1.5 %): level 3 Hausdorff <= 0.6 %, level 5 <= 0.15 % (measured 0.37 and 0.09; without
+// within ~1.5 %): level 3 Hausdorff <= 0.6 %, level 5 <= 0.15 % (measured 0.22 and 0.04; without
 // the features 1.29 and 0.30), and the quality floor at every level.
 TEST(Features, FandiskLevelsFollowTheCreases) {
   PDEMESH_SHARED_OR_SKIP(path, "original/fandisk/fandisk.obj");
@@ -130,7 +130,7 @@ TEST(Features, FandiskLevelsFollowTheCreases) {
   Result<PipelineResult> r = run_pipeline(read_or_fail(path), o, context);
   ASSERT_TRUE(r.ok()) << r.error().message;
   const DecimationReport& d = r->report.decimation;
-  EXPECT_EQ(d.features.crease_edges, 710u);
+  EXPECT_EQ(d.features.crease_edges, 700u);
   EXPECT_EQ(d.features.corners, 25u);
   EXPECT_EQ(d.features.paths, d.features.base_edges);
   EXPECT_EQ(r->report.layout.stats.fixed_paths, d.features.paths);
