@@ -46,7 +46,8 @@ Result<DecimateResult> decimate(const TriangleMesh& original, const DecimateOpti
                       "boundary_feature_deg must lie in [0, 180] and boundary_feature_scale be positive");
   }
   if (!(options.feature_angle_deg >= 0 && options.feature_angle_deg <= 180)) {
-    return make_error(ErrorKind::invalid_option, "decimate_bad_option", "feature_angle_deg must lie in [0, 180]");
+    return make_error(ErrorKind::invalid_option, "decimate_bad_option",
+                      "feature_angle_deg must lie in [0, 180]");
   }
   if (options.threads < 0) {
     return make_error(ErrorKind::invalid_option, "decimate_bad_option", "threads must be >= 0");

@@ -26,7 +26,8 @@ constexpr int kMoveRounds = 3;
 // corner_normal: per base vertex, its unit original normal; a flip must not create a face that
 // opposes the sum of its corners' normals (the collapses guarantee the same, see Decimator::check).
 // fixed: base edges never flipped (crease chains), as (lower << 32 | higher) base ids, sorted.
-std::size_t flip_for_quality(TriangleMesh& mesh, double max_dihedral_deg, const std::vector<Vec3>& corner_normal,
+std::size_t flip_for_quality(TriangleMesh& mesh, double max_dihedral_deg,
+                             const std::vector<Vec3>& corner_normal,
                              const std::vector<std::uint64_t>& fixed) {
   if (!(max_dihedral_deg > 0)) return 0;
   constexpr int kMaxPasses = 20;

@@ -262,8 +262,8 @@ class Decimator {
   std::vector<VertexId> ring_f_;
   std::vector<std::uint32_t> out_f_;
   double cos_flip_ = 1.0;
-  std::vector<std::uint8_t> pinned_;   // per vertex (empty: none); see pin()
-  std::vector<std::uint8_t> kept_;     // per vertex (empty: none); see keep()
+  std::vector<std::uint8_t> pinned_;  // per vertex (empty: none); see pin()
+  std::vector<std::uint8_t> kept_;    // per vertex (empty: none); see keep()
   // See use_features(); empty without creases. Per half-edge, equal on both halves of an edge and
   // carried along when a collapse glues two edges or a flip renumbers them.
   std::vector<std::uint8_t> crease_he_;

@@ -163,11 +163,13 @@ FeatureGraph detect_features(const TriangleMesh& mesh, double angle_deg) {
   };
   auto split_in_three = [&]() {
     std::vector<double> arc(chain.size(), 0.0);
-    for (std::size_t i = 1; i < chain.size(); ++i) arc[i] = arc[i - 1] + distance(P[chain[i - 1]], P[chain[i]]);
+    for (std::size_t i = 1; i < chain.size(); ++i)
+      arc[i] = arc[i - 1] + distance(P[chain[i - 1]], P[chain[i]]);
     const double length = arc.back();
     std::size_t last = 0;
     for (double share : {1.0 / 3.0, 2.0 / 3.0}) {
-      std::size_t i = static_cast<std::size_t>(std::lower_bound(arc.begin(), arc.end(), share * length) - arc.begin());
+      std::size_t i =
+          static_cast<std::size_t>(std::lower_bound(arc.begin(), arc.end(), share * length) - arc.begin());
       i = std::clamp<std::size_t>(i, last + 1, chain.size() - 2);
       if (i <= last || i + 1 >= chain.size()) continue;
       g.corner[chain[i]] = 1;

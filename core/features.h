@@ -30,10 +30,10 @@ struct FeatureGraph {
   // points that split a closed or self-returning crease curve in three).
   std::vector<std::uint8_t> corner;
   std::vector<std::uint8_t> on_crease;  // per vertex: has a crease edge
-  std::size_t crease_edges = 0;    // interior edges over the angle
-  std::size_t boundary_edges = 0;  // edges with one face (they count as feature edges)
-  std::size_t curves = 0;          // crease curves: chains between corners, and closed loops
-  std::size_t corners = 0;         // corner vertices on creases (boundary-only ones are not counted)
+  std::size_t crease_edges = 0;         // interior edges over the angle
+  std::size_t boundary_edges = 0;       // edges with one face (they count as feature edges)
+  std::size_t curves = 0;               // crease curves: chains between corners, and closed loops
+  std::size_t corners = 0;              // corner vertices on creases (boundary-only ones are not counted)
   // No crease: the boundary rules of the decimation and layout already cover the rest.
   bool empty() const { return crease_edges == 0; }
   bool is_feature_vertex(VertexId v) const { return v < neighbours.size() && !neighbours[v].empty(); }

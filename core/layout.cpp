@@ -207,8 +207,7 @@ Status LayoutBuilder::accept_fixed_paths() {
   for (const std::vector<VertexId>& given : in_.fixed_paths) {
     bool usable = given.size() >= 2;
     for (VertexId v : given) usable = usable && v < n_orig_;
-    const std::uint32_t e =
-        usable ? edge_of(base_id(given.front()), base_id(given.back())) : kNone;
+    const std::uint32_t e = usable ? edge_of(base_id(given.front()), base_id(given.back())) : kNone;
     if (e == kNone || accepted_[e] || edges_[e].boundary) {
       ++stats_.fixed_refused;
       continue;

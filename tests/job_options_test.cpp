@@ -133,7 +133,8 @@ TEST(JobOptions, QueryParsingRefusesWhatCoreWouldRefuse) {
   EXPECT_TRUE(*back == *tol);
   // Sharp features (issue 20): degrees, 0 = off, default kDefaultFeatureAngleDeg.
   EXPECT_EQ(JobOptions().value("feature_angle"), "60");
-  for (const char* ok : {"0", "1", "40", "60.5", "180"}) EXPECT_EQ(code_of({{"feature_angle", ok}}), "ok") << ok;
+  for (const char* ok : {"0", "1", "40", "60.5", "180"})
+    EXPECT_EQ(code_of({{"feature_angle", ok}}), "ok") << ok;
   for (const char* bad : {"-1", "0.5", "181", "4e1", "", "nan"}) {
     EXPECT_EQ(code_of({{"feature_angle", bad}}), "invalid_feature_angle") << bad;
   }
