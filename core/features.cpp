@@ -170,8 +170,8 @@ FeatureGraph detect_features(const TriangleMesh& mesh, double angle_deg) {
     for (double share : {1.0 / 3.0, 2.0 / 3.0}) {
       std::size_t i =
           static_cast<std::size_t>(std::lower_bound(arc.begin(), arc.end(), share * length) - arc.begin());
+      if (last + 2 >= chain.size()) break;  // no inner vertex left after the last one marked
       i = std::clamp<std::size_t>(i, last + 1, chain.size() - 2);
-      if (i <= last || i + 1 >= chain.size()) continue;
       g.corner[chain[i]] = 1;
       last = i;
     }
