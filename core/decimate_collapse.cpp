@@ -190,6 +190,10 @@ Status Decimator::build() {
     nrm(f) = normalized(n);
     fq(f) = triangle_quality(pos_[t[0]], pos_[t[1]], pos_[t[2]]);
     for (VertexId x : t) orig_vnormal_[x] += n;
+    if (fq(f) < kSliverQuality) {
+      if (sliver_corner_.empty()) sliver_corner_.assign(nv, 0);
+      for (VertexId x : t) sliver_corner_[x] = 1;
+    }
   }
   for (Vec3& n : orig_vnormal_) n = normalized(n);
   stamp_.assign(nv, 0);
@@ -252,6 +256,63 @@ Status Decimator::build() {
   return Status::success();
 }
 
+void Decimator::use_features(const FeatureGraph& features) {
+  crease_he_.clear();
+  crease_vertex_.clear();
+  if (features.empty() || features.neighbours.size() != pos_.size()) return;
+  crease_he_.assign(fr_.size() * 3, 0);
+  crease_vertex_.assign(pos_.size(), 0);
+  for (std::uint32_t h = 0; h < fr_.size() * 3; ++h) {
+    // Boundary edges are feature edges too, but the boundary rules already keep them.
+    if (twin(h) == kNone || !features.is_feature_edge(from(h), to(h))) continue;
+    crease_he_[h] = 1;
+    crease_vertex_[from(h)] = crease_vertex_[to(h)] = 1;
+  }
+  crease_nb_.assign(pos_.size(), {kNone, kNone});
+  for (VertexId x = 0; x < pos_.size(); ++x) {
+    if (is_boundary(x)) crease_vertex_[x] = 0;  // a crease reaching the boundary ends at a corner
+    if (crease_vertex_[x] && features.neighbours[x].size() == 2)
+      crease_nb_[x] = {features.neighbours[x][0], features.neighbours[x][1]};
+  }
+}
+
+// The chain that removing u leaves between the surviving vertices on either side of it along its
+// curve (through the crease vertices removed before) must stay within kMaxChainBulge of its
+// length from the straight base edge: the layout takes the chain as that edge's patch boundary, and
+// a bulging side makes thin level triangles (fandisk at 100 base faces: level-1 min Q 0.055).
+bool Decimator::chain_bulges(VertexId u) const {
+  constexpr double kMaxChainBulge = 0.1;
+  if (crease_nb_.empty() || crease_nb_[u][0] == kNone) return false;
+  VertexId ends[2];
+  for (int side = 0; side < 2; ++side) {
+    VertexId prev = u, x = crease_nb_[u][side];
+    for (std::size_t guard = 0; removed_[x] && crease_nb_[x][0] != kNone && guard < pos_.size(); ++guard) {
+      const VertexId next = crease_nb_[x][0] == prev ? crease_nb_[x][1] : crease_nb_[x][0];
+      prev = x;
+      x = next;
+    }
+    ends[side] = x;
+  }
+  const Vec3 a = pos_[ends[0]], d = pos_[ends[1]] - a;
+  const double dd = squared_norm(d);
+  auto off_chord = [&](VertexId x) {
+    const double t = dd > 0 ? std::clamp(dot(pos_[x] - a, d) / dd, 0.0, 1.0) : 0.0;
+    return squared_norm(pos_[x] - (a + d * t));
+  };
+  const double limit = kMaxChainBulge * kMaxChainBulge * dd;
+  if (off_chord(u) > limit) return true;
+  for (int side = 0; side < 2; ++side) {
+    VertexId prev = u, x = crease_nb_[u][side];
+    for (std::size_t guard = 0; x != ends[side] && guard < pos_.size(); ++guard) {
+      if (off_chord(x) > limit) return true;
+      const VertexId next = crease_nb_[x][0] == prev ? crease_nb_[x][1] : crease_nb_[x][0];
+      prev = x;
+      x = next;
+    }
+  }
+  return false;
+}
+
 // C(u, v) of PIPELINE.md §1: max over the faces around u of the min over the faces on the edge of
 // (1 - ni.nj) / 2.
 // The edge faces are given as indices into normals_u_ (the faces around u in sweep order);
@@ -291,6 +352,7 @@ bool Decimator::push_best(VertexId x) {
   auto consider = [&](std::uint32_t h, std::uint32_t dir, VertexId v, std::size_t f1, std::size_t f2) {
     const std::uint32_t code = h * 2 + dir;
     if (refused(code) == stamp_[x] + 1 || pinned(v)) return;
+    if (crease_vertex(x) && !crease_edge(h)) return;  // only along its curve (check() says why)
     if (frozen(h)) {
       waits = true;
       return;
@@ -328,6 +390,7 @@ Refusal Decimator::check(VertexId u, VertexId v, std::uint32_t e1) {
   const bool edge_boundary = e2 == kNone;
   const bool ub = is_boundary(u), vb = is_boundary(v);
   if (ub && !edge_boundary) return Refusal::boundary;
+  if (crease_vertex(u) && (!crease_edge(e1) || chain_bulges(u))) return Refusal::feature;
 
   const std::uint32_t f1 = e1 / 3, f2 = edge_boundary ? kNone : e2 / 3;
   const VertexId a = from(prev_he(e1));
@@ -370,6 +433,14 @@ Refusal Decimator::check(VertexId u, VertexId v, std::uint32_t e1) {
   const bool poor_region = local_min < opt_.min_quality;
   const double cos_normal = poor_region ? cos_normal_ : opt_cos_normal_;
   const double cos_original = poor_region ? cos_original_ : opt_cos_original_;
+  // Removing a sliver's short edge (at most a quarter of u's longest) moves the surface by less than
+  // that edge: its corners' noisy original normals are then not held against the new faces.
+  bool short_sliver_edge = false;
+  if (sliver_corner(u)) {
+    double longest = 0;
+    for (VertexId x : ring_u_) longest = std::max(longest, squared_norm(pos_[u] - pos_[x]));
+    short_sliver_edge = squared_norm(pos_[u] - pos_[v]) * 16 <= longest;
+  }
   // The faces around u that survive, with u replaced by v.
   bool bad_normal = false;
   for (std::uint32_t h : out_u_) {
@@ -386,7 +457,9 @@ Refusal Decimator::check(VertexId u, VertexId v, std::uint32_t e1) {
     if (!sliver && dot(nrm(f), n) < cos_normal) bad_normal = true;
     Vec3 around;
     for (VertexId x : t) {
-      if (squared_norm(orig_vnormal_[x]) > 0 && dot(orig_vnormal_[x], n) < cos_original) bad_normal = true;
+      if (squared_norm(orig_vnormal_[x]) > 0 && !(short_sliver_edge && sliver_corner(x)) &&
+          dot(orig_vnormal_[x], n) < cos_original)
+        bad_normal = true;
       around += orig_vnormal_[x];
     }
     if (opt_.max_original_normal_deviation_deg < 180 && squared_norm(around) > 0 && dot(around, n) <= 0)
@@ -432,6 +505,12 @@ void Decimator::collapse(VertexId u, VertexId v, std::uint32_t e1) {
     const std::uint32_t x = twin(next_he(e)), y = twin(prev_he(e));
     if (x != kNone) twin(x) = y;
     if (y != kNone) twin(y) = x;
+    if (!crease_he_.empty()) {
+      // The two edges become one: a crease if either was (the curve runs on through v).
+      const std::uint8_t c = (x != kNone && crease_he_[x]) || (y != kNone && crease_he_[y]);
+      if (x != kNone) crease_he_[x] = c;
+      if (y != kNone) crease_he_[y] = c;
+    }
     glued[2 * k] = x;
     glued[2 * k + 1] = y;
     face_alive_[e / 3] = 0;
@@ -507,7 +586,7 @@ bool Decimator::try_flip(std::uint32_t e1) {
   constexpr double kRoundingBand = 1e-9;  // far above the rounding of Q (a few 1e-16)
   if (!face_alive_[e1 / 3]) return false;
   const std::uint32_t e2 = twin(e1);
-  if (e2 == kNone) return false;
+  if (e2 == kNone || crease_edge(e1)) return false;
   const std::uint32_t f1 = e1 / 3, f2 = e2 / 3;
   const VertexId a = from(e1), b = to(e1), c = from(prev_he(e1)), d = from(prev_he(e2));
   if (c == d || valence_[a] <= 3 || valence_[b] <= 3) return false;
@@ -554,6 +633,8 @@ bool Decimator::try_flip(std::uint32_t e1) {
     if (!refused_reverse_.empty()) refused_reverse_[h] = 0;
     twin(h) = o;
     if (o != kNone) twin(o) = h;
+    // The outer edges get new half-edge ids: their crease flag goes with them.
+    if (!crease_he_.empty()) crease_he_[h] = o != kNone ? crease_he_[o] : 0;
   };
   link(3 * f1, o_ad);
   link(3 * f1 + 2, o_ca);
@@ -735,6 +816,7 @@ void Decimator::run(std::size_t target_total, DecimateResult& result) {
           case Refusal::boundary: ++refusals_.boundary; break;
           case Refusal::valence: ++refusals_.valence; break;
           case Refusal::topology_minimum: ++refusals_.topology_minimum; break;
+          case Refusal::feature: ++refusals_.feature; break;
           case Refusal::none: break;
         }
         refused(c.code) = stamp_[u] + 1;
@@ -781,6 +863,15 @@ void Decimator::assemble(DecimateResult& result) const {
     result.base_mesh.faces.push_back(Triangle{result.original_to_base[t[0]], result.original_to_base[t[1]],
                                               result.original_to_base[t[2]]});
     if (triangle_quality(pos_[t[0]], pos_[t[1]], pos_[t[2]]) < opt_.min_quality) ++result.low_quality_faces;
+  }
+  result.base_feature_edges.clear();
+  if (!crease_he_.empty()) {
+    for (std::uint32_t h = 0; h < fr_.size() * 3; ++h) {
+      if (!face_alive_[h / 3] || !crease_he_[h] || twin(h) == kNone || h > twin(h)) continue;
+      const VertexId x = from(h), y = to(h);
+      result.base_feature_edges.push_back((std::uint64_t{std::min(x, y)} << 32) | std::max(x, y));
+    }
+    std::sort(result.base_feature_edges.begin(), result.base_feature_edges.end());
   }
   result.collapsed_into = collapsed_into_;
   std::vector<std::uint8_t> used(nv);
