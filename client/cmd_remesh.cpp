@@ -18,7 +18,7 @@ namespace pdemesh::cli {
 namespace {
 
 constexpr const char* kUsage =
-    "pdemesh remesh INPUT -o OUTDIR [--levels L] [--base-faces N] [--fit pde|surface]\n"
+    "pdemesh remesh INPUT -o OUTDIR [--levels L] [--base-faces N] [--fit pde|surface|normal]\n"
     "                [--format glb|obj|ply] [--compression draco|none] [--quantization BITS]\n"
     "                [--threads N] [--no-metrics] [--quiet]";
 

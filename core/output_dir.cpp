@@ -6,6 +6,7 @@
 #include <string>
 
 #include "core/atomic_file.h"
+#include "core/stream.h"
 
 namespace pdemesh {
 namespace {
@@ -47,7 +48,9 @@ Status write_bytes(const std::filesystem::path& path, const std::vector<std::uin
 
 }  // namespace
 
-std::string manifest_json(std::span<const LevelArtifact> levels, std::span<const SharedFile> textures) {
+std::string manifest_json(std::span<const LevelArtifact> levels, std::span<const SharedFile> textures,
+                          const StreamArtifact* stream) {
+  const bool streamed = stream && !stream->file.empty();
   nlohmann::json list = nlohmann::json::array();
   for (const LevelArtifact& l : levels) {
     list.push_back({{"level", l.level},
@@ -58,21 +61,27 @@ std::string manifest_json(std::span<const LevelArtifact> levels, std::span<const
                     {"hausdorff_percent", figure(l.hausdorff_percent)},
                     {"rms_percent", figure(l.rms_percent)},
                     {"min_quality", figure(l.min_quality)},
-                    {"mean_quality", figure(l.mean_quality)}});
+                    {"mean_quality", figure(l.mean_quality)},
+                    {"stream_end", streamed && l.stream_end > 0 ? nlohmann::json(l.stream_end) : nlohmann::json(nullptr)}});
   }
   nlohmann::json files = nlohmann::json::array();
   for (const SharedFile& t : textures) {
     files.push_back(
         {{"file", t.file}, {"media_type", t.media_type}, {"role", t.role}, {"bytes", t.bytes.size()}});
   }
-  return nlohmann::json{{"levels", list}, {"textures", files}}.dump(
+  const nlohmann::json stream_entry =
+      streamed ? nlohmann::json{{"file", stream->file}, {"bytes", stream->bytes.size()}} : nlohmann::json(nullptr);
+  return nlohmann::json{{"levels", list}, {"textures", files}, {"stream", stream_entry}}.dump(
              2, ' ', false, nlohmann::json::error_handler_t::replace) +
          "\n";
 }
 
 Status write_output_dir(const std::string& out_dir, std::span<const LevelArtifact> levels,
-                        std::span<const SharedFile> textures, const std::string& report_json) {
+                        std::span<const SharedFile> textures, const std::string& report_json,
+                        const StreamArtifact* stream) {
   if (Status s = check_names(levels, textures); !s) return s;
+  const bool streamed = stream && !stream->file.empty();
+  if (streamed && stream->file != kStreamFileName) return bad_name("the stream is not named levels.pdms");
   std::error_code ec;
   std::filesystem::create_directories(out_dir, ec);
   if (ec || !std::filesystem::is_directory(out_dir, ec)) {
@@ -87,8 +96,11 @@ Status write_output_dir(const std::string& out_dir, std::span<const LevelArtifac
   for (const LevelArtifact& l : levels) {
     if (Status s = write_bytes(dir / l.file, l.bytes); !s) return s;
   }
+  if (streamed) {
+    if (Status s = write_bytes(dir / stream->file, stream->bytes); !s) return s;
+  }
   if (Status s = write_file_atomic((dir / "report.json").string(), report_json); !s) return s;
-  return write_file_atomic((dir / "manifest.json").string(), manifest_json(levels, textures));
+  return write_file_atomic((dir / "manifest.json").string(), manifest_json(levels, textures, stream));
 }
 
 }  // namespace pdemesh

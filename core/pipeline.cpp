@@ -26,22 +26,32 @@
 #include "core/layout.h"
 #include "core/mesh_info.h"
 #include "core/metrics.h"
+#include "core/normal_fit.h"
 #include "core/normals.h"
 #include "core/parallel.h"
 #include "core/parameter_triangle.h"
 #include "core/parameterize.h"
 #include "core/pde_patch.h"
 #include "core/resample.h"
+#include "core/stream.h"
 #include "core/surface_map.h"
 #include "core/topology.h"
 
 namespace pdemesh {
 
-const char* to_string(Fit fit) { return fit == Fit::pde ? "pde" : "surface"; }
+const char* to_string(Fit fit) {
+  switch (fit) {
+    case Fit::pde: return "pde";
+    case Fit::surface: return "surface";
+    case Fit::normal: return "normal";
+  }
+  return "surface";
+}
 
 std::optional<Fit> fit_from_string(std::string_view name) {
   if (name == "pde") return Fit::pde;
   if (name == "surface") return Fit::surface;
+  if (name == "normal") return Fit::normal;
   return std::nullopt;
 }
 
@@ -193,6 +203,7 @@ struct BuiltLevels {
   ResampleResult levels;
   std::size_t inverted = 0, degenerate_uv = 0, edges_split = 0, faces_split = 0;
   int relax_iterations = 0;
+  std::vector<NormalFitLevel> normal_fit;  // fit = normal: per level 1..L
 };
 
 // §3 Mean-value parameterization of every patch (independent: all cores). A folded map would
@@ -387,6 +398,16 @@ Result<BuiltLevels> build_levels(const BuildInput& in, const DecimateOptions& de
   built.levels = std::move(levels.value());
   built.relax_iterations = resample_options.relax_iterations;
   stages.push_back({"resample", seconds_since(t0)});
+  if (in.options.fit == Fit::normal) {
+    progress.report("normal_fit", 62);
+    NormalFitOptions normal_options;
+    normal_options.threads = threads;
+    normal_options.cancel = context.cancel;
+    Result<NormalFitResult> fitted = normal_fit_levels(built.levels.levels, in.original, normal_options);
+    if (!fitted) return fitted.error();
+    stages.push_back({"normal_fit", fitted->seconds});
+    built.normal_fit = std::move(fitted->levels);
+  }
   return built;
 }
 
@@ -418,7 +439,7 @@ Result<CheckedLevels> build_checked_levels(const BuildInput& in, const SurfaceDi
     TriangleMesh& finest = b.levels.levels.back();
     finest.normals = compute_vertex_normals(finest);
     MetricsOptions metrics_options = pipeline_level_metrics_options(finest.face_count(), true, in.threads);
-    metrics_options.candidate_vertices_on_reference = in.options.fit == Fit::surface;
+    metrics_options.candidate_vertices_on_reference = in.options.fit != Fit::pde;
     Result<LevelMetrics> r = reference->measure(finest, metrics_options);
     out.metrics_seconds += seconds_since(tm);
     return r;
@@ -746,7 +767,8 @@ void fill_distance(const LevelMetrics& m, const MetricsOptions& metrics_options,
 // meshes, and a level is handed out once both are done with it.
 Result<FinishedLevels> finish_levels(std::vector<TriangleMesh>& levels, const BakedLevels* baked,
                                      const PipelineOptions& options, const SurfaceDistance* reference,
-                                     const std::vector<std::optional<LevelMetrics>>& measured, int threads,
+                                     const std::vector<std::optional<LevelMetrics>>& measured,
+                                     const std::vector<std::size_t>& stream_end, int threads,
                                      PipelineContext& context, Progress& progress) {
   const int count = static_cast<int>(levels.size());
   const int finest = count - 1;
@@ -762,6 +784,7 @@ Result<FinishedLevels> finish_levels(std::vector<TriangleMesh>& levels, const Ba
     a.file = level_file_name(k, options.output.format);
     a.vertices = levels[k].vertex_count();
     a.faces = levels[k].face_count();
+    if (static_cast<std::size_t>(k) < stream_end.size()) a.stream_end = stream_end[k];
     LevelReport& r = out.reports[k];
     r.level = k;
     r.vertices = a.vertices;
@@ -830,8 +853,8 @@ Result<FinishedLevels> finish_levels(std::vector<TriangleMesh>& levels, const Ba
       // pipeline_level_metrics_options and bench_metrics).
       MetricsOptions metrics_options =
           pipeline_level_metrics_options(level_mesh.face_count(), k == finest, threads);
-      // The surface fit puts every level point on the original (core/metrics.h).
-      metrics_options.candidate_vertices_on_reference = options.fit == Fit::surface;
+      // The surface and normal fits put every level point on the original (core/metrics.h).
+      metrics_options.candidate_vertices_on_reference = options.fit != Fit::pde;
       Result<LevelMetrics> m = k < static_cast<int>(measured.size()) && measured[k]
                                    ? Result<LevelMetrics>(*measured[k])
                                    : reference->measure(level_mesh, metrics_options);
@@ -950,7 +973,7 @@ Result<PipelineResult> run_pipeline(const PipelineInput& input, const PipelineOp
         const bool finest = k + 1 == levels.size();
         levels[k].normals = compute_vertex_normals(levels[k]);
         MetricsOptions mo = pipeline_level_metrics_options(levels[k].face_count(), finest, threads);
-        mo.candidate_vertices_on_reference = options.fit == Fit::surface;
+        mo.candidate_vertices_on_reference = options.fit != Fit::pde;
         Result<LevelMetrics> m = reference->measure(levels[k], mo);
         if (!m) return m.error();
         measured[k] = std::move(m.value());
@@ -1007,10 +1030,29 @@ Result<PipelineResult> run_pipeline(const PipelineInput& input, const PipelineOp
     }
   }
 
+  // The progressive stream of the levels as they will be handed out (issue 21), before any is:
+  // each level's artifact says where in it that level is complete.
+  {
+    t0 = Clock::now();
+    Result<EncodedStream> stream = encode_stream(built.levels.levels);
+    if (!stream) return stream.error();
+    StreamReport& sr = report.stream.emplace();
+    sr.file = kStreamFileName;
+    sr.bytes = stream->bytes.size();
+    sr.position_bits = stream->position_bits;
+    sr.tangent_shift = StreamOptions{}.tangent_shift;
+    sr.step_percent = 100.0 * std::ldexp(1.0, -sr.position_bits);
+    sr.level_end = stream->level_end;
+    sr.seconds = seconds_since(t0);
+    report.stages.push_back({"stream", sr.seconds});
+    result.stream.file = kStreamFileName;
+    result.stream.bytes = std::move(stream->bytes);
+  }
+
   // Finish: every level encoded and measured, handed out coarse to fine.
   Result<FinishedLevels> finished =
-      finish_levels(built.levels.levels, baked ? &*baked : nullptr, options,
-                    reference ? &*reference : nullptr, measured, threads, context, progress);
+      finish_levels(built.levels.levels, baked ? &*baked : nullptr, options, reference ? &*reference : nullptr,
+                    measured, report.stream->level_end, threads, context, progress);
   if (!finished) return finished.error();
   report.stages.push_back({"metrics", metrics_seconds + finished->metrics_seconds});
   report.stages.push_back({"encode", finished->encode_seconds});
@@ -1054,6 +1096,8 @@ Result<PipelineResult> run_pipeline(const PipelineInput& input, const PipelineOp
   report.resample = {built.relax_iterations, built.levels.relax_moves, built.levels.relax_refused,
                      built.levels.evaluations};
   report.levels = std::move(finished->reports);
+  for (const NormalFitLevel& l : built.normal_fit)
+    report.normal_fit.push_back({l.level, l.new_vertices, l.on_line, l.missed, l.folded});
   if (report.tolerance && !report.levels.empty() && report.levels.back().distance) {
     report.tolerance->finest_hausdorff_percent = report.levels.back().distance->hausdorff_percent;
   }

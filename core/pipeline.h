@@ -31,6 +31,9 @@ namespace pdemesh {
 enum class Fit {
   pde,      // the paper: grid points evaluated on the Bloor-Wilson PDE patch
   surface,  // grid points mapped through the inverse parameterization onto the original surface
+  // the surface fit, then every new vertex of level k+1 moved along the normal of its prediction
+  // from level k onto the original (core/normal_fit.h): a normal mesh, one scalar per detail
+  normal,
 };
 const char* to_string(Fit fit);
 std::optional<Fit> fit_from_string(std::string_view name);
@@ -111,6 +114,13 @@ struct LevelArtifact {
   double rms_percent = -1;        // two-sided RMS distance, % of bbox diagonal
   double min_quality = -1;        // triangle quality Q, min over faces
   double mean_quality = -1;
+  std::size_t stream_end = 0;  // bytes of PipelineResult::stream that complete this level; 0 = none
+};
+
+// The progressive stream of all levels (core/stream.h), written beside the level files.
+struct StreamArtifact {
+  std::string file;  // kStreamFileName, or empty when there is none
+  std::vector<std::uint8_t> bytes;
 };
 
 // A file every level shares (a baked texture): stored once per job, named by the level files'
@@ -139,6 +149,7 @@ struct PipelineContext {
 struct PipelineResult {
   std::vector<LevelArtifact> levels;  // 0..L
   std::vector<SharedFile> textures;   // empty without baking
+  StreamArtifact stream;
   PipelineReport report;              // report.json: report.to_json()
 };
 

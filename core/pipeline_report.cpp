@@ -167,6 +167,34 @@ json level_json(const LevelReport& l) {
 
 }  // namespace
 
+namespace {
+
+json normal_fit_json(const std::vector<NormalFitLevelReport>& levels) {
+  if (levels.empty()) return nullptr;
+  json list = json::array();
+  for (const NormalFitLevelReport& l : levels) {
+    list.push_back({{"level", l.level},
+                    {"new_vertices", l.new_vertices},
+                    {"on_line", l.on_line},
+                    {"missed", l.missed},
+                    {"folded", l.folded}});
+  }
+  return list;
+}
+
+json stream_json(const std::optional<StreamReport>& s) {
+  if (!s) return nullptr;
+  return {{"file", s->file},
+          {"bytes", s->bytes},
+          {"position_bits", s->position_bits},
+          {"tangent_shift", s->tangent_shift},
+          {"step_percent", s->step_percent},
+          {"level_end", s->level_end},
+          {"seconds", s->seconds}};
+}
+
+}  // namespace
+
 std::string PipelineReport::to_json() const {
   json level_list = json::array();
   for (const LevelReport& l : levels) level_list.push_back(level_json(l));
@@ -195,6 +223,8 @@ std::string PipelineReport::to_json() const {
                    {"relax_refused", resample.relax_refused},
                    {"evaluations", resample.evaluations}}},
                  {"levels", level_list},
+                 {"normal_fit", normal_fit_json(normal_fit)},
+                 {"stream", stream_json(stream)},
                  {"seconds", seconds}};
   return report.dump(2) + "\n";
 }

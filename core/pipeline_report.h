@@ -166,6 +166,22 @@ struct OptionsReport {
   bool improve_base = false;
 };
 
+// fit = normal (core/normal_fit.h): where the new vertices of one level went.
+struct NormalFitLevelReport {
+  int level = 0;
+  std::size_t new_vertices = 0, on_line = 0, missed = 0, folded = 0;
+};
+
+// The progressive stream (core/stream.h).
+struct StreamReport {
+  std::string file;
+  std::size_t bytes = 0;
+  int position_bits = 0, tangent_shift = 0;
+  double step_percent = 0;  // quantization step, % of the finest level's bbox diagonal
+  std::vector<std::size_t> level_end;
+  double seconds = 0;
+};
+
 struct PipelineReport {
   std::string input_json;  // `pdemesh info --json` of the cleaned input (core/mesh_info.h)
   OptionsReport options;
@@ -177,6 +193,8 @@ struct PipelineReport {
   BakeReport bake;
   std::optional<ToleranceReport> tolerance;  // null without a tolerance
   std::vector<LevelReport> levels;
+  std::vector<NormalFitLevelReport> normal_fit;  // fit = normal only (null otherwise)
+  std::optional<StreamReport> stream;
   double seconds = 0;
 
   // The report.json document, pretty-printed, with a final newline.

@@ -51,7 +51,7 @@ std::optional<int> parse_decimal(std::string_view text) {
   return v;
 }
 
-std::vector<std::string> fit_choices() { return {"pde", "surface"}; }
+std::vector<std::string> fit_choices() { return {"pde", "surface", "normal"}; }
 std::vector<std::string> format_choices() { return {"glb", "obj", "ply"}; }
 std::vector<std::string> compression_choices() { return {"draco", "none"}; }
 std::vector<std::string> texture_choices() { return {"auto", "none"}; }
@@ -88,7 +88,9 @@ const std::vector<OptionSpec>& table() {
        [](PipelineOptions& o, const std::string& v) { o.base_faces = to_int(v); },
        [](const PipelineOptions& o) { return std::to_string(o.base_faces); }},
       {"fit", "--fit", OptionType::choice, 0, 0, std::nullopt, fit_choices(), false, "",
-       "surface = level points on the original surface (closest); pde = the paper's PDE patches.",
+       "surface = level points on the original surface (closest); pde = the paper's PDE patches; normal = "
+       "each new point on the original along the normal of its prediction from the level before (a normal "
+       "mesh: one scalar per detail in the stream).",
        "invalid_fit", nullptr,
        [](PipelineOptions& o, const std::string& v) { o.fit = fit_from_string(v).value_or(Fit::surface); },
        [](const PipelineOptions& o) { return std::string(to_string(o.fit)); }},
