@@ -9,6 +9,8 @@ namespace pdemesh::cli {
 int cmd_info(int argc, char** argv);
 int cmd_convert(int argc, char** argv);
 int cmd_remesh(int argc, char** argv);
+// One level of a progressive stream as a mesh file (client/cmd_decode.cpp).
+int cmd_decode(int argc, char** argv);
 // The job options' table (client/cmd_options.cpp).
 int cmd_options(int argc, char** argv);
 // Exact geodesic distances and paths from one vertex (client/cmd_geodesic.cpp).

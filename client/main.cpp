@@ -22,8 +22,11 @@ constexpr Command kCommands[] = {
     {"convert", pdemesh::cli::cmd_convert,
      "INPUT OUTPUT(.glb|.obj|.ply) [--compression draco|none]: re-encode a mesh"},
     {"remesh", pdemesh::cli::cmd_remesh,
-     "INPUT -o OUTDIR [--levels L] [--base-faces N] [--fit pde|surface] [--format glb|obj|ply]: semi-regular "
+     "INPUT -o OUTDIR [--levels L] [--base-faces N] [--fit pde|surface|normal] [--format glb|obj|ply]: "
+     "semi-regular "
      "levels"},
+    {"decode", pdemesh::cli::cmd_decode,
+     "STREAM [--level K] -o OUTPUT(.glb|.obj|.ply): one level of a progressive stream (levels.pdms)"},
     {"options", pdemesh::cli::cmd_options,
      "[--json]: the job options of remesh and submit, defaults and ranges"},
     {"submit", pdemesh::cli::cmd_submit,

@@ -105,6 +105,43 @@ TEST_F(CliTest, RemeshWritesTheDocumentedOutput) {
   EXPECT_EQ(stderr_text.find("note:"), std::string::npos) << stderr_text;
 }
 
+// The progressive stream beside the levels: named by the manifest, decoded by `pdemesh decode`.
+TEST_F(CliTest, RemeshWritesTheStreamAndDecodeReadsItBack) {
+  const fs::path out = root_ / "out";
+  ASSERT_EQ(run("remesh '" + pdemesh::test::sample_model() + "' -o '" + out.string() + "' --levels 2 --fit normal"),
+            0)
+      << stderr_text;
+  const json manifest = json::parse(read_text(out / "manifest.json"), nullptr, false);
+  ASSERT_TRUE(manifest["stream"].is_object());
+  EXPECT_EQ(manifest["stream"]["file"], "levels.pdms");
+  const std::string stream = read_text(out / "levels.pdms");
+  EXPECT_EQ(manifest["stream"]["bytes"].get<std::size_t>(), stream.size());
+  std::size_t previous = 0;
+  for (const json& l : manifest["levels"]) {
+    const std::size_t end = l["stream_end"].get<std::size_t>();
+    EXPECT_GT(end, previous);
+    previous = end;
+  }
+  EXPECT_EQ(previous, stream.size());
+  const std::string level1 = (root_ / "l1.obj").string();
+  ASSERT_EQ(run("decode '" + (out / "levels.pdms").string() + "' --level 1 -o '" + level1 + "'"), 0) << stderr_text;
+  auto mesh = pdemesh::read_mesh_file(level1);
+  ASSERT_TRUE(mesh.ok());
+  EXPECT_EQ(mesh->mesh.faces.size(), manifest["levels"][1]["faces"].get<std::size_t>());
+  // A prefix cut inside level 2 holds levels 0-1: level 2 is refused with a clear code.
+  {
+    std::ofstream cut(root_ / "cut.pdms", std::ios::binary);
+    cut.write(stream.data(), static_cast<std::streamsize>(manifest["levels"][1]["stream_end"].get<std::size_t>() + 3));
+  }
+  EXPECT_EQ(run("decode '" + (root_ / "cut.pdms").string() + "' --level 2 -o '" + level1 + "'"), 2);
+  EXPECT_NE(stderr_text.find("stream_level_unavailable"), std::string::npos) << stderr_text;
+  EXPECT_EQ(run("decode '" + (out / "manifest.json").string() + "' -o '" + level1 + "'"), 2);
+  EXPECT_NE(stderr_text.find("stream_bad_magic"), std::string::npos) << stderr_text;
+  EXPECT_EQ(run("decode '" + (root_ / "absent.pdms").string() + "' -o '" + level1 + "'"), 2);
+  EXPECT_NE(stderr_text.find("stream_unreadable"), std::string::npos) << stderr_text;
+  EXPECT_EQ(run("decode '" + (out / "levels.pdms").string() + "'"), 2);
+}
+
 // A target the mesh cannot reach is not an error, but the user is told why the base is larger.
 TEST_F(CliTest, RemeshSaysWhenTheBaseCannotReachTheTarget) {
   const fs::path out = root_ / "out";
