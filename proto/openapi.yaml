@@ -70,8 +70,8 @@ paths:
               - {type: integer, minimum: 4, maximum: 100000}
         - name: fit
           in: query
-          description: surface = level points on the original surface (closest); pde = the paper's PDE patches.
-          schema: {type: string, enum: [pde, surface], default: surface}
+          description: 'surface = level points on the original surface (closest); pde = the paper''s PDE patches; normal = each new point on the original along the normal of its prediction from the level before (a normal mesh: one scalar per detail in the stream).'
+          schema: {type: string, enum: [pde, surface, normal], default: surface}
         - name: format
           in: query
           description: 'File format of every level: glb (glTF binary, for viewers), obj or ply (vertex order kept, for tools and learning pipelines).'
@@ -342,6 +342,66 @@ paths:
           content:
             application/problem+json:
               schema: {$ref: '#/components/schemas/Problem'}
+  /v1/jobs/{id}/stream:
+    parameters:
+      - $ref: '#/components/parameters/JobId'
+    get:
+      tags: [jobs]
+      operationId: getJobStream
+      summary: The progressive stream of all levels (immutable)
+      description: |
+        The base mesh, then each level as details over the one before (format: proto/stream_format.md):
+        any prefix up to a level's `stream_end` (manifest) decodes to that level, so a viewer can
+        refine as the bytes arrive. Written with the whole result: 404 stream_not_ready until the job
+        has succeeded. A strong ETag, `If-None-Match` answers 304, and a single `Range` answers 206.
+      parameters:
+        - name: If-None-Match
+          in: header
+          schema: {type: string}
+        - name: Range
+          in: header
+          description: A single byte range, e.g. bytes=0-1023.
+          schema: {type: string}
+      responses:
+        '200':
+          description: The stream.
+          headers:
+            ETag: {$ref: '#/components/headers/ETag'}
+            Cache-Control:
+              description: 'public (private with tokens), max-age=31536000, immutable.'
+              schema: {type: string}
+          content:
+            application/vnd.pdemesh.stream:
+              schema: {type: string, format: binary}
+        '206':
+          description: The requested byte range.
+          headers:
+            ETag: {$ref: '#/components/headers/ETag'}
+            Content-Range:
+              description: bytes FIRST-LAST/SIZE
+              schema: {type: string}
+          content:
+            application/vnd.pdemesh.stream:
+              schema: {type: string, format: binary}
+        '304':
+          description: Not modified (If-None-Match matched the ETag).
+          headers:
+            ETag: {$ref: '#/components/headers/ETag'}
+        '401': {$ref: '#/components/responses/Unauthorized'}
+        '404':
+          description: 'job_not_found, stream_not_ready (the job has not succeeded yet) or stream_not_available.'
+          content:
+            application/problem+json:
+              schema: {$ref: '#/components/schemas/Problem'}
+        '416':
+          description: 'range_not_satisfiable (outside the file, or several ranges).'
+          headers:
+            Content-Range:
+              description: bytes */SIZE
+              schema: {type: string}
+          content:
+            application/problem+json:
+              schema: {$ref: '#/components/schemas/Problem'}
   /v1/jobs/{id}/input:
     parameters:
       - $ref: '#/components/parameters/JobId'
@@ -587,7 +647,7 @@ components:
           anyOf:
             - {type: integer, const: 0}
             - {type: integer, minimum: 4, maximum: 100000}
-        fit: {type: string, enum: [pde, surface]}
+        fit: {type: string, enum: [pde, surface, normal]}
         format: {type: string, enum: [glb, obj, ply]}
         compression: {type: string, enum: [draco, none]}
         quantization: {type: integer, minimum: 1, maximum: 30}
@@ -691,6 +751,16 @@ components:
         rms_percent: {type: [number, 'null'], description: 'Two-sided RMS distance, % of the bbox diagonal.'}
         min_quality: {type: [number, 'null']}
         mean_quality: {type: [number, 'null']}
+        stream_end: {type: [integer, 'null'], minimum: 1, description: 'Byte count of the job''s stream (/stream) at which this level is complete: a prefix that long decodes to it.'}
+    ManifestStream:
+      type: object
+      additionalProperties: false
+      required: [file, bytes, url]
+      description: The progressive stream of all levels (format proto/stream_format.md).
+      properties:
+        file: {type: string, enum: [levels.pdms], description: 'File name in OUTDIR.'}
+        bytes: {type: integer, minimum: 0}
+        url: {type: string, description: '/v1/jobs/{id}/stream'}
     ManifestTexture:
       type: object
       additionalProperties: false
@@ -717,6 +787,11 @@ components:
           type: array
           description: 'The job''s texture files (empty without baking); while it runs, the ones stored so far, which is all of them from its first level on.'
           items: {$ref: '#/components/schemas/ManifestTexture'}
+        stream:
+          description: 'The job''s progressive stream once it has succeeded; null before (or for a job stored without one).'
+          oneOf:
+            - {$ref: '#/components/schemas/ManifestStream'}
+            - {type: 'null'}
     Report:
       type: object
       description: The pipeline's report.json, as `pdemesh remesh` writes it.

@@ -255,11 +255,21 @@ std::string public_manifest_json(const JobRecord& job, const std::string& stored
     o["url"] = texture_url(job.id, t.file);
     textures.push_back(std::move(o));
   }
+  // The stream once the job has succeeded (the stored manifest names it): its URL beside the file.
+  json stream = nullptr;
+  if (complete) {
+    json m = json::parse(stored_manifest_json, nullptr, false);
+    if (m.contains("stream") && m["stream"].is_object() && m["stream"].contains("file")) {
+      stream = m["stream"];
+      stream["url"] = job_path(job.id) + "/stream";
+    }
+  }
   return json{{"job", job.id},
               {"status", to_string(job.status)},
               {"complete", complete},
               {"levels", levels},
-              {"textures", textures}}
+              {"textures", textures},
+              {"stream", stream}}
       .dump();
 }
 

@@ -15,6 +15,7 @@
 #include <sstream>
 
 #include "core/level_encoder.h"
+#include "core/stream.h"
 #include "proto/wire.h"
 #include "server/http_guard.h"
 #include "server/jobs.h"
@@ -193,6 +194,10 @@ class Api {
     s.Get(R"(/v1/jobs/([^/]+)/levels/([^/]+))", [this](const httplib::Request& req, httplib::Response& res) {
       const httplib::Ranges ranges = take_ranges(req);
       with_job(req, res, [&](const JobRecord& job) { serve_level(req, res, job, ranges); });
+    });
+    s.Get(R"(/v1/jobs/([^/]+)/stream)", [this](const httplib::Request& req, httplib::Response& res) {
+      const httplib::Ranges ranges = take_ranges(req);
+      with_job(req, res, [&](const JobRecord& job) { serve_stream(req, res, job, ranges); });
     });
     s.Get(R"(/v1/jobs/([^/]+)/input)", [this](const httplib::Request& req, httplib::Response& res) {
       const httplib::Ranges ranges = take_ranges(req);
@@ -664,6 +669,21 @@ class Api {
       return;
     }
     send_stored_file(req, res, ranges, *path, texture_media_type(name), "texture_not_found", "texture");
+  }
+
+  // GET /stream: the progressive stream of all levels (core/stream.h), once the job has succeeded.
+  void serve_stream(const httplib::Request& req, httplib::Response& res, const JobRecord& job,
+                    const httplib::Ranges& ranges) {
+    auto path = jobs_.stream_path(job);
+    if (!path) {
+      const bool pending = job.status == JobStatus::queued || job.status == JobStatus::running;
+      send_problem(res, 404, pending ? "stream_not_ready" : "stream_not_available",
+                   pending ? "the stream is written when the job has succeeded; follow /events or poll the job"
+                           : "the job has no stream (status: " + std::string(wire::to_string(job.status)) + ")",
+                   req.path);
+      return;
+    }
+    send_stored_file(req, res, ranges, *path, kStreamMediaType, "stream_not_available", "stream");
   }
 
   // GET /input: the upload as stored, with the media type of the format the reader found.

@@ -9,6 +9,7 @@
 #include <nlohmann/json.hpp>
 
 #include "core/level_encoder.h"
+#include "core/stream.h"
 #include "server/util.h"
 
 namespace pdemesh::server {
@@ -361,6 +362,15 @@ std::optional<std::string> JobManager::level_path(const JobRecord& job, int leve
     }
   }
   return std::nullopt;
+}
+
+std::optional<std::string> JobManager::stream_path(const JobRecord& job) const {
+  // Written with the whole result (it needs every level), so never from partial/.
+  if (job.status != JobStatus::succeeded) return std::nullopt;
+  const fs::path p = fs::path(job_dir(job.id)) / "result" / kStreamFileName;
+  std::error_code ec;
+  if (!fs::is_regular_file(fs::symlink_status(p, ec))) return std::nullopt;
+  return p.string();
 }
 
 std::optional<std::string> JobManager::texture_path(const JobRecord& job, const std::string& file) const {

@@ -85,6 +85,8 @@ class JobManager {
   // Path of one of the job's texture files when it can be served now (a name the job lists, from
   // result/ or, while it runs, partial/); nullopt for any other name.
   std::optional<std::string> texture_path(const wire::JobRecord& job, const std::string& file) const;
+  // Path of the job's progressive stream (levels.pdms) once it has succeeded; nullopt before.
+  std::optional<std::string> stream_path(const wire::JobRecord& job) const;
   // Path of the upload as stored (kept until the job is deleted or expires).
   std::optional<std::string> input_path(const wire::JobRecord& job) const;
   std::string stored_manifest(const wire::JobRecord& job) const;

@@ -199,6 +199,12 @@ try {
   await call('level by file name', 'GET', `/v1/jobs/${id}/levels/level_0.glb`);
   await call('texture missing', 'GET', `/v1/jobs/${id}/levels/texture_base_color.jpg`);
   await call('neither level nor texture', 'GET', `/v1/jobs/${id}/levels/%2e%2e`);
+  if (!manifest.json.stream || manifest.json.stream.url !== `/v1/jobs/${id}/stream`) fail(`manifest: no stream (${JSON.stringify(manifest.json.stream)})`);
+  const stream = await call('stream', 'GET', `/v1/jobs/${id}/stream`);
+  if (manifest.json.stream && stream.text.length !== manifest.json.stream.bytes) fail(`stream: ${stream.text.length} bytes, the manifest says ${manifest.json.stream.bytes}`);
+  if (!stream.text.startsWith('PDMS')) fail('stream: no PDMS magic');
+  await call('stream range', 'GET', `/v1/jobs/${id}/stream`, { headers: { Range: `bytes=0-${manifest.json.levels[0].stream_end - 1}` } });
+  await call('stream 304', 'GET', `/v1/jobs/${id}/stream`, { headers: { 'If-None-Match': stream.res.headers.get('etag') } });
   const input = await call('input', 'GET', `/v1/jobs/${id}/input`);
   if (Buffer.from(input.text, 'latin1').compare(torus) !== 0) fail('input: the upload did not come back byte for byte');
   await call('input range', 'GET', `/v1/jobs/${id}/input`, { headers: { Range: 'bytes=0-3' } });
@@ -222,6 +228,7 @@ try {
   if (replay2.res.status !== 200 || replay2.json.id !== replay1.json.id) fail('idempotent replay did not return the first job');
   await call('level not ready', 'GET', `/v1/jobs/${replay1.json.id}/levels/0`);
   await call('report not ready', 'GET', `/v1/jobs/${replay1.json.id}/report`);
+  await call('stream not ready', 'GET', `/v1/jobs/${replay1.json.id}/stream`);
   await call('manifest while running', 'GET', `/v1/jobs/${replay1.json.id}/manifest`);
   await call('cancel', 'DELETE', `/v1/jobs/${replay1.json.id}`);
   await call('delete', 'DELETE', `/v1/jobs/${replay1.json.id}`);
