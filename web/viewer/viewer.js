@@ -20,6 +20,7 @@ import { PLYLoader } from 'three/addons/loaders/PLYLoader.js';
 import { STLLoader } from 'three/addons/loaders/STLLoader.js';
 import { mergeGeometries } from 'three/addons/utils/BufferGeometryUtils.js';
 import { specTextureTransforms } from './texture_transform.js';
+import { StreamDecoder } from './stream_decoder.js';
 
 const DRACO_DECODER_PATH = '/viewer/vendor/three/examples/jsm/libs/draco/gltf/';
 const BACKGROUND = 0xe9ecf1;
@@ -33,6 +34,9 @@ const NEW_EDGE_COLOR = 0xe0792a;  // edges created by the 1-to-4 split
 const MATCH_TOLERANCES = [5e-5, 4e-4];  // fractions of the largest bounding-box extent
 // Polling interval when the event stream is unavailable (proxies that buffer SSE, reconnect loops).
 const POLL_MS = 1000;
+// `?stream`: a finished job's levels come from its progressive stream (/stream, issue 21), one
+// download refining the mesh level by level as the bytes arrive, instead of one GLB per level.
+const USE_STREAM = new URLSearchParams(location.search).has('stream');
 
 const $ = (id) => document.getElementById(id);
 const body = document.body;
@@ -489,6 +493,46 @@ function requestLevel(info, source) {
   }).catch((err) => fail('A level could not be shown', err));
 }
 
+// The stream read chunk by chunk: each level is drawn as soon as its section is in, on the same
+// mesh (its geometry replaced by the finer one), before the rest has arrived.
+function streamLevels(m) {
+  for (const l of m.levels) {
+    requested.add(l.level);
+    signals.levelSources[l.level] = 'stream';
+  }
+  loadChain = loadChain.then(async () => {
+    const res = await fetch(m.stream.url);
+    if (!res.ok) throw await problemError(res, 'the stream could not be downloaded');
+    const decoder = new StreamDecoder();
+    const reader = res.body.getReader();
+    for (;;) {
+      const { done, value } = await reader.read();
+      if (done) break;
+      signals.bytesDownloaded += value.length;
+      const t0 = performance.now();
+      const ready = decoder.push(value);
+      const decodeMs = (performance.now() - t0) / Math.max(1, ready.length);
+      for (const l of ready) addStreamLevel(l, decoder.levelEnd[l.level], decodeMs);
+    }
+    if (!decoder.complete) throw new Error('the stream ended before its finest level');
+  }).catch((err) => fail('The stream could not be shown', err));
+}
+
+function addStreamLevel(l, bytes, decodeMs) {
+  const geometry = new THREE.BufferGeometry();
+  geometry.setAttribute('position', new THREE.BufferAttribute(Float32Array.from(l.positions), 3));
+  geometry.setIndex(new THREE.BufferAttribute(l.indices, 1));
+  geometry.computeVertexNormals();
+  levels.set(l.level, { level: l.level, url: manifest.stream.url, bytes, downloadMs: 0, decodeMs, geometry,
+                        topology: geometry, material: null, edges: null });
+  $('level-slider').max = String(Math.max(...levels.keys()));
+  $('controls').hidden = false;
+  $('stats').hidden = false;
+  if (followFinest || signals.levelDrawn === null) show(l.level);
+  else updateStats();
+  checkComplete();
+}
+
 // ---- the original upload ----------------------------------------------------------------------
 
 let jobDoc = null;           // the job document last read (input format, links)
@@ -740,7 +784,8 @@ function useManifest(m) {
   manifest = m;
   finalLevelCount = m.levels.length;
   if (signals.state !== 'error' && signals.state !== 'ready') setState('loading-level');
-  for (const l of [...m.levels].sort((a, b) => a.level - b.level)) requestLevel(l, 'manifest');
+  if (USE_STREAM && m.stream && m.stream.url) streamLevels(m);
+  else for (const l of [...m.levels].sort((a, b) => a.level - b.level)) requestLevel(l, 'manifest');
   updateStats();
   loadChain.then(checkComplete);
 }
