@@ -52,18 +52,19 @@ class SegmentCaster {
     bool found = false;
   };
 
-  // The hit nearest the origin on o + t d, |t| <= reach, of a face whose normal has a positive
-  // dot product with d.
-  Hit nearest_facing(const Vec3& o, const Vec3& d, double reach) const {
+  // The hit on o + t d, |t| <= reach, nearest t = aim, of a face whose normal has a positive dot
+  // product with d.
+  Hit nearest_facing(const Vec3& o, const Vec3& d, double reach, double aim) const {
     Hit best;
     if (nodes_.empty()) return best;
     std::vector<std::uint32_t> stack{0};
     while (!stack.empty()) {
       const Node& n = nodes_[stack.back()];
       stack.pop_back();
-      if (!overlaps_segment(n.box, o, d, reach, std::min(std::abs(best.t), reach))) continue;
+      const double gap = best.found ? std::abs(best.t - aim) : 2 * reach;
+      if (!overlaps_segment(n.box, o, d, std::max(-reach, aim - gap), std::min(reach, aim + gap))) continue;
       if (n.count > 0) {
-        for (std::uint32_t i = n.first; i < n.first + n.count; ++i) intersect(order_[i], o, d, reach, best);
+        for (std::uint32_t i = n.first; i < n.first + n.count; ++i) intersect(order_[i], o, d, reach, aim, best);
       } else {
         stack.push_back(n.first);
         stack.push_back(n.first + 1);
@@ -117,9 +118,9 @@ class SegmentCaster {
     }
   }
 
-  // Slab test of the segment o + t d, |t| <= limit, against the box.
-  static bool overlaps_segment(const Box& b, const Vec3& o, const Vec3& d, double, double limit) {
-    double t0 = -limit, t1 = limit;
+  // Slab test of the segment o + t d, t in [t0, t1], against the box.
+  static bool overlaps_segment(const Box& b, const Vec3& o, const Vec3& d, double t0, double t1) {
+    if (t0 > t1) return false;
     for (int c = 0; c < 3; ++c) {
       if (std::abs(d[c]) < 1e-300) {
         if (o[c] < b.lo[c] || o[c] > b.hi[c]) return false;
@@ -134,7 +135,7 @@ class SegmentCaster {
     return true;
   }
 
-  void intersect(std::uint32_t f, const Vec3& o, const Vec3& d, double reach, Hit& best) const {
+  void intersect(std::uint32_t f, const Vec3& o, const Vec3& d, double reach, double aim, Hit& best) const {
     const Triangle& t = mesh_.faces[f];
     const Vec3& p0 = mesh_.positions[t[0]];
     const Vec3 e1 = mesh_.positions[t[1]] - p0, e2 = mesh_.positions[t[2]] - p0;
@@ -152,7 +153,7 @@ class SegmentCaster {
     const double v = dot(d, qv) * inv;
     if (v < -kSlack || u + v > 1 + kSlack) return;
     const double s = dot(e2, qv) * inv;
-    if (std::abs(s) > reach || std::abs(s) >= std::abs(best.t)) return;
+    if (std::abs(s) > reach || (best.found && std::abs(s - aim) >= std::abs(best.t - aim))) return;
     best.t = s;
     best.found = true;
   }
@@ -171,6 +172,7 @@ Result<NormalFitResult> normal_fit_levels(std::vector<TriangleMesh>& levels, con
   NormalFitResult result;
   if (levels.size() < 2) return result;
   const SegmentCaster caster(original);
+
   std::vector<Vec3> positions = levels.back().positions;
   const std::vector<Vec3> surface = positions;  // the fallbacks
   for (std::size_t k = 1; k < levels.size(); ++k) {
@@ -190,7 +192,10 @@ Result<NormalFitResult> normal_fit_levels(std::vector<TriangleMesh>& levels, con
           const RefineStencil& s = (*stencils)[i];
           const PredictedFrame f = predict_refined(s, positions);
           const double reach = options.reach * distance(positions[s.v[0]], positions[s.v[1]]);
-          const SegmentCaster::Hit hit = caster.nearest_facing(f.prediction, f.normal, reach);
+          // The hit nearest the surface fit's point along the line: the parameterization keeps the
+          // samples spread, where the hit nearest the prediction lets them drift level after level.
+          const double aim = dot(surface[nc + i] - f.prediction, f.normal);
+          const SegmentCaster::Hit hit = caster.nearest_facing(f.prediction, f.normal, reach, aim);
           if (!hit.found) return;
           const Vec3 p = f.prediction + f.normal * hit.t;
           if (options.max_slide > 0 &&

@@ -5,8 +5,9 @@
 // already fitted coarser one; old vertices never move, so the levels stay nested and watertight
 // with the same connectivity.
 //
-// Which hit: the one nearest the prediction among those within the coarse edge's length whose
-// triangle faces the same way as the prediction's normal (the back of a thin part is never taken).
+// Which hit: among those within the coarse edge's length of the prediction whose triangle faces
+// the same way as the prediction's normal (the back of a thin part is never taken), the one nearest
+// the surface fit's point along the line.
 // Fallbacks, counted per level: no such hit (`missed`): the surface fit's point stays; a child
 // triangle of the new vertices that turns against its coarse face (`folded`): the three new
 // vertices of that coarse face go back to their surface-fit points (repeated until none turns, at

@@ -310,6 +310,13 @@ Vec3 apply_detail(const PredictedFrame& f, double dn, double dt, double db) {
           f.prediction.z + ((f.normal.z * dn + f.tangent.z * dt) + f.bitangent.z * db)};
 }
 
+// Tangential precision follows the level's edge length: the header's shift is the finest level's,
+// each coarser level's step is twice its finer neighbour's (capped at 2^kMaxLevelTangentShift).
+constexpr int kMaxLevelTangentShift = 12;
+int level_tangent_shift(int finest_shift, int levels, int k) {
+  return std::min(finest_shift + (levels - k), kMaxLevelTangentShift);
+}
+
 bool finite(const Vec3& p) { return std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z); }
 
 // StreamOptions::position_bits = 0: the step is the largest 2^-B of the diagonal (B in
@@ -381,7 +388,7 @@ Result<EncodedStream> encode_stream(const std::vector<TriangleMesh>& levels, con
     const double diagonal = norm(hi - lo);
     const int bits = options.position_bits != 0 ? options.position_bits : automatic_position_bits(levels, diagonal);
     const double step = std::ldexp(diagonal > 0 ? diagonal : 1.0, -bits);
-    const double tangent_step = std::ldexp(step, options.tangent_shift);
+    const double tangent_step = std::ldexp(step, options.tangent_shift);  // the finest level's
 
     EncodedStream out;
     out.position_bits = bits;
@@ -438,7 +445,8 @@ Result<EncodedStream> encode_stream(const std::vector<TriangleMesh>& levels, con
       if (!stencils) return stencils.error();
       RangeEncoder rc;
       auto models = std::make_unique<LevelModels>();
-      const double steps[3] = {step, tangent_step, tangent_step};
+      const double level_tangent_step = std::ldexp(step, level_tangent_shift(options.tangent_shift, L, k));
+      const double steps[3] = {step, level_tangent_step, level_tangent_step};
       for (std::size_t i = 0; i < stencils->size(); ++i) {
         const RefineStencil& s = (*stencils)[i];
         const PredictedFrame f = predict_refined(s, decoded);
@@ -452,7 +460,7 @@ Result<EncodedStream> encode_stream(const std::vector<TriangleMesh>& levels, con
           qi[c] = static_cast<std::int32_t>(r);
           put_int(rc, models->component[c][detail_class(q, n0, s, c)], qi[c]);
         }
-        decoded[nc + i] = apply_detail(f, qi[0] * step, qi[1] * tangent_step, qi[2] * tangent_step);
+        decoded[nc + i] = apply_detail(f, qi[0] * step, qi[1] * level_tangent_step, qi[2] * level_tangent_step);
       }
       put_section(bytes, rc.finish());
       out.level_end.push_back(bytes.size());
@@ -577,6 +585,7 @@ Result<DecodedStream> decode_stream(std::span<const std::uint8_t> bytes, int max
       const Section& sec = sections[k];
       RangeDecoder rc(bytes.data() + sec.begin, sec.size);
       auto models = std::make_unique<LevelModels>();
+      const double tangent_step = std::ldexp(info.step, level_tangent_shift(info.tangent_shift, info.levels, k));
       for (std::size_t i = 0; i < stencils->size(); ++i) {
         const RefineStencil& s = (*stencils)[i];
         std::array<std::int32_t, 3>& qi = q[nc + i];
@@ -588,7 +597,7 @@ Result<DecodedStream> decode_stream(std::span<const std::uint8_t> bytes, int max
           qi[c] = static_cast<std::int32_t>(v);
         }
         const PredictedFrame f = predict_refined(s, decoded);
-        decoded[nc + i] = apply_detail(f, qi[0] * info.step, qi[1] * info.tangent_step, qi[2] * info.tangent_step);
+        decoded[nc + i] = apply_detail(f, qi[0] * info.step, qi[1] * tangent_step, qi[2] * tangent_step);
       }
       if (rc.overrun() || rc.leftover()) return corrupt;
       out.level_end.push_back(sec.begin + sec.size + 4);

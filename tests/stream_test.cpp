@@ -44,16 +44,23 @@ std::vector<TriangleMesh> sphere_levels(int L, bool bumps = false) {
 
 // Every decoded vertex within the quantization bound: half a step along the normal and half a
 // tangential step along each tangent (the norm bound of the three).
+// The bound for the vertices new at level k (their tangential step grows 2x per level coarser).
+double level_bound(const StreamInfo& info, int k) {
+  // The base: half a step per axis.
+  const double t = k == 0 ? info.step : std::ldexp(info.tangent_step, std::min(info.levels - k, 12 - info.tangent_shift));
+  const double n = info.step;
+  return 0.5 * std::sqrt(n * n + 2 * t * t) * (1 + 1e-9);
+}
+
 void expect_within_bound(const DecodedStream& d, const std::vector<TriangleMesh>& levels, int upto) {
-  const double bound =
-      0.5 * std::sqrt(d.info.step * d.info.step + 2 * d.info.tangent_step * d.info.tangent_step) * (1 + 1e-9);
   for (int k = 0; k <= upto; ++k) {
     ASSERT_EQ(d.levels[k].faces, levels[k].faces) << "level " << k;
     ASSERT_EQ(d.levels[k].vertex_count(), levels[k].vertex_count());
+    const std::size_t first = k == 0 ? 0 : levels[k - 1].vertex_count();
     double worst = 0;
-    for (std::size_t i = 0; i < levels[k].vertex_count(); ++i)
+    for (std::size_t i = first; i < levels[k].vertex_count(); ++i)
       worst = std::max(worst, distance(d.levels[k].positions[i], levels[k].positions[i]));
-    EXPECT_LE(worst, bound) << "level " << k;
+    EXPECT_LE(worst, level_bound(d.info, k)) << "level " << k;
   }
 }
 
@@ -191,16 +198,16 @@ void check_pipeline_stream(const std::string& path, int levels, Fit fit) {
   Result<DecodedStream> d = decode_stream(r->stream.bytes);
   ASSERT_TRUE(d) << d.error().code;
   ASSERT_EQ(d->levels.size(), r->levels.size());
-  const double bound =
-      0.5 * std::sqrt(d->info.step * d->info.step + 2 * d->info.tangent_step * d->info.tangent_step) * (1 + 1e-9);
   for (std::size_t k = 0; k < r->levels.size(); ++k) {
+    const double bound = level_bound(d->info, static_cast<int>(k));
+    const std::size_t first = k == 0 ? 0 : r->levels[k - 1].vertices;
     EXPECT_EQ(r->levels[k].stream_end, d->level_end[k]);
     Result<ReadResult> level = read_mesh(r->levels[k].bytes);
     ASSERT_TRUE(level) << level.error().message;
     EXPECT_EQ(d->levels[k].faces, level->mesh.faces) << "level " << k;
     ASSERT_EQ(d->levels[k].vertex_count(), level->mesh.vertex_count());
     double worst = 0, scale = 0;
-    for (std::size_t i = 0; i < level->mesh.vertex_count(); ++i) {
+    for (std::size_t i = first; i < level->mesh.vertex_count(); ++i) {
       worst = std::max(worst, distance(d->levels[k].positions[i], level->mesh.positions[i]));
       scale = std::max(scale, norm(level->mesh.positions[i]));
     }

@@ -468,7 +468,8 @@ export class StreamDecoder {
       q.set(this.q);
       const probs = newModels(3 * CLASSES);
       const nBase = info.baseVertices;
-      const step = info.step, tstep = info.tangentStep;
+      const step = info.step;
+      const tstep = info.step * 2 ** Math.min(info.tangentShift + info.levels - k, 12);
       for (let i = 0; i < nf - nc; i++) {
         const s = 8 * i;
         const v = nc + i;
