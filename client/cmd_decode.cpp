@@ -29,7 +29,8 @@ int cmd_decode(int argc, char** argv) {
   std::string output;
   int level = -1;
   ArgParser args(kUsage);
-  args.value("--output", "OUTPUT", &output, "the mesh file to write (format by extension, glb by default)", "-o");
+  args.value("--output", "OUTPUT", &output, "the mesh file to write (format by extension, glb by default)",
+             "-o");
   args.integer("--level", "K", &level, 0, 10, "level to decode (default: the finest the stream holds)");
   args.epilog("A stream cut short decodes to the last level it holds completely.");
   args.positionals(&inputs, 1, 1, "STREAM");
@@ -63,7 +64,8 @@ int cmd_decode(int argc, char** argv) {
   if (level >= 0 && level > available) {
     print_error("stream_level_unavailable",
                 "level " + std::to_string(level) + " is not in the stream: it holds levels 0 to " +
-                    std::to_string(available) + (available < decoded->info.levels ? " (it is cut short)" : ""));
+                    std::to_string(available) +
+                    (available < decoded->info.levels ? " (it is cut short)" : ""));
     return kExitUsage;
   }
   TriangleMesh& mesh = decoded->levels.back();
@@ -80,8 +82,8 @@ int cmd_decode(int argc, char** argv) {
     print_error(file.error());
     return exit_code_for(file.error());
   }
-  if (Status s = write_file_atomic(output,
-                                   std::string_view(reinterpret_cast<const char*>(file->data()), file->size()));
+  if (Status s = write_file_atomic(
+          output, std::string_view(reinterpret_cast<const char*>(file->data()), file->size()));
       !s) {
     print_error(s.error());
     return kExitFailed;

@@ -64,7 +64,8 @@ class SegmentCaster {
       const double gap = best.found ? std::abs(best.t - aim) : 2 * reach;
       if (!overlaps_segment(n.box, o, d, std::max(-reach, aim - gap), std::min(reach, aim + gap))) continue;
       if (n.count > 0) {
-        for (std::uint32_t i = n.first; i < n.first + n.count; ++i) intersect(order_[i], o, d, reach, aim, best);
+        for (std::uint32_t i = n.first; i < n.first + n.count; ++i)
+          intersect(order_[i], o, d, reach, aim, best);
       } else {
         stack.push_back(n.first);
         stack.push_back(n.first + 1);
@@ -104,10 +105,11 @@ class SegmentCaster {
       const Vec3 ext = cbox.hi - cbox.lo;
       const int axis = ext.x >= ext.y && ext.x >= ext.z ? 0 : (ext.y >= ext.z ? 1 : 2);
       const std::size_t mid = (j.begin + j.end) / 2;
-      std::nth_element(order_.begin() + static_cast<std::ptrdiff_t>(j.begin),
-                       order_.begin() + static_cast<std::ptrdiff_t>(mid),
-                       order_.begin() + static_cast<std::ptrdiff_t>(j.end),
-                       [&](std::uint32_t x, std::uint32_t y) { return centroid_[x][axis] < centroid_[y][axis]; });
+      std::nth_element(
+          order_.begin() + static_cast<std::ptrdiff_t>(j.begin),
+          order_.begin() + static_cast<std::ptrdiff_t>(mid),
+          order_.begin() + static_cast<std::ptrdiff_t>(j.end),
+          [&](std::uint32_t x, std::uint32_t y) { return centroid_[x][axis] < centroid_[y][axis]; });
       const auto left = static_cast<std::uint32_t>(nodes_.size());
       nodes_.push_back({});
       nodes_.push_back({});
@@ -176,7 +178,8 @@ Result<NormalFitResult> normal_fit_levels(std::vector<TriangleMesh>& levels, con
   std::vector<Vec3> positions = levels.back().positions;
   const std::vector<Vec3> surface = positions;  // the fallbacks
   for (std::size_t k = 1; k < levels.size(); ++k) {
-    if (options.cancel && options.cancel->load()) return make_error(ErrorKind::canceled, "canceled", "canceled");
+    if (options.cancel && options.cancel->load())
+      return make_error(ErrorKind::canceled, "canceled", "canceled");
     const TriangleMesh& coarse = levels[k - 1];
     const TriangleMesh& fine = levels[k];
     const std::size_t nc = coarse.vertex_count(), nf = fine.vertex_count();
@@ -198,8 +201,8 @@ Result<NormalFitResult> normal_fit_levels(std::vector<TriangleMesh>& levels, con
           const SegmentCaster::Hit hit = caster.nearest_facing(f.prediction, f.normal, reach, aim);
           if (!hit.found) return;
           const Vec3 p = f.prediction + f.normal * hit.t;
-          if (options.max_slide > 0 &&
-              distance(p, surface[nc + i]) > options.max_slide * distance(positions[s.v[0]], positions[s.v[1]]))
+          if (options.max_slide > 0 && distance(p, surface[nc + i]) >
+                                           options.max_slide * distance(positions[s.v[0]], positions[s.v[1]]))
             return;
           positions[nc + i] = p;
           placed[i] = 1;

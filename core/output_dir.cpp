@@ -62,7 +62,8 @@ std::string manifest_json(std::span<const LevelArtifact> levels, std::span<const
                     {"rms_percent", figure(l.rms_percent)},
                     {"min_quality", figure(l.min_quality)},
                     {"mean_quality", figure(l.mean_quality)},
-                    {"stream_end", streamed && l.stream_end > 0 ? nlohmann::json(l.stream_end) : nlohmann::json(nullptr)}});
+                    {"stream_end",
+                     streamed && l.stream_end > 0 ? nlohmann::json(l.stream_end) : nlohmann::json(nullptr)}});
   }
   nlohmann::json files = nlohmann::json::array();
   for (const SharedFile& t : textures) {
@@ -70,7 +71,8 @@ std::string manifest_json(std::span<const LevelArtifact> levels, std::span<const
         {{"file", t.file}, {"media_type", t.media_type}, {"role", t.role}, {"bytes", t.bytes.size()}});
   }
   const nlohmann::json stream_entry =
-      streamed ? nlohmann::json{{"file", stream->file}, {"bytes", stream->bytes.size()}} : nlohmann::json(nullptr);
+      streamed ? nlohmann::json{{"file", stream->file}, {"bytes", stream->bytes.size()}}
+               : nlohmann::json(nullptr);
   return nlohmann::json{{"levels", list}, {"textures", files}, {"stream", stream_entry}}.dump(
              2, ' ', false, nlohmann::json::error_handler_t::replace) +
          "\n";

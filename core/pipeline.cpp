@@ -1050,9 +1050,9 @@ Result<PipelineResult> run_pipeline(const PipelineInput& input, const PipelineOp
   }
 
   // Finish: every level encoded and measured, handed out coarse to fine.
-  Result<FinishedLevels> finished =
-      finish_levels(built.levels.levels, baked ? &*baked : nullptr, options, reference ? &*reference : nullptr,
-                    measured, report.stream->level_end, threads, context, progress);
+  Result<FinishedLevels> finished = finish_levels(built.levels.levels, baked ? &*baked : nullptr, options,
+                                                  reference ? &*reference : nullptr, measured,
+                                                  report.stream->level_end, threads, context, progress);
   if (!finished) return finished.error();
   report.stages.push_back({"metrics", metrics_seconds + finished->metrics_seconds});
   report.stages.push_back({"encode", finished->encode_seconds});

@@ -150,7 +150,7 @@ struct PipelineResult {
   std::vector<LevelArtifact> levels;  // 0..L
   std::vector<SharedFile> textures;   // empty without baking
   StreamArtifact stream;
-  PipelineReport report;              // report.json: report.to_json()
+  PipelineReport report;  // report.json: report.to_json()
 };
 
 // The input as read (ReadResult::mesh and ::appearance): raw, not yet cleaned.

@@ -351,8 +351,9 @@ Result<EncodedStream> encode_stream(const std::vector<TriangleMesh>& levels, con
   if ((options.position_bits != 0 &&
        (options.position_bits < kMinStreamPositionBits || options.position_bits > kMaxStreamPositionBits)) ||
       options.tangent_shift < 0 || options.tangent_shift > kMaxStreamTangentShift)
-    return make_error(ErrorKind::invalid_option, "stream_invalid_options",
-                      "stream position bits must be 0 (automatic) or in 8..24, and the tangent shift in 0..8");
+    return make_error(
+        ErrorKind::invalid_option, "stream_invalid_options",
+        "stream position bits must be 0 (automatic) or in 8..24, and the tangent shift in 0..8");
   const int L = static_cast<int>(levels.size()) - 1;
   if (L > kMaxStreamLevels) return stream_error("stream_levels_not_nested", "more than 10 levels");
   const TriangleMesh& base = levels[0];
@@ -386,7 +387,8 @@ Result<EncodedStream> encode_stream(const std::vector<TriangleMesh>& levels, con
       }
     }
     const double diagonal = norm(hi - lo);
-    const int bits = options.position_bits != 0 ? options.position_bits : automatic_position_bits(levels, diagonal);
+    const int bits =
+        options.position_bits != 0 ? options.position_bits : automatic_position_bits(levels, diagonal);
     const double step = std::ldexp(diagonal > 0 ? diagonal : 1.0, -bits);
     const double tangent_step = std::ldexp(step, options.tangent_shift);  // the finest level's
 
@@ -460,7 +462,8 @@ Result<EncodedStream> encode_stream(const std::vector<TriangleMesh>& levels, con
           qi[c] = static_cast<std::int32_t>(r);
           put_int(rc, models->component[c][detail_class(q, n0, s, c)], qi[c]);
         }
-        decoded[nc + i] = apply_detail(f, qi[0] * step, qi[1] * level_tangent_step, qi[2] * level_tangent_step);
+        decoded[nc + i] =
+            apply_detail(f, qi[0] * step, qi[1] * level_tangent_step, qi[2] * level_tangent_step);
       }
       put_section(bytes, rc.finish());
       out.level_end.push_back(bytes.size());
@@ -477,7 +480,8 @@ Result<StreamInfo> read_stream_info(std::span<const std::uint8_t> bytes) {
       return stream_error("stream_truncated", "the stream ends inside its header");
     return stream_error("stream_bad_magic", "not a pdemesh stream (no PDMS magic)");
   }
-  if (bytes.size() < kHeaderBytes) return stream_error("stream_truncated", "the stream ends inside its header");
+  if (bytes.size() < kHeaderBytes)
+    return stream_error("stream_truncated", "the stream ends inside its header");
   const std::uint8_t* h = bytes.data();
   StreamInfo info;
   info.version = h[4] | (h[5] << 8);
@@ -485,7 +489,8 @@ Result<StreamInfo> read_stream_info(std::span<const std::uint8_t> bytes) {
     return make_error(ErrorKind::unsupported, "stream_unsupported_version",
                       "stream format version " + std::to_string(info.version) + " (this reader knows " +
                           std::to_string(kStreamVersion) + ")");
-  if (get_u32(h + 52) != crc32(h, 52)) return stream_error("stream_checksum_mismatch", "the header's CRC-32 is wrong");
+  if (get_u32(h + 52) != crc32(h, 52))
+    return stream_error("stream_checksum_mismatch", "the header's CRC-32 is wrong");
   info.levels = h[8];
   info.position_bits = h[9];
   info.tangent_shift = h[10];
@@ -523,14 +528,15 @@ Result<DecodedStream> decode_stream(std::span<const std::uint8_t> bytes, int max
     if (bytes.size() - at - 4 < size || bytes.size() - at - 4 - size < 4) break;
     const std::uint8_t* payload = bytes.data() + at + 4;
     if (get_u32(payload + size) != crc32(payload, size))
-      return stream_error("stream_checksum_mismatch",
-                          "section " + std::to_string(k) + " (level " + std::to_string(k) + ") has a wrong CRC-32");
+      return stream_error("stream_checksum_mismatch", "section " + std::to_string(k) + " (level " +
+                                                          std::to_string(k) + ") has a wrong CRC-32");
     sections.push_back({at + 4, size});
     at += 8 + size;
   }
   if (sections.size() == static_cast<std::size_t>(info.levels) + 1 && at != bytes.size())
     return stream_error("stream_trailing_bytes", "bytes follow the stream's last level");
-  if (sections.empty()) return stream_error("stream_truncated", "the stream ends before its base mesh is complete");
+  if (sections.empty())
+    return stream_error("stream_truncated", "the stream ends before its base mesh is complete");
   int complete = static_cast<int>(sections.size()) - 1;
   if (max_level >= 0) complete = std::min(complete, max_level);
   if ((static_cast<std::uint64_t>(info.base_faces) << (2 * complete)) >= (std::uint64_t{1} << 31))
@@ -569,11 +575,13 @@ Result<DecodedStream> decode_stream(std::span<const std::uint8_t> bytes, int max
     }
     Result<std::vector<TriangleMesh>> topology = nested_connectivity(n0, faces, complete);
     if (!topology)
-      return stream_error("stream_corrupt", "the stream's base mesh is not a valid base: " + topology.error().message);
+      return stream_error("stream_corrupt",
+                          "the stream's base mesh is not a valid base: " + topology.error().message);
     out.levels = std::move(topology.value());
     std::vector<Vec3> decoded(out.levels.back().vertex_count());
     for (std::size_t v = 0; v < n0; ++v)
-      for (int c = 0; c < 3; ++c) decoded[v][c] = info.origin[c] + static_cast<double>(grid[v][c]) * info.step;
+      for (int c = 0; c < 3; ++c)
+        decoded[v][c] = info.origin[c] + static_cast<double>(grid[v][c]) * info.step;
     out.level_end.push_back(sections[0].begin + sections[0].size + 4);
 
     std::vector<std::array<std::int32_t, 3>> q(decoded.size(), {0, 0, 0});
@@ -585,7 +593,8 @@ Result<DecodedStream> decode_stream(std::span<const std::uint8_t> bytes, int max
       const Section& sec = sections[k];
       RangeDecoder rc(bytes.data() + sec.begin, sec.size);
       auto models = std::make_unique<LevelModels>();
-      const double tangent_step = std::ldexp(info.step, level_tangent_shift(info.tangent_shift, info.levels, k));
+      const double tangent_step =
+          std::ldexp(info.step, level_tangent_shift(info.tangent_shift, info.levels, k));
       for (std::size_t i = 0; i < stencils->size(); ++i) {
         const RefineStencil& s = (*stencils)[i];
         std::array<std::int32_t, 3>& qi = q[nc + i];

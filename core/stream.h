@@ -55,7 +55,8 @@ struct EncodedStream {
 // are not the nested order), "stream_value_too_large" (a non-finite position or a detail beyond
 // 2^30 steps); invalid_option "stream_invalid_options"; the base's own checks as
 // "stream_levels_not_nested".
-Result<EncodedStream> encode_stream(const std::vector<TriangleMesh>& levels, const StreamOptions& options = {});
+Result<EncodedStream> encode_stream(const std::vector<TriangleMesh>& levels,
+                                    const StreamOptions& options = {});
 
 struct StreamInfo {
   int version = 0;

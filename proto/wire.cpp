@@ -264,12 +264,9 @@ std::string public_manifest_json(const JobRecord& job, const std::string& stored
       stream["url"] = job_path(job.id) + "/stream";
     }
   }
-  return json{{"job", job.id},
-              {"status", to_string(job.status)},
-              {"complete", complete},
-              {"levels", levels},
-              {"textures", textures},
-              {"stream", stream}}
+  return json{{"job", job.id},        {"status", to_string(job.status)},
+              {"complete", complete}, {"levels", levels},
+              {"textures", textures}, {"stream", stream}}
       .dump();
 }
 

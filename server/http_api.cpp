@@ -678,8 +678,9 @@ class Api {
     if (!path) {
       const bool pending = job.status == JobStatus::queued || job.status == JobStatus::running;
       send_problem(res, 404, pending ? "stream_not_ready" : "stream_not_available",
-                   pending ? "the stream is written when the job has succeeded; follow /events or poll the job"
-                           : "the job has no stream (status: " + std::string(wire::to_string(job.status)) + ")",
+                   pending
+                       ? "the stream is written when the job has succeeded; follow /events or poll the job"
+                       : "the job has no stream (status: " + std::string(wire::to_string(job.status)) + ")",
                    req.path);
       return;
     }

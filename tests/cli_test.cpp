@@ -108,8 +108,9 @@ TEST_F(CliTest, RemeshWritesTheDocumentedOutput) {
 // The progressive stream beside the levels: named by the manifest, decoded by `pdemesh decode`.
 TEST_F(CliTest, RemeshWritesTheStreamAndDecodeReadsItBack) {
   const fs::path out = root_ / "out";
-  ASSERT_EQ(run("remesh '" + pdemesh::test::sample_model() + "' -o '" + out.string() + "' --levels 2 --fit normal"),
-            0)
+  ASSERT_EQ(
+      run("remesh '" + pdemesh::test::sample_model() + "' -o '" + out.string() + "' --levels 2 --fit normal"),
+      0)
       << stderr_text;
   const json manifest = json::parse(read_text(out / "manifest.json"), nullptr, false);
   ASSERT_TRUE(manifest["stream"].is_object());
@@ -124,14 +125,16 @@ TEST_F(CliTest, RemeshWritesTheStreamAndDecodeReadsItBack) {
   }
   EXPECT_EQ(previous, stream.size());
   const std::string level1 = (root_ / "l1.obj").string();
-  ASSERT_EQ(run("decode '" + (out / "levels.pdms").string() + "' --level 1 -o '" + level1 + "'"), 0) << stderr_text;
+  ASSERT_EQ(run("decode '" + (out / "levels.pdms").string() + "' --level 1 -o '" + level1 + "'"), 0)
+      << stderr_text;
   auto mesh = pdemesh::read_mesh_file(level1);
   ASSERT_TRUE(mesh.ok());
   EXPECT_EQ(mesh->mesh.faces.size(), manifest["levels"][1]["faces"].get<std::size_t>());
   // A prefix cut inside level 2 holds levels 0-1: level 2 is refused with a clear code.
   {
     std::ofstream cut(root_ / "cut.pdms", std::ios::binary);
-    cut.write(stream.data(), static_cast<std::streamsize>(manifest["levels"][1]["stream_end"].get<std::size_t>() + 3));
+    cut.write(stream.data(),
+              static_cast<std::streamsize>(manifest["levels"][1]["stream_end"].get<std::size_t>() + 3));
   }
   EXPECT_EQ(run("decode '" + (root_ / "cut.pdms").string() + "' --level 2 -o '" + level1 + "'"), 2);
   EXPECT_NE(stderr_text.find("stream_level_unavailable"), std::string::npos) << stderr_text;

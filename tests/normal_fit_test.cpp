@@ -23,7 +23,9 @@ TEST(NormalFit, NewVerticesLieOnTheSurfaceAlongThePredictionsNormal) {
                                        {2, 0, 5}, {1, 2, 5}, {3, 1, 5}, {0, 3, 5}};
   LevelEvaluator e;
   e.vertex = [&](VertexId v) { return corners[v]; };
-  e.edge = [&](VertexId a, VertexId b, double t) { return normalized(corners[a] * (1 - t) + corners[b] * t); };
+  e.edge = [&](VertexId a, VertexId b, double t) {
+    return normalized(corners[a] * (1 - t) + corners[b] * t);
+  };
   e.interior = [&](FaceId f, const std::array<double, 3>& w) {
     const Triangle& t = faces[f];
     return normalized(corners[t[0]] * w[0] + corners[t[1]] * w[1] + corners[t[2]] * w[2]);

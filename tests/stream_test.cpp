@@ -47,7 +47,8 @@ std::vector<TriangleMesh> sphere_levels(int L, bool bumps = false) {
 // The bound for the vertices new at level k (their tangential step grows 2x per level coarser).
 double level_bound(const StreamInfo& info, int k) {
   // The base: half a step per axis.
-  const double t = k == 0 ? info.step : std::ldexp(info.tangent_step, std::min(info.levels - k, 12 - info.tangent_shift));
+  const double t =
+      k == 0 ? info.step : std::ldexp(info.tangent_step, std::min(info.levels - k, 12 - info.tangent_shift));
   const double n = info.step;
   return 0.5 * std::sqrt(n * n + 2 * t * t) * (1 + 1e-9);
 }
@@ -95,7 +96,8 @@ TEST(Stream, EveryPrefixDecodesToTheLevelItCompletes) {
     }
     ASSERT_TRUE(d) << n << ": " << d.error().code;
     int expected = 0;
-    while (expected + 1 < static_cast<int>(s->level_end.size()) && s->level_end[expected + 1] <= n) ++expected;
+    while (expected + 1 < static_cast<int>(s->level_end.size()) && s->level_end[expected + 1] <= n)
+      ++expected;
     ASSERT_EQ(static_cast<int>(d->levels.size()) - 1, expected) << n;
     expect_within_bound(*d, levels, expected);
   }
@@ -146,8 +148,10 @@ TEST(Stream, CorruptBytesGiveStableCodesNeverACrash) {
   crc ^= 0xFFFFFFFFu;
   std::memcpy(&b[end], &crc, 4);
   Result<DecodedStream> d = decode_stream(b);
-  if (d) EXPECT_EQ(d->levels.size(), 4u);
-  else EXPECT_EQ(d.error().code, "stream_corrupt");
+  if (d)
+    EXPECT_EQ(d->levels.size(), 4u);
+  else
+    EXPECT_EQ(d.error().code, "stream_corrupt");
 }
 
 TEST(Stream, RefusesLevelsThatAreNotNested) {
