@@ -271,6 +271,18 @@ class NestedTopology {
   }
 }
 
+// The corner opposite side j of coarse face t in the face across that side, or NONE.
+function across(coarse, mids, useFace, useSide, nc, t, j) {
+  const m = mids[3 * t + j] - nc;
+  let of = useFace[2 * m], os = useSide[2 * m];
+  if (of === t && os === j) {
+    of = useFace[2 * m + 1];
+    os = useSide[2 * m + 1];
+  }
+  if (of < 0 || (of === t && os === j)) return NONE;
+  return coarse[3 * of + ((os + 2) % 3)];
+}
+
 // Stencils of the vertices new at the finer level (core/stream_refine.cpp): 8 ids each.
 function stencils(coarse, nc, fine, nf) {
   const F = coarse.length / 3;
@@ -290,16 +302,6 @@ function stencils(coarse, nc, fine, nf) {
       useSide[2 * m + slot] = j;
     }
   }
-  const across = (t, j) => {
-    const m = mids[3 * t + j] - nc;
-    let of = useFace[2 * m], os = useSide[2 * m];
-    if (of === t && os === j) {
-      of = useFace[2 * m + 1];
-      os = useSide[2 * m + 1];
-    }
-    if (of < 0 || (of === t && os === j)) return NONE;
-    return coarse[3 * of + ((os + 2) % 3)];
-  };
   const out = new Uint32Array(added * 8).fill(NONE);
   for (let i = 0; i < added; i++) {
     const t = useFace[2 * i], j = useSide[2 * i];
@@ -307,14 +309,14 @@ function stencils(coarse, nc, fine, nf) {
     out[s] = coarse[3 * t + j];
     out[s + 1] = coarse[3 * t + ((j + 1) % 3)];
     out[s + 2] = coarse[3 * t + ((j + 2) % 3)];
-    out[s + 4] = across(t, (j + 1) % 3);
-    out[s + 5] = across(t, (j + 2) % 3);
+    out[s + 4] = across(coarse, mids, useFace, useSide, nc, t, (j + 1) % 3);
+    out[s + 5] = across(coarse, mids, useFace, useSide, nc, t, (j + 2) % 3);
     const u = useFace[2 * i + 1];
     if (u >= 0) {
       const jj = useSide[2 * i + 1];
       out[s + 3] = coarse[3 * u + ((jj + 2) % 3)];
-      out[s + 6] = across(u, (jj + 1) % 3);
-      out[s + 7] = across(u, (jj + 2) % 3);
+      out[s + 6] = across(coarse, mids, useFace, useSide, nc, u, (jj + 1) % 3);
+      out[s + 7] = across(coarse, mids, useFace, useSide, nc, u, (jj + 2) % 3);
     }
   }
   return out;
