@@ -224,6 +224,8 @@ int download(const Common& c, const std::string& id, const std::string& out_dir)
     a.rms_percent = figure(l, "rms_percent");
     a.min_quality = figure(l, "min_quality");
     a.mean_quality = figure(l, "mean_quality");
+    if (l.contains("stream_end") && l["stream_end"].is_number_unsigned())
+      a.stream_end = l["stream_end"].get<std::size_t>();
     if (l.contains("bytes") && l["bytes"].is_number_unsigned() &&
         l["bytes"].get<std::size_t>() != a.bytes.size()) {
       error_line("download_corrupt", "level " + std::to_string(a.level) +
@@ -253,9 +255,25 @@ int download(const Common& c, const std::string& id, const std::string& out_dir)
     }
     textures.push_back(std::move(f));
   }
+  // The progressive stream (levels.pdms), when the job has one.
+  StreamArtifact stream;
+  if (manifest.contains("stream") && manifest["stream"].is_object()) {
+    const json& sj = manifest["stream"];
+    const std::string url = sj.value("url", "");
+    auto r = cli->Get(url);
+    if (!r || r->status != 200) return http_failure(r, "cannot download " + url);
+    // Checked again by write_output_dir: only levels.pdms.
+    stream.file = sj.value("file", "");
+    stream.bytes.assign(r->body.begin(), r->body.end());
+    if (sj.contains("bytes") && sj["bytes"].is_number_unsigned() &&
+        sj["bytes"].get<std::size_t>() != stream.bytes.size()) {
+      error_line("download_corrupt", "the stream arrived with a different size than the manifest says");
+      return kExitHttp;
+    }
+  }
   auto rep = cli->Get("/v1/jobs/" + id + "/report");
   if (!rep || rep->status != 200) return http_failure(rep, "cannot download the report");
-  Status st = write_output_dir(out_dir, levels, textures, rep->body);
+  Status st = write_output_dir(out_dir, levels, textures, rep->body, &stream);
   if (!st.ok()) {
     error_line(st.error().code, st.error().message);
     return kExitFailed;
