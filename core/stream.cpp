@@ -310,12 +310,12 @@ Vec3 apply_detail(const PredictedFrame& f, double dn, double dt, double db) {
           f.prediction.z + ((f.normal.z * dn + f.tangent.z * dt) + f.bitangent.z * db)};
 }
 
-// Tangential precision follows the level's edge length: the header's shift is the finest level's,
-// each coarser level's step is twice its finer neighbour's (capped at 2^kMaxLevelTangentShift).
-constexpr int kMaxLevelTangentShift = 12;
-int level_tangent_shift(int finest_shift, int levels, int k) {
-  return std::min(finest_shift + (levels - k), kMaxLevelTangentShift);
-}
+// The shift of a level's tangential step over the step, written at the head of its section (so
+// the rule is the encoder's alone). One for all levels: a coarse vertex never moves again, so its
+// tangential error stays in every finer level; a coarser step for the coarse levels (2x per level,
+// tried) made bunny_hr's prefix to level 2 3.4 KB instead of 4.5 but its level 5 RMS 0.0082 instead
+// of 0.0069 (docs/decisions/stream.md).
+constexpr int kMaxSectionShift = 24;
 
 bool finite(const Vec3& p) { return std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z); }
 
@@ -390,12 +390,11 @@ Result<EncodedStream> encode_stream(const std::vector<TriangleMesh>& levels, con
     const int bits =
         options.position_bits != 0 ? options.position_bits : automatic_position_bits(levels, diagonal);
     const double step = std::ldexp(diagonal > 0 ? diagonal : 1.0, -bits);
-    const double tangent_step = std::ldexp(step, options.tangent_shift);  // the finest level's
 
     EncodedStream out;
     out.position_bits = bits;
     out.step = step;
-    out.tangent_step = tangent_step;
+    out.tangent_steps.assign(1, 0.0);
     std::vector<std::uint8_t>& bytes = out.bytes;
     bytes.insert(bytes.end(), kMagic, kMagic + 4);
     put_u16(bytes, kStreamVersion);
@@ -447,7 +446,9 @@ Result<EncodedStream> encode_stream(const std::vector<TriangleMesh>& levels, con
       if (!stencils) return stencils.error();
       RangeEncoder rc;
       auto models = std::make_unique<LevelModels>();
-      const double level_tangent_step = std::ldexp(step, level_tangent_shift(options.tangent_shift, L, k));
+      const int shift = options.tangent_shift;
+      const double level_tangent_step = std::ldexp(step, shift);
+      out.tangent_steps.push_back(level_tangent_step);
       const double steps[3] = {step, level_tangent_step, level_tangent_step};
       for (std::size_t i = 0; i < stencils->size(); ++i) {
         const RefineStencil& s = (*stencils)[i];
@@ -465,7 +466,10 @@ Result<EncodedStream> encode_stream(const std::vector<TriangleMesh>& levels, con
         decoded[nc + i] =
             apply_detail(f, qi[0] * step, qi[1] * level_tangent_step, qi[2] * level_tangent_step);
       }
-      put_section(bytes, rc.finish());
+      std::vector<std::uint8_t> payload{static_cast<std::uint8_t>(shift)};
+      const std::vector<std::uint8_t> coded = rc.finish();
+      payload.insert(payload.end(), coded.begin(), coded.end());
+      put_section(bytes, payload);
       out.level_end.push_back(bytes.size());
     }
     return out;
@@ -498,7 +502,6 @@ Result<StreamInfo> read_stream_info(std::span<const std::uint8_t> bytes) {
   info.base_faces = get_u32(h + 16);
   for (int c = 0; c < 3; ++c) info.origin[c] = get_f64(h + 20 + 8 * c);
   info.step = get_f64(h + 44);
-  info.tangent_step = std::ldexp(info.step, info.tangent_shift);
   const bool flags_ok = h[6] == 0 && h[7] == 0 && h[11] == 0;
   if (!flags_ok || info.levels > kMaxStreamLevels || info.position_bits < kMinStreamPositionBits ||
       info.position_bits > kMaxStreamPositionBits || info.tangent_shift > kMaxStreamTangentShift ||
@@ -583,6 +586,7 @@ Result<DecodedStream> decode_stream(std::span<const std::uint8_t> bytes, int max
       for (int c = 0; c < 3; ++c)
         decoded[v][c] = info.origin[c] + static_cast<double>(grid[v][c]) * info.step;
     out.level_end.push_back(sections[0].begin + sections[0].size + 4);
+    out.level_tangent_step.push_back(0.0);
 
     std::vector<std::array<std::int32_t, 3>> q(decoded.size(), {0, 0, 0});
     for (int k = 1; k <= complete; ++k) {
@@ -591,10 +595,11 @@ Result<DecodedStream> decode_stream(std::span<const std::uint8_t> bytes, int max
           refine_stencils(out.levels[k - 1].faces, nc, out.levels[k].faces, nf);
       if (!stencils) return make_error(ErrorKind::internal, "stream_internal", stencils.error().message);
       const Section& sec = sections[k];
-      RangeDecoder rc(bytes.data() + sec.begin, sec.size);
+      if (sec.size < 1 || bytes[sec.begin] > kMaxSectionShift) return corrupt;
+      const double tangent_step = std::ldexp(info.step, bytes[sec.begin]);
+      out.level_tangent_step.push_back(tangent_step);
+      RangeDecoder rc(bytes.data() + sec.begin + 1, sec.size - 1);
       auto models = std::make_unique<LevelModels>();
-      const double tangent_step =
-          std::ldexp(info.step, level_tangent_shift(info.tangent_shift, info.levels, k));
       for (std::size_t i = 0; i < stencils->size(); ++i) {
         const RefineStencil& s = (*stencils)[i];
         std::array<std::int32_t, 3>& qi = q[nc + i];

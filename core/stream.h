@@ -8,11 +8,10 @@
 //
 // The step is the bounding-box diagonal times 2^-position_bits, chosen by default from the finest
 // level's details so that the quantization error stays small against that level's own distance
-// to the original (docs/decisions/stream.md). Tangential components use a coarser step that follows
-// the level's edge length, step * 2^(tangent_shift + L - k) at level k: a tangential error slides a
-// vertex along the surface, which the distance to the original hardly sees, and what it does to
-// the triangles' shapes scales with the edges; with the normal fit the tangential detail is zero
-// but for the coarse level's own rounding.
+// to the original (docs/decisions/stream.md). Tangential components use a coarser step (16x by
+// default; each level section says its own): a tangential error slides a vertex along the
+// surface, which the distance to the original hardly sees, and with the normal fit the tangential
+// detail is zero but for the coarse level's own rounding.
 #pragma once
 
 #include <array>
@@ -37,8 +36,7 @@ struct StreamOptions {
   // step = bbox diagonal * 2^-position_bits (kMin..kMaxStreamPositionBits); 0 = chosen from the
   // finest level's details (stream.cpp, automatic_position_bits: 14-16 on the reference meshes).
   int position_bits = 0;
-  // The finest level's tangential step = step * 2^tangent_shift (0..kMaxStreamTangentShift); level
-  // k < L uses 2^(L - k) times that (at most step * 2^12): the precision follows the edge length.
+  // Tangential step = step * 2^tangent_shift (0..kMaxStreamTangentShift), every level.
   int tangent_shift = 4;
 };
 
@@ -47,7 +45,7 @@ struct EncodedStream {
   std::vector<std::size_t> level_end;  // per level: the byte count at which that level is complete
   int position_bits = 0;               // as written (the automatic choice resolved)
   double step = 0;                     // quantization step of positions and normal components
-  double tangent_step = 0;             // the finest level's
+  std::vector<double> tangent_steps;   // per level (0 for the base)
 };
 
 // levels[0] is the base mesh, levels[k] its k-th nested level (core/resample.h). Errors:
@@ -64,14 +62,15 @@ struct StreamInfo {
   int position_bits = 0;
   int tangent_shift = 0;
   std::size_t base_vertices = 0, base_faces = 0;
-  double step = 0, tangent_step = 0;  // tangent_step: the finest level's
+  double step = 0;
   std::array<double, 3> origin{};
 };
 
 struct DecodedStream {
   StreamInfo info;
-  std::vector<TriangleMesh> levels;    // 0..the finest complete level (or max_level)
-  std::vector<std::size_t> level_end;  // byte offset where each decoded level ended
+  std::vector<TriangleMesh> levels;        // 0..the finest complete level (or max_level)
+  std::vector<std::size_t> level_end;      // byte offset where each decoded level ended
+  std::vector<double> level_tangent_step;  // per decoded level (0 for the base)
 };
 
 // Decodes the levels a prefix of a stream holds completely, up to max_level (-1: all). A prefix

@@ -45,11 +45,10 @@ std::vector<TriangleMesh> sphere_levels(int L, bool bumps = false) {
 // Every decoded vertex within the quantization bound: half a step along the normal and half a
 // tangential step along each tangent (the norm bound of the three).
 // The bound for the vertices new at level k (their tangential step grows 2x per level coarser).
-double level_bound(const StreamInfo& info, int k) {
+double level_bound(const DecodedStream& d, int k) {
   // The base: half a step per axis.
-  const double t =
-      k == 0 ? info.step : std::ldexp(info.tangent_step, std::min(info.levels - k, 12 - info.tangent_shift));
-  const double n = info.step;
+  const double t = k == 0 ? d.info.step : d.level_tangent_step[k];
+  const double n = d.info.step;
   return 0.5 * std::sqrt(n * n + 2 * t * t) * (1 + 1e-9);
 }
 
@@ -61,7 +60,7 @@ void expect_within_bound(const DecodedStream& d, const std::vector<TriangleMesh>
     double worst = 0;
     for (std::size_t i = first; i < levels[k].vertex_count(); ++i)
       worst = std::max(worst, distance(d.levels[k].positions[i], levels[k].positions[i]));
-    EXPECT_LE(worst, level_bound(d.info, k)) << "level " << k;
+    EXPECT_LE(worst, level_bound(d, k)) << "level " << k;
   }
 }
 
@@ -203,7 +202,7 @@ void check_pipeline_stream(const std::string& path, int levels, Fit fit) {
   ASSERT_TRUE(d) << d.error().code;
   ASSERT_EQ(d->levels.size(), r->levels.size());
   for (std::size_t k = 0; k < r->levels.size(); ++k) {
-    const double bound = level_bound(d->info, static_cast<int>(k));
+    const double bound = level_bound(*d, static_cast<int>(k));
     const std::size_t first = k == 0 ? 0 : r->levels[k - 1].vertices;
     EXPECT_EQ(r->levels[k].stream_end, d->level_end[k]);
     Result<ReadResult> level = read_mesh(r->levels[k].bytes);

@@ -401,7 +401,6 @@ export class StreamDecoder {
       origin: [view.getFloat64(20, true), view.getFloat64(28, true), view.getFloat64(36, true)],
       step: view.getFloat64(44, true),
     };
-    info.tangentStep = info.step * 2 ** info.tangentShift;
     if (b[6] || b[7] || b[11] || info.levels > MAX_LEVELS || info.positionBits < 8 || info.positionBits > 24 ||
         info.tangentShift > 8 || info.baseVertices === 0 || info.baseVertices >= MAX_BASE || info.baseFaces === 0 ||
         info.baseFaces >= MAX_BASE || !(info.step > 0) || !Number.isFinite(info.step) || !info.origin.every(Number.isFinite))
@@ -411,9 +410,12 @@ export class StreamDecoder {
   }
 
   decodeSection(begin, end) {
-    const rc = new RangeDecoder(this.buf, begin, end);
     const info = this.info;
     const k = this.level + 1;
+    // Level sections start with their tangential step's shift over the step.
+    const shift = k === 0 ? 0 : this.buf[begin];
+    if (k > 0 && (end <= begin || shift > 24)) throw corrupt();
+    const rc = new RangeDecoder(this.buf, k === 0 ? begin : begin + 1, end);
     if (k === 0) {
       const n = info.baseVertices;
       const F = info.baseFaces;
@@ -471,7 +473,7 @@ export class StreamDecoder {
       const probs = newModels(3 * CLASSES);
       const nBase = info.baseVertices;
       const step = info.step;
-      const tstep = info.step * 2 ** Math.min(info.tangentShift + info.levels - k, 12);
+      const tstep = info.step * 2 ** shift;
       for (let i = 0; i < nf - nc; i++) {
         const s = 8 * i;
         const v = nc + i;
