@@ -76,6 +76,8 @@ class JobService {
   // nullopt for any other name.
   virtual std::optional<std::string> texture_path(const wire::JobRecord& job,
                                                   const std::string& file) const = 0;
+  // Path of the job's progressive stream (levels.pdms) once it has succeeded; nullopt before.
+  virtual std::optional<std::string> stream_path(const wire::JobRecord& job) const = 0;
   // Path of the upload as stored (kept until the job is deleted or expires).
   virtual std::optional<std::string> input_path(const wire::JobRecord& job) const = 0;
   virtual std::string stored_manifest(const wire::JobRecord& job) const = 0;

@@ -55,6 +55,7 @@ class JobManager : public JobService {
   // Path of one of the job's texture files when it can be served now (a name the job lists, from
   // result/ or, while it runs, partial/); nullopt for any other name.
   std::optional<std::string> texture_path(const wire::JobRecord& job, const std::string& file) const override;
+  std::optional<std::string> stream_path(const wire::JobRecord& job) const override;
   // Path of the upload as stored (kept until the job is deleted or expires).
   std::optional<std::string> input_path(const wire::JobRecord& job) const override;
   std::string stored_manifest(const wire::JobRecord& job) const override;

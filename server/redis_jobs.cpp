@@ -9,6 +9,7 @@
 #include <nlohmann/json.hpp>
 
 #include "core/level_encoder.h"
+#include "core/stream.h"
 #include "server/job_run.h"
 #include "server/util.h"
 
@@ -489,6 +490,15 @@ std::optional<std::string> RedisJobService::texture_path(const JobRecord& job,
     p = fs::path(attempt_dir(job)) / "partial" / file;
   else
     return std::nullopt;
+  std::error_code ec;
+  if (!fs::is_regular_file(fs::symlink_status(p, ec))) return std::nullopt;
+  return p.string();
+}
+
+std::optional<std::string> RedisJobService::stream_path(const JobRecord& job) const {
+  // Written with the whole result (it needs every level), so never from partial/.
+  if (job.status != JobStatus::succeeded) return std::nullopt;
+  const fs::path p = fs::path(result_dir(job)) / kStreamFileName;
   std::error_code ec;
   if (!fs::is_regular_file(fs::symlink_status(p, ec))) return std::nullopt;
   return p.string();

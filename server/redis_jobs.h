@@ -61,6 +61,7 @@ class RedisJobService : public JobService {
   std::optional<std::string> find_idempotent(const std::string& owner, const std::string& key) const override;
   std::optional<std::string> level_path(const wire::JobRecord& job, int level) const override;
   std::optional<std::string> texture_path(const wire::JobRecord& job, const std::string& file) const override;
+  std::optional<std::string> stream_path(const wire::JobRecord& job) const override;
   std::optional<std::string> input_path(const wire::JobRecord& job) const override;
   std::string stored_manifest(const wire::JobRecord& job) const override;
   std::optional<std::string> stored_report(const wire::JobRecord& job) const override;
