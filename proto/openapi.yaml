@@ -182,6 +182,15 @@ paths:
           content:
             application/problem+json:
               schema: {$ref: '#/components/schemas/Problem'}
+        '507':
+          description: 'The data folder''s file system is full (insufficient_storage, with `retry_after`): answered from the headers when the upload would not fit with 1 MiB to spare, or when storing it ran out of space. A job that runs out of space while storing its results fails with the same code.'
+          headers:
+            Retry-After:
+              description: Seconds after which a retry may find space again.
+              schema: {type: integer, minimum: 1}
+          content:
+            application/problem+json:
+              schema: {$ref: '#/components/schemas/Problem'}
   /v1/jobs/{id}:
     parameters:
       - $ref: '#/components/parameters/JobId'

@@ -94,7 +94,7 @@ int http_status(const Error& error) {
     case ErrorKind::invalid_option: return 400;
     case ErrorKind::cannot_process: return 422;
     case ErrorKind::canceled: return 409;
-    case ErrorKind::internal: return 500;
+    case ErrorKind::internal: return error.code == "insufficient_storage" ? 507 : 500;
   }
   return 500;
 }
@@ -104,6 +104,7 @@ const char* status_title(int status) {
     case 400: return "Bad Request";
     case 401: return "Unauthorized";
     case 404: return "Not Found";
+    case 408: return "Request Timeout";
     case 405: return "Method Not Allowed";
     case 409: return "Conflict";
     case 411: return "Length Required";
@@ -114,6 +115,7 @@ const char* status_title(int status) {
     case 429: return "Too Many Requests";
     case 500: return "Internal Server Error";
     case 503: return "Service Unavailable";
+    case 507: return "Insufficient Storage";
     default: return "Error";
   }
 }

@@ -6,6 +6,7 @@
 #include <httplib.h>
 #include <algorithm>
 #include <cctype>
+#include <cerrno>
 #include <cstdio>
 #include <filesystem>
 #include <map>
@@ -35,6 +36,9 @@ constexpr std::size_t kMaxIdempotencyKey = 200;
 // connection cannot reset it (TCP RST on unread data) before the client has read the answer;
 // larger bodies are refused at once (clients that send Expect: 100-continue never send them).
 constexpr std::uint64_t kDrainLimit = 8ull << 20;
+// Room an upload must leave on the data folder's file system beyond its own bytes (the job's
+// description and state, the first levels), or it is refused with 507 before its body is read.
+constexpr std::uint64_t kStorageReserve = 1 << 20;
 // Seconds a client should wait before the first poll of a new job.
 constexpr int kPollAfterSeconds = 1;
 // SSE: a comment line this often keeps proxies and the client's read timeout from dropping the
@@ -79,6 +83,16 @@ void send_json(httplib::Response& res, int status, const std::string& body) {
   res.status = status;
   res.set_header("Cache-Control", "no-store");
   res.set_content(body, "application/json");
+}
+
+// 507 insufficient_storage: the data folder's file system is full (or nearly: see kStorageReserve).
+wire::Problem storage_problem() {
+  wire::Problem p;
+  p.status = 507;
+  p.code = "insufficient_storage";
+  p.detail = "the server's data folder is full; retry once space is freed";
+  p.retry_after = 30;
+  return p;
 }
 
 class Api {
@@ -380,6 +394,11 @@ class Api {
     return cl.empty() ? 0 : std::stoull(cl);  // digits only: checked in pre_route
   }
 
+  bool room_for(std::uint64_t upload_bytes) const {
+    const auto free = free_bytes(jobs_.options().data_dir);
+    return !free || *free >= upload_bytes + kStorageReserve;
+  }
+
   // Answers Expect: 100-continue with the final refusal when the upload would be refused anyway,
   // so the client never sends the body.
   int expect_continue(const httplib::Request& req, httplib::Response& res) {
@@ -410,6 +429,13 @@ class Api {
       send_problem(res, p);
       ++jobs_.metrics().uploads_rejected;
       return 503;
+    }
+    if (!room_for(content_length(req))) {
+      wire::Problem p = storage_problem();
+      p.instance = req.path;
+      send_problem(res, p);
+      ++jobs_.metrics().uploads_rejected;
+      return 507;
     }
     return 100;
   }
@@ -470,6 +496,7 @@ class Api {
         return replay(req, res, *existing, owner, sha.hex_digest(), *options);
       }
     }
+    if (!room_for(content_length(req))) return reject(storage_problem());
     if (!jobs_.try_reserve()) {
       wire::Problem p;
       p.status = 503;
@@ -484,6 +511,8 @@ class Api {
     fs::create_directories(staging, ec);
     const std::string input_path = (fs::path(staging) / "input").string();
     const int fd = ec ? -1 : ::open(input_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+    const bool no_room = ec ? (ec == std::errc::no_space_on_device || ec.value() == EDQUOT)
+                            : fd < 0 && (errno == ENOSPC || errno == EDQUOT);
     auto fail = [&](wire::Problem p) {
       if (fd >= 0) ::close(fd);
       jobs_.discard_staging(id);
@@ -491,6 +520,7 @@ class Api {
       reject(std::move(p));
     };
     if (fd < 0) {
+      if (no_room) return fail(storage_problem());
       wire::Problem p;
       p.status = 500;
       p.code = "job_store_failed";
@@ -501,6 +531,7 @@ class Api {
     Sha256 sha;
     std::uint64_t total = 0;
     bool write_failed = false;
+    int write_errno = 0;
     bool too_large = false;
     body_consumed = true;
     const bool read_ok = reader([&](const char* data, std::size_t len) {
@@ -516,6 +547,7 @@ class Api {
         if (n < 0) {
           if (errno == EINTR) continue;
           write_failed = true;
+          write_errno = errno;
           return false;
         }
         off += static_cast<std::size_t>(n);
@@ -531,11 +563,23 @@ class Api {
       p.limit = options_.max_upload_bytes;
       return fail(p);
     }
-    if (write_failed || ::fsync(fd) != 0) {
+    if (!write_failed && ::fsync(fd) != 0) {
+      write_failed = true;
+      write_errno = errno;
+    }
+    if (write_failed) {
+      if (write_errno == ENOSPC || write_errno == EDQUOT) return fail(storage_problem());
       wire::Problem p;
       p.status = 500;
       p.code = "job_store_failed";
       p.detail = "the upload could not be stored";
+      return fail(p);
+    }
+    if (!read_ok && request_cut_for_slowness()) {
+      wire::Problem p;
+      p.status = 408;
+      p.code = "upload_too_slow";
+      p.detail = "the upload arrived slower than the server's minimum transfer rate and was cut off";
       return fail(p);
     }
     if (!read_ok) {
@@ -577,7 +621,9 @@ class Api {
           return replay(req, res, *existing, owner, digest, *options);
         }
       }
-      return reject(wire::problem_from_error(st.error()));
+      wire::Problem p = wire::problem_from_error(st.error());
+      if (p.status == 507) p.retry_after = storage_problem().retry_after;
+      return reject(p);
     }
     char timing[160];
     std::snprintf(timing, sizeof timing, "\"read_ms\":%.1f,\"validate_ms\":%.1f,\"commit_ms\":%.1f",

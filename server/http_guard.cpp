@@ -40,6 +40,10 @@ constexpr double kLingerSeconds = 2;
 // Set by a handler that refuses a request with its body unread (same thread as the loop below).
 thread_local bool t_end = false;
 thread_local std::uint64_t t_end_linger = 0;
+// Set when the current request was cut off for arriving slower than the minimum rate.
+thread_local bool t_too_slow = false;
+// A request (head and body) may take this long before the minimum transfer rate applies.
+constexpr double kRateGraceSeconds = 10;
 
 struct Refusal {
   int status = 400;
@@ -248,8 +252,11 @@ enum class Screen { pass, gone, refused };
 // Waits for the next request head on `sock` and judges it from peeked bytes (nothing is consumed
 // unless the head is refused).
 Screen screen(int sock, std::string_view pending, double idle_seconds, const httplib::Server& server) {
-  thread_local std::string buf(kMaxHead + 1, '\0');
+  // Grown as a head needs it: a thousand idle or trickling connections must not hold 64 KiB each.
+  thread_local std::string buf;
   if (pending.size() > kMaxHead) pending = pending.substr(0, kMaxHead + 1);
+  if (buf.size() < std::max<std::size_t>(4096, pending.size() + 1))
+    buf.resize(std::min(kMaxHead + 1, std::max<std::size_t>(4096, 2 * (pending.size() + 1))));
   pending.copy(buf.data(), pending.size());
   const double start = monotonic_seconds();
   double first_byte = 0;
@@ -266,6 +273,11 @@ Screen screen(int sock, std::string_view pending, double idle_seconds, const htt
     }
     n += static_cast<ssize_t>(pending.size());
     const double now = monotonic_seconds();
+    if (static_cast<std::size_t>(n) == buf.size() && buf.size() < kMaxHead + 1) {
+      buf.resize(std::min(kMaxHead + 1, 2 * buf.size()));  // more may be waiting: look again
+      pending.copy(buf.data(), pending.size());
+      continue;
+    }
     if (n > 0) {
       if (first_byte == 0) first_byte = now;
       const Verdict v = inspect(std::string_view(buf.data(), static_cast<std::size_t>(n)));
@@ -324,21 +336,41 @@ void end_connection_after_answer(const httplib::Request& req) {
 
 void GuardedServer::raise_backlog() { ::listen(svr_sock_, SOMAXCONN); }
 
+bool request_cut_for_slowness() { return t_too_slow; }
+
 namespace {
 
 // cpp-httplib's socket stream with its timeouts; reads are buffered, and what is buffered beyond
 // the current request is shown to the screen with the next head.
 class GuardedStream : public httplib::Stream {
  public:
-  GuardedStream(int sock, time_t read_sec, time_t read_usec, time_t write_sec, time_t write_usec)
+  GuardedStream(int sock, time_t read_sec, time_t read_usec, time_t write_sec, time_t write_usec,
+                std::uint64_t min_rate)
       : sock_(sock),
         read_ms_(static_cast<int>(read_sec * 1000 + read_usec / 1000)),
-        write_ms_(static_cast<int>(write_sec * 1000 + write_usec / 1000)) {}
+        write_ms_(static_cast<int>(write_sec * 1000 + write_usec / 1000)),
+        min_rate_(min_rate) {}
+
+  // The minimum transfer rate is judged per request, from the moment its head was complete.
+  void begin_request() {
+    request_start_ = monotonic_seconds();
+    request_bytes_ = 0;
+  }
 
   bool is_readable() const override { return wait(POLLIN, read_ms_); }
   bool is_writable() const override { return wait(POLLOUT, write_ms_); }
 
   ssize_t read(char* ptr, std::size_t size) override {
+    if (too_slow()) {
+      t_too_slow = true;
+      return -1;
+    }
+    const ssize_t n = buffered_read(ptr, size);
+    if (n > 0) request_bytes_ += static_cast<std::uint64_t>(n);
+    return n;
+  }
+
+  ssize_t buffered_read(char* ptr, std::size_t size) {
     if (off_ == buf_.size()) {
       buf_.clear();
       off_ = 0;
@@ -372,6 +404,14 @@ class GuardedStream : public httplib::Stream {
  private:
   static constexpr std::size_t kFill = 4096;
 
+  // Below the minimum average rate once the grace period is over (a body trickling in).
+  bool too_slow() const {
+    if (min_rate_ == 0 || request_start_ == 0) return false;
+    const double elapsed = monotonic_seconds() - request_start_;
+    return elapsed > kRateGraceSeconds &&
+           static_cast<double>(request_bytes_) < elapsed * static_cast<double>(min_rate_);
+  }
+
   bool wait(short events, int ms) const {
     pollfd p{sock_, events, 0};
     for (;;) {
@@ -383,7 +423,19 @@ class GuardedStream : public httplib::Stream {
 
   ssize_t receive(char* ptr, std::size_t size) {
     for (;;) {
-      if (!is_readable()) return -1;
+      // Waits in steps, so that a trickle slower than the minimum rate is cut when it falls behind,
+      // not only when a whole read timeout passes without a byte.
+      bool readable = false;
+      for (int waited = 0; waited < read_ms_ && !readable;) {
+        const int step = std::min(read_ms_ - waited, 1000);
+        readable = wait(POLLIN, step);
+        waited += step;
+        if (!readable && too_slow()) {
+          t_too_slow = true;
+          return -1;
+        }
+      }
+      if (!readable) return -1;
       const ssize_t n = ::recv(sock_, ptr, size, 0);
       if (n < 0 && errno == EINTR) continue;
       return n;
@@ -412,6 +464,9 @@ class GuardedStream : public httplib::Stream {
   int sock_;
   int read_ms_;
   int write_ms_;
+  std::uint64_t min_rate_;
+  double request_start_ = 0;
+  std::uint64_t request_bytes_ = 0;
   std::string buf_;
   std::size_t off_ = 0;
 };
@@ -421,13 +476,16 @@ class GuardedStream : public httplib::Stream {
 // cpp-httplib's own loop (keep-alive wait, then process_request, up to keep_alive_max_count_
 // requests), with every head screened first and a refused body ending the connection.
 bool GuardedServer::process_and_close_socket(socket_t sock) {
-  GuardedStream strm(sock, read_timeout_sec_, read_timeout_usec_, write_timeout_sec_, write_timeout_usec_);
+  GuardedStream strm(sock, read_timeout_sec_, read_timeout_usec_, write_timeout_sec_, write_timeout_usec_,
+                     min_upload_rate_);
   bool ret = false;
   for (std::size_t count = keep_alive_max_count_; count > 0 && svr_sock_ != INVALID_SOCKET; --count) {
     if (screen(sock, strm.pending(), static_cast<double>(keep_alive_timeout_sec_), *this) != Screen::pass)
       break;
     t_end = false;
+    t_too_slow = false;
     bool connection_closed = false;
+    strm.begin_request();
     ret = process_request(strm, count == 1, connection_closed, nullptr);
     if (t_end) {
       t_end = false;

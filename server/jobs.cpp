@@ -68,11 +68,25 @@ std::string JobManager::staging_dir(const std::string& id) const {
 }
 
 bool JobManager::persist(const JobRecord& record) {
-  const bool ok =
-      write_file_atomic((fs::path(job_dir(record.id)) / "state.json").string(), wire::job_store_json(record))
-          .ok();
-  if (!ok) log_job(record, "persist_failed");
-  return ok;
+  const Status st =
+      write_file_atomic((fs::path(job_dir(record.id)) / "state.json").string(), wire::job_store_json(record));
+  // A state that could not be written (a full disk) is written again by the janitor once it can
+  // be; meanwhile the old state.json stays whole, and the memory holds the truth.
+  if (!st.ok()) {
+    unpersisted_.insert(record.id);
+    log_job(record, "persist_failed", "\"reason\":" + json_string(st.error().code));
+  } else {
+    unpersisted_.erase(record.id);
+  }
+  return st.ok();
+}
+
+Error JobManager::store_error(const Status& st) {
+  if (!st.ok() && st.error().code == "disk_full") {
+    return make_error(ErrorKind::internal, "insufficient_storage",
+                      "the server's data folder is full; retry once space is freed");
+  }
+  return make_error(ErrorKind::internal, "job_store_failed", "the job could not be stored");
 }
 
 void JobManager::notify() {
@@ -107,6 +121,10 @@ Status JobManager::open() {
     }
     JobRecord r = std::move(*parsed);
     remove_tree(entry.path() / "result.tmp");
+    // Temporary files of atomic writes that a kill -9 cut short (core/atomic_file.h names them).
+    for (const auto& file : fs::directory_iterator(entry.path(), ec)) {
+      if (file.path().filename().string().find(".tmp-") != std::string::npos) remove_tree(file.path());
+    }
     bool changed = false;
     if (r.status == JobStatus::running) {
       changed = true;
@@ -290,13 +308,13 @@ Status JobManager::commit(JobRecord record) {
   json spec = {{"options", json::parse(record.options.to_json())},
                {"threads", options_.job_threads},
                {"test_hook", record.test_hook}};
-  const Error store_error =
-      make_error(ErrorKind::internal, "job_store_failed", "the job could not be stored");
-  if (!write_file_atomic((staging / "job.json").string(), spec.dump(2)) ||
-      !write_file_atomic((staging / "state.json").string(), wire::job_store_json(record))) {
+  Status written = write_file_atomic((staging / "job.json").string(), spec.dump(2));
+  if (written.ok())
+    written = write_file_atomic((staging / "state.json").string(), wire::job_store_json(record));
+  if (!written.ok()) {
     discard_staging(record.id);
     release_reservation();
-    return store_error;
+    return store_error(written);
   }
   std::unique_lock lock(mutex_);
   if (!record.idempotency_key.empty() && idempotency_.count({record.owner, record.idempotency_key})) {
@@ -312,7 +330,7 @@ Status JobManager::commit(JobRecord record) {
     lock.unlock();
     discard_staging(record.id);
     release_reservation();
-    return store_error;
+    return store_error(Status::success());
   }
   sync_directory((fs::path(options_.data_dir) / "jobs").string());
   if (reserved_ > 0) --reserved_;
@@ -670,7 +688,13 @@ void JobManager::janitor_loop() {
     std::vector<std::string> expired;
     {
       std::unique_lock lock(mutex_);
-      changed_.wait_for(lock, std::chrono::duration<double>(interval), [&] { return stopping_; });
+      if (unpersisted_.empty()) {
+        changed_.wait_for(lock, std::chrono::duration<double>(interval),
+                          [&] { return stopping_ || !unpersisted_.empty(); });
+      } else {
+        changed_.wait_for(lock, std::chrono::duration<double>(std::min(interval, 2.0)),
+                          [&] { return stopping_; });
+      }
       if (stopping_) return;
       const std::int64_t now = now_ms();
       for (auto it = jobs_.begin(); it != jobs_.end();) {
@@ -686,6 +710,16 @@ void JobManager::janitor_loop() {
         }
       }
       if (!expired.empty()) notify();
+      // States a full disk kept from being written, now that there may be room again.
+      const std::set<std::string> retry = unpersisted_;
+      for (const auto& id : retry) {
+        auto it = jobs_.find(id);
+        if (it == jobs_.end()) {
+          unpersisted_.erase(id);
+        } else if (persist(it->second->record)) {
+          log_job(it->second->record, "persisted_after_retry");
+        }
+      }
     }
     for (const auto& id : expired) remove_job_files(id);
   }

@@ -13,6 +13,7 @@
 #include <memory>
 #include <mutex>
 #include <optional>
+#include <set>
 #include <string>
 #include <thread>
 #include <vector>
@@ -125,7 +126,9 @@ class JobManager {
   };
 
   std::string job_dir(const std::string& id) const;
-  bool persist(const wire::JobRecord& record);  // state.json, atomically
+  bool persist(const wire::JobRecord& record);  // state.json, atomically (under mutex_)
+  // insufficient_storage for a full disk (507), job_store_failed otherwise.
+  static Error store_error(const Status& st);
   void notify();
   void worker_loop();
   void janitor_loop();
@@ -140,6 +143,7 @@ class JobManager {
   std::map<std::string, std::shared_ptr<Job>> jobs_;
   std::map<std::pair<std::string, std::string>, std::string> idempotency_;  // (owner, key) -> id
   std::deque<std::string> queue_;
+  std::set<std::string> unpersisted_;  // jobs whose last state.json write failed (retried)
   std::size_t reserved_ = 0;
   int busy_ = 0;
   int validations_ = 0;

@@ -35,6 +35,10 @@ std::string sha256_hex(const std::string& data);
 // Durable writes are core's write_file_atomic and sync_directory (core/atomic_file.h).
 std::optional<std::string> read_file(const std::string& path, std::uint64_t max_bytes = 1ull << 32);
 
+// Bytes an unprivileged writer may still add to the file system holding `dir` (statvfs), or
+// nullopt when it cannot be asked.
+std::optional<std::uint64_t> free_bytes(const std::string& dir);
+
 // One JSON object per line on stderr; `json_fields` is the object body without braces, already
 // escaped (use json_string for values). Thread-safe, one write(2) per line.
 void log_line(const std::string& type, const std::string& json_fields);

@@ -14,7 +14,9 @@
 #include <csignal>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
+#include <memory>
 #include <new>
 #include <nlohmann/json.hpp>
 #include <thread>
@@ -65,20 +67,63 @@ int emit_error(const Error& e) {
   return 1;
 }
 
-// Hooks exist only for the tests (--enable-test-hooks): they make a worker crash, hang or run slowly
-// on purpose, which is the only way to test that the server survives it.
+void pause_ms(int ms) {
+  const auto end = std::chrono::steady_clock::now() + std::chrono::milliseconds(ms);
+  while (std::chrono::steady_clock::now() < end && !g_cancel.load()) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+}
+
+// Hooks exist only for the tests (--enable-test-hooks): they make a worker crash, hang, spin, run
+// out of memory or run slowly on purpose, which is the only way to test that the server survives
+// it. A hook string is a comma-separated list; the pacing ones (slow_levels=, slow_result=) are
+// read where the levels and the result are written.
 void apply_hook(const std::string& hook) {
-  if (hook == "crash") std::abort();
-  if (hook == "hang") {
-    while (true) std::this_thread::sleep_for(std::chrono::seconds(1));
-  }
-  if (hook.rfind("sleep=", 0) == 0) {
-    const int ms = std::atoi(hook.c_str() + 6);
-    const auto end = std::chrono::steady_clock::now() + std::chrono::milliseconds(ms);
-    while (std::chrono::steady_clock::now() < end && !g_cancel.load()) {
-      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  std::size_t at = 0;
+  while (at <= hook.size()) {
+    const std::size_t comma = std::min(hook.find(',', at), hook.size());
+    const std::string h = hook.substr(at, comma - at);
+    at = comma + 1;
+    if (h == "crash") std::abort();
+    if (h == "segv") {
+      volatile int* nowhere = nullptr;
+      *nowhere = 1;
     }
+    if (h == "hang") {
+      while (true) std::this_thread::sleep_for(std::chrono::seconds(1));
+    }
+    if (h == "spin") {
+      // Busy on the CPU and deaf to SIGTERM, like a runaway loop in a decoder.
+      volatile std::uint64_t x = 0;
+      while (true) x = x + 1;
+    }
+    if (h == "oom") {
+      // Touches memory until the address-space limit refuses more (bad_alloc below).
+      std::vector<std::unique_ptr<char[]>> hoard;
+      while (true) {
+        hoard.emplace_back(new char[64 << 20]);
+        std::memset(hoard.back().get(), 1, 64 << 20);
+      }
+    }
+    if (h.rfind("sleep=", 0) == 0) pause_ms(std::atoi(h.c_str() + 6));
   }
+}
+
+// The milliseconds of a pacing hook ("slow_levels=200" in the list), 0 when absent.
+int hook_ms(const std::string& hook, const std::string& name) {
+  const std::string key = name + "=";
+  for (std::size_t at = hook.find(key); at != std::string::npos; at = hook.find(key, at + 1)) {
+    if (at == 0 || hook[at - 1] == ',') return std::atoi(hook.c_str() + at + key.size());
+  }
+  return 0;
+}
+
+// The server's own code for a full data folder (507 for uploads, the reason of a failed job).
+Error storage_error(const Error& e) {
+  if (e.code != "disk_full") return e;
+  return make_error(ErrorKind::internal, "insufficient_storage",
+                    "the data folder ran out of space while the job wrote its results (" + e.message +
+                        "); the job can be submitted again once space is freed");
 }
 
 // "fake_texture": the job announces, stores and keeps one small texture, as a baking run would,
@@ -155,8 +200,9 @@ int run_job_main(const std::string& job_dir, bool test_hooks) {
       return emit_error(
           make_error(ErrorKind::internal, "job_spec_unreadable", "the job description is corrupt"));
     }
-    const std::string hook = spec.value("test_hook", "");
-    if (test_hooks && !hook.empty() && hook.rfind("validate_", 0) != 0) apply_hook(hook);
+    const std::string hook = test_hooks ? spec.value("test_hook", "") : std::string();
+    const bool fake = hook == "fake_texture" || hook.rfind("fake_texture,", 0) == 0;
+    if (!fake && !hook.empty() && hook.rfind("validate_", 0) != 0) apply_hook(hook);
     if (g_cancel.load())
       return emit_error(make_error(ErrorKind::canceled, "job_canceled", "the job was canceled"));
 
@@ -175,6 +221,9 @@ int run_job_main(const std::string& job_dir, bool test_hooks) {
     const fs::path partial = fs::path(job_dir) / "partial";
     std::error_code ec;
     fs::create_directories(partial, ec);
+    // A level that cannot be stored stops the run (its error is the job's): the server must not
+    // announce a level it cannot serve, nor go on to a result it cannot write.
+    std::optional<Error> store_failed;
 
     std::string last_stage;
     double last_percent = -100;
@@ -188,7 +237,10 @@ int run_job_main(const std::string& job_dir, bool test_hooks) {
       for (const SharedFile& t : textures) {
         const std::string_view bytes(reinterpret_cast<const char*>(t.bytes.data()), t.bytes.size());
         const char* type = texture_media_type(t.file);
-        if (!type || t.media_type != type || !write_file_atomic((partial / t.file).string(), bytes)) {
+        Status st = type && t.media_type == type ? write_file_atomic((partial / t.file).string(), bytes)
+                                                 : Status(make_error(ErrorKind::internal, "bad_texture", ""));
+        if (!st) {
+          if (st.error().code == "disk_full") store_failed = storage_error(st.error());
           textures_failed = true;
           g_cancel.store(true);  // stops the run: its levels would name a file that is not there
           return;
@@ -207,15 +259,20 @@ int run_job_main(const std::string& job_dir, bool test_hooks) {
     };
     ctx.on_level_ready = [&](const LevelArtifact& level) {
       const std::string_view bytes(reinterpret_cast<const char*>(level.bytes.data()), level.bytes.size());
-      if (!write_file_atomic((partial / level.file).string(), bytes)) return;
+      if (store_failed) return;
+      if (Status st = write_file_atomic((partial / level.file).string(), bytes); !st) {
+        store_failed = storage_error(st.error());
+        g_cancel.store(true);
+        return;
+      }
       emit({{"event", "level"},
             {"level", level.level},
             {"vertices", level.vertices},
             {"faces", level.faces},
             {"bytes", level.bytes.size()}});
+      if (const int ms = hook_ms(hook, "slow_levels")) pause_ms(ms);
     };
     // "fake_texture" or "fake_texture,sleep=MS" (the texture is then servable while the job runs).
-    const bool fake = test_hooks && (hook == "fake_texture" || hook.rfind("fake_texture,", 0) == 0);
     if (fake) {
       fake_texture(ctx);
       if (hook.size() > 13) apply_hook(hook.substr(13));
@@ -223,6 +280,7 @@ int run_job_main(const std::string& job_dir, bool test_hooks) {
     const double t0 = monotonic_seconds();
     auto result = run_pipeline(PipelineInput{&input->mesh, &input->appearance}, po, ctx);
     const double pipeline_seconds = monotonic_seconds() - t0;
+    if (store_failed) return emit_error(*store_failed);
     if (textures_failed) {
       return emit_error(
           make_error(ErrorKind::internal, "job_store_failed", "the job's textures could not be stored"));
@@ -232,8 +290,19 @@ int run_job_main(const std::string& job_dir, bool test_hooks) {
 
     const fs::path tmp = fs::path(job_dir) / "result.tmp";
     fs::remove_all(tmp, ec);
+    // "slow_result=MS": the result folder is written a level at a time, each step with a manifest
+    // of the levels so far, so that a kill -9 lands while the result is half there (and a half
+    // result that looks complete would be caught).
+    if (const int ms = hook_ms(hook, "slow_result")) {
+      for (std::size_t k = 1; k < result->levels.size(); ++k) {
+        Status part =
+            write_output_dir(tmp.string(), std::span(result->levels).first(k), result->textures, "{}");
+        if (!part.ok()) return emit_error(storage_error(part.error()));
+        pause_ms(ms);
+      }
+    }
     Status st = write_output_dir(tmp.string(), *result);
-    if (!st.ok()) return emit_error(st.error());
+    if (!st.ok()) return emit_error(storage_error(st.error()));
     sync_directory(tmp.string());
     emit({{"event", "done"}, {"pipeline_seconds", pipeline_seconds}});
     return 0;
