@@ -36,6 +36,9 @@ constexpr double kHeadSeconds = 10;
 constexpr std::uint64_t kLingerBytes = 64 * 1024;
 constexpr std::uint64_t kLingerDeclaredMax = 8ull << 20;
 constexpr double kLingerSeconds = 2;
+// A client cut off for being slow gets a short linger only: a thousand of them at once must not
+// hold a thousand threads for two seconds more.
+constexpr double kSlowLingerSeconds = 0.2;
 
 // Set by a handler that refuses a request with its body unread (same thread as the loop below).
 thread_local bool t_end = false;
@@ -201,11 +204,11 @@ bool send_all(int sock, const std::string& data) {
 }
 
 // Stops sending (FIN after the answer), then discards up to `budget` bytes until the client closes.
-void linger(int sock, std::uint64_t budget) {
+void linger(int sock, std::uint64_t budget, double seconds = kLingerSeconds) {
   ::shutdown(sock, SHUT_WR);
   char buf[16384];
   std::uint64_t seen = 0;
-  const double deadline = monotonic_seconds() + kLingerSeconds;
+  const double deadline = monotonic_seconds() + seconds;
   while (seen < budget) {
     const double left = deadline - monotonic_seconds();
     if (left <= 0) break;
@@ -229,7 +232,7 @@ const char* reason(int status) {
   }
 }
 
-void answer(int sock, const Verdict& v) {
+void answer(int sock, const Verdict& v, double linger_seconds = kLingerSeconds) {
   wire::Problem p;
   p.status = v.refusal->status;
   p.code = v.refusal->code;
@@ -244,7 +247,7 @@ void answer(int sock, const Verdict& v) {
   send_all(sock, out);
   log_line("access", "\"path\":" + json_string(v.path) + ",\"status\":" + std::to_string(p.status) +
                          ",\"code\":" + json_string(p.code) + ",\"refused_by\":\"head_screen\"");
-  linger(sock, kLingerBytes);
+  linger(sock, kLingerBytes, linger_seconds);
 }
 
 enum class Screen { pass, gone, refused };
@@ -303,7 +306,7 @@ Screen screen(int sock, std::string_view pending, double idle_seconds, const htt
     if (have > 0 && now - first_byte > kHeadSeconds) {
       Verdict v;
       v.refusal = Refusal{408, "request_timeout", "the request head did not arrive in time"};
-      answer(sock, v);
+      answer(sock, v, kSlowLingerSeconds);
       result = Screen::refused;
       break;
     }
@@ -311,8 +314,12 @@ Screen screen(int sock, std::string_view pending, double idle_seconds, const htt
     // of a head that trickles in byte by byte.
     const int lowat = static_cast<int>(have - std::min(have, pending.size()) + 1);
     ::setsockopt(sock, SOL_SOCKET, SO_RCVLOWAT, &lowat, sizeof lowat);
+    // Up to half a second (a stop is noticed that soon), less when a deadline comes first: a
+    // thousand waiting connections must not wake the server ten times a second each.
+    const double until = have == 0 ? start + idle_seconds : first_byte + kHeadSeconds;
+    const int wait_ms = static_cast<int>(std::clamp((until - now) * 1000 + 1, 1.0, 500.0));
     pollfd p{sock, POLLIN | POLLRDHUP, 0};
-    if (::poll(&p, 1, 100) > 0 && (p.revents & (POLLRDHUP | POLLHUP | POLLERR))) peer_closed = true;
+    if (::poll(&p, 1, wait_ms) > 0 && (p.revents & (POLLRDHUP | POLLHUP | POLLERR))) peer_closed = true;
     if (have > 0) std::this_thread::sleep_for(std::chrono::milliseconds(5));
   }
   const int one = 1;
@@ -489,7 +496,7 @@ bool GuardedServer::process_and_close_socket(socket_t sock) {
     ret = process_request(strm, count == 1, connection_closed, nullptr);
     if (t_end) {
       t_end = false;
-      linger(sock, t_end_linger);
+      linger(sock, t_end_linger, t_too_slow ? kSlowLingerSeconds : kLingerSeconds);
       break;
     }
     if (!ret || connection_closed) break;

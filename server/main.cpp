@@ -1,6 +1,7 @@
 // pdemesh-server: the remeshing service. Also the hidden worker modes (--run-job, --validate) that
 // the server starts as child processes of itself (see server/worker.h).
 #include <signal.h>
+#include <sys/resource.h>
 #include <sys/socket.h>
 #include <unistd.h>
 
@@ -17,6 +18,7 @@
 #include "server/http_api.h"
 #include "server/http_guard.h"
 #include "server/jobs.h"
+#include "server/thread_pool.h"
 #include "server/util.h"
 #include "server/worker.h"
 
@@ -38,6 +40,11 @@ constexpr const char* kUsage = R"(usage: pdemesh-server [options]
   --max-validations N      upload checks (child processes) running at once (default 4)
   --result-ttl SECONDS     finished jobs are deleted after this (default 86400)
   --max-attempts N         runs interrupted by a server stop before a job fails (default 2)
+  --max-connections N      connections served at once, one small thread each (default 4096);
+                           more wait for a free thread
+  --min-upload-rate BYTES  a request still arriving after 10 s must average this many bytes
+                           per second, K/M allowed (default 16K; 0 = no minimum): slow uploads
+                           are cut off with 408 upload_too_slow
   --token-file PATH        bearer tokens, one per line; jobs are visible only to their token
   --cors-origin ORIGIN     allow this browser origin (repeatable or comma separated; * = any)
   --web-root DIR           the repo's web/ folder: serves DIR/viewer at /viewer/ and
@@ -119,6 +126,8 @@ int main(int argc, char** argv) {
     ApiOptions ao;
     std::string listen = "127.0.0.1:8080";
     std::string token_file;
+    ThreadPoolOptions pool;
+    std::uint64_t min_upload_rate = 16 << 10;
     for (std::size_t i = 0; i < args.size(); ++i) {
       const std::string& a = args[i];
       auto value = [&](std::string& out) {
@@ -148,6 +157,14 @@ int main(int argc, char** argv) {
          : a == "--job-threads"  ? so.job_threads
          : a == "--max-attempts" ? so.max_attempts
                                  : so.max_validations) = static_cast<int>(n);
+      } else if (a == "--max-connections") {
+        if (!value(v) || !parse_size(v, n) || n < 16 || n > 1000000 ||
+            std::isalpha(static_cast<unsigned char>(v.back())))
+          return usage_error("--max-connections needs an integer from 16 to 1000000");
+        pool.max_threads = n;
+      } else if (a == "--min-upload-rate") {
+        if (!value(v) || !parse_size(v, n)) return usage_error("--min-upload-rate needs bytes per second");
+        min_upload_rate = n;
       } else if (a == "--max-upload-bytes") {
         if (!value(v) || !parse_size(v, n) || n == 0) return usage_error("--max-upload-bytes needs a size");
         so.max_upload_bytes = n;
@@ -218,9 +235,16 @@ int main(int argc, char** argv) {
       return 1;
     }
 
+    // Every connection (an SSE stream too) holds a thread while it is open: the pool grows to
+    // --max-connections, and each needs a descriptor beside the job store's.
+    struct rlimit files {};
+    if (::getrlimit(RLIMIT_NOFILE, &files) == 0 && files.rlim_cur < files.rlim_max) {
+      files.rlim_cur = files.rlim_max;
+      ::setrlimit(RLIMIT_NOFILE, &files);
+    }
     GuardedServer server;
-    // SSE streams hold a thread each; the default pool of 8 would let 8 viewers starve uploads.
-    server.new_task_queue = [] { return new httplib::ThreadPool(64); };
+    server.new_task_queue = [pool] { return new GrowingThreadPool(pool); };
+    server.set_min_upload_rate(min_upload_rate);
     server.set_payload_max_length(so.max_upload_bytes);
     server.set_read_timeout(5, 0);
     server.set_write_timeout(5, 0);

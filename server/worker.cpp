@@ -2,6 +2,7 @@
 
 #include <fcntl.h>
 #include <poll.h>
+#include <sched.h>
 #include <signal.h>
 #include <sys/prctl.h>
 #include <sys/resource.h>
@@ -316,6 +317,40 @@ int run_job_main(const std::string& job_dir, bool test_hooks) {
 
 // ---- parent side -----------------------------------------------------------------------------
 
+namespace {
+
+// What the child needs between clone and exec, all prepared by the parent: the child runs in the
+// parent's memory, so it makes system calls only (no allocation, no locks).
+struct ChildSetup {
+  pid_t parent = 0;
+  const struct rlimit* as_limit = nullptr;
+  const struct rlimit* cpu_limit = nullptr;
+  const struct rlimit* no_core = nullptr;
+  const sigset_t* no_signals = nullptr;
+  int out_fd = -1;
+  char** argv = nullptr;
+};
+
+int child_main(void* arg) {
+  const auto* c = static_cast<const ChildSetup*>(arg);
+  ::setpgid(0, 0);
+  ::sigprocmask(SIG_SETMASK, c->no_signals, nullptr);
+  ::signal(SIGPIPE, SIG_DFL);
+  ::prctl(PR_SET_PDEATHSIG, SIGKILL);
+  if (::getppid() != c->parent) ::_exit(127);
+  ::setrlimit(RLIMIT_CORE, c->no_core);
+  if (c->as_limit) ::setrlimit(RLIMIT_AS, c->as_limit);
+  if (c->cpu_limit) ::setrlimit(RLIMIT_CPU, c->cpu_limit);
+  const int devnull = ::open("/dev/null", O_RDONLY);
+  if (devnull >= 0) ::dup2(devnull, 0);
+  ::dup2(c->out_fd, 1);
+  ::close_range(3, ~0U, 0);
+  ::execv("/proc/self/exe", c->argv);
+  ::_exit(127);
+}
+
+}  // namespace
+
 ChildOutcome run_child(const std::vector<std::string>& args, const ChildLimits& limits,
                        const std::function<void(const std::string& line)>& on_line,
                        const std::function<bool()>& should_stop) {
@@ -345,27 +380,26 @@ ChildOutcome run_child(const std::vector<std::string>& args, const ChildLimits& 
   sigset_t no_signals;
   sigemptyset(&no_signals);
 
-  const pid_t pid = ::fork();
+  ChildSetup setup;
+  setup.parent = parent;
+  setup.as_limit = limits.memory_bytes > 0 && !kAddressSanitizer ? &as_limit : nullptr;
+  setup.cpu_limit = limits.cpu_seconds > 0 ? &cpu_limit : nullptr;
+  setup.no_core = &no_core;
+  setup.no_signals = &no_signals;
+  setup.out_fd = fds[1];
+  setup.argv = argv.data();
+  // The child shares the server's memory until it execs (CLONE_VM | CLONE_VFORK, as posix_spawn
+  // does), on a stack of its own: a fork would mark every page of a server holding a thousand
+  // connection threads copy-on-write, and each thread's next touch of its stack would fault and
+  // flush the TLB of every CPU (measured: upload validation p50 42 ms -> 300 ms under 1,500
+  // connections).
+  std::vector<char> child_stack(64 << 10);
+  const pid_t pid =
+      ::clone(child_main, child_stack.data() + child_stack.size(), CLONE_VM | CLONE_VFORK | SIGCHLD, &setup);
   if (pid < 0) {
     ::close(fds[0]);
     ::close(fds[1]);
     return out;
-  }
-  if (pid == 0) {
-    ::setpgid(0, 0);
-    ::sigprocmask(SIG_SETMASK, &no_signals, nullptr);
-    ::signal(SIGPIPE, SIG_DFL);
-    ::prctl(PR_SET_PDEATHSIG, SIGKILL);
-    if (::getppid() != parent) ::_exit(127);
-    ::setrlimit(RLIMIT_CORE, &no_core);
-    if (limits.memory_bytes > 0 && !kAddressSanitizer) ::setrlimit(RLIMIT_AS, &as_limit);
-    if (limits.cpu_seconds > 0) ::setrlimit(RLIMIT_CPU, &cpu_limit);
-    const int devnull = ::open("/dev/null", O_RDONLY);
-    if (devnull >= 0) ::dup2(devnull, 0);
-    ::dup2(fds[1], 1);
-    ::close_range(3, ~0U, 0);
-    ::execv("/proc/self/exe", argv.data());
-    ::_exit(127);
   }
   ::setpgid(pid, pid);  // also from the parent: no window in which kill(-pid) misses the child
   ::close(fds[1]);
