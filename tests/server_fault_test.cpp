@@ -2,9 +2,12 @@
 // flight, fifty times over on one data folder; workers that segfault, run out of memory or spin;
 // and a data folder whose file system fills up (a small tmpfs mounted by the test). Each time
 // nothing accepted is lost or stuck, nothing half-written is served, and the server carries on.
+#include <arpa/inet.h>
 #include <fcntl.h>
+#include <netinet/in.h>
 #include <signal.h>
 #include <sys/mount.h>
+#include <sys/socket.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -116,6 +119,7 @@ class Server {
 
   bool alive() const { return pid_ > 0 && ::waitpid(pid_, nullptr, WNOHANG) == 0; }
   pid_t pid() const { return pid_; }
+  int port() const { return port_; }
   std::string log() const { return read_bytes(log_); }
   std::unique_ptr<httplib::Client> client(int timeout_s = 30) const {
     auto c = std::make_unique<httplib::Client>("127.0.0.1", port_);
@@ -528,6 +532,74 @@ TEST_F(ServerFaultTest, FullDiskGives507AndFailedJobsAndTheServerRecoversWithout
   }
   EXPECT_TRUE(stored);
   s.stop();
+}
+
+// A raw connection to the server on loopback, blocking with a receive timeout.
+int connect_raw(int port) {
+  const int fd = ::socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_port = htons(static_cast<std::uint16_t>(port));
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  if (fd < 0 || ::connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) != 0) {
+    if (fd >= 0) ::close(fd);
+    return -1;
+  }
+  timeval tv{0, 100000};
+  ::setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
+  return fd;
+}
+
+// An upload whose body trickles is cut once it falls below --min-upload-rate (after the 10 s
+// grace) with 408 upload_too_slow, and an idle keep-alive connection is closed after 5 s: neither
+// holds the server's resources for longer.
+TEST_F(ServerFaultTest, SlowUploadIsCutByTheMinimumRateAndIdleKeepAliveIsClosed) {
+  Server s(root_ / "data", root_, {"--min-upload-rate", "2K"});
+  ASSERT_TRUE(s.start()) << s.log();
+  const int port = s.port();
+
+  const int slow = connect_raw(port);
+  ASSERT_GE(slow, 0);
+  const std::string head =
+      "POST /v1/jobs?levels=1 HTTP/1.1\r\nHost: t\r\nContent-Type: application/octet-stream\r\n"
+      "Content-Length: 1000000\r\n\r\n";
+  ASSERT_EQ(::send(slow, head.data(), head.size(), MSG_NOSIGNAL), static_cast<ssize_t>(head.size()));
+  const double t0 = now_s();
+  std::string answer;
+  char buf[4096];
+  while (now_s() - t0 < 30 && answer.find("\r\n\r\n{") == std::string::npos) {
+    ::send(slow, "v", 1, MSG_NOSIGNAL);  // ten bytes a second, far below 2 KiB/s
+    const ssize_t n = ::recv(slow, buf, sizeof buf, 0);
+    if (n > 0) answer.append(buf, static_cast<std::size_t>(n));
+    if (n == 0) break;
+  }
+  const double cut_after = now_s() - t0;
+  ::close(slow);
+  EXPECT_NE(answer.find("HTTP/1.1 408"), std::string::npos) << answer;
+  EXPECT_NE(answer.find("\"code\":\"upload_too_slow\""), std::string::npos) << answer;
+  EXPECT_GE(cut_after, 9.5);
+  EXPECT_LE(cut_after, 15.0);
+
+  const int idle = connect_raw(port);
+  ASSERT_GE(idle, 0);
+  const std::string get = "GET /healthz HTTP/1.1\r\nHost: t\r\n\r\n";
+  ::send(idle, get.data(), get.size(), MSG_NOSIGNAL);
+  const double t1 = now_s();
+  bool closed = false;
+  answer.clear();
+  while (now_s() - t1 < 20 && !closed) {
+    const ssize_t n = ::recv(idle, buf, sizeof buf, 0);
+    if (n > 0) answer.append(buf, static_cast<std::size_t>(n));
+    closed = n == 0;
+  }
+  const double idle_closed = now_s() - t1;
+  ::close(idle);
+  EXPECT_NE(answer.find("HTTP/1.1 200"), std::string::npos) << answer;
+  EXPECT_TRUE(closed);
+  EXPECT_LE(idle_closed, 8.0);
+  std::printf("[ slow ] trickled upload cut after %.1f s; idle keep-alive closed after %.1f s\n", cut_after,
+              idle_closed);
+  EXPECT_TRUE(s.alive());
 }
 
 }  // namespace
