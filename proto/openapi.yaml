@@ -27,8 +27,10 @@ info:
       400 (`bad_request`); a request line over 8 KiB 414 (`uri_too_long`); a header line over
       8 KiB or a head over 64 KiB 431 (`header_too_large`), more than 100 header fields 431
       (`too_many_headers`); more than 16 Range parts 416 (`range_not_satisfiable`); a head not
-      complete 10 s after its first byte 408 (`request_timeout`). A refused request's connection
-      is closed after the answer.
+      complete 10 s after its first byte 408 (`request_timeout`); an upload body still arriving
+      10 s after its head, at less than `--min-upload-rate` bytes per second on average (default
+      16 KiB/s), 408 (`upload_too_slow`); an idle keep-alive connection is closed after 5 s. A
+      refused request's connection is closed after the answer.
     * CORS: origins given with `--cors-origin` get `Access-Control-Allow-Origin` (and `OPTIONS`
       preflight answers 204 with the allowed methods and headers); others get no CORS headers.
     * Finished jobs expire `--result-ttl` seconds after they end (`expires_at`); then 404.
