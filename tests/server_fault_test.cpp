@@ -36,6 +36,14 @@ namespace {
 namespace fs = std::filesystem;
 using nlohmann::json;
 
+// Under AddressSanitizer the worker has no address-space limit (its shadow memory needs terabytes),
+// the sanitizer catches SIGSEGV itself (exit 1), and everything runs several times slower.
+#if defined(__SANITIZE_ADDRESS__)
+constexpr bool kSanitizer = true;
+#else
+constexpr bool kSanitizer = false;
+#endif
+
 double now_s() {
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
 }
@@ -399,9 +407,13 @@ TEST_F(ServerFaultTest, FiftyKillNinesWithJobsInFlightLoseNothingAndServeNothing
       "accepted: %d succeeded, %d failed (%s ), %d stuck, %d lost, %zu partial answers\n",
       kCycles, kills_with_running, kills_with_partial, kills_with_result_tmp, accepted.size(), succeeded,
       failed, why.c_str(), stuck, lost, problems.size());
-  EXPECT_GE(accepted.size(), 50u);
-  EXPECT_GT(succeeded, 0);
-  EXPECT_GT(kills_with_result_tmp, 0) << "no kill landed while a result was written";
+  // How many kills land where depends on speed; a sanitizer build is too slow for the counts (the
+  // invariants above still hold there).
+  if (!kSanitizer) {
+    EXPECT_GE(accepted.size(), 50u);
+    EXPECT_GT(succeeded, 0);
+    EXPECT_GT(kills_with_result_tmp, 0) << "no kill landed while a result was written";
+  }
   // No half-written result or staging folder survives the recovery.
   for (const auto& e : fs::recursive_directory_iterator(root_ / "data")) {
     const std::string name = e.path().filename().string();
@@ -413,6 +425,7 @@ TEST_F(ServerFaultTest, FiftyKillNinesWithJobsInFlightLoseNothingAndServeNothing
 // A worker that segfaults, runs out of memory or spins deaf to SIGTERM: each job fails with its
 // own reason within its limit + 5 s, and the server goes on running jobs.
 TEST_F(ServerFaultTest, WorkerSegfaultOutOfMemoryAndLoopFailTheJobWithAReasonWithinTheLimit) {
+  if (kSanitizer) GTEST_SKIP() << "AddressSanitizer build: no memory limit and its own SIGSEGV handler";
   constexpr double kTimeout = 8;
   Server s(root_ / "data", root_, {"--workers", "3", "--job-timeout", "8", "--job-memory", "256M"});
   ASSERT_TRUE(s.start()) << s.log();
