@@ -27,8 +27,10 @@ info:
       400 (`bad_request`); a request line over 8 KiB 414 (`uri_too_long`); a header line over
       8 KiB or a head over 64 KiB 431 (`header_too_large`), more than 100 header fields 431
       (`too_many_headers`); more than 16 Range parts 416 (`range_not_satisfiable`); a head not
-      complete 10 s after its first byte 408 (`request_timeout`). A refused request's connection
-      is closed after the answer.
+      complete 10 s after its first byte 408 (`request_timeout`); an upload body still arriving
+      10 s after its head, at less than `--min-upload-rate` bytes per second on average (default
+      16 KiB/s), 408 (`upload_too_slow`); an idle keep-alive connection is closed after 5 s. A
+      refused request's connection is closed after the answer.
     * CORS: origins given with `--cors-origin` get `Access-Control-Allow-Origin` (and `OPTIONS`
       preflight answers 204 with the allowed methods and headers); others get no CORS headers.
     * Finished jobs expire `--result-ttl` seconds after they end (`expires_at`); then 404.
@@ -186,6 +188,15 @@ paths:
           headers:
             Retry-After:
               description: Seconds after which a retry is likely to be accepted.
+              schema: {type: integer, minimum: 1}
+          content:
+            application/problem+json:
+              schema: {$ref: '#/components/schemas/Problem'}
+        '507':
+          description: 'The data folder''s file system is full (insufficient_storage, with `retry_after`): answered from the headers when the upload would not fit with 1 MiB to spare, or when storing it ran out of space. A job that runs out of space while storing its results fails with the same code.'
+          headers:
+            Retry-After:
+              description: Seconds after which a retry may find space again.
               schema: {type: integer, minimum: 1}
           content:
             application/problem+json:

@@ -115,4 +115,12 @@ Error run_failure(const ChildOutcome& out, const std::optional<Error>& child_err
       "the worker process ended with status " + std::to_string(out.exit_code) + " without a result");
 }
 
+Error job_store_error(const Status& st) {
+  if (!st.ok() && st.error().code == "disk_full") {
+    return make_error(ErrorKind::internal, "insufficient_storage",
+                      "the server's data folder is full; retry once space is freed");
+  }
+  return make_error(ErrorKind::internal, "job_store_failed", "the job could not be stored");
+}
+
 }  // namespace pdemesh::server

@@ -32,4 +32,8 @@ ChildLimits run_job_limits(const ServiceOptions& options);
 Error run_failure(const ChildOutcome& out, const std::optional<Error>& child_error,
                   const ServiceOptions& options, ServiceMetrics& metrics);
 
+// The error of a job that could not be stored: insufficient_storage (507) when the data folder's
+// file system is full (`st` failed with disk_full), job_store_failed otherwise.
+Error job_store_error(const Status& st);
+
 }  // namespace pdemesh::server

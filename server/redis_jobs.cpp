@@ -401,14 +401,13 @@ Status RedisJobService::commit(JobRecord record) {
     release_reservation();
     return Status(std::move(e));
   };
-  if (!write_file_atomic((staging / "job.json").string(), spec.dump(2))) {
-    return fail(make_error(ErrorKind::internal, "job_store_failed", "the job could not be stored"), false);
+  if (Status written = write_file_atomic((staging / "job.json").string(), spec.dump(2)); !written) {
+    return fail(job_store_error(written), false);
   }
   // The blobs are in place before the job exists in Redis: a worker that takes it at once finds them.
   std::error_code ec;
   fs::rename(staging, job_dir(record.id), ec);
-  if (ec)
-    return fail(make_error(ErrorKind::internal, "job_store_failed", "the job could not be stored"), false);
+  if (ec) return fail(job_store_error(Status::success()), false);
   sync_directory((fs::path(options_.data_dir) / "jobs").string());
 
   auto redis = pool_.take();

@@ -2,6 +2,7 @@
 
 #include <fcntl.h>
 #include <poll.h>
+#include <sched.h>
 #include <signal.h>
 #include <sys/prctl.h>
 #include <sys/resource.h>
@@ -14,7 +15,9 @@
 #include <csignal>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
+#include <memory>
 #include <new>
 #include <nlohmann/json.hpp>
 #include <thread>
@@ -65,20 +68,63 @@ int emit_error(const Error& e) {
   return 1;
 }
 
-// Hooks exist only for the tests (--enable-test-hooks): they make a worker crash, hang or run slowly
-// on purpose, which is the only way to test that the server survives it.
+void pause_ms(int ms) {
+  const auto end = std::chrono::steady_clock::now() + std::chrono::milliseconds(ms);
+  while (std::chrono::steady_clock::now() < end && !g_cancel.load()) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+}
+
+// Hooks exist only for the tests (--enable-test-hooks): they make a worker crash, hang, spin, run
+// out of memory or run slowly on purpose, which is the only way to test that the server survives
+// it. A hook string is a comma-separated list; the pacing ones (slow_levels=, slow_result=) are
+// read where the levels and the result are written.
 void apply_hook(const std::string& hook) {
-  if (hook == "crash") std::abort();
-  if (hook == "hang") {
-    while (true) std::this_thread::sleep_for(std::chrono::seconds(1));
-  }
-  if (hook.rfind("sleep=", 0) == 0) {
-    const int ms = std::atoi(hook.c_str() + 6);
-    const auto end = std::chrono::steady_clock::now() + std::chrono::milliseconds(ms);
-    while (std::chrono::steady_clock::now() < end && !g_cancel.load()) {
-      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  std::size_t at = 0;
+  while (at <= hook.size()) {
+    const std::size_t comma = std::min(hook.find(',', at), hook.size());
+    const std::string h = hook.substr(at, comma - at);
+    at = comma + 1;
+    if (h == "crash") std::abort();
+    if (h == "segv") {
+      volatile int* nowhere = nullptr;
+      *nowhere = 1;
     }
+    if (h == "hang") {
+      while (true) std::this_thread::sleep_for(std::chrono::seconds(1));
+    }
+    if (h == "spin") {
+      // Busy on the CPU and deaf to SIGTERM, like a runaway loop in a decoder.
+      volatile std::uint64_t x = 0;
+      while (true) x = x + 1;
+    }
+    if (h == "oom") {
+      // Touches memory until the address-space limit refuses more (bad_alloc below).
+      std::vector<std::unique_ptr<char[]>> hoard;
+      while (true) {
+        hoard.emplace_back(new char[64 << 20]);
+        std::memset(hoard.back().get(), 1, 64 << 20);
+      }
+    }
+    if (h.rfind("sleep=", 0) == 0) pause_ms(std::atoi(h.c_str() + 6));
   }
+}
+
+// The milliseconds of a pacing hook ("slow_levels=200" in the list), 0 when absent.
+int hook_ms(const std::string& hook, const std::string& name) {
+  const std::string key = name + "=";
+  for (std::size_t at = hook.find(key); at != std::string::npos; at = hook.find(key, at + 1)) {
+    if (at == 0 || hook[at - 1] == ',') return std::atoi(hook.c_str() + at + key.size());
+  }
+  return 0;
+}
+
+// The server's own code for a full data folder (507 for uploads, the reason of a failed job).
+Error storage_error(const Error& e) {
+  if (e.code != "disk_full") return e;
+  return make_error(ErrorKind::internal, "insufficient_storage",
+                    "the data folder ran out of space while the job wrote its results (" + e.message +
+                        "); the job can be submitted again once space is freed");
 }
 
 // "fake_texture": the job announces, stores and keeps one small texture, as a baking run would,
@@ -155,8 +201,9 @@ int run_job_main(const std::string& job_dir, bool test_hooks, const std::string&
       return emit_error(
           make_error(ErrorKind::internal, "job_spec_unreadable", "the job description is corrupt"));
     }
-    const std::string hook = spec.value("test_hook", "");
-    if (test_hooks && !hook.empty() && hook.rfind("validate_", 0) != 0) apply_hook(hook);
+    const std::string hook = test_hooks ? spec.value("test_hook", "") : std::string();
+    const bool fake = hook == "fake_texture" || hook.rfind("fake_texture,", 0) == 0;
+    if (!fake && !hook.empty() && hook.rfind("validate_", 0) != 0) apply_hook(hook);
     if (g_cancel.load())
       return emit_error(make_error(ErrorKind::canceled, "job_canceled", "the job was canceled"));
 
@@ -178,6 +225,9 @@ int run_job_main(const std::string& job_dir, bool test_hooks, const std::string&
     const fs::path partial = out / "partial";
     std::error_code ec;
     fs::create_directories(partial, ec);
+    // A level that cannot be stored stops the run (its error is the job's): the server must not
+    // announce a level it cannot serve, nor go on to a result it cannot write.
+    std::optional<Error> store_failed;
 
     std::string last_stage;
     double last_percent = -100;
@@ -191,7 +241,10 @@ int run_job_main(const std::string& job_dir, bool test_hooks, const std::string&
       for (const SharedFile& t : textures) {
         const std::string_view bytes(reinterpret_cast<const char*>(t.bytes.data()), t.bytes.size());
         const char* type = texture_media_type(t.file);
-        if (!type || t.media_type != type || !write_file_atomic((partial / t.file).string(), bytes)) {
+        Status st = type && t.media_type == type ? write_file_atomic((partial / t.file).string(), bytes)
+                                                 : Status(make_error(ErrorKind::internal, "bad_texture", ""));
+        if (!st) {
+          if (st.error().code == "disk_full") store_failed = storage_error(st.error());
           textures_failed = true;
           g_cancel.store(true);  // stops the run: its levels would name a file that is not there
           return;
@@ -210,17 +263,20 @@ int run_job_main(const std::string& job_dir, bool test_hooks, const std::string&
     };
     ctx.on_level_ready = [&](const LevelArtifact& level) {
       const std::string_view bytes(reinterpret_cast<const char*>(level.bytes.data()), level.bytes.size());
-      if (!write_file_atomic((partial / level.file).string(), bytes)) return;
+      if (store_failed) return;
+      if (Status st = write_file_atomic((partial / level.file).string(), bytes); !st) {
+        store_failed = storage_error(st.error());
+        g_cancel.store(true);
+        return;
+      }
       emit({{"event", "level"},
             {"level", level.level},
             {"vertices", level.vertices},
             {"faces", level.faces},
             {"bytes", level.bytes.size()}});
-      // "level_sleep=MS": a pause after each level, so a test can act between two level events.
-      if (test_hooks && hook.rfind("level_sleep=", 0) == 0) apply_hook(hook.substr(6));
+      if (const int ms = hook_ms(hook, "slow_levels")) pause_ms(ms);
     };
     // "fake_texture" or "fake_texture,sleep=MS" (the texture is then servable while the job runs).
-    const bool fake = test_hooks && (hook == "fake_texture" || hook.rfind("fake_texture,", 0) == 0);
     if (fake) {
       fake_texture(ctx);
       if (hook.size() > 13) apply_hook(hook.substr(13));
@@ -228,6 +284,7 @@ int run_job_main(const std::string& job_dir, bool test_hooks, const std::string&
     const double t0 = monotonic_seconds();
     auto result = run_pipeline(PipelineInput{&input->mesh, &input->appearance}, po, ctx);
     const double pipeline_seconds = monotonic_seconds() - t0;
+    if (store_failed) return emit_error(*store_failed);
     if (textures_failed) {
       return emit_error(
           make_error(ErrorKind::internal, "job_store_failed", "the job's textures could not be stored"));
@@ -237,8 +294,19 @@ int run_job_main(const std::string& job_dir, bool test_hooks, const std::string&
 
     const fs::path tmp = out / "result.tmp";
     fs::remove_all(tmp, ec);
+    // "slow_result=MS": the result folder is written a level at a time, each step with a manifest
+    // of the levels so far, so that a kill -9 lands while the result is half there (and a half
+    // result that looks complete would be caught).
+    if (const int ms = hook_ms(hook, "slow_result")) {
+      for (std::size_t k = 1; k < result->levels.size(); ++k) {
+        Status part =
+            write_output_dir(tmp.string(), std::span(result->levels).first(k), result->textures, "{}");
+        if (!part.ok()) return emit_error(storage_error(part.error()));
+        pause_ms(ms);
+      }
+    }
     Status st = write_output_dir(tmp.string(), *result);
-    if (!st.ok()) return emit_error(st.error());
+    if (!st.ok()) return emit_error(storage_error(st.error()));
     sync_directory(tmp.string());
     emit({{"event", "done"}, {"pipeline_seconds", pipeline_seconds}});
     return 0;
@@ -251,6 +319,40 @@ int run_job_main(const std::string& job_dir, bool test_hooks, const std::string&
 }
 
 // ---- parent side -----------------------------------------------------------------------------
+
+namespace {
+
+// What the child needs between clone and exec, all prepared by the parent: the child runs in the
+// parent's memory, so it makes system calls only (no allocation, no locks).
+struct ChildSetup {
+  pid_t parent = 0;
+  const struct rlimit* as_limit = nullptr;
+  const struct rlimit* cpu_limit = nullptr;
+  const struct rlimit* no_core = nullptr;
+  const sigset_t* no_signals = nullptr;
+  int out_fd = -1;
+  char** argv = nullptr;
+};
+
+int child_main(void* arg) {
+  const auto* c = static_cast<const ChildSetup*>(arg);
+  ::setpgid(0, 0);
+  ::sigprocmask(SIG_SETMASK, c->no_signals, nullptr);
+  ::signal(SIGPIPE, SIG_DFL);
+  ::prctl(PR_SET_PDEATHSIG, SIGKILL);
+  if (::getppid() != c->parent) ::_exit(127);
+  ::setrlimit(RLIMIT_CORE, c->no_core);
+  if (c->as_limit) ::setrlimit(RLIMIT_AS, c->as_limit);
+  if (c->cpu_limit) ::setrlimit(RLIMIT_CPU, c->cpu_limit);
+  const int devnull = ::open("/dev/null", O_RDONLY);
+  if (devnull >= 0) ::dup2(devnull, 0);
+  ::dup2(c->out_fd, 1);
+  ::close_range(3, ~0U, 0);
+  ::execv("/proc/self/exe", c->argv);
+  ::_exit(127);
+}
+
+}  // namespace
 
 ChildOutcome run_child(const std::vector<std::string>& args, const ChildLimits& limits,
                        const std::function<void(const std::string& line)>& on_line,
@@ -281,27 +383,26 @@ ChildOutcome run_child(const std::vector<std::string>& args, const ChildLimits& 
   sigset_t no_signals;
   sigemptyset(&no_signals);
 
-  const pid_t pid = ::fork();
+  ChildSetup setup;
+  setup.parent = parent;
+  setup.as_limit = limits.memory_bytes > 0 && !kAddressSanitizer ? &as_limit : nullptr;
+  setup.cpu_limit = limits.cpu_seconds > 0 ? &cpu_limit : nullptr;
+  setup.no_core = &no_core;
+  setup.no_signals = &no_signals;
+  setup.out_fd = fds[1];
+  setup.argv = argv.data();
+  // The child shares the server's memory until it execs (CLONE_VM | CLONE_VFORK, as posix_spawn
+  // does), on a stack of its own: a fork would mark every page of a server holding a thousand
+  // connection threads copy-on-write, and each thread's next touch of its stack would fault and
+  // flush the TLB of every CPU (measured: upload validation p50 42 ms -> 300 ms under 1,500
+  // connections).
+  std::vector<char> child_stack(64 << 10);
+  const pid_t pid =
+      ::clone(child_main, child_stack.data() + child_stack.size(), CLONE_VM | CLONE_VFORK | SIGCHLD, &setup);
   if (pid < 0) {
     ::close(fds[0]);
     ::close(fds[1]);
     return out;
-  }
-  if (pid == 0) {
-    ::setpgid(0, 0);
-    ::sigprocmask(SIG_SETMASK, &no_signals, nullptr);
-    ::signal(SIGPIPE, SIG_DFL);
-    ::prctl(PR_SET_PDEATHSIG, SIGKILL);
-    if (::getppid() != parent) ::_exit(127);
-    ::setrlimit(RLIMIT_CORE, &no_core);
-    if (limits.memory_bytes > 0 && !kAddressSanitizer) ::setrlimit(RLIMIT_AS, &as_limit);
-    if (limits.cpu_seconds > 0) ::setrlimit(RLIMIT_CPU, &cpu_limit);
-    const int devnull = ::open("/dev/null", O_RDONLY);
-    if (devnull >= 0) ::dup2(devnull, 0);
-    ::dup2(fds[1], 1);
-    ::close_range(3, ~0U, 0);
-    ::execv("/proc/self/exe", argv.data());
-    ::_exit(127);
   }
   ::setpgid(pid, pid);  // also from the parent: no window in which kill(-pid) misses the child
   ::close(fds[1]);

@@ -569,7 +569,7 @@ TEST_F(ClusterTest, ApiNodeKilledDuringAnEventStreamResumesOnTheOtherWithNoLevel
   start_cluster();
   auto b = client(api_b_);
   const Upload u = post_model(*b, read_bytes(pdemesh::test::sample_model()), "levels=3",
-                              {{"X-Pdemesh-Test-Hook", "level_sleep=1200"}});
+                              {{"X-Pdemesh-Test-Hook", "slow_levels=1200"}});
   ASSERT_EQ(u.status, 202);
   const std::string id = job_id(u);
   SharedText stream;
