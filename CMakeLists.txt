@@ -12,6 +12,9 @@ endif()
 option(PDEMESH_WERROR "Treat warnings as errors (on in CI)" OFF)
 option(PDEMESH_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(PDEMESH_BUILD_TESTS "Build the GoogleTest suite" ON)
+# libFuzzer targets in tests/fuzz (docs/decisions/fuzzing.md): a build folder of its own, configured
+# with clang by scripts/fuzz.sh; everything it compiles carries coverage, ASan and UBSan.
+option(PDEMESH_FUZZ "Build the libFuzzer targets (clang only; use a separate build folder)" OFF)
 
 add_compile_options(-Wall -Wextra -Wpedantic)
 if(PDEMESH_WERROR)
@@ -19,6 +22,16 @@ if(PDEMESH_WERROR)
 endif()
 if(PDEMESH_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+if(PDEMESH_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "PDEMESH_FUZZ=ON needs clang (libFuzzer), not ${CMAKE_CXX_COMPILER_ID}: configure "
+                        "a separate build folder with -DCMAKE_CXX_COMPILER=clang++, or run scripts/fuzz.sh")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined
+                      -fno-omit-frame-pointer)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
@@ -191,4 +204,8 @@ if(TARGET pdemesh-server)
     target_link_libraries(bench_server PRIVATE PkgConfig::HTTPLIB)
     add_dependencies(bench_server pdemesh-server)
   endif()
+endif()
+
+if(PDEMESH_FUZZ)
+  add_subdirectory(tests/fuzz)
 endif()

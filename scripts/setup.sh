@@ -11,6 +11,7 @@ APT_PACKAGES=(
   libeigen3-dev libgtest-dev libgmock-dev
   libcgal-dev            # exact-geodesic reference in tests and benchmarks only
   clang-format           # the code format (.clang-format), checked by the test suite (format_check)
+  clang libclang-rt-14-dev  # libFuzzer with ASan and UBSan for the fuzz targets (scripts/fuzz.sh)
   libspng-dev libturbojpeg0-dev  # PNG and JPEG textures, decoded from memory with header-checked limits
   nodejs npm chromium     # npm checkers (gltf-validator, draco3d) and the viewer's browser test
 )
