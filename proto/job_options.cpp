@@ -170,6 +170,16 @@ const std::vector<OptionSpec>& table() {
   return kTable;
 }
 
+// A parameter name as the client sent it, for an error message: at most 64 bytes of printable
+// ASCII (others become '?'). Query parameters arrive percent-decoded, so any byte may be there, and
+// the message ends up in a problem+json body: invalid UTF-8 would make the JSON writer throw.
+std::string quoted_name(std::string_view name) {
+  std::string out = "\"";
+  for (char c : name.substr(0, 64)) out.push_back(c >= 0x20 && c < 0x7F ? c : '?');
+  if (name.size() > 64) out += "...";
+  return out + "\"";
+}
+
 Error option_error(const OptionSpec& spec, const std::string& what) {
   return make_error(ErrorKind::invalid_option, spec.error_code, std::string(spec.name) + " " + what);
 }
@@ -271,7 +281,7 @@ Status JobOptions::set(std::string_view name, std::string_view value) {
     std::string known;
     for (const OptionSpec& s : table()) known += (known.empty() ? "" : ", ") + std::string(s.name);
     return make_error(ErrorKind::invalid_option, "unknown_parameter",
-                      "unknown option \"" + std::string(name.substr(0, 64)) + "\" (known: " + known + ")");
+                      "unknown option " + quoted_name(name) + " (known: " + known + ")");
   }
   Result<std::string> parsed = spec->parse(value);
   if (!parsed) return parsed.error();
@@ -336,7 +346,7 @@ Result<JobOptions> parse_job_options(const std::multimap<std::string, std::strin
   for (const auto& [key, value] : params) {
     if (o.given(key)) {
       return make_error(ErrorKind::invalid_option, "duplicate_parameter",
-                        "query parameter \"" + key.substr(0, 64) + "\" is given twice");
+                        "query parameter " + quoted_name(key) + " is given twice");
     }
     if (Status s = o.set(key, value); !s) return s.error();
   }

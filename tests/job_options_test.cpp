@@ -11,6 +11,7 @@
 #include <string>
 
 #include "core/pipeline.h"
+#include "proto/wire.h"
 
 namespace pdemesh::wire {
 namespace {
@@ -131,6 +132,20 @@ TEST(JobOptions, QueryParsingRefusesWhatCoreWouldRefuse) {
   Result<JobOptions> back = job_options_from_json(tol->to_json());
   ASSERT_TRUE(back.ok()) << back.error().code;
   EXPECT_TRUE(*back == *tol);
+}
+
+// fuzz_job_options: a parameter name that is not UTF-8 (the query arrives percent-decoded, e.g.
+// "?%90=1") was echoed into the message, and the problem+json writer threw on it (a 500 instead of
+// the 400). The echo is printable ASCII now, cut at 64 bytes.
+TEST(JobOptions, UnknownNamesAreEchoedAsPrintableAscii) {
+  for (const std::string& name : {std::string("\x90"), std::string("com\x90\xffsion"), std::string(200, '\xc3')}) {
+    Result<JobOptions> r = parse_job_options({{name, "1"}});
+    ASSERT_FALSE(r.ok());
+    EXPECT_EQ(r.error().code, "unknown_parameter");
+    for (char c : r.error().message) EXPECT_TRUE(c >= 0x20 && c < 0x7F) << r.error().message;
+    EXPECT_LT(r.error().message.size(), 200u);
+    EXPECT_NO_THROW(problem_json(problem_from_error(r.error())));
+  }
 }
 
 TEST(JobOptions, StoredOptionsRoundTripAndOldRecordsTakeDefaults) {
