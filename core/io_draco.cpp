@@ -64,6 +64,127 @@ bool read_points(const draco::Mesh& dm, const draco::PointAttribute& a, int comp
   return true;
 }
 
+// Draco sizes its buffers by the counts its header claims (the Edgebreaker corner table by the
+// face count) before it reads the data that would back them: a 20-byte file claiming 400 million
+// faces made it ask for 4.7 GB (fuzz_drc). So the claims are read here first, the fields in the
+// order Draco reads them (draco/compression: the file header, the optional metadata, then the
+// connectivity header of the sequential or Edgebreaker coder), and checked against the limits and
+// against what the bytes can hold: real meshes carry at most 0.8 faces per byte (the Draco files
+// of ../shared/data, docs/decisions/fuzzing.md), so a claim of more than kMaxCountPerByte faces or
+// points per byte is not a mesh. Anything this reader cannot follow is left to Draco, which then
+// fails on the same field before allocating.
+constexpr std::uint64_t kMaxCountPerByte = 64;
+
+class HeaderReader {
+ public:
+  explicit HeaderReader(Bytes bytes) : bytes_(bytes) {}
+  bool skip(std::uint64_t n) {
+    if (n > bytes_.size() - pos_) return false;
+    pos_ += static_cast<std::size_t>(n);
+    return true;
+  }
+  bool u8(std::uint32_t& v) {
+    if (pos_ >= bytes_.size()) return false;
+    v = bytes_[pos_++];
+    return true;
+  }
+  bool u32(std::uint32_t& v) {
+    if (bytes_.size() - pos_ < 4) return false;
+    v = 0;
+    for (int i = 3; i >= 0; --i) v = v << 8 | bytes_[pos_ + static_cast<std::size_t>(i)];
+    pos_ += 4;
+    return true;
+  }
+  // Draco's unsigned varint: 7 bits per byte, least significant first, at most 5 bytes, computed in
+  // 32 bits as Draco does (so a long one wraps the same way).
+  bool varint(std::uint32_t& v) {
+    std::size_t n = 0;
+    while (true) {
+      if (pos_ + n >= bytes_.size() || n == 5) return false;
+      if (!(bytes_[pos_ + n++] & 0x80)) break;
+    }
+    v = 0;
+    for (std::size_t i = n; i-- > 0;) v = v << 7 | (bytes_[pos_ + i] & 0x7Fu);
+    pos_ += n;
+    return true;
+  }
+  // Either 32 bits (bitstreams before `varint_from`) or a varint.
+  bool count(std::uint32_t& v, bool as_varint) { return as_varint ? varint(v) : u32(v); }
+
+ private:
+  Bytes bytes_;
+  std::size_t pos_ = 0;
+};
+
+// One Draco metadata block with its sub-metadata (draco/metadata/metadata_decoder.cc): named binary
+// entries, then a count of sub-metadata, each of which starts with its name. Draco reads them
+// depth first; for skipping only their number matters.
+bool skip_metadata_block(HeaderReader& in) {
+  auto name = [&in] {
+    std::uint32_t len = 0;
+    return in.u8(len) && in.skip(len);
+  };
+  std::uint64_t todo = 1;
+  for (bool root = true; todo > 0; root = false) {
+    --todo;
+    std::uint32_t entries = 0, subs = 0;
+    if ((!root && !name()) || !in.varint(entries)) return false;
+    for (std::uint32_t e = 0; e < entries; ++e) {
+      std::uint32_t size = 0;
+      if (!name() || !in.varint(size) || size == 0 || !in.skip(size)) return false;
+    }
+    if (!in.varint(subs)) return false;
+    todo += subs;  // each costs at least 3 bytes, so running out of bytes ends the loop
+  }
+  return true;
+}
+
+// Geometry metadata: per-attribute blocks (each after its attribute id), then the geometry's own.
+bool skip_metadata(HeaderReader& in) {
+  std::uint32_t attributes = 0;
+  if (!in.varint(attributes)) return false;
+  for (std::uint32_t i = 0; i < attributes; ++i) {
+    std::uint32_t id = 0;
+    if (!in.varint(id) || !skip_metadata_block(in)) return false;
+  }
+  return skip_metadata_block(in);
+}
+
+Status check_claimed_counts(Bytes bytes, const ReadLimits& limits) {
+  HeaderReader in(bytes);
+  std::uint32_t major = 0, minor = 0, type = 0, method = 0, flags_lo = 0, flags_hi = 0;
+  if (!in.skip(5) || !in.u8(major) || !in.u8(minor) || !in.u8(type) || !in.u8(method) || !in.u8(flags_lo) ||
+      !in.u8(flags_hi)) {
+    return Status::success();
+  }
+  const std::uint32_t version = major << 8 | minor;
+  if (type != 1 || major < 1 || major > 2) return Status::success();
+  if (version >= 0x0103 && (flags_hi & 0x80) && !skip_metadata(in)) return Status::success();
+  std::uint32_t faces = 0, points = 0;
+  if (method == 0) {  // sequential
+    if (!in.count(faces, version >= 0x0202) || !in.count(points, version >= 0x0202)) return Status::success();
+  } else if (method == 1) {  // Edgebreaker
+    std::uint32_t traversal = 0, new_vertices = 0;
+    if (!in.u8(traversal)) return Status::success();
+    if (version < 0x0202 && !in.count(new_vertices, version >= 0x0200)) return Status::success();
+    if (!in.count(points, version >= 0x0200) || !in.count(faces, version >= 0x0200)) return Status::success();
+  } else {
+    return Status::success();
+  }
+  if (points > limits.max_vertices) {
+    return too_large("too_many_vertices", "the Draco mesh has more vertices than the configured limit");
+  }
+  if (faces > limits.max_faces) {
+    return too_large("too_many_faces", "the Draco mesh has more triangles than the configured limit");
+  }
+  if (std::max(faces, points) > kMaxCountPerByte * bytes.size()) {
+    return invalid("draco_decode_failed", "the Draco header claims " + std::to_string(std::max(faces, points)) +
+                                              " faces or points in " + std::to_string(bytes.size()) +
+                                              " bytes, more than any mesh compresses to");
+  }
+  return Status::success();
+}
+
 }  // namespace
 
 Result<DracoMesh> decode_draco(Bytes bytes, const DracoAttributeIds& ids, bool by_type,
@@ -76,6 +197,7 @@ Result<DracoMesh> decode_draco(Bytes bytes, const DracoAttributeIds& ids, bool b
   if (type.value() != draco::TRIANGULAR_MESH) {
     return unsupported("draco_not_a_mesh", "the Draco data is a point cloud, not a triangle mesh");
   }
+  if (Status s = check_claimed_counts(bytes, limits); !s) return s.error();
   draco::Decoder decoder;
   auto decoded = decoder.DecodeMeshFromBuffer(&buffer);
   if (!decoded.ok() || !decoded.value()) {

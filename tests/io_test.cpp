@@ -607,6 +607,56 @@ TEST(MalformedInput, TruncationsOfAValidGlbNeverCrash) {
   }
 }
 
+// fuzz_drc / fuzz_gltf_draco: Draco sized its corner table by the face count in the header before
+// reading any data, so 40 bytes (a version 1.1 Edgebreaker header claiming 1.18 billion faces and
+// vertices) made it allocate 4.7 GB. The claims are checked before Draco runs: against the limits,
+// and against what the bytes can hold (64 faces or points per byte; real files carry <= 0.8).
+TEST(ReadDrc, HeaderClaimsAreCheckedBeforeDecoding) {
+  auto header = [](int major, int minor, int method) {
+    Bytes b = bytes_of("DRACO");
+    for (int v : {major, minor, 1, method, 0, 0}) b.push_back(static_cast<std::uint8_t>(v));
+    return b;
+  };
+  Bytes found = header(1, 1, 1);  // the fuzzer's input, cut after the symbol counts
+  found.push_back(0);             // standard traversal
+  put32(found, 0);                // new vertices (before 2.2)
+  put32(found, 0x46460008);       // encoded vertices
+  put32(found, 0x46464646);       // faces
+  found.insert(found.end(), 18, 0x46);
+  EXPECT_EQ(read(found).error().code, "too_many_vertices");
+
+  auto varint = [](Bytes& b, std::uint32_t v) {
+    for (; v >= 0x80; v >>= 7) b.push_back(static_cast<std::uint8_t>(v | 0x80));
+    b.push_back(static_cast<std::uint8_t>(v));
+  };
+  Bytes dense = header(2, 2, 1);  // under the limits, but 10 million faces in 40 bytes
+  dense.push_back(0);
+  varint(dense, 5'000'000);
+  varint(dense, 10'000'000);
+  dense.insert(dense.end(), 24, 0);
+  EXPECT_EQ(read(dense).error().code, "draco_decode_failed");
+  ReadOptions small;
+  small.limits.max_faces = 1000;
+  EXPECT_EQ(read(dense, small).error().code, "too_many_faces");
+
+  // Sequential connectivity, and a header with metadata (skipped the way Draco reads it).
+  Bytes sequential = header(2, 2, 0);
+  varint(sequential, 1'000);
+  varint(sequential, 30'000'000);
+  sequential.insert(sequential.end(), 24, 0);
+  EXPECT_EQ(read(sequential).error().code, "too_many_vertices");
+  Bytes with_metadata = header(2, 2, 1);
+  with_metadata[10] = 0x80;  // flags: metadata
+  // One attribute block (id 7, entry "id" = 42), then the geometry's block with one sub-metadata "sub".
+  for (int v : {1, 7, 1, 2, 0x69, 0x64, 1, 42, 0, 0, 1, 3, 0x73, 0x75, 0x62, 0, 0})
+    with_metadata.push_back(static_cast<std::uint8_t>(v));
+  with_metadata.push_back(0);
+  varint(with_metadata, 5'000'000);
+  varint(with_metadata, 10'000'000);
+  with_metadata.insert(with_metadata.end(), 24, 0);
+  EXPECT_EQ(read(with_metadata, small).error().code, "too_many_faces");  // only this check says so
+}
+
 // ---- write -> read ---------------------------------------------------------------------------------
 
 TriangleMesh grid_mesh(int n) {
