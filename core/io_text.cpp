@@ -921,7 +921,10 @@ Result<ReadResult> read_ply(Bytes bytes, const ReadOptions& options) {
     const std::uint64_t remaining = encoding == PlyEncoding::ascii
                                         ? static_cast<std::uint64_t>(t.end - t.p)
                                         : static_cast<std::uint64_t>(bin_end - bin);
-    if (!e.properties.empty() && e.count > remaining) return truncated();
+    // An element without properties takes no bytes at all: nothing to read, however many it claims
+    // (fuzz_ply: "element x 888888888888888" alone spun for days).
+    if (e.properties.empty()) continue;
+    if (e.count > remaining) return truncated();
     if (is_vertex) mesh.positions.reserve(static_cast<std::size_t>(e.count));
     const bool colored = is_vertex && options.appearance && rgba[0] >= 0 && rgba[1] >= 0 && rgba[2] >= 0;
     // Integer colours span their type (uchar 0..255, ushort 0..65535), float colours 0..1.

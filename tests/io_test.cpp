@@ -657,6 +657,18 @@ TEST(ReadDrc, HeaderClaimsAreCheckedBeforeDecoding) {
   EXPECT_EQ(read(with_metadata, small).error().code, "too_many_faces");  // only this check says so
 }
 
+// fuzz_ply: an element with no properties takes no bytes, so its count was never checked against
+// the body, and "element x 888888888888888" alone looped 8.9e14 times doing nothing.
+TEST(ReadPly, ElementWithoutPropertiesIsSkippedWhateverItsCount) {
+  const std::string ply =
+      "ply\nformat ascii 1.0\nelement junk 888888888888888\nelement vertex 3\nproperty float x\n"
+      "property float y\nproperty float z\nelement face 1\nproperty list uchar int vertex_indices\n"
+      "end_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n";
+  const auto r = read(bytes_of(ply));
+  ASSERT_TRUE(r) << r.error().code;
+  EXPECT_EQ(r->mesh.faces.size(), 1u);
+}
+
 // ---- write -> read ---------------------------------------------------------------------------------
 
 TriangleMesh grid_mesh(int n) {
