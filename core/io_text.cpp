@@ -86,6 +86,8 @@ Text text_of(Bytes bytes) {
   return {b, b + bytes.size()};
 }
 
+constexpr double kMaxCoordinate = 1e38;
+
 Error non_finite() { return invalid("non_finite_position", "a vertex coordinate is NaN or infinite"); }
 Error too_many_vertices() {
   return too_large("too_many_vertices", "the mesh has more vertices than the configured limit");
@@ -121,6 +123,12 @@ Status check_mesh(const TriangleMesh& mesh, const ReadLimits& limits) {
   if (mesh.faces.size() > limits.max_faces) return too_many_faces();
   for (const Vec3& p : mesh.positions) {
     if (!finite(p)) return non_finite();
+    // Every output stores float32, and Draco quantizes over the bounding box's side in float: past
+    // 1e38 that side is infinite and the encoder fails, an internal error after the whole run
+    // (fuzz_pipeline: an OBJ vertex at 11e38). No real mesh comes near.
+    if (std::max({std::abs(p.x), std::abs(p.y), std::abs(p.z)}) > kMaxCoordinate) {
+      return invalid("position_out_of_range", "a vertex coordinate is beyond +-1e38");
+    }
   }
   for (const Triangle& t : mesh.faces) {
     for (VertexId v : t) {

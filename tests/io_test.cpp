@@ -507,6 +507,9 @@ std::vector<BadInput> malformed_corpus() {
                }),
                "gltf_bad_data_uri"});
   c.push_back({"OBJ NaN", bytes_of("v nan 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n"), "non_finite_position"});
+  // fuzz_pipeline: finite as a double, but beyond what float32 outputs and Draco's bounding box hold.
+  c.push_back({"OBJ coordinate past 1e38", bytes_of("v 11e38 0 0\nv -1 0 0\nv 0 1 0\nf 1 2 3\n"),
+               "position_out_of_range"});
   c.push_back(
       {"OBJ index past vertices", bytes_of("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n"), "index_out_of_range"});
   c.push_back({"OBJ two-corner face", bytes_of("v 0 0 0\nv 1 0 0\nf 1 2\n"), "obj_parse_error"});

@@ -45,6 +45,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   PipelineContext context;
   Result<PipelineResult> run = run_pipeline({&read->mesh, &read->appearance}, options, context);
   if (!run) {
+    if (run.error().kind == ErrorKind::internal)
+      std::fprintf(stderr, "internal error %s: %s\n", run.error().code.c_str(), run.error().message.c_str());
     fuzz::check_error(run.error());
     PDEMESH_FUZZ_CHECK(run.error().kind != ErrorKind::internal);
     return 0;
