@@ -178,7 +178,8 @@ Status check_claimed_counts(Bytes bytes, const ReadLimits& limits) {
     return too_large("too_many_faces", "the Draco mesh has more triangles than the configured limit");
   }
   if (std::max(faces, points) > kMaxCountPerByte * bytes.size()) {
-    return invalid("draco_decode_failed", "the Draco header claims " + std::to_string(std::max(faces, points)) +
+    return invalid("draco_decode_failed", "the Draco header claims " +
+                                              std::to_string(std::max(faces, points)) +
                                               " faces or points in " + std::to_string(bytes.size()) +
                                               " bytes, more than any mesh compresses to");
   }

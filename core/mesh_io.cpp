@@ -4,8 +4,8 @@
 //
 // Error codes (stable): empty_input, unknown_format, gzip_unsupported, input_too_large,
 // file_not_found, file_unreadable, too_many_vertices, too_many_faces, decoded_too_large,
-// non_finite_position, position_out_of_range, index_out_of_range, no_triangles, obj_parse_error, off_bad_header,
-// off_truncated, off_parse_error, off_unsupported_variant, ply_bad_header, ply_truncated,
+// non_finite_position, position_out_of_range, index_out_of_range, no_triangles, obj_parse_error,
+// off_bad_header, off_truncated, off_parse_error, off_unsupported_variant, ply_bad_header, ply_truncated,
 // ply_parse_error, stl_truncated, stl_parse_error, glb_bad_magic, glb_bad_version,
 // glb_chunk_length, glb_truncated, glb_no_json, gltf_json_too_deep, gltf_json_invalid, gltf_bad_version,
 // gltf_bad_structure, gltf_bad_reference, gltf_unsupported_extension, accessor_out_of_range,

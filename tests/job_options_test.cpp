@@ -138,7 +138,8 @@ TEST(JobOptions, QueryParsingRefusesWhatCoreWouldRefuse) {
 // "?%90=1") was echoed into the message, and the problem+json writer threw on it (a 500 instead of
 // the 400). The echo is printable ASCII now, cut at 64 bytes.
 TEST(JobOptions, UnknownNamesAreEchoedAsPrintableAscii) {
-  for (const std::string& name : {std::string("\x90"), std::string("com\x90\xffsion"), std::string(200, '\xc3')}) {
+  for (const std::string& name :
+       {std::string("\x90"), std::string("com\x90\xffsion"), std::string(200, '\xc3')}) {
     Result<JobOptions> r = parse_job_options({{name, "1"}});
     ASSERT_FALSE(r.ok());
     EXPECT_EQ(r.error().code, "unknown_parameter");

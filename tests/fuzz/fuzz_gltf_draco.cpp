@@ -17,15 +17,15 @@ void put32(std::vector<std::uint8_t>& out, std::uint32_t v) {
 
 std::vector<std::uint8_t> wrap(const std::uint8_t* data, std::size_t size, const char* draco_attributes) {
   const std::string n = std::to_string(size);
-  std::string doc = std::string(R"({"asset":{"version":"2.0"},"scene":0,"scenes":[{"nodes":[0]}],)") +
-                    R"("nodes":[{"mesh":0}],"meshes":[{"primitives":[{"attributes":{"POSITION":0},)" +
-                    R"("mode":4,"material":0,"extensions":{"KHR_draco_mesh_compression":{"bufferView":0,)" +
-                    R"("attributes":)" + draco_attributes + "}}}]}]," +
-                    R"("materials":[{"pbrMetallicRoughness":{"baseColorFactor":[1,1,1,1]}}],)" +
-                    R"("accessors":[{"componentType":5126,"count":3,"type":"VEC3","min":[0,0,0],"max":[1,1,1]}],)" +
-                    R"("bufferViews":[{"buffer":0,"byteLength":)" + n + "}]," + R"("buffers":[{"byteLength":)" +
-                    n + "}]," +
-                    R"("extensionsUsed":["KHR_draco_mesh_compression"],"extensionsRequired":["KHR_draco_mesh_compression"]})";
+  std::string doc =
+      std::string(R"({"asset":{"version":"2.0"},"scene":0,"scenes":[{"nodes":[0]}],)") +
+      R"("nodes":[{"mesh":0}],"meshes":[{"primitives":[{"attributes":{"POSITION":0},)" +
+      R"("mode":4,"material":0,"extensions":{"KHR_draco_mesh_compression":{"bufferView":0,)" +
+      R"("attributes":)" + draco_attributes + "}}}]}]," +
+      R"("materials":[{"pbrMetallicRoughness":{"baseColorFactor":[1,1,1,1]}}],)" +
+      R"("accessors":[{"componentType":5126,"count":3,"type":"VEC3","min":[0,0,0],"max":[1,1,1]}],)" +
+      R"("bufferViews":[{"buffer":0,"byteLength":)" + n + "}]," + R"("buffers":[{"byteLength":)" + n + "}]," +
+      R"("extensionsUsed":["KHR_draco_mesh_compression"],"extensionsRequired":["KHR_draco_mesh_compression"]})";
   while (doc.size() % 4) doc.push_back(' ');
   const std::size_t bin = (size + 3) / 4 * 4;
   std::vector<std::uint8_t> out;
@@ -47,8 +47,9 @@ std::vector<std::uint8_t> wrap(const std::uint8_t* data, std::size_t size, const
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   if (size == 0) return 0;  // a bufferView may not be empty
-  for (const char* ids : {R"({"POSITION":0,"NORMAL":1,"TEXCOORD_0":2,"COLOR_0":3,"TANGENT":4,"TEXCOORD_1":5})",
-                          R"({"POSITION":1,"NORMAL":0,"TEXCOORD_0":2,"COLOR_0":3})"}) {
+  for (const char* ids :
+       {R"({"POSITION":0,"NORMAL":1,"TEXCOORD_0":2,"COLOR_0":3,"TANGENT":4,"TEXCOORD_1":5})",
+        R"({"POSITION":1,"NORMAL":0,"TEXCOORD_0":2,"COLOR_0":3})"}) {
     const std::vector<std::uint8_t> glb = wrap(data, size, ids);
     pdemesh::fuzz::read_as(pdemesh::MeshFormat::glb, glb.data(), glb.size());
   }

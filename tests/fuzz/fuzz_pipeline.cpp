@@ -51,7 +51,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     PDEMESH_FUZZ_CHECK(run.error().kind != ErrorKind::internal);
     return 0;
   }
-  PDEMESH_FUZZ_CHECK(!run->levels.empty() && run->levels.size() <= static_cast<std::size_t>(options.levels) + 1);
+  PDEMESH_FUZZ_CHECK(!run->levels.empty() &&
+                     run->levels.size() <= static_cast<std::size_t>(options.levels) + 1);
   for (const LevelArtifact& level : run->levels) PDEMESH_FUZZ_CHECK(!level.bytes.empty() && level.faces > 0);
   return 0;
 }

@@ -5,9 +5,9 @@
 // here, where the input that broke it is known.
 #pragma once
 
+#include <cmath>
 #include <cstdint>
 #include <cstdio>
-#include <cmath>
 #include <cstdlib>
 #include <span>
 #include <string>
@@ -23,8 +23,7 @@ namespace pdemesh::fuzz {
 
 }  // namespace pdemesh::fuzz
 
-#define PDEMESH_FUZZ_CHECK(cond) \
-  ((cond) ? (void)0 : ::pdemesh::fuzz::fail(#cond, __FILE__, __LINE__))
+#define PDEMESH_FUZZ_CHECK(cond) ((cond) ? (void)0 : ::pdemesh::fuzz::fail(#cond, __FILE__, __LINE__))
 
 namespace pdemesh::fuzz {
 
@@ -66,7 +65,8 @@ inline void check_read(const ReadResult& r, const ReadLimits& limits) {
   for (const Triangle& f : m.faces) {
     for (VertexId v : f) PDEMESH_FUZZ_CHECK(v < nv);
   }
-  for (const Vec3& p : m.positions) PDEMESH_FUZZ_CHECK(std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z));
+  for (const Vec3& p : m.positions)
+    PDEMESH_FUZZ_CHECK(std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z));
   PDEMESH_FUZZ_CHECK(empty_or(m.normals, nv));
 
   const Appearance& a = r.appearance;
@@ -79,8 +79,9 @@ inline void check_read(const ReadResult& r, const ReadLimits& limits) {
   for (const Image& im : a.images) {
     if (im.empty()) continue;
     PDEMESH_FUZZ_CHECK(im.channels >= 1 && im.channels <= 4);
-    PDEMESH_FUZZ_CHECK(im.pixels.size() == static_cast<std::size_t>(im.width) * static_cast<std::size_t>(im.height) *
-                                              static_cast<std::size_t>(im.channels));
+    PDEMESH_FUZZ_CHECK(im.pixels.size() == static_cast<std::size_t>(im.width) *
+                                               static_cast<std::size_t>(im.height) *
+                                               static_cast<std::size_t>(im.channels));
     pixels += im.pixels.size();
   }
   PDEMESH_FUZZ_CHECK(pixels <= limits.max_image_bytes);
