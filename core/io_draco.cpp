@@ -35,11 +35,32 @@ double integer_scale(const draco::PointAttribute& a) {
   }
 }
 
+// Draco converts a DT_BOOL attribute by loading its bytes as C++ bool, undefined for any byte but
+// 0 and 1 (fuzz_drc: a NORMAL stored as bool with a byte 95); no glTF or mesh attribute is
+// boolean, so such an attribute is not read at all.
+bool numeric(const draco::PointAttribute& a) {
+  switch (a.data_type()) {
+    case draco::DT_INT8:
+    case draco::DT_UINT8:
+    case draco::DT_INT16:
+    case draco::DT_UINT16:
+    case draco::DT_INT32:
+    case draco::DT_UINT32:
+    case draco::DT_INT64:
+    case draco::DT_UINT64:
+    case draco::DT_FLOAT32:
+    case draco::DT_FLOAT64: return true;
+    default: return false;
+  }
+}
+
 // Reads `components` floats per point into `out` (returns false, leaving `out` empty, when the
 // attribute cannot be read for every point or holds non-finite values).
 bool read_points(const draco::Mesh& dm, const draco::PointAttribute& a, int components, bool unit_scale,
                  std::vector<std::array<float, 4>>& out) {
   const std::uint32_t points = dm.num_points();
+  out.clear();
+  if (!numeric(a)) return false;
   out.assign(points, {0, 0, 0, 1});
   const double scale = unit_scale ? integer_scale(a) : 1;
   for (std::uint32_t i = 0; i < points; ++i) {
@@ -208,7 +229,7 @@ Result<DracoMesh> decode_draco(Bytes bytes, const DracoAttributeIds& ids, bool b
   const draco::PointAttribute* position =
       ids.position >= 0 ? dm.GetAttributeByUniqueId(static_cast<std::uint32_t>(ids.position))
                         : dm.GetNamedAttribute(draco::GeometryAttribute::POSITION);
-  if (!position || position->num_components() < 3) {
+  if (!position || position->num_components() < 3 || !numeric(*position)) {
     return invalid("draco_missing_position", "the Draco mesh has no usable 3-component position attribute");
   }
   const std::uint64_t points = dm.num_points();

@@ -660,6 +660,28 @@ TEST(ReadDrc, HeaderClaimsAreCheckedBeforeDecoding) {
   EXPECT_EQ(read(with_metadata, small).error().code, "too_many_faces");  // only this check says so
 }
 
+// fuzz_drc: Draco converts a DT_BOOL attribute by loading its bytes as C++ bool, undefined for a
+// byte other than 0 or 1 (UBSan: "load of value 95"). This version 1.1 file (minimized) has such a
+// normal attribute; it is not read now (a warning), whatever its bytes.
+TEST(ReadDrc, BooleanAttributesAreNotConverted) {
+  const std::string hex =
+      "445241434f0101010100000000000000080000000c000000020b000000000000002a00000003000000000000005f4b15"
+      "0100000000000000015506000000f3d4537e51505506000000f3d453006e50000000000000000003ff00000101010100"
+      "000000090300000002010000000309028000000201000000010b030000090001010000000060800002acfe0000000080"
+      "3f0e0101020300000055250108ad120600000000000000cceeb256064500000000ff3f0000010100ffff5f60000056de"
+      "1155110c00000000000000580630000000a0840000000000000000000000000000000000000000000000000000ffffff"
+      "2b2a3a3b2d2a182d3a2a2c3a2d2c3c3f402f413e302f20563f2f3000fe03ff030000ff011100";
+  Bytes drc;
+  for (std::size_t i = 0; i + 1 < hex.size(); i += 2)
+    drc.push_back(static_cast<std::uint8_t>(std::stoi(hex.substr(i, 2), nullptr, 16)));
+  ASSERT_EQ(drc.size(), 278u);
+  const auto r = read(drc);
+  ASSERT_TRUE(r) << r.error().code;
+  EXPECT_TRUE(r->appearance.attributes.normals.empty());
+  ASSERT_EQ(r->appearance.warnings.size(), 1u);
+  EXPECT_EQ(r->appearance.warnings[0], "Draco NORMAL: attribute cannot be read [draco_bad_attribute]");
+}
+
 // fuzz_ply: an element with no properties takes no bytes, so its count was never checked against
 // the body, and "element x 888888888888888" alone looped 8.9e14 times doing nothing.
 TEST(ReadPly, ElementWithoutPropertiesIsSkippedWhateverItsCount) {
