@@ -11,6 +11,7 @@ APT_PACKAGES=(
   libeigen3-dev libgtest-dev libgmock-dev
   libcgal-dev            # exact-geodesic reference in tests and benchmarks only
   clang-format           # the code format (.clang-format), checked by the test suite (format_check)
+  clang libclang-rt-14-dev  # libFuzzer with ASan and UBSan for the fuzz targets (scripts/fuzz.sh)
   libspng-dev libturbojpeg0-dev  # PNG and JPEG textures, decoded from memory with header-checked limits
   libhiredis-dev         # the server's cluster mode (--redis): job state, queue and events in Redis
   redis-server           # the cluster tests start their own (tests/server_redis_test.cpp); skipped without

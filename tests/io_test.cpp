@@ -507,6 +507,9 @@ std::vector<BadInput> malformed_corpus() {
                }),
                "gltf_bad_data_uri"});
   c.push_back({"OBJ NaN", bytes_of("v nan 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n"), "non_finite_position"});
+  // fuzz_pipeline: finite as a double, but beyond what float32 outputs and Draco's bounding box hold.
+  c.push_back({"OBJ coordinate past 1e38", bytes_of("v 11e38 0 0\nv -1 0 0\nv 0 1 0\nf 1 2 3\n"),
+               "position_out_of_range"});
   c.push_back(
       {"OBJ index past vertices", bytes_of("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n"), "index_out_of_range"});
   c.push_back({"OBJ two-corner face", bytes_of("v 0 0 0\nv 1 0 0\nf 1 2\n"), "obj_parse_error"});
@@ -605,6 +608,90 @@ TEST(MalformedInput, TruncationsOfAValidGlbNeverCrash) {
       EXPECT_FALSE(read(cut)) << "a GLB cut at " << n << " bytes was accepted";
     }
   }
+}
+
+// fuzz_drc / fuzz_gltf_draco: Draco sized its corner table by the face count in the header before
+// reading any data, so 40 bytes (a version 1.1 Edgebreaker header claiming 1.18 billion faces and
+// vertices) made it allocate 4.7 GB. The claims are checked before Draco runs: against the limits,
+// and against what the bytes can hold (64 faces or points per byte; real files carry <= 0.8).
+TEST(ReadDrc, HeaderClaimsAreCheckedBeforeDecoding) {
+  auto header = [](int major, int minor, int method) {
+    Bytes b = bytes_of("DRACO");
+    for (int v : {major, minor, 1, method, 0, 0}) b.push_back(static_cast<std::uint8_t>(v));
+    return b;
+  };
+  Bytes found = header(1, 1, 1);  // the fuzzer's input, cut after the symbol counts
+  found.push_back(0);             // standard traversal
+  put32(found, 0);                // new vertices (before 2.2)
+  put32(found, 0x46460008);       // encoded vertices
+  put32(found, 0x46464646);       // faces
+  found.insert(found.end(), 18, 0x46);
+  EXPECT_EQ(read(found).error().code, "too_many_vertices");
+
+  auto varint = [](Bytes& b, std::uint32_t v) {
+    for (; v >= 0x80; v >>= 7) b.push_back(static_cast<std::uint8_t>(v | 0x80));
+    b.push_back(static_cast<std::uint8_t>(v));
+  };
+  Bytes dense = header(2, 2, 1);  // under the limits, but 10 million faces in 40 bytes
+  dense.push_back(0);
+  varint(dense, 5'000'000);
+  varint(dense, 10'000'000);
+  dense.insert(dense.end(), 24, 0);
+  EXPECT_EQ(read(dense).error().code, "draco_decode_failed");
+  ReadOptions small;
+  small.limits.max_faces = 1000;
+  EXPECT_EQ(read(dense, small).error().code, "too_many_faces");
+
+  // Sequential connectivity, and a header with metadata (skipped the way Draco reads it).
+  Bytes sequential = header(2, 2, 0);
+  varint(sequential, 1'000);
+  varint(sequential, 30'000'000);
+  sequential.insert(sequential.end(), 24, 0);
+  EXPECT_EQ(read(sequential).error().code, "too_many_vertices");
+  Bytes with_metadata = header(2, 2, 1);
+  with_metadata[10] = 0x80;  // flags: metadata
+  // One attribute block (id 7, entry "id" = 42), then the geometry's block with one sub-metadata "sub".
+  for (int v : {1, 7, 1, 2, 0x69, 0x64, 1, 42, 0, 0, 1, 3, 0x73, 0x75, 0x62, 0, 0})
+    with_metadata.push_back(static_cast<std::uint8_t>(v));
+  with_metadata.push_back(0);
+  varint(with_metadata, 5'000'000);
+  varint(with_metadata, 10'000'000);
+  with_metadata.insert(with_metadata.end(), 24, 0);
+  EXPECT_EQ(read(with_metadata, small).error().code, "too_many_faces");  // only this check says so
+}
+
+// fuzz_drc: Draco converts a DT_BOOL attribute by loading its bytes as C++ bool, undefined for a
+// byte other than 0 or 1 (UBSan: "load of value 95"). This version 1.1 file (minimized) has such a
+// normal attribute; it is not read now (a warning), whatever its bytes.
+TEST(ReadDrc, BooleanAttributesAreNotConverted) {
+  const std::string hex =
+      "445241434f0101010100000000000000080000000c000000020b000000000000002a00000003000000000000005f4b15"
+      "0100000000000000015506000000f3d4537e51505506000000f3d453006e50000000000000000003ff00000101010100"
+      "000000090300000002010000000309028000000201000000010b030000090001010000000060800002acfe0000000080"
+      "3f0e0101020300000055250108ad120600000000000000cceeb256064500000000ff3f0000010100ffff5f60000056de"
+      "1155110c00000000000000580630000000a0840000000000000000000000000000000000000000000000000000ffffff"
+      "2b2a3a3b2d2a182d3a2a2c3a2d2c3c3f402f413e302f20563f2f3000fe03ff030000ff011100";
+  Bytes drc;
+  for (std::size_t i = 0; i + 1 < hex.size(); i += 2)
+    drc.push_back(static_cast<std::uint8_t>(std::stoi(hex.substr(i, 2), nullptr, 16)));
+  ASSERT_EQ(drc.size(), 278u);
+  const auto r = read(drc);
+  ASSERT_TRUE(r) << r.error().code;
+  EXPECT_TRUE(r->appearance.attributes.normals.empty());
+  ASSERT_EQ(r->appearance.warnings.size(), 1u);
+  EXPECT_EQ(r->appearance.warnings[0], "Draco NORMAL: attribute cannot be read [draco_bad_attribute]");
+}
+
+// fuzz_ply: an element with no properties takes no bytes, so its count was never checked against
+// the body, and "element x 888888888888888" alone looped 8.9e14 times doing nothing.
+TEST(ReadPly, ElementWithoutPropertiesIsSkippedWhateverItsCount) {
+  const std::string ply =
+      "ply\nformat ascii 1.0\nelement junk 888888888888888\nelement vertex 3\nproperty float x\n"
+      "property float y\nproperty float z\nelement face 1\nproperty list uchar int vertex_indices\n"
+      "end_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n";
+  const auto r = read(bytes_of(ply));
+  ASSERT_TRUE(r) << r.error().code;
+  EXPECT_EQ(r->mesh.faces.size(), 1u);
 }
 
 // ---- write -> read ---------------------------------------------------------------------------------
