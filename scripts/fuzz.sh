@@ -84,9 +84,12 @@ build() {
   cmake --build "$BUILD_DIR" -j "$JOBS" --target fuzz
 }
 
-# run_target TARGET SECONDS CORPUS_DIR: one libFuzzer run; prints one summary line; 0 = no finding.
+# run_target TARGET SECONDS CORPUS_DIR [SEED]: one libFuzzer run; prints one summary line; 0 = no
+# finding. A fixed SEED makes the run replay the same mutations (the test command's quick runs: a
+# failure there is reproducible, and the stage does not turn red at random on a known, unguardable
+# library bug; see docs/decisions/fuzzing.md).
 run_target() {
-  local t=$1 secs=$2 corpus=$3
+  local t=$1 secs=$2 corpus=$3 seed=${4:-}
   local bin="$BUILD_DIR/tests/fuzz/fuzz_$t" log="$BUILD_DIR/logs/$t.log"
   local seeds="$BUILD_DIR/seeds/$t" artifacts="$BUILD_DIR/artifacts/$t/"
   rm -rf "$seeds"
@@ -102,6 +105,7 @@ run_target() {
   local d
   d=$(dict "$t")
   [ -n "$d" ] && args+=(-dict="$d")
+  [ -n "$seed" ] && args+=(-seed="$seed")
   local rc=0
   ASAN_OPTIONS="${ASAN_OPTIONS:-detect_leaks=1:allocator_may_return_null=0}" \
     UBSAN_OPTIONS="${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1}" \
@@ -135,7 +139,7 @@ case "${1:-}" in
       while [ "$(jobs -rp | wc -l)" -ge "$JOBS" ]; do wait -n || true; done
       (
         rc=0
-        run_target "$t" "$QUICK_SECONDS" "$BUILD_DIR/corpus-quick/$t" || rc=$?
+        run_target "$t" "$QUICK_SECONDS" "$BUILD_DIR/corpus-quick/$t" "${PDEMESH_FUZZ_SEED:-1}" || rc=$?
         echo $rc >"$BUILD_DIR/logs/$t.rc"
       ) &
     done
