@@ -149,13 +149,16 @@ TEST(JobOptions, QueryParsingRefusesWhatCoreWouldRefuse) {
 // "?%90=1") was echoed into the message, and the problem+json writer threw on it (a 500 instead of
 // the 400). The echo is printable ASCII now, cut at 64 bytes.
 TEST(JobOptions, UnknownNamesAreEchoedAsPrintableAscii) {
+  // The message also lists the known names, so its length is measured against a one-byte name's.
+  Result<JobOptions> one = parse_job_options({{"x", "1"}});
+  ASSERT_FALSE(one.ok());
   for (const std::string& name :
        {std::string("\x90"), std::string("com\x90\xffsion"), std::string(200, '\xc3')}) {
     Result<JobOptions> r = parse_job_options({{name, "1"}});
     ASSERT_FALSE(r.ok());
     EXPECT_EQ(r.error().code, "unknown_parameter");
     for (char c : r.error().message) EXPECT_TRUE(c >= 0x20 && c < 0x7F) << r.error().message;
-    EXPECT_LT(r.error().message.size(), 200u);
+    EXPECT_LE(r.error().message.size(), one.error().message.size() + 64 + 3) << r.error().message;  // "..."
     EXPECT_NO_THROW(problem_json(problem_from_error(r.error())));
   }
 }
