@@ -145,9 +145,9 @@ bool skip_metadata_block(HeaderReader& in) {
     std::uint32_t len = 0;
     return in.u8(len) && in.skip(len);
   };
-  std::uint64_t todo = 1;
-  for (bool root = true; todo > 0; root = false) {
-    --todo;
+  std::uint64_t blocks_left = 1;  // the root; each block read adds its sub-metadata count
+  for (bool root = true; blocks_left > 0; root = false) {
+    --blocks_left;
     std::uint32_t entries = 0, subs = 0;
     if ((!root && !name()) || !in.varint(entries)) return false;
     for (std::uint32_t e = 0; e < entries; ++e) {
@@ -155,7 +155,7 @@ bool skip_metadata_block(HeaderReader& in) {
       if (!name() || !in.varint(size) || size == 0 || !in.skip(size)) return false;
     }
     if (!in.varint(subs)) return false;
-    todo += subs;  // each costs at least 3 bytes, so running out of bytes ends the loop
+    blocks_left += subs;  // each costs at least 3 bytes, so running out of bytes ends the loop
   }
   return true;
 }

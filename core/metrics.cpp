@@ -18,6 +18,7 @@
 #include <thread>
 #include <vector>
 
+#include "core/box3.h"
 #include "core/huge_pages.h"
 
 namespace pdemesh {
@@ -28,31 +29,7 @@ namespace {
 // leaves than usual pay: 8 was ~20 % faster than 4 and ~7 % faster than 16 (bench_metrics).
 constexpr std::uint32_t kLeafSize = 8;
 
-struct Box {
-  Vec3 lo{std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity(),
-          std::numeric_limits<double>::infinity()};
-  Vec3 hi{-std::numeric_limits<double>::infinity(), -std::numeric_limits<double>::infinity(),
-          -std::numeric_limits<double>::infinity()};
-  void add(const Vec3& p) {
-    for (int k = 0; k < 3; ++k) {
-      lo[k] = std::min(lo[k], p[k]);
-      hi[k] = std::max(hi[k], p[k]);
-    }
-  }
-  void add(const Box& b) {
-    add(b.lo);
-    add(b.hi);
-  }
-  double squared_distance(const Vec3& p) const {
-    double d2 = 0;
-    for (int k = 0; k < 3; ++k) {
-      const double below = lo[k] - p[k], above = p[k] - hi[k];
-      const double d = below > 0 ? below : (above > 0 ? above : 0.0);
-      d2 += d * d;
-    }
-    return d2;
-  }
-};
+using Box = Box3;
 
 // 48 bytes: the plane (the lower bound most leaf triangles stop at) in place, the corners by
 // index. Storing the corners too (112 bytes) cost the dragon's 3.7M-face level 400 MB of fresh

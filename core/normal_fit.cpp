@@ -6,6 +6,7 @@
 #include <limits>
 #include <numeric>
 
+#include "core/box3.h"
 #include "core/parallel.h"
 #include "core/stream_refine.h"
 
@@ -16,22 +17,7 @@ namespace {
 constexpr int kLeafFaces = 4;
 constexpr int kFoldSweeps = 4;
 
-struct Box {
-  Vec3 lo{std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity(),
-          std::numeric_limits<double>::infinity()};
-  Vec3 hi{-std::numeric_limits<double>::infinity(), -std::numeric_limits<double>::infinity(),
-          -std::numeric_limits<double>::infinity()};
-  void add(const Vec3& p) {
-    for (int c = 0; c < 3; ++c) {
-      lo[c] = std::min(lo[c], p[c]);
-      hi[c] = std::max(hi[c], p[c]);
-    }
-  }
-  void add(const Box& b) {
-    add(b.lo);
-    add(b.hi);
-  }
-};
+using Box = Box3;
 
 // A bounding-volume hierarchy over the original's faces for segment queries (median splits).
 class SegmentCaster {
