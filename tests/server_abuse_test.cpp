@@ -25,69 +25,37 @@
 #include <thread>
 #include <vector>
 
+#include "tests/server_support.h"
 #include "tests/test_support.h"
 
 namespace {
 
 namespace fs = std::filesystem;
 using nlohmann::json;
+using pdemesh::test::make_temp_dir;
+using pdemesh::test::now_s;
+using pdemesh::test::read_bytes;
+using pdemesh::test::ServerProcess;
 
 constexpr std::uint64_t kBodyBudget = 64 * 1024;
 
-double now_s() {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
-}
-
-std::string read_bytes(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::ostringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-
-// The server binary as a child process: ephemeral port, its own data folder.
+// The server binary as a child process: ephemeral port, its own temporary folder, no test hooks.
 class Server {
  public:
-  explicit Server(std::vector<std::string> extra) {
-    std::string tmpl = (fs::temp_directory_path() / "pdemesh-abuse-XXXXXX").string();
-    if (::mkdtemp(tmpl.data())) dir_ = tmpl;
-    log_ = (dir_ / "log").string();
-    std::vector<std::string> args = {pdemesh::test::binary_dir() + "/pdemesh-server", "--listen",
-                                     "127.0.0.1:0", "--data", (dir_ / "data").string()};
-    args.insert(args.end(), extra.begin(), extra.end());
-    std::vector<char*> argv;
-    for (auto& a : args) argv.push_back(a.data());
-    argv.push_back(nullptr);
-    pid_ = ::fork();
-    if (pid_ == 0) {
-      const int fd = ::open(log_.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-      if (fd >= 0) ::dup2(fd, 2);
-      ::execv(argv[0], argv.data());
-      ::_exit(127);
-    }
-    const std::string marker = "pdemesh-server listening on http://127.0.0.1:";
-    for (const double deadline = now_s() + 15; now_s() < deadline && port_ == 0;) {
-      const std::string text = read_bytes(log_);
-      const auto at = text.find(marker);
-      if (at != std::string::npos && text.find('\n', at) != std::string::npos)
-        port_ = std::atoi(text.c_str() + at + marker.size());
-      else
-        std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    }
+  explicit Server(std::vector<std::string> extra)
+      : dir_(make_temp_dir("abuse")), process_(dir_ / "data", dir_, std::move(extra), /*test_hooks=*/false) {
+    process_.start();
   }
   ~Server() {
-    if (pid_ > 0) {
-      ::kill(pid_, SIGTERM);
-      ::waitpid(pid_, nullptr, 0);
-    }
+    process_.stop();
     std::error_code ec;
     fs::remove_all(dir_, ec);
   }
-  int port() const { return port_; }
-  bool alive() const { return pid_ > 0 && ::waitpid(pid_, nullptr, WNOHANG) == 0; }
-  std::string log() const { return read_bytes(log_); }
+  int port() const { return process_.port(); }
+  bool alive() const { return process_.alive(); }
+  std::string log() const { return process_.log(); }
   httplib::Client client() const {
-    httplib::Client c("127.0.0.1", port_);
+    httplib::Client c("127.0.0.1", process_.port());
     c.set_read_timeout(30, 0);
     c.set_write_timeout(30, 0);
     return c;
@@ -95,9 +63,7 @@ class Server {
 
  private:
   fs::path dir_;
-  std::string log_;
-  pid_t pid_ = -1;
-  int port_ = 0;
+  ServerProcess process_;
 };
 
 // What one raw exchange did: the server's bytes, how much of the request had been sent when the

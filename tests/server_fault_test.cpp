@@ -29,12 +29,17 @@
 #include <vector>
 
 #include "core/mesh_io.h"
+#include "tests/server_support.h"
 #include "tests/test_support.h"
 
 namespace {
 
 namespace fs = std::filesystem;
 using nlohmann::json;
+using pdemesh::test::make_temp_dir;
+using pdemesh::test::now_s;
+using pdemesh::test::read_bytes;
+using pdemesh::test::ServerProcess;
 
 // Under AddressSanitizer the worker has no address-space limit (its shadow memory needs terabytes),
 // the sanitizer catches SIGSEGV itself (exit 1), and everything runs several times slower.
@@ -43,109 +48,6 @@ constexpr bool kSanitizer = true;
 #else
 constexpr bool kSanitizer = false;
 #endif
-
-double now_s() {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
-}
-
-std::string read_bytes(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::ostringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-
-fs::path make_temp_dir(const std::string& tag) {
-  std::string tmpl = (fs::temp_directory_path() / ("pdemesh-" + tag + "-XXXXXX")).string();
-  char* made = ::mkdtemp(tmpl.data());
-  return made ? fs::path(made) : fs::path();
-}
-
-// The server binary as a child process on an ephemeral port; start() again after kill9() reuses
-// the same data folder.
-class Server {
- public:
-  Server(fs::path data, fs::path log_dir, std::vector<std::string> extra)
-      : data_(std::move(data)), log_dir_(std::move(log_dir)), extra_(std::move(extra)) {}
-  ~Server() { stop(); }
-
-  bool start() {
-    log_ = (log_dir_ / ("server.log." + std::to_string(++starts_))).string();
-    std::vector<std::string> args = {pdemesh::test::binary_dir() + "/pdemesh-server",
-                                     "--listen",
-                                     "127.0.0.1:0",
-                                     "--data",
-                                     data_.string(),
-                                     "--enable-test-hooks"};
-    args.insert(args.end(), extra_.begin(), extra_.end());
-    std::vector<char*> argv;
-    for (auto& a : args) argv.push_back(a.data());
-    argv.push_back(nullptr);
-    pid_ = ::fork();
-    if (pid_ == 0) {
-      const int fd = ::open(log_.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-      if (fd >= 0) ::dup2(fd, 2);
-      ::execv(argv[0], argv.data());
-      ::_exit(127);
-    }
-    const std::string marker = "pdemesh-server listening on http://127.0.0.1:";
-    for (const double deadline = now_s() + 15; now_s() < deadline;) {
-      const std::string text = read_bytes(log_);
-      const auto at = text.find(marker);
-      if (at != std::string::npos && text.find('\n', at) != std::string::npos) {
-        port_ = std::atoi(text.c_str() + at + marker.size());
-        return port_ > 0;
-      }
-      if (::waitpid(pid_, nullptr, WNOHANG) == pid_) {
-        pid_ = -1;
-        return false;
-      }
-      std::this_thread::sleep_for(std::chrono::milliseconds(10));
-    }
-    return false;
-  }
-
-  void kill9() {
-    if (pid_ <= 0) return;
-    ::kill(pid_, SIGKILL);
-    ::waitpid(pid_, nullptr, 0);
-    pid_ = -1;
-  }
-
-  void stop() {
-    if (pid_ <= 0) return;
-    ::kill(pid_, SIGTERM);
-    for (int i = 0; i < 400; ++i) {
-      if (::waitpid(pid_, nullptr, WNOHANG) == pid_) {
-        pid_ = -1;
-        return;
-      }
-      std::this_thread::sleep_for(std::chrono::milliseconds(25));
-    }
-    kill9();
-  }
-
-  bool alive() const { return pid_ > 0 && ::waitpid(pid_, nullptr, WNOHANG) == 0; }
-  pid_t pid() const { return pid_; }
-  int port() const { return port_; }
-  std::string log() const { return read_bytes(log_); }
-  std::unique_ptr<httplib::Client> client(int timeout_s = 30) const {
-    auto c = std::make_unique<httplib::Client>("127.0.0.1", port_);
-    c->set_connection_timeout(5, 0);
-    c->set_read_timeout(timeout_s, 0);
-    c->set_write_timeout(timeout_s, 0);
-    return c;
-  }
-
- private:
-  fs::path data_;
-  fs::path log_dir_;
-  std::vector<std::string> extra_;
-  std::string log_;
-  int starts_ = 0;
-  pid_t pid_ = -1;
-  int port_ = 0;
-};
 
 struct Answer {
   int status = 0;  // 0: no answer (transport error)
@@ -295,7 +197,7 @@ class ServerFaultTest : public ::testing::Test {
 TEST_F(ServerFaultTest, FiftyKillNinesWithJobsInFlightLoseNothingAndServeNothingPartial) {
   constexpr int kCycles = 50;
   constexpr int kLevels = 2;
-  Server s(root_ / "data", root_, {"--workers", "2", "--queue-size", "64", "--max-attempts", "3"});
+  ServerProcess s(root_ / "data", root_, {"--workers", "2", "--queue-size", "64", "--max-attempts", "3"});
   const std::string torus = read_bytes(pdemesh::test::sample_model());
   ASSERT_FALSE(torus.empty());
   std::mt19937 rng(1717);
@@ -427,7 +329,7 @@ TEST_F(ServerFaultTest, FiftyKillNinesWithJobsInFlightLoseNothingAndServeNothing
 TEST_F(ServerFaultTest, WorkerSegfaultOutOfMemoryAndLoopFailTheJobWithAReasonWithinTheLimit) {
   if (kSanitizer) GTEST_SKIP() << "AddressSanitizer build: no memory limit and its own SIGSEGV handler";
   constexpr double kTimeout = 8;
-  Server s(root_ / "data", root_, {"--workers", "3", "--job-timeout", "8", "--job-memory", "256M"});
+  ServerProcess s(root_ / "data", root_, {"--workers", "3", "--job-timeout", "8", "--job-memory", "256M"});
   ASSERT_TRUE(s.start()) << s.log();
   auto c = s.client();
   const std::string torus = read_bytes(pdemesh::test::sample_model());
@@ -487,7 +389,7 @@ TEST_F(ServerFaultTest, FullDiskGives507AndFailedJobsAndTheServerRecoversWithout
     fs::path at;
     ~Unmount() { ::umount2(at.c_str(), MNT_DETACH); }
   } unmount{mnt};
-  Server s(mnt / "data", root_, {"--workers", "1"});
+  ServerProcess s(mnt / "data", root_, {"--workers", "1"});
   ASSERT_TRUE(s.start()) << s.log();
   auto c = s.client();
   const pid_t pid = s.pid();
@@ -567,7 +469,7 @@ int connect_raw(int port) {
 // grace) with 408 upload_too_slow, and an idle keep-alive connection is closed after 5 s: neither
 // holds the server's resources for longer.
 TEST_F(ServerFaultTest, SlowUploadIsCutByTheMinimumRateAndIdleKeepAliveIsClosed) {
-  Server s(root_ / "data", root_, {"--min-upload-rate", "2K"});
+  ServerProcess s(root_ / "data", root_, {"--min-upload-rate", "2K"});
   ASSERT_TRUE(s.start()) << s.log();
   const int port = s.port();
 

@@ -28,12 +28,21 @@
 #include <thread>
 #include <vector>
 
+#include "tests/server_support.h"
 #include "tests/test_support.h"
 
 namespace {
 
 namespace fs = std::filesystem;
 using nlohmann::json;
+using pdemesh::test::ChildProcess;
+using pdemesh::test::find_on_path;
+using pdemesh::test::free_port;
+using pdemesh::test::make_temp_dir;
+using pdemesh::test::now_s;
+using pdemesh::test::read_bytes;
+using pdemesh::test::ServerProcess;
+using pdemesh::test::sleep_s;
 
 // Bounds that only keep a broken cluster from hanging the suite (2 loaded cores); never asserted.
 constexpr double kJobDeadlineSeconds = 120;
@@ -41,121 +50,7 @@ constexpr double kStartDeadlineSeconds = 20;
 // Short, so that a killed worker's job is reclaimed quickly.
 const std::string kLease = "2";
 
-double now_s() {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
-}
-
-void sleep_s(double s) { std::this_thread::sleep_for(std::chrono::duration<double>(s)); }
-
-std::string read_bytes(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::ostringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-
-fs::path make_temp_dir(const std::string& tag) {
-  std::string tmpl = (fs::temp_directory_path() / ("pdemesh-" + tag + "-XXXXXX")).string();
-  char* made = ::mkdtemp(tmpl.data());
-  return made ? fs::path(made) : fs::path();
-}
-
-std::string find_redis_server() {
-  const char* path = std::getenv("PATH");
-  std::stringstream ss(path ? path : "/usr/bin:/usr/local/bin");
-  std::string dir;
-  while (std::getline(ss, dir, ':')) {
-    const fs::path p = fs::path(dir) / "redis-server";
-    if (!dir.empty() && ::access(p.c_str(), X_OK) == 0) return p.string();
-  }
-  return {};
-}
-
-// A loopback port nobody listens on now (the kernel's choice, released at once).
-int free_port() {
-  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in a{};
-  a.sin_family = AF_INET;
-  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  socklen_t len = sizeof a;
-  int port = 0;
-  if (::bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) == 0 &&
-      ::getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len) == 0)
-    port = ntohs(a.sin_port);
-  ::close(fd);
-  return port;
-}
-
-// A child process whose stderr goes to a log; started() waits for a line in the log.
-class Process {
- public:
-  Process(std::vector<std::string> args, std::string log_path)
-      : args_(std::move(args)), log_path_(std::move(log_path)) {}
-  ~Process() { kill9(); }
-
-  bool start(const std::string& marker) {
-    std::vector<char*> argv;
-    for (auto& a : args_) argv.push_back(a.data());
-    argv.push_back(nullptr);
-    const std::size_t before = read_bytes(log_path_).size();
-    pid_ = ::fork();
-    if (pid_ == 0) {
-      const int fd = ::open(log_path_.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
-      if (fd >= 0) {
-        ::dup2(fd, 2);
-        ::dup2(fd, 1);
-      }
-      ::execv(argv[0], argv.data());
-      ::_exit(127);
-    }
-    const double deadline = now_s() + kStartDeadlineSeconds;
-    while (now_s() < deadline) {
-      const std::string log = read_bytes(log_path_);
-      const auto at = log.find(marker, before);
-      if (at != std::string::npos && log.find('\n', at) != std::string::npos) {
-        found_ = log.substr(at + marker.size(), log.find('\n', at) - at - marker.size());
-        return true;
-      }
-      if (!alive()) return false;
-      sleep_s(0.02);
-    }
-    return false;
-  }
-  bool alive() {
-    if (pid_ <= 0) return false;
-    if (::waitpid(pid_, nullptr, WNOHANG) == 0) return true;
-    pid_ = -1;
-    return false;
-  }
-  void signal(int sig) {
-    if (pid_ > 0) ::kill(pid_, sig);
-  }
-  void kill9() {
-    if (pid_ <= 0) return;
-    ::kill(pid_, SIGKILL);
-    ::waitpid(pid_, nullptr, 0);
-    pid_ = -1;
-  }
-  void stop() {
-    if (pid_ <= 0) return;
-    ::kill(pid_, SIGTERM);
-    for (int i = 0; i < 400 && pid_ > 0; ++i) {
-      if (::waitpid(pid_, nullptr, WNOHANG) == pid_) pid_ = -1;
-      sleep_s(0.025);
-    }
-    kill9();
-  }
-  const std::string& found() const { return found_; }  // the rest of the marker's line
-  std::string log() const { return read_bytes(log_path_); }
-
- private:
-  std::vector<std::string> args_;
-  std::string log_path_;
-  pid_t pid_ = -1;
-  std::string found_;
-};
-
-std::string server_binary() { return pdemesh::test::binary_dir() + "/pdemesh-server"; }
+std::string server_binary() { return ServerProcess::binary(); }
 
 struct Upload {
   int status = 0;
@@ -254,7 +149,7 @@ std::vector<int> ready_levels(const std::string& sse, std::string* last_id = nul
 class ClusterTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    redis_binary_ = find_redis_server();
+    redis_binary_ = find_on_path("redis-server");
     if (redis_binary_.empty())
       GTEST_SKIP()
           << "redis-server is not installed (scripts/setup.sh installs it): skipping the cluster tests";
@@ -277,12 +172,12 @@ class ClusterTest : public ::testing::Test {
   // The deployment's durability settings (docs/decisions/scale_out.md): every write is in the
   // append-only file before Redis answers, so a 202 survives kill -9 of Redis itself.
   bool start_redis() {
-    redis_ = std::make_unique<Process>(
+    redis_ = std::make_unique<ChildProcess>(
         std::vector<std::string>{redis_binary_, "--port", std::to_string(redis_port_), "--bind", "127.0.0.1",
                                  "--dir", (root_ / "redis").string(), "--appendonly", "yes", "--appendfsync",
                                  "always", "--save", "", "--daemonize", "no", "--protected-mode", "no"},
         (root_ / "redis.log").string());
-    if (!redis_->start("Ready to accept connections")) return false;
+    if (!redis_->start("Ready to accept connections", kStartDeadlineSeconds)) return false;
     return true;
   }
 
@@ -310,15 +205,17 @@ class ClusterTest : public ::testing::Test {
   // An API node; its port.
   int start_api(std::vector<std::string> extra = {}) {
     const std::string log = (root_ / ("api" + std::to_string(nodes_.size()) + ".log")).string();
-    nodes_.push_back(std::make_unique<Process>(node_args("api", std::move(extra)), log));
-    const bool ok = nodes_.back()->start("pdemesh-server listening on http://127.0.0.1:");
+    nodes_.push_back(std::make_unique<ChildProcess>(node_args("api", std::move(extra)), log));
+    const bool ok =
+        nodes_.back()->start("pdemesh-server listening on http://127.0.0.1:", kStartDeadlineSeconds);
     EXPECT_TRUE(ok) << nodes_.back()->log();
     return ok ? std::atoi(nodes_.back()->found().c_str()) : 0;
   }
-  Process& start_worker(std::vector<std::string> extra = {"--workers", "1"}) {
+  ChildProcess& start_worker(std::vector<std::string> extra = {"--workers", "1"}) {
     const std::string log = (root_ / ("worker" + std::to_string(nodes_.size()) + ".log")).string();
-    nodes_.push_back(std::make_unique<Process>(node_args("worker", std::move(extra)), log));
-    EXPECT_TRUE(nodes_.back()->start("pdemesh-server worker ready")) << nodes_.back()->log();
+    nodes_.push_back(std::make_unique<ChildProcess>(node_args("worker", std::move(extra)), log));
+    EXPECT_TRUE(nodes_.back()->start("pdemesh-server worker ready", kStartDeadlineSeconds))
+        << nodes_.back()->log();
     return *nodes_.back();
   }
 
@@ -342,11 +239,11 @@ class ClusterTest : public ::testing::Test {
   }
 
   // The worker whose log says it started `id` (attempt `attempt`), or nullptr.
-  Process* worker_running(const std::string& id, int attempt = 1) {
+  ChildProcess* worker_running(const std::string& id, int attempt = 1) {
     const std::string needle =
         "\"job\":\"" + id +
         "\",\"event\":\"started\",\"status\":\"running\",\"attempts\":" + std::to_string(attempt);
-    for (Process* w : {worker_1_, worker_2_}) {
+    for (ChildProcess* w : {worker_1_, worker_2_}) {
       if (w && w->log().find(needle) != std::string::npos) return w;
     }
     return nullptr;
@@ -355,11 +252,11 @@ class ClusterTest : public ::testing::Test {
   std::string redis_binary_;
   fs::path root_;
   int redis_port_ = 0;
-  std::unique_ptr<Process> redis_;
-  std::vector<std::unique_ptr<Process>> nodes_;
+  std::unique_ptr<ChildProcess> redis_;
+  std::vector<std::unique_ptr<ChildProcess>> nodes_;
   int api_a_ = 0, api_b_ = 0;
-  Process* worker_1_ = nullptr;
-  Process* worker_2_ = nullptr;
+  ChildProcess* worker_1_ = nullptr;
+  ChildProcess* worker_2_ = nullptr;
 };
 
 TEST_F(ClusterTest, JobSubmittedToOneApiNodeIsFollowedOnTheOtherAndMatchesAnEmbeddedRun) {
@@ -398,9 +295,10 @@ TEST_F(ClusterTest, JobSubmittedToOneApiNodeIsFollowedOnTheOtherAndMatchesAnEmbe
   // Byte-identical to the single-process server on the same input and options.
   const fs::path solo_data = root_ / "solo";
   const std::string solo_log = (root_ / "solo.log").string();
-  Process solo({server_binary(), "--listen", "127.0.0.1:0", "--data", solo_data.string(), "--workers", "1"},
-               solo_log);
-  ASSERT_TRUE(solo.start("pdemesh-server listening on http://127.0.0.1:")) << solo.log();
+  ChildProcess solo(
+      {server_binary(), "--listen", "127.0.0.1:0", "--data", solo_data.string(), "--workers", "1"}, solo_log);
+  ASSERT_TRUE(solo.start("pdemesh-server listening on http://127.0.0.1:", kStartDeadlineSeconds))
+      << solo.log();
   auto s = client(std::atoi(solo.found().c_str()));
   const Upload su = post_model(*s, torus, "levels=2");
   ASSERT_EQ(su.status, 202);
@@ -431,7 +329,7 @@ TEST_F(ClusterTest, CancelOnOneApiNodeStopsTheRunOnAWorkerWithinASecond) {
   ASSERT_EQ(u.status, 202);
   const std::string id = job_id(u);
   ASSERT_EQ(wait_for(*b, id, {"running"}).value("status", ""), "running");
-  Process* w = nullptr;
+  ChildProcess* w = nullptr;
   for (int i = 0; i < 100 && !w; ++i, sleep_s(0.05)) w = worker_running(id);
   ASSERT_NE(w, nullptr);
   const double t0 = now_s();
@@ -518,14 +416,14 @@ TEST_F(ClusterTest, WorkerKilledMidJobFinishesOnTheOtherWorker) {
                               {{"X-Pdemesh-Test-Hook", "sleep=2500"}});
   ASSERT_EQ(u.status, 202);
   const std::string id = job_id(u);
-  Process* w = nullptr;
+  ChildProcess* w = nullptr;
   for (int i = 0; i < 400 && !w; ++i, sleep_s(0.05)) w = worker_running(id);
   ASSERT_NE(w, nullptr);
   w->kill9();  // its child follows it (PR_SET_PDEATHSIG); the entry stays pending in the group
   const json done = wait_terminal(*client(api_b_), id);
   ASSERT_EQ(done.value("status", ""), "succeeded") << done.dump();
   EXPECT_EQ(done.value("attempts", 0), 2);
-  Process* other = w == worker_1_ ? worker_2_ : worker_1_;
+  ChildProcess* other = w == worker_1_ ? worker_2_ : worker_1_;
   EXPECT_NE(other->log().find("\"event\":\"reclaimed\",\"job\":\"" + id + "\""), std::string::npos)
       << other->log();
   EXPECT_EQ(level_files(*a, id).size(), 3u);
@@ -538,7 +436,7 @@ TEST_F(ClusterTest, LateDuplicateOfAReclaimedJobNeverReplacesThePublishedResult)
                               {{"X-Pdemesh-Test-Hook", "sleep=4000"}});
   ASSERT_EQ(u.status, 202);
   const std::string id = job_id(u);
-  Process* w = nullptr;
+  ChildProcess* w = nullptr;
   for (int i = 0; i < 400 && !w; ++i, sleep_s(0.05)) w = worker_running(id);
   ASSERT_NE(w, nullptr);
   // Frozen (a long pause, a partition): its lease runs out and the other worker takes the job,

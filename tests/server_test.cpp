@@ -28,24 +28,21 @@
 
 #include "core/mesh_io.h"
 #include "proto/wire.h"
+#include "tests/server_support.h"
 #include "tests/test_support.h"
 
 namespace {
 
 namespace fs = std::filesystem;
 using nlohmann::json;
+using pdemesh::test::make_temp_dir;
+using pdemesh::test::now_s;
+using pdemesh::test::read_bytes;
+using pdemesh::test::ServerProcess;
 
 // Generous bounds for jobs on a loaded 2-core machine; tests never assert on time, these only
 // keep a broken server from hanging the suite.
 constexpr double kJobDeadlineSeconds = 120;
-constexpr double kStartDeadlineSeconds = 15;
-
-std::string read_bytes(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::ostringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
 
 std::string sha256_hex(const std::string& data) {
   unsigned char md[EVP_MAX_MD_SIZE];
@@ -60,124 +57,10 @@ std::string sha256_hex(const std::string& data) {
   return out;
 }
 
-fs::path make_temp_dir(const std::string& tag) {
-  std::string tmpl = (fs::temp_directory_path() / ("pdemesh-" + tag + "-XXXXXX")).string();
-  char* made = ::mkdtemp(tmpl.data());
-  return made ? fs::path(made) : fs::path();
-}
-
-double now_s() {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
-}
-
-// The server binary as a child process of the test.
-class ServerProcess {
- public:
-  ServerProcess(fs::path data_dir, std::vector<std::string> extra)
-      : data_dir_(std::move(data_dir)), extra_(std::move(extra)) {}
-  ~ServerProcess() { stop(); }
-
-  bool start() {
-    log_path_ = data_dir_.string() + ".log." + std::to_string(++starts_);
-    std::vector<std::string> args = {test_binary(), "--listen",         "127.0.0.1:0",
-                                     "--data",      data_dir_.string(), "--enable-test-hooks"};
-    args.insert(args.end(), extra_.begin(), extra_.end());
-    std::vector<char*> argv;
-    for (auto& a : args) argv.push_back(a.data());
-    argv.push_back(nullptr);
-    pid_ = ::fork();
-    if (pid_ == 0) {
-      const int fd = ::open(log_path_.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-      if (fd >= 0) ::dup2(fd, 2);
-      ::execv(argv[0], argv.data());
-      ::_exit(127);
-    }
-    const std::string marker = "pdemesh-server listening on http://127.0.0.1:";
-    const double deadline = now_s() + kStartDeadlineSeconds;
-    while (now_s() < deadline) {
-      const std::string log = read_bytes(log_path_);
-      const auto at = log.find(marker);
-      if (at != std::string::npos && log.find('\n', at) != std::string::npos) {
-        port_ = std::atoi(log.c_str() + at + marker.size());
-        return port_ > 0;
-      }
-      if (!alive()) return false;
-      std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    }
-    return false;
-  }
-
-  bool alive() {
-    if (pid_ <= 0) return false;
-    int status = 0;
-    if (::waitpid(pid_, &status, WNOHANG) == 0) return true;
-    pid_ = -1;
-    return false;
-  }
-
-  void kill9() {
-    if (pid_ <= 0) return;
-    ::kill(pid_, SIGKILL);
-    ::waitpid(pid_, nullptr, 0);
-    pid_ = -1;
-  }
-
-  void stop() {
-    if (pid_ <= 0) return;
-    ::kill(pid_, SIGTERM);
-    for (int i = 0; i < 200; ++i) {
-      if (::waitpid(pid_, nullptr, WNOHANG) == pid_) {
-        pid_ = -1;
-        return;
-      }
-      std::this_thread::sleep_for(std::chrono::milliseconds(25));
-    }
-    kill9();
-  }
-
-  // SIGTERM and wait up to `seconds`; the exit code, or -1 if it did not exit by itself in time.
-  int terminate(double seconds) {
-    if (pid_ <= 0) return -1;
-    ::kill(pid_, SIGTERM);
-    const double deadline = now_s() + seconds;
-    int status = 0;
-    while (now_s() < deadline) {
-      if (::waitpid(pid_, &status, WNOHANG) == pid_) {
-        pid_ = -1;
-        return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-      }
-      std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    }
-    kill9();
-    return -1;
-  }
-
-  pid_t pid() const { return pid_; }
-  int port() const { return port_; }
-  std::string url() const { return "http://127.0.0.1:" + std::to_string(port_); }
-  std::unique_ptr<httplib::Client> client() const {
-    auto c = std::make_unique<httplib::Client>("127.0.0.1", port_);
-    c->set_read_timeout(30, 0);
-    c->set_write_timeout(30, 0);
-    return c;
-  }
-  std::string log() const { return read_bytes(log_path_); }
-
-  static std::string test_binary() { return pdemesh::test::binary_dir() + "/pdemesh-server"; }
-
- private:
-  fs::path data_dir_;
-  std::vector<std::string> extra_;
-  std::string log_path_;
-  int starts_ = 0;
-  pid_t pid_ = -1;
-  int port_ = 0;
-};
-
 class ServerTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    if (!fs::exists(ServerProcess::test_binary())) GTEST_SKIP() << "pdemesh-server is not built";
+    if (!fs::exists(ServerProcess::binary())) GTEST_SKIP() << "pdemesh-server is not built";
     root_ = make_temp_dir("server-test");
     ASSERT_FALSE(root_.empty());
   }
@@ -189,7 +72,7 @@ class ServerTest : public ::testing::Test {
   }
 
   ServerProcess& start_server(std::vector<std::string> extra = {}, const std::string& data = "data") {
-    servers_.push_back(std::make_unique<ServerProcess>(root_ / data, std::move(extra)));
+    servers_.push_back(std::make_unique<ServerProcess>(root_ / data, root_, std::move(extra)));
     ServerProcess& s = *servers_.back();
     EXPECT_TRUE(s.start()) << s.log();
     return s;
