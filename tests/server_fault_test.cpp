@@ -36,10 +36,14 @@ namespace {
 
 namespace fs = std::filesystem;
 using nlohmann::json;
+using pdemesh::test::child_processes_of;
+using pdemesh::test::get_json;
 using pdemesh::test::make_temp_dir;
 using pdemesh::test::now_s;
 using pdemesh::test::read_bytes;
 using pdemesh::test::ServerProcess;
+using pdemesh::test::Upload;
+using pdemesh::test::wait_terminal;
 
 // Under AddressSanitizer the worker has no address-space limit (its shadow memory needs terabytes),
 // the sanitizer catches SIGSEGV itself (exit 1), and everything runs several times slower.
@@ -49,52 +53,16 @@ constexpr bool kSanitizer = true;
 constexpr bool kSanitizer = false;
 #endif
 
-struct Answer {
-  int status = 0;  // 0: no answer (transport error)
-  json body;
-  std::string content_type;
-  std::string retry_after;
-};
-
-Answer post_model(httplib::Client& c, const std::string& bytes, const std::string& hook,
+// The fault tests choose each upload's test hook (empty: none).
+Upload post_model(httplib::Client& c, const std::string& bytes, const std::string& hook,
                   const std::string& query = "levels=2") {
   httplib::Headers headers;
   if (!hook.empty()) headers.emplace("X-Pdemesh-Test-Hook", hook);
-  Answer a;
-  auto r = c.Post(("/v1/jobs?" + query).c_str(), headers, bytes, "model/gltf-binary");
-  if (!r) return a;
-  a.status = r->status;
-  a.body = json::parse(r->body, nullptr, false);
-  a.content_type = r->get_header_value("Content-Type");
-  a.retry_after = r->get_header_value("Retry-After");
-  return a;
-}
-
-json get_json(httplib::Client& c, const std::string& path, int* status = nullptr) {
-  auto r = c.Get(path.c_str());
-  if (status) *status = r ? r->status : 0;
-  return r ? json::parse(r->body, nullptr, false) : json();
-}
-
-json wait_terminal(httplib::Client& c, const std::string& id, double timeout) {
-  json j;
-  for (const double deadline = now_s() + timeout; now_s() < deadline;) {
-    j = get_json(c, "/v1/jobs/" + id);
-    const std::string st = j.is_object() ? j.value("status", "") : "";
-    if (st == "succeeded" || st == "failed" || st == "canceled") return j;
-    std::this_thread::sleep_for(std::chrono::milliseconds(50));
-  }
-  return j;
+  return pdemesh::test::post_model(c, bytes, query, "model/gltf-binary", headers);
 }
 
 json wait_status(httplib::Client& c, const std::string& id, const std::string& status, double timeout) {
-  json j;
-  for (const double deadline = now_s() + timeout; now_s() < deadline;) {
-    j = get_json(c, "/v1/jobs/" + id);
-    if (j.is_object() && j.value("status", "") == status) return j;
-    std::this_thread::sleep_for(std::chrono::milliseconds(20));
-  }
-  return j;
+  return pdemesh::test::wait_for(c, id, {status}, timeout, 0.02);
 }
 
 // A level file as served must be whole: the byte count the job announced, and a mesh that reads
@@ -162,17 +130,6 @@ std::vector<std::string> check_served(httplib::Client& c, const std::string& id,
       problems.push_back(id + ": failed without a reason");
   }
   return problems;
-}
-
-bool worker_processes_of(const fs::path& data_dir) {
-  std::error_code ec;
-  for (const auto& e : fs::directory_iterator("/proc", ec)) {
-    const std::string cmdline = read_bytes((e.path() / "cmdline").string());
-    if ((cmdline.find("--run-job") != std::string::npos || cmdline.find("--validate") != std::string::npos) &&
-        cmdline.find(data_dir.string()) != std::string::npos)
-      return true;
-  }
-  return false;
 }
 
 class ServerFaultTest : public ::testing::Test {
@@ -244,7 +201,7 @@ TEST_F(ServerFaultTest, FiftyKillNinesWithJobsInFlightLoseNothingAndServeNothing
       const std::string hook = hooks[(cycle + k) % 4];
       uploads.emplace_back([&, hook] {
         auto c = s.client(10);
-        const Answer a = post_model(*c, torus, hook, "levels=" + std::to_string(kLevels));
+        const Upload a = post_model(*c, torus, hook, "levels=" + std::to_string(kLevels));
         if (a.status == 202) {
           std::lock_guard lock(mutex);
           accepted.push_back(a.body.value("id", ""));
@@ -268,9 +225,9 @@ TEST_F(ServerFaultTest, FiftyKillNinesWithJobsInFlightLoseNothingAndServeNothing
     checker.join();
     for (auto& t : uploads) t.join();
     // The workers die with the server (PR_SET_PDEATHSIG): nobody writes into the store any more.
-    for (const double deadline = now_s() + 5; worker_processes_of(root_ / "data") && now_s() < deadline;)
+    for (const double deadline = now_s() + 5; child_processes_of(root_ / "data") && now_s() < deadline;)
       std::this_thread::sleep_for(std::chrono::milliseconds(10));
-    ASSERT_FALSE(worker_processes_of(root_ / "data")) << "cycle " << cycle;
+    ASSERT_FALSE(child_processes_of(root_ / "data")) << "cycle " << cycle;
   }
 
   ASSERT_TRUE(s.start()) << s.log();
@@ -343,7 +300,7 @@ TEST_F(ServerFaultTest, WorkerSegfaultOutOfMemoryAndLoopFailTheJobWithAReasonWit
                         {"spin", "job_timeout", "limit"}};
   std::vector<std::string> ids;
   for (const Case& k : cases) {
-    const Answer a = post_model(*c, torus, k.hook, "levels=1");
+    const Upload a = post_model(*c, torus, k.hook, "levels=1");
     ASSERT_EQ(a.status, 202) << a.body.dump();
     ids.push_back(a.body.value("id", ""));
   }
@@ -366,10 +323,10 @@ TEST_F(ServerFaultTest, WorkerSegfaultOutOfMemoryAndLoopFailTheJobWithAReasonWit
                 seconds);
   }
   // The same in the upload check: the upload is refused with the reason.
-  const Answer v = post_model(*c, torus, "validate_segv", "levels=1");
+  const Upload v = post_model(*c, torus, "validate_segv", "levels=1");
   EXPECT_EQ(v.status, 422);
   EXPECT_EQ(v.body.value("code", ""), "model_reader_crashed");
-  const Answer ok = post_model(*c, torus, "", "levels=1");
+  const Upload ok = post_model(*c, torus, "", "levels=1");
   ASSERT_EQ(ok.status, 202);
   EXPECT_EQ(wait_terminal(*c, ok.body.value("id", ""), 120).value("status", ""), "succeeded");
   EXPECT_TRUE(s.alive());
@@ -396,7 +353,7 @@ TEST_F(ServerFaultTest, FullDiskGives507AndFailedJobsAndTheServerRecoversWithout
   const std::string torus = read_bytes(pdemesh::test::sample_model());
 
   // A job that will store its levels after the disk is full.
-  const Answer running = post_model(*c, torus, "sleep=1500", "levels=2");
+  const Upload running = post_model(*c, torus, "sleep=1500", "levels=2");
   ASSERT_EQ(running.status, 202) << running.body.dump();
   const std::string running_id = running.body.value("id", "");
   ASSERT_EQ(wait_status(*c, running_id, "running", 30).value("status", ""), "running");
@@ -413,7 +370,7 @@ TEST_F(ServerFaultTest, FullDiskGives507AndFailedJobsAndTheServerRecoversWithout
     ::close(fd);
   }
 
-  const Answer full = post_model(*c, torus, "", "levels=1");
+  const Upload full = post_model(*c, torus, "", "levels=1");
   EXPECT_EQ(full.status, 507) << full.body.dump();
   EXPECT_EQ(full.content_type, "application/problem+json");
   EXPECT_EQ(full.body.value("code", ""), "insufficient_storage");
@@ -432,7 +389,7 @@ TEST_F(ServerFaultTest, FullDiskGives507AndFailedJobsAndTheServerRecoversWithout
 
   // Space comes back: same process, new jobs are accepted and finish.
   fs::remove(filler);
-  const Answer again = post_model(*c, torus, "", "levels=2");
+  const Upload again = post_model(*c, torus, "", "levels=2");
   ASSERT_EQ(again.status, 202) << again.body.dump();
   const json done = wait_terminal(*c, again.body.value("id", ""), 120);
   EXPECT_EQ(done.value("status", ""), "succeeded") << done.dump();

@@ -38,11 +38,14 @@ using nlohmann::json;
 using pdemesh::test::ChildProcess;
 using pdemesh::test::find_on_path;
 using pdemesh::test::free_port;
+using pdemesh::test::get_json;
+using pdemesh::test::job_id;
 using pdemesh::test::make_temp_dir;
 using pdemesh::test::now_s;
 using pdemesh::test::read_bytes;
 using pdemesh::test::ServerProcess;
 using pdemesh::test::sleep_s;
+using pdemesh::test::Upload;
 
 // Bounds that only keep a broken cluster from hanging the suite (2 loaded cores); never asserted.
 constexpr double kJobDeadlineSeconds = 120;
@@ -52,46 +55,18 @@ const std::string kLease = "2";
 
 std::string server_binary() { return ServerProcess::binary(); }
 
-struct Upload {
-  int status = 0;
-  json body;
-  std::string retry_after;
-};
-
 Upload post_model(httplib::Client& c, const std::string& bytes, const std::string& query,
-                  httplib::Headers headers = {}) {
-  Upload u;
-  auto r = c.Post(("/v1/jobs?" + query).c_str(), headers, bytes, "model/gltf-binary");
-  if (!r) return u;
-  u.status = r->status;
-  u.body = json::parse(r->body, nullptr, false);
-  u.retry_after = r->get_header_value("Retry-After");
-  return u;
-}
-
-std::string job_id(const Upload& u) { return u.body.is_object() ? u.body.value("id", "") : ""; }
-
-json get_json(httplib::Client& c, const std::string& path, int* status = nullptr) {
-  auto r = c.Get(path.c_str());
-  if (status) *status = r ? r->status : 0;
-  if (!r) return json();
-  return json::parse(r->body, nullptr, false);
+                  const httplib::Headers& headers = {}) {
+  return pdemesh::test::post_model(c, bytes, query, "model/gltf-binary", headers);
 }
 
 json wait_for(httplib::Client& c, const std::string& id, const std::set<std::string>& states,
               double timeout = kJobDeadlineSeconds) {
-  const double deadline = now_s() + timeout;
-  json j;
-  while (now_s() < deadline) {
-    j = get_json(c, "/v1/jobs/" + id);
-    if (j.is_object() && states.count(j.value("status", ""))) return j;
-    sleep_s(0.05);
-  }
-  return j;
+  return pdemesh::test::wait_for(c, id, states, timeout);
 }
 
 json wait_terminal(httplib::Client& c, const std::string& id) {
-  return wait_for(c, id, {"succeeded", "failed", "canceled"});
+  return pdemesh::test::wait_terminal(c, id, kJobDeadlineSeconds);
 }
 
 // Every level file of a succeeded job, by file name.

@@ -8,7 +8,6 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
-#include <httplib.h>
 #include <chrono>
 #include <cstdlib>
 #include <fstream>
@@ -148,8 +147,12 @@ int ChildProcess::terminate(double seconds) {
   return -1;
 }
 
-ServerProcess::ServerProcess(fs::path data_dir, fs::path log_dir, std::vector<std::string> extra, bool test_hooks)
-    : data_dir_(std::move(data_dir)), log_dir_(std::move(log_dir)), extra_(std::move(extra)), test_hooks_(test_hooks) {}
+ServerProcess::ServerProcess(fs::path data_dir, fs::path log_dir, std::vector<std::string> extra,
+                             bool test_hooks)
+    : data_dir_(std::move(data_dir)),
+      log_dir_(std::move(log_dir)),
+      extra_(std::move(extra)),
+      test_hooks_(test_hooks) {}
 
 ServerProcess::~ServerProcess() { stop(); }
 
@@ -176,6 +179,58 @@ std::unique_ptr<httplib::Client> ServerProcess::client(int timeout_seconds) cons
   c->set_read_timeout(timeout_seconds, 0);
   c->set_write_timeout(timeout_seconds, 0);
   return c;
+}
+
+Upload post_model(httplib::Client& c, const std::string& bytes, const std::string& query,
+                  const std::string& type, const httplib::Headers& headers) {
+  Upload u;
+  const double t0 = now_s();
+  auto r = c.Post(("/v1/jobs" + (query.empty() ? "" : "?" + query)).c_str(), headers, bytes, type.c_str());
+  if (!r) {
+    u.transport_error = httplib::to_string(r.error()) + " after " + std::to_string(now_s() - t0) + " s";
+    return u;
+  }
+  u.status = r->status;
+  u.body = nlohmann::json::parse(r->body, nullptr, false);
+  u.location = r->get_header_value("Location");
+  u.retry_after = r->get_header_value("Retry-After");
+  u.content_type = r->get_header_value("Content-Type");
+  return u;
+}
+
+std::string job_id(const Upload& u) { return u.body.is_object() ? u.body.value("id", "") : ""; }
+
+nlohmann::json get_json(httplib::Client& c, const std::string& path, int* status) {
+  auto r = c.Get(path.c_str());
+  if (status) *status = r ? r->status : 0;
+  if (!r) return nlohmann::json();
+  return nlohmann::json::parse(r->body, nullptr, false);
+}
+
+nlohmann::json wait_for(httplib::Client& c, const std::string& id, const std::set<std::string>& states,
+                        double timeout, double poll_seconds) {
+  nlohmann::json j;
+  for (const double deadline = now_s() + timeout; now_s() < deadline;) {
+    j = get_json(c, "/v1/jobs/" + id);
+    if (j.is_object() && states.count(j.value("status", ""))) return j;
+    sleep_s(poll_seconds);
+  }
+  return j;
+}
+
+nlohmann::json wait_terminal(httplib::Client& c, const std::string& id, double timeout) {
+  return wait_for(c, id, {"succeeded", "failed", "canceled"}, timeout);
+}
+
+bool child_processes_of(const fs::path& data_dir) {
+  std::error_code ec;
+  for (const auto& e : fs::directory_iterator("/proc", ec)) {
+    const std::string cmdline = read_bytes((e.path() / "cmdline").string());
+    if ((cmdline.find("--run-job") != std::string::npos || cmdline.find("--validate") != std::string::npos) &&
+        cmdline.find(data_dir.string()) != std::string::npos)
+      return true;
+  }
+  return false;
 }
 
 }  // namespace pdemesh::test

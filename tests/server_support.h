@@ -1,19 +1,18 @@
 // What the server tests share: a child process with its output in a log, pdemesh-server on an
 // ephemeral loopback port (restartable on the same data folder, for the fault tests), and small
-// file, time and port helpers. Kept apart from test_support.h so that only the tests that start
-// processes pull in httplib and POSIX process handling.
+// file, time and port helpers, and the job calls every server test makes. Kept apart from
+// test_support.h so that only the tests that talk HTTP pull in httplib.
 #pragma once
 
 #include <sys/types.h>
 
+#include <httplib.h>
 #include <filesystem>
 #include <memory>
+#include <nlohmann/json.hpp>
+#include <set>
 #include <string>
 #include <vector>
-
-namespace httplib {
-class Client;
-}
 
 namespace pdemesh::test {
 
@@ -58,7 +57,8 @@ class ChildProcess {
 };
 
 // pdemesh-server on 127.0.0.1:0 with `data_dir` and `extra` flags (test hooks on unless asked
-// otherwise). Each start() writes a new log `log_dir/<data folder's name>.log.<n>` and learns the port from it.
+// otherwise). Each start() writes a new log `log_dir/<data folder's name>.log.<n>` and learns the port from
+// it.
 class ServerProcess {
  public:
   ServerProcess(std::filesystem::path data_dir, std::filesystem::path log_dir, std::vector<std::string> extra,
@@ -92,5 +92,30 @@ class ServerProcess {
   int port_ = 0;
   std::unique_ptr<ChildProcess> process_;
 };
+
+// What POST /v1/jobs answered. status 0: no answer (transport_error says why and after how long).
+struct Upload {
+  int status = 0;
+  std::string transport_error;
+  nlohmann::json body;
+  std::string location;
+  std::string retry_after;
+  std::string content_type;
+};
+// POSTs `bytes` to /v1/jobs?`query` (no query when empty) as `type`.
+Upload post_model(httplib::Client& c, const std::string& bytes, const std::string& query = "levels=2",
+                  const std::string& type = "model/gltf-binary", const httplib::Headers& headers = {});
+std::string job_id(const Upload& u);  // the accepted job's id, or empty
+
+// GET `path` parsed as JSON (discarded when the body is not JSON); `status` is 0 without an answer.
+nlohmann::json get_json(httplib::Client& c, const std::string& path, int* status = nullptr);
+// Polls the job every `poll_seconds` until its status is one of `states` or `timeout` seconds
+// pass; the last answer either way (so a failure message can show it).
+nlohmann::json wait_for(httplib::Client& c, const std::string& id, const std::set<std::string>& states,
+                        double timeout, double poll_seconds = 0.05);
+nlohmann::json wait_terminal(httplib::Client& c, const std::string& id, double timeout);
+
+// Whether a job or validation child of the server on `data_dir` is still running.
+bool child_processes_of(const std::filesystem::path& data_dir);
 
 }  // namespace pdemesh::test

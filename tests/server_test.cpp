@@ -35,10 +35,15 @@ namespace {
 
 namespace fs = std::filesystem;
 using nlohmann::json;
+using pdemesh::test::child_processes_of;
+using pdemesh::test::get_json;
+using pdemesh::test::job_id;
 using pdemesh::test::make_temp_dir;
 using pdemesh::test::now_s;
+using pdemesh::test::post_model;
 using pdemesh::test::read_bytes;
 using pdemesh::test::ServerProcess;
+using pdemesh::test::Upload;
 
 // Generous bounds for jobs on a loaded 2-core machine; tests never assert on time, these only
 // keep a broken server from hanging the suite.
@@ -82,53 +87,13 @@ class ServerTest : public ::testing::Test {
   std::vector<std::unique_ptr<ServerProcess>> servers_;
 };
 
-struct Upload {
-  int status = 0;
-  std::string transport_error;
-  json body;
-  std::string location;
-  std::string retry_after;
-  std::string content_type;
-};
-
-Upload post_model(httplib::Client& c, const std::string& bytes, const std::string& query = "levels=2",
-                  const std::string& type = "model/gltf-binary", httplib::Headers headers = {}) {
-  Upload u;
-  const double t0 = now_s();
-  auto r = c.Post(("/v1/jobs" + (query.empty() ? "" : "?" + query)).c_str(), headers, bytes, type.c_str());
-  if (!r) {
-    u.transport_error = httplib::to_string(r.error()) + " after " + std::to_string(now_s() - t0) + " s";
-    return u;
-  }
-  u.status = r->status;
-  u.body = json::parse(r->body, nullptr, false);
-  u.location = r->get_header_value("Location");
-  u.retry_after = r->get_header_value("Retry-After");
-  u.content_type = r->get_header_value("Content-Type");
-  return u;
-}
-
-json get_json(httplib::Client& c, const std::string& path, int* status = nullptr) {
-  auto r = c.Get(path.c_str());
-  if (status) *status = r ? r->status : 0;
-  if (!r) return json();
-  return json::parse(r->body, nullptr, false);
-}
-
 json wait_for(httplib::Client& c, const std::string& id, const std::set<std::string>& states,
               double timeout = kJobDeadlineSeconds) {
-  const double deadline = now_s() + timeout;
-  json j;
-  while (now_s() < deadline) {
-    j = get_json(c, "/v1/jobs/" + id);
-    if (j.is_object() && states.count(j.value("status", ""))) return j;
-    std::this_thread::sleep_for(std::chrono::milliseconds(50));
-  }
-  return j;
+  return pdemesh::test::wait_for(c, id, states, timeout);
 }
 
 json wait_terminal(httplib::Client& c, const std::string& id, double timeout = kJobDeadlineSeconds) {
-  return wait_for(c, id, {"succeeded", "failed", "canceled"}, timeout);
+  return pdemesh::test::wait_terminal(c, id, timeout);
 }
 
 // Every level of a succeeded job downloads, reads back with the project's reader, and has the
@@ -153,8 +118,6 @@ void expect_levels_match_manifest(httplib::Client& c, const std::string& id, int
     EXPECT_EQ(mesh->mesh.positions.size(), l["vertices"].get<std::size_t>()) << "level " << l["level"];
   }
 }
-
-std::string job_id(const Upload& u) { return u.body.is_object() ? u.body.value("id", "") : ""; }
 
 // A small valid OBJ (a tetrahedron) whose coordinates depend on `i`, so every upload is distinct.
 std::string tetra_obj(int i) {
@@ -607,16 +570,6 @@ TEST_F(ServerTest, CrashingOrHangingWorkerFailsTheJobWithAReasonAndServerLivesOn
   EXPECT_NE(metrics.find("pdemesh_worker_timeouts_total 1"), std::string::npos) << metrics;
 }
 
-bool worker_processes_of(const fs::path& data_dir) {
-  for (const auto& e : fs::directory_iterator("/proc")) {
-    const std::string cmdline = read_bytes((e.path() / "cmdline").string());
-    if (cmdline.find("--run-job") != std::string::npos &&
-        cmdline.find(data_dir.string()) != std::string::npos)
-      return true;
-  }
-  return false;
-}
-
 // kill -9 with one job running and two queued, restart on the same folder: every job ends
 // succeeded or failed with a reason, and no partial result is left behind.
 TEST_F(ServerTest, KillNineWithJobsRunningAndQueuedThenRestartFinishesEveryJob) {
@@ -634,9 +587,9 @@ TEST_F(ServerTest, KillNineWithJobsRunningAndQueuedThenRestartFinishesEveryJob) 
   s.kill9();
   // The worker dies with the server (PR_SET_PDEATHSIG): nobody writes into the store any more.
   const double deadline = now_s() + 5;
-  while (worker_processes_of(root_ / "data") && now_s() < deadline)
+  while (child_processes_of(root_ / "data") && now_s() < deadline)
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
-  EXPECT_FALSE(worker_processes_of(root_ / "data"));
+  EXPECT_FALSE(child_processes_of(root_ / "data"));
 
   ASSERT_TRUE(s.start()) << s.log();
   auto c2 = s.client();
