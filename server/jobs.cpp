@@ -7,6 +7,7 @@
 
 #include "core/level_encoder.h"
 #include "core/stream.h"
+#include "server/job_files.h"
 #include "server/job_run.h"
 #include "server/util.h"
 
@@ -18,33 +19,10 @@ using nlohmann::json;
 using wire::JobRecord;
 using wire::JobStatus;
 
-void remove_tree(const fs::path& p) {
-  std::error_code ec;
-  fs::remove_all(p, ec);
-}
-
 Error canceled_error(bool running) {
   return make_error(ErrorKind::canceled, "job_canceled",
                     running ? "the job was canceled by its owner while it was running"
                             : "the job was canceled by its owner before it started");
-}
-
-// The textures a finished result holds, as its manifest.json lists them (the files that are there).
-std::vector<wire::TextureInfo> result_textures(const fs::path& result_dir) {
-  const auto text = read_file((result_dir / "manifest.json").string(), 16 << 20);
-  if (!text) return {};
-  const json m = json::parse(*text, nullptr, false);
-  if (!m.is_object() || !m.contains("textures")) return {};
-  return wire::textures_from_json(m["textures"].dump());
-}
-
-void log_job(const JobRecord& r, const std::string& event, const std::string& extra = {}) {
-  std::string fields = "\"job\":" + json_string(r.id) + ",\"event\":" + json_string(event) +
-                       ",\"status\":" + json_string(wire::to_string(r.status)) +
-                       ",\"attempts\":" + std::to_string(r.attempts);
-  if (r.error) fields += ",\"code\":" + json_string(r.error->code);
-  if (!extra.empty()) fields += "," + extra;
-  log_line("job", fields);
 }
 
 }  // namespace
@@ -57,8 +35,13 @@ std::string JobManager::job_dir(const std::string& id) const {
   return (fs::path(options_.data_dir) / "jobs" / id).string();
 }
 
+JobFolders JobManager::folders(const JobRecord& job) const {
+  const fs::path dir = job_dir(job.id);
+  return {dir, dir / "result", dir / "partial"};
+}
+
 std::string JobManager::staging_dir(const std::string& id) const {
-  return (fs::path(options_.data_dir) / "jobs" / (".tmp-" + id)).string();
+  return server::staging_dir(options_.data_dir, id);
 }
 
 bool JobManager::persist(const JobRecord& record) {
@@ -307,70 +290,31 @@ std::optional<std::string> JobManager::find_idempotent(const std::string& owner,
 }
 
 std::optional<std::string> JobManager::level_path(const JobRecord& job, int level) const {
-  const std::string name = level_file_name(level, job.options.format());
-  std::error_code ec;
-  if (job.status == JobStatus::succeeded) {
-    const fs::path p = fs::path(job_dir(job.id)) / "result" / name;
-    if (fs::is_regular_file(p, ec)) return p.string();
-    return std::nullopt;
-  }
-  if (job.status == JobStatus::running) {
-    for (const auto& l : job.levels) {
-      if (l.level == level) {
-        const fs::path p = fs::path(job_dir(job.id)) / "partial" / name;
-        if (fs::is_regular_file(p, ec)) return p.string();
-      }
-    }
-  }
-  return std::nullopt;
+  return served_level_path(job, folders(job), level);
 }
 
 std::optional<std::string> JobManager::stream_path(const JobRecord& job) const {
-  // Written with the whole result (it needs every level), so never from partial/.
-  if (job.status != JobStatus::succeeded) return std::nullopt;
-  const fs::path p = fs::path(job_dir(job.id)) / "result" / kStreamFileName;
-  std::error_code ec;
-  if (!fs::is_regular_file(fs::symlink_status(p, ec))) return std::nullopt;
-  return p.string();
+  return served_stream_path(job, folders(job));
 }
 
 std::optional<std::string> JobManager::texture_path(const JobRecord& job, const std::string& file) const {
-  // Only a name the job itself listed, and that name only as a file of the job's own folder.
-  if (!is_texture_file_name(file)) return std::nullopt;
-  if (std::none_of(job.textures.begin(), job.textures.end(),
-                   [&](const wire::TextureInfo& t) { return t.file == file; })) {
-    return std::nullopt;
-  }
-  const char* folder = job.status == JobStatus::succeeded ? "result"
-                       : job.status == JobStatus::running ? "partial"
-                                                          : nullptr;
-  if (!folder) return std::nullopt;
-  const fs::path p = fs::path(job_dir(job.id)) / folder / file;
-  std::error_code ec;
-  if (!fs::is_regular_file(fs::symlink_status(p, ec))) return std::nullopt;
-  return p.string();
+  return served_texture_path(job, folders(job), file);
 }
 
 std::optional<std::string> JobManager::input_path(const JobRecord& job) const {
-  const fs::path p = fs::path(job_dir(job.id)) / "input";
-  std::error_code ec;
-  if (!fs::is_regular_file(fs::symlink_status(p, ec))) return std::nullopt;
-  return p.string();
+  return stored_input_path(folders(job));
 }
 
 std::string JobManager::stored_manifest(const JobRecord& job) const {
-  if (job.status != JobStatus::succeeded) return {};
-  return read_file((fs::path(job_dir(job.id)) / "result" / "manifest.json").string(), 16 << 20).value_or("");
+  return server::stored_manifest(job, folders(job));
 }
 
 std::optional<std::string> JobManager::stored_report(const JobRecord& job) const {
-  if (job.status != JobStatus::succeeded) return std::nullopt;
-  return read_file((fs::path(job_dir(job.id)) / "result" / "report.json").string(), 64 << 20);
+  return server::stored_report(job, folders(job));
 }
 
 std::int64_t JobManager::expires_at_ms(const JobRecord& job) const {
-  if (!wire::is_terminal(job.status) || job.finished_at_ms == 0) return 0;
-  return job.finished_at_ms + options_.result_ttl_seconds * 1000;
+  return result_expiry_ms(job, options_.result_ttl_seconds);
 }
 
 void JobManager::remove_job_files(const std::string& id) {

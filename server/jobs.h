@@ -20,6 +20,7 @@
 
 #include "core/status.h"
 #include "proto/wire.h"
+#include "server/job_files.h"
 #include "server/job_service.h"
 #include "server/worker.h"
 
@@ -87,7 +88,8 @@ class JobManager : public JobService {
   };
 
   std::string job_dir(const std::string& id) const;
-  bool persist(const wire::JobRecord& record);  // state.json, atomically (under mutex_)
+  JobFolders folders(const wire::JobRecord& job) const;  // where its files are (job_files.h)
+  bool persist(const wire::JobRecord& record);           // state.json, atomically (under mutex_)
   void notify();
   void worker_loop();
   void janitor_loop();

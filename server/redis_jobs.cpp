@@ -10,6 +10,7 @@
 
 #include "core/level_encoder.h"
 #include "core/stream.h"
+#include "server/job_files.h"
 #include "server/job_run.h"
 #include "server/util.h"
 
@@ -120,28 +121,6 @@ redis.call('XCLAIM', KEYS[1], ARGV[1], ARGV[3], 0, ARGV[2], 'JUSTID')
 return 1
 )lua");
 
-void remove_tree(const fs::path& p) {
-  std::error_code ec;
-  fs::remove_all(p, ec);
-}
-
-std::vector<wire::TextureInfo> result_textures(const fs::path& result_dir) {
-  const auto text = read_file((result_dir / "manifest.json").string(), 16 << 20);
-  if (!text) return {};
-  const json m = json::parse(*text, nullptr, false);
-  if (!m.is_object() || !m.contains("textures")) return {};
-  return wire::textures_from_json(m["textures"].dump());
-}
-
-void log_job(const JobRecord& r, const std::string& event, const std::string& extra = {}) {
-  std::string fields = "\"job\":" + json_string(r.id) + ",\"event\":" + json_string(event) +
-                       ",\"status\":" + json_string(wire::to_string(r.status)) +
-                       ",\"attempts\":" + std::to_string(r.attempts);
-  if (r.error) fields += ",\"code\":" + json_string(r.error->code);
-  if (!extra.empty()) fields += "," + extra;
-  log_line("job", fields);
-}
-
 std::string idem_key(const std::string& owner, const std::string& key) { return kIdem + owner + ":" + key; }
 
 // A stream entry [id, [field, value, ...]] as (id, fields).
@@ -181,8 +160,12 @@ std::string RedisJobService::job_dir(const std::string& id) const {
   return (fs::path(options_.data_dir) / "jobs" / id).string();
 }
 
+JobFolders RedisJobService::folders(const JobRecord& job) const {
+  return {job_dir(job.id), result_dir(job), fs::path(attempt_dir(job)) / "partial"};
+}
+
 std::string RedisJobService::staging_dir(const std::string& id) const {
-  return (fs::path(options_.data_dir) / "jobs" / (".tmp-" + id)).string();
+  return server::staging_dir(options_.data_dir, id);
 }
 
 std::string RedisJobService::attempt_dir(const JobRecord& job) const {
@@ -457,72 +440,32 @@ std::optional<std::string> RedisJobService::find_idempotent(const std::string& o
 }
 
 std::optional<std::string> RedisJobService::level_path(const JobRecord& job, int level) const {
-  const std::string name = level_file_name(level, job.options.format());
-  std::error_code ec;
-  if (job.status == JobStatus::succeeded) {
-    const fs::path p = fs::path(result_dir(job)) / name;
-    if (fs::is_regular_file(p, ec)) return p.string();
-    return std::nullopt;
-  }
-  if (job.status == JobStatus::running) {
-    for (const auto& l : job.levels) {
-      if (l.level == level) {
-        const fs::path p = fs::path(attempt_dir(job)) / "partial" / name;
-        if (fs::is_regular_file(p, ec)) return p.string();
-      }
-    }
-  }
-  return std::nullopt;
+  return served_level_path(job, folders(job), level);
 }
 
 std::optional<std::string> RedisJobService::texture_path(const JobRecord& job,
                                                          const std::string& file) const {
-  if (!is_texture_file_name(file)) return std::nullopt;
-  if (std::none_of(job.textures.begin(), job.textures.end(),
-                   [&](const wire::TextureInfo& t) { return t.file == file; })) {
-    return std::nullopt;
-  }
-  fs::path p;
-  if (job.status == JobStatus::succeeded)
-    p = fs::path(result_dir(job)) / file;
-  else if (job.status == JobStatus::running)
-    p = fs::path(attempt_dir(job)) / "partial" / file;
-  else
-    return std::nullopt;
-  std::error_code ec;
-  if (!fs::is_regular_file(fs::symlink_status(p, ec))) return std::nullopt;
-  return p.string();
+  return served_texture_path(job, folders(job), file);
 }
 
 std::optional<std::string> RedisJobService::stream_path(const JobRecord& job) const {
-  // Written with the whole result (it needs every level), so never from partial/.
-  if (job.status != JobStatus::succeeded) return std::nullopt;
-  const fs::path p = fs::path(result_dir(job)) / kStreamFileName;
-  std::error_code ec;
-  if (!fs::is_regular_file(fs::symlink_status(p, ec))) return std::nullopt;
-  return p.string();
+  return served_stream_path(job, folders(job));
 }
 
 std::optional<std::string> RedisJobService::input_path(const JobRecord& job) const {
-  const fs::path p = fs::path(job_dir(job.id)) / "input";
-  std::error_code ec;
-  if (!fs::is_regular_file(fs::symlink_status(p, ec))) return std::nullopt;
-  return p.string();
+  return stored_input_path(folders(job));
 }
 
 std::string RedisJobService::stored_manifest(const JobRecord& job) const {
-  if (job.status != JobStatus::succeeded) return {};
-  return read_file((fs::path(result_dir(job)) / "manifest.json").string(), 16 << 20).value_or("");
+  return server::stored_manifest(job, folders(job));
 }
 
 std::optional<std::string> RedisJobService::stored_report(const JobRecord& job) const {
-  if (job.status != JobStatus::succeeded) return std::nullopt;
-  return read_file((fs::path(result_dir(job)) / "report.json").string(), 64 << 20);
+  return server::stored_report(job, folders(job));
 }
 
 std::int64_t RedisJobService::expires_at_ms(const JobRecord& job) const {
-  if (!wire::is_terminal(job.status) || job.finished_at_ms == 0) return 0;
-  return job.finished_at_ms + options_.result_ttl_seconds * 1000;
+  return result_expiry_ms(job, options_.result_ttl_seconds);
 }
 
 RedisJobService::DeleteOutcome RedisJobService::cancel_or_delete(const std::string& id,

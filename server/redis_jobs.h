@@ -26,6 +26,7 @@
 #include <thread>
 #include <vector>
 
+#include "server/job_files.h"
 #include "server/job_service.h"
 #include "server/redis_client.h"
 
@@ -98,6 +99,7 @@ class RedisJobService : public JobService {
   };
 
   std::string job_dir(const std::string& id) const;
+  JobFolders folders(const wire::JobRecord& job) const;  // where its files are (job_files.h)
   std::string attempt_dir(const wire::JobRecord& job) const;
   std::string result_dir(const wire::JobRecord& job) const;  // of the published attempt
   Result<std::optional<Stored>> read(RedisClient& redis, const std::string& id) const;
