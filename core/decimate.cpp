@@ -28,6 +28,14 @@ Result<DecimateResult> decimate(const TriangleMesh& original, const DecimateOpti
   if (!(options.min_quality >= 0 && options.min_quality <= 1)) {
     return make_error(ErrorKind::invalid_option, "decimate_bad_option", "min_quality must lie in [0, 1]");
   }
+  if (!(options.quadric_weight >= 0 && options.quadric_weight <= 1)) {
+    return make_error(ErrorKind::invalid_option, "decimate_bad_option", "quadric_weight must lie in [0, 1]");
+  }
+  if (!(options.quadric_level_share > 0 && options.quadric_level_share <= 1) ||
+      !(options.move_quadric_weight >= 0)) {
+    return make_error(ErrorKind::invalid_option, "decimate_bad_option",
+                      "quadric_level_share must lie in (0, 1] and move_quadric_weight be >= 0");
+  }
   if (!(options.max_normal_change_deg > 0 && options.max_normal_change_deg <= 180)) {
     return make_error(ErrorKind::invalid_option, "decimate_bad_option",
                       "max_normal_change_deg must lie in (0, 180]");

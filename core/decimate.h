@@ -24,6 +24,18 @@ struct DecimateOptions {
   // removed vertex are already worse, their worst Q is the floor instead (a collapse never makes
   // the local minimum worse), so sliver-rich scans still decimate.
   double min_quality = 0.25;
+  // Beyond the paper: the weight of a collapse u -> v is (1 - w) * (paper eq. 5) + w * (RMS distance
+  // of v to the planes of the original faces that u and v stand for: Garland-Heckbert quadrics,
+  // area-weighted, accumulated per vertex over its decimation tree). 0 = the paper's weight alone.
+  // The shape floors below stay hard constraints either way. 0 here: at 0.9 (the measured best)
+  // levels 1-2 come 30-50 % closer to the original on bunny_hr and camelhead, but fandisk's levels
+  // 3-5 drop to min Q 0.127 (docs/decisions/decimate.md, "quadric_weight").
+  double quadric_weight = 0;
+  // With quadrics, a level of freezing performs only the candidates weighing at most this quantile
+  // of the weights at its start (the rest wait for the next level): without it every level takes
+  // an independent set of all legal collapses whatever they cost, and the weight only orders them.
+  // 1 = every legal collapse (the paper's levels).
+  double quadric_level_share = 0.5;
   double max_normal_change_deg = 60;  // a face around v may turn by at most this much per collapse
   // A face created by a collapse must also stay within this angle of each of its corners' original
   // (area-weighted) vertex normals: the per-collapse bound alone lets normals drift over many
@@ -62,6 +74,10 @@ struct DecimateOptions {
   // A move may let the largest distance from the base vertex's own region (its tree's original
   // vertices) to its fan of base faces grow by at most this fraction.
   double move_max_error_growth = 0.1;
+  // A move's score is the fan's mean Q + min Q minus this times the RMS distance of the vertex to
+  // its region's original face planes (its tree's quadric) over the square root of the region's
+  // area: moves then also seek the region's best-fitting vertex. 0 = shape alone.
+  double move_quadric_weight = 0;
   // When a component can go no further above its target, loosen the quality floor and normal
   // bounds in stages (DecimateResult::quality_floor_used) until it is reached. Off: the dragon then
   // reaches 2,000 faces, but level-4 Hausdorff 5.8 % against 0.40 % where the strict bounds stop.

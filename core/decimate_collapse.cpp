@@ -27,6 +27,7 @@
 #include <cmath>
 #include <cstdint>
 #include <iterator>
+#include <limits>
 #include <numeric>
 #include <tuple>
 #include <vector>
@@ -346,7 +347,7 @@ bool Decimator::push_best(VertexId x) {
   }
   const double deg = valence_[x];
   const double deg2 = deg * deg;
-  Candidate best{0, 0, kNone, x, stamp_[x]};
+  Candidate best{0, 0, kNone, x, stamp_[x], 0};
   bool waits = false;
   // Sweeping counter-clockwise, the twin of out_x_[i] lies in the face of out_x_[i - 1].
   auto consider = [&](std::uint32_t h, std::uint32_t dir, VertexId v, std::size_t f1, std::size_t f2) {
@@ -358,12 +359,19 @@ bool Decimator::push_best(VertexId x) {
       return;
     }
     const double len = distance(pos_[x], pos_[v]);
-    const double w = len * curvature(f1, f2) * deg2;
+    double w = len * curvature(f1, f2) * deg2;
+    if (quadric_weight_ > 0) {
+      // v stays where it is and stands for both regions: the RMS distance of v to their planes.
+      Quadric q = quad_[x];
+      q += quad_[v];
+      w = (1 - quadric_weight_) * w + quadric_weight_ * q.rms(pos_[v]);
+    }
     const float tie = static_cast<float>(len * deg2);
     if (best.code == kNone || w < best.weight || (w == best.weight && tie < best.tie)) {
       best.weight = w;
       best.tie = tie;
       best.code = code;
+      best.target_version = quad_version_.empty() ? 0 : quad_version_[v];
     }
   };
   for (std::size_t i = 0; i < k; ++i) {
@@ -520,6 +528,10 @@ void Decimator::collapse(VertexId u, VertexId v, std::uint32_t e1) {
   comp.vertices -= 1;
   removed_[u] = 1;
   collapsed_into_[u] = v;
+  if (!quad_.empty()) {
+    quad_[v] += quad_[u];
+    ++quad_version_[v];
+  }
   valence_[v] = valence_[u] + valence_[v] - edge_faces - 2;
   --valence_[a];
   if (b != kNone) --valence_[b];
@@ -708,6 +720,36 @@ std::size_t Decimator::flip_sweep(const std::vector<VertexId>& vertices, bool re
   return flips;
 }
 
+// Each face's plane, weighted by its area, goes to its three corners; each boundary edge adds the
+// plane through it perpendicular to its face, weighted by its squared length, to its two ends, so
+// cutting a boundary's corner costs like cutting a ridge. A half's seam (both ends pinned) is no
+// boundary of the surface: it adds nothing.
+void Decimator::compute_quadrics() {
+  quad_.assign(pos_.size(), Quadric{});
+  for (std::uint32_t f = 0; f < fr_.size(); ++f) {
+    if (!face_alive_[f]) continue;
+    const Triangle& t = tri(f);
+    const Vec3 n2 = triangle_normal_unnormalized(pos_[t[0]], pos_[t[1]], pos_[t[2]]);
+    const double area = 0.5 * norm(n2);
+    if (!(area > 0)) continue;
+    const Vec3 n = n2 / (2 * area);
+    const double d = -dot(n, pos_[t[0]]);
+    for (VertexId x : t) quad_[x].add_plane(n, d, area / 3);
+    for (int i = 0; i < 3; ++i) {
+      const std::uint32_t h = 3 * f + static_cast<std::uint32_t>(i);
+      if (twin(h) != kNone) continue;
+      const VertexId a = from(h), b = to(h);
+      if (pinned(a) && pinned(b)) continue;
+      const Vec3 e = pos_[b] - pos_[a];
+      const Vec3 m = normalized(cross(e, n));
+      if (squared_norm(m) == 0) continue;
+      const double dm = -dot(m, pos_[a]);
+      quad_[a].add_plane(m, dm, 0.5 * squared_norm(e));
+      quad_[b].add_plane(m, dm, 0.5 * squared_norm(e));
+    }
+  }
+}
+
 void Decimator::run(std::size_t target_total, DecimateResult& result) {
   cos_normal_ = std::cos(opt_.max_normal_change_deg * kPi / 180.0);
   cos_original_ = opt_.max_original_normal_deviation_deg >= 180
@@ -716,6 +758,12 @@ void Decimator::run(std::size_t target_total, DecimateResult& result) {
   cos_corner_ = opt_.boundary_corner_deg >= 180 ? -2.0 : std::cos(opt_.boundary_corner_deg * kPi / 180.0);
   cos_flip_ = opt_.flip_max_dihedral_deg > 0 ? std::cos(opt_.flip_max_dihedral_deg * kPi / 180.0) : 1.0;
 
+  quadric_weight_ = opt_.quadric_weight;
+  level_share_ = quadric_weight_ > 0 && opt_.quadric_level_share < 1 ? opt_.quadric_level_share : 0.0;
+  if (quadric_weight_ > 0) {
+    if (quad_.size() != pos_.size()) compute_quadrics();
+    quad_version_.assign(pos_.size(), 0);
+  }
   const std::size_t total_faces = share_total_faces_ > 0 ? share_total_faces_ : fr_.size();
   std::vector<std::vector<VertexId>> comp_vertices(comps_.size());
   for (VertexId x = 0; x < pos_.size(); ++x) {
@@ -746,7 +794,36 @@ void Decimator::run(std::size_t target_total, DecimateResult& result) {
     std::size_t level = 0;
     std::size_t level_collapses = 0;
     auto stale = [&](const Candidate& c) { return removed_[c.u] || stamp_[c.u] != c.stamp; };
+    // With quadrics, a level performs only its cheapest candidates (those weighing at most the
+    // level_share quantile of the candidates at its start); the others wait for the next level,
+    // so the error decides where the mesh is reduced, not only in which order.
+    double level_limit = -1;  // < 0: not yet computed for this level
+    std::vector<double> level_weights;
     while (comp.faces > comp.target) {
+      if (level_share_ > 0 && level_limit < 0 && !heap_.empty()) {
+        level_weights.clear();
+        for (const Candidate& c : heap_) {
+          if (!stale(c)) level_weights.push_back(c.weight);
+        }
+        level_limit = std::numeric_limits<double>::infinity();
+        if (!level_weights.empty()) {
+          const std::size_t k =
+              std::min(level_weights.size() - 1,
+                       static_cast<std::size_t>(level_share_ * static_cast<double>(level_weights.size())));
+          std::nth_element(level_weights.begin(), level_weights.begin() + static_cast<std::ptrdiff_t>(k),
+                           level_weights.end());
+          level_limit = level_weights[k];
+        }
+      }
+      if (level_share_ > 0 && level_collapses > 0 && !heap_.empty() && heap_.front().weight > level_limit) {
+        // The rest of this level's candidates wait for the next level.
+        for (const Candidate& c : heap_) {
+          if (stale(c) || waiting_[c.u] == level_id_) continue;
+          waiting_[c.u] = level_id_;
+          deferred_.push_back(c.u);
+        }
+        heap_.clear();
+      }
       if (heap_.empty() && level_collapses == 0) {
         // Stuck above the target: try the next lower quality floor with every vertex again
         // (fresh stamps forget the refusals made under the stricter floor).
@@ -781,6 +858,7 @@ void Decimator::run(std::size_t target_total, DecimateResult& result) {
         level_collapses = 0;
         waiting_list_.swap(deferred_);
         deferred_.clear();
+        level_limit = -1;
         if (opt_.flip_between_levels) result.level_flips += flip_sweep(comp_vertices[ci], true);
         for (VertexId x : waiting_list_) {
           if (removed_[x]) continue;
@@ -802,6 +880,12 @@ void Decimator::run(std::size_t target_total, DecimateResult& result) {
       const VertexId u = c.u;
       const std::uint32_t h = c.code / 2;
       const VertexId v = (c.code & 1) ? from(h) : to(h);
+      // v's quadric grew since the entry was made (v absorbed another vertex): weigh u's
+      // candidates again.
+      if (!quad_version_.empty() && quad_version_[v] != c.target_version) {
+        push_best(u);
+        continue;
+      }
       // Frozen since it was pushed: push the next candidate of u (or let u wait).
       if (frozen(h)) {
         push_best(u);

@@ -40,6 +40,7 @@ struct Half {
   std::vector<std::uint8_t> pinned;  // per half vertex: on the seam
   std::unique_ptr<Decimator> dec;
   DecimateResult result;
+  BigVector<Quadric> quadrics;  // per half vertex after its run (empty without quadrics)
   bool built = false;
 };
 
@@ -252,6 +253,7 @@ bool decimate_in_halves(const TriangleMesh& original, const DecimateOptions& opt
     h.dec->share_targets(nf, kHalfTargetScale, {});
     h.dec->run(target, h.result);
     h.dec->assemble(h.result);
+    h.quadrics = h.dec->quadrics();
     h.dec.reset();  // its arrays are not needed any more: the seam's Decimator comes next
   });
 
@@ -284,6 +286,19 @@ bool decimate_in_halves(const TriangleMesh& original, const DecimateOptions& opt
     Decimator dec(merged, options);
     if (!dec.build().ok()) return false;  // cannot happen for a cleaned input (see above)
     dec.use_original_normals(normals, merged_to_global);
+    if (options.quadric_weight > 0) {
+      // Each glued vertex stands for what it absorbed in its half; a seam vertex's copies (one
+      // per half and fan, each with its side's faces) add up to all its faces.
+      BigVector<Quadric> q(merged_to_global.size());
+      for (const Half& h : halves) {
+        for (std::size_t l = 0; l < h.quadrics.size(); ++l) {
+          if (h.result.original_to_base[l] == kNone) continue;
+          const VertexId m = merged_of[h.to_global[l]];
+          if (m != kNone) q[m] += h.quadrics[l];
+        }
+      }
+      dec.use_quadrics(std::move(q));
+    }
     if (!corners.empty()) {
       std::vector<std::uint8_t> kept(merged_to_global.size());
       for (std::size_t m = 0; m < kept.size(); ++m) kept[m] = corners[merged_to_global[m]];

@@ -160,8 +160,9 @@ class TreeMover {
  public:
   TreeMover(const TriangleMesh& original, const DecimateResult& r, const BigVector<Vec3>& orig_vnormal,
             double max_error_growth, double cos_normal, double cos_original,
-            const std::vector<std::uint8_t>& crease_vertex)
+            const std::vector<std::uint8_t>& crease_vertex, double error_weight)
       : P_(original.positions),
+        error_weight_(error_weight),
         orig_vnormal_(orig_vnormal),
         max_error_growth_(max_error_growth),
         cos_normal_(cos_normal),
@@ -182,6 +183,22 @@ class TreeMover {
       }
     }
     check_order_ = members_;
+    if (error_weight_ > 0) {
+      // Each region's quadric: the planes of its members' original faces (area split among the
+      // corners), as the collapses accumulated them (boundary base vertices never move).
+      std::vector<Quadric> vq(nv);
+      for (const Triangle& t : original.faces) {
+        const Vec3 n2 = triangle_normal_unnormalized(P_[t[0]], P_[t[1]], P_[t[2]]);
+        const double area = 0.5 * norm(n2);
+        if (!(area > 0)) continue;
+        const Vec3 n = n2 / (2 * area);
+        for (VertexId x : t) vq[x].add_plane(n, -dot(n, P_[t[0]]), area / 3);
+      }
+      tree_q_.assign(nb, Quadric{});
+      for (VertexId x = 0; x < nv; ++x) {
+        if (r.forest_root_base[x] != kInvalidId) tree_q_[r.forest_root_base[x]] += vq[x];
+      }
+    }
     nearest_.assign(members_.size(), 0);
     // Base vertices on the boundary stay: a base boundary edge must follow the original boundary
     // chain between its ends (the layout relies on it), and their trees hold interior vertices.
@@ -224,6 +241,8 @@ class TreeMover {
                       double stop_sq = std::numeric_limits<double>::infinity());
 
   const std::vector<Vec3>& P_;
+  double error_weight_;          // DecimateOptions::move_quadric_weight (0: shape alone)
+  std::vector<Quadric> tree_q_;  // per base vertex: its region's quadric (empty when error_weight_ is 0)
   const BigVector<Vec3>& orig_vnormal_;
   double max_error_growth_, cos_normal_, cos_original_;
   std::vector<std::uint32_t> member_start_, members_;  // base vertex -> its tree's original vertices
@@ -323,7 +342,14 @@ std::size_t TreeMover::round(DecimateResult& r) {
     };
     double old_min = 0, old_mean = 0;
     fan_shape(P[current], old_min, old_mean);
-    const double old_score = old_mean + old_min;
+    // The quadric term: the RMS distance of the candidate to its region's original planes, in
+    // units of the region's size (the square root of its area).
+    auto region_rms = [&](VertexId p) {
+      return error_weight_ > 0 && tree_q_[b].weight > 0
+                 ? error_weight_ * tree_q_[b].rms(P[p]) / std::sqrt(tree_q_[b].weight)
+                 : 0.0;
+    };
+    const double old_score = old_mean + old_min - region_rms(current);
     const double min_floor = std::min(old_min, kKeepMinQ);
     scored.clear();
     const std::uint32_t fan_size = fan_start_[b + 1] - fan_start_[b];
@@ -333,6 +359,7 @@ std::size_t TreeMover::round(DecimateResult& r) {
       // fan_shape with early refusals: a face below the floor, or a score that cannot exceed
       // the current one even if every face left were equilateral.
       double q_min = 1, q_sum = 0;
+      const double p_error = region_rms(p);
       bool hopeless = false;
       for (std::uint32_t i = 0; i < fan_size && !hopeless; ++i) {
         Vec3 c[3];
@@ -341,11 +368,11 @@ std::size_t TreeMover::round(DecimateResult& r) {
         q_min = std::min(q_min, q);
         q_sum += q;
         const double best_score = (q_sum + static_cast<double>(fan_size - i - 1)) / fan_size + q_min;
-        hopeless = q_min < min_floor || best_score + kScoreSlack < old_score + kMinGain;
+        hopeless = q_min < min_floor || best_score - p_error + kScoreSlack < old_score + kMinGain;
       }
       if (hopeless) continue;
       const double q_mean = q_sum / static_cast<double>(std::max<std::uint32_t>(1, fan_size));
-      if (q_min < min_floor || !(q_mean + q_min > old_score + kMinGain)) continue;
+      if (q_min < min_floor || !(q_mean + q_min - p_error > old_score + kMinGain)) continue;
       bool ok = true;
       for (std::uint32_t i = fan_start_[b]; i < fan_start_[b + 1] && ok; ++i) {
         Vec3 c[3], o[3];
@@ -362,7 +389,7 @@ std::size_t TreeMover::round(DecimateResult& r) {
         }
         if (squared_norm(around) > 0 && dot(around, n) <= 0) ok = false;
       }
-      if (ok) scored.push_back({q_mean + q_min, p});
+      if (ok) scored.push_back({q_mean + q_min - p_error, p});
     }
     if (scored.empty()) continue;
     const std::size_t tries = std::min(scored.size(), kFidelityTries);
@@ -437,7 +464,7 @@ void improve_base(const TriangleMesh& original, const DecimateOptions& options,
                                     ? -2.0
                                     : std::cos(options.max_original_normal_deviation_deg * kPi / 180.0);
     TreeMover mover(original, result, normals, options.move_max_error_growth, cos_normal, cos_original,
-                    crease_vertex);
+                    crease_vertex, options.move_quadric_weight);
     std::vector<Triangle> before;
     for (int round = 0; round < kMoveRounds; ++round) {
       const std::size_t moved = mover.round(result);

@@ -7,6 +7,7 @@
 
 #include <algorithm>
 #include <array>
+#include <cmath>
 #include <cstddef>
 #include <cstdint>
 #include <iterator>
@@ -37,11 +38,59 @@ inline std::uint32_t next_he(std::uint32_t h) { return h % 3 == 2 ? h - 2 : h + 
 inline std::uint32_t prev_he(std::uint32_t h) { return h % 3 == 0 ? h + 2 : h - 1; }
 
 struct Candidate {
-  double weight;       // paper eq. 5
+  double weight;       // paper eq. 5, mixed with the quadric error (DecimateOptions::quadric_weight)
   float tie;           // |u - v| * deg(u)^2: orders the many zero-weight (flat) candidates
   std::uint32_t code;  // half-edge * 2 + direction (1: u = to(h), only for boundary half-edges)
   VertexId u;
   std::uint32_t stamp;  // stamp of u when the entry was made
+  // quad_version_ of v when the entry was made: v's quadric grows when v absorbs a collapse,
+  // which makes this weight stale although u's faces did not change.
+  std::uint32_t target_version;
+};
+
+// Garland-Heckbert error quadric, area-weighted: Q(p) = sum of w_i * (n_i . p + d_i)^2 over the
+// planes it was built from (a vertex's original faces and, on the boundary, planes through its
+// boundary edges perpendicular to the surface). Stored as the 10 entries of the symmetric 4x4
+// matrix plus the summed weight, so rms() is the weighted RMS distance of p to those planes: a
+// length, comparable across regions of any size.
+struct Quadric {
+  double xx = 0, xy = 0, xz = 0, xw = 0, yy = 0, yz = 0, yw = 0, zz = 0, zw = 0, ww = 0;
+  double weight = 0;
+
+  void add_plane(const Vec3& n, double d, double w) {
+    xx += w * n.x * n.x;
+    xy += w * n.x * n.y;
+    xz += w * n.x * n.z;
+    xw += w * n.x * d;
+    yy += w * n.y * n.y;
+    yz += w * n.y * n.z;
+    yw += w * n.y * d;
+    zz += w * n.z * n.z;
+    zw += w * n.z * d;
+    ww += w * d * d;
+    weight += w;
+  }
+  Quadric& operator+=(const Quadric& o) {
+    xx += o.xx;
+    xy += o.xy;
+    xz += o.xz;
+    xw += o.xw;
+    yy += o.yy;
+    yz += o.yz;
+    yw += o.yw;
+    zz += o.zz;
+    zw += o.zw;
+    ww += o.ww;
+    weight += o.weight;
+    return *this;
+  }
+  double eval(const Vec3& p) const {
+    const double x = p.x, y = p.y, z = p.z;
+    return x * (xx * x + 2 * (xy * y + xz * z + xw)) + y * (yy * y + 2 * (yz * z + yw)) +
+           z * (zz * z + 2 * zw) + ww;
+  }
+  // Weighted RMS distance of p to the planes (0 for an empty quadric).
+  double rms(const Vec3& p) const { return weight > 0 ? std::sqrt(std::max(0.0, eval(p)) / weight) : 0.0; }
 };
 
 enum class Refusal { none, link, quality, normal, boundary, valence, topology_minimum, feature };
@@ -103,6 +152,11 @@ class Decimator {
     share_scale_ = scale;
     share_faces_of_vertex_ = std::move(faces_of_vertex);
   }
+  // Quadric error (DecimateOptions::quadric_weight): per vertex, given by the caller instead of
+  // computed from this mesh's faces at run() (the split's seam pass: the halves' accumulated
+  // quadrics). After run(), each surviving vertex's quadric covers the faces of its tree.
+  void use_quadrics(BigVector<Quadric> q) { quad_ = std::move(q); }
+  const BigVector<Quadric>& quadrics() const { return quad_; }
   // Directed edges (as original vertex ids, from << 32 | to) with no twin in this mesh.
   void twinless_half_edges(const std::vector<VertexId>& to_global, std::vector<std::uint64_t>& out) const {
     for (std::uint32_t h = 0; h < fr_.size() * 3; ++h) {
@@ -179,6 +233,7 @@ class Decimator {
   [[gnu::always_inline]] inline Refusal check(VertexId u, VertexId v, std::uint32_t edge_he);
   [[gnu::always_inline]] inline void collapse(VertexId u, VertexId v, std::uint32_t edge_he);
   inline bool try_flip(std::uint32_t e1);
+  inline void compute_quadrics();
   inline std::size_t flip_sweep(const std::vector<VertexId>& vertices, bool repush);
 
   const std::vector<Vec3>& pos_;
@@ -278,6 +333,12 @@ class Decimator {
   // of slivers (Q 0.017, around vertex 8, an edge 1 % as long as its neighbours) was never
   // collapsed, leaving original slivers in the base and every level.
   std::vector<std::uint8_t> sliver_corner_;
+  // Per vertex (empty when quadric_weight is 0): the quadric of the original faces it stands for,
+  // and a version bumped whenever it grows (Candidate::target_version).
+  BigVector<Quadric> quad_;
+  std::vector<std::uint32_t> quad_version_;
+  double quadric_weight_ = 0;
+  double level_share_ = 0;  // DecimateOptions::quadric_level_share when quadrics are on, else 0 (off)
   std::size_t share_total_faces_ = 0;  // see share_targets(); 0: this mesh's own face count
   std::size_t share_scale_ = 1;
   std::vector<std::size_t> share_faces_of_vertex_;
