@@ -27,15 +27,16 @@ struct DecimateOptions {
   // Beyond the paper: the weight of a collapse u -> v is (1 - w) * (paper eq. 5) + w * (RMS distance
   // of v to the planes of the original faces that u and v stand for: Garland-Heckbert quadrics,
   // area-weighted, accumulated per vertex over its decimation tree). 0 = the paper's weight alone.
-  // The shape floors below stay hard constraints either way. 0 here: at 0.9 (the measured best)
-  // levels 1-2 come 30-50 % closer to the original on bunny_hr and camelhead, but fandisk's levels
-  // 3-5 drop to min Q 0.127 (docs/decisions/decimate.md, "quadric_weight").
+  // The shape floors below stay hard constraints either way. 0 (off) by default: at 0.9, level 1
+  // of bunny_hr and camelhead comes 30-50 % closer to the original, but some meshes' level floors
+  // drop (bunny.off min Q 0.144 -> 0.057) and five tests that pin a particular base fail
+  // (docs/decisions/decimate.md, "quadric_weight").
   double quadric_weight = 0;
   // With quadrics, a level of freezing performs only the candidates weighing at most this quantile
   // of the weights at its start (the rest wait for the next level): without it every level takes
   // an independent set of all legal collapses whatever they cost, and the weight only orders them.
   // 1 = every legal collapse (the paper's levels).
-  double quadric_level_share = 0.5;
+  double quadric_level_share = 0.4;
   double max_normal_change_deg = 60;  // a face around v may turn by at most this much per collapse
   // A face created by a collapse must also stay within this angle of each of its corners' original
   // (area-weighted) vertex normals: the per-collapse bound alone lets normals drift over many
