@@ -22,6 +22,7 @@
 #include "core/clean.h"
 #include "core/decimate.h"
 #include "core/geodesic.h"
+#include "core/handles.h"
 #include "core/image_io.h"
 #include "core/layout.h"
 #include "core/mesh_info.h"
@@ -92,6 +93,12 @@ Status validate(const PipelineOptions& options) {
   if (!std::isfinite(fa) || (fa != 0 && (fa < kMinFeatureAngleDeg || fa > kMaxFeatureAngleDeg))) {
     return make_error(ErrorKind::invalid_option, "invalid_feature_angle",
                       "feature_angle must be 0 (off) or an angle from 1 to 180 degrees");
+  }
+  const double rh = options.remove_handles_percent;
+  if (!std::isfinite(rh) || (rh != 0 && (rh < kMinRemoveHandlesPercent || rh > kMaxRemoveHandlesPercent))) {
+    return make_error(
+        ErrorKind::invalid_option, "invalid_remove_handles",
+        "remove_handles must be 0 (off) or a percentage of the bounding-box diagonal from 0.01 to 25");
   }
   if (tol > 0 && !options.compute_metrics) {
     return make_error(ErrorKind::invalid_option, "tolerance_needs_metrics",
@@ -471,6 +478,22 @@ Result<CheckedLevels> build_checked_levels(const BuildInput& in, const SurfaceDi
   }
   out.finest_metrics = std::move(*m);
   return out;
+}
+
+// Why the base stopped above its target (DecimationReport::target_missed), or "" when it did not.
+std::string target_missed_reason(const DecimateResult& d, std::optional<int> genus, bool handles_removed) {
+  if (d.stop_reason == "target_reached" || d.base_mesh.face_count() <= d.target_faces) return "";
+  std::string why = "the base stopped at " + std::to_string(d.base_mesh.face_count()) +
+                    " faces, above its target of " + std::to_string(d.target_faces) +
+                    ": no collapse was left that keeps the topology and the shape bounds";
+  if (genus && *genus > 0) {
+    why += "; the surface has genus " + std::to_string(*genus) +
+           ", and handles much smaller than a base face pin the faces around them";
+    if (!handles_removed) why += " (--remove-handles SIZE removes those shorter than SIZE % of the diagonal)";
+  } else {
+    why += "; thin parts, sharp features or boundaries hold the faces near them";
+  }
+  return why;
 }
 
 // ---- bake (issue 16) --------------------------------------------------------------------------
@@ -912,9 +935,40 @@ Result<PipelineResult> run_pipeline(const PipelineInput& input, const PipelineOp
   auto t0 = Clock::now();
   Result<CleanResult> cleaned = clean_mesh(raw_mesh);
   if (!cleaned) return cleaned.error();
-  const TriangleMesh& original = cleaned->mesh;
   report.stages.push_back({"clean", seconds_since(t0)});
   if (canceled(context)) return canceled_error();
+
+  // Topological noise (opt-in): the stages from decimation on run on the repaired surface; the
+  // metrics still measure the levels against the cleaned input.
+  std::optional<HandleResult> handles;
+  if (options.remove_handles_percent > 0) {
+    progress.report("handles", 2);
+    t0 = Clock::now();
+    HandleOptions handle_options;
+    handle_options.size_percent = options.remove_handles_percent;
+    Result<HandleResult> h = remove_handles(cleaned->mesh, handle_options);
+    if (!h) return h.error();
+    handles = std::move(h.value());
+    report.stages.push_back({"handles", seconds_since(t0)});
+    HandlesReport& hr = report.handles.emplace();
+    hr.size_percent = options.remove_handles_percent;
+    hr.genus_before = handles->genus_before;
+    hr.genus_after = handles->genus_after;
+    hr.removed = handles->handles_removed;
+    hr.cuts = handles->cuts;
+    hr.band_cuts = handles->band_cuts;
+    hr.enclosed_cuts = handles->enclosed_cuts;
+    hr.refused_separating = handles->refused_separating;
+    hr.refused_boundary = handles->refused_boundary;
+    hr.seeds = handles->seeds;
+    hr.passes = handles->passes;
+    hr.faces_removed = handles->faces_removed;
+    hr.faces_added = handles->faces_added;
+    hr.vertices_added = handles->vertices_added;
+    hr.seconds = handles->seconds;
+    if (canceled(context)) return canceled_error();
+  }
+  const TriangleMesh& original = handles ? handles->mesh : cleaned->mesh;
 
   // The stages' options as this run uses them.
   DecimateOptions decimation = options.decimation;
@@ -937,7 +991,7 @@ Result<PipelineResult> run_pipeline(const PipelineInput& input, const PipelineOp
   double metrics_seconds = 0;
   if (options.compute_metrics) {
     const auto tm = Clock::now();
-    reference.emplace(original);
+    reference.emplace(cleaned->mesh);
     metrics_seconds += seconds_since(tm);
   }
   BuildInput build_input{original, options, decimation, layout, solver, threads};
@@ -1016,8 +1070,22 @@ Result<PipelineResult> run_pipeline(const PipelineInput& input, const PipelineOp
   if (bake_report.reason.empty()) {
     progress.report("bake", 65);
     t0 = Clock::now();
+    // The repaired surface's faces carry the raw corners of the input face they are (a fill face:
+    // of an input face on its hole's rim).
+    const CleanResult* bake_source = &*cleaned;
+    CleanResult repaired;
+    if (handles && handles->cuts > 0) {
+      repaired.mesh = handles->mesh;
+      repaired.raw_corners.reserve(handles->face_origin.size());
+      repaired.raw_face.reserve(handles->face_origin.size());
+      for (const FaceId f : handles->face_origin) {
+        repaired.raw_corners.push_back(cleaned->raw_corners[f]);
+        repaired.raw_face.push_back(cleaned->raw_face[f]);
+      }
+      bake_source = &repaired;
+    }
     Result<std::optional<BakedLevels>> b =
-        bake_levels(raw_mesh, *input.appearance, *cleaned, built, options, threads, context, bake_report);
+        bake_levels(raw_mesh, *input.appearance, *bake_source, built, options, threads, context, bake_report);
     if (!b) return b.error();
     bake_report.seconds = seconds_since(t0);
     report.stages.push_back({"bake", bake_report.seconds});
@@ -1097,6 +1165,8 @@ Result<PipelineResult> run_pipeline(const PipelineInput& input, const PipelineOp
   dr.seam_pass_faces = d.seam_pass_faces;
   dr.retries = checked->retries;
   dr.refusals = d.refusals;
+  dr.target_missed =
+      target_missed_reason(d, handles ? handles->genus_after : cleaned->topology.genus, handles.has_value());
   dr.seconds = d.seconds;
   report.layout = {built.layout.stats, built.inverted,    built.degenerate_uv,
                    built.edges_split,  built.faces_split, geodesics_skipped_for_size};

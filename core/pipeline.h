@@ -64,6 +64,11 @@ inline constexpr double kMaxTolerancePercent = 100;
 // Range of feature_angle_deg besides 0 (off): below 1 degree every tessellated curve is a crease.
 inline constexpr double kMinFeatureAngleDeg = 1;
 inline constexpr double kMaxFeatureAngleDeg = 180;
+// Range of remove_handles_percent besides 0 (off), in % of the bounding-box diagonal: below 0.01 %
+// a loop is shorter than any edge of a mesh an atlas would take; above 25 % the balls span a
+// quarter of the model and the repair would remove real handles wholesale.
+inline constexpr double kMinRemoveHandlesPercent = 0.01;
+inline constexpr double kMaxRemoveHandlesPercent = 25;
 
 struct AppearanceOptions {
   TextureMode textures = TextureMode::automatic;
@@ -105,11 +110,16 @@ struct PipelineOptions {
   // of base edges) and the patch boundaries follow, so every level has vertices on them and none
   // across. 0 = off. The default and its measurements: docs/decisions/features.md.
   double feature_angle_deg = kDefaultFeatureAngleDeg;
+  // Topological noise (issue 20; core/handles.h): > 0 removes handles and tunnels whose short loop
+  // is under this percentage of the bounding-box diagonal before decimation (the levels then have
+  // the repaired genus; distances are still measured to the cleaned input). 0 = the paper's
+  // default: the input's topology is kept. Measurements: docs/decisions/handles.md.
+  double remove_handles_percent = 0;
 };
 
 // Refuses what the pipeline cannot run (invalid_option: invalid_levels, invalid_base_faces,
 // invalid_threads, invalid_quantization, invalid_texture_size, invalid_tolerance,
-// tolerance_needs_metrics), before any work.
+// invalid_feature_angle, invalid_remove_handles, tolerance_needs_metrics), before any work.
 Status validate(const PipelineOptions& options);
 
 // One finished level, as it will be served and written to OUTDIR/<file>.

@@ -53,7 +53,28 @@ json decimation_json(const DecimationReport& d) {
             {"base_vertices", d.features.base_vertices},
             {"base_edges", d.features.base_edges},
             {"paths", d.features.paths}}},
+          {"target_missed", d.target_missed.empty() ? json(nullptr) : json(d.target_missed)},
           {"seconds", d.seconds}};
+}
+
+json handles_json(const std::optional<HandlesReport>& h) {
+  if (!h) return nullptr;
+  auto genus = [](const std::optional<int>& g) { return g ? json(*g) : json(nullptr); };
+  return {{"size_percent", h->size_percent},
+          {"genus_before", genus(h->genus_before)},
+          {"genus_after", genus(h->genus_after)},
+          {"removed", h->removed},
+          {"cuts", h->cuts},
+          {"band_cuts", h->band_cuts},
+          {"enclosed_cuts", h->enclosed_cuts},
+          {"refused_separating", h->refused_separating},
+          {"refused_boundary", h->refused_boundary},
+          {"seeds", h->seeds},
+          {"passes", h->passes},
+          {"faces_removed", h->faces_removed},
+          {"faces_added", h->faces_added},
+          {"vertices_added", h->vertices_added},
+          {"seconds", h->seconds}};
 }
 
 json layout_json(const LayoutReport& l) {
@@ -224,6 +245,7 @@ std::string PipelineReport::to_json() const {
                    {"threads", options.threads},
                    {"improve_base", options.improve_base}}},
                  {"stages", stages_json(stages)},
+                 {"handles", handles_json(handles)},
                  {"decimation", decimation_json(decimation)},
                  {"layout", layout_json(layout)},
                  {"pde", pde_json(pde)},

@@ -45,6 +45,22 @@ struct DecimationReport {
   std::vector<BaseRetry> retries;
   DecimateResult::Refusals refusals;
   DecimateResult::Features features;  // sharp features found and kept (PipelineOptions::feature_angle_deg)
+  // Empty when the base reached its target; else why not, in a sentence (stop_reason says which
+  // rule stopped it, this what in the input is behind it and what may help).
+  std::string target_missed;
+  double seconds = 0;
+};
+
+// Topological noise removal (PipelineOptions::remove_handles_percent; core/handles.h).
+struct HandlesReport {
+  double size_percent = 0;
+  std::optional<int> genus_before, genus_after;
+  std::size_t removed = 0;  // genus decrease
+  std::size_t cuts = 0, band_cuts = 0, enclosed_cuts = 0;
+  std::size_t refused_separating = 0, refused_boundary = 0;
+  std::size_t seeds = 0;
+  int passes = 0;
+  std::size_t faces_removed = 0, faces_added = 0, vertices_added = 0;
   double seconds = 0;
 };
 
@@ -187,6 +203,7 @@ struct PipelineReport {
   std::string input_json;  // `pdemesh info --json` of the cleaned input (core/mesh_info.h)
   OptionsReport options;
   std::vector<StageTiming> stages;
+  std::optional<HandlesReport> handles;  // null without --remove-handles
   DecimationReport decimation;
   LayoutReport layout;
   std::optional<PdeReport> pde;  // fit = pde only (null otherwise)

@@ -188,6 +188,26 @@ const std::vector<OptionSpec>& table() {
        [](const PipelineOptions& o) { return number_text(o.feature_angle_deg); },
        kMinFeatureAngleDeg,
        kMaxFeatureAngleDeg},
+      {"remove_handles",
+       "--remove-handles",
+       OptionType::number,
+       0,
+       0,
+       0,
+       {},
+       false,
+       "percent",
+       "Remove handles and tunnels whose short loop is under this percentage of the bounding-box "
+       "diagonal before decimation (scan noise that keeps the base from getting small); 0 = off, the "
+       "input's topology is kept.",
+       "invalid_remove_handles",
+       nullptr,
+       [](PipelineOptions& o, const std::string& v) {
+         o.remove_handles_percent = std::strtod(v.c_str(), nullptr);
+       },
+       [](const PipelineOptions& o) { return number_text(o.remove_handles_percent); },
+       kMinRemoveHandlesPercent,
+       kMaxRemoveHandlesPercent},
   };
   return kTable;
 }

@@ -250,9 +250,9 @@ TEST_F(CliTest, RemeshFormatsAndTheOptionTable) {
   const json table = json::parse(stdout_text);
   std::vector<std::string> names;
   for (const json& o : table["options"]) names.push_back(o["name"]);
-  EXPECT_EQ(names,
-            (std::vector<std::string>{"levels", "base_faces", "fit", "format", "compression", "quantization",
-                                      "textures", "texture_size", "tolerance", "feature_angle"}));
+  EXPECT_EQ(names, (std::vector<std::string>{"levels", "base_faces", "fit", "format", "compression",
+                                             "quantization", "textures", "texture_size", "tolerance",
+                                             "feature_angle", "remove_handles"}));
   ASSERT_EQ(run("remesh --help"), 0);
   for (const json& o : table["options"])
     EXPECT_NE(stdout_text.find(o["flag"].get<std::string>()), std::string::npos);

@@ -143,6 +143,18 @@ TEST(JobOptions, QueryParsingRefusesWhatCoreWouldRefuse) {
   ASSERT_TRUE(off.ok());
   ASSERT_TRUE(off->to_pipeline_options().ok());
   EXPECT_EQ(off->to_pipeline_options()->feature_angle_deg, 0.0);
+  // Topological noise removal (issue 20): percent of the diagonal, 0 = off (the default).
+  EXPECT_EQ(JobOptions().value("remove_handles"), "0");
+  for (const char* ok : {"0", "0.01", "1", "1.5", "25"})
+    EXPECT_EQ(code_of({{"remove_handles", ok}}), "ok") << ok;
+  for (const char* bad : {"-1", "0.001", "26", "1e0", "", "nan", "+1"}) {
+    EXPECT_EQ(code_of({{"remove_handles", bad}}), "invalid_remove_handles") << bad;
+  }
+  Result<JobOptions> handles = parse_job_options({{"remove_handles", "1.50"}});
+  ASSERT_TRUE(handles.ok());
+  EXPECT_EQ(handles->value("remove_handles"), "1.5");
+  ASSERT_TRUE(handles->to_pipeline_options().ok());
+  EXPECT_DOUBLE_EQ(handles->to_pipeline_options()->remove_handles_percent, 1.5);
 }
 
 // fuzz_job_options: a parameter name that is not UTF-8 (the query arrives percent-decoded, e.g.
