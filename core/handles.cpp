@@ -11,6 +11,7 @@
 #include <limits>
 #include <numeric>
 #include <queue>
+#include <span>
 #include <string>
 #include <unordered_map>
 #include <utility>
@@ -30,6 +31,12 @@ constexpr std::size_t kAbsorbFactor = 2;
 constexpr std::size_t kAbsorbSlack = 32;
 constexpr int kMaxRegionRounds = 8;  // pinch fixes and absorptions before a ball is given up
 constexpr int kFillRounds = 3;       // split, flip, smooth
+// A piece behind one loop shorter than the size is a pocket (removed, its loop filled) when its area
+// is over this many times that of a flat disk on the loop. Measured: docs/decisions/handles.md.
+constexpr double kPocketAreaRatio = 4;
+// The exact analysis of a screened seed grows a geodesic ball of this many sizes: the loop is
+// within half a size of a point at most half a size (Euclidean) from the seed; edge paths are longer.
+constexpr double kCandidateRadius = 1.25;
 
 enum class Verdict { trivial, handle, separating, boundary };
 
@@ -40,6 +47,76 @@ struct Region {
   std::vector<std::vector<VertexId>> loops;
   int genus = 0;  // of the region itself (> 0: it holds a whole handle)
   int delta_genus = 0;
+  // A pocket the region encloses: a piece of the surface behind one short loop, much larger than
+  // a disk on that loop (a bubble on a thin neck). Its faces, its loop as the pocket's own boundary
+  // half-edges, its genus.
+  std::vector<FaceId> pocket;
+  std::vector<VertexId> pocket_loop;
+  int pocket_genus = 0;
+};
+
+// The alive faces around each vertex: the input's in one array, with room for as many as each vertex
+// had; a list that outgrows it moves to a vector of its own (rim vertices of fills, a few thousand).
+class VertexFaces {
+ public:
+  VertexFaces(std::size_t vertices, const std::vector<Triangle>& faces)
+      : begin_(vertices + 1, 0), size_(vertices, 0), moved_(vertices, -1) {
+    for (const Triangle& t : faces) {
+      for (VertexId v : t) ++begin_[v + 1];
+    }
+    for (std::size_t v = 0; v < vertices; ++v) begin_[v + 1] += begin_[v];
+    data_.resize(begin_.back());
+    for (FaceId f = 0; f < faces.size(); ++f) {
+      for (VertexId v : faces[f]) data_[begin_[v] + size_[v]++] = f;
+    }
+  }
+  std::span<const FaceId> operator[](VertexId v) const {
+    if (moved_[v] >= 0) return side_[static_cast<std::size_t>(moved_[v])];
+    return {data_.data() + begin_[v], size_[v]};
+  }
+  void add(VertexId v, FaceId f) {
+    if (moved_[v] < 0 && v + 1 < begin_.size() && begin_[v] + size_[v] < begin_[v + 1]) {
+      data_[begin_[v] + size_[v]++] = f;
+      return;
+    }
+    if (moved_[v] < 0) {
+      const FaceId* first = data_.data() + begin_[v];
+      side_.emplace_back(first, first + size_[v]);
+      moved_[v] = static_cast<std::int32_t>(side_.size() - 1);
+      size_[v] = 0;
+    }
+    side_[static_cast<std::size_t>(moved_[v])].push_back(f);
+  }
+  void remove(VertexId v, FaceId f) {
+    if (moved_[v] >= 0) {
+      std::vector<FaceId>& list = side_[static_cast<std::size_t>(moved_[v])];
+      const auto it = std::find(list.begin(), list.end(), f);
+      if (it != list.end()) {
+        *it = list.back();
+        list.pop_back();
+      }
+      return;
+    }
+    FaceId* first = data_.data() + begin_[v];
+    FaceId* last = first + size_[v];
+    FaceId* it = std::find(first, last, f);
+    if (it != last) {
+      *it = *(last - 1);
+      --size_[v];
+    }
+  }
+  // A new vertex (a fill's): its list lives on the side from the start.
+  void add_vertex() {
+    moved_.push_back(static_cast<std::int32_t>(side_.size()));
+    side_.emplace_back();
+  }
+
+ private:
+  std::vector<std::size_t> begin_;  // input vertices: their room in data_
+  std::vector<FaceId> data_;
+  std::vector<std::uint32_t> size_;
+  std::vector<std::int32_t> moved_;  // index into side_, or -1
+  std::vector<std::vector<FaceId>> side_;
 };
 
 // The screen: which seeds' balls are not disks, on the input as given. A ball here is the
@@ -51,12 +128,13 @@ struct Region {
 // balls that fail go to the exact analysis of Repair (geodesic balls, loops, the complement).
 class Screen {
  public:
-  Screen(const TriangleMesh& mesh, const std::vector<std::vector<FaceId>>& vertex_faces)
+  Screen(const TriangleMesh& mesh, const VertexFaces& vertex_faces)
       : positions_(mesh.positions),
         ring_begin_(mesh.positions.size() + 1, 0),
         open_(mesh.positions.size(), 0) {
     // Each vertex's neighbours in the cyclic order of its fan: face i is (v, ring[i], ring[i + 1]).
     std::vector<std::pair<VertexId, VertexId>> fan;
+    ring_.reserve(3 * mesh.faces.size());
     for (VertexId v = 0; v < mesh.positions.size(); ++v) {
       fan.clear();
       for (FaceId f : vertex_faces[v]) {
@@ -175,16 +253,16 @@ class Repair {
       : positions_(mesh.positions),
         faces_(mesh.faces),
         alive_(mesh.faces.size(), 1),
-        vertex_faces_(mesh.positions.size()),
+        vertex_faces_(mesh.positions.size(), mesh.faces),
         donor_(mesh.faces.size()),
         input_faces_(mesh.faces.size()),
         input_vertices_(mesh.positions.size()),
         options_(options),
         spacing_(size / 4),
-        radius_(size / 2 + size / 4) {
+        radius_(size / 2 + size / 4),
+        size_(size) {
     for (FaceId f = 0; f < faces_.size(); ++f) {
       donor_[f] = f;
-      for (VertexId v : faces_[f]) vertex_faces_[v].push_back(f);
     }
     distance_.assign(positions_.size(), kInf);
     vertex_mark_.assign(positions_.size(), 0);
@@ -196,13 +274,16 @@ class Repair {
   // found, then zone passes around the cuts until one finds nothing.
   void run(const TriangleMesh& mesh, double size, int threads, HandleResult& result) {
     {
-      const Screen screen(mesh, vertex_faces_);
-      const std::vector<VertexId> seeds = screen.seeds(size / 2);
-      result.seeds += seeds.size();
-      const std::vector<VertexId> candidates = screen.candidates(seeds, size, threads);
-      result.candidates = candidates.size();
+      std::vector<VertexId> candidates;
+      {
+        const Screen screen(mesh, vertex_faces_);
+        const std::vector<VertexId> seeds = screen.seeds(size / 2);
+        result.seeds += seeds.size();
+        candidates = screen.candidates(seeds, size, threads);
+        result.candidates = candidates.size();
+      }
       result.passes = 1;
-      run_candidates(candidates, 1.5 * size, result);
+      run_candidates(candidates, kCandidateRadius * size, result);
     }
     for (int pass = 1; pass < options_.max_passes && !rims_.empty(); ++pass) {
       result.passes = pass + 1;
@@ -210,6 +291,65 @@ class Repair {
       rims_.clear();
       run_pass(order, result);
     }
+  }
+
+  // The repaired surface as the counts see it, from the adjacency itself: false when an edge has
+  // more than one face on a side or two faces the same way, or a closed vertex fan is not one cycle.
+  struct Counts {
+    long long vertices = 0, faces = 0, boundary_half_edges = 0;
+    std::size_t components = 0;
+  };
+  bool verify(Counts& counts) const {
+    std::vector<VertexId> parent(positions_.size());
+    std::iota(parent.begin(), parent.end(), VertexId{0});
+    auto root = [&](VertexId v) {
+      while (parent[v] != v) v = parent[v] = parent[parent[v]];
+      return v;
+    };
+    for (FaceId f = 0; f < faces_.size(); ++f) {
+      if (!alive_[f]) continue;
+      ++counts.faces;
+      const Triangle& t = faces_[f];
+      for (int k = 0; k < 3; ++k) {
+        const VertexId a = t[k], b = t[(k + 1) % 3];
+        int twins = 0;
+        for (FaceId g : vertex_faces_[a]) {
+          if (g == f || !has(g, b)) continue;
+          const Triangle& u = faces_[g];
+          const int j = u[0] == b ? 0 : (u[1] == b ? 1 : 2);
+          if (u[(j + 1) % 3] != a) return false;  // same direction: orientation conflict
+          ++twins;
+        }
+        if (twins > 1) return false;
+        if (twins == 0) ++counts.boundary_half_edges;
+        const VertexId ra = root(a), rb = root(b);
+        if (ra != rb) parent[ra] = rb;
+      }
+    }
+    for (VertexId v = 0; v < positions_.size(); ++v) {
+      const std::span<const FaceId> around = vertex_faces_[v];
+      if (around.empty()) continue;
+      ++counts.vertices;
+      if (root(v) == v) ++counts.components;
+      // Walk the fan: from a face (v, a, b) to the one holding (v, b) as its edge into v.
+      std::size_t steps = 0;
+      FaceId f = around[0];
+      bool closed = true;
+      do {
+        const Triangle& t = faces_[f];
+        const int k = t[0] == v ? 0 : (t[1] == v ? 1 : 2);
+        const VertexId b = t[(k + 2) % 3];
+        const FaceId g = across(f, v, b);
+        if (g == kInvalidId) {
+          closed = false;
+          break;
+        }
+        f = g;
+        ++steps;
+      } while (f != around[0] && steps <= around.size());
+      if (closed && steps != around.size()) return false;
+    }
+    return true;
   }
 
   void write(HandleResult& result) const {
@@ -258,16 +398,9 @@ class Repair {
   }
 
   void attach(FaceId f) {
-    for (VertexId v : faces_[f]) vertex_faces_[v].push_back(f);
+    for (VertexId v : faces_[f]) vertex_faces_.add(v, f);
   }
-  void detach(FaceId f, VertexId v) {
-    std::vector<FaceId>& list = vertex_faces_[v];
-    const auto it = std::find(list.begin(), list.end(), f);
-    if (it != list.end()) {
-      *it = list.back();
-      list.pop_back();
-    }
-  }
+  void detach(FaceId f, VertexId v) { vertex_faces_.remove(v, f); }
 
   FaceId add_face(const Triangle& t, FaceId donor) {
     const FaceId f = static_cast<FaceId>(faces_.size());
@@ -282,7 +415,7 @@ class Repair {
   VertexId add_vertex(const Vec3& p) {
     const VertexId v = static_cast<VertexId>(positions_.size());
     positions_.push_back(p);
-    vertex_faces_.emplace_back();
+    vertex_faces_.add_vertex();
     distance_.push_back(kInf);
     vertex_mark_.push_back(0);
     covered_.push_back(1);  // fill vertices are near a seed by construction
@@ -463,9 +596,12 @@ class Repair {
       // Two or more loops: which of them the rest of the surface connects. One flood per loop, in
       // lockstep, so a piece the ball encloses is exhausted (and known small) before the main part.
       std::vector<FaceId> enclosed;
-      const Verdict v = split_complement(region, in, out.loops, enclosed);
+      std::vector<std::size_t> enclosed_loops;
+      const Verdict v = split_complement(region, in, out.loops, enclosed, enclosed_loops);
       if (v == Verdict::separating) return v;
       if (!enclosed.empty()) {
+        if (out.pocket.empty() && enclosed_loops.size() == 1)
+          note_pocket(enclosed, out.loops[enclosed_loops[0]], out);
         for (FaceId f : enclosed) {
           face_mark_[f] = in;
           region.push_back(f);
@@ -482,10 +618,45 @@ class Repair {
     return Verdict::separating;  // too tangled to tell: left alone
   }
 
+  // Keeps an enclosed piece as the region's pocket when its loop is short and it is much larger
+  // than a disk on that loop: a flat or bumpy patch the edge metric reached late is about that
+  // disk's size, a bubble behind a neck many times it.
+  void note_pocket(const std::vector<FaceId>& piece, const std::vector<VertexId>& loop, Region& out) {
+    double rim = 0, area = 0;
+    for (std::size_t k = 0; k < loop.size(); ++k)
+      rim += distance(positions_[loop[k]], positions_[loop[(k + 1) % loop.size()]]);
+    if (rim > size_) return;
+    for (FaceId f : piece) {
+      const Triangle& t = faces_[f];
+      area += triangle_area(positions_[t[0]], positions_[t[1]], positions_[t[2]]);
+    }
+    const double disk = rim * rim / (4 * 3.14159265358979323846);
+    if (!(area > kPocketAreaRatio * disk)) return;
+    const std::uint32_t vs = next_stamp();
+    long long vertices = 0;
+    for (FaceId f : piece) {
+      for (VertexId v : faces_[f]) {
+        if (vertex_mark_[v] != vs) {
+          vertex_mark_[v] = vs;
+          ++vertices;
+        }
+      }
+    }
+    for (FaceId f : piece) {
+      for (VertexId v : faces_[f]) vertex_mark_[v] = 0;
+    }
+    const long long faces = static_cast<long long>(piece.size());
+    const long long edges = (3 * faces + static_cast<long long>(loop.size())) / 2;
+    out.pocket = piece;
+    out.pocket_loop.assign(loop.rbegin(), loop.rend());
+    out.pocket_genus = static_cast<int>((2 - (vertices - edges + faces) - 1) / 2);
+  }
+
   // Floods the complement from every loop. trivial: all loops are on one piece (enclosed empty);
   // with `enclosed` set: a small piece the ball cuts off (to add to it); separating: a large one.
   Verdict split_complement(const std::vector<FaceId>& region, std::uint32_t in,
-                           const std::vector<std::vector<VertexId>>& loops, std::vector<FaceId>& enclosed) {
+                           const std::vector<std::vector<VertexId>>& loops, std::vector<FaceId>& enclosed,
+                           std::vector<std::size_t>& enclosed_loops) {
     const std::size_t b = loops.size();
     const std::uint32_t base = stamp_ + 1;
     stamp_ += static_cast<std::uint32_t>(b);  // one label per loop: base + i
@@ -519,7 +690,7 @@ class Repair {
         visited[i].push_back(g);
       }
     }
-    const std::size_t cap = kAbsorbFactor * region.size() + kAbsorbSlack;
+    const std::size_t cap = std::max(kAbsorbFactor * region.size() + kAbsorbSlack, cap_floor_);
     auto finish = [&](Verdict v) {
       for (const std::vector<FaceId>& list : visited) {
         for (FaceId f : list) face_mark_[f] = 0;
@@ -546,7 +717,9 @@ class Repair {
         // A closed piece with another class still open: the ball cuts it off.
         if (size > cap) return finish(Verdict::separating);
         for (std::uint32_t i = 0; i < b; ++i) {
-          if (root(i) == r) enclosed.insert(enclosed.end(), visited[i].begin(), visited[i].end());
+          if (root(i) != r) continue;
+          enclosed.insert(enclosed.end(), visited[i].begin(), visited[i].end());
+          enclosed_loops.push_back(i);
         }
         return finish(Verdict::trivial);
       }
@@ -624,12 +797,13 @@ class Repair {
     std::vector<FaceId> ball;
     ball_faces(ball);
     if (ball.empty()) return false;
+    cap_floor_ = ball.size();
     Region region;
     Verdict verdict;
     const std::size_t size = smallest_handle(ball, region, verdict);
     if (verdict == Verdict::boundary) ++result.refused_boundary;
     if (verdict == Verdict::separating) ++result.refused_separating;
-    if (size == 0) return false;
+    if (size == 0) return options_.pockets && !region.pocket.empty() && cut_smallest_pocket(ball, result);
     // The closing face's farthest corner: on the loop.
     VertexId closing = faces_[ball[size - 1]][0];
     for (VertexId v : faces_[ball[size - 1]]) {
@@ -644,6 +818,44 @@ class Repair {
         region = std::move(near);
     }
     cut(region, result);
+    return true;
+  }
+
+  // The pocket of the smallest prefix that has one (the front has just closed around its neck):
+  // removed, its loop filled. The ball's faces stay.
+  bool cut_smallest_pocket(const std::vector<FaceId>& ball, HandleResult& result) {
+    std::vector<FaceId> prefix;
+    std::size_t lo = 1, hi = ball.size();
+    while (lo < hi) {
+      const std::size_t mid = lo + (hi - lo) / 2;
+      prefix.assign(ball.begin(), ball.begin() + static_cast<std::ptrdiff_t>(mid));
+      Region probe;
+      analyze(prefix, probe);
+      if (!probe.pocket.empty())
+        hi = mid;
+      else
+        lo = mid + 1;
+    }
+    prefix.assign(ball.begin(), ball.begin() + static_cast<std::ptrdiff_t>(hi));
+    Region region;
+    analyze(prefix, region);
+    if (region.pocket.empty()) return false;
+    const std::vector<VertexId>& loop = region.pocket_loop;
+    FaceId donor = kInvalidId;
+    const std::uint32_t in = next_stamp();
+    for (FaceId f : region.pocket) face_mark_[f] = in;
+    for (FaceId g : vertex_faces_[loop[0]]) {
+      if (face_mark_[g] != in && has(g, loop[1])) donor = g;
+    }
+    for (FaceId f : region.pocket) {
+      alive_[f] = 0;
+      face_mark_[f] = 0;
+      for (VertexId v : faces_[f]) detach(f, v);
+    }
+    result.faces_removed += region.pocket.size();
+    fill(loop, donor_[donor == kInvalidId ? region.pocket.front() : donor], result);
+    ++result.pockets_removed;
+    result.handles_removed += static_cast<std::size_t>(std::max(region.pocket_genus, 0));
     return true;
   }
 
@@ -751,8 +963,8 @@ class Repair {
     detach(f2, a);
     faces_[f1] = {a, m, x};
     faces_[f2] = {b, m, y};
-    vertex_faces_[m].push_back(f1);
-    vertex_faces_[m].push_back(f2);
+    vertex_faces_.add(m, f1);
+    vertex_faces_.add(m, f2);
     const FaceId g1 = add_face({m, b, x}, donor);
     const FaceId g2 = add_face({m, a, y}, donor);
     face_mark_[g1] = face_mark_[g2] = mine;
@@ -784,8 +996,8 @@ class Repair {
         detach(f1, b);
         faces_[f1] = {a, y, x};
         faces_[f2] = {b, x, y};
-        vertex_faces_[x].push_back(f2);
-        vertex_faces_[y].push_back(f1);
+        vertex_faces_.add(x, f2);
+        vertex_faces_.add(y, f1);
         ++flips;
         break;  // f1 changed: its other edges next sweep
       }
@@ -855,7 +1067,7 @@ class Repair {
   std::vector<Vec3> positions_;
   std::vector<Triangle> faces_;
   std::vector<char> alive_;
-  std::vector<std::vector<FaceId>> vertex_faces_;  // alive faces only
+  VertexFaces vertex_faces_;
   std::vector<FaceId> donor_;
   const std::size_t input_faces_, input_vertices_;
   const HandleOptions& options_;
@@ -863,6 +1075,8 @@ class Repair {
   // Balls up to this radius: a loop of length L lies in the ball of radius L / 2 around any of its
   // points, and a seed is within spacing_ of that point.
   const double radius_;
+  const double size_;          // the longest loop removed
+  std::size_t cap_floor_ = 0;  // enclosed pieces up to this many faces are the ball's (its face count)
 
   std::vector<double> distance_;
   std::vector<VertexId> settled_, reached_;
@@ -875,7 +1089,8 @@ class Repair {
 
 }  // namespace
 
-Result<HandleResult> remove_handles(const TriangleMesh& mesh, const HandleOptions& options) {
+Result<HandleResult> remove_handles(const TriangleMesh& mesh, const HandleOptions& options,
+                                    const MeshTopology* topology) {
   const auto t0 = std::chrono::steady_clock::now();
   if (!std::isfinite(options.size_percent) || options.size_percent < 0 || options.size_percent > 100 ||
       options.max_passes < 1 || options.fill_smoothing_steps < 0) {
@@ -884,7 +1099,7 @@ Result<HandleResult> remove_handles(const TriangleMesh& mesh, const HandleOption
         "remove_handles must be 0 (off) or a percentage of the bounding-box diagonal up to 100");
   }
   HandleResult result;
-  const MeshTopology before = analyze_topology(mesh);
+  const MeshTopology before = topology ? *topology : analyze_topology(mesh);
   result.genus_before = before.genus;
   if (options.size_percent > 0 && (before.non_manifold_edges > 0 || before.non_manifold_vertices > 0 ||
                                    before.orientation_conflict_edges > 0)) {
@@ -908,22 +1123,26 @@ Result<HandleResult> remove_handles(const TriangleMesh& mesh, const HandleOption
   const double size = options.size_percent / 100.0 * before.bbox_diagonal;
   Repair repair(mesh, options, size);
   repair.run(mesh, size, options.threads, result);
-  repair.write(result);
-  const MeshTopology after = analyze_topology(result.mesh);
-  result.genus_after = after.genus;
-  // The counts are the Euler characteristic's: a repair that does not add up is a bug, and the
-  // input goes on unchanged rather than a mesh of unknown topology.
-  const bool consistent = after.genus && after.non_manifold_edges == 0 && after.non_manifold_vertices == 0 &&
-                          after.orientation_conflict_edges == 0 && after.components == before.components &&
-                          after.boundary_loops == before.boundary_loops &&
-                          *after.genus + static_cast<int>(result.handles_removed) == *before.genus;
+  // The cuts' own count must be the Euler characteristic's, on a manifold with the input's
+  // components and boundary: a repair that does not add up is a bug, reported, never passed on.
+  Repair::Counts counts;
+  const bool manifold = repair.verify(counts);
+  const long long euler_before = static_cast<long long>(before.vertices) -
+                                 static_cast<long long>(before.edges) + static_cast<long long>(before.faces);
+  const long long edges = (3 * counts.faces + counts.boundary_half_edges) / 2;
+  const long long euler_after = counts.vertices - edges + counts.faces;
+  const int removed = static_cast<int>(result.handles_removed);
+  const bool consistent = manifold && counts.components == before.components &&
+                          euler_after - euler_before == 2LL * removed && removed <= *before.genus;
   if (!consistent) {
     return make_error(ErrorKind::internal, "handle_removal_inconsistent",
-                      "handle removal made a mesh of genus " +
-                          (after.genus ? std::to_string(*after.genus) : std::string("n/a")) + " from genus " +
-                          std::to_string(*before.genus) + " with " + std::to_string(result.handles_removed) +
-                          " handles removed");
+                      "handle removal of " + std::to_string(removed) + " handles from genus " +
+                          std::to_string(*before.genus) + " changed the Euler characteristic by " +
+                          std::to_string(euler_after - euler_before) +
+                          (manifold ? std::string() : std::string(" and left a non-manifold mesh")));
   }
+  result.genus_after = *before.genus - removed;
+  repair.write(result);
   result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return result;
 }

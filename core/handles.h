@@ -16,6 +16,7 @@
 
 #include "core/mesh.h"
 #include "core/status.h"
+#include "core/topology.h"
 
 namespace pdemesh {
 
@@ -30,6 +31,12 @@ struct HandleOptions {
   // spanning the hole's rim).
   int fill_smoothing_steps = 8;
   int threads = 0;  // for the screen over the whole surface; 0 = all cores
+  // Also remove pockets: a piece behind a neck shorter than the size and many times larger than a
+  // disk on it (a bubble; it keeps the topology but pins the decimation like a handle). Off: on
+  // the dragon it brought the strict base from 13,274 to 11,994 faces only, and the removed pieces
+  // (up to a ball's extent) put level 4 at 1.76 % Hausdorff instead of 0.78 %
+  // (docs/decisions/handles.md).
+  bool pockets = false;
 };
 
 struct HandleResult {
@@ -47,6 +54,9 @@ struct HandleResult {
   // Of the cuts: a band across a thin tube (an annulus: a tunnel closed off) and a region that
   // held a whole handle (the ball had genus itself).
   std::size_t band_cuts = 0, enclosed_cuts = 0;
+  // Pockets: pieces behind a neck shorter than the size, many times larger than a disk on it (a
+  // scan's bubbles; each pins the decimation as a triangle of edges that bounds no face).
+  std::size_t pockets_removed = 0;
   std::size_t refused_separating = 0;  // short loops kept because a cut would split the surface
   std::size_t refused_boundary = 0;    // balls that reached an open boundary (left as they are)
   std::size_t seeds = 0;               // balls grown, over all passes
@@ -57,7 +67,10 @@ struct HandleResult {
 };
 
 // The input must be edge- and vertex-manifold and consistently oriented (what clean_mesh makes).
-// Errors: invalid_option (invalid_remove_handles), invalid_input (not_manifold).
-Result<HandleResult> remove_handles(const TriangleMesh& mesh, const HandleOptions& options);
+// Errors: invalid_option (invalid_remove_handles), invalid_input (not_manifold), internal
+// (handle_removal_inconsistent: the result's Euler characteristic does not match the cuts).
+// `topology`: analyze_topology(mesh) when the caller has it (the cleaning stage measured it).
+Result<HandleResult> remove_handles(const TriangleMesh& mesh, const HandleOptions& options,
+                                    const MeshTopology* topology = nullptr);
 
 }  // namespace pdemesh

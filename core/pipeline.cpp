@@ -946,7 +946,8 @@ Result<PipelineResult> run_pipeline(const PipelineInput& input, const PipelineOp
     t0 = Clock::now();
     HandleOptions handle_options;
     handle_options.size_percent = options.remove_handles_percent;
-    Result<HandleResult> h = remove_handles(cleaned->mesh, handle_options);
+    handle_options.threads = threads;
+    Result<HandleResult> h = remove_handles(cleaned->mesh, handle_options, &cleaned->topology);
     if (!h) return h.error();
     handles = std::move(h.value());
     report.stages.push_back({"handles", seconds_since(t0)});

@@ -222,10 +222,10 @@ TEST(Handles, Probe) {
   ASSERT_TRUE(r) << r.error().message;
   std::printf(
       "genus %d -> %d, removed %zu in %zu cuts (band %zu, enclosed %zu), refused separating %zu, "
-      "boundary %zu, seeds %zu, candidates %zu, passes %d, faces -%zu +%zu, %.3f s\n",
+      "boundary %zu, pockets %zu, seeds %zu, candidates %zu, passes %d, faces -%zu +%zu, %.3f s\n",
       r->genus_before.value_or(-1), r->genus_after.value_or(-1), r->handles_removed, r->cuts, r->band_cuts,
-      r->enclosed_cuts, r->refused_separating, r->refused_boundary, r->seeds, r->candidates, r->passes,
-      r->faces_removed, r->faces_added, r->seconds);
+      r->enclosed_cuts, r->refused_separating, r->refused_boundary, r->pockets_removed, r->seeds,
+      r->candidates, r->passes, r->faces_removed, r->faces_added, r->seconds);
   if (const char* out = std::getenv("PDEMESH_HANDLES_OUT")) {
     Result<std::vector<std::uint8_t>> bytes = write_ply(r->mesh);
     ASSERT_TRUE(bytes);
