@@ -265,6 +265,7 @@ class Repair {
       donor_[f] = f;
     }
     distance_.assign(positions_.size(), kInf);
+    parent_.assign(positions_.size(), kInvalidId);
     vertex_mark_.assign(positions_.size(), 0);
     face_mark_.assign(faces_.size(), 0);
     covered_.assign(positions_.size(), 0);
@@ -417,6 +418,7 @@ class Repair {
     positions_.push_back(p);
     vertex_faces_.add_vertex();
     distance_.push_back(kInf);
+    parent_.push_back(kInvalidId);
     vertex_mark_.push_back(0);
     covered_.push_back(1);  // fill vertices are near a seed by construction
     return v;
@@ -435,6 +437,7 @@ class Repair {
     using Item = std::pair<double, VertexId>;
     std::priority_queue<Item, std::vector<Item>, std::greater<Item>> heap;
     distance_[seed] = 0;
+    parent_[seed] = kInvalidId;
     reached_.push_back(seed);
     heap.push({0.0, seed});
     while (!heap.empty()) {
@@ -451,6 +454,7 @@ class Repair {
           if (nd <= radius && nd < distance_[w]) {
             if (distance_[w] == kInf) reached_.push_back(w);
             distance_[w] = nd;
+            parent_[w] = v;
             heap.push({nd, w});
           }
         }
@@ -804,6 +808,7 @@ class Repair {
     if (verdict == Verdict::boundary) ++result.refused_boundary;
     if (verdict == Verdict::separating) ++result.refused_separating;
     if (size == 0) return options_.pockets && !region.pocket.empty() && cut_smallest_pocket(ball, result);
+    thin_band(ball, size, region);
     // The closing face's farthest corner: on the loop.
     VertexId closing = faces_[ball[size - 1]][0];
     for (VertexId v : faces_[ball[size - 1]]) {
@@ -814,11 +819,60 @@ class Repair {
       ball_faces(ball);
       Region near;
       Verdict v2;
-      if (!ball.empty() && smallest_handle(ball, near, v2) > 0 && near.faces.size() < region.faces.size())
-        region = std::move(near);
+      const std::size_t near_size = ball.empty() ? 0 : smallest_handle(ball, near, v2);
+      if (near_size > 0) {
+        thin_band(ball, near_size, near);
+        if (near.faces.size() < region.faces.size()) region = std::move(near);
+      }
     }
     cut(region, result);
     return true;
+  }
+
+  // The loop itself instead of the whole ball: the closing face's edge with the two tree paths
+  // from its ends back to where they meet is a loop the front closed; the faces around it are a
+  // thin band. Cut that when the analysis agrees it holds a handle: the surface moves by about
+  // the band's width instead of the ball's radius (dragon at 1 %: 0.86 % of the diagonal -> see
+  // docs/decisions/handles.md).
+  void thin_band(const std::vector<FaceId>& ball, std::size_t size, Region& region) {
+    const Triangle closing = faces_[ball[size - 1]];
+    for (int k = 0; k < 3; ++k) {
+      const VertexId a = closing[k], b = closing[(k + 1) % 3];
+      const std::uint32_t mark = next_stamp();
+      std::vector<VertexId> loop;
+      for (VertexId v = a; v != kInvalidId; v = parent_[v]) {
+        vertex_mark_[v] = mark;
+        loop.push_back(v);
+      }
+      VertexId meet = b;
+      std::vector<VertexId> other;
+      while (meet != kInvalidId && vertex_mark_[meet] != mark) {
+        other.push_back(meet);
+        meet = parent_[meet];
+      }
+      for (VertexId v : loop) vertex_mark_[v] = 0;
+      if (meet == kInvalidId) continue;
+      while (!loop.empty() && loop.back() != meet) loop.pop_back();
+      loop.insert(loop.end(), other.rbegin(), other.rend());
+      if (loop.size() < 3) continue;
+      const std::uint32_t in = next_stamp();
+      std::vector<FaceId> band;
+      band.push_back(ball[size - 1]);
+      face_mark_[ball[size - 1]] = in;
+      for (VertexId v : loop) {
+        for (FaceId f : vertex_faces_[v]) {
+          if (face_mark_[f] != in) {
+            face_mark_[f] = in;
+            band.push_back(f);
+          }
+        }
+      }
+      Region thin;
+      if (band.size() < region.faces.size() && analyze(band, thin) == Verdict::handle) {
+        region = std::move(thin);
+        return;
+      }
+    }
   }
 
   // The pocket of the smallest prefix that has one (the front has just closed around its neck):
@@ -1079,6 +1133,7 @@ class Repair {
   std::size_t cap_floor_ = 0;  // enclosed pieces up to this many faces are the ball's (its face count)
 
   std::vector<double> distance_;
+  std::vector<VertexId> parent_;  // the last grow()'s shortest-path tree
   std::vector<VertexId> settled_, reached_;
   std::vector<std::uint32_t> vertex_mark_;
   std::vector<std::uint32_t> face_mark_;

@@ -483,13 +483,20 @@ Result<CheckedLevels> build_checked_levels(const BuildInput& in, const SurfaceDi
 // Why the base stopped above its target (DecimationReport::target_missed), or "" when it did not.
 std::string target_missed_reason(const DecimateResult& d, std::optional<int> genus, bool handles_removed) {
   if (d.stop_reason == "target_reached" || d.base_mesh.face_count() <= d.target_faces) return "";
-  std::string why = "the base stopped at " + std::to_string(d.base_mesh.face_count()) +
-                    " faces, above its target of " + std::to_string(d.target_faces) +
-                    ": no collapse was left that keeps the topology and the shape bounds";
-  if (genus && *genus > 0) {
-    why += "; the surface has genus " + std::to_string(*genus) +
-           ", and handles much smaller than a base face pin the faces around them";
-    if (!handles_removed) why += " (--remove-handles SIZE removes those shorter than SIZE % of the diagonal)";
+  std::string why =
+      "the base stopped at " + std::to_string(d.base_mesh.face_count()) + " faces, above its target of " +
+      std::to_string(d.target_faces) +
+      ": no collapse was left that keeps the topology and the shape bounds (refused over the run: " +
+      std::to_string(d.refusals.quality) + " by the quality floor, " + std::to_string(d.refusals.normal) +
+      " by the normal bounds, " + std::to_string(d.refusals.link) + " by the link condition)";
+  const int g = genus.value_or(0);
+  if (g > 0 && !handles_removed) {
+    why += "; the surface has genus " + std::to_string(g) +
+           ": handles much smaller than a base face pin the faces around them (--remove-handles SIZE "
+           "removes those shorter than SIZE % of the diagonal)";
+  } else if (handles_removed) {
+    why += "; the repaired surface has genus " + std::to_string(g) +
+           ", so the shape bounds around small features (slivers, spikes, zero-area triangles) hold it";
   } else {
     why += "; thin parts, sharp features or boundaries hold the faces near them";
   }

@@ -2,9 +2,10 @@
 // remesh`) and the server's job worker both call it, so a local run and a server job take the same
 // code path. It reads top to bottom in three steps:
 //
-//   build:  raw mesh -> clean (§0) -> decimate to a base mesh (§1) -> patch layout by exact
-//           geodesics (§2) -> mean-value parameterization (§3) -> boundary curves + PDE patches
-//           (§4-5) -> subdivision-connectivity levels 0..L (§6)
+//   build:  raw mesh -> clean (§0) -> [opt-in: tiny handles removed, core/handles.h] ->
+//           decimate to a base mesh (§1) -> patch layout by exact geodesics (§2) -> mean-value
+//           parameterization (§3) -> boundary curves + PDE patches (§4-5) ->
+//           subdivision-connectivity levels 0..L (§6)
 //   finish: every level encoded into its file (core/level_encoder.h) while the metrics measure it
 //   report: a typed PipelineReport (core/pipeline_report.h), report.json by its to_json()
 #pragma once

@@ -4,7 +4,10 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
 #include <cstdlib>
+#include <map>
 #include <queue>
 #include <set>
 
@@ -205,6 +208,18 @@ TEST(Handles, PipelineReportsTheRepair) {
   ASSERT_TRUE(kept) << kept.error().message;
   EXPECT_FALSE(kept->report.handles.has_value());
   for (const LevelReport& l : kept->report.levels) EXPECT_EQ(l.genus.value_or(-1), 1);
+  EXPECT_TRUE(kept->report.decimation.target_missed.empty()) << kept->report.decimation.target_missed;
+
+  // A target under the genus' minimum: the report says the base stopped, and why.
+  options.base_faces = 4;
+  options.levels = 0;
+  Result<PipelineResult> stuck = run_pipeline(m, options, context);
+  ASSERT_TRUE(stuck) << stuck.error().message;
+  const std::string& why = stuck->report.decimation.target_missed;
+  EXPECT_NE(why.find("above its target of 4"), std::string::npos) << why;
+  EXPECT_NE(why.find("genus 1"), std::string::npos) << why;
+  EXPECT_NE(why.find("--remove-handles"), std::string::npos) << why;
+  EXPECT_NE(stuck->report.to_json().find("\"target_missed\": \"the base stopped"), std::string::npos);
 }
 
 // Tuning aid, not part of the suite's time: PDEMESH_HANDLES_PROBE=<mesh> <size> prints the figures.
@@ -226,6 +241,42 @@ TEST(Handles, Probe) {
       r->genus_before.value_or(-1), r->genus_after.value_or(-1), r->handles_removed, r->cuts, r->band_cuts,
       r->enclosed_cuts, r->refused_separating, r->refused_boundary, r->pockets_removed, r->seeds,
       r->candidates, r->passes, r->faces_removed, r->faces_added, r->seconds);
+  // How far the repair moved the surface: each removed input vertex to the nearest output vertex.
+  {
+    const double diag = analyze_topology(cleaned->mesh).bbox_diagonal;
+    const double cell = diag / 200;
+    std::map<std::array<long long, 3>, std::vector<VertexId>> grid;
+    auto key = [&](const Vec3& p) {
+      return std::array<long long, 3>{static_cast<long long>(std::floor(p.x / cell)),
+                                      static_cast<long long>(std::floor(p.y / cell)),
+                                      static_cast<long long>(std::floor(p.z / cell))};
+    };
+    for (VertexId v = 0; v < r->mesh.positions.size(); ++v) grid[key(r->mesh.positions[v])].push_back(v);
+    std::vector<char> kept(cleaned->mesh.positions.size(), 0);
+    for (VertexId o : r->vertex_origin) {
+      if (o != kInvalidId) kept[o] = 1;
+    }
+    std::vector<double> moved;
+    for (VertexId v = 0; v < kept.size(); ++v) {
+      if (kept[v]) continue;
+      const Vec3 p = cleaned->mesh.positions[v];
+      const auto k = key(p);
+      double best = 1e300;
+      for (long long dx = -3; dx <= 3; ++dx)
+        for (long long dy = -3; dy <= 3; ++dy)
+          for (long long dz = -3; dz <= 3; ++dz) {
+            const auto it = grid.find({k[0] + dx, k[1] + dy, k[2] + dz});
+            if (it == grid.end()) continue;
+            for (VertexId w : it->second) best = std::min(best, distance(p, r->mesh.positions[w]));
+          }
+      moved.push_back(100 * best / diag);
+    }
+    std::sort(moved.rbegin(), moved.rend());
+    std::printf("removed vertices %zu, distance to the nearest kept or new vertex, %% of diagonal:",
+                moved.size());
+    for (std::size_t i = 0; i < std::min<std::size_t>(moved.size(), 8); ++i) std::printf(" %.3f", moved[i]);
+    std::printf("\n");
+  }
   if (const char* out = std::getenv("PDEMESH_HANDLES_OUT")) {
     Result<std::vector<std::uint8_t>> bytes = write_ply(r->mesh);
     ASSERT_TRUE(bytes);
