@@ -11,6 +11,7 @@
 #include <queue>
 #include <set>
 
+#include "core/appearance.h"
 #include "core/clean.h"
 #include "core/mesh_io.h"
 #include "core/pipeline.h"
@@ -220,6 +221,29 @@ TEST(Handles, PipelineReportsTheRepair) {
   EXPECT_NE(why.find("genus 1"), std::string::npos) << why;
   EXPECT_NE(why.find("--remove-handles"), std::string::npos) << why;
   EXPECT_NE(stuck->report.to_json().find("\"target_missed\": \"the base stopped"), std::string::npos);
+}
+
+// The bake reads the input's attributes through the repaired faces (fill faces: a rim face's).
+TEST(Handles, PipelineBakesTheRepairedSurface) {
+  const TriangleMesh m = sphere_with_tiny_handle(4, 5);
+  Appearance appearance;
+  appearance.materials.push_back(default_material());
+  for (const Vec3& p : m.positions) {
+    appearance.attributes.color0.push_back(
+        {static_cast<float>(0.5 + 0.5 * p.x), static_cast<float>(0.5 + 0.5 * p.y), 0.5f, 1.0f});
+  }
+  ASSERT_TRUE(appearance.worth_baking());
+  PipelineOptions options;
+  options.levels = 1;
+  options.base_faces = 100;
+  options.remove_handles_percent = 8;
+  PipelineContext context;
+  Result<PipelineResult> r = run_pipeline(PipelineInput{&m, &appearance}, options, context);
+  ASSERT_TRUE(r) << r.error().message;
+  ASSERT_TRUE(r->report.handles.has_value());
+  EXPECT_EQ(r->report.handles->removed, 1u);
+  EXPECT_TRUE(r->report.bake.baked) << r->report.bake.reason;
+  EXPECT_FALSE(r->textures.empty());
 }
 
 // Tuning aid, not part of the suite's time: PDEMESH_HANDLES_PROBE=<mesh> <size> prints the figures.
