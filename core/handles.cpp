@@ -1,6 +1,8 @@
-// Topological noise removal: grow geodesic balls, cut out the ones that are not disks where that
-// keeps the surface connected, fill the holes with faired disks. The measurements behind the
-// choices: docs/decisions/handles.md.
+// Topological noise removal: a cheap Euler screen of Euclidean balls over the whole surface, then
+// the exact analysis (geodesic balls, their loops, the rest of the surface flooded from each loop)
+// where a ball is not a disk; the smallest region or thin band that holds a short loop is cut out
+// where that keeps the surface connected, and each hole filled with a faired disk. The method and
+// the measurements behind the constants: docs/decisions/handles.md.
 #include "core/handles.h"
 
 #include <algorithm>

@@ -3,11 +3,11 @@
 // non-contractible loop is shorter than a given size, so a scan's tiny handles (the dragon: genus 55,
 // loops a fraction of an edge long) no longer pin the decimation far above its target.
 //
-// Geodesic balls (Dijkstra on edges) are grown from seeds spread over the surface; a ball that is
-// not a disk holds a short loop that the rest of the surface does not bound. Such a ball, shrunk
-// to the smallest radius that still holds the loop, is cut out when the rest stays connected (a cut
-// that would split off a thin finger changes the component count, not the genus: refused), and
-// every hole left is filled with a faired disk. The paper keeps the topology: off by default.
+// Balls are grown from seeds spread over the surface; a ball that is not a disk holds a short loop
+// that the rest of the surface does not bound. The smallest such ball (Dijkstra on edges), or a thin
+// band around the loop it closed, is cut out when the rest stays connected (a cut that would split
+// off a thin finger changes the component count, not the genus: refused), and every hole left is
+// filled with a faired disk. The paper keeps the topology: off by default.
 #pragma once
 
 #include <cstddef>
