@@ -72,10 +72,16 @@ class Gltfpack:
             return self.cache[key]
         cc = os.path.join(self.work, f"gp_{key:.6f}_cc.glb")
         plain = os.path.join(self.work, f"gp_{key:.6f}.glb")
+        # gltfpack's points do not depend on our coder: a rerun with the same --work reuses them.
+        saved = os.path.join(self.work, f"gp_{key:.6f}.json")
+        if os.path.exists(saved):
+            self.cache[key] = json.load(open(saved))
+            return self.cache[key]
         run(self.command + ["-i", self.source, "-o", cc, "-si", f"{key:.6f}", "-cc"])
         run(self.command + ["-i", self.source, "-o", plain, "-si", f"{key:.6f}"])
         figures = judge(self.meshjudge, self.reference, plain)
         figures.update({"ratio": key, "bytes": os.path.getsize(cc)})
+        json.dump(figures, open(saved, "w"))
         self.cache[key] = figures
         return figures
 
@@ -124,7 +130,9 @@ def bench_model(name, args, work):
             print(f"{name} {fit} L{k}: stream {level['stream_end']} B rms {prefix['rms']:.4f} H {prefix['hausdorff']:.3f} | "
                   f"glb {level['bytes']} B rms {glb['rms']:.4f}", file=sys.stderr)
         result["fits"][fit] = rows
-    gp = Gltfpack(args.gltfpack, source, reference, args.meshjudge, work)
+    gp_work = os.path.join(work, f"{name}_gltfpack")
+    os.makedirs(gp_work, exist_ok=True)
+    gp = Gltfpack(args.gltfpack, source, reference, args.meshjudge, gp_work)
     first = result["fits"][args.fits[0]]
     chain = [gp.point(r["faces"] / faces_in) for r in first]
     result["gltfpack_chain"] = chain

@@ -105,24 +105,28 @@ try {
       const page = await browser.newPage();
       const source = fs.readFileSync(decoderPath, 'utf8').replace(/^export /gm, '');
       await page.addScriptTag({ content: `${source}\nwindow.decodeStream = decodeStream;` });
-      const ms = await page.evaluate((b64) => {
+      const runs = 15;
+      const times = await page.evaluate(([b64, n]) => {
         const bin = atob(b64);
         const b = new Uint8Array(bin.length);
         for (let i = 0; i < bin.length; i++) b[i] = bin.charCodeAt(i);
-        let best = Infinity;
-        for (let run = 0; run < 10; run++) {
+        const t = [];
+        for (let run = 0; run < n; run++) {
           const t0 = performance.now();
           window.decodeStream(b);
-          best = Math.min(best, performance.now() - t0);
+          t.push(performance.now() - t0);
         }
-        return best;
-      }, Buffer.from(bytes).toString('base64'));
-      console.log(`chromium: decoding ${bytes.length} bytes to level ${finest} (${decoded.levels[finest].vertices} vertices) takes ${ms.toFixed(1)} ms (best of 10)`);
+        return t;
+      }, [Buffer.from(bytes).toString('base64'), runs]);
+      times.sort((a, b) => a - b);
+      const ms = times[0];
+      const median = times[runs >> 1];
+      console.log(`chromium: decoding ${bytes.length} bytes to level ${finest} (${decoded.levels[finest].vertices} vertices) takes ${ms.toFixed(1)} ms best, ${median.toFixed(1)} ms median of ${runs}`);
       // The target holds on an idle machine; on a loaded one (several builds on the two cores) the
       // check only guards against a regression of several times.
       const load = os.loadavg()[0] / os.cpus().length;
       const limit = load < 1 ? 100 : 300;
-      console.log(`load ${load.toFixed(2)} per core: limit ${limit} ms`);
+      console.log(`load ${os.loadavg()[0].toFixed(2)} (${load.toFixed(2)} per core): limit ${limit} ms`);
       if (haveBunny && ms > limit) fail(`decode took ${ms.toFixed(1)} ms in chromium (target <= 100 ms, limit here ${limit})`);
     } finally {
       await browser.close();

@@ -44,6 +44,8 @@ function u32(b, at) {
   return (b[at] | (b[at + 1] << 8) | (b[at + 2] << 16) | (b[at + 3] << 24)) >>> 0;
 }
 
+// The state is kept as uint32 values (>>> 0) so the optimiser keeps it in registers. After any
+// bit, range >= 2^13 * 31 (a probability never falls below 31), so one byte renormalises it.
 class RangeDecoder {
   constructor(bytes, begin, end) {
     this.b = bytes;
@@ -51,7 +53,7 @@ class RangeDecoder {
     this.end = end;
     this.code = 0;
     this.range = 0xffffffff;
-    for (let i = 0; i < 5; i++) this.code = (this.code * 256 + this.next()) % 4294967296;
+    for (let i = 0; i < 5; i++) this.code = ((this.code << 8) | this.next()) >>> 0;
   }
   next() {
     const v = this.pos < this.end ? this.b[this.pos] : 0;
@@ -72,28 +74,44 @@ class RangeDecoder {
       probs[i] = p - (p >> 5);
       bit = 1;
     }
-    while (this.range < 16777216) {
-      this.range *= 256;
-      this.code = this.code * 256 + this.next();
+    if (this.range < 16777216) {
+      this.range = (this.range << 8) >>> 0;
+      this.code = ((this.code << 8) | this.next()) >>> 0;
     }
     return bit;
   }
   direct(bits) {
     let v = 0;
+    let range = this.range, code = this.code;
     for (let i = 0; i < bits; i++) {
-      this.range = Math.floor(this.range / 2);
+      range >>>= 1;
       let bit = 0;
-      if (this.code >= this.range) {
-        this.code -= this.range;
+      if (code >= range) {
+        code -= range;
         bit = 1;
       }
       v = v * 2 + bit;
-      while (this.range < 16777216) {
-        this.range *= 256;
-        this.code = this.code * 256 + this.next();
+      if (range < 16777216) {
+        range = (range << 8) >>> 0;
+        code = ((code << 8) | this.next()) >>> 0;
       }
     }
+    this.range = range;
+    this.code = code;
     return v;
+  }
+  // A signed integer under the model at probs[o..o + 58): zero, sign, 24 length bits, 32 mantissa bits.
+  int(probs, o) {
+    if (!this.bit(probs, o)) return 0;
+    const negative = this.bit(probs, o + 1);
+    let nb = 1;
+    while (this.bit(probs, o + 1 + (nb < 24 ? nb : 24))) {
+      if (++nb > 31) throw corrupt();
+    }
+    let mag = 1;
+    if (nb >= 2) mag = 2 + this.bit(probs, o + 26 + nb);
+    if (nb >= 3) mag = mag * (1 << (nb - 2)) + this.direct(nb - 2);
+    return negative ? -mag : mag;
   }
   // The encoder's flush leaves at most 4 bytes the decoder does not read.
   clean() {
@@ -103,20 +121,6 @@ class RangeDecoder {
 
 function corrupt(what) {
   return new StreamError('stream_corrupt', what || 'a stream section does not decode');
-}
-
-// A signed integer under the model at probs[o..o + 58).
-function getInt(rc, probs, o) {
-  if (!rc.bit(probs, o)) return 0;
-  const negative = rc.bit(probs, o + 1);
-  let nb = 1;
-  while (rc.bit(probs, o + 2 + Math.min(nb - 1, 23))) {
-    if (++nb > 31) throw corrupt();
-  }
-  let mag = 1;
-  if (nb >= 2) mag = mag * 2 + rc.bit(probs, o + 26 + nb);
-  if (nb >= 3) mag = mag * 2 ** (nb - 2) + rc.direct(nb - 2);
-  return negative ? -mag : mag;
 }
 
 function newModels(count) {
@@ -218,7 +222,7 @@ class NestedTopology {
     // What each grid point is, the same for every face: a corner, a side point (side, fraction
     // toward the side's end) or an interior point (its level's block and local index).
     const per2 = per;
-    const kind = new Int8Array(per2), argA = new Int32Array(per2), argB = new Float64Array(per2);
+    const kind = new Int8Array(per2), argA = new Int32Array(per2), argB = new Int32Array(per2);
     for (let w0 = 0; w0 <= g; w0++)
       for (let w1 = 0; w0 + w1 <= g; w1++) {
         const w2 = g - w0 - w1;
@@ -255,11 +259,11 @@ class NestedTopology {
           ids[gi] = corner[argA[gi]];
         } else if (kd === 1) {
           const side = argA[gi];
-          const a = corner[side], b = corner[(side + 1) % 3];
+          const a = corner[side], b = corner[NEXT[side]];
           const p = a < b ? argB[gi] : g - argB[gi];
           const tz = ctz(p);
           const j = k - tz;
-          ids[gi] = this.edgeBlock[j] + this.faceEdges[3 * f + side] * 2 ** (j - 1) + ((p >> tz) >> 1);
+          ids[gi] = this.edgeBlock[j] + this.faceEdges[3 * f + side] * (1 << (j - 1)) + ((p >> tz) >> 1);
         } else {
           const j = argA[gi];
           ids[gi] = this.interiorBlock[j] + f * this.interiorCount[j] + argB[gi];
@@ -271,69 +275,196 @@ class NestedTopology {
   }
 }
 
-// The corner opposite side j of coarse face t in the face across that side, or NONE.
-function across(coarse, mids, useFace, useSide, nc, t, j) {
-  const m = mids[3 * t + j] - nc;
-  let of = useFace[2 * m], os = useSide[2 * m];
-  if (of === t && os === j) {
-    of = useFace[2 * m + 1];
-    os = useSide[2 * m + 1];
-  }
-  if (of < 0 || (of === t && os === j)) return NONE;
-  return coarse[3 * of + ((os + 2) % 3)];
-}
+const NEXT = [1, 2, 0];
+const PREV = [2, 0, 1];
 
-// Stencils of the vertices new at the finer level (core/stream_refine.cpp): 8 ids each.
-function stencils(coarse, nc, fine, nf) {
+// What the stencils of the vertices new at the finer level (core/stream_refine.cpp) are read
+// from: per new vertex its first and second use as a side midpoint (coarse face x 4 + side, -1:
+// none), per coarse face side the corner opposite it in the face across (NONE: a boundary).
+// The stencils themselves are assembled vertex by vertex (stencilOf): 32 bytes a vertex held
+// for the whole level cost more in memory traffic than their few lookups.
+function edgeUses(coarse, nc, fine, nf) {
   const F = coarse.length / 3;
   const added = nf - nc;
-  const useFace = new Int32Array(added * 2).fill(-1);
-  const useSide = new Int8Array(added * 2);
-  const mids = new Uint32Array(F * 3);
+  const use = new Int32Array(added * 2);
+  const count = new Uint8Array(added);
   for (let t = 0; t < F; t++) {
     const k0 = 12 * t;
-    mids[3 * t] = fine[k0 + 1];
-    mids[3 * t + 1] = fine[k0 + 5];
-    mids[3 * t + 2] = fine[k0 + 2];
-    for (let j = 0; j < 3; j++) {
-      const m = mids[3 * t + j] - nc;
-      const slot = useFace[2 * m] < 0 ? 0 : 1;
-      useFace[2 * m + slot] = t;
-      useSide[2 * m + slot] = j;
-    }
+    const m0 = fine[k0 + 1] - nc, m1 = fine[k0 + 5] - nc, m2 = fine[k0 + 2] - nc;
+    use[2 * m0 + count[m0]++] = 4 * t;
+    use[2 * m1 + count[m1]++] = 4 * t + 1;
+    use[2 * m2 + count[m2]++] = 4 * t + 2;
   }
-  const out = new Uint32Array(added * 8).fill(NONE);
+  // Every slot is written (no fill: TypedArray fill with a non-small integer is a slow path in V8).
+  const opposite = new Uint32Array(F * 3);
   for (let i = 0; i < added; i++) {
-    const t = useFace[2 * i], j = useSide[2 * i];
-    const s = 8 * i;
-    out[s] = coarse[3 * t + j];
-    out[s + 1] = coarse[3 * t + ((j + 1) % 3)];
-    out[s + 2] = coarse[3 * t + ((j + 2) % 3)];
-    out[s + 4] = across(coarse, mids, useFace, useSide, nc, t, (j + 1) % 3);
-    out[s + 5] = across(coarse, mids, useFace, useSide, nc, t, (j + 2) % 3);
-    const u = useFace[2 * i + 1];
-    if (u >= 0) {
-      const jj = useSide[2 * i + 1];
-      out[s + 3] = coarse[3 * u + ((jj + 2) % 3)];
-      out[s + 6] = across(coarse, mids, useFace, useSide, nc, u, (jj + 1) % 3);
-      out[s + 7] = across(coarse, mids, useFace, useSide, nc, u, (jj + 2) % 3);
+    const u0 = use[2 * i];
+    const t = u0 >> 2, j = u0 & 3;
+    if (count[i] < 2) {
+      use[2 * i + 1] = -1;
+      opposite[3 * t + j] = NONE;
+      continue;
     }
+    const u1 = use[2 * i + 1];
+    const u = u1 >> 2, jj = u1 & 3;
+    opposite[3 * t + j] = coarse[3 * u + PREV[jj]];
+    opposite[3 * u + jj] = coarse[3 * t + PREV[j]];
   }
-  return out;
+  return { use, opposite };
 }
 
-// The detail's context class (core/stream.cpp, detail_class).
-function detailClass(q, nBase, st, s, c) {
-  let m = 0;
-  let known = false;
-  for (let e = 0; e < 2; e++) {
-    const v = st[s + e];
-    if (v < nBase) continue;
-    known = true;
-    m = Math.max(m, Math.abs(q[3 * v + c]));
+// New vertex i's 8 stencil ids into st[0..8).
+function stencilOf(st, coarse, use, opposite, i) {
+  const u0 = use[2 * i], u1 = use[2 * i + 1];
+  const f = 3 * (u0 >> 2), j = u0 & 3;
+  st[0] = coarse[f + j];
+  st[1] = coarse[f + NEXT[j]];
+  st[2] = coarse[f + PREV[j]];
+  st[4] = opposite[f + NEXT[j]];
+  st[5] = opposite[f + PREV[j]];
+  if (u1 >= 0) {
+    const g = 3 * (u1 >> 2), jj = u1 & 3;
+    st[3] = coarse[g + PREV[jj]];
+    st[6] = opposite[g + NEXT[jj]];
+    st[7] = opposite[g + PREV[jj]];
+  } else {
+    st[3] = NONE;
+    st[6] = NONE;
+    st[7] = NONE;
   }
-  if (!known) return 0;
-  return 1 + Math.min(32 - Math.clz32(m), 6);
+}
+
+
+// Level k's details (proto/stream_format.md, section k), vertex by vertex: the context class of
+// each component (core/stream.cpp, detail_class) from the edge's end points, the three
+// integers, then the position from the prediction.
+function decodeDetails(rc, probs, q, P, coarse, uses, nc, nf, nBase, step, tstep) {
+  const st = new Uint32Array(8);
+  const { use, opposite } = uses;
+  // The range decoder's state in locals (RangeDecoder.bit and .int, unrolled): this loop is
+  // nearly all of a stream's decode time.
+  const buf = rc.b, end = rc.end;
+  let pos = rc.pos, code = rc.code, range = rc.range;
+  for (let v = nc; v < nf; v++) {
+    stencilOf(st, coarse, use, opposite, v - nc);
+    const a = st[0], b = st[1];
+    const aKnown = a >= nBase, bKnown = b >= nBase;
+    for (let c = 0; c < 3; c++) {
+      let cls = 0;
+      if (aKnown || bKnown) {
+        let m = 0;
+        if (aKnown) m = Math.abs(q[3 * a + c]);
+        if (bKnown) m = Math.max(m, Math.abs(q[3 * b + c]));
+        const len = 32 - Math.clz32(m);
+        cls = 1 + (len < 6 ? len : 6);
+      }
+      const o = (c * CLASSES + cls) * INT_MODEL;
+      // zero flag, then sign, then the length's unary bits, then the mantissa's first bit
+      let value = 0;
+      let i = o;
+      let p = probs[i];
+      let bound = (range >>> 11) * p;
+      if (code < bound) {
+        range = bound;
+        probs[i] = p + ((2048 - p) >> 5);
+      } else {
+        code -= bound;
+        range -= bound;
+        probs[i] = p - (p >> 5);
+        value = 1;
+      }
+      if (range < 16777216) {
+        range = (range << 8) >>> 0;
+        code = ((code << 8) | (pos < end ? buf[pos] : 0)) >>> 0;
+        pos++;
+      }
+      if (value !== 0) {
+        let negative = 0;
+        i = o + 1;
+        p = probs[i];
+        bound = (range >>> 11) * p;
+        if (code < bound) {
+          range = bound;
+          probs[i] = p + ((2048 - p) >> 5);
+        } else {
+          code -= bound;
+          range -= bound;
+          probs[i] = p - (p >> 5);
+          negative = 1;
+        }
+        if (range < 16777216) {
+          range = (range << 8) >>> 0;
+          code = ((code << 8) | (pos < end ? buf[pos] : 0)) >>> 0;
+          pos++;
+        }
+        let nb = 1;
+        for (;;) {
+          i = o + 1 + (nb < 24 ? nb : 24);
+          p = probs[i];
+          bound = (range >>> 11) * p;
+          let more = 0;
+          if (code < bound) {
+            range = bound;
+            probs[i] = p + ((2048 - p) >> 5);
+          } else {
+            code -= bound;
+            range -= bound;
+            probs[i] = p - (p >> 5);
+            more = 1;
+          }
+          if (range < 16777216) {
+            range = (range << 8) >>> 0;
+            code = ((code << 8) | (pos < end ? buf[pos] : 0)) >>> 0;
+            pos++;
+          }
+          if (!more) break;
+          if (++nb > 31) throw corrupt();
+        }
+        let mag = 1;
+        if (nb >= 2) {
+          i = o + 26 + nb;
+          p = probs[i];
+          bound = (range >>> 11) * p;
+          if (code < bound) {
+            range = bound;
+            probs[i] = p + ((2048 - p) >> 5);
+            mag = 2;
+          } else {
+            code -= bound;
+            range -= bound;
+            probs[i] = p - (p >> 5);
+            mag = 3;
+          }
+          if (range < 16777216) {
+            range = (range << 8) >>> 0;
+            code = ((code << 8) | (pos < end ? buf[pos] : 0)) >>> 0;
+            pos++;
+          }
+          for (let r = nb - 2; r > 0; r--) {
+            range >>>= 1;
+            let bit = 0;
+            if (code >= range) {
+              code -= range;
+              bit = 1;
+            }
+            mag = mag * 2 + bit;
+            if (range < 16777216) {
+              range = (range << 8) >>> 0;
+              code = ((code << 8) | (pos < end ? buf[pos] : 0)) >>> 0;
+              pos++;
+            }
+          }
+        }
+        if (mag >= 1073741824) throw corrupt();
+        value = negative ? -mag : mag;
+      }
+      q[3 * v + c] = value;
+    }
+    predictAndPlace(P, st, 0, v, q[3 * v] * step, q[3 * v + 1] * tstep, q[3 * v + 2] * tstep);
+  }
+  rc.pos = pos;
+  rc.code = code;
+  rc.range = range;
 }
 
 export class StreamDecoder {
@@ -423,9 +554,9 @@ export class StreamDecoder {
       const faces = new Uint32Array(F * 3);
       let previous = 0;
       for (let f = 0; f < F; f++) {
-        const v0 = previous + getInt(rc, probs, 0);
-        const v1 = v0 + getInt(rc, probs, INT_MODEL);
-        const v2 = v0 + getInt(rc, probs, 2 * INT_MODEL);
+        const v0 = previous + rc.int(probs, 0);
+        const v1 = v0 + rc.int(probs, INT_MODEL);
+        const v2 = v0 + rc.int(probs, 2 * INT_MODEL);
         if (v0 < 0 || v0 >= n || v1 < 0 || v1 >= n || v2 < 0 || v2 >= n) throw corrupt('a base face names a vertex out of range');
         faces[3 * f] = v0;
         faces[3 * f + 1] = v1;
@@ -450,7 +581,7 @@ export class StreamDecoder {
             for (const u of e) sum += grid[3 * u + c];
             pred = Math.trunc((sum + Math.floor(e.length / 2)) / e.length);
           }
-          grid[3 * v + c] = pred + getInt(rc, probs, (3 + 2 * c + (e.length === 0 ? 1 : 0)) * INT_MODEL);
+          grid[3 * v + c] = pred + rc.int(probs, (3 + 2 * c + (e.length === 0 ? 1 : 0)) * INT_MODEL);
           if (Math.abs(grid[3 * v + c]) > 2 ** 40) throw corrupt();
         }
       if (!rc.clean()) throw corrupt();
@@ -465,25 +596,12 @@ export class StreamDecoder {
       const nc = topo.vertexCount(k - 1);
       const nf = topo.vertexCount(k);
       const fine = topo.levelFaces(k);
-      const st = stencils(this.faces, nc, fine, nf);
+      const uses = edgeUses(this.faces, nc, fine, nf);
       const P = new Float64Array(nf * 3);
       P.set(this.positions);
       const q = new Int32Array(nf * 3);
       q.set(this.q);
-      const probs = newModels(3 * CLASSES);
-      const nBase = info.baseVertices;
-      const step = info.step;
-      const tstep = info.step * 2 ** shift;
-      for (let i = 0; i < nf - nc; i++) {
-        const s = 8 * i;
-        const v = nc + i;
-        for (let c = 0; c < 3; c++) {
-          const value = getInt(rc, probs, (c * CLASSES + detailClass(q, nBase, st, s, c)) * INT_MODEL);
-          if (Math.abs(value) >= 2 ** 30) throw corrupt();
-          q[3 * v + c] = value;
-        }
-        predictAndPlace(P, st, s, v, q[3 * v] * step, q[3 * v + 1] * tstep, q[3 * v + 2] * tstep);
-      }
+      decodeDetails(rc, newModels(3 * CLASSES), q, P, this.faces, uses, nc, nf, info.baseVertices, info.step, info.step * 2 ** shift);
       if (!rc.clean()) throw corrupt();
       this.faces = fine;
       this.positions = P;
@@ -546,6 +664,15 @@ function predictAndPlace(P, st, s, v, dn, dt, db) {
   } else {
     nx = 0; ny = 0; nz = 1;
   }
+  const o = 3 * v;
+  // No tangential detail (most vertices with the normal fit): the tangent frame multiplies zeros
+  // (p + n dn + 0 is p + n dn, but for the sign of a zero).
+  if (dt === 0 && db === 0) {
+    P[o] = px + nx * dn;
+    P[o + 1] = py + ny * dn;
+    P[o + 2] = pz + nz * dn;
+    return;
+  }
   const ex = bx - ax, ey = by - ay, ez = bz - az;
   const en = ex * nx + ey * ny + ez * nz;
   let tx = ex - nx * en, ty = ey - ny * en, tz = ez - nz * en;
@@ -557,7 +684,6 @@ function predictAndPlace(P, st, s, v, dn, dt, db) {
   }
   tx = tx / tl; ty = ty / tl; tz = tz / tl;
   const bxx = ny * tz - nz * ty, byy = nz * tx - nx * tz, bzz = nx * ty - ny * tx;
-  const o = 3 * v;
   P[o] = px + (nx * dn + tx * dt + bxx * db);
   P[o + 1] = py + (ny * dn + ty * dt + byy * db);
   P[o + 2] = pz + (nz * dn + tz * dt + bzz * db);
