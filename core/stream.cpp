@@ -240,9 +240,11 @@ Error stream_error(const std::string& code, const std::string& message) {
 
 // Per component: the context class of a new vertex from its edge's end points' details (0: both
 // are base vertices; 1..7: one plus the bit length of the larger magnitude, capped).
+// The end points' details are on the full step, the vertex's own on its level's coarse one: the
+// magnitude is taken in the latter's units (shifted right by the level's coarse shift).
 constexpr int kClasses = 8;
 int detail_class(const std::vector<std::array<std::int32_t, 3>>& q, std::size_t base_vertices,
-                 const RefineStencil& s, int c) {
+                 const RefineStencil& s, int c, int coarse_shift) {
   std::uint32_t m = 0;
   bool known = false;
   for (int e = 0; e < 2; ++e) {
@@ -253,11 +255,13 @@ int detail_class(const std::vector<std::array<std::int32_t, 3>>& q, std::size_t 
     m = std::max(m, static_cast<std::uint32_t>(x < 0 ? -x : x));
   }
   if (!known) return 0;
-  return 1 + std::min(static_cast<int>(std::bit_width(m)), 6);
+  return 1 + std::min(static_cast<int>(std::bit_width(m >> coarse_shift)), 6);
 }
 
 struct LevelModels {
   std::array<std::array<IntModel, kClasses>, 3> component;
+  // The finer bits of the level before's details, per component: coarse value 0 or not.
+  std::array<std::array<IntModel, 2>, 3> refine;
 };
 
 struct BaseModels {
@@ -316,6 +320,7 @@ Vec3 apply_detail(const PredictedFrame& f, double dn, double dt, double db) {
 // tried) made bunny_hr's prefix to level 2 3.4 KB instead of 4.5 but its level 5 RMS 0.0082 instead
 // of 0.0069 (docs/decisions/stream.md).
 constexpr int kMaxSectionShift = 24;
+constexpr int kMaxCoarseShift = 16;
 
 bool finite(const Vec3& p) { return std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z); }
 
@@ -325,23 +330,43 @@ bool finite(const Vec3& p) { return std::isfinite(p.x) && std::isfinite(p.y) && 
 // fandisk, rocker-arm at level 5), so the quantization's RMS error, step / sqrt(12), stays below a
 // third of it: under +5 % in quadrature (measured: docs/decisions/stream.md).
 constexpr int kAutoBitsMin = 10, kAutoBitsMax = 20, kAutoBitsFlat = 16;
-int automatic_position_bits(const std::vector<TriangleMesh>& levels, double diagonal) {
-  if (levels.size() < 2 || !(diagonal > 0)) return kAutoBitsFlat;
-  const TriangleMesh& coarse = levels[levels.size() - 2];
-  const TriangleMesh& fine = levels.back();
+
+// RMS of the normal component of level k's details over their exact prediction (0: none).
+double normal_detail_rms(const std::vector<TriangleMesh>& levels, std::size_t k) {
+  const TriangleMesh& coarse = levels[k - 1];
+  const TriangleMesh& fine = levels[k];
   Result<std::vector<RefineStencil>> stencils =
       refine_stencils(coarse.faces, coarse.vertex_count(), fine.faces, fine.vertex_count());
-  if (!stencils || stencils->empty()) return kAutoBitsFlat;
+  if (!stencils || stencils->empty()) return 0;
   double sum = 0;
   for (std::size_t i = 0; i < stencils->size(); ++i) {
     const PredictedFrame f = predict_refined((*stencils)[i], fine.positions);
     const double dn = dot(fine.positions[coarse.vertex_count() + i] - f.prediction, f.normal);
     sum += dn * dn;
   }
-  const double detail = std::sqrt(sum / static_cast<double>(stencils->size()));
+  return std::sqrt(sum / static_cast<double>(stencils->size()));
+}
+
+int automatic_position_bits(const std::vector<TriangleMesh>& levels, double diagonal) {
+  if (levels.size() < 2 || !(diagonal > 0)) return kAutoBitsFlat;
+  const double detail = normal_detail_rms(levels, levels.size() - 1);
   if (!(detail > 0)) return kAutoBitsFlat;
   const int bits = static_cast<int>(std::ceil(std::log2(diagonal / (0.5 * detail))));
   return std::clamp(bits, kAutoBitsMin, kAutoBitsMax);
+}
+
+// The coarse shift C of level k < L: its new vertices arrive on the step x 2^C (tangents
+// x 2^(S + C)), the largest not above kCoarseFraction of the level's own RMS normal detail (the
+// finest level's rule for the step, so its quantization error stays as small against that level's
+// distance to the original); section k + 1 sends the bits below, before its own details, so
+// every level ends on the full step and predicts the next from it. The finest level has C = 0.
+constexpr double kCoarseFraction = 0.5;
+int coarse_shift(const std::vector<TriangleMesh>& levels, std::size_t k, double step) {
+  if (k + 1 >= levels.size()) return 0;
+  const double detail = normal_detail_rms(levels, k);
+  if (!(detail > step)) return 0;
+  const int c = static_cast<int>(std::floor(std::log2(kCoarseFraction * detail / step)));
+  return std::clamp(c, 0, kMaxCoarseShift);
 }
 
 }  // namespace
@@ -395,6 +420,7 @@ Result<EncodedStream> encode_stream(const std::vector<TriangleMesh>& levels, con
     out.position_bits = bits;
     out.step = step;
     out.tangent_steps.assign(1, 0.0);
+    out.coarse_shifts.assign(1, 0);
     std::vector<std::uint8_t>& bytes = out.bytes;
     bytes.insert(bytes.end(), kMagic, kMagic + 4);
     put_u16(bytes, kStreamVersion);
@@ -437,8 +463,13 @@ Result<EncodedStream> encode_stream(const std::vector<TriangleMesh>& levels, con
       out.level_end.push_back(bytes.size());
     }
 
-    // Levels: per new vertex, its detail over the prediction from the decoded coarser level.
+    // Levels: per new vertex, its detail over the prediction from the decoded coarser level, on
+    // the level's coarse step; then, in the next section, the bits below it.
     std::vector<std::array<std::int32_t, 3>> q(finest.vertex_count(), {0, 0, 0});
+    std::vector<std::array<std::int32_t, 3>> coarse_q;  // the level before's, as sent
+    int previous_coarse = 0;
+    const int shift = options.tangent_shift;
+    const double level_tangent_step = std::ldexp(step, shift);
     for (int k = 1; k <= L; ++k) {
       const std::size_t nc = levels[k - 1].vertex_count(), nf = levels[k].vertex_count();
       Result<std::vector<RefineStencil>> stencils =
@@ -446,10 +477,20 @@ Result<EncodedStream> encode_stream(const std::vector<TriangleMesh>& levels, con
       if (!stencils) return stencils.error();
       RangeEncoder rc;
       auto models = std::make_unique<LevelModels>();
-      const int shift = options.tangent_shift;
-      const double level_tangent_step = std::ldexp(step, shift);
+      if (previous_coarse > 0) {
+        const std::size_t first = levels[k - 2].vertex_count();
+        for (std::size_t v = first; v < nc; ++v)
+          for (int c = 0; c < 3; ++c) {
+            const std::int32_t cq = coarse_q[v - first][c];
+            put_int(rc, models->refine[c][cq == 0 ? 0 : 1],
+                    std::int64_t{q[v][c]} - (std::int64_t{cq} << previous_coarse));
+          }
+      }
+      const int cs = options.coarse_levels ? coarse_shift(levels, static_cast<std::size_t>(k), step) : 0;
       out.tangent_steps.push_back(level_tangent_step);
+      out.coarse_shifts.push_back(cs);
       const double steps[3] = {step, level_tangent_step, level_tangent_step};
+      coarse_q.assign(nf - nc, {0, 0, 0});
       for (std::size_t i = 0; i < stencils->size(); ++i) {
         const RefineStencil& s = (*stencils)[i];
         const PredictedFrame f = predict_refined(s, decoded);
@@ -458,15 +499,18 @@ Result<EncodedStream> encode_stream(const std::vector<TriangleMesh>& levels, con
         std::array<std::int32_t, 3>& qi = q[nc + i];
         for (int c = 0; c < 3; ++c) {
           const double r = std::nearbyint(local[c] / steps[c]);
+          const double rc_value = std::nearbyint(local[c] / std::ldexp(steps[c], cs));
           if (!(std::abs(r) < static_cast<double>(kMaxMagnitude)))
             return stream_error("stream_value_too_large", "a detail is beyond 2^30 quantization steps");
           qi[c] = static_cast<std::int32_t>(r);
-          put_int(rc, models->component[c][detail_class(q, n0, s, c)], qi[c]);
+          coarse_q[i][c] = static_cast<std::int32_t>(rc_value);
+          put_int(rc, models->component[c][detail_class(q, n0, s, c, cs)], coarse_q[i][c]);
         }
         decoded[nc + i] =
             apply_detail(f, qi[0] * step, qi[1] * level_tangent_step, qi[2] * level_tangent_step);
       }
-      std::vector<std::uint8_t> payload{static_cast<std::uint8_t>(shift)};
+      previous_coarse = cs;
+      std::vector<std::uint8_t> payload{static_cast<std::uint8_t>(shift), static_cast<std::uint8_t>(cs)};
       const std::vector<std::uint8_t> coded = rc.finish();
       payload.insert(payload.end(), coded.begin(), coded.end());
       put_section(bytes, payload);
@@ -586,35 +630,67 @@ Result<DecodedStream> decode_stream(std::span<const std::uint8_t> bytes, int max
       for (int c = 0; c < 3; ++c)
         decoded[v][c] = info.origin[c] + static_cast<double>(grid[v][c]) * info.step;
     out.level_end.push_back(sections[0].begin + sections[0].size + 4);
+    out.level_step.push_back(info.step);
     out.level_tangent_step.push_back(0.0);
 
     std::vector<std::array<std::int32_t, 3>> q(decoded.size(), {0, 0, 0});
+    std::vector<RefineStencil> previous_stencils;
+    int previous_coarse = 0;
+    double previous_tangent_step = 0;
     for (int k = 1; k <= complete; ++k) {
       const std::size_t nc = out.levels[k - 1].vertex_count(), nf = out.levels[k].vertex_count();
       Result<std::vector<RefineStencil>> stencils =
           refine_stencils(out.levels[k - 1].faces, nc, out.levels[k].faces, nf);
       if (!stencils) return make_error(ErrorKind::internal, "stream_internal", stencils.error().message);
       const Section& sec = sections[k];
-      if (sec.size < 1 || bytes[sec.begin] > kMaxSectionShift) return corrupt;
+      if (sec.size < 2 || bytes[sec.begin] > kMaxSectionShift || bytes[sec.begin + 1] > kMaxCoarseShift ||
+          bytes[sec.begin] + bytes[sec.begin + 1] > kMaxSectionShift || (k == info.levels && bytes[sec.begin + 1] != 0))
+        return corrupt;
       const double tangent_step = std::ldexp(info.step, bytes[sec.begin]);
-      out.level_tangent_step.push_back(tangent_step);
-      RangeDecoder rc(bytes.data() + sec.begin + 1, sec.size - 1);
+      const int cs = bytes[sec.begin + 1];
+      RangeDecoder rc(bytes.data() + sec.begin + 2, sec.size - 2);
       auto models = std::make_unique<LevelModels>();
+      // The level before's details to the full step, and its vertices placed again from them.
+      if (previous_coarse > 0) {
+        const std::size_t first = out.levels[k - 2].vertex_count();
+        for (std::size_t v = first; v < nc; ++v) {
+          std::array<std::int32_t, 3>& qv = q[v];
+          for (int c = 0; c < 3; ++c) {
+            std::int64_t r = 0;
+            if (!get_int(rc, models->refine[c][qv[c] == 0 ? 0 : 1], r)) return corrupt;
+            const std::int64_t full = (std::int64_t{qv[c]} << previous_coarse) + r;
+            if (full >= kMaxMagnitude || full <= -kMaxMagnitude) return corrupt;
+            qv[c] = static_cast<std::int32_t>(full);
+          }
+          const PredictedFrame f = predict_refined(previous_stencils[v - first], decoded);
+          decoded[v] = apply_detail(f, qv[0] * info.step, qv[1] * previous_tangent_step,
+                                    qv[2] * previous_tangent_step);
+        }
+        out.level_step[k - 1] = info.step;
+        out.level_tangent_step[k - 1] = previous_tangent_step;
+      }
+      const double coarse_step = std::ldexp(info.step, cs), coarse_tangent_step = std::ldexp(tangent_step, cs);
+      out.level_step.push_back(coarse_step);
+      out.level_tangent_step.push_back(coarse_tangent_step);
       for (std::size_t i = 0; i < stencils->size(); ++i) {
         const RefineStencil& s = (*stencils)[i];
         std::array<std::int32_t, 3>& qi = q[nc + i];
         for (int c = 0; c < 3; ++c) {
           std::int64_t v = 0;
-          if (!get_int(rc, models->component[c][detail_class(q, n0, s, c)], v) || v >= kMaxMagnitude ||
+          if (!get_int(rc, models->component[c][detail_class(q, n0, s, c, cs)], v) || v >= kMaxMagnitude ||
               v <= -kMaxMagnitude)
             return corrupt;
           qi[c] = static_cast<std::int32_t>(v);
         }
         const PredictedFrame f = predict_refined(s, decoded);
-        decoded[nc + i] = apply_detail(f, qi[0] * info.step, qi[1] * tangent_step, qi[2] * tangent_step);
+        decoded[nc + i] =
+            apply_detail(f, qi[0] * coarse_step, qi[1] * coarse_tangent_step, qi[2] * coarse_tangent_step);
       }
       if (rc.overrun() || rc.leftover()) return corrupt;
       out.level_end.push_back(sec.begin + sec.size + 4);
+      previous_stencils = std::move(stencils.value());
+      previous_coarse = cs;
+      previous_tangent_step = tangent_step;
     }
     for (TriangleMesh& level : out.levels) {
       const std::size_t n = level.vertex_count();

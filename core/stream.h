@@ -25,7 +25,7 @@
 
 namespace pdemesh {
 
-inline constexpr std::uint16_t kStreamVersion = 1;
+inline constexpr std::uint16_t kStreamVersion = 2;
 inline constexpr int kMinStreamPositionBits = 8;
 inline constexpr int kMaxStreamPositionBits = 24;
 inline constexpr int kMaxStreamTangentShift = 8;
@@ -38,6 +38,9 @@ struct StreamOptions {
   int position_bits = 0;
   // Tangential step = step * 2^tangent_shift (0..kMaxStreamTangentShift), every level.
   int tangent_shift = 4;
+  // Levels below the finest arrive on a coarser step chosen from their details, the bits below it
+  // with the next level (stream.cpp, coarse_shift); false: every level on the full step at once.
+  bool coarse_levels = true;
 };
 
 struct EncodedStream {
@@ -45,7 +48,8 @@ struct EncodedStream {
   std::vector<std::size_t> level_end;  // per level: the byte count at which that level is complete
   int position_bits = 0;               // as written (the automatic choice resolved)
   double step = 0;                     // quantization step of positions and normal components
-  std::vector<double> tangent_steps;   // per level (0 for the base)
+  std::vector<double> tangent_steps;   // per level (0 for the base), the full one
+  std::vector<int> coarse_shifts;      // per level: its new vertices first arrive on step x 2^shift
 };
 
 // levels[0] is the base mesh, levels[k] its k-th nested level (core/resample.h). Errors:
@@ -70,7 +74,10 @@ struct DecodedStream {
   StreamInfo info;
   std::vector<TriangleMesh> levels;        // 0..the finest complete level (or max_level)
   std::vector<std::size_t> level_end;      // byte offset where each decoded level ended
-  std::vector<double> level_tangent_step;  // per decoded level (0 for the base)
+  // Per decoded level, the steps its new vertices are on in this decode: the full ones but for
+  // the last level decoded, whose finer bits come with the next (0 tangential for the base).
+  std::vector<double> level_step;
+  std::vector<double> level_tangent_step;
 };
 
 // Decodes the levels a prefix of a stream holds completely, up to max_level (-1: all). A prefix

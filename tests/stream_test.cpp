@@ -48,7 +48,7 @@ std::vector<TriangleMesh> sphere_levels(int L, bool bumps = false) {
 double level_bound(const DecodedStream& d, int k) {
   // The base: half a step per axis.
   const double t = k == 0 ? d.info.step : d.level_tangent_step[k];
-  const double n = d.info.step;
+  const double n = d.level_step[k];
   return 0.5 * std::sqrt(n * n + 2 * t * t) * (1 + 1e-9);
 }
 
@@ -79,6 +79,27 @@ TEST(Stream, RoundTripOnASphereWithinTheQuantizationBound) {
     // A smooth sphere costs little per vertex: far below 3 x 16 bits.
     EXPECT_LT(8.0 * s->bytes.size() / levels[5].vertex_count(), bumps ? 16.0 : 12.0);
   }
+}
+
+// Coarse levels (their finer bits sent with the next level) change the prefixes, not the whole
+// stream's levels: those are the same doubles, and every prefix short of the finest is smaller.
+TEST(Stream, CoarseLevelsShrinkPrefixesAndKeepTheFinalLevels) {
+  const auto levels = sphere_levels(5, true);
+  StreamOptions flat;
+  flat.coarse_levels = false;
+  Result<EncodedStream> a = encode_stream(levels), b = encode_stream(levels, flat);
+  ASSERT_TRUE(a && b);
+  Result<DecodedStream> da = decode_stream(a->bytes), db = decode_stream(b->bytes);
+  ASSERT_TRUE(da && db);
+  EXPECT_EQ(da->levels.back().positions, db->levels.back().positions);
+  EXPECT_EQ(a->coarse_shifts.back(), 0);
+  int coarse = 0;
+  for (std::size_t k = 1; k + 1 < levels.size(); ++k) {
+    EXPECT_LE(a->level_end[k], b->level_end[k]) << k;
+    coarse += a->coarse_shifts[k] > 0;
+  }
+  EXPECT_GT(coarse, 0);
+  EXPECT_LT(a->level_end[2], b->level_end[2]);
 }
 
 TEST(Stream, EveryPrefixDecodesToTheLevelItCompletes) {
@@ -215,11 +236,21 @@ void check_pipeline_stream(const std::string& path, int levels, Fit fit) {
       scale = std::max(scale, norm(level->mesh.positions[i]));
     }
     EXPECT_LE(worst, bound + 4e-7 * scale) << "level " << k;
-    // A prefix up to the level's end decodes to exactly that level.
+    // A prefix up to the level's end decodes to that level: the levels before as the whole
+    // stream has them, its own new vertices within its coarse step's bound.
     Result<DecodedStream> prefix = decode_stream(std::span(r->stream.bytes.data(), r->levels[k].stream_end));
     ASSERT_TRUE(prefix);
     EXPECT_EQ(prefix->levels.size(), k + 1);
-    EXPECT_EQ(prefix->levels[k].positions, d->levels[k].positions);
+    EXPECT_TRUE(std::equal(prefix->levels[k].positions.begin(),
+                           prefix->levels[k].positions.begin() + static_cast<std::ptrdiff_t>(first),
+                           d->levels[k].positions.begin()));
+    double coarse_worst = 0;
+    for (std::size_t i = first; i < level->mesh.vertex_count(); ++i)
+      coarse_worst = std::max(coarse_worst, distance(prefix->levels[k].positions[i], level->mesh.positions[i]));
+    EXPECT_LE(coarse_worst, level_bound(*prefix, static_cast<int>(k)) + 4e-7 * scale) << "level " << k;
+    if (prefix->level_step[k] > d->info.step) {
+      EXPECT_NE(prefix->levels[k].positions, d->levels[k].positions) << k;
+    }
   }
   // Far smaller than the finest level's file.
   EXPECT_LT(r->stream.bytes.size(), r->levels.back().bytes.size() / 3);

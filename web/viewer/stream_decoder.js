@@ -10,11 +10,13 @@
 // StreamError whose `code` is the C++ decoder's.
 
 const HEADER_BYTES = 56;
-const VERSION = 1;
+const VERSION = 2;
 const MAX_BASE = 1 << 26;
 const MAX_LEVELS = 10;
 const INT_MODEL = 58; // zero, sign, 24 length bits, 32 mantissa bits
 const CLASSES = 8;
+const REFINE_CLASSES = 2; // the coarse value is 0 or not
+const MAX_COARSE_SHIFT = 16;
 const NONE = 0xffffffff;
 
 export class StreamError extends Error {
@@ -338,7 +340,27 @@ function stencilOf(st, coarse, use, opposite, i) {
 // Level k's details (proto/stream_format.md, section k), vertex by vertex: the context class of
 // each component (core/stream.cpp, detail_class) from the edge's end points, the three
 // integers, then the position from the prediction.
-function decodeDetails(rc, probs, q, P, coarse, uses, nc, nf, nBase, step, tstep) {
+// The level before's details to the full step (their bits below its coarse step), and its
+// vertices placed again from them (core/stream.cpp, decode_stream).
+function refineLevel(rc, probs, q, P, previous, step) {
+  const st = new Uint32Array(8);
+  const { use, opposite } = previous.uses;
+  const scale = 2 ** previous.coarse;
+  const o = 3 * CLASSES * INT_MODEL;
+  for (let v = previous.first; v < previous.end; v++) {
+    for (let c = 0; c < 3; c++) {
+      const cq = q[3 * v + c];
+      const full = cq * scale + rc.int(probs, o + (2 * c + (cq === 0 ? 0 : 1)) * INT_MODEL);
+      if (full >= 1073741824 || full <= -1073741824) throw corrupt();
+      q[3 * v + c] = full;
+    }
+    stencilOf(st, previous.faces, use, opposite, v - previous.first);
+    predictAndPlace(P, st, 0, v, q[3 * v] * step, q[3 * v + 1] * previous.tstep, q[3 * v + 2] * previous.tstep);
+  }
+}
+
+// step, tstep: the level's coarse steps; classes take the end points' magnitudes in their units.
+function decodeDetails(rc, probs, q, P, coarse, uses, nc, nf, nBase, step, tstep, coarseShift) {
   const st = new Uint32Array(8);
   const { use, opposite } = uses;
   // The range decoder's state in locals (RangeDecoder.bit and .int, unrolled): this loop is
@@ -355,7 +377,7 @@ function decodeDetails(rc, probs, q, P, coarse, uses, nc, nf, nBase, step, tstep
         let m = 0;
         if (aKnown) m = Math.abs(q[3 * a + c]);
         if (bKnown) m = Math.max(m, Math.abs(q[3 * b + c]));
-        const len = 32 - Math.clz32(m);
+        const len = 32 - Math.clz32(m >>> coarseShift);
         cls = 1 + (len < 6 ? len : 6);
       }
       const o = (c * CLASSES + cls) * INT_MODEL;
@@ -475,6 +497,7 @@ export class StreamDecoder {
     this.at = HEADER_BYTES; // start of the next section
     this.level = -1; // last level decoded
     this.levelEnd = [];
+    this.previous = null;
   }
 
   // Appends bytes; returns the levels they completed: {level, vertices, faces, positions
@@ -543,10 +566,13 @@ export class StreamDecoder {
   decodeSection(begin, end) {
     const info = this.info;
     const k = this.level + 1;
-    // Level sections start with their tangential step's shift over the step.
+    // Level sections start with their tangential step's shift over the step and their coarse
+    // shift (0 for the finest level: nothing would refine it).
     const shift = k === 0 ? 0 : this.buf[begin];
-    if (k > 0 && (end <= begin || shift > 24)) throw corrupt();
-    const rc = new RangeDecoder(this.buf, k === 0 ? begin : begin + 1, end);
+    const coarse = k === 0 ? 0 : this.buf[begin + 1];
+    if (k > 0 && (end - begin < 2 || shift > 24 || coarse > MAX_COARSE_SHIFT || shift + coarse > 24 || (k === info.levels && coarse !== 0)))
+      throw corrupt();
+    const rc = new RangeDecoder(this.buf, k === 0 ? begin : begin + 2, end);
     if (k === 0) {
       const n = info.baseVertices;
       const F = info.baseFaces;
@@ -601,8 +627,13 @@ export class StreamDecoder {
       P.set(this.positions);
       const q = new Int32Array(nf * 3);
       q.set(this.q);
-      decodeDetails(rc, newModels(3 * CLASSES), q, P, this.faces, uses, nc, nf, info.baseVertices, info.step, info.step * 2 ** shift);
+      const probs = newModels(3 * CLASSES + 3 * REFINE_CLASSES);
+      if (this.previous && this.previous.coarse > 0) refineLevel(rc, probs, q, P, this.previous, info.step);
+      const tstep = info.step * 2 ** shift;
+      decodeDetails(rc, probs, q, P, this.faces, uses, nc, nf, info.baseVertices, info.step * 2 ** coarse, tstep * 2 ** coarse, coarse);
       if (!rc.clean()) throw corrupt();
+      // What the next section needs to refine this level's vertices.
+      this.previous = { coarse, faces: this.faces, uses, first: nc, end: nf, tstep };
       this.faces = fine;
       this.positions = P;
       this.q = q;
