@@ -315,10 +315,10 @@ Vec3 apply_detail(const PredictedFrame& f, double dn, double dt, double db) {
 }
 
 // The shift of a level's tangential step over the step, written at the head of its section (so
-// the rule is the encoder's alone). One for all levels: a coarse vertex never moves again, so its
-// tangential error stays in every finer level; a coarser step for the coarse levels (2x per level,
-// tried) made bunny_hr's prefix to level 2 3.4 KB instead of 4.5 but its level 5 RMS 0.0082 instead
-// of 0.0069 (docs/decisions/stream.md).
+// the rule is the encoder's alone). One for all levels: a coarser tangential step for the coarse
+// levels that is never refined (2x per level, tried in format 1) kept their tangential error in
+// every finer level (bunny_hr level 5 RMS 0.0082 instead of 0.0069); coarse_shift below is the
+// refined form of that idea (docs/decisions/stream.md).
 constexpr int kMaxSectionShift = 24;
 constexpr int kMaxCoarseShift = 16;
 
@@ -644,7 +644,8 @@ Result<DecodedStream> decode_stream(std::span<const std::uint8_t> bytes, int max
       if (!stencils) return make_error(ErrorKind::internal, "stream_internal", stencils.error().message);
       const Section& sec = sections[k];
       if (sec.size < 2 || bytes[sec.begin] > kMaxSectionShift || bytes[sec.begin + 1] > kMaxCoarseShift ||
-          bytes[sec.begin] + bytes[sec.begin + 1] > kMaxSectionShift || (k == info.levels && bytes[sec.begin + 1] != 0))
+          bytes[sec.begin] + bytes[sec.begin + 1] > kMaxSectionShift ||
+          (k == info.levels && bytes[sec.begin + 1] != 0))
         return corrupt;
       const double tangent_step = std::ldexp(info.step, bytes[sec.begin]);
       const int cs = bytes[sec.begin + 1];
@@ -669,7 +670,8 @@ Result<DecodedStream> decode_stream(std::span<const std::uint8_t> bytes, int max
         out.level_step[k - 1] = info.step;
         out.level_tangent_step[k - 1] = previous_tangent_step;
       }
-      const double coarse_step = std::ldexp(info.step, cs), coarse_tangent_step = std::ldexp(tangent_step, cs);
+      const double coarse_step = std::ldexp(info.step, cs),
+                   coarse_tangent_step = std::ldexp(tangent_step, cs);
       out.level_step.push_back(coarse_step);
       out.level_tangent_step.push_back(coarse_tangent_step);
       for (std::size_t i = 0; i < stencils->size(); ++i) {

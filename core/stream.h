@@ -1,7 +1,9 @@
 // The progressive stream (issue 21; format: proto/stream_format.md): the base mesh, then per level
 // the details of its new vertices over the butterfly prediction from the level before
-// (core/stream_refine.h), in the prediction's local frame, quantized with one step for the whole
-// stream and coded with an adaptive binary range coder, context-modelled per level and component.
+// (core/stream_refine.h), in the prediction's local frame, quantized and coded with an adaptive
+// binary range coder, context-modelled per level and component. A level below the finest first
+// arrives on a coarser step; the next level's section carries the bits below it, so a prefix
+// shows a level coarse and the whole stream has every level on the one full step.
 // Connectivity is never sent past the base: the levels' faces follow from the base's by the nested
 // numbering of core/resample.h. Every level is a section of its own, so any prefix that ends at a
 // level boundary decodes to that level (LevelArtifact::stream_end says where).
@@ -72,8 +74,8 @@ struct StreamInfo {
 
 struct DecodedStream {
   StreamInfo info;
-  std::vector<TriangleMesh> levels;        // 0..the finest complete level (or max_level)
-  std::vector<std::size_t> level_end;      // byte offset where each decoded level ended
+  std::vector<TriangleMesh> levels;    // 0..the finest complete level (or max_level)
+  std::vector<std::size_t> level_end;  // byte offset where each decoded level ended
   // Per decoded level, the steps its new vertices are on in this decode: the full ones but for
   // the last level decoded, whose finer bits come with the next (0 tangential for the base).
   std::vector<double> level_step;

@@ -246,7 +246,8 @@ void check_pipeline_stream(const std::string& path, int levels, Fit fit) {
                            d->levels[k].positions.begin()));
     double coarse_worst = 0;
     for (std::size_t i = first; i < level->mesh.vertex_count(); ++i)
-      coarse_worst = std::max(coarse_worst, distance(prefix->levels[k].positions[i], level->mesh.positions[i]));
+      coarse_worst =
+          std::max(coarse_worst, distance(prefix->levels[k].positions[i], level->mesh.positions[i]));
     EXPECT_LE(coarse_worst, level_bound(*prefix, static_cast<int>(k)) + 4e-7 * scale) << "level " << k;
     if (prefix->level_step[k] > d->info.step) {
       EXPECT_NE(prefix->levels[k].positions, d->levels[k].positions) << k;
