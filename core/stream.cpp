@@ -369,6 +369,12 @@ int coarse_shift(const std::vector<TriangleMesh>& levels, std::size_t k, double 
   return std::clamp(c, 0, kMaxCoarseShift);
 }
 
+// The coarse tangential step (shift over the tangential step): 4x the coarse normal step, not
+// below the full tangential one. 16x, as on the full steps, slid fandisk's level 1-2 vertices off
+// its creases (RMS +28 / +33 % over the levels' own); 4x costs bunny_hr's and rocker-arm's
+// prefixes to levels 2-3 some 15-25 % more bytes and keeps fandisk's within +8 %.
+int coarse_tangent_shift(int normal_shift) { return std::max(0, normal_shift - 2); }
+
 }  // namespace
 
 Result<EncodedStream> encode_stream(const std::vector<TriangleMesh>& levels, const StreamOptions& options) {
@@ -467,7 +473,7 @@ Result<EncodedStream> encode_stream(const std::vector<TriangleMesh>& levels, con
     // the level's coarse step; then, in the next section, the bits below it.
     std::vector<std::array<std::int32_t, 3>> q(finest.vertex_count(), {0, 0, 0});
     std::vector<std::array<std::int32_t, 3>> coarse_q;  // the level before's, as sent
-    int previous_coarse = 0;
+    std::array<int, 3> previous_coarse{0, 0, 0};        // per component
     const int shift = options.tangent_shift;
     const double level_tangent_step = std::ldexp(step, shift);
     for (int k = 1; k <= L; ++k) {
@@ -477,18 +483,20 @@ Result<EncodedStream> encode_stream(const std::vector<TriangleMesh>& levels, con
       if (!stencils) return stencils.error();
       RangeEncoder rc;
       auto models = std::make_unique<LevelModels>();
-      if (previous_coarse > 0) {
+      if (previous_coarse[0] > 0 || previous_coarse[1] > 0) {
         const std::size_t first = levels[k - 2].vertex_count();
         for (std::size_t v = first; v < nc; ++v)
           for (int c = 0; c < 3; ++c) {
             const std::int32_t cq = coarse_q[v - first][c];
             put_int(rc, models->refine[c][cq == 0 ? 0 : 1],
-                    std::int64_t{q[v][c]} - (std::int64_t{cq} << previous_coarse));
+                    std::int64_t{q[v][c]} - (std::int64_t{cq} << previous_coarse[c]));
           }
       }
-      const int cs = options.coarse_levels ? coarse_shift(levels, static_cast<std::size_t>(k), step) : 0;
+      const int cn = options.coarse_levels ? coarse_shift(levels, static_cast<std::size_t>(k), step) : 0;
+      const int ct = coarse_tangent_shift(cn);
+      const std::array<int, 3> cs{cn, ct, ct};
       out.tangent_steps.push_back(level_tangent_step);
-      out.coarse_shifts.push_back(cs);
+      out.coarse_shifts.push_back(cn);
       const double steps[3] = {step, level_tangent_step, level_tangent_step};
       coarse_q.assign(nf - nc, {0, 0, 0});
       for (std::size_t i = 0; i < stencils->size(); ++i) {
@@ -499,18 +507,19 @@ Result<EncodedStream> encode_stream(const std::vector<TriangleMesh>& levels, con
         std::array<std::int32_t, 3>& qi = q[nc + i];
         for (int c = 0; c < 3; ++c) {
           const double r = std::nearbyint(local[c] / steps[c]);
-          const double rc_value = std::nearbyint(local[c] / std::ldexp(steps[c], cs));
+          const double rc_value = std::nearbyint(local[c] / std::ldexp(steps[c], cs[c]));
           if (!(std::abs(r) < static_cast<double>(kMaxMagnitude)))
             return stream_error("stream_value_too_large", "a detail is beyond 2^30 quantization steps");
           qi[c] = static_cast<std::int32_t>(r);
           coarse_q[i][c] = static_cast<std::int32_t>(rc_value);
-          put_int(rc, models->component[c][detail_class(q, n0, s, c, cs)], coarse_q[i][c]);
+          put_int(rc, models->component[c][detail_class(q, n0, s, c, cs[c])], coarse_q[i][c]);
         }
         decoded[nc + i] =
             apply_detail(f, qi[0] * step, qi[1] * level_tangent_step, qi[2] * level_tangent_step);
       }
       previous_coarse = cs;
-      std::vector<std::uint8_t> payload{static_cast<std::uint8_t>(shift), static_cast<std::uint8_t>(cs)};
+      std::vector<std::uint8_t> payload{static_cast<std::uint8_t>(shift), static_cast<std::uint8_t>(cn),
+                                        static_cast<std::uint8_t>(ct)};
       const std::vector<std::uint8_t> coded = rc.finish();
       payload.insert(payload.end(), coded.begin(), coded.end());
       put_section(bytes, payload);
@@ -635,7 +644,7 @@ Result<DecodedStream> decode_stream(std::span<const std::uint8_t> bytes, int max
 
     std::vector<std::array<std::int32_t, 3>> q(decoded.size(), {0, 0, 0});
     std::vector<RefineStencil> previous_stencils;
-    int previous_coarse = 0;
+    std::array<int, 3> previous_coarse{0, 0, 0};
     double previous_tangent_step = 0;
     for (int k = 1; k <= complete; ++k) {
       const std::size_t nc = out.levels[k - 1].vertex_count(), nf = out.levels[k].vertex_count();
@@ -643,23 +652,24 @@ Result<DecodedStream> decode_stream(std::span<const std::uint8_t> bytes, int max
           refine_stencils(out.levels[k - 1].faces, nc, out.levels[k].faces, nf);
       if (!stencils) return make_error(ErrorKind::internal, "stream_internal", stencils.error().message);
       const Section& sec = sections[k];
-      if (sec.size < 2 || bytes[sec.begin] > kMaxSectionShift || bytes[sec.begin + 1] > kMaxCoarseShift ||
-          bytes[sec.begin] + bytes[sec.begin + 1] > kMaxSectionShift ||
-          (k == info.levels && bytes[sec.begin + 1] != 0))
+      if (sec.size < 3) return corrupt;
+      const int S = bytes[sec.begin], cn = bytes[sec.begin + 1], ct = bytes[sec.begin + 2];
+      if (S + ct > kMaxSectionShift || cn > kMaxCoarseShift || ct > kMaxCoarseShift ||
+          (k == info.levels && (cn != 0 || ct != 0)))
         return corrupt;
-      const double tangent_step = std::ldexp(info.step, bytes[sec.begin]);
-      const int cs = bytes[sec.begin + 1];
-      RangeDecoder rc(bytes.data() + sec.begin + 2, sec.size - 2);
+      const double tangent_step = std::ldexp(info.step, S);
+      const std::array<int, 3> cs{cn, ct, ct};
+      RangeDecoder rc(bytes.data() + sec.begin + 3, sec.size - 3);
       auto models = std::make_unique<LevelModels>();
       // The level before's details to the full step, and its vertices placed again from them.
-      if (previous_coarse > 0) {
+      if (previous_coarse[0] > 0 || previous_coarse[1] > 0) {
         const std::size_t first = out.levels[k - 2].vertex_count();
         for (std::size_t v = first; v < nc; ++v) {
           std::array<std::int32_t, 3>& qv = q[v];
           for (int c = 0; c < 3; ++c) {
             std::int64_t r = 0;
             if (!get_int(rc, models->refine[c][qv[c] == 0 ? 0 : 1], r)) return corrupt;
-            const std::int64_t full = (std::int64_t{qv[c]} << previous_coarse) + r;
+            const std::int64_t full = (std::int64_t{qv[c]} << previous_coarse[c]) + r;
             if (full >= kMaxMagnitude || full <= -kMaxMagnitude) return corrupt;
             qv[c] = static_cast<std::int32_t>(full);
           }
@@ -670,8 +680,8 @@ Result<DecodedStream> decode_stream(std::span<const std::uint8_t> bytes, int max
         out.level_step[k - 1] = info.step;
         out.level_tangent_step[k - 1] = previous_tangent_step;
       }
-      const double coarse_step = std::ldexp(info.step, cs),
-                   coarse_tangent_step = std::ldexp(tangent_step, cs);
+      const double coarse_step = std::ldexp(info.step, cn),
+                   coarse_tangent_step = std::ldexp(tangent_step, ct);
       out.level_step.push_back(coarse_step);
       out.level_tangent_step.push_back(coarse_tangent_step);
       for (std::size_t i = 0; i < stencils->size(); ++i) {
@@ -679,7 +689,7 @@ Result<DecodedStream> decode_stream(std::span<const std::uint8_t> bytes, int max
         std::array<std::int32_t, 3>& qi = q[nc + i];
         for (int c = 0; c < 3; ++c) {
           std::int64_t v = 0;
-          if (!get_int(rc, models->component[c][detail_class(q, n0, s, c, cs)], v) || v >= kMaxMagnitude ||
+          if (!get_int(rc, models->component[c][detail_class(q, n0, s, c, cs[c])], v) || v >= kMaxMagnitude ||
               v <= -kMaxMagnitude)
             return corrupt;
           qi[c] = static_cast<std::int32_t>(v);

@@ -51,7 +51,8 @@ struct EncodedStream {
   int position_bits = 0;               // as written (the automatic choice resolved)
   double step = 0;                     // quantization step of positions and normal components
   std::vector<double> tangent_steps;   // per level (0 for the base), the full one
-  std::vector<int> coarse_shifts;      // per level: its new vertices first arrive on step x 2^shift
+  std::vector<int> coarse_shifts;      // per level: its new vertices' normal details first arrive
+                                       // on step x 2^shift (tangential: stream.cpp)
 };
 
 // levels[0] is the base mesh, levels[k] its k-th nested level (core/resample.h). Errors:

@@ -345,12 +345,12 @@ function stencilOf(st, coarse, use, opposite, i) {
 function refineLevel(rc, probs, q, P, previous, step) {
   const st = new Uint32Array(8);
   const { use, opposite } = previous.uses;
-  const scale = 2 ** previous.coarse;
+  const scales = [2 ** previous.coarse, 2 ** previous.coarseT, 2 ** previous.coarseT];
   const o = 3 * CLASSES * INT_MODEL;
   for (let v = previous.first; v < previous.end; v++) {
     for (let c = 0; c < 3; c++) {
       const cq = q[3 * v + c];
-      const full = cq * scale + rc.int(probs, o + (2 * c + (cq === 0 ? 0 : 1)) * INT_MODEL);
+      const full = cq * scales[c] + rc.int(probs, o + (2 * c + (cq === 0 ? 0 : 1)) * INT_MODEL);
       if (full >= 1073741824 || full <= -1073741824) throw corrupt();
       q[3 * v + c] = full;
     }
@@ -360,7 +360,7 @@ function refineLevel(rc, probs, q, P, previous, step) {
 }
 
 // step, tstep: the level's coarse steps; classes take the end points' magnitudes in their units.
-function decodeDetails(rc, probs, q, P, coarse, uses, nc, nf, nBase, step, tstep, coarseShift) {
+function decodeDetails(rc, probs, q, P, coarse, uses, nc, nf, nBase, step, tstep, coarseShift, coarseShiftT) {
   const st = new Uint32Array(8);
   const { use, opposite } = uses;
   // The range decoder's state in locals (RangeDecoder.bit and .int, unrolled): this loop is
@@ -377,7 +377,7 @@ function decodeDetails(rc, probs, q, P, coarse, uses, nc, nf, nBase, step, tstep
         let m = 0;
         if (aKnown) m = Math.abs(q[3 * a + c]);
         if (bKnown) m = Math.max(m, Math.abs(q[3 * b + c]));
-        const len = 32 - Math.clz32(m >>> coarseShift);
+        const len = 32 - Math.clz32(m >>> (c === 0 ? coarseShift : coarseShiftT));
         cls = 1 + (len < 6 ? len : 6);
       }
       const o = (c * CLASSES + cls) * INT_MODEL;
@@ -566,13 +566,15 @@ export class StreamDecoder {
   decodeSection(begin, end) {
     const info = this.info;
     const k = this.level + 1;
-    // Level sections start with their tangential step's shift over the step and their coarse
-    // shift (0 for the finest level: nothing would refine it).
+    // Level sections start with their tangential step's shift over the step and their normal and
+    // tangential coarse shifts (0 for the finest level: nothing would refine it).
     const shift = k === 0 ? 0 : this.buf[begin];
     const coarse = k === 0 ? 0 : this.buf[begin + 1];
-    if (k > 0 && (end - begin < 2 || shift > 24 || coarse > MAX_COARSE_SHIFT || shift + coarse > 24 || (k === info.levels && coarse !== 0)))
+    const coarseT = k === 0 ? 0 : this.buf[begin + 2];
+    if (k > 0 && (end - begin < 3 || shift + coarseT > 24 || coarse > MAX_COARSE_SHIFT || coarseT > MAX_COARSE_SHIFT ||
+        (k === info.levels && (coarse !== 0 || coarseT !== 0))))
       throw corrupt();
-    const rc = new RangeDecoder(this.buf, k === 0 ? begin : begin + 2, end);
+    const rc = new RangeDecoder(this.buf, k === 0 ? begin : begin + 3, end);
     if (k === 0) {
       const n = info.baseVertices;
       const F = info.baseFaces;
@@ -628,12 +630,12 @@ export class StreamDecoder {
       const q = new Int32Array(nf * 3);
       q.set(this.q);
       const probs = newModels(3 * CLASSES + 3 * REFINE_CLASSES);
-      if (this.previous && this.previous.coarse > 0) refineLevel(rc, probs, q, P, this.previous, info.step);
+      if (this.previous && (this.previous.coarse > 0 || this.previous.coarseT > 0)) refineLevel(rc, probs, q, P, this.previous, info.step);
       const tstep = info.step * 2 ** shift;
-      decodeDetails(rc, probs, q, P, this.faces, uses, nc, nf, info.baseVertices, info.step * 2 ** coarse, tstep * 2 ** coarse, coarse);
+      decodeDetails(rc, probs, q, P, this.faces, uses, nc, nf, info.baseVertices, info.step * 2 ** coarse, tstep * 2 ** coarseT, coarse, coarseT);
       if (!rc.clean()) throw corrupt();
       // What the next section needs to refine this level's vertices.
-      this.previous = { coarse, faces: this.faces, uses, first: nc, end: nf, tstep };
+      this.previous = { coarse, coarseT, faces: this.faces, uses, first: nc, end: nf, tstep };
       this.faces = fine;
       this.positions = P;
       this.q = q;
