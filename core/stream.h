@@ -1,7 +1,9 @@
 // The progressive stream (issue 21; format: proto/stream_format.md): the base mesh, then per level
 // the details of its new vertices over the butterfly prediction from the level before
-// (core/stream_refine.h), in the prediction's local frame, quantized with one step for the whole
-// stream and coded with an adaptive binary range coder, context-modelled per level and component.
+// (core/stream_refine.h), in the prediction's local frame, quantized and coded with an adaptive
+// binary range coder, context-modelled per level and component. A level below the finest first
+// arrives on a coarser step; the next level's section carries the bits below it, so a prefix
+// shows a level coarse and the whole stream has every level on the one full step.
 // Connectivity is never sent past the base: the levels' faces follow from the base's by the nested
 // numbering of core/resample.h. Every level is a section of its own, so any prefix that ends at a
 // level boundary decodes to that level (LevelArtifact::stream_end says where).
@@ -25,7 +27,7 @@
 
 namespace pdemesh {
 
-inline constexpr std::uint16_t kStreamVersion = 1;
+inline constexpr std::uint16_t kStreamVersion = 2;
 inline constexpr int kMinStreamPositionBits = 8;
 inline constexpr int kMaxStreamPositionBits = 24;
 inline constexpr int kMaxStreamTangentShift = 8;
@@ -38,6 +40,9 @@ struct StreamOptions {
   int position_bits = 0;
   // Tangential step = step * 2^tangent_shift (0..kMaxStreamTangentShift), every level.
   int tangent_shift = 4;
+  // Levels below the finest arrive on a coarser step chosen from their details, the bits below it
+  // with the next level (stream.cpp, coarse_shift); false: every level on the full step at once.
+  bool coarse_levels = true;
 };
 
 struct EncodedStream {
@@ -45,7 +50,9 @@ struct EncodedStream {
   std::vector<std::size_t> level_end;  // per level: the byte count at which that level is complete
   int position_bits = 0;               // as written (the automatic choice resolved)
   double step = 0;                     // quantization step of positions and normal components
-  std::vector<double> tangent_steps;   // per level (0 for the base)
+  std::vector<double> tangent_steps;   // per level (0 for the base), the full one
+  std::vector<int> coarse_shifts;      // per level: its new vertices' normal details first arrive
+                                       // on step x 2^shift (tangential: stream.cpp)
 };
 
 // levels[0] is the base mesh, levels[k] its k-th nested level (core/resample.h). Errors:
@@ -68,9 +75,12 @@ struct StreamInfo {
 
 struct DecodedStream {
   StreamInfo info;
-  std::vector<TriangleMesh> levels;        // 0..the finest complete level (or max_level)
-  std::vector<std::size_t> level_end;      // byte offset where each decoded level ended
-  std::vector<double> level_tangent_step;  // per decoded level (0 for the base)
+  std::vector<TriangleMesh> levels;    // 0..the finest complete level (or max_level)
+  std::vector<std::size_t> level_end;  // byte offset where each decoded level ended
+  // Per decoded level, the steps its new vertices are on in this decode: the full ones but for
+  // the last level decoded, whose finer bits come with the next (0 tangential for the base).
+  std::vector<double> level_step;
+  std::vector<double> level_tangent_step;
 };
 
 // Decodes the levels a prefix of a stream holds completely, up to max_level (-1: all). A prefix
