@@ -38,7 +38,8 @@ std::optional<std::string> served_level_path(const JobRecord& job, const JobFold
   return std::nullopt;
 }
 
-std::optional<std::string> served_texture_path(const JobRecord& job, const JobFolders& at, const std::string& file) {
+std::optional<std::string> served_texture_path(const JobRecord& job, const JobFolders& at,
+                                               const std::string& file) {
   if (!is_texture_file_name(file)) return std::nullopt;
   if (std::none_of(job.textures.begin(), job.textures.end(),
                    [&](const wire::TextureInfo& t) { return t.file == file; }))
@@ -53,7 +54,9 @@ std::optional<std::string> served_stream_path(const JobRecord& job, const JobFol
   return if_regular_file(at.result / kStreamFileName);
 }
 
-std::optional<std::string> stored_input_path(const JobFolders& at) { return if_regular_file(at.job / "input"); }
+std::optional<std::string> stored_input_path(const JobFolders& at) {
+  return if_regular_file(at.job / "input");
+}
 
 std::string stored_manifest(const JobRecord& job, const JobFolders& at) {
   if (job.status != JobStatus::succeeded) return {};
