@@ -64,6 +64,9 @@ inline constexpr double kMaxTolerancePercent = 100;
 // Range of feature_angle_deg besides 0 (off): below 1 degree every tessellated curve is a crease.
 inline constexpr double kMinFeatureAngleDeg = 1;
 inline constexpr double kMaxFeatureAngleDeg = 180;
+// Range of decimation.quadric_weight as a job option (error_weight), DecimateOptions' own.
+inline constexpr double kMinQuadricWeight = 0;
+inline constexpr double kMaxQuadricWeight = 1;
 
 struct AppearanceOptions {
   TextureMode textures = TextureMode::automatic;

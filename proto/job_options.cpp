@@ -188,6 +188,28 @@ const std::vector<OptionSpec>& table() {
        [](const PipelineOptions& o) { return number_text(o.feature_angle_deg); },
        kMinFeatureAngleDeg,
        kMaxFeatureAngleDeg},
+      // Beyond the paper (docs/decisions/decimate.md, "quadric_weight"): opt-in, as the measured
+      // gain in the coarse levels costs some meshes' quality floors.
+      {"error_weight",
+       "--error-weight",
+       OptionType::number,
+       0,
+       0,
+       std::nullopt,  // 0 is in the range: the paper's weight alone
+       {},
+       false,
+       "",
+       "0 = the paper's shape-first collapse priority for the base; above 0 it mixes in the distance to the "
+       "original (quadrics): closer coarse levels (0.9: level 1 about 30 % closer on scans) for a lower "
+       "minimum triangle quality on some meshes.",
+       "invalid_error_weight",
+       nullptr,
+       [](PipelineOptions& o, const std::string& v) {
+         o.decimation.quadric_weight = std::strtod(v.c_str(), nullptr);
+       },
+       [](const PipelineOptions& o) { return number_text(o.decimation.quadric_weight); },
+       kMinQuadricWeight,
+       kMaxQuadricWeight},
   };
   return kTable;
 }
@@ -216,8 +238,10 @@ std::string OptionSpec::range_text() const {
     for (const std::string& c : choices) s += (s.empty() ? "" : "|") + c;
     return s;
   }
-  if (type == OptionType::number)
-    return "0 (off) or " + number_text(number_minimum) + ".." + number_text(number_maximum);
+  if (type == OptionType::number) {
+    const std::string range = number_text(number_minimum) + ".." + number_text(number_maximum);
+    return automatic ? number_text(*automatic) + " (off) or " + range : range;
+  }
   std::string s = std::to_string(minimum) + ".." + std::to_string(maximum);
   if (power_of_two) s = "a power of two in " + s;
   if (automatic) s = std::to_string(*automatic) + " (automatic) or " + s;
@@ -233,7 +257,7 @@ Result<std::string> OptionSpec::parse(std::string_view text) const {
   }
   if (type == OptionType::number) {
     const std::optional<double> v = parse_plain_number(text);
-    if (!v || !(*v == 0 || (*v >= number_minimum && *v <= number_maximum))) {
+    if (!v || !((automatic && *v == *automatic) || (*v >= number_minimum && *v <= number_maximum))) {
       return option_error(*this, "must be a decimal number, " + range_text());
     }
     return number_text(*v);
@@ -277,7 +301,7 @@ std::string job_option_table_json() {
       o["default"] = std::strtod(s.default_value().c_str(), nullptr);
       o["minimum"] = s.number_minimum;
       o["maximum"] = s.number_maximum;
-      o["automatic"] = 0;
+      o["automatic"] = s.automatic ? json(*s.automatic) : json(nullptr);
     } else if (s.type == OptionType::integer) {
       o["default"] = to_int(s.default_value());
       o["minimum"] = s.minimum;

@@ -43,7 +43,8 @@ struct OptionSpec {
   void (*apply)(PipelineOptions& options, const std::string& value);
   std::string (*read)(const PipelineOptions& options);  // the value PipelineOptions holds, as text
   // number: the accepted range, inclusive (decimal text such as "0.25", no sign or exponent);
-  // `automatic` (0) is the one more value, meaning off (tolerance).
+  // `automatic` (0) is the one more value, meaning off (tolerance); none when the range holds the
+  // off value itself (error_weight, 0..1).
   double number_minimum = 0;
   double number_maximum = 0;
 

@@ -114,6 +114,14 @@ paths:
             anyOf:
               - {type: number, const: 0}
               - {type: number, minimum: 1, maximum: 180}
+        - name: error_weight
+          in: query
+          description: "0 = the paper's shape-first collapse priority for the base; above 0 it mixes in the distance to the original (quadrics): closer coarse levels (0.9: level 1 about 30 % closer on scans) for a lower minimum triangle quality on some meshes. Decimal text from 0 to 1 such as 0.9 (no sign or exponent). The report's decimation.quadric_weight says the weight used."
+          schema:
+            default: 0
+            type: number
+            minimum: 0
+            maximum: 1
         - name: Idempotency-Key
           in: header
           description: 1 to 200 visible ASCII characters; makes retrying an upload safe.
@@ -151,7 +159,7 @@ paths:
             application/json:
               schema: {$ref: '#/components/schemas/Job'}
         '400':
-          description: 'A bad query parameter or header: invalid_levels, invalid_base_faces, invalid_fit, invalid_format, invalid_compression, invalid_quantization, invalid_textures, invalid_texture_size, invalid_tolerance, invalid_feature_angle, unknown_parameter, duplicate_parameter, option_not_applicable (a glb-only option with another format), invalid_idempotency_key, bad_content_length, duplicate_content_length, ambiguous_body_length (Content-Length with Transfer-Encoding), bad_header (a control character in a header value, raw or percent-encoded), bad_request, upload_incomplete. The options, their defaults and ranges are also served by GET /v1/options.'
+          description: 'A bad query parameter or header: invalid_levels, invalid_base_faces, invalid_fit, invalid_format, invalid_compression, invalid_quantization, invalid_textures, invalid_texture_size, invalid_tolerance, invalid_feature_angle, invalid_error_weight, unknown_parameter, duplicate_parameter, option_not_applicable (a glb-only option with another format), invalid_idempotency_key, bad_content_length, duplicate_content_length, ambiguous_body_length (Content-Length with Transfer-Encoding), bad_header (a control character in a header value, raw or percent-encoded), bad_request, upload_incomplete. The options, their defaults and ranges are also served by GET /v1/options.'
           content:
             application/problem+json:
               schema: {$ref: '#/components/schemas/Problem'}
@@ -663,7 +671,7 @@ components:
       type: object
       additionalProperties: false
       description: Every job option with the value the job runs with (given or default).
-      required: [levels, base_faces, fit, format, compression, quantization, textures, texture_size, tolerance, feature_angle]
+      required: [levels, base_faces, fit, format, compression, quantization, textures, texture_size, tolerance, feature_angle, error_weight]
       properties:
         levels: {type: integer, minimum: 0, maximum: 8}
         base_faces:
@@ -687,6 +695,7 @@ components:
           anyOf:
             - {type: number, const: 0}
             - {type: number, minimum: 1, maximum: 180}
+        error_weight: {type: number, minimum: 0, maximum: 1}
     OptionTable:
       type: object
       additionalProperties: false

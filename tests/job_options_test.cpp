@@ -143,6 +143,34 @@ TEST(JobOptions, QueryParsingRefusesWhatCoreWouldRefuse) {
   ASSERT_TRUE(off.ok());
   ASSERT_TRUE(off->to_pipeline_options().ok());
   EXPECT_EQ(off->to_pipeline_options()->feature_angle_deg, 0.0);
+  // The base's error weight (docs/decisions/decimate.md, "quadric_weight"): 0..1, 0 (the paper's
+  // priority) by default; its 0 is in the range, not an extra "off" value.
+  const OptionSpec* ew = find_job_option("error_weight");
+  ASSERT_NE(ew, nullptr);
+  EXPECT_STREQ(ew->flag, "--error-weight");
+  EXPECT_EQ(ew->default_value(), "0");
+  EXPECT_EQ(ew->range_text(), "0..1");
+  EXPECT_EQ(JobOptions().value("error_weight"), "0");
+  for (const char* ok : {"0", "0.0", "0.5", "0.90", "1", "1.0", "0.001"})
+    EXPECT_EQ(code_of({{"error_weight", ok}}), "ok") << ok;
+  for (const char* bad : {"-0.1", "1.01", "2", "9e-1", "", " 0.9", "nan", "inf", "+0.5", ".", "0.9.1"}) {
+    EXPECT_EQ(code_of({{"error_weight", bad}}), "invalid_error_weight") << bad;
+  }
+  Result<JobOptions> weighted = parse_job_options({{"error_weight", "0.90"}});
+  ASSERT_TRUE(weighted.ok());
+  EXPECT_EQ(weighted->value("error_weight"), "0.9");
+  ASSERT_TRUE(weighted->to_pipeline_options().ok());
+  EXPECT_DOUBLE_EQ(weighted->to_pipeline_options()->decimation.quadric_weight, 0.9);
+  EXPECT_EQ(weighted->to_pipeline_options()->decimation.quadric_level_share,
+            DecimateOptions{}.quadric_level_share);
+  EXPECT_EQ(JobOptions().to_pipeline_options()->decimation.quadric_weight, 0.0);
+  Result<JobOptions> stored = job_options_from_json(weighted->to_json());
+  ASSERT_TRUE(stored.ok()) << stored.error().code;
+  EXPECT_TRUE(*stored == *weighted);
+  // Records written before the option existed: run with the paper's weight.
+  Result<JobOptions> old_record = job_options_from_json(R"({"levels":4,"tolerance":0.5})");
+  ASSERT_TRUE(old_record.ok());
+  EXPECT_EQ(old_record->value("error_weight"), "0");
 }
 
 // fuzz_job_options: a parameter name that is not UTF-8 (the query arrives percent-decoded, e.g.
