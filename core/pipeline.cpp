@@ -1083,6 +1083,8 @@ Result<PipelineResult> run_pipeline(const PipelineInput& input, const PipelineOp
   dr.base_faces = d.base_mesh.face_count();
   dr.target_faces = d.target_faces;
   dr.components = d.components;
+  dr.quadric_weight = decimation.quadric_weight;
+  dr.quadric_level_share = decimation.quadric_weight > 0 ? decimation.quadric_level_share : 0;
   dr.collapses = d.collapses;
   dr.freezing_levels = d.freezing_levels;
   dr.collapses_per_level = d.collapses_per_level;

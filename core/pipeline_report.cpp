@@ -35,6 +35,8 @@ json decimation_json(const DecimationReport& d) {
           {"seam_vertices", d.seam_vertices},
           {"boundary_corners", d.boundary_corners},
           {"seam_pass_faces", d.seam_pass_faces},
+          {"quadric_weight", d.quadric_weight},
+          {"quadric_level_share", d.quadric_level_share},
           {"retries", retries},
           {"refusals",
            {{"link", d.refusals.link},

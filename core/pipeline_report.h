@@ -45,6 +45,8 @@ struct DecimationReport {
   std::vector<BaseRetry> retries;
   DecimateResult::Refusals refusals;
   DecimateResult::Features features;  // sharp features found and kept (PipelineOptions::feature_angle_deg)
+  double quadric_weight = 0;          // DecimateOptions::quadric_weight used (job option error_weight)
+  double quadric_level_share = 0;     // its level share; 0 when the weight is 0 (not used)
   double seconds = 0;
 };
 

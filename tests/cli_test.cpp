@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -226,6 +227,34 @@ TEST_F(CliTest, RemeshBadInputAndOptionsExitTwoWithAMessage) {
   EXPECT_FALSE(fs::exists(out / "manifest.json"));
 }
 
+// --error-weight (docs/decisions/decimate.md, "quadric_weight"): on camelhead at 200 base faces,
+// level 1 at 4.69 % Hausdorff with the paper's priority (0), 3.21 % with 0.9 (meshjudge, 50k samples;
+// the manifest's figures are core/metrics.h's two-sided distance, within ~1.5 % of those). The report
+// says the weight and level share used; a bad weight exits 2 with its code.
+TEST_F(CliTest, RemeshErrorWeightBringsLevelOneCloser) {
+  PDEMESH_SHARED_OR_SKIP(path, "original/camelhead/camelhead.off");
+  const std::string common = "remesh '" + path + "' --levels 1 --base-faces 200 --format obj";
+  double hausdorff[2] = {-1, -1};
+  for (int i = 0; i < 2; ++i) {
+    const fs::path out = root_ / ("w" + std::to_string(i));
+    ASSERT_EQ(run(common + " -o '" + out.string() + "'" + (i == 1 ? " --error-weight 0.9" : "")), 0)
+        << stderr_text;
+    const json manifest = json::parse(read_text(out / "manifest.json"));
+    ASSERT_EQ(manifest["levels"].size(), 2u);
+    hausdorff[i] = manifest["levels"][1]["hausdorff_percent"].get<double>();
+    const json decimation = json::parse(read_text(out / "report.json"))["decimation"];
+    EXPECT_EQ(decimation["quadric_weight"].get<double>(), i == 1 ? 0.9 : 0.0);
+    EXPECT_EQ(decimation["quadric_level_share"].get<double>(), i == 1 ? 0.4 : 0.0);
+  }
+  std::printf("camelhead level 1 hausdorff: error weight 0 %.3f %%, 0.9 %.3f %%\n", hausdorff[0],
+              hausdorff[1]);
+  EXPECT_LE(hausdorff[1], 0.85 * hausdorff[0]);
+  EXPECT_LE(hausdorff[1], 3.6);
+
+  EXPECT_EQ(run(common + " -o '" + (root_ / "bad").string() + "' --error-weight 1.5"), 2);
+  EXPECT_NE(stderr_text.find("invalid_error_weight"), std::string::npos) << stderr_text;
+}
+
 // --format obj|ply writes level_<k>.<format> files that read back with the counts the manifest
 // states; --levels=N works like --levels N; `pdemesh options --json` lists the same options.
 TEST_F(CliTest, RemeshFormatsAndTheOptionTable) {
@@ -250,9 +279,9 @@ TEST_F(CliTest, RemeshFormatsAndTheOptionTable) {
   const json table = json::parse(stdout_text);
   std::vector<std::string> names;
   for (const json& o : table["options"]) names.push_back(o["name"]);
-  EXPECT_EQ(names,
-            (std::vector<std::string>{"levels", "base_faces", "fit", "format", "compression", "quantization",
-                                      "textures", "texture_size", "tolerance", "feature_angle"}));
+  EXPECT_EQ(names, (std::vector<std::string>{"levels", "base_faces", "fit", "format", "compression",
+                                             "quantization", "textures", "texture_size", "tolerance",
+                                             "feature_angle", "error_weight"}));
   ASSERT_EQ(run("remesh --help"), 0);
   for (const json& o : table["options"])
     EXPECT_NE(stdout_text.find(o["flag"].get<std::string>()), std::string::npos);
