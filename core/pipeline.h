@@ -70,6 +70,9 @@ inline constexpr double kMaxFeatureAngleDeg = 180;
 // quarter of the model and the repair would remove real handles wholesale.
 inline constexpr double kMinRemoveHandlesPercent = 0.01;
 inline constexpr double kMaxRemoveHandlesPercent = 25;
+// Range of decimation.quadric_weight as a job option (error_weight), DecimateOptions' own.
+inline constexpr double kMinQuadricWeight = 0;
+inline constexpr double kMaxQuadricWeight = 1;
 
 struct AppearanceOptions {
   TextureMode textures = TextureMode::automatic;
