@@ -184,7 +184,7 @@ paths:
               schema: {$ref: '#/components/schemas/Problem'}
         '500': {$ref: '#/components/responses/InternalError'}
         '503':
-          description: 'The queue is full (queue_full), or in cluster mode the job store (Redis) is unreachable and nothing was accepted (store_unavailable); both with `retry_after`.'
+          description: 'The queue is full (queue_full); or the server is already reading and validating as many uploads over 256 KiB as it has cores (`--max-active-uploads`), answered before the body is read (server_busy); or in cluster mode the job store (Redis) is unreachable and nothing was accepted (store_unavailable); all with `retry_after`.'
           headers:
             Retry-After:
               description: Seconds after which a retry is likely to be accepted.

@@ -14,12 +14,14 @@
 #include <mutex>
 #include <nlohmann/json.hpp>
 #include <sstream>
+#include <thread>
 
 #include "core/level_encoder.h"
 #include "core/stream.h"
 #include "proto/wire.h"
 #include "server/http_guard.h"
 #include "server/job_service.h"
+#include "server/upload_gate.h"
 #include "server/util.h"
 
 namespace pdemesh::server {
@@ -37,11 +39,18 @@ constexpr std::size_t kMaxIdempotencyKey = 200;
 // connection cannot reset it (TCP RST on unread data) before the client has read the answer;
 // larger bodies are refused at once (clients that send Expect: 100-continue never send them).
 constexpr std::uint64_t kDrainLimit = 8ull << 20;
+// All refused bodies together are read at most this fast (server/upload_gate.h, DrainPace).
+constexpr double kDrainBytesPerSecond = 100.0 * (1 << 20);
 // Room an upload must leave on the data folder's file system beyond its own bytes (the job's
 // description and state, the first levels), or it is refused with 507 before its body is read.
 constexpr std::uint64_t kStorageReserve = 1 << 20;
 // Seconds a client should wait before the first poll of a new job.
 constexpr int kPollAfterSeconds = 1;
+// Retry-After of a 503 server_busy. An active upload takes a few tenths of a second, but a client
+// refused while its body was sent has sent it anyway (without Expect: 100-continue the server
+// must take it to answer): asked back after 1 s, fifty such clients spent more of the cores
+// sending refused bodies than the accepted ones got.
+constexpr int kBusyRetryAfterSeconds = 2;
 // SSE: a comment line this often keeps proxies and the client's read timeout from dropping the
 // stream while a long stage produces no events.
 constexpr double kSseKeepAliveSeconds = 4.0;
@@ -86,6 +95,13 @@ void send_json(httplib::Response& res, int status, const std::string& body) {
   res.set_content(body, "application/json");
 }
 
+// Each active upload keeps a core busy (hash, staging write, its validation process), so by default
+// as many at once as there are cores: more would share them and all be accepted late.
+int active_upload_limit(const ServiceOptions& o) {
+  if (o.max_active_uploads > 0) return o.max_active_uploads;
+  return std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+}
+
 // 507 insufficient_storage: the data folder's file system is full (or nearly: see kStorageReserve).
 wire::Problem storage_problem() {
   wire::Problem p;
@@ -98,7 +114,8 @@ wire::Problem storage_problem() {
 
 class Api {
  public:
-  Api(JobService& jobs, ApiOptions options) : jobs_(jobs), options_(std::move(options)) {}
+  Api(JobService& jobs, ApiOptions options)
+      : jobs_(jobs), options_(std::move(options)), uploads_(active_upload_limit(jobs.options())) {}
 
   void install(httplib::Server& s) {
     s.set_pre_routing_handler([this](const httplib::Request& req, httplib::Response& res) {
@@ -411,6 +428,17 @@ class Api {
     return cl.empty() ? 0 : std::stoull(cl);  // digits only: checked in pre_route
   }
 
+  // 503 server_busy: as many uploads as the server validates at once are being read or validated
+  // (server/upload_gate.h). Accepting more would only make every one of them late.
+  static wire::Problem busy_problem() {
+    wire::Problem p;
+    p.status = 503;
+    p.code = "server_busy";
+    p.detail = "the server is reading and validating as many uploads as it can at once; retry shortly";
+    p.retry_after = kBusyRetryAfterSeconds;
+    return p;
+  }
+
   bool room_for(std::uint64_t upload_bytes) const {
     const auto free = free_bytes(jobs_.options().data_dir);
     return !free || *free >= upload_bytes + kStorageReserve;
@@ -454,6 +482,13 @@ class Api {
       ++jobs_.metrics().uploads_rejected;
       return 507;
     }
+    if (!uploads_.would_admit(content_length(req))) {
+      wire::Problem p = busy_problem();
+      p.instance = req.path;
+      send_problem(res, p);
+      ++jobs_.metrics().uploads_rejected;
+      return 503;
+    }
     return 100;
   }
 
@@ -467,7 +502,10 @@ class Api {
     bool body_consumed = false;
     auto reject = [&](wire::Problem p) {
       if (!body_consumed && content_length(req) <= kDrainLimit) {
-        reader([](const char*, std::size_t) { return true; });
+        reader([this](const char*, std::size_t len) {
+          drains_.take(len);
+          return true;
+        });
         body_consumed = true;
       }
       ++jobs_.metrics().uploads_rejected;
@@ -526,6 +564,11 @@ class Api {
       p.retry_after = jobs_.retry_after_seconds();
       return reject(p);
     }
+    UploadGate::Pass pass = uploads_.enter(content_length(req));
+    if (!pass) {
+      jobs_.release_reservation();
+      return reject(busy_problem());
+    }
     const std::string id = random_id();
     const std::string staging = jobs_.staging_dir(id);
     std::error_code ec;
@@ -561,6 +604,7 @@ class Api {
         too_large = true;
         return false;
       }
+      pass.received(total);
       sha.update(data, len);
       std::size_t off = 0;
       while (off < len) {
@@ -576,6 +620,7 @@ class Api {
       return true;
     });
     jobs_.metrics().bytes_in += total;
+    pass.finishing();
     if (too_large) {
       wire::Problem p;
       p.status = 413;
@@ -584,18 +629,15 @@ class Api {
       p.limit = options_.max_upload_bytes;
       return fail(p);
     }
-    if (!write_failed && ::fsync(fd) != 0) {
-      write_failed = true;
-      write_errno = errno;
-    }
-    if (write_failed) {
+    auto store_failed = [&] {
       if (write_errno == ENOSPC || write_errno == EDQUOT) return fail(storage_problem());
       wire::Problem p;
       p.status = 500;
       p.code = "job_store_failed";
       p.detail = "the upload could not be stored";
       return fail(p);
-    }
+    };
+    if (write_failed) return store_failed();
     if (!read_ok && request_cut_for_slowness()) {
       wire::Problem p;
       p.status = 408;
@@ -610,10 +652,26 @@ class Api {
       p.detail = "the request body ended before Content-Length bytes arrived";
       return fail(p);
     }
-    ::close(fd);
     const double t_validate = monotonic_seconds();
+    // The upload is made durable while the validation child reads it from the page cache: the two
+    // waits overlap instead of adding up (a 5 MB fsync is 40-60 ms here).
+    std::thread syncer([&] {
+      if (::fsync(fd) != 0) {
+        write_failed = true;
+        write_errno = errno;
+      }
+    });
+    struct Join {
+      std::thread& t;
+      ~Join() {
+        if (t.joinable()) t.join();  // also if the validation threw: the thread uses this frame
+      }
+    } join{syncer};
     auto info = jobs_.validate_upload(input_path, hook);
+    syncer.join();
     const double t_commit = monotonic_seconds();
+    if (write_failed) return store_failed();
+    ::close(fd);
     if (!info.ok()) {
       jobs_.discard_staging(id);
       jobs_.release_reservation();
@@ -1028,6 +1086,8 @@ class Api {
 
   JobService& jobs_;
   ApiOptions options_;
+  UploadGate uploads_;
+  DrainPace drains_{kDrainBytesPerSecond};
   std::mutex etag_mutex_;
   std::map<std::string, std::string> etags_;
   std::mutex http_mutex_;

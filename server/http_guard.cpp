@@ -409,7 +409,10 @@ class GuardedStream : public httplib::Stream {
   std::string_view pending() const { return std::string_view(buf_).substr(off_); }
 
  private:
-  static constexpr std::size_t kFill = 4096;
+  // cpp-httplib reads a body 4 KiB at a time; filling 64 KiB per recv, and polling only when
+  // nothing is waiting, takes a 5 MB upload in ~80 system calls instead of ~2,500 (each costs
+  // more in a virtual machine; issue 17, item 6).
+  static constexpr std::size_t kFill = 64 * 1024;
 
   // Below the minimum average rate once the grace period is over (a body trickling in).
   bool too_slow() const {
@@ -430,6 +433,10 @@ class GuardedStream : public httplib::Stream {
 
   ssize_t receive(char* ptr, std::size_t size) {
     for (;;) {
+      const ssize_t ready = ::recv(sock_, ptr, size, MSG_DONTWAIT);
+      if (ready >= 0) return ready;
+      if (errno == EINTR) continue;
+      if (errno != EAGAIN && errno != EWOULDBLOCK) return -1;
       // Waits in steps, so that a trickle slower than the minimum rate is cut when it falls behind,
       // not only when a whole read timeout passes without a byte.
       bool readable = false;

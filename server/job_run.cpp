@@ -83,6 +83,7 @@ ChildLimits run_job_limits(const ServiceOptions& options) {
   // CPU time may exceed wall time by the thread count; the wall clock is the real bound.
   limits.cpu_seconds =
       static_cast<std::uint64_t>(options.job_timeout_seconds * std::max(1, options.job_threads)) + 5;
+  limits.nice = options.job_nice;
   return limits;
 }
 

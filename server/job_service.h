@@ -27,9 +27,11 @@ struct ServiceOptions {
   std::uint64_t job_memory_bytes = 8ull << 30;    // address-space limit per worker process
   double validate_timeout_seconds = 30;           // wall clock of the upload check
   int max_validations = 4;                        // upload checks running at once (each is a process)
+  int max_active_uploads = 0;                     // large uploads read and validated at once (0 = CPUs)
   std::int64_t result_ttl_seconds = 86400;        // finished jobs are deleted this long after the end
   int max_attempts = 2;                           // runs interrupted by a server stop before failing
   int job_threads = 1;                            // pipeline threads per job (workers x threads <= cores)
+  int job_nice = 0;                               // added to job processes' niceness (load.md)
   bool test_hooks = false;                        // honour X-Pdemesh-Test-Hook (tests only)
 };
 

@@ -38,8 +38,11 @@ constexpr const char* kUsage = R"(usage: pdemesh-server [options]
   --job-timeout SECONDS    wall clock per job run (default 900)
   --job-memory BYTES       address-space limit per job process, K/M/G (default 8G; 0 = none)
   --job-threads N          pipeline threads per job (default 1)
+  --job-nice N             run job processes N steps nicer than the server (default 0)
   --validate-timeout S     wall clock of the upload check (default 30)
   --max-validations N      upload checks (child processes) running at once (default 4)
+  --max-active-uploads N   uploads over 256 KiB read and validated at once (default: the number
+                           of CPUs); one more is refused at once with 503 server_busy
   --result-ttl SECONDS     finished jobs are deleted after this (default 86400)
   --max-attempts N         runs interrupted by a server stop before a job fails (default 2)
   --max-connections N      connections served at once, one small thread each (default 4096);
@@ -165,15 +168,20 @@ int main(int argc, char** argv) {
       } else if (a == "--data") {
         if (!value(so.data_dir)) return usage_error("--data needs a folder");
       } else if (a == "--workers" || a == "--queue-size" || a == "--job-threads" || a == "--max-attempts" ||
-                 a == "--max-validations") {
+                 a == "--max-validations" || a == "--max-active-uploads") {
         if (!value(v) || !parse_size(v, n) || n < 1 || n > 1024 ||
             std::isalpha(static_cast<unsigned char>(v.back())))
           return usage_error(a + " needs an integer from 1 to 1024");
-        (a == "--workers"        ? so.workers
-         : a == "--queue-size"   ? so.queue_size
-         : a == "--job-threads"  ? so.job_threads
-         : a == "--max-attempts" ? so.max_attempts
-                                 : so.max_validations) = static_cast<int>(n);
+        (a == "--workers"              ? so.workers
+         : a == "--queue-size"         ? so.queue_size
+         : a == "--job-threads"        ? so.job_threads
+         : a == "--max-attempts"       ? so.max_attempts
+         : a == "--max-active-uploads" ? so.max_active_uploads
+                                       : so.max_validations) = static_cast<int>(n);
+      } else if (a == "--job-nice") {
+        if (!value(v) || !parse_size(v, n) || n > 19 || std::isalpha(static_cast<unsigned char>(v.back())))
+          return usage_error("--job-nice needs an integer from 0 to 19");
+        so.job_nice = static_cast<int>(n);
       } else if (a == "--max-connections") {
         if (!value(v) || !parse_size(v, n) || n < 16 || n > 1000000 ||
             std::isalpha(static_cast<unsigned char>(v.back())))

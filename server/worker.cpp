@@ -4,11 +4,14 @@
 #include <poll.h>
 #include <sched.h>
 #include <signal.h>
+#include <sys/mman.h>
 #include <sys/prctl.h>
 #include <sys/resource.h>
+#include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cerrno>
 #include <chrono>
@@ -20,6 +23,7 @@
 #include <memory>
 #include <new>
 #include <nlohmann/json.hpp>
+#include <span>
 #include <thread>
 
 #include "core/image_io.h"
@@ -145,12 +149,51 @@ void fake_texture(PipelineContext& ctx) {
   if (ctx.on_textures_ready) ctx.on_textures_ready({fake_texture_file()});
 }
 
+// The stored upload, mapped rather than read: the readers take a span, and copying a large upload
+// into a growing string cost most of a validation (memmove and the page faults of each regrowth,
+// measured 0.05 of 0.08 s for 5 MB). Nothing writes the file while a child reads it.
+class MappedFile {
+ public:
+  explicit MappedFile(const std::string& path) {
+    const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+    if (fd < 0) return;
+    struct stat st {};
+    if (::fstat(fd, &st) == 0 && S_ISREG(st.st_mode)) {
+      size_ = static_cast<std::size_t>(st.st_size);
+      if (size_ == 0) {
+        ok_ = true;
+      } else {
+        void* p = ::mmap(nullptr, size_, PROT_READ, MAP_PRIVATE | MAP_POPULATE, fd, 0);
+        if (p != MAP_FAILED) {
+          data_ = p;
+          ok_ = true;
+        }
+      }
+    }
+    ::close(fd);
+  }
+  ~MappedFile() {
+    if (data_) ::munmap(data_, size_);
+  }
+  MappedFile(const MappedFile&) = delete;
+  MappedFile& operator=(const MappedFile&) = delete;
+  bool ok() const { return ok_; }
+  std::span<const std::uint8_t> bytes() const {
+    return {static_cast<const std::uint8_t*>(data_), data_ ? size_ : 0};
+  }
+
+ private:
+  void* data_ = nullptr;
+  std::size_t size_ = 0;
+  bool ok_ = false;
+};
+
 Result<ReadResult> read_upload(const std::string& path) {
-  auto bytes = read_file(path);
-  if (!bytes) return make_error(ErrorKind::internal, "input_unreadable", "the stored upload cannot be read");
+  const MappedFile file(path);
+  if (!file.ok())
+    return make_error(ErrorKind::internal, "input_unreadable", "the stored upload cannot be read");
   ReadOptions ro;  // resource_dir empty: every external URI is refused
-  const auto* data = reinterpret_cast<const std::uint8_t*>(bytes->data());
-  auto r = read_mesh(std::span<const std::uint8_t>(data, bytes->size()), ro);
+  auto r = read_mesh(file.bytes(), ro);
   if (r.ok() && r->mesh.faces.empty()) {
     return make_error(ErrorKind::invalid_input, "model_has_no_triangles", "the model holds no triangles");
   }
@@ -330,6 +373,8 @@ struct ChildSetup {
   const struct rlimit* cpu_limit = nullptr;
   const struct rlimit* no_core = nullptr;
   const sigset_t* no_signals = nullptr;
+  int nice = 0;  // the child's niceness, set when above the parent's
+  bool renice = false;
   int out_fd = -1;
   char** argv = nullptr;
 };
@@ -344,6 +389,7 @@ int child_main(void* arg) {
   ::setrlimit(RLIMIT_CORE, c->no_core);
   if (c->as_limit) ::setrlimit(RLIMIT_AS, c->as_limit);
   if (c->cpu_limit) ::setrlimit(RLIMIT_CPU, c->cpu_limit);
+  if (c->renice) ::setpriority(PRIO_PROCESS, 0, c->nice);
   const int devnull = ::open("/dev/null", O_RDONLY);
   if (devnull >= 0) ::dup2(devnull, 0);
   ::dup2(c->out_fd, 1);
@@ -389,6 +435,10 @@ ChildOutcome run_child(const std::vector<std::string>& args, const ChildLimits& 
   setup.cpu_limit = limits.cpu_seconds > 0 ? &cpu_limit : nullptr;
   setup.no_core = &no_core;
   setup.no_signals = &no_signals;
+  if (limits.nice > 0) {
+    setup.nice = std::min(19, ::getpriority(PRIO_PROCESS, 0) + limits.nice);
+    setup.renice = true;
+  }
   setup.out_fd = fds[1];
   setup.argv = argv.data();
   // The child shares the server's memory until it execs (CLONE_VM | CLONE_VFORK, as posix_spawn

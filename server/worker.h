@@ -24,6 +24,7 @@ struct ChildLimits {
   std::uint64_t memory_bytes = 4ull << 30;  // RLIMIT_AS of the child; 0 = unlimited
   std::uint64_t cpu_seconds = 0;            // RLIMIT_CPU of the child; 0 = unlimited
   double wall_seconds = 600;                // parent kills the process group after this
+  int nice = 0;                             // added to the child's niceness (lower CPU priority)
 };
 
 struct ChildOutcome {

@@ -819,6 +819,61 @@ TEST_F(ServerTest, SigtermEndsEventStreamsRequeuesTheRunningJobAndExits) {
   c2->Delete(("/v1/jobs/" + job_id(a)).c_str());
 }
 
+// An OBJ padded with comment lines to `bytes`: read and validated like a model of that size.
+std::string padded_obj(int i, std::size_t bytes) {
+  std::string s = tetra_obj(i);
+  const std::string line = "# padding ........................................................\n";
+  while (s.size() + line.size() <= bytes) s += line;
+  return s;
+}
+
+TEST_F(ServerTest, LargeUploadBeyondTheActiveLimitGets503ServerBusyAtOnceAndSmallOnesPass) {
+  ServerProcess& s = start_server({"--max-active-uploads", "1"});
+  // The first large upload sends half of its body at once and waits: it counts (young, and fast).
+  const std::string first = padded_obj(1, 1 << 20);
+  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  ASSERT_GE(fd, 0);
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_port = htons(static_cast<uint16_t>(s.port()));
+  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  ASSERT_EQ(::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr), 0);
+  const std::string head =
+      "POST /v1/jobs?levels=1 HTTP/1.1\r\nHost: x\r\nContent-Type: application/octet-stream\r\n"
+      "Content-Length: " +
+      std::to_string(first.size()) + "\r\n\r\n";
+  const std::string part = head + first.substr(0, first.size() / 2);
+  ASSERT_EQ(::send(fd, part.data(), part.size(), MSG_NOSIGNAL), static_cast<ssize_t>(part.size()));
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+
+  auto c = s.client();
+  const Upload busy = post_model(*c, padded_obj(2, 300 * 1024), "levels=1", "application/octet-stream");
+  EXPECT_EQ(busy.status, 503) << busy.body.dump() << busy.transport_error;
+  EXPECT_EQ(busy.body.value("code", ""), "server_busy");
+  EXPECT_GE(std::atoi(busy.retry_after.c_str()), 1);
+  auto c2 = s.client();
+  const Upload small = post_model(*c2, tetra_obj(3), "levels=1", "application/octet-stream");
+  EXPECT_EQ(small.status, 202) << small.body.dump();
+
+  const std::string rest = first.substr(first.size() / 2);
+  ASSERT_EQ(::send(fd, rest.data(), rest.size(), MSG_NOSIGNAL), static_cast<ssize_t>(rest.size()));
+  timeval tv{20, 0};
+  ::setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
+  std::string answer;
+  char buf[4096];
+  while (answer.find("}") == std::string::npos) {
+    const ssize_t n = ::recv(fd, buf, sizeof buf, 0);
+    if (n <= 0) break;
+    answer.append(buf, static_cast<std::size_t>(n));
+  }
+  ::close(fd);
+  EXPECT_EQ(answer.rfind("HTTP/1.1 202", 0), 0u) << answer;
+  // Once it is answered the gate is open again.
+  auto c3 = s.client();
+  const Upload after = post_model(*c3, padded_obj(4, 300 * 1024), "levels=1", "application/octet-stream");
+  EXPECT_EQ(after.status, 202) << after.body.dump();
+}
+
 TEST_F(ServerTest, TwentyConcurrentUploadsAreAllAcceptedOrRefusedAndNoneIsLostOrCorrupted) {
   constexpr int kClients = 20;
   ServerProcess& s = start_server({"--workers", "1", "--queue-size", "8"});
