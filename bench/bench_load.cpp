@@ -13,6 +13,7 @@
 // children on 2 cores) takes seconds to accept; accept latency is also shown after --warmup S.
 #include <fcntl.h>
 #include <signal.h>
+#include <sys/prctl.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -56,6 +57,14 @@ long proc_rss_kib(pid_t pid) {
     if (line.rfind("VmRSS:", 0) == 0) return std::atol(line.c_str() + 6);
   }
   return -1;
+}
+
+// The 1, 5 and 15 minute load averages: other work on the machine shares its cores.
+std::string load_average() {
+  std::istringstream in(read_bytes("/proc/loadavg"));
+  std::string a, b, c;
+  in >> a >> b >> c;
+  return a + " " + b + " " + c;
 }
 
 double percentile(std::vector<double> v, double p) {
@@ -140,6 +149,11 @@ int main(int argc, char** argv) {
   av.push_back(nullptr);
   const pid_t pid = ::fork();
   if (pid == 0) {
+    // A session of its own: with the kernel's autogroup scheduling, the server then shares the CPU
+    // with these 50 client threads as with another machine's, not inside one group where the
+    // clients would take the share meant for its jobs (which run at a lower priority than it).
+    ::setsid();
+    ::prctl(PR_SET_PDEATHSIG, SIGTERM);
     const int fd = ::open(log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
     if (fd >= 0) ::dup2(fd, 2);
     ::execv(av[0], av.data());
@@ -165,6 +179,7 @@ int main(int argc, char** argv) {
       server.c_str(), pid, clients, kUploadBytes / 1048576.0, seconds, queue_size, workers);
   std::this_thread::sleep_for(std::chrono::milliseconds(300));
   const long rss0 = proc_rss_kib(pid);
+  const std::string load_before = load_average();
 
   std::mutex mutex;
   std::map<std::string, std::size_t> answers;  // "202", "503", "503 without Retry-After", "transport" ...
@@ -202,7 +217,9 @@ int main(int argc, char** argv) {
           accept_ms.push_back(ms);
           accept_at.emplace_back(t0 - start, ms);
         } else if (r->status == 503 && !r->get_header_value("Retry-After").empty()) {
-          ++answers["503 with Retry-After"];
+          const auto problem = nlohmann::json::parse(r->body, nullptr, false);
+          const std::string code = problem.is_object() ? problem.value("code", "?") : "?";
+          ++answers["503 with Retry-After, " + code];
           busy_ms.push_back(ms);
           if (first_full < 0) first_full = now_s() - start;
           pause = std::min(5.0, std::atof(r->get_header_value("Retry-After").c_str()));
@@ -227,6 +244,7 @@ int main(int argc, char** argv) {
   done = true;
   for (auto& t : threads) t.join();
   const long rss_end = proc_rss_kib(pid);
+  const std::string load_after = load_average();
 
   // Jobs the server finished, from its log.
   std::size_t succeeded = 0, failed = 0;
@@ -249,11 +267,13 @@ int main(int argc, char** argv) {
   }
 
   std::size_t total = 0, errors = 0;
+  std::printf("load average (1, 5, 15 min): %s before, %s at the end\n", load_before.c_str(),
+              load_after.c_str());
   std::printf("answers:\n");
   for (const auto& [what, n] : answers) {
     std::printf("  %-40s %zu\n", what.c_str(), n);
     total += n;
-    if (what != "202" && what != "503 with Retry-After") errors += n;
+    if (what != "202" && what.rfind("503 with Retry-After", 0) != 0) errors += n;
   }
   std::printf("requests %zu, errors (anything but 202 and 503 with Retry-After): %zu\n", total, errors);
   for (const auto& e : error_samples) std::printf("  error sample: %s\n", e.c_str());
@@ -275,6 +295,13 @@ int main(int argc, char** argv) {
   std::printf(
       "  of which after the queue first filled (%.1f s in): p50 %.0f ms, p99 %.0f ms, max %.0f ms (%zu)\n",
       first_full, percentile(steady, 0.5), percentile(steady, 0.99), percentile(steady, 1.0), steady.size());
+  // When the slowest accepts started: the first burst, or spread over the run (the machine).
+  std::vector<std::pair<double, double>> slowest = accept_at;
+  std::sort(slowest.begin(), slowest.end(), [](const auto& x, const auto& y) { return x.second > y.second; });
+  std::printf("  slowest accepts (ms at s into the run):");
+  for (std::size_t i = 0; i < std::min<std::size_t>(5, slowest.size()); ++i)
+    std::printf(" %.0f at %.1f", slowest[i].second, slowest[i].first);
+  std::printf("\n");
   std::printf("503 latency: p50 %.0f ms, p99 %.0f ms (%zu)\n", percentile(busy_ms, 0.5),
               percentile(busy_ms, 0.99), busy_ms.size());
   std::printf(
@@ -301,7 +328,8 @@ int main(int argc, char** argv) {
     commit_ms.push_back(j.value("commit_ms", 0.0));
   }
   std::printf(
-      "accepted upload phases in the server (p50 / p99 ms): read %.0f / %.0f, validate %.0f / %.0f, commit "
+      "accepted upload phases in the server (p50 / p99 ms): read %.0f / %.0f, validate and sync %.0f / %.0f, "
+      "commit "
       "%.0f / %.0f\n",
       percentile(read_ms, 0.5), percentile(read_ms, 0.99), percentile(validate_ms, 0.5),
       percentile(validate_ms, 0.99), percentile(commit_ms, 0.5), percentile(commit_ms, 0.99));
