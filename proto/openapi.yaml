@@ -178,7 +178,7 @@ paths:
             application/problem+json:
               schema: {$ref: '#/components/schemas/Problem'}
         '422':
-          description: 'The model cannot be read: the reader''s own code (e.g. gltf_bad_magic, gltf_external_uri_denied, empty_input), model_reader_crashed, model_read_timeout, model_has_no_triangles, or idempotency_key_reused. `issues` lists what was found.'
+          description: 'The model cannot be read: the reader''s own code (e.g. gltf_bad_magic, gltf_external_uri_denied, empty_input, non_finite_position, position_out_of_range for a vertex coordinate beyond +-1e38, index_out_of_range), model_reader_crashed, model_read_timeout, model_has_no_triangles, or idempotency_key_reused. `issues` lists what was found.'
           content:
             application/problem+json:
               schema: {$ref: '#/components/schemas/Problem'}
