@@ -194,13 +194,13 @@ paths:
             application/problem+json:
               schema: {$ref: '#/components/schemas/Problem'}
         '422':
-          description: 'The model cannot be read: the reader''s own code (e.g. gltf_bad_magic, gltf_external_uri_denied, empty_input), model_reader_crashed, model_read_timeout, model_has_no_triangles, or idempotency_key_reused. `issues` lists what was found.'
+          description: 'The model cannot be read: the reader''s own code (e.g. gltf_bad_magic, gltf_external_uri_denied, empty_input, non_finite_position, position_out_of_range for a vertex coordinate beyond +-1e38, index_out_of_range), model_reader_crashed, model_read_timeout, model_has_no_triangles, or idempotency_key_reused. `issues` lists what was found.'
           content:
             application/problem+json:
               schema: {$ref: '#/components/schemas/Problem'}
         '500': {$ref: '#/components/responses/InternalError'}
         '503':
-          description: 'The queue is full (queue_full), or in cluster mode the job store (Redis) is unreachable and nothing was accepted (store_unavailable); both with `retry_after`.'
+          description: 'The queue is full (queue_full); or the server is already reading and validating as many uploads over 256 KiB as it has cores (`--max-active-uploads`), answered before the body is read (server_busy); or in cluster mode the job store (Redis) is unreachable and nothing was accepted (store_unavailable); all with `retry_after`.'
           headers:
             Retry-After:
               description: Seconds after which a retry is likely to be accepted.
