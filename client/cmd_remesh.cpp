@@ -104,7 +104,10 @@ int cmd_remesh(int argc, char** argv) {
     // A base mesh coarser than the mesh allows is not an error (the levels are right), but the
     // user asked for another size: say why they got this one.
     const DecimationReport& d = result->report.decimation;
-    if (d.stop_reason == "no_legal_collapse") {
+    if (!d.target_missed.empty()) {
+      std::fprintf(stderr, "pdemesh: note: %s (report.json: decimation.target_missed)\n",
+                   d.target_missed.c_str());
+    } else if (d.stop_reason == "no_legal_collapse") {
       std::fprintf(
           stderr,
           "pdemesh: note: the base mesh has %zu faces, not the %zu targeted: no further collapse keeps "

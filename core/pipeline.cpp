@@ -490,10 +490,21 @@ std::string target_missed_reason(const DecimateResult& d, std::optional<int> gen
       std::to_string(d.refusals.quality) + " by the quality floor, " + std::to_string(d.refusals.normal) +
       " by the normal bounds, " + std::to_string(d.refusals.link) + " by the link condition)";
   const int g = genus.value_or(0);
+  // Heawood's bound: a closed surface of genus g needs ceil((7 + sqrt(1 + 48 g)) / 2) vertices (4
+  // for g = 0; 10 for g = 2, its one exception), so 2 V + 4 g - 4 triangles; a target below that
+  // is out of reach whatever the decimation does.
+  const int min_vertices = g == 0   ? 4
+                           : g == 2 ? 10
+                                    : static_cast<int>(std::ceil((7.0 + std::sqrt(1.0 + 48.0 * g)) / 2.0));
+  const std::size_t min_faces = static_cast<std::size_t>(2 * min_vertices + 4 * g - 4);
+  if (d.target_faces < min_faces) {
+    why += "; a closed surface of genus " + std::to_string(g) + " has at least " + std::to_string(min_faces) +
+           " triangles";
+  }
   if (g > 0 && !handles_removed) {
     why += "; the surface has genus " + std::to_string(g) +
-           ": handles much smaller than a base face pin the faces around them (--remove-handles SIZE "
-           "removes those shorter than SIZE % of the diagonal)";
+           ": if its handles are scan noise much smaller than a base face, they pin the faces around them "
+           "(--remove-handles SIZE removes those shorter than SIZE % of the diagonal)";
   } else if (handles_removed) {
     why += "; the repaired surface has genus " + std::to_string(g) +
            ", so the shape bounds around small features (slivers, spikes, zero-area triangles) hold it";

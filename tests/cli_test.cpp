@@ -157,7 +157,10 @@ TEST_F(CliTest, RemeshSaysWhenTheBaseCannotReachTheTarget) {
   ASSERT_TRUE(report.is_object());
   EXPECT_EQ(report["decimation"]["stop_reason"].get<std::string>(), "no_legal_collapse");
   EXPECT_GT(report["decimation"]["base_faces"].get<std::size_t>(), 4u);
-  EXPECT_NE(stderr_text.find("note: the base mesh has"), std::string::npos) << stderr_text;
+  // The torus (genus 1) cannot have fewer than 14 triangles: the note says so, with the report's key.
+  EXPECT_NE(stderr_text.find("note: the base stopped at"), std::string::npos) << stderr_text;
+  EXPECT_NE(stderr_text.find("genus 1 has at least 14 triangles"), std::string::npos) << stderr_text;
+  EXPECT_NE(stderr_text.find("decimation.target_missed"), std::string::npos) << stderr_text;
 }
 
 // --quantization sets Draco's position bits: more bits, positions closer to the unquantized level

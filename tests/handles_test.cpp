@@ -219,6 +219,7 @@ TEST(Handles, PipelineReportsTheRepair) {
   const std::string& why = stuck->report.decimation.target_missed;
   EXPECT_NE(why.find("above its target of 4"), std::string::npos) << why;
   EXPECT_NE(why.find("genus 1"), std::string::npos) << why;
+  EXPECT_NE(why.find("has at least 14 triangles"), std::string::npos) << why;  // Heawood's bound for genus 1
   EXPECT_NE(why.find("--remove-handles"), std::string::npos) << why;
   EXPECT_NE(stuck->report.to_json().find("\"target_missed\": \"the base stopped"), std::string::npos);
 }
