@@ -100,7 +100,15 @@ run_target() {
   local dirs=("$corpus" "$seeds")
   [ -d "tests/fuzz/seeds/$t" ] && dirs+=("tests/fuzz/seeds/$t")
   [ -d "tests/fuzz/regressions/$t" ] && dirs+=("tests/fuzz/regressions/$t")
-  local args=(-max_total_time="$secs" -timeout=10 -rss_limit_mb=1024 -malloc_limit_mb=1024
+  # The Draco readers get more room for the whole process, not for any one allocation: libdraco
+  # 1.5.5's deprecated tex-coord prediction allocates up to 512 MiB for a few hundred bytes (the
+  # known issue in docs/decisions/fuzzing.md, unguardable from outside), and on top of libFuzzer's
+  # ~450 MB (corpus, ASan shadow and quarantine) that alone crossed 1 GiB on a fast run. Any single
+  # allocation over 1 GiB still fails (-malloc_limit_mb). The same scheme's worst case is one 2^32
+  # loop (7 s alone, more on a loaded machine), so they get 30 s per input instead of 10.
+  local rss_limit=1024 timeout=10
+  case $t in drc | gltf_draco) rss_limit=2048 timeout=30 ;; esac
+  local args=(-max_total_time="$secs" -timeout="$timeout" -rss_limit_mb="$rss_limit" -malloc_limit_mb=1024
               -max_len="$(max_len "$t")" -print_final_stats=1 -artifact_prefix="$artifacts")
   local d
   d=$(dict "$t")
