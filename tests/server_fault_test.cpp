@@ -37,6 +37,7 @@ namespace {
 namespace fs = std::filesystem;
 using nlohmann::json;
 using pdemesh::test::child_processes_of;
+using pdemesh::test::connect_raw;
 using pdemesh::test::get_json;
 using pdemesh::test::make_temp_dir;
 using pdemesh::test::now_s;
@@ -406,22 +407,6 @@ TEST_F(ServerFaultTest, FullDiskGives507AndFailedJobsAndTheServerRecoversWithout
   s.stop();
 }
 
-// A raw connection to the server on loopback, blocking with a receive timeout.
-int connect_raw(int port) {
-  const int fd = ::socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
-  sockaddr_in a{};
-  a.sin_family = AF_INET;
-  a.sin_port = htons(static_cast<std::uint16_t>(port));
-  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  if (fd < 0 || ::connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) != 0) {
-    if (fd >= 0) ::close(fd);
-    return -1;
-  }
-  timeval tv{0, 100000};
-  ::setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
-  return fd;
-}
-
 // An upload whose body trickles is cut once it falls below --min-upload-rate (after the 10 s
 // grace) with 408 upload_too_slow, and an idle keep-alive connection is closed after 5 s: neither
 // holds the server's resources for longer.
@@ -430,7 +415,7 @@ TEST_F(ServerFaultTest, SlowUploadIsCutByTheMinimumRateAndIdleKeepAliveIsClosed)
   ASSERT_TRUE(s.start()) << s.log();
   const int port = s.port();
 
-  const int slow = connect_raw(port);
+  const int slow = connect_raw(port, 0.1);
   ASSERT_GE(slow, 0);
   const std::string head =
       "POST /v1/jobs?levels=1 HTTP/1.1\r\nHost: t\r\nContent-Type: application/octet-stream\r\n"
@@ -452,7 +437,7 @@ TEST_F(ServerFaultTest, SlowUploadIsCutByTheMinimumRateAndIdleKeepAliveIsClosed)
   EXPECT_GE(cut_after, 9.5);
   EXPECT_LE(cut_after, 15.0);
 
-  const int idle = connect_raw(port);
+  const int idle = connect_raw(port, 0.1);
   ASSERT_GE(idle, 0);
   const std::string get = "GET /healthz HTTP/1.1\r\nHost: t\r\n\r\n";
   ::send(idle, get.data(), get.size(), MSG_NOSIGNAL);

@@ -65,6 +65,33 @@ std::string find_on_path(const std::string& program) {
   return {};
 }
 
+int connect_raw(int port, double receive_timeout_seconds) {
+  const int fd = ::socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_port = htons(static_cast<std::uint16_t>(port));
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  if (fd < 0 || ::connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) != 0) {
+    if (fd >= 0) ::close(fd);
+    return -1;
+  }
+  const auto whole = static_cast<long>(receive_timeout_seconds);
+  timeval tv{whole, static_cast<long>((receive_timeout_seconds - static_cast<double>(whole)) * 1e6)};
+  ::setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
+  return fd;
+}
+
+std::string read_json_answer(int fd) {
+  std::string answer;
+  char buf[4096];
+  while (answer.find('}') == std::string::npos) {
+    const ssize_t n = ::recv(fd, buf, sizeof buf, 0);
+    if (n <= 0) break;
+    answer.append(buf, static_cast<std::size_t>(n));
+  }
+  return answer;
+}
+
 ChildProcess::ChildProcess(std::vector<std::string> args, std::string log_path)
     : args_(std::move(args)), log_path_(std::move(log_path)) {}
 

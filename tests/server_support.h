@@ -25,6 +25,12 @@ std::filesystem::path make_temp_dir(const std::string& tag);
 int free_port();
 // The program's path along $PATH, or empty.
 std::string find_on_path(const std::string& program);
+// A raw loopback connection to `port` whose reads time out after `receive_timeout_seconds`, for
+// tests that send exact bytes; -1 when it cannot connect.
+int connect_raw(int port, double receive_timeout_seconds);
+// What the server answers on `fd`, read until the problem+json body's closing brace, the end of
+// the connection or a read timeout.
+std::string read_json_answer(int fd);
 
 // A child process whose stdout and stderr are appended to a log file. The destructor kills it.
 class ChildProcess {

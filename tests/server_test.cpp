@@ -442,27 +442,14 @@ TEST_F(ServerTest, RequestErrorsAreProblemsWithStableCodes) {
 TEST_F(ServerTest, OversizeGets413BeforeTheBodyIsReadAndChunkedOrEncodedUploadsAreRefused) {
   ServerProcess& s = start_server({"--max-upload-bytes", "4096"});
   // Raw socket: announce 50 MB, send 1 KB, and the answer must come without the rest.
-  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  const int fd = pdemesh::test::connect_raw(s.port(), 20);
   ASSERT_GE(fd, 0);
-  sockaddr_in addr{};
-  addr.sin_family = AF_INET;
-  addr.sin_port = htons(static_cast<uint16_t>(s.port()));
-  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  ASSERT_EQ(::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr), 0);
   const std::string head =
       "POST /v1/jobs?levels=1 HTTP/1.1\r\nHost: x\r\nContent-Type: model/gltf-binary\r\n"
       "Content-Length: 50000000\r\n\r\n" +
       std::string(1024, 'x');
   ASSERT_EQ(::send(fd, head.data(), head.size(), 0), static_cast<ssize_t>(head.size()));
-  timeval tv{10, 0};
-  ::setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
-  std::string answer;
-  char buf[4096];
-  while (answer.find("}") == std::string::npos) {
-    const ssize_t n = ::recv(fd, buf, sizeof buf, 0);
-    if (n <= 0) break;
-    answer.append(buf, static_cast<std::size_t>(n));
-  }
+  const std::string answer = pdemesh::test::read_json_answer(fd);
   ::close(fd);
   ASSERT_EQ(answer.rfind("HTTP/1.1 413", 0), 0u) << answer;
   const json p = json::parse(answer.substr(answer.find("\r\n\r\n") + 4), nullptr, false);
@@ -667,13 +654,8 @@ TEST_F(ServerTest, LargeUploadBeyondTheActiveLimitGets503ServerBusyAtOnceAndSmal
   ServerProcess& s = start_server({"--max-active-uploads", "1"});
   // The first large upload sends half of its body at once and waits: it counts (young, and fast).
   const std::string first = padded_obj(1, 1 << 20);
-  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  const int fd = pdemesh::test::connect_raw(s.port(), 20);
   ASSERT_GE(fd, 0);
-  sockaddr_in addr{};
-  addr.sin_family = AF_INET;
-  addr.sin_port = htons(static_cast<uint16_t>(s.port()));
-  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  ASSERT_EQ(::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr), 0);
   const std::string head =
       "POST /v1/jobs?levels=1 HTTP/1.1\r\nHost: x\r\nContent-Type: application/octet-stream\r\n"
       "Content-Length: " +
@@ -693,15 +675,7 @@ TEST_F(ServerTest, LargeUploadBeyondTheActiveLimitGets503ServerBusyAtOnceAndSmal
 
   const std::string rest = first.substr(first.size() / 2);
   ASSERT_EQ(::send(fd, rest.data(), rest.size(), MSG_NOSIGNAL), static_cast<ssize_t>(rest.size()));
-  timeval tv{20, 0};
-  ::setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
-  std::string answer;
-  char buf[4096];
-  while (answer.find("}") == std::string::npos) {
-    const ssize_t n = ::recv(fd, buf, sizeof buf, 0);
-    if (n <= 0) break;
-    answer.append(buf, static_cast<std::size_t>(n));
-  }
+  const std::string answer = pdemesh::test::read_json_answer(fd);
   ::close(fd);
   EXPECT_EQ(answer.rfind("HTTP/1.1 202", 0), 0u) << answer;
   // Once it is answered the gate is open again.
